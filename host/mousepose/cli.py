@@ -1,0 +1,52 @@
+"""The ``mousepose`` command: parse arguments, dispatch to ``mousepose.commands.<name>``.
+
+Each command module exposes ``add_parser(subparsers)`` (which sets ``func`` via
+``set_defaults``) and keeps its work in the package's core modules.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from . import __version__
+from .errors import UserError
+
+# Subcommand modules under mousepose.commands, in the order `--help` lists them.
+COMMANDS = [
+    "decode",
+]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="mousepose",
+        description="Pose sensor from N synchronised optical mice: decode, replay, evaluate, run.",
+    )
+    parser.add_argument("--version", action="version", version=f"mousepose {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    for name in COMMANDS:
+        importlib.import_module(f"mousepose.commands.{name}").add_parser(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except UserError as exc:
+        print(f"mousepose {args.command}: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        return 130
+    except BrokenPipeError:
+        # `mousepose decode big.bin | head`: the reader went away; not an error of ours.
+        sys.stderr.close()
+        return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

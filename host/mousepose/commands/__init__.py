@@ -1,0 +1,1 @@
+"""One module per ``mousepose`` subcommand; see ``mousepose.cli.COMMANDS``."""

@@ -1,0 +1,84 @@
+# shellcheck shell=bash
+# Sourced by tools/test and tools/demo: makes a fresh Debian/Ubuntu machine ready, idempotently,
+# and prints nothing when everything is already in place.
+#   - Debian packages (AVR toolchain, simavr, a C compiler, venv support)
+#   - .venv at the repository root with mousepose installed editable (+ dev extras)
+# After sourcing: $ROOT is the repository root and .venv/bin is first on PATH.
+set -euo pipefail
+ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+export ROOT
+
+_log() { printf 'bootstrap: %s\n' "$*" >&2; }
+
+_sudo() {
+    if [ "$(id -u)" -eq 0 ]; then "$@"
+    elif command -v sudo >/dev/null 2>&1; then sudo "$@"
+    else _log "need root (or sudo) to install: $*"; return 1
+    fi
+}
+
+# Debian packages the project needs. The firmware is built with Debian's avr-gcc through a
+# local PlatformIO platform (PlatformIO's registry is not reachable everywhere) and run in simavr.
+MOUSEPOSE_APT_PACKAGES=(
+    gcc make pkg-config python3 python3-venv python3-dev
+    gcc-avr binutils-avr avr-libc avrdude simavr libsimavr-dev
+)
+
+_apt_missing() {
+    local p missing=()
+    for p in "${MOUSEPOSE_APT_PACKAGES[@]}"; do
+        dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q 'install ok installed' || missing+=("$p")
+    done
+    printf '%s\n' "${missing[@]}"
+}
+
+bootstrap_apt() {
+    local missing
+    mapfile -t missing < <(_apt_missing | sed '/^$/d')
+    [ "${#missing[@]}" -eq 0 ] && return 0
+    _log "installing Debian packages: ${missing[*]}"
+    export DEBIAN_FRONTEND=noninteractive
+    _sudo apt-get update -qq >/dev/null
+    _sudo apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+}
+
+# The interpreter for .venv: Debian's python3 (>= 3.11) unless MOUSEPOSE_PYTHON says otherwise.
+_pick_python() {
+    local c
+    for c in "${MOUSEPOSE_PYTHON:-}" python3.13 python3.12 python3.11 python3 /usr/bin/python3; do
+        [ -n "$c" ] || continue
+        command -v "$c" >/dev/null 2>&1 || continue
+        "$c" -c 'import sys, venv, ensurepip; sys.exit(sys.version_info < (3, 11))' 2>/dev/null && { echo "$c"; return 0; }
+    done
+    return 1
+}
+
+bootstrap_venv() {
+    local venv="$ROOT/.venv" stamp want py
+    if [ ! -x "$venv/bin/python" ]; then
+        py=$(_pick_python) || { _log "no Python >= 3.11 with venv found"; return 1; }
+        _log "creating .venv with $py"
+        "$py" -m venv "$venv"
+    fi
+    # Reinstall only when the dependency declaration changed.
+    want=$(sha256sum "$ROOT/pyproject.toml" | cut -c1-16)
+    stamp="$venv/.mousepose-installed"
+    if [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; then
+        _log "installing mousepose (editable) and its dependencies into .venv"
+        "$venv/bin/python" -m pip install -q --disable-pip-version-check --upgrade pip >/dev/null
+        "$venv/bin/python" -m pip install -q --disable-pip-version-check -e "$ROOT[dev]" >/dev/null
+        echo "$want" > "$stamp"
+    fi
+    export PATH="$venv/bin:$PATH"
+    export VIRTUAL_ENV="$venv"
+}
+
+bootstrap_apt
+bootstrap_venv
+# Optional bootstrap steps of other parts (firmware toolchain, simulator harness), if present.
+for _extra in "$ROOT"/tools/bootstrap.d/*.sh; do
+    [ -e "$_extra" ] || continue
+    # shellcheck disable=SC1090
+    . "$_extra"
+done
+unset _extra
