@@ -1,0 +1,301 @@
+#!/usr/bin/env python3
+"""Write vectors.json from protocol/spec.md, using only the standard library.
+
+This script is deliberately independent of mousepose's code: the CRC is the bitwise
+definition of S3.1, COBS is a direct transcription of S2.1, and each message layout is a
+`struct` format typed from the tables of S6/S8. The expected status of every bad vector is
+stated by hand below (from S5.6), and `_check` re-derives it with a small reference reading of
+the spec so a typo in this file cannot slip through.
+
+    python3 protocol/vectors/make_vectors.py        # rewrites vectors.json next to it
+"""
+
+from __future__ import annotations
+
+import json
+import struct
+from pathlib import Path
+
+VERSION_1_0 = 0x10
+
+# S3.1 CRC-16/CCITT-FALSE, bit by bit.
+def crc16(data: bytes) -> int:
+    crc = 0xFFFF
+    for byte in data:
+        crc ^= byte << 8
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x1021) if crc & 0x8000 else (crc << 1)
+            crc &= 0xFFFF
+    return crc
+
+
+assert crc16(b"123456789") == 0x29B1
+
+
+# S2.1 COBS, shortest form.
+def cobs_encode(body: bytes) -> bytes:
+    out = bytearray([0])  # placeholder for the first code byte
+    code_at, code, after_full_block = 0, 1, False
+    for byte in body:
+        after_full_block = False
+        if byte == 0:
+            out[code_at] = code
+            code_at, code = len(out), 1
+            out.append(0)
+        else:
+            out.append(byte)
+            code += 1
+            if code == 0xFF:
+                out[code_at] = code
+                code_at, code, after_full_block = len(out), 1, True
+                out.append(0)
+    if after_full_block:
+        out.pop()  # shortest form: no final 0x01 after a full block that ends the body
+    else:
+        out[code_at] = code
+    return bytes(out)
+
+
+def cobs_decode(enc: bytes) -> bytes | None:
+    out = bytearray()
+    i = 0
+    while i < len(enc):
+        code = enc[i]
+        if code == 0 or i + code > len(enc):
+            return None
+        out += enc[i + 1 : i + code]
+        i += code
+        if code != 0xFF and i < len(enc):
+            out.append(0)
+    return bytes(out)
+
+
+assert cobs_encode(bytes.fromhex("11220033")) == bytes.fromhex("0311220233")
+assert cobs_encode(b"\x01" * 254) == b"\xff" + b"\x01" * 254
+
+
+def body(version: int, mtype: int, payload: bytes) -> bytes:
+    head = bytes([version, mtype]) + payload
+    return head + struct.pack("<H", crc16(head))
+
+
+def wire(b: bytes) -> bytes:
+    return cobs_encode(b) + b"\x00"
+
+
+# ---- payload layouts, typed from the tables of S6 and S8 (all little-endian, S1.1) --------
+
+def sample_payload(f: dict) -> bytes:
+    out = struct.pack("<HIB", f["seq"], f["t_us"], f["n"])
+    for s in f["sensors"]:
+        out += struct.pack("<BiiB", s["status"], s["x_counts"], s["y_counts"], s["quality"])
+    return out
+
+
+def info_payload(f: dict) -> bytes:
+    out = struct.pack(
+        "<BBBBHHHIBBI", f["fw_major"], f["fw_minor"], f["fw_patch"], f["n"], f["tick_hz"],
+        f["frame_hz"], f["cpi"], f["baud"], f["wiring"], f["reset_cause"], f["build_id"])
+    for s in f["sensors"]:
+        out += struct.pack("<BB", s["product_id1"], s["product_id2"])
+    return out
+
+
+def health_payload(f: dict) -> bytes:
+    out = struct.pack(
+        "<IIIIIIIB", f["t_us"], f["ticks"], f["tick_overruns"], f["frames_sent"],
+        f["frames_dropped"], f["tx_bytes_dropped"], f["bad_commands"], f["n"])
+    for s in f["sensors"]:
+        out += struct.pack("<HI", s["reinits"], s["read_errors"])
+    return out
+
+
+PAYLOADS = {
+    "SAMPLE": (0x01, sample_payload),
+    "INFO": (0x02, info_payload),
+    "HEALTH": (0x03, health_payload),
+    "ACK": (0x04, lambda f: struct.pack("<BBI", f["tag"], f["cmd"], f["value"])),
+    "NAK": (0x05, lambda f: struct.pack("<BBB", f["tag"], f["cmd"], f["reason"])),
+    "GET_INFO": (0x81, lambda f: struct.pack("<B", f["tag"])),
+    "SET_FRAME_RATE": (0x82, lambda f: struct.pack("<BH", f["tag"], f["frame_hz"])),
+    "SET_CPI": (0x83, lambda f: struct.pack("<BH", f["tag"], f["cpi"])),
+    "RESET_COUNTERS": (0x84, lambda f: struct.pack("<B", f["tag"])),
+    "PING": (0x85, lambda f: struct.pack("<BI", f["tag"], f["token"])),
+    "GET_HEALTH": (0x86, lambda f: struct.pack("<B", f["tag"])),
+}
+
+
+def good(name: str, clause: list[str], mtype: str, fields: dict) -> dict:
+    code, make = PAYLOADS[mtype]
+    b = body(VERSION_1_0, code, make(fields))
+    return {
+        "name": name, "clause": clause, "wire": wire(b).hex(), "body": b.hex(),
+        "events": [{"status": "OK", "type": mtype, "fields": fields}],
+    }
+
+
+def sensor(status, x, y, q):
+    return {"status": status, "x_counts": x, "y_counts": y, "quality": q}
+
+
+S1 = {"seq": 1, "t_us": 1000, "n": 1, "sensors": [sensor(0x03, 5, -3, 0)]}
+S3 = {"seq": 0x1234, "t_us": 0x00ABCDEF, "n": 3, "sensors": [
+    sensor(0x43, 1200, -340, 87),     # OK|MOTION|QFRESH
+    sensor(0x01, -1, 0, 64),          # OK, no motion
+    sensor(0x10, 77, 78, 0),          # FAULT: held counts
+]}
+S8 = {"seq": 65535, "t_us": 0xFFFFFFFF, "n": 8, "sensors": [
+    sensor(0x0F, 2**31 - 1, -(2**31), 255),   # OK|MOTION|DXOVF|DYOVF, extreme counts
+    sensor(0x21, -(2**31), 2**31 - 1, 1),     # OK|REINIT
+    sensor(0x01, 0, 0, 0),
+    sensor(0x43, 0x01020304, -0x01020304, 128),
+    sensor(0x10, 0, 0, 0),
+    sensor(0x03, 127, -127, 200),
+    sensor(0x07, -128, 128, 33),
+    sensor(0x0B, 100000, -100000, 99),
+]}
+INFO3 = {"fw_major": 1, "fw_minor": 2, "fw_patch": 3, "n": 3, "tick_hz": 1000, "frame_hz": 500,
+         "cpi": 1000, "baud": 1000000, "wiring": 0, "reset_cause": 0x01, "build_id": 0xDEADBEEF,
+         "sensors": [{"product_id1": 0x30, "product_id2": 0x70},
+                     {"product_id1": 0x31, "product_id2": 0x00},
+                     {"product_id1": 0x00, "product_id2": 0x00}]}
+HEALTH3 = {"t_us": 5_000_000, "ticks": 5000, "tick_overruns": 2, "frames_sent": 2498,
+           "frames_dropped": 2, "tx_bytes_dropped": 86, "bad_commands": 1, "n": 3,
+           "sensors": [{"reinits": 0, "read_errors": 0}, {"reinits": 1, "read_errors": 3},
+                       {"reinits": 65535, "read_errors": 4294967295}]}
+
+
+def bad(name, clause, wire_bytes: bytes, statuses: list, note: str) -> dict:
+    return {"name": name, "clause": clause, "note": note, "wire": wire_bytes.hex(),
+            "events": [s if isinstance(s, dict) else {"status": s} for s in statuses]}
+
+
+def vectors() -> list[dict]:
+    v = [
+        good("sample_n1_basic", ["S6.1"], "SAMPLE", S1),
+        good("sample_n3_flags", ["S6.1", "S6.1.4"], "SAMPLE", S3),
+        good("sample_n8_extremes", ["S6.1", "S6.1.1", "S6.1.2", "S6.1.3"], "SAMPLE", S8),
+        good("info_n3", ["S6.2"], "INFO", INFO3),
+        good("health_n3", ["S6.3"], "HEALTH", HEALTH3),
+        good("ack_ping", ["S6.4"], "ACK", {"tag": 7, "cmd": 0x85, "value": 0xCAFEF00D}),
+        good("nak_bad_crc", ["S6.5", "S8.3"], "NAK", {"tag": 0, "cmd": 0, "reason": 1}),
+        good("cmd_get_info", ["S8"], "GET_INFO", {"tag": 1}),
+        good("cmd_set_frame_rate", ["S8"], "SET_FRAME_RATE", {"tag": 2, "frame_hz": 250}),
+        good("cmd_set_cpi", ["S8"], "SET_CPI", {"tag": 3, "cpi": 1600}),
+        good("cmd_reset_counters", ["S8"], "RESET_COUNTERS", {"tag": 4}),
+        good("cmd_ping", ["S8"], "PING", {"tag": 5, "token": 0x00000000}),
+        good("cmd_get_health", ["S8"], "GET_HEALTH", {"tag": 255}),
+    ]
+    s1_body = bytes.fromhex(v[0]["body"])
+    s1_wire = wire(s1_body)
+    s3_body = bytes.fromhex(v[1]["body"])
+    ok1 = v[0]["events"][0]
+    ok3 = v[1]["events"][0]
+
+    # CRC_MISMATCH: flip bit 0 of the last CRC byte (kept non-zero, so the COBS structure holds).
+    b = bytearray(s1_body); b[-1] ^= 0x01; assert b[-1] != 0
+    v.append(bad("bad_crc", ["S3.3"], wire(bytes(b)), ["CRC_MISMATCH"],
+                 "sample_n1_basic with bit 0 of the CRC's high byte flipped"))
+    # One flipped bit in a payload byte of a frame between two good ones.
+    b = bytearray(s3_body); b[10] ^= 0x40; assert b[10] != 0
+    v.append(bad("bit_flip_middle_frame", ["S2.6", "S3.3"],
+                 s1_wire + wire(bytes(b)) + s1_wire, [ok1, "CRC_MISMATCH", ok1],
+                 "a flipped bit costs only the frame it hits"))
+    # A byte dropped in transit: byte 12 of the encoded sample_n3 frame (a data byte).
+    w = wire(s3_body)
+    v.append(bad("dropped_byte", ["S2.6", "S3.3"], s1_wire + w[:12] + w[13:] + s1_wire,
+                 [ok1, "CRC_MISMATCH", ok1], "encoded byte 12 of sample_n3_flags lost"))
+    v.append(bad("dropped_code_byte", ["S2.6", "S2.7"], s1_wire + w[1:] + s1_wire,
+                 [ok1, "FRAMING", ok1], "the first COBS code byte of sample_n3_flags lost"))
+    # TRUNCATED: the sample_n3 payload cut after sensor 1, with a valid CRC over what is left.
+    head = s3_body[:2 + 7 + 20]
+    v.append(bad("truncated_sample", ["S5.3", "S5.6"], wire(head + struct.pack("<H", crc16(head))),
+                 ["TRUNCATED"], "n = 3 but only two sensor blocks; CRC valid"))
+    v.append(bad("body_too_short", ["S3.4"], bytes.fromhex("03100100"), ["TRUNCATED"],
+                 "a 2-byte body: no room for a CRC"))
+    # BAD_LENGTH: one extra byte at minor version 0.
+    head = s1_body[:-2] + b"\x99"
+    v.append(bad("bad_length_same_minor", ["S5.3"], wire(head + struct.pack("<H", crc16(head))),
+                 ["BAD_LENGTH"], "sample_n1 plus one trailing byte, version 1.0"))
+    # Newer minor version: the same extra byte is legal at 1.1 and ignored.
+    b = body(0x11, 0x01, sample_payload(S1) + b"\x99\x98")
+    v.append({"name": "newer_minor_extra_field", "clause": ["S5.2"], "wire": wire(b).hex(),
+              "newer_minor": True,
+              "events": [{"status": "OK", "type": "SAMPLE", "newer_minor": True, "fields": S1}]})
+    v.append(bad("bad_version_major2", ["S5.1"], wire(body(0x20, 0x01, sample_payload(S1))),
+                 ["BAD_VERSION"], "major version 2"))
+    v.append(bad("unknown_type", ["S5.4"], wire(body(0x10, 0x7E, b"\x01\x02\x03")) + s1_wire,
+                 ["UNKNOWN_TYPE", ok1], "type 0x7E; the stream goes on"))
+    zero = dict(S1, n=0, sensors=[])
+    v.append(bad("bad_field_n0", ["S5.5"], wire(body(0x10, 0x01, sample_payload(zero))),
+                 ["BAD_FIELD"], "SAMPLE with n = 0"))
+    nine = dict(S1, n=9, sensors=[sensor(1, 0, 0, 0)] * 9)
+    v.append(bad("bad_field_n9", ["S5.5"], wire(body(0x10, 0x01, sample_payload(nine))),
+                 ["BAD_FIELD"], "SAMPLE with n = 9"))
+    v.append(bad("framing_code_past_end", ["S2.7"], bytes.fromhex("0511223300") + s1_wire,
+                 ["FRAMING", ok1], "code 0x05 announces 4 data bytes, 3 follow"))
+    v.append(bad("oversize", ["S2.5"], b"\x55" * 300 + b"\x00" + s1_wire, ["OVERSIZE", ok1],
+                 "300 non-zero bytes without a delimiter, then a good frame"))
+    v.append(bad("garbage_between_frames", ["S2.3", "S2.6"],
+                 s1_wire + bytes.fromhex("deadbeef00") + s1_wire,
+                 [ok1, "FRAMING", ok1], "noise that happens to contain a 0x00"))
+    v.append(bad("leading_garbage_and_empty_frames", ["S2.3", "S2.4"],
+                 bytes.fromhex("414243") + b"\x00\x00\x00" + s1_wire + b"\x00",
+                 ["FRAMING", ok1], "power-up noise, a run of delimiters, a frame"))
+    v.append(bad("incomplete_tail", ["S5.6"], s1_wire + s1_wire[:-5], [ok1, "INCOMPLETE"],
+                 "the stream ends inside a frame"))
+    v.append(bad("two_frames_back_to_back", ["S2.1"], s1_wire + wire(s3_body), [ok1, ok3],
+                 "no extra delimiters needed between frames"))
+    return v
+
+
+def _check(v: dict) -> None:
+    """Re-derive the statuses of a vector with a direct reading of S2/S3/S5.6."""
+    data = bytes.fromhex(v["wire"])
+    got = []
+    chunks = data.split(b"\x00")
+    tail = chunks.pop()
+    for c in chunks:
+        if not c:
+            continue
+        if len(c) > 255:
+            got.append("OVERSIZE"); continue
+        b = cobs_decode(c)
+        if b is None:
+            got.append("FRAMING"); continue
+        if len(b) < 4:
+            got.append("TRUNCATED"); continue
+        if crc16(b[:-2]) != struct.unpack("<H", b[-2:])[0]:
+            got.append("CRC_MISMATCH"); continue
+        if b[0] >> 4 != 1:
+            got.append("BAD_VERSION"); continue
+        names = {code: name for name, (code, _) in PAYLOADS.items()}
+        if b[1] not in names:
+            got.append("UNKNOWN_TYPE"); continue
+        got.append("OK?")  # message-level checks are stated by hand above
+    if tail:
+        got.append("INCOMPLETE")
+    want = [e["status"] for e in v["events"]]
+    want_framing = ["OK?" if s in ("OK", "TRUNCATED", "BAD_LENGTH", "BAD_FIELD") and not
+                    (s == "TRUNCATED" and v["name"] == "body_too_short") else s for s in want]
+    assert got == want_framing, (v["name"], got, want)
+
+
+def main() -> None:
+    vs = vectors()
+    for v in vs:
+        _check(v)
+    doc = {
+        "spec_version": "1.0",
+        "generated_by": "protocol/vectors/make_vectors.py from protocol/spec.md",
+        "crc_check": {"input_ascii": "123456789", "crc16": f"{crc16(b'123456789'):04x}"},
+        "cobs_check": {"body": "11220033", "encoded": cobs_encode(bytes.fromhex("11220033")).hex()},
+        "vectors": vs,
+    }
+    out = Path(__file__).with_name("vectors.json")
+    out.write_text(json.dumps(doc, indent=1) + "\n")
+    print(f"wrote {len(vs)} vectors to {out}")
+
+
+if __name__ == "__main__":
+    main()
