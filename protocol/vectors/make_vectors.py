@@ -244,13 +244,40 @@ def vectors() -> list[dict]:
                  ["FRAMING", ok1], "power-up noise, a run of delimiters, a frame"))
     v.append(bad("incomplete_tail", ["S5.6"], s1_wire + s1_wire[:-5], [ok1, "INCOMPLETE"],
                  "the stream ends inside a frame"))
+    v.append(bad("noise_glued_to_frame", ["S2.8"], s1_wire + bytes.fromhex("7f3c") + s1_wire,
+                 [ok1, "FRAMING", ok1], "two noise bytes with no 0x00 before a frame cost no frame"))
+    v.append(bad("oversize_glued_to_frame", ["S2.5", "S2.8"], b"\x55" * 300 + s1_wire,
+                 ["OVERSIZE", ok1], "a long run of noise, then a frame, no delimiter between"))
+    v.append(bad("lost_delimiter", ["S2.8"], s1_wire[:-1] + wire(s3_body), [ok1, ok3],
+                 "the 0x00 between two frames lost: both still decode"))
     v.append(bad("two_frames_back_to_back", ["S2.1"], s1_wire + wire(s3_body), [ok1, ok3],
                  "no extra delimiters needed between frames"))
     return v
 
 
+def _framing_status(c: bytes) -> str:
+    """S5.6 up to the type check; message-level checks are stated by hand in the vectors."""
+    if len(c) > 255:
+        return "OVERSIZE"
+    b = cobs_decode(c)
+    if b is None:
+        return "FRAMING"
+    if len(b) < 4:
+        return "TRUNCATED"
+    if crc16(b[:-2]) != struct.unpack("<H", b[-2:])[0]:
+        return "CRC_MISMATCH"
+    if b[0] >> 4 != 1:
+        return "BAD_VERSION"
+    if b[1] not in {code for code, _ in PAYLOADS.values()}:
+        return "UNKNOWN_TYPE"
+    return "OK?"
+
+
+_MESSAGE_LEVEL = ("OK", "TRUNCATED", "BAD_LENGTH", "BAD_FIELD")
+
+
 def _check(v: dict) -> None:
-    """Re-derive the statuses of a vector with a direct reading of S2/S3/S5.6."""
+    """Re-derive the statuses of a vector with a direct reading of S2, S3 and S5.6."""
     data = bytes.fromhex(v["wire"])
     got = []
     chunks = data.split(b"\x00")
@@ -258,26 +285,23 @@ def _check(v: dict) -> None:
     for c in chunks:
         if not c:
             continue
-        if len(c) > 255:
-            got.append("OVERSIZE"); continue
-        b = cobs_decode(c)
-        if b is None:
-            got.append("FRAMING"); continue
-        if len(b) < 4:
-            got.append("TRUNCATED"); continue
-        if crc16(b[:-2]) != struct.unpack("<H", b[-2:])[0]:
-            got.append("CRC_MISMATCH"); continue
-        if b[0] >> 4 != 1:
-            got.append("BAD_VERSION"); continue
-        names = {code: name for name, (code, _) in PAYLOADS.items()}
-        if b[1] not in names:
-            got.append("UNKNOWN_TYPE"); continue
-        got.append("OK?")  # message-level checks are stated by hand above
+        st = _framing_status(c)
+        if st != "OK?":  # S2.8: a good frame glued to the end of a bad one
+            last = c[-255:]
+            for i in range(1 if len(last) == len(c) else 0, len(last) - 4):
+                if last[i] >= 2 and last[i + 1] >> 4 == 1 and _framing_status(last[i:]) == "OK?":
+                    prefix = c[: len(c) - len(last) + i]
+                    got += [_framing_status(prefix), "OK?"]
+                    break
+            else:
+                got.append(st)
+        else:
+            got.append(st)
     if tail:
         got.append("INCOMPLETE")
     want = [e["status"] for e in v["events"]]
-    want_framing = ["OK?" if s in ("OK", "TRUNCATED", "BAD_LENGTH", "BAD_FIELD") and not
-                    (s == "TRUNCATED" and v["name"] == "body_too_short") else s for s in want]
+    want_framing = ["OK?" if s in _MESSAGE_LEVEL and v["name"] != "body_too_short" else s
+                    for s in want]
     assert got == want_framing, (v["name"], got, want)
 
 

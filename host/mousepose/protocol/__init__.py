@@ -1,0 +1,49 @@
+"""The wire protocol of protocol/spec.md (v1.0): declarations, framing, decoders, builders."""
+
+from __future__ import annotations
+
+from cobs import cobs
+
+from .batch import SampleBatch, decode_samples, unwrap_counts
+from .messages import (
+    DECLARATIONS,
+    LAYOUTS,
+    MAX_BODY,
+    MAX_ENCODED,
+    N_MAX,
+    N_MIN,
+    ST_DXOVF,
+    ST_DYOVF,
+    ST_FAULT,
+    ST_MOTION,
+    ST_OK,
+    ST_QFRESH,
+    ST_REINIT,
+    VERSION,
+    VERSION_MAJOR,
+    VERSION_MINOR,
+    MsgType,
+    NakReason,
+    ResetCause,
+    Wiring,
+    build_body,
+    crc16,
+    parse_body,
+)
+from .stream import Counters, Event, Status, StreamDecoder, decode_body, decode_bytes, iter_chunks, iter_events
+
+
+def encode_frame(mtype: MsgType | int, fields: dict, version: int = VERSION) -> bytes:
+    """One frame as it goes on the wire: COBS(body) + 0x00 (S2.1)."""
+    return cobs.encode(build_body(mtype, fields, version)) + b"\x00"
+
+
+__all__ = [
+    "DECLARATIONS", "LAYOUTS", "MAX_BODY", "MAX_ENCODED", "N_MAX", "N_MIN",
+    "ST_DXOVF", "ST_DYOVF", "ST_FAULT", "ST_MOTION", "ST_OK", "ST_QFRESH", "ST_REINIT",
+    "VERSION", "VERSION_MAJOR", "VERSION_MINOR",
+    "MsgType", "NakReason", "ResetCause", "Wiring", "Status", "Event", "Counters",
+    "StreamDecoder", "SampleBatch",
+    "build_body", "crc16", "parse_body", "encode_frame", "decode_body", "decode_bytes",
+    "decode_samples", "unwrap_counts", "iter_chunks", "iter_events",
+]

@@ -1,0 +1,129 @@
+"""Batch path: a whole capture of SAMPLE frames -> numpy arrays (protocol/spec.md S6.1).
+
+Same checks as the streaming decoder (COBS, CRC, version, type, length), but no per-frame
+Python objects: valid SAMPLE payloads are joined and viewed through the numpy dtype derived
+from the SAMPLE declaration. This is what `mousepose replay --capture` uses.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from cobs import cobs
+
+from .messages import (
+    LAYOUTS,
+    MAX_ENCODED,
+    N_MAX,
+    N_MIN,
+    VERSION_MAJOR,
+    VERSION_MINOR,
+    MsgType,
+    crc16,
+)
+from .stream import StreamDecoder
+
+_SAMPLE = LAYOUTS[MsgType.SAMPLE]
+_N_OFFSET = 2 + _SAMPLE.head.size - 1   # body offset of SAMPLE.n (header is 2 bytes)
+
+
+@dataclass
+class SampleBatch:
+    """SAMPLE frames of one capture, in stream order; arrays have F rows (frames)."""
+
+    n: int
+    seq: np.ndarray        # (F,) uint16
+    t_us: np.ndarray       # (F,) uint32, wraps (S6.1.2)
+    status: np.ndarray     # (F, n) uint8, ST_* bits
+    x_counts: np.ndarray   # (F, n) int32, cumulative, wraps (S6.1.3)
+    y_counts: np.ndarray   # (F, n) int32
+    quality: np.ndarray    # (F, n) uint8
+    frames_other_n: int = 0   # valid SAMPLEs with another sensor count (skipped)
+    frames_bad: int = 0       # frames that failed framing, CRC, version or length checks
+    frames_other_type: int = 0
+
+    def __len__(self) -> int:
+        return len(self.seq)
+
+
+def _sample_body(chunk: bytes) -> bytes | None:
+    """The body of a valid SAMPLE frame; b"" for a valid frame of another type; None if the
+    frame fails any check of S5.6."""
+    if len(chunk) > MAX_ENCODED:
+        return None
+    try:
+        body = cobs.decode(chunk)
+    except cobs.DecodeError:
+        return None
+    if len(body) < 4 or crc16(body[:-2]) != body[-2] | body[-1] << 8 \
+            or body[0] >> 4 != VERSION_MAJOR:
+        return None
+    if body[1] != MsgType.SAMPLE:
+        return b"" if body[1] in LAYOUTS else None
+    if len(body) <= _N_OFFSET or not N_MIN <= body[_N_OFFSET] <= N_MAX:
+        return None
+    size = _SAMPLE.payload_size(body[_N_OFFSET])
+    plen = len(body) - 4
+    if plen < size or (plen > size and (body[0] & 0x0F) <= VERSION_MINOR):
+        return None
+    return body
+
+
+def _recover(chunk: bytes) -> list[bytes]:
+    """SAMPLE bodies that S2.8 recovers from a failed frame (rare path: the stream decoder)."""
+    events = StreamDecoder().feed(chunk + b"\x00")
+    return [cobs.decode(e.raw) for e in events if e.ok and e.type is MsgType.SAMPLE]
+
+
+def decode_samples(data: bytes, n: int | None = None) -> SampleBatch:
+    """Decode every SAMPLE in ``data`` (a raw capture). ``n`` defaults to that of the first
+    valid SAMPLE; SAMPLEs with another ``n`` are counted in ``frames_other_n`` and skipped."""
+    payloads: list[bytes] = []
+    bad = other_n = other_type = 0
+    chunks = data.split(b"\x00")
+    chunks.pop()  # no delimiter after it: incomplete (or empty)
+    for chunk in chunks:
+        if not chunk:
+            continue
+        body = _sample_body(chunk)
+        if body is None:
+            # Failed a check: the stream decoder's S2.8 recovery may still find frames in it.
+            found = _recover(chunk)
+            if not found:
+                bad += 1
+        else:
+            found = [body] if body else []
+            if not body:
+                other_type += 1
+        for body in found:
+            fn = body[_N_OFFSET]
+            if n is None:
+                n = fn
+            if fn != n:
+                other_n += 1
+            else:
+                payloads.append(body[2:2 + _SAMPLE.payload_size(fn)])
+    if n is None:
+        n = 1
+    rows = np.frombuffer(b"".join(payloads), dtype=_SAMPLE.dtype(n))
+    sensors = rows["sensors"]
+    return SampleBatch(
+        n=n,
+        seq=rows["seq"].copy(),
+        t_us=rows["t_us"].copy(),
+        status=sensors["status"].copy(),
+        x_counts=sensors["x_counts"].copy(),
+        y_counts=sensors["y_counts"].copy(),
+        quality=sensors["quality"].copy(),
+        frames_other_n=other_n,
+        frames_bad=bad,
+        frames_other_type=other_type,
+    )
+
+
+def unwrap_counts(cumulative: np.ndarray) -> np.ndarray:
+    """Per-frame deltas of wrapped int32 cumulative counts (S6.1.3), as int64; row 0 is 0."""
+    c = cumulative.astype(np.int64)
+    d = np.diff(c, axis=0, prepend=c[:1])
+    return (d + (1 << 31)) % (1 << 32) - (1 << 31)

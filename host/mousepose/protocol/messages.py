@@ -1,0 +1,307 @@
+"""Message declarations of protocol/spec.md v1.0: one `construct` declaration per message.
+
+Each declaration both parses and builds; ``n`` is rebuilt from the sensor list and the CRC is
+computed by ``FRAME`` (S3), so no length or checksum is ever written by hand. The streaming
+decoder's fast path (``Layout``) and the batch path's numpy dtype are *derived* from these
+declarations, so there is one source of truth for every byte.
+"""
+
+from __future__ import annotations
+
+import binascii
+import enum
+import struct
+from dataclasses import dataclass
+
+import numpy as np
+from construct import (
+    Array,
+    Check,
+    Checksum,
+    Construct,
+    FormatField,
+    Int8ul,
+    Int16ul,
+    Int32sl,
+    Int32ul,
+    RawCopy,
+    Rebuild,
+    Renamed,
+    Struct,
+    Switch,
+    Terminated,
+    len_,
+    this,
+)
+
+# S4: version byte = major << 4 | minor.
+VERSION_MAJOR = 1
+VERSION_MINOR = 0
+VERSION = VERSION_MAJOR << 4 | VERSION_MINOR
+
+# S2.2: largest body; its COBS encoding is one byte longer (S2.5).
+MAX_BODY = 254
+MAX_ENCODED = MAX_BODY + 1
+
+# S6.1: 1..8 sensors.
+N_MIN = 1
+N_MAX = 8
+
+# S6.1 SAMPLE status bits.
+ST_OK = 0x01
+ST_MOTION = 0x02
+ST_DXOVF = 0x04
+ST_DYOVF = 0x08
+ST_FAULT = 0x10
+ST_REINIT = 0x20
+ST_QFRESH = 0x40
+
+
+class MsgType(enum.IntEnum):
+    """S6 (device -> host) and S8 (host -> device) type codes."""
+
+    SAMPLE = 0x01
+    INFO = 0x02
+    HEALTH = 0x03
+    ACK = 0x04
+    NAK = 0x05
+    GET_INFO = 0x81
+    SET_FRAME_RATE = 0x82
+    SET_CPI = 0x83
+    RESET_COUNTERS = 0x84
+    PING = 0x85
+    GET_HEALTH = 0x86
+
+
+class NakReason(enum.IntEnum):
+    """S8.3 NAK reason codes."""
+
+    BAD_CRC = 1
+    FRAMING = 2
+    OVERSIZE = 3
+    BAD_VERSION = 4
+    UNKNOWN_TYPE = 5
+    BAD_LENGTH = 6
+    OUT_OF_RANGE = 7
+
+
+class ResetCause(enum.IntFlag):
+    """S6.2 INFO.reset_cause bits."""
+
+    POWER_ON = 0x01
+    EXTERNAL = 0x02
+    BROWN_OUT = 0x04
+    WATCHDOG = 0x08
+
+
+class Wiring(enum.IntEnum):
+    """S6.2 INFO.wiring."""
+
+    SHARED_CLOCK = 0
+    SEQUENTIAL = 1
+
+
+def crc16(data: bytes) -> int:
+    """S3.1 CRC-16/CCITT-FALSE (binascii's C implementation)."""
+    return binascii.crc_hqx(data, 0xFFFF)
+
+
+_N_IN_RANGE = (this.n >= N_MIN) & (this.n <= N_MAX)
+
+# S6.1 SAMPLE: per-sensor block.
+SAMPLE_SENSOR = Struct(
+    "status" / Int8ul,
+    "x_counts" / Int32sl,
+    "y_counts" / Int32sl,
+    "quality" / Int8ul,
+)
+# S6.1 SAMPLE.
+SAMPLE = Struct(
+    "seq" / Int16ul,
+    "t_us" / Int32ul,
+    "n" / Rebuild(Int8ul, len_(this.sensors)),
+    Check(_N_IN_RANGE),
+    "sensors" / Array(this.n, SAMPLE_SENSOR),
+)
+
+# S6.2 INFO.
+INFO = Struct(
+    "fw_major" / Int8ul,
+    "fw_minor" / Int8ul,
+    "fw_patch" / Int8ul,
+    "n" / Rebuild(Int8ul, len_(this.sensors)),
+    Check(_N_IN_RANGE),
+    "tick_hz" / Int16ul,
+    "frame_hz" / Int16ul,
+    "cpi" / Int16ul,
+    "baud" / Int32ul,
+    "wiring" / Int8ul,
+    "reset_cause" / Int8ul,
+    "build_id" / Int32ul,
+    "sensors" / Array(this.n, Struct("product_id1" / Int8ul, "product_id2" / Int8ul)),
+)
+
+# S6.3 HEALTH.
+HEALTH = Struct(
+    "t_us" / Int32ul,
+    "ticks" / Int32ul,
+    "tick_overruns" / Int32ul,
+    "frames_sent" / Int32ul,
+    "frames_dropped" / Int32ul,
+    "tx_bytes_dropped" / Int32ul,
+    "bad_commands" / Int32ul,
+    "n" / Rebuild(Int8ul, len_(this.sensors)),
+    Check(_N_IN_RANGE),
+    "sensors" / Array(this.n, Struct("reinits" / Int16ul, "read_errors" / Int32ul)),
+)
+
+# S6.4 ACK.
+ACK = Struct("tag" / Int8ul, "cmd" / Int8ul, "value" / Int32ul)
+# S6.5 NAK.
+NAK = Struct("tag" / Int8ul, "cmd" / Int8ul, "reason" / Int8ul)
+
+# S8 commands: tag first, then the arguments.
+GET_INFO = Struct("tag" / Int8ul)
+SET_FRAME_RATE = Struct("tag" / Int8ul, "frame_hz" / Int16ul)
+SET_CPI = Struct("tag" / Int8ul, "cpi" / Int16ul)
+RESET_COUNTERS = Struct("tag" / Int8ul)
+PING = Struct("tag" / Int8ul, "token" / Int32ul)
+GET_HEALTH = Struct("tag" / Int8ul)
+
+DECLARATIONS: dict[MsgType, Construct] = {
+    MsgType.SAMPLE: SAMPLE,
+    MsgType.INFO: INFO,
+    MsgType.HEALTH: HEALTH,
+    MsgType.ACK: ACK,
+    MsgType.NAK: NAK,
+    MsgType.GET_INFO: GET_INFO,
+    MsgType.SET_FRAME_RATE: SET_FRAME_RATE,
+    MsgType.SET_CPI: SET_CPI,
+    MsgType.RESET_COUNTERS: RESET_COUNTERS,
+    MsgType.PING: PING,
+    MsgType.GET_HEALTH: GET_HEALTH,
+}
+
+# S2-S4: the whole body: header, payload, CRC over both.
+FRAME = Struct(
+    "data" / RawCopy(Struct(
+        "version" / Int8ul,
+        "type" / Int8ul,
+        "payload" / Switch(this.type, {int(k): v for k, v in DECLARATIONS.items()}),
+    )),
+    "crc" / Checksum(Int16ul, crc16, this.data.data),
+    Terminated,
+)
+
+
+def build_body(mtype: MsgType | int, fields: dict, version: int = VERSION) -> bytes:
+    """Build one body (header, payload, CRC) from a message's fields (``n`` may be omitted)."""
+    mtype = MsgType(mtype)
+    return FRAME.build({"data": {"value": {"version": version, "type": int(mtype), "payload": fields}}})
+
+
+def parse_body(body: bytes) -> tuple[MsgType, dict]:
+    """Parse a body of this minor version with the declaration itself (slow, exact).
+
+    Raises construct errors on any mismatch; the stream decoder uses ``LAYOUTS`` instead and
+    never raises. Kept for tests and tools that want construct's strictness.
+    """
+    parsed = FRAME.parse(body)
+    value = parsed.data.value
+    return MsgType(value.type), _plain(value.payload)
+
+
+def _plain(obj):
+    """construct Containers/ListContainers -> plain dicts/lists (no ``_io`` keys)."""
+    if isinstance(obj, dict):
+        return {k: _plain(v) for k, v in obj.items() if not k.startswith("_")}
+    if isinstance(obj, list):
+        return [_plain(v) for v in obj]
+    return obj
+
+
+# ---- fast paths derived from the declarations ------------------------------------------------
+
+def _leaf(sub: Construct) -> tuple[str, FormatField]:
+    """Name and FormatField of a declared scalar field (looking through Renamed/Rebuild)."""
+    name = sub.name
+    while not isinstance(sub, FormatField):
+        if isinstance(sub, (Renamed, Rebuild)):
+            sub = sub.subcon
+        else:
+            raise TypeError(f"field {name!r}: {type(sub).__name__} has no fixed layout")
+    return name, sub
+
+
+def _fields(decl: Struct) -> tuple[list[str], str, Struct | None]:
+    """(names, struct format) of the fixed part of a declaration, and its per-sensor block."""
+    names, fmt, block = [], "", None
+    for sub in decl.subcons:
+        if isinstance(sub, Check):
+            continue
+        inner = sub.subcon if isinstance(sub, Renamed) else sub
+        if isinstance(inner, Array):
+            if block is not None or sub is not decl.subcons[-1]:
+                raise TypeError("only a trailing per-sensor Array is supported")
+            block = inner.subcon
+            continue
+        name, leaf = _leaf(sub)
+        names.append(name)
+        fmt += leaf.fmtstr.lstrip("<>=!")
+    return names, fmt, block
+
+
+# struct format codes (standard sizes, little-endian) -> numpy dtypes.
+_NUMPY_CODE = {"B": "u1", "b": "i1", "H": "<u2", "h": "<i2", "I": "<u4", "i": "<i4", "L": "<u4", "l": "<i4",
+               "Q": "<u8", "q": "<i8"}
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Fixed byte layout of one message type, derived from its declaration.
+
+    ``head`` is everything before the per-sensor block (including ``n``); ``block`` repeats
+    ``n`` times. Messages without sensors have an empty block and a fixed length.
+    """
+
+    mtype: MsgType
+    head_names: tuple[str, ...]
+    head: struct.Struct
+    block_names: tuple[str, ...]
+    block: struct.Struct | None
+    n_index: int | None  # position of ``n`` in head_names
+
+    @classmethod
+    def from_declaration(cls, mtype: MsgType, decl: Struct) -> "Layout":
+        names, fmt, block_decl = _fields(decl)
+        block = block_names = None
+        if block_decl is not None:
+            block_names, block_fmt, nested = _fields(block_decl)
+            assert nested is None
+            block = struct.Struct("<" + block_fmt)
+        return cls(
+            mtype=mtype,
+            head_names=tuple(names),
+            head=struct.Struct("<" + fmt),
+            block_names=tuple(block_names or ()),
+            block=block,
+            n_index=names.index("n") if block is not None else None,
+        )
+
+    def payload_size(self, n: int) -> int:
+        return self.head.size + (n * self.block.size if self.block is not None else 0)
+
+    def dtype(self, n: int) -> np.dtype:
+        """numpy structured dtype of the payload for ``n`` sensors (batch path)."""
+        def fields(names, st):
+            codes = st.format.lstrip("<")
+            return [(name, _NUMPY_CODE[code]) for name, code in zip(names, codes)]
+        spec = fields(self.head_names, self.head)
+        if self.block is not None:
+            spec.append(("sensors", np.dtype(fields(self.block_names, self.block)), (n,)))
+        return np.dtype(spec)
+
+
+LAYOUTS: dict[int, Layout] = {
+    int(t): Layout.from_declaration(t, d) for t, d in DECLARATIONS.items()
+}

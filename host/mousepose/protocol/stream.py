@@ -1,0 +1,359 @@
+"""Streaming decoder (protocol/spec.md S2, S3, S5): bytes in, frames and error events out.
+
+A byte-driven state machine in the manner of pw_hdlc: every frame comes out as an ``Event``
+with a ``Status`` and its raw bytes; corrupt input is data, never an exception. The decoder
+resynchronises at the next 0x00 (S2.6), so a bad frame costs only itself, and it gives the
+same events and counters however the stream is chunked.
+"""
+
+from __future__ import annotations
+
+import enum
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass, field
+
+from cobs import cobs
+
+from .messages import (
+    LAYOUTS,
+    MAX_ENCODED,
+    N_MAX,
+    N_MIN,
+    VERSION_MAJOR,
+    VERSION_MINOR,
+    MsgType,
+    crc16,
+)
+
+SEQ_MOD = 1 << 16
+
+
+class Status(enum.Enum):
+    """What a receiver reports for one frame (S5.6 gives the order of checks)."""
+
+    OK = "OK"
+    OVERSIZE = "OVERSIZE"
+    FRAMING = "FRAMING"
+    TRUNCATED = "TRUNCATED"
+    CRC_MISMATCH = "CRC_MISMATCH"
+    BAD_VERSION = "BAD_VERSION"
+    UNKNOWN_TYPE = "UNKNOWN_TYPE"
+    BAD_FIELD = "BAD_FIELD"
+    BAD_LENGTH = "BAD_LENGTH"
+    INCOMPLETE = "INCOMPLETE"
+
+
+@dataclass(slots=True)
+class Event:
+    """One decoded frame or one error.
+
+    ``raw`` is the frame as it came off the wire, COBS-encoded, without its delimiter
+    (truncated to the first ``MAX_ENCODED + 1`` bytes for OVERSIZE); ``offset`` is the stream
+    offset of its first byte and ``length`` its full length. For OK frames ``type`` and
+    ``fields`` hold the message; for SAMPLEs ``lost_before`` is the number of SAMPLEs the
+    sequence numbers say were lost just before this one (S6.1.1).
+    """
+
+    status: Status
+    offset: int
+    length: int
+    raw: bytes
+    type: MsgType | None = None
+    fields: dict | None = None
+    version: int | None = None
+    newer_minor: bool = False
+    lost_before: int = 0
+    duplicate: bool = False
+    out_of_order: bool = False
+    restart: bool = False
+
+    @property
+    def ok(self) -> bool:
+        return self.status is Status.OK
+
+    def to_json(self) -> dict:
+        out = {"status": self.status.value, "offset": self.offset, "length": self.length}
+        if self.ok:
+            out["type"] = self.type.name
+            out["version"] = f"{self.version >> 4}.{self.version & 0xF}"
+            if self.newer_minor:
+                out["newer_minor"] = True
+            if self.type is MsgType.SAMPLE:
+                out["lost_before"] = self.lost_before
+                for flag in ("duplicate", "out_of_order", "restart"):
+                    if getattr(self, flag):
+                        out[flag] = True
+            out["fields"] = self.fields
+        else:
+            out["raw"] = self.raw.hex()
+        return out
+
+
+@dataclass
+class Counters:
+    """Totals over a stream. ``bytes_discarded`` counts the bytes (delimiters included) of
+    every frame that did not decode OK."""
+
+    bytes_in: int = 0
+    frames_ok: int = 0
+    bytes_discarded: int = 0
+    errors: dict[str, int] = field(default_factory=lambda: {
+        s.value: 0 for s in Status if s is not Status.OK})
+    by_type: dict[str, int] = field(default_factory=dict)
+    newer_minor: int = 0
+    seq_gaps: int = 0        # SAMPLEs after which one or more were missing
+    frames_lost: int = 0     # SAMPLEs the sequence numbers say are missing
+    duplicates: int = 0
+    out_of_order: int = 0
+    restarts: int = 0        # device reboots seen (INFO, then seq 0)
+
+    def to_json(self) -> dict:
+        return {
+            "bytes_in": self.bytes_in, "frames_ok": self.frames_ok,
+            "bytes_discarded": self.bytes_discarded, "errors": dict(self.errors),
+            "by_type": dict(self.by_type), "newer_minor": self.newer_minor,
+            "seq_gaps": self.seq_gaps, "frames_lost": self.frames_lost,
+            "duplicates": self.duplicates, "out_of_order": self.out_of_order,
+            "restarts": self.restarts,
+        }
+
+
+def _classify(chunk: bytes) -> tuple[Status, MsgType | None, dict | None, int | None, bool]:
+    """S5.6 for one COBS-encoded frame of at most MAX_ENCODED bytes (no delimiter)."""
+    try:
+        body = cobs.decode(chunk)
+    except cobs.DecodeError:
+        return Status.FRAMING, None, None, None, False
+    return decode_body(body)
+
+
+def decode_body(body: bytes) -> tuple[Status, MsgType | None, dict | None, int | None, bool]:
+    """Classify and decode one COBS-decoded body: (status, type, fields, version, newer_minor).
+
+    S5.6 order after framing: TRUNCATED, CRC_MISMATCH, BAD_VERSION, UNKNOWN_TYPE, then the
+    message's own length and range checks.
+    """
+    if len(body) < 4:
+        return Status.TRUNCATED, None, None, None, False
+    if crc16(body[:-2]) != body[-2] | body[-1] << 8:
+        return Status.CRC_MISMATCH, None, None, None, False
+    version = body[0]
+    if version >> 4 != VERSION_MAJOR:
+        return Status.BAD_VERSION, None, None, version, False
+    layout = LAYOUTS.get(body[1])
+    if layout is None:
+        return Status.UNKNOWN_TYPE, None, None, version, False
+    payload = memoryview(body)[2:-2]
+    newer = (version & 0x0F) > VERSION_MINOR
+    head = layout.head
+    if len(payload) < head.size:
+        return Status.TRUNCATED, layout.mtype, None, version, newer
+    values = head.unpack_from(payload)
+    fields = dict(zip(layout.head_names, values))
+    size = head.size
+    if layout.block is not None:
+        n = values[layout.n_index]
+        if not N_MIN <= n <= N_MAX:
+            return Status.BAD_FIELD, layout.mtype, None, version, newer
+        size += n * layout.block.size
+        if len(payload) < size:
+            return Status.TRUNCATED, layout.mtype, None, version, newer
+        names = layout.block_names
+        fields["sensors"] = [
+            dict(zip(names, v)) for v in layout.block.iter_unpack(payload[head.size:size])]
+    if len(payload) > size and not newer:
+        return Status.BAD_LENGTH, layout.mtype, None, version, newer
+    return Status.OK, layout.mtype, fields, version, newer
+
+
+class StreamDecoder:
+    """Feed bytes, get events. Keeps ``counters``; never raises on wire data.
+
+        dec = StreamDecoder()
+        for chunk in chunks:
+            for ev in dec.feed(chunk): ...
+        for ev in dec.flush(): ...      # at end of stream: INCOMPLETE tail, if any
+    """
+
+    def __init__(self) -> None:
+        self.counters = Counters()
+        self._buf = bytearray()
+        self._buf_offset = 0            # stream offset of _buf[0]
+        self._oversize_len = 0          # >0 while discarding an oversize run (S2.5)
+        self._oversize_head = b""
+        self._oversize_tail = b""       # its last MAX_ENCODED bytes, for S2.8
+        self._last_seq: int | None = None
+        self._info_seen = False
+
+    def feed(self, data: bytes) -> list[Event]:
+        self.counters.bytes_in += len(data)
+        events: list[Event] = []
+        buf = self._buf
+        buf += data
+        start = 0
+        while True:
+            end = buf.find(0, start)
+            if end < 0:
+                break
+            self._frame(bytes(buf[start:end]), self._buf_offset + start, events)
+            start = end + 1
+        if start:
+            del buf[:start]
+            self._buf_offset += start
+        if len(buf) > MAX_ENCODED:
+            # S2.5: stop buffering; remember the run and report it when it ends.
+            if not self._oversize_len:
+                self._oversize_head = bytes(buf[: MAX_ENCODED + 1])
+            self._oversize_tail = (self._oversize_tail + bytes(buf))[-MAX_ENCODED:]
+            self._oversize_len += len(buf)
+            self._buf_offset += len(buf)
+            buf.clear()
+        return events
+
+    def flush(self) -> list[Event]:
+        """End of stream: report bytes left without a delimiter as one event."""
+        events: list[Event] = []
+        offset = self._buf_offset - self._oversize_len
+        if self._oversize_len:
+            self._finish_oversize(bytes(self._buf), offset, events, delimited=False)
+        elif self._buf:
+            self._error(Status.INCOMPLETE, offset, len(self._buf), bytes(self._buf), events,
+                        delimited=False)
+        self._buf_offset += len(self._buf)
+        self._buf.clear()
+        return events
+
+    # ---- internals ---------------------------------------------------------------------
+
+    def _error(self, status: Status, offset: int, length: int, raw: bytes, events: list,
+               delimited: bool = True) -> None:
+        c = self.counters
+        c.errors[status.value] += 1
+        c.bytes_discarded += length + delimited
+        events.append(Event(status, offset, length, raw))
+
+    def _finish_oversize(self, rest: bytes, offset: int, events: list, delimited: bool) -> None:
+        length = self._oversize_len + len(rest)
+        tail = (self._oversize_tail + rest)[-MAX_ENCODED:]
+        head = self._oversize_head
+        self._oversize_len = 0
+        self._oversize_head = self._oversize_tail = b""
+        if delimited:
+            self._bad(Status.OVERSIZE, offset, length, head, tail, events)
+        else:
+            self._error(Status.OVERSIZE, offset, length, head, events, delimited=False)
+
+    def _frame(self, chunk: bytes, offset: int, events: list) -> None:
+        if self._oversize_len:
+            self._finish_oversize(chunk, offset - self._oversize_len, events, delimited=True)
+            return
+        if not chunk:
+            return  # S2.3: empty frames are not errors
+        if len(chunk) > MAX_ENCODED:
+            self._bad(Status.OVERSIZE, offset, len(chunk), chunk[: MAX_ENCODED + 1],
+                      chunk[-MAX_ENCODED:], events)
+            return
+        result = _classify(chunk)
+        if result[0] is Status.OK:
+            self._ok(chunk, offset, result, events)
+        else:
+            self._bad(result[0], offset, len(chunk), chunk, chunk, events)
+
+    def _bad(self, status: Status, offset: int, length: int, raw: bytes, tail: bytes,
+             events: list) -> None:
+        """A failed frame of ``length`` bytes ending at a delimiter; ``tail`` is its last
+        (up to MAX_ENCODED) bytes, ``raw`` its first. S2.8: recover a frame glued to noise."""
+        base = offset + length - len(tail)      # stream offset of tail[0]
+        first = 1 if base == offset else 0      # only proper suffixes of the whole frame
+        for i in range(first, len(tail) - 4):
+            if tail[i] < 2 or tail[i + 1] >> 4 != VERSION_MAJOR:
+                continue
+            result = _classify(tail[i:])
+            if result[0] is not Status.OK:
+                continue
+            prefix_len = base + i - offset
+            if prefix_len > MAX_ENCODED:
+                self._error(Status.OVERSIZE, offset, prefix_len, raw, events, delimited=False)
+            else:
+                prefix = raw[:prefix_len]
+                pre = _classify(prefix)
+                if pre[0] is Status.OK:
+                    self._ok(prefix, offset, pre, events, delimited=False)
+                else:
+                    self._error(pre[0], offset, prefix_len, prefix, events, delimited=False)
+            self._ok(tail[i:], base + i, result, events)
+            return
+        self._error(status, offset, length, raw, events)
+
+    def _ok(self, chunk: bytes, offset: int, result: tuple, events: list,
+            delimited: bool = True) -> None:
+        _, mtype, fields, version, newer = result
+        c = self.counters
+        c.frames_ok += 1
+        c.by_type[mtype.name] = c.by_type.get(mtype.name, 0) + 1
+        c.newer_minor += newer
+        ev = Event(Status.OK, offset, len(chunk), chunk, mtype, fields, version, newer)
+        if mtype is MsgType.SAMPLE:
+            self._account_seq(ev)
+        elif mtype is MsgType.INFO:
+            self._info_seen = True
+        events.append(ev)
+
+    def _account_seq(self, ev: Event) -> None:
+        """S6.1.1: classify the SAMPLE's seq against the newest one seen."""
+        seq = ev.fields["seq"]
+        last = self._last_seq
+        c = self.counters
+        if self._info_seen and seq == 0 and last is not None and (seq - last) % SEQ_MOD != 1:
+            ev.restart = True      # S6.2.1: INFO then seq 0 is a reboot, not a gap
+            c.restarts += 1
+            self._last_seq = seq
+        elif last is None:
+            self._last_seq = seq
+        else:
+            diff = (seq - last) % SEQ_MOD
+            if diff == 0:
+                ev.duplicate = True
+                c.duplicates += 1
+            elif diff >= SEQ_MOD // 2:
+                ev.out_of_order = True
+                c.out_of_order += 1
+            else:
+                if diff > 1:
+                    ev.lost_before = diff - 1
+                    c.seq_gaps += 1
+                    c.frames_lost += diff - 1
+                self._last_seq = seq
+        self._info_seen = False
+
+
+def decode_bytes(data: bytes) -> tuple[list[Event], Counters]:
+    """Decode a whole stream at once (flushing the tail)."""
+    dec = StreamDecoder()
+    events = dec.feed(data)
+    events += dec.flush()
+    return events, dec.counters
+
+
+def iter_events(read: Callable[[int], bytes], chunk_size: int = 4096,
+                decoder: StreamDecoder | None = None) -> Iterator[Event]:
+    """Events from any ``read(n)`` source (a file, a pySerial port) until it returns b''.
+
+    A serial port with a timeout returns b'' when idle: pass a wrapper that loops if you want
+    to wait forever.
+    """
+    dec = decoder or StreamDecoder()
+    while True:
+        data = read(chunk_size)
+        if not data:
+            break
+        yield from dec.feed(data)
+    yield from dec.flush()
+
+
+def iter_chunks(chunks: Iterable[bytes], decoder: StreamDecoder | None = None) -> Iterator[Event]:
+    """Events from an iterable of byte chunks."""
+    dec = decoder or StreamDecoder()
+    for chunk in chunks:
+        yield from dec.feed(chunk)
+    yield from dec.flush()

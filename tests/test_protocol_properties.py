@@ -1,0 +1,269 @@
+"""Property tests of the declarations, framing and streaming decoder (protocol/spec.md)."""
+
+from __future__ import annotations
+
+from cobs import cobs
+from construct import Array, FormatField, Rebuild, Renamed
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from mousepose.protocol import (
+    DECLARATIONS,
+    LAYOUTS,
+    MsgType,
+    Status,
+    StreamDecoder,
+    build_body,
+    decode_body,
+    decode_bytes,
+    decode_samples,
+    encode_frame,
+    parse_body,
+    unwrap_counts,
+)
+
+# ---- strategies derived from the declarations (so a new field is covered automatically) ---
+
+_RANGES = {"B": (0, 255), "H": (0, 65535), "L": (0, 2**32 - 1), "l": (-(2**31), 2**31 - 1)}
+
+
+def _scalar(sub):
+    while not isinstance(sub, FormatField):
+        sub = sub.subcon
+    lo, hi = _RANGES[sub.fmtstr[-1]]
+    return st.integers(lo, hi)
+
+
+def _struct_strategy(decl, n_strategy=st.integers(1, 8)):
+    parts, block = {}, None
+    for sub in decl.subcons:
+        if not isinstance(sub, Renamed):
+            continue  # Check
+        inner = sub.subcon
+        if isinstance(inner, Array):
+            block = _struct_strategy(inner.subcon)
+        elif isinstance(inner, Rebuild):
+            continue  # n: rebuilt from the sensor list
+        else:
+            parts[sub.name] = _scalar(inner)
+    fixed = st.fixed_dictionaries(parts)
+    if block is None:
+        return fixed
+    return st.tuples(fixed, n_strategy.flatmap(lambda n: st.lists(block, min_size=n, max_size=n))
+                     ).map(lambda t: {**t[0], "sensors": t[1]})
+
+
+MESSAGES = st.sampled_from(list(MsgType)).flatmap(
+    lambda t: _struct_strategy(DECLARATIONS[t]).map(lambda f: (t, f)))
+SAMPLES_N = lambda n: _struct_strategy(DECLARATIONS[MsgType.SAMPLE], st.just(n))  # noqa: E731
+
+
+def _with_n(fields):
+    return {**fields, "n": len(fields["sensors"])} if "sensors" in fields else fields
+
+
+def _order(mtype, fields):
+    """Fields in declaration order, as the decoders return them."""
+    names = LAYOUTS[mtype].head_names
+    out = {k: fields[k] for k in names if k in fields}
+    if "sensors" in fields:
+        out["n"] = len(fields["sensors"])
+        out = {k: out[k] for k in names}
+        out["sensors"] = fields["sensors"]
+    return out
+
+
+def _stream(msgs):
+    return b"".join(encode_frame(t, f) for t, f in msgs)
+
+
+def _summary(events):
+    return [e.to_json() for e in events]
+
+
+# ---- round trips ---------------------------------------------------------------------------
+
+@given(MESSAGES)
+def test_build_then_parse_round_trips(msg):
+    mtype, fields = msg
+    body = build_body(mtype, fields)
+
+    status, got_type, got, _, newer = decode_body(body)
+    assert (status, got_type, newer) == (Status.OK, mtype, False)
+    assert got == _order(mtype, fields)
+    assert parse_body(body) == (mtype, _with_n(fields))  # the declaration agrees
+
+
+@given(st.lists(MESSAGES, max_size=20))
+def test_stream_of_frames_decodes_in_order(msgs):
+    events, counters = decode_bytes(_stream(msgs))
+
+    assert [(e.status, e.type, e.fields) for e in events] == [
+        (Status.OK, t, _order(t, f)) for t, f in msgs]
+    assert counters.bytes_discarded == 0
+
+
+# ---- chunking invariance -------------------------------------------------------------------
+
+NOISY_STREAM = st.lists(
+    st.one_of(MESSAGES.map(lambda m: encode_frame(*m)), st.binary(max_size=300)), max_size=12
+).map(b"".join)
+
+
+def _decode_chunked(data: bytes, cuts: list[int]):
+    dec = StreamDecoder()
+    events, last = [], 0
+    for cut in sorted(set(c % (len(data) + 1) for c in cuts)) + [len(data)]:
+        events += dec.feed(data[last:cut])
+        last = cut
+    events += dec.flush()
+    return _summary(events), dec.counters.to_json()
+
+
+@settings(max_examples=150, suppress_health_check=[HealthCheck.too_slow])
+@given(NOISY_STREAM, st.lists(st.integers(0, 10**6), max_size=30))
+def test_chunking_does_not_change_events_or_counters(data, cuts):
+    whole_events, whole_counters = decode_bytes(data)
+    whole = (_summary(whole_events), whole_counters.to_json())
+
+    assert _decode_chunked(data, cuts) == whole
+    assert _decode_chunked(data, list(range(len(data)))) == whole  # byte by byte
+
+
+# ---- corruption ------------------------------------------------------------------------------
+
+FRAMES = st.lists(MESSAGES, min_size=3, max_size=10)
+
+
+def _ok_fields(events):
+    return [(e.type, e.fields) for e in events if e.ok]
+
+
+@given(FRAMES, st.data())
+def test_flipped_bit_loses_only_the_frame_it_hits(msgs, data):
+    wires = [encode_frame(t, f) for t, f in msgs]
+    hit = data.draw(st.integers(0, len(wires) - 1))
+    pos = data.draw(st.integers(0, len(wires[hit]) - 2))  # inside the frame, not its delimiter
+    bit = data.draw(st.integers(0, 7))
+    damaged = bytearray(wires[hit])
+    damaged[pos] ^= 1 << bit
+    wires_bad = wires[:hit] + [bytes(damaged)] + wires[hit + 1:]
+
+    events, _ = decode_bytes(b"".join(wires_bad))
+
+    want = [(t, _order(t, f)) for i, (t, f) in enumerate(msgs) if i != hit]
+    assert _ok_fields(events) == want
+
+
+@given(FRAMES, st.data())
+def test_dropped_byte_loses_only_the_frame_it_hits(msgs, data):
+    wires = [encode_frame(t, f) for t, f in msgs]
+    hit = data.draw(st.integers(0, len(wires) - 1))
+    pos = data.draw(st.integers(0, len(wires[hit]) - 2))
+    wires[hit] = wires[hit][:pos] + wires[hit][pos + 1:]
+
+    events, _ = decode_bytes(b"".join(wires))
+
+    want = [(t, _order(t, f)) for i, (t, f) in enumerate(msgs) if i != hit]
+    assert _ok_fields(events) == want
+
+
+@given(FRAMES, st.data())
+def test_garbage_between_frames_loses_no_frame(msgs, data):
+    """S2.8: noise before a frame, with or without a 0x00 in it, costs no good frame."""
+    wires = [encode_frame(t, f) for t, f in msgs]
+    at = data.draw(st.integers(0, len(wires)))
+    garbage = data.draw(st.binary(min_size=1, max_size=600))
+    stream = b"".join(wires[:at]) + garbage + b"".join(wires[at:])
+
+    events, counters = decode_bytes(stream)
+
+    got = _ok_fields(events)
+    want = [(t, _order(t, f)) for t, f in msgs]
+    # Every good frame survives; the garbage may (rarely) itself hold a valid frame.
+    it = iter(got)
+    assert all(any(w == g for g in it) for w in want)
+    assert counters.bytes_in == len(stream)
+
+
+@settings(max_examples=300)
+@given(st.binary(max_size=2000))
+def test_random_bytes_never_raise_and_never_yield_a_bad_crc_frame(data):
+    events, counters = decode_bytes(data)
+
+    for e in events:
+        if e.ok:
+            assert decode_body(cobs.decode(e.raw))[0] is Status.OK
+    assert sum(e.length for e in events) <= len(data)
+    assert counters.frames_ok == sum(e.ok for e in events)
+
+
+# ---- sequence accounting ---------------------------------------------------------------------
+
+@given(st.integers(0, 65535), st.lists(st.booleans(), min_size=2, max_size=200), SAMPLES_N(2))
+def test_dropped_frames_are_reported_exactly_as_gaps(seq0, keep, sample):
+    keep[0] = True  # the first frame sets the reference
+    seqs = [(seq0 + i) % 65536 for i in range(len(keep))]
+    stream = b"".join(encode_frame(MsgType.SAMPLE, {**sample, "seq": s})
+                      for s, k in zip(seqs, keep) if k)
+
+    events, counters = decode_bytes(stream)
+
+    kept = [i for i, k in enumerate(keep) if k]
+    expected_gaps = [b - a - 1 for a, b in zip(kept, kept[1:])]
+    assert [e.lost_before for e in events[1:]] == expected_gaps
+    assert counters.frames_lost == sum(expected_gaps)
+    assert counters.seq_gaps == sum(g > 0 for g in expected_gaps)
+    assert counters.duplicates == counters.out_of_order == 0
+
+
+def test_duplicates_out_of_order_and_reboot_are_told_apart():
+    s = {"t_us": 0, "sensors": [{"status": 1, "x_counts": 0, "y_counts": 0, "quality": 0}]}
+    info = {"fw_major": 1, "fw_minor": 0, "fw_patch": 0, "tick_hz": 1000, "frame_hz": 1000,
+            "cpi": 1000, "baud": 1000000, "wiring": 0, "reset_cause": 1, "build_id": 0,
+            "sensors": [{"product_id1": 0x30, "product_id2": 0x70}]}
+    seqs = [10, 11, 11, 9, 12]
+    stream = b"".join(encode_frame(MsgType.SAMPLE, {**s, "seq": q}) for q in seqs)
+    stream += encode_frame(MsgType.INFO, info) + encode_frame(MsgType.SAMPLE, {**s, "seq": 0})
+
+    events, c = decode_bytes(stream)
+
+    samples = [e for e in events if e.type is MsgType.SAMPLE]
+    assert [e.duplicate for e in samples] == [False, False, True, False, False, False]
+    assert [e.out_of_order for e in samples] == [False, False, False, True, False, False]
+    assert samples[-1].restart and c.restarts == 1
+    assert (c.frames_lost, c.duplicates, c.out_of_order) == (0, 1, 1)
+
+
+# ---- batch path agrees with the stream decoder -------------------------------------------
+
+@settings(max_examples=80, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(1, 8).flatmap(lambda n: st.lists(SAMPLES_N(n), min_size=1, max_size=30)),
+       st.lists(st.binary(max_size=40), max_size=5))
+def test_batch_decoder_matches_stream_decoder(samples, noise):
+    parts = [encode_frame(MsgType.SAMPLE, f) for f in samples]
+    for i, g in enumerate(noise):
+        parts.insert((i * 7) % (len(parts) + 1), g)
+    data = b"".join(parts)
+
+    batch = decode_samples(data)
+    events, _ = decode_bytes(data)
+
+    stream = [e.fields for e in events if e.ok and e.type is MsgType.SAMPLE
+              and e.fields["n"] == batch.n]
+    assert len(batch) == len(stream)
+    assert batch.seq.tolist() == [f["seq"] for f in stream]
+    assert batch.x_counts.tolist() == [[s["x_counts"] for s in f["sensors"]] for f in stream]
+    assert batch.status.tolist() == [[s["status"] for s in f["sensors"]] for f in stream]
+
+
+@given(st.integers(-(2**31), 2**31 - 1), st.lists(st.integers(-127 * 50, 127 * 50), max_size=50))
+def test_cumulative_counts_unwrap_across_int32_wrap(start, deltas):
+    import numpy as np
+
+    true = np.cumsum([start] + deltas)
+    wrapped = ((true + 2**31) % 2**32 - 2**31).astype(np.int32)
+
+    d = unwrap_counts(wrapped[:, None])[:, 0]
+
+    assert d[1:].tolist() == deltas
