@@ -65,8 +65,14 @@ bootstrap_venv() {
     stamp="$venv/.mousepose-installed"
     if [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; then
         _log "installing mousepose (editable) and its dependencies into .venv"
-        "$venv/bin/python" -m pip install -q --disable-pip-version-check --upgrade pip >/dev/null
-        "$venv/bin/python" -m pip install -q --disable-pip-version-check -e "$ROOT[dev]" >/dev/null
+        local log="$venv/pip-install.log"
+        if ! { "$venv/bin/python" -m pip install --disable-pip-version-check --upgrade pip &&
+               "$venv/bin/python" -m pip install --disable-pip-version-check -e "$ROOT[dev]"; } \
+                >"$log" 2>&1; then
+            tail -n 30 "$log" >&2
+            _log "pip install failed; full log: $log"
+            return 1
+        fi
         echo "$want" > "$stamp"
     fi
     export PATH="$venv/bin:$PATH"

@@ -1,0 +1,1 @@
+"""Benchmarks (not tests): run through tools/bench_*; they print figures, never assert times."""
