@@ -1,0 +1,51 @@
+"""rosbag2 (MCAP) writer for the daemon's topics, through ``rosbags``.
+
+Messages are the Cyclone DDS structs of ``msgs``; they are stored as their CDR serialisation
+(what rmw_cyclonedds puts on the wire and ros2 bag records), with message definitions from
+rosbags' ROS 2 Humble typestore so ``ros2 bag info``/``rosbags`` can read them back.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.typesys import Stores, get_typestore
+
+ROS_TYPES = {
+    "/odom": "nav_msgs/msg/Odometry",
+    "/tf": "tf2_msgs/msg/TFMessage",
+    "/tf_static": "tf2_msgs/msg/TFMessage",
+    "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+}
+
+
+def typestore():
+    return get_typestore(Stores.ROS2_HUMBLE)
+
+
+class BagWriter:
+    """Append messages to a new rosbag2 directory ``path`` (must not exist)."""
+
+    def __init__(self, path: Path | str):
+        self.path = Path(path)
+        self._writer = Writer(self.path, version=8, storage_plugin=StoragePlugin.MCAP)
+        self._writer.open()
+        store = typestore()
+        self._connections = {
+            topic: self._writer.add_connection(topic, mtype, typestore=store)
+            for topic, mtype in ROS_TYPES.items()}
+
+    def write(self, topic: str, stamp_ns: int, message) -> None:
+        self._writer.write(self._connections[topic], int(stamp_ns), message.serialize())
+
+    def close(self) -> None:
+        if self._writer is not None:
+            self._writer.close()
+            self._writer = None
+
+    def __enter__(self) -> "BagWriter":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

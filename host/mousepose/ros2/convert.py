@@ -1,0 +1,115 @@
+"""Pose, health and rig -> ROS 2 messages (the Cyclone DDS structs of ``msgs``).
+
+One construction serves both sinks: DDS writes these structs, and the rosbag2 writer stores
+their CDR serialisation, which is byte for byte what a ROS 2 node would record.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import msgs
+
+# Variance reported for the degrees of freedom a planar sensor does not measure (z, roll,
+# pitch and their rates): large, so a fusion filter (robot_localization) ignores them.
+UNMEASURED_VARIANCE = 1e6
+_PLANAR_INDEX = (0, 1, 5)  # x, y, yaw in ROS's 6x6 (x, y, z, rot x, rot y, rot z) order
+
+ODOM_FRAME = "odom"
+BASE_FRAME = "base_link"
+
+
+@dataclass
+class OdomSample:
+    """One pose estimate in the odom frame, SI units."""
+
+    stamp_ns: int
+    x_m: float
+    y_m: float
+    yaw_rad: float
+    vx_mps: float = 0.0          # body-frame twist
+    vy_mps: float = 0.0
+    wz_radps: float = 0.0
+    pose_cov: np.ndarray = field(default_factory=lambda: np.zeros((3, 3)))   # x, y, yaw
+    twist_cov: np.ndarray = field(default_factory=lambda: np.zeros((3, 3)))  # vx, vy, wz
+
+
+@dataclass
+class SensorDiagnostic:
+    name: str                    # e.g. "mousepose sensor 0"
+    level: int                   # 0 OK, 1 WARN, 2 ERROR, 3 STALE (diagnostic_msgs)
+    message: str
+    hardware_id: str = ""
+    values: Mapping[str, object] = field(default_factory=dict)
+
+
+def stamp(stamp_ns: int) -> msgs.Time:
+    sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+    return msgs.Time(sec=sec, nanosec=nsec)
+
+
+def yaw_quaternion(yaw_rad: float) -> msgs.Quaternion:
+    return msgs.Quaternion(x=0.0, y=0.0, z=math.sin(yaw_rad / 2), w=math.cos(yaw_rad / 2))
+
+
+def covariance36(cov3: np.ndarray) -> list[float]:
+    out = np.zeros((6, 6))
+    for i in (2, 3, 4):
+        out[i, i] = UNMEASURED_VARIANCE
+    idx = np.array(_PLANAR_INDEX)
+    out[np.ix_(idx, idx)] = cov3
+    return [float(v) for v in out.ravel()]
+
+
+def odometry(s: OdomSample, frame_id: str = ODOM_FRAME,
+             child_frame_id: str = BASE_FRAME) -> msgs.Odometry:
+    return msgs.Odometry(
+        header=msgs.Header(stamp=stamp(s.stamp_ns), frame_id=frame_id),
+        child_frame_id=child_frame_id,
+        pose=msgs.PoseWithCovariance(
+            pose=msgs.Pose(position=msgs.Point(x=s.x_m, y=s.y_m, z=0.0),
+                           orientation=yaw_quaternion(s.yaw_rad)),
+            covariance=covariance36(s.pose_cov)),
+        twist=msgs.TwistWithCovariance(
+            twist=msgs.Twist(linear=msgs.Vector3(x=s.vx_mps, y=s.vy_mps, z=0.0),
+                             angular=msgs.Vector3(x=0.0, y=0.0, z=s.wz_radps)),
+            covariance=covariance36(s.twist_cov)),
+    )
+
+
+def transform(stamp_ns: int, parent: str, child: str, x_m: float, y_m: float,
+              yaw_rad: float) -> msgs.TransformStamped:
+    return msgs.TransformStamped(
+        header=msgs.Header(stamp=stamp(stamp_ns), frame_id=parent),
+        child_frame_id=child,
+        transform=msgs.Transform(translation=msgs.Vector3(x=x_m, y=y_m, z=0.0),
+                                 rotation=yaw_quaternion(yaw_rad)))
+
+
+def odom_tf(s: OdomSample) -> msgs.TFMessage:
+    return msgs.TFMessage(transforms=[
+        transform(s.stamp_ns, ODOM_FRAME, BASE_FRAME, s.x_m, s.y_m, s.yaw_rad)])
+
+
+def sensor_frame(i: int) -> str:
+    return f"mouse_{i}"
+
+
+def static_tf(stamp_ns: int, sensors_xy_yaw: Sequence[tuple[float, float, float]]) -> msgs.TFMessage:
+    """base_link -> mouse_i for each sensor (x_m, y_m, yaw_rad) of the rig."""
+    return msgs.TFMessage(transforms=[
+        transform(stamp_ns, BASE_FRAME, sensor_frame(i), x, y, a)
+        for i, (x, y, a) in enumerate(sensors_xy_yaw)])
+
+
+def diagnostics(stamp_ns: int, statuses: Iterable[SensorDiagnostic]) -> msgs.DiagnosticArray:
+    return msgs.DiagnosticArray(
+        header=msgs.Header(stamp=stamp(stamp_ns), frame_id=""),
+        status=[msgs.DiagnosticStatus(
+            level=d.level, name=d.name, message=d.message, hardware_id=d.hardware_id,
+            values=[msgs.KeyValue(key=str(k), value=str(v)) for k, v in d.values.items()])
+            for d in statuses])
