@@ -1,0 +1,85 @@
+/*
+ * mousepose firmware configuration: the ONE place for sensor count, pin map, rates and buffer
+ * sizes. Every value can be overridden from the build (-DMP_N_SENSORS=8 in build_flags).
+ *
+ * Wiring (see firmware/README.md): all sensors share one SCLK pin; sensor i's SDIO is bit i of
+ * one AVR port, so one port read samples every sensor on the same SCLK edge.
+ */
+#ifndef MOUSEPOSE_CONFIG_H
+#define MOUSEPOSE_CONFIG_H
+
+/* Firmware version reported in INFO (protocol/spec.md S6.2). */
+#define MP_FW_MAJOR 1
+#define MP_FW_MINOR 0
+#define MP_FW_PATCH 0
+
+/* 32 bits of the source commit, injected by platformio.ini; 0 when built outside git. */
+#ifndef MP_BUILD_ID
+#define MP_BUILD_ID 0
+#endif
+
+/* Number of FCT3065 sensors, 1..8. Sensor i is on SDIO port bit i. */
+#ifndef MP_N_SENSORS
+#define MP_N_SENSORS 3
+#endif
+
+/* Pin map (port letters as bare tokens: A -> PORTA/DDRA/PINA).
+ * MEGA 2560: PORTA bits 0..7 = digital 22..29; PC7 = digital 30; PB7 = digital 13 (the LED). */
+#define MP_SDIO_PORT_ID A
+#define MP_SCLK_PORT_ID C
+#define MP_SCLK_BIT     7
+/* High while a tick's work (bus reads, accumulation, framing) runs: scope/simavr budget probe. */
+#define MP_BUSY_PORT_ID B
+#define MP_BUSY_BIT     7
+/* Enable the AVR's pull-ups on released SDIO lines, so a missing sensor reads 0xFF (S6.1.8). */
+#ifndef MP_SDIO_PULLUPS
+#define MP_SDIO_PULLUPS 1
+#endif
+
+/* Sampler tick (S7.1): Timer1 CTC, 16 MHz / 8 = 2 MHz counts, so tick_hz must divide 2 MHz. */
+#ifndef MP_TICK_HZ
+#define MP_TICK_HZ 1000u
+#endif
+/* SAMPLE rate at boot (S7.2); SET_FRAME_RATE changes it at run time. Must divide MP_TICK_HZ. */
+#ifndef MP_FRAME_HZ
+#define MP_FRAME_HZ 1000u
+#endif
+/* Resolution at boot, one of 800, 1000, 1300, 1600 (S8.3). */
+#ifndef MP_CPI
+#define MP_CPI 1000u
+#endif
+
+/* UART0 (the MEGA's USB bridge). 1000000 baud carries N = 8 at 1000 SAMPLE/s (S9). */
+#ifndef MP_BAUD
+#define MP_BAUD 1000000ul
+#endif
+/* TX ring: whole frames only (S7.5). Power of two. ~11 SAMPLEs of N = 8. */
+#ifndef MP_TX_RING_SIZE
+#define MP_TX_RING_SIZE 1024u
+#endif
+/* Command frame buffer: longer runs before a 0x00 are NAKed OVERSIZE (S8.3 asks >= 16). */
+#define MP_CMD_BUF_SIZE 32u
+/* HEALTH period (S7.6). */
+#define MP_HEALTH_PERIOD_MS 1000u
+
+/* Re-initialisation of faulted sensors: first retry after this, doubling up to the cap;
+ * retries never stop, so a re-plugged sensor is back within about the cap. */
+#define MP_REINIT_FIRST_MS 16u
+#define MP_REINIT_MAX_MS   1024u
+
+#define MP_SENSOR_MASK ((uint8_t)((1u << MP_N_SENSORS) - 1u))
+
+#if MP_N_SENSORS < 1 || MP_N_SENSORS > 8
+#error "MP_N_SENSORS must be 1..8 (one SDIO port)"
+#endif
+#if (MP_TICK_HZ % MP_FRAME_HZ) != 0
+#error "MP_FRAME_HZ must divide MP_TICK_HZ (spec S7.2)"
+#endif
+#if (2000000ul % MP_TICK_HZ) != 0 || MP_TICK_HZ > 4000u
+#error "MP_TICK_HZ must divide 2 MHz and be <= 4 kHz"
+#endif
+#if (MP_TX_RING_SIZE & (MP_TX_RING_SIZE - 1u)) != 0
+#error "MP_TX_RING_SIZE must be a power of two"
+#endif
+
+#endif /* MOUSEPOSE_CONFIG_H */

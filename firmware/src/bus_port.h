@@ -1,0 +1,71 @@
+/*
+ * The sensor bus as seen by the FCT3065 driver: one shared SCLK line and up to 8 SDIO lines
+ * that are the bits of one port. On the AVR these are direct port accesses (one instruction
+ * each: the point of the design); host tests (MP_HOST_TEST) link a fake port that drives a
+ * model of N sensors instead.
+ */
+#ifndef MP_BUS_PORT_H
+#define MP_BUS_PORT_H
+
+#include <stdint.h>
+
+#include "mousepose_config.h"
+
+/* Released SDIO lines: pull-ups on the sensor bits (unused bits of the port always pulled up,
+ * so they never float). */
+#if MP_SDIO_PULLUPS
+#define MP_SDIO_IDLE 0xFFu
+#else
+#define MP_SDIO_IDLE ((uint8_t)~MP_SENSOR_MASK)
+#endif
+
+#ifdef MP_HOST_TEST
+
+void bus_init(void);
+void bus_sclk_low(void);
+void bus_sclk_high(void);
+void bus_sdio_drive(uint8_t level_bits); /* host drives every sensor line: level_bits & mask */
+void bus_sdio_release(void);             /* host stops driving; pull-ups per MP_SDIO_PULLUPS */
+uint8_t bus_sdio_get(void);              /* one read of all SDIO lines */
+void bus_delay_ns(uint32_t ns);
+#define BUS_DELAY_US(us) bus_delay_ns((uint32_t)((us) * 1000.0))
+
+#else /* AVR */
+
+#include <avr/io.h>
+#include <util/delay.h>
+
+#define MP_CAT_(a, b) a##b
+#define MP_CAT(a, b) MP_CAT_(a, b)
+#define MP_SDIO_PORTR MP_CAT(PORT, MP_SDIO_PORT_ID)
+#define MP_SDIO_DDRR  MP_CAT(DDR, MP_SDIO_PORT_ID)
+#define MP_SDIO_PINR  MP_CAT(PIN, MP_SDIO_PORT_ID)
+#define MP_SCLK_PORTR MP_CAT(PORT, MP_SCLK_PORT_ID)
+#define MP_SCLK_DDRR  MP_CAT(DDR, MP_SCLK_PORT_ID)
+
+static inline void bus_init(void)
+{
+    MP_SCLK_PORTR |= (uint8_t)(1u << MP_SCLK_BIT); /* SCLK idles high */
+    MP_SCLK_DDRR |= (uint8_t)(1u << MP_SCLK_BIT);
+    MP_SDIO_DDRR = 0;
+    MP_SDIO_PORTR = MP_SDIO_IDLE;
+}
+static inline void bus_sclk_low(void) { MP_SCLK_PORTR &= (uint8_t)~(1u << MP_SCLK_BIT); }
+static inline void bus_sclk_high(void) { MP_SCLK_PORTR |= (uint8_t)(1u << MP_SCLK_BIT); }
+static inline void bus_sdio_drive(uint8_t level_bits)
+{
+    /* PORT before DDR: the line goes straight to its level, never glitching through 0. */
+    MP_SDIO_PORTR = (uint8_t)((level_bits & MP_SENSOR_MASK) | (uint8_t)~MP_SENSOR_MASK);
+    MP_SDIO_DDRR = MP_SENSOR_MASK;
+}
+static inline void bus_sdio_release(void)
+{
+    MP_SDIO_DDRR = 0;
+    MP_SDIO_PORTR = MP_SDIO_IDLE;
+}
+static inline uint8_t bus_sdio_get(void) { return MP_SDIO_PINR; }
+#define BUS_DELAY_US(us) _delay_us(us)
+
+#endif /* MP_HOST_TEST */
+
+#endif /* MP_BUS_PORT_H */

@@ -1,0 +1,81 @@
+/* FCT3065 lock-step bus transfers; see fct3065.h. */
+#include "fct3065.h"
+
+#include "bus_port.h"
+
+const uint16_t fct3065_cpi_table[FCT3065_CPI_COUNT] = {800u, 1000u, 1300u, 1600u};
+
+int8_t fct3065_cpi_code(uint16_t cpi)
+{
+    for (uint8_t i = 0; i < FCT3065_CPI_COUNT; i++) {
+        if (fct3065_cpi_table[i] == cpi) {
+            return (int8_t)i;
+        }
+    }
+    return -1;
+}
+
+void fct3065_init_bus(void) { bus_init(); }
+
+/* Host drives: change SDIO while SCLK is low, the chips sample on the rising edge. */
+static void clock_out(uint8_t byte)
+{
+    for (uint8_t bit = 0; bit < 8; bit++) {
+        bus_sclk_low();
+        bus_sdio_drive((byte & 0x80u) ? 0xFFu : 0x00u);
+        BUS_DELAY_US(FCT3065_T_SCLK_LOW_US);
+        bus_sclk_high();
+        BUS_DELAY_US(FCT3065_T_SCLK_HIGH_US);
+        byte = (uint8_t)(byte << 1);
+    }
+}
+
+void fct3065_read_all(uint8_t reg, fct3065_read_t *out)
+{
+    clock_out((uint8_t)(reg & (uint8_t)~FCT3065_ADDR_WRITE));
+    bus_sdio_release();
+    BUS_DELAY_US(FCT3065_T_HOLD_US);
+    /* Chips change SDIO after the falling edge; sample at the end of the high phase. One port
+     * read per bit samples every sensor at the same instant. */
+    for (uint8_t b = 0; b < 8; b++) {
+        bus_sclk_low();
+        BUS_DELAY_US(FCT3065_T_SCLK_LOW_US);
+        bus_sclk_high();
+        BUS_DELAY_US(FCT3065_T_SCLK_HIGH_US);
+        out->raw[b] = bus_sdio_get();
+    }
+}
+
+void fct3065_unpack(fct3065_read_t *r, uint8_t out[MP_N_SENSORS])
+{
+    /* Consumes r: each pass takes bit 0 of every raw sample (sensor i's bit after i passes).
+     * Constant shifts only: the AVR has no barrel shifter. */
+    for (uint8_t i = 0; i < MP_N_SENSORS; i++) {
+        uint8_t v = 0;
+        for (uint8_t b = 0; b < 8; b++) {
+            v = (uint8_t)((v << 1) | (r->raw[b] & 1u));
+            r->raw[b] = (uint8_t)(r->raw[b] >> 1);
+        }
+        out[i] = v;
+    }
+}
+
+void fct3065_write_all(uint8_t reg, uint8_t value)
+{
+    clock_out((uint8_t)(reg | FCT3065_ADDR_WRITE));
+    clock_out(value);
+    bus_sdio_release();
+}
+
+void fct3065_resync_start(void)
+{
+    bus_sdio_release();
+    bus_sclk_low();
+    BUS_DELAY_US(FCT3065_T_RESYNC_US);
+    bus_sclk_high();
+}
+
+bool fct3065_product_id_ok(uint8_t product_id1)
+{
+    return product_id1 == FCT3065_PRODUCT_ID1_A || product_id1 == FCT3065_PRODUCT_ID1_B;
+}

@@ -1,0 +1,77 @@
+/*
+ * FCT3065-XY driver (PixArt PAW3204/PAW3205 register set), lock-step on a shared bus: every
+ * transfer addresses ALL sensors at once. One SCLK edge clocks every chip, and one port read
+ * samples every chip's SDIO, so all sensors are latched on the same edge (zero skew).
+ * Knows registers and serial timing, nothing about scheduling (that is sampler.c).
+ * Facts: shared/reference/fct3065.md.
+ */
+#ifndef MP_FCT3065_H
+#define MP_FCT3065_H
+
+#include <stdbool.h>
+#include <stdint.h>
+
+#include "mousepose_config.h"
+
+/* Registers. */
+#define FCT3065_REG_PRODUCT_ID1    0x00u
+#define FCT3065_REG_PRODUCT_ID2    0x01u
+#define FCT3065_REG_MOTION_STATUS  0x02u
+#define FCT3065_REG_DELTA_X        0x03u
+#define FCT3065_REG_DELTA_Y        0x04u
+#define FCT3065_REG_OPERATION_MODE 0x05u
+#define FCT3065_REG_CONFIGURATION  0x06u
+#define FCT3065_REG_IMAGE_QUALITY  0x07u
+#define FCT3065_REG_WRITE_PROTECT  0x09u
+
+#define FCT3065_ADDR_WRITE 0x80u /* first byte bit 7: 1 = write, 0 = read */
+
+/* MOTION_STATUS bits. */
+#define FCT3065_MOTION_MOT   0x80u
+#define FCT3065_MOTION_DYOVF 0x10u
+#define FCT3065_MOTION_DXOVF 0x08u
+
+/* PRODUCT_ID1: both values are seen on FCT3065 boards. */
+#define FCT3065_PRODUCT_ID1_A 0x30u
+#define FCT3065_PRODUCT_ID1_B 0x31u
+
+/* Values written at init. */
+#define FCT3065_OPERATION_MODE_INIT 0xA0u /* LED shutter on, sleep disabled (all known drivers) */
+#define FCT3065_WRITE_PROTECT_UNLOCK 0x5Au
+#define FCT3065_WRITE_PROTECT_LOCK   0x00u
+
+/* Serial timing (PAW3204 datasheet; seed driver where noted). */
+#define FCT3065_T_SCLK_LOW_US   1.0  /* SCLK low half period (max SCLK 10 MHz; drivers use ~1 us) */
+#define FCT3065_T_SCLK_HIGH_US  1.0  /* SCLK high half period; SDIO sampled at its end */
+#define FCT3065_T_HOLD_US       4.0  /* tHOLD >= 3 us: read address -> first data clock */
+#define FCT3065_T_RESYNC_US     2.0  /* tRESYNC >= 1 us: SCLK low pulse of a port resync */
+#define FCT3065_T_SIWTT_US      1700ul   /* tSIWTT: bus idle after resync, normal mode */
+#define FCT3065_T_SIWTT_SLEEP_US 320000ul /* tSIWTT from sleep: used after power-up (seed) */
+#define FCT3065_T_WRITE_RECOVERY_US 100u /* after a write, before the next access (seed) */
+
+/* CONFIGURATION resolution codes, vendor table order: 800 / 1000 / 1300 / 1600 CPI. */
+#define FCT3065_CPI_COUNT 4u
+extern const uint16_t fct3065_cpi_table[FCT3065_CPI_COUNT];
+/* Index of cpi in the table, or -1 if the chip has no such resolution. */
+int8_t fct3065_cpi_code(uint16_t cpi);
+
+/* Raw result of one lock-step read: raw[b] is the SDIO port sampled for data bit 7-b. */
+typedef struct {
+    uint8_t raw[8];
+} fct3065_read_t;
+
+void fct3065_init_bus(void);
+/* Read register reg of every sensor. The bus is left idle (SCLK high, SDIO released). */
+void fct3065_read_all(uint8_t reg, fct3065_read_t *out);
+/* Every sensor's byte out of a lock-step read (destroys r; done after the bus transfer, so it
+ * costs no bus time and no skew). */
+void fct3065_unpack(fct3065_read_t *r, uint8_t out[MP_N_SENSORS]);
+/* Write value to register reg of every sensor. The caller keeps FCT3065_T_WRITE_RECOVERY_US
+ * before the next access (the sampler does one write per tick, at its end). */
+void fct3065_write_all(uint8_t reg, uint8_t value);
+/* First half of a serial-port resync (SCLK high -> low for tRESYNC -> high). The caller keeps
+ * the bus idle for FCT3065_T_SIWTT_US (or the sleep value) before the next access. */
+void fct3065_resync_start(void);
+bool fct3065_product_id_ok(uint8_t product_id1);
+
+#endif /* MP_FCT3065_H */

@@ -1,0 +1,74 @@
+/* CRC, COBS and body assembly; see frame.h and protocol/spec.md S2-S4. */
+#include "frame.h"
+
+#include <string.h>
+
+uint16_t mp_crc16_update(uint16_t crc, uint8_t byte)
+{
+    crc ^= (uint16_t)byte << 8;
+    for (uint8_t i = 0; i < 8; i++) {
+        crc = (crc & 0x8000u) ? (uint16_t)((crc << 1) ^ 0x1021u) : (uint16_t)(crc << 1);
+    }
+    return crc;
+}
+
+uint16_t mp_crc16(const uint8_t *data, uint8_t len)
+{
+    uint16_t crc = 0xFFFFu;
+    while (len--) {
+        crc = mp_crc16_update(crc, *data++);
+    }
+    return crc;
+}
+
+uint8_t mp_cobs_encode(const uint8_t *in, uint8_t len, uint8_t *out)
+{
+    uint8_t code_at = 0, o = 1, code = 1;
+    for (uint8_t i = 0; i < len; i++) {
+        if (in[i] == 0) {
+            out[code_at] = code;
+            code_at = o++;
+            code = 1;
+        } else {
+            out[o++] = in[i];
+            if (++code == 0xFFu && i + 1u < len) {
+                /* A full block; S2.1: no extra code byte when the body ends here. */
+                out[code_at] = code;
+                code_at = o++;
+                code = 1;
+            }
+        }
+    }
+    out[code_at] = code;
+    return o;
+}
+
+int16_t mp_cobs_decode(const uint8_t *in, uint8_t len, uint8_t *out)
+{
+    uint8_t i = 0, o = 0;
+    while (i < len) {
+        uint8_t code = in[i++];
+        if (code == 0 || (uint16_t)i + code - 1u > len) {
+            return -1;
+        }
+        for (uint8_t k = 1; k < code; k++) {
+            out[o++] = in[i++];
+        }
+        if (code != 0xFFu && i < len) {
+            out[o++] = 0;
+        }
+    }
+    return o;
+}
+
+uint8_t mp_body_build(uint8_t *body, uint8_t type, const uint8_t *payload, uint8_t payload_len)
+{
+    if (payload != body + MP_HEADER_LEN) {
+        memmove(body + MP_HEADER_LEN, payload, payload_len);
+    }
+    body[0] = MP_PROTO_VERSION;
+    body[1] = type;
+    uint8_t n = (uint8_t)(MP_HEADER_LEN + payload_len);
+    mp_put_u16(body + n, mp_crc16(body, n));
+    return (uint8_t)(n + MP_CRC_LEN);
+}

@@ -1,0 +1,89 @@
+/* TX ring of whole frames and the command receiver; see link.h. */
+#include "link.h"
+
+#include <string.h>
+
+#include "atomic_port.h"
+#include "frame.h"
+
+#define RING_MASK ((uint16_t)(MP_TX_RING_SIZE - 1u))
+
+static uint8_t body[MP_BODY_MAX];
+static uint8_t wire[MP_BODY_MAX + 2u]; /* COBS adds 1 byte for bodies <= 254, then 0x00 */
+
+void mp_link_init(mp_link_t *l, void (*kick)(void))
+{
+    memset(l, 0, sizeof *l);
+    l->kick = kick;
+}
+
+uint16_t mp_link_free(const mp_link_t *l)
+{
+    uint16_t head, tail;
+    MP_ATOMIC(head = l->head; tail = l->tail;);
+    return (uint16_t)((tail - head - 1u) & RING_MASK);
+}
+
+bool mp_link_put(mp_link_t *l, const uint8_t *bytes, uint8_t len)
+{
+    if (mp_link_free(l) < len) {
+        l->bytes_dropped += len;
+        return false;
+    }
+    uint16_t head = l->head; /* only we write it */
+    for (uint8_t i = 0; i < len; i++) {
+        l->buf[head] = bytes[i];
+        head = (uint16_t)((head + 1u) & RING_MASK);
+    }
+    MP_ATOMIC(l->head = head;); /* publish the whole frame at once */
+    l->kick();
+    return true;
+}
+
+uint8_t *mp_link_payload(void) { return body + MP_HEADER_LEN; }
+
+bool mp_link_send(mp_link_t *l, uint8_t type, uint8_t payload_len)
+{
+    uint8_t n = mp_body_build(body, type, body + MP_HEADER_LEN, payload_len);
+    uint8_t w = mp_cobs_encode(body, n, wire);
+    wire[w++] = 0x00u;
+    return mp_link_put(l, wire, w);
+}
+
+int16_t mp_link_pop(mp_link_t *l)
+{
+    uint16_t tail = l->tail;
+    if (tail == l->head) {
+        return -1;
+    }
+    uint8_t b = l->buf[tail];
+    l->tail = (uint16_t)((tail + 1u) & RING_MASK);
+    return b;
+}
+
+bool mp_cmd_rx_byte(mp_cmd_rx_t *rx, uint8_t byte, mp_command_t *cmd)
+{
+    if (byte != 0x00u) {
+        if (rx->len < sizeof rx->buf) {
+            rx->buf[rx->len++] = byte;
+        } else {
+            rx->oversize = true;
+        }
+        return false;
+    }
+    uint8_t len = rx->len;
+    bool oversize = rx->oversize;
+    rx->len = 0;
+    rx->oversize = false;
+    if (oversize) {
+        memset(cmd, 0, sizeof *cmd);
+        cmd->nak = MP_NAK_OVERSIZE;
+        return true;
+    }
+    if (len == 0) {
+        return false;
+    }
+    int16_t n = mp_cobs_decode(rx->buf, len, rx->buf);
+    mp_decode_command(rx->buf, n, cmd);
+    return true;
+}

@@ -1,0 +1,27 @@
+/*
+ * mousepose firmware: N FCT3065 optical mouse sensors read in lock-step on a shared clock,
+ * streamed as CRC-framed COBS packets (protocol/spec.md). Layers: fct3065 (chip) -> sampler
+ * (schedule, counts, faults) -> app (messages, commands) -> this loop; board_avr.c is the MCU.
+ */
+#include <stdint.h>
+
+#include "app.h"
+#include "board.h"
+
+int main(void)
+{
+    board_init(app_tx_pop);
+    app_init(board_reset_cause(), board_tx_kick);
+    for (;;) {
+        uint32_t t_us;
+        uint8_t late = board_wait_tick(&t_us);
+        board_busy(true);
+        app_tick(t_us, late);
+        uint8_t byte;
+        while (board_rx_byte(&byte)) {
+            app_rx_byte(byte);
+        }
+        board_busy(false);
+        board_watchdog_kick();
+    }
+}

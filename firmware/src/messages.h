@@ -1,0 +1,56 @@
+/*
+ * Payload encoders of the device->host messages and the decoder of host->device commands,
+ * field by field as in protocol/spec.md S6 and S8. Portable C.
+ */
+#ifndef MP_MESSAGES_H
+#define MP_MESSAGES_H
+
+#include <stdint.h>
+
+#include "protocol.h"
+
+typedef struct {
+    uint8_t status;
+    int32_t x_counts;
+    int32_t y_counts;
+    uint8_t quality;
+} mp_sample_sensor_t;
+
+typedef struct {
+    uint8_t fw_major, fw_minor, fw_patch;
+    uint8_t n;
+    uint16_t tick_hz, frame_hz, cpi;
+    uint32_t baud;
+    uint8_t wiring, reset_cause;
+    uint32_t build_id;
+    uint8_t product_id1[8], product_id2[8];
+} mp_info_t;
+
+typedef struct {
+    uint32_t t_us, ticks, tick_overruns, frames_sent, frames_dropped, tx_bytes_dropped,
+        bad_commands;
+    uint8_t n;
+    uint16_t reinits[8];
+    uint32_t read_errors[8];
+} mp_health_t;
+
+/* Each writes the payload into p and returns its length. */
+uint8_t mp_encode_sample(uint8_t *p, uint16_t seq, uint32_t t_us, uint8_t n,
+                         const mp_sample_sensor_t *sensors);
+uint8_t mp_encode_info(uint8_t *p, const mp_info_t *info);
+uint8_t mp_encode_health(uint8_t *p, const mp_health_t *h);
+uint8_t mp_encode_ack(uint8_t *p, uint8_t tag, uint8_t cmd, uint32_t value);
+uint8_t mp_encode_nak(uint8_t *p, uint8_t tag, uint8_t cmd, uint8_t reason);
+
+/* A command body (COBS-decoded) checked per S8.3 up to BAD_LENGTH; range checks need the
+ * device state and are the caller's (OUT_OF_RANGE). */
+typedef struct {
+    uint8_t nak;   /* 0 = valid, else the S8.3 reason */
+    uint8_t type;  /* 0 if it could not be trusted */
+    uint8_t tag;
+    uint32_t arg;  /* frame_hz, cpi or token */
+} mp_command_t;
+
+void mp_decode_command(const uint8_t *body, int16_t len, mp_command_t *cmd);
+
+#endif /* MP_MESSAGES_H */

@@ -1,0 +1,62 @@
+/* Constants of the wire protocol, named and numbered as in protocol/spec.md (v1.0). */
+#ifndef MP_PROTOCOL_H
+#define MP_PROTOCOL_H
+
+#define MP_PROTO_VERSION 0x10u /* S4: major << 4 | minor */
+#define MP_PROTO_MAJOR   1u
+
+#define MP_HEADER_LEN 2u   /* S4: version, type */
+#define MP_CRC_LEN    2u   /* S3.2 */
+#define MP_BODY_MAX   254u /* S2.2 */
+
+/* S6: device -> host. */
+#define MP_MSG_SAMPLE 0x01u
+#define MP_MSG_INFO   0x02u
+#define MP_MSG_HEALTH 0x03u
+#define MP_MSG_ACK    0x04u
+#define MP_MSG_NAK    0x05u
+
+/* S8: host -> device. */
+#define MP_CMD_GET_INFO       0x81u
+#define MP_CMD_SET_FRAME_RATE 0x82u
+#define MP_CMD_SET_CPI        0x83u
+#define MP_CMD_RESET_COUNTERS 0x84u
+#define MP_CMD_PING           0x85u
+#define MP_CMD_GET_HEALTH     0x86u
+
+/* S6.1 SAMPLE status bits. */
+#define MP_ST_OK     0x01u
+#define MP_ST_MOTION 0x02u
+#define MP_ST_DXOVF  0x04u
+#define MP_ST_DYOVF  0x08u
+#define MP_ST_FAULT  0x10u
+#define MP_ST_REINIT 0x20u
+#define MP_ST_QFRESH 0x40u
+
+/* S6.2 INFO wiring. */
+#define MP_WIRING_SHARED_CLOCK 0u
+#define MP_WIRING_SEQUENTIAL   1u
+
+/* S6.2 INFO reset_cause bits (the same layout as the AVR's MCUSR low nibble). */
+#define MP_RESET_POWER_ON  0x01u
+#define MP_RESET_EXTERNAL  0x02u
+#define MP_RESET_BROWN_OUT 0x04u
+#define MP_RESET_WATCHDOG  0x08u
+
+/* S8.3 NAK reasons. */
+#define MP_NAK_BAD_CRC      1u
+#define MP_NAK_FRAMING      2u
+#define MP_NAK_OVERSIZE     3u
+#define MP_NAK_BAD_VERSION  4u
+#define MP_NAK_UNKNOWN_TYPE 5u
+#define MP_NAK_BAD_LENGTH   6u
+#define MP_NAK_OUT_OF_RANGE 7u
+
+/* Payload lengths (S6.1-S6.5). */
+#define MP_SAMPLE_LEN(n) (7u + 10u * (n))
+#define MP_INFO_LEN(n)   (20u + 2u * (n))
+#define MP_HEALTH_LEN(n) (29u + 6u * (n))
+#define MP_ACK_LEN       6u
+#define MP_NAK_LEN       3u
+
+#endif /* MP_PROTOCOL_H */

@@ -1,0 +1,284 @@
+/*
+ * The sampler and FCT3065 driver, compiled for the host against the sensor model of the
+ * virtual rig behind a fake port (fake_bus.c). Each case: Fixture / Act / Assert.
+ */
+#include <stdint.h>
+
+#include "check.h"
+#include "fake_bus.h"
+#include "fct3065.h"
+#include "protocol.h"
+#include "sampler.h"
+
+int check_failures;
+
+#define TICK_NS (1000000000ull / MP_TICK_HZ)
+#define BOOT_TICKS_MAX 400 /* power-up wait (320 ms) + probe + init writes, at 1 kHz */
+
+static sampler_t s;
+static sampler_frame_sensor_t frame[MP_N_SENSORS];
+static uint64_t tick_no;
+
+static void tick(void)
+{
+    fake_bus_advance_to(tick_no * TICK_NS);
+    sampler_tick(&s);
+    tick_no++;
+    CHECK(fake_bus_now_ns < tick_no * TICK_NS, "tick %llu overran its period",
+          (unsigned long long)tick_no);
+}
+
+static void ticks(int k)
+{
+    for (int i = 0; i < k; i++) tick();
+}
+
+static void boot(int n_present)
+{
+    fake_bus_reset(MP_N_SENSORS, n_present);
+    tick_no = 0;
+    sampler_init(&s, 1000);
+    for (int i = 0; i < BOOT_TICKS_MAX && !sampler_booted(&s); i++) tick();
+    CHECK(sampler_booted(&s), "boot did not finish in %d ticks", BOOT_TICKS_MAX);
+    sampler_take_frame(&s, frame); /* the stream starts here, as in app.c */
+}
+
+static void take(void) { sampler_take_frame(&s, frame); }
+
+/* Every scenario must keep the datasheet timing and never fight a sensor for SDIO. */
+static void check_bus_clean(void)
+{
+    for (int i = 0; i < MP_N_SENSORS; i++) {
+        const fct3065_model_sensor_t *m = &fake_bus_model.s[i];
+        CHECK_EQ(m->thold_violations, 0);
+        CHECK_EQ(m->recovery_violations, 0);
+        CHECK_EQ(m->contention, 0);
+    }
+}
+
+static void test_boot_initialises_every_sensor(void)
+{
+    boot(MP_N_SENSORS);
+    take();
+    for (int i = 0; i < MP_N_SENSORS; i++) {
+        CHECK_EQ(frame[i].status & (MP_ST_OK | MP_ST_FAULT), MP_ST_OK);
+        CHECK_EQ(s.sensor[i].product_id1, 0x30);
+        CHECK_EQ(s.sensor[i].product_id2, 0x70);
+        CHECK_EQ(fake_bus_model.s[i].operation_mode, FCT3065_OPERATION_MODE_INIT);
+        CHECK_EQ(fake_bus_model.s[i].configuration, 1); /* 1000 CPI */
+        CHECK_EQ(fake_bus_model.s[i].write_protect, FCT3065_WRITE_PROTECT_LOCK);
+        CHECK_EQ(s.sensor[i].reinits, 0);
+    }
+    check_bus_clean();
+}
+
+static void test_accumulates_every_delta_into_cumulative_counts(void)
+{
+    boot(MP_N_SENSORS);
+    int32_t want_x[MP_N_SENSORS] = {0}, want_y[MP_N_SENSORS] = {0};
+    for (int k = 0; k < 500; k++) {
+        for (int i = 0; i < MP_N_SENSORS; i++) {
+            int32_t dx = (k * 7 + i * 13) % 91 - 45, dy = 30 - (k * 5 + i) % 61;
+            fct3065_model_move(&fake_bus_model, i, dx, dy);
+            want_x[i] += dx;
+            want_y[i] += dy;
+        }
+        tick();
+    }
+    take();
+    for (int i = 0; i < MP_N_SENSORS; i++) {
+        CHECK_EQ(frame[i].x_counts, want_x[i]);
+        CHECK_EQ(frame[i].y_counts, want_y[i]);
+        CHECK(frame[i].status & MP_ST_MOTION, "sensor %d: MOTION not reported", i);
+        CHECK(frame[i].status & MP_ST_OK, "sensor %d: not OK", i);
+        CHECK(frame[i].status & MP_ST_QFRESH, "sensor %d: quality never read", i);
+        CHECK_EQ(frame[i].quality, 0x40);
+    }
+    check_bus_clean();
+}
+
+static void test_overflow_still_adds_the_saturated_delta(void)
+{
+    boot(MP_N_SENSORS);
+    take();
+    fct3065_model_move(&fake_bus_model, 0, 300, -500);
+    tick();
+    take();
+    CHECK_EQ(frame[0].x_counts, 127);
+    CHECK_EQ(frame[0].y_counts, -128);
+    CHECK_EQ(frame[0].status & (MP_ST_DXOVF | MP_ST_DYOVF | MP_ST_OK | MP_ST_MOTION),
+             MP_ST_DXOVF | MP_ST_DYOVF | MP_ST_OK | MP_ST_MOTION);
+    fct3065_model_move(&fake_bus_model, 0, 5, 5);
+    tick();
+    take();
+    CHECK_EQ(frame[0].x_counts, 132);
+    CHECK_EQ(frame[0].y_counts, -123);
+    CHECK_EQ(frame[0].status & (MP_ST_DXOVF | MP_ST_DYOVF), 0);
+    check_bus_clean();
+}
+
+static void test_status_flags_cover_the_whole_frame_interval(void)
+{
+    boot(MP_N_SENSORS);
+    take();
+    fct3065_model_move(&fake_bus_model, 0, 1, 0);
+    ticks(4); /* motion in the first of 4 ticks */
+    take();
+    CHECK(frame[0].status & MP_ST_MOTION, "MOTION lost within the interval");
+    ticks(4);
+    take();
+    CHECK_EQ(frame[0].status & MP_ST_MOTION, 0);
+    CHECK_EQ(frame[0].x_counts, 1);
+}
+
+static void test_missing_sensor_at_boot_never_blocks_the_others(void)
+{
+    if (MP_N_SENSORS < 2) return;
+    boot(MP_N_SENSORS - 1); /* the last one is not plugged */
+    int last = MP_N_SENSORS - 1;
+    uint32_t resyncs0 = s.resyncs;
+    for (int k = 0; k < 2000; k++) {
+        fct3065_model_move(&fake_bus_model, 0, 1, -1);
+        tick();
+    }
+    take();
+    CHECK_EQ(frame[0].status & (MP_ST_OK | MP_ST_FAULT), MP_ST_OK);
+    CHECK_EQ(frame[0].x_counts, 2000);
+    CHECK_EQ(frame[0].y_counts, -2000);
+    CHECK_EQ(frame[last].status & (MP_ST_OK | MP_ST_FAULT), MP_ST_FAULT);
+    CHECK_EQ(s.sensor[last].product_id1, 0);
+    CHECK(s.sensor[last].read_errors >= 2000, "read_errors %u",
+          (unsigned)s.sensor[last].read_errors);
+    /* Bounded retries: 16, 32, ... 1024 ms apart: 7 attempts in 2 s, not one per tick. */
+    CHECK(s.resyncs - resyncs0 >= 5 && s.resyncs - resyncs0 <= 8, "resyncs %u",
+          (unsigned)(s.resyncs - resyncs0));
+    check_bus_clean();
+}
+
+static void test_no_sensor_at_all_still_boots_and_ticks(void)
+{
+    boot(0);
+    ticks(100);
+    take();
+    for (int i = 0; i < MP_N_SENSORS; i++) {
+        CHECK_EQ(frame[i].status & (MP_ST_OK | MP_ST_FAULT), MP_ST_FAULT);
+    }
+}
+
+/* Unplug mid-run: FAULT within 100 ms (spec S6.1.8), counts held; re-plug in the middle of a
+ * transfer (the port comes up out of step): re-initialised, REINIT once, counts go on. */
+static void test_unplug_and_replug_mid_run(void)
+{
+    boot(MP_N_SENSORS);
+    int v = MP_N_SENSORS - 1;
+    for (int k = 0; k < 50; k++) {
+        for (int i = 0; i < MP_N_SENSORS; i++) fct3065_model_move(&fake_bus_model, i, 2, 1);
+        tick();
+    }
+    take();
+    int32_t held_x = frame[v].x_counts;
+    CHECK_EQ(held_x, 100);
+    fct3065_model_plug(&fake_bus_model, v, false, fake_bus_now_ns);
+    int faulted_after = -1;
+    for (int k = 0; k < 100 && faulted_after < 0; k++) {
+        tick();
+        take();
+        if (frame[v].status & MP_ST_FAULT) faulted_after = k + 1;
+        CHECK_EQ(frame[v].x_counts, held_x);
+    }
+    CHECK(faulted_after > 0 && faulted_after <= 100, "FAULT after %d ticks", faulted_after);
+
+    int32_t others_x = s.sensor[0].x_counts;
+    /* Re-plug 40 us into a tick: inside a transfer. */
+    ticks(200);
+    fake_bus_schedule_plug(v, 1, tick_no * TICK_NS + 40000u);
+    int reinit_seen = 0, ok_after = -1;
+    for (int k = 0; k < 1300; k++) {
+        for (int i = 0; i < MP_N_SENSORS; i++) fct3065_model_move(&fake_bus_model, i, 1, 0);
+        tick();
+        take();
+        if (v != 0) others_x += 1;
+        if (frame[v].status & MP_ST_REINIT) reinit_seen++;
+        if (ok_after < 0 && (frame[v].status & MP_ST_OK)) ok_after = k;
+        /* Others never lose motion: a resync idles the bus for tSIWTT (3 ticks), their
+         * chips keep the motion, and the next read brings it in. */
+        if (v != 0) CHECK(frame[0].x_counts <= others_x && frame[0].x_counts >= others_x - 3,
+                          "sensor 0 at %d, moved %d", (int)frame[0].x_counts, (int)others_x);
+    }
+    ticks(5);
+    take();
+    if (v != 0) CHECK_EQ(frame[0].x_counts, others_x);
+    CHECK(ok_after >= 0, "re-plugged sensor never came back");
+    CHECK_EQ(reinit_seen, 1);
+    CHECK_EQ(s.sensor[v].reinits, 1);
+    /* Counts continue from the held value: only motion after re-init is added. */
+    CHECK(frame[v].x_counts > held_x && frame[v].x_counts <= held_x + 1300 - ok_after + 1,
+          "x %d held %d ok_after %d", (int)frame[v].x_counts, (int)held_x, ok_after);
+    CHECK_EQ(fake_bus_model.s[v].operation_mode, FCT3065_OPERATION_MODE_INIT);
+    check_bus_clean();
+}
+
+static void test_dead_sensor_reading_zeros_is_flagged(void)
+{
+    boot(MP_N_SENSORS);
+    fake_bus_model.s[0].product_id1 = 0x00; /* answers, but all zeros: product ID mismatch */
+    int faulted_after = -1;
+    for (int k = 0; k < 100 && faulted_after < 0; k++) {
+        tick();
+        take();
+        if (frame[0].status & MP_ST_FAULT) faulted_after = k + 1;
+    }
+    CHECK(faulted_after > 0 && faulted_after <= 3, "FAULT after %d ticks", faulted_after);
+    CHECK_EQ(frame[0].status & MP_ST_OK, 0);
+}
+
+static void test_set_cpi_reaches_every_chip_through_write_protect(void)
+{
+    boot(MP_N_SENSORS);
+    CHECK(!sampler_set_cpi(&s, 1200), "1200 CPI accepted");
+    CHECK(sampler_set_cpi(&s, 1600), "1600 CPI rejected");
+    ticks(3);
+    for (int i = 0; i < MP_N_SENSORS; i++) {
+        CHECK_EQ(fake_bus_model.s[i].configuration, 3);
+        CHECK_EQ(fake_bus_model.s[i].write_protect, FCT3065_WRITE_PROTECT_LOCK);
+    }
+    CHECK_EQ(sampler_cpi(&s), 1600);
+    check_bus_clean();
+}
+
+/* Lock-step: every sensor latches MOTION_STATUS at the same instant, and every tick clocks
+ * the same number of edges (flat budget: 4 transfers of 16 bits). */
+static void test_all_sensors_latch_on_the_same_edge_with_flat_bus_time(void)
+{
+    boot(MP_N_SENSORS);
+    ticks(10);
+    for (int k = 0; k < 20; k++) {
+        uint32_t e0 = fake_bus_sclk_edges;
+        tick();
+        CHECK_EQ(fake_bus_sclk_edges - e0, 4 * 16 * 2);
+        for (int i = 1; i < MP_N_SENSORS; i++) {
+            CHECK_EQ(fake_bus_model.s[i].motion_latch_ns, fake_bus_model.s[0].motion_latch_ns);
+        }
+    }
+}
+
+static const check_case_t cases[] = {
+    {"boot_initialises_every_sensor", test_boot_initialises_every_sensor},
+    {"accumulates_every_delta_into_cumulative_counts",
+     test_accumulates_every_delta_into_cumulative_counts},
+    {"overflow_still_adds_the_saturated_delta", test_overflow_still_adds_the_saturated_delta},
+    {"status_flags_cover_the_whole_frame_interval",
+     test_status_flags_cover_the_whole_frame_interval},
+    {"missing_sensor_at_boot_never_blocks_the_others",
+     test_missing_sensor_at_boot_never_blocks_the_others},
+    {"no_sensor_at_all_still_boots_and_ticks", test_no_sensor_at_all_still_boots_and_ticks},
+    {"unplug_and_replug_mid_run", test_unplug_and_replug_mid_run},
+    {"dead_sensor_reading_zeros_is_flagged", test_dead_sensor_reading_zeros_is_flagged},
+    {"set_cpi_reaches_every_chip_through_write_protect",
+     test_set_cpi_reaches_every_chip_through_write_protect},
+    {"all_sensors_latch_on_the_same_edge_with_flat_bus_time",
+     test_all_sensors_latch_on_the_same_edge_with_flat_bus_time},
+    {0, 0},
+};
+
+int main(int argc, char **argv) { return check_main(cases, argc, argv); }
