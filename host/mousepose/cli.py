@@ -16,6 +16,10 @@ from .errors import UserError
 # Subcommand modules under mousepose.commands, in the order `--help` lists them.
 COMMANDS = [
     "decode",
+    "simulate",
+    "replay",
+    "eval",
+    "calibrate",
 ]
 
 

@@ -1,0 +1,71 @@
+"""``mousepose simulate``: a named trajectory through the kinematic simulator -> raw CSV + TUM."""
+
+from __future__ import annotations
+
+import argparse
+
+from ..errors import UserError
+from ..kinesim import Fault, FaultKind, NoiseModel, SensorModelError, TrajectoryError, TrajectoryName
+from ..kinesim import make, simulate
+from ..rawcsv import write_raw_csv
+from ..rig import load_rig
+from ..tum import write_tum
+
+
+def _fault(text: str) -> Fault:
+    """SENSOR:KIND:START_S:END_S, e.g. 1:frozen:2.0:3.5"""
+    parts = text.split(":")
+    if len(parts) != 4:
+        raise argparse.ArgumentTypeError("expected SENSOR:KIND:START_S:END_S")
+    try:
+        return Fault(int(parts[0]), FaultKind(parts[1]), float(parts[2]), float(parts[3]))
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"{text}: {exc}") from None
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser(
+        "simulate",
+        help="simulate a rig driving a named trajectory (raw CSV + ground-truth TUM)",
+        description="Kinematic simulator with the documented sensor model (see "
+        "mousepose.kinesim.sensors): scale, mount, quantisation, noise, saturation, faults.",
+    )
+    p.add_argument("trajectory", choices=[t.value for t in TrajectoryName])
+    p.add_argument("--rig", required=True, metavar="RIG.toml", help="the sensors' true parameters")
+    p.add_argument("--raw-csv", metavar="OUT.csv", help="what the chips report")
+    p.add_argument("--tum", metavar="GT.tum", help="ground truth")
+    p.add_argument("--read-period-us", type=int, default=1000)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--no-noise", action="store_true", help="quantisation and saturation only")
+    p.add_argument("--fault", type=_fault, action="append", default=[], metavar="S:KIND:T0:T1",
+                   help="fault on a schedule (kinds: " + ", ".join(k.value for k in FaultKind) + ")")
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="trajectory parameter, e.g. radius_mm=300")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    if not (args.raw_csv or args.tum):
+        raise UserError("nothing to write: give --raw-csv and/or --tum")
+    rig = load_rig(args.rig)
+    params = {}
+    for kv in args.param:
+        name, sep, value = kv.partition("=")
+        if not sep:
+            raise UserError(f"--param {kv}: expected NAME=VALUE")
+        try:
+            params[name] = float(value)
+        except ValueError:
+            raise UserError(f"--param {kv}: not a number") from None
+    try:
+        traj = make(args.trajectory, read_period_us=args.read_period_us, **params)
+        noise = NoiseModel.off() if args.no_noise else NoiseModel()
+        run_ = simulate(rig, traj, noise, faults=args.fault, seed=args.seed)
+    except (TrajectoryError, SensorModelError) as exc:
+        raise UserError(str(exc)) from None
+    if args.raw_csv:
+        write_raw_csv(args.raw_csv, run_.t_us, run_.dx_counts, run_.dy_counts, run_.ok,
+                      overflow=run_.overflow, quality=run_.quality)
+    if args.tum:
+        write_tum(args.tum, run_.t_us * 1e-6, run_.gt_xy_mm, run_.gt_yaw_rad)
+    return 0

@@ -1,0 +1,218 @@
+"""The sensor model: what each FCT3065 of a rig reports while the robot follows a trajectory.
+
+Noise model (documented figures used by the benchmarks and tests), per sensor and per read:
+
+1. Geometry: the floor displacement of the sensor point, in body axes, is exactly
+   ``u = M_i @ sum(substep twists)`` (linear in the twist, see ``mousepose.pose.rig``).
+2. Chip frame and scale: ``c = k F R(-angle) u`` with the sensor's *true* position, angle,
+   flip and scale (``true_rig``; the estimator may be given another, nominal rig).
+3. Noise, added in counts per axis: ``rel_sigma * |c| * N(0,1)`` (proportional to motion,
+   default 1 %) plus ``jitter_counts * N(0,1)`` (default 0.2 counts) on reads where the
+   sensor moves (a chip at rest reports exactly zero).
+4. Quantisation with carried remainder: the chip reports ``round(C_k) - round(C_{k-1})`` of the
+   cumulative float count ``C``, so no motion is lost to rounding over any interval.
+5. Saturation: a read beyond +-127 reports +-127 with DXOVF/DYOVF set; the excess is lost.
+6. Faults on a schedule (``Fault``), each over [start_s, end_s):
+   - UNPLUGGED: the device cannot read the sensor (ok = 0, counts 0, quality 0); motion lost.
+   - FROZEN: answers with zero motion while the robot moves (ok = 1).
+   - POOR_QUALITY: low IMAGE_QUALITY (``quality``), the sensor slips (reports ``slip`` times
+     the motion) and its relative noise is ``noise_factor`` times larger.
+   - SLIPPING: as POOR_QUALITY but the chip does not know it: quality stays normal.
+   Surface quality is otherwise ``quality_mean`` +- a few units.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..pose.rig import Rig, sensor_displacements_mm
+from .trajectories import Trajectory
+
+COUNT_LIMIT = 127  # +-127 per read: the chip's 8-bit delta registers
+
+
+class SensorModelError(ValueError):
+    """A fault schedule or noise parameter that does not fit the rig."""
+
+
+class FaultKind(str, enum.Enum):
+    UNPLUGGED = "unplugged"
+    FROZEN = "frozen"
+    POOR_QUALITY = "poor_quality"
+    SLIPPING = "slipping"
+
+
+@dataclass(frozen=True)
+class Fault:
+    sensor: int
+    kind: FaultKind
+    start_s: float
+    end_s: float
+    slip: float = 0.6  # POOR_QUALITY: fraction of the motion reported
+    quality: int = 6  # POOR_QUALITY: IMAGE_QUALITY reported
+    noise_factor: float = 4.0  # POOR_QUALITY: relative noise multiplier
+
+
+@dataclass(frozen=True)
+class NoiseModel:
+    rel_sigma: float = 0.01
+    jitter_counts: float = 0.2
+    quality_mean: int = 100
+    quality_sigma: float = 3.0
+
+    @classmethod
+    def off(cls) -> "NoiseModel":
+        return cls(rel_sigma=0.0, jitter_counts=0.0, quality_sigma=0.0)
+
+
+@dataclass
+class SimRun:
+    """Everything one simulated run produces; rows are reads (row 0: the initial read)."""
+
+    t_us: np.ndarray  # (R,) int64
+    dx_counts: np.ndarray  # (R, N) int32, as the chip reports them (saturated)
+    dy_counts: np.ndarray
+    ok: np.ndarray  # (R, N) bool
+    dx_overflow: np.ndarray  # (R, N) bool
+    dy_overflow: np.ndarray
+    quality: np.ndarray  # (R, N) uint8
+    faulty: np.ndarray  # (R, N) bool: truth, the sample is wrong (fault or overflow)
+    motion_counts: np.ndarray  # (R, N, 2) int32: counts the chip accumulated (before saturation)
+    gt_xy_mm: np.ndarray  # (R, 2) pose after each read
+    gt_yaw_rad: np.ndarray  # (R,)
+    true_rig: Rig
+    trajectory: Trajectory
+    faults: tuple[Fault, ...] = field(default=())
+
+    @property
+    def overflow(self) -> np.ndarray:
+        return self.dx_overflow | self.dy_overflow
+
+    def reads(self):
+        """The run as the estimator's input."""
+        from ..pose.estimator import Reads
+
+        return Reads(
+            t_us=self.t_us,
+            dx_counts=self.dx_counts,
+            dy_counts=self.dy_counts,
+            ok=self.ok,
+            overflow=self.overflow,
+            quality=self.quality,
+        )
+
+
+def _fault_masks(faults, t_s: np.ndarray, n: int):
+    masks = {k: np.zeros((t_s.size, n), bool) for k in FaultKind}
+    slip = np.ones((t_s.size, n))
+    noise = np.ones((t_s.size, n))
+    qual = np.full((t_s.size, n), -1, dtype=int)
+    for f in faults:
+        if not 0 <= f.sensor < n:
+            raise SensorModelError(f"fault on sensor {f.sensor}, but the rig has {n} sensors")
+        if not f.end_s > f.start_s:
+            raise SensorModelError(f"fault on sensor {f.sensor}: end_s must be after start_s")
+        sel = (t_s >= f.start_s) & (t_s < f.end_s)
+        kind = FaultKind(f.kind)
+        masks[kind][sel, f.sensor] = True
+        if kind in (FaultKind.POOR_QUALITY, FaultKind.SLIPPING):
+            slip[sel, f.sensor] = f.slip
+            noise[sel, f.sensor] = f.noise_factor
+        if kind is FaultKind.POOR_QUALITY:
+            qual[sel, f.sensor] = f.quality
+    return masks, slip, noise, qual
+
+
+def _quantise_saturate(cf: np.ndarray):
+    """Carried-remainder quantisation of float counts (R,), then +-127 saturation.
+
+    Returns (reported int array, overflow bool array, accumulated int array). Vectorised via the
+    cumulative sum; a read that saturates loses its excess, so from the first saturation on
+    the remaining reads are re-quantised against the shifted accumulator.
+    """
+    acc = np.diff(np.round(np.cumsum(cf)), prepend=0.0)
+    over = np.abs(acc) > COUNT_LIMIT
+    if not over.any():
+        a = acc.astype(np.int32)
+        return a, over, a
+    motion = acc.astype(np.int32)
+    out = acc.copy()
+    ovf = np.zeros(cf.size, bool)
+    start = int(np.argmax(over))
+    total = float(np.sum(cf[:start]))
+    reported = float(np.round(total))  # what the chip has given so far
+    for i in range(start, cf.size):
+        total += cf[i]
+        want = np.round(total) - reported
+        if abs(want) > COUNT_LIMIT:
+            rep = COUNT_LIMIT if want > 0 else -COUNT_LIMIT
+            ovf[i] = True
+            total = reported + rep  # the excess is lost, remainder with it
+        else:
+            rep = want
+        out[i] = rep
+        reported += rep
+    return out.astype(np.int32), ovf, motion
+
+
+def simulate(
+    rig: Rig,
+    trajectory: Trajectory,
+    noise: NoiseModel | None = None,
+    faults=(),
+    seed: int = 0,
+) -> SimRun:
+    """Simulate the sensors of ``rig`` (their true parameters) over ``trajectory``."""
+    noise = noise or NoiseModel()
+    rng = np.random.default_rng(seed)
+    n = rig.n_sensors
+    t_us = trajectory.t_us()
+    t_s = t_us * 1e-6
+    u = sensor_displacements_mm(rig.positions_mm, trajectory.read_twists())  # (R, N, 2)
+    c_ideal = np.einsum("nij,rnj->rni", rig.body_to_counts_matrices(), u)
+    masks, slip, noise_f, qual_f = _fault_masks(faults, t_s, n)
+    moving = np.linalg.norm(c_ideal, axis=2) > 1e-9
+    cf = c_ideal * slip[..., None]
+    mag = np.linalg.norm(cf, axis=2, keepdims=True)
+    cf = cf + noise.rel_sigma * noise_f[..., None] * mag * rng.standard_normal(cf.shape)
+    cf = cf + noise.jitter_counts * moving[..., None] * rng.standard_normal(cf.shape)
+    dead = masks[FaultKind.UNPLUGGED] | masks[FaultKind.FROZEN]
+    cf[dead] = 0.0
+
+    rep = np.zeros(cf.shape, np.int32)
+    ovf = np.zeros(cf.shape, bool)
+    motion = np.zeros(cf.shape, np.int32)
+    for i in range(n):
+        for ax in range(2):
+            rep[:, i, ax], ovf[:, i, ax], motion[:, i, ax] = _quantise_saturate(cf[:, i, ax])
+
+    quality = np.clip(
+        np.round(noise.quality_mean + noise.quality_sigma * rng.standard_normal((t_s.size, n))),
+        0,
+        255,
+    )
+    quality = np.where(qual_f >= 0, qual_f, quality)
+    quality[masks[FaultKind.UNPLUGGED]] = 0
+    ok = ~masks[FaultKind.UNPLUGGED]
+    faulty = np.logical_or.reduce([masks[k] for k in FaultKind])
+    faulty |= ovf.any(axis=2)
+    gt_xy, gt_yaw = trajectory.ground_truth()
+    return SimRun(
+        t_us=t_us,
+        dx_counts=rep[..., 0],
+        dy_counts=rep[..., 1],
+        ok=ok,
+        dx_overflow=ovf[..., 0],
+        dy_overflow=ovf[..., 1],
+        quality=quality.astype(np.uint8),
+        faulty=faulty,
+        motion_counts=motion,
+        gt_xy_mm=gt_xy,
+        gt_yaw_rad=gt_yaw,
+        true_rig=rig,
+        trajectory=trajectory,
+        faults=tuple(faults),
+    )

@@ -1,0 +1,195 @@
+"""Robot motion as per-substep body twists, and the named trajectories.
+
+A trajectory is sampled at ``substeps`` sub-intervals of each read period; each sub-interval
+holds a constant body twist (integrated: ``(a_mm, b_mm, theta_rad)``), so the ground truth is
+the exact SE(2) product of their exponentials and the twist varies *within* a read, as on a
+real robot (the estimator, which assumes one constant twist per read, is then not exact).
+
+Segments move with a raised-cosine rate profile (zero rate and zero acceleration at both ends),
+so the paper's tests have smooth starts and stops and in-place turns.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..pose import se2
+
+
+class TrajectoryError(ValueError):
+    """An unknown trajectory name or impossible parameters."""
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    name: str
+    read_period_us: int
+    substeps: int
+    twists_sub: np.ndarray  # (R * substeps, 3): R reads after the initial one
+
+    @property
+    def n_reads(self) -> int:
+        """Reads including the initial (motionless) read at t = 0."""
+        return self.twists_sub.shape[0] // self.substeps + 1
+
+    def read_twists(self) -> np.ndarray:
+        """(n_reads, 3) sum of each read's substep twists (row 0: the initial read, zero)."""
+        s = self.twists_sub.reshape(-1, self.substeps, 3).sum(axis=1)
+        return np.concatenate([np.zeros((1, 3)), s])
+
+    def t_us(self) -> np.ndarray:
+        return np.arange(self.n_reads, dtype=np.int64) * self.read_period_us
+
+    def ground_truth(self):
+        """Pose after every read: (xy_mm (R, 2), yaw_rad (R,)), exact at substep level."""
+        xy, yaw = se2.integrate(self.twists_sub)
+        xy = np.concatenate([np.zeros((1, 2)), xy[self.substeps - 1 :: self.substeps]])
+        yaw = np.concatenate([np.zeros(1), yaw[self.substeps - 1 :: self.substeps]])
+        return xy, yaw
+
+
+class _Builder:
+    """Concatenates segments sampled on the substep grid."""
+
+    def __init__(self, read_period_us: int, substeps: int):
+        self.dt_s = read_period_us * 1e-6 / substeps
+        self.parts: list[np.ndarray] = []
+
+    def idle(self, duration_s: float) -> "_Builder":
+        n = max(1, int(round(duration_s / self.dt_s)))
+        self.parts.append(np.zeros((n, 3)))
+        return self
+
+    def move(self, direction, amount: float, peak_rate: float) -> "_Builder":
+        """Move by ``amount`` along ``direction`` (a twist per unit amount, (3,)).
+
+        The amount's rate follows a raised cosine peaking at ``peak_rate``: duration
+        T = 2 |amount| / peak_rate, and the substep amounts integrate the profile exactly.
+        """
+        if amount == 0:
+            return self
+        T = 2.0 * abs(amount) / peak_rate
+        n = max(1, int(math.ceil(T / self.dt_s)))
+        tau = np.linspace(0.0, 1.0, n + 1)
+        cdf = tau - np.sin(2 * np.pi * tau) / (2 * np.pi)
+        steps = amount * np.diff(cdf)
+        self.parts.append(steps[:, None] * np.asarray(direction, float)[None, :])
+        return self
+
+    def rates(self, vx_mm_s, vy_mm_s, w_rad_s) -> "_Builder":
+        """Append explicit rates sampled at substep midpoints (arrays of equal length)."""
+        t = np.stack([vx_mm_s, vy_mm_s, w_rad_s], axis=1) * self.dt_s
+        self.parts.append(t)
+        return self
+
+    def build(self, name: str, read_period_us: int, substeps: int) -> Trajectory:
+        tw = np.concatenate(self.parts) if self.parts else np.zeros((substeps, 3))
+        pad = (-tw.shape[0]) % substeps
+        tw = np.concatenate([tw, np.zeros((pad, 3))])
+        return Trajectory(name, read_period_us, substeps, tw)
+
+
+FORWARD = (1.0, 0.0, 0.0)
+TURN = (0.0, 0.0, 1.0)
+
+
+def inverted_l(b: _Builder, speed_mm_s=150.0, turn_deg_s=90.0, leg_mm=300.0, **_):
+    """The seed paper's test 1: 300 mm, turn -90 deg in place, 300 mm."""
+    w = math.radians(turn_deg_s)
+    return b.idle(0.2).move(FORWARD, leg_mm, speed_mm_s).idle(0.2).move(
+        TURN, -math.pi / 2, w
+    ).idle(0.2).move(FORWARD, leg_mm, speed_mm_s).idle(0.2)
+
+
+def semicircle(b: _Builder, speed_mm_s=150.0, radius_mm=200.0, **_):
+    """The seed paper's semicircle of radius 200 mm (CCW, driving forward)."""
+    return b.idle(0.2).move((1.0, 0.0, 1.0 / radius_mm), math.pi * radius_mm, speed_mm_s).idle(0.2)
+
+
+def zigzag(b: _Builder, speed_mm_s=150.0, turn_deg_s=90.0, leg_mm=200.0, legs=4, **_):
+    """Zig-zag: legs at +-45 deg to the start heading, turning in place at each vertex."""
+    w = math.radians(turn_deg_s)
+    b.idle(0.2).move(TURN, math.radians(45), w)
+    for i in range(legs):
+        b.move(FORWARD, leg_mm, speed_mm_s).idle(0.1)
+        if i < legs - 1:
+            b.move(TURN, math.radians(-90 if i % 2 == 0 else 90), w).idle(0.1)
+    return b.idle(0.2)
+
+
+def pivot(b: _Builder, about_mm=(0.0, 75.0), turn_deg_s=60.0, angle_deg=-180.0, **_):
+    """Rotation about one sensor's point (the seed model's failure case), then 200 mm forward."""
+    px, py = about_mm
+    # body twist with the point p at rest: v = -w x p = (w*py, -w*px)
+    return b.idle(0.2).move((py, -px, 1.0), math.radians(angle_deg), math.radians(turn_deg_s)).idle(
+        0.2
+    ).move(FORWARD, 200.0, 150.0).idle(0.2)
+
+
+def random_drive(b: _Builder, duration_s=60.0, seed=1, speed_mm_s=150.0, turn_deg_s=60.0, **_):
+    """A long random smooth drive (differential drive: no sideways velocity)."""
+    rng = np.random.default_rng(seed)
+    n = int(round(duration_s / b.dt_s))
+    t = (np.arange(n) + 0.5) * b.dt_s
+    v = np.full(n, 0.6)
+    w = np.zeros(n)
+    for _ in range(6):  # a few random sinusoids per channel: smooth, bounded acceleration
+        v += 0.4 / 6 * np.sin(2 * np.pi * rng.uniform(0.02, 0.3) * t + rng.uniform(0, 2 * np.pi))
+        w += 0.5 * np.sin(2 * np.pi * rng.uniform(0.02, 0.3) * t + rng.uniform(0, 2 * np.pi))
+    ramp = np.clip(np.minimum(t, duration_s - t) / 1.0, 0.0, 1.0)  # start and end at rest
+    v = speed_mm_s * v * ramp
+    w = math.radians(turn_deg_s) * np.tanh(w) * ramp
+    b.idle(0.2).rates(v, np.zeros(n), w)
+    return b.idle(0.2)
+
+
+def straight(b: _Builder, length_mm=1000.0, speed_mm_s=150.0, **_):
+    """A push of known length along body x (calibration run)."""
+    return b.idle(0.2).move(FORWARD, length_mm, speed_mm_s).idle(0.2)
+
+
+def spin(b: _Builder, turns=1.0, turn_deg_s=90.0, **_):
+    """An in-place spin of known angle about the base origin (calibration run)."""
+    return b.idle(0.2).move(TURN, 2 * math.pi * turns, math.radians(turn_deg_s)).idle(0.2)
+
+
+class TrajectoryName(str, enum.Enum):
+    INVERTED_L = "inverted_l"
+    SEMICIRCLE = "semicircle"
+    ZIGZAG = "zigzag"
+    PIVOT = "pivot"
+    RANDOM = "random"
+    STRAIGHT = "straight"
+    SPIN = "spin"
+
+
+_MAKERS = {
+    TrajectoryName.INVERTED_L: inverted_l,
+    TrajectoryName.SEMICIRCLE: semicircle,
+    TrajectoryName.ZIGZAG: zigzag,
+    TrajectoryName.PIVOT: pivot,
+    TrajectoryName.RANDOM: random_drive,
+    TrajectoryName.STRAIGHT: straight,
+    TrajectoryName.SPIN: spin,
+}
+
+
+def make(name: str, read_period_us: int = 1000, substeps: int = 4, **params) -> Trajectory:
+    """A named trajectory; ``params`` override its defaults (e.g. ``radius_mm=300``)."""
+    try:
+        key = TrajectoryName(name)
+    except ValueError:
+        names = ", ".join(t.value for t in TrajectoryName)
+        raise TrajectoryError(f"unknown trajectory {name!r} (known: {names})") from None
+    if read_period_us <= 0 or substeps <= 0:
+        raise TrajectoryError("read_period_us and substeps must be positive")
+    b = _Builder(read_period_us, substeps)
+    try:
+        _MAKERS[key](b, **params)
+    except TypeError as exc:
+        raise TrajectoryError(f"bad parameters for {name}: {exc}") from None
+    return b.build(key.value, read_period_us, substeps)

@@ -1,0 +1,137 @@
+"""The rig model: where each sensor sits on the body and how its counts map to body motion.
+
+Measurement model (pose issue, kept exactly): per read, sensor i reports
+
+    c_i = k_i * F_i * R(-angle_i) * u_i,    k_i = scale_i * cpi / 25.4  [counts/mm]
+
+with ``F_i = diag(1, -1)`` when ``flip_y`` and ``u_i`` the floor displacement of the sensor
+point in body axes over the read. For a body twist ``xi = (a_mm, b_mm, theta_rad)`` held
+constant over the read (``xi`` = twist * read duration),
+
+    u_i = (a - theta * y_i, b + theta * x_i) = M_i @ xi,    M_i = [[1, 0, -y_i], [0, 1, x_i]]
+
+which is exact (the velocity of a body point in body axes is constant for a constant twist),
+so the estimator is a linear least-squares problem. Everything here is numpy only.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+MM_PER_INCH = 25.4
+
+
+class RigError(ValueError):
+    """A rig description that is inconsistent (wrong shapes, non-positive scale or cpi)."""
+
+
+@dataclass(frozen=True)
+class Rig:
+    """N sensors in wire order. Arrays have shape (N,) or (N, 2); angles in radians."""
+
+    cpi: float
+    positions_mm: np.ndarray  # (N, 2) sensor points in the body frame (x forward, y left)
+    angles_rad: np.ndarray  # (N,) sensor x axis = body x axis turned CCW by this
+    flip_y: np.ndarray  # (N,) bool: the chip's y count is negated
+    scale: np.ndarray  # (N,) actual counts/mm = scale * cpi / 25.4
+    nonholonomic: bool = False
+    names: tuple[str, ...] = field(default=())
+
+    def __post_init__(self) -> None:
+        pos = np.asarray(self.positions_mm, dtype=float).reshape(-1, 2)
+        n = pos.shape[0]
+        ang = np.asarray(self.angles_rad, dtype=float).reshape(-1)
+        flip = np.asarray(self.flip_y, dtype=bool).reshape(-1)
+        scale = np.asarray(self.scale, dtype=float).reshape(-1)
+        if n == 0:
+            raise RigError("a rig needs at least one sensor")
+        if not (ang.shape == flip.shape == scale.shape == (n,)):
+            raise RigError("positions, angles, flip_y and scale must have one entry per sensor")
+        if not np.all(np.isfinite(pos)) or not np.all(np.isfinite(ang)):
+            raise RigError("sensor positions and angles must be finite")
+        if not (np.all(scale > 0) and np.all(np.isfinite(scale))):
+            raise RigError("every sensor's scale must be a positive number")
+        if not (np.isfinite(self.cpi) and self.cpi > 0):
+            raise RigError("cpi must be a positive number")
+        object.__setattr__(self, "positions_mm", pos)
+        object.__setattr__(self, "angles_rad", ang)
+        object.__setattr__(self, "flip_y", flip)
+        object.__setattr__(self, "scale", scale)
+        object.__setattr__(self, "cpi", float(self.cpi))
+
+    @property
+    def n_sensors(self) -> int:
+        return self.positions_mm.shape[0]
+
+    @property
+    def counts_per_mm(self) -> np.ndarray:
+        """(N,) k_i, counts per millimetre of floor motion."""
+        return self.scale * self.cpi / MM_PER_INCH
+
+    @property
+    def size_mm(self) -> float:
+        """A length scale of the rig (largest sensor distance from the centroid, >= 1 mm)."""
+        c = self.positions_mm.mean(axis=0)
+        return float(max(1.0, np.max(np.linalg.norm(self.positions_mm - c, axis=1))))
+
+    def counts_to_body_matrices(self) -> np.ndarray:
+        """(N, 2, 2) matrices B_i with u_i = B_i @ c_i, i.e. R(angle) F / k."""
+        c, s = np.cos(self.angles_rad), np.sin(self.angles_rad)
+        fy = np.where(self.flip_y, -1.0, 1.0)
+        k = self.counts_per_mm
+        out = np.empty((self.n_sensors, 2, 2))
+        out[:, 0, 0] = c / k
+        out[:, 0, 1] = -s * fy / k
+        out[:, 1, 0] = s / k
+        out[:, 1, 1] = c * fy / k
+        return out
+
+    def body_to_counts_matrices(self) -> np.ndarray:
+        """(N, 2, 2) matrices with c_i = k F R(-angle) u_i (the inverse of the above)."""
+        return np.linalg.inv(self.counts_to_body_matrices())
+
+    def replace(self, **changes) -> "Rig":
+        fields = dict(
+            cpi=self.cpi,
+            positions_mm=self.positions_mm,
+            angles_rad=self.angles_rad,
+            flip_y=self.flip_y,
+            scale=self.scale,
+            nonholonomic=self.nonholonomic,
+            names=self.names,
+        )
+        fields.update(changes)
+        return Rig(**fields)
+
+    def subset(self, indices) -> "Rig":
+        idx = np.asarray(indices, dtype=int)
+        return self.replace(
+            positions_mm=self.positions_mm[idx],
+            angles_rad=self.angles_rad[idx],
+            flip_y=self.flip_y[idx],
+            scale=self.scale[idx],
+            names=tuple(self.names[i] for i in idx) if self.names else (),
+        )
+
+
+def counts_to_body_mm(rig: Rig, dx_counts: np.ndarray, dy_counts: np.ndarray) -> np.ndarray:
+    """Per-read counts (F, N) -> floor displacement of each sensor point in body axes, (F, N, 2) mm."""
+    b = rig.counts_to_body_matrices()
+    dx = np.asarray(dx_counts, dtype=float)
+    dy = np.asarray(dy_counts, dtype=float)
+    u = np.empty(dx.shape + (2,))
+    u[..., 0] = b[:, 0, 0] * dx + b[:, 0, 1] * dy
+    u[..., 1] = b[:, 1, 0] * dx + b[:, 1, 1] * dy
+    return u
+
+
+def sensor_displacements_mm(positions_mm: np.ndarray, twists: np.ndarray) -> np.ndarray:
+    """Exact sensor-point displacement in body axes, (F, N, 2), for constant twists (F, 3)."""
+    xi = np.asarray(twists, dtype=float)
+    p = np.asarray(positions_mm, dtype=float)
+    u = np.empty((xi.shape[0], p.shape[0], 2))
+    u[..., 0] = xi[:, None, 0] - xi[:, None, 2] * p[None, :, 1]
+    u[..., 1] = xi[:, None, 1] + xi[:, None, 2] * p[None, :, 0]
+    return u

@@ -1,0 +1,109 @@
+"""Raw CSV logs: one row per read, the counts each chip reported since the previous row.
+
+Header ``t_us,s0_dx,s0_dy,s0_ok,s1_dx,s1_dy,s1_ok,...`` (pose issue); ``s{i}_ok`` is optional
+(default 1; 0: the device could not read sensor i for that row). Counts are as the chip
+reports them (before flip, scale and rotation). Columns are found by name, so extra columns
+are allowed; mousepose writes two optional ones after the standard ones: ``s{i}_ovf``
+(1: the chip's DXOVF or DYOVF was set) and ``s{i}_q`` (IMAGE_QUALITY).
+"""
+
+from __future__ import annotations
+
+import io
+import re
+from pathlib import Path
+
+import numpy as np
+
+from .errors import UserError
+from .pose.estimator import Reads
+
+_COL = re.compile(r"^s(\d+)_(dx|dy|ok|ovf|q)$")
+
+
+class RawCsvError(UserError):
+    """A raw CSV log that cannot be read or does not match the rig."""
+
+
+def write_raw_csv(path_or_file, t_us, dx_counts, dy_counts, ok=None, overflow=None, quality=None):
+    dx = np.asarray(dx_counts, np.int64)
+    dy = np.asarray(dy_counts, np.int64)
+    F, N = dx.shape
+    ok = np.ones((F, N), np.int64) if ok is None else np.asarray(ok, np.int64)
+    names = ["t_us"]
+    cols = [np.asarray(t_us, np.int64)[:, None]]
+    block = np.empty((F, 3 * N), np.int64)
+    block[:, 0::3], block[:, 1::3], block[:, 2::3] = dx, dy, ok
+    for i in range(N):
+        names += [f"s{i}_dx", f"s{i}_dy", f"s{i}_ok"]
+    cols.append(block)
+    if overflow is not None:
+        names += [f"s{i}_ovf" for i in range(N)]
+        cols.append(np.asarray(overflow, np.int64))
+    if quality is not None:
+        names += [f"s{i}_q" for i in range(N)]
+        cols.append(np.asarray(quality, np.int64))
+    data = np.concatenate(cols, axis=1)
+    buf = io.StringIO()
+    np.savetxt(buf, data, fmt="%d", delimiter=",", header=",".join(names), comments="")
+    if isinstance(path_or_file, (str, Path)):
+        try:
+            Path(path_or_file).write_text(buf.getvalue())
+        except OSError as exc:
+            raise RawCsvError(f"{path_or_file}: cannot write: {exc.strerror or exc}") from None
+    else:
+        path_or_file.write(buf.getvalue())
+
+
+def read_raw_csv(path, n_sensors: int | None = None) -> Reads:
+    """Read a raw CSV log into ``Reads``; ``n_sensors`` (the rig's) is checked when given."""
+    try:
+        with open(path, "r", newline="") as fh:
+            header = fh.readline()
+            body = fh.read()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise RawCsvError(f"{path}: cannot read: {getattr(exc, 'strerror', None) or exc}") from None
+    names = [h.strip() for h in header.strip().split(",")]
+    if not names or names[0] != "t_us":
+        raise RawCsvError(f"{path}: the header must start with t_us (got {header.strip()[:40]!r})")
+    where: dict[tuple[int, str], int] = {}
+    for j, name in enumerate(names[1:], 1):
+        m = _COL.match(name)
+        if m:
+            where[(int(m.group(1)), m.group(2))] = j
+    sensors = sorted({i for i, _ in where})
+    n = (max(sensors) + 1) if sensors else 0
+    if n == 0:
+        raise RawCsvError(f"{path}: no sensor columns (s0_dx, s0_dy, ...) in the header")
+    for i in range(n):
+        for kind in ("dx", "dy"):
+            if (i, kind) not in where:
+                raise RawCsvError(f"{path}: missing column s{i}_{kind}")
+    if n_sensors is not None and n != n_sensors:
+        raise RawCsvError(f"{path}: the log has {n} sensors but the rig has {n_sensors}")
+    if not body.strip():
+        raise RawCsvError(f"{path}: no rows after the header")
+    try:
+        data = np.loadtxt(io.StringIO(body), delimiter=",", dtype=np.int64, ndmin=2)
+    except ValueError as exc:
+        raise RawCsvError(f"{path}: bad row: {exc}") from None
+    if data.shape[1] != len(names):
+        raise RawCsvError(f"{path}: rows have {data.shape[1]} columns, the header {len(names)}")
+
+    def col(i, kind, default=None):
+        j = where.get((i, kind))
+        return None if j is None else data[:, j]
+
+    dx = np.column_stack([col(i, "dx") for i in range(n)])
+    dy = np.column_stack([col(i, "dy") for i in range(n)])
+    ok = np.column_stack([col(i, "ok") if (i, "ok") in where else np.ones(len(data), np.int64) for i in range(n)])
+    ovf = None
+    if any((i, "ovf") in where for i in range(n)):
+        ovf = np.column_stack([col(i, "ovf") if (i, "ovf") in where else np.zeros(len(data), np.int64) for i in range(n)]) != 0
+    q = None
+    if all((i, "q") in where for i in range(n)):
+        q = np.column_stack([col(i, "q") for i in range(n)])
+    t = data[:, 0]
+    if np.any(np.diff(t) < 0):
+        raise RawCsvError(f"{path}: t_us goes backwards")
+    return Reads(t_us=t, dx_counts=dx, dy_counts=dy, ok=ok != 0, overflow=ovf, quality=q)

@@ -1,0 +1,134 @@
+"""Rig files (TOML): load into ``mousepose.pose.Rig``, and write one back (calibration output).
+
+Format (pose issue): top-level ``cpi`` and optional ``nonholonomic``; one ``[[sensor]]`` table
+per sensor in wire order with ``x_mm``, ``y_mm``, ``angle_deg``, ``flip_y``, ``scale``
+(``angle_deg``, ``flip_y`` and ``scale`` default to 0, false and 1). Mistakes raise
+``RigFileError`` (a ``UserError``) naming the file and the problem.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from .errors import UserError
+from .pose.rig import Rig, RigError
+
+_SENSOR_KEYS = {"x_mm": float, "y_mm": float, "angle_deg": float, "flip_y": bool, "scale": float}
+_REQUIRED = ("x_mm", "y_mm")
+_TOP_KEYS = {"cpi", "nonholonomic", "sensor", "name"}
+
+
+class RigFileError(UserError):
+    """A rig file that cannot be read or does not describe a rig."""
+
+
+def builtin_rig_path(name: str) -> Path:
+    """Path of a rig shipped with the package (``paper3``, ``rect4``, ``ring8``)."""
+    p = resources.files("mousepose") / "rigs" / f"{name}.toml"
+    return Path(str(p))
+
+
+def _num(path, where, key, value, kind):
+    if kind is bool:
+        if not isinstance(value, bool):
+            raise RigFileError(f"{path}: {where}: {key} must be true or false, not {value!r}")
+        return value
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise RigFileError(f"{path}: {where}: {key} must be a number, not {value!r}")
+    if not math.isfinite(value):
+        raise RigFileError(f"{path}: {where}: {key} must be finite")
+    return float(value)
+
+
+def parse_rig(data: dict, path: str = "<rig>") -> Rig:
+    unknown = set(data) - _TOP_KEYS
+    if unknown:
+        raise RigFileError(f"{path}: unknown top-level key(s): {', '.join(sorted(unknown))}")
+    if "cpi" not in data:
+        raise RigFileError(f"{path}: missing top-level cpi (nominal counts per inch)")
+    cpi = _num(path, "top level", "cpi", data["cpi"], float)
+    if cpi <= 0:
+        raise RigFileError(f"{path}: cpi must be positive, not {cpi:g}")
+    nh = data.get("nonholonomic", False)
+    if not isinstance(nh, bool):
+        raise RigFileError(f"{path}: nonholonomic must be true or false, not {nh!r}")
+    sensors = data.get("sensor")
+    if not isinstance(sensors, list) or not sensors:
+        raise RigFileError(f"{path}: no [[sensor]] tables (one per sensor, in wire order)")
+    vals = {k: [] for k in _SENSOR_KEYS}
+    for i, s in enumerate(sensors):
+        where = f"sensor {i}"
+        if not isinstance(s, dict):
+            raise RigFileError(f"{path}: {where} must be a [[sensor]] table")
+        bad = set(s) - set(_SENSOR_KEYS)
+        if bad:
+            raise RigFileError(f"{path}: {where}: unknown key(s): {', '.join(sorted(bad))}")
+        for k in _REQUIRED:
+            if k not in s:
+                raise RigFileError(f"{path}: {where}: missing {k}")
+        defaults = {"angle_deg": 0.0, "flip_y": False, "scale": 1.0}
+        for k, kind in _SENSOR_KEYS.items():
+            v = _num(path, where, k, s.get(k, defaults.get(k)), kind)
+            if k == "scale" and v <= 0:
+                raise RigFileError(f"{path}: {where}: scale must be positive, not {v:g}")
+            vals[k].append(v)
+    try:
+        return Rig(
+            cpi=cpi,
+            positions_mm=np.column_stack([vals["x_mm"], vals["y_mm"]]),
+            angles_rad=np.radians(vals["angle_deg"]),
+            flip_y=np.array(vals["flip_y"], bool),
+            scale=np.array(vals["scale"]),
+            nonholonomic=nh,
+        )
+    except RigError as exc:  # pragma: no cover - parse checks cover these
+        raise RigFileError(f"{path}: {exc}") from None
+
+
+def load_rig(path) -> Rig:
+    """Read a rig TOML file; a bare name like ``paper3`` picks a built-in rig."""
+    p = Path(path)
+    if not p.exists() and p.suffix == "" and builtin_rig_path(str(path)).exists():
+        p = builtin_rig_path(str(path))
+    try:
+        text = p.read_bytes()
+    except OSError as exc:
+        raise RigFileError(f"{path}: cannot read rig file: {exc.strerror or exc}") from None
+    try:
+        data = tomllib.loads(text.decode("utf-8"))
+    except UnicodeDecodeError:
+        raise RigFileError(f"{path}: not a text (UTF-8) file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise RigFileError(f"{path}: not valid TOML: {exc}") from None
+    return parse_rig(data, str(path))
+
+
+def format_rig(rig: Rig, header: str = "") -> str:
+    """TOML text of ``rig`` (round-trips through ``parse_rig``)."""
+    lines = [f"# {ln}" if ln else "#" for ln in header.splitlines()]
+    lines.append(f"cpi = {rig.cpi:g}")
+    lines.append(f"nonholonomic = {'true' if rig.nonholonomic else 'false'}")
+    for i in range(rig.n_sensors):
+        x, y = rig.positions_mm[i]
+        lines += [
+            "",
+            "[[sensor]]",
+            f"x_mm = {x:.4f}",
+            f"y_mm = {y:.4f}",
+            f"angle_deg = {math.degrees(rig.angles_rad[i]):.5f}",
+            f"flip_y = {'true' if rig.flip_y[i] else 'false'}",
+            f"scale = {rig.scale[i]:.6f}",
+        ]
+    return "\n".join(lines) + "\n"
+
+
+def save_rig(rig: Rig, path, header: str = "") -> None:
+    try:
+        Path(path).write_text(format_rig(rig, header))
+    except OSError as exc:
+        raise RigFileError(f"{path}: cannot write rig file: {exc.strerror or exc}") from None

@@ -1,0 +1,76 @@
+"""TUM trajectory files: ``t x y z qx qy qz qw`` per line, t in seconds, position in metres.
+
+mousepose writes planar poses: z = 0 and a yaw-only unit quaternion. Reading accepts any unit
+quaternion and keeps its yaw. Comment lines (``#``) and blank lines are skipped.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .errors import UserError
+
+
+class TumError(UserError):
+    """A TUM file that cannot be read or parsed."""
+
+
+@dataclass(frozen=True)
+class TumTrajectory:
+    t_s: np.ndarray  # (F,)
+    xy_mm: np.ndarray  # (F, 2)
+    yaw_rad: np.ndarray  # (F,)
+
+
+def format_rows(t_s, xy_mm, yaw_rad) -> str:
+    t = np.asarray(t_s, float)
+    xy = np.asarray(xy_mm, float) / 1000.0
+    half = np.asarray(yaw_rad, float) / 2.0
+    cols = np.column_stack(
+        [t, xy[:, 0], xy[:, 1], np.zeros_like(t), np.zeros_like(t), np.zeros_like(t),
+         np.sin(half), np.cos(half)]
+    )
+    if cols.shape[0] == 0:
+        return ""
+    fmt = "%.6f %.9f %.9f %.1f %.1f %.1f %.12f %.12f"
+    lines = [fmt % tuple(r) for r in cols.tolist()]
+    return "\n".join(lines) + "\n"
+
+
+def write_tum(path, t_s, xy_mm, yaw_rad) -> None:
+    try:
+        Path(path).write_text(format_rows(t_s, xy_mm, yaw_rad))
+    except OSError as exc:
+        raise TumError(f"{path}: cannot write: {exc.strerror or exc}") from None
+
+
+def read_tum(path) -> TumTrajectory:
+    try:
+        text = Path(path).read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise TumError(f"{path}: cannot read TUM file: {getattr(exc, 'strerror', None) or exc}") from None
+    rows = []
+    for lineno, line in enumerate(text.splitlines(), 1):
+        s = line.strip()
+        if not s or s.startswith("#"):
+            continue
+        parts = s.replace(",", " ").split()
+        if len(parts) != 8:
+            raise TumError(f"{path}:{lineno}: expected 8 columns (t x y z qx qy qz qw), got {len(parts)}")
+        try:
+            rows.append([float(p) for p in parts])
+        except ValueError:
+            raise TumError(f"{path}:{lineno}: not a number in {s!r}") from None
+    if not rows:
+        raise TumError(f"{path}: no poses")
+    a = np.asarray(rows)
+    if not np.all(np.isfinite(a)):
+        raise TumError(f"{path}: non-finite values")
+    qx, qy, qz, qw = a[:, 4], a[:, 5], a[:, 6], a[:, 7]
+    yaw = np.arctan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+    yaw = np.unwrap(yaw)
+    order = np.argsort(a[:, 0], kind="stable")
+    return TumTrajectory(t_s=a[order, 0], xy_mm=a[order, 1:3] * 1000.0, yaw_rad=yaw[order])

@@ -1,0 +1,80 @@
+"""Calibration recovers the simulator's hidden parameters (noise on) and refuses bad run sets."""
+
+import math
+
+import numpy as np
+import pytest
+
+from mousepose import kinesim
+from mousepose.cli import main
+from mousepose.pose.calibration import CalibrationError, Run, calibrate
+from mousepose.pose.se2 import wrap_angle
+from mousepose.rawcsv import write_raw_csv
+from mousepose.rig import load_rig
+
+
+def hidden(nominal, seed):
+    rng = np.random.default_rng(seed)
+    n = nominal.n_sensors
+    return nominal.replace(scale=nominal.scale * (1 + rng.uniform(-0.06, 0.06, n)),
+                           angles_rad=nominal.angles_rad + np.radians(rng.uniform(-4, 4, n)),
+                           positions_mm=nominal.positions_mm + rng.uniform(-6, 6, (n, 2)))
+
+
+def sim_runs(true, seed):
+    runs = []
+    for k, L in enumerate((2000.0, 2000.0)):
+        r = kinesim.simulate(true, kinesim.make("straight", length_mm=L), seed=seed + k)
+        runs.append(("straight", L, r))
+    for k, turns in enumerate((2.0, -2.0)):
+        r = kinesim.simulate(true, kinesim.make("spin", turns=turns), seed=seed + 10 + k)
+        runs.append(("spin", turns, r))
+    return runs
+
+
+@pytest.mark.parametrize("rig_name, seed", [("paper3", 1), ("ring8", 2)])
+def test_recovers_hidden_parameters_with_noise_on(rig_name, seed):
+    nominal = load_rig(rig_name)
+    true = hidden(nominal, seed)
+    runs = [Run(k, a if k == "straight" else 2 * math.pi * a, r.dx_counts, r.dy_counts, r.ok)
+            for k, a, r in sim_runs(true, seed)]
+    cal = calibrate(nominal, runs)
+    assert np.max(np.abs(cal.rig.scale / true.scale - 1)) < 0.002
+    assert np.max(np.degrees(np.abs(wrap_angle(cal.rig.angles_rad - true.angles_rad)))) < 0.2
+    assert np.max(np.linalg.norm(cal.rig.positions_mm - true.positions_mm, axis=1)) < 1.0
+    assert np.nanmax(cal.residual_rel) < 0.005
+
+
+def test_cli_writes_a_rig_that_loads(tmp_path, capsys):
+    nominal = load_rig("paper3")
+    true = hidden(nominal, 7)
+    args = ["calibrate", "--rig", "paper3", "--out", str(tmp_path / "cal.toml")]
+    for k, a, r in sim_runs(true, 7):
+        p = tmp_path / f"{k}{a}.csv"
+        write_raw_csv(p, r.t_us, r.dx_counts, r.dy_counts, r.ok)
+        args += [f"--{k}", f"{p}:{a:g}"]
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    assert out.splitlines()[0].startswith("sensor") and len(out.splitlines()) == 4
+    cal = load_rig(tmp_path / "cal.toml")
+    assert np.max(np.abs(cal.scale / true.scale - 1)) < 0.002
+    assert np.max(np.linalg.norm(cal.positions_mm - true.positions_mm, axis=1)) < 1.0
+
+
+def test_refuses_when_runs_cannot_determine_a_parameter(tmp_path, capsys):
+    nominal = load_rig("paper3")
+    r = kinesim.simulate(nominal, kinesim.make("straight", length_mm=500.0))
+    with pytest.raises(CalibrationError, match="no spin run: sensor positions cannot be determined"):
+        calibrate(nominal, [Run("straight", 500.0, r.dx_counts, r.dy_counts)])
+    with pytest.raises(CalibrationError, match="no straight run"):
+        calibrate(nominal, [Run("spin", 1.0, r.dx_counts, r.dy_counts)])
+    ok = np.ones_like(r.ok)
+    ok[10, 1] = False
+    s = kinesim.simulate(nominal, kinesim.make("spin", turns=1.0))
+    with pytest.raises(CalibrationError, match="sensor 1: not-ok in every straight run"):
+        calibrate(nominal, [Run("straight", 500.0, r.dx_counts, r.dy_counts, ok),
+                            Run("spin", 2 * math.pi, s.dx_counts, s.dy_counts)])
+    p = tmp_path / "s.csv"
+    write_raw_csv(p, r.t_us, r.dx_counts, r.dy_counts)
+    assert main(["calibrate", "--rig", "paper3", "--straight", f"{p}:500", "--out", str(tmp_path / "o.toml")]) == 2
+    assert "no spin run" in capsys.readouterr().err
