@@ -1,0 +1,200 @@
+"""Talking to a mousepose device over any pySerial URL: open, command, handshake, stream.
+
+``open_port`` turns the ways opening a port can fail into one clear ``UserError`` each.
+``DeviceLink`` owns the decoder for what the device sends and numbers the commands it sends
+(protocol/spec.md S8: a tag per command, echoed in ACK/NAK).
+"""
+
+from __future__ import annotations
+
+import errno
+import time
+from collections import deque
+from collections.abc import Callable
+
+import serial
+from cobs import cobs
+
+from .errors import UserError
+from .protocol import (
+    VERSION_MAJOR,
+    Event,
+    MsgType,
+    NakReason,
+    Status,
+    StreamDecoder,
+    encode_frame,
+)
+
+DEFAULT_BAUD = 1_000_000
+
+
+class PortError(UserError):
+    """The port cannot be opened or used."""
+
+
+class DeviceError(UserError):
+    """The device does not answer like a mousepose device."""
+
+
+class LinkLost(Exception):
+    """The port went away while streaming (unplugged, device reset the USB bridge)."""
+
+
+def open_port(url: str, baud: int = DEFAULT_BAUD, timeout: float = 0.05) -> serial.SerialBase:
+    """Open a tty path or pySerial URL (``socket://``, ``loop://``, ``sim://``...)."""
+    try:
+        # exclusive: a second program on the same tty fails here instead of sharing bytes.
+        return serial.serial_for_url(url, baudrate=baud, timeout=timeout, write_timeout=1.0,
+                                     exclusive=True)
+    except serial.SerialException as exc:
+        raise PortError(_explain(url, exc)) from None
+    except (OSError, ValueError) as exc:
+        raise PortError(f"{url}: {exc}") from None
+
+
+def _explain(url: str, exc: serial.SerialException) -> str:
+    err = exc.args[0] if exc.args and isinstance(exc.args[0], int) else getattr(exc, "errno", None)
+    text = str(exc)
+    if err == errno.ENOENT or "No such file" in text or "could not open port" in text and \
+            "[Errno 2]" in text:
+        return f"no such port: {url} (is the device plugged in? try `ls /dev/ttyACM*`)"
+    if err == errno.EACCES or "Permission denied" in text or "[Errno 13]" in text:
+        return (f"permission denied: {url} (add yourself to the 'dialout' group, "
+                "then log in again)")
+    if err in (errno.EBUSY, errno.EAGAIN) or "busy" in text.lower() or \
+            "Could not exclusively lock" in text:
+        return f"port busy: {url} (another program has it open)"
+    if "unknown URL scheme" in text or "invalid URL" in text.lower():
+        return f"{url}: {text}"
+    return f"cannot open {url}: {text}"
+
+
+class DeviceLink:
+    """A session with one device: decode what arrives, send numbered commands.
+
+    ``on_bytes`` (if given) sees every received chunk first: the daemon's raw capture.
+    Events that arrive while waiting for a command's answer are queued, not lost; ``poll``
+    returns them first.
+    """
+
+    def __init__(self, port: serial.SerialBase, on_bytes: Callable[[bytes], None] | None = None):
+        self.port = port
+        self.decoder = StreamDecoder()
+        self.on_bytes = on_bytes
+        self._tag = 0
+        self._pending: deque[Event] = deque()
+        self.info: dict | None = None
+        self.peer_major: int | None = None  # major version seen in BAD_VERSION frames
+
+    # -- receiving ----------------------------------------------------------------------
+
+    def _read(self) -> bytes:
+        try:
+            n = self.port.in_waiting
+            data = self.port.read(max(1, min(n, 65536)))
+        except (serial.SerialException, OSError) as exc:
+            raise LinkLost(str(exc)) from None
+        if data and self.on_bytes is not None:
+            self.on_bytes(data)
+        return data
+
+    def poll(self) -> list[Event]:
+        """Events decoded from what the port has now (waits at most the port's timeout)."""
+        if self._pending:
+            out = list(self._pending)
+            self._pending.clear()
+            return out
+        events = self.decoder.feed(self._read())
+        for e in events:
+            self._note(e)
+        return events
+
+    def _note(self, e: Event) -> None:
+        if e.ok and e.type is MsgType.INFO:
+            self.info = e.fields
+        elif e.status is Status.BAD_VERSION:
+            try:
+                self.peer_major = cobs.decode(e.raw)[0] >> 4
+            except cobs.DecodeError:  # pragma: no cover - it decoded once already
+                pass
+
+    # -- commands -----------------------------------------------------------------------
+
+    def send(self, mtype: MsgType, **args) -> int:
+        """Send one command; returns its tag."""
+        self._tag = self._tag % 255 + 1
+        try:
+            self.port.write(encode_frame(mtype, {"tag": self._tag, **args}))
+            self.port.flush()
+        except (serial.SerialException, OSError) as exc:
+            raise LinkLost(str(exc)) from None
+        return self._tag
+
+    def command(self, mtype: MsgType, timeout: float = 1.0, **args) -> Event:
+        """Send a command and wait for its ACK or NAK; returns that event.
+
+        Everything else that arrives meanwhile is kept for ``poll``.
+        """
+        tag = self.send(mtype, **args)
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            for e in self.decoder.feed(self._read()):
+                self._note(e)
+                if e.ok and e.type in (MsgType.ACK, MsgType.NAK) and e.fields["tag"] == tag:
+                    return e
+                self._pending.append(e)
+        raise DeviceError(f"no answer to {mtype.name} within {timeout:g} s")
+
+    def expect(self, mtype: MsgType, timeout: float = 1.0) -> Event:
+        """Wait for the next message of ``mtype`` (keeping the others for ``poll``)."""
+        deadline = time.monotonic() + timeout
+        kept = list(self._pending)
+        self._pending.clear()
+        try:
+            for e in kept:
+                if e.ok and e.type is mtype:
+                    return e
+            while time.monotonic() < deadline:
+                for e in self.decoder.feed(self._read()):
+                    self._note(e)
+                    if e.ok and e.type is mtype:
+                        return e
+                    kept.append(e)
+        finally:
+            self._pending.extend(kept)
+        raise DeviceError(f"no {mtype.name} within {timeout:g} s")
+
+    def handshake(self, timeout: float = 3.0, attempts: int = 3) -> dict:
+        """GET_INFO until INFO arrives; refuse a device of another major version."""
+        for _ in range(attempts):
+            try:
+                ack = self.command(MsgType.GET_INFO, timeout=timeout / attempts)
+            except DeviceError:
+                if self.peer_major is not None and self.peer_major != VERSION_MAJOR:
+                    break
+                continue
+            if ack.type is MsgType.NAK:
+                raise DeviceError(
+                    f"device refused GET_INFO: {NakReason(ack.fields['reason']).name}")
+            info = self.expect(MsgType.INFO, timeout=timeout / attempts)
+            self.info = info.fields
+            return info.fields
+        if self.peer_major is not None and self.peer_major != VERSION_MAJOR:
+            raise DeviceError(
+                f"device speaks protocol version {self.peer_major}.x; this host speaks "
+                f"{VERSION_MAJOR}.x: update the firmware (`mousepose flash`) or the host")
+        raise DeviceError("no INFO from the device: is it a mousepose device, at this baud rate?")
+
+    def configure(self, frame_hz: int | None = None, cpi: int | None = None) -> None:
+        """Apply settings; a NAK is one clear error naming the setting."""
+        for mtype, key, value in ((MsgType.SET_FRAME_RATE, "frame_hz", frame_hz),
+                                  (MsgType.SET_CPI, "cpi", cpi)):
+            if value is None:
+                continue
+            ans = self.command(mtype, **{key: value})
+            if ans.type is MsgType.NAK:
+                raise DeviceError(f"device refused {key} = {value}: "
+                                  f"{NakReason(ans.fields['reason']).name}")
+            if self.info is not None:
+                self.info[key] = ans.fields["value"]
