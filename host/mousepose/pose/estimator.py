@@ -85,9 +85,11 @@ class EstimatorOptions:
     robust: bool = True  # fault detection and exclusion (needs N >= 3 to exclude)
     window_reads: tuple[int, ...] = (16, 128)  # windows of the sliding consistency tests
     quality_min: float = 12.0  # IMAGE_QUALITY below this: the sample is not used
-    abs_tol_counts: float = 4.0  # consistency tolerance: absolute part, in counts
-    rel_tol: float = 0.10  # ... plus this fraction of the mean sensor motion
+    n_sigma: float = 4.0  # consistency tolerance in standard deviations of the noise model
+    abs_tol_counts: float = 1.0  # ... plus this many counts
+    model_rel_tol: float = 0.02  # ... plus this fraction of the mean sensor motion
     quant_sigma_counts: float = 0.41  # per-read count noise of carried-remainder quantisation
+    jitter_sigma_counts: float = 0.2  # per-read count jitter while moving
     rel_sigma: float = 0.01  # noise proportional to motion, per read
     quality_good: float = 32.0  # IMAGE_QUALITY at and above which a sensor gets full weight
     nonholonomic: bool | None = None  # None: as the rig says
@@ -175,9 +177,18 @@ def _redundant(pos_n: np.ndarray, mask: np.ndarray, nh: bool) -> np.ndarray:
 
 
 class _Tol:
-    def __init__(self, rig: Rig, opts: EstimatorOptions):
-        self.abs_mm = opts.abs_tol_counts / rig.counts_per_mm  # (N,)
-        self.rel = opts.rel_tol
+    """Consistency tolerance of a sum of W reads, per sensor, in mm.
+
+    Quantisation error of a sum is bounded (carried remainder: at most one count), jitter
+    grows as sqrt(W), motion-proportional noise shrinks relative to the sum as 1/sqrt(W);
+    ``model_rel_tol`` covers what the noise model does not (rig errors, surface).
+    """
+
+    def __init__(self, rig: Rig, opts: "EstimatorOptions", window: int = 1):
+        k = rig.counts_per_mm
+        noise = np.sqrt(0.5**2 + window * opts.jitter_sigma_counts**2)
+        self.abs_mm = (opts.abs_tol_counts + opts.n_sigma * noise) / k  # (N,)
+        self.rel = opts.model_rel_tol + opts.n_sigma * opts.rel_sigma / np.sqrt(window)
 
     def __call__(self, u: np.ndarray, mask: np.ndarray) -> np.ndarray:
         mag = np.linalg.norm(u, axis=2)
@@ -336,7 +347,6 @@ def estimate(
     use_nh = rig.nonholonomic if opts.nonholonomic is None else opts.nonholonomic
     nh_w = (opts.nonholonomic_weight / var.mean(axis=1)) if use_nh else np.zeros(F)
 
-    tol = _Tol(rig, opts)
     unresolved = np.zeros(F, dtype=bool)
     robust_ok = opts.robust and N >= 3
     max_excl = opts.max_exclusions if opts.max_exclusions is not None else max(N - 2, 0)
@@ -347,7 +357,8 @@ def estimate(
                 continue
             s, m = _window_sums(u, usable, W)
             ws = np.ones_like(m, dtype=float)  # a window's sensors weigh alike
-            ex_w, un_w = _fde(pos_n, L, s, ws, m, np.zeros(s.shape[0]), tol, max_excl, robust_ok)
+            tol_w = _Tol(rig, opts, W)
+            ex_w, un_w = _fde(pos_n, L, s, ws, m, np.zeros(s.shape[0]), tol_w, max_excl, robust_ok)
             ex_r = _spread_to_reads(ex_w, W, F) & usable
             # overlapping windows may blame different sensors: never leave a read unsolvable
             starved = (usable.sum(axis=1) - ex_r.sum(axis=1)) < 2
@@ -356,7 +367,7 @@ def estimate(
             state[ex_r] = SensorState.INCONSISTENT
             usable = state == SensorState.USED
             unresolved |= _spread_to_reads(un_w, W, F)
-        ex_f, un_f = _fde(pos_n, L, u, w, usable, np.zeros(F), tol, max_excl, robust_ok)
+        ex_f, un_f = _fde(pos_n, L, u, w, usable, np.zeros(F), _Tol(rig, opts, 1), max_excl, robust_ok)
         state[ex_f & usable] = SensorState.INCONSISTENT
         usable = state == SensorState.USED
         unresolved |= un_f

@@ -1,0 +1,139 @@
+"""Benchmarks (not tests): batch replay speed and the accuracy table on the simulator.
+
+    tools/bench_pose            # prints frames/s (decode + pose, N = 8) and the ATE table
+    tools/bench_pose --quick    # fewer seeds
+
+Accuracy: the seed paper's three tests and the pivot on the paper's 3-sensor triangle with the
+documented noise model (``mousepose.kinesim.sensors``), each clean and with faults (a frozen
+sensor, a slipping one, an unplugged one, one after another). Estimators on the same data:
+ours (``mousepose.pose.estimate``), the seed model (eq. 1-6, ``mousepose.pose.seed``) and the
+ideal estimator (ours without fault detection, told which samples are faulty). All are given
+the true rig (as after calibration). Simulation figures, not hardware.
+"""
+
+from __future__ import annotations
+
+import argparse
+import binascii
+import time
+
+import numpy as np
+
+from .. import kinesim
+from ..kinesim import Fault, FaultKind
+from ..pose import EstimatorOptions, estimate
+from ..pose.metrics import evaluate
+from ..pose.seed import seed_estimate
+from ..rig import load_rig
+
+PAPER_ATE_MM = {"inverted_l": "30.95 (fusion); 39.24 / 86.07 (pairs)", "semicircle": "171.25",
+                "zigzag": "-", "pivot": "- (~60 deg yaw error)"}
+CASES = ("inverted_l", "zigzag", "semicircle", "pivot")
+
+
+def fault_schedule(duration_s: float) -> list[Fault]:
+    T = duration_s
+    return [Fault(2, FaultKind.FROZEN, 0.15 * T, 0.35 * T),
+            Fault(0, FaultKind.SLIPPING, 0.45 * T, 0.6 * T),
+            Fault(1, FaultKind.UNPLUGGED, 0.7 * T, 0.85 * T)]
+
+
+def accuracy(seeds=(1, 2, 3), options: EstimatorOptions | None = None) -> list[dict]:
+    rig = load_rig("paper3")
+    rows = []
+    for case in CASES:
+        params = {"about_mm": tuple(rig.positions_mm[0])} if case == "pivot" else {}
+        tr = kinesim.make(case, **params)
+        for faulty in (False, True):
+            res = {"ours": [], "seed": [], "ideal": []}
+            for seed in seeds:
+                faults = fault_schedule(tr.n_reads * tr.read_period_us * 1e-6) if faulty else []
+                run = kinesim.simulate(rig, tr, faults=faults, seed=seed)
+                t = run.t_us * 1e-6
+
+                def ate(xy, yaw):
+                    return evaluate(t, xy, yaw, t, run.gt_xy_mm, run.gt_yaw_rad).ate_mm
+
+                ours = estimate(rig, run.reads(), options)
+                ideal = estimate(rig, run.reads(), EstimatorOptions(robust=False), exclude=run.faulty)
+                sxy, syaw, _ = seed_estimate(rig, run.dx_counts, run.dy_counts)
+                res["ours"].append(ate(ours.xy_mm, ours.yaw_rad))
+                res["ideal"].append(ate(ideal.xy_mm, ideal.yaw_rad))
+                res["seed"].append(ate(sxy, syaw))
+            rows.append({"case": case, "faults": faulty,
+                         **{k: float(np.mean(v)) for k, v in res.items()}})
+    return rows
+
+
+def synth_capture(run) -> bytes:
+    """SAMPLE frames of a simulated run, built with numpy (the bench must not time encoding)."""
+    from cobs import cobs
+
+    from ..protocol import LAYOUTS, ST_OK, ST_QFRESH, MsgType, build_body
+
+    n = run.ok.shape[1]
+    layout = LAYOUTS[MsgType.SAMPLE]
+    rows = np.zeros(run.t_us.size, dtype=layout.dtype(n))
+    rows["seq"] = np.arange(run.t_us.size) % 65536
+    rows["t_us"] = run.t_us % (1 << 32)
+    rows["n"] = n
+    s = rows["sensors"]
+    s["status"] = np.where(run.ok, ST_OK | ST_QFRESH, 0)
+    s["x_counts"] = np.cumsum(run.dx_counts, axis=0)
+    s["y_counts"] = np.cumsum(run.dy_counts, axis=0)
+    s["quality"] = run.quality
+    sensors = [dict(status=1, x_counts=0, y_counts=0, quality=0)] * n
+    head = build_body(MsgType.SAMPLE, dict(seq=0, t_us=0, sensors=sensors))[:2]
+    out = []
+    raw = rows.tobytes()
+    size = rows.dtype.itemsize
+    for k in range(rows.size):
+        rec = raw[k * size:(k + 1) * size]
+        body = head + rec
+        crc = binascii.crc_hqx(body, 0xFFFF)
+        out.append(cobs.encode(body + bytes((crc & 0xFF, crc >> 8))))
+    return b"\x00".join(out) + b"\x00"
+
+
+def throughput(n_sensors: int = 8, duration_s: float = 100.0, repeat: int = 3) -> dict:
+    from ..commands.replay import reads_from_batch
+    from ..protocol import decode_samples
+
+    rig = load_rig("ring8" if n_sensors == 8 else "paper3")
+    run = kinesim.simulate(rig, kinesim.make("random", duration_s=duration_s), seed=1)
+    data = synth_capture(run)
+    best = {"decode": np.inf, "pose": np.inf, "total": np.inf}
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        batch = decode_samples(data, n_sensors)
+        reads = reads_from_batch(batch)
+        t1 = time.perf_counter()
+        estimate(rig, reads)
+        t2 = time.perf_counter()
+        best["decode"] = min(best["decode"], t1 - t0)
+        best["pose"] = min(best["pose"], t2 - t1)
+        best["total"] = min(best["total"], t2 - t0)
+    f = run.t_us.size
+    return {"frames": f, **{f"{k}_fps": f / v for k, v in best.items()}}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="bench_pose", description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true")
+    args = ap.parse_args(argv)
+    tp = throughput(duration_s=30.0 if args.quick else 100.0)
+    print(f"batch replay, N = 8, {tp['frames']} frames, one core:")
+    print(f"  decode {tp['decode_fps']:,.0f} frames/s   pose {tp['pose_fps']:,.0f} frames/s   "
+          f"decode + pose {tp['total_fps']:,.0f} frames/s")
+    rows = accuracy(seeds=(1,) if args.quick else (1, 2, 3))
+    print()
+    print("| test (simulation, paper3 rig) | faults | ours ATE mm | seed model eq.1-6 | ideal | ours/ideal | paper hardware ATE mm |")
+    print("|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['case']} | {'yes' if r['faults'] else 'no'} | {r['ours']:.2f} | {r['seed']:.2f} | "
+              f"{r['ideal']:.2f} | {r['ours'] / r['ideal']:.2f} | {PAPER_ATE_MM[r['case']]} |")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
