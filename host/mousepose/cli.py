@@ -20,6 +20,7 @@ COMMANDS = [
     "replay",
     "eval",
     "calibrate",
+    "urdf",
 ]
 
 
