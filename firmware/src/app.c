@@ -172,13 +172,13 @@ static void execute(const mp_command_t *c)
 
 void app_rx_byte(uint8_t byte)
 {
-    mp_command_t c;
-    if (!mp_cmd_rx_byte(&app.rx, byte, &c)) {
-        return;
-    }
-    if (c.nak) {
-        reject(&c, c.nak);
-    } else {
-        execute(&c);
+    mp_command_t c[2];
+    uint8_t n = mp_cmd_rx_byte(&app.rx, byte, c);
+    for (uint8_t i = 0; i < n; i++) {
+        if (c[i].nak) {
+            reject(&c[i], c[i].nak);
+        } else {
+            execute(&c[i]);
+        }
     }
 }

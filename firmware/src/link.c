@@ -61,29 +61,57 @@ int16_t mp_link_pop(mp_link_t *l)
     return b;
 }
 
-bool mp_cmd_rx_byte(mp_cmd_rx_t *rx, uint8_t byte, mp_command_t *cmd)
+/* COBS-decode a copy of frame[0..len) and check it as a command. */
+static void check_frame(const uint8_t *frame, uint8_t len, mp_command_t *cmd)
+{
+    uint8_t tmp[MP_CMD_BUF_SIZE];
+    memcpy(tmp, frame, len);
+    mp_decode_command(tmp, mp_cobs_decode(tmp, len, tmp), cmd);
+}
+
+uint8_t mp_cmd_rx_byte(mp_cmd_rx_t *rx, uint8_t byte, mp_command_t cmd[2])
 {
     if (byte != 0x00u) {
-        if (rx->len < sizeof rx->buf) {
-            rx->buf[rx->len++] = byte;
-        } else {
+        if (rx->len == sizeof rx->buf) {
+            /* OVERSIZE (S8.3); keep the newest bytes, a command may be glued to the end. */
+            memmove(rx->buf, rx->buf + 1, sizeof rx->buf - 1u);
+            rx->len--;
             rx->oversize = true;
         }
-        return false;
+        rx->buf[rx->len++] = byte;
+        return 0;
     }
     uint8_t len = rx->len;
     bool oversize = rx->oversize;
     rx->len = 0;
     rx->oversize = false;
+    if (len == 0) {
+        return 0;
+    }
+    uint8_t first = 1; /* only proper suffixes of a whole frame */
     if (oversize) {
         memset(cmd, 0, sizeof *cmd);
         cmd->nak = MP_NAK_OVERSIZE;
-        return true;
+        first = 0;
+    } else {
+        check_frame(rx->buf, len, &cmd[0]);
+        if (cmd[0].nak == 0) {
+            return 1;
+        }
     }
-    if (len == 0) {
-        return false;
+    /* S2.8: noise glued to the front of a command. Try the suffixes from the longest; a
+     * candidate starts with a COBS code >= 2 followed by a major-1 version byte. */
+    for (uint8_t start = first; start + 4u <= len; start++) {
+        if (rx->buf[start] < 2u || (rx->buf[start + 1u] >> 4) != MP_PROTO_MAJOR) {
+            continue;
+        }
+        check_frame(rx->buf + start, (uint8_t)(len - start), &cmd[1]);
+        if (cmd[1].nak == 0) {
+            if (!oversize) {
+                check_frame(rx->buf, start, &cmd[0]); /* the noise, as a frame of its own */
+            }
+            return 2;
+        }
     }
-    int16_t n = mp_cobs_decode(rx->buf, len, rx->buf);
-    mp_decode_command(rx->buf, n, cmd);
-    return true;
+    return 1;
 }

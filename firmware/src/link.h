@@ -38,8 +38,9 @@ typedef struct {
     bool oversize;
 } mp_cmd_rx_t;
 
-/* Feed one received byte; true when a frame ended (at its 0x00) and *cmd holds the checked
- * command or its NAK reason. Empty frames (S2.3) end nothing. */
-bool mp_cmd_rx_byte(mp_cmd_rx_t *rx, uint8_t byte, mp_command_t *cmd);
+/* Feed one received byte. At a frame's 0x00 returns how many verdicts cmd[] holds, each a
+ * checked command or its NAK reason: 1, or 2 when S2.8 recovered a command glued behind
+ * noise (the noise's verdict, then the command). Empty frames (S2.3) give 0. */
+uint8_t mp_cmd_rx_byte(mp_cmd_rx_t *rx, uint8_t byte, mp_command_t cmd[2]);
 
 #endif /* MP_LINK_H */
