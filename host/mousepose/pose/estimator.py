@@ -95,6 +95,7 @@ class EstimatorOptions:
     nonholonomic: bool | None = None  # None: as the rig says
     nonholonomic_weight: float = 1.0  # in units of one sensor's weight
     max_exclusions: int | None = None  # None: as many as leave a redundant set
+    hold_reads: int = 256  # a sensor found wrong twice within this many reads stays excluded between
 
 
 @dataclass
@@ -288,6 +289,25 @@ def _spread_to_reads(flag_w: np.ndarray, W: int, F: int) -> np.ndarray:
     return out
 
 
+def _hold_exclusions(state: np.ndarray, hold_reads: int) -> np.ndarray:
+    """Faults persist: between two INCONSISTENT reads of a sensor less than ``hold_reads`` apart,
+    its USED reads are excluded too (where the read keeps two other usable sensors)."""
+    if hold_reads <= 1:
+        return state
+    out = state.copy()
+    for i in range(state.shape[1]):
+        bad = np.flatnonzero(state[:, i] == SensorState.INCONSISTENT)
+        if bad.size < 2:
+            continue
+        gaps = np.flatnonzero((np.diff(bad) > 1) & (np.diff(bad) < hold_reads))
+        for g in gaps:
+            seg = slice(bad[g] + 1, bad[g + 1])
+            others = np.count_nonzero(out[seg] == SensorState.USED, axis=1) - (out[seg, i] == SensorState.USED)
+            fill = (out[seg, i] == SensorState.USED) & (others >= 2)
+            out[seg, i][fill] = SensorState.INCONSISTENT
+    return out
+
+
 def _validate(rig: Rig, reads: Reads):
     F = reads.n_reads
     N = rig.n_sensors
@@ -367,6 +387,8 @@ def estimate(
             state[ex_r] = SensorState.INCONSISTENT
             usable = state == SensorState.USED
             unresolved |= _spread_to_reads(un_w, W, F)
+        state = _hold_exclusions(state, opts.hold_reads)
+        usable = state == SensorState.USED
         ex_f, un_f = _fde(pos_n, L, u, w, usable, np.zeros(F), _Tol(rig, opts, 1), max_excl, robust_ok)
         state[ex_f & usable] = SensorState.INCONSISTENT
         usable = state == SensorState.USED
