@@ -117,14 +117,60 @@ def throughput(n_sensors: int = 8, duration_s: float = 100.0, repeat: int = 3) -
     return {"frames": f, **{f"{k}_fps": f / v for k, v in best.items()}}
 
 
+def live_latency(n_frames: int = 3000) -> dict:
+    """Per-frame time of the live path (``LiveEstimator.step``), N = 8, with a fault."""
+    from ..pose.live import LiveEstimator
+
+    rig = load_rig("ring8")
+    tr = kinesim.make("random", duration_s=n_frames / 1000.0)
+    run = kinesim.simulate(rig, tr, faults=[Fault(3, FaultKind.FROZEN, 0.5, 2.0)], seed=1)
+    live = LiveEstimator(rig)
+    times = np.empty(run.t_us.size)
+    for i in range(run.t_us.size):
+        t0 = time.perf_counter()
+        live.step(run.dx_counts[i], run.dy_counts[i], run.ok[i], run.overflow[i], run.quality[i],
+                  t_us=int(run.t_us[i]))
+        times[i] = time.perf_counter() - t0
+    return {"median_us": float(np.median(times) * 1e6), "p99_us": float(np.percentile(times, 99) * 1e6)}
+
+
+def figures(out_dir: str) -> list[str]:
+    """The paper's figures from the simulator: trajectory with sensor tracks, pose against time,
+    health strip (inverted L and semicircle with the fault schedule)."""
+    from pathlib import Path
+
+    from .. import plots
+    from ..tum import TumTrajectory
+
+    rig = load_rig("paper3")
+    out = []
+    Path(out_dir).mkdir(parents=True, exist_ok=True)
+    for case in ("inverted_l", "semicircle"):
+        tr = kinesim.make(case)
+        run = kinesim.simulate(rig, tr, faults=fault_schedule(tr.n_reads * 1e-3), seed=1)
+        est = estimate(rig, run.reads())
+        t = run.t_us * 1e-6
+        e = TumTrajectory(t, est.xy_mm, est.yaw_rad)
+        g = TumTrajectory(t, run.gt_xy_mm, run.gt_yaw_rad)
+        ate = evaluate(t, est.xy_mm, est.yaw_rad, t, run.gt_xy_mm, run.gt_yaw_rad).ate_mm
+        path = str(Path(out_dir) / f"{case}.png")
+        plots.save_eval_figure(path, e, g, title=f"{case} (simulation, faults): ATE {ate:.2f} mm",
+                               positions_mm=rig.positions_mm, health=(est.sensor_state, est.flags))
+        out.append(path)
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="bench_pose", description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--figures", metavar="DIR", help="also write the figures (PNG) there")
     args = ap.parse_args(argv)
     tp = throughput(duration_s=30.0 if args.quick else 100.0)
     print(f"batch replay, N = 8, {tp['frames']} frames, one core:")
     print(f"  decode {tp['decode_fps']:,.0f} frames/s   pose {tp['pose_fps']:,.0f} frames/s   "
           f"decode + pose {tp['total_fps']:,.0f} frames/s")
+    lat = live_latency(1000 if args.quick else 3000)
+    print(f"live path, N = 8: {lat['median_us']:.0f} us per frame (median), {lat['p99_us']:.0f} us (p99)")
     rows = accuracy(seeds=(1,) if args.quick else (1, 2, 3))
     print()
     print("| test (simulation, paper3 rig) | faults | ours ATE mm | seed model eq.1-6 | ideal | ours/ideal | paper hardware ATE mm |")
@@ -132,6 +178,9 @@ def main(argv=None) -> int:
     for r in rows:
         print(f"| {r['case']} | {'yes' if r['faults'] else 'no'} | {r['ours']:.2f} | {r['seed']:.2f} | "
               f"{r['ideal']:.2f} | {r['ours'] / r['ideal']:.2f} | {PAPER_ATE_MM[r['case']]} |")
+    if args.figures:
+        for path in figures(args.figures):
+            print(f"figure: {path}")
     return 0
 
 

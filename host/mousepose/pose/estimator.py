@@ -333,47 +333,106 @@ def usability(reads: Reads, n_sensors: int) -> np.ndarray:
     return state
 
 
-def estimate(
-    rig: Rig,
-    reads: Reads,
-    options: EstimatorOptions | None = None,
-    exclude: np.ndarray | None = None,
-) -> Estimate:
-    """Pose after every read. ``exclude`` (F, N) bool: samples the caller knows to be bad."""
-    opts = options or EstimatorOptions()
+@dataclass
+class _Prepared:
+    u: np.ndarray  # (F, N, 2) mm, body axes
+    state: np.ndarray  # (F, N) uint8
+    w: np.ndarray  # (F, N) weights before masking
+    nh_w: np.ndarray  # (F,) weight of the nonholonomic equation (0: not used)
+    use_nh: bool
+
+
+def _prepare(rig: Rig, reads: Reads, opts: EstimatorOptions, exclude=None) -> _Prepared:
+    """Counts -> body motion, availability, weights (shared by batch and live paths)."""
     _validate(rig, reads)
     F, N = reads.n_reads, rig.n_sensors
     u = counts_to_body_mm(rig, reads.dx_counts, reads.dy_counts)
     state = usability(reads, N)
     if exclude is not None:
         state[np.asarray(exclude, bool) & (state == SensorState.USED)] = SensorState.EXCLUDED
-    usable = state == SensorState.USED
-
-    L = rig.size_mm
-    pos_n = rig.positions_mm / L
-    k = rig.counts_per_mm
-    sq = (opts.quant_sigma_counts / k) ** 2  # (N,) mm^2
+    sq = (opts.quant_sigma_counts / rig.counts_per_mm) ** 2  # (N,) mm^2
     if reads.quality is not None:
         q = np.asarray(reads.quality, float)
         qw = np.clip(q / opts.quality_good, 0.05, 1.0) ** 2
-        state[(q < opts.quality_min) & usable] = SensorState.LOW_QUALITY
-        usable = state == SensorState.USED
+        state[(q < opts.quality_min) & (state == SensorState.USED)] = SensorState.LOW_QUALITY
     else:
         qw = np.ones((F, N))
+    usable = state == SensorState.USED
     mag = np.linalg.norm(u, axis=2)
     mean_mag = np.where(usable, mag, 0).sum(1) / np.maximum(usable.sum(1), 1)
     var = sq[None, :] + (opts.rel_sigma * mean_mag[:, None]) ** 2
-    w = qw / var  # (F, N), zero weight applied through masks
-    use_nh = rig.nonholonomic if opts.nonholonomic is None else opts.nonholonomic
+    use_nh = rig.nonholonomic if opts.nonholonomic is None else bool(opts.nonholonomic)
     nh_w = (opts.nonholonomic_weight / var.mean(axis=1)) if use_nh else np.zeros(F)
+    return _Prepared(u=u, state=state, w=qw / var, nh_w=nh_w, use_nh=use_nh)
 
+
+def _max_exclusions(opts: EstimatorOptions, n: int) -> int:
+    return opts.max_exclusions if opts.max_exclusions is not None else max(n - 2, 0)
+
+
+def _windows(opts: EstimatorOptions) -> list[int]:
+    ws = (opts.window_reads,) if np.isscalar(opts.window_reads) else opts.window_reads
+    return sorted(int(x) for x in ws if int(x) > 1)
+
+
+@dataclass
+class _Final:
+    twists: np.ndarray
+    cov: np.ndarray
+    flags: np.ndarray
+    residual_mm: np.ndarray
+    n_used: np.ndarray
+
+
+def _finish(rig: Rig, p: _Prepared, unresolved: np.ndarray, gap_bridged) -> _Final:
+    """The final fit of the usable sensors, covariance and flags."""
+    L = rig.size_mm
+    usable = p.state == SensorState.USED
+    wm = np.where(usable, p.w, 0.0)
+    fit = _fit(rig.positions_mm / L, L, p.u, wm, p.nh_w)
+    xi = np.where(fit.solvable[:, None], fit.xi, 0.0)
+    n_used = usable.sum(axis=1)
+    dof = 2 * n_used + (1 if p.use_nh else 0) - 3
+    rss = np.einsum("fn,fn->f", wm, np.sum(fit.residual**2, axis=2))
+    s2 = np.where(dof > 0, np.maximum(1.0, rss / np.maximum(dof, 1)), 1.0)
+    cov = fit.ginv * s2[:, None, None]
+    cov[~fit.solvable] = np.inf
+    flags = np.zeros(xi.shape[0], dtype=np.uint8)
+    flags[~fit.solvable] |= np.uint8(FrameFlag.HELD)
+    flags[unresolved] |= np.uint8(FrameFlag.INCONSISTENT)
+    if gap_bridged is not None:
+        flags[np.asarray(gap_bridged, bool)] |= np.uint8(FrameFlag.GAP_BRIDGED)
+    flags[np.any(p.state != SensorState.USED, axis=1)] |= np.uint8(FrameFlag.DEGRADED)
+    if p.use_nh:
+        flags[(n_used < 2) & fit.solvable] |= np.uint8(FrameFlag.NONHOLONOMIC)
+    return _Final(twists=xi, cov=cov, flags=flags,
+                  residual_mm=np.linalg.norm(fit.residual, axis=2), n_used=n_used)
+
+
+def estimate(
+    rig: Rig,
+    reads: Reads,
+    options: EstimatorOptions | None = None,
+    exclude: np.ndarray | None = None,
+) -> Estimate:
+    """Pose after every read. ``exclude`` (F, N) bool: samples the caller knows to be bad.
+
+    Batch path: the window tests look at reads on both sides of each read (the live path,
+    ``mousepose.pose.live``, only at past ones).
+    """
+    opts = options or EstimatorOptions()
+    p = _prepare(rig, reads, opts, exclude)
+    F, N = reads.n_reads, rig.n_sensors
+    state, u, w = p.state, p.u, p.w
+    usable = state == SensorState.USED
+    L = rig.size_mm
+    pos_n = rig.positions_mm / L
     unresolved = np.zeros(F, dtype=bool)
     robust_ok = opts.robust and N >= 3
-    max_excl = opts.max_exclusions if opts.max_exclusions is not None else max(N - 2, 0)
+    max_excl = _max_exclusions(opts, N)
     if opts.robust and N >= 2:
-        windows = (opts.window_reads,) if np.isscalar(opts.window_reads) else opts.window_reads
-        for W in sorted(int(x) for x in windows):
-            if W <= 1 or F < W:
+        for W in _windows(opts):
+            if F < W:
                 continue
             s, m = _window_sums(u, usable, W)
             ws = np.ones_like(m, dtype=float)  # a window's sensors weigh alike
@@ -391,35 +450,18 @@ def estimate(
         usable = state == SensorState.USED
         ex_f, un_f = _fde(pos_n, L, u, w, usable, np.zeros(F), _Tol(rig, opts, 1), max_excl, robust_ok)
         state[ex_f & usable] = SensorState.INCONSISTENT
-        usable = state == SensorState.USED
         unresolved |= un_f
-
-    fit = _fit(pos_n, L, u, np.where(usable, w, 0.0), nh_w)
-    xi = np.where(fit.solvable[:, None], fit.xi, 0.0)
-    n_used = usable.sum(axis=1)
-    dof = 2 * n_used + (1 if use_nh else 0) - 3
-    rss = np.einsum("fn,fn->f", np.where(usable, w, 0.0), np.sum(fit.residual**2, axis=2))
-    s2 = np.where(dof > 0, np.maximum(1.0, rss / np.maximum(dof, 1)), 1.0)
-    cov = fit.ginv * s2[:, None, None]
-    cov[~fit.solvable] = np.inf
-
-    flags = np.zeros(F, dtype=np.uint8)
-    flags[~fit.solvable] |= np.uint8(FrameFlag.HELD)
-    flags[unresolved] |= np.uint8(FrameFlag.INCONSISTENT)
-    if reads.gap_bridged is not None:
-        flags[np.asarray(reads.gap_bridged, bool)] |= np.uint8(FrameFlag.GAP_BRIDGED)
-    flags[np.any((state != SensorState.USED), axis=1)] |= np.uint8(FrameFlag.DEGRADED)
-    if use_nh:
-        flags[(n_used < 2) & fit.solvable] |= np.uint8(FrameFlag.NONHOLONOMIC)
-    xy, yaw = se2.integrate(xi)
+    p.state = state
+    fin = _finish(rig, p, unresolved, reads.gap_bridged)
+    xy, yaw = se2.integrate(fin.twists)
     return Estimate(
         t_us=np.asarray(reads.t_us),
-        twists=xi,
+        twists=fin.twists,
         xy_mm=xy,
         yaw_rad=yaw,
         sensor_state=state,
-        flags=flags,
-        twist_cov=cov,
-        residual_mm=np.linalg.norm(fit.residual, axis=2),
-        n_used=n_used,
+        flags=fin.flags,
+        twist_cov=fin.cov,
+        residual_mm=fin.residual_mm,
+        n_used=fin.n_used,
     )
