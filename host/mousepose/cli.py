@@ -21,6 +21,7 @@ COMMANDS = [
     "eval",
     "calibrate",
     "urdf",
+    "run",
 ]
 
 
