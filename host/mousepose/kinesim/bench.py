@@ -38,13 +38,14 @@ def fault_schedule(duration_s: float) -> list[Fault]:
             Fault(1, FaultKind.UNPLUGGED, 0.7 * T, 0.85 * T)]
 
 
-def accuracy(seeds=(1, 2, 3), options: EstimatorOptions | None = None) -> list[dict]:
+def accuracy(seeds=(1, 2, 3), options: EstimatorOptions | None = None,
+             read_period_us: int = 1000, with_faults=(False, True)) -> list[dict]:
     rig = load_rig("paper3")
     rows = []
     for case in CASES:
         params = {"about_mm": tuple(rig.positions_mm[0])} if case == "pivot" else {}
-        tr = kinesim.make(case, **params)
-        for faulty in (False, True):
+        tr = kinesim.make(case, read_period_us=read_period_us, **params)
+        for faulty in with_faults:
             res = {"ours": [], "seed": [], "ideal": []}
             for seed in seeds:
                 faults = fault_schedule(tr.n_reads * tr.read_period_us * 1e-6) if faulty else []
@@ -60,7 +61,7 @@ def accuracy(seeds=(1, 2, 3), options: EstimatorOptions | None = None) -> list[d
                 res["ours"].append(ate(ours.xy_mm, ours.yaw_rad))
                 res["ideal"].append(ate(ideal.xy_mm, ideal.yaw_rad))
                 res["seed"].append(ate(sxy, syaw))
-            rows.append({"case": case, "faults": faulty,
+            rows.append({"case": case, "faults": faulty, "read_hz": 1e6 / read_period_us,
                          **{k: float(np.mean(v)) for k, v in res.items()}})
     return rows
 
@@ -171,12 +172,15 @@ def main(argv=None) -> int:
           f"decode + pose {tp['total_fps']:,.0f} frames/s")
     lat = live_latency(1000 if args.quick else 3000)
     print(f"live path, N = 8: {lat['median_us']:.0f} us per frame (median), {lat['p99_us']:.0f} us (p99)")
-    rows = accuracy(seeds=(1,) if args.quick else (1, 2, 3))
+    seeds = (1,) if args.quick else (1, 2, 3)
+    rows = accuracy(seeds=seeds)
+    # the seed model's small-angle steps and previous-heading integration show at slower reads
+    rows += accuracy(seeds=seeds, read_period_us=10_000, with_faults=(False,))
     print()
-    print("| test (simulation, paper3 rig) | faults | ours ATE mm | seed model eq.1-6 | ideal | ours/ideal | paper hardware ATE mm |")
-    print("|---|---|---|---|---|---|---|")
+    print("| test (simulation, paper3 rig) | reads/s | faults | ours ATE mm | seed model eq.1-6 | ideal | ours/ideal | paper hardware ATE mm |")
+    print("|---|---|---|---|---|---|---|---|")
     for r in rows:
-        print(f"| {r['case']} | {'yes' if r['faults'] else 'no'} | {r['ours']:.2f} | {r['seed']:.2f} | "
+        print(f"| {r['case']} | {r['read_hz']:.0f} | {'yes' if r['faults'] else 'no'} | {r['ours']:.2f} | {r['seed']:.2f} | "
               f"{r['ideal']:.2f} | {r['ours'] / r['ideal']:.2f} | {PAPER_ATE_MM[r['case']]} |")
     if args.figures:
         for path in figures(args.figures):
