@@ -122,3 +122,40 @@ def test_capture_wrapping_counts_and_time(tmp_path):
     r = reads_from_batch(b)
     assert np.all(np.diff(r.t_us) == 1000)
     np.testing.assert_array_equal(r.dx_counts[1:], run.dx_counts[1:])
+
+
+def test_replay_plot_with_sensor_tracks_and_health(tmp_path, sim):
+    rig, run = sim
+    csv, tum, gt, png = tmp_path / "in.csv", tmp_path / "o.tum", tmp_path / "gt.tum", tmp_path / "o.png"
+    write_raw_csv(csv, run.t_us, run.dx_counts, run.dy_counts, run.ok)
+    from mousepose.tum import write_tum
+
+    write_tum(gt, run.t_us * 1e-6, run.gt_xy_mm, run.gt_yaw_rad)
+    args = ["replay", "--rig", "paper3", "--raw-csv", str(csv), "--tum", str(tum), "--plot", str(png)]
+    assert main(args + ["--gt", str(gt)]) == 0
+    assert png.read_bytes()[:4] == b"\x89PNG"
+    png.unlink()
+    assert main(args) == 0 and png.exists()  # without a reference
+
+
+def test_raw_csv_optional_columns_round_trip(tmp_path, sim):
+    _, run = sim
+    p = tmp_path / "x.csv"
+    write_raw_csv(p, run.t_us, run.dx_counts, run.dy_counts, run.ok, run.overflow, run.quality)
+    header = p.read_text().splitlines()[0]
+    assert header.startswith("t_us,s0_dx,s0_dy,s0_ok,s1_dx,s1_dy,s1_ok,s2_dx,s2_dy,s2_ok,s0_ovf")
+    r = read_raw_csv(p, 3)
+    np.testing.assert_array_equal(r.dx_counts, run.dx_counts)
+    np.testing.assert_array_equal(r.ok, run.ok)
+    np.testing.assert_array_equal(r.quality, run.quality)
+    np.testing.assert_array_equal(r.overflow, run.overflow)
+
+
+def test_simulate_cli_errors_are_one_line(tmp_path, capsys):
+    assert main(["simulate", "pivot", "--rig", "paper3"]) == 2
+    assert "nothing to write" in capsys.readouterr().err
+    assert main(["simulate", "pivot", "--rig", "paper3", "--tum", str(tmp_path / "g.tum"),
+                 "--fault", "7:frozen:0:1"]) == 2
+    assert "rig has 3 sensors" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["simulate", "pivot", "--rig", "paper3", "--fault", "1:melted:0:1"])

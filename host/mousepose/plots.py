@@ -90,7 +90,8 @@ def health_strip(ax, t_s, sensor_state, flags):
 
 
 def save_eval_figure(path, est, gt, title="", positions_mm=None, health=None):
-    """Trajectory + x/y/yaw against time (+ health strip) for TumTrajectory-like est and gt."""
+    """Trajectory + x/y/yaw against time (+ health strip) for TumTrajectory-like est and gt
+    (gt may be None); ``health`` = (sensor_state (F, N), flags (F,)) adds the health strip."""
     plt = _plt()
     rows = 4 if health is not None else 3
     fig = plt.figure(figsize=(11, 6.5 if health is None else 8))
@@ -99,9 +100,10 @@ def save_eval_figure(path, est, gt, title="", positions_mm=None, health=None):
     tracks = None
     if positions_mm is not None:
         tracks = sensor_tracks_mm(est.xy_mm, est.yaw_rad, np.asarray(positions_mm))
-    trajectory(ax_traj, est.xy_mm, gt.xy_mm, tracks)
+    trajectory(ax_traj, est.xy_mm, None if gt is None else gt.xy_mm, tracks)
     axes = [fig.add_subplot(gs[k, 1]) for k in range(3)]
-    pose_vs_time(axes, est.t_s, est.xy_mm, est.yaw_rad, (gt.t_s, gt.xy_mm, gt.yaw_rad))
+    ref = None if gt is None else (gt.t_s, gt.xy_mm, gt.yaw_rad)
+    pose_vs_time(axes, est.t_s, est.xy_mm, est.yaw_rad, ref)
     if health is not None:
         health_strip(fig.add_subplot(gs[3, :]), est.t_s, *health)
     if title:

@@ -48,10 +48,16 @@ def add_parser(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     nominal = load_rig(args.rig)
     runs = []
-    for kind, path, value in args.straight + args.spin:
+    todo = args.straight + args.spin
+    for k, (kind, path, value) in enumerate(todo):
+        if sys.stderr.isatty():
+            sys.stderr.write(f"\rcalibrate: reading run {k + 1}/{len(todo)}  ")
+            sys.stderr.flush()
         reads = read_raw_csv(path, nominal.n_sensors)
         amount = value if kind == "straight" else 2 * math.pi * value
         runs.append(Run(kind, amount, reads.dx_counts, reads.dy_counts, reads.ok, label=f"{path}"))
+    if sys.stderr.isatty():
+        sys.stderr.write("\r" + " " * 40 + "\r")
     try:
         cal = calibrate(nominal, runs)
     except CalibrationError as exc:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 import numpy as np
 
@@ -27,6 +28,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("--tum", required=True, metavar="OUT.tum", help="estimated trajectory")
     p.add_argument("--sensor-log", metavar="OUT.csv", help="per-row sensor health")
     p.add_argument("--no-robust", action="store_true", help="no fault detection/exclusion")
+    p.add_argument("--plot", metavar="OUT.png",
+                   help="trajectory with each sensor's track, x/y/yaw against time, health strip")
+    p.add_argument("--gt", metavar="GT.tum", help="reference trajectory for --plot")
     p.set_defaults(func=run)
 
 
@@ -104,15 +108,26 @@ def health_csv(est, n_sensors: int) -> str:
     return ",".join(names) + "\n" + "\n".join(",".join(r) for r in rows) + "\n"
 
 
+def _progress(message: str) -> None:
+    """Stage messages on a terminal only (batch replay is fast; reading and fitting are the
+    stages a long capture waits on); quiet when stderr is a file or a pipe."""
+    if sys.stderr.isatty():
+        sys.stderr.write(f"\rreplay: {message:<40}")
+        sys.stderr.flush()
+
+
 def run(args: argparse.Namespace) -> int:
     rig = load_rig(args.rig)
+    _progress("reading input")
     if args.raw_csv:
         reads = read_raw_csv(args.raw_csv, rig.n_sensors)
     else:
         reads = reads_from_capture(args.capture, rig.n_sensors)
     if reads.n_reads == 0:
         raise UserError("no reads in the input")
+    _progress(f"estimating {reads.n_reads} reads")
     est = estimate(rig, reads, EstimatorOptions(robust=not args.no_robust))
+    _progress("writing")
     t0 = 0  # device time is kept as is: TUM t = t_us / 1e6
     write_tum(args.tum, (est.t_us - t0) * 1e-6, est.xy_mm, est.yaw_rad)
     if args.sensor_log:
@@ -121,4 +136,17 @@ def run(args: argparse.Namespace) -> int:
                 fh.write(health_csv(est, rig.n_sensors))
         except OSError as exc:
             raise UserError(f"{args.sensor_log}: cannot write: {exc.strerror or exc}") from None
+    if args.plot:
+        from .. import plots
+        from ..tum import TumTrajectory, read_tum
+
+        gt = read_tum(args.gt) if args.gt else None
+        e = TumTrajectory(est.t_us * 1e-6, est.xy_mm, est.yaw_rad)
+        try:
+            plots.save_eval_figure(args.plot, e, gt, positions_mm=rig.positions_mm,
+                                   health=(est.sensor_state, est.flags))
+        except plots.PlotError as exc:
+            raise UserError(str(exc)) from None
+    if sys.stderr.isatty():
+        sys.stderr.write("\r" + " " * 50 + "\r")
     return 0
