@@ -12,9 +12,11 @@
 
 #define HEALTH_TICKS ((uint32_t)MP_HEALTH_PERIOD_MS * MP_TICK_HZ / 1000u)
 
+/* Global, not in the struct below: the UART's TX interrupt reaches it at a fixed address. */
+mp_link_t app_tx_link;
+
 static struct {
     sampler_t sampler;
-    mp_link_t link;
     mp_cmd_rx_t rx;
     uint8_t reset_cause;
     bool streaming;       /* INFO sent, SAMPLEs flowing */
@@ -33,13 +35,12 @@ void app_init(uint8_t reset_cause, void (*tx_kick)(void))
     app.reset_cause = reset_cause;
     app.frame_hz = MP_FRAME_HZ;
     app.frame_div = (uint16_t)(MP_TICK_HZ / MP_FRAME_HZ);
-    mp_link_init(&app.link, tx_kick);
+    mp_link_init(&app_tx_link, tx_kick);
     static const uint8_t delimiter = 0x00u; /* S2.4 */
-    mp_link_put(&app.link, &delimiter, 1);
+    mp_link_put(&app_tx_link, &delimiter, 1);
     sampler_init(&app.sampler, MP_CPI);
 }
 
-int16_t app_tx_pop(void) { return mp_link_pop(&app.link); }
 
 static void send_info(void)
 {
@@ -54,20 +55,20 @@ static void send_info(void)
         info.product_id1[i] = app.sampler.sensor[i].product_id1;
         info.product_id2[i] = app.sampler.sensor[i].product_id2;
     }
-    mp_link_send(&app.link, MP_MSG_INFO, mp_encode_info(mp_link_payload(), &info));
+    mp_link_send(&app_tx_link, MP_MSG_INFO, mp_encode_info(mp_link_payload(), &info));
 }
 
 static void send_health(void)
 {
     mp_health_t *h = &app.health;
     h->t_us = app.t_us;
-    h->tx_bytes_dropped = app.link.bytes_dropped;
+    h->tx_bytes_dropped = app_tx_link.bytes_dropped;
     h->n = MP_N_SENSORS;
     for (uint8_t i = 0; i < MP_N_SENSORS; i++) {
         h->reinits[i] = app.sampler.sensor[i].reinits;
         h->read_errors[i] = app.sampler.sensor[i].read_errors;
     }
-    mp_link_send(&app.link, MP_MSG_HEALTH, mp_encode_health(mp_link_payload(), h));
+    mp_link_send(&app_tx_link, MP_MSG_HEALTH, mp_encode_health(mp_link_payload(), h));
 }
 
 static void send_sample(void)
@@ -82,7 +83,7 @@ static void send_sample(void)
         out[i].quality = f[i].quality;
     }
     uint8_t len = mp_encode_sample(mp_link_payload(), app.seq++, app.t_us, MP_N_SENSORS, out);
-    if (mp_link_send(&app.link, MP_MSG_SAMPLE, len)) {
+    if (mp_link_send(&app_tx_link, MP_MSG_SAMPLE, len)) {
         app.health.frames_sent++;
     } else {
         app.health.frames_dropped++; /* seq moved on: the host sees the gap (S6.1.1) */
@@ -115,20 +116,20 @@ void app_tick(uint32_t t_us, uint8_t late)
 
 static void answer(const mp_command_t *c, uint32_t value)
 {
-    mp_link_send(&app.link, MP_MSG_ACK, mp_encode_ack(mp_link_payload(), c->tag, c->type, value));
+    mp_link_send(&app_tx_link, MP_MSG_ACK, mp_encode_ack(mp_link_payload(), c->tag, c->type, value));
 }
 
 static void reject(const mp_command_t *c, uint8_t reason)
 {
     app.health.bad_commands++;
-    mp_link_send(&app.link, MP_MSG_NAK,
+    mp_link_send(&app_tx_link, MP_MSG_NAK,
                  mp_encode_nak(mp_link_payload(), c->tag, c->type, reason));
 }
 
 static void reset_counters(void)
 {
     memset(&app.health, 0, sizeof app.health); /* S6.3.1: all of them, not seq or counts */
-    app.link.bytes_dropped = 0;
+    app_tx_link.bytes_dropped = 0;
     sampler_reset_counters(&app.sampler);
 }
 

@@ -12,7 +12,8 @@ void app_init(uint8_t reset_cause, void (*tx_kick)(void));
 /* One sampler tick; t_us = device clock at the tick, late = ticks missed before this one. */
 void app_tick(uint32_t t_us, uint8_t late);
 void app_rx_byte(uint8_t byte);
-/* For the UART's TX interrupt. */
-int16_t app_tx_pop(void);
+/* The transmit ring, drained by the UART's TX interrupt. */
+#include "link.h"
+extern mp_link_t app_tx_link;
 
 #endif

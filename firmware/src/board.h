@@ -8,8 +8,7 @@
 #include <stdbool.h>
 #include <stdint.h>
 
-/* tx_pop: the byte source of the UART's TX interrupt (-1 = empty). */
-void board_init(int16_t (*tx_pop)(void));
+void board_init(void);
 /* Spec S6.2 reset_cause bits of the reset that started this run. */
 uint8_t board_reset_cause(void);
 /* Blocks until the next tick; *t_us = device clock at that tick. Returns how many ticks

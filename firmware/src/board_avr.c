@@ -6,6 +6,7 @@
 #include <avr/io.h>
 #include <avr/wdt.h>
 
+#include "app.h"
 #include "mousepose_config.h"
 #include "protocol.h"
 
@@ -22,7 +23,6 @@
 _Static_assert(F_CPU % (8ul * MP_BAUD) == 0, "MP_BAUD not exact at this F_CPU (U2X)");
 _Static_assert(TIMER1_HZ % MP_TICK_HZ == 0, "MP_TICK_HZ does not divide the timer clock");
 
-static int16_t (*tx_pop)(void);
 static volatile uint8_t ticks_pending;
 static volatile uint32_t tick_time_us;
 static volatile uint8_t rx_buf[RX_RING];
@@ -54,7 +54,7 @@ ISR(TIMER1_COMPA_vect)
 
 ISR(USART0_UDRE_vect)
 {
-    int16_t b = tx_pop();
+    int16_t b = mp_link_pop(&app_tx_link);
     if (b < 0) {
         UCSR0B &= (uint8_t)~_BV(UDRIE0);
     } else {
@@ -72,19 +72,18 @@ ISR(USART0_RX_vect)
     }
 }
 
-void board_init(int16_t (*pop)(void))
+void board_init(void)
 {
     reset_cause = (uint8_t)(mcusr_at_boot & 0x0Fu); /* PORF EXTRF BORF WDRF = spec bits */
     if (wdt_mark == WDT_MARK) {
         reset_cause |= MP_RESET_WATCHDOG;
     }
     wdt_mark = 0;
-    tx_pop = pop;
 
     BUSY_DDR |= _BV(MP_BUSY_BIT);
 
+    UCSR0A = _BV(U2X0); /* before UBRR0: simavr derives the baud rate when UBRR0 is written */
     UBRR0 = UBRR_2X;
-    UCSR0A = _BV(U2X0);
     UCSR0C = _BV(UCSZ01) | _BV(UCSZ00); /* 8N1 */
     UCSR0B = _BV(RXEN0) | _BV(TXEN0) | _BV(RXCIE0);
 

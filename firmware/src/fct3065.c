@@ -46,16 +46,28 @@ void fct3065_read_all(uint8_t reg, fct3065_read_t *out)
     }
 }
 
-void fct3065_unpack(fct3065_read_t *r, uint8_t out[MP_N_SENSORS])
+void fct3065_unpack(const fct3065_read_t *r, uint8_t out[MP_N_SENSORS])
 {
-    /* Consumes r: each pass takes bit 0 of every raw sample (sensor i's bit after i passes).
-     * Constant shifts only: the AVR has no barrel shifter. */
+    /* A bit-matrix transpose: each pass takes bit 0 of every raw sample (sensor i's bit after
+     * i passes), MSB first. On the AVR, lsr/rol move that bit through the carry: 2 cycles a
+     * bit, the samples kept in registers. */
+    uint8_t r0 = r->raw[0], r1 = r->raw[1], r2 = r->raw[2], r3 = r->raw[3];
+    uint8_t r4 = r->raw[4], r5 = r->raw[5], r6 = r->raw[6], r7 = r->raw[7];
     for (uint8_t i = 0; i < MP_N_SENSORS; i++) {
-        uint8_t v = 0;
-        for (uint8_t b = 0; b < 8; b++) {
-            v = (uint8_t)((v << 1) | (r->raw[b] & 1u));
-            r->raw[b] = (uint8_t)(r->raw[b] >> 1);
-        }
+        uint8_t v;
+#ifdef __AVR__
+        __asm__("lsr %1\n\trol %0\n\t" "lsr %2\n\trol %0\n\t"
+                "lsr %3\n\trol %0\n\t" "lsr %4\n\trol %0\n\t"
+                "lsr %5\n\trol %0\n\t" "lsr %6\n\trol %0\n\t"
+                "lsr %7\n\trol %0\n\t" "lsr %8\n\trol %0"
+                : "=&r"(v), "+r"(r0), "+r"(r1), "+r"(r2), "+r"(r3), "+r"(r4), "+r"(r5),
+                  "+r"(r6), "+r"(r7));
+#else
+        v = (uint8_t)(((r0 & 1u) << 7) | ((r1 & 1u) << 6) | ((r2 & 1u) << 5) |
+                      ((r3 & 1u) << 4) | ((r4 & 1u) << 3) | ((r5 & 1u) << 2) |
+                      ((r6 & 1u) << 1) | (r7 & 1u));
+        r0 >>= 1; r1 >>= 1; r2 >>= 1; r3 >>= 1; r4 >>= 1; r5 >>= 1; r6 >>= 1; r7 >>= 1;
+#endif
         out[i] = v;
     }
 }

@@ -41,8 +41,11 @@
 #define FCT3065_WRITE_PROTECT_LOCK   0x00u
 
 /* Serial timing (PAW3204 datasheet; seed driver where noted). */
-#define FCT3065_T_SCLK_LOW_US   1.0  /* SCLK low half period (max SCLK 10 MHz; drivers use ~1 us) */
-#define FCT3065_T_SCLK_HIGH_US  1.0  /* SCLK high half period; SDIO sampled at its end */
+/* SCLK half periods: max SCLK is 10 MHz (50 ns halves); public drivers use ~1 us. Each half
+ * also costs ~4 cycles of port access, so 0.5 us gives ~0.75 us halves (~670 kHz) at 16 MHz.
+ * Raise both to 1.0 for slow level shifters (a BSS138 with 10k pull-ups rises in ~0.5 us). */
+#define FCT3065_T_SCLK_LOW_US   0.5  /* SCLK low half period */
+#define FCT3065_T_SCLK_HIGH_US  0.5  /* SCLK high half period; SDIO sampled at its end */
 #define FCT3065_T_HOLD_US       4.0  /* tHOLD >= 3 us: read address -> first data clock */
 #define FCT3065_T_RESYNC_US     2.0  /* tRESYNC >= 1 us: SCLK low pulse of a port resync */
 #define FCT3065_T_SIWTT_US      1700ul   /* tSIWTT: bus idle after resync, normal mode */
@@ -63,9 +66,9 @@ typedef struct {
 void fct3065_init_bus(void);
 /* Read register reg of every sensor. The bus is left idle (SCLK high, SDIO released). */
 void fct3065_read_all(uint8_t reg, fct3065_read_t *out);
-/* Every sensor's byte out of a lock-step read (destroys r; done after the bus transfer, so it
- * costs no bus time and no skew). */
-void fct3065_unpack(fct3065_read_t *r, uint8_t out[MP_N_SENSORS]);
+/* Every sensor's byte out of a lock-step read (done after the bus transfer, so it costs no
+ * bus time and no skew). */
+void fct3065_unpack(const fct3065_read_t *r, uint8_t out[MP_N_SENSORS]);
 /* Write value to register reg of every sensor. The caller keeps FCT3065_T_WRITE_RECOVERY_US
  * before the next access (the sampler does one write per tick, at its end). */
 void fct3065_write_all(uint8_t reg, uint8_t value);

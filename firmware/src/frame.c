@@ -3,13 +3,21 @@
 
 #include <string.h>
 
+#ifdef __AVR__
+#include <util/crc16.h>
+#endif
+
+/* Byte-at-a-time form of the bitwise CRC (no loop, no table): the same algorithm as
+ * avr-libc's _crc_xmodem_update (poly 0x1021, not reflected; the init value is the caller's),
+ * which the AVR build uses. */
 uint16_t mp_crc16_update(uint16_t crc, uint8_t byte)
 {
-    crc ^= (uint16_t)byte << 8;
-    for (uint8_t i = 0; i < 8; i++) {
-        crc = (crc & 0x8000u) ? (uint16_t)((crc << 1) ^ 0x1021u) : (uint16_t)(crc << 1);
-    }
-    return crc;
+#ifdef __AVR__
+    return _crc_xmodem_update(crc, byte); /* the same CRC, in hand-written asm */
+#endif
+    uint8_t x = (uint8_t)((crc >> 8) ^ byte);
+    x ^= (uint8_t)(x >> 4);
+    return (uint16_t)((crc << 8) ^ ((uint16_t)x << 12) ^ ((uint16_t)x << 5) ^ x);
 }
 
 uint16_t mp_crc16(const uint8_t *data, uint8_t len)

@@ -9,7 +9,6 @@
 #define RING_MASK ((uint16_t)(MP_TX_RING_SIZE - 1u))
 
 static uint8_t body[MP_BODY_MAX];
-static uint8_t wire[MP_BODY_MAX + 2u]; /* COBS adds 1 byte for bodies <= 254, then 0x00 */
 
 void mp_link_init(mp_link_t *l, void (*kick)(void))
 {
@@ -42,23 +41,39 @@ bool mp_link_put(mp_link_t *l, const uint8_t *bytes, uint8_t len)
 
 uint8_t *mp_link_payload(void) { return body + MP_HEADER_LEN; }
 
+/* Body, CRC and COBS in one pass straight into the ring: the frame is COBS(body) 0x00, whose
+ * length is exactly body + 2 for bodies <= 254 bytes (S2.1), so whether it fits is known
+ * before the first byte is written. */
 bool mp_link_send(mp_link_t *l, uint8_t type, uint8_t payload_len)
 {
     uint8_t n = mp_body_build(body, type, body + MP_HEADER_LEN, payload_len);
-    uint8_t w = mp_cobs_encode(body, n, wire);
-    wire[w++] = 0x00u;
-    return mp_link_put(l, wire, w);
-}
-
-int16_t mp_link_pop(mp_link_t *l)
-{
-    uint16_t tail = l->tail;
-    if (tail == l->head) {
-        return -1;
+    uint8_t wire_len = (uint8_t)(n + 2u);
+    if (mp_link_free(l) < wire_len) {
+        l->bytes_dropped += wire_len;
+        return false;
     }
-    uint8_t b = l->buf[tail];
-    l->tail = (uint16_t)((tail + 1u) & RING_MASK);
-    return b;
+    uint8_t *buf = l->buf;
+    uint16_t code_at = l->head;
+    uint16_t head = (uint16_t)((code_at + 1u) & RING_MASK);
+    uint8_t code = 1;
+    for (uint8_t i = 0; i < n; i++) {
+        uint8_t b = body[i];
+        if (b == 0) {
+            buf[code_at] = code;
+            code_at = head;
+            code = 1;
+        } else {
+            buf[head] = b;
+            code++; /* n <= 254, so a full 255 block can only end the body */
+        }
+        head = (uint16_t)((head + 1u) & RING_MASK);
+    }
+    buf[code_at] = code;
+    buf[head] = 0x00u;
+    head = (uint16_t)((head + 1u) & RING_MASK);
+    MP_ATOMIC(l->head = head;); /* publish the whole frame at once */
+    l->kick();
+    return true;
 }
 
 /* COBS-decode a copy of frame[0..len) and check it as a command. */

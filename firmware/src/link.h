@@ -28,8 +28,18 @@ uint8_t *mp_link_payload(void);
 bool mp_link_send(mp_link_t *l, uint8_t type, uint8_t payload_len);
 /* Queue raw bytes whole (the power-up delimiter of S2.4). */
 bool mp_link_put(mp_link_t *l, const uint8_t *bytes, uint8_t len);
-/* For the TX interrupt: next byte, or -1 when the ring is empty. */
-int16_t mp_link_pop(mp_link_t *l);
+/* For the TX interrupt: next byte, or -1 when the ring is empty. Inline: it runs once per
+ * byte (every 160 cycles at 1 Mbaud), so a call would cost the ISR its register saves. */
+static inline int16_t mp_link_pop(mp_link_t *l)
+{
+    uint16_t tail = l->tail;
+    if (tail == l->head) {
+        return -1;
+    }
+    uint8_t b = l->buf[tail];
+    l->tail = (uint16_t)((tail + 1u) & (MP_TX_RING_SIZE - 1u));
+    return b;
+}
 uint16_t mp_link_free(const mp_link_t *l);
 
 typedef struct {

@@ -10,7 +10,7 @@
 
 int main(void)
 {
-    board_init(app_tx_pop);
+    board_init();
     app_init(board_reset_cause(), board_tx_kick);
     for (;;) {
         uint32_t t_us;

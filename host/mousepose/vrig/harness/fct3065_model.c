@@ -30,8 +30,10 @@ void fct3065_model_plug(fct3065_model_t *m, int i, bool present, uint64_t t_ns)
     s->product_id2 = id2;
     s->quality = 0x40u;
     s->configuration = 0x01u; /* reset resolution: 1000 CPI */
-    /* Powered mid-transfer, the port counts from here: out of step until a resync. */
+    /* Powered mid-transfer, the port counts from here: out of step until a resync. Its timing
+     * is then no fault of the host's, so only a port in step checks it. */
     s->last_edge_ns = t_ns;
+    s->synced = t_ns - m->last_edge_ns > 50000u || t_ns == 0;
 }
 
 void fct3065_model_move(fct3065_model_t *m, int i, int32_t dx, int32_t dy)
@@ -93,17 +95,19 @@ static void sensor_edge(fct3065_model_sensor_t *s, bool rising, bool host_bit, u
 {
     if (t - s->last_edge_ns >= FCT3065_MODEL_T_SIWTT_NS) {
         s->nbits = 0; /* serial-port watchdog: idle resyncs the port */
+        s->synced = true;
     }
     s->last_edge_ns = t;
     if (!rising) {
         if (s->nbits == 0) {
             s->driving = false; /* a new transfer: the host owns SDIO */
-            if (s->after_write && t - s->write_done_ns < FCT3065_MODEL_T_WRITE_RECOVERY_NS) {
+            if (s->synced && s->after_write &&
+                t - s->write_done_ns < FCT3065_MODEL_T_WRITE_RECOVERY_NS) {
                 s->recovery_violations++;
             }
             s->after_write = false;
         } else if (s->nbits >= 8 && !s->write) {
-            if (s->nbits == 8 && t - s->addr_done_ns < FCT3065_MODEL_T_HOLD_NS) {
+            if (s->synced && s->nbits == 8 && t - s->addr_done_ns < FCT3065_MODEL_T_HOLD_NS) {
                 s->thold_violations++;
             }
             s->driving = true;
@@ -139,6 +143,7 @@ void fct3065_model_sclk(fct3065_model_t *m, bool level, uint8_t host_ddr, uint8_
         return; /* not an edge */
     }
     m->sclk = level;
+    m->last_edge_ns = t_ns;
     uint8_t lines = fct3065_model_sdio(m, host_ddr, host_port);
     for (int i = 0; i < m->n; i++) {
         fct3065_model_sensor_t *s = &m->s[i];

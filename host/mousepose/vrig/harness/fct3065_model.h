@@ -39,6 +39,7 @@ typedef struct {
     uint64_t addr_done_ns;
     uint64_t write_done_ns;
     bool after_write;
+    bool synced;            /* bit counting started at a transfer boundary */
     /* observations */
     uint64_t motion_latch_ns;  /* last MOTION_STATUS latch (8th address bit, rising edge) */
     uint32_t motion_latches;
@@ -50,6 +51,7 @@ typedef struct {
 typedef struct {
     int n;
     bool sclk;              /* current SCLK level */
+    uint64_t last_edge_ns;  /* last SCLK edge on the bus */
     bool pullups;           /* host pull-ups on released lines */
     fct3065_model_sensor_t s[FCT3065_MODEL_MAX];
 } fct3065_model_t;

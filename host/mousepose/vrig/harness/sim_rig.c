@@ -1,0 +1,223 @@
+/* See sim_rig.h. */
+#include "sim_rig.h"
+
+#include <stdlib.h>
+#include <string.h>
+
+#include <simavr/avr_ioport.h>
+#include <simavr/avr_uart.h>
+#include <simavr/sim_avr.h>
+#include <simavr/sim_elf.h>
+#include <simavr/sim_irq.h>
+#include <simavr/sim_time.h>
+
+#include "mousepose_config.h"
+
+#define STR_(x) #x
+#define STR(x) STR_(x)
+#define SDIO_PORT (STR(MP_SDIO_PORT_ID)[0])
+#define SCLK_PORT (STR(MP_SCLK_PORT_ID)[0])
+#define BUSY_PORT (STR(MP_BUSY_PORT_ID)[0])
+#define MOTION_EDGES (3u * 16u * 2u) /* MOTION_STATUS, DELTA_X, DELTA_Y: 16 bits, 2 edges */
+
+static uint64_t cycle_ns(const sim_rig_t *rig)
+{
+    return rig->avr->cycle * 1000000000ull / rig->f_cpu;
+}
+
+static void sdio_state(sim_rig_t *rig, uint8_t *ddr, uint8_t *port)
+{
+    avr_ioport_state_t st;
+    avr_ioctl(rig->avr, AVR_IOCTL_IOPORT_GETSTATE(SDIO_PORT), &st);
+    *ddr = (uint8_t)st.ddr;
+    *port = (uint8_t)st.port;
+}
+
+static sim_rig_tick_t *current_tick(sim_rig_t *rig)
+{
+    return rig->nticks ? &rig->ticks[rig->nticks - 1] : NULL;
+}
+
+/* SCLK pin: the models see real edges only (DDR writes re-raise the old level). */
+static void on_sclk(struct avr_irq_t *irq, uint32_t value, void *param)
+{
+    (void)irq;
+    sim_rig_t *rig = param;
+    bool level = value != 0;
+    if (level == rig->sclk) {
+        return;
+    }
+    rig->sclk = level;
+    uint8_t ddr, port;
+    sdio_state(rig, &ddr, &port);
+    uint64_t t = cycle_ns(rig);
+    uint32_t latches_before[FCT3065_MODEL_MAX];
+    for (int i = 0; i < rig->sensors.n; i++) latches_before[i] = rig->sensors.s[i].motion_latches;
+    fct3065_model_sclk(&rig->sensors, level, ddr, port, t);
+
+    /* Drive the SDIO pins with what the sensors put out. */
+    uint8_t driving = fct3065_model_driving(&rig->sensors);
+    uint8_t lines = fct3065_model_sdio(&rig->sensors, ddr, port);
+    for (int i = 0; i < rig->sensors.n; i++) {
+        if (driving & (1u << i)) {
+            avr_raise_irq(avr_io_getirq(rig->avr, AVR_IOCTL_IOPORT_GETIRQ(SDIO_PORT), i),
+                          (lines >> i) & 1u);
+        }
+    }
+
+    sim_rig_tick_t *tk = current_tick(rig);
+    if (!tk || !rig->busy) {
+        return;
+    }
+    if (tk->edges == 0) tk->first_edge = rig->avr->cycle;
+    tk->edges++;
+    tk->last_edge = rig->avr->cycle;
+    if (tk->edges == MOTION_EDGES) tk->motion_end = rig->avr->cycle;
+    for (int i = 0; i < rig->sensors.n; i++) {
+        if (rig->sensors.s[i].motion_latches != latches_before[i]) {
+            uint64_t at = rig->sensors.s[i].motion_latch_ns;
+            if (tk->latches == 0 || at < tk->latch_min_ns) tk->latch_min_ns = at;
+            if (tk->latches == 0 || at > tk->latch_max_ns) tk->latch_max_ns = at;
+            tk->latches++;
+        }
+    }
+}
+
+/* Busy probe: high for the work of one tick. */
+static void on_busy(struct avr_irq_t *irq, uint32_t value, void *param)
+{
+    (void)irq;
+    sim_rig_t *rig = param;
+    bool level = value != 0;
+    if (level == rig->busy) {
+        return;
+    }
+    rig->busy = level;
+    if (level) {
+        if (rig->nticks < SIM_RIG_MAX_TICKS) {
+            sim_rig_tick_t *tk = &rig->ticks[rig->nticks++];
+            memset(tk, 0, sizeof *tk);
+            tk->busy_start = rig->avr->cycle;
+        }
+    } else if (current_tick(rig)) {
+        current_tick(rig)->busy_end = rig->avr->cycle;
+    }
+}
+
+static void on_uart_byte(struct avr_irq_t *irq, uint32_t value, void *param)
+{
+    (void)irq;
+    sim_rig_t *rig = param;
+    if (rig->uart_len == rig->uart_cap) {
+        rig->uart_cap = rig->uart_cap ? 2 * rig->uart_cap : 65536;
+        rig->uart_out = realloc(rig->uart_out, rig->uart_cap);
+    }
+    rig->uart_out[rig->uart_len++] = (uint8_t)value;
+}
+
+/* The floor moves under every sensor once per millisecond. */
+static avr_cycle_count_t on_motion(struct avr_t *avr, avr_cycle_count_t when, void *param)
+{
+    (void)avr;
+    sim_rig_t *rig = param;
+    for (int i = 0; i < rig->sensors.n; i++) {
+        fct3065_model_move(&rig->sensors, i, rig->move_dx[i], rig->move_dy[i]);
+    }
+    return when + rig->f_cpu / 1000u;
+}
+
+bool sim_rig_init(sim_rig_t *rig, const char *elf_path, int n_sensors)
+{
+    memset(rig, 0, sizeof *rig);
+    elf_firmware_t fw;
+    memset(&fw, 0, sizeof fw);
+    if (elf_read_firmware(elf_path, &fw) != 0) {
+        fprintf(stderr, "sim_rig: cannot read %s\n", elf_path);
+        return false;
+    }
+    if (!fw.mmcu[0]) {
+        strcpy(fw.mmcu, "atmega2560");
+    }
+    if (!fw.frequency) {
+        fw.frequency = 16000000u;
+    }
+    rig->avr = avr_make_mcu_by_name(fw.mmcu);
+    if (!rig->avr) {
+        fprintf(stderr, "sim_rig: simavr has no %s\n", fw.mmcu);
+        return false;
+    }
+    avr_init(rig->avr);
+    avr_load_firmware(rig->avr, &fw);
+    rig->f_cpu = fw.frequency;
+    rig->avr->frequency = fw.frequency;
+
+    fct3065_model_init(&rig->sensors, n_sensors, MP_SDIO_PULLUPS != 0);
+    for (int i = 0; i < n_sensors; i++) {
+        fct3065_model_plug(&rig->sensors, i, true, 0);
+        rig->move_dx[i] = i + 1;
+        rig->move_dy[i] = -(i + 1);
+    }
+    rig->sclk = true;
+    avr_irq_register_notify(avr_io_getirq(rig->avr, AVR_IOCTL_IOPORT_GETIRQ(SCLK_PORT),
+                                          MP_SCLK_BIT), on_sclk, rig);
+    avr_irq_register_notify(avr_io_getirq(rig->avr, AVR_IOCTL_IOPORT_GETIRQ(BUSY_PORT),
+                                          MP_BUSY_BIT), on_busy, rig);
+
+    uint32_t flags = 0;
+    avr_ioctl(rig->avr, AVR_IOCTL_UART_GET_FLAGS('0'), &flags);
+    flags &= ~(uint32_t)(AVR_UART_FLAG_STDIO | AVR_UART_FLAG_POLL_SLEEP); /* ~15x faster */
+    avr_ioctl(rig->avr, AVR_IOCTL_UART_SET_FLAGS('0'), &flags);
+    avr_irq_register_notify(avr_io_getirq(rig->avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUTPUT),
+                            on_uart_byte, rig);
+    avr_cycle_timer_register(rig->avr, rig->f_cpu / 1000u, on_motion, rig);
+    return true;
+}
+
+void sim_rig_plug(sim_rig_t *rig, int sensor, bool present)
+{
+    fct3065_model_plug(&rig->sensors, sensor, present, cycle_ns(rig));
+}
+
+typedef struct {
+    sim_rig_t *rig;
+    uint8_t bytes[256];
+    size_t len;
+} pending_send_t;
+
+static avr_cycle_count_t on_send(struct avr_t *avr, avr_cycle_count_t when, void *param)
+{
+    (void)when;
+    pending_send_t *p = param;
+    avr_irq_t *in = avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_INPUT);
+    for (size_t i = 0; i < p->len; i++) {
+        avr_raise_irq(in, p->bytes[i]);
+    }
+    free(p);
+    return 0;
+}
+
+void sim_rig_send_at(sim_rig_t *rig, uint64_t cycle, const uint8_t *bytes, size_t len)
+{
+    pending_send_t *p = calloc(1, sizeof *p);
+    p->rig = rig;
+    p->len = len < sizeof p->bytes ? len : sizeof p->bytes;
+    memcpy(p->bytes, bytes, p->len);
+    avr_cycle_timer_register(rig->avr, cycle > rig->avr->cycle ? cycle - rig->avr->cycle : 1,
+                             on_send, p);
+}
+
+bool sim_rig_run(sim_rig_t *rig, uint64_t cycles)
+{
+    while (rig->avr->cycle < cycles) {
+        int state = avr_run(rig->avr);
+        if (state == cpu_Done || state == cpu_Crashed) {
+            fprintf(stderr, "sim_rig: CPU %s at cycle %llu\n",
+                    state == cpu_Done ? "stopped" : "crashed",
+                    (unsigned long long)rig->avr->cycle);
+            return false;
+        }
+    }
+    return true;
+}
+
+uint64_t sim_rig_cycle(const sim_rig_t *rig) { return rig->avr->cycle; }

@@ -1,0 +1,120 @@
+/*
+ * Firmware smoke run in simavr (firmware issue 3; the virtual-rig issue grows this):
+ *
+ *   smoke FIRMWARE.elf N_SENSORS CYCLES UART_OUT [--missing I]... [--send CYCLE HEX]...
+ *
+ * Boots the ELF with N modelled sensors (each moving i+1, -(i+1) counts per ms), runs CYCLES
+ * CPU cycles, writes every UART0 byte to UART_OUT and prints `key value` lines: the timing of
+ * the ticks in the second half of the run, measured in cycles from the busy-probe and SCLK pin
+ * edges, the MOTION_STATUS latch skew between sensors, and the datasheet-timing checks.
+ */
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "sim_rig.h"
+
+static sim_rig_t rig;
+
+typedef struct {
+    uint64_t min, max, sum;
+    uint32_t n;
+} stat_t;
+
+static void add(stat_t *s, uint64_t v)
+{
+    if (s->n == 0 || v < s->min) s->min = v;
+    if (s->n == 0 || v > s->max) s->max = v;
+    s->sum += v;
+    s->n++;
+}
+
+static void print_stat(const char *name, const stat_t *s)
+{
+    printf("%s_min %llu\n%s_max %llu\n%s_mean %.1f\n", name, (unsigned long long)s->min, name,
+           (unsigned long long)s->max, name, s->n ? (double)s->sum / s->n : 0.0);
+}
+
+static size_t unhex(const char *h, uint8_t *out, size_t cap)
+{
+    size_t n = strlen(h) / 2;
+    if (n > cap) n = cap;
+    for (size_t i = 0; i < n; i++) {
+        unsigned v;
+        if (sscanf(h + 2 * i, "%2x", &v) != 1) return i;
+        out[i] = (uint8_t)v;
+    }
+    return n;
+}
+
+int main(int argc, char **argv)
+{
+    if (argc < 5) {
+        fprintf(stderr, "usage: %s ELF N CYCLES UART_OUT [--missing I] [--send CYCLE HEX]\n",
+                argv[0]);
+        return 2;
+    }
+    int n = atoi(argv[2]);
+    uint64_t cycles = strtoull(argv[3], NULL, 0);
+    if (n < 1 || n > FCT3065_MODEL_MAX || !sim_rig_init(&rig, argv[1], n)) {
+        return 2;
+    }
+    int present = n;
+    for (int a = 5; a < argc; a++) {
+        if (!strcmp(argv[a], "--missing") && a + 1 < argc) {
+            sim_rig_plug(&rig, atoi(argv[++a]), false);
+            present--;
+        } else if (!strcmp(argv[a], "--send") && a + 2 < argc) {
+            uint8_t bytes[256];
+            uint64_t at = strtoull(argv[a + 1], NULL, 0);
+            sim_rig_send_at(&rig, at, bytes, unhex(argv[a + 2], bytes, sizeof bytes));
+            a += 2;
+        } else {
+            fprintf(stderr, "bad argument %s\n", argv[a]);
+            return 2;
+        }
+    }
+    bool ok = sim_rig_run(&rig, cycles);
+
+    FILE *f = fopen(argv[4], "wb");
+    if (!f || fwrite(rig.uart_out, 1, rig.uart_len, f) != rig.uart_len || fclose(f) != 0) {
+        fprintf(stderr, "cannot write %s\n", argv[4]);
+        return 2;
+    }
+
+    stat_t busy = {0}, bus = {0}, motion = {0}, edges = {0}, period = {0}, skew = {0};
+    uint64_t from = cycles / 2;
+    for (uint32_t i = 0; i < rig.nticks; i++) {
+        const sim_rig_tick_t *t = &rig.ticks[i];
+        if (t->busy_start < from || t->busy_end == 0) continue;
+        add(&busy, t->busy_end - t->busy_start);
+        add(&edges, t->edges);
+        if (i > 0) add(&period, t->busy_start - rig.ticks[i - 1].busy_start);
+        if (t->edges >= 96) {
+            add(&bus, t->last_edge - t->first_edge);
+            add(&motion, t->motion_end - t->first_edge);
+        }
+        if (t->latches == (uint32_t)present && present > 0) {
+            add(&skew, t->latch_max_ns - t->latch_min_ns);
+        }
+    }
+    uint32_t thold = 0, recovery = 0, contention = 0;
+    for (int i = 0; i < n; i++) {
+        thold += rig.sensors.s[i].thold_violations;
+        recovery += rig.sensors.s[i].recovery_violations;
+        contention += rig.sensors.s[i].contention;
+    }
+    printf("ran_ok %d\ncycles %llu\nf_cpu %u\nsensors %d\npresent %d\n", ok,
+           (unsigned long long)sim_rig_cycle(&rig), rig.f_cpu, n, present);
+    printf("ticks_total %u\nticks_measured %u\nuart_bytes %zu\n", rig.nticks, busy.n,
+           rig.uart_len);
+    print_stat("busy_cycles", &busy);
+    print_stat("bus_cycles", &bus);
+    print_stat("motion_read_cycles", &motion);
+    print_stat("edges_per_tick", &edges);
+    print_stat("tick_period_cycles", &period);
+    print_stat("latch_skew_ns", &skew);
+    printf("thold_violations %u\nrecovery_violations %u\ncontention %u\n", thold, recovery,
+           contention);
+    return ok ? 0 : 1;
+}

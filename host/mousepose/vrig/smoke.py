@@ -1,0 +1,68 @@
+"""Run the firmware ELF in simavr through the C harness (``harness/smoke.c``) and collect what
+came out of UART0 plus the harness's cycle-exact timing figures."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterable
+
+from .build import HARNESS_DIR, FIRMWARE_DIR, compile_host_program
+
+F_CPU_HZ = 16_000_000
+
+
+def build_harness() -> Path:
+    """The smoke harness, linked with Debian's libsimavr."""
+    return compile_host_program(
+        "vrig_smoke",
+        [HARNESS_DIR / "smoke.c", HARNESS_DIR / "sim_rig.c", HARNESS_DIR / "fct3065_model.c"],
+        include_dirs=[HARNESS_DIR, FIRMWARE_DIR / "include"],
+        libs=["simavr"],
+    )
+
+
+@dataclass
+class SmokeRun:
+    stats: dict[str, float]
+    uart: bytes
+
+    def cycles_to_us(self, cycles: float) -> float:
+        return cycles * 1e6 / self.stats.get("f_cpu", F_CPU_HZ)
+
+
+def ms_to_cycles(ms: float) -> int:
+    return int(ms * F_CPU_HZ / 1000)
+
+
+def run(
+    elf: Path,
+    n_sensors: int,
+    cycles: int,
+    *,
+    missing: Iterable[int] = (),
+    send: Iterable[tuple[int, bytes]] = (),
+    harness: Path | None = None,
+) -> SmokeRun:
+    """Boot ``elf`` with ``n_sensors`` modelled sensors (those in ``missing`` unplugged), feed
+    each ``(cycle, bytes)`` of ``send`` into UART0 at that cycle, run ``cycles`` cycles."""
+    harness = harness or build_harness()
+    with tempfile.TemporaryDirectory() as tmp:
+        uart_path = Path(tmp) / "uart.bin"
+        cmd = [str(harness), str(elf), str(n_sensors), str(cycles), str(uart_path)]
+        for i in missing:
+            cmd += ["--missing", str(i)]
+        for at, data in send:
+            cmd += ["--send", str(at), data.hex()]
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+        if proc.returncode != 0:
+            raise RuntimeError(f"harness failed ({proc.returncode}): {proc.stderr}")
+        uart = uart_path.read_bytes()
+    stats = {
+        m.group(1): float(m.group(2))
+        for m in re.finditer(r"^(\w+) (-?[\d.]+)$", proc.stdout, re.M)
+    }
+    return SmokeRun(stats=stats, uart=uart)

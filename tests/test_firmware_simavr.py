@@ -1,0 +1,135 @@
+"""The real firmware ELF (built offline with `pio run`) booted in simavr with modelled
+FCT3065 sensors on its pins (host/mousepose/vrig/harness): the UART stream is decoded with the
+host decoder, and the tick timing and inter-sensor skew are measured from pin edges in exact
+CPU cycles. The figures for N = 1, 3, 8 are written to build/firmware-figures.json."""
+
+from __future__ import annotations
+
+import binascii
+import json
+
+import pytest
+from cobs import cobs
+
+from mousepose.protocol import MsgType, Status, decode_bytes
+from mousepose.vrig import smoke
+from mousepose.vrig.build import BUILD_DIR, build_firmware, firmware_size
+
+BOOT_MS = 330  # power-up wait (tSIWTT from sleep, 320 ms) + probe + init writes
+TICK_CYCLES = 16_000  # 1 kHz at 16 MHz
+SENSOR_COUNTS = (1, 3, 8)
+
+
+@pytest.fixture(scope="module")
+def harness():
+    return smoke.build_harness()
+
+
+@pytest.fixture(scope="module")
+def elves():
+    return {n: build_firmware(build_flags=[f"-DMP_N_SENSORS={n}"]) for n in SENSOR_COUNTS}
+
+
+def _events(run):
+    events, _ = decode_bytes(run.uart)
+    return [e for e in events if e.status is not Status.INCOMPLETE]  # the run stops mid-frame
+
+
+def _command(mtype: int, tag: int, args: bytes = b"") -> bytes:
+    body = bytes([0x10, mtype, tag]) + args
+    body += binascii.crc_hqx(body, 0xFFFF).to_bytes(2, "little")
+    return cobs.encode(body) + b"\x00"
+
+
+def test_boots_with_info_then_a_valid_sample_stream(elves, harness):
+    run = smoke.run(elves[3], 3, smoke.ms_to_cycles(BOOT_MS + 170), harness=harness)
+    events = _events(run)
+    assert all(e.status is Status.OK for e in events), [e.status for e in events][:5]
+    info, samples = events[0], events[1:]
+    assert info.type is MsgType.INFO
+    f = info.fields
+    assert (f["n"], f["tick_hz"], f["frame_hz"], f["cpi"], f["baud"], f["wiring"]) == (
+        3, 1000, 1000, 1000, 1_000_000, 0)
+    assert f["reset_cause"] & 0x01  # simavr starts like a power-on
+    assert [(s["product_id1"], s["product_id2"]) for s in f["sensors"]] == [(0x30, 0x70)] * 3
+    assert len(samples) >= 150 and all(e.type is MsgType.SAMPLE for e in samples)
+    assert [e.fields["seq"] for e in samples] == list(range(len(samples)))
+    t = [e.fields["t_us"] for e in samples]
+    assert {b - a for a, b in zip(t, t[1:])} == {1000}
+    for e in samples[1:]:
+        assert all(s["status"] & 0x11 == 0x01 for s in e.fields["sensors"])  # OK, no FAULT
+    # The rig moves sensor i by (i+1, -(i+1)) counts every millisecond: cumulative counts
+    # follow exactly, with at most one step of phase between the rig's clock and the tick.
+    last = samples[-1].fields["sensors"]
+    for i, s in enumerate(last):
+        assert s["x_counts"] == -s["y_counts"]
+        assert s["x_counts"] % (i + 1) == 0
+        assert abs(s["x_counts"] // (i + 1) - len(samples)) <= 2
+        assert s["quality"] == 0x40
+    assert run.stats["thold_violations"] == run.stats["recovery_violations"] == 0
+    assert run.stats["contention"] == 0
+
+
+def test_missing_sensor_does_not_hang_boot_and_is_flagged(elves, harness):
+    run = smoke.run(elves[3], 3, smoke.ms_to_cycles(BOOT_MS + 60), missing=[1],
+                    harness=harness)
+    events = _events(run)
+    info = events[0]
+    assert info.type is MsgType.INFO
+    assert [s["product_id1"] for s in info.fields["sensors"]] == [0x30, 0, 0x30]
+    last = events[-1].fields["sensors"]
+    assert [s["status"] & 0x11 for s in last] == [0x01, 0x10, 0x01]  # OK, FAULT, OK
+    assert last[0]["x_counts"] > 0 and last[1]["x_counts"] == 0
+
+
+def test_commands_are_answered_and_bad_input_is_nakked(elves, harness):
+    at = smoke.ms_to_cycles(BOOT_MS + 20)
+    send = [
+        (at, _command(0x85, 7, (0xCAFEF00D).to_bytes(4, "little"))),  # PING
+        (at + 20_000, b"\x03\x10\x85\x01\x02\x00"),  # garbage: NAK, stream goes on
+        (at + 40_000, _command(0x82, 8, (250).to_bytes(2, "little"))),  # SET_FRAME_RATE 250
+        (at + 60_000, _command(0x82, 9, (300).to_bytes(2, "little"))),  # not a divisor
+        (at + 80_000, _command(0x86, 10)),  # GET_HEALTH
+    ]
+    run = smoke.run(elves[3], 3, at + smoke.ms_to_cycles(60), send=send, harness=harness)
+    events = _events(run)
+    assert all(e.status is Status.OK for e in events)
+    answers = [(e.type, e.fields) for e in events if e.type in (MsgType.ACK, MsgType.NAK)]
+    assert answers == [
+        (MsgType.ACK, {"tag": 7, "cmd": 0x85, "value": 0xCAFEF00D}),
+        (MsgType.NAK, {"tag": 0, "cmd": 0, "reason": 2}),
+        (MsgType.ACK, {"tag": 8, "cmd": 0x82, "value": 250}),
+        (MsgType.NAK, {"tag": 9, "cmd": 0x82, "reason": 7}),
+        (MsgType.ACK, {"tag": 10, "cmd": 0x86, "value": 0}),
+    ]
+    at_health = next(i for i, e in enumerate(events) if e.type is MsgType.HEALTH)
+    health = events[at_health].fields
+    assert health["bad_commands"] == 2
+    assert health["tick_overruns"] == 0 and health["frames_dropped"] == 0
+    produced = max(e.fields["seq"] for e in events[:at_health] if e.type is MsgType.SAMPLE) + 1
+    assert health["frames_sent"] + health["frames_dropped"] == produced  # S6.3.2
+    # After SET_FRAME_RATE 250 the SAMPLEs come every 4 ms.
+    samples = [e for e in events if e.type is MsgType.SAMPLE]
+    t = [e.fields["t_us"] for e in samples[-5:]]
+    assert {b - a for a, b in zip(t, t[1:])} == {4000}
+
+
+@pytest.mark.parametrize("n", SENSOR_COUNTS)
+def test_tick_budget_and_zero_skew(elves, harness, n):
+    run = smoke.run(elves[n], n, smoke.ms_to_cycles(BOOT_MS + 170), harness=harness)
+    st = run.stats
+    assert st["ran_ok"] == 1 and st["ticks_measured"] >= 80
+    # Every sensor latches MOTION_STATUS on the same SCLK edge (spec S7.3).
+    assert st["latch_skew_ns_max"] == 0
+    assert st["thold_violations"] == st["recovery_violations"] == st["contention"] == 0
+    # All sensors' motion registers read in <= 150 us (issue 3's goal), undisturbed by the UART.
+    assert st["motion_read_cycles_min"] <= 150 * 16
+    if n <= 3:
+        assert st["busy_cycles_max"] < TICK_CYCLES  # never late at 1 kHz with the full stream
+    figures = BUILD_DIR / "firmware-figures.json"
+    data = json.loads(figures.read_text()) if figures.exists() else {}
+    data[str(n)] = {
+        **{k: st[k] for k in st if k.endswith(("_min", "_max", "_mean"))},
+        **firmware_size(elves[n]),
+    }
+    figures.write_text(json.dumps(data, indent=1, sort_keys=True))
