@@ -22,6 +22,8 @@ COMMANDS = [
     "calibrate",
     "urdf",
     "run",
+    "conformance",
+    "flash",
 ]
 
 

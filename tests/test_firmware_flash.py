@@ -1,0 +1,78 @@
+"""`mousepose flash`: port problems are one-line UserErrors before any build; a good port gets
+the offline build uploaded by avrdude with the MEGA bootloader's settings."""
+
+from __future__ import annotations
+
+import os
+import stat
+
+import pytest
+
+from mousepose.cli import main
+
+
+def _run(capsys, *argv):
+    code = main(["flash", *argv])
+    err = capsys.readouterr().err.strip().splitlines()
+    return code, err
+
+
+def test_missing_port_is_one_clear_line(capsys):
+    code, err = _run(capsys, "--port", "/dev/ttyACM_nonexistent")
+    assert code == 2
+    assert len(err) == 1
+    assert "/dev/ttyACM_nonexistent not found" in err[0] and "plugged in" in err[0]
+
+
+def test_url_port_is_rejected(capsys):
+    code, err = _run(capsys, "--port", "vrig://3")
+    assert code == 2 and "not a URL" in err[0]
+
+
+@pytest.fixture
+def pty_port():
+    master, slave = os.openpty()
+    path = os.ttyname(slave)
+    yield path, slave
+    os.close(master)
+    try:
+        os.close(slave)
+    except OSError:
+        pass
+
+
+def test_busy_port_names_the_holder(capsys, pty_port):
+    path, _slave = pty_port  # this process holds the device open
+    code, err = _run(capsys, "--port", path)
+    assert code == 2 and len(err) == 1
+    assert "is busy" in err[0] and f"pid {os.getpid()}" in err[0]
+
+
+def test_free_port_builds_and_uploads_with_avrdude(capsys, pty_port, tmp_path, monkeypatch):
+    path, slave = pty_port
+    os.close(slave)  # free, but the device stays while the master side is open
+    record = tmp_path / "args"
+    fake = tmp_path / "avrdude"
+    fake.write_text(f"#!/bin/sh\nprintf '%s\\n' \"$@\" > {record}\n")
+    fake.chmod(fake.stat().st_mode | stat.S_IEXEC)
+    monkeypatch.setenv("PATH", f"{tmp_path}:{os.environ['PATH']}")
+    code = main(["flash", "--port", path])
+    assert code == 0, capsys.readouterr().err
+    args = record.read_text().split("\n")
+    assert args[:8] == ["-p", "atmega2560", "-c", "wiring", "-P", path, "-b", "115200"]
+    hex_arg = next(a for a in args if a.startswith("flash:w:"))
+    hex_path = hex_arg[len("flash:w:"):-len(":i")]
+    assert hex_path.endswith(".hex") and os.path.getsize(hex_path) > 1000
+    assert open(hex_path).read().startswith(":")  # Intel HEX
+
+
+def test_failed_upload_reports_avrdudes_last_line(capsys, pty_port, tmp_path, monkeypatch):
+    path, slave = pty_port
+    os.close(slave)
+    fake = tmp_path / "avrdude"
+    fake.write_text("#!/bin/sh\necho 'avrdude: stk500v2_getsync(): timeout communicating' >&2\n"
+                    "exit 1\n")
+    fake.chmod(fake.stat().st_mode | stat.S_IEXEC)
+    monkeypatch.setenv("PATH", f"{tmp_path}:{os.environ['PATH']}")
+    code, err = _run(capsys, "--port", path)
+    assert code == 2 and len(err) == 1 and "getsync" in err[0]
