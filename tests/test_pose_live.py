@@ -1,31 +1,66 @@
-"""Live (frame-at-a-time) estimator: same poses as the batch path without faults, and it
-excludes a faulty sensor causally."""
+"""Live (frame-at-a-time) estimator: same poses as the batch path without faults, independent
+of chunking, and it excludes a faulty sensor causally."""
 
 import numpy as np
+import pytest
 
 from mousepose import kinesim
 from mousepose.kinesim import Fault, FaultKind
-from mousepose.pose import EstimatorOptions, SensorState, estimate
+from mousepose.pose import EstimatorOptions, Reads, SensorState, estimate
 from mousepose.pose.live import LiveEstimator
 from mousepose.rig import load_rig
+
+
+def chunks(reads: Reads, sizes):
+    i = 0
+    for k in sizes:
+        sl = slice(i, min(i + k, reads.n_reads))
+        if sl.start >= reads.n_reads:
+            return
+        yield Reads(t_us=reads.t_us[sl], dx_counts=reads.dx_counts[sl], dy_counts=reads.dy_counts[sl],
+                    ok=reads.ok[sl], overflow=reads.overflow[sl], quality=reads.quality[sl])
+        i = sl.stop
+
+
+def feed_all(rig, reads, sizes):
+    live = LiveEstimator(rig)
+    parts = [live.feed(c) for c in chunks(reads, sizes)]
+    cat = lambda name: np.concatenate([getattr(p, name) for p in parts])  # noqa: E731
+    return {k: cat(k) for k in ("xy_mm", "yaw_rad", "sensor_state", "flags", "twist_cov")}
+
+
+@pytest.fixture(scope="module")
+def faulty_run():
+    rig = load_rig("rect4")
+    tr = kinesim.make("inverted_l")
+    run = kinesim.simulate(rig, tr, faults=[Fault(3, FaultKind.FROZEN, 1.0, 3.0),
+                                            Fault(1, FaultKind.UNPLUGGED, 6.0, 6.5)], seed=1)
+    return rig, tr, run
 
 
 def test_live_equals_batch_without_faults():
     rig = load_rig("paper3")
     run = kinesim.simulate(rig, kinesim.make("semicircle", radius_mm=100.0), seed=3)
     b = estimate(rig, run.reads())
-    live = LiveEstimator(rig).run(run.reads())
-    np.testing.assert_allclose(live.xy_mm, b.xy_mm, atol=1e-9)
-    np.testing.assert_allclose(live.yaw_rad, b.yaw_rad, atol=1e-12)
-    np.testing.assert_array_equal(live.sensor_state, b.sensor_state)
-    np.testing.assert_allclose(live.twist_cov, b.twist_cov, rtol=1e-9, atol=1e-15)
+    live = feed_all(rig, run.reads(), [1] * 300 + [7] * 100 + [10**6])
+    np.testing.assert_allclose(live["xy_mm"], b.xy_mm, atol=1e-9)
+    np.testing.assert_allclose(live["yaw_rad"], b.yaw_rad, atol=1e-12)
+    np.testing.assert_array_equal(live["sensor_state"], b.sensor_state)
+    np.testing.assert_allclose(live["twist_cov"], b.twist_cov, rtol=1e-9, atol=1e-15)
 
 
-def test_live_excludes_a_frozen_sensor_and_stays_near_the_ideal():
-    rig = load_rig("rect4")
-    tr = kinesim.make("inverted_l")
-    run = kinesim.simulate(rig, tr, faults=[Fault(3, FaultKind.FROZEN, 1.0, 3.0)], seed=1)
-    live = LiveEstimator(rig).run(run.reads())
+def test_chunking_does_not_change_the_result(faulty_run):
+    rig, _, run = faulty_run
+    rng = np.random.default_rng(0)
+    one = feed_all(rig, run.reads(), [1] * run.t_us.size)
+    many = feed_all(rig, run.reads(), rng.integers(1, 400, size=run.t_us.size))
+    for k in one:
+        np.testing.assert_allclose(many[k], one[k], atol=1e-9)
+
+
+def test_live_excludes_a_frozen_sensor_and_stays_near_the_ideal(faulty_run):
+    rig, tr, run = faulty_run
+    live = LiveEstimator(rig).feed(run.reads())
     moving = np.linalg.norm(tr.read_twists()[:, :2], axis=1) > 0.05
     during = run.faulty[:, 3] & moving
     assert np.mean(live.sensor_state[during, 3] == SensorState.INCONSISTENT) > 0.95

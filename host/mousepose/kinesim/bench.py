@@ -118,8 +118,9 @@ def throughput(n_sensors: int = 8, duration_s: float = 100.0, repeat: int = 3) -
     return {"frames": f, **{f"{k}_fps": f / v for k, v in best.items()}}
 
 
-def live_latency(n_frames: int = 3000) -> dict:
-    """Per-frame time of the live path (``LiveEstimator.step``), N = 8, with a fault."""
+def live_latency(n_frames: int = 3000, chunk: int = 10) -> dict:
+    """Per-frame time of the live path, N = 8, with a fault: one frame per call (``step``)
+    and ``chunk`` frames per call (``feed``, what a daemon does with what arrived)."""
     from ..pose.live import LiveEstimator
 
     rig = load_rig("ring8")
@@ -132,7 +133,17 @@ def live_latency(n_frames: int = 3000) -> dict:
         live.step(run.dx_counts[i], run.dy_counts[i], run.ok[i], run.overflow[i], run.quality[i],
                   t_us=int(run.t_us[i]))
         times[i] = time.perf_counter() - t0
-    return {"median_us": float(np.median(times) * 1e6), "p99_us": float(np.percentile(times, 99) * 1e6)}
+    reads = run.reads()
+    live = LiveEstimator(rig)
+    t0 = time.perf_counter()
+    for i in range(0, run.t_us.size, chunk):
+        sl = slice(i, i + chunk)
+        live.feed(type(reads)(t_us=reads.t_us[sl], dx_counts=reads.dx_counts[sl],
+                              dy_counts=reads.dy_counts[sl], ok=reads.ok[sl],
+                              overflow=reads.overflow[sl], quality=reads.quality[sl]))
+    chunked = (time.perf_counter() - t0) / run.t_us.size
+    return {"median_us": float(np.median(times) * 1e6), "p99_us": float(np.percentile(times, 99) * 1e6),
+            "chunk": chunk, "chunked_us": chunked * 1e6}
 
 
 def figures(out_dir: str) -> list[str]:
@@ -171,7 +182,8 @@ def main(argv=None) -> int:
     print(f"  decode {tp['decode_fps']:,.0f} frames/s   pose {tp['pose_fps']:,.0f} frames/s   "
           f"decode + pose {tp['total_fps']:,.0f} frames/s")
     lat = live_latency(1000 if args.quick else 3000)
-    print(f"live path, N = 8: {lat['median_us']:.0f} us per frame (median), {lat['p99_us']:.0f} us (p99)")
+    print(f"live path, N = 8: {lat['median_us']:.0f} us per frame one at a time (median; p99 "
+          f"{lat['p99_us']:.0f} us), {lat['chunked_us']:.0f} us per frame fed {lat['chunk']} at a time")
     seeds = (1,) if args.quick else (1, 2, 3)
     rows = accuracy(seeds=seeds)
     # the seed model's small-angle steps and previous-heading integration show at slower reads

@@ -1,10 +1,13 @@
-"""The live path: the same estimator one frame at a time (numpy only), for the daemon.
+"""The live path: the batch estimator's fit and tests, causally, as frames arrive (numpy only).
 
-``LiveEstimator.step`` takes one read (or one frame's counts) and returns the pose after it.
-It runs the same fit, weights, per-read and window consistency tests as the batch path
-(``mousepose.pose.estimator``), but causally: a window test looks at the last W reads only, so
-an exclusion applies from the read where the fault becomes visible (the batch path also
-reaches back). On data without faults both paths give the same poses.
+``LiveEstimator.feed(reads)`` takes the reads that arrived since the last call (one frame or a
+chunk) and returns their poses, continuing from the previous call; ``step(...)`` is the
+one-read convenience for it. Weights, fit and consistency tests are the batch path's
+(``mousepose.pose.estimator``), but a window test only looks at the last W reads, so an
+exclusion applies from the read where a fault becomes visible (the batch path also reaches
+back to the reads before it). On data without faults both paths give the same poses, and the
+result does not depend on how the reads are chunked. Feeding a chunk costs about as much as
+one read, so a daemon that hands over whatever arrived keeps up at any frame rate.
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ import numpy as np
 
 from . import se2
 from .estimator import (
+    Estimate,
     EstimatorOptions,
     Reads,
     SensorState,
@@ -23,8 +27,8 @@ from .estimator import (
     _max_exclusions,
     _prepare,
     _Tol,
+    _window_sums,
     _windows,
-    Estimate,
 )
 from .rig import Rig
 
@@ -49,10 +53,9 @@ class LiveEstimator:
         self._windows = _windows(self.opts)
         self._tols = {W: _Tol(rig, self.opts, W) for W in self._windows}
         self._tol1 = _Tol(rig, self.opts, 1)
-        h = max(self._windows, default=1)
-        self._u = np.zeros((h, n, 2))
-        self._usable = np.zeros((h, n), bool)
-        self._count = 0
+        self._keep = max(self._windows, default=1) - 1  # reads of history the windows need
+        self._hist_u = np.zeros((0, n, 2))
+        self._hist_usable = np.zeros((0, n), bool)
         self._prev_ok = np.ones(n, bool)
         self._L = rig.size_mm
         self._pos_n = rig.positions_mm / self._L
@@ -64,76 +67,69 @@ class LiveEstimator:
         """Back to the origin; the consistency history is cleared."""
         self.__init__(self.rig, self.opts)
 
-    def step(self, dx_counts, dy_counts, ok=None, overflow=None, quality=None,
-             gap_bridged: bool = False, t_us: int = 0) -> LiveStep:
-        n = self.rig.n_sensors
-        row = lambda a, dt=None: None if a is None else np.asarray(a, dt).reshape(1, n)  # noqa: E731
-        okr = np.ones((1, n), bool) if ok is None else row(ok, bool)
-        reads = Reads(t_us=np.array([t_us], np.int64), dx_counts=row(dx_counts, float),
-                      dy_counts=row(dy_counts, float), ok=okr, overflow=row(overflow, bool),
-                      quality=row(quality, float), gap_bridged=np.array([bool(gap_bridged)]))
+    def feed(self, reads: Reads) -> Estimate:
+        """Poses after each of ``reads`` (the reads since the previous call)."""
+        F, n = reads.n_reads, self.rig.n_sensors
         p = _prepare(self.rig, reads, self.opts)
         state = p.state
-        reentry = okr[0] & ~self._prev_ok & (state[0] == SensorState.USED)
-        state[0, reentry] = SensorState.REENTRY
-        self._prev_ok = okr[0].copy()
+        ok = np.ones((F, n), bool) if reads.ok is None else np.asarray(reads.ok, bool)
+        if F:
+            state[0, ok[0] & ~self._prev_ok & (state[0] == SensorState.USED)] = SensorState.REENTRY
+            self._prev_ok = ok[-1].copy()
         usable = state == SensorState.USED
-
-        h = self._u.shape[0]
-        k = self._count % h
-        self._u[k] = p.u[0]
-        self._usable[k] = usable[0]
-        self._count += 1
-        unresolved = np.zeros(1, bool)
+        pre_usable = usable.copy()
+        unresolved = np.zeros(F, bool)
         opts = self.opts
         if opts.robust and n >= 2:
             robust_ok = n >= 3
+            H = self._hist_u.shape[0]
+            U = np.concatenate([self._hist_u, p.u])
+            M = np.concatenate([self._hist_usable, pre_usable])
             for W in self._windows:
-                if self._count < W:
+                if U.shape[0] < W:
                     continue
-                idx = (k - np.arange(W)) % h
-                m = self._usable[idx].all(axis=0)[None]
-                s = self._u[idx].sum(axis=0)[None]
-                ex, un = _fde(self._pos_n, self._L, s, np.ones((1, n)), m, np.zeros(1),
-                              self._tols[W], self._max_excl, robust_ok)
-                ex &= usable
-                if usable.sum() - ex.sum() >= 2:
-                    state[ex] = SensorState.INCONSISTENT
-                    usable = state == SensorState.USED
-                elif ex.any():
-                    unresolved |= True
-                unresolved |= un
-            ex, un = _fde(self._pos_n, self._L, p.u, p.w, usable, np.zeros(1), self._tol1,
+                s, m = _window_sums(U, M, W)
+                win = H + np.arange(F) - (W - 1)  # the window ending at each new read
+                rows = np.flatnonzero(win >= 0)
+                ex, un = _fde(self._pos_n, self._L, s[win[rows]], np.ones((rows.size, n)),
+                              m[win[rows]], np.zeros(rows.size), self._tols[W],
+                              self._max_excl, robust_ok)
+                ex &= usable[rows]
+                starved = usable[rows].sum(axis=1) - ex.sum(axis=1) < 2
+                unresolved[rows[starved & ex.any(axis=1)]] = True
+                ex[starved] = False
+                r, c = np.nonzero(ex)
+                state[rows[r], c] = SensorState.INCONSISTENT
+                usable = state == SensorState.USED
+                unresolved[rows] |= un
+            ex, un = _fde(self._pos_n, self._L, p.u, p.w, usable, np.zeros(F), self._tol1,
                           self._max_excl, robust_ok)
             state[ex & usable] = SensorState.INCONSISTENT
             unresolved |= un
+            keep = min(self._keep, U.shape[0])
+            self._hist_u = U[U.shape[0] - keep:]
+            self._hist_usable = M[M.shape[0] - keep:]
         p.state = state
         fin = _finish(self.rig, p, unresolved, reads.gap_bridged)
-        xi = fin.twists[0]
-        t = se2.exp_translation(fin.twists)[0]
-        c, s_ = np.cos(self.yaw_rad), np.sin(self.yaw_rad)
-        self.xy_mm = self.xy_mm + np.array([c * t[0] - s_ * t[1], s_ * t[0] + c * t[1]])
-        self.yaw_rad = self.yaw_rad + float(xi[2])
-        return LiveStep(t_us=int(t_us), xy_mm=self.xy_mm.copy(), yaw_rad=self.yaw_rad, twist=xi,
-                        twist_cov=fin.cov[0], sensor_state=state[0].copy(), flags=int(fin.flags[0]),
-                        n_used=int(fin.n_used[0]))
+        xy, yaw = se2.integrate(fin.twists, start_xy_mm=self.xy_mm, start_yaw_rad=self.yaw_rad)
+        if F:
+            self.xy_mm, self.yaw_rad = xy[-1].copy(), float(yaw[-1])
+        return Estimate(t_us=np.asarray(reads.t_us), twists=fin.twists, xy_mm=xy, yaw_rad=yaw,
+                        sensor_state=state, flags=fin.flags, twist_cov=fin.cov,
+                        residual_mm=fin.residual_mm, n_used=fin.n_used)
 
-    def run(self, reads: Reads) -> Estimate:
-        """Step through a batch of reads (for comparisons with the batch path)."""
-        F = reads.n_reads
-        get = lambda a, i: None if a is None else a[i]  # noqa: E731
-        steps = [self.step(reads.dx_counts[i], reads.dy_counts[i], get(reads.ok, i),
-                           get(reads.overflow, i), get(reads.quality, i),
-                           bool(get(reads.gap_bridged, i)) if reads.gap_bridged is not None else False,
-                           int(reads.t_us[i])) for i in range(F)]
-        return Estimate(
-            t_us=np.asarray(reads.t_us),
-            twists=np.array([s.twist for s in steps]),
-            xy_mm=np.array([s.xy_mm for s in steps]),
-            yaw_rad=np.array([s.yaw_rad for s in steps]),
-            sensor_state=np.array([s.sensor_state for s in steps]),
-            flags=np.array([s.flags for s in steps], np.uint8),
-            twist_cov=np.array([s.twist_cov for s in steps]),
-            residual_mm=np.zeros((F, self.rig.n_sensors)),
-            n_used=np.array([s.n_used for s in steps]),
-        )
+    def step(self, dx_counts, dy_counts, ok=None, overflow=None, quality=None,
+             gap_bridged: bool = False, t_us: int = 0) -> LiveStep:
+        """One read: counts (N,) since the previous read, and its flags."""
+        n = self.rig.n_sensors
+
+        def row(a, dt):
+            return None if a is None else np.asarray(a, dt).reshape(1, n)
+
+        e = self.feed(Reads(t_us=np.array([t_us], np.int64), dx_counts=row(dx_counts, float),
+                            dy_counts=row(dy_counts, float), ok=row(ok, bool),
+                            overflow=row(overflow, bool), quality=row(quality, float),
+                            gap_bridged=np.array([bool(gap_bridged)])))
+        return LiveStep(t_us=int(t_us), xy_mm=e.xy_mm[0], yaw_rad=float(e.yaw_rad[0]),
+                        twist=e.twists[0], twist_cov=e.twist_cov[0], sensor_state=e.sensor_state[0],
+                        flags=int(e.flags[0]), n_used=int(e.n_used[0]))
