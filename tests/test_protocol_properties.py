@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pytest
 from cobs import cobs
 from construct import Array, FormatField, Rebuild, Renamed
 from hypothesis import HealthCheck, given, settings
@@ -139,28 +140,24 @@ def _ok_fields(events):
     return [(e.type, e.fields) for e in events if e.ok]
 
 
-@given(FRAMES, st.data())
-def test_flipped_bit_loses_only_the_frame_it_hits(msgs, data):
+def _flip_bit(wire: bytes, data) -> bytes:
+    pos = data.draw(st.integers(0, len(wire) - 2))  # inside the frame, not its delimiter
+    damaged = bytearray(wire)
+    damaged[pos] ^= 1 << data.draw(st.integers(0, 7))
+    return bytes(damaged)
+
+
+def _drop_byte(wire: bytes, data) -> bytes:
+    pos = data.draw(st.integers(0, len(wire) - 2))
+    return wire[:pos] + wire[pos + 1:]
+
+
+@pytest.mark.parametrize("damage", [_flip_bit, _drop_byte], ids=["flipped_bit", "dropped_byte"])
+@given(msgs=FRAMES, data=st.data())
+def test_damage_inside_a_frame_loses_only_that_frame(damage, msgs, data):
     wires = [encode_frame(t, f) for t, f in msgs]
     hit = data.draw(st.integers(0, len(wires) - 1))
-    pos = data.draw(st.integers(0, len(wires[hit]) - 2))  # inside the frame, not its delimiter
-    bit = data.draw(st.integers(0, 7))
-    damaged = bytearray(wires[hit])
-    damaged[pos] ^= 1 << bit
-    wires_bad = wires[:hit] + [bytes(damaged)] + wires[hit + 1:]
-
-    events, _ = decode_bytes(b"".join(wires_bad))
-
-    want = [(t, _order(t, f)) for i, (t, f) in enumerate(msgs) if i != hit]
-    assert _ok_fields(events) == want
-
-
-@given(FRAMES, st.data())
-def test_dropped_byte_loses_only_the_frame_it_hits(msgs, data):
-    wires = [encode_frame(t, f) for t, f in msgs]
-    hit = data.draw(st.integers(0, len(wires) - 1))
-    pos = data.draw(st.integers(0, len(wires[hit]) - 2))
-    wires[hit] = wires[hit][:pos] + wires[hit][pos + 1:]
+    wires[hit] = damage(wires[hit], data)
 
     events, _ = decode_bytes(b"".join(wires))
 
