@@ -1,13 +1,11 @@
-"""The daemon's live path: SAMPLE frames in, pose after each out, with the batch estimator's
-full fault detection.
+"""The daemon's live path: SAMPLE frames in (protocol/spec.md S6.1), pose after each out.
 
-Frames are buffered and estimated in micro-batches (the daemon steps every ~20 ms) together
-with the last ``context`` reads, so the sliding-window consistency tests see the past, and only
-the new reads' twists are integrated onto the running pose: the same maths as `mousepose
-replay`, and nothing is published before its batch is estimated. Measured here: 81 us/frame
-(N = 3) and 101 us/frame (N = 8) at 20-frame batches, a tenth of a 1 kHz frame period; the
-per-frame ``mousepose.pose.live.LiveEstimator`` gives the same poses on clean data but costs
-~530 us/frame, too close to the frame period for a 1 kHz stream on a small computer.
+This module is the glue between the wire and ``mousepose.pose.live.LiveEstimator``: it
+differences the cumulative counts modulo 2^32, turns status bits into the estimator's
+ok/overflow inputs, carries surface quality between QFRESH frames, and restarts the counts
+when the device reboots while the pose carries on. Frames are estimated in micro-batches (the
+daemon steps every ~20 ms): the estimator is causal, so a batch gives the same poses as frame
+by frame, at a fraction of the per-call overhead.
 """
 
 from __future__ import annotations
@@ -16,8 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .pose import EstimatorOptions, FrameFlag, Reads, Rig, SensorState, estimate
-from .pose import se2
+from .pose import EstimatorOptions, FrameFlag, Reads, Rig, SensorState
+from .pose.live import LiveEstimator
 from .protocol import ST_DXOVF, ST_DYOVF, ST_FAULT, ST_OK, ST_QFRESH, ST_REINIT
 
 WRAP32 = 1 << 32
@@ -42,18 +40,21 @@ class PoseStep:
 
 
 class LivePose:
-    def __init__(self, rig: Rig, options: EstimatorOptions | None = None, context: int = 256):
+    def __init__(self, rig: Rig, options: EstimatorOptions | None = None):
         self.rig = rig
-        self.opts = options or EstimatorOptions()
-        self.context = context
-        n = rig.n_sensors
-        self.xy_mm = np.zeros(2)
-        self.yaw_rad = 0.0
+        self.estimator = LiveEstimator(rig, options)
         self._last_counts: np.ndarray | None = None   # (N, 2) int64 cumulative
         self._last_t_us: int | None = None
-        self._quality = np.zeros(n, np.int64)
+        self._quality = np.zeros(rig.n_sensors, np.int64)
         self._rows: list[tuple] = []                   # pending frames
-        self._ctx: Reads | None = None                 # last `context` reads already used
+
+    @property
+    def xy_mm(self) -> np.ndarray:
+        return self.estimator.xy_mm
+
+    @property
+    def yaw_rad(self) -> float:
+        return self.estimator.yaw_rad
 
     def rebase(self, counts_zero: bool) -> None:
         """The device rebooted: its counts restart (from 0 when ``counts_zero``) and its
@@ -61,7 +62,6 @@ class LivePose:
         n = self.rig.n_sensors
         self._last_counts = np.zeros((n, 2), np.int64) if counts_zero else None
         self._last_t_us = None
-        self._ctx = None
 
     def add(self, t_us: int, sensors: list[dict], lost_before: int = 0) -> None:
         """One SAMPLE (``t_us`` unwrapped device time, ``sensors`` as decoded)."""
@@ -95,34 +95,10 @@ class LivePose:
             quality=np.array([r[6] for r in rows]) if self._quality.any() else None,
             gap_bridged=np.array([r[7] for r in rows]),
         )
-        ctx = self._ctx
-        reads = new if ctx is None or (ctx.quality is None) != (new.quality is None) \
-            else _concat(ctx, new)
-        est = estimate(self.rig, reads, self.opts)
-        k = new.n_reads
-        twists = est.twists[-k:]
-        xy, yaw = se2.integrate(twists, self.xy_mm, self.yaw_rad)
-        self.xy_mm, self.yaw_rad = xy[-1].copy(), float(yaw[-1])
-        self._ctx = _tail(reads, self.context)
-        return [PoseStep(int(new.t_us[j]), xy[j], float(yaw[j]), twists[j],
-                         int(rows[j][0] - rows[j][1]), est.twist_cov[-k + j],
-                         est.sensor_state[-k + j], int(est.flags[-k + j])) for j in range(k)]
-
-
-def _concat(a: Reads, b: Reads) -> Reads:
-    def cat(x, y):
-        return None if x is None or y is None else np.concatenate([x, y])
-    return Reads(t_us=cat(a.t_us, b.t_us), dx_counts=cat(a.dx_counts, b.dx_counts),
-                 dy_counts=cat(a.dy_counts, b.dy_counts), ok=cat(a.ok, b.ok),
-                 overflow=cat(a.overflow, b.overflow), quality=cat(a.quality, b.quality),
-                 gap_bridged=cat(a.gap_bridged, b.gap_bridged))
-
-
-def _tail(r: Reads, n: int) -> Reads:
-    def t(x):
-        return None if x is None else x[-n:]
-    return Reads(t_us=t(r.t_us), dx_counts=t(r.dx_counts), dy_counts=t(r.dy_counts), ok=t(r.ok),
-                 overflow=t(r.overflow), quality=t(r.quality), gap_bridged=t(r.gap_bridged))
+        est = self.estimator.feed(new)
+        return [PoseStep(int(new.t_us[j]), est.xy_mm[j], float(est.yaw_rad[j]), est.twists[j],
+                         int(rows[j][0] - rows[j][1]), est.twist_cov[j], est.sensor_state[j],
+                         int(est.flags[j])) for j in range(new.n_reads)]
 
 
 REASONS = {
