@@ -31,6 +31,9 @@
 /* High while a tick's work (bus reads, accumulation, framing) runs: scope/simavr budget probe. */
 #define MP_BUSY_PORT_ID B
 #define MP_BUSY_BIT     7
+/* High while the main loop frames and queues a message (PB6 = digital 12). */
+#define MP_FRAME_PROBE_PORT_ID B
+#define MP_FRAME_PROBE_BIT     6
 /* Enable the AVR's pull-ups on released SDIO lines, so a missing sensor reads 0xFF (S6.1.8). */
 #ifndef MP_SDIO_PULLUPS
 #define MP_SDIO_PULLUPS 1

@@ -4,6 +4,8 @@
 #include <stdbool.h>
 #include <string.h>
 
+#include "atomic_port.h"
+#include "frame.h"
 #include "link.h"
 #include "messages.h"
 #include "mousepose_config.h"
@@ -15,23 +17,38 @@
 /* Global, not in the struct below: the UART's TX interrupt reaches it at a fixed address. */
 mp_link_t app_tx_link;
 
+/* One SAMPLE's content, handed from the tick to the main loop. */
+typedef struct {
+    uint16_t seq;
+    uint32_t t_us;
+    sampler_frame_sensor_t sensor[MP_N_SENSORS];
+} snapshot_t;
+
 static struct {
+    /* owned by the tick (interrupt) */
     sampler_t sampler;
-    mp_cmd_rx_t rx;
-    uint8_t reset_cause;
-    bool streaming;       /* INFO sent, SAMPLEs flowing */
-    uint16_t frame_hz;
-    uint16_t frame_div;   /* ticks per SAMPLE */
     uint16_t frame_phase;
     uint16_t seq;
     uint32_t health_phase;
-    uint32_t t_us;        /* of the newest tick */
-    mp_health_t health;   /* counters only; per-sensor ones live in the sampler */
+    snapshot_t snap;
+    /* shared: written by one side, read by the other */
+    volatile bool snap_full;    /* tick -> main: snap holds a SAMPLE to frame */
+    volatile bool booted;       /* tick -> main: the boot probe is done, send INFO */
+    volatile bool streaming;    /* main -> tick: INFO sent, produce SAMPLEs */
+    volatile bool health_due;   /* tick -> main */
+    volatile uint16_t frame_div; /* main -> tick: ticks per SAMPLE */
+    volatile uint32_t t_us;     /* of the newest tick */
+    mp_health_t health;         /* counters; the tick's are updated with interrupts on */
+    /* owned by the main loop */
+    mp_cmd_rx_t rx;
+    uint8_t reset_cause;
+    uint16_t frame_hz;
 } app;
 
 void app_init(uint8_t reset_cause, void (*tx_kick)(void))
 {
     memset(&app, 0, sizeof app);
+    mp_crc16_init();
     app.reset_cause = reset_cause;
     app.frame_hz = MP_FRAME_HZ;
     app.frame_div = (uint16_t)(MP_TICK_HZ / MP_FRAME_HZ);
@@ -41,75 +58,112 @@ void app_init(uint8_t reset_cause, void (*tx_kick)(void))
     sampler_init(&app.sampler, MP_CPI);
 }
 
-
 static void send_info(void)
 {
     mp_info_t info = {
         .fw_major = MP_FW_MAJOR, .fw_minor = MP_FW_MINOR, .fw_patch = MP_FW_PATCH,
         .n = MP_N_SENSORS, .tick_hz = MP_TICK_HZ, .frame_hz = app.frame_hz,
-        .cpi = sampler_cpi(&app.sampler), .baud = MP_BAUD,
         .wiring = MP_WIRING_SHARED_CLOCK, .reset_cause = app.reset_cause,
-        .build_id = (uint32_t)MP_BUILD_ID,
+        .baud = MP_BAUD, .build_id = (uint32_t)MP_BUILD_ID,
     };
-    for (uint8_t i = 0; i < MP_N_SENSORS; i++) {
-        info.product_id1[i] = app.sampler.sensor[i].product_id1;
-        info.product_id2[i] = app.sampler.sensor[i].product_id2;
-    }
+    MP_ATOMIC(
+        info.cpi = sampler_cpi(&app.sampler);
+        for (uint8_t i = 0; i < MP_N_SENSORS; i++) {
+            info.product_id1[i] = app.sampler.sensor[i].product_id1;
+            info.product_id2[i] = app.sampler.sensor[i].product_id2;
+        });
     mp_link_send(&app_tx_link, MP_MSG_INFO, mp_encode_info(mp_link_payload(), &info));
 }
 
 static void send_health(void)
 {
-    mp_health_t *h = &app.health;
-    h->t_us = app.t_us;
-    h->tx_bytes_dropped = app_tx_link.bytes_dropped;
-    h->n = MP_N_SENSORS;
-    for (uint8_t i = 0; i < MP_N_SENSORS; i++) {
-        h->reinits[i] = app.sampler.sensor[i].reinits;
-        h->read_errors[i] = app.sampler.sensor[i].read_errors;
-    }
-    mp_link_send(&app_tx_link, MP_MSG_HEALTH, mp_encode_health(mp_link_payload(), h));
+    mp_health_t h;
+    MP_ATOMIC(
+        h = app.health;
+        h.t_us = app.t_us;
+        for (uint8_t i = 0; i < MP_N_SENSORS; i++) {
+            h.reinits[i] = app.sampler.sensor[i].reinits;
+            h.read_errors[i] = app.sampler.sensor[i].read_errors;
+        });
+    h.tx_bytes_dropped = app_tx_link.bytes_dropped;
+    h.n = MP_N_SENSORS;
+    mp_link_send(&app_tx_link, MP_MSG_HEALTH, mp_encode_health(mp_link_payload(), &h));
 }
 
+/* Main loop: the tick's snapshot becomes a frame. */
 static void send_sample(void)
 {
-    sampler_frame_sensor_t f[MP_N_SENSORS];
-    mp_sample_sensor_t out[MP_N_SENSORS];
-    sampler_take_frame(&app.sampler, f);
-    for (uint8_t i = 0; i < MP_N_SENSORS; i++) {
-        out[i].status = f[i].status;
-        out[i].x_counts = f[i].x_counts;
-        out[i].y_counts = f[i].y_counts;
-        out[i].quality = f[i].quality;
-    }
-    uint8_t len = mp_encode_sample(mp_link_payload(), app.seq++, app.t_us, MP_N_SENSORS, out);
-    if (mp_link_send(&app_tx_link, MP_MSG_SAMPLE, len)) {
-        app.health.frames_sent++;
-    } else {
-        app.health.frames_dropped++; /* seq moved on: the host sees the gap (S6.1.1) */
-    }
+    const snapshot_t *sn = &app.snap;
+    uint8_t len = mp_encode_sample(mp_link_payload(), sn->seq, sn->t_us, MP_N_SENSORS,
+                                   sn->sensor);
+    bool sent = mp_link_send(&app_tx_link, MP_MSG_SAMPLE, len);
+    app.snap_full = false;
+    MP_ATOMIC(
+        if (sent) {
+            app.health.frames_sent++;
+        } else {
+            app.health.frames_dropped++; /* seq moved on: the host sees the gap (S6.1.1) */
+        });
 }
 
-void app_tick(uint32_t t_us, uint8_t late)
+/* Tick: a SAMPLE is produced; if the main loop has not framed the last one yet, this one is
+ * dropped whole, and counted like a full transmit buffer (S7.5). */
+static void produce_sample(uint32_t t_us)
+{
+    uint16_t seq = app.seq++;
+    if (app.snap_full) {
+        sampler_frame_sensor_t discard[MP_N_SENSORS];
+        sampler_take_frame(&app.sampler, discard);
+        app.health.frames_dropped++;
+        return;
+    }
+    app.snap.seq = seq;
+    app.snap.t_us = t_us;
+    sampler_take_frame(&app.sampler, app.snap.sensor);
+    app.snap_full = true;
+}
+
+void app_tick(uint32_t t_us, uint8_t skipped)
 {
     app.t_us = t_us;
-    app.health.tick_overruns += late;
+    app.health.tick_overruns += skipped;
     app.health.ticks++;
     sampler_tick(&app.sampler);
     if (!app.streaming) {
-        if (!sampler_booted(&app.sampler)) {
-            return;
+        if (sampler_booted(&app.sampler)) {
+            app.booted = true; /* the main loop sends INFO, then starts the stream */
         }
-        send_info(); /* S6.2.1: after boot, before the first SAMPLE */
-        app.streaming = true;
-        app.frame_phase = 0;
+        return;
     }
     if (++app.frame_phase >= app.frame_div) {
         app.frame_phase = 0;
-        send_sample();
+        produce_sample(t_us);
     }
     if (++app.health_phase >= HEALTH_TICKS) {
         app.health_phase = 0;
+        app.health_due = true;
+    }
+}
+
+bool app_pending(void)
+{
+    return app.streaming ? (app.snap_full || app.health_due) : app.booted;
+}
+
+void app_poll(void)
+{
+    if (!app.streaming) {
+        if (app.booted) {
+            send_info(); /* S6.2.1: after boot, before the first SAMPLE */
+            MP_ATOMIC(app.frame_phase = 0; app.streaming = true;);
+        }
+        return;
+    }
+    if (app.snap_full) {
+        send_sample();
+    }
+    if (app.health_due) {
+        app.health_due = false;
         send_health();
     }
 }
@@ -121,16 +175,17 @@ static void answer(const mp_command_t *c, uint32_t value)
 
 static void reject(const mp_command_t *c, uint8_t reason)
 {
-    app.health.bad_commands++;
+    MP_ATOMIC(app.health.bad_commands++;);
     mp_link_send(&app_tx_link, MP_MSG_NAK,
                  mp_encode_nak(mp_link_payload(), c->tag, c->type, reason));
 }
 
 static void reset_counters(void)
 {
-    memset(&app.health, 0, sizeof app.health); /* S6.3.1: all of them, not seq or counts */
-    app_tx_link.bytes_dropped = 0;
-    sampler_reset_counters(&app.sampler);
+    MP_ATOMIC( /* S6.3.1: all of them, not seq or counts */
+        memset(&app.health, 0, sizeof app.health);
+        app_tx_link.bytes_dropped = 0;
+        sampler_reset_counters(&app.sampler););
 }
 
 static void execute(const mp_command_t *c)
@@ -146,17 +201,19 @@ static void execute(const mp_command_t *c)
             break;
         }
         app.frame_hz = (uint16_t)c->arg;
-        app.frame_div = (uint16_t)(MP_TICK_HZ / c->arg);
-        app.frame_phase = 0;
+        MP_ATOMIC(app.frame_div = (uint16_t)(MP_TICK_HZ / c->arg); app.frame_phase = 0;);
         answer(c, app.frame_hz);
         break;
-    case MP_CMD_SET_CPI:
-        if (!sampler_set_cpi(&app.sampler, (uint16_t)c->arg)) {
+    case MP_CMD_SET_CPI: {
+        bool ok;
+        MP_ATOMIC(ok = sampler_set_cpi(&app.sampler, (uint16_t)c->arg););
+        if (!ok) {
             reject(c, MP_NAK_OUT_OF_RANGE);
             break;
         }
         answer(c, c->arg);
         break;
+    }
     case MP_CMD_RESET_COUNTERS:
         reset_counters();
         answer(c, 0);

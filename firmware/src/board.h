@@ -9,14 +9,17 @@
 #include <stdint.h>
 
 void board_init(void);
+/* Starts the tick timer (after the application's own init, so no tick is late at boot):
+ * from then on app_tick() runs in the timer interrupt, with interrupts enabled so the UART
+ * keeps going. */
+void board_start_ticks(void);
 /* Spec S6.2 reset_cause bits of the reset that started this run. */
 uint8_t board_reset_cause(void);
-/* Blocks until the next tick; *t_us = device clock at that tick. Returns how many ticks
- * were missed before it (the previous tick's work overran). */
-uint8_t board_wait_tick(uint32_t *t_us);
 bool board_rx_byte(uint8_t *byte);
 void board_tx_kick(void);
-void board_busy(bool on);
+/* Frame probe pin: high while the main loop frames and queues (the tick has the busy pin). */
+void board_framing(bool on);
+/* Kicks the watchdog only if ticks ran since the last kick: a dead timer resets too. */
 void board_watchdog_kick(void);
 
 #endif

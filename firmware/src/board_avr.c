@@ -14,6 +14,8 @@
 #define MP_CAT(a, b) MP_CAT_(a, b)
 #define BUSY_PORT MP_CAT(PORT, MP_BUSY_PORT_ID)
 #define BUSY_DDR  MP_CAT(DDR, MP_BUSY_PORT_ID)
+#define FRAME_PORT MP_CAT(PORT, MP_FRAME_PROBE_PORT_ID)
+#define FRAME_DDR  MP_CAT(DDR, MP_FRAME_PROBE_PORT_ID)
 
 #define TIMER1_HZ (F_CPU / 8u) /* prescaler 8: 0.5 us resolution at 16 MHz */
 #define TICK_US   (1000000ul / MP_TICK_HZ)
@@ -23,7 +25,7 @@
 _Static_assert(F_CPU % (8ul * MP_BAUD) == 0, "MP_BAUD not exact at this F_CPU (U2X)");
 _Static_assert(TIMER1_HZ % MP_TICK_HZ == 0, "MP_TICK_HZ does not divide the timer clock");
 
-static volatile uint8_t ticks_pending;
+static volatile uint8_t ticks_run; /* wraps; the watchdog kick compares it */
 static volatile uint32_t tick_time_us;
 static volatile uint8_t rx_buf[RX_RING];
 static volatile uint8_t rx_head, rx_tail;
@@ -46,20 +48,75 @@ void board_early(void)
 
 ISR(WDT_vect) { wdt_mark = WDT_MARK; }
 
-ISR(TIMER1_COMPA_vect)
+/* The tick. NOBLOCK: interrupts are re-enabled at once, so the UART interrupts run during
+ * the bus transfers (they stretch SCLK phases, which the chips allow, never the sampling
+ * instant of one sensor against another). A compare match while a tick still runs is not
+ * nested: it is skipped and counted (tick_overruns); its motion stays in the chips. */
+ISR(TIMER1_COMPA_vect, ISR_NOBLOCK)
 {
+    static volatile bool running;
+    static uint8_t skipped;
     tick_time_us += TICK_US;
-    ticks_pending++;
+    if (running) {
+        skipped++;
+        return;
+    }
+    running = true;
+    BUSY_PORT |= _BV(MP_BUSY_BIT);
+    uint8_t late = skipped;
+    skipped = 0;
+    app_tick(tick_time_us, late);
+    ticks_run++;
+    BUSY_PORT &= (uint8_t)~_BV(MP_BUSY_BIT);
+    running = false;
 }
 
-ISR(USART0_UDRE_vect)
+/* Runs once per byte: every 160 cycles at 1 Mbaud, i.e. ~93 times per millisecond with N = 8,
+ * so it is written out to save and use only 4 registers (~50 cycles instead of ~75 for the C
+ * version, which saves 10 registers). Same logic as mp_link_pop(): send the next byte, or
+ * disable the interrupt when the ring is empty. */
+ISR(USART0_UDRE_vect, ISR_NAKED)
 {
-    int16_t b = mp_link_pop(&app_tx_link);
-    if (b < 0) {
-        UCSR0B &= (uint8_t)~_BV(UDRIE0);
-    } else {
-        UDR0 = (uint8_t)b;
-    }
+    __asm__ volatile(
+        "push r24\n\t"
+        "in r24, __SREG__\n\t"
+        "push r24\n\t"
+        "push r25\n\t"
+        "push r30\n\t"
+        "push r31\n\t"
+        "lds r30, %[tail]\n\t"
+        "lds r31, %[tail]+1\n\t"
+        "lds r24, %[head]\n\t"
+        "lds r25, %[head]+1\n\t"
+        "cp r24, r30\n\t"
+        "cpc r25, r31\n\t"
+        "breq 1f\n\t"
+        "movw r24, r30\n\t"
+        "subi r30, lo8(-(%[buf]))\n\t"
+        "sbci r31, hi8(-(%[buf]))\n\t"
+        "ld r30, Z\n\t"
+        "sts %[udr], r30\n\t"
+        "adiw r24, 1\n\t"
+        "andi r25, %[hmask]\n\t"
+        "sts %[tail]+1, r25\n\t"
+        "sts %[tail], r24\n\t"
+        "rjmp 2f\n"
+        "1:\n\t"
+        "lds r24, %[ucsrb]\n\t"
+        "andi r24, %[noudrie]\n\t"
+        "sts %[ucsrb], r24\n"
+        "2:\n\t"
+        "pop r31\n\t"
+        "pop r30\n\t"
+        "pop r25\n\t"
+        "pop r24\n\t"
+        "out __SREG__, r24\n\t"
+        "pop r24\n\t"
+        "reti\n\t"
+        ::[tail] "i"(&app_tx_link.tail), [head] "i"(&app_tx_link.head),
+          [buf] "i"(app_tx_link.buf), [udr] "n"(_SFR_MEM_ADDR(UDR0)),
+          [ucsrb] "n"(_SFR_MEM_ADDR(UCSR0B)), [hmask] "n"((MP_TX_RING_SIZE - 1u) >> 8),
+          [noudrie] "n"(0xFF & ~_BV(UDRIE0)));
 }
 
 ISR(USART0_RX_vect)
@@ -81,16 +138,12 @@ void board_init(void)
     wdt_mark = 0;
 
     BUSY_DDR |= _BV(MP_BUSY_BIT);
+    FRAME_DDR |= _BV(MP_FRAME_PROBE_BIT);
 
     UCSR0A = _BV(U2X0); /* before UBRR0: simavr derives the baud rate when UBRR0 is written */
     UBRR0 = UBRR_2X;
     UCSR0C = _BV(UCSZ01) | _BV(UCSZ00); /* 8N1 */
     UCSR0B = _BV(RXEN0) | _BV(TXEN0) | _BV(RXCIE0);
-
-    TCCR1A = 0;
-    TCCR1B = _BV(WGM12) | _BV(CS11); /* CTC on OCR1A, clk/8 */
-    OCR1A = (uint16_t)(TIMER1_HZ / MP_TICK_HZ - 1u);
-    TIMSK1 = _BV(OCIE1A);
 
     /* Interrupt then reset: 250 ms without a kick marks, 250 ms more resets. */
     wdt_enable(WDTO_250MS);
@@ -98,22 +151,16 @@ void board_init(void)
     sei();
 }
 
-uint8_t board_reset_cause(void) { return reset_cause; }
-
-uint8_t board_wait_tick(uint32_t *t_us)
+void board_start_ticks(void)
 {
-    uint8_t n;
-    do {
-        cli();
-        n = ticks_pending;
-        if (n) {
-            ticks_pending = 0;
-            *t_us = tick_time_us;
-        }
-        sei();
-    } while (!n);
-    return (uint8_t)(n - 1u);
+    TCCR1A = 0;
+    TCNT1 = 0;
+    OCR1A = (uint16_t)(TIMER1_HZ / MP_TICK_HZ - 1u);
+    TIMSK1 = _BV(OCIE1A);
+    TCCR1B = _BV(WGM12) | _BV(CS11); /* CTC on OCR1A, clk/8: starts counting */
 }
+
+uint8_t board_reset_cause(void) { return reset_cause; }
 
 bool board_rx_byte(uint8_t *byte)
 {
@@ -128,17 +175,22 @@ bool board_rx_byte(uint8_t *byte)
 
 void board_tx_kick(void) { UCSR0B |= _BV(UDRIE0); }
 
-void board_busy(bool on)
+void board_framing(bool on)
 {
     if (on) {
-        BUSY_PORT |= _BV(MP_BUSY_BIT);
+        FRAME_PORT |= _BV(MP_FRAME_PROBE_BIT);
     } else {
-        BUSY_PORT &= (uint8_t)~_BV(MP_BUSY_BIT);
+        FRAME_PORT &= (uint8_t)~_BV(MP_FRAME_PROBE_BIT);
     }
 }
 
 void board_watchdog_kick(void)
 {
+    static uint8_t ticks_seen;
+    if (ticks_run == ticks_seen) {
+        return;
+    }
+    ticks_seen = ticks_run;
     wdt_reset();
     if (!(WDTCSR & _BV(WDIE))) { /* the interrupt stage fired but we recovered */
         wdt_mark = 0;

@@ -3,28 +3,41 @@
 
 #include <string.h>
 
-#ifdef __AVR__
-#include <util/crc16.h>
-#endif
+#include <stdbool.h>
 
-/* Byte-at-a-time form of the bitwise CRC (no loop, no table): the same algorithm as
- * avr-libc's _crc_xmodem_update (poly 0x1021, not reflected; the init value is the caller's),
- * which the AVR build uses. */
+/* Table-driven: one lookup per byte (~12 cycles on the AVR, in RAM: 512 of its 8192 bytes).
+ * The table is the bitwise algorithm of S3.1 run on every byte value, built on first use. */
+static uint16_t crc_table[256];
+static bool crc_table_ready;
+
+void mp_crc16_init(void)
+{
+    for (uint16_t i = 0; i < 256u; i++) {
+        uint16_t crc = (uint16_t)(i << 8);
+        for (uint8_t b = 0; b < 8; b++) {
+            crc = (crc & 0x8000u) ? (uint16_t)((crc << 1) ^ 0x1021u) : (uint16_t)(crc << 1);
+        }
+        crc_table[i] = crc;
+    }
+    crc_table_ready = true;
+}
+
 uint16_t mp_crc16_update(uint16_t crc, uint8_t byte)
 {
-#ifdef __AVR__
-    return _crc_xmodem_update(crc, byte); /* the same CRC, in hand-written asm */
-#endif
-    uint8_t x = (uint8_t)((crc >> 8) ^ byte);
-    x ^= (uint8_t)(x >> 4);
-    return (uint16_t)((crc << 8) ^ ((uint16_t)x << 12) ^ ((uint16_t)x << 5) ^ x);
+    if (!crc_table_ready) {
+        mp_crc16_init();
+    }
+    return (uint16_t)((crc << 8) ^ crc_table[(uint8_t)(crc >> 8) ^ byte]);
 }
 
 uint16_t mp_crc16(const uint8_t *data, uint8_t len)
 {
+    if (!crc_table_ready) {
+        mp_crc16_init();
+    }
     uint16_t crc = 0xFFFFu;
     while (len--) {
-        crc = mp_crc16_update(crc, *data++);
+        crc = (uint16_t)((crc << 8) ^ crc_table[(uint8_t)(crc >> 8) ^ *data++]);
     }
     return crc;
 }

@@ -9,7 +9,9 @@
 
 #include "protocol.h"
 
-/* S3.1: poly 0x1021, init 0xFFFF, no reflection, no final XOR. */
+/* S3.1: poly 0x1021, init 0xFFFF, no reflection, no final XOR. Table-driven; the table is
+ * built by mp_crc16_init() (~30000 cycles: call it at init, not in a tick) or on first use. */
+void mp_crc16_init(void);
 uint16_t mp_crc16(const uint8_t *data, uint8_t len);
 uint16_t mp_crc16_update(uint16_t crc, uint8_t byte);
 

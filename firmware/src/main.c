@@ -12,16 +12,17 @@ int main(void)
 {
     board_init();
     app_init(board_reset_cause(), board_tx_kick);
-    for (;;) {
-        uint32_t t_us;
-        uint8_t late = board_wait_tick(&t_us);
-        board_busy(true);
-        app_tick(t_us, late);
+    board_start_ticks();
+    for (;;) { /* the ticks run in the timer interrupt */
+        if (app_pending()) {
+            board_framing(true);
+            app_poll();
+            board_framing(false);
+        }
         uint8_t byte;
         while (board_rx_byte(&byte)) {
             app_rx_byte(byte);
         }
-        board_busy(false);
         board_watchdog_kick();
     }
 }

@@ -12,6 +12,7 @@
 #include <stdbool.h>
 #include <stdint.h>
 
+#include "messages.h"
 #include "mousepose_config.h"
 
 typedef struct {
@@ -25,13 +26,8 @@ typedef struct {
     uint32_t read_errors; /* ticks in which this sensor could not be read */
 } sampler_sensor_t;
 
-/* What one SAMPLE carries per sensor. */
-typedef struct {
-    uint8_t status;
-    int32_t x_counts;
-    int32_t y_counts;
-    uint8_t quality;
-} sampler_frame_sensor_t;
+/* What one SAMPLE carries per sensor (spec S6.1). */
+typedef mp_sample_sensor_t sampler_frame_sensor_t;
 
 typedef struct {
     sampler_sensor_t sensor[MP_N_SENSORS];

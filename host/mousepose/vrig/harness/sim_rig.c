@@ -18,6 +18,7 @@
 #define SDIO_PORT (STR(MP_SDIO_PORT_ID)[0])
 #define SCLK_PORT (STR(MP_SCLK_PORT_ID)[0])
 #define BUSY_PORT (STR(MP_BUSY_PORT_ID)[0])
+#define FRAME_PORT (STR(MP_FRAME_PROBE_PORT_ID)[0])
 #define MOTION_EDGES (3u * 16u * 2u) /* MOTION_STATUS, DELTA_X, DELTA_Y: 16 bits, 2 edges */
 
 static uint64_t cycle_ns(const sim_rig_t *rig)
@@ -104,6 +105,27 @@ static void on_busy(struct avr_irq_t *irq, uint32_t value, void *param)
     }
 }
 
+/* Frame probe: high while the main loop frames and queues messages. */
+static void on_framing(struct avr_irq_t *irq, uint32_t value, void *param)
+{
+    (void)irq;
+    sim_rig_t *rig = param;
+    bool level = value != 0;
+    if (level == rig->framing) {
+        return;
+    }
+    rig->framing = level;
+    if (level) {
+        rig->framing_since = rig->avr->cycle;
+        return;
+    }
+    uint64_t d = rig->avr->cycle - rig->framing_since;
+    if (rig->framing_n == 0 || d < rig->framing_min) rig->framing_min = d;
+    if (d > rig->framing_max) rig->framing_max = d;
+    rig->framing_sum += d;
+    rig->framing_n++;
+}
+
 static void on_uart_byte(struct avr_irq_t *irq, uint32_t value, void *param)
 {
     (void)irq;
@@ -162,6 +184,8 @@ bool sim_rig_init(sim_rig_t *rig, const char *elf_path, int n_sensors)
                                           MP_SCLK_BIT), on_sclk, rig);
     avr_irq_register_notify(avr_io_getirq(rig->avr, AVR_IOCTL_IOPORT_GETIRQ(BUSY_PORT),
                                           MP_BUSY_BIT), on_busy, rig);
+    avr_irq_register_notify(avr_io_getirq(rig->avr, AVR_IOCTL_IOPORT_GETIRQ(FRAME_PORT),
+                                          MP_FRAME_PROBE_BIT), on_framing, rig);
 
     uint32_t flags = 0;
     avr_ioctl(rig->avr, AVR_IOCTL_UART_GET_FLAGS('0'), &flags);

@@ -17,6 +17,9 @@
 struct avr_t;
 
 #define SIM_RIG_MAX_TICKS 8192
+/* ATmega2560 vector number of TIMER1_COMPA, the firmware's tick: counting its ISRs gives the
+ * device clock (t_us = ISRs since reset x tick period) without reading firmware RAM. */
+#define SIM_RIG_TICK_VECTOR 17
 
 /* One tick, as seen on the pins: busy probe high..low, the SCLK edges inside it. */
 typedef struct {
@@ -27,7 +30,11 @@ typedef struct {
     uint32_t latches;
 } sim_rig_tick_t;
 
-typedef struct {
+typedef struct sim_rig sim_rig_t;
+/* Called when a tick's busy probe falls (its work done). */
+typedef void (*sim_rig_tick_fn)(sim_rig_t *rig, void *ctx);
+
+struct sim_rig {
     struct avr_t *avr;
     uint32_t f_cpu;
     fct3065_model_t sensors;
@@ -37,10 +44,27 @@ typedef struct {
     uint8_t *uart_out;
     size_t uart_len, uart_cap;
     /* probes */
-    bool sclk, busy;
+    bool sclk, busy, framing;
+    uint64_t framing_since;
+    uint64_t framing_min, framing_max, framing_sum; /* main-loop framing pulses, cycles */
+    uint32_t framing_n;
     sim_rig_tick_t ticks[SIM_RIG_MAX_TICKS];
     uint32_t nticks;
-} sim_rig_t;
+    /* Truth for exactness tests, per sensor: the sum of every delta the chip latched on a
+     * MOTION_STATUS read (what a perfect firmware adds up, mod 2^32) and of the motion fed
+     * in while plugged (differs from it only by what saturation lost). */
+    uint32_t reported_x[FCT3065_MODEL_MAX], reported_y[FCT3065_MODEL_MAX];
+    uint32_t fed_x[FCT3065_MODEL_MAX], fed_y[FCT3065_MODEL_MAX];
+    /* Device clock: TIMER1_COMPA ISRs run since the last reset, and at the current tick's
+     * start (the firmware's t_us of that tick is this times the tick period). */
+    uint32_t isr_ticks, tick_isr_ticks;
+    bool isr_pending;
+    uint64_t first_isr_cycle;   /* first ISR after the first power-up (0: none yet) */
+    uint32_t resets;            /* avr resets done by sim_rig_reset */
+    uint32_t uart_flags;
+    sim_rig_tick_fn on_tick_end;
+    void *tick_ctx;
+};
 
 /* Loads the ELF; n sensors on the bus, all plugged in. false (message on stderr) on failure. */
 bool sim_rig_init(sim_rig_t *rig, const char *elf_path, int n_sensors);
@@ -50,5 +74,10 @@ void sim_rig_send_at(sim_rig_t *rig, uint64_t cycle, const uint8_t *bytes, size_
 /* Runs until the cycle counter reaches `cycles`; false if the CPU crashed or stopped. */
 bool sim_rig_run(sim_rig_t *rig, uint64_t cycles);
 uint64_t sim_rig_cycle(const sim_rig_t *rig);
+/* Floor motion under sensor i, in counts (lost while it is unplugged, as on a real chip). */
+void sim_rig_move(sim_rig_t *rig, int sensor, int32_t dx, int32_t dy);
+/* External reset (the reset pin): the firmware reboots with EXTRF set; sensors stay powered.
+ * Cycle timers are cleared by simavr (sim_rig_send_at's pending bytes are lost). */
+void sim_rig_reset(sim_rig_t *rig);
 
 #endif

@@ -6,7 +6,8 @@
  * Boots the ELF with N modelled sensors (each moving i+1, -(i+1) counts per ms), runs CYCLES
  * CPU cycles, writes every UART0 byte to UART_OUT and prints `key value` lines: the timing of
  * the ticks in the second half of the run, measured in cycles from the busy-probe and SCLK pin
- * edges, the MOTION_STATUS latch skew between sensors, and the datasheet-timing checks.
+ * edges (the tick runs in the timer interrupt), the main loop's framing time per pass (frame
+ * probe pin), the MOTION_STATUS latch skew between sensors, and the datasheet-timing checks.
  */
 #include <stdio.h>
 #include <stdlib.h>
@@ -114,6 +115,9 @@ int main(int argc, char **argv)
     print_stat("edges_per_tick", &edges);
     print_stat("tick_period_cycles", &period);
     print_stat("latch_skew_ns", &skew);
+    printf("framing_cycles_min %llu\nframing_cycles_max %llu\nframing_cycles_mean %.1f\n",
+           (unsigned long long)rig.framing_min, (unsigned long long)rig.framing_max,
+           rig.framing_n ? (double)rig.framing_sum / rig.framing_n : 0.0);
     printf("thold_violations %u\nrecovery_violations %u\ncontention %u\n", thold, recovery,
            contention);
     return ok ? 0 : 1;
