@@ -59,25 +59,32 @@ static void sensor_fault(sampler_t *s, uint8_t i)
     }
 }
 
+/* MOTION_STATUS bits -> SAMPLE status bits: MOT 0x80 -> MOTION 0x02, DYOVF 0x10 -> DYOVF
+ * 0x08, DXOVF 0x08 -> DXOVF 0x04. */
+_Static_assert(FCT3065_MOTION_MOT >> 6 == MP_ST_MOTION && FCT3065_MOTION_DYOVF >> 1 == MP_ST_DYOVF &&
+                   FCT3065_MOTION_DXOVF >> 1 == MP_ST_DXOVF, "status bit mapping");
+#define MOTION_FLAGS(st) ((uint8_t)((((st) >> 1) & (MP_ST_DXOVF | MP_ST_DYOVF)) | \
+                                    (((st) >> 6) & MP_ST_MOTION)))
+
+/* Loops walk a mask down bit by bit: `1 << i` is a loop of its own on the AVR. */
 static void accumulate(sampler_t *s, const uint8_t *st, const uint8_t *dx, const uint8_t *dy)
 {
-    for (uint8_t i = 0; i < MP_N_SENSORS; i++) {
-        if (!(s->ok_mask & (1u << i))) {
+    uint8_t ok = s->ok_mask;
+    sampler_sensor_t *p = s->sensor;
+    for (uint8_t i = 0; i < MP_N_SENSORS; i++, p++, ok >>= 1) {
+        if (!(ok & 1u)) {
             continue;
         }
         /* An unplugged line reads all ones through the pull-up; no chip reports MOT with
          * both overflows and a delta of -1 on both axes. */
-        if (st[i] == 0xFFu && dx[i] == 0xFFu && dy[i] == 0xFFu) {
+        if ((st[i] & dx[i] & dy[i]) == 0xFFu) {
             sensor_fault(s, i);
             continue;
         }
-        sampler_sensor_t *p = &s->sensor[i];
         /* Never filter on the whole status byte: overflow still adds the saturated delta. */
         p->x_counts = (int32_t)((uint32_t)p->x_counts + (uint32_t)(int32_t)(int8_t)dx[i]);
         p->y_counts = (int32_t)((uint32_t)p->y_counts + (uint32_t)(int32_t)(int8_t)dy[i]);
-        if (st[i] & FCT3065_MOTION_MOT) p->status |= MP_ST_MOTION;
-        if (st[i] & FCT3065_MOTION_DXOVF) p->status |= MP_ST_DXOVF;
-        if (st[i] & FCT3065_MOTION_DYOVF) p->status |= MP_ST_DYOVF;
+        p->status |= MOTION_FLAGS(st[i]);
     }
 }
 
@@ -161,13 +168,15 @@ static void check_id_or_quality(sampler_t *s)
     uint8_t quality = s->check_quality;
     s->check_quality = (uint8_t)!quality;
     read_sensors(quality ? FCT3065_REG_IMAGE_QUALITY : FCT3065_REG_PRODUCT_ID1, v);
-    for (uint8_t i = 0; i < MP_N_SENSORS; i++) {
-        if (!(s->ok_mask & (1u << i))) {
+    uint8_t ok = s->ok_mask;
+    sampler_sensor_t *p = s->sensor;
+    for (uint8_t i = 0; i < MP_N_SENSORS; i++, p++, ok >>= 1) {
+        if (!(ok & 1u)) {
             continue;
         }
         if (quality) {
-            s->sensor[i].quality = v[i];
-            s->sensor[i].status |= MP_ST_QFRESH;
+            p->quality = v[i];
+            p->status |= MP_ST_QFRESH;
         } else if (!fct3065_product_id_ok(v[i])) {
             sensor_fault(s, i);
         }
@@ -217,10 +226,11 @@ static void note_not_ok(sampler_t *s)
     if (!s->booted) {
         return;
     }
-    for (uint8_t i = 0; i < MP_N_SENSORS; i++) {
-        if (not_ok & (1u << i)) {
-            s->sensor[i].read_errors++;
-            s->sensor[i].status |= MP_ST_FAULT;
+    sampler_sensor_t *p = s->sensor;
+    for (uint8_t i = 0; not_ok; i++, p++, not_ok >>= 1) {
+        if (not_ok & 1u) {
+            p->read_errors++;
+            p->status |= MP_ST_FAULT;
         }
     }
 }
@@ -245,16 +255,17 @@ void sampler_tick(sampler_t *s)
 
 void sampler_take_frame(sampler_t *s, sampler_frame_sensor_t out[MP_N_SENSORS])
 {
-    for (uint8_t i = 0; i < MP_N_SENSORS; i++) {
-        sampler_sensor_t *p = &s->sensor[i];
+    uint8_t notok = s->notok_mask;
+    sampler_sensor_t *p = s->sensor;
+    for (uint8_t i = 0; i < MP_N_SENSORS; i++, p++, out++, notok >>= 1) {
         uint8_t st = p->status;
-        if (!(st & MP_ST_FAULT) && !(s->notok_mask & (1u << i))) {
+        if (!(st & MP_ST_FAULT) && !(notok & 1u)) {
             st |= MP_ST_OK;
         }
-        out[i].status = st;
-        out[i].x_counts = p->x_counts;
-        out[i].y_counts = p->y_counts;
-        out[i].quality = p->quality;
+        out->status = st;
+        out->x_counts = p->x_counts;
+        out->y_counts = p->y_counts;
+        out->quality = p->quality;
         p->status = 0;
     }
     s->notok_mask = 0;

@@ -8,7 +8,9 @@
 #include <simavr/avr_uart.h>
 #include <simavr/sim_avr.h>
 #include <simavr/sim_elf.h>
+#include <simavr/sim_interrupts.h>
 #include <simavr/sim_irq.h>
+#include <simavr/sim_regbit.h>
 #include <simavr/sim_time.h>
 
 #include "mousepose_config.h"
@@ -39,22 +41,39 @@ static sim_rig_tick_t *current_tick(sim_rig_t *rig)
     return rig->nticks ? &rig->ticks[rig->nticks - 1] : NULL;
 }
 
-/* SCLK pin: the models see real edges only (DDR writes re-raise the old level). */
+/* Pin callbacks act on real edges only: DDR writes re-raise a pin's old level. */
+static bool edge(bool *state, uint32_t value)
+{
+    bool level = value != 0;
+    if (level == *state) {
+        return false;
+    }
+    *state = level;
+    return true;
+}
+
+/* SCLK pin: every edge goes to the sensor models. */
 static void on_sclk(struct avr_irq_t *irq, uint32_t value, void *param)
 {
     (void)irq;
     sim_rig_t *rig = param;
-    bool level = value != 0;
-    if (level == rig->sclk) {
+    if (!edge(&rig->sclk, value)) {
         return;
     }
-    rig->sclk = level;
+    bool level = rig->sclk;
     uint8_t ddr, port;
     sdio_state(rig, &ddr, &port);
     uint64_t t = cycle_ns(rig);
     uint32_t latches_before[FCT3065_MODEL_MAX];
     for (int i = 0; i < rig->sensors.n; i++) latches_before[i] = rig->sensors.s[i].motion_latches;
     fct3065_model_sclk(&rig->sensors, level, ddr, port, t);
+    for (int i = 0; i < rig->sensors.n; i++) {
+        if (rig->sensors.s[i].motion_latches != latches_before[i]) {
+            /* the deltas this read latched: what the firmware should add up */
+            rig->reported_x[i] += (uint32_t)(int32_t)rig->sensors.s[i].delta_x;
+            rig->reported_y[i] += (uint32_t)(int32_t)rig->sensors.s[i].delta_y;
+        }
+    }
 
     /* Drive the SDIO pins with what the sensors put out. */
     uint8_t driving = fct3065_model_driving(&rig->sensors);
@@ -89,19 +108,39 @@ static void on_busy(struct avr_irq_t *irq, uint32_t value, void *param)
 {
     (void)irq;
     sim_rig_t *rig = param;
-    bool level = value != 0;
-    if (level == rig->busy) {
+    if (!edge(&rig->busy, value)) {
         return;
     }
-    rig->busy = level;
-    if (level) {
+    if (rig->busy) {
         if (rig->nticks < SIM_RIG_MAX_TICKS) {
             sim_rig_tick_t *tk = &rig->ticks[rig->nticks++];
             memset(tk, 0, sizeof *tk);
             tk->busy_start = rig->avr->cycle;
         }
-    } else if (current_tick(rig)) {
-        current_tick(rig)->busy_end = rig->avr->cycle;
+        rig->tick_isr_ticks = rig->isr_ticks;
+    } else {
+        if (current_tick(rig)) {
+            current_tick(rig)->busy_end = rig->avr->cycle;
+        }
+        if (rig->on_tick_end) {
+            rig->on_tick_end(rig, rig->tick_ctx);
+        }
+    }
+}
+
+/* The tick timer's vector: pending 1 when raised, 0 when the CPU takes it (its ISR runs). */
+static void on_tick_isr(struct avr_irq_t *irq, uint32_t value, void *param)
+{
+    (void)irq;
+    sim_rig_t *rig = param;
+    if (value) {
+        rig->isr_pending = true;
+    } else if (rig->isr_pending) {
+        rig->isr_pending = false;
+        rig->isr_ticks++;
+        if (!rig->first_isr_cycle) {
+            rig->first_isr_cycle = rig->avr->cycle;
+        }
     }
 }
 
@@ -110,12 +149,10 @@ static void on_framing(struct avr_irq_t *irq, uint32_t value, void *param)
 {
     (void)irq;
     sim_rig_t *rig = param;
-    bool level = value != 0;
-    if (level == rig->framing) {
+    if (!edge(&rig->framing, value)) {
         return;
     }
-    rig->framing = level;
-    if (level) {
+    if (rig->framing) {
         rig->framing_since = rig->avr->cycle;
         return;
     }
@@ -143,7 +180,7 @@ static avr_cycle_count_t on_motion(struct avr_t *avr, avr_cycle_count_t when, vo
     (void)avr;
     sim_rig_t *rig = param;
     for (int i = 0; i < rig->sensors.n; i++) {
-        fct3065_model_move(&rig->sensors, i, rig->move_dx[i], rig->move_dy[i]);
+        sim_rig_move(rig, i, rig->move_dx[i], rig->move_dy[i]);
     }
     return when + rig->f_cpu / 1000u;
 }
@@ -191,6 +228,11 @@ bool sim_rig_init(sim_rig_t *rig, const char *elf_path, int n_sensors)
     avr_ioctl(rig->avr, AVR_IOCTL_UART_GET_FLAGS('0'), &flags);
     flags &= ~(uint32_t)(AVR_UART_FLAG_STDIO | AVR_UART_FLAG_POLL_SLEEP); /* ~15x faster */
     avr_ioctl(rig->avr, AVR_IOCTL_UART_SET_FLAGS('0'), &flags);
+    rig->uart_flags = flags;
+    avr_irq_t *tick_irq = avr_get_interrupt_irq(rig->avr, SIM_RIG_TICK_VECTOR);
+    if (tick_irq) {
+        avr_irq_register_notify(tick_irq + AVR_INT_IRQ_PENDING, on_tick_isr, rig);
+    }
     avr_irq_register_notify(avr_io_getirq(rig->avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUTPUT),
                             on_uart_byte, rig);
     avr_cycle_timer_register(rig->avr, rig->f_cpu / 1000u, on_motion, rig);
@@ -245,3 +287,25 @@ bool sim_rig_run(sim_rig_t *rig, uint64_t cycles)
 }
 
 uint64_t sim_rig_cycle(const sim_rig_t *rig) { return rig->avr->cycle; }
+
+void sim_rig_move(sim_rig_t *rig, int sensor, int32_t dx, int32_t dy)
+{
+    if (!rig->sensors.s[sensor].present) {
+        return; /* nobody there to see the floor move */
+    }
+    fct3065_model_move(&rig->sensors, sensor, dx, dy);
+    rig->fed_x[sensor] += (uint32_t)dx;
+    rig->fed_y[sensor] += (uint32_t)dy;
+}
+
+void sim_rig_reset(sim_rig_t *rig)
+{
+    avr_reset(rig->avr);
+    avr_regbit_set(rig->avr, rig->avr->reset_flags.extrf);
+    uint32_t flags = rig->uart_flags;
+    avr_ioctl(rig->avr, AVR_IOCTL_UART_SET_FLAGS('0'), &flags);
+    rig->isr_ticks = 0;
+    rig->tick_isr_ticks = 0;
+    rig->isr_pending = false;
+    rig->resets++;
+}
