@@ -133,3 +133,22 @@ def test_tick_budget_and_zero_skew(elves, harness, n):
         **firmware_size(elves[n]),
     }
     figures.write_text(json.dumps(data, indent=1, sort_keys=True))
+
+
+def test_eight_sensors_at_a_2khz_tick_keep_time(harness):
+    # Issue 3: the tick goes to >= 2 kHz with N = 8 (SAMPLEs at 500/s: the line carries that
+    # next to HEALTH with margin, spec S9). In the steady stream no tick is late: each fits
+    # its 8000 cycles, UART interrupts included. (A once-a-second HEALTH burst on top can make
+    # one tick late; it is counted in tick_overruns: see firmware/README.md.)
+    elf = build_firmware(build_flags=["-DMP_N_SENSORS=8", "-DMP_TICK_HZ=2000u",
+                                      "-DMP_FRAME_HZ=500u"])
+    run = smoke.run(elf, 8, smoke.ms_to_cycles(BOOT_MS + 200), harness=harness)
+    assert run.stats["busy_cycles_max"] < TICK_CYCLES // 2
+    events = _events(run)
+    assert events[0].type is MsgType.INFO and events[0].fields["tick_hz"] == 2000
+    samples = events[1:]
+    assert len(samples) >= 90 and all(e.type is MsgType.SAMPLE for e in samples)
+    assert [e.fields["seq"] for e in samples] == list(range(len(samples)))
+    t = [e.fields["t_us"] for e in samples]
+    assert {b - a for a, b in zip(t, t[1:])} == {2000}  # a late tick would show as 2500
+    assert all(s["status"] & 0x01 for s in samples[-1].fields["sensors"])
