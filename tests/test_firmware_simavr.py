@@ -116,20 +116,31 @@ def test_commands_are_answered_and_bad_input_is_nakked(elves, harness):
 
 @pytest.mark.parametrize("n", SENSOR_COUNTS)
 def test_tick_budget_and_zero_skew(elves, harness, n):
-    run = smoke.run(elves[n], n, smoke.ms_to_cycles(BOOT_MS + 170), harness=harness)
-    st = run.stats
-    assert st["ran_ok"] == 1 and st["ticks_measured"] >= 80
-    # Every sensor latches MOTION_STATUS on the same SCLK edge (spec S7.3).
-    assert st["latch_skew_ns_max"] == 0
-    assert st["thold_violations"] == st["recovery_violations"] == st["contention"] == 0
-    # All sensors' motion registers read in <= 150 us (issue 3's goal), undisturbed by the UART.
-    assert st["motion_read_cycles_min"] <= 150 * 16
-    if n <= 3:
-        assert st["busy_cycles_max"] < TICK_CYCLES  # never late at 1 kHz with the full stream
+    # Two steady states, from 20 ms into the stream on: the full 1 kHz SAMPLE stream (UART
+    # interrupts nest into the tick and stretch it), and a quiet line (SET_FRAME_RATE 1) for
+    # the cost of the tick alone.
+    start = smoke.ms_to_cycles(BOOT_MS + 20)
+    loaded = smoke.run(elves[n], n, start + smoke.ms_to_cycles(150), harness=harness,
+                       measure_from=start)
+    quiet = smoke.run(elves[n], n, start + smoke.ms_to_cycles(150), harness=harness,
+                      send=[(start - smoke.ms_to_cycles(10), _command(0x82, 1, b"\x01\x00"))],
+                      measure_from=start)
+    for st in (loaded.stats, quiet.stats):
+        assert st["ran_ok"] == 1 and st["ticks_measured"] >= 140
+        assert st["edges_per_tick_min"] == st["edges_per_tick_max"] == 4 * 16 * 2  # flat
+        # Every sensor latches MOTION_STATUS on the same SCLK edge (spec S7.3).
+        assert st["latch_skew_ns_max"] == 0
+        assert st["thold_violations"] == st["recovery_violations"] == st["contention"] == 0
+        assert st["tick_period_cycles_max"] - st["tick_period_cycles_min"] < 200  # never late
+    # All sensors' motion registers read in <= 150 us (issue 3's goal).
+    assert quiet.stats["motion_read_cycles_max"] <= 150 * 16
+    assert loaded.stats["busy_cycles_max"] < TICK_CYCLES
     figures = BUILD_DIR / "firmware-figures.json"
     data = json.loads(figures.read_text()) if figures.exists() else {}
+    pick = ("busy_cycles", "bus_cycles", "motion_read_cycles", "framing_cycles", "latch_skew_ns")
     data[str(n)] = {
-        **{k: st[k] for k in st if k.endswith(("_min", "_max", "_mean"))},
+        "loaded": {k: v for k, v in loaded.stats.items() if k.startswith(pick)},
+        "quiet": {k: v for k, v in quiet.stats.items() if k.startswith(pick)},
         **firmware_size(elves[n]),
     }
     figures.write_text(json.dumps(data, indent=1, sort_keys=True))
@@ -142,7 +153,8 @@ def test_eight_sensors_at_a_2khz_tick_keep_time(harness):
     # one tick late; it is counted in tick_overruns: see firmware/README.md.)
     elf = build_firmware(build_flags=["-DMP_N_SENSORS=8", "-DMP_TICK_HZ=2000u",
                                       "-DMP_FRAME_HZ=500u"])
-    run = smoke.run(elf, 8, smoke.ms_to_cycles(BOOT_MS + 200), harness=harness)
+    run = smoke.run(elf, 8, smoke.ms_to_cycles(BOOT_MS + 200), harness=harness,
+                    measure_from=smoke.ms_to_cycles(BOOT_MS + 10))
     assert run.stats["busy_cycles_max"] < TICK_CYCLES // 2
     events = _events(run)
     assert events[0].type is MsgType.INFO and events[0].fields["tick_hz"] == 2000

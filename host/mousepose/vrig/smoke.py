@@ -45,10 +45,12 @@ def run(
     *,
     missing: Iterable[int] = (),
     send: Iterable[tuple[int, bytes]] = (),
+    measure_from: int | None = None,
     harness: Path | None = None,
 ) -> SmokeRun:
     """Boot ``elf`` with ``n_sensors`` modelled sensors (those in ``missing`` unplugged), feed
-    each ``(cycle, bytes)`` of ``send`` into UART0 at that cycle, run ``cycles`` cycles."""
+    each ``(cycle, bytes)`` of ``send`` into UART0 at that cycle, run ``cycles`` cycles; the
+    timing figures cover the ticks from cycle ``measure_from`` (default: the second half)."""
     harness = harness or build_harness()
     with tempfile.TemporaryDirectory() as tmp:
         uart_path = Path(tmp) / "uart.bin"
@@ -57,6 +59,8 @@ def run(
             cmd += ["--missing", str(i)]
         for at, data in send:
             cmd += ["--send", str(at), data.hex()]
+        if measure_from is not None:
+            cmd += ["--measure-from", str(measure_from)]
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
         if proc.returncode != 0:
             raise RuntimeError(f"harness failed ({proc.returncode}): {proc.stderr}")

@@ -365,7 +365,7 @@ int main(int argc, char **argv)
     double start = wall_s();
     uint64_t next_chunk = chunk;
     int rc = 0;
-    while (R.stdin_open || R.rx_len) {
+    for (;;) {
         uint64_t deadline = next_chunk;
         uint64_t s = next_step_cycle(), e = next_event_cycle();
         if (s < deadline) deadline = s;
@@ -389,6 +389,7 @@ int main(int argc, char **argv)
             feed_rx(rx_budget);
             pace(start, 0);
             if (R.stop_us && R.booted && rig_us() >= R.stop_us) break;
+            if (!R.stop_us && !R.stdin_open) break; /* the parent is gone */
         }
     }
 out:

@@ -2,10 +2,11 @@
  * Firmware smoke run in simavr (firmware issue 3; the virtual-rig issue grows this):
  *
  *   smoke FIRMWARE.elf N_SENSORS CYCLES UART_OUT [--missing I]... [--send CYCLE HEX]...
+ *         [--measure-from CYCLE]
  *
  * Boots the ELF with N modelled sensors (each moving i+1, -(i+1) counts per ms), runs CYCLES
  * CPU cycles, writes every UART0 byte to UART_OUT and prints `key value` lines: the timing of
- * the ticks in the second half of the run, measured in cycles from the busy-probe and SCLK pin
+ * the ticks from --measure-from on (default: the second half of the run), measured in cycles from the busy-probe and SCLK pin
  * edges (the tick runs in the timer interrupt), the main loop's framing time per pass (frame
  * probe pin), the MOTION_STATUS latch skew between sensors, and the datasheet-timing checks.
  */
@@ -51,8 +52,8 @@ static size_t unhex(const char *h, uint8_t *out, size_t cap)
 int main(int argc, char **argv)
 {
     if (argc < 5) {
-        fprintf(stderr, "usage: %s ELF N CYCLES UART_OUT [--missing I] [--send CYCLE HEX]\n",
-                argv[0]);
+        fprintf(stderr, "usage: %s ELF N CYCLES UART_OUT [--missing I] [--send CYCLE HEX] "
+                        "[--measure-from CYCLE]\n", argv[0]);
         return 2;
     }
     int n = atoi(argv[2]);
@@ -61,10 +62,13 @@ int main(int argc, char **argv)
         return 2;
     }
     int present = n;
+    uint64_t from = cycles / 2;
     for (int a = 5; a < argc; a++) {
         if (!strcmp(argv[a], "--missing") && a + 1 < argc) {
             sim_rig_plug(&rig, atoi(argv[++a]), false);
             present--;
+        } else if (!strcmp(argv[a], "--measure-from") && a + 1 < argc) {
+            from = strtoull(argv[++a], NULL, 0);
         } else if (!strcmp(argv[a], "--send") && a + 2 < argc) {
             uint8_t bytes[256];
             uint64_t at = strtoull(argv[a + 1], NULL, 0);
@@ -84,7 +88,6 @@ int main(int argc, char **argv)
     }
 
     stat_t busy = {0}, bus = {0}, motion = {0}, edges = {0}, period = {0}, skew = {0};
-    uint64_t from = cycles / 2;
     for (uint32_t i = 0; i < rig.nticks; i++) {
         const sim_rig_tick_t *t = &rig.ticks[i];
         if (t->busy_start < from || t->busy_end == 0) continue;

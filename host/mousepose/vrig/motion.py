@@ -1,0 +1,137 @@
+"""Motion for the virtual rig: the kinematic simulator's per-step integer counts and fault
+schedule, as the binary motion file the C harness (``harness/rig.c``) applies in exact cycles.
+
+Time base ("rig time"): microseconds of the device clock of the firmware's first boot. The
+trajectory starts at rig time ``lead_us`` (after the firmware's ~0.33 s boot), so trajectory
+time tau is rig time ``lead_us + tau``; step j's counts are applied when its interval is over,
+at rig time ``lead_us + (j + 1) * step_us``. A SAMPLE with device ``t_us = T`` thus holds the
+motion of the trajectory up to tau = T - lead_us, and the ground truth TUM is stamped in rig
+seconds. A reboot restarts the device clock but not rig time.
+"""
+
+from __future__ import annotations
+
+import struct
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .. import kinesim
+from ..kinesim import Fault, FaultKind, NoiseModel
+from ..pose.rig import Rig
+from ..tum import write_tum
+
+MAGIC = b"MPMOTN1\x00"
+DEFAULT_STEP_US = 250  # 4 motion steps per 1 kHz tick: the chips see motion between reads
+DEFAULT_LEAD_US = 500_000  # the firmware's boot (tSIWTT from sleep, 320 ms) is over by then
+
+
+class MotionError(ValueError):
+    """A motion plan that the harness cannot apply (counts beyond 16 bits per step...)."""
+
+
+class EventKind:
+    UNPLUG = 1
+    PLUG = 2
+    QUALITY = 3
+    REBOOT = 4
+    BOOT = 16  # harness only: device time 0 found
+    END = 17  # harness only: last motion step applied
+
+
+@dataclass(frozen=True)
+class RigEvent:
+    t_us: int  # rig time
+    kind: int
+    sensor: int = 0
+    value: int = 0
+
+
+@dataclass
+class MotionPlan:
+    rig: Rig
+    step_us: int
+    lead_us: int
+    steps: np.ndarray  # (S, N, 2) int16: counts per step, applied at lead + (j+1) step
+    events: list[RigEvent] = field(default_factory=list)
+    sim: kinesim.SimRun | None = None
+
+    @property
+    def n_sensors(self) -> int:
+        return self.rig.n_sensors
+
+    @property
+    def end_us(self) -> int:
+        """Rig time of the last motion step."""
+        return self.lead_us + self.steps.shape[0] * self.step_us
+
+    def counts_at(self, rig_us) -> np.ndarray:
+        """(len(rig_us), N, 2) cumulative counts fed to the chips by rig time ``rig_us``."""
+        t = np.atleast_1d(np.asarray(rig_us, np.int64))
+        done = np.clip((t - self.lead_us) // self.step_us, 0, self.steps.shape[0])
+        cum = np.concatenate([np.zeros((1,) + self.steps.shape[1:], np.int64),
+                              np.cumsum(self.steps, axis=0, dtype=np.int64)])
+        return cum[done]
+
+    def write(self, path) -> Path:
+        path = Path(path)
+        head = MAGIC + struct.pack("<5I", self.n_sensors, self.step_us, self.steps.shape[0],
+                                   len(self.events), self.lead_us)
+        ev = b"".join(struct.pack("<IBBH", e.t_us, e.kind, e.sensor, e.value)
+                      for e in sorted(self.events, key=lambda e: e.t_us))
+        path.write_bytes(head + self.steps.astype("<i2").tobytes() + ev)
+        return path
+
+    def write_gt(self, path, period_us: int = 1000) -> None:
+        """Ground truth TUM in rig seconds: identity until the trajectory starts, then the
+        pose after every ``period_us`` of it."""
+        if self.sim is None:
+            raise MotionError("this plan has no trajectory ground truth")
+        k = np.arange(0, self.sim.t_us.size, max(1, period_us // self.step_us))
+        t_s = (self.lead_us + self.sim.t_us[k]) / 1e6
+        xy = self.sim.gt_xy_mm[k]
+        yaw = self.sim.gt_yaw_rad[k]
+        write_tum(path, np.concatenate([[0.0], t_s]), np.vstack([[0.0, 0.0], xy]),
+                  np.concatenate([[0.0], yaw]))
+
+
+def plan(
+    trajectory: str,
+    rig: Rig,
+    *,
+    seed: int = 0,
+    noise: NoiseModel | None = None,
+    faults=(),
+    step_us: int = DEFAULT_STEP_US,
+    lead_us: int = DEFAULT_LEAD_US,
+    reboot_at_us=(),
+    **params,
+) -> MotionPlan:
+    """Simulate ``trajectory`` on ``rig`` and turn it into harness steps and events.
+
+    Faults (``kinesim.Fault``, times in trajectory seconds): FROZEN and POOR_QUALITY /
+    SLIPPING change the counts (kinesim); UNPLUGGED also unplugs the emulated chip for its
+    interval and POOR_QUALITY sets its IMAGE_QUALITY register. Every chip starts with the noise
+    model's mean quality.
+    """
+    noise = noise or NoiseModel()
+    traj = kinesim.make(trajectory, read_period_us=step_us, substeps=1, **params)
+    sim = kinesim.simulate(rig, traj, noise=noise, faults=faults, seed=seed)
+    counts = sim.motion_counts[1:]
+    if counts.size and np.abs(counts).max() > 32767:
+        raise MotionError("more than 32767 counts in one motion step: use a smaller step_us")
+    base_q = int(np.clip(round(noise.quality_mean), 0, 255))
+    events = [RigEvent(0, EventKind.QUALITY, i, base_q) for i in range(rig.n_sensors)]
+    for f in faults:
+        t0 = lead_us + int(round(f.start_s * 1e6))
+        t1 = lead_us + int(round(f.end_s * 1e6))
+        kind = FaultKind(f.kind)
+        if kind is FaultKind.UNPLUGGED:
+            events += [RigEvent(t0, EventKind.UNPLUG, f.sensor), RigEvent(t1, EventKind.PLUG, f.sensor)]
+        elif kind is FaultKind.POOR_QUALITY:
+            events += [RigEvent(t0, EventKind.QUALITY, f.sensor, f.quality),
+                       RigEvent(t1, EventKind.QUALITY, f.sensor, base_q)]
+    events += [RigEvent(int(t), EventKind.REBOOT) for t in reboot_at_us]
+    return MotionPlan(rig=rig, step_us=step_us, lead_us=lead_us,
+                      steps=counts.astype(np.int16), events=events, sim=sim)
