@@ -82,9 +82,10 @@ static void accumulate(sampler_t *s, const uint8_t *st, const uint8_t *dx, const
             continue;
         }
         /* Never filter on the whole status byte: overflow still adds the saturated delta. */
-        p->x_counts = (int32_t)((uint32_t)p->x_counts + (uint32_t)(int32_t)(int8_t)dx[i]);
-        p->y_counts = (int32_t)((uint32_t)p->y_counts + (uint32_t)(int32_t)(int8_t)dy[i]);
-        p->status |= MOTION_FLAGS(st[i]);
+        mp_sample_sensor_t *f = &p->frame; /* i32 sums wrap as the spec says (S6.1.3) */
+        f->x_counts = (int32_t)((uint32_t)f->x_counts + (uint32_t)(int32_t)(int8_t)dx[i]);
+        f->y_counts = (int32_t)((uint32_t)f->y_counts + (uint32_t)(int32_t)(int8_t)dy[i]);
+        p->frame.status |= MOTION_FLAGS(st[i]);
     }
 }
 
@@ -149,7 +150,7 @@ static void write_step(sampler_t *s)
         for (uint8_t i = 0; i < MP_N_SENSORS; i++) {
             if ((s->config_mask & (1u << i)) && s->booted) {
                 s->sensor[i].reinits++;
-                s->sensor[i].status |= MP_ST_REINIT;
+                s->sensor[i].frame.status |= MP_ST_REINIT;
             }
         }
         if (!s->booted) {
@@ -175,8 +176,8 @@ static void check_id_or_quality(sampler_t *s)
             continue;
         }
         if (quality) {
-            p->quality = v[i];
-            p->status |= MP_ST_QFRESH;
+            p->frame.quality = v[i];
+            p->frame.status |= MP_ST_QFRESH;
         } else if (!fct3065_product_id_ok(v[i])) {
             sensor_fault(s, i);
         }
@@ -230,7 +231,7 @@ static void note_not_ok(sampler_t *s)
     for (uint8_t i = 0; not_ok; i++, p++, not_ok >>= 1) {
         if (not_ok & 1u) {
             p->read_errors++;
-            p->status |= MP_ST_FAULT;
+            p->frame.status |= MP_ST_FAULT;
         }
     }
 }
@@ -258,15 +259,11 @@ void sampler_take_frame(sampler_t *s, sampler_frame_sensor_t out[MP_N_SENSORS])
     uint8_t notok = s->notok_mask;
     sampler_sensor_t *p = s->sensor;
     for (uint8_t i = 0; i < MP_N_SENSORS; i++, p++, out++, notok >>= 1) {
-        uint8_t st = p->status;
-        if (!(st & MP_ST_FAULT) && !(notok & 1u)) {
-            st |= MP_ST_OK;
+        *out = p->frame;
+        if (!(out->status & MP_ST_FAULT) && !(notok & 1u)) {
+            out->status |= MP_ST_OK;
         }
-        out->status = st;
-        out->x_counts = p->x_counts;
-        out->y_counts = p->y_counts;
-        out->quality = p->quality;
-        p->status = 0;
+        p->frame.status = 0;
     }
     s->notok_mask = 0;
 }

@@ -15,19 +15,19 @@
 #include "messages.h"
 #include "mousepose_config.h"
 
+/* What one SAMPLE carries per sensor (spec S6.1). */
+typedef mp_sample_sensor_t sampler_frame_sensor_t;
+
 typedef struct {
-    int32_t x_counts;     /* cumulative since boot, wraps (spec S6.1.3) */
-    int32_t y_counts;
-    uint8_t status;       /* spec S6.1 bits gathered over the current frame interval */
-    uint8_t quality;      /* last IMAGE_QUALITY, 0 before the first */
+    /* What the next SAMPLE carries (spec S6.1): status = bits gathered over the current frame
+     * interval (OK is decided when the frame is taken), x/y_counts = cumulative since boot,
+     * wrapping (S6.1.3), quality = last IMAGE_QUALITY, 0 before the first. */
+    mp_sample_sensor_t frame;
     uint8_t product_id1;  /* last valid PRODUCT_ID1, 0 if the sensor never answered */
     uint8_t product_id2;
     uint16_t reinits;     /* returns to OK after a fault (boot init not counted) */
     uint32_t read_errors; /* ticks in which this sensor could not be read */
 } sampler_sensor_t;
-
-/* What one SAMPLE carries per sensor (spec S6.1). */
-typedef mp_sample_sensor_t sampler_frame_sensor_t;
 
 typedef struct {
     sampler_sensor_t sensor[MP_N_SENSORS];

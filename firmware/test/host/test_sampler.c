@@ -188,7 +188,7 @@ static void test_unplug_and_replug_mid_run(void)
     }
     CHECK(faulted_after > 0 && faulted_after <= 100, "FAULT after %d ticks", faulted_after);
 
-    int32_t others_x = s.sensor[0].x_counts;
+    int32_t others_x = s.sensor[0].frame.x_counts;
     /* Re-plug 40 us into a tick: inside a transfer. */
     ticks(200);
     fake_bus_schedule_plug(v, 1, tick_no * TICK_NS + 40000u);
