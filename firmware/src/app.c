@@ -97,6 +97,7 @@ static void send_sample(void)
     uint8_t len = mp_encode_sample(mp_link_payload(), sn->seq, sn->t_us, MP_N_SENSORS,
                                    sn->sensor);
     bool sent = mp_link_send(&app_tx_link, MP_MSG_SAMPLE, len);
+    MP_BARRIER(); /* done with snap before the tick may overwrite it */
     app.snap_full = false;
     MP_ATOMIC(
         if (sent) {
@@ -120,6 +121,7 @@ static void produce_sample(uint32_t t_us)
     app.snap.seq = seq;
     app.snap.t_us = t_us;
     sampler_take_frame(&app.sampler, app.snap.sensor);
+    MP_BARRIER(); /* snap complete before the main loop may read it */
     app.snap_full = true;
 }
 

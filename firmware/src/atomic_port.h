@@ -2,6 +2,10 @@
 #ifndef MP_ATOMIC_PORT_H
 #define MP_ATOMIC_PORT_H
 
+/* Keeps the compiler from moving memory accesses across it: a snapshot handed over by a
+ * volatile flag must be complete before the flag says so. */
+#define MP_BARRIER() __asm__ __volatile__("" ::: "memory")
+
 #ifdef MP_HOST_TEST
 #define MP_ATOMIC(block) do { block } while (0)
 #else
