@@ -1,0 +1,158 @@
+"""The firmware's application layer (firmware/src/app.c) compiled for the host with the real
+sampler, driver, link and framing behind the fake sensor bus (firmware/test/host/test_app.c);
+what it queues for the UART is decoded with the host decoder."""
+
+from __future__ import annotations
+
+import binascii
+import subprocess
+
+import pytest
+from cobs import cobs
+
+from mousepose.protocol import MsgType, Status, decode_bytes
+from mousepose.vrig.build import FIRMWARE_DIR, HARNESS_DIR, compile_host_program
+
+BOOT_TICKS = 400  # power-up wait (320 ms) + probe + init writes, at 1 kHz
+N = 3
+
+
+class App:
+    def __init__(self, program):
+        self.proc = subprocess.Popen([str(program)], stdin=subprocess.PIPE,
+                                     stdout=subprocess.PIPE, text=True)
+
+    def ask(self, line: str) -> str:
+        self.proc.stdin.write(line + "\n")
+        self.proc.stdin.flush()
+        return self.proc.stdout.readline().strip()
+
+    def events(self):
+        events, _ = decode_bytes(bytes.fromhex(self.ask("drain")))
+        assert all(e.status is Status.OK for e in events), [e.status for e in events]
+        return events
+
+    def command(self, mtype: int, tag: int, args: bytes = b""):
+        body = bytes([0x10, mtype, tag]) + args
+        body += binascii.crc_hqx(body, 0xFFFF).to_bytes(2, "little")
+        assert self.ask("rx " + (cobs.encode(body) + b"\x00").hex()) == "ok"
+
+    def close(self):
+        self.proc.stdin.close()
+        self.proc.wait(timeout=10)
+
+
+@pytest.fixture(scope="module")
+def program():
+    src, test = FIRMWARE_DIR / "src", FIRMWARE_DIR / "test" / "host"
+    return compile_host_program(
+        "test_app",
+        [test / "test_app.c", test / "fake_bus.c", src / "app.c", src / "sampler.c",
+         src / "fct3065.c", src / "link.c", src / "frame.c", src / "messages.c",
+         HARNESS_DIR / "fct3065_model.c"],
+        defines=["MP_HOST_TEST", f"MP_N_SENSORS={N}"],
+        include_dirs=[FIRMWARE_DIR / "include", src, HARNESS_DIR, test],
+    )
+
+
+@pytest.fixture
+def app(program):
+    a = App(program)
+    a.ask(f"cycle {BOOT_TICKS}")
+    yield a
+    a.close()
+
+
+def _of(events, mtype):
+    return [e for e in events if e.type is mtype]
+
+
+def test_info_comes_before_the_first_sample(app):
+    events = app.events()
+    assert events[0].type is MsgType.INFO
+    assert events[0].fields["n"] == N and events[0].fields["reset_cause"] == 1
+    samples = events[1:]
+    assert samples and all(e.type is MsgType.SAMPLE for e in samples)
+    assert samples[0].fields["seq"] == 0
+
+
+def test_an_unframed_snapshot_is_dropped_whole_and_seq_shows_it(app):
+    app.events()
+    app.ask("tick 3")  # the main loop is busy: three SAMPLEs due, one snapshot slot
+    app.ask("poll")
+    app.ask("cycle 1")
+    samples = _of(app.events(), MsgType.SAMPLE)
+    seqs = [e.fields["seq"] for e in samples]
+    assert seqs[1] - seqs[0] == 3  # the two snapshots that found the slot full are gaps
+    app.command(0x86, 1)  # GET_HEALTH
+    health = _of(app.events(), MsgType.HEALTH)[0].fields
+    assert health["frames_dropped"] == 2
+    assert health["frames_sent"] + health["frames_dropped"] == seqs[-1] + 1  # S6.3.2
+
+
+def test_a_full_tx_ring_drops_whole_frames_and_counts_them(app):
+    app.events()
+    app.ask("line 0")  # the line stalls (host not reading)
+    app.ask("cycle 60")  # 60 SAMPLEs of 43 wire bytes into a 1024-byte ring
+    samples = _of(app.events(), MsgType.SAMPLE)
+    assert len(samples) == 1023 // (13 + 10 * N)
+    app.ask("line 100")
+    app.ask("cycle 1")
+    app.command(0x86, 2)
+    events = app.events()
+    health = _of(events, MsgType.HEALTH)[0].fields
+    dropped = 60 - len(samples)
+    assert health["frames_dropped"] == dropped
+    assert health["tx_bytes_dropped"] == dropped * (13 + 10 * N)
+    gap = _of(events, MsgType.SAMPLE)[0].fields["seq"] - samples[-1].fields["seq"]
+    assert gap == dropped + 1
+
+
+def test_set_frame_rate_and_out_of_range_values(app):
+    app.events()
+    app.command(0x82, 3, (0).to_bytes(2, "little"))
+    app.command(0x82, 4, (3).to_bytes(2, "little"))  # does not divide 1000
+    app.command(0x82, 5, (250).to_bytes(2, "little"))
+    app.ask("cycle 20")
+    events = app.events()
+    answers = [(e.type, e.fields) for e in events if e.type in (MsgType.ACK, MsgType.NAK)]
+    assert answers == [
+        (MsgType.NAK, {"tag": 3, "cmd": 0x82, "reason": 7}),
+        (MsgType.NAK, {"tag": 4, "cmd": 0x82, "reason": 7}),
+        (MsgType.ACK, {"tag": 5, "cmd": 0x82, "value": 250}),
+    ]
+    t = [e.fields["t_us"] for e in _of(events, MsgType.SAMPLE)]
+    assert len(t) == 5 and {b - a for a, b in zip(t, t[1:])} == {4000}
+
+
+def test_set_cpi_reaches_the_chips_and_info(app):
+    app.events()
+    app.command(0x83, 6, (1200).to_bytes(2, "little"))
+    app.command(0x83, 7, (1600).to_bytes(2, "little"))
+    app.ask("cycle 4")
+    assert [app.ask(f"config {i}") for i in range(N)] == ["3"] * N
+    app.command(0x81, 8)  # GET_INFO: ACK, then INFO
+    events = app.events()
+    answers = [e for e in events if e.type in (MsgType.ACK, MsgType.NAK, MsgType.INFO)]
+    assert [e.type for e in answers] == [MsgType.NAK, MsgType.ACK, MsgType.ACK, MsgType.INFO]
+    assert answers[0].fields["reason"] == 7 and answers[1].fields["value"] == 1600
+    assert answers[3].fields["cpi"] == 1600
+
+
+def test_reset_counters_and_reinit_count_after_a_replug(app):
+    app.ask("unplug 1")
+    app.ask("cycle 50")
+    app.ask("plug 1")
+    app.ask("cycle 1100")
+    app.command(0x86, 9)
+    health = _of(app.events(), MsgType.HEALTH)[-1].fields
+    assert health["sensors"][1]["reinits"] == 1 and health["sensors"][1]["read_errors"] > 0
+    assert health["sensors"][0] == {"reinits": 0, "read_errors": 0}
+    app.command(0x84, 10)  # RESET_COUNTERS
+    app.command(0x86, 11)
+    app.ask("cycle 2")
+    events = app.events()
+    health = _of(events, MsgType.HEALTH)[-1].fields
+    assert health["ticks"] == 0 and health["frames_sent"] == 0 and health["bad_commands"] == 0
+    assert health["sensors"][1] == {"reinits": 0, "read_errors": 0}
+    assert _of(events, MsgType.SAMPLE)[-1].fields["sensors"][1]["status"] & 0x01
