@@ -72,6 +72,27 @@ static void test_boot_initialises_every_sensor(void)
     check_bus_clean();
 }
 
+static void test_accepts_both_product_id1_variants(void)
+{
+    fake_bus_reset(MP_N_SENSORS, 0);
+    for (int i = 0; i < MP_N_SENSORS; i++) {
+        fake_bus_model.s[i].product_id1 = (i % 2) ? 0x31 : 0x30; /* both seen on FCT3065s */
+        fake_bus_model.s[i].product_id2 = (i % 2) ? 0x00 : 0x70;
+        fct3065_model_plug(&fake_bus_model, i, true, 0);
+    }
+    tick_no = 0;
+    sampler_init(&s, 1000);
+    for (int i = 0; i < BOOT_TICKS_MAX && !sampler_booted(&s); i++) tick();
+    sampler_take_frame(&s, frame);
+    tick();
+    take();
+    for (int i = 0; i < MP_N_SENSORS; i++) {
+        CHECK_EQ(frame[i].status & (MP_ST_OK | MP_ST_FAULT), MP_ST_OK);
+        CHECK_EQ(s.sensor[i].product_id1, (i % 2) ? 0x31 : 0x30);
+        CHECK_EQ(s.sensor[i].product_id2, (i % 2) ? 0x00 : 0x70);
+    }
+}
+
 static void test_accumulates_every_delta_into_cumulative_counts(void)
 {
     boot(MP_N_SENSORS);
@@ -264,6 +285,7 @@ static void test_all_sensors_latch_on_the_same_edge_with_flat_bus_time(void)
 
 static const check_case_t cases[] = {
     {"boot_initialises_every_sensor", test_boot_initialises_every_sensor},
+    {"accepts_both_product_id1_variants", test_accepts_both_product_id1_variants},
     {"accumulates_every_delta_into_cumulative_counts",
      test_accumulates_every_delta_into_cumulative_counts},
     {"overflow_still_adds_the_saturated_delta", test_overflow_still_adds_the_saturated_delta},
