@@ -56,7 +56,7 @@ def compile_host_program(
     if out.exists():
         return out
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_suffix(".tmp")
+    tmp = out.with_suffix(f".tmp{os.getpid()}")  # concurrent test runs build side by side
     cmd = ["gcc", "-std=gnu11", "-O2", "-g", "-Wall", "-Wextra", "-Werror"]
     cmd += [f"-D{d}" for d in defines]
     cmd += [f"-I{d}" for d in include_dirs]
