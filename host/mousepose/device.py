@@ -27,6 +27,7 @@ from .protocol import (
 )
 
 DEFAULT_BAUD = 1_000_000
+serial.protocol_handler_packages.append("mousepose.vrig")  # sim://, the virtual rig
 
 
 class PortError(UserError):

@@ -62,7 +62,7 @@ class Truth:
     resets: np.ndarray  # (T,) reboots so far
     rig_us: np.ndarray  # (T,)
     reported: np.ndarray  # (T, N, 2) int32: sum of the deltas the chip latched, mod 2^32
-    fed: np.ndarray  # (T, N, 2) int32: motion fed to the chip while plugged
+    fed: np.ndarray  # (T, N, 2) int32: motion fed to the chip (while plugged) by that latch
     present: np.ndarray  # (T, N) bool
     quality: np.ndarray  # (T, N) uint8
 
@@ -75,7 +75,7 @@ class Truth:
 
 
 class RigProcess:
-    """One running harness. ``on_uart(cycle, bytes)`` is called on the reader thread."""
+    """One running harness. ``on_uart(rig_us, bytes)`` is called on the reader thread."""
 
     def __init__(
         self,
@@ -115,8 +115,10 @@ class RigProcess:
             cmd += ["--missing", str(int(i))]
         for i, (a, b) in (pids or {}).items():
             cmd += ["--pid", str(i), str(a), str(b)]
+        # stderr to a file: simavr may log more than a pipe holds while nobody reads it
+        self._stderr = open(Path(self._tmp.name) / "stderr.txt", "w+b")
         self.proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                     stderr=subprocess.PIPE, bufsize=0)
+                                     stderr=self._stderr, bufsize=0)
         self._stdin_lock = threading.Lock()
         self._reader = threading.Thread(target=self._read_loop, name="vrig-reader", daemon=True)
         self._reader.start()
@@ -143,8 +145,9 @@ class RigProcess:
                 self._record(rtype, cycle, payload)
         finally:
             rc = self.proc.wait()
-            err = self.proc.stderr.read().decode(errors="replace") if self.proc.stderr else ""
             if rc not in (0, -15, -9):
+                self._stderr.seek(0)
+                err = self._stderr.read()[-2000:].decode(errors="replace")
                 self.error = f"virtual rig harness exited with {rc}: {err.strip()}"
             self.ended.set()
             if self.on_end:
@@ -153,7 +156,7 @@ class RigProcess:
     def _record(self, rtype: int, cycle: int, payload: bytes) -> None:
         if rtype == REC_UART:
             if self.on_uart is not None:
-                self.on_uart(cycle, payload)
+                self.on_uart(self.rig_us(cycle), payload)
             else:
                 self.uart += payload
         elif rtype == REC_TRUTH:
@@ -210,6 +213,7 @@ class RigProcess:
             except subprocess.TimeoutExpired:
                 self.proc.kill()
         self._reader.join(timeout=2.0)
+        self._stderr.close()
         self._tmp.cleanup()
 
 

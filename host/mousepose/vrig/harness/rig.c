@@ -20,7 +20,8 @@
  *   UART   bytes the firmware sent on UART0 since the previous UART record;
  *   TRUTH  (--truth) after every tick: u32 device t_us of the tick, u32 resets, u32 rig_us,
  *          then per sensor u32 reported_x, reported_y, fed_x, fed_y, u8 present, u8 quality
- *          (sim_rig.h: the counts the chip latched and the motion it was fed, mod 2^32);
+ *          (sim_rig.h: the counts the chip latched and the motion it had been fed by that
+ *          latch, mod 2^32);
  *   EVENT  u8 kind, u8 sensor, u16 value, u32 rig_us: an event applied (or EV_BOOT: device
  *          time 0 found; EV_END: the last motion step applied);
  *   STATS  at exit, text lines "key value".
@@ -50,6 +51,7 @@ typedef struct {
 } rig_event_t;
 
 static sim_rig_t rig;
+static FILE *out; /* the record stream: the real stdout (simavr prints to fd 1) */
 
 static struct {
     int n;
@@ -79,8 +81,8 @@ static void record(uint8_t type, const void *payload, size_t len)
     head[1] = (uint8_t)len;
     head[2] = (uint8_t)(len >> 8);
     for (int i = 0; i < 8; i++) head[3 + i] = (uint8_t)(c >> (8 * i));
-    fwrite(head, 1, sizeof head, stdout);
-    fwrite(payload, 1, len, stdout);
+    fwrite(head, 1, sizeof head, out);
+    fwrite(payload, 1, len, out);
 }
 
 static void flush_uart(void)
@@ -125,8 +127,8 @@ static void on_tick_end(sim_rig_t *r, void *ctx)
     for (int i = 0; i < R.n; i++, q += 18) {
         put32(q, r->reported_x[i]);
         put32(q + 4, r->reported_y[i]);
-        put32(q + 8, r->fed_x[i]);
-        put32(q + 12, r->fed_y[i]);
+        put32(q + 8, r->latched_fed_x[i]);
+        put32(q + 12, r->latched_fed_y[i]);
         q[16] = r->sensors.s[i].present;
         q[17] = r->sensors.s[i].quality;
     }
@@ -306,6 +308,9 @@ static int usage(const char *argv0)
 int main(int argc, char **argv)
 {
     if (argc < 3) return usage(argv[0]);
+    int out_fd = dup(1);
+    dup2(2, 1); /* simavr's loader and logs print to stdout: send them to stderr */
+    out = fdopen(out_fd, "wb");
     R.n = atoi(argv[2]);
     if (R.n < 1 || R.n > FCT3065_MODEL_MAX || !sim_rig_init(&rig, argv[1], R.n)) return 2;
     uint32_t tick_us = 1000, chunk_us = 1000;
@@ -358,7 +363,7 @@ int main(int argc, char **argv)
     R.stdin_open = true;
     fcntl(0, F_SETFL, fcntl(0, F_GETFL) | O_NONBLOCK);
     static char outbuf[1 << 16];
-    setvbuf(stdout, outbuf, _IOFBF, sizeof outbuf);
+    setvbuf(out, outbuf, _IOFBF, sizeof outbuf);
 
     uint64_t chunk = (uint64_t)chunk_us * R.cycles_per_us;
     uint32_t rx_budget = chunk_us / 20u + 1u; /* ~half the line rate at 1 Mbaud */
@@ -385,7 +390,7 @@ int main(int argc, char **argv)
         if (rig.avr->cycle >= next_chunk) {
             next_chunk += chunk;
             flush_uart();
-            if (fflush(stdout) != 0) return 0; /* the reader is gone */
+            if (fflush(out) != 0) return 0; /* the reader is gone */
             feed_rx(rx_budget);
             pace(start, 0);
             if (R.stop_us && R.booted && rig_us() >= R.stop_us) break;
@@ -394,6 +399,6 @@ int main(int argc, char **argv)
     }
 out:
     stats(wall_s() - start);
-    fflush(stdout);
+    fflush(out);
     return rc;
 }

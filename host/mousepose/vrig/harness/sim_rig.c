@@ -72,6 +72,8 @@ static void on_sclk(struct avr_irq_t *irq, uint32_t value, void *param)
             /* the deltas this read latched: what the firmware should add up */
             rig->reported_x[i] += (uint32_t)(int32_t)rig->sensors.s[i].delta_x;
             rig->reported_y[i] += (uint32_t)(int32_t)rig->sensors.s[i].delta_y;
+            rig->latched_fed_x[i] = rig->fed_x[i];
+            rig->latched_fed_y[i] = rig->fed_y[i];
         }
     }
 

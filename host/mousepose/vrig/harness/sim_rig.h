@@ -55,6 +55,8 @@ struct sim_rig {
      * in while plugged (differs from it only by what saturation lost). */
     uint32_t reported_x[FCT3065_MODEL_MAX], reported_y[FCT3065_MODEL_MAX];
     uint32_t fed_x[FCT3065_MODEL_MAX], fed_y[FCT3065_MODEL_MAX];
+    /* fed_* as they were at the sensor's last MOTION_STATUS latch */
+    uint32_t latched_fed_x[FCT3065_MODEL_MAX], latched_fed_y[FCT3065_MODEL_MAX];
     /* Device clock: TIMER1_COMPA ISRs run since the last reset, and at the current tick's
      * start (the firmware's t_us of that tick is this times the tick period). */
     uint32_t isr_ticks, tick_isr_ticks;

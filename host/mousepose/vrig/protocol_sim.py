@@ -1,0 +1,446 @@
+"""pySerial URL handler ``sim://``: the virtual rig behind any ``--port``.
+
+    sim://TRAJECTORY?PARAM=VALUE&...       e.g.  sim://inverted_l?rig=paper3&speed=live
+
+It builds (cached in ``build/``) and starts the real firmware ELF in simavr with emulated
+FCT3065 chips moved by the kinematic simulator (``harness/rig.c``), and serves its UART0 like a
+tty: ``read``/``write``/``in_waiting``/``timeout``/``close``. ``mousepose.device`` registers the
+package with pySerial (``serial.protocol_handler_packages``).
+
+TRAJECTORY is a kinesim trajectory (inverted_l, semicircle, zigzag, pivot, random, straight,
+spin) or ``still`` (the robot never moves).
+
+Times are **trajectory seconds** (tau); the trajectory starts at rig time ``lead`` (device
+clock of the first boot, ``mousepose.vrig.motion``), so tau = 0 is device t_us = lead * 1e6.
+
+Parameters:
+
+- ``rig=NAME|PATH``: builtin rig (paper3, rect4, ring8) or a rig TOML; sets the sensor count.
+- ``sensors=N``: without ``rig``: 3 -> paper3, 4 -> rect4, 8 -> ring8, other N -> the first N
+  sensors of ring8. Default: paper3.
+- ``seed=INT``: noise seed of the sensor model (default 0); ``noise=off`` for exact counts.
+- ``speed=live|fast|FACTOR``: paced to real time (default, a 1 kHz device as on hardware),
+  as fast as it runs, or FACTOR x real time.
+- ``gt=PATH``: write the trajectory's ground truth (TUM) there, stamped in rig seconds
+  (device clock of the first boot): ``t = device t_us / 1e6`` of the SAMPLEs that hold it.
+- ``fault=SENSOR:KIND:T0-T1``, repeatable: KIND unplugged, frozen, poor_quality, slipping
+  (``kinesim.FaultKind``); unplugged also unplugs the emulated chip.
+- ``missing=I[,J...]``: sensors absent from power-up.
+- ``pid=I:ID1:ID2``, repeatable: product ID registers of sensor I (default 0x30, 0x70).
+- ``end=still|close``: after the trajectory the robot stands still and the stream goes on
+  (default), or the device goes away: reads raise ``SerialException`` once the buffered bytes
+  are read, so a daemon with ``--no-reconnect`` stops.
+- ``reboot_at=T[,T...]``: external reset of the MCU at tau = T: the firmware reboots (counts
+  restart at 0, INFO again, seq from 0) while the robot keeps moving.
+- ``outage=T0-T1``, repeatable: the link is down in [T0, T1): I/O raises ``SerialException``
+  and opening the URL fails; afterwards opening the same URL (same ``session``) attaches to
+  the same running rig. What the device sent while nobody listened is lost.
+- ``session=NAME``: a named rig lives until the interpreter exits, and every open of a URL
+  with this session attaches to it (the other parameters of later opens are ignored).
+- ``flip=P``, ``drop=P``: line noise between UART and host, per byte: probability of one
+  flipped bit, of the byte being lost; seeded by ``line_seed`` (default: ``seed``).
+- ``lead=SECONDS`` (default 0.5), ``step_us=US`` (motion step, default 250),
+  ``duration=SECONDS``: stop the rig at this rig time (then as ``end=close``).
+- trajectory parameters (kinesim's, e.g. ``speed_mm_s=300``, ``radius_mm=150``,
+  ``length_mm=500``, ``duration_s=20`` for ``random``, ``legs=6``).
+- ``truth=1``: keep the emulated chips' true counts per tick and the clean stream in memory
+  (``port.session.rig.truth()``, ``port.session.clean``): for tests.
+"""
+
+from __future__ import annotations
+
+import atexit
+import threading
+import time
+import urllib.parse
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import serial
+from serial.serialutil import SerialBase, SerialException, Timeout
+
+from ..kinesim import Fault, FaultKind, NoiseModel, SensorModelError, TrajectoryError
+from ..pose.rig import Rig
+from ..protocol import MsgType, StreamDecoder
+from ..rig import builtin_rig_path, load_rig
+from . import motion as motion_mod
+from .rigproc import RigProcess
+
+_BUILTIN_BY_N = {3: "paper3", 4: "rect4", 8: "ring8"}
+_MAX_BUFFER = 4 << 20
+_TRAJECTORY_SUFFIXES = ("_mm", "_mm_s", "_deg", "_deg_s", "_s")  # fast mode: the rig waits for the reader beyond this
+
+
+@dataclass
+class SimOptions:
+    trajectory: str = "still"
+    rig: Rig | None = None
+    seed: int = 0
+    noise: bool = True
+    live_rate: float = 1.0
+    gt: str | None = None
+    faults: list[Fault] = field(default_factory=list)
+    missing: list[int] = field(default_factory=list)
+    pids: dict[int, tuple[int, int]] = field(default_factory=dict)
+    end_close: bool = False
+    reboot_at_s: list[float] = field(default_factory=list)
+    outages_s: list[tuple[float, float]] = field(default_factory=list)
+    session: str | None = None
+    flip: float = 0.0
+    drop: float = 0.0
+    line_seed: int | None = None
+    lead_s: float = motion_mod.DEFAULT_LEAD_US / 1e6
+    step_us: int = motion_mod.DEFAULT_STEP_US
+    duration_s: float = 0.0
+    truth: bool = False
+    params: dict[str, float] = field(default_factory=dict)  # the trajectory's own
+
+
+def _interval(text: str, what: str) -> tuple[float, float]:
+    try:
+        a, b = text.split("-", 1)
+        t0, t1 = float(a), float(b)
+    except ValueError:
+        raise ValueError(f"sim://: {what} wants T0-T1 in seconds, got {text!r}") from None
+    if not t1 > t0 >= 0:
+        raise ValueError(f"sim://: {what} {text!r}: need 0 <= T0 < T1")
+    return t0, t1
+
+
+def _rig_for(n: int) -> Rig:
+    if n in _BUILTIN_BY_N:
+        return load_rig(builtin_rig_path(_BUILTIN_BY_N[n]))
+    if not 1 <= n <= 8:
+        raise ValueError(f"sim://: sensors={n}: the firmware reads 1..8 sensors")
+    return load_rig(builtin_rig_path("ring8")).subset(range(n))
+
+
+def parse_url(url: str) -> SimOptions:
+    """The options of a ``sim://`` URL; ValueError names the bad parameter."""
+    parts = urllib.parse.urlsplit(url)
+    if parts.scheme != "sim":
+        raise ValueError(f"not a sim:// URL: {url!r}")
+    o = SimOptions(trajectory=(parts.netloc + parts.path).strip("/") or "still")
+    n_sensors = None
+    for key, value in urllib.parse.parse_qsl(parts.query, keep_blank_values=True):
+        try:
+            if key == "rig":
+                path = Path(value)
+                o.rig = load_rig(path if path.suffix == ".toml" or path.exists()
+                                 else builtin_rig_path(value))
+            elif key == "sensors":
+                n_sensors = int(value)
+            elif key == "seed":
+                o.seed = int(value)
+            elif key == "noise":
+                o.noise = value.lower() not in ("off", "0", "false", "no")
+            elif key == "speed":
+                o.live_rate = {"live": 1.0, "fast": 0.0}.get(value.lower()) \
+                    if value.lower() in ("live", "fast") else float(value)
+            elif key == "gt":
+                o.gt = value
+            elif key == "fault":
+                sensor, kind, span = value.split(":")
+                t0, t1 = _interval(span, "fault")
+                o.faults.append(Fault(int(sensor), FaultKind(kind), t0, t1))
+            elif key == "missing":
+                o.missing += [int(v) for v in value.split(",") if v]
+            elif key == "pid":
+                i, a, b = value.split(":")
+                o.pids[int(i)] = (int(a, 16), int(b, 16))
+            elif key == "end":
+                if value not in ("still", "close"):
+                    raise ValueError
+                o.end_close = value == "close"
+            elif key == "reboot_at":
+                o.reboot_at_s += [float(v) for v in value.split(",") if v]
+            elif key == "outage":
+                o.outages_s.append(_interval(value, "outage"))
+            elif key == "session":
+                o.session = value
+            elif key in ("flip", "drop"):
+                p = float(value)
+                if not 0.0 <= p < 1.0:
+                    raise ValueError
+                setattr(o, key, p)
+            elif key == "line_seed":
+                o.line_seed = int(value)
+            elif key == "lead":
+                o.lead_s = float(value)
+            elif key == "step_us":
+                o.step_us = int(value)
+            elif key == "duration":
+                o.duration_s = float(value)
+            elif key == "truth":
+                o.truth = value.lower() not in ("0", "false", "no", "off")
+            elif key.endswith(_TRAJECTORY_SUFFIXES) or key in ("legs", "turns"):
+                o.params[key] = int(value) if key == "legs" else float(value)
+            else:
+                raise ValueError(f"sim://: unknown parameter {key!r}")
+        except ValueError as exc:
+            if str(exc).startswith("sim://"):
+                raise
+            raise ValueError(f"sim://: bad value for {key}: {value!r}") from None
+    if o.rig is None:
+        o.rig = _rig_for(n_sensors if n_sensors is not None else 3)
+    elif n_sensors is not None and n_sensors != o.rig.n_sensors:
+        raise ValueError(f"sim://: sensors={n_sensors} but the rig has {o.rig.n_sensors}")
+    for i in o.missing + list(o.pids):
+        if not 0 <= i < o.rig.n_sensors:
+            raise ValueError(f"sim://: sensor {i} is not on a {o.rig.n_sensors}-sensor rig")
+    return o
+
+
+def make_plan(o: SimOptions) -> motion_mod.MotionPlan:
+    lead_us = int(round(o.lead_s * 1e6))
+    noise = NoiseModel() if o.noise else NoiseModel.off()
+    reboots = [lead_us + int(round(t * 1e6)) for t in o.reboot_at_s]
+    if o.trajectory == "still":
+        plan = motion_mod.MotionPlan(rig=o.rig, step_us=o.step_us, lead_us=lead_us,
+                                     steps=np.zeros((0, o.rig.n_sensors, 2), np.int16))
+        base = int(round(noise.quality_mean))
+        plan.events = [motion_mod.RigEvent(0, motion_mod.EventKind.QUALITY, i, base)
+                       for i in range(o.rig.n_sensors)]
+        plan.events += [motion_mod.RigEvent(t, motion_mod.EventKind.REBOOT) for t in reboots]
+        return plan
+    try:
+        return motion_mod.plan(o.trajectory, o.rig, seed=o.seed, noise=noise, faults=o.faults,
+                               step_us=o.step_us, lead_us=lead_us, reboot_at_us=reboots,
+                               **o.params)
+    except (TrajectoryError, SensorModelError, motion_mod.MotionError) as exc:
+        raise ValueError(f"sim://: {exc}") from None
+
+
+class RigSession:
+    """One running rig and the line between it and whichever port is attached."""
+
+    def __init__(self, o: SimOptions):
+        self.options = o
+        self.plan = make_plan(o)
+        if o.gt:
+            if self.plan.sim is None:
+                raise ValueError("sim://still has no trajectory to write as gt")
+            self.plan.write_gt(o.gt)
+        lead_us = self.plan.lead_us
+        self.outages_us = [(lead_us + int(t0 * 1e6), lead_us + int(t1 * 1e6))
+                           for t0, t1 in o.outages_s]
+        stop_us = 0
+        if o.duration_s:
+            stop_us = int(o.duration_s * 1e6)
+        elif o.end_close:
+            stop_us = self.plan.end_us + 50_000  # the last SAMPLEs get out
+        self.cond = threading.Condition()
+        self.buffer = bytearray()
+        self.attached = 1  # generation of the attached port, 0: none
+        self.generation = 1
+        self.down = False  # inside an outage
+        self.rig_us = 0
+        self.clean = bytearray() if o.truth else None
+        self.hits: list[int] = []  # positions in ``clean`` of bytes the line noise hit
+        self.booted = False  # the firmware's boot INFO went out
+        self._boot_decoder = StreamDecoder()
+        self._first = True  # the opener that made the session gets everything from power-up
+        self._rng = np.random.default_rng(o.line_seed if o.line_seed is not None else o.seed)
+        self.rig = RigProcess(self.plan, live_rate=o.live_rate, truth=o.truth, stop_us=stop_us,
+                              missing=o.missing, pids=o.pids, on_uart=self._on_uart,
+                              on_end=self._on_end)
+
+    # -- rig side (reader thread) ----------------------------------------------------------
+
+    def _line(self, data: bytes) -> bytes:
+        o = self.options
+        if not (o.flip or o.drop):
+            return data
+        r = self._rng.random(len(data))
+        bits = self._rng.integers(0, 8, len(data))
+        arr = np.frombuffer(data, np.uint8).copy()
+        flip = (r >= o.drop) & (r < o.drop + o.flip)
+        arr[flip] ^= (1 << bits[flip]).astype(np.uint8)
+        keep = r >= o.drop
+        if self.clean is not None:
+            base = len(self.clean) - len(data)
+            self.hits += [base + int(i) for i in np.flatnonzero(~keep | flip)]
+        return arr[keep].tobytes()
+
+    def _on_uart(self, rig_us: int, data: bytes) -> None:
+        if self.clean is not None:
+            self.clean += data
+        data = self._line(data)
+        with self.cond:
+            self.rig_us = rig_us
+            down = any(t0 <= rig_us < t1 for t0, t1 in self.outages_us)
+            if down and not self.down:
+                self.generation += 1  # the attached port is dead from here
+                self.attached = 0
+            self.down = down
+            if not self.booted:
+                self.booted = any(e.ok and e.type is MsgType.INFO
+                                  for e in self._boot_decoder.feed(data))
+            if self.attached and not down:
+                while len(self.buffer) > _MAX_BUFFER and self.attached:
+                    self.cond.wait(0.1)
+                self.buffer += data
+            self.cond.notify_all()
+
+    def _on_end(self) -> None:
+        with self.cond:
+            self.cond.notify_all()
+
+    @property
+    def ended(self) -> bool:
+        return self.rig.ended.is_set()
+
+    # -- host side ---------------------------------------------------------------------------
+
+    def attach(self) -> int:
+        with self.cond:
+            if self.ended:
+                raise SerialException(f"virtual rig is gone ({self.rig.error or 'ended'})")
+            if self.down:
+                raise SerialException("virtual rig: link down (outage): could not open port")
+            if not self._first:
+                self.buffer.clear()
+            self._first = False
+            self.attached = self.generation
+            return self.generation
+
+    def detach(self, generation: int) -> None:
+        with self.cond:
+            if self.attached == generation:
+                self.attached = 0
+                self.buffer.clear()
+            self.cond.notify_all()
+
+    def close(self) -> None:
+        self.rig.close()
+
+
+_sessions: dict[str, RigSession] = {}
+_sessions_lock = threading.Lock()
+
+
+def _close_all() -> None:
+    for s in list(_sessions.values()):
+        s.close()
+    _sessions.clear()
+
+
+atexit.register(_close_all)
+
+
+def _session_for(url: str) -> tuple[RigSession, bool]:
+    o = parse_url(url)
+    if o.session is None:
+        return RigSession(o), True
+    with _sessions_lock:
+        s = _sessions.get(o.session)
+        if s is None or (s.ended and not s.buffer):
+            s = _sessions[o.session] = RigSession(o)
+        return s, False
+
+
+class Serial(SerialBase):
+    """A port on the virtual rig (see the module docstring for the URL)."""
+
+    session: RigSession | None = None
+    _owned = False
+    _generation = 0
+
+    def open(self):
+        if self._port is None:
+            raise SerialException("Port must be configured before it can be used.")
+        if self.is_open:
+            raise SerialException("Port is already open.")
+        try:
+            self.session, self._owned = _session_for(self.portstr)
+        except ValueError as exc:
+            raise SerialException(str(exc)) from None
+        except (OSError, RuntimeError) as exc:
+            raise SerialException(f"virtual rig: cannot start: {exc}") from None
+        self._generation = self.session.attach()
+        deadline = time.monotonic() + 30.0
+        with self.session.cond:  # a powered-up board: its boot is over before we talk
+            while not self.session.booted and not self.session.ended:
+                if time.monotonic() > deadline:
+                    raise SerialException("virtual rig: firmware did not start")
+                self.session.cond.wait(0.1)
+        self.is_open = True
+
+    def _reconfigure_port(self):
+        pass  # baud rate and framing do not matter on a simulated wire
+
+    def close(self):
+        if self.session is not None:
+            self.session.detach(self._generation)
+            if self._owned:
+                self.session.close()
+            self.session = None
+        self.is_open = False
+
+    def _check(self, s: RigSession) -> None:
+        """Raise when the link is down or over (with nothing left to read)."""
+        if s.buffer:
+            return
+        if s.attached != self._generation:
+            raise SerialException("virtual rig: link lost (outage)")
+        if s.ended:
+            raise SerialException("virtual rig: device gone (trajectory over)"
+                                  if not s.rig.error else s.rig.error)
+
+    @property
+    def in_waiting(self):
+        s = self._session()
+        with s.cond:
+            self._check(s)
+            return len(s.buffer)
+
+    def _session(self) -> RigSession:
+        if not self.is_open or self.session is None:
+            raise serial.PortNotOpenError()
+        return self.session
+
+    def read(self, size=1):
+        s = self._session()
+        timeout = Timeout(self._timeout)
+        with s.cond:
+            while len(s.buffer) < size:
+                if s.buffer and (s.ended or s.attached != self._generation):
+                    break  # the last bytes before the link went away
+                self._check(s)
+                if timeout.expired():
+                    break
+                s.cond.wait(timeout.time_left() if self._timeout is not None else 0.1)
+            data = bytes(s.buffer[:size])
+            del s.buffer[:size]
+            s.cond.notify_all()
+        return data
+
+    def write(self, data):
+        s = self._session()
+        with s.cond:
+            if s.attached != self._generation:
+                raise SerialException("virtual rig: link lost (outage)")
+            if s.ended:
+                raise SerialException("virtual rig: device gone")
+        try:
+            s.rig.write(bytes(data))
+        except (BrokenPipeError, OSError) as exc:
+            raise SerialException(f"virtual rig: {exc}") from None
+        return len(data)
+
+    def flush(self):
+        pass
+
+    def reset_input_buffer(self):
+        s = self._session()
+        with s.cond:
+            s.buffer.clear()
+            s.cond.notify_all()
+
+    def reset_output_buffer(self):
+        pass
+
+    @property
+    def out_waiting(self):
+        return 0

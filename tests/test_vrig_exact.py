@@ -1,0 +1,153 @@
+"""Virtual rig, end to end: the real firmware ELF in simavr, emulated FCT3065 chips moved by the
+kinematic simulator, the real host decoder. The harness reports, per tick, the counts the
+chips latched (``Truth.reported``) and the motion they were fed (``Truth.fed``); the decoded
+cumulative counts must equal them exactly, frame by frame. Timing comes from cycles and the
+device clock, never from the wall clock."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mousepose.kinesim import Fault, FaultKind, NoiseModel
+from mousepose.protocol import MsgType, Status, decode_bytes
+from mousepose.vrig import motion, rigproc
+from mousepose.vrig.protocol_sim import _rig_for
+
+LEAD_US = 400_000  # the firmware streams from ~330 ms
+TICK_US = 1000
+F_CPU = 16_000_000
+FAULT_BOUND_US = 100_000  # protocol/spec.md S6.1.8
+
+
+def _run(n, trajectory="semicircle", run_us=1_000_000, faults=(), missing=(), **params):
+    plan = motion.plan(trajectory, _rig_for(n), seed=7, faults=faults, lead_us=LEAD_US,
+                       **params)
+    return rigproc.run_batch(plan, stop_us=LEAD_US + run_us, missing=missing)
+
+
+def _decode(rp):
+    events, _ = decode_bytes(bytes(rp.uart))
+    return [e for e in events if e.status is not Status.INCOMPLETE]  # the run stops mid-frame
+
+
+def _samples(events):
+    return [e for e in events if e.ok and e.type is MsgType.SAMPLE]
+
+
+def _counts(e) -> np.ndarray:
+    return np.array([[s["x_counts"], s["y_counts"]] for s in e.fields["sensors"]])
+
+
+def _status(e) -> list[int]:
+    return [s["status"] for s in e.fields["sensors"]]
+
+
+@pytest.mark.parametrize("n", [1, 3, 8])
+def test_decoded_counts_equal_the_chips_counts_at_every_frame(n):
+    rp = _run(n, speed_mm_s=400.0)
+    events = _decode(rp)
+    truth = rp.truth()
+    assert [e.status for e in events if not e.ok] == []  # zero CRC errors on a clean line
+    info = events[0]
+    assert info.type is MsgType.INFO and info.fields["n"] == n
+    samples = _samples(events)
+    assert len(samples) > 900
+    for e in samples:
+        k = truth.at(e.fields["t_us"])
+        np.testing.assert_array_equal(_counts(e), truth.reported[k], err_msg=f"t_us {e.fields['t_us']}")
+        np.testing.assert_array_equal(truth.reported[k], truth.fed[k])  # nothing saturated
+        assert all(s & 0x11 == 0x01 for s in _status(e))
+    assert np.abs(truth.fed[-1]).max() > 1000  # the robot really moved every sensor
+    assert rp.stats["thold_violations"] == rp.stats["recovery_violations"] == 0
+    assert rp.stats["contention"] == 0
+
+
+def test_frame_and_tick_rate_as_configured_from_device_time_and_cycles():
+    rp = _run(3)
+    samples = _samples(_decode(rp))
+    info = _decode(rp)[0].fields
+    assert (info["tick_hz"], info["frame_hz"]) == (1000, 1000)
+    t = np.array([e.fields["t_us"] for e in samples])
+    assert set(np.diff(t)) == {1_000_000 // info["frame_hz"]}
+    assert [e.fields["seq"] for e in samples] == list(range(len(samples)))
+    truth = rp.truth()
+    # The device clock is the tick ISRs counted in cycles: one tick is 16000 cycles exactly,
+    # and each tick's work ends a bounded time after its tick (no drift over the run).
+    assert set(np.diff(truth.t_us)) == {TICK_US}
+    lag = truth.cycle - (rp.dev0_cycle + truth.t_us * (F_CPU // 1_000_000))
+    assert lag.min() > 0 and lag.max() < F_CPU // info["tick_hz"]
+
+
+def test_info_reports_the_emulated_product_ids():
+    plan = motion.plan("straight", _rig_for(3), lead_us=LEAD_US)
+    rp = rigproc.run_batch(plan, stop_us=LEAD_US, pids={1: (0x31, 0x00), 2: (0x30, 0x42)})
+    info = _decode(rp)[0]
+    assert info.type is MsgType.INFO
+    assert [(s["product_id1"], s["product_id2"]) for s in info.fields["sensors"]] == [
+        (0x30, 0x70), (0x31, 0x00), (0x30, 0x42)]
+
+
+def test_overflow_is_flagged_and_the_saturated_deltas_still_add_up():
+    rp = _run(1, trajectory="straight", run_us=800_000, length_mm=1000.0, speed_mm_s=4000.0)
+    samples = _samples(_decode(rp))
+    truth = rp.truth()
+    for e in samples:
+        np.testing.assert_array_equal(_counts(e), truth.reported[truth.at(e.fields["t_us"])])
+    assert any(_status(e)[0] & 0x0C for e in samples)  # DXOVF / DYOVF seen
+    assert np.abs(truth.fed[-1]).sum() > np.abs(truth.reported[-1]).sum()  # the chip lost some
+
+
+def test_unplugged_sensor_is_flagged_within_the_bound_and_resumes_without_a_jump():
+    t0_s, t1_s = 0.2, 0.35
+    rp = _run(3, trajectory="inverted_l", run_us=1_200_000, speed_mm_s=300.0,
+              faults=[Fault(1, FaultKind.UNPLUGGED, t0_s, t1_s)])
+    samples = _samples(_decode(rp))
+    truth = rp.truth()
+    unplug_us = LEAD_US + int(t0_s * 1e6)
+    plug_us = LEAD_US + int(t1_s * 1e6)
+    faulted = [e for e in samples if _status(e)[1] & 0x10]
+    assert faulted and faulted[0].fields["t_us"] - unplug_us <= FAULT_BOUND_US
+    assert faulted[0].fields["t_us"] >= unplug_us
+    held = _counts(faulted[0])[1]
+    for e in faulted:
+        np.testing.assert_array_equal(_counts(e)[1], held)  # counts held while in FAULT
+    reinit = [e for e in samples if _status(e)[1] & 0x20 and e.fields["t_us"] > plug_us]
+    assert reinit, "sensor 1 was not re-initialised after it came back"
+    r = reinit[0]
+    k0 = truth.at(r.fields["t_us"])
+    np.testing.assert_array_equal(_counts(r)[1], held)  # no jump at the re-init
+    after = [e for e in samples if e.fields["t_us"] > r.fields["t_us"]]
+    assert len(after) > 200
+    for e in after:
+        k = truth.at(e.fields["t_us"])
+        assert _status(e)[1] & 0x11 == 0x01
+        np.testing.assert_array_equal(_counts(e)[1] - held,
+                                      truth.reported[k, 1] - truth.reported[k0, 1])
+    moved = truth.reported[-1, 1] - truth.reported[k0, 1]
+    assert np.abs(moved).max() > 100  # it resumed counting real motion
+    for e in samples:  # the other sensors never noticed
+        k = truth.at(e.fields["t_us"])
+        np.testing.assert_array_equal(_counts(e)[[0, 2]], truth.reported[k, [0, 2]])
+
+
+def test_missing_sensor_at_boot_does_not_stop_the_others():
+    rp = _run(3, run_us=600_000, missing=[2])
+    events = _decode(rp)
+    assert [s["product_id1"] for s in events[0].fields["sensors"]] == [0x30, 0x30, 0]
+    samples = _samples(events)
+    truth = rp.truth()
+    assert len(samples) > 500
+    for e in samples:
+        assert [s & 0x11 for s in _status(e)] == [0x01, 0x01, 0x10]
+        k = truth.at(e.fields["t_us"])
+        np.testing.assert_array_equal(_counts(e)[:2], truth.reported[k, :2])
+        assert list(_counts(e)[2]) == [0, 0]
+
+
+def test_a_run_is_deterministic():
+    plan = motion.plan("zigzag", _rig_for(3), seed=3, lead_us=LEAD_US,
+                       noise=NoiseModel(rel_sigma=0.05))
+    a = rigproc.run_batch(plan, stop_us=LEAD_US + 200_000)
+    b = rigproc.run_batch(plan, stop_us=LEAD_US + 200_000)
+    assert a.uart == b.uart and len(a.uart) > 5000
