@@ -151,3 +151,23 @@ def test_a_run_is_deterministic():
     a = rigproc.run_batch(plan, stop_us=LEAD_US + 200_000)
     b = rigproc.run_batch(plan, stop_us=LEAD_US + 200_000)
     assert a.uart == b.uart and len(a.uart) > 5000
+
+
+def test_frozen_and_poor_quality_sensors_as_scheduled():
+    rp = _run(3, trajectory="inverted_l", run_us=900_000, speed_mm_s=300.0,
+              faults=[Fault(0, FaultKind.FROZEN, 0.2, 0.5),
+                      Fault(2, FaultKind.POOR_QUALITY, 0.2, 0.5, quality=6)])
+    samples = _samples(_decode(rp))
+    truth = rp.truth()
+    during = [e for e in samples
+              if LEAD_US + 250_000 <= e.fields["t_us"] < LEAD_US + 500_000]
+    assert len(during) > 200
+    frozen = np.array([_counts(e)[0] for e in during])
+    moving = np.array([_counts(e)[1] for e in during])
+    assert (frozen == frozen[0]).all() and np.abs(moving[-1] - moving[0]).max() > 50
+    assert all(_status(e)[0] & 0x11 == 0x01 for e in during)  # a frozen chip answers: OK
+    assert {e.fields["sensors"][2]["quality"] for e in during} == {6}
+    after = [e for e in samples if e.fields["t_us"] > LEAD_US + 520_000]
+    assert {e.fields["sensors"][2]["quality"] for e in after} == {100}
+    for e in samples:
+        np.testing.assert_array_equal(_counts(e), truth.reported[truth.at(e.fields["t_us"])])
