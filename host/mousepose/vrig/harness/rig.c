@@ -390,6 +390,7 @@ int main(int argc, char **argv)
         if (rig.avr->cycle >= next_chunk) {
             next_chunk += chunk;
             flush_uart();
+            sim_rig_fix_uart(&rig);
             if (fflush(out) != 0) return 0; /* the reader is gone */
             feed_rx(rx_budget);
             pace(start, 0);

@@ -169,6 +169,7 @@ static void on_uart_byte(struct avr_irq_t *irq, uint32_t value, void *param)
 {
     (void)irq;
     sim_rig_t *rig = param;
+
     if (rig->uart_len == rig->uart_cap) {
         rig->uart_cap = rig->uart_cap ? 2 * rig->uart_cap : 65536;
         rig->uart_out = realloc(rig->uart_out, rig->uart_cap);
@@ -237,6 +238,11 @@ bool sim_rig_init(sim_rig_t *rig, const char *elf_path, int n_sensors)
     }
     avr_irq_register_notify(avr_io_getirq(rig->avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUTPUT),
                             on_uart_byte, rig);
+    for (avr_io_t *io = rig->avr->io_port; io; io = io->next) {
+        if (!strcmp(io->kind, "uart") && ((avr_uart_t *)io)->name == '0') {
+            rig->uart0 = (avr_uart_t *)io;
+        }
+    }
     avr_cycle_timer_register(rig->avr, rig->f_cpu / 1000u, on_motion, rig);
     return true;
 }
@@ -298,6 +304,19 @@ void sim_rig_move(sim_rig_t *rig, int sensor, int32_t dx, int32_t dy)
     fct3065_model_move(&rig->sensors, sensor, dx, dy);
     rig->fed_x[sensor] += (uint32_t)dx;
     rig->fed_y[sensor] += (uint32_t)dy;
+}
+
+void sim_rig_fix_uart(sim_rig_t *rig)
+{
+    avr_uart_t *u = rig->uart0;
+    if (!u) return;
+    static const int databits[8] = {5, 6, 7, 8, 8, 8, 8, 9};
+    uint32_t ubrr = avr_regbit_get(rig->avr, u->ubrrl) |
+                    ((uint32_t)avr_regbit_get(rig->avr, u->ubrrh) << 8);
+    uint64_t bit = (ubrr + 1u) * 8u * (avr_regbit_get(rig->avr, u->u2x) ? 1u : 2u);
+    int db = databits[avr_regbit_get(rig->avr, u->ucsz) |
+                      (avr_regbit_get(rig->avr, u->ucsz2) << 2)];
+    u->cycles_per_byte = bit * (uint64_t)(1 + db + 1 + avr_regbit_get(rig->avr, u->usbs));
 }
 
 void sim_rig_reset(sim_rig_t *rig)

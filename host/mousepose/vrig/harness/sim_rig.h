@@ -64,6 +64,7 @@ struct sim_rig {
     uint64_t first_isr_cycle;   /* first ISR after the first power-up (0: none yet) */
     uint32_t resets;            /* avr resets done by sim_rig_reset */
     uint32_t uart_flags;
+    struct avr_uart_t *uart0; /* for sim_rig_fix_uart */
     sim_rig_tick_fn on_tick_end;
     void *tick_ctx;
 };
@@ -78,6 +79,11 @@ bool sim_rig_run(sim_rig_t *rig, uint64_t cycles);
 uint64_t sim_rig_cycle(const sim_rig_t *rig);
 /* Floor motion under sensor i, in counts (lost while it is unplugged, as on a real chip). */
 void sim_rig_move(sim_rig_t *rig, int sensor, int32_t dx, int32_t dy);
+/* simavr 1.6 counts a parity bit in every UART byte (11 bit times for 8N1: 1 Mbaud carries
+ * 90.9 bytes/ms, not 100, and N = 8 at 1000 SAMPLE/s no longer fits). This sets UART0's byte
+ * time to start + data + stop bits. simavr recomputes it when the baud rate is written, so
+ * call it after that, e.g. periodically. */
+void sim_rig_fix_uart(sim_rig_t *rig);
 /* External reset (the reset pin): the firmware reboots with EXTRF set; sensors stay powered.
  * Cycle timers are cleared by simavr (sim_rig_send_at's pending bytes are lost). */
 void sim_rig_reset(sim_rig_t *rig);
