@@ -366,7 +366,7 @@ int main(int argc, char **argv)
     setvbuf(out, outbuf, _IOFBF, sizeof outbuf);
 
     uint64_t chunk = (uint64_t)chunk_us * R.cycles_per_us;
-    uint32_t rx_budget = chunk_us / 20u + 1u; /* ~half the line rate at 1 Mbaud */
+    uint32_t rx_budget = chunk_us / 64u + 1u; /* ~16 % of the line rate at 1 Mbaud */
     double start = wall_s();
     uint64_t next_chunk = chunk;
     int rc = 0;
