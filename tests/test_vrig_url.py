@@ -163,3 +163,31 @@ def test_outage_then_reopen_attaches_to_the_same_running_rig():
     assert s2[0].fields["seq"] > s1[-1].fields["seq"]  # same boot: seq and counts go on
     for e in s1 + s2:
         np.testing.assert_array_equal(_counts(e), truth.reported[truth.at(e.fields["t_us"])])
+
+
+def test_pty_bridge_serves_the_rig_on_a_tty_path():
+    import threading
+    import time
+
+    from mousepose.protocol import encode_frame
+    from mousepose.vrig.pty import bridge
+
+    paths: list[str] = []
+    th = threading.Thread(target=bridge, args=(f"sim://spin?sensors=3&speed=live&lead={LEAD_S}"
+                                               "&duration=2.5", paths.append), daemon=True)
+    th.start()
+    while not paths and th.is_alive():
+        time.sleep(0.01)
+    port = serial.Serial(paths[0], timeout=0.05)
+    port.write(encode_frame(MsgType.GET_INFO, {"tag": 9}))
+    data = _read_all(port)  # until the bridge closes the tty at the rig's end
+    port.close()
+    th.join(timeout=60)
+    events, samples = _samples(data)
+    answers = [(e.type, e.fields.get("tag")) for e in events if e.ok and e.type is not MsgType.SAMPLE
+               and e.type is not MsgType.HEALTH]
+    at = answers.index((MsgType.ACK, 9))
+    assert answers[at + 1] == (MsgType.INFO, None)
+    assert all(e.ok for e in events) and len(samples) > 500
+    assert not th.is_alive()  # the bridge ends with the rig
+

@@ -1,0 +1,77 @@
+"""The virtual rig on a pseudo-terminal, for programs that only open tty paths:
+
+    python -m mousepose.vrig.pty "sim://inverted_l?rig=paper3"
+    # prints /dev/pts/N; then, in another shell:
+    mousepose run --port /dev/pts/N --rig paper3
+
+Bridges a ``sim://`` port (see ``protocol_sim``) to the slave side of an ``openpty`` pair
+until the rig ends or Ctrl-C. The terminal is raw: bytes pass unchanged.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import select
+import sys
+import termios
+import tty
+
+import serial
+
+from .. import device  # noqa: F401  (registers sim:// with pySerial)
+
+
+_BACKLOG_MAX = 1 << 20  # ~20 s of N = 8 at 1 kHz: then nobody is reading
+
+
+def bridge(url: str, announce=print) -> None:
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    attrs = termios.tcgetattr(slave)
+    attrs[3] &= ~termios.ECHO
+    termios.tcsetattr(slave, termios.TCSANOW, attrs)
+    os.set_blocking(master, False)
+    port = serial.serial_for_url(url, timeout=0)
+    announce(os.ttyname(slave))
+    pending = bytearray()
+    try:
+        while True:
+            data = port.read(65536)
+            pending += data
+            if len(pending) > _BACKLOG_MAX:
+                pending.clear()  # nobody reads the tty: what the device sends is lost
+            if pending:
+                try:
+                    del pending[:os.write(master, pending)]
+                except (BlockingIOError, OSError):
+                    pass
+            ready, _, _ = select.select([master], [], [], 0.001 if not data else 0)
+            if ready:
+                try:
+                    got = os.read(master, 4096)
+                except OSError:  # nothing to read, or no program has the tty open
+                    got = b""
+                if got:
+                    port.write(got)
+    except serial.SerialException as exc:
+        print(f"virtual rig ended: {exc}", file=sys.stderr)
+    finally:
+        port.close()
+        os.close(master)
+        os.close(slave)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description="The virtual rig on a pty.")
+    p.add_argument("url", help='sim://... URL, e.g. "sim://inverted_l?rig=paper3"')
+    args = p.parse_args(argv)
+    try:
+        bridge(args.url, announce=lambda path: print(path, flush=True))
+    except KeyboardInterrupt:
+        pass
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
