@@ -4,6 +4,7 @@
  *
  *   rig ELF N [--motion FILE] [--live RATE] [--stop-us US] [--truth] [--tick-us US]
  *             [--missing I]... [--pid I ID1 ID2]... [--reboot-at US]... [--chunk-us US]
+ *             [--rx-bytes-per-ms N]   (host -> UART0 RX feed rate, default 16)
  *
  * Rig time: microseconds since device time 0 of the first boot, i.e. the device clock t_us
  * of the firmware's first life (its Timer1 tick ISRs are counted on the interrupt line). Motion
@@ -301,7 +302,7 @@ static int usage(const char *argv0)
 {
     fprintf(stderr, "usage: %s ELF N [--motion FILE] [--live RATE] [--stop-us US] [--truth]"
                     " [--tick-us US] [--missing I] [--pid I ID1 ID2] [--reboot-at US]"
-                    " [--chunk-us US]\n", argv0);
+                    " [--chunk-us US] [--rx-bytes-per-ms N]\n", argv0);
     return 2;
 }
 
@@ -313,7 +314,7 @@ int main(int argc, char **argv)
     out = fdopen(out_fd, "wb");
     R.n = atoi(argv[2]);
     if (R.n < 1 || R.n > FCT3065_MODEL_MAX || !sim_rig_init(&rig, argv[1], R.n)) return 2;
-    uint32_t tick_us = 1000, chunk_us = 1000;
+    uint32_t tick_us = 1000, chunk_us = 1000, rx_per_ms = 0;
     for (int i = 0; i < R.n; i++) {
         rig.move_dx[i] = rig.move_dy[i] = 0; /* motion comes from the file only */
         R.pid1[i] = rig.sensors.s[i].product_id1;
@@ -330,6 +331,7 @@ int main(int argc, char **argv)
         else if (!strcmp(o, "--truth")) R.truth = true;
         else if (!strcmp(o, "--tick-us") && more) tick_us = (uint32_t)atoi(argv[++a]);
         else if (!strcmp(o, "--chunk-us") && more) chunk_us = (uint32_t)atoi(argv[++a]);
+        else if (!strcmp(o, "--rx-bytes-per-ms") && more) rx_per_ms = (uint32_t)atoi(argv[++a]);
         else if (!strcmp(o, "--missing") && more) {
             int i = atoi(argv[++a]);
             if (i < 0 || i >= R.n) return usage(argv[0]);
@@ -366,7 +368,8 @@ int main(int argc, char **argv)
     setvbuf(out, outbuf, _IOFBF, sizeof outbuf);
 
     uint64_t chunk = (uint64_t)chunk_us * R.cycles_per_us;
-    uint32_t rx_budget = chunk_us / 64u + 1u; /* ~16 % of the line rate at 1 Mbaud */
+    if (!rx_per_ms) rx_per_ms = 16; /* ~16 % of the line rate at 1 Mbaud (README) */
+    uint32_t rx_budget = (uint32_t)((uint64_t)rx_per_ms * chunk_us / 1000u) + 1u;
     double start = wall_s();
     uint64_t next_chunk = chunk;
     int rc = 0;
