@@ -100,3 +100,19 @@ def test_handshake_refuses_a_device_of_another_major_version():
 
     with pytest.raises(DeviceError, match=r"protocol version 2\.x; this host speaks 1\.x"):
         link.handshake(timeout=0.6)
+
+
+def test_handshake_keeps_the_info_that_arrives_in_the_same_read_as_the_ack():
+    """ACK and INFO in one USB packet: the INFO must not be lost (seen through a pty)."""
+    info = {"fw_major": 1, "fw_minor": 0, "fw_patch": 0, "tick_hz": 1000, "frame_hz": 500,
+            "cpi": 1000, "baud": 1000000, "wiring": 0, "reset_cause": 0, "build_id": 7,
+            "sensors": [{"product_id1": 0x30, "product_id2": 0x70}]}
+    port = open_port("loop://")
+    port.write(encode_frame(MsgType.ACK, {"tag": 1, "cmd": MsgType.GET_INFO, "value": 0})
+               + encode_frame(MsgType.INFO, info) + _sample(5))
+    link = DeviceLink(port)
+
+    got = link.handshake(timeout=1.5)
+
+    assert got["frame_hz"] == 500 and got["build_id"] == 7
+    assert [e.fields["seq"] for e in link.poll() if e.ok and e.type is MsgType.SAMPLE] == [5]

@@ -138,33 +138,39 @@ class DeviceLink:
         Everything else that arrives meanwhile is kept for ``poll``.
         """
         tag = self.send(mtype, **args)
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            for e in self.decoder.feed(self._read()):
-                self._note(e)
-                if e.ok and e.type in (MsgType.ACK, MsgType.NAK) and e.fields["tag"] == tag:
-                    return e
-                self._pending.append(e)
-        raise DeviceError(f"no answer to {mtype.name} within {timeout:g} s")
+        return self._wait(lambda e: e.type in (MsgType.ACK, MsgType.NAK) and e.fields["tag"] == tag,
+                          timeout, f"no answer to {mtype.name} within {timeout:g} s")
 
-    def expect(self, mtype: MsgType, timeout: float = 1.0) -> Event:
-        """Wait for the next message of ``mtype`` (keeping the others for ``poll``)."""
+    def _wait(self, match, timeout: float, error: str) -> Event:
+        """The first OK event (queued or new) that ``match``es; everything else stays queued
+        for ``poll``, in order, including what arrived in the same read after the match."""
         deadline = time.monotonic() + timeout
-        kept = list(self._pending)
+        kept: list[Event] = []
+        found = None
+        queued = list(self._pending)
         self._pending.clear()
         try:
-            for e in kept:
-                if e.ok and e.type is mtype:
+            for i, e in enumerate(queued):
+                if e.ok and match(e):
+                    kept += queued[i + 1:]
                     return e
+                kept.append(e)
             while time.monotonic() < deadline:
                 for e in self.decoder.feed(self._read()):
                     self._note(e)
-                    if e.ok and e.type is mtype:
-                        return e
-                    kept.append(e)
+                    if found is None and e.ok and match(e):
+                        found = e
+                    else:
+                        kept.append(e)
+                if found is not None:
+                    return found
         finally:
             self._pending.extend(kept)
-        raise DeviceError(f"no {mtype.name} within {timeout:g} s")
+        raise DeviceError(error)
+
+    def expect(self, mtype: MsgType, timeout: float = 1.0) -> Event:
+        """Wait for the next message of ``mtype`` (keeping the others for ``poll``)."""
+        return self._wait(lambda e: e.type is mtype, timeout, f"no {mtype.name} within {timeout:g} s")
 
     def handshake(self, timeout: float = 3.0, attempts: int = 3) -> dict:
         """GET_INFO until INFO arrives; refuse a device of another major version."""
