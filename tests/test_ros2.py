@@ -5,6 +5,7 @@ DDS runs on the loopback configuration (127.0.0.1 only, multicast off) on a test
 
 import json
 import math
+import os
 import subprocess
 import sys
 import time
@@ -16,7 +17,7 @@ from rosbags.rosbag2 import Reader
 from mousepose.ros2 import bag, convert
 from mousepose.ros2.dds import Ros2Publisher, loopback_config
 
-TEST_DOMAIN = 117
+TEST_DOMAIN = 200 + os.getpid() % 30  # own domain: concurrent test runs do not mix
 
 
 def _sample(i, rate_hz=50.0):

@@ -90,18 +90,22 @@ class Outputs:
             from .ros2.dds import DEFAULT_DOMAIN_ID, Ros2Publisher
             dom = DEFAULT_DOMAIN_ID if opts.domain_id is None else opts.domain_id
             self.dds = Ros2Publisher(domain_id=dom, network=opts.dds_network)
-        self._last_pub_ns = -math.inf
+        self._last_pub_us = -math.inf
         self._last_diag_ns = -math.inf
         self._static_sent = False
 
-    def pose(self, stamp_ns: int, step: PoseStep, sample) -> None:
+    def pose(self, session_us: int, stamp_ns: int, step: PoseStep, sample) -> None:
+        """TUM rows carry device time (as `mousepose replay` writes them, so `eval` compares
+        with a ground truth in device time); ROS messages carry host time."""
         if self.tum:
-            self.tum.write(format_rows([stamp_ns * 1e-9], step.xy_mm[None], [step.yaw_rad]))
+            self.tum.write(format_rows([session_us * 1e-6], step.xy_mm[None], [step.yaw_rad]))
         if not (self.bag or self.dds):
             return
-        if stamp_ns - self._last_pub_ns < 1e9 / self.opts.publish_hz:
+        # decimate by device time: deterministic, and the device clock is the one that
+        # says when the reads happened
+        if session_us - self._last_pub_us < 1e6 / self.opts.publish_hz:
             return
-        self._last_pub_ns = stamp_ns
+        self._last_pub_us = session_us
         from .ros2 import convert
         if not self._static_sent:
             rig = self.opts.rig
@@ -159,6 +163,10 @@ class Daemon:
         self.last_step: PoseStep | None = None
         self._stop = False
         self._last_raw_t_us: int | None = None
+        self._base_us = 0              # session time = device time + this (reboots)
+        self._last_seq: int | None = None
+        self._new_link = False
+        self._last_session_us = 0
         self._expect_restart = False
         self._pending: list = []
         self._last_step_s = 0.0
@@ -219,6 +227,7 @@ class Daemon:
                          + " ".join(f"{s['product_id1']:02x}{s['product_id2']:02x}"
                                     for s in info["sensors"]))
                 self._expect_restart = False
+                self._new_link = True
                 self._last_data_s = time.monotonic()
                 return
             except (PortError, DeviceError, LinkLost) as exc:
@@ -310,11 +319,22 @@ class Daemon:
         self._expect_restart = False
         self._last_raw_t_us = raw_t
         dev_us = self.clock.observe(raw_t, now)
-        if e.lost_before:
+        if rebooted:
+            # session time stays continuous: the reboot took the host-measured gap
+            self._base_us = self._last_session_us + int((now - st.last_host_s) * 1e6) - dev_us
+        session_us = dev_us + self._base_us
+        self._last_session_us = session_us
+        lost = e.lost_before
+        if self._new_link and not rebooted and self._last_seq is not None:
+            # a new link's decoder starts afresh: count what the device sent meanwhile
+            lost = (f["seq"] - self._last_seq - 1) % (1 << 16)
+        self._new_link = False
+        self._last_seq = f["seq"]
+        if lost:
             st.gaps_bridged += 1
-            st.frames_lost += e.lost_before
-        self.live.add(dev_us, f["sensors"], e.lost_before)
-        self._pending.append((dev_us, f))
+            st.frames_lost += lost
+        self.live.add(session_us, f["sensors"], lost)
+        self._pending.append((session_us, dev_us, f))
         st.frames += 1
         if st.first_host_s is None:
             st.first_host_s = now
@@ -331,15 +351,17 @@ class Daemon:
         pending, self._pending = self._pending, []
         # the first frame after (re)start is a baseline: it has no step
         pending = pending[len(pending) - len(steps):] if steps else []
-        for step, (dev_us, f) in zip(steps, pending):
-            self._publish(step, dev_us, f)
+        for step, (session_us, dev_us, f) in zip(steps, pending):
+            self._publish(step, session_us, dev_us, f)
         if self.outputs:
             self.outputs.flush()
 
-    def _publish(self, step: PoseStep, dev_us: int, f: dict) -> None:
+    def _publish(self, step: PoseStep, session_us: int, dev_us: int, f: dict) -> None:
+        """``session_us``: device time since the first boot seen, continuous across reboots
+        (TUM, health); ``dev_us``: the device clock now (host stamps through DeviceClock)."""
         from .ros2 import convert
 
-        trs = self.health.update(dev_us, [s["status"] for s in f["sensors"]],
+        trs = self.health.update(session_us, [s["status"] for s in f["sensors"]],
                                  [s["quality"] for s in f["sensors"]], estimator_reasons(step))
         self.last_step = step
         stamp_ns = int(self.clock.host_time(dev_us) * 1e9)
@@ -347,7 +369,7 @@ class Daemon:
             self.stats.transitions.append(tr)
             self.log(f"health: {tr}")
         if step.flags & FrameFlag.GAP_BRIDGED:
-            self.log(f"gap bridged at t={dev_us * 1e-6:.3f} s: frames lost, their motion kept "
+            self.log(f"gap bridged at t={session_us * 1e-6:.3f} s: frames lost, their motion kept "
                      "(cumulative counts), twist over the gap not constant")
         if self.outputs is None:
             return
@@ -361,7 +383,7 @@ class Daemon:
             yaw_rad=step.yaw_rad, vx_mps=float(step.twist[0]) / 1000 / dt,
             vy_mps=float(step.twist[1]) / 1000 / dt, wz_radps=float(step.twist[2]) / dt,
             pose_cov=self._pose_cov(cov), twist_cov=cov / (dt * dt))
-        self.outputs.pose(stamp_ns, step, sample)
+        self.outputs.pose(session_us, stamp_ns, step, sample)
         self.outputs.diagnostics(stamp_ns, self.diagnostics_msg(stamp_ns), force=bool(trs))
 
     def _pose_cov(self, step_cov: np.ndarray) -> np.ndarray:

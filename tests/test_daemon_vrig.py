@@ -1,0 +1,171 @@
+"""`mousepose run` end to end against the virtual rig: the real firmware in simavr, emulated
+sensors, the real protocol, through the sim:// pySerial URL (fast mode: as fast as simavr runs).
+"""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from rosbags.rosbag2 import Reader
+
+from mousepose.daemon import Daemon, RunOptions
+from mousepose.health import Health
+from mousepose.pose.metrics import evaluate
+from mousepose.protocol import decode_samples
+from mousepose.rig import load_rig
+from mousepose.ros2 import bag
+from mousepose.tum import read_tum
+
+RIG = load_rig("paper3")
+
+
+def _run(tmp_path, url_params: str, trajectory="inverted_l", speed="fast", **opts):
+    gt = tmp_path / "gt.tum"
+    url = f"sim://{trajectory}?rig=paper3&speed={speed}&gt={gt}&{url_params}"
+    logs = []
+    d = Daemon(RunOptions(port=url, rig=RIG, capture=tmp_path / "capture.bin",
+                          tum=tmp_path / "pose.tum", **opts), log=logs.append)
+    stats = d.run()
+    return d, stats, logs, read_tum(tmp_path / "pose.tum"), read_tum(gt)
+
+
+def _ate(est, gt):
+    return evaluate(est.t_s, est.xy_mm, est.yaw_rad, gt.t_s, gt.xy_mm, gt.yaw_rad).ate_mm
+
+
+def _max_jump_mm(est):
+    return float(np.max(np.linalg.norm(np.diff(est.xy_mm, axis=0), axis=1)))
+
+
+def test_pose_matches_ground_truth_and_every_output_is_readable(tmp_path):
+    d, stats, logs, est, gt = _run(tmp_path, "end=close", bag=tmp_path / "bag",
+                                   reconnect=False)
+
+    assert stats.crc_errors == 0 and stats.frames_lost == 0
+    assert _ate(est, gt) < 5.0
+    assert np.linalg.norm(est.xy_mm[-1] - [300.0, -300.0]) < 10.0
+    # the capture replays to the frames the daemon saw
+    assert len(decode_samples((tmp_path / "capture.bin").read_bytes())) == stats.frames
+    with Reader(tmp_path / "bag") as r:
+        counts = {c.topic: c.msgcount for c in r.connections}
+        store = bag.typestore()
+        last = None
+        for conn, _, raw in r.messages():
+            if conn.topic == "/odom":
+                last = store.deserialize_cdr(raw, conn.msgtype)
+    assert counts["/odom"] > 100 and counts["/tf_static"] == 1 and counts["/diagnostics"] >= 1
+    assert last.pose.pose.position.x == pytest.approx(0.3, abs=0.01)
+    assert last.pose.covariance[0] > 0
+
+
+def test_device_reboot_mid_run_keeps_the_pose_without_a_jump(tmp_path):
+    d, stats, logs, est, gt = _run(tmp_path, "end=close&reboot_at=1.5&length_mm=500",
+                                   trajectory="straight", reconnect=False)
+
+    assert stats.reboots == 1
+    assert any("device rebooted" in line for line in logs)
+    assert _max_jump_mm(est) < 2.0            # no jump across the reboot
+    assert np.all(np.diff(est.t_s) > 0)       # session time stays monotonic
+    # only the motion made while the MCU rebooted is lost: x falls short, nothing else moves
+    lost_x = gt.xy_mm[-1, 0] - est.xy_mm[-1, 0]
+    assert 0 < lost_x < 150.0 * 1.0           # at most 1 s at the 150 mm/s peak
+    assert abs(est.xy_mm[-1, 1]) < 3.0 and abs(est.yaw_rad[-1]) < np.radians(0.5)
+
+
+def test_link_outage_reconnects_and_cumulative_counts_bridge_it(tmp_path):
+    # live: the outage passes in real time while nobody reads (6 s of trajectory); the rig
+    # streams on after the trajectory (end=still), so stop after a known frame count
+    d, stats, logs, est, gt = _run(tmp_path, "outage=2.0-2.6&session=outage-test",
+                                   speed="live", reconnect=True, link_timeout_s=0.3,
+                                   max_frames=5_000)
+
+    assert stats.reconnects == 1 and stats.reboots == 0
+    assert any("link lost" in line for line in logs)
+    assert stats.frames_lost > 400             # ~600 frames sent while nobody listened
+    # the device kept counting while nobody listened: no motion lost, no time shift
+    assert _max_jump_mm(est) < 100.0
+    assert _ate(est, gt) < 5.0
+
+
+def test_sensor_unplugged_mid_run_goes_missing_then_recovers(tmp_path):
+    d, stats, logs, est, gt = _run(tmp_path, "end=close&fault=1:unplugged:1.5-3.0",
+                                   reconnect=False)
+
+    trs = [(t.sensor, t.new) for t in stats.transitions if t.sensor == 1]
+    assert (1, Health.MISSING) in trs
+    assert trs.index((1, Health.MISSING)) < len(trs) - 1       # and it came back
+    assert d.health.states[1] is not Health.MISSING
+    assert _ate(est, gt) < 10.0
+
+
+def test_line_noise_costs_frames_not_motion(tmp_path):
+    d, stats, logs, est, gt = _run(tmp_path, "end=close&flip=2e-4&drop=1e-4&seed=3",
+                                   reconnect=False)
+
+    assert stats.crc_errors + stats.other_errors > 0
+    assert stats.frames_lost > 0
+    assert _ate(est, gt) < 5.0
+
+
+def test_sigkill_mid_run_leaves_a_capture_that_replays(tmp_path):
+    out = tmp_path / "out"
+    url = "sim://random?rig=paper3&speed=live&duration_s=30"
+    proc = subprocess.Popen([sys.executable, "-m", "mousepose", "run", "--port", url, "--rig",
+                             "paper3", "--out", str(out), "--quiet"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        capture = out / "capture.bin"
+        for _ in range(600):   # bounded wait (~60 s) for ~1 s of frames to be captured
+            if capture.exists() and capture.stat().st_size > 40_000:
+                break
+            time.sleep(0.1)
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+
+    assert proc.returncode == -signal.SIGKILL
+    replay = subprocess.run([sys.executable, "-m", "mousepose", "replay", "--rig", "paper3",
+                             "--capture", str(capture), "--tum", str(tmp_path / "r.tum")],
+                            capture_output=True, text=True, timeout=120)
+    assert replay.returncode == 0, replay.stderr
+    assert len(read_tum(tmp_path / "r.tum").t_s) > 900
+
+
+def test_odometry_reaches_a_second_process_over_loopback_dds(tmp_path):
+    domain = 100 + os.getpid() % 100   # own domain: concurrent test runs do not mix
+    echo = subprocess.Popen([sys.executable, "-m", "mousepose.ros2.echo", "--topic", "/odom",
+                             "--topic", "/diagnostics", "--count", "40", "--domain", str(domain),
+                             "--timeout", "90"], stdout=subprocess.PIPE, text=True)
+    try:
+        assert json.loads(echo.stdout.readline()) == {"ready": True}
+        run = subprocess.run(
+            [sys.executable, "-m", "mousepose", "run", "--port",
+             "sim://straight?rig=paper3&speed=live&length_mm=300&end=close", "--rig", "paper3",
+             "--ros2", "--domain-id", str(domain), "--publish-rate", "20", "--no-reconnect",
+             "--quiet"], capture_output=True, text=True, timeout=120)
+        out, _ = echo.communicate(timeout=60)
+    finally:
+        if echo.poll() is None:
+            echo.kill()
+
+    assert run.returncode == 0, run.stderr
+    msgs = [json.loads(line) for line in out.splitlines()]
+    odom = [m["msg"] for m in msgs if m["topic"] == "/odom"]
+    diag = [m["msg"] for m in msgs if m["topic"] == "/diagnostics"]
+    assert len(odom) >= 30 and diag
+    assert {o["header"]["frame_id"] for o in odom} == {"odom"}
+    assert {o["child_frame_id"] for o in odom} == {"base_link"}
+    xs = [o["pose"]["pose"]["position"]["x"] for o in odom]
+    assert np.all(np.diff(xs) > -1e-4) and xs[-1] > 0.05       # moving forward
+    stamps = np.array([o["header"]["stamp"]["sec"] + o["header"]["stamp"]["nanosec"] * 1e-9
+                       for o in odom])
+    # decimated to --publish-rate (20 Hz) in device-mapped time: 50 ms apart, within a frame
+    assert np.median(np.diff(stamps)) == pytest.approx(0.05, abs=0.002)
+    assert [s["name"] for s in diag[0]["status"]] == [f"mousepose: sensor {i}" for i in range(3)]
