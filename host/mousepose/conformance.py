@@ -338,10 +338,15 @@ def _garbage(s: Session) -> str:
     s.link.port.flush()
     during = s.samples(0.5)
     expect(before and during, f"{len(before)} SAMPLEs before, {len(during)} during the garbage")
-    seqs = [e.fields["seq"] for e in before + during]
-    gaps = sum(((b - a) % SEQ_MOD) - 1 for a, b in zip(seqs, seqs[1:]))
-    expect(gaps == 0, f"{gaps} SAMPLEs missing while garbage was sent")
-    return f"{len(during)} SAMPLEs in 0.5 s while 20 garbage frames went in, seq unbroken"
+    period = 1_000_000 / s.info["frame_hz"]
+    tick_us = 1_000_000 / s.info["tick_hz"]
+    smp = before[-1:] + during
+    gaps = [(b.fields["t_us"] - a.fields["t_us"]) % (1 << 32) for a, b in zip(smp, smp[1:])]
+    late = [g for g in gaps if g > period + tick_us]
+    expect(not late, f"the stream paused while garbage came in: t_us steps {late[:3]} "
+                     f"(frame period {period:g} us)")
+    return (f"{len(during)} SAMPLEs in 0.5 s while 20 garbage frames went in, t_us steps "
+            f"<= {max(gaps)} us")
 
 
 @check("S6.3.2", "HEALTH frames_sent + frames_dropped moves like seq")
@@ -376,6 +381,14 @@ def _reset(s: Session) -> str:
     expect(later and (later[0].fields["seq"] - seq_before) % SEQ_MOD < SEQ_MOD // 2,
            "seq restarted after RESET_COUNTERS")
     return f"ticks {h['ticks']}, bad_commands 0, seq went on"
+
+
+@check("S3.2", "every frame from the device carries a valid CRC (clean line)")
+def _crc_whole_run(s: Session) -> str:
+    c = s.link.decoder.counters
+    bad = c.errors["CRC_MISMATCH"]
+    expect(bad == 0, f"{bad} frames with a bad CRC among {c.frames_ok + bad} on a clean line")
+    return f"{c.frames_ok} frames received during the checks, none with a bad CRC"
 
 
 # ---- running ---------------------------------------------------------------------------------
