@@ -169,3 +169,31 @@ def test_odometry_reaches_a_second_process_over_loopback_dds(tmp_path):
     # decimated to --publish-rate (20 Hz) in device-mapped time: 50 ms apart, within a frame
     assert np.median(np.diff(stamps)) == pytest.approx(0.05, abs=0.002)
     assert [s["name"] for s in diag[0]["status"]] == [f"mousepose: sensor {i}" for i in range(3)]
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_signal_stops_cleanly_and_every_file_is_complete(tmp_path, sig):
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "mousepose", "run", "--port",
+                             "sim://random?rig=paper3&speed=live&duration_s=30", "--rig",
+                             "paper3", "--out", str(out), "--quiet"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        capture = out / "capture.bin"
+        for _ in range(600):   # bounded wait for ~1 s of frames
+            if capture.exists() and capture.stat().st_size > 40_000:
+                break
+            time.sleep(0.1)
+        proc.send_signal(sig)
+        stdout, stderr = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+
+    assert proc.returncode == 0, stderr
+    assert "stopped:" in stdout and "Traceback" not in stderr
+    frames = len(decode_samples(capture.read_bytes()))
+    rows = len(read_tum(out / "pose.tum").t_s)
+    assert rows >= frames - 2          # every frame but the baseline has its pose written
+    with Reader(out / "bag") as r:     # the bag was closed properly (metadata written)
+        assert r.message_count > 0

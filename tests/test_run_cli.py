@@ -41,3 +41,39 @@ def test_existing_bag_is_refused_before_touching_the_port(tmp_path):
 
     assert proc.returncode == 2
     assert "bag directory exists already" in proc.stderr
+
+
+def test_busy_port_gives_one_clear_line():
+    import os
+
+    from mousepose.device import open_port
+
+    master, slave = os.openpty()
+    name = os.ttyname(slave)
+    holder = open_port(name)  # another program has the port
+    try:
+        proc = _run("--port", name, "--rig", "paper3")
+    finally:
+        holder.close()
+        os.close(master)
+        os.close(slave)
+
+    assert proc.returncode == 2
+    assert proc.stderr.strip() == f"mousepose run: port busy: {name} (another program has it open)"
+
+
+def test_permission_denied_gives_one_clear_line(tmp_path):
+    import os
+
+    dev = tmp_path / "ttyFAKE"
+    dev.write_bytes(b"")
+    dev.chmod(0)
+    # root opens anything: run the child as nobody
+    proc = subprocess.run(
+        ["setpriv", "--reuid=65534", "--regid=65534", "--clear-groups", sys.executable, "-m",
+         "mousepose", "run", "--port", str(dev), "--rig", "paper3"] if os.geteuid() == 0 else
+        [sys.executable, "-m", "mousepose", "run", "--port", str(dev), "--rig", "paper3"],
+        capture_output=True, text=True, timeout=60)
+
+    assert proc.returncode == 2
+    assert "permission denied" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
