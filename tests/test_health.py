@@ -65,3 +65,11 @@ def test_silent_stream_makes_every_sensor_stale():
 
     assert [(t.sensor, t.new) for t in trs] == [(0, Health.STALE), (1, Health.STALE)]
     assert mon.check_silence(300_000) == []  # reported once
+
+
+def test_frozen_sensor_stays_stale_while_the_robot_pauses():
+    mon = HealthMonitor(3, TH)
+
+    trs = _run(mon, [[MOVING, ST_OK, MOVING]] * 6 + [[ST_OK] * 3] * 3 + [[MOVING, ST_OK, MOVING]] * 3)
+
+    assert [(t.sensor, t.new) for t in trs] == [(1, Health.STALE)]

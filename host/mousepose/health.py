@@ -82,7 +82,11 @@ class HealthMonitor:
             if st & ST_REINIT:
                 trk.reinits += 1
             others_moving = sum(moving) - moving[i]
-            trk.still_frames = trk.still_frames + 1 if (not moving[i] and others_moving >= 2) else 0
+            if moving[i]:
+                trk.still_frames = 0
+            elif others_moving >= 2:
+                trk.still_frames += 1
+            # (no motion anywhere says nothing either way: the count holds)
 
             cause = None
             if st & (ST_DXOVF | ST_DYOVF):
