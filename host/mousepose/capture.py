@@ -53,12 +53,15 @@ class CaptureWriter:
         self.close()
 
 
-def read_capture(path: Path | str) -> bytes:
+def open_capture(path: Path | str):
+    """Open a capture file for reading; a missing or unreadable file is one UserError."""
     try:
-        return Path(path).read_bytes()
+        return open(path, "rb")
     except FileNotFoundError:
-        raise UserError(f"no such capture file: {path}") from None
+        raise UserError(f"no such file: {path}") from None
     except IsADirectoryError:
         raise UserError(f"is a directory, not a capture file: {path}") from None
     except PermissionError:
         raise UserError(f"permission denied: {path}") from None
+    except OSError as exc:
+        raise UserError(f"{path}: cannot read: {exc.strerror or exc}") from None

@@ -10,7 +10,7 @@ import argparse
 import json
 import sys
 
-from ..errors import UserError
+from ..capture import open_capture
 from ..protocol import StreamDecoder, iter_events
 
 
@@ -25,16 +25,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def _open(path: str):
-    if path == "-":
-        return sys.stdin.buffer
-    try:
-        return open(path, "rb")
-    except FileNotFoundError:
-        raise UserError(f"no such file: {path}") from None
-    except IsADirectoryError:
-        raise UserError(f"is a directory, not a capture file: {path}") from None
-    except PermissionError:
-        raise UserError(f"permission denied: {path}") from None
+    return sys.stdin.buffer if path == "-" else open_capture(path)
 
 
 def run(args: argparse.Namespace) -> int:

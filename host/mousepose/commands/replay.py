@@ -7,6 +7,7 @@ import sys
 
 import numpy as np
 
+from ..capture import open_capture
 from ..errors import UserError
 from ..pose import EstimatorOptions, FrameFlag, Reads, SensorState, estimate
 from ..rawcsv import read_raw_csv
@@ -72,11 +73,8 @@ def reads_from_capture(path, n_sensors: int):
     """Decode a capture file (the raw byte stream, COBS frames 0x00-delimited) into ``Reads``."""
     from .. import protocol as pr
 
-    try:
-        with open(path, "rb") as fh:
-            data = fh.read()
-    except OSError as exc:
-        raise UserError(f"{path}: cannot read capture: {exc.strerror or exc}") from None
+    with open_capture(path) as fh:
+        data = fh.read()
     batch = pr.decode_samples(data, n_sensors)
     if len(batch) == 0:
         extra = f" ({batch.frames_other_n} SAMPLEs with another sensor count)" if batch.frames_other_n else ""
