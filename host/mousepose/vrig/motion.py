@@ -11,8 +11,9 @@ seconds. A reboot restarts the device clock but not rig time.
 
 from __future__ import annotations
 
+import math
 import struct
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -116,8 +117,14 @@ def plan(
     model's mean quality.
     """
     noise = noise or NoiseModel()
+    # The noise model is stated per 1 ms read (kinesim README); motion goes to the chips in
+    # steps of step_us, so draw the per-step noise such that a 1 ms read sees the stated
+    # statistics: k independent steps add jitter as sqrt(k), relative noise as 1/sqrt(k).
+    k = 1000 / step_us
+    step_noise = replace(noise, rel_sigma=noise.rel_sigma * math.sqrt(k),
+                         jitter_counts=noise.jitter_counts / math.sqrt(k))
     traj = kinesim.make(trajectory, read_period_us=step_us, substeps=1, **params)
-    sim = kinesim.simulate(rig, traj, noise=noise, faults=faults, seed=seed)
+    sim = kinesim.simulate(rig, traj, noise=step_noise, faults=faults, seed=seed)
     counts = sim.motion_counts[1:]
     if counts.size and np.abs(counts).max() > 32767:
         raise MotionError("more than 32767 counts in one motion step: use a smaller step_us")
