@@ -77,3 +77,11 @@ def test_permission_denied_gives_one_clear_line(tmp_path):
 
     assert proc.returncode == 2
     assert "permission denied" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_device_that_does_not_match_the_rig_file_gives_one_line():
+    proc = _run("--port", "sim://still?rig=paper3&speed=fast", "--rig", "ring8")
+
+    assert proc.returncode == 2
+    assert proc.stderr.strip() == ("mousepose run: the device reads 3 sensors but the rig file "
+                                   "describes 8")

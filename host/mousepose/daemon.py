@@ -158,6 +158,8 @@ class Daemon:
         self.clock = DeviceClock()
         self.link: DeviceLink | None = None
         self.info: dict | None = None
+        if opts.bag and Path(opts.bag).exists():
+            raise UserError(f"bag directory exists already: {opts.bag}")
         self.capture = CaptureWriter(opts.capture) if opts.capture else None
         self.outputs: Outputs | None = None
         self.last_step: PoseStep | None = None
@@ -180,8 +182,6 @@ class Daemon:
 
     def run(self) -> RunStats:
         old = {s: signal.signal(s, self.stop) for s in (signal.SIGINT, signal.SIGTERM)}
-        if self.opts.bag and Path(self.opts.bag).exists():
-            raise UserError(f"bag directory exists already: {self.opts.bag}")
         try:
             self._connect(first=True)
             self.outputs = Outputs(self.opts)
@@ -210,12 +210,12 @@ class Daemon:
     def _connect(self, first: bool) -> None:
         delay = 0.2
         while not self._stop:
+            port = None
             try:
                 port = open_port(self.opts.port, self.opts.baud)
                 link = DeviceLink(port, on_bytes=self.capture.write if self.capture else None)
                 info = link.handshake()
                 if info["n"] != self.n:
-                    port.close()
                     raise DeviceError(f"the device reads {info['n']} sensors but the rig file "
                                       f"describes {self.n}")
                 link.configure(self.opts.frame_hz, self.opts.cpi)
@@ -231,6 +231,8 @@ class Daemon:
                 self._last_data_s = time.monotonic()
                 return
             except (PortError, DeviceError, LinkLost) as exc:
+                if port is not None:
+                    port.close()
                 if first or not self.opts.reconnect:
                     raise UserError(str(exc)) from None
                 self.log(f"reconnect failed ({exc}); retrying in {delay:.1f} s")
