@@ -85,10 +85,11 @@ def test_tum_round_trip(tmp_path):
 
 def _evo_ape():
     exe = Path(sys.executable).with_name("evo_ape")
-    return str(exe) if exe.exists() else shutil.which("evo_ape")
+    found = str(exe) if exe.exists() else shutil.which("evo_ape")
+    assert found, "evo_ape not found: evo is a dev dependency, ./tools/test installs it"
+    return found
 
 
-@pytest.mark.skipif(_evo_ape() is None, reason="evo (dev dependency) not installed")
 def test_ate_matches_evo_ape_on_a_simulated_replay(tmp_path, capsys):
     csv, gt, est = tmp_path / "run.csv", tmp_path / "gt.tum", tmp_path / "est.tum"
     assert main(["simulate", "semicircle", "--rig", "paper3", "--raw-csv", str(csv), "--tum", str(gt),
