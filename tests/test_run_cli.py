@@ -85,3 +85,13 @@ def test_device_that_does_not_match_the_rig_file_gives_one_line():
     assert proc.returncode == 2
     assert proc.stderr.strip() == ("mousepose run: the device reads 3 sensors but the rig file "
                                    "describes 8")
+
+
+def test_existing_trajectory_is_not_overwritten(tmp_path):
+    tum = tmp_path / "pose.tum"
+    tum.write_text("1.0 0 0 0 0 0 0 1\n")
+
+    proc = _run("--port", "/dev/ttyMOUSEPOSE_NONE", "--rig", "paper3", "--tum", str(tum))
+
+    assert proc.returncode == 2 and "trajectory file exists already" in proc.stderr
+    assert tum.read_text() == "1.0 0 0 0 0 0 0 1\n"

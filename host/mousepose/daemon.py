@@ -158,8 +158,11 @@ class Daemon:
         self.clock = DeviceClock()
         self.link: DeviceLink | None = None
         self.info: dict | None = None
+        # never overwrite what an earlier run logged (the capture only ever appends)
         if opts.bag and Path(opts.bag).exists():
             raise UserError(f"bag directory exists already: {opts.bag}")
+        if opts.tum and Path(opts.tum).exists():
+            raise UserError(f"trajectory file exists already: {opts.tum}")
         self.capture = CaptureWriter(opts.capture) if opts.capture else None
         self.outputs: Outputs | None = None
         self.last_step: PoseStep | None = None
