@@ -95,3 +95,31 @@ def test_existing_trajectory_is_not_overwritten(tmp_path):
 
     assert proc.returncode == 2 and "trajectory file exists already" in proc.stderr
     assert tum.read_text() == "1.0 0 0 0 0 0 0 1\n"
+
+
+def test_health_thresholds_come_from_options_then_the_rig_file_then_defaults(tmp_path):
+    from mousepose.cli import build_parser
+    from mousepose.commands.run import options_from_args
+
+    rig = tmp_path / "rig.toml"
+    rig.write_text("cpi = 1000\n[[sensor]]\nx_mm = 0.0\ny_mm = 0.0\n"
+                   "[health]\nquality_min = 30\nstale_ms = 400.0\n")
+    parse = build_parser().parse_args
+
+    from_file = options_from_args(parse(["run", "--port", "x", "--rig", str(rig)])).thresholds
+    from_cli = options_from_args(parse(["run", "--port", "x", "--rig", str(rig),
+                                        "--quality-min", "20"])).thresholds
+
+    assert (from_file.quality_min, from_file.stale_after_ms, from_file.frozen_frames) == (30, 400.0, 50)
+    assert (from_cli.quality_min, from_cli.stale_after_ms) == (20, 400.0)
+
+
+def test_malformed_health_table_gives_one_line(tmp_path):
+    rig = tmp_path / "rig.toml"
+    rig.write_text("cpi = 1000\n[[sensor]]\nx_mm = 0.0\ny_mm = 0.0\n[health]\nquality_min = 'low'\n")
+
+    proc = _run("--port", "/dev/ttyMOUSEPOSE_NONE", "--rig", str(rig))
+
+    assert proc.returncode == 2
+    assert proc.stderr.strip() == (f"mousepose run: {rig}: [health]: quality_min must be an "
+                                   "integer, not 'low'")

@@ -20,7 +20,10 @@ from .pose.rig import Rig, RigError
 
 _SENSOR_KEYS = {"x_mm": float, "y_mm": float, "angle_deg": float, "flip_y": bool, "scale": float}
 _REQUIRED = ("x_mm", "y_mm")
-_TOP_KEYS = {"cpi", "nonholonomic", "sensor", "name"}
+_TOP_KEYS = {"cpi", "nonholonomic", "sensor", "name", "health"}
+# Optional [health] table: the daemon's sensor-health thresholds (mousepose.health).
+_HEALTH_KEYS = {"quality_min": (int, 0), "stale_ms": (float, 1e-9), "frozen_frames": (int, 1),
+                "hold_ms": (float, 0.0)}
 
 
 class RigFileError(UserError):
@@ -90,8 +93,7 @@ def parse_rig(data: dict, path: str = "<rig>") -> Rig:
         raise RigFileError(f"{path}: {exc}") from None
 
 
-def load_rig(path) -> Rig:
-    """Read a rig TOML file; a bare name like ``paper3`` picks a built-in rig."""
+def _read_toml(path) -> tuple[dict, str]:
     p = Path(path)
     if not p.exists() and p.suffix == "" and builtin_rig_path(str(path)).exists():
         p = builtin_rig_path(str(path))
@@ -100,12 +102,45 @@ def load_rig(path) -> Rig:
     except OSError as exc:
         raise RigFileError(f"{path}: cannot read rig file: {exc.strerror or exc}") from None
     try:
-        data = tomllib.loads(text.decode("utf-8"))
+        return tomllib.loads(text.decode("utf-8")), str(path)
     except UnicodeDecodeError:
         raise RigFileError(f"{path}: not a text (UTF-8) file") from None
     except tomllib.TOMLDecodeError as exc:
         raise RigFileError(f"{path}: not valid TOML: {exc}") from None
-    return parse_rig(data, str(path))
+
+
+def load_rig(path) -> Rig:
+    """Read a rig TOML file; a bare name like ``paper3`` picks a built-in rig."""
+    data, where = _read_toml(path)
+    return parse_rig(data, where)
+
+
+def parse_health(data: dict, path: str = "<rig>") -> dict:
+    """The optional ``[health]`` table: ``quality_min``, ``stale_ms``, ``frozen_frames``,
+    ``hold_ms`` (see ``mousepose.health.HealthThresholds``); only the keys given."""
+    table = data.get("health", {})
+    if not isinstance(table, dict):
+        raise RigFileError(f"{path}: health must be a [health] table")
+    bad = set(table) - set(_HEALTH_KEYS)
+    if bad:
+        raise RigFileError(f"{path}: [health]: unknown key(s): {', '.join(sorted(bad))}")
+    out = {}
+    for key, value in table.items():
+        kind, low = _HEALTH_KEYS[key]
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or \
+                (kind is int and not isinstance(value, int)):
+            raise RigFileError(f"{path}: [health]: {key} must be a{'n integer' if kind is int else ' number'},"
+                               f" not {value!r}")
+        if not math.isfinite(value) or value < low:
+            raise RigFileError(f"{path}: [health]: {key} must be at least {low:g}, not {value!r}")
+        out[key] = kind(value)
+    return out
+
+
+def load_health(path) -> dict:
+    """The ``[health]`` table of a rig file (empty if it has none)."""
+    data, where = _read_toml(path)
+    return parse_health(data, where)
 
 
 def format_rig(rig: Rig, header: str = "") -> str:

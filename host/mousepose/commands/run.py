@@ -9,7 +9,7 @@ from pathlib import Path
 
 from ..daemon import Daemon, RunOptions
 from ..health import Health, HealthThresholds
-from ..rig import load_rig
+from ..rig import load_health, load_rig
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -36,10 +36,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds of data")
     p.add_argument("--frames", type=int, metavar="N", help="stop after N SAMPLE frames")
     p.add_argument("--no-reconnect", action="store_true", help="stop when the link is lost")
-    p.add_argument("--quality-min", type=int, default=12, help="IMAGE_QUALITY below this degrades a sensor")
-    p.add_argument("--stale-ms", type=float, default=250.0, help="no frame for this long: stale")
-    p.add_argument("--frozen-frames", type=int, default=50,
-                   help="frames without motion while the others move: stale")
+    # health thresholds: these options, else the rig file's [health] table, else the defaults
+    d = HealthThresholds()
+    p.add_argument("--quality-min", type=int,
+                   help=f"IMAGE_QUALITY below this degrades a sensor (default {d.quality_min})")
+    p.add_argument("--stale-ms", type=float,
+                   help=f"no frame for this long: stale (default {d.stale_after_ms:g})")
+    p.add_argument("--frozen-frames", type=int,
+                   help=f"frames without motion while the others move: stale (default {d.frozen_frames})")
     p.add_argument("--quiet", action="store_true", help="no periodic status lines")
     p.set_defaults(func=run)
 
@@ -52,14 +56,19 @@ def options_from_args(args: argparse.Namespace) -> RunOptions:
             return Path(explicit)
         return out / default_name if out else None
 
+    rig = load_rig(args.rig)
+    th = load_health(args.rig)
+    cli = {"quality_min": args.quality_min, "stale_ms": args.stale_ms,
+           "frozen_frames": args.frozen_frames}
+    th.update({k: v for k, v in cli.items() if v is not None})
+    thresholds = HealthThresholds(**{
+        {"stale_ms": "stale_after_ms"}.get(k, k): v for k, v in th.items()})
     return RunOptions(
-        port=args.port, rig=load_rig(args.rig), baud=args.baud, frame_hz=args.frame_rate,
+        port=args.port, rig=rig, baud=args.baud, frame_hz=args.frame_rate,
         cpi=args.cpi, capture=pick(args.capture, "capture.bin"), tum=pick(args.tum, "pose.tum"),
         bag=pick(args.bag, "bag"), ros2=args.ros2, dds_network=args.dds_network,
         domain_id=args.domain_id, publish_hz=args.publish_rate, duration_s=args.duration,
-        max_frames=args.frames, reconnect=not args.no_reconnect,
-        thresholds=HealthThresholds(quality_min=args.quality_min, stale_after_ms=args.stale_ms,
-                                    frozen_frames=args.frozen_frames))
+        max_frames=args.frames, reconnect=not args.no_reconnect, thresholds=thresholds)
 
 
 def status_line(d: Daemon) -> str:
