@@ -123,3 +123,15 @@ def test_malformed_health_table_gives_one_line(tmp_path):
     assert proc.returncode == 2
     assert proc.stderr.strip() == (f"mousepose run: {rig}: [health]: quality_min must be an "
                                    "integer, not 'low'")
+
+
+def test_health_table_survives_a_rig_round_trip():
+    import tomllib
+
+    from mousepose.rig import format_rig, load_rig, parse_health, parse_rig
+
+    health = {"quality_min": 30, "stale_ms": 400.0}
+    data = tomllib.loads(format_rig(load_rig("paper3"), "calibrated", health))
+
+    assert parse_health(data) == health
+    assert parse_rig(data).n_sensors == 3

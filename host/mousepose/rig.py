@@ -143,7 +143,7 @@ def load_health(path) -> dict:
     return parse_health(data, where)
 
 
-def format_rig(rig: Rig, header: str = "") -> str:
+def format_rig(rig: Rig, header: str = "", health: dict | None = None) -> str:
     """TOML text of ``rig`` (round-trips through ``parse_rig``)."""
     lines = [f"# {ln}" if ln else "#" for ln in header.splitlines()]
     lines.append(f"cpi = {rig.cpi:g}")
@@ -159,11 +159,13 @@ def format_rig(rig: Rig, header: str = "") -> str:
             f"flip_y = {'true' if rig.flip_y[i] else 'false'}",
             f"scale = {rig.scale[i]:.6f}",
         ]
+    if health:
+        lines += ["", "[health]"] + [f"{k} = {v!r}" for k, v in health.items()]
     return "\n".join(lines) + "\n"
 
 
-def save_rig(rig: Rig, path, header: str = "") -> None:
+def save_rig(rig: Rig, path, header: str = "", health: dict | None = None) -> None:
     try:
-        Path(path).write_text(format_rig(rig, header))
+        Path(path).write_text(format_rig(rig, header, health))
     except OSError as exc:
         raise RigFileError(f"{path}: cannot write rig file: {exc.strerror or exc}") from None
