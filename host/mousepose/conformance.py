@@ -351,14 +351,14 @@ def _garbage(s: Session) -> str:
 
 @check("S6.3.2", "HEALTH frames_sent + frames_dropped moves like seq")
 def _health(s: Session) -> str:
-    def snap():
+    def snap() -> dict:
         s.link.command(MsgType.GET_HEALTH)
-        h = s.link.expect(MsgType.HEALTH)
-        evs = [e for e in s.link.poll() if e.ok and e.type is MsgType.SAMPLE]
-        return h.fields, evs
-    h1, _ = snap()
+        h = s.link.expect(MsgType.HEALTH).fields
+        s.link.poll()  # drop what arrived before this HEALTH: the window starts here
+        return h
+    h1 = snap()
     smp = s.samples(0.5)
-    h2, _ = snap()
+    h2 = snap()
     produced = (h2["frames_sent"] + h2["frames_dropped"]) - (h1["frames_sent"] + h1["frames_dropped"])
     expect(smp, "no SAMPLEs between the HEALTH frames")
     seq_span = (smp[-1].fields["seq"] - smp[0].fields["seq"]) % SEQ_MOD + 1
