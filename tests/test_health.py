@@ -73,3 +73,11 @@ def test_frozen_sensor_stays_stale_while_the_robot_pauses():
     trs = _run(mon, [[MOVING, ST_OK, MOVING]] * 6 + [[ST_OK] * 3] * 3 + [[MOVING, ST_OK, MOVING]] * 3)
 
     assert [(t.sensor, t.new) for t in trs] == [(1, Health.STALE)]
+
+
+def test_replugged_sensor_is_not_mistaken_for_a_frozen_one():
+    mon = HealthMonitor(3, TH)
+
+    trs = _run(mon, [[MOVING, ST_FAULT, MOVING]] * 8 + [[MOVING, MOVING | ST_REINIT, MOVING]])
+
+    assert [(t.sensor, t.new) for t in trs] == [(1, Health.MISSING), (1, Health.OK)]

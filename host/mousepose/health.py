@@ -82,8 +82,8 @@ class HealthMonitor:
             if st & ST_REINIT:
                 trk.reinits += 1
             others_moving = sum(moving) - moving[i]
-            if moving[i]:
-                trk.still_frames = 0
+            if moving[i] or st & ST_FAULT:
+                trk.still_frames = 0   # a missing sensor is not a frozen one
             elif others_moving >= 2:
                 trk.still_frames += 1
             # (no motion anywhere says nothing either way: the count holds)

@@ -105,7 +105,7 @@ class _RichView:
         from rich.console import Console
         from rich.live import Live
 
-        self.console = Console()
+        self.console = Console(log_path=False)
         self.live = Live(console=self.console, refresh_per_second=4, transient=False)
         self.live.start()
 
