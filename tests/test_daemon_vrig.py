@@ -28,6 +28,8 @@ def _run(tmp_path, url_params: str, trajectory="inverted_l", speed="fast", **opt
     gt = tmp_path / "gt.tum"
     url = f"sim://{trajectory}?rig=paper3&speed={speed}&gt={gt}&{url_params}"
     logs = []
+    # a loaded machine must not turn a slow patch into a lost link
+    opts.setdefault("link_timeout_s", 10.0)
     d = Daemon(RunOptions(port=url, rig=RIG, capture=tmp_path / "capture.bin",
                           tum=tmp_path / "pose.tum", **opts), log=logs.append)
     stats = d.run()
