@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .pose import EstimatorOptions, FrameFlag, Reads, Rig, SensorState
+from .pose import EstimatorOptions, Reads, Rig, SensorState
 from .pose.live import LiveEstimator
 from .protocol import ST_DXOVF, ST_DYOVF, ST_FAULT, ST_OK, ST_QFRESH, ST_REINIT
 
@@ -101,21 +101,15 @@ class LivePose:
                          int(est.flags[j])) for j in range(new.n_reads)]
 
 
-REASONS = {
-    SensorState.NOT_OK: "device could not read it",
-    SensorState.OVERFLOW: "overflow",
-    SensorState.REENTRY: "re-entry after a fault",
-    SensorState.INCONSISTENT: "inconsistent with the rigid-body fit of the others",
-    SensorState.EXCLUDED: "excluded",
-    SensorState.LOW_QUALITY: "low surface quality",
-}
+INCONSISTENT_REASON = "inconsistent with the rigid-body fit of the others"
 
 
 def estimator_reasons(step: PoseStep) -> list[str | None]:
-    """Why each sensor was not used in this step (None: used) for the health monitor; only
-    the verdicts the firmware flags cannot tell (inconsistency) are passed on."""
-    return [REASONS[SensorState.INCONSISTENT] if s == SensorState.INCONSISTENT else None
+    """Why the estimator left each sensor out of this step, for the health monitor (None:
+    used). Only inconsistency is passed on: the firmware's flags already tell the other
+    reasons (not ok, overflow, re-entry), and low quality comes with its QFRESH value."""
+    return [INCONSISTENT_REASON if s == SensorState.INCONSISTENT else None
             for s in step.sensor_state]
 
 
-__all__ = ["LivePose", "PoseStep", "FrameFlag", "estimator_reasons"]
+__all__ = ["LivePose", "PoseStep", "estimator_reasons"]

@@ -16,6 +16,8 @@ so the estimator is a linear least-squares problem. Everything here is numpy onl
 
 from __future__ import annotations
 
+import dataclasses
+
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -93,17 +95,8 @@ class Rig:
         return np.linalg.inv(self.counts_to_body_matrices())
 
     def replace(self, **changes) -> "Rig":
-        fields = dict(
-            cpi=self.cpi,
-            positions_mm=self.positions_mm,
-            angles_rad=self.angles_rad,
-            flip_y=self.flip_y,
-            scale=self.scale,
-            nonholonomic=self.nonholonomic,
-            names=self.names,
-        )
-        fields.update(changes)
-        return Rig(**fields)
+        """A copy with ``changes``, validated like a new rig."""
+        return dataclasses.replace(self, **changes)
 
     def subset(self, indices) -> "Rig":
         idx = np.asarray(indices, dtype=int)
