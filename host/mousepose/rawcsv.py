@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import UserError
-from .pose.estimator import Reads
+from .pose.types import Reads
 
 _COL = re.compile(r"^s(\d+)_(dx|dy|ok|ovf|q)$")
 

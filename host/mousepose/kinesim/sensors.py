@@ -93,7 +93,7 @@ class SimRun:
 
     def reads(self):
         """The run as the estimator's input."""
-        from ..pose.estimator import Reads
+        from ..pose.types import Reads
 
         return Reads(
             t_us=self.t_us,

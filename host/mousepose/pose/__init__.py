@@ -2,15 +2,8 @@
 metrics and calibration. File I/O, plotting and the CLI live outside this package.
 """
 
-from .estimator import (
-    Estimate,
-    EstimatorError,
-    EstimatorOptions,
-    FrameFlag,
-    Reads,
-    SensorState,
-    estimate,
-)
+from .estimator import estimate
+from .types import Estimate, EstimatorError, EstimatorOptions, FrameFlag, Reads, SensorState
 from .rig import Rig, RigError, counts_to_body_mm, sensor_displacements_mm
 
 __all__ = [

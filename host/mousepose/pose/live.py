@@ -17,19 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import se2
-from .estimator import (
-    Estimate,
-    EstimatorOptions,
-    Reads,
-    SensorState,
-    _fde,
-    _finish,
-    _max_exclusions,
-    _prepare,
-    _Tol,
-    _window_sums,
-    _windows,
-)
+from .types import Estimate, EstimatorOptions, Reads, SensorState
+from .wls import Tolerance, fde, finish, max_exclusions, prepare, window_sums, windows
 from .rig import Rig
 
 
@@ -50,16 +39,16 @@ class LiveEstimator:
         self.rig = rig
         self.opts = options or EstimatorOptions()
         n = rig.n_sensors
-        self._windows = _windows(self.opts)
-        self._tols = {W: _Tol(rig, self.opts, W) for W in self._windows}
-        self._tol1 = _Tol(rig, self.opts, 1)
+        self._windows = windows(self.opts)
+        self._tols = {W: Tolerance(rig, self.opts, W) for W in self._windows}
+        self._tol1 = Tolerance(rig, self.opts, 1)
         self._keep = max(self._windows, default=1) - 1  # reads of history the windows need
         self._hist_u = np.zeros((0, n, 2))
         self._hist_usable = np.zeros((0, n), bool)
         self._prev_ok = np.ones(n, bool)
         self._L = rig.size_mm
         self._pos_n = rig.positions_mm / self._L
-        self._max_excl = _max_exclusions(self.opts, n)
+        self._max_excl = max_exclusions(self.opts, n)
         self.xy_mm = np.zeros(2)
         self.yaw_rad = 0.0
 
@@ -70,7 +59,7 @@ class LiveEstimator:
     def feed(self, reads: Reads) -> Estimate:
         """Poses after each of ``reads`` (the reads since the previous call)."""
         F, n = reads.n_reads, self.rig.n_sensors
-        p = _prepare(self.rig, reads, self.opts)
+        p = prepare(self.rig, reads, self.opts)
         state = p.state
         ok = np.ones((F, n), bool) if reads.ok is None else np.asarray(reads.ok, bool)
         if F:
@@ -88,10 +77,10 @@ class LiveEstimator:
             for W in self._windows:
                 if U.shape[0] < W:
                     continue
-                s, m = _window_sums(U, M, W)
+                s, m = window_sums(U, M, W)
                 win = H + np.arange(F) - (W - 1)  # the window ending at each new read
                 rows = np.flatnonzero(win >= 0)
-                ex, un = _fde(self._pos_n, self._L, s[win[rows]], np.ones((rows.size, n)),
+                ex, un = fde(self._pos_n, self._L, s[win[rows]], np.ones((rows.size, n)),
                               m[win[rows]], np.zeros(rows.size), self._tols[W],
                               self._max_excl, robust_ok)
                 ex &= usable[rows]
@@ -102,7 +91,7 @@ class LiveEstimator:
                 state[rows[r], c] = SensorState.INCONSISTENT
                 usable = state == SensorState.USED
                 unresolved[rows] |= un
-            ex, un = _fde(self._pos_n, self._L, p.u, p.w, usable, np.zeros(F), self._tol1,
+            ex, un = fde(self._pos_n, self._L, p.u, p.w, usable, np.zeros(F), self._tol1,
                           self._max_excl, robust_ok)
             state[ex & usable] = SensorState.INCONSISTENT
             unresolved |= un
@@ -110,7 +99,7 @@ class LiveEstimator:
             self._hist_u = U[U.shape[0] - keep:]
             self._hist_usable = M[M.shape[0] - keep:]
         p.state = state
-        fin = _finish(self.rig, p, unresolved, reads.gap_bridged)
+        fin = finish(self.rig, p, unresolved, reads.gap_bridged)
         xy, yaw = se2.integrate(fin.twists, start_xy_mm=self.xy_mm, start_yaw_rad=self.yaw_rad)
         if F:
             self.xy_mm, self.yaw_rad = xy[-1].copy(), float(yaw[-1])

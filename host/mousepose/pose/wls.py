@@ -1,0 +1,275 @@
+"""The machinery the batch and the live estimator share (internal to ``mousepose.pose``).
+
+The weighted least-squares twist fit in closed form (vectorised over reads), the consistency
+tolerance, fault detection and exclusion (FDE) over rows of reads, sums over sliding windows,
+and the two ends of the pipeline: ``prepare`` (counts -> body motion, availability, weights)
+and ``finish`` (the final fit, covariance and flags). ``estimator.estimate`` and
+``live.LiveEstimator`` differ only in which windows they test (both sides of a read, or only
+the past); everything else is here, once. Import it from inside ``mousepose.pose`` only.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .rig import Rig, counts_to_body_mm
+from .types import EstimatorError, EstimatorOptions, FrameFlag, Reads, SensorState
+
+
+@dataclass
+class TwistFit:
+    xi: np.ndarray  # (F, 3) in mm, mm, rad
+    ginv: np.ndarray  # (F, 3, 3) inverse normal matrix (mm, mm, rad units)
+    solvable: np.ndarray  # (F,) bool
+    residual: np.ndarray  # (F, N, 2) mm; zeros where the weight is 0
+
+
+def fit_twist(pos_n: np.ndarray, length_mm: float, u: np.ndarray, w: np.ndarray, nh_w) -> TwistFit:
+    """Weighted LS for xi with positions normalised by ``length_mm`` (conditioning).
+
+    ``G = sum_i w_i M_i^T M_i (+ nh_w e_b e_b^T)`` is [[a,0,d],[0,b,e],[d,e,c]]: inverted by
+    its adjugate, elementwise over reads.
+    """
+    px, py = pos_n[:, 0], pos_n[:, 1]
+    ux, uy = u[..., 0], u[..., 1]
+    a = w.sum(axis=1)
+    b = a + nh_w
+    c = w @ (px * px + py * py)
+    d = -(w @ py)
+    e = w @ px
+    r0 = np.einsum("fn,fn->f", w, ux)
+    r1 = np.einsum("fn,fn->f", w, uy)
+    r2 = np.einsum("fn,fn->f", w, px * uy - py * ux)
+    det = a * b * c - a * e * e - b * d * d
+    scale = np.maximum(a, 1e-300) * np.maximum(b, 1e-300) * np.maximum(c + a, 1e-300)
+    solvable = det > 1e-9 * scale
+    inv_det = np.where(solvable, 1.0 / np.where(solvable, det, 1.0), 0.0)
+    i00 = (b * c - e * e) * inv_det
+    i01 = d * e * inv_det
+    i02 = -b * d * inv_det
+    i11 = (a * c - d * d) * inv_det
+    i12 = -a * e * inv_det
+    i22 = a * b * inv_det
+    xi = np.empty((u.shape[0], 3))
+    xi[:, 0] = i00 * r0 + i01 * r1 + i02 * r2
+    xi[:, 1] = i01 * r0 + i11 * r1 + i12 * r2
+    xi[:, 2] = (i02 * r0 + i12 * r1 + i22 * r2) / length_mm
+    res = np.empty_like(u)
+    res[..., 0] = ux - (xi[:, None, 0] - xi[:, None, 2] * length_mm * py[None, :])
+    res[..., 1] = uy - (xi[:, None, 1] + xi[:, None, 2] * length_mm * px[None, :])
+    res[w <= 0] = 0.0
+    ginv = np.empty((u.shape[0], 3, 3))
+    L = length_mm
+    ginv[:, 0, 0], ginv[:, 0, 1], ginv[:, 0, 2] = i00, i01, i02 / L
+    ginv[:, 1, 0], ginv[:, 1, 1], ginv[:, 1, 2] = i01, i11, i12 / L
+    ginv[:, 2, 0], ginv[:, 2, 1], ginv[:, 2, 2] = i02 / L, i12 / L, i22 / (L * L)
+    return TwistFit(xi=xi, ginv=ginv, solvable=solvable, residual=res)
+
+
+def redundant(pos_n: np.ndarray, mask: np.ndarray, nh: bool) -> np.ndarray:
+    """(F,) whether the sensors in ``mask`` over-determine the twist (a consistency test exists)."""
+    n = mask.sum(axis=1)
+    # two distinct points give 4 equations for 3 unknowns; one point plus the nonholonomic
+    # equation gives 3 for 3 (no redundancy), so nh adds redundancy only from 2 sensors on.
+    return n >= 2
+
+
+class Tolerance:
+    """Consistency tolerance of a sum of W reads, per sensor, in mm.
+
+    Quantisation error of a sum is bounded (carried remainder: at most one count), jitter
+    grows as sqrt(W), motion-proportional noise shrinks relative to the sum as 1/sqrt(W);
+    ``model_rel_tol`` covers what the noise model does not (rig errors, surface).
+    """
+
+    def __init__(self, rig: Rig, opts: "EstimatorOptions", window: int = 1):
+        k = rig.counts_per_mm
+        noise = np.sqrt(0.5**2 + window * opts.jitter_sigma_counts**2)
+        self.abs_mm = (opts.abs_tol_counts + opts.n_sigma * noise) / k  # (N,)
+        self.rel = opts.model_rel_tol + opts.n_sigma * opts.rel_sigma / np.sqrt(window)
+
+    def __call__(self, u: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        mag = np.linalg.norm(u, axis=2)
+        m = np.where(mask, mag, 0.0).sum(axis=1) / np.maximum(mask.sum(axis=1), 1)
+        return self.abs_mm[None, :] + self.rel * m[:, None]
+
+
+def inconsistent(pos_n, L, u, w, mask, nh_w, tol: "Tolerance") -> tuple[np.ndarray, "TwistFit"]:
+    fit = fit_twist(pos_n, L, u, np.where(mask, w, 0.0), nh_w)
+    over = np.linalg.norm(fit.residual, axis=2) > tol(u, mask)
+    return np.any(over, axis=1) & redundant(pos_n, mask, False), fit
+
+
+def fde(pos_n, L, u, w, usable, nh_w, tol: "Tolerance", max_excl: int, robust_ok: bool):
+    """Fault detection and exclusion over rows of ``u`` (F, N, 2).
+
+    Returns (excluded (F, N) bool, unresolved (F,) bool): ``unresolved`` marks rows that are
+    inconsistent and could not be made consistent by excluding sensors.
+    """
+    F, N = usable.shape
+    excluded = np.zeros((F, N), dtype=bool)
+    mask = usable.copy()
+    active, _ = inconsistent(pos_n, L, u, w, mask, nh_w, tol)
+    if not robust_ok:
+        return excluded, active
+    unresolved = np.zeros(F, dtype=bool)
+    for round_ in range(max_excl):
+        rows = np.flatnonzero(active)
+        if rows.size == 0:
+            break
+        ur, wr, nr = u[rows], w[rows], nh_w[rows]
+        if round_ > 0:  # a forced exclusion may already have made the row consistent
+            still, _ = inconsistent(pos_n, L, ur, wr, mask[rows], nr, tol)
+            active[rows[~still]] = False
+            rows, ur, wr, nr = rows[still], ur[still], wr[still], nr[still]
+            if rows.size == 0:
+                break
+        mr = mask[rows]
+        best_j = np.full(rows.size, -1)
+        best_score = np.full(rows.size, -np.inf)
+        for j in range(N):
+            cand = mr.copy()
+            cand[:, j] = False
+            bad, f = inconsistent(pos_n, L, ur, wr, cand, nr, tol)
+            ok = mr[:, j] & f.solvable & redundant(pos_n, cand, False) & ~bad
+            # under-read of the left-out sensor: predicted minus measured motion magnitude
+            px, py = pos_n[j] * L
+            pred = np.stack([f.xi[:, 0] - f.xi[:, 2] * py, f.xi[:, 1] + f.xi[:, 2] * px], axis=1)
+            score = np.linalg.norm(pred, axis=1) - np.linalg.norm(ur[:, j], axis=1)
+            take = ok & (score > best_score)
+            best_j[take] = j
+            best_score[take] = score[take]
+        found = best_j >= 0
+        excluded[rows[found], best_j[found]] = True
+        mask[rows[found], best_j[found]] = False
+        active[rows[found]] = False
+        nf = np.flatnonzero(~found)
+        if nf.size:
+            # no single exclusion helps: drop the worst-fitting sensor and try again next round,
+            # while a set that can still be tested (>= 3 sensors) would remain.
+            f_all = fit_twist(pos_n, L, ur[nf], np.where(mr[nf], wr[nf], 0.0), nr[nf])
+            ratio = np.linalg.norm(f_all.residual, axis=2) / tol(ur[nf], mr[nf])
+            ratio[~mr[nf]] = -1.0
+            worst = np.argmax(ratio, axis=1)
+            can = mr[nf].sum(axis=1) - 1 >= 3
+            r_can = rows[nf[can]]
+            excluded[r_can, worst[can]] = True
+            mask[r_can, worst[can]] = False
+            r_cannot = rows[nf[~can]]
+            unresolved[r_cannot] = True
+            active[r_cannot] = False
+    unresolved |= active
+    return excluded, unresolved
+
+
+def window_sums(u: np.ndarray, usable: np.ndarray, W: int):
+    """Sums of ``u`` over windows of W reads ending at W-1..F-1, and per-sensor usability."""
+    cu = np.cumsum(np.where(usable[..., None], u, 0.0), axis=0)
+    cu = np.concatenate([np.zeros((1,) + u.shape[1:]), cu], axis=0)
+    cm = np.concatenate([np.zeros((1, usable.shape[1]), int), np.cumsum(usable, axis=0)], axis=0)
+    s = cu[W:] - cu[:-W]
+    m = (cm[W:] - cm[:-W]) == W
+    return s, m
+
+
+def validate(rig: Rig, reads: Reads):
+    F = reads.n_reads
+    N = rig.n_sensors
+    for name in ("dx_counts", "dy_counts", "ok", "overflow", "quality"):
+        v = getattr(reads, name)
+        if v is not None and np.shape(v) != (F, N):
+            raise EstimatorError(f"{name} has shape {np.shape(v)}, expected ({F}, {N}) for this rig")
+    if reads.gap_bridged is not None and np.shape(reads.gap_bridged) != (F,):
+        raise EstimatorError("gap_bridged must have one entry per read")
+
+
+def usability(reads: Reads, n_sensors: int) -> np.ndarray:
+    """(F, N) SensorState before consistency checks: NOT_OK, OVERFLOW, REENTRY or USED."""
+    F = reads.n_reads
+    state = np.zeros((F, n_sensors), dtype=np.uint8)
+    ok = np.ones((F, n_sensors), bool) if reads.ok is None else np.asarray(reads.ok, bool)
+    if reads.overflow is not None:
+        state[np.asarray(reads.overflow, bool)] = SensorState.OVERFLOW
+    reentry = np.zeros_like(ok)
+    reentry[1:] = ok[1:] & ~ok[:-1]
+    state[reentry] = SensorState.REENTRY
+    state[~ok] = SensorState.NOT_OK
+    return state
+
+
+@dataclass
+class Prepared:
+    u: np.ndarray  # (F, N, 2) mm, body axes
+    state: np.ndarray  # (F, N) uint8
+    w: np.ndarray  # (F, N) weights before masking
+    nh_w: np.ndarray  # (F,) weight of the nonholonomic equation (0: not used)
+    use_nh: bool
+
+
+def prepare(rig: Rig, reads: Reads, opts: EstimatorOptions, exclude=None) -> Prepared:
+    """Counts -> body motion, availability, weights (shared by batch and live paths)."""
+    validate(rig, reads)
+    F, N = reads.n_reads, rig.n_sensors
+    u = counts_to_body_mm(rig, reads.dx_counts, reads.dy_counts)
+    state = usability(reads, N)
+    if exclude is not None:
+        state[np.asarray(exclude, bool) & (state == SensorState.USED)] = SensorState.EXCLUDED
+    sq = (opts.quant_sigma_counts / rig.counts_per_mm) ** 2  # (N,) mm^2
+    if reads.quality is not None:
+        q = np.asarray(reads.quality, float)
+        qw = np.clip(q / opts.quality_good, 0.05, 1.0) ** 2
+        state[(q < opts.quality_min) & (state == SensorState.USED)] = SensorState.LOW_QUALITY
+    else:
+        qw = np.ones((F, N))
+    usable = state == SensorState.USED
+    mag = np.linalg.norm(u, axis=2)
+    mean_mag = np.where(usable, mag, 0).sum(1) / np.maximum(usable.sum(1), 1)
+    var = sq[None, :] + (opts.rel_sigma * mean_mag[:, None]) ** 2
+    use_nh = rig.nonholonomic if opts.nonholonomic is None else bool(opts.nonholonomic)
+    nh_w = (opts.nonholonomic_weight / var.mean(axis=1)) if use_nh else np.zeros(F)
+    return Prepared(u=u, state=state, w=qw / var, nh_w=nh_w, use_nh=use_nh)
+
+
+def max_exclusions(opts: EstimatorOptions, n: int) -> int:
+    return opts.max_exclusions if opts.max_exclusions is not None else max(n - 2, 0)
+
+
+def windows(opts: EstimatorOptions) -> list[int]:
+    ws = (opts.window_reads,) if np.isscalar(opts.window_reads) else opts.window_reads
+    return sorted(int(x) for x in ws if int(x) > 1)
+
+
+@dataclass
+class Final:
+    twists: np.ndarray
+    cov: np.ndarray
+    flags: np.ndarray
+    residual_mm: np.ndarray
+    n_used: np.ndarray
+
+
+def finish(rig: Rig, p: Prepared, unresolved: np.ndarray, gap_bridged) -> Final:
+    """The final fit of the usable sensors, covariance and flags."""
+    L = rig.size_mm
+    usable = p.state == SensorState.USED
+    wm = np.where(usable, p.w, 0.0)
+    fit = fit_twist(rig.positions_mm / L, L, p.u, wm, p.nh_w)
+    xi = np.where(fit.solvable[:, None], fit.xi, 0.0)
+    n_used = usable.sum(axis=1)
+    dof = 2 * n_used + (1 if p.use_nh else 0) - 3
+    rss = np.einsum("fn,fn->f", wm, np.sum(fit.residual**2, axis=2))
+    s2 = np.where(dof > 0, np.maximum(1.0, rss / np.maximum(dof, 1)), 1.0)
+    cov = fit.ginv * s2[:, None, None]
+    cov[~fit.solvable] = np.inf
+    flags = np.zeros(xi.shape[0], dtype=np.uint8)
+    flags[~fit.solvable] |= np.uint8(FrameFlag.HELD)
+    flags[unresolved] |= np.uint8(FrameFlag.INCONSISTENT)
+    if gap_bridged is not None:
+        flags[np.asarray(gap_bridged, bool)] |= np.uint8(FrameFlag.GAP_BRIDGED)
+    flags[np.any(p.state != SensorState.USED, axis=1)] |= np.uint8(FrameFlag.DEGRADED)
+    if p.use_nh:
+        flags[(n_used < 2) & fit.solvable] |= np.uint8(FrameFlag.NONHOLONOMIC)
+    return Final(twists=xi, cov=cov, flags=flags,
+                  residual_mm=np.linalg.norm(fit.residual, axis=2), n_used=n_used)
