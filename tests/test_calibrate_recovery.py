@@ -9,8 +9,8 @@ from mousepose import kinesim
 from mousepose.cli import main
 from mousepose.pose.calibration import CalibrationError, Run, calibrate
 from mousepose.pose.se2 import wrap_angle
-from mousepose.rawcsv import write_raw_csv
-from mousepose.rig import load_rig
+from mousepose.io.rawcsv import write_raw_csv
+from mousepose.io.rigfile import load_rig
 
 
 def hidden(nominal, seed):

@@ -10,8 +10,8 @@ import sys
 import pytest
 
 from faulty_port import FaultyPort
-from mousepose.conformance import Verdict, run_checks
-from mousepose.device import DeviceLink, open_port
+from mousepose.device.conformance import Verdict, run_checks
+from mousepose.device.link import DeviceLink, open_port
 
 LIVE = "sim://still?rig=paper3&speed=live"
 

@@ -8,9 +8,9 @@ import textwrap
 import numpy as np
 import pytest
 
-from mousepose.capture import CaptureWriter
-from mousepose.clock import DeviceClock
-from mousepose.device import DeviceError, DeviceLink, PortError, open_port
+from mousepose.io.capture import CaptureWriter
+from mousepose.daemon.clock import DeviceClock
+from mousepose.device.link import DeviceError, DeviceLink, PortError, open_port
 from mousepose.protocol import MsgType, decode_samples, encode_frame
 
 
@@ -38,7 +38,7 @@ def test_capture_survives_sigkill_and_replays_to_the_last_write(tmp_path):
     path = tmp_path / "run.bin"
     child = textwrap.dedent(f"""
         import os, signal, sys
-        from mousepose.capture import CaptureWriter
+        from mousepose.io.capture import CaptureWriter
         from mousepose.protocol import MsgType, encode_frame
         w = CaptureWriter({str(path)!r}, fsync_every_s=None)
         for seq in range(500):

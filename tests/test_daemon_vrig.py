@@ -14,12 +14,12 @@ import pytest
 from rosbags.rosbag2 import Reader
 
 from mousepose.daemon import Daemon, RunOptions
-from mousepose.health import Health
+from mousepose.daemon.health import Health
 from mousepose.pose.metrics import evaluate
 from mousepose.protocol import decode_samples
-from mousepose.rig import load_rig
+from mousepose.io.rigfile import load_rig
 from mousepose.ros2 import bag
-from mousepose.tum import read_tum
+from mousepose.io.tum import read_tum
 
 RIG = load_rig("paper3")
 
@@ -81,10 +81,11 @@ def test_device_reboot_mid_run_keeps_the_pose_without_a_jump(tmp_path):
 
 def test_link_outage_reconnects_and_cumulative_counts_bridge_it(tmp_path):
     # live: the outage passes in real time while nobody reads (6 s of trajectory); the rig
-    # streams on after the trajectory (end=still), so stop after a known frame count
+    # streams on after the trajectory (end=still), so stop after a known frame count. The
+    # outage makes the port raise, which is how the daemon notices it: the silence timeout
+    # stays at the suite's 10 s, so a loaded machine cannot add a reconnect of its own.
     d, stats, logs, est, gt = _run(tmp_path, "outage=2.0-2.6&session=outage-test",
-                                   speed="live", reconnect=True, link_timeout_s=0.3,
-                                   max_frames=5_000)
+                                   speed="live", reconnect=True, max_frames=5_000)
 
     assert stats.reconnects == 1 and stats.reboots == 0
     assert any("link lost" in line for line in logs)

@@ -13,7 +13,7 @@ import pytest
 
 from mousepose.cli import main
 from mousepose.pose.metrics import Alignment, evaluate
-from mousepose.tum import read_tum, write_tum
+from mousepose.io.tum import read_tum, write_tum
 
 
 def _line(n=200):

@@ -11,7 +11,8 @@ import pytest
 from cobs import cobs
 
 from mousepose.protocol import MsgType, Status, decode_bytes
-from mousepose.vrig.build import FIRMWARE_DIR, HARNESS_DIR, compile_host_program
+from mousepose.vrig import HARNESS_DIR
+from mousepose.firmware.build import FIRMWARE_DIR, compile_host_program
 
 BOOT_TICKS = 400  # power-up wait (320 ms) + probe + init writes, at 1 kHz
 N = 3

@@ -12,7 +12,8 @@ import subprocess
 
 import pytest
 
-from mousepose.vrig.build import FIRMWARE_DIR, HARNESS_DIR, compile_host_program
+from mousepose.vrig import HARNESS_DIR
+from mousepose.firmware.build import FIRMWARE_DIR, compile_host_program
 
 TEST_DIR = FIRMWARE_DIR / "test" / "host"
 SOURCE = TEST_DIR / "test_sampler.c"

@@ -13,7 +13,7 @@ from cobs import cobs
 
 from mousepose.protocol import MsgType, Status, decode_bytes
 from mousepose.vrig import smoke
-from mousepose.vrig.build import BUILD_DIR, build_firmware, firmware_size
+from mousepose.firmware.build import BUILD_DIR, build_firmware, firmware_size
 
 BOOT_MS = 330  # power-up wait (tSIWTT from sleep, 320 ms) + probe + init writes
 TICK_CYCLES = 16_000  # 1 kHz at 16 MHz

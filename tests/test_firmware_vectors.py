@@ -18,7 +18,7 @@ import pytest
 from cobs import cobs
 
 from mousepose.protocol import MsgType, Status, decode_bytes
-from mousepose.vrig.build import FIRMWARE_DIR, REPO_ROOT, compile_host_program
+from mousepose.firmware.build import FIRMWARE_DIR, REPO_ROOT, compile_host_program
 
 VECTORS = json.loads((REPO_ROOT / "protocol" / "vectors" / "vectors.json").read_text())
 CMD_BUF_SIZE = 32  # MP_CMD_BUF_SIZE in firmware/include/mousepose_config.h

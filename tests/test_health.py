@@ -1,10 +1,10 @@
 """Sensor health state machine: each state reached for its reason, transitions reported once."""
 
-from mousepose.health import Health, HealthMonitor, HealthThresholds
+from mousepose.daemon.health import Health, HealthMonitor, HealthThresholds
 from mousepose.protocol import ST_DXOVF, ST_FAULT, ST_MOTION, ST_OK, ST_QFRESH, ST_REINIT
 
 MOVING = ST_OK | ST_MOTION
-TH = HealthThresholds(quality_min=12, stale_after_ms=100, frozen_frames=5, hold_ms=10)
+TH = HealthThresholds(quality_min=12, stale_ms=100, frozen_frames=5, hold_ms=10)
 
 
 def _run(mon, frames, t0=0, dt_us=1000):

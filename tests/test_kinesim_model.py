@@ -7,7 +7,7 @@ from mousepose import kinesim
 from mousepose.kinesim import Fault, FaultKind, NoiseModel
 from mousepose.kinesim.sensors import COUNT_LIMIT
 from mousepose.pose import Rig
-from mousepose.rig import load_rig
+from mousepose.io.rigfile import load_rig
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,5 @@
-"""The live path gives the batch estimator's pose, frame by frame, however frames arrive."""
+"""The live path (SAMPLE frames -> ``SampleReads`` -> ``LiveEstimator``, as the daemon runs it)
+gives the batch path's reads and pose, however the frames arrive."""
 
 import numpy as np
 import pytest
@@ -6,12 +7,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from mousepose import kinesim
-from mousepose.commands.replay import reads_from_batch
-from mousepose.live import LivePose
+from mousepose.protocol import reads_from_batch
+from mousepose.pose.live import LiveEstimator
 from mousepose.pose import estimate
-from mousepose.protocol import ST_OK, ST_QFRESH, decode_samples
-from mousepose.kinesim.bench import synth_capture
-from mousepose.rig import load_rig
+from mousepose.protocol import ST_OK, ST_QFRESH, SampleReads, decode_samples
+from mousepose.bench.pose import synth_capture
+from mousepose.io.rigfile import load_rig
 
 
 def _frames(run):
@@ -22,6 +23,23 @@ def _frames(run):
             {"status": (ST_OK | ST_QFRESH) if run.ok[k, i] else 0, "x_counts": int(cx[k, i]),
              "y_counts": int(cy[k, i]), "quality": int(run.quality[k, i])}
             for i in range(cx.shape[1])]
+
+
+class LivePose:
+    """The daemon's composition: frames in, one step per read out."""
+
+    def __init__(self, rig):
+        self.reads = SampleReads(rig.n_sensors)
+        self.estimator = LiveEstimator(rig)
+
+    def add(self, t_us, sensors):
+        self.reads.add(t_us, sensors)
+
+    def rebase(self, counts_zero):
+        self.reads.rebase(counts_zero)
+
+    def step(self):
+        return self.estimator.steps(self.reads.take())
 
 
 @pytest.fixture(scope="module")
@@ -65,3 +83,28 @@ def test_reboot_keeps_the_pose_and_restarts_counts_from_zero(run):
     assert len(after) == 1
     gained = np.linalg.norm(after[0].xy_mm - before)
     assert gained == pytest.approx(100 * 25.4 / rig.cpi / rig.scale[0], rel=0.05)
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.lists(st.integers(1, 40), min_size=1, max_size=30))
+def test_incremental_reads_equal_the_batch_reads_for_any_chunking(run, cuts):
+    rig, sim = run
+    ref = reads_from_batch(decode_samples(synth_capture(sim)))
+    inc = SampleReads(rig.n_sensors)
+    got, k = [], 0
+    frames = list(_frames(sim))
+    for size in cuts * (len(frames) // sum(cuts) + 1):
+        for t_us, sensors in frames[k:k + size]:
+            inc.add(t_us, sensors)
+        got.append(inc.take())
+        k += size
+        if k >= len(frames):
+            break
+
+    dx = np.concatenate([r.dx_counts for r in got])
+    ok = np.concatenate([r.ok for r in got])
+    q = np.concatenate([r.quality for r in got if r.quality is not None])
+    # the first frame is the incremental path's baseline: every later frame gives the same read
+    np.testing.assert_array_equal(dx, ref.dx_counts[1:])
+    np.testing.assert_array_equal(ok, ref.ok[1:])
+    np.testing.assert_array_equal(q, ref.quality[1:])

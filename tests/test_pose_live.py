@@ -8,7 +8,7 @@ from mousepose import kinesim
 from mousepose.kinesim import Fault, FaultKind
 from mousepose.pose import EstimatorOptions, Reads, SensorState, estimate
 from mousepose.pose.live import LiveEstimator
-from mousepose.rig import load_rig
+from mousepose.io.rigfile import load_rig
 
 
 def chunks(reads: Reads, sizes):

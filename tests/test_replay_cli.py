@@ -5,12 +5,12 @@ import pytest
 
 from mousepose import kinesim
 from mousepose.cli import main
-from mousepose.commands.replay import reads_from_batch
+from mousepose.protocol import reads_from_batch
 from mousepose.kinesim import Fault, FaultKind
 from mousepose.pose import FrameFlag, estimate
-from mousepose.rawcsv import read_raw_csv, write_raw_csv
-from mousepose.rig import RigFileError, load_rig
-from mousepose.tum import read_tum
+from mousepose.io.rawcsv import read_raw_csv, write_raw_csv
+from mousepose.io.rigfile import RigFileError, load_rig
+from mousepose.io.tum import read_tum
 
 
 @pytest.fixture(scope="module")
@@ -128,7 +128,7 @@ def test_replay_plot_with_sensor_tracks_and_health(tmp_path, sim):
     rig, run = sim
     csv, tum, gt, png = tmp_path / "in.csv", tmp_path / "o.tum", tmp_path / "gt.tum", tmp_path / "o.png"
     write_raw_csv(csv, run.t_us, run.dx_counts, run.dy_counts, run.ok)
-    from mousepose.tum import write_tum
+    from mousepose.io.tum import write_tum
 
     write_tum(gt, run.t_us * 1e-6, run.gt_xy_mm, run.gt_yaw_rad)
     args = ["replay", "--rig", "paper3", "--raw-csv", str(csv), "--tum", str(tum), "--plot", str(png)]

@@ -46,7 +46,7 @@ def test_existing_bag_is_refused_before_touching_the_port(tmp_path):
 def test_busy_port_gives_one_clear_line():
     import os
 
-    from mousepose.device import open_port
+    from mousepose.device.link import open_port
 
     master, slave = os.openpty()
     name = os.ttyname(slave)
@@ -62,21 +62,29 @@ def test_busy_port_gives_one_clear_line():
     assert proc.stderr.strip() == f"mousepose run: port busy: {name} (another program has it open)"
 
 
-def test_permission_denied_gives_one_clear_line(tmp_path):
+def test_permission_denied_gives_one_clear_line(tmp_path, monkeypatch, capsys):
+    import errno
     import os
 
-    dev = tmp_path / "ttyFAKE"
-    dev.write_bytes(b"")
-    dev.chmod(0)
-    # root opens anything: run the child as nobody
-    proc = subprocess.run(
-        ["setpriv", "--reuid=65534", "--regid=65534", "--clear-groups", sys.executable, "-m",
-         "mousepose", "run", "--port", str(dev), "--rig", "paper3"] if os.geteuid() == 0 else
-        [sys.executable, "-m", "mousepose", "run", "--port", str(dev), "--rig", "paper3"],
-        capture_output=True, text=True, timeout=60)
+    from mousepose.cli import main
 
-    assert proc.returncode == 2
-    assert "permission denied" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+    dev = str(tmp_path / "ttyFAKE")
+    real_open = os.open
+
+    def deny(path, *args, **kwargs):
+        # the kernel's answer for a tty the user may not open (no 'dialout'): EACCES, whoever
+        # runs the test and wherever the checkout is
+        if path == dev:
+            raise PermissionError(errno.EACCES, os.strerror(errno.EACCES), path)
+        return real_open(path, *args, **kwargs)
+
+    monkeypatch.setattr(os, "open", deny)
+    code = main(["run", "--port", dev, "--rig", "paper3"])
+
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err.strip().splitlines() == [
+        f"mousepose run: permission denied: {dev} (add yourself to the 'dialout' group, then log in again)"]
 
 
 def test_device_that_does_not_match_the_rig_file_gives_one_line():
@@ -110,8 +118,8 @@ def test_health_thresholds_come_from_options_then_the_rig_file_then_defaults(tmp
     from_cli = options_from_args(parse(["run", "--port", "x", "--rig", str(rig),
                                         "--quality-min", "20"])).thresholds
 
-    assert (from_file.quality_min, from_file.stale_after_ms, from_file.frozen_frames) == (30, 400.0, 50)
-    assert (from_cli.quality_min, from_cli.stale_after_ms) == (20, 400.0)
+    assert (from_file.quality_min, from_file.stale_ms, from_file.frozen_frames) == (30, 400.0, 50)
+    assert (from_cli.quality_min, from_cli.stale_ms) == (20, 400.0)
 
 
 def test_malformed_health_table_gives_one_line(tmp_path):
@@ -128,10 +136,22 @@ def test_malformed_health_table_gives_one_line(tmp_path):
 def test_health_table_survives_a_rig_round_trip():
     import tomllib
 
-    from mousepose.rig import format_rig, load_rig, parse_health, parse_rig
+    from mousepose.io.rigfile import format_rig, load_rig, parse_health, parse_rig
 
     health = {"quality_min": 30, "stale_ms": 400.0}
     data = tomllib.loads(format_rig(load_rig("paper3"), "calibrated", health))
 
     assert parse_health(data) == health
     assert parse_rig(data).n_sensors == 3
+
+
+def test_each_health_setting_has_one_name_from_rig_file_to_code():
+    from dataclasses import fields
+
+    from mousepose.commands.run import HEALTH_OPTIONS
+    from mousepose.daemon import HealthThresholds
+    from mousepose.io.rigfile import HEALTH_KEYS
+
+    names = {f.name for f in fields(HealthThresholds)}
+    assert set(HEALTH_KEYS) == names
+    assert set(HEALTH_OPTIONS) <= names

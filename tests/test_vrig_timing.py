@@ -9,7 +9,8 @@ import subprocess
 
 import pytest
 
-from mousepose.vrig.build import HARNESS_DIR, compile_host_program
+from mousepose.vrig import HARNESS_DIR
+from mousepose.firmware.build import compile_host_program
 
 
 @pytest.fixture(scope="module")

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 import serial
 
-from mousepose.device import DeviceLink, LinkLost, open_port
+from mousepose.device.link import DeviceLink, LinkLost, open_port
 from mousepose.protocol import MsgType, Status, StreamDecoder, decode_bytes
-from mousepose.tum import read_tum
+from mousepose.io.tum import read_tum
 from mousepose.vrig.protocol_sim import parse_url
 
 LEAD_S = 0.4

@@ -49,7 +49,7 @@ def main(argv: list[str] | None = None) -> int:
           flush=True)
 
     from .vrig.rigproc import build_rig_harness, firmware_for
-    from .rig import load_rig
+    from .io.rigfile import load_rig
 
     t0 = time.monotonic()
     n = load_rig(args.rig).n_sensors

@@ -10,8 +10,8 @@ import numpy as np
 
 from ..errors import UserError
 from ..pose.calibration import CalibrationError, Run, calibrate
-from ..rawcsv import read_raw_csv
-from ..rig import load_health, load_rig, save_rig
+from ..io.rawcsv import read_raw_csv
+from ..io.rigfile import load_health, load_rig, save_rig
 
 
 def _run_arg(kind: str):

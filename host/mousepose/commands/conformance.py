@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 import json
 
-from ..conformance import Verdict, run_checks
-from ..device import DEFAULT_BAUD, DeviceLink, open_port
+from ..device.conformance import Verdict, run_checks
+from ..device.link import DEFAULT_BAUD, DeviceLink, open_port
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:

@@ -10,7 +10,7 @@ import argparse
 import json
 import sys
 
-from ..capture import open_capture
+from ..io.capture import open_capture
 from ..protocol import StreamDecoder, iter_events
 
 

@@ -7,7 +7,7 @@ import json
 
 from ..errors import UserError
 from ..pose.metrics import Alignment, MetricsError, evaluate
-from ..tum import read_tum
+from ..io.tum import read_tum
 
 
 def add_parser(subparsers) -> None:
@@ -42,7 +42,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"RPE  {res.rpe_mm:10.3f} mm   (over {args.rpe_delta_mm:g} mm of path)")
         print(f"yaw  {res.final_yaw_err_deg:10.3f} deg  (final)")
     if args.plot:
-        from .. import plots
+        from ..io import plots
 
         plots.save_eval_figure(args.plot, est, gt, title=f"ATE {res.ate_mm:.2f} mm")
     return 0

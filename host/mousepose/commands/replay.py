@@ -5,14 +5,13 @@ from __future__ import annotations
 import argparse
 import sys
 
-import numpy as np
-
-from ..capture import open_capture
+from ..io.capture import read_capture_reads
 from ..errors import UserError
-from ..pose import EstimatorOptions, FrameFlag, Reads, SensorState, estimate
-from ..rawcsv import read_raw_csv
-from ..rig import load_rig
-from ..tum import write_tum
+from ..io.sensorlog import health_csv
+from ..pose import EstimatorOptions, estimate
+from ..io.rawcsv import read_raw_csv
+from ..io.rigfile import load_rig
+from ..io.tum import write_tum
 
 
 def add_parser(subparsers) -> None:
@@ -35,77 +34,6 @@ def add_parser(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def reads_from_batch(batch):
-    """SAMPLE frames (protocol S6.1) -> ``Reads``.
-
-    Cumulative counts are differenced modulo 2^32 (S6.1.3); a ``seq`` jump means frames were
-    lost but not their motion, so the next frame's counts bridge the gap (flagged). A sensor is
-    usable for a frame when OK is set and FAULT is not; REINIT marks a re-entry; DXOVF/DYOVF
-    mark lost motion. Quality is carried forward between QFRESH frames.
-    """
-    from .. import protocol as pr
-
-    st = np.asarray(batch.status)
-    dx = pr.unwrap_counts(batch.x_counts)
-    dy = pr.unwrap_counts(batch.y_counts)
-    seq = np.asarray(batch.seq, np.int64)
-    gap = np.zeros(seq.size, bool)
-    gap[1:] = ((seq[1:] - seq[:-1]) % 65536) != 1
-    t = np.asarray(batch.t_us, np.int64)
-    t_us = np.concatenate([[0], np.cumsum((np.diff(t) % (1 << 32)))]) + (t[0] if t.size else 0)
-    ok = ((st & pr.ST_OK) != 0) & ((st & pr.ST_FAULT) == 0)
-    # a re-initialised sensor's first frame covers an interval it did not fully see
-    ok &= (st & pr.ST_REINIT) == 0
-    ovf = (st & (pr.ST_DXOVF | pr.ST_DYOVF)) != 0
-    q = np.asarray(batch.quality, np.int64)
-    fresh = (st & pr.ST_QFRESH) != 0
-    if fresh.any():
-        # carry the last fresh reading forward (rows before the first: unknown -> as read)
-        idx = np.where(fresh, np.arange(q.shape[0])[:, None], 0)
-        np.maximum.accumulate(idx, axis=0, out=idx)
-        q = np.where(np.maximum.accumulate(fresh, axis=0), np.take_along_axis(q, idx, axis=0), q)
-    quality = q if np.any(q > 0) else None
-    return Reads(t_us=t_us, dx_counts=dx, dy_counts=dy, ok=ok, overflow=ovf, quality=quality,
-                 gap_bridged=gap)
-
-
-def reads_from_capture(path, n_sensors: int):
-    """Decode a capture file (the raw byte stream, COBS frames 0x00-delimited) into ``Reads``."""
-    from .. import protocol as pr
-
-    with open_capture(path) as fh:
-        data = fh.read()
-    batch = pr.decode_samples(data, n_sensors)
-    if len(batch) == 0:
-        extra = f" ({batch.frames_other_n} SAMPLEs with another sensor count)" if batch.frames_other_n else ""
-        raise UserError(f"{path}: no SAMPLE frames for {n_sensors} sensors{extra}")
-    return reads_from_batch(batch)
-
-
-def health_csv(est, n_sensors: int) -> str:
-    """Per-row health: flags by name, sensors used, and each sensor's state and residual."""
-    names = ["t_us", "flags", "held", "inconsistent", "gap_bridged", "n_used"]
-    names += [f"s{i}_state" for i in range(n_sensors)]
-    names += [f"s{i}_resid_mm" for i in range(n_sensors)]
-    names += ["sigma_x_mm", "sigma_y_mm", "sigma_yaw_rad"]
-    f = est.flags.astype(np.int64)
-    sd = np.sqrt(np.clip(np.diagonal(est.twist_cov, axis1=1, axis2=2), 0, np.inf))
-    cols = [
-        est.t_us.astype(np.int64).astype(str),
-        f.astype(str),
-        ((f & FrameFlag.HELD) != 0).astype(int).astype(str),
-        ((f & FrameFlag.INCONSISTENT) != 0).astype(int).astype(str),
-        ((f & FrameFlag.GAP_BRIDGED) != 0).astype(int).astype(str),
-        est.n_used.astype(str),
-    ]
-    state_names = np.array([s.name.lower() for s in SensorState])
-    cols += [state_names[est.sensor_state[:, i]] for i in range(n_sensors)]
-    cols += [np.char.mod("%.4f", est.residual_mm[:, i]) for i in range(n_sensors)]
-    cols += [np.char.mod("%.3g", sd[:, k]) for k in range(3)]
-    rows = np.column_stack(cols)
-    return ",".join(names) + "\n" + "\n".join(",".join(r) for r in rows) + "\n"
-
-
 def _progress(message: str) -> None:
     """Stage messages on a terminal only (batch replay is fast; reading and fitting are the
     stages a long capture waits on); quiet when stderr is a file or a pipe."""
@@ -120,7 +48,7 @@ def run(args: argparse.Namespace) -> int:
     if args.raw_csv:
         reads = read_raw_csv(args.raw_csv, rig.n_sensors)
     else:
-        reads = reads_from_capture(args.capture, rig.n_sensors)
+        reads = read_capture_reads(args.capture, rig.n_sensors)
     if reads.n_reads == 0:
         raise UserError("no reads in the input")
     _progress(f"estimating {reads.n_reads} reads")
@@ -135,8 +63,8 @@ def run(args: argparse.Namespace) -> int:
         except OSError as exc:
             raise UserError(f"{args.sensor_log}: cannot write: {exc.strerror or exc}") from None
     if args.plot:
-        from .. import plots
-        from ..tum import TumTrajectory, read_tum
+        from ..io import plots
+        from ..io.tum import TumTrajectory, read_tum
 
         gt = read_tum(args.gt) if args.gt else None
         e = TumTrajectory(est.t_us * 1e-6, est.xy_mm, est.yaw_rad)

@@ -4,12 +4,18 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 from pathlib import Path
 
-from ..daemon import Daemon, RunOptions
-from ..health import Health, HealthThresholds
-from ..rig import load_health, load_rig
+from ..daemon import Daemon, HealthThresholds, RunOptions
+from ..daemon.view import PlainView, RichView, status_line
+from ..io.rigfile import HEALTH_KEYS, load_health, load_rig
+
+# The [health] settings `run` takes as options too, with their help text.
+HEALTH_OPTIONS = {
+    "quality_min": "IMAGE_QUALITY below this degrades a sensor",
+    "stale_ms": "no frame for this long: stale",
+    "frozen_frames": "frames without motion while the others move: stale",
+}
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -36,14 +42,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds of data")
     p.add_argument("--frames", type=int, metavar="N", help="stop after N SAMPLE frames")
     p.add_argument("--no-reconnect", action="store_true", help="stop when the link is lost")
-    # health thresholds: these options, else the rig file's [health] table, else the defaults
+    # health thresholds: these options, else the rig file's [health] table, else the defaults;
+    # each option has the name of its rig-file key and HealthThresholds field
     d = HealthThresholds()
-    p.add_argument("--quality-min", type=int,
-                   help=f"IMAGE_QUALITY below this degrades a sensor (default {d.quality_min})")
-    p.add_argument("--stale-ms", type=float,
-                   help=f"no frame for this long: stale (default {d.stale_after_ms:g})")
-    p.add_argument("--frozen-frames", type=int,
-                   help=f"frames without motion while the others move: stale (default {d.frozen_frames})")
+    for key, text in HEALTH_OPTIONS.items():
+        p.add_argument("--" + key.replace("_", "-"), type=HEALTH_KEYS[key][0],
+                       help=f"{text} (default {getattr(d, key):g})")
     p.add_argument("--quiet", action="store_true", help="no periodic status lines")
     p.set_defaults(func=run)
 
@@ -58,11 +62,8 @@ def options_from_args(args: argparse.Namespace) -> RunOptions:
 
     rig = load_rig(args.rig)
     th = load_health(args.rig)
-    cli = {"quality_min": args.quality_min, "stale_ms": args.stale_ms,
-           "frozen_frames": args.frozen_frames}
-    th.update({k: v for k, v in cli.items() if v is not None})
-    thresholds = HealthThresholds(**{
-        {"stale_ms": "stale_after_ms"}.get(k, k): v for k, v in th.items()})
+    th.update({k: getattr(args, k) for k in HEALTH_OPTIONS if getattr(args, k) is not None})
+    thresholds = HealthThresholds(**th)
     return RunOptions(
         port=args.port, rig=rig, baud=args.baud, frame_hz=args.frame_rate,
         cpi=args.cpi, capture=pick(args.capture, "capture.bin"), tum=pick(args.tum, "pose.tum"),
@@ -71,81 +72,16 @@ def options_from_args(args: argparse.Namespace) -> RunOptions:
         max_frames=args.frames, reconnect=not args.no_reconnect, thresholds=thresholds)
 
 
-def status_line(d: Daemon) -> str:
-    s = d.stats
-    step = d.last_step
-    pose = "pose -" if step is None else (
-        f"x {step.xy_mm[0] / 1000:+.3f} m  y {step.xy_mm[1] / 1000:+.3f} m  "
-        f"yaw {step.yaw_rad * 57.29577951308232:+.1f} deg")
-    health = " ".join(f"s{i}:{h.name.lower()}" for i, h in enumerate(d.health.states))
-    return (f"{s.frames} frames ({s.rate_hz():.0f}/s)  {pose}  | crc {s.crc_errors} "
-            f"lost {s.frames_lost} reboots {s.reboots} | {health}")
-
-
-class _PlainView:
-    """A status line every few seconds, for logs and pipes."""
-
-    def __init__(self, every_s: float = 2.0):
-        self.every_s = every_s
-        self._last = time.monotonic()
-
-    def __call__(self, d: Daemon) -> None:
-        if time.monotonic() - self._last >= self.every_s:
-            self._last = time.monotonic()
-            print(status_line(d), flush=True)
-
-
-class _RichView:
-    """A live table on a terminal."""
-
-    COLOURS = {Health.OK: "green", Health.DEGRADED: "yellow", Health.STALE: "magenta",
-               Health.MISSING: "red"}
-
-    def __init__(self):
-        from rich.console import Console
-        from rich.live import Live
-
-        self.console = Console(log_path=False)
-        self.live = Live(console=self.console, refresh_per_second=4, transient=False)
-        self.live.start()
-
-    def log(self, line: str) -> None:
-        self.console.log(line)
-
-    def __call__(self, d: Daemon) -> None:
-        from rich.table import Table
-
-        t = Table(title=f"mousepose run  {d.opts.port}", expand=False)
-        t.add_column("")
-        t.add_column("")
-        s, step = d.stats, d.last_step
-        if step is not None:
-            t.add_row("pose", f"x {step.xy_mm[0] / 1000:+.4f} m   y {step.xy_mm[1] / 1000:+.4f} m"
-                      f"   yaw {step.yaw_rad * 57.29577951308232:+.2f} deg")
-        t.add_row("frames", f"{s.frames}  ({s.rate_hz():.0f}/s)")
-        t.add_row("link", f"crc errors {s.crc_errors}  other {s.other_errors}  frames lost "
-                  f"{s.frames_lost}  gaps {s.gaps_bridged}  reconnects {s.reconnects}  "
-                  f"reboots {s.reboots}")
-        for i, trk in enumerate(d.health.sensors):
-            c = self.COLOURS[trk.state]
-            t.add_row(f"sensor {i}", f"[{c}]{trk.state.name.lower()}[/{c}]  {trk.reason}  "
-                      f"quality {trk.quality}")
-        self.live.update(t)
-
-    def close(self) -> None:
-        self.live.stop()
-
-
 def run(args: argparse.Namespace) -> int:
     opts = options_from_args(args)
     rich_view = None
     if sys.stdout.isatty() and not args.quiet:
-        rich_view = _RichView()
+        rich_view = RichView()
         log, view = rich_view.log, rich_view
     else:
         def log(line: str) -> None:
             print(line, flush=True)
-        view = None if args.quiet else _PlainView()
+        view = None if args.quiet else PlainView()
     daemon = Daemon(opts, log=log, view=view)
     try:
         stats = daemon.run()

@@ -7,9 +7,9 @@ import argparse
 from ..errors import UserError
 from ..kinesim import Fault, FaultKind, NoiseModel, SensorModelError, TrajectoryError, TrajectoryName
 from ..kinesim import make, simulate
-from ..rawcsv import write_raw_csv
-from ..rig import load_rig
-from ..tum import write_tum
+from ..io.rawcsv import write_raw_csv
+from ..io.rigfile import load_rig
+from ..io.tum import write_tum
 
 
 def _fault(text: str) -> Fault:

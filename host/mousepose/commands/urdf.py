@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from ..errors import UserError
-from ..rig import load_rig
+from ..io.rigfile import load_rig
 from ..ros2.urdf import rig_urdf
 
 

@@ -24,6 +24,8 @@ from .rig import Rig
 
 @dataclass(frozen=True)
 class LiveStep:
+    """The pose after one read and what went into it."""
+
     t_us: int
     xy_mm: np.ndarray  # (2,) pose after this read, odom frame
     yaw_rad: float
@@ -32,6 +34,7 @@ class LiveStep:
     sensor_state: np.ndarray  # (N,) SensorState
     flags: int  # FrameFlag
     n_used: int
+    dt_us: int = 0  # interval this read covers: since the previous read fed (0 for the first)
 
 
 class LiveEstimator:
@@ -51,6 +54,7 @@ class LiveEstimator:
         self._max_excl = max_exclusions(self.opts, n)
         self.xy_mm = np.zeros(2)
         self.yaw_rad = 0.0
+        self._last_t_us: int | None = None
 
     def reset(self) -> None:
         """Back to the origin; the consistency history is cleared."""
@@ -107,6 +111,20 @@ class LiveEstimator:
                         sensor_state=state, flags=fin.flags, twist_cov=fin.cov,
                         residual_mm=fin.residual_mm, n_used=fin.n_used)
 
+    def steps(self, reads: Reads) -> list[LiveStep]:
+        """``feed``, one ``LiveStep`` per read."""
+        e = self.feed(reads)
+        t = np.asarray(reads.t_us, np.int64)
+        prev = np.concatenate([[t[0] if self._last_t_us is None else self._last_t_us], t[:-1]]) \
+            if t.size else t
+        if t.size:
+            self._last_t_us = int(t[-1])
+        return [LiveStep(t_us=int(t[j]), xy_mm=e.xy_mm[j], yaw_rad=float(e.yaw_rad[j]),
+                         twist=e.twists[j], twist_cov=e.twist_cov[j],
+                         sensor_state=e.sensor_state[j], flags=int(e.flags[j]),
+                         n_used=int(e.n_used[j]), dt_us=int(t[j] - prev[j]))
+                for j in range(t.size)]
+
     def step(self, dx_counts, dy_counts, ok=None, overflow=None, quality=None,
              gap_bridged: bool = False, t_us: int = 0) -> LiveStep:
         """One read: counts (N,) since the previous read, and its flags."""
@@ -115,10 +133,7 @@ class LiveEstimator:
         def row(a, dt):
             return None if a is None else np.asarray(a, dt).reshape(1, n)
 
-        e = self.feed(Reads(t_us=np.array([t_us], np.int64), dx_counts=row(dx_counts, float),
-                            dy_counts=row(dy_counts, float), ok=row(ok, bool),
-                            overflow=row(overflow, bool), quality=row(quality, float),
-                            gap_bridged=np.array([bool(gap_bridged)])))
-        return LiveStep(t_us=int(t_us), xy_mm=e.xy_mm[0], yaw_rad=float(e.yaw_rad[0]),
-                        twist=e.twists[0], twist_cov=e.twist_cov[0], sensor_state=e.sensor_state[0],
-                        flags=int(e.flags[0]), n_used=int(e.n_used[0]))
+        return self.steps(Reads(t_us=np.array([t_us], np.int64), dx_counts=row(dx_counts, float),
+                                dy_counts=row(dy_counts, float), ok=row(ok, bool),
+                                overflow=row(overflow, bool), quality=row(quality, float),
+                                gap_bridged=np.array([bool(gap_bridged)])))[0]

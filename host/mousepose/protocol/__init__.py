@@ -1,10 +1,11 @@
-"""The wire protocol of protocol/spec.md (v1.0): declarations, framing, decoders, builders."""
+"""The wire protocol of protocol/spec.md (v1.0): declarations, framing, decoders, builders,
+and the one path from SAMPLE frames to the estimator's reads (``samples``)."""
 
 from __future__ import annotations
 
 from cobs import cobs
 
-from .batch import SampleBatch, decode_samples, unwrap_counts
+from .batch import SampleBatch, decode_samples
 from .messages import (
     DECLARATIONS,
     LAYOUTS,
@@ -30,6 +31,7 @@ from .messages import (
     crc16,
     parse_body,
 )
+from .samples import SampleReads, reads_from_batch, unwrap_counts
 from .stream import Counters, Event, Status, StreamDecoder, decode_body, decode_bytes, iter_chunks, iter_events
 
 
@@ -43,7 +45,7 @@ __all__ = [
     "ST_DXOVF", "ST_DYOVF", "ST_FAULT", "ST_MOTION", "ST_OK", "ST_QFRESH", "ST_REINIT",
     "VERSION", "VERSION_MAJOR", "VERSION_MINOR",
     "MsgType", "NakReason", "ResetCause", "Wiring", "Status", "Event", "Counters",
-    "StreamDecoder", "SampleBatch",
+    "StreamDecoder", "SampleBatch", "SampleReads", "reads_from_batch",
     "build_body", "crc16", "parse_body", "encode_frame", "decode_body", "decode_bytes",
     "decode_samples", "unwrap_counts", "iter_chunks", "iter_events",
 ]

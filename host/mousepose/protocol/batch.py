@@ -1,7 +1,7 @@
 """Batch path: a whole capture of SAMPLE frames -> numpy arrays (protocol/spec.md S6.1).
 
-Same checks as the streaming decoder (COBS, CRC, version, type, length), but no per-frame
-Python objects: valid SAMPLE payloads are joined and viewed through the numpy dtype derived
+Same checks as the streaming decoder (COBS, then ``stream.header_status`` for length, CRC,
+version and type, then SAMPLE's own n and length rules), but no per-frame Python objects: valid SAMPLE payloads are joined and viewed through the numpy dtype derived
 from the SAMPLE declaration. This is what `mousepose replay --capture` uses.
 """
 
@@ -17,12 +17,10 @@ from .messages import (
     MAX_ENCODED,
     N_MAX,
     N_MIN,
-    VERSION_MAJOR,
     VERSION_MINOR,
     MsgType,
-    crc16,
 )
-from .stream import StreamDecoder
+from .stream import StreamDecoder, header_status
 
 _SAMPLE = LAYOUTS[MsgType.SAMPLE]
 _N_OFFSET = 2 + _SAMPLE.head.size - 1   # body offset of SAMPLE.n (header is 2 bytes)
@@ -56,11 +54,10 @@ def _sample_body(chunk: bytes) -> bytes | None:
         body = cobs.decode(chunk)
     except cobs.DecodeError:
         return None
-    if len(body) < 4 or crc16(body[:-2]) != body[-2] | body[-1] << 8 \
-            or body[0] >> 4 != VERSION_MAJOR:
+    if header_status(body) is not None:
         return None
     if body[1] != MsgType.SAMPLE:
-        return b"" if body[1] in LAYOUTS else None
+        return b""
     if len(body) <= _N_OFFSET or not N_MIN <= body[_N_OFFSET] <= N_MAX:
         return None
     size = _SAMPLE.payload_size(body[_N_OFFSET])
@@ -121,9 +118,3 @@ def decode_samples(data: bytes, n: int | None = None) -> SampleBatch:
         frames_other_type=other_type,
     )
 
-
-def unwrap_counts(cumulative: np.ndarray) -> np.ndarray:
-    """Per-frame deltas of wrapped int32 cumulative counts (S6.1.3), as int64; row 0 is 0."""
-    c = cumulative.astype(np.int64)
-    d = np.diff(c, axis=0, prepend=c[:1])
-    return (d + (1 << 31)) % (1 << 32) - (1 << 31)

@@ -127,22 +127,33 @@ def _classify(chunk: bytes) -> tuple[Status, MsgType | None, dict | None, int | 
     return decode_body(body)
 
 
+def header_status(body: bytes) -> Status | None:
+    """The checks of S5.6 that every message shares, in order (TRUNCATED below 4 bytes,
+    CRC_MISMATCH, BAD_VERSION, UNKNOWN_TYPE); None when the body passes them all. Both the
+    streaming and the batch decoder start here."""
+    if len(body) < 4:
+        return Status.TRUNCATED
+    if crc16(body[:-2]) != body[-2] | body[-1] << 8:
+        return Status.CRC_MISMATCH
+    if body[0] >> 4 != VERSION_MAJOR:
+        return Status.BAD_VERSION
+    if body[1] not in LAYOUTS:
+        return Status.UNKNOWN_TYPE
+    return None
+
+
 def decode_body(body: bytes) -> tuple[Status, MsgType | None, dict | None, int | None, bool]:
     """Classify and decode one COBS-decoded body: (status, type, fields, version, newer_minor).
 
-    S5.6 order after framing: TRUNCATED, CRC_MISMATCH, BAD_VERSION, UNKNOWN_TYPE, then the
-    message's own length and range checks.
+    S5.6 order after framing: the header checks (``header_status``), then the message's own
+    length and range checks.
     """
-    if len(body) < 4:
-        return Status.TRUNCATED, None, None, None, False
-    if crc16(body[:-2]) != body[-2] | body[-1] << 8:
-        return Status.CRC_MISMATCH, None, None, None, False
+    status = header_status(body)
+    if status is not None:
+        version = body[0] if status in (Status.BAD_VERSION, Status.UNKNOWN_TYPE) else None
+        return status, None, None, version, False
     version = body[0]
-    if version >> 4 != VERSION_MAJOR:
-        return Status.BAD_VERSION, None, None, version, False
-    layout = LAYOUTS.get(body[1])
-    if layout is None:
-        return Status.UNKNOWN_TYPE, None, None, version, False
+    layout = LAYOUTS[body[1]]
     payload = memoryview(body)[2:-2]
     newer = (version & 0x0F) > VERSION_MINOR
     head = layout.head

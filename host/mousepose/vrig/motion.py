@@ -21,7 +21,7 @@ import numpy as np
 from .. import kinesim
 from ..kinesim import Fault, FaultKind, NoiseModel
 from ..pose.rig import Rig
-from ..tum import write_tum
+from ..io.tum import write_tum
 
 MAGIC = b"MPMOTN1\x00"
 DEFAULT_STEP_US = 250  # 4 motion steps per 1 kHz tick: the chips see motion between reads

@@ -63,7 +63,7 @@ from serial.serialutil import SerialBase, SerialException, Timeout
 from ..kinesim import Fault, FaultKind, NoiseModel, SensorModelError, TrajectoryError
 from ..pose.rig import Rig
 from ..protocol import MsgType, StreamDecoder
-from ..rig import builtin_rig_path, load_rig
+from ..io.rigfile import builtin_rig_path, load_rig
 from . import motion as motion_mod
 from .rigproc import RigProcess
 

@@ -19,7 +19,7 @@ import tty
 
 import serial
 
-from .. import device  # noqa: F401  (registers sim:// with pySerial)
+from ..device import link  # noqa: F401  (registers sim:// with pySerial)
 
 
 _BACKLOG_MAX = 1 << 20  # ~20 s of N = 8 at 1 kHz: then nobody is reading

@@ -15,7 +15,8 @@ from typing import Callable
 
 import numpy as np
 
-from .build import FIRMWARE_DIR, HARNESS_DIR, build_firmware, compile_host_program
+from . import HARNESS_DIR
+from ..firmware.build import FIRMWARE_DIR, build_firmware, compile_host_program
 from .motion import EventKind, MotionPlan
 
 F_CPU_HZ = 16_000_000

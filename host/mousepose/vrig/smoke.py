@@ -10,7 +10,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable
 
-from .build import HARNESS_DIR, FIRMWARE_DIR, compile_host_program
+from . import HARNESS_DIR
+from ..firmware.build import FIRMWARE_DIR, compile_host_program
 
 F_CPU_HZ = 16_000_000
 

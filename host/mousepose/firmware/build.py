@@ -1,5 +1,6 @@
-"""Builds for the virtual rig and the firmware tools: host C programs with gcc, the firmware
-ELF with PlatformIO (offline, through ``tools/pio``).
+"""Building the firmware ELF with PlatformIO (offline, through ``tools/pio``), for
+`mousepose flash` and the virtual rig alike, and host C programs with gcc (the rig's simavr
+harness, the firmware's host tests).
 
 Everything lands in the repository's ignored ``build/`` folder.
 """
@@ -14,7 +15,6 @@ from typing import Iterable, Sequence
 
 REPO_ROOT = Path(__file__).resolve().parents[3]
 FIRMWARE_DIR = REPO_ROOT / "firmware"
-HARNESS_DIR = Path(__file__).resolve().parent / "harness"
 BUILD_DIR = REPO_ROOT / "build"
 DEFAULT_ENV = "megaatmega2560"
 

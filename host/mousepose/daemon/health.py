@@ -12,7 +12,7 @@ from __future__ import annotations
 import enum
 from dataclasses import dataclass
 
-from .protocol import ST_DXOVF, ST_DYOVF, ST_FAULT, ST_MOTION, ST_OK, ST_QFRESH, ST_REINIT
+from ..protocol import ST_DXOVF, ST_DYOVF, ST_FAULT, ST_MOTION, ST_OK, ST_QFRESH, ST_REINIT
 
 
 class Health(enum.IntEnum):
@@ -30,7 +30,7 @@ class Health(enum.IntEnum):
 @dataclass(frozen=True)
 class HealthThresholds:
     quality_min: int = 12          # IMAGE_QUALITY below this: the chip is not tracking well
-    stale_after_ms: float = 250.0  # no SAMPLE for this long: every sensor is stale
+    stale_ms: float = 250.0  # no SAMPLE for this long: every sensor is stale
     frozen_frames: int = 50        # no MOTION while >= 2 others move, this many frames: stale
     hold_ms: float = 500.0         # a degradation cause holds the state this long
 
@@ -114,11 +114,11 @@ class HealthMonitor:
         return out
 
     def check_silence(self, now_dev_us: int) -> list[Transition]:
-        """Call when no SAMPLE arrived for a while: past ``stale_after_ms`` all go stale."""
+        """Call when no SAMPLE arrived for a while: past ``stale_ms`` all go stale."""
         if self.last_frame_us is None:
             return []
         silent_ms = (now_dev_us - self.last_frame_us) / 1000
-        if silent_ms < self.th.stale_after_ms:
+        if silent_ms < self.th.stale_ms:
             return []
         out = []
         for i in range(len(self.sensors)):

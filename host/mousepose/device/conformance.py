@@ -15,8 +15,8 @@ from typing import Callable
 
 from cobs import cobs
 
-from .device import DeviceError, DeviceLink, LinkLost
-from .protocol import (
+from .link import DeviceError, DeviceLink, LinkLost
+from ..protocol import (
     N_MAX,
     N_MIN,
     ST_FAULT,

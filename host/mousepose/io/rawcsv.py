@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import UserError
-from .pose.types import Reads
+from ..errors import UserError
+from ..pose.types import Reads
 
 _COL = re.compile(r"^s(\d+)_(dx|dy|ok|ovf|q)$")
 

@@ -18,9 +18,9 @@ from __future__ import annotations
 import argparse
 
 from ..kinesim import NoiseModel
-from . import motion, smoke
-from .protocol_sim import _rig_for
-from .rigproc import CYCLES_PER_US, firmware_for, run_batch
+from ..vrig import motion, smoke
+from ..vrig.protocol_sim import _rig_for
+from ..vrig.rigproc import CYCLES_PER_US, firmware_for, run_batch
 
 BOOT_MS = 330
 TICK_CYCLES = 16_000

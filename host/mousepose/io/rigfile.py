@@ -15,14 +15,14 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import UserError
-from .pose.rig import Rig, RigError
+from ..errors import UserError
+from ..pose.rig import Rig, RigError
 
 _SENSOR_KEYS = {"x_mm": float, "y_mm": float, "angle_deg": float, "flip_y": bool, "scale": float}
 _REQUIRED = ("x_mm", "y_mm")
 _TOP_KEYS = {"cpi", "nonholonomic", "sensor", "name", "health"}
 # Optional [health] table: the daemon's sensor-health thresholds (mousepose.health).
-_HEALTH_KEYS = {"quality_min": (int, 0), "stale_ms": (float, 1e-9), "frozen_frames": (int, 1),
+HEALTH_KEYS = {"quality_min": (int, 0), "stale_ms": (float, 1e-9), "frozen_frames": (int, 1),
                 "hold_ms": (float, 0.0)}
 
 
@@ -121,12 +121,12 @@ def parse_health(data: dict, path: str = "<rig>") -> dict:
     table = data.get("health", {})
     if not isinstance(table, dict):
         raise RigFileError(f"{path}: health must be a [health] table")
-    bad = set(table) - set(_HEALTH_KEYS)
+    bad = set(table) - set(HEALTH_KEYS)
     if bad:
         raise RigFileError(f"{path}: [health]: unknown key(s): {', '.join(sorted(bad))}")
     out = {}
     for key, value in table.items():
-        kind, low = _HEALTH_KEYS[key]
+        kind, low = HEALTH_KEYS[key]
         if isinstance(value, bool) or not isinstance(value, (int, float)) or \
                 (kind is int and not isinstance(value, int)):
             raise RigFileError(f"{path}: [health]: {key} must be a{'n integer' if kind is int else ' number'},"

@@ -71,7 +71,7 @@ def pose_vs_time(axes, t_s, xy_mm, yaw_rad, ref=None):
 def health_strip(ax, t_s, sensor_state, flags):
     from matplotlib.colors import ListedColormap
 
-    from .pose import FrameFlag, SensorState
+    from ..pose import FrameFlag, SensorState
 
     colours = ["#4caf50", "#9e9e9e", "#ff9800", "#03a9f4", "#e53935", "#7e57c2", "#795548"]
     n = sensor_state.shape[1]

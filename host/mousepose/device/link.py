@@ -15,8 +15,8 @@ from collections.abc import Callable
 import serial
 from cobs import cobs
 
-from .errors import UserError
-from .protocol import (
+from ..errors import UserError
+from ..protocol import (
     VERSION_MAJOR,
     Event,
     MsgType,

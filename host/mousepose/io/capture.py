@@ -14,7 +14,7 @@ import os
 import time
 from pathlib import Path
 
-from .errors import UserError
+from ..errors import UserError
 
 
 class CaptureWriter:
@@ -65,3 +65,17 @@ def open_capture(path: Path | str):
         raise UserError(f"permission denied: {path}") from None
     except OSError as exc:
         raise UserError(f"{path}: cannot read: {exc.strerror or exc}") from None
+
+
+def read_capture_reads(path: Path | str, n_sensors: int):
+    """A capture file -> ``Reads`` of its SAMPLE frames for ``n_sensors`` (protocol.samples);
+    a capture with no such frames is a UserError saying what it has instead."""
+    from ..protocol import decode_samples, reads_from_batch
+
+    with open_capture(path) as fh:
+        data = fh.read()
+    batch = decode_samples(data, n_sensors)
+    if len(batch) == 0:
+        extra = f" ({batch.frames_other_n} SAMPLEs with another sensor count)" if batch.frames_other_n else ""
+        raise UserError(f"{path}: no SAMPLE frames for {n_sensors} sensors{extra}")
+    return reads_from_batch(batch)

@@ -24,7 +24,7 @@ from ..kinesim import Fault, FaultKind
 from ..pose import EstimatorOptions, estimate
 from ..pose.metrics import evaluate
 from ..pose.seed import seed_estimate
-from ..rig import load_rig
+from ..io.rigfile import load_rig
 
 PAPER_ATE_MM = {"inverted_l": "30.95 (fusion); 39.24 / 86.07 (pairs)", "semicircle": "171.25",
                 "zigzag": "-", "pivot": "- (~60 deg yaw error)"}
@@ -97,7 +97,7 @@ def synth_capture(run) -> bytes:
 
 
 def throughput(n_sensors: int = 8, duration_s: float = 100.0, repeat: int = 3) -> dict:
-    from ..commands.replay import reads_from_batch
+    from ..protocol import reads_from_batch
     from ..protocol import decode_samples
 
     rig = load_rig("ring8" if n_sensors == 8 else "paper3")
@@ -146,13 +146,34 @@ def live_latency(n_frames: int = 3000, chunk: int = 10) -> dict:
             "chunk": chunk, "chunked_us": chunked * 1e6}
 
 
+def daemon_pose_path(n_sensors: int, n_frames: int = 3000, batch: int = 20) -> float:
+    """Microseconds per frame of the daemon's pose path: decoded SAMPLE fields into
+    ``protocol.SampleReads``, ``batch`` frames at a time into ``LiveEstimator.steps`` (what
+    ``mousepose run`` does every ~20 ms at 1 kHz)."""
+    from ..pose.live import LiveEstimator
+    from ..protocol import SampleReads, decode_bytes
+
+    rig = load_rig("ring8" if n_sensors == 8 else "paper3")
+    run = kinesim.simulate(rig, kinesim.make("random", duration_s=n_frames / 1000.0), seed=1)
+    events, _ = decode_bytes(synth_capture(run))
+    frames = [(int(e.fields["t_us"]), e.fields["sensors"]) for e in events if e.ok]
+    reads, live = SampleReads(rig.n_sensors), LiveEstimator(rig)
+    t0 = time.perf_counter()
+    for k, (t_us, sensors) in enumerate(frames):
+        reads.add(t_us, sensors)
+        if k % batch == batch - 1:
+            live.steps(reads.take())
+    live.steps(reads.take())
+    return (time.perf_counter() - t0) / len(frames) * 1e6
+
+
 def figures(out_dir: str) -> list[str]:
     """The paper's figures from the simulator: trajectory with sensor tracks, pose against time,
     health strip (inverted L and semicircle with the fault schedule)."""
     from pathlib import Path
 
-    from .. import plots
-    from ..tum import TumTrajectory
+    from ..io import plots
+    from ..io.tum import TumTrajectory
 
     rig = load_rig("paper3")
     out = []
@@ -184,6 +205,9 @@ def main(argv=None) -> int:
     lat = live_latency(1000 if args.quick else 3000)
     print(f"live path, N = 8: {lat['median_us']:.0f} us per frame one at a time (median; p99 "
           f"{lat['p99_us']:.0f} us), {lat['chunked_us']:.0f} us per frame fed {lat['chunk']} at a time")
+    dp = {n: daemon_pose_path(n, 1000 if args.quick else 3000) for n in (3, 8)}
+    print(f"daemon pose path (SAMPLE fields -> SampleReads -> LiveEstimator, 20 frames a batch): "
+          f"N = 3 {dp[3]:.0f} us, N = 8 {dp[8]:.0f} us per frame")
     seeds = (1,) if args.quick else (1, 2, 3)
     rows = accuracy(seeds=seeds)
     # the seed model's small-angle steps and previous-heading integration show at slower reads

@@ -1,0 +1,32 @@
+"""What `mousepose run` is asked to do: the port, the rig, the outputs, the limits."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ..device.link import DEFAULT_BAUD
+from ..pose.rig import Rig
+from .health import HealthThresholds
+
+
+@dataclass
+class RunOptions:
+    port: str
+    rig: Rig
+    baud: int = DEFAULT_BAUD
+    frame_hz: int | None = None
+    cpi: int | None = None
+    capture: Path | None = None
+    tum: Path | None = None
+    bag: Path | None = None
+    ros2: bool = False
+    dds_network: bool = False
+    domain_id: int | None = None
+    publish_hz: float = 50.0
+    duration_s: float | None = None
+    max_frames: int | None = None
+    reconnect: bool = True
+    link_timeout_s: float = 2.0
+    step_ms: float = 20.0
+    thresholds: HealthThresholds = field(default_factory=HealthThresholds)

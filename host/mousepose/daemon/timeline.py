@@ -1,0 +1,80 @@
+"""The session timeline: one continuous time axis over links and device boots (pure; no port).
+
+The device stamps each SAMPLE with its own 32-bit microsecond clock (S6.1.2), which wraps and
+restarts at every boot. The daemon keeps one axis, *session time*: device time since the first
+boot seen, carried across reboots by the host-measured gap, so the pose, the TUM and the
+health monitor never see time jump back. It also tells a reboot (counts restart) from a new
+link to a device that kept counting (the cumulative counts bridge the outage), and counts the
+frames lost across a reconnect, which a new link's decoder cannot see.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from .clock import DeviceClock
+
+SEQ_MOD = 1 << 16
+# A SAMPLE whose clock went back counts as a reboot only with a reason to expect one (an
+# unsolicited INFO) or a young sequence number; otherwise it is taken as line damage.
+YOUNG_SEQ = 1000
+
+
+@dataclass(frozen=True)
+class Tick:
+    """Where one SAMPLE sits on the timeline."""
+
+    session_us: int   # device time since the first boot seen, continuous across reboots
+    dev_us: int       # the device clock of this boot, unwrapped (mapped to host time by the clock)
+    lost: int         # frames lost just before this one (sequence gap, also across a reconnect)
+
+
+class SessionTimeline:
+    def __init__(self, clock: DeviceClock | None = None):
+        self.clock = clock or DeviceClock()
+        self._last_raw_t_us: int | None = None
+        self._last_seq: int | None = None
+        self._last_session_us = 0
+        self._last_host_s: float | None = None
+        self._base_us = 0              # session time = device time + this
+        self._new_link = False
+        self._expect_restart = False
+
+    def new_link(self) -> None:
+        """A (re)connection: the next SAMPLE's sequence gap is counted against the last one."""
+        self._new_link = True
+        self._expect_restart = False
+
+    def device_info(self) -> None:
+        """An unsolicited INFO arrived: the device (re)booted, or says so."""
+        self._expect_restart = True
+
+    def is_reboot(self, t_us: int, seq: int, restart: bool) -> bool:
+        """Whether this SAMPLE (raw ``t_us``, ``seq``; ``restart``: the decoder saw seq
+        restart) starts a new device boot. Call before ``sample``."""
+        last = self._last_raw_t_us
+        return restart or (last is not None and t_us < last and last - t_us < 1 << 31
+                           and (self._expect_restart or seq < YOUNG_SEQ))
+
+    def sample(self, t_us: int, seq: int, lost_before: int, host_s: float,
+               rebooted: bool) -> Tick:
+        """Place one SAMPLE, received at ``host_s``; ``rebooted`` as ``is_reboot`` said."""
+        if rebooted:
+            self.clock.reset()
+        self._expect_restart = False
+        self._last_raw_t_us = t_us
+        dev_us = self.clock.observe(t_us, host_s)
+        if rebooted:
+            # session time stays continuous: the reboot took the host-measured gap
+            gap_us = int((host_s - self._last_host_s) * 1e6) if self._last_host_s is not None else 0
+            self._base_us = self._last_session_us + gap_us - dev_us
+        session_us = dev_us + self._base_us
+        lost = lost_before
+        if self._new_link and not rebooted and self._last_seq is not None:
+            # a new link's decoder starts afresh: count what the device sent meanwhile
+            lost = (seq - self._last_seq - 1) % SEQ_MOD
+        self._new_link = False
+        self._last_seq = seq
+        self._last_session_us = session_us
+        self._last_host_s = host_s
+        return Tick(session_us=session_us, dev_us=dev_us, lost=lost)

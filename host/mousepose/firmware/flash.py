@@ -1,0 +1,76 @@
+"""Uploading the firmware to an Arduino MEGA 2560 with Debian's avrdude through the board's
+stk500v2 bootloader; ``check_port`` first, so a typo or a busy port costs no build time.
+
+A missing, busy or inaccessible port is a UserError with one clear line.
+"""
+
+from __future__ import annotations
+
+import errno
+import fcntl
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+from ..errors import UserError
+
+AVRDUDE_PART = "atmega2560"
+AVRDUDE_PROGRAMMER = "wiring"  # stk500v2 with the DTR reset the MEGA's bootloader expects
+AVRDUDE_BAUD = 115200
+
+
+def _holders(device: Path) -> list[str]:
+    """'name (pid N)' of every process with the device open (Linux /proc; best effort)."""
+    found = []
+    for fd_dir in Path("/proc").glob("[0-9]*/fd"):
+        try:
+            if any(os.path.realpath(fd) == str(device) for fd in fd_dir.iterdir()):
+                pid = fd_dir.parent.name
+                name = (fd_dir.parent / "comm").read_text().strip()
+                found.append(f"{name} (pid {pid})")
+        except OSError:
+            continue
+    return found
+
+
+def check_port(port: str) -> Path:
+    """The port as a real device path, or a UserError saying what is wrong with it."""
+    if "://" in port:
+        raise UserError(f"flash needs a local serial device, not a URL: {port}")
+    if not os.path.exists(port):
+        raise UserError(f"serial port {port} not found: is the MEGA plugged in? "
+                        "(see ls /dev/ttyACM* /dev/ttyUSB*)")
+    device = Path(os.path.realpath(port))
+    holders = _holders(device)
+    if holders:
+        raise UserError(f"serial port {port} is busy: open in {', '.join(holders)}; "
+                        "close it (serial monitor, mousepose run) and retry")
+    try:
+        fd = os.open(device, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
+    except OSError as exc:
+        if exc.errno == errno.EBUSY:
+            raise UserError(f"serial port {port} is busy (opened exclusively elsewhere)") from None
+        if exc.errno == errno.EACCES:
+            raise UserError(f"no permission to open {port}: add yourself to the dialout group "
+                            "(sudo adduser $USER dialout, then log in again)") from None
+        raise UserError(f"cannot open serial port {port}: {exc.strerror}") from None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        raise UserError(f"serial port {port} is busy (locked by another program)") from None
+    finally:
+        os.close(fd)
+    return device
+
+
+def upload(hex_path: Path, port: str) -> None:
+    avrdude = shutil.which("avrdude")
+    if avrdude is None:
+        raise UserError("avrdude not found: sudo apt-get install avrdude")
+    cmd = [avrdude, "-p", AVRDUDE_PART, "-c", AVRDUDE_PROGRAMMER, "-P", port,
+           "-b", str(AVRDUDE_BAUD), "-D", "-U", f"flash:w:{hex_path}:i"]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode != 0:
+        lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+        raise UserError(f"avrdude failed on {port}: {lines[-1] if lines else 'no output'}")

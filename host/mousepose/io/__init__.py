@@ -1,0 +1,1 @@
+"""File formats: rig files, TUM trajectories, raw CSV logs, raw captures, sensor logs, plots."""

@@ -1,0 +1,68 @@
+"""The session timeline, without a port: one time axis over links and device boots."""
+
+from mousepose.daemon.timeline import SessionTimeline
+
+
+def _feed(tl, seqs, t0_us=0, host0_s=100.0, lost=0):
+    ticks = []
+    for k, seq in enumerate(seqs):
+        t_us = t0_us + k * 1000
+        rebooted = tl.is_reboot(t_us, seq, restart=False)
+        ticks.append((tl.sample(t_us, seq, lost if k == 0 else 0, host0_s + k * 1e-3, rebooted),
+                      rebooted))
+    return ticks
+
+
+def test_session_time_is_device_time_while_the_device_keeps_running():
+    tl = SessionTimeline()
+
+    ticks = _feed(tl, range(5000, 5010), t0_us=7_000_000)
+
+    assert [t.session_us for t, _ in ticks] == [7_000_000 + k * 1000 for k in range(10)]
+    assert not any(r for _, r in ticks)
+
+
+def test_a_reboot_continues_session_time_by_the_host_measured_gap():
+    tl = SessionTimeline()
+    before = _feed(tl, range(3000, 3010), t0_us=5_000_000, host0_s=100.0)
+    tl.device_info()                      # the boot INFO arrives first
+
+    # the device is back 0.5 s (host clock) after its last frame, its clock restarted
+    after = _feed(tl, range(0, 3), t0_us=1_000, host0_s=100.009 + 0.5)
+
+    assert after[0][1] is True and not any(r for _, r in after[1:])
+    gap_us = after[0][0].session_us - before[-1][0].session_us
+    assert abs(gap_us - 500_000) <= 1
+    assert [t.session_us - after[0][0].session_us for t, _ in after] == [0, 1000, 2000]
+
+
+def test_a_clock_step_back_without_a_reason_is_not_a_reboot():
+    tl = SessionTimeline()
+    _feed(tl, range(5000, 5010), t0_us=5_000_000)
+
+    # an old sequence number and no INFO: line damage, not a new boot
+    assert tl.is_reboot(4_000_000, 5011, restart=False) is False
+    # a young sequence number after the clock went back: a reboot
+    assert tl.is_reboot(4_000_000, 3, restart=False) is True
+
+
+def test_a_new_link_counts_the_frames_the_device_sent_meanwhile():
+    tl = SessionTimeline()
+    _feed(tl, range(100, 110))
+
+    tl.new_link()
+    tick = tl.sample(500_000, 250, 0, 101.0, rebooted=False)
+    again = tl.sample(501_000, 251, 0, 101.001, rebooted=False)
+
+    assert tick.lost == 250 - 109 - 1
+    assert again.lost == 0
+
+
+def test_sequence_numbers_wrap_across_a_reconnect():
+    tl = SessionTimeline()
+    _feed(tl, [65534, 65535])
+
+    tl.new_link()
+    tick = tl.sample(10_000, 3, 0, 101.0, rebooted=False)
+
+    assert tick.lost == 3   # 0, 1 and 2 went by while nobody listened
