@@ -14,19 +14,65 @@ from mousepose.device.link import DeviceError, DeviceLink, PortError, open_port
 from mousepose.protocol import MsgType, decode_samples, encode_frame
 
 
+def _drive(clock, arrivals):
+    """Feed (session_us, host_s) arrivals; stamp each read as the daemon does, in order."""
+    stamps = []
+    for t_us, host in arrivals:
+        clock.observe(t_us, host)
+        stamps.append(clock.stamp(t_us))
+    return np.array(stamps)
+
+
+OFFSET_S, DRIFT = 1_700_000_000.25, 40e-6   # host = dev * (1 + drift) + offset
+
+
+def _true_host(t_us):
+    return np.asarray(t_us) * 1e-6 * (1 + DRIFT) + OFFSET_S
+
+
 def test_clock_recovers_offset_and_drift_from_delayed_arrivals():
     rng = np.random.default_rng(3)
     clock = DeviceClock(bucket_s=0.5, window_buckets=40)
-    offset_s, drift = 1_700_000_000.25, 40e-6   # host = dev * (1 + drift) + offset
-    t0_us = 2**32 - 3_000_000                    # wraps 3 s in
-    for k in range(20_000):                      # 20 s at 1 kHz
-        dev_us = t0_us + k * 1000
-        host = dev_us * 1e-6 * (1 + drift) + offset_s + rng.exponential(0.002) + 0.0003
-        got_us = clock.observe(dev_us % 2**32, host)
-        assert got_us == dev_us                  # unwrapped across the 32-bit wrap
-    true_host = dev_us * 1e-6 * (1 + drift) + offset_s
-    assert abs(clock.host_time(dev_us) - true_host) < 0.001
+    t = np.arange(20_000) * 1000 + 5_000_000                  # 20 s at 1 kHz
+    host = _true_host(t) + rng.exponential(0.002, t.size) + 0.0003
+
+    stamps = _drive(clock, zip(t.tolist(), host.tolist()))
+
+    assert abs(stamps[-1] - _true_host(t[-1])) < 0.001
     assert clock.drift_ppm == pytest.approx(40, abs=10)
+    assert clock.locked
+
+
+def test_stamps_strictly_increase_through_a_start_up_backlog_and_then_track():
+    rng = np.random.default_rng(4)
+    clock = DeviceClock()
+    t = np.arange(12_000) * 1000                              # 12 s at 1 kHz
+    host = _true_host(t) + rng.exponential(0.001, t.size)
+    host[:400] = _true_host(t[400])     # 0.4 s of frames queued before the host listened
+
+    stamps = _drive(clock, zip(t.tolist(), host.tolist()))
+
+    assert np.all(np.diff(stamps) > 0)
+    # the backlog's 0.4 s bias is gone within the acquisition time; then stamps track
+    settled = t >= 4_000_000
+    assert np.abs(stamps[settled] - _true_host(t[settled])).max() < 0.003
+
+
+def test_a_host_clock_step_is_followed_by_slewing_not_by_a_jump():
+    clock = DeviceClock()
+    t = np.arange(20_000) * 1000
+    host = _true_host(t) + 0.0005
+    host[t >= 10_000_000] += 0.5       # NTP steps the host clock by +0.5 s at 10 s
+
+    stamps = _drive(clock, zip(t.tolist(), host.tolist()))
+
+    # over every second after acquisition the stamps advance by 1 s (+ the drift) +- 1 ms of
+    # slew at most (float64 resolves ~0.3 us at this epoch: per-read rates would be noise)
+    k = np.flatnonzero(t >= 4_000_000)[:-1000]
+    per_s = stamps[k + 1000] - stamps[k]
+    assert np.all(np.abs(per_s - (1 + DRIFT)) < 1e-3 + 1e-5)
+    assert np.all(np.diff(stamps) > 0)
+    assert abs(stamps[-1] - (_true_host(t[-1]) + 0.5)) < 0.5   # on its way to the new clock
 
 
 def _sample(seq):

@@ -66,3 +66,14 @@ def test_sequence_numbers_wrap_across_a_reconnect():
     tick = tl.sample(10_000, 3, 0, 101.0, rebooted=False)
 
     assert tick.lost == 3   # 0, 1 and 2 went by while nobody listened
+
+
+def test_device_time_is_unwrapped_across_the_32_bit_wrap():
+    tl = SessionTimeline()
+    t0 = 2**32 - 2000
+
+    ticks = [tl.sample((t0 + k * 1000) % 2**32, 10 + k, 0, 1.0 + k * 1e-3, rebooted=False)
+             for k in range(5)]
+
+    assert [t.dev_us for t in ticks] == [t0 + k * 1000 for k in range(5)]
+    assert [t.session_us for t in ticks] == [t0 + k * 1000 for k in range(5)]

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from rosbags.rosbag2 import Reader
 
+from mousepose.cli import main
 from mousepose.daemon import Daemon, RunOptions
 from mousepose.daemon.health import Health
 from mousepose.pose.metrics import evaluate
@@ -90,8 +91,12 @@ def test_link_outage_reconnects_and_cumulative_counts_bridge_it(tmp_path):
     assert stats.reconnects == 1 and stats.reboots == 0
     assert any("link lost" in line for line in logs)
     assert stats.frames_lost > 400             # ~600 frames sent while nobody listened
-    # the device kept counting while nobody listened: no motion lost, no time shift
-    assert _max_jump_mm(est) < 100.0
+    # the device kept counting while nobody listened: no motion lost, no time shift. The jump
+    # across the gap is the motion of the time nobody listened (outage + reconnect, which a
+    # loaded machine lengthens): at most the trajectory's 150 mm/s peak over that time.
+    k = int(np.argmax(np.linalg.norm(np.diff(est.xy_mm, axis=0), axis=1)))
+    gap_s = est.t_s[k + 1] - est.t_s[k]
+    assert gap_s > 0.5 and _max_jump_mm(est) <= 150.0 * gap_s * 1.05
     assert _ate(est, gt) < 5.0
 
 
@@ -144,7 +149,7 @@ def test_sigkill_mid_run_leaves_a_capture_that_replays(tmp_path):
 def test_odometry_reaches_a_second_process_over_loopback_dds(tmp_path):
     domain = 100 + os.getpid() % 100   # own domain: concurrent test runs do not mix
     echo = subprocess.Popen([sys.executable, "-m", "mousepose.ros2.echo", "--topic", "/odom",
-                             "--topic", "/diagnostics", "--count", "40", "--domain", str(domain),
+                             "--topic", "/diagnostics", "--count", "40", "--domain-id", str(domain),
                              "--timeout", "90"], stdout=subprocess.PIPE, text=True)
     try:
         assert json.loads(echo.stdout.readline()) == {"ready": True}
@@ -171,7 +176,64 @@ def test_odometry_reaches_a_second_process_over_loopback_dds(tmp_path):
                        for o in odom])
     # decimated to --publish-rate (20 Hz) in device-mapped time: 50 ms apart, within a frame
     assert np.median(np.diff(stamps)) == pytest.approx(0.05, abs=0.002)
-    assert [s["name"] for s in diag[0]["status"]] == [f"mousepose: sensor {i}" for i in range(3)]
+    assert np.all(np.diff(stamps) > 0)                        # never back, never equal
+    diag_stamps = [d["header"]["stamp"]["sec"] + d["header"]["stamp"]["nanosec"] * 1e-9 for d in diag]
+    assert np.all(np.diff(diag_stamps) > 0)
+    assert [s["name"] for s in diag[0]["status"]] == [
+        *(f"mousepose: sensor {i}" for i in range(3)), "mousepose: link", "mousepose: clock"]
+
+
+def _bag_messages(path):
+    out = {}
+    with Reader(path) as r:
+        store = bag.typestore()
+        for conn, t, raw in r.messages():
+            out.setdefault(conn.topic, []).append((t, store.deserialize_cdr(raw, conn.msgtype)))
+    return out
+
+
+def _stamp_s(msg):
+    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+
+
+def test_stamps_increase_on_every_topic_across_a_reboot_and_an_outage(tmp_path):
+    d, stats, logs, est, gt = _run(
+        tmp_path, "reboot_at=1.0&outage=2.0-2.4&session=stamps-test",
+        trajectory="random", speed="live", bag=tmp_path / "bag", reconnect=True,
+        max_frames=3_500)
+
+    assert stats.reboots == 1 and stats.reconnects == 1
+    got = _bag_messages(tmp_path / "bag")
+    for topic in ("/odom", "/tf", "/diagnostics"):
+        stamps = np.array([_stamp_s(m) if topic != "/tf" else _stamp_s(m.transforms[0])
+                           for _, m in got[topic]])
+        assert len(stamps) >= 3 and np.all(np.diff(stamps) > 0), topic
+
+
+def test_frames_and_topics_are_renamed_and_tf_can_be_left_to_an_ekf(tmp_path):
+    gt = tmp_path / "gt.tum"
+    code = main(["run", "--port", f"sim://straight?rig=paper3&speed=fast&length_mm=300&end=close&gt={gt}",
+                 "--rig", "paper3", "--bag", str(tmp_path / "bag"), "--no-reconnect", "--quiet",
+                 "--no-tf", "--frame-id", "world", "--child-frame-id", "robot",
+                 "--sensor-frame-prefix", "optical_", "--namespace", "r1", "--stamp", "device"])
+
+    assert code == 0
+    got = _bag_messages(tmp_path / "bag")
+    assert set(got) == {"/r1/odom", "/tf_static", "/diagnostics"}      # no /tf
+    odom = [m for _, m in got["/r1/odom"]]
+    assert {(m.header.frame_id, m.child_frame_id) for m in odom} == {("world", "robot")}
+    static = got["/tf_static"][0][1].transforms
+    assert [(t.header.frame_id, t.child_frame_id) for t in static] == [
+        ("robot", f"optical_{i}") for i in range(3)]
+    # the twist is the motion over each publish interval (device stamps: ground-truth time)
+    truth = read_tum(gt)
+    t = np.array([_stamp_s(m) for m in odom])
+    vx = np.array([m.twist.twist.linear.x for m in odom])
+    x_gt = np.interp(t, truth.t_s, truth.xy_mm[:, 0]) * 1e-3
+    v_gt = np.diff(x_gt) / np.diff(t)
+    moving = v_gt > 0.02
+    assert moving.sum() > 20
+    assert np.abs(vx[1:][moving] - v_gt[moving]).max() < 0.01     # m/s, within the noise model
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])

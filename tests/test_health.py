@@ -1,7 +1,7 @@
 """Sensor health state machine: each state reached for its reason, transitions reported once."""
 
 from mousepose.daemon.health import Health, HealthMonitor, HealthThresholds
-from mousepose.protocol import ST_DXOVF, ST_FAULT, ST_MOTION, ST_OK, ST_QFRESH, ST_REINIT
+from mousepose.protocol import ST_DXOVF, ST_DYOVF, ST_FAULT, ST_MOTION, ST_OK, ST_QFRESH, ST_REINIT
 
 MOVING = ST_OK | ST_MOTION
 TH = HealthThresholds(quality_min=12, stale_ms=100, frozen_frames=5, hold_ms=10)
@@ -81,3 +81,88 @@ def test_replugged_sensor_is_not_mistaken_for_a_frozen_one():
     trs = _run(mon, [[MOVING, ST_FAULT, MOVING]] * 8 + [[MOVING, MOVING | ST_REINIT, MOVING]])
 
     assert [(t.sensor, t.new) for t in trs] == [(1, Health.MISSING), (1, Health.OK)]
+
+
+# -- the batch update is the frame-at-a-time rules, exactly ------------------------------------
+
+import numpy as np  # noqa: E402
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as hst  # noqa: E402
+
+from mousepose.daemon.health import Transition  # noqa: E402
+
+
+def _oracle(th, n, frames):
+    """The health rules one frame at a time, written out plainly (the daemon's first version):
+    what ``update_batch`` must reproduce for any batch."""
+    tracks = [dict(state=Health.OK, reason="ok", until=-1, dreason="", still=0, reinits=0,
+                   quality=0) for _ in range(n)]
+    out = []
+    for t, status, quality, excl in frames:
+        moving = [bool(s & ST_MOTION) for s in status]
+        for i, (trk, st) in enumerate(zip(tracks, status)):
+            if st & ST_QFRESH:
+                trk["quality"] = quality[i]
+            if st & ST_REINIT:
+                trk["reinits"] += 1
+            if moving[i] or st & ST_FAULT:
+                trk["still"] = 0
+            elif sum(moving) - moving[i] >= 2:
+                trk["still"] += 1
+            cause = None
+            if st & (ST_DXOVF | ST_DYOVF):
+                cause = "overflow: motion beyond the chip's 8-bit range"
+            elif not st & ST_OK and not st & ST_FAULT:
+                cause = "read errors in this frame"
+            elif st & ST_QFRESH and quality[i] < th.quality_min:
+                cause = f"surface quality {quality[i]} < {th.quality_min}"
+            elif excl[i]:
+                cause = "estimator: inconsistent with the rigid-body fit of the others"
+            if cause:
+                trk["until"], trk["dreason"] = t + int(th.hold_ms * 1000), cause
+            if st & ST_FAULT:
+                new, reason = Health.MISSING, "device reports no answer / wrong product ID"
+            elif trk["still"] >= th.frozen_frames:
+                new, reason = Health.STALE, (f"frozen: no motion for {trk['still']} frames "
+                                             "while the others move")
+            elif t <= trk["until"]:
+                new, reason = Health.DEGRADED, trk["dreason"]
+            else:
+                new, reason = Health.OK, ("re-initialised" if st & ST_REINIT else "ok")
+            if new == trk["state"]:
+                trk["reason"] = reason if new != Health.OK else trk["reason"]
+            else:
+                out.append(Transition(i, trk["state"], new, reason, t))
+                trk["state"], trk["reason"] = new, reason
+    return out, tracks
+
+
+_bits = hst.sampled_from([ST_OK | ST_MOTION, ST_OK, ST_OK | ST_MOTION | ST_QFRESH, ST_FAULT,
+                          ST_OK | ST_MOTION | ST_REINIT, ST_OK | ST_DXOVF, 0, ST_OK | ST_QFRESH])
+
+
+@settings(max_examples=150, deadline=None)
+@given(hst.lists(hst.tuples(hst.lists(_bits, min_size=3, max_size=3),
+                            hst.lists(hst.integers(0, 40), min_size=3, max_size=3),
+                            hst.lists(hst.booleans(), min_size=3, max_size=3)),
+                 min_size=1, max_size=60),
+       hst.lists(hst.integers(1, 25), min_size=1, max_size=8))
+def test_batch_update_equals_the_rules_frame_by_frame(frames, cuts):
+    th = HealthThresholds(quality_min=12, stale_ms=100, frozen_frames=4, hold_ms=3)
+    frames = [(k * 1000, s, q, e) for k, (s, q, e) in enumerate(frames)]
+    want, tracks = _oracle(th, 3, frames)
+
+    mon = HealthMonitor(3, th)
+    got, k = [], 0
+    for size in cuts * len(frames):
+        chunk = frames[k:k + size]
+        if not chunk:
+            break
+        got += mon.update_batch(np.array([f[0] for f in chunk]), np.array([f[1] for f in chunk]),
+                                np.array([f[2] for f in chunk]), np.array([f[3] for f in chunk]))
+        k += size
+
+    assert [(t.sensor, t.old, t.new, t.reason, t.t_us) for t in got] == \
+        [(t.sensor, t.old, t.new, t.reason, t.t_us) for t in want]
+    assert [(s.state, s.reason, s.still_frames, s.reinits, s.quality) for s in mon.sensors] == \
+        [(d["state"], d["reason"], d["still"], d["reinits"], d["quality"]) for d in tracks]

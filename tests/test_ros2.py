@@ -84,7 +84,7 @@ def test_second_process_receives_odometry_over_loopback_dds():
     rate_hz, count = 50.0, 25
     echo = subprocess.Popen(
         [sys.executable, "-m", "mousepose.ros2.echo", "--topic", "/odom", "--count", str(count),
-         "--domain", str(TEST_DOMAIN), "--timeout", "60"],
+         "--domain-id", str(TEST_DOMAIN), "--timeout", "60"],
         stdout=subprocess.PIPE, text=True)
     try:
         assert json.loads(echo.stdout.readline()) == {"ready": True}
@@ -109,3 +109,43 @@ def test_second_process_receives_odometry_over_loopback_dds():
     assert msgs[-1]["pose"]["pose"]["position"]["x"] == pytest.approx(0.01 * (first + count - 1))
     assert msgs[0]["child_frame_id"] == "base_link"
 
+
+
+def _own_udp_sockets():
+    inodes = set()
+    for fd in os.listdir("/proc/self/fd"):
+        try:
+            link = os.readlink(f"/proc/self/fd/{fd}")
+        except OSError:
+            continue
+        if link.startswith("socket:["):
+            inodes.add(link[8:-1])
+    out = []
+    for fam in ("udp", "udp6"):
+        for line in open(f"/proc/net/{fam}").read().splitlines()[1:]:
+            f = line.split()
+            if f[9] in inodes:
+                addr, port = f[1].split(":")
+                out.append((fam, addr, int(port, 16)))
+    return out
+
+
+def test_loopback_mode_binds_nothing_but_loopback_and_the_documented_rtps_ports():
+    # What is exposed, exactly (README, ROS 2): Cyclone DDS binds its unicast receive sockets
+    # to the any-address when one interface is configured; those are the domain's two RTPS
+    # unicast ports (discovery, user data; RTPS 9.6.1.1 port mapping). Every other socket of
+    # ours is on 127.0.0.1, and nothing is bound to another interface's address.
+    domain = 150 + os.getpid() % 50
+    before = set(_own_udp_sockets())
+    pub = Ros2Publisher(domain_id=domain)
+    try:
+        ours = set(_own_udp_sockets()) - before
+    finally:
+        pub.close()
+
+    base = 7400 + 250 * domain
+    rtps_unicast = {base + d + 2 * pid for d in (10, 11) for pid in range(120)}
+    assert ours
+    for fam, addr, port in ours:
+        assert fam == "udp"
+        assert addr == "0100007F" or (addr == "00000000" and port in rtps_unicast), (addr, port)

@@ -155,3 +155,40 @@ def test_each_health_setting_has_one_name_from_rig_file_to_code():
     names = {f.name for f in fields(HealthThresholds)}
     assert set(HEALTH_KEYS) == names
     assert set(HEALTH_OPTIONS) <= names
+
+
+def test_ros2_settings_come_from_options_then_the_rig_file_then_ros_defaults(tmp_path):
+    from mousepose.cli import build_parser
+    from mousepose.commands.run import options_from_args
+
+    rig = tmp_path / "rig.toml"
+    rig.write_text("cpi = 1000\n[[sensor]]\nx_mm = 0.0\ny_mm = 0.0\n"
+                   "[ros2]\nnamespace = \"robot1\"\ntf = false\npublish_rate = 20\n")
+    parse = build_parser().parse_args
+
+    plain = options_from_args(parse(["run", "--port", "x", "--rig", "paper3"]))
+    from_file = options_from_args(parse(["run", "--port", "x", "--rig", str(rig)]))
+    from_cli = options_from_args(parse(["run", "--port", "x", "--rig", str(rig),
+                                        "--odom-topic", "/wheel/odom", "--publish-rate", "10"]))
+
+    assert (plain.names.topic("/odom"), plain.tf, plain.publish_hz, plain.stamp) == \
+        ("/odom", True, 50.0, "host")
+    assert (from_file.names.topic("/odom"), from_file.tf, from_file.publish_hz) == \
+        ("/robot1/odom", False, 20.0)
+    assert (from_cli.names.topic("/odom"), from_cli.publish_hz) == ("/wheel/odom", 10.0)
+
+
+@pytest.mark.parametrize("table, words", [
+    ("frame_id = \"/odom\"", "not a valid frame id"),
+    ("odom_topic = \"my odom\"", "not a valid ROS 2 name"),
+    ("tf = \"no\"", "tf must be a bool"),
+    ("colour = 1", "unknown key"),
+])
+def test_a_bad_ros2_table_gives_one_line(tmp_path, table, words):
+    rig = tmp_path / "rig.toml"
+    rig.write_text(f"cpi = 1000\n[[sensor]]\nx_mm = 0.0\ny_mm = 0.0\n[ros2]\n{table}\n")
+
+    proc = _run("--port", "/dev/ttyMOUSEPOSE_NONE", "--rig", str(rig))
+
+    assert proc.returncode == 2 and words in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1

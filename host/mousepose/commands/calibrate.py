@@ -11,7 +11,7 @@ import numpy as np
 from ..errors import UserError
 from ..pose.calibration import CalibrationError, Run, calibrate
 from ..io.rawcsv import read_raw_csv
-from ..io.rigfile import load_health, load_rig, save_rig
+from ..io.rigfile import load_health, load_rig, load_ros2, save_rig
 
 
 def _run_arg(kind: str):
@@ -73,6 +73,7 @@ def run(args: argparse.Namespace) -> int:
               f"{np.nanmax(r):8.2f}, {100 * np.nanmax(rr):.3f} %", file=out)
     header = "Calibrated by `mousepose calibrate` from:\n" + "\n".join(
         f"  {k} {p}:{v:g}" for k, p, v in args.straight + args.spin)
-    # the nominal rig's [health] thresholds belong to the rig, not to its geometry: keep them
-    save_rig(rig, args.out, header=header, health=load_health(args.rig))
+    # the nominal rig's [health] and [ros2] tables belong to the robot, not to its geometry
+    save_rig(rig, args.out, header=header, health=load_health(args.rig),
+             ros2=load_ros2(args.rig))
     return 0

@@ -7,8 +7,14 @@ import sys
 from pathlib import Path
 
 from ..daemon import Daemon, HealthThresholds, RunOptions
+from ..daemon.options import STAMPS
 from ..daemon.view import PlainView, RichView, status_line
-from ..io.rigfile import HEALTH_KEYS, load_health, load_rig
+from ..errors import UserError
+from ..io.rigfile import HEALTH_KEYS, ROS2_KEYS, load_health, load_rig, load_ros2
+from ..ros2.names import Ros2NameError, Ros2Names
+
+DEFAULT_PUBLISH_HZ = 50.0
+NAME_KEYS = ("frame_id", "child_frame_id", "sensor_frame_prefix", "odom_topic", "namespace")
 
 # The [health] settings `run` takes as options too, with their help text.
 HEALTH_OPTIONS = {
@@ -36,9 +42,22 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--ros2", action="store_true", help="publish /odom, /tf, /tf_static, /diagnostics over DDS")
     p.add_argument("--dds-network", action="store_true",
                    help="let DDS use the network (default: loopback only, no multicast)")
-    p.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID or 0)")
-    p.add_argument("--publish-rate", type=float, default=50.0, metavar="HZ",
-                   help="rate of /odom and /tf (default 50)")
+    # ROS 2: these options, else the rig file's [ros2] table, else the ROS defaults (REP-105)
+    r = p.add_argument_group("ROS 2 (also the rig file's [ros2] table, same names)")
+    r.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID or 0)")
+    r.add_argument("--publish-rate", type=float, metavar="HZ",
+                   help=f"rate of /odom and /tf (default {DEFAULT_PUBLISH_HZ:g})")
+    r.add_argument("--frame-id", help="odometry frame (default odom)")
+    r.add_argument("--child-frame-id", help="robot frame (default base_link)")
+    r.add_argument("--sensor-frame-prefix", help="sensor i's frame is PREFIX + i (default mouse_)")
+    r.add_argument("--odom-topic", help="odometry topic, relative to --namespace (default odom)")
+    r.add_argument("--namespace", help="namespace of the odometry topic (default none)")
+    r.add_argument("--no-tf", dest="tf", action="store_false", default=None,
+                   help="no /tf odom -> base_link (robot_localization or a drive controller "
+                        "publishes it)")
+    r.add_argument("--stamp", choices=STAMPS,
+                   help="message stamps: host (the device clock mapped to host time, "
+                        "default) or device (session time since the first boot)")
     p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds of data")
     p.add_argument("--frames", type=int, metavar="N", help="stop after N SAMPLE frames")
     p.add_argument("--no-reconnect", action="store_true", help="stop when the link is lost")
@@ -64,11 +83,21 @@ def options_from_args(args: argparse.Namespace) -> RunOptions:
     th = load_health(args.rig)
     th.update({k: getattr(args, k) for k in HEALTH_OPTIONS if getattr(args, k) is not None})
     thresholds = HealthThresholds(**th)
+    ros = load_ros2(args.rig)
+    ros.update({k: getattr(args, k) for k in ROS2_KEYS if getattr(args, k, None) is not None})
+    if ros.get("stamp", "host") not in STAMPS:
+        raise UserError(f"stamp must be one of {', '.join(STAMPS)}, not {ros['stamp']!r}")
+    try:
+        names = Ros2Names(**{k: ros[k] for k in NAME_KEYS if k in ros})
+    except Ros2NameError as exc:
+        raise UserError(str(exc)) from None
     return RunOptions(
         port=args.port, rig=rig, baud=args.baud, frame_hz=args.frame_rate,
         cpi=args.cpi, capture=pick(args.capture, "capture.bin"), tum=pick(args.tum, "pose.tum"),
         bag=pick(args.bag, "bag"), ros2=args.ros2, dds_network=args.dds_network,
-        domain_id=args.domain_id, publish_hz=args.publish_rate, duration_s=args.duration,
+        domain_id=ros.get("domain_id"), publish_hz=ros.get("publish_rate", DEFAULT_PUBLISH_HZ),
+        names=names, tf=ros.get("tf", True), stamp=ros.get("stamp", "host"),
+        duration_s=args.duration,
         max_frames=args.frames, reconnect=not args.no_reconnect, thresholds=thresholds)
 
 

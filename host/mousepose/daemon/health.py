@@ -12,7 +12,14 @@ from __future__ import annotations
 import enum
 from dataclasses import dataclass
 
+import numpy as np
+
 from ..protocol import ST_DXOVF, ST_DYOVF, ST_FAULT, ST_MOTION, ST_OK, ST_QFRESH, ST_REINIT
+
+
+INCONSISTENT_REASON = "inconsistent with the rigid-body fit of the others"
+# why a sample degrades its sensor, in order of precedence (one per sample)
+CAUSE_NONE, CAUSE_OVERFLOW, CAUSE_READ_ERRORS, CAUSE_QUALITY, CAUSE_ESTIMATOR = range(5)
 
 
 class Health(enum.IntEnum):
@@ -73,45 +80,96 @@ class HealthMonitor:
                estimator_reason: list[str | None] | None = None) -> list[Transition]:
         """One SAMPLE: ``t_us`` unwrapped device time; ``estimator_reason[i]`` is why the
         estimator did not use sensor i in this frame (None: used)."""
-        self.last_frame_us = t_us
-        moving = [bool(s & ST_MOTION) for s in status]
+        n = len(self.sensors)
+        reasons = estimator_reason or [None] * n
+        return self.update_batch(np.array([t_us], np.int64), np.array([status], np.int64),
+                                 np.array([quality], np.int64),
+                                 np.array([[r is not None for r in reasons]]),
+                                 lambda k, i: reasons[i])
+
+    def update_batch(self, t_us: np.ndarray, status: np.ndarray, quality: np.ndarray,
+                     excluded: np.ndarray | None = None,
+                     excluded_reason=lambda k, i: INCONSISTENT_REASON) -> list[Transition]:
+        """F SAMPLEs at once, exactly as F calls of ``update``: ``t_us`` (F,), ``status`` and
+        ``quality`` (F, N), ``excluded`` (F, N) where the estimator left a sensor out (its
+        reason from ``excluded_reason(k, i)``). Vectorised over frames: the per-frame state
+        is derived with cumulative operations, and words are built only at transitions."""
+        t = np.asarray(t_us, np.int64)
+        st = np.asarray(status, np.int64)
+        q = np.asarray(quality, np.int64)
+        F, n = st.shape
+        if F == 0:
+            return []
+        ex = np.zeros((F, n), bool) if excluded is None else np.asarray(excluded, bool)
+        self.last_frame_us = int(t[-1])
+        th = self.th
+        moving = (st & ST_MOTION) != 0
+        fault = (st & ST_FAULT) != 0
+        fresh = (st & ST_QFRESH) != 0
+        others = moving.sum(axis=1, keepdims=True) - moving
+        cause = np.select(
+            [(st & (ST_DXOVF | ST_DYOVF)) != 0, ((st & ST_OK) == 0) & ~fault,
+             fresh & (q < th.quality_min), ex],
+            [CAUSE_OVERFLOW, CAUSE_READ_ERRORS, CAUSE_QUALITY, CAUSE_ESTIMATOR], CAUSE_NONE)
+        rows = np.arange(F)[:, None]
         out = []
-        for i, (trk, st) in enumerate(zip(self.sensors, status)):
-            if st & ST_QFRESH:
-                trk.quality = quality[i]
-            if st & ST_REINIT:
-                trk.reinits += 1
-            others_moving = sum(moving) - moving[i]
-            if moving[i] or st & ST_FAULT:
-                trk.still_frames = 0   # a missing sensor is not a frozen one
-            elif others_moving >= 2:
-                trk.still_frames += 1
-            # (no motion anywhere says nothing either way: the count holds)
+        for i, trk in enumerate(self.sensors):
+            if fresh[:, i].any():
+                trk.quality = int(q[np.flatnonzero(fresh[:, i])[-1], i])
+            trk.reinits += int(np.count_nonzero(st[:, i] & ST_REINIT))
+            # frames without motion while >= 2 others move, counted since the last reset
+            # (motion or FAULT); no motion anywhere says nothing either way: the count holds
+            reset = moving[:, i] | fault[:, i]
+            inc = np.cumsum(~reset & (others[:, i] >= 2))
+            last_reset = np.maximum.accumulate(np.where(reset, rows[:, 0], -1))
+            still = np.where(last_reset >= 0, inc - inc[np.maximum(last_reset, 0)],
+                             trk.still_frames + inc)
+            # a cause holds the state for hold_ms after it last appeared
+            has = cause[:, i] != CAUSE_NONE
+            last_cause = np.maximum.accumulate(np.where(has, rows[:, 0], -1))
+            until = np.where(last_cause >= 0, t[np.maximum(last_cause, 0)] + int(th.hold_ms * 1000),
+                             trk.degraded_until_us)
+            state = np.select([fault[:, i], still >= th.frozen_frames, t <= until],
+                              [Health.MISSING, Health.STALE, Health.DEGRADED], Health.OK)
 
-            cause = None
-            if st & (ST_DXOVF | ST_DYOVF):
-                cause = "overflow: motion beyond the chip's 8-bit range"
-            elif not st & ST_OK and not st & ST_FAULT:
-                cause = "read errors in this frame"
-            elif st & ST_QFRESH and quality[i] < self.th.quality_min:
-                cause = f"surface quality {quality[i]} < {self.th.quality_min}"
-            elif estimator_reason and estimator_reason[i]:
-                cause = f"estimator: {estimator_reason[i]}"
-            if cause:
-                trk.degraded_until_us = t_us + int(self.th.hold_ms * 1000)
-                trk.degraded_reason = cause
+            def reason(k: int) -> str:
+                if state[k] == Health.MISSING:
+                    return "device reports no answer / wrong product ID"
+                if state[k] == Health.STALE:
+                    return f"frozen: no motion for {still[k]} frames while the others move"
+                if state[k] == Health.DEGRADED:
+                    if last_cause[k] < 0:
+                        return trk.degraded_reason
+                    c = int(last_cause[k])
+                    return self._cause_text(cause[c, i], int(q[c, i]), excluded_reason, c, i)
+                return "re-initialised" if st[k, i] & ST_REINIT else "ok"
 
-            if st & ST_FAULT:
-                new, reason = Health.MISSING, "device reports no answer / wrong product ID"
-            elif trk.still_frames >= self.th.frozen_frames:
-                new, reason = Health.STALE, (f"frozen: no motion for {trk.still_frames} frames "
-                                             "while the others move")
-            elif t_us <= trk.degraded_until_us:
-                new, reason = Health.DEGRADED, trk.degraded_reason
-            else:
-                new, reason = Health.OK, ("re-initialised" if st & ST_REINIT else "ok")
-            out += self._set(i, new, reason, t_us)
-        return out
+            prev = np.concatenate([[trk.state], state[:-1]])
+            for k in np.flatnonzero(state != prev):
+                out.append((int(k), Transition(i, Health(int(prev[k])), Health(int(state[k])),
+                                               reason(int(k)), int(t[k]))))
+            trk.still_frames = int(still[-1])
+            if last_cause[-1] >= 0:
+                c = int(last_cause[-1])
+                trk.degraded_until_us = int(until[-1])
+                trk.degraded_reason = self._cause_text(cause[c, i], int(q[c, i]),
+                                                       excluded_reason, c, i)
+            trk.state = Health(int(state[-1]))
+            if trk.state != Health.OK:
+                trk.reason = reason(F - 1)
+            elif out and out[-1][1].sensor == i and out[-1][1].new == Health.OK:
+                trk.reason = out[-1][1].reason
+        out.sort(key=lambda kt: kt[0])   # in frame order, sensors in order within a frame
+        return [tr for _, tr in out]
+
+    def _cause_text(self, code: int, quality: int, excluded_reason, k: int, i: int) -> str:
+        if code == CAUSE_OVERFLOW:
+            return "overflow: motion beyond the chip's 8-bit range"
+        if code == CAUSE_READ_ERRORS:
+            return "read errors in this frame"
+        if code == CAUSE_QUALITY:
+            return f"surface quality {quality} < {self.th.quality_min}"
+        return f"estimator: {excluded_reason(k, i)}"
 
     def check_silence(self, now_dev_us: int) -> list[Transition]:
         """Call when no SAMPLE arrived for a while: past ``stale_ms`` all go stale."""

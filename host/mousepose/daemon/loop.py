@@ -22,16 +22,18 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable
 
+import numpy as np
+
 from ..device.link import DeviceLink, LinkLost
 from ..io.capture import CaptureWriter
 from ..pose import FrameFlag, SensorState
 from ..pose.live import LiveEstimator, LiveStep
 from ..protocol import MsgType, SampleReads, Status
+from .clock import DeviceClock
 from .connector import Connector, LinkSettings
 from .health import HealthMonitor
 from .options import RunOptions
-from .outputs import (Outputs, PoseCovariance, diagnostics_msg, odom_sample, refuse_existing,
-                      twist_cov_si)
+from .outputs import Odometry, Outputs, diagnostics_msg, refuse_existing, still_reads
 from .timeline import SessionTimeline
 
 
@@ -55,17 +57,6 @@ class RunStats:
         return (self.frames - 1) / (self.last_host_s - self.first_host_s)
 
 
-INCONSISTENT_REASON = "inconsistent with the rigid-body fit of the others"
-
-
-def estimator_reasons(step: LiveStep) -> list[str | None]:
-    """Why the estimator left each sensor out of this step, for the health monitor (None:
-    used). Only inconsistency is passed on: the firmware's flags already tell the other
-    reasons (not ok, overflow, re-entry), and low quality comes with its QFRESH value."""
-    return [INCONSISTENT_REASON if s == SensorState.INCONSISTENT else None
-            for s in step.sensor_state]
-
-
 class Daemon:
     def __init__(self, opts: RunOptions, log: Callable[[str], None] = print,
                  view: Callable[["Daemon"], None] | None = None):
@@ -79,6 +70,7 @@ class Daemon:
         self.estimator = LiveEstimator(opts.rig)
         self.health = HealthMonitor(self.n, opts.thresholds)
         self.timeline = SessionTimeline()
+        self.clock = DeviceClock()
         self.link: DeviceLink | None = None
         self.info: dict | None = None
         refuse_existing(opts.tum, opts.bag)
@@ -91,14 +83,13 @@ class Daemon:
         self.outputs: Outputs | None = None
         self.last_step: LiveStep | None = None
         self._stop = False
-        self._pending: list = []       # (Tick, SAMPLE fields) not yet estimated
+        self._unstepped = 0            # SAMPLEs added to self.reads since the last step
+        self._last_frame_mono = 0.0
         self._last_step_s = 0.0
         self._last_data_s = time.monotonic()
-        self._pcov = PoseCovariance()
+        self.odom = Odometry()
+        self._diag_seen = (0, 0)
 
-    @property
-    def clock(self):
-        return self.timeline.clock
 
     # -- lifecycle ------------------------------------------------------------------------
 
@@ -173,22 +164,27 @@ class Daemon:
             except LinkLost as exc:
                 self._lost(str(exc))
                 continue
-            now = time.time()
+            now, mono = time.time(), time.monotonic()
             if events:
                 self._last_data_s = time.monotonic()
             elif time.monotonic() - self._last_data_s > self.opts.link_timeout_s:
                 self._lost(f"no data for {self.opts.link_timeout_s:g} s")
                 continue
             for e in events:
-                self._event(e, now)
+                self._event(e, now, mono)
             self._step()
-            if self._pending == [] and self.stats.frames and events == []:
+            if not self._unstepped and self.stats.frames and not events:
                 self._silence()
             if self.view and time.monotonic() - last_view > 0.25:
                 self.view(self)
                 last_view = time.monotonic()
+            # frames are estimated every step_ms anyway: let them gather in the port's buffer
+            # (at N = 8 and 1 kHz, 20 ms are ~2 KB) instead of waking for each one
+            idle = self.opts.step_ms / 1000 - (time.monotonic() - self._last_step_s)
+            if idle > 0 and not self._stop:
+                time.sleep(idle)
 
-    def _event(self, e, now: float) -> None:
+    def _event(self, e, now: float, mono: float) -> None:
         st = self.stats
         if not e.ok:
             if e.status is Status.CRC_MISMATCH:
@@ -211,65 +207,97 @@ class Daemon:
             return
         rebooted = self.timeline.is_reboot(f["t_us"], f["seq"], e.restart)
         if rebooted:
-            self._step(force=True)      # publish the old boot's frames with its clock
+            self._step(force=True)      # the old boot's frames first
             st.reboots += 1
             self.log("device rebooted: counts restart from zero; the pose carries on")
             self.reads.rebase(counts_zero=True)
-        tick = self.timeline.sample(f["t_us"], f["seq"], e.lost_before, now, rebooted)
+        tick = self.timeline.sample(f["t_us"], f["seq"], e.lost_before, mono, rebooted)
+        self.clock.observe(tick.session_us, now)
         if tick.lost:
             st.gaps_bridged += 1
             st.frames_lost += tick.lost
         self.reads.add(tick.session_us, f["sensors"], tick.lost)
-        self._pending.append((tick, f))
+        self._unstepped += 1
+        self._last_frame_mono = mono
         st.frames += 1
         if st.first_host_s is None:
             st.first_host_s = now
         st.last_host_s = now
 
     def _step(self, force: bool = False) -> None:
-        if not self._pending:
+        """Estimate what arrived and write it, in one batch: the estimator, the health
+        monitor, the TUM and the covariance work on arrays; messages are built only for the
+        reads that are published."""
+        if not self._unstepped:
             return
         now = time.monotonic()
         if not force and (now - self._last_step_s) * 1000 < self.opts.step_ms:
             return
         self._last_step_s = now
-        steps = self.estimator.steps(self.reads.take())
-        pending, self._pending = self._pending, []
-        # the first frame after (re)start is a baseline: it has no step
-        pending = pending[len(pending) - len(steps):] if steps else []
-        for step, (tick, f) in zip(steps, pending):
-            self._publish(step, tick, f)
-        if self.outputs:
-            self.outputs.flush()
-
-    def _publish(self, step: LiveStep, tick, f: dict) -> None:
-        """``tick.session_us``: device time since the first boot seen, continuous across
-        reboots (TUM, health); ``tick.dev_us``: the device clock (host stamps)."""
-        session_us = tick.session_us
-        trs = self.health.update(session_us, [s["status"] for s in f["sensors"]],
-                                 [s["quality"] for s in f["sensors"]], estimator_reasons(step))
-        self.last_step = step
-        stamp_ns = int(self.clock.host_time(tick.dev_us) * 1e9)
+        reads, status, quality = self.reads.take_frames()
+        self._unstepped = 0
+        F = reads.n_reads
+        if F == 0:      # only the baseline frame after a (re)start: no read yet
+            return
+        est = self.estimator.feed(reads)
+        session_us = np.asarray(reads.t_us, np.int64)
+        trs = self.health.update_batch(session_us, status, quality,
+                                       est.sensor_state == SensorState.INCONSISTENT)
         for tr in trs:
             self.stats.transitions.append(tr)
             self.log(f"health: {tr}")
-        if step.flags & FrameFlag.GAP_BRIDGED:
-            self.log(f"gap bridged at t={session_us * 1e-6:.3f} s: frames lost, their motion kept "
-                     "(cumulative counts), twist over the gap not constant")
+        for j in np.flatnonzero(est.flags & FrameFlag.GAP_BRIDGED):
+            self.log(f"gap bridged at t={session_us[j] * 1e-6:.3f} s: frames lost, their motion "
+                     "kept (cumulative counts), twist over the gap not constant")
+        self.last_step = LiveStep(
+            t_us=int(session_us[-1]), xy_mm=est.xy_mm[-1], yaw_rad=float(est.yaw_rad[-1]),
+            twist=est.twists[-1], twist_cov=est.twist_cov[-1], sensor_state=est.sensor_state[-1],
+            flags=int(est.flags[-1]), n_used=int(est.n_used[-1]))
         if self.outputs is None:
             return
-        cov = twist_cov_si(step)
-        pose_cov = self._pcov.add(cov, self.estimator.yaw_rad)
-        self.outputs.pose(session_us, stamp_ns, step,
-                          lambda: odom_sample(step, stamp_ns, cov, pose_cov))
-        self.outputs.diagnostics(stamp_ns, lambda: diagnostics_msg(stamp_ns, self.health, self.info),
-                                 force=bool(trs))
+        out = self.outputs
+        out.trajectory(session_us, est.xy_mm, est.yaw_rad)
+        due = out.due(session_us)
+        rows = self.odom.rows(est, session_us, still_reads(est, reads.dx_counts, reads.dy_counts),
+                              due)
+        for row in rows:
+            out.odometry(self._stamp_ns(row.session_us), row)
+        if out.publishes:
+            k = F - 1 if not trs else int(np.searchsorted(session_us, trs[-1].t_us))
+            stamp_ns = self._stamp_ns(int(session_us[k]))
+            out.diagnostics(stamp_ns, lambda: diagnostics_msg(
+                stamp_ns, self.health, self.info, self._link_values(), self._clock_values()),
+                force=bool(trs))
+        out.flush()
+
+    def _stamp_ns(self, session_us: int) -> int:
+        """Message stamps: the host clock through the slewed device-clock mapping (strictly
+        increasing), or session time itself with ``--stamp device``."""
+        if self.opts.stamp == "device":
+            return session_us * 1000
+        return int(self.clock.stamp(session_us) * 1e9)
+
+    def _link_values(self) -> dict:
+        s = self.stats
+        recent = (s.crc_errors, s.frames_lost) != self._diag_seen
+        self._diag_seen = (s.crc_errors, s.frames_lost)
+        return {"port": self.opts.port, "frame_rate_hz": f"{s.rate_hz():.1f}",
+                "frames": s.frames, "crc_errors": s.crc_errors, "other_errors": s.other_errors,
+                "frames_lost": s.frames_lost, "gaps_bridged": s.gaps_bridged,
+                "reconnects": s.reconnects, "reboots": s.reboots, "_recent_trouble": recent}
+
+    def _clock_values(self) -> dict:
+        c = self.clock
+        last = self.last_step.t_us * 1e-6 if self.last_step else 0.0
+        return {"stamps": self.opts.stamp, "offset_s": f"{c.offset_s(last):.6f}",
+                "drift_ppm": f"{c.drift_ppm:.1f}", "jitter_ms": f"{c.jitter_s * 1e3:.3f}",
+                "slewing_ms": f"{c.slewing_s * 1e3:.3f}", "_acquiring": not c.locked}
 
     def _silence(self) -> None:
         if self.health.last_frame_us is None:
             return
         # device time has not advanced: estimate it from the host clock
-        dev_now = self.health.last_frame_us + int((time.time() - self.stats.last_host_s) * 1e6)
+        dev_now = self.health.last_frame_us + int((time.monotonic() - self._last_frame_mono) * 1e6)
         for tr in self.health.check_silence(dev_now):
             self.stats.transitions.append(tr)
             self.log(f"health: {tr}")

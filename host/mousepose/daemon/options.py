@@ -7,7 +7,10 @@ from pathlib import Path
 
 from ..device.link import DEFAULT_BAUD
 from ..pose.rig import Rig
+from ..ros2.names import Ros2Names
 from .health import HealthThresholds
+
+STAMPS = ("host", "device")
 
 
 @dataclass
@@ -30,3 +33,6 @@ class RunOptions:
     link_timeout_s: float = 2.0
     step_ms: float = 20.0
     thresholds: HealthThresholds = field(default_factory=HealthThresholds)
+    names: Ros2Names = field(default_factory=Ros2Names)   # frames and topics
+    tf: bool = True               # publish /tf odom -> base_link (off: an EKF publishes it)
+    stamp: str = "host"           # message stamps: "host" (mapped device time) or "device"

@@ -1,28 +1,37 @@
-"""What the daemon writes: the TUM trajectory, the rosbag2, the DDS topics; and the step from
-an estimator step to an odometry sample (units, covariance) and from health to diagnostics.
+"""What the daemon writes: the TUM trajectory, the rosbag2, the DDS topics; and, per batch of
+estimated reads, the odometry those carry (units, twist over the publish interval, covariance).
 
-Output policy, in one place: TUM rows for every read in device (session) time, as
-`mousepose replay` writes them, so `eval` compares with a ground truth in device time; /odom
-and /tf decimated to the publish rate by device time (deterministic: the device clock says
-when the reads happened), stamped in host time; /tf_static once; /diagnostics once a second
-and at every health transition.
+Output policy, in one place:
+- TUM: one row per read, in session (device) time, as `mousepose replay` writes them, so
+  `eval` compares with a ground truth in device time; written once per batch.
+- /odom and /tf at the publish rate, decimated by device time (deterministic: the device clock
+  says when the reads happened); the twist is the body twist over the publish interval (the
+  SE(2) log of the motion since the previous message, exact for the summed reads), its
+  covariance the sum of the reads' over that interval; the pose covariance grows by each
+  read's twist covariance rotated by that read's own heading, except for reads in which every
+  sensor reported OK with zero motion (a standing robot is not getting lost).
+- /tf_static once; /diagnostics once a second and at every health transition.
+- Messages are built only for what is published: work per frame is a few numpy rows.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import UserError
 from ..io.tum import format_rows
-from ..pose.live import LiveStep
-from .health import HealthMonitor
+from ..pose import Estimate, SensorState, se2
+from .health import Health, HealthMonitor
 from .options import RunOptions
 
-MM2_TO_M2 = 1e-6
 MM_TO_M = 1e-3
+UNMEASURED_VARIANCE = 1e6
+# diagnostic_msgs/DiagnosticStatus levels
+OK, WARN, ERROR, STALE = 0, 1, 2, 3
 
 
 def refuse_existing(tum: Path | None, bag: Path | None) -> None:
@@ -33,11 +42,83 @@ def refuse_existing(tum: Path | None, bag: Path | None) -> None:
         raise UserError(f"trajectory file exists already: {tum}")
 
 
+def twist_cov_si(twist_cov_mm: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) twist covariances in (mm, mm, rad) -> (m, m, rad)."""
+    s = np.array([MM_TO_M, MM_TO_M, 1.0])
+    return twist_cov_mm * s[:, None] * s[None, :]
+
+
+@dataclass
+class OdomRow:
+    """What one published message says (SI units, odom frame; twist in the body frame)."""
+
+    session_us: int
+    x_m: float
+    y_m: float
+    yaw_rad: float
+    twist: np.ndarray         # (3,) vx, vy, wz over the publish interval
+    twist_cov: np.ndarray     # (3, 3)
+    pose_cov: np.ndarray      # (3, 3)
+
+
+class Odometry:
+    """Pose covariance and interval twists over the stream of estimated reads (pure numpy)."""
+
+    def __init__(self):
+        self.pose_cov = np.zeros((3, 3))
+        self._yaw = 0.0                 # heading before the next read
+        self._ref: tuple[int, np.ndarray, float] | None = None   # last published (t, xy, yaw)
+        self._twist_cov_sum = np.zeros((3, 3))                   # since the last published
+
+    def rows(self, est: Estimate, session_us: np.ndarray, still: np.ndarray,
+             due: list[int]) -> list[OdomRow]:
+        """Advance over a batch (``still``: reads with every sensor OK and zero motion) and
+        return the rows of the ``due`` reads."""
+        cov = twist_cov_si(est.twist_cov)
+        # a held read (the twist undetermined) has infinite covariance: report it as the large
+        # variance ROS uses for what is not measured, so the messages stay finite
+        cov = np.where(np.isfinite(cov), cov, np.eye(3) * UNMEASURED_VARIANCE)
+        cov = np.where(still[:, None, None], 0.0, cov)
+        yaw_before = np.concatenate([[self._yaw], est.yaw_rad[:-1]])
+        c, s = np.cos(yaw_before), np.sin(yaw_before)
+        r = np.zeros((len(c), 3, 3))
+        r[:, 0, 0], r[:, 0, 1], r[:, 1, 0], r[:, 1, 1], r[:, 2, 2] = c, -s, s, c, 1.0
+        pose_cov = self.pose_cov + np.cumsum(np.einsum("fij,fjk,flk->fil", r, cov, r), axis=0)
+        twist_cum = np.cumsum(cov, axis=0)
+        out, last_j = [], -1
+        for j in due:
+            t = int(session_us[j])
+            tw_cov = self._twist_cov_sum + twist_cum[j] - (twist_cum[last_j] if last_j >= 0 else 0)
+            if self._ref is None:   # the first message: the read's own twist
+                dt = max(int(session_us[j] - (session_us[j - 1] if j else session_us[j])), 1) * 1e-6
+                xi = est.twists[j]
+            else:
+                t0, xy0, yaw0 = self._ref
+                dt = max(t - t0, 1) * 1e-6
+                d, _ = se2.relative(xy0[None], yaw0, est.xy_mm[j][None], est.yaw_rad[j])
+                xi = se2.log_step(d[:, 0], d[:, 1], np.array([est.yaw_rad[j] - yaw0]))[0]
+            twist = np.array([xi[0] * MM_TO_M / dt, xi[1] * MM_TO_M / dt, xi[2] / dt])
+            out.append(OdomRow(t, float(est.xy_mm[j, 0]) * MM_TO_M,
+                               float(est.xy_mm[j, 1]) * MM_TO_M, float(est.yaw_rad[j]),
+                               twist, tw_cov / (dt * dt), pose_cov[j].copy()))
+            self._ref = (t, est.xy_mm[j].copy(), float(est.yaw_rad[j]))
+            self._twist_cov_sum = np.zeros((3, 3))
+            last_j = j
+        self._twist_cov_sum = self._twist_cov_sum + twist_cum[-1] - (
+            twist_cum[last_j] if last_j >= 0 else 0)
+        self.pose_cov = pose_cov[-1].copy()
+        self._yaw = float(est.yaw_rad[-1])
+        return out
+
+
 class Outputs:
     """TUM, bag and DDS sinks; each optional."""
 
     def __init__(self, opts: RunOptions):
         self.opts = opts
+        self.names = opts.names
+        self.roles = {role: name for role, name in opts.names.topics().items()
+                      if role != "/tf" or opts.tf}
         self.tum = None
         self.bag = None
         self.dds = None
@@ -46,11 +127,11 @@ class Outputs:
             self.tum = open(opts.tum, "w", buffering=1 << 16)
         if opts.bag:
             from ..ros2.bag import BagWriter
-            self.bag = BagWriter(opts.bag)
+            self.bag = BagWriter(opts.bag, names=self.roles)
         if opts.ros2:
             from ..ros2.dds import DEFAULT_DOMAIN_ID, Ros2Publisher
             dom = DEFAULT_DOMAIN_ID if opts.domain_id is None else opts.domain_id
-            self.dds = Ros2Publisher(domain_id=dom, network=opts.dds_network)
+            self.dds = Ros2Publisher(domain_id=dom, network=opts.dds_network, names=self.roles)
         self._last_pub_us = -math.inf
         self._last_diag_ns = -math.inf
         self._static_sent = False
@@ -60,41 +141,56 @@ class Outputs:
         """Whether ROS messages go anywhere (bag or DDS)."""
         return bool(self.bag or self.dds)
 
-    def pose(self, session_us: int, stamp_ns: int, step: LiveStep, sample) -> None:
-        """One step: a TUM row; /odom and /tf at the publish rate (``sample``: an
-        ``OdomSample``, or a callable building one, called only when it is published)."""
-        if self.tum:
-            self.tum.write(format_rows([session_us * 1e-6], step.xy_mm[None], [step.yaw_rad]))
+    def trajectory(self, session_us: np.ndarray, xy_mm: np.ndarray, yaw_rad: np.ndarray) -> None:
+        """TUM rows of a batch of reads."""
+        if self.tum and len(session_us):
+            self.tum.write(format_rows(np.asarray(session_us) * 1e-6, xy_mm, yaw_rad))
+
+    def due(self, session_us: np.ndarray) -> list[int]:
+        """The reads of a batch that get an /odom message (the publish-rate decimation)."""
         if not self.publishes:
-            return
-        if session_us - self._last_pub_us < 1e6 / self.opts.publish_hz:
-            return
-        self._last_pub_us = session_us
+            return []
+        period = 1e6 / self.opts.publish_hz
+        out = []
+        for j, t in enumerate(session_us.tolist()):
+            if t - self._last_pub_us >= period:
+                self._last_pub_us = t
+                out.append(j)
+        return out
+
+    def odometry(self, stamp_ns: int, row: OdomRow) -> None:
         from ..ros2 import convert
+
         if not self._static_sent:
             rig = self.opts.rig
             st = convert.static_tf(stamp_ns, [(float(x) * MM_TO_M, float(y) * MM_TO_M, float(a))
-                                              for (x, y), a in zip(rig.positions_mm, rig.angles_rad)])
+                                              for (x, y), a in zip(rig.positions_mm, rig.angles_rad)],
+                                   parent=self.names.child_frame_id,
+                                   prefix=self.names.sensor_frame_prefix)
             self._emit("/tf_static", stamp_ns, st)
             self._static_sent = True
-        if callable(sample):
-            sample = sample()
-        self._emit("/odom", stamp_ns, convert.odometry(sample))
-        self._emit("/tf", stamp_ns, convert.odom_tf(sample))
+        sample = convert.OdomSample(
+            stamp_ns=stamp_ns, x_m=row.x_m, y_m=row.y_m, yaw_rad=row.yaw_rad,
+            vx_mps=float(row.twist[0]), vy_mps=float(row.twist[1]), wz_radps=float(row.twist[2]),
+            pose_cov=row.pose_cov, twist_cov=row.twist_cov)
+        n = self.names
+        self._emit("/odom", stamp_ns, convert.odometry(sample, n.frame_id, n.child_frame_id))
+        if self.opts.tf:
+            self._emit("/tf", stamp_ns, convert.odom_tf(sample, n.frame_id, n.child_frame_id))
 
-    def diagnostics(self, stamp_ns: int, msg, force: bool = False) -> None:
-        """At most once a second unless ``force`` (a health transition); ``msg`` may be a
-        callable building the message, called only when it is sent."""
-        if not force and stamp_ns - self._last_diag_ns < 1e9:
+    def diagnostics(self, stamp_ns: int, build, force: bool = False) -> None:
+        """At most once a second unless ``force`` (a health transition); ``build()`` makes
+        the message, called only when it is sent."""
+        if not self.publishes or (not force and stamp_ns - self._last_diag_ns < 1e9):
             return
         self._last_diag_ns = stamp_ns
-        self._emit("/diagnostics", stamp_ns, msg() if callable(msg) else msg)
+        self._emit("/diagnostics", stamp_ns, build())
 
-    def _emit(self, topic, stamp_ns, msg) -> None:
+    def _emit(self, role, stamp_ns, msg) -> None:
         if self.bag:
-            self.bag.write(topic, stamp_ns, msg)
+            self.bag.write(role, stamp_ns, msg)
         if self.dds:
-            self.dds.write(topic, msg)
+            self.dds.write(role, msg)
 
     def flush(self) -> None:
         if self.tum:
@@ -112,43 +208,21 @@ class Outputs:
             self.dds = None
 
 
-def twist_cov_si(step: LiveStep) -> np.ndarray:
-    """The step's twist covariance (mm, mm, rad) in (m, m, rad)."""
-    cov = step.twist_cov.copy()
-    cov[:2, :2] *= MM2_TO_M2
-    cov[:2, 2] *= MM_TO_M
-    cov[2, :2] *= MM_TO_M
-    return cov
+def still_reads(est: Estimate, dx_counts: np.ndarray, dy_counts: np.ndarray) -> np.ndarray:
+    """(F,) reads in which every sensor was used and none moved: the robot stands."""
+    used = np.all(est.sensor_state == SensorState.USED, axis=1)
+    return used & np.all(dx_counts == 0, axis=1) & np.all(dy_counts == 0, axis=1)
 
 
-class PoseCovariance:
-    """Dead reckoning: the pose covariance grows by each step's twist covariance (first
-    order, rotated into the odom frame)."""
-
-    def __init__(self):
-        self.cov = np.zeros((3, 3))
-
-    def add(self, step_cov_si: np.ndarray, yaw_rad: float) -> np.ndarray:
-        c, s = math.cos(yaw_rad), math.sin(yaw_rad)
-        r = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
-        self.cov = self.cov + r @ step_cov_si @ r.T
-        return self.cov
+SENSOR_LEVEL = {Health.OK: OK, Health.DEGRADED: WARN, Health.MISSING: ERROR, Health.STALE: STALE}
 
 
-def odom_sample(step: LiveStep, stamp_ns: int, cov_si: np.ndarray, pose_cov: np.ndarray):
-    """An ``OdomSample`` (SI units) of one step: pose, the step's body twist as a velocity."""
-    from ..ros2 import convert
-
-    dt = max(step.dt_us, 1) * 1e-6
-    return convert.OdomSample(
-        stamp_ns=stamp_ns, x_m=float(step.xy_mm[0]) * MM_TO_M, y_m=float(step.xy_mm[1]) * MM_TO_M,
-        yaw_rad=step.yaw_rad, vx_mps=float(step.twist[0]) * MM_TO_M / dt,
-        vy_mps=float(step.twist[1]) * MM_TO_M / dt, wz_radps=float(step.twist[2]) / dt,
-        pose_cov=pose_cov.copy(), twist_cov=cov_si / (dt * dt))
-
-
-def diagnostics_msg(stamp_ns: int, health: HealthMonitor, info: dict | None):
-    """/diagnostics: one DiagnosticStatus per sensor."""
+def diagnostics_msg(stamp_ns: int, health: HealthMonitor, info: dict | None, link: dict,
+                    clock: dict):
+    """/diagnostics: one status per sensor (state and its reason in words), one for the link
+    (rate, CRC errors, frames lost, reconnects, reboots; WARN while the last second lost
+    frames or CRC), one for the clock mapping (offset, drift, jitter, slew left; WARN while
+    acquiring or more than 10 ms off)."""
     from ..ros2 import convert
 
     out = []
@@ -157,10 +231,23 @@ def diagnostics_msg(stamp_ns: int, health: HealthMonitor, info: dict | None):
         if info:
             s = info["sensors"][i]
             pid = f"{s['product_id1']:02x}{s['product_id2']:02x}"
+        words = (f"tracking, surface quality {trk.quality}" if trk.state == Health.OK
+                 else f"{trk.state.name.lower()}: {trk.reason}")
         out.append(convert.SensorDiagnostic(
-            name=f"mousepose: sensor {i}", level=trk.state.diagnostic_level,
-            message=f"{trk.state.name.lower()}: {trk.reason}",
+            name=f"mousepose: sensor {i}", level=SENSOR_LEVEL[trk.state], message=words,
             hardware_id=f"fct3065 pid {pid}",
-            values={"quality": trk.quality, "reinits": trk.reinits,
-                    "state": trk.state.name.lower()}))
+            values={"state": trk.state.name.lower(), "reason": trk.reason,
+                    "quality": trk.quality, "reinits": trk.reinits}))
+    bad = link.pop("_recent_trouble", False)
+    out.append(convert.SensorDiagnostic(
+        name="mousepose: link", level=WARN if bad else OK,
+        message="frames lost or corrupted in the last second" if bad else "streaming",
+        hardware_id=str(link.get("port", "")), values=link))
+    acquiring = clock.pop("_acquiring", False)
+    off = abs(float(clock.get("slewing_ms", 0.0))) > 10.0
+    out.append(convert.SensorDiagnostic(
+        name="mousepose: clock", level=WARN if acquiring or off else OK,
+        message=("acquiring the device clock" if acquiring else
+                 "stamps still slewing towards the device clock" if off else "locked"),
+        values=clock))
     return convert.diagnostics(stamp_ns, out)

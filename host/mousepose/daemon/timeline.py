@@ -12,9 +12,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .clock import DeviceClock
-
 SEQ_MOD = 1 << 16
+WRAP_US = 1 << 32
 # A SAMPLE whose clock went back counts as a reboot only with a reason to expect one (an
 # unsolicited INFO) or a young sequence number; otherwise it is taken as line damage.
 YOUNG_SEQ = 1000
@@ -25,17 +24,17 @@ class Tick:
     """Where one SAMPLE sits on the timeline."""
 
     session_us: int   # device time since the first boot seen, continuous across reboots
-    dev_us: int       # the device clock of this boot, unwrapped (mapped to host time by the clock)
+    dev_us: int       # the device clock of this boot, unwrapped across its 32-bit wrap
     lost: int         # frames lost just before this one (sequence gap, also across a reconnect)
 
 
 class SessionTimeline:
-    def __init__(self, clock: DeviceClock | None = None):
-        self.clock = clock or DeviceClock()
+    def __init__(self):
+        self._wraps = 0
         self._last_raw_t_us: int | None = None
         self._last_seq: int | None = None
         self._last_session_us = 0
-        self._last_host_s: float | None = None
+        self._last_mono_s: float | None = None
         self._base_us = 0              # session time = device time + this
         self._new_link = False
         self._expect_restart = False
@@ -56,17 +55,21 @@ class SessionTimeline:
         return restart or (last is not None and t_us < last and last - t_us < 1 << 31
                            and (self._expect_restart or seq < YOUNG_SEQ))
 
-    def sample(self, t_us: int, seq: int, lost_before: int, host_s: float,
+    def sample(self, t_us: int, seq: int, lost_before: int, mono_s: float,
                rebooted: bool) -> Tick:
-        """Place one SAMPLE, received at ``host_s``; ``rebooted`` as ``is_reboot`` said."""
+        """Place one SAMPLE, received at ``mono_s`` (a monotonic host clock: an NTP step must
+        not move session time); ``rebooted`` as ``is_reboot`` said."""
+        last = self._last_raw_t_us
         if rebooted:
-            self.clock.reset()
+            self._wraps = 0
+        elif last is not None and t_us < last and last - t_us > WRAP_US // 2:
+            self._wraps += 1
         self._expect_restart = False
         self._last_raw_t_us = t_us
-        dev_us = self.clock.observe(t_us, host_s)
+        dev_us = self._wraps * WRAP_US + t_us
         if rebooted:
             # session time stays continuous: the reboot took the host-measured gap
-            gap_us = int((host_s - self._last_host_s) * 1e6) if self._last_host_s is not None else 0
+            gap_us = int((mono_s - self._last_mono_s) * 1e6) if self._last_mono_s is not None else 0
             self._base_us = self._last_session_us + gap_us - dev_us
         session_us = dev_us + self._base_us
         lost = lost_before
@@ -76,5 +79,5 @@ class SessionTimeline:
         self._new_link = False
         self._last_seq = seq
         self._last_session_us = session_us
-        self._last_host_s = host_s
+        self._last_mono_s = mono_s
         return Tick(session_us=session_us, dev_us=dev_us, lost=lost)

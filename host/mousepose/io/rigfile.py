@@ -8,6 +8,7 @@ per sensor in wire order with ``x_mm``, ``y_mm``, ``angle_deg``, ``flip_y``, ``s
 
 from __future__ import annotations
 
+import json
 import math
 import tomllib
 from importlib import resources
@@ -20,7 +21,7 @@ from ..pose.rig import Rig, RigError
 
 _SENSOR_KEYS = {"x_mm": float, "y_mm": float, "angle_deg": float, "flip_y": bool, "scale": float}
 _REQUIRED = ("x_mm", "y_mm")
-_TOP_KEYS = {"cpi", "nonholonomic", "sensor", "name", "health"}
+_TOP_KEYS = {"cpi", "nonholonomic", "sensor", "name", "health", "ros2"}
 # Optional [health] table: the daemon's sensor-health thresholds (mousepose.health).
 HEALTH_KEYS = {"quality_min": (int, 0), "stale_ms": (float, 1e-9), "frozen_frames": (int, 1),
                 "hold_ms": (float, 0.0)}
@@ -115,15 +116,21 @@ def load_rig(path) -> Rig:
     return parse_rig(data, where)
 
 
+def _table(data: dict, path: str, name: str, keys) -> dict:
+    """The optional ``[name]`` table, checked to be a table of known keys."""
+    table = data.get(name, {})
+    if not isinstance(table, dict):
+        raise RigFileError(f"{path}: {name} must be a [{name}] table")
+    bad = set(table) - set(keys)
+    if bad:
+        raise RigFileError(f"{path}: [{name}]: unknown key(s): {', '.join(sorted(bad))}")
+    return table
+
+
 def parse_health(data: dict, path: str = "<rig>") -> dict:
     """The optional ``[health]`` table: ``quality_min``, ``stale_ms``, ``frozen_frames``,
     ``hold_ms`` (see ``mousepose.health.HealthThresholds``); only the keys given."""
-    table = data.get("health", {})
-    if not isinstance(table, dict):
-        raise RigFileError(f"{path}: health must be a [health] table")
-    bad = set(table) - set(HEALTH_KEYS)
-    if bad:
-        raise RigFileError(f"{path}: [health]: unknown key(s): {', '.join(sorted(bad))}")
+    table = _table(data, path, "health", HEALTH_KEYS)
     out = {}
     for key, value in table.items():
         kind, low = HEALTH_KEYS[key]
@@ -137,13 +144,50 @@ def parse_health(data: dict, path: str = "<rig>") -> dict:
     return out
 
 
+# Optional [ros2] table: how `mousepose run` publishes (its options of the same names override).
+ROS2_KEYS = {"frame_id": str, "child_frame_id": str, "sensor_frame_prefix": str,
+             "odom_topic": str, "namespace": str, "tf": bool, "publish_rate": float,
+             "domain_id": int, "stamp": str}
+
+
+def parse_ros2(data: dict, path: str = "<rig>") -> dict:
+    """The optional ``[ros2]`` table (keys ``ROS2_KEYS``); only the keys given, type-checked.
+    Whether a name is one ROS 2 accepts is checked where the names are used."""
+    table = _table(data, path, "ros2", ROS2_KEYS)
+    out = {}
+    for key, value in table.items():
+        kind = ROS2_KEYS[key]
+        ok = isinstance(value, kind) and not (kind is not bool and isinstance(value, bool))
+        if kind is float and isinstance(value, int) and not isinstance(value, bool):
+            ok, value = True, float(value)
+        if not ok:
+            raise RigFileError(f"{path}: [ros2]: {key} must be a {kind.__name__}, not {value!r}")
+        out[key] = value
+    return out
+
+
+def load_ros2(path) -> dict:
+    """The ``[ros2]`` table of a rig file (empty if it has none)."""
+    data, where = _read_toml(path)
+    return parse_ros2(data, where)
+
+
 def load_health(path) -> dict:
     """The ``[health]`` table of a rig file (empty if it has none)."""
     data, where = _read_toml(path)
     return parse_health(data, where)
 
 
-def format_rig(rig: Rig, header: str = "", health: dict | None = None) -> str:
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return json.dumps(v)   # a TOML basic string is a JSON string
+    return repr(v)
+
+
+def format_rig(rig: Rig, header: str = "", health: dict | None = None,
+               ros2: dict | None = None) -> str:
     """TOML text of ``rig`` (round-trips through ``parse_rig``)."""
     lines = [f"# {ln}" if ln else "#" for ln in header.splitlines()]
     lines.append(f"cpi = {rig.cpi:g}")
@@ -161,11 +205,14 @@ def format_rig(rig: Rig, header: str = "", health: dict | None = None) -> str:
         ]
     if health:
         lines += ["", "[health]"] + [f"{k} = {v!r}" for k, v in health.items()]
+    if ros2:
+        lines += ["", "[ros2]"] + [f"{k} = {_toml_value(v)}" for k, v in ros2.items()]
     return "\n".join(lines) + "\n"
 
 
-def save_rig(rig: Rig, path, header: str = "", health: dict | None = None) -> None:
+def save_rig(rig: Rig, path, header: str = "", health: dict | None = None,
+             ros2: dict | None = None) -> None:
     try:
-        Path(path).write_text(format_rig(rig, header, health))
+        Path(path).write_text(format_rig(rig, header, health, ros2))
     except OSError as exc:
         raise RigFileError(f"{path}: cannot write rig file: {exc.strerror or exc}") from None

@@ -130,6 +130,11 @@ class SampleReads:
 
     def take(self) -> Reads:
         """The reads of the frames added since the last call, in order (possibly none)."""
+        return self.take_frames()[0]
+
+    def take_frames(self) -> tuple[Reads, np.ndarray, np.ndarray]:
+        """``take``, plus the raw status bits and quality (F, N) of the frames behind the
+        reads (for the health monitor, which reads the flags the estimator does not)."""
         frames, self._frames = self._frames, []
         st = np.array([f.status for f in frames], np.int64).reshape(-1, self.n)
         q = np.array([f.quality for f in frames], np.int64).reshape(-1, self.n)
@@ -151,7 +156,9 @@ class SampleReads:
             self._prev_counts = np.stack([x[-1], y[-1]], axis=1)
         if prev is None:   # nothing added
             prev = np.zeros((self.n, 2), np.int64)
-        return _reads(t[skip:], st[skip:], x[skip:], y[skip:], q[skip:], gap[skip:], prev)
+        raw_q = np.array([f.quality for f in frames], np.int64).reshape(-1, self.n)
+        return (_reads(t[skip:], st[skip:], x[skip:], y[skip:], q[skip:], gap[skip:], prev),
+                st[skip:], raw_q[skip:])
 
 
 __all__ = ["SampleReads", "carry_quality", "overflowed", "reads_from_batch", "unwrap_counts",

@@ -7,6 +7,7 @@ rosbags' ROS 2 Humble typestore so ``ros2 bag info``/``rosbags`` can read them b
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 
 from rosbags.rosbag2 import StoragePlugin, Writer
@@ -27,17 +28,20 @@ def typestore():
 class BagWriter:
     """Append messages to a new rosbag2 directory ``path`` (must not exist)."""
 
-    def __init__(self, path: Path | str):
+    def __init__(self, path: Path | str, names: Mapping[str, str] | None = None):
+        """``names`` maps each role of ``ROS_TYPES`` to the topic it is recorded under
+        (default: the role's own name); roles left out get no connection."""
         self.path = Path(path)
         self._writer = Writer(self.path, version=8, storage_plugin=StoragePlugin.MCAP)
         self._writer.open()
         store = typestore()
+        names = {role: role for role in ROS_TYPES} if names is None else names
         self._connections = {
-            topic: self._writer.add_connection(topic, mtype, typestore=store)
-            for topic, mtype in ROS_TYPES.items()}
+            role: self._writer.add_connection(topic, ROS_TYPES[role], typestore=store)
+            for role, topic in names.items()}
 
-    def write(self, topic: str, stamp_ns: int, message) -> None:
-        self._writer.write(self._connections[topic], int(stamp_ns), message.serialize())
+    def write(self, role: str, stamp_ns: int, message) -> None:
+        self._writer.write(self._connections[role], int(stamp_ns), message.serialize())
 
     def close(self) -> None:
         if self._writer is not None:

@@ -90,19 +90,17 @@ def transform(stamp_ns: int, parent: str, child: str, x_m: float, y_m: float,
                                  rotation=yaw_quaternion(yaw_rad)))
 
 
-def odom_tf(s: OdomSample) -> msgs.TFMessage:
+def odom_tf(s: OdomSample, frame_id: str = ODOM_FRAME,
+            child_frame_id: str = BASE_FRAME) -> msgs.TFMessage:
     return msgs.TFMessage(transforms=[
-        transform(s.stamp_ns, ODOM_FRAME, BASE_FRAME, s.x_m, s.y_m, s.yaw_rad)])
+        transform(s.stamp_ns, frame_id, child_frame_id, s.x_m, s.y_m, s.yaw_rad)])
 
 
-def sensor_frame(i: int) -> str:
-    return f"mouse_{i}"
-
-
-def static_tf(stamp_ns: int, sensors_xy_yaw: Sequence[tuple[float, float, float]]) -> msgs.TFMessage:
+def static_tf(stamp_ns: int, sensors_xy_yaw: Sequence[tuple[float, float, float]],
+              parent: str = BASE_FRAME, prefix: str = "mouse_") -> msgs.TFMessage:
     """base_link -> mouse_i for each sensor (x_m, y_m, yaw_rad) of the rig."""
     return msgs.TFMessage(transforms=[
-        transform(stamp_ns, BASE_FRAME, sensor_frame(i), x, y, a)
+        transform(stamp_ns, parent, f"{prefix}{i}", x, y, a)
         for i, (x, y, a) in enumerate(sensors_xy_yaw)])
 
 

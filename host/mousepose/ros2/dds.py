@@ -15,7 +15,7 @@ for a real robot whose ROS 2 machines are on a LAN.
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 from cyclonedds.core import Policy, Qos
 from cyclonedds.domain import Domain, DomainParticipant
@@ -25,6 +25,7 @@ from cyclonedds.topic import Topic
 from cyclonedds.util import duration
 
 from . import msgs
+from .names import dds_topic
 
 DEFAULT_DOMAIN_ID = int(os.environ.get("ROS_DOMAIN_ID", "0"))
 
@@ -77,18 +78,23 @@ TOPICS = {
 
 
 class Ros2Publisher:
-    """Writers for the mousepose topics on one participant."""
+    """Writers for the mousepose topics on one participant. ``names`` maps each role of
+    ``TOPICS`` to the ROS topic it is published on (default: the role's own name); roles
+    left out (e.g. ``/tf`` with ``--no-tf``) get no writer."""
 
-    def __init__(self, domain_id: int = DEFAULT_DOMAIN_ID, network: bool = False):
+    def __init__(self, domain_id: int = DEFAULT_DOMAIN_ID, network: bool = False,
+                 names: Mapping[str, str] | None = None):
         self._domain, self.participant = participant(domain_id, network)
         self._publisher = Publisher(self.participant)
         self._writers = {}
-        for ros_name, (dds_name, mtype, qos) in TOPICS.items():
-            topic = Topic(self.participant, dds_name, mtype, qos=qos)
-            self._writers[ros_name] = DataWriter(self._publisher, topic, qos=qos)
+        names = {role: role for role in TOPICS} if names is None else names
+        for role, ros_name in names.items():
+            _, mtype, qos = TOPICS[role]
+            topic = Topic(self.participant, dds_topic(ros_name), mtype, qos=qos)
+            self._writers[role] = DataWriter(self._publisher, topic, qos=qos)
 
-    def write(self, ros_topic: str, message) -> None:
-        self._writers[ros_topic].write(message)
+    def write(self, role: str, message) -> None:
+        self._writers[role].write(message)
 
     def close(self) -> None:
         self._writers.clear()
@@ -100,13 +106,15 @@ class Ros2Subscriber:
     """Readers for a chosen set of mousepose topics (for tests and `mousepose ros2-echo`)."""
 
     def __init__(self, topics: Sequence[str], domain_id: int = DEFAULT_DOMAIN_ID,
-                 network: bool = False):
+                 network: bool = False, types: Mapping[str, str] | None = None):
+        """``topics``: ROS topic names; ``types`` maps a name that is not a role of ``TOPICS``
+        (a renamed topic, e.g. ``/robot1/odom``) to the role whose type it carries."""
         self._domain, self.participant = participant(domain_id, network)
         self._subscriber = Subscriber(self.participant)
         self.readers = {}
         for ros_name in topics:
-            dds_name, mtype, qos = TOPICS[ros_name]
-            topic = Topic(self.participant, dds_name, mtype, qos=qos)
+            _, mtype, qos = TOPICS[(types or {}).get(ros_name, ros_name)]
+            topic = Topic(self.participant, dds_topic(ros_name), mtype, qos=qos)
             self.readers[ros_name] = DataReader(self._subscriber, topic, qos=qos)
 
     def take(self, ros_topic: str, n: int = 100) -> list:

@@ -27,14 +27,21 @@ def _plain(obj):
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--topic", action="append", choices=sorted(TOPICS), required=True)
+    p.add_argument("--topic", action="append", required=True,
+                   help=f"a ROS topic: {', '.join(sorted(TOPICS))}, or a renamed one with --type")
+    p.add_argument("--type", metavar="ROLE", choices=sorted(TOPICS),
+                   help="the mousepose topic whose type the renamed --topic carries, e.g. /odom")
     p.add_argument("--count", type=int, default=10, help="stop after this many messages")
     p.add_argument("--timeout", type=float, default=10.0, help="stop after this many seconds")
-    p.add_argument("--domain", type=int, default=None)
+    p.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID or 0)")
     p.add_argument("--dds-network", action="store_true")
     args = p.parse_args(argv)
-    kw = {} if args.domain is None else {"domain_id": args.domain}
-    sub = Ros2Subscriber(args.topic, network=args.dds_network, **kw)
+    kw = {} if args.domain_id is None else {"domain_id": args.domain_id}
+    unknown = [t for t in args.topic if t not in TOPICS]
+    if unknown and not args.type:
+        p.error(f"{unknown[0]} is not one of {', '.join(sorted(TOPICS))}: say its type with --type")
+    sub = Ros2Subscriber(args.topic, network=args.dds_network,
+                         types={t: args.type for t in unknown}, **kw)
     print(json.dumps({"ready": True}), flush=True)
     got = 0
     deadline = time.monotonic() + args.timeout

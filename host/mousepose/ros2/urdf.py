@@ -11,17 +11,20 @@ import math
 from xml.sax.saxutils import quoteattr
 
 from ..pose.rig import Rig
-from .convert import BASE_FRAME, sensor_frame
+from .names import Ros2Names
 
 SENSOR_BOX_M = (0.02, 0.015, 0.006)
 
 
-def rig_urdf(rig: Rig, robot_name: str = "mousepose") -> str:
+def rig_urdf(rig: Rig, robot_name: str = "mousepose", names: Ros2Names = Ros2Names()) -> str:
+    """``names.child_frame_id`` with one ``names.sensor_frame(i)`` per sensor: the same
+    frames `mousepose run` puts on /tf_static."""
+    base = names.child_frame_id
     half = float(abs(rig.positions_mm).max()) / 1000 + 0.03  # deck covers every sensor
     lines = [
         '<?xml version="1.0"?>',
         f"<robot name={quoteattr(robot_name)}>",
-        f'  <link name="{BASE_FRAME}">',
+        f'  <link name="{base}">',
         "    <visual>",
         f'      <geometry><box size="{2 * half:.4f} {2 * half:.4f} 0.005"/></geometry>',
         '      <material name="deck"><color rgba="0.6 0.6 0.65 0.6"/></material>',
@@ -32,7 +35,7 @@ def rig_urdf(rig: Rig, robot_name: str = "mousepose") -> str:
         x, y = (float(v) / 1000 for v in rig.positions_mm[i])
         yaw = float(rig.angles_rad[i])
         flip = bool(rig.flip_y[i])
-        name = sensor_frame(i)
+        name = names.sensor_frame(i)
         lines += [
             f'  <link name="{name}">',
             "    <visual>",
@@ -42,8 +45,8 @@ def rig_urdf(rig: Rig, robot_name: str = "mousepose") -> str:
             "  </link>",
             f"  <!-- sensor {i}: angle {math.degrees(yaw):.3f} deg, flip_y {str(flip).lower()},"
             f" scale {float(rig.scale[i]):.5f} -->",
-            f'  <joint name="{BASE_FRAME}_to_{name}" type="fixed">',
-            f'    <parent link="{BASE_FRAME}"/>',
+            f'  <joint name="{base}_to_{name}" type="fixed">',
+            f'    <parent link="{base}"/>',
             f'    <child link="{name}"/>',
             f'    <origin xyz="{x:.5f} {y:.5f} 0" rpy="0 0 {yaw:.6f}"/>',
             "  </joint>",

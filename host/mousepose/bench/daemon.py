@@ -1,0 +1,107 @@
+"""Daemon cost: CPU seconds of `mousepose run` per second of stream, N = 1, 3, 8, at 1 kHz.
+
+The rig is another process (`python -m mousepose.vrig.pty`, the real ELF in simavr, live), so
+what is measured is the daemon alone, reading a tty as on a robot, with every output on:
+capture, TUM, bag and DDS (loopback). The CPU time is read from /proc over a window that starts
+after a warm-up (imports, DDS discovery and the start-up backlog are not counted), and divided
+by the device time the daemon received in that window (from its capture), so a rig slowed
+down by a loaded machine does not flatter the figure. Not a test: timings on a shared machine
+are noisy; read the figure as a ratio to a core.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from ..io.rigfile import format_rig, load_rig
+from ..protocol import decode_samples
+
+CLK_TCK = os.sysconf("SC_CLK_TCK")
+
+
+def _cpu_s(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / CLK_TCK   # utime + stime
+
+
+def _device_s(capture: Path) -> float:
+    b = decode_samples(capture.read_bytes())
+    if len(b) < 2:
+        return 0.0
+    return float((int(b.t_us[-1]) - int(b.t_us[0])) % (1 << 32)) * 1e-6
+
+
+def _rig_file(n: int, tmp: Path) -> Path:
+    if n in (3, 8):
+        return Path(str(n == 3 and "paper3" or "ring8"))
+    ring = load_rig("ring8")
+    from dataclasses import replace
+
+    rig = replace(ring, positions_mm=ring.positions_mm[:n], angles_rad=ring.angles_rad[:n],
+                  flip_y=ring.flip_y[:n], scale=ring.scale[:n], nonholonomic=True)
+    path = tmp / f"rig{n}.toml"
+    path.write_text(format_rig(rig, header=f"first {n} sensors of ring8"))
+    return path
+
+
+def measure(n: int, warmup_s: float = 4.0, window_s: float = 10.0, ros2: bool = True,
+            extra: list[str] = ()) -> dict:
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        rig = _rig_file(n, tmp)
+        total = warmup_s + window_s + 5
+        url = f"sim://random?rig={rig}&duration_s={total + 5:g}"
+        bridge = subprocess.Popen([sys.executable, "-m", "mousepose.vrig.pty", url],
+                                  stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+        try:
+            tty = bridge.stdout.readline().strip()
+            out = tmp / "out"
+            cmd = [sys.executable, "-m", "mousepose", "run", "--port", tty, "--rig", str(rig),
+                   "--out", str(out), "--quiet", "--no-reconnect", "--duration", f"{total:g}",
+                   *(["--ros2"] if ros2 else []), *extra]
+            daemon = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                      text=True)
+            time.sleep(warmup_s)
+            cap = out / "capture.bin"
+            c0, d0 = _cpu_s(daemon.pid), _device_s(cap)
+            time.sleep(window_s)
+            c1, d1 = _cpu_s(daemon.pid), _device_s(cap)
+            daemon.terminate()
+            daemon.wait(timeout=60)
+        finally:
+            bridge.terminate()
+            bridge.wait(timeout=30)
+    stream_s = d1 - d0
+    return {"n": n, "cpu_s": c1 - c0, "stream_s": stream_s,
+            "cpu_per_stream_s": (c1 - c0) / stream_s if stream_s > 0 else float("nan")}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="bench_daemon", description=__doc__.splitlines()[0])
+    ap.add_argument("--sensors", type=int, nargs="*", default=[1, 3, 8])
+    ap.add_argument("--window", type=float, default=10.0, help="measured seconds (default 10)")
+    ap.add_argument("--no-ros2", action="store_true", help="without DDS (bag, TUM, capture only)")
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args(argv)
+    rows = [measure(n, window_s=args.window, ros2=not args.no_ros2) for n in args.sensors]
+    if args.json:
+        print(json.dumps(rows))
+        return 0
+    print("| N | daemon CPU per stream second (1 kHz, capture + TUM + bag"
+          f"{'' if args.no_ros2 else ' + DDS'}) |")
+    print("|---|---|")
+    for r in rows:
+        print(f"| {r['n']} | {100 * r['cpu_per_stream_s']:.1f} % of one core "
+              f"({r['cpu_s']:.2f} CPU s over {r['stream_s']:.1f} s) |")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
