@@ -149,3 +149,58 @@ def test_loopback_mode_binds_nothing_but_loopback_and_the_documented_rtps_ports(
     for fam, addr, port in ours:
         assert fam == "udp"
         assert addr == "0100007F" or (addr == "00000000" and port in rtps_unicast), (addr, port)
+
+
+def test_the_publisher_is_a_node_in_the_ros2_graph():
+    # An independent reader of rmw_dds_common's graph topic, its types written here from the
+    # ROS 2 Jazzy message definitions (Gid: uint8[16]), not taken from mousepose.ros2.msgs.
+    from dataclasses import dataclass, field
+
+    from cyclonedds.idl import IdlStruct
+    from cyclonedds.idl.annotations import final
+    from cyclonedds.idl.types import array, sequence, uint8
+    from cyclonedds.sub import DataReader, Subscriber
+    from cyclonedds.topic import Topic
+
+    @final
+    @dataclass
+    class Gid(IdlStruct, typename="rmw_dds_common::msg::dds_::Gid_"):
+        data: array[uint8, 16] = field(default_factory=lambda: [0] * 16)
+
+    @final
+    @dataclass
+    class NodeInfo(IdlStruct, typename="rmw_dds_common::msg::dds_::NodeEntitiesInfo_"):
+        node_namespace: str = ""
+        node_name: str = ""
+        reader_gid_seq: sequence[Gid] = field(default_factory=list)
+        writer_gid_seq: sequence[Gid] = field(default_factory=list)
+
+    @final
+    @dataclass
+    class ParticipantInfo(IdlStruct, typename="rmw_dds_common::msg::dds_::ParticipantEntitiesInfo_"):
+        gid: Gid = field(default_factory=Gid)
+        node_entities_info_seq: sequence[NodeInfo] = field(default_factory=list)
+
+    from mousepose.ros2.dds import QOS_DISCOVERY, participant
+
+    domain = 200 + os.getpid() % 30
+    _dom, p = participant(domain)
+    reader = DataReader(Subscriber(p), Topic(p, "ros_discovery_info", ParticipantInfo,
+                                             qos=QOS_DISCOVERY), qos=QOS_DISCOVERY)
+    pub = Ros2Publisher(domain_id=domain, node_namespace="/robot1")
+    try:
+        got = []
+        for _ in range(400):   # bounded wait for discovery (transient local: it arrives)
+            got += [s for s in reader.take(N=10) if s.node_entities_info_seq]
+            if got:
+                break
+            time.sleep(0.025)
+        ours = bytes(pub.participant.guid.bytes)
+        writers = {bytes(w.guid.bytes) for w in pub._writers.values()}
+    finally:
+        pub.close()
+
+    info = next(s for s in got if bytes(s.gid.data) == ours)
+    (node,) = info.node_entities_info_seq
+    assert (node.node_namespace, node.node_name) == ("/robot1", "mousepose")
+    assert {bytes(g.data) for g in node.writer_gid_seq} == writers and len(writers) == 4

@@ -131,7 +131,8 @@ class Outputs:
         if opts.ros2:
             from ..ros2.dds import DEFAULT_DOMAIN_ID, Ros2Publisher
             dom = DEFAULT_DOMAIN_ID if opts.domain_id is None else opts.domain_id
-            self.dds = Ros2Publisher(domain_id=dom, network=opts.dds_network, names=self.roles)
+            self.dds = Ros2Publisher(domain_id=dom, network=opts.dds_network, names=self.roles,
+                                     node_namespace=opts.names.node_namespace)
         self._last_pub_us = -math.inf
         self._last_diag_ns = -math.inf
         self._static_sent = False

@@ -43,13 +43,29 @@ def loopback_config(domain_id: int) -> str:
     ).format(id=domain_id)
 
 
+def gid(entity) -> "msgs.Gid":
+    """An entity's ROS 2 GID: its 16-byte DDS GUID (rmw_cyclonedds)."""
+    return msgs.Gid(data=list(entity.guid.bytes))
+
+
 def participant(domain_id: int = DEFAULT_DOMAIN_ID, network: bool = False):
     """A DomainParticipant on ``domain_id``; loopback-only unless ``network``.
 
     Returns (domain, participant): keep the domain object alive as long as the participant.
     """
-    domain = None if network else Domain(domain_id, loopback_config(domain_id))
+    domain = None if network else _loopback_domain(domain_id)
     return domain, DomainParticipant(domain_id)
+
+
+_DOMAINS: dict[int, Domain] = {}
+
+
+def _loopback_domain(domain_id: int) -> Domain:
+    # one configured Domain per id and process: Cyclone refuses a second one (a test's reader
+    # and the publisher in one process share it)
+    if domain_id not in _DOMAINS:
+        _DOMAINS[domain_id] = Domain(domain_id, loopback_config(domain_id))
+    return _DOMAINS[domain_id]
 
 
 QOS_DEFAULT = Qos(
@@ -61,6 +77,14 @@ QOS_TF = Qos(
     Policy.Reliability.Reliable(duration(milliseconds=100)),
     Policy.Durability.Volatile,
     Policy.History.KeepLast(100),
+)
+# rmw_dds_common's graph topic: every rmw participant says which nodes it hosts and their
+# readers and writers; `ros2 node list` and `ros2 topic info` read it.
+DISCOVERY_TOPIC = "ros_discovery_info"
+QOS_DISCOVERY = Qos(
+    Policy.Reliability.Reliable(duration(milliseconds=100)),
+    Policy.Durability.TransientLocal,
+    Policy.History.KeepLast(1),
 )
 QOS_TF_STATIC = Qos(
     Policy.Reliability.Reliable(duration(milliseconds=100)),
@@ -83,7 +107,8 @@ class Ros2Publisher:
     left out (e.g. ``/tf`` with ``--no-tf``) get no writer."""
 
     def __init__(self, domain_id: int = DEFAULT_DOMAIN_ID, network: bool = False,
-                 names: Mapping[str, str] | None = None):
+                 names: Mapping[str, str] | None = None, node_name: str = "mousepose",
+                 node_namespace: str = "/"):
         self._domain, self.participant = participant(domain_id, network)
         self._publisher = Publisher(self.participant)
         self._writers = {}
@@ -92,12 +117,26 @@ class Ros2Publisher:
             _, mtype, qos = TOPICS[role]
             topic = Topic(self.participant, dds_topic(ros_name), mtype, qos=qos)
             self._writers[role] = DataWriter(self._publisher, topic, qos=qos)
+        self._announce(node_name, node_namespace)
+
+    def _announce(self, node_name: str, node_namespace: str) -> None:
+        """Be a node in the ROS 2 graph: publish this participant's ParticipantEntitiesInfo
+        (one node, its writers) on ros_discovery_info, as rmw_cyclonedds does."""
+        topic = Topic(self.participant, DISCOVERY_TOPIC, msgs.ParticipantEntitiesInfo,
+                      qos=QOS_DISCOVERY)
+        self._graph = DataWriter(self._publisher, topic, qos=QOS_DISCOVERY)
+        self._graph.write(msgs.ParticipantEntitiesInfo(
+            gid=gid(self.participant),
+            node_entities_info_seq=[msgs.NodeEntitiesInfo(
+                node_namespace=node_namespace, node_name=node_name,
+                writer_gid_seq=[gid(w) for w in self._writers.values()])]))
 
     def write(self, role: str, message) -> None:
         self._writers[role].write(message)
 
     def close(self) -> None:
         self._writers.clear()
+        self._graph = None
         self.participant = None
         self._domain = None
 

@@ -53,6 +53,11 @@ class Ros2Names:
         if self.namespace:
             _check_topic(self.namespace, "namespace")
 
+    @property
+    def node_namespace(self) -> str:
+        """The namespace of the node `ros2 node list` shows (``/`` when there is none)."""
+        return "/" + self.namespace.strip("/")
+
     def sensor_frame(self, i: int) -> str:
         return f"{self.sensor_frame_prefix}{i}"
 
