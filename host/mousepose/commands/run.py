@@ -55,6 +55,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--no-tf", dest="tf", action="store_false", default=None,
                    help="no /tf odom -> base_link (robot_localization or a drive controller "
                         "publishes it)")
+    r.add_argument("--foxglove", nargs="?", const=8765, type=int, metavar="PORT",
+                   dest="foxglove_port",
+                   help="live view for Foxglove on ws://127.0.0.1:PORT (default port 8765)")
     r.add_argument("--stamp", choices=STAMPS,
                    help="message stamps: host (the device clock mapped to host time, "
                         "default) or device (session time since the first boot)")
@@ -97,6 +100,7 @@ def options_from_args(args: argparse.Namespace) -> RunOptions:
         bag=pick(args.bag, "bag"), ros2=args.ros2, dds_network=args.dds_network,
         domain_id=ros.get("domain_id"), publish_hz=ros.get("publish_rate", DEFAULT_PUBLISH_HZ),
         names=names, tf=ros.get("tf", True), stamp=ros.get("stamp", "host"),
+        foxglove_port=args.foxglove_port,
         duration_s=args.duration,
         max_frames=args.frames, reconnect=not args.no_reconnect, thresholds=thresholds)
 

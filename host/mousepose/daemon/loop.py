@@ -33,7 +33,7 @@ from .clock import DeviceClock
 from .connector import Connector, LinkSettings
 from .health import HealthMonitor
 from .options import RunOptions
-from .outputs import Odometry, Outputs, diagnostics_msg, refuse_existing, still_reads
+from .outputs import Odometry, Outputs, refuse_existing, still_reads
 from .timeline import SessionTimeline
 
 
@@ -101,6 +101,8 @@ class Daemon:
         try:
             self._connect(first=True)
             self.outputs = Outputs(self.opts)
+            if self.outputs.foxglove:
+                self.log(f"foxglove live view on ws://127.0.0.1:{self.outputs.foxglove.port}")
             self._loop()
         finally:
             for s, h in old.items():
@@ -265,9 +267,8 @@ class Daemon:
         if out.publishes:
             k = F - 1 if not trs else int(np.searchsorted(session_us, trs[-1].t_us))
             stamp_ns = self._stamp_ns(int(session_us[k]))
-            out.diagnostics(stamp_ns, lambda: diagnostics_msg(
-                stamp_ns, self.health, self.info, self._link_values(), self._clock_values()),
-                force=bool(trs))
+            out.diagnostics(stamp_ns, self.health, self.info,
+                            lambda: (self._link_values(), self._clock_values()), force=bool(trs))
         out.flush()
 
     def _stamp_ns(self, session_us: int) -> int:
@@ -284,14 +285,14 @@ class Daemon:
         return {"port": self.opts.port, "frame_rate_hz": f"{s.rate_hz():.1f}",
                 "frames": s.frames, "crc_errors": s.crc_errors, "other_errors": s.other_errors,
                 "frames_lost": s.frames_lost, "gaps_bridged": s.gaps_bridged,
-                "reconnects": s.reconnects, "reboots": s.reboots, "_recent_trouble": recent}
+                "reconnects": s.reconnects, "reboots": s.reboots, "recent_trouble": recent}
 
     def _clock_values(self) -> dict:
         c = self.clock
         last = self.last_step.t_us * 1e-6 if self.last_step else 0.0
         return {"stamps": self.opts.stamp, "offset_s": f"{c.offset_s(last):.6f}",
                 "drift_ppm": f"{c.drift_ppm:.1f}", "jitter_ms": f"{c.jitter_s * 1e3:.3f}",
-                "slewing_ms": f"{c.slewing_s * 1e3:.3f}", "_acquiring": not c.locked}
+                "slewing_ms": f"{c.slewing_s * 1e3:.3f}", "acquiring": not c.locked}
 
     def _silence(self) -> None:
         if self.health.last_frame_us is None:

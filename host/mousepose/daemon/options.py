@@ -36,3 +36,4 @@ class RunOptions:
     names: Ros2Names = field(default_factory=Ros2Names)   # frames and topics
     tf: bool = True               # publish /tf odom -> base_link (off: an EKF publishes it)
     stamp: str = "host"           # message stamps: "host" (mapped device time) or "device"
+    foxglove_port: int | None = None   # live view on ws://127.0.0.1:PORT (None: off)

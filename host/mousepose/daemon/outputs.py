@@ -133,14 +133,18 @@ class Outputs:
             dom = DEFAULT_DOMAIN_ID if opts.domain_id is None else opts.domain_id
             self.dds = Ros2Publisher(domain_id=dom, network=opts.dds_network, names=self.roles,
                                      node_namespace=opts.names.node_namespace)
+        self.foxglove = None
+        if opts.foxglove_port is not None:
+            from .foxglove import FoxgloveView
+            self.foxglove = FoxgloveView(opts.rig, opts.names, port=opts.foxglove_port)
         self._last_pub_us = -math.inf
         self._last_diag_ns = -math.inf
         self._static_sent = False
 
     @property
     def publishes(self) -> bool:
-        """Whether ROS messages go anywhere (bag or DDS)."""
-        return bool(self.bag or self.dds)
+        """Whether messages go anywhere (bag, DDS or the live view)."""
+        return bool(self.bag or self.dds or self.foxglove)
 
     def trajectory(self, session_us: np.ndarray, xy_mm: np.ndarray, yaw_rad: np.ndarray) -> None:
         """TUM rows of a batch of reads."""
@@ -160,6 +164,10 @@ class Outputs:
         return out
 
     def odometry(self, stamp_ns: int, row: OdomRow) -> None:
+        if self.foxglove:
+            self.foxglove.pose(stamp_ns, row.x_m, row.y_m, row.yaw_rad)
+        if not (self.bag or self.dds):
+            return
         from ..ros2 import convert
 
         if not self._static_sent:
@@ -179,13 +187,20 @@ class Outputs:
         if self.opts.tf:
             self._emit("/tf", stamp_ns, convert.odom_tf(sample, n.frame_id, n.child_frame_id))
 
-    def diagnostics(self, stamp_ns: int, build, force: bool = False) -> None:
-        """At most once a second unless ``force`` (a health transition); ``build()`` makes
-        the message, called only when it is sent."""
+    def diagnostics(self, stamp_ns: int, health: HealthMonitor, info: dict | None, values,
+                    force: bool = False) -> None:
+        """/diagnostics (and the live view's status) at most once a second unless ``force``
+        (a health transition); ``values()`` gives the link's and the clock's figures, asked
+        only when something is sent."""
         if not self.publishes or (not force and stamp_ns - self._last_diag_ns < 1e9):
             return
         self._last_diag_ns = stamp_ns
-        self._emit("/diagnostics", stamp_ns, build())
+        link, clock = values()
+        if self.bag or self.dds:
+            self._emit("/diagnostics", stamp_ns,
+                       diagnostics_msg(stamp_ns, health, info, dict(link), dict(clock)))
+        if self.foxglove:
+            self.foxglove.status(stamp_ns, health, link, clock)
 
     def _emit(self, role, stamp_ns, msg) -> None:
         if self.bag:
@@ -207,6 +222,9 @@ class Outputs:
         if self.dds:
             self.dds.close()
             self.dds = None
+        if self.foxglove:
+            self.foxglove.close()
+            self.foxglove = None
 
 
 def still_reads(est: Estimate, dx_counts: np.ndarray, dy_counts: np.ndarray) -> np.ndarray:
@@ -239,12 +257,12 @@ def diagnostics_msg(stamp_ns: int, health: HealthMonitor, info: dict | None, lin
             hardware_id=f"fct3065 pid {pid}",
             values={"state": trk.state.name.lower(), "reason": trk.reason,
                     "quality": trk.quality, "reinits": trk.reinits}))
-    bad = link.pop("_recent_trouble", False)
+    bad = link.pop("recent_trouble", False)
     out.append(convert.SensorDiagnostic(
         name="mousepose: link", level=WARN if bad else OK,
         message="frames lost or corrupted in the last second" if bad else "streaming",
         hardware_id=str(link.get("port", "")), values=link))
-    acquiring = clock.pop("_acquiring", False)
+    acquiring = clock.pop("acquiring", False)
     off = abs(float(clock.get("slewing_ms", 0.0))) > 10.0
     out.append(convert.SensorDiagnostic(
         name="mousepose: clock", level=WARN if acquiring or off else OK,
