@@ -157,7 +157,7 @@ def test_odometry_reaches_a_second_process_over_loopback_dds(tmp_path):
             [sys.executable, "-m", "mousepose", "run", "--port",
              "sim://straight?rig=paper3&speed=live&length_mm=300&end=close", "--rig", "paper3",
              "--ros2", "--domain-id", str(domain), "--publish-rate", "20", "--no-reconnect",
-             "--quiet"], capture_output=True, text=True, timeout=120)
+             "--quiet", "--stamp", "device"], capture_output=True, text=True, timeout=120)
         out, _ = echo.communicate(timeout=60)
     finally:
         if echo.poll() is None:
@@ -174,8 +174,9 @@ def test_odometry_reaches_a_second_process_over_loopback_dds(tmp_path):
     assert np.all(np.diff(xs) > -1e-4) and xs[-1] > 0.05       # moving forward
     stamps = np.array([o["header"]["stamp"]["sec"] + o["header"]["stamp"]["nanosec"] * 1e-9
                        for o in odom])
-    # decimated to --publish-rate (20 Hz) in device-mapped time: 50 ms apart, within a frame
-    assert np.median(np.diff(stamps)) == pytest.approx(0.05, abs=0.002)
+    # decimated to --publish-rate (20 Hz) in device time (--stamp device): 50 ms apart exactly
+    # (host stamps slew while they acquire the clock; their monotonicity is tested below)
+    assert np.median(np.diff(stamps)) == pytest.approx(0.05, abs=1e-6)
     assert np.all(np.diff(stamps) > 0)                        # never back, never equal
     diag_stamps = [d["header"]["stamp"]["sec"] + d["header"]["stamp"]["nanosec"] * 1e-9 for d in diag]
     assert np.all(np.diff(diag_stamps) > 0)
