@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from rosbags.rosbag2 import Reader
 
-from mousepose.ros2 import bag, convert
+from mousepose.ros2 import bag, common, convert
 from mousepose.ros2.dds import Ros2Publisher, loopback_config
 
 TEST_DOMAIN = 200 + os.getpid() % 30  # own domain: concurrent test runs do not mix
@@ -46,7 +46,7 @@ def test_odometry_message_carries_pose_twist_and_planar_covariance():
     assert 2 * math.atan2(q.z, q.w) == pytest.approx(0.1)
     cov = np.array(m.pose.covariance).reshape(6, 6)
     assert cov[0, 0] == 1e-6 and cov[1, 1] == 2e-6 and cov[5, 5] == 3e-6
-    assert cov[2, 2] == cov[3, 3] == cov[4, 4] == convert.UNMEASURED_VARIANCE
+    assert cov[2, 2] == cov[3, 3] == cov[4, 4] == common.UNMEASURED_VARIANCE
     assert m.twist.twist.angular.z == 0.5
 
 

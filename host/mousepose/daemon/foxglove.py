@@ -54,9 +54,10 @@ class FoxgloveView:
         self._mount = [(float(x) / 1000, float(y) / 1000, float(a))
                        for (x, y), a in zip(rig.positions_mm, rig.angles_rad)]
 
-    def pose(self, stamp_ns: int, x_m: float, y_m: float, yaw: float) -> None:
+    def odometry(self, stamp_ns: int, row) -> None:
         from foxglove.messages import FrameTransform, FrameTransforms, PoseInFrame, PosesInFrame, Vector3
 
+        x_m, y_m, yaw = row.x_m, row.y_m, row.yaw_rad
         ts, n = _ts(stamp_ns), self.names
         self._pose.log(PoseInFrame(timestamp=ts, frame_id=n.frame_id, pose=_pose(x_m, y_m, yaw)),
                        log_time=stamp_ns)
@@ -74,7 +75,7 @@ class FoxgloveView:
                 for i, (sx, sy, a) in enumerate(self._mount)]
         self._tf.log(FrameTransforms(transforms=tfs), log_time=stamp_ns)
 
-    def status(self, stamp_ns: int, health, link: dict, clock: dict) -> None:
+    def status(self, stamp_ns: int, health, info, link: dict, clock: dict) -> None:
         self._status.log({
             "stamp_ns": int(stamp_ns),
             "sensors": [{"sensor": i, "state": t.state.name.lower(), "reason": t.reason,

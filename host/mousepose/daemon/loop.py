@@ -59,8 +59,13 @@ class RunStats:
 
 class Daemon:
     def __init__(self, opts: RunOptions, log: Callable[[str], None] = print,
-                 view: Callable[["Daemon"], None] | None = None):
+                 view: Callable[["Daemon"], None] | None = None, sinks=(),
+                 view_every_s: float = 0.25):
+        """``view(daemon)`` is called every ``view_every_s`` of the loop (the live view; the
+        rclpy node spins there); ``sinks`` are extra outputs (see ``Outputs``)."""
         self.opts = opts
+        self.sinks = list(sinks)
+        self.view_every_s = view_every_s
         self.log = log
         self.view = view
         self.rig = opts.rig
@@ -96,11 +101,18 @@ class Daemon:
     def stop(self, *_):
         self._stop = True
 
+    def reset_pose(self) -> None:
+        """Back to the origin of the odom frame, with a zero covariance (e.g. ~/reset_pose)."""
+        self._step(force=True)
+        self.estimator.xy_mm = self.estimator.xy_mm * 0.0
+        self.estimator.yaw_rad = 0.0
+        self.odom = Odometry()
+
     def run(self) -> RunStats:
         old = {s: signal.signal(s, self.stop) for s in (signal.SIGINT, signal.SIGTERM)}
         try:
             self._connect(first=True)
-            self.outputs = Outputs(self.opts)
+            self.outputs = Outputs(self.opts, self.sinks)
             if self.outputs.foxglove:
                 self.log(f"foxglove live view on ws://127.0.0.1:{self.outputs.foxglove.port}")
             self._loop()
@@ -177,7 +189,7 @@ class Daemon:
             self._step()
             if not self._unstepped and self.stats.frames and not events:
                 self._silence()
-            if self.view and time.monotonic() - last_view > 0.25:
+            if self.view and time.monotonic() - last_view >= self.view_every_s:
                 self.view(self)
                 last_view = time.monotonic()
             # frames are estimated every step_ms anyway: let them gather in the port's buffer

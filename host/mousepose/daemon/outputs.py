@@ -25,11 +25,11 @@ import numpy as np
 from ..errors import UserError
 from ..io.tum import format_rows
 from ..pose import Estimate, SensorState, se2
+from ..ros2.common import UNMEASURED_VARIANCE, SensorDiagnostic
 from .health import Health, HealthMonitor
 from .options import RunOptions
 
 MM_TO_M = 1e-3
-UNMEASURED_VARIANCE = 1e6
 # diagnostic_msgs/DiagnosticStatus levels
 OK, WARN, ERROR, STALE = 0, 1, 2, 3
 
@@ -114,8 +114,11 @@ class Odometry:
 class Outputs:
     """TUM, bag and DDS sinks; each optional."""
 
-    def __init__(self, opts: RunOptions):
+    def __init__(self, opts: RunOptions, sinks=()):
+        """``sinks``: more outputs with ``odometry(stamp_ns, row)``, ``status(stamp_ns,
+        health, info, link, clock)`` and ``close()`` (the Foxglove view, an rclpy node)."""
         self.opts = opts
+        self.sinks = list(sinks)
         self.names = opts.names
         self.roles = {role: name for role, name in opts.names.topics().items()
                       if role != "/tf" or opts.tf}
@@ -137,6 +140,7 @@ class Outputs:
         if opts.foxglove_port is not None:
             from .foxglove import FoxgloveView
             self.foxglove = FoxgloveView(opts.rig, opts.names, port=opts.foxglove_port)
+            self.sinks.append(self.foxglove)
         self._last_pub_us = -math.inf
         self._last_diag_ns = -math.inf
         self._static_sent = False
@@ -144,7 +148,7 @@ class Outputs:
     @property
     def publishes(self) -> bool:
         """Whether messages go anywhere (bag, DDS or the live view)."""
-        return bool(self.bag or self.dds or self.foxglove)
+        return bool(self.bag or self.dds or self.sinks)
 
     def trajectory(self, session_us: np.ndarray, xy_mm: np.ndarray, yaw_rad: np.ndarray) -> None:
         """TUM rows of a batch of reads."""
@@ -164,8 +168,8 @@ class Outputs:
         return out
 
     def odometry(self, stamp_ns: int, row: OdomRow) -> None:
-        if self.foxglove:
-            self.foxglove.pose(stamp_ns, row.x_m, row.y_m, row.yaw_rad)
+        for sink in self.sinks:
+            sink.odometry(stamp_ns, row)
         if not (self.bag or self.dds):
             return
         from ..ros2 import convert
@@ -199,8 +203,8 @@ class Outputs:
         if self.bag or self.dds:
             self._emit("/diagnostics", stamp_ns,
                        diagnostics_msg(stamp_ns, health, info, dict(link), dict(clock)))
-        if self.foxglove:
-            self.foxglove.status(stamp_ns, health, link, clock)
+        for sink in self.sinks:
+            sink.status(stamp_ns, health, info, link, clock)
 
     def _emit(self, role, stamp_ns, msg) -> None:
         if self.bag:
@@ -222,9 +226,9 @@ class Outputs:
         if self.dds:
             self.dds.close()
             self.dds = None
-        if self.foxglove:
-            self.foxglove.close()
-            self.foxglove = None
+        for sink in self.sinks:
+            sink.close()
+        self.sinks, self.foxglove = [], None
 
 
 def still_reads(est: Estimate, dx_counts: np.ndarray, dy_counts: np.ndarray) -> np.ndarray:
@@ -238,12 +242,18 @@ SENSOR_LEVEL = {Health.OK: OK, Health.DEGRADED: WARN, Health.MISSING: ERROR, Hea
 
 def diagnostics_msg(stamp_ns: int, health: HealthMonitor, info: dict | None, link: dict,
                     clock: dict):
-    """/diagnostics: one status per sensor (state and its reason in words), one for the link
-    (rate, CRC errors, frames lost, reconnects, reboots; WARN while the last second lost
-    frames or CRC), one for the clock mapping (offset, drift, jitter, slew left; WARN while
-    acquiring or more than 10 ms off)."""
+    """/diagnostics as a Cyclone DDS struct (``diagnostic_entries``)."""
     from ..ros2 import convert
 
+    return convert.diagnostics(stamp_ns, diagnostic_entries(health, info, link, clock))
+
+
+def diagnostic_entries(health: HealthMonitor, info: dict | None, link: dict,
+                       clock: dict) -> list[SensorDiagnostic]:
+    """One status per sensor (state and its reason in words), one for the link (rate, CRC
+    errors, frames lost, reconnects, reboots; WARN while the last second lost frames or CRC),
+    one for the clock mapping (offset, drift, jitter, slew left; WARN while acquiring or more
+    than 10 ms off). ``link`` and ``clock`` lose their ``recent_trouble``/``acquiring`` keys."""
     out = []
     for i, trk in enumerate(health.sensors):
         pid = ""
@@ -252,21 +262,21 @@ def diagnostics_msg(stamp_ns: int, health: HealthMonitor, info: dict | None, lin
             pid = f"{s['product_id1']:02x}{s['product_id2']:02x}"
         words = (f"tracking, surface quality {trk.quality}" if trk.state == Health.OK
                  else f"{trk.state.name.lower()}: {trk.reason}")
-        out.append(convert.SensorDiagnostic(
+        out.append(SensorDiagnostic(
             name=f"mousepose: sensor {i}", level=SENSOR_LEVEL[trk.state], message=words,
             hardware_id=f"fct3065 pid {pid}",
             values={"state": trk.state.name.lower(), "reason": trk.reason,
                     "quality": trk.quality, "reinits": trk.reinits}))
     bad = link.pop("recent_trouble", False)
-    out.append(convert.SensorDiagnostic(
+    out.append(SensorDiagnostic(
         name="mousepose: link", level=WARN if bad else OK,
         message="frames lost or corrupted in the last second" if bad else "streaming",
         hardware_id=str(link.get("port", "")), values=link))
     acquiring = clock.pop("acquiring", False)
     off = abs(float(clock.get("slewing_ms", 0.0))) > 10.0
-    out.append(convert.SensorDiagnostic(
+    out.append(SensorDiagnostic(
         name="mousepose: clock", level=WARN if acquiring or off else OK,
         message=("acquiring the device clock" if acquiring else
                  "stamps still slewing towards the device clock" if off else "locked"),
         values=clock))
-    return convert.diagnostics(stamp_ns, out)
+    return out

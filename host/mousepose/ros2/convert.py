@@ -7,45 +7,11 @@ their CDR serialisation, which is byte for byte what a ROS 2 node would record.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass, field
-
-import numpy as np
+from collections.abc import Iterable, Sequence
 
 from . import msgs
-
-# Variance reported for the degrees of freedom a planar sensor does not measure (z, roll,
-# pitch and their rates): large, so a fusion filter (robot_localization) ignores them.
-UNMEASURED_VARIANCE = 1e6
-_PLANAR_INDEX = (0, 1, 5)  # x, y, yaw in ROS's 6x6 (x, y, z, rot x, rot y, rot z) order
-
-ODOM_FRAME = "odom"
-BASE_FRAME = "base_link"
-
-
-@dataclass
-class OdomSample:
-    """One pose estimate in the odom frame, SI units."""
-
-    stamp_ns: int
-    x_m: float
-    y_m: float
-    yaw_rad: float
-    vx_mps: float = 0.0          # body-frame twist
-    vy_mps: float = 0.0
-    wz_radps: float = 0.0
-    pose_cov: np.ndarray = field(default_factory=lambda: np.zeros((3, 3)))   # x, y, yaw
-    twist_cov: np.ndarray = field(default_factory=lambda: np.zeros((3, 3)))  # vx, vy, wz
-
-
-@dataclass
-class SensorDiagnostic:
-    name: str                    # e.g. "mousepose sensor 0"
-    level: int                   # 0 OK, 1 WARN, 2 ERROR, 3 STALE (diagnostic_msgs)
-    message: str
-    hardware_id: str = ""
-    values: Mapping[str, object] = field(default_factory=dict)
-
+from .common import (BASE_FRAME, ODOM_FRAME, OdomSample, SensorDiagnostic,
+                     covariance36)
 
 def stamp(stamp_ns: int) -> msgs.Time:
     sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
@@ -54,15 +20,6 @@ def stamp(stamp_ns: int) -> msgs.Time:
 
 def yaw_quaternion(yaw_rad: float) -> msgs.Quaternion:
     return msgs.Quaternion(x=0.0, y=0.0, z=math.sin(yaw_rad / 2), w=math.cos(yaw_rad / 2))
-
-
-def covariance36(cov3: np.ndarray) -> list[float]:
-    out = np.zeros((6, 6))
-    for i in (2, 3, 4):
-        out[i, i] = UNMEASURED_VARIANCE
-    idx = np.array(_PLANAR_INDEX)
-    out[np.ix_(idx, idx)] = cov3
-    return [float(v) for v in out.ravel()]
 
 
 def odometry(s: OdomSample, frame_id: str = ODOM_FRAME,
