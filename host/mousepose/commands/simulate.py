@@ -12,13 +12,28 @@ from ..rig import load_rig
 from ..tum import write_tum
 
 
+_FAULT_PARAMS = {"slip": float, "quality": int, "noise_factor": float, "scale": float,
+                 "surface_quality": int, "height_mm": float}
+
+
 def _fault(text: str) -> Fault:
-    """SENSOR:KIND:START_S:END_S, e.g. 1:frozen:2.0:3.5"""
+    """SENSOR:KIND:START_S:END_S[:NAME=VALUE,...], e.g. 1:frozen:2.0:3.5 or
+    0:surface:12:30:scale=0.95,surface_quality=60"""
     parts = text.split(":")
-    if len(parts) != 4:
-        raise argparse.ArgumentTypeError("expected SENSOR:KIND:START_S:END_S")
+    if len(parts) not in (4, 5):
+        raise argparse.ArgumentTypeError("expected SENSOR:KIND:START_S:END_S[:NAME=VALUE,...]")
+    params = {}
+    for kv in (parts[4].split(",") if len(parts) == 5 and parts[4] else []):
+        name, sep, value = kv.partition("=")
+        if not sep or name not in _FAULT_PARAMS:
+            raise argparse.ArgumentTypeError(
+                f"{text}: {kv!r}: expected NAME=VALUE, NAME one of {', '.join(_FAULT_PARAMS)}")
+        try:
+            params[name] = _FAULT_PARAMS[name](value)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text}: {kv}: not a number") from None
     try:
-        return Fault(int(parts[0]), FaultKind(parts[1]), float(parts[2]), float(parts[3]))
+        return Fault(int(parts[0]), FaultKind(parts[1]), float(parts[2]), float(parts[3]), **params)
     except ValueError as exc:
         raise argparse.ArgumentTypeError(f"{text}: {exc}") from None
 
@@ -37,8 +52,10 @@ def add_parser(subparsers) -> None:
     p.add_argument("--read-period-us", type=int, default=1000)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--no-noise", action="store_true", help="quantisation and saturation only")
-    p.add_argument("--fault", type=_fault, action="append", default=[], metavar="S:KIND:T0:T1",
-                   help="fault on a schedule (kinds: " + ", ".join(k.value for k in FaultKind) + ")")
+    p.add_argument("--fault", type=_fault, action="append", default=[], metavar="S:KIND:T0:T1[:K=V,..]",
+                   help="fault or scale effect on a schedule (kinds: "
+                   + ", ".join(k.value for k in FaultKind) + "; parameters: "
+                   + ", ".join(_FAULT_PARAMS) + ", e.g. 0:surface:12:30:scale=0.95)")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="trajectory parameter, e.g. radius_mm=300")
     p.set_defaults(func=run)

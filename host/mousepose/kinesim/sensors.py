@@ -19,6 +19,16 @@ Noise model (documented figures used by the benchmarks and tests), per sensor an
      the motion) and its relative noise is ``noise_factor`` times larger.
    - SLIPPING: as POOR_QUALITY but the chip does not know it: quality stays normal.
    Surface quality is otherwise ``quality_mean`` +- a few units.
+7. Scale effects (not faults: the chip tracks, but counts per mm change), each over [start_s, end_s):
+   - SCALE_DRIFT: the scale factor ramps linearly from 1 to ``scale`` over the interval and
+     stays at ``scale`` after it (warm-up, wear, slow height change); quality unchanged.
+   - SURFACE: another floor from start_s to end_s: scale factor ``scale`` and IMAGE_QUALITY
+     ``surface_quality`` (+- the usual spread), both as steps at the boundaries.
+   - RIDE_HEIGHT: the sensor sits ``height_mm`` higher (negative: lower) over the interval:
+     scale factor ``1 - SCALE_PER_HEIGHT_MM * height_mm`` and quality lower by
+     ``QUALITY_PER_HEIGHT_MM * |height_mm|`` (a modelling assumption of the order seen on
+     mouse sensors, not a measured FCT3065 figure). Give one per sensor: a tilt differs by sensor.
+   The factors multiply.
 """
 
 from __future__ import annotations
@@ -32,6 +42,8 @@ from ..pose.rig import Rig, sensor_displacements_mm
 from .trajectories import Trajectory
 
 COUNT_LIMIT = 127  # +-127 per read: the chip's 8-bit delta registers
+SCALE_PER_HEIGHT_MM = 0.03  # RIDE_HEIGHT: relative scale lost per mm of extra height (assumed)
+QUALITY_PER_HEIGHT_MM = 15.0  # RIDE_HEIGHT: IMAGE_QUALITY lost per mm of height change (assumed)
 
 
 class SensorModelError(ValueError):
@@ -43,6 +55,12 @@ class FaultKind(str, enum.Enum):
     FROZEN = "frozen"
     POOR_QUALITY = "poor_quality"
     SLIPPING = "slipping"
+    SCALE_DRIFT = "scale_drift"
+    SURFACE = "surface"
+    RIDE_HEIGHT = "ride_height"
+
+
+SCALE_KINDS = (FaultKind.SCALE_DRIFT, FaultKind.SURFACE, FaultKind.RIDE_HEIGHT)
 
 
 @dataclass(frozen=True)
@@ -54,6 +72,9 @@ class Fault:
     slip: float = 0.6  # POOR_QUALITY: fraction of the motion reported
     quality: int = 6  # POOR_QUALITY: IMAGE_QUALITY reported
     noise_factor: float = 4.0  # POOR_QUALITY: relative noise multiplier
+    scale: float = 1.08  # SCALE_DRIFT: factor reached at end_s; SURFACE: factor on the new floor
+    surface_quality: int = 60  # SURFACE: mean IMAGE_QUALITY on the new floor
+    height_mm: float = 0.5  # RIDE_HEIGHT: change of the sensor's height over the floor
 
 
 @dataclass(frozen=True)
@@ -86,6 +107,7 @@ class SimRun:
     true_rig: Rig
     trajectory: Trajectory
     faults: tuple[Fault, ...] = field(default=())
+    scale_factor: np.ndarray | None = None  # (R, N) true scale / rig scale per read (SCALE_KINDS)
 
     @property
     def overflow(self) -> np.ndarray:
@@ -124,6 +146,33 @@ def _fault_masks(faults, t_s: np.ndarray, n: int):
         if kind is FaultKind.POOR_QUALITY:
             qual[sel, f.sensor] = f.quality
     return masks, slip, noise, qual
+
+
+def _scale_effects(faults, t_s: np.ndarray, n: int, quality_mean: float):
+    """(R, N) scale factor and (R, N) quality offset of the SCALE_KINDS effects."""
+    factor = np.ones((t_s.size, n))
+    dq = np.zeros((t_s.size, n))
+    for f in faults:
+        kind = FaultKind(f.kind)
+        if kind not in SCALE_KINDS:
+            continue
+        if not (np.isfinite(f.scale) and f.scale > 0):
+            raise SensorModelError(f"{kind.value} on sensor {f.sensor}: scale must be positive")
+        sel = (t_s >= f.start_s) & (t_s < f.end_s)
+        i = f.sensor
+        if kind is FaultKind.SCALE_DRIFT:
+            ramp = np.clip((t_s - f.start_s) / (f.end_s - f.start_s), 0.0, 1.0)
+            factor[:, i] *= 1.0 + (f.scale - 1.0) * ramp
+        elif kind is FaultKind.SURFACE:
+            factor[sel, i] *= f.scale
+            dq[sel, i] += f.surface_quality - quality_mean
+        else:
+            k = 1.0 - SCALE_PER_HEIGHT_MM * f.height_mm
+            if k <= 0:
+                raise SensorModelError(f"ride_height on sensor {f.sensor}: the sensor sees nothing")
+            factor[sel, i] *= k
+            dq[sel, i] -= QUALITY_PER_HEIGHT_MM * abs(f.height_mm)
+    return factor, dq
 
 
 def _quantise_saturate(cf: np.ndarray):
@@ -174,6 +223,8 @@ def simulate(
     u = sensor_displacements_mm(rig.positions_mm, trajectory.read_twists())  # (R, N, 2)
     c_ideal = np.einsum("nij,rnj->rni", rig.body_to_counts_matrices(), u)
     masks, slip, noise_f, qual_f = _fault_masks(faults, t_s, n)
+    factor, dq = _scale_effects(faults, t_s, n, noise.quality_mean)
+    c_ideal = c_ideal * factor[..., None]
     moving = np.linalg.norm(c_ideal, axis=2) > 1e-9
     cf = c_ideal * slip[..., None]
     mag = np.linalg.norm(cf, axis=2, keepdims=True)
@@ -190,14 +241,15 @@ def simulate(
             rep[:, i, ax], ovf[:, i, ax], motion[:, i, ax] = _quantise_saturate(cf[:, i, ax])
 
     quality = np.clip(
-        np.round(noise.quality_mean + noise.quality_sigma * rng.standard_normal((t_s.size, n))),
+        np.round(noise.quality_mean + dq + noise.quality_sigma * rng.standard_normal((t_s.size, n))),
         0,
         255,
     )
     quality = np.where(qual_f >= 0, qual_f, quality)
     quality[masks[FaultKind.UNPLUGGED]] = 0
     ok = ~masks[FaultKind.UNPLUGGED]
-    faulty = np.logical_or.reduce([masks[k] for k in FaultKind])
+    # scale effects are not faults: the sample is right, only its counts per mm changed
+    faulty = np.logical_or.reduce([masks[k] for k in FaultKind if k not in SCALE_KINDS])
     faulty |= ovf.any(axis=2)
     gt_xy, gt_yaw = trajectory.ground_truth()
     return SimRun(
@@ -215,4 +267,5 @@ def simulate(
         true_rig=rig,
         trajectory=trajectory,
         faults=tuple(faults),
+        scale_factor=factor,
     )
