@@ -29,9 +29,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import se2
+from . import se2, selfcal
 from .rig import Rig
-from .types import Estimate, EstimatorError, EstimatorOptions, FrameFlag, Reads, SensorState
+from .types import (Estimate, EstimatorError, EstimatorOptions, FrameFlag, Reads, SelfCalMode,
+                    SensorState)
 from .wls import Tolerance, fde, finish, max_exclusions, prepare, window_sums, windows
 
 __all__ = ["Estimate", "EstimatorError", "EstimatorOptions", "FrameFlag", "Reads",
@@ -84,6 +85,11 @@ def estimate(
     """
     opts = options or EstimatorOptions()
     p = prepare(rig, reads, opts, exclude)
+    report = None
+    if SelfCalMode(opts.self_cal) is not SelfCalMode.OFF:
+        # block by block, before fault detection (which then sees corrected motion)
+        p.u, report = selfcal.apply_batch(rig, opts, p.u, p.state == SensorState.USED,
+                                          reads.quality, reads.t_us)
     F, N = reads.n_reads, rig.n_sensors
     state, u, w = p.state, p.u, p.w
     usable = state == SensorState.USED
@@ -126,4 +132,5 @@ def estimate(
         twist_cov=fin.cov,
         residual_mm=fin.residual_mm,
         n_used=fin.n_used,
+        self_cal=report,
     )

@@ -16,8 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import se2
-from .types import Estimate, EstimatorOptions, Reads, SensorState
+from . import se2, selfcal
+from .types import Estimate, EstimatorOptions, Reads, SelfCalMode, SensorState
 from .wls import Tolerance, fde, finish, max_exclusions, prepare, window_sums, windows
 from .rig import Rig
 
@@ -51,6 +51,16 @@ class LiveEstimator:
         self._max_excl = max_exclusions(self.opts, n)
         self.xy_mm = np.zeros(2)
         self.yaw_rad = 0.0
+        self._self_cal = (None if SelfCalMode(self.opts.self_cal) is SelfCalMode.OFF
+                          else selfcal.SelfCal(rig, self.opts))
+
+    def self_cal_estimates(self) -> "selfcal.SelfCalEstimate | None":
+        """The current per-sensor scale estimates (None when self-calibration is off)."""
+        return None if self._self_cal is None else self._self_cal.estimates()
+
+    def self_cal_events(self) -> "list[selfcal.SurfaceEvent]":
+        """Surface events reported since the previous call (a daemon calls this per batch)."""
+        return [] if self._self_cal is None else self._self_cal.take_events()
 
     def reset(self) -> None:
         """Back to the origin; the consistency history is cleared."""
@@ -67,6 +77,9 @@ class LiveEstimator:
             self._prev_ok = ok[-1].copy()
         usable = state == SensorState.USED
         pre_usable = usable.copy()
+        if self._self_cal is not None:
+            p.u = selfcal.apply(self._self_cal, self.opts.self_cal, p.u, usable, reads.quality,
+                                reads.t_us)
         unresolved = np.zeros(F, bool)
         opts = self.opts
         if opts.robust and n >= 2:

@@ -53,6 +53,36 @@ class Reads:
         return int(np.shape(self.t_us)[0])
 
 
+class SelfCalMode(str, enum.Enum):
+    """Online self-calibration of the sensors' relative scale (``mousepose.pose.selfcal``)."""
+
+    OFF = "off"  # today's estimator: the rig file's scales
+    TRACK = "track"  # estimate and report, the pose still uses the rig file's scales
+    ON = "on"  # estimate, report and use the estimates for the pose
+
+
+@dataclass(frozen=True)
+class SelfCalOptions:
+    """The self-calibration filter's model (see ``mousepose.pose.selfcal``)."""
+
+    smooth: bool = True  # batch path: estimates given the whole run (the live path is causal)
+    block_reads: int = 50  # reads summed into one measurement (fixed by read index)
+    min_travel_mm: float = 2.0  # a sensor's net motion over a block that excites its scale
+    sigma0: float = 0.003  # prior sd of each relative (log) scale: the rig file is calibrated
+    rw_sigma_per_sqrt_m: float = 0.01  # random walk of each log scale per sqrt(m) of its path
+    rate0_per_m: float = 0.05  # prior sd of each scale's rate of change, per m of path
+    rate_rw_per_m_sqrt_m: float = 0.05  # random walk of that rate per sqrt(m) of path
+    model_rel_sigma: float = 0.001  # un-modelled error of a block sum (mounts, positions)
+    max_rate_per_mm: float = 0.001  # bounded adaptation: |change| per mm of the sensor's path
+    apply_sigma: float = 3.0  # ON: a scale is used once it differs from the rig's by this many sd
+    gate_sigma: float = 5.0  # innovation test (chi-square at this many sigma): above = a fault
+    quality_step: float = 10.0  # IMAGE_QUALITY step of a block mean that marks a new surface
+    quality_tau_blocks: float = 20.0  # memory of the quality reference, in blocks
+    surface_sigma: float = 0.10  # prior sd of the scale change at a surface boundary
+    settle_sigma: float = 0.004  # surface event reported when the scale's sd is back below this
+    settle_mm: float = 300.0  # ... or after this much path of the sensor, whichever first
+
+
 @dataclass(frozen=True)
 class EstimatorOptions:
     robust: bool = True  # fault detection and exclusion (needs N >= 3 to exclude)
@@ -69,6 +99,8 @@ class EstimatorOptions:
     nonholonomic_weight: float = 1.0  # in units of one sensor's weight
     max_exclusions: int | None = None  # None: as many as leave a redundant set
     hold_reads: int = 256  # a sensor found wrong twice within this many reads stays excluded between
+    self_cal: SelfCalMode = SelfCalMode.OFF  # online relative-scale calibration
+    self_cal_options: SelfCalOptions = field(default_factory=SelfCalOptions)
 
 
 @dataclass
@@ -82,6 +114,7 @@ class Estimate:
     twist_cov: np.ndarray  # (F, 3, 3) covariance of each read's twist (mm, mm, rad)
     residual_mm: np.ndarray  # (F, N) norm of each sensor's residual against the final fit
     n_used: np.ndarray = field(default=None)  # (F,) sensors used per read
+    self_cal: object = None  # selfcal.SelfCalReport when options.self_cal is not OFF
 
     def __post_init__(self):
         if self.n_used is None:

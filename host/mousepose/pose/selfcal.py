@@ -1,0 +1,396 @@
+"""Online self-calibration of each sensor's relative scale from the rigid-body redundancy
+(numpy only). Used by the batch estimator and the live one alike (``SelfCal.feed``).
+
+Model. Sensor i's true counts per mm are the rig file's times ``exp(lam_i)``. The state per
+sensor is ``lam_i`` and its rate ``rho_i`` per metre of that sensor's path (scale changes with
+surface, wear and height, i.e. with where the robot goes, not with the clock):
+``lam += rho * path_m`` plus a random walk of ``rw_sigma_per_sqrt_m`` per sqrt(m), and ``rho``
+a random walk of ``rate_rw_per_m_sqrt_m`` per sqrt(m). The rate is what lets a slow drift be
+followed without lag; without it a random walk trails a ramp by rate / gain.
+
+Measurement. Reads are summed over fixed blocks of ``block_reads`` (by read index, so the
+result does not depend on how the live path is fed). The measurement is linear in the twist,
+so a block's sums ``U_i`` obey the rigid-body model exactly: ``U_i exp(-lam_i) = M_i Xi``.
+Whitened by each sum's noise (quantisation, jitter, motion-proportional noise of the
+estimator's noise model, plus ``model_rel_sigma``), the twist is eliminated with an
+orthonormal basis ``Q`` of the complement of the range of ``M``: ``z = Q^T U~`` is pure
+residual, and linearised ``z = Q^T A dlam + v`` with ``A``'s column i the whitened ``U_i``.
+A Kalman update follows, restricted to the *excited* sensors (net motion over the block at
+least ``min_travel_mm``): a sensor that did not move is never changed.
+
+What cannot be observed. Scaling all sensors alike scales the twist and fits as well: the
+common scale is invisible to redundancy. The update is projected onto zero-mean changes of
+the excited sensors, and the common level is pinned by the estimates near their median (held
+at the rig file's value, ``lam`` = 0; see ``anchor``): a surface or height change that reaches one sensor at a time
+is attributed to that sensor; one that changes every sensor alike (a uniform ride-height
+change) stays in the rig file's calibration and must be calibrated (``mousepose calibrate``).
+
+Faults and drift. A block whose innovation fails a chi-square test at ``gate_sigma`` is a
+fault (frozen, slipping: the estimator's fault detection excludes it) and does not update the
+scales; slow drift passes the test and is tracked. The change per block is bounded by
+``max_rate_per_mm`` times the sensor's path. A step of a sensor's IMAGE_QUALITY (block mean
+against a slow reference) marks a surface boundary: the sensor's scale variance is raised by
+``surface_sigma**2`` so the filter may follow a scale step there, and once the estimate has
+settled a ``SurfaceEvent`` reports the boundary's time and the scale change.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .rig import Rig
+from .types import EstimatorOptions, SelfCalOptions
+
+
+@dataclass(frozen=True)
+class SurfaceEvent:
+    sensor: int
+    t_us: int  # first read of the boundary's block whose quality shows the new surface
+    reported_t_us: int  # end of the block where the scale had settled
+    path_mm: float  # the sensor's path from the boundary to the report
+    quality_before: float
+    quality_after: float
+    scale_change: float  # relative: -0.04 is 4 % fewer counts per mm than before
+    sigma: float  # sd of the scale after the boundary (relative)
+
+    def message(self) -> str:
+        return (f"sensor {self.sensor} crossed onto a different surface at {self.t_us * 1e-6:.1f} s, "
+                f"scale {self.scale_change * 100:+.1f} % (+-{self.sigma * 100:.1f} %), quality "
+                f"{self.quality_before:.0f} -> {self.quality_after:.0f}")
+
+
+@dataclass(frozen=True)
+class SelfCalEstimate:
+    """The filter's current state, for a live view or /diagnostics."""
+
+    t_us: int  # end of the last block processed
+    scale_rel: np.ndarray  # (N,) true counts per mm / the rig file's
+    sigma_rel: np.ndarray  # (N,) sd of each, relative to the others (the observable part)
+    blocks_used: int
+    blocks_rejected: int  # innovation test failed: a fault, not drift
+
+
+@dataclass
+class SelfCalReport:
+    """Per block: what the filter held after it (batch replay's log)."""
+
+    t_us: np.ndarray  # (B,) end of each block
+    scale_rel: np.ndarray  # (B, N)
+    sigma_rel: np.ndarray  # (B, N)
+    status: np.ndarray  # (B,) 0 no update (too little motion or sensors), 1 used, 2 rejected
+    events: list = field(default_factory=list)  # SurfaceEvent
+    applied: bool = False  # ON mode: the pose used these scales
+    smoothed: bool = False  # batch: estimates given the whole run (else as known at the time)
+
+
+NO_UPDATE, USED, REJECTED = 0, 1, 2
+
+
+def chi2_gate(dof: int, n_sigma: float) -> float:
+    """Wilson-Hilferty quantile of chi-square(dof) at the normal deviate ``n_sigma``."""
+    k = float(dof)
+    return k * (1.0 - 2.0 / (9.0 * k) + n_sigma * np.sqrt(2.0 / (9.0 * k))) ** 3
+
+
+def nearest_median(lam: np.ndarray) -> np.ndarray:
+    """Indices of the estimates nearest their median (all but the (n-1)//2 farthest): their
+    mean is the common level to remove. A plain median of three would pick the larger of two
+    noisy unchanged sensors and bias the changed one by about half their noise."""
+    keep = lam.size - (lam.size - 1) // 2
+    return np.argsort(np.abs(lam - np.median(lam)), kind="stable")[:keep]
+
+
+class SelfCal:
+    """The filter, fed per-read body motion from the *nominal* rig and per-read availability."""
+
+    def __init__(self, rig: Rig, options: EstimatorOptions, history: bool = False):
+        """``history``: keep every block's prediction and update for ``smoothed`` (batch)."""
+        self.rig = rig
+        self._history = ({k: [] for k in ("x_p", "P_p", "path", "x_f", "P_f")}
+                         if history else None)
+        self.o: SelfCalOptions = options.self_cal_options
+        self._noise = (options.quant_sigma_counts, options.jitter_sigma_counts, options.rel_sigma)
+        n = rig.n_sensors
+        self.x = np.zeros(2 * n)  # lam (N,), then rho (N,) per metre
+        self.P = np.diag(np.r_[np.full(n, self.o.sigma0**2), np.full(n, self.o.rate0_per_m**2)])
+        self._buf: list[tuple] = []
+        self._buf_n = 0
+        self._q_ref = np.full(n, np.nan)
+        self._limited = np.zeros(n, bool)  # the last update hit the rate bound: not settled
+        self._pending: dict[int, dict] = {}
+        self._new_events: list[SurfaceEvent] = []
+        self.used = self.rejected = 0
+        self.t_us = 0
+        self.log_t: list[int] = []
+        self.log_lam: list[np.ndarray] = []
+        self.log_sd: list[np.ndarray] = []
+        self.log_status: list[int] = []
+        self.events: list[SurfaceEvent] = []
+
+    def feed(self, u_mm: np.ndarray, avail: np.ndarray, quality, t_us: np.ndarray) -> np.ndarray:
+        """Reads (F, N, 2) body mm, (F, N) bool, (F, N) or None, (F,): returns (F, N) the log
+        scale in force at each read (the state after the blocks completed before it)."""
+        F = u_mm.shape[0]
+        out = np.empty((F, self.rig.n_sensors))
+        B = self.o.block_reads
+        i = 0
+        while i < F:
+            take = min(B - self._buf_n, F - i)
+            sl = slice(i, i + take)
+            out[sl] = self.applied()
+            self._buf.append((u_mm[sl], avail[sl], None if quality is None else quality[sl], t_us[sl]))
+            self._buf_n += take
+            i += take
+            if self._buf_n == B:
+                parts = list(zip(*self._buf))
+                q = None if parts[2][0] is None else np.concatenate(parts[2])
+                self._block(np.concatenate(parts[0]), np.concatenate(parts[1]), q,
+                            np.concatenate(parts[3]))
+                self._buf, self._buf_n = [], 0
+        return out
+
+    @property
+    def lam(self) -> np.ndarray:
+        return self.x[:self.rig.n_sensors]
+
+    def applied(self) -> np.ndarray:
+        """(N,) the log scales the pose uses (ON mode): an estimate within ``apply_sigma`` of the
+        rig file's value is noise as far as the pose is concerned, and using it would only add
+        that noise to a calibrated rig; a significant one is used in full. A significant rate
+        counts too: a drift is seen in its rate before its level stands out."""
+        n = self.rig.n_sensors
+        lam = self.lam
+        sd_rho = np.sqrt(np.clip(np.diagonal(self.P)[n:], 0.0, None))
+        moved = np.abs(lam) > self.o.apply_sigma * self._sd()
+        drifting = np.abs(self.x[n:]) > self.o.apply_sigma * sd_rho
+        return np.where(moved | drifting, lam, 0.0)
+
+    def estimates(self) -> SelfCalEstimate:
+        return SelfCalEstimate(t_us=self.t_us, scale_rel=np.exp(self.lam), sigma_rel=self._sd(),
+                               blocks_used=self.used, blocks_rejected=self.rejected)
+
+    def take_events(self) -> list[SurfaceEvent]:
+        """Surface events reported since the previous call."""
+        ev, self._new_events = self._new_events, []
+        return ev
+
+    def report(self, applied: bool, smoothed=None) -> SelfCalReport:
+        """``smoothed``: (lam, sd) per block from ``smoothed()``, reported instead of the
+        causal estimates (batch replay)."""
+        n = self.rig.n_sensors
+        lam, sd = smoothed if smoothed is not None else (self.log_lam, self.log_sd)
+        return SelfCalReport(t_us=np.asarray(self.log_t, np.int64),
+                             scale_rel=np.exp(np.reshape(lam, (-1, n))),
+                             sigma_rel=np.reshape(sd, (-1, n)),
+                             status=np.asarray(self.log_status, np.uint8),
+                             events=list(self.events), applied=applied,
+                             smoothed=smoothed is not None)
+
+    def _sd(self) -> np.ndarray:
+        # the observable part: the variance of each scale relative to the others' mean
+        n = self.rig.n_sensors
+        pi = np.eye(n) - 1.0 / n
+        return np.sqrt(np.clip(np.diagonal(pi @ self.P[:n, :n] @ pi), 0.0, None))
+
+    def _transition(self, path_mm: np.ndarray) -> np.ndarray:
+        n = self.rig.n_sensors
+        Fm = np.eye(2 * n)
+        Fm[np.arange(n), n + np.arange(n)] = path_mm / 1000.0
+        return Fm
+
+    def _predict(self, path_mm: np.ndarray) -> None:
+        Fm = self._transition(path_mm)
+        self.x = Fm @ self.x
+        q = np.r_[self.o.rw_sigma_per_sqrt_m**2 * path_mm, self.o.rate_rw_per_m_sqrt_m**2 * path_mm]
+        self.P = Fm @ self.P @ Fm.T + np.diag(q / 1000.0)
+
+    def _block(self, u, avail, quality, t_us) -> None:
+        B, n = avail.shape
+        sensors = avail.sum(axis=0) * 2 >= B  # a sensor missing most of the block sits it out
+        rows = np.all(avail[:, sensors], axis=1)
+        self.t_us = int(t_us[-1])
+        status = NO_UPDATE
+        path = np.zeros(n)
+        enough = sensors.sum() >= 3 and rows.any()
+        if enough:
+            path[sensors] = np.linalg.norm(u[rows][:, sensors], axis=2).sum(axis=0)
+        self._predict(path)
+        if enough and quality is not None:
+            self._quality(quality, avail, t_us, sensors)
+        if self._history is not None:
+            self._history["x_p"].append(self.x.copy())
+            self._history["P_p"].append(self.P.copy())
+            self._history["path"].append(path)
+        if enough:
+            U = u[rows].sum(axis=0) * np.exp(-self.lam)[:, None]
+            status = self._update(U, u[rows], sensors, path)
+        if self._history is not None:
+            self._history["x_f"].append(self.x.copy())
+            self._history["P_f"].append(self.P.copy())
+        self._settle(path)
+        self.log_t.append(self.t_us)
+        self.log_lam.append(self.lam.copy())
+        self.log_sd.append(self._sd())
+        self.log_status.append(status)
+
+    def smoothed(self) -> tuple[np.ndarray, np.ndarray]:
+        """Batch only (``history=True``): per block, the log scales and their relative sd given
+        the *whole* run (Rauch-Tung-Striebel over the forward pass): a drift is known from its
+        start, where the causal filter needs a few seconds to see it."""
+        h = self._history
+        K, n = len(h["x_f"]), self.rig.n_sensors
+        if K == 0:
+            return np.zeros((0, n)), np.zeros((0, n))
+        xs, Ps = [h["x_f"][-1]], [h["P_f"][-1]]
+        for k in range(K - 2, -1, -1):
+            Fm = self._transition(h["path"][k + 1])
+            C = np.linalg.solve(h["P_p"][k + 1].T, (h["P_f"][k] @ Fm.T).T).T
+            xs.insert(0, h["x_f"][k] + C @ (xs[0] - h["x_p"][k + 1]))
+            Ps.insert(0, h["P_f"][k] + C @ (Ps[0] - h["P_p"][k + 1]) @ C.T)
+        lam = np.array(xs)[:, :n]
+        for k in range(K):
+            lam[k] -= lam[k][nearest_median(lam[k])].mean()
+        pi = np.eye(n) - 1.0 / n
+        sd = np.sqrt(np.clip(np.array([np.diagonal(pi @ P[:n, :n] @ pi) for P in Ps]), 0.0, None))
+        return lam, sd
+
+    def _whitening_sd(self, U, u_rows, sensors):
+        """(n,) sd in mm of each block sum per axis, from the estimator's noise model."""
+        quant, jitter, rel = self._noise
+        k = self.rig.counts_per_mm[sensors]
+        mag = np.linalg.norm(u_rows[:, sensors], axis=2)  # (rows, n) mm
+        moving = np.count_nonzero(mag > 0, axis=0)
+        var_counts = quant**2 + moving * jitter**2 + rel**2 * np.sum((mag * k) ** 2, axis=0)
+        var = var_counts / k**2 + (self.o.model_rel_sigma * np.linalg.norm(U[sensors], axis=1)) ** 2
+        return np.sqrt(var)
+
+    def _update(self, U, u_rows, sensors, path) -> int:
+        idx = np.flatnonzero(sensors)
+        sd = self._whitening_sd(U, u_rows, sensors)
+        pos = self.rig.positions_mm[idx] - self.rig.positions_mm[idx].mean(axis=0)
+        m = len(idx)
+        M = np.zeros((2 * m, 3))
+        M[0::2, 0] = 1.0
+        M[1::2, 1] = 1.0
+        M[0::2, 2] = -pos[:, 1]
+        M[1::2, 2] = pos[:, 0]
+        w = np.repeat(1.0 / sd, 2)
+        Q = np.linalg.qr(M * w[:, None], mode="complete")[0][:, 3:]
+        Uw = (U[idx] / sd[:, None]).reshape(-1)
+        excited = np.linalg.norm(U[idx], axis=1) >= self.o.min_travel_mm
+        if excited.sum() < 2:
+            return NO_UPDATE
+        ex = idx[excited]
+        A = np.zeros((2 * m, ex.size))
+        for c, j in enumerate(np.flatnonzero(excited)):
+            A[2 * j:2 * j + 2, c] = Uw[2 * j:2 * j + 2]
+        A = A @ (np.eye(ex.size) - 1.0 / ex.size)  # zero-mean changes: the common scale is not seen
+        z = Q.T @ Uw
+        H = Q.T @ A
+        n = self.rig.n_sensors
+        cols = np.r_[ex, n + ex]  # the excited sensors' scales and rates
+        Hf = np.zeros((H.shape[0], 2 * n))
+        Hf[:, ex] = H
+        Pe = self.P[np.ix_(cols, cols)]
+        He = Hf[:, cols]
+        S = He @ Pe @ He.T + np.eye(H.shape[0])
+        Sinv = np.linalg.inv(S)
+        if float(z @ Sinv @ z) > chi2_gate(H.shape[0], self.o.gate_sigma):
+            self.rejected += 1
+            return REJECTED
+        K = np.zeros((2 * n, H.shape[0]))
+        K[cols] = Pe @ He.T @ Sinv  # only the excited sensors change
+        step = K @ z
+        lim = self.o.max_rate_per_mm * path
+        self._limited = np.abs(step[:n]) > lim
+        step[:n] = np.clip(step[:n], -lim, lim)
+        self.x += step
+        ikh = np.eye(2 * n) - K @ Hf
+        self.P = ikh @ self.P @ ikh.T + K @ K.T
+        if ex.size >= 3:
+            near = ex[nearest_median(self.x[ex])]
+            self.x[ex] -= self.x[near].mean()
+            self.x[n + ex] -= self.x[n + near].mean()
+        self.used += 1
+        return USED
+
+    def _quality(self, quality, avail, t_us, sensors) -> None:
+        for i in np.flatnonzero(sensors):
+            q = np.asarray(quality[avail[:, i], i], float)
+            qm = float(q.mean())
+            if np.isnan(self._q_ref[i]):
+                self._q_ref[i] = qm
+                continue
+            if abs(qm - self._q_ref[i]) > self.o.quality_step:
+                far = np.flatnonzero(np.abs(q - self._q_ref[i]) > self.o.quality_step / 2)
+                t0 = int(t_us[avail[:, i]][far[0]]) if far.size else int(t_us[0])
+                self.P[i, i] += self.o.surface_sigma**2
+                self._pending[i] = dict(t_us=t0, q0=float(self._q_ref[i]), q1=qm,
+                                        lam0=float(self.lam[i]), path=0.0)
+                self._q_ref[i] = qm
+            else:
+                self._q_ref[i] += (qm - self._q_ref[i]) / self.o.quality_tau_blocks
+
+    def _settle(self, path) -> None:
+        """A pending surface event is reported once the sensor's scale is known again (sd back
+        below ``settle_sigma``) and has stopped moving (less than a quarter of that since the
+        previous block), or after ``settle_mm`` of its path."""
+        sd = self._sd()
+        for i, p in list(self._pending.items()):
+            p["path"] += path[i]
+            still = abs(self.lam[i] - p.get("last", np.inf)) <= self.o.settle_sigma / 4
+            p["last"] = float(self.lam[i])
+            settled = sd[i] <= self.o.settle_sigma and still and not self._limited[i]
+            if settled or p["path"] >= self.o.settle_mm:
+                ev = SurfaceEvent(sensor=i, t_us=p["t_us"], reported_t_us=self.t_us,
+                                  path_mm=p["path"], quality_before=p["q0"], quality_after=p["q1"],
+                                  scale_change=float(np.exp(self.lam[i] - p["lam0"]) - 1.0),
+                                  sigma=float(sd[i]))
+                self.events.append(ev)
+                self._new_events.append(ev)
+                del self._pending[i]
+
+
+def apply(sc: SelfCal, mode, u_mm: np.ndarray, usable: np.ndarray, quality, t_us) -> np.ndarray:
+    """Feed the filter one batch of reads; returns ``u_mm`` as the pose should use it (corrected
+    by the scales applied at each read in ON mode, unchanged in TRACK mode)."""
+    from .types import SelfCalMode
+
+    lam = sc.feed(u_mm, usable, None if quality is None else np.asarray(quality, float),
+                  np.asarray(t_us, np.int64))
+    if SelfCalMode(mode) is SelfCalMode.ON:
+        return u_mm * np.exp(-lam)[..., None]
+    return u_mm
+
+
+def _smoothed_event(ev: SurfaceEvent, t_us: np.ndarray, lam: np.ndarray, sd: np.ndarray):
+    """A surface event's scale change from the smoothed estimates on either side of it."""
+    before = max(int(np.searchsorted(t_us, ev.t_us)) - 1, 0)
+    after = min(int(np.searchsorted(t_us, ev.reported_t_us)), t_us.size - 1)
+    i = ev.sensor
+    return dataclasses.replace(ev, scale_change=float(np.exp(lam[after, i] - lam[before, i]) - 1.0),
+                               sigma=float(sd[after, i]))
+
+
+def apply_batch(rig: Rig, options: EstimatorOptions, u_mm: np.ndarray, usable: np.ndarray,
+                quality, t_us) -> tuple[np.ndarray, SelfCalReport]:
+    """The batch path: the forward filter, then (``smooth``) the smoother; each read's motion
+    corrected by its block's estimate where that is significant (ON), and the report."""
+    from .types import SelfCalMode
+
+    o = options.self_cal_options
+    sc = SelfCal(rig, options, history=o.smooth)
+    u_causal = apply(sc, options.self_cal, u_mm, usable, quality, t_us)
+    if not o.smooth:
+        return u_causal, sc.report(SelfCalMode(options.self_cal) is SelfCalMode.ON)
+    lam, sd = sc.smoothed()
+    on = SelfCalMode(options.self_cal) is SelfCalMode.ON
+    sc.events = [_smoothed_event(ev, np.asarray(sc.log_t), lam, sd) for ev in sc.events]
+    if on and lam.shape[0]:
+        use = np.where(np.abs(lam) > o.apply_sigma * sd, lam, 0.0)
+        block = np.minimum(np.arange(u_mm.shape[0]) // o.block_reads, lam.shape[0] - 1)
+        u_mm = u_mm * np.exp(-use[block])[..., None]
+    return u_mm, sc.report(on, smoothed=(lam, sd))

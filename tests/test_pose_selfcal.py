@@ -1,0 +1,224 @@
+"""Self-calibration (``mousepose.pose.selfcal``): a drifting or stepping sensor scale is
+tracked to within 2x of the estimator told the true scale, a surface boundary is reported,
+faults are not tracked, a calibrated rig is left alone, the live path does not depend on
+chunking, and (hypothesis) exact data converge from a wrong start when the motion excites the
+scales and stay put when it does not."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from mousepose import kinesim
+from mousepose.kinesim import Fault, FaultKind, bench
+from mousepose.pose import EstimatorOptions, Reads, Rig, counts_to_body_mm, estimate
+from mousepose.pose.live import LiveEstimator
+from mousepose.pose.metrics import evaluate
+from mousepose.pose.se2 import relative
+from mousepose.pose.selfcal import SelfCal
+from mousepose.pose.types import SelfCalMode, SelfCalOptions
+from mousepose.rig import load_rig
+
+SEEDS = (1, 2, 3)
+BOUNDARY_S = 10.0
+SETTLE_MM = 300.0  # the stated settling distance of a scale step (SelfCalOptions.settle_mm)
+
+
+def informed(run) -> Reads:
+    """The run's reads with the true (changing) scale divided out: the estimator told the truth."""
+    r = run.reads()
+    return Reads(t_us=r.t_us, dx_counts=r.dx_counts / run.scale_factor,
+                 dy_counts=r.dy_counts / run.scale_factor, ok=r.ok, overflow=r.overflow,
+                 quality=r.quality)
+
+
+def errors(run, est, t0_s=None):
+    """(ATE mm, |final yaw| deg); from ``t0_s`` on, both trajectories restarted at that pose."""
+    t = run.t_us * 1e-6
+    gxy, gyaw, exy, eyaw = run.gt_xy_mm, run.gt_yaw_rad, est.xy_mm, est.yaw_rad
+    if t0_s is not None:
+        k = int(np.searchsorted(t, t0_s))
+        gxy, gyaw = relative(gxy[k], gyaw[k], gxy[k:], gyaw[k:])
+        exy, eyaw = relative(exy[k], eyaw[k], exy[k:], eyaw[k:])
+        t = t[k:]
+    r = evaluate(t, exy, eyaw, t, gxy, gyaw)
+    return r.ate_mm, abs(r.final_yaw_err_deg)
+
+
+def run_case(faults, seeds=SEEDS):
+    rig = load_rig("paper3")
+    tr = kinesim.make("random", duration_s=20.0)
+    out = []
+    for seed in seeds:
+        run = kinesim.simulate(rig, tr, faults=faults, seed=seed)
+        ests = {"informed": estimate(rig, informed(run))}
+        for mode in SelfCalMode:
+            ests[mode.value] = estimate(rig, run.reads(), EstimatorOptions(self_cal=mode))
+        out.append((run, ests))
+    return out
+
+
+@pytest.fixture(scope="module")
+def drift():
+    return run_case([Fault(0, FaultKind.SCALE_DRIFT, 0.0, 20.0, scale=1.08)])
+
+
+@pytest.fixture(scope="module")
+def step():
+    return run_case([Fault(0, FaultKind.SURFACE, BOUNDARY_S, 30.0, scale=0.95, surface_quality=60)])
+
+
+def mean_errors(cases, mode, t0_s=None):
+    e = np.array([errors(run, ests[mode], t0_s) for run, ests in cases])
+    return e.mean(axis=0)
+
+
+def test_drifting_scale_is_tracked_within_2x_of_the_informed_estimator(drift):
+    ate_ref, yaw_ref = mean_errors(drift, "informed")
+    ate_on, yaw_on = mean_errors(drift, "on")
+    ate_off, yaw_off = mean_errors(drift, "off")
+    assert ate_on <= 2 * ate_ref and yaw_on <= 2 * yaw_ref
+    assert ate_off > 10 * ate_ref  # the effect is real: uncorrected, the drift bends the path
+
+
+def test_track_mode_reports_without_changing_the_pose(drift):
+    run, ests = drift[0]
+    np.testing.assert_array_equal(ests["track"].xy_mm, ests["off"].xy_mm)
+    final = ests["track"].self_cal.scale_rel[-1]
+    assert abs(final[0] - run.scale_factor[-1, 0]) < 0.01 and np.all(abs(final[1:] - 1) < 0.01)
+    assert not ests["track"].self_cal.applied and ests["on"].self_cal.applied
+
+
+def path_after(run, sensor, t0_s, path_mm):
+    """The time at which ``sensor`` has travelled ``path_mm`` on the floor after ``t0_s``."""
+    u = kinesim.sensors.sensor_displacements_mm(run.true_rig.positions_mm, run.trajectory.read_twists())
+    s = np.cumsum(np.linalg.norm(u[:, sensor], axis=1))
+    k0 = int(np.searchsorted(run.t_us * 1e-6, t0_s))
+    return float(run.t_us[np.searchsorted(s, s[k0] + path_mm)] * 1e-6)
+
+
+def test_scale_step_settles_within_the_stated_distance_and_is_reported(step):
+    t_settle = [path_after(run, 0, BOUNDARY_S, SETTLE_MM) for run, _ in step]
+    e_on = np.mean([errors(run, ests["on"], t) for (run, ests), t in zip(step, t_settle)], axis=0)
+    e_ref = np.mean([errors(run, ests["informed"], t) for (run, ests), t in zip(step, t_settle)], axis=0)
+    assert e_on[0] <= 2 * e_ref[0] and e_on[1] <= 2 * e_ref[1]
+    for run, ests in step:
+        (ev,) = ests["on"].self_cal.events
+        assert ev.sensor == 0 and abs(ev.t_us * 1e-6 - BOUNDARY_S) <= 0.05
+        assert ev.path_mm <= SETTLE_MM and abs(ev.scale_change - (-0.05)) < 0.01
+        assert "sensor 0 crossed onto a different surface at 10.0 s" in ev.message()
+
+
+def test_a_slipping_sensor_is_a_fault_not_a_scale():
+    rig = load_rig("paper3")
+    run = kinesim.simulate(rig, kinesim.make("random", duration_s=10.0),
+                           faults=[Fault(1, FaultKind.SLIPPING, 3.0, 6.0)], seed=4)
+    rep = estimate(rig, run.reads(), EstimatorOptions(self_cal=SelfCalMode.TRACK)).self_cal
+    assert np.count_nonzero(rep.status == 2) > 0  # its blocks were rejected by the innovation test
+    assert np.max(np.abs(rep.scale_rel - 1.0)) < 0.01
+
+
+def test_self_cal_on_leaves_a_calibrated_rig_alone():
+    off = bench.accuracy(seeds=(1,))
+    on = bench.accuracy(seeds=(1,), options=EstimatorOptions(self_cal=SelfCalMode.ON))
+    for a, b in zip(off, on):
+        assert b["ours"] <= 1.02 * a["ours"], (a["case"], a["faults"])
+
+
+def live_parts(rig, reads, sizes, opts):
+    live = LiveEstimator(rig, opts)
+    i, parts = 0, []
+    for k in sizes:
+        if i >= reads.n_reads:
+            break
+        sl = slice(i, i + k)
+        parts.append(live.feed(Reads(t_us=reads.t_us[sl], dx_counts=reads.dx_counts[sl],
+                                     dy_counts=reads.dy_counts[sl], ok=reads.ok[sl],
+                                     overflow=reads.overflow[sl], quality=reads.quality[sl])))
+        i += k
+    return np.concatenate([p.xy_mm for p in parts]), live
+
+
+def test_live_self_cal_does_not_depend_on_chunking():
+    rig = load_rig("paper3")
+    run = kinesim.simulate(rig, kinesim.make("random", duration_s=6.0),
+                           faults=[Fault(0, FaultKind.SURFACE, 2.0, 9.0, scale=0.95)], seed=2)
+    opts = EstimatorOptions(self_cal=SelfCalMode.ON)
+    rng = np.random.default_rng(1)
+    whole, a = live_parts(rig, run.reads(), [10**6], opts)
+    pieces, b = live_parts(rig, run.reads(), [1] * 120 + list(rng.integers(1, 300, 400)), opts)
+    np.testing.assert_allclose(pieces, whole, atol=1e-9)
+    np.testing.assert_allclose(b.self_cal_estimates().scale_rel, a.self_cal_estimates().scale_rel)
+    assert [e.message() for e in b.self_cal_events()] == [e.message() for e in a.self_cal_events()]
+    assert abs(a.self_cal_estimates().scale_rel[0] - 0.95) < 0.01
+
+
+# ---- properties on exact data (no noise, no quantisation) ----
+
+def rig_from(seed, n):
+    rng = np.random.default_rng(seed)
+    while True:
+        pos = rng.uniform(-150, 150, (n, 2))
+        c = pos - pos.mean(axis=0)
+        if np.linalg.svd(c, compute_uv=False)[-1] > 20.0:  # well away from collinear
+            break
+    return Rig(cpi=1000.0, positions_mm=pos, angles_rad=rng.uniform(-math.pi, math.pi, n),
+               flip_y=rng.random(n) < 0.5, scale=rng.uniform(0.9, 1.1, n))
+
+
+def exact_feed(true_rig, nominal, twists, opts):
+    """SelfCal fed the exact counts of ``true_rig`` read through the ``nominal`` rig."""
+    u_true = kinesim.sensors.sensor_displacements_mm(true_rig.positions_mm, twists)
+    c = np.einsum("nij,fnj->fni", true_rig.body_to_counts_matrices(), u_true)
+    u = counts_to_body_mm(nominal, c[..., 0], c[..., 1])
+    sc = SelfCal(nominal, opts)
+    F = twists.shape[0]
+    sc.feed(u, np.ones((F, true_rig.n_sensors), bool), None, np.arange(F, dtype=np.int64) * 1000)
+    return sc
+
+
+def exciting_twists(seed, segments=12, reads=300):
+    """Straight moves in random directions and turns about random points (mm, rad per read)."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(segments):
+        v = rng.uniform(0.08, 0.15) * np.array([math.cos(a := rng.uniform(0, 2 * math.pi)), math.sin(a)])
+        w = rng.uniform(-0.002, 0.002)
+        out.append(np.tile([v[0], v[1], w], (reads, 1)))
+    return np.concatenate(out)
+
+
+WIDE = EstimatorOptions(self_cal_options=SelfCalOptions(sigma0=0.05))  # a rig known to +-5 %
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 10**6), n=st.integers(3, 6), wrong=st.floats(-0.04, 0.04),
+       which=st.integers(0, 5))
+def test_exact_data_converge_from_a_wrong_scale_under_exciting_motion(seed, n, wrong, which):
+    true_rig = rig_from(seed, n)
+    j = which % n
+    nominal = true_rig.replace(scale=true_rig.scale * np.where(np.arange(n) == j, 1 + wrong, 1.0))
+    sc = exact_feed(true_rig, nominal, exciting_twists(seed), WIDE)
+    # the relative scale true / nominal, up to the common scale redundancy cannot see
+    ratio = sc.estimates().scale_rel * nominal.scale / true_rig.scale
+    assert np.ptp(ratio) / ratio.mean() < 2e-3
+    assert abs(sc.estimates().scale_rel[j] * (1 + wrong) - 1.0) < 2e-3  # one sensor off: attributed to it
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 10**6), n=st.integers(3, 6), wrong=st.floats(-0.04, 0.04),
+       which=st.integers(0, 5))
+def test_a_scale_the_motion_does_not_excite_stays_put(seed, n, wrong, which):
+    true_rig = rig_from(seed, n)
+    j = which % n
+    nominal = true_rig.replace(scale=true_rig.scale * np.where(np.arange(n) == j, 1 + wrong, 1.0))
+    # a spin about sensor j: it does not move, so nothing can be said about its scale
+    p = true_rig.positions_mm[j]
+    w = np.full(3000, 0.003)
+    spin = np.column_stack([w * p[1], -w * p[0], w])  # body-point velocity 0 at p
+    sc = exact_feed(true_rig, nominal, spin, WIDE)
+    assert sc.estimates().scale_rel[j] == 1.0
+    still = exact_feed(true_rig, nominal, np.zeros((3000, 3)), WIDE)
+    np.testing.assert_array_equal(still.estimates().scale_rel, np.ones(n))
