@@ -159,3 +159,35 @@ def test_simulate_cli_errors_are_one_line(tmp_path, capsys):
     assert "rig has 3 sensors" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         main(["simulate", "pivot", "--rig", "paper3", "--fault", "1:melted:0:1"])
+
+
+def test_replay_self_cal_logs_the_scales_and_a_surface_change(tmp_path, capsys):
+    csv, tum, log = tmp_path / "in.csv", tmp_path / "out.tum", tmp_path / "selfcal.csv"
+    assert main(["simulate", "random", "--rig", "paper3", "--raw-csv", str(csv), "--param", "duration_s=8",
+                 "--fault", "0:surface:4:99:scale=0.95,surface_quality=60", "--seed", "3"]) == 0
+    assert main(["replay", "--rig", "paper3", "--raw-csv", str(csv), "--tum", str(tum),
+                 "--self-cal", "track", "--self-cal-log", str(log)]) == 0
+    assert "replay: sensor 0 crossed onto a different surface at 4.0 s" in capsys.readouterr().err
+    rows = [r.split(",") for r in log.read_text().splitlines()]
+    assert rows[0][:5] == ["t_us", "kind", "status", "s0_scale", "s0_sigma"]
+    last = [r for r in rows if r[1] == "estimate"][-1]
+    assert abs(float(last[3]) - 0.95) < 0.01 and abs(float(last[5]) - 1.0) < 0.01
+    (event,) = [r for r in rows if r[1] == "event"]
+    assert int(event[0]) == 4_000_000 and abs(float(event[3]) - 0.95) < 0.01
+
+
+def test_self_cal_log_without_self_cal_is_one_clear_user_error(tmp_path, capsys, sim):
+    rig, run = sim
+    csv = tmp_path / "in.csv"
+    write_raw_csv(csv, run.t_us, run.dx_counts, run.dy_counts, run.ok, run.overflow, run.quality)
+    code = main(["replay", "--rig", "paper3", "--raw-csv", str(csv), "--tum", str(tmp_path / "o.tum"),
+                 "--self-cal", "off", "--self-cal-log", str(tmp_path / "s.csv")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and err == ["mousepose replay: --self-cal-log needs --self-cal track or on"]
+
+
+def test_simulate_rejects_an_unknown_fault_parameter(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["simulate", "random", "--rig", "paper3", "--tum", str(tmp_path / "g.tum"),
+              "--fault", "0:surface:1:2:scael=0.9"])
+    assert exc.value.code == 2 and "expected NAME=VALUE, NAME one of" in capsys.readouterr().err

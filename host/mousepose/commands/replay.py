@@ -10,6 +10,7 @@ import numpy as np
 from ..capture import open_capture
 from ..errors import UserError
 from ..pose import EstimatorOptions, FrameFlag, Reads, SensorState, estimate
+from ..pose.types import SelfCalMode
 from ..rawcsv import read_raw_csv
 from ..rig import load_rig
 from ..tum import write_tum
@@ -29,6 +30,12 @@ def add_parser(subparsers) -> None:
     p.add_argument("--tum", required=True, metavar="OUT.tum", help="estimated trajectory")
     p.add_argument("--sensor-log", metavar="OUT.csv", help="per-row sensor health")
     p.add_argument("--no-robust", action="store_true", help="no fault detection/exclusion")
+    p.add_argument("--self-cal", choices=[m.value for m in SelfCalMode], default=SelfCalMode.ON.value,
+                   help="online relative-scale calibration from the sensors' redundancy: off = the "
+                   "rig file's scales, track = estimate and report only, on = estimate and use "
+                   "where significant (default; see mousepose/pose/README.md for the figures)")
+    p.add_argument("--self-cal-log", metavar="OUT.csv",
+                   help="per block: each sensor's relative scale and its sd; surface events")
     p.add_argument("--plot", metavar="OUT.png",
                    help="trajectory with each sensor's track, x/y/yaw against time, health strip")
     p.add_argument("--gt", metavar="GT.tum", help="reference trajectory for --plot")
@@ -106,6 +113,34 @@ def health_csv(est, n_sensors: int) -> str:
     return ",".join(names) + "\n" + "\n".join(",".join(r) for r in rows) + "\n"
 
 
+def self_cal_csv(report, n_sensors: int) -> str:
+    """Self-calibration log: one ``estimate`` row per block (status: none / used / rejected,
+    i.e. too little motion, an update, a fault), one ``event`` row per surface change, whose
+    scale column is the factor the sensor's scale changed by there."""
+    names = ["t_us", "kind", "status"]
+    for i in range(n_sensors):
+        names += [f"s{i}_scale", f"s{i}_sigma"]
+    names.append("message")
+    status = np.array(["none", "used", "rejected"])[report.status]
+    lines = [",".join(names)]
+    for k in range(report.t_us.size):
+        vals = [f"{report.scale_rel[k, i]:.5f},{report.sigma_rel[k, i]:.5f}" for i in range(n_sensors)]
+        lines.append(f"{report.t_us[k]},estimate,{status[k]}," + ",".join(vals) + ",")
+    for ev in report.events:
+        vals = ["," if i != ev.sensor else f"{1 + ev.scale_change:.5f},{ev.sigma:.5f}"
+                for i in range(n_sensors)]
+        lines.append(f"{ev.t_us},event,," + ",".join(vals) + f",{ev.message().replace(',', ';')}")
+    return "\n".join(lines) + "\n"
+
+
+def _write(path: str, text: str) -> None:
+    try:
+        with open(path, "w") as fh:
+            fh.write(text)
+    except OSError as exc:
+        raise UserError(f"{path}: cannot write: {exc.strerror or exc}") from None
+
+
 def _progress(message: str) -> None:
     """Stage messages on a terminal only (batch replay is fast; reading and fitting are the
     stages a long capture waits on); quiet when stderr is a file or a pipe."""
@@ -115,6 +150,8 @@ def _progress(message: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.self_cal_log and args.self_cal == SelfCalMode.OFF.value:
+        raise UserError("--self-cal-log needs --self-cal track or on")
     rig = load_rig(args.rig)
     _progress("reading input")
     if args.raw_csv:
@@ -124,16 +161,18 @@ def run(args: argparse.Namespace) -> int:
     if reads.n_reads == 0:
         raise UserError("no reads in the input")
     _progress(f"estimating {reads.n_reads} reads")
-    est = estimate(rig, reads, EstimatorOptions(robust=not args.no_robust))
+    est = estimate(rig, reads, EstimatorOptions(robust=not args.no_robust,
+                                                self_cal=SelfCalMode(args.self_cal)))
     _progress("writing")
     t0 = 0  # device time is kept as is: TUM t = t_us / 1e6
     write_tum(args.tum, (est.t_us - t0) * 1e-6, est.xy_mm, est.yaw_rad)
     if args.sensor_log:
-        try:
-            with open(args.sensor_log, "w") as fh:
-                fh.write(health_csv(est, rig.n_sensors))
-        except OSError as exc:
-            raise UserError(f"{args.sensor_log}: cannot write: {exc.strerror or exc}") from None
+        _write(args.sensor_log, health_csv(est, rig.n_sensors))
+    if args.self_cal_log:
+        _write(args.self_cal_log, self_cal_csv(est.self_cal, rig.n_sensors))
+    if est.self_cal is not None:
+        for ev in est.self_cal.events:
+            print(f"replay: {ev.message()}", file=sys.stderr)
     if args.plot:
         from .. import plots
         from ..tum import TumTrajectory, read_tum

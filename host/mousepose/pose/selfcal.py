@@ -306,8 +306,13 @@ class SelfCal:
         step = K @ z
         lim = self.o.max_rate_per_mm * path
         self._limited = np.abs(step[:n]) > lim
-        step[:n] = np.clip(step[:n], -lim, lim)
-        self.x += step
+        # bounded adaptation: scale the sensor's gain rows down to the step it may take; the
+        # Joseph form below is the exact covariance for the gain actually used, so a clipped
+        # step leaves the scale uncertain for the next blocks instead of falsely settled
+        f = np.ones(n)
+        f[self._limited] = lim[self._limited] / np.abs(step[:n][self._limited])
+        K *= np.r_[f, f][:, None]
+        self.x += K @ z
         ikh = np.eye(2 * n) - K @ Hf
         self.P = ikh @ self.P @ ikh.T + K @ K.T
         if ex.size >= 3:
