@@ -56,10 +56,19 @@ class SurfaceEvent:
     scale_change: float  # relative: -0.04 is 4 % fewer counts per mm than before
     sigma: float  # sd of the scale after the boundary (relative)
 
+    @property
+    def scale_changed(self) -> bool:
+        """Quality and scale both stepped (3 sd): a different surface. A quality step alone
+        (a uniform height change, a patch of another colour) leaves the scale as it was."""
+        return abs(self.scale_change) > 3 * self.sigma
+
     def message(self) -> str:
-        return (f"sensor {self.sensor} crossed onto a different surface at {self.t_us * 1e-6:.1f} s, "
-                f"scale {self.scale_change * 100:+.1f} % (+-{self.sigma * 100:.1f} %), quality "
-                f"{self.quality_before:.0f} -> {self.quality_after:.0f}")
+        t = f"{self.t_us * 1e-6:.1f} s"
+        q = f"quality {self.quality_before:.0f} -> {self.quality_after:.0f}"
+        if not self.scale_changed:
+            return f"sensor {self.sensor}: {q} at {t}, scale unchanged (+-{self.sigma * 100:.1f} %)"
+        return (f"sensor {self.sensor} crossed onto a different surface at {t}, scale "
+                f"{self.scale_change * 100:+.1f} % (+-{self.sigma * 100:.1f} %), {q}")
 
 
 @dataclass(frozen=True)
