@@ -12,7 +12,10 @@ import numpy as np
 import pytest
 
 from mousepose.cli import main
-from mousepose.pose.metrics import Alignment, evaluate
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from mousepose.pose.metrics import Alignment, estimate_time_offset, evaluate
 from mousepose.tum import read_tum, write_tum
 
 
@@ -55,7 +58,7 @@ def test_eval_json_keys(tmp_path, capsys):
     write_tum(tmp_path / "est.tum", t, xy + [0.0, 2.0], yaw)
     assert main(["eval", str(tmp_path / "est.tum"), str(tmp_path / "gt.tum"), "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert set(out) == {"ate_mm", "rpe_mm", "final_yaw_err_deg", "n"}
+    assert set(out) == {"ate_mm", "rpe_mm", "final_yaw_err_deg", "n", "t_offset_s"}
     assert out["ate_mm"] == pytest.approx(2.0, abs=1e-6) and out["n"] == 200
 
 
@@ -111,3 +114,96 @@ def test_ate_matches_evo_ape_on_a_simulated_replay(tmp_path, capsys):
         evo_rmse_m = json.loads(z.read("stats.json"))["rmse"]
     assert ours > 1.0
     assert ours == pytest.approx(evo_rmse_m * 1000.0, rel=1e-6)
+
+
+def _drive(seed=1, duration_s=12.0):
+    """A smooth random drive sampled at 100 Hz: what a TUM ground truth looks like."""
+    from mousepose import kinesim
+
+    tr = kinesim.make("random", duration_s=duration_s, seed=seed, read_period_us=10_000)
+    xy, yaw = tr.ground_truth()
+    return tr.t_us() * 1e-6, xy, yaw
+
+
+def _shifted(t, xy, yaw, shift_s, step=3, phase_s=0.004):
+    """The same motion seen ``shift_s`` late, at every ``step``-th sample, ``phase_s`` off the
+    reference's sample times: est(t) = ref(t - shift_s)."""
+    te = t[::step] + phase_s
+    q = te - shift_s
+    return te, np.column_stack([np.interp(q, t, xy[:, 0]), np.interp(q, t, xy[:, 1])]), np.interp(q, t, yaw)
+
+
+def test_t_offset_and_t_max_diff_associate_as_evo_ape_does(tmp_path, capsys):
+    t, xy, yaw = _drive()
+    te, xe, ye = _shifted(t, xy, yaw, 0.3)
+    write_tum(tmp_path / "gt.tum", t, xy, yaw)
+    write_tum(tmp_path / "est.tum", te, xe + [0.0, 1.5], ye)
+    args = ["--t-offset", "-0.3", "--t-max-diff", "0.01"]
+    assert main(["eval", str(tmp_path / "est.tum"), str(tmp_path / "gt.tum"), "--json", *args]) == 0
+    ours = json.loads(capsys.readouterr().out)
+    env = dict(os.environ, MPLBACKEND="Agg", HOME=str(tmp_path))
+    zpath = tmp_path / "ape.zip"
+    res = subprocess.run([_evo_ape(), "tum", str(tmp_path / "gt.tum"), str(tmp_path / "est.tum"),
+                          "--t_offset", "-0.3", "--t_max_diff", "0.01", "--save_results", str(zpath)],
+                         capture_output=True, text=True, env=env, timeout=120)
+    assert res.returncode == 0, res.stderr
+    with zipfile.ZipFile(zpath) as z:
+        evo_rmse_m = json.loads(z.read("stats.json"))["rmse"]
+    assert ours["ate_mm"] == pytest.approx(evo_rmse_m * 1000.0, rel=1e-6)
+    # the shift is gone; left: the 1.5 mm offset and nearest-pose matching 4 ms apart (<= 0.6 mm)
+    assert 1.5 <= ours["ate_mm"] <= 2.1
+
+
+def test_a_shifted_file_is_warned_and_auto_finds_the_offset(tmp_path, capsys):
+    t, xy, yaw = _drive()
+    te, xe, ye = _shifted(t, xy, yaw, 0.25)
+    write_tum(tmp_path / "gt.tum", t, xy, yaw)
+    write_tum(tmp_path / "est.tum", te, xe, ye)
+    files = [str(tmp_path / "est.tum"), str(tmp_path / "gt.tum")]
+    assert main(["eval", *files, "--json"]) == 0
+    cap = capsys.readouterr()
+    assert "looks shifted by -0.250 s against the reference" in cap.err
+    plain = json.loads(cap.out)["ate_mm"]
+    assert main(["eval", *files, "--json", "--t-offset", "auto"]) == 0
+    cap = capsys.readouterr()
+    auto = json.loads(cap.out)
+    assert auto["t_offset_s"] == pytest.approx(-0.25, abs=0.002) and "warning" not in cap.err
+    assert auto["ate_mm"] < plain / 20
+
+
+def test_partial_overlap_is_warned(tmp_path, capsys):
+    t, xy, yaw = _drive()
+    half = t.size // 2
+    write_tum(tmp_path / "gt.tum", t[:half], xy[:half], yaw[:half])
+    write_tum(tmp_path / "est.tum", t, xy, yaw)
+    assert main(["eval", str(tmp_path / "est.tum"), str(tmp_path / "gt.tum")]) == 0
+    assert "overlap in time over only 50% of the longer one" in capsys.readouterr().err
+
+
+@settings(max_examples=10, deadline=None)
+@given(seed=st.integers(1, 10**6), shift_s=st.floats(-1.0, 1.0))
+def test_time_offset_estimate_recovers_any_shift(seed, shift_s):
+    t, xy, yaw = _drive(seed)
+    te, xe, ye = _shifted(t, xy, yaw, shift_s)
+    assert estimate_time_offset(te, xe, ye, t, xy, yaw) == pytest.approx(-shift_s, abs=0.003)
+
+
+def test_eval_reads_the_estimate_from_a_rosbag2(tmp_path, capsys):
+    from mousepose.ros2 import bag, convert
+
+    t, xy, yaw = _drive(duration_s=4.0)
+    write_tum(tmp_path / "gt.tum", t, xy, yaw)
+    with bag.BagWriter(tmp_path / "run_bag") as w:
+        for k in range(t.size):
+            s = convert.OdomSample(stamp_ns=int(round(t[k] * 1e9)), x_m=xy[k, 0] / 1e3,
+                                   y_m=xy[k, 1] / 1e3 + 0.002, yaw_rad=float(yaw[k]), vx_mps=0.0,
+                                   wz_radps=0.0, pose_cov=np.eye(3) * 1e-6, twist_cov=np.eye(3) * 1e-6)
+            w.write("/odom", s.stamp_ns, convert.odometry(s))
+    assert main(["eval", "--bag", str(tmp_path / "run_bag"), "--topic", "/odom",
+                 str(tmp_path / "gt.tum"), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["ate_mm"] == pytest.approx(2.0, abs=1e-3) and out["n"] == t.size
+    assert main(["eval", "--bag", str(tmp_path / "run_bag"), "--topic", "/tf", str(tmp_path / "gt.tum")]) == 2
+    assert capsys.readouterr().err.strip().endswith("/tf is tf2_msgs/msg/TFMessage, not nav_msgs/msg/Odometry")
+    assert main(["eval", "--bag", str(tmp_path / "nothere"), str(tmp_path / "gt.tum")]) == 2
+    assert "not a readable rosbag2" in capsys.readouterr().err

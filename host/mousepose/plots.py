@@ -89,23 +89,48 @@ def health_strip(ax, t_s, sensor_state, flags):
     ax.legend(handles=handles, fontsize=6, ncol=len(handles), loc="upper center", bbox_to_anchor=(0.5, -0.35))
 
 
-def save_eval_figure(path, est, gt, title="", positions_mm=None, health=None):
+def error_coloured(ax, xy_mm, err_mm):
+    """The compared estimate poses coloured by their position error (evo's colour map plot)."""
+    sc = ax.scatter(xy_mm[:, 0], xy_mm[:, 1], c=err_mm, s=4, cmap="viridis", zorder=3)
+    ax.figure.colorbar(sc, ax=ax, label="position error [mm]", shrink=0.8)
+
+
+def error_vs_time(ax, t_s, err_mm):
+    ax.plot(t_s, err_mm, "C0", lw=1.0)
+    rms = float(np.sqrt(np.mean(np.asarray(err_mm) ** 2)))
+    ax.axhline(rms, color="C1", lw=1.0, ls="--", label=f"RMS (ATE) {rms:.2f} mm")
+    ax.set_ylabel("error [mm]")
+    ax.set_xlabel("t [s]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7)
+
+
+def save_eval_figure(path, est, gt, title="", positions_mm=None, health=None, error=None):
     """Trajectory + x/y/yaw against time (+ health strip) for TumTrajectory-like est and gt
-    (gt may be None); ``health`` = (sensor_state (F, N), flags (F,)) adds the health strip."""
+    (gt may be None); ``health`` = (sensor_state (F, N), flags (F,)) adds the health strip;
+    ``error`` = (t_s, err_mm, xy_mm) of the compared poses colours the trajectory by error and
+    adds an error-over-time panel."""
     plt = _plt()
-    rows = 4 if health is not None else 3
-    fig = plt.figure(figsize=(11, 6.5 if health is None else 8))
+    extra = [x for x in (health, error) if x is not None]
+    rows = 3 + len(extra)
+    fig = plt.figure(figsize=(11, 6.5 + 1.6 * len(extra)))
     gs = fig.add_gridspec(rows, 2, width_ratios=(1.1, 1.0))
     ax_traj = fig.add_subplot(gs[:3, 0])
     tracks = None
     if positions_mm is not None:
         tracks = sensor_tracks_mm(est.xy_mm, est.yaw_rad, np.asarray(positions_mm))
     trajectory(ax_traj, est.xy_mm, None if gt is None else gt.xy_mm, tracks)
+    if error is not None:
+        error_coloured(ax_traj, error[2], error[1])
     axes = [fig.add_subplot(gs[k, 1]) for k in range(3)]
     ref = None if gt is None else (gt.t_s, gt.xy_mm, gt.yaw_rad)
     pose_vs_time(axes, est.t_s, est.xy_mm, est.yaw_rad, ref)
+    row = 3
     if health is not None:
-        health_strip(fig.add_subplot(gs[3, :]), est.t_s, *health)
+        health_strip(fig.add_subplot(gs[row, :]), est.t_s, *health)
+        row += 1
+    if error is not None:
+        error_vs_time(fig.add_subplot(gs[row, :]), error[0], error[1])
     if title:
         fig.suptitle(title)
     fig.tight_layout()

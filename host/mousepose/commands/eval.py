@@ -4,45 +4,115 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
+
+import numpy as np
 
 from ..errors import UserError
-from ..pose.metrics import Alignment, MetricsError, evaluate
-from ..tum import read_tum
+from ..pose.metrics import Alignment, MetricsError, estimate_time_offset, evaluate, overlap
+from ..tum import TumTrajectory, read_tum
+
+PARTIAL_OVERLAP = 0.9  # below this fraction of common time span: warn
+SHIFT_WARN_S = 0.02  # an automatic offset estimate beyond this (and 2 sample periods): warn
 
 
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
         "eval",
-        help="compare an estimated TUM trajectory with ground truth",
+        help="compare an estimated trajectory (TUM or a rosbag2 /odom) with ground truth",
         description="ATE: RMS position error, ground truth linearly interpolated at the "
-        "estimate's timestamps, no alignment by default (mm). RPE over 100 mm of path (mm). "
-        "Final yaw error (deg).",
+        "estimate's timestamps (or, with --t-max-diff, associated by nearest timestamp as evo "
+        "does), no alignment by default (mm). RPE over 100 mm of path (mm). Final yaw error (deg).",
     )
-    p.add_argument("est", metavar="EST.tum")
-    p.add_argument("gt", metavar="GT.tum")
+    p.add_argument("files", nargs="+", metavar="EST.tum GT.tum",
+                   help="the estimate and the reference; with --bag only the reference")
+    p.add_argument("--bag", metavar="BAG", help="read the estimate from this rosbag2 directory")
+    p.add_argument("--topic", default="/odom", help="nav_msgs/Odometry topic in --bag (default /odom)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.add_argument("--plot", metavar="OUT.png", help="trajectory, x/y/yaw against time")
+    p.add_argument("--plot", metavar="OUT.png",
+                   help="trajectory coloured by error, x/y/yaw and error against time")
     p.add_argument("--align", choices=[a.value for a in Alignment], default=Alignment.NONE.value)
+    p.add_argument("--t-offset", default="0", metavar="S|auto",
+                   help="seconds added to the estimate's timestamps (evo's --t_offset); auto: "
+                   "estimated from the motion (speed and yaw rate correlation)")
+    p.add_argument("--t-max-diff", type=float, metavar="S",
+                   help="associate by nearest timestamp, pairs more than S apart dropped (evo's "
+                   "--t_max_diff) instead of interpolating the reference")
     p.add_argument("--rpe-delta-mm", type=float, default=100.0, help=argparse.SUPPRESS)
     p.set_defaults(func=run)
 
 
+def _inputs(args) -> tuple[TumTrajectory, TumTrajectory, str]:
+    want = 1 if args.bag else 2
+    if len(args.files) != want:
+        raise UserError("give EST.tum GT.tum, or --bag BAG GT.tum" if not args.bag
+                        else "with --bag give only the reference GT.tum")
+    if args.bag:
+        from ..ros2.bag import read_odometry
+
+        t, xy, yaw = read_odometry(args.bag, args.topic)
+        return TumTrajectory(t, xy, yaw), read_tum(args.files[0]), f"{args.bag}:{args.topic}"
+    return read_tum(args.files[0]), read_tum(args.files[1]), args.files[0]
+
+
+def _offset(args, est, gt) -> tuple[float, float | None]:
+    """(offset to use, automatic estimate or None)."""
+    auto = None
+    try:
+        auto = estimate_time_offset(est.t_s, est.xy_mm, est.yaw_rad, gt.t_s, gt.xy_mm, gt.yaw_rad)
+    except MetricsError as exc:
+        if args.t_offset == "auto":
+            raise UserError(f"--t-offset auto: {exc}") from None
+    if args.t_offset == "auto":
+        return auto, auto
+    try:
+        return float(args.t_offset), auto
+    except ValueError:
+        raise UserError(f"--t-offset {args.t_offset}: expected seconds or auto") from None
+
+
+def _warnings(args, name, est, gt, offset_s, auto) -> list[str]:
+    out = []
+    frac = overlap(est.t_s + offset_s, gt.t_s)
+    if frac < PARTIAL_OVERLAP:
+        out.append(f"the two trajectories overlap in time over only {frac:.0%} of the longer one")
+    period = float(np.median(np.diff(est.t_s))) if est.t_s.size > 1 else 0.0
+    if auto is not None and args.t_offset != "auto":
+        rest = auto - offset_s
+        if abs(rest) > max(SHIFT_WARN_S, 2 * period):
+            out.append(f"{name} looks shifted by {rest:+.3f} s against the reference "
+                       f"(try --t-offset {auto:.3f} or --t-offset auto)")
+    return out
+
+
 def run(args: argparse.Namespace) -> int:
-    est = read_tum(args.est)
-    gt = read_tum(args.gt)
+    if args.t_max_diff is not None and not args.t_max_diff > 0:
+        raise UserError("--t-max-diff must be a positive number of seconds")
+    est, gt, name = _inputs(args)
+    offset_s, auto = _offset(args, est, gt)
     try:
         res = evaluate(est.t_s, est.xy_mm, est.yaw_rad, gt.t_s, gt.xy_mm, gt.yaw_rad,
-                       align=Alignment(args.align), delta_mm=args.rpe_delta_mm)
+                       align=Alignment(args.align), delta_mm=args.rpe_delta_mm,
+                       t_offset_s=offset_s, t_max_diff_s=args.t_max_diff)
     except MetricsError as exc:
-        raise UserError(f"{args.est} vs {args.gt}: {exc}") from None
+        raise UserError(f"{name} vs {args.files[-1]}: {exc}") from None
+    for w in _warnings(args, name, est, gt, offset_s, auto):
+        print(f"mousepose eval: warning: {w}", file=sys.stderr)
     if args.json:
-        print(json.dumps(res.as_dict()))
+        print(json.dumps({**res.as_dict(), "t_offset_s": offset_s}))
     else:
-        print(f"ATE  {res.ate_mm:10.3f} mm   (n = {res.n}, align {args.align})")
+        print(f"ATE  {res.ate_mm:10.3f} mm   (n = {res.n}, align {args.align}, t offset {offset_s:+.3f} s)")
         print(f"RPE  {res.rpe_mm:10.3f} mm   (over {args.rpe_delta_mm:g} mm of path)")
         print(f"yaw  {res.final_yaw_err_deg:10.3f} deg  (final)")
     if args.plot:
         from .. import plots
 
-        plots.save_eval_figure(args.plot, est, gt, title=f"ATE {res.ate_mm:.2f} mm")
+        title = (f"ATE {res.ate_mm:.2f} mm, RPE {res.rpe_mm:.2f} mm / {args.rpe_delta_mm:g} mm, "
+                 f"final yaw {res.final_yaw_err_deg:+.2f} deg")
+        shifted = TumTrajectory(est.t_s + offset_s, est.xy_mm, est.yaw_rad)
+        try:
+            plots.save_eval_figure(args.plot, shifted, gt, title=title,
+                                   error=(res.t_s, res.err_mm, res.xy_mm))
+        except plots.PlotError as exc:
+            raise UserError(str(exc)) from None
     return 0

@@ -49,3 +49,41 @@ class BagWriter:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def read_odometry(path: Path | str, topic: str = "/odom"):
+    """(t_s, xy_mm, yaw_rad) of the nav_msgs/Odometry messages on ``topic`` of a rosbag2, in
+    header-stamp order (evo reads bags by header stamp too). Bad input: ``UserError``."""
+    import math
+
+    import numpy as np
+    from rosbags.rosbag2 import Reader, ReaderError
+
+    from ..errors import UserError
+
+    path = Path(path)
+    try:
+        reader = Reader(path)
+        reader.open()
+    except (ReaderError, OSError) as exc:
+        raise UserError(f"{path}: not a readable rosbag2: {exc}") from None
+    try:
+        conns = [c for c in reader.connections if c.topic == topic]
+        if not conns:
+            topics = ", ".join(sorted({c.topic for c in reader.connections})) or "none"
+            raise UserError(f"{path}: no topic {topic} (topics: {topics})")
+        if conns[0].msgtype != ROS_TYPES["/odom"]:
+            raise UserError(f"{path}: {topic} is {conns[0].msgtype}, not {ROS_TYPES['/odom']}")
+        store = typestore()
+        rows = []
+        for conn, _, raw in reader.messages(connections=conns):
+            m = store.deserialize_cdr(raw, conn.msgtype)
+            q, p = m.pose.pose.orientation, m.pose.pose.position
+            yaw = math.atan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y * q.y + q.z * q.z))
+            rows.append((m.header.stamp.sec + m.header.stamp.nanosec * 1e-9, p.x * 1e3, p.y * 1e3, yaw))
+    finally:
+        reader.close()
+    if not rows:
+        raise UserError(f"{path}: no messages on {topic}")
+    a = np.array(sorted(rows))
+    return a[:, 0], a[:, 1:3], np.unwrap(a[:, 3])
