@@ -78,3 +78,28 @@ def test_refuses_when_runs_cannot_determine_a_parameter(tmp_path, capsys):
     write_raw_csv(p, r.t_us, r.dx_counts, r.dy_counts)
     assert main(["calibrate", "--rig", "paper3", "--straight", f"{p}:500", "--out", str(tmp_path / "o.toml")]) == 2
     assert "no spin run" in capsys.readouterr().err
+
+
+def test_from_run_writes_the_tracked_scales(tmp_path, capsys):
+    from mousepose.kinesim import Fault, FaultKind, bench
+
+    rig = load_rig("paper3")
+    run = kinesim.simulate(rig, kinesim.make("random", duration_s=8.0),
+                           faults=[Fault(0, FaultKind.SURFACE, 3.0, 99.0, scale=0.96)], seed=5)
+    (tmp_path / "run").mkdir()
+    (tmp_path / "run" / "capture.bin").write_bytes(bench.synth_capture(run))
+    out = tmp_path / "tracked.toml"
+    assert main(["calibrate", "--rig", "paper3", "--from-run", str(tmp_path / "run"), "--out", str(out)]) == 0
+    assert "sensor 0 crossed onto a different surface at 3.0 s" in capsys.readouterr().out
+    got = load_rig(out)
+    assert abs(got.scale[0] - 0.96) < 0.005 and np.all(abs(got.scale[1:] - 1.0) < 0.005)
+    np.testing.assert_array_equal(got.positions_mm, rig.positions_mm)
+
+
+def test_from_run_refuses_a_run_that_never_moves(tmp_path, capsys):
+    p = tmp_path / "still.csv"
+    p.write_text("t_us,s0_dx,s0_dy,s1_dx,s1_dy,s2_dx,s2_dy\n" +
+                 "".join(f"{k * 1000},0,0,0,0,0,0\n" for k in range(200)))
+    code = main(["calibrate", "--rig", "paper3", "--from-run", str(p), "--out", str(tmp_path / "o.toml")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "never moved three sensors together" in err[0]

@@ -41,11 +41,58 @@ def add_parser(subparsers) -> None:
                    metavar="RUN.csv:LENGTH_MM")
     p.add_argument("--spin", type=_run_arg("spin"), action="append", default=[], metavar="RUN.csv:TURNS",
                    help="turns, positive counter-clockwise")
+    p.add_argument("--from-run", metavar="DIR|FILE",
+                   help="instead of known runs: any recorded run (a `mousepose run --out` "
+                   "directory, its capture.bin, or a raw CSV); writes the relative scales "
+                   "self-calibration tracked at its end (the common scale stays the nominal rig's)")
     p.add_argument("--out", required=True, metavar="RIG.toml")
     p.set_defaults(func=run)
 
 
+def _reads_of_run(path: str, n_sensors: int):
+    from pathlib import Path
+
+    from .replay import reads_from_capture
+
+    p = Path(path)
+    if p.is_dir():
+        p = p / "capture.bin"
+    if p.suffix.lower() == ".csv":
+        return read_raw_csv(p, n_sensors)
+    return reads_from_capture(p, n_sensors)
+
+
+def run_from_run(args: argparse.Namespace) -> int:
+    """The scales the self-calibration tracked over a recorded run, written into a rig file."""
+    from ..pose import EstimatorOptions, estimate
+    from ..pose.selfcal import USED
+    from ..pose.types import SelfCalMode
+
+    nominal = load_rig(args.rig)
+    reads = _reads_of_run(args.from_run, nominal.n_sensors)
+    rep = estimate(nominal, reads, EstimatorOptions(self_cal=SelfCalMode.TRACK)).self_cal
+    if not np.any(rep.status == USED):
+        raise UserError(f"{args.from_run}: the run never moved three sensors together: "
+                        "nothing to calibrate from")
+    rel, sd = rep.scale_rel[-1], rep.sigma_rel[-1]
+    rig = nominal.replace(scale=nominal.scale * rel)
+    print("sensor  scale      was        change    sd", file=sys.stdout)
+    for i in range(rig.n_sensors):
+        print(f"{i:6d}  {rig.scale[i]:.5f}  {nominal.scale[i]:.5f}  {100 * (rel[i] - 1):+7.2f} %  "
+              f"{100 * sd[i]:.2f} %", file=sys.stdout)
+    for ev in rep.events:
+        print(ev.message(), file=sys.stdout)
+    header = (f"Scales tracked by `mousepose calibrate --from-run {args.from_run}` (relative to "
+              f"{args.rig}; the common scale of all sensors is not observable and stays as it was)")
+    save_rig(rig, args.out, header=header, health=load_health(args.rig))
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
+    if args.from_run:
+        if args.straight or args.spin:
+            raise UserError("give either --from-run or --straight/--spin runs, not both")
+        return run_from_run(args)
     nominal = load_rig(args.rig)
     runs = []
     todo = args.straight + args.spin
