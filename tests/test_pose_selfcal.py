@@ -152,7 +152,9 @@ def test_live_self_cal_does_not_depend_on_chunking():
     np.testing.assert_allclose(pieces, whole, atol=1e-9)
     np.testing.assert_allclose(b.self_cal_estimates().scale_rel, a.self_cal_estimates().scale_rel)
     assert [e.message() for e in b.self_cal_events()] == [e.message() for e in a.self_cal_events()]
-    assert abs(a.self_cal_estimates().scale_rel[0] - 0.95) < 0.01
+    d = a.self_cal_estimates().as_dict()
+    assert abs(d["scale_rel"][0] - 0.95) < 0.01 and d["blocks_used"] > 0 and len(d["sigma_rel"]) == 3
+    assert LiveEstimator(rig).self_cal_estimates() is None  # off: nothing to report
 
 
 # ---- properties on exact data (no noise, no quantisation) ----

@@ -21,9 +21,10 @@ least ``min_travel_mm``): a sensor that did not move is never changed.
 What cannot be observed. Scaling all sensors alike scales the twist and fits as well: the
 common scale is invisible to redundancy. The update is projected onto zero-mean changes of
 the excited sensors, and the common level is pinned by the estimates near their median (held
-at the rig file's value, ``lam`` = 0; see ``anchor``): a surface or height change that reaches one sensor at a time
-is attributed to that sensor; one that changes every sensor alike (a uniform ride-height
-change) stays in the rig file's calibration and must be calibrated (``mousepose calibrate``).
+at the rig file's value, ``lam`` = 0; see ``nearest_median``): a surface or height change that
+reaches one sensor at a time is attributed to that sensor; one that changes every sensor alike
+(a uniform ride-height change) stays in the rig file's calibration and must be calibrated
+(``mousepose calibrate``).
 
 Faults and drift. A block whose innovation fails a chi-square test at ``gate_sigma`` is a
 fault (frozen, slipping: the estimator's fault detection excludes it) and does not update the
@@ -32,6 +33,11 @@ scales; slow drift passes the test and is tracked. The change per block is bound
 against a slow reference) marks a surface boundary: the sensor's scale variance is raised by
 ``surface_sigma**2`` so the filter may follow a scale step there, and once the estimate has
 settled a ``SurfaceEvent`` reports the boundary's time and the scale change.
+
+Use. The pose uses an estimate only where it is significant (``apply_sigma``): on a calibrated
+rig the estimates are noise and using them would cost accuracy. The live path applies the
+state after the blocks before each read (causal); the batch path (``apply_batch``) smooths over
+the whole run first (Rauch-Tung-Striebel), so a drift is corrected from its start.
 """
 
 from __future__ import annotations
@@ -80,6 +86,12 @@ class SelfCalEstimate:
     sigma_rel: np.ndarray  # (N,) sd of each, relative to the others (the observable part)
     blocks_used: int
     blocks_rejected: int  # innovation test failed: a fault, not drift
+
+    def as_dict(self) -> dict:
+        """Plain values (a live view, /diagnostics key-values, JSON)."""
+        return {"t_us": int(self.t_us), "scale_rel": [float(v) for v in self.scale_rel],
+                "sigma_rel": [float(v) for v in self.sigma_rel],
+                "blocks_used": int(self.blocks_used), "blocks_rejected": int(self.blocks_rejected)}
 
 
 @dataclass
@@ -141,7 +153,7 @@ class SelfCal:
 
     def feed(self, u_mm: np.ndarray, avail: np.ndarray, quality, t_us: np.ndarray) -> np.ndarray:
         """Reads (F, N, 2) body mm, (F, N) bool, (F, N) or None, (F,): returns (F, N) the log
-        scale in force at each read (the state after the blocks completed before it)."""
+        scale applied at each read (``applied()`` after the blocks completed before it)."""
         F = u_mm.shape[0]
         out = np.empty((F, self.rig.n_sensors))
         B = self.o.block_reads
@@ -277,6 +289,14 @@ class SelfCal:
         return np.sqrt(var)
 
     def _update(self, U, u_rows, sensors, path) -> int:
+        meas = self._measurement(U, u_rows, sensors)
+        if meas is None:
+            return NO_UPDATE
+        return self._kalman(*meas, path)
+
+    def _measurement(self, U, u_rows, sensors):
+        """The block's residual with the twist eliminated: (z, H, excited sensor indices), or
+        None when fewer than two sensors moved (nothing relative to observe)."""
         idx = np.flatnonzero(sensors)
         sd = self._whitening_sd(U, u_rows, sensors)
         pos = self.rig.positions_mm[idx] - self.rig.positions_mm[idx].mean(axis=0)
@@ -291,22 +311,23 @@ class SelfCal:
         Uw = (U[idx] / sd[:, None]).reshape(-1)
         excited = np.linalg.norm(U[idx], axis=1) >= self.o.min_travel_mm
         if excited.sum() < 2:
-            return NO_UPDATE
+            return None
         ex = idx[excited]
         A = np.zeros((2 * m, ex.size))
         for c, j in enumerate(np.flatnonzero(excited)):
             A[2 * j:2 * j + 2, c] = Uw[2 * j:2 * j + 2]
         A = A @ (np.eye(ex.size) - 1.0 / ex.size)  # zero-mean changes: the common scale is not seen
-        z = Q.T @ Uw
-        H = Q.T @ A
+        return Q.T @ Uw, Q.T @ A, ex
+
+    def _kalman(self, z, H, ex, path) -> int:
+        """Innovation test, rate-bounded update of the excited sensors, common level re-pinned."""
         n = self.rig.n_sensors
         cols = np.r_[ex, n + ex]  # the excited sensors' scales and rates
         Hf = np.zeros((H.shape[0], 2 * n))
         Hf[:, ex] = H
         Pe = self.P[np.ix_(cols, cols)]
         He = Hf[:, cols]
-        S = He @ Pe @ He.T + np.eye(H.shape[0])
-        Sinv = np.linalg.inv(S)
+        Sinv = np.linalg.inv(He @ Pe @ He.T + np.eye(H.shape[0]))
         if float(z @ Sinv @ z) > chi2_gate(H.shape[0], self.o.gate_sigma):
             self.rejected += 1
             return REJECTED
