@@ -121,7 +121,9 @@ def nearest_median(lam: np.ndarray) -> np.ndarray:
     mean is the common level to remove. A plain median of three would pick the larger of two
     noisy unchanged sensors and bias the changed one by about half their noise."""
     keep = lam.size - (lam.size - 1) // 2
-    return np.argsort(np.abs(lam - np.median(lam)), kind="stable")[:keep]
+    srt = np.sort(lam)
+    med = 0.5 * (srt[(lam.size - 1) // 2] + srt[lam.size // 2])  # np.median, without its overhead
+    return np.argsort(np.abs(lam - med), kind="stable")[:keep]
 
 
 class SelfCal:
@@ -144,6 +146,8 @@ class SelfCal:
         self._pending: dict[int, dict] = {}
         self._new_events: list[SurfaceEvent] = []
         self.used = self.rejected = 0
+        self._pi = np.eye(n) - 1.0 / n  # projector onto the observable (zero-mean) part
+        self._applied = np.zeros(n)  # applied() after the last block (feed's hot loop)
         self.t_us = 0
         self.log_t: list[int] = []
         self.log_lam: list[np.ndarray] = []
@@ -161,7 +165,7 @@ class SelfCal:
         while i < F:
             take = min(B - self._buf_n, F - i)
             sl = slice(i, i + take)
-            out[sl] = self.applied()
+            out[sl] = self._applied
             self._buf.append((u_mm[sl], avail[sl], None if quality is None else quality[sl], t_us[sl]))
             self._buf_n += take
             i += take
@@ -213,7 +217,7 @@ class SelfCal:
     def _sd(self) -> np.ndarray:
         # the observable part: the variance of each scale relative to the others' mean
         n = self.rig.n_sensors
-        pi = np.eye(n) - 1.0 / n
+        pi = self._pi
         return np.sqrt(np.clip(np.diagonal(pi @ self.P[:n, :n] @ pi), 0.0, None))
 
     def _transition(self, path_mm: np.ndarray) -> np.ndarray:
@@ -237,7 +241,9 @@ class SelfCal:
         path = np.zeros(n)
         enough = sensors.sum() >= 3 and rows.any()
         if enough:
-            path[sensors] = np.linalg.norm(u[rows][:, sensors], axis=2).sum(axis=0)
+            u_rows = u[rows]
+            mag = np.sqrt(np.sum(u_rows[:, sensors] ** 2, axis=2))  # (rows, n) mm per read
+            path[sensors] = mag.sum(axis=0)
         self._predict(path)
         if enough and quality is not None:
             self._quality(quality, avail, t_us, sensors)
@@ -246,8 +252,8 @@ class SelfCal:
             self._history["P_p"].append(self.P.copy())
             self._history["path"].append(path)
         if enough:
-            U = u[rows].sum(axis=0) * np.exp(-self.lam)[:, None]
-            status = self._update(U, u[rows], sensors, path)
+            U = u_rows.sum(axis=0) * np.exp(-self.lam)[:, None]
+            status = self._update(U, mag, sensors, path)
         if self._history is not None:
             self._history["x_f"].append(self.x.copy())
             self._history["P_f"].append(self.P.copy())
@@ -256,6 +262,7 @@ class SelfCal:
         self.log_lam.append(self.lam.copy())
         self.log_sd.append(self._sd())
         self.log_status.append(status)
+        self._applied = self.applied()
 
     def smoothed(self) -> tuple[np.ndarray, np.ndarray]:
         """Batch only (``history=True``): per block, the log scales and their relative sd given
@@ -278,27 +285,27 @@ class SelfCal:
         sd = np.sqrt(np.clip(np.array([np.diagonal(pi @ P[:n, :n] @ pi) for P in Ps]), 0.0, None))
         return lam, sd
 
-    def _whitening_sd(self, U, u_rows, sensors):
-        """(n,) sd in mm of each block sum per axis, from the estimator's noise model."""
+    def _whitening_sd(self, U, mag, sensors):
+        """(n,) sd in mm of each block sum per axis, from the estimator's noise model;
+        ``mag`` (rows, n): each read's motion of the block's sensors, mm."""
         quant, jitter, rel = self._noise
         k = self.rig.counts_per_mm[sensors]
-        mag = np.linalg.norm(u_rows[:, sensors], axis=2)  # (rows, n) mm
         moving = np.count_nonzero(mag > 0, axis=0)
         var_counts = quant**2 + moving * jitter**2 + rel**2 * np.sum((mag * k) ** 2, axis=0)
         var = var_counts / k**2 + (self.o.model_rel_sigma * np.linalg.norm(U[sensors], axis=1)) ** 2
         return np.sqrt(var)
 
-    def _update(self, U, u_rows, sensors, path) -> int:
-        meas = self._measurement(U, u_rows, sensors)
+    def _update(self, U, mag, sensors, path) -> int:
+        meas = self._measurement(U, mag, sensors)
         if meas is None:
             return NO_UPDATE
         return self._kalman(*meas, path)
 
-    def _measurement(self, U, u_rows, sensors):
+    def _measurement(self, U, mag, sensors):
         """The block's residual with the twist eliminated: (z, H, excited sensor indices), or
         None when fewer than two sensors moved (nothing relative to observe)."""
         idx = np.flatnonzero(sensors)
-        sd = self._whitening_sd(U, u_rows, sensors)
+        sd = self._whitening_sd(U, mag, sensors)
         pos = self.rig.positions_mm[idx] - self.rig.positions_mm[idx].mean(axis=0)
         m = len(idx)
         M = np.zeros((2 * m, 3))
@@ -353,21 +360,23 @@ class SelfCal:
         return USED
 
     def _quality(self, quality, avail, t_us, sensors) -> None:
-        for i in np.flatnonzero(sensors):
+        """Block mean IMAGE_QUALITY per sensor against a slow reference; a step opens the
+        sensor's scale (``surface_sigma``) and starts a pending surface event."""
+        qmean = np.sum(np.where(avail, quality, 0.0), axis=0) / np.maximum(avail.sum(axis=0), 1)
+        ref = self._q_ref
+        first = sensors & np.isnan(ref)
+        ref[first] = qmean[first]
+        calm = sensors & ~first & (np.abs(qmean - ref) <= self.o.quality_step)
+        ref[calm] += (qmean[calm] - ref[calm]) / self.o.quality_tau_blocks
+        for i in np.flatnonzero(sensors & ~first & ~calm):  # a step: a surface boundary
             q = np.asarray(quality[avail[:, i], i], float)
-            qm = float(q.mean())
-            if np.isnan(self._q_ref[i]):
-                self._q_ref[i] = qm
-                continue
-            if abs(qm - self._q_ref[i]) > self.o.quality_step:
-                far = np.flatnonzero(np.abs(q - self._q_ref[i]) > self.o.quality_step / 2)
-                t0 = int(t_us[avail[:, i]][far[0]]) if far.size else int(t_us[0])
-                self.P[i, i] += self.o.surface_sigma**2
-                self._pending[i] = dict(t_us=t0, q0=float(self._q_ref[i]), q1=qm,
-                                        lam0=float(self.lam[i]), path=0.0)
-                self._q_ref[i] = qm
-            else:
-                self._q_ref[i] += (qm - self._q_ref[i]) / self.o.quality_tau_blocks
+            qm = float(qmean[i])
+            far = np.flatnonzero(np.abs(q - ref[i]) > self.o.quality_step / 2)
+            t0 = int(t_us[avail[:, i]][far[0]]) if far.size else int(t_us[0])
+            self.P[i, i] += self.o.surface_sigma**2
+            self._pending[i] = dict(t_us=t0, q0=float(ref[i]), q1=qm, lam0=float(self.lam[i]),
+                                    path=0.0)
+            ref[i] = qm
 
     def _settle(self, path) -> None:
         """A pending surface event is reported once the sensor's scale is known again (sd back
