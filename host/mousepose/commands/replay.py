@@ -7,11 +7,12 @@ import sys
 
 from ..io.capture import read_capture_reads
 from ..errors import UserError
-from ..io.sensorlog import health_csv
-from ..pose import EstimatorOptions, estimate
 from ..io.rawcsv import read_raw_csv
 from ..io.rigfile import load_rig
+from ..io.sensorlog import health_csv, self_cal_csv
 from ..io.tum import write_tum
+from ..pose import EstimatorOptions, estimate
+from ..pose.types import SelfCalMode
 
 
 def add_parser(subparsers) -> None:
@@ -28,10 +29,24 @@ def add_parser(subparsers) -> None:
     p.add_argument("--tum", required=True, metavar="OUT.tum", help="estimated trajectory")
     p.add_argument("--sensor-log", metavar="OUT.csv", help="per-row sensor health")
     p.add_argument("--no-robust", action="store_true", help="no fault detection/exclusion")
+    p.add_argument("--self-cal", choices=[m.value for m in SelfCalMode], default=SelfCalMode.ON.value,
+                   help="online relative-scale calibration from the sensors' redundancy: off = the "
+                   "rig file's scales, track = estimate and report only, on = estimate and use "
+                   "where significant (default; see mousepose/pose/README.md for the figures)")
+    p.add_argument("--self-cal-log", metavar="OUT.csv",
+                   help="per block: each sensor's relative scale and its sd; surface events")
     p.add_argument("--plot", metavar="OUT.png",
                    help="trajectory with each sensor's track, x/y/yaw against time, health strip")
     p.add_argument("--gt", metavar="GT.tum", help="reference trajectory for --plot")
     p.set_defaults(func=run)
+
+
+def _write(path: str, text: str) -> None:
+    try:
+        with open(path, "w") as fh:
+            fh.write(text)
+    except OSError as exc:
+        raise UserError(f"{path}: cannot write: {exc.strerror or exc}") from None
 
 
 def _progress(message: str) -> None:
@@ -43,6 +58,8 @@ def _progress(message: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.self_cal_log and args.self_cal == SelfCalMode.OFF.value:
+        raise UserError("--self-cal-log needs --self-cal track or on")
     rig = load_rig(args.rig)
     _progress("reading input")
     if args.raw_csv:
@@ -52,16 +69,18 @@ def run(args: argparse.Namespace) -> int:
     if reads.n_reads == 0:
         raise UserError("no reads in the input")
     _progress(f"estimating {reads.n_reads} reads")
-    est = estimate(rig, reads, EstimatorOptions(robust=not args.no_robust))
+    est = estimate(rig, reads, EstimatorOptions(robust=not args.no_robust,
+                                                self_cal=SelfCalMode(args.self_cal)))
     _progress("writing")
     t0 = 0  # device time is kept as is: TUM t = t_us / 1e6
     write_tum(args.tum, (est.t_us - t0) * 1e-6, est.xy_mm, est.yaw_rad)
     if args.sensor_log:
-        try:
-            with open(args.sensor_log, "w") as fh:
-                fh.write(health_csv(est, rig.n_sensors))
-        except OSError as exc:
-            raise UserError(f"{args.sensor_log}: cannot write: {exc.strerror or exc}") from None
+        _write(args.sensor_log, health_csv(est, rig.n_sensors))
+    if args.self_cal_log:
+        _write(args.self_cal_log, self_cal_csv(est.self_cal, rig.n_sensors))
+    if est.self_cal is not None:
+        for ev in est.self_cal.events:
+            print(f"replay: {ev.message()}", file=sys.stderr)
     if args.plot:
         from ..io import plots
         from ..io.tum import TumTrajectory, read_tum

@@ -70,6 +70,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     for key, text in HEALTH_OPTIONS.items():
         p.add_argument("--" + key.replace("_", "-"), type=HEALTH_KEYS[key][0],
                        help=f"{text} (default {getattr(d, key):g})")
+    p.add_argument("--self-cal", choices=["off", "track", "on"], default="on",
+                   help="each sensor's relative scale tracked from the sensors' redundancy: off = "
+                        "the rig file's scales, track = estimate and report (/diagnostics, log), "
+                        "on = and use where significant (default; figures in pose/README.md)")
     p.add_argument("--quiet", action="store_true", help="no periodic status lines")
     p.set_defaults(func=run)
 
@@ -100,7 +104,7 @@ def options_from_args(args: argparse.Namespace) -> RunOptions:
         bag=pick(args.bag, "bag"), ros2=args.ros2, dds_network=args.dds_network,
         domain_id=ros.get("domain_id"), publish_hz=ros.get("publish_rate", DEFAULT_PUBLISH_HZ),
         names=names, tf=ros.get("tf", True), stamp=ros.get("stamp", "host"),
-        foxglove_port=args.foxglove_port,
+        foxglove_port=args.foxglove_port, self_cal=args.self_cal,
         duration_s=args.duration,
         max_frames=args.frames, reconnect=not args.no_reconnect, thresholds=thresholds)
 

@@ -26,7 +26,8 @@ import numpy as np
 
 from ..device.link import DeviceLink, LinkLost
 from ..io.capture import CaptureWriter
-from ..pose import FrameFlag, SensorState
+from ..pose import EstimatorOptions, FrameFlag, SensorState
+from ..pose.types import SelfCalMode
 from ..pose.live import LiveEstimator, LiveStep
 from ..protocol import MsgType, SampleReads, Status
 from .clock import DeviceClock
@@ -72,7 +73,7 @@ class Daemon:
         self.n = opts.rig.n_sensors
         self.stats = RunStats()
         self.reads = SampleReads(self.n)
-        self.estimator = LiveEstimator(opts.rig)
+        self.estimator = LiveEstimator(opts.rig, EstimatorOptions(self_cal=SelfCalMode(opts.self_cal)))
         self.health = HealthMonitor(self.n, opts.thresholds)
         self.timeline = SessionTimeline()
         self.clock = DeviceClock()
@@ -260,6 +261,8 @@ class Daemon:
         for tr in trs:
             self.stats.transitions.append(tr)
             self.log(f"health: {tr}")
+        for ev in self.estimator.self_cal_events():
+            self.log(f"self-calibration: {ev.message()}")
         for j in np.flatnonzero(est.flags & FrameFlag.GAP_BRIDGED):
             self.log(f"gap bridged at t={session_us[j] * 1e-6:.3f} s: frames lost, their motion "
                      "kept (cumulative counts), twist over the gap not constant")
@@ -294,7 +297,11 @@ class Daemon:
         s = self.stats
         recent = (s.crc_errors, s.frames_lost) != self._diag_seen
         self._diag_seen = (s.crc_errors, s.frames_lost)
-        return {"port": self.opts.port, "frame_rate_hz": f"{s.rate_hz():.1f}",
+        cal = self.estimator.self_cal_estimates()
+        scales = {} if cal is None else {
+            f"scale_s{i}": f"{v:.5f} +- {sd:.5f}" for i, (v, sd) in
+            enumerate(zip(cal.scale_rel, cal.sigma_rel))}
+        return {"port": self.opts.port, "frame_rate_hz": f"{s.rate_hz():.1f}", **scales,
                 "frames": s.frames, "crc_errors": s.crc_errors, "other_errors": s.other_errors,
                 "frames_lost": s.frames_lost, "gaps_bridged": s.gaps_bridged,
                 "reconnects": s.reconnects, "reboots": s.reboots, "recent_trouble": recent}

@@ -37,3 +37,4 @@ class RunOptions:
     tf: bool = True               # publish /tf odom -> base_link (off: an EKF publishes it)
     stamp: str = "host"           # message stamps: "host" (mapped device time) or "device"
     foxglove_port: int | None = None   # live view on ws://127.0.0.1:PORT (None: off)
+    self_cal: str = "on"          # per-sensor relative scale from redundancy: off | track | on

@@ -1,5 +1,6 @@
-"""The sensor log of `mousepose replay --sensor-log`: per read, the frame flags by name, the
-sensors used, and each sensor's state and residual, as CSV."""
+"""The logs of `mousepose replay`: the sensor log (``--sensor-log``: per read, the frame flags
+by name, the sensors used, each sensor's state and residual) and the self-calibration log
+(``--self-cal-log``), as CSV."""
 
 from __future__ import annotations
 
@@ -30,3 +31,23 @@ def health_csv(est: Estimate, n_sensors: int) -> str:
     cols += [np.char.mod("%.3g", sd[:, k]) for k in range(3)]
     rows = np.column_stack(cols)
     return ",".join(names) + "\n" + "\n".join(",".join(r) for r in rows) + "\n"
+
+
+def self_cal_csv(report, n_sensors: int) -> str:
+    """Self-calibration log: one ``estimate`` row per block (status: none / used / rejected,
+    i.e. too little motion, an update, a fault), one ``event`` row per surface change, whose
+    scale column is the factor the sensor's scale changed by there."""
+    names = ["t_us", "kind", "status"]
+    for i in range(n_sensors):
+        names += [f"s{i}_scale", f"s{i}_sigma"]
+    names.append("message")
+    status = np.array(["none", "used", "rejected"])[report.status]
+    lines = [",".join(names)]
+    for k in range(report.t_us.size):
+        vals = [f"{report.scale_rel[k, i]:.5f},{report.sigma_rel[k, i]:.5f}" for i in range(n_sensors)]
+        lines.append(f"{report.t_us[k]},estimate,{status[k]}," + ",".join(vals) + ",")
+    for ev in report.events:
+        vals = ["," if i != ev.sensor else f"{1 + ev.scale_change:.5f},{ev.sigma:.5f}"
+                for i in range(n_sensors)]
+        lines.append(f"{ev.t_us},event,," + ",".join(vals) + f",{ev.message().replace(',', ';')}")
+    return "\n".join(lines) + "\n"
