@@ -1,30 +1,33 @@
-"""``mousepose replay``: a raw CSV log or a binary capture -> TUM trajectory (+ sensor health)."""
+"""``mousepose replay``: a recording (run folder, capture or raw CSV) -> TUM trajectory (+ sensor health)."""
 
 from __future__ import annotations
 
 import argparse
 import sys
 
-from ..io.capture import read_capture_reads
 from ..errors import UserError
+from ..io.raw import read_recording
+from ..io.rigfile import load_rig
 from ..io.sensorlog import health_csv
 from ..pose import EstimatorOptions, estimate
-from ..io.rawcsv import read_raw_csv
-from ..io.rigfile import load_rig
 from ..io.tum import write_tum
 
 
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
         "replay",
-        help="pose from a raw CSV log or a binary capture, written as TUM",
+        help="pose from a recording (run folder, capture or raw CSV), written as TUM",
         description="Replay recorded reads through the estimator: one TUM row per input "
         "row/frame (t x y z qx qy qz qw; seconds, metres, yaw-only quaternion).",
     )
     p.add_argument("--rig", required=True, metavar="RIG.toml", help="rig file (or a built-in name: paper3, rect4, ring8)")
     src = p.add_mutually_exclusive_group(required=True)
-    src.add_argument("--raw-csv", metavar="IN.csv", help="raw CSV log (t_us,s0_dx,s0_dy,s0_ok,...)")
-    src.add_argument("--capture", metavar="IN.bin", help="binary capture: the byte stream as received")
+    src.add_argument("--raw", dest="raw", metavar="IN",
+                     help="a recording: a run folder (`mousepose run --out DIR`), its capture.bin, "
+                          "or a raw CSV log; which one is read from the content")
+    # the older names: the same reader, whatever the file is
+    src.add_argument("--raw-csv", dest="raw", metavar="IN.csv", help="same as --raw")
+    src.add_argument("--capture", dest="raw", metavar="IN.bin", help="same as --raw")
     p.add_argument("--tum", required=True, metavar="OUT.tum", help="estimated trajectory")
     p.add_argument("--sensor-log", metavar="OUT.csv", help="per-row sensor health")
     p.add_argument("--no-robust", action="store_true", help="no fault detection/exclusion")
@@ -45,10 +48,7 @@ def _progress(message: str) -> None:
 def run(args: argparse.Namespace) -> int:
     rig = load_rig(args.rig)
     _progress("reading input")
-    if args.raw_csv:
-        reads = read_raw_csv(args.raw_csv, rig.n_sensors)
-    else:
-        reads = read_capture_reads(args.capture, rig.n_sensors)
+    reads = read_recording(args.raw, rig.n_sensors)
     if reads.n_reads == 0:
         raise UserError("no reads in the input")
     _progress(f"estimating {reads.n_reads} reads")

@@ -70,12 +70,18 @@ def open_capture(path: Path | str):
 def read_capture_reads(path: Path | str, n_sensors: int):
     """A capture file -> ``Reads`` of its SAMPLE frames for ``n_sensors`` (protocol.samples);
     a capture with no such frames is a UserError saying what it has instead."""
-    from ..protocol import decode_samples, reads_from_batch
-
     with open_capture(path) as fh:
         data = fh.read()
+    return capture_reads(data, path, n_sensors)
+
+
+def capture_reads(data: bytes, path, n_sensors: int | None):
+    """The bytes of a capture -> ``Reads`` (``n_sensors`` None: that of its first SAMPLE)."""
+    from ..protocol import decode_samples, reads_from_batch
+
     batch = decode_samples(data, n_sensors)
     if len(batch) == 0:
         extra = f" ({batch.frames_other_n} SAMPLEs with another sensor count)" if batch.frames_other_n else ""
-        raise UserError(f"{path}: no SAMPLE frames for {n_sensors} sensors{extra}")
+        want = f" for {n_sensors} sensors" if n_sensors is not None else ""
+        raise UserError(f"{path}: no SAMPLE frames{want}{extra}")
     return reads_from_batch(batch)

@@ -59,10 +59,15 @@ def read_raw_csv(path, n_sensors: int | None = None) -> Reads:
     """Read a raw CSV log into ``Reads``; ``n_sensors`` (the rig's) is checked when given."""
     try:
         with open(path, "r", newline="") as fh:
-            header = fh.readline()
-            body = fh.read()
+            text = fh.read()
     except (OSError, UnicodeDecodeError) as exc:
         raise RawCsvError(f"{path}: cannot read: {getattr(exc, 'strerror', None) or exc}") from None
+    return parse_raw_csv(text, path, n_sensors)
+
+
+def parse_raw_csv(text: str, path, n_sensors: int | None = None) -> Reads:
+    """The text of a raw CSV log -> ``Reads``; ``path`` names it in errors."""
+    header, _, body = text.partition("\n")
     names = [h.strip() for h in header.strip().split(",")]
     if not names or names[0] != "t_us":
         raise RawCsvError(f"{path}: the header must start with t_us (got {header.strip()[:40]!r})")
