@@ -9,9 +9,9 @@ import sys
 import numpy as np
 
 from ..errors import UserError
-from ..pose.calibration import CalibrationError, Run, calibrate
-from ..io.rawcsv import read_raw_csv
+from ..io.raw import read_recording
 from ..io.rigfile import load_health, load_rig, save_rig
+from ..pose.calibration import CalibrationError, Run, calibrate_checked
 
 
 def _run_arg(kind: str):
@@ -19,7 +19,7 @@ def _run_arg(kind: str):
         path, sep, amount = text.rpartition(":")
         if not sep or not path:
             unit = "LENGTH_MM" if kind == "straight" else "TURNS"
-            raise argparse.ArgumentTypeError(f"expected RUN.csv:{unit}, got {text!r}")
+            raise argparse.ArgumentTypeError(f"expected RUN:{unit}, got {text!r}")
         try:
             value = float(amount)
         except ValueError:
@@ -34,12 +34,14 @@ def add_parser(subparsers) -> None:
         "calibrate",
         help="estimate each sensor's scale, mount angle and position from known runs",
         description="Least squares over all runs: pushes of known length along body x "
-        "(--straight) and in-place spins of known angle about the base origin (--spin).",
+        "(--straight) and in-place spins of known angle about the base origin (--spin). A RUN is "
+        "a run folder (`mousepose run --out DIR`), its capture.bin, or a raw CSV log. Runs that "
+        "contradict their flag, the nominal rig's flip_y or each other are refused: no rig written.",
     )
     p.add_argument("--rig", required=True, metavar="NOMINAL.toml", help="nominal rig (cpi, flips)")
     p.add_argument("--straight", type=_run_arg("straight"), action="append", default=[],
-                   metavar="RUN.csv:LENGTH_MM")
-    p.add_argument("--spin", type=_run_arg("spin"), action="append", default=[], metavar="RUN.csv:TURNS",
+                   metavar="RUN:LENGTH_MM")
+    p.add_argument("--spin", type=_run_arg("spin"), action="append", default=[], metavar="RUN:TURNS",
                    help="turns, positive counter-clockwise")
     p.add_argument("--out", required=True, metavar="RIG.toml")
     p.set_defaults(func=run)
@@ -53,15 +55,17 @@ def run(args: argparse.Namespace) -> int:
         if sys.stderr.isatty():
             sys.stderr.write(f"\rcalibrate: reading run {k + 1}/{len(todo)}  ")
             sys.stderr.flush()
-        reads = read_raw_csv(path, nominal.n_sensors)
+        reads = read_recording(path, nominal.n_sensors)
         amount = value if kind == "straight" else 2 * math.pi * value
         runs.append(Run(kind, amount, reads.dx_counts, reads.dy_counts, reads.ok, label=f"{path}"))
     if sys.stderr.isatty():
         sys.stderr.write("\r" + " " * 40 + "\r")
     try:
-        cal = calibrate(nominal, runs)
+        cal, warnings = calibrate_checked(nominal, runs)
     except CalibrationError as exc:
         raise UserError(str(exc)) from None
+    for w in warnings:
+        print(f"mousepose calibrate: warning: {w}", file=sys.stderr)
     rig = cal.rig
     out = sys.stdout
     print("sensor  scale      angle_deg   x_mm      y_mm     max resid (counts, %)", file=out)

@@ -12,6 +12,11 @@ complex least squares over all runs; then ``scale = |z| 25.4 / cpi``, ``angle = 
 ``p = w / z``. Residuals are reported per sensor and run. At least one straight run is needed
 for scale and angle, and one spin run for the positions; samples flagged not-ok make a run
 unusable for that sensor.
+
+``check_runs`` and ``check_flips`` are the sanity checks a user's runs get before a rig is
+written (``calibrate_checked`` does all three): they use the nominal rig's geometry, which
+``calibrate`` itself ignores, to catch runs given as the wrong kind, spin signs and pushes
+the wrong way, ``flip_y`` values the data contradict, and run sets without redundancy.
 """
 
 from __future__ import annotations
@@ -21,7 +26,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .rig import MM_PER_INCH, Rig
+from .rig import MM_PER_INCH, Rig, counts_to_body_mm
+from .se2 import wrap_angle
 
 
 class CalibrationError(ValueError):
@@ -63,9 +69,9 @@ def calibrate(nominal: Rig, runs: list[Run]) -> Calibration:
     straights = [r for r in runs if r.kind == "straight"]
     spins = [r for r in runs if r.kind == "spin"]
     if not straights:
-        raise CalibrationError("no straight run: scale and mount angle cannot be determined (give --straight RUN.csv:LENGTH_MM)")
+        raise CalibrationError("no straight run: scale and mount angle cannot be determined (give --straight RUN:LENGTH_MM)")
     if not spins:
-        raise CalibrationError("no spin run: sensor positions cannot be determined (give --spin RUN.csv:TURNS)")
+        raise CalibrationError("no spin run: sensor positions cannot be determined (give --spin RUN:TURNS)")
     for r in runs:
         if not (math.isfinite(r.amount) and r.amount != 0):
             raise CalibrationError(f"run {r.label or r.kind}: its length/angle must be non-zero")
@@ -108,3 +114,161 @@ def calibrate(nominal: Rig, runs: list[Run]) -> Calibration:
         rel[k] = np.where(us, e / np.maximum(np.abs(v), 1.0), np.nan)
     return Calibration(rig=rig, residual_counts=res, residual_rel=rel,
                        labels=tuple(r.label or r.kind for r in runs))
+
+
+# A run is of the kind its flag says when that kind of motion dominates by this factor.
+KIND_DOMINANCE = 2.0
+# A stated length or angle this far from what the nominal rig makes of the counts is flagged.
+AMOUNT_RATIO_WARN = 1.25
+# A sensor's calibrated mount "matches" the nominal within these (scaled errors below 1).
+FLIP_ANGLE_TOL_RAD = math.radians(10.0)
+FLIP_POSITION_TOL_MM = 10.0
+
+
+@dataclass(frozen=True)
+class NetMotion:
+    """What the nominal rig makes of a run's total counts: one rigid motion of the body."""
+
+    translation_mm: np.ndarray  # (2,) body x, y
+    rotation_rad: float
+    reach_mm: float  # rms distance of the sensors used from the base origin (>= 1)
+
+
+def _fit_net(u: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, float, float]:
+    """u_i = t + theta J p_i by least squares: (t, theta, rms residual)."""
+    n = len(p)
+    a = np.zeros((2 * n, 3))
+    a[0::2, 0] = 1.0
+    a[1::2, 1] = 1.0
+    a[0::2, 2] = -p[:, 1]
+    a[1::2, 2] = p[:, 0]
+    sol, *_ = np.linalg.lstsq(a, u.reshape(-1), rcond=None)
+    res = a @ sol - u.reshape(-1)
+    return sol[:2], float(sol[2]), float(np.sqrt(np.mean(res**2)))
+
+
+def net_motion(nominal: Rig, run: Run) -> NetMotion | None:
+    """The body motion over ``run`` as the nominal rig sees it; None with fewer than two
+    usable sensors. With three or more, the best fit that leaves one sensor out is taken
+    when it fits better, so one sensor with a wrong nominal mount does not decide the kind."""
+    ok = np.ones(np.shape(run.dx_counts), bool) if run.ok is None else np.asarray(run.ok, bool)
+    use = np.flatnonzero(ok.all(axis=0))
+    if len(use) < 2:
+        return None
+    dx = np.asarray(run.dx_counts, float).sum(axis=0)
+    dy = np.asarray(run.dy_counts, float).sum(axis=0)
+    u = counts_to_body_mm(nominal, dx[None], dy[None])[0]
+    p = nominal.positions_mm
+    subsets = [use] + ([np.delete(use, k) for k in range(len(use))] if len(use) >= 3 else [])
+    best = None
+    for sub in subsets:
+        t, th, res = _fit_net(u[sub], p[sub])
+        if best is None or res < 0.5 * best[2]:
+            best = (t, th, res, sub)
+    t, th, _, sub = best
+    reach = float(max(1.0, np.sqrt(np.mean(np.sum(p[sub] ** 2, axis=1)))))
+    return NetMotion(translation_mm=t, rotation_rad=th, reach_mm=reach)
+
+
+def _turns(rad: float) -> str:
+    return f"{rad / (2 * math.pi):+.2f} turns"
+
+
+def check_runs(nominal: Rig, runs: list[Run]) -> list[str]:
+    """Each run against its stated kind and amount (via the nominal rig); raises
+    ``CalibrationError`` on a contradiction, returns warnings (amounts off, no redundancy)."""
+    warnings: list[str] = []
+    for r in runs:
+        m = net_motion(nominal, r)
+        if m is None:
+            continue
+        name = r.label or r.kind
+        move = float(np.hypot(*m.translation_mm))
+        turn = abs(m.rotation_rad) * m.reach_mm
+        said = (f"{m.translation_mm[0]:.0f} mm forward, {m.translation_mm[1]:.0f} mm left "
+                f"and {_turns(m.rotation_rad)}")
+        if r.kind == "straight":
+            if turn > KIND_DOMINANCE * move:
+                raise CalibrationError(
+                    f"{name} is given as --straight but the robot turned in it (the counts say "
+                    f"{said}): was it a spin? give it as --spin {name}:TURNS")
+            if m.translation_mm[0] * r.amount < 0:
+                raise CalibrationError(
+                    f"{name}: the counts say the robot went {'backwards' if r.amount > 0 else 'forwards'} "
+                    f"({said}) but LENGTH_MM is {r.amount:g}: give {-r.amount:g}, or check the "
+                    "rig's angle_deg values (180 deg off?)")
+            ratio = abs(m.translation_mm[0]) / abs(r.amount)
+        else:
+            if move > KIND_DOMINANCE * turn:
+                raise CalibrationError(
+                    f"{name} is given as --spin but the robot hardly turned in it (the counts say "
+                    f"{said}): was it a straight push? give it as --straight {name}:LENGTH_MM")
+            if m.rotation_rad * r.amount < 0:
+                raise CalibrationError(
+                    f"{name}: the counts say the robot turned {_turns(m.rotation_rad)} but TURNS "
+                    f"says {_turns(r.amount)} (positive is counter-clockwise seen from above): "
+                    f"give {-r.amount / (2 * math.pi):g}")
+            ratio = abs(m.rotation_rad) / abs(r.amount)
+        if not 1 / AMOUNT_RATIO_WARN <= ratio <= AMOUNT_RATIO_WARN:
+            warnings.append(f"{name}: the nominal rig makes {said} of it, {ratio:.2f}x what you "
+                            "stated: check the stated length/turns")
+    warnings += _redundancy(nominal, runs)
+    return warnings
+
+
+def _redundancy(nominal: Rig, runs: list[Run]) -> list[str]:
+    """A kind with one usable run per sensor fits it exactly: its residuals read 0."""
+    out = []
+    every = []
+    for kind, what in (("straight", "scale and angle"), ("spin", "position")):
+        usable = np.zeros(nominal.n_sensors, int)
+        for r in runs:
+            if r.kind == kind:
+                ok = np.ones(np.shape(r.dx_counts), bool) if r.ok is None else np.asarray(r.ok, bool)
+                usable += ok.all(axis=0)
+        single = np.flatnonzero(usable == 1)
+        every.append(len(single) == nominal.n_sensors)
+        if len(single):
+            who = "every sensor" if len(single) == nominal.n_sensors else \
+                "sensor " + ", ".join(str(i) for i in single)
+            out.append(f"one {kind} run for {who}: it determines the {what} exactly, so its "
+                       f"residual reads 0; add a second {kind} run to see the residual")
+    if all(every):
+        return ["one straight and one spin run determine the rig exactly (the residuals read 0); "
+                "add a second of each to see the residual"]
+    return out
+
+
+def _mount_error(nominal: Rig, i: int, angle: float, pos: np.ndarray) -> float:
+    da = abs(float(wrap_angle(angle - nominal.angles_rad[i]))) / FLIP_ANGLE_TOL_RAD
+    dp = float(np.hypot(*(pos - nominal.positions_mm[i]))) / FLIP_POSITION_TOL_MM
+    return max(da, dp)
+
+
+def check_flips(nominal: Rig, cal: Calibration) -> None:
+    """Raise ``CalibrationError`` for a sensor whose nominal ``flip_y`` the data contradict.
+
+    Straights along x and spins cannot see a mirror on their own: with flip_y wrong the fit is
+    just as exact, at angle -a and position (-x, y). The nominal mount tells them apart: if the
+    mirrored solution matches it and the one found does not, the flag is wrong."""
+    rig = cal.rig
+    for i in range(rig.n_sensors):
+        angle, pos = rig.angles_rad[i], rig.positions_mm[i]
+        found = _mount_error(nominal, i, angle, pos)
+        mirrored = _mount_error(nominal, i, -angle, np.array([-pos[0], pos[1]]))
+        if found > 1.0 and mirrored < 1.0 and mirrored < found / 3:
+            flag = bool(nominal.flip_y[i])
+            raise CalibrationError(
+                f"sensor {i}: flip_y = {str(flag).lower()} contradicts the data: with it the runs "
+                f"put the sensor at {math.degrees(angle):.1f} deg, ({pos[0]:.1f}, {pos[1]:.1f}) mm, "
+                f"far from the nominal mount; with flip_y = {str(not flag).lower()} they match it: "
+                "fix flip_y in the rig file (or make one with `mousepose rig new`)")
+
+
+def calibrate_checked(nominal: Rig, runs: list[Run]) -> tuple[Calibration, list[str]]:
+    """``check_runs``, ``calibrate``, ``check_flips``: a calibration and its warnings, or one
+    ``CalibrationError`` saying what is wrong with the runs."""
+    warnings = check_runs(nominal, runs)
+    cal = calibrate(nominal, runs)
+    check_flips(nominal, cal)
+    return cal, warnings
