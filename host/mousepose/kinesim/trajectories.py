@@ -147,14 +147,24 @@ def random_drive(b: _Builder, duration_s=60.0, seed=1, speed_mm_s=150.0, turn_de
     return b.idle(0.2)
 
 
-def straight(b: _Builder, length_mm=1000.0, speed_mm_s=150.0, **_):
-    """A push of known length along body x (calibration run)."""
-    return b.idle(0.2).move(FORWARD, length_mm, speed_mm_s).idle(0.2)
+def straight(b: _Builder, length_mm=1000.0, speed_mm_s=150.0, heading_deg=0.0, turn_deg=0.0, **_):
+    """A push of known length along body x (calibration run); ``heading_deg`` pushes it at that
+    angle to body x instead (90: to the left, as `mousepose rig new` asks), ``turn_deg`` bends
+    it by that much over its length (a push that is not straight)."""
+    h = math.radians(heading_deg)
+    along = (math.cos(h), math.sin(h), math.radians(turn_deg) / length_mm if length_mm else 0.0)
+    return b.idle(0.2).move(along, length_mm, speed_mm_s).idle(0.2)
 
 
 def spin(b: _Builder, turns=1.0, turn_deg_s=90.0, **_):
     """An in-place spin of known angle about the base origin (calibration run)."""
     return b.idle(0.2).move(TURN, 2 * math.pi * turns, math.radians(turn_deg_s)).idle(0.2)
+
+
+def pushes(b: _Builder, length_mm=200.0, speed_mm_s=100.0, **_):
+    """The two guided pushes of `mousepose rig new`: forward, a pause, then to the left."""
+    return b.idle(0.2).move(FORWARD, length_mm, speed_mm_s).idle(1.5).move(
+        (0.0, 1.0, 0.0), length_mm, speed_mm_s).idle(0.2)
 
 
 class TrajectoryName(str, enum.Enum):
@@ -165,6 +175,7 @@ class TrajectoryName(str, enum.Enum):
     RANDOM = "random"
     STRAIGHT = "straight"
     SPIN = "spin"
+    PUSHES = "pushes"
 
 
 _MAKERS = {
@@ -175,6 +186,7 @@ _MAKERS = {
     TrajectoryName.RANDOM: random_drive,
     TrajectoryName.STRAIGHT: straight,
     TrajectoryName.SPIN: spin,
+    TrajectoryName.PUSHES: pushes,
 }
 
 
