@@ -23,9 +23,10 @@ ALLOWED = {
     "ros2": {"pose"},
     "vrig": {"firmware", "kinesim", "pose", "protocol", "io", "device"},
     "daemon": {"device", "io", "pose", "protocol", "ros2"},
+    "bringup": {"device", "io", "pose", "protocol"},
     "bench": {"pose", "protocol", "kinesim", "io", "vrig", "firmware"},
     "commands": {"pose", "protocol", "kinesim", "io", "device", "firmware", "ros2", "vrig",
-                 "daemon"},
+                 "daemon", "bringup"},
 }
 LEAVES = {"errors", "__init__", "__version__"}
 

@@ -22,6 +22,7 @@ COMMANDS = [
     "calibrate",
     "urdf",
     "run",
+    "doctor",
     "conformance",
     "flash",
 ]

@@ -1,0 +1,246 @@
+"""`mousepose doctor`: a robot's bring-up check, one finding per line.
+
+In order: the port, the device (handshake and what INFO says, the line's capacity), each
+sensor while the robot stands (product ID, surface quality, read errors), each sensor while
+the user pushes the robot forward (motion seen, overflow), and, given a rig file, the rig
+against the device (N, CPI) and against the push (does each sensor's motion agree with its
+mount). A finding is ``ok``, ``warn`` (worth knowing, a pose still works) or ``FAIL``; the
+check passes when nothing fails.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..device.link import DeviceError, DeviceLink, PortError, open_port
+from ..pose.rig import Rig, counts_to_body_mm
+from ..pose.types import EstimatorOptions
+from ..protocol import VERSION_MAJOR, VERSION_MINOR, MsgType, ResetCause, Wiring
+from ..protocol.messages import ST_DXOVF, ST_DYOVF, ST_FAULT, ST_OK
+from .watch import Watched, watch
+
+# PRODUCT_ID1 / PRODUCT_ID2 a PAW3204-family chip answers with (fct3065.md).
+VALID_ID1 = (0x30, 0x31)
+VALID_ID2 = (0x70, 0x00)
+SDIO_FIRST_PIN = 22  # sensor i's SDIO is MEGA pin D22 + i (firmware/README.md)
+STAND_S = 0.3  # device time watched while the robot stands
+PUSH_MIN_MM = 20.0  # a push shorter than this says nothing about mounts
+MOUNT_TOL_DEG = 20.0  # a sensor's motion within this of the push agrees with its mount
+SCALE_TOL = 0.25  # a sensor seeing this much more or less motion than the others
+FROZEN_FRACTION = 0.1  # ... and this little: frozen
+
+
+@dataclass(frozen=True)
+class Finding:
+    level: str  # "ok", "warn", "FAIL"
+    text: str
+
+    def line(self) -> str:
+        return f"{self.level:<5} {self.text}"
+
+
+def _sensor(i: int) -> str:
+    return f"sensor {i} (SDIO on D{SDIO_FIRST_PIN + i})"
+
+
+def _device_findings(info: dict) -> list[Finding]:
+    n, fhz, baud = info["n"], info["frame_hz"], info["baud"]
+    cause = ResetCause(info["reset_cause"])
+    causes = ", ".join(c.name.lower().replace("_", "-") for c in ResetCause if c in cause) or "unknown"
+    try:
+        wiring = Wiring(info["wiring"]).name.lower().replace("_", " ")
+    except ValueError:
+        wiring = f"unknown wiring {info['wiring']}"
+    out = [Finding("ok", f"device: mousepose firmware {info['fw_major']}.{info['fw_minor']}."
+                         f"{info['fw_patch']}, protocol {VERSION_MAJOR}.{VERSION_MINOR}, {n} sensors, "
+                         f"tick {info['tick_hz']} Hz, {fhz} SAMPLE/s, cpi {info['cpi']}, {baud} baud, "
+                         f"{wiring}, last reset: {causes}, build {info['build_id']:08x}")]
+    need = (13 + 10 * n) * fhz * 10  # bits per second of SAMPLEs (spec S9), 10 bits per byte
+    if need > baud:
+        out.append(Finding("FAIL", f"line: {n} sensors at {fhz} SAMPLE/s need {need} bit/s, more "
+                                   f"than {baud} baud carries: lower the frame rate (`run --frame-rate`)"))
+    else:
+        out.append(Finding("ok", f"line: {fhz} SAMPLE/s of {n} sensors use {100 * need / baud:.0f} % of {baud} baud"))
+    return out
+
+
+def _id_ok(s: dict) -> bool:
+    return s["product_id1"] in VALID_ID1
+
+
+def _standing_findings(info: dict, w: Watched, health0: dict | None,
+                       health1: dict | None) -> tuple[list[Finding], list[int]]:
+    """Per sensor, robot standing: answers, quality, read errors. Returns the findings and
+    the sensors that answer."""
+    out, alive = [], []
+    r = w.reads
+    q_min = EstimatorOptions().quality_min
+    for i, s in enumerate(info["sensors"]):
+        faulted = w.status_or is not None and bool(w.status_or[i] & ST_FAULT)
+        never_ok = w.status_or is not None and not (w.status_or[i] & ST_OK)
+        if not _id_ok(s) or never_ok:
+            # the firmware keeps only a valid PRODUCT_ID1: a wrong chip and no chip look alike
+            out.append(Finding("FAIL", f"{_sensor(i)} does not answer with a PAW3204-family product ID "
+                                       "(30 or 31): check its wiring, 3.3 V supply and that the mouse's "
+                                       "own controller is cut off (other chip families: docs/hardware.md)"))
+            continue
+        if s["product_id2"] not in VALID_ID2:
+            out.append(Finding("warn", f"{_sensor(i)}: PRODUCT_ID2 {s['product_id2']:02x}, not one seen on "
+                                       "FCT3065 boards (70 or 00): it tracks, but watch it"))
+        alive.append(i)
+        extra = []
+        if faulted:
+            extra.append("it faulted during the check (loose wire?)")
+        if health0 and health1:
+            errs = (health1["sensors"][i]["read_errors"] - health0["sensors"][i]["read_errors"]) % (1 << 32)
+            if errs:
+                extra.append(f"{errs} read errors during the check (wiring, level shifter timing?)")
+        q = None if r is None or r.quality is None else int(r.quality[-1, i])
+        if q is not None and q < q_min:
+            out.append(Finding("FAIL", f"{_sensor(i)}: surface quality {q} (< {q_min:g}): it does not "
+                                       "see the floor: lens, LED, height above the floor (docs/hardware.md)"))
+        qtext = f"surface quality {q}" if q is not None else "no quality read yet"
+        pid = f"{s['product_id1']:02x} {s['product_id2']:02x}"
+        if extra:
+            out.append(Finding("FAIL", f"{_sensor(i)}: product ID {pid}, {qtext}; " + "; ".join(extra)))
+        else:
+            out.append(Finding("ok", f"{_sensor(i)}: product ID {pid}, {qtext}"))
+    return out, alive
+
+
+def _push_findings(w: Watched, alive: list[int], rig: Rig | None, cpi: float,
+                   push_mm: float) -> list[Finding]:
+    r = w.reads
+    if r is None or not w.moved:
+        return [Finding("FAIL", "push: no motion seen: push the robot forward about "
+                                f"{push_mm / 10:.0f} cm while doctor watches")]
+    out = []
+    if w.lost:
+        out.append(Finding("warn", f"push: {w.lost} of {w.frames + w.lost} SAMPLEs lost on the way "
+                                   "(USB cable, a busy host?)"))
+    dx, dy = r.dx_counts.sum(axis=0), r.dy_counts.sum(axis=0)
+    k = cpi / 25.4
+    mm = np.hypot(dx, dy) / k
+    moved = [i for i in alive if mm[i] > 0]
+    # the others' motion: the median of the sensors that saw something (a frozen one did not)
+    most = float(np.max(mm[alive])) if alive else 0.0
+    seeing = [i for i in alive if mm[i] >= FROZEN_FRACTION * most]
+    ref = float(np.median(mm[seeing])) if seeing else 0.0
+    if ref < PUSH_MIN_MM:
+        return out + [Finding("FAIL", f"push: the sensors moved only about {ref:.0f} mm: push the robot "
+                                      f"forward about {push_mm / 10:.0f} cm")]
+    for i in alive:
+        if r.overflow is not None and r.overflow[:, i].any():
+            out.append(Finding("FAIL", f"{_sensor(i)} overflowed during the push (motion lost): push slower"))
+        if mm[i] < FROZEN_FRACTION * ref:
+            out.append(Finding("FAIL", f"{_sensor(i)} saw {mm[i]:.0f} mm while the others moved about "
+                                       f"{ref:.0f} mm: frozen? check its lens, LED and height above the floor"))
+        elif abs(mm[i] / ref - 1) > SCALE_TOL:
+            out.append(Finding("warn", f"{_sensor(i)} saw {mm[i]:.0f} mm, the others about {ref:.0f} mm: "
+                                       "its height above the floor or its scale is off"))
+    if rig is None:
+        out.append(Finding("ok", f"push: about {ref:.0f} mm seen by {len(moved)} of {len(alive)} "
+                                 "answering sensors (give --rig to check the mounts)"))
+        return out
+    return out + _mount_findings(rig, dx, dy, mm, ref, alive)
+
+
+def _mount_findings(rig: Rig, dx, dy, mm, ref, alive) -> list[Finding]:
+    """Each moving sensor's motion in body axes (by the rig file) against the forward push."""
+    out = []
+    u = counts_to_body_mm(rig, dx[None], dy[None])[0]
+    toggled = rig.replace(flip_y=~rig.flip_y)
+    uf = counts_to_body_mm(toggled, dx[None], dy[None])[0]
+    good = 0
+    for i in alive:
+        if mm[i] < FROZEN_FRACTION * ref:
+            continue
+        off = math.degrees(math.atan2(u[i, 1], u[i, 0]))
+        off_flip = math.degrees(math.atan2(uf[i, 1], uf[i, 0]))
+        if abs(off) <= MOUNT_TOL_DEG:
+            good += 1
+            continue
+        if abs(off) >= 180 - MOUNT_TOL_DEG:
+            how = "moves backwards when the robot goes forward: its angle_deg is probably 180 deg off"
+        elif off > 0:
+            how = f"moves to the left when the robot goes forward: its angle_deg is probably {off:.0f} deg too small"
+        else:
+            how = f"moves to the right when the robot goes forward: its angle_deg is probably {-off:.0f} deg too large"
+        if abs(off_flip) <= MOUNT_TOL_DEG:
+            how += " (or its flip_y is wrong: `mousepose rig new` tells them apart)"
+        out.append(Finding("FAIL", f"{_sensor(i)} {how}"))
+    if good and not out:
+        out.append(Finding("ok", f"push: about {ref:.0f} mm forward; the motion of each sensor that moved agrees with "
+                                 f"its mount in the rig file (within {MOUNT_TOL_DEG:g} deg)"))
+    return out
+
+
+def _rig_vs_device(rig: Rig, info: dict) -> list[Finding]:
+    out = []
+    if rig.n_sensors != info["n"]:
+        out.append(Finding("FAIL", f"rig file: {rig.n_sensors} sensors, the device reads {info['n']}: "
+                                   "flash the firmware for this N (`mousepose flash --sensors N`) or fix the rig file"))
+    if abs(rig.cpi - info["cpi"]) > 0.5:
+        out.append(Finding("FAIL", f"rig file: cpi = {rig.cpi:g}, the device runs at {info['cpi']}: "
+                                   "set cpi in the rig file (or `run --cpi`)"))
+    if not out:
+        out.append(Finding("ok", f"rig file: {rig.n_sensors} sensors at cpi {rig.cpi:g}, as the device"))
+    return out
+
+
+def _health(link: DeviceLink) -> dict | None:
+    try:
+        ack = link.command(MsgType.GET_HEALTH)
+        if ack.type is MsgType.NAK:
+            return None
+        return link.expect(MsgType.HEALTH).fields
+    except DeviceError:
+        return None
+
+
+def run_doctor(url: str, rig: Rig | None, say: Callable[[Finding], None],
+               prompt: Callable[[str], None], baud: int, push_mm: float = 100.0,
+               push_s: float = 20.0) -> bool:
+    """Every check, each finding passed to ``say`` as soon as it is known; ``prompt`` tells
+    the user what to do. True when nothing failed."""
+    failed = False
+
+    def report(fs: list[Finding]) -> None:
+        nonlocal failed
+        for f in fs:
+            failed |= f.level == "FAIL"
+            say(f)
+
+    try:
+        port = open_port(url, baud)
+    except PortError as exc:
+        report([Finding("FAIL", f"port: {exc}")])
+        return False
+    try:
+        report([Finding("ok", f"port: {url} opened")])
+        link = DeviceLink(port)
+        try:
+            info = link.handshake()
+        except DeviceError as exc:
+            report([Finding("FAIL", f"device: {exc}")])
+            return False
+        report(_device_findings(info))
+        if rig is not None:
+            report(_rig_vs_device(rig, info))
+        n = info["n"]
+        health0 = _health(link)
+        stand = watch(link, n, STAND_S, until_push=False)
+        health1 = _health(link)
+        findings, alive = _standing_findings(info, stand, health0, health1)
+        report(findings)
+        prompt(f"push the robot forward about {push_mm / 10:.0f} cm (straight, along its x axis), then hold it still")
+        push = watch(link, n, push_s)
+        rig_ok = rig if rig is not None and rig.n_sensors == n else None
+        report(_push_findings(push, alive, rig_ok, info["cpi"], push_mm))
+    finally:
+        port.close()
+    return not failed

@@ -1,0 +1,100 @@
+"""`mousepose doctor` on the virtual rig: one plain line per finding, exit 0 only when all a
+pose needs is right (the healthy rig passes in test_journey.py)."""
+
+import contextlib
+import io
+
+import pytest
+
+from mousepose.cli import main
+from mousepose.io.rigfile import load_rig, save_rig
+
+
+def doctor(*args):
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        rc = main(["doctor", *map(str, args)])
+    return rc, out.getvalue().splitlines()
+
+
+def line_for(lines, start):
+    found = [ln for ln in lines if ln[6:].startswith(start)]
+    assert len(found) == 1, (start, lines)
+    return found[0]
+
+
+@pytest.fixture(scope="module")
+def faulty_rig():
+    """rect4 with sensor 1 not fitted, sensor 2 a chip with another product ID and sensor 3
+    frozen: the robot is pushed forward 100 mm."""
+    return doctor("--port", "sim://straight?rig=rect4&speed=fast&length_mm=100&missing=1"
+                  "&pid=2:12:34&fault=3:frozen:0-100", "--rig", "rect4", "--yes")
+
+
+def test_a_missing_sensor_is_named_with_its_pin_and_what_to_check(faulty_rig):
+    rc, lines = faulty_rig
+
+    assert rc == 1
+    assert line_for(lines, "sensor 1 ") == (
+        "FAIL  sensor 1 (SDIO on D23) does not answer with a PAW3204-family product ID (30 or 31): "
+        "check its wiring, 3.3 V supply and that the mouse's own controller is cut off (other chip "
+        "families: docs/hardware.md)")
+
+
+def test_a_wrong_product_id_fails_the_sensor(faulty_rig):
+    _, lines = faulty_rig
+
+    assert line_for(lines, "sensor 2 ").startswith("FAIL  sensor 2 (SDIO on D24) does not answer with a "
+                                                   "PAW3204-family product ID")
+
+
+def test_a_frozen_sensor_is_caught_by_the_push(faulty_rig):
+    _, lines = faulty_rig
+
+    assert "ok    sensor 3 (SDIO on D25): product ID 30 70, surface quality 100" in lines
+    assert ("FAIL  sensor 3 (SDIO on D25) saw 0 mm while the others moved about 100 mm: frozen? "
+            "check its lens, LED and height above the floor") in lines
+
+
+def test_the_healthy_sensors_of_a_faulty_rig_pass_and_the_verdict_is_fail(faulty_rig):
+    _, lines = faulty_rig
+
+    assert "ok    sensor 0 (SDIO on D22): product ID 30 70, surface quality 100" in lines
+    assert lines[-1] == "doctor: FAIL: fix the lines marked FAIL, then run doctor again"
+    assert sum(ln.startswith("FAIL") for ln in lines) == 3
+
+
+def test_a_mount_180_deg_off_in_the_rig_file_is_named(tmp_path):
+    rig = load_rig("paper3")
+    angles = rig.angles_rad.copy()
+    angles[2] += 3.141592653589793
+    save_rig(rig.replace(angles_rad=angles), tmp_path / "rig.toml")
+
+    rc, lines = doctor("--port", "sim://straight?rig=paper3&speed=fast&length_mm=100",
+                       "--rig", tmp_path / "rig.toml", "--yes")
+
+    assert rc == 1
+    assert [ln for ln in lines if ln.startswith("FAIL")] == [
+        "FAIL  sensor 2 (SDIO on D24) moves backwards when the robot goes forward: its angle_deg is "
+        "probably 180 deg off (or its flip_y is wrong: `mousepose rig new` tells them apart)"]
+
+
+def test_a_rig_file_for_another_sensor_count_fails(tmp_path):
+    rc, lines = doctor("--port", "sim://still?rig=rect4&speed=fast", "--rig", "paper3", "--yes",
+                       "--push-s", "0.5")
+
+    assert rc == 1
+    assert ("FAIL  rig file: 3 sensors, the device reads 4: flash the firmware for this N "
+            "(`mousepose flash --sensors N`) or fix the rig file") in lines
+    assert "FAIL  push: no motion seen: push the robot forward about 10 cm while doctor watches" in lines
+
+
+@pytest.mark.parametrize("port, finding", [
+    ("/dev/ttyMOUSEPOSE_NONE", "FAIL  port: no such port: /dev/ttyMOUSEPOSE_NONE"),
+    ("loop://", "FAIL  device: no INFO from the device"),
+])
+def test_a_port_or_device_that_is_not_there_is_one_finding(port, finding):
+    rc, lines = doctor("--port", port, "--yes")
+
+    assert rc == 1
+    assert any(ln.startswith(finding) for ln in lines), lines
