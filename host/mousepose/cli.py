@@ -23,6 +23,7 @@ COMMANDS = [
     "urdf",
     "run",
     "doctor",
+    "rig",
     "conformance",
     "flash",
 ]

@@ -143,15 +143,19 @@ def load_health(path) -> dict:
     return parse_health(data, where)
 
 
-def format_rig(rig: Rig, header: str = "", health: dict | None = None) -> str:
-    """TOML text of ``rig`` (round-trips through ``parse_rig``)."""
+def format_rig(rig: Rig, header: str = "", health: dict | None = None,
+               sensor_notes: list[str] | None = None) -> str:
+    """TOML text of ``rig`` (round-trips through ``parse_rig``); ``sensor_notes`` (one text
+    per sensor) become comment lines above each ``[[sensor]]``."""
     lines = [f"# {ln}" if ln else "#" for ln in header.splitlines()]
     lines.append(f"cpi = {rig.cpi:g}")
     lines.append(f"nonholonomic = {'true' if rig.nonholonomic else 'false'}")
     for i in range(rig.n_sensors):
         x, y = rig.positions_mm[i]
+        lines.append("")
+        if sensor_notes:
+            lines += [f"# {ln}" for ln in sensor_notes[i].splitlines()]
         lines += [
-            "",
             "[[sensor]]",
             f"x_mm = {x:.4f}",
             f"y_mm = {y:.4f}",
@@ -164,8 +168,9 @@ def format_rig(rig: Rig, header: str = "", health: dict | None = None) -> str:
     return "\n".join(lines) + "\n"
 
 
-def save_rig(rig: Rig, path, header: str = "", health: dict | None = None) -> None:
+def save_rig(rig: Rig, path, header: str = "", health: dict | None = None,
+             sensor_notes: list[str] | None = None) -> None:
     try:
-        Path(path).write_text(format_rig(rig, header, health))
+        Path(path).write_text(format_rig(rig, header, health, sensor_notes))
     except OSError as exc:
         raise RigFileError(f"{path}: cannot write rig file: {exc.strerror or exc}") from None

@@ -161,10 +161,12 @@ def spin(b: _Builder, turns=1.0, turn_deg_s=90.0, **_):
     return b.idle(0.2).move(TURN, 2 * math.pi * turns, math.radians(turn_deg_s)).idle(0.2)
 
 
-def pushes(b: _Builder, length_mm=200.0, speed_mm_s=100.0, **_):
-    """The two guided pushes of `mousepose rig new`: forward, a pause, then to the left."""
-    return b.idle(0.2).move(FORWARD, length_mm, speed_mm_s).idle(1.5).move(
-        (0.0, 1.0, 0.0), length_mm, speed_mm_s).idle(0.2)
+def pushes(b: _Builder, length_mm=200.0, speed_mm_s=100.0, turn_deg=0.0, **_):
+    """The two guided pushes of `mousepose rig new`: forward, a pause, then to the left;
+    ``turn_deg`` bends both by that much (pushes a careless hand makes)."""
+    bend = math.radians(turn_deg) / length_mm if length_mm else 0.0
+    return b.idle(0.2).move((1.0, 0.0, bend), length_mm, speed_mm_s).idle(1.5).move(
+        (0.0, 1.0, bend), length_mm, speed_mm_s).idle(0.2)
 
 
 class TrajectoryName(str, enum.Enum):
