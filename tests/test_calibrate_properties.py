@@ -4,7 +4,7 @@ independence from run lengths, spin directions and the nominal values it starts 
 import math
 
 import numpy as np
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from mousepose.pose import Rig
@@ -69,3 +69,78 @@ def test_rotating_the_rig_rotates_the_calibrated_mounts(seed, phi):
     np.testing.assert_allclose(wrap_angle(b.angles_rad - a.angles_rad - phi), 0, atol=1e-9)
     np.testing.assert_allclose(b.positions_mm, a.positions_mm @ np.array([[c, s], [-s, c]]), atol=1e-7)
     np.testing.assert_allclose(b.scale, a.scale, rtol=1e-12)
+
+
+# -- the sanity checks (issue 11): they accept honest runs and catch each contradiction -----
+
+import pytest  # noqa: E402
+
+from mousepose.pose.calibration import CalibrationError, calibrate_checked, check_runs  # noqa: E402
+
+
+def nominal_near(true, seed):
+    """What a user's nominal rig is: the truth within a few mm, degrees and per cent."""
+    rng = np.random.default_rng(seed + 1)
+    n = true.n_sensors
+    return true.replace(positions_mm=true.positions_mm + rng.uniform(-5, 5, (n, 2)),
+                        angles_rad=true.angles_rad + np.radians(rng.uniform(-3, 3, n)),
+                        scale=true.scale * (1 + rng.uniform(-0.05, 0.05, n)))
+
+
+def spread_rig(seed, n):
+    """A rig whose sensors are not all near one point (a spin must be told from a push)."""
+    rig = rig_from(seed, n)
+    return rig.replace(positions_mm=rig.positions_mm + np.sign(rig.positions_mm) * 40)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), n=st.integers(2, 8),
+       lengths=st.lists(st.floats(100, 3000), min_size=2, max_size=3),
+       turns=st.lists(st.sampled_from([-3.0, -1.0, 1.0, 2.0]), min_size=2, max_size=3))
+def test_honest_runs_pass_the_checks_without_warnings(seed, n, lengths, turns):
+    true = spread_rig(seed, n)
+    cal, warnings = calibrate_checked(nominal_near(true, seed), runs_for(true, lengths, turns))
+
+    assert warnings == []
+    np.testing.assert_allclose(cal.rig.scale, true.scale, rtol=1e-9)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), n=st.integers(2, 8), swap=st.sampled_from(["straight", "spin"]))
+def test_a_run_given_as_the_other_kind_is_refused(seed, n, swap):
+    true = spread_rig(seed, n)
+    straight, spin = runs_for(true, [1000.0], [1.0])
+    if swap == "straight":   # the spin's counts given as a straight push
+        runs = [Run("straight", 1000.0, spin.dx_counts, spin.dy_counts), straight]
+    else:
+        runs = [spin, Run("spin", 2 * math.pi, straight.dx_counts, straight.dy_counts)]
+    with pytest.raises(CalibrationError, match=f"is given as --{swap} but"):
+        check_runs(nominal_near(true, seed), runs)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), n=st.integers(2, 8), turns=st.sampled_from([-2.0, 1.0, 3.0]))
+def test_a_spin_sign_against_the_counts_is_refused(seed, n, turns):
+    true = spread_rig(seed, n)
+    straight, spin = runs_for(true, [1000.0], [turns])
+    lying = Run("spin", -spin.amount, spin.dx_counts, spin.dy_counts)
+    with pytest.raises(CalibrationError, match=f"give {turns:g}$"):
+        check_runs(nominal_near(true, seed), [straight, lying])
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), n=st.integers(3, 8), data=st.data())
+def test_a_wrong_flip_y_is_refused_unless_the_runs_cannot_see_it(seed, n, data):
+    """Straights along x and spins see a mirror only through the nominal mount: a sensor at
+    x = 0 mounted at 0 or 180 deg looks the same either way (then nothing can be said)."""
+    true = spread_rig(seed, n)
+    j = data.draw(st.integers(0, n - 1))
+    flips = true.flip_y.copy()
+    flips[j] = not flips[j]
+    nominal = nominal_near(true, seed).replace(flip_y=flips)
+    runs = runs_for(true, [1000.0, 1500.0], [1.0, -2.0])
+    mirror_angle_deg = abs(math.degrees(float(wrap_angle(2 * true.angles_rad[j]))))
+    visible = mirror_angle_deg > 20 + 6 or 2 * abs(true.positions_mm[j, 0]) > 20 + 10
+    assume(visible)
+    with pytest.raises(CalibrationError, match=f"sensor {j}: flip_y = {str(bool(flips[j])).lower()} contradicts"):
+        calibrate_checked(nominal, runs)

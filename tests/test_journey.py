@@ -1,0 +1,219 @@
+"""From a box of parts to a calibrated rig, as a user runs it, on the virtual rig (issue 11).
+
+The emulated chips sit where a "true" rig says (off the drawing by a few mm, degrees and per
+cent); the tools only ever see the drawing's positions and what they measure themselves:
+doctor -> rig new -> two straight and two spin recordings with `run` -> calibrate on the run
+folders -> replay + eval of a fresh trajectory. The calibration traps use the same recordings.
+"""
+
+import contextlib
+import io
+import json
+import re
+
+import numpy as np
+import pytest
+
+from mousepose.cli import main
+from mousepose.io.rigfile import load_rig, save_rig
+from mousepose.pose import Rig
+from mousepose.pose.se2 import wrap_angle
+
+# where the drawing says the sensors are (what the user measures with a ruler): paper3's
+MEASURED = "0,75 0,-75 120,0"
+TRUE = Rig(cpi=1000, positions_mm=[[2.0, 78.0], [-3.0, -73.0], [124.0, 2.5]],
+           angles_rad=np.radians([-92.5, -88.0, -91.5]), flip_y=[True, True, True],
+           scale=[1.03, 0.975, 1.015])
+
+
+def cli(*args):
+    """The real CLI in-process: (exit code, stdout, stderr)."""
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        rc = main([str(a) for a in args])
+    return rc, out.getvalue(), err.getvalue()
+
+
+@pytest.fixture(scope="module")
+def journey(tmp_path_factory):
+    d = tmp_path_factory.mktemp("journey")
+    true = d / "true.toml"
+    save_rig(TRUE, true)
+
+    def sim(traj, **params):
+        q = "&".join(f"{k}={v}" for k, v in {"rig": true, "speed": "fast", **params}.items())
+        return f"sim://{traj}?{q}"
+
+    j = {"dir": d, "true": true}
+    j["doctor"] = cli("doctor", "--port", sim("straight", length_mm=100), "--rig", "paper3", "--yes")
+    j["rig_new"] = cli("rig", "new", "--port", sim("pushes"), "--positions", MEASURED,
+                       "--out", d / "new.toml", "--yes")
+    recordings = {"s1": ("straight", dict(length_mm=1000, speed_mm_s=300, seed=1)),
+                  "s2": ("straight", dict(length_mm=800, speed_mm_s=300, seed=2)),
+                  "r1": ("spin", dict(turns=2, turn_deg_s=240, seed=3)),
+                  "r2": ("spin", dict(turns=-2, turn_deg_s=240, seed=4)),
+                  "fresh": ("inverted_l", dict(seed=5, gt=d / "gt.tum"))}
+    for name, (traj, params) in recordings.items():
+        rc, _, err = cli("run", "--port", sim(traj, end="close", **params), "--rig", d / "new.toml",
+                         "--out", d / name, "--no-reconnect", "--quiet")
+        assert rc == 0, err
+    j["calibrate"] = cli("calibrate", "--rig", d / "new.toml", "--straight", f"{d}/s1/:1000",
+                         "--straight", f"{d}/s2/:800", "--spin", f"{d}/r1/:2", "--spin", f"{d}/r2/:-2",
+                         "--out", d / "cal.toml")
+    for rig in ("cal", "true"):
+        rc, _, err = cli("replay", "--rig", d / f"{rig}.toml", "--raw", d / "fresh",
+                         "--tum", d / f"fresh_{rig}.tum")
+        assert rc == 0, err
+        j[f"eval_{rig}"] = cli("eval", d / f"fresh_{rig}.tum", d / "gt.tum", "--json")
+    return j
+
+
+def test_doctor_passes_on_a_healthy_rig(journey):
+    rc, out, _ = journey["doctor"]
+
+    assert rc == 0, out
+    assert "FAIL" not in out and out.strip().endswith("doctor: all a pose needs is right")
+    assert "sensor 2 (SDIO on D24): product ID 30 70" in out
+
+
+def test_rig_new_finds_every_mount_and_mirror_from_two_pushes(journey):
+    rc, out, err = journey["rig_new"]
+    assert rc == 0, err
+    new = load_rig(journey["dir"] / "new.toml")
+
+    assert list(new.flip_y) == list(TRUE.flip_y)
+    assert np.max(np.degrees(np.abs(wrap_angle(new.angles_rad - TRUE.angles_rad)))) < 0.5
+    np.testing.assert_allclose(new.positions_mm, [[0, 75], [0, -75], [120, 0]])
+    assert "# sensor 0: the left push turned -90 deg" in (journey["dir"] / "new.toml").read_text()
+
+
+def test_calibration_from_run_folders_recovers_the_true_rig(journey):
+    rc, out, err = journey["calibrate"]
+    assert rc == 0, err
+    cal = load_rig(journey["dir"] / "cal.toml")
+
+    assert np.max(np.abs(cal.scale / TRUE.scale - 1)) < 0.002
+    assert np.max(np.degrees(np.abs(wrap_angle(cal.angles_rad - TRUE.angles_rad)))) < 0.2
+    assert np.max(np.linalg.norm(cal.positions_mm - TRUE.positions_mm, axis=1)) < 1.0
+    assert "warning" not in err   # two runs of each kind: the residuals mean something
+    assert out.splitlines()[0].startswith("sensor") and len(out.splitlines()) == 4
+
+
+def test_calibrated_rig_tracks_a_fresh_trajectory_as_well_as_the_true_one(journey):
+    ate = {rig: json.loads(journey[f"eval_{rig}"][1])["ate_mm"] for rig in ("cal", "true")}
+
+    assert ate["cal"] <= 1.25 * ate["true"], ate
+
+
+# -- the traps: each a clear line, a non-zero exit and no rig written -----------------------
+
+def _calibrate(journey, *runs, rig=None):
+    out = journey["dir"] / "trap.toml"
+    out.unlink(missing_ok=True)
+    rc, _, err = cli("calibrate", "--rig", rig or journey["dir"] / "new.toml", *runs, "--out", out)
+    return rc, err, out.exists()
+
+
+def test_straight_and_spin_given_the_wrong_way_round_are_refused(journey):
+    d = journey["dir"]
+    rc, err, written = _calibrate(journey, "--straight", f"{d}/r1:1000", "--spin", f"{d}/s1:2")
+
+    assert rc == 2 and not written
+    assert len(err.strip().splitlines()) == 1
+    assert "is given as --straight but the robot turned in it" in err
+    assert re.search(r"and \+2\.0\d turns\): was it a spin\?", err)
+
+
+def test_a_spin_given_as_a_straight_alone_names_the_spin(journey):
+    d = journey["dir"]
+    rc, err, written = _calibrate(journey, "--straight", f"{d}/s1:1000", "--spin", f"{d}/s2:2")
+
+    assert rc == 2 and not written
+    assert f"{d}/s2 is given as --spin but the robot hardly turned in it" in err
+
+
+def test_a_spin_sign_that_contradicts_the_counts_is_refused(journey):
+    d = journey["dir"]
+    rc, err, written = _calibrate(journey, "--straight", f"{d}/s1:1000", "--spin", f"{d}/r1:-2",
+                                  "--spin", f"{d}/r2:-2")
+
+    assert rc == 2 and not written
+    assert re.search(rf"{d}/r1: the counts say the robot turned \+2\.0\d turns but TURNS says -2\.00 turns", err)
+    assert "give 2" in err
+
+
+def test_a_flip_y_that_contradicts_the_data_is_refused(journey, tmp_path):
+    nominal = load_rig(journey["dir"] / "new.toml")
+    flips = nominal.flip_y.copy()
+    flips[2] = not flips[2]
+    save_rig(nominal.replace(flip_y=flips), tmp_path / "wrongflip.toml")
+    d = journey["dir"]
+    rc, err, written = _calibrate(journey, "--straight", f"{d}/s1:1000", "--spin", f"{d}/r1:2",
+                                  rig=tmp_path / "wrongflip.toml")
+
+    assert rc == 2 and not written
+    assert "sensor 2: flip_y = false contradicts the data" in err
+    assert "with flip_y = true they match it" in err
+
+
+def test_a_parameter_the_runs_cannot_determine_is_refused(journey):
+    d = journey["dir"]
+    rc, err, written = _calibrate(journey, "--straight", f"{d}/s1:1000", "--straight", f"{d}/s2:800")
+
+    assert rc == 2 and not written
+    assert "no spin run: sensor positions cannot be determined" in err
+
+
+def test_one_run_of_each_kind_warns_that_the_residuals_read_zero(journey):
+    d = journey["dir"]
+    rc, err, written = _calibrate(journey, "--straight", f"{d}/s1:1000", "--spin", f"{d}/r1:2")
+
+    assert rc == 0 and written
+    assert "warning: one straight and one spin run determine the rig exactly" in err
+    assert "add a second of each to see the residual" in err
+
+
+def test_a_folder_that_is_not_a_run_folder_is_one_clear_line(journey, tmp_path):
+    d = journey["dir"]
+    rc, err, written = _calibrate(journey, "--straight", f"{tmp_path}:1000", "--spin", f"{d}/r1:2")
+
+    assert rc == 2 and not written
+    assert err.strip() == (f"mousepose calibrate: {tmp_path}: a folder, but not a run folder: no "
+                           "capture.bin in it (give the --out DIR of `mousepose run`, a capture or a raw CSV)")
+
+
+# -- one reader for every raw format ---------------------------------------------------------
+
+def test_capture_run_folder_and_decoded_csv_calibrate_alike(journey, tmp_path):
+    d = journey["dir"]
+    rc, table, _ = cli("decode", "--csv", d / "s1")
+    assert rc == 0
+    (tmp_path / "s1.csv").write_text(table)
+    results = []
+    for straight in (f"{d}/s1/:1000", f"{d}/s1/capture.bin:1000", f"{tmp_path}/s1.csv:1000"):
+        rc, out, _ = cli("calibrate", "--rig", d / "new.toml", "--straight", straight,
+                         "--spin", f"{d}/r1:2", "--out", tmp_path / "c.toml")
+        assert rc == 0
+        results.append(out)
+
+    assert results[0] == results[1] == results[2]
+    assert table.splitlines()[0] == ("t_us,s0_dx,s0_dy,s0_ok,s1_dx,s1_dy,s1_ok,s2_dx,s2_dy,s2_ok,"
+                                     "s0_ovf,s1_ovf,s2_ovf,s0_q,s1_q,s2_q")
+
+
+def test_replay_reads_a_run_folder_and_its_csv_alike(journey, tmp_path):
+    d = journey["dir"]
+    rc, table, _ = cli("decode", "--csv", d / "fresh")
+    (tmp_path / "fresh.csv").write_text(table)
+    for src in (d / "fresh", tmp_path / "fresh.csv"):
+        assert cli("replay", "--rig", d / "cal.toml", "--raw-csv", src, "--tum", tmp_path / f"{src.name}.tum")[0] == 0
+
+    assert (tmp_path / "fresh.tum").read_text() == (tmp_path / "fresh.csv.tum").read_text()
+
+
+def test_a_text_file_that_is_not_a_raw_csv_names_its_header(journey, tmp_path):
+    bad = tmp_path / "notes.txt"
+    bad.write_text("time,x,y\n1,2,3\n")
+    rc, _, err = cli("replay", "--rig", "paper3", "--raw", bad, "--tum", tmp_path / "o.tum")
+
+    assert rc == 2 and "the header must start with t_us" in err and "Traceback" not in err
