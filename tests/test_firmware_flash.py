@@ -76,3 +76,21 @@ def test_failed_upload_reports_avrdudes_last_line(capsys, pty_port, tmp_path, mo
     monkeypatch.setenv("PATH", f"{tmp_path}:{os.environ['PATH']}")
     code, err = _run(capsys, "--port", path)
     assert code == 2 and len(err) == 1 and "getsync" in err[0]
+
+
+def test_without_firmware_sources_flash_says_what_to_do_in_one_line(tmp_path):
+    from mousepose.firmware.build import FIRMWARE_DIR, build_problem
+
+    assert build_problem(FIRMWARE_DIR) is None   # this checkout can build
+    problem = build_problem(tmp_path / "firmware")   # a wheel install: no sources beside it
+
+    assert "\n" not in problem
+    assert "--hex" in problem and "pip install -e '.[firmware]'" in problem
+
+
+def test_a_missing_hex_file_is_one_clear_line(capsys, pty_port, tmp_path):
+    path, slave = pty_port
+    os.close(slave)   # nobody holds the port: it passes the port check
+    code, err = _run(capsys, "--port", path, "--hex", str(tmp_path / "none.hex"))
+
+    assert code == 2 and err == [f"mousepose flash: no such firmware file: {tmp_path / 'none.hex'}"]

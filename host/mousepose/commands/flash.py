@@ -11,7 +11,9 @@ from __future__ import annotations
 import argparse
 
 from ..errors import UserError
-from ..firmware.build import DEFAULT_ENV, BuildError, build_firmware
+from pathlib import Path
+
+from ..firmware.build import DEFAULT_ENV, BuildError, build_firmware, build_problem
 from ..firmware.flash import check_port, upload
 
 
@@ -24,11 +26,25 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--sensors", type=int, metavar="N",
                    help="build for N sensors (default: firmware/include/mousepose_config.h)")
     p.add_argument("--env", default=DEFAULT_ENV, help=f"PlatformIO env (default {DEFAULT_ENV})")
+    p.add_argument("--hex", metavar="PROGRAM.hex",
+                   help="upload this built firmware instead of building (no PlatformIO needed)")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     check_port(args.port)
+    if args.hex:
+        hex_path = Path(args.hex)
+        if not hex_path.is_file():
+            raise UserError(f"no such firmware file: {hex_path}")
+        if args.sensors is not None:
+            raise UserError("--sensors needs a build; a --hex file has its sensor count built in")
+        upload(hex_path, args.port)
+        print(f"flashed {hex_path} to {args.port}")
+        return 0
+    problem = build_problem()
+    if problem:
+        raise UserError(problem)
     flags = [f"-DMP_N_SENSORS={args.sensors}"] if args.sensors else []
     if args.sensors is not None and not 1 <= args.sensors <= 8:
         raise UserError(f"--sensors must be 1..8, not {args.sensors}")

@@ -23,6 +23,17 @@ class BuildError(RuntimeError):
     """A compiler or PlatformIO run failed; the message carries its output."""
 
 
+def build_problem(firmware_dir: Path | None = None) -> str | None:
+    """Why the firmware cannot be built here, in one line (None: it can). The build needs the
+    repository's firmware sources and tools/pio; a mousepose installed from a wheel has neither."""
+    fw = FIRMWARE_DIR if firmware_dir is None else firmware_dir
+    if not (fw / "platformio.ini").is_file() or not (fw.parent / "tools" / "pio").is_file():
+        return ("this mousepose has no firmware sources to build (installed from a wheel?): "
+                "flash a built program.hex with --hex, or build from a clone of the repository "
+                "with PlatformIO: pip install -e '.[firmware]' there")
+    return None
+
+
 def _run(cmd: Sequence[str], env: dict[str, str] | None = None, cwd: Path | None = None) -> str:
     proc = subprocess.run(
         list(cmd), cwd=cwd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
