@@ -239,6 +239,7 @@ def run_doctor(url: str, rig: Rig | None, say: Callable[[Finding], None],
         report(findings)
         prompt(f"push the robot forward about {push_mm / 10:.0f} cm (straight, along its x axis), then hold it still")
         push = watch(link, n, push_s)
+        report([Finding("FAIL", f"device: {note}") for note in stand.notes + push.notes])
         rig_ok = rig if rig is not None and rig.n_sensors == n else None
         report(_push_findings(push, alive, rig_ok, info["cpi"], push_mm))
     finally:

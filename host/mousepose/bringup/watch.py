@@ -32,7 +32,6 @@ class Watched:
     moved: bool = False  # a push began
     ended: bool = False  # ... and the robot came to rest again
     status_or: np.ndarray | None = None  # (N,) OR of every status byte seen
-    status_and: np.ndarray | None = None  # (N,) AND of every status byte seen
     notes: list[str] = field(default_factory=list)
 
 
@@ -47,11 +46,12 @@ def _concat(parts: list[Reads]) -> Reads | None:
                  gap_bridged=cat("gap_bridged"))
 
 
-def watch(link: DeviceLink, n: int, max_s: float, until_push: bool = True,
-          wall_limit_s: float | None = None) -> Watched:
+SILENT_S = 10.0  # wall seconds without a SAMPLE: the device stopped sending (a loaded host is slower)
+
+
+def watch(link: DeviceLink, n: int, max_s: float, until_push: bool = True) -> Watched:
     """Read SAMPLEs for up to ``max_s`` of device time: the whole span (``until_push`` False)
-    or until a push has begun and ended. ``wall_limit_s`` bounds the wall time (a device that
-    stops sending)."""
+    or until a push has begun and ended; or until no SAMPLE came for ``SILENT_S``."""
     sr = SampleReads(n)
     parts: list[Reads] = []
     w = Watched(reads=None)
@@ -59,8 +59,8 @@ def watch(link: DeviceLink, n: int, max_s: float, until_push: bool = True,
     seq_prev = t_prev = None
     wraps = 0
     motion = 0
-    deadline = time.monotonic() + (wall_limit_s if wall_limit_s is not None else 10 * max_s + 10)
-    while time.monotonic() < deadline:
+    last_frame = time.monotonic()
+    while time.monotonic() - last_frame < SILENT_S:
         try:
             events = link.poll()
         except LinkLost as exc:
@@ -76,8 +76,8 @@ def watch(link: DeviceLink, n: int, max_s: float, until_push: bool = True,
             seq_prev = seq
             st = np.array([s["status"] for s in f["sensors"]], np.int64)
             w.status_or = st if w.status_or is None else w.status_or | st
-            w.status_and = st if w.status_and is None else w.status_and & st
             w.frames += 1
+            last_frame = time.monotonic()
             if t_prev is not None and f["t_us"] < t_prev:
                 wraps += 1  # the 32-bit device clock wrapped (S6.1.2)
             t_prev = f["t_us"]
@@ -101,6 +101,8 @@ def watch(link: DeviceLink, n: int, max_s: float, until_push: bool = True,
                 break
             if (t_now - t0) * 1e-6 >= max_s:
                 break
+    else:
+        w.notes.append(f"no SAMPLE for {SILENT_S:g} s: the device stopped sending")
     w.reads = _concat(parts)
     return w
 
