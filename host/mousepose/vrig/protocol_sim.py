@@ -8,7 +8,7 @@ tty: ``read``/``write``/``in_waiting``/``timeout``/``close``. ``mousepose.device
 package with pySerial (``serial.protocol_handler_packages``).
 
 TRAJECTORY is a kinesim trajectory (inverted_l, semicircle, zigzag, pivot, random, straight,
-spin) or ``still`` (the robot never moves).
+spin, pushes: `rig new`'s forward-then-left) or ``still`` (the robot never moves).
 
 Times are **trajectory seconds** (tau); the trajectory starts at rig time ``lead`` (device
 clock of the first boot, ``mousepose.vrig.motion``), so tau = 0 is device t_us = lead * 1e6.
@@ -42,7 +42,8 @@ Parameters:
 - ``lead=SECONDS`` (default 0.5), ``step_us=US`` (motion step, default 250),
   ``duration=SECONDS``: stop the rig at this rig time (then as ``end=close``).
 - trajectory parameters (kinesim's, e.g. ``speed_mm_s=300``, ``radius_mm=150``,
-  ``length_mm=500``, ``duration_s=20`` for ``random``, ``legs=6``).
+  ``length_mm=500``, ``duration_s=20`` for ``random``, ``legs=6``, ``heading_deg=90`` for a
+  straight push to the left, ``turn_deg=20`` for one that curves).
 - ``truth=1``: keep the emulated chips' true counts per tick and the clean stream in memory
   (``port.session.rig.truth()``, ``port.session.clean``): for tests.
 """
