@@ -20,7 +20,7 @@ from ..device.link import DeviceError, DeviceLink, PortError, open_port
 from ..pose.rig import Rig, counts_to_body_mm
 from ..pose.types import EstimatorOptions
 from ..protocol import VERSION_MAJOR, VERSION_MINOR, MsgType, ResetCause, Wiring
-from ..protocol.messages import ST_DXOVF, ST_DYOVF, ST_FAULT, ST_OK
+from ..protocol import ST_FAULT, ST_OK
 from .watch import Watched, watch
 
 # PRODUCT_ID1 / PRODUCT_ID2 a PAW3204-family chip answers with (fct3065.md).

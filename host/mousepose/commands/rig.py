@@ -9,7 +9,7 @@ import sys
 import numpy as np
 
 from ..bringup.watch import require_reads, watch
-from ..device.link import DEFAULT_BAUD, DeviceError, DeviceLink, open_port
+from ..device.link import DEFAULT_BAUD, DeviceLink, open_port
 from ..errors import UserError
 from ..io.raw import read_recording
 from ..io.rigfile import save_rig
@@ -69,7 +69,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     n.set_defaults(func=run)
 
 
-def _live_pushes(args, say) -> tuple[float, object, object]:
+def _live_pushes(args, say):
+    """(cpi, forward reads, left reads) watched on the device, each push prompted."""
     port = open_port(args.port, args.baud)
     try:
         link = DeviceLink(port)
@@ -81,8 +82,6 @@ def _live_pushes(args, say) -> tuple[float, object, object]:
             if not w.ended:
                 raise UserError(f"no complete push {what} within {args.push_s:g} s: push, then hold still")
             pushes.append(require_reads(w, f"push {what}"))
-    except DeviceError:
-        raise
     finally:
         port.close()
     return float(info["cpi"]), pushes[0], pushes[1]
