@@ -11,7 +11,9 @@ import pytest
 from mousepose.io.capture import CaptureWriter
 from mousepose.daemon.clock import DeviceClock
 from mousepose.device.link import DeviceError, DeviceLink, PortError, open_port
-from mousepose.protocol import MsgType, decode_samples, encode_frame
+from mousepose.errors import UserError
+from mousepose.protocol import MarkKind, MsgType, decode_samples, encode_frame
+from mousepose.protocol.samples import place_frames
 
 
 def test_clock_recovers_offset_and_drift_from_delayed_arrivals():
@@ -58,14 +60,36 @@ def test_capture_survives_sigkill_and_replays_to_the_last_write(tmp_path):
     assert batch.x_counts[:, 0].tolist() == list(range(500))
 
 
-def test_capture_appends_to_an_existing_file(tmp_path):
+def test_capture_refuses_an_existing_file_and_appends_only_when_asked(tmp_path):
     path = tmp_path / "run.bin"
     with CaptureWriter(path) as w:
         w.write(_sample(0))
-    with CaptureWriter(path) as w:
-        w.write(_sample(1))
+    with pytest.raises(UserError, match="capture file exists already"):
+        CaptureWriter(path)
+    with CaptureWriter(path, append=True) as w:
+        w.write(_sample(1)[:5])       # a frame torn across two reads: the mark waits for it
+        w.write(_sample(1)[5:])
 
-    assert decode_samples(path.read_bytes()).seq.tolist() == [0, 1]
+    batch = decode_samples(path.read_bytes())
+    assert batch.seq.tolist() == [0, 1]
+    assert [(before, m["kind"]) for before, m in batch.marks] == [
+        (0, MarkKind.SESSION), (1, MarkKind.APPEND)]
+    assert place_frames(batch).session.tolist() == [0, 1]
+
+
+def test_capture_of_a_run_that_received_nothing_is_not_left_behind(tmp_path):
+    fresh, old = tmp_path / "fresh.bin", tmp_path / "old.bin"
+    with CaptureWriter(old) as w:
+        w.write(_sample(0))
+    before = old.read_bytes()
+
+    CaptureWriter(fresh).close(keep=False)
+    w = CaptureWriter(old, append=True)
+    w.write(_sample(1))
+    w.close(keep=False)
+
+    assert not fresh.exists()
+    assert old.read_bytes() == before
 
 
 def test_missing_port_is_one_clear_error():

@@ -25,7 +25,8 @@ from mousepose.protocol import (
 
 # ---- strategies derived from the declarations (so a new field is covered automatically) ---
 
-_RANGES = {"B": (0, 255), "H": (0, 65535), "L": (0, 2**32 - 1), "l": (-(2**31), 2**31 - 1)}
+_RANGES = {"B": (0, 255), "H": (0, 65535), "L": (0, 2**32 - 1), "l": (-(2**31), 2**31 - 1),
+           "q": (-(2**63), 2**63 - 1)}
 
 
 def _scalar(sub):

@@ -122,6 +122,8 @@ PAYLOADS = {
     "RESET_COUNTERS": (0x84, lambda f: struct.pack("<B", f["tag"])),
     "PING": (0x85, lambda f: struct.pack("<BI", f["tag"], f["token"])),
     "GET_HEALTH": (0x86, lambda f: struct.pack("<B", f["tag"])),
+    # S11.2: host-written, capture files only
+    "MARK": (0x40, lambda f: struct.pack("<BHIq", f["kind"], f["seq"], f["t_us"], f["value_us"])),
 }
 
 
@@ -185,6 +187,10 @@ def vectors() -> list[dict]:
         good("cmd_reset_counters", ["S8"], "RESET_COUNTERS", {"tag": 4}),
         good("cmd_ping", ["S8"], "PING", {"tag": 5, "token": 0x00000000}),
         good("cmd_get_health", ["S8"], "GET_HEALTH", {"tag": 255}),
+        good("mark_session", ["S11.2"], "MARK",
+             {"kind": 1, "seq": 0, "t_us": 0, "value_us": 1_765_000_000_000_000}),
+        good("mark_reboot", ["S11.2", "S11.3"], "MARK",
+             {"kind": 3, "seq": 0, "t_us": 331_000, "value_us": 3_452_117}),
     ]
     s1_body = bytes.fromhex(v[0]["body"])
     s1_wire = wire(s1_body)

@@ -25,6 +25,8 @@ def add_parser(subparsers) -> None:
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--raw-csv", metavar="IN.csv", help="raw CSV log (t_us,s0_dx,s0_dy,s0_ok,...)")
     src.add_argument("--capture", metavar="IN.bin", help="binary capture: the byte stream as received")
+    p.add_argument("--session", type=int, metavar="K",
+                   help="with --capture: replay session K (1-based) of a capture appended to with run --append")
     p.add_argument("--tum", required=True, metavar="OUT.tum", help="estimated trajectory")
     p.add_argument("--sensor-log", metavar="OUT.csv", help="per-row sensor health")
     p.add_argument("--no-robust", action="store_true", help="no fault detection/exclusion")
@@ -48,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
     if args.raw_csv:
         reads = read_raw_csv(args.raw_csv, rig.n_sensors)
     else:
-        reads = read_capture_reads(args.capture, rig.n_sensors)
+        reads = read_capture_reads(args.capture, rig.n_sensors, args.session)
     if reads.n_reads == 0:
         raise UserError("no reads in the input")
     _progress(f"estimating {reads.n_reads} reads")

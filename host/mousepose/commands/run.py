@@ -31,6 +31,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--cpi", type=int, help="ask the device for this resolution")
     p.add_argument("--out", metavar="DIR", help="write capture.bin, pose.tum and bag/ in DIR")
     p.add_argument("--capture", metavar="FILE", help="raw capture (default DIR/capture.bin)")
+    p.add_argument("--append", action="store_true",
+                   help="add this run to an existing capture as a new session (marked in the file; "
+                        "replay --session K picks one)")
     p.add_argument("--tum", metavar="FILE", help="TUM trajectory (default DIR/pose.tum)")
     p.add_argument("--bag", metavar="DIR", help="rosbag2 (MCAP) directory (default DIR/bag)")
     p.add_argument("--ros2", action="store_true", help="publish /odom, /tf, /tf_static, /diagnostics over DDS")
@@ -66,7 +69,8 @@ def options_from_args(args: argparse.Namespace) -> RunOptions:
     thresholds = HealthThresholds(**th)
     return RunOptions(
         port=args.port, rig=rig, baud=args.baud, frame_hz=args.frame_rate,
-        cpi=args.cpi, capture=pick(args.capture, "capture.bin"), tum=pick(args.tum, "pose.tum"),
+        cpi=args.cpi, capture=pick(args.capture, "capture.bin"), capture_append=args.append,
+        tum=pick(args.tum, "pose.tum"),
         bag=pick(args.bag, "bag"), ros2=args.ros2, dds_network=args.dds_network,
         domain_id=args.domain_id, publish_hz=args.publish_rate, duration_s=args.duration,
         max_frames=args.frames, reconnect=not args.no_reconnect, thresholds=thresholds)

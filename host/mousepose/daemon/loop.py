@@ -82,7 +82,7 @@ class Daemon:
         self.link: DeviceLink | None = None
         self.info: dict | None = None
         refuse_existing(opts.tum, opts.bag)
-        self.capture = CaptureWriter(opts.capture) if opts.capture else None
+        self.capture = CaptureWriter(opts.capture, append=opts.capture_append) if opts.capture else None
         self.connector = Connector(
             LinkSettings(port=opts.port, n_sensors=self.n, baud=opts.baud,
                          frame_hz=opts.frame_hz, cpi=opts.cpi),
@@ -124,8 +124,8 @@ class Daemon:
             pass
         if self.outputs:
             self.outputs.close()
-        if self.capture:
-            self.capture.close()
+        if self.capture:   # a run that never saw a SAMPLE leaves no capture behind
+            self.capture.close(keep=self.stats.frames > 0)
         if self.link:
             try:
                 self.link.port.close()
@@ -216,6 +216,8 @@ class Daemon:
             self.log("device rebooted: counts restart from zero; the pose carries on")
             self.reads.rebase(counts_zero=True)
         tick = self.timeline.sample(f["t_us"], f["seq"], e.lost_before, now, rebooted)
+        if rebooted and self.capture:   # S11.2: replay places the new boot where we did
+            self.capture.mark_reboot(f["seq"], f["t_us"], tick.session_us)
         if tick.lost:
             st.gaps_bridged += 1
             st.frames_lost += tick.lost

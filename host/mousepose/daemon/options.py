@@ -18,6 +18,7 @@ class RunOptions:
     frame_hz: int | None = None
     cpi: int | None = None
     capture: Path | None = None
+    capture_append: bool = False     # add a session to an existing capture (S11.2)
     tum: Path | None = None
     bag: Path | None = None
     ros2: bool = False

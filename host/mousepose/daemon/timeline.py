@@ -12,12 +12,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from ..protocol.samples import SEQ_MOD, is_reboot
 from .clock import DeviceClock
-
-SEQ_MOD = 1 << 16
-# A SAMPLE whose clock went back counts as a reboot only with a reason to expect one (an
-# unsolicited INFO) or a young sequence number; otherwise it is taken as line damage.
-YOUNG_SEQ = 1000
 
 
 @dataclass(frozen=True)
@@ -52,9 +48,7 @@ class SessionTimeline:
     def is_reboot(self, t_us: int, seq: int, restart: bool) -> bool:
         """Whether this SAMPLE (raw ``t_us``, ``seq``; ``restart``: the decoder saw seq
         restart) starts a new device boot. Call before ``sample``."""
-        last = self._last_raw_t_us
-        return restart or (last is not None and t_us < last and last - t_us < 1 << 31
-                           and (self._expect_restart or seq < YOUNG_SEQ))
+        return is_reboot(self._last_raw_t_us, t_us, seq, self._expect_restart, restart)
 
     def sample(self, t_us: int, seq: int, lost_before: int, host_s: float,
                rebooted: bool) -> Tick:

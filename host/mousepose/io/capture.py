@@ -6,6 +6,14 @@ port. The writer issues one ``write`` system call per batch of received bytes, s
 kernel (no user-space buffer), so a daemon killed with SIGKILL leaves every batch it had
 received; ``fsync_every_s`` bounds what a power cut can take. A truncated last frame is
 tolerated by both readers (an INCOMPLETE tail, S5.6).
+
+A capture is a sequence of sessions (protocol/spec.md S11): the writer starts each with a
+MARK frame (SESSION in a new file, APPEND when ``append`` adds one to an existing file; a file
+that exists is refused otherwise), and the daemon marks each device reboot with the session
+time it gave it, so a reader places every frame exactly where the daemon did. Marks go in at
+frame boundaries only: the writer holds back the bytes after the last delimiter of a batch
+(at most one partial frame) until the rest arrives. A capture that never received a byte is
+removed on close: a failed run leaves nothing that looks like a result.
 """
 
 from __future__ import annotations
@@ -15,36 +23,83 @@ import time
 from pathlib import Path
 
 from ..errors import UserError
+from ..protocol import MarkKind, MsgType, encode_frame
+
+
+def mark_frame(kind: MarkKind, seq: int = 0, t_us: int = 0, value_us: int = 0) -> bytes:
+    """One S11.2 MARK frame, delimited at both ends (S2.3: the leading 0x00 ends whatever a
+    cut-off earlier session left unterminated, and is ignored otherwise)."""
+    return b"\x00" + encode_frame(MsgType.MARK, {"kind": int(kind), "seq": seq,
+                                                  "t_us": t_us, "value_us": value_us})
 
 
 class CaptureWriter:
-    def __init__(self, path: Path | str, fsync_every_s: float = 1.0):
+    def __init__(self, path: Path | str, fsync_every_s: float = 1.0, append: bool = False):
         self.path = Path(path)
-        try:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
-        except OSError as exc:
-            raise UserError(f"cannot write capture {self.path}: {exc.strerror}") from None
+        self.append = append
+        if self.path.exists() and not append:
+            raise UserError(f"capture file exists already: {self.path} (--append adds a session to it)")
+        if append and self.path.is_dir():
+            raise UserError(f"is a directory, not a capture file: {self.path}")
+        self._created = not self.path.exists()
+        self._size0 = 0 if self._created else self.path.stat().st_size
+        self._fd = None
         self.fsync_every_s = fsync_every_s
         self._last_sync = time.monotonic()
         self.bytes_written = 0
+        self._tail = b""            # bytes after the last delimiter, held for the frame's rest
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            flags = os.O_WRONLY | os.O_CREAT | os.O_APPEND | (0 if append else os.O_EXCL)
+            self._fd = os.open(self.path, flags, 0o644)
+        except OSError as exc:
+            raise UserError(f"cannot write capture {self.path}: {exc.strerror}") from None
 
-    def write(self, data: bytes) -> None:
+    def _put(self, data: bytes) -> None:
+        if self.bytes_written == 0 and data:   # the session's first bytes: its mark first
+            data = mark_frame(MarkKind.APPEND if self.append else MarkKind.SESSION,
+                              value_us=time.time_ns() // 1000) + data
         view = memoryview(data)
         while view:
             n = os.write(self._fd, view)
             view = view[n:]
         self.bytes_written += len(data)
+
+    def write(self, data: bytes) -> None:
+        """Bytes as received from the port; written through to the last delimiter."""
+        buf = self._tail + data
+        cut = buf.rfind(b"\x00") + 1
+        self._tail = buf[cut:]
+        if cut:
+            self._put(buf[:cut])
         now = time.monotonic()
         if self.fsync_every_s is not None and now - self._last_sync >= self.fsync_every_s:
             os.fsync(self._fd)
             self._last_sync = now
 
-    def close(self) -> None:
-        if self._fd is not None:
+    def mark_reboot(self, seq: int, t_us: int, session_us: int) -> None:
+        """S11.2: the SAMPLE (``seq``, raw ``t_us``), already written, began a new device boot
+        and was placed at ``session_us``."""
+        self._put(mark_frame(MarkKind.REBOOT, seq, t_us, session_us)[1:])
+
+    def close(self, keep: bool = True) -> None:
+        """Flush and close. ``keep=False`` (the session recorded nothing worth keeping, e.g.
+        no SAMPLE ever arrived): a file this writer created is removed, an appended one is cut
+        back to what it held before."""
+        if self._fd is None:
+            return
+        try:
+            if keep and self._tail:
+                self._put(self._tail)
+                self._tail = b""
+            if not keep and not self._created:
+                os.ftruncate(self._fd, self._size0)
             os.fsync(self._fd)
+        finally:
             os.close(self._fd)
             self._fd = None
+            if self._created and (not keep or self.bytes_written == 0):
+                self.path.unlink(missing_ok=True)
 
     def __enter__(self) -> "CaptureWriter":
         return self
@@ -67,10 +122,13 @@ def open_capture(path: Path | str):
         raise UserError(f"{path}: cannot read: {exc.strerror or exc}") from None
 
 
-def read_capture_reads(path: Path | str, n_sensors: int):
-    """A capture file -> ``Reads`` of its SAMPLE frames for ``n_sensors`` (protocol.samples);
-    a capture with no such frames is a UserError saying what it has instead."""
+def read_capture_reads(path: Path | str, n_sensors: int, session: int | None = None):
+    """A capture file -> ``Reads`` of its SAMPLE frames for ``n_sensors`` (protocol.samples),
+    on the daemon's session timeline; ``session`` (1-based) picks one of an appended capture's
+    sessions. A capture with no such frames, or with several sessions and no choice, is a
+    UserError saying what it has instead."""
     from ..protocol import decode_samples, reads_from_batch
+    from ..protocol.samples import place_frames
 
     with open_capture(path) as fh:
         data = fh.read()
@@ -78,4 +136,10 @@ def read_capture_reads(path: Path | str, n_sensors: int):
     if len(batch) == 0:
         extra = f" ({batch.frames_other_n} SAMPLEs with another sensor count)" if batch.frames_other_n else ""
         raise UserError(f"{path}: no SAMPLE frames for {n_sensors} sensors{extra}")
-    return reads_from_batch(batch)
+    n = place_frames(batch).n_sessions
+    if session is None and n > 1:
+        raise UserError(f"{path} holds {n} capture sessions (appended with --append): "
+                        f"choose one with --session 1..{n}")
+    if session is not None and not 1 <= session <= n:
+        raise UserError(f"{path}: no session {session} (it holds {n})")
+    return reads_from_batch(batch, None if session is None else session - 1)

@@ -7,7 +7,7 @@ from the SAMPLE declaration. This is what `mousepose replay --capture` uses.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from cobs import cobs
@@ -20,9 +20,10 @@ from .messages import (
     VERSION_MINOR,
     MsgType,
 )
-from .stream import StreamDecoder, header_status
+from .stream import Status, StreamDecoder, decode_body, header_status
 
 _SAMPLE = LAYOUTS[MsgType.SAMPLE]
+_PLACING = (MsgType.INFO, MsgType.MARK)
 _N_OFFSET = 2 + _SAMPLE.head.size - 1   # body offset of SAMPLE.n (header is 2 bytes)
 
 
@@ -40,14 +41,18 @@ class SampleBatch:
     frames_other_n: int = 0   # valid SAMPLEs with another sensor count (skipped)
     frames_bad: int = 0       # frames that failed framing, CRC, version or length checks
     frames_other_type: int = 0
+    # S11: what a reader needs to place the frames on the session timeline
+    info_before: np.ndarray | None = None   # (F,) bool: a valid INFO came since the last SAMPLE
+    marks: list[tuple[int, dict]] = field(default_factory=list)  # (frames before it, MARK fields)
 
     def __len__(self) -> int:
         return len(self.seq)
 
 
 def _sample_body(chunk: bytes) -> bytes | None:
-    """The body of a valid SAMPLE frame; b"" for a valid frame of another type; None if the
-    frame fails any check of S5.6."""
+    """The body of a valid SAMPLE frame; b"" for a valid frame of a type the batch path skips,
+    the body itself for INFO and MARK (S11.3 needs them); None if the frame fails any check
+    of S5.6."""
     if len(chunk) > MAX_ENCODED:
         return None
     try:
@@ -57,7 +62,9 @@ def _sample_body(chunk: bytes) -> bytes | None:
     if header_status(body) is not None:
         return None
     if body[1] != MsgType.SAMPLE:
-        return b""
+        if body[1] not in _PLACING:
+            return b""
+        return body if decode_body(body)[0] is Status.OK else None
     if len(body) <= _N_OFFSET or not N_MIN <= body[_N_OFFSET] <= N_MAX:
         return None
     size = _SAMPLE.payload_size(body[_N_OFFSET])
@@ -70,13 +77,16 @@ def _sample_body(chunk: bytes) -> bytes | None:
 def _recover(chunk: bytes) -> list[bytes]:
     """SAMPLE bodies that S2.8 recovers from a failed frame (rare path: the stream decoder)."""
     events = StreamDecoder().feed(chunk + b"\x00")
-    return [cobs.decode(e.raw) for e in events if e.ok and e.type is MsgType.SAMPLE]
+    return [cobs.decode(e.raw) for e in events
+            if e.ok and (e.type is MsgType.SAMPLE or e.type in _PLACING)]
 
 
 def decode_samples(data: bytes, n: int | None = None) -> SampleBatch:
     """Decode every SAMPLE in ``data`` (a raw capture). ``n`` defaults to that of the first
     valid SAMPLE; SAMPLEs with another ``n`` are counted in ``frames_other_n`` and skipped."""
     payloads: list[bytes] = []
+    info_at: list[int] = []          # number of SAMPLEs before each INFO
+    marks: list[tuple[int, dict]] = []
     bad = other_n = other_type = 0
     chunks = data.split(b"\x00")
     chunks.pop()  # no delimiter after it: incomplete (or empty)
@@ -94,6 +104,14 @@ def decode_samples(data: bytes, n: int | None = None) -> SampleBatch:
             if not body:
                 other_type += 1
         for body in found:
+            if body[1] == MsgType.INFO:
+                info_at.append(len(payloads))
+                other_type += 1
+                continue
+            if body[1] == MsgType.MARK:
+                marks.append((len(payloads), _mark_fields(body)))
+                other_type += 1
+                continue
             fn = body[_N_OFFSET]
             if n is None:
                 n = fn
@@ -104,6 +122,9 @@ def decode_samples(data: bytes, n: int | None = None) -> SampleBatch:
     if n is None:
         n = 1
     rows = np.frombuffer(b"".join(payloads), dtype=_SAMPLE.dtype(n))
+    info_before = np.zeros(len(rows), bool)
+    at = np.asarray(info_at, np.int64)
+    info_before[at[at < len(rows)]] = True
     sensors = rows["sensors"]
     return SampleBatch(
         n=n,
@@ -116,5 +137,12 @@ def decode_samples(data: bytes, n: int | None = None) -> SampleBatch:
         frames_other_n=other_n,
         frames_bad=bad,
         frames_other_type=other_type,
+        info_before=info_before,
+        marks=marks,
     )
+
+
+def _mark_fields(body: bytes) -> dict:
+    """S11.2 MARK fields of a valid MARK body (a newer minor may append bytes: ignored)."""
+    return decode_body(body)[2]
 

@@ -24,6 +24,7 @@ from construct import (
     Int16ul,
     Int32sl,
     Int32ul,
+    Int64sl,
     RawCopy,
     Rebuild,
     Renamed,
@@ -71,6 +72,7 @@ class MsgType(enum.IntEnum):
     RESET_COUNTERS = 0x84
     PING = 0x85
     GET_HEALTH = 0x86
+    MARK = 0x40          # S11.2: written by the host into a capture file, never on the wire
 
 
 class NakReason(enum.IntEnum):
@@ -83,6 +85,14 @@ class NakReason(enum.IntEnum):
     UNKNOWN_TYPE = 5
     BAD_LENGTH = 6
     OUT_OF_RANGE = 7
+
+
+class MarkKind(enum.IntEnum):
+    """S11.2 MARK.kind."""
+
+    SESSION = 1      # a capture session begins in a new file
+    APPEND = 2       # a capture session begins, appended to an existing file (--append)
+    REBOOT = 3       # the SAMPLE (seq, t_us) began a new device boot at session time value_us
 
 
 class ResetCause(enum.IntFlag):
@@ -160,6 +170,9 @@ ACK = Struct("tag" / Int8ul, "cmd" / Int8ul, "value" / Int32ul)
 # S6.5 NAK.
 NAK = Struct("tag" / Int8ul, "cmd" / Int8ul, "reason" / Int8ul)
 
+# S11.2 MARK (capture files only).
+MARK = Struct("kind" / Int8ul, "seq" / Int16ul, "t_us" / Int32ul, "value_us" / Int64sl)
+
 # S8 commands: tag first, then the arguments.
 GET_INFO = Struct("tag" / Int8ul)
 SET_FRAME_RATE = Struct("tag" / Int8ul, "frame_hz" / Int16ul)
@@ -180,6 +193,7 @@ DECLARATIONS: dict[MsgType, Construct] = {
     MsgType.RESET_COUNTERS: RESET_COUNTERS,
     MsgType.PING: PING,
     MsgType.GET_HEALTH: GET_HEALTH,
+    MsgType.MARK: MARK,
 }
 
 # S2-S4: the whole body: header, payload, CRC over both.

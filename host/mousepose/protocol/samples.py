@@ -10,8 +10,11 @@ Everything that turns what the device says into what the estimator needs is here
   a chunk whose quality is 0 everywhere says nothing about quality (``Reads.quality`` None);
 - a frame after lost ones is flagged ``gap_bridged``: its counts bridge the gap.
 
-``reads_from_batch`` does it for a whole capture (``SampleBatch``), vectorised: one read per
-frame, the first one with zero motion. ``SampleReads`` does it incrementally, as frames
+``reads_from_batch`` does it for a whole capture (``SampleBatch``): one read per frame, the
+first one with zero motion. A capture is a sequence of sessions (S11.2 MARKs) and device
+boots: ``place_frames`` puts every frame on the session timeline the daemon used (S11.3: the
+same reboot rule, ``is_reboot``, the daemon's own session times where it marked them), and
+the counts restart from zero at each reboot. ``SampleReads`` does it incrementally, as frames
 arrive (the daemon): the first frame is the baseline and gives no read, every later frame
 gives the read ``reads_from_batch`` would give it.
 """
@@ -24,9 +27,22 @@ import numpy as np
 
 from ..pose.types import Reads
 from .batch import SampleBatch
-from .messages import ST_DXOVF, ST_DYOVF, ST_FAULT, ST_OK, ST_QFRESH, ST_REINIT
+from .messages import ST_DXOVF, ST_DYOVF, ST_FAULT, ST_OK, ST_QFRESH, ST_REINIT, MarkKind
 
 WRAP32 = 1 << 32
+SEQ_MOD = 1 << 16
+# S11.3: a SAMPLE whose clock went back counts as a reboot only with a reason to expect one
+# (an INFO since the last SAMPLE) or a young sequence number; otherwise it is line damage.
+YOUNG_SEQ = 1000
+
+
+def is_reboot(last_t_us: int | None, t_us: int, seq: int, expect_restart: bool,
+              restart: bool) -> bool:
+    """S11.3: whether a SAMPLE (raw ``t_us``, ``seq``) starts a new device boot, given the raw
+    ``t_us`` of the SAMPLE before it; ``restart``: the decoder saw INFO then seq 0 (S6.2.1).
+    The daemon (``SessionTimeline``) and the capture readers (``place_frames``) both ask this."""
+    return restart or (last_t_us is not None and t_us < last_t_us
+                       and last_t_us - t_us < 1 << 31 and (expect_restart or seq < YOUNG_SEQ))
 
 
 def wrap_i32(d: np.ndarray) -> np.ndarray:
@@ -79,18 +95,111 @@ def _reads(t_us, status, x_counts, y_counts, quality, gap, prev_counts=None) -> 
                  gap_bridged=np.asarray(gap, bool))
 
 
-def reads_from_batch(batch: SampleBatch) -> Reads:
-    """A capture's SAMPLE frames -> one read per frame. Device time is unwrapped across the
-    32-bit wrap (S6.1.2) from the first frame's ``t_us`` on; a ``seq`` step other than 1
-    flags the frame ``gap_bridged``."""
-    seq = np.asarray(batch.seq, np.int64)
-    gap = np.zeros(seq.size, bool)
-    gap[1:] = ((seq[1:] - seq[:-1]) % 65536) != 1
-    t = np.asarray(batch.t_us, np.int64)
-    t_us = np.concatenate([[0], np.cumsum(np.diff(t) % WRAP32)]) + (t[0] if t.size else 0)
-    st = np.asarray(batch.status)
-    q = carry_quality(batch.quality, (st & ST_QFRESH) != 0)
-    return _reads(t_us, st, batch.x_counts, batch.y_counts, q, gap)
+@dataclass
+class Placement:
+    """Where each frame of a capture sits (S11.3); arrays have F rows."""
+
+    session: np.ndarray      # (F,) int: capture session (0-based; a new one at each SESSION/APPEND mark)
+    session_us: np.ndarray   # (F,) int64: session time, continuous across reboots
+    reboot: np.ndarray       # (F,) bool: the frame starts a new device boot (counts from 0)
+    lost: np.ndarray         # (F,) int64: frames lost just before it (S6.1.1)
+    reboot_marked: int = 0   # reboots whose session time the daemon marked (the rest estimated)
+
+    @property
+    def n_sessions(self) -> int:
+        return int(self.session[-1]) + 1 if self.session.size else 0
+
+
+def _session_starts(batch: SampleBatch) -> tuple[set[int], dict[tuple[int, int], int]]:
+    """Frame indices at which a new capture session starts (after the first), and the
+    daemon's session time of each marked reboot, by (seq, t_us)."""
+    starts, reboots, seen = set(), {}, False
+    for before, m in batch.marks:
+        if m["kind"] in (MarkKind.SESSION, MarkKind.APPEND):
+            if seen or before > 0:
+                starts.add(before)
+            seen = True
+        elif m["kind"] == MarkKind.REBOOT:
+            reboots[(m["seq"], m["t_us"])] = m["value_us"]
+    starts.discard(0)
+    return starts, reboots
+
+
+def place_frames(batch: SampleBatch) -> Placement:
+    """Put every SAMPLE of a capture on the session timeline, as the daemon did (S11.3).
+
+    Per session: device time is unwrapped across the 32-bit wrap (S6.1.2) and restarts at a
+    reboot (``is_reboot``); session time carries on across a reboot by the daemon's own
+    figure (a REBOOT mark) or, in a capture without one, by an estimate (the new boot's clock
+    plus one frame period). ``lost`` is the sequence gap before each frame, as a decoder
+    counts it (duplicates and out-of-order frames lose nothing)."""
+    f = len(batch)
+    seq = np.asarray(batch.seq, np.int64).tolist()
+    t = np.asarray(batch.t_us, np.int64).tolist()
+    info = (np.asarray(batch.info_before, bool) if batch.info_before is not None
+            else np.zeros(f, bool)).tolist()
+    starts, marked = _session_starts(batch)
+    period = int(np.median(np.diff(t)) % WRAP32) if f > 1 else 0
+    session = np.zeros(f, np.int64)
+    session_us = np.zeros(f, np.int64)
+    reboot = np.zeros(f, bool)
+    lost = np.zeros(f, np.int64)
+    k = n_marked = 0
+    last_t = last_seq = None
+    wraps = base = last_session = 0
+    for i in range(f):
+        if i in starts:    # a new daemon: new decoder, new timeline
+            k += 1
+            last_t = last_seq = None
+            wraps = base = 0
+        restart = info[i] and seq[i] == 0 and last_seq is not None and (seq[i] - last_seq) % SEQ_MOD != 1
+        rb = is_reboot(last_t, t[i], seq[i], info[i], restart)
+        if rb:
+            wraps = 0
+        elif last_t is not None and t[i] < last_t and last_t - t[i] > WRAP32 // 2:
+            wraps += 1
+        dev_us = wraps * WRAP32 + t[i]
+        if rb:
+            key = (seq[i], t[i])
+            if key in marked:
+                n_marked += 1
+                base = marked[key] - dev_us
+            else:
+                base = last_session + period + t[i] - dev_us
+        if restart or last_seq is None:
+            last_seq = seq[i]
+        else:
+            d = (seq[i] - last_seq) % SEQ_MOD
+            if 0 < d < SEQ_MOD // 2:
+                lost[i] = d - 1
+                last_seq = seq[i]
+        last_t = t[i]
+        session[i], reboot[i] = k, rb
+        session_us[i] = last_session = dev_us + base
+    return Placement(session, session_us, reboot, lost, n_marked)
+
+
+def reads_from_batch(batch: SampleBatch, session: int | None = None) -> Reads:
+    """A capture's SAMPLE frames -> one read per frame, on the session timeline
+    (``place_frames``): counts differenced from zero at each reboot, a frame after lost ones
+    flagged ``gap_bridged``. ``session``: which capture session (0-based); None for a capture
+    of one session (a ValueError otherwise: the caller says which)."""
+    place = place_frames(batch)
+    if session is None:
+        if place.n_sessions > 1:
+            raise ValueError(f"the capture holds {place.n_sessions} sessions: choose one")
+        session = 0
+    sel = place.session == session
+    st = np.asarray(batch.status)[sel]
+    q = carry_quality(np.asarray(batch.quality)[sel], (st & ST_QFRESH) != 0)
+    counts = np.stack([np.asarray(batch.x_counts, np.int64)[sel],
+                       np.asarray(batch.y_counts, np.int64)[sel]], axis=2)
+    prev = np.concatenate([counts[:1], counts[:-1]])
+    prev[place.reboot[sel]] = 0          # the counts restart with the device (S6.2.1)
+    d = wrap_i32(counts - prev)          # row 0: a baseline, zero motion
+    return Reads(t_us=place.session_us[sel], dx_counts=d[..., 0], dy_counts=d[..., 1],
+                 ok=usable(st), overflow=overflowed(st),
+                 quality=q if np.any(q > 0) else None, gap_bridged=place.lost[sel] > 0)
 
 
 @dataclass
@@ -154,5 +263,5 @@ class SampleReads:
         return _reads(t[skip:], st[skip:], x[skip:], y[skip:], q[skip:], gap[skip:], prev)
 
 
-__all__ = ["SampleReads", "carry_quality", "overflowed", "reads_from_batch", "unwrap_counts",
+__all__ = ["Placement", "SampleReads", "YOUNG_SEQ", "carry_quality", "is_reboot", "place_frames", "overflowed", "reads_from_batch", "unwrap_counts",
            "usable", "wrap_i32"]

@@ -1,0 +1,105 @@
+"""A capture is a sequence of sessions and device boots (protocol/spec.md S11): replaying it
+gives the daemon's own trajectory across reboots, and appending to one is explicit."""
+
+import numpy as np
+import pytest
+from cobs import cobs
+
+from mousepose.cli import main
+from mousepose.io.tum import read_tum
+from mousepose.protocol import MarkKind, MsgType, decode_body, decode_samples
+from mousepose.protocol.samples import place_frames
+
+
+def _run(tmp_path, out, url_params, *extra):
+    url = f"sim://{url_params}&rig=paper3&speed=fast&end=close&gt={tmp_path / 'gt.tum'}"
+    return main(["run", "--port", url, "--rig", "paper3", "--out", str(out), "--no-reconnect",
+                 "--quiet", *extra])
+
+
+def _replay(capture, tum, *extra):
+    return main(["replay", "--rig", "paper3", "--capture", str(capture), "--tum", str(tum), *extra])
+
+
+def _us(t_s):
+    return np.round(np.asarray(t_s) * 1e6).astype(np.int64)
+
+
+def _assert_same_trajectory(daemon, replay):
+    # replay's first row is the capture's first frame (zero motion); the daemon takes that
+    # frame as its baseline and publishes from the next one on
+    assert _us(replay.t_s[1:]).tolist() == _us(daemon.t_s).tolist()
+    np.testing.assert_allclose(replay.xy_mm[1:], daemon.xy_mm, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(replay.yaw_rad[1:], daemon.yaw_rad, rtol=0, atol=1e-9)
+
+
+def _without_reboot_marks(data: bytes) -> bytes:
+    """The capture as an older host would have written it: no REBOOT marks."""
+    keep = []
+    for chunk in data.split(b"\x00"):
+        try:
+            status, mtype, fields, *_ = decode_body(cobs.decode(chunk)) if chunk else (None, None, None)
+        except cobs.DecodeError:
+            mtype = None
+        if not (mtype is MsgType.MARK and fields["kind"] == MarkKind.REBOOT):
+            keep.append(chunk)
+    return b"\x00".join(keep)
+
+
+@pytest.fixture(scope="module")
+def reboot_run(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("reboot")
+    assert _run(tmp, tmp / "D", "inverted_l?reboot_at=3") == 0
+    return tmp, read_tum(tmp / "D" / "pose.tum")
+
+
+def test_replay_across_a_reboot_gives_the_daemons_own_trajectory(reboot_run):
+    tmp, daemon = reboot_run
+
+    assert _replay(tmp / "D" / "capture.bin", tmp / "r.tum") == 0
+
+    replay = read_tum(tmp / "r.tum")
+    _assert_same_trajectory(daemon, replay)
+    assert np.all(np.diff(replay.t_s) > 0)     # no 2^32 us jump at the reboot
+    place = place_frames(decode_samples((tmp / "D" / "capture.bin").read_bytes()))
+    assert place.reboot.sum() == 1 and place.reboot_marked == 1
+
+
+def test_a_capture_without_reboot_marks_still_replays_across_the_reboot(reboot_run, tmp_path):
+    tmp, daemon = reboot_run
+    old = tmp_path / "old.bin"
+    old.write_bytes(_without_reboot_marks((tmp / "D" / "capture.bin").read_bytes()))
+
+    assert _replay(old, tmp_path / "r.tum") == 0
+
+    replay = read_tum(tmp_path / "r.tum")
+    # the same motion; only the session time of the new boot is estimated (S11.3)
+    np.testing.assert_allclose(replay.xy_mm[1:], daemon.xy_mm, rtol=0, atol=1e-6)
+    assert np.all(np.diff(replay.t_s) > 0)
+    jump = int(np.argmax(np.diff(daemon.t_s))) + 1
+    assert _us(replay.t_s[1:jump + 1]).tolist() == _us(daemon.t_s[:jump]).tolist()
+
+
+def test_appending_to_a_capture_is_explicit_and_each_session_replays(tmp_path, capsys):
+    cap = tmp_path / "capture.bin"
+    params = "straight?length_mm=150"
+    assert _run(tmp_path, tmp_path / "A", params, "--capture", str(cap)) == 0
+    before = cap.read_bytes()
+    capsys.readouterr()
+
+    assert _run(tmp_path, tmp_path / "B", params, "--capture", str(cap)) == 2
+    err = capsys.readouterr().err
+    assert cap.read_bytes() == before
+    assert err.count("\n") == 1 and "capture file exists already" in err and "--append" in err
+
+    assert _run(tmp_path, tmp_path / "B", params, "--capture", str(cap), "--append") == 0
+    capsys.readouterr()
+    assert _replay(cap, tmp_path / "all.tum") == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "2 capture sessions" in err and "--session" in err
+    assert not (tmp_path / "all.tum").exists()
+
+    for k, run in ((1, "A"), (2, "B")):
+        assert _replay(cap, tmp_path / f"s{k}.tum", "--session", str(k)) == 0
+        _assert_same_trajectory(read_tum(tmp_path / run / "pose.tum"), read_tum(tmp_path / f"s{k}.tum"))
+    assert _replay(cap, tmp_path / "s3.tum", "--session", "3") == 2
