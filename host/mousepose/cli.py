@@ -22,6 +22,7 @@ COMMANDS = [
     "calibrate",
     "urdf",
     "run",
+    "bag",
     "conformance",
     "flash",
 ]

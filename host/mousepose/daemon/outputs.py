@@ -99,6 +99,8 @@ class Outputs:
     def flush(self) -> None:
         if self.tum:
             self.tum.flush()
+        if self.bag:   # its chunk timer, also while nothing is published
+            self.bag.tick()
 
     def close(self) -> None:
         if self.tum:

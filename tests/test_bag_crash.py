@@ -1,0 +1,101 @@
+"""Bags survive a crash (ros2/bag.py): chunks flushed on a timer, metadata.yaml kept current,
+`mousepose bag recover` for a file cut anywhere, SIGKILL at random instants."""
+
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from rosbags.rosbag2 import Reader
+from rosbags.rosbag2.storage_mcap import McapReader
+from ruamel.yaml import YAML
+
+from mousepose.cli import main
+from mousepose.ros2 import bag
+
+
+def _odom(path):
+    """(stamp_ns, x_m) of every /odom message; every message of the bag deserialises."""
+    store, out = bag.typestore(), []
+    with Reader(path) as r:
+        for conn, stamp, raw in r.messages():
+            msg = store.deserialize_cdr(raw, conn.msgtype)
+            if conn.topic == "/odom":
+                out.append((stamp, msg.pose.pose.position.x))
+    return out
+
+
+def _metadata_count(path):
+    return YAML(typ="safe").load((path / "metadata.yaml").read_text())[
+        "rosbag2_bagfile_information"]["message_count"]
+
+
+@pytest.fixture(scope="module")
+def closed_bag(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("bag")
+    url = f"sim://inverted_l?rig=paper3&speed=fast&end=close"
+    assert main(["run", "--port", url, "--rig", "paper3", "--bag", str(tmp / "bag"),
+                 "--no-reconnect", "--quiet"]) == 0
+    return tmp / "bag"
+
+
+def test_a_bag_cut_anywhere_recovers_every_complete_chunk(closed_bag, tmp_path, capsys):
+    mcap = closed_bag / "bag.mcap"
+    intact = McapReader(mcap)
+    intact.open()
+    chunks = [(c.chunk_start_offset + c.chunk_length, sum(c.channel_count.values()))
+              for c in intact.chunks]
+    intact.close()
+    data = mcap.read_bytes()
+    assert len(chunks) > 3      # the timer closed chunks long before close()
+    rng = np.random.default_rng(15)
+
+    for cut in sorted(rng.integers(chunks[0][0], len(data), 8)):
+        cut_bag = tmp_path / f"cut{cut}" / "bag"
+        shutil.copytree(closed_bag, cut_bag)
+        (cut_bag / "bag.mcap").write_bytes(data[:cut])
+
+        assert main(["bag", "recover", str(cut_bag)]) == 0
+
+        want = sum(n for end, n in chunks if end <= cut)
+        with Reader(cut_bag) as r:
+            assert r.message_count == want
+        assert _metadata_count(cut_bag) == want
+        assert len(_odom(cut_bag)) > 0
+    assert "recovered" in capsys.readouterr().out
+    assert main(["bag", "recover", str(closed_bag)]) == 0
+    assert "intact" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_sigkill_at_a_random_instant_leaves_a_bag_that_recovers(tmp_path, seed):
+    out = tmp_path / "out"
+    url = "sim://random?rig=paper3&speed=live&duration_s=30"
+    proc = subprocess.Popen([sys.executable, "-m", "mousepose", "run", "--port", url, "--rig",
+                             "paper3", "--out", str(out), "--quiet"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        for _ in range(600):   # bounded wait (~60 s) for the bag to be opened
+            if (out / "bag" / "metadata.yaml").exists():
+                break
+            time.sleep(0.1)
+        time.sleep(float(np.random.default_rng(seed).uniform(0.0, 3.0)))
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == -signal.SIGKILL
+    promised = _metadata_count(out / "bag")   # metadata.yaml is there, written at open
+
+    assert main(["bag", "recover", str(out / "bag")]) == 0
+
+    odom = _odom(out / "bag")
+    with Reader(out / "bag") as r:
+        assert r.message_count >= promised     # every flushed message is kept
+    stamps = [s for s, _ in odom]
+    assert stamps == sorted(stamps)
+    assert main(["bag", "recover", str(out / "bag")]) == 0      # now intact: unchanged
