@@ -3,9 +3,6 @@
 
 import shutil
 import signal
-import subprocess
-import sys
-import time
 
 import numpy as np
 import pytest
@@ -13,6 +10,7 @@ from rosbags.rosbag2 import Reader
 from rosbags.rosbag2.storage_mcap import McapReader
 from ruamel.yaml import YAML
 
+from killed_daemon import run_then_sigkill
 from mousepose.cli import main
 from mousepose.ros2 import bag
 
@@ -36,7 +34,7 @@ def _metadata_count(path):
 @pytest.fixture(scope="module")
 def closed_bag(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("bag")
-    url = f"sim://inverted_l?rig=paper3&speed=fast&end=close"
+    url = "sim://inverted_l?rig=paper3&speed=fast&end=close"
     assert main(["run", "--port", url, "--rig", "paper3", "--bag", str(tmp / "bag"),
                  "--no-reconnect", "--quiet"]) == 0
     return tmp / "bag"
@@ -73,22 +71,10 @@ def test_a_bag_cut_anywhere_recovers_every_complete_chunk(closed_bag, tmp_path, 
 @pytest.mark.parametrize("seed", [1, 2, 3])
 def test_sigkill_at_a_random_instant_leaves_a_bag_that_recovers(tmp_path, seed):
     out = tmp_path / "out"
-    url = "sim://random?rig=paper3&speed=live&duration_s=30"
-    proc = subprocess.Popen([sys.executable, "-m", "mousepose", "run", "--port", url, "--rig",
-                             "paper3", "--out", str(out), "--quiet"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    try:
-        for _ in range(600):   # bounded wait (~60 s) for the bag to be opened
-            if (out / "bag" / "metadata.yaml").exists():
-                break
-            time.sleep(0.1)
-        time.sleep(float(np.random.default_rng(seed).uniform(0.0, 3.0)))
-        proc.send_signal(signal.SIGKILL)
-        proc.wait(timeout=30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    assert proc.returncode == -signal.SIGKILL
+    code = run_then_sigkill(out, "sim://random?rig=paper3&speed=live&duration_s=30",
+                            (out / "bag" / "metadata.yaml").exists,
+                            float(np.random.default_rng(seed).uniform(0.0, 3.0)))
+    assert code == -signal.SIGKILL
     promised = _metadata_count(out / "bag")   # metadata.yaml is there, written at open
 
     assert main(["bag", "recover", str(out / "bag")]) == 0

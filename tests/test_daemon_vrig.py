@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from rosbags.rosbag2 import Reader
 
+from killed_daemon import run_then_sigkill
 from mousepose.daemon import Daemon, RunOptions
 from mousepose.daemon.health import Health
 from mousepose.pose.metrics import evaluate
@@ -117,23 +118,11 @@ def test_line_noise_costs_frames_not_motion(tmp_path):
 
 def test_sigkill_mid_run_leaves_a_capture_that_replays(tmp_path):
     out = tmp_path / "out"
-    url = "sim://random?rig=paper3&speed=live&duration_s=30"
-    proc = subprocess.Popen([sys.executable, "-m", "mousepose", "run", "--port", url, "--rig",
-                             "paper3", "--out", str(out), "--quiet"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    try:
-        capture = out / "capture.bin"
-        for _ in range(600):   # bounded wait (~60 s) for ~1 s of frames to be captured
-            if capture.exists() and capture.stat().st_size > 40_000:
-                break
-            time.sleep(0.1)
-        proc.send_signal(signal.SIGKILL)
-        proc.wait(timeout=30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+    capture = out / "capture.bin"
+    code = run_then_sigkill(out, "sim://random?rig=paper3&speed=live&duration_s=30",
+                            lambda: capture.exists() and capture.stat().st_size > 40_000)
 
-    assert proc.returncode == -signal.SIGKILL
+    assert code == -signal.SIGKILL
     replay = subprocess.run([sys.executable, "-m", "mousepose", "replay", "--rig", "paper3",
                              "--capture", str(capture), "--tum", str(tmp_path / "r.tum")],
                             capture_output=True, text=True, timeout=120)
