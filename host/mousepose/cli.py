@@ -7,6 +7,7 @@ Each command module exposes ``add_parser(subparsers)`` (which sets ``func`` via
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
 import sys
 
@@ -55,6 +56,23 @@ def main(argv: list[str] | None = None) -> int:
         # `mousepose decode big.bin | head`: the reader went away; not an error of ours.
         sys.stderr.close()
         return 0
+    except OSError as exc:
+        if exc.errno not in (errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EIO):
+            raise
+        # a full disk under stdout (or a file a command streams to): one line, no traceback
+        print(f"mousepose {args.command}: cannot write: {exc.strerror}", file=sys.stderr)
+        _drop_stdout()
+        return 1
+
+
+def _drop_stdout() -> None:
+    """Discard what stdout still buffers, so the interpreter's exit flush cannot fail again."""
+    import os
+
+    try:
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass
 
 
 if __name__ == "__main__":

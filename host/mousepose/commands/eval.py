@@ -28,6 +28,10 @@ def add_parser(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.plot:
+        from ..io import plots
+
+        plots.check_path(args.plot)
     est = read_tum(args.est)
     gt = read_tum(args.gt)
     try:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from ..io.atomic import Rollback, write_atomic
 from ..io.capture import read_capture_reads
 from ..errors import UserError
 from ..io.sensorlog import health_csv
@@ -46,6 +47,10 @@ def _progress(message: str) -> None:
 
 def run(args: argparse.Namespace) -> int:
     rig = load_rig(args.rig)
+    if args.plot:
+        from ..io import plots
+
+        plots.check_path(args.plot)     # before anything is written
     _progress("reading input")
     if args.raw_csv:
         reads = read_raw_csv(args.raw_csv, rig.n_sensors)
@@ -56,25 +61,27 @@ def run(args: argparse.Namespace) -> int:
     _progress(f"estimating {reads.n_reads} reads")
     est = estimate(rig, reads, EstimatorOptions(robust=not args.no_robust))
     _progress("writing")
-    t0 = 0  # device time is kept as is: TUM t = t_us / 1e6
-    write_tum(args.tum, (est.t_us - t0) * 1e-6, est.xy_mm, est.yaw_rad)
+    with Rollback() as written:    # every output or none
+        _write_outputs(args, rig, est, written)
+    if sys.stderr.isatty():
+        sys.stderr.write("\r" + " " * 50 + "\r")
+    return 0
+
+
+def _write_outputs(args: argparse.Namespace, rig, est, written: Rollback) -> None:
+    write_tum(args.tum, est.t_us * 1e-6, est.xy_mm, est.yaw_rad)  # TUM t = device time
+    written.add(args.tum)
     if args.sensor_log:
         try:
-            with open(args.sensor_log, "w") as fh:
-                fh.write(health_csv(est, rig.n_sensors))
+            write_atomic(args.sensor_log, health_csv(est, rig.n_sensors))
         except OSError as exc:
             raise UserError(f"{args.sensor_log}: cannot write: {exc.strerror or exc}") from None
+        written.add(args.sensor_log)
     if args.plot:
         from ..io import plots
         from ..io.tum import TumTrajectory, read_tum
 
         gt = read_tum(args.gt) if args.gt else None
         e = TumTrajectory(est.t_us * 1e-6, est.xy_mm, est.yaw_rad)
-        try:
-            plots.save_eval_figure(args.plot, e, gt, positions_mm=rig.positions_mm,
-                                   health=(est.sensor_state, est.flags))
-        except plots.PlotError as exc:
-            raise UserError(str(exc)) from None
-    if sys.stderr.isatty():
-        sys.stderr.write("\r" + " " * 50 + "\r")
-    return 0
+        plots.save_eval_figure(args.plot, e, gt, positions_mm=rig.positions_mm,
+                               health=(est.sensor_state, est.flags))

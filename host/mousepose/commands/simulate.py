@@ -7,6 +7,7 @@ import argparse
 from ..errors import UserError
 from ..kinesim import Fault, FaultKind, NoiseModel, SensorModelError, TrajectoryError, TrajectoryName
 from ..kinesim import make, simulate
+from ..io.atomic import Rollback
 from ..io.rawcsv import write_raw_csv
 from ..io.rigfile import load_rig
 from ..io.tum import write_tum
@@ -63,9 +64,11 @@ def run(args: argparse.Namespace) -> int:
         run_ = simulate(rig, traj, noise, faults=args.fault, seed=args.seed)
     except (TrajectoryError, SensorModelError) as exc:
         raise UserError(str(exc)) from None
-    if args.raw_csv:
-        write_raw_csv(args.raw_csv, run_.t_us, run_.dx_counts, run_.dy_counts, run_.ok,
-                      overflow=run_.overflow, quality=run_.quality)
-    if args.tum:
-        write_tum(args.tum, run_.t_us * 1e-6, run_.gt_xy_mm, run_.gt_yaw_rad)
+    with Rollback() as written:   # both files or neither
+        if args.raw_csv:
+            write_raw_csv(args.raw_csv, run_.t_us, run_.dx_counts, run_.dy_counts, run_.ok,
+                          overflow=run_.overflow, quality=run_.quality)
+            written.add(args.raw_csv)
+        if args.tum:
+            write_tum(args.tum, run_.t_us * 1e-6, run_.gt_xy_mm, run_.gt_yaw_rad)
     return 0

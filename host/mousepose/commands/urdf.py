@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
 from ..errors import UserError
+from ..io.atomic import write_atomic
 from ..io.rigfile import load_rig
 from ..ros2.urdf import rig_urdf
 
@@ -25,7 +25,7 @@ def run(args: argparse.Namespace) -> int:
         sys.stdout.write(text)
         return 0
     try:
-        Path(args.output).write_text(text)
+        write_atomic(args.output, text)
     except OSError as exc:
         raise UserError(f"cannot write {args.output}: {exc.strerror or exc}") from None
     return 0

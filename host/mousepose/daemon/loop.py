@@ -32,6 +32,7 @@ from .health import HealthMonitor
 from .options import RunOptions
 from .outputs import (Outputs, PoseCovariance, diagnostics_msg, odom_sample, refuse_existing,
                       twist_cov_si)
+from .shutdown import close_all, output_failure
 from .timeline import SessionTimeline
 
 
@@ -111,26 +112,38 @@ class Daemon:
             self._connect(first=True)
             self.outputs = Outputs(self.opts)
             self._loop()
+        except OSError as exc:     # a write failed (the port's errors are LinkLost)
+            self._close()
+            raise output_failure(exc.strerror or str(exc), bool(self.opts.bag)) from None
+        except BaseException:
+            self._close()
+            raise
+        else:
+            failed = self._close()
+            if failed:
+                raise output_failure("; ".join(failed), bool(self.opts.bag))
         finally:
             for s, h in old.items():
                 signal.signal(s, h)
-            self._close()
         return self.stats
 
-    def _close(self) -> None:
+    def _close(self) -> list[str]:
+        """Close every file, each even if another fails; returns what failed."""
         try:
             self._step(force=True)
         except Exception:  # noqa: BLE001 - never lose the files because of a late step
             pass
-        if self.outputs:
-            self.outputs.close()
-        if self.capture:   # a run that never saw a SAMPLE leaves no capture behind
-            self.capture.close(keep=self.stats.frames > 0)
+        # a run that never saw a SAMPLE leaves no capture behind
+        failed = close_all([
+            ("outputs", self.outputs.close if self.outputs else None),
+            ("capture", (lambda: self.capture.close(keep=self.stats.frames > 0))
+             if self.capture else None)])
         if self.link:
             try:
                 self.link.port.close()
             except Exception:  # noqa: BLE001
                 pass
+        return failed
 
     def _connect(self, first: bool) -> None:
         link = self.connector.connect(first, reconnect=self.opts.reconnect)

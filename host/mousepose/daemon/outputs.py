@@ -20,6 +20,7 @@ from ..io.tum import format_rows
 from ..pose.live import LiveStep
 from .health import HealthMonitor
 from .options import RunOptions
+from .shutdown import close_all
 
 MM2_TO_M2 = 1e-6
 MM_TO_M = 1e-3
@@ -103,15 +104,12 @@ class Outputs:
             self.bag.tick()
 
     def close(self) -> None:
-        if self.tum:
-            self.tum.close()
-            self.tum = None
-        if self.bag:
-            self.bag.close()
-            self.bag = None
-        if self.dds:
-            self.dds.close()
-            self.dds = None
+        """Close each sink, every one even if another fails (a full disk): OSError after."""
+        sinks, self.tum, self.bag, self.dds = (self.tum, self.bag, self.dds), None, None, None
+        failed = close_all([(name, s.close if s else None)
+                            for name, s in zip(("TUM", "bag", "DDS"), sinks)])
+        if failed:
+            raise OSError("; ".join(failed))
 
 
 def twist_cov_si(step: LiveStep) -> np.ndarray:

@@ -11,9 +11,28 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import UserError
+from .atomic import atomic_target
 
-class PlotError(RuntimeError):
-    """matplotlib is missing or the figure cannot be written."""
+
+class PlotError(UserError):
+    """matplotlib is missing or the figure cannot be written (one line for the user)."""
+
+
+def check_path(path) -> None:
+    """Refuse a figure path that cannot work (no such directory, a format matplotlib does not
+    write) before a command writes anything else."""
+    from pathlib import Path
+
+    p = Path(path)
+    if not p.parent.is_dir():
+        raise PlotError(f"{path}: no such directory: {p.parent}")
+    plt = _plt()
+    formats = plt.figure().canvas.get_supported_filetypes()
+    plt.close("all")
+    if p.suffix.lstrip(".").lower() not in formats:
+        raise PlotError(f"{path}: cannot write a figure as {p.suffix or 'a file without suffix'!r}; "
+                        f"use one of {', '.join('.' + f for f in sorted(formats))}")
 
 
 def _plt():
@@ -110,7 +129,8 @@ def save_eval_figure(path, est, gt, title="", positions_mm=None, health=None):
         fig.suptitle(title)
     fig.tight_layout()
     try:
-        fig.savefig(path, dpi=110)
+        with atomic_target(path) as tmp:
+            fig.savefig(tmp, dpi=110)
     except (OSError, ValueError) as exc:
         raise PlotError(f"{path}: cannot write figure: {exc}") from None
     finally:

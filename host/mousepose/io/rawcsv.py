@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import UserError
+from .atomic import write_atomic
 from ..pose.types import Reads
 
 _COL = re.compile(r"^s(\d+)_(dx|dy|ok|ovf|q)$")
@@ -48,7 +49,7 @@ def write_raw_csv(path_or_file, t_us, dx_counts, dy_counts, ok=None, overflow=No
     np.savetxt(buf, data, fmt="%d", delimiter=",", header=",".join(names), comments="")
     if isinstance(path_or_file, (str, Path)):
         try:
-            Path(path_or_file).write_text(buf.getvalue())
+            write_atomic(path_or_file, buf.getvalue())
         except OSError as exc:
             raise RawCsvError(f"{path_or_file}: cannot write: {exc.strerror or exc}") from None
     else:

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import UserError
+from .atomic import write_atomic
 from ..pose.rig import Rig, RigError
 
 _SENSOR_KEYS = {"x_mm": float, "y_mm": float, "angle_deg": float, "flip_y": bool, "scale": float}
@@ -166,6 +167,6 @@ def format_rig(rig: Rig, header: str = "", health: dict | None = None) -> str:
 
 def save_rig(rig: Rig, path, header: str = "", health: dict | None = None) -> None:
     try:
-        Path(path).write_text(format_rig(rig, header, health))
+        write_atomic(path, format_rig(rig, header, health))
     except OSError as exc:
         raise RigFileError(f"{path}: cannot write rig file: {exc.strerror or exc}") from None

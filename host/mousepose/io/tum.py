@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import UserError
+from .atomic import write_atomic
 
 
 class TumError(UserError):
@@ -42,9 +43,20 @@ def format_rows(t_s, xy_mm, yaw_rad) -> str:
 
 def write_tum(path, t_s, xy_mm, yaw_rad) -> None:
     try:
-        Path(path).write_text(format_rows(t_s, xy_mm, yaw_rad))
+        write_atomic(path, format_rows(t_s, xy_mm, yaw_rad))
     except OSError as exc:
         raise TumError(f"{path}: cannot write: {exc.strerror or exc}") from None
+
+
+def _check_rows(path, a: np.ndarray, linenos: list[int]) -> None:
+    """Refuse what is not a trajectory: a zero quaternion has no orientation; timestamps all
+    alike give no time axis."""
+    norm = np.linalg.norm(a[:, 4:8], axis=1)
+    if np.any(norm < 1e-9):
+        row = int(np.argmax(norm < 1e-9))
+        raise TumError(f"{path}:{linenos[row]}: zero quaternion (no orientation)")
+    if len(a) > 1 and np.all(a[:, 0] == a[0, 0]):
+        raise TumError(f"{path}: every pose has the same timestamp ({a[0, 0]:g} s)")
 
 
 def read_tum(path) -> TumTrajectory:
@@ -52,8 +64,11 @@ def read_tum(path) -> TumTrajectory:
         text = Path(path).read_text()
     except (OSError, UnicodeDecodeError) as exc:
         raise TumError(f"{path}: cannot read TUM file: {getattr(exc, 'strerror', None) or exc}") from None
-    rows = []
-    for lineno, line in enumerate(text.splitlines(), 1):
+    rows, linenos = [], []
+    lines = text.splitlines()
+    if lines and not text.endswith("\n"):
+        lines.pop()   # a stream cut mid-row (a killed writer, a full disk): keep whole rows only
+    for lineno, line in enumerate(lines, 1):
         s = line.strip()
         if not s or s.startswith("#"):
             continue
@@ -62,6 +77,7 @@ def read_tum(path) -> TumTrajectory:
             raise TumError(f"{path}:{lineno}: expected 8 columns (t x y z qx qy qz qw), got {len(parts)}")
         try:
             rows.append([float(p) for p in parts])
+            linenos.append(lineno)
         except ValueError:
             raise TumError(f"{path}:{lineno}: not a number in {s!r}") from None
     if not rows:
@@ -70,6 +86,7 @@ def read_tum(path) -> TumTrajectory:
     if not np.all(np.isfinite(a)):
         raise TumError(f"{path}: non-finite values")
     qx, qy, qz, qw = a[:, 4], a[:, 5], a[:, 6], a[:, 7]
+    _check_rows(path, a, linenos)
     yaw = np.arctan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
     yaw = np.unwrap(yaw)
     order = np.argsort(a[:, 0], kind="stable")

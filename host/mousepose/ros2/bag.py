@@ -75,11 +75,15 @@ def metadata_yaml(connections, counts: dict[int, int], start_ns: int, end_ns: in
 def _replace_text(path: Path, text: str) -> None:
     """Write ``path`` atomically: a reader sees the old file or the new one, never part."""
     tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w", encoding="utf8") as fh:
-        fh.write(text)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "w", encoding="utf8") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 class BagWriter:
