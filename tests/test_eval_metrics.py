@@ -55,8 +55,9 @@ def test_eval_json_keys(tmp_path, capsys):
     write_tum(tmp_path / "est.tum", t, xy + [0.0, 2.0], yaw)
     assert main(["eval", str(tmp_path / "est.tum"), str(tmp_path / "gt.tum"), "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert set(out) == {"ate_mm", "rpe_mm", "final_yaw_err_deg", "n"}
+    assert set(out) == {"ate_mm", "rpe_mm", "final_yaw_err_deg", "n", "overlap_est", "overlap_gt"}
     assert out["ate_mm"] == pytest.approx(2.0, abs=1e-6) and out["n"] == 200
+    assert out["overlap_est"] == out["overlap_gt"] == 1.0
 
 
 def test_eval_plot_writes_a_png(tmp_path):

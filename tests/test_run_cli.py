@@ -110,7 +110,7 @@ def test_health_thresholds_come_from_options_then_the_rig_file_then_defaults(tmp
     from mousepose.commands.run import options_from_args
 
     rig = tmp_path / "rig.toml"
-    rig.write_text("cpi = 1000\n[[sensor]]\nx_mm = 0.0\ny_mm = 0.0\n"
+    rig.write_text("cpi = 1000\nnonholonomic = true\n[[sensor]]\nx_mm = 50.0\ny_mm = 0.0\n"
                    "[health]\nquality_min = 30\nstale_ms = 400.0\n")
     parse = build_parser().parse_args
 
@@ -124,7 +124,8 @@ def test_health_thresholds_come_from_options_then_the_rig_file_then_defaults(tmp
 
 def test_malformed_health_table_gives_one_line(tmp_path):
     rig = tmp_path / "rig.toml"
-    rig.write_text("cpi = 1000\n[[sensor]]\nx_mm = 0.0\ny_mm = 0.0\n[health]\nquality_min = 'low'\n")
+    rig.write_text("cpi = 1000\nnonholonomic = true\n[[sensor]]\nx_mm = 50.0\ny_mm = 0.0\n"
+                   "[health]\nquality_min = 'low'\n")
 
     proc = _run("--port", "/dev/ttyMOUSEPOSE_NONE", "--rig", str(rig))
 

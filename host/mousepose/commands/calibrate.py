@@ -63,6 +63,10 @@ def run(args: argparse.Namespace) -> int:
     except CalibrationError as exc:
         raise UserError(str(exc)) from None
     rig = cal.rig
+    problem = rig.undetermined()
+    if problem:   # e.g. a straight run given as --spin: every sensor "at the centre"
+        raise UserError(f"the calibrated rig is unusable, not written: {problem}; check that "
+                        "each --straight/--spin run is what it says")
     out = sys.stdout
     print("sensor  scale      angle_deg   x_mm      y_mm     max resid (counts, %)", file=out)
     for i in range(rig.n_sensors):

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 
-from ..device.conformance import Verdict, run_checks
+from ..device.conformance import CHECKS, Verdict, run_checks
+from ..errors import UserError
 from ..device.link import DEFAULT_BAUD, DeviceLink, open_port
 
 
@@ -24,7 +26,18 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+def _check_args(args: argparse.Namespace) -> None:
+    """Refuse what would check nothing, before the port is opened."""
+    if not (math.isfinite(args.seconds) and args.seconds > 0):
+        raise UserError(f"--seconds {args.seconds:g}: want a positive number of seconds")
+    for prefix in args.only or ():
+        if not any(c.clause.startswith(prefix) for c in CHECKS):
+            raise UserError(f"--only {prefix}: no clause starts with it "
+                            f"(known: {', '.join(sorted({c.clause for c in CHECKS}))})")
+
+
 def run(args: argparse.Namespace) -> int:
+    _check_args(args)
     port = open_port(args.port, args.baud)
     try:
         results = run_checks(DeviceLink(port), args.only, args.seconds)

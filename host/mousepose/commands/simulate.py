@@ -48,6 +48,8 @@ def add_parser(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     if not (args.raw_csv or args.tum):
         raise UserError("nothing to write: give --raw-csv and/or --tum")
+    if args.seed < 0:
+        raise UserError(f"--seed {args.seed}: want an integer >= 0")
     rig = load_rig(args.rig)
     params = {}
     for kv in args.param:

@@ -56,6 +56,25 @@ def write_raw_csv(path_or_file, t_us, dx_counts, dy_counts, ok=None, overflow=No
         path_or_file.write(buf.getvalue())
 
 
+HEADER_LINES = 1
+
+
+def _bad_row(path, exc: ValueError) -> RawCsvError:
+    """numpy's parse error, with its 0-based data row turned into the file's line number."""
+    text = str(exc)
+    m = re.search(r"\s*at row (\d+)(, column (\d+))?", text)
+    if not m:
+        return RawCsvError(f"{path}: bad row: {text}")
+    line = int(m.group(1)) + HEADER_LINES + 1
+    what = (text[:m.start()] + text[m.end():]).strip().rstrip(".;")
+    cols = re.match(r"the number of columns changed from (\d+) to (\d+)", text)
+    if cols:   # numpy counts this row from 1, the conversion errors from 0
+        line -= 1
+        what = f"{cols.group(2)} columns, the rows before it {cols.group(1)}"
+    col = f" (column {m.group(3)})" if m.group(3) else ""
+    return RawCsvError(f"{path}:{line}: {what}{col}")
+
+
 def read_raw_csv(path, n_sensors: int | None = None) -> Reads:
     """Read a raw CSV log into ``Reads``; ``n_sensors`` (the rig's) is checked when given."""
     try:
@@ -87,7 +106,7 @@ def read_raw_csv(path, n_sensors: int | None = None) -> Reads:
     try:
         data = np.loadtxt(io.StringIO(body), delimiter=",", dtype=np.int64, ndmin=2)
     except ValueError as exc:
-        raise RawCsvError(f"{path}: bad row: {exc}") from None
+        raise _bad_row(path, exc) from None
     if data.shape[1] != len(names):
         raise RawCsvError(f"{path}: rows have {data.shape[1]} columns, the header {len(names)}")
 
@@ -106,5 +125,6 @@ def read_raw_csv(path, n_sensors: int | None = None) -> Reads:
         q = np.column_stack([col(i, "q") for i in range(n)])
     t = data[:, 0]
     if np.any(np.diff(t) < 0):
-        raise RawCsvError(f"{path}: t_us goes backwards")
+        k = int(np.argmax(np.diff(t) < 0)) + 1
+        raise RawCsvError(f"{path}:{k + HEADER_LINES + 1}: t_us goes backwards ({t[k - 1]} -> {t[k]})")
     return Reads(t_us=t, dx_counts=dx, dy_counts=dy, ok=ok != 0, overflow=ovf, quality=q)

@@ -18,6 +18,7 @@ import numpy as np
 from ..errors import UserError
 from .atomic import write_atomic
 from ..pose.rig import Rig, RigError
+from ..protocol.messages import N_MAX, N_MIN
 
 _SENSOR_KEYS = {"x_mm": float, "y_mm": float, "angle_deg": float, "flip_y": bool, "scale": float}
 _REQUIRED = ("x_mm", "y_mm")
@@ -64,6 +65,9 @@ def parse_rig(data: dict, path: str = "<rig>") -> Rig:
     sensors = data.get("sensor")
     if not isinstance(sensors, list) or not sensors:
         raise RigFileError(f"{path}: no [[sensor]] tables (one per sensor, in wire order)")
+    if not N_MIN <= len(sensors) <= N_MAX:   # before anything builds a firmware for it
+        raise RigFileError(f"{path}: {len(sensors)} sensors; the firmware and protocol (S6.1) "
+                           f"read {N_MIN}..{N_MAX}")
     vals = {k: [] for k in _SENSOR_KEYS}
     for i, s in enumerate(sensors):
         where = f"sensor {i}"
@@ -82,7 +86,7 @@ def parse_rig(data: dict, path: str = "<rig>") -> Rig:
                 raise RigFileError(f"{path}: {where}: scale must be positive, not {v:g}")
             vals[k].append(v)
     try:
-        return Rig(
+        rig = Rig(
             cpi=cpi,
             positions_mm=np.column_stack([vals["x_mm"], vals["y_mm"]]),
             angles_rad=np.radians(vals["angle_deg"]),
@@ -92,6 +96,10 @@ def parse_rig(data: dict, path: str = "<rig>") -> Rig:
         )
     except RigError as exc:  # pragma: no cover - parse checks cover these
         raise RigFileError(f"{path}: {exc}") from None
+    problem = rig.undetermined()
+    if problem:
+        raise RigFileError(f"{path}: {problem}")
+    return rig
 
 
 def _read_toml(path) -> tuple[dict, str]:

@@ -178,6 +178,30 @@ _MAKERS = {
 }
 
 
+# rates and divisors: zero or negative has no meaning; lengths: zero is a pause, negative none
+_POSITIVE = ("_mm_s", "_deg_s", "duration_s", "radius_mm", "legs")
+_NON_NEGATIVE = ("leg_mm", "length_mm")
+
+
+def _check_params(key: TrajectoryName, params: dict) -> None:
+    """Every parameter is one the trajectory has, finite, and positive where it is a rate or
+    a size (a zero speed never arrives)."""
+    import inspect
+
+    known = [n for n, p in inspect.signature(_MAKERS[key]).parameters.items()
+             if p.kind is p.POSITIONAL_OR_KEYWORD and n != "b"]
+    for name, value in params.items():
+        if name not in known:
+            raise TrajectoryError(f"{key.value} has no parameter {name!r} (it has: {', '.join(known)})")
+        values = value if isinstance(value, (tuple, list)) else (value,)
+        if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in values):
+            raise TrajectoryError(f"{key.value}: {name} must be a finite number, not {value!r}")
+        if name.endswith(_POSITIVE) and not value > 0:
+            raise TrajectoryError(f"{key.value}: {name} must be positive, not {value!r}")
+        if name.endswith(_NON_NEGATIVE) and not value >= 0:
+            raise TrajectoryError(f"{key.value}: {name} must be >= 0, not {value!r}")
+
+
 def make(name: str, read_period_us: int = 1000, substeps: int = 4, **params) -> Trajectory:
     """A named trajectory; ``params`` override its defaults (e.g. ``radius_mm=300``)."""
     try:
@@ -187,6 +211,7 @@ def make(name: str, read_period_us: int = 1000, substeps: int = 4, **params) -> 
         raise TrajectoryError(f"unknown trajectory {name!r} (known: {names})") from None
     if read_period_us <= 0 or substeps <= 0:
         raise TrajectoryError("read_period_us and substeps must be positive")
+    _check_params(key, params)
     b = _Builder(read_period_us, substeps)
     try:
         _MAKERS[key](b, **params)

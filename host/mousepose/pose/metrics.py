@@ -88,6 +88,22 @@ def evaluate(t_est, xy_est_mm, yaw_est_rad, t_ref, xy_ref_mm, yaw_ref_rad,
                   final_yaw_err_deg=final_yaw, n=int(err.size))
 
 
+def time_overlap(t_est, t_ref) -> tuple[float, float]:
+    """The fraction of each trajectory's time span (estimate, reference) that the other's
+    covers, each in [0, 1]; a trajectory of one instant counts as covered (1) when the other's
+    span contains it."""
+    te, tr = np.asarray(t_est, float), np.asarray(t_ref, float)
+    lo, hi = max(te.min(), tr.min()), min(te.max(), tr.max())
+    common = max(0.0, hi - lo)
+
+    def frac(t):
+        span = t.max() - t.min()
+        if span <= 0:
+            return 1.0 if lo <= t.min() <= hi else 0.0
+        return min(1.0, common / span)
+    return frac(te), frac(tr)
+
+
 def rpe(xy_e, yaw_e, xy_r, yaw_r, delta_mm: float = 100.0) -> float:
     """RMS translation error of relative poses over ``delta_mm`` of reference path (nan if the
     reference never travels that far)."""

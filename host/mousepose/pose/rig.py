@@ -94,6 +94,40 @@ class Rig:
         """(N, 2, 2) matrices with c_i = k F R(-angle) u_i (the inverse of the above)."""
         return np.linalg.inv(self.counts_to_body_matrices())
 
+    def measurement_matrix(self) -> np.ndarray:
+        """(2N, 3) the body-axes displacement of every sensor point per twist (vx, vy, omega),
+        omega in rad scaled by ``size_mm`` so the columns are commensurate; with
+        ``nonholonomic`` the vy column is dropped (2N, 2). The counts are these through the
+        invertible B_i, so this has the rank of the whole measurement model."""
+        p = self.positions_mm / self.size_mm
+        rows = np.zeros((self.n_sensors, 2, 3))
+        rows[:, 0, 0] = 1.0
+        rows[:, 1, 1] = 1.0
+        rows[:, 0, 2] = -p[:, 1]
+        rows[:, 1, 2] = p[:, 0]
+        m = rows.reshape(-1, 3)
+        return m[:, [0, 2]] if self.nonholonomic else m
+
+    def undetermined(self) -> str | None:
+        """Why these sensors cannot determine the twist (the measurement model's rank is short
+        of the unknowns), or None when they can."""
+        m = self.measurement_matrix()
+        sv = np.linalg.svd(m, compute_uv=False)
+        if np.count_nonzero(sv > 1e-6 * sv[0]) == m.shape[1]:
+            return None
+        unknowns = "vx, omega (nonholonomic)" if self.nonholonomic else "vx, vy, omega"
+        spread = float(np.max(np.linalg.norm(self.positions_mm - self.positions_mm.mean(axis=0), axis=1)))
+        if self.nonholonomic:
+            why = "every sensor is on the body's y axis at x = 0, where turning and driving look alike"
+        elif self.n_sensors == 1:
+            why = "one sensor sees 2 of the 3 (set nonholonomic = true for a robot that cannot slide sideways)"
+        elif spread < 1e-3:
+            x, y = self.positions_mm[0]
+            why = f"all {self.n_sensors} sensors are at one point ({x:g}, {y:g}) mm"
+        else:
+            why = "the sensors' measurements are linearly dependent"
+        return f"the sensors cannot determine the twist ({unknowns}): {why}"
+
     def replace(self, **changes) -> "Rig":
         """A copy with ``changes``, validated like a new rig."""
         return dataclasses.replace(self, **changes)

@@ -50,6 +50,7 @@ Parameters:
 from __future__ import annotations
 
 import atexit
+import math
 import threading
 import time
 import urllib.parse
@@ -189,7 +190,28 @@ def parse_url(url: str) -> SimOptions:
     for i in o.missing + list(o.pids):
         if not 0 <= i < o.rig.n_sensors:
             raise ValueError(f"sim://: sensor {i} is not on a {o.rig.n_sensors}-sensor rig")
+    _check_ranges(o)
     return o
+
+
+def _check_ranges(o: SimOptions) -> None:
+    """Values that parse but mean nothing (a negative time, a zero step): one ValueError."""
+    def bad(what, value, need):
+        raise ValueError(f"sim://: {what}={value!r}: {need}")
+    finite = math.isfinite
+    if not (finite(o.live_rate) and o.live_rate >= 0):
+        bad("speed", o.live_rate, "want live, fast or a rate >= 0")
+    for t in o.reboot_at_s:
+        if not (finite(t) and t >= 0):
+            bad("reboot_at", t, "want seconds >= 0")
+    if not (finite(o.lead_s) and o.lead_s >= 0):
+        bad("lead", o.lead_s, "want seconds >= 0")
+    if o.step_us < 1:
+        bad("step_us", o.step_us, "want a step of at least 1 us")
+    if not (finite(o.duration_s) and o.duration_s >= 0):
+        bad("duration", o.duration_s, "want seconds >= 0")
+    if o.seed < 0 or (o.line_seed is not None and o.line_seed < 0):
+        bad("seed", o.seed if o.seed < 0 else o.line_seed, "want an integer >= 0")
 
 
 def make_plan(o: SimOptions) -> motion_mod.MotionPlan:
