@@ -191,3 +191,14 @@ def test_pty_bridge_serves_the_rig_on_a_tty_path():
     assert all(e.ok for e in events) and len(samples) > 500
     assert not th.is_alive()  # the bridge ends with the rig
 
+
+
+@pytest.mark.parametrize("line_seed", [1, 2, 3])
+def test_a_very_noisy_line_still_opens_because_the_boot_is_judged_on_the_clean_side(line_seed):
+    # at flip >= 5e-3 the boot INFO rarely survives the line; the port opens all the same
+    data, session = _run_url(f"sim://straight?sensors=1&speed=fast&lead={LEAD_S}&end=close"
+                             f"&length_mm=20&truth=1&flip=1e-2&line_seed={line_seed}")
+
+    events, samples = _samples(data)
+    assert session.booted and session.hits       # the line did hit bytes
+    assert any(not e.ok for e in events) and samples

@@ -288,7 +288,7 @@ class RigSession:
     def _on_uart(self, rig_us: int, data: bytes) -> None:
         if self.clean is not None:
             self.clean += data
-        data = self._line(data)
+        clean, data = data, self._line(data)
         with self.cond:
             self.rig_us = rig_us
             down = any(t0 <= rig_us < t1 for t0, t1 in self.outages_us)
@@ -296,9 +296,9 @@ class RigSession:
                 self.generation += 1  # the attached port is dead from here
                 self.attached = 0
             self.down = down
-            if not self.booted:
-                self.booted = any(e.ok and e.type is MsgType.INFO
-                                  for e in self._boot_decoder.feed(data))
+            if not self.booted:   # on the clean side of the line: the board booted, whatever
+                self.booted = any(e.ok and e.type is MsgType.INFO   # the noise did to it
+                                  for e in self._boot_decoder.feed(clean))
             if self.attached and not down:
                 while len(self.buffer) > _MAX_BUFFER and self.attached:
                     self.cond.wait(0.1)
