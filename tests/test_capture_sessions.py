@@ -103,3 +103,21 @@ def test_appending_to_a_capture_is_explicit_and_each_session_replays(tmp_path, c
         assert _replay(cap, tmp_path / f"s{k}.tum", "--session", str(k)) == 0
         _assert_same_trajectory(read_tum(tmp_path / run / "pose.tum"), read_tum(tmp_path / f"s{k}.tum"))
     assert _replay(cap, tmp_path / "s3.tum", "--session", "3") == 2
+
+
+def test_the_reboots_unobserved_interval_is_flagged_and_grows_the_covariance(reboot_run, tmp_path):
+    tmp, _ = reboot_run
+    log = tmp_path / "health.csv"
+
+    assert main(["replay", "--rig", "paper3", "--capture", str(tmp / "D" / "capture.bin"),
+                 "--tum", str(tmp_path / "r.tum"), "--sensor-log", str(log)]) == 0
+
+    rows = np.genfromtxt(log, delimiter=",", names=True, dtype=None, encoding=None)
+    flagged = np.flatnonzero(rows["unobserved"] == 1)
+    place = place_frames(decode_samples((tmp / "D" / "capture.bin").read_bytes()))
+    assert flagged.tolist() == np.flatnonzero(place.reboot).tolist()    # the reboot, only
+    k = flagged[0]
+    dt_s = (rows["t_us"][k] - rows["t_us"][k - 1]) * 1e-6
+    # at least the motion the robot could have made unseen (EstimatorOptions defaults)
+    assert rows["sigma_x_mm"][k] >= 300.0 * dt_s * 0.999
+    assert rows["sigma_x_mm"][k] > 100 * np.median(rows["sigma_x_mm"])

@@ -234,7 +234,7 @@ class Daemon:
         if tick.lost:
             st.gaps_bridged += 1
             st.frames_lost += tick.lost
-        self.reads.add(tick.session_us, f["sensors"], tick.lost)
+        self.reads.add(tick.session_us, f["sensors"], tick.lost, unobserved=rebooted)
         self._pending.append((tick, f))
         st.frames += 1
         if st.first_host_s is None:

@@ -10,7 +10,7 @@ from ..pose import Estimate, FrameFlag, SensorState
 
 def health_csv(est: Estimate, n_sensors: int) -> str:
     """Per-row health: flags by name, sensors used, and each sensor's state and residual."""
-    names = ["t_us", "flags", "held", "inconsistent", "gap_bridged", "n_used"]
+    names = ["t_us", "flags", "held", "inconsistent", "gap_bridged", "unobserved", "n_used"]
     names += [f"s{i}_state" for i in range(n_sensors)]
     names += [f"s{i}_resid_mm" for i in range(n_sensors)]
     names += ["sigma_x_mm", "sigma_y_mm", "sigma_yaw_rad"]
@@ -22,6 +22,7 @@ def health_csv(est: Estimate, n_sensors: int) -> str:
         ((f & FrameFlag.HELD) != 0).astype(int).astype(str),
         ((f & FrameFlag.INCONSISTENT) != 0).astype(int).astype(str),
         ((f & FrameFlag.GAP_BRIDGED) != 0).astype(int).astype(str),
+        ((f & FrameFlag.UNOBSERVED) != 0).astype(int).astype(str),
         est.n_used.astype(str),
     ]
     state_names = np.array([s.name.lower() for s in SensorState])

@@ -32,7 +32,8 @@ import numpy as np
 from . import se2
 from .rig import Rig
 from .types import Estimate, EstimatorError, EstimatorOptions, FrameFlag, Reads, SensorState
-from .wls import Tolerance, fde, finish, max_exclusions, prepare, window_sums, windows
+from .wls import (Tolerance, fde, finish, max_exclusions, prepare, unobserved_variance,
+                  window_sums, windows)
 
 __all__ = ["Estimate", "EstimatorError", "EstimatorOptions", "FrameFlag", "Reads",
            "SensorState", "estimate"]
@@ -114,7 +115,8 @@ def estimate(
         state[ex_f & usable] = SensorState.INCONSISTENT
         unresolved |= un_f
     p.state = state
-    fin = finish(rig, p, unresolved, reads.gap_bridged)
+    fin = finish(rig, p, unresolved, reads.gap_bridged, reads.unobserved,
+                 unobserved_variance(reads, opts, None))
     xy, yaw = se2.integrate(fin.twists)
     return Estimate(
         t_us=np.asarray(reads.t_us),

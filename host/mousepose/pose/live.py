@@ -18,7 +18,8 @@ import numpy as np
 
 from . import se2
 from .types import Estimate, EstimatorOptions, Reads, SensorState
-from .wls import Tolerance, fde, finish, max_exclusions, prepare, window_sums, windows
+from .wls import (Tolerance, fde, finish, max_exclusions, prepare, unobserved_variance,
+                  window_sums, windows)
 from .rig import Rig
 
 
@@ -103,7 +104,8 @@ class LiveEstimator:
             self._hist_u = U[U.shape[0] - keep:]
             self._hist_usable = M[M.shape[0] - keep:]
         p.state = state
-        fin = finish(self.rig, p, unresolved, reads.gap_bridged)
+        fin = finish(self.rig, p, unresolved, reads.gap_bridged, reads.unobserved,
+                     unobserved_variance(reads, self.opts, self._last_t_us))
         xy, yaw = se2.integrate(fin.twists, start_xy_mm=self.xy_mm, start_yaw_rad=self.yaw_rad)
         if F:
             self.xy_mm, self.yaw_rad = xy[-1].copy(), float(yaw[-1])
@@ -126,7 +128,7 @@ class LiveEstimator:
                 for j in range(t.size)]
 
     def step(self, dx_counts, dy_counts, ok=None, overflow=None, quality=None,
-             gap_bridged: bool = False, t_us: int = 0) -> LiveStep:
+             gap_bridged: bool = False, t_us: int = 0, unobserved: bool = False) -> LiveStep:
         """One read: counts (N,) since the previous read, and its flags."""
         n = self.rig.n_sensors
 
@@ -136,4 +138,5 @@ class LiveEstimator:
         return self.steps(Reads(t_us=np.array([t_us], np.int64), dx_counts=row(dx_counts, float),
                                 dy_counts=row(dy_counts, float), ok=row(ok, bool),
                                 overflow=row(overflow, bool), quality=row(quality, float),
-                                gap_bridged=np.array([bool(gap_bridged)])))[0]
+                                gap_bridged=np.array([bool(gap_bridged)]),
+                                unobserved=np.array([bool(unobserved)])))[0]

@@ -34,6 +34,8 @@ class FrameFlag(enum.IntFlag):
     GAP_BRIDGED = 4  # reads were lost (sequence gap): the twist over the gap is not constant
     DEGRADED = 8  # some sensor was excluded for this read
     NONHOLONOMIC = 16  # the twist needed the nonholonomic equation (fewer than 2 sensors)
+    UNOBSERVED = 32  # the device did not observe part of the interval before this read (its
+    # reboot's boot window; an outage the counts do not bridge): motion missing, covariance grown
 
 
 @dataclass(frozen=True)
@@ -47,6 +49,7 @@ class Reads:
     overflow: np.ndarray | None = None  # (F, N) bool, DXOVF or DYOVF
     quality: np.ndarray | None = None  # (F, N) surface quality (IMAGE_QUALITY), None: unknown
     gap_bridged: np.ndarray | None = None  # (F,) bool, reads were lost before this one
+    unobserved: np.ndarray | None = None  # (F,) bool, the device did not observe all of its interval
 
     @property
     def n_reads(self) -> int:
@@ -68,6 +71,10 @@ class EstimatorOptions:
     nonholonomic: bool | None = None  # None: as the rig says
     nonholonomic_weight: float = 1.0  # in units of one sensor's weight
     max_exclusions: int | None = None  # None: as many as leave a redundant set
+    # an unobserved interval (FrameFlag.UNOBSERVED) grows the twist covariance as if the robot
+    # moved at up to these (1 sigma) while nobody looked
+    unobserved_speed_mm_s: float = 300.0
+    unobserved_rate_rad_s: float = 3.0
     hold_reads: int = 256  # a sensor found wrong twice within this many reads stays excluded between
 
 

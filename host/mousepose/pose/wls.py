@@ -181,8 +181,26 @@ def validate(rig: Rig, reads: Reads):
         v = getattr(reads, name)
         if v is not None and np.shape(v) != (F, N):
             raise EstimatorError(f"{name} has shape {np.shape(v)}, expected ({F}, {N}) for this rig")
-    if reads.gap_bridged is not None and np.shape(reads.gap_bridged) != (F,):
-        raise EstimatorError("gap_bridged must have one entry per read")
+    for name in ("gap_bridged", "unobserved"):
+        v = getattr(reads, name)
+        if v is not None and np.shape(v) != (F,):
+            raise EstimatorError(f"{name} must have one entry per read")
+
+
+def unobserved_variance(reads: Reads, opts: EstimatorOptions, prev_t_us: int | None) -> np.ndarray:
+    """(F, 3) twist variance (mm^2, mm^2, rad^2) each read's unobserved interval adds: the
+    motion the robot could have made in it (``opts.unobserved_*``), 0 for observed reads.
+    The interval is the read's whole dt (``prev_t_us``: the read before the first)."""
+    F = reads.n_reads
+    var = np.zeros((F, 3))
+    if reads.unobserved is None or not np.any(reads.unobserved):
+        return var
+    t = np.asarray(reads.t_us, np.int64)
+    prev = np.concatenate([[t[0] if prev_t_us is None else prev_t_us], t[:-1]])
+    dt_s = np.where(np.asarray(reads.unobserved, bool), (t - prev) * 1e-6, 0.0)
+    var[:, 0] = var[:, 1] = (opts.unobserved_speed_mm_s * dt_s) ** 2
+    var[:, 2] = (opts.unobserved_rate_rad_s * dt_s) ** 2
+    return var
 
 
 def usability(reads: Reads, n_sensors: int) -> np.ndarray:
@@ -250,8 +268,10 @@ class Final:
     n_used: np.ndarray
 
 
-def finish(rig: Rig, p: Prepared, unresolved: np.ndarray, gap_bridged) -> Final:
-    """The final fit of the usable sensors, covariance and flags."""
+def finish(rig: Rig, p: Prepared, unresolved: np.ndarray, gap_bridged, unobserved=None,
+           unobserved_var=None) -> Final:
+    """The final fit of the usable sensors, covariance and flags; ``unobserved`` reads get
+    their flag and ``unobserved_var`` (F, 3) on the covariance's diagonal."""
     L = rig.size_mm
     usable = p.state == SensorState.USED
     wm = np.where(usable, p.w, 0.0)
@@ -268,6 +288,10 @@ def finish(rig: Rig, p: Prepared, unresolved: np.ndarray, gap_bridged) -> Final:
     flags[unresolved] |= np.uint8(FrameFlag.INCONSISTENT)
     if gap_bridged is not None:
         flags[np.asarray(gap_bridged, bool)] |= np.uint8(FrameFlag.GAP_BRIDGED)
+    if unobserved is not None:
+        flags[np.asarray(unobserved, bool)] |= np.uint8(FrameFlag.UNOBSERVED)
+    if unobserved_var is not None:
+        cov = cov + np.einsum("fk,kj->fkj", unobserved_var, np.eye(3))
     flags[np.any(p.state != SensorState.USED, axis=1)] |= np.uint8(FrameFlag.DEGRADED)
     if p.use_nh:
         flags[(n_used < 2) & fit.solvable] |= np.uint8(FrameFlag.NONHOLONOMIC)

@@ -80,7 +80,8 @@ def carry_quality(quality: np.ndarray, fresh: np.ndarray) -> np.ndarray:
     return np.where(seen, np.take_along_axis(q, idx, axis=0), q)
 
 
-def _reads(t_us, status, x_counts, y_counts, quality, gap, prev_counts=None) -> Reads:
+def _reads(t_us, status, x_counts, y_counts, quality, gap, prev_counts=None,
+           unobserved=None) -> Reads:
     """The shared core: frames (arrays with F rows) -> F reads. ``prev_counts`` (N, 2): the
     cumulative counts of the frame before the first (None: the first row is a baseline with
     zero motion). ``quality`` is already carried."""
@@ -92,7 +93,8 @@ def _reads(t_us, status, x_counts, y_counts, quality, gap, prev_counts=None) -> 
     return Reads(t_us=np.asarray(t_us, np.int64), dx_counts=d[..., 0], dy_counts=d[..., 1],
                  ok=usable(status), overflow=overflowed(status),
                  quality=quality if np.any(quality > 0) else None,
-                 gap_bridged=np.asarray(gap, bool))
+                 gap_bridged=np.asarray(gap, bool),
+                 unobserved=None if unobserved is None else np.asarray(unobserved, bool))
 
 
 @dataclass
@@ -199,7 +201,8 @@ def reads_from_batch(batch: SampleBatch, session: int | None = None) -> Reads:
     d = wrap_i32(counts - prev)          # row 0: a baseline, zero motion
     return Reads(t_us=place.session_us[sel], dx_counts=d[..., 0], dy_counts=d[..., 1],
                  ok=usable(st), overflow=overflowed(st),
-                 quality=q if np.any(q > 0) else None, gap_bridged=place.lost[sel] > 0)
+                 quality=q if np.any(q > 0) else None, gap_bridged=place.lost[sel] > 0,
+                 unobserved=place.reboot[sel])
 
 
 @dataclass
@@ -210,6 +213,7 @@ class _Frame:
     y_counts: list[int]
     quality: list[int]
     gap: bool
+    unobserved: bool = False
 
 
 class SampleReads:
@@ -230,12 +234,15 @@ class SampleReads:
             raise RuntimeError("SampleReads.rebase with frames pending: take() them first")
         self._prev_counts = np.zeros((self.n, 2), np.int64) if counts_zero else None
 
-    def add(self, t_us: int, sensors: list[dict], lost_before: int = 0) -> None:
+    def add(self, t_us: int, sensors: list[dict], lost_before: int = 0,
+            unobserved: bool = False) -> None:
         """One SAMPLE: ``t_us`` unwrapped device time, ``sensors`` as decoded (S6.1),
-        ``lost_before`` frames lost just before it."""
+        ``lost_before`` frames lost just before it; ``unobserved``: the device did not see all
+        of the interval before it (the first SAMPLE of a new boot)."""
         self._frames.append(_Frame(
             t_us, [s["status"] for s in sensors], [s["x_counts"] for s in sensors],
-            [s["y_counts"] for s in sensors], [s["quality"] for s in sensors], lost_before > 0))
+            [s["y_counts"] for s in sensors], [s["quality"] for s in sensors], lost_before > 0,
+            unobserved))
 
     def take(self) -> Reads:
         """The reads of the frames added since the last call, in order (possibly none)."""
@@ -253,6 +260,7 @@ class SampleReads:
         y = np.array([f.y_counts for f in frames], np.int64).reshape(-1, self.n)
         t = np.array([f.t_us for f in frames], np.int64)
         gap = np.array([f.gap for f in frames], bool)
+        unobserved = np.array([f.unobserved for f in frames], bool)
         prev, skip = self._prev_counts, 0
         if prev is None and len(frames):
             prev, skip = np.stack([x[0], y[0]], axis=1), 1     # the baseline
@@ -260,7 +268,8 @@ class SampleReads:
             self._prev_counts = np.stack([x[-1], y[-1]], axis=1)
         if prev is None:   # nothing added
             prev = np.zeros((self.n, 2), np.int64)
-        return _reads(t[skip:], st[skip:], x[skip:], y[skip:], q[skip:], gap[skip:], prev)
+        return _reads(t[skip:], st[skip:], x[skip:], y[skip:], q[skip:], gap[skip:], prev,
+                      unobserved[skip:])
 
 
 __all__ = ["Placement", "SampleReads", "YOUNG_SEQ", "carry_quality", "is_reboot", "place_frames", "overflowed", "reads_from_batch", "unwrap_counts",
