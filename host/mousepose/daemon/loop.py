@@ -32,7 +32,7 @@ from .health import HealthMonitor
 from .options import RunOptions
 from .outputs import (Outputs, PoseCovariance, diagnostics_msg, odom_sample, refuse_existing,
                       twist_cov_si)
-from .shutdown import close_all, output_failure
+from .shutdown import close_all, is_write_failure, output_failure
 from .timeline import SessionTimeline
 
 
@@ -114,6 +114,8 @@ class Daemon:
             self._loop()
         except OSError as exc:     # a write failed (the port's errors are LinkLost)
             self._close()
+            if not is_write_failure(exc):
+                raise
             raise output_failure(exc.strerror or str(exc), bool(self.opts.bag)) from None
         except BaseException:
             self._close()

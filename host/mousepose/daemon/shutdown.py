@@ -3,6 +3,7 @@ when an earlier one fails, and say in one line what is safe."""
 
 from __future__ import annotations
 
+import errno
 from typing import Callable
 
 from ..errors import UserError
@@ -20,6 +21,12 @@ def close_all(closers: list[tuple[str, Callable[[], None] | None]]) -> list[str]
         except OSError as exc:
             failed.append(f"{name}: {exc.strerror or exc}")
     return failed
+
+
+def is_write_failure(exc: OSError) -> bool:
+    """A file write the system refused (full disk, quota, I/O error, read-only), not a port's
+    error (pySerial's carry no errno)."""
+    return exc.errno in (errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EIO, errno.EROFS)
 
 
 def output_failure(reason: str, bag: bool) -> UserError:

@@ -25,7 +25,9 @@ from ..device import link  # noqa: F401  (registers sim:// with pySerial)
 _BACKLOG_MAX = 1 << 20  # ~20 s of N = 8 at 1 kHz: then nobody is reading
 
 
-def bridge(url: str, announce=print) -> None:
+def bridge(url: str, announce=print, passing=lambda: True) -> None:
+    """``passing()`` False: the line is cut, what the device sends meanwhile is lost (a soak's
+    outage; the device keeps running and counting)."""
     master, slave = os.openpty()
     tty.setraw(slave)
     attrs = termios.tcgetattr(slave)
@@ -38,6 +40,8 @@ def bridge(url: str, announce=print) -> None:
     try:
         while True:
             data = port.read(65536)
+            if not passing():
+                data = b""
             pending += data
             if len(pending) > _BACKLOG_MAX:
                 pending.clear()  # nobody reads the tty: what the device sends is lost
