@@ -15,14 +15,13 @@ from mousepose.cli import main
 from mousepose.ros2 import bag
 
 
-def _odom(path):
-    """(stamp_ns, x_m) of every /odom message; every message of the bag deserialises."""
+def _messages(path):
+    """(topic, stamp_ns) of every message of the bag, each one deserialised."""
     store, out = bag.typestore(), []
     with Reader(path) as r:
         for conn, stamp, raw in r.messages():
-            msg = store.deserialize_cdr(raw, conn.msgtype)
-            if conn.topic == "/odom":
-                out.append((stamp, msg.pose.pose.position.x))
+            store.deserialize_cdr(raw, conn.msgtype)
+            out.append((conn.topic, stamp))
     return out
 
 
@@ -62,7 +61,7 @@ def test_a_bag_cut_anywhere_recovers_every_complete_chunk(closed_bag, tmp_path, 
         with Reader(cut_bag) as r:
             assert r.message_count == want
         assert _metadata_count(cut_bag) == want
-        assert len(_odom(cut_bag)) > 0
+        assert len(_messages(cut_bag)) == want
     assert "recovered" in capsys.readouterr().out
     assert main(["bag", "recover", str(closed_bag)]) == 0
     assert "intact" in capsys.readouterr().out
@@ -79,9 +78,8 @@ def test_sigkill_at_a_random_instant_leaves_a_bag_that_recovers(tmp_path, seed):
 
     assert main(["bag", "recover", str(out / "bag")]) == 0
 
-    odom = _odom(out / "bag")
-    with Reader(out / "bag") as r:
-        assert r.message_count >= promised     # every flushed message is kept
-    stamps = [s for s, _ in odom]
+    kept = _messages(out / "bag")
+    assert len(kept) >= promised               # every flushed message is kept
+    stamps = [s for topic, s in kept if topic == "/odom"]
     assert stamps == sorted(stamps)
     assert main(["bag", "recover", str(out / "bag")]) == 0      # now intact: unchanged
