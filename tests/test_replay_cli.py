@@ -33,10 +33,10 @@ def test_replay_raw_csv_one_row_per_input_row(tmp_path, sim):
     np.testing.assert_allclose(est.t_s, run.t_us * 1e-6)
     assert np.linalg.norm(est.xy_mm[-1] - run.gt_xy_mm[-1]) < 3.0
     health = log.read_text().splitlines()
-    assert health[0].startswith("t_us,flags,held,inconsistent,gap_bridged,n_used,s0_state")
+    assert health[0].startswith("t_us,flags,held,inconsistent,gap_bridged,unobserved,n_used,s0_state")
     assert len(health) == run.t_us.size + 1
     t_row = health[1 + int(np.argmax(run.t_us >= 2_200_000))].split(",")
-    assert t_row[6:9] == ["used", "not_ok", "used"]
+    assert t_row[7:10] == ["used", "not_ok", "used"]
 
 
 def test_raw_csv_ok_column_is_optional(tmp_path):

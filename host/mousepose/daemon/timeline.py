@@ -61,6 +61,9 @@ class SessionTimeline:
         if rebooted:
             # session time stays continuous: the reboot took the host-measured gap
             gap_us = int((host_s - self._last_host_s) * 1e6) if self._last_host_s is not None else 0
+            # never less than the new boot's own clock: the device has been up that long (two
+            # frames read in one batch would otherwise share a timestamp across the reboot)
+            gap_us = max(gap_us, dev_us)
             self._base_us = self._last_session_us + gap_us - dev_us
         session_us = dev_us + self._base_us
         lost = lost_before
