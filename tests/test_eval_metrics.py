@@ -58,8 +58,10 @@ def test_eval_json_keys(tmp_path, capsys):
     write_tum(tmp_path / "est.tum", t, xy + [0.0, 2.0], yaw)
     assert main(["eval", str(tmp_path / "est.tum"), str(tmp_path / "gt.tum"), "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert set(out) == {"ate_mm", "rpe_mm", "final_yaw_err_deg", "n", "t_offset_s"}
+    assert set(out) == {"ate_mm", "rpe_mm", "final_yaw_err_deg", "n", "t_offset_s", "overlap_est",
+                        "overlap_gt"}
     assert out["ate_mm"] == pytest.approx(2.0, abs=1e-6) and out["n"] == 200
+    assert out["overlap_est"] == out["overlap_gt"] == 1.0
 
 
 def test_eval_plot_writes_a_png(tmp_path):
@@ -171,13 +173,17 @@ def test_a_shifted_file_is_warned_and_auto_finds_the_offset(tmp_path, capsys):
     assert auto["ate_mm"] < plain / 20
 
 
-def test_partial_overlap_is_warned(tmp_path, capsys):
+def test_partial_overlap_is_refused_then_scored_and_said_with_allow_partial(tmp_path, capsys):
     t, xy, yaw = _drive()
     half = t.size // 2
     write_tum(tmp_path / "gt.tum", t[:half], xy[:half], yaw[:half])
     write_tum(tmp_path / "est.tum", t, xy, yaw)
-    assert main(["eval", str(tmp_path / "est.tum"), str(tmp_path / "gt.tum")]) == 0
-    assert "overlap in time over only 50% of the longer one" in capsys.readouterr().err
+
+    assert main(["eval", str(tmp_path / "est.tum"), str(tmp_path / "gt.tum")]) == 2
+    assert main(["eval", str(tmp_path / "est.tum"), str(tmp_path / "gt.tum"), "--allow-partial"]) == 0
+    out = capsys.readouterr()
+    assert "--allow-partial scores the overlap anyway" in out.err
+    assert "overlap 49.9 % of the estimate, 100.0 % of the reference" in out.out   # 620 of 1241 rows
 
 
 @settings(max_examples=10, deadline=None)

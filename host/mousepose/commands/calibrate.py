@@ -102,6 +102,10 @@ def run(args: argparse.Namespace) -> int:
     for w in warnings:
         print(f"mousepose calibrate: warning: {w}", file=sys.stderr)
     rig = cal.rig
+    problem = rig.undetermined()
+    if problem:   # e.g. a straight run given as --spin: every sensor "at the centre"
+        raise UserError(f"the calibrated rig is unusable, not written: {problem}; check that "
+                        "each --straight/--spin run is what it says")
     out = sys.stdout
     print("sensor  scale      angle_deg   x_mm      y_mm     max resid (counts, %)", file=out)
     for i in range(rig.n_sensors):

@@ -4,16 +4,19 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 
 import numpy as np
 
 from ..errors import UserError
-from ..pose.metrics import Alignment, MetricsError, estimate_time_offset, evaluate, overlap
 from ..io.tum import TumTrajectory, read_tum
+from ..pose.metrics import Alignment, MetricsError, estimate_time_offset, evaluate, time_overlap
 
-PARTIAL_OVERLAP = 0.9  # below this fraction of common time span: warn
 SHIFT_WARN_S = 0.02  # an automatic offset estimate beyond this (and 2 sample periods): warn
+# below this fraction of either file's time span in common, a score would describe a part of
+# the run as if it were the whole: refused unless --allow-partial
+MIN_OVERLAP = 0.9
 
 
 def add_parser(subparsers) -> None:
@@ -39,6 +42,9 @@ def add_parser(subparsers) -> None:
                    help="associate by nearest timestamp, pairs more than S apart dropped (evo's "
                    "--t_max_diff) instead of interpolating the reference")
     p.add_argument("--rpe-delta-mm", type=float, default=100.0, help=argparse.SUPPRESS)
+    p.add_argument("--allow-partial", action="store_true",
+                   help=f"score even when the two overlap in time over less than "
+                        f"{100 * MIN_OVERLAP:g} %% of either file's span")
     p.set_defaults(func=run)
 
 
@@ -71,11 +77,25 @@ def _offset(args, est, gt) -> tuple[float, float | None]:
         raise UserError(f"--t-offset {args.t_offset}: expected seconds or auto") from None
 
 
+def _check_overlap(args: argparse.Namespace, name: str, est, gt, offset_s: float):
+    """The time overlap as fractions of (estimate, reference) spans; a UserError below
+    MIN_OVERLAP of either unless --allow-partial."""
+    f_est, f_gt = time_overlap(est.t_s + offset_s, gt.t_s)
+    if min(f_est, f_gt) < MIN_OVERLAP and not args.allow_partial:
+        raise UserError(
+            f"{name} vs {args.files[-1]}: they overlap in time over {100 * f_est:.1f} % of the "
+            f"estimate and {100 * f_gt:.1f} % of the reference (under {100 * MIN_OVERLAP:g} %; "
+            "same time base and units? --allow-partial scores the overlap anyway)")
+    return f_est, f_gt
+
+
+def _json_safe(d: dict) -> dict:
+    """JSON has no NaN: an undefined metric (an RPE over a path shorter than its delta) is null."""
+    return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in d.items()}
+
+
 def _warnings(args, name, est, gt, offset_s, auto) -> list[str]:
     out = []
-    frac = overlap(est.t_s + offset_s, gt.t_s)
-    if frac < PARTIAL_OVERLAP:
-        out.append(f"the two trajectories overlap in time over only {frac:.0%} of the longer one")
     period = float(np.median(np.diff(est.t_s))) if est.t_s.size > 1 else 0.0
     if auto is not None and args.t_offset != "auto":
         rest = auto - offset_s
@@ -86,10 +106,15 @@ def _warnings(args, name, est, gt, offset_s, auto) -> list[str]:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.plot:
+        from ..io import plots
+
+        plots.check_path(args.plot)
     if args.t_max_diff is not None and not args.t_max_diff > 0:
         raise UserError("--t-max-diff must be a positive number of seconds")
     est, gt, name = _inputs(args)
     offset_s, auto = _offset(args, est, gt)
+    overlap = _check_overlap(args, name, est, gt, offset_s)
     try:
         res = evaluate(est.t_s, est.xy_mm, est.yaw_rad, gt.t_s, gt.xy_mm, gt.yaw_rad,
                        align=Alignment(args.align), delta_mm=args.rpe_delta_mm,
@@ -99,9 +124,12 @@ def run(args: argparse.Namespace) -> int:
     for w in _warnings(args, name, est, gt, offset_s, auto):
         print(f"mousepose eval: warning: {w}", file=sys.stderr)
     if args.json:
-        print(json.dumps({**res.as_dict(), "t_offset_s": offset_s}))
+        print(json.dumps(_json_safe({**res.as_dict(), "t_offset_s": offset_s,
+                                     "overlap_est": overlap[0], "overlap_gt": overlap[1]}),
+                         allow_nan=False))
     else:
-        print(f"ATE  {res.ate_mm:10.3f} mm   (n = {res.n}, align {args.align}, t offset {offset_s:+.3f} s)")
+        print(f"ATE  {res.ate_mm:10.3f} mm   (n = {res.n}, align {args.align}, t offset {offset_s:+.3f} s; "
+              f"overlap {100 * overlap[0]:.1f} % of the estimate, {100 * overlap[1]:.1f} % of the reference)")
         print(f"RPE  {res.rpe_mm:10.3f} mm   (over {args.rpe_delta_mm:g} mm of path)")
         print(f"yaw  {res.final_yaw_err_deg:10.3f} deg  (final)")
     if args.plot:

@@ -6,6 +6,7 @@ import argparse
 import sys
 
 from ..errors import UserError
+from ..io.atomic import Rollback, write_atomic
 from ..io.raw import read_recording
 from ..io.rigfile import load_rig
 from ..io.sensorlog import health_csv, self_cal_csv
@@ -29,6 +30,8 @@ def add_parser(subparsers) -> None:
     # the older names: the same reader, whatever the file is
     src.add_argument("--raw-csv", dest="raw", metavar="IN.csv", help="same as --raw")
     src.add_argument("--capture", dest="raw", metavar="IN.bin", help="same as --raw")
+    p.add_argument("--session", type=int, metavar="K",
+                   help="replay session K (1-based) of a capture appended to with run --append")
     p.add_argument("--tum", required=True, metavar="OUT.tum", help="estimated trajectory")
     p.add_argument("--sensor-log", metavar="OUT.csv", help="per-row sensor health")
     p.add_argument("--no-robust", action="store_true", help="no fault detection/exclusion")
@@ -44,12 +47,12 @@ def add_parser(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def _write(path: str, text: str) -> None:
+def _write(path: str, text: str, written: Rollback) -> None:
     try:
-        with open(path, "w") as fh:
-            fh.write(text)
+        write_atomic(path, text)
     except OSError as exc:
         raise UserError(f"{path}: cannot write: {exc.strerror or exc}") from None
+    written.add(path)
 
 
 def _progress(message: str) -> None:
@@ -64,20 +67,32 @@ def run(args: argparse.Namespace) -> int:
     if args.self_cal_log and args.self_cal == SelfCalMode.OFF.value:
         raise UserError("--self-cal-log needs --self-cal track or on")
     rig = load_rig(args.rig)
+    if args.plot:
+        from ..io import plots
+
+        plots.check_path(args.plot)     # before anything is written
     _progress("reading input")
-    reads = read_recording(args.raw, rig.n_sensors)
+    reads = read_recording(args.raw, rig.n_sensors, args.session)
     if reads.n_reads == 0:
         raise UserError("no reads in the input")
     _progress(f"estimating {reads.n_reads} reads")
     est = estimate(rig, reads, EstimatorOptions(robust=not args.no_robust,
                                                 self_cal=SelfCalMode(args.self_cal)))
     _progress("writing")
-    t0 = 0  # device time is kept as is: TUM t = t_us / 1e6
-    write_tum(args.tum, (est.t_us - t0) * 1e-6, est.xy_mm, est.yaw_rad)
+    with Rollback() as written:    # every output or none
+        _write_outputs(args, rig, est, written)
+    if sys.stderr.isatty():
+        sys.stderr.write("\r" + " " * 50 + "\r")
+    return 0
+
+
+def _write_outputs(args: argparse.Namespace, rig, est, written: Rollback) -> None:
+    write_tum(args.tum, est.t_us * 1e-6, est.xy_mm, est.yaw_rad)  # TUM t = device time
+    written.add(args.tum)
     if args.sensor_log:
-        _write(args.sensor_log, health_csv(est, rig.n_sensors))
+        _write(args.sensor_log, health_csv(est, rig.n_sensors), written)
     if args.self_cal_log:
-        _write(args.self_cal_log, self_cal_csv(est.self_cal, rig.n_sensors))
+        _write(args.self_cal_log, self_cal_csv(est.self_cal, rig.n_sensors), written)
     if est.self_cal is not None:
         for ev in est.self_cal.events:
             print(f"replay: {ev.message()}", file=sys.stderr)
@@ -87,11 +102,5 @@ def run(args: argparse.Namespace) -> int:
 
         gt = read_tum(args.gt) if args.gt else None
         e = TumTrajectory(est.t_us * 1e-6, est.xy_mm, est.yaw_rad)
-        try:
-            plots.save_eval_figure(args.plot, e, gt, positions_mm=rig.positions_mm,
-                                   health=(est.sensor_state, est.flags))
-        except plots.PlotError as exc:
-            raise UserError(str(exc)) from None
-    if sys.stderr.isatty():
-        sys.stderr.write("\r" + " " * 50 + "\r")
-    return 0
+        plots.save_eval_figure(args.plot, e, gt, positions_mm=rig.positions_mm,
+                               health=(est.sensor_state, est.flags))

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
 from ..errors import UserError
+from ..io.atomic import write_atomic
 from ..io.rigfile import load_rig, load_ros2
 from ..ros2.names import Ros2NameError, Ros2Names
 from ..ros2.urdf import rig_urdf
@@ -35,7 +35,7 @@ def run(args: argparse.Namespace) -> int:
         sys.stdout.write(text)
         return 0
     try:
-        Path(args.output).write_text(text)
+        write_atomic(args.output, text)
     except OSError as exc:
         raise UserError(f"cannot write {args.output}: {exc.strerror or exc}") from None
     return 0

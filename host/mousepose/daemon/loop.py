@@ -35,6 +35,7 @@ from .connector import Connector, LinkSettings
 from .health import HealthMonitor
 from .options import RunOptions
 from .outputs import Odometry, Outputs, refuse_existing, still_reads
+from .shutdown import close_all, is_write_failure, output_failure
 from .timeline import SessionTimeline
 
 
@@ -80,7 +81,7 @@ class Daemon:
         self.link: DeviceLink | None = None
         self.info: dict | None = None
         refuse_existing(opts.tum, opts.bag)
-        self.capture = CaptureWriter(opts.capture) if opts.capture else None
+        self.capture = CaptureWriter(opts.capture, append=opts.capture_append) if opts.capture else None
         self.connector = Connector(
             LinkSettings(port=opts.port, n_sensors=self.n, baud=opts.baud,
                          frame_hz=opts.frame_hz, cpi=opts.cpi),
@@ -117,26 +118,40 @@ class Daemon:
             if self.outputs.foxglove:
                 self.log(f"foxglove live view on ws://127.0.0.1:{self.outputs.foxglove.port}")
             self._loop()
+        except OSError as exc:     # a write failed (the port's errors are LinkLost)
+            self._close()
+            if not is_write_failure(exc):
+                raise
+            raise output_failure(exc.strerror or str(exc), bool(self.opts.bag)) from None
+        except BaseException:
+            self._close()
+            raise
+        else:
+            failed = self._close()
+            if failed:
+                raise output_failure("; ".join(failed), bool(self.opts.bag))
         finally:
             for s, h in old.items():
                 signal.signal(s, h)
-            self._close()
         return self.stats
 
-    def _close(self) -> None:
+    def _close(self) -> list[str]:
+        """Close every file, each even if another fails; returns what failed."""
         try:
             self._step(force=True)
         except Exception:  # noqa: BLE001 - never lose the files because of a late step
             pass
-        if self.outputs:
-            self.outputs.close()
-        if self.capture:
-            self.capture.close()
+        # a run that never saw a SAMPLE leaves no capture behind
+        failed = close_all([
+            ("outputs", self.outputs.close if self.outputs else None),
+            ("capture", (lambda: self.capture.close(keep=self.stats.frames > 0))
+             if self.capture else None)])
         if self.link:
             try:
                 self.link.port.close()
             except Exception:  # noqa: BLE001
                 pass
+        return failed
 
     def _connect(self, first: bool) -> None:
         link = self.connector.connect(first, reconnect=self.opts.reconnect)
@@ -227,11 +242,13 @@ class Daemon:
             self.log("device rebooted: counts restart from zero; the pose carries on")
             self.reads.rebase(counts_zero=True)
         tick = self.timeline.sample(f["t_us"], f["seq"], e.lost_before, mono, rebooted)
+        if rebooted and self.capture:   # S11.2: replay places the new boot where we did
+            self.capture.mark_reboot(f["seq"], f["t_us"], tick.session_us)
         self.clock.observe(tick.session_us, now)
         if tick.lost:
             st.gaps_bridged += 1
             st.frames_lost += tick.lost
-        self.reads.add(tick.session_us, f["sensors"], tick.lost)
+        self.reads.add(tick.session_us, f["sensors"], tick.lost, unobserved=rebooted)
         self._unstepped += 1
         self._last_frame_mono = mono
         st.frames += 1

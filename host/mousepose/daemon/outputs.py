@@ -28,6 +28,7 @@ from ..pose import Estimate, SensorState, se2
 from ..ros2.common import UNMEASURED_VARIANCE, SensorDiagnostic
 from .health import Health, HealthMonitor
 from .options import RunOptions
+from .shutdown import close_all
 
 MM_TO_M = 1e-3
 # diagnostic_msgs/DiagnosticStatus levels
@@ -215,20 +216,18 @@ class Outputs:
     def flush(self) -> None:
         if self.tum:
             self.tum.flush()
+        if self.bag:   # its chunk timer, also while nothing is published
+            self.bag.tick()
 
     def close(self) -> None:
-        if self.tum:
-            self.tum.close()
-            self.tum = None
-        if self.bag:
-            self.bag.close()
-            self.bag = None
-        if self.dds:
-            self.dds.close()
-            self.dds = None
-        for sink in self.sinks:
-            sink.close()
-        self.sinks, self.foxglove = [], None
+        """Close each sink, every one even if another fails (a full disk): OSError after."""
+        sinks, self.tum, self.bag, self.dds = (self.tum, self.bag, self.dds), None, None, None
+        extra, self.sinks, self.foxglove = self.sinks, [], None
+        failed = close_all([(name, s.close if s else None)
+                            for name, s in zip(("TUM", "bag", "DDS"), sinks)]
+                           + [(type(s).__name__, s.close) for s in extra])
+        if failed:
+            raise OSError("; ".join(failed))
 
 
 def still_reads(est: Estimate, dx_counts: np.ndarray, dy_counts: np.ndarray) -> np.ndarray:

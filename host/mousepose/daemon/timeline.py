@@ -12,11 +12,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-SEQ_MOD = 1 << 16
+from ..protocol.samples import SEQ_MOD, is_reboot
+
 WRAP_US = 1 << 32
-# A SAMPLE whose clock went back counts as a reboot only with a reason to expect one (an
-# unsolicited INFO) or a young sequence number; otherwise it is taken as line damage.
-YOUNG_SEQ = 1000
 
 
 @dataclass(frozen=True)
@@ -51,9 +49,7 @@ class SessionTimeline:
     def is_reboot(self, t_us: int, seq: int, restart: bool) -> bool:
         """Whether this SAMPLE (raw ``t_us``, ``seq``; ``restart``: the decoder saw seq
         restart) starts a new device boot. Call before ``sample``."""
-        last = self._last_raw_t_us
-        return restart or (last is not None and t_us < last and last - t_us < 1 << 31
-                           and (self._expect_restart or seq < YOUNG_SEQ))
+        return is_reboot(self._last_raw_t_us, t_us, seq, self._expect_restart, restart)
 
     def sample(self, t_us: int, seq: int, lost_before: int, mono_s: float,
                rebooted: bool) -> Tick:
@@ -70,6 +66,9 @@ class SessionTimeline:
         if rebooted:
             # session time stays continuous: the reboot took the host-measured gap
             gap_us = int((mono_s - self._last_mono_s) * 1e6) if self._last_mono_s is not None else 0
+            # never less than the new boot's own clock: the device has been up that long (two
+            # frames read in one batch would otherwise share a timestamp across the reboot)
+            gap_us = max(gap_us, dev_us)
             self._base_us = self._last_session_us + gap_us - dev_us
         session_us = dev_us + self._base_us
         lost = lost_before

@@ -46,16 +46,20 @@ def _is_text(data: bytes) -> bool:
     return True
 
 
-def read_recording(path: Path | str, n_sensors: int | None = None) -> Reads:
+def read_recording(path: Path | str, n_sensors: int | None = None,
+                   session: int | None = None) -> Reads:
     """A capture, raw CSV or run folder -> ``Reads``; ``n_sensors`` (the rig's) is checked
-    when given. Every failure is one ``UserError`` naming the file."""
+    when given; ``session`` (1-based) picks one session of a capture appended to with
+    `run --append`. Every failure is one ``UserError`` naming the file."""
     p = recording_path(path)
     with open_capture(p) as fh:
         data = fh.read()
+    if session is not None and (looks_like_raw_csv(data) or _is_text(data)):
+        raise UserError(f"{p}: --session picks a session of a capture; this is a raw CSV")
     if looks_like_raw_csv(data):
         text = data.decode("utf-8", errors="replace").lstrip("\ufeff")
         return parse_raw_csv(text, p, n_sensors)
     if data and _is_text(data):
         # text, but not our CSV: its header is the likely mistake, say so rather than "no frames"
         return parse_raw_csv(data.decode("utf-8"), p, n_sensors)
-    return capture_reads(data, p, n_sensors)
+    return capture_reads(data, p, n_sensors, session)
