@@ -65,10 +65,18 @@
 /* HEALTH period (S7.6). */
 #define MP_HEALTH_PERIOD_MS 1000u
 
-/* Re-initialisation of faulted sensors: first retry after this, doubling up to the cap;
- * retries never stop, so a re-plugged sensor is back within about the cap. */
-#define MP_REINIT_FIRST_MS 16u
-#define MP_REINIT_MAX_MS   1024u
+/* Serial-port resyncs for a faulted chip that answers garbage (neither all ones nor a valid
+ * ID): the first at once, then no more often than this, doubling up to the cap, so a line
+ * stuck low costs the healthy sensors at most one skipped tick per cap (spec S6.1.8). A line
+ * that reads all ones (unplugged) is never resynced; a chip that answers its ID needs none. */
+#define MP_RESYNC_FIRST_MS 16u
+#define MP_RESYNC_MAX_MS   1024u
+/* Fallback for a line that reads all ones: normally unplugged (a resync is pointless), but a
+ * chip hot-plugged mid-transfer can come up out of step and silent; it is resynced once per
+ * this period, at the price of one skipped (flagged) tick for the others. 0: never. */
+#ifndef MP_RESYNC_SILENT_MS
+#define MP_RESYNC_SILENT_MS 2048u
+#endif
 
 #define MP_SENSOR_MASK ((uint8_t)((1u << MP_N_SENSORS) - 1u))
 

@@ -45,8 +45,18 @@ static struct {
     uint16_t frame_hz;
 } app;
 
+/* An external or watchdog reset without power-on or brown-out: the MCU rebooted, the sensors
+ * (on their own 3.3 V supply) stayed powered, configured, and hold the motion since the last
+ * read. reset_cause 0 (unknown: a bootloader cleared MCUSR) takes the power-on path. */
+static bool warm_reset(uint8_t cause)
+{
+    return (cause & (MP_RESET_EXTERNAL | MP_RESET_WATCHDOG)) != 0 &&
+           (cause & (MP_RESET_POWER_ON | MP_RESET_BROWN_OUT)) == 0;
+}
+
 void app_init(uint8_t reset_cause, void (*tx_kick)(void))
 {
+    bool warm = warm_reset(reset_cause);
     memset(&app, 0, sizeof app);
     mp_crc16_init();
     app.reset_cause = reset_cause;
@@ -55,7 +65,7 @@ void app_init(uint8_t reset_cause, void (*tx_kick)(void))
     mp_link_init(&app_tx_link, tx_kick);
     static const uint8_t delimiter = 0x00u; /* S2.4 */
     mp_link_put(&app_tx_link, &delimiter, 1);
-    sampler_init(&app.sampler, MP_CPI);
+    sampler_init(&app.sampler, MP_CPI, warm);
 }
 
 static void send_info(void)

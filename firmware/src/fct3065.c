@@ -17,12 +17,13 @@ int8_t fct3065_cpi_code(uint16_t cpi)
 
 void fct3065_init_bus(void) { bus_init(); }
 
-/* Host drives: change SDIO while SCLK is low, the chips sample on the rising edge. */
-static void clock_out(uint8_t byte)
+/* Host drives: change SDIO while SCLK is low, the chips sample on the rising edge. Lines
+ * outside `live` get zeros. */
+static void clock_out(uint8_t byte, uint8_t live)
 {
     for (uint8_t bit = 0; bit < 8; bit++) {
         bus_sclk_low();
-        bus_sdio_drive((byte & 0x80u) ? 0xFFu : 0x00u);
+        bus_sdio_drive((byte & 0x80u) ? live : 0x00u);
         BUS_DELAY_US(FCT3065_T_SCLK_LOW_US);
         bus_sclk_high();
         BUS_DELAY_US(FCT3065_T_SCLK_HIGH_US);
@@ -30,9 +31,9 @@ static void clock_out(uint8_t byte)
     }
 }
 
-void fct3065_read_all(uint8_t reg, fct3065_read_t *out)
+void fct3065_read_all(uint8_t reg, fct3065_read_t *out, uint8_t quiet)
 {
-    clock_out((uint8_t)(reg & (uint8_t)~FCT3065_ADDR_WRITE));
+    clock_out((uint8_t)(reg & (uint8_t)~FCT3065_ADDR_WRITE), (uint8_t)~quiet);
     bus_sdio_release();
     BUS_DELAY_US(FCT3065_T_HOLD_US);
     /* Chips change SDIO after the falling edge; sample at the end of the high phase. One port
@@ -74,8 +75,8 @@ void fct3065_unpack(const fct3065_read_t *r, uint8_t out[MP_N_SENSORS])
 
 void fct3065_write_all(uint8_t reg, uint8_t value)
 {
-    clock_out((uint8_t)(reg | FCT3065_ADDR_WRITE));
-    clock_out(value);
+    clock_out((uint8_t)(reg | FCT3065_ADDR_WRITE), 0xFFu);
+    clock_out(value, 0xFFu);
     bus_sdio_release();
 }
 

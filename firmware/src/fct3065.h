@@ -64,8 +64,10 @@ typedef struct {
 } fct3065_read_t;
 
 void fct3065_init_bus(void);
-/* Read register reg of every sensor. The bus is left idle (SCLK high, SDIO released). */
-void fct3065_read_all(uint8_t reg, fct3065_read_t *out);
+/* Read register reg of every sensor. The bus is left idle (SCLK high, SDIO released).
+ * Lines in `quiet` (faulted sensors) are sent address 0x00 instead of reg, so every read
+ * transfer probes their PRODUCT_ID1 whatever the others read. */
+void fct3065_read_all(uint8_t reg, fct3065_read_t *out, uint8_t quiet);
 /* Every sensor's byte out of a lock-step read (done after the bus transfer, so it costs no
  * bus time and no skew). */
 void fct3065_unpack(const fct3065_read_t *r, uint8_t out[MP_N_SENSORS]);
@@ -76,5 +78,27 @@ void fct3065_write_all(uint8_t reg, uint8_t value);
  * the bus idle for FCT3065_T_SIWTT_US (or the sleep value) before the next access. */
 void fct3065_resync_start(void);
 bool fct3065_product_id_ok(uint8_t product_id1);
+
+/* Bit-planes: checks on every sensor at once, straight from a read's raw port samples (bit i
+ * of the result is sensor i), no unpacking. A line nobody drives reads all ones through the
+ * pull-up. */
+static inline uint8_t fct3065_ones_mask(const fct3065_read_t *r)
+{
+    return (uint8_t)(r->raw[0] & r->raw[1] & r->raw[2] & r->raw[3] & r->raw[4] & r->raw[5] &
+                     r->raw[6] & r->raw[7]);
+}
+/* Sensors whose byte is PRODUCT_ID1_A or _B (0x30 / 0x31: 0011 000x, MSB first in raw[0]). */
+_Static_assert((FCT3065_PRODUCT_ID1_A ^ FCT3065_PRODUCT_ID1_B) == 0x01u &&
+                   (FCT3065_PRODUCT_ID1_A & 0xFEu) == 0x30u, "bit-plane ID check");
+static inline uint8_t fct3065_id_ok_mask(const fct3065_read_t *r)
+{
+    return (uint8_t)(~r->raw[0] & ~r->raw[1] & r->raw[2] & r->raw[3] & ~r->raw[4] &
+                     ~r->raw[5] & ~r->raw[6]);
+}
+/* Sensors whose byte has bit `bit` (0..7) set. */
+static inline uint8_t fct3065_bit_mask(const fct3065_read_t *r, uint8_t bit)
+{
+    return r->raw[7u - bit];
+}
 
 #endif /* MP_FCT3065_H */

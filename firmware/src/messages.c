@@ -12,7 +12,7 @@ uint8_t mp_encode_sample(uint8_t *p, uint16_t seq, uint32_t t_us, uint8_t n,
     p[6] = n;
     uint8_t *q = p + 7;
     for (uint8_t i = 0; i < n; i++, q += 10) {
-        q[0] = (uint8_t)(sensors[i].status & 0x7Fu); /* bit 7 reserved: sent as 0 */
+        q[0] = sensors[i].status; /* bit 7: SKIPPED (1.1) */
         mp_put_u32(q + 1, (uint32_t)sensors[i].x_counts);
         mp_put_u32(q + 5, (uint32_t)sensors[i].y_counts);
         q[9] = sensors[i].quality;
@@ -123,8 +123,8 @@ void mp_decode_command(const uint8_t *body, int16_t len, mp_command_t *cmd)
         cmd->nak = MP_NAK_UNKNOWN_TYPE;
         return;
     }
-    /* S5.2: a newer minor version may append fields; ours (minor 0) must match exactly. */
-    if (payload_len < want || ((body[0] & 0x0Fu) == 0 && payload_len != want)) {
+    /* S5.2/S5.3: a newer minor version may append fields; ours and older must match exactly. */
+    if (payload_len < want || ((body[0] & 0x0Fu) <= MP_PROTO_MINOR && payload_len != want)) {
         cmd->nak = MP_NAK_BAD_LENGTH;
         return;
     }

@@ -1,9 +1,10 @@
-/* Constants of the wire protocol, named and numbered as in protocol/spec.md (v1.0). */
+/* Constants of the wire protocol, named and numbered as in protocol/spec.md (v1.1). */
 #ifndef MP_PROTOCOL_H
 #define MP_PROTOCOL_H
 
-#define MP_PROTO_VERSION 0x10u /* S4: major << 4 | minor */
+#define MP_PROTO_VERSION 0x11u /* S4: major << 4 | minor */
 #define MP_PROTO_MAJOR   1u
+#define MP_PROTO_MINOR   1u
 
 #define MP_HEADER_LEN 2u   /* S4: version, type */
 #define MP_CRC_LEN    2u   /* S3.2 */
@@ -32,6 +33,7 @@
 #define MP_ST_FAULT  0x10u
 #define MP_ST_REINIT 0x20u
 #define MP_ST_QFRESH 0x40u
+#define MP_ST_SKIPPED 0x80u /* 1.1 */
 
 /* S6.2 INFO wiring. */
 #define MP_WIRING_SHARED_CLOCK 0u

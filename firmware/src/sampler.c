@@ -8,9 +8,11 @@
 
 enum {
     SAMPLER_PHASE_IDLE = 0,
-    SAMPLER_PHASE_PROBE_ID1, /* after the resync hold: read PRODUCT_ID1 of the faulted */
-    SAMPLER_PHASE_PROBE_ID2,
+    SAMPLER_PHASE_PROBE_ID2, /* a faulted sensor answered PRODUCT_ID1: read its ID2 next */
 };
+
+/* The one maintenance transfer of a tick. */
+enum { M_ID1, M_ID2, M_QUALITY, M_WRITE };
 
 /* Init write steps, done in bit order, one per tick (the tick gap is the write recovery). */
 #define SAMPLER_W_UNLOCK 0x01u
@@ -20,110 +22,136 @@ enum {
 #define SAMPLER_W_INIT   0x0Fu
 #define SAMPLER_W_CPI    (SAMPLER_W_UNLOCK | SAMPLER_W_CONFIG | SAMPLER_W_LOCK)
 
+#define TICK_US (1000000ul / MP_TICK_HZ)
 #define MS_TO_TICKS(ms) ((uint16_t)(((uint32_t)(ms) * MP_TICK_HZ + 999u) / 1000u))
 #define US_TO_TICKS(us) ((uint16_t)(((uint32_t)(us) * MP_TICK_HZ + 999999ul) / 1000000ul))
-/* +1: the idle must cover tSIWTT from the resync edge, which is inside a tick. */
-#define SAMPLER_HOLD_TICKS      (US_TO_TICKS(FCT3065_T_SIWTT_US) + 1u)
-#define SAMPLER_BOOT_HOLD_TICKS (US_TO_TICKS(FCT3065_T_SIWTT_SLEEP_US) + 1u)
-#define SAMPLER_RETRY_FIRST     MS_TO_TICKS(MP_REINIT_FIRST_MS)
-#define SAMPLER_RETRY_MAX       MS_TO_TICKS(MP_REINIT_MAX_MS)
+
+/* A runtime resync comes right after the tick's last transfer, at most SAMPLER_RESYNC_AT_US
+ * after the tick's start (the burst is ~135 us, measured in simavr: tests/test_firmware_simavr
+ * asserts the bound); the ticks after it are skipped until the next tick's first access is
+ * tSIWTT after the resync. One tick at 1 kHz. */
+#define SAMPLER_RESYNC_AT_US 250u
+#define SAMPLER_RESYNC_HOLD_TICKS \
+    ((uint16_t)(US_TO_TICKS(FCT3065_T_SIWTT_US + SAMPLER_RESYNC_AT_US) - 1u))
+_Static_assert((SAMPLER_RESYNC_HOLD_TICKS + 1ul) * TICK_US >=
+                   FCT3065_T_SIWTT_US + SAMPLER_RESYNC_AT_US, "resync hold shorter than tSIWTT");
+_Static_assert(MP_TICK_HZ != 1000u || SAMPLER_RESYNC_HOLD_TICKS == 1u,
+               "at 1 kHz a resync costs exactly one skipped tick");
+/* Boot: sampler_init resyncs before the first tick, which comes one period after the timer
+ * starts; the power-on path then waits tSIWTT from sleep (the seed drivers' 320 ms), the
+ * warm path (MCU-only reset) only tSIWTT. */
+#define SAMPLER_BOOT_HOLD_TICKS US_TO_TICKS(FCT3065_T_SIWTT_SLEEP_US)
+#define SAMPLER_WARM_HOLD_TICKS US_TO_TICKS(FCT3065_T_SIWTT_US)
+_Static_assert((SAMPLER_WARM_HOLD_TICKS + 1ul) * TICK_US >= FCT3065_T_SIWTT_US,
+               "warm boot hold shorter than tSIWTT");
+/* Repeated garbage (a line stuck low does not heal with a resync): the first resync at once,
+ * then no more often than this, doubling up to the cap. */
+#define SAMPLER_RESYNC_FIRST MS_TO_TICKS(MP_RESYNC_FIRST_MS)
+#define SAMPLER_RESYNC_MAX   MS_TO_TICKS(MP_RESYNC_MAX_MS)
+/* A line that reads all ones is normally just unplugged, but a chip hot-plugged in the middle
+ * of a transfer on the shared SCLK can come up out of step and stay silent for good (in the
+ * virtual rig's model: 28 of 50 plug instants inside the burst). Such a line gets one resync
+ * per this period (0: never). */
+#define SAMPLER_RESYNC_SILENT MS_TO_TICKS(MP_RESYNC_SILENT_MS)
 
 /* A write is the last transfer of its tick; the next access is the next tick's first read. */
 _Static_assert(1000000ul / MP_TICK_HZ > FCT3065_T_WRITE_RECOVERY_US + 200u,
                "tick too short for the write recovery after a maintenance write");
 
-void sampler_init(sampler_t *s, uint16_t cpi)
+void sampler_init(sampler_t *s, uint16_t cpi, bool warm)
 {
     memset(s, 0, sizeof *s);
     int8_t code = fct3065_cpi_code(cpi);
     s->cpi_code = (uint8_t)(code < 0 ? 1 : code);
     s->fault_mask = MP_SENSOR_MASK;
-    s->retry_backoff = SAMPLER_RETRY_FIRST;
-    s->retry_in = SAMPLER_RETRY_FIRST;
+    s->resync_backoff = SAMPLER_RESYNC_FIRST;
+    s->silent_in = SAMPLER_RESYNC_SILENT;
+    s->warm = warm;
     fct3065_init_bus();
     fct3065_resync_start();
-    s->hold_ticks = SAMPLER_BOOT_HOLD_TICKS;
-    s->phase = SAMPLER_PHASE_PROBE_ID1;
+    s->resyncs = 1;
+    s->hold_ticks = warm ? SAMPLER_WARM_HOLD_TICKS : SAMPLER_BOOT_HOLD_TICKS;
 }
 
 bool sampler_booted(const sampler_t *s) { return s->booted; }
 
-static void sensor_fault(sampler_t *s, uint8_t i)
+static void sensors_fault(sampler_t *s, uint8_t bits)
 {
-    uint8_t bit = (uint8_t)(1u << i);
-    s->ok_mask &= (uint8_t)~bit;
-    s->fault_mask |= bit;
-    if (s->phase == SAMPLER_PHASE_IDLE && s->writes == 0) {
-        s->retry_backoff = SAMPLER_RETRY_FIRST;
-        s->retry_in = SAMPLER_RETRY_FIRST;
+    s->ok_mask &= (uint8_t)~bits;
+    s->fault_mask |= bits;
+    sampler_sensor_t *p = s->sensor;
+    for (uint8_t i = 0; bits; i++, p++, bits >>= 1) {
+        if (bits & 1u) {
+            p->frame.quality = p->quality_good; /* not what the floating line said */
+        }
     }
 }
 
-/* MOTION_STATUS bits -> SAMPLE status bits: MOT 0x80 -> MOTION 0x02, DYOVF 0x10 -> DYOVF
- * 0x08, DXOVF 0x08 -> DXOVF 0x04. */
-_Static_assert(FCT3065_MOTION_MOT >> 6 == MP_ST_MOTION && FCT3065_MOTION_DYOVF >> 1 == MP_ST_DYOVF &&
-                   FCT3065_MOTION_DXOVF >> 1 == MP_ST_DXOVF, "status bit mapping");
-#define MOTION_FLAGS(st) ((uint8_t)((((st) >> 1) & (MP_ST_DXOVF | MP_ST_DYOVF)) | \
-                                    (((st) >> 6) & MP_ST_MOTION)))
-
-/* Loops walk a mask down bit by bit: `1 << i` is a loop of its own on the AVR. */
-static void accumulate(sampler_t *s, const uint8_t *st, const uint8_t *dx, const uint8_t *dy)
+/* Sensors in `bits` answered their ID and got their init writes: OK from this tick on. */
+static void sensors_ok(sampler_t *s, uint8_t bits)
 {
+    if (s->booted) {
+        sampler_sensor_t *p = s->sensor;
+        for (uint8_t m = bits; m; p++, m >>= 1) {
+            if (m & 1u) {
+                p->reinits++;
+                p->frame.status |= MP_ST_REINIT;
+            }
+        }
+        s->resync_backoff = SAMPLER_RESYNC_FIRST;
+    } else {
+        s->notok_mask &= (uint8_t)~bits; /* the first interval starts now */
+        s->booted = true;
+    }
+    s->ok_mask |= bits;
+    s->fault_mask &= (uint8_t)~bits;
+    s->config_mask &= (uint8_t)~bits;
+}
+
+/* MOTION_STATUS bits -> SAMPLE status bits, from the bit-planes of the status read. */
+static void accumulate(sampler_t *s, const fct3065_read_t *st, const fct3065_read_t *dx,
+                       const fct3065_read_t *dy)
+{
+    /* An unplugged line reads all ones through the pull-up; no chip reports MOT with both
+     * overflows and a delta of -1 on both axes. */
+    uint8_t gone = (uint8_t)(s->ok_mask & fct3065_ones_mask(st) & fct3065_ones_mask(dx) &
+                             fct3065_ones_mask(dy));
+    if (gone) {
+        sensors_fault(s, gone);
+    }
+    uint8_t x[MP_N_SENSORS], y[MP_N_SENSORS];
+    fct3065_unpack(dx, x);
+    fct3065_unpack(dy, y);
     uint8_t ok = s->ok_mask;
+    uint8_t mot = fct3065_bit_mask(st, 7), xo = fct3065_bit_mask(st, 3);
+    uint8_t yo = fct3065_bit_mask(st, 4);
     sampler_sensor_t *p = s->sensor;
-    for (uint8_t i = 0; i < MP_N_SENSORS; i++, p++, ok >>= 1) {
+    for (uint8_t i = 0; ok; i++, p++, ok >>= 1, mot >>= 1, xo >>= 1, yo >>= 1) {
         if (!(ok & 1u)) {
             continue;
         }
-        /* An unplugged line reads all ones through the pull-up; no chip reports MOT with
-         * both overflows and a delta of -1 on both axes. */
-        if ((st[i] & dx[i] & dy[i]) == 0xFFu) {
-            sensor_fault(s, i);
-            continue;
-        }
-        /* Never filter on the whole status byte: overflow still adds the saturated delta. */
+        /* Never filter on the status byte: overflow still adds the saturated delta. */
         mp_sample_sensor_t *f = &p->frame; /* i32 sums wrap as the spec says (S6.1.3) */
-        f->x_counts = (int32_t)((uint32_t)f->x_counts + (uint32_t)(int32_t)(int8_t)dx[i]);
-        f->y_counts = (int32_t)((uint32_t)f->y_counts + (uint32_t)(int32_t)(int8_t)dy[i]);
-        p->frame.status |= MOTION_FLAGS(st[i]);
+        f->x_counts = (int32_t)((uint32_t)f->x_counts + (uint32_t)(int32_t)(int8_t)x[i]);
+        f->y_counts = (int32_t)((uint32_t)f->y_counts + (uint32_t)(int32_t)(int8_t)y[i]);
+        f->status |= (uint8_t)(((mot & 1u) ? MP_ST_MOTION : 0u) | ((xo & 1u) ? MP_ST_DXOVF : 0u) |
+                               ((yo & 1u) ? MP_ST_DYOVF : 0u));
     }
 }
 
-static void read_sensors(uint8_t reg, uint8_t out[MP_N_SENSORS])
+static uint8_t maintenance_choice(sampler_t *s)
 {
-    fct3065_read_t r;
-    fct3065_read_all(reg, &r);
-    fct3065_unpack(&r, out);
-}
-
-static void probe_id1(sampler_t *s)
-{
-    uint8_t v[MP_N_SENSORS];
-    read_sensors(FCT3065_REG_PRODUCT_ID1, v);
-    for (uint8_t i = 0; i < MP_N_SENSORS; i++) {
-        if ((s->fault_mask & (1u << i)) && fct3065_product_id_ok(v[i])) {
-            s->sensor[i].product_id1 = v[i];
-            s->config_mask |= (uint8_t)(1u << i);
-        }
+    if (s->resync_due) {
+        return M_ID1; /* a read: a resync must not cut a write's recovery time */
     }
-    s->phase = SAMPLER_PHASE_PROBE_ID2;
-}
-
-static void probe_id2(sampler_t *s)
-{
-    uint8_t v[MP_N_SENSORS];
-    read_sensors(FCT3065_REG_PRODUCT_ID2, v);
-    for (uint8_t i = 0; i < MP_N_SENSORS; i++) {
-        if (s->config_mask & (1u << i)) {
-            s->sensor[i].product_id2 = v[i];
-        }
+    if (s->phase == SAMPLER_PHASE_PROBE_ID2) {
+        return M_ID2;
     }
-    s->phase = SAMPLER_PHASE_IDLE;
-    if (s->config_mask) {
-        s->writes |= SAMPLER_W_INIT;
-    } else {
-        s->booted = true; /* nobody answered: boot is over all the same */
+    if (s->writes) {
+        return M_WRITE;
     }
+    s->check_quality = (uint8_t)!s->check_quality;
+    return s->check_quality ? M_QUALITY : M_ID1;
 }
 
 /* Writes go to every chip: the values are the same for all, so working sensors just get
@@ -131,7 +159,6 @@ static void probe_id2(sampler_t *s)
 static void write_step(sampler_t *s)
 {
     uint8_t step = (uint8_t)(s->writes & (uint8_t)-s->writes); /* lowest pending */
-    s->writes &= (uint8_t)~step;
     switch (step) {
     case SAMPLER_W_UNLOCK:
         fct3065_write_all(FCT3065_REG_WRITE_PROTECT, FCT3065_WRITE_PROTECT_UNLOCK);
@@ -146,78 +173,115 @@ static void write_step(sampler_t *s)
         fct3065_write_all(FCT3065_REG_WRITE_PROTECT, FCT3065_WRITE_PROTECT_LOCK);
         break;
     }
-    if (s->writes == 0 && s->config_mask) {
-        for (uint8_t i = 0; i < MP_N_SENSORS; i++) {
-            if ((s->config_mask & (1u << i)) && s->booted) {
-                s->sensor[i].reinits++;
-                s->sensor[i].frame.status |= MP_ST_REINIT;
-            }
-        }
-        if (!s->booted) {
-            s->notok_mask &= (uint8_t)~s->config_mask; /* the first interval starts now */
-        }
-        s->ok_mask |= s->config_mask;
-        s->fault_mask &= (uint8_t)~s->config_mask;
-        s->config_mask = 0;
-        s->booted = true;
-    }
 }
 
-static void check_id_or_quality(sampler_t *s)
+static void maintenance_transfer(sampler_t *s, uint8_t m, fct3065_read_t *r, uint8_t quiet)
 {
-    uint8_t v[MP_N_SENSORS];
-    uint8_t quality = s->check_quality;
-    s->check_quality = (uint8_t)!quality;
-    read_sensors(quality ? FCT3065_REG_IMAGE_QUALITY : FCT3065_REG_PRODUCT_ID1, v);
-    uint8_t ok = s->ok_mask;
-    sampler_sensor_t *p = s->sensor;
-    for (uint8_t i = 0; i < MP_N_SENSORS; i++, p++, ok >>= 1) {
-        if (!(ok & 1u)) {
-            continue;
-        }
-        if (quality) {
-            p->frame.quality = v[i];
-            p->frame.status |= MP_ST_QFRESH;
-        } else if (!fct3065_product_id_ok(v[i])) {
-            sensor_fault(s, i);
-        }
-    }
-}
-
-/* Exactly one transfer per tick, so the tick's bus time is flat. */
-static void maintenance(sampler_t *s)
-{
-    if (s->phase == SAMPLER_PHASE_PROBE_ID1) {
-        probe_id1(s);
-    } else if (s->phase == SAMPLER_PHASE_PROBE_ID2) {
-        probe_id2(s);
-    } else if (s->writes) {
+    static const uint8_t reg[] = {[M_ID1] = FCT3065_REG_PRODUCT_ID1,
+                                  [M_ID2] = FCT3065_REG_PRODUCT_ID2,
+                                  [M_QUALITY] = FCT3065_REG_IMAGE_QUALITY};
+    if (m == M_WRITE) {
         write_step(s);
     } else {
-        check_id_or_quality(s);
+        fct3065_read_all(reg[m], r, quiet);
     }
 }
 
-/* Starts a re-init attempt (bus resync) when one is due. At the start of a tick, so a write
- * at the end of the previous tick had its recovery time. */
-static bool retry_started(sampler_t *s)
+/* PRODUCT_ID1 check of the working sensors (M_ID1). */
+static void id1_result(sampler_t *s, const fct3065_read_t *r)
 {
-    if (s->phase != SAMPLER_PHASE_IDLE || s->writes || s->config_mask || !s->fault_mask) {
-        return false;
+    uint8_t bad = (uint8_t)(s->ok_mask & ~fct3065_id_ok_mask(r));
+    if (bad) {
+        sensors_fault(s, bad);
     }
-    if (s->retry_in > 0) {
-        s->retry_in--;
-        return false;
+    sampler_sensor_t *p = s->sensor;
+    for (uint8_t m = s->ok_mask; m; p++, m >>= 1) {
+        if (m & 1u) {
+            p->quality_good = p->frame.quality; /* it answered after that quality read */
+        }
     }
-    fct3065_resync_start();
-    s->resyncs++;
-    s->hold_ticks = SAMPLER_HOLD_TICKS;
-    s->phase = SAMPLER_PHASE_PROBE_ID1;
-    s->retry_in = s->retry_backoff;
-    s->retry_backoff = (uint16_t)(s->retry_backoff >= SAMPLER_RETRY_MAX / 2u
-                                      ? SAMPLER_RETRY_MAX
-                                      : s->retry_backoff * 2u);
-    return true;
+}
+
+/* Faulted sensors (not being configured) were sent address 0x00 in every read transfer, so
+ * every maintenance read probes their PRODUCT_ID1. */
+static void probe_result(sampler_t *s, const fct3065_read_t *r)
+{
+    uint8_t probed = (uint8_t)(s->fault_mask & ~s->config_mask);
+    uint8_t valid = fct3065_id_ok_mask(r), ones = fct3065_ones_mask(r);
+    uint8_t back = (uint8_t)(probed & valid);
+    if (back) {
+        uint8_t v[MP_N_SENSORS];
+        fct3065_unpack(r, v);
+        sampler_sensor_t *p = s->sensor;
+        for (uint8_t i = 0, m = back; m; i++, p++, m >>= 1) {
+            if (m & 1u) {
+                p->product_id1 = v[i];
+            }
+        }
+        s->config_mask |= back;
+        s->phase = SAMPLER_PHASE_PROBE_ID2;
+    } else if (!s->booted && !s->config_mask) {
+        s->booted = true; /* nobody answered: boot is over all the same */
+    }
+    uint8_t silent = (uint8_t)(probed & ones);
+    if (!silent) {
+        s->silent_in = SAMPLER_RESYNC_SILENT; /* the fallback counts from a line going silent */
+    } else if (SAMPLER_RESYNC_SILENT && s->silent_in == 0) {
+        s->resync_due = true;
+        s->silent_in = SAMPLER_RESYNC_SILENT;
+    }
+    /* Neither all ones (nobody there) nor an ID: a chip out of step, or a stuck line. */
+    uint8_t garbage = (uint8_t)(probed & ~valid & ~ones & MP_SENSOR_MASK);
+    if (garbage && s->resync_in == 0) {
+        s->resync_due = true;
+    }
+}
+
+static void id2_result(sampler_t *s, const fct3065_read_t *r)
+{
+    uint8_t v[MP_N_SENSORS];
+    fct3065_unpack(r, v);
+    sampler_sensor_t *p = s->sensor;
+    for (uint8_t i = 0, m = s->config_mask; m; i++, p++, m >>= 1) {
+        if (m & 1u) {
+            p->product_id2 = v[i];
+        }
+    }
+    s->phase = SAMPLER_PHASE_IDLE;
+    s->writes |= SAMPLER_W_INIT;
+    if (!s->booted && s->warm) {
+        /* The chips kept their configuration through the MCU reset: stream at once, the init
+         * writes follow in the maintenance slots (they set what the chips already have). */
+        sensors_ok(s, s->config_mask);
+    }
+}
+
+static void quality_result(sampler_t *s, const fct3065_read_t *r)
+{
+    uint8_t v[MP_N_SENSORS];
+    fct3065_unpack(r, v);
+    sampler_sensor_t *p = s->sensor;
+    for (uint8_t i = 0, m = s->ok_mask; m; i++, p++, m >>= 1) {
+        if (m & 1u) {
+            p->frame.quality = v[i];
+            p->frame.status |= MP_ST_QFRESH;
+        }
+    }
+}
+
+static void maintenance_result(sampler_t *s, uint8_t m, const fct3065_read_t *r)
+{
+    switch (m) {
+    case M_ID1: id1_result(s, r); probe_result(s, r); break;
+    case M_ID2: id2_result(s, r); probe_result(s, r); break;
+    case M_QUALITY: quality_result(s, r); probe_result(s, r); break;
+    default:
+        s->writes &= (uint8_t)(s->writes - 1u); /* that step is done */
+        if (s->writes == 0 && s->config_mask) {
+            sensors_ok(s, s->config_mask);
+        }
+        break;
+    }
 }
 
 static void note_not_ok(sampler_t *s)
@@ -240,32 +304,64 @@ void sampler_tick(sampler_t *s)
 {
     if (s->hold_ticks > 0) {
         s->hold_ticks--; /* bus idle: the chips keep their motion until the next read */
-    } else if (retry_started(s)) {
-        s->hold_ticks--; /* this tick is the first of the hold */
-    } else {
-        uint8_t st[MP_N_SENSORS], dx[MP_N_SENSORS], dy[MP_N_SENSORS];
-        /* MOTION_STATUS latches the deltas: read both after every status read. */
-        read_sensors(FCT3065_REG_MOTION_STATUS, st);
-        read_sensors(FCT3065_REG_DELTA_X, dx);
-        read_sensors(FCT3065_REG_DELTA_Y, dy);
-        accumulate(s, st, dx, dy);
-        maintenance(s);
+        if (s->booted) {
+            s->skipped = true;
+            s->ticks_skipped++;
+        }
+        note_not_ok(s);
+        return;
     }
+    if (s->resync_in > 0) {
+        s->resync_in--;
+    }
+    if (s->silent_in > 0) {
+        s->silent_in--;
+    }
+    /* The transfers back to back (the MOTION_STATUS latch at a constant delay after the tick
+     * start), then the resync if one is due, then all the unpacking. The warm boot reads no
+     * motion before the stream starts: the chips keep it for the first SAMPLE. */
+    fct3065_read_t st, dx, dy, mt;
+    bool motion = s->booted || !s->warm;
+    uint8_t quiet = (uint8_t)(s->fault_mask & ~s->config_mask);
+    uint8_t m = maintenance_choice(s);
+    if (motion) {
+        fct3065_read_all(FCT3065_REG_MOTION_STATUS, &st, quiet); /* latches the deltas */
+        fct3065_read_all(FCT3065_REG_DELTA_X, &dx, quiet);
+        fct3065_read_all(FCT3065_REG_DELTA_Y, &dy, quiet);
+    }
+    maintenance_transfer(s, m, &mt, quiet);
+    if (s->resync_due) {
+        fct3065_resync_start();
+        s->resync_due = false;
+        s->resyncs++;
+        s->hold_ticks = SAMPLER_RESYNC_HOLD_TICKS;
+        s->resync_in = s->resync_backoff;
+        s->resync_backoff = (uint16_t)(s->resync_backoff >= SAMPLER_RESYNC_MAX / 2u
+                                           ? SAMPLER_RESYNC_MAX
+                                           : s->resync_backoff * 2u);
+    }
+    if (motion) {
+        accumulate(s, &st, &dx, &dy);
+    }
+    maintenance_result(s, m, &mt);
     note_not_ok(s);
 }
 
 void sampler_take_frame(sampler_t *s, sampler_frame_sensor_t out[MP_N_SENSORS])
 {
     uint8_t notok = s->notok_mask;
+    uint8_t skipped = s->skipped ? MP_ST_SKIPPED : 0u;
     sampler_sensor_t *p = s->sensor;
     for (uint8_t i = 0; i < MP_N_SENSORS; i++, p++, out++, notok >>= 1) {
         *out = p->frame;
+        out->status |= skipped;
         if (!(out->status & MP_ST_FAULT) && !(notok & 1u)) {
             out->status |= MP_ST_OK;
         }
         p->frame.status = 0;
     }
     s->notok_mask = 0;
+    s->skipped = false;
 }
 
 bool sampler_set_cpi(sampler_t *s, uint16_t cpi)
@@ -287,4 +383,5 @@ void sampler_reset_counters(sampler_t *s)
         s->sensor[i].reinits = 0;
         s->sensor[i].read_errors = 0;
     }
+    s->ticks_skipped = 0;
 }

@@ -1,10 +1,18 @@
 /*
  * Sampler: owns the per-tick schedule on the shared bus, the cumulative counts and the health
- * of every sensor. Each tick costs the same bus time: MOTION_STATUS, DELTA_X, DELTA_Y of all
- * sensors, then exactly one maintenance transfer (PRODUCT_ID1 check and IMAGE_QUALITY on
- * alternate ticks, or one step of a (re)initialisation). Faulted sensors are retried with a
- * doubling, capped schedule; a retry resyncs the bus and idles it for tSIWTT, during which
- * working sensors keep their motion in the chip.
+ * of every sensor. Each tick costs the same bus time, back to back: MOTION_STATUS, DELTA_X,
+ * DELTA_Y of all sensors, then exactly one maintenance transfer (PRODUCT_ID1 check and
+ * IMAGE_QUALITY on alternate ticks, or one step of a (re)initialisation); only then the
+ * unpacking and accumulation, so the burst does not grow with N.
+ *
+ * A fault costs the healthy sensors nothing: a faulted sensor is probed in the maintenance
+ * slot like the others (its PRODUCT_ID1 is read anyway); a line that reads all ones (unplugged,
+ * held by the pull-up) is simply left alone; a chip that answers its ID is re-initialised in
+ * the next maintenance slots while the others are read as usual. Only a chip that answers
+ * garbage (neither all ones nor a valid ID: out of step, stuck low) gets a serial-port resync,
+ * and, as a slow fallback (MP_RESYNC_SILENT_MS), a line that stays all ones,
+ * right after a tick's last transfer, and the bus then skips the ticks that cover tSIWTT
+ * (one at 1 kHz). Those ticks are flagged SKIPPED in the next SAMPLE (spec S6.1, S6.1.8).
  */
 #ifndef MP_SAMPLER_H
 #define MP_SAMPLER_H
@@ -23,32 +31,40 @@ typedef struct {
      * interval (OK is decided when the frame is taken), x/y_counts = cumulative since boot,
      * wrapping (S6.1.3), quality = last IMAGE_QUALITY, 0 before the first. */
     mp_sample_sensor_t frame;
+    uint8_t quality_good; /* last quality a later PRODUCT_ID1 check confirmed: held in FAULT */
     uint8_t product_id1;  /* last valid PRODUCT_ID1, 0 if the sensor never answered */
     uint8_t product_id2;
     uint16_t reinits;     /* returns to OK after a fault (boot init not counted) */
-    uint32_t read_errors; /* ticks in which this sensor could not be read */
+    uint32_t read_errors; /* ticks in which this sensor was not OK (not read, S6.3) */
 } sampler_sensor_t;
 
 typedef struct {
     sampler_sensor_t sensor[MP_N_SENSORS];
     uint8_t ok_mask;      /* configured, answering */
-    uint8_t fault_mask;   /* not answering / not yet initialised; being retried */
+    uint8_t fault_mask;   /* not answering / not yet initialised; probed every other tick */
     uint8_t notok_mask;   /* not OK at some tick of the current frame interval */
-    uint8_t config_mask;  /* answered a probe; waiting for its init writes */
+    uint8_t config_mask;  /* answered a probe; waiting for PRODUCT_ID2 and its init writes */
     uint8_t writes;       /* pending init write steps (SAMPLER_W_* bits) */
     uint8_t phase;        /* SAMPLER_PHASE_* */
     uint8_t cpi_code;     /* index into fct3065_cpi_table */
     uint8_t check_quality;/* maintenance alternation */
     bool booted;          /* the boot probe and init have run (success or not) */
+    bool warm;            /* MCU-only reset: the chips stayed powered and hold motion */
+    bool resync_due;      /* a faulted chip answered garbage: resync after this tick */
+    bool skipped;         /* a tick of the current frame interval read no sensor */
     uint16_t hold_ticks;  /* bus must stay idle (tSIWTT after a resync) */
-    uint16_t retry_in;    /* ticks until the next re-init attempt */
-    uint16_t retry_backoff;
-    uint32_t resyncs;
+    uint16_t resync_in;   /* ticks until another garbage resync is allowed */
+    uint16_t resync_backoff;
+    uint16_t silent_in;   /* ticks until the fallback resync of a line reading all ones */
+    uint32_t resyncs;     /* serial-port resyncs done (boot included) */
+    uint32_t ticks_skipped; /* ticks after boot that read no sensor (S6.3 ticks_skipped) */
 } sampler_t;
 
-/* Starts with every sensor unknown: the first tick resyncs the bus and the boot probe runs
- * after the power-up wait, as ticks, so boot can never hang on a missing sensor. */
-void sampler_init(sampler_t *s, uint16_t cpi);
+/* Starts with every sensor unknown: resyncs the bus, then the boot probe runs as ticks after
+ * the wait (the power-up wait, or only tSIWTT when `warm`: after an external or watchdog
+ * reset the chips stayed powered, so the motion they hold is kept, not read and dropped), so
+ * boot can never hang on a missing sensor. */
+void sampler_init(sampler_t *s, uint16_t cpi, bool warm);
 void sampler_tick(sampler_t *s);
 bool sampler_booted(const sampler_t *s);
 /* Takes the interval's per-sensor state for one SAMPLE and starts a new interval. */

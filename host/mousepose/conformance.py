@@ -302,14 +302,13 @@ def _n(s: Session) -> str:
     return f"n = {s.info['n']}"
 
 
-@check("S6.1.7", "status: OK and FAULT never both set, bit 7 clear")
+@check("S6.1.7", "status: OK and FAULT never both set")
 def _status(s: Session) -> str:
     seen = set()
     for e in _stream(s):
         for i, x in enumerate(e.fields["sensors"]):
             st = x["status"]
             expect(not (st & ST_OK and st & ST_FAULT), f"sensor {i} status {st:#04x} at seq {e.fields['seq']}")
-            expect(not st & 0x80, f"sensor {i} reserved bit set: {st:#04x}")
             seen.add(st)
     return "statuses seen: " + ", ".join(f"{x:#04x}" for x in sorted(seen))
 

@@ -17,6 +17,7 @@ import struct
 from pathlib import Path
 
 VERSION_1_0 = 0x10
+VERSION_1_1 = 0x11  # this document (S4)
 
 # S3.1 CRC-16/CCITT-FALSE, bit by bit.
 def crc16(data: bytes) -> int:
@@ -127,7 +128,7 @@ PAYLOADS = {
 
 def good(name: str, clause: list[str], mtype: str, fields: dict) -> dict:
     code, make = PAYLOADS[mtype]
-    b = body(VERSION_1_0, code, make(fields))
+    b = body(VERSION_1_1, code, make(fields))
     return {
         "name": name, "clause": clause, "wire": wire(b).hex(), "body": b.hex(),
         "events": [{"status": "OK", "type": mtype, "fields": fields}],
@@ -154,6 +155,12 @@ S8 = {"seq": 65535, "t_us": 0xFFFFFFFF, "n": 8, "sensors": [
     sensor(0x07, -128, 128, 33),
     sensor(0x0B, 100000, -100000, 99),
 ]}
+# 1.1: SKIPPED (bit 7) next to OK on the healthy sensors, FAULT on the one being resynced.
+S3_SKIPPED = {"seq": 7, "t_us": 7000, "n": 3, "sensors": [
+    sensor(0x83, 10, -10, 64),        # OK|MOTION|SKIPPED
+    sensor(0x90, 5, 5, 64),           # FAULT|SKIPPED: quality held at its last good value
+    sensor(0x81, 0, 0, 64),           # OK|SKIPPED
+]}
 INFO3 = {"fw_major": 1, "fw_minor": 2, "fw_patch": 3, "n": 3, "tick_hz": 1000, "frame_hz": 500,
          "cpi": 1000, "baud": 1000000, "wiring": 0, "reset_cause": 0x01, "build_id": 0xDEADBEEF,
          "sensors": [{"product_id1": 0x30, "product_id2": 0x70},
@@ -175,6 +182,7 @@ def vectors() -> list[dict]:
         good("sample_n1_basic", ["S6.1"], "SAMPLE", S1),
         good("sample_n3_flags", ["S6.1", "S6.1.4"], "SAMPLE", S3),
         good("sample_n8_extremes", ["S6.1", "S6.1.1", "S6.1.2", "S6.1.3"], "SAMPLE", S8),
+        good("sample_n3_skipped", ["S6.1", "S6.1.8"], "SAMPLE", S3_SKIPPED),
         good("info_n3", ["S6.2"], "INFO", INFO3),
         good("health_n3", ["S6.3"], "HEALTH", HEALTH3),
         good("ack_ping", ["S6.4"], "ACK", {"tag": 7, "cmd": 0x85, "value": 0xCAFEF00D}),
@@ -213,15 +221,25 @@ def vectors() -> list[dict]:
                  ["TRUNCATED"], "n = 3 but only two sensor blocks; CRC valid"))
     v.append(bad("body_too_short", ["S3.4"], bytes.fromhex("03100100"), ["TRUNCATED"],
                  "a 2-byte body: no room for a CRC"))
-    # BAD_LENGTH: one extra byte at minor version 0.
+    # BAD_LENGTH: one extra byte at this minor version, and at an older one.
     head = s1_body[:-2] + b"\x99"
     v.append(bad("bad_length_same_minor", ["S5.3"], wire(head + struct.pack("<H", crc16(head))),
+                 ["BAD_LENGTH"], "sample_n1 plus one trailing byte, version 1.1"))
+    head = body(VERSION_1_0, 0x01, sample_payload(S1) + b"\x99")[:-2]
+    v.append(bad("bad_length_older_minor", ["S5.3"], wire(head + struct.pack("<H", crc16(head))),
                  ["BAD_LENGTH"], "sample_n1 plus one trailing byte, version 1.0"))
-    # Newer minor version: the same extra byte is legal at 1.1 and ignored.
-    b = body(0x11, 0x01, sample_payload(S1) + b"\x99\x98")
+    # An older minor version with its own length decodes as usual (not newer).
+    b = body(VERSION_1_0, 0x01, sample_payload(S1))
+    v.append({"name": "older_minor_sample", "clause": ["S5.3"], "wire": wire(b).hex(),
+              "events": [{"status": "OK", "type": "SAMPLE", "fields": S1}]})
+    # Newer minor version: extra bytes are legal at 1.2 and ignored.
+    b = body(0x12, 0x01, sample_payload(S1) + b"\x99\x98")
     v.append({"name": "newer_minor_extra_field", "clause": ["S5.2"], "wire": wire(b).hex(),
               "newer_minor": True,
               "events": [{"status": "OK", "type": "SAMPLE", "newer_minor": True, "fields": S1}]})
+    b = body(0x12, 0x01, sample_payload(S1)[:-1])
+    v.append(bad("newer_minor_short", ["S5.3"], wire(b), [{"status": "TRUNCATED"}],
+                 "version 1.2 with a payload one byte shorter than this version's length"))
     v.append(bad("bad_version_major2", ["S5.1"], wire(body(0x20, 0x01, sample_payload(S1))),
                  ["BAD_VERSION"], "major version 2"))
     v.append(bad("unknown_type", ["S5.4"], wire(body(0x10, 0x7E, b"\x01\x02\x03")) + s1_wire,
@@ -248,6 +266,9 @@ def vectors() -> list[dict]:
                  [ok1, "FRAMING", ok1], "two noise bytes with no 0x00 before a frame cost no frame"))
     v.append(bad("oversize_glued_to_frame", ["S2.5", "S2.8"], b"\x55" * 300 + s1_wire,
                  ["OVERSIZE", ok1], "a long run of noise, then a frame, no delimiter between"))
+    v.append(bad("oversize_at_end_of_stream", ["S2.5", "S5.6"], s1_wire + b"\x55" * 300,
+                 [ok1, "OVERSIZE"], "the stream ends inside an OVERSIZE run: OVERSIZE, once, "
+                 "no INCOMPLETE"))
     v.append(bad("lost_delimiter", ["S2.8"], s1_wire[:-1] + wire(s3_body), [ok1, ok3],
                  "the 0x00 between two frames lost: both still decode"))
     v.append(bad("two_frames_back_to_back", ["S2.1"], s1_wire + wire(s3_body), [ok1, ok3],
@@ -298,7 +319,7 @@ def _check(v: dict) -> None:
         else:
             got.append(st)
     if tail:
-        got.append("INCOMPLETE")
+        got.append("OVERSIZE" if len(tail) > 255 else "INCOMPLETE")
     want = [e["status"] for e in v["events"]]
     want_framing = ["OK?" if s in _MESSAGE_LEVEL and v["name"] != "body_too_short" else s
                     for s in want]
@@ -310,7 +331,7 @@ def main() -> None:
     for v in vs:
         _check(v)
     doc = {
-        "spec_version": "1.0",
+        "spec_version": "1.1",
         "generated_by": "protocol/vectors/make_vectors.py from protocol/spec.md",
         "crc_check": {"input_ascii": "123456789", "crc16": f"{crc16(b'123456789'):04x}"},
         "cobs_check": {"body": "11220033", "encoded": cobs_encode(bytes.fromhex("11220033")).hex()},

@@ -37,7 +37,7 @@ static void boot(int n_present)
 {
     fake_bus_reset(MP_N_SENSORS, n_present);
     tick_no = 0;
-    sampler_init(&s, 1000);
+    sampler_init(&s, 1000, false);
     for (int i = 0; i < BOOT_TICKS_MAX && !sampler_booted(&s); i++) tick();
     CHECK(sampler_booted(&s), "boot did not finish in %d ticks", BOOT_TICKS_MAX);
     sampler_take_frame(&s, frame); /* the stream starts here, as in app.c */
@@ -81,7 +81,7 @@ static void test_accepts_both_product_id1_variants(void)
         fct3065_model_plug(&fake_bus_model, i, true, 0);
     }
     tick_no = 0;
-    sampler_init(&s, 1000);
+    sampler_init(&s, 1000, false);
     for (int i = 0; i < BOOT_TICKS_MAX && !sampler_booted(&s); i++) tick();
     sampler_take_frame(&s, frame);
     tick();
@@ -170,9 +170,10 @@ static void test_missing_sensor_at_boot_never_blocks_the_others(void)
     CHECK_EQ(s.sensor[last].product_id1, 0);
     CHECK(s.sensor[last].read_errors >= 2000, "read_errors %u",
           (unsigned)s.sensor[last].read_errors);
-    /* Bounded retries: 16, 32, ... 1024 ms apart: 7 attempts in 2 s, not one per tick. */
-    CHECK(s.resyncs - resyncs0 >= 5 && s.resyncs - resyncs0 <= 8, "resyncs %u",
-          (unsigned)(s.resyncs - resyncs0));
+    /* An all-ones line is left alone: no resync, no tick skipped for the others (the silent
+     * fallback comes MP_RESYNC_SILENT_MS after boot, beyond this run). */
+    CHECK_EQ(s.resyncs - resyncs0, 0);
+    CHECK_EQ(s.ticks_skipped, 0);
     check_bus_clean();
 }
 
@@ -186,18 +187,18 @@ static void test_no_sensor_at_all_still_boots_and_ticks(void)
     }
 }
 
-/* Unplug mid-run: FAULT within 100 ms (spec S6.1.8), counts held; re-plug in the middle of a
- * transfer (the port comes up out of step): re-initialised, REINIT once, counts go on. */
-static void test_unplug_and_replug_mid_run(void)
+/* Unplug sensor v after 50 ticks of motion; returns its held x count once it is FAULT (within
+ * 100 ms, spec S6.1.8), checking the counts and the quality are held meanwhile. */
+static int32_t unplug_last(int v)
 {
     boot(MP_N_SENSORS);
-    int v = MP_N_SENSORS - 1;
     for (int k = 0; k < 50; k++) {
         for (int i = 0; i < MP_N_SENSORS; i++) fct3065_model_move(&fake_bus_model, i, 2, 1);
         tick();
     }
     take();
     int32_t held_x = frame[v].x_counts;
+    uint8_t quality = frame[v].quality;
     CHECK_EQ(held_x, 100);
     fct3065_model_plug(&fake_bus_model, v, false, fake_bus_now_ns);
     int faulted_after = -1;
@@ -207,36 +208,124 @@ static void test_unplug_and_replug_mid_run(void)
         if (frame[v].status & MP_ST_FAULT) faulted_after = k + 1;
         CHECK_EQ(frame[v].x_counts, held_x);
     }
-    CHECK(faulted_after > 0 && faulted_after <= 100, "FAULT after %d ticks", faulted_after);
-
-    int32_t others_x = s.sensor[0].frame.x_counts;
-    /* Re-plug 40 us into a tick: inside a transfer. */
+    CHECK(faulted_after > 0 && faulted_after <= 3, "FAULT after %d ticks", faulted_after);
     ticks(200);
-    fake_bus_schedule_plug(v, 1, tick_no * TICK_NS + 40000u);
-    int reinit_seen = 0, ok_after = -1;
-    for (int k = 0; k < 1300; k++) {
+    take();
+    CHECK_EQ(frame[v].quality, quality); /* held, not the floating line's 0xFF */
+    CHECK_EQ(frame[v].status & (MP_ST_OK | MP_ST_FAULT), MP_ST_FAULT);
+    return held_x;
+}
+
+typedef struct {
+    int ok_after;      /* ticks from the plug to the first OK frame of sensor v */
+    int reinit_seen;   /* frames with REINIT */
+    int skipped_seen;  /* frames with SKIPPED */
+    uint32_t resyncs, ticks_skipped;
+} replug_t;
+
+/* Re-plug sensor v `offset_ns` into the next tick and run `k_max` ticks moving every sensor
+ * by (1, 0) per tick: the others read on every tick but the skipped ones, never losing
+ * motion, and v's counts go on from the held value. */
+static replug_t replug_last(int v, int32_t held_x, uint64_t offset_ns, int k_max)
+{
+    replug_t r = {.ok_after = -1};
+    uint32_t resyncs0 = s.resyncs, skipped0 = s.ticks_skipped;
+    int32_t others_x = s.sensor[0].frame.x_counts;
+    fake_bus_schedule_plug(v, 1, tick_no * TICK_NS + offset_ns);
+    for (int k = 0; k < k_max; k++) {
         for (int i = 0; i < MP_N_SENSORS; i++) fct3065_model_move(&fake_bus_model, i, 1, 0);
+        uint32_t latches0 = fake_bus_model.s[0].motion_latches;
+        uint32_t skipped_before = s.ticks_skipped;
         tick();
         take();
-        if (v != 0) others_x += 1;
-        if (frame[v].status & MP_ST_REINIT) reinit_seen++;
-        if (ok_after < 0 && (frame[v].status & MP_ST_OK)) ok_after = k;
-        /* Others never lose motion: a resync idles the bus for tSIWTT (3 ticks), their
-         * chips keep the motion, and the next read brings it in. */
-        if (v != 0) CHECK(frame[0].x_counts <= others_x && frame[0].x_counts >= others_x - 3,
-                          "sensor 0 at %d, moved %d", (int)frame[0].x_counts, (int)others_x);
+        if (v != 0) {
+            others_x += 1;
+            /* read on every tick but a skipped one, whose motion the next read brings in */
+            CHECK_EQ(fake_bus_model.s[0].motion_latches - latches0,
+                     s.ticks_skipped == skipped_before ? 1 : 0);
+            if (s.ticks_skipped == skipped_before) CHECK_EQ(frame[0].x_counts, others_x);
+            CHECK_EQ(frame[0].status & (MP_ST_OK | MP_ST_FAULT), MP_ST_OK);
+        }
+        if (frame[v].status & MP_ST_REINIT) r.reinit_seen++;
+        if (frame[0].status & MP_ST_SKIPPED) r.skipped_seen++;
+        if (r.ok_after < 0 && (frame[v].status & MP_ST_OK)) {
+            r.ok_after = k;
+            CHECK_EQ(frame[v].x_counts, held_x); /* no jump: motion before the OK is not counted */
+        }
+        if (r.ok_after < 0) CHECK_EQ(frame[v].x_counts, held_x);
     }
-    ticks(5);
-    take();
-    if (v != 0) CHECK_EQ(frame[0].x_counts, others_x);
-    CHECK(ok_after >= 0, "re-plugged sensor never came back");
-    CHECK_EQ(reinit_seen, 1);
-    CHECK_EQ(s.sensor[v].reinits, 1);
-    /* Counts continue from the held value: only motion after re-init is added. */
-    CHECK(frame[v].x_counts > held_x && frame[v].x_counts <= held_x + 1300 - ok_after + 1,
-          "x %d held %d ok_after %d", (int)frame[v].x_counts, (int)held_x, ok_after);
-    CHECK_EQ(fake_bus_model.s[v].operation_mode, FCT3065_OPERATION_MODE_INIT);
+    if (r.ok_after >= 0) {
+        CHECK_EQ(frame[v].x_counts, held_x + (k_max - 1 - r.ok_after));
+        CHECK_EQ(fake_bus_model.s[v].operation_mode, FCT3065_OPERATION_MODE_INIT);
+    }
+    r.resyncs = s.resyncs - resyncs0;
+    r.ticks_skipped = s.ticks_skipped - skipped0;
     check_bus_clean();
+    return r;
+}
+
+/* A chip re-plugged between bursts is in step: it answers its ID at the next probe and is OK
+ * after ID2 and the four init writes, well within 20 ms, without a resync or a skipped tick. */
+static void test_replug_in_step_is_back_in_milliseconds_without_a_resync(void)
+{
+    int v = MP_N_SENSORS - 1;
+    int32_t held_x = unplug_last(v);
+    replug_t r = replug_last(v, held_x, 500000u, 100);
+    CHECK(r.ok_after >= 0 && r.ok_after <= 10, "OK after %d ticks", r.ok_after);
+    CHECK_EQ(r.reinit_seen, 1);
+    CHECK_EQ(s.sensor[v].reinits, 1);
+    CHECK_EQ(r.resyncs, 0);
+    CHECK_EQ(r.ticks_skipped, 0);
+    CHECK_EQ(r.skipped_seen, 0);
+}
+
+/* Plugged 2 us into a tick (inside the first transfer) the chip comes up out of step and
+ * answers garbage: one resync after that tick's last transfer, one skipped tick, flagged. */
+static void test_replug_out_of_step_costs_one_flagged_skipped_tick(void)
+{
+    int v = MP_N_SENSORS - 1;
+    int32_t held_x = unplug_last(v);
+    replug_t r = replug_last(v, held_x, 2000u, 100);
+    CHECK(r.ok_after >= 0 && r.ok_after <= 20, "OK after %d ticks", r.ok_after);
+    CHECK_EQ(r.resyncs, 1);
+    CHECK_EQ(r.ticks_skipped, 1);
+    CHECK_EQ(r.skipped_seen, 1);
+    CHECK_EQ(r.reinit_seen, 1);
+}
+
+/* Plugged 40 us into a tick the model's chip comes up out of step and silent (all ones, like
+ * an empty socket): only the slow fallback resync (MP_RESYNC_SILENT_MS) brings it back. */
+static void test_replug_out_of_step_and_silent_is_back_after_the_fallback(void)
+{
+    int v = MP_N_SENSORS - 1;
+    int32_t held_x = unplug_last(v);
+    int k_max = (int)(MP_RESYNC_SILENT_MS * MP_TICK_HZ / 1000u) + 50;
+    replug_t r = replug_last(v, held_x, 40000u, k_max);
+    CHECK(r.ok_after >= 0, "never came back");
+    CHECK_EQ(r.resyncs, 1);
+    CHECK_EQ(r.ticks_skipped, 1);
+    CHECK_EQ(r.reinit_seen, 1);
+}
+
+/* A line stuck low answers 0x00: garbage, but a resync does not heal it. Resyncs back off
+ * (at once, then 16 ms doubling to 1024 ms): 8 skipped ticks in 3 s, one per second after. */
+static void test_stuck_low_line_is_resynced_with_backoff(void)
+{
+    boot(MP_N_SENSORS);
+    int v = MP_N_SENSORS - 1;
+    fake_bus_model.s[v].product_id1 = 0x00;
+    uint32_t resyncs0 = s.resyncs;
+    ticks(3000);
+    CHECK(s.resyncs - resyncs0 >= 7 && s.resyncs - resyncs0 <= 9, "resyncs %u",
+          (unsigned)(s.resyncs - resyncs0));
+    CHECK_EQ(s.ticks_skipped, s.resyncs - resyncs0);
+    uint32_t before = s.resyncs;
+    ticks(3000);
+    CHECK(s.resyncs - before >= 2 && s.resyncs - before <= 3, "resyncs %u",
+          (unsigned)(s.resyncs - before));
+    take();
+    CHECK_EQ(frame[v].status & (MP_ST_OK | MP_ST_FAULT), MP_ST_FAULT);
+    if (v != 0) CHECK_EQ(frame[0].status & (MP_ST_OK | MP_ST_FAULT), MP_ST_OK);
 }
 
 static void test_dead_sensor_reading_zeros_is_flagged(void)
@@ -294,7 +383,13 @@ static const check_case_t cases[] = {
     {"missing_sensor_at_boot_never_blocks_the_others",
      test_missing_sensor_at_boot_never_blocks_the_others},
     {"no_sensor_at_all_still_boots_and_ticks", test_no_sensor_at_all_still_boots_and_ticks},
-    {"unplug_and_replug_mid_run", test_unplug_and_replug_mid_run},
+    {"replug_in_step_is_back_in_milliseconds_without_a_resync",
+     test_replug_in_step_is_back_in_milliseconds_without_a_resync},
+    {"replug_out_of_step_costs_one_flagged_skipped_tick",
+     test_replug_out_of_step_costs_one_flagged_skipped_tick},
+    {"replug_out_of_step_and_silent_is_back_after_the_fallback",
+     test_replug_out_of_step_and_silent_is_back_after_the_fallback},
+    {"stuck_low_line_is_resynced_with_backoff", test_stuck_low_line_is_resynced_with_backoff},
     {"dead_sensor_reading_zeros_is_flagged", test_dead_sensor_reading_zeros_is_flagged},
     {"set_cpi_reaches_every_chip_through_write_protect",
      test_set_cpi_reaches_every_chip_through_write_protect},

@@ -18,6 +18,7 @@ from .messages import (
     ST_MOTION,
     ST_OK,
     ST_QFRESH,
+    ST_SKIPPED,
     ST_REINIT,
     VERSION,
     VERSION_MAJOR,
@@ -40,7 +41,7 @@ def encode_frame(mtype: MsgType | int, fields: dict, version: int = VERSION) -> 
 
 __all__ = [
     "DECLARATIONS", "LAYOUTS", "MAX_BODY", "MAX_ENCODED", "N_MAX", "N_MIN",
-    "ST_DXOVF", "ST_DYOVF", "ST_FAULT", "ST_MOTION", "ST_OK", "ST_QFRESH", "ST_REINIT",
+    "ST_DXOVF", "ST_DYOVF", "ST_FAULT", "ST_MOTION", "ST_OK", "ST_QFRESH", "ST_REINIT", "ST_SKIPPED",
     "VERSION", "VERSION_MAJOR", "VERSION_MINOR",
     "MsgType", "NakReason", "ResetCause", "Wiring", "Status", "Event", "Counters",
     "StreamDecoder", "SampleBatch",

@@ -1,4 +1,4 @@
-"""Message declarations of protocol/spec.md v1.0: one `construct` declaration per message.
+"""Message declarations of protocol/spec.md v1.1: one `construct` declaration per message.
 
 Each declaration both parses and builds; ``n`` is rebuilt from the sensor list and the CRC is
 computed by ``FRAME`` (S3), so no length or checksum is ever written by hand. The streaming
@@ -36,7 +36,7 @@ from construct import (
 
 # S4: version byte = major << 4 | minor.
 VERSION_MAJOR = 1
-VERSION_MINOR = 0
+VERSION_MINOR = 1
 VERSION = VERSION_MAJOR << 4 | VERSION_MINOR
 
 # S2.2: largest body; its COBS encoding is one byte longer (S2.5).
@@ -55,6 +55,7 @@ ST_DYOVF = 0x08
 ST_FAULT = 0x10
 ST_REINIT = 0x20
 ST_QFRESH = 0x40
+ST_SKIPPED = 0x80  # 1.1: a tick of the interval read no sensor (a resync)
 
 
 class MsgType(enum.IntEnum):
