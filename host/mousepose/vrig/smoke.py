@@ -29,6 +29,8 @@ def build_harness() -> Path:
 class SmokeRun:
     stats: dict[str, float]
     uart: bytes
+    # per measured tick: (compare cycle, MOTION_STATUS latch delay in ns or 0, SCLK edges)
+    ticks: list[tuple[int, int, int]] | None = None
 
     def cycles_to_us(self, cycles: float) -> float:
         return cycles * 1e6 / self.stats.get("f_cpu", F_CPU_HZ)
@@ -46,11 +48,17 @@ def run(
     missing: Iterable[int] = (),
     send: Iterable[tuple[int, bytes]] = (),
     measure_from: int | None = None,
+    plug: Iterable[tuple[int, int, bool]] = (),
+    pids: dict[int, int] | None = None,
+    rx_bytes_per_ms: int | None = None,
     harness: Path | None = None,
 ) -> SmokeRun:
     """Boot ``elf`` with ``n_sensors`` modelled sensors (those in ``missing`` unplugged), feed
     each ``(cycle, bytes)`` of ``send`` into UART0 at that cycle, run ``cycles`` cycles; the
-    timing figures cover the ticks from cycle ``measure_from`` (default: the second half)."""
+    timing figures cover the ticks from cycle ``measure_from`` (default: the second half).
+    ``plug``: ``(cycle, sensor, present)`` events; ``pids``: sensor -> PRODUCT_ID1 it answers
+    (e.g. 0x00: a line stuck low). Sensors in neither are "healthy" in the latch-gap figures.
+    ``send`` bytes arrive one per byte time of the line, or ``rx_bytes_per_ms``."""
     harness = harness or build_harness()
     with tempfile.TemporaryDirectory() as tmp:
         uart_path = Path(tmp) / "uart.bin"
@@ -59,14 +67,24 @@ def run(
             cmd += ["--missing", str(i)]
         for at, data in send:
             cmd += ["--send", str(at), data.hex()]
+        for at, i, present in plug:
+            cmd += ["--plug", str(at), str(i), str(int(present))]
+        for i, pid in (pids or {}).items():
+            cmd += ["--pid", str(i), str(pid)]
         if measure_from is not None:
             cmd += ["--measure-from", str(measure_from)]
+        if rx_bytes_per_ms:
+            cmd += ["--rx-bytes-per-ms", str(rx_bytes_per_ms)]
+        ticks_path = Path(tmp) / "ticks.txt"
+        cmd += ["--ticks", str(ticks_path)]
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
         if proc.returncode != 0:
             raise RuntimeError(f"harness failed ({proc.returncode}): {proc.stderr}")
         uart = uart_path.read_bytes()
+        ticks = [tuple(int(x) for x in line.split()) for line in
+                 ticks_path.read_text().splitlines()]
     stats = {
         m.group(1): float(m.group(2))
         for m in re.finditer(r"^(\w+) (-?[\d.]+)$", proc.stdout, re.M)
     }
-    return SmokeRun(stats=stats, uart=uart)
+    return SmokeRun(stats=stats, uart=uart, ticks=ticks)

@@ -69,6 +69,13 @@ static void on_sclk(struct avr_irq_t *irq, uint32_t value, void *param)
     fct3065_model_sclk(&rig->sensors, level, ddr, port, t);
     for (int i = 0; i < rig->sensors.n; i++) {
         if (rig->sensors.s[i].motion_latches != latches_before[i]) {
+            uint64_t at = rig->sensors.s[i].motion_latch_ns;
+            if (rig->last_latch_ns[i] && at >= rig->gaps_from_ns) {
+                uint64_t gap = at - rig->last_latch_ns[i];
+                if (gap > rig->latch_gap_max_ns[i]) rig->latch_gap_max_ns[i] = gap;
+                if (rig->gap_limit_ns && gap > rig->gap_limit_ns) rig->latch_gaps_over[i]++;
+            }
+            rig->last_latch_ns[i] = at;
             /* the deltas this read latched: what the firmware should add up */
             rig->reported_x[i] += (uint32_t)(int32_t)rig->sensors.s[i].delta_x;
             rig->reported_y[i] += (uint32_t)(int32_t)rig->sensors.s[i].delta_y;
@@ -118,6 +125,7 @@ static void on_busy(struct avr_irq_t *irq, uint32_t value, void *param)
             sim_rig_tick_t *tk = &rig->ticks[rig->nticks++];
             memset(tk, 0, sizeof *tk);
             tk->busy_start = rig->avr->cycle;
+            tk->compare_cycle = rig->compare_cycle;
         }
         rig->tick_isr_ticks = rig->isr_ticks;
     } else {
@@ -137,6 +145,7 @@ static void on_tick_isr(struct avr_irq_t *irq, uint32_t value, void *param)
     sim_rig_t *rig = param;
     if (value) {
         rig->isr_pending = true;
+        rig->compare_cycle = rig->avr->cycle;
     } else if (rig->isr_pending) {
         rig->isr_pending = false;
         rig->isr_ticks++;
@@ -249,35 +258,65 @@ bool sim_rig_init(sim_rig_t *rig, const char *elf_path, int n_sensors)
 
 void sim_rig_plug(sim_rig_t *rig, int sensor, bool present)
 {
+    rig->last_latch_ns[sensor] = 0; /* its read intervals start again */
     fct3065_model_plug(&rig->sensors, sensor, present, cycle_ns(rig));
 }
 
-typedef struct {
-    sim_rig_t *rig;
+typedef struct pending_send {
+    struct pending_send *next;
+    uint64_t cycle;
     uint8_t bytes[256];
-    size_t len;
+    size_t len, at;
 } pending_send_t;
 
+/* Sends wait in one list sorted by cycle, behind one cycle timer (simavr has few). */
+static pending_send_t *send_queue;
+
+/* One byte per byte time of the line (10 bits: start, 8 data, stop), as the MEGA's USB
+ * bridge delivers them: raising them all at once would run the receive interrupt back to
+ * back, which no real line does. */
 static avr_cycle_count_t on_send(struct avr_t *avr, avr_cycle_count_t when, void *param)
 {
-    (void)when;
-    pending_send_t *p = param;
+    sim_rig_t *rig = param;
+    pending_send_t *p = send_queue;
+    if (!p) return 0;
     avr_irq_t *in = avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_INPUT);
-    for (size_t i = 0; i < p->len; i++) {
-        avr_raise_irq(in, p->bytes[i]);
+    avr_raise_irq(in, p->bytes[p->at++]);
+    avr_cycle_count_t next = when + (rig->rx_cycles_per_byte ? rig->rx_cycles_per_byte
+                                                             : rig->f_cpu / (MP_BAUD / 10u));
+    if (p->at < p->len) {
+        return next;
     }
+    send_queue = p->next;
     free(p);
-    return 0;
+    if (!send_queue) return 0;
+    return send_queue->cycle > next ? send_queue->cycle : next;
 }
 
 void sim_rig_send_at(sim_rig_t *rig, uint64_t cycle, const uint8_t *bytes, size_t len)
 {
     pending_send_t *p = calloc(1, sizeof *p);
-    p->rig = rig;
+    p->cycle = cycle;
     p->len = len < sizeof p->bytes ? len : sizeof p->bytes;
     memcpy(p->bytes, bytes, p->len);
-    avr_cycle_timer_register(rig->avr, cycle > rig->avr->cycle ? cycle - rig->avr->cycle : 1,
-                             on_send, p);
+    if (!p->len) {
+        free(p);
+        return;
+    }
+    pending_send_t **at = &send_queue;
+    while (*at && (*at)->cycle <= cycle) at = &(*at)->next;
+    p->next = *at;
+    *at = p;
+    if (send_queue == p && p->next == NULL) {
+        avr_cycle_timer_register(rig->avr, cycle > rig->avr->cycle ? cycle - rig->avr->cycle : 1,
+                                 on_send, rig);
+    } else if (send_queue == p) {
+        /* a new head before a started one: it waits behind it */
+        p->cycle = p->next->cycle;
+        send_queue = p->next;
+        p->next = send_queue->next;
+        send_queue->next = p;
+    }
 }
 
 bool sim_rig_run(sim_rig_t *rig, uint64_t cycles)
@@ -321,7 +360,12 @@ void sim_rig_fix_uart(sim_rig_t *rig)
 
 void sim_rig_reset(sim_rig_t *rig)
 {
-    avr_reset(rig->avr);
+    avr_reset(rig->avr); /* clears the cycle timers: pending sends are lost */
+    while (send_queue) {
+        pending_send_t *p = send_queue;
+        send_queue = p->next;
+        free(p);
+    }
     avr_regbit_set(rig->avr, rig->avr->reset_flags.extrf);
     uint32_t flags = rig->uart_flags;
     avr_ioctl(rig->avr, AVR_IOCTL_UART_SET_FLAGS('0'), &flags);

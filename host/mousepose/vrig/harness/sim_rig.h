@@ -16,7 +16,7 @@
 
 struct avr_t;
 
-#define SIM_RIG_MAX_TICKS 8192
+#define SIM_RIG_MAX_TICKS 65536 /* 65 s at 1 kHz: a 60 s soak */
 /* ATmega2560 vector number of TIMER1_COMPA, the firmware's tick: counting its ISRs gives the
  * device clock (t_us = ISRs since reset x tick period) without reading firmware RAM. */
 #define SIM_RIG_TICK_VECTOR 17
@@ -28,6 +28,7 @@ typedef struct {
     uint32_t edges;
     uint64_t latch_min_ns, latch_max_ns; /* MOTION_STATUS latch instants of present sensors */
     uint32_t latches;
+    uint64_t compare_cycle;             /* the timer compare that started this tick */
 } sim_rig_tick_t;
 
 typedef struct sim_rig sim_rig_t;
@@ -62,8 +63,15 @@ struct sim_rig {
     uint32_t isr_ticks, tick_isr_ticks;
     bool isr_pending;
     uint64_t first_isr_cycle;   /* first ISR after the first power-up (0: none yet) */
+    uint64_t compare_cycle;     /* when the tick vector was last raised (timer compare) */
+    /* Per sensor: its last MOTION_STATUS latch and the longest interval between two of its
+     * latches since sim_rig_gaps_from (a plug or unplug restarts the sensor's interval). */
+    uint64_t last_latch_ns[FCT3065_MODEL_MAX], latch_gap_max_ns[FCT3065_MODEL_MAX];
+    uint32_t latch_gaps_over[FCT3065_MODEL_MAX]; /* intervals > 1.1 tick periods */
+    uint64_t gaps_from_ns, gap_limit_ns;
     uint32_t resets;            /* avr resets done by sim_rig_reset */
     uint32_t uart_flags;
+    uint32_t rx_cycles_per_byte; /* sim_rig_send_at pacing; 0: the line rate (10 bits) */
     struct avr_uart_t *uart0; /* for sim_rig_fix_uart */
     sim_rig_tick_fn on_tick_end;
     void *tick_ctx;

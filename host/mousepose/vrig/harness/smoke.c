@@ -2,21 +2,40 @@
  * Firmware smoke run in simavr (firmware issue 3; the virtual-rig issue grows this):
  *
  *   smoke FIRMWARE.elf N_SENSORS CYCLES UART_OUT [--missing I]... [--send CYCLE HEX]...
- *         [--measure-from CYCLE]
+ *         [--measure-from CYCLE] [--plug CYCLE I 0|1]... [--pid I ID1] [--ticks FILE]
+ *         [--rx-bytes-per-ms N]   (--send pacing; default the line rate, 100 bytes/ms)
  *
  * Boots the ELF with N modelled sensors (each moving i+1, -(i+1) counts per ms), runs CYCLES
  * CPU cycles, writes every UART0 byte to UART_OUT and prints `key value` lines: the timing of
  * the ticks from --measure-from on (default: the second half of the run), measured in cycles from the busy-probe and SCLK pin
  * edges (the tick runs in the timer interrupt), the main loop's framing time per pass (frame
- * probe pin), the MOTION_STATUS latch skew between sensors, and the datasheet-timing checks.
+ * probe pin), the MOTION_STATUS latch skew between sensors, its delay after the timer compare
+ * that started the tick, each sensor's longest interval between two of its latches (a sensor
+ * never unplugged is "healthy"), and the datasheet-timing checks.
  */
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
+#include <simavr/sim_avr.h>
+#include <simavr/sim_cycle_timers.h>
+
 #include "sim_rig.h"
 
 static sim_rig_t rig;
+
+typedef struct {
+    int sensor, present;
+} plug_t;
+
+static avr_cycle_count_t on_plug(struct avr_t *avr, avr_cycle_count_t when, void *param)
+{
+    (void)avr;
+    (void)when;
+    plug_t *p = param;
+    sim_rig_plug(&rig, p->sensor, p->present != 0);
+    return 0;
+}
 
 typedef struct {
     uint64_t min, max, sum;
@@ -61,12 +80,34 @@ int main(int argc, char **argv)
     if (n < 1 || n > FCT3065_MODEL_MAX || !sim_rig_init(&rig, argv[1], n)) {
         return 2;
     }
+    const char *ticks_path = NULL;
     int present = n;
+    bool healthy[FCT3065_MODEL_MAX];
+    for (int i = 0; i < n; i++) healthy[i] = true;
     uint64_t from = cycles / 2;
     for (int a = 5; a < argc; a++) {
         if (!strcmp(argv[a], "--missing") && a + 1 < argc) {
-            sim_rig_plug(&rig, atoi(argv[++a]), false);
+            int i = atoi(argv[++a]);
+            sim_rig_plug(&rig, i, false);
+            healthy[i] = false;
             present--;
+        } else if (!strcmp(argv[a], "--plug") && a + 3 < argc) {
+            plug_t *p = calloc(1, sizeof *p);
+            uint64_t at = strtoull(argv[a + 1], NULL, 0);
+            p->sensor = atoi(argv[a + 2]);
+            p->present = atoi(argv[a + 3]);
+            healthy[p->sensor] = false;
+            avr_cycle_timer_register(rig.avr, at, on_plug, p);
+            a += 3;
+        } else if (!strcmp(argv[a], "--rx-bytes-per-ms") && a + 1 < argc) {
+            rig.rx_cycles_per_byte = rig.f_cpu / 1000u / (uint32_t)atoi(argv[++a]);
+        } else if (!strcmp(argv[a], "--ticks") && a + 1 < argc) {
+            ticks_path = argv[++a]; /* per tick: compare cycle, latch delay ns, SCLK edges */
+        } else if (!strcmp(argv[a], "--pid") && a + 2 < argc) {
+            int i = atoi(argv[a + 1]);
+            rig.sensors.s[i].product_id1 = (uint8_t)strtoul(argv[a + 2], NULL, 0);
+            healthy[i] = false;
+            a += 2;
         } else if (!strcmp(argv[a], "--measure-from") && a + 1 < argc) {
             from = strtoull(argv[++a], NULL, 0);
         } else if (!strcmp(argv[a], "--send") && a + 2 < argc) {
@@ -79,6 +120,8 @@ int main(int argc, char **argv)
             return 2;
         }
     }
+    rig.gaps_from_ns = from * 1000000000ull / rig.f_cpu;
+    rig.gap_limit_ns = 1100000000ull / 1000u; /* 1.1 ms: 1.1 periods of a 1 kHz tick */
     bool ok = sim_rig_run(&rig, cycles);
 
     FILE *f = fopen(argv[4], "wb");
@@ -88,6 +131,9 @@ int main(int argc, char **argv)
     }
 
     stat_t busy = {0}, bus = {0}, motion = {0}, edges = {0}, period = {0}, skew = {0};
+    stat_t delay = {0};
+    FILE *tf = ticks_path ? fopen(ticks_path, "w") : NULL;
+    uint32_t idle_ticks = 0;
     for (uint32_t i = 0; i < rig.nticks; i++) {
         const sim_rig_tick_t *t = &rig.ticks[i];
         if (t->busy_start < from || t->busy_end == 0) continue;
@@ -100,6 +146,17 @@ int main(int argc, char **argv)
         }
         if (t->latches == (uint32_t)present && present > 0) {
             add(&skew, t->latch_max_ns - t->latch_min_ns);
+        }
+        uint64_t latch_delay = t->latches ? t->latch_min_ns - t->compare_cycle * 1000000000ull /
+                                                                 rig.f_cpu : 0;
+        if (tf) {
+            fprintf(tf, "%llu %llu %u\n", (unsigned long long)t->compare_cycle,
+                    (unsigned long long)latch_delay, t->edges);
+        }
+        if (t->latches > 0) {
+            add(&delay, latch_delay);
+        } else {
+            idle_ticks++; /* no MOTION_STATUS read: a skipped tick */
         }
     }
     uint32_t thold = 0, recovery = 0, contention = 0;
@@ -118,6 +175,21 @@ int main(int argc, char **argv)
     print_stat("edges_per_tick", &edges);
     print_stat("tick_period_cycles", &period);
     print_stat("latch_skew_ns", &skew);
+    if (tf) fclose(tf);
+    print_stat("latch_delay_ns", &delay);
+    printf("idle_ticks %u\n", idle_ticks);
+    uint64_t gap_max = 0;
+    uint32_t gaps_over = 0;
+    for (int i = 0; i < n; i++) {
+        printf("latch_gap_ns_max_%d %llu\nlatch_gaps_over_%d %u\n", i,
+               (unsigned long long)rig.latch_gap_max_ns[i], i, rig.latch_gaps_over[i]);
+        if (healthy[i]) {
+            if (rig.latch_gap_max_ns[i] > gap_max) gap_max = rig.latch_gap_max_ns[i];
+            gaps_over += rig.latch_gaps_over[i];
+        }
+    }
+    printf("healthy_latch_gap_ns_max %llu\nhealthy_latch_gaps_over %u\n",
+           (unsigned long long)gap_max, gaps_over);
     printf("framing_cycles_min %llu\nframing_cycles_max %llu\nframing_cycles_mean %.1f\n",
            (unsigned long long)rig.framing_min, (unsigned long long)rig.framing_max,
            rig.framing_n ? (double)rig.framing_sum / rig.framing_n : 0.0);
