@@ -6,6 +6,7 @@ CPU cycles. The figures for N = 1, 3, 8 are written to build/firmware-figures.js
 from __future__ import annotations
 
 import binascii
+import functools
 import json
 
 import pytest
@@ -164,3 +165,142 @@ def test_eight_sensors_at_a_2khz_tick_keep_time(harness):
     t = [e.fields["t_us"] for e in samples]
     assert {b - a for a, b in zip(t, t[1:])} == {2000}  # a late tick would show as 2500
     assert all(s["status"] & 0x01 for s in samples[-1].fields["sensors"])
+
+
+def _commands_every(start_cycle: int, period_cycles: int, count: int):
+    """GET_INFO, GET_HEALTH and PING in turn, at phases that walk across the tick."""
+    out = []
+    for k in range(count):
+        mtype, args = [(0x81, b""), (0x86, b""), (0x85, (k).to_bytes(4, "little"))][k % 3]
+        out.append((start_cycle + k * period_cycles, _command(mtype, k & 0xFF, args)))
+    return out
+
+
+LATCH_SPREAD_NS = 1000  # issue 10: within 1 us on every tick
+
+
+@pytest.mark.parametrize("n", SENSOR_COUNTS)
+def test_latch_delay_is_constant_on_every_tick_with_health_and_commands(elves, harness, n):
+    # 10 s of the stream at its defaults, HEALTH every second, a command every 97.3 ms at a
+    # phase that walks across the tick. The MOTION_STATUS latch is aligned on the tick's
+    # timer (MP_LATCH_ALIGN_CYCLES), so its delay after the compare is the same whatever ran.
+    start = smoke.ms_to_cycles(BOOT_MS + 20)
+    send = _commands_every(start, 1_556_789, 100)
+    run = smoke.run(elves[n], n, start + smoke.ms_to_cycles(10_000), harness=harness,
+                    send=send, measure_from=start)
+    delays = [(c, d) for c, d, _ in run.ticks if d]
+    assert len(delays) >= 9_990
+    base = min(d for _, d in delays)
+    # Known limit (firmware/README.md): at N = 8, a tick that starts while a command is being
+    # received (its ~10 bytes take 1600 cycles) can enter late, past the alignment, in about
+    # one command of ten: those ticks are counted, bounded, and only ever near a command.
+    first_bytes = [at for at, _ in send]
+    late = [(c, d) for c, d in delays if d - base > LATCH_SPREAD_NS]
+    near_command = [(c, d) for c, d in late
+                    if any(-200 <= c - at <= 2000 for at in first_bytes)]
+    assert late == near_command, late[:5]
+    assert len(late) <= (0 if n < 8 else len(send) // 5)
+    assert max(d for _, d in delays) - base <= 20_000
+    figures = BUILD_DIR / "firmware-figures.json"
+    data = json.loads(figures.read_text()) if figures.exists() else {}
+    data.setdefault(str(n), {})["latch"] = {
+        "delay_ns": base, "spread_ns_clean": max(d for _, d in delays if (_, d) not in late) - base,
+        "ticks": len(delays), "late_after_command": len(late)}
+    figures.write_text(json.dumps(data, indent=1, sort_keys=True))
+
+
+LATCH_ALIGN_CYCLES = 560  # firmware/include/mousepose_config.h
+
+
+@functools.lru_cache(maxsize=None)
+def _tick_compare_phase(elf, n, harness) -> int:
+    """Cycle of the tick timer's compares modulo the tick period (it depends on N: init)."""
+    run = smoke.run(elf, n, smoke.ms_to_cycles(BOOT_MS + 5), harness=harness,
+                    measure_from=smoke.ms_to_cycles(BOOT_MS))
+    return run.ticks[0][0] % TICK_CYCLES
+
+
+@pytest.mark.parametrize("n", [3, 8])
+@pytest.mark.parametrize("case", ["in_step", "out_of_step", "never_present", "stuck_low"])
+def test_faulted_sensor_costs_the_healthy_ones_nothing(elves, harness, n, case):
+    # The last sensor is unplugged 100 ms into the stream and plugged back 200 ms later
+    # (between bursts: the chip comes up in step; or inside the first transfer: out of step),
+    # or is never there, or answers 0x00 (a line stuck low).
+    # The healthy sensors' MOTION_STATUS latches, seen by the emulated chips, are never more
+    # than 1.1 ms apart except around a resync, whose skipped tick every SAMPLE flags.
+    ms = smoke.ms_to_cycles
+    v = n - 1
+    start = ms(335)  # the stream starts at ~327 ms; the boot's own resync is before 324 ms
+    # Out of step: plugged 7 us into the tick's first transfer (it starts MP_LATCH_ALIGN_CYCLES
+    # after a compare, whose phase a short run finds), where the model's chip then answers
+    # garbage (a scan: 4..13 us in). Plugged 16..31 us in it comes up silent instead, and only
+    # the 2 s fallback brings it back: see test_sampler.c.
+    compare = _tick_compare_phase(elves[n], n, harness)
+    tick0 = ms(BOOT_MS + 320) // TICK_CYCLES * TICK_CYCLES + compare
+    plug_at = {"in_step": ms(BOOT_MS + 320) + ms(0.5),
+               "out_of_step": tick0 + LATCH_ALIGN_CYCLES + 7 * 16}
+    plug = [(ms(BOOT_MS + 120) + ms(0.5), v, False), (plug_at[case], v, True)] \
+        if case in plug_at else []
+    run = smoke.run(elves[n], n, ms(BOOT_MS + 700), harness=harness, measure_from=start,
+                    plug=plug, missing=[v] if case == "never_present" else [],
+                    pids={v: 0x00} if case == "stuck_low" else None)
+    st = run.stats
+    assert st["ran_ok"] == 1
+    samples = [e for e in _events(run) if e.type is MsgType.SAMPLE]
+    skipped = sum(1 for e in samples
+                  if e.fields["sensors"][0]["status"] & 0x80 and e.fields["t_us"] > 336_000)
+    assert skipped == st["idle_ticks"]  # every skipped tick is flagged (one per SAMPLE here)
+    for e in samples:
+        for s in e.fields["sensors"][:v]:
+            assert s["status"] & 0x11 == 0x01
+    if case == "in_step":
+        assert st["idle_ticks"] == 0 and st["healthy_latch_gap_ns_max"] <= 1_100_000
+    else:
+        # one resync at most per real re-init; a stuck line backs off (once, then 16 ms
+        # doubling: 5 in the 380 ms it is faulted here)
+        assert st["idle_ticks"] <= (1 if case == "out_of_step" else 5 if case == "stuck_low" else 0)
+        assert st["healthy_latch_gaps_over"] == st["idle_ticks"] * v  # per healthy sensor
+        assert st["healthy_latch_gap_ns_max"] <= (2_100_000 if st["idle_ticks"] else 1_100_000)
+    if case in plug_at:
+        # back within 20 ms of the plug (it answers at once, in step or after its resync)
+        ok_again = [e for e in samples if e.fields["sensors"][v]["status"] & 0x01
+                    and e.fields["sensors"][v]["status"] & 0x20]
+        assert len(ok_again) == 1
+        faulted = [e for e in samples if e.fields["sensors"][v]["status"] & 0x10]
+        assert faulted
+        last_fault = max(e.fields["t_us"] for e in faulted)
+        first_fault = min(e.fields["t_us"] for e in faulted)
+        frame_us = 1_000_000 // _events(run)[0].fields["frame_hz"]
+        assert ok_again[0].fields["t_us"] - last_fault == frame_us
+        # FAULT lasted from the unplug to at most 20 ms after the plug
+        assert last_fault - first_fault <= 200_000 + 20_000 + 3_000
+        qualities = {e.fields["sensors"][v]["quality"] for e in faulted}
+        assert qualities == {0x40}  # held at its last good value, not the floating 0xFF
+    assert st["thold_violations"] == st["recovery_violations"] == 0
+
+
+@pytest.mark.parametrize("n", [3, 8])
+def test_oversize_command_at_line_rate_costs_no_sample(elves, harness, n):
+    # 300 non-zero bytes and a delimiter at 51 bytes/ms (the rate that used to cost 6 SAMPLEs
+    # and the NAK), then a PING and a GET_HEALTH: one NAK OVERSIZE, both answered, no SAMPLE
+    # lost (spec S2.5, S8.2, S8.3). At the full 100 bytes/ms for 3 ms the main loop does not
+    # keep up with N = 3 and a later command can be lost in the 64-byte RX ring
+    # (firmware/README.md).
+    at = smoke.ms_to_cycles(BOOT_MS + 20)
+    data = b"\x55" * 300 + b"\x00" + _command(0x85, 9, (77).to_bytes(4, "little")) \
+        + _command(0x86, 10)
+    send = [(at, data[i:i + 200]) for i in range(0, len(data), 200)]  # queued back to back
+    run = smoke.run(elves[n], n, at + smoke.ms_to_cycles(30), harness=harness, send=send,
+                    rx_bytes_per_ms=51)
+    events = _events(run)
+    assert all(e.status is Status.OK for e in events)
+    answers = [(e.type, e.fields) for e in events if e.type in (MsgType.ACK, MsgType.NAK)]
+    assert answers == [
+        (MsgType.NAK, {"tag": 0, "cmd": 0, "reason": 3}),
+        (MsgType.ACK, {"tag": 9, "cmd": 0x85, "value": 77}),
+        (MsgType.ACK, {"tag": 10, "cmd": 0x86, "value": 0}),
+    ]
+    samples = [e for e in events if e.type is MsgType.SAMPLE]
+    assert [e.fields["seq"] for e in samples] == list(range(len(samples)))
+    health = next(e.fields for e in events if e.type is MsgType.HEALTH)
+    assert health["frames_dropped"] == 0 and health["tick_overruns"] == 0

@@ -52,7 +52,7 @@ def test_decoded_counts_equal_the_chips_counts_at_every_frame(n):
     info = events[0]
     assert info.type is MsgType.INFO and info.fields["n"] == n
     samples = _samples(events)
-    assert len(samples) > 900
+    assert len(samples) > 0.9 * info.fields["frame_hz"]  # 1 s of the stream (default per N)
     for e in samples:
         k = truth.at(e.fields["t_us"])
         np.testing.assert_array_equal(_counts(e), truth.reported[k], err_msg=f"t_us {e.fields['t_us']}")
@@ -171,3 +171,46 @@ def test_frozen_and_poor_quality_sensors_as_scheduled():
     assert {e.fields["sensors"][2]["quality"] for e in after} == {100}
     for e in samples:
         np.testing.assert_array_equal(_counts(e), truth.reported[truth.at(e.fields["t_us"])])
+
+
+def test_mcu_only_reset_streams_again_within_10ms_and_keeps_the_chips_motion():
+    # An external reset mid-run (the sensors stay powered): the firmware skips the 320 ms
+    # power-up wait, resyncs once, and does not read the chips' motion before its first
+    # SAMPLE, so the new life's counts pick up every count the chips latched after the
+    # previous life's last read (spec S6.1.3).
+    reboot_us = LEAD_US + 300_000
+    plan = motion.plan("straight", _rig_for(3), seed=7, lead_us=LEAD_US,
+                       reboot_at_us=[reboot_us], speed_mm_s=300.0, length_mm=400.0)
+    rp = rigproc.run_batch(plan, stop_us=reboot_us + 100_000)
+    events = _decode(rp)
+    truth = rp.truth()
+    infos = [i for i, e in enumerate(events) if e.ok and e.type is MsgType.INFO]
+    assert len(infos) == 2
+    cause = events[infos[1]].fields["reset_cause"]
+    assert cause & 0x02 and not cause & 0x05  # external, not power-on / brown-out
+    after = _samples(events[infos[1]:])
+    first = after[0]
+    assert first.fields["seq"] == 0
+    k_first = truth.at(first.fields["t_us"], resets=1)
+    reboot_cycle = next(e.cycle for e in rp.events if e.kind == 4)
+    assert truth.cycle[k_first] - reboot_cycle <= 10 * F_CPU // 1000  # first SAMPLE <= 10 ms
+    k_last = int(np.flatnonzero(truth.resets == 0)[-1])  # the previous life's last tick
+    moved = truth.reported[k_first] - truth.reported[k_last]
+    assert np.abs(moved).max() > 0  # the chips held motion across the reset
+    for e in after:
+        k = truth.at(e.fields["t_us"], resets=1)
+        np.testing.assert_array_equal(_counts(e), truth.reported[k] - truth.reported[k_last])
+        assert all(s & 0x11 == 0x01 for s in _status(e))
+    assert rp.stats["thold_violations"] == rp.stats["recovery_violations"] == 0
+
+
+def test_power_on_keeps_the_datasheet_wait():
+    rp = _run(3, run_us=0)
+    boot = next(e for e in rp.events if e.kind == 16)  # EV_BOOT: device time 0
+    info_at = 0
+    truth = rp.truth()
+    events = _decode(rp)
+    first = _samples(events)[0]
+    k = truth.at(first.fields["t_us"])
+    info_at = truth.cycle[k] - boot.cycle
+    assert info_at >= 320 * F_CPU // 1000  # tSIWTT from sleep (fct3065.md), not skipped

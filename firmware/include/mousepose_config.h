@@ -43,9 +43,25 @@
 #ifndef MP_TICK_HZ
 #define MP_TICK_HZ 1000u
 #endif
-/* SAMPLE rate at boot (S7.2); SET_FRAME_RATE changes it at run time. Must divide MP_TICK_HZ. */
+/* MOTION_STATUS latch (spec S6.1.2): the tick's first transfer starts this many CPU cycles
+ * after the tick's timer compare, whatever interrupt or critical section delayed the tick's
+ * entry (it must be later than the worst such delay: ~270 cycles to get there, plus the UART
+ * interrupts that nest meanwhile; see firmware/README.md). The latch itself is one address
+ * byte later: 50.3 us after the compare for every N. */
+#ifndef MP_LATCH_ALIGN_CYCLES
+#define MP_LATCH_ALIGN_CYCLES 560u
+#endif
+/* SAMPLE rate at boot (S7.2); SET_FRAME_RATE changes it at run time. Must divide MP_TICK_HZ.
+ * Default per N so the line stays under ~80 % of what the UART can carry: a SAMPLE is
+ * 13 + 10 N wire bytes (S9), and the tick holds the transmit interrupt off for its bus burst
+ * (~12 % of the line at 1 kHz, board.h), so N <= 5 at 1000/s (63 %), N >= 6 at 500/s (N = 8:
+ * 47 %). Counts are cumulative: the lower rate loses time resolution, no motion. */
 #ifndef MP_FRAME_HZ
+#if MP_N_SENSORS <= 5
 #define MP_FRAME_HZ 1000u
+#else
+#define MP_FRAME_HZ 500u
+#endif
 #endif
 /* Resolution at boot, one of 800, 1000, 1300, 1600 (S8.3). */
 #ifndef MP_CPI
@@ -61,7 +77,7 @@
 #define MP_TX_RING_SIZE 1024u
 #endif
 /* Command frame buffer: longer runs before a 0x00 are NAKed OVERSIZE (S8.3 asks >= 16). */
-#define MP_CMD_BUF_SIZE 32u
+#define MP_CMD_BUF_SIZE 32u /* power of two (the OVERSIZE ring) */
 /* HEALTH period (S7.6). */
 #define MP_HEALTH_PERIOD_MS 1000u
 
@@ -88,6 +104,9 @@
 #endif
 #if (2000000ul % MP_TICK_HZ) != 0 || MP_TICK_HZ > 4000u
 #error "MP_TICK_HZ must divide 2 MHz and be <= 4 kHz"
+#endif
+#if (MP_CMD_BUF_SIZE & (MP_CMD_BUF_SIZE - 1u)) != 0
+#error "MP_CMD_BUF_SIZE must be a power of two"
 #endif
 #if (MP_TX_RING_SIZE & (MP_TX_RING_SIZE - 1u)) != 0
 #error "MP_TX_RING_SIZE must be a power of two"

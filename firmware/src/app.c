@@ -76,25 +76,28 @@ static void send_info(void)
         .wiring = MP_WIRING_SHARED_CLOCK, .reset_cause = app.reset_cause,
         .baud = MP_BAUD, .build_id = (uint32_t)MP_BUILD_ID,
     };
-    MP_ATOMIC(
-        info.cpi = sampler_cpi(&app.sampler);
-        for (uint8_t i = 0; i < MP_N_SENSORS; i++) {
-            info.product_id1[i] = app.sampler.sensor[i].product_id1;
-            info.product_id2[i] = app.sampler.sensor[i].product_id2;
-        });
+    /* Short critical sections only, here and below: each one delays the tick's entry, and
+     * the tick's latch alignment (MP_LATCH_ALIGN_CYCLES) must cover the longest. */
+    MP_ATOMIC(info.cpi = sampler_cpi(&app.sampler););
+    for (uint8_t i = 0; i < MP_N_SENSORS; i++) {
+        MP_ATOMIC(info.product_id1[i] = app.sampler.sensor[i].product_id1;
+                  info.product_id2[i] = app.sampler.sensor[i].product_id2;);
+    }
     mp_link_send(&app_tx_link, MP_MSG_INFO, mp_encode_info(mp_link_payload(), &info));
 }
 
 static void send_health(void)
 {
     mp_health_t h;
-    MP_ATOMIC(
-        h = app.health;
-        h.t_us = app.t_us;
-        for (uint8_t i = 0; i < MP_N_SENSORS; i++) {
-            h.reinits[i] = app.sampler.sensor[i].reinits;
-            h.read_errors[i] = app.sampler.sensor[i].read_errors;
-        });
+    MP_ATOMIC(h.t_us = app.t_us; h.ticks = app.health.ticks;
+              h.tick_overruns = app.health.tick_overruns;);
+    MP_ATOMIC(h.frames_sent = app.health.frames_sent; /* together: S6.3.2 */
+              h.frames_dropped = app.health.frames_dropped;);
+    h.bad_commands = app.health.bad_commands; /* main loop only */
+    for (uint8_t i = 0; i < MP_N_SENSORS; i++) {
+        MP_ATOMIC(h.reinits[i] = app.sampler.sensor[i].reinits;
+                  h.read_errors[i] = app.sampler.sensor[i].read_errors;);
+    }
     h.tx_bytes_dropped = app_tx_link.bytes_dropped;
     h.n = MP_N_SENSORS;
     mp_link_send(&app_tx_link, MP_MSG_HEALTH, mp_encode_health(mp_link_payload(), &h));
@@ -194,10 +197,14 @@ static void reject(const mp_command_t *c, uint8_t reason)
 
 static void reset_counters(void)
 {
-    MP_ATOMIC( /* S6.3.1: all of them, not seq or counts */
-        memset(&app.health, 0, sizeof app.health);
-        app_tx_link.bytes_dropped = 0;
-        sampler_reset_counters(&app.sampler););
+    /* S6.3.1: all of them, not seq or counts; in short critical sections (see send_info). */
+    MP_ATOMIC(app.health.ticks = 0; app.health.tick_overruns = 0;);
+    MP_ATOMIC(app.health.frames_sent = 0; app.health.frames_dropped = 0;);
+    app.health.bad_commands = 0;
+    app_tx_link.bytes_dropped = 0;
+    for (uint8_t i = 0; i < MP_N_SENSORS; i++) {
+        MP_ATOMIC(sampler_reset_counters(&app.sampler, i););
+    }
 }
 
 static void execute(const mp_command_t *c)

@@ -19,6 +19,16 @@ bool board_rx_byte(uint8_t *byte);
 void board_tx_kick(void);
 /* Frame probe pin: high while the main loop frames and queues (the tick has the busy pin). */
 void board_framing(bool on);
+/* A tick's bus burst (called by the sensor bus, bus_port.h). begin: the UART's transmit
+ * interrupt off for the whole burst (it would otherwise nest every byte and stretch the
+ * burst with the stream's rate: +45 % at N = 8, 1000 SAMPLE/s), all interrupts off, then wait
+ * until the tick timer is MP_LATCH_ALIGN_CYCLES past the tick's compare, so the MOTION_STATUS
+ * latch comes at a constant delay after the tick start (spec S6.1.2) whatever delayed the
+ * tick's entry. latched: the latch edge is out, interrupts on (receive only). end: transmit
+ * interrupt back as it was. */
+void board_burst_begin(void);
+void board_latched(void);
+void board_burst_end(void);
 /* Kicks the watchdog only if ticks ran since the last kick: a dead timer resets too. */
 void board_watchdog_kick(void);
 

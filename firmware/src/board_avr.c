@@ -17,13 +17,15 @@
 #define FRAME_PORT MP_CAT(PORT, MP_FRAME_PROBE_PORT_ID)
 #define FRAME_DDR  MP_CAT(DDR, MP_FRAME_PROBE_PORT_ID)
 
-#define TIMER1_HZ (F_CPU / 8u) /* prescaler 8: 0.5 us resolution at 16 MHz */
+#define TIMER1_HZ F_CPU        /* prescaler 1: TCNT1 counts CPU cycles (the latch alignment) */
 #define TICK_US   (1000000ul / MP_TICK_HZ)
 #define UBRR_2X   ((F_CPU / 8u + MP_BAUD / 2u) / MP_BAUD - 1u)
 #define RX_RING   64u          /* power of two, uint8_t indices: atomic on the AVR */
 
 _Static_assert(F_CPU % (8ul * MP_BAUD) == 0, "MP_BAUD not exact at this F_CPU (U2X)");
 _Static_assert(TIMER1_HZ % MP_TICK_HZ == 0, "MP_TICK_HZ does not divide the timer clock");
+_Static_assert(TIMER1_HZ / MP_TICK_HZ <= 65536ul, "tick period beyond Timer1's 16 bits");
+_Static_assert(MP_LATCH_ALIGN_CYCLES < TIMER1_HZ / MP_TICK_HZ / 4u, "latch alignment too late");
 
 static volatile uint8_t ticks_run; /* wraps; the watchdog kick compares it */
 static volatile uint32_t tick_time_us;
@@ -66,6 +68,8 @@ ISR(TIMER1_COMPA_vect, ISR_NOBLOCK)
     uint8_t late = skipped;
     skipped = 0;
     app_tick(tick_time_us, late);
+    board_latched(); /* a tick that read no motion never reached them */
+    board_burst_end();
     ticks_run++;
     BUSY_PORT &= (uint8_t)~_BV(MP_BUSY_BIT);
     running = false;
@@ -157,7 +161,7 @@ void board_start_ticks(void)
     TCNT1 = 0;
     OCR1A = (uint16_t)(TIMER1_HZ / MP_TICK_HZ - 1u);
     TIMSK1 = _BV(OCIE1A);
-    TCCR1B = _BV(WGM12) | _BV(CS11); /* CTC on OCR1A, clk/8: starts counting */
+    TCCR1B = _BV(WGM12) | _BV(CS10); /* CTC on OCR1A, clk/1: starts counting */
 }
 
 uint8_t board_reset_cause(void) { return reset_cause; }
@@ -174,6 +178,36 @@ bool board_rx_byte(uint8_t *byte)
 }
 
 void board_tx_kick(void) { UCSR0B |= _BV(UDRIE0); }
+
+static uint8_t tx_irq_saved; /* UDRIE0 as it was at the burst's start */
+
+/* Longer than the receive or transmit interrupt (~55 / ~45 cycles): one that starts just
+ * before the cli has finished before the aligned instant. */
+#define LATCH_QUIET_CYCLES 96u
+_Static_assert(MP_LATCH_ALIGN_CYCLES > LATCH_QUIET_CYCLES, "latch alignment too early");
+
+void board_burst_begin(void)
+{
+    /* The UART's interrupts may still run until shortly before the latch: all interrupts are
+     * off for LATCH_QUIET_CYCLES plus the address byte only (~18 us: the UART's 2-byte
+     * receive FIFO plus its shift register hold 30 us at 1 Mbaud). */
+    while (TCNT1 < (uint16_t)(MP_LATCH_ALIGN_CYCLES - LATCH_QUIET_CYCLES)) {
+    }
+    uint8_t b = UCSR0B;
+    tx_irq_saved = (uint8_t)(b & _BV(UDRIE0));
+    UCSR0B = (uint8_t)(b & (uint8_t)~_BV(UDRIE0));
+    cli();
+    while (TCNT1 < (uint16_t)MP_LATCH_ALIGN_CYCLES) {
+    }
+}
+
+void board_latched(void) { sei(); }
+
+void board_burst_end(void)
+{
+    UCSR0B |= tx_irq_saved; /* the main loop cannot have kicked: it does not run in a tick */
+    tx_irq_saved = 0;
+}
 
 void board_framing(bool on)
 {

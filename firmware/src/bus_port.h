@@ -27,6 +27,10 @@ void bus_sclk_high(void);
 void bus_sdio_drive(uint8_t level_bits); /* host drives every sensor line: level_bits & mask */
 void bus_sdio_release(void);             /* host stops driving; pull-ups per MP_SDIO_PULLUPS */
 uint8_t bus_sdio_get(void);              /* one read of all SDIO lines */
+/* The board's tick timing: nothing on the host. */
+static inline void bus_burst_begin(void) {}
+static inline void bus_latch_done(void) {}
+static inline void bus_burst_end(void) {}
 void bus_delay_ns(uint32_t ns);
 #define BUS_DELAY_US(us) bus_delay_ns((uint32_t)((us) * 1000.0))
 
@@ -64,6 +68,12 @@ static inline void bus_sdio_release(void)
     MP_SDIO_PORTR = MP_SDIO_IDLE;
 }
 static inline uint8_t bus_sdio_get(void) { return MP_SDIO_PINR; }
+
+/* A tick's burst on the MCU's tick interrupt: see board.h. */
+#include "board.h"
+static inline void bus_burst_begin(void) { board_burst_begin(); }
+static inline void bus_latch_done(void) { board_latched(); }
+static inline void bus_burst_end(void) { board_burst_end(); }
 #define BUS_DELAY_US(us) _delay_us(us)
 
 #endif /* MP_HOST_TEST */

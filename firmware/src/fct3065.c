@@ -31,9 +31,8 @@ static void clock_out(uint8_t byte, uint8_t live)
     }
 }
 
-void fct3065_read_all(uint8_t reg, fct3065_read_t *out, uint8_t quiet)
+static inline __attribute__((always_inline)) void read_data(fct3065_read_t *out)
 {
-    clock_out((uint8_t)(reg & (uint8_t)~FCT3065_ADDR_WRITE), (uint8_t)~quiet);
     bus_sdio_release();
     BUS_DELAY_US(FCT3065_T_HOLD_US);
     /* Chips change SDIO after the falling edge; sample at the end of the high phase. One port
@@ -45,6 +44,20 @@ void fct3065_read_all(uint8_t reg, fct3065_read_t *out, uint8_t quiet)
         BUS_DELAY_US(FCT3065_T_SCLK_HIGH_US);
         out->raw[b] = bus_sdio_get();
     }
+}
+
+void fct3065_read_all(uint8_t reg, fct3065_read_t *out, uint8_t quiet)
+{
+    clock_out((uint8_t)(reg & (uint8_t)~FCT3065_ADDR_WRITE), (uint8_t)~quiet);
+    read_data(out);
+}
+
+void fct3065_read_motion_all(fct3065_read_t *out, uint8_t quiet)
+{
+    bus_burst_begin();
+    clock_out(FCT3065_REG_MOTION_STATUS, (uint8_t)~quiet); /* 8th rising edge: the latch */
+    bus_latch_done();
+    read_data(out);
 }
 
 void fct3065_unpack(const fct3065_read_t *r, uint8_t out[MP_N_SENSORS])
@@ -72,6 +85,8 @@ void fct3065_unpack(const fct3065_read_t *r, uint8_t out[MP_N_SENSORS])
         out[i] = v;
     }
 }
+
+void fct3065_burst_end(void) { bus_burst_end(); }
 
 void fct3065_write_all(uint8_t reg, uint8_t value)
 {

@@ -68,6 +68,11 @@ void fct3065_init_bus(void);
  * Lines in `quiet` (faulted sensors) are sent address 0x00 instead of reg, so every read
  * transfer probes their PRODUCT_ID1 whatever the others read. */
 void fct3065_read_all(uint8_t reg, fct3065_read_t *out, uint8_t quiet);
+/* The same for MOTION_STATUS, the read that latches every chip's deltas, at a constant delay
+ * after the tick's start (bus_latch_align / bus_latch_done, spec S6.1.2). */
+void fct3065_read_motion_all(fct3065_read_t *out, uint8_t quiet);
+/* After the tick's last transfer (the burst that fct3065_read_motion_all began). */
+void fct3065_burst_end(void);
 /* Every sensor's byte out of a lock-step read (done after the bus transfer, so it costs no
  * bus time and no skew). */
 void fct3065_unpack(const fct3065_read_t *r, uint8_t out[MP_N_SENSORS]);

@@ -88,13 +88,24 @@ uint8_t mp_cmd_rx_byte(mp_cmd_rx_t *rx, uint8_t byte, mp_command_t cmd[2])
 {
     if (byte != 0x00u) {
         if (rx->len == sizeof rx->buf) {
-            /* OVERSIZE (S8.3); keep the newest bytes, a command may be glued to the end. */
-            memmove(rx->buf, rx->buf + 1, sizeof rx->buf - 1u);
-            rx->len--;
+            /* OVERSIZE (S8.3); keep the newest bytes, a command may be glued to the end. A
+             * ring, so a long run costs a few cycles a byte at line rate (a memmove per byte
+             * starved the main loop: lost SAMPLEs, and the delimiter lost in the RX ring). */
+            rx->buf[rx->start] = byte;
+            rx->start = (uint8_t)((rx->start + 1u) & (MP_CMD_BUF_SIZE - 1u));
             rx->oversize = true;
+            return 0;
         }
         rx->buf[rx->len++] = byte;
         return 0;
+    }
+    if (rx->start) { /* oldest first again: once per frame */
+        uint8_t lin[MP_CMD_BUF_SIZE];
+        for (uint8_t i = 0; i < MP_CMD_BUF_SIZE; i++) {
+            lin[i] = rx->buf[(uint8_t)((rx->start + i) & (MP_CMD_BUF_SIZE - 1u))];
+        }
+        memcpy(rx->buf, lin, sizeof lin);
+        rx->start = 0;
     }
     uint8_t len = rx->len;
     bool oversize = rx->oversize;

@@ -45,6 +45,7 @@ uint16_t mp_link_free(const mp_link_t *l);
 typedef struct {
     uint8_t buf[MP_CMD_BUF_SIZE];
     uint8_t len;
+    uint8_t start; /* in an OVERSIZE run buf is a ring of the newest bytes, oldest at start */
     bool oversize;
 } mp_cmd_rx_t;
 

@@ -8,6 +8,8 @@
 #include "app.h"
 #include "board.h"
 
+#define MAIN_RX_BATCH 16u /* < the 64-byte RX ring: ~0.16 ms of line */
+
 int main(void)
 {
     board_init();
@@ -19,8 +21,11 @@ int main(void)
             app_poll();
             board_framing(false);
         }
+        /* A bounded batch, then the stream again: bytes arriving at the full line rate would
+         * otherwise keep this loop busy past the next SAMPLE (the board's 64-byte ring holds
+         * the rest meanwhile). */
         uint8_t byte;
-        while (board_rx_byte(&byte)) {
+        for (uint8_t k = 0; k < MAIN_RX_BATCH && board_rx_byte(&byte); k++) {
             app_rx_byte(byte);
         }
         board_watchdog_kick();

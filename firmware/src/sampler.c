@@ -311,25 +311,27 @@ void sampler_tick(sampler_t *s)
         note_not_ok(s);
         return;
     }
+    /* The transfers back to back (nothing but the quiet mask before the MOTION_STATUS latch,
+     * which comes at a constant delay after the tick start), then the resync if one is due,
+     * then all the unpacking. The warm boot reads no motion before the stream starts: the
+     * chips keep it for the first SAMPLE. */
+    fct3065_read_t st, dx, dy, mt;
+    bool motion = s->booted || !s->warm;
+    uint8_t quiet = (uint8_t)(s->fault_mask & ~s->config_mask);
+    if (motion) {
+        fct3065_read_motion_all(&st, quiet); /* latches the deltas */
+        fct3065_read_all(FCT3065_REG_DELTA_X, &dx, quiet);
+        fct3065_read_all(FCT3065_REG_DELTA_Y, &dy, quiet);
+    }
+    uint8_t m = maintenance_choice(s);
+    maintenance_transfer(s, m, &mt, quiet);
+    fct3065_burst_end();
     if (s->resync_in > 0) {
         s->resync_in--;
     }
     if (s->silent_in > 0) {
         s->silent_in--;
     }
-    /* The transfers back to back (the MOTION_STATUS latch at a constant delay after the tick
-     * start), then the resync if one is due, then all the unpacking. The warm boot reads no
-     * motion before the stream starts: the chips keep it for the first SAMPLE. */
-    fct3065_read_t st, dx, dy, mt;
-    bool motion = s->booted || !s->warm;
-    uint8_t quiet = (uint8_t)(s->fault_mask & ~s->config_mask);
-    uint8_t m = maintenance_choice(s);
-    if (motion) {
-        fct3065_read_all(FCT3065_REG_MOTION_STATUS, &st, quiet); /* latches the deltas */
-        fct3065_read_all(FCT3065_REG_DELTA_X, &dx, quiet);
-        fct3065_read_all(FCT3065_REG_DELTA_Y, &dy, quiet);
-    }
-    maintenance_transfer(s, m, &mt, quiet);
     if (s->resync_due) {
         fct3065_resync_start();
         s->resync_due = false;
@@ -377,11 +379,11 @@ bool sampler_set_cpi(sampler_t *s, uint16_t cpi)
 
 uint16_t sampler_cpi(const sampler_t *s) { return fct3065_cpi_table[s->cpi_code]; }
 
-void sampler_reset_counters(sampler_t *s)
+void sampler_reset_counters(sampler_t *s, uint8_t i)
 {
-    for (uint8_t i = 0; i < MP_N_SENSORS; i++) {
-        s->sensor[i].reinits = 0;
-        s->sensor[i].read_errors = 0;
+    s->sensor[i].reinits = 0;
+    s->sensor[i].read_errors = 0;
+    if (i == 0) {
+        s->ticks_skipped = 0;
     }
-    s->ticks_skipped = 0;
 }

@@ -325,8 +325,11 @@ class Daemon:
         self._last_raw_t_us = raw_t
         dev_us = self.clock.observe(raw_t, now)
         if rebooted:
-            # session time stays continuous: the reboot took the host-measured gap
-            self._base_us = self._last_session_us + int((now - st.last_host_s) * 1e6) - dev_us
+            # session time stays continuous: the reboot took the host-measured gap, and at
+            # least the new life's device time (a fast resume streams again within ms: both
+            # lives' frames can arrive in one read)
+            gap_us = max(int((now - st.last_host_s) * 1e6), dev_us)
+            self._base_us = self._last_session_us + gap_us - dev_us
         session_us = dev_us + self._base_us
         self._last_session_us = session_us
         lost = e.lost_before
