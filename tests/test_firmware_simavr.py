@@ -13,7 +13,7 @@ import pytest
 from cobs import cobs
 
 from mousepose.protocol import MsgType, Status, decode_bytes
-from mousepose.vrig import smoke
+from mousepose.vrig import smoke, soak
 from mousepose.vrig.build import BUILD_DIR, build_firmware, firmware_size
 
 BOOT_MS = 330  # power-up wait (tSIWTT from sleep, 320 ms) + probe + init writes
@@ -304,3 +304,14 @@ def test_oversize_command_at_line_rate_costs_no_sample(elves, harness, n):
     assert [e.fields["seq"] for e in samples] == list(range(len(samples)))
     health = next(e.fields for e in events if e.type is MsgType.HEALTH)
     assert health["frames_dropped"] == 0 and health["tick_overruns"] == 0
+
+
+@pytest.mark.parametrize("n", range(1, 9))
+def test_default_settings_lose_no_sample_with_health_and_commands(harness, n):
+    # Issue 10's line budget at the default frame_hz for N (S9): 3 s here, 60 s per N in
+    # tools/soak_line (too slow for the suite: ~1.5 min of simavr per N on this machine).
+    r = soak.soak(n, 3.0, harness)
+    assert r["frame_hz"] == (1000 if n <= 5 else 500)
+    assert r["samples"] >= 3 * r["frame_hz"]
+    assert r["lost"] == r["frames_dropped"] == r["bad_frames"] == r["tick_overruns"] == 0
+    assert r["answers"] == r["commands"]

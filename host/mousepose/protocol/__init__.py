@@ -1,4 +1,4 @@
-"""The wire protocol of protocol/spec.md (v1.0): declarations, framing, decoders, builders."""
+"""The wire protocol of protocol/spec.md (v1.1): declarations, framing, decoders, builders."""
 
 from __future__ import annotations
 
