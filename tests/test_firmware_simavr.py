@@ -308,10 +308,10 @@ def test_oversize_command_at_line_rate_costs_no_sample(elves, harness, n):
 
 @pytest.mark.parametrize("n", range(1, 9))
 def test_default_settings_lose_no_sample_with_health_and_commands(harness, n):
-    # Issue 10's line budget at the default frame_hz for N (S9): 3 s here, 60 s per N in
-    # tools/soak_line (too slow for the suite: ~1.5 min of simavr per N on this machine).
-    r = soak.soak(n, 3.0, harness)
+    # Issue 10's line budget at the default frame_hz for N (S9): 2 s here, 60 s per N in
+    # tools/soak_line (too slow for the suite: 1.5-5 min of simavr per N on this machine).
+    r = soak.soak(n, 2.0, harness)
     assert r["frame_hz"] == (1000 if n <= 5 else 500)
-    assert r["samples"] >= 3 * r["frame_hz"]
+    assert r["samples"] >= 2 * r["frame_hz"]
     assert r["lost"] == r["frames_dropped"] == r["bad_frames"] == r["tick_overruns"] == 0
     assert r["answers"] == r["commands"]

@@ -52,6 +52,7 @@ def run(
     pids: dict[int, int] | None = None,
     rx_bytes_per_ms: int | None = None,
     harness: Path | None = None,
+    timeout_s: float = 300,
 ) -> SmokeRun:
     """Boot ``elf`` with ``n_sensors`` modelled sensors (those in ``missing`` unplugged), feed
     each ``(cycle, bytes)`` of ``send`` into UART0 at that cycle, run ``cycles`` cycles; the
@@ -77,7 +78,7 @@ def run(
             cmd += ["--rx-bytes-per-ms", str(rx_bytes_per_ms)]
         ticks_path = Path(tmp) / "ticks.txt"
         cmd += ["--ticks", str(ticks_path)]
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s)
         if proc.returncode != 0:
             raise RuntimeError(f"harness failed ({proc.returncode}): {proc.stderr}")
         uart = uart_path.read_bytes()

@@ -32,7 +32,7 @@ def soak(n: int, seconds: float, harness=None) -> dict:
         mtype, args = [(0x81, b""), (0x86, b""), (0x85, k.to_bytes(4, "little"))][k % 3]
         send.append((start + k * 1_556_789, _command(mtype, k & 0xFF, args)))
     run = smoke.run(elf, n, start + smoke.ms_to_cycles(seconds * 1000), harness=harness,
-                    send=send, measure_from=start)
+                    send=send, measure_from=start, timeout_s=max(300.0, 20.0 * seconds))
     events, _ = decode_bytes(run.uart)
     events = [e for e in events if e.status is not Status.INCOMPLETE]
     samples = [e for e in events if e.ok and e.type is MsgType.SAMPLE]
