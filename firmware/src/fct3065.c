@@ -17,12 +17,13 @@ int8_t fct3065_cpi_code(uint16_t cpi)
 
 void fct3065_init_bus(void) { bus_init(); }
 
-/* Host drives: change SDIO while SCLK is low, the chips sample on the rising edge. */
-static void clock_out(uint8_t byte)
+/* Host drives: change SDIO while SCLK is low, the chips sample on the rising edge. Lines
+ * outside `live` get zeros. */
+static void clock_out(uint8_t byte, uint8_t live)
 {
     for (uint8_t bit = 0; bit < 8; bit++) {
         bus_sclk_low();
-        bus_sdio_drive((byte & 0x80u) ? 0xFFu : 0x00u);
+        bus_sdio_drive((byte & 0x80u) ? live : 0x00u);
         BUS_DELAY_US(FCT3065_T_SCLK_LOW_US);
         bus_sclk_high();
         BUS_DELAY_US(FCT3065_T_SCLK_HIGH_US);
@@ -30,9 +31,8 @@ static void clock_out(uint8_t byte)
     }
 }
 
-void fct3065_read_all(uint8_t reg, fct3065_read_t *out)
+static inline __attribute__((always_inline)) void read_data(fct3065_read_t *out)
 {
-    clock_out((uint8_t)(reg & (uint8_t)~FCT3065_ADDR_WRITE));
     bus_sdio_release();
     BUS_DELAY_US(FCT3065_T_HOLD_US);
     /* Chips change SDIO after the falling edge; sample at the end of the high phase. One port
@@ -44,6 +44,20 @@ void fct3065_read_all(uint8_t reg, fct3065_read_t *out)
         BUS_DELAY_US(FCT3065_T_SCLK_HIGH_US);
         out->raw[b] = bus_sdio_get();
     }
+}
+
+void fct3065_read_all(uint8_t reg, fct3065_read_t *out, uint8_t quiet)
+{
+    clock_out((uint8_t)(reg & (uint8_t)~FCT3065_ADDR_WRITE), (uint8_t)~quiet);
+    read_data(out);
+}
+
+void fct3065_read_motion_all(fct3065_read_t *out, uint8_t quiet)
+{
+    bus_burst_begin();
+    clock_out(FCT3065_REG_MOTION_STATUS, (uint8_t)~quiet); /* 8th rising edge: the latch */
+    bus_latch_done();
+    read_data(out);
 }
 
 void fct3065_unpack(const fct3065_read_t *r, uint8_t out[MP_N_SENSORS])
@@ -72,10 +86,12 @@ void fct3065_unpack(const fct3065_read_t *r, uint8_t out[MP_N_SENSORS])
     }
 }
 
+void fct3065_burst_end(void) { bus_burst_end(); }
+
 void fct3065_write_all(uint8_t reg, uint8_t value)
 {
-    clock_out((uint8_t)(reg | FCT3065_ADDR_WRITE));
-    clock_out(value);
+    clock_out((uint8_t)(reg | FCT3065_ADDR_WRITE), 0xFFu);
+    clock_out(value, 0xFFu);
     bus_sdio_release();
 }
 

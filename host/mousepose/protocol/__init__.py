@@ -1,4 +1,4 @@
-"""The wire protocol of protocol/spec.md (v1.0): declarations, framing, decoders, builders,
+"""The wire protocol of protocol/spec.md (v1.1): declarations, framing, decoders, builders,
 and the one path from SAMPLE frames to the estimator's reads (``samples``)."""
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ from .messages import (
     ST_MOTION,
     ST_OK,
     ST_QFRESH,
+    ST_SKIPPED,
     ST_REINIT,
     VERSION,
     VERSION_MAJOR,
@@ -43,7 +44,7 @@ def encode_frame(mtype: MsgType | int, fields: dict, version: int = VERSION) -> 
 
 __all__ = [
     "DECLARATIONS", "LAYOUTS", "MAX_BODY", "MAX_ENCODED", "N_MAX", "N_MIN",
-    "ST_DXOVF", "ST_DYOVF", "ST_FAULT", "ST_MOTION", "ST_OK", "ST_QFRESH", "ST_REINIT",
+    "ST_DXOVF", "ST_DYOVF", "ST_FAULT", "ST_MOTION", "ST_OK", "ST_QFRESH", "ST_REINIT", "ST_SKIPPED",
     "VERSION", "VERSION_MAJOR", "VERSION_MINOR",
     "MarkKind", "MsgType", "NakReason", "ResetCause", "Wiring", "Status", "Event", "Counters",
     "StreamDecoder", "SampleBatch", "SampleReads", "reads_from_batch",
