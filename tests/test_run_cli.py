@@ -193,3 +193,22 @@ def test_a_bad_ros2_table_gives_one_line(tmp_path, table, words):
 
     assert proc.returncode == 2 and words in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_the_status_line_shows_each_sensors_tracked_scale(capsys):
+    from mousepose.cli import main
+
+    code = main(["run", "--port", "sim://straight?rig=paper3&speed=fast&length_mm=300&end=close",
+                 "--rig", "paper3", "--no-reconnect", "--quiet"])
+    off = main(["run", "--port", "sim://straight?rig=paper3&speed=fast&length_mm=300&end=close",
+                "--rig", "paper3", "--no-reconnect", "--quiet", "--self-cal", "off"])
+
+    lines = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("stopped:")]
+    assert code == off == 0 and len(lines) == 2
+    # the rig file is the sim's own rig: every relative scale is 1 within 3 sd
+    import re
+
+    found = re.findall(r"s(\d) (\d\.\d+)\+-(\d\.\d+)", lines[0].split("| scale")[1])
+    assert [int(i) for i, _, _ in found] == [0, 1, 2]
+    assert all(abs(float(v) - 1) < 3 * float(sd) for _, v, sd in found)
+    assert "scale" not in lines[1]

@@ -18,8 +18,17 @@ def status_line(d: Daemon) -> str:
         f"x {step.xy_mm[0] / 1000:+.3f} m  y {step.xy_mm[1] / 1000:+.3f} m  "
         f"yaw {step.yaw_rad * RAD_TO_DEG:+.1f} deg")
     health = " ".join(f"s{i}:{h.name.lower()}" for i, h in enumerate(d.health.states))
+    cal = self_cal_words(d)
     return (f"{s.frames} frames ({s.rate_hz():.0f}/s)  {pose}  | crc {s.crc_errors} "
-            f"lost {s.frames_lost} reboots {s.reboots} | {health}")
+            f"lost {s.frames_lost} reboots {s.reboots} | {health}" + (f" | scale {cal}" if cal else ""))
+
+
+def self_cal_words(d: Daemon) -> str:
+    """Each sensor's tracked relative scale and its sd ('' while self-calibration is off)."""
+    cal = d.estimator.self_cal_estimates()
+    if cal is None:
+        return ""
+    return " ".join(f"s{i} {v:.4f}+-{sd:.4f}" for i, (v, sd) in enumerate(zip(cal.scale_rel, cal.sigma_rel)))
 
 
 class PlainView:
@@ -70,6 +79,9 @@ class RichView:
             c = self.COLOURS[trk.state]
             t.add_row(f"sensor {i}", f"[{c}]{trk.state.name.lower()}[/{c}]  {trk.reason}  "
                       f"quality {trk.quality}")
+        cal = self_cal_words(d)
+        if cal:
+            t.add_row("self-cal", f"relative scale {cal}")
         self.live.update(t)
 
     def close(self) -> None:
