@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .rig import MM_PER_INCH, Rig, counts_to_body_mm
+from .rig import MM_PER_INCH, Rig, counts_to_body_mm, rigid_matrix
 from .se2 import wrap_angle
 
 
@@ -136,12 +136,7 @@ class NetMotion:
 
 def _fit_net(u: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, float, float]:
     """u_i = t + theta J p_i by least squares: (t, theta, rms residual)."""
-    n = len(p)
-    a = np.zeros((2 * n, 3))
-    a[0::2, 0] = 1.0
-    a[1::2, 1] = 1.0
-    a[0::2, 2] = -p[:, 1]
-    a[1::2, 2] = p[:, 0]
+    a = rigid_matrix(p)
     sol, *_ = np.linalg.lstsq(a, u.reshape(-1), rcond=None)
     res = a @ sol - u.reshape(-1)
     return sol[:2], float(sol[2]), float(np.sqrt(np.mean(res**2)))

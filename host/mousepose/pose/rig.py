@@ -99,13 +99,7 @@ class Rig:
         omega in rad scaled by ``size_mm`` so the columns are commensurate; with
         ``nonholonomic`` the vy column is dropped (2N, 2). The counts are these through the
         invertible B_i, so this has the rank of the whole measurement model."""
-        p = self.positions_mm / self.size_mm
-        rows = np.zeros((self.n_sensors, 2, 3))
-        rows[:, 0, 0] = 1.0
-        rows[:, 1, 1] = 1.0
-        rows[:, 0, 2] = -p[:, 1]
-        rows[:, 1, 2] = p[:, 0]
-        m = rows.reshape(-1, 3)
+        m = rigid_matrix(self.positions_mm / self.size_mm)
         return m[:, [0, 2]] if self.nonholonomic else m
 
     def undetermined(self) -> str | None:
@@ -141,6 +135,18 @@ class Rig:
             scale=self.scale[idx],
             names=tuple(self.names[i] for i in idx) if self.names else (),
         )
+
+
+def rigid_matrix(positions: np.ndarray) -> np.ndarray:
+    """(2N, 3) the rigid-body model ``u_i = (a - theta y_i, b + theta x_i)``: rows x then y of
+    each point, columns a, b, theta (theta in the units of ``positions``)."""
+    p = np.asarray(positions, float)
+    m = np.zeros((2 * len(p), 3))
+    m[0::2, 0] = 1.0
+    m[1::2, 1] = 1.0
+    m[0::2, 2] = -p[:, 1]
+    m[1::2, 2] = p[:, 0]
+    return m
 
 
 def counts_to_body_mm(rig: Rig, dx_counts: np.ndarray, dy_counts: np.ndarray) -> np.ndarray:

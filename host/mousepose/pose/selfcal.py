@@ -47,7 +47,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .rig import Rig
+from .rig import Rig, rigid_matrix
 from .types import EstimatorOptions, SelfCalOptions
 
 
@@ -308,11 +308,7 @@ class SelfCal:
         sd = self._whitening_sd(U, mag, sensors)
         pos = self.rig.positions_mm[idx] - self.rig.positions_mm[idx].mean(axis=0)
         m = len(idx)
-        M = np.zeros((2 * m, 3))
-        M[0::2, 0] = 1.0
-        M[1::2, 1] = 1.0
-        M[0::2, 2] = -pos[:, 1]
-        M[1::2, 2] = pos[:, 0]
+        M = rigid_matrix(pos)
         w = np.repeat(1.0 / sd, 2)
         Q = np.linalg.qr(M * w[:, None], mode="complete")[0][:, 3:]
         Uw = (U[idx] / sd[:, None]).reshape(-1)
