@@ -39,13 +39,10 @@ def _device_s(capture: Path) -> float:
 
 
 def _rig_file(n: int, tmp: Path) -> Path:
-    if n in (3, 8):
-        return Path(str(n == 3 and "paper3" or "ring8"))
-    ring = load_rig("ring8")
-    from dataclasses import replace
-
-    rig = replace(ring, positions_mm=ring.positions_mm[:n], angles_rad=ring.angles_rad[:n],
-                  flip_y=ring.flip_y[:n], scale=ring.scale[:n], nonholonomic=True)
+    builtin = {3: "paper3", 8: "ring8"}
+    if n in builtin:
+        return Path(builtin[n])
+    rig = load_rig("ring8").replace(nonholonomic=True).subset(range(n))
     path = tmp / f"rig{n}.toml"
     path.write_text(format_rig(rig, header=f"first {n} sensors of ring8"))
     return path
