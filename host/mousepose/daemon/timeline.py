@@ -12,9 +12,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..protocol.samples import SEQ_MOD, is_reboot
+from ..protocol.samples import SEQ_MOD, WRAP32, clock_wrapped, is_reboot
 
-WRAP_US = 1 << 32
 
 
 @dataclass(frozen=True)
@@ -58,11 +57,11 @@ class SessionTimeline:
         last = self._last_raw_t_us
         if rebooted:
             self._wraps = 0
-        elif last is not None and t_us < last and last - t_us > WRAP_US // 2:
+        elif clock_wrapped(last, t_us):
             self._wraps += 1
         self._expect_restart = False
         self._last_raw_t_us = t_us
-        dev_us = self._wraps * WRAP_US + t_us
+        dev_us = self._wraps * WRAP32 + t_us
         if rebooted:
             # session time stays continuous: the reboot took the host-measured gap
             gap_us = int((mono_s - self._last_mono_s) * 1e6) if self._last_mono_s is not None else 0

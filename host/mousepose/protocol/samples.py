@@ -45,6 +45,12 @@ def is_reboot(last_t_us: int | None, t_us: int, seq: int, expect_restart: bool,
                        and last_t_us - t_us < 1 << 31 and (expect_restart or seq < YOUNG_SEQ))
 
 
+def clock_wrapped(last_t_us: int | None, t_us: int) -> bool:
+    """S6.1.2: whether the 32-bit ``t_us`` wrapped between two SAMPLEs of one boot (it went
+    back by more than half the range). Asked by the daemon and the capture readers alike."""
+    return last_t_us is not None and t_us < last_t_us and last_t_us - t_us > WRAP32 // 2
+
+
 def wrap_i32(d: np.ndarray) -> np.ndarray:
     """Differences of wrapping int32 counters, as int64 in [-2^31, 2^31)."""
     return (d + (1 << 31)) % WRAP32 - (1 << 31)
@@ -158,7 +164,7 @@ def place_frames(batch: SampleBatch) -> Placement:
         rb = is_reboot(last_t, t[i], seq[i], info[i], restart)
         if rb:
             wraps = 0
-        elif last_t is not None and t[i] < last_t and last_t - t[i] > WRAP32 // 2:
+        elif clock_wrapped(last_t, t[i]):
             wraps += 1
         dev_us = wraps * WRAP32 + t[i]
         if rb:
