@@ -15,7 +15,6 @@ from dataclasses import dataclass
 from ..protocol.samples import SEQ_MOD, WRAP32, clock_wrapped, is_reboot
 
 
-
 @dataclass(frozen=True)
 class Tick:
     """Where one SAMPLE sits on the timeline."""
