@@ -11,6 +11,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from mousepose.ros2 import convert
 from mousepose.ros2.bag import ROS_TYPES
+from mousepose.ros2.cdr import OdomPacker
 
 STORES = {"humble": get_typestore(Stores.ROS2_HUMBLE), "jazzy": get_typestore(Stores.ROS2_JAZZY)}
 
@@ -46,7 +47,7 @@ cov3 = st.lists(finite, min_size=9, max_size=9).map(lambda v: np.array(v).reshap
 def _odom(stamp_ns, x, y, yaw, vx, vy, wz, pc, tc, frame, child):
     s = convert.OdomSample(stamp_ns=stamp_ns, x_m=x, y_m=y, yaw_rad=yaw, vx_mps=vx, vy_mps=vy,
                            wz_radps=wz, pose_cov=pc, twist_cov=tc)
-    return {"/odom": convert.odometry(s, frame, child), "/tf": convert.odom_tf(s, frame, child)}
+    return {"/odom": convert.odometry(s, frame, child), "/tf": convert.odom_tf(s, frame, child)}, s
 
 
 @settings(max_examples=40, deadline=None)
@@ -57,7 +58,11 @@ def _odom(stamp_ns, x, y, yaw, vx, vy, wz, pc, tc, frame, child):
                 max_size=5))
 def test_every_published_type_serialises_like_ros2(stamp_ns, x, y, yaw, vx, vy, wz, pc, tc,
                                                    frame, child, sensors, diags):
-    msgs = _odom(stamp_ns, x, y, yaw, vx, vy, wz, pc, tc, frame, child)
+    msgs, sample = _odom(stamp_ns, x, y, yaw, vx, vy, wz, pc, tc, frame, child)
+    # what the daemon publishes at the publish rate: packed straight to CDR (ros2.cdr)
+    packer = OdomPacker(frame, child)
+    assert packer.odometry(sample) == msgs["/odom"].serialize()
+    assert packer.odom_tf(sample) == msgs["/tf"].serialize()
     msgs["/tf_static"] = convert.static_tf(stamp_ns, sensors, parent=child, prefix="m")
     msgs["/diagnostics"] = convert.diagnostics(stamp_ns, [
         convert.SensorDiagnostic(name=n, level=lv, message=m, values=v) for lv, n, m, v in diags])

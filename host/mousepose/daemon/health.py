@@ -102,65 +102,72 @@ class HealthMonitor:
             return []
         ex = np.zeros((F, n), bool) if excluded is None else np.asarray(excluded, bool)
         self.last_frame_us = int(t[-1])
-        th = self.th
+        th, tracks = self.th, self.sensors
         moving = (st & ST_MOTION) != 0
         fault = (st & ST_FAULT) != 0
         fresh = (st & ST_QFRESH) != 0
-        others = moving.sum(axis=1, keepdims=True) - moving
-        cause = np.select(
-            [(st & (ST_DXOVF | ST_DYOVF)) != 0, ((st & ST_OK) == 0) & ~fault,
-             fresh & (q < th.quality_min), ex],
-            [CAUSE_OVERFLOW, CAUSE_READ_ERRORS, CAUSE_QUALITY, CAUSE_ESTIMATOR], CAUSE_NONE)
+        # the cause of each sample, by precedence (the first that applies wins)
+        cause = np.where(ex, CAUSE_ESTIMATOR, CAUSE_NONE)
+        cause[fresh & (q < th.quality_min)] = CAUSE_QUALITY
+        cause[((st & ST_OK) == 0) & ~fault] = CAUSE_READ_ERRORS
+        cause[(st & (ST_DXOVF | ST_DYOVF)) != 0] = CAUSE_OVERFLOW
         rows = np.arange(F)[:, None]
-        out = []
-        for i, trk in enumerate(self.sensors):
-            if fresh[:, i].any():
-                trk.quality = int(q[np.flatnonzero(fresh[:, i])[-1], i])
-            trk.reinits += int(np.count_nonzero(st[:, i] & ST_REINIT))
-            # frames without motion while >= 2 others move, counted since the last reset
-            # (motion or FAULT); no motion anywhere says nothing either way: the count holds
-            reset = moving[:, i] | fault[:, i]
-            inc = np.cumsum(~reset & (others[:, i] >= 2))
-            last_reset = np.maximum.accumulate(np.where(reset, rows[:, 0], -1))
-            still = np.where(last_reset >= 0, inc - inc[np.maximum(last_reset, 0)],
-                             trk.still_frames + inc)
-            # a cause holds the state for hold_ms after it last appeared
-            has = cause[:, i] != CAUSE_NONE
-            last_cause = np.maximum.accumulate(np.where(has, rows[:, 0], -1))
-            until = np.where(last_cause >= 0, t[np.maximum(last_cause, 0)] + int(th.hold_ms * 1000),
-                             trk.degraded_until_us)
-            state = np.select([fault[:, i], still >= th.frozen_frames, t <= until],
-                              [Health.MISSING, Health.STALE, Health.DEGRADED], Health.OK)
+        # frames without motion while >= 2 others move, counted since the last reset (motion
+        # or FAULT); no motion anywhere says nothing either way: the count holds
+        reset = moving | fault
+        others = moving.sum(axis=1, keepdims=True) - moving
+        inc = np.cumsum(~reset & (others >= 2), axis=0)
+        last_reset = np.maximum.accumulate(np.where(reset, rows, -1), axis=0)
+        prev_still = np.array([trk.still_frames for trk in tracks])
+        still = np.where(last_reset >= 0,
+                         inc - np.take_along_axis(inc, np.maximum(last_reset, 0), axis=0),
+                         prev_still + inc)
+        # a cause holds the state for hold_ms after it last appeared
+        last_cause = np.maximum.accumulate(np.where(cause != CAUSE_NONE, rows, -1), axis=0)
+        prev_until = np.array([trk.degraded_until_us for trk in tracks])
+        until = np.where(last_cause >= 0, t[np.maximum(last_cause, 0)] + int(th.hold_ms * 1000),
+                         prev_until)
+        state = np.where(fault, Health.MISSING,
+                         np.where(still >= th.frozen_frames, Health.STALE,
+                                  np.where(t[:, None] <= until, Health.DEGRADED, Health.OK)))
 
-            def reason(k: int) -> str:
-                if state[k] == Health.MISSING:
-                    return "device reports no answer / wrong product ID"
-                if state[k] == Health.STALE:
-                    return f"frozen: no motion for {still[k]} frames while the others move"
-                if state[k] == Health.DEGRADED:
-                    if last_cause[k] < 0:
-                        return trk.degraded_reason
-                    c = int(last_cause[k])
-                    return self._cause_text(cause[c, i], int(q[c, i]), excluded_reason, c, i)
-                return "re-initialised" if st[k, i] & ST_REINIT else "ok"
+        def reason(k: int, i: int) -> str:
+            if state[k, i] == Health.MISSING:
+                return "device reports no answer / wrong product ID"
+            if state[k, i] == Health.STALE:
+                return f"frozen: no motion for {still[k, i]} frames while the others move"
+            if state[k, i] == Health.DEGRADED:
+                if last_cause[k, i] < 0:
+                    return tracks[i].degraded_reason
+                c = int(last_cause[k, i])
+                return self._cause_text(cause[c, i], int(q[c, i]), excluded_reason, c, i)
+            return "re-initialised" if st[k, i] & ST_REINIT else "ok"
 
-            prev = np.concatenate([[trk.state], state[:-1]])
-            for k in np.flatnonzero(state != prev):
-                out.append((int(k), Transition(i, Health(int(prev[k])), Health(int(state[k])),
-                                               reason(int(k)), int(t[k]))))
-            trk.still_frames = int(still[-1])
-            if last_cause[-1] >= 0:
-                c = int(last_cause[-1])
-                trk.degraded_until_us = int(until[-1])
+        prev = np.concatenate([[[trk.state for trk in tracks]], state[:-1]])
+        # row-major: in frame order, sensors in order within a frame
+        out = [Transition(int(i), Health(int(prev[k, i])), Health(int(state[k, i])),
+                          reason(int(k), int(i)), int(t[k]))
+               for k, i in zip(*np.nonzero(state != prev))]
+        last_fresh = F - 1 - np.argmax(fresh[::-1], axis=0)
+        has_fresh = fresh.any(axis=0)
+        reinits = np.count_nonzero(st & ST_REINIT, axis=0)
+        last_tr = {tr.sensor: tr for tr in out}
+        for i, trk in enumerate(tracks):
+            if has_fresh[i]:
+                trk.quality = int(q[last_fresh[i], i])
+            trk.reinits += int(reinits[i])
+            trk.still_frames = int(still[-1, i])
+            if last_cause[-1, i] >= 0:
+                c = int(last_cause[-1, i])
+                trk.degraded_until_us = int(until[-1, i])
                 trk.degraded_reason = self._cause_text(cause[c, i], int(q[c, i]),
                                                        excluded_reason, c, i)
-            trk.state = Health(int(state[-1]))
+            trk.state = Health(int(state[-1, i]))
             if trk.state != Health.OK:
-                trk.reason = reason(F - 1)
-            elif out and out[-1][1].sensor == i and out[-1][1].new == Health.OK:
-                trk.reason = out[-1][1].reason
-        out.sort(key=lambda kt: kt[0])   # in frame order, sensors in order within a frame
-        return [tr for _, tr in out]
+                trk.reason = reason(F - 1, i)
+            elif i in last_tr:
+                trk.reason = last_tr[i].reason
+        return out
 
     def _cause_text(self, code: int, quality: int, excluded_reason, k: int, i: int) -> str:
         if code == CAUSE_OVERFLOW:

@@ -25,7 +25,7 @@ import numpy as np
 from ..errors import UserError
 from ..io.tum import format_rows
 from ..pose import Estimate, SensorState, se2
-from ..ros2.common import UNMEASURED_VARIANCE, SensorDiagnostic
+from ..ros2.common import UNMEASURED_VARIANCE, OdomSample, SensorDiagnostic
 from .health import Health, HealthMonitor
 from .options import RunOptions
 from .shutdown import close_all
@@ -145,6 +145,7 @@ class Outputs:
         self._last_pub_us = -math.inf
         self._last_diag_ns = -math.inf
         self._static_sent = False
+        self._packer = None          # ros2.cdr.OdomPacker for the frame names, when first used
 
     @property
     def publishes(self) -> bool:
@@ -183,14 +184,16 @@ class Outputs:
                                    prefix=self.names.sensor_frame_prefix)
             self._emit("/tf_static", stamp_ns, st)
             self._static_sent = True
-        sample = convert.OdomSample(
+        sample = OdomSample(
             stamp_ns=stamp_ns, x_m=row.x_m, y_m=row.y_m, yaw_rad=row.yaw_rad,
             vx_mps=float(row.twist[0]), vy_mps=float(row.twist[1]), wz_radps=float(row.twist[2]),
             pose_cov=row.pose_cov, twist_cov=row.twist_cov)
-        n = self.names
-        self._emit("/odom", stamp_ns, convert.odometry(sample, n.frame_id, n.child_frame_id))
+        if self._packer is None:
+            from ..ros2.cdr import OdomPacker
+            self._packer = OdomPacker(self.names.frame_id, self.names.child_frame_id)
+        self._emit_cdr("/odom", stamp_ns, self._packer.odometry(sample))
         if self.opts.tf:
-            self._emit("/tf", stamp_ns, convert.odom_tf(sample, n.frame_id, n.child_frame_id))
+            self._emit_cdr("/tf", stamp_ns, self._packer.odom_tf(sample))
 
     def diagnostics(self, stamp_ns: int, health: HealthMonitor, info: dict | None, values,
                     force: bool = False) -> None:
@@ -208,10 +211,14 @@ class Outputs:
             sink.status(stamp_ns, health, info, link, clock)
 
     def _emit(self, role, stamp_ns, msg) -> None:
+        self._emit_cdr(role, stamp_ns, msg.serialize())
+
+    def _emit_cdr(self, role, stamp_ns, data: bytes) -> None:
+        """One serialisation for both sinks: the bag stores what DDS sends."""
         if self.bag:
-            self.bag.write(role, stamp_ns, msg)
+            self.bag.write_cdr(role, stamp_ns, data)
         if self.dds:
-            self.dds.write(role, msg)
+            self.dds.write_cdr(role, data)
 
     def flush(self) -> None:
         if self.tum:

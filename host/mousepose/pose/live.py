@@ -18,8 +18,8 @@ import numpy as np
 
 from . import se2, selfcal
 from .types import Estimate, EstimatorOptions, Reads, SelfCalMode, SensorState
-from .wls import (Tolerance, fde, finish, max_exclusions, prepare, unobserved_variance,
-                  window_sums, windows)
+from .wls import (Tolerance, fde, finish, inconsistent_rows, max_exclusions, prepare,
+                  unobserved_variance, window_sums, windows)
 from .rig import Rig
 
 
@@ -92,14 +92,21 @@ class LiveEstimator:
             H = self._hist_u.shape[0]
             U = np.concatenate([self._hist_u, p.u])
             M = np.concatenate([self._hist_usable, pre_usable])
+            tests = []      # (W, rows, window sums, window usability) of each window test
             for W in self._windows:
                 if U.shape[0] < W:
                     continue
                 s, m = window_sums(U, M, W)
                 win = H + np.arange(F) - (W - 1)  # the window ending at each new read
                 rows = np.flatnonzero(win >= 0)
-                ex, un = fde(self._pos_n, self._L, s[win[rows]], np.ones((rows.size, n)),
-                              m[win[rows]], np.zeros(rows.size), self._tols[W],
+                tests.append((W, rows, s[win[rows]], m[win[rows]]))
+            # nothing to exclude anywhere (the common case): FDE would change nothing
+            fde_needed = not self._all_consistent(tests, p.u, p.w, usable)
+            if not fde_needed:
+                tests = []
+            for W, rows, s_rows, m_rows in tests:
+                ex, un = fde(self._pos_n, self._L, s_rows, np.ones((rows.size, n)),
+                              m_rows, np.zeros(rows.size), self._tols[W],
                               self._max_excl, robust_ok)
                 ex &= usable[rows]
                 starved = usable[rows].sum(axis=1) - ex.sum(axis=1) < 2
@@ -109,10 +116,11 @@ class LiveEstimator:
                 state[rows[r], c] = SensorState.INCONSISTENT
                 usable = state == SensorState.USED
                 unresolved[rows] |= un
-            ex, un = fde(self._pos_n, self._L, p.u, p.w, usable, np.zeros(F), self._tol1,
-                          self._max_excl, robust_ok)
-            state[ex & usable] = SensorState.INCONSISTENT
-            unresolved |= un
+            if fde_needed:
+                ex, un = fde(self._pos_n, self._L, p.u, p.w, usable, np.zeros(F), self._tol1,
+                              self._max_excl, robust_ok)
+                state[ex & usable] = SensorState.INCONSISTENT
+                unresolved |= un
             keep = min(self._keep, U.shape[0])
             self._hist_u = U[U.shape[0] - keep:]
             self._hist_usable = M[M.shape[0] - keep:]
@@ -125,6 +133,21 @@ class LiveEstimator:
         return Estimate(t_us=np.asarray(reads.t_us), twists=fin.twists, xy_mm=xy, yaw_rad=yaw,
                         sensor_state=state, flags=fin.flags, twist_cov=fin.cov,
                         residual_mm=fin.residual_mm, n_used=fin.n_used)
+
+    def _all_consistent(self, tests, u, w, usable) -> bool:
+        """Whether every row of every window test and of the single-read test passes its
+        consistency test: one fit over all their rows at once (the common case, where FDE
+        has nothing to do, costs one fit instead of one per test)."""
+        parts = [(s, np.ones(s.shape[:2]), m, self._tols[W]) for W, _, s, m in tests]
+        parts.append((u, w, usable, self._tol1))
+        uu = np.concatenate([x[0] for x in parts])
+        ww = np.concatenate([x[1] for x in parts])
+        mm = np.concatenate([x[2] for x in parts])
+        sizes = [x[0].shape[0] for x in parts]
+        abs_mm = np.repeat(np.stack([x[3].abs_mm for x in parts]), sizes, axis=0)
+        rel = np.repeat([x[3].rel for x in parts], sizes)
+        bad = inconsistent_rows(self._pos_n, self._L, uu, ww, mm, abs_mm, rel)
+        return not bad.any()
 
     def steps(self, reads: Reads) -> list[LiveStep]:
         """``feed``, one ``LiveStep`` per read."""

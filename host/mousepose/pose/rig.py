@@ -19,10 +19,16 @@ from __future__ import annotations
 import dataclasses
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
 MM_PER_INCH = 25.4
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a.setflags(write=False)
+    return a
 
 
 class RigError(ValueError):
@@ -57,29 +63,35 @@ class Rig:
             raise RigError("every sensor's scale must be a positive number")
         if not (np.isfinite(self.cpi) and self.cpi > 0):
             raise RigError("cpi must be a positive number")
-        object.__setattr__(self, "positions_mm", pos)
-        object.__setattr__(self, "angles_rad", ang)
-        object.__setattr__(self, "flip_y", flip)
-        object.__setattr__(self, "scale", scale)
+        # read-only copies: a rig is a value, so what is derived from it can be cached
+        for name, a in (("positions_mm", pos), ("angles_rad", ang), ("flip_y", flip),
+                        ("scale", scale)):
+            a = a.copy()
+            a.setflags(write=False)
+            object.__setattr__(self, name, a)
         object.__setattr__(self, "cpi", float(self.cpi))
 
     @property
     def n_sensors(self) -> int:
         return self.positions_mm.shape[0]
 
-    @property
+    @cached_property
     def counts_per_mm(self) -> np.ndarray:
         """(N,) k_i, counts per millimetre of floor motion."""
-        return self.scale * self.cpi / MM_PER_INCH
+        return _frozen(self.scale * self.cpi / MM_PER_INCH)
 
-    @property
+    @cached_property
     def size_mm(self) -> float:
         """A length scale of the rig (largest sensor distance from the centroid, >= 1 mm)."""
         c = self.positions_mm.mean(axis=0)
         return float(max(1.0, np.max(np.linalg.norm(self.positions_mm - c, axis=1))))
 
     def counts_to_body_matrices(self) -> np.ndarray:
-        """(N, 2, 2) matrices B_i with u_i = B_i @ c_i, i.e. R(angle) F / k."""
+        """(N, 2, 2) matrices B_i with u_i = B_i @ c_i, i.e. R(angle) F / k (read-only)."""
+        return self._counts_to_body
+
+    @cached_property
+    def _counts_to_body(self) -> np.ndarray:
         c, s = np.cos(self.angles_rad), np.sin(self.angles_rad)
         fy = np.where(self.flip_y, -1.0, 1.0)
         k = self.counts_per_mm
@@ -88,7 +100,7 @@ class Rig:
         out[:, 0, 1] = -s * fy / k
         out[:, 1, 0] = s / k
         out[:, 1, 1] = c * fy / k
-        return out
+        return _frozen(out)
 
     def body_to_counts_matrices(self) -> np.ndarray:
         """(N, 2, 2) matrices with c_i = k F R(-angle) u_i (the inverse of the above)."""

@@ -91,15 +91,29 @@ class Tolerance:
         self.rel = opts.model_rel_tol + opts.n_sigma * opts.rel_sigma / np.sqrt(window)
 
     def __call__(self, u: np.ndarray, mask: np.ndarray) -> np.ndarray:
-        mag = np.linalg.norm(u, axis=2)
-        m = np.where(mask, mag, 0.0).sum(axis=1) / np.maximum(mask.sum(axis=1), 1)
-        return self.abs_mm[None, :] + self.rel * m[:, None]
+        return tolerance_mm(u, mask, self.abs_mm[None, :], self.rel)
+
+
+def tolerance_mm(u: np.ndarray, mask: np.ndarray, abs_mm: np.ndarray, rel) -> np.ndarray:
+    """(F, N) tolerance: ``abs_mm`` (F or 1, N) plus ``rel`` (scalar or (F,)) times the mean
+    motion magnitude of the sensors in ``mask``."""
+    mag = np.linalg.norm(u, axis=2)
+    m = np.where(mask, mag, 0.0).sum(axis=1) / np.maximum(mask.sum(axis=1), 1)
+    return abs_mm + (rel * m)[:, None]
 
 
 def inconsistent(pos_n, L, u, w, mask, nh_w, tol: "Tolerance") -> tuple[np.ndarray, "TwistFit"]:
     fit = fit_twist(pos_n, L, u, np.where(mask, w, 0.0), nh_w)
     over = np.linalg.norm(fit.residual, axis=2) > tol(u, mask)
     return np.any(over, axis=1) & redundant(pos_n, mask, False), fit
+
+
+def inconsistent_rows(pos_n, L, u, w, mask, abs_mm, rel) -> np.ndarray:
+    """``inconsistent`` (without the nonholonomic equation) for rows that each carry their own
+    tolerance: ``abs_mm`` (F, N) and ``rel`` (F,), as ``Tolerance`` gives them per window."""
+    fit = fit_twist(pos_n, L, u, np.where(mask, w, 0.0), np.zeros(u.shape[0]))
+    over = np.linalg.norm(fit.residual, axis=2) > tolerance_mm(u, mask, abs_mm, rel)
+    return np.any(over, axis=1) & redundant(pos_n, mask, False)
 
 
 def fde(pos_n, L, u, w, usable, nh_w, tol: "Tolerance", max_excl: int, robust_ok: bool):

@@ -108,7 +108,11 @@ class BagWriter:
         self.flush()
 
     def write(self, role: str, stamp_ns: int, message) -> None:
-        self._writer.write(self._connections[role], int(stamp_ns), message.serialize())
+        self.write_cdr(role, stamp_ns, message.serialize())
+
+    def write_cdr(self, role: str, stamp_ns: int, data: bytes) -> None:
+        """A message already serialised to CDR (``ros2.cdr``, or a struct's ``serialize``)."""
+        self._writer.write(self._connections[role], int(stamp_ns), data)
         self._dirty = True
         if time.monotonic() - self._last_flush >= self.flush_s:
             self.flush()

@@ -43,9 +43,13 @@ class SensorDiagnostic:
 
 
 def covariance36(cov3: np.ndarray) -> list[float]:
-    out = np.zeros((6, 6))
-    for i in (2, 3, 4):
-        out[i, i] = UNMEASURED_VARIANCE
-    idx = np.array(_PLANAR_INDEX)
-    out[np.ix_(idx, idx)] = cov3
-    return [float(v) for v in out.ravel()]
+    """ROS's row-major 6x6 covariance from a planar (x, y, yaw) 3x3 one; the unmeasured
+    z, roll and pitch get ``UNMEASURED_VARIANCE``."""
+    out = _COV36_BASE.copy()
+    out[_COV36_AT] = np.asarray(cov3, float).ravel()
+    return out.tolist()
+
+
+_COV36_BASE = np.zeros(36)
+_COV36_BASE[[14, 21, 28]] = UNMEASURED_VARIANCE        # (2, 2), (3, 3), (4, 4)
+_COV36_AT = np.array([6 * i + j for i in _PLANAR_INDEX for j in _PLANAR_INDEX])

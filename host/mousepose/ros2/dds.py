@@ -17,7 +17,8 @@ from __future__ import annotations
 import os
 from collections.abc import Mapping, Sequence
 
-from cyclonedds.core import Policy, Qos
+from cyclonedds._clayer import ddspy_write
+from cyclonedds.core import DDSException, Policy, Qos
 from cyclonedds.domain import Domain, DomainParticipant
 from cyclonedds.pub import DataWriter, Publisher
 from cyclonedds.sub import DataReader, Subscriber
@@ -133,6 +134,17 @@ class Ros2Publisher:
 
     def write(self, role: str, message) -> None:
         self._writers[role].write(message)
+
+    def write_cdr(self, role: str, data: bytes) -> None:
+        """Write a message already serialised to CDR (``ros2.cdr``), as ``DataWriter.write``
+        does after its own serialisation: Cyclone DDS's Python binding has no public call for
+        this, so its C-layer write is used, on the writer's handle; the representation must
+        be the type's native XCDR1 (the writers are created that way above)."""
+        w = self._writers[role]
+        if w._use_version_2:
+            raise RuntimeError(f"{role}: the writer uses XCDR2, the packed message is XCDR1")
+        if ddspy_write(w._ref, data.ljust(-(-len(data) // 4) * 4, b"\0")) < 0:
+            raise DDSException(-1, f"writing {role}")
 
     def close(self) -> None:
         self._writers.clear()
