@@ -18,8 +18,8 @@ import numpy as np
 
 from . import se2, selfcal
 from .types import Estimate, EstimatorOptions, Reads, SelfCalMode, SensorState
-from .wls import (Tolerance, fde, finish, inconsistent_rows, max_exclusions, prepare,
-                  unobserved_variance, window_sums, windows)
+from .wls import (Tolerance, fde, finish, inconsistent_rows, last_rows, max_exclusions,
+                  prepare, unobserved_variance, window_sums, windows)
 from .rig import Rig
 
 
@@ -57,7 +57,7 @@ class LiveEstimator:
         self.yaw_rad = 0.0
         self._last_t_us: int | None = None
         self._self_cal = (None if SelfCalMode(self.opts.self_cal) is SelfCalMode.OFF
-                          else selfcal.SelfCal(rig, self.opts))
+                          else selfcal.SelfCal(rig, self.opts, log=False))
 
     def self_cal_estimates(self) -> "selfcal.SelfCalEstimate | None":
         """The current per-sensor scale estimates (None when self-calibration is off)."""
@@ -86,6 +86,7 @@ class LiveEstimator:
             p.u = selfcal.apply(self._self_cal, self.opts.self_cal, p.u, usable, reads.quality,
                                 reads.t_us)
         unresolved = np.zeros(F, bool)
+        fit1 = None         # the fit of the usable sensors, if FDE left them as they were
         opts = self.opts
         if opts.robust and n >= 2:
             robust_ok = n >= 3
@@ -101,7 +102,8 @@ class LiveEstimator:
                 rows = np.flatnonzero(win >= 0)
                 tests.append((W, rows, s[win[rows]], m[win[rows]]))
             # nothing to exclude anywhere (the common case): FDE would change nothing
-            fde_needed = not self._all_consistent(tests, p.u, p.w, usable)
+            consistent, fit1 = self._all_consistent(tests, p.u, p.w, usable)
+            fde_needed = not consistent
             if not fde_needed:
                 tests = []
             for W, rows, s_rows, m_rows in tests:
@@ -117,6 +119,7 @@ class LiveEstimator:
                 usable = state == SensorState.USED
                 unresolved[rows] |= un
             if fde_needed:
+                fit1 = None
                 ex, un = fde(self._pos_n, self._L, p.u, p.w, usable, np.zeros(F), self._tol1,
                               self._max_excl, robust_ok)
                 state[ex & usable] = SensorState.INCONSISTENT
@@ -126,7 +129,8 @@ class LiveEstimator:
             self._hist_usable = M[M.shape[0] - keep:]
         p.state = state
         fin = finish(self.rig, p, unresolved, reads.gap_bridged, reads.unobserved,
-                     unobserved_variance(reads, self.opts, self._last_t_us))
+                     unobserved_variance(reads, self.opts, self._last_t_us),
+                     fit=None if p.use_nh or not F else fit1)
         xy, yaw = se2.integrate(fin.twists, start_xy_mm=self.xy_mm, start_yaw_rad=self.yaw_rad)
         if F:
             self.xy_mm, self.yaw_rad = xy[-1].copy(), float(yaw[-1])
@@ -137,7 +141,8 @@ class LiveEstimator:
     def _all_consistent(self, tests, u, w, usable) -> bool:
         """Whether every row of every window test and of the single-read test passes its
         consistency test: one fit over all their rows at once (the common case, where FDE
-        has nothing to do, costs one fit instead of one per test)."""
+        has nothing to do, costs one fit instead of one per test); and the single-read rows'
+        fit (the final fit too, when nothing is excluded and no nonholonomic row is added)."""
         parts = [(s, np.ones(s.shape[:2]), m, self._tols[W]) for W, _, s, m in tests]
         parts.append((u, w, usable, self._tol1))
         uu = np.concatenate([x[0] for x in parts])
@@ -146,8 +151,8 @@ class LiveEstimator:
         sizes = [x[0].shape[0] for x in parts]
         abs_mm = np.repeat(np.stack([x[3].abs_mm for x in parts]), sizes, axis=0)
         rel = np.repeat([x[3].rel for x in parts], sizes)
-        bad = inconsistent_rows(self._pos_n, self._L, uu, ww, mm, abs_mm, rel)
-        return not bad.any()
+        bad, fit = inconsistent_rows(self._pos_n, self._L, uu, ww, mm, abs_mm, rel)
+        return not bad.any(), last_rows(fit, u.shape[0])
 
     def steps(self, reads: Reads) -> list[LiveStep]:
         """``feed``, one ``LiveStep`` per read."""

@@ -129,9 +129,13 @@ def nearest_median(lam: np.ndarray) -> np.ndarray:
 class SelfCal:
     """The filter, fed per-read body motion from the *nominal* rig and per-read availability."""
 
-    def __init__(self, rig: Rig, options: EstimatorOptions, history: bool = False):
-        """``history``: keep every block's prediction and update for ``smoothed`` (batch)."""
+    def __init__(self, rig: Rig, options: EstimatorOptions, history: bool = False,
+                 log: bool = True):
+        """``history``: keep every block's prediction and update for ``smoothed`` (batch);
+        ``log``: keep every block's estimates for ``report`` (batch; a live filter that runs
+        for days keeps only its state)."""
         self.rig = rig
+        self._log = log
         self._history = ({k: [] for k in ("x_p", "P_p", "path", "x_f", "P_f")}
                          if history else None)
         self.o: SelfCalOptions = options.self_cal_options
@@ -205,6 +209,8 @@ class SelfCal:
     def report(self, applied: bool, smoothed=None) -> SelfCalReport:
         """``smoothed``: (lam, sd) per block from ``smoothed()``, reported instead of the
         causal estimates (batch replay)."""
+        if not self._log:
+            raise RuntimeError("SelfCal(log=False) keeps no per-block log to report")
         n = self.rig.n_sensors
         lam, sd = smoothed if smoothed is not None else (self.log_lam, self.log_sd)
         return SelfCalReport(t_us=np.asarray(self.log_t, np.int64),
@@ -258,10 +264,11 @@ class SelfCal:
             self._history["x_f"].append(self.x.copy())
             self._history["P_f"].append(self.P.copy())
         self._settle(path)
-        self.log_t.append(self.t_us)
-        self.log_lam.append(self.lam.copy())
-        self.log_sd.append(self._sd())
-        self.log_status.append(status)
+        if self._log:
+            self.log_t.append(self.t_us)
+            self.log_lam.append(self.lam.copy())
+            self.log_sd.append(self._sd())
+            self.log_status.append(status)
         self._applied = self.applied()
 
     def smoothed(self) -> tuple[np.ndarray, np.ndarray]:

@@ -108,12 +108,18 @@ def inconsistent(pos_n, L, u, w, mask, nh_w, tol: "Tolerance") -> tuple[np.ndarr
     return np.any(over, axis=1) & redundant(pos_n, mask, False), fit
 
 
-def inconsistent_rows(pos_n, L, u, w, mask, abs_mm, rel) -> np.ndarray:
+def inconsistent_rows(pos_n, L, u, w, mask, abs_mm, rel) -> tuple[np.ndarray, "TwistFit"]:
     """``inconsistent`` (without the nonholonomic equation) for rows that each carry their own
     tolerance: ``abs_mm`` (F, N) and ``rel`` (F,), as ``Tolerance`` gives them per window."""
     fit = fit_twist(pos_n, L, u, np.where(mask, w, 0.0), np.zeros(u.shape[0]))
     over = np.linalg.norm(fit.residual, axis=2) > tolerance_mm(u, mask, abs_mm, rel)
-    return np.any(over, axis=1) & redundant(pos_n, mask, False)
+    return np.any(over, axis=1) & redundant(pos_n, mask, False), fit
+
+
+def last_rows(fit: TwistFit, k: int) -> TwistFit:
+    """The fit of the last ``k`` rows."""
+    return TwistFit(xi=fit.xi[-k:], ginv=fit.ginv[-k:], solvable=fit.solvable[-k:],
+                    residual=fit.residual[-k:])
 
 
 def fde(pos_n, L, u, w, usable, nh_w, tol: "Tolerance", max_excl: int, robust_ok: bool):
@@ -283,13 +289,15 @@ class Final:
 
 
 def finish(rig: Rig, p: Prepared, unresolved: np.ndarray, gap_bridged, unobserved=None,
-           unobserved_var=None) -> Final:
+           unobserved_var=None, fit: TwistFit | None = None) -> Final:
     """The final fit of the usable sensors, covariance and flags; ``unobserved`` reads get
-    their flag and ``unobserved_var`` (F, 3) on the covariance's diagonal."""
+    their flag and ``unobserved_var`` (F, 3) on the covariance's diagonal. ``fit``: that fit,
+    when the caller has it already (same u, weights, usable sensors and nonholonomic weight)."""
     L = rig.size_mm
     usable = p.state == SensorState.USED
     wm = np.where(usable, p.w, 0.0)
-    fit = fit_twist(rig.positions_mm / L, L, p.u, wm, p.nh_w)
+    if fit is None:
+        fit = fit_twist(rig.positions_mm / L, L, p.u, wm, p.nh_w)
     xi = np.where(fit.solvable[:, None], fit.xi, 0.0)
     n_used = usable.sum(axis=1)
     dof = 2 * n_used + (1 if p.use_nh else 0) - 3

@@ -22,6 +22,7 @@ gives the read ``reads_from_batch`` would give it.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from operator import itemgetter
 
 import numpy as np
 
@@ -211,15 +212,8 @@ def reads_from_batch(batch: SampleBatch, session: int | None = None) -> Reads:
                  unobserved=place.reboot[sel])
 
 
-@dataclass
-class _Frame:
-    t_us: int
-    status: list[int]
-    x_counts: list[int]
-    y_counts: list[int]
-    quality: list[int]
-    gap: bool
-    unobserved: bool = False
+# the fields of a SAMPLE's sensor block a read needs, in the order SampleReads keeps them
+_BLOCK = itemgetter("status", "x_counts", "y_counts", "quality")
 
 
 class SampleReads:
@@ -231,12 +225,14 @@ class SampleReads:
         self.n = n_sensors
         self._prev_counts: np.ndarray | None = None   # (N, 2) cumulative of the last frame
         self._quality: np.ndarray | None = None       # (N,) carried quality of the last frame
-        self._frames: list[_Frame] = []
+        # one flat row per frame: t_us, gap, unobserved, then status, x, y, quality per sensor
+        # (one array conversion per batch instead of one per field)
+        self._rows: list[list[int]] = []
 
     def rebase(self, counts_zero: bool) -> None:
         """The device rebooted: its counts restart (from 0 when ``counts_zero``, so the first
         frame's counts are motion since the reboot; else the next frame is a baseline)."""
-        if self._frames:
+        if self._rows:
             raise RuntimeError("SampleReads.rebase with frames pending: take() them first")
         self._prev_counts = np.zeros((self.n, 2), np.int64) if counts_zero else None
 
@@ -245,10 +241,12 @@ class SampleReads:
         """One SAMPLE: ``t_us`` unwrapped device time, ``sensors`` as decoded (S6.1),
         ``lost_before`` frames lost just before it; ``unobserved``: the device did not see all
         of the interval before it (the first SAMPLE of a new boot)."""
-        self._frames.append(_Frame(
-            t_us, [s["status"] for s in sensors], [s["x_counts"] for s in sensors],
-            [s["y_counts"] for s in sensors], [s["quality"] for s in sensors], lost_before > 0,
-            unobserved))
+        if len(sensors) != self.n:
+            raise ValueError(f"a SAMPLE of {len(sensors)} sensors, expected {self.n}")
+        row = [t_us, lost_before > 0, unobserved]
+        for block in map(_BLOCK, sensors):
+            row += block
+        self._rows.append(row)
 
     def take(self) -> Reads:
         """The reads of the frames added since the last call, in order (possibly none)."""
@@ -257,29 +255,25 @@ class SampleReads:
     def take_frames(self) -> tuple[Reads, np.ndarray, np.ndarray]:
         """``take``, plus the raw status bits and quality (F, N) of the frames behind the
         reads (for the health monitor, which reads the flags the estimator does not)."""
-        frames, self._frames = self._frames, []
-        st = np.array([f.status for f in frames], np.int64).reshape(-1, self.n)
-        q = np.array([f.quality for f in frames], np.int64).reshape(-1, self.n)
+        rows, self._rows = self._rows, []
+        a = np.array(rows, np.int64).reshape(len(rows), 3 + 4 * self.n)
+        t, gap, unobserved = a[:, 0], a[:, 1] != 0, a[:, 2] != 0
+        st, x, y, raw_q = a[:, 3::4], a[:, 4::4], a[:, 5::4], a[:, 6::4]
         fresh = (st & ST_QFRESH) != 0
         if self._quality is not None:   # carry across calls: the last frame's value is fresh
-            q = carry_quality(np.vstack([self._quality, q]), np.vstack([np.ones(self.n, bool), fresh]))[1:]
+            q = carry_quality(np.vstack([self._quality, raw_q]),
+                              np.vstack([np.ones(self.n, bool), fresh]))[1:]
         else:
-            q = carry_quality(q, fresh)
-        if len(frames):
+            q = carry_quality(raw_q, fresh)
+        if len(rows):
             self._quality = q[-1].copy()
-        x = np.array([f.x_counts for f in frames], np.int64).reshape(-1, self.n)
-        y = np.array([f.y_counts for f in frames], np.int64).reshape(-1, self.n)
-        t = np.array([f.t_us for f in frames], np.int64)
-        gap = np.array([f.gap for f in frames], bool)
-        unobserved = np.array([f.unobserved for f in frames], bool)
         prev, skip = self._prev_counts, 0
-        if prev is None and len(frames):
+        if prev is None and len(rows):
             prev, skip = np.stack([x[0], y[0]], axis=1), 1     # the baseline
-        if len(frames):
+        if len(rows):
             self._prev_counts = np.stack([x[-1], y[-1]], axis=1)
         if prev is None:   # nothing added
             prev = np.zeros((self.n, 2), np.int64)
-        raw_q = np.array([f.quality for f in frames], np.int64).reshape(-1, self.n)
         return (_reads(t[skip:], st[skip:], x[skip:], y[skip:], q[skip:], gap[skip:], prev,
                        unobserved[skip:]), st[skip:], raw_q[skip:])
 
