@@ -16,7 +16,6 @@ ends it with a footer that tells readers to scan (MCAP's summary-less form), the
 
 from __future__ import annotations
 
-import io
 import os
 import shutil
 import struct
@@ -28,7 +27,7 @@ from pathlib import Path
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.rosbag2.metadata import dump_qos_v8
 from rosbags.typesys import Stores, get_typestore
-from ruamel.yaml import YAML
+import yaml
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 OP_HEADER, OP_FOOTER, OP_CHUNK, OP_DATA_END = 0x01, 0x02, 0x06, 0x0F
@@ -66,11 +65,13 @@ def metadata_yaml(connections, counts: dict[int, int], start_ns: int, end_ns: in
                    "duration": {"nanoseconds": duration}, "message_count": count}],
         "custom_data": None, "ros_distro": "rosbags",
     }
-    yaml = YAML(typ="safe")
-    yaml.default_flow_style = False
-    out = io.StringIO()
-    yaml.dump({"rosbag2_bagfile_information": info}, out)
-    return out.getvalue()
+    return yaml.dump({"rosbag2_bagfile_information": info}, Dumper=_Dumper,
+                     default_flow_style=False, sort_keys=False)
+
+
+# libyaml's emitter where PyYAML has it (every wheel does): rewritten once a second, the
+# pure-Python emitters (ruamel's, PyYAML's own) cost ~8 ms each time, libyaml's ~1 ms
+_Dumper = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
 
 
 def _replace_text(path: Path, text: str) -> None:
