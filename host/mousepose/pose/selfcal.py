@@ -152,6 +152,7 @@ class SelfCal:
         self.used = self.rejected = 0
         self._pi = np.eye(n) - 1.0 / n  # projector onto the observable (zero-mean) part
         self._applied = np.zeros(n)  # applied() after the last block (feed's hot loop)
+        self._null: dict[tuple, np.ndarray] = {}  # _null_basis per set of sensors
         self.t_us = 0
         self.log_t: list[int] = []
         self.log_lam: list[np.ndarray] = []
@@ -308,28 +309,42 @@ class SelfCal:
             return NO_UPDATE
         return self._kalman(*meas, path)
 
+    def _null_basis(self, idx: np.ndarray) -> np.ndarray:
+        """(2m, 2m-3) orthonormal basis of what the rigid-body model of sensors ``idx`` cannot
+        produce (the orthogonal complement of its columns); cached per set of sensors."""
+        key = tuple(idx.tolist())
+        if key not in self._null:
+            pos = self.rig.positions_mm[idx] - self.rig.positions_mm[idx].mean(axis=0)
+            self._null[key] = np.linalg.qr(rigid_matrix(pos), mode="complete")[0][:, 3:]
+        return self._null[key]
+
     def _measurement(self, U, mag, sensors):
-        """The block's residual with the twist eliminated: (z, H, excited sensor indices), or
-        None when fewer than two sensors moved (nothing relative to observe)."""
+        """The block's residual with the twist eliminated: (z, H, excited sensor indices, R),
+        or None when fewer than two sensors moved (nothing relative to observe).
+
+        With ``sd`` each sum's noise, the twist is eliminated by projecting onto a basis of
+        the complement of the rigid-body model's columns. For the whitened model (rows
+        divided by ``sd``) that complement is ``diag(sd) N`` for the unwhitened model's ``N``
+        (fixed per set of sensors), so ``z = N^T U`` with noise covariance
+        ``R = N^T diag(sd^2) N``: a basis that is not orthonormal in the whitened metric,
+        which changes nothing in the Kalman update (an invertible map of the measurement) and
+        saves a QR factorisation per block."""
         idx = np.flatnonzero(sensors)
         sd = self._whitening_sd(U, mag, sensors)
-        pos = self.rig.positions_mm[idx] - self.rig.positions_mm[idx].mean(axis=0)
         m = len(idx)
-        M = rigid_matrix(pos)
-        w = np.repeat(1.0 / sd, 2)
-        Q = np.linalg.qr(M * w[:, None], mode="complete")[0][:, 3:]
-        Uw = (U[idx] / sd[:, None]).reshape(-1)
-        excited = np.linalg.norm(U[idx], axis=1) >= self.o.min_travel_mm
+        N = self._null_basis(idx)
+        Ui = U[idx]
+        excited = np.linalg.norm(Ui, axis=1) >= self.o.min_travel_mm
         if excited.sum() < 2:
             return None
         ex = idx[excited]
         A = np.zeros((2 * m, ex.size))
         for c, j in enumerate(np.flatnonzero(excited)):
-            A[2 * j:2 * j + 2, c] = Uw[2 * j:2 * j + 2]
+            A[2 * j:2 * j + 2, c] = Ui[j]
         A = A @ (np.eye(ex.size) - 1.0 / ex.size)  # zero-mean changes: the common scale is not seen
-        return Q.T @ Uw, Q.T @ A, ex
+        return N.T @ Ui.reshape(-1), N.T @ A, ex, (N.T * np.repeat(sd**2, 2)) @ N
 
-    def _kalman(self, z, H, ex, path) -> int:
+    def _kalman(self, z, H, ex, R, path) -> int:
         """Innovation test, rate-bounded update of the excited sensors, common level re-pinned."""
         n = self.rig.n_sensors
         cols = np.r_[ex, n + ex]  # the excited sensors' scales and rates
@@ -337,7 +352,7 @@ class SelfCal:
         Hf[:, ex] = H
         Pe = self.P[np.ix_(cols, cols)]
         He = Hf[:, cols]
-        Sinv = np.linalg.inv(He @ Pe @ He.T + np.eye(H.shape[0]))
+        Sinv = np.linalg.inv(He @ Pe @ He.T + R)
         if float(z @ Sinv @ z) > chi2_gate(H.shape[0], self.o.gate_sigma):
             self.rejected += 1
             return REJECTED
@@ -354,7 +369,7 @@ class SelfCal:
         K *= np.r_[f, f][:, None]
         self.x += K @ z
         ikh = np.eye(2 * n) - K @ Hf
-        self.P = ikh @ self.P @ ikh.T + K @ K.T
+        self.P = ikh @ self.P @ ikh.T + K @ R @ K.T
         if ex.size >= 3:
             near = ex[nearest_median(self.x[ex])]
             self.x[ex] -= self.x[near].mean()
