@@ -186,3 +186,19 @@ def test_handshake_keeps_the_info_that_arrives_in_the_same_read_as_the_ack():
 
     assert got["frame_hz"] == 500 and got["build_id"] == 7
     assert [e.fields["seq"] for e in link.poll() if e.ok and e.type is MsgType.SAMPLE] == [5]
+
+
+def test_gap_log_says_the_first_gap_then_sums_the_rest_every_ten_seconds():
+    from mousepose.daemon.loop import GapLog
+
+    lines = []
+    g = GapLog(lines.append, every_s=10.0)
+    g.flush(0.5)
+    assert lines == []
+    for t in np.arange(1.0, 25.0, 0.1):     # a gap every 0.1 s of session time
+        g.note(1, float(t))
+        g.flush(float(t))
+    assert "gap bridged at t=1.000 s" in lines[0]
+    # then one summary per 10 s, counting every gap since the line before
+    assert len(lines) == 3 and "100 more in the last 10 s" in lines[1]
+    assert "100 more" in lines[2]

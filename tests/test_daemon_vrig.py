@@ -73,6 +73,10 @@ def test_device_reboot_mid_run_keeps_the_pose_without_a_jump(tmp_path):
 
     assert stats.reboots == 1
     assert any("device rebooted" in line for line in logs)
+    # the boot window is said to be unobserved: once, in the log and in /diagnostics' link entry
+    assert stats.unobserved == 1 and 0 < stats.unobserved_s < 1.0
+    assert sum("unobserved:" in line for line in logs) == 1
+    assert float(d._link_values()["unobserved_s"]) == pytest.approx(stats.unobserved_s, abs=1e-3)
     assert _max_jump_mm(est) < 2.0            # no jump across the reboot
     assert np.all(np.diff(est.t_s) > 0)       # session time stays monotonic
     # only the motion made while the MCU rebooted is lost: x falls short, nothing else moves

@@ -50,6 +50,8 @@ class RunStats:
     crc_errors: int = 0
     other_errors: int = 0
     frames_lost: int = 0
+    unobserved: int = 0           # reads over an interval the device did not observe
+    unobserved_s: float = 0.0     # ... and the time they cover (a reboot's boot window)
     last_health: dict | None = None
     transitions: list = field(default_factory=list)
 
@@ -57,6 +59,30 @@ class RunStats:
         if self.first_host_s is None or self.last_host_s == self.first_host_s:
             return 0.0
         return (self.frames - 1) / (self.last_host_s - self.first_host_s)
+
+
+class GapLog:
+    """The "gap bridged" log line, rate-limited: the first gap is logged at once, later ones
+    are summed and logged at most every ``every_s`` of session time (a noisy line makes
+    hundreds of gaps an hour; each costs nothing, since the cumulative counts bridge it)."""
+
+    def __init__(self, log: Callable[[str], None], every_s: float = 10.0):
+        self.log, self.every_s = log, every_s
+        self._last_s: float | None = None
+        self._pending = 0
+
+    def note(self, gaps: int, t_s: float) -> None:
+        if self._last_s is None:
+            self.log(f"gap bridged at t={t_s:.3f} s: frames lost, their motion kept "
+                     "(cumulative counts), twist over the gap not constant")
+            self._last_s, gaps = t_s, 0
+        self._pending += gaps
+
+    def flush(self, t_s: float) -> None:
+        if self._pending and t_s - self._last_s >= self.every_s:
+            self.log(f"gaps bridged: {self._pending} more in the last {t_s - self._last_s:.0f} s"
+                     " (frames lost, their motion kept)")
+            self._last_s, self._pending = t_s, 0
 
 
 class Daemon:
@@ -95,7 +121,9 @@ class Daemon:
         self._last_step_s = 0.0
         self._last_data_s = time.monotonic()
         self.odom = Odometry()
-        self._diag_seen = (0, 0)
+        self._diag_seen = (0, 0, 0)
+        self._gap_log = GapLog(log)
+        self._prev_read_us: int | None = None   # session time of the last read estimated
 
 
     # -- lifecycle ------------------------------------------------------------------------
@@ -280,9 +308,20 @@ class Daemon:
             self.log(f"health: {tr}")
         for ev in self.estimator.self_cal_events():
             self.log(f"self-calibration: {ev.message()}")
-        for j in np.flatnonzero(est.flags & FrameFlag.GAP_BRIDGED):
-            self.log(f"gap bridged at t={session_us[j] * 1e-6:.3f} s: frames lost, their motion "
-                     "kept (cumulative counts), twist over the gap not constant")
+        gaps = np.flatnonzero(est.flags & FrameFlag.GAP_BRIDGED)
+        if gaps.size:
+            self._gap_log.note(gaps.size, float(session_us[gaps[-1]]) * 1e-6)
+        self._gap_log.flush(float(session_us[-1]) * 1e-6)
+        unob = np.flatnonzero(est.flags & FrameFlag.UNOBSERVED)
+        if unob.size:
+            prev = np.concatenate([[self._prev_read_us if self._prev_read_us is not None
+                                    else session_us[0]], session_us[:-1]])
+            dt_s = float(np.sum(session_us[unob] - prev[unob])) * 1e-6
+            self.stats.unobserved += int(unob.size)
+            self.stats.unobserved_s += dt_s
+            self.log(f"unobserved: {dt_s * 1e3:.0f} ms the device did not see (reboot); the "
+                     "pose is flagged UNOBSERVED there and its covariance grows")
+        self._prev_read_us = int(session_us[-1])
         self.last_step = LiveStep(
             t_us=int(session_us[-1]), xy_mm=est.xy_mm[-1], yaw_rad=float(est.yaw_rad[-1]),
             twist=est.twists[-1], twist_cov=est.twist_cov[-1], sensor_state=est.sensor_state[-1],
@@ -312,8 +351,8 @@ class Daemon:
 
     def _link_values(self) -> dict:
         s = self.stats
-        recent = (s.crc_errors, s.frames_lost) != self._diag_seen
-        self._diag_seen = (s.crc_errors, s.frames_lost)
+        recent = (s.crc_errors, s.frames_lost, s.unobserved) != self._diag_seen
+        self._diag_seen = (s.crc_errors, s.frames_lost, s.unobserved)
         cal = self.estimator.self_cal_estimates()
         scales = {} if cal is None else {
             f"scale_s{i}": f"{v:.5f} +- {sd:.5f}" for i, (v, sd) in
@@ -321,6 +360,7 @@ class Daemon:
         return {"port": self.opts.port, "frame_rate_hz": f"{s.rate_hz():.1f}", **scales,
                 "frames": s.frames, "crc_errors": s.crc_errors, "other_errors": s.other_errors,
                 "frames_lost": s.frames_lost, "gaps_bridged": s.gaps_bridged,
+                "unobserved_s": f"{s.unobserved_s:.3f}",
                 "reconnects": s.reconnects, "reboots": s.reboots, "recent_trouble": recent}
 
     def _clock_values(self) -> dict:

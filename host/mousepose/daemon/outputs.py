@@ -257,7 +257,8 @@ def diagnostics_msg(stamp_ns: int, health: HealthMonitor, info: dict | None, lin
 def diagnostic_entries(health: HealthMonitor, info: dict | None, link: dict,
                        clock: dict) -> list[SensorDiagnostic]:
     """One status per sensor (state and its reason in words), one for the link (rate, CRC
-    errors, frames lost, reconnects, reboots; WARN while the last second lost frames or CRC),
+    errors, frames lost, reconnects, reboots, time unobserved; WARN while the last second lost
+    frames, had CRC errors or an unobserved interval),
     one for the clock mapping (offset, drift, jitter, slew left; WARN while acquiring or more
     than 10 ms off). ``link`` and ``clock`` lose their ``recent_trouble``/``acquiring`` keys."""
     out = []
@@ -276,7 +277,8 @@ def diagnostic_entries(health: HealthMonitor, info: dict | None, link: dict,
     bad = link.pop("recent_trouble", False)
     out.append(SensorDiagnostic(
         name="mousepose: link", level=WARN if bad else OK,
-        message="frames lost or corrupted in the last second" if bad else "streaming",
+        message=("frames lost or corrupted, or an interval unobserved (a reboot), in the last"
+                 " second" if bad else "streaming"),
         hardware_id=str(link.get("port", "")), values=link))
     acquiring = clock.pop("acquiring", False)
     off = abs(float(clock.get("slewing_ms", 0.0))) > 10.0
