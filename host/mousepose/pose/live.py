@@ -18,8 +18,8 @@ import numpy as np
 
 from . import se2, selfcal
 from .types import Estimate, EstimatorOptions, Reads, SelfCalMode, SensorState
-from .wls import (Tolerance, fde, finish, inconsistent_rows, last_rows, max_exclusions,
-                  prepare, unobserved_variance, window_sums, windows)
+from .wls import (Tolerance, cumulative_sums, fde, finish, inconsistent_rows, last_rows,
+                  max_exclusions, prepare, unobserved_variance, window_sums, windows)
 from .rig import Rig
 
 
@@ -94,10 +94,11 @@ class LiveEstimator:
             U = np.concatenate([self._hist_u, p.u])
             M = np.concatenate([self._hist_usable, pre_usable])
             tests = []      # (W, rows, window sums, window usability) of each window test
+            cum = cumulative_sums(U, M) if U.shape[0] >= min(self._windows, default=1) else None
             for W in self._windows:
                 if U.shape[0] < W:
                     continue
-                s, m = window_sums(U, M, W)
+                s, m = window_sums(U, M, W, cum)
                 win = H + np.arange(F) - (W - 1)  # the window ending at each new read
                 rows = np.flatnonzero(win >= 0)
                 tests.append((W, rows, s[win[rows]], m[win[rows]]))

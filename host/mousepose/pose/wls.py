@@ -184,14 +184,21 @@ def fde(pos_n, L, u, w, usable, nh_w, tol: "Tolerance", max_excl: int, robust_ok
     return excluded, unresolved
 
 
-def window_sums(u: np.ndarray, usable: np.ndarray, W: int):
-    """Sums of ``u`` over windows of W reads ending at W-1..F-1, and per-sensor usability."""
-    cu = np.cumsum(np.where(usable[..., None], u, 0.0), axis=0)
-    cu = np.concatenate([np.zeros((1,) + u.shape[1:]), cu], axis=0)
-    cm = np.concatenate([np.zeros((1, usable.shape[1]), int), np.cumsum(usable, axis=0)], axis=0)
+def window_sums(u: np.ndarray, usable: np.ndarray, W: int, cumulative=None):
+    """Sums of ``u`` over windows of W reads ending at W-1..F-1, and per-sensor usability.
+    ``cumulative``: ``cumulative_sums(u, usable)``, when several windows share it."""
+    cu, cm = cumulative_sums(u, usable) if cumulative is None else cumulative
     s = cu[W:] - cu[:-W]
     m = (cm[W:] - cm[:-W]) == W
     return s, m
+
+
+def cumulative_sums(u: np.ndarray, usable: np.ndarray):
+    """Running sums of the usable ``u`` and of the usability, each with a leading zero row."""
+    cu = np.cumsum(np.where(usable[..., None], u, 0.0), axis=0)
+    cu = np.concatenate([np.zeros((1,) + u.shape[1:]), cu], axis=0)
+    cm = np.concatenate([np.zeros((1, usable.shape[1]), int), np.cumsum(usable, axis=0)], axis=0)
+    return cu, cm
 
 
 def validate(rig: Rig, reads: Reads):
