@@ -66,7 +66,7 @@ CASES = {
     "rig_nine_sensors": (["run", "--port", SIM, "--rig", "{d}/nine.toml"], "9 sensors; the firmware"),
     "calibrate_straight_as_spin": (["calibrate", "--rig", "paper3", "--straight", "{d}/run.csv:300",
                                     "--spin", "{d}/run.csv:1", "--out", "{o}/cal.toml"],
-                                   "is given as --spin but the robot hardly turned"),
+                                   "looks like a straight push, given as --spin"),
     # replay
     "replay_plot_bad_format": (["replay", "--rig", "paper3", "--raw-csv", "{d}/run.csv",
                                 "--tum", "{o}/r.tum", "--plot", "{o}/p.txtx"], "cannot write a figure"),

@@ -4,7 +4,7 @@ independence from run lengths, spin directions and the nominal values it starts 
 import math
 
 import numpy as np
-from hypothesis import assume, given, settings
+from hypothesis import assume, example, given, settings
 from hypothesis import strategies as st
 
 from mousepose.pose import Rig
@@ -105,6 +105,16 @@ def test_honest_runs_pass_the_checks_without_warnings(seed, n, lengths, turns):
     np.testing.assert_allclose(cal.rig.scale, true.scale, rtol=1e-9)
 
 
+KIND_MESSAGE = {"straight": "looks like a spin, given as --straight",
+                "spin": "looks like a straight push, given as --spin"}
+
+
+# rigs where a free rigid fit of the net motion called the spin a push backwards (88, 2), took
+# it as a push (926, 3 and 75, 3) or the push as a spin (689, 3): found by HYPOTHESIS_PROFILE=explore
+@example(seed=88, n=2, swap="straight")
+@example(seed=926, n=3, swap="straight")
+@example(seed=75, n=3, swap="straight")
+@example(seed=689, n=3, swap="spin")
 @settings(max_examples=40, deadline=None)
 @given(seed=st.integers(0, 2**31 - 1), n=st.integers(2, 8), swap=st.sampled_from(["straight", "spin"]))
 def test_a_run_given_as_the_other_kind_is_refused(seed, n, swap):
@@ -114,8 +124,28 @@ def test_a_run_given_as_the_other_kind_is_refused(seed, n, swap):
         runs = [Run("straight", 1000.0, spin.dx_counts, spin.dy_counts), straight]
     else:
         runs = [spin, Run("spin", 2 * math.pi, straight.dx_counts, straight.dy_counts)]
-    with pytest.raises(CalibrationError, match=f"is given as --{swap} but"):
+    with pytest.raises(CalibrationError, match=f"^{runs[0 if swap == 'straight' else 1].label or swap} "
+                                               f"{KIND_MESSAGE[swap]}: the counts fit"):
         check_runs(nominal_near(true, seed), runs)
+
+
+@example(seed=1885, n=2)   # two sensors close together on the y axis: a spin moves them along -x
+@example(seed=173, n=2)
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), n=st.integers(2, 8))
+def test_a_spin_given_as_a_straight_is_never_blamed_on_the_direction_alone(seed, n):
+    """Any rig, sensors anywhere: a spin given as --straight is refused as a spin, or, where
+    the sensors sit so that a spin and a push move them alike, whatever is said names that."""
+    true = rig_from(seed, n)
+    straight, spin = runs_for(true, [1000.0], [1.0])
+    runs = [Run("straight", 1000.0, spin.dx_counts, spin.dy_counts), straight]
+    try:
+        said = check_runs(nominal_near(true, seed), runs)[0]
+    except CalibrationError as exc:
+        said = str(exc)
+
+    assert said.startswith("straight looks like a spin, given as --straight") or \
+        "with this rig's sensors the counts fit a push" in said, said
 
 
 @settings(max_examples=40, deadline=None)

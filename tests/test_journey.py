@@ -120,8 +120,8 @@ def test_straight_and_spin_given_the_wrong_way_round_are_refused(journey):
 
     assert rc == 2 and not written
     assert len(err.strip().splitlines()) == 1
-    assert "is given as --straight but the robot turned in it" in err
-    assert re.search(r"and \+2\.0\d turns\): was it a spin\?", err)
+    assert f"{d}/r1 looks like a spin, given as --straight" in err
+    assert re.search(r"the counts fit a spin of \+2\.0\d turns \(\d+ mm rms off\) better than a push", err)
 
 
 def test_a_spin_given_as_a_straight_alone_names_the_spin(journey):
@@ -129,7 +129,7 @@ def test_a_spin_given_as_a_straight_alone_names_the_spin(journey):
     rc, err, written = _calibrate(journey, "--straight", f"{d}/s1:1000", "--spin", f"{d}/s2:2")
 
     assert rc == 2 and not written
-    assert f"{d}/s2 is given as --spin but the robot hardly turned in it" in err
+    assert f"{d}/s2 looks like a straight push, given as --spin" in err
 
 
 def test_a_spin_sign_that_contradicts_the_counts_is_refused(journey):

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .rig import MM_PER_INCH, Rig, counts_to_body_mm, rigid_matrix
+from .rig import MM_PER_INCH, Rig, counts_to_body_mm
 from .se2 import wrap_angle
 
 
@@ -126,26 +126,46 @@ FLIP_POSITION_TOL_MM = 10.0
 
 
 @dataclass(frozen=True)
-class NetMotion:
-    """What the nominal rig makes of a run's total counts: one rigid motion of the body."""
+class RunFit:
+    """What the nominal rig makes of a run's total counts under each kind of run: the best push
+    along body x and the best spin about the base origin, each with how far the sensors' motion
+    is from it (rms over the sensors, mm).
 
-    translation_mm: np.ndarray  # (2,) body x, y
-    rotation_rad: float
-    reach_mm: float  # rms distance of the sensors used from the base origin (>= 1)
+    Two one-parameter models, not one free rigid motion: with sensors close together far from
+    the origin a spin moves them all alike, so a free fit trades rotation for translation and
+    can call a spin a push backwards. Each model predicts the *direction* every sensor moves
+    (along x for a push, across its position for a spin); the one that fits is the kind."""
+
+    push_mm: float
+    push_misfit_mm: float
+    spin_rad: float
+    spin_misfit_mm: float
+
+    def best_misfit_mm(self) -> float:
+        return min(self.push_misfit_mm, self.spin_misfit_mm)
+
+    def kinds_alike(self) -> bool:
+        """Neither kind fits clearly better: the sensors sit where a spin moves them all
+        along x (close together on the y axis), so the counts cannot tell the kinds apart."""
+        return (self.spin_misfit_mm < KIND_DOMINANCE * self.push_misfit_mm and
+                self.push_misfit_mm < KIND_DOMINANCE * self.spin_misfit_mm)
 
 
-def _fit_net(u: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, float, float]:
-    """u_i = t + theta J p_i by least squares: (t, theta, rms residual)."""
-    a = rigid_matrix(p)
-    sol, *_ = np.linalg.lstsq(a, u.reshape(-1), rcond=None)
-    res = a @ sol - u.reshape(-1)
-    return sol[:2], float(sol[2]), float(np.sqrt(np.mean(res**2)))
+def _fit_kinds(u: np.ndarray, p: np.ndarray) -> RunFit:
+    """Least squares ``u_i = (s, 0)`` and ``u_i = theta J p_i`` over the sensors given."""
+    s = float(np.mean(u[:, 0]))
+    push_res = u - np.array([s, 0.0])
+    jp = np.column_stack([-p[:, 1], p[:, 0]])
+    theta = float(np.sum(u * jp) / max(float(np.sum(jp**2)), 1e-9))
+    spin_res = u - theta * jp
+    rms = lambda e: float(np.sqrt(np.mean(np.sum(e**2, axis=1))))  # noqa: E731
+    return RunFit(push_mm=s, push_misfit_mm=rms(push_res), spin_rad=theta, spin_misfit_mm=rms(spin_res))
 
 
-def net_motion(nominal: Rig, run: Run) -> NetMotion | None:
-    """The body motion over ``run`` as the nominal rig sees it; None with fewer than two
-    usable sensors. With three or more, the best fit that leaves one sensor out is taken
-    when it fits better, so one sensor with a wrong nominal mount does not decide the kind."""
+def fit_run(nominal: Rig, run: Run) -> RunFit | None:
+    """A run's total counts as a push and as a spin, by the nominal rig; None with fewer than
+    two usable sensors. With three or more, the best fit that leaves one sensor out is taken
+    when it fits much better, so one sensor with a wrong nominal mount does not decide the kind."""
     ok = np.ones(np.shape(run.dx_counts), bool) if run.ok is None else np.asarray(run.ok, bool)
     use = np.flatnonzero(ok.all(axis=0))
     if len(use) < 2:
@@ -154,15 +174,21 @@ def net_motion(nominal: Rig, run: Run) -> NetMotion | None:
     dy = np.asarray(run.dy_counts, float).sum(axis=0)
     u = counts_to_body_mm(nominal, dx[None], dy[None])[0]
     p = nominal.positions_mm
-    subsets = [use] + ([np.delete(use, k) for k in range(len(use))] if len(use) >= 3 else [])
-    best = None
-    for sub in subsets:
-        t, th, res = _fit_net(u[sub], p[sub])
-        if best is None or res < 0.5 * best[2]:
-            best = (t, th, res, sub)
-    t, th, _, sub = best
-    reach = float(max(1.0, np.sqrt(np.mean(np.sum(p[sub] ** 2, axis=1)))))
-    return NetMotion(translation_mm=t, rotation_rad=th, reach_mm=reach)
+    best = _fit_kinds(u[use], p[use])
+    if len(use) >= 3:
+        for k in range(len(use)):
+            sub = np.delete(use, k)
+            f = _fit_kinds(u[sub], p[sub])
+            if f.best_misfit_mm() < 0.5 * best.best_misfit_mm():
+                best = f
+    return best
+
+
+def _alike_note(m: RunFit) -> str:
+    if not m.kinds_alike():
+        return ""
+    return (f"; or is it the other kind? with this rig's sensors the counts fit a push "
+            f"({m.push_misfit_mm:.0f} mm rms off) and a spin ({m.spin_misfit_mm:.0f} mm) alike")
 
 
 def _turns(rad: float) -> str:
@@ -174,39 +200,37 @@ def check_runs(nominal: Rig, runs: list[Run]) -> list[str]:
     ``CalibrationError`` on a contradiction, returns warnings (amounts off, no redundancy)."""
     warnings: list[str] = []
     for r in runs:
-        m = net_motion(nominal, r)
+        m = fit_run(nominal, r)
         if m is None:
             continue
         name = r.label or r.kind
-        move = float(np.hypot(*m.translation_mm))
-        turn = abs(m.rotation_rad) * m.reach_mm
-        said = (f"{m.translation_mm[0]:.0f} mm forward, {m.translation_mm[1]:.0f} mm left "
-                f"and {_turns(m.rotation_rad)}")
+        as_push = f"a push of {m.push_mm:.0f} mm along x ({m.push_misfit_mm:.0f} mm rms off)"
+        as_spin = f"a spin of {_turns(m.spin_rad)} ({m.spin_misfit_mm:.0f} mm rms off)"
         if r.kind == "straight":
-            if turn > KIND_DOMINANCE * move:
+            if KIND_DOMINANCE * m.spin_misfit_mm < m.push_misfit_mm:
                 raise CalibrationError(
-                    f"{name} is given as --straight but the robot turned in it (the counts say "
-                    f"{said}): was it a spin? give it as --spin {name}:TURNS")
-            if m.translation_mm[0] * r.amount < 0:
+                    f"{name} looks like a spin, given as --straight: the counts fit {as_spin} "
+                    f"better than {as_push}: give it as --spin {name}:TURNS")
+            if m.push_mm * r.amount < 0:
                 raise CalibrationError(
                     f"{name}: the counts say the robot went {'backwards' if r.amount > 0 else 'forwards'} "
-                    f"({said}) but LENGTH_MM is {r.amount:g}: give {-r.amount:g}, or check the "
-                    "rig's angle_deg values (180 deg off?)")
-            ratio = abs(m.translation_mm[0]) / abs(r.amount)
+                    f"({as_push}) but LENGTH_MM is {r.amount:g}: give {-r.amount:g}, or check the "
+                    "rig's angle_deg values (180 deg off?)" + _alike_note(m))
+            ratio, said = abs(m.push_mm) / abs(r.amount), as_push
         else:
-            if move > KIND_DOMINANCE * turn:
+            if KIND_DOMINANCE * m.push_misfit_mm < m.spin_misfit_mm:
                 raise CalibrationError(
-                    f"{name} is given as --spin but the robot hardly turned in it (the counts say "
-                    f"{said}): was it a straight push? give it as --straight {name}:LENGTH_MM")
-            if m.rotation_rad * r.amount < 0:
+                    f"{name} looks like a straight push, given as --spin: the counts fit {as_push} "
+                    f"better than {as_spin}: give it as --straight {name}:LENGTH_MM")
+            if m.spin_rad * r.amount < 0:
                 raise CalibrationError(
-                    f"{name}: the counts say the robot turned {_turns(m.rotation_rad)} but TURNS "
+                    f"{name}: the counts say the robot turned {_turns(m.spin_rad)} but TURNS "
                     f"says {_turns(r.amount)} (positive is counter-clockwise seen from above): "
-                    f"give {-r.amount / (2 * math.pi):g}")
-            ratio = abs(m.rotation_rad) / abs(r.amount)
+                    f"give {-r.amount / (2 * math.pi):g}" + _alike_note(m))
+            ratio, said = abs(m.spin_rad) / abs(r.amount), as_spin
         if not 1 / AMOUNT_RATIO_WARN <= ratio <= AMOUNT_RATIO_WARN:
             warnings.append(f"{name}: the nominal rig makes {said} of it, {ratio:.2f}x what you "
-                            "stated: check the stated length/turns")
+                            "stated: check the stated length/turns" + _alike_note(m))
     warnings += _redundancy(nominal, runs)
     return warnings
 
