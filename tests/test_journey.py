@@ -48,6 +48,7 @@ def journey(tmp_path_factory):
     j["doctor"] = cli("doctor", "--port", sim("straight", length_mm=100), "--rig", "paper3", "--yes")
     j["rig_new"] = cli("rig", "new", "--port", sim("pushes"), "--positions", MEASURED,
                        "--out", d / "new.toml", "--yes")
+    assert j["rig_new"][0] == 0, j["rig_new"][2]
     recordings = {"s1": ("straight", dict(length_mm=1000, speed_mm_s=300, seed=1)),
                   "s2": ("straight", dict(length_mm=800, speed_mm_s=300, seed=2)),
                   "r1": ("spin", dict(turns=2, turn_deg_s=240, seed=3)),
@@ -217,3 +218,65 @@ def test_a_text_file_that_is_not_a_raw_csv_names_its_header(journey, tmp_path):
     rc, _, err = cli("replay", "--rig", "paper3", "--raw", bad, "--tum", tmp_path / "o.tum")
 
     assert rc == 2 and "the header must start with t_us" in err and "Traceback" not in err
+
+
+# -- guided: `calibrate --port` asks for each run, records it, checks it as it comes ---------
+
+@pytest.fixture(scope="module")
+def guided(journey):
+    """The user gets the first push wrong (spins instead), is asked again, then does the four
+    runs; the nominal rig is the one `rig new` made in the journey."""
+    d = journey["dir"]
+    port = (f"sim://calibration_runs?rig={journey['true']}&speed=fast&mistakes=1&seed=6"
+            "&speed_mm_s=500&turn_deg_s=360")
+    return cli("calibrate", "--port", port, "--rig", d / "new.toml", "--out", d / "guided.toml",
+               "--yes")
+
+
+def test_guided_calibration_recovers_the_true_rig(guided, journey):
+    rc, out, err = guided
+    assert rc == 0, err
+    cal = load_rig(journey["dir"] / "guided.toml")
+
+    assert np.max(np.abs(cal.scale / TRUE.scale - 1)) < 0.002
+    assert np.max(np.degrees(np.abs(wrap_angle(cal.angles_rad - TRUE.angles_rad)))) < 0.2
+    assert np.max(np.linalg.norm(cal.positions_mm - TRUE.positions_mm, axis=1)) < 1.0
+    assert "warning" not in err
+
+
+def test_guided_calibration_refuses_a_run_against_its_instruction_and_asks_again(guided, journey):
+    _, out, _ = guided
+    runs = journey["dir"] / "guided-runs"
+    lines = [ln for ln in out.splitlines() if ln.startswith("run ")]
+
+    assert lines[0].startswith(f"run 1/4: refused: {runs}/straight1 looks like a spin, asked for as "
+                               "a push: the counts fit a spin of +2.0")
+    assert lines[0].endswith(f"; kept in {runs}/straight1, not used; do it again")
+    assert re.fullmatch(rf"run 1/4: ok, the counts fit a push of 10\d\d mm along x \(recorded in "
+                        rf"{runs}/straight1-try2\)", lines[1])
+    assert [ln.split(",")[0] for ln in lines[2:]] == ["run 2/4: ok", "run 3/4: ok", "run 4/4: ok"]
+    assert "refused: " in (runs / "straight1" / "refused.txt").read_text()
+
+
+def test_guided_calibration_keeps_every_run_as_a_run_folder_that_calibrates_alike(guided, journey, tmp_path):
+    _, out, _ = guided
+    d, runs = journey["dir"], journey["dir"] / "guided-runs"
+    again = out.splitlines()[-1].split("`")[1].replace("RIG.toml", str(tmp_path / "again.toml"))
+    assert again.startswith(f"mousepose calibrate --rig {d / 'new.toml'} --straight {runs}/straight1-try2/:1000 ")
+
+    rc, _, err = cli(*again.split()[1:])
+
+    assert rc == 0, err
+    assert load_rig(tmp_path / "again.toml").positions_mm.tolist() == \
+        load_rig(d / "guided.toml").positions_mm.tolist()
+    assert sorted(p.name for p in runs.iterdir()) == ["spin1", "spin2", "straight1", "straight1-try2", "straight2"]
+
+
+def test_guided_calibration_wants_a_new_record_folder(journey):
+    d = journey["dir"]
+    rc, _, err = cli("calibrate", "--port", "sim://still", "--rig", d / "new.toml",
+                     "--out", d / "x.toml", "--record", d / "s1", "--yes")
+
+    assert rc == 2
+    assert err.strip() == (f"mousepose calibrate: {d / 's1'} exists already: give --record a new "
+                           "folder (the runs are kept there)")

@@ -49,9 +49,11 @@ def _concat(parts: list[Reads]) -> Reads | None:
 SILENT_S = 10.0  # wall seconds without a SAMPLE: the device stopped sending (a loaded host is slower)
 
 
-def watch(link: DeviceLink, n: int, max_s: float, until_push: bool = True) -> Watched:
+def watch(link: DeviceLink, n: int, max_s: float, until_push: bool = True,
+          still_s: float = STILL_S) -> Watched:
     """Read SAMPLEs for up to ``max_s`` of device time: the whole span (``until_push`` False)
-    or until a push has begun and ended; or until no SAMPLE came for ``SILENT_S``."""
+    or until a push has begun and ended (``still_s`` without counts); or until no SAMPLE came
+    for ``SILENT_S``."""
     sr = SampleReads(n)
     parts: list[Reads] = []
     w = Watched(reads=None)
@@ -96,7 +98,7 @@ def watch(link: DeviceLink, n: int, max_s: float, until_push: bool = True) -> Wa
                 t_last_motion = int(r.t_us[np.flatnonzero(moving)[-1]])
             t_now = int(r.t_us[-1])
             if until_push and w.moved and t_last_motion is not None and \
-                    (t_now - t_last_motion) * 1e-6 >= STILL_S:
+                    (t_now - t_last_motion) * 1e-6 >= still_s:
                 w.ended = True
                 break
             if (t_now - t0) * 1e-6 >= max_s:

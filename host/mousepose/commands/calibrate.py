@@ -8,6 +8,7 @@ import sys
 
 import numpy as np
 
+from ..device.link import DEFAULT_BAUD
 from ..errors import UserError
 from ..io.raw import read_recording
 from ..io.rigfile import load_health, load_rig, load_ros2, save_rig
@@ -36,7 +37,10 @@ def add_parser(subparsers) -> None:
         description="Least squares over all runs: pushes of known length along body x "
         "(--straight) and in-place spins of known angle about the base origin (--spin). A RUN is "
         "a run folder (`mousepose run --out DIR`), its capture.bin, or a raw CSV log. Runs that "
-        "contradict their flag, the nominal rig's flip_y or each other are refused: no rig written.",
+        "contradict their flag, the nominal rig's flip_y or each other are refused: no rig written. "
+        "With --port instead of runs: guided, it asks for two pushes and two spins on the device, "
+        "records each in a run folder under --record, checks each as it comes (a run that is not "
+        "what was asked is asked for again) and calibrates from them.",
     )
     p.add_argument("--rig", required=True, metavar="NOMINAL.toml", help="nominal rig (cpi, flips)")
     p.add_argument("--straight", type=_run_arg("straight"), action="append", default=[],
@@ -48,6 +52,17 @@ def add_parser(subparsers) -> None:
                    "directory, its capture.bin, or a raw CSV); writes the relative scales "
                    "self-calibration tracked at its end (the common scale stays the nominal rig's)")
     p.add_argument("--out", required=True, metavar="RIG.toml")
+    g = p.add_argument_group("guided, on the device (--port)")
+    g.add_argument("--port", help="record the runs live: /dev/ttyACM0, or a pySerial URL (sim://...)")
+    g.add_argument("--record", metavar="DIR", help="where the runs are kept, one run folder each "
+                   "(default: RIG-runs beside --out); must not exist yet")
+    g.add_argument("--length-mm", type=float, default=1000.0, metavar="MM",
+                   help="length of each push forward, along a ruler (default 1000)")
+    g.add_argument("--turns", type=float, default=2.0, help="turns of each spin (default 2)")
+    g.add_argument("--baud", type=int, default=DEFAULT_BAUD)
+    g.add_argument("--yes", action="store_true", help="no prompts (scripts, the virtual rig)")
+    g.add_argument("--push-s", type=float, default=60.0, metavar="S",
+                   help="how long (device time) to wait for each run (default 60)")
     p.set_defaults(func=run)
 
 
@@ -79,6 +94,10 @@ def run_from_run(args: argparse.Namespace) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.port:
+        if args.straight or args.spin or args.from_run:
+            raise UserError("give either --port (guided) or recorded runs (--straight/--spin, --from-run), not both")
+        return run_guided(args)
     if args.from_run:
         if args.straight or args.spin:
             raise UserError("give either --from-run or --straight/--spin runs, not both")
@@ -95,6 +114,49 @@ def run(args: argparse.Namespace) -> int:
         runs.append(Run(kind, amount, reads.dx_counts, reads.dy_counts, reads.ok, label=f"{path}"))
     if sys.stderr.isatty():
         sys.stderr.write("\r" + " " * 40 + "\r")
+    header = "Calibrated by `mousepose calibrate` from:\n" + "\n".join(
+        f"  {k} {p}:{v:g}" for k, p, v in todo)
+    return write_calibrated(args, nominal, runs, header)
+
+
+def run_guided(args: argparse.Namespace) -> int:
+    """The runs asked for and recorded live (``bringup.calruns``), then calibrated as run folders are."""
+    from pathlib import Path
+
+    from ..bringup.calruns import asks_for, record_runs
+
+    nominal = load_rig(args.rig)
+    for name, value in (("--length-mm", args.length_mm), ("--turns", args.turns), ("--push-s", args.push_s)):
+        if not (math.isfinite(value) and value > 0):
+            raise UserError(f"{name} {value:g}: must be a positive number")
+    out = Path(args.out)
+    record = Path(args.record) if args.record else out.with_name(out.stem + "-runs")
+    if record.exists():
+        raise UserError(f"{record} exists already: give --record a new folder (the runs are kept there)")
+    interactive = sys.stdin.isatty() and not args.yes
+
+    def say(text: str) -> None:
+        print(text, flush=True)
+
+    def ready(text: str) -> bool:
+        if interactive:
+            input(f">>> {text}; put the robot at its start and press Enter, then go ...")
+        return interactive
+
+    asks = asks_for(args.length_mm, args.turns)
+    recorded = record_runs(args.port, args.baud, nominal, asks, record, say, ready, args.push_s)
+    lines = [f"  {r.ask.kind} {r.folder}/:{r.ask.amount:g}" for r in recorded]
+    header = f"Calibrated by `mousepose calibrate --port {args.port}` from the runs it recorded:\n" + "\n".join(lines)
+    rc = write_calibrated(args, nominal, [r.run for r in recorded], header)
+    again = " ".join(f"--{r.ask.kind} {r.folder}/:{r.ask.amount:g}" for r in recorded)
+    print(f"the runs are kept in {record}; `mousepose calibrate --rig {args.rig} {again} --out RIG.toml` "
+          "calibrates from them again", flush=True)
+    return rc
+
+
+def write_calibrated(args: argparse.Namespace, nominal, runs: list[Run], header: str) -> int:
+    """The one way from checked runs to a rig file, for run folders and guided runs alike:
+    checks, calibration, the table, the rig (with the nominal's [health] and [ros2])."""
     try:
         cal, warnings = calibrate_checked(nominal, runs)
     except CalibrationError as exc:
@@ -114,8 +176,6 @@ def run(args: argparse.Namespace) -> int:
         print(f"{i:6d}  {rig.scale[i]:.5f}  {math.degrees(rig.angles_rad[i]):10.4f}  "
               f"{rig.positions_mm[i, 0]:8.3f}  {rig.positions_mm[i, 1]:8.3f}   "
               f"{np.nanmax(r):8.2f}, {100 * np.nanmax(rr):.3f} %", file=out)
-    header = "Calibrated by `mousepose calibrate` from:\n" + "\n".join(
-        f"  {k} {p}:{v:g}" for k, p, v in args.straight + args.spin)
     # the nominal rig's [health] and [ros2] tables belong to the robot, not to its geometry
     save_rig(rig, args.out, header=header, health=load_health(args.rig),
              ros2=load_ros2(args.rig))

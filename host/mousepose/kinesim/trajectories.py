@@ -169,6 +169,24 @@ def pushes(b: _Builder, length_mm=200.0, speed_mm_s=100.0, turn_deg=0.0, **_):
         (0.0, 1.0, bend), length_mm, speed_mm_s).idle(0.2)
 
 
+def calibration_runs(b: _Builder, length_mm=1000.0, turns=2.0, speed_mm_s=300.0, turn_deg_s=240.0,
+                     pause_s=4.0, mistakes=0, **_):
+    """The four runs guided `mousepose calibrate --port` asks for, each after a pause: two
+    pushes of ``length_mm`` forward, a spin of ``turns`` (CCW) and one back. ``mistakes``
+    spins come first, where the first push is asked for (a user who got it wrong: guided
+    calibration refuses each and asks again). The pause (4 s) outlasts a watch's end (1 s
+    still) plus the most one read of the port can hold (about 1.5 s of SAMPLEs for N = 3)."""
+    w = math.radians(turn_deg_s)
+    b.idle(pause_s)
+    for _ in range(mistakes):
+        b.move(TURN, 2 * math.pi * turns, w).idle(pause_s)
+    for _ in range(2):
+        b.move(FORWARD, length_mm, speed_mm_s).idle(pause_s)
+    for sign in (1, -1):
+        b.move(TURN, sign * 2 * math.pi * turns, w).idle(pause_s)
+    return b
+
+
 class TrajectoryName(str, enum.Enum):
     INVERTED_L = "inverted_l"
     SEMICIRCLE = "semicircle"
@@ -178,6 +196,7 @@ class TrajectoryName(str, enum.Enum):
     STRAIGHT = "straight"
     SPIN = "spin"
     PUSHES = "pushes"
+    CALIBRATION_RUNS = "calibration_runs"
 
 
 _MAKERS = {
@@ -189,6 +208,7 @@ _MAKERS = {
     TrajectoryName.STRAIGHT: straight,
     TrajectoryName.SPIN: spin,
     TrajectoryName.PUSHES: pushes,
+    TrajectoryName.CALIBRATION_RUNS: calibration_runs,
 }
 
 

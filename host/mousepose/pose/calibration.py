@@ -34,6 +34,15 @@ class CalibrationError(ValueError):
     """The runs cannot determine a parameter (missing run kind, a sensor never usable...)."""
 
 
+class RunContradiction(CalibrationError):
+    """A run's counts contradict what it was given as: ``finding`` says what the counts show,
+    ``fix`` what to change on the command line (guided calibration asks for the run again)."""
+
+    def __init__(self, finding: str, fix: str):
+        super().__init__(f"{finding}: {fix}")
+        self.finding, self.fix = finding, fix
+
+
 @dataclass(frozen=True)
 class Run:
     kind: str  # "straight" or "spin"
@@ -198,41 +207,44 @@ def _turns(rad: float) -> str:
 def check_runs(nominal: Rig, runs: list[Run]) -> list[str]:
     """Each run against its stated kind and amount (via the nominal rig); raises
     ``CalibrationError`` on a contradiction, returns warnings (amounts off, no redundancy)."""
-    warnings: list[str] = []
-    for r in runs:
-        m = fit_run(nominal, r)
-        if m is None:
-            continue
-        name = r.label or r.kind
-        as_push = f"a push of {m.push_mm:.0f} mm along x ({m.push_misfit_mm:.0f} mm rms off)"
-        as_spin = f"a spin of {_turns(m.spin_rad)} ({m.spin_misfit_mm:.0f} mm rms off)"
-        if r.kind == "straight":
-            if KIND_DOMINANCE * m.spin_misfit_mm < m.push_misfit_mm:
-                raise CalibrationError(
-                    f"{name} looks like a spin, given as --straight: the counts fit {as_spin} "
-                    f"better than {as_push}: give it as --spin {name}:TURNS")
-            if m.push_mm * r.amount < 0:
-                raise CalibrationError(
-                    f"{name}: the counts say the robot went {'backwards' if r.amount > 0 else 'forwards'} "
-                    f"({as_push}) but LENGTH_MM is {r.amount:g}: give {-r.amount:g}, or check the "
-                    "rig's angle_deg values (180 deg off?)" + _alike_note(m))
-            ratio, said = abs(m.push_mm) / abs(r.amount), as_push
-        else:
-            if KIND_DOMINANCE * m.push_misfit_mm < m.spin_misfit_mm:
-                raise CalibrationError(
-                    f"{name} looks like a straight push, given as --spin: the counts fit {as_push} "
-                    f"better than {as_spin}: give it as --straight {name}:LENGTH_MM")
-            if m.spin_rad * r.amount < 0:
-                raise CalibrationError(
-                    f"{name}: the counts say the robot turned {_turns(m.spin_rad)} but TURNS "
-                    f"says {_turns(r.amount)} (positive is counter-clockwise seen from above): "
-                    f"give {-r.amount / (2 * math.pi):g}" + _alike_note(m))
-            ratio, said = abs(m.spin_rad) / abs(r.amount), as_spin
-        if not 1 / AMOUNT_RATIO_WARN <= ratio <= AMOUNT_RATIO_WARN:
-            warnings.append(f"{name}: the nominal rig makes {said} of it, {ratio:.2f}x what you "
-                            "stated: check the stated length/turns" + _alike_note(m))
-    warnings += _redundancy(nominal, runs)
-    return warnings
+    warnings = [w for r in runs for w in check_run(nominal, r)]
+    return warnings + _redundancy(nominal, runs)
+
+
+def check_run(nominal: Rig, r: Run, given: str | None = None) -> list[str]:
+    """One run against its stated kind and sign (``CalibrationError``), and its amount (a
+    warning: the nominal scale may be off). Guided calibration checks each run as it comes
+    (``given``: how the messages say what the run was meant to be, default the flag)."""
+    given = given or f"given as --{r.kind}"
+    m = fit_run(nominal, r)
+    if m is None:
+        return []
+    name = r.label or r.kind
+    as_push = f"a push of {m.push_mm:.0f} mm along x ({m.push_misfit_mm:.0f} mm rms off)"
+    as_spin = f"a spin of {_turns(m.spin_rad)} ({m.spin_misfit_mm:.0f} mm rms off)"
+    # per kind: misfit, amount found, what the counts say, its name, its flag
+    push = (m.push_misfit_mm, m.push_mm, as_push, "a straight push", f"--straight {name}:LENGTH_MM")
+    spin = (m.spin_misfit_mm, m.spin_rad, as_spin, "a spin", f"--spin {name}:TURNS")
+    (misfit, found, said, _, _), (other_misfit, _, other_said, other, other_flag) = \
+        (push, spin) if r.kind == "straight" else (spin, push)
+    if KIND_DOMINANCE * other_misfit < misfit:
+        raise RunContradiction(f"{name} looks like {other}, {given}: the counts fit {other_said} "
+                               f"better than {said}", f"give it as {other_flag}")
+    if found * r.amount < 0 and r.kind == "straight":
+        raise RunContradiction(
+            f"{name}: the counts say the robot went {'backwards' if r.amount > 0 else 'forwards'} "
+            f"({as_push}) but LENGTH_MM is {r.amount:g}",
+            f"give {-r.amount:g}, or check the rig's angle_deg values (180 deg off?)" + _alike_note(m))
+    if found * r.amount < 0:
+        raise RunContradiction(
+            f"{name}: the counts say the robot turned {_turns(m.spin_rad)} but TURNS says "
+            f"{_turns(r.amount)} (positive is counter-clockwise seen from above)",
+            f"give {-r.amount / (2 * math.pi):g}" + _alike_note(m))
+    ratio = abs(found) / abs(r.amount)
+    if not 1 / AMOUNT_RATIO_WARN <= ratio <= AMOUNT_RATIO_WARN:
+        return [f"{name}: the nominal rig makes {said} of it, {ratio:.2f}x what you "
+                "stated: check the stated length/turns" + _alike_note(m)]
+    return []
 
 
 def _redundancy(nominal: Rig, runs: list[Run]) -> list[str]:

@@ -8,7 +8,8 @@ tty: ``read``/``write``/``in_waiting``/``timeout``/``close``. ``mousepose.device
 package with pySerial (``serial.protocol_handler_packages``).
 
 TRAJECTORY is a kinesim trajectory (inverted_l, semicircle, zigzag, pivot, random, straight,
-spin, pushes: `rig new`'s forward-then-left) or ``still`` (the robot never moves).
+spin, pushes: `rig new`'s forward-then-left, calibration_runs: the four runs guided `calibrate`
+--port asks for) or ``still`` (the robot never moves).
 
 Times are **trajectory seconds** (tau); the trajectory starts at rig time ``lead`` (device
 clock of the first boot, ``mousepose.vrig.motion``), so tau = 0 is device t_us = lead * 1e6.
@@ -43,7 +44,8 @@ Parameters:
   ``duration=SECONDS``: stop the rig at this rig time (then as ``end=close``).
 - trajectory parameters (kinesim's, e.g. ``speed_mm_s=300``, ``radius_mm=150``,
   ``length_mm=500``, ``duration_s=20`` for ``random``, ``legs=6``, ``heading_deg=90`` for a
-  straight push to the left, ``turn_deg=20`` for one that curves).
+  straight push to the left, ``turn_deg=20`` for one that curves, ``mistakes=1`` for
+  ``calibration_runs``: spin where the first push is asked for).
 - ``truth=1``: keep the emulated chips' true counts per tick and the clean stream in memory
   (``port.session.rig.truth()``, ``port.session.clean``): for tests.
 """
@@ -176,8 +178,8 @@ def parse_url(url: str) -> SimOptions:
                 o.duration_s = float(value)
             elif key == "truth":
                 o.truth = value.lower() not in ("0", "false", "no", "off")
-            elif key.endswith(_TRAJECTORY_SUFFIXES) or key in ("legs", "turns"):
-                o.params[key] = int(value) if key == "legs" else float(value)
+            elif key.endswith(_TRAJECTORY_SUFFIXES) or key in ("legs", "turns", "mistakes"):
+                o.params[key] = int(value) if key in ("legs", "mistakes") else float(value)
             else:
                 raise ValueError(f"sim://: unknown parameter {key!r}")
         except ValueError as exc:
