@@ -25,10 +25,10 @@ def line_for(lines, start):
 
 @pytest.fixture(scope="module")
 def faulty_rig():
-    """rect4 with sensor 1 not fitted, sensor 2 a chip with another product ID and sensor 3
-    frozen: the robot is pushed forward 100 mm."""
+    """rect4 with sensor 1 not fitted and sensor 3 frozen: the robot is pushed forward 100 mm
+    once doctor has listened to the bus for the missing sensor (lead: 4 s of standing)."""
     return doctor("--port", "sim://straight?rig=rect4&speed=fast&length_mm=100&missing=1"
-                  "&pid=2:12:34&fault=3:frozen:0-100", "--rig", "rect4", "--yes")
+                  "&fault=3:frozen:0-100&lead=4", "--rig", "rect4", "--yes")
 
 
 def test_a_missing_sensor_is_named_with_its_pin_and_what_to_check(faulty_rig):
@@ -36,16 +36,32 @@ def test_a_missing_sensor_is_named_with_its_pin_and_what_to_check(faulty_rig):
 
     assert rc == 1
     assert line_for(lines, "sensor 1 ") == (
-        "FAIL  sensor 1 (SDIO on D23) does not answer with a PAW3204-family product ID (30 or 31): "
-        "check its wiring, 3.3 V supply and that the mouse's own controller is cut off (other chip "
-        "families: docs/hardware.md)")
+        "FAIL  sensor 1 (SDIO on D23) does not answer: no chip drives its SDIO line (it reads all "
+        "ones): check its wiring, 3.3 V supply and that the mouse's own controller is cut off")
 
 
-def test_a_wrong_product_id_fails_the_sensor(faulty_rig):
-    _, lines = faulty_rig
+def test_a_chip_with_another_product_id_is_told_from_no_chip():
+    """The firmware keeps only a valid PRODUCT_ID1 (INFO says 0 either way); what tells them
+    apart is how often the device resyncs the bus for the line (S6.1.8): a line that answers
+    garbage once per 1.024 s, one that reads all ones once per 2.048 s."""
+    rc, lines = doctor("--port", "sim://still?rig=rect4&speed=fast&pid=2:12:34", "--yes", "--push-s", "0.5")
 
-    assert line_for(lines, "sensor 2 ").startswith("FAIL  sensor 2 (SDIO on D24) does not answer with a "
-                                                   "PAW3204-family product ID")
+    assert rc == 1
+    assert line_for(lines, "sensor 2") == (
+        "FAIL  sensor 2 (SDIO on D24): something answers, but not with a PAW3204-family product ID "
+        "(30 or 31): another chip (PMW3360/ADNS SPI sensors do not work: docs/hardware.md), the "
+        "mouse's own controller still on the lines, or SDIO stuck low (the device does not report "
+        "the ID it read)")
+
+
+def test_with_a_missing_sensor_and_a_wrong_chip_doctor_says_it_cannot_tell_which():
+    rc, lines = doctor("--port", "sim://still?rig=rect4&speed=fast&missing=1&pid=2:12:34", "--yes",
+                       "--push-s", "0.5")
+
+    assert rc == 1
+    for i in (1, 2):
+        assert "at least one of sensors 1, 2 answers something else" in line_for(lines, f"sensor {i} ")
+        assert "the device does not say which" in line_for(lines, f"sensor {i} ")
 
 
 def test_a_frozen_sensor_is_caught_by_the_push(faulty_rig):
@@ -61,7 +77,7 @@ def test_the_healthy_sensors_of_a_faulty_rig_pass_and_the_verdict_is_fail(faulty
 
     assert "ok    sensor 0 (SDIO on D22): product ID 30 70, surface quality 100" in lines
     assert lines[-1] == "doctor: FAIL: fix the lines marked FAIL, then run doctor again"
-    assert sum(ln.startswith("FAIL") for ln in lines) == 3
+    assert sum(ln.startswith("FAIL") for ln in lines) == 2
 
 
 def test_a_mount_180_deg_off_in_the_rig_file_is_named(tmp_path):

@@ -32,6 +32,12 @@ PUSH_MIN_MM = 20.0  # a push shorter than this says nothing about mounts
 MOUNT_TOL_DEG = 20.0  # a sensor's motion within this of the push agrees with its mount
 SCALE_TOL = 0.25  # a sensor seeing this much more or less motion than the others
 FROZEN_FRACTION = 0.1  # ... and this little: frozen
+# A faulted line tells what it reads only through the device's bus resyncs (S6.1.8, shared
+# clock, protocol 1.1): a line answering garbage (neither all ones nor a valid ID) is resynced
+# at least once per 1.024 s, one reading all ones once per 2.048 s. Listening this long shows
+# either; resyncs closer than GARBAGE_GAP_S apart mean garbage.
+LISTEN_S = 2.5
+GARBAGE_GAP_S = 1.5
 
 
 @dataclass(frozen=True)
@@ -72,28 +78,76 @@ def _id_ok(s: dict) -> bool:
     return s["product_id1"] in VALID_ID1
 
 
+class LineRead:
+    """What the faulted sensors' lines read, as far as the device's resyncs tell (S6.1.8)."""
+
+    ALL_ONES = "all ones"   # every faulted line: no chip drives SDIO
+    GARBAGE = "garbage"     # at least one faulted line: driven, but not with a PAW3204 ID
+    UNKNOWN = "unknown"     # no resync seen: sequential wiring, a 1.0 device, or too short a look
+
+
+def line_read(info: dict, listen: Watched | None) -> str:
+    if listen is None or info.get("wiring") != Wiring.SHARED_CLOCK or not listen.skipped_t_us:
+        return LineRead.UNKNOWN
+    gaps = np.diff(listen.skipped_t_us) * 1e-6
+    return LineRead.GARBAGE if np.any(gaps < GARBAGE_GAP_S) else LineRead.ALL_ONES
+
+
+_CHECK = "check its wiring, 3.3 V supply and that the mouse's own controller is cut off"
+
+
+def _not_answering(i: int, faulted: list[int], read: str) -> Finding:
+    """The finding for a sensor that does not answer with a valid ID: as much as the wire
+    tells (the firmware keeps only a valid PRODUCT_ID1: INFO shows 0 for any other answer)."""
+    if read == LineRead.ALL_ONES:
+        return Finding("FAIL", f"{_sensor(i)} does not answer: no chip drives its SDIO line (it reads "
+                               f"all ones): {_CHECK}")
+    if read == LineRead.GARBAGE and len(faulted) == 1:
+        return Finding("FAIL", f"{_sensor(i)}: something answers, but not with a PAW3204-family product "
+                               "ID (30 or 31): another chip (PMW3360/ADNS SPI sensors do not work: "
+                               "docs/hardware.md), the mouse's own controller still on the lines, or SDIO "
+                               "stuck low (the device does not report the ID it read)")
+    if read == LineRead.GARBAGE:
+        others = ", ".join(str(j) for j in faulted)
+        return Finding("FAIL", f"{_sensor(i)} does not answer with a PAW3204-family product ID (30 or 31); "
+                               f"at least one of sensors {others} answers something else (another chip, "
+                               "the mouse's controller, or SDIO stuck low), the others may read nothing: "
+                               f"the device does not say which; {_CHECK}")
+    return Finding("FAIL", f"{_sensor(i)} does not answer with a PAW3204-family product ID (30 or 31): "
+                           f"{_CHECK} (other chip families: docs/hardware.md; the device does not say "
+                           "whether the line reads nothing or another ID)")
+
+
+def not_answering(info: dict, w: Watched) -> list[int]:
+    """Sensors without a valid product ID, or never OK while watched."""
+    out = []
+    for i, s in enumerate(info["sensors"]):
+        never_ok = w.status_or is not None and not (w.status_or[i] & ST_OK)
+        if not _id_ok(s) or never_ok:
+            out.append(i)
+    return out
+
+
 def _standing_findings(info: dict, w: Watched, health0: dict | None,
-                       health1: dict | None) -> tuple[list[Finding], list[int]]:
-    """Per sensor, robot standing: answers, quality, read errors. Returns the findings and
-    the sensors that answer."""
+                       health1: dict | None, listen: Watched | None = None) -> tuple[list[Finding], list[int]]:
+    """Per sensor, robot standing: answers, quality, read errors (``listen``: a longer look
+    at the bus when some sensor does not answer). Returns the findings and the sensors that
+    answer."""
     out, alive = [], []
     r = w.reads
     q_min = EstimatorOptions().quality_min
+    faulted = not_answering(info, w)
+    read = line_read(info, listen)
     for i, s in enumerate(info["sensors"]):
-        faulted = w.status_or is not None and bool(w.status_or[i] & ST_FAULT)
-        never_ok = w.status_or is not None and not (w.status_or[i] & ST_OK)
-        if not _id_ok(s) or never_ok:
-            # the firmware keeps only a valid PRODUCT_ID1: a wrong chip and no chip look alike
-            out.append(Finding("FAIL", f"{_sensor(i)} does not answer with a PAW3204-family product ID "
-                                       "(30 or 31): check its wiring, 3.3 V supply and that the mouse's "
-                                       "own controller is cut off (other chip families: docs/hardware.md)"))
+        if i in faulted:
+            out.append(_not_answering(i, faulted, read))
             continue
         if s["product_id2"] not in VALID_ID2:
             out.append(Finding("warn", f"{_sensor(i)}: PRODUCT_ID2 {s['product_id2']:02x}, not one seen on "
                                        "FCT3065 boards (70 or 00): it tracks, but watch it"))
         alive.append(i)
         extra = []
-        if faulted:
+        if w.status_or is not None and bool(w.status_or[i] & ST_FAULT):
             extra.append("it faulted during the check (loose wire?)")
         if health0 and health1:
             errs = (health1["sensors"][i]["read_errors"] - health0["sensors"][i]["read_errors"]) % (1 << 32)
@@ -235,7 +289,9 @@ def run_doctor(url: str, rig: Rig | None, say: Callable[[Finding], None],
         health0 = _health(link)
         stand = watch(link, n, STAND_S, until_push=False)
         health1 = _health(link)
-        findings, alive = _standing_findings(info, stand, health0, health1)
+        # a sensor that does not answer: listen to the bus resyncs to tell what its line reads
+        listen = watch(link, n, LISTEN_S, until_push=False) if not_answering(info, stand) else None
+        findings, alive = _standing_findings(info, stand, health0, health1, listen)
         report(findings)
         prompt(f"push the robot forward about {push_mm / 10:.0f} cm (straight, along its x axis), then hold it still")
         push = watch(link, n, push_s)

@@ -16,7 +16,7 @@ import numpy as np
 from ..device.link import DeviceLink, LinkLost
 from ..errors import UserError
 from ..pose.types import Reads
-from ..protocol import MsgType, SampleReads
+from ..protocol import ST_SKIPPED, MsgType, SampleReads
 
 START_COUNTS = 40  # about 1 mm at 1000 CPI: a push has begun
 STILL_S = 0.5  # no counts on any sensor for this long after moving: the push is over
@@ -32,6 +32,7 @@ class Watched:
     moved: bool = False  # a push began
     ended: bool = False  # ... and the robot came to rest again
     status_or: np.ndarray | None = None  # (N,) OR of every status byte seen
+    skipped_t_us: list[int] = field(default_factory=list)  # SAMPLEs flagged SKIPPED (a resync, S6.1.8)
     notes: list[str] = field(default_factory=list)
 
 
@@ -84,6 +85,8 @@ def watch(link: DeviceLink, n: int, max_s: float, until_push: bool = True,
                 wraps += 1  # the 32-bit device clock wrapped (S6.1.2)
             t_prev = f["t_us"]
             t = f["t_us"] + (wraps << 32)
+            if np.any(st & ST_SKIPPED):   # a tick that read no sensor: a bus resync (S6.1.8)
+                w.skipped_t_us.append(t)
             t0 = t if t0 is None else t0
             sr.add(t, f["sensors"])
         r = sr.take()
