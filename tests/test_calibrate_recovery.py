@@ -55,7 +55,8 @@ def test_cli_writes_a_rig_that_loads(tmp_path, capsys):
         args += [f"--{k}", f"{p}:{a:g}"]
     assert main(args) == 0
     out = capsys.readouterr().out
-    assert out.splitlines()[0].startswith("sensor") and len(out.splitlines()) == 4
+    lines = out.splitlines()
+    assert lines[0].startswith("sensor") and len(lines) == 1 + 2 * 3 + 1 + 4   # sensors, was, runs
     cal = load_rig(tmp_path / "cal.toml")
     assert np.max(np.abs(cal.scale / true.scale - 1)) < 0.002
     assert np.max(np.linalg.norm(cal.positions_mm - true.positions_mm, axis=1)) < 1.0

@@ -97,7 +97,21 @@ def test_calibration_from_run_folders_recovers_the_true_rig(journey):
     assert np.max(np.degrees(np.abs(wrap_angle(cal.angles_rad - TRUE.angles_rad)))) < 0.2
     assert np.max(np.linalg.norm(cal.positions_mm - TRUE.positions_mm, axis=1)) < 1.0
     assert "warning" not in err   # two runs of each kind: the residuals mean something
-    assert out.splitlines()[0].startswith("sensor") and len(out.splitlines()) == 4
+    assert out.splitlines()[0].startswith("sensor") and len(out.splitlines()) == 1 + 2 * 3 + 1 + 4
+
+
+def test_calibrate_shows_where_each_run_ends_under_the_nominal_and_the_calibrated_rig(journey):
+    _, out, _ = journey["calibrate"]
+    lines = out.splitlines()
+    assert lines[7] == "where each run ends against where it should: nominal rig -> calibrated rig"
+    ends = [re.match(r" +([\d.]+) mm +([-+\d.]+) deg -> +([\d.]+) mm +([-+\d.]+) deg +(\w+)", ln)
+            for ln in lines[8:]]
+
+    assert [m.group(5) for m in ends] == ["straight", "straight", "spin", "spin"]
+    for m in ends:   # the nominal rig (scales 1) ends each run far off; the calibrated one near
+        before_mm, before_deg, after_mm, after_deg = (abs(float(m.group(k))) for k in (1, 2, 3, 4))
+        assert after_mm < 5 and after_deg < 0.5
+        assert after_mm < before_mm / 3 or after_deg < before_deg / 3
 
 
 def test_calibrated_rig_tracks_a_fresh_trajectory_as_well_as_the_true_one(journey):
@@ -195,7 +209,7 @@ def test_capture_run_folder_and_decoded_csv_calibrate_alike(journey, tmp_path):
         rc, out, _ = cli("calibrate", "--rig", d / "new.toml", "--straight", straight,
                          "--spin", f"{d}/r1:2", "--out", tmp_path / "c.toml")
         assert rc == 0
-        results.append(out)
+        results.append(out.replace(straight.rpartition(":")[0], "RUN"))   # the runs table names it
 
     assert results[0] == results[1] == results[2]
     assert table.splitlines()[0] == ("t_us,s0_dx,s0_dy,s0_ok,s1_dx,s1_dy,s1_ok,s2_dx,s2_dy,s2_ok,"
@@ -237,6 +251,7 @@ def test_guided_calibration_recovers_the_true_rig(guided, journey):
     rc, out, err = guided
     assert rc == 0, err
     cal = load_rig(journey["dir"] / "guided.toml")
+    assert "where each run ends against where it should: nominal rig -> calibrated rig" in out
 
     assert np.max(np.abs(cal.scale / TRUE.scale - 1)) < 0.002
     assert np.max(np.degrees(np.abs(wrap_angle(cal.angles_rad - TRUE.angles_rad)))) < 0.2

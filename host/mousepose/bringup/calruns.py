@@ -145,5 +145,6 @@ def _record(link: DeviceLink, nominal: Rig, ask: Ask, folder: Path,
     if not w.ended:
         return f"the robot did not come to rest within {max_s:g} s", None
     reads = read_recording(folder, nominal.n_sensors)
-    run = Run(ask.kind, ask.amount_si, reads.dx_counts, reads.dy_counts, reads.ok, label=str(folder))
+    run = Run(ask.kind, ask.amount_si, reads.dx_counts, reads.dy_counts, reads.ok, label=str(folder),
+              t_us=reads.t_us)
     return _check(nominal, ask, run), run

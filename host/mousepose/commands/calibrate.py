@@ -12,7 +12,7 @@ from ..device.link import DEFAULT_BAUD
 from ..errors import UserError
 from ..io.raw import read_recording
 from ..io.rigfile import load_health, load_rig, load_ros2, save_rig
-from ..pose.calibration import CalibrationError, Run, calibrate_checked
+from ..pose.calibration import CalibrationError, Run, calibrate_checked, end_error
 
 
 def _run_arg(kind: str):
@@ -111,7 +111,8 @@ def run(args: argparse.Namespace) -> int:
             sys.stderr.flush()
         reads = read_recording(path, nominal.n_sensors)
         amount = value if kind == "straight" else 2 * math.pi * value
-        runs.append(Run(kind, amount, reads.dx_counts, reads.dy_counts, reads.ok, label=f"{path}"))
+        runs.append(Run(kind, amount, reads.dx_counts, reads.dy_counts, reads.ok, label=f"{path}",
+                        t_us=reads.t_us))
     if sys.stderr.isatty():
         sys.stderr.write("\r" + " " * 40 + "\r")
     header = "Calibrated by `mousepose calibrate` from:\n" + "\n".join(
@@ -168,15 +169,30 @@ def write_calibrated(args: argparse.Namespace, nominal, runs: list[Run], header:
     if problem:   # e.g. a straight run given as --spin: every sensor "at the centre"
         raise UserError(f"the calibrated rig is unusable, not written: {problem}; check that "
                         "each --straight/--spin run is what it says")
-    out = sys.stdout
-    print("sensor  scale      angle_deg   x_mm      y_mm     max resid (counts, %)", file=out)
-    for i in range(rig.n_sensors):
-        r = cal.residual_counts[:, i]
-        rr = cal.residual_rel[:, i]
-        print(f"{i:6d}  {rig.scale[i]:.5f}  {math.degrees(rig.angles_rad[i]):10.4f}  "
-              f"{rig.positions_mm[i, 0]:8.3f}  {rig.positions_mm[i, 1]:8.3f}   "
-              f"{np.nanmax(r):8.2f}, {100 * np.nanmax(rr):.3f} %", file=out)
+    print_before_after(nominal, cal, runs)
     # the nominal rig's [health] and [ros2] tables belong to the robot, not to its geometry
     save_rig(rig, args.out, header=header, health=load_health(args.rig),
              ros2=load_ros2(args.rig))
     return 0
+
+
+def print_before_after(nominal, cal, runs: list[Run]) -> None:
+    """Each sensor calibrated (and what the nominal rig said), then where each run ends under
+    the nominal and the calibrated rig."""
+    out, rig = sys.stdout, cal.rig
+
+    def row(head: str, r, i: int) -> str:
+        return (f"{head:>6}  {r.scale[i]:.5f}  {math.degrees(r.angles_rad[i]):10.4f}  "
+                f"{r.positions_mm[i, 0]:8.3f}  {r.positions_mm[i, 1]:8.3f}")
+
+    print("sensor  scale      angle_deg   x_mm      y_mm     max resid (counts, %)", file=out)
+    for i in range(rig.n_sensors):
+        r, rr = cal.residual_counts[:, i], cal.residual_rel[:, i]
+        print(row(str(i), rig, i) + f"   {np.nanmax(r):8.2f}, {100 * np.nanmax(rr):.3f} %", file=out)
+        print(row("was", nominal, i), file=out)
+    print("where each run ends against where it should: nominal rig -> calibrated rig", file=out)
+    for run in runs:
+        (mm0, deg0), (mm1, deg1) = end_error(nominal, run), end_error(rig, run)
+        what = f"{run.amount:g} mm" if run.kind == "straight" else f"{run.amount / (2 * math.pi):+g} turns"
+        print(f"  {mm0:7.1f} mm {deg0:+7.2f} deg -> {mm1:5.1f} mm {deg1:+6.2f} deg   "
+              f"{run.kind} {what}  {run.label}", file=out)

@@ -26,8 +26,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .estimator import estimate
 from .rig import MM_PER_INCH, Rig, counts_to_body_mm
 from .se2 import wrap_angle
+from .types import EstimatorOptions, Reads
 
 
 class CalibrationError(ValueError):
@@ -51,6 +53,7 @@ class Run:
     dy_counts: np.ndarray
     ok: np.ndarray | None = None  # (F, N)
     label: str = ""
+    t_us: np.ndarray | None = None  # (F,) device time of each read (for ``end_error``)
 
 
 @dataclass(frozen=True)
@@ -327,3 +330,17 @@ def calibrate_checked(nominal: Rig, runs: list[Run]) -> tuple[Calibration, list[
     cal = calibrate(nominal, runs)
     check_flips(nominal, cal)
     return cal, warnings
+
+
+def end_error(rig: Rig, run: Run) -> tuple[float, float]:
+    """How far from where it should the estimator with ``rig`` ends ``run`` (a push ends its
+    length ahead, a spin where it began turned by its angle): (position mm, yaw deg). The
+    before/after figure of a calibration: the runs under the nominal and the calibrated rig."""
+    f = np.shape(run.dx_counts)[0]
+    t = np.arange(f, dtype=np.int64) * 1000 if run.t_us is None else np.asarray(run.t_us)
+    est = estimate(rig, Reads(t_us=t, dx_counts=np.asarray(run.dx_counts), dy_counts=np.asarray(run.dy_counts),
+                              ok=None if run.ok is None else np.asarray(run.ok)), EstimatorOptions())
+    want_xy = np.array([run.amount, 0.0]) if run.kind == "straight" else np.zeros(2)
+    want_yaw = 0.0 if run.kind == "straight" else run.amount
+    xy, yaw = est.xy_mm[-1], float(est.yaw_rad[-1])
+    return float(np.hypot(*(xy - want_xy))), math.degrees(yaw - want_yaw)
