@@ -164,8 +164,11 @@ def spin(b: _Builder, turns=1.0, turn_deg_s=90.0, **_):
 def pushes(b: _Builder, length_mm=200.0, speed_mm_s=100.0, turn_deg=0.0, **_):
     """The two guided pushes of `mousepose rig new`: forward, a pause, then to the left;
     ``turn_deg`` bends both by that much (pushes a careless hand makes)."""
+    # the pause outlasts a watch's end (0.5 s still) plus the most one read of the port holds
+    # (about 1.5 s of SAMPLEs for N = 3): a host lagging behind the fast virtual rig must not
+    # find the second push in the read that ended the first (at 1.5 s it could)
     bend = math.radians(turn_deg) / length_mm if length_mm else 0.0
-    return b.idle(0.2).move((1.0, 0.0, bend), length_mm, speed_mm_s).idle(1.5).move(
+    return b.idle(0.2).move((1.0, 0.0, bend), length_mm, speed_mm_s).idle(3.0).move(
         (0.0, 1.0, bend), length_mm, speed_mm_s).idle(0.2)
 
 
