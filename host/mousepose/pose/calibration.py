@@ -128,7 +128,7 @@ def calibrate(nominal: Rig, runs: list[Run]) -> Calibration:
                        labels=tuple(r.label or r.kind for r in runs))
 
 
-# A run is of the kind its flag says when that kind of motion dominates by this factor.
+# A run is of the other kind than its flag says when that kind's model fits it this much better.
 KIND_DOMINANCE = 2.0
 # A stated length or angle this far from what the nominal rig makes of the counts is flagged.
 AMOUNT_RATIO_WARN = 1.25
