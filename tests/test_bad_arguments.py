@@ -67,6 +67,12 @@ CASES = {
     "calibrate_straight_as_spin": (["calibrate", "--rig", "paper3", "--straight", "{d}/run.csv:300",
                                     "--spin", "{d}/run.csv:1", "--out", "{o}/cal.toml"],
                                    "looks like a straight push, given as --spin"),
+    "calibrate_port_and_runs": (["calibrate", "--rig", "paper3", "--port", SIM, "--straight",
+                                 "{d}/run.csv:300", "--out", "{o}/cal.toml"], "give either --port (guided)"),
+    "calibrate_guided_length_zero": (["calibrate", "--rig", "paper3", "--port", SIM, "--length-mm", "0",
+                                      "--out", "{o}/cal.toml"], "--length-mm 0: must be a positive number"),
+    "calibrate_guided_wrong_n": (["calibrate", "--rig", "rect4", "--port", SIM, "--yes",
+                                  "--out", "{o}/cal.toml"], "the rig file has 4 sensors, the device reads 3"),
     # replay
     "replay_plot_bad_format": (["replay", "--rig", "paper3", "--raw-csv", "{d}/run.csv",
                                 "--tum", "{o}/r.tum", "--plot", "{o}/p.txtx"], "cannot write a figure"),

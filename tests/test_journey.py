@@ -295,3 +295,17 @@ def test_guided_calibration_wants_a_new_record_folder(journey):
     assert rc == 2
     assert err.strip() == (f"mousepose calibrate: {d / 's1'} exists already: give --record a new "
                            "folder (the runs are kept there)")
+
+
+def test_guided_calibration_gives_up_after_three_refused_tries_and_keeps_them(journey, tmp_path):
+    port = (f"sim://calibration_runs?rig={journey['true']}&speed=fast&mistakes=3&turns=1"
+            "&turn_deg_s=360")
+    rc, out, err = cli("calibrate", "--port", port, "--rig", journey["dir"] / "new.toml", "--turns", "1",
+                       "--out", tmp_path / "cal.toml", "--yes")
+
+    assert rc == 2 and not (tmp_path / "cal.toml").exists()
+    assert [ln.split(":")[0] for ln in out.splitlines()] == ["run 1/4"] * 3
+    assert err.startswith("mousepose calibrate: run 1/4 refused 3 times, no rig written: ")
+    assert err.rstrip().endswith(f"(the recordings are in {tmp_path / 'cal-runs'})")
+    assert sorted(p.name for p in (tmp_path / "cal-runs").iterdir()) == ["straight1", "straight1-try2",
+                                                                         "straight1-try3"]

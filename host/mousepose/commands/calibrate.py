@@ -141,7 +141,10 @@ def run_guided(args: argparse.Namespace) -> int:
 
     def ready(text: str) -> bool:
         if interactive:
-            input(f">>> {text}; put the robot at its start and press Enter, then go ...")
+            try:
+                input(f">>> {text}; put the robot at its start and press Enter, then go ...")
+            except EOFError:
+                raise UserError(f"stopped, no rig written (the runs so far are in {record})") from None
         return interactive
 
     asks = asks_for(args.length_mm, args.turns)
