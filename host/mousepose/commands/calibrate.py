@@ -5,9 +5,11 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from pathlib import Path
 
 import numpy as np
 
+from ..bringup.calruns import asks_for, record_runs
 from ..device.link import DEFAULT_BAUD
 from ..errors import UserError
 from ..io.raw import read_recording
@@ -122,10 +124,6 @@ def run(args: argparse.Namespace) -> int:
 
 def run_guided(args: argparse.Namespace) -> int:
     """The runs asked for and recorded live (``bringup.calruns``), then calibrated as run folders are."""
-    from pathlib import Path
-
-    from ..bringup.calruns import asks_for, record_runs
-
     nominal = load_rig(args.rig)
     for name, value in (("--length-mm", args.length_mm), ("--turns", args.turns), ("--push-s", args.push_s)):
         if not (math.isfinite(value) and value > 0):
@@ -151,8 +149,11 @@ def run_guided(args: argparse.Namespace) -> int:
     recorded = record_runs(args.port, args.baud, nominal, asks, record, say, ready, args.push_s)
     lines = [f"  {r.ask.kind} {r.folder}/:{r.ask.amount:g}" for r in recorded]
     header = f"Calibrated by `mousepose calibrate --port {args.port}` from the runs it recorded:\n" + "\n".join(lines)
-    rc = write_calibrated(args, nominal, [r.run for r in recorded], header)
     again = " ".join(f"--{r.ask.kind} {r.folder}/:{r.ask.amount:g}" for r in recorded)
+    try:
+        rc = write_calibrated(args, nominal, [r.run for r in recorded], header)
+    except UserError as exc:
+        raise UserError(f"{exc} (the runs are kept in {record})") from None
     print(f"the runs are kept in {record}; `mousepose calibrate --rig {args.rig} {again} --out RIG.toml` "
           "calibrates from them again", flush=True)
     return rc
