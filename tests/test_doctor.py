@@ -6,6 +6,8 @@ import io
 
 import pytest
 
+from mousepose.bringup.doctor import line_read
+from mousepose.bringup.watch import Watched
 from mousepose.cli import main
 from mousepose.io.rigfile import load_rig, save_rig
 
@@ -114,3 +116,16 @@ def test_a_port_or_device_that_is_not_there_is_one_finding(port, finding):
 
     assert rc == 1
     assert any(ln.startswith(finding) for ln in lines), lines
+
+
+@pytest.mark.parametrize("wiring, skipped_s, read", [
+    (0, [0.3, 1.326, 2.352], "garbage"),     # resynced once per 1.024 s: the line answers garbage
+    (0, [0.2, 2.249], "all ones"),          # once per 2.048 s: nobody drives the line
+    (0, [1.1], "all ones"),                 # one resync in 2.5 s: a garbage line would have had two
+    (0, [], "unknown"),                     # none: a 1.0 device (SKIPPED sent as 0)
+    (1, [0.3, 1.326, 2.352], "unknown"),    # sequential wiring: S6.1.8's resyncs are the shared bus's
+])
+def test_what_a_faulted_line_reads_comes_from_the_resync_period(wiring, skipped_s, read):
+    listened = Watched(reads=None, skipped_t_us=[int(t * 1e6) for t in skipped_s])
+
+    assert line_read({"wiring": wiring}, listened) == read
