@@ -89,8 +89,8 @@ def record_runs(url: str, baud: int, nominal: Rig, asks: list[Ask], out_dir: Pat
                 max_s: float, attempts: int = 3) -> list[Recorded]:
     """Each ask in turn: ``ready(text)`` tells the user what to do (True: it waited for them,
     what came meanwhile is dropped); the run is watched for up to ``max_s`` of device time,
-    recorded, read back and checked;
-    ``say`` gets one line per outcome. A run refused ``attempts`` times is one UserError."""
+    recorded, read back and checked; ``say`` gets one line per outcome. A run refused
+    ``attempts`` times is one UserError."""
     port = open_port(url, baud)
     try:
         link = DeviceLink(port)
@@ -130,7 +130,7 @@ def record_runs(url: str, baud: int, nominal: Rig, asks: list[Ask], out_dir: Pat
 
 def _record(link: DeviceLink, nominal: Rig, ask: Ask, folder: Path,
             max_s: float) -> tuple[str | None, Run | None]:
-    """One run: (why it is refused, None) or (None, the run)."""
+    """One run recorded in ``folder``: (why it is refused or None, the run if it was read)."""
     writer = CaptureWriter(folder / RUN_CAPTURE)
     link.on_bytes = writer.write
     try:
