@@ -48,6 +48,7 @@ def journey(tmp_path_factory):
     j["doctor"] = cli("doctor", "--port", sim("straight", length_mm=100), "--rig", "paper3", "--yes")
     j["rig_new"] = cli("rig", "new", "--port", sim("pushes"), "--positions", MEASURED,
                        "--out", d / "new.toml", "--yes")
+    assert j["rig_new"][0] == 0, j["rig_new"][2]
     recordings = {"s1": ("straight", dict(length_mm=1000, speed_mm_s=300, seed=1)),
                   "s2": ("straight", dict(length_mm=800, speed_mm_s=300, seed=2)),
                   "r1": ("spin", dict(turns=2, turn_deg_s=240, seed=3)),
@@ -96,7 +97,21 @@ def test_calibration_from_run_folders_recovers_the_true_rig(journey):
     assert np.max(np.degrees(np.abs(wrap_angle(cal.angles_rad - TRUE.angles_rad)))) < 0.2
     assert np.max(np.linalg.norm(cal.positions_mm - TRUE.positions_mm, axis=1)) < 1.0
     assert "warning" not in err   # two runs of each kind: the residuals mean something
-    assert out.splitlines()[0].startswith("sensor") and len(out.splitlines()) == 4
+    assert out.splitlines()[0].startswith("sensor") and len(out.splitlines()) == 1 + 2 * 3 + 1 + 4
+
+
+def test_calibrate_shows_where_each_run_ends_under_the_nominal_and_the_calibrated_rig(journey):
+    _, out, _ = journey["calibrate"]
+    lines = out.splitlines()
+    assert lines[7] == "where each run ends against where it should: nominal rig -> calibrated rig"
+    ends = [re.match(r" +([\d.]+) mm +([-+\d.]+) deg -> +([\d.]+) mm +([-+\d.]+) deg +(\w+)", ln)
+            for ln in lines[8:]]
+
+    assert [m.group(5) for m in ends] == ["straight", "straight", "spin", "spin"]
+    for m in ends:   # the nominal rig (scales 1) ends each run far off; the calibrated one near
+        before_mm, before_deg, after_mm, after_deg = (abs(float(m.group(k))) for k in (1, 2, 3, 4))
+        assert after_mm < 5 and after_deg < 0.5
+        assert after_mm < before_mm / 3 or after_deg < before_deg / 3
 
 
 def test_calibrated_rig_tracks_a_fresh_trajectory_as_well_as_the_true_one(journey):
@@ -120,8 +135,8 @@ def test_straight_and_spin_given_the_wrong_way_round_are_refused(journey):
 
     assert rc == 2 and not written
     assert len(err.strip().splitlines()) == 1
-    assert "is given as --straight but the robot turned in it" in err
-    assert re.search(r"and \+2\.0\d turns\): was it a spin\?", err)
+    assert f"{d}/r1 looks like a spin, given as --straight" in err
+    assert re.search(r"the counts fit a spin of \+2\.0\d turns \(\d+ mm rms off\) better than a push", err)
 
 
 def test_a_spin_given_as_a_straight_alone_names_the_spin(journey):
@@ -129,7 +144,7 @@ def test_a_spin_given_as_a_straight_alone_names_the_spin(journey):
     rc, err, written = _calibrate(journey, "--straight", f"{d}/s1:1000", "--spin", f"{d}/s2:2")
 
     assert rc == 2 and not written
-    assert f"{d}/s2 is given as --spin but the robot hardly turned in it" in err
+    assert f"{d}/s2 looks like a straight push, given as --spin" in err
 
 
 def test_a_spin_sign_that_contradicts_the_counts_is_refused(journey):
@@ -194,7 +209,7 @@ def test_capture_run_folder_and_decoded_csv_calibrate_alike(journey, tmp_path):
         rc, out, _ = cli("calibrate", "--rig", d / "new.toml", "--straight", straight,
                          "--spin", f"{d}/r1:2", "--out", tmp_path / "c.toml")
         assert rc == 0
-        results.append(out)
+        results.append(out.replace(straight.rpartition(":")[0], "RUN"))   # the runs table names it
 
     assert results[0] == results[1] == results[2]
     assert table.splitlines()[0] == ("t_us,s0_dx,s0_dy,s0_ok,s1_dx,s1_dy,s1_ok,s2_dx,s2_dy,s2_ok,"
@@ -217,3 +232,80 @@ def test_a_text_file_that_is_not_a_raw_csv_names_its_header(journey, tmp_path):
     rc, _, err = cli("replay", "--rig", "paper3", "--raw", bad, "--tum", tmp_path / "o.tum")
 
     assert rc == 2 and "the header must start with t_us" in err and "Traceback" not in err
+
+
+# -- guided: `calibrate --port` asks for each run, records it, checks it as it comes ---------
+
+@pytest.fixture(scope="module")
+def guided(journey):
+    """The user gets the first push wrong (spins instead), is asked again, then does the four
+    runs; the nominal rig is the one `rig new` made in the journey."""
+    d = journey["dir"]
+    port = (f"sim://calibration_runs?rig={journey['true']}&speed=fast&mistakes=1&seed=6"
+            "&speed_mm_s=500&turn_deg_s=360")
+    return cli("calibrate", "--port", port, "--rig", d / "new.toml", "--out", d / "guided.toml",
+               "--yes")
+
+
+def test_guided_calibration_recovers_the_true_rig(guided, journey):
+    rc, out, err = guided
+    assert rc == 0, err
+    cal = load_rig(journey["dir"] / "guided.toml")
+    assert "where each run ends against where it should: nominal rig -> calibrated rig" in out
+
+    assert np.max(np.abs(cal.scale / TRUE.scale - 1)) < 0.002
+    assert np.max(np.degrees(np.abs(wrap_angle(cal.angles_rad - TRUE.angles_rad)))) < 0.2
+    assert np.max(np.linalg.norm(cal.positions_mm - TRUE.positions_mm, axis=1)) < 1.0
+    assert "warning" not in err
+
+
+def test_guided_calibration_refuses_a_run_against_its_instruction_and_asks_again(guided, journey):
+    _, out, _ = guided
+    runs = journey["dir"] / "guided-runs"
+    lines = [ln for ln in out.splitlines() if ln.startswith("run ")]
+
+    assert lines[0].startswith(f"run 1/4: refused: {runs}/straight1 looks like a spin, asked for as "
+                               "a push: the counts fit a spin of +2.0")
+    assert lines[0].endswith(f"; kept in {runs}/straight1, not used; do it again")
+    assert re.fullmatch(rf"run 1/4: ok, the counts fit a push of 10\d\d mm along x \(recorded in "
+                        rf"{runs}/straight1-try2\)", lines[1])
+    assert [ln.split(",")[0] for ln in lines[2:]] == ["run 2/4: ok", "run 3/4: ok", "run 4/4: ok"]
+    assert "refused: " in (runs / "straight1" / "refused.txt").read_text()
+
+
+def test_guided_calibration_keeps_every_run_as_a_run_folder_that_calibrates_alike(guided, journey, tmp_path):
+    _, out, _ = guided
+    d, runs = journey["dir"], journey["dir"] / "guided-runs"
+    again = out.splitlines()[-1].split("`")[1].replace("RIG.toml", str(tmp_path / "again.toml"))
+    assert again.startswith(f"mousepose calibrate --rig {d / 'new.toml'} --straight {runs}/straight1-try2/:1000 ")
+
+    rc, _, err = cli(*again.split()[1:])
+
+    assert rc == 0, err
+    assert load_rig(tmp_path / "again.toml").positions_mm.tolist() == \
+        load_rig(d / "guided.toml").positions_mm.tolist()
+    assert sorted(p.name for p in runs.iterdir()) == ["spin1", "spin2", "straight1", "straight1-try2", "straight2"]
+
+
+def test_guided_calibration_wants_a_new_record_folder(journey):
+    d = journey["dir"]
+    rc, _, err = cli("calibrate", "--port", "sim://still", "--rig", d / "new.toml",
+                     "--out", d / "x.toml", "--record", d / "s1", "--yes")
+
+    assert rc == 2
+    assert err.strip() == (f"mousepose calibrate: {d / 's1'} exists already: give --record a new "
+                           "folder (the runs are kept there)")
+
+
+def test_guided_calibration_gives_up_after_three_refused_tries_and_keeps_them(journey, tmp_path):
+    port = (f"sim://calibration_runs?rig={journey['true']}&speed=fast&mistakes=3&turns=1"
+            "&turn_deg_s=360")
+    rc, out, err = cli("calibrate", "--port", port, "--rig", journey["dir"] / "new.toml", "--turns", "1",
+                       "--out", tmp_path / "cal.toml", "--yes")
+
+    assert rc == 2 and not (tmp_path / "cal.toml").exists()
+    assert [ln.split(":")[0] for ln in out.splitlines()] == ["run 1/4"] * 3
+    assert err.startswith("mousepose calibrate: run 1/4 refused 3 times, no rig written: ")
+    assert err.rstrip().endswith(f"(the recordings are in {tmp_path / 'cal-runs'})")
+    assert sorted(p.name for p in (tmp_path / "cal-runs").iterdir()) == ["straight1", "straight1-try2",
+                                                                         "straight1-try3"]
