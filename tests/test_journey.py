@@ -309,3 +309,19 @@ def test_guided_calibration_gives_up_after_three_refused_tries_and_keeps_them(jo
     assert err.rstrip().endswith(f"(the recordings are in {tmp_path / 'cal-runs'})")
     assert sorted(p.name for p in (tmp_path / "cal-runs").iterdir()) == ["straight1", "straight1-try2",
                                                                          "straight1-try3"]
+
+
+def test_guided_calibration_shows_progress_while_the_robot_moves(journey, tmp_path):
+    """Twice a second of device time during a run: how far the nominal rig says it went."""
+    from mousepose.bringup.calruns import asks_for, record_runs
+
+    nominal = load_rig(journey["dir"] / "new.toml")
+    port = (f"sim://calibration_runs?rig={journey['true']}&speed=fast&seed=6"
+            "&speed_mm_s=500&turn_deg_s=360")
+    said, shown = [], []
+    done = record_runs(port, 1_000_000, nominal, asks_for(1000.0, 2.0)[:1], tmp_path / "runs",
+                       said.append, lambda text: False, 30.0, progress=shown.append)
+    assert len(done) == 1 and "ok" in said[0]
+    assert len(shown) >= 3                       # a 1 m push at 0.5 m/s takes over 2 s
+    mm = [float(line.split(" s: ")[1].split(" mm")[0]) for line in shown]
+    assert mm == sorted(mm) and 900 < mm[-1] <= 1000 * 1.05

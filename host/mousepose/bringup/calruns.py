@@ -22,6 +22,7 @@ from ..errors import UserError
 from ..io.capture import CaptureWriter
 from ..io.raw import RUN_CAPTURE, read_recording
 from ..pose.calibration import CalibrationError, Run, RunContradiction, check_run, fit_run
+from ..pose.estimator import estimate
 from ..pose.rig import Rig
 from .watch import watch
 
@@ -86,11 +87,13 @@ def _check(nominal: Rig, ask: Ask, run: Run) -> str | None:
 
 def record_runs(url: str, baud: int, nominal: Rig, asks: list[Ask], out_dir: Path,
                 say: Callable[[str], None], ready: Callable[[str], bool],
-                max_s: float, attempts: int = 3) -> list[Recorded]:
+                max_s: float, attempts: int = 3,
+                progress: Callable[[str], None] | None = None) -> list[Recorded]:
     """Each ask in turn: ``ready(text)`` tells the user what to do (True: it waited for them,
     what came meanwhile is dropped); the run is watched for up to ``max_s`` of device time,
-    recorded, read back and checked; ``say`` gets one line per outcome. A run refused
-    ``attempts`` times is one UserError."""
+    recorded, read back and checked; ``say`` gets one line per outcome, ``progress`` one
+    about twice a second while the robot moves (how far the nominal rig says it went). A run
+    refused ``attempts`` times is one UserError."""
     port = open_port(url, baud)
     try:
         link = DeviceLink(port)
@@ -108,7 +111,7 @@ def record_runs(url: str, baud: int, nominal: Rig, asks: list[Ask], out_dir: Pat
                 folder = out_dir / (ask.name if attempt == 1 else f"{ask.name}-try{attempt}")
                 if ready(f"{head}: {ask.text}"):
                     port.reset_input_buffer()   # what came while the user got ready is not the run
-                why, run = _record(link, nominal, ask, folder, max_s)
+                why, run = _record(link, nominal, ask, folder, max_s, progress)
                 if why is None:
                     say(f"{head}: ok, {_summary(nominal, run)} (recorded in {folder})")
                     done.append(Recorded(ask, folder, run))
@@ -128,13 +131,23 @@ def record_runs(url: str, baud: int, nominal: Rig, asks: list[Ask], out_dir: Pat
     return done
 
 
-def _record(link: DeviceLink, nominal: Rig, ask: Ask, folder: Path,
-            max_s: float) -> tuple[str | None, Run | None]:
+def _so_far(nominal: Rig, reads) -> str:
+    """Where the nominal rig puts the robot after ``reads``: the progress line of a run."""
+    e = estimate(nominal, reads)
+    x, y = e.xy_mm[-1]
+    t_s = (int(reads.t_us[-1]) - int(reads.t_us[0])) * 1e-6
+    return (f"  ... {t_s:4.1f} s: {math.hypot(x, y):5.0f} mm from the start, "
+            f"{float(e.yaw_rad[-1]) / (2 * math.pi):+.2f} turns (nominal rig)")
+
+
+def _record(link: DeviceLink, nominal: Rig, ask: Ask, folder: Path, max_s: float,
+            progress: Callable[[str], None] | None = None) -> tuple[str | None, Run | None]:
     """One run recorded in ``folder``: (why it is refused or None, the run if it was read)."""
     writer = CaptureWriter(folder / RUN_CAPTURE)
     link.on_bytes = writer.write
+    show = None if progress is None else (lambda reads: progress(_so_far(nominal, reads)))
     try:
-        w = watch(link, nominal.n_sensors, max_s, still_s=STILL_S)
+        w = watch(link, nominal.n_sensors, max_s, still_s=STILL_S, progress=show)
     finally:
         link.on_bytes = None
         writer.close(keep=True)

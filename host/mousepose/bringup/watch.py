@@ -51,14 +51,15 @@ SILENT_S = 10.0  # wall seconds without a SAMPLE: the device stopped sending (a 
 
 
 def watch(link: DeviceLink, n: int, max_s: float, until_push: bool = True,
-          still_s: float = STILL_S) -> Watched:
+          still_s: float = STILL_S, progress=None, progress_s: float = 0.5) -> Watched:
     """Read SAMPLEs for up to ``max_s`` of device time: the whole span (``until_push`` False)
     or until a push has begun and ended (``still_s`` without counts); or until no SAMPLE came
-    for ``SILENT_S``."""
+    for ``SILENT_S``. ``progress(reads so far)`` is called every ``progress_s`` of device time
+    once a push has begun."""
     sr = SampleReads(n)
     parts: list[Reads] = []
     w = Watched(reads=None)
-    t0 = t_last_motion = None
+    t0 = t_last_motion = t_shown = None
     seq_prev = t_prev = None
     wraps = 0
     motion = 0
@@ -100,6 +101,10 @@ def watch(link: DeviceLink, n: int, max_s: float, until_push: bool = True,
             if moving.any():
                 t_last_motion = int(r.t_us[np.flatnonzero(moving)[-1]])
             t_now = int(r.t_us[-1])
+            if progress is not None and w.moved and (t_shown is None or
+                                                     (t_now - t_shown) * 1e-6 >= progress_s):
+                progress(_concat(parts))
+                t_shown = t_now
             if until_push and w.moved and t_last_motion is not None and \
                     (t_now - t_last_motion) * 1e-6 >= still_s:
                 w.ended = True

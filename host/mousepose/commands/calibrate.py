@@ -145,8 +145,17 @@ def run_guided(args: argparse.Namespace) -> int:
                 raise UserError(f"stopped, no rig written (the runs so far are in {record})") from None
         return interactive
 
+    def progress(text: str) -> None:     # on a terminal: one line, rewritten in place
+        print(f"\r{text}\033[K", end="", flush=True)
+
+    def say_line(text: str) -> None:
+        if sys.stdout.isatty():
+            print("\r\033[K", end="")
+        say(text)
+
     asks = asks_for(args.length_mm, args.turns)
-    recorded = record_runs(args.port, args.baud, nominal, asks, record, say, ready, args.push_s)
+    recorded = record_runs(args.port, args.baud, nominal, asks, record, say_line, ready,
+                           args.push_s, progress=progress if sys.stdout.isatty() else None)
     lines = [f"  {r.ask.kind} {r.folder}/:{r.ask.amount:g}" for r in recorded]
     header = f"Calibrated by `mousepose calibrate --port {args.port}` from the runs it recorded:\n" + "\n".join(lines)
     again = " ".join(f"--{r.ask.kind} {r.folder}/:{r.ask.amount:g}" for r in recorded)
