@@ -1,53 +1,136 @@
 """A fault-injecting proxy between a device port and the host, for conformance tests.
 
 Wraps any pySerial-like port. Device -> host frames are decoded and re-encoded with one
-deliberate protocol violation; host -> device bytes can be filtered. Each fault breaks one
-clause of protocol/spec.md, so a test can check the suite fails exactly that clause.
+deliberate protocol violation; host -> device frames can be swallowed and answered by the
+proxy instead of the device. Each fault breaks one clause of protocol/spec.md, so a test can
+check the suite fails exactly that clause: the proxy is the "broken device".
 """
 
 from __future__ import annotations
 
 from cobs import cobs
 
-from mousepose.protocol import MsgType, StreamDecoder, crc16
+from mousepose.protocol import (ST_MOTION, ST_SKIPPED, MsgType, NakReason, StreamDecoder, crc16,
+                                encode_frame)
+
+FAULTS = {
+    "seq_skip": "a sequence number skipped every 50 frames",
+    "bad_crc_health": "the periodic HEALTH frames carry a bad CRC",
+    "ignore_ping_token": "PINGs with token 0xDEADBEEF are never answered",
+    "no_boot_delimiter": "no 0x00 before the first frame after power-up",
+    "no_boot_info": "the boot INFO is not sent",
+    "clock_from_power_on": "t_us counts from power-on, 330 ms before the tick timer starts",
+    "health_every_2s": "every other periodic HEALTH is not sent",
+    "answers_empty_frames": "an empty frame is answered NAK FRAMING",
+    "refuses_newer_minor": "a command of a newer minor version is answered NAK BAD_LENGTH",
+    "loses_burst_nak": "the 7th answer after a burst of commands is lost",
+    "motion_flag_cleared": "MOTION is never set",
+    "skipped_flag": "every 400th SAMPLE is flagged SKIPPED with every sensor OK",
+    "read_errors_grow": "sensor 0's read_errors grows in every periodic HEALTH",
+}
+
+SENSOR0 = 9   # body offset of sensor 0's status in a SAMPLE (header 2, seq 2, t_us 4, n 1)
 
 
 class FaultyPort:
     def __init__(self, inner, fault: str):
+        assert fault in FAULTS, fault
         self.inner = inner
         self.fault = fault
         self._dec = StreamDecoder()
         self._out = bytearray()
         self._host_dec = StreamDecoder()
-        self._last_health_request = False
+        self._solicited = 0         # HEALTHs asked for and not yet seen
+        self._started = False
+        self._after_get_info = False    # the last frame was the ACK of a GET_INFO
+        self._healths = 0
+        self._samples = 0
+        self._after_burst: int | None = None
 
     # -- host -> device -----------------------------------------------------------------
     def write(self, data: bytes) -> int:
         events = self._host_dec.feed(data)
-        if self.fault == "ignore_ping" and any(e.ok and e.type is MsgType.PING for e in events):
-            return len(data)   # the device never sees a PING
-        if any(e.ok and e.type is MsgType.GET_HEALTH for e in events):
-            self._last_health_request = True
+        ok = [e for e in events if e.ok]
+        if self.fault == "ignore_ping_token" and any(
+                e.type is MsgType.PING and e.fields["token"] == 0xDEADBEEF for e in ok):
+            return len(data)
+        if self.fault == "answers_empty_frames" and b"\x00\x00" in data:
+            self._answer(0, 0, NakReason.FRAMING)
+        if self.fault == "refuses_newer_minor":
+            newer = [e for e in ok if e.newer_minor]
+            if newer:
+                for e in newer:
+                    self._answer(e.fields["tag"], int(e.type), NakReason.BAD_LENGTH)
+                return len(data)
+        if self.fault == "loses_burst_nak" and len(events) > 3:
+            self._after_burst = 0
+        self._solicited += sum(e.type is MsgType.GET_HEALTH for e in ok)
         return self.inner.write(data)
+
+    def _answer(self, tag: int, cmd: int, reason: NakReason) -> None:
+        self._out += encode_frame(MsgType.NAK, {"tag": tag, "cmd": cmd, "reason": int(reason)})
 
     # -- device -> host -----------------------------------------------------------------
     def _pump(self) -> None:
         data = self.inner.read(max(1, self.inner.in_waiting))
+        if data and not self._started:
+            self._started = True
+            if data[0] == 0 and self.fault != "no_boot_delimiter":
+                self._out += b"\x00"   # the decoder below drops empty frames: keep this one
         for e in self._dec.feed(data):
             if not e.ok:
                 self._out += e.raw + b"\x00"
                 continue
             body = bytearray(cobs.decode(e.raw))
-            if self.fault == "seq_skip" and e.type is MsgType.SAMPLE:
-                seq = int.from_bytes(body[2:4], "little")
-                seq = (seq + seq // 50) % 65536         # a seq number skipped every 50 frames
-                body[2:4] = seq.to_bytes(2, "little")
+            if self._rewrite(e, body):
                 body[-2:] = crc16(bytes(body[:-2])).to_bytes(2, "little")
-            if self.fault == "bad_crc_health" and e.type is MsgType.HEALTH:
-                if not self._last_health_request:       # unsolicited HEALTH: corrupt its CRC
-                    body[-1] ^= 0x01
-                self._last_health_request = False
+                self._out += cobs.encode(bytes(body)) + b"\x00"
+
+    def _rewrite(self, e, body: bytearray) -> bool:
+        """Apply the fault to one good frame; False drops it."""
+        f, t = self.fault, e.type
+        if t is MsgType.HEALTH:
+            periodic = self._solicited == 0
+            self._solicited = max(0, self._solicited - 1)
+            if periodic:
+                self._healths += 1
+                if f == "health_every_2s" and self._healths % 2 == 0:
+                    return False
+                if f == "read_errors_grow":
+                    at = 2 + 29 + 2   # sensor 0's read_errors
+                    v = int.from_bytes(body[at:at + 4], "little") + self._healths
+                    body[at:at + 4] = v.to_bytes(4, "little")
+        if f == "bad_crc_health" and t is MsgType.HEALTH and periodic:
+            body[-1] ^= 0x01
             self._out += cobs.encode(bytes(body)) + b"\x00"
+            return False
+        after_get_info, self._after_get_info = self._after_get_info, (
+            t is MsgType.ACK and e.fields["cmd"] == MsgType.GET_INFO)
+        if f == "no_boot_info" and t is MsgType.INFO and not after_get_info:
+            return False
+        if f == "clock_from_power_on" and t in (MsgType.SAMPLE, MsgType.HEALTH):
+            at = 4 if t is MsgType.SAMPLE else 2
+            v = (int.from_bytes(body[at:at + 4], "little") + 330_000) % (1 << 32)
+            body[at:at + 4] = v.to_bytes(4, "little")
+        if f == "loses_burst_nak" and t in (MsgType.ACK, MsgType.NAK) \
+                and self._after_burst is not None:
+            self._after_burst += 1
+            if self._after_burst == 7:
+                self._after_burst = None
+                return False
+        if t is MsgType.SAMPLE:
+            self._samples += 1
+            n = body[8]
+            if f == "seq_skip":
+                seq = int.from_bytes(body[2:4], "little")
+                seq = (seq + seq // 50) % 65536
+                body[2:4] = seq.to_bytes(2, "little")
+            for i in range(n):
+                if f == "motion_flag_cleared":
+                    body[SENSOR0 + 10 * i] &= ~ST_MOTION & 0xFF
+                if f == "skipped_flag" and self._samples % 400 == 0:
+                    body[SENSOR0 + 10 * i] |= ST_SKIPPED
+        return True
 
     def read(self, n: int = 1) -> bytes:
         if not self._out:

@@ -76,7 +76,9 @@ CASES = {
     "conformance_seconds_zero": (["conformance", "--port", "loop://", "--seconds", "0"], "--seconds 0"),
     "conformance_seconds_nan": (["conformance", "--port", "loop://", "--seconds", "nan"], "--seconds nan"),
     "conformance_unknown_clause": (["conformance", "--port", "loop://", "--only", "S99"],
-                                   "--only S99: no clause"),
+                                   "--only S99: no check id"),
+    "conformance_latency_negative": (["conformance", "--port", "loop://", "--link-latency-ms",
+                                      "-1"], "--link-latency-ms -1"),
     # bag
     "bag_recover_not_a_bag": (["bag", "recover", "{o}"], "no o.mcap"),
 }

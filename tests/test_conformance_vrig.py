@@ -1,6 +1,13 @@
-"""`mousepose conformance` against the virtual rig (the real firmware in simavr, live), and
-against deliberately broken devices: a fault-injecting proxy breaks one clause each, and the
-suite must fail exactly that clause.
+"""`mousepose conformance` against the virtual rig (the real firmware in simavr, live), over
+clean and realistic links, and against deliberately broken devices: a fault-injecting proxy
+breaks one clause each, and the suite must fail exactly that check.
+
+The checks' windows are in device time, so a loaded machine (simavr behind real time) changes
+nothing here, with one exception: S7.4.clock compares the device clock with the host's, and a
+simulator paced by this host runs behind it when the machine is loaded. The rig runs are made
+with ``host_clock=False`` (the suite reports S7.4.clock n/a); the clock check itself is proven
+on a link that stretches time by 30 %. Timeouts: each answer waits 500 ms of device time
+(20 s of host time without SAMPLEs), each CLI run is given 300 s.
 """
 
 import json
@@ -9,58 +16,134 @@ import sys
 
 import pytest
 
-from faulty_port import FaultyPort
-from mousepose.device.conformance import Verdict, run_checks
+from faulty_link import SlowLink
+from faulty_port import FAULTS, FaultyPort
+from mousepose.device.conformance import CHECKS, NOT_CHECKABLE, Verdict, run_checks
 from mousepose.device.link import DeviceLink, open_port
 
-LIVE = "sim://still?rig=paper3&speed=live"
+STILL = "sim://still?rig=paper3&speed=live"
+MOVING = "sim://random?rig=paper3&speed=live&duration_s=120"
 
 
-def _results(url: str, fault: str | None = None):
+def _report(url: str, wrap=None, **kw):
     port = open_port(url)
     try:
-        link = DeviceLink(FaultyPort(port, fault) if fault else port)
-        return run_checks(link)
+        link = DeviceLink(wrap(port) if wrap else port)
+        return run_checks(link, host_clock=kw.pop("host_clock", False), **kw)
     finally:
-        port.close()
+        (link.port if wrap else port).close()
 
 
-def test_virtual_rig_passes_every_applicable_clause():
-    proc = subprocess.run([sys.executable, "-m", "mousepose", "conformance", "--port", LIVE,
-                           "--json"], capture_output=True, text=True, timeout=180)
+def _failed(report) -> set[str]:
+    return {r.id for r in report.results if r.verdict is Verdict.FAIL}
+
+
+def _lines(report, *verdicts) -> list[str]:
+    return [r.line() for r in report.results if r.verdict in verdicts]
+
+
+def test_virtual_rig_passes_every_check():
+    proc = subprocess.run([sys.executable, "-m", "mousepose", "conformance", "--port", MOVING,
+                           "--json", "--no-host-clock"], capture_output=True, text=True,
+                          timeout=300)
 
     report = json.loads(proc.stdout)
-    failed = [r for r in report["results"] if r["verdict"] == "fail"]
-    assert proc.returncode == 0 and report["passed"], failed
-    clauses = {r["clause"] for r in report["results"]}
-    assert {"S6.1.1", "S7.4", "S8.1", "S8.2", "S8.3", "S8.4", "S6.3.1", "S6.3.2"} <= clauses
-    # every check names a clause that exists in the spec
+    bad = [r for r in report["results"] if r["verdict"] != "pass" and r["id"] != "S7.4.clock"]
+    assert proc.returncode == 0 and report["passed"], bad
+    assert [r["id"] for r in report["results"]] == [c.id for c in CHECKS]
+    # only the FAULT clause needs a faulted sensor (the next test)
+    assert {r["id"] for r in bad} <= {"S6.1.4.held", "S6.1.8.resync_rate"}, bad
+    assert report["link"]["rtt_ms"] and not report["link"]["partial_first_frame"]
+    assert set(report["not_checkable"]) == set(NOT_CHECKABLE)
+
+
+def test_check_ids_are_unique_and_name_a_clause_of_the_spec():
     spec = open("protocol/spec.md").read()
-    assert all(f"[{c}]" in spec or f"## {c}." in spec or f"### {c} " in spec for c in clauses)
+    ids = [c.id for c in CHECKS] + list(NOT_CHECKABLE)
+
+    assert len(ids) == len(set(ids))
+    for cid in ids:
+        clause = cid.rsplit(".", 1)[0]
+        assert f"[{clause}]" in spec or f"## {clause}." in spec or f"### {clause} " in spec, cid
 
 
-def test_faulted_sensor_makes_the_held_counts_clause_applicable():
-    results = _results("sim://still?rig=paper3&speed=live&missing=2")
+def test_faulted_sensor_makes_the_fault_clauses_applicable():
+    report = _report("sim://random?rig=paper3&speed=live&duration_s=120&missing=2")
 
-    held = [r for r in results if r.clause == "S6.1.4"]
-    assert [r.verdict for r in held] == [Verdict.PASS], held
+    assert not _failed(report), _lines(report, Verdict.FAIL)
+    verdict = {r.id: r.verdict for r in report.results}
+    assert verdict["S6.1.4.held"] is Verdict.PASS
+    assert verdict["S6.1.8.resync_rate"] is Verdict.PASS
+    assert verdict["S6.1.3.motion_flag"] is Verdict.PASS
 
 
-@pytest.mark.parametrize("fault, clause", [
-    ("seq_skip", "S6.1.1"),         # a sequence number skipped every 50 frames
-    ("bad_crc_health", "S3.2"),     # the periodic HEALTH frames carry a bad CRC
-    ("ignore_ping", "S8.1"),        # the device never answers PING
-])
-def test_broken_device_fails_exactly_the_clause_it_breaks(fault, clause):
-    results = _results(LIVE, fault)
+def test_rig_passes_over_a_slow_bursty_link_joined_mid_stream():
+    # 30 ms host->device, a 16 ms latency timer device->host, the first 5000 bytes lost and
+    # the stream joined inside a frame
+    report = _report(STILL, lambda p: SlowLink(p, h2d_latency_s=0.030, burst_s=0.016,
+                                               join_after=5000))
 
-    failed = {r.clause for r in results if r.verdict is Verdict.FAIL}
-    assert failed == {clause}, [r.line() for r in results if r.verdict is Verdict.FAIL]
+    assert not _failed(report), _lines(report, Verdict.FAIL, Verdict.INCONCLUSIVE)
+    assert not _lines(report, Verdict.INCONCLUSIVE)
+    assert report.link.partial_first_frame and report.link.lead_bytes > 0
+    assert min(report.link.rtt_ms) >= 30.0     # the latency is measured, not assumed
+    verdict = {r.id: r.verdict for r in report.results}
+    assert verdict["S2.4.boot_delimiter"] is Verdict.NA    # the boot was not seen
+    assert verdict["S3.2.crc"] is Verdict.PASS             # the partial frame is no CRC error
+
+
+def test_device_clock_is_compared_with_the_host_clock():
+    # a link that delivers the stream 30 % slower than the device sends it: the device clock
+    # seems 30 % fast. (Only S7.4 runs: the queue grows while it runs.)
+    report = _report(STILL, lambda p: SlowLink(p, stretch=0.30), only=["S7.4"],
+                     host_clock=True)
+
+    assert _failed(report) == {"S7.4.clock"}, _lines(report, Verdict.FAIL)
+
+
+def test_line_damage_makes_failures_inconclusive_not_failed():
+    report = _report(STILL + "&flip=0.0003&line_seed=7")
+
+    assert not _failed(report), _lines(report, Verdict.FAIL)
+    assert {r.id for r in report.results if r.verdict is Verdict.INCONCLUSIVE} >= {"S3.2.crc"}
+
+
+BROKEN = [
+    ("seq_skip", {"S6.1.1.seq", "S6.3.2.produced"}),  # seq and frames_sent no longer agree
+    ("bad_crc_health", {"S3.2.crc"}),
+    ("ignore_ping_token", {"S8.1.ping"}),
+    ("no_boot_delimiter", {"S2.4.boot_delimiter"}),
+    ("no_boot_info", {"S6.2.1.boot_info"}),
+    ("clock_from_power_on", {"S6.1.2.epoch"}),
+    ("health_every_2s", {"S7.6.health_period"}),
+    ("answers_empty_frames", {"S2.3.empty_frames"}),
+    ("refuses_newer_minor", {"S5.2.newer_minor"}),
+    ("loses_burst_nak", {"S8.1.garbage_naks"}),
+    ("skipped_flag", {"S6.1.8.resync_rate"}),
+    ("read_errors_grow", {"S6.3.read_errors"}),
+]
+
+
+def test_every_fault_of_the_proxy_is_tested():
+    assert {f for f, _ in BROKEN} | {"motion_flag_cleared"} == set(FAULTS)
+
+
+@pytest.mark.parametrize("fault, checks", BROKEN, ids=[f for f, _ in BROKEN])
+def test_broken_device_fails_exactly_the_check_it_breaks(fault, checks):
+    report = _report(STILL, lambda p: FaultyPort(p, fault))
+
+    assert _failed(report) == checks, _lines(report, Verdict.FAIL, Verdict.INCONCLUSIVE)
+
+
+def test_device_that_never_flags_motion_fails_the_motion_clause():
+    report = _report(MOVING, lambda p: FaultyPort(p, "motion_flag_cleared"))
+
+    assert _failed(report) == {"S6.1.3.motion_flag"}, _lines(report, Verdict.FAIL)
 
 
 def test_failure_evidence_names_what_was_seen():
-    results = _results(LIVE, "seq_skip")
+    report = _report(STILL, lambda p: FaultyPort(p, "seq_skip"))
 
-    (seq,) = [r for r in results if r.clause == "S6.1.1"]
-    assert "SAMPLE seq increments by 1 mod 2^16" in seq.title
+    (seq,) = [r for r in report.results if r.id == "S6.1.1.seq"]
+    assert seq.clause == "S6.1.1" and "SAMPLE seq increments by 1 mod 2^16" in seq.title
     assert "saw" in seq.evidence and "->" in seq.evidence

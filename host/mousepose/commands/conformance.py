@@ -1,4 +1,4 @@
-"""`mousepose conformance --port URL [--json] [--only S4]`: a device against protocol/spec.md."""
+"""`mousepose conformance --port URL [--json] [--only S8]`: a device against protocol/spec.md."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import argparse
 import json
 import math
 
-from ..device.conformance import CHECKS, Verdict, run_checks
+from ..device.conformance import CHECKS, Verdict, run_checks, selected
 from ..errors import UserError
 from ..device.link import DEFAULT_BAUD, DeviceLink, open_port
 
@@ -15,14 +15,23 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "conformance", help="check a device against the protocol spec, clause by clause",
         description="Run every device check of protocol/spec.md against a live device (a tty or "
-                    "any pySerial URL, e.g. the virtual rig's sim://). Exit 0 only when every "
-                    "applicable clause passes.")
+                    "any pySerial URL, e.g. the virtual rig's sim://). Answers are matched by "
+                    "tag, windows are in device time (t_us); the link's round trip is measured "
+                    "and reported. Exit 0 only when no check fails.")
     p.add_argument("--port", required=True)
     p.add_argument("--baud", type=int, default=DEFAULT_BAUD)
     p.add_argument("--json", action="store_true", help="one JSON object instead of the table")
-    p.add_argument("--only", action="append", metavar="CLAUSE",
-                   help="only clauses starting with this id, e.g. S8 or S6.1.1 (repeatable)")
-    p.add_argument("--seconds", type=float, default=1.0, help="how long stream checks watch")
+    p.add_argument("--only", action="append", metavar="ID",
+                   help="only checks whose id starts with this, e.g. S8, S6.1.1 or "
+                        "S8.3.bad_crc (repeatable)")
+    p.add_argument("--seconds", type=float, default=2.0,
+                   help="how long the stream checks watch, in device time (default 2)")
+    p.add_argument("--link-latency-ms", type=float, default=0.0,
+                   help="one-way latency of the link if known (a radio, a slow bridge): added "
+                        "to the answer timeout beyond the measured PING round trip")
+    p.add_argument("--no-host-clock", action="store_true",
+                   help="skip S7.4.clock (device clock vs this host's): for a device paced by "
+                        "this host, e.g. the virtual rig on a loaded machine")
     p.set_defaults(func=run)
 
 
@@ -30,27 +39,35 @@ def _check_args(args: argparse.Namespace) -> None:
     """Refuse what would check nothing, before the port is opened."""
     if not (math.isfinite(args.seconds) and args.seconds > 0):
         raise UserError(f"--seconds {args.seconds:g}: want a positive number of seconds")
+    if not (math.isfinite(args.link_latency_ms) and args.link_latency_ms >= 0):
+        raise UserError(f"--link-latency-ms {args.link_latency_ms:g}: want milliseconds >= 0")
     for prefix in args.only or ():
-        if not any(c.clause.startswith(prefix) for c in CHECKS):
-            raise UserError(f"--only {prefix}: no clause starts with it "
-                            f"(known: {', '.join(sorted({c.clause for c in CHECKS}))})")
+        if not any(selected(c.id, [prefix]) for c in CHECKS):
+            raise UserError(f"--only {prefix}: no check id starts with it "
+                            f"(known: {', '.join(c.id for c in CHECKS)})")
 
 
 def run(args: argparse.Namespace) -> int:
     _check_args(args)
     port = open_port(args.port, args.baud)
     try:
-        results = run_checks(DeviceLink(port), args.only, args.seconds)
+        report = run_checks(DeviceLink(port), args.only, args.seconds, args.link_latency_ms,
+                            host_clock=not args.no_host_clock)
     finally:
         port.close()
-    failed = sum(r.verdict is Verdict.FAIL for r in results)
+    results = report.results
     if args.json:
-        print(json.dumps({"port": args.port, "passed": failed == 0,
-                          "results": [r.to_json() for r in results]}, indent=1))
+        print(json.dumps({"port": args.port, "passed": report.failed == 0,
+                          "link": report.link.to_json(),
+                          "results": [r.to_json() for r in results],
+                          "not_checkable": report.not_checkable}, indent=1))
     else:
+        print(f"link: {report.link.summary()}")
         for r in results:
             print(r.line())
         counts = {v: sum(r.verdict is v for r in results) for v in Verdict}
         print(f"{counts[Verdict.PASS]} passed, {counts[Verdict.FAIL]} failed, "
-              f"{counts[Verdict.NA]} not applicable")
-    return 1 if failed or not results else 0
+              f"{counts[Verdict.INCONCLUSIVE]} inconclusive, {counts[Verdict.NA]} not applicable; "
+              f"{len(report.not_checkable)} clauses not checkable from the link (--json lists "
+              "them with the reason)")
+    return 1 if report.failed or not results else 0

@@ -1,26 +1,34 @@
 """Protocol conformance: check a live device against protocol/spec.md, clause by clause.
 
-Each check names the clause it tests and reports pass / fail / not applicable with evidence,
-e.g. ``S6.1.1 SAMPLE seq increments by 1 mod 2^16: saw 17 -> 19 with frames_dropped
-unchanged``. The checks drive the device only through the protocol (any implementation, any
-port URL), restore the settings they change, and never need more than a few seconds each.
+Each check has its own id (``S8.3.bad_crc``: the clause it proves, then a name) and reports
+pass / fail / not applicable / inconclusive with evidence, e.g. ``S6.1.1.seq SAMPLE seq
+increments by 1 mod 2^16: saw 17 -> 19 on a clean line``. The checks drive the device only
+through the protocol (any implementation, any port URL), restore the settings they change,
+and hold over a real link (``observer``): answers matched by tag, windows in device time or
+after an ACK, a stream joined mid-frame. A check that fails while frames were damaged on the
+line in its window is *inconclusive* (the line, not the device, may be at fault).
+
+Clauses a device must meet that cannot be checked from its link are in ``NOT_CHECKABLE``
+with the reason; the report lists them.
 """
 
 from __future__ import annotations
 
 import enum
-import time
 from dataclasses import dataclass, field
 from typing import Callable
 
 from cobs import cobs
 
 from .link import DeviceError, DeviceLink, LinkLost
+from .observer import LinkFigures, NoAnswer, Observer
 from ..protocol import (
     N_MAX,
     N_MIN,
     ST_FAULT,
+    ST_MOTION,
     ST_OK,
+    ST_SKIPPED,
     Event,
     MsgType,
     NakReason,
@@ -29,36 +37,61 @@ from ..protocol import (
 )
 
 SEQ_MOD = 1 << 16
+WRAP32 = 1 << 32
 VALID_CPI = (800, 1000, 1300, 1600)
+RATE_TOLERANCE = 0.01        # S7.4: mean SAMPLE rate within 1 % (device clock accuracy)
+HEALTH_PERIOD_US = 1_000_000  # S7.6
+HEALTH_TOLERANCE = 0.10       # S7.6: "about once per second", 1.1 states +-10 %
+RESYNC_MIN_US = 16_000        # S6.1.8: at most one resync (SKIPPED tick) per 16 ms
+
+NOT_CHECKABLE = {
+    "S6.1.8.detect_100ms": "when a sensor stopped answering is not on the link (the host only "
+                           "sees the FAULT flag); proven by the firmware's sampler tests",
+    "S6.1.8.reinit_20ms": "when a faulted sensor answers again is not on the link",
+    "S6.1.3.power_on": "which motion a chip reported before its init is not on the link",
+    "S6.2.1.reboot": "a reboot cannot be caused over the link (no reset command); a reboot that "
+                     "happens during the run is checked (INFO before the SAMPLE with seq 0)",
+    "S7.3.skew": "the latch instants are inside the device; proven by the virtual rig's tick "
+                 "probes",
+    "S7.5.whole_frames": "a full transmit buffer cannot be caused over the link at the default "
+                         "rate; a seq jump without damaged frames would show it (S6.1.1)",
+}
 
 
 class Verdict(enum.Enum):
     PASS = "pass"
     FAIL = "fail"
     NA = "n/a"
+    INCONCLUSIVE = "inconclusive"
 
 
 @dataclass
 class Result:
+    id: str
     clause: str
     title: str
     verdict: Verdict
     evidence: str
 
     def to_json(self) -> dict:
-        return {"clause": self.clause, "title": self.title, "verdict": self.verdict.value,
-                "evidence": self.evidence}
+        return {"id": self.id, "clause": self.clause, "title": self.title,
+                "verdict": self.verdict.value, "evidence": self.evidence}
 
     def line(self) -> str:
-        return f"{self.verdict.value.upper():4} {self.clause:8} {self.title}: {self.evidence}"
+        return f"{self.verdict.value.upper():12} {self.id:22} {self.title}: {self.evidence}"
 
 
 class _Fail(Exception):
     pass
 
 
+class NotApplicable(Exception):
+    pass
+
+
 @dataclass
 class Check:
+    id: str
     clause: str
     title: str
     fn: Callable[["Session"], str]
@@ -67,11 +100,17 @@ class Check:
 CHECKS: list[Check] = []
 
 
-def check(clause: str, title: str):
+def check(clause: str, name: str, title: str):
     def deco(fn):
-        CHECKS.append(Check(clause, title, fn))
+        cid = f"{clause}.{name}"
+        assert all(c.id != cid for c in CHECKS), cid
+        CHECKS.append(Check(cid, clause, title, fn))
         return fn
     return deco
+
+
+def selected(cid: str, only: list[str] | None) -> bool:
+    return not only or any(cid == o or cid.startswith(o + ".") for o in only)
 
 
 def expect(cond: bool, evidence: str) -> None:
@@ -79,58 +118,72 @@ def expect(cond: bool, evidence: str) -> None:
         raise _Fail(evidence)
 
 
-class NotApplicable(Exception):
-    pass
+@dataclass
+class Window:
+    """A stretch of the log: SAMPLEs and the rest between two indices."""
+    start: int
+    end: int
+    samples: list[Event]
 
 
 @dataclass
 class Session:
-    """What the checks share: the link, the INFO, and a stream recorder."""
+    """What the checks share: the observer, the INFO, the stream window."""
 
-    link: DeviceLink
+    obs: Observer
     info: dict = field(default_factory=dict)
-    seconds: float = 1.0   # how long the stream checks watch
-    stream_cache: list | None = None
+    seconds: float = 2.0          # device-time length of the stream window
+    host_clock: bool = True       # S7.4.clock compares the device clock with ours
+    stream: Window | None = None
+    used: list[tuple[int, int]] = field(default_factory=list)  # log ranges a check read
+    counters_reset_at: int | None = None  # log index of the first RESET_COUNTERS ACK
 
-    def record(self, seconds: float) -> list[Event]:
-        """Every event for ``seconds`` of host time."""
-        out: list[Event] = []
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            out += self.link.poll()
-        return out
+    @property
+    def tick_us(self) -> float:
+        return 1e6 / self.info["tick_hz"]
 
-    def samples(self, seconds: float) -> list[Event]:
-        return [e for e in self.record(seconds) if e.ok and e.type is MsgType.SAMPLE]
+    @property
+    def period_us(self) -> float:
+        return 1e6 / self.info["frame_hz"]
 
-    def raw_command(self, wire: bytes, timeout: float = 1.0) -> list[Event]:
-        """Send raw bytes; return what came back within ``timeout`` (ACK/NAK first)."""
-        self.link.port.write(wire)
-        self.link.port.flush()
-        got: list[Event] = []
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            got += self.link.poll()
-            if any(e.ok and e.type in (MsgType.ACK, MsgType.NAK) for e in got):
-                break
-        return got
+    def window(self, us: float) -> Window:
+        """SAMPLEs over ``us`` of device time, starting after a fence's ACK."""
+        start = self.obs.fence() + 1
+        end = self.obs.wait_device_time(int(us), start)
+        self.used.append((start, end))
+        return Window(start, end, self.obs.ok(MsgType.SAMPLE, start, end))
 
-    def answer(self, events: list[Event]) -> Event | None:
-        for e in events:
-            if e.ok and e.type in (MsgType.ACK, MsgType.NAK):
-                return e
-        return None
+    def command(self, mtype: MsgType, **args) -> tuple[Event, int]:
+        ans, i = self.obs.command(mtype, **args)
+        if mtype is MsgType.RESET_COUNTERS and self.counters_reset_at is None:
+            self.counters_reset_at = i
+        return ans, i
+
+    def health(self) -> tuple[dict, int]:
+        """GET_HEALTH; the HEALTH that follows its ACK (S8.1: ACK first) and its index."""
+        ans, i = self.command(MsgType.GET_HEALTH)
+        expect(ans.type is MsgType.ACK, f"GET_HEALTH answered {ans.type.name} {ans.fields}")
+        h, j = self.obs.find(i + 1, lambda e: e.type is MsgType.HEALTH,
+                             "HEALTH after the GET_HEALTH ACK")
+        return h.fields, j
+
+
+def _steps(samples: list[Event]) -> list[int]:
+    return [(b.fields["t_us"] - a.fields["t_us"]) % WRAP32 for a, b in zip(samples, samples[1:])]
 
 
 def _nak(s: Session, wire: bytes, reason: NakReason, tag: int, cmd: int) -> str:
-    got = s.answer(s.raw_command(wire))
-    expect(got is not None, "no answer within 1 s")
+    answers, _, _ = s.obs.probe(wire)
+    expect(answers, "no answer before the PING sent after it was answered")
+    expect(len(answers) == 1, f"{len(answers)} answers to one frame: "
+                              f"{[(a.type.name, a.fields) for a in answers]}")
+    got = answers[0]
     f = got.fields
     expect(got.type is MsgType.NAK, f"got ACK {f}, expected NAK {reason.name}")
     expect(f["reason"] == reason, f"NAK reason {f['reason']}, expected {int(reason)} ({reason.name})")
     expect((f["tag"], f["cmd"]) == (tag, cmd),
            f"NAK tag/cmd {f['tag']}/{f['cmd']:#04x}, expected {tag}/{cmd:#04x}")
-    return f"NAK {reason.name} (tag {tag}, cmd {cmd:#04x})"
+    return f"NAK {reason.name} (tag {tag}, cmd {cmd:#04x}), the only answer"
 
 
 def _frame(version: int, mtype: int, payload: bytes) -> bytes:
@@ -138,174 +191,322 @@ def _frame(version: int, mtype: int, payload: bytes) -> bytes:
     return cobs.encode(head + crc16(head).to_bytes(2, "little")) + b"\x00"
 
 
+# ---- the boot, as far as the log saw it ------------------------------------------------------
+
+def _boot_info(s: Session) -> Event:
+    """The boot INFO at the head of the log, or NotApplicable (joined a running device)."""
+    first = next((e for e in s.obs.events() if e.ok), None)
+    if first is None or first.type is not MsgType.INFO:
+        what = "nothing" if first is None else first.type.name + (
+            f" seq {first.fields['seq']}" if first.type is MsgType.SAMPLE else "")
+        raise NotApplicable(f"joined a running device (first frame: {what}); the boot was "
+                            "not seen")
+    return first
+
+
+@check("S2.4", "boot_delimiter", "one 0x00 before the first frame after power-up")
+def _boot_delimiter(s: Session) -> str:
+    info = _boot_info(s)
+    expect(info.offset > 0, "the boot INFO was the first byte of the stream: no 0x00 before it")
+    return f"boot INFO at stream offset {info.offset}, after a delimiter"
+
+
+@check("S6.2.1", "boot_info", "INFO before the first SAMPLE of every boot")
+def _boot_first(s: Session) -> str:
+    events = [e for e in s.obs.events() if e.ok and e.type in (MsgType.INFO, MsgType.SAMPLE)]
+    boots, info_since, prev = 0, False, None
+    for e in events:
+        if e.type is MsgType.INFO:
+            info_since = True
+            continue
+        if e.fields["seq"] == 0 and prev != SEQ_MOD - 1:   # not a wrap of seq
+            expect(info_since, f"SAMPLE seq 0 (a boot) at stream offset {e.offset} with no INFO "
+                               "before it")
+            boots += 1
+        info_since, prev = False, e.fields["seq"]
+    if not boots:
+        raise NotApplicable("no boot seen (no SAMPLE with seq 0)")
+    return f"{boots} boot(s) seen, each with its INFO before SAMPLE seq 0"
+
+
 # ---- INFO and commands -----------------------------------------------------------------------
 
-@check("S6.2", "INFO on request, after its ACK, with fields in range")
+@check("S6.2", "fields", "INFO on request, the next message after its ACK, fields in range")
 def _info(s: Session) -> str:
-    tag = s.link.send(MsgType.GET_INFO)
-    evs = s.record(1.0)
-    order = [(e.type, e.fields.get("tag")) for e in evs if e.ok and e.type in
-             (MsgType.ACK, MsgType.NAK, MsgType.INFO)]
-    expect((MsgType.ACK, tag) in order, f"no ACK with tag {tag}; saw {order}")
-    ack_at = order.index((MsgType.ACK, tag))
-    infos = [i for i, (t, _) in enumerate(order) if t is MsgType.INFO and i > ack_at]
-    expect(infos, "no INFO after the ACK (S8.1: ACK first, then INFO)")
-    info = next(e for e in evs if e.ok and e.type is MsgType.INFO).fields
+    ans, i = s.command(MsgType.GET_INFO)
+    expect(ans.type is MsgType.ACK, f"GET_INFO answered {ans.type.name} {ans.fields}")
+    after, _ = s.obs.find(i + 1, lambda e: True, "message after the GET_INFO ACK")
+    expect(after.type is MsgType.INFO,
+           f"the message after the GET_INFO ACK is {after.type.name}, not INFO (S6.2.1)")
+    info = after.fields
     s.info = info
     expect(N_MIN <= info["n"] <= N_MAX, f"n = {info['n']}")
     expect(info["wiring"] in (0, 1), f"wiring = {info['wiring']}")
-    expect(1 <= info["frame_hz"] <= info["tick_hz"], f"frame_hz {info['frame_hz']} vs tick_hz {info['tick_hz']}")
+    expect(1 <= info["frame_hz"] <= info["tick_hz"],
+           f"frame_hz {info['frame_hz']} vs tick_hz {info['tick_hz']}")
     return (f"n {info['n']}, tick {info['tick_hz']} Hz, frames {info['frame_hz']} Hz, cpi "
-            f"{info['cpi']}, wiring {info['wiring']}, fw {info['fw_major']}.{info['fw_minor']}.{info['fw_patch']}")
+            f"{info['cpi']}, wiring {info['wiring']}, fw {info['fw_major']}.{info['fw_minor']}."
+            f"{info['fw_patch']}")
 
 
-@check("S6.2.2", "tick_hz is a multiple of frame_hz")
+@check("S6.2.2", "divides", "tick_hz is a multiple of frame_hz")
 def _divides(s: Session) -> str:
     i = s.info
     expect(i["tick_hz"] % i["frame_hz"] == 0, f"{i['tick_hz']} % {i['frame_hz']} != 0")
     return f"{i['tick_hz']} = {i['tick_hz'] // i['frame_hz']} x {i['frame_hz']}"
 
 
-@check("S8.1", "every command answered once, tag echoed")
+@check("S8.1", "ping", "every command answered once, tag and token echoed")
 def _ping(s: Session) -> str:
+    start = s.obs.mark()
+    tags = []
     for token in (0, 0xDEADBEEF, 0xFFFFFFFF):
-        ans = s.link.command(MsgType.PING, token=token)
+        ans, _ = s.command(MsgType.PING, token=token)
+        tags.append(ans.fields["tag"])
         expect(ans.type is MsgType.ACK and ans.fields["cmd"] == MsgType.PING,
                f"PING answered with {ans.type.name} {ans.fields}")
         expect(ans.fields["value"] == token, f"PING token {token:#x} echoed as {ans.fields['value']:#x}")
-    extra = [e for e in s.record(0.3) if e.ok and e.type in (MsgType.ACK, MsgType.NAK)]
-    expect(not extra, f"{len(extra)} extra answers after the PINGs")
-    return "3 PINGs, 3 ACKs with their tokens, no extra answer"
+    end = s.obs.fence()
+    answers = [e.fields["tag"] for e in s.obs.events(start, end)
+               if e.ok and e.type in (MsgType.ACK, MsgType.NAK) and e.fields["tag"] in tags]
+    expect(sorted(answers) == sorted(tags), f"answers by tag {answers} to PINGs {tags}")
+    return f"3 PINGs (tags {tags}), one ACK each with its token"
 
 
-@check("S8.4", "SET_FRAME_RATE takes effect and is acknowledged; bad values refused")
+@check("S2.3", "empty_frames", "empty frames get no answer")
+def _empty(s: Session) -> str:
+    answers, _, _ = s.obs.probe(b"\x00\x00\x00")
+    expect(not answers, f"{len(answers)} answers to 3 empty frames: "
+                        f"{[(a.type.name, a.fields) for a in answers]}")
+    return "3 delimiters in a row: no answer before the next PING's ACK"
+
+
+@check("S5.2", "newer_minor", "a command of a newer minor version, with extra bytes, is obeyed")
+def _newer_minor(s: Session) -> str:
+    tag = s.obs.next_tag()
+    token = 0x1F2E3D4C
+    wire = _frame(0x1F, MsgType.PING, bytes([tag]) + token.to_bytes(4, "little") + b"\x01\x02\x03")
+    answers, _, _ = s.obs.probe(wire)
+    mine = [a for a in answers if a.fields["tag"] == tag]
+    expect(len(mine) == 1, f"{len(mine)} answers with tag {tag} to a 1.15 PING with 3 extra "
+                           f"bytes: {[(a.type.name, a.fields) for a in answers]}")
+    a = mine[0]
+    expect(a.type is MsgType.ACK and a.fields["value"] == token,
+           f"a 1.15 PING with 3 extra bytes answered {a.type.name} {a.fields}")
+    return "PING of version 1.15 with 3 trailing bytes: ACK with its token"
+
+
+@check("S8.4", "frame_rate", "SET_FRAME_RATE takes effect after its ACK; bad values refused")
 def _frame_rate(s: Session) -> str:
     tick, old = s.info["tick_hz"], s.info["frame_hz"]
     divisors = [d for d in range(1, tick + 1) if tick % d == 0]
     new = max(d for d in divisors if d <= max(1, old // 2)) if old > 1 else divisors[1]
+    want = 1_000_000 / new
     try:
-        ans = s.link.command(MsgType.SET_FRAME_RATE, frame_hz=new)
-        expect(ans.type is MsgType.ACK and ans.fields["value"] == new, f"SET_FRAME_RATE {new}: {ans.fields}")
-        samples = s.samples(max(0.5, 12 / new))[1:]
-        gaps = {(b.fields["t_us"] - a.fields["t_us"]) % (1 << 32) for a, b in zip(samples, samples[1:])}
-        want = 1_000_000 // new
-        tick_us = 1_000_000 / tick
-        expect(samples and all(abs(g - want) <= tick_us for g in gaps),
-               f"t_us spacing {sorted(gaps)} after SET_FRAME_RATE {new}, expected {want}")
+        ans, i = s.command(MsgType.SET_FRAME_RATE, frame_hz=new)
+        expect(ans.type is MsgType.ACK and ans.fields["value"] == new,
+               f"SET_FRAME_RATE {new}: {ans.type.name} {ans.fields}")
+        end = s.obs.wait_device_time(int(max(12 * want, 200_000)), i + 1)
+        s.used.append((i + 1, end))
+        # after the ACK, the first SAMPLE may still be timed from the old phase: skip it
+        samples = s.obs.ok(MsgType.SAMPLE, i + 1, end)[1:]
+        gaps = _steps(samples)
+        expect(len(gaps) >= 3, f"only {len(samples)} SAMPLEs after the ACK")
+        off = [g for g in gaps if abs(g - want) > s.tick_us]
+        expect(not off, f"t_us steps {sorted(set(gaps))} after the ACK of SET_FRAME_RATE {new}, "
+                        f"expected {want:g} us within a tick")
         bad = [0, tick + 1] + [d for d in range(2, tick) if tick % d][:1]
         for value in bad:
-            ans = s.link.command(MsgType.SET_FRAME_RATE, frame_hz=value)
+            ans, _ = s.command(MsgType.SET_FRAME_RATE, frame_hz=value)
             expect(ans.type is MsgType.NAK and ans.fields["reason"] == NakReason.OUT_OF_RANGE,
                    f"frame_hz {value} answered {ans.type.name} {ans.fields}")
+        j = s.obs.mark()
+        end = s.obs.wait_device_time(int(max(6 * want, 100_000)), j)
+        s.used.append((j, end))
+        gaps = _steps(s.obs.ok(MsgType.SAMPLE, j, end))
+        expect(gaps and all(abs(g - want) <= s.tick_us for g in gaps),
+               f"after the refused values the spacing is {sorted(set(gaps))}, not {want:g} us")
     finally:
-        s.link.command(MsgType.SET_FRAME_RATE, frame_hz=old)
-    return f"{new} Hz applied (spacing {want} us); {bad} refused OUT_OF_RANGE; {old} Hz restored"
+        s.command(MsgType.SET_FRAME_RATE, frame_hz=old)
+    return (f"{new} Hz applied after its ACK ({len(gaps)} steps of {want:g} us); {bad} refused "
+            f"OUT_OF_RANGE and {new} Hz kept; {old} Hz restored")
 
 
-@check("S8.3", "SET_CPI accepts 800/1000/1300/1600 only")
+@check("S8.3", "cpi", "SET_CPI accepts 800/1000/1300/1600 only")
 def _cpi(s: Session) -> str:
     old = s.info["cpi"]
     try:
         for value in VALID_CPI:
-            ans = s.link.command(MsgType.SET_CPI, cpi=value)
+            ans, _ = s.command(MsgType.SET_CPI, cpi=value)
             expect(ans.type is MsgType.ACK and ans.fields["value"] == value, f"cpi {value}: {ans.fields}")
-        ans = s.link.command(MsgType.SET_CPI, cpi=999)
+        ans, _ = s.command(MsgType.SET_CPI, cpi=999)
         expect(ans.type is MsgType.NAK and ans.fields["reason"] == NakReason.OUT_OF_RANGE,
                f"cpi 999 answered {ans.type.name} {ans.fields}")
     finally:
         if old in VALID_CPI:
-            s.link.command(MsgType.SET_CPI, cpi=old)
+            s.command(MsgType.SET_CPI, cpi=old)
     return f"{VALID_CPI} acknowledged, 999 refused; {old} restored"
 
 
-@check("S3.3", "a command with a bad CRC gets NAK BAD_CRC")
+@check("S3.3", "bad_crc", "a command with a bad CRC gets NAK BAD_CRC")
 def _bad_crc(s: Session) -> str:
-    body = bytearray(build_body(MsgType.PING, {"tag": 9, "token": 1}))
+    body = bytearray(build_body(MsgType.PING, {"tag": s.obs.next_tag(), "token": 1}))
     body[-1] ^= 0x01
     return _nak(s, cobs.encode(bytes(body)) + b"\x00", NakReason.BAD_CRC, 0, 0)
 
 
-@check("S2.7", "invalid COBS gets NAK FRAMING")
+@check("S2.7", "framing", "invalid COBS gets NAK FRAMING")
 def _framing(s: Session) -> str:
     return _nak(s, bytes.fromhex("0a112233") + b"\x00", NakReason.FRAMING, 0, 0)
 
 
-@check("S5.1", "a command of another major version gets NAK BAD_VERSION")
+@check("S5.1", "bad_version", "a command of another major version gets NAK BAD_VERSION")
 def _bad_version(s: Session) -> str:
-    return _nak(s, _frame(0x20, MsgType.PING, bytes([11]) + b"\0\0\0\0"),
-                NakReason.BAD_VERSION, 11, MsgType.PING)
+    tag = s.obs.next_tag()
+    return _nak(s, _frame(0x20, MsgType.PING, bytes([tag]) + b"\0\0\0\0"),
+                NakReason.BAD_VERSION, tag, MsgType.PING)
 
 
-@check("S5.4", "an unknown command type gets NAK UNKNOWN_TYPE")
+@check("S5.4", "unknown_type", "an unknown command type gets NAK UNKNOWN_TYPE")
 def _unknown(s: Session) -> str:
-    return _nak(s, _frame(0x10, 0xF0, bytes([12])), NakReason.UNKNOWN_TYPE, 12, 0xF0)
+    tag = s.obs.next_tag()
+    return _nak(s, _frame(0x10, 0xF0, bytes([tag])), NakReason.UNKNOWN_TYPE, tag, 0xF0)
 
 
-@check("S8.3", "a command of the wrong length gets NAK BAD_LENGTH")
+@check("S8.3", "bad_length", "a command of the wrong length gets NAK BAD_LENGTH")
 def _bad_length(s: Session) -> str:
-    return _nak(s, _frame(0x10, MsgType.PING, bytes([13, 1, 2])), NakReason.BAD_LENGTH, 13,
+    tag = s.obs.next_tag()
+    return _nak(s, _frame(0x10, MsgType.PING, bytes([tag, 1, 2])), NakReason.BAD_LENGTH, tag,
                 MsgType.PING)
 
 
-@check("S8.3", "a frame longer than the command buffer gets NAK OVERSIZE")
+@check("S8.3", "oversize", "a frame longer than the command buffer gets NAK OVERSIZE")
 def _oversize(s: Session) -> str:
     return _nak(s, b"\x55" * 300 + b"\x00", NakReason.OVERSIZE, 0, 0)
 
 
+GARBAGE_FRAMES = 20
+
+
+def _garbage() -> bytes:
+    return b"".join(bytes((0x5A + 7 * k + j) % 255 + 1 for j in range(10)) + b"\x00"
+                    for k in range(GARBAGE_FRAMES))
+
+
+@check("S8.1", "garbage_naks", "one NAK per garbage frame; every NAK counted in bad_commands")
+def _garbage_naks(s: Session) -> str:
+    h1, _ = s.health()
+    answers, start, end = s.obs.probe(_garbage())
+    h2, j = s.health()
+    naks = [a for a in answers if a.type is MsgType.NAK]
+    expect(len(answers) == GARBAGE_FRAMES and len(naks) == GARBAGE_FRAMES,
+           f"{len(naks)} NAKs and {len(answers) - len(naks)} ACKs to {GARBAGE_FRAMES} garbage "
+           "frames before the next PING's ACK")
+    # S8.4: every NAK increments bad_commands; between the two HEALTHs only these NAKs
+    all_naks = len(s.obs.ok(MsgType.NAK, start, j))
+    moved = (h2["bad_commands"] - h1["bad_commands"]) % WRAP32
+    expect(moved == all_naks, f"bad_commands moved by {moved} while {all_naks} NAKs were sent")
+    reasons = sorted({NakReason(a.fields["reason"]).name for a in naks})
+    return (f"{GARBAGE_FRAMES} garbage frames: {len(naks)} NAKs ({', '.join(reasons)}), "
+            f"bad_commands +{moved}")
+
+
+@check("S8.2", "sampling_on", "sampling never stops while the device rejects garbage")
+def _garbage_stream(s: Session) -> str:
+    start = s.obs.fence() + 1
+    s.obs.write(_garbage())
+    end = s.obs.wait_device_time(300_000, start)
+    s.used.append((start - 1, end))
+    smp = s.obs.ok(MsgType.SAMPLE, start - 1, end)
+    gaps = _steps(smp)
+    expect(len(gaps) >= 3, f"{len(smp)} SAMPLEs in 0.3 s of device time after the garbage")
+    late = [g for g in gaps if g > s.period_us + s.tick_us]
+    expect(not late, f"the stream paused while garbage came in: t_us steps {late[:3]} "
+                     f"(frame period {s.period_us:g} us)")
+    s.obs.fence()   # the NAKs are not left for the next check
+    return (f"{len(smp)} SAMPLEs in 0.3 s of device time while {GARBAGE_FRAMES} garbage frames "
+            f"went in, t_us steps <= {max(gaps)} us")
+
+
 # ---- the stream ------------------------------------------------------------------------------
 
-def _stream(s: Session) -> list[Event]:
-    cache = s.stream_cache
-    if cache is None:
-        cache = s.stream_cache = s.samples(s.seconds)
-    if len(cache) < 3:
-        raise _Fail(f"only {len(cache)} SAMPLEs in {s.seconds:g} s")
-    return cache
+def _stream(s: Session) -> Window:
+    if s.stream is None:
+        s.stream = s.window(s.seconds * 1e6)
+    else:
+        s.used.append((s.stream.start, s.stream.end))
+    w = s.stream
+    if len(w.samples) < 3:
+        raise _Fail(f"only {len(w.samples)} SAMPLEs in {s.seconds:g} s of device time")
+    return w
 
 
-@check("S6.1.1", "SAMPLE seq increments by 1 mod 2^16")
+@check("S6.1.1", "seq", "SAMPLE seq increments by 1 mod 2^16")
 def _seq(s: Session) -> str:
-    smp = _stream(s)
+    smp = _stream(s).samples
     for a, b in zip(smp, smp[1:]):
         sa, sb = a.fields["seq"], b.fields["seq"]
-        expect((sb - sa) % SEQ_MOD == 1, f"saw {sa} -> {sb} on a clean line")
+        expect((sb - sa) % SEQ_MOD == 1, f"saw {sa} -> {sb}")
     return f"{len(smp)} SAMPLEs, seq {smp[0].fields['seq']} -> {smp[-1].fields['seq']}, no gap"
 
 
-@check("S7.4", "t_us advances by 10^6/frame_hz within one tick")
+@check("S7.4", "spacing", "t_us of consecutive SAMPLEs differs by 10^6/frame_hz within a tick")
 def _t_us(s: Session) -> str:
-    smp = _stream(s)
-    want = 1_000_000 / s.info["frame_hz"]
-    tick_us = 1_000_000 / s.info["tick_hz"]
-    gaps = [(b.fields["t_us"] - a.fields["t_us"]) % (1 << 32) for a, b in zip(smp, smp[1:])]
-    bad = [g for g in gaps if abs(g - want) > tick_us]
-    expect(not bad, f"{len(bad)} spacings off by more than a tick, e.g. {bad[:3]} (want {want:g})")
-    return f"{len(gaps)} spacings in [{min(gaps)}, {max(gaps)}] us, declared {want:g} us"
+    gaps = _steps(_stream(s).samples)
+    bad = [g for g in gaps if abs(g - s.period_us) > s.tick_us]
+    expect(not bad, f"{len(bad)} spacings off by more than a tick, e.g. {bad[:3]} "
+                    f"(want {s.period_us:g})")
+    return f"{len(gaps)} spacings in [{min(gaps)}, {max(gaps)}] us, declared {s.period_us:g} us"
 
 
-@check("S7.4", "stream rate on the host matches frame_hz within 5 %")
-def _host_rate(s: Session) -> str:
-    start = time.monotonic()
-    smp = s.samples(max(1.0, s.seconds))
-    elapsed = time.monotonic() - start
-    rate = len(smp) / elapsed
+@check("S7.4", "rate", "mean SAMPLE rate (device clock) equals frame_hz within 1 %")
+def _rate(s: Session) -> str:
+    smp = _stream(s).samples
+    span = sum(_steps(smp))
+    rate = (len(smp) - 1) / span * 1e6
     want = s.info["frame_hz"]
-    expect(abs(rate - want) <= 0.05 * want + 2 / elapsed,
-           f"{len(smp)} SAMPLEs in {elapsed:.2f} s = {rate:.1f}/s, declared {want}")
-    return f"{rate:.1f} frames/s over {elapsed:.2f} s, declared {want}"
+    expect(abs(rate - want) <= RATE_TOLERANCE * want,
+           f"{len(smp)} SAMPLEs over {span} us of device time = {rate:.2f}/s, declared {want}")
+    return f"{len(smp)} SAMPLEs over {span / 1e6:.3f} s of device time = {rate:.2f}/s, declared {want}"
 
 
-@check("S6.1.5", "n in every SAMPLE equals n in INFO")
+@check("S7.4", "clock", "the device clock keeps the host's time within 1 %")
+def _clock(s: Session) -> str:
+    if not s.host_clock:
+        raise NotApplicable("not asked for (--no-host-clock: a device paced by this host, such "
+                            "as the virtual rig on a loaded machine)")
+    w = _stream(s)
+    logged = [x for x in s.obs.log[w.start:w.end] if x.event.ok
+              and x.event.type is MsgType.SAMPLE and x.dev_us is not None]
+    span_us = logged[-1].dev_us - logged[0].dev_us if logged else 0
+    if span_us < 1_000_000:
+        raise NotApplicable(f"window of {span_us / 1e6:.2f} s of device time: want >= 1 s")
+    # the least-delayed SAMPLE in the first and in the last quarter: bursts and queueing
+    # only ever add delay, so the lower envelope follows the clocks (NTP's trick)
+    q = max(1, len(logged) // 4)
+
+    def least(part):
+        x = min(part, key=lambda x: x.host_s - x.dev_us / 1e6)
+        return x.dev_us, x.host_s - x.dev_us / 1e6
+    (d1, o1), (d2, o2) = least(logged[:q]), least(logged[-q:])
+    ratio = 1 + (o2 - o1) / ((d2 - d1) / 1e6)
+    expect(abs(ratio - 1) <= RATE_TOLERANCE,
+           f"device clock runs at {ratio:.4f} x the host clock over {(d2 - d1) / 1e6:.2f} s "
+           "(the mean SAMPLE rate is off by as much)")
+    return f"device clock / host clock = {ratio:.4f} over {(d2 - d1) / 1e6:.2f} s"
+
+
+@check("S6.1.5", "n", "n in every SAMPLE equals n in INFO")
 def _n(s: Session) -> str:
-    ns = {e.fields["n"] for e in _stream(s)}
+    ns = {e.fields["n"] for e in _stream(s).samples}
     expect(ns == {s.info["n"]}, f"SAMPLE n {sorted(ns)}, INFO n {s.info['n']}")
     return f"n = {s.info['n']}"
 
 
-@check("S6.1.7", "status: OK and FAULT never both set")
+@check("S6.1.7", "ok_fault", "status: OK and FAULT never both set")
 def _status(s: Session) -> str:
     seen = set()
-    for e in _stream(s):
+    for e in _stream(s).samples:
         for i, x in enumerate(e.fields["sensors"]):
             st = x["status"]
             expect(not (st & ST_OK and st & ST_FAULT), f"sensor {i} status {st:#04x} at seq {e.fields['seq']}")
@@ -313,105 +514,279 @@ def _status(s: Session) -> str:
     return "statuses seen: " + ", ".join(f"{x:#04x}" for x in sorted(seen))
 
 
-@check("S6.1.4", "a sensor in FAULT holds its counts")
-def _held(s: Session) -> str:
-    smp = _stream(s)
-    held = 0
+def _pairs(smp: list[Event]):
+    """Consecutive SAMPLEs with consecutive seq, per sensor: (seq, i, a, b)."""
     for a, b in zip(smp, smp[1:]):
+        if (b.fields["seq"] - a.fields["seq"]) % SEQ_MOD != 1:
+            continue
         for i, (x, y) in enumerate(zip(a.fields["sensors"], b.fields["sensors"])):
-            if y["status"] & ST_FAULT and x["status"] & ST_FAULT:
-                expect((x["x_counts"], x["y_counts"]) == (y["x_counts"], y["y_counts"]),
-                       f"sensor {i} in FAULT moved {x['x_counts']},{x['y_counts']} -> "
-                       f"{y['x_counts']},{y['y_counts']}")
-                held += 1
+            yield b.fields["seq"], i, x, y
+
+
+@check("S6.1.4", "held", "a sensor in FAULT holds its counts")
+def _held(s: Session) -> str:
+    held = 0
+    for seq, i, x, y in _pairs(_stream(s).samples):
+        if y["status"] & ST_FAULT and x["status"] & ST_FAULT:
+            expect((x["x_counts"], x["y_counts"]) == (y["x_counts"], y["y_counts"]),
+                   f"sensor {i} in FAULT moved {x['x_counts']},{x['y_counts']} -> "
+                   f"{y['x_counts']},{y['y_counts']} at seq {seq}")
+            held += 1
     if not held:
         raise NotApplicable("no sensor in FAULT during the check")
     return f"{held} frame pairs with a faulted sensor, counts held"
 
 
-@check("S8.2", "sampling never stops while the device rejects garbage")
-def _garbage(s: Session) -> str:
-    before = s.samples(0.3)
-    for k in range(20):
-        s.link.port.write(bytes((0x5A + 7 * k + j) % 255 + 1 for j in range(10)) + b"\x00")
-    s.link.port.flush()
-    during = s.samples(0.5)
-    expect(before and during, f"{len(before)} SAMPLEs before, {len(during)} during the garbage")
-    period = 1_000_000 / s.info["frame_hz"]
-    tick_us = 1_000_000 / s.info["tick_hz"]
-    smp = before[-1:] + during
-    gaps = [(b.fields["t_us"] - a.fields["t_us"]) % (1 << 32) for a, b in zip(smp, smp[1:])]
-    late = [g for g in gaps if g > period + tick_us]
-    expect(not late, f"the stream paused while garbage came in: t_us steps {late[:3]} "
-                     f"(frame period {period:g} us)")
-    return (f"{len(during)} SAMPLEs in 0.5 s while 20 garbage frames went in, t_us steps "
-            f"<= {max(gaps)} us")
+@check("S6.1.3", "motion_flag", "counts move only in intervals flagged MOTION")
+def _motion_flag(s: Session) -> str:
+    moved = 0
+    for seq, i, x, y in _pairs(_stream(s).samples):
+        if (x["x_counts"], x["y_counts"]) != (y["x_counts"], y["y_counts"]):
+            expect(y["status"] & ST_MOTION, f"sensor {i} moved {y['x_counts'] - x['x_counts']},"
+                   f"{y['y_counts'] - x['y_counts']} at seq {seq} with MOTION clear "
+                   f"(status {y['status']:#04x}): counts are DELTAs the chip reported, and it "
+                   "reports them with MOT set")
+            moved += 1
+    if not moved:
+        raise NotApplicable("no sensor moved during the check")
+    return f"{moved} intervals with motion, each flagged MOTION"
 
 
-@check("S6.3.2", "HEALTH frames_sent + frames_dropped moves like seq")
+@check("S6.1.8", "resync_rate", "SKIPPED ticks only with a sensor not OK, at most one per 16 ms")
+def _skipped(s: Session) -> str:
+    smp = _stream(s).samples
+    skipped = [e for e in smp if any(x["status"] & ST_SKIPPED for x in e.fields["sensors"])]
+    for a, b in zip(skipped, skipped[1:]):
+        gap = (b.fields["t_us"] - a.fields["t_us"]) % WRAP32
+        expect(gap >= RESYNC_MIN_US - s.period_us,
+               f"SKIPPED at seq {a.fields['seq']} and {b.fields['seq']}, {gap} us apart "
+               f"(a resync at most once per {RESYNC_MIN_US // 1000} ms)")
+    faulted = any(not x["status"] & ST_OK for e in smp for x in e.fields["sensors"])
+    if skipped and not faulted:
+        raise _Fail(f"{len(skipped)} SAMPLEs flagged SKIPPED while every sensor was OK "
+                    f"(first at seq {skipped[0].fields['seq']})")
+    if not faulted:
+        raise NotApplicable("every sensor OK during the check: no resync, none SKIPPED")
+    return f"{len(skipped)} SKIPPED SAMPLEs in {len(smp)}, at least {RESYNC_MIN_US // 1000} ms apart"
+
+
+def _unsolicited_healths(s: Session, w: Window) -> list[tuple[int, Event]]:
+    out = []
+    prev = None
+    for j in range(w.start, w.end):
+        e = s.obs.log[j].event
+        if e.ok and e.type is MsgType.HEALTH and not (prev is not None and prev.type is MsgType.ACK
+                                                       and prev.fields["cmd"] == MsgType.GET_HEALTH):
+            out.append((j, e))
+        if e.ok:
+            prev = e
+    return out
+
+
+def _periodic_healths(s: Session) -> tuple[Window, list[tuple[int, Event]]]:
+    """A stream window with at least two unsolicited HEALTHs (S7.6: one a second), and them."""
+    w = _stream(s)
+    for periods in (2.2, 4.4):   # a device late with its HEALTHs still gets two, to be judged
+        if len(_unsolicited_healths(s, w)) >= 2:
+            break
+        s.stream = w = s.window(periods * HEALTH_PERIOD_US)
+    hs = _unsolicited_healths(s, w)
+    expect(len(hs) >= 2, f"{len(hs)} unsolicited HEALTH in {len(w.samples)} SAMPLEs")
+    return w, hs
+
+
+@check("S7.6", "health_period", "HEALTH about once per second (device time, 1 s +-10 %)")
+def _health_period(s: Session) -> str:
+    hs = [e for _, e in _periodic_healths(s)[1]]
+    gaps = [(b.fields["t_us"] - a.fields["t_us"]) % WRAP32 for a, b in zip(hs, hs[1:])]
+    off = [g for g in gaps if abs(g - HEALTH_PERIOD_US) > HEALTH_TOLERANCE * HEALTH_PERIOD_US]
+    expect(not off, f"unsolicited HEALTHs {off} us apart (want 1 s +-10 %)")
+    return f"{len(hs)} unsolicited HEALTHs, t_us steps {gaps}"
+
+
+@check("S6.3.2", "produced", "frames_sent + frames_dropped moves exactly like seq")
 def _health(s: Session) -> str:
-    def snap() -> dict:
-        s.link.command(MsgType.GET_HEALTH)
-        h = s.link.expect(MsgType.HEALTH).fields
-        s.link.poll()  # drop what arrived before this HEALTH: the window starts here
-        return h
-    h1 = snap()
-    smp = s.samples(0.5)
-    h2 = snap()
-    produced = (h2["frames_sent"] + h2["frames_dropped"]) - (h1["frames_sent"] + h1["frames_dropped"])
-    expect(smp, "no SAMPLEs between the HEALTH frames")
-    seq_span = (smp[-1].fields["seq"] - smp[0].fields["seq"]) % SEQ_MOD + 1
-    expect(abs(produced - seq_span) <= 0.1 * seq_span + 3 * max(1, s.info["frame_hz"] // 100),
-           f"HEALTH says {produced} SAMPLEs produced, seq says {seq_span}")
-    expect(h2["n"] == s.info["n"], f"HEALTH n {h2['n']}")
-    return f"{produced} produced per HEALTH, {seq_span} per seq, frames_dropped {h2['frames_dropped']}"
+    w, hs = _periodic_healths(s)
+    (j1, h1), (j2, h2) = hs[0], hs[-1]
+
+    def last_seq(j):   # the newest SAMPLE before a HEALTH in stream order (queued before it)
+        smp = s.obs.ok(MsgType.SAMPLE, w.start, j)
+        expect(smp, "no SAMPLE before the HEALTH in the window")
+        return smp[-1].fields["seq"]
+    f1, f2 = h1.fields, h2.fields
+    produced = ((f2["frames_sent"] + f2["frames_dropped"]) - (f1["frames_sent"] + f1["frames_dropped"])) % WRAP32
+    by_seq = (last_seq(j2) - last_seq(j1)) % SEQ_MOD
+    expect(produced == by_seq, f"HEALTH says {produced} SAMPLEs produced between two HEALTHs, "
+                               f"seq of the SAMPLEs before them says {by_seq}")
+    expect(f2["n"] == s.info["n"], f"HEALTH n {f2['n']}")
+    return f"{produced} produced between two HEALTHs, by HEALTH and by seq"
 
 
-@check("S6.3.1", "RESET_COUNTERS zeroes the HEALTH counters, not seq")
+@check("S6.3", "read_errors", "read_errors and reinits move only for sensors that were not OK")
+def _read_errors(s: Session) -> str:
+    hs = _periodic_healths(s)[1]
+    (j1, h1), (j2, h2) = hs[0], hs[-1]
+    smp = s.obs.ok(MsgType.SAMPLE, j1, min(len(s.obs.log), j2 + 3))
+    ticks = (h2.fields["ticks"] - h1.fields["ticks"]) % WRAP32
+    told = []
+    for i in range(s.info["n"]):
+        st = [e.fields["sensors"][i]["status"] for e in smp]
+        a, b = h1.fields["sensors"][i], h2.fields["sensors"][i]
+        dr = (b["read_errors"] - a["read_errors"]) % WRAP32
+        dre = (b["reinits"] - a["reinits"]) % SEQ_MOD
+        if st and all(x & ST_OK for x in st):
+            expect(dr == 0 and dre == 0, f"sensor {i} OK throughout, yet read_errors +{dr}, "
+                                         f"reinits +{dre} between two HEALTHs")
+            told.append(f"{i}: OK, +0")
+        elif st and all(x & ST_FAULT for x in st):
+            expect(dr == ticks and dre == 0, f"sensor {i} in FAULT throughout: read_errors +{dr}, "
+                                             f"reinits +{dre} over {ticks} ticks")
+            told.append(f"{i}: FAULT, +{dr} = ticks")
+    return "sensor " + "; ".join(told) if told else "no sensor kept one state"
+
+
+@check("S6.1.2", "epoch", "the device clock starts with the tick timer: t_us = ticks x tick")
+def _epoch(s: Session) -> str:
+    _boot_info(s)
+    end = s.counters_reset_at if s.counters_reset_at is not None else len(s.obs.log)
+    hs = s.obs.ok(MsgType.HEALTH, 0, end)
+    if not hs and s.counters_reset_at is None:
+        hs = [s.obs.log[s.health()[1]].event]
+    if not hs:
+        raise NotApplicable("no HEALTH before the counters were reset")
+    worst = 0.0
+    for h in hs:
+        f = h.fields
+        off = (f["t_us"] - f["ticks"] * s.tick_us + WRAP32 / 2) % WRAP32 - WRAP32 / 2
+        expect(abs(off) <= s.tick_us, f"HEALTH t_us {f['t_us']} but {f['ticks']} ticks of "
+                                      f"{s.tick_us:g} us since boot ({off:+.0f} us)")
+        worst = max(worst, abs(off))
+    return f"{len(hs)} HEALTHs since boot, t_us = ticks x {s.tick_us:g} us within {worst:.0f} us"
+
+
+@check("S6.3.1", "reset", "RESET_COUNTERS zeroes the HEALTH counters, not seq")
 def _reset(s: Session) -> str:
-    seq_before = _stream(s)[-1].fields["seq"]
-    ans = s.link.command(MsgType.RESET_COUNTERS)
+    before = s.obs.ok(MsgType.SAMPLE)
+    expect(before, "no SAMPLE seen yet")
+    seq_before, t_before = before[-1].fields["seq"], before[-1].fields["t_us"]
+    ans, i = s.command(MsgType.RESET_COUNTERS)
     expect(ans.type is MsgType.ACK, f"RESET_COUNTERS answered {ans.type.name} {ans.fields}")
-    s.link.command(MsgType.GET_HEALTH)
-    h = s.link.expect(MsgType.HEALTH).fields
-    expect(h["bad_commands"] == 0, f"bad_commands {h['bad_commands']} after reset")
-    expect(h["ticks"] <= s.info["tick_hz"], f"ticks {h['ticks']} within a second of the reset")
-    later = s.samples(0.2)
+    h, j = s.health()
+    expect(h["bad_commands"] == 0, f"bad_commands {h['bad_commands']} in the HEALTH after "
+                                   "the reset")
+    # the reset came after t_before's tick: ticks since then bound the counter
+    elapsed = ((h["t_us"] - t_before) % WRAP32) / s.tick_us
+    expect(h["ticks"] <= elapsed + 1, f"ticks {h['ticks']} but only {elapsed:.0f} ticks of "
+                                      "device time since the command was sent")
+    later = s.obs.ok(MsgType.SAMPLE, i)
     expect(later and (later[0].fields["seq"] - seq_before) % SEQ_MOD < SEQ_MOD // 2,
            "seq restarted after RESET_COUNTERS")
-    return f"ticks {h['ticks']}, bad_commands 0, seq went on"
+    return f"ticks {h['ticks']} (<= {elapsed:.0f} since sending), bad_commands 0, seq went on"
 
 
-@check("S3.2", "every frame from the device carries a valid CRC (clean line)")
+@check("S3.2", "crc", "every frame from the device carries a valid CRC")
 def _crc_whole_run(s: Session) -> str:
-    c = s.link.decoder.counters
-    bad = c.errors["CRC_MISMATCH"]
-    expect(bad == 0, f"{bad} frames with a bad CRC among {c.frames_ok + bad} on a clean line")
-    return f"{c.frames_ok} frames received during the checks, none with a bad CRC"
+    bad = [e for e in s.obs.damaged()]
+    ok = [e for e in s.obs.events() if e.ok]
+    if not bad:
+        return f"{len(ok)} frames received during the checks, none damaged"
+    # line damage hits bytes at random, so frames of a kind in proportion to their bytes; a
+    # device that gets a CRC wrong gets it wrong for the frames of one kind
+    wire_bytes: dict[int, int] = {}
+    for e in ok:
+        wire_bytes[int(e.type)] = wire_bytes.get(int(e.type), 0) + e.length + 1
+    kinds = []
+    for e in bad:
+        try:
+            kinds.append(cobs.decode(e.raw)[1])
+        except (cobs.DecodeError, IndexError):
+            pass
+    total = sum(wire_bytes.values()) or 1
+    if len(kinds) >= 3 and len(set(kinds)) == 1 and kinds[0] in wire_bytes:
+        kind = kinds[0]
+        share = wire_bytes[kind] / total
+        expect(share ** len(kinds) > 1e-6,
+               f"all {len(bad)} damaged frames are {MsgType(kind).name}s, {share:.2%} of the "
+               "stream's bytes: the device, not the line")
+    raise _Inconclusive(f"{len(bad)} of {len(bad) + len(ok)} frames damaged, spread over the "
+                        "stream: line damage? rerun on a clean line")
+
+
+class _Inconclusive(Exception):
+    pass
 
 
 # ---- running ---------------------------------------------------------------------------------
 
-def run_checks(link: DeviceLink, only: list[str] | None = None, seconds: float = 1.0) -> list[Result]:
+@dataclass
+class Report:
+    results: list[Result]
+    link: LinkFigures
+    not_checkable: dict[str, str]
+
+    @property
+    def failed(self) -> int:
+        return sum(r.verdict is Verdict.FAIL for r in self.results)
+
+
+def _verdict_on_fail(s: Session, start: int, evidence: str) -> tuple[Verdict, str]:
+    """A failure seen while the line damaged frames in the check's window is inconclusive."""
+    damaged = set()
+    for a, b in [(start, len(s.obs.log))] + s.used:
+        damaged |= {id(e) for e in s.obs.damaged(a, b)}
+    if damaged:
+        return Verdict.INCONCLUSIVE, (f"{evidence} -- but {len(damaged)} frames were damaged on "
+                                      "the line in the check's window (line fault?)")
+    return Verdict.FAIL, evidence
+
+
+def _handshake(obs: Observer, attempts: int = 3) -> dict:
+    """GET_INFO until its INFO arrives (a damaged answer costs an attempt)."""
+    for k in range(attempts):
+        try:
+            ans, i = obs.command(MsgType.GET_INFO)
+            if ans.type is MsgType.NAK:
+                raise DeviceError("device refused GET_INFO: "
+                                  f"{NakReason(ans.fields['reason']).name}")
+            return obs.find(i + 1, lambda e: e.type is MsgType.INFO, "INFO after the GET_INFO "
+                            "ACK")[0].fields
+        except NoAnswer:
+            if k == attempts - 1:
+                raise
+
+
+def run_checks(link: DeviceLink, only: list[str] | None = None, seconds: float = 2.0,
+               latency_ms: float = 0.0, host_clock: bool = True) -> Report:
+    obs = Observer(link, latency_ms)
     try:
-        info = link.handshake()
-    except DeviceError as exc:
-        return [Result("S6.2", "INFO on request", Verdict.FAIL, str(exc))]
-    session = Session(link, dict(info), seconds)
+        info = _handshake(obs)
+        obs.measure_latency()
+        obs.figures.drained_events = obs.mark()
+    except (DeviceError, LinkLost) as exc:
+        verdict = Verdict.INCONCLUSIVE if obs.damaged() or isinstance(exc, LinkLost) \
+            else Verdict.FAIL
+        return Report([Result("S6.2.fields", "S6.2", "INFO on request", verdict, str(exc))],
+                      obs.figures, NOT_CHECKABLE)
+    session = Session(obs, dict(info), seconds, host_clock)
     results = []
     for c in CHECKS:
-        if only and not any(c.clause == o or c.clause.startswith(o + ".") for o in only):
+        if not selected(c.id, only):
             continue
+        start = obs.mark()
+        session.used = []
         try:
-            evidence = c.fn(session)
-            results.append(Result(c.clause, c.title, Verdict.PASS, evidence))
+            verdict, evidence = Verdict.PASS, c.fn(session)
         except NotApplicable as exc:
-            results.append(Result(c.clause, c.title, Verdict.NA, str(exc)))
+            verdict, evidence = Verdict.NA, str(exc)
+        except _Inconclusive as exc:
+            verdict, evidence = Verdict.INCONCLUSIVE, str(exc)
         except (_Fail, DeviceError) as exc:
-            results.append(Result(c.clause, c.title, Verdict.FAIL, str(exc)))
+            verdict, evidence = _verdict_on_fail(session, start, str(exc))
         except LinkLost as exc:
-            results.append(Result(c.clause, c.title, Verdict.FAIL, f"link lost: {exc}"))
+            results.append(Result(c.id, c.clause, c.title, Verdict.INCONCLUSIVE,
+                                  f"link lost: {exc}"))
             break
+        results.append(Result(c.id, c.clause, c.title, verdict, evidence))
         if c.clause == "S8.4":
-            session.stream_cache = None  # recorded before the frame rate changed
-    return results
+            session.stream = None  # recorded before the frame rate changed
+    return Report(results, obs.figures, NOT_CHECKABLE)

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import kinesim
-from ..kinesim import Fault, FaultKind, NoiseModel
+from ..kinesim import FaultKind, NoiseModel
 from ..pose.rig import Rig
 from ..io.tum import write_tum
 

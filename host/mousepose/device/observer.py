@@ -1,0 +1,255 @@
+"""A timed record of a device's stream, for checks that must hold over a real link.
+
+A real link delays commands (a USB bridge, a radio), delivers the device's output in bursts
+(a bridge's latency timer) and may be joined mid-frame (a device that does not reset on open).
+So the ``Observer`` never matches an answer by its position in the stream and never counts a
+window in "frames received":
+
+- every received event is logged in stream order with the host time it arrived and the
+  device time (``t_us``, unwrapped) last seen with it;
+- an answer is the ACK/NAK carrying the command's ``tag``; for the tag-0 NAKs of untrusted
+  frames, a *fence* (a PING with a fresh token, sent right after the probe) bounds the answer:
+  whatever the device says between the probe and the fence's ACK is the probe's answer;
+- an answer is awaited for ``ANSWER_TIMEOUT_US`` of **device** time after the command reached
+  the device (the device clock advances only when its SAMPLEs arrive, so a slow link or a
+  simulator behind real time does not make answers late), with a generous host-clock fallback
+  for a device whose clock cannot be seen;
+- windows start after a fence's ACK (what was queued before it is old) and are measured in
+  ``t_us``;
+- the bytes before the first delimiter, when the stream did not begin at one, are a partial
+  frame of a stream joined mid-way, reported as such and never as line damage.
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+from dataclasses import dataclass, field
+
+from .link import DeviceError, DeviceLink
+from ..protocol import Event, MsgType
+from ..protocol.samples import clock_wrapped
+
+ANSWER_TIMEOUT_US = 500_000   # spec S8.1: a device answers within 500 ms of device time
+HOST_FALLBACK_S = 20.0        # when no device time arrives at all (host clock)
+WRAP32 = 1 << 32
+
+
+class NoAnswer(DeviceError):
+    """A command got no answer within its timeout."""
+
+
+@dataclass
+class Logged:
+    event: Event
+    host_s: float          # time.monotonic() when it was read off the port
+    dev_us: int | None     # unwrapped device time of the newest SAMPLE so far
+
+
+@dataclass
+class LinkFigures:
+    """What the suite measured about the link before timing anything."""
+
+    rtt_ms: list[float] = field(default_factory=list)   # PING round trips, host clock
+    drained_events: int = 0       # events logged before the first fence's ACK
+    lead_bytes: int = 0           # bytes before the first delimiter
+    partial_first_frame: bool = False
+    declared_latency_ms: float = 0.0
+
+    def summary(self) -> str:
+        parts = []
+        if self.rtt_ms:
+            r = sorted(self.rtt_ms)
+            parts.append(f"PING round trip min/median/max {r[0]:.1f}/{statistics.median(r):.1f}/"
+                         f"{r[-1]:.1f} ms over {len(r)} (host clock)")
+        if self.declared_latency_ms:
+            parts.append(f"declared latency {self.declared_latency_ms:g} ms")
+        parts.append(f"{self.drained_events} events queued before the first PING's ACK")
+        if self.partial_first_frame:
+            parts.append(f"joined mid-stream: the first {self.lead_bytes} bytes were the tail "
+                         "of a frame (dropped, not a CRC error)")
+        elif self.lead_bytes == 0:
+            parts.append("stream began at a delimiter")
+        return "; ".join(parts)
+
+    def to_json(self) -> dict:
+        return {"rtt_ms": [round(x, 2) for x in self.rtt_ms],
+                "declared_latency_ms": self.declared_latency_ms,
+                "drained_events": self.drained_events, "lead_bytes": self.lead_bytes,
+                "partial_first_frame": self.partial_first_frame}
+
+
+class Observer:
+    """The link as the checks see it: a log, tags, fences, device-time windows."""
+
+    def __init__(self, link: DeviceLink, latency_ms: float = 0.0):
+        self.link = link
+        self.log: list[Logged] = []
+        self.figures = LinkFigures(declared_latency_ms=latency_ms)
+        self._dev_us: int | None = None
+        self._last_raw: int | None = None
+        self._first_delim: int | None = None   # stream offset of the first 0x00
+        self._bytes_seen = 0
+        self._token = 0x5EED0000
+        inner = link.on_bytes
+
+        def on_bytes(data: bytes) -> None:
+            if self._first_delim is None:
+                at = data.find(0)
+                if at >= 0:
+                    self._first_delim = self._bytes_seen + at
+                    self.figures.lead_bytes = self._first_delim
+            self._bytes_seen += len(data)
+            if inner is not None:
+                inner(data)
+        link.on_bytes = on_bytes
+
+    # -- receiving ------------------------------------------------------------------------
+
+    def pump(self) -> None:
+        """Log what the port has now (waits at most the port's read timeout)."""
+        now = time.monotonic()
+        for e in self.link.poll():
+            if e.ok and e.type is MsgType.SAMPLE:
+                self._advance(e.fields["t_us"])
+            elif not e.ok and self._first_delim is not None and e.offset == 0 \
+                    and self._first_delim > 0 and e.offset + e.length <= self._first_delim:
+                self.figures.partial_first_frame = True
+                continue   # the tail of a frame sent before we listened
+            self.log.append(Logged(e, now, self._dev_us))
+
+    def _advance(self, t_us: int) -> None:
+        """Unwrapped device time: across the 2^32 wrap it goes on; across a reboot (the
+        clock went back, not by a wrap) it goes on by the new boot's t_us."""
+        if self._dev_us is None:
+            self._dev_us = t_us
+        elif clock_wrapped(self._last_raw, t_us):
+            self._dev_us += (t_us - self._last_raw) % WRAP32
+        elif t_us >= self._last_raw:
+            self._dev_us += t_us - self._last_raw
+        else:
+            self._dev_us += t_us
+        self._last_raw = t_us
+
+    @property
+    def dev_us(self) -> int | None:
+        return self._dev_us
+
+    def mark(self) -> int:
+        return len(self.log)
+
+    def events(self, start: int = 0, end: int | None = None) -> list[Event]:
+        return [x.event for x in self.log[start:end]]
+
+    def ok(self, mtype: MsgType, start: int = 0, end: int | None = None) -> list[Event]:
+        return [e for e in self.events(start, end) if e.ok and e.type is mtype]
+
+    def damaged(self, start: int = 0, end: int | None = None) -> list[Event]:
+        """Frames from the device that did not decode (line damage or a broken device)."""
+        return [e for e in self.events(start, end) if not e.ok]
+
+    def wait_device_time(self, us: int, start: int | None = None) -> int:
+        """Log until the device clock has advanced ``us`` past its value at ``start``
+        (default: now); returns the log index where that happened."""
+        start = self.mark() if start is None else start
+        base = self._base(start)
+        host_end = time.monotonic() + HOST_FALLBACK_S + us / 1e6
+        while time.monotonic() < host_end:
+            if base is None:
+                base = self._base(start)
+            elif self._dev_us is not None and self._dev_us - base >= us:
+                return self.mark()
+            self.pump()
+        raise NoAnswer(f"the device clock did not advance {us / 1e6:g} s within "
+                       f"{HOST_FALLBACK_S + us / 1e6:g} s of host time (no SAMPLEs?)")
+
+    def find(self, start: int, match, what: str) -> tuple[Event, int]:
+        """The first OK event from log index ``start`` on that ``match``es, and its index;
+        waited for as long as an answer (device time after ``start``)."""
+        allowance = self.answer_deadline_us()
+        base = self._base(start)
+        host_end = time.monotonic() + HOST_FALLBACK_S
+        scanned = start
+        while True:
+            for i in range(scanned, len(self.log)):
+                e = self.log[i].event
+                if e.ok and match(e):
+                    return e, i
+            scanned = len(self.log)
+            if base is None:
+                base = self._base(start)
+            late_dev = base is not None and self._dev_us is not None \
+                and self._dev_us - base > allowance
+            if late_dev or time.monotonic() > host_end:
+                raise NoAnswer(
+                    f"no {what} within {ANSWER_TIMEOUT_US // 1000} ms of device time "
+                    f"(+{(allowance - ANSWER_TIMEOUT_US) // 1000} ms link allowance)"
+                    if late_dev else f"no {what} within {HOST_FALLBACK_S:g} s of host time, "
+                    "and no device time to go by")
+            self.pump()
+
+    def _base(self, start: int) -> int | None:
+        if start < len(self.log) and self.log[start].dev_us is not None:
+            return self.log[start].dev_us
+        if start and start <= len(self.log) and self.log[start - 1].dev_us is not None:
+            return self.log[start - 1].dev_us
+        return self._dev_us
+
+    # -- commands -------------------------------------------------------------------------
+
+    def next_tag(self) -> int:
+        """A tag for a hand-built frame, from the same counter as ``send``'s."""
+        self.link._tag = self.link._tag % 255 + 1
+        return self.link._tag
+
+    def write(self, wire: bytes) -> None:
+        self.link.port.write(wire)
+        self.link.port.flush()
+
+    def answer_deadline_us(self) -> int:
+        """Device-time allowance after the last t_us seen at sending: the answer timeout plus
+        the link's round trip (twice the worst measured, or the declared latency)."""
+        rtt = max(self.figures.rtt_ms, default=100.0)
+        slack_ms = max(2 * rtt, 2 * self.figures.declared_latency_ms)
+        return ANSWER_TIMEOUT_US + int(slack_ms * 1000)
+
+    def wait_answer(self, tag: int, start: int, what: str) -> tuple[Event, int]:
+        """The ACK/NAK with ``tag`` logged from ``start`` on, and its index."""
+        return self.find(start, lambda e: e.type in (MsgType.ACK, MsgType.NAK)
+                         and e.fields["tag"] == tag, f"answer to {what} (tag {tag})")
+
+    def command(self, mtype: MsgType, **args) -> tuple[Event, int]:
+        """Send a command; its answer (matched by tag) and the answer's log index."""
+        start = self.mark()
+        tag = self.link.send(mtype, **args)
+        return self.wait_answer(tag, start, mtype.name)
+
+    def fence(self) -> int:
+        """PING with a fresh token; returns the log index of its ACK. Everything the device
+        sent before that ACK was queued before the PING reached it."""
+        self._token = (self._token + 1) % WRAP32
+        token = self._token
+        ans, i = self.command(MsgType.PING, token=token)
+        if ans.type is not MsgType.ACK or ans.fields["value"] != token:
+            raise DeviceError(f"fence PING answered {ans.type.name} {ans.fields}")
+        return i
+
+    def probe(self, wire: bytes) -> tuple[list[Event], int, int]:
+        """Send hand-built bytes, then a fence: (answers in between, probe index, fence
+        index). The device answers in the order it receives, so those answers are the
+        probe's."""
+        start = self.mark()
+        self.write(wire)
+        end = self.fence()
+        answers = [e for e in self.events(start, end) if e.ok and e.type in
+                   (MsgType.ACK, MsgType.NAK)]
+        return answers, start, end
+
+    def measure_latency(self, pings: int = 5) -> None:
+        """PING round trips; the first one drains what was queued before it."""
+        for k in range(pings):
+            t0 = time.monotonic()
+            i = self.fence()
+            if k == 0:
+                self.figures.drained_events = i
+            self.figures.rtt_ms.append((self.log[i].host_s - t0) * 1000)
