@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from cobs import cobs
 
-from mousepose.protocol import (ST_MOTION, ST_SKIPPED, MsgType, NakReason, StreamDecoder, crc16,
+from mousepose.protocol import (ST_DXOVF, ST_MOTION, ST_SKIPPED, MsgType, NakReason, StreamDecoder, crc16,
                                 encode_frame)
 
 FAULTS = {
@@ -27,6 +27,7 @@ FAULTS = {
     "motion_flag_cleared": "MOTION is never set",
     "skipped_flag": "every 400th SAMPLE is flagged SKIPPED with every sensor OK",
     "read_errors_grow": "sensor 0's read_errors grows in every periodic HEALTH",
+    "false_overflow": "every 500th SAMPLE flags X overflow on sensor 0 without the counts",
 }
 
 SENSOR0 = 9   # body offset of sensor 0's status in a SAMPLE (header 2, seq 2, t_us 4, n 1)
@@ -130,6 +131,8 @@ class FaultyPort:
                     body[SENSOR0 + 10 * i] &= ~ST_MOTION & 0xFF
                 if f == "skipped_flag" and self._samples % 400 == 0:
                     body[SENSOR0 + 10 * i] |= ST_SKIPPED
+            if f == "false_overflow" and self._samples % 500 == 0:
+                body[SENSOR0] |= ST_DXOVF
         return True
 
     def read(self, n: int = 1) -> bytes:

@@ -11,6 +11,7 @@ on a link that stretches time by 30 %. Timeouts: each answer waits 500 ms of dev
 """
 
 import json
+import re
 import subprocess
 import sys
 
@@ -18,7 +19,8 @@ import pytest
 
 from faulty_link import SlowLink
 from faulty_port import FAULTS, FaultyPort
-from mousepose.device.conformance import CHECKS, NOT_CHECKABLE, Verdict, run_checks
+from mousepose.device.conformance import (CHECKS, COVERED_ELSEWHERE, NOT_CHECKABLE, Verdict,
+                                          run_checks)
 from mousepose.device.link import DeviceLink, open_port
 
 STILL = "sim://still?rig=paper3&speed=live"
@@ -52,9 +54,19 @@ def test_virtual_rig_passes_every_check():
     assert proc.returncode == 0 and report["passed"], bad
     assert [r["id"] for r in report["results"]] == [c.id for c in CHECKS]
     # only the FAULT clause needs a faulted sensor (the next test)
-    assert {r["id"] for r in bad} <= {"S6.1.4.held", "S6.1.8.resync_rate"}, bad
+    assert {r["id"] for r in bad} <= {"S6.1.4.held", "S6.1.8.resync_rate",
+                                      "S6.1.6.saturated_added"}, bad
     assert report["link"]["rtt_ms"] and not report["link"]["partial_first_frame"]
     assert set(report["not_checkable"]) == set(NOT_CHECKABLE)
+
+
+def test_every_clause_of_the_spec_is_checked_or_says_why_not():
+    spec = open("protocol/spec.md").read()
+    clauses = set(re.findall(r"\*\*\[(S[\d.]+)\]\*\*", spec))
+    accounted = ({c.clause for c in CHECKS} | {k.rsplit(".", 1)[0] for k in NOT_CHECKABLE}
+                 | set(COVERED_ELSEWHERE))
+
+    assert clauses - accounted == set()
 
 
 def test_check_ids_are_unique_and_name_a_clause_of_the_spec():
@@ -121,6 +133,7 @@ BROKEN = [
     ("loses_burst_nak", {"S8.1.garbage_naks"}),
     ("skipped_flag", {"S6.1.8.resync_rate"}),
     ("read_errors_grow", {"S6.3.read_errors"}),
+    ("false_overflow", {"S6.1.6.saturated_added"}),
 ]
 
 

@@ -6,7 +6,7 @@ import argparse
 import json
 import math
 
-from ..device.conformance import CHECKS, Verdict, run_checks, selected
+from ..device.conformance import CHECKS, COVERED_ELSEWHERE, Verdict, run_checks, selected
 from ..errors import UserError
 from ..device.link import DEFAULT_BAUD, DeviceLink, open_port
 
@@ -60,7 +60,8 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps({"port": args.port, "passed": report.failed == 0,
                           "link": report.link.to_json(),
                           "results": [r.to_json() for r in results],
-                          "not_checkable": report.not_checkable}, indent=1))
+                          "not_checkable": report.not_checkable,
+                          "covered_elsewhere": COVERED_ELSEWHERE}, indent=1))
     else:
         print(f"link: {report.link.summary()}")
         for r in results:

@@ -25,6 +25,8 @@ from .observer import LinkFigures, NoAnswer, Observer
 from ..protocol import (
     N_MAX,
     N_MIN,
+    ST_DXOVF,
+    ST_DYOVF,
     ST_FAULT,
     ST_MOTION,
     ST_OK,
@@ -53,8 +55,30 @@ NOT_CHECKABLE = {
                      "happens during the run is checked (INFO before the SAMPLE with seq 0)",
     "S7.3.skew": "the latch instants are inside the device; proven by the virtual rig's tick "
                  "probes",
+    "S7.1.every_tick": "whether counts accumulate on ticks without a SAMPLE needs the true "
+                       "motion; proven against the virtual rig's chip truth",
     "S7.5.whole_frames": "a full transmit buffer cannot be caused over the link at the default "
                          "rate; a seq jump without damaged frames would show it (S6.1.1)",
+}
+
+# Clauses with no check of their own, and why that is enough.
+COVERED_ELSEWHERE = {
+    "S1.1": "every frame the suite decodes relies on it; a device that breaks it fails S3.2.crc",
+    "S1.2": "as S1.1", "S1.3": "naming, nothing on the wire",
+    "S1.4": "a device frame of a command type decodes as UNKNOWN_TYPE: S3.2.crc",
+    "S2.1": "as S1.1 (a body of at most 91 bytes never meets the 254-byte rule)",
+    "S2.2": "an oversize device frame is a damaged frame: S3.2.crc",
+    "S2.5": "receiver side (the decoder's vectors); the device's buffer: S8.3.oversize",
+    "S2.6": "receiver side (vectors); the device's: every NAK probe is followed by a PING that "
+            "must be answered",
+    "S2.8": "receiver side (vectors)",
+    "S3.1": "as S1.1", "S3.5": "the NAK reason checks (S3.3, S2.7, S3.4, S5.1, S5.4, S8.3)",
+    "S5.3": "receiver side (vectors); the device's: S8.3.bad_length",
+    "S5.5": "receiver side (vectors); the device's ranges: S6.2.fields, S6.1.7.ok_fault",
+    "S5.6": "receiver side (vectors); the device's order: the NAK reason checks",
+    "S7.2": "S7.4.spacing (one SAMPLE every tick_hz / frame_hz ticks)",
+    "S11.1": "host side (captures)", "S11.2": "host side (captures)",
+    "S11.3": "host side (captures)",
 }
 
 
@@ -137,6 +161,7 @@ class Session:
     stream: Window | None = None
     used: list[tuple[int, int]] = field(default_factory=list)  # log ranges a check read
     counters_reset_at: int | None = None  # log index of the first RESET_COUNTERS ACK
+    health_waited: bool = False   # the stream window was made long enough for two HEALTHs
 
     @property
     def tick_us(self) -> float:
@@ -355,6 +380,11 @@ def _bad_crc(s: Session) -> str:
     return _nak(s, cobs.encode(bytes(body)) + b"\x00", NakReason.BAD_CRC, 0, 0)
 
 
+@check("S3.4", "truncated", "a body shorter than 4 bytes gets NAK FRAMING")
+def _truncated(s: Session) -> str:
+    return _nak(s, cobs.encode(bytes([0x11, MsgType.PING, 5])) + b"\x00", NakReason.FRAMING, 0, 0)
+
+
 @check("S2.7", "framing", "invalid COBS gets NAK FRAMING")
 def _framing(s: Session) -> str:
     return _nak(s, bytes.fromhex("0a112233") + b"\x00", NakReason.FRAMING, 0, 0)
@@ -552,6 +582,24 @@ def _motion_flag(s: Session) -> str:
     return f"{moved} intervals with motion, each flagged MOTION"
 
 
+@check("S6.1.6", "saturated_added", "an overflowing read still adds its saturated delta")
+def _saturated(s: Session) -> str:
+    if s.info["frame_hz"] != s.info["tick_hz"]:
+        raise NotApplicable(f"{s.info['tick_hz'] // s.info['frame_hz']} reads per SAMPLE: the "
+                            "other reads may cancel the saturated one")
+    seen = 0
+    for seq, i, x, y in _pairs(_stream(s).samples):
+        for flag, axis in ((ST_DXOVF, "x_counts"), (ST_DYOVF, "y_counts")):
+            if y["status"] & flag:
+                d = (y[axis] - x[axis] + (1 << 31)) % WRAP32 - (1 << 31)
+                expect(abs(d) >= 127, f"sensor {i} flagged {axis[0].upper()} overflow at seq "
+                       f"{seq} but moved {d} (one read: a saturated delta is +-127 or more)")
+                seen += 1
+    if not seen:
+        raise NotApplicable("no overflow during the check")
+    return f"{seen} overflowing reads, each added at least 127 counts"
+
+
 @check("S6.1.8", "resync_rate", "SKIPPED ticks only with a sensor not OK, at most one per 16 ms")
 def _skipped(s: Session) -> str:
     smp = _stream(s).samples
@@ -587,9 +635,10 @@ def _periodic_healths(s: Session) -> tuple[Window, list[tuple[int, Event]]]:
     """A stream window with at least two unsolicited HEALTHs (S7.6: one a second), and them."""
     w = _stream(s)
     for periods in (2.2, 4.4):   # a device late with its HEALTHs still gets two, to be judged
-        if len(_unsolicited_healths(s, w)) >= 2:
+        if len(_unsolicited_healths(s, w)) >= 2 or s.health_waited:
             break
         s.stream = w = s.window(periods * HEALTH_PERIOD_US)
+    s.health_waited = True       # once: the next checks judge the same window
     hs = _unsolicited_healths(s, w)
     expect(len(hs) >= 2, f"{len(hs)} unsolicited HEALTH in {len(w.samples)} SAMPLEs")
     return w, hs
@@ -789,4 +838,5 @@ def run_checks(link: DeviceLink, only: list[str] | None = None, seconds: float =
         results.append(Result(c.id, c.clause, c.title, verdict, evidence))
         if c.clause == "S8.4":
             session.stream = None  # recorded before the frame rate changed
+            session.health_waited = False
     return Report(results, obs.figures, NOT_CHECKABLE)

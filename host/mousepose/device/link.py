@@ -122,9 +122,15 @@ class DeviceLink:
 
     # -- commands -----------------------------------------------------------------------
 
+    def next_tag(self) -> int:
+        """The tag for the next command (1..255, wrapping); hand-built frames take theirs here
+        too, so no two commands in flight share one."""
+        self._tag = self._tag % 255 + 1
+        return self._tag
+
     def send(self, mtype: MsgType, **args) -> int:
         """Send one command; returns its tag."""
-        self._tag = self._tag % 255 + 1
+        self.next_tag()
         try:
             self.port.write(encode_frame(mtype, {"tag": self._tag, **args}))
             self.port.flush()

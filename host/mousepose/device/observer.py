@@ -64,6 +64,8 @@ class LinkFigures:
                          f"{r[-1]:.1f} ms over {len(r)} (host clock)")
         if self.declared_latency_ms:
             parts.append(f"declared latency {self.declared_latency_ms:g} ms")
+        parts.append(f"answers awaited {ANSWER_TIMEOUT_US // 1000} ms of device time + "
+                     f"{self.allowance_ms:.0f} ms for the link")
         parts.append(f"{self.drained_events} events queued before the first PING's ACK")
         if self.partial_first_frame:
             parts.append(f"joined mid-stream: the first {self.lead_bytes} bytes were the tail "
@@ -72,8 +74,16 @@ class LinkFigures:
             parts.append("stream began at a delimiter")
         return "; ".join(parts)
 
+    @property
+    def allowance_ms(self) -> float:
+        """Beyond the answer timeout: the link's round trip (twice the worst measured, or twice
+        the declared one-way latency, whichever is more; 200 ms before any is measured)."""
+        return max(2 * max(self.rtt_ms, default=100.0), 2 * self.declared_latency_ms)
+
     def to_json(self) -> dict:
-        return {"rtt_ms": [round(x, 2) for x in self.rtt_ms],
+        return {"answer_timeout_ms": ANSWER_TIMEOUT_US // 1000,
+                "link_allowance_ms": round(self.allowance_ms, 1),
+                "rtt_ms": [round(x, 2) for x in self.rtt_ms],
                 "declared_latency_ms": self.declared_latency_ms,
                 "drained_events": self.drained_events, "lead_bytes": self.lead_bytes,
                 "partial_first_frame": self.partial_first_frame}
@@ -198,20 +208,16 @@ class Observer:
     # -- commands -------------------------------------------------------------------------
 
     def next_tag(self) -> int:
-        """A tag for a hand-built frame, from the same counter as ``send``'s."""
-        self.link._tag = self.link._tag % 255 + 1
-        return self.link._tag
+        """A tag for a hand-built frame, from the link's counter."""
+        return self.link.next_tag()
 
     def write(self, wire: bytes) -> None:
         self.link.port.write(wire)
         self.link.port.flush()
 
     def answer_deadline_us(self) -> int:
-        """Device-time allowance after the last t_us seen at sending: the answer timeout plus
-        the link's round trip (twice the worst measured, or the declared latency)."""
-        rtt = max(self.figures.rtt_ms, default=100.0)
-        slack_ms = max(2 * rtt, 2 * self.figures.declared_latency_ms)
-        return ANSWER_TIMEOUT_US + int(slack_ms * 1000)
+        """Device time an answer may take, counted from the last t_us seen when sending."""
+        return ANSWER_TIMEOUT_US + int(self.figures.allowance_ms * 1000)
 
     def wait_answer(self, tag: int, start: int, what: str) -> tuple[Event, int]:
         """The ACK/NAK with ``tag`` logged from ``start`` on, and its index."""
