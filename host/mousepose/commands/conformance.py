@@ -23,7 +23,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="one JSON object instead of the table")
     p.add_argument("--only", action="append", metavar="ID",
                    help="only checks whose id starts with this, e.g. S8, S6.1.1 or "
-                        "S8.3.bad_crc (repeatable)")
+                        "S3.3.bad_crc (repeatable)")
     p.add_argument("--seconds", type=float, default=2.0,
                    help="how long the stream checks watch, in device time (default 2)")
     p.add_argument("--link-latency-ms", type=float, default=0.0,

@@ -1,6 +1,6 @@
 """Protocol conformance: check a live device against protocol/spec.md, clause by clause.
 
-Each check has its own id (``S8.3.bad_crc``: the clause it proves, then a name) and reports
+Each check has its own id (``S3.3.bad_crc``: the clause it proves, then a name) and reports
 pass / fail / not applicable / inconclusive with evidence, e.g. ``S6.1.1.seq SAMPLE seq
 increments by 1 mod 2^16: saw 17 -> 19 on a clean line``. The checks drive the device only
 through the protocol (any implementation, any port URL), restore the settings they change,
