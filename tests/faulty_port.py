@@ -41,7 +41,7 @@ class FaultyPort:
         self._dec = StreamDecoder()
         self._out = bytearray()
         self._host_dec = StreamDecoder()
-        self._solicited = 0         # HEALTHs asked for and not yet seen
+        self._after_get_health = False  # the last frame was the ACK of a GET_HEALTH
         self._started = False
         self._after_get_info = False    # the last frame was the ACK of a GET_INFO
         self._healths = 0
@@ -65,7 +65,6 @@ class FaultyPort:
                 return len(data)
         if self.fault == "loses_burst_nak" and len(events) > 3:
             self._after_burst = 0
-        self._solicited += sum(e.type is MsgType.GET_HEALTH for e in ok)
         return self.inner.write(data)
 
     def _answer(self, tag: int, cmd: int, reason: NakReason) -> None:
@@ -90,9 +89,10 @@ class FaultyPort:
     def _rewrite(self, e, body: bytearray) -> bool:
         """Apply the fault to one good frame; False drops it."""
         f, t = self.fault, e.type
+        after_get_health, self._after_get_health = self._after_get_health, (
+            t is MsgType.ACK and e.fields["cmd"] == MsgType.GET_HEALTH)
         if t is MsgType.HEALTH:
-            periodic = self._solicited == 0
-            self._solicited = max(0, self._solicited - 1)
+            periodic = not after_get_health   # an answer comes right after its ACK
             if periodic:
                 self._healths += 1
                 if f == "health_every_2s" and self._healths % 2 == 0:

@@ -55,6 +55,7 @@ class LinkFigures:
     lead_bytes: int = 0           # bytes before the first delimiter
     partial_first_frame: bool = False
     declared_latency_ms: float = 0.0
+    resent: list[str] = field(default_factory=list)   # commands unanswered, sent again
 
     def summary(self) -> str:
         parts = []
@@ -67,6 +68,9 @@ class LinkFigures:
         parts.append(f"answers awaited {ANSWER_TIMEOUT_US // 1000} ms of device time + "
                      f"{self.allowance_ms:.0f} ms for the link")
         parts.append(f"{self.drained_events} events queued before the first PING's ACK")
+        if self.resent:
+            parts.append(f"{len(self.resent)} commands unanswered and sent again (lost on the "
+                         f"link, or by the device): {self.resent[0]}")
         if self.partial_first_frame:
             parts.append(f"joined mid-stream: the first {self.lead_bytes} bytes were the tail "
                          "of a frame (dropped, not a CRC error)")
@@ -85,7 +89,7 @@ class LinkFigures:
                 "link_allowance_ms": round(self.allowance_ms, 1),
                 "rtt_ms": [round(x, 2) for x in self.rtt_ms],
                 "declared_latency_ms": self.declared_latency_ms,
-                "drained_events": self.drained_events, "lead_bytes": self.lead_bytes,
+                "drained_events": self.drained_events, "resent": self.resent, "lead_bytes": self.lead_bytes,
                 "partial_first_frame": self.partial_first_frame}
 
 
@@ -191,12 +195,18 @@ class Observer:
             late_dev = base is not None and self._dev_us is not None \
                 and self._dev_us - base > allowance
             if late_dev or time.monotonic() > host_end:
+                stray = self.stray_naks(start)
                 raise NoAnswer(
-                    f"no {what} within {ANSWER_TIMEOUT_US // 1000} ms of device time "
-                    f"(+{(allowance - ANSWER_TIMEOUT_US) // 1000} ms link allowance)"
-                    if late_dev else f"no {what} within {HOST_FALLBACK_S:g} s of host time, "
-                    "and no device time to go by")
+                    (f"no {what} within {ANSWER_TIMEOUT_US // 1000} ms of device time "
+                     f"(+{(allowance - ANSWER_TIMEOUT_US) // 1000} ms link allowance)"
+                     if late_dev else f"no {what} within {HOST_FALLBACK_S:g} s of host time, "
+                     "and no device time to go by")
+                    + (f"; {len(stray)} NAKs of untrusted frames meanwhile" if stray else ""))
             self.pump()
+
+    def stray_naks(self, start: int, end: int | None = None) -> list[Event]:
+        """NAKs of frames the device could not trust (tag 0) logged from ``start`` on."""
+        return [e for e in self.ok(MsgType.NAK, start, end) if e.fields["tag"] == 0]
 
     def _base(self, start: int) -> int | None:
         if start < len(self.log) and self.log[start].dev_us is not None:
@@ -225,10 +235,22 @@ class Observer:
                          and e.fields["tag"] == tag, f"answer to {what} (tag {tag})")
 
     def command(self, mtype: MsgType, **args) -> tuple[Event, int]:
-        """Send a command; its answer (matched by tag) and the answer's log index."""
-        start = self.mark()
-        tag = self.link.send(mtype, **args)
-        return self.wait_answer(tag, start, mtype.name)
+        """Send a command; its answer (matched by tag) and the answer's log index.
+
+        A command that gets no answer is sent once more (every command is idempotent): the
+        link may have lost it on its way, which the host cannot see. The resends are in the
+        report; a device that ignores a command fails on the second silence."""
+        for attempt in (1, 2):
+            start = self.mark()
+            tag = self.link.send(mtype, **args)
+            try:
+                return self.wait_answer(tag, start, mtype.name)
+            except NoAnswer as exc:
+                if attempt == 2:
+                    raise
+                self.figures.resent.append(f"{mtype.name} (tag {tag}) at device time "
+                                           f"{self._dev_us} us: {exc}")
+        raise AssertionError("unreachable")
 
     def fence(self) -> int:
         """PING with a fresh token; returns the log index of its ACK. Everything the device
