@@ -236,22 +236,26 @@ def _boot_delimiter(s: Session) -> str:
     return f"boot INFO at stream offset {info.offset}, after a delimiter"
 
 
-@check("S6.2.1", "boot_info", "INFO before the first SAMPLE of every boot")
+@check("S6.2.1", "boot_info", "a boot INFO before the first SAMPLE of every boot")
 def _boot_first(s: Session) -> str:
-    events = [e for e in s.obs.events() if e.ok and e.type in (MsgType.INFO, MsgType.SAMPLE)]
-    boots, info_since, prev = 0, False, None
-    for e in events:
-        if e.type is MsgType.INFO:
-            info_since = True
+    boots, boot_info, prev, last_seq = 0, False, None, None
+    for e in s.obs.events():
+        if not e.ok:
             continue
-        if e.fields["seq"] == 0 and prev != SEQ_MOD - 1:   # not a wrap of seq
-            expect(info_since, f"SAMPLE seq 0 (a boot) at stream offset {e.offset} with no INFO "
-                               "before it")
-            boots += 1
-        info_since, prev = False, e.fields["seq"]
+        if e.type is MsgType.INFO:
+            # an INFO right after a GET_INFO's ACK answers it; any other is a boot INFO
+            boot_info |= not (prev is not None and prev.type is MsgType.ACK
+                              and prev.fields["cmd"] == MsgType.GET_INFO)
+        elif e.type is MsgType.SAMPLE:
+            if e.fields["seq"] == 0 and last_seq != SEQ_MOD - 1:   # not a wrap of seq
+                expect(boot_info, f"SAMPLE seq 0 (a boot) at stream offset {e.offset} with no "
+                                  "boot INFO before it (an INFO answering GET_INFO is not one)")
+                boots += 1
+            boot_info, last_seq = False, e.fields["seq"]
+        prev = e
     if not boots:
         raise NotApplicable("no boot seen (no SAMPLE with seq 0)")
-    return f"{boots} boot(s) seen, each with its INFO before SAMPLE seq 0"
+    return f"{boots} boot(s) seen, each with its boot INFO before SAMPLE seq 0"
 
 
 # ---- INFO and commands -----------------------------------------------------------------------

@@ -126,8 +126,7 @@ class Observer:
         for e in self.link.poll():
             if e.ok and e.type is MsgType.SAMPLE:
                 self._advance(e.fields["t_us"])
-            elif not e.ok and self._first_delim is not None and e.offset == 0 \
-                    and self._first_delim > 0 and e.offset + e.length <= self._first_delim:
+            elif not e.ok and self._first_delim and e.offset + e.length <= self._first_delim:
                 self.figures.partial_first_frame = True
                 continue   # the tail of a frame sent before we listened
             self.log.append(Logged(e, now, self._dev_us))
