@@ -44,12 +44,13 @@
 #define MP_TICK_HZ 1000u
 #endif
 /* MOTION_STATUS latch (spec S6.1.2): the tick's first transfer starts this many CPU cycles
- * after the tick's timer compare, whatever interrupt or critical section delayed the tick's
- * entry (it must be later than the worst such delay: ~270 cycles to get there, plus the UART
- * interrupts that nest meanwhile; see firmware/README.md). The latch itself is one address
- * byte later: 50.3 us after the compare for every N. */
+ * after the tick's timer compare, whatever delayed the tick's entry. It must be later than
+ * the worst such path: an interrupt that runs at the compare (~65 cycles), the tick's
+ * prologue and loads with interrupts off (~135), then one receive interrupt (~60): ~260;
+ * 360 leaves 100 cycles of margin (board_avr.c). The latch itself is one address byte
+ * later: 37.4 us after the compare for every N. */
 #ifndef MP_LATCH_ALIGN_CYCLES
-#define MP_LATCH_ALIGN_CYCLES 560u
+#define MP_LATCH_ALIGN_CYCLES 360u
 #endif
 /* SAMPLE rate at boot (S7.2); SET_FRAME_RATE changes it at run time. Must divide MP_TICK_HZ.
  * Default per N so the line stays under ~80 % of what the UART can carry: a SAMPLE is

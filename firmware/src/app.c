@@ -17,12 +17,15 @@
 /* Global, not in the struct below: the UART's TX interrupt reaches it at a fixed address. */
 mp_link_t app_tx_link;
 
-/* One SAMPLE's content, handed from the tick to the main loop. */
-typedef struct {
+/* One SAMPLE, handed from the tick to the main loop: byte for byte its S6.1 payload, so the
+ * main loop frames it as it is (no encoding pass). */
+typedef struct __attribute__((packed)) {
     uint16_t seq;
     uint32_t t_us;
+    uint8_t n;
     sampler_frame_sensor_t sensor[MP_N_SENSORS];
 } snapshot_t;
+_Static_assert(sizeof(snapshot_t) == MP_SAMPLE_LEN(MP_N_SENSORS), "S6.1 payload layout");
 
 static struct {
     /* owned by the tick (interrupt) */
@@ -106,10 +109,8 @@ static void send_health(void)
 /* Main loop: the tick's snapshot becomes a frame. */
 static void send_sample(void)
 {
-    const snapshot_t *sn = &app.snap;
-    uint8_t len = mp_encode_sample(mp_link_payload(), sn->seq, sn->t_us, MP_N_SENSORS,
-                                   sn->sensor);
-    bool sent = mp_link_send(&app_tx_link, MP_MSG_SAMPLE, len);
+    bool sent = mp_link_frame(&app_tx_link, MP_MSG_SAMPLE, (const uint8_t *)&app.snap,
+                              (uint8_t)sizeof app.snap);
     MP_BARRIER(); /* done with snap before the tick may overwrite it */
     app.snap_full = false;
     MP_ATOMIC(
@@ -133,6 +134,7 @@ static void produce_sample(uint32_t t_us)
     }
     app.snap.seq = seq;
     app.snap.t_us = t_us;
+    app.snap.n = MP_N_SENSORS;
     sampler_take_frame(&app.sampler, app.snap.sensor);
     MP_BARRIER(); /* snap complete before the main loop may read it */
     app.snap_full = true;
@@ -140,10 +142,10 @@ static void produce_sample(uint32_t t_us)
 
 void app_tick(uint32_t t_us, uint8_t skipped)
 {
+    sampler_tick(&app.sampler); /* first: the latch comes before anything else */
     app.t_us = t_us;
     app.health.tick_overruns += skipped;
     app.health.ticks++;
-    sampler_tick(&app.sampler);
     if (!app.streaming) {
         if (sampler_booted(&app.sampler)) {
             app.booted = true; /* the main loop sends INFO, then starts the stream */

@@ -50,11 +50,17 @@ void board_early(void)
 
 ISR(WDT_vect) { wdt_mark = WDT_MARK; }
 
-/* The tick. NOBLOCK: interrupts are re-enabled at once, so the UART interrupts run during
- * the bus transfers (they stretch SCLK phases, which the chips allow, never the sampling
- * instant of one sensor against another). A compare match while a tick still runs is not
- * nested: it is skipped and counted (tick_overruns); its motion stays in the chips. */
-ISR(TIMER1_COMPA_vect, ISR_NOBLOCK)
+/* The tick. Entered with interrupts off, which stay off (the transmit interrupt turned off
+ * first) until board_burst_begin waits for the latch instant: so the path from the compare to
+ * the MOTION_STATUS latch has only the prologue and a few loads in it, whatever the UART is
+ * doing, and the alignment (MP_LATCH_ALIGN_CYCLES) can be short. From the latch on, the
+ * receive interrupt nests (it stretches SCLK phases, which the chips allow, never the
+ * sampling instant of one sensor against another). A compare match while a tick still runs
+ * is not a new tick: it is skipped and counted (tick_overruns); its motion stays in the
+ * chips. */
+static uint8_t tx_irq_saved; /* UDRIE0 as it was at the tick's start */
+
+ISR(TIMER1_COMPA_vect)
 {
     static volatile bool running;
     static uint8_t skipped;
@@ -64,6 +70,9 @@ ISR(TIMER1_COMPA_vect, ISR_NOBLOCK)
         return;
     }
     running = true;
+    uint8_t b = UCSR0B;
+    tx_irq_saved = (uint8_t)(b & _BV(UDRIE0));
+    UCSR0B = (uint8_t)(b & (uint8_t)~_BV(UDRIE0));
     BUSY_PORT |= _BV(MP_BUSY_BIT);
     uint8_t late = skipped;
     skipped = 0;
@@ -179,23 +188,20 @@ bool board_rx_byte(uint8_t *byte)
 
 void board_tx_kick(void) { UCSR0B |= _BV(UDRIE0); }
 
-static uint8_t tx_irq_saved; /* UDRIE0 as it was at the burst's start */
-
-/* Longer than the receive or transmit interrupt (~55 / ~45 cycles): one that starts just
- * before the cli has finished before the aligned instant. */
+/* Longer than the receive interrupt (~55 cycles): one that starts just before the cli has
+ * finished before the aligned instant. */
 #define LATCH_QUIET_CYCLES 96u
-_Static_assert(MP_LATCH_ALIGN_CYCLES > LATCH_QUIET_CYCLES, "latch alignment too early");
+_Static_assert(MP_LATCH_ALIGN_CYCLES > LATCH_QUIET_CYCLES + 200u, "latch alignment too early");
 
 void board_burst_begin(void)
 {
-    /* The UART's interrupts may still run until shortly before the latch: all interrupts are
-     * off for LATCH_QUIET_CYCLES plus the address byte only (~18 us: the UART's 2-byte
-     * receive FIFO plus its shift register hold 30 us at 1 Mbaud). */
+    /* Interrupts were off since the tick's entry (a few us). The receive interrupt may run
+     * until shortly before the latch; then all interrupts are off for LATCH_QUIET_CYCLES plus
+     * the address byte only (~20 us: the UART's 2-byte receive FIFO plus its shift register
+     * hold 20-30 us at 1 Mbaud). The transmit interrupt stays off for the whole burst. */
+    sei();
     while (TCNT1 < (uint16_t)(MP_LATCH_ALIGN_CYCLES - LATCH_QUIET_CYCLES)) {
     }
-    uint8_t b = UCSR0B;
-    tx_irq_saved = (uint8_t)(b & _BV(UDRIE0));
-    UCSR0B = (uint8_t)(b & (uint8_t)~_BV(UDRIE0));
     cli();
     while (TCNT1 < (uint16_t)MP_LATCH_ALIGN_CYCLES) {
     }

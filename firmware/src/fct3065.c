@@ -62,11 +62,17 @@ void fct3065_read_motion_all(fct3065_read_t *out, uint8_t quiet)
 
 void fct3065_unpack(const fct3065_read_t *r, uint8_t out[MP_N_SENSORS])
 {
+    fct3065_unpack_masked(r, 0xFFu, out);
+}
+
+void fct3065_unpack_masked(const fct3065_read_t *r, uint8_t keep, uint8_t out[MP_N_SENSORS])
+{
     /* A bit-matrix transpose: each pass takes bit 0 of every raw sample (sensor i's bit after
      * i passes), MSB first. On the AVR, lsr/rol move that bit through the carry: 2 cycles a
      * bit, the samples kept in registers. */
-    uint8_t r0 = r->raw[0], r1 = r->raw[1], r2 = r->raw[2], r3 = r->raw[3];
-    uint8_t r4 = r->raw[4], r5 = r->raw[5], r6 = r->raw[6], r7 = r->raw[7];
+    uint8_t r0 = r->raw[0] & keep, r1 = r->raw[1] & keep, r2 = r->raw[2] & keep;
+    uint8_t r3 = r->raw[3] & keep, r4 = r->raw[4] & keep, r5 = r->raw[5] & keep;
+    uint8_t r6 = r->raw[6] & keep, r7 = r->raw[7] & keep;
     for (uint8_t i = 0; i < MP_N_SENSORS; i++) {
         uint8_t v;
 #ifdef __AVR__
@@ -87,6 +93,8 @@ void fct3065_unpack(const fct3065_read_t *r, uint8_t out[MP_N_SENSORS])
 }
 
 void fct3065_burst_end(void) { bus_burst_end(); }
+
+void fct3065_idle_tick(void) { bus_latch_done(); }
 
 void fct3065_write_all(uint8_t reg, uint8_t value)
 {

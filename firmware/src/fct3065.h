@@ -71,11 +71,16 @@ void fct3065_read_all(uint8_t reg, fct3065_read_t *out, uint8_t quiet);
 /* The same for MOTION_STATUS, the read that latches every chip's deltas, at a constant delay
  * after the tick's start (bus_latch_align / bus_latch_done, spec S6.1.2). */
 void fct3065_read_motion_all(fct3065_read_t *out, uint8_t quiet);
+/* A tick that reads no motion (bus held idle, or the warm boot's probe): no latch to align,
+ * the interrupts the tick's start held off may run. */
+void fct3065_idle_tick(void);
 /* After the tick's last transfer (the burst that fct3065_read_motion_all began). */
 void fct3065_burst_end(void);
 /* Every sensor's byte out of a lock-step read (done after the bus transfer, so it costs no
  * bus time and no skew). */
 void fct3065_unpack(const fct3065_read_t *r, uint8_t out[MP_N_SENSORS]);
+/* The same with the lines outside `keep` read as 0 (bit-plane AND before the transpose). */
+void fct3065_unpack_masked(const fct3065_read_t *r, uint8_t keep, uint8_t out[MP_N_SENSORS]);
 /* Write value to register reg of every sensor. The caller keeps FCT3065_T_WRITE_RECOVERY_US
  * before the next access (the sampler does one write per tick, at its end). */
 void fct3065_write_all(uint8_t reg, uint8_t value);

@@ -5,9 +5,11 @@
 
 #include <stdbool.h>
 
-/* Table-driven: one lookup per byte (~12 cycles on the AVR, in RAM: 512 of its 8192 bytes).
- * The table is the bitwise algorithm of S3.1 run on every byte value, built on first use. */
-static uint16_t crc_table[256];
+/* Table-driven, the table split into its high and low bytes (two 256-byte tables in RAM, 512
+ * of the AVR's 8192 bytes): one byte costs two loads and two XORs, no 16-bit shift
+ * (crc' = crc << 8 ^ T[crc >> 8 ^ b]: hi' = lo ^ T_hi[i], lo' = T_lo[i]). The tables are the
+ * bitwise algorithm of S3.1 run on every byte value, built on first use. */
+uint8_t mp_crc_table[2][256] __attribute__((aligned(256)));
 static bool crc_table_ready;
 
 void mp_crc16_init(void)
@@ -17,7 +19,8 @@ void mp_crc16_init(void)
         for (uint8_t b = 0; b < 8; b++) {
             crc = (crc & 0x8000u) ? (uint16_t)((crc << 1) ^ 0x1021u) : (uint16_t)(crc << 1);
         }
-        crc_table[i] = crc;
+        mp_crc_hi[i] = (uint8_t)(crc >> 8);
+        mp_crc_lo[i] = (uint8_t)crc;
     }
     crc_table_ready = true;
 }
@@ -27,7 +30,8 @@ uint16_t mp_crc16_update(uint16_t crc, uint8_t byte)
     if (!crc_table_ready) {
         mp_crc16_init();
     }
-    return (uint16_t)((crc << 8) ^ crc_table[(uint8_t)(crc >> 8) ^ byte]);
+    uint8_t i = (uint8_t)((crc >> 8) ^ byte);
+    return (uint16_t)(((uint16_t)((uint8_t)crc ^ mp_crc_hi[i]) << 8) | mp_crc_lo[i]);
 }
 
 uint16_t mp_crc16(const uint8_t *data, uint8_t len)
@@ -35,11 +39,13 @@ uint16_t mp_crc16(const uint8_t *data, uint8_t len)
     if (!crc_table_ready) {
         mp_crc16_init();
     }
-    uint16_t crc = 0xFFFFu;
+    uint8_t hi = 0xFFu, lo = 0xFFu;
     while (len--) {
-        crc = (uint16_t)((crc << 8) ^ crc_table[(uint8_t)(crc >> 8) ^ *data++]);
+        uint8_t i = (uint8_t)(hi ^ *data++);
+        hi = (uint8_t)(lo ^ mp_crc_hi[i]);
+        lo = mp_crc_lo[i];
     }
-    return crc;
+    return (uint16_t)((uint16_t)hi << 8 | lo);
 }
 
 uint8_t mp_cobs_encode(const uint8_t *in, uint8_t len, uint8_t *out)

@@ -10,8 +10,14 @@
 #include "protocol.h"
 
 /* S3.1: poly 0x1021, init 0xFFFF, no reflection, no final XOR. Table-driven; the table is
- * built by mp_crc16_init() (~30000 cycles: call it at init, not in a tick) or on first use. */
+ * built by mp_crc16_init() (~30000 cycles: call it at init, not in a tick) or on first use
+ * (mp_link_frame needs it built). */
 void mp_crc16_init(void);
+/* The table's high bytes, then its low bytes, 256-aligned: an index is just the low byte of
+ * the address (the framer's inner loop, link.c). */
+extern uint8_t mp_crc_table[2][256];
+#define mp_crc_hi (mp_crc_table[0])
+#define mp_crc_lo (mp_crc_table[1])
 uint16_t mp_crc16(const uint8_t *data, uint8_t len);
 uint16_t mp_crc16_update(uint16_t crc, uint8_t byte);
 

@@ -41,39 +41,149 @@ bool mp_link_put(mp_link_t *l, const uint8_t *bytes, uint8_t len)
 
 uint8_t *mp_link_payload(void) { return body + MP_HEADER_LEN; }
 
-/* Body, CRC and COBS in one pass straight into the ring: the frame is COBS(body) 0x00, whose
- * length is exactly body + 2 for bodies <= 254 bytes (S2.1), so whether it fits is known
- * before the first byte is written. */
-bool mp_link_send(mp_link_t *l, uint8_t type, uint8_t payload_len)
+/* Header, payload and CRC, COBS-encoded in one pass straight into the ring: the frame is
+ * COBS(body) 0x00, whose length is exactly body + 2 for bodies <= 254 bytes (S2.1), so whether
+ * it fits is known before the first byte is written. Per byte: the CRC (two table loads), the
+ * COBS step and the ring store, ~20 cycles on the AVR. */
+typedef struct {
+    uint8_t *w, *code_at, *end, *buf;
+    uint8_t code, hi, lo;
+} framer_t;
+
+static inline __attribute__((always_inline)) void framer_put(framer_t *f, uint8_t b)
 {
-    uint8_t n = mp_body_build(body, type, body + MP_HEADER_LEN, payload_len);
-    uint8_t wire_len = (uint8_t)(n + 2u);
+    if (b == 0) {
+        *f->code_at = f->code;
+        f->code_at = f->w;
+        f->code = 1;
+    } else {
+        *f->w = b;
+        f->code++; /* the body is <= 254 bytes: a full 255 block can only end it */
+    }
+    if (++f->w == f->end) {
+        f->w = f->buf;
+    }
+}
+
+static inline __attribute__((always_inline)) void framer_crc_put(framer_t *f, uint8_t b)
+{
+    uint8_t i = (uint8_t)(f->hi ^ b);
+    f->hi = (uint8_t)(f->lo ^ mp_crc_hi[i]);
+    f->lo = mp_crc_lo[i];
+    framer_put(f, b);
+}
+
+/* `run` (>= 1) payload bytes with no ring wrap inside. On the AVR hand-written: 19 cycles a
+ * non-zero byte (the C version below compiles to 26): source in Y, ring in X, the CRC tables
+ * through Z. */
+static inline __attribute__((always_inline)) const uint8_t *framer_run(framer_t *f,
+                                                                      const uint8_t *src,
+                                                                      uint8_t run)
+{
+#ifdef __AVR__
+    uint8_t *w = f->w, *code_at = f->code_at;
+    uint8_t code = f->code, hi = f->hi, lo = f->lo, b;
+    __asm__ volatile(
+        "1:\n\t"
+        "ld %[b], Y+\n\t"
+        "mov r30, %[hi]\n\t"
+        "eor r30, %[b]\n\t"
+        "ldi r31, hi8(%[tab])\n\t"
+        "ld %[hi], Z\n\t"
+        "eor %[hi], %[lo]\n\t"
+        "inc r31\n\t" /* the low bytes' table follows */
+        "ld %[lo], Z\n\t"
+        "tst %[b]\n\t"
+        "breq 2f\n\t"
+        "st X+, %[b]\n\t"
+        "inc %[code]\n\t"
+        "dec %[run]\n\t"
+        "brne 1b\n\t"
+        "rjmp 3f\n"
+        "2:\n\t"
+        "movw r30, %[ca]\n\t"
+        "st Z, %[code]\n\t"
+        "movw %[ca], r26\n\t"
+        "adiw r26, 1\n\t"
+        "ldi %[code], 1\n\t"
+        "dec %[run]\n\t"
+        "brne 1b\n"
+        "3:\n\t"
+        : [b] "=&r"(b), [hi] "+r"(hi), [lo] "+r"(lo), [code] "+d"(code), [run] "+r"(run),
+          [ca] "+r"(code_at), "+x"(w), "+y"(src)
+        : [tab] "i"(mp_crc_table)
+        : "r30", "r31", "memory");
+    f->w = w;
+    f->code_at = code_at;
+    f->code = code;
+    f->hi = hi;
+    f->lo = lo;
+    return src;
+#else
+    for (; run; run--) {
+        uint8_t b = *src++;
+        uint8_t i = (uint8_t)(f->hi ^ b);
+        f->hi = (uint8_t)(f->lo ^ mp_crc_hi[i]);
+        f->lo = mp_crc_lo[i];
+        if (b == 0) {
+            *f->code_at = f->code;
+            f->code_at = f->w;
+            f->code = 1;
+        } else {
+            *f->w = b;
+            f->code++;
+        }
+        f->w++;
+    }
+    return src;
+#endif
+}
+
+bool mp_link_frame(mp_link_t *l, uint8_t type, const uint8_t *payload, uint8_t payload_len)
+{
+    uint8_t wire_len = (uint8_t)(payload_len + MP_HEADER_LEN + MP_CRC_LEN + 2u);
     if (mp_link_free(l) < wire_len) {
         l->bytes_dropped += wire_len;
         return false;
     }
-    uint8_t *buf = l->buf;
-    uint16_t code_at = l->head;
-    uint16_t head = (uint16_t)((code_at + 1u) & RING_MASK);
-    uint8_t code = 1;
-    for (uint8_t i = 0; i < n; i++) {
-        uint8_t b = body[i];
-        if (b == 0) {
-            buf[code_at] = code;
-            code_at = head;
-            code = 1;
-        } else {
-            buf[head] = b;
-            code++; /* n <= 254, so a full 255 block can only end the body */
-        }
-        head = (uint16_t)((head + 1u) & RING_MASK);
+    framer_t f;
+    f.buf = l->buf;
+    f.end = l->buf + MP_TX_RING_SIZE;
+    f.code_at = l->buf + l->head;
+    f.w = f.code_at + 1;
+    if (f.w == f.end) {
+        f.w = f.buf;
     }
-    buf[code_at] = code;
-    buf[head] = 0x00u;
-    head = (uint16_t)((head + 1u) & RING_MASK);
+    f.code = 1;
+    f.hi = f.lo = 0xFFu; /* S3.1 init */
+    framer_crc_put(&f, MP_PROTO_VERSION);
+    framer_crc_put(&f, type);
+    /* The payload in at most two runs, split where the ring wraps (every byte, zero or not,
+     * takes one ring byte), so the inner loop has no wrap check. */
+    uint8_t left = payload_len;
+    while (left) {
+        uint16_t room = (uint16_t)(f.end - f.w);
+        uint8_t run = room < left ? (uint8_t)room : left;
+        left = (uint8_t)(left - run);
+        payload = framer_run(&f, payload, run);
+        if (f.w == f.end) {
+            f.w = f.buf;
+        }
+    }
+    uint8_t hi = f.hi;
+    framer_put(&f, f.lo); /* S3.2: the CRC little-endian */
+    framer_put(&f, hi);
+    *f.code_at = f.code;
+    *f.w = 0x00u;
+    uint16_t head = (uint16_t)((f.w - f.buf + 1) & RING_MASK);
     MP_ATOMIC(l->head = head;); /* publish the whole frame at once */
     l->kick();
     return true;
+}
+
+bool mp_link_send(mp_link_t *l, uint8_t type, uint8_t payload_len)
+{
+    return mp_link_frame(l, type, body + MP_HEADER_LEN, payload_len);
 }
 
 /* COBS-decode a copy of frame[0..len) and check it as a command. */

@@ -26,6 +26,9 @@ void mp_link_init(mp_link_t *l, void (*kick)(void));
  * payload is built by the caller in mp_link_payload(). */
 uint8_t *mp_link_payload(void);
 bool mp_link_send(mp_link_t *l, uint8_t type, uint8_t payload_len);
+/* The same for a payload anywhere (the tick's SAMPLE snapshot is the payload itself). The
+ * CRC table must be built (mp_crc16_init). */
+bool mp_link_frame(mp_link_t *l, uint8_t type, const uint8_t *payload, uint8_t payload_len);
 /* Queue raw bytes whole (the power-up delimiter of S2.4). */
 bool mp_link_put(mp_link_t *l, const uint8_t *bytes, uint8_t len);
 /* For the TX interrupt: next byte, or -1 when the ring is empty. Inline: it runs once per

@@ -9,12 +9,16 @@
 
 #include "protocol.h"
 
-typedef struct {
+/* Packed: byte for byte one sensor's 10 bytes of an S6.1 SAMPLE payload (little-endian
+ * machines: the AVR, the host tests), so the tick's snapshot is the payload itself. */
+typedef struct __attribute__((packed)) {
     uint8_t status;
     int32_t x_counts;
     int32_t y_counts;
     uint8_t quality;
 } mp_sample_sensor_t;
+_Static_assert(sizeof(mp_sample_sensor_t) == 10u, "S6.1 sensor block");
+_Static_assert(__BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__, "the wire is little-endian (S1.1)");
 
 typedef struct {
     uint8_t fw_major, fw_minor, fw_patch;

@@ -80,7 +80,7 @@ static void sensors_fault(sampler_t *s, uint8_t bits)
     s->ok_mask &= (uint8_t)~bits;
     s->fault_mask |= bits;
     sampler_sensor_t *p = s->sensor;
-    for (uint8_t i = 0; bits; i++, p++, bits >>= 1) {
+    for (; bits; p++, bits >>= 1) {
         if (bits & 1u) {
             p->frame.quality = p->quality_good; /* not what the floating line said */
         }
@@ -95,9 +95,9 @@ static void sensors_ok(sampler_t *s, uint8_t bits)
         for (uint8_t m = bits; m; p++, m >>= 1) {
             if (m & 1u) {
                 p->reinits++;
-                p->frame.status |= MP_ST_REINIT;
             }
         }
+        s->st_reinit |= bits;
         s->resync_backoff = SAMPLER_RESYNC_FIRST;
     } else {
         s->notok_mask &= (uint8_t)~bits; /* the first interval starts now */
@@ -108,7 +108,9 @@ static void sensors_ok(sampler_t *s, uint8_t bits)
     s->config_mask &= (uint8_t)~bits;
 }
 
-/* MOTION_STATUS bits -> SAMPLE status bits, from the bit-planes of the status read. */
+/* The tick's reads into the counts. Status bits are bit-planes of the raw port samples (MOT,
+ * DXOVF, DYOVF of every sensor are one port sample each); deltas of sensors that are not OK
+ * are masked to 0 in the raw samples, so the per-sensor loop has no branch. */
 static void accumulate(sampler_t *s, const fct3065_read_t *st, const fct3065_read_t *dx,
                        const fct3065_read_t *dy)
 {
@@ -119,23 +121,19 @@ static void accumulate(sampler_t *s, const fct3065_read_t *st, const fct3065_rea
     if (gone) {
         sensors_fault(s, gone);
     }
-    uint8_t x[MP_N_SENSORS], y[MP_N_SENSORS];
-    fct3065_unpack(dx, x);
-    fct3065_unpack(dy, y);
     uint8_t ok = s->ok_mask;
-    uint8_t mot = fct3065_bit_mask(st, 7), xo = fct3065_bit_mask(st, 3);
-    uint8_t yo = fct3065_bit_mask(st, 4);
+    s->st_motion |= (uint8_t)(fct3065_bit_mask(st, 7) & ok);
+    s->st_dxovf |= (uint8_t)(fct3065_bit_mask(st, 3) & ok);
+    s->st_dyovf |= (uint8_t)(fct3065_bit_mask(st, 4) & ok);
+    uint8_t x[MP_N_SENSORS], y[MP_N_SENSORS];
+    fct3065_unpack_masked(dx, ok, x);
+    fct3065_unpack_masked(dy, ok, y);
     sampler_sensor_t *p = s->sensor;
-    for (uint8_t i = 0; ok; i++, p++, ok >>= 1, mot >>= 1, xo >>= 1, yo >>= 1) {
-        if (!(ok & 1u)) {
-            continue;
-        }
-        /* Never filter on the status byte: overflow still adds the saturated delta. */
-        mp_sample_sensor_t *f = &p->frame; /* i32 sums wrap as the spec says (S6.1.3) */
-        f->x_counts = (int32_t)((uint32_t)f->x_counts + (uint32_t)(int32_t)(int8_t)x[i]);
-        f->y_counts = (int32_t)((uint32_t)f->y_counts + (uint32_t)(int32_t)(int8_t)y[i]);
-        f->status |= (uint8_t)(((mot & 1u) ? MP_ST_MOTION : 0u) | ((xo & 1u) ? MP_ST_DXOVF : 0u) |
-                               ((yo & 1u) ? MP_ST_DYOVF : 0u));
+    for (uint8_t i = 0; i < MP_N_SENSORS; i++, p++) {
+        /* Never filter on the status byte: overflow still adds the saturated delta. The i32
+         * sums wrap as the spec says (S6.1.3). */
+        p->frame.x_counts = (int32_t)((uint32_t)p->frame.x_counts + (uint32_t)(int32_t)(int8_t)x[i]);
+        p->frame.y_counts = (int32_t)((uint32_t)p->frame.y_counts + (uint32_t)(int32_t)(int8_t)y[i]);
     }
 }
 
@@ -264,9 +262,9 @@ static void quality_result(sampler_t *s, const fct3065_read_t *r)
     for (uint8_t i = 0, m = s->ok_mask; m; i++, p++, m >>= 1) {
         if (m & 1u) {
             p->frame.quality = v[i];
-            p->frame.status |= MP_ST_QFRESH;
         }
     }
+    s->st_qfresh |= s->ok_mask;
 }
 
 static void maintenance_result(sampler_t *s, uint8_t m, const fct3065_read_t *r)
@@ -291,11 +289,11 @@ static void note_not_ok(sampler_t *s)
     if (!s->booted) {
         return;
     }
+    s->st_fault |= not_ok;
     sampler_sensor_t *p = s->sensor;
-    for (uint8_t i = 0; not_ok; i++, p++, not_ok >>= 1) {
+    for (; not_ok; p++, not_ok >>= 1) { /* nothing to do while all are OK */
         if (not_ok & 1u) {
             p->read_errors++;
-            p->frame.status |= MP_ST_FAULT;
         }
     }
 }
@@ -303,6 +301,7 @@ static void note_not_ok(sampler_t *s)
 void sampler_tick(sampler_t *s)
 {
     if (s->hold_ticks > 0) {
+        fct3065_idle_tick();
         s->hold_ticks--; /* bus idle: the chips keep their motion until the next read */
         if (s->booted) {
             s->skipped = true;
@@ -322,6 +321,8 @@ void sampler_tick(sampler_t *s)
         fct3065_read_motion_all(&st, quiet); /* latches the deltas */
         fct3065_read_all(FCT3065_REG_DELTA_X, &dx, quiet);
         fct3065_read_all(FCT3065_REG_DELTA_Y, &dy, quiet);
+    } else {
+        fct3065_idle_tick();
     }
     uint8_t m = maintenance_choice(s);
     maintenance_transfer(s, m, &mt, quiet);
@@ -351,17 +352,28 @@ void sampler_tick(sampler_t *s)
 
 void sampler_take_frame(sampler_t *s, sampler_frame_sensor_t out[MP_N_SENSORS])
 {
-    uint8_t notok = s->notok_mask;
+    /* The status bytes out of the interval's bit-planes; OK unless the sensor was not OK at
+     * some tick of the interval (S6.1). */
+    uint8_t mot = s->st_motion, xo = s->st_dxovf, yo = s->st_dyovf, fault = s->st_fault;
+    uint8_t reinit = s->st_reinit, qf = s->st_qfresh, ok = (uint8_t)~(s->notok_mask | fault);
     uint8_t skipped = s->skipped ? MP_ST_SKIPPED : 0u;
-    sampler_sensor_t *p = s->sensor;
-    for (uint8_t i = 0; i < MP_N_SENSORS; i++, p++, out++, notok >>= 1) {
-        *out = p->frame;
-        out->status |= skipped;
-        if (!(out->status & MP_ST_FAULT) && !(notok & 1u)) {
-            out->status |= MP_ST_OK;
-        }
-        p->frame.status = 0;
+    const sampler_sensor_t *p = s->sensor;
+    for (uint8_t i = 0; i < MP_N_SENSORS; i++, p++, out++) {
+        uint8_t st = skipped;
+        if (ok & 1u) st |= MP_ST_OK;
+        if (mot & 1u) st |= MP_ST_MOTION;
+        if (xo & 1u) st |= MP_ST_DXOVF;
+        if (yo & 1u) st |= MP_ST_DYOVF;
+        if (fault & 1u) st |= MP_ST_FAULT;
+        if (reinit & 1u) st |= MP_ST_REINIT;
+        if (qf & 1u) st |= MP_ST_QFRESH;
+        ok >>= 1; mot >>= 1; xo >>= 1; yo >>= 1; fault >>= 1; reinit >>= 1; qf >>= 1;
+        out->status = st;
+        out->x_counts = p->frame.x_counts;
+        out->y_counts = p->frame.y_counts;
+        out->quality = p->frame.quality;
     }
+    s->st_motion = s->st_dxovf = s->st_dyovf = s->st_fault = s->st_reinit = s->st_qfresh = 0;
     s->notok_mask = 0;
     s->skipped = false;
 }

@@ -27,9 +27,10 @@
 typedef mp_sample_sensor_t sampler_frame_sensor_t;
 
 typedef struct {
-    /* What the next SAMPLE carries (spec S6.1): status = bits gathered over the current frame
-     * interval (OK is decided when the frame is taken), x/y_counts = cumulative since boot,
-     * wrapping (S6.1.3), quality = last IMAGE_QUALITY, 0 before the first. */
+    /* What the next SAMPLE carries (spec S6.1): x/y_counts = cumulative since boot, wrapping
+     * (S6.1.3), quality = last IMAGE_QUALITY, 0 before the first. The status bits are
+     * gathered as bit-planes in sampler_t (one bit per sensor) and put together only when
+     * the frame is taken; frame.status is unused. */
     mp_sample_sensor_t frame;
     uint8_t quality_good; /* last quality a later PRODUCT_ID1 check confirmed: held in FAULT */
     uint8_t product_id1;  /* last valid PRODUCT_ID1, 0 if the sensor never answered */
@@ -43,6 +44,9 @@ typedef struct {
     uint8_t ok_mask;      /* configured, answering */
     uint8_t fault_mask;   /* not answering / not yet initialised; probed every other tick */
     uint8_t notok_mask;   /* not OK at some tick of the current frame interval */
+    /* Status bit-planes of the current frame interval (bit i: sensor i), straight from the
+     * raw port samples of the reads: no per-sensor work in a tick. */
+    uint8_t st_motion, st_dxovf, st_dyovf, st_fault, st_reinit, st_qfresh;
     uint8_t config_mask;  /* answered a probe; waiting for PRODUCT_ID2 and its init writes */
     uint8_t writes;       /* pending init write steps (SAMPLER_W_* bits) */
     uint8_t phase;        /* SAMPLER_PHASE_* */

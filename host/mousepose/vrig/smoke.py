@@ -54,13 +54,15 @@ def run(
     rx_bytes_per_ms: int | None = None,
     harness: Path | None = None,
     timeout_s: float = 300,
+    profile: Path | None = None,
 ) -> SmokeRun:
     """Boot ``elf`` with ``n_sensors`` modelled sensors (those in ``missing`` unplugged), feed
     each ``(cycle, bytes)`` of ``send`` into UART0 at that cycle, run ``cycles`` cycles; the
     timing figures cover the ticks from cycle ``measure_from`` (default: the second half).
     ``plug``: ``(cycle, sensor, present)`` events; ``pids``: sensor -> PRODUCT_ID1 it answers
     (e.g. 0x00: a line stuck low). Sensors in neither are "healthy" in the latch-gap figures.
-    ``send`` bytes arrive one per byte time of the line, or ``rx_bytes_per_ms``."""
+    ``send`` bytes arrive one per byte time of the line, or ``rx_bytes_per_ms``. ``profile``:
+    a file for the CPU cycles per instruction address over the measured span."""
     harness = harness or build_harness()
     with tempfile.TemporaryDirectory() as tmp:
         uart_path = Path(tmp) / "uart.bin"
@@ -77,6 +79,8 @@ def run(
             cmd += ["--measure-from", str(measure_from)]
         if rx_bytes_per_ms:
             cmd += ["--rx-bytes-per-ms", str(rx_bytes_per_ms)]
+        if profile is not None:
+            cmd += ["--profile", str(profile)]
         ticks_path = Path(tmp) / "ticks.txt"
         cmd += ["--ticks", str(ticks_path)]
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s)

@@ -322,7 +322,12 @@ void sim_rig_send_at(sim_rig_t *rig, uint64_t cycle, const uint8_t *bytes, size_
 bool sim_rig_run(sim_rig_t *rig, uint64_t cycles)
 {
     while (rig->avr->cycle < cycles) {
+        uint32_t pc = rig->avr->pc;
+        avr_cycle_count_t c0 = rig->avr->cycle;
         int state = avr_run(rig->avr);
+        if (rig->prof && c0 >= rig->prof_from && pc / 2u < SIM_RIG_PROF_WORDS) {
+            rig->prof[pc / 2u] += rig->avr->cycle - c0;
+        }
         if (state == cpu_Done || state == cpu_Crashed) {
             fprintf(stderr, "sim_rig: CPU %s at cycle %llu\n",
                     state == cpu_Done ? "stopped" : "crashed",

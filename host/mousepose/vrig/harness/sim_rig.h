@@ -16,6 +16,7 @@
 
 struct avr_t;
 
+#define SIM_RIG_PROF_WORDS (256u * 1024u / 2u) /* ATmega2560 flash */
 #define SIM_RIG_MAX_TICKS 65536 /* 65 s at 1 kHz: a 60 s soak */
 /* ATmega2560 vector number of TIMER1_COMPA, the firmware's tick: counting its ISRs gives the
  * device clock (t_us = ISRs since reset x tick period) without reading firmware RAM. */
@@ -75,6 +76,10 @@ struct sim_rig {
     struct avr_uart_t *uart0; /* for sim_rig_fix_uart */
     sim_rig_tick_fn on_tick_end;
     void *tick_ctx;
+    /* Optional profile: CPU cycles spent at each flash word address (instruction), counted
+     * from cycle prof_from on (interrupt entries count to the instruction they interrupt). */
+    uint64_t *prof;
+    uint64_t prof_from;
 };
 
 /* Loads the ELF; n sensors on the bus, all plugged in. false (message on stderr) on failure. */

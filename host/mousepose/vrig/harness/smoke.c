@@ -3,6 +3,7 @@
  *
  *   smoke FIRMWARE.elf N_SENSORS CYCLES UART_OUT [--missing I]... [--send CYCLE HEX]...
  *         [--measure-from CYCLE] [--plug CYCLE I 0|1]... [--pid I ID1] [--ticks FILE]
+ *         [--profile FILE]   (cycles per instruction address over the measured span)
  *         [--rx-bytes-per-ms N]   (--send pacing; default the line rate, 100 bytes/ms)
  *
  * Boots the ELF with N modelled sensors (each moving i+1, -(i+1) counts per ms), runs CYCLES
@@ -80,7 +81,7 @@ int main(int argc, char **argv)
     if (n < 1 || n > FCT3065_MODEL_MAX || !sim_rig_init(&rig, argv[1], n)) {
         return 2;
     }
-    const char *ticks_path = NULL;
+    const char *ticks_path = NULL, *prof_path = NULL;
     int present = n;
     bool healthy[FCT3065_MODEL_MAX];
     for (int i = 0; i < n; i++) healthy[i] = true;
@@ -101,6 +102,9 @@ int main(int argc, char **argv)
             a += 3;
         } else if (!strcmp(argv[a], "--rx-bytes-per-ms") && a + 1 < argc) {
             rig.rx_cycles_per_byte = rig.f_cpu / 1000u / (uint32_t)atoi(argv[++a]);
+        } else if (!strcmp(argv[a], "--profile") && a + 1 < argc) {
+            prof_path = argv[++a]; /* per instruction: byte address, cycles (measured span) */
+            rig.prof = calloc(SIM_RIG_PROF_WORDS, sizeof *rig.prof);
         } else if (!strcmp(argv[a], "--ticks") && a + 1 < argc) {
             ticks_path = argv[++a]; /* per tick: compare cycle, latch delay ns, SCLK edges */
         } else if (!strcmp(argv[a], "--pid") && a + 2 < argc) {
@@ -121,9 +125,20 @@ int main(int argc, char **argv)
         }
     }
     rig.gaps_from_ns = from * 1000000000ull / rig.f_cpu;
+    rig.prof_from = from;
     rig.gap_limit_ns = 1100000000ull / 1000u; /* 1.1 ms: 1.1 periods of a 1 kHz tick */
     bool ok = sim_rig_run(&rig, cycles);
 
+    if (prof_path) {
+        FILE *pf = fopen(prof_path, "w");
+        for (uint32_t w = 0; pf && w < SIM_RIG_PROF_WORDS; w++) {
+            if (rig.prof[w]) fprintf(pf, "%u %llu\n", 2u * w, (unsigned long long)rig.prof[w]);
+        }
+        if (!pf || fclose(pf) != 0) {
+            fprintf(stderr, "cannot write %s\n", prof_path);
+            return 2;
+        }
+    }
     FILE *f = fopen(argv[4], "wb");
     if (!f || fwrite(rig.uart_out, 1, rig.uart_len, f) != rig.uart_len || fclose(f) != 0) {
         fprintf(stderr, "cannot write %s\n", argv[4]);
