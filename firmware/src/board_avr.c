@@ -84,52 +84,49 @@ ISR(TIMER1_COMPA_vect)
     running = false;
 }
 
-/* Runs once per byte: every 160 cycles at 1 Mbaud, i.e. ~93 times per millisecond with N = 8,
- * so it is written out to save and use only 4 registers (~50 cycles instead of ~75 for the C
- * version, which saves 10 registers). Same logic as mp_link_pop(): send the next byte, or
- * disable the interrupt when the ring is empty. */
+/* Runs once per byte: every 160 cycles at 1 Mbaud, i.e. ~50-90 times per millisecond with
+ * the stream running, so it is written out: 42 cycles from the interrupt to the reti (the C
+ * version of mp_link_pop() takes ~75, the earlier hand version 61). The ring's read pointer
+ * lives in GPIOR1/GPIOR2 (in/out, one cycle), the compares are cpse (no SREG to save), and the
+ * ring is 256-aligned so its end is found by the pointer's high byte alone. */
+#define UCSR0B_BASE (_BV(RXEN0) | _BV(TXEN0) | _BV(RXCIE0)) /* UDRIE0 off */
+_Static_assert(MP_TX_RING_SIZE % 256u == 0, "the UDRE interrupt wraps on the high byte");
 ISR(USART0_UDRE_vect, ISR_NAKED)
 {
     __asm__ volatile(
         "push r24\n\t"
-        "in r24, __SREG__\n\t"
-        "push r24\n\t"
-        "push r25\n\t"
         "push r30\n\t"
         "push r31\n\t"
-        "lds r30, %[tail]\n\t"
-        "lds r31, %[tail]+1\n\t"
+        "in r30, %[tlo]\n\t"
+        "in r31, %[thi]\n\t"
         "lds r24, %[head]\n\t"
-        "lds r25, %[head]+1\n\t"
-        "cp r24, r30\n\t"
-        "cpc r25, r31\n\t"
-        "breq 1f\n\t"
-        "movw r24, r30\n\t"
-        "subi r30, lo8(-(%[buf]))\n\t"
-        "sbci r31, hi8(-(%[buf]))\n\t"
-        "ld r30, Z\n\t"
-        "sts %[udr], r30\n\t"
-        "adiw r24, 1\n\t"
-        "andi r25, %[hmask]\n\t"
-        "sts %[tail]+1, r25\n\t"
-        "sts %[tail], r24\n\t"
-        "rjmp 2f\n"
+        "cpse r24, r30\n\t"
+        "rjmp 1f\n\t"
+        "lds r24, %[head]+1\n\t"
+        "cpse r24, r31\n\t"
+        "rjmp 1f\n\t"
+        "ldi r24, %[idle]\n\t" /* empty: the interrupt off until the next kick */
+        "sts %[ucsrb], r24\n\t"
+        "rjmp 3f\n"
         "1:\n\t"
-        "lds r24, %[ucsrb]\n\t"
-        "andi r24, %[noudrie]\n\t"
-        "sts %[ucsrb], r24\n"
+        "ld r24, Z+\n\t"
+        "sts %[udr], r24\n\t"
+        "ldi r24, hi8(%[end])\n\t"
+        "cpse r31, r24\n\t"
+        "rjmp 2f\n\t"
+        "ldi r31, hi8(%[buf])\n" /* the low byte is already the buffer's (256-aligned) */
         "2:\n\t"
+        "out %[tlo], r30\n\t"
+        "out %[thi], r31\n"
+        "3:\n\t"
         "pop r31\n\t"
         "pop r30\n\t"
-        "pop r25\n\t"
-        "pop r24\n\t"
-        "out __SREG__, r24\n\t"
         "pop r24\n\t"
         "reti\n\t"
-        ::[tail] "i"(&app_tx_link.tail), [head] "i"(&app_tx_link.head),
-          [buf] "i"(app_tx_link.buf), [udr] "n"(_SFR_MEM_ADDR(UDR0)),
-          [ucsrb] "n"(_SFR_MEM_ADDR(UCSR0B)), [hmask] "n"((MP_TX_RING_SIZE - 1u) >> 8),
-          [noudrie] "n"(0xFF & ~_BV(UDRIE0)));
+        ::[tlo] "I"(_SFR_IO_ADDR(GPIOR1)), [thi] "I"(_SFR_IO_ADDR(GPIOR2)),
+          [head] "i"(&app_tx_link.head), [buf] "i"(app_tx_link.buf),
+          [end] "i"(app_tx_link.buf + MP_TX_RING_SIZE), [udr] "n"(_SFR_MEM_ADDR(UDR0)),
+          [ucsrb] "n"(_SFR_MEM_ADDR(UCSR0B)), [idle] "M"(UCSR0B_BASE));
 }
 
 ISR(USART0_RX_vect)
@@ -156,7 +153,7 @@ void board_init(void)
     UCSR0A = _BV(U2X0); /* before UBRR0: simavr derives the baud rate when UBRR0 is written */
     UBRR0 = UBRR_2X;
     UCSR0C = _BV(UCSZ01) | _BV(UCSZ00); /* 8N1 */
-    UCSR0B = _BV(RXEN0) | _BV(TXEN0) | _BV(RXCIE0);
+    UCSR0B = UCSR0B_BASE;
 
     /* Interrupt then reset: 250 ms without a kick marks, 250 ms more resets. */
     wdt_enable(WDTO_250MS);

@@ -14,13 +14,25 @@ void mp_link_init(mp_link_t *l, void (*kick)(void))
 {
     memset(l, 0, sizeof *l);
     l->kick = kick;
+    l->head = l->buf;
+    mp_link_set_tail(l, l->buf);
 }
 
 uint16_t mp_link_free(const mp_link_t *l)
 {
-    uint16_t head, tail;
-    MP_ATOMIC(head = l->head; tail = l->tail;);
-    return (uint16_t)((tail - head - 1u) & RING_MASK);
+    uint8_t *head, *tail;
+    MP_ATOMIC(head = l->head; tail = mp_link_tail(l););
+    return (uint16_t)((uint16_t)(tail - head - 1) & RING_MASK);
+}
+
+/* Publish the frame that ends before `end` (one past its 0x00, maybe the ring's end). */
+static void publish(mp_link_t *l, uint8_t *end)
+{
+    if (end == l->buf + MP_TX_RING_SIZE) {
+        end = l->buf;
+    }
+    MP_ATOMIC(l->head = end;); /* the whole frame at once */
+    l->kick();
 }
 
 bool mp_link_put(mp_link_t *l, const uint8_t *bytes, uint8_t len)
@@ -29,13 +41,14 @@ bool mp_link_put(mp_link_t *l, const uint8_t *bytes, uint8_t len)
         l->bytes_dropped += len;
         return false;
     }
-    uint16_t head = l->head; /* only we write it */
+    uint8_t *head = l->head; /* only we write it */
     for (uint8_t i = 0; i < len; i++) {
-        l->buf[head] = bytes[i];
-        head = (uint16_t)((head + 1u) & RING_MASK);
+        if (head == l->buf + MP_TX_RING_SIZE) {
+            head = l->buf;
+        }
+        *head++ = bytes[i];
     }
-    MP_ATOMIC(l->head = head;); /* publish the whole frame at once */
-    l->kick();
+    publish(l, head);
     return true;
 }
 
@@ -149,7 +162,7 @@ bool mp_link_frame(mp_link_t *l, uint8_t type, const uint8_t *payload, uint8_t p
     framer_t f;
     f.buf = l->buf;
     f.end = l->buf + MP_TX_RING_SIZE;
-    f.code_at = l->buf + l->head;
+    f.code_at = l->head;
     f.w = f.code_at + 1;
     if (f.w == f.end) {
         f.w = f.buf;
@@ -175,9 +188,7 @@ bool mp_link_frame(mp_link_t *l, uint8_t type, const uint8_t *payload, uint8_t p
     framer_put(&f, hi);
     *f.code_at = f.code;
     *f.w = 0x00u;
-    uint16_t head = (uint16_t)((f.w - f.buf + 1) & RING_MASK);
-    MP_ATOMIC(l->head = head;); /* publish the whole frame at once */
-    l->kick();
+    publish(l, f.w + 1);
     return true;
 }
 

@@ -14,12 +14,36 @@
 #include "mousepose_config.h"
 
 typedef struct {
-    uint8_t buf[MP_TX_RING_SIZE];
-    volatile uint16_t head; /* written by the main loop */
-    volatile uint16_t tail; /* written by the TX interrupt */
+    /* 256-aligned: the AVR's transmit interrupt finds the ring's end by the address's high
+     * byte alone (board_avr.c). */
+    uint8_t buf[MP_TX_RING_SIZE] __attribute__((aligned(256)));
+    uint8_t *volatile head; /* next byte to write; written by the main loop */
+    uint8_t *volatile tail; /* next byte to send; written by the TX interrupt (not on the
+                             * AVR: there it lives in GPIOR1/GPIOR2, see mp_link_tail) */
     void (*kick)(void);     /* start draining (enable the UART's TX interrupt) */
     uint32_t bytes_dropped; /* S6.3 tx_bytes_dropped */
 } mp_link_t;
+
+/* The transmit interrupt's read pointer. On the AVR (one link, the UART's) it is kept in the
+ * general-purpose I/O registers GPIOR1 (low) / GPIOR2 (high), which in/out reach in one cycle
+ * without touching SREG: the interrupt then needs 3 registers and no SREG save. */
+#if defined(__AVR__) && !defined(MP_HOST_TEST)
+#include <avr/io.h>
+static inline uint8_t *mp_link_tail(const mp_link_t *l)
+{
+    (void)l;
+    return (uint8_t *)(GPIOR1 | (uint16_t)GPIOR2 << 8);
+}
+static inline void mp_link_set_tail(mp_link_t *l, uint8_t *tail)
+{
+    (void)l;
+    GPIOR1 = (uint8_t)(uint16_t)tail;
+    GPIOR2 = (uint8_t)((uint16_t)tail >> 8);
+}
+#else
+static inline uint8_t *mp_link_tail(const mp_link_t *l) { return l->tail; }
+static inline void mp_link_set_tail(mp_link_t *l, uint8_t *tail) { l->tail = tail; }
+#endif
 
 void mp_link_init(mp_link_t *l, void (*kick)(void));
 /* Frame a payload as `type` and queue it whole. false: it did not fit, nothing queued. The
@@ -31,16 +55,15 @@ bool mp_link_send(mp_link_t *l, uint8_t type, uint8_t payload_len);
 bool mp_link_frame(mp_link_t *l, uint8_t type, const uint8_t *payload, uint8_t payload_len);
 /* Queue raw bytes whole (the power-up delimiter of S2.4). */
 bool mp_link_put(mp_link_t *l, const uint8_t *bytes, uint8_t len);
-/* For the TX interrupt: next byte, or -1 when the ring is empty. Inline: it runs once per
- * byte (every 160 cycles at 1 Mbaud), so a call would cost the ISR its register saves. */
+/* For a transmit interrupt in C (the host tests): next byte, or -1 when the ring is empty. */
 static inline int16_t mp_link_pop(mp_link_t *l)
 {
-    uint16_t tail = l->tail;
+    uint8_t *tail = mp_link_tail(l);
     if (tail == l->head) {
         return -1;
     }
-    uint8_t b = l->buf[tail];
-    l->tail = (uint16_t)((tail + 1u) & (MP_TX_RING_SIZE - 1u));
+    uint8_t b = *tail++;
+    mp_link_set_tail(l, tail == l->buf + MP_TX_RING_SIZE ? l->buf : tail);
     return b;
 }
 uint16_t mp_link_free(const mp_link_t *l);

@@ -1,6 +1,7 @@
 /* Per-tick schedule, accumulation and fault handling of the shared sensor bus; see sampler.h. */
 #include "sampler.h"
 
+#include <stddef.h>
 #include <string.h>
 
 #include "fct3065.h"
@@ -108,6 +109,50 @@ static void sensors_ok(sampler_t *s, uint8_t bits)
     s->config_mask &= (uint8_t)~bits;
 }
 
+/* counts of sensor i (at `first` + i sensors) += the signed byte sensor i sent in r, lines
+ * outside `keep` read as 0. The i32 sums wrap as the spec says (S6.1.3). On the AVR the
+ * transpose and the add in one loop, the raw samples in registers: 44 cycles a sensor. */
+static inline __attribute__((always_inline)) void add_deltas(const fct3065_read_t *r,
+                                                             uint8_t keep, uint8_t *first)
+{
+#ifdef __AVR__
+    _Static_assert(sizeof(sampler_sensor_t) <= 63u, "adiw stride");
+    uint8_t r0 = r->raw[0] & keep, r1 = r->raw[1] & keep, r2 = r->raw[2] & keep;
+    uint8_t r3 = r->raw[3] & keep, r4 = r->raw[4] & keep, r5 = r->raw[5] & keep;
+    uint8_t r6 = r->raw[6] & keep, r7 = r->raw[7] & keep;
+    uint8_t n = MP_N_SENSORS, v, t, a;
+    void *z = first;
+    __asm__ volatile(
+        "1:\n\t"
+        "lsr %[r0]\n\t" "rol %[v]\n\t" "lsr %[r1]\n\t" "rol %[v]\n\t"
+        "lsr %[r2]\n\t" "rol %[v]\n\t" "lsr %[r3]\n\t" "rol %[v]\n\t"
+        "lsr %[r4]\n\t" "rol %[v]\n\t" "lsr %[r5]\n\t" "rol %[v]\n\t"
+        "lsr %[r6]\n\t" "rol %[v]\n\t" "lsr %[r7]\n\t" "rol %[v]\n\t"
+        "mov %[t], %[v]\n\t" "lsl %[t]\n\t" "sbc %[t], %[t]\n\t" /* sign: 0x00 / 0xFF */
+        "ld %[a], Z\n\t" "add %[a], %[v]\n\t" "st Z, %[a]\n\t"
+        "ldd %[a], Z+1\n\t" "adc %[a], %[t]\n\t" "std Z+1, %[a]\n\t"
+        "ldd %[a], Z+2\n\t" "adc %[a], %[t]\n\t" "std Z+2, %[a]\n\t"
+        "ldd %[a], Z+3\n\t" "adc %[a], %[t]\n\t" "std Z+3, %[a]\n\t"
+        "adiw r30, %[stride]\n\t"
+        "dec %[n]\n\t"
+        "brne 1b\n\t"
+        : [r0] "+r"(r0), [r1] "+r"(r1), [r2] "+r"(r2), [r3] "+r"(r3), [r4] "+r"(r4),
+          [r5] "+r"(r5), [r6] "+r"(r6), [r7] "+r"(r7), [v] "=&r"(v), [t] "=&r"(t),
+          [a] "=&r"(a), [n] "+r"(n), "+z"(z)
+        : [stride] "n"(sizeof(sampler_sensor_t))
+        : "memory");
+#else
+    uint8_t d[MP_N_SENSORS];
+    fct3065_unpack_masked(r, keep, d);
+    for (uint8_t i = 0; i < MP_N_SENSORS; i++, first += sizeof(sampler_sensor_t)) {
+        uint32_t c;
+        memcpy(&c, first, sizeof c);
+        c += (uint32_t)(int32_t)(int8_t)d[i];
+        memcpy(first, &c, sizeof c);
+    }
+#endif
+}
+
 /* The tick's reads into the counts. Status bits are bit-planes of the raw port samples (MOT,
  * DXOVF, DYOVF of every sensor are one port sample each); deltas of sensors that are not OK
  * are masked to 0 in the raw samples, so the per-sensor loop has no branch. */
@@ -125,16 +170,10 @@ static void accumulate(sampler_t *s, const fct3065_read_t *st, const fct3065_rea
     s->st_motion |= (uint8_t)(fct3065_bit_mask(st, 7) & ok);
     s->st_dxovf |= (uint8_t)(fct3065_bit_mask(st, 3) & ok);
     s->st_dyovf |= (uint8_t)(fct3065_bit_mask(st, 4) & ok);
-    uint8_t x[MP_N_SENSORS], y[MP_N_SENSORS];
-    fct3065_unpack_masked(dx, ok, x);
-    fct3065_unpack_masked(dy, ok, y);
-    sampler_sensor_t *p = s->sensor;
-    for (uint8_t i = 0; i < MP_N_SENSORS; i++, p++) {
-        /* Never filter on the status byte: overflow still adds the saturated delta. The i32
-         * sums wrap as the spec says (S6.1.3). */
-        p->frame.x_counts = (int32_t)((uint32_t)p->frame.x_counts + (uint32_t)(int32_t)(int8_t)x[i]);
-        p->frame.y_counts = (int32_t)((uint32_t)p->frame.y_counts + (uint32_t)(int32_t)(int8_t)y[i]);
-    }
+    /* Never filter on the status byte: overflow still adds the saturated delta. */
+    uint8_t *counts = (uint8_t *)&s->sensor[0].frame;
+    add_deltas(dx, ok, counts + offsetof(mp_sample_sensor_t, x_counts));
+    add_deltas(dy, ok, counts + offsetof(mp_sample_sensor_t, y_counts));
 }
 
 static uint8_t maintenance_choice(sampler_t *s)
@@ -352,23 +391,21 @@ void sampler_tick(sampler_t *s)
 
 void sampler_take_frame(sampler_t *s, sampler_frame_sensor_t out[MP_N_SENSORS])
 {
-    /* The status bytes out of the interval's bit-planes; OK unless the sensor was not OK at
-     * some tick of the interval (S6.1). */
-    uint8_t mot = s->st_motion, xo = s->st_dxovf, yo = s->st_dyovf, fault = s->st_fault;
-    uint8_t reinit = s->st_reinit, qf = s->st_qfresh, ok = (uint8_t)~(s->notok_mask | fault);
-    uint8_t skipped = s->skipped ? MP_ST_SKIPPED : 0u;
+    /* The status bytes out of the interval's bit-planes by one bit-matrix transpose (status
+     * bit 7 - b is plane b); OK unless the sensor was not OK at some tick of the interval
+     * (S6.1). */
+    _Static_assert(MP_ST_SKIPPED == 0x80u && MP_ST_QFRESH == 0x40u && MP_ST_REINIT == 0x20u &&
+                       MP_ST_FAULT == 0x10u && MP_ST_DYOVF == 0x08u && MP_ST_DXOVF == 0x04u &&
+                       MP_ST_MOTION == 0x02u && MP_ST_OK == 0x01u, "status bit order");
+    fct3065_read_t planes = {{
+        s->skipped ? 0xFFu : 0x00u, s->st_qfresh, s->st_reinit, s->st_fault, s->st_dyovf,
+        s->st_dxovf, s->st_motion, (uint8_t)~(s->notok_mask | s->st_fault),
+    }};
+    uint8_t st[MP_N_SENSORS];
+    fct3065_unpack(&planes, st);
     const sampler_sensor_t *p = s->sensor;
     for (uint8_t i = 0; i < MP_N_SENSORS; i++, p++, out++) {
-        uint8_t st = skipped;
-        if (ok & 1u) st |= MP_ST_OK;
-        if (mot & 1u) st |= MP_ST_MOTION;
-        if (xo & 1u) st |= MP_ST_DXOVF;
-        if (yo & 1u) st |= MP_ST_DYOVF;
-        if (fault & 1u) st |= MP_ST_FAULT;
-        if (reinit & 1u) st |= MP_ST_REINIT;
-        if (qf & 1u) st |= MP_ST_QFRESH;
-        ok >>= 1; mot >>= 1; xo >>= 1; yo >>= 1; fault >>= 1; reinit >>= 1; qf >>= 1;
-        out->status = st;
+        out->status = st[i];
         out->x_counts = p->frame.x_counts;
         out->y_counts = p->frame.y_counts;
         out->quality = p->frame.quality;
