@@ -21,12 +21,16 @@ CASES = re.findall(r"\{\"(\w+)\",\s*test_\w+\}", SOURCE.read_text())
 SENSOR_COUNTS = [1, 3, 8]
 
 
+# N, and the serial-port resync timing (MP_RESYNC_TIMING: 0 short, 1 the vendor SDK's long one)
+BUILDS = [(n, 0) for n in SENSOR_COUNTS] + [(3, 1), (8, 1)]
+
+
 @pytest.fixture(scope="module")
 def programs():
     built = {}
-    for n in SENSOR_COUNTS:
-        built[n] = compile_host_program(
-            f"test_sampler_n{n}",
+    for n, timing in BUILDS:
+        built[n, timing] = compile_host_program(
+            f"test_sampler_n{n}_r{timing}",
             [
                 SOURCE,
                 TEST_DIR / "fake_bus.c",
@@ -34,7 +38,7 @@ def programs():
                 FIRMWARE_DIR / "src" / "fct3065.c",
                 HARNESS_DIR / "fct3065_model.c",
             ],
-            defines=["MP_HOST_TEST", f"MP_N_SENSORS={n}"],
+            defines=["MP_HOST_TEST", f"MP_N_SENSORS={n}", f"MP_RESYNC_TIMING={timing}"],
             include_dirs=[FIRMWARE_DIR / "include", FIRMWARE_DIR / "src", HARNESS_DIR, TEST_DIR],
         )
     return built
@@ -46,10 +50,11 @@ def test_case_list_is_complete():
     assert len(CASES) == len(defined) >= 10
 
 
-@pytest.mark.parametrize("n", SENSOR_COUNTS)
+@pytest.mark.parametrize("n,timing", BUILDS, ids=[f"{n}-{'long' if t else 'short'}"
+                                                  for n, t in BUILDS])
 @pytest.mark.parametrize("case", CASES)
-def test_sampler(programs, case, n):
+def test_sampler(programs, case, n, timing):
     proc = subprocess.run(
-        [str(programs[n]), case], capture_output=True, text=True, timeout=60
+        [str(programs[n, timing]), case], capture_output=True, text=True, timeout=60
     )
     assert proc.returncode == 0, proc.stderr

@@ -72,6 +72,19 @@ def test_boots_with_info_then_a_valid_sample_stream(elves, harness):
     assert run.stats["contention"] == 0
 
 
+def test_long_resync_build_boots_and_streams(harness):
+    # MP_RESYNC_TIMING=1: the FCT3065 vendor SDK's resync (SCLK low 10 ms, high 40 ms) is a
+    # buildable choice; its boot holds SCLK low 11 ticks before the power-up wait.
+    elf = build_firmware(build_flags=["-DMP_N_SENSORS=3", "-DMP_RESYNC_TIMING=1"])
+    run = smoke.run(elf, 3, smoke.ms_to_cycles(BOOT_MS + 11 + 60), harness=harness)
+    events = _events(run)
+    assert events[0].type is MsgType.INFO
+    samples = [e for e in events[1:] if e.type is MsgType.SAMPLE]
+    assert len(samples) >= 40
+    assert all(s["status"] & 0x91 == 0x01 for e in samples[1:] for s in e.fields["sensors"])
+    assert run.stats["thold_violations"] == run.stats["recovery_violations"] == 0
+
+
 def test_missing_sensor_does_not_hang_boot_and_is_flagged(elves, harness):
     run = smoke.run(elves[3], 3, smoke.ms_to_cycles(BOOT_MS + 60), missing=[1],
                     harness=harness)
@@ -180,37 +193,33 @@ def _commands_every(start_cycle: int, period_cycles: int, count: int):
 LATCH_SPREAD_NS = 1000  # issue 10: within 1 us on every tick
 
 
-@pytest.mark.parametrize("n", SENSOR_COUNTS)
+@pytest.mark.parametrize("n", range(1, 9))
 def test_latch_delay_is_constant_on_every_tick_with_health_and_commands(elves, harness, n):
     # 10 s of the stream at its defaults, HEALTH every second, a command every 97.3 ms at a
     # phase that walks across the tick. The MOTION_STATUS latch is aligned on the tick's
-    # timer (MP_LATCH_ALIGN_CYCLES), so its delay after the compare is the same whatever ran.
+    # timer (MP_LATCH_ALIGN_CYCLES), entered with interrupts off, so its delay after the
+    # compare is the same on every tick whatever the UART was doing (issue 10: within 1 us).
     start = smoke.ms_to_cycles(BOOT_MS + 20)
     send = _commands_every(start, 1_556_789, 100)
-    run = smoke.run(elves[n], n, start + smoke.ms_to_cycles(10_000), harness=harness,
+    elf = elves[n] if n in elves else build_firmware(build_flags=[f"-DMP_N_SENSORS={n}"])
+    run = smoke.run(elf, n, start + smoke.ms_to_cycles(10_000), harness=harness,
                     send=send, measure_from=start)
-    delays = [(c, d) for c, d, _ in run.ticks if d]
+    delays = [d for _, d, _ in run.ticks if d]
     assert len(delays) >= 9_990
-    base = min(d for _, d in delays)
-    # Known limit (firmware/README.md): at N = 8, a tick that starts while a command is being
-    # received (its ~10 bytes take 1600 cycles) can enter late, past the alignment, in about
-    # one command of ten: those ticks are counted, bounded, and only ever near a command.
-    first_bytes = [at for at, _ in send]
-    late = [(c, d) for c, d in delays if d - base > LATCH_SPREAD_NS]
-    near_command = [(c, d) for c, d in late
-                    if any(-200 <= c - at <= 2000 for at in first_bytes)]
-    assert late == near_command, late[:5]
-    assert len(late) <= (0 if n < 8 else len(send) // 5)
-    assert max(d for _, d in delays) - base <= 20_000
+    base, spread = min(delays), max(delays) - min(delays)
+    assert spread <= LATCH_SPREAD_NS, sorted(delays)[-5:]
+    assert base < 100_000  # S6.1.2
+    events = _events(run)
+    assert sum(1 for e in events if e.type is MsgType.HEALTH) >= 9
+    assert sum(1 for e in events if e.type in (MsgType.ACK, MsgType.NAK)) == len(send)
     figures = BUILD_DIR / "firmware-figures.json"
     data = json.loads(figures.read_text()) if figures.exists() else {}
-    data.setdefault(str(n), {})["latch"] = {
-        "delay_ns": base, "spread_ns_clean": max(d for _, d in delays if (_, d) not in late) - base,
-        "ticks": len(delays), "late_after_command": len(late)}
+    data.setdefault(str(n), {})["latch"] = {"delay_ns": base, "spread_ns": spread,
+                                            "ticks": len(delays)}
     figures.write_text(json.dumps(data, indent=1, sort_keys=True))
 
 
-LATCH_ALIGN_CYCLES = 560  # firmware/include/mousepose_config.h
+LATCH_ALIGN_CYCLES = 360  # firmware/include/mousepose_config.h
 
 
 @functools.lru_cache(maxsize=None)

@@ -82,17 +82,33 @@
 /* HEALTH period (S7.6). */
 #define MP_HEALTH_PERIOD_MS 1000u
 
+/* Serial-port resync timing (src/fct3065.h): 0 = SHORT, the PAW3204's 1 us low / 1.7 ms idle
+ * (one skipped tick at 1 kHz); 1 = LONG, the FCT3065 vendor SDK's 10 ms low / 40 ms high (50
+ * skipped ticks: every sensor on the shared SCLK waits), the fallback for chips that do not
+ * answer after the short one. */
+#ifndef MP_RESYNC_TIMING
+#define MP_RESYNC_TIMING 0
+#endif
 /* Serial-port resyncs for a faulted chip that answers garbage (neither all ones nor a valid
  * ID): the first at once, then no more often than this, doubling up to the cap, so a line
  * stuck low costs the healthy sensors at most one skipped tick per cap (spec S6.1.8). A line
  * that reads all ones (unplugged) is never resynced; a chip that answers its ID needs none. */
+#if !defined(MP_RESYNC_TIMING) || MP_RESYNC_TIMING == 0
 #define MP_RESYNC_FIRST_MS 16u
 #define MP_RESYNC_MAX_MS   1024u
+#else /* the long resync skips 50 ticks: at most one per 1 s doubling to 8 s */
+#define MP_RESYNC_FIRST_MS 1024u
+#define MP_RESYNC_MAX_MS   8192u
+#endif
 /* Fallback for a line that reads all ones: normally unplugged (a resync is pointless), but a
  * chip hot-plugged mid-transfer can come up out of step and silent; it is resynced once per
  * this period, at the price of one skipped (flagged) tick for the others. 0: never. */
 #ifndef MP_RESYNC_SILENT_MS
+#if !defined(MP_RESYNC_TIMING) || MP_RESYNC_TIMING == 0
 #define MP_RESYNC_SILENT_MS 2048u
+#else
+#define MP_RESYNC_SILENT_MS 8192u
+#endif
 #endif
 
 #define MP_SENSOR_MASK ((uint8_t)((1u << MP_N_SENSORS) - 1u))

@@ -105,11 +105,18 @@ void fct3065_write_all(uint8_t reg, uint8_t value)
 
 void fct3065_resync_start(void)
 {
+    fct3065_resync_low();
+    BUS_DELAY_US(FCT3065_T_RESYNC_US);
+    fct3065_resync_high();
+}
+
+void fct3065_resync_low(void)
+{
     bus_sdio_release();
     bus_sclk_low();
-    BUS_DELAY_US(FCT3065_T_RESYNC_US);
-    bus_sclk_high();
 }
+
+void fct3065_resync_high(void) { bus_sclk_high(); }
 
 bool fct3065_product_id_ok(uint8_t product_id1)
 {

@@ -47,7 +47,17 @@
 #define FCT3065_T_SCLK_LOW_US   0.5  /* SCLK low half period */
 #define FCT3065_T_SCLK_HIGH_US  0.5  /* SCLK high half period; SDIO sampled at its end */
 #define FCT3065_T_HOLD_US       4.0  /* tHOLD >= 3 us: read address -> first data clock */
+/* Serial-port resync, a named build choice (MP_RESYNC_TIMING in mousepose_config.h):
+ * SHORT (default): the PAW3204 datasheet's SCLK low tRESYNC >= 1 us (2 us used), then the bus
+ *   idle tSIWTT = 1.7 ms: one skipped tick at 1 kHz.
+ * LONG (fallback for a chip that does not answer after the short one): one vendor SDK's
+ *   FCT3065 resync, SCLK low 10 ms then high 40 ms before the next access. On the shared
+ *   SCLK every sensor waits with it: 50 skipped ticks at 1 kHz per resync. */
+#define FCT3065_RESYNC_SHORT 0
+#define FCT3065_RESYNC_LONG  1
 #define FCT3065_T_RESYNC_US     2.0  /* tRESYNC >= 1 us: SCLK low pulse of a port resync */
+#define FCT3065_T_RESYNC_LONG_LOW_US  10000ul /* vendor SDK: SCLK low */
+#define FCT3065_T_RESYNC_LONG_HIGH_US 40000ul /* vendor SDK: SCLK high before the next access */
 #define FCT3065_T_SIWTT_US      1700ul   /* tSIWTT: bus idle after resync, normal mode */
 #define FCT3065_T_SIWTT_SLEEP_US 320000ul /* tSIWTT from sleep: used after power-up (seed) */
 #define FCT3065_T_WRITE_RECOVERY_US 100u /* after a write, before the next access (seed) */
@@ -84,9 +94,12 @@ void fct3065_unpack_masked(const fct3065_read_t *r, uint8_t keep, uint8_t out[MP
 /* Write value to register reg of every sensor. The caller keeps FCT3065_T_WRITE_RECOVERY_US
  * before the next access (the sampler does one write per tick, at its end). */
 void fct3065_write_all(uint8_t reg, uint8_t value);
-/* First half of a serial-port resync (SCLK high -> low for tRESYNC -> high). The caller keeps
- * the bus idle for FCT3065_T_SIWTT_US (or the sleep value) before the next access. */
+/* First half of a short serial-port resync (SCLK high -> low for tRESYNC -> high). The caller
+ * keeps the bus idle for FCT3065_T_SIWTT_US (or the sleep value) before the next access. */
 void fct3065_resync_start(void);
+/* The long resync in two calls, ticks apart: SCLK low (SDIO released), then back high. */
+void fct3065_resync_low(void);
+void fct3065_resync_high(void);
 bool fct3065_product_id_ok(uint8_t product_id1);
 
 /* Bit-planes: checks on every sensor at once, straight from a read's raw port samples (bit i

@@ -32,12 +32,30 @@ enum { M_ID1, M_ID2, M_QUALITY, M_WRITE };
  * asserts the bound); the ticks after it are skipped until the next tick's first access is
  * tSIWTT after the resync. One tick at 1 kHz. */
 #define SAMPLER_RESYNC_AT_US 250u
+#if MP_RESYNC_TIMING == FCT3065_RESYNC_SHORT
+#define SAMPLER_RESYNC_LOW_TICKS 0u /* the 2 us low pulse is inside the tick */
 #define SAMPLER_RESYNC_HOLD_TICKS \
     ((uint16_t)(US_TO_TICKS(FCT3065_T_SIWTT_US + SAMPLER_RESYNC_AT_US) - 1u))
 _Static_assert((SAMPLER_RESYNC_HOLD_TICKS + 1ul) * TICK_US >=
                    FCT3065_T_SIWTT_US + SAMPLER_RESYNC_AT_US, "resync hold shorter than tSIWTT");
 _Static_assert(MP_TICK_HZ != 1000u || SAMPLER_RESYNC_HOLD_TICKS == 1u,
                "at 1 kHz a resync costs exactly one skipped tick");
+#elif MP_RESYNC_TIMING == FCT3065_RESYNC_LONG
+/* SCLK goes low right after the tick's last transfer and back high at the start of the tick
+ * SAMPLER_RESYNC_LOW_TICKS later (>= 10 ms low); the next access is the burst of the tick
+ * US_TO_TICKS(40 ms) after that (>= 40 ms high). */
+#define SAMPLER_RESYNC_LOW_TICKS \
+    US_TO_TICKS(FCT3065_T_RESYNC_LONG_LOW_US + SAMPLER_RESYNC_AT_US)
+#define SAMPLER_RESYNC_HOLD_TICKS \
+    ((uint16_t)(SAMPLER_RESYNC_LOW_TICKS + US_TO_TICKS(FCT3065_T_RESYNC_LONG_HIGH_US) - 1u))
+_Static_assert(SAMPLER_RESYNC_LOW_TICKS * TICK_US >=
+                   FCT3065_T_RESYNC_LONG_LOW_US + SAMPLER_RESYNC_AT_US, "long resync low");
+_Static_assert(MP_TICK_HZ != 1000u || SAMPLER_RESYNC_HOLD_TICKS == 50u,
+               "at 1 kHz a long resync costs 50 skipped ticks");
+#else
+#error "MP_RESYNC_TIMING must be FCT3065_RESYNC_SHORT (0) or FCT3065_RESYNC_LONG (1)"
+#endif
+_Static_assert(SAMPLER_RESYNC_SKIPPED_TICKS == SAMPLER_RESYNC_HOLD_TICKS, "sampler.h");
 /* Boot: sampler_init resyncs before the first tick, which comes one period after the timer
  * starts; the power-on path then waits tSIWTT from sleep (the seed drivers' 320 ms), the
  * warm path (MCU-only reset) only tSIWTT. */
@@ -59,6 +77,19 @@ _Static_assert((SAMPLER_WARM_HOLD_TICKS + 1ul) * TICK_US >= FCT3065_T_SIWTT_US,
 _Static_assert(1000000ul / MP_TICK_HZ > FCT3065_T_WRITE_RECOVERY_US + 200u,
                "tick too short for the write recovery after a maintenance write");
 
+/* A serial-port resync: the short one whole, the long one's SCLK low (the hold path raises
+ * it SAMPLER_RESYNC_LOW_TICKS later). The caller sets the hold. */
+static void resync(sampler_t *s)
+{
+#if MP_RESYNC_TIMING == FCT3065_RESYNC_LONG
+    fct3065_resync_low();
+    s->sclk_low_ticks = SAMPLER_RESYNC_LOW_TICKS;
+#else
+    fct3065_resync_start();
+#endif
+    s->resyncs++;
+}
+
 void sampler_init(sampler_t *s, uint16_t cpi, bool warm)
 {
     memset(s, 0, sizeof *s);
@@ -69,9 +100,9 @@ void sampler_init(sampler_t *s, uint16_t cpi, bool warm)
     s->silent_in = SAMPLER_RESYNC_SILENT;
     s->warm = warm;
     fct3065_init_bus();
-    fct3065_resync_start();
-    s->resyncs = 1;
-    s->hold_ticks = warm ? SAMPLER_WARM_HOLD_TICKS : SAMPLER_BOOT_HOLD_TICKS;
+    resync(s);
+    s->hold_ticks = (uint16_t)(SAMPLER_RESYNC_LOW_TICKS +
+                               (warm ? SAMPLER_WARM_HOLD_TICKS : SAMPLER_BOOT_HOLD_TICKS));
 }
 
 bool sampler_booted(const sampler_t *s) { return s->booted; }
@@ -341,6 +372,9 @@ void sampler_tick(sampler_t *s)
 {
     if (s->hold_ticks > 0) {
         fct3065_idle_tick();
+        if (s->sclk_low_ticks > 0 && --s->sclk_low_ticks == 0) {
+            fct3065_resync_high(); /* the long resync's low phase is over */
+        }
         s->hold_ticks--; /* bus idle: the chips keep their motion until the next read */
         if (s->booted) {
             s->skipped = true;
@@ -373,9 +407,8 @@ void sampler_tick(sampler_t *s)
         s->silent_in--;
     }
     if (s->resync_due) {
-        fct3065_resync_start();
+        resync(s);
         s->resync_due = false;
-        s->resyncs++;
         s->hold_ticks = SAMPLER_RESYNC_HOLD_TICKS;
         s->resync_in = s->resync_backoff;
         s->resync_backoff = (uint16_t)(s->resync_backoff >= SAMPLER_RESYNC_MAX / 2u

@@ -57,12 +57,24 @@ typedef struct {
     bool resync_due;      /* a faulted chip answered garbage: resync after this tick */
     bool skipped;         /* a tick of the current frame interval read no sensor */
     uint16_t hold_ticks;  /* bus must stay idle (tSIWTT after a resync) */
+    uint8_t sclk_low_ticks; /* long resync: ticks until SCLK goes back high */
     uint16_t resync_in;   /* ticks until another garbage resync is allowed */
     uint16_t resync_backoff;
     uint16_t silent_in;   /* ticks until the fallback resync of a line reading all ones */
     uint32_t resyncs;     /* serial-port resyncs done (boot included) */
     uint32_t ticks_skipped; /* ticks after boot that read no sensor (S6.3 ticks_skipped) */
 } sampler_t;
+
+/* Ticks a runtime serial-port resync skips at 1 kHz (spec S6.1.8): 1 with the short resync
+ * (MP_RESYNC_TIMING 0), 50 with the long one (1). */
+#if MP_RESYNC_TIMING == 0
+#define SAMPLER_RESYNC_SKIPPED_TICKS \
+    ((uint16_t)((((uint32_t)1700u + 250u) * MP_TICK_HZ + 999999ul) / 1000000ul - 1u))
+#else
+#define SAMPLER_RESYNC_SKIPPED_TICKS                                                      \
+    ((uint16_t)((((uint32_t)10000u + 250u) * MP_TICK_HZ + 999999ul) / 1000000ul +        \
+                ((uint32_t)40000u * MP_TICK_HZ + 999999ul) / 1000000ul - 1u))
+#endif
 
 /* Starts with every sensor unknown: resyncs the bus, then the boot probe runs as ticks after
  * the wait (the power-up wait, or only tSIWTT when `warm`: after an external or watchdog

@@ -8,6 +8,9 @@
 fct3065_model_t fake_bus_model;
 uint64_t fake_bus_now_ns;
 uint32_t fake_bus_sclk_edges;
+uint64_t fake_bus_sclk_low_max_ns, fake_bus_high_after_long_low_min_ns = UINT64_MAX;
+static uint64_t last_edge_ns;
+static int after_long_low;
 
 static uint8_t host_ddr, host_port = 0xFFu;
 
@@ -29,6 +32,10 @@ void fake_bus_reset(int n_sensors, int n_present)
     fct3065_model_init(&fake_bus_model, n_sensors, MP_SDIO_PULLUPS != 0);
     fake_bus_now_ns = 0;
     fake_bus_sclk_edges = 0;
+    fake_bus_sclk_low_max_ns = 0;
+    fake_bus_high_after_long_low_min_ns = UINT64_MAX;
+    last_edge_ns = 0;
+    after_long_low = 0;
     plug_event.pending = 0;
     host_ddr = 0;
     host_port = 0xFFu;
@@ -52,7 +59,18 @@ static void sclk(int level)
         fct3065_model_plug(&fake_bus_model, plug_event.sensor, plug_event.present != 0,
                            fake_bus_now_ns);
     }
-    fake_bus_sclk_edges += fake_bus_model.sclk != (level != 0);
+    if (fake_bus_model.sclk != (level != 0)) {
+        uint64_t d = fake_bus_now_ns - last_edge_ns;
+        if (level) { /* rising: a low phase ends */
+            if (d > fake_bus_sclk_low_max_ns) fake_bus_sclk_low_max_ns = d;
+            after_long_low = d >= 1000000u;
+        } else if (after_long_low) {
+            if (d < fake_bus_high_after_long_low_min_ns) fake_bus_high_after_long_low_min_ns = d;
+            after_long_low = 0;
+        }
+        last_edge_ns = fake_bus_now_ns;
+        fake_bus_sclk_edges++;
+    }
     fct3065_model_sclk(&fake_bus_model, level != 0, host_ddr, host_port, fake_bus_now_ns);
 }
 

@@ -18,5 +18,8 @@ void fake_bus_advance_to(uint64_t t_ns);
 void fake_bus_schedule_plug(int i, int present, uint64_t t_ns);
 /* SCLK edges so far: a busy-bus probe for tests. */
 extern uint32_t fake_bus_sclk_edges;
+/* Resync timing as the chips saw it: the longest SCLK low so far, and the shortest SCLK high
+ * that followed a low of 1 ms or more (UINT64_MAX: none yet). */
+extern uint64_t fake_bus_sclk_low_max_ns, fake_bus_high_after_long_low_min_ns;
 
 #endif

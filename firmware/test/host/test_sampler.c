@@ -286,11 +286,21 @@ static void test_replug_out_of_step_costs_one_flagged_skipped_tick(void)
     int v = MP_N_SENSORS - 1;
     int32_t held_x = unplug_last(v);
     replug_t r = replug_last(v, held_x, 2000u, 100);
-    CHECK(r.ok_after >= 0 && r.ok_after <= 20, "OK after %d ticks", r.ok_after);
+    CHECK(r.ok_after >= 0 && r.ok_after <= 20 + SAMPLER_RESYNC_SKIPPED_TICKS,
+          "OK after %d ticks", r.ok_after);
     CHECK_EQ(r.resyncs, 1);
-    CHECK_EQ(r.ticks_skipped, 1);
-    CHECK_EQ(r.skipped_seen, 1);
+    CHECK_EQ(r.ticks_skipped, SAMPLER_RESYNC_SKIPPED_TICKS);
+    CHECK_EQ(r.skipped_seen, SAMPLER_RESYNC_SKIPPED_TICKS);
     CHECK_EQ(r.reinit_seen, 1);
+#if MP_RESYNC_TIMING == FCT3065_RESYNC_LONG /* the vendor SDK's timing, as the chips saw it */
+    CHECK(fake_bus_sclk_low_max_ns >= 10000000u, "SCLK low %llu ns",
+          (unsigned long long)fake_bus_sclk_low_max_ns);
+    CHECK(fake_bus_high_after_long_low_min_ns >= 40000000u, "SCLK high %llu ns",
+          (unsigned long long)fake_bus_high_after_long_low_min_ns);
+#else
+    CHECK(fake_bus_sclk_low_max_ns < 1000000u, "SCLK low %llu ns",
+          (unsigned long long)fake_bus_sclk_low_max_ns);
+#endif
 }
 
 /* Plugged 40 us into a tick the model's chip comes up out of step and silent (all ones, like
@@ -303,12 +313,13 @@ static void test_replug_out_of_step_and_silent_is_back_after_the_fallback(void)
     replug_t r = replug_last(v, held_x, 40000u, k_max);
     CHECK(r.ok_after >= 0, "never came back");
     CHECK_EQ(r.resyncs, 1);
-    CHECK_EQ(r.ticks_skipped, 1);
+    CHECK_EQ(r.ticks_skipped, SAMPLER_RESYNC_SKIPPED_TICKS);
     CHECK_EQ(r.reinit_seen, 1);
 }
 
 /* A line stuck low answers 0x00: garbage, but a resync does not heal it. Resyncs back off
- * (at once, then 16 ms doubling to 1024 ms): 8 skipped ticks in 3 s, one per second after. */
+ * (at once, then 16 ms doubling to 1024 ms): 8 skipped ticks in 3 s, one per second after
+ * (the long resync: at once, then 1 s doubling to 8 s, 50 skipped ticks each). */
 static void test_stuck_low_line_is_resynced_with_backoff(void)
 {
     boot(MP_N_SENSORS);
@@ -316,12 +327,17 @@ static void test_stuck_low_line_is_resynced_with_backoff(void)
     fake_bus_model.s[v].product_id1 = 0x00;
     uint32_t resyncs0 = s.resyncs;
     ticks(3000);
+#if MP_RESYNC_TIMING == 0 /* at once, then 16 ms doubling to 1024 ms */
     CHECK(s.resyncs - resyncs0 >= 7 && s.resyncs - resyncs0 <= 9, "resyncs %u",
           (unsigned)(s.resyncs - resyncs0));
-    CHECK_EQ(s.ticks_skipped, s.resyncs - resyncs0);
+#else /* at once, then 1024 ms doubling to 8192 ms */
+    CHECK(s.resyncs - resyncs0 >= 2 && s.resyncs - resyncs0 <= 3, "resyncs %u",
+          (unsigned)(s.resyncs - resyncs0));
+#endif
+    CHECK_EQ(s.ticks_skipped, (s.resyncs - resyncs0) * SAMPLER_RESYNC_SKIPPED_TICKS);
     uint32_t before = s.resyncs;
-    ticks(3000);
-    CHECK(s.resyncs - before >= 2 && s.resyncs - before <= 3, "resyncs %u",
+    ticks(MP_RESYNC_TIMING == 0 ? 3000 : 9000);
+    CHECK(s.resyncs - before >= 1 && s.resyncs - before <= 3, "resyncs %u",
           (unsigned)(s.resyncs - before));
     take();
     CHECK_EQ(frame[v].status & (MP_ST_OK | MP_ST_FAULT), MP_ST_FAULT);
