@@ -55,7 +55,7 @@
 /* SAMPLE rate at boot (S7.2); SET_FRAME_RATE changes it at run time. Must divide MP_TICK_HZ.
  * Default per N so the line stays under ~80 % of what the UART can carry: a SAMPLE is
  * 13 + 10 N wire bytes (S9), and the tick holds the transmit interrupt off for its bus burst
- * (~12 % of the line at 1 kHz, board.h), so N <= 5 at 1000/s (63 %), N >= 6 at 500/s (N = 8:
+ * (~14 % of the line at 1 kHz, board.h), so N <= 5 at 1000/s (63 %), N >= 6 at 500/s (N = 8:
  * 47 %). Counts are cumulative: the lower rate loses time resolution, no motion. */
 #ifndef MP_FRAME_HZ
 #if MP_N_SENSORS <= 5

@@ -17,6 +17,7 @@ from pathlib import Path
 from cobs import cobs
 
 from ..firmware.build import build_firmware
+from ..protocol import MsgType, decode_bytes
 from ..vrig import smoke
 
 BOOT_MS = 330
@@ -76,8 +77,13 @@ def profile(n: int, frame_hz: int | None = None, harness=None) -> dict:
         i = bisect.bisect_right(starts, pc) - 1
         per_fn[names[i] if i >= 0 else "?"] += c
     ticks = SPAN_MS  # 1 kHz
+    # frames the main loop framed in the span: SAMPLEs by their tick, the others counted
+    # between the first and the last SAMPLE of the span
+    events, _ = decode_bytes(run.uart)
+    t0 = (BOOT_MS + 20) * 1000
+    samples = [e for e in events if e.ok and e.type is MsgType.SAMPLE and e.fields["t_us"] > t0]
     return {"n": n, "stats": run.stats, "ticks": ticks, "elf": elf, "counts": counts,
-            "fn": {k: v / ticks for k, v in per_fn.most_common()}}
+            "samples": len(samples), "fn": {k: v / ticks for k, v in per_fn.most_common()}}
 
 
 def main(argv: list[str]) -> int:
@@ -87,6 +93,10 @@ def main(argv: list[str]) -> int:
     st = r["stats"]
     print(f"N = {n}: tick ISR {st['busy_cycles_mean']:.0f} cycles mean, framing "
           f"{st['framing_cycles_min']:.0f} min / {st['framing_cycles_mean']:.0f} mean")
+    framer = sum(v for k, v in r["fn"].items() if k.startswith("mp_link_frame"))
+    if r["samples"]:
+        print(f"{r['samples']} SAMPLEs sent in {r['ticks']} ms: framing (mp_link_frame) "
+              f"{framer * r['ticks'] / r['samples']:.0f} cycles per SAMPLE")
     print("cycles per 1 ms tick (16000), by function (main: the idle loop included):")
     for k, v in r["fn"].items():
         if v >= 5:
