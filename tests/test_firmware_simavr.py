@@ -247,9 +247,10 @@ def test_faulted_sensor_costs_the_healthy_ones_nothing(elves, harness, n, case):
     # the 2 s fallback brings it back: see test_sampler.c.
     compare = _tick_compare_phase(elves[n], n, harness)
     tick0 = ms(BOOT_MS + 320) // TICK_CYCLES * TICK_CYCLES + compare
-    plug_at = {"in_step": ms(BOOT_MS + 320) + ms(0.5),
+    # In step: half a tick after a compare, far from the burst (its first 160 us).
+    plug_at = {"in_step": tick0 + ms(0.5),
                "out_of_step": tick0 + LATCH_ALIGN_CYCLES + 7 * 16}
-    plug = [(ms(BOOT_MS + 120) + ms(0.5), v, False), (plug_at[case], v, True)] \
+    plug = [(tick0 - ms(200), v, False), (plug_at[case], v, True)] \
         if case in plug_at else []
     run = smoke.run(elves[n], n, ms(BOOT_MS + 700), harness=harness, measure_from=start,
                     plug=plug, missing=[v] if case == "never_present" else [],

@@ -126,16 +126,17 @@ static void send_sample(void)
 static void produce_sample(uint32_t t_us)
 {
     uint16_t seq = app.seq++;
-    if (app.snap_full) {
-        sampler_frame_sensor_t discard[MP_N_SENSORS];
-        sampler_take_frame(&app.sampler, discard);
+    bool full = app.snap_full;
+    /* One call (so it is inlined into the tick): the interval ends either way. */
+    static sampler_frame_sensor_t discard[MP_N_SENSORS];
+    sampler_take_frame(&app.sampler, full ? discard : app.snap.sensor);
+    if (full) {
         app.health.frames_dropped++;
         return;
     }
     app.snap.seq = seq;
     app.snap.t_us = t_us;
     app.snap.n = MP_N_SENSORS;
-    sampler_take_frame(&app.sampler, app.snap.sensor);
     MP_BARRIER(); /* snap complete before the main loop may read it */
     app.snap_full = true;
 }
