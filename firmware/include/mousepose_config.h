@@ -44,17 +44,18 @@
 #define MP_TICK_HZ 1000u
 #endif
 /* MOTION_STATUS latch (spec S6.1.2): the tick's first transfer starts this many CPU cycles
- * after the tick's timer compare, whatever interrupt or critical section delayed the tick's
- * entry (it must be later than the worst such delay: ~270 cycles to get there, plus the UART
- * interrupts that nest meanwhile; see firmware/README.md). The latch itself is one address
- * byte later: 50.3 us after the compare for every N. */
+ * after the tick's timer compare, whatever delayed the tick's entry. It must be later than
+ * the worst such path: an interrupt that runs at the compare (~65 cycles), the tick's
+ * prologue and loads with interrupts off (~135), then one receive interrupt (~60): ~260;
+ * 360 leaves 100 cycles of margin (board_avr.c). The latch itself is one address byte
+ * later: 37.4 us after the compare for every N. */
 #ifndef MP_LATCH_ALIGN_CYCLES
-#define MP_LATCH_ALIGN_CYCLES 560u
+#define MP_LATCH_ALIGN_CYCLES 360u
 #endif
 /* SAMPLE rate at boot (S7.2); SET_FRAME_RATE changes it at run time. Must divide MP_TICK_HZ.
  * Default per N so the line stays under ~80 % of what the UART can carry: a SAMPLE is
  * 13 + 10 N wire bytes (S9), and the tick holds the transmit interrupt off for its bus burst
- * (~12 % of the line at 1 kHz, board.h), so N <= 5 at 1000/s (63 %), N >= 6 at 500/s (N = 8:
+ * (~14 % of the line at 1 kHz, board.h), so N <= 5 at 1000/s (63 %), N >= 6 at 500/s (N = 8:
  * 47 %). Counts are cumulative: the lower rate loses time resolution, no motion. */
 #ifndef MP_FRAME_HZ
 #if MP_N_SENSORS <= 5
@@ -81,17 +82,33 @@
 /* HEALTH period (S7.6). */
 #define MP_HEALTH_PERIOD_MS 1000u
 
+/* Serial-port resync timing (src/fct3065.h): 0 = SHORT, the PAW3204's 1 us low / 1.7 ms idle
+ * (one skipped tick at 1 kHz); 1 = LONG, the FCT3065 vendor SDK's 10 ms low / 40 ms high (50
+ * skipped ticks: every sensor on the shared SCLK waits), the fallback for chips that do not
+ * answer after the short one. */
+#ifndef MP_RESYNC_TIMING
+#define MP_RESYNC_TIMING 0
+#endif
 /* Serial-port resyncs for a faulted chip that answers garbage (neither all ones nor a valid
  * ID): the first at once, then no more often than this, doubling up to the cap, so a line
  * stuck low costs the healthy sensors at most one skipped tick per cap (spec S6.1.8). A line
  * that reads all ones (unplugged) is never resynced; a chip that answers its ID needs none. */
+#if !defined(MP_RESYNC_TIMING) || MP_RESYNC_TIMING == 0
 #define MP_RESYNC_FIRST_MS 16u
 #define MP_RESYNC_MAX_MS   1024u
+#else /* the long resync skips 50 ticks: at most one per 1 s doubling to 8 s */
+#define MP_RESYNC_FIRST_MS 1024u
+#define MP_RESYNC_MAX_MS   8192u
+#endif
 /* Fallback for a line that reads all ones: normally unplugged (a resync is pointless), but a
  * chip hot-plugged mid-transfer can come up out of step and silent; it is resynced once per
  * this period, at the price of one skipped (flagged) tick for the others. 0: never. */
 #ifndef MP_RESYNC_SILENT_MS
+#if !defined(MP_RESYNC_TIMING) || MP_RESYNC_TIMING == 0
 #define MP_RESYNC_SILENT_MS 2048u
+#else
+#define MP_RESYNC_SILENT_MS 8192u
+#endif
 #endif
 
 #define MP_SENSOR_MASK ((uint8_t)((1u << MP_N_SENSORS) - 1u))

@@ -1,6 +1,7 @@
 /* Per-tick schedule, accumulation and fault handling of the shared sensor bus; see sampler.h. */
 #include "sampler.h"
 
+#include <stddef.h>
 #include <string.h>
 
 #include "fct3065.h"
@@ -31,12 +32,30 @@ enum { M_ID1, M_ID2, M_QUALITY, M_WRITE };
  * asserts the bound); the ticks after it are skipped until the next tick's first access is
  * tSIWTT after the resync. One tick at 1 kHz. */
 #define SAMPLER_RESYNC_AT_US 250u
+#if MP_RESYNC_TIMING == FCT3065_RESYNC_SHORT
+#define SAMPLER_RESYNC_LOW_TICKS 0u /* the 2 us low pulse is inside the tick */
 #define SAMPLER_RESYNC_HOLD_TICKS \
     ((uint16_t)(US_TO_TICKS(FCT3065_T_SIWTT_US + SAMPLER_RESYNC_AT_US) - 1u))
 _Static_assert((SAMPLER_RESYNC_HOLD_TICKS + 1ul) * TICK_US >=
                    FCT3065_T_SIWTT_US + SAMPLER_RESYNC_AT_US, "resync hold shorter than tSIWTT");
 _Static_assert(MP_TICK_HZ != 1000u || SAMPLER_RESYNC_HOLD_TICKS == 1u,
                "at 1 kHz a resync costs exactly one skipped tick");
+#elif MP_RESYNC_TIMING == FCT3065_RESYNC_LONG
+/* SCLK goes low right after the tick's last transfer and back high at the start of the tick
+ * SAMPLER_RESYNC_LOW_TICKS later (>= 10 ms low); the next access is the burst of the tick
+ * US_TO_TICKS(40 ms) after that (>= 40 ms high). */
+#define SAMPLER_RESYNC_LOW_TICKS \
+    US_TO_TICKS(FCT3065_T_RESYNC_LONG_LOW_US + SAMPLER_RESYNC_AT_US)
+#define SAMPLER_RESYNC_HOLD_TICKS \
+    ((uint16_t)(SAMPLER_RESYNC_LOW_TICKS + US_TO_TICKS(FCT3065_T_RESYNC_LONG_HIGH_US) - 1u))
+_Static_assert(SAMPLER_RESYNC_LOW_TICKS * TICK_US >=
+                   FCT3065_T_RESYNC_LONG_LOW_US + SAMPLER_RESYNC_AT_US, "long resync low");
+_Static_assert(MP_TICK_HZ != 1000u || SAMPLER_RESYNC_HOLD_TICKS == 50u,
+               "at 1 kHz a long resync costs 50 skipped ticks");
+#else
+#error "MP_RESYNC_TIMING must be FCT3065_RESYNC_SHORT (0) or FCT3065_RESYNC_LONG (1)"
+#endif
+_Static_assert(SAMPLER_RESYNC_SKIPPED_TICKS == SAMPLER_RESYNC_HOLD_TICKS, "sampler.h");
 /* Boot: sampler_init resyncs before the first tick, which comes one period after the timer
  * starts; the power-on path then waits tSIWTT from sleep (the seed drivers' 320 ms), the
  * warm path (MCU-only reset) only tSIWTT. */
@@ -58,6 +77,19 @@ _Static_assert((SAMPLER_WARM_HOLD_TICKS + 1ul) * TICK_US >= FCT3065_T_SIWTT_US,
 _Static_assert(1000000ul / MP_TICK_HZ > FCT3065_T_WRITE_RECOVERY_US + 200u,
                "tick too short for the write recovery after a maintenance write");
 
+/* A serial-port resync: the short one whole, the long one's SCLK low (the hold path raises
+ * it SAMPLER_RESYNC_LOW_TICKS later). The caller sets the hold. */
+static void resync(sampler_t *s)
+{
+#if MP_RESYNC_TIMING == FCT3065_RESYNC_LONG
+    fct3065_resync_low();
+    s->sclk_low_ticks = SAMPLER_RESYNC_LOW_TICKS;
+#else
+    fct3065_resync_start();
+#endif
+    s->resyncs++;
+}
+
 void sampler_init(sampler_t *s, uint16_t cpi, bool warm)
 {
     memset(s, 0, sizeof *s);
@@ -68,9 +100,9 @@ void sampler_init(sampler_t *s, uint16_t cpi, bool warm)
     s->silent_in = SAMPLER_RESYNC_SILENT;
     s->warm = warm;
     fct3065_init_bus();
-    fct3065_resync_start();
-    s->resyncs = 1;
-    s->hold_ticks = warm ? SAMPLER_WARM_HOLD_TICKS : SAMPLER_BOOT_HOLD_TICKS;
+    resync(s);
+    s->hold_ticks = (uint16_t)(SAMPLER_RESYNC_LOW_TICKS +
+                               (warm ? SAMPLER_WARM_HOLD_TICKS : SAMPLER_BOOT_HOLD_TICKS));
 }
 
 bool sampler_booted(const sampler_t *s) { return s->booted; }
@@ -80,7 +112,7 @@ static void sensors_fault(sampler_t *s, uint8_t bits)
     s->ok_mask &= (uint8_t)~bits;
     s->fault_mask |= bits;
     sampler_sensor_t *p = s->sensor;
-    for (uint8_t i = 0; bits; i++, p++, bits >>= 1) {
+    for (; bits; p++, bits >>= 1) {
         if (bits & 1u) {
             p->frame.quality = p->quality_good; /* not what the floating line said */
         }
@@ -95,9 +127,9 @@ static void sensors_ok(sampler_t *s, uint8_t bits)
         for (uint8_t m = bits; m; p++, m >>= 1) {
             if (m & 1u) {
                 p->reinits++;
-                p->frame.status |= MP_ST_REINIT;
             }
         }
+        s->st_reinit |= bits;
         s->resync_backoff = SAMPLER_RESYNC_FIRST;
     } else {
         s->notok_mask &= (uint8_t)~bits; /* the first interval starts now */
@@ -108,7 +140,53 @@ static void sensors_ok(sampler_t *s, uint8_t bits)
     s->config_mask &= (uint8_t)~bits;
 }
 
-/* MOTION_STATUS bits -> SAMPLE status bits, from the bit-planes of the status read. */
+/* counts of sensor i (at `first` + i sensors) += the signed byte sensor i sent in r, lines
+ * outside `keep` read as 0. The i32 sums wrap as the spec says (S6.1.3). On the AVR the
+ * transpose and the add in one loop, the raw samples in registers: 44 cycles a sensor. */
+static inline __attribute__((always_inline)) void add_deltas(const fct3065_read_t *r,
+                                                             uint8_t keep, uint8_t *first)
+{
+#ifdef __AVR__
+    _Static_assert(sizeof(sampler_sensor_t) <= 63u, "adiw stride");
+    uint8_t r0 = r->raw[0] & keep, r1 = r->raw[1] & keep, r2 = r->raw[2] & keep;
+    uint8_t r3 = r->raw[3] & keep, r4 = r->raw[4] & keep, r5 = r->raw[5] & keep;
+    uint8_t r6 = r->raw[6] & keep, r7 = r->raw[7] & keep;
+    uint8_t n = MP_N_SENSORS, v, t, a;
+    void *z = first;
+    __asm__ volatile(
+        "1:\n\t"
+        "lsr %[r0]\n\t" "rol %[v]\n\t" "lsr %[r1]\n\t" "rol %[v]\n\t"
+        "lsr %[r2]\n\t" "rol %[v]\n\t" "lsr %[r3]\n\t" "rol %[v]\n\t"
+        "lsr %[r4]\n\t" "rol %[v]\n\t" "lsr %[r5]\n\t" "rol %[v]\n\t"
+        "lsr %[r6]\n\t" "rol %[v]\n\t" "lsr %[r7]\n\t" "rol %[v]\n\t"
+        "mov %[t], %[v]\n\t" "lsl %[t]\n\t" "sbc %[t], %[t]\n\t" /* sign: 0x00 / 0xFF */
+        "ld %[a], Z\n\t" "add %[a], %[v]\n\t" "st Z, %[a]\n\t"
+        "ldd %[a], Z+1\n\t" "adc %[a], %[t]\n\t" "std Z+1, %[a]\n\t"
+        "ldd %[a], Z+2\n\t" "adc %[a], %[t]\n\t" "std Z+2, %[a]\n\t"
+        "ldd %[a], Z+3\n\t" "adc %[a], %[t]\n\t" "std Z+3, %[a]\n\t"
+        "adiw r30, %[stride]\n\t"
+        "dec %[n]\n\t"
+        "brne 1b\n\t"
+        : [r0] "+r"(r0), [r1] "+r"(r1), [r2] "+r"(r2), [r3] "+r"(r3), [r4] "+r"(r4),
+          [r5] "+r"(r5), [r6] "+r"(r6), [r7] "+r"(r7), [v] "=&r"(v), [t] "=&r"(t),
+          [a] "=&r"(a), [n] "+r"(n), "+z"(z)
+        : [stride] "n"(sizeof(sampler_sensor_t))
+        : "memory");
+#else
+    uint8_t d[MP_N_SENSORS];
+    fct3065_unpack_masked(r, keep, d);
+    for (uint8_t i = 0; i < MP_N_SENSORS; i++, first += sizeof(sampler_sensor_t)) {
+        uint32_t c;
+        memcpy(&c, first, sizeof c);
+        c += (uint32_t)(int32_t)(int8_t)d[i];
+        memcpy(first, &c, sizeof c);
+    }
+#endif
+}
+
+/* The tick's reads into the counts. Status bits are bit-planes of the raw port samples (MOT,
+ * DXOVF, DYOVF of every sensor are one port sample each); deltas of sensors that are not OK
+ * are masked to 0 in the raw samples, so the per-sensor loop has no branch. */
 static void accumulate(sampler_t *s, const fct3065_read_t *st, const fct3065_read_t *dx,
                        const fct3065_read_t *dy)
 {
@@ -119,24 +197,14 @@ static void accumulate(sampler_t *s, const fct3065_read_t *st, const fct3065_rea
     if (gone) {
         sensors_fault(s, gone);
     }
-    uint8_t x[MP_N_SENSORS], y[MP_N_SENSORS];
-    fct3065_unpack(dx, x);
-    fct3065_unpack(dy, y);
     uint8_t ok = s->ok_mask;
-    uint8_t mot = fct3065_bit_mask(st, 7), xo = fct3065_bit_mask(st, 3);
-    uint8_t yo = fct3065_bit_mask(st, 4);
-    sampler_sensor_t *p = s->sensor;
-    for (uint8_t i = 0; ok; i++, p++, ok >>= 1, mot >>= 1, xo >>= 1, yo >>= 1) {
-        if (!(ok & 1u)) {
-            continue;
-        }
-        /* Never filter on the status byte: overflow still adds the saturated delta. */
-        mp_sample_sensor_t *f = &p->frame; /* i32 sums wrap as the spec says (S6.1.3) */
-        f->x_counts = (int32_t)((uint32_t)f->x_counts + (uint32_t)(int32_t)(int8_t)x[i]);
-        f->y_counts = (int32_t)((uint32_t)f->y_counts + (uint32_t)(int32_t)(int8_t)y[i]);
-        f->status |= (uint8_t)(((mot & 1u) ? MP_ST_MOTION : 0u) | ((xo & 1u) ? MP_ST_DXOVF : 0u) |
-                               ((yo & 1u) ? MP_ST_DYOVF : 0u));
-    }
+    s->st_motion |= (uint8_t)(fct3065_bit_mask(st, 7) & ok);
+    s->st_dxovf |= (uint8_t)(fct3065_bit_mask(st, 3) & ok);
+    s->st_dyovf |= (uint8_t)(fct3065_bit_mask(st, 4) & ok);
+    /* Never filter on the status byte: overflow still adds the saturated delta. */
+    uint8_t *counts = (uint8_t *)&s->sensor[0].frame;
+    add_deltas(dx, ok, counts + offsetof(mp_sample_sensor_t, x_counts));
+    add_deltas(dy, ok, counts + offsetof(mp_sample_sensor_t, y_counts));
 }
 
 static uint8_t maintenance_choice(sampler_t *s)
@@ -264,9 +332,9 @@ static void quality_result(sampler_t *s, const fct3065_read_t *r)
     for (uint8_t i = 0, m = s->ok_mask; m; i++, p++, m >>= 1) {
         if (m & 1u) {
             p->frame.quality = v[i];
-            p->frame.status |= MP_ST_QFRESH;
         }
     }
+    s->st_qfresh |= s->ok_mask;
 }
 
 static void maintenance_result(sampler_t *s, uint8_t m, const fct3065_read_t *r)
@@ -291,11 +359,11 @@ static void note_not_ok(sampler_t *s)
     if (!s->booted) {
         return;
     }
+    s->st_fault |= not_ok;
     sampler_sensor_t *p = s->sensor;
-    for (uint8_t i = 0; not_ok; i++, p++, not_ok >>= 1) {
+    for (; not_ok; p++, not_ok >>= 1) { /* nothing to do while all are OK */
         if (not_ok & 1u) {
             p->read_errors++;
-            p->frame.status |= MP_ST_FAULT;
         }
     }
 }
@@ -303,6 +371,10 @@ static void note_not_ok(sampler_t *s)
 void sampler_tick(sampler_t *s)
 {
     if (s->hold_ticks > 0) {
+        fct3065_idle_tick();
+        if (s->sclk_low_ticks > 0 && --s->sclk_low_ticks == 0) {
+            fct3065_resync_high(); /* the long resync's low phase is over */
+        }
         s->hold_ticks--; /* bus idle: the chips keep their motion until the next read */
         if (s->booted) {
             s->skipped = true;
@@ -322,6 +394,8 @@ void sampler_tick(sampler_t *s)
         fct3065_read_motion_all(&st, quiet); /* latches the deltas */
         fct3065_read_all(FCT3065_REG_DELTA_X, &dx, quiet);
         fct3065_read_all(FCT3065_REG_DELTA_Y, &dy, quiet);
+    } else {
+        fct3065_idle_tick();
     }
     uint8_t m = maintenance_choice(s);
     maintenance_transfer(s, m, &mt, quiet);
@@ -333,9 +407,8 @@ void sampler_tick(sampler_t *s)
         s->silent_in--;
     }
     if (s->resync_due) {
-        fct3065_resync_start();
+        resync(s);
         s->resync_due = false;
-        s->resyncs++;
         s->hold_ticks = SAMPLER_RESYNC_HOLD_TICKS;
         s->resync_in = s->resync_backoff;
         s->resync_backoff = (uint16_t)(s->resync_backoff >= SAMPLER_RESYNC_MAX / 2u
@@ -351,17 +424,26 @@ void sampler_tick(sampler_t *s)
 
 void sampler_take_frame(sampler_t *s, sampler_frame_sensor_t out[MP_N_SENSORS])
 {
-    uint8_t notok = s->notok_mask;
-    uint8_t skipped = s->skipped ? MP_ST_SKIPPED : 0u;
-    sampler_sensor_t *p = s->sensor;
-    for (uint8_t i = 0; i < MP_N_SENSORS; i++, p++, out++, notok >>= 1) {
-        *out = p->frame;
-        out->status |= skipped;
-        if (!(out->status & MP_ST_FAULT) && !(notok & 1u)) {
-            out->status |= MP_ST_OK;
-        }
-        p->frame.status = 0;
+    /* The status bytes out of the interval's bit-planes by one bit-matrix transpose (status
+     * bit 7 - b is plane b); OK unless the sensor was not OK at some tick of the interval
+     * (S6.1). */
+    _Static_assert(MP_ST_SKIPPED == 0x80u && MP_ST_QFRESH == 0x40u && MP_ST_REINIT == 0x20u &&
+                       MP_ST_FAULT == 0x10u && MP_ST_DYOVF == 0x08u && MP_ST_DXOVF == 0x04u &&
+                       MP_ST_MOTION == 0x02u && MP_ST_OK == 0x01u, "status bit order");
+    fct3065_read_t planes = {{
+        s->skipped ? 0xFFu : 0x00u, s->st_qfresh, s->st_reinit, s->st_fault, s->st_dyovf,
+        s->st_dxovf, s->st_motion, (uint8_t)~(s->notok_mask | s->st_fault),
+    }};
+    uint8_t st[MP_N_SENSORS];
+    fct3065_unpack(&planes, st);
+    const sampler_sensor_t *p = s->sensor;
+    for (uint8_t i = 0; i < MP_N_SENSORS; i++, p++, out++) {
+        out->status = st[i];
+        out->x_counts = p->frame.x_counts;
+        out->y_counts = p->frame.y_counts;
+        out->quality = p->frame.quality;
     }
+    s->st_motion = s->st_dxovf = s->st_dyovf = s->st_fault = s->st_reinit = s->st_qfresh = 0;
     s->notok_mask = 0;
     s->skipped = false;
 }

@@ -27,9 +27,10 @@
 typedef mp_sample_sensor_t sampler_frame_sensor_t;
 
 typedef struct {
-    /* What the next SAMPLE carries (spec S6.1): status = bits gathered over the current frame
-     * interval (OK is decided when the frame is taken), x/y_counts = cumulative since boot,
-     * wrapping (S6.1.3), quality = last IMAGE_QUALITY, 0 before the first. */
+    /* What the next SAMPLE carries (spec S6.1): x/y_counts = cumulative since boot, wrapping
+     * (S6.1.3), quality = last IMAGE_QUALITY, 0 before the first. The status bits are
+     * gathered as bit-planes in sampler_t (one bit per sensor) and put together only when
+     * the frame is taken; frame.status is unused. */
     mp_sample_sensor_t frame;
     uint8_t quality_good; /* last quality a later PRODUCT_ID1 check confirmed: held in FAULT */
     uint8_t product_id1;  /* last valid PRODUCT_ID1, 0 if the sensor never answered */
@@ -43,6 +44,9 @@ typedef struct {
     uint8_t ok_mask;      /* configured, answering */
     uint8_t fault_mask;   /* not answering / not yet initialised; probed every other tick */
     uint8_t notok_mask;   /* not OK at some tick of the current frame interval */
+    /* Status bit-planes of the current frame interval (bit i: sensor i), straight from the
+     * raw port samples of the reads: no per-sensor work in a tick. */
+    uint8_t st_motion, st_dxovf, st_dyovf, st_fault, st_reinit, st_qfresh;
     uint8_t config_mask;  /* answered a probe; waiting for PRODUCT_ID2 and its init writes */
     uint8_t writes;       /* pending init write steps (SAMPLER_W_* bits) */
     uint8_t phase;        /* SAMPLER_PHASE_* */
@@ -53,12 +57,24 @@ typedef struct {
     bool resync_due;      /* a faulted chip answered garbage: resync after this tick */
     bool skipped;         /* a tick of the current frame interval read no sensor */
     uint16_t hold_ticks;  /* bus must stay idle (tSIWTT after a resync) */
+    uint8_t sclk_low_ticks; /* long resync: ticks until SCLK goes back high */
     uint16_t resync_in;   /* ticks until another garbage resync is allowed */
     uint16_t resync_backoff;
     uint16_t silent_in;   /* ticks until the fallback resync of a line reading all ones */
     uint32_t resyncs;     /* serial-port resyncs done (boot included) */
     uint32_t ticks_skipped; /* ticks after boot that read no sensor (S6.3 ticks_skipped) */
 } sampler_t;
+
+/* Ticks a runtime serial-port resync skips at 1 kHz (spec S6.1.8): 1 with the short resync
+ * (MP_RESYNC_TIMING 0), 50 with the long one (1). */
+#if MP_RESYNC_TIMING == 0
+#define SAMPLER_RESYNC_SKIPPED_TICKS \
+    ((uint16_t)((((uint32_t)1700u + 250u) * MP_TICK_HZ + 999999ul) / 1000000ul - 1u))
+#else
+#define SAMPLER_RESYNC_SKIPPED_TICKS                                                      \
+    ((uint16_t)((((uint32_t)10000u + 250u) * MP_TICK_HZ + 999999ul) / 1000000ul +        \
+                ((uint32_t)40000u * MP_TICK_HZ + 999999ul) / 1000000ul - 1u))
+#endif
 
 /* Starts with every sensor unknown: resyncs the bus, then the boot probe runs as ticks after
  * the wait (the power-up wait, or only tSIWTT when `warm`: after an external or watchdog
