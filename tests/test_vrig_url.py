@@ -189,8 +189,10 @@ def test_pty_bridge_serves_the_rig_on_a_tty_path():
     at = answers.index((MsgType.ACK, 9))
     assert answers[at + 1] == (MsgType.INFO, None)
     # opening a tty flushes what it had queued (pySerial's open), so a test that opens the pty
-    # late on a loaded machine joins mid-frame: at most that first frame may be damaged
-    assert all(e.ok for e in events[1:]) and len(samples) > 500
+    # late on a loaded machine joins mid-frame: at most that first frame may be damaged; and
+    # the rig ends (the device is gone) wherever its UART was, so the last may be cut short
+    assert all(e.ok for e in events[1:-1]) and len(samples) > 500
+    assert events[-1].ok or events[-1].status is Status.INCOMPLETE
     assert not th.is_alive()  # the bridge ends with the rig
 
 
