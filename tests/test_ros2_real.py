@@ -101,5 +101,7 @@ def test_mousepose_node_runs_the_daemon_as_an_rclpy_node_with_namespace_and_rese
     assert len(got["before"]) >= 150 and np.all(np.diff(got["stamps"]) > 0)
     assert "/robot1/mousepose" in got["graph"]          # remapped the ROS way: -r __ns:=
     assert got["reset"] is True and len(got["after"]) == 3
-    # moving forward, then back at the origin: the next poses are within a few mm of it
-    assert got["before"][-1] > 0.02 and abs(got["after"][0]) < got["before"][-1] / 2
+    # moving forward, then back at the origin: the next poses are within a few mm of it. The
+    # service's answer and the odom topic are not ordered with each other, so one message
+    # published before the reset may still arrive after the answer (seen on a loaded machine)
+    assert got["before"][-1] > 0.02 and min(map(abs, got["after"])) < got["before"][-1] / 2
