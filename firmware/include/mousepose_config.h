@@ -23,17 +23,16 @@
 #define MP_N_SENSORS 3
 #endif
 
-/* Pin map (port letters as bare tokens: A -> PORTA/DDRA/PINA).
- * MEGA 2560: PORTA bits 0..7 = digital 22..29; PC7 = digital 30; PB7 = digital 13 (the LED). */
-#define MP_SDIO_PORT_ID A
-#define MP_SCLK_PORT_ID C
-#define MP_SCLK_BIT     7
-/* High while a tick's work (bus reads, accumulation, framing) runs: scope/simavr budget probe. */
-#define MP_BUSY_PORT_ID B
-#define MP_BUSY_BIT     7
-/* High while the main loop frames and queues a message (PB6 = digital 12). */
-#define MP_FRAME_PROBE_PORT_ID B
-#define MP_FRAME_PROBE_BIT     6
+/* The board: its pins, MCU facts and buffer sizes, each in its one header (boards/). The 328P
+ * builds (platformio.ini) define MP_BOARD_NANO; everything else is the MEGA 2560. */
+#if defined(MP_BOARD_NANO)
+#include "boards/nano328p.h"
+#else
+#include "boards/mega2560.h"
+#endif
+#if defined(__AVR__) && (defined(__AVR_ATmega328P__) != defined(MP_BOARD_NANO))
+#error "the board header does not match -mmcu (MP_BOARD_NANO is for the ATmega328P)"
+#endif
 /* Enable the AVR's pull-ups on released SDIO lines, so a missing sensor reads 0xFF (S6.1.8). */
 #ifndef MP_SDIO_PULLUPS
 #define MP_SDIO_PULLUPS 1
@@ -69,13 +68,13 @@
 #define MP_CPI 1000u
 #endif
 
-/* UART0 (the MEGA's USB bridge). 1000000 baud carries N = 8 at 1000 SAMPLE/s (S9). */
+/* UART0 (the board's USB bridge). 1000000 baud carries N = 8 at 1000 SAMPLE/s (S9). */
 #ifndef MP_BAUD
-#define MP_BAUD 1000000ul
+#define MP_BAUD MP_BOARD_BAUD
 #endif
-/* TX ring: whole frames only (S7.5). Power of two. ~11 SAMPLEs of N = 8. */
+/* TX ring: whole frames only (S7.5). Power of two, per board (boards/). */
 #ifndef MP_TX_RING_SIZE
-#define MP_TX_RING_SIZE 1024u
+#define MP_TX_RING_SIZE MP_BOARD_TX_RING_SIZE
 #endif
 /* Command frame buffer: longer runs before a 0x00 are NAKed OVERSIZE (S8.3 asks >= 16). */
 #define MP_CMD_BUF_SIZE 32u /* power of two (the OVERSIZE ring) */
@@ -113,8 +112,8 @@
 
 #define MP_SENSOR_MASK ((uint8_t)((1u << MP_N_SENSORS) - 1u))
 
-#if MP_N_SENSORS < 1 || MP_N_SENSORS > 8
-#error "MP_N_SENSORS must be 1..8 (one SDIO port)"
+#if MP_N_SENSORS < 1 || MP_N_SENSORS > MP_BOARD_MAX_SENSORS
+#error "MP_N_SENSORS must be 1..MP_BOARD_MAX_SENSORS (one SDIO port: 8 on the MEGA, 6 on the 328P)"
 #endif
 #if (MP_TICK_HZ % MP_FRAME_HZ) != 0
 #error "MP_FRAME_HZ must divide MP_TICK_HZ (spec S7.2)"

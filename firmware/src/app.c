@@ -16,6 +16,10 @@
 
 /* Global, not in the struct below: the UART's TX interrupt reaches it at a fixed address. */
 mp_link_t app_tx_link;
+/* First in RAM (the start of RAM is 256-aligned on both MCUs), so its alignment leaves no gap:
+ * a .data section, which the link sorts by alignment (platformio.ini), at the price of its
+ * zero image in flash. */
+uint8_t app_tx_ring[MP_TX_RING_SIZE] __attribute__((aligned(256), section(".data.tx_ring")));
 
 /* One SAMPLE, handed from the tick to the main loop: byte for byte its S6.1 payload, so the
  * main loop frames it as it is (no encoding pass). */
@@ -61,11 +65,10 @@ void app_init(uint8_t reset_cause, void (*tx_kick)(void))
 {
     bool warm = warm_reset(reset_cause);
     memset(&app, 0, sizeof app);
-    mp_crc16_init();
     app.reset_cause = reset_cause;
     app.frame_hz = MP_FRAME_HZ;
     app.frame_div = (uint16_t)(MP_TICK_HZ / MP_FRAME_HZ);
-    mp_link_init(&app_tx_link, tx_kick);
+    mp_link_init(&app_tx_link, app_tx_ring, tx_kick);
     static const uint8_t delimiter = 0x00u; /* S2.4 */
     mp_link_put(&app_tx_link, &delimiter, 1);
     sampler_init(&app.sampler, MP_CPI, warm);

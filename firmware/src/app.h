@@ -18,6 +18,7 @@
 
 /* The transmit ring, drained by the UART's TX interrupt (global: a fixed address for it). */
 extern mp_link_t app_tx_link;
+extern uint8_t app_tx_ring[MP_TX_RING_SIZE]; /* its ring, 256-aligned */
 
 void app_init(uint8_t reset_cause, void (*tx_kick)(void));
 /* One sampler tick (interrupt context); t_us = device clock at the tick, skipped = ticks

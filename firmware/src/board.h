@@ -1,5 +1,5 @@
 /*
- * The MEGA 2560 board: tick timer, UART0, watchdog, reset cause, busy probe pin.
+ * The board (MEGA 2560 or ATmega328P, include/boards/): tick timer, UART0, watchdog, reset cause, busy probe pin.
  * AVR only (board_avr.c); everything above it is portable.
  */
 #ifndef MP_BOARD_H

@@ -1,4 +1,6 @@
-/* MEGA 2560 peripherals: Timer1 tick, USART0 with interrupt-driven TX/RX, watchdog. */
+/* AVR board peripherals (MEGA 2560, ATmega328P: the same Timer1, USART0 and watchdog; what
+ * differs, vector names and pins, is in include/boards/): Timer1 tick, USART0 with
+ * interrupt-driven TX/RX, watchdog. */
 #ifndef MP_HOST_TEST
 #include "board.h"
 
@@ -91,7 +93,7 @@ ISR(TIMER1_COMPA_vect)
  * ring is 256-aligned so its end is found by the pointer's high byte alone. */
 #define UCSR0B_BASE (_BV(RXEN0) | _BV(TXEN0) | _BV(RXCIE0)) /* UDRIE0 off */
 _Static_assert(MP_TX_RING_SIZE % 256u == 0, "the UDRE interrupt wraps on the high byte");
-ISR(USART0_UDRE_vect, ISR_NAKED)
+ISR(MP_BOARD_UART_UDRE_vect, ISR_NAKED)
 {
     __asm__ volatile(
         "push r24\n\t"
@@ -124,12 +126,12 @@ ISR(USART0_UDRE_vect, ISR_NAKED)
         "pop r24\n\t"
         "reti\n\t"
         ::[tlo] "I"(_SFR_IO_ADDR(GPIOR1)), [thi] "I"(_SFR_IO_ADDR(GPIOR2)),
-          [head] "i"(&app_tx_link.head), [buf] "i"(app_tx_link.buf),
-          [end] "i"(app_tx_link.buf + MP_TX_RING_SIZE), [udr] "n"(_SFR_MEM_ADDR(UDR0)),
+          [head] "i"(&app_tx_link.head), [buf] "i"(app_tx_ring),
+          [end] "i"(app_tx_ring + MP_TX_RING_SIZE), [udr] "n"(_SFR_MEM_ADDR(UDR0)),
           [ucsrb] "n"(_SFR_MEM_ADDR(UCSR0B)), [idle] "M"(UCSR0B_BASE));
 }
 
-ISR(USART0_RX_vect)
+ISR(MP_BOARD_UART_RX_vect)
 {
     uint8_t b = UDR0;
     uint8_t next = (uint8_t)((rx_head + 1u) & (RX_RING - 1u));

@@ -3,47 +3,48 @@
 
 #include <string.h>
 
-#include <stdbool.h>
-
-/* Table-driven, the table split into its high and low bytes (two 256-byte tables in RAM, 512
- * of the AVR's 8192 bytes): one byte costs two loads and two XORs, no 16-bit shift
- * (crc' = crc << 8 ^ T[crc >> 8 ^ b]: hi' = lo ^ T_hi[i], lo' = T_lo[i]). The tables are the
- * bitwise algorithm of S3.1 run on every byte value, built on first use. */
-uint8_t mp_crc_table[2][256] __attribute__((aligned(256)));
-static bool crc_table_ready;
-
-void mp_crc16_init(void)
-{
-    for (uint16_t i = 0; i < 256u; i++) {
-        uint16_t crc = (uint16_t)(i << 8);
-        for (uint8_t b = 0; b < 8; b++) {
-            crc = (crc & 0x8000u) ? (uint16_t)((crc << 1) ^ 0x1021u) : (uint16_t)(crc << 1);
-        }
-        mp_crc_hi[i] = (uint8_t)(crc >> 8);
-        mp_crc_lo[i] = (uint8_t)crc;
-    }
-    crc_table_ready = true;
-}
+/* Table-driven, the table split into its high and low bytes (two 256-byte tables): one byte
+ * costs two loads and two XORs, no 16-bit shift (crc' = crc << 8 ^ T[crc >> 8 ^ b]:
+ * hi' = lo ^ T_hi[i], lo' = T_lo[i]). Built by the compiler: the CRC is linear, so T[i] is
+ * the XOR of T[1 << k] over the bits k of i (T[0x01] = 0x1021 ... T[0x80] = 0x9188, S3.1's
+ * bitwise step run on each bit). In RAM (.data, sorted first by its alignment, no gap) or,
+ * on a board with MP_BOARD_CRC_IN_FLASH, in flash (frame.h). */
+#define CRC_T(i) ((((i) & 0x01) ? 0x1021u : 0) ^ (((i) & 0x02) ? 0x2042u : 0) ^ \
+                  (((i) & 0x04) ? 0x4084u : 0) ^ (((i) & 0x08) ? 0x8108u : 0) ^ \
+                  (((i) & 0x10) ? 0x1231u : 0) ^ (((i) & 0x20) ? 0x2462u : 0) ^ \
+                  (((i) & 0x40) ? 0x48C4u : 0) ^ (((i) & 0x80) ? 0x9188u : 0))
+#define CRC_H4(i) (uint8_t)(CRC_T(i) >> 8), (uint8_t)(CRC_T((i) + 1) >> 8), \
+                  (uint8_t)(CRC_T((i) + 2) >> 8), (uint8_t)(CRC_T((i) + 3) >> 8)
+#define CRC_L4(i) (uint8_t)CRC_T(i), (uint8_t)CRC_T((i) + 1), (uint8_t)CRC_T((i) + 2), \
+                  (uint8_t)CRC_T((i) + 3)
+#define CRC_X16(m, i) m(i), m((i) + 4), m((i) + 8), m((i) + 12)
+#define CRC_X64(m, i) CRC_X16(m, i), CRC_X16(m, (i) + 16), CRC_X16(m, (i) + 32), \
+                      CRC_X16(m, (i) + 48)
+#define CRC_X256(m) CRC_X64(m, 0), CRC_X64(m, 64), CRC_X64(m, 128), CRC_X64(m, 192)
+#if MP_CRC_FLASH
+#define CRC_TABLE_ATTR const uint8_t mp_crc_table[2][256] \
+    __attribute__((aligned(256), section(".progmem.crc")))
+#elif defined(__AVR__)
+#define CRC_TABLE_ATTR uint8_t mp_crc_table[2][256] \
+    __attribute__((aligned(256), section(".data.crc")))
+#else
+#define CRC_TABLE_ATTR uint8_t mp_crc_table[2][256] __attribute__((aligned(256)))
+#endif
+CRC_TABLE_ATTR = {{CRC_X256(CRC_H4)}, {CRC_X256(CRC_L4)}};
 
 uint16_t mp_crc16_update(uint16_t crc, uint8_t byte)
 {
-    if (!crc_table_ready) {
-        mp_crc16_init();
-    }
     uint8_t i = (uint8_t)((crc >> 8) ^ byte);
-    return (uint16_t)(((uint16_t)((uint8_t)crc ^ mp_crc_hi[i]) << 8) | mp_crc_lo[i]);
+    return (uint16_t)(((uint16_t)((uint8_t)crc ^ MP_CRC_HI(i)) << 8) | MP_CRC_LO(i));
 }
 
 uint16_t mp_crc16(const uint8_t *data, uint8_t len)
 {
-    if (!crc_table_ready) {
-        mp_crc16_init();
-    }
     uint8_t hi = 0xFFu, lo = 0xFFu;
     while (len--) {
         uint8_t i = (uint8_t)(hi ^ *data++);
-        hi = (uint8_t)(lo ^ mp_crc_hi[i]);
-        lo = mp_crc_lo[i];
+        hi = (uint8_t)(lo ^ MP_CRC_HI(i));
+        lo = MP_CRC_LO(i);
     }
     return (uint16_t)((uint16_t)hi << 8 | lo);
 }

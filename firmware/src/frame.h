@@ -9,13 +9,24 @@
 
 #include "protocol.h"
 
-/* S3.1: poly 0x1021, init 0xFFFF, no reflection, no final XOR. Table-driven; the table is
- * built by mp_crc16_init() (~30000 cycles: call it at init, not in a tick) or on first use
- * (mp_link_frame needs it built). */
-void mp_crc16_init(void);
+/* S3.1: poly 0x1021, init 0xFFFF, no reflection, no final XOR. Table-driven (frame.c). */
 /* The table's high bytes, then its low bytes, 256-aligned: an index is just the low byte of
- * the address (the framer's inner loop, link.c). */
+ * the address (the framer's inner loop, link.c). In RAM, or on a board with
+ * MP_BOARD_CRC_IN_FLASH (the 328P's 2 KiB) a constant in flash read with lpm: then read it
+ * through MP_CRC_HI / MP_CRC_LO only. */
+#include "mousepose_config.h"
+#if MP_BOARD_CRC_IN_FLASH && defined(__AVR__) && !defined(MP_HOST_TEST)
+#define MP_CRC_FLASH 1
+#include <avr/pgmspace.h>
+extern const uint8_t mp_crc_table[2][256];
+#define MP_CRC_HI(i) pgm_read_byte(&mp_crc_table[0][(uint8_t)(i)])
+#define MP_CRC_LO(i) pgm_read_byte(&mp_crc_table[1][(uint8_t)(i)])
+#else
+#define MP_CRC_FLASH 0
 extern uint8_t mp_crc_table[2][256];
+#define MP_CRC_HI(i) (mp_crc_table[0][(uint8_t)(i)])
+#define MP_CRC_LO(i) (mp_crc_table[1][(uint8_t)(i)])
+#endif
 #define mp_crc_hi (mp_crc_table[0])
 #define mp_crc_lo (mp_crc_table[1])
 uint16_t mp_crc16(const uint8_t *data, uint8_t len);

@@ -10,9 +10,10 @@
 
 static uint8_t body[MP_BODY_MAX];
 
-void mp_link_init(mp_link_t *l, void (*kick)(void))
+void mp_link_init(mp_link_t *l, uint8_t *ring, void (*kick)(void))
 {
     memset(l, 0, sizeof *l);
+    l->buf = ring;
     l->kick = kick;
     l->head = l->buf;
     mp_link_set_tail(l, l->buf);
@@ -81,8 +82,8 @@ static inline __attribute__((always_inline)) void framer_put(framer_t *f, uint8_
 static inline __attribute__((always_inline)) void framer_crc_put(framer_t *f, uint8_t b)
 {
     uint8_t i = (uint8_t)(f->hi ^ b);
-    f->hi = (uint8_t)(f->lo ^ mp_crc_hi[i]);
-    f->lo = mp_crc_lo[i];
+    f->hi = (uint8_t)(f->lo ^ MP_CRC_HI(i));
+    f->lo = MP_CRC_LO(i);
     framer_put(f, b);
 }
 
@@ -94,6 +95,11 @@ static inline __attribute__((always_inline)) const uint8_t *framer_run(framer_t 
                                                                       uint8_t run)
 {
 #ifdef __AVR__
+#if MP_CRC_FLASH
+#define MP_CRC_LD "lpm" /* 3 cycles: 21 a byte */
+#else
+#define MP_CRC_LD "ld"
+#endif
     uint8_t *w = f->w, *code_at = f->code_at;
     uint8_t code = f->code, hi = f->hi, lo = f->lo, b;
     __asm__ volatile(
@@ -102,10 +108,10 @@ static inline __attribute__((always_inline)) const uint8_t *framer_run(framer_t 
         "mov r30, %[hi]\n\t"
         "eor r30, %[b]\n\t"
         "ldi r31, hi8(%[tab])\n\t"
-        "ld %[hi], Z\n\t"
+        MP_CRC_LD " %[hi], Z\n\t"
         "eor %[hi], %[lo]\n\t"
         "inc r31\n\t" /* the low bytes' table follows */
-        "ld %[lo], Z\n\t"
+        MP_CRC_LD " %[lo], Z\n\t"
         "tst %[b]\n\t"
         "breq 2f\n\t"
         "st X+, %[b]\n\t"
@@ -136,8 +142,8 @@ static inline __attribute__((always_inline)) const uint8_t *framer_run(framer_t 
     for (; run; run--) {
         uint8_t b = *src++;
         uint8_t i = (uint8_t)(f->hi ^ b);
-        f->hi = (uint8_t)(f->lo ^ mp_crc_hi[i]);
-        f->lo = mp_crc_lo[i];
+        f->hi = (uint8_t)(f->lo ^ MP_CRC_HI(i));
+        f->lo = MP_CRC_LO(i);
         if (b == 0) {
             *f->code_at = f->code;
             f->code_at = f->w;

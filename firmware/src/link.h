@@ -14,9 +14,10 @@
 #include "mousepose_config.h"
 
 typedef struct {
-    /* 256-aligned: the AVR's transmit interrupt finds the ring's end by the address's high
-     * byte alone (board_avr.c). */
-    uint8_t buf[MP_TX_RING_SIZE] __attribute__((aligned(256)));
+    /* MP_TX_RING_SIZE bytes, 256-aligned: the AVR's transmit interrupt finds the ring's end
+     * by the address's high byte alone (board_avr.c). Outside the struct, which would
+     * otherwise be padded to the next 256 bytes (245 bytes of the 328P's 2 KiB). */
+    uint8_t *buf;
     uint8_t *volatile head; /* next byte to write; written by the main loop */
     uint8_t *volatile tail; /* next byte to send; written by the TX interrupt (not on the
                              * AVR: there it lives in GPIOR1/GPIOR2, see mp_link_tail) */
@@ -45,13 +46,12 @@ static inline uint8_t *mp_link_tail(const mp_link_t *l) { return l->tail; }
 static inline void mp_link_set_tail(mp_link_t *l, uint8_t *tail) { l->tail = tail; }
 #endif
 
-void mp_link_init(mp_link_t *l, void (*kick)(void));
+void mp_link_init(mp_link_t *l, uint8_t *ring, void (*kick)(void));
 /* Frame a payload as `type` and queue it whole. false: it did not fit, nothing queued. The
  * payload is built by the caller in mp_link_payload(). */
 uint8_t *mp_link_payload(void);
 bool mp_link_send(mp_link_t *l, uint8_t type, uint8_t payload_len);
-/* The same for a payload anywhere (the tick's SAMPLE snapshot is the payload itself). The
- * CRC table must be built (mp_crc16_init). */
+/* The same for a payload anywhere (the tick's SAMPLE snapshot is the payload itself). */
 bool mp_link_frame(mp_link_t *l, uint8_t type, const uint8_t *payload, uint8_t payload_len);
 /* Queue raw bytes whole (the power-up delimiter of S2.4). */
 bool mp_link_put(mp_link_t *l, const uint8_t *bytes, uint8_t len);

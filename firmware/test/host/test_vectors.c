@@ -25,6 +25,7 @@
 #include "messages.h"
 
 static mp_link_t link;
+static uint8_t ring[MP_TX_RING_SIZE];
 static void no_kick(void) {}
 
 static char *tok(void) { return strtok(NULL, " \t\r\n"); }
@@ -160,7 +161,7 @@ static void do_fill(void)
 int main(void)
 {
     static char line[16384];
-    mp_link_init(&link, no_kick);
+    mp_link_init(&link, ring, no_kick);
     while (fgets(line, sizeof line, stdin)) {
         char *cmd = strtok(line, " \t\r\n");
         if (!cmd) continue;
