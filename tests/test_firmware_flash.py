@@ -66,6 +66,35 @@ def test_free_port_builds_and_uploads_with_avrdude(capsys, pty_port, tmp_path, m
     assert open(hex_path).read().startswith(":")  # Intel HEX
 
 
+def test_nano_board_builds_the_328p_and_uploads_through_optiboot(capsys, pty_port, tmp_path,
+                                                                 monkeypatch):
+    path, slave = pty_port
+    os.close(slave)
+    record = tmp_path / "args"
+    fake = tmp_path / "avrdude"
+    fake.write_text(f"#!/bin/sh\nprintf '%s\\n' \"$@\" > {record}\n")
+    fake.chmod(fake.stat().st_mode | stat.S_IEXEC)
+    monkeypatch.setenv("PATH", f"{tmp_path}:{os.environ['PATH']}")
+    code = main(["flash", "--board", "nano", "--port", path])
+    assert code == 0, capsys.readouterr().err
+    args = record.read_text().split("\n")
+    assert args[:8] == ["-p", "atmega328p", "-c", "arduino", "-P", path, "-b", "115200"]
+    hex_arg = next(a for a in args if a.startswith("flash:w:"))
+    assert "/uno/" in hex_arg and hex_arg.endswith(".hex:i")
+
+
+def test_nano_board_refuses_more_sensors_than_its_port_has(capsys, pty_port):
+    path, slave = pty_port
+    os.close(slave)
+    code, err = _run(capsys, "--board", "nano", "--sensors", "7", "--port", path)
+    assert code == 2 and len(err) == 1 and "1..6" in err[0]
+
+
+def test_unknown_board_is_one_clear_line(capsys):
+    code, err = _run(capsys, "--board", "teensy", "--port", "/dev/null")
+    assert code == 2 and len(err) == 1 and "mega, nano" in err[0]
+
+
 def test_failed_upload_reports_avrdudes_last_line(capsys, pty_port, tmp_path, monkeypatch):
     path, slave = pty_port
     os.close(slave)

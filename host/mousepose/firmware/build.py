@@ -61,7 +61,7 @@ def compile_host_program(
     defines = list(defines)
     libs = list(libs)
     digest = hashlib.sha256(repr((defines, libs, [str(s) for s in sources])).encode())
-    for path in sources + sorted(p for d in include_dirs for p in d.glob("*.h")):
+    for path in sources + sorted(p for d in include_dirs for p in d.rglob("*.h")):
         digest.update(path.read_bytes())
     out = BUILD_DIR / "host" / f"{name}-{digest.hexdigest()[:12]}"
     if out.exists():

@@ -1,5 +1,6 @@
-"""Uploading the firmware to an Arduino MEGA 2560 with Debian's avrdude through the board's
-stk500v2 bootloader; ``check_port`` first, so a typo or a busy port costs no build time.
+"""Uploading the firmware with Debian's avrdude through the board's bootloader (MEGA 2560:
+stk500v2; 328P boards: Optiboot, ``boards.py``); ``check_port`` first, so a typo or a busy
+port costs no build time.
 
 A missing, busy or inaccessible port is a UserError with one clear line.
 """
@@ -14,10 +15,7 @@ import subprocess
 from pathlib import Path
 
 from ..errors import UserError
-
-AVRDUDE_PART = "atmega2560"
-AVRDUDE_PROGRAMMER = "wiring"  # stk500v2 with the DTR reset the MEGA's bootloader expects
-AVRDUDE_BAUD = 115200
+from .boards import DEFAULT_BOARD, Board, get_board
 
 
 def _holders(device: Path) -> list[str]:
@@ -39,7 +37,7 @@ def check_port(port: str) -> Path:
     if "://" in port:
         raise UserError(f"flash needs a local serial device, not a URL: {port}")
     if not os.path.exists(port):
-        raise UserError(f"serial port {port} not found: is the MEGA plugged in? "
+        raise UserError(f"serial port {port} not found: is the board plugged in? "
                         "(see ls /dev/ttyACM* /dev/ttyUSB*)")
     device = Path(os.path.realpath(port))
     holders = _holders(device)
@@ -64,12 +62,13 @@ def check_port(port: str) -> Path:
     return device
 
 
-def upload(hex_path: Path, port: str) -> None:
+def upload(hex_path: Path, port: str, board: Board | None = None) -> None:
+    board = board or get_board(DEFAULT_BOARD)
     avrdude = shutil.which("avrdude")
     if avrdude is None:
         raise UserError("avrdude not found: sudo apt-get install avrdude")
-    cmd = [avrdude, "-p", AVRDUDE_PART, "-c", AVRDUDE_PROGRAMMER, "-P", port,
-           "-b", str(AVRDUDE_BAUD), "-D", "-U", f"flash:w:{hex_path}:i"]
+    cmd = [avrdude, "-p", board.mcu, "-c", board.avrdude_programmer, "-P", port,
+           "-b", str(board.avrdude_baud), "-D", "-U", f"flash:w:{hex_path}:i"]
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
         lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]

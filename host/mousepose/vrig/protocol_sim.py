@@ -44,6 +44,8 @@ Parameters:
 - trajectory parameters (kinesim's, e.g. ``speed_mm_s=300``, ``radius_mm=150``,
   ``length_mm=500``, ``duration_s=20`` for ``random``, ``legs=6``, ``heading_deg=90`` for a
   straight push to the left, ``turn_deg=20`` for one that curves).
+- ``board=mega|nano``: the firmware and MCU (default mega: the MEGA 2560's ELF on an
+  ATmega2560; nano: the ATmega328P build, env ``uno``, sensors on PORTC, N <= 6).
 - ``truth=1``: keep the emulated chips' true counts per tick and the clean stream in memory
   (``port.session.rig.truth()``, ``port.session.clean``): for tests.
 """
@@ -62,6 +64,8 @@ import numpy as np
 import serial
 from serial.serialutil import SerialBase, SerialException, Timeout
 
+from ..errors import UserError
+from ..firmware.boards import DEFAULT_BOARD, get_board
 from ..kinesim import Fault, FaultKind, NoiseModel, SensorModelError, TrajectoryError
 from ..pose.rig import Rig
 from ..protocol import MsgType, StreamDecoder
@@ -96,6 +100,7 @@ class SimOptions:
     step_us: int = motion_mod.DEFAULT_STEP_US
     duration_s: float = 0.0
     truth: bool = False
+    board: str = DEFAULT_BOARD
     params: dict[str, float] = field(default_factory=dict)  # the trajectory's own
 
 
@@ -174,6 +179,11 @@ def parse_url(url: str) -> SimOptions:
                 o.step_us = int(value)
             elif key == "duration":
                 o.duration_s = float(value)
+            elif key == "board":
+                try:
+                    o.board = get_board(value).name
+                except UserError as exc:
+                    raise ValueError(f"sim://: {exc}") from None
             elif key == "truth":
                 o.truth = value.lower() not in ("0", "false", "no", "off")
             elif key.endswith(_TRAJECTORY_SUFFIXES) or key in ("legs", "turns"):
@@ -188,6 +198,10 @@ def parse_url(url: str) -> SimOptions:
         o.rig = _rig_for(n_sensors if n_sensors is not None else 3)
     elif n_sensors is not None and n_sensors != o.rig.n_sensors:
         raise ValueError(f"sim://: sensors={n_sensors} but the rig has {o.rig.n_sensors}")
+    max_n = get_board(o.board).max_sensors
+    if o.rig.n_sensors > max_n:
+        raise ValueError(f"sim://: a {o.rig.n_sensors}-sensor rig on board={o.board}: its "
+                         f"firmware reads 1..{max_n} sensors")
     for i in o.missing + list(o.pids):
         if not 0 <= i < o.rig.n_sensors:
             raise ValueError(f"sim://: sensor {i} is not on a {o.rig.n_sensors}-sensor rig")
@@ -267,7 +281,7 @@ class RigSession:
         self._rng = np.random.default_rng(o.line_seed if o.line_seed is not None else o.seed)
         self.rig = RigProcess(self.plan, live_rate=o.live_rate, truth=o.truth, stop_us=stop_us,
                               missing=o.missing, pids=o.pids, on_uart=self._on_uart,
-                              on_end=self._on_end)
+                              on_end=self._on_end, board=o.board)
 
     # -- rig side (reader thread) ----------------------------------------------------------
 

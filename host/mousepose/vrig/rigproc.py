@@ -16,6 +16,7 @@ from typing import Callable
 import numpy as np
 
 from . import HARNESS_DIR
+from ..firmware.boards import DEFAULT_BOARD, get_board
 from ..firmware.build import FIRMWARE_DIR, build_firmware, compile_host_program
 from .motion import EventKind, MotionPlan
 
@@ -25,24 +26,29 @@ REC_UART, REC_TRUTH, REC_EVENT, REC_STATS = 1, 2, 3, 4
 _HEAD = struct.Struct("<BHQ")
 
 _build_lock = threading.Lock()
-_elves: dict[int, Path] = {}
+_elves: dict[tuple[str, int], Path] = {}
 
 
-def build_rig_harness() -> Path:
+def build_rig_harness(board: str = DEFAULT_BOARD) -> Path:
+    """The streaming harness for ``board``'s MCU and pins (its board header)."""
     return compile_host_program(
-        "vrig_rig",
+        f"vrig_rig_{board}",
         [HARNESS_DIR / "rig.c", HARNESS_DIR / "sim_rig.c", HARNESS_DIR / "fct3065_model.c"],
+        defines=get_board(board).defines,
         include_dirs=[HARNESS_DIR, FIRMWARE_DIR / "include"],
         libs=["simavr"],
     )
 
 
-def firmware_for(n_sensors: int) -> Path:
-    """The firmware ELF built for ``n_sensors`` (built once per process, cached in build/)."""
+def firmware_for(n_sensors: int, board: str = DEFAULT_BOARD) -> Path:
+    """The firmware ELF of ``board`` built for ``n_sensors`` (built once per process, cached
+    in build/)."""
     with _build_lock:
-        if n_sensors not in _elves:
-            _elves[n_sensors] = build_firmware(build_flags=[f"-DMP_N_SENSORS={n_sensors}"])
-        return _elves[n_sensors]
+        key = (board, n_sensors)
+        if key not in _elves:
+            _elves[key] = build_firmware(env=get_board(board).env,
+                                         build_flags=[f"-DMP_N_SENSORS={n_sensors}"])
+        return _elves[key]
 
 
 @dataclass(frozen=True)
@@ -89,8 +95,10 @@ class RigProcess:
         pids: dict[int, tuple[int, int]] | None = None,
         on_uart: Callable[[int, bytes], None] | None = None,
         on_end: Callable[[], None] | None = None,
+        board: str = DEFAULT_BOARD,
     ):
         self.plan = plan
+        self.board = board
         self.n = plan.n_sensors
         self.on_uart = on_uart
         self.on_end = on_end
@@ -101,8 +109,8 @@ class RigProcess:
         self.dev0_cycle: int | None = None
         self.ended = threading.Event()
         self.error = ""
-        elf = firmware_for(self.n)
-        harness = build_rig_harness()
+        elf = firmware_for(self.n, board)
+        harness = build_rig_harness(board)
         self._tmp = tempfile.TemporaryDirectory(prefix="mousepose-vrig-")
         motion = plan.write(Path(self._tmp.name) / "motion.bin")
         cmd = [str(harness), str(elf), str(self.n), "--motion", str(motion)]

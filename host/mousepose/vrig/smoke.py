@@ -11,16 +11,18 @@ from pathlib import Path
 from typing import Iterable
 
 from . import HARNESS_DIR
+from ..firmware.boards import DEFAULT_BOARD, get_board
 from ..firmware.build import FIRMWARE_DIR, compile_host_program
 
 F_CPU_HZ = 16_000_000
 
 
-def build_harness() -> Path:
-    """The smoke harness, linked with Debian's libsimavr."""
+def build_harness(board: str = DEFAULT_BOARD) -> Path:
+    """The smoke harness for ``board``'s pins and MCU, linked with Debian's libsimavr."""
     return compile_host_program(
-        "vrig_smoke",
+        f"vrig_smoke_{board}",
         [HARNESS_DIR / "smoke.c", HARNESS_DIR / "sim_rig.c", HARNESS_DIR / "fct3065_model.c"],
+        defines=get_board(board).defines,
         include_dirs=[HARNESS_DIR, FIRMWARE_DIR / "include"],
         libs=["simavr"],
     )

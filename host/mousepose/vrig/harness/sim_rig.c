@@ -207,7 +207,11 @@ bool sim_rig_init(sim_rig_t *rig, const char *elf_path, int n_sensors)
         return false;
     }
     if (!fw.mmcu[0]) {
-        strcpy(fw.mmcu, "atmega2560");
+        strcpy(fw.mmcu, MP_BOARD_MCU);
+    } else if (strcmp(fw.mmcu, MP_BOARD_MCU) != 0) {
+        fprintf(stderr, "sim_rig: %s is built for %s, this rig for %s\n", elf_path, fw.mmcu,
+                MP_BOARD_MCU);
+        return false;
     }
     if (!fw.frequency) {
         fw.frequency = 16000000u;
@@ -221,6 +225,7 @@ bool sim_rig_init(sim_rig_t *rig, const char *elf_path, int n_sensors)
     avr_load_firmware(rig->avr, &fw);
     rig->f_cpu = fw.frequency;
     rig->avr->frequency = fw.frequency;
+    rig->sp_min = 0xFFFFu;
 
     fct3065_model_init(&rig->sensors, n_sensors, MP_SDIO_PULLUPS != 0);
     for (int i = 0; i < n_sensors; i++) {
@@ -325,6 +330,8 @@ bool sim_rig_run(sim_rig_t *rig, uint64_t cycles)
         uint32_t pc = rig->avr->pc;
         avr_cycle_count_t c0 = rig->avr->cycle;
         int state = avr_run(rig->avr);
+        uint16_t sp = (uint16_t)(rig->avr->data[R_SPL] | rig->avr->data[R_SPH] << 8);
+        if (sp < rig->sp_min) rig->sp_min = sp;
         if (rig->prof && c0 >= rig->prof_from && pc / 2u < SIM_RIG_PROF_WORDS) {
             rig->prof[pc / 2u] += rig->avr->cycle - c0;
         }

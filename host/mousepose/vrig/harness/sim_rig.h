@@ -1,9 +1,10 @@
 /*
- * The virtual rig's simavr side: the firmware ELF on a simulated ATmega2560, FCT3065 models on
- * the SDIO port pins and the shared SCLK pin, UART0 captured (and fed), and probes that time
- * every tick from pin edges in exact CPU cycles.
+ * The virtual rig's simavr side: the firmware ELF on a simulated ATmega2560 or ATmega328P,
+ * FCT3065 models on the SDIO port pins and the shared SCLK pin, UART0 captured (and fed), and
+ * probes that time every tick from pin edges in exact CPU cycles.
  *
- * Pins come from firmware/include/mousepose_config.h, so the rig always matches the build.
+ * Pins and MCU come from firmware/include/mousepose_config.h and its board header (compiled
+ * with -DMP_BOARD_NANO for the 328P), so the rig always matches the build of its board.
  */
 #ifndef SIM_RIG_H
 #define SIM_RIG_H
@@ -13,14 +14,15 @@
 #include <stdio.h>
 
 #include "fct3065_model.h"
+#include "mousepose_config.h"
 
 struct avr_t;
 
-#define SIM_RIG_PROF_WORDS (256u * 1024u / 2u) /* ATmega2560 flash */
+#define SIM_RIG_PROF_WORDS (MP_BOARD_FLASH_BYTES / 2u) /* the board's whole flash */
 #define SIM_RIG_MAX_TICKS 65536 /* 65 s at 1 kHz: a 60 s soak */
-/* ATmega2560 vector number of TIMER1_COMPA, the firmware's tick: counting its ISRs gives the
- * device clock (t_us = ISRs since reset x tick period) without reading firmware RAM. */
-#define SIM_RIG_TICK_VECTOR 17
+/* The vector number of TIMER1_COMPA, the firmware's tick: counting its ISRs gives the device
+ * clock (t_us = ISRs since reset x tick period) without reading firmware RAM. */
+#define SIM_RIG_TICK_VECTOR MP_BOARD_TICK_VECTOR_NUM
 
 /* One tick, as seen on the pins: busy probe high..low, the SCLK edges inside it. */
 typedef struct {
@@ -80,6 +82,8 @@ struct sim_rig {
      * from cycle prof_from on (interrupt entries count to the instruction they interrupt). */
     uint64_t *prof;
     uint64_t prof_from;
+    /* Lowest stack pointer seen (every instruction): the stack's high-water mark. */
+    uint16_t sp_min;
 };
 
 /* Loads the ELF; n sensors on the bus, all plugged in. false (message on stderr) on failure. */

@@ -184,6 +184,9 @@ int main(int argc, char **argv)
            (unsigned long long)sim_rig_cycle(&rig), rig.f_cpu, n, present);
     printf("ticks_total %u\nticks_measured %u\nuart_bytes %zu\n", rig.nticks, busy.n,
            rig.uart_len);
+    /* the stack's deepest point: RAM end minus the lowest stack pointer (bytes) */
+    printf("stack_bytes %u\nram_end %u\n", (unsigned)(rig.avr->ramend - rig.sp_min),
+           (unsigned)rig.avr->ramend);
     print_stat("busy_cycles", &busy);
     print_stat("bus_cycles", &bus);
     print_stat("motion_read_cycles", &motion);

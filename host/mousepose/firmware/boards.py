@@ -1,0 +1,50 @@
+"""The boards the firmware builds for, as the host sees them: PlatformIO env, MCU, the define
+that selects the board header (``firmware/include/boards/``), how avrdude reaches its
+bootloader, and the INFO ``board`` code (protocol/spec.md S6.2). Pins live in the C headers
+only; the virtual rig's harness is compiled with the same define, so it reads them there.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ..errors import UserError
+
+
+@dataclass(frozen=True)
+class Board:
+    name: str                 # what --board and sim://...&board= take
+    env: str                  # platformio.ini env (offline local platform)
+    mcu: str                  # avr-gcc -mmcu, avrdude -p, simavr core
+    defines: tuple[str, ...]  # selects the board header (MP_BOARD_NANO) for host builds
+    max_sensors: int          # one SDIO port: its width
+    avrdude_programmer: str
+    avrdude_baud: int
+    info_board: int           # INFO `board` (S6.2)
+    title: str
+
+
+BOARDS: dict[str, Board] = {
+    "mega": Board("mega", "megaatmega2560", "atmega2560", (), 8, "wiring", 115200, 1,
+                  "Arduino MEGA 2560"),
+    # One build for every 16 MHz ATmega328P board with Optiboot (platformio.ini says why the
+    # env is `uno`): Nano (new bootloader), Uno, Pro Mini 5 V.
+    "nano": Board("nano", "uno", "atmega328p", ("MP_BOARD_NANO",), 6, "arduino", 115200, 2,
+                  "ATmega328P (Nano / Uno / Pro Mini 5 V)"),
+}
+ALIASES = {"uno": "nano", "promini": "nano", "328p": "nano", "mega2560": "mega"}
+DEFAULT_BOARD = "mega"
+
+
+def get_board(name: str) -> Board:
+    """The board called ``name`` (or an alias); a UserError listing the choices otherwise."""
+    key = ALIASES.get(name.lower(), name.lower())
+    if key not in BOARDS:
+        raise UserError(f"unknown board {name!r}: choose one of {', '.join(BOARDS)} "
+                        f"(or {', '.join(ALIASES)})")
+    return BOARDS[key]
+
+
+def board_by_info(code: int) -> Board | None:
+    """The board an INFO ``board`` code names (None: 0 = not said, or a newer board)."""
+    return next((b for b in BOARDS.values() if b.info_board == code), None)
