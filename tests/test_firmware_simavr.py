@@ -1,7 +1,9 @@
 """The real firmware ELF (built offline with `pio run`) booted in simavr with modelled
 FCT3065 sensors on its pins (host/mousepose/vrig/harness): the UART stream is decoded with the
 host decoder, and the tick timing and inter-sensor skew are measured from pin edges in exact
-CPU cycles. The figures for N = 1, 3, 8 are written to build/firmware-figures.json."""
+CPU cycles. Every test runs on both boards (MEGA 2560, and the ATmega328P build: N <= 6 on
+its PORTC0..5); the figures for N = 1, 3, 8 (MEGA) and 1, 3, 6 (328P) are written to
+build/firmware-figures.json."""
 
 from __future__ import annotations
 
@@ -13,23 +15,44 @@ import pytest
 from cobs import cobs
 
 from mousepose.protocol import MsgType, Status, decode_bytes
+from mousepose.firmware.boards import get_board
 from mousepose.firmware.build import BUILD_DIR, build_firmware, firmware_size
 from mousepose.bench import soak_line as soak
 from mousepose.vrig import smoke
 
 BOOT_MS = 330  # power-up wait (tSIWTT from sleep, 320 ms) + probe + init writes
 TICK_CYCLES = 16_000  # 1 kHz at 16 MHz
-SENSOR_COUNTS = (1, 3, 8)
+SENSOR_COUNTS = (1, 3, 6, 8)  # 6: the 328P's full port (on the MEGA only for the tick figures)
+
+
+@pytest.fixture(scope="module", params=["mega", "nano"])
+def board(request):
+    return get_board(request.param)
 
 
 @pytest.fixture(scope="module")
-def harness():
-    return smoke.build_harness()
+def harness(board):
+    return smoke.build_harness(board.name)
+
+
+class _Elves(dict):
+    """The board's ELF per N, built on first use; N beyond the board's port is skipped."""
+
+    def __init__(self, board, flags=()):
+        super().__init__()
+        self.board, self.flags = board, list(flags)
+
+    def __missing__(self, n):
+        if n > self.board.max_sensors:
+            pytest.skip(f"the {self.board.title} reads at most {self.board.max_sensors} sensors")
+        self[n] = build_firmware(env=self.board.env,
+                                 build_flags=[f"-DMP_N_SENSORS={n}", *self.flags])
+        return self[n]
 
 
 @pytest.fixture(scope="module")
-def elves():
-    return {n: build_firmware(build_flags=[f"-DMP_N_SENSORS={n}"]) for n in SENSOR_COUNTS}
+def elves(board):
+    return _Elves(board)
 
 
 def _events(run):
@@ -72,10 +95,10 @@ def test_boots_with_info_then_a_valid_sample_stream(elves, harness):
     assert run.stats["contention"] == 0
 
 
-def test_long_resync_build_boots_and_streams(harness):
+def test_long_resync_build_boots_and_streams(board, harness):
     # MP_RESYNC_TIMING=1: the FCT3065 vendor SDK's resync (SCLK low 10 ms, high 40 ms) is a
     # buildable choice; its boot holds SCLK low 11 ticks before the power-up wait.
-    elf = build_firmware(build_flags=["-DMP_N_SENSORS=3", "-DMP_RESYNC_TIMING=1"])
+    elf = _Elves(board, ["-DMP_RESYNC_TIMING=1"])[3]
     run = smoke.run(elf, 3, smoke.ms_to_cycles(BOOT_MS + 11 + 60), harness=harness)
     events = _events(run)
     assert events[0].type is MsgType.INFO
@@ -130,7 +153,7 @@ def test_commands_are_answered_and_bad_input_is_nakked(elves, harness):
 
 
 @pytest.mark.parametrize("n", SENSOR_COUNTS)
-def test_tick_budget_and_zero_skew(elves, harness, n):
+def test_tick_budget_and_zero_skew(board, elves, harness, n):
     # Two steady states, from 20 ms into the stream on: the full 1 kHz SAMPLE stream (UART
     # interrupts nest into the tick and stretch it), and a quiet line (SET_FRAME_RATE 1) for
     # the cost of the tick alone.
@@ -150,25 +173,30 @@ def test_tick_budget_and_zero_skew(elves, harness, n):
     # All sensors' motion registers read in <= 150 us (issue 3's goal).
     assert quiet.stats["motion_read_cycles_max"] <= 150 * 16
     assert loaded.stats["busy_cycles_max"] < TICK_CYCLES
+    # the stack's deepest point with the stream running fits the RAM above the static data
+    size = firmware_size(elves[n])
+    assert size["ram"] + loaded.stats["stack_bytes"] < board.ram_bytes
     figures = BUILD_DIR / "firmware-figures.json"
     data = json.loads(figures.read_text()) if figures.exists() else {}
-    pick = ("busy_cycles", "bus_cycles", "motion_read_cycles", "framing_cycles", "latch_skew_ns")
-    data[str(n)] = {
+    pick = ("busy_cycles", "bus_cycles", "motion_read_cycles", "framing_cycles", "latch_skew_ns",
+            "stack_bytes")
+    data.setdefault(board.name, {})[str(n)] = {
         "loaded": {k: v for k, v in loaded.stats.items() if k.startswith(pick)},
         "quiet": {k: v for k, v in quiet.stats.items() if k.startswith(pick)},
-        **firmware_size(elves[n]),
+        **size,
     }
     figures.write_text(json.dumps(data, indent=1, sort_keys=True))
 
 
-def test_eight_sensors_at_a_2khz_tick_keep_time(harness):
+def test_eight_sensors_at_a_2khz_tick_keep_time(board, harness):
     # Issue 3: the tick goes to >= 2 kHz with N = 8 (SAMPLEs at 500/s: the line carries that
     # next to HEALTH with margin, spec S9). In the steady stream no tick is late: each fits
     # its 8000 cycles, UART interrupts included. (A once-a-second HEALTH burst on top can make
-    # one tick late; it is counted in tick_overruns: see firmware/README.md.)
-    elf = build_firmware(build_flags=["-DMP_N_SENSORS=8", "-DMP_TICK_HZ=2000u",
-                                      "-DMP_FRAME_HZ=500u"])
-    run = smoke.run(elf, 8, smoke.ms_to_cycles(BOOT_MS + 200), harness=harness,
+    # one tick late; it is counted in tick_overruns: see firmware/README.md.) The 328P: its
+    # full port, N = 6.
+    n = board.max_sensors
+    elf = _Elves(board, ["-DMP_TICK_HZ=2000u", "-DMP_FRAME_HZ=500u"])[n]
+    run = smoke.run(elf, n, smoke.ms_to_cycles(BOOT_MS + 200), harness=harness,
                     measure_from=smoke.ms_to_cycles(BOOT_MS + 10))
     assert run.stats["busy_cycles_max"] < TICK_CYCLES // 2
     events = _events(run)
@@ -194,14 +222,15 @@ LATCH_SPREAD_NS = 1000  # issue 10: within 1 us on every tick
 
 
 @pytest.mark.parametrize("n", range(1, 9))
-def test_latch_delay_is_constant_on_every_tick_with_health_and_commands(elves, harness, n):
+def test_latch_delay_is_constant_on_every_tick_with_health_and_commands(board, elves, harness,
+                                                                       n):
     # 10 s of the stream at its defaults, HEALTH every second, a command every 97.3 ms at a
     # phase that walks across the tick. The MOTION_STATUS latch is aligned on the tick's
     # timer (MP_LATCH_ALIGN_CYCLES), entered with interrupts off, so its delay after the
     # compare is the same on every tick whatever the UART was doing (issue 10: within 1 us).
     start = smoke.ms_to_cycles(BOOT_MS + 20)
     send = _commands_every(start, 1_556_789, 100)
-    elf = elves[n] if n in elves else build_firmware(build_flags=[f"-DMP_N_SENSORS={n}"])
+    elf = elves[n]
     run = smoke.run(elf, n, start + smoke.ms_to_cycles(10_000), harness=harness,
                     send=send, measure_from=start)
     delays = [d for _, d, _ in run.ticks if d]
@@ -214,7 +243,7 @@ def test_latch_delay_is_constant_on_every_tick_with_health_and_commands(elves, h
     assert sum(1 for e in events if e.type in (MsgType.ACK, MsgType.NAK)) == len(send)
     figures = BUILD_DIR / "firmware-figures.json"
     data = json.loads(figures.read_text()) if figures.exists() else {}
-    data.setdefault(str(n), {})["latch"] = {"delay_ns": base, "spread_ns": spread,
+    data.setdefault(board.name, {}).setdefault(str(n), {})["latch"] = {"delay_ns": base, "spread_ns": spread,
                                             "ticks": len(delays)}
     figures.write_text(json.dumps(data, indent=1, sort_keys=True))
 
@@ -318,10 +347,12 @@ def test_oversize_command_at_line_rate_costs_no_sample(elves, harness, n):
 
 
 @pytest.mark.parametrize("n", range(1, 9))
-def test_default_settings_lose_no_sample_with_health_and_commands(harness, n):
+def test_default_settings_lose_no_sample_with_health_and_commands(board, harness, n):
     # Issue 10's line budget at the default frame_hz for N (S9): 2 s here, 60 s per N in
     # tools/soak_line (too slow for the suite: 1.5-5 min of simavr per N on this machine).
-    r = soak.soak(n, 2.0, harness)
+    if n > board.max_sensors:
+        pytest.skip(f"the {board.title} reads at most {board.max_sensors} sensors")
+    r = soak.soak(n, 2.0, harness, board.name)
     assert r["frame_hz"] == (1000 if n <= 5 else 500)
     assert r["samples"] >= 2 * r["frame_hz"]
     assert r["lost"] == r["frames_dropped"] == r["bad_frames"] == r["tick_overruns"] == 0

@@ -1,6 +1,7 @@
 """Line-budget soak (issue 10): the real ELF in simavr at its default settings for N = 1..8,
 HEALTH once a second and a command every ~97 ms on the line; zero SAMPLEs may be lost.
-``python -m mousepose.bench.soak_line [SECONDS]`` (``tools/soak_line``)."""
+``python -m mousepose.bench.soak_line [SECONDS] [BOARD]`` (``tools/soak_line``; BOARD mega or
+nano: N = 1..6 on the 328P)."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ from cobs import cobs
 
 from ..protocol import MsgType, Status, decode_bytes
 from ..vrig import smoke
+from ..firmware.boards import DEFAULT_BOARD, get_board
 from ..firmware.build import build_firmware
 
 BOOT_MS = 330
@@ -22,9 +24,10 @@ def _command(mtype: int, tag: int, args: bytes = b"") -> bytes:
     return cobs.encode(body) + b"\x00"
 
 
-def soak(n: int, seconds: float, harness=None) -> dict:
-    """Run N sensors for ``seconds`` of device time; returns what was produced and lost."""
-    elf = build_firmware(build_flags=[f"-DMP_N_SENSORS={n}"])
+def soak(n: int, seconds: float, harness=None, board: str = DEFAULT_BOARD) -> dict:
+    """Run N sensors for ``seconds`` of device time on ``board``'s firmware (``harness``: built
+    for that board); returns what was produced and lost."""
+    elf = build_firmware(env=get_board(board).env, build_flags=[f"-DMP_N_SENSORS={n}"])
     start = smoke.ms_to_cycles(BOOT_MS + 20)
     count = int(seconds * 1000 / 97.3)
     send = []
@@ -51,10 +54,11 @@ def soak(n: int, seconds: float, harness=None) -> dict:
 
 def main(argv: list[str]) -> int:
     seconds = float(argv[0]) if argv else 60.0
-    harness = smoke.build_harness()
+    board = get_board(argv[1] if len(argv) > 1 else DEFAULT_BOARD)
+    harness = smoke.build_harness(board.name)
     bad = 0
-    for n in range(1, 9):
-        r = soak(n, seconds, harness)
+    for n in range(1, board.max_sensors + 1):
+        r = soak(n, seconds, harness, board.name)
         print(" ".join(f"{k} {v}" for k, v in r.items()), flush=True)
         bad += r["lost"] + r["frames_dropped"] + r["bad_frames"] + (r["answers"] != r["commands"])
     return 1 if bad else 0

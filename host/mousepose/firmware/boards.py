@@ -18,6 +18,7 @@ class Board:
     mcu: str                  # avr-gcc -mmcu, avrdude -p, simavr core
     defines: tuple[str, ...]  # selects the board header (MP_BOARD_NANO) for host builds
     max_sensors: int          # one SDIO port: its width
+    ram_bytes: int
     avrdude_programmer: str
     avrdude_baud: int
     info_board: int           # INFO `board` (S6.2)
@@ -25,11 +26,11 @@ class Board:
 
 
 BOARDS: dict[str, Board] = {
-    "mega": Board("mega", "megaatmega2560", "atmega2560", (), 8, "wiring", 115200, 1,
+    "mega": Board("mega", "megaatmega2560", "atmega2560", (), 8, 8192, "wiring", 115200, 1,
                   "Arduino MEGA 2560"),
     # One build for every 16 MHz ATmega328P board with Optiboot (platformio.ini says why the
     # env is `uno`): Nano (new bootloader), Uno, Pro Mini 5 V.
-    "nano": Board("nano", "uno", "atmega328p", ("MP_BOARD_NANO",), 6, "arduino", 115200, 2,
+    "nano": Board("nano", "uno", "atmega328p", ("MP_BOARD_NANO",), 6, 2048, "arduino", 115200, 2,
                   "ATmega328P (Nano / Uno / Pro Mini 5 V)"),
 }
 ALIASES = {"uno": "nano", "promini": "nano", "328p": "nano", "mega2560": "mega"}
