@@ -176,7 +176,7 @@ def test_handshake_keeps_the_info_that_arrives_in_the_same_read_as_the_ack():
     """ACK and INFO in one USB packet: the INFO must not be lost (seen through a pty)."""
     info = {"fw_major": 1, "fw_minor": 0, "fw_patch": 0, "tick_hz": 1000, "frame_hz": 500,
             "cpi": 1000, "baud": 1000000, "wiring": 0, "reset_cause": 0, "build_id": 7,
-            "sensors": [{"product_id1": 0x30, "product_id2": 0x70}]}
+            "sensors": [{"product_id1": 0x30, "product_id2": 0x70}], "board": 1}
     port = open_port("loop://")
     port.write(encode_frame(MsgType.ACK, {"tag": 1, "cmd": MsgType.GET_INFO, "value": 0})
                + encode_frame(MsgType.INFO, info) + _sample(5))

@@ -66,7 +66,7 @@ def _command(mtype: int, tag: int, args: bytes = b"") -> bytes:
     return cobs.encode(body) + b"\x00"
 
 
-def test_boots_with_info_then_a_valid_sample_stream(elves, harness):
+def test_boots_with_info_then_a_valid_sample_stream(board, elves, harness):
     run = smoke.run(elves[3], 3, smoke.ms_to_cycles(BOOT_MS + 170), harness=harness)
     events = _events(run)
     assert all(e.status is Status.OK for e in events), [e.status for e in events][:5]
@@ -76,6 +76,7 @@ def test_boots_with_info_then_a_valid_sample_stream(elves, harness):
     assert (f["n"], f["tick_hz"], f["frame_hz"], f["cpi"], f["baud"], f["wiring"]) == (
         3, 1000, 1000, 1000, 1_000_000, 0)
     assert f["reset_cause"] & 0x01  # simavr starts like a power-on
+    assert f["board"] == board.info_board  # 1.2: which board (S6.2)
     assert [(s["product_id1"], s["product_id2"]) for s in f["sensors"]] == [(0x30, 0x70)] * 3
     assert len(samples) >= 150 and all(e.type is MsgType.SAMPLE for e in samples)
     assert [e.fields["seq"] for e in samples] == list(range(len(samples)))

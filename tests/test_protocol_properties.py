@@ -72,6 +72,7 @@ def _order(mtype, fields):
         out["n"] = len(fields["sensors"])
         out = {k: out[k] for k in names}
         out["sensors"] = fields["sensors"]
+    out.update({k: fields[k] for k in LAYOUTS[mtype].tail_names})  # 1.2: INFO's board
     return out
 
 
@@ -219,7 +220,7 @@ def test_duplicates_out_of_order_and_reboot_are_told_apart():
     s = {"t_us": 0, "sensors": [{"status": 1, "x_counts": 0, "y_counts": 0, "quality": 0}]}
     info = {"fw_major": 1, "fw_minor": 0, "fw_patch": 0, "tick_hz": 1000, "frame_hz": 1000,
             "cpi": 1000, "baud": 1000000, "wiring": 0, "reset_cause": 1, "build_id": 0,
-            "sensors": [{"product_id1": 0x30, "product_id2": 0x70}]}
+            "sensors": [{"product_id1": 0x30, "product_id2": 0x70}], "board": 1}
     seqs = [10, 11, 11, 9, 12]
     stream = b"".join(encode_frame(MsgType.SAMPLE, {**s, "seq": q}) for q in seqs)
     stream += encode_frame(MsgType.INFO, info) + encode_frame(MsgType.SAMPLE, {**s, "seq": 0})

@@ -80,7 +80,7 @@ static void send_info(void)
         .fw_major = MP_FW_MAJOR, .fw_minor = MP_FW_MINOR, .fw_patch = MP_FW_PATCH,
         .n = MP_N_SENSORS, .tick_hz = MP_TICK_HZ, .frame_hz = app.frame_hz,
         .wiring = MP_WIRING_SHARED_CLOCK, .reset_cause = app.reset_cause,
-        .baud = MP_BAUD, .build_id = (uint32_t)MP_BUILD_ID,
+        .baud = MP_BAUD, .build_id = (uint32_t)MP_BUILD_ID, .board = MP_BOARD_ID,
     };
     /* Short critical sections only, here and below: each one delays the tick's entry, and
      * the tick's latch alignment (MP_LATCH_ALIGN_CYCLES) must cover the longest. */

@@ -38,6 +38,7 @@ uint8_t mp_encode_info(uint8_t *p, const mp_info_t *info)
         p[20 + 2 * i] = info->product_id1[i];
         p[21 + 2 * i] = info->product_id2[i];
     }
+    p[20 + 2 * info->n] = info->board;
     return (uint8_t)MP_INFO_LEN(info->n);
 }
 

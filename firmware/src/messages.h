@@ -28,6 +28,7 @@ typedef struct {
     uint8_t wiring, reset_cause;
     uint32_t build_id;
     uint8_t product_id1[8], product_id2[8];
+    uint8_t board; /* 1.2 */
 } mp_info_t;
 
 typedef struct {

@@ -1,10 +1,10 @@
-/* Constants of the wire protocol, named and numbered as in protocol/spec.md (v1.1). */
+/* Constants of the wire protocol, named and numbered as in protocol/spec.md (v1.2). */
 #ifndef MP_PROTOCOL_H
 #define MP_PROTOCOL_H
 
-#define MP_PROTO_VERSION 0x11u /* S4: major << 4 | minor */
+#define MP_PROTO_VERSION 0x12u /* S4: major << 4 | minor */
 #define MP_PROTO_MAJOR   1u
-#define MP_PROTO_MINOR   1u
+#define MP_PROTO_MINOR   2u
 
 #define MP_HEADER_LEN 2u   /* S4: version, type */
 #define MP_CRC_LEN    2u   /* S3.2 */
@@ -39,6 +39,11 @@
 #define MP_WIRING_SHARED_CLOCK 0u
 #define MP_WIRING_SEQUENTIAL   1u
 
+/* S6.2 INFO board (1.2). */
+#define MP_BOARD_NOT_SAID   0u
+#define MP_BOARD_MEGA2560   1u
+#define MP_BOARD_ATMEGA328P 2u
+
 /* S6.2 INFO reset_cause bits (the same layout as the AVR's MCUSR low nibble). */
 #define MP_RESET_POWER_ON  0x01u
 #define MP_RESET_EXTERNAL  0x02u
@@ -56,7 +61,7 @@
 
 /* Payload lengths (S6.1-S6.5). */
 #define MP_SAMPLE_LEN(n) (7u + 10u * (n))
-#define MP_INFO_LEN(n)   (20u + 2u * (n))
+#define MP_INFO_LEN(n)   (21u + 2u * (n)) /* 1.2: board at the end */
 #define MP_HEALTH_LEN(n) (29u + 6u * (n))
 #define MP_ACK_LEN       6u
 #define MP_NAK_LEN       3u

@@ -17,7 +17,9 @@ import struct
 from pathlib import Path
 
 VERSION_1_0 = 0x10
-VERSION_1_1 = 0x11  # this document (S4)
+VERSION_1_1 = 0x11
+VERSION_1_2 = 0x12  # this document (S4)
+VERSION_NEWER = 0x13  # a minor version newer than this document
 
 # S3.1 CRC-16/CCITT-FALSE, bit by bit.
 def crc16(data: bytes) -> int:
@@ -94,11 +96,14 @@ def sample_payload(f: dict) -> bytes:
 
 
 def info_payload(f: dict) -> bytes:
+    """INFO of 1.2 (with `board`) when the fields have one, of 1.0/1.1 otherwise."""
     out = struct.pack(
         "<BBBBHHHIBBI", f["fw_major"], f["fw_minor"], f["fw_patch"], f["n"], f["tick_hz"],
         f["frame_hz"], f["cpi"], f["baud"], f["wiring"], f["reset_cause"], f["build_id"])
     for s in f["sensors"]:
         out += struct.pack("<BB", s["product_id1"], s["product_id2"])
+    if "board" in f:
+        out += struct.pack("<B", f["board"])
     return out
 
 
@@ -130,7 +135,7 @@ PAYLOADS = {
 
 def good(name: str, clause: list[str], mtype: str, fields: dict) -> dict:
     code, make = PAYLOADS[mtype]
-    b = body(VERSION_1_1, code, make(fields))
+    b = body(VERSION_1_2, code, make(fields))
     return {
         "name": name, "clause": clause, "wire": wire(b).hex(), "body": b.hex(),
         "events": [{"status": "OK", "type": mtype, "fields": fields}],
@@ -167,7 +172,7 @@ INFO3 = {"fw_major": 1, "fw_minor": 2, "fw_patch": 3, "n": 3, "tick_hz": 1000, "
          "cpi": 1000, "baud": 1000000, "wiring": 0, "reset_cause": 0x01, "build_id": 0xDEADBEEF,
          "sensors": [{"product_id1": 0x30, "product_id2": 0x70},
                      {"product_id1": 0x31, "product_id2": 0x00},
-                     {"product_id1": 0x00, "product_id2": 0x00}]}
+                     {"product_id1": 0x00, "product_id2": 0x00}], "board": 2}
 HEALTH3 = {"t_us": 5_000_000, "ticks": 5000, "tick_overruns": 2, "frames_sent": 2498,
            "frames_dropped": 2, "tx_bytes_dropped": 86, "bad_commands": 1, "n": 3,
            "sensors": [{"reinits": 0, "read_errors": 0}, {"reinits": 1, "read_errors": 3},
@@ -206,10 +211,10 @@ def vectors() -> list[dict]:
     ok1 = v[0]["events"][0]
     ok3 = v[1]["events"][0]
 
-    # CRC_MISMATCH: flip bit 0 of the last CRC byte (kept non-zero, so the COBS structure holds).
-    b = bytearray(s1_body); b[-1] ^= 0x01; assert b[-1] != 0
+    # CRC_MISMATCH: flip bit 1 of the last CRC byte (kept non-zero, so the COBS structure holds).
+    b = bytearray(s1_body); b[-1] ^= 0x02; assert b[-1] != 0
     v.append(bad("bad_crc", ["S3.3"], wire(bytes(b)), ["CRC_MISMATCH"],
-                 "sample_n1_basic with bit 0 of the CRC's high byte flipped"))
+                 "sample_n1_basic with bit 1 of the CRC's high byte flipped"))
     # One flipped bit in a payload byte of a frame between two good ones.
     b = bytearray(s3_body); b[10] ^= 0x40; assert b[10] != 0
     v.append(bad("bit_flip_middle_frame", ["S2.6", "S3.3"],
@@ -230,7 +235,7 @@ def vectors() -> list[dict]:
     # BAD_LENGTH: one extra byte at this minor version, and at an older one.
     head = s1_body[:-2] + b"\x99"
     v.append(bad("bad_length_same_minor", ["S5.3"], wire(head + struct.pack("<H", crc16(head))),
-                 ["BAD_LENGTH"], "sample_n1 plus one trailing byte, version 1.1"))
+                 ["BAD_LENGTH"], "sample_n1 plus one trailing byte, version 1.2"))
     head = body(VERSION_1_0, 0x01, sample_payload(S1) + b"\x99")[:-2]
     v.append(bad("bad_length_older_minor", ["S5.3"], wire(head + struct.pack("<H", crc16(head))),
                  ["BAD_LENGTH"], "sample_n1 plus one trailing byte, version 1.0"))
@@ -238,14 +243,24 @@ def vectors() -> list[dict]:
     b = body(VERSION_1_0, 0x01, sample_payload(S1))
     v.append({"name": "older_minor_sample", "clause": ["S5.3"], "wire": wire(b).hex(),
               "events": [{"status": "OK", "type": "SAMPLE", "fields": S1}]})
-    # Newer minor version: extra bytes are legal at 1.2 and ignored.
-    b = body(0x12, 0x01, sample_payload(S1) + b"\x99\x98")
+    # 1.2: an INFO of 1.1 has no `board`: its own length, reported as board 0; one of 1.2
+    # without the board byte is TRUNCATED.
+    info11 = {k: val for k, val in INFO3.items() if k != "board"}
+    b = body(VERSION_1_1, 0x02, info_payload(info11))
+    v.append({"name": "older_minor_info_without_board", "clause": ["S5.3", "S6.2"],
+              "wire": wire(b).hex(),
+              "events": [{"status": "OK", "type": "INFO", "fields": dict(info11, board=0)}]})
+    b = body(VERSION_1_2, 0x02, info_payload(info11))
+    v.append(bad("info_without_board_at_1_2", ["S5.3", "S6.2"], wire(b), ["TRUNCATED"],
+                 "a 1.2 INFO one byte short: no board"))
+    # Newer minor version: extra bytes are legal at 1.3 and ignored.
+    b = body(VERSION_NEWER, 0x01, sample_payload(S1) + b"\x99\x98")
     v.append({"name": "newer_minor_extra_field", "clause": ["S5.2"], "wire": wire(b).hex(),
               "newer_minor": True,
               "events": [{"status": "OK", "type": "SAMPLE", "newer_minor": True, "fields": S1}]})
-    b = body(0x12, 0x01, sample_payload(S1)[:-1])
+    b = body(VERSION_NEWER, 0x01, sample_payload(S1)[:-1])
     v.append(bad("newer_minor_short", ["S5.3"], wire(b), [{"status": "TRUNCATED"}],
-                 "version 1.2 with a payload one byte shorter than this version's length"))
+                 "version 1.3 with a payload one byte shorter than this version's length"))
     v.append(bad("bad_version_major2", ["S5.1"], wire(body(0x20, 0x01, sample_payload(S1))),
                  ["BAD_VERSION"], "major version 2"))
     v.append(bad("unknown_type", ["S5.4"], wire(body(0x10, 0x7E, b"\x01\x02\x03")) + s1_wire,
@@ -337,7 +352,7 @@ def main() -> None:
     for v in vs:
         _check(v)
     doc = {
-        "spec_version": "1.1",
+        "spec_version": "1.2",
         "generated_by": "protocol/vectors/make_vectors.py from protocol/spec.md",
         "crc_check": {"input_ascii": "123456789", "crc16": f"{crc16(b'123456789'):04x}"},
         "cobs_check": {"body": "11220033", "encoded": cobs_encode(bytes.fromhex("11220033")).hex()},

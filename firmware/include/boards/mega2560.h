@@ -7,7 +7,7 @@
 #ifndef MP_BOARD_MEGA2560_H
 #define MP_BOARD_MEGA2560_H
 
-/* INFO `board` (protocol/spec.md S6.2) and names. */
+/* INFO `board` (protocol/spec.md S6.2: MP_BOARD_MEGA2560 in protocol.h) and names. */
 #define MP_BOARD_ID   1u
 #define MP_BOARD_MCU  "atmega2560" /* avr-gcc -mmcu, avrdude -p, simavr's core */
 

@@ -7,7 +7,7 @@
 #ifndef MP_BOARD_NANO328P_H
 #define MP_BOARD_NANO328P_H
 
-/* INFO `board` (protocol/spec.md S6.2) and names. */
+/* INFO `board` (protocol/spec.md S6.2: MP_BOARD_ATMEGA328P in protocol.h) and names. */
 #define MP_BOARD_ID   2u
 #define MP_BOARD_MCU  "atmega328p"
 

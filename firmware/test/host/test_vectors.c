@@ -7,7 +7,7 @@
  *   cobs HEX                       -> COBS encoding (no delimiter), hex
  *   sample seq t_us n {status x y quality}*          -> wire bytes (hex) from the TX ring
  *   info fw_major fw_minor fw_patch n tick_hz frame_hz cpi baud wiring reset_cause build_id
- *        {product_id1 product_id2}*                  -> wire bytes
+ *        {product_id1 product_id2}* board            -> wire bytes
  *   health t_us ticks tick_overruns frames_sent frames_dropped tx_bytes_dropped bad_commands n
  *        {reinits read_errors}*                      -> wire bytes
  *   ack tag cmd value | nak tag cmd reason           -> wire bytes
@@ -102,6 +102,7 @@ static void do_info(void)
         f.product_id1[i] = (uint8_t)num();
         f.product_id2[i] = (uint8_t)num();
     }
+    f.board = (uint8_t)num();
     send(MP_MSG_INFO, mp_encode_info(mp_link_payload(), &f));
 }
 

@@ -45,7 +45,3 @@ def get_board(name: str) -> Board:
                         f"(or {', '.join(ALIASES)})")
     return BOARDS[key]
 
-
-def board_by_info(code: int) -> Board | None:
-    """The board an INFO ``board`` code names (None: 0 = not said, or a newer board)."""
-    return next((b for b in BOARDS.values() if b.info_board == code), None)

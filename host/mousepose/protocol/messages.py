@@ -1,4 +1,4 @@
-"""Message declarations of protocol/spec.md v1.1: one `construct` declaration per message.
+"""Message declarations of protocol/spec.md v1.2: one `construct` declaration per message.
 
 Each declaration both parses and builds; ``n`` is rebuilt from the sensor list and the CRC is
 computed by ``FRAME`` (S3), so no length or checksum is ever written by hand. The streaming
@@ -37,7 +37,7 @@ from construct import (
 
 # S4: version byte = major << 4 | minor.
 VERSION_MAJOR = 1
-VERSION_MINOR = 1
+VERSION_MINOR = 2
 VERSION = VERSION_MAJOR << 4 | VERSION_MINOR
 
 # S2.2: largest body; its COBS encoding is one byte longer (S2.5).
@@ -105,6 +105,14 @@ class ResetCause(enum.IntFlag):
     WATCHDOG = 0x08
 
 
+class Board(enum.IntEnum):
+    """S6.2 INFO.board (1.2; 0 from an INFO of 1.0 or 1.1)."""
+
+    NOT_SAID = 0
+    MEGA2560 = 1
+    ATMEGA328P = 2
+
+
 class Wiring(enum.IntEnum):
     """S6.2 INFO.wiring."""
 
@@ -150,6 +158,7 @@ INFO = Struct(
     "reset_cause" / Int8ul,
     "build_id" / Int32ul,
     "sensors" / Array(this.n, Struct("product_id1" / Int8ul, "product_id2" / Int8ul)),
+    "board" / Int8ul,  # 1.2
 )
 
 # S6.3 HEALTH.
@@ -181,6 +190,10 @@ SET_CPI = Struct("tag" / Int8ul, "cpi" / Int16ul)
 RESET_COUNTERS = Struct("tag" / Int8ul)
 PING = Struct("tag" / Int8ul, "token" / Int32ul)
 GET_HEALTH = Struct("tag" / Int8ul)
+
+# Fields after the per-sensor block, and the minor version that appended them (S5.2): a frame
+# of an older minor has none of them; the decoder reports them as 0 (S6.2 `board`).
+TAIL_SINCE_MINOR: dict[MsgType, int] = {MsgType.INFO: 2}
 
 DECLARATIONS: dict[MsgType, Construct] = {
     MsgType.SAMPLE: SAMPLE,
@@ -248,22 +261,28 @@ def _leaf(sub: Construct) -> tuple[str, FormatField]:
     return name, sub
 
 
-def _fields(decl: Struct) -> tuple[list[str], str, Struct | None]:
-    """(names, struct format) of the fixed part of a declaration, and its per-sensor block."""
+def _fields(decl: Struct) -> tuple[list[str], str, Struct | None, list[str], str]:
+    """(names, struct format) of the fixed part of a declaration, its per-sensor block, and
+    (names, format) of the fixed fields after the block (the tail)."""
     names, fmt, block = [], "", None
+    tail_names, tail_fmt = [], ""
     for sub in decl.subcons:
         if isinstance(sub, Check):
             continue
         inner = sub.subcon if isinstance(sub, Renamed) else sub
         if isinstance(inner, Array):
-            if block is not None or sub is not decl.subcons[-1]:
-                raise TypeError("only a trailing per-sensor Array is supported")
+            if block is not None:
+                raise TypeError("only one per-sensor Array is supported")
             block = inner.subcon
             continue
         name, leaf = _leaf(sub)
-        names.append(name)
-        fmt += leaf.fmtstr.lstrip("<>=!")
-    return names, fmt, block
+        if block is None:
+            names.append(name)
+            fmt += leaf.fmtstr.lstrip("<>=!")
+        else:
+            tail_names.append(name)
+            tail_fmt += leaf.fmtstr.lstrip("<>=!")
+    return names, fmt, block, tail_names, tail_fmt
 
 
 # struct format codes (standard sizes, little-endian) -> numpy dtypes.
@@ -276,7 +295,8 @@ class Layout:
     """Fixed byte layout of one message type, derived from its declaration.
 
     ``head`` is everything before the per-sensor block (including ``n``); ``block`` repeats
-    ``n`` times. Messages without sensors have an empty block and a fixed length.
+    ``n`` times; ``tail`` follows it from minor version ``tail_minor`` on (S5.2). Messages
+    without sensors have an empty block and a fixed length.
     """
 
     mtype: MsgType
@@ -285,13 +305,16 @@ class Layout:
     block_names: tuple[str, ...]
     block: struct.Struct | None
     n_index: int | None  # position of ``n`` in head_names
+    tail_names: tuple[str, ...] = ()
+    tail: struct.Struct | None = None
+    tail_minor: int = 0
 
     @classmethod
     def from_declaration(cls, mtype: MsgType, decl: Struct) -> "Layout":
-        names, fmt, block_decl = _fields(decl)
+        names, fmt, block_decl, tail_names, tail_fmt = _fields(decl)
         block = block_names = None
         if block_decl is not None:
-            block_names, block_fmt, nested = _fields(block_decl)
+            block_names, block_fmt, nested, _, _ = _fields(block_decl)
             assert nested is None
             block = struct.Struct("<" + block_fmt)
         return cls(
@@ -301,10 +324,17 @@ class Layout:
             block_names=tuple(block_names or ()),
             block=block,
             n_index=names.index("n") if block is not None else None,
+            tail_names=tuple(tail_names),
+            tail=struct.Struct("<" + tail_fmt) if tail_names else None,
+            tail_minor=TAIL_SINCE_MINOR.get(mtype, 0),
         )
 
-    def payload_size(self, n: int) -> int:
-        return self.head.size + (n * self.block.size if self.block is not None else 0)
+    def payload_size(self, n: int, minor: int = VERSION_MINOR) -> int:
+        """Payload bytes for ``n`` sensors in a frame of minor version ``minor`` (S5.3)."""
+        size = self.head.size + (n * self.block.size if self.block is not None else 0)
+        if self.tail is not None and minor >= self.tail_minor:
+            size += self.tail.size
+        return size
 
     def dtype(self, n: int) -> np.dtype:
         """numpy structured dtype of the payload for ``n`` sensors (batch path)."""
@@ -314,6 +344,8 @@ class Layout:
         spec = fields(self.head_names, self.head)
         if self.block is not None:
             spec.append(("sensors", np.dtype(fields(self.block_names, self.block)), (n,)))
+        if self.tail is not None:
+            spec += fields(self.tail_names, self.tail)
         return np.dtype(spec)
 
 
