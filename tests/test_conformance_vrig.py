@@ -1,6 +1,7 @@
-"""`mousepose conformance` against the virtual rig (the real firmware in simavr, live), and
-against deliberately broken devices: a fault-injecting proxy breaks one clause each, and the
-suite must fail exactly that clause.
+"""`mousepose conformance` against the virtual rig (the real firmware in simavr, live), on
+both boards' firmware (MEGA 2560 and ATmega328P: the suite is unchanged, the spec is the
+contract), and against deliberately broken devices: a fault-injecting proxy breaks one clause
+each, and the suite must fail exactly that clause.
 """
 
 import json
@@ -25,9 +26,11 @@ def _results(url: str, fault: str | None = None):
         port.close()
 
 
-def test_virtual_rig_passes_every_applicable_clause():
-    proc = subprocess.run([sys.executable, "-m", "mousepose", "conformance", "--port", LIVE,
-                           "--json"], capture_output=True, text=True, timeout=180)
+@pytest.mark.parametrize("board", ["mega", "nano"])
+def test_virtual_rig_passes_every_applicable_clause(board):
+    proc = subprocess.run([sys.executable, "-m", "mousepose", "conformance", "--port",
+                           f"{LIVE}&board={board}", "--json"],
+                          capture_output=True, text=True, timeout=180)
 
     report = json.loads(proc.stdout)
     failed = [r for r in report["results"] if r["verdict"] == "fail"]
@@ -39,8 +42,9 @@ def test_virtual_rig_passes_every_applicable_clause():
     assert all(f"[{c}]" in spec or f"## {c}." in spec or f"### {c} " in spec for c in clauses)
 
 
-def test_faulted_sensor_makes_the_held_counts_clause_applicable():
-    results = _results("sim://still?rig=paper3&speed=live&missing=2")
+@pytest.mark.parametrize("board", ["mega", "nano"])
+def test_faulted_sensor_makes_the_held_counts_clause_applicable(board):
+    results = _results(f"sim://still?rig=paper3&speed=live&missing=2&board={board}")
 
     held = [r for r in results if r.clause == "S6.1.4"]
     assert [r.verdict for r in held] == [Verdict.PASS], held

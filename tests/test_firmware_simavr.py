@@ -244,8 +244,8 @@ def test_latch_delay_is_constant_on_every_tick_with_health_and_commands(board, e
     assert sum(1 for e in events if e.type in (MsgType.ACK, MsgType.NAK)) == len(send)
     figures = BUILD_DIR / "firmware-figures.json"
     data = json.loads(figures.read_text()) if figures.exists() else {}
-    data.setdefault(board.name, {}).setdefault(str(n), {})["latch"] = {"delay_ns": base, "spread_ns": spread,
-                                            "ticks": len(delays)}
+    data.setdefault(board.name, {}).setdefault(str(n), {})["latch"] = {
+        "delay_ns": base, "spread_ns": spread, "ticks": len(delays)}
     figures.write_text(json.dumps(data, indent=1, sort_keys=True))
 
 

@@ -2,13 +2,15 @@
 kinematic simulator, the real host decoder. The harness reports, per tick, the counts the
 chips latched (``Truth.reported``) and the motion they were fed (``Truth.fed``); the decoded
 cumulative counts must equal them exactly, frame by frame. Timing comes from cycles and the
-device clock, never from the wall clock."""
+device clock, never from the wall clock. Every test runs on both boards' firmware (MEGA 2560,
+and the ATmega328P build on a simulated 328P: N <= 6)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
+from mousepose.firmware.boards import get_board
 from mousepose.kinesim import Fault, FaultKind, NoiseModel
 from mousepose.protocol import MsgType, Status, decode_bytes
 from mousepose.vrig import motion, rigproc
@@ -20,10 +22,18 @@ F_CPU = 16_000_000
 FAULT_BOUND_US = 100_000  # protocol/spec.md S6.1.8
 
 
-def _run(n, trajectory="semicircle", run_us=1_000_000, faults=(), missing=(), **params):
+@pytest.fixture(scope="module", params=["mega", "nano"])
+def board(request):
+    return get_board(request.param)
+
+
+def _run(board, n, trajectory="semicircle", run_us=1_000_000, faults=(), missing=(),
+         **params):
+    if n > board.max_sensors:
+        pytest.skip(f"the {board.title} reads at most {board.max_sensors} sensors")
     plan = motion.plan(trajectory, _rig_for(n), seed=7, faults=faults, lead_us=LEAD_US,
                        **params)
-    return rigproc.run_batch(plan, stop_us=LEAD_US + run_us, missing=missing)
+    return rigproc.run_batch(plan, stop_us=LEAD_US + run_us, missing=missing, board=board.name)
 
 
 def _decode(rp):
@@ -43,9 +53,9 @@ def _status(e) -> list[int]:
     return [s["status"] for s in e.fields["sensors"]]
 
 
-@pytest.mark.parametrize("n", [1, 3, 8])
-def test_decoded_counts_equal_the_chips_counts_at_every_frame(n):
-    rp = _run(n, speed_mm_s=400.0)
+@pytest.mark.parametrize("n", [1, 3, 6, 8])
+def test_decoded_counts_equal_the_chips_counts_at_every_frame(board, n):
+    rp = _run(board, n, speed_mm_s=400.0)
     events = _decode(rp)
     truth = rp.truth()
     assert [e.status for e in events if not e.ok] == []  # zero CRC errors on a clean line
@@ -63,8 +73,8 @@ def test_decoded_counts_equal_the_chips_counts_at_every_frame(n):
     assert rp.stats["contention"] == 0
 
 
-def test_frame_and_tick_rate_as_configured_from_device_time_and_cycles():
-    rp = _run(3)
+def test_frame_and_tick_rate_as_configured_from_device_time_and_cycles(board):
+    rp = _run(board, 3)
     samples = _samples(_decode(rp))
     info = _decode(rp)[0].fields
     assert (info["tick_hz"], info["frame_hz"]) == (1000, 1000)
@@ -79,17 +89,19 @@ def test_frame_and_tick_rate_as_configured_from_device_time_and_cycles():
     assert lag.min() > 0 and lag.max() < F_CPU // info["tick_hz"]
 
 
-def test_info_reports_the_emulated_product_ids():
+def test_info_reports_the_emulated_product_ids(board):
     plan = motion.plan("straight", _rig_for(3), lead_us=LEAD_US)
-    rp = rigproc.run_batch(plan, stop_us=LEAD_US, pids={1: (0x31, 0x00), 2: (0x30, 0x42)})
+    rp = rigproc.run_batch(plan, stop_us=LEAD_US, pids={1: (0x31, 0x00), 2: (0x30, 0x42)},
+                           board=board.name)
     info = _decode(rp)[0]
     assert info.type is MsgType.INFO
     assert [(s["product_id1"], s["product_id2"]) for s in info.fields["sensors"]] == [
         (0x30, 0x70), (0x31, 0x00), (0x30, 0x42)]
 
 
-def test_overflow_is_flagged_and_the_saturated_deltas_still_add_up():
-    rp = _run(1, trajectory="straight", run_us=800_000, length_mm=1000.0, speed_mm_s=4000.0)
+def test_overflow_is_flagged_and_the_saturated_deltas_still_add_up(board):
+    rp = _run(board, 1, trajectory="straight", run_us=800_000, length_mm=1000.0,
+              speed_mm_s=4000.0)
     samples = _samples(_decode(rp))
     truth = rp.truth()
     for e in samples:
@@ -98,9 +110,9 @@ def test_overflow_is_flagged_and_the_saturated_deltas_still_add_up():
     assert np.abs(truth.fed[-1]).sum() > np.abs(truth.reported[-1]).sum()  # the chip lost some
 
 
-def test_unplugged_sensor_is_flagged_within_the_bound_and_resumes_without_a_jump():
+def test_unplugged_sensor_is_flagged_within_the_bound_and_resumes_without_a_jump(board):
     t0_s, t1_s = 0.2, 0.35
-    rp = _run(3, trajectory="inverted_l", run_us=1_200_000, speed_mm_s=300.0,
+    rp = _run(board, 3, trajectory="inverted_l", run_us=1_200_000, speed_mm_s=300.0,
               faults=[Fault(1, FaultKind.UNPLUGGED, t0_s, t1_s)])
     samples = _samples(_decode(rp))
     truth = rp.truth()
@@ -131,8 +143,8 @@ def test_unplugged_sensor_is_flagged_within_the_bound_and_resumes_without_a_jump
         np.testing.assert_array_equal(_counts(e)[[0, 2]], truth.reported[k, [0, 2]])
 
 
-def test_missing_sensor_at_boot_does_not_stop_the_others():
-    rp = _run(3, run_us=600_000, missing=[2])
+def test_missing_sensor_at_boot_does_not_stop_the_others(board):
+    rp = _run(board, 3, run_us=600_000, missing=[2])
     events = _decode(rp)
     assert [s["product_id1"] for s in events[0].fields["sensors"]] == [0x30, 0x30, 0]
     samples = _samples(events)
@@ -145,16 +157,16 @@ def test_missing_sensor_at_boot_does_not_stop_the_others():
         assert list(_counts(e)[2]) == [0, 0]
 
 
-def test_a_run_is_deterministic():
+def test_a_run_is_deterministic(board):
     plan = motion.plan("zigzag", _rig_for(3), seed=3, lead_us=LEAD_US,
                        noise=NoiseModel(rel_sigma=0.05))
-    a = rigproc.run_batch(plan, stop_us=LEAD_US + 200_000)
-    b = rigproc.run_batch(plan, stop_us=LEAD_US + 200_000)
+    a = rigproc.run_batch(plan, stop_us=LEAD_US + 200_000, board=board.name)
+    b = rigproc.run_batch(plan, stop_us=LEAD_US + 200_000, board=board.name)
     assert a.uart == b.uart and len(a.uart) > 5000
 
 
-def test_frozen_and_poor_quality_sensors_as_scheduled():
-    rp = _run(3, trajectory="inverted_l", run_us=900_000, speed_mm_s=300.0,
+def test_frozen_and_poor_quality_sensors_as_scheduled(board):
+    rp = _run(board, 3, trajectory="inverted_l", run_us=900_000, speed_mm_s=300.0,
               faults=[Fault(0, FaultKind.FROZEN, 0.2, 0.5),
                       Fault(2, FaultKind.POOR_QUALITY, 0.2, 0.5, quality=6)])
     samples = _samples(_decode(rp))
@@ -173,7 +185,7 @@ def test_frozen_and_poor_quality_sensors_as_scheduled():
         np.testing.assert_array_equal(_counts(e), truth.reported[truth.at(e.fields["t_us"])])
 
 
-def test_mcu_only_reset_streams_again_within_10ms_and_keeps_the_chips_motion():
+def test_mcu_only_reset_streams_again_within_10ms_and_keeps_the_chips_motion(board):
     # An external reset mid-run (the sensors stay powered): the firmware skips the 320 ms
     # power-up wait, resyncs once, and does not read the chips' motion before its first
     # SAMPLE, so the new life's counts pick up every count the chips latched after the
@@ -181,7 +193,7 @@ def test_mcu_only_reset_streams_again_within_10ms_and_keeps_the_chips_motion():
     reboot_us = LEAD_US + 300_000
     plan = motion.plan("straight", _rig_for(3), seed=7, lead_us=LEAD_US,
                        reboot_at_us=[reboot_us], speed_mm_s=300.0, length_mm=400.0)
-    rp = rigproc.run_batch(plan, stop_us=reboot_us + 100_000)
+    rp = rigproc.run_batch(plan, stop_us=reboot_us + 100_000, board=board.name)
     events = _decode(rp)
     truth = rp.truth()
     infos = [i for i, e in enumerate(events) if e.ok and e.type is MsgType.INFO]
@@ -204,8 +216,8 @@ def test_mcu_only_reset_streams_again_within_10ms_and_keeps_the_chips_motion():
     assert rp.stats["thold_violations"] == rp.stats["recovery_violations"] == 0
 
 
-def test_power_on_keeps_the_datasheet_wait():
-    rp = _run(3, run_us=0)
+def test_power_on_keeps_the_datasheet_wait(board):
+    rp = _run(board, 3, run_us=0)
     boot = next(e for e in rp.events if e.kind == 16)  # EV_BOOT: device time 0
     info_at = 0
     truth = rp.truth()

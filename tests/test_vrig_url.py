@@ -1,5 +1,6 @@
 """The sim:// pySerial URL: the virtual rig behind any --port (real firmware in simavr, real
-host decoder and device session). All runs are in fast mode and end in simulated time."""
+host decoder and device session). All runs are in fast mode and end in simulated time. The
+runs that exercise the firmware (noise, reboot) run on both boards' firmware."""
 
 from __future__ import annotations
 
@@ -58,6 +59,16 @@ def test_url_parameters_are_parsed_and_bad_ones_named():
         serial.serial_for_url("sim://still?outage=2-1")
 
 
+def test_board_parameter_picks_the_firmware_and_refuses_what_it_cannot_read():
+    assert parse_url("sim://still").board == "mega"
+    assert parse_url("sim://still?board=nano&sensors=6").board == "nano"
+    assert parse_url("sim://still?board=uno").board == "nano"  # the same 328P build
+    with pytest.raises(ValueError, match="board=nano.*1..6"):
+        parse_url("sim://still?rig=ring8&board=nano")
+    with pytest.raises(ValueError, match="unknown board 'teensy'"):
+        parse_url("sim://still?board=teensy")
+
+
 def test_daemon_style_session_handshake_commands_and_stream():
     port = open_port(f"sim://semicircle?rig=paper3&speed=fast&lead={LEAD_S}&duration=1.5")
     link = DeviceLink(port)
@@ -89,8 +100,9 @@ def test_end_close_stops_after_the_trajectory_and_gt_is_in_rig_time(tmp_path):
     assert abs(traj.xy_mm[-1, 0] - 0.0) < 1e-6
 
 
-def test_line_noise_loses_only_the_hit_frames_and_no_motion():
-    data, session = _run_url(f"sim://semicircle?sensors=3&speed=fast&lead={LEAD_S}"
+@pytest.mark.parametrize("board", ["mega", "nano"])
+def test_line_noise_loses_only_the_hit_frames_and_no_motion(board):
+    data, session = _run_url(f"sim://semicircle?sensors=3&speed=fast&lead={LEAD_S}&board={board}"
                              "&duration=1.4&truth=1&flip=0.0005&drop=0.0005&line_seed=5")
     truth = session.rig.truth()
     events, samples = _samples(data)
@@ -117,8 +129,9 @@ def test_line_noise_loses_only_the_hit_frames_and_no_motion():
     assert samples[-1].fields["seq"] >= clean_samples[-1].fields["seq"] - 2
 
 
-def test_reboot_restarts_counts_and_seq_while_the_robot_moves():
-    data, session = _run_url(f"sim://inverted_l?sensors=3&speed=fast&lead={LEAD_S}"
+@pytest.mark.parametrize("board", ["mega", "nano"])
+def test_reboot_restarts_counts_and_seq_while_the_robot_moves(board):
+    data, session = _run_url(f"sim://inverted_l?sensors=3&speed=fast&lead={LEAD_S}&board={board}"
                              "&duration=1.6&truth=1&reboot_at=0.4&speed_mm_s=300")
     truth = session.rig.truth()
     events, samples = _samples(data)
