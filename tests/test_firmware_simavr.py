@@ -242,6 +242,7 @@ def test_latch_delay_is_constant_on_every_tick_with_health_and_commands(board, e
     events = _events(run)
     assert sum(1 for e in events if e.type is MsgType.HEALTH) >= 9
     assert sum(1 for e in events if e.type in (MsgType.ACK, MsgType.NAK)) == len(send)
+    assert firmware_size(elf)["ram"] + run.stats["stack_bytes"] < board.ram_bytes  # commands too
     figures = BUILD_DIR / "firmware-figures.json"
     data = json.loads(figures.read_text()) if figures.exists() else {}
     data.setdefault(board.name, {}).setdefault(str(n), {})["latch"] = {
