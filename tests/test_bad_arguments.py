@@ -66,7 +66,13 @@ CASES = {
     "rig_nine_sensors": (["run", "--port", SIM, "--rig", "{d}/nine.toml"], "9 sensors; the firmware"),
     "calibrate_straight_as_spin": (["calibrate", "--rig", "paper3", "--straight", "{d}/run.csv:300",
                                     "--spin", "{d}/run.csv:1", "--out", "{o}/cal.toml"],
-                                   "is given as --spin but the robot hardly turned"),
+                                   "looks like a straight push, given as --spin"),
+    "calibrate_port_and_runs": (["calibrate", "--rig", "paper3", "--port", SIM, "--straight",
+                                 "{d}/run.csv:300", "--out", "{o}/cal.toml"], "give either --port (guided)"),
+    "calibrate_guided_length_zero": (["calibrate", "--rig", "paper3", "--port", SIM, "--length-mm", "0",
+                                      "--out", "{o}/cal.toml"], "--length-mm 0: must be a positive number"),
+    "calibrate_guided_wrong_n": (["calibrate", "--rig", "rect4", "--port", SIM, "--yes",
+                                  "--out", "{o}/cal.toml"], "the rig file has 4 sensors, the device reads 3"),
     # replay
     "replay_plot_bad_format": (["replay", "--rig", "paper3", "--raw-csv", "{d}/run.csv",
                                 "--tum", "{o}/r.tum", "--plot", "{o}/p.txtx"], "cannot write a figure"),
@@ -76,7 +82,9 @@ CASES = {
     "conformance_seconds_zero": (["conformance", "--port", "loop://", "--seconds", "0"], "--seconds 0"),
     "conformance_seconds_nan": (["conformance", "--port", "loop://", "--seconds", "nan"], "--seconds nan"),
     "conformance_unknown_clause": (["conformance", "--port", "loop://", "--only", "S99"],
-                                   "--only S99: no clause"),
+                                   "--only S99: no check id"),
+    "conformance_latency_negative": (["conformance", "--port", "loop://", "--link-latency-ms",
+                                      "-1"], "--link-latency-ms -1"),
     # bag
     "bag_recover_not_a_bag": (["bag", "recover", "{o}"], "no o.mcap"),
 }

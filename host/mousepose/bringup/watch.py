@@ -16,7 +16,7 @@ import numpy as np
 from ..device.link import DeviceLink, LinkLost
 from ..errors import UserError
 from ..pose.types import Reads
-from ..protocol import MsgType, SampleReads
+from ..protocol import ST_SKIPPED, MsgType, SampleReads
 
 START_COUNTS = 40  # about 1 mm at 1000 CPI: a push has begun
 STILL_S = 0.5  # no counts on any sensor for this long after moving: the push is over
@@ -32,6 +32,7 @@ class Watched:
     moved: bool = False  # a push began
     ended: bool = False  # ... and the robot came to rest again
     status_or: np.ndarray | None = None  # (N,) OR of every status byte seen
+    skipped_t_us: list[int] = field(default_factory=list)  # SAMPLEs flagged SKIPPED (a resync, S6.1.8)
     notes: list[str] = field(default_factory=list)
 
 
@@ -49,13 +50,16 @@ def _concat(parts: list[Reads]) -> Reads | None:
 SILENT_S = 10.0  # wall seconds without a SAMPLE: the device stopped sending (a loaded host is slower)
 
 
-def watch(link: DeviceLink, n: int, max_s: float, until_push: bool = True) -> Watched:
+def watch(link: DeviceLink, n: int, max_s: float, until_push: bool = True,
+          still_s: float = STILL_S, progress=None, progress_s: float = 0.5) -> Watched:
     """Read SAMPLEs for up to ``max_s`` of device time: the whole span (``until_push`` False)
-    or until a push has begun and ended; or until no SAMPLE came for ``SILENT_S``."""
+    or until a push has begun and ended (``still_s`` without counts); or until no SAMPLE came
+    for ``SILENT_S``. ``progress(reads so far)`` is called every ``progress_s`` of device time
+    once a push has begun."""
     sr = SampleReads(n)
     parts: list[Reads] = []
     w = Watched(reads=None)
-    t0 = t_last_motion = None
+    t0 = t_last_motion = t_shown = None
     seq_prev = t_prev = None
     wraps = 0
     motion = 0
@@ -82,6 +86,8 @@ def watch(link: DeviceLink, n: int, max_s: float, until_push: bool = True) -> Wa
                 wraps += 1  # the 32-bit device clock wrapped (S6.1.2)
             t_prev = f["t_us"]
             t = f["t_us"] + (wraps << 32)
+            if np.any(st & ST_SKIPPED):   # a tick that read no sensor: a bus resync (S6.1.8)
+                w.skipped_t_us.append(t)
             t0 = t if t0 is None else t0
             sr.add(t, f["sensors"])
         r = sr.take()
@@ -95,8 +101,12 @@ def watch(link: DeviceLink, n: int, max_s: float, until_push: bool = True) -> Wa
             if moving.any():
                 t_last_motion = int(r.t_us[np.flatnonzero(moving)[-1]])
             t_now = int(r.t_us[-1])
+            if progress is not None and w.moved and (t_shown is None or
+                                                     (t_now - t_shown) * 1e-6 >= progress_s):
+                progress(_concat(parts))
+                t_shown = t_now
             if until_push and w.moved and t_last_motion is not None and \
-                    (t_now - t_last_motion) * 1e-6 >= STILL_S:
+                    (t_now - t_last_motion) * 1e-6 >= still_s:
                 w.ended = True
                 break
             if (t_now - t0) * 1e-6 >= max_s:

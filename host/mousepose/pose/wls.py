@@ -91,15 +91,35 @@ class Tolerance:
         self.rel = opts.model_rel_tol + opts.n_sigma * opts.rel_sigma / np.sqrt(window)
 
     def __call__(self, u: np.ndarray, mask: np.ndarray) -> np.ndarray:
-        mag = np.linalg.norm(u, axis=2)
-        m = np.where(mask, mag, 0.0).sum(axis=1) / np.maximum(mask.sum(axis=1), 1)
-        return self.abs_mm[None, :] + self.rel * m[:, None]
+        return tolerance_mm(u, mask, self.abs_mm[None, :], self.rel)
+
+
+def tolerance_mm(u: np.ndarray, mask: np.ndarray, abs_mm: np.ndarray, rel) -> np.ndarray:
+    """(F, N) tolerance: ``abs_mm`` (F or 1, N) plus ``rel`` (scalar or (F,)) times the mean
+    motion magnitude of the sensors in ``mask``."""
+    mag = np.linalg.norm(u, axis=2)
+    m = np.where(mask, mag, 0.0).sum(axis=1) / np.maximum(mask.sum(axis=1), 1)
+    return abs_mm + (rel * m)[:, None]
 
 
 def inconsistent(pos_n, L, u, w, mask, nh_w, tol: "Tolerance") -> tuple[np.ndarray, "TwistFit"]:
     fit = fit_twist(pos_n, L, u, np.where(mask, w, 0.0), nh_w)
     over = np.linalg.norm(fit.residual, axis=2) > tol(u, mask)
     return np.any(over, axis=1) & redundant(pos_n, mask, False), fit
+
+
+def inconsistent_rows(pos_n, L, u, w, mask, abs_mm, rel) -> tuple[np.ndarray, "TwistFit"]:
+    """``inconsistent`` (without the nonholonomic equation) for rows that each carry their own
+    tolerance: ``abs_mm`` (F, N) and ``rel`` (F,), as ``Tolerance`` gives them per window."""
+    fit = fit_twist(pos_n, L, u, np.where(mask, w, 0.0), np.zeros(u.shape[0]))
+    over = np.linalg.norm(fit.residual, axis=2) > tolerance_mm(u, mask, abs_mm, rel)
+    return np.any(over, axis=1) & redundant(pos_n, mask, False), fit
+
+
+def last_rows(fit: TwistFit, k: int) -> TwistFit:
+    """The fit of the last ``k`` rows."""
+    return TwistFit(xi=fit.xi[-k:], ginv=fit.ginv[-k:], solvable=fit.solvable[-k:],
+                    residual=fit.residual[-k:])
 
 
 def fde(pos_n, L, u, w, usable, nh_w, tol: "Tolerance", max_excl: int, robust_ok: bool):
@@ -164,14 +184,21 @@ def fde(pos_n, L, u, w, usable, nh_w, tol: "Tolerance", max_excl: int, robust_ok
     return excluded, unresolved
 
 
-def window_sums(u: np.ndarray, usable: np.ndarray, W: int):
-    """Sums of ``u`` over windows of W reads ending at W-1..F-1, and per-sensor usability."""
-    cu = np.cumsum(np.where(usable[..., None], u, 0.0), axis=0)
-    cu = np.concatenate([np.zeros((1,) + u.shape[1:]), cu], axis=0)
-    cm = np.concatenate([np.zeros((1, usable.shape[1]), int), np.cumsum(usable, axis=0)], axis=0)
+def window_sums(u: np.ndarray, usable: np.ndarray, W: int, cumulative=None):
+    """Sums of ``u`` over windows of W reads ending at W-1..F-1, and per-sensor usability.
+    ``cumulative``: ``cumulative_sums(u, usable)``, when several windows share it."""
+    cu, cm = cumulative_sums(u, usable) if cumulative is None else cumulative
     s = cu[W:] - cu[:-W]
     m = (cm[W:] - cm[:-W]) == W
     return s, m
+
+
+def cumulative_sums(u: np.ndarray, usable: np.ndarray):
+    """Running sums of the usable ``u`` and of the usability, each with a leading zero row."""
+    cu = np.cumsum(np.where(usable[..., None], u, 0.0), axis=0)
+    cu = np.concatenate([np.zeros((1,) + u.shape[1:]), cu], axis=0)
+    cm = np.concatenate([np.zeros((1, usable.shape[1]), int), np.cumsum(usable, axis=0)], axis=0)
+    return cu, cm
 
 
 def validate(rig: Rig, reads: Reads):
@@ -269,13 +296,15 @@ class Final:
 
 
 def finish(rig: Rig, p: Prepared, unresolved: np.ndarray, gap_bridged, unobserved=None,
-           unobserved_var=None) -> Final:
+           unobserved_var=None, fit: TwistFit | None = None) -> Final:
     """The final fit of the usable sensors, covariance and flags; ``unobserved`` reads get
-    their flag and ``unobserved_var`` (F, 3) on the covariance's diagonal."""
+    their flag and ``unobserved_var`` (F, 3) on the covariance's diagonal. ``fit``: that fit,
+    when the caller has it already (same u, weights, usable sensors and nonholonomic weight)."""
     L = rig.size_mm
     usable = p.state == SensorState.USED
     wm = np.where(usable, p.w, 0.0)
-    fit = fit_twist(rig.positions_mm / L, L, p.u, wm, p.nh_w)
+    if fit is None:
+        fit = fit_twist(rig.positions_mm / L, L, p.u, wm, p.nh_w)
     xi = np.where(fit.solvable[:, None], fit.xi, 0.0)
     n_used = usable.sum(axis=1)
     dof = 2 * n_used + (1 if p.use_nh else 0) - 3
