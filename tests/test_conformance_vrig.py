@@ -1,5 +1,6 @@
-"""`mousepose conformance` against the virtual rig (the real firmware in simavr, live), over
-clean and realistic links, and against deliberately broken devices: a fault-injecting proxy
+"""`mousepose conformance` against the virtual rig (the real firmware in simavr, live), on both
+boards' firmware (MEGA 2560 and ATmega328P: the suite is unchanged, the spec is the contract),
+over clean and realistic links, and against deliberately broken devices: a fault-injecting proxy
 breaks one clause each, and the suite must fail exactly that check.
 
 The checks' windows are in device time, so a loaded machine (simavr behind real time) changes
@@ -44,10 +45,11 @@ def _lines(report, *verdicts) -> list[str]:
     return [r.line() for r in report.results if r.verdict in verdicts]
 
 
-def test_virtual_rig_passes_every_check():
-    proc = subprocess.run([sys.executable, "-m", "mousepose", "conformance", "--port", MOVING,
-                           "--json", "--no-host-clock"], capture_output=True, text=True,
-                          timeout=300)
+@pytest.mark.parametrize("board", ["mega", "nano"])
+def test_virtual_rig_passes_every_check(board):
+    proc = subprocess.run([sys.executable, "-m", "mousepose", "conformance", "--port",
+                           f"{MOVING}&board={board}", "--json", "--no-host-clock"],
+                          capture_output=True, text=True, timeout=300)
 
     report = json.loads(proc.stdout)
     bad = [r for r in report["results"] if r["verdict"] != "pass" and r["id"] != "S7.4.clock"]
@@ -79,8 +81,9 @@ def test_check_ids_are_unique_and_name_a_clause_of_the_spec():
         assert f"[{clause}]" in spec or f"## {clause}." in spec or f"### {clause} " in spec, cid
 
 
-def test_faulted_sensor_makes_the_fault_clauses_applicable():
-    report = _report("sim://random?rig=paper3&speed=live&duration_s=120&missing=2")
+@pytest.mark.parametrize("board", ["mega", "nano"])
+def test_faulted_sensor_makes_the_fault_clauses_applicable(board):
+    report = _report(f"sim://random?rig=paper3&speed=live&duration_s=120&missing=2&board={board}")
 
     assert not _failed(report), _lines(report, Verdict.FAIL)
     verdict = {r.id: r.verdict for r in report.results}
