@@ -22,7 +22,7 @@ from ..errors import UserError
 from ..io.capture import CaptureWriter
 from ..io.raw import RUN_CAPTURE, read_recording
 from ..pose.calibration import CalibrationError, Run, RunContradiction, check_run, fit_run
-from ..pose.estimator import estimate
+from ..pose.live import LiveEstimator
 from ..pose.rig import Rig
 from .watch import watch
 
@@ -131,13 +131,20 @@ def record_runs(url: str, baud: int, nominal: Rig, asks: list[Ask], out_dir: Pat
     return done
 
 
-def _so_far(nominal: Rig, reads) -> str:
-    """Where the nominal rig puts the robot after ``reads``: the progress line of a run."""
-    e = estimate(nominal, reads)
-    x, y = e.xy_mm[-1]
-    t_s = (int(reads.t_us[-1]) - int(reads.t_us[0])) * 1e-6
-    return (f"  ... {t_s:4.1f} s: {math.hypot(x, y):5.0f} mm from the start, "
-            f"{float(e.yaw_rad[-1]) / (2 * math.pi):+.2f} turns (nominal rig)")
+class _Progress:
+    """Where the nominal rig puts the robot so far: the progress line of a run, fed the new
+    reads each time (the live estimator carries the pose, so each line costs only them)."""
+
+    def __init__(self, nominal: Rig, show: Callable[[str], None]):
+        self.live, self.show, self.t0 = LiveEstimator(nominal), show, None
+
+    def __call__(self, reads) -> None:
+        self.t0 = int(reads.t_us[0]) if self.t0 is None else self.t0
+        e = self.live.feed(reads)
+        x, y = e.xy_mm[-1]
+        t_s = (int(reads.t_us[-1]) - self.t0) * 1e-6
+        self.show(f"  ... {t_s:4.1f} s: {math.hypot(x, y):5.0f} mm from the start, "
+                  f"{float(e.yaw_rad[-1]) / (2 * math.pi):+.2f} turns (nominal rig)")
 
 
 def _record(link: DeviceLink, nominal: Rig, ask: Ask, folder: Path, max_s: float,
@@ -145,7 +152,7 @@ def _record(link: DeviceLink, nominal: Rig, ask: Ask, folder: Path, max_s: float
     """One run recorded in ``folder``: (why it is refused or None, the run if it was read)."""
     writer = CaptureWriter(folder / RUN_CAPTURE)
     link.on_bytes = writer.write
-    show = None if progress is None else (lambda reads: progress(_so_far(nominal, reads)))
+    show = None if progress is None else _Progress(nominal, progress)
     try:
         w = watch(link, nominal.n_sensors, max_s, still_s=STILL_S, progress=show)
     finally:

@@ -54,12 +54,13 @@ def watch(link: DeviceLink, n: int, max_s: float, until_push: bool = True,
           still_s: float = STILL_S, progress=None, progress_s: float = 0.5) -> Watched:
     """Read SAMPLEs for up to ``max_s`` of device time: the whole span (``until_push`` False)
     or until a push has begun and ended (``still_s`` without counts); or until no SAMPLE came
-    for ``SILENT_S``. ``progress(reads so far)`` is called every ``progress_s`` of device time
-    once a push has begun."""
+    for ``SILENT_S``. ``progress(reads)`` is called every ``progress_s`` of device time once a
+    push has begun, with the reads since its previous call (the first: all so far)."""
     sr = SampleReads(n)
     parts: list[Reads] = []
     w = Watched(reads=None)
     t0 = t_last_motion = t_shown = None
+    n_shown = 0     # parts already handed to progress
     seq_prev = t_prev = None
     wraps = 0
     motion = 0
@@ -103,8 +104,8 @@ def watch(link: DeviceLink, n: int, max_s: float, until_push: bool = True,
             t_now = int(r.t_us[-1])
             if progress is not None and w.moved and (t_shown is None or
                                                      (t_now - t_shown) * 1e-6 >= progress_s):
-                progress(_concat(parts))
-                t_shown = t_now
+                progress(_concat(parts[n_shown:]))
+                t_shown, n_shown = t_now, len(parts)
             if until_push and w.moved and t_last_motion is not None and \
                     (t_now - t_last_motion) * 1e-6 >= still_s:
                 w.ended = True

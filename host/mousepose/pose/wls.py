@@ -103,15 +103,15 @@ def tolerance_mm(u: np.ndarray, mask: np.ndarray, abs_mm: np.ndarray, rel) -> np
 
 
 def inconsistent(pos_n, L, u, w, mask, nh_w, tol: "Tolerance") -> tuple[np.ndarray, "TwistFit"]:
-    fit = fit_twist(pos_n, L, u, np.where(mask, w, 0.0), nh_w)
-    over = np.linalg.norm(fit.residual, axis=2) > tol(u, mask)
-    return np.any(over, axis=1) & redundant(pos_n, mask, False), fit
+    return inconsistent_rows(pos_n, L, u, w, mask, tol.abs_mm[None, :], tol.rel, nh_w)
 
 
-def inconsistent_rows(pos_n, L, u, w, mask, abs_mm, rel) -> tuple[np.ndarray, "TwistFit"]:
-    """``inconsistent`` (without the nonholonomic equation) for rows that each carry their own
-    tolerance: ``abs_mm`` (F, N) and ``rel`` (F,), as ``Tolerance`` gives them per window."""
-    fit = fit_twist(pos_n, L, u, np.where(mask, w, 0.0), np.zeros(u.shape[0]))
+def inconsistent_rows(pos_n, L, u, w, mask, abs_mm, rel, nh_w=None) -> tuple[np.ndarray, "TwistFit"]:
+    """Rows whose fit leaves a residual over the tolerance (where a test exists), and the fit.
+    Each row may carry its own tolerance: ``abs_mm`` (F or 1, N) and ``rel`` (scalar or
+    (F,)), as ``Tolerance`` gives them per window; ``nh_w`` None: no nonholonomic equation."""
+    fit = fit_twist(pos_n, L, u, np.where(mask, w, 0.0),
+                    np.zeros(u.shape[0]) if nh_w is None else nh_w)
     over = np.linalg.norm(fit.residual, axis=2) > tolerance_mm(u, mask, abs_mm, rel)
     return np.any(over, axis=1) & redundant(pos_n, mask, False), fit
 
