@@ -202,3 +202,26 @@ def test_gap_log_says_the_first_gap_then_sums_the_rest_every_ten_seconds():
     # then one summary per 10 s, counting every gap since the line before
     assert len(lines) == 3 and "100 more in the last 10 s" in lines[1]
     assert "100 more" in lines[2]
+
+
+def test_step_follows_the_publish_rate_when_live_and_never_overfills_the_port():
+    from mousepose.daemon.options import RunOptions, step_period_ms
+    from mousepose.io.rigfile import load_rig
+
+    opts = RunOptions(port="x", rig=load_rig("paper3"))
+    assert step_period_ms(opts, live=True, n=3, frame_hz=1000) == pytest.approx(20.0)
+    opts.publish_hz = 100
+    assert step_period_ms(opts, live=True, n=3, frame_hz=1000) == pytest.approx(10.0)
+    # files only: as long as 2 KB of SAMPLEs (13 + 10 n bytes each, spec S9) take to arrive
+    assert step_period_ms(opts, live=False, n=3, frame_hz=1000) == pytest.approx(2048 / 43)
+    assert step_period_ms(opts, live=False, n=1, frame_hz=1000) == pytest.approx(2048 / 23)
+    assert step_period_ms(opts, live=False, n=8, frame_hz=100) == pytest.approx(100.0)
+    for n, hz in [(n, hz) for n in range(1, 9) for hz in (100, 500, 1000, 4000)]:
+        for live in (True, False):
+            for pub in (1, 10, 50, 400):
+                opts.publish_hz = pub
+                ms = step_period_ms(opts, live, n, hz)
+                assert 5.0 <= ms <= 100.0
+                assert ms == 5.0 or (13 + 10 * n) * hz * ms / 1000 <= 2048 + 1e-9
+                if live:
+                    assert ms <= max(1000 / pub, 5.0)

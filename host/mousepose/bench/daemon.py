@@ -53,7 +53,7 @@ def measure(n: int, warmup_s: float = 4.0, window_s: float = 10.0, ros2: bool = 
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         rig = _rig_file(n, tmp)
-        total = warmup_s + window_s + 5
+        total = warmup_s + window_s + 130
         url = f"sim://random?rig={rig}&duration_s={total + 5:g}"
         bridge = subprocess.Popen([sys.executable, "-m", "mousepose.vrig.pty", url],
                                   stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
@@ -65,8 +65,15 @@ def measure(n: int, warmup_s: float = 4.0, window_s: float = 10.0, ros2: bool = 
                    *(["--ros2"] if ros2 else []), *extra]
             daemon = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                                       text=True)
-            time.sleep(warmup_s)
             cap = out / "capture.bin"
+            deadline = time.monotonic() + 120     # a loaded machine connects slowly
+            while not cap.exists() and daemon.poll() is None and time.monotonic() < deadline:
+                time.sleep(0.2)
+            if not cap.exists():
+                daemon.kill()
+                raise SystemExit(f"bench_daemon: the daemon did not connect (N = {n}): "
+                                 + (daemon.communicate()[1] or "").strip()[-300:])
+            time.sleep(warmup_s)
             c0, d0 = _cpu_s(daemon.pid), _device_s(cap)
             time.sleep(window_s)
             c1, d1 = _cpu_s(daemon.pid), _device_s(cap)
@@ -85,14 +92,19 @@ def main(argv=None) -> int:
     ap.add_argument("--sensors", type=int, nargs="*", default=[1, 3, 8])
     ap.add_argument("--window", type=float, default=10.0, help="measured seconds (default 10)")
     ap.add_argument("--no-ros2", action="store_true", help="without DDS (bag, TUM, capture only)")
+    ap.add_argument("--publish-rate", type=float, metavar="HZ",
+                    help="the daemon's --publish-rate (default: the daemon's, 50 Hz)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
-    rows = [measure(n, window_s=args.window, ros2=not args.no_ros2) for n in args.sensors]
+    extra = [] if args.publish_rate is None else ["--publish-rate", f"{args.publish_rate:g}"]
+    rows = [measure(n, window_s=args.window, ros2=not args.no_ros2, extra=extra)
+            for n in args.sensors]
     if args.json:
         print(json.dumps(rows))
         return 0
+    rate = "" if args.publish_rate is None else f", published at {args.publish_rate:g} Hz"
     print("| N | daemon CPU per stream second (1 kHz, capture + TUM + bag"
-          f"{'' if args.no_ros2 else ' + DDS'}) |")
+          f"{'' if args.no_ros2 else ' + DDS'}{rate}) |")
     print("|---|---|")
     for r in rows:
         print(f"| {r['n']} | {100 * r['cpu_per_stream_s']:.1f} % of one core "

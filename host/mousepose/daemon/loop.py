@@ -33,7 +33,7 @@ from ..protocol import MsgType, SampleReads, Status
 from .clock import DeviceClock
 from .connector import Connector, LinkSettings
 from .health import HealthMonitor
-from .options import RunOptions
+from .options import RunOptions, step_period_ms
 from .outputs import Odometry, Outputs, refuse_existing, still_reads
 from .shutdown import close_all, is_write_failure, output_failure
 from .timeline import SessionTimeline
@@ -119,6 +119,8 @@ class Daemon:
         self._unstepped = 0            # SAMPLEs added to self.reads since the last step
         self._last_frame_mono = 0.0
         self._last_step_s = 0.0
+        self._live = bool(self.sinks or view or opts.ros2 or opts.foxglove_port is not None)
+        self.step_ms = step_period_ms(opts, self._live, self.n, 1000.0)
         self._last_data_s = time.monotonic()
         self.odom = Odometry()
         self._diag_seen = (0, 0, 0)
@@ -186,8 +188,13 @@ class Daemon:
         if link is None:   # stopped while retrying
             return
         self.link, self.info = link, link.info
+        self._set_step()
         self.timeline.new_link()
         self._last_data_s = time.monotonic()
+
+    def _set_step(self) -> None:
+        hz = (self.info or {}).get("frame_hz") or 1000.0
+        self.step_ms = step_period_ms(self.opts, self._live, self.n, hz)
 
     def _lost(self, why: str) -> None:
         self.log(f"link lost: {why}")
@@ -236,9 +243,9 @@ class Daemon:
             if self.view and time.monotonic() - last_view >= self.view_every_s:
                 self.view(self)
                 last_view = time.monotonic()
-            # frames are estimated every step_ms anyway: let them gather in the port's buffer
-            # (at N = 8 and 1 kHz, 20 ms are ~2 KB) instead of waking for each one
-            idle = self.opts.step_ms / 1000 - (time.monotonic() - self._last_step_s)
+            # frames are estimated every step anyway: let them gather in the port's buffer
+            # (at most ~2 KB, see step_period_ms) instead of waking for each one
+            idle = self.step_ms / 1000 - (time.monotonic() - self._last_step_s)
             if idle > 0 and not self._stop:
                 time.sleep(idle)
 
@@ -253,6 +260,7 @@ class Daemon:
         if e.type is MsgType.INFO:
             self.timeline.device_info()     # unsolicited INFO: the device (re)booted
             self.info = e.fields
+            self._set_step()
             return
         if e.type is MsgType.HEALTH:
             st.last_health = e.fields
@@ -291,7 +299,7 @@ class Daemon:
         if not self._unstepped:
             return
         now = time.monotonic()
-        if not force and (now - self._last_step_s) * 1000 < self.opts.step_ms:
+        if not force and (now - self._last_step_s) * 1000 < self.step_ms:
             return
         self._last_step_s = now
         reads, status, quality = self.reads.take_frames()

@@ -12,6 +12,15 @@ from .health import HealthThresholds
 
 STAMPS = ("host", "device")
 
+# The loop estimates the frames that gathered in the port's buffer once per step. Each step
+# has a fixed cost (a few hundred small array operations, mostly on cold caches), so the
+# daemon's CPU is close to proportional to the step rate (README "Daemon cost").
+FILES_STEP_MS = 100.0    # nothing consumes messages live: TUM, bag and capture only
+MIN_STEP_MS = 5.0
+# What may wait in the kernel between two reads: Linux's tty layer holds 4 KB (N_TTY_BUF_SIZE)
+# before it throttles the USB serial driver, and the board's USB bridge then drops bytes.
+PORT_BUDGET_BYTES = 2048
+
 
 @dataclass
 class RunOptions:
@@ -32,10 +41,24 @@ class RunOptions:
     max_frames: int | None = None
     reconnect: bool = True
     link_timeout_s: float = 2.0
-    step_ms: float = 20.0
+    step_ms: float | None = None  # batch period; None: see ``step_period_ms``
     thresholds: HealthThresholds = field(default_factory=HealthThresholds)
     names: Ros2Names = field(default_factory=Ros2Names)   # frames and topics
     tf: bool = True               # publish /tf odom -> base_link (off: an EKF publishes it)
     stamp: str = "host"           # message stamps: "host" (mapped device time) or "device"
     foxglove_port: int | None = None   # live view on ws://127.0.0.1:PORT (None: off)
     self_cal: str = "on"          # per-sensor relative scale from redundancy: off | track | on
+
+
+def step_period_ms(opts: RunOptions, live: bool, n: int, frame_hz: float) -> float:
+    """The batch period. ``opts.step_ms`` if set; else one step per publish period when
+    something consumes messages live (DDS, Foxglove, an rclpy node, the terminal view), so a
+    message waits at most one period in the port's buffer, and 100 ms when the outputs are
+    files only (their content does not depend on the step). In both cases no longer than it
+    takes the stream to put 2 KB in the port's buffer (SAMPLEs are 13 + 10 n wire bytes,
+    spec S9: 46 ms at N = 3 and 1000 frames/s), and between 5 and 100 ms."""
+    if opts.step_ms is not None:
+        return float(opts.step_ms)
+    ms = 1000.0 / opts.publish_hz if live else FILES_STEP_MS
+    ms = min(ms, 1000.0 * PORT_BUDGET_BYTES / ((13 + 10 * n) * max(float(frame_hz), 1.0)))
+    return min(max(ms, MIN_STEP_MS), FILES_STEP_MS)
