@@ -119,7 +119,8 @@ class Daemon:
         self._unstepped = 0            # SAMPLEs added to self.reads since the last step
         self._last_frame_mono = 0.0
         self._last_step_s = 0.0
-        self._live = bool(self.sinks or view or opts.ros2 or opts.foxglove_port is not None)
+        # messages consumed as they come (the terminal view is not: it refreshes every 0.25 s)
+        self._live = bool(self.sinks or opts.ros2 or opts.foxglove_port is not None)
         self.step_ms = step_period_ms(opts, self._live, self.n, 1000.0)
         self._last_data_s = time.monotonic()
         self.odom = Odometry()

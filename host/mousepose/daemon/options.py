@@ -52,7 +52,7 @@ class RunOptions:
 
 def step_period_ms(opts: RunOptions, live: bool, n: int, frame_hz: float) -> float:
     """The batch period. ``opts.step_ms`` if set; else one step per publish period when
-    something consumes messages live (DDS, Foxglove, an rclpy node, the terminal view), so a
+    something consumes messages live (DDS, Foxglove, an rclpy node), so a
     message waits at most one period in the port's buffer, and 100 ms when the outputs are
     files only (their content does not depend on the step). In both cases no longer than it
     takes the stream to put 2 KB in the port's buffer (SAMPLEs are 13 + 10 n wire bytes,
