@@ -48,15 +48,25 @@ def _rig_file(n: int, tmp: Path) -> Path:
     return path
 
 
+def _pinned(cpu: int | None):
+    """A preexec_fn that pins the child to one CPU (None: no pinning)."""
+    if cpu is None:
+        return None
+    return lambda: os.sched_setaffinity(0, {cpu})
+
+
 def measure(n: int, warmup_s: float = 4.0, window_s: float = 10.0, ros2: bool = True,
-            extra: list[str] = ()) -> dict:
+            extra: list[str] = (), pin: bool = False) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         rig = _rig_file(n, tmp)
         total = warmup_s + window_s + 130
         url = f"sim://random?rig={rig}&duration_s={total + 5:g}"
+        cpus = sorted(os.sched_getaffinity(0))
+        pin = pin and len(cpus) >= 2
         bridge = subprocess.Popen([sys.executable, "-m", "mousepose.vrig.pty", url],
-                                  stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+                                  stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
+                                  preexec_fn=_pinned(cpus[0] if pin else None))
         try:
             tty = bridge.stdout.readline().strip()
             out = tmp / "out"
@@ -64,7 +74,7 @@ def measure(n: int, warmup_s: float = 4.0, window_s: float = 10.0, ros2: bool = 
                    "--out", str(out), "--quiet", "--no-reconnect", "--duration", f"{total:g}",
                    *(["--ros2"] if ros2 else []), *extra]
             daemon = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                                      text=True)
+                                      text=True, preexec_fn=_pinned(cpus[-1] if pin else None))
             cap = out / "capture.bin"
             deadline = time.monotonic() + 120     # a loaded machine connects slowly
             while not cap.exists() and daemon.poll() is None and time.monotonic() < deadline:
@@ -94,10 +104,13 @@ def main(argv=None) -> int:
     ap.add_argument("--no-ros2", action="store_true", help="without DDS (bag, TUM, capture only)")
     ap.add_argument("--publish-rate", type=float, metavar="HZ",
                     help="the daemon's --publish-rate (default: the daemon's, 50 Hz)")
+    ap.add_argument("--pin", action="store_true",
+                    help="the rig on the first CPU, the daemon on the last (on a robot the rig is "
+                         "a separate board, not a process sharing the daemon's caches)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     extra = [] if args.publish_rate is None else ["--publish-rate", f"{args.publish_rate:g}"]
-    rows = [measure(n, window_s=args.window, ros2=not args.no_ros2, extra=extra)
+    rows = [measure(n, window_s=args.window, ros2=not args.no_ros2, extra=extra, pin=args.pin)
             for n in args.sensors]
     if args.json:
         print(json.dumps(rows))
