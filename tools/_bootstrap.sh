@@ -42,7 +42,9 @@ bootstrap_apt() {
     _sudo apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
 }
 
-# The interpreter for .venv: Debian's python3 (>= 3.11) unless MOUSEPOSE_PYTHON says otherwise.
+# The interpreter for .venv: $MOUSEPOSE_PYTHON if set, else the newest python3.X >= 3.11 on PATH
+# with venv and ensurepip (a fresh Debian 12: /usr/bin/python3.11; a pyenv shim comes first
+# where one is on PATH).
 _pick_python() {
     local c
     for c in "${MOUSEPOSE_PYTHON:-}" python3.13 python3.12 python3.11 python3 /usr/bin/python3; do
