@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from cobs import cobs
 
-from mousepose.protocol import (ST_DXOVF, ST_MOTION, ST_SKIPPED, MsgType, NakReason, StreamDecoder, crc16,
+from mousepose.protocol import (ST_DXOVF, ST_MOTION, ST_OK, ST_SKIPPED, MsgType, NakReason, StreamDecoder, crc16,
                                 encode_frame)
 
 FAULTS = {
@@ -26,6 +26,8 @@ FAULTS = {
     "loses_burst_nak": "the 7th answer after a burst of commands is lost",
     "motion_flag_cleared": "MOTION is never set",
     "skipped_flag": "every 400th SAMPLE is flagged SKIPPED with every sensor OK",
+    "skipped_with_fault": "every 400th SAMPLE with a sensor not OK is flagged SKIPPED (as a "
+                          "shared clock's resync would be)",
     "read_errors_grow": "sensor 0's read_errors grows in every periodic HEALTH",
     "false_overflow": "every 500th SAMPLE flags X overflow on sensor 0 without the counts",
 }
@@ -130,6 +132,10 @@ class FaultyPort:
                 if f == "motion_flag_cleared":
                     body[SENSOR0 + 10 * i] &= ~ST_MOTION & 0xFF
                 if f == "skipped_flag" and self._samples % 400 == 0:
+                    body[SENSOR0 + 10 * i] |= ST_SKIPPED
+            if f == "skipped_with_fault" and self._samples % 400 == 0 and any(
+                    not body[SENSOR0 + 10 * i] & ST_OK for i in range(n)):
+                for i in range(n):
                     body[SENSOR0 + 10 * i] |= ST_SKIPPED
             if f == "false_overflow" and self._samples % 500 == 0:
                 body[SENSOR0] |= ST_DXOVF

@@ -57,7 +57,7 @@ def test_virtual_rig_passes_every_check(board):
     assert [r["id"] for r in report["results"]] == [c.id for c in CHECKS]
     # only the FAULT clause needs a faulted sensor (the next test)
     assert {r["id"] for r in bad} <= {"S6.1.4.held", "S6.1.8.resync_rate",
-                                      "S6.1.6.saturated_added"}, bad
+                                      "S6.1.6.saturated_added", "S6.1.8.clock_per_sensor"}, bad
     assert report["link"]["rtt_ms"] and not report["link"]["partial_first_frame"]
     assert set(report["not_checkable"]) == set(NOT_CHECKABLE)
 
@@ -90,6 +90,28 @@ def test_faulted_sensor_makes_the_fault_clauses_applicable(board):
     assert verdict["S6.1.4.held"] is Verdict.PASS
     assert verdict["S6.1.8.resync_rate"] is Verdict.PASS
     assert verdict["S6.1.3.motion_flag"] is Verdict.PASS
+
+
+PER_SENSOR_FAULTED = "sim://random?rig=paper3&speed=live&duration_s=120&missing=2&wiring=per_sensor"
+
+
+def test_one_sclk_per_sensor_with_a_faulted_sensor_passes_and_skips_no_tick():
+    # 1.3, wiring 2: the missing sensor's resyncs hold its own clock only (S6.1.8)
+    report = _report(PER_SENSOR_FAULTED)
+
+    assert not _failed(report), _lines(report, Verdict.FAIL)
+    verdict = {r.id: r.verdict for r in report.results}
+    assert verdict["S6.1.8.clock_per_sensor"] is Verdict.PASS
+    assert verdict["S6.1.8.resync_rate"] is Verdict.PASS
+    assert verdict["S6.2.fields"] is Verdict.PASS
+
+
+def test_per_sensor_clock_device_that_skips_ticks_fails_that_clause_only():
+    # flags SKIPPED as a shared clock's resync would (with a sensor not OK, >= 16 ms apart):
+    # fine for wiring 0, a failure for wiring 2
+    report = _report(PER_SENSOR_FAULTED, lambda p: FaultyPort(p, "skipped_with_fault"))
+
+    assert _failed(report) == {"S6.1.8.clock_per_sensor"}, _lines(report, Verdict.FAIL)
 
 
 def test_rig_passes_over_a_slow_bursty_link_joined_mid_stream():
@@ -141,7 +163,7 @@ BROKEN = [
 
 
 def test_every_fault_of_the_proxy_is_tested():
-    assert {f for f, _ in BROKEN} | {"motion_flag_cleared"} == set(FAULTS)
+    assert {f for f, _ in BROKEN} | {"motion_flag_cleared", "skipped_with_fault"} == set(FAULTS)
 
 
 @pytest.mark.parametrize("fault, checks", BROKEN, ids=[f for f, _ in BROKEN])

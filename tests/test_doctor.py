@@ -124,6 +124,7 @@ def test_a_port_or_device_that_is_not_there_is_one_finding(port, finding):
     (0, [1.1], "all ones"),                 # one resync in 2.5 s: a garbage line would have had two
     (0, [], "unknown"),                     # none: a 1.0 device (SKIPPED sent as 0)
     (1, [0.3, 1.326, 2.352], "unknown"),    # sequential wiring: S6.1.8's resyncs are the shared bus's
+    (2, [], "unknown"),                     # one SCLK per sensor (1.3): its resyncs skip no tick
 ])
 def test_what_a_faulted_line_reads_comes_from_the_resync_period(wiring, skipped_s, read):
     listened = Watched(reads=None, skipped_t_us=[int(t * 1e6) for t in skipped_s])

@@ -206,7 +206,7 @@ def _command(mtype: int, payload: bytes, version: int = 0x10) -> bytes:
     [
         (_command(0x82, bytes([9, 0xFA])), f"nak {NAK_BAD_LENGTH} 9 130"),  # frame_hz cut short
         (_command(0x81, bytes([7, 0])), f"nak {NAK_BAD_LENGTH} 7 129"),  # extra byte, minor 0
-        (_command(0x81, bytes([7, 0]), version=0x13), "ok 129 7 0"),  # newer minor: ignored
+        (_command(0x81, bytes([7, 0]), version=0x14), "ok 129 7 0"),  # newer minor: ignored
         (_command(0x81, b""), f"nak {NAK_BAD_LENGTH} 0 129"),  # no tag at all
         (_command(0x87, bytes([3])), f"nak {NAK_UNKNOWN_TYPE} 3 135"),
         (_command(0x85, bytes([1]) + (0xDEADBEEF).to_bytes(4, "little")), "ok 133 1 3735928559"),

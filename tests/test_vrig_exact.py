@@ -28,12 +28,13 @@ def board(request):
 
 
 def _run(board, n, trajectory="semicircle", run_us=1_000_000, faults=(), missing=(),
-         **params):
+         pids=None, wiring="shared", build_flags=(), **params):
     if n > board.max_sensors:
         pytest.skip(f"the {board.title} reads at most {board.max_sensors} sensors")
     plan = motion.plan(trajectory, _rig_for(n), seed=7, faults=faults, lead_us=LEAD_US,
                        **params)
-    return rigproc.run_batch(plan, stop_us=LEAD_US + run_us, missing=missing, board=board.name)
+    return rigproc.run_batch(plan, stop_us=LEAD_US + run_us, missing=missing, pids=pids,
+                             board=board.name, wiring=wiring, build_flags=tuple(build_flags))
 
 
 def _decode(rp):
@@ -141,6 +142,43 @@ def test_unplugged_sensor_is_flagged_within_the_bound_and_resumes_without_a_jump
     for e in samples:  # the other sensors never noticed
         k = truth.at(e.fields["t_us"])
         np.testing.assert_array_equal(_counts(e)[[0, 2]], truth.reported[k, [0, 2]])
+
+
+@pytest.mark.parametrize("timing", [0, 1])  # MP_RESYNC_TIMING: short, the vendor's long one
+def test_one_sclk_per_sensor_resyncs_a_garbage_sensor_at_no_cost_to_the_others(board, timing):
+    # One SCLK per sensor (MP_WIRING 2, INFO wiring 2): sensor 1 answers 0x00 to every read (a
+    # line stuck low: garbage), so it is resynced at once, then at its backoff, and sensor 2 is
+    # unplugged and plugged back in between. A resync holds only sensor 1's clock (the long
+    # one: 10 ms low, 40 ms high), so the others are read on every tick (spec S6.1.8): no
+    # SKIPPED tick, read-to-read <= 1.1 ms seen by the chips, counts exact at every frame.
+    rp = _run(board, 3, run_us=1_200_000, pids={1: (0x00, 0x00)}, wiring="per_sensor",
+              build_flags=[f"-DMP_RESYNC_TIMING={timing}"], speed_mm_s=300.0,
+              faults=[Fault(2, FaultKind.UNPLUGGED, 0.3, 0.5)])
+    events = _decode(rp)
+    assert events[0].type is MsgType.INFO and events[0].fields["wiring"] == 2
+    samples = _samples(events)
+    truth = rp.truth()
+    assert len(samples) > 1000
+    for e in samples:
+        k = truth.at(e.fields["t_us"])
+        st = _status(e)
+        assert not any(s & 0x80 for s in st), e.fields  # SKIPPED never set
+        assert st[1] & 0x11 == 0x10  # garbage all along: FAULT
+        np.testing.assert_array_equal(_counts(e)[0], truth.reported[k, 0])
+        np.testing.assert_array_equal(_counts(e)[1], [0, 0])
+    assert rp.stats["latch_gap_ns_max_0"] <= 1_100_000
+    # sensor 2: FAULT while unplugged, then OK again within 20 ms of the plug, no jump, exact
+    plug_us = LEAD_US + 500_000
+    reinit = [e for e in samples if _status(e)[2] & 0x20]
+    assert len(reinit) == 1 and reinit[0].fields["t_us"] - plug_us <= 20_000
+    k0 = truth.at(reinit[0].fields["t_us"])
+    held = _counts(reinit[0])[2]
+    for e in samples:
+        if e.fields["t_us"] > reinit[0].fields["t_us"]:
+            k = truth.at(e.fields["t_us"])
+            np.testing.assert_array_equal(_counts(e)[2] - held,
+                                          truth.reported[k, 2] - truth.reported[k0, 2])
+    assert rp.stats["thold_violations"] == rp.stats["recovery_violations"] == 0
 
 
 def test_missing_sensor_at_boot_does_not_stop_the_others(board):

@@ -2,8 +2,9 @@
  * mousepose firmware configuration: the ONE place for sensor count, pin map, rates and buffer
  * sizes. Every value can be overridden from the build (-DMP_N_SENSORS=8 in build_flags).
  *
- * Wiring (see firmware/README.md): all sensors share one SCLK pin; sensor i's SDIO is bit i of
- * one AVR port, so one port read samples every sensor on the same SCLK edge.
+ * Wiring (see firmware/README.md): sensor i's SDIO is bit i of one AVR port, so one port read
+ * samples every sensor on the same SCLK edge; all sensors share one SCLK pin (the default) or
+ * each has its own on one port (MP_WIRING below).
  */
 #ifndef MOUSEPOSE_CONFIG_H
 #define MOUSEPOSE_CONFIG_H
@@ -108,6 +109,22 @@
 #else
 #define MP_RESYNC_SILENT_MS 8192u
 #endif
+#endif
+
+/* Sensor clock wiring, reported in INFO `wiring` (spec S6.2, S7.3):
+ * 0 = SHARED_CLOCK (default): every sensor's SCLK on the one pin MP_SCLK_PORT_ID/MP_SCLK_BIT.
+ * 2 = CLOCK_PER_SENSOR (protocol 1.3): sensor i's SCLK on bit MP_SCLKS_SHIFT + i of port
+ *     MP_SCLKS_PORT_ID (board header). Every clock still moves with one port write (one `out`),
+ *     so the latch skew stays zero, but a chip's clock can be held alone: its resync (short or
+ *     long, MP_RESYNC_TIMING) skips no tick of the others (spec S6.1.8). */
+#ifndef MP_WIRING
+#define MP_WIRING 0
+#endif
+#if MP_WIRING != 0 && MP_WIRING != 2
+#error "MP_WIRING must be 0 (SHARED_CLOCK: one SCLK pin) or 2 (CLOCK_PER_SENSOR: one SCLK per sensor)"
+#endif
+#if MP_WIRING == 2 && MP_N_SENSORS > MP_BOARD_SCLKS_MAX
+#error "MP_WIRING=2 (one SCLK per sensor): this board's SCLK port has fewer free pins than MP_N_SENSORS"
 #endif
 
 #define MP_SENSOR_MASK ((uint8_t)((1u << MP_N_SENSORS) - 1u))

@@ -30,6 +30,8 @@ typedef struct __attribute__((packed)) {
     sampler_frame_sensor_t sensor[MP_N_SENSORS];
 } snapshot_t;
 _Static_assert(sizeof(snapshot_t) == MP_SAMPLE_LEN(MP_N_SENSORS), "S6.1 payload layout");
+_Static_assert(MP_WIRING == MP_WIRING_SHARED_CLOCK || MP_WIRING == MP_WIRING_CLOCK_PER_SENSOR,
+               "MP_WIRING is an S6.2 wiring value");
 
 static struct {
     /* owned by the tick (interrupt) */
@@ -79,7 +81,7 @@ static void send_info(void)
     mp_info_t info = {
         .fw_major = MP_FW_MAJOR, .fw_minor = MP_FW_MINOR, .fw_patch = MP_FW_PATCH,
         .n = MP_N_SENSORS, .tick_hz = MP_TICK_HZ, .frame_hz = app.frame_hz,
-        .wiring = MP_WIRING_SHARED_CLOCK, .reset_cause = app.reset_cause,
+        .wiring = MP_WIRING, .reset_cause = app.reset_cause,
         .baud = MP_BAUD, .build_id = (uint32_t)MP_BUILD_ID, .board = MP_BOARD_ID,
     };
     /* Short critical sections only, here and below: each one delays the tick's entry, and

@@ -103,20 +103,39 @@ void fct3065_write_all(uint8_t reg, uint8_t value)
     bus_sdio_release();
 }
 
-void fct3065_resync_start(void)
+void fct3065_resync_start(uint8_t lines)
 {
-    fct3065_resync_low();
+    fct3065_resync_low(lines);
     BUS_DELAY_US(FCT3065_T_RESYNC_US);
-    fct3065_resync_high();
+    fct3065_resync_high(lines);
 }
 
-void fct3065_resync_low(void)
+#if FCT3065_CLOCK_PER_LINE
+void fct3065_resync_low(uint8_t lines)
 {
+    bus_sdio_release();
+    bus_sclk_select((uint8_t)~lines, lines);
+}
+
+void fct3065_resync_high(uint8_t lines) { bus_sclk_select((uint8_t)~lines, 0); }
+
+void fct3065_clock_only(uint8_t clocked) { bus_sclk_select(clocked, 0); }
+#else
+void fct3065_resync_low(uint8_t lines)
+{
+    (void)lines; /* one SCLK: every chip */
     bus_sdio_release();
     bus_sclk_low();
 }
 
-void fct3065_resync_high(void) { bus_sclk_high(); }
+void fct3065_resync_high(uint8_t lines)
+{
+    (void)lines;
+    bus_sclk_high();
+}
+
+void fct3065_clock_only(uint8_t clocked) { (void)clocked; }
+#endif
 
 bool fct3065_product_id_ok(uint8_t product_id1)
 {

@@ -94,12 +94,20 @@ void fct3065_unpack_masked(const fct3065_read_t *r, uint8_t keep, uint8_t out[MP
 /* Write value to register reg of every sensor. The caller keeps FCT3065_T_WRITE_RECOVERY_US
  * before the next access (the sampler does one write per tick, at its end). */
 void fct3065_write_all(uint8_t reg, uint8_t value);
+/* Clock wiring (MP_WIRING): with one SCLK per sensor (2) the resyncs below act on `lines`
+ * alone and the lines can be left out of the transfers (fct3065_clock_only); on the shared
+ * SCLK (0) every resync is every chip's, and `lines` is ignored. */
+#define FCT3065_CLOCK_PER_LINE (MP_WIRING == 2)
 /* First half of a short serial-port resync (SCLK high -> low for tRESYNC -> high). The caller
- * keeps the bus idle for FCT3065_T_SIWTT_US (or the sleep value) before the next access. */
-void fct3065_resync_start(void);
+ * keeps the lines idle for FCT3065_T_SIWTT_US (or the sleep value) before their next access:
+ * fct3065_clock_only without them, on the shared SCLK no transfer at all. */
+void fct3065_resync_start(uint8_t lines);
 /* The long resync in two calls, ticks apart: SCLK low (SDIO released), then back high. */
-void fct3065_resync_low(void);
-void fct3065_resync_high(void);
+void fct3065_resync_low(uint8_t lines);
+void fct3065_resync_high(uint8_t lines);
+/* From now on the transfers clock only the lines in `clocked` (the others idle high); a no-op
+ * on the shared SCLK. */
+void fct3065_clock_only(uint8_t clocked);
 bool fct3065_product_id_ok(uint8_t product_id1);
 
 /* Bit-planes: checks on every sensor at once, straight from a read's raw port samples (bit i

@@ -1,10 +1,10 @@
-/* Constants of the wire protocol, named and numbered as in protocol/spec.md (v1.2). */
+/* Constants of the wire protocol, named and numbered as in protocol/spec.md (v1.3). */
 #ifndef MP_PROTOCOL_H
 #define MP_PROTOCOL_H
 
-#define MP_PROTO_VERSION 0x12u /* S4: major << 4 | minor */
+#define MP_PROTO_VERSION 0x13u /* S4: major << 4 | minor */
 #define MP_PROTO_MAJOR   1u
-#define MP_PROTO_MINOR   2u
+#define MP_PROTO_MINOR   3u
 
 #define MP_HEADER_LEN 2u   /* S4: version, type */
 #define MP_CRC_LEN    2u   /* S3.2 */
@@ -38,6 +38,7 @@
 /* S6.2 INFO wiring. */
 #define MP_WIRING_SHARED_CLOCK 0u
 #define MP_WIRING_SEQUENTIAL   1u
+#define MP_WIRING_CLOCK_PER_SENSOR 2u /* 1.3 */
 
 /* S6.2 INFO board (1.2). */
 #define MP_BOARD_NOT_SAID   0u

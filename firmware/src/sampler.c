@@ -77,15 +77,21 @@ _Static_assert((SAMPLER_WARM_HOLD_TICKS + 1ul) * TICK_US >= FCT3065_T_SIWTT_US,
 _Static_assert(1000000ul / MP_TICK_HZ > FCT3065_T_WRITE_RECOVERY_US + 200u,
                "tick too short for the write recovery after a maintenance write");
 
-/* A serial-port resync: the short one whole, the long one's SCLK low (the hold path raises
- * it SAMPLER_RESYNC_LOW_TICKS later). The caller sets the hold. */
-static void resync(sampler_t *s)
+/* A serial-port resync of `lines` (every line on the shared SCLK): the short one whole, the
+ * long one's SCLK low (the tick start raises it SAMPLER_RESYNC_LOW_TICKS later); the lines sit
+ * out the transfers for `hold` ticks. */
+static void resync(sampler_t *s, uint8_t lines, uint16_t hold)
 {
+    if (!FCT3065_CLOCK_PER_LINE) {
+        lines = MP_SENSOR_MASK; /* one SCLK: every chip resyncs */
+    }
+    s->held_mask = lines;
+    s->hold_ticks = hold;
 #if MP_RESYNC_TIMING == FCT3065_RESYNC_LONG
-    fct3065_resync_low();
+    fct3065_resync_low(lines);
     s->sclk_low_ticks = SAMPLER_RESYNC_LOW_TICKS;
 #else
-    fct3065_resync_start();
+    fct3065_resync_start(lines);
 #endif
     s->resyncs++;
 }
@@ -100,9 +106,9 @@ void sampler_init(sampler_t *s, uint16_t cpi, bool warm)
     s->silent_in = SAMPLER_RESYNC_SILENT;
     s->warm = warm;
     fct3065_init_bus();
-    resync(s);
-    s->hold_ticks = (uint16_t)(SAMPLER_RESYNC_LOW_TICKS +
-                               (warm ? SAMPLER_WARM_HOLD_TICKS : SAMPLER_BOOT_HOLD_TICKS));
+    resync(s, MP_SENSOR_MASK,
+           (uint16_t)(SAMPLER_RESYNC_LOW_TICKS +
+                      (warm ? SAMPLER_WARM_HOLD_TICKS : SAMPLER_BOOT_HOLD_TICKS)));
 }
 
 bool sampler_booted(const sampler_t *s) { return s->booted; }
@@ -274,7 +280,7 @@ static void id1_result(sampler_t *s, const fct3065_read_t *r)
  * every maintenance read probes their PRODUCT_ID1. */
 static void probe_result(sampler_t *s, const fct3065_read_t *r)
 {
-    uint8_t probed = (uint8_t)(s->fault_mask & ~s->config_mask);
+    uint8_t probed = (uint8_t)(s->fault_mask & ~s->config_mask & ~s->unclocked);
     uint8_t valid = fct3065_id_ok_mask(r), ones = fct3065_ones_mask(r);
     uint8_t back = (uint8_t)(probed & valid);
     if (back) {
@@ -292,16 +298,23 @@ static void probe_result(sampler_t *s, const fct3065_read_t *r)
         s->booted = true; /* nobody answered: boot is over all the same */
     }
     uint8_t silent = (uint8_t)(probed & ones);
+    bool due = false;
     if (!silent) {
         s->silent_in = SAMPLER_RESYNC_SILENT; /* the fallback counts from a line going silent */
     } else if (SAMPLER_RESYNC_SILENT && s->silent_in == 0) {
-        s->resync_due = true;
+        due = true;
         s->silent_in = SAMPLER_RESYNC_SILENT;
     }
     /* Neither all ones (nobody there) nor an ID: a chip out of step, or a stuck line. */
     uint8_t garbage = (uint8_t)(probed & ~valid & ~ones & MP_SENSOR_MASK);
     if (garbage && s->resync_in == 0) {
+        due = true;
+    }
+    /* One resync at a time (one SCLK per sensor: lines still held wait for theirs to end);
+     * it serves every faulted line probed now. */
+    if (due && s->hold_ticks == 0) {
         s->resync_due = true;
+        s->resync_lines = (uint8_t)(probed & ~back);
     }
 }
 
@@ -368,14 +381,23 @@ static void note_not_ok(sampler_t *s)
     }
 }
 
+/* End of a held tick: the lines are clocked again from the next tick once the hold is over. */
+static void hold_step(sampler_t *s)
+{
+    if (s->hold_ticks > 0 && --s->hold_ticks == 0) {
+        fct3065_clock_only(MP_SENSOR_MASK);
+        s->held_mask = 0;
+    }
+}
+
 void sampler_tick(sampler_t *s)
 {
-    if (s->hold_ticks > 0) {
+    if (s->sclk_low_ticks > 0 && --s->sclk_low_ticks == 0) {
+        fct3065_resync_high(s->held_mask); /* the long resync's low phase is over */
+    }
+    if (s->held_mask == MP_SENSOR_MASK) {
         fct3065_idle_tick();
-        if (s->sclk_low_ticks > 0 && --s->sclk_low_ticks == 0) {
-            fct3065_resync_high(); /* the long resync's low phase is over */
-        }
-        s->hold_ticks--; /* bus idle: the chips keep their motion until the next read */
+        hold_step(s); /* bus idle: the chips keep their motion until the next read */
         if (s->booted) {
             s->skipped = true;
             s->ticks_skipped++;
@@ -386,10 +408,11 @@ void sampler_tick(sampler_t *s)
     /* The transfers back to back (nothing but the quiet mask before the MOTION_STATUS latch,
      * which comes at a constant delay after the tick start), then the resync if one is due,
      * then all the unpacking. The warm boot reads no motion before the stream starts: the
-     * chips keep it for the first SAMPLE. */
+     * chips keep it for the first SAMPLE. Held lines (one SCLK per sensor) are not clocked. */
     fct3065_read_t st, dx, dy, mt;
     bool motion = s->booted || !s->warm;
     uint8_t quiet = (uint8_t)(s->fault_mask & ~s->config_mask);
+    s->unclocked = s->held_mask;
     if (motion) {
         fct3065_read_motion_all(&st, quiet); /* latches the deltas */
         fct3065_read_all(FCT3065_REG_DELTA_X, &dx, quiet);
@@ -400,6 +423,7 @@ void sampler_tick(sampler_t *s)
     uint8_t m = maintenance_choice(s);
     maintenance_transfer(s, m, &mt, quiet);
     fct3065_burst_end();
+    hold_step(s);
     if (s->resync_in > 0) {
         s->resync_in--;
     }
@@ -407,13 +431,15 @@ void sampler_tick(sampler_t *s)
         s->silent_in--;
     }
     if (s->resync_due) {
-        resync(s);
         s->resync_due = false;
-        s->hold_ticks = SAMPLER_RESYNC_HOLD_TICKS;
-        s->resync_in = s->resync_backoff;
-        s->resync_backoff = (uint16_t)(s->resync_backoff >= SAMPLER_RESYNC_MAX / 2u
-                                           ? SAMPLER_RESYNC_MAX
-                                           : s->resync_backoff * 2u);
+        uint8_t lines = (uint8_t)(s->resync_lines & s->fault_mask & ~s->config_mask);
+        if (lines || !FCT3065_CLOCK_PER_LINE) {
+            resync(s, lines, SAMPLER_RESYNC_HOLD_TICKS);
+            s->resync_in = s->resync_backoff;
+            s->resync_backoff = (uint16_t)(s->resync_backoff >= SAMPLER_RESYNC_MAX / 2u
+                                               ? SAMPLER_RESYNC_MAX
+                                               : s->resync_backoff * 2u);
+        }
     }
     if (motion) {
         accumulate(s, &st, &dx, &dy);

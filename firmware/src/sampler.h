@@ -11,8 +11,10 @@
  * the next maintenance slots while the others are read as usual. Only a chip that answers
  * garbage (neither all ones nor a valid ID: out of step, stuck low) gets a serial-port resync,
  * and, as a slow fallback (MP_RESYNC_SILENT_MS), a line that stays all ones,
- * right after a tick's last transfer, and the bus then skips the ticks that cover tSIWTT
- * (one at 1 kHz). Those ticks are flagged SKIPPED in the next SAMPLE (spec S6.1, S6.1.8).
+ * right after a tick's last transfer. On the shared SCLK the bus then skips the ticks that
+ * cover tSIWTT (one at 1 kHz), flagged SKIPPED in the next SAMPLE (spec S6.1, S6.1.8); with one
+ * SCLK per sensor (MP_WIRING 2) only the resynced lines sit out those ticks, and no tick of the
+ * others is skipped, the long resync's 50 ms included.
  */
 #ifndef MP_SAMPLER_H
 #define MP_SAMPLER_H
@@ -55,8 +57,14 @@ typedef struct {
     bool booted;          /* the boot probe and init have run (success or not) */
     bool warm;            /* MCU-only reset: the chips stayed powered and hold motion */
     bool resync_due;      /* a faulted chip answered garbage: resync after this tick */
+    uint8_t resync_lines; /* the faulted lines probed when it became due (one SCLK each) */
     bool skipped;         /* a tick of the current frame interval read no sensor */
-    uint16_t hold_ticks;  /* bus must stay idle (tSIWTT after a resync) */
+    /* Lines held out of the transfers (SCLK low, then tSIWTT) after a resync: every line on
+     * the shared SCLK (the tick then reads no sensor), only the resynced ones with one SCLK
+     * per sensor (the others are read as usual). */
+    uint8_t held_mask;
+    uint8_t unclocked;    /* lines left out of this tick's transfers */
+    uint16_t hold_ticks;  /* ticks until held_mask is clocked again */
     uint8_t sclk_low_ticks; /* long resync: ticks until SCLK goes back high */
     uint16_t resync_in;   /* ticks until another garbage resync is allowed */
     uint16_t resync_backoff;

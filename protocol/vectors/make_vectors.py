@@ -18,8 +18,9 @@ from pathlib import Path
 
 VERSION_1_0 = 0x10
 VERSION_1_1 = 0x11
-VERSION_1_2 = 0x12  # this document (S4)
-VERSION_NEWER = 0x13  # a minor version newer than this document
+VERSION_1_2 = 0x12
+VERSION_1_3 = 0x13  # this document (S4)
+VERSION_NEWER = 0x14  # a minor version newer than this document
 
 # S3.1 CRC-16/CCITT-FALSE, bit by bit.
 def crc16(data: bytes) -> int:
@@ -135,7 +136,7 @@ PAYLOADS = {
 
 def good(name: str, clause: list[str], mtype: str, fields: dict) -> dict:
     code, make = PAYLOADS[mtype]
-    b = body(VERSION_1_2, code, make(fields))
+    b = body(VERSION_1_3, code, make(fields))
     return {
         "name": name, "clause": clause, "wire": wire(b).hex(), "body": b.hex(),
         "events": [{"status": "OK", "type": mtype, "fields": fields}],
@@ -173,6 +174,8 @@ INFO3 = {"fw_major": 1, "fw_minor": 2, "fw_patch": 3, "n": 3, "tick_hz": 1000, "
          "sensors": [{"product_id1": 0x30, "product_id2": 0x70},
                      {"product_id1": 0x31, "product_id2": 0x00},
                      {"product_id1": 0x00, "product_id2": 0x00}], "board": 2}
+INFO8_PER_SENSOR = dict(INFO3, n=8, frame_hz=500, wiring=2, reset_cause=0x02, board=1,
+                        sensors=[{"product_id1": 0x30, "product_id2": 0x70}] * 8)
 HEALTH3 = {"t_us": 5_000_000, "ticks": 5000, "tick_overruns": 2, "frames_sent": 2498,
            "frames_dropped": 2, "tx_bytes_dropped": 86, "bad_commands": 1, "n": 3,
            "sensors": [{"reinits": 0, "read_errors": 0}, {"reinits": 1, "read_errors": 3},
@@ -191,6 +194,8 @@ def vectors() -> list[dict]:
         good("sample_n8_extremes", ["S6.1", "S6.1.1", "S6.1.2", "S6.1.3"], "SAMPLE", S8),
         good("sample_n3_skipped", ["S6.1", "S6.1.8"], "SAMPLE", S3_SKIPPED),
         good("info_n3", ["S6.2"], "INFO", INFO3),
+        # 1.3: wiring 2, one SCLK per sensor (S6.2, S7.3), on a MEGA 2560 with 8 sensors.
+        good("info_n8_clock_per_sensor", ["S6.2", "S7.3"], "INFO", INFO8_PER_SENSOR),
         good("health_n3", ["S6.3"], "HEALTH", HEALTH3),
         good("ack_ping", ["S6.4"], "ACK", {"tag": 7, "cmd": 0x85, "value": 0xCAFEF00D}),
         good("nak_bad_crc", ["S6.5", "S8.3"], "NAK", {"tag": 0, "cmd": 0, "reason": 1}),
@@ -253,7 +258,12 @@ def vectors() -> list[dict]:
     b = body(VERSION_1_2, 0x02, info_payload(info11))
     v.append(bad("info_without_board_at_1_2", ["S5.3", "S6.2"], wire(b), ["TRUNCATED"],
                  "a 1.2 INFO one byte short: no board"))
-    # Newer minor version: extra bytes are legal at 1.3 and ignored.
+    # 1.3 changes no length: an INFO of 1.2 decodes as before (its wiring is 0 or 1).
+    b = body(VERSION_1_2, 0x02, info_payload(INFO3))
+    v.append({"name": "older_minor_info_1_2", "clause": ["S5.3", "S6.2"],
+              "wire": wire(b).hex(),
+              "events": [{"status": "OK", "type": "INFO", "fields": INFO3}]})
+    # Newer minor version: extra bytes are legal at 1.4 and ignored.
     b = body(VERSION_NEWER, 0x01, sample_payload(S1) + b"\x99\x98")
     v.append({"name": "newer_minor_extra_field", "clause": ["S5.2"], "wire": wire(b).hex(),
               "newer_minor": True,
@@ -352,7 +362,7 @@ def main() -> None:
     for v in vs:
         _check(v)
     doc = {
-        "spec_version": "1.2",
+        "spec_version": "1.3",
         "generated_by": "protocol/vectors/make_vectors.py from protocol/spec.md",
         "crc_check": {"input_ascii": "123456789", "crc16": f"{crc16(b'123456789'):04x}"},
         "cobs_check": {"body": "11220033", "encoded": cobs_encode(bytes.fromhex("11220033")).hex()},

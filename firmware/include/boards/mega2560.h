@@ -18,6 +18,11 @@
 #define MP_SDIO_PORT_ID A
 #define MP_SCLK_PORT_ID C
 #define MP_SCLK_BIT     7
+/* One SCLK per sensor (MP_WIRING 2): sensor i's SCLK on PCi (digital 37 - i: D37..D30). PORTC
+ * is all ours (the shared SCLK's PC7 is sensor 7's clock then), so N = 1..8. */
+#define MP_SCLKS_PORT_ID C
+#define MP_SCLKS_SHIFT   0
+#define MP_BOARD_SCLKS_MAX 8
 /* High while a tick's work (bus reads, accumulation, framing) runs: scope/simavr budget probe. */
 #define MP_BUSY_PORT_ID B
 #define MP_BUSY_BIT     7

@@ -20,6 +20,13 @@
 #define MP_SDIO_PORT_ID C
 #define MP_SCLK_PORT_ID B
 #define MP_SCLK_BIT     0
+/* One SCLK per sensor (MP_WIRING 2): sensor i's SCLK on PD(2 + i) = D(2 + i), D2..D7: the six
+ * pins of PORTD after the UART's PD0/PD1, so N = 1..6 as with the shared clock. The clock
+ * writes set PD0/PD1's PORT bits high: the USART owns those pins (PD0's pull-up on an idle
+ * high line is harmless). Nothing else may sit on PORTD. */
+#define MP_SCLKS_PORT_ID D
+#define MP_SCLKS_SHIFT   2
+#define MP_BOARD_SCLKS_MAX 6
 #define MP_BUSY_PORT_ID B
 #define MP_BUSY_BIT     5
 #define MP_FRAME_PROBE_PORT_ID B

@@ -88,7 +88,8 @@ class LineRead:
 
     ALL_ONES = "all ones"   # every faulted line: no chip drives SDIO
     GARBAGE = "garbage"     # at least one faulted line: driven, but not with a PAW3204 ID
-    UNKNOWN = "unknown"     # no resync seen: sequential wiring, a 1.0 device, or too short a look
+    UNKNOWN = "unknown"     # no resync seen: not a shared clock (a per-sensor clock skips no
+    #                         tick, S6.1.8), a 1.0 device, or too short a look
 
 
 def line_read(info: dict, listen: Watched | None) -> str:

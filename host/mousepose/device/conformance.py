@@ -34,6 +34,7 @@ from ..protocol import (
     Event,
     MsgType,
     NakReason,
+    Wiring,
     build_body,
     crc16,
 )
@@ -270,7 +271,7 @@ def _info(s: Session) -> str:
     info = after.fields
     s.info = info
     expect(N_MIN <= info["n"] <= N_MAX, f"n = {info['n']}")
-    expect(info["wiring"] in (0, 1), f"wiring = {info['wiring']}")
+    expect(info["wiring"] in (0, 1, 2), f"wiring = {info['wiring']}")
     expect(1 <= info["frame_hz"] <= info["tick_hz"],
            f"frame_hz {info['frame_hz']} vs tick_hz {info['tick_hz']}")
     return (f"n {info['n']}, tick {info['tick_hz']} Hz, frames {info['frame_hz']} Hz, cpi "
@@ -620,6 +621,19 @@ def _skipped(s: Session) -> str:
     if not faulted:
         raise NotApplicable("every sensor OK during the check: no resync, none SKIPPED")
     return f"{len(skipped)} SKIPPED SAMPLEs in {len(smp)}, at least {RESYNC_MIN_US // 1000} ms apart"
+
+
+@check("S6.1.8", "clock_per_sensor", "one SCLK per sensor (wiring 2): no tick SKIPPED, faults or not")
+def _clock_per_sensor(s: Session) -> str:
+    if s.info.get("wiring") != Wiring.CLOCK_PER_SENSOR:
+        raise NotApplicable(f"wiring {s.info.get('wiring')}: a resync may skip ticks (shared clock)")
+    smp = _stream(s).samples
+    skipped = [e for e in smp if any(x["status"] & ST_SKIPPED for x in e.fields["sensors"])]
+    expect(not skipped, f"{len(skipped)} SAMPLEs flagged SKIPPED with one SCLK per sensor "
+           f"(first at seq {skipped[0].fields['seq'] if skipped else 0}): a resync must hold "
+           f"only the resynced sensor's clock")
+    faulted = sum(1 for e in smp if any(not x["status"] & ST_OK for x in e.fields["sensors"]))
+    return f"no SKIPPED SAMPLE in {len(smp)} ({faulted} with a sensor not OK)"
 
 
 def _unsolicited_healths(s: Session, w: Window) -> list[tuple[int, Event]]:

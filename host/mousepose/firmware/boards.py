@@ -33,6 +33,20 @@ BOARDS: dict[str, Board] = {
     "nano": Board("nano", "uno", "atmega328p", ("MP_BOARD_NANO",), 6, 2048, "arduino", 115200, 2,
                   "ATmega328P (Nano / Uno / Pro Mini 5 V)"),
 }
+# The sensor clock wiring a build is for (protocol/spec.md S6.2 `wiring`, the firmware's
+# MP_WIRING): one SCLK pin for every sensor (the default), or one per sensor on one port
+# (pins: firmware/README.md). The virtual rig's harness is built with the same define.
+WIRINGS: dict[str, int] = {"shared": 0, "per_sensor": 2}
+DEFAULT_WIRING = "shared"
+
+
+def wiring_defines(wiring: str) -> tuple[str, ...]:
+    """The defines of a build for ``wiring`` (none for the default); a UserError otherwise."""
+    if wiring not in WIRINGS:
+        raise UserError(f"unknown wiring {wiring!r}: choose one of {', '.join(WIRINGS)}")
+    return () if wiring == DEFAULT_WIRING else (f"MP_WIRING={WIRINGS[wiring]}",)
+
+
 ALIASES = {"uno": "nano", "promini": "nano", "328p": "nano", "mega2560": "mega"}
 DEFAULT_BOARD = "mega"
 

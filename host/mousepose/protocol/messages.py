@@ -1,4 +1,4 @@
-"""Message declarations of protocol/spec.md v1.2: one `construct` declaration per message.
+"""Message declarations of protocol/spec.md v1.3: one `construct` declaration per message.
 
 Each declaration both parses and builds; ``n`` is rebuilt from the sensor list and the CRC is
 computed by ``FRAME`` (S3), so no length or checksum is ever written by hand. The streaming
@@ -37,7 +37,7 @@ from construct import (
 
 # S4: version byte = major << 4 | minor.
 VERSION_MAJOR = 1
-VERSION_MINOR = 2
+VERSION_MINOR = 3
 VERSION = VERSION_MAJOR << 4 | VERSION_MINOR
 
 # S2.2: largest body; its COBS encoding is one byte longer (S2.5).
@@ -118,6 +118,7 @@ class Wiring(enum.IntEnum):
 
     SHARED_CLOCK = 0
     SEQUENTIAL = 1
+    CLOCK_PER_SENSOR = 2  # 1.3
 
 
 def crc16(data: bytes) -> int:

@@ -48,6 +48,8 @@ Parameters:
   ``calibration_runs``: spin where the first push is asked for).
 - ``board=mega|nano``: the firmware and MCU (default mega: the MEGA 2560's ELF on an
   ATmega2560; nano: the ATmega328P build, env ``uno``, sensors on PORTC, N <= 6).
+- ``wiring=shared|per_sensor``: the firmware's sensor clock wiring (default shared: one SCLK
+  pin; per_sensor: one SCLK pin per sensor, each emulated chip on its own, INFO `wiring` 2).
 - ``truth=1``: keep the emulated chips' true counts per tick and the clean stream in memory
   (``port.session.rig.truth()``, ``port.session.clean``): for tests.
 """
@@ -67,7 +69,7 @@ import serial
 from serial.serialutil import SerialBase, SerialException, Timeout
 
 from ..errors import UserError
-from ..firmware.boards import DEFAULT_BOARD, get_board
+from ..firmware.boards import DEFAULT_BOARD, DEFAULT_WIRING, get_board, wiring_defines
 from ..kinesim import Fault, FaultKind, NoiseModel, SensorModelError, TrajectoryError
 from ..pose.rig import Rig
 from ..protocol import MsgType, StreamDecoder
@@ -103,6 +105,7 @@ class SimOptions:
     duration_s: float = 0.0
     truth: bool = False
     board: str = DEFAULT_BOARD
+    wiring: str = DEFAULT_WIRING
     params: dict[str, float] = field(default_factory=dict)  # the trajectory's own
 
 
@@ -186,6 +189,12 @@ def parse_url(url: str) -> SimOptions:
                     o.board = get_board(value).name
                 except UserError as exc:
                     raise ValueError(f"sim://: {exc}") from None
+            elif key == "wiring":
+                try:
+                    wiring_defines(value)
+                except UserError as exc:
+                    raise ValueError(f"sim://: {exc}") from None
+                o.wiring = value
             elif key == "truth":
                 o.truth = value.lower() not in ("0", "false", "no", "off")
             elif key.endswith(_TRAJECTORY_SUFFIXES) or key in ("legs", "turns", "mistakes"):
@@ -283,7 +292,7 @@ class RigSession:
         self._rng = np.random.default_rng(o.line_seed if o.line_seed is not None else o.seed)
         self.rig = RigProcess(self.plan, live_rate=o.live_rate, truth=o.truth, stop_us=stop_us,
                               missing=o.missing, pids=o.pids, on_uart=self._on_uart,
-                              on_end=self._on_end, board=o.board)
+                              on_end=self._on_end, board=o.board, wiring=o.wiring)
 
     # -- rig side (reader thread) ----------------------------------------------------------
 

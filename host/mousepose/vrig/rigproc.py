@@ -16,7 +16,7 @@ from typing import Callable
 import numpy as np
 
 from . import HARNESS_DIR
-from ..firmware.boards import DEFAULT_BOARD, get_board
+from ..firmware.boards import DEFAULT_BOARD, DEFAULT_WIRING, get_board, wiring_defines
 from ..firmware.build import FIRMWARE_DIR, build_firmware, compile_host_program
 from .motion import EventKind, MotionPlan
 
@@ -26,28 +26,31 @@ REC_UART, REC_TRUTH, REC_EVENT, REC_STATS = 1, 2, 3, 4
 _HEAD = struct.Struct("<BHQ")
 
 _build_lock = threading.Lock()
-_elves: dict[tuple[str, int], Path] = {}
+_elves: dict[tuple[str, int, str, tuple[str, ...]], Path] = {}
 
 
-def build_rig_harness(board: str = DEFAULT_BOARD) -> Path:
-    """The streaming harness for ``board``'s MCU and pins (its board header)."""
+def build_rig_harness(board: str = DEFAULT_BOARD, wiring: str = DEFAULT_WIRING) -> Path:
+    """The streaming harness for ``board``'s MCU and pins (its board header) and the
+    firmware's ``wiring`` (each emulated chip on its own SCLK pin with ``per_sensor``)."""
     return compile_host_program(
-        f"vrig_rig_{board}",
+        f"vrig_rig_{board}_{wiring}",
         [HARNESS_DIR / "rig.c", HARNESS_DIR / "sim_rig.c", HARNESS_DIR / "fct3065_model.c"],
-        defines=get_board(board).defines,
+        defines=get_board(board).defines + wiring_defines(wiring),
         include_dirs=[HARNESS_DIR, FIRMWARE_DIR / "include"],
         libs=["simavr"],
     )
 
 
-def firmware_for(n_sensors: int, board: str = DEFAULT_BOARD) -> Path:
-    """The firmware ELF of ``board`` built for ``n_sensors`` (built once per process, cached
-    in build/)."""
+def firmware_for(n_sensors: int, board: str = DEFAULT_BOARD, wiring: str = DEFAULT_WIRING,
+                 build_flags: tuple[str, ...] = ()) -> Path:
+    """The firmware ELF of ``board`` built for ``n_sensors`` and ``wiring``, plus any other
+    ``build_flags`` (e.g. ``-DMP_RESYNC_TIMING=1``); built once per process, cached in build/."""
     with _build_lock:
-        key = (board, n_sensors)
+        key = (board, n_sensors, wiring, tuple(build_flags))
         if key not in _elves:
+            flags = [f"-DMP_N_SENSORS={n_sensors}"] + [f"-D{d}" for d in wiring_defines(wiring)]
             _elves[key] = build_firmware(env=get_board(board).env,
-                                         build_flags=[f"-DMP_N_SENSORS={n_sensors}"])
+                                         build_flags=flags + list(build_flags))
         return _elves[key]
 
 
@@ -96,6 +99,8 @@ class RigProcess:
         on_uart: Callable[[int, bytes], None] | None = None,
         on_end: Callable[[], None] | None = None,
         board: str = DEFAULT_BOARD,
+        wiring: str = DEFAULT_WIRING,
+        build_flags: tuple[str, ...] = (),
     ):
         self.plan = plan
         self.board = board
@@ -109,8 +114,9 @@ class RigProcess:
         self.dev0_cycle: int | None = None
         self.ended = threading.Event()
         self.error = ""
-        elf = firmware_for(self.n, board)
-        harness = build_rig_harness(board)
+        self.wiring = wiring
+        elf = firmware_for(self.n, board, wiring, tuple(build_flags))
+        harness = build_rig_harness(board, wiring)
         self._tmp = tempfile.TemporaryDirectory(prefix="mousepose-vrig-")
         motion = plan.write(Path(self._tmp.name) / "motion.bin")
         cmd = [str(harness), str(elf), str(self.n), "--motion", str(motion)]

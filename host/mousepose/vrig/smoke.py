@@ -11,18 +11,19 @@ from pathlib import Path
 from typing import Iterable
 
 from . import HARNESS_DIR
-from ..firmware.boards import DEFAULT_BOARD, get_board
+from ..firmware.boards import DEFAULT_BOARD, DEFAULT_WIRING, get_board, wiring_defines
 from ..firmware.build import FIRMWARE_DIR, compile_host_program
 
 F_CPU_HZ = 16_000_000
 
 
-def build_harness(board: str = DEFAULT_BOARD) -> Path:
-    """The smoke harness for ``board``'s pins and MCU, linked with Debian's libsimavr."""
+def build_harness(board: str = DEFAULT_BOARD, wiring: str = DEFAULT_WIRING) -> Path:
+    """The smoke harness for ``board``'s pins and MCU and the firmware's ``wiring`` (one SCLK
+    pin, or one per sensor), linked with Debian's libsimavr."""
     return compile_host_program(
-        f"vrig_smoke_{board}",
+        f"vrig_smoke_{board}_{wiring}",
         [HARNESS_DIR / "smoke.c", HARNESS_DIR / "sim_rig.c", HARNESS_DIR / "fct3065_model.c"],
-        defines=get_board(board).defines,
+        defines=get_board(board).defines + wiring_defines(wiring),
         include_dirs=[HARNESS_DIR, FIRMWARE_DIR / "include"],
         libs=["simavr"],
     )

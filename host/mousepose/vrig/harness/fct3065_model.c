@@ -8,6 +8,7 @@ void fct3065_model_init(fct3065_model_t *m, int n, bool pullups)
     memset(m, 0, sizeof *m);
     m->n = n;
     m->sclk = true;
+    m->line_sclk = 0xFFu;
     m->pullups = pullups;
 }
 
@@ -33,7 +34,7 @@ void fct3065_model_plug(fct3065_model_t *m, int i, bool present, uint64_t t_ns)
     /* Powered mid-transfer, the port counts from here: out of step until a resync. Its timing
      * is then no fault of the host's, so only a port in step checks it. */
     s->last_edge_ns = t_ns;
-    s->synced = t_ns - m->last_edge_ns > 50000u || t_ns == 0;
+    s->synced = t_ns - m->line_edge_ns[i] > 50000u || t_ns == 0;
 }
 
 void fct3065_model_move(fct3065_model_t *m, int i, int32_t dx, int32_t dy)
@@ -144,17 +145,28 @@ void fct3065_model_sclk(fct3065_model_t *m, bool level, uint8_t host_ddr, uint8_
     }
     m->sclk = level;
     m->last_edge_ns = t_ns;
-    uint8_t lines = fct3065_model_sdio(m, host_ddr, host_port);
+    fct3065_model_sclk_lines(m, 0xFFu, level, host_ddr, host_port, t_ns);
+}
+
+void fct3065_model_sclk_lines(fct3065_model_t *m, uint8_t lines, bool level, uint8_t host_ddr,
+                              uint8_t host_port, uint64_t t_ns)
+{
+    uint8_t sdio = fct3065_model_sdio(m, host_ddr, host_port);
     for (int i = 0; i < m->n; i++) {
+        uint8_t bit = (uint8_t)(1u << i);
+        if (!(lines & bit) || ((m->line_sclk & bit) != 0) == level) {
+            continue; /* not this chip's line, or no edge on it */
+        }
+        m->line_sclk = (uint8_t)(level ? m->line_sclk | bit : m->line_sclk & ~bit);
+        m->line_edge_ns[i] = t_ns;
         fct3065_model_sensor_t *s = &m->s[i];
         if (!s->present) {
             continue;
         }
-        if (s->driving && (host_ddr & (1u << i)) &&
-            ((host_port >> i) & 1u) != s->level) {
+        if (s->driving && (host_ddr & bit) && ((host_port >> i) & 1u) != s->level) {
             s->contention++;
         }
-        sensor_edge(s, level, (lines >> i) & 1u, t_ns);
+        sensor_edge(s, level, (sdio >> i) & 1u, t_ns);
     }
 }
 

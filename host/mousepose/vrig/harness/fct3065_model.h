@@ -1,6 +1,7 @@
 /*
- * Model of N FCT3065 (PAW3204/3205-family) sensors on one shared SCLK, each with its own SDIO
- * line, driven by SCLK edges. Time is in nanoseconds, supplied by the caller, so the same model
+ * Model of N FCT3065 (PAW3204/3205-family) sensors, each with its own SDIO line, driven by
+ * SCLK edges: on one shared SCLK (fct3065_model_sclk) or each chip on its own SCLK line
+ * (fct3065_model_sclk_lines: one SCLK per sensor, firmware MP_WIRING 2). Time is in nanoseconds, supplied by the caller, so the same model
  * runs behind the firmware's host-test fake port and behind simavr's pins (the virtual rig).
  *
  * It checks the host's timing against the datasheet (tHOLD, write recovery) and counts
@@ -50,8 +51,10 @@ typedef struct {
 
 typedef struct {
     int n;
-    bool sclk;              /* current SCLK level */
-    uint64_t last_edge_ns;  /* last SCLK edge on the bus */
+    bool sclk;              /* current level of the shared SCLK (fct3065_model_sclk) */
+    uint64_t last_edge_ns;  /* last edge of the shared SCLK */
+    uint8_t line_sclk;      /* each chip's SCLK level, bit i = sensor i */
+    uint64_t line_edge_ns[FCT3065_MODEL_MAX]; /* last edge on sensor i's SCLK */
     bool pullups;           /* host pull-ups on released lines */
     fct3065_model_sensor_t s[FCT3065_MODEL_MAX];
 } fct3065_model_t;
@@ -65,6 +68,10 @@ void fct3065_model_move(fct3065_model_t *m, int i, int32_t dx, int32_t dy);
  * to what (bit i = sensor i). */
 void fct3065_model_sclk(fct3065_model_t *m, bool level, uint8_t host_ddr, uint8_t host_port,
                         uint64_t t_ns);
+/* The SCLK lines of the sensors in `lines` are at `level` at t_ns: each chip whose own line
+ * changed sees an edge, the others nothing. */
+void fct3065_model_sclk_lines(fct3065_model_t *m, uint8_t lines, bool level, uint8_t host_ddr,
+                              uint8_t host_port, uint64_t t_ns);
 /* Levels on the SDIO lines: sensors' outputs, else the host's drive, else pull-up/low. */
 uint8_t fct3065_model_sdio(const fct3065_model_t *m, uint8_t host_ddr, uint8_t host_port);
 /* Mask of sensors driving their SDIO line now. */

@@ -294,6 +294,11 @@ static void stats(double wall)
                        "overflows %u\nmotion_steps %u\n",
                        (unsigned long long)rig.avr->cycle, rig.f_cpu, wall, rig_us(),
                        rig.resets, thold, recovery, contention, overflows, R.next_step);
+    for (int i = 0; i < R.n && len < (int)sizeof text - 64; i++) {
+        /* the longest interval between two MOTION_STATUS latches of the chip (sim_rig.h) */
+        len += snprintf(text + len, sizeof text - (size_t)len, "latch_gap_ns_max_%d %llu\n", i,
+                        (unsigned long long)rig.latch_gap_max_ns[i]);
+    }
     flush_uart();
     record(REC_STATS, text, (size_t)len);
 }

@@ -19,6 +19,9 @@
 #define STR(x) STR_(x)
 #define SDIO_PORT (STR(MP_SDIO_PORT_ID)[0])
 #define SCLK_PORT (STR(MP_SCLK_PORT_ID)[0])
+#if MP_WIRING == 2
+#define SCLKS_PORT (STR(MP_SCLKS_PORT_ID)[0]) /* sensor i's own SCLK on bit MP_SCLKS_SHIFT + i */
+#endif
 #define BUSY_PORT (STR(MP_BUSY_PORT_ID)[0])
 #define FRAME_PORT (STR(MP_FRAME_PROBE_PORT_ID)[0])
 #define MOTION_EDGES (3u * 16u * 2u) /* MOTION_STATUS, DELTA_X, DELTA_Y: 16 bits, 2 edges */
@@ -52,21 +55,17 @@ static bool edge(bool *state, uint32_t value)
     return true;
 }
 
-/* SCLK pin: every edge goes to the sensor models. */
-static void on_sclk(struct avr_irq_t *irq, uint32_t value, void *param)
+/* An edge on the SCLK lines of the sensors in `clocked` (all of them on the shared SCLK): it
+ * goes to those sensors' models; the tick's edge count takes the lines that move in one cycle
+ * (one port write) as one edge of the bus. */
+static void sclk_edge(sim_rig_t *rig, uint8_t clocked, bool level)
 {
-    (void)irq;
-    sim_rig_t *rig = param;
-    if (!edge(&rig->sclk, value)) {
-        return;
-    }
-    bool level = rig->sclk;
     uint8_t ddr, port;
     sdio_state(rig, &ddr, &port);
     uint64_t t = cycle_ns(rig);
     uint32_t latches_before[FCT3065_MODEL_MAX];
     for (int i = 0; i < rig->sensors.n; i++) latches_before[i] = rig->sensors.s[i].motion_latches;
-    fct3065_model_sclk(&rig->sensors, level, ddr, port, t);
+    fct3065_model_sclk_lines(&rig->sensors, clocked, level, ddr, port, t);
     for (int i = 0; i < rig->sensors.n; i++) {
         if (rig->sensors.s[i].motion_latches != latches_before[i]) {
             uint64_t at = rig->sensors.s[i].motion_latch_ns;
@@ -99,7 +98,12 @@ static void on_sclk(struct avr_irq_t *irq, uint32_t value, void *param)
         return;
     }
     if (tk->edges == 0) tk->first_edge = rig->avr->cycle;
-    tk->edges++;
+    if (tk->edges > 0 && tk->last_edge == rig->avr->cycle && rig->sclk_lines_level == level) {
+        /* another line of the same port write */
+    } else {
+        tk->edges++;
+    }
+    rig->sclk_lines_level = level;
     tk->last_edge = rig->avr->cycle;
     if (tk->edges == MOTION_EDGES) tk->motion_end = rig->avr->cycle;
     for (int i = 0; i < rig->sensors.n; i++) {
@@ -111,6 +115,34 @@ static void on_sclk(struct avr_irq_t *irq, uint32_t value, void *param)
         }
     }
 }
+
+#if MP_WIRING != 2
+/* The shared SCLK pin: every edge goes to every sensor model. */
+static void on_sclk(struct avr_irq_t *irq, uint32_t value, void *param)
+{
+    (void)irq;
+    sim_rig_t *rig = param;
+    if (edge(&rig->sclk, value)) {
+        sclk_edge(rig, 0xFFu, rig->sclk);
+    }
+}
+#else
+/* One SCLK pin per sensor: each model listens to its own. */
+static struct sclk_line {
+    sim_rig_t *rig;
+    uint8_t line;
+    bool level;
+} sclk_lines[FCT3065_MODEL_MAX];
+
+static void on_sclk_line(struct avr_irq_t *irq, uint32_t value, void *param)
+{
+    (void)irq;
+    struct sclk_line *l = param;
+    if (edge(&l->level, value)) {
+        sclk_edge(l->rig, (uint8_t)(1u << l->line), l->level);
+    }
+}
+#endif
 
 /* Busy probe: high for the work of one tick. */
 static void on_busy(struct avr_irq_t *irq, uint32_t value, void *param)
@@ -234,8 +266,16 @@ bool sim_rig_init(sim_rig_t *rig, const char *elf_path, int n_sensors)
         rig->move_dy[i] = -(i + 1);
     }
     rig->sclk = true;
+#if MP_WIRING == 2
+    for (int i = 0; i < n_sensors; i++) {
+        sclk_lines[i] = (struct sclk_line){rig, (uint8_t)i, true};
+        avr_irq_register_notify(avr_io_getirq(rig->avr, AVR_IOCTL_IOPORT_GETIRQ(SCLKS_PORT),
+                                              MP_SCLKS_SHIFT + i), on_sclk_line, &sclk_lines[i]);
+    }
+#else
     avr_irq_register_notify(avr_io_getirq(rig->avr, AVR_IOCTL_IOPORT_GETIRQ(SCLK_PORT),
                                           MP_SCLK_BIT), on_sclk, rig);
+#endif
     avr_irq_register_notify(avr_io_getirq(rig->avr, AVR_IOCTL_IOPORT_GETIRQ(BUSY_PORT),
                                           MP_BUSY_BIT), on_busy, rig);
     avr_irq_register_notify(avr_io_getirq(rig->avr, AVR_IOCTL_IOPORT_GETIRQ(FRAME_PORT),

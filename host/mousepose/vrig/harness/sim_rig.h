@@ -1,6 +1,7 @@
 /*
  * The virtual rig's simavr side: the firmware ELF on a simulated ATmega2560 or ATmega328P,
- * FCT3065 models on the SDIO port pins and the shared SCLK pin, UART0 captured (and fed), and
+ * FCT3065 models on the SDIO port pins and the shared SCLK pin (or, built with MP_WIRING=2, each
+ * model on its own SCLK pin), UART0 captured (and fed), and
  * probes that time every tick from pin edges in exact CPU cycles.
  *
  * Pins and MCU come from firmware/include/mousepose_config.h and its board header (compiled
@@ -49,6 +50,7 @@ struct sim_rig {
     size_t uart_len, uart_cap;
     /* probes */
     bool sclk, busy, framing;
+    bool sclk_lines_level;              /* level of the last SCLK edge (any line) */
     uint64_t framing_since;
     uint64_t framing_min, framing_max, framing_sum; /* main-loop framing pulses, cycles */
     uint32_t framing_n;
