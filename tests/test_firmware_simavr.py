@@ -321,6 +321,49 @@ def test_faulted_sensor_costs_the_healthy_ones_nothing(elves, harness, n, case):
     assert st["thold_violations"] == st["recovery_violations"] == 0
 
 
+@pytest.mark.parametrize("timing", [0, 1])  # MP_RESYNC_TIMING: short, the vendor's 10 + 40 ms
+@pytest.mark.parametrize("case", ["out_of_step", "stuck_low"])
+def test_one_sclk_per_sensor_resyncs_a_sensor_and_skips_no_tick_of_the_others(board, case,
+                                                                             timing):
+    # One SCLK per sensor (MP_WIRING 2, spec 1.3 S6.1.8): the last sensor is plugged back 7 us
+    # into a tick's first transfer (it comes up out of step and answers garbage) or answers
+    # 0x00 all along (stuck low, resynced at its backoff). Each resync holds its clock alone:
+    # the healthy sensors' latches, seen by their emulated chips on their own SCLK pins, stay
+    # one tick apart, and no tick is skipped or flagged SKIPPED.
+    ms = smoke.ms_to_cycles
+    n, v = 3, 2
+    harness = smoke.build_harness(board.name, "per_sensor")
+    elf = _Elves(board, ["-DMP_WIRING=2", f"-DMP_RESYNC_TIMING={timing}"])[n]
+    compare = _tick_compare_phase(elf, n, harness)
+    tick0 = ms(BOOT_MS + 320) // TICK_CYCLES * TICK_CYCLES + compare
+    plug_at = tick0 + LATCH_ALIGN_CYCLES + 7 * 16
+    plug = [(tick0 - ms(200), v, False), (plug_at, v, True)] if case == "out_of_step" else []
+    run = smoke.run(elf, n, ms(BOOT_MS + 700), harness=harness, measure_from=ms(335),
+                    plug=plug, pids={v: 0x00} if case == "stuck_low" else None)
+    st = run.stats
+    assert st["ran_ok"] == 1
+    events = _events(run)
+    assert events[0].type is MsgType.INFO and events[0].fields["wiring"] == 2
+    samples = [e for e in events if e.type is MsgType.SAMPLE]
+    assert not [e.fields["seq"] for e in samples if any(s["status"] & 0x80
+                                                        for s in e.fields["sensors"])]
+    for e in samples:
+        assert all(s["status"] & 0x11 == 0x01 for s in e.fields["sensors"][:v])
+    assert st["idle_ticks"] == 0 and st["healthy_latch_gaps_over"] == 0
+    assert st["healthy_latch_gap_ns_max"] <= 1_100_000
+    assert st["latch_skew_ns_max"] == 0
+    if case == "out_of_step":
+        ok_again = [e for e in samples if e.fields["sensors"][v]["status"] & 0x21 == 0x21]
+        assert len(ok_again) == 1
+        back_us = ok_again[0].fields["t_us"] - plug_at * 1_000_000 // 16_000_000
+        # it answered garbage, was resynced (the long resync: 50 ms of its own clock), then OK
+        # within 20 ms of answering its ID
+        assert (50_000 if timing else 0) <= back_us <= (50_000 if timing else 0) + 20_000
+    else:
+        assert all(e.fields["sensors"][v]["status"] & 0x11 == 0x10 for e in samples)
+    assert st["thold_violations"] == st["recovery_violations"] == 0
+
+
 @pytest.mark.parametrize("n", [3, 8])
 def test_oversize_command_at_line_rate_costs_no_sample(elves, harness, n):
     # 300 non-zero bytes and a delimiter at 51 bytes/ms (the rate that used to cost 6 SAMPLEs
