@@ -26,6 +26,7 @@ FAULTS = {
     "loses_burst_nak": "the 7th answer after a burst of commands is lost",
     "motion_flag_cleared": "MOTION is never set",
     "skipped_flag": "every 400th SAMPLE is flagged SKIPPED with every sensor OK",
+    "sample_after_rate_ack": "the last SAMPLE before a SET_FRAME_RATE ACK goes out after it",
     "skipped_with_fault": "every 400th SAMPLE with a sensor not OK is flagged SKIPPED (as a "
                           "shared clock's resync would be)",
     "read_errors_grow": "sensor 0's read_errors grows in every periodic HEALTH",
@@ -49,6 +50,7 @@ class FaultyPort:
         self._healths = 0
         self._samples = 0
         self._after_burst: int | None = None
+        self._held = b""  # sample_after_rate_ack: the last SAMPLE, out with the next frame
 
     # -- host -> device -----------------------------------------------------------------
     def write(self, data: bytes) -> int:
@@ -86,7 +88,22 @@ class FaultyPort:
             body = bytearray(cobs.decode(e.raw))
             if self._rewrite(e, body):
                 body[-2:] = crc16(bytes(body[:-2])).to_bytes(2, "little")
-                self._out += cobs.encode(bytes(body)) + b"\x00"
+                frame = cobs.encode(bytes(body)) + b"\x00"
+                if self.fault == "sample_after_rate_ack":
+                    frame = self._reorder(e, frame)
+                self._out += frame
+
+    def _reorder(self, e, frame: bytes) -> bytes:
+        """The bytes to send for this frame: each SAMPLE waits for the next frame, and goes
+        after it if that is the ACK of a SET_FRAME_RATE (an old-rate SAMPLE after the ACK)."""
+        held = self._held
+        if e.type is MsgType.SAMPLE:
+            self._held = frame
+            return held
+        self._held = b""
+        if e.type is MsgType.ACK and e.fields["cmd"] == MsgType.SET_FRAME_RATE:
+            return frame + held
+        return held + frame
 
     def _rewrite(self, e, body: bytearray) -> bool:
         """Apply the fault to one good frame; False drops it."""

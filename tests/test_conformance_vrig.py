@@ -159,6 +159,7 @@ BROKEN = [
     ("skipped_flag", {"S6.1.8.resync_rate"}),
     ("read_errors_grow", {"S6.3.read_errors"}),
     ("false_overflow", {"S6.1.6.saturated_added"}),
+    ("sample_after_rate_ack", {"S8.4.frame_rate"}),
 ]
 
 

@@ -321,6 +321,42 @@ def test_faulted_sensor_costs_the_healthy_ones_nothing(elves, harness, n, case):
     assert st["thold_violations"] == st["recovery_violations"] == 0
 
 
+def test_set_frame_rate_ack_follows_every_sample_of_the_old_rate(board, elves, harness):
+    # Spec S8.4: every SAMPLE produced at the old rate goes out before the ACK, every one after
+    # it is at the new rate. 40 SET_FRAME_RATE (500 and 1000 Hz in turn), 30 ms apart, each
+    # ending (its delimiter) 100 cycles later in the tick than the one before: 0..3900 cycles
+    # after the compare, across the whole tick interrupt, where a SAMPLE the tick produced while
+    # the main loop was about to execute the command used to go out after its ACK.
+    ms = smoke.ms_to_cycles
+    n = 3
+    compare = _tick_compare_phase(elves[n], n, harness)
+    start = ms(BOOT_MS + 20) // TICK_CYCLES * TICK_CYCLES + compare
+    send = []
+    for k in range(40):
+        cmd = _command(0x82, k + 1, (500 if k % 2 == 0 else 1000).to_bytes(2, "little"))
+        delimiter_at = start + k * ms(30) + 100 * k
+        send.append((delimiter_at - (len(cmd) - 1) * 160, cmd))  # one byte per 10 bit times
+    run = smoke.run(elves[n], n, start + ms(40 * 30 + 10), harness=harness, send=send)
+    events = _events(run)
+    assert events[0].type is MsgType.INFO and events[0].fields["frame_hz"] == 1000
+    period, acks, prev_t, first_after = 1000, 0, None, False
+    for e in events[1:]:
+        if e.type is MsgType.ACK:
+            assert e.fields["cmd"] == 0x82
+            old, period, first_after = period, 1_000_000 // e.fields["value"], True
+            acks += 1
+        elif e.type is MsgType.SAMPLE:
+            t = e.fields["t_us"]
+            if prev_t is not None:
+                gap = t - prev_t
+                if first_after:  # the new phase starts at the tick after the command
+                    assert period <= gap <= period + old - 1000, (acks, prev_t, t)
+                else:
+                    assert gap == period, (acks, prev_t, t)
+            prev_t, first_after = t, False
+    assert acks == 40
+
+
 @pytest.mark.parametrize("timing", [0, 1])  # MP_RESYNC_TIMING: short, the vendor's 10 + 40 ms
 @pytest.mark.parametrize("case", ["out_of_step", "stuck_low"])
 def test_one_sclk_per_sensor_resyncs_a_sensor_and_skips_no_tick_of_the_others(board, case,

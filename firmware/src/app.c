@@ -215,6 +215,20 @@ static void reset_counters(void)
     }
 }
 
+/* S8.4: the new rate from the next tick on. A SAMPLE the tick produced before the change
+ * (while this loop was busy with the command's bytes) goes out now, before the ACK, so every
+ * SAMPLE after the ACK is at the new rate. */
+static void set_frame_rate(uint16_t frame_hz)
+{
+    bool old_rate_sample;
+    app.frame_hz = frame_hz;
+    MP_ATOMIC(app.frame_div = (uint16_t)(MP_TICK_HZ / frame_hz); app.frame_phase = 0;
+              old_rate_sample = app.snap_full;);
+    if (old_rate_sample) {
+        send_sample();
+    }
+}
+
 static void execute(const mp_command_t *c)
 {
     switch (c->type) {
@@ -227,8 +241,7 @@ static void execute(const mp_command_t *c)
             reject(c, MP_NAK_OUT_OF_RANGE);
             break;
         }
-        app.frame_hz = (uint16_t)c->arg;
-        MP_ATOMIC(app.frame_div = (uint16_t)(MP_TICK_HZ / c->arg); app.frame_phase = 0;);
+        set_frame_rate((uint16_t)c->arg);
         answer(c, app.frame_hz);
         break;
     case MP_CMD_SET_CPI: {

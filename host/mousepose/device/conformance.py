@@ -338,10 +338,20 @@ def _frame_rate(s: Session) -> str:
                f"SET_FRAME_RATE {new}: {ans.type.name} {ans.fields}")
         end = s.obs.wait_device_time(int(max(12 * want, 200_000)), i + 1)
         s.used.append((i + 1, end))
-        # after the ACK, the first SAMPLE may still be timed from the old phase: skip it
-        samples = s.obs.ok(MsgType.SAMPLE, i + 1, end)[1:]
+        # 1.3: every SAMPLE after the ACK is at the new rate; the first one's phase starts
+        # at the change, so it follows the last one before the ACK by one new period plus at
+        # most one old period less a tick (t_us counts whole ticks: no jitter here)
+        before = s.obs.ok(MsgType.SAMPLE, max(0, i - 200), i)
+        samples = s.obs.ok(MsgType.SAMPLE, i + 1, end)
         gaps = _steps(samples)
         expect(len(gaps) >= 3, f"only {len(samples)} SAMPLEs after the ACK")
+        if before and samples:
+            first = (samples[0].fields["t_us"] - before[-1].fields["t_us"]) % WRAP32
+            old_us = 1_000_000 / old
+            expect(want <= first <= want + old_us - s.tick_us,
+                   f"the first SAMPLE after the ACK of SET_FRAME_RATE {new} is {first} us after "
+                   f"the last one before it: not at the new rate ({want:g} us + the old phase, "
+                   f"at most {old_us:g} us)")
         off = [g for g in gaps if abs(g - want) > s.tick_us]
         expect(not off, f"t_us steps {sorted(set(gaps))} after the ACK of SET_FRAME_RATE {new}, "
                         f"expected {want:g} us within a tick")
