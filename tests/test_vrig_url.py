@@ -69,6 +69,13 @@ def test_board_parameter_picks_the_firmware_and_refuses_what_it_cannot_read():
         parse_url("sim://still?board=teensy")
 
 
+def test_wiring_parameter_picks_the_clock_wiring_and_names_a_bad_one():
+    assert parse_url("sim://still").wiring == "shared"
+    assert parse_url("sim://still?wiring=per_sensor&board=nano").wiring == "per_sensor"
+    with pytest.raises(ValueError, match="unknown wiring 'daisy'.*shared, per_sensor"):
+        parse_url("sim://still?wiring=daisy")
+
+
 def test_daemon_style_session_handshake_commands_and_stream():
     port = open_port(f"sim://semicircle?rig=paper3&speed=fast&lead={LEAD_S}&duration=1.5")
     link = DeviceLink(port)
