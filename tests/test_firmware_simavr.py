@@ -321,6 +321,30 @@ def test_faulted_sensor_costs_the_healthy_ones_nothing(elves, harness, n, case):
     assert st["thold_violations"] == st["recovery_violations"] == 0
 
 
+@pytest.mark.parametrize("n", [1, 8])
+def test_one_sclk_per_sensor_keeps_the_burst_flat_the_skew_zero_and_the_latch_fixed(board, n):
+    # One SCLK per sensor (MP_WIRING 2): every edge is one write of the SCLK port, so all
+    # chips latch on the same edge (S7.3) at a fixed delay after the tick start (S6.1.2),
+    # 2 s of the default stream with HEALTH. The 328P: its full port, N = 6.
+    n = min(n, board.max_sensors)
+    harness = smoke.build_harness(board.name, "per_sensor")
+    elf = _Elves(board, ["-DMP_WIRING=2"])[n]
+    start = smoke.ms_to_cycles(BOOT_MS + 20)
+    run = smoke.run(elf, n, start + smoke.ms_to_cycles(2_000), harness=harness,
+                    measure_from=start)
+    st = run.stats
+    assert st["ran_ok"] == 1 and st["ticks_measured"] >= 1_990
+    assert st["edges_per_tick_min"] == st["edges_per_tick_max"] == 4 * 16 * 2
+    assert st["latch_skew_ns_max"] == 0 and st["idle_ticks"] == 0
+    delays = [d for _, d, _ in run.ticks if d]
+    assert max(delays) - min(delays) <= LATCH_SPREAD_NS and max(delays) < 100_000
+    assert st["busy_cycles_max"] < TICK_CYCLES
+    assert st["thold_violations"] == st["recovery_violations"] == st["contention"] == 0
+    events = _events(run)
+    assert events[0].fields["wiring"] == 2
+    assert sum(1 for e in events if e.type is MsgType.HEALTH) >= 2
+
+
 def test_set_frame_rate_ack_follows_every_sample_of_the_old_rate(board, elves, harness):
     # Spec S8.4: every SAMPLE produced at the old rate goes out before the ACK, every one after
     # it is at the new rate. 40 SET_FRAME_RATE (500 and 1000 Hz in turn), 30 ms apart, each
