@@ -321,6 +321,109 @@ def test_faulted_sensor_costs_the_healthy_ones_nothing(elves, harness, n, case):
     assert st["thold_violations"] == st["recovery_violations"] == 0
 
 
+@pytest.mark.parametrize("n", [1, 8])
+def test_one_sclk_per_sensor_keeps_the_burst_flat_the_skew_zero_and_the_latch_fixed(board, n):
+    # One SCLK per sensor (MP_WIRING 2): every edge is one write of the SCLK port, so all
+    # chips latch on the same edge (S7.3) at a fixed delay after the tick start (S6.1.2),
+    # 2 s of the default stream with HEALTH. The 328P: its full port, N = 6.
+    n = min(n, board.max_sensors)
+    harness = smoke.build_harness(board.name, "per_sensor")
+    elf = _Elves(board, ["-DMP_WIRING=2"])[n]
+    start = smoke.ms_to_cycles(BOOT_MS + 20)
+    run = smoke.run(elf, n, start + smoke.ms_to_cycles(2_000), harness=harness,
+                    measure_from=start)
+    st = run.stats
+    assert st["ran_ok"] == 1 and st["ticks_measured"] >= 1_990
+    assert st["edges_per_tick_min"] == st["edges_per_tick_max"] == 4 * 16 * 2
+    assert st["latch_skew_ns_max"] == 0 and st["idle_ticks"] == 0
+    delays = [d for _, d, _ in run.ticks if d]
+    assert max(delays) - min(delays) <= LATCH_SPREAD_NS and max(delays) < 100_000
+    assert st["busy_cycles_max"] < TICK_CYCLES
+    assert st["thold_violations"] == st["recovery_violations"] == st["contention"] == 0
+    events = _events(run)
+    assert events[0].fields["wiring"] == 2
+    assert sum(1 for e in events if e.type is MsgType.HEALTH) >= 2
+
+
+def test_set_frame_rate_ack_follows_every_sample_of_the_old_rate(board, elves, harness):
+    # Spec S8.4: every SAMPLE produced at the old rate goes out before the ACK, every one after
+    # it is at the new rate. 40 SET_FRAME_RATE (500 and 1000 Hz in turn), 30 ms apart, each
+    # ending (its delimiter) 100 cycles later in the tick than the one before: 0..3900 cycles
+    # after the compare, across the whole tick interrupt, where a SAMPLE the tick produced while
+    # the main loop was about to execute the command used to go out after its ACK.
+    ms = smoke.ms_to_cycles
+    n = 3
+    compare = _tick_compare_phase(elves[n], n, harness)
+    start = ms(BOOT_MS + 20) // TICK_CYCLES * TICK_CYCLES + compare
+    send = []
+    for k in range(40):
+        cmd = _command(0x82, k + 1, (500 if k % 2 == 0 else 1000).to_bytes(2, "little"))
+        delimiter_at = start + k * ms(30) + 100 * k
+        send.append((delimiter_at - (len(cmd) - 1) * 160, cmd))  # one byte per 10 bit times
+    run = smoke.run(elves[n], n, start + ms(40 * 30 + 10), harness=harness, send=send)
+    events = _events(run)
+    assert events[0].type is MsgType.INFO and events[0].fields["frame_hz"] == 1000
+    period, acks, prev_t, first_after = 1000, 0, None, False
+    for e in events[1:]:
+        if e.type is MsgType.ACK:
+            assert e.fields["cmd"] == 0x82
+            old, period, first_after = period, 1_000_000 // e.fields["value"], True
+            acks += 1
+        elif e.type is MsgType.SAMPLE:
+            t = e.fields["t_us"]
+            if prev_t is not None:
+                gap = t - prev_t
+                if first_after:  # the new phase starts at the tick after the command
+                    assert period <= gap <= period + old - 1000, (acks, prev_t, t)
+                else:
+                    assert gap == period, (acks, prev_t, t)
+            prev_t, first_after = t, False
+    assert acks == 40
+
+
+@pytest.mark.parametrize("timing", [0, 1])  # MP_RESYNC_TIMING: short, the vendor's 10 + 40 ms
+@pytest.mark.parametrize("case", ["out_of_step", "stuck_low"])
+def test_one_sclk_per_sensor_resyncs_a_sensor_and_skips_no_tick_of_the_others(board, case,
+                                                                             timing):
+    # One SCLK per sensor (MP_WIRING 2, spec 1.3 S6.1.8): the last sensor is plugged back 7 us
+    # into a tick's first transfer (it comes up out of step and answers garbage) or answers
+    # 0x00 all along (stuck low, resynced at its backoff). Each resync holds its clock alone:
+    # the healthy sensors' latches, seen by their emulated chips on their own SCLK pins, stay
+    # one tick apart, and no tick is skipped or flagged SKIPPED.
+    ms = smoke.ms_to_cycles
+    n, v = 3, 2
+    harness = smoke.build_harness(board.name, "per_sensor")
+    elf = _Elves(board, ["-DMP_WIRING=2", f"-DMP_RESYNC_TIMING={timing}"])[n]
+    compare = _tick_compare_phase(elf, n, harness)
+    tick0 = ms(BOOT_MS + 320) // TICK_CYCLES * TICK_CYCLES + compare
+    plug_at = tick0 + LATCH_ALIGN_CYCLES + 7 * 16
+    plug = [(tick0 - ms(200), v, False), (plug_at, v, True)] if case == "out_of_step" else []
+    run = smoke.run(elf, n, ms(BOOT_MS + 700), harness=harness, measure_from=ms(335),
+                    plug=plug, pids={v: 0x00} if case == "stuck_low" else None)
+    st = run.stats
+    assert st["ran_ok"] == 1
+    events = _events(run)
+    assert events[0].type is MsgType.INFO and events[0].fields["wiring"] == 2
+    samples = [e for e in events if e.type is MsgType.SAMPLE]
+    assert not [e.fields["seq"] for e in samples if any(s["status"] & 0x80
+                                                        for s in e.fields["sensors"])]
+    for e in samples:
+        assert all(s["status"] & 0x11 == 0x01 for s in e.fields["sensors"][:v])
+    assert st["idle_ticks"] == 0 and st["healthy_latch_gaps_over"] == 0
+    assert st["healthy_latch_gap_ns_max"] <= 1_100_000
+    assert st["latch_skew_ns_max"] == 0
+    if case == "out_of_step":
+        ok_again = [e for e in samples if e.fields["sensors"][v]["status"] & 0x21 == 0x21]
+        assert len(ok_again) == 1
+        back_us = ok_again[0].fields["t_us"] - plug_at * 1_000_000 // 16_000_000
+        # it answered garbage, was resynced (the long resync: 50 ms of its own clock), then OK
+        # within 20 ms of answering its ID
+        assert (50_000 if timing else 0) <= back_us <= (50_000 if timing else 0) + 20_000
+    else:
+        assert all(e.fields["sensors"][v]["status"] & 0x11 == 0x10 for e in samples)
+    assert st["thold_violations"] == st["recovery_violations"] == 0
+
+
 @pytest.mark.parametrize("n", [3, 8])
 def test_oversize_command_at_line_rate_costs_no_sample(elves, harness, n):
     # 300 non-zero bytes and a delimiter at 51 bytes/ms (the rate that used to cost 6 SAMPLEs

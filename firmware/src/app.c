@@ -30,6 +30,8 @@ typedef struct __attribute__((packed)) {
     sampler_frame_sensor_t sensor[MP_N_SENSORS];
 } snapshot_t;
 _Static_assert(sizeof(snapshot_t) == MP_SAMPLE_LEN(MP_N_SENSORS), "S6.1 payload layout");
+_Static_assert(MP_WIRING == MP_WIRING_SHARED_CLOCK || MP_WIRING == MP_WIRING_CLOCK_PER_SENSOR,
+               "MP_WIRING is an S6.2 wiring value");
 
 static struct {
     /* owned by the tick (interrupt) */
@@ -79,7 +81,7 @@ static void send_info(void)
     mp_info_t info = {
         .fw_major = MP_FW_MAJOR, .fw_minor = MP_FW_MINOR, .fw_patch = MP_FW_PATCH,
         .n = MP_N_SENSORS, .tick_hz = MP_TICK_HZ, .frame_hz = app.frame_hz,
-        .wiring = MP_WIRING_SHARED_CLOCK, .reset_cause = app.reset_cause,
+        .wiring = MP_WIRING, .reset_cause = app.reset_cause,
         .baud = MP_BAUD, .build_id = (uint32_t)MP_BUILD_ID, .board = MP_BOARD_ID,
     };
     /* Short critical sections only, here and below: each one delays the tick's entry, and
@@ -213,6 +215,20 @@ static void reset_counters(void)
     }
 }
 
+/* S8.4: the new rate from the next tick on. A SAMPLE the tick produced before the change
+ * (while this loop was busy with the command's bytes) goes out now, before the ACK, so every
+ * SAMPLE after the ACK is at the new rate. */
+static void set_frame_rate(uint16_t frame_hz)
+{
+    bool old_rate_sample;
+    app.frame_hz = frame_hz;
+    MP_ATOMIC(app.frame_div = (uint16_t)(MP_TICK_HZ / frame_hz); app.frame_phase = 0;
+              old_rate_sample = app.snap_full;);
+    if (old_rate_sample) {
+        send_sample();
+    }
+}
+
 static void execute(const mp_command_t *c)
 {
     switch (c->type) {
@@ -225,8 +241,7 @@ static void execute(const mp_command_t *c)
             reject(c, MP_NAK_OUT_OF_RANGE);
             break;
         }
-        app.frame_hz = (uint16_t)c->arg;
-        MP_ATOMIC(app.frame_div = (uint16_t)(MP_TICK_HZ / c->arg); app.frame_phase = 0;);
+        set_frame_rate((uint16_t)c->arg);
         answer(c, app.frame_hz);
         break;
     case MP_CMD_SET_CPI: {
