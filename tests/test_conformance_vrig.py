@@ -55,6 +55,9 @@ def test_virtual_rig_passes_every_check(board):
     bad = [r for r in report["results"] if r["verdict"] != "pass" and r["id"] != "S7.4.clock"]
     assert proc.returncode == 0 and report["passed"], bad
     assert [r["id"] for r in report["results"]] == [c.id for c in CHECKS]
+    info = next(r for r in report["results"] if r["id"] == "S6.2.fields")
+    assert info["evidence"].endswith({"mega": "MEGA 2560", "nano": "ATmega328P"}[board]), info
+    assert "shared clock" in info["evidence"], info
     # only the FAULT clause needs a faulted sensor (the next test)
     assert {r["id"] for r in bad} <= {"S6.1.4.held", "S6.1.8.resync_rate",
                                       "S6.1.6.saturated_added", "S6.1.8.clock_per_sensor"}, bad

@@ -19,7 +19,8 @@ import numpy as np
 from ..device.link import DeviceError, DeviceLink, PortError, open_port
 from ..pose.rig import Rig, counts_to_body_mm
 from ..pose.types import EstimatorOptions
-from ..protocol import VERSION_MAJOR, VERSION_MINOR, Board, MsgType, ResetCause, Wiring
+from ..protocol import (VERSION_MAJOR, VERSION_MINOR, MsgType, ResetCause, Wiring, board_name,
+                        wiring_name)
 from ..protocol import ST_FAULT, ST_OK
 from .watch import Watched, watch
 
@@ -57,15 +58,10 @@ def _device_findings(info: dict) -> list[Finding]:
     n, fhz, baud = info["n"], info["frame_hz"], info["baud"]
     cause = ResetCause(info["reset_cause"])
     causes = ", ".join(c.name.lower().replace("_", "-") for c in ResetCause if c in cause) or "unknown"
-    try:
-        wiring = Wiring(info["wiring"]).name.lower().replace("_", " ")
-    except ValueError:
-        wiring = f"unknown wiring {info['wiring']}"
-    try:  # 1.2 (S6.2); 0 from older firmware: not said
-        on = {Board.MEGA2560: " on a MEGA 2560", Board.ATMEGA328P: " on an ATmega328P",
-              Board.NOT_SAID: ""}[Board(info.get("board", 0))]
-    except ValueError:
-        on = f" on board {info['board']}"
+    wiring = wiring_name(info["wiring"])
+    board = board_name(info.get("board", 0))   # 1.2 (S6.2); 0 from older firmware: not said
+    on = {"": "", "MEGA 2560": " on a MEGA 2560", "ATmega328P": " on an ATmega328P"}.get(
+        board, f" on {board}")
     out = [Finding("ok", f"device: mousepose firmware {info['fw_major']}.{info['fw_minor']}."
                          f"{info['fw_patch']}{on}, protocol {VERSION_MAJOR}.{VERSION_MINOR}, {n} sensors, "
                          f"tick {info['tick_hz']} Hz, {fhz} SAMPLE/s, cpi {info['cpi']}, {baud} baud, "

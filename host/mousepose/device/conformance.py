@@ -35,8 +35,10 @@ from ..protocol import (
     MsgType,
     NakReason,
     Wiring,
+    board_name,
     build_body,
     crc16,
+    wiring_name,
 )
 
 SEQ_MOD = 1 << 16
@@ -274,9 +276,10 @@ def _info(s: Session) -> str:
     expect(info["wiring"] in (0, 1, 2), f"wiring = {info['wiring']}")
     expect(1 <= info["frame_hz"] <= info["tick_hz"],
            f"frame_hz {info['frame_hz']} vs tick_hz {info['tick_hz']}")
+    board = board_name(info.get("board", 0))
     return (f"n {info['n']}, tick {info['tick_hz']} Hz, frames {info['frame_hz']} Hz, cpi "
-            f"{info['cpi']}, wiring {info['wiring']}, fw {info['fw_major']}.{info['fw_minor']}."
-            f"{info['fw_patch']}")
+            f"{info['cpi']}, {wiring_name(info['wiring'])}, fw {info['fw_major']}.{info['fw_minor']}."
+            f"{info['fw_patch']}{', ' + board if board else ''}")
 
 
 @check("S6.2.2", "divides", "tick_hz is a multiple of frame_hz")

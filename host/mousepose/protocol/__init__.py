@@ -30,9 +30,11 @@ from .messages import (
     ResetCause,
     Board,
     Wiring,
+    board_name,
     build_body,
     crc16,
     parse_body,
+    wiring_name,
 )
 from .samples import SampleReads, reads_from_batch, unwrap_counts
 from .stream import Counters, Event, Status, StreamDecoder, decode_body, decode_bytes, iter_chunks, iter_events
@@ -49,6 +51,6 @@ __all__ = [
     "VERSION", "VERSION_MAJOR", "VERSION_MINOR",
     "Board", "MarkKind", "MsgType", "NakReason", "ResetCause", "Wiring", "Status", "Event", "Counters",
     "StreamDecoder", "SampleBatch", "SampleReads", "reads_from_batch",
-    "build_body", "crc16", "parse_body", "encode_frame", "decode_body", "decode_bytes",
+    "board_name", "build_body", "crc16", "wiring_name", "parse_body", "encode_frame", "decode_body", "decode_bytes",
     "decode_samples", "unwrap_counts", "iter_chunks", "iter_events",
 ]

@@ -121,6 +121,24 @@ class Wiring(enum.IntEnum):
     CLOCK_PER_SENSOR = 2  # 1.3
 
 
+def board_name(value: int) -> str:
+    """INFO ``board`` in words: "MEGA 2560", "ATmega328P", "" (not said), or the number."""
+    try:
+        return {Board.MEGA2560: "MEGA 2560", Board.ATMEGA328P: "ATmega328P",
+                Board.NOT_SAID: ""}[Board(value)]
+    except ValueError:
+        return f"board {value}"
+
+
+def wiring_name(value: int) -> str:
+    """INFO ``wiring`` in words ("shared clock", ...; a value this version does not know:
+    "unknown wiring N")."""
+    try:
+        return Wiring(value).name.lower().replace("_", " ")
+    except ValueError:
+        return f"unknown wiring {value}"
+
+
 def crc16(data: bytes) -> int:
     """S3.1 CRC-16/CCITT-FALSE (binascii's C implementation)."""
     return binascii.crc_hqx(data, 0xFFFF)
