@@ -42,28 +42,36 @@ def test_a_missing_sensor_is_named_with_its_pin_and_what_to_check(faulty_rig):
         "ones): check its wiring, 3.3 V supply and that the mouse's own controller is cut off")
 
 
-def test_a_chip_with_another_product_id_is_told_from_no_chip():
-    """The firmware keeps only a valid PRODUCT_ID1 (INFO says 0 either way); what tells them
-    apart is how often the device resyncs the bus for the line (S6.1.8): a line that answers
-    garbage once per 1.024 s, one that reads all ones once per 2.048 s."""
+def test_a_chip_with_another_product_id_is_named():
+    """A 1.3 device's INFO carries what a FAULT sensor's probe reads (S6.2): the wrong chip's
+    own ID."""
     rc, lines = doctor("--port", "sim://still?rig=rect4&speed=fast&pid=2:12:34", "--yes", "--push-s", "0.5")
 
     assert rc == 1
     assert line_for(lines, "sensor 2") == (
-        "FAIL  sensor 2 (SDIO on D24): something answers, but not with a PAW3204-family product ID "
-        "(30 or 31): another chip (PMW3360/ADNS SPI sensors do not work: docs/hardware.md), the "
-        "mouse's own controller still on the lines, or SDIO stuck low (the device does not report "
-        "the ID it read)")
+        "FAIL  sensor 2 (SDIO on D24) answers PRODUCT_ID1 12, not a PAW3204-family ID (30 or 31): "
+        "another chip (PMW3360/ADNS SPI sensors do not work: docs/hardware.md) or the mouse's own "
+        "controller still on the lines; check its wiring, 3.3 V supply and that the mouse's own "
+        "controller is cut off")
 
 
-def test_with_a_missing_sensor_and_a_wrong_chip_doctor_says_it_cannot_tell_which():
+def test_with_a_missing_sensor_and_a_wrong_chip_doctor_tells_which_is_which():
     rc, lines = doctor("--port", "sim://still?rig=rect4&speed=fast&missing=1&pid=2:12:34", "--yes",
                        "--push-s", "0.5")
 
     assert rc == 1
-    for i in (1, 2):
-        assert "at least one of sensors 1, 2 answers something else" in line_for(lines, f"sensor {i} ")
-        assert "the device does not say which" in line_for(lines, f"sensor {i} ")
+    assert "does not answer: no chip drives its SDIO line (it reads all ones)" in \
+        line_for(lines, "sensor 1 ")
+    assert "answers PRODUCT_ID1 12" in line_for(lines, "sensor 2 ")
+
+
+def test_a_line_stuck_low_is_told_by_the_bus_pattern():
+    """0x00 is what a stuck line reads and what a 1.2 device said for any FAULT sensor: the
+    resync pattern (garbage: once per 1.024 s) decides."""
+    rc, lines = doctor("--port", "sim://still?rig=rect4&speed=fast&pid=2:00:00", "--yes", "--push-s", "0.5")
+
+    assert rc == 1
+    assert "something answers, but not with a PAW3204-family product ID" in line_for(lines, "sensor 2")
 
 
 def test_a_frozen_sensor_is_caught_by_the_push(faulty_rig):

@@ -115,7 +115,7 @@ def test_missing_sensor_does_not_hang_boot_and_is_flagged(elves, harness):
     events = _events(run)
     info = events[0]
     assert info.type is MsgType.INFO
-    assert [s["product_id1"] for s in info.fields["sensors"]] == [0x30, 0, 0x30]
+    assert [s["product_id1"] for s in info.fields["sensors"]] == [0x30, 0xFF, 0x30]  # S6.2, 1.3
     last = events[-1].fields["sensors"]
     assert [s["status"] & 0x11 for s in last] == [0x01, 0x10, 0x01]  # OK, FAULT, OK
     assert last[0]["x_counts"] > 0 and last[1]["x_counts"] == 0

@@ -184,7 +184,7 @@ def test_one_sclk_per_sensor_resyncs_a_garbage_sensor_at_no_cost_to_the_others(b
 def test_missing_sensor_at_boot_does_not_stop_the_others(board):
     rp = _run(board, 3, run_us=600_000, missing=[2])
     events = _decode(rp)
-    assert [s["product_id1"] for s in events[0].fields["sensors"]] == [0x30, 0x30, 0]
+    assert [s["product_id1"] for s in events[0].fields["sensors"]] == [0x30, 0x30, 0xFF]  # S6.2, 1.3
     samples = _samples(events)
     truth = rp.truth()
     assert len(samples) > 500

@@ -261,11 +261,26 @@ static void maintenance_transfer(sampler_t *s, uint8_t m, fct3065_read_t *r, uin
     }
 }
 
+/* INFO's product_id1 of the sensors in `mask`: what they answered now (spec S6.2, 1.3: a
+ * faulted sensor's last probe answer, 0xFF for a line that reads all ones). Fault path only. */
+static void keep_answers(sampler_t *s, const fct3065_read_t *r, uint8_t mask)
+{
+    uint8_t v[MP_N_SENSORS];
+    fct3065_unpack_masked(r, mask, v);
+    sampler_sensor_t *p = s->sensor;
+    for (uint8_t i = 0, m = mask; m; i++, p++, m >>= 1) {
+        if (m & 1u) {
+            p->product_id1 = v[i];
+        }
+    }
+}
+
 /* PRODUCT_ID1 check of the working sensors (M_ID1). */
 static void id1_result(sampler_t *s, const fct3065_read_t *r)
 {
     uint8_t bad = (uint8_t)(s->ok_mask & ~fct3065_id_ok_mask(r));
     if (bad) {
+        keep_answers(s, r, bad);    /* INFO says what it answered (S6.2, 1.3) */
         sensors_fault(s, bad);
     }
     sampler_sensor_t *p = s->sensor;
@@ -283,15 +298,10 @@ static void probe_result(sampler_t *s, const fct3065_read_t *r)
     uint8_t probed = (uint8_t)(s->fault_mask & ~s->config_mask & ~s->unclocked);
     uint8_t valid = fct3065_id_ok_mask(r), ones = fct3065_ones_mask(r);
     uint8_t back = (uint8_t)(probed & valid);
+    if (probed) {
+        keep_answers(s, r, probed);  /* a valid ID, all ones or another chip's answer */
+    }
     if (back) {
-        uint8_t v[MP_N_SENSORS];
-        fct3065_unpack(r, v);
-        sampler_sensor_t *p = s->sensor;
-        for (uint8_t i = 0, m = back; m; i++, p++, m >>= 1) {
-            if (m & 1u) {
-                p->product_id1 = v[i];
-            }
-        }
         s->config_mask |= back;
         s->phase = SAMPLER_PHASE_PROBE_ID2;
     } else if (!s->booted && !s->config_mask) {

@@ -167,7 +167,7 @@ static void test_missing_sensor_at_boot_never_blocks_the_others(void)
     CHECK_EQ(frame[0].x_counts, 2000);
     CHECK_EQ(frame[0].y_counts, -2000);
     CHECK_EQ(frame[last].status & (MP_ST_OK | MP_ST_FAULT), MP_ST_FAULT);
-    CHECK_EQ(s.sensor[last].product_id1, 0);
+    CHECK_EQ(s.sensor[last].product_id1, 0xFF); /* what its probes read: all ones (S6.2) */
     CHECK(s.sensor[last].read_errors >= 2000, "read_errors %u",
           (unsigned)s.sensor[last].read_errors);
     /* An all-ones line is left alone: no resync, no tick skipped for the others (the silent
@@ -356,6 +356,26 @@ static void test_dead_sensor_reading_zeros_is_flagged(void)
     }
     CHECK(faulted_after > 0 && faulted_after <= 3, "FAULT after %d ticks", faulted_after);
     CHECK_EQ(frame[0].status & MP_ST_OK, 0);
+    CHECK_EQ(s.sensor[0].product_id1, 0x00); /* INFO says what it answers (S6.2, 1.3) */
+}
+
+static void test_info_keeps_the_answer_of_a_chip_of_another_kind(void)
+{
+    boot(MP_N_SENSORS);
+    int k = MP_N_SENSORS - 1;
+    fake_bus_model.s[k].product_id1 = 0x12; /* not a PAW3204-family ID */
+    ticks(20);
+    take();
+    CHECK_EQ(frame[k].status & (MP_ST_OK | MP_ST_FAULT), MP_ST_FAULT);
+    CHECK_EQ(s.sensor[k].product_id1, 0x12);
+    fake_bus_model.s[k].product_id1 = 0x31; /* the right chip again: OK 6 ticks after its
+                                               * next probe (the long resync holds 50 ticks) */
+    ticks(MP_RESYNC_TIMING == 0 ? 10 : 100);
+    take(); /* an interval that began FAULT */
+    ticks(2);
+    take();
+    CHECK_EQ(frame[k].status & (MP_ST_OK | MP_ST_FAULT), MP_ST_OK);
+    CHECK_EQ(s.sensor[k].product_id1, 0x31);
 }
 
 static void test_set_cpi_reaches_every_chip_through_write_protect(void)
@@ -391,6 +411,8 @@ static void test_all_sensors_latch_on_the_same_edge_with_flat_bus_time(void)
 static const check_case_t cases[] = {
     {"boot_initialises_every_sensor", test_boot_initialises_every_sensor},
     {"accepts_both_product_id1_variants", test_accepts_both_product_id1_variants},
+    {"info_keeps_the_answer_of_a_chip_of_another_kind",
+     test_info_keeps_the_answer_of_a_chip_of_another_kind},
     {"accumulates_every_delta_into_cumulative_counts",
      test_accumulates_every_delta_into_cumulative_counts},
     {"overflow_still_adds_the_saturated_delta", test_overflow_still_adds_the_saturated_delta},

@@ -98,9 +98,18 @@ def line_read(info: dict, listen: Watched | None) -> str:
 _CHECK = "check its wiring, 3.3 V supply and that the mouse's own controller is cut off"
 
 
-def _not_answering(i: int, faulted: list[int], read: str) -> Finding:
+def _not_answering(i: int, faulted: list[int], read: str, id1: int) -> Finding:
     """The finding for a sensor that does not answer with a valid ID: as much as the wire
-    tells (the firmware keeps only a valid PRODUCT_ID1: INFO shows 0 for any other answer)."""
+    tells. A 1.3 device's INFO says what a FAULT sensor's probe read (0xFF: all ones, else the
+    answer); a 1.2 device's keeps the last valid ID or 0, so the bus pattern (``read``) is all
+    there is."""
+    if id1 == 0xFF:
+        read = LineRead.ALL_ONES
+    elif id1 not in VALID_ID1 and id1 != 0x00:
+        return Finding("FAIL", f"{_sensor(i)} answers PRODUCT_ID1 {id1:02x}, not a PAW3204-family ID "
+                               "(30 or 31): another chip (PMW3360/ADNS SPI sensors do not work: "
+                               "docs/hardware.md) or the mouse's own controller still on the lines; "
+                               f"{_CHECK}")
     if read == LineRead.ALL_ONES:
         return Finding("FAIL", f"{_sensor(i)} does not answer: no chip drives its SDIO line (it reads "
                                f"all ones): {_CHECK}")
@@ -108,7 +117,7 @@ def _not_answering(i: int, faulted: list[int], read: str) -> Finding:
         return Finding("FAIL", f"{_sensor(i)}: something answers, but not with a PAW3204-family product "
                                "ID (30 or 31): another chip (PMW3360/ADNS SPI sensors do not work: "
                                "docs/hardware.md), the mouse's own controller still on the lines, or SDIO "
-                               "stuck low (the device does not report the ID it read)")
+                               "stuck low (it reads 00; firmware before protocol 1.3 does not report the ID it read)")
     if read == LineRead.GARBAGE:
         others = ", ".join(str(j) for j in faulted)
         return Finding("FAIL", f"{_sensor(i)} does not answer with a PAW3204-family product ID (30 or 31); "
@@ -142,7 +151,7 @@ def _standing_findings(info: dict, w: Watched, health0: dict | None,
     read = line_read(info, listen)
     for i, s in enumerate(info["sensors"]):
         if i in faulted:
-            out.append(_not_answering(i, faulted, read))
+            out.append(_not_answering(i, faulted, read, s["product_id1"]))
             continue
         if s["product_id2"] not in VALID_ID2:
             out.append(Finding("warn", f"{_sensor(i)}: PRODUCT_ID2 {s['product_id2']:02x}, not one seen on "
