@@ -123,3 +123,31 @@ def test_a_missing_hex_file_is_one_clear_line(capsys, pty_port, tmp_path):
     code, err = _run(capsys, "--port", path, "--hex", str(tmp_path / "none.hex"))
 
     assert code == 2 and err == [f"mousepose flash: no such firmware file: {tmp_path / 'none.hex'}"]
+
+
+def test_per_sensor_wiring_builds_firmware_that_says_so_in_info(capsys, pty_port, tmp_path,
+                                                                monkeypatch):
+    from mousepose.protocol import MsgType, StreamDecoder, Wiring
+    from mousepose.vrig import smoke
+
+    path, slave = pty_port
+    os.close(slave)
+    record = tmp_path / "args"
+    fake = tmp_path / "avrdude"
+    fake.write_text(f"#!/bin/sh\nprintf '%s\\n' \"$@\" > {record}\n")
+    fake.chmod(fake.stat().st_mode | stat.S_IEXEC)
+    monkeypatch.setenv("PATH", f"{tmp_path}:{os.environ['PATH']}")
+    code = main(["flash", "--wiring", "per_sensor", "--sensors", "2", "--port", path])
+    assert code == 0, capsys.readouterr().err
+    hex_arg = next(a for a in record.read_text().split("\n") if a.startswith("flash:w:"))
+    elf = hex_arg[len("flash:w:"):-len(":i")].removesuffix(".hex") + ".elf"
+    # the uploaded build, booted in simavr with chips on their own SCLK pins
+    run = smoke.run(elf, 2, smoke.ms_to_cycles(400),
+                    harness=smoke.build_harness(wiring="per_sensor"))
+    info = next(e for e in StreamDecoder().feed(run.uart) if e.ok and e.type is MsgType.INFO)
+    assert info.fields["n"] == 2 and info.fields["wiring"] == Wiring.CLOCK_PER_SENSOR
+
+
+def test_unknown_wiring_is_one_clear_line(capsys):
+    code, err = _run(capsys, "--wiring", "star", "--port", "/dev/null")
+    assert code == 2 and len(err) == 1 and "shared, per_sensor" in err[0]

@@ -14,7 +14,7 @@ import argparse
 from ..errors import UserError
 from pathlib import Path
 
-from ..firmware.boards import BOARDS, DEFAULT_BOARD, get_board
+from ..firmware.boards import BOARDS, DEFAULT_BOARD, DEFAULT_WIRING, WIRINGS, get_board, wiring_defines
 from ..firmware.build import BuildError, build_firmware, build_problem
 from ..firmware.flash import check_port, upload
 
@@ -30,6 +30,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--board", default=DEFAULT_BOARD,
                    help=f"{' or '.join(BOARDS)} (default {DEFAULT_BOARD}); nano is every 16 MHz "
                         "ATmega328P board with Optiboot (Nano, Uno, Pro Mini 5 V)")
+    p.add_argument("--wiring", default=DEFAULT_WIRING,
+                   help=f"sensor clock wiring: {' or '.join(WIRINGS)} (default {DEFAULT_WIRING}); "
+                        "per_sensor is one SCLK pin per sensor (pins: firmware/README.md)")
     p.add_argument("--env", help="PlatformIO env (default: the board's)")
     p.add_argument("--hex", metavar="PROGRAM.hex",
                    help="upload this built firmware instead of building (no PlatformIO needed)")
@@ -38,20 +41,21 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     board = get_board(args.board)
+    wiring = wiring_defines(args.wiring)
     check_port(args.port)
     if args.hex:
         hex_path = Path(args.hex)
         if not hex_path.is_file():
             raise UserError(f"no such firmware file: {hex_path}")
-        if args.sensors is not None:
-            raise UserError("--sensors needs a build; a --hex file has its sensor count built in")
+        if args.sensors is not None or args.wiring != DEFAULT_WIRING:
+            raise UserError("--sensors and --wiring need a build; a --hex file has them built in")
         upload(hex_path, args.port, board)
         print(f"flashed {hex_path} to {args.port}")
         return 0
     problem = build_problem()
     if problem:
         raise UserError(problem)
-    flags = [f"-DMP_N_SENSORS={args.sensors}"] if args.sensors else []
+    flags = ([f"-DMP_N_SENSORS={args.sensors}"] if args.sensors else []) + [f"-D{d}" for d in wiring]
     if args.sensors is not None and not 1 <= args.sensors <= board.max_sensors:
         raise UserError(f"--sensors must be 1..{board.max_sensors} on the {board.title}, "
                         f"not {args.sensors}")
