@@ -29,6 +29,16 @@ def test_url_port_is_rejected(capsys):
     assert code == 2 and "not a URL" in err[0]
 
 
+def _fake_avrdude(tmp_path, monkeypatch, body: str):
+    """An `avrdude` first on PATH running ``body``; returns where the recording one writes its
+    arguments (tmp_path/args)."""
+    fake = tmp_path / "avrdude"
+    fake.write_text(f"#!/bin/sh\n{body}\n")
+    fake.chmod(fake.stat().st_mode | stat.S_IEXEC)
+    monkeypatch.setenv("PATH", f"{tmp_path}:{os.environ['PATH']}")
+    return tmp_path / "args"
+
+
 @pytest.fixture
 def pty_port():
     master, slave = os.openpty()
@@ -51,11 +61,7 @@ def test_busy_port_names_the_holder(capsys, pty_port):
 def test_free_port_builds_and_uploads_with_avrdude(capsys, pty_port, tmp_path, monkeypatch):
     path, slave = pty_port
     os.close(slave)  # free, but the device stays while the master side is open
-    record = tmp_path / "args"
-    fake = tmp_path / "avrdude"
-    fake.write_text(f"#!/bin/sh\nprintf '%s\\n' \"$@\" > {record}\n")
-    fake.chmod(fake.stat().st_mode | stat.S_IEXEC)
-    monkeypatch.setenv("PATH", f"{tmp_path}:{os.environ['PATH']}")
+    record = _fake_avrdude(tmp_path, monkeypatch, f"printf '%s\\n' \"$@\" > {tmp_path / 'args'}")
     code = main(["flash", "--port", path])
     assert code == 0, capsys.readouterr().err
     args = record.read_text().split("\n")
@@ -70,11 +76,7 @@ def test_nano_board_builds_the_328p_and_uploads_through_optiboot(capsys, pty_por
                                                                  monkeypatch):
     path, slave = pty_port
     os.close(slave)
-    record = tmp_path / "args"
-    fake = tmp_path / "avrdude"
-    fake.write_text(f"#!/bin/sh\nprintf '%s\\n' \"$@\" > {record}\n")
-    fake.chmod(fake.stat().st_mode | stat.S_IEXEC)
-    monkeypatch.setenv("PATH", f"{tmp_path}:{os.environ['PATH']}")
+    record = _fake_avrdude(tmp_path, monkeypatch, f"printf '%s\\n' \"$@\" > {tmp_path / 'args'}")
     code = main(["flash", "--board", "nano", "--port", path])
     assert code == 0, capsys.readouterr().err
     args = record.read_text().split("\n")
@@ -98,11 +100,8 @@ def test_unknown_board_is_one_clear_line(capsys):
 def test_failed_upload_reports_avrdudes_last_line(capsys, pty_port, tmp_path, monkeypatch):
     path, slave = pty_port
     os.close(slave)
-    fake = tmp_path / "avrdude"
-    fake.write_text("#!/bin/sh\necho 'avrdude: stk500v2_getsync(): timeout communicating' >&2\n"
-                    "exit 1\n")
-    fake.chmod(fake.stat().st_mode | stat.S_IEXEC)
-    monkeypatch.setenv("PATH", f"{tmp_path}:{os.environ['PATH']}")
+    _fake_avrdude(tmp_path, monkeypatch,
+                  "echo 'avrdude: stk500v2_getsync(): timeout communicating' >&2\nexit 1")
     code, err = _run(capsys, "--port", path)
     assert code == 2 and len(err) == 1 and "getsync" in err[0]
 
@@ -132,11 +131,7 @@ def test_per_sensor_wiring_builds_firmware_that_says_so_in_info(capsys, pty_port
 
     path, slave = pty_port
     os.close(slave)
-    record = tmp_path / "args"
-    fake = tmp_path / "avrdude"
-    fake.write_text(f"#!/bin/sh\nprintf '%s\\n' \"$@\" > {record}\n")
-    fake.chmod(fake.stat().st_mode | stat.S_IEXEC)
-    monkeypatch.setenv("PATH", f"{tmp_path}:{os.environ['PATH']}")
+    record = _fake_avrdude(tmp_path, monkeypatch, f"printf '%s\\n' \"$@\" > {tmp_path / 'args'}")
     code = main(["flash", "--wiring", "per_sensor", "--sensors", "2", "--port", path])
     assert code == 0, capsys.readouterr().err
     hex_arg = next(a for a in record.read_text().split("\n") if a.startswith("flash:w:"))
