@@ -1,6 +1,6 @@
 """The session timeline, without a port: one time axis over links and device boots."""
 
-from mousepose.daemon.timeline import SessionTimeline
+from mousepose.daemon.timeline import SessionTimeline, arrival_estimates
 
 
 def _feed(tl, seqs, t0_us=0, host0_s=100.0, lost=0):
@@ -77,3 +77,32 @@ def test_device_time_is_unwrapped_across_the_32_bit_wrap():
 
     assert [t.dev_us for t in ticks] == [t0 + k * 1000 for k in range(5)]
     assert [t.session_us for t in ticks] == [t0 + k * 1000 for k in range(5)]
+
+
+def test_a_reboot_is_placed_by_when_its_first_frame_arrived_not_when_it_was_polled():
+    # Fixture: the old boot's last frame was the newest of its poll at 100.000 s; the new
+    # boot's first frames (its clock 5..24 ms) came in the next poll, 20 ms later, so the
+    # first of them arrived ~19 ms before that poll read it
+    tl = SessionTimeline()
+    old = [4_998_000, 4_999_000, 5_000_000]
+    for seq, (t, arrived) in enumerate(zip(old, arrival_estimates(old, 100.000)), 3000):
+        last = tl.sample(t, seq, 0, arrived, tl.is_reboot(t, seq, False))
+    tl.device_info()
+    new = [5_000 + k * 1000 for k in range(20)]
+
+    # Act
+    ticks = []
+    for seq, (t, arrived) in enumerate(zip(new, arrival_estimates(new, 100.024))):
+        ticks.append(tl.sample(t, seq, 0, arrived, tl.is_reboot(t, seq, False)))
+
+    # Assert: the gap is the new boot's 5 ms clock plus what the host saw (~0), not 24 ms
+    gap_us = ticks[0].session_us - last.session_us
+    assert 5_000 <= gap_us <= 6_000
+    assert [t.session_us - ticks[0].session_us for t in ticks] == [k * 1000 for k in range(20)]
+
+
+def test_old_and_new_boot_in_one_poll_take_the_new_boots_own_clock():
+    # an INFO (None) between the old boot's last frame and the new boot's first
+    got = arrival_estimates([7_000_000, None, 3_000, 4_000], 50.0)
+
+    assert got == [50.0 - 0.001, 50.0 - 0.001, 50.0 - 0.001, 50.0]

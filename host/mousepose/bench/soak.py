@@ -22,20 +22,34 @@ from pathlib import Path
 
 import numpy as np
 
+from ..io.raw import read_recording
+from ..io.rigfile import builtin_rig_path, load_rig
 from ..io.tum import read_tum
-from ..pose.metrics import evaluate
+from ..pose import EstimatorOptions, Reads, estimate
+from ..pose.metrics import evaluate, interpolate
+from ..pose.types import SelfCalMode
+from ..vrig.protocol_sim import make_plan, parse_url
 from ..vrig.pty import bridge
 
 
-def schedule(minutes: float, seed: int) -> dict:
-    """Faults, reboots and outages spread over the run (seconds of rig time)."""
+FAULT_CLASSES = ("sensor", "outages", "reboots", "noise")
+
+
+def schedule(minutes: float, seed: int, classes=FAULT_CLASSES) -> dict:
+    """Faults, reboots and outages spread over the run (seconds of rig time); ``classes``
+    keeps only those fault classes (the same instants whichever are kept, so runs with one
+    class each decompose the full run)."""
     rng = np.random.default_rng(seed)
     total = minutes * 60.0
     every = lambda period: np.arange(period / 2, total - 5.0, period)  # noqa: E731
     faults = [f"{int(rng.integers(0, 3))}:unplugged:{t:.1f}-{t + 1.5:.1f}" for t in every(97.0)]
     reboots = [round(float(t), 1) for t in every(173.0)]
     outages = [(float(t), float(t) + 5.0) for t in every(131.0)]  # > the 2 s link timeout
-    return {"total_s": total, "faults": faults, "reboots": reboots, "outages": outages}
+    return {"total_s": total, "classes": list(classes),
+            "faults": faults if "sensor" in classes else [],
+            "reboots": reboots if "reboots" in classes else [],
+            "outages": outages if "outages" in classes else [],
+            "noise": "noise" in classes}
 
 
 def _proc_figures(pid: int) -> tuple[float, int]:
@@ -48,8 +62,10 @@ def _proc_figures(pid: int) -> tuple[float, int]:
     return rss_kb / 1024.0, len(os.listdir(f"/proc/{pid}/fd"))
 
 
-def run(minutes: float, out: Path, seed: int, sample_s: float, noise: float) -> dict:
-    plan = schedule(minutes, seed)
+def run(minutes: float, out: Path, seed: int, sample_s: float, noise: float,
+        classes=FAULT_CLASSES) -> dict:
+    plan = schedule(minutes, seed, classes)
+    noise = noise if plan["noise"] else 0.0
     gt = out / "gt.tum"
     url = (f"sim://random?rig=paper3&speed=live&duration_s={plan['total_s']:.0f}&seed={seed}"
            f"&gt={gt}&flip={noise}&drop={noise}&end=close"
@@ -64,38 +80,49 @@ def run(minutes: float, out: Path, seed: int, sample_s: float, noise: float) -> 
         return not any(a <= t < b for a, b in plan["outages"])
 
     paths: list[str] = []
-    th = threading.Thread(target=bridge, args=(url, paths.append, passing), daemon=True)
+    daemon: list[subprocess.Popen] = []
+    # the rig's end stops the daemon while its pty still exists: a daemon that reconnects to a
+    # closed /dev/pts/N could attach to whatever program the kernel gives that number next
+    th = threading.Thread(target=bridge, args=(url, paths.append, passing,
+                                               lambda: _stop(daemon)), daemon=True)
     th.start()
     while not paths:
         time.sleep(0.05)
     start[0] = time.monotonic()
     log = open(out / "daemon.log", "w")
-    daemon = subprocess.Popen([sys.executable, "-m", "mousepose", "run", "--port", paths[0],
-                               "--rig", "paper3", "--out", str(out / "run"), "--quiet"],
-                              stdout=log, stderr=subprocess.STDOUT)
+    daemon.append(subprocess.Popen([sys.executable, "-m", "mousepose", "run", "--port", paths[0],
+                                    "--rig", "paper3", "--out", str(out / "run"), "--quiet"],
+                                   stdout=log, stderr=subprocess.STDOUT))
     samples = []
     try:
-        while daemon.poll() is None and th.is_alive():
+        while daemon[0].poll() is None and th.is_alive():
             t = time.monotonic() - start[0]
             try:
-                rss, fds = _proc_figures(daemon.pid)
+                rss, fds = _proc_figures(daemon[0].pid)
             except OSError:
                 break
             samples.append((t, rss, fds))
             print(f"soak: t={t:7.0f} s  RSS {rss:7.1f} MB  open files {fds}", flush=True)
             time.sleep(sample_s)
     finally:
-        if daemon.poll() is None:
-            daemon.send_signal(signal.SIGINT)
-            try:
-                daemon.wait(timeout=60)
-            except subprocess.TimeoutExpired:
-                daemon.kill()
+        _stop(daemon)
         log.close()
-    return summarise(plan, samples, out)
+    return summarise(plan, samples, out, url)
 
 
-def summarise(plan: dict, samples: list, out: Path) -> dict:
+def _stop(daemon: list) -> None:
+    """SIGINT the daemon (if started and running) and wait for it; SIGKILL after 60 s."""
+    if not daemon or daemon[0].poll() is not None:
+        return
+    daemon[0].send_signal(signal.SIGINT)
+    try:
+        daemon[0].wait(timeout=60)
+    except subprocess.TimeoutExpired:
+        daemon[0].kill()
+        daemon[0].wait()
+
+
+def summarise(plan: dict, samples: list, out: Path, url: str = "") -> dict:
     s = np.array(samples) if samples else np.zeros((0, 3))
     warm = s[s[:, 0] >= min(120.0, 0.2 * plan["total_s"])] if len(s) else s
     slope = float(np.polyfit(warm[:, 0], warm[:, 1], 1)[0] * 3600) if len(warm) >= 3 else None
@@ -112,13 +139,102 @@ def summarise(plan: dict, samples: list, out: Path) -> dict:
         "link_lost_lines": text.count("link lost"), "reboot_lines": text.count("device rebooted"),
     }
     try:
-        est, gt = read_tum(out / "run" / "pose.tum"), read_tum(out / "gt.tum")
-        res = evaluate(est.t_s, est.xy_mm, est.yaw_rad, gt.t_s, gt.xy_mm, gt.yaw_rad)
-        result["ate_mm"] = res.ate_mm
-        result["final_pose_error_mm"] = float(np.linalg.norm(est.xy_mm[-1] - gt.xy_mm[-1]))
+        result.update(pose_split(out, url))
     except Exception as exc:  # noqa: BLE001 - a soak reports what it could not measure
         result["pose_error"] = f"not measured: {exc}"
     return result
+
+
+def _score(t_s, xy_mm, yaw_rad, gt) -> dict:
+    res = evaluate(t_s, xy_mm, yaw_rad, gt.t_s, gt.xy_mm, gt.yaw_rad)
+    end = np.array([np.interp(t_s[-1], gt.t_s, gt.xy_mm[:, k]) for k in (0, 1)])
+    return {"ate_mm": round(res.ate_mm, 1),
+            "final_error_mm": round(float(np.linalg.norm(xy_mm[-1] - end)), 1),
+            "final_yaw_error_deg": round(res.final_yaw_err_deg, 2)}
+
+
+def _se2(xy, yaw) -> np.ndarray:
+    """(F, 3, 3) homogeneous transforms."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    m = np.zeros((len(yaw), 3, 3))
+    m[:, 0, 0], m[:, 0, 1], m[:, 1, 0], m[:, 1, 1] = c, -s, s, c
+    m[:, :2, 2], m[:, 2, 2] = xy, 1.0
+    return m
+
+
+def patched(t_s, xy_mm, yaw_rad, gt, windows) -> tuple[np.ndarray, np.ndarray]:
+    """The estimate as if the device had observed each window (t0, t1): the motion it shows
+    over the window replaced by the ground truth's, everything after carried along."""
+    T = _se2(xy_mm, yaw_rad)
+    corr = np.eye(3)
+    out = T.copy()
+    g_xy, g_yaw = interpolate(gt.t_s, gt.xy_mm, gt.yaw_rad, np.array([w for p in windows for w in p]))[:2]
+    G = _se2(g_xy, g_yaw)
+    for k, (t0, t1) in enumerate(windows):
+        a = int(np.clip(np.searchsorted(t_s, t0 - 1e-7), 0, len(t_s) - 1))
+        b = int(np.clip(np.searchsorted(t_s, t1 - 1e-7), 0, len(t_s) - 1))
+        if b <= a:
+            continue
+        dg = np.linalg.inv(G[2 * k]) @ G[2 * k + 1]
+        corr = corr @ T[a] @ dg @ np.linalg.inv(T[b])
+        out[b:] = corr @ T[b:]   # later windows overwrite their tail again
+    return out[:, :2, 2], np.unwrap(np.arctan2(out[:, 1, 0], out[:, 0, 0]))
+
+
+def reference_reads(url: str) -> Reads:
+    """What the rig fed the chips, per 1 ms read, with nothing lost: the same trajectory and
+    sensor noise without faults, reboots or line (the estimator's own drift on this path)."""
+    o = parse_url(url)
+    o.faults, o.reboot_at_s = [], []
+    plan = make_plan(o)
+    per_read = 1000 // plan.step_us
+    k = plan.steps.shape[0] // per_read
+    c = plan.steps[:k * per_read].astype(np.int64).reshape(k, per_read, plan.rig.n_sensors, 2).sum(1)
+    t_us = plan.lead_us + 1000 * (np.arange(k, dtype=np.int64) + 1)
+    ones = np.ones(c.shape[:2], bool)
+    return Reads(t_us=t_us, dx_counts=c[:, :, 0], dy_counts=c[:, :, 1], ok=ones,
+                 overflow=~ones, quality=np.full(c.shape[:2], 100.0))
+
+
+def pose_split(out: Path, url: str) -> dict:
+    """The daemon's pose error, and where it comes from.
+
+    - ``unobserved``: the windows the device did not observe (reboots: from the last SAMPLE
+      of the old boot to the first of the new, in session time), how long, and how much
+      ground-truth motion fell into them: the only motion a run may lose by construction.
+    - ``windows_patched``: the daemon's pose error if those windows had been observed.
+    - ``reference``: the estimator (self-calibration off, so deterministic) on what the rig
+      fed the chips with nothing lost, and ``replay``: the same estimator on the daemon's
+      capture. Their difference is what the stream lost (faults, line cuts, noise, reboots)
+      beyond the estimator's own drift over this path, which ``reference`` is.
+    """
+    est, gt = read_tum(out / "run" / "pose.tum"), read_tum(out / "gt.tum")
+    path_mm = float(np.sum(np.linalg.norm(np.diff(gt.xy_mm, axis=0), axis=1)))
+    split = {"path_m": round(path_mm / 1000, 2), "daemon": _score(est.t_s, est.xy_mm, est.yaw_rad, gt)}
+    reads = read_recording(out / "run" / "capture.bin")
+    t = np.asarray(reads.t_us, np.int64)
+    idx = np.flatnonzero(reads.unobserved) if reads.unobserved is not None else np.zeros(0, int)
+    idx = idx[idx > 0]
+    windows = [(t[i - 1] * 1e-6, t[i] * 1e-6) for i in idx]
+    motion_mm = rot_deg = 0.0
+    for t0, t1 in windows:
+        seg = np.linspace(t0, t1, 50)
+        xy, yaw, _ = interpolate(gt.t_s, gt.xy_mm, gt.yaw_rad, seg)
+        motion_mm += float(np.sum(np.linalg.norm(np.diff(xy, axis=0), axis=1)))
+        rot_deg += float(np.degrees(np.sum(np.abs(np.diff(yaw)))))
+    split["unobserved"] = {"windows": len(windows),
+                           "ms": round(sum(b - a for a, b in windows) * 1e3, 1),
+                           "gt_motion_mm": round(motion_mm, 2), "gt_rotation_deg": round(rot_deg, 3)}
+    if windows:
+        pxy, pyaw = patched(est.t_s, est.xy_mm, est.yaw_rad, gt, windows)
+        split["windows_patched"] = _score(est.t_s, pxy, pyaw, gt)
+    rig = load_rig(builtin_rig_path("paper3"))
+    off = EstimatorOptions(self_cal=SelfCalMode.OFF)
+    ref = estimate(rig, reference_reads(url), off)
+    split["reference"] = _score(ref.t_us * 1e-6, ref.xy_mm, ref.yaw_rad, gt)
+    rep = estimate(rig, reads, off)
+    split["replay"] = _score(rep.t_us * 1e-6, rep.xy_mm, rep.yaw_rad, gt)
+    return {"pose": split}
 
 
 def main(argv=None) -> int:
@@ -128,10 +244,19 @@ def main(argv=None) -> int:
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--sample-s", type=float, default=10.0, help="RSS/open-files sampling period")
     p.add_argument("--noise", type=float, default=2e-5, help="per-byte flip and drop probability")
+    p.add_argument("--only", default=",".join(FAULT_CLASSES), metavar="CLASSES",
+                   help="comma-separated fault classes to inject, of "
+                        f"{', '.join(FAULT_CLASSES)}, or none (default: all)")
     args = p.parse_args(argv)
+    classes = [c for c in args.only.split(",") if c and c != "none"]
+    bad = [c for c in classes if c not in FAULT_CLASSES]
+    if bad or not args.minutes > 0:
+        print(f"soak: {'unknown fault class ' + bad[0] if bad else '--minutes must be > 0'}"
+              f" (classes: {', '.join(FAULT_CLASSES)}, none)", file=sys.stderr)
+        return 2
     out = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="mousepose-soak-"))
     out.mkdir(parents=True, exist_ok=True)
-    result = run(args.minutes, out, args.seed, args.sample_s, args.noise)
+    result = run(args.minutes, out, args.seed, args.sample_s, args.noise, classes)
     print(json.dumps(result, indent=1))
     return 0
 

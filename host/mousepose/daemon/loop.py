@@ -36,7 +36,7 @@ from .health import HealthMonitor
 from .options import RunOptions
 from .outputs import Odometry, Outputs, refuse_existing, still_reads
 from .shutdown import close_all, is_write_failure, output_failure
-from .timeline import SessionTimeline
+from .timeline import SessionTimeline, arrival_estimates
 
 
 @dataclass
@@ -228,8 +228,10 @@ class Daemon:
             elif time.monotonic() - self._last_data_s > self.opts.link_timeout_s:
                 self._lost(f"no data for {self.opts.link_timeout_s:g} s")
                 continue
-            for e in events:
-                self._event(e, now, mono)
+            sample_t = [e.fields["t_us"] if e.ok and e.type is MsgType.SAMPLE else None
+                        for e in events]
+            for e, arrived in zip(events, arrival_estimates(sample_t, mono)):
+                self._event(e, now, arrived)
             self._step()
             if not self._unstepped and self.stats.frames and not events:
                 self._silence()

@@ -24,6 +24,30 @@ class Tick:
     lost: int         # frames lost just before this one (sequence gap, also across a reconnect)
 
 
+def arrival_estimates(t_us: list[int | None], polled_s: float) -> list[float]:
+    """When each event of one poll's batch arrived (host monotonic seconds), ``t_us`` the raw
+    device time of each SAMPLE (None for other events), ``polled_s`` when the batch was read.
+
+    The daemon reads every ``step_ms`` (20 ms), so the poll time overstates an early frame's
+    arrival by up to that; a device streaming in real time sent the batch's older frames
+    earlier by their device-time distance from the newest. That is what places a reboot: the
+    host-measured gap across it is the new boot's first arrival minus the old boot's last, and
+    with poll times it was long by the new frames' age in their batch (17 ms of session time
+    lost per reboot in a soak, so the pose drifted off the ground truth's time axis). Across a
+    restart of the device clock within the batch, the old boot's frames get the arrival of the
+    first new one (gap 0: the timeline then takes the new boot's own clock). Non-SAMPLE events
+    get the next SAMPLE's arrival.
+    """
+    out, arrival, later_t = [], polled_s, None
+    for t in reversed(t_us):
+        if t is not None:
+            if later_t is not None and 0 <= later_t - t < WRAP32 // 2:
+                arrival -= (later_t - t) * 1e-6
+            later_t = t
+        out.append(arrival)
+    return out[::-1]
+
+
 class SessionTimeline:
     def __init__(self):
         self._wraps = 0

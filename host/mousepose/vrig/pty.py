@@ -25,9 +25,11 @@ from ..device import link  # noqa: F401  (registers sim:// with pySerial)
 _BACKLOG_MAX = 1 << 20  # ~20 s of N = 8 at 1 kHz: then nobody is reading
 
 
-def bridge(url: str, announce=print, passing=lambda: True) -> None:
+def bridge(url: str, announce=print, passing=lambda: True, ended=lambda: None) -> None:
     """``passing()`` False: the line is cut, what the device sends meanwhile is lost (a soak's
-    outage; the device keeps running and counting)."""
+    outage; the device keeps running and counting). ``ended()`` runs when the rig has ended,
+    before the pty closes: once it is closed the kernel may give its /dev/pts/N to another
+    program, and a reader that reopens the path would attach to that."""
     master, slave = os.openpty()
     tty.setraw(slave)
     attrs = termios.tcgetattr(slave)
@@ -60,6 +62,7 @@ def bridge(url: str, announce=print, passing=lambda: True) -> None:
                     port.write(got)
     except serial.SerialException as exc:
         print(f"virtual rig ended: {exc}", file=sys.stderr)
+        ended()
     finally:
         port.close()
         os.close(master)
