@@ -79,9 +79,9 @@ def test_device_reboot_mid_run_keeps_the_pose_without_a_jump(tmp_path):
     assert float(d._link_values()["unobserved_s"]) == pytest.approx(stats.unobserved_s, abs=1e-3)
     assert _max_jump_mm(est) < 2.0            # no jump across the reboot
     assert np.all(np.diff(est.t_s) > 0)       # session time stays monotonic
-    # only the motion made while the MCU rebooted is lost: x falls short, nothing else moves
-    lost_x = gt.xy_mm[-1, 0] - est.xy_mm[-1, 0]
-    assert 0 < lost_x < 150.0 * 1.0           # at most 1 s at the 150 mm/s peak
+    # an MCU-only reset: the chips keep the motion through the boot and the new boot's first
+    # SAMPLE carries it, so nothing is lost (a 1 s boot at the 150 mm/s peak would be 150 mm)
+    assert abs(gt.xy_mm[-1, 0] - est.xy_mm[-1, 0]) < 2.0
     assert abs(est.xy_mm[-1, 1]) < 3.0 and abs(est.yaw_rad[-1]) < np.radians(0.5)
 
 

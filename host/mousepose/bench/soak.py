@@ -196,38 +196,66 @@ def reference_reads(url: str) -> Reads:
                  overflow=~ones, quality=np.full(c.shape[:2], 100.0))
 
 
+def _windows_summary(windows, est, gt, reads_overflow=None) -> dict:
+    """How long the windows (t0, t1) are, the ground truth's motion in them, and how far the
+    estimate's rotation across each is from the truth's (the counts carry the rotation)."""
+    motion_mm = rot_deg = mismatch = 0.0
+    for t0, t1 in windows:
+        seg = np.linspace(t0, t1, 200)
+        xy, yaw, _ = interpolate(gt.t_s, gt.xy_mm, gt.yaw_rad, seg)
+        motion_mm += float(np.sum(np.linalg.norm(np.diff(xy, axis=0), axis=1)))
+        rot_deg += float(np.degrees(np.sum(np.abs(np.diff(yaw)))))
+        e_yaw = np.interp([t0, t1], est.t_s, np.unwrap(est.yaw_rad))
+        mismatch = max(mismatch, abs(float(np.degrees((e_yaw[1] - e_yaw[0]) - (yaw[-1] - yaw[0])))))
+    spans = [b - a for a, b in windows]
+    return {"n": len(windows), "total_ms": round(sum(spans) * 1e3, 1),
+            "longest_ms": round(max(spans, default=0.0) * 1e3, 1),
+            "gt_path_mm": round(motion_mm, 1), "gt_rotation_deg": round(rot_deg, 2),
+            "rotation_mismatch_deg_max": round(mismatch, 3)}
+
+
 def pose_split(out: Path, url: str) -> dict:
     """The daemon's pose error, and where it comes from.
 
-    - ``unobserved``: the windows the device did not observe (reboots: from the last SAMPLE
-      of the old boot to the first of the new, in session time), how long, and how much
-      ground-truth motion fell into them: the only motion a run may lose by construction.
-    - ``windows_patched``: the daemon's pose error if those windows had been observed.
-    - ``reference``: the estimator (self-calibration off, so deterministic) on what the rig
-      fed the chips with nothing lost, and ``replay``: the same estimator on the daemon's
-      capture. Their difference is what the stream lost (faults, line cuts, noise, reboots)
-      beyond the estimator's own drift over this path, which ``reference`` is.
+    Two kinds of interval are not observed read by read, by construction:
+
+    - ``reboot_windows`` (FrameFlag.UNOBSERVED): from the last SAMPLE of the old boot to the
+      first of the new, in session time. The chips keep the motion through an MCU-only reset
+      and the new boot's first SAMPLE carries it (``overflowed``: reads where a chip
+      saturated meanwhile, the one way motion is lost there).
+    - ``bridged_gaps`` (GAP_BRIDGED, frames lost: line cuts, line noise): the cumulative
+      counts carry every sensor's motion across the gap, hence the rotation exactly, but not
+      the path's shape; the pose takes the twist as constant over the gap, so a long gap
+      while the robot turns misplaces the pose by more than any count could say.
+
+    ``rotation_mismatch_deg_max`` is the estimate's rotation across a window against the
+    truth's: near 0 when the counts bridged it. ``if_observed``: the daemon's pose error with
+    the ground truth's motion put in every such window (what is left is not about windows).
+    ``reference``: the estimator (self-calibration off: deterministic) on what the rig fed
+    the chips, with nothing lost: the estimator's own drift over this path. ``replay``: the
+    same estimator on the daemon's capture; against ``reference`` it is what the stream cost.
     """
     est, gt = read_tum(out / "run" / "pose.tum"), read_tum(out / "gt.tum")
     path_mm = float(np.sum(np.linalg.norm(np.diff(gt.xy_mm, axis=0), axis=1)))
     split = {"path_m": round(path_mm / 1000, 2), "daemon": _score(est.t_s, est.xy_mm, est.yaw_rad, gt)}
     reads = read_recording(out / "run" / "capture.bin")
-    t = np.asarray(reads.t_us, np.int64)
-    idx = np.flatnonzero(reads.unobserved) if reads.unobserved is not None else np.zeros(0, int)
-    idx = idx[idx > 0]
-    windows = [(t[i - 1] * 1e-6, t[i] * 1e-6) for i in idx]
-    motion_mm = rot_deg = 0.0
-    for t0, t1 in windows:
-        seg = np.linspace(t0, t1, 50)
-        xy, yaw, _ = interpolate(gt.t_s, gt.xy_mm, gt.yaw_rad, seg)
-        motion_mm += float(np.sum(np.linalg.norm(np.diff(xy, axis=0), axis=1)))
-        rot_deg += float(np.degrees(np.sum(np.abs(np.diff(yaw)))))
-    split["unobserved"] = {"windows": len(windows),
-                           "ms": round(sum(b - a for a, b in windows) * 1e3, 1),
-                           "gt_motion_mm": round(motion_mm, 2), "gt_rotation_deg": round(rot_deg, 3)}
+    # the windows are the daemon's own: consecutive TUM rows further apart than the frame
+    # period (its reconnect may have seen frames that the capture holds and it did not use)
+    dt = np.diff(est.t_s)
+    period = float(np.median(dt)) if dt.size else 0.0
+    wide = np.flatnonzero(dt > 1.5 * period)
+    boots = np.asarray(reads.t_us, np.int64)[np.asarray(reads.unobserved, bool)] * 1e-6 \
+        if reads.unobserved is not None else np.zeros(0)
+    is_boot = np.array([np.any((boots > est.t_s[i] + 1e-7) & (boots <= est.t_s[i + 1] + 1e-7))
+                        for i in wide], bool)
+    windows = [(est.t_s[i], est.t_s[i + 1]) for i in wide]
+    split["reboot_windows"] = _windows_summary([w for w, b in zip(windows, is_boot) if b], est, gt)
+    first = np.flatnonzero(np.asarray(reads.unobserved, bool)) if reads.unobserved is not None else []
+    split["reboot_windows"]["overflowed"] = int(np.count_nonzero(reads.overflow[first].any(axis=1)))
+    split["bridged_gaps"] = _windows_summary([w for w, b in zip(windows, is_boot) if not b], est, gt)
     if windows:
         pxy, pyaw = patched(est.t_s, est.xy_mm, est.yaw_rad, gt, windows)
-        split["windows_patched"] = _score(est.t_s, pxy, pyaw, gt)
+        split["if_observed"] = _score(est.t_s, pxy, pyaw, gt)
     rig = load_rig(builtin_rig_path("paper3"))
     off = EstimatorOptions(self_cal=SelfCalMode.OFF)
     ref = estimate(rig, reference_reads(url), off)
