@@ -278,9 +278,12 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     classes = [c for c in args.only.split(",") if c and c != "none"]
     bad = [c for c in classes if c not in FAULT_CLASSES]
-    if bad or not args.minutes > 0:
-        print(f"soak: {'unknown fault class ' + bad[0] if bad else '--minutes must be > 0'}"
-              f" (classes: {', '.join(FAULT_CLASSES)}, none)", file=sys.stderr)
+    if bad:
+        print(f"soak: unknown fault class {bad[0]!r} (classes: {', '.join(FAULT_CLASSES)}, none)",
+              file=sys.stderr)
+        return 2
+    if not args.minutes > 0:
+        print(f"soak: --minutes {args.minutes:g}: want a length > 0", file=sys.stderr)
         return 2
     out = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="mousepose-soak-"))
     out.mkdir(parents=True, exist_ok=True)
