@@ -196,7 +196,7 @@ def reference_reads(url: str) -> Reads:
                  overflow=~ones, quality=np.full(c.shape[:2], 100.0))
 
 
-def _windows_summary(windows, est, gt, reads_overflow=None) -> dict:
+def _windows_summary(windows, est, gt) -> dict:
     """How long the windows (t0, t1) are, the ground truth's motion in them, and how far the
     estimate's rotation across each is from the truth's (the counts carry the rotation)."""
     motion_mm = rot_deg = mismatch = 0.0
