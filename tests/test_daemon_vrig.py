@@ -256,3 +256,54 @@ def test_signal_stops_cleanly_and_every_file_is_complete(tmp_path, sig):
     assert rows >= frames - 2          # every frame but the baseline has its pose written
     with Reader(out / "bag") as r:     # the bag was closed properly (metadata written)
         assert r.message_count > 0
+
+
+class _LineBackAfterTheLastTry:
+    """The rig's line, cut until our third GET_INFO went out and for 3000 bytes after it
+    (its ACK and INFO are lost), then whole again: a line that comes back after a cut."""
+
+    def __init__(self, port):
+        self.port, self.writes, self.drop, self.passed = port, 0, 3000, bytearray()
+
+    @property
+    def in_waiting(self):
+        return self.port.in_waiting
+
+    def read(self, n):
+        data = self.port.read(n)
+        if self.writes < 3:
+            return b""
+        cut = min(self.drop, len(data))
+        self.drop -= cut
+        self.passed += data[cut:]
+        return data[cut:]
+
+    def write(self, data):
+        self.writes += 1
+        return self.port.write(data)
+
+    def flush(self):
+        self.port.flush()
+
+    def close(self):
+        self.port.close()
+
+
+def test_handshake_on_a_line_that_comes_back_keeps_the_frames_of_the_failed_try():
+    from mousepose.device.link import DeviceLink, open_port
+    from mousepose.protocol import MsgType, StreamDecoder
+
+    line = _LineBackAfterTheLastTry(open_port("sim://still?rig=paper3&speed=fast"))
+    link = DeviceLink(line)
+    try:
+        # Act: three tries of 0.5 s; the third one's answer is lost, its SAMPLEs are not
+        info = link.handshake(timeout=1.5)
+        got = [e.fields["seq"] for e in link.poll() if e.ok and e.type is MsgType.SAMPLE]
+    finally:
+        line.close()
+
+    # Assert: the link asked again rather than failing, and nothing that came through is lost
+    assert info["n"] == 3 and line.writes == 4
+    first = next(e.fields["seq"] for e in StreamDecoder().feed(bytes(line.passed))
+                 if e.ok and e.type is MsgType.SAMPLE)
+    assert got[0] == first and got == list(range(first, first + len(got)))

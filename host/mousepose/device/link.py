@@ -87,6 +87,7 @@ class DeviceLink:
         self._pending: deque[Event] = deque()
         self.info: dict | None = None
         self.peer_major: int | None = None  # major version seen in BAD_VERSION frames
+        self.samples_seen = 0               # SAMPLEs decoded: the device is talking
 
     # -- receiving ----------------------------------------------------------------------
 
@@ -112,6 +113,8 @@ class DeviceLink:
         return events
 
     def _note(self, e: Event) -> None:
+        if e.ok and e.type is MsgType.SAMPLE:
+            self.samples_seen += 1
         if e.ok and e.type is MsgType.INFO:
             self.info = e.fields
         elif e.status is Status.BAD_VERSION:
@@ -179,13 +182,24 @@ class DeviceLink:
         return self._wait(lambda e: e.type is mtype, timeout, f"no {mtype.name} within {timeout:g} s")
 
     def handshake(self, timeout: float = 3.0, attempts: int = 3) -> dict:
-        """GET_INFO until INFO arrives; refuse a device of another major version."""
-        for _ in range(attempts):
+        """GET_INFO until INFO arrives; refuse a device of another major version.
+
+        An attempt during which the device streamed SAMPLEs does not count (up to
+        ``attempts`` more): the device is there, our command or its answer was lost, e.g. on
+        a line that came back after a cut. Failing then would close the port and throw away
+        the frames queued meanwhile (a soak's reconnect lost 0.3 s of stream so)."""
+        tries = streaming = 0
+        while tries < attempts:
+            seen = self.samples_seen
             try:
                 ack = self.command(MsgType.GET_INFO, timeout=timeout / attempts)
             except DeviceError:
                 if self.peer_major is not None and self.peer_major != VERSION_MAJOR:
                     break
+                if self.samples_seen > seen and streaming < attempts:
+                    streaming += 1
+                else:
+                    tries += 1
                 continue
             if ack.type is MsgType.NAK:
                 raise DeviceError(
