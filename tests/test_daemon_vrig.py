@@ -79,9 +79,9 @@ def test_device_reboot_mid_run_keeps_the_pose_without_a_jump(tmp_path):
     assert float(d._link_values()["unobserved_s"]) == pytest.approx(stats.unobserved_s, abs=1e-3)
     assert _max_jump_mm(est) < 2.0            # no jump across the reboot
     assert np.all(np.diff(est.t_s) > 0)       # session time stays monotonic
-    # only the motion made while the MCU rebooted is lost: x falls short, nothing else moves
-    lost_x = gt.xy_mm[-1, 0] - est.xy_mm[-1, 0]
-    assert 0 < lost_x < 150.0 * 1.0           # at most 1 s at the 150 mm/s peak
+    # an MCU-only reset: the chips keep the motion through the boot and the new boot's first
+    # SAMPLE carries it, so nothing is lost (a 1 s boot at the 150 mm/s peak would be 150 mm)
+    assert abs(gt.xy_mm[-1, 0] - est.xy_mm[-1, 0]) < 2.0
     assert abs(est.xy_mm[-1, 1]) < 3.0 and abs(est.yaw_rad[-1]) < np.radians(0.5)
 
 
@@ -256,3 +256,54 @@ def test_signal_stops_cleanly_and_every_file_is_complete(tmp_path, sig):
     assert rows >= frames - 2          # every frame but the baseline has its pose written
     with Reader(out / "bag") as r:     # the bag was closed properly (metadata written)
         assert r.message_count > 0
+
+
+class _LineBackAfterTheLastTry:
+    """The rig's line, cut until our third GET_INFO went out and for 3000 bytes after it
+    (its ACK and INFO are lost), then whole again: a line that comes back after a cut."""
+
+    def __init__(self, port):
+        self.port, self.writes, self.drop, self.passed = port, 0, 3000, bytearray()
+
+    @property
+    def in_waiting(self):
+        return self.port.in_waiting
+
+    def read(self, n):
+        data = self.port.read(n)
+        if self.writes < 3:
+            return b""
+        cut = min(self.drop, len(data))
+        self.drop -= cut
+        self.passed += data[cut:]
+        return data[cut:]
+
+    def write(self, data):
+        self.writes += 1
+        return self.port.write(data)
+
+    def flush(self):
+        self.port.flush()
+
+    def close(self):
+        self.port.close()
+
+
+def test_handshake_on_a_line_that_comes_back_keeps_the_frames_of_the_failed_try():
+    from mousepose.device.link import DeviceLink, open_port
+    from mousepose.protocol import MsgType, StreamDecoder
+
+    line = _LineBackAfterTheLastTry(open_port("sim://still?rig=paper3&speed=fast"))
+    link = DeviceLink(line)
+    try:
+        # Act: three tries of 0.5 s; the third one's answer is lost, its SAMPLEs are not
+        info = link.handshake(timeout=1.5)
+        got = [e.fields["seq"] for e in link.poll() if e.ok and e.type is MsgType.SAMPLE]
+    finally:
+        line.close()
+
+    # Assert: the link asked again rather than failing, and nothing that came through is lost
+    assert info["n"] == 3 and line.writes == 4
+    first = next(e.fields["seq"] for e in StreamDecoder().feed(bytes(line.passed))
+                 if e.ok and e.type is MsgType.SAMPLE)
+    assert got[0] == first and got == list(range(first, first + len(got)))
