@@ -6,7 +6,7 @@ import pytest
 
 from mousepose import kinesim
 from mousepose.kinesim import Fault, FaultKind
-from mousepose.pose import EstimatorOptions, Reads, SensorState, estimate
+from mousepose.pose import EstimatorOptions, FrameFlag, Reads, SensorState, estimate
 from mousepose.pose.live import LiveEstimator
 from mousepose.io.rigfile import load_rig
 
@@ -77,3 +77,52 @@ def test_live_reentry_and_reset():
     assert s.sensor_state[1] == SensorState.REENTRY
     est.reset()
     assert est.yaw_rad == 0.0 and not est.xy_mm.any()
+
+
+def _rows(reads: Reads, sl) -> Reads:
+    """Reads ``sl`` of ``reads``, every field."""
+    return Reads(**{k: None if v is None else v[sl] for k, v in vars(reads).items()})
+
+
+def _with_unseen_intervals(rig):
+    """A semicircle's reads where the device saw nothing for 300 ms before read 400 (a reboot's
+    window: UNOBSERVED) and where reads 800..4799 were lost, their counts bridged by read 800
+    (a 4 s line cut: GAP_BRIDGED)."""
+    r = kinesim.simulate(rig, kinesim.make("semicircle", radius_mm=300.0), seed=3).reads()
+    F = r.n_reads
+    t = r.t_us.copy()
+    t[400:] += 300_000
+    dx, dy = r.dx_counts.copy(), r.dy_counts.copy()
+    dx[4800], dy[4800] = dx[800:4801].sum(axis=0), dy[800:4801].sum(axis=0)
+    keep = np.r_[0:800, 4800:F]
+    unobserved = np.zeros(F, bool)
+    unobserved[400] = True
+    bridged = np.zeros(F, bool)
+    bridged[4800] = True
+    return _rows(Reads(t_us=t, dx_counts=dx, dy_counts=dy, ok=r.ok, overflow=r.overflow,
+                       quality=r.quality, gap_bridged=bridged, unobserved=unobserved), keep)
+
+
+def test_unseen_intervals_grow_the_covariance_however_the_reads_arrive():
+    rig = load_rig("paper3")
+    reads = _with_unseen_intervals(rig)
+    opts = EstimatorOptions()
+    b = estimate(rig, reads, opts)
+    # the daemon's way: the reboot's first read and the bridging read each start a batch
+    live = LiveEstimator(rig, opts)
+    parts = [live.feed(_rows(reads, sl)) for sl in (slice(0, 400), slice(400, 800), slice(800, None))]
+    cov = np.concatenate([p.twist_cov for p in parts])
+    np.testing.assert_allclose(cov, b.twist_cov, rtol=1e-9, atol=1e-15)
+    # the reboot window: as if the robot moved at up to 300 mm/s, 3 rad/s while nobody looked
+    assert cov[400, 0, 0] >= (opts.unobserved_speed_mm_s * 0.301) ** 2
+    assert cov[400, 2, 2] >= (opts.unobserved_rate_rad_s * 0.301) ** 2
+    # the cut: the counts give the 4 s of motion and its rotation, not the path's shape
+    k = 800
+    path_mm = np.hypot(*b.twists[k, :2])
+    assert path_mm > 100 and b.flags[k] & FrameFlag.GAP_BRIDGED
+    import dataclasses
+    seen = estimate(rig, dataclasses.replace(reads, gap_bridged=None), opts).twist_cov[k]
+    np.testing.assert_allclose(np.diag(cov[k]) - np.diag(seen),
+                               [(path_mm * np.pi / 2) ** 2] * 2 + [0.0], rtol=1e-9, atol=1e-12)
+    ordinary = np.delete(np.arange(cov.shape[0]), [400, k])
+    assert np.max(cov[ordinary, 0, 0]) < 1e-2

@@ -33,7 +33,8 @@ from . import se2, selfcal
 from .rig import Rig
 from .types import (Estimate, EstimatorError, EstimatorOptions, FrameFlag, Reads, SelfCalMode,
                     SensorState)
-from .wls import (Tolerance, fde, finish, max_exclusions, prepare, unobserved_variance,
+from .wls import (Tolerance, bridged_heading_sd, fde, finish, max_exclusions, prepare,
+                  read_intervals_s, unobserved_variance,
                   window_sums, windows)
 
 __all__ = ["Estimate", "EstimatorError", "EstimatorOptions", "FrameFlag", "Reads",
@@ -121,8 +122,10 @@ def estimate(
         state[ex_f & usable] = SensorState.INCONSISTENT
         unresolved |= un_f
     p.state = state
+    dt_s = read_intervals_s(reads, None)
     fin = finish(rig, p, unresolved, reads.gap_bridged, reads.unobserved,
-                 unobserved_variance(reads, opts, None))
+                 unobserved_variance(reads, opts, dt_s),
+                 bridged_sd_rad=bridged_heading_sd(reads, opts, dt_s))
     xy, yaw = se2.integrate(fin.twists)
     return Estimate(
         t_us=np.asarray(reads.t_us),

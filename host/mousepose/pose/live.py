@@ -19,7 +19,8 @@ import numpy as np
 from . import se2, selfcal
 from .types import Estimate, EstimatorOptions, Reads, SelfCalMode, SensorState
 from .wls import (Tolerance, cumulative_sums, fde, finish, inconsistent_rows, last_rows,
-                  max_exclusions, prepare, unobserved_variance, window_sums, windows)
+                  max_exclusions, prepare, unobserved_variance, window_sums, windows,
+                  bridged_heading_sd, read_intervals_s)
 from .rig import Rig
 
 
@@ -55,7 +56,8 @@ class LiveEstimator:
         self._max_excl = max_exclusions(self.opts, n)
         self.xy_mm = np.zeros(2)
         self.yaw_rad = 0.0
-        self._last_t_us: int | None = None
+        self._last_t_us: int | None = None     # the last read ``steps`` returned
+        self._fed_t_us: int | None = None      # the last read ``feed`` saw (its intervals)
         self._self_cal = (None if SelfCalMode(self.opts.self_cal) is SelfCalMode.OFF
                           else selfcal.SelfCal(rig, self.opts, log=False))
 
@@ -129,9 +131,13 @@ class LiveEstimator:
             self._hist_u = U[U.shape[0] - keep:]
             self._hist_usable = M[M.shape[0] - keep:]
         p.state = state
+        dt_s = read_intervals_s(reads, self._fed_t_us)
         fin = finish(self.rig, p, unresolved, reads.gap_bridged, reads.unobserved,
-                     unobserved_variance(reads, self.opts, self._last_t_us),
-                     fit=None if p.use_nh or not F else fit1)
+                     unobserved_variance(reads, self.opts, dt_s),
+                     fit=None if p.use_nh or not F else fit1,
+                     bridged_sd_rad=bridged_heading_sd(reads, self.opts, dt_s))
+        if F:
+            self._fed_t_us = int(reads.t_us[-1])
         xy, yaw = se2.integrate(fin.twists, start_xy_mm=self.xy_mm, start_yaw_rad=self.yaw_rad)
         if F:
             self.xy_mm, self.yaw_rad = xy[-1].copy(), float(yaw[-1])

@@ -214,20 +214,42 @@ def validate(rig: Rig, reads: Reads):
             raise EstimatorError(f"{name} must have one entry per read")
 
 
-def unobserved_variance(reads: Reads, opts: EstimatorOptions, prev_t_us: int | None) -> np.ndarray:
+def read_intervals_s(reads: Reads, prev_t_us: int | None) -> np.ndarray:
+    """(F,) each read's interval in s (``prev_t_us``: the read before the first; None: the
+    first read's interval is 0)."""
+    t = np.asarray(reads.t_us, np.int64)
+    if not t.size:
+        return np.zeros(0)
+    prev = np.concatenate([[t[0] if prev_t_us is None else prev_t_us], t[:-1]])
+    return (t - prev) * 1e-6
+
+
+def unobserved_variance(reads: Reads, opts: EstimatorOptions, dt_s: np.ndarray) -> np.ndarray:
     """(F, 3) twist variance (mm^2, mm^2, rad^2) each read's unobserved interval adds: the
     motion the robot could have made in it (``opts.unobserved_*``), 0 for observed reads.
-    The interval is the read's whole dt (``prev_t_us``: the read before the first)."""
+    The interval is the read's whole ``dt_s`` (``read_intervals_s``)."""
     F = reads.n_reads
     var = np.zeros((F, 3))
     if reads.unobserved is None or not np.any(reads.unobserved):
         return var
-    t = np.asarray(reads.t_us, np.int64)
-    prev = np.concatenate([[t[0] if prev_t_us is None else prev_t_us], t[:-1]])
-    dt_s = np.where(np.asarray(reads.unobserved, bool), (t - prev) * 1e-6, 0.0)
-    var[:, 0] = var[:, 1] = (opts.unobserved_speed_mm_s * dt_s) ** 2
-    var[:, 2] = (opts.unobserved_rate_rad_s * dt_s) ** 2
+    dt = np.where(np.asarray(reads.unobserved, bool), dt_s, 0.0)
+    var[:, 0] = var[:, 1] = (opts.unobserved_speed_mm_s * dt) ** 2
+    var[:, 2] = (opts.unobserved_rate_rad_s * dt) ** 2
     return var
+
+
+def bridged_heading_sd(reads: Reads, opts: EstimatorOptions, dt_s: np.ndarray) -> np.ndarray | None:
+    """(F,) for reads that bridge lost frames (GAP_BRIDGED), the sd of the heading along the
+    unseen path, rad; None when no read bridges. The counts give the interval's motion in the
+    body frame and its rotation exactly, but not the path: a constant twist is assumed, and the
+    heading may have strayed from that by up to half the turn the robot could make in the gap
+    (``opts.unobserved_rate_rad_s``), at most pi/2. ``finish`` turns it into position variance
+    (the read's translation times this, per axis): ~0 for the few-ms gaps of a noisy line,
+    the read's whole length for a cut of seconds."""
+    if reads.gap_bridged is None or not np.any(reads.gap_bridged):
+        return None
+    return np.where(np.asarray(reads.gap_bridged, bool),
+                    np.minimum(opts.unobserved_rate_rad_s * dt_s / 2, np.pi / 2), 0.0)
 
 
 def usability(reads: Reads, n_sensors: int) -> np.ndarray:
@@ -296,10 +318,12 @@ class Final:
 
 
 def finish(rig: Rig, p: Prepared, unresolved: np.ndarray, gap_bridged, unobserved=None,
-           unobserved_var=None, fit: TwistFit | None = None) -> Final:
+           unobserved_var=None, fit: TwistFit | None = None, bridged_sd_rad=None) -> Final:
     """The final fit of the usable sensors, covariance and flags; ``unobserved`` reads get
-    their flag and ``unobserved_var`` (F, 3) on the covariance's diagonal. ``fit``: that fit,
-    when the caller has it already (same u, weights, usable sensors and nonholonomic weight)."""
+    their flag and ``unobserved_var`` (F, 3) on the covariance's diagonal; bridging reads
+    (``bridged_sd_rad``, ``bridged_heading_sd``) get their translation times that sd as
+    position sd. ``fit``: that fit, when the caller has it already (same u, weights, usable
+    sensors and nonholonomic weight)."""
     L = rig.size_mm
     usable = p.state == SensorState.USED
     wm = np.where(usable, p.w, 0.0)
@@ -321,6 +345,11 @@ def finish(rig: Rig, p: Prepared, unresolved: np.ndarray, gap_bridged, unobserve
         flags[np.asarray(unobserved, bool)] |= np.uint8(FrameFlag.UNOBSERVED)
     if unobserved_var is not None:
         cov = cov + np.einsum("fk,kj->fkj", unobserved_var, np.eye(3))
+    if bridged_sd_rad is not None:
+        path_var = (np.hypot(xi[:, 0], xi[:, 1]) * bridged_sd_rad) ** 2
+        cov = cov.copy()
+        cov[:, 0, 0] += path_var
+        cov[:, 1, 1] += path_var
     flags[np.any(p.state != SensorState.USED, axis=1)] |= np.uint8(FrameFlag.DEGRADED)
     if p.use_nh:
         flags[(n_used < 2) & fit.solvable] |= np.uint8(FrameFlag.NONHOLONOMIC)
