@@ -281,6 +281,15 @@ static void id1_result(sampler_t *s, const fct3065_read_t *r)
 static void probe_result(sampler_t *s, const fct3065_read_t *r)
 {
     uint8_t probed = (uint8_t)(s->fault_mask & ~s->config_mask & ~s->unclocked);
+    if (!probed) {
+        /* Every line OK, configuring or held (the usual tick): nobody answered a probe,
+         * no line is silent or garbage. The same as the full path below, ~100 cycles less. */
+        if (!s->booted && !s->config_mask) {
+            s->booted = true;
+        }
+        s->silent_in = SAMPLER_RESYNC_SILENT;
+        return;
+    }
     uint8_t valid = fct3065_id_ok_mask(r), ones = fct3065_ones_mask(r);
     uint8_t back = (uint8_t)(probed & valid);
     if (back) {
