@@ -170,6 +170,7 @@ def test_tick_budget_and_zero_skew(board, elves, harness, n):
         # Every sensor latches MOTION_STATUS on the same SCLK edge (spec S7.3).
         assert st["latch_skew_ns_max"] == 0
         assert st["thold_violations"] == st["recovery_violations"] == st["contention"] == 0
+        assert st["sclk_violations"] == 0  # SCLK halves >= 50 ns (10 MHz)
         assert st["tick_period_cycles_max"] - st["tick_period_cycles_min"] < 200  # never late
     # All sensors' motion registers read in <= 150 us (issue 3's goal).
     assert quiet.stats["motion_read_cycles_max"] <= 150 * 16
@@ -186,6 +187,62 @@ def test_tick_budget_and_zero_skew(board, elves, harness, n):
         "quiet": {k: v for k, v in quiet.stats.items() if k.startswith(pick)},
         **size,
     }
+    figures.write_text(json.dumps(data, indent=1, sort_keys=True))
+
+
+FAST_SCLK = ["-DMP_SCLK_TIMING=1"]
+BSS138_HALF_NS = 500  # a BSS138 shifter's 10 kOhm pull-up rises in about 0.5 us (README)
+
+
+def test_default_sclk_timing_is_safe_behind_bss138_shifters_and_fast_is_not(board, elves,
+                                                                           harness):
+    # The emulated chips behind BSS138 modules: every SCLK half period must be >= 0.5 us.
+    # The default (SLOW) timing keeps that; the FAST one (push-pull shifters or direct 3.3 V
+    # wiring only) does not, and the rig says so.
+    start = smoke.ms_to_cycles(BOOT_MS + 5)
+    slow = smoke.run(elves[3], 3, start + smoke.ms_to_cycles(20), harness=harness,
+                     measure_from=start, sclk_min_ns=BSS138_HALF_NS)
+    assert slow.stats["sclk_violations"] == 0
+    fast = smoke.run(_Elves(board, FAST_SCLK)[3], 3, start + smoke.ms_to_cycles(20),
+                     harness=harness, measure_from=start, sclk_min_ns=BSS138_HALF_NS)
+    assert fast.stats["sclk_violations"] > 1000
+
+
+@pytest.mark.parametrize("n", [1, 3, 8])
+def test_fast_sclk_timing_keeps_the_datasheet_limits_and_meets_the_cpu_budget(board, harness,
+                                                                             n):
+    # MP_SCLK_TIMING=1 (FAST): no delay beyond the port access, tHOLD 3.25 us. 2 s of the
+    # default stream with HEALTH and commands: the chips see SCLK halves >= 50 ns, tHOLD and
+    # write recovery kept; the burst flat and short, zero skew, the latch fixed within 1 us;
+    # issue 10's budget: tick + framing <= 25 % of the tick. Counts: test_vrig_exact. The
+    # 328P: its full port, N = 6.
+    n = min(n, board.max_sensors)
+    elf = _Elves(board, FAST_SCLK)[n]
+    start = smoke.ms_to_cycles(BOOT_MS + 20)
+    send = _commands_every(start, 1_556_789, 20)
+    run = smoke.run(elf, n, start + smoke.ms_to_cycles(2_000), harness=harness,
+                    measure_from=start, send=send)
+    st = run.stats
+    assert st["ran_ok"] == 1 and st["ticks_measured"] >= 1_990 and st["idle_ticks"] == 0
+    assert st["edges_per_tick_min"] == st["edges_per_tick_max"] == 4 * 16 * 2
+    assert st["latch_skew_ns_max"] == 0
+    assert st["thold_violations"] == st["recovery_violations"] == st["contention"] == 0
+    assert st["sclk_violations"] == 0
+    # 44 us (SLOW: 133 us); a command's bytes nest their receive interrupts into some bursts
+    assert st["bus_cycles_mean"] <= 50 * 16 and st["bus_cycles_max"] <= 140 * 16
+    delays = [d for _, d, _ in run.ticks if d]
+    assert max(delays) - min(delays) <= LATCH_SPREAD_NS and max(delays) < 100_000
+    events = _events(run)
+    assert sum(1 for e in events if e.type in (MsgType.ACK, MsgType.NAK)) == len(send)
+    frames_per_tick = events[0].fields["frame_hz"] / 1000
+    per_tick = st["busy_cycles_mean"] + st["framing_cycles_mean"] * frames_per_tick
+    assert per_tick <= 0.25 * TICK_CYCLES
+    figures = BUILD_DIR / "firmware-figures.json"
+    data = json.loads(figures.read_text()) if figures.exists() else {}
+    data.setdefault(board.name, {}).setdefault("fast_sclk", {})[str(n)] = {
+        "busy_cycles_mean": st["busy_cycles_mean"], "bus_cycles_max": st["bus_cycles_max"],
+        "framing_cycles_mean": st["framing_cycles_mean"], "per_tick_cycles": per_tick,
+        "latch_delay_ns": min(delays), "latch_spread_ns": max(delays) - min(delays)}
     figures.write_text(json.dumps(data, indent=1, sort_keys=True))
 
 

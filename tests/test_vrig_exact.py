@@ -56,7 +56,20 @@ def _status(e) -> list[int]:
 
 @pytest.mark.parametrize("n", [1, 3, 6, 8])
 def test_decoded_counts_equal_the_chips_counts_at_every_frame(board, n):
-    rp = _run(board, n, speed_mm_s=400.0)
+    _assert_counts_exact(_run(board, n, speed_mm_s=400.0), n)
+
+
+@pytest.mark.parametrize("n", [3, 8])
+def test_fast_sclk_timing_counts_equal_the_chips_counts_at_every_frame(board, n):
+    # MP_SCLK_TIMING=1 (push-pull shifters or direct wiring): the same exactness, the
+    # chips checking SCLK halves >= 50 ns, tHOLD and write recovery. The 328P: N = 6.
+    n = min(n, board.max_sensors)
+    rp = _run(board, n, speed_mm_s=400.0, build_flags=["-DMP_SCLK_TIMING=1"])
+    _assert_counts_exact(rp, n)
+    assert rp.stats["sclk_violations"] == 0
+
+
+def _assert_counts_exact(rp, n):
     events = _decode(rp)
     truth = rp.truth()
     assert [e.status for e in events if not e.ok] == []  # zero CRC errors on a clean line

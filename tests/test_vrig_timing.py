@@ -1,5 +1,6 @@
 """The emulated FCT3065 flags a host that breaks the datasheet timing: a read that clocks data
-sooner than tHOLD after its address, an access sooner than the recovery time after a write.
+sooner than tHOLD after its address, an access sooner than the recovery time after a write, an
+SCLK half period under 50 ns (10 MHz).
 Driven directly through the model (harness/model_check.c) with chosen timing; the firmware's
 own timing is checked by the same counters in every rig run (test_vrig_exact)."""
 
@@ -30,6 +31,15 @@ def test_access_within_the_datasheet_limits_is_clean(model_check):
     r = _run(model_check, half_ns=500, hold_ns=4000, gap_ns=150_000)
     assert (r["product_id1"], r["operation_mode"]) == (0x30, 0xA0)
     assert r["thold_violations"] == r["recovery_violations"] == r["contention"] == 0
+    assert r["sclk_violations"] == 0
+
+
+def test_sclk_at_the_datasheet_limit_is_clean_and_faster_is_a_violation(model_check):
+    at_limit = _run(model_check, half_ns=50, hold_ns=4000, gap_ns=150_000)
+    assert at_limit["sclk_violations"] == 0 and at_limit["product_id1"] == 0x30
+    too_fast = _run(model_check, half_ns=49, hold_ns=4000, gap_ns=150_000)
+    # every edge after the first of each access (the tHOLD and the gaps are long)
+    assert too_fast["sclk_violations"] > 40
 
 
 def test_read_data_clocked_before_thold_is_a_violation(model_check):

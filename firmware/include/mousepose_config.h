@@ -82,6 +82,13 @@
 /* HEALTH period (S7.6). */
 #define MP_HEALTH_PERIOD_MS 1000u
 
+/* SCLK timing (src/fct3065.h): 0 = SLOW (default), 0.5 us of delay per SCLK half period, tHOLD
+ * 4 us: safe through BSS138 level shifters (firmware/README.md, "Slow shifters"); 1 = FAST, no
+ * delay beyond the port access, tHOLD 3.25 us: the burst in about half the time, for
+ * push-pull shifters (74LVC, TXS0108E) or direct 3.3 V wiring only. */
+#ifndef MP_SCLK_TIMING
+#define MP_SCLK_TIMING 0
+#endif
 /* Serial-port resync timing (src/fct3065.h): 0 = SHORT, the PAW3204's 1 us low / 1.7 ms idle
  * (one skipped tick at 1 kHz); 1 = LONG, the FCT3065 vendor SDK's 10 ms low / 40 ms high (50
  * skipped ticks: every sensor on the shared SCLK waits), the fallback for chips that do not

@@ -106,7 +106,12 @@ static inline uint8_t bus_sdio_get(void) { return MP_SDIO_PINR; }
 static inline void bus_burst_begin(void) { board_burst_begin(); }
 static inline void bus_latch_done(void) { board_latched(); }
 static inline void bus_burst_end(void) { board_burst_end(); }
-#define BUS_DELAY_US(us) _delay_us(us)
+/* A zero delay (the FAST SCLK timing) is no instruction at all. */
+#define BUS_DELAY_US(us) \
+    do {                 \
+        if ((us) > 0.0)  \
+            _delay_us(us); \
+    } while (0)
 
 #endif /* MP_HOST_TEST */
 

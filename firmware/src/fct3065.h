@@ -41,12 +41,30 @@
 #define FCT3065_WRITE_PROTECT_LOCK   0x00u
 
 /* Serial timing (PAW3204 datasheet; seed driver where noted). */
-/* SCLK half periods: max SCLK is 10 MHz (50 ns halves); public drivers use ~1 us. Each half
- * also costs ~4 cycles of port access, so 0.5 us gives ~0.75 us halves (~670 kHz) at 16 MHz.
- * Raise both to 1.0 for slow level shifters (a BSS138 with 10k pull-ups rises in ~0.5 us). */
-#define FCT3065_T_SCLK_LOW_US   0.5  /* SCLK low half period */
-#define FCT3065_T_SCLK_HIGH_US  0.5  /* SCLK high half period; SDIO sampled at its end */
-#define FCT3065_T_HOLD_US       4.0  /* tHOLD >= 3 us: read address -> first data clock */
+/* SCLK timing, a named build choice (MP_SCLK_TIMING in mousepose_config.h). The datasheet's
+ * limits: SCLK <= 10 MHz (50 ns halves, below what one AVR instruction per edge can do at
+ * 16 MHz), tHOLD >= 3 us, 100 us write recovery (kept by the sampler in both). SDIO is
+ * sampled at the end of SCLK's high phase.
+ * SLOW (default): 0.5 us of delay per half on top of ~2-8 cycles of port access (0.63-1.0 us
+ *   halves, ~670 kHz), tHOLD 4 us: safe through BSS138 shifters, whose 10 kOhm pull-ups rise
+ *   in ~0.5 us (for slower ones raise both halves to 1.0).
+ * FAST: no delay beyond the port access (halves of 2-9 cycles, 125-560 ns), tHOLD 3.25 us (8 %
+ *   above the datasheet's 3 us, for the resonator's tolerance and more): needs push-pull level
+ *   shifting (74LVC245 / 74LVC1T45, TXS0108E) or direct 3.3 V wiring, never BSS138 modules. */
+#define FCT3065_SCLK_SLOW 0
+#define FCT3065_SCLK_FAST 1
+#if MP_SCLK_TIMING == FCT3065_SCLK_FAST
+#define FCT3065_T_SCLK_LOW_US   0.0  /* SCLK low half period, beyond the port access */
+#define FCT3065_T_SCLK_HIGH_US  0.0  /* SCLK high half period; SDIO sampled at its end */
+#define FCT3065_T_HOLD_US       3.25 /* tHOLD >= 3 us: read address -> first data clock */
+#elif MP_SCLK_TIMING == FCT3065_SCLK_SLOW
+#define FCT3065_T_SCLK_LOW_US   0.5
+#define FCT3065_T_SCLK_HIGH_US  0.5
+#define FCT3065_T_HOLD_US       4.0
+#else
+#error "MP_SCLK_TIMING must be FCT3065_SCLK_SLOW (0) or FCT3065_SCLK_FAST (1)"
+#endif
+_Static_assert(FCT3065_T_HOLD_US >= 3.0, "tHOLD below the datasheet's 3 us");
 /* Serial-port resync, a named build choice (MP_RESYNC_TIMING in mousepose_config.h):
  * SHORT (default): the PAW3204 datasheet's SCLK low tRESYNC >= 1 us (2 us used), then the bus
  *   idle tSIWTT = 1.7 ms: one skipped tick at 1 kHz.

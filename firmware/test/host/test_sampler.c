@@ -53,6 +53,7 @@ static void check_bus_clean(void)
         CHECK_EQ(m->thold_violations, 0);
         CHECK_EQ(m->recovery_violations, 0);
         CHECK_EQ(m->contention, 0);
+        CHECK_EQ(m->sclk_violations, 0);
     }
 }
 

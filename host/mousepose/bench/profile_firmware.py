@@ -1,8 +1,8 @@
 """Where the firmware's CPU cycles go (issue 10): the real ELF in simavr with the stream
 running, every instruction's cycles counted (exact), summed per function and per source line.
-``python -m mousepose.bench.profile_firmware [N] [FRAME_HZ] [FUNCTION...]``
+``python -m mousepose.bench.profile_firmware [N] [FRAME_HZ] [FUNCTION...] [-DNAME=VALUE...]``
 (``tools/profile_firmware``): FUNCTIONs are printed as disassembly with cycles per
-instruction (per tick)."""
+instruction (per tick); ``-D`` arguments go to the firmware build (e.g. ``-DMP_SCLK_TIMING=1``)."""
 
 from __future__ import annotations
 
@@ -57,9 +57,9 @@ def annotate(elf: Path, counts: dict[int, int], function: str, ticks: int) -> st
     return "\n".join(lines)
 
 
-def profile(n: int, frame_hz: int | None = None, harness=None) -> dict:
+def profile(n: int, frame_hz: int | None = None, harness=None, build_flags=()) -> dict:
     """Cycles per function and per line over SPAN_MS of the stream, per tick on average."""
-    elf = build_firmware(build_flags=[f"-DMP_N_SENSORS={n}"])
+    elf = build_firmware(build_flags=[f"-DMP_N_SENSORS={n}", *build_flags])
     start = smoke.ms_to_cycles(BOOT_MS + 20)
     send = []
     if frame_hz:
@@ -87,9 +87,11 @@ def profile(n: int, frame_hz: int | None = None, harness=None) -> dict:
 
 
 def main(argv: list[str]) -> int:
+    flags = [a for a in argv if a.startswith("-D")]
+    argv = [a for a in argv if not a.startswith("-D")]
     n = int(argv[0]) if argv else 8
-    frame_hz = int(argv[1]) if len(argv) > 1 else None
-    r = profile(n, frame_hz)
+    frame_hz = int(argv[1]) if len(argv) > 1 and argv[1] else None
+    r = profile(n, frame_hz, build_flags=flags)
     st = r["stats"]
     print(f"N = {n}: tick ISR {st['busy_cycles_mean']:.0f} cycles mean, framing "
           f"{st['framing_cycles_min']:.0f} min / {st['framing_cycles_mean']:.0f} mean")

@@ -58,6 +58,7 @@ def run(
     harness: Path | None = None,
     timeout_s: float = 300,
     profile: Path | None = None,
+    sclk_min_ns: int | None = None,
 ) -> SmokeRun:
     """Boot ``elf`` with ``n_sensors`` modelled sensors (those in ``missing`` unplugged), feed
     each ``(cycle, bytes)`` of ``send`` into UART0 at that cycle, run ``cycles`` cycles; the
@@ -65,7 +66,9 @@ def run(
     ``plug``: ``(cycle, sensor, present)`` events; ``pids``: sensor -> PRODUCT_ID1 it answers
     (e.g. 0x00: a line stuck low). Sensors in neither are "healthy" in the latch-gap figures.
     ``send`` bytes arrive one per byte time of the line, or ``rx_bytes_per_ms``. ``profile``:
-    a file for the CPU cycles per instruction address over the measured span."""
+    a file for the CPU cycles per instruction address over the measured span. ``sclk_min_ns``:
+    the shortest SCLK half period the modelled chips take (default the datasheet's 50 ns;
+    more models slow level shifters), counted in ``sclk_violations``."""
     harness = harness or build_harness()
     with tempfile.TemporaryDirectory() as tmp:
         uart_path = Path(tmp) / "uart.bin"
@@ -84,6 +87,8 @@ def run(
             cmd += ["--rx-bytes-per-ms", str(rx_bytes_per_ms)]
         if profile is not None:
             cmd += ["--profile", str(profile)]
+        if sclk_min_ns is not None:
+            cmd += ["--sclk-min-ns", str(sclk_min_ns)]
         ticks_path = Path(tmp) / "ticks.txt"
         cmd += ["--ticks", str(ticks_path)]
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s)

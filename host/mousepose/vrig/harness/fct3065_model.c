@@ -10,6 +10,7 @@ void fct3065_model_init(fct3065_model_t *m, int n, bool pullups)
     m->sclk = true;
     m->line_sclk = 0xFFu;
     m->pullups = pullups;
+    m->t_sclk_half_min_ns = FCT3065_MODEL_T_SCLK_HALF_NS;
 }
 
 void fct3065_model_plug(fct3065_model_t *m, int i, bool present, uint64_t t_ns)
@@ -25,6 +26,7 @@ void fct3065_model_plug(fct3065_model_t *m, int i, bool present, uint64_t t_ns)
     s->thold_violations = keep.thold_violations;
     s->recovery_violations = keep.recovery_violations;
     s->contention = keep.contention;
+    s->sclk_violations = keep.sclk_violations;
     s->overflows = keep.overflows;
     s->present = present;
     s->product_id1 = id1;
@@ -158,10 +160,15 @@ void fct3065_model_sclk_lines(fct3065_model_t *m, uint8_t lines, bool level, uin
             continue; /* not this chip's line, or no edge on it */
         }
         m->line_sclk = (uint8_t)(level ? m->line_sclk | bit : m->line_sclk & ~bit);
+        uint64_t half_ns = t_ns - m->line_edge_ns[i];
+        bool timed = m->line_edge_ns[i] != 0;
         m->line_edge_ns[i] = t_ns;
         fct3065_model_sensor_t *s = &m->s[i];
         if (!s->present) {
             continue;
+        }
+        if (timed && s->synced && half_ns < m->t_sclk_half_min_ns) {
+            s->sclk_violations++; /* the chip may miss this edge */
         }
         if (s->driving && (host_ddr & bit) && ((host_port >> i) & 1u) != s->level) {
             s->contention++;

@@ -4,7 +4,8 @@
  * (fct3065_model_sclk_lines: one SCLK per sensor, firmware MP_WIRING 2). Time is in nanoseconds, supplied by the caller, so the same model
  * runs behind the firmware's host-test fake port and behind simavr's pins (the virtual rig).
  *
- * It checks the host's timing against the datasheet (tHOLD, write recovery) and counts
+ * It checks the host's timing against the datasheet (SCLK half periods, tHOLD, write recovery)
+ * and counts
  * violations, so a test can assert the firmware keeps the limits, and records the instant
  * each sensor latched MOTION_STATUS, from which the inter-sensor skew is measured.
  */
@@ -18,6 +19,9 @@
 
 /* Limits the model enforces (ns); the firmware's FCT3065_T_* must keep them. */
 #define FCT3065_MODEL_T_HOLD_NS            3000u   /* tHOLD >= 3 us */
+/* SCLK <= 10 MHz: each half period >= 50 ns. A rig's wiring can need more (a BSS138 shifter's
+ * pull-up rises in ~0.5 us): fct3065_model_t.t_sclk_half_min_ns. */
+#define FCT3065_MODEL_T_SCLK_HALF_NS       50u
 #define FCT3065_MODEL_T_SIWTT_NS           1700000u /* serial-port idle reset (resync) */
 #define FCT3065_MODEL_T_WRITE_RECOVERY_NS  100000u /* after a write */
 
@@ -46,6 +50,7 @@ typedef struct {
     uint32_t motion_latches;
     uint32_t reads, writes;
     uint32_t thold_violations, recovery_violations, contention;
+    uint32_t sclk_violations; /* SCLK half periods shorter than t_sclk_half_min_ns */
     uint32_t overflows;
 } fct3065_model_sensor_t;
 
@@ -56,6 +61,9 @@ typedef struct {
     uint8_t line_sclk;      /* each chip's SCLK level, bit i = sensor i */
     uint64_t line_edge_ns[FCT3065_MODEL_MAX]; /* last edge on sensor i's SCLK */
     bool pullups;           /* host pull-ups on released lines */
+    /* shortest SCLK half period the chips (and the wiring to them) take: the datasheet's
+     * FCT3065_MODEL_T_SCLK_HALF_NS unless a test models slower level shifters */
+    uint32_t t_sclk_half_min_ns;
     fct3065_model_sensor_t s[FCT3065_MODEL_MAX];
 } fct3065_model_t;
 

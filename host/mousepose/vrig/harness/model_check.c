@@ -8,7 +8,7 @@
  * Does one read of PRODUCT_ID1 with HOLD_NS between the address and the first data clock,
  * one write of OPERATION_MODE, then, GAP_AFTER_WRITE_NS later, a read of OPERATION_MODE; SCLK
  * half periods are HALF_NS. Prints `key value` lines: the bytes read and the violation
- * counters of the model.
+ * counters of the model (SCLK half periods under 50 ns, 10 MHz, count as violations).
  */
 #include <stdio.h>
 #include <stdlib.h>
@@ -73,7 +73,7 @@ int main(int argc, char **argv)
     uint8_t mode = read_reg(0x05, 5000);
     const fct3065_model_sensor_t *s = &m.s[0];
     printf("product_id1 %u\noperation_mode %u\nthold_violations %u\nrecovery_violations %u\n"
-           "contention %u\n", id1, mode, s->thold_violations, s->recovery_violations,
-           s->contention);
+           "contention %u\nsclk_violations %u\n", id1, mode, s->thold_violations,
+           s->recovery_violations, s->contention, s->sclk_violations);
     return 0;
 }

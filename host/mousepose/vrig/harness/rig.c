@@ -281,8 +281,9 @@ static void pace(double start_wall, uint64_t start_cycle)
 static void stats(double wall)
 {
     char text[2048];
-    uint32_t thold = 0, recovery = 0, contention = 0, overflows = 0;
+    uint32_t thold = 0, recovery = 0, contention = 0, overflows = 0, sclk = 0;
     for (int i = 0; i < R.n; i++) {
+        sclk += rig.sensors.s[i].sclk_violations;
         thold += rig.sensors.s[i].thold_violations;
         recovery += rig.sensors.s[i].recovery_violations;
         contention += rig.sensors.s[i].contention;
@@ -291,9 +292,9 @@ static void stats(double wall)
     int len = snprintf(text, sizeof text,
                        "cycles %llu\nf_cpu %u\nwall_s %.6f\nrig_us %u\nresets %u\n"
                        "thold_violations %u\nrecovery_violations %u\ncontention %u\n"
-                       "overflows %u\nmotion_steps %u\n",
+                       "overflows %u\nmotion_steps %u\nsclk_violations %u\n",
                        (unsigned long long)rig.avr->cycle, rig.f_cpu, wall, rig_us(),
-                       rig.resets, thold, recovery, contention, overflows, R.next_step);
+                       rig.resets, thold, recovery, contention, overflows, R.next_step, sclk);
     for (int i = 0; i < R.n && len < (int)sizeof text - 64; i++) {
         /* the longest interval between two MOTION_STATUS latches of the chip (sim_rig.h) */
         len += snprintf(text + len, sizeof text - (size_t)len, "latch_gap_ns_max_%d %llu\n", i,

@@ -5,6 +5,7 @@
  *         [--measure-from CYCLE] [--plug CYCLE I 0|1]... [--pid I ID1] [--ticks FILE]
  *         [--profile FILE]   (cycles per instruction address over the measured span)
  *         [--rx-bytes-per-ms N]   (--send pacing; default the line rate, 100 bytes/ms)
+ *         [--sclk-min-ns NS]   (shortest SCLK half period the chips take; default 50 ns)
  *
  * Boots the ELF with N modelled sensors (each moving i+1, -(i+1) counts per ms), runs CYCLES
  * CPU cycles, writes every UART0 byte to UART_OUT and prints `key value` lines: the timing of
@@ -102,6 +103,8 @@ int main(int argc, char **argv)
             a += 3;
         } else if (!strcmp(argv[a], "--rx-bytes-per-ms") && a + 1 < argc) {
             rig.rx_cycles_per_byte = rig.f_cpu / 1000u / (uint32_t)atoi(argv[++a]);
+        } else if (!strcmp(argv[a], "--sclk-min-ns") && a + 1 < argc) {
+            rig.sensors.t_sclk_half_min_ns = (uint32_t)strtoul(argv[++a], NULL, 0);
         } else if (!strcmp(argv[a], "--profile") && a + 1 < argc) {
             prof_path = argv[++a]; /* per instruction: byte address, cycles (measured span) */
             rig.prof = calloc(SIM_RIG_PROF_WORDS, sizeof *rig.prof);
@@ -174,8 +177,9 @@ int main(int argc, char **argv)
             idle_ticks++; /* no MOTION_STATUS read: a skipped tick */
         }
     }
-    uint32_t thold = 0, recovery = 0, contention = 0;
+    uint32_t thold = 0, recovery = 0, contention = 0, sclk = 0;
     for (int i = 0; i < n; i++) {
+        sclk += rig.sensors.s[i].sclk_violations;
         thold += rig.sensors.s[i].thold_violations;
         recovery += rig.sensors.s[i].recovery_violations;
         contention += rig.sensors.s[i].contention;
@@ -211,7 +215,7 @@ int main(int argc, char **argv)
     printf("framing_cycles_min %llu\nframing_cycles_max %llu\nframing_cycles_mean %.1f\n",
            (unsigned long long)rig.framing_min, (unsigned long long)rig.framing_max,
            rig.framing_n ? (double)rig.framing_sum / rig.framing_n : 0.0);
-    printf("thold_violations %u\nrecovery_violations %u\ncontention %u\n", thold, recovery,
-           contention);
+    printf("thold_violations %u\nrecovery_violations %u\ncontention %u\nsclk_violations %u\n",
+           thold, recovery, contention, sclk);
     return ok ? 0 : 1;
 }
