@@ -13,6 +13,7 @@
 #include "sampler.h"
 
 #define HEALTH_TICKS ((uint32_t)MP_HEALTH_PERIOD_MS * MP_TICK_HZ / 1000u)
+_Static_assert(HEALTH_TICKS <= 65535u, "health_phase is 16 bits");
 
 /* Global, not in the struct below: the UART's TX interrupt reaches it at a fixed address. */
 mp_link_t app_tx_link;
@@ -38,7 +39,7 @@ static struct {
     sampler_t sampler;
     uint16_t frame_phase;
     uint16_t seq;
-    uint32_t health_phase;
+    uint16_t health_phase;
     snapshot_t snap;
     /* shared: written by one side, read by the other */
     volatile bool snap_full;    /* tick -> main: snap holds a SAMPLE to frame */
@@ -150,7 +151,9 @@ void app_tick(uint32_t t_us, uint8_t skipped)
 {
     sampler_tick(&app.sampler); /* first: the latch comes before anything else */
     app.t_us = t_us;
-    app.health.tick_overruns += skipped;
+    if (skipped) { /* rare: no 32-bit add on every tick */
+        app.health.tick_overruns += skipped;
+    }
     app.health.ticks++;
     if (!app.streaming) {
         if (sampler_booted(&app.sampler)) {

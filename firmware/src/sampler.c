@@ -146,46 +146,62 @@ static void sensors_ok(sampler_t *s, uint8_t bits)
     s->config_mask &= (uint8_t)~bits;
 }
 
-/* counts of sensor i (at `first` + i sensors) += the signed byte sensor i sent in r, lines
- * outside `keep` read as 0. The i32 sums wrap as the spec says (S6.1.3). On the AVR the
- * transpose and the add in one loop, the raw samples in registers: 44 cycles a sensor. */
-static inline __attribute__((always_inline)) void add_deltas(const fct3065_read_t *r,
+/* x_counts and y_counts of sensor i (at `first` + i sensors: x, then y 4 bytes on) += the
+ * signed bytes sensor i sent in d[0] (DELTA_X) and d[1] (DELTA_Y), lines outside `keep` read
+ * as 0. The i32 sums wrap as the spec says (S6.1.3). On the AVR the transposes and the adds
+ * of both axes in one loop, the 16 raw samples in r2..r17: 79 cycles a sensor (88 as two
+ * loops). */
+_Static_assert(offsetof(mp_sample_sensor_t, y_counts) == offsetof(mp_sample_sensor_t, x_counts) + 4u,
+               "y_counts right after x_counts");
+static inline __attribute__((always_inline)) void add_deltas(const fct3065_read_t d[2],
                                                              uint8_t keep, uint8_t *first)
 {
 #ifdef __AVR__
-    _Static_assert(sizeof(sampler_sensor_t) <= 63u, "adiw stride");
-    uint8_t r0 = r->raw[0] & keep, r1 = r->raw[1] & keep, r2 = r->raw[2] & keep;
-    uint8_t r3 = r->raw[3] & keep, r4 = r->raw[4] & keep, r5 = r->raw[5] & keep;
-    uint8_t r6 = r->raw[6] & keep, r7 = r->raw[7] & keep;
+    _Static_assert(sizeof(sampler_sensor_t) <= 63u - 7u, "adiw stride, ldd offsets");
+    _Static_assert(sizeof(fct3065_read_t) == 8u, "16 raw samples");
     uint8_t n = MP_N_SENSORS, v, t, a;
     void *z = first;
+    const void *x = d;
+#define MP_LOAD_(r) "ld " #r ", X+\n\t" "and " #r ", %[keep]\n\t"
+#define MP_ADD_AXIS_(p0, p1, p2, p3, p4, p5, p6, p7, off)                                  \
+    /* the MSB plane first: its carry is the sign, kept through sbc for the rol */        \
+    "lsr " #p0 "\n\t" "sbc %[t], %[t]\n\t" "rol %[v]\n\t"                                    \
+    "lsr " #p1 "\n\t" "rol %[v]\n\t"                                                       \
+    "lsr " #p2 "\n\t" "rol %[v]\n\t" "lsr " #p3 "\n\t" "rol %[v]\n\t"                      \
+    "lsr " #p4 "\n\t" "rol %[v]\n\t" "lsr " #p5 "\n\t" "rol %[v]\n\t"                      \
+    "lsr " #p6 "\n\t" "rol %[v]\n\t" "lsr " #p7 "\n\t" "rol %[v]\n\t"                      \
+    "ldd %[a], Z+" #off "\n\t" "add %[a], %[v]\n\t" "std Z+" #off ", %[a]\n\t"                \
+    "ldd %[a], Z+" #off "+1\n\t" "adc %[a], %[t]\n\t" "std Z+" #off "+1, %[a]\n\t"            \
+    "ldd %[a], Z+" #off "+2\n\t" "adc %[a], %[t]\n\t" "std Z+" #off "+2, %[a]\n\t"            \
+    "ldd %[a], Z+" #off "+3\n\t" "adc %[a], %[t]\n\t" "std Z+" #off "+3, %[a]\n\t"
     __asm__ volatile(
+        MP_LOAD_(r2) MP_LOAD_(r3) MP_LOAD_(r4) MP_LOAD_(r5)
+        MP_LOAD_(r6) MP_LOAD_(r7) MP_LOAD_(r8) MP_LOAD_(r9)
+        MP_LOAD_(r10) MP_LOAD_(r11) MP_LOAD_(r12) MP_LOAD_(r13)
+        MP_LOAD_(r14) MP_LOAD_(r15) MP_LOAD_(r16) MP_LOAD_(r17)
         "1:\n\t"
-        "lsr %[r0]\n\t" "rol %[v]\n\t" "lsr %[r1]\n\t" "rol %[v]\n\t"
-        "lsr %[r2]\n\t" "rol %[v]\n\t" "lsr %[r3]\n\t" "rol %[v]\n\t"
-        "lsr %[r4]\n\t" "rol %[v]\n\t" "lsr %[r5]\n\t" "rol %[v]\n\t"
-        "lsr %[r6]\n\t" "rol %[v]\n\t" "lsr %[r7]\n\t" "rol %[v]\n\t"
-        "mov %[t], %[v]\n\t" "lsl %[t]\n\t" "sbc %[t], %[t]\n\t" /* sign: 0x00 / 0xFF */
-        "ld %[a], Z\n\t" "add %[a], %[v]\n\t" "st Z, %[a]\n\t"
-        "ldd %[a], Z+1\n\t" "adc %[a], %[t]\n\t" "std Z+1, %[a]\n\t"
-        "ldd %[a], Z+2\n\t" "adc %[a], %[t]\n\t" "std Z+2, %[a]\n\t"
-        "ldd %[a], Z+3\n\t" "adc %[a], %[t]\n\t" "std Z+3, %[a]\n\t"
+        MP_ADD_AXIS_(r2, r3, r4, r5, r6, r7, r8, r9, 0)
+        MP_ADD_AXIS_(r10, r11, r12, r13, r14, r15, r16, r17, 4)
         "adiw r30, %[stride]\n\t"
         "dec %[n]\n\t"
         "brne 1b\n\t"
-        : [r0] "+r"(r0), [r1] "+r"(r1), [r2] "+r"(r2), [r3] "+r"(r3), [r4] "+r"(r4),
-          [r5] "+r"(r5), [r6] "+r"(r6), [r7] "+r"(r7), [v] "=&r"(v), [t] "=&r"(t),
-          [a] "=&r"(a), [n] "+r"(n), "+z"(z)
-        : [stride] "n"(sizeof(sampler_sensor_t))
-        : "memory");
+        : [v] "=&r"(v), [t] "=&r"(t), [a] "=&r"(a), [n] "+r"(n), "+z"(z), "+x"(x)
+        : [stride] "n"(sizeof(sampler_sensor_t)), [keep] "r"(keep)
+        : "r2", "r3", "r4", "r5", "r6", "r7", "r8", "r9", "r10", "r11", "r12", "r13", "r14",
+          "r15", "r16", "r17", "memory");
+#undef MP_LOAD_
+#undef MP_ADD_AXIS_
 #else
-    uint8_t d[MP_N_SENSORS];
-    fct3065_unpack_masked(r, keep, d);
+    uint8_t v[2][MP_N_SENSORS];
+    fct3065_unpack_masked(&d[0], keep, v[0]);
+    fct3065_unpack_masked(&d[1], keep, v[1]);
     for (uint8_t i = 0; i < MP_N_SENSORS; i++, first += sizeof(sampler_sensor_t)) {
-        uint32_t c;
-        memcpy(&c, first, sizeof c);
-        c += (uint32_t)(int32_t)(int8_t)d[i];
-        memcpy(first, &c, sizeof c);
+        for (uint8_t axis = 0; axis < 2; axis++) {
+            uint32_t c;
+            memcpy(&c, first + 4u * axis, sizeof c);
+            c += (uint32_t)(int32_t)(int8_t)v[axis][i];
+            memcpy(first + 4u * axis, &c, sizeof c);
+        }
     }
 #endif
 }
@@ -193,15 +209,17 @@ static inline __attribute__((always_inline)) void add_deltas(const fct3065_read_
 /* The tick's reads into the counts. Status bits are bit-planes of the raw port samples (MOT,
  * DXOVF, DYOVF of every sensor are one port sample each); deltas of sensors that are not OK
  * are masked to 0 in the raw samples, so the per-sensor loop has no branch. */
-static void accumulate(sampler_t *s, const fct3065_read_t *st, const fct3065_read_t *dx,
-                       const fct3065_read_t *dy)
+static void accumulate(sampler_t *s, const fct3065_read_t *st, const fct3065_read_t d[2])
 {
+    const fct3065_read_t *dx = &d[0], *dy = &d[1];
     /* An unplugged line reads all ones through the pull-up; no chip reports MOT with both
      * overflows and a delta of -1 on both axes. */
-    uint8_t gone = (uint8_t)(s->ok_mask & fct3065_ones_mask(st) & fct3065_ones_mask(dx) &
-                             fct3065_ones_mask(dy));
-    if (gone) {
-        sensors_fault(s, gone);
+    uint8_t gone = (uint8_t)(s->ok_mask & fct3065_ones_mask(st));
+    if (gone) { /* the deltas' planes only when a status byte read all ones (rare) */
+        gone &= (uint8_t)(fct3065_ones_mask(dx) & fct3065_ones_mask(dy));
+        if (gone) {
+            sensors_fault(s, gone);
+        }
     }
     uint8_t ok = s->ok_mask;
     s->st_motion |= (uint8_t)(fct3065_bit_mask(st, 7) & ok);
@@ -209,8 +227,7 @@ static void accumulate(sampler_t *s, const fct3065_read_t *st, const fct3065_rea
     s->st_dyovf |= (uint8_t)(fct3065_bit_mask(st, 4) & ok);
     /* Never filter on the status byte: overflow still adds the saturated delta. */
     uint8_t *counts = (uint8_t *)&s->sensor[0].frame;
-    add_deltas(dx, ok, counts + offsetof(mp_sample_sensor_t, x_counts));
-    add_deltas(dy, ok, counts + offsetof(mp_sample_sensor_t, y_counts));
+    add_deltas(d, ok, counts + offsetof(mp_sample_sensor_t, x_counts));
 }
 
 static uint8_t maintenance_choice(sampler_t *s)
@@ -418,14 +435,14 @@ void sampler_tick(sampler_t *s)
      * which comes at a constant delay after the tick start), then the resync if one is due,
      * then all the unpacking. The warm boot reads no motion before the stream starts: the
      * chips keep it for the first SAMPLE. Held lines (one SCLK per sensor) are not clocked. */
-    fct3065_read_t st, dx, dy, mt;
+    fct3065_read_t st, d[2], mt; /* d: DELTA_X, DELTA_Y side by side (add_deltas) */
     bool motion = s->booted || !s->warm;
     uint8_t quiet = (uint8_t)(s->fault_mask & ~s->config_mask);
     s->unclocked = s->held_mask;
     if (motion) {
         fct3065_read_motion_all(&st, quiet); /* latches the deltas */
-        fct3065_read_all(FCT3065_REG_DELTA_X, &dx, quiet);
-        fct3065_read_all(FCT3065_REG_DELTA_Y, &dy, quiet);
+        fct3065_read_all(FCT3065_REG_DELTA_X, &d[0], quiet);
+        fct3065_read_all(FCT3065_REG_DELTA_Y, &d[1], quiet);
     } else {
         fct3065_idle_tick();
     }
@@ -451,7 +468,7 @@ void sampler_tick(sampler_t *s)
         }
     }
     if (motion) {
-        accumulate(s, &st, &dx, &dy);
+        accumulate(s, &st, d);
     }
     maintenance_result(s, m, &mt);
     note_not_ok(s);
