@@ -68,6 +68,21 @@ def test_replay_across_a_reboot_gives_the_daemons_own_trajectory(reboot_run):
     assert place.reboot.sum() == 1 and place.reboot_marked == 1
 
 
+def test_two_reboots_whose_first_samples_look_alike_each_get_their_own_mark(tmp_path):
+    """After every MCU-only reset the first SAMPLE is seq 0 at the same t_us (fast resume):
+    each REBOOT mark belongs to the new boot it follows (S11.2), not to the last with that key."""
+    assert _run(tmp_path, tmp_path / "D", "inverted_l?reboot_at=2,4") == 0
+    daemon = read_tum(tmp_path / "D" / "pose.tum")
+    assert _replay(tmp_path / "D" / "capture.bin", tmp_path / "r.tum") == 0
+
+    replay = read_tum(tmp_path / "r.tum")
+    _assert_same_trajectory(daemon, replay)
+    batch = decode_samples((tmp_path / "D" / "capture.bin").read_bytes())
+    firsts = {(int(batch.seq[i]), int(batch.t_us[i])) for i in np.flatnonzero(place_frames(batch).reboot)}
+    assert len(firsts) == 1            # the two keys are the same: only the position tells
+    assert place_frames(batch).reboot_marked == 2
+
+
 def test_a_capture_without_reboot_marks_still_replays_across_the_reboot(reboot_run, tmp_path):
     tmp, daemon = reboot_run
     old = tmp_path / "old.bin"

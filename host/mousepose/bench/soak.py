@@ -203,6 +203,7 @@ def _windows_summary(windows, est, gt) -> dict:
     for t0, t1 in windows:
         seg = np.linspace(t0, t1, 200)
         xy, yaw, _ = interpolate(gt.t_s, gt.xy_mm, gt.yaw_rad, seg)
+        yaw = np.unwrap(yaw)    # a turn through +-180 deg is not a 360 deg mismatch
         motion_mm += float(np.sum(np.linalg.norm(np.diff(xy, axis=0), axis=1)))
         rot_deg += float(np.degrees(np.sum(np.abs(np.diff(yaw)))))
         e_yaw = np.interp([t0, t1], est.t_s, np.unwrap(est.yaw_rad))

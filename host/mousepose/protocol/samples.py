@@ -119,9 +119,12 @@ class Placement:
         return int(self.session[-1]) + 1 if self.session.size else 0
 
 
-def _session_starts(batch: SampleBatch) -> tuple[set[int], dict[tuple[int, int], int]]:
+def _session_starts(batch: SampleBatch) -> tuple[set[int], dict[tuple[int, int], list[tuple[int, int]]]]:
     """Frame indices at which a new capture session starts (after the first), and the
-    daemon's session time of each marked reboot, by (seq, t_us)."""
+    daemon's session time of each marked reboot: (seq, t_us) -> [(frames before the mark,
+    session time)] in file order. The same (seq, t_us) recurs (after every MCU-only reset a
+    fast resume's first SAMPLE is seq 0 at the same t_us), so a mark is matched by position
+    too (S11.2: it follows the SAMPLE it names)."""
     starts, reboots, seen = set(), {}, False
     for before, m in batch.marks:
         if m["kind"] in (MarkKind.SESSION, MarkKind.APPEND):
@@ -129,9 +132,17 @@ def _session_starts(batch: SampleBatch) -> tuple[set[int], dict[tuple[int, int],
                 starts.add(before)
             seen = True
         elif m["kind"] == MarkKind.REBOOT:
-            reboots[(m["seq"], m["t_us"])] = m["value_us"]
+            reboots.setdefault((m["seq"], m["t_us"]), []).append((before, m["value_us"]))
     starts.discard(0)
     return starts, reboots
+
+
+def _take_mark(marks: list[tuple[int, int]] | None, i: int) -> int | None:
+    """The session time of the first mark after frame ``i`` in ``marks`` (consumed, with any
+    before it: they named earlier frames); None when there is none."""
+    while marks and marks[0][0] <= i:
+        marks.pop(0)
+    return marks.pop(0)[1] if marks else None
 
 
 def place_frames(batch: SampleBatch) -> Placement:
@@ -169,10 +180,10 @@ def place_frames(batch: SampleBatch) -> Placement:
             wraps += 1
         dev_us = wraps * WRAP32 + t[i]
         if rb:
-            key = (seq[i], t[i])
-            if key in marked:
+            value = _take_mark(marked.get((seq[i], t[i])), i)
+            if value is not None:
                 n_marked += 1
-                base = marked[key] - dev_us
+                base = value - dev_us
             else:
                 base = last_session + period + t[i] - dev_us
         if restart or last_seq is None:
