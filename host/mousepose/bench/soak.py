@@ -207,7 +207,10 @@ def _windows_summary(windows, est, gt) -> dict:
         motion_mm += float(np.sum(np.linalg.norm(np.diff(xy, axis=0), axis=1)))
         rot_deg += float(np.degrees(np.sum(np.abs(np.diff(yaw)))))
         e_yaw = np.interp([t0, t1], est.t_s, np.unwrap(est.yaw_rad))
-        mismatch = max(mismatch, abs(float(np.degrees((e_yaw[1] - e_yaw[0]) - (yaw[-1] - yaw[0])))))
+        # modulo a turn: a gap's one step may rotate more than 180 deg, which no unwrapping of
+        # the TUM's yaw can tell from its complement
+        d = (e_yaw[1] - e_yaw[0]) - (yaw[-1] - yaw[0])
+        mismatch = max(mismatch, abs(float(np.degrees((d + np.pi) % (2 * np.pi) - np.pi))))
     spans = [b - a for a, b in windows]
     return {"n": len(windows), "total_ms": round(sum(spans) * 1e3, 1),
             "longest_ms": round(max(spans, default=0.0) * 1e3, 1),
