@@ -49,6 +49,12 @@ CASES = {
     "sim_speed_zero": (["run", "--port", SIM + "&speed_mm_s=0", "--rig", "paper3"], "speed_mm_s must be positive"),
     "sim_rate_negative": (["run", "--port", SIM + "&speed=-1", "--rig", "paper3"], "speed=-1"),
     "sim_unknown_param": (["run", "--port", SIM + "&nope_mm=1", "--rig", "paper3"], "no parameter 'nope_mm'"),
+    "run_publish_rate_zero": (["run", "--port", SIM, "--rig", "paper3", "--publish-rate", "0"],
+                              "publish rate must be above 0"),
+    "run_publish_rate_negative": (["run", "--port", SIM, "--rig", "paper3", "--publish-rate", "-5"],
+                                  "not -5"),
+    "run_publish_rate_nan": (["run", "--port", SIM, "--rig", "paper3", "--publish-rate", "nan"],
+                             "not nan"),
     # simulate
     "simulate_speed_zero": (["simulate", "straight", "--rig", "paper3", "--param", "speed_mm_s=0",
                              "--tum", "{o}/g.tum"], "speed_mm_s must be positive"),

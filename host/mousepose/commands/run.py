@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from ..daemon import Daemon, HealthThresholds, RunOptions
-from ..daemon.options import STAMPS
+from ..daemon.options import STAMPS, checked_publish_rate
 from ..daemon.view import PlainView, RichView, status_line
 from ..errors import UserError
 from ..io.rigfile import HEALTH_KEYS, ROS2_KEYS, load_health, load_rig, load_ros2
@@ -95,6 +95,7 @@ def options_from_args(args: argparse.Namespace) -> RunOptions:
     thresholds = HealthThresholds(**th)
     ros = load_ros2(args.rig)
     ros.update({k: getattr(args, k) for k in ROS2_KEYS if getattr(args, k, None) is not None})
+    rate = checked_publish_rate(ros.get("publish_rate", DEFAULT_PUBLISH_HZ))
     if ros.get("stamp", "host") not in STAMPS:
         raise UserError(f"stamp must be one of {', '.join(STAMPS)}, not {ros['stamp']!r}")
     try:
@@ -106,7 +107,7 @@ def options_from_args(args: argparse.Namespace) -> RunOptions:
         cpi=args.cpi, capture=pick(args.capture, "capture.bin"), capture_append=args.append,
         tum=pick(args.tum, "pose.tum"),
         bag=pick(args.bag, "bag"), ros2=args.ros2, dds_network=args.dds_network,
-        domain_id=ros.get("domain_id"), publish_hz=ros.get("publish_rate", DEFAULT_PUBLISH_HZ),
+        domain_id=ros.get("domain_id"), publish_hz=rate,
         names=names, tf=ros.get("tf", True), stamp=ros.get("stamp", "host"),
         foxglove_port=args.foxglove_port, self_cal=args.self_cal,
         duration_s=args.duration,

@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..device.link import DEFAULT_BAUD
+from ..errors import UserError
 from ..pose.rig import Rig
 from ..ros2.names import Ros2Names
 from .health import HealthThresholds
@@ -15,6 +16,7 @@ STAMPS = ("host", "device")
 # The loop estimates the frames that gathered in the port's buffer once per step. Each step
 # has a fixed cost (a few hundred small array operations, mostly on cold caches), so the
 # daemon's CPU is close to proportional to the step rate (README "Daemon cost").
+MAX_PUBLISH_HZ = 1000.0  # the default tick: one message per frame at most
 FILES_STEP_MS = 100.0    # nothing consumes messages live: TUM, bag and capture only
 MIN_STEP_MS = 5.0
 # What may wait in the kernel between two reads: Linux's tty layer holds 4 KB (N_TTY_BUF_SIZE)
@@ -62,3 +64,11 @@ def step_period_ms(opts: RunOptions, live: bool, n: int, frame_hz: float) -> flo
     ms = 1000.0 / opts.publish_hz if live else FILES_STEP_MS
     ms = min(ms, 1000.0 * PORT_BUDGET_BYTES / ((13 + 10 * n) * max(float(frame_hz), 1.0)))
     return min(max(ms, MIN_STEP_MS), FILES_STEP_MS)
+
+
+def checked_publish_rate(rate: float) -> float:
+    """``rate`` (Hz) if it is a publish rate the daemon can keep; a UserError otherwise."""
+    if not 0 < rate <= MAX_PUBLISH_HZ:    # NaN fails too
+        raise UserError(f"publish rate must be above 0 and at most {MAX_PUBLISH_HZ:g} Hz, "
+                        f"not {rate:g}")
+    return float(rate)

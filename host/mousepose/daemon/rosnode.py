@@ -106,7 +106,7 @@ def main(argv: list[str] | None = None) -> int:
     from ..io.rigfile import load_rig
     from ..ros2.names import Ros2Names
     from .loop import Daemon
-    from .options import RunOptions
+    from .options import RunOptions, checked_publish_rate
 
     rclpy.init(args=sys.argv if argv is None else argv)
     node = rclpy.create_node("mousepose")
@@ -117,7 +117,7 @@ def main(argv: list[str] | None = None) -> int:
         out = Path(p["out"]) if p["out"] else None
         names = Ros2Names(frame_id=p["frame_id"], child_frame_id=p["child_frame_id"])
         opts = RunOptions(port=p["port"], rig=load_rig(p["rig"]), baud=int(p["baud"]),
-                          publish_hz=float(p["publish_rate"]), names=names,
+                          publish_hz=checked_publish_rate(float(p["publish_rate"])), names=names,
                           tf=bool(p["publish_tf"]), stamp=p["stamp"],
                           capture=out / "capture.bin" if out else None,
                           tum=out / "pose.tum" if out else None)
