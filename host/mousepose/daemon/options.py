@@ -58,7 +58,7 @@ def step_period_ms(opts: RunOptions, live: bool, n: int, frame_hz: float) -> flo
     message waits at most one period in the port's buffer, and 100 ms when the outputs are
     files only (their content does not depend on the step). In both cases no longer than it
     takes the stream to put 2 KB in the port's buffer (SAMPLEs are 13 + 10 n wire bytes,
-    spec S9: 46 ms at N = 3 and 1000 frames/s), and between 5 and 100 ms."""
+    spec S9: 48 ms at N = 3 and 1000 frames/s), and between 5 and 100 ms."""
     if opts.step_ms is not None:
         return float(opts.step_ms)
     ms = 1000.0 / opts.publish_hz if live else FILES_STEP_MS
