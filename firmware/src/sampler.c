@@ -324,9 +324,7 @@ static void probe_result(sampler_t *s, const fct3065_read_t *r)
     }
     uint8_t valid = fct3065_id_ok_mask(r), ones = fct3065_ones_mask(r);
     uint8_t back = (uint8_t)(probed & valid);
-    if (probed) {
-        keep_answers(s, r, probed);  /* a valid ID, all ones or another chip's answer */
-    }
+    keep_answers(s, r, probed);  /* a valid ID, all ones or another chip's answer */
     if (back) {
         s->config_mask |= back;
         s->phase = SAMPLER_PHASE_PROBE_ID2;
