@@ -20,7 +20,7 @@ from . import se2, selfcal
 from .types import Estimate, EstimatorOptions, Reads, SelfCalMode, SensorState
 from .wls import (Tolerance, cumulative_sums, fde, finish, inconsistent_rows, last_rows,
                   max_exclusions, prepare, unobserved_variance, window_sums, windows,
-                  bridged_heading_sd, read_intervals_s)
+                  bridged_heading_sd, read_intervals_s, read_intervals_us)
 from .rig import Rig
 
 
@@ -56,7 +56,6 @@ class LiveEstimator:
         self._max_excl = max_exclusions(self.opts, n)
         self.xy_mm = np.zeros(2)
         self.yaw_rad = 0.0
-        self._last_t_us: int | None = None     # the last read ``steps`` returned
         self._fed_t_us: int | None = None      # the last read ``feed`` saw (its intervals)
         self._self_cal = (None if SelfCalMode(self.opts.self_cal) is SelfCalMode.OFF
                           else selfcal.SelfCal(rig, self.opts, log=False))
@@ -163,16 +162,13 @@ class LiveEstimator:
 
     def steps(self, reads: Reads) -> list[LiveStep]:
         """``feed``, one ``LiveStep`` per read."""
+        dt_us = read_intervals_us(reads, self._fed_t_us)
         e = self.feed(reads)
         t = np.asarray(reads.t_us, np.int64)
-        prev = np.concatenate([[t[0] if self._last_t_us is None else self._last_t_us], t[:-1]]) \
-            if t.size else t
-        if t.size:
-            self._last_t_us = int(t[-1])
         return [LiveStep(t_us=int(t[j]), xy_mm=e.xy_mm[j], yaw_rad=float(e.yaw_rad[j]),
                          twist=e.twists[j], twist_cov=e.twist_cov[j],
                          sensor_state=e.sensor_state[j], flags=int(e.flags[j]),
-                         n_used=int(e.n_used[j]), dt_us=int(t[j] - prev[j]))
+                         n_used=int(e.n_used[j]), dt_us=int(dt_us[j]))
                 for j in range(t.size)]
 
     def step(self, dx_counts, dy_counts, ok=None, overflow=None, quality=None,

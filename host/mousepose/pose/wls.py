@@ -214,14 +214,18 @@ def validate(rig: Rig, reads: Reads):
             raise EstimatorError(f"{name} must have one entry per read")
 
 
-def read_intervals_s(reads: Reads, prev_t_us: int | None) -> np.ndarray:
-    """(F,) each read's interval in s (``prev_t_us``: the read before the first; None: the
-    first read's interval is 0)."""
+def read_intervals_us(reads: Reads, prev_t_us: int | None) -> np.ndarray:
+    """(F,) int64 each read's interval in us (``prev_t_us``: the read before the first; None:
+    the first read's interval is 0)."""
     t = np.asarray(reads.t_us, np.int64)
     if not t.size:
-        return np.zeros(0)
-    prev = np.concatenate([[t[0] if prev_t_us is None else prev_t_us], t[:-1]])
-    return (t - prev) * 1e-6
+        return np.zeros(0, np.int64)
+    return t - np.concatenate([[t[0] if prev_t_us is None else prev_t_us], t[:-1]])
+
+
+def read_intervals_s(reads: Reads, prev_t_us: int | None) -> np.ndarray:
+    """``read_intervals_us`` in s."""
+    return read_intervals_us(reads, prev_t_us) * 1e-6
 
 
 def unobserved_variance(reads: Reads, opts: EstimatorOptions, dt_s: np.ndarray) -> np.ndarray:
@@ -345,9 +349,8 @@ def finish(rig: Rig, p: Prepared, unresolved: np.ndarray, gap_bridged, unobserve
         flags[np.asarray(unobserved, bool)] |= np.uint8(FrameFlag.UNOBSERVED)
     if unobserved_var is not None:
         cov = cov + np.einsum("fk,kj->fkj", unobserved_var, np.eye(3))
-    if bridged_sd_rad is not None:
+    if bridged_sd_rad is not None:   # cov is this function's own array
         path_var = (np.hypot(xi[:, 0], xi[:, 1]) * bridged_sd_rad) ** 2
-        cov = cov.copy()
         cov[:, 0, 0] += path_var
         cov[:, 1, 1] += path_var
     flags[np.any(p.state != SensorState.USED, axis=1)] |= np.uint8(FrameFlag.DEGRADED)
