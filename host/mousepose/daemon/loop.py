@@ -33,7 +33,7 @@ from ..protocol import MsgType, SampleReads, Status
 from .clock import DeviceClock
 from .connector import Connector, LinkSettings
 from .health import HealthMonitor
-from .options import RunOptions, step_period_ms
+from .options import FILES_STEP_MS, RunOptions, step_period_ms
 from .outputs import Odometry, Outputs, refuse_existing, still_reads
 from .shutdown import close_all, is_write_failure, output_failure
 from .timeline import SessionTimeline, arrival_estimates
@@ -119,6 +119,8 @@ class Daemon:
         self._unstepped = 0            # SAMPLEs added to self.reads since the last step
         self._last_frame_mono = 0.0
         self._last_step_s = 0.0
+        self._last_write_s = 0.0
+        self._held: list[tuple] = []   # estimated batches not yet written (``_write_held``)
         # messages consumed as they come (the terminal view is not: it refreshes every 0.25 s)
         self._live = bool(self.sinks or opts.ros2 or opts.foxglove_port is not None)
         self.step_ms = step_period_ms(opts, self._live, self.n, 1000.0)
@@ -296,15 +298,21 @@ class Daemon:
         st.last_host_s = now
 
     def _step(self, force: bool = False) -> None:
-        """Estimate what arrived and write it, in one batch: the estimator, the health
-        monitor, the TUM and the covariance work on arrays; messages are built only for the
-        reads that are published."""
-        if not self._unstepped:
-            return
+        """Estimate what arrived and publish it every step (``step_ms``: the publish period
+        when something consumes messages live); what does not need that latency (the health
+        monitor and its logs, the TUM, the bag, /diagnostics) is held and written every
+        ``FILES_STEP_MS`` in one batch (its content does not depend on how it is batched)."""
         now = time.monotonic()
-        if not force and (now - self._last_step_s) * 1000 < self.step_ms:
-            return
-        self._last_step_s = now
+        if self._unstepped and (force or (now - self._last_step_s) * 1000 >= self.step_ms):
+            self._last_step_s = now
+            self._estimate()
+        if self._held and (force or (now - self._last_write_s) * 1000 >= FILES_STEP_MS):
+            self._last_write_s = now
+            self._write_held()
+
+    def _estimate(self) -> None:
+        """The estimator over the frames since the last step, the odometry rows that are due
+        and their messages: arrays throughout, messages only for what is published."""
         reads, status, quality = self.reads.take_frames()
         self._unstepped = 0
         F = reads.n_reads
@@ -312,18 +320,37 @@ class Daemon:
             return
         est = self.estimator.feed(reads)
         session_us = np.asarray(reads.t_us, np.int64)
-        trs = self.health.update_batch(session_us, status, quality,
-                                       est.sensor_state == SensorState.INCONSISTENT)
+        for ev in self.estimator.self_cal_events():
+            self.log(f"self-calibration: {ev.message()}")
+        self.last_step = LiveStep(
+            t_us=int(session_us[-1]), xy_mm=est.xy_mm[-1], yaw_rad=float(est.yaw_rad[-1]),
+            twist=est.twists[-1], twist_cov=est.twist_cov[-1], sensor_state=est.sensor_state[-1],
+            flags=int(est.flags[-1]), n_used=int(est.n_used[-1]))
+        self._held.append((session_us, status, quality,
+                           est.sensor_state == SensorState.INCONSISTENT, est.flags, est.xy_mm,
+                           est.yaw_rad))
+        out = self.outputs
+        if out is None or not out.publishes:
+            return
+        still = still_reads(est, reads.dx_counts, reads.dy_counts)
+        for row in self.odom.rows(est, session_us, still, out.due(session_us)):
+            out.odometry(self._stamp_ns(row.session_us), row)
+
+    def _write_held(self) -> None:
+        """The held batches: health (transitions logged), gap and unobserved accounting, TUM,
+        bag, /diagnostics; then every file is flushed."""
+        held, self._held = self._held, []
+        session_us, status, quality, inconsistent, flags, xy_mm, yaw_rad = (
+            np.concatenate(a) if len(held) > 1 else a[0] for a in zip(*held))
+        trs = self.health.update_batch(session_us, status, quality, inconsistent)
         for tr in trs:
             self.stats.transitions.append(tr)
             self.log(f"health: {tr}")
-        for ev in self.estimator.self_cal_events():
-            self.log(f"self-calibration: {ev.message()}")
-        gaps = np.flatnonzero(est.flags & FrameFlag.GAP_BRIDGED)
+        gaps = np.flatnonzero(flags & FrameFlag.GAP_BRIDGED)
         if gaps.size:
             self._gap_log.note(gaps.size, float(session_us[gaps[-1]]) * 1e-6)
         self._gap_log.flush(float(session_us[-1]) * 1e-6)
-        unob = np.flatnonzero(est.flags & FrameFlag.UNOBSERVED)
+        unob = np.flatnonzero(flags & FrameFlag.UNOBSERVED)
         if unob.size:
             prev = np.concatenate([[self._prev_read_us if self._prev_read_us is not None
                                     else session_us[0]], session_us[:-1]])
@@ -333,21 +360,12 @@ class Daemon:
             self.log(f"unobserved: {dt_s * 1e3:.0f} ms the device did not see (reboot); the "
                      "pose is flagged UNOBSERVED there and its covariance grows")
         self._prev_read_us = int(session_us[-1])
-        self.last_step = LiveStep(
-            t_us=int(session_us[-1]), xy_mm=est.xy_mm[-1], yaw_rad=float(est.yaw_rad[-1]),
-            twist=est.twists[-1], twist_cov=est.twist_cov[-1], sensor_state=est.sensor_state[-1],
-            flags=int(est.flags[-1]), n_used=int(est.n_used[-1]))
         if self.outputs is None:
             return
         out = self.outputs
-        out.trajectory(session_us, est.xy_mm, est.yaw_rad)
-        due = out.due(session_us)
-        rows = self.odom.rows(est, session_us, still_reads(est, reads.dx_counts, reads.dy_counts),
-                              due)
-        for row in rows:
-            out.odometry(self._stamp_ns(row.session_us), row)
+        out.trajectory(session_us, xy_mm, yaw_rad)
         if out.publishes:
-            k = F - 1 if not trs else int(np.searchsorted(session_us, trs[-1].t_us))
+            k = session_us.size - 1 if not trs else int(np.searchsorted(session_us, trs[-1].t_us))
             stamp_ns = self._stamp_ns(int(session_us[k]))
             out.diagnostics(stamp_ns, self.health, self.info,
                             lambda: (self._link_values(), self._clock_values()), force=bool(trs))
@@ -382,6 +400,8 @@ class Daemon:
                 "slewing_ms": f"{c.slewing_s * 1e3:.3f}", "acquiring": not c.locked}
 
     def _silence(self) -> None:
+        if self._held:      # the health monitor first sees every frame that came
+            self._write_held()
         if self.health.last_frame_us is None:
             return
         # device time has not advanced: estimate it from the host clock

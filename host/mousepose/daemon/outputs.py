@@ -146,6 +146,7 @@ class Outputs:
         self._last_diag_ns = -math.inf
         self._static_sent = False
         self._packer = None          # ros2.cdr.OdomPacker for the frame names, when first used
+        self._bag_held: list[tuple] = []   # (role, stamp_ns, CDR) for the bag's next flush
 
     @property
     def publishes(self) -> bool:
@@ -214,9 +215,10 @@ class Outputs:
         self._emit_cdr(role, stamp_ns, msg.serialize())
 
     def _emit_cdr(self, role, stamp_ns, data: bytes) -> None:
-        """One serialisation for both sinks: the bag stores what DDS sends."""
+        """One serialisation for both sinks: the bag stores what DDS sends (written at the
+        next ``flush``: DDS has the latency to keep, the file only its order)."""
         if self.bag:
-            self.bag.write_cdr(role, stamp_ns, data)
+            self._bag_held.append((role, stamp_ns, data))
         if self.dds:
             self.dds.write_cdr(role, data)
 
@@ -224,10 +226,18 @@ class Outputs:
         if self.tum:
             self.tum.flush()
         if self.bag:   # its chunk timer, also while nothing is published
+            held, self._bag_held = self._bag_held, []
+            for role, stamp_ns, data in held:
+                self.bag.write_cdr(role, stamp_ns, data)
             self.bag.tick()
 
     def close(self) -> None:
         """Close each sink, every one even if another fails (a full disk): OSError after."""
+        if self.bag and self._bag_held:
+            try:
+                self.flush()
+            except OSError:
+                pass    # the bag's close below reports the disk's trouble
         sinks, self.tum, self.bag, self.dds = (self.tum, self.bag, self.dds), None, None, None
         extra, self.sinks, self.foxglove = self.sinks, [], None
         failed = close_all([(name, s.close if s else None)
