@@ -48,6 +48,7 @@ class LiveEstimator:
         self._tols = {W: Tolerance(rig, self.opts, W) for W in self._windows}
         self._tol1 = Tolerance(rig, self.opts, 1)
         self._keep = max(self._windows, default=1) - 1  # reads of history the windows need
+        self._test_rows: dict[tuple, tuple] = {}   # _all_consistent's tolerance rows per shape
         self._hist_u = np.zeros((0, n, 2))
         self._hist_usable = np.zeros((0, n), bool)
         self._prev_ok = np.ones(n, bool)
@@ -149,14 +150,20 @@ class LiveEstimator:
         consistency test: one fit over all their rows at once (the common case, where FDE
         has nothing to do, costs one fit instead of one per test); and the single-read rows'
         fit (the final fit too, when nothing is excluded and no nonholonomic row is added)."""
-        parts = [(s, np.ones(s.shape[:2]), m, self._tols[W]) for W, _, s, m in tests]
-        parts.append((u, w, usable, self._tol1))
-        uu = np.concatenate([x[0] for x in parts])
-        ww = np.concatenate([x[1] for x in parts])
-        mm = np.concatenate([x[2] for x in parts])
-        sizes = [x[0].shape[0] for x in parts]
-        abs_mm = np.repeat(np.stack([x[3].abs_mm for x in parts]), sizes, axis=0)
-        rel = np.repeat([x[3].rel for x in parts], sizes)
+        key = tuple((W, s.shape[0]) for W, _, s, _ in tests) + (u.shape[0],)
+        const = self._test_rows.get(key)
+        if const is None:     # the tolerance rows, the same for every batch of this shape
+            tols = [self._tols[W] for W, _, _, _ in tests] + [self._tol1]
+            sizes = [k[1] for k in key[:-1]] + [u.shape[0]]
+            const = (np.repeat(np.stack([t.abs_mm for t in tols]), sizes, axis=0),
+                     np.repeat([t.rel for t in tols], sizes), np.ones((sum(sizes[:-1]), u.shape[1])))
+            if len(self._test_rows) >= 16:     # start-up shapes, a reboot's short batches
+                self._test_rows.clear()
+            self._test_rows[key] = const
+        abs_mm, rel, ones = const
+        uu = np.concatenate([x[2] for x in tests] + [u])
+        ww = np.concatenate([ones, w])
+        mm = np.concatenate([x[3] for x in tests] + [usable])
         bad, fit = inconsistent_rows(self._pos_n, self._L, uu, ww, mm, abs_mm, rel)
         return not bad.any(), last_rows(fit, u.shape[0])
 

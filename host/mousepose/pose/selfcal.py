@@ -186,15 +186,15 @@ class SelfCal:
     def lam(self) -> np.ndarray:
         return self.x[:self.rig.n_sensors]
 
-    def applied(self) -> np.ndarray:
+    def applied(self, sd: np.ndarray | None = None) -> np.ndarray:
         """(N,) the log scales the pose uses (ON mode): an estimate within ``apply_sigma`` of the
         rig file's value is noise as far as the pose is concerned, and using it would only add
         that noise to a calibrated rig; a significant one is used in full. A significant rate
         counts too: a drift is seen in its rate before its level stands out."""
         n = self.rig.n_sensors
         lam = self.lam
-        sd_rho = np.sqrt(np.clip(np.diagonal(self.P)[n:], 0.0, None))
-        moved = np.abs(lam) > self.o.apply_sigma * self._sd()
+        sd_rho = np.sqrt(np.maximum(np.diagonal(self.P)[n:], 0.0))
+        moved = np.abs(lam) > self.o.apply_sigma * (self._sd() if sd is None else sd)
         drifting = np.abs(self.x[n:]) > self.o.apply_sigma * sd_rho
         return np.where(moved | drifting, lam, 0.0)
 
@@ -225,7 +225,7 @@ class SelfCal:
         # the observable part: the variance of each scale relative to the others' mean
         n = self.rig.n_sensors
         pi = self._pi
-        return np.sqrt(np.clip(np.diagonal(pi @ self.P[:n, :n] @ pi), 0.0, None))
+        return np.sqrt(np.maximum(np.diagonal(pi @ self.P[:n, :n] @ pi), 0.0))
 
     def _transition(self, path_mm: np.ndarray) -> np.ndarray:
         n = self.rig.n_sensors
@@ -236,8 +236,12 @@ class SelfCal:
     def _predict(self, path_mm: np.ndarray) -> None:
         Fm = self._transition(path_mm)
         self.x = Fm @ self.x
-        q = np.r_[self.o.rw_sigma_per_sqrt_m**2 * path_mm, self.o.rate_rw_per_m_sqrt_m**2 * path_mm]
-        self.P = Fm @ self.P @ Fm.T + np.diag(q / 1000.0)
+        n = self.rig.n_sensors
+        P = Fm @ self.P @ Fm.T
+        d = np.arange(2 * n)
+        P[d[:n], d[:n]] += self.o.rw_sigma_per_sqrt_m**2 * path_mm / 1000.0
+        P[d[n:], d[n:]] += self.o.rate_rw_per_m_sqrt_m**2 * path_mm / 1000.0
+        self.P = P
 
     def _block(self, u, avail, quality, t_us) -> None:
         B, n = avail.shape
@@ -264,13 +268,14 @@ class SelfCal:
         if self._history is not None:
             self._history["x_f"].append(self.x.copy())
             self._history["P_f"].append(self.P.copy())
-        self._settle(path)
+        sd = self._sd()
+        self._settle(path, sd)
         if self._log:
             self.log_t.append(self.t_us)
             self.log_lam.append(self.lam.copy())
-            self.log_sd.append(self._sd())
+            self.log_sd.append(sd)
             self.log_status.append(status)
-        self._applied = self.applied()
+        self._applied = self.applied(sd)
 
     def smoothed(self) -> tuple[np.ndarray, np.ndarray]:
         """Batch only (``history=True``): per block, the log scales and their relative sd given
@@ -347,10 +352,10 @@ class SelfCal:
     def _kalman(self, z, H, ex, R, path) -> int:
         """Innovation test, rate-bounded update of the excited sensors, common level re-pinned."""
         n = self.rig.n_sensors
-        cols = np.r_[ex, n + ex]  # the excited sensors' scales and rates
+        cols = np.concatenate([ex, n + ex])  # the excited sensors' scales and rates
         Hf = np.zeros((H.shape[0], 2 * n))
         Hf[:, ex] = H
-        Pe = self.P[np.ix_(cols, cols)]
+        Pe = self.P[cols][:, cols]
         He = Hf[:, cols]
         Sinv = np.linalg.inv(He @ Pe @ He.T + R)
         if float(z @ Sinv @ z) > chi2_gate(H.shape[0], self.o.gate_sigma):
@@ -366,7 +371,7 @@ class SelfCal:
         # step leaves the scale uncertain for the next blocks instead of falsely settled
         f = np.ones(n)
         f[self._limited] = lim[self._limited] / np.abs(step[:n][self._limited])
-        K *= np.r_[f, f][:, None]
+        K *= np.concatenate([f, f])[:, None]
         self.x += K @ z
         ikh = np.eye(2 * n) - K @ Hf
         self.P = ikh @ self.P @ ikh.T + K @ R @ K.T
@@ -396,11 +401,10 @@ class SelfCal:
                                     path=0.0)
             ref[i] = qm
 
-    def _settle(self, path) -> None:
+    def _settle(self, path, sd: np.ndarray) -> None:
         """A pending surface event is reported once the sensor's scale is known again (sd back
         below ``settle_sigma``) and has stopped moving (less than a quarter of that since the
-        previous block), or after ``settle_mm`` of its path."""
-        sd = self._sd()
+        previous block), or after ``settle_mm`` of its path. ``sd``: ``_sd()`` now."""
         for i, p in list(self._pending.items()):
             p["path"] += path[i]
             still = abs(self.lam[i] - p.get("last", np.inf)) <= self.o.settle_sigma / 4

@@ -17,6 +17,20 @@ import numpy as np
 from .rig import Rig, counts_to_body_mm
 from .types import EstimatorError, EstimatorOptions, FrameFlag, Reads, SensorState
 
+# the hot paths below call ufuncs and their reduce directly (no Python-level wrappers such as
+# ndarray.sum, np.linalg.norm or np.einsum): each is run per batch on a few dozen rows, where
+# the wrapper, not the arithmetic, is the cost
+_sum = np.add.reduce
+_USED = int(SensorState.USED)
+_HELD, _INCONSISTENT, _GAP, _UNOBSERVED, _DEGRADED, _NH = (
+    np.uint8(f) for f in (FrameFlag.HELD, FrameFlag.INCONSISTENT, FrameFlag.GAP_BRIDGED,
+                          FrameFlag.UNOBSERVED, FrameFlag.DEGRADED, FrameFlag.NONHOLONOMIC))
+
+
+def norm2(v: np.ndarray) -> np.ndarray:
+    """Euclidean norm over the last axis (``np.linalg.norm(v, axis=-1)``, without its checks)."""
+    return np.sqrt(_sum(v * v, axis=-1))
+
 
 @dataclass
 class TwistFit:
@@ -34,14 +48,14 @@ def fit_twist(pos_n: np.ndarray, length_mm: float, u: np.ndarray, w: np.ndarray,
     """
     px, py = pos_n[:, 0], pos_n[:, 1]
     ux, uy = u[..., 0], u[..., 1]
-    a = w.sum(axis=1)
+    a = _sum(w, axis=1)
     b = a + nh_w
     c = w @ (px * px + py * py)
     d = -(w @ py)
     e = w @ px
-    r0 = np.einsum("fn,fn->f", w, ux)
-    r1 = np.einsum("fn,fn->f", w, uy)
-    r2 = np.einsum("fn,fn->f", w, px * uy - py * ux)
+    r0 = _sum(w * ux, axis=1)
+    r1 = _sum(w * uy, axis=1)
+    r2 = _sum(w * (px * uy - py * ux), axis=1)
     det = a * b * c - a * e * e - b * d * d
     scale = np.maximum(a, 1e-300) * np.maximum(b, 1e-300) * np.maximum(c + a, 1e-300)
     solvable = det > 1e-9 * scale
@@ -70,7 +84,7 @@ def fit_twist(pos_n: np.ndarray, length_mm: float, u: np.ndarray, w: np.ndarray,
 
 def redundant(pos_n: np.ndarray, mask: np.ndarray, nh: bool) -> np.ndarray:
     """(F,) whether the sensors in ``mask`` over-determine the twist (a consistency test exists)."""
-    n = mask.sum(axis=1)
+    n = _sum(mask, axis=1)
     # two distinct points give 4 equations for 3 unknowns; one point plus the nonholonomic
     # equation gives 3 for 3 (no redundancy), so nh adds redundancy only from 2 sensors on.
     return n >= 2
@@ -97,8 +111,7 @@ class Tolerance:
 def tolerance_mm(u: np.ndarray, mask: np.ndarray, abs_mm: np.ndarray, rel) -> np.ndarray:
     """(F, N) tolerance: ``abs_mm`` (F or 1, N) plus ``rel`` (scalar or (F,)) times the mean
     motion magnitude of the sensors in ``mask``."""
-    mag = np.linalg.norm(u, axis=2)
-    m = np.where(mask, mag, 0.0).sum(axis=1) / np.maximum(mask.sum(axis=1), 1)
+    m = _sum(np.where(mask, norm2(u), 0.0), axis=1) / np.maximum(_sum(mask, axis=1), 1)
     return abs_mm + (rel * m)[:, None]
 
 
@@ -112,8 +125,8 @@ def inconsistent_rows(pos_n, L, u, w, mask, abs_mm, rel, nh_w=None) -> tuple[np.
     (F,)), as ``Tolerance`` gives them per window; ``nh_w`` None: no nonholonomic equation."""
     fit = fit_twist(pos_n, L, u, np.where(mask, w, 0.0),
                     np.zeros(u.shape[0]) if nh_w is None else nh_w)
-    over = np.linalg.norm(fit.residual, axis=2) > tolerance_mm(u, mask, abs_mm, rel)
-    return np.any(over, axis=1) & redundant(pos_n, mask, False), fit
+    over = norm2(fit.residual) > tolerance_mm(u, mask, abs_mm, rel)
+    return np.logical_or.reduce(over, axis=1) & redundant(pos_n, mask, False), fit
 
 
 def last_rows(fit: TwistFit, k: int) -> TwistFit:
@@ -291,16 +304,20 @@ def prepare(rig: Rig, reads: Reads, opts: EstimatorOptions, exclude=None) -> Pre
     if reads.quality is not None:
         q = np.asarray(reads.quality, float)
         qw = np.clip(q / opts.quality_good, 0.05, 1.0) ** 2
-        state[(q < opts.quality_min) & (state == SensorState.USED)] = SensorState.LOW_QUALITY
+        state[(q < opts.quality_min) & (state == _USED)] = SensorState.LOW_QUALITY
     else:
-        qw = np.ones((F, N))
-    usable = state == SensorState.USED
-    mag = np.linalg.norm(u, axis=2)
-    mean_mag = np.where(usable, mag, 0).sum(1) / np.maximum(usable.sum(1), 1)
-    var = sq[None, :] + (opts.rel_sigma * mean_mag[:, None]) ** 2
+        qw = 1.0
+    var = var_mm2(u, state == _USED, sq, opts.rel_sigma)
     use_nh = rig.nonholonomic if opts.nonholonomic is None else bool(opts.nonholonomic)
     nh_w = (opts.nonholonomic_weight / var.mean(axis=1)) if use_nh else np.zeros(F)
     return Prepared(u=u, state=state, w=qw / var, nh_w=nh_w, use_nh=use_nh)
+
+
+def var_mm2(u: np.ndarray, usable: np.ndarray, sq: np.ndarray, rel_sigma: float) -> np.ndarray:
+    """(F, N) variance of each sensor's read, mm^2: quantisation ``sq`` (N,) plus the motion
+    proportional part of the usable sensors' mean motion."""
+    mean_mag = _sum(np.where(usable, norm2(u), 0.0), axis=1) / np.maximum(_sum(usable, axis=1), 1)
+    return sq[None, :] + (rel_sigma * mean_mag[:, None]) ** 2
 
 
 def max_exclusions(opts: EstimatorOptions, n: int) -> int:
@@ -329,32 +346,39 @@ def finish(rig: Rig, p: Prepared, unresolved: np.ndarray, gap_bridged, unobserve
     position sd. ``fit``: that fit, when the caller has it already (same u, weights, usable
     sensors and nonholonomic weight)."""
     L = rig.size_mm
-    usable = p.state == SensorState.USED
+    usable = p.state == _USED
     wm = np.where(usable, p.w, 0.0)
     if fit is None:
         fit = fit_twist(rig.positions_mm / L, L, p.u, wm, p.nh_w)
-    xi = np.where(fit.solvable[:, None], fit.xi, 0.0)
-    n_used = usable.sum(axis=1)
+    solvable = fit.solvable
+    xi = np.where(solvable[:, None], fit.xi, 0.0)
+    n_used = _sum(usable, axis=1)
     dof = 2 * n_used + (1 if p.use_nh else 0) - 3
-    rss = np.einsum("fn,fn->f", wm, np.sum(fit.residual**2, axis=2))
+    res2 = fit.residual * fit.residual
+    rss = _sum(wm * _sum(res2, axis=2), axis=1)
     s2 = np.where(dof > 0, np.maximum(1.0, rss / np.maximum(dof, 1)), 1.0)
     cov = fit.ginv * s2[:, None, None]
-    cov[~fit.solvable] = np.inf
-    flags = np.zeros(xi.shape[0], dtype=np.uint8)
-    flags[~fit.solvable] |= np.uint8(FrameFlag.HELD)
-    flags[unresolved] |= np.uint8(FrameFlag.INCONSISTENT)
+    cov[~solvable] = np.inf
+    # flags from the boolean rows (a bool's bytes are 0/1), no masked writes
+    flags = (~solvable).view(np.uint8) * _HELD
+    flags |= np.asarray(unresolved, bool).view(np.uint8) * _INCONSISTENT
+    flags |= (~np.logical_and.reduce(usable, axis=1)).view(np.uint8) * _DEGRADED
     if gap_bridged is not None:
-        flags[np.asarray(gap_bridged, bool)] |= np.uint8(FrameFlag.GAP_BRIDGED)
+        flags |= np.asarray(gap_bridged, bool).view(np.uint8) * _GAP
     if unobserved is not None:
-        flags[np.asarray(unobserved, bool)] |= np.uint8(FrameFlag.UNOBSERVED)
-    if unobserved_var is not None:
-        cov = cov + np.einsum("fk,kj->fkj", unobserved_var, np.eye(3))
+        unob = np.asarray(unobserved, bool)
+        flags |= unob.view(np.uint8) * _UNOBSERVED
+        if unobserved_var is not None and unob.any():
+            diag = np.arange(3)
+            cov[:, diag, diag] += unobserved_var
+    elif unobserved_var is not None:
+        diag = np.arange(3)
+        cov[:, diag, diag] += unobserved_var
     if bridged_sd_rad is not None:   # cov is this function's own array
         path_var = (np.hypot(xi[:, 0], xi[:, 1]) * bridged_sd_rad) ** 2
         cov[:, 0, 0] += path_var
         cov[:, 1, 1] += path_var
-    flags[np.any(p.state != SensorState.USED, axis=1)] |= np.uint8(FrameFlag.DEGRADED)
     if p.use_nh:
-        flags[(n_used < 2) & fit.solvable] |= np.uint8(FrameFlag.NONHOLONOMIC)
+        flags |= ((n_used < 2) & solvable).view(np.uint8) * _NH
     return Final(twists=xi, cov=cov, flags=flags,
-                  residual_mm=np.linalg.norm(fit.residual, axis=2), n_used=n_used)
+                  residual_mm=np.sqrt(_sum(res2, axis=2)), n_used=n_used)
