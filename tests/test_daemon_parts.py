@@ -225,3 +225,59 @@ def test_step_follows_the_publish_rate_when_live_and_never_overfills_the_port():
                 assert ms == 5.0 or (13 + 10 * n) * hz * ms / 1000 <= 2048 + 1e-9
                 if live:
                     assert ms <= max(1000 / pub, 5.0)
+
+
+def test_sample_runs_give_the_daemon_exactly_what_frame_by_frame_decoding_gives(tmp_path):
+    """The daemon takes consecutive SAMPLEs as arrays (``feed_runs``); on a stream with lost
+    frames, damage, a duplicate and a wrap of the device clock the estimate, the files and
+    the counts are those of the frame-by-frame path."""
+    import random
+
+    from mousepose import kinesim
+    from mousepose.bench.pose import synth_capture
+    from mousepose.daemon.loop import Daemon
+    from mousepose.daemon.options import RunOptions
+    from mousepose.daemon.outputs import Outputs
+    from mousepose.io.rigfile import load_rig
+    from mousepose.protocol import SampleRun, StreamDecoder
+
+    rig = load_rig("paper3")
+    run = kinesim.simulate(rig, kinesim.make("random", duration_s=3), seed=2)
+    run.t_us[:] += (1 << 32) - 1_500_000          # the device clock wraps 1.5 s in
+    frames = [f + b"\x00" for f in synth_capture(run).split(b"\x00")[:-1]]
+    rnd = random.Random(3)
+    wire = bytearray()
+    for k, f in enumerate(frames):
+        if k % 97 == 50:
+            continue                               # lost
+        if k % 211 == 7:
+            wire += f                              # duplicated
+        if k % 173 == 90:
+            f = bytearray(f)
+            f[rnd.randrange(len(f) - 1)] ^= 0x10   # damaged
+        wire += f
+    cuts = sorted(rnd.sample(range(1, len(wire)), len(wire) // 900)) + [len(wire)]
+
+    def daemon_over(runs: bool):
+        out = tmp_path / ("runs" if runs else "frames")
+        opts = RunOptions(port="x", rig=rig, capture=None, tum=out / "pose.tum", bag=out / "bag")
+        d = Daemon(opts, log=lambda s: None)
+        d.outputs = Outputs(opts)
+        dec, last, n_runs = StreamDecoder(), 0, 0
+        for k, cut in enumerate(cuts):
+            events = dec.feed_runs(wire[last:cut]) if runs else dec.feed(wire[last:cut])
+            n_runs += sum(isinstance(e, SampleRun) for e in events)
+            d._handle(events, 1_700_000_000.0 + k * 0.02, 50.0 + k * 0.02)
+            d._step(force=True)
+            last = cut
+        d.outputs.close()
+        s = d.stats
+        return (n_runs, (out / "pose.tum").read_text(),
+                (s.frames, s.crc_errors, s.other_errors, s.frames_lost, s.gaps_bridged),
+                d.clock.offset_s(3.0), [str(t) for t in s.transitions])
+
+    frames_path, runs_path = daemon_over(False), daemon_over(True)
+
+    assert frames_path[0] == 0 and runs_path[0] > len(cuts) // 2
+    assert runs_path[1:] == frames_path[1:]
+    assert frames_path[2][3] > 0 and frames_path[2][1] > 0   # the stream had losses and damage

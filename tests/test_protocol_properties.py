@@ -266,3 +266,71 @@ def test_cumulative_counts_unwrap_across_int32_wrap(start, deltas):
     d = unwrap_counts(wrapped[:, None])[:, 0]
 
     assert d[1:].tolist() == deltas
+
+
+# ---- SAMPLE runs (feed_runs): the same frames, as arrays ---------------------------------
+
+def _expand(items):
+    from mousepose.protocol import SampleRun
+    out = []
+    for e in items:
+        out += e.events() if isinstance(e, SampleRun) else [e]
+    return out
+
+
+@st.composite
+def _sample_stream(draw):
+    """SAMPLEs mostly one sequence number apart (so runs form), with gaps, duplicates, other
+    messages, noise and damage in between."""
+    n = draw(st.integers(1, 8))
+    seq = draw(st.integers(0, 65535))
+    parts = []
+    for _ in range(draw(st.integers(1, 40))):
+        kind = draw(st.sampled_from(["next"] * 8 + ["gap", "dup", "other", "noise", "flip"]))
+        if kind == "other":
+            parts.append(encode_frame(*draw(MESSAGES)))
+            continue
+        if kind == "noise":
+            parts.append(draw(st.binary(max_size=60)))
+            continue
+        seq = (seq + {"next": 1, "gap": draw(st.integers(2, 40000)), "dup": 0, "flip": 1}[kind]) % 65536
+        wire = bytearray(encode_frame(MsgType.SAMPLE, {**draw(SAMPLES_N(n)), "seq": seq}))
+        if kind == "flip":
+            wire[draw(st.integers(0, len(wire) - 2))] ^= 1 << draw(st.integers(0, 7))
+        parts.append(bytes(wire))
+    return b"".join(parts)
+
+
+@settings(max_examples=150, suppress_health_check=[HealthCheck.too_slow])
+@given(_sample_stream(), st.lists(st.integers(0, 10**6), max_size=20))
+def test_sample_runs_expand_to_exactly_the_frames_feed_gives(data, cuts):
+    a, b = StreamDecoder(), StreamDecoder()
+    plain, runs, last = [], [], 0
+    for cut in sorted(set(c % (len(data) + 1) for c in cuts)) + [len(data)]:
+        plain += a.feed(data[last:cut])
+        runs += b.feed_runs(data[last:cut])
+        last = cut
+    plain += a.flush()
+    runs += b.flush()
+
+    assert _summary(_expand(runs)) == _summary(plain)
+    assert [e.lost_before for e in _expand(runs)] == [e.lost_before for e in plain]
+    assert b.counters.to_json() == a.counters.to_json()
+
+
+def test_a_clean_stream_comes_as_one_run_per_read_after_the_first_frame():
+    from mousepose.protocol import SampleRun
+    s = {"t_us": 0, "sensors": [{"status": 1, "x_counts": k, "y_counts": -k, "quality": 9}
+                                for k in range(3)]}
+    frames = [encode_frame(MsgType.SAMPLE, {**s, "seq": q % 65536, "t_us": q})
+              for q in range(65530, 65560)]
+    dec = StreamDecoder()
+
+    first, rest = dec.feed_runs(frames[0]), dec.feed_runs(b"".join(frames[1:]))
+
+    # the first SAMPLE is decoded alone (it sets the sequence and the run's layout)
+    assert len(first) == 1 and not isinstance(first[0], SampleRun)
+    assert first[0].type is MsgType.SAMPLE
+    assert len(rest) == 1 and isinstance(rest[0], SampleRun) and len(rest[0]) == 29
+    assert rest[0].seq.tolist() == [q % 65536 for q in range(65531, 65560)]
+    assert rest[0].x_counts[0].tolist() == [0, 1, 2]

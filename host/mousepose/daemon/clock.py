@@ -60,6 +60,18 @@ class DeviceClock:
         elif diff < self._bucket_min[1]:
             self._bucket_min = (dev_s, diff)
 
+    def observe_many(self, session_us: np.ndarray, host_s: float) -> None:
+        """``observe`` for increasing session times (a ``SampleRun``) that arrived together."""
+        dev = session_us * 1e-6
+        if self._first_s is None or dev[-1] - self._bucket_start >= self.bucket_s:
+            for t in session_us.tolist():
+                self.observe(t, host_s)
+            return
+        diff = host_s - dev
+        i = int(np.argmin(diff))
+        if diff[i] < self._bucket_min[1]:
+            self._bucket_min = (float(dev[i]), float(diff[i]))
+
     def _fit(self) -> None:
         pts = np.array(self._buckets)
         if len(pts) >= 3:

@@ -29,7 +29,7 @@ from ..io.capture import CaptureWriter
 from ..pose import EstimatorOptions, FrameFlag, SensorState
 from ..pose.types import SelfCalMode
 from ..pose.live import LiveEstimator, LiveStep
-from ..protocol import MsgType, SampleReads, Status
+from ..protocol import MsgType, SampleReads, SampleRun, Status
 from .clock import DeviceClock
 from .connector import Connector, LinkSettings
 from .health import HealthMonitor
@@ -228,7 +228,7 @@ class Daemon:
         last_view = 0.0
         while not self._stop and not self._done():
             try:
-                events = self.link.poll()
+                events = self.link.poll(runs=True)
             except LinkLost as exc:
                 self._lost(str(exc))
                 continue
@@ -238,10 +238,7 @@ class Daemon:
             elif time.monotonic() - self._last_data_s > self.opts.link_timeout_s:
                 self._lost(f"no data for {self.opts.link_timeout_s:g} s")
                 continue
-            sample_t = [e.fields["t_us"] if e.ok and e.type is MsgType.SAMPLE else None
-                        for e in events]
-            for e, arrived in zip(events, arrival_estimates(sample_t, mono)):
-                self._event(e, now, arrived)
+            self._handle(events, now, mono)
             self._step()
             if not self._unstepped and self.stats.frames and not events:
                 self._silence()
@@ -293,6 +290,47 @@ class Daemon:
         self._unstepped += 1
         self._last_frame_mono = mono
         st.frames += 1
+        if st.first_host_s is None:
+            st.first_host_s = now
+        st.last_host_s = now
+
+    def _handle(self, events: list, now: float, mono: float) -> None:
+        """One poll's events and SAMPLE runs (``link.poll(runs=True)``), read at ``now``
+        (host clock) and ``mono`` (monotonic): each frame placed by its arrival estimate."""
+        sample_t: list = []
+        for e in events:
+            if type(e) is SampleRun:
+                sample_t += e.t_us.tolist()
+            else:
+                sample_t.append(e.fields["t_us"] if e.ok and e.type is MsgType.SAMPLE
+                                else None)
+        arrived = arrival_estimates(sample_t, mono)
+        i = 0
+        for e in events:
+            if type(e) is SampleRun:
+                self._sample_run(e, now, arrived[i:i + len(e)])
+                i += len(e)
+            else:
+                self._event(e, now, arrived[i])
+                i += 1
+
+    def _sample_run(self, run: SampleRun, now: float, arrived: list[float]) -> None:
+        """Consecutive SAMPLEs as arrays: what ``_event`` does for each, at once, when the
+        timeline can place them without a boot, a wrap or a gap; else ``_event`` each."""
+        st = self.stats
+        if run.status.shape[1] != self.n:
+            st.other_errors += len(run)
+            return
+        session_us = self.timeline.sample_run(run.t_us, run.seq, arrived[-1])
+        if session_us is None:
+            for e, a in zip(run.events(), arrived):
+                self._event(e, now, a)
+            return
+        self.clock.observe_many(session_us, now)
+        self.reads.add_run(session_us, run.status, run.x_counts, run.y_counts, run.quality)
+        self._unstepped += len(run)
+        self._last_frame_mono = arrived[-1]
+        st.frames += len(run)
         if st.first_host_s is None:
             st.first_host_s = now
         st.last_host_s = now

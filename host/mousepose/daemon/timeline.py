@@ -12,6 +12,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from ..protocol.samples import SEQ_MOD, WRAP32, clock_wrapped, is_reboot
 
 
@@ -102,3 +104,21 @@ class SessionTimeline:
         self._last_session_us = session_us
         self._last_mono_s = mono_s
         return Tick(session_us=session_us, dev_us=dev_us, lost=lost)
+
+    def sample_run(self, t_us: np.ndarray, seq: np.ndarray, mono_s: float) -> np.ndarray | None:
+        """``sample`` for the K SAMPLEs of a ``SampleRun`` (consecutive sequence numbers, the
+        last received at ``mono_s``) when none of them can start a boot, wrap the clock or
+        follow a reconnect: their session times (K,) int64. None when the run is not that
+        plain (the device clock not strictly increasing from the last SAMPLE, a new link, an
+        INFO since the last SAMPLE): then place it frame by frame."""
+        last = self._last_raw_t_us
+        if last is None or self._new_link or self._expect_restart or t_us[0] <= last:
+            return None
+        if t_us.size > 1 and not np.all(t_us[1:] > t_us[:-1]):
+            return None
+        session = t_us + (self._wraps * WRAP32 + self._base_us)
+        self._last_raw_t_us = int(t_us[-1])
+        self._last_seq = int(seq[-1])
+        self._last_session_us = int(session[-1])
+        self._last_mono_s = mono_s
+        return session

@@ -8,12 +8,18 @@
 from __future__ import annotations
 
 import errno
+import os
+import select
 import time
 from collections import deque
 from collections.abc import Callable
 
 import serial
 from cobs import cobs
+try:
+    from serial import serialposix
+except ImportError:     # pragma: no cover - not a POSIX system: pySerial's read everywhere
+    serialposix = None
 
 from ..errors import UserError
 from ..protocol import (
@@ -21,6 +27,7 @@ from ..protocol import (
     Event,
     MsgType,
     NakReason,
+    SampleRun,
     Status,
     StreamDecoder,
     encode_frame,
@@ -88,31 +95,67 @@ class DeviceLink:
         self.info: dict | None = None
         self.peer_major: int | None = None  # major version seen in BAD_VERSION frames
         self.samples_seen = 0               # SAMPLEs decoded: the device is talking
+        # a tty opened by pySerial (not a URL handler, not a test's wrapper): read its fd
+        self._posix = (serialposix is not None and isinstance(getattr(port, "fd", None), int)
+                       and type(port).read is serialposix.Serial.read)
 
     # -- receiving ----------------------------------------------------------------------
 
     def _read(self) -> bytes:
         try:
-            n = self.port.in_waiting
-            data = self.port.read(max(1, min(n, 65536)))
+            if self._posix:
+                data = self._read_fd()
+            else:
+                n = self.port.in_waiting
+                data = self.port.read(max(1, min(n, 65536)))
         except (serial.SerialException, OSError) as exc:
             raise LinkLost(str(exc)) from None
         if data and self.on_bytes is not None:
             self.on_bytes(data)
         return data
 
-    def poll(self) -> list[Event]:
-        """Events decoded from what the port has now (waits at most the port's timeout)."""
+    def _read_fd(self) -> bytes:
+        """What a tty has, read from its descriptor: pySerial's ``read`` (the same wait, at
+        most the port's timeout for a first byte; the same error when a readable port gives
+        nothing: it is gone) without its Python loop, which costs the daemon, reading every
+        20 ms, 2.7 % of a core of this machine's 3.4 % for the read alone."""
+        fd = self.port.fd
+        if fd is None:
+            raise serial.PortNotOpenError()
+        try:
+            data = os.read(fd, 65536)    # a raw tty (VMIN 0) with nothing to read gives b""
+        except BlockingIOError:
+            data = b""
+        if data:
+            return data
+        if not select.select([fd], [], [], self.port.timeout)[0]:
+            return b""
+        try:
+            data = os.read(fd, 65536)
+        except BlockingIOError:
+            return b""
+        if not data:
+            raise serial.SerialException("device reports readiness to read but returned no "
+                                         "data (device disconnected or multiple access on port?)")
+        return data
+
+    def poll(self, runs: bool = False) -> list:
+        """Events decoded from what the port has now (waits at most the port's timeout);
+        ``runs``: consecutive SAMPLEs as ``SampleRun``s (``StreamDecoder.feed_runs``)."""
         if self._pending:
             out = list(self._pending)
             self._pending.clear()
             return out
-        events = self.decoder.feed(self._read())
+        data = self._read()
+        events = self.decoder.feed_runs(data) if runs else self.decoder.feed(data)
         for e in events:
             self._note(e)
         return events
 
-    def _note(self, e: Event) -> None:
+    def _note(self, e: "Event | SampleRun") -> None:
+        if type(e) is SampleRun:
+            self.samples_seen += len(e)
+            return
         if e.ok and e.type is MsgType.SAMPLE:
             self.samples_seen += 1
         if e.ok and e.type is MsgType.INFO:

@@ -37,7 +37,7 @@ from .messages import (
     wiring_name,
 )
 from .samples import SampleReads, reads_from_batch, unwrap_counts
-from .stream import Counters, Event, Status, StreamDecoder, decode_body, decode_bytes, iter_chunks, iter_events
+from .stream import Counters, Event, SampleRun, Status, StreamDecoder, decode_body, decode_bytes, iter_chunks, iter_events
 
 
 def encode_frame(mtype: MsgType | int, fields: dict, version: int = VERSION) -> bytes:
@@ -46,6 +46,7 @@ def encode_frame(mtype: MsgType | int, fields: dict, version: int = VERSION) -> 
 
 
 __all__ = [
+    "SampleRun",
     "DECLARATIONS", "LAYOUTS", "MAX_BODY", "MAX_ENCODED", "N_MAX", "N_MIN",
     "ST_DXOVF", "ST_DYOVF", "ST_FAULT", "ST_MOTION", "ST_OK", "ST_QFRESH", "ST_REINIT", "ST_SKIPPED",
     "VERSION", "VERSION_MAJOR", "VERSION_MINOR",

@@ -239,11 +239,12 @@ class SampleReads:
         # one flat row per frame: t_us, gap, unobserved, then status, x, y, quality per sensor
         # (one array conversion per batch instead of one per field)
         self._rows: list[list[int]] = []
+        self._blocks: list[np.ndarray] = []   # earlier rows and runs as arrays, in order
 
     def rebase(self, counts_zero: bool) -> None:
         """The device rebooted: its counts restart (from 0 when ``counts_zero``, so the first
         frame's counts are motion since the reboot; else the next frame is a baseline)."""
-        if self._rows:
+        if self._rows or self._blocks:
             raise RuntimeError("SampleReads.rebase with frames pending: take() them first")
         self._prev_counts = np.zeros((self.n, 2), np.int64) if counts_zero else None
 
@@ -259,6 +260,23 @@ class SampleReads:
             row += block
         self._rows.append(row)
 
+    def add_run(self, t_us: np.ndarray, status: np.ndarray, x_counts: np.ndarray,
+                y_counts: np.ndarray, quality: np.ndarray) -> None:
+        """K SAMPLEs at once (a ``SampleRun``'s arrays, (K,) and (K, N)), none after lost
+        frames nor unobserved: as K calls of ``add``."""
+        if status.shape[1] != self.n:
+            raise ValueError(f"a SAMPLE of {status.shape[1]} sensors, expected {self.n}")
+        if self._rows:
+            self._blocks.append(self._array(self._rows))
+            self._rows = []
+        a = np.zeros((len(t_us), 3 + 4 * self.n), np.int64)
+        a[:, 0] = t_us
+        a[:, 3::4], a[:, 4::4], a[:, 5::4], a[:, 6::4] = status, x_counts, y_counts, quality
+        self._blocks.append(a)
+
+    def _array(self, rows: list[list[int]]) -> np.ndarray:
+        return np.array(rows, np.int64).reshape(len(rows), 3 + 4 * self.n)
+
     def take(self) -> Reads:
         """The reads of the frames added since the last call, in order (possibly none)."""
         return self.take_frames()[0]
@@ -267,7 +285,11 @@ class SampleReads:
         """``take``, plus the raw status bits and quality (F, N) of the frames behind the
         reads (for the health monitor, which reads the flags the estimator does not)."""
         rows, self._rows = self._rows, []
-        a = np.array(rows, np.int64).reshape(len(rows), 3 + 4 * self.n)
+        blocks, self._blocks = self._blocks, []
+        if rows or not blocks:
+            blocks.append(self._array(rows))
+        a = blocks[0] if len(blocks) == 1 else np.concatenate(blocks)
+        F = a.shape[0]
         t, gap, unobserved = a[:, 0], a[:, 1] != 0, a[:, 2] != 0
         st, x, y, raw_q = a[:, 3::4], a[:, 4::4], a[:, 5::4], a[:, 6::4]
         fresh = (st & ST_QFRESH) != 0
@@ -276,12 +298,12 @@ class SampleReads:
                               np.vstack([np.ones(self.n, bool), fresh]))[1:]
         else:
             q = carry_quality(raw_q, fresh)
-        if len(rows):
+        if F:
             self._quality = q[-1].copy()
         prev, skip = self._prev_counts, 0
-        if prev is None and len(rows):
+        if prev is None and F:
             prev, skip = np.stack([x[0], y[0]], axis=1), 1     # the baseline
-        if len(rows):
+        if F:
             self._prev_counts = np.stack([x[-1], y[-1]], axis=1)
         if prev is None:   # nothing added
             prev = np.zeros((self.n, 2), np.int64)

@@ -10,8 +10,10 @@ from __future__ import annotations
 
 import enum
 from collections.abc import Callable, Iterable, Iterator
+from binascii import crc_hqx
 from dataclasses import dataclass, field
 
+import numpy as np
 from cobs import cobs
 
 from .messages import (
@@ -87,6 +89,44 @@ class Event:
         else:
             out["raw"] = self.raw.hex()
         return out
+
+
+@dataclass(slots=True)
+class SampleRun:
+    """Consecutive SAMPLEs as arrays (``StreamDecoder.feed_runs``): K >= 1 frames that decoded
+    OK, in order, with the same version and ``n``, each one sequence number after the one
+    before (no loss, duplicate, reorder or restart anywhere in the run, nor before its first
+    frame). ``events()`` gives exactly the ``Event``s that ``feed`` gives for them."""
+
+    offsets: list[int]
+    raws: list[bytes]
+    version: int
+    seq: np.ndarray       # (K,) int64
+    t_us: np.ndarray      # (K,) int64, raw device time
+    status: np.ndarray    # (K, n) int64, and likewise the sensor blocks' other fields
+    x_counts: np.ndarray
+    y_counts: np.ndarray
+    quality: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.offsets)
+
+    def events(self) -> list[Event]:
+        n = self.status.shape[1]
+        sensors = np.stack([self.status, self.x_counts, self.y_counts, self.quality], axis=2)
+        out = []
+        for off, raw, seq, t, blocks in zip(self.offsets, self.raws, self.seq.tolist(),
+                                            self.t_us.tolist(), sensors.tolist()):
+            fields = {"seq": seq, "t_us": t, "n": n, "sensors": [
+                dict(zip(_SAMPLE.block_names, b)) for b in blocks]}
+            out.append(Event(Status.OK, off, len(raw), raw, MsgType.SAMPLE, fields,
+                             self.version, False))
+        return out
+
+
+_SAMPLE = LAYOUTS[int(MsgType.SAMPLE)]
+_SAMPLE_TYPE = int(MsgType.SAMPLE)
+assert _SAMPLE.head_names == ("seq", "t_us", "n") and _SAMPLE.tail is None
 
 
 @dataclass
@@ -204,6 +244,19 @@ class StreamDecoder:
         self._oversize_tail = b""       # its last MAX_ENCODED bytes, for S2.8
         self._last_seq: int | None = None
         self._info_seen = False
+        # feed_runs: (encoded length, body length, version byte, n) of the SAMPLEs it batches
+        self._run_key: tuple[int, int, int, int] | None = None
+        self._run_id: tuple[int, int, int] | None = None    # the last SAMPLE's (length, version, n)
+        self._run_dtype: np.dtype | None = None
+
+    def _learn_run(self, enc_len: int, version: int, n: int) -> None:
+        self._run_id = (enc_len, version, n)
+        body_len = 4 + _SAMPLE.payload_size(n)
+        if body_len + 1 != enc_len:     # COBS adds one byte below 254 bytes of body
+            self._run_key = None
+            return
+        self._run_key = (enc_len, body_len, version, n)
+        self._run_dtype = np.dtype([("h", "u1", (2,)), ("p", _SAMPLE.dtype(n)), ("crc", "<u2")])
 
     def feed(self, data: bytes) -> list[Event]:
         self.counters.bytes_in += len(data)
@@ -217,6 +270,59 @@ class StreamDecoder:
                 break
             self._frame(bytes(buf[start:end]), self._buf_offset + start, events)
             start = end + 1
+        self._consumed(start)
+        return events
+
+    def feed_runs(self, data: bytes) -> list["Event | SampleRun"]:
+        """``feed``, with consecutive SAMPLEs as ``SampleRun``s (a reader that wants arrays:
+        the daemon). Same counters, same frames in the same order: expanding every run with
+        ``events()`` gives what ``feed`` gives.
+
+        A SAMPLE joins a run when its encoded length, version byte and type are those of the
+        last SAMPLE decoded one by one and its CRC holds; the run is then checked as a whole
+        (``n``, sequence numbers one apart) and decoded with one ``numpy`` view. Anything
+        else, and a run that fails its check, goes the way ``feed`` takes, frame by frame."""
+        self.counters.bytes_in += len(data)
+        events: list = []
+        buf = self._buf
+        buf += data
+        start = 0
+        bodies: list[bytes] = []
+        offsets: list[int] = []
+        raws: list[bytes] = []
+        decode = cobs.decode
+        while True:
+            end = buf.find(0, start)
+            if end < 0:
+                break
+            chunk = bytes(buf[start:end])
+            if (self._run_key is not None and len(chunk) == self._run_key[0]
+                    and not self._oversize_len):
+                try:
+                    body = decode(chunk)
+                except cobs.DecodeError:
+                    body = b""
+                if (len(body) == self._run_key[1] and body[0] == self._run_key[2]
+                        and body[1] == _SAMPLE_TYPE
+                        and crc_hqx(body[:-2], 0xFFFF) == body[-2] | body[-1] << 8):
+                    bodies.append(body)
+                    offsets.append(self._buf_offset + start)
+                    raws.append(chunk)
+                    start = end + 1
+                    continue
+            if bodies:
+                self._run(bodies, offsets, raws, events)
+                bodies, offsets, raws = [], [], []
+            self._frame(chunk, self._buf_offset + start, events)
+            start = end + 1
+        if bodies:
+            self._run(bodies, offsets, raws, events)
+        self._consumed(start)
+        return events
+
+    def _consumed(self, start: int) -> None:
+        """Drop the ``start`` bytes the frames took from the buffer."""
+        buf = self._buf
         if start:
             del buf[:start]
             self._buf_offset += start
@@ -228,7 +334,30 @@ class StreamDecoder:
             self._oversize_len += len(buf)
             self._buf_offset += len(buf)
             buf.clear()
-        return events
+
+    def _run(self, bodies: list[bytes], offsets: list[int], raws: list[bytes],
+             events: list) -> None:
+        """Candidate SAMPLEs (CRC checked): one ``SampleRun`` if they continue the sequence
+        without a gap and all carry the run's ``n``; else each the way ``feed`` takes it."""
+        version, n = self._run_key[2:]
+        last = self._last_seq
+        a = np.frombuffer(b"".join(bodies), dtype=self._run_dtype)
+        p = a["p"]
+        seq = p["seq"].astype(np.int64)
+        if (last is not None and not self._info_seen and np.all(p["n"] == n)
+                and np.all(np.diff(np.concatenate([[last], seq])) % SEQ_MOD == 1)):
+            c = self.counters
+            k = len(bodies)
+            c.frames_ok += k
+            c.by_type["SAMPLE"] = c.by_type.get("SAMPLE", 0) + k
+            self._last_seq = int(seq[-1])
+            b = p["sensors"]
+            events.append(SampleRun(offsets, raws, version, seq, p["t_us"].astype(np.int64),
+                                    b["status"].astype(np.int64), b["x_counts"].astype(np.int64),
+                                    b["y_counts"].astype(np.int64), b["quality"].astype(np.int64)))
+            return
+        for off, raw in zip(offsets, raws):
+            self._frame(raw, off, events)
 
     def flush(self) -> list[Event]:
         """End of stream: report bytes left without a delimiter as one event."""
@@ -315,6 +444,8 @@ class StreamDecoder:
         ev = Event(Status.OK, offset, len(chunk), chunk, mtype, fields, version, newer)
         if mtype is MsgType.SAMPLE:
             self._account_seq(ev)
+            if not newer and (len(chunk), version, fields["n"]) != self._run_id:
+                self._learn_run(len(chunk), version, fields["n"])
         elif mtype is MsgType.INFO:
             self._info_seen = True
         events.append(ev)
