@@ -62,8 +62,9 @@ bootstrap_venv() {
         _log "creating .venv with $py"
         "$py" -m venv "$venv"
     fi
-    # Reinstall only when the dependency declaration changed.
-    want=$(sha256sum "$ROOT/pyproject.toml" | cut -c1-16)
+    # Reinstall only when the dependency declaration or the C extension's source changed
+    # (an editable install builds the extension once, at install).
+    want=$(cat "$ROOT/pyproject.toml" "$ROOT"/host/mousepose/pose/*.c | sha256sum | cut -c1-16)
     stamp="$venv/.mousepose-installed"
     if [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; then
         _log "installing mousepose (editable) and its dependencies into .venv"

@@ -12,16 +12,41 @@ one read, so a daemon that hands over whatever arrived keeps up at any frame rat
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 
 import numpy as np
 
 from . import se2, selfcal
-from .types import Estimate, EstimatorOptions, Reads, SelfCalMode, SensorState
+from .types import Estimate, EstimatorOptions, FrameFlag, Reads, SelfCalMode, SensorState
 from .wls import (Tolerance, cumulative_sums, fde, finish, inconsistent_rows, last_rows,
                   max_exclusions, prepare, unobserved_variance, window_sums, windows,
                   bridged_heading_sd, read_intervals_s, read_intervals_us)
 from .rig import Rig
+
+
+# the C path of ``feed`` (``_kernel.c``, built at install when a compiler is there); the
+# numpy path gives the same poses (tests/test_pose_kernel.py). MOUSEPOSE_NUMPY=1: numpy only.
+try:
+    from . import _kernel
+except ImportError:     # pragma: no cover - installed without a C compiler
+    _kernel = None
+if os.environ.get("MOUSEPOSE_NUMPY") == "1":
+    _kernel = None
+
+_GAP, _UNOBSERVED = np.uint8(FrameFlag.GAP_BRIDGED), np.uint8(FrameFlag.UNOBSERVED)
+
+
+@dataclass(frozen=True)
+class _KernelRig:
+    """What ``_kernel.consistent_step`` takes of the rig and the tolerances, as C arrays."""
+
+    pos_n: np.ndarray
+    windows: np.ndarray
+    win_abs: np.ndarray
+    win_rel: np.ndarray
+    abs1: np.ndarray
+    rel1: float
 
 
 @dataclass(frozen=True)
@@ -60,6 +85,13 @@ class LiveEstimator:
         self._fed_t_us: int | None = None      # the last read ``feed`` saw (its intervals)
         self._self_cal = (None if SelfCalMode(self.opts.self_cal) is SelfCalMode.OFF
                           else selfcal.SelfCal(rig, self.opts, log=False))
+        self._k = _KernelRig(
+            pos_n=np.ascontiguousarray(self._pos_n, float),
+            windows=np.array(self._windows, np.int64),
+            win_abs=np.ascontiguousarray(
+                np.array([self._tols[W].abs_mm for W in self._windows], float).reshape(-1, n)),
+            win_rel=np.array([self._tols[W].rel for W in self._windows], float),
+            abs1=np.ascontiguousarray(self._tol1.abs_mm, float), rel1=float(self._tol1.rel))
 
     def self_cal_estimates(self) -> "selfcal.SelfCalEstimate | None":
         """The current per-sensor scale estimates (None when self-calibration is off)."""
@@ -95,6 +127,10 @@ class LiveEstimator:
             H = self._hist_u.shape[0]
             U = np.concatenate([self._hist_u, p.u])
             M = np.concatenate([self._hist_usable, pre_usable])
+            if _kernel is not None and F:
+                est = self._kernel_step(reads, p, U, M, usable)
+                if est is not None:
+                    return est
             tests = []      # (W, rows, window sums, window usability) of each window test
             cum = cumulative_sums(U, M) if U.shape[0] >= min(self._windows, default=1) else None
             for W in self._windows:
@@ -144,6 +180,39 @@ class LiveEstimator:
         return Estimate(t_us=np.asarray(reads.t_us), twists=fin.twists, xy_mm=xy, yaw_rad=yaw,
                         sensor_state=state, flags=fin.flags, twist_cov=fin.cov,
                         residual_mm=fin.residual_mm, n_used=fin.n_used)
+
+    def _kernel_step(self, reads: Reads, p, U, M, usable) -> Estimate | None:
+        """``feed``'s tests, final fit and integration in C (``_kernel``) for a batch in
+        which every test passes (the common case); None when some test fails (FDE has work:
+        the numpy path takes the batch from its tests on; nothing has been changed)."""
+        F, n = reads.n_reads, self.rig.n_sensors
+        dt_s = read_intervals_s(reads, self._fed_t_us)
+        bridged = bridged_heading_sd(reads, self.opts, dt_s)
+        flags_in = np.zeros(F, np.uint8)
+        if reads.gap_bridged is not None:
+            flags_in |= np.asarray(reads.gap_bridged, bool).view(np.uint8) * _GAP
+        if reads.unobserved is not None:
+            flags_in |= np.asarray(reads.unobserved, bool).view(np.uint8) * _UNOBSERVED
+        tw, cov, flags = np.empty((F, 3)), np.empty((F, 3, 3)), np.empty(F, np.uint8)
+        res, n_used, xy, yaw = np.empty((F, n)), np.empty(F, np.int64), np.empty((F, 2)), np.empty(F)
+        k = self._k
+        if not _kernel.consistent_step(
+                U, M.view(np.uint8), p.u, np.ascontiguousarray(p.w, float),
+                usable.view(np.uint8), np.ascontiguousarray(p.nh_w, float), k.pos_n, self._L,
+                k.windows, k.win_abs, k.win_rel, k.abs1, k.rel1, p.use_nh,
+                unobserved_variance(reads, self.opts, dt_s),
+                np.zeros(F) if bridged is None else bridged, flags_in,
+                np.array([self.xy_mm[0], self.xy_mm[1], self.yaw_rad]),
+                tw, cov, flags, res, n_used, xy, yaw):
+            return None
+        keep = min(self._keep, U.shape[0])
+        self._hist_u = U[U.shape[0] - keep:]
+        self._hist_usable = M[M.shape[0] - keep:]
+        self._fed_t_us = int(reads.t_us[-1])
+        self.xy_mm, self.yaw_rad = xy[-1].copy(), float(yaw[-1])
+        return Estimate(t_us=np.asarray(reads.t_us), twists=tw, xy_mm=xy, yaw_rad=yaw,
+                        sensor_state=p.state, flags=flags, twist_cov=cov, residual_mm=res,
+                        n_used=n_used)
 
     def _all_consistent(self, tests, u, w, usable) -> bool:
         """Whether every row of every window test and of the single-read test passes its

@@ -1,0 +1,295 @@
+/* The live estimator's common case in one call: every consistency test of a batch of reads
+ * passes, so the single-read fits are the final fits (mousepose/pose/live.py, wls.py).
+ *
+ * The numpy code in wls.py is the definition; this is the same arithmetic, row by row, for a
+ * daemon that runs it every 20 ms on about twenty reads, where numpy's per-call cost (and,
+ * on a shared machine, the cache misses of its dispatch code after each sleep) is most of
+ * the work. Tests keep both paths equal (tests/test_pose_kernel.py). Inputs are C-contiguous
+ * float64 / uint8 / int64 buffers (the caller checks); nothing here allocates.
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <math.h>
+#include <string.h>
+
+#define MAXN 16
+
+typedef struct {
+    double xi[3], ginv[9];
+    int solvable;
+} Fit;
+
+/* wls.fit_twist for one row: u (n, 2) mm, w (n) weights already masked, nh_w. */
+static void fit_row(const double *px, const double *py, int n, double L, const double *u,
+                    const double *w, double nh_w, Fit *f, double *res)
+{
+    double a = 0, c = 0, d = 0, e = 0, r0 = 0, r1 = 0, r2 = 0;
+    for (int i = 0; i < n; i++) {
+        double wi = w[i], ux = u[2 * i], uy = u[2 * i + 1];
+        a += wi;
+        c += wi * (px[i] * px[i] + py[i] * py[i]);
+        d += wi * py[i];
+        e += wi * px[i];
+        r0 += wi * ux;
+        r1 += wi * uy;
+        r2 += wi * (px[i] * uy - py[i] * ux);
+    }
+    d = -d;
+    double b = a + nh_w;
+    double det = a * b * c - a * e * e - b * d * d;
+    double scale = fmax(a, 1e-300) * fmax(b, 1e-300) * fmax(c + a, 1e-300);
+    f->solvable = det > 1e-9 * scale;
+    double inv_det = f->solvable ? 1.0 / det : 0.0;
+    double i00 = (b * c - e * e) * inv_det, i01 = d * e * inv_det, i02 = -b * d * inv_det;
+    double i11 = (a * c - d * d) * inv_det, i12 = -a * e * inv_det, i22 = a * b * inv_det;
+    f->xi[0] = i00 * r0 + i01 * r1 + i02 * r2;
+    f->xi[1] = i01 * r0 + i11 * r1 + i12 * r2;
+    f->xi[2] = (i02 * r0 + i12 * r1 + i22 * r2) / L;
+    for (int i = 0; i < n; i++) {
+        if (w[i] <= 0) {
+            res[2 * i] = res[2 * i + 1] = 0.0;
+        } else {
+            res[2 * i] = u[2 * i] - (f->xi[0] - f->xi[2] * L * py[i]);
+            res[2 * i + 1] = u[2 * i + 1] - (f->xi[1] + f->xi[2] * L * px[i]);
+        }
+    }
+    double *g = f->ginv;
+    g[0] = i00; g[1] = i01; g[2] = i02 / L;
+    g[3] = i01; g[4] = i11; g[5] = i12 / L;
+    g[6] = i02 / L; g[7] = i12 / L; g[8] = i22 / (L * L);
+}
+
+/* wls.inconsistent_rows for one row: whether a residual is over its tolerance (and a test
+ * exists: at least two sensors in the mask). */
+static int row_bad(int n, const double *u, const unsigned char *mask, const double *res,
+                   const double *abs_mm, double rel)
+{
+    double mag = 0;
+    int cnt = 0;
+    for (int i = 0; i < n; i++)
+        if (mask[i]) {
+            mag += sqrt(u[2 * i] * u[2 * i] + u[2 * i + 1] * u[2 * i + 1]);
+            cnt++;
+        }
+    if (cnt < 2)
+        return 0;
+    double m = mag / cnt;
+    for (int i = 0; i < n; i++) {
+        double r = sqrt(res[2 * i] * res[2 * i] + res[2 * i + 1] * res[2 * i + 1]);
+        if (r > abs_mm[i] + rel * m)
+            return 1;
+    }
+    return 0;
+}
+
+typedef struct {
+    Py_buffer b;
+    int held;
+} Buf;
+
+static int get(PyObject *o, Buf *x, int writable, Py_ssize_t nbytes, const char *name)
+{
+    if (PyObject_GetBuffer(o, &x->b, (writable ? PyBUF_WRITABLE : 0) | PyBUF_C_CONTIGUOUS) < 0)
+        return -1;
+    x->held = 1;
+    if (x->b.len != nbytes) {
+        PyErr_Format(PyExc_ValueError, "%s: %zd bytes, expected %zd", name, x->b.len, nbytes);
+        return -1;
+    }
+    return 0;
+}
+
+/* consistent_step(U, M, u, w, usable, nh_w, pos_n, L, windows, win_abs, win_rel, abs1, rel1,
+ *                 use_nh, unobserved_var, bridged_sd, flags_in, start (3,),
+ *                 twists, cov, flags, residual_mm, n_used, xy, yaw) -> bool
+ *
+ * U (R, n, 2), M (R, n) uint8: the history and this batch's motion (self-calibrated) and
+ * usability before the tests, R = H + F; u (F, n, 2), w (F, n), usable (F, n) uint8: the
+ * batch's rows as the single-read test and the final fit see them; nh_w (F,); windows (nW,)
+ * int64 and their tolerance rows; flags_in (F,) uint8: GAP_BRIDGED / UNOBSERVED as finish
+ * sets them; unobserved_var (F, 3); bridged_sd (F,) (0 where none). On False (some test
+ * fails: FDE has work) the outputs are unspecified and the caller takes the numpy path. */
+static PyObject *consistent_step(PyObject *Py_UNUSED(self), PyObject *args)
+{
+    PyObject *o[25];
+    double L, rel1;
+    int use_nh;
+    if (!PyArg_ParseTuple(args, "OOOOOOOdOOOOdpOOOOOOOOOOO", &o[0], &o[1], &o[2], &o[3], &o[4],
+                          &o[5], &o[6], &L, &o[7], &o[8], &o[9], &o[10], &rel1, &use_nh,
+                          &o[11], &o[12], &o[13], &o[14], &o[15], &o[16], &o[17], &o[18],
+                          &o[19], &o[20], &o[21]))
+        return NULL;
+    Buf B[22];
+    memset(B, 0, sizeof B);
+    PyObject *ret = NULL;
+    /* shapes from the batch's usable (F, n) and the history's M (R, n) */
+    Py_buffer probe;
+    if (PyObject_GetBuffer(o[4], &probe, PyBUF_ND) < 0)
+        return NULL;
+    Py_ssize_t F = probe.ndim == 2 ? probe.shape[0] : -1, n = probe.ndim == 2 ? probe.shape[1] : -1;
+    PyBuffer_Release(&probe);
+    if (PyObject_GetBuffer(o[1], &probe, PyBUF_ND) < 0)
+        return NULL;
+    Py_ssize_t R = probe.ndim == 2 ? probe.shape[0] : -1;
+    PyBuffer_Release(&probe);
+    if (PyObject_GetBuffer(o[7], &probe, PyBUF_ND) < 0)
+        return NULL;
+    Py_ssize_t nW = probe.ndim == 1 ? probe.shape[0] : -1;
+    PyBuffer_Release(&probe);
+    if (F < 0 || n < 1 || n > MAXN || R < F || nW < 0) {
+        PyErr_SetString(PyExc_ValueError, "consistent_step: bad shapes");
+        return NULL;
+    }
+    const Py_ssize_t d8 = sizeof(double);
+    const struct { int w; Py_ssize_t bytes; const char *name; } spec[22] = {
+        {0, R * n * 2 * d8, "U"}, {0, R * n, "M"}, {0, F * n * 2 * d8, "u"},
+        {0, F * n * d8, "w"}, {0, F * n, "usable"}, {0, F * d8, "nh_w"},
+        {0, n * 2 * d8, "pos_n"}, {0, nW * 8, "windows"}, {0, nW * n * d8, "win_abs"},
+        {0, nW * d8, "win_rel"}, {0, n * d8, "abs1"}, {0, F * 3 * d8, "unobserved_var"},
+        {0, F * d8, "bridged_sd"}, {0, F, "flags_in"}, {0, 3 * d8, "start"},
+        {1, F * 3 * d8, "twists"}, {1, F * 9 * d8, "cov"}, {1, F, "flags"},
+        {1, F * n * d8, "residual_mm"}, {1, F * 8, "n_used"}, {1, F * 2 * d8, "xy"},
+        {1, F * d8, "yaw"}};
+    for (int k = 0; k < 22; k++)
+        if (get(o[k], &B[k], spec[k].w, spec[k].bytes, spec[k].name) < 0)
+            goto done;
+    {
+        const double *U = B[0].b.buf, *u = B[2].b.buf, *w = B[3].b.buf, *nh_w = B[5].b.buf;
+        const unsigned char *M = B[1].b.buf, *usable = B[4].b.buf, *flags_in = B[13].b.buf;
+        const double *pos = B[6].b.buf, *win_abs = B[8].b.buf, *win_rel = B[9].b.buf;
+        const double *abs1 = B[10].b.buf, *uvar = B[11].b.buf, *bsd = B[12].b.buf;
+        const double *start = B[14].b.buf;
+        const long long *windows = B[7].b.buf;
+        double *tw = B[15].b.buf, *cov = B[16].b.buf, *res_mm = B[18].b.buf;
+        double *xy = B[20].b.buf, *yaw = B[21].b.buf;
+        unsigned char *flags = B[17].b.buf;
+        long long *n_used = B[19].b.buf;
+        double px[MAXN], py[MAXN], s[2 * MAXN], ones[MAXN], wm[MAXN], res[2 * MAXN];
+        unsigned char m[MAXN];
+        for (int i = 0; i < n; i++) {
+            px[i] = pos[2 * i];
+            py[i] = pos[2 * i + 1];
+        }
+        Py_ssize_t H = R - F;
+        Fit fit;
+        int consistent = 1;
+        /* the window tests: the sum of the usable motion over the W reads ending at each new
+         * read, tested where every read of the window had the sensor usable */
+        for (Py_ssize_t k = 0; k < nW && consistent; k++) {
+            Py_ssize_t W = windows[k];
+            if (R < W)
+                continue;
+            for (Py_ssize_t f = 0; f < F && consistent; f++) {
+                Py_ssize_t end = H + f, first = end - (W - 1);
+                if (first < 0)
+                    continue;
+                for (int i = 0; i < n; i++) {
+                    double sx = 0, sy = 0;
+                    int cnt = 0;
+                    for (Py_ssize_t r = first; r <= end; r++)
+                        if (M[r * n + i]) {
+                            sx += U[(r * n + i) * 2];
+                            sy += U[(r * n + i) * 2 + 1];
+                            cnt++;
+                        }
+                    s[2 * i] = sx;
+                    s[2 * i + 1] = sy;
+                    m[i] = cnt == W;
+                    ones[i] = m[i] ? 1.0 : 0.0;
+                }
+                fit_row(px, py, n, L, s, ones, 0.0, &fit, res);
+                if (row_bad(n, s, m, res, win_abs + k * n, win_rel[k]))
+                    consistent = 0;
+            }
+        }
+        if (!consistent) {
+            ret = Py_NewRef(Py_False);
+            goto done;
+        }
+        /* the single-read test, whose fits are the final ones unless the nonholonomic
+         * equation joins them; then finish and integrate (wls.finish, se2.integrate) */
+        double sx = 0.0, sy = 0.0, cum = 0.0;    /* se2.integrate's cumulative sums */
+        for (Py_ssize_t f = 0; f < F; f++) {
+            const double *uf = u + f * n * 2;
+            int cnt = 0;
+            for (int i = 0; i < n; i++) {
+                wm[i] = usable[f * n + i] ? w[f * n + i] : 0.0;
+                cnt += usable[f * n + i] != 0;
+            }
+            fit_row(px, py, n, L, uf, wm, 0.0, &fit, res);
+            if (row_bad(n, uf, usable + f * n, res, abs1, rel1)) {
+                ret = Py_NewRef(Py_False);
+                goto done;
+            }
+            if (use_nh)
+                fit_row(px, py, n, L, uf, wm, nh_w[f], &fit, res);
+            double xi0 = fit.solvable ? fit.xi[0] : 0.0, xi1 = fit.solvable ? fit.xi[1] : 0.0;
+            double xi2 = fit.solvable ? fit.xi[2] : 0.0;
+            tw[3 * f] = xi0;
+            tw[3 * f + 1] = xi1;
+            tw[3 * f + 2] = xi2;
+            n_used[f] = cnt;
+            long long dof = 2 * (long long)cnt + (use_nh ? 1 : 0) - 3;
+            double rss = 0;
+            for (int i = 0; i < n; i++) {
+                double r2 = res[2 * i] * res[2 * i] + res[2 * i + 1] * res[2 * i + 1];
+                res_mm[f * n + i] = sqrt(r2);
+                rss += wm[i] * r2;
+            }
+            double s2 = dof > 0 ? fmax(1.0, rss / (double)(dof > 1 ? dof : 1)) : 1.0;
+            double *cf = cov + 9 * f;
+            for (int j = 0; j < 9; j++)
+                cf[j] = fit.solvable ? fit.ginv[j] * s2 : INFINITY;
+            cf[0] += uvar[3 * f];
+            cf[4] += uvar[3 * f + 1];
+            cf[8] += uvar[3 * f + 2];
+            if (bsd[f] != 0.0) {
+                double pv = hypot(xi0, xi1) * bsd[f];
+                cf[0] += pv * pv;
+                cf[4] += pv * pv;
+            }
+            unsigned char fl = flags_in[f];
+            if (!fit.solvable)
+                fl |= 1;        /* HELD */
+            if (cnt < n)
+                fl |= 8;        /* DEGRADED: some sensor not used */
+            if (use_nh && cnt < 2 && fit.solvable)
+                fl |= 16;       /* NONHOLONOMIC */
+            flags[f] = fl;
+            /* se2.integrate: exp of the twist in the frame before it */
+            double small = fabs(xi2) < 1e-4, t2 = xi2 * xi2, sn, cs;
+            if (small) {
+                sn = 1.0 - t2 / 6.0 + t2 * t2 / 120.0;
+                cs = xi2 / 2.0 - xi2 * t2 / 24.0;
+            } else {
+                sn = sin(xi2) / xi2;
+                cs = (1.0 - cos(xi2)) / xi2;
+            }
+            double tx = sn * xi0 - cs * xi1, ty = cs * xi0 + sn * xi1;
+            cum += xi2;
+            double th = start[2] + cum, before = th - xi2;
+            double c = cos(before), si = sin(before);
+            sx += c * tx - si * ty;
+            sy += si * tx + c * ty;
+            xy[2 * f] = sx + start[0];
+            xy[2 * f + 1] = sy + start[1];
+            yaw[f] = th;
+        }
+        ret = Py_NewRef(Py_True);
+    }
+done:
+    for (int k = 0; k < 22; k++)
+        if (B[k].held)
+            PyBuffer_Release(&B[k].b);
+    return ret;
+}
+
+static PyMethodDef methods[] = {
+    {"consistent_step", consistent_step, METH_VARARGS,
+     "The live estimator's batch when every consistency test passes (see the C source)."},
+    {NULL, NULL, 0, NULL}};
+
+static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_kernel", NULL, -1, methods,
+                                     NULL, NULL, NULL, NULL};
+
+PyMODINIT_FUNC PyInit__kernel(void) { return PyModule_Create(&module); }

@@ -1,0 +1,107 @@
+"""The live estimator's C path (``mousepose/pose/_kernel.c``) against its numpy path: the same
+poses, covariances, flags and sensor states, whatever the rig, the faults and the chunking."""
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from mousepose import kinesim
+from mousepose.io.rigfile import load_rig
+from mousepose.kinesim import Fault, FaultKind
+from mousepose.pose import EstimatorOptions, Reads
+from mousepose.pose import live as live_mod
+from mousepose.pose.live import LiveEstimator
+from mousepose.pose.types import SelfCalMode
+
+KEYS = ("xy_mm", "yaw_rad", "twists", "twist_cov", "flags", "sensor_state", "n_used",
+        "residual_mm")
+
+
+def _chunks(reads: Reads, sizes):
+    i = 0
+    for k in sizes:
+        if i >= reads.n_reads:
+            return
+        sl = slice(i, min(i + k, reads.n_reads))
+        opt = lambda a: None if a is None else a[sl]  # noqa: E731
+        yield Reads(t_us=reads.t_us[sl], dx_counts=reads.dx_counts[sl],
+                    dy_counts=reads.dy_counts[sl], ok=opt(reads.ok), overflow=opt(reads.overflow),
+                    quality=opt(reads.quality), gap_bridged=opt(reads.gap_bridged),
+                    unobserved=opt(reads.unobserved))
+        i = sl.stop
+
+
+def _feed(kernel, rig, opts, reads, sizes):
+    est = LiveEstimator(rig, opts)
+    calls = []
+    if kernel is not None:
+        real = est._kernel_step
+        est._kernel_step = lambda *a: calls.append(1) or real(*a)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(live_mod, "_kernel", kernel)
+        parts = [est.feed(c) for c in _chunks(reads, sizes)]
+    return {k: np.concatenate([getattr(p, k) for p in parts]) for k in KEYS}, len(calls)
+
+
+def _same(got, want):
+    for k in ("flags", "sensor_state", "n_used"):
+        np.testing.assert_array_equal(got[k], want[k], err_msg=k)
+    np.testing.assert_allclose(got["xy_mm"], want["xy_mm"], rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(got["yaw_rad"], want["yaw_rad"], rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(got["twists"], want["twists"], rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(got["residual_mm"], want["residual_mm"], rtol=1e-7, atol=1e-9)
+    np.testing.assert_allclose(got["twist_cov"], want["twist_cov"], rtol=1e-9, atol=1e-15)
+
+
+def test_the_c_path_is_built():
+    assert live_mod._kernel is not None, "mousepose.pose._kernel was not built (a C compiler?)"
+
+
+RIGS = {"paper3": load_rig("paper3"), "ring8": load_rig("ring8"), "rect4": load_rig("rect4")}
+FAULTS = [[], [Fault(1, FaultKind.FROZEN, 0.4, 0.9)], [Fault(0, FaultKind.UNPLUGGED, 0.3, 0.5)],
+          [Fault(2, FaultKind.SLIPPING, 0.2, 1.0)]]
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(rig=st.sampled_from(sorted(RIGS)), faults=st.sampled_from(range(len(FAULTS))),
+       seed=st.integers(0, 10**6), self_cal=st.sampled_from(["off", "on"]),
+       nh=st.sampled_from([None, True]),
+       sizes=st.lists(st.integers(1, 60), min_size=1, max_size=40),
+       gaps=st.lists(st.integers(1, 1199), max_size=4))
+def test_c_and_numpy_paths_give_the_same_estimate(rig, faults, seed, self_cal, nh, sizes, gaps):
+    if live_mod._kernel is None:
+        pytest.skip("no C path built")
+    r = RIGS[rig]
+    run = kinesim.simulate(r, kinesim.make("random", duration_s=1.2), faults=FAULTS[faults],
+                           seed=seed)
+    reads = run.reads()
+    gap = np.zeros(reads.n_reads, bool)
+    gap[[g % reads.n_reads for g in gaps]] = True
+    unob = np.roll(gap, 7) & ~gap
+    reads = Reads(t_us=reads.t_us, dx_counts=reads.dx_counts, dy_counts=reads.dy_counts,
+                  ok=reads.ok, overflow=reads.overflow, quality=reads.quality,
+                  gap_bridged=gap, unobserved=unob)
+    opts = EstimatorOptions(self_cal=SelfCalMode(self_cal), nonholonomic=nh)
+    kernel = live_mod._kernel
+    sizes = sizes * (reads.n_reads // max(sum(sizes), 1) + 1)
+
+    got, used = _feed(kernel, r, opts, reads, sizes)
+    want, _ = _feed(None, r, opts, reads, sizes)
+
+    assert used > 0
+    _same(got, want)
+
+
+def test_batches_with_a_fault_take_the_numpy_path_and_the_rest_the_c_path():
+    r = RIGS["paper3"]
+    run = kinesim.simulate(r, kinesim.make("random", duration_s=1.2),
+                           faults=[Fault(1, FaultKind.FROZEN, 0.4, 0.9)], seed=5)
+    est = LiveEstimator(r, EstimatorOptions())
+    real, took = est._kernel_step, []
+    est._kernel_step = lambda *a: (lambda x: took.append(x is not None) or x)(real(*a))
+    got = [est.feed(c) for c in _chunks(run.reads(), [20] * 100)]
+    want, _ = _feed(None, r, EstimatorOptions(), run.reads(), [20] * 100)
+
+    assert sum(took) > 20 and len(took) - sum(took) > 10    # both paths, in one run
+    _same({k: np.concatenate([getattr(p, k) for p in got]) for k in KEYS}, want)
