@@ -239,7 +239,7 @@ class SampleReads:
         # one flat row per frame: t_us, gap, unobserved, then status, x, y, quality per sensor
         # (one array conversion per batch instead of one per field)
         self._rows: list[list[int]] = []
-        self._blocks: list[np.ndarray] = []   # earlier rows and runs as arrays, in order
+        self._blocks: list[tuple] = []   # earlier rows and runs, as fields (``_rows_block``)
 
     def rebase(self, counts_zero: bool) -> None:
         """The device rebooted: its counts restart (from 0 when ``counts_zero``, so the first
@@ -267,15 +267,17 @@ class SampleReads:
         if status.shape[1] != self.n:
             raise ValueError(f"a SAMPLE of {status.shape[1]} sensors, expected {self.n}")
         if self._rows:
-            self._blocks.append(self._array(self._rows))
+            self._blocks.append(self._rows_block(self._rows))
             self._rows = []
-        a = np.zeros((len(t_us), 3 + 4 * self.n), np.int64)
-        a[:, 0] = t_us
-        a[:, 3::4], a[:, 4::4], a[:, 5::4], a[:, 6::4] = status, x_counts, y_counts, quality
-        self._blocks.append(a)
+        self._blocks.append((t_us, np.zeros(len(t_us), bool), np.zeros(len(t_us), bool),
+                             status, x_counts, y_counts, quality))
 
-    def _array(self, rows: list[list[int]]) -> np.ndarray:
-        return np.array(rows, np.int64).reshape(len(rows), 3 + 4 * self.n)
+    def _rows_block(self, rows: list[list[int]]) -> tuple:
+        """``add``'s rows as the fields of a block: t, gap, unobserved (F,), then status, x,
+        y, quality (F, N)."""
+        a = np.array(rows, np.int64).reshape(len(rows), 3 + 4 * self.n)
+        return (a[:, 0], a[:, 1] != 0, a[:, 2] != 0, a[:, 3::4], a[:, 4::4], a[:, 5::4],
+                a[:, 6::4])
 
     def take(self) -> Reads:
         """The reads of the frames added since the last call, in order (possibly none)."""
@@ -287,17 +289,18 @@ class SampleReads:
         rows, self._rows = self._rows, []
         blocks, self._blocks = self._blocks, []
         if rows or not blocks:
-            blocks.append(self._array(rows))
-        a = blocks[0] if len(blocks) == 1 else np.concatenate(blocks)
-        F = a.shape[0]
-        t, gap, unobserved = a[:, 0], a[:, 1] != 0, a[:, 2] != 0
-        st, x, y, raw_q = a[:, 3::4], a[:, 4::4], a[:, 5::4], a[:, 6::4]
+            blocks.append(self._rows_block(rows))
+        t, gap, unobserved, st, x, y, raw_q = (
+            blocks[0] if len(blocks) == 1 else [np.concatenate(f) for f in zip(*blocks)])
+        F = t.shape[0]
         fresh = (st & ST_QFRESH) != 0
-        if self._quality is not None:   # carry across calls: the last frame's value is fresh
+        if self._quality is None:
+            q = carry_quality(raw_q, fresh)
+        elif np.logical_and.reduce(fresh, axis=None):   # every value fresh: nothing to carry
+            q = raw_q
+        else:   # carry across calls: the last frame's value is fresh
             q = carry_quality(np.vstack([self._quality, raw_q]),
                               np.vstack([np.ones(self.n, bool), fresh]))[1:]
-        else:
-            q = carry_quality(raw_q, fresh)
         if F:
             self._quality = q[-1].copy()
         prev, skip = self._prev_counts, 0
