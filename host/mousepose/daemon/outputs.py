@@ -68,7 +68,7 @@ class Odometry:
     def __init__(self):
         self.pose_cov = np.zeros((3, 3))
         self._yaw = 0.0                 # heading before the next read
-        self._ref: tuple[int, np.ndarray, float] | None = None   # last published (t, xy, yaw)
+        self._ref: tuple[int, float, float, float] | None = None  # last published (t, x, y, yaw)
         self._twist_cov_sum = np.zeros((3, 3))                   # since the last published
 
     def rows(self, est: Estimate, session_us: np.ndarray, still: np.ndarray,
@@ -90,19 +90,18 @@ class Odometry:
         for j in due:
             t = int(session_us[j])
             tw_cov = self._twist_cov_sum + twist_cum[j] - (twist_cum[last_j] if last_j >= 0 else 0)
+            x, y, yaw = float(est.xy_mm[j, 0]), float(est.xy_mm[j, 1]), float(est.yaw_rad[j])
             if self._ref is None:   # the first message: the read's own twist
                 dt = max(int(session_us[j] - (session_us[j - 1] if j else session_us[j])), 1) * 1e-6
-                xi = est.twists[j]
+                xi = est.twists[j].tolist()
             else:
-                t0, xy0, yaw0 = self._ref
+                t0, x0, y0, yaw0 = self._ref
                 dt = max(t - t0, 1) * 1e-6
-                d, _ = se2.relative(xy0[None], yaw0, est.xy_mm[j][None], est.yaw_rad[j])
-                xi = se2.log_step(d[:, 0], d[:, 1], np.array([est.yaw_rad[j] - yaw0]))[0]
+                xi = se2.log_between(x0, y0, yaw0, x, y, yaw)
             twist = np.array([xi[0] * MM_TO_M / dt, xi[1] * MM_TO_M / dt, xi[2] / dt])
-            out.append(OdomRow(t, float(est.xy_mm[j, 0]) * MM_TO_M,
-                               float(est.xy_mm[j, 1]) * MM_TO_M, float(est.yaw_rad[j]),
-                               twist, tw_cov / (dt * dt), pose_cov[j].copy()))
-            self._ref = (t, est.xy_mm[j].copy(), float(est.yaw_rad[j]))
+            out.append(OdomRow(t, x * MM_TO_M, y * MM_TO_M, yaw, twist, tw_cov / (dt * dt),
+                               pose_cov[j].copy()))
+            self._ref = (t, x, y, yaw)
             self._twist_cov_sum = np.zeros((3, 3))
             last_j = j
         self._twist_cov_sum = self._twist_cov_sum + twist_cum[-1] - (

@@ -9,6 +9,8 @@ is vectorised: yaw is a cumulative sum and positions a cumulative sum of rotated
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 _SMALL = 1e-4  # |theta| below which the series forms are used (error < 1e-17)
@@ -45,6 +47,24 @@ def log_step(dx_mm: np.ndarray, dy_mm: np.ndarray, dyaw_rad: np.ndarray) -> np.n
     out[:, 1] = (-c * dx + s * dy) / det
     out[:, 2] = th
     return out
+
+
+def log_between(x0: float, y0: float, yaw0: float, x1: float, y1: float,
+                yaw1: float) -> tuple[float, float, float]:
+    """The twist from pose 0 to pose 1 (``log_step`` of ``relative``, with the yaw change not
+    wrapped), for one pair of poses in plain floats: what a publisher needs per message, where
+    numpy's per-call cost is the whole cost."""
+    c0, s0 = math.cos(yaw0), math.sin(yaw0)
+    ddx, ddy = x1 - x0, y1 - y0
+    dx, dy = c0 * ddx + s0 * ddy, -s0 * ddx + c0 * ddy
+    th = yaw1 - yaw0
+    th2 = th * th
+    if abs(th) < _SMALL:
+        s, c = 1.0 - th2 / 6.0, th / 2.0 - th * th2 / 24.0
+    else:
+        s, c = math.sin(th) / th, (1.0 - math.cos(th)) / th
+    det = s * s + c * c
+    return (s * dx + c * dy) / det, (-c * dx + s * dy) / det, th
 
 
 def integrate(twists: np.ndarray, start_xy_mm=(0.0, 0.0), start_yaw_rad: float = 0.0):
