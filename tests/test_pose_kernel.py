@@ -60,7 +60,7 @@ def test_the_c_path_is_built():
 
 RIGS = {"paper3": load_rig("paper3"), "ring8": load_rig("ring8"), "rect4": load_rig("rect4")}
 FAULTS = [[], [Fault(1, FaultKind.FROZEN, 0.4, 0.9)], [Fault(0, FaultKind.UNPLUGGED, 0.3, 0.5)],
-          [Fault(2, FaultKind.SLIPPING, 0.2, 1.0)]]
+          [Fault(2, FaultKind.SLIPPING, 0.2, 1.0)], [Fault(1, FaultKind.POOR_QUALITY, 0.3, 0.8)]]
 
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -68,8 +68,9 @@ FAULTS = [[], [Fault(1, FaultKind.FROZEN, 0.4, 0.9)], [Fault(0, FaultKind.UNPLUG
        seed=st.integers(0, 10**6), self_cal=st.sampled_from(["off", "on"]),
        nh=st.sampled_from([None, True]),
        sizes=st.lists(st.integers(1, 60), min_size=1, max_size=40),
-       gaps=st.lists(st.integers(1, 1199), max_size=4))
-def test_c_and_numpy_paths_give_the_same_estimate(rig, faults, seed, self_cal, nh, sizes, gaps):
+       gaps=st.lists(st.integers(1, 1199), max_size=4), quality=st.booleans())
+def test_c_and_numpy_paths_give_the_same_estimate(rig, faults, seed, self_cal, nh, sizes, gaps,
+                                                  quality):
     if live_mod._kernel is None:
         pytest.skip("no C path built")
     r = RIGS[rig]
@@ -80,8 +81,8 @@ def test_c_and_numpy_paths_give_the_same_estimate(rig, faults, seed, self_cal, n
     gap[[g % reads.n_reads for g in gaps]] = True
     unob = np.roll(gap, 7) & ~gap
     reads = Reads(t_us=reads.t_us, dx_counts=reads.dx_counts, dy_counts=reads.dy_counts,
-                  ok=reads.ok, overflow=reads.overflow, quality=reads.quality,
-                  gap_bridged=gap, unobserved=unob)
+                  ok=reads.ok, overflow=reads.overflow,
+                  quality=reads.quality if quality else None, gap_bridged=gap, unobserved=unob)
     opts = EstimatorOptions(self_cal=SelfCalMode(self_cal), nonholonomic=nh)
     kernel = live_mod._kernel
     sizes = sizes * (reads.n_reads // max(sum(sizes), 1) + 1)

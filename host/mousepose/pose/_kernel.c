@@ -284,7 +284,100 @@ done:
     return ret;
 }
 
+/* prepare(dx, dy, ok, overflow, quality, B, sq, quality_good, quality_min, rel_sigma,
+ *         nh_weight, use_nh, u, state, w, nh_w) -> None: wls.prepare without an exclusion.
+ * dx, dy (F, n) float64 counts; ok, overflow (F, n) uint8 (None: all ok / none); quality
+ * (F, n) float64 or None; B (n, 2, 2) counts -> body mm; sq (n,) quantisation variance mm^2.
+ * Out: u (F, n, 2), state (F, n) uint8 (USED 0, NOT_OK 1, OVERFLOW 2, REENTRY 3,
+ * LOW_QUALITY 6), w (F, n), nh_w (F,). */
+static PyObject *prepare(PyObject *Py_UNUSED(self), PyObject *args)
+{
+    PyObject *o[11];
+    double qgood, qmin, rel, nhw;
+    int use_nh;
+    if (!PyArg_ParseTuple(args, "OOOOOOOddddpOOOO", &o[0], &o[1], &o[2], &o[3], &o[4], &o[5],
+                          &o[6], &qgood, &qmin, &rel, &nhw, &use_nh, &o[7], &o[8], &o[9],
+                          &o[10]))
+        return NULL;
+    Py_buffer probe;
+    if (PyObject_GetBuffer(o[0], &probe, PyBUF_ND) < 0)
+        return NULL;
+    Py_ssize_t F = probe.ndim == 2 ? probe.shape[0] : -1, n = probe.ndim == 2 ? probe.shape[1] : -1;
+    PyBuffer_Release(&probe);
+    if (F < 0 || n < 1 || n > MAXN) {
+        PyErr_SetString(PyExc_ValueError, "prepare: bad shapes");
+        return NULL;
+    }
+    const Py_ssize_t d8 = sizeof(double);
+    const struct { int w, opt; Py_ssize_t bytes; const char *name; } spec[11] = {
+        {0, 0, F * n * d8, "dx"}, {0, 0, F * n * d8, "dy"}, {0, 1, F * n, "ok"},
+        {0, 1, F * n, "overflow"}, {0, 1, F * n * d8, "quality"}, {0, 0, n * 4 * d8, "B"},
+        {0, 0, n * d8, "sq"}, {1, 0, F * n * 2 * d8, "u"}, {1, 0, F * n, "state"},
+        {1, 0, F * n * d8, "w"}, {1, 0, F * d8, "nh_w"}};
+    Buf B[11];
+    memset(B, 0, sizeof B);
+    PyObject *ret = NULL;
+    for (int k = 0; k < 11; k++) {
+        if (spec[k].opt && o[k] == Py_None)
+            continue;
+        if (get(o[k], &B[k], spec[k].w, spec[k].bytes, spec[k].name) < 0)
+            goto done;
+    }
+    {
+        const double *dx = B[0].b.buf, *dy = B[1].b.buf, *q = B[4].held ? B[4].b.buf : NULL;
+        const unsigned char *ok = B[2].held ? B[2].b.buf : NULL;
+        const unsigned char *ovf = B[3].held ? B[3].b.buf : NULL;
+        const double *M = B[5].b.buf, *sq = B[6].b.buf;
+        double *u = B[7].b.buf, *w = B[9].b.buf, *nh = B[10].b.buf;
+        unsigned char *state = B[8].b.buf;
+        for (Py_ssize_t f = 0; f < F; f++) {
+            double mag = 0;
+            int cnt = 0;
+            for (int i = 0; i < n; i++) {
+                Py_ssize_t k = f * n + i;
+                const double *b = M + 4 * i;
+                u[2 * k] = b[0] * dx[k] + b[1] * dy[k];
+                u[2 * k + 1] = b[2] * dx[k] + b[3] * dy[k];
+                int oki = ok ? ok[k] != 0 : 1;
+                unsigned char st = 0;
+                if (ovf && ovf[k])
+                    st = 2;
+                if (f > 0 && oki && !(ok ? ok[k - n] != 0 : 1))
+                    st = 3;
+                if (!oki)
+                    st = 1;
+                if (q && st == 0 && q[k] < qmin)
+                    st = 6;
+                state[k] = st;
+                if (st == 0) {
+                    mag += sqrt(u[2 * k] * u[2 * k] + u[2 * k + 1] * u[2 * k + 1]);
+                    cnt++;
+                }
+            }
+            double m = mag / (cnt > 1 ? cnt : 1), vsum = 0;
+            for (int i = 0; i < n; i++) {
+                Py_ssize_t k = f * n + i;
+                double rm = rel * m, var = sq[i] + rm * rm, qw = 1.0;
+                if (q) {
+                    qw = fmin(fmax(q[k] / qgood, 0.05), 1.0);
+                    qw = qw * qw;
+                }
+                w[k] = qw / var;
+                vsum += var;
+            }
+            nh[f] = use_nh ? nhw / (vsum / n) : 0.0;
+        }
+        ret = Py_NewRef(Py_None);
+    }
+done:
+    for (int k = 0; k < 11; k++)
+        if (B[k].held)
+            PyBuffer_Release(&B[k].b);
+    return ret;
+}
+
 static PyMethodDef methods[] = {
+    {"prepare", prepare, METH_VARARGS, "wls.prepare without an exclusion (see the C source)."},
     {"consistent_step", consistent_step, METH_VARARGS,
      "The live estimator's batch when every consistency test passes (see the C source)."},
     {NULL, NULL, 0, NULL}};

@@ -19,8 +19,9 @@ import numpy as np
 
 from . import se2, selfcal
 from .types import Estimate, EstimatorOptions, FrameFlag, Reads, SelfCalMode, SensorState
-from .wls import (Tolerance, cumulative_sums, fde, finish, inconsistent_rows, last_rows,
-                  max_exclusions, prepare, unobserved_variance, window_sums, windows,
+from .wls import (Prepared, Tolerance, cumulative_sums, fde, finish, inconsistent_rows,
+                  last_rows, max_exclusions, prepare, unobserved_variance, validate,
+                  window_sums, windows,
                   bridged_heading_sd, read_intervals_s, read_intervals_us)
 from .rig import Rig
 
@@ -47,6 +48,8 @@ class _KernelRig:
     win_rel: np.ndarray
     abs1: np.ndarray
     rel1: float
+    B: np.ndarray       # (N, 2, 2) counts -> body mm
+    sq: np.ndarray      # (N,) quantisation variance, mm^2
 
 
 @dataclass(frozen=True)
@@ -91,7 +94,9 @@ class LiveEstimator:
             win_abs=np.ascontiguousarray(
                 np.array([self._tols[W].abs_mm for W in self._windows], float).reshape(-1, n)),
             win_rel=np.array([self._tols[W].rel for W in self._windows], float),
-            abs1=np.ascontiguousarray(self._tol1.abs_mm, float), rel1=float(self._tol1.rel))
+            abs1=np.ascontiguousarray(self._tol1.abs_mm, float), rel1=float(self._tol1.rel),
+            B=np.ascontiguousarray(rig.counts_to_body_matrices(), float),
+            sq=np.ascontiguousarray((self.opts.quant_sigma_counts / rig.counts_per_mm) ** 2, float))
 
     def self_cal_estimates(self) -> "selfcal.SelfCalEstimate | None":
         """The current per-sensor scale estimates (None when self-calibration is off)."""
@@ -108,7 +113,7 @@ class LiveEstimator:
     def feed(self, reads: Reads) -> Estimate:
         """Poses after each of ``reads`` (the reads since the previous call)."""
         F, n = reads.n_reads, self.rig.n_sensors
-        p = prepare(self.rig, reads, self.opts)
+        p = self._prepare(reads)
         state = p.state
         ok = np.ones((F, n), bool) if reads.ok is None else np.asarray(reads.ok, bool)
         if F:
@@ -180,6 +185,24 @@ class LiveEstimator:
         return Estimate(t_us=np.asarray(reads.t_us), twists=fin.twists, xy_mm=xy, yaw_rad=yaw,
                         sensor_state=state, flags=fin.flags, twist_cov=fin.cov,
                         residual_mm=fin.residual_mm, n_used=fin.n_used)
+
+    def _prepare(self, reads: Reads) -> Prepared:
+        """``wls.prepare``, in C when the kernel is built."""
+        if _kernel is None:
+            return prepare(self.rig, reads, self.opts)
+        validate(self.rig, reads)
+        F, n, o = reads.n_reads, self.rig.n_sensors, self.opts
+        use_nh = self.rig.nonholonomic if o.nonholonomic is None else bool(o.nonholonomic)
+        u, state = np.empty((F, n, 2)), np.empty((F, n), np.uint8)
+        w, nh_w = np.empty((F, n)), np.empty(F)
+        flags = [None if a is None else np.ascontiguousarray(a, bool).view(np.uint8)
+                 for a in (reads.ok, reads.overflow)]
+        _kernel.prepare(np.ascontiguousarray(reads.dx_counts, float),
+                        np.ascontiguousarray(reads.dy_counts, float), *flags,
+                        None if reads.quality is None else np.ascontiguousarray(reads.quality, float),
+                        self._k.B, self._k.sq, o.quality_good, o.quality_min, o.rel_sigma,
+                        o.nonholonomic_weight, use_nh, u, state, w, nh_w)
+        return Prepared(u=u, state=state, w=w, nh_w=nh_w, use_nh=use_nh)
 
     def _kernel_step(self, reads: Reads, p, U, M, usable) -> Estimate | None:
         """``feed``'s tests, final fit and integration in C (``_kernel``) for a batch in
