@@ -10,7 +10,7 @@ from mousepose import kinesim
 from mousepose.io.rigfile import load_rig
 from mousepose.kinesim import Fault, FaultKind
 from mousepose.pose import EstimatorOptions, Reads
-from mousepose.pose import live as live_mod
+from mousepose.pose import _c
 from mousepose.pose.live import LiveEstimator
 from mousepose.pose.types import SelfCalMode
 
@@ -39,7 +39,7 @@ def _feed(kernel, rig, opts, reads, sizes):
         real = est._kernel_step
         est._kernel_step = lambda *a: calls.append(1) or real(*a)
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(live_mod, "_kernel", kernel)
+        mp.setattr(_c, "kernel", kernel)
         parts = [est.feed(c) for c in _chunks(reads, sizes)]
     return {k: np.concatenate([getattr(p, k) for p in parts]) for k in KEYS}, len(calls)
 
@@ -55,7 +55,7 @@ def _same(got, want):
 
 
 def test_the_c_path_is_built():
-    assert live_mod._kernel is not None, "mousepose.pose._kernel was not built (a C compiler?)"
+    assert _c.kernel is not None, "mousepose.pose._kernel was not built (a C compiler?)"
 
 
 RIGS = {"paper3": load_rig("paper3"), "ring8": load_rig("ring8"), "rect4": load_rig("rect4")}
@@ -71,7 +71,7 @@ FAULTS = [[], [Fault(1, FaultKind.FROZEN, 0.4, 0.9)], [Fault(0, FaultKind.UNPLUG
        gaps=st.lists(st.integers(1, 1199), max_size=4), quality=st.booleans())
 def test_c_and_numpy_paths_give_the_same_estimate(rig, faults, seed, self_cal, nh, sizes, gaps,
                                                   quality):
-    if live_mod._kernel is None:
+    if _c.kernel is None:
         pytest.skip("no C path built")
     r = RIGS[rig]
     run = kinesim.simulate(r, kinesim.make("random", duration_s=1.2), faults=FAULTS[faults],
@@ -84,7 +84,7 @@ def test_c_and_numpy_paths_give_the_same_estimate(rig, faults, seed, self_cal, n
                   ok=reads.ok, overflow=reads.overflow,
                   quality=reads.quality if quality else None, gap_bridged=gap, unobserved=unob)
     opts = EstimatorOptions(self_cal=SelfCalMode(self_cal), nonholonomic=nh)
-    kernel = live_mod._kernel
+    kernel = _c.kernel
     sizes = sizes * (reads.n_reads // max(sum(sizes), 1) + 1)
 
     got, used = _feed(kernel, r, opts, reads, sizes)
@@ -106,3 +106,37 @@ def test_batches_with_a_fault_take_the_numpy_path_and_the_rest_the_c_path():
 
     assert sum(took) > 20 and len(took) - sum(took) > 10    # both paths, in one run
     _same({k: np.concatenate([getattr(p, k) for p in got]) for k in KEYS}, want)
+
+
+@pytest.mark.parametrize("rig,fault", [
+    ("paper3", Fault(1, FaultKind.SCALE_DRIFT, 0.5, 6.0, scale=1.06)),
+    ("ring8", Fault(3, FaultKind.SURFACE, 2.0, 8.0, scale=0.93)),
+    ("rect4", Fault(0, FaultKind.RIDE_HEIGHT, 1.0, 8.0))])
+def test_self_calibration_filter_is_the_same_in_c_and_numpy(rig, fault):
+    """The per-block update (``SelfCal._update``): the same state, covariance, verdicts and
+    surface events from both paths over drives whose scales move."""
+    from mousepose.pose.selfcal import SelfCal
+    from mousepose.pose.wls import prepare
+
+    r = RIGS[rig]
+    run = kinesim.simulate(r, kinesim.make("random", duration_s=8.0), faults=[fault], seed=4)
+    reads = run.reads()
+    opts = EstimatorOptions(self_cal=SelfCalMode.ON)
+    p = prepare(r, reads, opts)
+    usable = p.state == 0
+    out = {}
+    for name, kernel in (("c", _c.kernel), ("numpy", None)):
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setattr(_c, "kernel", kernel)
+            sc = SelfCal(r, opts)
+            lam = np.concatenate([sc.feed(p.u[k:k + 37], usable[k:k + 37], reads.quality[k:k + 37],
+                                          reads.t_us[k:k + 37]) for k in range(0, reads.n_reads, 37)])
+        out[name] = (sc, lam)
+    (c, lam_c), (py, lam_py) = out["c"], out["numpy"]
+
+    assert c.used == py.used > 10 and c.rejected == py.rejected
+    np.testing.assert_allclose(c.x, py.x, rtol=1e-8, atol=1e-12)
+    np.testing.assert_allclose(c.P, py.P, rtol=1e-8, atol=1e-15)
+    np.testing.assert_allclose(lam_c, lam_py, rtol=1e-8, atol=1e-12)
+    assert [(e.sensor, e.t_us, e.reported_t_us) for e in c.events] == \
+        [(e.sensor, e.t_us, e.reported_t_us) for e in py.events]

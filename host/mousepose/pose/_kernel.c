@@ -376,8 +376,291 @@ done:
     return ret;
 }
 
+/* In-place inverse of the k x k matrix a (row-major) by Gauss-Jordan with partial pivoting;
+ * -1 when singular. */
+static int invert(double *a, int k)
+{
+    double inv[2 * MAXN * 2 * MAXN];
+    for (int i = 0; i < k; i++)
+        for (int j = 0; j < k; j++)
+            inv[i * k + j] = i == j;
+    for (int c = 0; c < k; c++) {
+        int piv = c;
+        for (int r = c + 1; r < k; r++)
+            if (fabs(a[r * k + c]) > fabs(a[piv * k + c]))
+                piv = r;
+        if (a[piv * k + c] == 0.0)
+            return -1;
+        if (piv != c)
+            for (int j = 0; j < k; j++) {
+                double t = a[c * k + j]; a[c * k + j] = a[piv * k + j]; a[piv * k + j] = t;
+                t = inv[c * k + j]; inv[c * k + j] = inv[piv * k + j]; inv[piv * k + j] = t;
+            }
+        double d = a[c * k + c];
+        for (int j = 0; j < k; j++) {
+            a[c * k + j] /= d;
+            inv[c * k + j] /= d;
+        }
+        for (int r = 0; r < k; r++)
+            if (r != c && a[r * k + c] != 0.0) {
+                double f = a[r * k + c];
+                for (int j = 0; j < k; j++) {
+                    a[r * k + j] -= f * a[c * k + j];
+                    inv[r * k + j] -= f * inv[c * k + j];
+                }
+            }
+    }
+    memcpy(a, inv, sizeof(double) * k * k);
+    return 0;
+}
+
+/* selfcal_update(x, P, U, mag, idx, N, counts_per_mm, path, limited, quant, jitter, rel,
+ *                model_rel, min_travel, gate, max_rate) -> 0 NO_UPDATE, 1 USED, 2 REJECTED:
+ * SelfCal._update (_measurement, then _kalman) for one block. x (2n,), P (2n, 2n) updated in
+ * place; U (n, 2) the block's sums (already divided by the current scales); mag (rows, m)
+ * each read's motion of the block's m sensors idx (m,) int64; N (2m, 2m-3) the null basis;
+ * limited (n,) uint8 written when the update is made. */
+static PyObject *selfcal_update(PyObject *Py_UNUSED(self), PyObject *args)
+{
+    PyObject *o[9];
+    double quant, jitter, rel, model_rel, min_travel, gate, max_rate;
+    if (!PyArg_ParseTuple(args, "OOOOOOOOOddddddd", &o[0], &o[1], &o[2], &o[3], &o[4], &o[5],
+                          &o[6], &o[7], &o[8], &quant, &jitter, &rel, &model_rel, &min_travel,
+                          &gate, &max_rate))
+        return NULL;
+    Py_buffer probe;
+    if (PyObject_GetBuffer(o[3], &probe, PyBUF_ND) < 0)
+        return NULL;
+    Py_ssize_t rows = probe.ndim == 2 ? probe.shape[0] : -1, m = probe.ndim == 2 ? probe.shape[1] : -1;
+    PyBuffer_Release(&probe);
+    if (PyObject_GetBuffer(o[2], &probe, PyBUF_ND) < 0)
+        return NULL;
+    Py_ssize_t n = probe.ndim == 2 ? probe.shape[0] : -1;
+    PyBuffer_Release(&probe);
+    if (rows < 0 || m < 3 || n < m || n > MAXN) {
+        PyErr_SetString(PyExc_ValueError, "selfcal_update: bad shapes");
+        return NULL;
+    }
+    const Py_ssize_t d8 = sizeof(double), q = 2 * m - 3, n2 = 2 * n;
+    const struct { int w; Py_ssize_t bytes; const char *name; } spec[9] = {
+        {1, n2 * d8, "x"}, {1, n2 * n2 * d8, "P"}, {0, n * 2 * d8, "U"},
+        {0, rows * m * d8, "mag"}, {0, m * 8, "idx"}, {0, 2 * m * q * d8, "N"},
+        {0, n * d8, "counts_per_mm"}, {0, n * d8, "path"}, {1, n, "limited"}};
+    Buf B[9];
+    memset(B, 0, sizeof B);
+    PyObject *ret = NULL;
+    for (int k = 0; k < 9; k++)
+        if (get(o[k], &B[k], spec[k].w, spec[k].bytes, spec[k].name) < 0)
+            goto done;
+    {
+        double *x = B[0].b.buf, *P = B[1].b.buf;
+        const double *U = B[2].b.buf, *mag = B[3].b.buf, *N = B[5].b.buf, *kpm = B[6].b.buf;
+        const double *path = B[7].b.buf;
+        const long long *idx = B[4].b.buf;
+        unsigned char *limited = B[8].b.buf;
+        int status = 0;
+        /* _whitening_sd */
+        double sd2[MAXN];
+        for (Py_ssize_t a = 0; a < m; a++) {
+            double k = kpm[idx[a]], sq = 0;
+            int moving = 0;
+            for (Py_ssize_t r = 0; r < rows; r++) {
+                double v = mag[r * m + a];
+                moving += v > 0;
+                sq += (v * k) * (v * k);
+            }
+            double vc = quant * quant + moving * (jitter * jitter) + (rel * rel) * sq;
+            const double *Ua = U + 2 * idx[a];
+            double nu = sqrt(Ua[0] * Ua[0] + Ua[1] * Ua[1]) * model_rel;
+            sd2[a] = vc / (k * k) + nu * nu;
+        }
+        /* excited sensors */
+        int exa[MAXN], e = 0;
+        for (Py_ssize_t a = 0; a < m; a++) {
+            const double *Ua = U + 2 * idx[a];
+            if (sqrt(Ua[0] * Ua[0] + Ua[1] * Ua[1]) >= min_travel)
+                exa[e++] = (int)a;
+        }
+        if (e < 2) {
+            ret = PyLong_FromLong(0);
+            goto done;
+        }
+        /* A (2m, e) zero-mean changes; z = N^T vec(U_idx); H = N^T A; R = N^T diag(sd^2) N */
+        double A[2 * MAXN * MAXN], z[2 * MAXN], H[2 * MAXN * MAXN], R[4 * MAXN * MAXN];
+        memset(A, 0, sizeof(double) * 2 * m * e);
+        for (int c = 0; c < e; c++) {
+            const double *Uj = U + 2 * idx[exa[c]];
+            for (int cc = 0; cc < e; cc++) {
+                double g = (c == cc ? 1.0 : 0.0) - 1.0 / e;
+                A[(2 * exa[c]) * e + cc] += Uj[0] * g;
+                A[(2 * exa[c] + 1) * e + cc] += Uj[1] * g;
+            }
+        }
+        for (Py_ssize_t i = 0; i < q; i++) {
+            double zi = 0;
+            for (Py_ssize_t r = 0; r < 2 * m; r++)
+                zi += N[r * q + i] * U[2 * idx[r / 2] + r % 2];
+            z[i] = zi;
+            for (int c = 0; c < e; c++) {
+                double h = 0;
+                for (Py_ssize_t r = 0; r < 2 * m; r++)
+                    h += N[r * q + i] * A[r * e + c];
+                H[i * e + c] = h;
+            }
+            for (Py_ssize_t j = 0; j < q; j++) {
+                double rr = 0;
+                for (Py_ssize_t r = 0; r < 2 * m; r++)
+                    rr += N[r * q + i] * sd2[r / 2] * N[r * q + j];
+                R[i * q + j] = rr;
+            }
+        }
+        /* _kalman: the excited sensors' scales and rates, cols = [ex, n + ex] */
+        int cols[2 * MAXN], e2 = 2 * e;
+        for (int c = 0; c < e; c++) {
+            cols[c] = (int)idx[exa[c]];
+            cols[e + c] = (int)(n + idx[exa[c]]);
+        }
+        double Pe[4 * MAXN * MAXN], PeHt[4 * MAXN * MAXN], S[4 * MAXN * MAXN];
+        for (int a = 0; a < e2; a++)
+            for (int b = 0; b < e2; b++)
+                Pe[a * e2 + b] = P[cols[a] * n2 + cols[b]];
+        /* He = [H, 0]: PeHt = Pe He^T (e2, q) */
+        for (int a = 0; a < e2; a++)
+            for (Py_ssize_t i = 0; i < q; i++) {
+                double v = 0;
+                for (int c = 0; c < e; c++)
+                    v += Pe[a * e2 + c] * H[i * e + c];
+                PeHt[a * q + i] = v;
+            }
+        for (Py_ssize_t i = 0; i < q; i++)
+            for (Py_ssize_t j = 0; j < q; j++) {
+                double v = 0;
+                for (int c = 0; c < e; c++)
+                    v += H[i * e + c] * PeHt[c * q + j];
+                S[i * q + j] = v + R[i * q + j];
+            }
+        if (invert(S, (int)q) < 0) {
+            PyErr_SetString(PyExc_ArithmeticError, "selfcal_update: singular innovation");
+            goto done;
+        }
+        double chi = 0;
+        for (Py_ssize_t i = 0; i < q; i++)
+            for (Py_ssize_t j = 0; j < q; j++)
+                chi += z[i] * S[i * q + j] * z[j];
+        if (chi > gate) {
+            ret = PyLong_FromLong(2);
+            goto done;
+        }
+        /* K (2n, q): rows cols = Pe He^T Sinv, others 0 */
+        double K[2 * MAXN * 2 * MAXN];
+        memset(K, 0, sizeof(double) * n2 * q);
+        for (int a = 0; a < e2; a++)
+            for (Py_ssize_t j = 0; j < q; j++) {
+                double v = 0;
+                for (Py_ssize_t i = 0; i < q; i++)
+                    v += PeHt[a * q + i] * S[i * q + j];
+                K[cols[a] * q + j] = v;
+            }
+        double f[MAXN];
+        for (Py_ssize_t i = 0; i < n; i++) {
+            double step = 0;
+            for (Py_ssize_t j = 0; j < q; j++)
+                step += K[i * q + j] * z[j];
+            double lim = max_rate * path[i];
+            limited[i] = fabs(step) > lim;
+            f[i] = limited[i] ? lim / fabs(step) : 1.0;
+        }
+        for (Py_ssize_t r = 0; r < n2; r++)
+            for (Py_ssize_t j = 0; j < q; j++)
+                K[r * q + j] *= f[r % n];
+        for (Py_ssize_t r = 0; r < n2; r++) {
+            double v = 0;
+            for (Py_ssize_t j = 0; j < q; j++)
+                v += K[r * q + j] * z[j];
+            x[r] += v;
+        }
+        /* Joseph form: P = (I - K Hf) P (I - K Hf)^T + K R K^T, Hf (q, 2n) = H on ex */
+        double I_KH[4 * MAXN * MAXN], T[4 * MAXN * MAXN], KR[2 * MAXN * 2 * MAXN];
+        for (Py_ssize_t r = 0; r < n2; r++)
+            for (Py_ssize_t c = 0; c < n2; c++)
+                I_KH[r * n2 + c] = r == c;
+        for (Py_ssize_t r = 0; r < n2; r++)
+            for (int c = 0; c < e; c++) {
+                double v = 0;
+                for (Py_ssize_t i = 0; i < q; i++)
+                    v += K[r * q + i] * H[i * e + c];
+                I_KH[r * n2 + cols[c]] -= v;
+            }
+        for (Py_ssize_t r = 0; r < n2; r++)
+            for (Py_ssize_t c = 0; c < n2; c++) {
+                double v = 0;
+                for (Py_ssize_t k = 0; k < n2; k++)
+                    v += I_KH[r * n2 + k] * P[k * n2 + c];
+                T[r * n2 + c] = v;
+            }
+        for (Py_ssize_t r = 0; r < n2; r++)
+            for (Py_ssize_t j = 0; j < q; j++) {
+                double v = 0;
+                for (Py_ssize_t i = 0; i < q; i++)
+                    v += K[r * q + i] * R[i * q + j];
+                KR[r * q + j] = v;
+            }
+        for (Py_ssize_t r = 0; r < n2; r++)
+            for (Py_ssize_t c = 0; c < n2; c++) {
+                double v = 0, w = 0;
+                for (Py_ssize_t k = 0; k < n2; k++)
+                    v += T[r * n2 + k] * I_KH[c * n2 + k];
+                for (Py_ssize_t j = 0; j < q; j++)
+                    w += KR[r * q + j] * K[c * q + j];
+                P[r * n2 + c] = v + w;
+            }
+        /* the common level re-pinned: the mean of the estimates nearest their median */
+        if (e >= 3) {
+            double lam[MAXN], srt[MAXN];
+            for (int c = 0; c < e; c++)
+                srt[c] = lam[c] = x[cols[c]];
+            for (int a = 1; a < e; a++)
+                for (int b = a; b > 0 && srt[b - 1] > srt[b]; b--) {
+                    double t = srt[b]; srt[b] = srt[b - 1]; srt[b - 1] = t;
+                }
+            double med = 0.5 * (srt[(e - 1) / 2] + srt[e / 2]);
+            int keep = e - (e - 1) / 2, order[MAXN], used = 0;
+            /* argsort(|lam - med|, stable)[:keep] */
+            for (int a = 0; a < e; a++) {
+                int rank = 0;
+                double da = fabs(lam[a] - med);
+                for (int b = 0; b < e; b++) {
+                    double db = fabs(lam[b] - med);
+                    rank += db < da || (db == da && b < a);
+                }
+                if (rank < keep)
+                    order[rank] = a, used++;
+            }
+            double ml = 0, mr = 0;
+            for (int k = 0; k < used; k++) {
+                ml += x[cols[order[k]]];
+                mr += x[cols[e + order[k]]];
+            }
+            ml /= used;
+            mr /= used;
+            for (int c = 0; c < e; c++) {
+                x[cols[c]] -= ml;
+                x[cols[e + c]] -= mr;
+            }
+        }
+        status = 1;
+        ret = PyLong_FromLong(status);
+    }
+done:
+    for (int k = 0; k < 9; k++)
+        if (B[k].held)
+            PyBuffer_Release(&B[k].b);
+    return ret;
+}
+
 static PyMethodDef methods[] = {
     {"prepare", prepare, METH_VARARGS, "wls.prepare without an exclusion (see the C source)."},
+    {"selfcal_update", selfcal_update, METH_VARARGS, "SelfCal._update (see the C source)."},
     {"consistent_step", consistent_step, METH_VARARGS,
      "The live estimator's batch when every consistency test passes (see the C source)."},
     {NULL, NULL, 0, NULL}};

@@ -12,12 +12,11 @@ one read, so a daemon that hands over whatever arrived keeps up at any frame rat
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 
 import numpy as np
 
-from . import se2, selfcal
+from . import _c, se2, selfcal
 from .types import Estimate, EstimatorOptions, FrameFlag, Reads, SelfCalMode, SensorState
 from .wls import (Prepared, Tolerance, cumulative_sums, fde, finish, inconsistent_rows,
                   last_rows, max_exclusions, prepare, unobserved_variance, validate,
@@ -25,15 +24,6 @@ from .wls import (Prepared, Tolerance, cumulative_sums, fde, finish, inconsisten
                   bridged_heading_sd, read_intervals_s, read_intervals_us)
 from .rig import Rig
 
-
-# the C path of ``feed`` (``_kernel.c``, built at install when a compiler is there); the
-# numpy path gives the same poses (tests/test_pose_kernel.py). MOUSEPOSE_NUMPY=1: numpy only.
-try:
-    from . import _kernel
-except ImportError:     # pragma: no cover - installed without a C compiler
-    _kernel = None
-if os.environ.get("MOUSEPOSE_NUMPY") == "1":
-    _kernel = None
 
 _GAP, _UNOBSERVED = np.uint8(FrameFlag.GAP_BRIDGED), np.uint8(FrameFlag.UNOBSERVED)
 
@@ -132,7 +122,7 @@ class LiveEstimator:
             H = self._hist_u.shape[0]
             U = np.concatenate([self._hist_u, p.u])
             M = np.concatenate([self._hist_usable, pre_usable])
-            if _kernel is not None and F:
+            if _c.kernel is not None and F:
                 est = self._kernel_step(reads, p, U, M, usable)
                 if est is not None:
                     return est
@@ -188,7 +178,7 @@ class LiveEstimator:
 
     def _prepare(self, reads: Reads) -> Prepared:
         """``wls.prepare``, in C when the kernel is built."""
-        if _kernel is None:
+        if _c.kernel is None:
             return prepare(self.rig, reads, self.opts)
         validate(self.rig, reads)
         F, n, o = reads.n_reads, self.rig.n_sensors, self.opts
@@ -197,7 +187,7 @@ class LiveEstimator:
         w, nh_w = np.empty((F, n)), np.empty(F)
         flags = [None if a is None else np.ascontiguousarray(a, bool).view(np.uint8)
                  for a in (reads.ok, reads.overflow)]
-        _kernel.prepare(np.ascontiguousarray(reads.dx_counts, float),
+        _c.kernel.prepare(np.ascontiguousarray(reads.dx_counts, float),
                         np.ascontiguousarray(reads.dy_counts, float), *flags,
                         None if reads.quality is None else np.ascontiguousarray(reads.quality, float),
                         self._k.B, self._k.sq, o.quality_good, o.quality_min, o.rel_sigma,
@@ -219,7 +209,7 @@ class LiveEstimator:
         tw, cov, flags = np.empty((F, 3)), np.empty((F, 3, 3)), np.empty(F, np.uint8)
         res, n_used, xy, yaw = np.empty((F, n)), np.empty(F, np.int64), np.empty((F, 2)), np.empty(F)
         k = self._k
-        if not _kernel.consistent_step(
+        if not _c.kernel.consistent_step(
                 U, M.view(np.uint8), p.u, np.ascontiguousarray(p.w, float),
                 usable.view(np.uint8), np.ascontiguousarray(p.nh_w, float), k.pos_n, self._L,
                 k.windows, k.win_abs, k.win_rel, k.abs1, k.rel1, p.use_nh,

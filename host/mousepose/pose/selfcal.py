@@ -47,6 +47,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import _c
 from .rig import Rig, rigid_matrix
 from .types import EstimatorOptions, SelfCalOptions
 
@@ -153,6 +154,7 @@ class SelfCal:
         self._pi = np.eye(n) - 1.0 / n  # projector onto the observable (zero-mean) part
         self._applied = np.zeros(n)  # applied() after the last block (feed's hot loop)
         self._null: dict[tuple, np.ndarray] = {}  # _null_basis per set of sensors
+        self._counts_per_mm = np.ascontiguousarray(rig.counts_per_mm, float)
         self.t_us = 0
         self.log_t: list[int] = []
         self.log_lam: list[np.ndarray] = []
@@ -309,10 +311,31 @@ class SelfCal:
         return np.sqrt(var)
 
     def _update(self, U, mag, sensors, path) -> int:
+        if _c.kernel is not None:
+            return self._update_c(U, mag, sensors, path)
         meas = self._measurement(U, mag, sensors)
         if meas is None:
             return NO_UPDATE
         return self._kalman(*meas, path)
+
+    def _update_c(self, U, mag, sensors, path) -> int:
+        """``_measurement`` and ``_kalman`` in C (``_kernel.selfcal_update``), the same
+        arithmetic on ``x`` and ``P`` in place."""
+        idx = np.flatnonzero(sensors).astype(np.int64)
+        quant, jitter, rel = self._noise
+        limited = np.zeros(self.rig.n_sensors, np.uint8)
+        status = _c.kernel.selfcal_update(
+            self.x, self.P, np.ascontiguousarray(U, float), np.ascontiguousarray(mag, float),
+            idx, self._null_basis(idx), self._counts_per_mm,
+            np.ascontiguousarray(path, float), limited, quant, jitter, rel,
+            self.o.model_rel_sigma, self.o.min_travel_mm,
+            chi2_gate(2 * idx.size - 3, self.o.gate_sigma), self.o.max_rate_per_mm)
+        if status == USED:
+            self.used += 1
+            self._limited = limited.view(bool)
+        elif status == REJECTED:
+            self.rejected += 1
+        return status
 
     def _null_basis(self, idx: np.ndarray) -> np.ndarray:
         """(2m, 2m-3) orthonormal basis of what the rigid-body model of sensors ``idx`` cannot
@@ -320,7 +343,8 @@ class SelfCal:
         key = tuple(idx.tolist())
         if key not in self._null:
             pos = self.rig.positions_mm[idx] - self.rig.positions_mm[idx].mean(axis=0)
-            self._null[key] = np.linalg.qr(rigid_matrix(pos), mode="complete")[0][:, 3:]
+            self._null[key] = np.ascontiguousarray(
+                np.linalg.qr(rigid_matrix(pos), mode="complete")[0][:, 3:])
         return self._null[key]
 
     def _measurement(self, U, mag, sensors):
