@@ -376,6 +376,21 @@ done:
     return ret;
 }
 
+/* C (r, c) = A (r, k) B (k, c), each addressed by its strides (row, column): a transpose is a
+ * swap of strides. Sums run over k in order, as the loops they replace did. */
+static void matmul(Py_ssize_t r, Py_ssize_t k, Py_ssize_t c, const double *A, Py_ssize_t ar,
+                   Py_ssize_t ak, const double *B, Py_ssize_t bk, Py_ssize_t bc, double *C,
+                   Py_ssize_t cr)
+{
+    for (Py_ssize_t i = 0; i < r; i++)
+        for (Py_ssize_t j = 0; j < c; j++) {
+            double v = 0;
+            for (Py_ssize_t l = 0; l < k; l++)
+                v += A[i * ar + l * ak] * B[l * bk + j * bc];
+            C[i * cr + j] = v;
+        }
+}
+
 /* In-place inverse of the k x k matrix a (row-major) by Gauss-Jordan with partial pivoting;
  * -1 when singular. */
 static int invert(double *a, int k)
@@ -487,6 +502,7 @@ static PyObject *selfcal_update(PyObject *Py_UNUSED(self), PyObject *args)
         }
         /* A (2m, e) zero-mean changes; z = N^T vec(U_idx); H = N^T A; R = N^T diag(sd^2) N */
         double A[2 * MAXN * MAXN], z[2 * MAXN], H[2 * MAXN * MAXN], R[4 * MAXN * MAXN];
+        double Uv[2 * MAXN], Nw[2 * MAXN * 2 * MAXN];
         memset(A, 0, sizeof(double) * 2 * m * e);
         for (int c = 0; c < e; c++) {
             const double *Uj = U + 2 * idx[exa[c]];
@@ -496,24 +512,14 @@ static PyObject *selfcal_update(PyObject *Py_UNUSED(self), PyObject *args)
                 A[(2 * exa[c] + 1) * e + cc] += Uj[1] * g;
             }
         }
-        for (Py_ssize_t i = 0; i < q; i++) {
-            double zi = 0;
-            for (Py_ssize_t r = 0; r < 2 * m; r++)
-                zi += N[r * q + i] * U[2 * idx[r / 2] + r % 2];
-            z[i] = zi;
-            for (int c = 0; c < e; c++) {
-                double h = 0;
-                for (Py_ssize_t r = 0; r < 2 * m; r++)
-                    h += N[r * q + i] * A[r * e + c];
-                H[i * e + c] = h;
-            }
-            for (Py_ssize_t j = 0; j < q; j++) {
-                double rr = 0;
-                for (Py_ssize_t r = 0; r < 2 * m; r++)
-                    rr += N[r * q + i] * sd2[r / 2] * N[r * q + j];
-                R[i * q + j] = rr;
-            }
+        for (Py_ssize_t r = 0; r < 2 * m; r++) {
+            Uv[r] = U[2 * idx[r / 2] + r % 2];
+            for (Py_ssize_t j = 0; j < q; j++)
+                Nw[r * q + j] = sd2[r / 2] * N[r * q + j];
         }
+        matmul(q, 2 * m, 1, N, 1, q, Uv, 1, 1, z, 1);
+        matmul(q, 2 * m, e, N, 1, q, A, e, 1, H, e);
+        matmul(q, 2 * m, q, N, 1, q, Nw, q, 1, R, q);
         /* _kalman: the excited sensors' scales and rates, cols = [ex, n + ex] */
         int cols[2 * MAXN], e2 = 2 * e;
         for (int c = 0; c < e; c++) {
@@ -524,96 +530,58 @@ static PyObject *selfcal_update(PyObject *Py_UNUSED(self), PyObject *args)
         for (int a = 0; a < e2; a++)
             for (int b = 0; b < e2; b++)
                 Pe[a * e2 + b] = P[cols[a] * n2 + cols[b]];
-        /* He = [H, 0]: PeHt = Pe He^T (e2, q) */
-        for (int a = 0; a < e2; a++)
-            for (Py_ssize_t i = 0; i < q; i++) {
-                double v = 0;
-                for (int c = 0; c < e; c++)
-                    v += Pe[a * e2 + c] * H[i * e + c];
-                PeHt[a * q + i] = v;
-            }
-        for (Py_ssize_t i = 0; i < q; i++)
-            for (Py_ssize_t j = 0; j < q; j++) {
-                double v = 0;
-                for (int c = 0; c < e; c++)
-                    v += H[i * e + c] * PeHt[c * q + j];
-                S[i * q + j] = v + R[i * q + j];
-            }
+        /* He = [H, 0]: PeHt = Pe He^T (e2, q); S = He Pe He^T + R */
+        matmul(e2, e, q, Pe, e2, 1, H, 1, e, PeHt, q);
+        matmul(q, e, q, H, e, 1, PeHt, q, 1, S, q);
+        for (Py_ssize_t k = 0; k < q * q; k++)
+            S[k] += R[k];
         if (invert(S, (int)q) < 0) {
             PyErr_SetString(PyExc_ArithmeticError, "selfcal_update: singular innovation");
             goto done;
         }
-        double chi = 0;
+        double Sz[2 * MAXN], chi = 0;
+        matmul(q, q, 1, S, q, 1, z, 1, 1, Sz, 1);
         for (Py_ssize_t i = 0; i < q; i++)
-            for (Py_ssize_t j = 0; j < q; j++)
-                chi += z[i] * S[i * q + j] * z[j];
+            chi += z[i] * Sz[i];
         if (chi > gate) {
             ret = PyLong_FromLong(2);
             goto done;
         }
-        /* K (2n, q): rows cols = Pe He^T Sinv, others 0 */
-        double K[2 * MAXN * 2 * MAXN];
+        /* K (2n, q): rows cols = Pe He^T Sinv, others 0; rows scaled to the rate bound */
+        double K[2 * MAXN * 2 * MAXN], Ke[2 * MAXN * 2 * MAXN], Kz[2 * MAXN];
+        matmul(e2, q, q, PeHt, q, 1, S, q, 1, Ke, q);
         memset(K, 0, sizeof(double) * n2 * q);
         for (int a = 0; a < e2; a++)
-            for (Py_ssize_t j = 0; j < q; j++) {
-                double v = 0;
-                for (Py_ssize_t i = 0; i < q; i++)
-                    v += PeHt[a * q + i] * S[i * q + j];
-                K[cols[a] * q + j] = v;
-            }
+            memcpy(K + cols[a] * q, Ke + a * q, sizeof(double) * q);
+        matmul(n, q, 1, K, q, 1, z, 1, 1, Kz, 1);
         double f[MAXN];
         for (Py_ssize_t i = 0; i < n; i++) {
-            double step = 0;
-            for (Py_ssize_t j = 0; j < q; j++)
-                step += K[i * q + j] * z[j];
             double lim = max_rate * path[i];
-            limited[i] = fabs(step) > lim;
-            f[i] = limited[i] ? lim / fabs(step) : 1.0;
+            limited[i] = fabs(Kz[i]) > lim;
+            f[i] = limited[i] ? lim / fabs(Kz[i]) : 1.0;
         }
         for (Py_ssize_t r = 0; r < n2; r++)
             for (Py_ssize_t j = 0; j < q; j++)
                 K[r * q + j] *= f[r % n];
-        for (Py_ssize_t r = 0; r < n2; r++) {
-            double v = 0;
-            for (Py_ssize_t j = 0; j < q; j++)
-                v += K[r * q + j] * z[j];
-            x[r] += v;
-        }
-        /* Joseph form: P = (I - K Hf) P (I - K Hf)^T + K R K^T, Hf (q, 2n) = H on ex */
-        double I_KH[4 * MAXN * MAXN], T[4 * MAXN * MAXN], KR[2 * MAXN * 2 * MAXN];
+        matmul(n2, q, 1, K, q, 1, z, 1, 1, Kz, 1);
         for (Py_ssize_t r = 0; r < n2; r++)
+            x[r] += Kz[r];
+        /* Joseph form: P = (I - K Hf) P (I - K Hf)^T + K R K^T, Hf (q, 2n) = H on ex */
+        double I_KH[4 * MAXN * MAXN], KH[2 * MAXN * MAXN], T[4 * MAXN * MAXN];
+        double KR[2 * MAXN * 2 * MAXN], KRK[4 * MAXN * MAXN];
+        matmul(n2, q, e, K, q, 1, H, e, 1, KH, e);
+        for (Py_ssize_t r = 0; r < n2; r++) {
             for (Py_ssize_t c = 0; c < n2; c++)
                 I_KH[r * n2 + c] = r == c;
-        for (Py_ssize_t r = 0; r < n2; r++)
-            for (int c = 0; c < e; c++) {
-                double v = 0;
-                for (Py_ssize_t i = 0; i < q; i++)
-                    v += K[r * q + i] * H[i * e + c];
-                I_KH[r * n2 + cols[c]] -= v;
-            }
-        for (Py_ssize_t r = 0; r < n2; r++)
-            for (Py_ssize_t c = 0; c < n2; c++) {
-                double v = 0;
-                for (Py_ssize_t k = 0; k < n2; k++)
-                    v += I_KH[r * n2 + k] * P[k * n2 + c];
-                T[r * n2 + c] = v;
-            }
-        for (Py_ssize_t r = 0; r < n2; r++)
-            for (Py_ssize_t j = 0; j < q; j++) {
-                double v = 0;
-                for (Py_ssize_t i = 0; i < q; i++)
-                    v += K[r * q + i] * R[i * q + j];
-                KR[r * q + j] = v;
-            }
-        for (Py_ssize_t r = 0; r < n2; r++)
-            for (Py_ssize_t c = 0; c < n2; c++) {
-                double v = 0, w = 0;
-                for (Py_ssize_t k = 0; k < n2; k++)
-                    v += T[r * n2 + k] * I_KH[c * n2 + k];
-                for (Py_ssize_t j = 0; j < q; j++)
-                    w += KR[r * q + j] * K[c * q + j];
-                P[r * n2 + c] = v + w;
-            }
+            for (int c = 0; c < e; c++)
+                I_KH[r * n2 + cols[c]] -= KH[r * e + c];
+        }
+        matmul(n2, n2, n2, I_KH, n2, 1, P, n2, 1, T, n2);
+        matmul(n2, q, q, K, q, 1, R, q, 1, KR, q);
+        matmul(n2, n2, n2, T, n2, 1, I_KH, 1, n2, P, n2);
+        matmul(n2, q, n2, KR, q, 1, K, 1, q, KRK, n2);
+        for (Py_ssize_t k = 0; k < n2 * n2; k++)
+            P[k] += KRK[k];
         /* the common level re-pinned: the mean of the estimates nearest their median */
         if (e >= 3) {
             double lam[MAXN], srt[MAXN];
