@@ -30,13 +30,12 @@ def format_rows(t_s, xy_mm, yaw_rad) -> str:
     t = np.asarray(t_s, float)
     xy = np.asarray(xy_mm, float) / 1000.0
     half = np.asarray(yaw_rad, float) / 2.0
-    cols = np.column_stack(
-        [t, xy[:, 0], xy[:, 1], np.zeros_like(t), np.zeros_like(t), np.zeros_like(t),
-         np.sin(half), np.cos(half)]
-    )
+    cols = np.column_stack([t, xy[:, 0], xy[:, 1], np.sin(half), np.cos(half)])
     if cols.shape[0] == 0:
         return ""
-    fmt = "%.6f %.9f %.9f %.1f %.1f %.1f %.12f %.12f"
+    # z, qx and qy are 0 for a planar pose: written as text, not formatted (the daemon writes
+    # a row per read, 1000 a second)
+    fmt = "%.6f %.9f %.9f 0.0 0.0 0.0 %.12f %.12f"
     lines = [fmt % tuple(r) for r in cols.tolist()]
     return "\n".join(lines) + "\n"
 
