@@ -37,7 +37,7 @@ def _feed(kernel, rig, opts, reads, sizes):
     calls = []
     if kernel is not None:
         real = est._kernel_step
-        est._kernel_step = lambda *a: calls.append(1) or real(*a)
+        est._kernel_step = lambda *a, **k: calls.append(1) or real(*a, **k)
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(_c, "kernel", kernel)
         parts = [est.feed(c) for c in _chunks(reads, sizes)]
@@ -58,7 +58,8 @@ def test_the_c_path_is_built():
     assert _c.kernel is not None, "mousepose.pose._kernel was not built (a C compiler?)"
 
 
-RIGS = {"paper3": load_rig("paper3"), "ring8": load_rig("ring8"), "rect4": load_rig("rect4")}
+RIGS = {"paper3": load_rig("paper3"), "ring8": load_rig("ring8"), "rect4": load_rig("rect4"),
+        "one": load_rig("paper3").subset([1])}
 FAULTS = [[], [Fault(1, FaultKind.FROZEN, 0.4, 0.9)], [Fault(0, FaultKind.UNPLUGGED, 0.3, 0.5)],
           [Fault(2, FaultKind.SLIPPING, 0.2, 1.0)], [Fault(1, FaultKind.POOR_QUALITY, 0.3, 0.8)]]
 
@@ -68,14 +69,15 @@ FAULTS = [[], [Fault(1, FaultKind.FROZEN, 0.4, 0.9)], [Fault(0, FaultKind.UNPLUG
        seed=st.integers(0, 10**6), self_cal=st.sampled_from(["off", "on"]),
        nh=st.sampled_from([None, True]),
        sizes=st.lists(st.integers(1, 60), min_size=1, max_size=40),
-       gaps=st.lists(st.integers(1, 1199), max_size=4), quality=st.booleans())
+       gaps=st.lists(st.integers(1, 1199), max_size=4), quality=st.booleans(),
+       robust=st.sampled_from([True, True, False]))
 def test_c_and_numpy_paths_give_the_same_estimate(rig, faults, seed, self_cal, nh, sizes, gaps,
-                                                  quality):
+                                                  quality, robust):
     if _c.kernel is None:
         pytest.skip("no C path built")
     r = RIGS[rig]
-    run = kinesim.simulate(r, kinesim.make("random", duration_s=1.2), faults=FAULTS[faults],
-                           seed=seed)
+    faults = [f for f in FAULTS[faults] if f.sensor < r.n_sensors]
+    run = kinesim.simulate(r, kinesim.make("random", duration_s=1.2), faults=faults, seed=seed)
     reads = run.reads()
     gap = np.zeros(reads.n_reads, bool)
     gap[[g % reads.n_reads for g in gaps]] = True
@@ -83,7 +85,7 @@ def test_c_and_numpy_paths_give_the_same_estimate(rig, faults, seed, self_cal, n
     reads = Reads(t_us=reads.t_us, dx_counts=reads.dx_counts, dy_counts=reads.dy_counts,
                   ok=reads.ok, overflow=reads.overflow,
                   quality=reads.quality if quality else None, gap_bridged=gap, unobserved=unob)
-    opts = EstimatorOptions(self_cal=SelfCalMode(self_cal), nonholonomic=nh)
+    opts = EstimatorOptions(self_cal=SelfCalMode(self_cal), nonholonomic=nh, robust=robust)
     kernel = _c.kernel
     sizes = sizes * (reads.n_reads // max(sum(sizes), 1) + 1)
 
@@ -100,7 +102,7 @@ def test_batches_with_a_fault_take_the_numpy_path_and_the_rest_the_c_path():
                            faults=[Fault(1, FaultKind.FROZEN, 0.4, 0.9)], seed=5)
     est = LiveEstimator(r, EstimatorOptions())
     real, took = est._kernel_step, []
-    est._kernel_step = lambda *a: (lambda x: took.append(x is not None) or x)(real(*a))
+    est._kernel_step = lambda *a, **k: (lambda x: took.append(x is not None) or x)(real(*a, **k))
     got = [est.feed(c) for c in _chunks(run.reads(), [20] * 100)]
     want, _ = _feed(None, r, EstimatorOptions(), run.reads(), [20] * 100)
 

@@ -40,6 +40,7 @@ class _KernelRig:
     rel1: float
     B: np.ndarray       # (N, 2, 2) counts -> body mm
     sq: np.ndarray      # (N,) quantisation variance, mm^2
+    untested: tuple     # no window, and a single-read tolerance no residual exceeds
 
 
 @dataclass(frozen=True)
@@ -86,7 +87,8 @@ class LiveEstimator:
             win_rel=np.array([self._tols[W].rel for W in self._windows], float),
             abs1=np.ascontiguousarray(self._tol1.abs_mm, float), rel1=float(self._tol1.rel),
             B=np.ascontiguousarray(rig.counts_to_body_matrices(), float),
-            sq=np.ascontiguousarray((self.opts.quant_sigma_counts / rig.counts_per_mm) ** 2, float))
+            sq=np.ascontiguousarray((self.opts.quant_sigma_counts / rig.counts_per_mm) ** 2, float),
+            untested=(np.zeros(0, np.int64), np.zeros((0, n)), np.zeros(0), np.full(n, np.inf)))
 
     def self_cal_estimates(self) -> "selfcal.SelfCalEstimate | None":
         """The current per-sensor scale estimates (None when self-calibration is off)."""
@@ -117,6 +119,11 @@ class LiveEstimator:
         unresolved = np.zeros(F, bool)
         fit1 = None         # the fit of the usable sensors, if FDE left them as they were
         opts = self.opts
+        if _c.kernel is not None and F and not (opts.robust and n >= 2):
+            # no consistency test to run (one sensor, or robust off): the final fit only
+            est = self._kernel_step(reads, p, p.u, pre_usable, usable, tests=False)
+            if est is not None:
+                return est
         if opts.robust and n >= 2:
             robust_ok = n >= 3
             H = self._hist_u.shape[0]
@@ -194,10 +201,11 @@ class LiveEstimator:
                         o.nonholonomic_weight, use_nh, u, state, w, nh_w)
         return Prepared(u=u, state=state, w=w, nh_w=nh_w, use_nh=use_nh)
 
-    def _kernel_step(self, reads: Reads, p, U, M, usable) -> Estimate | None:
+    def _kernel_step(self, reads: Reads, p, U, M, usable, tests: bool = True) -> Estimate | None:
         """``feed``'s tests, final fit and integration in C (``_kernel``) for a batch in
         which every test passes (the common case); None when some test fails (FDE has work:
-        the numpy path takes the batch from its tests on; nothing has been changed)."""
+        the numpy path takes the batch from its tests on; nothing has been changed).
+        ``tests`` False: none to run (``U`` and ``M`` are then this batch's own)."""
         F, n = reads.n_reads, self.rig.n_sensors
         dt_s = read_intervals_s(reads, self._fed_t_us)
         bridged = bridged_heading_sd(reads, self.opts, dt_s)
@@ -212,15 +220,17 @@ class LiveEstimator:
         if not _c.kernel.consistent_step(
                 U, M.view(np.uint8), p.u, np.ascontiguousarray(p.w, float),
                 usable.view(np.uint8), np.ascontiguousarray(p.nh_w, float), k.pos_n, self._L,
-                k.windows, k.win_abs, k.win_rel, k.abs1, k.rel1, p.use_nh,
+                *((k.windows, k.win_abs, k.win_rel, k.abs1) if tests else k.untested), k.rel1,
+                p.use_nh,
                 unobserved_variance(reads, self.opts, dt_s),
                 np.zeros(F) if bridged is None else bridged, flags_in,
                 np.array([self.xy_mm[0], self.xy_mm[1], self.yaw_rad]),
                 tw, cov, flags, res, n_used, xy, yaw):
             return None
-        keep = min(self._keep, U.shape[0])
-        self._hist_u = U[U.shape[0] - keep:]
-        self._hist_usable = M[M.shape[0] - keep:]
+        if tests:
+            keep = min(self._keep, U.shape[0])
+            self._hist_u = U[U.shape[0] - keep:]
+            self._hist_usable = M[M.shape[0] - keep:]
         self._fed_t_us = int(reads.t_us[-1])
         self.xy_mm, self.yaw_rad = xy[-1].copy(), float(yaw[-1])
         return Estimate(t_us=np.asarray(reads.t_us), twists=tw, xy_mm=xy, yaw_rad=yaw,
