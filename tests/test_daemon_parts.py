@@ -281,3 +281,35 @@ def test_sample_runs_give_the_daemon_exactly_what_frame_by_frame_decoding_gives(
     assert frames_path[0] == 0 and runs_path[0] > len(cuts) // 2
     assert runs_path[1:] == frames_path[1:]
     assert frames_path[2][3] > 0 and frames_path[2][1] > 0   # the stream had losses and damage
+
+
+def test_odometry_sums_are_the_same_in_c_and_numpy():
+    """``Odometry``'s pose and twist covariance sums (held reads infinite, still reads zero)
+    from the C kernel and from numpy."""
+    from mousepose.daemon.outputs import Odometry
+    from mousepose.pose import Estimate, _c
+
+    rng = np.random.default_rng(7)
+    F = 60
+    a = rng.normal(size=(F, 3, 3))
+    cov = a @ a.transpose(0, 2, 1)
+    cov[[5, 40]] = np.inf
+    est = Estimate(t_us=np.arange(F) * 1000, twists=rng.normal(size=(F, 3)),
+                   xy_mm=rng.normal(size=(F, 2)), yaw_rad=np.cumsum(rng.normal(size=F)),
+                   sensor_state=np.zeros((F, 3), np.uint8), flags=np.zeros(F, np.uint8),
+                   twist_cov=cov, residual_mm=np.zeros((F, 3)), n_used=np.full(F, 3))
+    still = rng.random(F) < 0.2
+    assert _c.kernel is not None
+    out = []
+    for kernel in (_c.kernel, None):
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setattr(_c, "kernel", kernel)
+            odo = Odometry()
+            rows = odo.rows(est, est.t_us, still, [3, 20, 59]) + odo.rows(est, est.t_us + F * 1000,
+                                                                        still, [10])
+        out.append((rows, odo.pose_cov))
+    (c_rows, c_pose), (np_rows, np_pose) = out
+    np.testing.assert_allclose(c_pose, np_pose, rtol=1e-12)
+    for r, s in zip(c_rows, np_rows):
+        np.testing.assert_allclose(r.pose_cov, s.pose_cov, rtol=1e-12)
+        np.testing.assert_allclose(r.twist_cov, s.twist_cov, rtol=1e-12)

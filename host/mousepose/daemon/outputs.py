@@ -24,13 +24,14 @@ import numpy as np
 
 from ..errors import UserError
 from ..io.tum import format_rows
-from ..pose import Estimate, SensorState, se2
+from ..pose import Estimate, SensorState, _c, se2
 from ..ros2.common import UNMEASURED_VARIANCE, OdomSample, SensorDiagnostic
 from .health import Health, HealthMonitor
 from .options import RunOptions
 from .shutdown import close_all
 
 MM_TO_M = 1e-3
+_UNMEASURED = np.eye(3) * UNMEASURED_VARIANCE
 # diagnostic_msgs/DiagnosticStatus levels
 OK, WARN, ERROR, STALE = 0, 1, 2, 3
 
@@ -75,17 +76,7 @@ class Odometry:
              due: list[int]) -> list[OdomRow]:
         """Advance over a batch (``still``: reads with every sensor OK and zero motion) and
         return the rows of the ``due`` reads."""
-        cov = twist_cov_si(est.twist_cov)
-        # a held read (the twist undetermined) has infinite covariance: report it as the large
-        # variance ROS uses for what is not measured, so the messages stay finite
-        cov = np.where(np.isfinite(cov), cov, np.eye(3) * UNMEASURED_VARIANCE)
-        cov = np.where(still[:, None, None], 0.0, cov)
-        yaw_before = np.concatenate([[self._yaw], est.yaw_rad[:-1]])
-        c, s = np.cos(yaw_before), np.sin(yaw_before)
-        r = np.zeros((len(c), 3, 3))
-        r[:, 0, 0], r[:, 0, 1], r[:, 1, 0], r[:, 1, 1], r[:, 2, 2] = c, -s, s, c, 1.0
-        pose_cov = self.pose_cov + np.cumsum(np.einsum("fij,fjk,flk->fil", r, cov, r), axis=0)
-        twist_cum = np.cumsum(cov, axis=0)
+        pose_cov, twist_cum = self._sums(est, still)
         out, last_j = [], -1
         for j in due:
             t = int(session_us[j])
@@ -109,6 +100,28 @@ class Odometry:
         self.pose_cov = pose_cov[-1].copy()
         self._yaw = float(est.yaw_rad[-1])
         return out
+
+    def _sums(self, est: Estimate, still: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(F, 3, 3) each: the pose covariance after each read and the running sum of the
+        reads' twist covariances (SI units). A held read (the twist undetermined) has infinite
+        covariance: it counts as the large variance ROS uses for what is not measured, so the
+        messages stay finite; a still read counts zero."""
+        yaw_before = np.concatenate([[self._yaw], est.yaw_rad[:-1]])
+        cov = twist_cov_si(est.twist_cov)
+        if _c.kernel is not None:
+            F = yaw_before.size
+            pose_cov, twist_cum = np.empty((F, 3, 3)), np.empty((F, 3, 3))
+            _c.kernel.odom_accumulate(cov, yaw_before, np.ascontiguousarray(still, bool).view(np.uint8),
+                                      _UNMEASURED, np.ascontiguousarray(self.pose_cov, float),
+                                      pose_cov, twist_cum)
+            return pose_cov, twist_cum
+        cov = np.where(np.isfinite(cov), cov, _UNMEASURED)
+        cov = np.where(still[:, None, None], 0.0, cov)
+        c, s = np.cos(yaw_before), np.sin(yaw_before)
+        r = np.zeros((len(c), 3, 3))
+        r[:, 0, 0], r[:, 0, 1], r[:, 1, 0], r[:, 1, 1], r[:, 2, 2] = c, -s, s, c, 1.0
+        pose_cov = self.pose_cov + np.cumsum(np.einsum("fij,fjk,flk->fil", r, cov, r), axis=0)
+        return pose_cov, np.cumsum(cov, axis=0)
 
 
 class Outputs:

@@ -99,6 +99,32 @@ static int get(PyObject *o, Buf *x, int writable, Py_ssize_t nbytes, const char 
     return 0;
 }
 
+typedef struct {
+    int w, opt;          /* writable; None allowed (then not held) */
+    Py_ssize_t bytes;    /* the size the buffer must have */
+    const char *name;
+} Spec;
+
+/* The buffers of o[0..k) as spec says; B[i].held tells which to release (also on error). */
+static int get_all(PyObject **o, Buf *B, const Spec *spec, int k)
+{
+    memset(B, 0, sizeof(Buf) * k);
+    for (int i = 0; i < k; i++) {
+        if (spec[i].opt && o[i] == Py_None)
+            continue;
+        if (get(o[i], &B[i], spec[i].w, spec[i].bytes, spec[i].name) < 0)
+            return -1;
+    }
+    return 0;
+}
+
+static void release(Buf *B, int k)
+{
+    for (int i = 0; i < k; i++)
+        if (B[i].held)
+            PyBuffer_Release(&B[i].b);
+}
+
 /* consistent_step(U, M, u, w, usable, nh_w, pos_n, L, windows, win_abs, win_rel, abs1, rel1,
  *                 use_nh, unobserved_var, bridged_sd, flags_in, start (3,),
  *                 twists, cov, flags, residual_mm, n_used, xy, yaw) -> bool
@@ -120,7 +146,6 @@ static PyObject *consistent_step(PyObject *Py_UNUSED(self), PyObject *args)
                           &o[19], &o[20], &o[21]))
         return NULL;
     Buf B[22];
-    memset(B, 0, sizeof B);
     PyObject *ret = NULL;
     /* shapes from the batch's usable (F, n) and the history's M (R, n) */
     Py_buffer probe;
@@ -141,18 +166,17 @@ static PyObject *consistent_step(PyObject *Py_UNUSED(self), PyObject *args)
         return NULL;
     }
     const Py_ssize_t d8 = sizeof(double);
-    const struct { int w; Py_ssize_t bytes; const char *name; } spec[22] = {
-        {0, R * n * 2 * d8, "U"}, {0, R * n, "M"}, {0, F * n * 2 * d8, "u"},
-        {0, F * n * d8, "w"}, {0, F * n, "usable"}, {0, F * d8, "nh_w"},
-        {0, n * 2 * d8, "pos_n"}, {0, nW * 8, "windows"}, {0, nW * n * d8, "win_abs"},
-        {0, nW * d8, "win_rel"}, {0, n * d8, "abs1"}, {0, F * 3 * d8, "unobserved_var"},
-        {0, F * d8, "bridged_sd"}, {0, F, "flags_in"}, {0, 3 * d8, "start"},
-        {1, F * 3 * d8, "twists"}, {1, F * 9 * d8, "cov"}, {1, F, "flags"},
-        {1, F * n * d8, "residual_mm"}, {1, F * 8, "n_used"}, {1, F * 2 * d8, "xy"},
-        {1, F * d8, "yaw"}};
-    for (int k = 0; k < 22; k++)
-        if (get(o[k], &B[k], spec[k].w, spec[k].bytes, spec[k].name) < 0)
-            goto done;
+    const Spec spec[22] = {
+        {0, 0, R * n * 2 * d8, "U"}, {0, 0, R * n, "M"}, {0, 0, F * n * 2 * d8, "u"},
+        {0, 0, F * n * d8, "w"}, {0, 0, F * n, "usable"}, {0, 0, F * d8, "nh_w"},
+        {0, 0, n * 2 * d8, "pos_n"}, {0, 0, nW * 8, "windows"}, {0, 0, nW * n * d8, "win_abs"},
+        {0, 0, nW * d8, "win_rel"}, {0, 0, n * d8, "abs1"}, {0, 0, F * 3 * d8, "unobserved_var"},
+        {0, 0, F * d8, "bridged_sd"}, {0, 0, F, "flags_in"}, {0, 0, 3 * d8, "start"},
+        {1, 0, F * 3 * d8, "twists"}, {1, 0, F * 9 * d8, "cov"}, {1, 0, F, "flags"},
+        {1, 0, F * n * d8, "residual_mm"}, {1, 0, F * 8, "n_used"}, {1, 0, F * 2 * d8, "xy"},
+        {1, 0, F * d8, "yaw"}};
+    if (get_all(o, B, spec, 22) < 0)
+        goto done;
     {
         const double *U = B[0].b.buf, *u = B[2].b.buf, *w = B[3].b.buf, *nh_w = B[5].b.buf;
         const unsigned char *M = B[1].b.buf, *usable = B[4].b.buf, *flags_in = B[13].b.buf;
@@ -278,9 +302,7 @@ static PyObject *consistent_step(PyObject *Py_UNUSED(self), PyObject *args)
         ret = Py_NewRef(Py_True);
     }
 done:
-    for (int k = 0; k < 22; k++)
-        if (B[k].held)
-            PyBuffer_Release(&B[k].b);
+    release(B, 22);
     return ret;
 }
 
@@ -309,20 +331,15 @@ static PyObject *prepare(PyObject *Py_UNUSED(self), PyObject *args)
         return NULL;
     }
     const Py_ssize_t d8 = sizeof(double);
-    const struct { int w, opt; Py_ssize_t bytes; const char *name; } spec[11] = {
+    const Spec spec[11] = {
         {0, 0, F * n * d8, "dx"}, {0, 0, F * n * d8, "dy"}, {0, 1, F * n, "ok"},
         {0, 1, F * n, "overflow"}, {0, 1, F * n * d8, "quality"}, {0, 0, n * 4 * d8, "B"},
         {0, 0, n * d8, "sq"}, {1, 0, F * n * 2 * d8, "u"}, {1, 0, F * n, "state"},
         {1, 0, F * n * d8, "w"}, {1, 0, F * d8, "nh_w"}};
     Buf B[11];
-    memset(B, 0, sizeof B);
     PyObject *ret = NULL;
-    for (int k = 0; k < 11; k++) {
-        if (spec[k].opt && o[k] == Py_None)
-            continue;
-        if (get(o[k], &B[k], spec[k].w, spec[k].bytes, spec[k].name) < 0)
-            goto done;
-    }
+    if (get_all(o, B, spec, 11) < 0)
+        goto done;
     {
         const double *dx = B[0].b.buf, *dy = B[1].b.buf, *q = B[4].held ? B[4].b.buf : NULL;
         const unsigned char *ok = B[2].held ? B[2].b.buf : NULL;
@@ -370,9 +387,7 @@ static PyObject *prepare(PyObject *Py_UNUSED(self), PyObject *args)
         ret = Py_NewRef(Py_None);
     }
 done:
-    for (int k = 0; k < 11; k++)
-        if (B[k].held)
-            PyBuffer_Release(&B[k].b);
+    release(B, 11);
     return ret;
 }
 
@@ -457,16 +472,14 @@ static PyObject *selfcal_update(PyObject *Py_UNUSED(self), PyObject *args)
         return NULL;
     }
     const Py_ssize_t d8 = sizeof(double), q = 2 * m - 3, n2 = 2 * n;
-    const struct { int w; Py_ssize_t bytes; const char *name; } spec[9] = {
-        {1, n2 * d8, "x"}, {1, n2 * n2 * d8, "P"}, {0, n * 2 * d8, "U"},
-        {0, rows * m * d8, "mag"}, {0, m * 8, "idx"}, {0, 2 * m * q * d8, "N"},
-        {0, n * d8, "counts_per_mm"}, {0, n * d8, "path"}, {1, n, "limited"}};
+    const Spec spec[9] = {
+        {1, 0, n2 * d8, "x"}, {1, 0, n2 * n2 * d8, "P"}, {0, 0, n * 2 * d8, "U"},
+        {0, 0, rows * m * d8, "mag"}, {0, 0, m * 8, "idx"}, {0, 0, 2 * m * q * d8, "N"},
+        {0, 0, n * d8, "counts_per_mm"}, {0, 0, n * d8, "path"}, {1, 0, n, "limited"}};
     Buf B[9];
-    memset(B, 0, sizeof B);
     PyObject *ret = NULL;
-    for (int k = 0; k < 9; k++)
-        if (get(o[k], &B[k], spec[k].w, spec[k].bytes, spec[k].name) < 0)
-            goto done;
+    if (get_all(o, B, spec, 9) < 0)
+        goto done;
     {
         double *x = B[0].b.buf, *P = B[1].b.buf;
         const double *U = B[2].b.buf, *mag = B[3].b.buf, *N = B[5].b.buf, *kpm = B[6].b.buf;
@@ -620,15 +633,80 @@ static PyObject *selfcal_update(PyObject *Py_UNUSED(self), PyObject *args)
         ret = PyLong_FromLong(status);
     }
 done:
-    for (int k = 0; k < 9; k++)
-        if (B[k].held)
-            PyBuffer_Release(&B[k].b);
+    release(B, 9);
+    return ret;
+}
+
+/* odom_accumulate(cov, yaw_before, still, unmeasured, pose_cov0, pose_cum, twist_cum) -> None:
+ * the daemon's Odometry over a batch of reads (daemon/outputs.py): each read's twist
+ * covariance cov (F, 3, 3) (SI units), an infinite entry (a held read) replaced by the
+ * matrix ``unmeasured`` (3, 3), zero for a still read; pose_cum (F, 3, 3) the running sum from
+ * pose_cov0 of each rotated by R(yaw_before) (R C R^T), twist_cum (F, 3, 3) the running sum of
+ * the covariances themselves. */
+static PyObject *odom_accumulate(PyObject *Py_UNUSED(self), PyObject *args)
+{
+    PyObject *o[7];
+    if (!PyArg_ParseTuple(args, "OOOOOOO", &o[0], &o[1], &o[2], &o[3], &o[4], &o[5], &o[6]))
+        return NULL;
+    Py_buffer probe;
+    if (PyObject_GetBuffer(o[1], &probe, PyBUF_ND) < 0)
+        return NULL;
+    Py_ssize_t F = probe.ndim == 1 ? probe.shape[0] : -1;
+    PyBuffer_Release(&probe);
+    if (F < 0) {
+        PyErr_SetString(PyExc_ValueError, "odom_accumulate: bad shapes");
+        return NULL;
+    }
+    const Py_ssize_t d8 = sizeof(double);
+    const Spec spec[7] = {
+        {0, 0, F * 9 * d8, "cov"}, {0, 0, F * d8, "yaw_before"}, {0, 0, F, "still"},
+        {0, 0, 9 * d8, "unmeasured"}, {0, 0, 9 * d8, "pose_cov0"}, {1, 0, F * 9 * d8, "pose_cum"},
+        {1, 0, F * 9 * d8, "twist_cum"}};
+    Buf B[7];
+    PyObject *ret = NULL;
+    if (get_all(o, B, spec, 7) < 0)
+        goto done;
+    {
+        const double *cov = B[0].b.buf, *yb = B[1].b.buf, *unm = B[3].b.buf;
+        const unsigned char *still = B[2].b.buf;
+        double *pc = B[5].b.buf, *tc = B[6].b.buf;
+        double acc[9], tacc[9], C[9], Rm[9], RC[9];
+        memcpy(acc, B[4].b.buf, sizeof acc);
+        memset(tacc, 0, sizeof tacc);
+        for (Py_ssize_t f = 0; f < F; f++) {
+            for (int k = 0; k < 9; k++) {
+                double v = cov[9 * f + k];
+                C[k] = still[f] ? 0.0 : (isfinite(v) ? v : unm[k]);
+            }
+            double c = cos(yb[f]), s = sin(yb[f]);
+            Rm[0] = c; Rm[1] = -s; Rm[2] = 0.0;
+            Rm[3] = s; Rm[4] = c; Rm[5] = 0.0;
+            Rm[6] = 0.0; Rm[7] = 0.0; Rm[8] = 1.0;
+            matmul(3, 3, 3, Rm, 3, 1, C, 3, 1, RC, 3);
+            for (int i = 0; i < 3; i++)
+                for (int l = 0; l < 3; l++) {
+                    double v = 0;
+                    for (int k = 0; k < 3; k++)
+                        v += RC[3 * i + k] * Rm[3 * l + k];
+                    acc[3 * i + l] += v;
+                }
+            for (int k = 0; k < 9; k++) {
+                tacc[k] += C[k];
+                pc[9 * f + k] = acc[k];
+                tc[9 * f + k] = tacc[k];
+            }
+        }
+        ret = Py_NewRef(Py_None);
+    }
+done:
+    release(B, 7);
     return ret;
 }
 
 static PyMethodDef methods[] = {
     {"prepare", prepare, METH_VARARGS, "wls.prepare without an exclusion (see the C source)."},
     {"selfcal_update", selfcal_update, METH_VARARGS, "SelfCal._update (see the C source)."},
+    {"odom_accumulate", odom_accumulate, METH_VARARGS, "Odometry's covariance sums (see the C source)."},
     {"consistent_step", consistent_step, METH_VARARGS,
      "The live estimator's batch when every consistency test passes (see the C source)."},
     {NULL, NULL, 0, NULL}};
