@@ -175,12 +175,14 @@ class Outputs:
         if not self.publishes:
             return []
         period = 1e6 / self.opts.publish_hz
-        out = []
-        for j, t in enumerate(session_us.tolist()):
-            if t - self._last_pub_us >= period:
-                self._last_pub_us = t
-                out.append(j)
-        return out
+        out, j = [], 0
+        while True:     # each pick: the first read a period after the last one published
+            j += int(np.searchsorted(session_us[j:], self._last_pub_us + period, side="left"))
+            if j >= session_us.size:
+                return out
+            self._last_pub_us = int(session_us[j])
+            out.append(j)
+            j += 1
 
     def odometry(self, stamp_ns: int, row: OdomRow) -> None:
         for sink in self.sinks:

@@ -68,6 +68,7 @@ class LiveEstimator:
         self._tol1 = Tolerance(rig, self.opts, 1)
         self._keep = max(self._windows, default=1) - 1  # reads of history the windows need
         self._test_rows: dict[tuple, tuple] = {}   # _all_consistent's tolerance rows per shape
+        self._zeros: dict[int, tuple] = {}         # _plain's inputs per batch size
         self._hist_u = np.zeros((0, n, 2))
         self._hist_usable = np.zeros((0, n), bool)
         self._prev_ok = np.ones(n, bool)
@@ -183,6 +184,16 @@ class LiveEstimator:
                         sensor_state=state, flags=fin.flags, twist_cov=fin.cov,
                         residual_mm=fin.residual_mm, n_used=fin.n_used)
 
+    def _plain(self, F: int) -> tuple:
+        """The kernel's inputs for a batch of F reads without a gap or an unobserved read
+        (zeros: no added variance, no bridged heading, no flag), kept per F (read only)."""
+        z = self._zeros.get(F)
+        if z is None:
+            if len(self._zeros) >= 16:
+                self._zeros.clear()
+            z = self._zeros[F] = (np.zeros((F, 3)), np.zeros(F), np.zeros(F, np.uint8))
+        return z
+
     def _prepare(self, reads: Reads) -> Prepared:
         """``wls.prepare``, in C when the kernel is built."""
         if _c.kernel is None:
@@ -207,13 +218,19 @@ class LiveEstimator:
         the numpy path takes the batch from its tests on; nothing has been changed).
         ``tests`` False: none to run (``U`` and ``M`` are then this batch's own)."""
         F, n = reads.n_reads, self.rig.n_sensors
-        dt_s = read_intervals_s(reads, self._fed_t_us)
-        bridged = bridged_heading_sd(reads, self.opts, dt_s)
-        flags_in = np.zeros(F, np.uint8)
-        if reads.gap_bridged is not None:
-            flags_in |= np.asarray(reads.gap_bridged, bool).view(np.uint8) * _GAP
-        if reads.unobserved is not None:
-            flags_in |= np.asarray(reads.unobserved, bool).view(np.uint8) * _UNOBSERVED
+        gap = None if reads.gap_bridged is None else np.asarray(reads.gap_bridged, bool)
+        unob = None if reads.unobserved is None else np.asarray(reads.unobserved, bool)
+        if (gap is None or not gap.any()) and (unob is None or not unob.any()):
+            uvar, bridged, flags_in = self._plain(F)    # nothing lost, nothing unobserved
+        else:
+            dt_s = read_intervals_s(reads, self._fed_t_us)
+            bridged = bridged_heading_sd(reads, self.opts, dt_s)
+            uvar = unobserved_variance(reads, self.opts, dt_s)
+            flags_in = np.zeros(F, np.uint8)
+            if gap is not None:
+                flags_in |= gap.view(np.uint8) * _GAP
+            if unob is not None:
+                flags_in |= unob.view(np.uint8) * _UNOBSERVED
         tw, cov, flags = np.empty((F, 3)), np.empty((F, 3, 3)), np.empty(F, np.uint8)
         res, n_used, xy, yaw = np.empty((F, n)), np.empty(F, np.int64), np.empty((F, 2)), np.empty(F)
         k = self._k
@@ -222,8 +239,7 @@ class LiveEstimator:
                 usable.view(np.uint8), np.ascontiguousarray(p.nh_w, float), k.pos_n, self._L,
                 *((k.windows, k.win_abs, k.win_rel, k.abs1) if tests else k.untested), k.rel1,
                 p.use_nh,
-                unobserved_variance(reads, self.opts, dt_s),
-                np.zeros(F) if bridged is None else bridged, flags_in,
+                uvar, np.zeros(F) if bridged is None else bridged, flags_in,
                 np.array([self.xy_mm[0], self.xy_mm[1], self.yaw_rad]),
                 tw, cov, flags, res, n_used, xy, yaw):
             return None
