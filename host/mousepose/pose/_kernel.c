@@ -99,6 +99,19 @@ static int get(PyObject *o, Buf *x, int writable, Py_ssize_t nbytes, const char 
     return 0;
 }
 
+/* The shape of o when it has ndim dimensions: dims[0..ndim) set, 0; -1 with an error set
+ * when it is not a buffer; dims all -1 (and 0) when it has another number of dimensions. */
+static int dims_of(PyObject *o, int ndim, Py_ssize_t *dims)
+{
+    Py_buffer b;
+    if (PyObject_GetBuffer(o, &b, PyBUF_ND) < 0)
+        return -1;
+    for (int i = 0; i < ndim; i++)
+        dims[i] = b.ndim == ndim ? b.shape[i] : -1;
+    PyBuffer_Release(&b);
+    return 0;
+}
+
 typedef struct {
     int w, opt;          /* writable; None allowed (then not held) */
     Py_ssize_t bytes;    /* the size the buffer must have */
@@ -148,19 +161,10 @@ static PyObject *consistent_step(PyObject *Py_UNUSED(self), PyObject *args)
     Buf B[22];
     PyObject *ret = NULL;
     /* shapes from the batch's usable (F, n) and the history's M (R, n) */
-    Py_buffer probe;
-    if (PyObject_GetBuffer(o[4], &probe, PyBUF_ND) < 0)
+    Py_ssize_t Fn[2], Rn[2], nW;      /* usable (F, n), M (R, n), windows (nW,) */
+    if (dims_of(o[4], 2, Fn) < 0 || dims_of(o[1], 2, Rn) < 0 || dims_of(o[7], 1, &nW) < 0)
         return NULL;
-    Py_ssize_t F = probe.ndim == 2 ? probe.shape[0] : -1, n = probe.ndim == 2 ? probe.shape[1] : -1;
-    PyBuffer_Release(&probe);
-    if (PyObject_GetBuffer(o[1], &probe, PyBUF_ND) < 0)
-        return NULL;
-    Py_ssize_t R = probe.ndim == 2 ? probe.shape[0] : -1;
-    PyBuffer_Release(&probe);
-    if (PyObject_GetBuffer(o[7], &probe, PyBUF_ND) < 0)
-        return NULL;
-    Py_ssize_t nW = probe.ndim == 1 ? probe.shape[0] : -1;
-    PyBuffer_Release(&probe);
+    Py_ssize_t F = Fn[0], n = Fn[1], R = Rn[0];
     if (F < 0 || n < 1 || n > MAXN || R < F || nW < 0) {
         PyErr_SetString(PyExc_ValueError, "consistent_step: bad shapes");
         return NULL;
@@ -321,11 +325,10 @@ static PyObject *prepare(PyObject *Py_UNUSED(self), PyObject *args)
                           &o[6], &qgood, &qmin, &rel, &nhw, &use_nh, &o[7], &o[8], &o[9],
                           &o[10]))
         return NULL;
-    Py_buffer probe;
-    if (PyObject_GetBuffer(o[0], &probe, PyBUF_ND) < 0)
+    Py_ssize_t Fn[2];                 /* dx (F, n) */
+    if (dims_of(o[0], 2, Fn) < 0)
         return NULL;
-    Py_ssize_t F = probe.ndim == 2 ? probe.shape[0] : -1, n = probe.ndim == 2 ? probe.shape[1] : -1;
-    PyBuffer_Release(&probe);
+    Py_ssize_t F = Fn[0], n = Fn[1];
     if (F < 0 || n < 1 || n > MAXN) {
         PyErr_SetString(PyExc_ValueError, "prepare: bad shapes");
         return NULL;
@@ -458,15 +461,10 @@ static PyObject *selfcal_update(PyObject *Py_UNUSED(self), PyObject *args)
                           &o[6], &o[7], &o[8], &quant, &jitter, &rel, &model_rel, &min_travel,
                           &gate, &max_rate))
         return NULL;
-    Py_buffer probe;
-    if (PyObject_GetBuffer(o[3], &probe, PyBUF_ND) < 0)
+    Py_ssize_t rm[2], Un[2];          /* mag (rows, m), U (n, 2) */
+    if (dims_of(o[3], 2, rm) < 0 || dims_of(o[2], 2, Un) < 0)
         return NULL;
-    Py_ssize_t rows = probe.ndim == 2 ? probe.shape[0] : -1, m = probe.ndim == 2 ? probe.shape[1] : -1;
-    PyBuffer_Release(&probe);
-    if (PyObject_GetBuffer(o[2], &probe, PyBUF_ND) < 0)
-        return NULL;
-    Py_ssize_t n = probe.ndim == 2 ? probe.shape[0] : -1;
-    PyBuffer_Release(&probe);
+    Py_ssize_t rows = rm[0], m = rm[1], n = Un[0];
     if (rows < 0 || m < 3 || n < m || n > MAXN) {
         PyErr_SetString(PyExc_ValueError, "selfcal_update: bad shapes");
         return NULL;
@@ -648,11 +646,9 @@ static PyObject *odom_accumulate(PyObject *Py_UNUSED(self), PyObject *args)
     PyObject *o[7];
     if (!PyArg_ParseTuple(args, "OOOOOOO", &o[0], &o[1], &o[2], &o[3], &o[4], &o[5], &o[6]))
         return NULL;
-    Py_buffer probe;
-    if (PyObject_GetBuffer(o[1], &probe, PyBUF_ND) < 0)
+    Py_ssize_t F;                     /* yaw_before (F,) */
+    if (dims_of(o[1], 1, &F) < 0)
         return NULL;
-    Py_ssize_t F = probe.ndim == 1 ? probe.shape[0] : -1;
-    PyBuffer_Release(&probe);
     if (F < 0) {
         PyErr_SetString(PyExc_ValueError, "odom_accumulate: bad shapes");
         return NULL;
