@@ -73,8 +73,6 @@ FAULTS = [[], [Fault(1, FaultKind.FROZEN, 0.4, 0.9)], [Fault(0, FaultKind.UNPLUG
        robust=st.sampled_from([True, True, False]))
 def test_c_and_numpy_paths_give_the_same_estimate(rig, faults, seed, self_cal, nh, sizes, gaps,
                                                   quality, robust):
-    if _c.kernel is None:
-        pytest.skip("no C path built")
     r = RIGS[rig]
     faults = [f for f in FAULTS[faults] if f.sensor < r.n_sensors]
     run = kinesim.simulate(r, kinesim.make("random", duration_s=1.2), faults=faults, seed=seed)

@@ -287,9 +287,14 @@ class Daemon:
             st.gaps_bridged += 1
             st.frames_lost += tick.lost
         self.reads.add(tick.session_us, f["sensors"], tick.lost, unobserved=rebooted)
-        self._unstepped += 1
+        self._added(1, now, mono)
+
+    def _added(self, k: int, now: float, mono: float) -> None:
+        """``k`` SAMPLEs went to ``self.reads``, the last received at ``mono`` (``now``)."""
+        st = self.stats
+        self._unstepped += k
         self._last_frame_mono = mono
-        st.frames += 1
+        st.frames += k
         if st.first_host_s is None:
             st.first_host_s = now
         st.last_host_s = now
@@ -317,9 +322,8 @@ class Daemon:
     def _sample_run(self, run: SampleRun, now: float, arrived: list[float]) -> None:
         """Consecutive SAMPLEs as arrays: what ``_event`` does for each, at once, when the
         timeline can place them without a boot, a wrap or a gap; else ``_event`` each."""
-        st = self.stats
         if run.status.shape[1] != self.n:
-            st.other_errors += len(run)
+            self.stats.other_errors += len(run)
             return
         session_us = self.timeline.sample_run(run.t_us, run.seq, arrived[-1])
         if session_us is None:
@@ -328,12 +332,7 @@ class Daemon:
             return
         self.clock.observe_many(session_us, now)
         self.reads.add_run(session_us, run.status, run.x_counts, run.y_counts, run.quality)
-        self._unstepped += len(run)
-        self._last_frame_mono = arrived[-1]
-        st.frames += len(run)
-        if st.first_host_s is None:
-            st.first_host_s = now
-        st.last_host_s = now
+        self._added(len(run), now, arrived[-1])
 
     def _step(self, force: bool = False) -> None:
         """Estimate what arrived and publish it every step (``step_ms``: the publish period

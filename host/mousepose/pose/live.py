@@ -17,15 +17,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import _c, se2, selfcal
-from .types import Estimate, EstimatorOptions, FrameFlag, Reads, SelfCalMode, SensorState
-from .wls import (Prepared, Tolerance, cumulative_sums, fde, finish, inconsistent_rows,
+from .types import Estimate, EstimatorOptions, Reads, SelfCalMode, SensorState
+from .wls import (_GAP, _UNOBSERVED, Prepared, Tolerance, cumulative_sums, fde, finish, inconsistent_rows,
                   last_rows, max_exclusions, prepare, unobserved_variance, validate,
                   window_sums, windows,
                   bridged_heading_sd, read_intervals_s, read_intervals_us)
 from .rig import Rig
-
-
-_GAP, _UNOBSERVED = np.uint8(FrameFlag.GAP_BRIDGED), np.uint8(FrameFlag.UNOBSERVED)
 
 
 @dataclass(frozen=True)

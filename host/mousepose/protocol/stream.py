@@ -259,19 +259,7 @@ class StreamDecoder:
         self._run_dtype = np.dtype([("h", "u1", (2,)), ("p", _SAMPLE.dtype(n)), ("crc", "<u2")])
 
     def feed(self, data: bytes) -> list[Event]:
-        self.counters.bytes_in += len(data)
-        events: list[Event] = []
-        buf = self._buf
-        buf += data
-        start = 0
-        while True:
-            end = buf.find(0, start)
-            if end < 0:
-                break
-            self._frame(bytes(buf[start:end]), self._buf_offset + start, events)
-            start = end + 1
-        self._consumed(start)
-        return events
+        return self._feed(data, runs=False)
 
     def feed_runs(self, data: bytes) -> list["Event | SampleRun"]:
         """``feed``, with consecutive SAMPLEs as ``SampleRun``s (a reader that wants arrays:
@@ -282,6 +270,9 @@ class StreamDecoder:
         last SAMPLE decoded one by one and its CRC holds; the run is then checked as a whole
         (``n``, sequence numbers one apart) and decoded with one ``numpy`` view. Anything
         else, and a run that fails its check, goes the way ``feed`` takes, frame by frame."""
+        return self._feed(data, runs=True)
+
+    def _feed(self, data: bytes, runs: bool) -> list:
         self.counters.bytes_in += len(data)
         events: list = []
         buf = self._buf
@@ -296,7 +287,7 @@ class StreamDecoder:
             if end < 0:
                 break
             chunk = bytes(buf[start:end])
-            if (self._run_key is not None and len(chunk) == self._run_key[0]
+            if (runs and self._run_key is not None and len(chunk) == self._run_key[0]
                     and not self._oversize_len):
                 try:
                     body = decode(chunk)
