@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+
 import pytest
 from cobs import cobs
 from construct import Array, FormatField, Rebuild, Renamed
@@ -301,9 +303,28 @@ def _sample_stream(draw):
     return b"".join(parts)
 
 
+@contextlib.contextmanager
+def _frame_loop(path: str):
+    """feed_runs' frame loop: "c" (_wire.c, what the daemon runs) or "python"."""
+    from mousepose.protocol import stream
+    saved = stream._wire
+    assert saved is not None, "mousepose.protocol._wire was not built (a C compiler?)"
+    stream._wire = saved if path == "c" else None
+    try:
+        yield
+    finally:
+        stream._wire = saved
+
+
+@pytest.mark.parametrize("path", ["c", "python"])
 @settings(max_examples=150, suppress_health_check=[HealthCheck.too_slow])
-@given(_sample_stream(), st.lists(st.integers(0, 10**6), max_size=20))
-def test_sample_runs_expand_to_exactly_the_frames_feed_gives(data, cuts):
+@given(data=_sample_stream(), cuts=st.lists(st.integers(0, 10**6), max_size=20))
+def test_sample_runs_expand_to_exactly_the_frames_feed_gives(path, data, cuts):
+    with _frame_loop(path):
+        _runs_equal_feed(data, cuts)
+
+
+def _runs_equal_feed(data: bytes, cuts: list[int]) -> None:
     a, b = StreamDecoder(), StreamDecoder()
     plain, runs, last = [], [], 0
     for cut in sorted(set(c % (len(data) + 1) for c in cuts)) + [len(data)]:
@@ -315,10 +336,12 @@ def test_sample_runs_expand_to_exactly_the_frames_feed_gives(data, cuts):
 
     assert _summary(_expand(runs)) == _summary(plain)
     assert [e.lost_before for e in _expand(runs)] == [e.lost_before for e in plain]
+    assert [bytes(e.raw) for e in _expand(runs)] == [bytes(e.raw) for e in plain]
     assert b.counters.to_json() == a.counters.to_json()
 
 
-def test_a_clean_stream_comes_as_one_run_per_read_after_the_first_frame():
+@pytest.mark.parametrize("path", ["c", "python"])
+def test_a_clean_stream_comes_as_one_run_per_read_after_the_first_frame(path):
     from mousepose.protocol import SampleRun
     s = {"t_us": 0, "sensors": [{"status": 1, "x_counts": k, "y_counts": -k, "quality": 9}
                                 for k in range(3)]}
@@ -326,7 +349,8 @@ def test_a_clean_stream_comes_as_one_run_per_read_after_the_first_frame():
               for q in range(65530, 65560)]
     dec = StreamDecoder()
 
-    first, rest = dec.feed_runs(frames[0]), dec.feed_runs(b"".join(frames[1:]))
+    with _frame_loop(path):
+        first, rest = dec.feed_runs(frames[0]), dec.feed_runs(b"".join(frames[1:]))
 
     # the first SAMPLE is decoded alone (it sets the sequence and the run's layout)
     assert len(first) == 1 and not isinstance(first[0], SampleRun)

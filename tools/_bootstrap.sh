@@ -64,7 +64,7 @@ bootstrap_venv() {
     fi
     # Reinstall only when the dependency declaration or the C extension's source changed
     # (an editable install builds the extension once, at install).
-    want=$(cat "$ROOT/pyproject.toml" "$ROOT"/host/mousepose/pose/*.c | sha256sum | cut -c1-16)
+    want=$(cat "$ROOT/pyproject.toml" "$ROOT"/host/mousepose/*/*.c | sha256sum | cut -c1-16)
     stamp="$venv/.mousepose-installed"
     if [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; then
         _log "installing mousepose (editable) and its dependencies into .venv"

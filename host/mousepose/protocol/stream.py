@@ -9,6 +9,7 @@ same events and counters however the stream is chunked.
 from __future__ import annotations
 
 import enum
+import os
 from collections.abc import Callable, Iterable, Iterator
 from binascii import crc_hqx
 from dataclasses import dataclass, field
@@ -28,6 +29,13 @@ from .messages import (
 )
 
 SEQ_MOD = 1 << 16
+
+try:    # feed_runs' frame loop in C (_wire.c), when it was built at install
+    from . import _wire
+except ImportError:     # pragma: no cover - installed without a C compiler
+    _wire = None
+if os.environ.get("MOUSEPOSE_NUMPY") == "1":     # the pure Python path (pose/_c.py likewise)
+    _wire = None
 
 
 class Status(enum.Enum):
@@ -98,8 +106,8 @@ class SampleRun:
     before (no loss, duplicate, reorder or restart anywhere in the run, nor before its first
     frame). ``events()`` gives exactly the ``Event``s that ``feed`` gives for them."""
 
-    offsets: list[int]
-    raws: list[bytes]
+    offset: int           # the first frame's stream offset
+    raw: bytes            # the K encoded frames, each followed by its 0x00 delimiter
     version: int
     seq: np.ndarray       # (K,) int64
     t_us: np.ndarray      # (K,) int64, raw device time
@@ -109,17 +117,19 @@ class SampleRun:
     quality: np.ndarray
 
     def __len__(self) -> int:
-        return len(self.offsets)
+        return len(self.seq)
 
     def events(self) -> list[Event]:
         n = self.status.shape[1]
+        step = len(self.raw) // len(self)       # every frame of a run has the same length
         sensors = np.stack([self.status, self.x_counts, self.y_counts, self.quality], axis=2)
         out = []
-        for off, raw, seq, t, blocks in zip(self.offsets, self.raws, self.seq.tolist(),
-                                            self.t_us.tolist(), sensors.tolist()):
+        for i, (seq, t, blocks) in enumerate(zip(self.seq.tolist(), self.t_us.tolist(),
+                                                 sensors.tolist())):
             fields = {"seq": seq, "t_us": t, "n": n, "sensors": [
                 dict(zip(_SAMPLE.block_names, b)) for b in blocks]}
-            out.append(Event(Status.OK, off, len(raw), raw, MsgType.SAMPLE, fields,
+            out.append(Event(Status.OK, self.offset + i * step, step - 1,
+                             self.raw[i * step:(i + 1) * step - 1], MsgType.SAMPLE, fields,
                              self.version, False))
         return out
 
@@ -127,6 +137,7 @@ class SampleRun:
 _SAMPLE = LAYOUTS[int(MsgType.SAMPLE)]
 _SAMPLE_TYPE = int(MsgType.SAMPLE)
 assert _SAMPLE.head_names == ("seq", "t_us", "n") and _SAMPLE.tail is None
+assert _SAMPLE.block_names == ("status", "x_counts", "y_counts", "quality")     # SampleRun's
 
 
 @dataclass
@@ -256,7 +267,20 @@ class StreamDecoder:
             self._run_key = None
             return
         self._run_key = (enc_len, body_len, version, n)
-        self._run_dtype = np.dtype([("h", "u1", (2,)), ("p", _SAMPLE.dtype(n)), ("crc", "<u2")])
+        dt = self._run_dtype = np.dtype([("h", "u1", (2,)), ("p", _SAMPLE.dtype(n)),
+                                         ("crc", "<u2")])
+        # _wire.sample_run's layout: (offset, size, signed) in the body, from the same dtype
+        p0, pdt = dt.fields["p"][1], dt.fields["p"][0]
+
+        def spec(d: np.dtype, off: int) -> tuple[int, int, bool]:
+            return (off, d.itemsize, d.kind == "i")
+
+        head = tuple(spec(pdt.fields[k][0], p0 + pdt.fields[k][1]) for k in ("seq", "t_us", "n"))
+        bdt, boff = pdt.fields["sensors"]
+        block = bdt.base
+        self._run_layout = (head, p0 + boff, block.itemsize,
+                            tuple(spec(block.fields[k][0], block.fields[k][1])
+                                  for k in _SAMPLE.block_names))
 
     def feed(self, data: bytes) -> list[Event]:
         return self._feed(data, runs=False)
@@ -279,16 +303,24 @@ class StreamDecoder:
         buf += data
         start = 0
         bodies: list[bytes] = []
-        offsets: list[int] = []
-        raws: list[bytes] = []
+        starts: list[int] = []
         decode = cobs.decode
+        wire = _wire if runs else None
         while True:
+            if (wire is not None and self._run_key is not None and not self._oversize_len
+                    and not self._info_seen and self._last_seq is not None):
+                key = self._run_key
+                stop, k, last, cols = wire.sample_run(buf, start, key[0], key[2], _SAMPLE_TYPE,
+                                                      key[3], self._last_seq, *self._run_layout)
+                if k:
+                    self._run_columns(start, stop, k, last, cols, events)
+                    start = stop
             end = buf.find(0, start)
             if end < 0:
                 break
             chunk = bytes(buf[start:end])
-            if (runs and self._run_key is not None and len(chunk) == self._run_key[0]
-                    and not self._oversize_len):
+            if (runs and wire is None and self._run_key is not None
+                    and len(chunk) == self._run_key[0] and not self._oversize_len):
                 try:
                     body = decode(chunk)
                 except cobs.DecodeError:
@@ -297,17 +329,16 @@ class StreamDecoder:
                         and body[1] == _SAMPLE_TYPE
                         and crc_hqx(body[:-2], 0xFFFF) == body[-2] | body[-1] << 8):
                     bodies.append(body)
-                    offsets.append(self._buf_offset + start)
-                    raws.append(chunk)
+                    starts.append(start)
                     start = end + 1
                     continue
             if bodies:
-                self._run(bodies, offsets, raws, events)
-                bodies, offsets, raws = [], [], []
+                self._run(bodies, starts, events)
+                bodies, starts = [], []
             self._frame(chunk, self._buf_offset + start, events)
             start = end + 1
         if bodies:
-            self._run(bodies, offsets, raws, events)
+            self._run(bodies, starts, events)
         self._consumed(start)
         return events
 
@@ -326,29 +357,49 @@ class StreamDecoder:
             self._buf_offset += len(buf)
             buf.clear()
 
-    def _run(self, bodies: list[bytes], offsets: list[int], raws: list[bytes],
-             events: list) -> None:
-        """Candidate SAMPLEs (CRC checked): one ``SampleRun`` if they continue the sequence
-        without a gap and all carry the run's ``n``; else each the way ``feed`` takes it."""
-        version, n = self._run_key[2:]
+    def _run(self, bodies: list[bytes], starts: list[int], events: list) -> None:
+        """Candidate SAMPLEs (CRC checked; ``starts``: their places in the buffer, one after
+        the other): one ``SampleRun`` if they continue the sequence without a gap and all
+        carry the run's ``n``; else each the way ``feed`` takes it."""
+        n = self._run_key[3]
         last = self._last_seq
         a = np.frombuffer(b"".join(bodies), dtype=self._run_dtype)
         p = a["p"]
         seq = p["seq"].astype(np.int64)
         if (last is not None and not self._info_seen and np.all(p["n"] == n)
                 and np.all(np.diff(np.concatenate([[last], seq])) % SEQ_MOD == 1)):
-            c = self.counters
-            k = len(bodies)
-            c.frames_ok += k
-            c.by_type["SAMPLE"] = c.by_type.get("SAMPLE", 0) + k
-            self._last_seq = int(seq[-1])
+            self._taken(len(bodies), int(seq[-1]))
             b = p["sensors"]
-            events.append(SampleRun(offsets, raws, version, seq, p["t_us"].astype(np.int64),
-                                    b["status"].astype(np.int64), b["x_counts"].astype(np.int64),
-                                    b["y_counts"].astype(np.int64), b["quality"].astype(np.int64)))
+            stop = starts[-1] + self._run_key[0] + 1
+            events.append(SampleRun(
+                self._buf_offset + starts[0], bytes(self._buf[starts[0]:stop]),
+                self._run_key[2], seq, p["t_us"].astype(np.int64),
+                b["status"].astype(np.int64), b["x_counts"].astype(np.int64),
+                b["y_counts"].astype(np.int64), b["quality"].astype(np.int64)))
             return
-        for off, raw in zip(offsets, raws):
-            self._frame(raw, off, events)
+        L = self._run_key[0]
+        for s in starts:
+            self._frame(bytes(self._buf[s:s + L]), self._buf_offset + s, events)
+
+    def _run_columns(self, start: int, stop: int, k: int, last: int, cols: bytes,
+                     events: list) -> None:
+        """``_wire.sample_run``'s k frames (buffer ``start``:``stop``) as a ``SampleRun``."""
+        self._taken(k, last)
+        n = self._run_key[3]
+        c = np.frombuffer(cols, np.int64)
+        kn = k * n
+        events.append(SampleRun(
+            self._buf_offset + start, bytes(self._buf[start:stop]), self._run_key[2], c[:k],
+            c[k:2 * k], c[2 * k:2 * k + kn].reshape(k, n),
+            c[2 * k + kn:2 * k + 2 * kn].reshape(k, n),
+            c[2 * k + 2 * kn:2 * k + 3 * kn].reshape(k, n), c[2 * k + 3 * kn:].reshape(k, n)))
+
+    def _taken(self, k: int, last_seq: int) -> None:
+        """The counters of k SAMPLEs that came as a run ending at ``last_seq``."""
+        c = self.counters
+        c.frames_ok += k
+        c.by_type["SAMPLE"] = c.by_type.get("SAMPLE", 0) + k
+        self._last_seq = last_seq
 
     def flush(self) -> list[Event]:
         """End of stream: report bytes left without a delimiter as one event."""
