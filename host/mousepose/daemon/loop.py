@@ -38,6 +38,10 @@ from .outputs import Odometry, Outputs, refuse_existing, still_reads
 from .shutdown import close_all, is_write_failure, output_failure
 from .timeline import SessionTimeline, arrival_estimates
 
+# plain ints for the numpy ops of every step (an IntEnum there costs attribute lookups)
+_INCONSISTENT = int(SensorState.INCONSISTENT)
+_GAP_BRIDGED, _UNOBSERVED = int(FrameFlag.GAP_BRIDGED), int(FrameFlag.UNOBSERVED)
+
 
 @dataclass
 class RunStats:
@@ -302,6 +306,9 @@ class Daemon:
     def _handle(self, events: list, now: float, mono: float) -> None:
         """One poll's events and SAMPLE runs (``link.poll(runs=True)``), read at ``now``
         (host clock) and ``mono`` (monotonic): each frame placed by its arrival estimate."""
+        if len(events) == 1 and type(events[0]) is SampleRun:     # a poll's usual content
+            self._sample_run(events[0], now, mono)
+            return
         sample_t: list = []
         for e in events:
             if type(e) is SampleRun:
@@ -313,26 +320,31 @@ class Daemon:
         i = 0
         for e in events:
             if type(e) is SampleRun:
-                self._sample_run(e, now, arrived[i:i + len(e)])
+                self._sample_run(e, now, arrived[i + len(e) - 1], arrived[i:i + len(e)])
                 i += len(e)
             else:
                 self._event(e, now, arrived[i])
                 i += 1
 
-    def _sample_run(self, run: SampleRun, now: float, arrived: list[float]) -> None:
+    def _sample_run(self, run: SampleRun, now: float, last: float,
+                    arrived: list[float] | None = None) -> None:
         """Consecutive SAMPLEs as arrays: what ``_event`` does for each, at once, when the
-        timeline can place them without a boot, a wrap or a gap; else ``_event`` each."""
+        timeline can place them without a boot, a wrap or a gap; else ``_event`` each.
+        ``last``: the arrival estimate of the run's last frame; ``arrived``: of each (None: a
+        poll of this run alone, whose last frame arrived at the poll)."""
         if run.status.shape[1] != self.n:
             self.stats.other_errors += len(run)
             return
-        session_us = self.timeline.sample_run(run.t_us, run.seq, arrived[-1])
+        session_us = self.timeline.sample_run(run.t_us, run.seq, last)
         if session_us is None:
+            if arrived is None:
+                arrived = arrival_estimates(run.t_us.tolist(), last)
             for e, a in zip(run.events(), arrived):
                 self._event(e, now, a)
             return
         self.clock.observe_many(session_us, now)
         self.reads.add_run(session_us, run.status, run.x_counts, run.y_counts, run.quality)
-        self._added(len(run), now, arrived[-1])
+        self._added(len(run), now, last)
 
     def _step(self, force: bool = False) -> None:
         """Estimate what arrived and publish it every step (``step_ms``: the publish period
@@ -364,7 +376,7 @@ class Daemon:
             twist=est.twists[-1], twist_cov=est.twist_cov[-1], sensor_state=est.sensor_state[-1],
             flags=int(est.flags[-1]), n_used=int(est.n_used[-1]))
         self._held.append((session_us, status, quality,
-                           est.sensor_state == SensorState.INCONSISTENT, est.flags, est.xy_mm,
+                           est.sensor_state == _INCONSISTENT, est.flags, est.xy_mm,
                            est.yaw_rad))
         out = self.outputs
         if out is None or not out.publishes:
@@ -383,11 +395,11 @@ class Daemon:
         for tr in trs:
             self.stats.transitions.append(tr)
             self.log(f"health: {tr}")
-        gaps = np.flatnonzero(flags & FrameFlag.GAP_BRIDGED)
+        gaps = np.flatnonzero(flags & _GAP_BRIDGED)
         if gaps.size:
             self._gap_log.note(gaps.size, float(session_us[gaps[-1]]) * 1e-6)
         self._gap_log.flush(float(session_us[-1]) * 1e-6)
-        unob = np.flatnonzero(flags & FrameFlag.UNOBSERVED)
+        unob = np.flatnonzero(flags & _UNOBSERVED)
         if unob.size:
             prev = np.concatenate([[self._prev_read_us if self._prev_read_us is not None
                                     else session_us[0]], session_us[:-1]])

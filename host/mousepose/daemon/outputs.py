@@ -32,6 +32,7 @@ from .shutdown import close_all
 
 MM_TO_M = 1e-3
 _UNMEASURED = np.eye(3) * UNMEASURED_VARIANCE
+_USED = int(SensorState.USED)    # a plain int: an IntEnum in a numpy op costs lookups
 # diagnostic_msgs/DiagnosticStatus levels
 OK, WARN, ERROR, STALE = 0, 1, 2, 3
 
@@ -263,8 +264,8 @@ class Outputs:
 
 def still_reads(est: Estimate, dx_counts: np.ndarray, dy_counts: np.ndarray) -> np.ndarray:
     """(F,) reads in which every sensor was used and none moved: the robot stands."""
-    used = np.all(est.sensor_state == SensorState.USED, axis=1)
-    return used & np.all(dx_counts == 0, axis=1) & np.all(dy_counts == 0, axis=1)
+    used = (est.sensor_state == _USED).all(axis=1)
+    return used & (dx_counts == 0).all(axis=1) & (dy_counts == 0).all(axis=1)
 
 
 SENSOR_LEVEL = {Health.OK: OK, Health.DEGRADED: WARN, Health.MISSING: ERROR, Health.STALE: STALE}

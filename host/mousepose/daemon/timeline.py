@@ -114,7 +114,7 @@ class SessionTimeline:
         last = self._last_raw_t_us
         if last is None or self._new_link or self._expect_restart or t_us[0] <= last:
             return None
-        if t_us.size > 1 and not np.all(t_us[1:] > t_us[:-1]):
+        if t_us.size > 1 and not (t_us[1:] > t_us[:-1]).all():
             return None
         session = t_us + (self._wraps * WRAP32 + self._base_us)
         self._last_raw_t_us = int(t_us[-1])

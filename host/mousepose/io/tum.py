@@ -36,8 +36,7 @@ def format_rows(t_s, xy_mm, yaw_rad) -> str:
     # z, qx and qy are 0 for a planar pose: written as text, not formatted (the daemon writes
     # a row per read, 1000 a second)
     fmt = "%.6f %.9f %.9f 0.0 0.0 0.0 %.12f %.12f"
-    lines = [fmt % tuple(r) for r in cols.tolist()]
-    return "\n".join(lines) + "\n"
+    return ((fmt + "\n") * cols.shape[0]) % tuple(cols.ravel().tolist())   # one format call
 
 
 def write_tum(path, t_s, xy_mm, yaw_rad) -> None:

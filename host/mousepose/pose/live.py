@@ -18,11 +18,13 @@ import numpy as np
 
 from . import _c, se2, selfcal
 from .types import Estimate, EstimatorOptions, Reads, SelfCalMode, SensorState
-from .wls import (_GAP, _UNOBSERVED, Prepared, Tolerance, cumulative_sums, fde, finish, inconsistent_rows,
+from .wls import (_GAP, _UNOBSERVED, _USED, Prepared, Tolerance, cumulative_sums, fde, finish, inconsistent_rows,
                   last_rows, max_exclusions, prepare, unobserved_variance, validate,
                   window_sums, windows,
                   bridged_heading_sd, read_intervals_s, read_intervals_us)
 from .rig import Rig
+
+_REENTRY = int(SensorState.REENTRY)    # plain ints: an IntEnum in a numpy op costs lookups
 
 
 @dataclass(frozen=True)
@@ -107,9 +109,9 @@ class LiveEstimator:
         state = p.state
         ok = np.ones((F, n), bool) if reads.ok is None else np.asarray(reads.ok, bool)
         if F:
-            state[0, ok[0] & ~self._prev_ok & (state[0] == SensorState.USED)] = SensorState.REENTRY
+            state[0, ok[0] & ~self._prev_ok & (state[0] == _USED)] = _REENTRY
             self._prev_ok = ok[-1].copy()
-        usable = state == SensorState.USED
+        usable = state == _USED
         pre_usable = usable.copy()
         if self._self_cal is not None:
             p.u = selfcal.apply(self._self_cal, self.opts.self_cal, p.u, usable, reads.quality,

@@ -248,7 +248,7 @@ class SelfCal:
     def _block(self, u, avail, quality, t_us) -> None:
         B, n = avail.shape
         sensors = avail.sum(axis=0) * 2 >= B  # a sensor missing most of the block sits it out
-        rows = np.all(avail[:, sensors], axis=1)
+        rows = avail[:, sensors].all(axis=1)
         self.t_us = int(t_us[-1])
         status = NO_UPDATE
         path = np.zeros(n)

@@ -92,16 +92,31 @@ def _reads(t_us, status, x_counts, y_counts, quality, gap, prev_counts=None,
     """The shared core: frames (arrays with F rows) -> F reads. ``prev_counts`` (N, 2): the
     cumulative counts of the frame before the first (None: the first row is a baseline with
     zero motion). ``quality`` is already carried."""
-    counts = np.stack([np.asarray(x_counts, np.int64), np.asarray(y_counts, np.int64)], axis=2)
+    x, y = np.asarray(x_counts, np.int64), np.asarray(y_counts, np.int64)
     if prev_counts is None:
-        d = unwrap_counts(counts)
+        dx, dy = _deltas(x, x[:1]), _deltas(y, y[:1])
     else:
-        d = wrap_i32(np.diff(counts, axis=0, prepend=np.asarray(prev_counts, np.int64)[None]))
-    return Reads(t_us=np.asarray(t_us, np.int64), dx_counts=d[..., 0], dy_counts=d[..., 1],
-                 ok=usable(status), overflow=overflowed(status),
-                 quality=quality if np.any(quality > 0) else None,
+        prev = np.asarray(prev_counts, np.int64)
+        dx, dy = _deltas(x, prev[:, 0]), _deltas(y, prev[:, 1])
+    st = np.asarray(status)
+    return Reads(t_us=np.asarray(t_us, np.int64), dx_counts=dx, dy_counts=dy,
+                 ok=((st & ST_OK) != 0) & ((st & (ST_FAULT | ST_REINIT)) == 0),   # usable()
+                 overflow=(st & (ST_DXOVF | ST_DYOVF)) != 0,                      # overflowed()
+                 quality=quality if (quality > 0).any() else None,
                  gap_bridged=np.asarray(gap, bool),
                  unobserved=None if unobserved is None else np.asarray(unobserved, bool))
+
+
+def _deltas(c: np.ndarray, prev: np.ndarray) -> np.ndarray:
+    """(F, N) int64 cumulative counts -> their deltas mod 2^32 (``wrap_i32``), row 0 from
+    ``prev`` (N,): in place, a few ufunc calls (the daemon does this every step)."""
+    d = np.empty_like(c)
+    np.subtract(c[:1], prev, out=d[:1])
+    np.subtract(c[1:], c[:-1], out=d[1:])
+    d += 1 << 31
+    d %= WRAP32
+    d -= 1 << 31
+    return d
 
 
 @dataclass
@@ -305,9 +320,9 @@ class SampleReads:
             self._quality = q[-1].copy()
         prev, skip = self._prev_counts, 0
         if prev is None and F:
-            prev, skip = np.stack([x[0], y[0]], axis=1), 1     # the baseline
+            prev, skip = np.array([x[0], y[0]]).T, 1     # the baseline
         if F:
-            self._prev_counts = np.stack([x[-1], y[-1]], axis=1)
+            self._prev_counts = np.array([x[-1], y[-1]]).T
         if prev is None:   # nothing added
             prev = np.zeros((self.n, 2), np.int64)
         return (_reads(t[skip:], st[skip:], x[skip:], y[skip:], q[skip:], gap[skip:], prev,
