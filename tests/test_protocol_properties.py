@@ -358,3 +358,57 @@ def test_a_clean_stream_comes_as_one_run_per_read_after_the_first_frame(path):
     assert len(rest) == 1 and isinstance(rest[0], SampleRun) and len(rest[0]) == 29
     assert rest[0].seq.tolist() == [q % 65536 for q in range(65531, 65560)]
     assert rest[0].x_counts[0].tolist() == [0, 1, 2]
+
+
+# ---- SampleReads: the quality carried across frames and calls ----------------------------
+
+@st.composite
+def _frames_in_chunks(draw):
+    """(status, x, y, quality) (F, N) arrays of frames, QFRESH set at random, and cuts."""
+    import numpy as np
+    from mousepose.protocol.messages import ST_OK, ST_QFRESH
+    n, F = draw(st.integers(1, 4)), draw(st.integers(1, 60))
+    fresh = np.array(draw(st.lists(st.booleans(), min_size=F * n, max_size=F * n))).reshape(F, n)
+    q = np.array(draw(st.lists(st.integers(0, 255), min_size=F * n, max_size=F * n))).reshape(F, n)
+    x = np.cumsum(np.array(draw(st.lists(st.integers(-300, 300), min_size=F * n,
+                                         max_size=F * n))).reshape(F, n), axis=0)
+    status = np.where(fresh, ST_OK | ST_QFRESH, ST_OK).astype(np.int64)
+    cuts = sorted(set(draw(st.lists(st.integers(1, F), max_size=8))) | {F})
+    return status, x, -x, q, cuts, draw(st.booleans())
+
+
+@pytest.mark.parametrize("path", ["c", "python"])
+@settings(max_examples=80, suppress_health_check=[HealthCheck.too_slow])
+@given(case=_frames_in_chunks())
+def test_sample_reads_carry_quality_as_the_whole_capture_would(path, case):
+    """Frames taken in any chunks, as runs or one by one, carry each sensor's last fresh
+    quality across every cut exactly as ``carry_quality`` over all of them at once."""
+    import numpy as np
+    from mousepose.protocol import SampleReads
+    from mousepose.protocol.messages import ST_QFRESH
+    from mousepose.protocol.samples import carry_quality
+    status, x, y, q, cuts, as_runs = case
+    F, n = status.shape
+    reads = SampleReads(n)
+    got_q, got_raw = [], []
+    with _frame_loop(path):
+        last = 0
+        for cut in cuts:
+            if as_runs:
+                reads.add_run(np.arange(last, cut) * 1000, status[last:cut], x[last:cut],
+                              y[last:cut], q[last:cut])
+            else:
+                for i in range(last, cut):
+                    reads.add(i * 1000, [{"status": int(status[i, s]), "x_counts": int(x[i, s]),
+                                          "y_counts": int(y[i, s]), "quality": int(q[i, s])}
+                                         for s in range(n)])
+            r, st_, raw = reads.take_frames()
+            got_q.append(np.zeros((0, n), np.int64) if r.quality is None else r.quality)
+            got_raw.append(raw)
+            if r.quality is None:   # all zero: says nothing, but must still be all zero
+                assert not np.any(carry_quality(q, (status & ST_QFRESH) != 0)[last + (last == 0):cut])
+                got_q[-1] = np.zeros((cut - last - (last == 0), n), np.int64)
+            last = cut
+    want = carry_quality(q, (status & ST_QFRESH) != 0)[1:]     # frame 0: the baseline
+    np.testing.assert_array_equal(np.concatenate(got_q), want)
+    np.testing.assert_array_equal(np.concatenate(got_raw), q[1:])

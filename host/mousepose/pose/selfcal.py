@@ -451,7 +451,8 @@ def apply(sc: SelfCal, mode, u_mm: np.ndarray, usable: np.ndarray, quality, t_us
 
     lam = sc.feed(u_mm, usable, None if quality is None else np.asarray(quality, float),
                   np.asarray(t_us, np.int64))
-    if SelfCalMode(mode) is SelfCalMode.ON and lam.any():   # (no scale applied yet: as read)
+    on = mode is SelfCalMode.ON or SelfCalMode(mode) is SelfCalMode.ON
+    if on and lam.any():   # (no scale applied yet: as read)
         return u_mm * np.exp(-lam)[..., None]
     return u_mm
 

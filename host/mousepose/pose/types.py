@@ -53,7 +53,8 @@ class Reads:
 
     @property
     def n_reads(self) -> int:
-        return int(np.shape(self.t_us)[0])
+        t = self.t_us
+        return t.shape[0] if type(t) is np.ndarray else int(np.shape(t)[0])
 
 
 class SelfCalMode(str, enum.Enum):

@@ -214,16 +214,19 @@ def cumulative_sums(u: np.ndarray, usable: np.ndarray):
     return cu, cm
 
 
+def _shape(v) -> tuple:
+    return v.shape if type(v) is np.ndarray else np.shape(v)
+
+
 def validate(rig: Rig, reads: Reads):
     F = reads.n_reads
     N = rig.n_sensors
-    for name in ("dx_counts", "dy_counts", "ok", "overflow", "quality"):
-        v = getattr(reads, name)
-        if v is not None and np.shape(v) != (F, N):
+    for v, name in ((reads.dx_counts, "dx_counts"), (reads.dy_counts, "dy_counts"),
+                    (reads.ok, "ok"), (reads.overflow, "overflow"), (reads.quality, "quality")):
+        if v is not None and _shape(v) != (F, N):
             raise EstimatorError(f"{name} has shape {np.shape(v)}, expected ({F}, {N}) for this rig")
-    for name in ("gap_bridged", "unobserved"):
-        v = getattr(reads, name)
-        if v is not None and np.shape(v) != (F,):
+    for v, name in ((reads.gap_bridged, "gap_bridged"), (reads.unobserved, "unobserved")):
+        if v is not None and _shape(v) != (F,):
             raise EstimatorError(f"{name} must have one entry per read")
 
 

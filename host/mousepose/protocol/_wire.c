@@ -1,4 +1,5 @@
-/* A run of SAMPLE frames decoded in one call (mousepose/protocol/stream.py, feed_runs).
+/* A run of SAMPLE frames decoded in one call (mousepose/protocol/stream.py, feed_runs), and
+ * the quality carried across frames that did not read it (samples.py, carry_quality).
  *
  * The Python decoder is the definition (spec.md S2, S6.1); this is its common case for a
  * daemon that reads ~20 SAMPLEs every 20 ms, where a Python loop over the frames (find the
@@ -164,8 +165,77 @@ static PyObject *sample_run(PyObject *self, PyObject *args)
     return Py_BuildValue("nnlN", p, k, last, cols);
 }
 
+/* An int64 buffer of ``count`` items (``writable``: for output); 0 and an exception if not. */
+static int get_i64(PyObject *o, Py_buffer *b, Py_ssize_t count, int writable, const char *name)
+{
+    if (PyObject_GetBuffer(o, b, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT
+                                     | (writable ? PyBUF_WRITABLE : 0)) < 0)
+        return 0;
+    if (b->itemsize != 8 || !b->format || (strcmp(b->format, "l") && strcmp(b->format, "q")
+                                           && strcmp(b->format, "<q") && strcmp(b->format, "=q"))
+            || b->len != count * 8) {
+        PyBuffer_Release(b);
+        PyErr_Format(PyExc_ValueError, "carry_quality: %s must be %zd contiguous int64",
+                     name, count);
+        return 0;
+    }
+    return 1;
+}
+
+PyDoc_STRVAR(carry_quality_doc,
+"carry_quality(F, N, q, status, fresh_bit, last) -> None\n\n"
+"samples._carry_across in place: q (F, N) int64 quality, status (F, N) int64; a value whose\n"
+"status lacks fresh_bit takes the sensor's last fresh one; last (N,) int64, each sensor's\n"
+"last fresh value before the first row (-1: none yet; values before a first fresh one stay\n"
+"as read), is updated to the last fresh value after the last row.");
+
+static PyObject *carry_quality(PyObject *self, PyObject *args)
+{
+    PyObject *qo, *so, *po;
+    Py_ssize_t F, N;
+    long long bit;
+    if (!PyArg_ParseTuple(args, "nnOOLO", &F, &N, &qo, &so, &bit, &po))
+        return NULL;
+    if (F < 0 || N < 1) {
+        PyErr_SetString(PyExc_ValueError, "carry_quality: F >= 0 and N >= 1");
+        return NULL;
+    }
+    Py_buffer qb, sb, pb;
+    if (!get_i64(qo, &qb, F * N, 1, "q"))
+        return NULL;
+    if (!get_i64(so, &sb, F * N, 0, "status")) {
+        PyBuffer_Release(&qb);
+        return NULL;
+    }
+    if (!get_i64(po, &pb, N, 1, "last")) {
+        PyBuffer_Release(&qb);
+        PyBuffer_Release(&sb);
+        return NULL;
+    }
+    int64_t *q = qb.buf, *prev = pb.buf;
+    const int64_t *st = sb.buf;
+    for (Py_ssize_t s = 0; s < N; s++) {
+        int64_t last = prev[s];
+        int have = last >= 0;
+        for (Py_ssize_t i = 0; i < F; i++) {
+            if (st[i * N + s] & bit) {
+                last = q[i * N + s];
+                have = 1;
+            } else if (have) {
+                q[i * N + s] = last;
+            }
+        }
+        prev[s] = have ? last : -1;
+    }
+    PyBuffer_Release(&qb);
+    PyBuffer_Release(&sb);
+    PyBuffer_Release(&pb);
+    Py_RETURN_NONE;
+}
+
 static PyMethodDef methods[] = {
     {"sample_run", sample_run, METH_VARARGS, sample_run_doc},
+    {"carry_quality", carry_quality, METH_VARARGS, carry_quality_doc},
     {NULL, NULL, 0, NULL},
 };
 

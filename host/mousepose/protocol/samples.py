@@ -27,6 +27,7 @@ from operator import itemgetter
 import numpy as np
 
 from ..pose.types import Reads
+from . import stream as _stream
 from .batch import SampleBatch
 from .messages import ST_DXOVF, ST_DYOVF, ST_FAULT, ST_OK, ST_QFRESH, ST_REINIT, MarkKind
 
@@ -85,6 +86,16 @@ def carry_quality(quality: np.ndarray, fresh: np.ndarray) -> np.ndarray:
     np.maximum.accumulate(idx, axis=0, out=idx)
     seen = np.maximum.accumulate(fresh, axis=0)
     return np.where(seen, np.take_along_axis(q, idx, axis=0), q)
+
+
+def _carry_across(q: np.ndarray, fresh: np.ndarray, last: np.ndarray):
+    """``carry_quality`` for frames that follow earlier ones, ``last`` (N,) each sensor's last
+    fresh quality before them (-1: none yet): (carried q, the new ``last``)."""
+    if np.logical_and.reduce(fresh, axis=None):
+        return q, (q[-1].copy() if len(q) else last)    # every value fresh: nothing to carry
+    seen = last >= 0
+    out = carry_quality(np.vstack([last, q]), np.vstack([seen, fresh]))[1:]
+    return out, np.where(seen | np.logical_or.reduce(fresh, axis=0), out[-1], -1)
 
 
 def _reads(t_us, status, x_counts, y_counts, quality, gap, prev_counts=None,
@@ -250,7 +261,9 @@ class SampleReads:
     def __init__(self, n_sensors: int):
         self.n = n_sensors
         self._prev_counts: np.ndarray | None = None   # (N, 2) cumulative of the last frame
-        self._quality: np.ndarray | None = None       # (N,) carried quality of the last frame
+        # (N,) each sensor's last fresh quality (-1: none yet, so values before its first
+        # fresh one stay as read, as carry_quality over the whole capture leaves them)
+        self._quality = np.full(n_sensors, -1, np.int64)
         # one flat row per frame: t_us, gap, unobserved, then status, x, y, quality per sensor
         # (one array conversion per batch instead of one per field)
         self._rows: list[list[int]] = []
@@ -308,16 +321,13 @@ class SampleReads:
         t, gap, unobserved, st, x, y, raw_q = (
             blocks[0] if len(blocks) == 1 else [np.concatenate(f) for f in zip(*blocks)])
         F = t.shape[0]
-        fresh = (st & ST_QFRESH) != 0
-        if self._quality is None:
-            q = carry_quality(raw_q, fresh)
-        elif np.logical_and.reduce(fresh, axis=None):   # every value fresh: nothing to carry
-            q = raw_q
-        else:   # carry across calls: the last frame's value is fresh
-            q = carry_quality(np.vstack([self._quality, raw_q]),
-                              np.vstack([np.ones(self.n, bool), fresh]))[1:]
-        if F:
-            self._quality = q[-1].copy()
+        wire = _stream._wire
+        if wire is not None:    # _carry_across in C; self._quality updated in place
+            q = np.array(raw_q, np.int64)
+            wire.carry_quality(F, self.n, q, np.ascontiguousarray(st, np.int64), ST_QFRESH,
+                               self._quality)
+        else:
+            q, self._quality = _carry_across(raw_q, (st & ST_QFRESH) != 0, self._quality)
         prev, skip = self._prev_counts, 0
         if prev is None and F:
             prev, skip = np.array([x[0], y[0]]).T, 1     # the baseline
