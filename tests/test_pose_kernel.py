@@ -108,13 +108,31 @@ def test_batches_with_a_fault_take_the_numpy_path_and_the_rest_the_c_path():
     _same({k: np.concatenate([getattr(p, k) for p in got]) for k in KEYS}, want)
 
 
-@pytest.mark.parametrize("rig,fault", [
-    ("paper3", Fault(1, FaultKind.SCALE_DRIFT, 0.5, 6.0, scale=1.06)),
-    ("ring8", Fault(3, FaultKind.SURFACE, 2.0, 8.0, scale=0.93)),
-    ("rect4", Fault(0, FaultKind.RIDE_HEIGHT, 1.0, 8.0))])
-def test_self_calibration_filter_is_the_same_in_c_and_numpy(rig, fault):
-    """The per-block update (``SelfCal._update``): the same state, covariance, verdicts and
-    surface events from both paths over drives whose scales move."""
+class _Counting:
+    """The kernel, counting the blocks ``selfcal_block`` took (not -1: the Python path)."""
+
+    def __init__(self, kernel):
+        self._k, self.blocks = kernel, 0
+
+    def __getattr__(self, name):
+        return getattr(self._k, name)
+
+    def selfcal_block(self, *args):
+        status = self._k.selfcal_block(*args)
+        self.blocks += status >= 0
+        return status
+
+
+@pytest.mark.parametrize("rig,fault,quality", [
+    ("paper3", Fault(1, FaultKind.SCALE_DRIFT, 0.5, 6.0, scale=1.06), True),
+    ("ring8", Fault(3, FaultKind.SURFACE, 2.0, 8.0, scale=0.93), True),
+    ("rect4", Fault(0, FaultKind.RIDE_HEIGHT, 1.0, 8.0), True),
+    ("rect4", Fault(2, FaultKind.UNPLUGGED, 2.0, 4.5), True),
+    ("paper3", Fault(0, FaultKind.SCALE_DRIFT, 1.0, 7.0, scale=0.95), False)])
+def test_self_calibration_filter_is_the_same_in_c_and_numpy(rig, fault, quality):
+    """The per-block update (``SelfCal._update``) and the whole block (``_block``): the same
+    state, covariance, verdicts, per-block log, quality reference and surface events from
+    both paths over drives whose scales move, a sensor that sits blocks out, and no quality."""
     from mousepose.pose.selfcal import SelfCal
     from mousepose.pose.wls import prepare
 
@@ -124,19 +142,27 @@ def test_self_calibration_filter_is_the_same_in_c_and_numpy(rig, fault):
     opts = EstimatorOptions(self_cal=SelfCalMode.ON)
     p = prepare(r, reads, opts)
     usable = p.state == 0
+    q = reads.quality if quality else None
     out = {}
-    for name, kernel in (("c", _c.kernel), ("numpy", None)):
+    counting = _Counting(_c.kernel)
+    for name, kernel in (("c", counting), ("numpy", None)):
         with pytest.MonkeyPatch.context() as mp:
             mp.setattr(_c, "kernel", kernel)
             sc = SelfCal(r, opts)
-            lam = np.concatenate([sc.feed(p.u[k:k + 37], usable[k:k + 37], reads.quality[k:k + 37],
+            lam = np.concatenate([sc.feed(p.u[k:k + 37], usable[k:k + 37],
+                                          None if q is None else q[k:k + 37],
                                           reads.t_us[k:k + 37]) for k in range(0, reads.n_reads, 37)])
         out[name] = (sc, lam)
     (c, lam_c), (py, lam_py) = out["c"], out["numpy"]
 
+    assert counting.blocks > 10     # the C block ran (and the Python one where it must)
     assert c.used == py.used > 10 and c.rejected == py.rejected
     np.testing.assert_allclose(c.x, py.x, rtol=1e-8, atol=1e-12)
     np.testing.assert_allclose(c.P, py.P, rtol=1e-8, atol=1e-15)
     np.testing.assert_allclose(lam_c, lam_py, rtol=1e-8, atol=1e-12)
+    assert c.log_t == py.log_t and c.log_status == py.log_status
+    np.testing.assert_allclose(c.log_lam, py.log_lam, rtol=1e-8, atol=1e-12)
+    np.testing.assert_allclose(c.log_sd, py.log_sd, rtol=1e-8, atol=1e-15)
+    np.testing.assert_allclose(c._q_ref, py._q_ref, rtol=1e-12)
     assert [(e.sensor, e.t_us, e.reported_t_us) for e in c.events] == \
         [(e.sensor, e.t_us, e.reported_t_us) for e in py.events]

@@ -447,6 +447,157 @@ static int invert(double *a, int k)
     return 0;
 }
 
+/* SelfCal._update (_measurement, then _kalman) for one block: 0 NO_UPDATE, 1 USED,
+ * 2 REJECTED, -1 a singular innovation. x (2n,), P (2n, 2n) updated in place; U (n, 2) the
+ * block's sums (already divided by the current scales); mag (rows, m) each read's motion of
+ * the block's m sensors idx (m,); N (2m, 2m-3) the null basis; limited (n,) written when the
+ * update is made. */
+static int su_core(double *x, double *P, const double *U, const double *mag, Py_ssize_t rows,
+                   Py_ssize_t m, Py_ssize_t n, const long long *idx, const double *N,
+                   const double *kpm, const double *path, unsigned char *limited, double quant,
+                   double jitter, double rel, double model_rel, double min_travel, double gate,
+                   double max_rate)
+{
+    const Py_ssize_t q = 2 * m - 3, n2 = 2 * n;
+    /* _whitening_sd */
+    double sd2[MAXN];
+    for (Py_ssize_t a = 0; a < m; a++) {
+        double k = kpm[idx[a]], sq = 0;
+        int moving = 0;
+        for (Py_ssize_t r = 0; r < rows; r++) {
+            double v = mag[r * m + a];
+            moving += v > 0;
+            sq += (v * k) * (v * k);
+        }
+        double vc = quant * quant + moving * (jitter * jitter) + (rel * rel) * sq;
+        const double *Ua = U + 2 * idx[a];
+        double nu = sqrt(Ua[0] * Ua[0] + Ua[1] * Ua[1]) * model_rel;
+        sd2[a] = vc / (k * k) + nu * nu;
+    }
+    /* excited sensors */
+    int exa[MAXN], e = 0;
+    for (Py_ssize_t a = 0; a < m; a++) {
+        const double *Ua = U + 2 * idx[a];
+        if (sqrt(Ua[0] * Ua[0] + Ua[1] * Ua[1]) >= min_travel)
+            exa[e++] = (int)a;
+    }
+    if (e < 2)
+        return 0;
+    /* A (2m, e) zero-mean changes; z = N^T vec(U_idx); H = N^T A; R = N^T diag(sd^2) N */
+    double A[2 * MAXN * MAXN], z[2 * MAXN], H[2 * MAXN * MAXN], R[4 * MAXN * MAXN];
+    double Uv[2 * MAXN], Nw[2 * MAXN * 2 * MAXN];
+    memset(A, 0, sizeof(double) * 2 * m * e);
+    for (int c = 0; c < e; c++) {
+        const double *Uj = U + 2 * idx[exa[c]];
+        for (int cc = 0; cc < e; cc++) {
+            double g = (c == cc ? 1.0 : 0.0) - 1.0 / e;
+            A[(2 * exa[c]) * e + cc] += Uj[0] * g;
+            A[(2 * exa[c] + 1) * e + cc] += Uj[1] * g;
+        }
+    }
+    for (Py_ssize_t r = 0; r < 2 * m; r++) {
+        Uv[r] = U[2 * idx[r / 2] + r % 2];
+        for (Py_ssize_t j = 0; j < q; j++)
+            Nw[r * q + j] = sd2[r / 2] * N[r * q + j];
+    }
+    matmul(q, 2 * m, 1, N, 1, q, Uv, 1, 1, z, 1);
+    matmul(q, 2 * m, e, N, 1, q, A, e, 1, H, e);
+    matmul(q, 2 * m, q, N, 1, q, Nw, q, 1, R, q);
+    /* _kalman: the excited sensors' scales and rates, cols = [ex, n + ex] */
+    int cols[2 * MAXN], e2 = 2 * e;
+    for (int c = 0; c < e; c++) {
+        cols[c] = (int)idx[exa[c]];
+        cols[e + c] = (int)(n + idx[exa[c]]);
+    }
+    double Pe[4 * MAXN * MAXN], PeHt[4 * MAXN * MAXN], S[4 * MAXN * MAXN];
+    for (int a = 0; a < e2; a++)
+        for (int b = 0; b < e2; b++)
+            Pe[a * e2 + b] = P[cols[a] * n2 + cols[b]];
+    /* He = [H, 0]: PeHt = Pe He^T (e2, q); S = He Pe He^T + R */
+    matmul(e2, e, q, Pe, e2, 1, H, 1, e, PeHt, q);
+    matmul(q, e, q, H, e, 1, PeHt, q, 1, S, q);
+    for (Py_ssize_t k = 0; k < q * q; k++)
+        S[k] += R[k];
+    if (invert(S, (int)q) < 0)
+        return -1;
+    double Sz[2 * MAXN], chi = 0;
+    matmul(q, q, 1, S, q, 1, z, 1, 1, Sz, 1);
+    for (Py_ssize_t i = 0; i < q; i++)
+        chi += z[i] * Sz[i];
+    if (chi > gate)
+        return 2;
+    /* K (2n, q): rows cols = Pe He^T Sinv, others 0; rows scaled to the rate bound */
+    double K[2 * MAXN * 2 * MAXN], Ke[2 * MAXN * 2 * MAXN], Kz[2 * MAXN];
+    matmul(e2, q, q, PeHt, q, 1, S, q, 1, Ke, q);
+    memset(K, 0, sizeof(double) * n2 * q);
+    for (int a = 0; a < e2; a++)
+        memcpy(K + cols[a] * q, Ke + a * q, sizeof(double) * q);
+    matmul(n, q, 1, K, q, 1, z, 1, 1, Kz, 1);
+    double f[MAXN];
+    for (Py_ssize_t i = 0; i < n; i++) {
+        double lim = max_rate * path[i];
+        limited[i] = fabs(Kz[i]) > lim;
+        f[i] = limited[i] ? lim / fabs(Kz[i]) : 1.0;
+    }
+    for (Py_ssize_t r = 0; r < n2; r++)
+        for (Py_ssize_t j = 0; j < q; j++)
+            K[r * q + j] *= f[r % n];
+    matmul(n2, q, 1, K, q, 1, z, 1, 1, Kz, 1);
+    for (Py_ssize_t r = 0; r < n2; r++)
+        x[r] += Kz[r];
+    /* Joseph form: P = (I - K Hf) P (I - K Hf)^T + K R K^T, Hf (q, 2n) = H on ex */
+    double I_KH[4 * MAXN * MAXN], KH[2 * MAXN * MAXN], T[4 * MAXN * MAXN];
+    double KR[2 * MAXN * 2 * MAXN], KRK[4 * MAXN * MAXN];
+    matmul(n2, q, e, K, q, 1, H, e, 1, KH, e);
+    for (Py_ssize_t r = 0; r < n2; r++) {
+        for (Py_ssize_t c = 0; c < n2; c++)
+            I_KH[r * n2 + c] = r == c;
+        for (int c = 0; c < e; c++)
+            I_KH[r * n2 + cols[c]] -= KH[r * e + c];
+    }
+    matmul(n2, n2, n2, I_KH, n2, 1, P, n2, 1, T, n2);
+    matmul(n2, q, q, K, q, 1, R, q, 1, KR, q);
+    matmul(n2, n2, n2, T, n2, 1, I_KH, 1, n2, P, n2);
+    matmul(n2, q, n2, KR, q, 1, K, 1, q, KRK, n2);
+    for (Py_ssize_t k = 0; k < n2 * n2; k++)
+        P[k] += KRK[k];
+    /* the common level re-pinned: the mean of the estimates nearest their median */
+    if (e >= 3) {
+        double lam[MAXN], srt[MAXN];
+        for (int c = 0; c < e; c++)
+            srt[c] = lam[c] = x[cols[c]];
+        for (int a = 1; a < e; a++)
+            for (int b = a; b > 0 && srt[b - 1] > srt[b]; b--) {
+                double t = srt[b]; srt[b] = srt[b - 1]; srt[b - 1] = t;
+            }
+        double med = 0.5 * (srt[(e - 1) / 2] + srt[e / 2]);
+        int keep = e - (e - 1) / 2, order[MAXN], used = 0;
+        /* argsort(|lam - med|, stable)[:keep] */
+        for (int a = 0; a < e; a++) {
+            int rank = 0;
+            double da = fabs(lam[a] - med);
+            for (int b = 0; b < e; b++) {
+                double db = fabs(lam[b] - med);
+                rank += db < da || (db == da && b < a);
+            }
+            if (rank < keep)
+                order[rank] = a, used++;
+        }
+        double ml = 0, mr = 0;
+        for (int k = 0; k < used; k++) {
+            ml += x[cols[order[k]]];
+            mr += x[cols[e + order[k]]];
+        }
+        ml /= used;
+        mr /= used;
+        for (int c = 0; c < e; c++) {
+            x[cols[c]] -= ml;
+            x[cols[e + c]] -= mr;
+        }
+    }
+    return 1;
+}
+
 /* selfcal_update(x, P, U, mag, idx, N, counts_per_mm, path, limited, quant, jitter, rel,
  *                model_rel, min_travel, gate, max_rate) -> 0 NO_UPDATE, 1 USED, 2 REJECTED:
  * SelfCal._update (_measurement, then _kalman) for one block. x (2n,), P (2n, 2n) updated in
@@ -484,154 +635,187 @@ static PyObject *selfcal_update(PyObject *Py_UNUSED(self), PyObject *args)
         const double *path = B[7].b.buf;
         const long long *idx = B[4].b.buf;
         unsigned char *limited = B[8].b.buf;
-        int status = 0;
-        /* _whitening_sd */
-        double sd2[MAXN];
-        for (Py_ssize_t a = 0; a < m; a++) {
-            double k = kpm[idx[a]], sq = 0;
-            int moving = 0;
-            for (Py_ssize_t r = 0; r < rows; r++) {
-                double v = mag[r * m + a];
-                moving += v > 0;
-                sq += (v * k) * (v * k);
-            }
-            double vc = quant * quant + moving * (jitter * jitter) + (rel * rel) * sq;
-            const double *Ua = U + 2 * idx[a];
-            double nu = sqrt(Ua[0] * Ua[0] + Ua[1] * Ua[1]) * model_rel;
-            sd2[a] = vc / (k * k) + nu * nu;
-        }
-        /* excited sensors */
-        int exa[MAXN], e = 0;
-        for (Py_ssize_t a = 0; a < m; a++) {
-            const double *Ua = U + 2 * idx[a];
-            if (sqrt(Ua[0] * Ua[0] + Ua[1] * Ua[1]) >= min_travel)
-                exa[e++] = (int)a;
-        }
-        if (e < 2) {
-            ret = PyLong_FromLong(0);
-            goto done;
-        }
-        /* A (2m, e) zero-mean changes; z = N^T vec(U_idx); H = N^T A; R = N^T diag(sd^2) N */
-        double A[2 * MAXN * MAXN], z[2 * MAXN], H[2 * MAXN * MAXN], R[4 * MAXN * MAXN];
-        double Uv[2 * MAXN], Nw[2 * MAXN * 2 * MAXN];
-        memset(A, 0, sizeof(double) * 2 * m * e);
-        for (int c = 0; c < e; c++) {
-            const double *Uj = U + 2 * idx[exa[c]];
-            for (int cc = 0; cc < e; cc++) {
-                double g = (c == cc ? 1.0 : 0.0) - 1.0 / e;
-                A[(2 * exa[c]) * e + cc] += Uj[0] * g;
-                A[(2 * exa[c] + 1) * e + cc] += Uj[1] * g;
-            }
-        }
-        for (Py_ssize_t r = 0; r < 2 * m; r++) {
-            Uv[r] = U[2 * idx[r / 2] + r % 2];
-            for (Py_ssize_t j = 0; j < q; j++)
-                Nw[r * q + j] = sd2[r / 2] * N[r * q + j];
-        }
-        matmul(q, 2 * m, 1, N, 1, q, Uv, 1, 1, z, 1);
-        matmul(q, 2 * m, e, N, 1, q, A, e, 1, H, e);
-        matmul(q, 2 * m, q, N, 1, q, Nw, q, 1, R, q);
-        /* _kalman: the excited sensors' scales and rates, cols = [ex, n + ex] */
-        int cols[2 * MAXN], e2 = 2 * e;
-        for (int c = 0; c < e; c++) {
-            cols[c] = (int)idx[exa[c]];
-            cols[e + c] = (int)(n + idx[exa[c]]);
-        }
-        double Pe[4 * MAXN * MAXN], PeHt[4 * MAXN * MAXN], S[4 * MAXN * MAXN];
-        for (int a = 0; a < e2; a++)
-            for (int b = 0; b < e2; b++)
-                Pe[a * e2 + b] = P[cols[a] * n2 + cols[b]];
-        /* He = [H, 0]: PeHt = Pe He^T (e2, q); S = He Pe He^T + R */
-        matmul(e2, e, q, Pe, e2, 1, H, 1, e, PeHt, q);
-        matmul(q, e, q, H, e, 1, PeHt, q, 1, S, q);
-        for (Py_ssize_t k = 0; k < q * q; k++)
-            S[k] += R[k];
-        if (invert(S, (int)q) < 0) {
+        int status = su_core(x, P, U, mag, rows, m, n, idx, N, kpm, path, limited, quant,
+                             jitter, rel, model_rel, min_travel, gate, max_rate);
+        if (status < 0)
             PyErr_SetString(PyExc_ArithmeticError, "selfcal_update: singular innovation");
-            goto done;
-        }
-        double Sz[2 * MAXN], chi = 0;
-        matmul(q, q, 1, S, q, 1, z, 1, 1, Sz, 1);
-        for (Py_ssize_t i = 0; i < q; i++)
-            chi += z[i] * Sz[i];
-        if (chi > gate) {
-            ret = PyLong_FromLong(2);
-            goto done;
-        }
-        /* K (2n, q): rows cols = Pe He^T Sinv, others 0; rows scaled to the rate bound */
-        double K[2 * MAXN * 2 * MAXN], Ke[2 * MAXN * 2 * MAXN], Kz[2 * MAXN];
-        matmul(e2, q, q, PeHt, q, 1, S, q, 1, Ke, q);
-        memset(K, 0, sizeof(double) * n2 * q);
-        for (int a = 0; a < e2; a++)
-            memcpy(K + cols[a] * q, Ke + a * q, sizeof(double) * q);
-        matmul(n, q, 1, K, q, 1, z, 1, 1, Kz, 1);
-        double f[MAXN];
-        for (Py_ssize_t i = 0; i < n; i++) {
-            double lim = max_rate * path[i];
-            limited[i] = fabs(Kz[i]) > lim;
-            f[i] = limited[i] ? lim / fabs(Kz[i]) : 1.0;
-        }
-        for (Py_ssize_t r = 0; r < n2; r++)
-            for (Py_ssize_t j = 0; j < q; j++)
-                K[r * q + j] *= f[r % n];
-        matmul(n2, q, 1, K, q, 1, z, 1, 1, Kz, 1);
-        for (Py_ssize_t r = 0; r < n2; r++)
-            x[r] += Kz[r];
-        /* Joseph form: P = (I - K Hf) P (I - K Hf)^T + K R K^T, Hf (q, 2n) = H on ex */
-        double I_KH[4 * MAXN * MAXN], KH[2 * MAXN * MAXN], T[4 * MAXN * MAXN];
-        double KR[2 * MAXN * 2 * MAXN], KRK[4 * MAXN * MAXN];
-        matmul(n2, q, e, K, q, 1, H, e, 1, KH, e);
-        for (Py_ssize_t r = 0; r < n2; r++) {
-            for (Py_ssize_t c = 0; c < n2; c++)
-                I_KH[r * n2 + c] = r == c;
-            for (int c = 0; c < e; c++)
-                I_KH[r * n2 + cols[c]] -= KH[r * e + c];
-        }
-        matmul(n2, n2, n2, I_KH, n2, 1, P, n2, 1, T, n2);
-        matmul(n2, q, q, K, q, 1, R, q, 1, KR, q);
-        matmul(n2, n2, n2, T, n2, 1, I_KH, 1, n2, P, n2);
-        matmul(n2, q, n2, KR, q, 1, K, 1, q, KRK, n2);
-        for (Py_ssize_t k = 0; k < n2 * n2; k++)
-            P[k] += KRK[k];
-        /* the common level re-pinned: the mean of the estimates nearest their median */
-        if (e >= 3) {
-            double lam[MAXN], srt[MAXN];
-            for (int c = 0; c < e; c++)
-                srt[c] = lam[c] = x[cols[c]];
-            for (int a = 1; a < e; a++)
-                for (int b = a; b > 0 && srt[b - 1] > srt[b]; b--) {
-                    double t = srt[b]; srt[b] = srt[b - 1]; srt[b - 1] = t;
-                }
-            double med = 0.5 * (srt[(e - 1) / 2] + srt[e / 2]);
-            int keep = e - (e - 1) / 2, order[MAXN], used = 0;
-            /* argsort(|lam - med|, stable)[:keep] */
-            for (int a = 0; a < e; a++) {
-                int rank = 0;
-                double da = fabs(lam[a] - med);
-                for (int b = 0; b < e; b++) {
-                    double db = fabs(lam[b] - med);
-                    rank += db < da || (db == da && b < a);
-                }
-                if (rank < keep)
-                    order[rank] = a, used++;
-            }
-            double ml = 0, mr = 0;
-            for (int k = 0; k < used; k++) {
-                ml += x[cols[order[k]]];
-                mr += x[cols[e + order[k]]];
-            }
-            ml /= used;
-            mr /= used;
-            for (int c = 0; c < e; c++) {
-                x[cols[c]] -= ml;
-                x[cols[e + c]] -= mr;
-            }
-        }
-        status = 1;
-        ret = PyLong_FromLong(status);
+        else
+            ret = PyLong_FromLong(status);
     }
 done:
     release(B, 9);
+    return ret;
+}
+
+/* selfcal_block(u, avail, quality, x, P, q_ref, N, counts_per_mm, limited, path, sd, applied,
+ *               rw2, rate_rw2, quality_step, quality_tau, apply_sigma, quant, jitter, rel,
+ *               model_rel, min_travel, gate, max_rate) -> status, or -1
+ *
+ * SelfCal._block (selfcal.py) for a block in which every sensor takes part (available in at
+ * least half its reads) and no IMAGE_QUALITY step opens a surface event: the prediction over
+ * the block's path, the slow quality reference, the update (su_core) and what the pose uses
+ * next (sd, applied). u (B, n, 2), avail (B, n) uint8, quality (B, n) or None; x, P, q_ref
+ * (n,) updated in place; N the null basis of all n sensors; outputs limited (n,) uint8 (when
+ * USED), path, sd, applied (n,). -1: not that block (nothing has been changed): the caller
+ * runs the Python path. rw2, rate_rw2: the random walks' variances per m. */
+static PyObject *selfcal_block(PyObject *Py_UNUSED(self), PyObject *args)
+{
+    PyObject *o[12];
+    double rw2, rate_rw2, qstep, qtau, apply_sigma, quant, jitter, rel, model_rel, min_travel,
+        gate, max_rate;
+    if (!PyArg_ParseTuple(args, "OOOOOOOOOOOOdddddddddddd", &o[0], &o[1], &o[2], &o[3], &o[4],
+                          &o[5], &o[6], &o[7], &o[8], &o[9], &o[10], &o[11], &rw2, &rate_rw2,
+                          &qstep, &qtau, &apply_sigma, &quant, &jitter, &rel, &model_rel,
+                          &min_travel, &gate, &max_rate))
+        return NULL;
+    Py_ssize_t Bn[2];                 /* avail (B, n) */
+    if (dims_of(o[1], 2, Bn) < 0)
+        return NULL;
+    Py_ssize_t Bk = Bn[0], n = Bn[1];
+    if (Bk < 1 || n < 1 || n > MAXN) {
+        PyErr_SetString(PyExc_ValueError, "selfcal_block: bad shapes");
+        return NULL;
+    }
+    if (n < 3)          /* never "enough" sensors: the Python path's bookkeeping */
+        return PyLong_FromLong(-1);
+    const Py_ssize_t d8 = sizeof(double), n2 = 2 * n, q = 2 * n - 3;
+    const Spec spec[12] = {
+        {0, 0, Bk * n * 2 * d8, "u"}, {0, 0, Bk * n, "avail"}, {0, 1, Bk * n * d8, "quality"},
+        {1, 0, n2 * d8, "x"}, {1, 0, n2 * n2 * d8, "P"}, {1, 0, n * d8, "q_ref"},
+        {0, 0, n2 * q * d8, "N"}, {0, 0, n * d8, "counts_per_mm"}, {1, 0, n, "limited"},
+        {1, 0, n * d8, "path"}, {1, 0, n * d8, "sd"}, {1, 0, n * d8, "applied"}};
+    Buf B[12];
+    PyObject *ret = NULL;
+    double *mag = NULL;
+    if (get_all(o, B, spec, 12) < 0)
+        goto done;
+    {
+        const double *u = B[0].b.buf, *qual = B[2].held ? B[2].b.buf : NULL;
+        const unsigned char *av = B[1].b.buf;
+        double *x = B[3].b.buf, *P = B[4].b.buf, *ref = B[5].b.buf, *path = B[9].b.buf;
+        double *sd = B[10].b.buf, *applied = B[11].b.buf;
+        /* sensors: available in at least half the block; all of them, or the Python path */
+        Py_ssize_t cnt[MAXN] = {0}, rows = 0;
+        for (Py_ssize_t r = 0; r < Bk; r++) {
+            int all = 1;
+            for (Py_ssize_t i = 0; i < n; i++) {
+                cnt[i] += av[r * n + i] != 0;
+                all &= av[r * n + i] != 0;
+            }
+            rows += all;
+        }
+        for (Py_ssize_t i = 0; i < n; i++)
+            if (cnt[i] * 2 < Bk) {
+                ret = PyLong_FromLong(-1);
+                goto done;
+            }
+        int enough = rows > 0;
+        /* the quality reference: a step (a surface boundary) is the Python path's */
+        double qmean[MAXN];
+        if (enough && qual) {
+            for (Py_ssize_t i = 0; i < n; i++) {
+                double sum = 0;
+                for (Py_ssize_t r = 0; r < Bk; r++)
+                    sum += av[r * n + i] ? qual[r * n + i] : 0.0;
+                qmean[i] = sum / (double)(cnt[i] > 1 ? cnt[i] : 1);
+                if (!isnan(ref[i]) && !(fabs(qmean[i] - ref[i]) <= qstep)) {
+                    ret = PyLong_FromLong(-1);
+                    goto done;
+                }
+            }
+        }
+        /* each full row's motion per sensor, and the block's path */
+        mag = PyMem_Malloc(sizeof(double) * (size_t)(rows ? rows : 1) * (size_t)n);
+        if (!mag) {
+            PyErr_NoMemory();
+            goto done;
+        }
+        double Usum[2 * MAXN] = {0};
+        for (Py_ssize_t i = 0; i < n; i++)
+            path[i] = 0.0;
+        Py_ssize_t k = 0;
+        for (Py_ssize_t r = 0; enough && r < Bk; r++) {
+            int all = 1;
+            for (Py_ssize_t i = 0; i < n; i++)
+                all &= av[r * n + i] != 0;
+            if (!all)
+                continue;
+            for (Py_ssize_t i = 0; i < n; i++) {
+                double ux = u[(r * n + i) * 2], uy = u[(r * n + i) * 2 + 1];
+                mag[k * n + i] = sqrt(ux * ux + uy * uy);
+                Usum[2 * i] += ux;
+                Usum[2 * i + 1] += uy;
+            }
+            k++;
+        }
+        for (Py_ssize_t r = 0; r < k; r++)     /* summed per sensor in row order, as numpy */
+            for (Py_ssize_t i = 0; i < n; i++)
+                path[i] += mag[r * n + i];
+        /* _predict: F = I with F[i, n+i] = path_i / 1000; x = F x, P = F P F^T + walks */
+        double Fm[4 * MAXN * MAXN], T[4 * MAXN * MAXN], xn[2 * MAXN];
+        for (Py_ssize_t r = 0; r < n2; r++)
+            for (Py_ssize_t c = 0; c < n2; c++)
+                Fm[r * n2 + c] = r == c;
+        for (Py_ssize_t i = 0; i < n; i++)
+            Fm[i * n2 + n + i] = path[i] / 1000.0;
+        matmul(n2, n2, 1, Fm, n2, 1, x, 1, 1, xn, 1);
+        memcpy(x, xn, sizeof(double) * n2);
+        matmul(n2, n2, n2, Fm, n2, 1, P, n2, 1, T, n2);
+        matmul(n2, n2, n2, T, n2, 1, Fm, 1, n2, P, n2);
+        for (Py_ssize_t i = 0; i < n; i++) {
+            P[i * n2 + i] += rw2 * path[i] / 1000.0;
+            P[(n + i) * n2 + n + i] += rate_rw2 * path[i] / 1000.0;
+        }
+        /* _quality without a step: the first block sets the reference, then it follows */
+        if (enough && qual)
+            for (Py_ssize_t i = 0; i < n; i++) {
+                if (isnan(ref[i]))
+                    ref[i] = qmean[i];
+                else
+                    ref[i] += (qmean[i] - ref[i]) / qtau;
+            }
+        int status = 0;
+        if (enough) {
+            double U[2 * MAXN];
+            long long idx[MAXN];
+            for (Py_ssize_t i = 0; i < n; i++) {
+                double e = exp(-x[i]);
+                U[2 * i] = Usum[2 * i] * e;
+                U[2 * i + 1] = Usum[2 * i + 1] * e;
+                idx[i] = i;
+            }
+            status = su_core(x, P, U, mag, k, n, n, idx, B[6].b.buf, B[7].b.buf, path,
+                             B[8].b.buf, quant, jitter, rel, model_rel, min_travel, gate,
+                             max_rate);
+            if (status < 0) {
+                PyErr_SetString(PyExc_ArithmeticError, "selfcal_block: singular innovation");
+                goto done;
+            }
+        }
+        /* _sd: diag(pi P[:n, :n] pi), pi = I - 1/n; applied(sd) */
+        double pi[MAXN * MAXN], Pn[MAXN * MAXN], PP[MAXN * MAXN];
+        for (Py_ssize_t r = 0; r < n; r++)
+            for (Py_ssize_t c = 0; c < n; c++) {
+                pi[r * n + c] = (r == c) - 1.0 / n;
+                Pn[r * n + c] = P[r * n2 + c];
+            }
+        matmul(n, n, n, pi, n, 1, Pn, n, 1, PP, n);
+        for (Py_ssize_t i = 0; i < n; i++) {
+            double v = 0;
+            for (Py_ssize_t l = 0; l < n; l++)
+                v += PP[i * n + l] * pi[l * n + i];
+            sd[i] = sqrt(v > 0 ? v : 0.0);
+            double prho = P[(n + i) * n2 + n + i];
+            double sd_rho = sqrt(prho > 0 ? prho : 0.0);
+            int moved = fabs(x[i]) > apply_sigma * sd[i];
+            int drifting = fabs(x[n + i]) > apply_sigma * sd_rho;
+            applied[i] = moved || drifting ? x[i] : 0.0;
+        }
+        ret = PyLong_FromLong(status);
+    }
+done:
+    PyMem_Free(mag);
+    release(B, 12);
     return ret;
 }
 
@@ -702,6 +886,7 @@ done:
 static PyMethodDef methods[] = {
     {"prepare", prepare, METH_VARARGS, "wls.prepare without an exclusion (see the C source)."},
     {"selfcal_update", selfcal_update, METH_VARARGS, "SelfCal._update (see the C source)."},
+    {"selfcal_block", selfcal_block, METH_VARARGS, "SelfCal._block's common case (see the C source)."},
     {"odom_accumulate", odom_accumulate, METH_VARARGS, "Odometry's covariance sums (see the C source)."},
     {"consistent_step", consistent_step, METH_VARARGS,
      "The live estimator's batch when every consistency test passes (see the C source)."},

@@ -154,6 +154,7 @@ class SelfCal:
         self._pi = np.eye(n) - 1.0 / n  # projector onto the observable (zero-mean) part
         self._applied = np.zeros(n)  # applied() after the last block (feed's hot loop)
         self._null: dict[tuple, np.ndarray] = {}  # _null_basis per set of sensors
+        self._full: tuple | None = None  # _block_c's null basis and gate for all sensors
         self._counts_per_mm = np.ascontiguousarray(rig.counts_per_mm, float)
         self.t_us = 0
         self.log_t: list[int] = []
@@ -246,6 +247,9 @@ class SelfCal:
         self.P = P
 
     def _block(self, u, avail, quality, t_us) -> None:
+        if (_c.kernel is not None and self._history is None and not self._pending
+                and self._block_c(u, avail, quality, t_us)):
+            return
         B, n = avail.shape
         sensors = avail.sum(axis=0) * 2 >= B  # a sensor missing most of the block sits it out
         rows = avail[:, sensors].all(axis=1)
@@ -278,6 +282,44 @@ class SelfCal:
             self.log_sd.append(sd)
             self.log_status.append(status)
         self._applied = self.applied(sd)
+
+    def _block_c(self, u, avail, quality, t_us) -> bool:
+        """``_block`` in C (``_kernel.selfcal_block``) when every sensor takes part and no
+        quality step opens a surface event (no event pending either): the same arithmetic;
+        False when it is not such a block (nothing has been changed)."""
+        n, o = self.rig.n_sensors, self.o
+        if self._full is None:
+            idx = np.arange(n, dtype=np.int64)
+            self._full = (self._null_basis(idx) if n >= 3 else None,
+                          chi2_gate(2 * n - 3, o.gate_sigma) if n >= 3 else 0.0)
+        null, gate = self._full
+        if null is None:
+            return False
+        limited, path = np.zeros(n, np.uint8), np.empty(n)
+        sd, applied = np.empty(n), np.empty(n)
+        quant, jitter, rel = self._noise
+        status = _c.kernel.selfcal_block(
+            np.ascontiguousarray(u, float), np.ascontiguousarray(avail, bool).view(np.uint8),
+            None if quality is None else np.ascontiguousarray(quality, float), self.x, self.P,
+            self._q_ref, null, self._counts_per_mm, limited, path, sd, applied,
+            o.rw_sigma_per_sqrt_m**2, o.rate_rw_per_m_sqrt_m**2, o.quality_step,
+            float(o.quality_tau_blocks), o.apply_sigma, quant, jitter, rel, o.model_rel_sigma,
+            o.min_travel_mm, gate, o.max_rate_per_mm)
+        if status < 0:
+            return False
+        self.t_us = int(t_us[-1])
+        if status == USED:
+            self.used += 1
+            self._limited = limited.view(bool)
+        elif status == REJECTED:
+            self.rejected += 1
+        if self._log:
+            self.log_t.append(self.t_us)
+            self.log_lam.append(self.lam.copy())
+            self.log_sd.append(sd)
+            self.log_status.append(status)
+        self._applied = applied
+        return True
 
     def smoothed(self) -> tuple[np.ndarray, np.ndarray]:
         """Batch only (``history=True``): per block, the log scales and their relative sd given
