@@ -109,10 +109,8 @@ def _reads(t_us, status, x_counts, y_counts, quality, gap, prev_counts=None,
     else:
         prev = np.asarray(prev_counts, np.int64)
         dx, dy = _deltas(x, prev[:, 0]), _deltas(y, prev[:, 1])
-    st = np.asarray(status)
     return Reads(t_us=np.asarray(t_us, np.int64), dx_counts=dx, dy_counts=dy,
-                 ok=((st & ST_OK) != 0) & ((st & (ST_FAULT | ST_REINIT)) == 0),   # usable()
-                 overflow=(st & (ST_DXOVF | ST_DYOVF)) != 0,                      # overflowed()
+                 ok=usable(status), overflow=overflowed(status),
                  quality=quality if (quality > 0).any() else None,
                  gap_bridged=np.asarray(gap, bool),
                  unobserved=None if unobserved is None else np.asarray(unobserved, bool))
