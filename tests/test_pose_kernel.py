@@ -123,6 +123,52 @@ class _Counting:
         return status
 
 
+def _selfcal_both(r, reads, q, chunk=37):
+    """SelfCal fed the same reads by the C and the numpy paths: {"c"|"numpy": (sc, lam)}, and
+    how many blocks the C block took."""
+    from mousepose.pose.selfcal import SelfCal
+    from mousepose.pose.wls import prepare
+
+    opts = EstimatorOptions(self_cal=SelfCalMode.ON)
+    p = prepare(r, reads, opts)
+    usable = p.state == 0
+    out = {}
+    counting = _Counting(_c.kernel)
+    for name, kernel in (("c", counting), ("numpy", None)):
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setattr(_c, "kernel", kernel)
+            sc = SelfCal(r, opts)
+            lam = np.concatenate([sc.feed(p.u[k:k + chunk], usable[k:k + chunk],
+                                          None if q is None else q[k:k + chunk],
+                                          reads.t_us[k:k + chunk])
+                                  for k in range(0, reads.n_reads, chunk)])
+        out[name] = (sc, lam)
+    return out, counting.blocks
+
+
+def _same_filter(c, py, lam_c, lam_py):
+    assert c.used == py.used and c.rejected == py.rejected
+    np.testing.assert_allclose(c.x, py.x, rtol=1e-8, atol=1e-12)
+    np.testing.assert_allclose(c.P, py.P, rtol=1e-8, atol=1e-15)
+    np.testing.assert_allclose(lam_c, lam_py, rtol=1e-8, atol=1e-12)
+    assert c.log_t == py.log_t and c.log_status == py.log_status
+    np.testing.assert_allclose(c.log_lam, py.log_lam, rtol=1e-8, atol=1e-12)
+    np.testing.assert_allclose(c.log_sd, py.log_sd, rtol=1e-8, atol=1e-15)
+    np.testing.assert_allclose(c._q_ref, py._q_ref, rtol=1e-12)
+
+
+@pytest.mark.parametrize("sensors", [[1], [0, 2]])
+def test_self_calibration_below_three_sensors_is_the_same_in_c_and_numpy(sensors):
+    """With one or two sensors no update is possible; both blocks only predict."""
+    r = load_rig("paper3").subset(sensors)
+    run = kinesim.simulate(r, kinesim.make("random", duration_s=3.0), seed=2)
+    reads = run.reads()
+    out, blocks = _selfcal_both(r, reads, reads.quality)
+    (c, lam_c), (py, lam_py) = out["c"], out["numpy"]
+    assert blocks > 10 and c.used == 0
+    _same_filter(c, py, lam_c, lam_py)
+
+
 @pytest.mark.parametrize("rig,fault,quality", [
     ("paper3", Fault(1, FaultKind.SCALE_DRIFT, 0.5, 6.0, scale=1.06), True),
     ("ring8", Fault(3, FaultKind.SURFACE, 2.0, 8.0, scale=0.93), True),
@@ -133,36 +179,14 @@ def test_self_calibration_filter_is_the_same_in_c_and_numpy(rig, fault, quality)
     """The per-block update (``SelfCal._update``) and the whole block (``_block``): the same
     state, covariance, verdicts, per-block log, quality reference and surface events from
     both paths over drives whose scales move, a sensor that sits blocks out, and no quality."""
-    from mousepose.pose.selfcal import SelfCal
-    from mousepose.pose.wls import prepare
-
     r = RIGS[rig]
     run = kinesim.simulate(r, kinesim.make("random", duration_s=8.0), faults=[fault], seed=4)
     reads = run.reads()
-    opts = EstimatorOptions(self_cal=SelfCalMode.ON)
-    p = prepare(r, reads, opts)
-    usable = p.state == 0
-    q = reads.quality if quality else None
-    out = {}
-    counting = _Counting(_c.kernel)
-    for name, kernel in (("c", counting), ("numpy", None)):
-        with pytest.MonkeyPatch.context() as mp:
-            mp.setattr(_c, "kernel", kernel)
-            sc = SelfCal(r, opts)
-            lam = np.concatenate([sc.feed(p.u[k:k + 37], usable[k:k + 37],
-                                          None if q is None else q[k:k + 37],
-                                          reads.t_us[k:k + 37]) for k in range(0, reads.n_reads, 37)])
-        out[name] = (sc, lam)
+    out, blocks = _selfcal_both(r, reads, reads.quality if quality else None)
     (c, lam_c), (py, lam_py) = out["c"], out["numpy"]
 
-    assert counting.blocks > 10     # the C block ran (and the Python one where it must)
-    assert c.used == py.used > 10 and c.rejected == py.rejected
-    np.testing.assert_allclose(c.x, py.x, rtol=1e-8, atol=1e-12)
-    np.testing.assert_allclose(c.P, py.P, rtol=1e-8, atol=1e-15)
-    np.testing.assert_allclose(lam_c, lam_py, rtol=1e-8, atol=1e-12)
-    assert c.log_t == py.log_t and c.log_status == py.log_status
-    np.testing.assert_allclose(c.log_lam, py.log_lam, rtol=1e-8, atol=1e-12)
-    np.testing.assert_allclose(c.log_sd, py.log_sd, rtol=1e-8, atol=1e-15)
-    np.testing.assert_allclose(c._q_ref, py._q_ref, rtol=1e-12)
+    assert blocks > 10      # the C block ran (and the Python one where it must)
+    assert c.used > 10
+    _same_filter(c, py, lam_c, lam_py)
     assert [(e.sensor, e.t_us, e.reported_t_us) for e in c.events] == \
         [(e.sensor, e.t_us, e.reported_t_us) for e in py.events]

@@ -655,7 +655,8 @@ done:
  * least half its reads) and no IMAGE_QUALITY step opens a surface event: the prediction over
  * the block's path, the slow quality reference, the update (su_core) and what the pose uses
  * next (sd, applied). u (B, n, 2), avail (B, n) uint8, quality (B, n) or None; x, P, q_ref
- * (n,) updated in place; N the null basis of all n sensors; outputs limited (n,) uint8 (when
+ * (n,) updated in place; N the null basis of all n sensors (empty below 3: no update is
+ * possible, the block only predicts); outputs limited (n,) uint8 (when
  * USED), path, sd, applied (n,). -1: not that block (nothing has been changed): the caller
  * runs the Python path. rw2, rate_rw2: the random walks' variances per m. */
 static PyObject *selfcal_block(PyObject *Py_UNUSED(self), PyObject *args)
@@ -676,9 +677,8 @@ static PyObject *selfcal_block(PyObject *Py_UNUSED(self), PyObject *args)
         PyErr_SetString(PyExc_ValueError, "selfcal_block: bad shapes");
         return NULL;
     }
-    if (n < 3)          /* never "enough" sensors: the Python path's bookkeeping */
-        return PyLong_FromLong(-1);
-    const Py_ssize_t d8 = sizeof(double), n2 = 2 * n, q = 2 * n - 3;
+    /* fewer than 3 sensors: never enough for an update (N is then empty) */
+    const Py_ssize_t d8 = sizeof(double), n2 = 2 * n, q = n >= 3 ? 2 * n - 3 : 0;
     const Spec spec[12] = {
         {0, 0, Bk * n * 2 * d8, "u"}, {0, 0, Bk * n, "avail"}, {0, 1, Bk * n * d8, "quality"},
         {1, 0, n2 * d8, "x"}, {1, 0, n2 * n2 * d8, "P"}, {1, 0, n * d8, "q_ref"},
@@ -709,7 +709,7 @@ static PyObject *selfcal_block(PyObject *Py_UNUSED(self), PyObject *args)
                 ret = PyLong_FromLong(-1);
                 goto done;
             }
-        int enough = rows > 0;
+        int enough = rows > 0 && n >= 3;
         /* the quality reference: a step (a surface boundary) is the Python path's */
         double qmean[MAXN];
         if (enough && qual) {

@@ -288,13 +288,11 @@ class SelfCal:
         quality step opens a surface event (no event pending either): the same arithmetic;
         False when it is not such a block (nothing has been changed)."""
         n, o = self.rig.n_sensors, self.o
-        if self._full is None:
+        if self._full is None:     # (below 3 sensors no update is possible: no basis)
             idx = np.arange(n, dtype=np.int64)
-            self._full = (self._null_basis(idx) if n >= 3 else None,
-                          chi2_gate(2 * n - 3, o.gate_sigma) if n >= 3 else 0.0)
+            self._full = ((self._null_basis(idx), chi2_gate(2 * n - 3, o.gate_sigma)) if n >= 3
+                          else (np.empty(0), 0.0))
         null, gate = self._full
-        if null is None:
-            return False
         limited, path = np.zeros(n, np.uint8), np.empty(n)
         sd, applied = np.empty(n), np.empty(n)
         quant, jitter, rel = self._noise
