@@ -276,12 +276,25 @@ class SelfCal:
             self._history["P_f"].append(self.P.copy())
         sd = self._sd()
         self._settle(path, sd)
+        self._logged(status, sd)
+        self._applied = self.applied(sd)
+
+    def _logged(self, status: int, sd: np.ndarray) -> None:
+        """The block's entry in the per-block log (the report's), when kept."""
         if self._log:
             self.log_t.append(self.t_us)
             self.log_lam.append(self.lam.copy())
             self.log_sd.append(sd)
             self.log_status.append(status)
-        self._applied = self.applied(sd)
+
+    def _counted(self, status: int, limited: np.ndarray) -> int:
+        """An update's verdict counted (``limited``: the C update's rate-bound flags)."""
+        if status == USED:
+            self.used += 1
+            self._limited = limited.view(bool)
+        elif status == REJECTED:
+            self.rejected += 1
+        return status
 
     def _block_c(self, u, avail, quality, t_us) -> bool:
         """``_block`` in C (``_kernel.selfcal_block``) when every sensor takes part and no
@@ -306,16 +319,7 @@ class SelfCal:
         if status < 0:
             return False
         self.t_us = int(t_us[-1])
-        if status == USED:
-            self.used += 1
-            self._limited = limited.view(bool)
-        elif status == REJECTED:
-            self.rejected += 1
-        if self._log:
-            self.log_t.append(self.t_us)
-            self.log_lam.append(self.lam.copy())
-            self.log_sd.append(sd)
-            self.log_status.append(status)
+        self._logged(self._counted(status, limited), sd)
         self._applied = applied
         return True
 
@@ -370,12 +374,7 @@ class SelfCal:
             np.ascontiguousarray(path, float), limited, quant, jitter, rel,
             self.o.model_rel_sigma, self.o.min_travel_mm,
             chi2_gate(2 * idx.size - 3, self.o.gate_sigma), self.o.max_rate_per_mm)
-        if status == USED:
-            self.used += 1
-            self._limited = limited.view(bool)
-        elif status == REJECTED:
-            self.rejected += 1
-        return status
+        return self._counted(status, limited)
 
     def _null_basis(self, idx: np.ndarray) -> np.ndarray:
         """(2m, 2m-3) orthonormal basis of what the rigid-body model of sensors ``idx`` cannot
