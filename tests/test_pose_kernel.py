@@ -190,3 +190,31 @@ def test_self_calibration_filter_is_the_same_in_c_and_numpy(rig, fault, quality)
     _same_filter(c, py, lam_c, lam_py)
     assert [(e.sensor, e.t_us, e.reported_t_us) for e in c.events] == \
         [(e.sensor, e.t_us, e.reported_t_us) for e in py.events]
+
+
+@settings(max_examples=150, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(1, 8), st.integers(0, 12), st.data())
+def test_fit_rows_is_fit_twist(n, F, data):
+    """``wls.fit_twist`` in C (``_kernel.fit_rows``, the FDE path's fits) and in numpy: the
+    same twists, inverse normal matrices, solvability and residuals, zero weights, unsolvable
+    sets (one sensor, all weights 0) and a nonholonomic weight included."""
+    from mousepose.pose.wls import fit_twist
+
+    floats = st.floats(-50, 50, allow_nan=False)
+    pos = np.array(data.draw(st.lists(floats, min_size=2 * n, max_size=2 * n))).reshape(n, 2)
+    u = np.array(data.draw(st.lists(floats, min_size=2 * n * F, max_size=2 * n * F)))
+    u = u.reshape(F, n, 2)
+    w = np.array(data.draw(st.lists(st.sampled_from([0.0, 0.5, 1.0, 2.0]), min_size=n * F,
+                                    max_size=n * F))).reshape(F, n)
+    nh = data.draw(st.sampled_from([0.0, 1.0]))
+    L = float(max(np.abs(pos).max(), 1.0))
+    with pytest.MonkeyPatch.context() as mp:
+        got = fit_twist(pos / L, L, u, w, nh)
+        mp.setattr(_c, "kernel", None)
+        want = fit_twist(pos / L, L, u, w, nh)
+    np.testing.assert_array_equal(got.solvable, want.solvable)
+    ok = want.solvable
+    np.testing.assert_allclose(got.xi[ok], want.xi[ok], rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(got.ginv[ok], want.ginv[ok], rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(got.residual[ok], want.residual[ok], rtol=1e-9, atol=1e-9)
+    np.testing.assert_array_equal(got.residual[w <= 0], 0.0)

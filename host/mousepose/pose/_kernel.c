@@ -112,6 +112,21 @@ static int dims_of(PyObject *o, int ndim, Py_ssize_t *dims)
     return 0;
 }
 
+/* F, n of o as an (F, n) array with 1 <= n <= MAXN: 0; -1 with an error set. */
+static int rows_of(PyObject *o, Py_ssize_t *F, Py_ssize_t *n, const char *fn)
+{
+    Py_ssize_t d[2];
+    if (dims_of(o, 2, d) < 0)
+        return -1;
+    if (d[0] < 0 || d[1] < 1 || d[1] > MAXN) {
+        PyErr_Format(PyExc_ValueError, "%s: bad shapes", fn);
+        return -1;
+    }
+    *F = d[0];
+    *n = d[1];
+    return 0;
+}
+
 typedef struct {
     int w, opt;          /* writable; None allowed (then not held) */
     Py_ssize_t bytes;    /* the size the buffer must have */
@@ -325,14 +340,9 @@ static PyObject *prepare(PyObject *Py_UNUSED(self), PyObject *args)
                           &o[6], &qgood, &qmin, &rel, &nhw, &use_nh, &o[7], &o[8], &o[9],
                           &o[10]))
         return NULL;
-    Py_ssize_t Fn[2];                 /* dx (F, n) */
-    if (dims_of(o[0], 2, Fn) < 0)
+    Py_ssize_t F, n;                  /* dx (F, n) */
+    if (rows_of(o[0], &F, &n, "prepare") < 0)
         return NULL;
-    Py_ssize_t F = Fn[0], n = Fn[1];
-    if (F < 0 || n < 1 || n > MAXN) {
-        PyErr_SetString(PyExc_ValueError, "prepare: bad shapes");
-        return NULL;
-    }
     const Py_ssize_t d8 = sizeof(double);
     const Spec spec[11] = {
         {0, 0, F * n * d8, "dx"}, {0, 0, F * n * d8, "dy"}, {0, 1, F * n, "ok"},
@@ -669,12 +679,11 @@ static PyObject *selfcal_block(PyObject *Py_UNUSED(self), PyObject *args)
                           &qstep, &qtau, &apply_sigma, &quant, &jitter, &rel, &model_rel,
                           &min_travel, &gate, &max_rate))
         return NULL;
-    Py_ssize_t Bn[2];                 /* avail (B, n) */
-    if (dims_of(o[1], 2, Bn) < 0)
+    Py_ssize_t Bk, n;                 /* avail (B, n) */
+    if (rows_of(o[1], &Bk, &n, "selfcal_block") < 0)
         return NULL;
-    Py_ssize_t Bk = Bn[0], n = Bn[1];
-    if (Bk < 1 || n < 1 || n > MAXN) {
-        PyErr_SetString(PyExc_ValueError, "selfcal_block: bad shapes");
+    if (Bk < 1) {
+        PyErr_SetString(PyExc_ValueError, "selfcal_block: an empty block");
         return NULL;
     }
     /* fewer than 3 sensors: never enough for an update (N is then empty) */
@@ -819,6 +828,52 @@ done:
     return ret;
 }
 
+/* fit_rows(pos_n, L, u, w, nh_w, xi, ginv, solvable, residual) -> None: wls.fit_twist for
+ * F rows (the FDE path's fits, which run when some consistency test fails): pos_n (n, 2),
+ * u (F, n, 2), w (F, n) weights already masked, nh_w (F,); out xi (F, 3), ginv (F, 3, 3),
+ * solvable (F,) uint8, residual (F, n, 2) (0 where the weight is 0). */
+static PyObject *fit_rows(PyObject *Py_UNUSED(self), PyObject *args)
+{
+    PyObject *o[8];
+    double L;
+    if (!PyArg_ParseTuple(args, "OdOOOOOOO", &o[0], &L, &o[1], &o[2], &o[3], &o[4], &o[5],
+                          &o[6], &o[7]))
+        return NULL;
+    Py_ssize_t F, n;                  /* w (F, n) */
+    if (rows_of(o[2], &F, &n, "fit_rows") < 0)
+        return NULL;
+    const Py_ssize_t d8 = sizeof(double);
+    const Spec spec[8] = {
+        {0, 0, n * 2 * d8, "pos_n"}, {0, 0, F * n * 2 * d8, "u"}, {0, 0, F * n * d8, "w"},
+        {0, 0, F * d8, "nh_w"}, {1, 0, F * 3 * d8, "xi"}, {1, 0, F * 9 * d8, "ginv"},
+        {1, 0, F, "solvable"}, {1, 0, F * n * 2 * d8, "residual"}};
+    Buf B[8];
+    PyObject *ret = NULL;
+    if (get_all(o, B, spec, 8) < 0)
+        goto done;
+    {
+        const double *pos = B[0].b.buf, *u = B[1].b.buf, *w = B[2].b.buf, *nh = B[3].b.buf;
+        double *xi = B[4].b.buf, *ginv = B[5].b.buf, *res = B[7].b.buf;
+        unsigned char *solvable = B[6].b.buf;
+        double px[MAXN], py[MAXN];
+        for (Py_ssize_t i = 0; i < n; i++) {
+            px[i] = pos[2 * i];
+            py[i] = pos[2 * i + 1];
+        }
+        Fit fit;
+        for (Py_ssize_t f = 0; f < F; f++) {
+            fit_row(px, py, (int)n, L, u + f * n * 2, w + f * n, nh[f], &fit, res + f * n * 2);
+            memcpy(xi + 3 * f, fit.xi, sizeof(fit.xi));
+            memcpy(ginv + 9 * f, fit.ginv, sizeof(fit.ginv));
+            solvable[f] = (unsigned char)fit.solvable;
+        }
+        ret = Py_NewRef(Py_None);
+    }
+done:
+    release(B, 8);
+    return ret;
+}
+
 /* odom_accumulate(cov, yaw_before, still, unmeasured, pose_cov0, pose_cum, twist_cum) -> None:
  * the daemon's Odometry over a batch of reads (daemon/outputs.py): each read's twist
  * covariance cov (F, 3, 3) (SI units), an infinite entry (a held read) replaced by the
@@ -887,6 +942,7 @@ static PyMethodDef methods[] = {
     {"prepare", prepare, METH_VARARGS, "wls.prepare without an exclusion (see the C source)."},
     {"selfcal_update", selfcal_update, METH_VARARGS, "SelfCal._update (see the C source)."},
     {"selfcal_block", selfcal_block, METH_VARARGS, "SelfCal._block's common case (see the C source)."},
+    {"fit_rows", fit_rows, METH_VARARGS, "wls.fit_twist for F rows (see the C source)."},
     {"odom_accumulate", odom_accumulate, METH_VARARGS, "Odometry's covariance sums (see the C source)."},
     {"consistent_step", consistent_step, METH_VARARGS,
      "The live estimator's batch when every consistency test passes (see the C source)."},

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import _c
 from .rig import Rig, counts_to_body_mm
 from .types import EstimatorError, EstimatorOptions, FrameFlag, Reads, SensorState
 
@@ -44,8 +45,19 @@ def fit_twist(pos_n: np.ndarray, length_mm: float, u: np.ndarray, w: np.ndarray,
     """Weighted LS for xi with positions normalised by ``length_mm`` (conditioning).
 
     ``G = sum_i w_i M_i^T M_i (+ nh_w e_b e_b^T)`` is [[a,0,d],[0,b,e],[d,e,c]]: inverted by
-    its adjugate, elementwise over reads.
+    its adjugate, elementwise over reads. In C (``_kernel.fit_rows``, row by row, the same
+    formulas) when the kernel is built: the FDE path fits many small sets of rows.
     """
+    k = _c.kernel
+    if k is not None:
+        F, N = np.shape(w)
+        xi, ginv = np.empty((F, 3)), np.empty((F, 3, 3))
+        solvable, res = np.empty(F, np.uint8), np.empty((F, N, 2))
+        k.fit_rows(np.ascontiguousarray(pos_n, float), float(length_mm),
+                   np.ascontiguousarray(u, float), np.ascontiguousarray(w, float),
+                   np.ascontiguousarray(np.broadcast_to(nh_w, (F,)), float), xi, ginv, solvable,
+                   res)
+        return TwistFit(xi=xi, ginv=ginv, solvable=solvable.view(bool), residual=res)
     px, py = pos_n[:, 0], pos_n[:, 1]
     ux, uy = u[..., 0], u[..., 1]
     a = _sum(w, axis=1)
