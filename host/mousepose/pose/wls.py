@@ -55,8 +55,8 @@ def fit_twist(pos_n: np.ndarray, length_mm: float, u: np.ndarray, w: np.ndarray,
         solvable, res = np.empty(F, np.uint8), np.empty((F, N, 2))
         k.fit_rows(np.ascontiguousarray(pos_n, float), float(length_mm),
                    np.ascontiguousarray(u, float), np.ascontiguousarray(w, float),
-                   np.ascontiguousarray(np.broadcast_to(nh_w, (F,)), float), xi, ginv, solvable,
-                   res)
+                   np.full(F, float(nh_w)) if np.ndim(nh_w) == 0
+                   else np.ascontiguousarray(nh_w, float), xi, ginv, solvable, res)
         return TwistFit(xi=xi, ginv=ginv, solvable=solvable.view(bool), residual=res)
     px, py = pos_n[:, 0], pos_n[:, 1]
     ux, uy = u[..., 0], u[..., 1]
@@ -181,8 +181,10 @@ def fde(pos_n, L, u, w, usable, nh_w, tol: "Tolerance", max_excl: int, robust_ok
             ok = mr[:, j] & f.solvable & redundant(pos_n, cand, False) & ~bad
             # under-read of the left-out sensor: predicted minus measured motion magnitude
             px, py = pos_n[j] * L
-            pred = np.stack([f.xi[:, 0] - f.xi[:, 2] * py, f.xi[:, 1] + f.xi[:, 2] * px], axis=1)
-            score = np.linalg.norm(pred, axis=1) - np.linalg.norm(ur[:, j], axis=1)
+            pred = np.empty((rows.size, 2))
+            np.subtract(f.xi[:, 0], f.xi[:, 2] * py, out=pred[:, 0])
+            np.add(f.xi[:, 1], f.xi[:, 2] * px, out=pred[:, 1])
+            score = norm2(pred) - norm2(ur[:, j])
             take = ok & (score > best_score)
             best_j[take] = j
             best_score[take] = score[take]
@@ -195,7 +197,7 @@ def fde(pos_n, L, u, w, usable, nh_w, tol: "Tolerance", max_excl: int, robust_ok
             # no single exclusion helps: drop the worst-fitting sensor and try again next round,
             # while a set that can still be tested (>= 3 sensors) would remain.
             f_all = fit_twist(pos_n, L, ur[nf], np.where(mr[nf], wr[nf], 0.0), nr[nf])
-            ratio = np.linalg.norm(f_all.residual, axis=2) / tol(ur[nf], mr[nf])
+            ratio = norm2(f_all.residual) / tol(ur[nf], mr[nf])
             ratio[~mr[nf]] = -1.0
             worst = np.argmax(ratio, axis=1)
             can = mr[nf].sum(axis=1) - 1 >= 3
