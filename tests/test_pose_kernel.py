@@ -218,3 +218,38 @@ def test_fit_rows_is_fit_twist(n, F, data):
     np.testing.assert_allclose(got.ginv[ok], want.ginv[ok], rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(got.residual[ok], want.residual[ok], rtol=1e-9, atol=1e-9)
     np.testing.assert_array_equal(got.residual[w <= 0], 0.0)
+
+
+@settings(max_examples=200, suppress_health_check=[HealthCheck.too_slow])
+@given(st.sampled_from(["paper3", "ring8", "rect4"]), st.integers(1, 10), st.data())
+def test_fde_rows_is_fde(rig, F, data):
+    """``wls.fde`` in C (``_kernel.fde_rows``) and in numpy: the same exclusions and
+    unresolved rows, over reads where sensors under-read, over-read or stop, several at once
+    (forced exclusions, unresolved rows), with and without robust exclusion."""
+    from mousepose.pose.wls import Tolerance, fde, max_exclusions
+
+    r = RIGS[rig]
+    n = r.n_sensors
+    L = float(np.abs(r.positions_mm).max())
+    pos_n = r.positions_mm / L
+    xi = np.array(data.draw(st.lists(st.floats(-3, 3), min_size=3 * F, max_size=3 * F)))
+    xi = xi.reshape(F, 3) * [1.0, 1.0, 0.01]
+    u = np.stack([xi[:, None, 0] - xi[:, None, 2] * r.positions_mm[None, :, 1],
+                  xi[:, None, 1] + xi[:, None, 2] * r.positions_mm[None, :, 0]], axis=2)
+    gain = np.array(data.draw(st.lists(st.sampled_from([1.0, 1.0, 1.0, 0.0, 0.5, 1.3, -1.0]),
+                                       min_size=F * n, max_size=F * n))).reshape(F, n)
+    u = u * gain[..., None] + np.array(data.draw(st.lists(
+        st.floats(-0.05, 0.05), min_size=2 * F * n, max_size=2 * F * n))).reshape(F, n, 2)
+    usable = np.array(data.draw(st.lists(st.sampled_from([True, True, True, False]),
+                                         min_size=F * n, max_size=F * n))).reshape(F, n)
+    w = np.array(data.draw(st.lists(st.sampled_from([1.0, 0.5, 2.0]), min_size=F * n,
+                                    max_size=F * n))).reshape(F, n)
+    tol = Tolerance(r, EstimatorOptions(), data.draw(st.sampled_from([1, 5, 20])))
+    robust_ok = data.draw(st.booleans())
+    max_excl = max_exclusions(EstimatorOptions(), n)
+    with pytest.MonkeyPatch.context() as mp:
+        got = fde(pos_n, L, u, w, usable, np.zeros(F), tol, max_excl, robust_ok)
+        mp.setattr(_c, "kernel", None)
+        want = fde(pos_n, L, u, w, usable, np.zeros(F), tol, max_excl, robust_ok)
+    np.testing.assert_array_equal(got[0], want[0])
+    np.testing.assert_array_equal(got[1], want[1])

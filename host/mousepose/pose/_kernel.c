@@ -874,6 +874,134 @@ done:
     return ret;
 }
 
+/* fde_rows(pos_n, L, u, w, usable, nh_w, abs_mm, rel, max_excl, robust_ok, excluded,
+ *          unresolved) -> None: wls.fde, row by row (each row's exclusions depend on that row
+ * alone): u (F, n, 2), w (F, n), usable (F, n) uint8, nh_w (F,), the tolerance abs_mm (n,)
+ * and rel; out excluded (F, n) uint8, unresolved (F,) uint8. The same rounds as wls.fde:
+ * the single exclusion that leaves a consistent, solvable, redundant set with the largest
+ * under-read of the left-out sensor; where none does, the worst-fitting sensor is dropped
+ * while at least 3 would remain, and the row is tried again next round. */
+static PyObject *fde_rows(PyObject *Py_UNUSED(self), PyObject *args)
+{
+    PyObject *o[9];
+    double L, rel;
+    int max_excl, robust_ok;
+    if (!PyArg_ParseTuple(args, "OdOOOOOdipOO", &o[0], &L, &o[1], &o[2], &o[3], &o[4], &o[5],
+                          &rel, &max_excl, &robust_ok, &o[6], &o[7]))
+        return NULL;
+    Py_ssize_t F, n;                  /* usable (F, n) */
+    if (rows_of(o[3], &F, &n, "fde_rows") < 0)
+        return NULL;
+    const Py_ssize_t d8 = sizeof(double);
+    const Spec spec[8] = {
+        {0, 0, n * 2 * d8, "pos_n"}, {0, 0, F * n * 2 * d8, "u"}, {0, 0, F * n * d8, "w"},
+        {0, 0, F * n, "usable"}, {0, 0, F * d8, "nh_w"}, {0, 0, n * d8, "abs_mm"},
+        {1, 0, F * n, "excluded"}, {1, 0, F, "unresolved"}};
+    Buf B[8];
+    PyObject *ret = NULL;
+    if (get_all(o, B, spec, 8) < 0)
+        goto done;
+    {
+        const double *pos = B[0].b.buf, *U = B[1].b.buf, *W = B[2].b.buf, *nh = B[4].b.buf;
+        const double *abs_mm = B[5].b.buf;
+        const unsigned char *usable = B[3].b.buf;
+        unsigned char *excluded = B[6].b.buf, *unresolved = B[7].b.buf;
+        double px[MAXN], py[MAXN], wm[MAXN], res[2 * MAXN];
+        unsigned char mask[MAXN], cand[MAXN];
+        for (Py_ssize_t i = 0; i < n; i++) {
+            px[i] = pos[2 * i];
+            py[i] = pos[2 * i + 1];
+        }
+        Fit fit;
+        const int N = (int)n;
+        for (Py_ssize_t f = 0; f < F; f++) {
+            const double *u = U + f * n * 2, *w = W + f * n;
+            unsigned char *ex = excluded + f * n;
+            for (int i = 0; i < N; i++) {
+                mask[i] = usable[f * n + i] != 0;
+                ex[i] = 0;
+                wm[i] = mask[i] ? w[i] : 0.0;
+            }
+            fit_row(px, py, N, L, u, wm, nh[f], &fit, res);
+            int active = row_bad(N, u, mask, res, abs_mm, rel), unres = 0;
+            for (int round = 0; robust_ok && active && round < max_excl; round++) {
+                if (round > 0) {    /* a forced exclusion may have made the row consistent */
+                    for (int i = 0; i < N; i++)
+                        wm[i] = mask[i] ? w[i] : 0.0;
+                    fit_row(px, py, N, L, u, wm, nh[f], &fit, res);
+                    if (!row_bad(N, u, mask, res, abs_mm, rel)) {
+                        active = 0;
+                        break;
+                    }
+                }
+                int best_j = -1;
+                double best = -INFINITY;
+                for (int j = 0; j < N; j++) {
+                    int cnt = 0;
+                    for (int i = 0; i < N; i++) {
+                        cand[i] = mask[i] && i != j;
+                        cnt += cand[i];
+                        wm[i] = cand[i] ? w[i] : 0.0;
+                    }
+                    fit_row(px, py, N, L, u, wm, nh[f], &fit, res);
+                    int ok = mask[j] && fit.solvable && cnt >= 2
+                             && !row_bad(N, u, cand, res, abs_mm, rel);
+                    /* under-read of the left-out sensor: predicted minus measured magnitude */
+                    double pxj = px[j] * L, pyj = py[j] * L;
+                    double p0 = fit.xi[0] - fit.xi[2] * pyj, p1 = fit.xi[1] + fit.xi[2] * pxj;
+                    double score = sqrt(p0 * p0 + p1 * p1)
+                                   - sqrt(u[2 * j] * u[2 * j] + u[2 * j + 1] * u[2 * j + 1]);
+                    if (ok && score > best) {
+                        best_j = j;
+                        best = score;
+                    }
+                }
+                if (best_j >= 0) {
+                    ex[best_j] = 1;
+                    mask[best_j] = 0;
+                    active = 0;
+                    break;
+                }
+                /* no single exclusion helps: drop the worst-fitting sensor while >= 3 remain */
+                double mag = 0;
+                int cnt = 0;
+                for (int i = 0; i < N; i++) {
+                    wm[i] = mask[i] ? w[i] : 0.0;
+                    if (mask[i]) {
+                        mag += sqrt(u[2 * i] * u[2 * i] + u[2 * i + 1] * u[2 * i + 1]);
+                        cnt++;
+                    }
+                }
+                fit_row(px, py, N, L, u, wm, nh[f], &fit, res);
+                double m = mag / (cnt > 1 ? cnt : 1), worst_r = 0;
+                int worst = 0;
+                for (int i = 0; i < N; i++) {
+                    double r = mask[i] ? sqrt(res[2 * i] * res[2 * i]
+                                              + res[2 * i + 1] * res[2 * i + 1])
+                                             / (abs_mm[i] + rel * m)
+                                       : -1.0;
+                    if (i == 0 || r > worst_r) {
+                        worst = i;
+                        worst_r = r;
+                    }
+                }
+                if (cnt - 1 >= 3) {
+                    ex[worst] = 1;
+                    mask[worst] = 0;
+                } else {
+                    unres = 1;
+                    active = 0;
+                }
+            }
+            unresolved[f] = unres || active;
+        }
+        ret = Py_NewRef(Py_None);
+    }
+done:
+    release(B, 8);
+    return ret;
+}
+
 /* odom_accumulate(cov, yaw_before, still, unmeasured, pose_cov0, pose_cum, twist_cum) -> None:
  * the daemon's Odometry over a batch of reads (daemon/outputs.py): each read's twist
  * covariance cov (F, 3, 3) (SI units), an infinite entry (a held read) replaced by the
@@ -943,6 +1071,7 @@ static PyMethodDef methods[] = {
     {"selfcal_update", selfcal_update, METH_VARARGS, "SelfCal._update (see the C source)."},
     {"selfcal_block", selfcal_block, METH_VARARGS, "SelfCal._block's common case (see the C source)."},
     {"fit_rows", fit_rows, METH_VARARGS, "wls.fit_twist for F rows (see the C source)."},
+    {"fde_rows", fde_rows, METH_VARARGS, "wls.fde row by row (see the C source)."},
     {"odom_accumulate", odom_accumulate, METH_VARARGS, "Odometry's covariance sums (see the C source)."},
     {"consistent_step", consistent_step, METH_VARARGS,
      "The live estimator's batch when every consistency test passes (see the C source)."},

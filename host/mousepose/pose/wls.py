@@ -154,6 +154,17 @@ def fde(pos_n, L, u, w, usable, nh_w, tol: "Tolerance", max_excl: int, robust_ok
     inconsistent and could not be made consistent by excluding sensors.
     """
     F, N = usable.shape
+    k = _c.kernel
+    if k is not None and np.ndim(tol.rel) == 0:     # the same rounds, row by row, in C
+        ex, un = np.zeros((F, N), np.uint8), np.zeros(F, np.uint8)
+        k.fde_rows(np.ascontiguousarray(pos_n, float), float(L), np.ascontiguousarray(u, float),
+                   np.ascontiguousarray(np.broadcast_to(w, (F, N)), float),
+                   np.ascontiguousarray(usable, bool).view(np.uint8),
+                   np.full(F, float(nh_w)) if np.ndim(nh_w) == 0
+                   else np.ascontiguousarray(nh_w, float),
+                   np.ascontiguousarray(tol.abs_mm, float), float(tol.rel), int(max_excl),
+                   bool(robust_ok), ex, un)
+        return ex.view(bool), un.view(bool)
     excluded = np.zeros((F, N), dtype=bool)
     mask = usable.copy()
     active, _ = inconsistent(pos_n, L, u, w, mask, nh_w, tol)
