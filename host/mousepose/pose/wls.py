@@ -157,8 +157,9 @@ def fde(pos_n, L, u, w, usable, nh_w, tol: "Tolerance", max_excl: int, robust_ok
     k = _c.kernel
     if k is not None and np.ndim(tol.rel) == 0:     # the same rounds, row by row, in C
         ex, un = np.zeros((F, N), np.uint8), np.zeros(F, np.uint8)
+        w = np.asarray(w, float)
         k.fde_rows(np.ascontiguousarray(pos_n, float), float(L), np.ascontiguousarray(u, float),
-                   np.ascontiguousarray(np.broadcast_to(w, (F, N)), float),
+                   np.ascontiguousarray(w if w.shape == (F, N) else np.broadcast_to(w, (F, N))),
                    np.ascontiguousarray(usable, bool).view(np.uint8),
                    np.full(F, float(nh_w)) if np.ndim(nh_w) == 0
                    else np.ascontiguousarray(nh_w, float),
