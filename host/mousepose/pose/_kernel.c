@@ -59,27 +59,56 @@ static void fit_row(const double *px, const double *py, int n, double L, const d
     g[6] = i02 / L; g[7] = i12 / L; g[8] = i22 / (L * L);
 }
 
+/* The mean motion magnitude of the sensors in mask (wls.tolerance_mm's m; over max(cnt, 1))
+ * and, in cnt, how many they are. */
+static double mean_mag(int n, const double *u, const unsigned char *mask, int *cnt)
+{
+    double mag = 0;
+    int c = 0;
+    for (int i = 0; i < n; i++)
+        if (mask[i]) {
+            mag += sqrt(u[2 * i] * u[2 * i] + u[2 * i + 1] * u[2 * i + 1]);
+            c++;
+        }
+    *cnt = c;
+    return mag / (c > 1 ? c : 1);
+}
+
 /* wls.inconsistent_rows for one row: whether a residual is over its tolerance (and a test
  * exists: at least two sensors in the mask). */
 static int row_bad(int n, const double *u, const unsigned char *mask, const double *res,
                    const double *abs_mm, double rel)
 {
-    double mag = 0;
-    int cnt = 0;
-    for (int i = 0; i < n; i++)
-        if (mask[i]) {
-            mag += sqrt(u[2 * i] * u[2 * i] + u[2 * i + 1] * u[2 * i + 1]);
-            cnt++;
-        }
+    int cnt;
+    double m = mean_mag(n, u, mask, &cnt);
     if (cnt < 2)
         return 0;
-    double m = mag / cnt;
     for (int i = 0; i < n; i++) {
         double r = sqrt(res[2 * i] * res[2 * i] + res[2 * i + 1] * res[2 * i + 1]);
         if (r > abs_mm[i] + rel * m)
             return 1;
     }
     return 0;
+}
+
+/* fit_row with the weights of the sensors outside mask set to 0 (np.where(mask, w, 0)). */
+static void masked_fit(const double *px, const double *py, int n, double L, const double *u,
+                       const double *w, const unsigned char *mask, double nh_w, Fit *f,
+                       double *res)
+{
+    double wm[MAXN];
+    for (int i = 0; i < n; i++)
+        wm[i] = mask[i] ? w[i] : 0.0;
+    fit_row(px, py, n, L, u, wm, nh_w, f, res);
+}
+
+/* pos (n, 2) row-major -> its columns px, py (n,). */
+static void split_pos(const double *pos, Py_ssize_t n, double *px, double *py)
+{
+    for (Py_ssize_t i = 0; i < n; i++) {
+        px[i] = pos[2 * i];
+        py[i] = pos[2 * i + 1];
+    }
 }
 
 typedef struct {
@@ -209,10 +238,7 @@ static PyObject *consistent_step(PyObject *Py_UNUSED(self), PyObject *args)
         long long *n_used = B[19].b.buf;
         double px[MAXN], py[MAXN], s[2 * MAXN], ones[MAXN], wm[MAXN], res[2 * MAXN];
         unsigned char m[MAXN];
-        for (int i = 0; i < n; i++) {
-            px[i] = pos[2 * i];
-            py[i] = pos[2 * i + 1];
-        }
+        split_pos(pos, n, px, py);
         Py_ssize_t H = R - F;
         Fit fit;
         int consistent = 1;
@@ -856,10 +882,7 @@ static PyObject *fit_rows(PyObject *Py_UNUSED(self), PyObject *args)
         double *xi = B[4].b.buf, *ginv = B[5].b.buf, *res = B[7].b.buf;
         unsigned char *solvable = B[6].b.buf;
         double px[MAXN], py[MAXN];
-        for (Py_ssize_t i = 0; i < n; i++) {
-            px[i] = pos[2 * i];
-            py[i] = pos[2 * i + 1];
-        }
+        split_pos(pos, n, px, py);
         Fit fit;
         for (Py_ssize_t f = 0; f < F; f++) {
             fit_row(px, py, (int)n, L, u + f * n * 2, w + f * n, nh[f], &fit, res + f * n * 2);
@@ -906,12 +929,9 @@ static PyObject *fde_rows(PyObject *Py_UNUSED(self), PyObject *args)
         const double *abs_mm = B[5].b.buf;
         const unsigned char *usable = B[3].b.buf;
         unsigned char *excluded = B[6].b.buf, *unresolved = B[7].b.buf;
-        double px[MAXN], py[MAXN], wm[MAXN], res[2 * MAXN];
+        double px[MAXN], py[MAXN], res[2 * MAXN];
         unsigned char mask[MAXN], cand[MAXN];
-        for (Py_ssize_t i = 0; i < n; i++) {
-            px[i] = pos[2 * i];
-            py[i] = pos[2 * i + 1];
-        }
+        split_pos(pos, n, px, py);
         Fit fit;
         const int N = (int)n;
         for (Py_ssize_t f = 0; f < F; f++) {
@@ -920,15 +940,12 @@ static PyObject *fde_rows(PyObject *Py_UNUSED(self), PyObject *args)
             for (int i = 0; i < N; i++) {
                 mask[i] = usable[f * n + i] != 0;
                 ex[i] = 0;
-                wm[i] = mask[i] ? w[i] : 0.0;
             }
-            fit_row(px, py, N, L, u, wm, nh[f], &fit, res);
+            masked_fit(px, py, N, L, u, w, mask, nh[f], &fit, res);
             int active = row_bad(N, u, mask, res, abs_mm, rel), unres = 0;
             for (int round = 0; robust_ok && active && round < max_excl; round++) {
                 if (round > 0) {    /* a forced exclusion may have made the row consistent */
-                    for (int i = 0; i < N; i++)
-                        wm[i] = mask[i] ? w[i] : 0.0;
-                    fit_row(px, py, N, L, u, wm, nh[f], &fit, res);
+                    masked_fit(px, py, N, L, u, w, mask, nh[f], &fit, res);
                     if (!row_bad(N, u, mask, res, abs_mm, rel)) {
                         active = 0;
                         break;
@@ -941,9 +958,8 @@ static PyObject *fde_rows(PyObject *Py_UNUSED(self), PyObject *args)
                     for (int i = 0; i < N; i++) {
                         cand[i] = mask[i] && i != j;
                         cnt += cand[i];
-                        wm[i] = cand[i] ? w[i] : 0.0;
                     }
-                    fit_row(px, py, N, L, u, wm, nh[f], &fit, res);
+                    masked_fit(px, py, N, L, u, w, cand, nh[f], &fit, res);
                     int ok = mask[j] && fit.solvable && cnt >= 2
                              && !row_bad(N, u, cand, res, abs_mm, rel);
                     /* under-read of the left-out sensor: predicted minus measured magnitude */
@@ -963,17 +979,9 @@ static PyObject *fde_rows(PyObject *Py_UNUSED(self), PyObject *args)
                     break;
                 }
                 /* no single exclusion helps: drop the worst-fitting sensor while >= 3 remain */
-                double mag = 0;
-                int cnt = 0;
-                for (int i = 0; i < N; i++) {
-                    wm[i] = mask[i] ? w[i] : 0.0;
-                    if (mask[i]) {
-                        mag += sqrt(u[2 * i] * u[2 * i] + u[2 * i + 1] * u[2 * i + 1]);
-                        cnt++;
-                    }
-                }
-                fit_row(px, py, N, L, u, wm, nh[f], &fit, res);
-                double m = mag / (cnt > 1 ? cnt : 1), worst_r = 0;
+                int cnt;
+                double m = mean_mag(N, u, mask, &cnt), worst_r = 0;
+                masked_fit(px, py, N, L, u, w, mask, nh[f], &fit, res);
                 int worst = 0;
                 for (int i = 0; i < N; i++) {
                     double r = mask[i] ? sqrt(res[2 * i] * res[2 * i]

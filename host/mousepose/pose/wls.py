@@ -41,6 +41,11 @@ class TwistFit:
     residual: np.ndarray  # (F, N, 2) mm; zeros where the weight is 0
 
 
+def _per_row(v, F: int) -> np.ndarray:
+    """A scalar or (F,) weight as the (F,) float64 array the kernel takes."""
+    return np.full(F, float(v)) if np.ndim(v) == 0 else np.ascontiguousarray(v, float)
+
+
 def fit_twist(pos_n: np.ndarray, length_mm: float, u: np.ndarray, w: np.ndarray, nh_w) -> TwistFit:
     """Weighted LS for xi with positions normalised by ``length_mm`` (conditioning).
 
@@ -55,8 +60,7 @@ def fit_twist(pos_n: np.ndarray, length_mm: float, u: np.ndarray, w: np.ndarray,
         solvable, res = np.empty(F, np.uint8), np.empty((F, N, 2))
         k.fit_rows(np.ascontiguousarray(pos_n, float), float(length_mm),
                    np.ascontiguousarray(u, float), np.ascontiguousarray(w, float),
-                   np.full(F, float(nh_w)) if np.ndim(nh_w) == 0
-                   else np.ascontiguousarray(nh_w, float), xi, ginv, solvable, res)
+                   _per_row(nh_w, F), xi, ginv, solvable, res)
         return TwistFit(xi=xi, ginv=ginv, solvable=solvable.view(bool), residual=res)
     px, py = pos_n[:, 0], pos_n[:, 1]
     ux, uy = u[..., 0], u[..., 1]
@@ -161,8 +165,7 @@ def fde(pos_n, L, u, w, usable, nh_w, tol: "Tolerance", max_excl: int, robust_ok
         k.fde_rows(np.ascontiguousarray(pos_n, float), float(L), np.ascontiguousarray(u, float),
                    np.ascontiguousarray(w if w.shape == (F, N) else np.broadcast_to(w, (F, N))),
                    np.ascontiguousarray(usable, bool).view(np.uint8),
-                   np.full(F, float(nh_w)) if np.ndim(nh_w) == 0
-                   else np.ascontiguousarray(nh_w, float),
+                   _per_row(nh_w, F),
                    np.ascontiguousarray(tol.abs_mm, float), float(tol.rel), int(max_excl),
                    bool(robust_ok), ex, un)
         return ex.view(bool), un.view(bool)
