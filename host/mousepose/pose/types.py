@@ -50,6 +50,10 @@ class Reads:
     quality: np.ndarray | None = None  # (F, N) surface quality (IMAGE_QUALITY), None: unknown
     gap_bridged: np.ndarray | None = None  # (F,) bool, reads were lost before this one
     unobserved: np.ndarray | None = None  # (F,) bool, the device did not observe all of its interval
+    # the gyro (protocol S6.1 1.4; raw CSV gz_raw): None when the device has no gyro
+    gz_raw: np.ndarray | None = None  # (F,) int64, sum over the read's ticks of the raw z-rate
+    # readings (one reading per tick, LSB; + = counter-clockwise seen from above, REP-103)
+    gyro_ok: np.ndarray | None = None  # (F,) bool, every tick of the read has a valid reading
 
     @property
     def n_reads(self) -> int:

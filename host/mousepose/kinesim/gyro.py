@@ -1,0 +1,77 @@
+"""The gyro model: what a MEMS z-rate gyro (MPU-6050 first) reads while the robot turns.
+
+One definition of the gyro's error model, used by the host-side simulator (``SimRun``'s gyro
+column, raw CSV ``gz_raw``) and by the virtual rig (the emulated MPU-6050's GYRO_ZOUT values):
+
+1. The true rate of a reading is the robot's mean yaw rate over the reading's period (the
+   chip's low-pass at one reading per tick: sums of readings then integrate the turn exactly).
+2. ``raw = clip(round(lsb_per_dps * ((1 + scale_error) * rate_dps + bias_dps(t) + noise)))``,
+   clipped to the 16-bit register (-32768..32767 at +-250 dps: saturation), with
+   - ``bias_dps(t) = bias_dps + random walk`` of ``bias_rw_dps_per_sqrt_s`` (bias drift);
+   - white noise of ``noise_density_dps_per_sqrt_hz * sqrt(bandwidth_hz)`` per reading.
+3. Sign: positive for a counter-clockwise turn seen from above (REP-103, z up), the chip's own
+   sign when it lies flat, component side up.
+
+Defaults: MPU-6050 datasheet figures at +-250 dps (131 LSB/dps, 0.005 dps/sqrt(Hz)), DLPF_CFG 1
+(188 Hz bandwidth), a zero-rate offset of 0.6 dps, a bias drift of 0.005 dps/sqrt(s).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+RAW_MIN, RAW_MAX = -32768, 32767  # the 16-bit output register
+
+
+@dataclass(frozen=True)
+class GyroModel:
+    lsb_per_dps: float = 131.0  # MPU-6050 at FS_SEL 0 (+-250 dps)
+    bias_dps: float = 0.6  # zero-rate offset at the start
+    bias_rw_dps_per_sqrt_s: float = 0.005  # bias drift (random walk)
+    noise_density_dps_per_sqrt_hz: float = 0.005
+    bandwidth_hz: float = 188.0  # DLPF_CFG 1
+    scale_error: float = 0.0  # relative: +0.01 reads 1 % more turn than there was
+
+    @classmethod
+    def ideal(cls) -> "GyroModel":
+        return cls(bias_dps=0.0, bias_rw_dps_per_sqrt_s=0.0, noise_density_dps_per_sqrt_hz=0.0)
+
+    def readings(self, rate_rad_s: np.ndarray, period_s: float, seed: int = 0) -> np.ndarray:
+        """Raw readings (int16 LSB), one per element of ``rate_rad_s`` (the true mean rate over
+        each reading's period of ``period_s`` seconds)."""
+        rng = np.random.default_rng(seed)
+        rate_dps = np.degrees(np.asarray(rate_rad_s, dtype=float))
+        n = rate_dps.shape[0]
+        bias = self.bias_dps + self.bias_rw_dps_per_sqrt_s * math.sqrt(period_s) * np.cumsum(
+            rng.standard_normal(n))
+        noise = self.noise_density_dps_per_sqrt_hz * math.sqrt(self.bandwidth_hz) * rng.standard_normal(n)
+        raw = np.round(self.lsb_per_dps * ((1.0 + self.scale_error) * rate_dps + bias + noise))
+        return np.clip(raw, RAW_MIN, RAW_MAX).astype(np.int16)
+
+
+def tick_rates_rad_s(trajectory, tick_us: int) -> np.ndarray:
+    """The trajectory's mean yaw rate over each tick of ``tick_us`` (ticks after the initial
+    read), from its exact substep twists."""
+    period_us = trajectory.read_period_us
+    if period_us % tick_us and tick_us % period_us:
+        raise ValueError("the tick and the read period must divide one another")
+    yaw = np.concatenate([[0.0], np.cumsum(trajectory.twists_sub[:, 2])])
+    sub_us = period_us / trajectory.substeps
+    t_sub_us = np.arange(yaw.size) * sub_us
+    t_tick_us = np.arange(0.0, t_sub_us[-1] + 0.5, tick_us)
+    yaw_tick = np.interp(t_tick_us, t_sub_us, yaw)
+    return np.diff(yaw_tick) / (tick_us * 1e-6)
+
+
+def read_sums(trajectory, model: GyroModel, tick_us: int = 1000, seed: int = 0) -> np.ndarray:
+    """(R,) int64: per read of ``trajectory``, the sum of the raw readings of the ticks in its
+    interval (row 0, the initial read, is 0): the raw CSV's ``gz_raw`` column."""
+    readings = model.readings(tick_rates_rad_s(trajectory, tick_us), tick_us * 1e-6, seed)
+    per_read = trajectory.read_period_us // tick_us
+    if per_read < 1:
+        raise ValueError("a read must span at least one tick")
+    sums = readings.astype(np.int64).reshape(-1, per_read).sum(axis=1)
+    return np.concatenate([[0], sums])
