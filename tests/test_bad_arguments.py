@@ -50,11 +50,11 @@ CASES = {
     "sim_rate_negative": (["run", "--port", SIM + "&speed=-1", "--rig", "paper3"], "speed=-1"),
     "sim_unknown_param": (["run", "--port", SIM + "&nope_mm=1", "--rig", "paper3"], "no parameter 'nope_mm'"),
     "run_publish_rate_zero": (["run", "--port", SIM, "--rig", "paper3", "--publish-rate", "0"],
-                              "publish rate must be above 0"),
+                              "--publish-rate 0: want a number > 0"),
     "run_publish_rate_negative": (["run", "--port", SIM, "--rig", "paper3", "--publish-rate", "-5"],
-                                  "not -5"),
+                                  "--publish-rate -5: want"),
     "run_publish_rate_nan": (["run", "--port", SIM, "--rig", "paper3", "--publish-rate", "nan"],
-                             "not nan"),
+                             "--publish-rate nan: want"),
     # simulate
     "simulate_speed_zero": (["simulate", "straight", "--rig", "paper3", "--param", "speed_mm_s=0",
                              "--tum", "{o}/g.tum"], "speed_mm_s must be positive"),
@@ -76,7 +76,7 @@ CASES = {
     "calibrate_port_and_runs": (["calibrate", "--rig", "paper3", "--port", SIM, "--straight",
                                  "{d}/run.csv:300", "--out", "{o}/cal.toml"], "give either --port (guided)"),
     "calibrate_guided_length_zero": (["calibrate", "--rig", "paper3", "--port", SIM, "--length-mm", "0",
-                                      "--out", "{o}/cal.toml"], "--length-mm 0: must be a positive number"),
+                                      "--out", "{o}/cal.toml"], "--length-mm 0: want a number > 0"),
     "calibrate_guided_wrong_n": (["calibrate", "--rig", "rect4", "--port", SIM, "--yes",
                                   "--out", "{o}/cal.toml"], "the rig file has 4 sensors, the device reads 3"),
     # replay
@@ -127,3 +127,153 @@ def test_eval_partial_overlap_is_refused_unless_allowed_and_json_has_no_nan(file
     assert main(["eval", str(short), str(short), "--json"]) == 0
     text = capsys.readouterr().out
     assert json.loads(text)["rpe_mm"] is None and "NaN" not in text
+
+
+# -- the bad-argument matrix: every option of every subcommand, from the parsers themselves --
+
+import argparse
+import os
+import signal
+import sys
+import time
+
+from mousepose.cli import build_parser
+from mousepose.validate import Number
+
+# Each value a hostile user (or a script with an empty variable) gives a numeric option.
+MATRIX_VALUES = ["nan", "inf", "-inf", "-1", "0", "1e300", "100000000000000000000", "x"]
+
+# Per subcommand: options (and positionals, last) that make a run which does little work:
+# a missing port or file makes it stop after every argument was checked, or a tiny input
+# makes it finish at once. A subcommand added without a line here fails the test below.
+BASES = {
+    ("decode",): ["{o}/none.bin"],
+    ("simulate",): ["--rig", "paper3", "--param", "length_mm=5", "--tum", "{o}/g.tum", "straight"],
+    ("replay",): ["--rig", "paper3", "--raw", "{d}/run.csv", "--tum", "{o}/r.tum"],
+    ("eval",): ["{d}/line.tum", "{d}/line.tum"],
+    ("calibrate",): ["--rig", "paper3", "--straight", "{o}/none.csv:300", "--out", "{o}/c.toml"],
+    ("urdf",): ["--rig", "paper3", "-o", "{o}/r.urdf"],
+    ("run",): ["--port", "{o}/no-tty", "--rig", "paper3", "--no-reconnect", "--out", "{o}/run"],
+    ("doctor",): ["--port", "{o}/no-tty", "--yes"],
+    ("rig", "new"): ["--port", "{o}/no-tty", "--positions", "0,75 0,-75 120,0", "--out", "{o}/r.toml"],
+    ("bag", "recover"): ["{o}/nobag"],
+    ("conformance",): ["--port", "{o}/no-tty"],
+    ("flash",): ["--port", "{o}/no-tty"],
+}
+CASE_TIMEOUT_S = 60.0   # generous on a loaded machine: a case that takes this long is a hang
+
+
+def _leaves(parser, prefix=()):
+    subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    if not subs:
+        yield prefix, parser
+        return
+    for name, sub in subs[0].choices.items():
+        yield from _leaves(sub, prefix + (name,))
+
+
+LEAVES = dict(_leaves(build_parser()))
+
+
+def _value_actions(parser):
+    """The actions that take a value: options (by their longest name) and positionals."""
+    for a in parser._actions:
+        if isinstance(a, (argparse._HelpAction, argparse._VersionAction)) or a.nargs == 0:
+            continue
+        yield a
+
+
+def _argv(leaf, action, value, d, o):
+    base = [s.format(d=d, o=o) for s in BASES[leaf]]
+    if action.option_strings:
+        name = max(action.option_strings, key=len)
+        positionals = [a for a in LEAVES[leaf]._actions if not a.option_strings]
+        k = len(base) - sum(2 if a.nargs == "+" else 1 for a in positionals)
+        return [*leaf, *base[:k], name, value, *base[k:]], name
+    # a positional: the value takes its place (the last positional of the base)
+    return [*leaf, *base[:-1], value] if action.nargs != "+" else [*leaf, value], action.dest
+
+
+def _run_forked(argv, cwd, timeout_s):
+    """(exit status, stderr) of ``main(argv)`` in a forked child (no re-import: cheap),
+    killed after ``timeout_s`` (None: it hung)."""
+    from mousepose.cli import main
+
+    err_path = os.path.join(cwd, ".stderr")
+    pid = os.fork()
+    if pid == 0:   # the child: its own stdout/stderr, then main, then out without cleanup
+        code = 99
+        try:
+            os.chdir(cwd)
+            fd = os.open(err_path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+            os.dup2(fd, 2)
+            os.dup2(os.open(os.devnull, os.O_WRONLY), 1)
+            sys.stdout = open(1, "w", closefd=False)
+            sys.stderr = open(2, "w", closefd=False)
+            sys.stdin = open(os.devnull)
+            code = main(argv)
+        except BaseException:   # noqa: BLE001 - the parent sees the traceback
+            import traceback
+
+            traceback.print_exc()
+        finally:
+            try:
+                sys.stdout.flush()
+                sys.stderr.flush()
+            finally:
+                os._exit(code if isinstance(code, int) else 98)
+    deadline = time.monotonic() + timeout_s
+    while True:
+        done, status = os.waitpid(pid, os.WNOHANG)
+        if done:
+            break
+        if time.monotonic() > deadline:
+            os.kill(pid, signal.SIGKILL)
+            os.waitpid(pid, 0)
+            return None, open(err_path).read() if os.path.exists(err_path) else ""
+        time.sleep(0.01)
+    with open(err_path) as fh:
+        return os.waitstatus_to_exitcode(status), fh.read()
+
+
+def test_every_subcommand_has_a_matrix_base():
+    assert set(BASES) == set(LEAVES)
+
+
+def test_every_numeric_option_is_declared_with_the_validation_layer():
+    plain = [f"{' '.join(leaf)} {max(a.option_strings or [a.dest], key=len)}"
+             for leaf, p in LEAVES.items() for a in _value_actions(p)
+             if a.type in (int, float)]
+    assert plain == []
+
+
+@pytest.mark.parametrize("leaf", sorted(BASES), ids=" ".join)
+def test_bad_argument_matrix(leaf, files, tmp_path):
+    """Every option of the subcommand, each value of MATRIX_VALUES: a value outside the
+    option's declared domain is refused in one line naming the option, its value and the
+    unit (exit 2); any other outcome ends within the timeout, without a traceback, and with
+    one line on stderr when it fails (exit 2; exit 1 is a check that failed, as doctor's,
+    reported on stdout, and at most one line on stderr)."""
+    bad = []
+    n = 0
+    for action in _value_actions(LEAVES[leaf]):
+        for value in MATRIX_VALUES:
+            work = tmp_path / f"case{n}"
+            out = work / "o"
+            out.mkdir(parents=True)
+            argv, name = _argv(leaf, action, value, files, out)
+            n += 1
+            code, err = _run_forked(argv, str(work), CASE_TIMEOUT_S)
+            where = f"{' '.join(argv)} -> {code}: {err.strip()!r}"
+            if code is None:
+                bad.append(f"hang: {where}")
+            elif "Traceback" in err or code in (98, 99):
+                bad.append(f"traceback: {where}")
+            elif err.count("\n") != 1 if code == 2 else code != 0 and err.count("\n") > 1:
+                bad.append(f"not one line: {where}")   # 1: a check failed (doctor: on stdout)
+            elif isinstance(action.type, Number) and not action.type.accepts(value):
+                if code != 2 or f"{name} {value}: want " not in err or \
+                        (action.type.unit and action.type.unit not in err):
+                    bad.append(f"not refused in its words: {where}")
+    assert n > 0
+    assert bad == [], "\n".join(bad)

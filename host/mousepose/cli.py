@@ -13,6 +13,7 @@ import sys
 
 from . import __version__
 from .errors import UserError
+from .validate import Parser
 
 # Subcommand modules under mousepose.commands, in the order `--help` lists them.
 COMMANDS = [
@@ -32,7 +33,7 @@ COMMANDS = [
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="mousepose",
         description="Pose sensor from N synchronised optical mice: decode, replay, evaluate, run.",
     )
@@ -46,7 +47,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:    # --help, --version, or a bad argument (one line, exit 2)
+        return 0 if exc.code is None else int(exc.code)
     try:
         return int(args.func(args) or 0)
     except UserError as exc:

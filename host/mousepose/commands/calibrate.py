@@ -15,6 +15,10 @@ from ..errors import UserError
 from ..io.raw import read_recording
 from ..io.rigfile import load_health, load_rig, load_ros2, save_rig
 from ..pose.calibration import CalibrationError, Run, calibrate_checked, end_error
+from ..validate import BAUD, WAIT_S, Number
+
+# what a known run can be: a push of up to 100 m either way, up to 100 turns either way
+RUN_AMOUNT = {"straight": Number("mm", -100_000, 100_000), "spin": Number("turns", -100, 100)}
 
 
 def _run_arg(kind: str):
@@ -24,9 +28,12 @@ def _run_arg(kind: str):
             unit = "LENGTH_MM" if kind == "straight" else "TURNS"
             raise argparse.ArgumentTypeError(f"expected RUN:{unit}, got {text!r}")
         try:
-            value = float(amount)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{text!r}: {amount!r} is not a number") from None
+            value = RUN_AMOUNT[kind].parse(amount)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(f"{text}: {amount}: {exc}") from None
+        if value == 0:   # a push of no length or a spin of no angle calibrates nothing
+            raise argparse.ArgumentTypeError(f"{text}: want a {kind} run of non-zero "
+                                             f"{'length' if kind == 'straight' else 'turns'}")
         return kind, path, value
 
     return parse
@@ -58,12 +65,12 @@ def add_parser(subparsers) -> None:
     g.add_argument("--port", help="record the runs live: /dev/ttyACM0, or a pySerial URL (sim://...)")
     g.add_argument("--record", metavar="DIR", help="where the runs are kept, one run folder each "
                    "(default: RIG-runs beside --out); must not exist yet")
-    g.add_argument("--length-mm", type=float, default=1000.0, metavar="MM",
+    g.add_argument("--length-mm", type=Number("mm", 0, 100_000, lo_open=True), default=1000.0, metavar="MM",
                    help="length of each push forward, along a ruler (default 1000)")
-    g.add_argument("--turns", type=float, default=2.0, help="turns of each spin (default 2)")
-    g.add_argument("--baud", type=int, default=DEFAULT_BAUD)
+    g.add_argument("--turns", type=Number("turns", 0, 100, lo_open=True), default=2.0, help="turns of each spin (default 2)")
+    g.add_argument("--baud", type=BAUD, default=DEFAULT_BAUD)
     g.add_argument("--yes", action="store_true", help="no prompts (scripts, the virtual rig)")
-    g.add_argument("--push-s", type=float, default=60.0, metavar="S",
+    g.add_argument("--push-s", type=WAIT_S, default=60.0, metavar="S",
                    help="how long (device time) to wait for each run (default 60)")
     p.set_defaults(func=run)
 
@@ -125,9 +132,6 @@ def run(args: argparse.Namespace) -> int:
 def run_guided(args: argparse.Namespace) -> int:
     """The runs asked for and recorded live (``bringup.calruns``), then calibrated as run folders are."""
     nominal = load_rig(args.rig)
-    for name, value in (("--length-mm", args.length_mm), ("--turns", args.turns), ("--push-s", args.push_s)):
-        if not (math.isfinite(value) and value > 0):
-            raise UserError(f"{name} {value:g}: must be a positive number")
     out = Path(args.out)
     record = Path(args.record) if args.record else out.with_name(out.stem + "-runs")
     if record.exists():

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 
 from ..device.conformance import CHECKS, COVERED_ELSEWHERE, Verdict, run_checks, selected
 from ..errors import UserError
+from ..validate import BAUD, Number
 from ..device.link import DEFAULT_BAUD, DeviceLink, open_port
 
 
@@ -19,14 +19,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                     "tag, windows are in device time (t_us); the link's round trip is measured "
                     "and reported. Exit 0 only when no check fails.")
     p.add_argument("--port", required=True)
-    p.add_argument("--baud", type=int, default=DEFAULT_BAUD)
+    p.add_argument("--baud", type=BAUD, default=DEFAULT_BAUD)
     p.add_argument("--json", action="store_true", help="one JSON object instead of the table")
     p.add_argument("--only", action="append", metavar="ID",
                    help="only checks whose id starts with this, e.g. S8, S6.1.1 or "
                         "S3.3.bad_crc (repeatable)")
-    p.add_argument("--seconds", type=float, default=2.0,
+    p.add_argument("--seconds", type=Number("seconds of device time", 0, 3600, lo_open=True), default=2.0,
                    help="how long the stream checks watch, in device time (default 2)")
-    p.add_argument("--link-latency-ms", type=float, default=0.0,
+    p.add_argument("--link-latency-ms", type=Number("ms", 0, 60_000), default=0.0,
                    help="one-way latency of the link if known (a radio, a slow bridge): added "
                         "to the answer timeout beyond the measured PING round trip")
     p.add_argument("--no-host-clock", action="store_true",
@@ -37,10 +37,6 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def _check_args(args: argparse.Namespace) -> None:
     """Refuse what would check nothing, before the port is opened."""
-    if not (math.isfinite(args.seconds) and args.seconds > 0):
-        raise UserError(f"--seconds {args.seconds:g}: want a positive number of seconds")
-    if not (math.isfinite(args.link_latency_ms) and args.link_latency_ms >= 0):
-        raise UserError(f"--link-latency-ms {args.link_latency_ms:g}: want milliseconds >= 0")
     for prefix in args.only or ():
         if not any(selected(c.id, [prefix]) for c in CHECKS):
             raise UserError(f"--only {prefix}: no check id starts with it "

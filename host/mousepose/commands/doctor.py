@@ -8,6 +8,7 @@ import sys
 from ..bringup.doctor import Finding, run_doctor
 from ..device.link import DEFAULT_BAUD
 from ..io.rigfile import load_rig
+from ..validate import BAUD, WAIT_S, Number
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -19,11 +20,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                     "against the device and against the push. Exit 0 only when nothing fails.")
     p.add_argument("--port", required=True, help="/dev/ttyACM0, or a pySerial URL (sim://...)")
     p.add_argument("--rig", help="rig TOML file (or a built-in rig name) to check")
-    p.add_argument("--baud", type=int, default=DEFAULT_BAUD)
+    p.add_argument("--baud", type=BAUD, default=DEFAULT_BAUD)
     p.add_argument("--yes", action="store_true",
                    help="no prompts: watch for the push without asking (scripts, the virtual rig)")
-    p.add_argument("--push-mm", type=float, default=100.0, help=argparse.SUPPRESS)
-    p.add_argument("--push-s", type=float, default=20.0, metavar="S",
+    p.add_argument("--push-mm", type=Number("mm", 0, 100_000, lo_open=True), default=100.0, help=argparse.SUPPRESS)
+    p.add_argument("--push-s", type=WAIT_S, default=20.0, metavar="S",
                    help="how long (device time) to wait for the push (default 20)")
     p.set_defaults(func=run)
 

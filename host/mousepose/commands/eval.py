@@ -11,6 +11,7 @@ import numpy as np
 
 from ..errors import UserError
 from ..io.tum import TumTrajectory, read_tum
+from ..validate import Number
 from ..pose.metrics import Alignment, MetricsError, estimate_time_offset, evaluate, time_overlap
 
 SHIFT_WARN_S = 0.02  # an automatic offset estimate beyond this (and 2 sample periods): warn
@@ -22,30 +23,41 @@ MIN_OVERLAP = 0.9
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
         "eval",
+        usage="mousepose eval [options] EST.tum GT.tum\n"
+              "       mousepose eval [options] --bag BAG GT.tum",
         help="compare an estimated trajectory (TUM or a rosbag2 /odom) with ground truth",
         description="ATE: RMS position error, ground truth linearly interpolated at the "
         "estimate's timestamps (or, with --t-max-diff, associated by nearest timestamp as evo "
         "does), no alignment by default (mm). RPE over 100 mm of path (mm). Final yaw error (deg).",
     )
-    p.add_argument("files", nargs="+", metavar="EST.tum GT.tum",
-                   help="the estimate and the reference; with --bag only the reference")
+    p.add_argument("files", nargs="+", metavar="FILE",
+                   help="EST.tum GT.tum: the estimate and the reference; with --bag only the "
+                        "reference GT.tum")
     p.add_argument("--bag", metavar="BAG", help="read the estimate from this rosbag2 directory")
     p.add_argument("--topic", default="/odom", help="nav_msgs/Odometry topic in --bag (default /odom)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--plot", metavar="OUT.png",
                    help="trajectory coloured by error, x/y/yaw and error against time")
     p.add_argument("--align", choices=[a.value for a in Alignment], default=Alignment.NONE.value)
-    p.add_argument("--t-offset", default="0", metavar="S|auto",
+    p.add_argument("--t-offset", default=0.0, type=_t_offset, metavar="S|auto",
                    help="seconds added to the estimate's timestamps (evo's --t_offset); auto: "
                    "estimated from the motion (speed and yaw rate correlation)")
-    p.add_argument("--t-max-diff", type=float, metavar="S",
+    p.add_argument("--t-max-diff", type=Number("s", 0, 1e6, lo_open=True), metavar="S",
                    help="associate by nearest timestamp, pairs more than S apart dropped (evo's "
                    "--t_max_diff) instead of interpolating the reference")
-    p.add_argument("--rpe-delta-mm", type=float, default=100.0, help=argparse.SUPPRESS)
+    p.add_argument("--rpe-delta-mm", type=Number("mm", 0, 1e9, lo_open=True), default=100.0, help=argparse.SUPPRESS)
     p.add_argument("--allow-partial", action="store_true",
                    help=f"score even when the two overlap in time over less than "
                         f"{100 * MIN_OVERLAP:g} %% of either file's span")
     p.set_defaults(func=run)
+
+
+T_OFFSET_S = Number("s", -1e10, 1e10)    # host (Unix) against session time is ~1.8e9 s
+
+
+def _t_offset(text: str):
+    """--t-offset: seconds, or auto."""
+    return "auto" if text.strip().lower() == "auto" else T_OFFSET_S(text)
 
 
 def _inputs(args) -> tuple[TumTrajectory, TumTrajectory, str]:
@@ -71,10 +83,7 @@ def _offset(args, est, gt) -> tuple[float, float | None]:
             raise UserError(f"--t-offset auto: {exc}") from None
     if args.t_offset == "auto":
         return auto, auto
-    try:
-        return float(args.t_offset), auto
-    except ValueError:
-        raise UserError(f"--t-offset {args.t_offset}: expected seconds or auto") from None
+    return float(args.t_offset), auto
 
 
 def _check_overlap(args: argparse.Namespace, name: str, est, gt, offset_s: float):
@@ -110,8 +119,6 @@ def run(args: argparse.Namespace) -> int:
         from ..io import plots
 
         plots.check_path(args.plot)
-    if args.t_max_diff is not None and not args.t_max_diff > 0:
-        raise UserError("--t-max-diff must be a positive number of seconds")
     est, gt, name = _inputs(args)
     offset_s, auto = _offset(args, est, gt)
     overlap = _check_overlap(args, name, est, gt, offset_s)

@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 
 from ..errors import UserError
+from ..validate import Number
 from pathlib import Path
 
 from ..firmware.boards import BOARDS, DEFAULT_BOARD, DEFAULT_WIRING, WIRINGS, get_board, wiring_defines
@@ -25,7 +26,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         description="Build the firmware (PlatformIO, offline) if its sources changed, then "
                     "upload it with avrdude through the board's bootloader (115200 baud).")
     p.add_argument("--port", required=True, help="serial device of the board, e.g. /dev/ttyACM0")
-    p.add_argument("--sensors", type=int, metavar="N",
+    p.add_argument("--sensors", type=Number("sensors", 1, 8, integer=True), metavar="N",
                    help="build for N sensors (default: firmware/include/mousepose_config.h)")
     p.add_argument("--board", default=DEFAULT_BOARD,
                    help=f"{' or '.join(BOARDS)} (default {DEFAULT_BOARD}); nano is every 16 MHz "

@@ -13,6 +13,7 @@ from ..io.sensorlog import health_csv, self_cal_csv
 from ..io.tum import write_tum
 from ..pose import EstimatorOptions, estimate
 from ..pose.types import SelfCalMode
+from ..validate import Number
 
 
 def add_parser(subparsers) -> None:
@@ -30,7 +31,7 @@ def add_parser(subparsers) -> None:
     # the older names: the same reader, whatever the file is
     src.add_argument("--raw-csv", dest="raw", metavar="IN.csv", help="same as --raw")
     src.add_argument("--capture", dest="raw", metavar="IN.bin", help="same as --raw")
-    p.add_argument("--session", type=int, metavar="K",
+    p.add_argument("--session", type=Number("session number", 1, 1_000_000, integer=True), metavar="K",
                    help="replay session K (1-based) of a capture appended to with run --append")
     p.add_argument("--tum", required=True, metavar="OUT.tum", help="estimated trajectory")
     p.add_argument("--sensor-log", metavar="OUT.csv", help="per-row sensor health")

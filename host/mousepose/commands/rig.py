@@ -15,27 +15,33 @@ from ..io.raw import read_recording
 from ..io.rigfile import save_rig
 from ..pose.mounts import MountError, mounts_from_pushes, positions_from_spin
 from ..pose.rig import Rig, RigError
+from ..validate import BAUD, WAIT_S, Number
+
+POSITION_MM = Number("mm", -10_000, 10_000)
+SPIN_TURNS = Number("turns", -100, 100)
 
 
 def _positions(text: str) -> np.ndarray:
     try:
-        rows = [[float(v) for v in part.split(",")] for part in text.replace(";", " ").split()]
+        rows = [[POSITION_MM.parse(v) for v in part.split(",")] for part in text.replace(";", " ").split()]
         arr = np.array(rows, float)
     except ValueError:
         arr = None
     if arr is None or arr.ndim != 2 or arr.shape[1] != 2:
-        raise argparse.ArgumentTypeError(f"expected X,Y X,Y ... in mm (one pair per sensor), got {text!r}")
+        raise argparse.ArgumentTypeError(f"expected X,Y X,Y ... in mm, each within "
+                                         f"+-10000 (one pair per sensor), got {text!r}")
     return arr
 
 
 def _spin(text: str):
     path, sep, turns = text.rpartition(":")
     try:
-        value = float(turns)
+        value = SPIN_TURNS.parse(turns)
     except ValueError:
         value = None
-    if not sep or not path or value is None:
-        raise argparse.ArgumentTypeError(f"expected RUN:TURNS, got {text!r}")
+    if not sep or not path or not value:
+        raise argparse.ArgumentTypeError(f"expected RUN:TURNS, TURNS non-zero within +-100, "
+                                         f"got {text!r}")
     return path, value
 
 
@@ -60,11 +66,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                        help="each sensor's measured position in mm, in wire order: '0,75 0,-75 120,0'")
     where.add_argument("--spin", type=_spin, metavar="REC:TURNS",
                        help="a recording of an in-place spin about the base origin, and its turns (CCW +)")
-    n.add_argument("--cpi", type=float, help="counts per inch (default: the device's, or 1000 for recordings)")
+    n.add_argument("--cpi", type=Number("counts per inch", 0, 100_000, lo_open=True), help="counts per inch (default: the device's, or 1000 for recordings)")
     n.add_argument("--out", required=True, metavar="RIG.toml")
-    n.add_argument("--baud", type=int, default=DEFAULT_BAUD)
+    n.add_argument("--baud", type=BAUD, default=DEFAULT_BAUD)
     n.add_argument("--yes", action="store_true", help="no prompts (scripts, the virtual rig)")
-    n.add_argument("--push-s", type=float, default=30.0, metavar="S",
+    n.add_argument("--push-s", type=WAIT_S, default=30.0, metavar="S",
                    help="how long (device time) to wait for each push (default 30)")
     n.set_defaults(func=run)
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -12,6 +13,16 @@ from ..daemon.view import PlainView, RichView, status_line
 from ..errors import UserError
 from ..io.rigfile import HEALTH_KEYS, ROS2_KEYS, load_health, load_rig, load_ros2
 from ..ros2.names import Ros2NameError, Ros2Names
+from ..validate import BAUD, Number
+
+# the domains of run's numbers (the rig file's [ros2] values are checked against the same)
+FRAME_HZ = Number("SAMPLEs per second, Hz", 1, 65535, integer=True)   # u16 on the wire (S8)
+CPI = Number("counts per inch", 1, 65535, integer=True)             # u16; the device NAKs others
+DOMAIN_ID = Number("ROS_DOMAIN_ID", 0, 232, integer=True)          # DDS's port formula ends at 232
+PUBLISH_HZ = Number("Hz", 0, 1000, lo_open=True)                   # options.MAX_PUBLISH_HZ
+TCP_PORT = Number("TCP port", 1, 65535, integer=True)
+DURATION_S = Number("seconds of device time", 0, 604_800, lo_open=True)   # a week
+FRAMES = Number("SAMPLE frames", 1, 10**12, integer=True)
 
 DEFAULT_PUBLISH_HZ = 50.0
 NAME_KEYS = ("frame_id", "child_frame_id", "sensor_frame_prefix", "odom_topic", "namespace")
@@ -32,9 +43,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                     "everything, and optionally publish ROS 2 topics over DDS.")
     p.add_argument("--port", required=True, help="/dev/ttyACM0, or a pySerial URL (sim://...)")
     p.add_argument("--rig", required=True, help="rig TOML file (or a built-in rig name)")
-    p.add_argument("--baud", type=int, default=1_000_000)
-    p.add_argument("--frame-rate", type=int, metavar="HZ", help="ask the device for this SAMPLE rate")
-    p.add_argument("--cpi", type=int, help="ask the device for this resolution")
+    p.add_argument("--baud", type=BAUD, default=1_000_000)
+    p.add_argument("--frame-rate", type=FRAME_HZ, metavar="HZ", help="ask the device for this SAMPLE rate")
+    p.add_argument("--cpi", type=CPI, help="ask the device for this resolution (the FCT3065 takes "
+                   "800, 1000, 1300 or 1600)")
     p.add_argument("--out", metavar="DIR", help="write capture.bin, pose.tum and bag/ in DIR")
     p.add_argument("--capture", metavar="FILE", help="raw capture (default DIR/capture.bin)")
     p.add_argument("--append", action="store_true",
@@ -47,8 +59,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="let DDS use the network (default: loopback only, no multicast)")
     # ROS 2: these options, else the rig file's [ros2] table, else the ROS defaults (REP-105)
     r = p.add_argument_group("ROS 2 (also the rig file's [ros2] table, same names)")
-    r.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID or 0)")
-    r.add_argument("--publish-rate", type=float, metavar="HZ",
+    r.add_argument("--domain-id", type=DOMAIN_ID, help="ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID or 0)")
+    r.add_argument("--publish-rate", type=PUBLISH_HZ, metavar="HZ",
                    help=f"rate of /odom and /tf (default {DEFAULT_PUBLISH_HZ:g})")
     r.add_argument("--frame-id", help="odometry frame (default odom)")
     r.add_argument("--child-frame-id", help="robot frame (default base_link)")
@@ -58,20 +70,23 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--no-tf", dest="tf", action="store_false", default=None,
                    help="no /tf odom -> base_link (robot_localization or a drive controller "
                         "publishes it)")
-    r.add_argument("--foxglove", nargs="?", const=8765, type=int, metavar="PORT",
+    r.add_argument("--foxglove", nargs="?", const=8765, type=TCP_PORT, metavar="PORT",
                    dest="foxglove_port",
                    help="live view for Foxglove on ws://127.0.0.1:PORT (default port 8765)")
     r.add_argument("--stamp", choices=STAMPS,
                    help="message stamps: host (the device clock mapped to host time, "
                         "default) or device (session time since the first boot)")
-    p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds of data")
-    p.add_argument("--frames", type=int, metavar="N", help="stop after N SAMPLE frames")
+    p.add_argument("--duration", type=DURATION_S, metavar="S",
+                   help="stop after S seconds of data: session (device) time since the first "
+                        "SAMPLE, the TUM's clock (a virtual rig at speed=fast delivers them in "
+                        "less wall time)")
+    p.add_argument("--frames", type=FRAMES, metavar="N", help="stop after N SAMPLE frames")
     p.add_argument("--no-reconnect", action="store_true", help="stop when the link is lost")
     # health thresholds: these options, else the rig file's [health] table, else the defaults;
     # each option has the name of its rig-file key and HealthThresholds field
     d = HealthThresholds()
     for key, text in HEALTH_OPTIONS.items():
-        p.add_argument("--" + key.replace("_", "-"), type=HEALTH_KEYS[key][0],
+        p.add_argument("--" + key.replace("_", "-"), type=HEALTH_KEYS[key],
                        help=f"{text} (default {getattr(d, key):g})")
     p.add_argument("--self-cal", choices=["off", "track", "on"], default="on",
                    help="each sensor's relative scale tracked from the sensors' redundancy: off = "
@@ -95,7 +110,16 @@ def options_from_args(args: argparse.Namespace) -> RunOptions:
     thresholds = HealthThresholds(**th)
     ros = load_ros2(args.rig)
     ros.update({k: getattr(args, k) for k in ROS2_KEYS if getattr(args, k, None) is not None})
-    rate = checked_publish_rate(ros.get("publish_rate", DEFAULT_PUBLISH_HZ))
+    rate = checked_publish_rate(_checked("publish_rate", PUBLISH_HZ, ros.get("publish_rate", DEFAULT_PUBLISH_HZ)))
+    domain_id = ros.get("domain_id")
+    if domain_id is not None:
+        domain_id = _checked("domain_id", DOMAIN_ID, domain_id)
+    elif args.ros2:
+        env = os.environ.get("ROS_DOMAIN_ID", "").strip()
+        try:
+            domain_id = DOMAIN_ID.parse(env) if env else 0
+        except ValueError as exc:
+            raise UserError(f"ROS_DOMAIN_ID={env}: {exc}") from None
     if ros.get("stamp", "host") not in STAMPS:
         raise UserError(f"stamp must be one of {', '.join(STAMPS)}, not {ros['stamp']!r}")
     try:
@@ -107,11 +131,19 @@ def options_from_args(args: argparse.Namespace) -> RunOptions:
         cpi=args.cpi, capture=pick(args.capture, "capture.bin"), capture_append=args.append,
         tum=pick(args.tum, "pose.tum"),
         bag=pick(args.bag, "bag"), ros2=args.ros2, dds_network=args.dds_network,
-        domain_id=ros.get("domain_id"), publish_hz=rate,
+        domain_id=domain_id, publish_hz=rate,
         names=names, tf=ros.get("tf", True), stamp=ros.get("stamp", "host"),
         foxglove_port=args.foxglove_port, self_cal=args.self_cal,
         duration_s=args.duration,
         max_frames=args.frames, reconnect=not args.no_reconnect, thresholds=thresholds)
+
+
+def _checked(key: str, domain: Number, value):
+    """A [ros2] value of the rig file (options are checked by argparse) in its domain."""
+    try:
+        return domain.check(value)
+    except ValueError as exc:
+        raise UserError(f"{key} = {value!r}: {exc}") from None
 
 
 def run(args: argparse.Namespace) -> int:

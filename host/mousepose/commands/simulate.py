@@ -11,10 +11,20 @@ from ..io.atomic import Rollback
 from ..io.rawcsv import write_raw_csv
 from ..io.rigfile import load_rig
 from ..io.tum import write_tum
+from ..validate import SEED, Number
 
 
-_FAULT_PARAMS = {"slip": float, "quality": int, "noise_factor": float, "scale": float,
-                 "surface_quality": int, "height_mm": float}
+# simulate holds the whole run in memory (~250 bytes a read at N = 3): at most this many reads
+MAX_READS = 4_000_000
+
+_FAULT_PARAMS = {"slip": Number("fraction of the motion reported", 0, 1),
+                 "quality": Number("IMAGE_QUALITY", 0, 255, integer=True),
+                 "noise_factor": Number("x the relative noise", 0, 1000),
+                 "scale": Number("scale factor", 0, 10, lo_open=True),
+                 "surface_quality": Number("IMAGE_QUALITY", 0, 255, integer=True),
+                 "height_mm": Number("mm", -100, 100)}
+FAULT_SENSOR = Number("sensor index", 0, 7, integer=True)
+FAULT_TIME_S = Number("trajectory seconds", 0, 604_800)
 
 
 def _fault(text: str) -> Fault:
@@ -30,11 +40,15 @@ def _fault(text: str) -> Fault:
             raise argparse.ArgumentTypeError(
                 f"{text}: {kv!r}: expected NAME=VALUE, NAME one of {', '.join(_FAULT_PARAMS)}")
         try:
-            params[name] = _FAULT_PARAMS[name](value)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{text}: {kv}: not a number") from None
+            params[name] = _FAULT_PARAMS[name].param(name, value)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(f"{text}: {exc}") from None
     try:
-        return Fault(int(parts[0]), FaultKind(parts[1]), float(parts[2]), float(parts[3]), **params)
+        sensor = FAULT_SENSOR.param("SENSOR", parts[0])
+        t0, t1 = FAULT_TIME_S.param("START_S", parts[2]), FAULT_TIME_S.param("END_S", parts[3])
+        if not t1 > t0:
+            raise ValueError(f"END_S {t1:g} must be after START_S {t0:g}")
+        return Fault(sensor, FaultKind(parts[1]), t0, t1, **params)
     except ValueError as exc:
         raise argparse.ArgumentTypeError(f"{text}: {exc}") from None
 
@@ -50,8 +64,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("--rig", required=True, metavar="RIG.toml", help="the sensors' true parameters")
     p.add_argument("--raw-csv", metavar="OUT.csv", help="what the chips report")
     p.add_argument("--tum", metavar="GT.tum", help="ground truth")
-    p.add_argument("--read-period-us", type=int, default=1000)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--read-period-us", type=Number("us", 10, 1_000_000, integer=True), default=1000,
+                   help="time between two reads (default 1000)")
+    p.add_argument("--seed", type=SEED, default=0)
     p.add_argument("--no-noise", action="store_true", help="quantisation and saturation only")
     p.add_argument("--fault", type=_fault, action="append", default=[], metavar="S:KIND:T0:T1[:K=V,..]",
                    help="fault or scale effect on a schedule (kinds: "
@@ -65,8 +80,6 @@ def add_parser(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     if not (args.raw_csv or args.tum):
         raise UserError("nothing to write: give --raw-csv and/or --tum")
-    if args.seed < 0:
-        raise UserError(f"--seed {args.seed}: want an integer >= 0")
     rig = load_rig(args.rig)
     params = {}
     for kv in args.param:
@@ -78,7 +91,8 @@ def run(args: argparse.Namespace) -> int:
         except ValueError:
             raise UserError(f"--param {kv}: not a number") from None
     try:
-        traj = make(args.trajectory, read_period_us=args.read_period_us, **params)
+        traj = make(args.trajectory, read_period_us=args.read_period_us,
+                    max_s=MAX_READS * args.read_period_us * 1e-6, **params)
         noise = NoiseModel.off() if args.no_noise else NoiseModel()
         run_ = simulate(rig, traj, noise, faults=args.fault, seed=args.seed)
     except (TrajectoryError, SensorModelError) as exc:

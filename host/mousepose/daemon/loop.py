@@ -48,6 +48,8 @@ class RunStats:
     frames: int = 0
     first_host_s: float | None = None
     last_host_s: float | None = None
+    first_session_us: int | None = None   # session (device) time of the first and newest
+    last_session_us: int | None = None    # SAMPLE: what `run --duration` counts
     reconnects: int = 0
     reboots: int = 0
     gaps_bridged: int = 0
@@ -223,9 +225,9 @@ class Daemon:
         s = self.stats
         if self.opts.max_frames is not None and s.frames >= self.opts.max_frames:
             return True
-        if self.opts.duration_s is not None and s.first_host_s is not None and \
-                time.time() - s.first_host_s >= self.opts.duration_s:
-            return True
+        if self.opts.duration_s is not None and s.first_session_us is not None and \
+                s.last_session_us - s.first_session_us >= self.opts.duration_s * 1e6:
+            return True     # seconds of data, in device time (what --duration says it counts)
         return False
 
     def _loop(self) -> None:
@@ -291,11 +293,15 @@ class Daemon:
             st.gaps_bridged += 1
             st.frames_lost += tick.lost
         self.reads.add(tick.session_us, f["sensors"], tick.lost, unobserved=rebooted)
-        self._added(1, now, mono)
+        self._added(1, now, mono, int(tick.session_us))
 
-    def _added(self, k: int, now: float, mono: float) -> None:
-        """``k`` SAMPLEs went to ``self.reads``, the last received at ``mono`` (``now``)."""
+    def _added(self, k: int, now: float, mono: float, session_us: int) -> None:
+        """``k`` SAMPLEs went to ``self.reads``, the last received at ``mono`` (``now``),
+        stamped ``session_us``."""
         st = self.stats
+        if st.first_session_us is None:
+            st.first_session_us = session_us
+        st.last_session_us = session_us
         self._unstepped += k
         self._last_frame_mono = mono
         st.frames += k
@@ -344,7 +350,7 @@ class Daemon:
             return
         self.clock.observe_many(session_us, now)
         self.reads.add_run(session_us, run.status, run.x_counts, run.y_counts, run.quality)
-        self._added(len(run), now, last)
+        self._added(len(run), now, last, int(session_us[-1]))
 
     def _step(self, force: bool = False) -> None:
         """Estimate what arrived and publish it every step (``step_ms``: the publish period

@@ -20,13 +20,19 @@ from ..errors import UserError
 from .atomic import write_atomic
 from ..pose.rig import Rig, RigError
 from ..protocol.messages import N_MAX, N_MIN
+from ..validate import Number
 
 _SENSOR_KEYS = {"x_mm": float, "y_mm": float, "angle_deg": float, "flip_y": bool, "scale": float}
 _REQUIRED = ("x_mm", "y_mm")
 _TOP_KEYS = {"cpi", "nonholonomic", "sensor", "name", "health", "ros2"}
 # Optional [health] table: the daemon's sensor-health thresholds (mousepose.health).
-HEALTH_KEYS = {"quality_min": (int, 0), "stale_ms": (float, 1e-9), "frozen_frames": (int, 1),
-                "hold_ms": (float, 0.0)}
+# Each key's domain; `mousepose run` takes the same names as options, with the same domains.
+HEALTH_KEYS = {
+    "quality_min": Number("IMAGE_QUALITY, 0..255", 0, 255, integer=True),   # an 8-bit register
+    "stale_ms": Number("ms", 0, 60_000, lo_open=True),
+    "frozen_frames": Number("frames", 1, 10_000_000, integer=True),
+    "hold_ms": Number("ms", 0, 60_000),
+}
 
 
 class RigFileError(UserError):
@@ -142,14 +148,10 @@ def parse_health(data: dict, path: str = "<rig>") -> dict:
     table = _table(data, path, "health", HEALTH_KEYS)
     out = {}
     for key, value in table.items():
-        kind, low = HEALTH_KEYS[key]
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or \
-                (kind is int and not isinstance(value, int)):
-            raise RigFileError(f"{path}: [health]: {key} must be a{'n integer' if kind is int else ' number'},"
-                               f" not {value!r}")
-        if not math.isfinite(value) or value < low:
-            raise RigFileError(f"{path}: [health]: {key} must be at least {low:g}, not {value!r}")
-        out[key] = kind(value)
+        try:
+            out[key] = HEALTH_KEYS[key].check(value)
+        except ValueError as exc:
+            raise RigFileError(f"{path}: [health]: {key} = {value!r}: {exc}") from None
     return out
 
 

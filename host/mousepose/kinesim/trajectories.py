@@ -55,12 +55,23 @@ class Trajectory:
 class _Builder:
     """Concatenates segments sampled on the substep grid."""
 
-    def __init__(self, read_period_us: int, substeps: int):
+    def __init__(self, read_period_us: int, substeps: int, max_s: float = math.inf):
         self.dt_s = read_period_us * 1e-6 / substeps
         self.parts: list[np.ndarray] = []
+        self.max_steps = max_s / self.dt_s
+        self.n_steps = 0
+
+    def reserve(self, n: int) -> int:
+        """Count ``n`` more substeps before they are allocated: a trajectory longer than
+        ``max_s`` is a TrajectoryError, not an allocation of terabytes."""
+        self.n_steps += n
+        if self.n_steps > self.max_steps:
+            raise TrajectoryError(f"the trajectory would last more than {self.max_steps * self.dt_s:g} s "
+                                  "(the most that is held in memory at once here)")
+        return n
 
     def idle(self, duration_s: float) -> "_Builder":
-        n = max(1, int(round(duration_s / self.dt_s)))
+        n = self.reserve(max(1, int(round(duration_s / self.dt_s))))
         self.parts.append(np.zeros((n, 3)))
         return self
 
@@ -73,7 +84,7 @@ class _Builder:
         if amount == 0:
             return self
         T = 2.0 * abs(amount) / peak_rate
-        n = max(1, int(math.ceil(T / self.dt_s)))
+        n = self.reserve(max(1, int(math.ceil(T / self.dt_s))))
         tau = np.linspace(0.0, 1.0, n + 1)
         cdf = tau - np.sin(2 * np.pi * tau) / (2 * np.pi)
         steps = amount * np.diff(cdf)
@@ -133,7 +144,7 @@ def pivot(b: _Builder, about_mm=(0.0, 75.0), turn_deg_s=60.0, angle_deg=-180.0, 
 def random_drive(b: _Builder, duration_s=60.0, seed=1, speed_mm_s=150.0, turn_deg_s=60.0, **_):
     """A long random smooth drive (differential drive: no sideways velocity)."""
     rng = np.random.default_rng(seed)
-    n = int(round(duration_s / b.dt_s))
+    n = b.reserve(int(round(duration_s / b.dt_s)))
     t = (np.arange(n) + 0.5) * b.dt_s
     v = np.full(n, 0.6)
     w = np.zeros(n)
@@ -217,7 +228,24 @@ _MAKERS = {
 
 # rates and divisors: zero or negative has no meaning; lengths: zero is a pause, negative none
 _POSITIVE = ("_mm_s", "_deg_s", "duration_s", "radius_mm", "legs")
-_NON_NEGATIVE = ("leg_mm", "length_mm")
+_NON_NEGATIVE = ("leg_mm", "length_mm", "pause_s", "mistakes")
+# the largest magnitude that still describes a drive of this robot (by name ending): 10 m/s,
+# 100 turns/s, a week, 100 km; counts of legs, turns and mistakes
+_LARGEST = {"_mm_s": 10_000.0, "_deg_s": 36_000.0, "_s": 604_800.0, "_mm": 1e8, "_deg": 36_000.0,
+            "legs": 100_000, "turns": 10_000, "mistakes": 100, "seed": 2**32 - 1}
+# the longest trajectory held in memory at once (kinesim's batch arrays, ~100 MB at 1 kHz)
+DEFAULT_MAX_S = 4 * 3600.0
+
+
+def check_params(name: str, params: dict) -> None:
+    """TrajectoryError unless ``params`` are parameters of trajectory ``name``, each in its
+    domain (what ``make`` checks before it builds anything)."""
+    try:
+        key = TrajectoryName(name)
+    except ValueError:
+        names = ", ".join(t.value for t in TrajectoryName)
+        raise TrajectoryError(f"unknown trajectory {name!r} (known: {names})") from None
+    _check_params(key, params)
 
 
 def _check_params(key: TrajectoryName, params: dict) -> None:
@@ -237,10 +265,18 @@ def _check_params(key: TrajectoryName, params: dict) -> None:
             raise TrajectoryError(f"{key.value}: {name} must be positive, not {value!r}")
         if name.endswith(_NON_NEGATIVE) and not value >= 0:
             raise TrajectoryError(f"{key.value}: {name} must be >= 0, not {value!r}")
+        top = next((v for k, v in _LARGEST.items() if name.endswith(k)), None)
+        if top is not None and not all(abs(v) <= top for v in values):
+            raise TrajectoryError(f"{key.value}: {name} must be at most {top:g} in magnitude, "
+                                  f"not {value!r}")
+        if name in ("legs", "mistakes", "seed") and not float(value).is_integer():
+            raise TrajectoryError(f"{key.value}: {name} must be an integer, not {value!r}")
 
 
-def make(name: str, read_period_us: int = 1000, substeps: int = 4, **params) -> Trajectory:
-    """A named trajectory; ``params`` override its defaults (e.g. ``radius_mm=300``)."""
+def make(name: str, read_period_us: int = 1000, substeps: int = 4, max_s: float = DEFAULT_MAX_S,
+         **params) -> Trajectory:
+    """A named trajectory; ``params`` override its defaults (e.g. ``radius_mm=300``). One
+    that lasts more than ``max_s`` seconds is a TrajectoryError (before any allocation)."""
     try:
         key = TrajectoryName(name)
     except ValueError:
@@ -249,7 +285,7 @@ def make(name: str, read_period_us: int = 1000, substeps: int = 4, **params) -> 
     if read_period_us <= 0 or substeps <= 0:
         raise TrajectoryError("read_period_us and substeps must be positive")
     _check_params(key, params)
-    b = _Builder(read_period_us, substeps)
+    b = _Builder(read_period_us, substeps, max_s)
     try:
         _MAKERS[key](b, **params)
     except TypeError as exc:

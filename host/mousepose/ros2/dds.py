@@ -28,7 +28,8 @@ from cyclonedds.util import duration
 from . import msgs
 from .names import dds_topic
 
-DEFAULT_DOMAIN_ID = int(os.environ.get("ROS_DOMAIN_ID", "0"))
+# a malformed $ROS_DOMAIN_ID must not fail the import: `mousepose run --ros2` checks it
+DEFAULT_DOMAIN_ID = int(os.environ["ROS_DOMAIN_ID"]) if os.environ.get("ROS_DOMAIN_ID", "").strip().isdigit() else 0
 
 
 def loopback_config(domain_id: int) -> str:

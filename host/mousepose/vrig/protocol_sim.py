@@ -71,6 +71,8 @@ from serial.serialutil import SerialBase, SerialException, Timeout
 from ..errors import UserError
 from ..firmware.boards import DEFAULT_BOARD, DEFAULT_WIRING, get_board, wiring_defines
 from ..kinesim import Fault, FaultKind, NoiseModel, SensorModelError, TrajectoryError
+from ..kinesim.trajectories import TrajectoryName, check_params
+from ..validate import SEED, Number
 from ..pose.rig import Rig
 from ..protocol import MsgType, StreamDecoder
 from ..io.rigfile import builtin_rig_path, load_rig
@@ -109,14 +111,47 @@ class SimOptions:
     params: dict[str, float] = field(default_factory=dict)  # the trajectory's own
 
 
+# The numeric parameters' domains (validate.Number): one line names the parameter and unit.
+TAU_S = Number("trajectory seconds", 0, 604_800)          # a week of driving
+NUMBERS = {
+    "sensors": Number("sensors", 1, 8, integer=True),
+    "seed": SEED, "line_seed": SEED,
+    "speed": Number("x real time; or live, fast", 0, 1000, lo_open=True),
+    "reboot_at": TAU_S,
+    "flip": Number("probability per byte", 0, 1, hi_open=True),
+    "drop": Number("probability per byte", 0, 1, hi_open=True),
+    "lead": Number("s of rig time before the trajectory", 0, 3600),   # rig time is u32 us
+    "step_us": Number("us per motion step", 10, 10_000, integer=True),
+    "duration": Number("s of rig time", 0, 604_800, lo_open=True),
+}
+SENSOR_INDEX = Number("sensor index", 0, 7, integer=True)
+REGISTER = Number("register byte", 0, 255, integer=True)
+_FLAGS = {"on": True, "1": True, "true": True, "yes": True,
+          "off": False, "0": False, "false": False, "no": False}
+
+
+def _flag(key: str, value: str) -> bool:
+    try:
+        return _FLAGS[value.strip().lower()]
+    except KeyError:
+        raise ValueError(f"sim://: {key}={value}: want on or off") from None
+
+
+def _num(key: str, text: str):
+    try:
+        return NUMBERS[key].param(key, text)
+    except ValueError as exc:
+        raise ValueError(f"sim://: {exc}") from None
+
+
 def _interval(text: str, what: str) -> tuple[float, float]:
     try:
         a, b = text.split("-", 1)
-        t0, t1 = float(a), float(b)
+        t0, t1 = TAU_S.parse(a), TAU_S.parse(b)
     except ValueError:
-        raise ValueError(f"sim://: {what} wants T0-T1 in seconds, got {text!r}") from None
-    if not t1 > t0 >= 0:
-        raise ValueError(f"sim://: {what} {text!r}: need 0 <= T0 < T1")
+        raise ValueError(f"sim://: {what}={text}: want T0-T1, each {TAU_S.describe()}") from None
+    if not t1 > t0:
+        raise ValueError(f"sim://: {what}={text}: need T0 < T1")
     return t0, t1
 
 
@@ -133,7 +168,11 @@ def parse_url(url: str) -> SimOptions:
     parts = urllib.parse.urlsplit(url)
     if parts.scheme != "sim":
         raise ValueError(f"not a sim:// URL: {url!r}")
-    o = SimOptions(trajectory=(parts.netloc + parts.path).strip("/") or "still")
+    name = (parts.netloc + parts.path).strip("/")
+    if not name:
+        raise ValueError("sim://: no trajectory: sim://NAME?..., NAME one of still, "
+                         + ", ".join(t.value for t in TrajectoryName))
+    o = SimOptions(trajectory=name)
     n_sensors = None
     for key, value in urllib.parse.parse_qsl(parts.query, keep_blank_values=True):
         try:
@@ -142,48 +181,45 @@ def parse_url(url: str) -> SimOptions:
                 o.rig = load_rig(path if path.suffix == ".toml" or path.exists()
                                  else builtin_rig_path(value))
             elif key == "sensors":
-                n_sensors = int(value)
+                n_sensors = _num(key, value)
             elif key == "seed":
-                o.seed = int(value)
+                o.seed = _num(key, value)
             elif key == "noise":
-                o.noise = value.lower() not in ("off", "0", "false", "no")
+                o.noise = _flag(key, value)
             elif key == "speed":
                 o.live_rate = {"live": 1.0, "fast": 0.0}.get(value.lower()) \
-                    if value.lower() in ("live", "fast") else float(value)
+                    if value.lower() in ("live", "fast") else _num(key, value)
             elif key == "gt":
                 o.gt = value
             elif key == "fault":
                 sensor, kind, span = value.split(":")
                 t0, t1 = _interval(span, "fault")
-                o.faults.append(Fault(int(sensor), FaultKind(kind), t0, t1))
+                o.faults.append(Fault(SENSOR_INDEX.parse(sensor), FaultKind(kind), t0, t1))
             elif key == "missing":
-                o.missing += [int(v) for v in value.split(",") if v]
+                o.missing += [SENSOR_INDEX.parse(v) for v in value.split(",") if v]
             elif key == "pid":
                 i, a, b = value.split(":")
-                o.pids[int(i)] = (int(a, 16), int(b, 16))
+                o.pids[SENSOR_INDEX.parse(i)] = (REGISTER.check(int(a, 16)), REGISTER.check(int(b, 16)))
             elif key == "end":
                 if value not in ("still", "close"):
                     raise ValueError
                 o.end_close = value == "close"
             elif key == "reboot_at":
-                o.reboot_at_s += [float(v) for v in value.split(",") if v]
+                o.reboot_at_s += [_num(key, v) for v in value.split(",") if v]
             elif key == "outage":
                 o.outages_s.append(_interval(value, "outage"))
             elif key == "session":
                 o.session = value
             elif key in ("flip", "drop"):
-                p = float(value)
-                if not 0.0 <= p < 1.0:
-                    raise ValueError
-                setattr(o, key, p)
+                setattr(o, key, _num(key, value))
             elif key == "line_seed":
-                o.line_seed = int(value)
+                o.line_seed = _num(key, value)
             elif key == "lead":
-                o.lead_s = float(value)
+                o.lead_s = _num(key, value)
             elif key == "step_us":
-                o.step_us = int(value)
+                o.step_us = _num(key, value)
             elif key == "duration":
-                o.duration_s = float(value)
+                o.duration_s = _num(key, value)
             elif key == "board":
                 try:
                     o.board = get_board(value).name
@@ -196,7 +232,7 @@ def parse_url(url: str) -> SimOptions:
                     raise ValueError(f"sim://: {exc}") from None
                 o.wiring = value
             elif key == "truth":
-                o.truth = value.lower() not in ("0", "false", "no", "off")
+                o.truth = _flag(key, value)
             elif key.endswith(_TRAJECTORY_SUFFIXES) or key in ("legs", "turns", "mistakes"):
                 o.params[key] = int(value) if key in ("legs", "mistakes") else float(value)
             else:
@@ -216,6 +252,13 @@ def parse_url(url: str) -> SimOptions:
     for i in o.missing + list(o.pids):
         if not 0 <= i < o.rig.n_sensors:
             raise ValueError(f"sim://: sensor {i} is not on a {o.rig.n_sensors}-sensor rig")
+    if o.trajectory != "still":
+        try:     # the trajectory's own parameters, before anything is simulated
+            check_params(o.trajectory, o.params)
+        except TrajectoryError as exc:
+            raise ValueError(f"sim://: {exc}") from None
+    elif o.params:
+        raise ValueError(f"sim://still has no parameter {next(iter(o.params))!r}")
     _check_ranges(o)
     return o
 
