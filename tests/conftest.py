@@ -25,3 +25,27 @@ def load_vectors() -> dict:
 @pytest.fixture(scope="session")
 def vectors() -> dict:
     return load_vectors()
+
+
+@pytest.fixture
+def tmpfs(tmp_path):
+    """``tmpfs(size)``: a new tmpfs of ``size`` ("160k", "2m") under tmp_path, unmounted after
+    the test (a full disk on demand; mounting one needs root, else the test is skipped)."""
+    import subprocess
+
+    mounted = []
+
+    def mount(size: str) -> Path:
+        mnt = tmp_path / f"tmpfs{len(mounted)}"
+        mnt.mkdir()
+        if subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(mnt)],
+                          capture_output=True).returncode != 0:
+            pytest.skip("cannot mount a tmpfs here (needs root)")
+        mounted.append(mnt)
+        return mnt
+
+    try:
+        yield mount
+    finally:
+        for mnt in mounted:
+            subprocess.run(["umount", str(mnt)], check=False)

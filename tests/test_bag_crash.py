@@ -40,7 +40,7 @@ def closed_bag(tmp_path_factory):
 
 
 def test_a_bag_cut_anywhere_recovers_every_complete_chunk(closed_bag, tmp_path, capsys):
-    mcap = closed_bag / "bag.mcap"
+    mcap = closed_bag / "bag_0.mcap"
     intact = McapReader(mcap)
     intact.open()
     chunks = [(c.chunk_start_offset + c.chunk_length, sum(c.channel_count.values()))
@@ -53,7 +53,7 @@ def test_a_bag_cut_anywhere_recovers_every_complete_chunk(closed_bag, tmp_path, 
     for cut in sorted(rng.integers(chunks[0][0], len(data), 8)):
         cut_bag = tmp_path / f"cut{cut}" / "bag"
         shutil.copytree(closed_bag, cut_bag)
-        (cut_bag / "bag.mcap").write_bytes(data[:cut])
+        (cut_bag / "bag_0.mcap").write_bytes(data[:cut])
 
         assert main(["bag", "recover", str(cut_bag)]) == 0
 

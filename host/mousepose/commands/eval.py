@@ -18,6 +18,10 @@ SHIFT_WARN_S = 0.02  # an automatic offset estimate beyond this (and 2 sample pe
 # below this fraction of either file's time span in common, a score would describe a part of
 # the run as if it were the whole: refused unless --allow-partial
 MIN_OVERLAP = 0.9
+# ratios of path lengths that are a units mistake (mm/m, inch/mm, inch/m) within UNIT_TOL
+UNIT_FACTORS = (1000.0, 25.4, 39.37)
+UNIT_TOL = 1.15
+STILL_MM, STILL_DEG = 1.0, 1.0   # a reference within this of its start has not moved
 
 
 def add_parser(subparsers) -> None:
@@ -46,6 +50,13 @@ def add_parser(subparsers) -> None:
                    help="associate by nearest timestamp, pairs more than S apart dropped (evo's "
                    "--t_max_diff) instead of interpolating the reference")
     p.add_argument("--rpe-delta-mm", type=Number("mm", 0, 1e9, lo_open=True), default=100.0, help=argparse.SUPPRESS)
+    p.add_argument("--bag-clock", choices=["auto", "stamp", "session"], default="auto",
+                   help="with --bag: compare the header stamps (stamp), or the session time "
+                        "each message describes, the clock of the TUM the same run wrote "
+                        "(session); auto (default): the one the reference overlaps")
+    p.add_argument("--allow-units", action="store_true",
+                   help="score even when the two paths' lengths differ by a factor near "
+                        f"{', '.join(f'{k:g}' for k in UNIT_FACTORS)} (a units error, else)")
     p.add_argument("--allow-partial", action="store_true",
                    help=f"score even when the two overlap in time over less than "
                         f"{100 * MIN_OVERLAP:g} %% of either file's span")
@@ -66,11 +77,64 @@ def _inputs(args) -> tuple[TumTrajectory, TumTrajectory, str]:
         raise UserError("give EST.tum GT.tum, or --bag BAG GT.tum" if not args.bag
                         else "with --bag give only the reference GT.tum")
     if args.bag:
+        from ..io.tum import unique_times
         from ..ros2.bag import read_odometry
 
-        t, xy, yaw = read_odometry(args.bag, args.topic)
-        return TumTrajectory(t, xy, yaw), read_tum(args.files[0]), f"{args.bag}:{args.topic}"
+        name = f"{args.bag}:{args.topic}"
+        odo = read_odometry(args.bag, args.topic)
+        gt = read_tum(args.files[0])
+        for f in odo.cut:
+            _note(f"{args.bag}/{f} was cut (a crash): read as far as its records are whole")
+        t = odo.t_s
+        if args.bag_clock == "session" or (args.bag_clock == "auto" and odo.session_s is not None
+                                           and _better_clock(odo, gt)):
+            if odo.session_s is None:
+                raise UserError(f"{name}: the bag records no session times (a bag not written "
+                                "by mousepose run, or with --stamp device: use --bag-clock stamp)")
+            t = odo.session_s
+            if args.bag_clock == "auto":
+                _note(f"{name}: compared on the session time each message describes (the "
+                      "TUM's clock); --bag-clock stamp compares header stamps")
+        t, xy, yaw = unique_times(name, t, odo.xy_mm, odo.yaw_rad)
+        return TumTrajectory(t, xy, yaw), gt, name
     return read_tum(args.files[0]), read_tum(args.files[1]), args.files[0]
+
+
+def _better_clock(odo, gt) -> bool:
+    """Whether the reference overlaps the bag's session times better than its stamps."""
+    return min(time_overlap(odo.session_s, gt.t_s)) > min(time_overlap(odo.t_s, gt.t_s))
+
+
+def _note(text: str) -> None:
+    print(f"mousepose eval: note: {text}", file=sys.stderr)
+
+
+def _path_mm(tr: TumTrajectory) -> float:
+    return float(np.sum(np.hypot(*np.diff(tr.xy_mm, axis=0).T))) if tr.t_s.size > 1 else 0.0
+
+
+def _check_content(args, name: str, est: TumTrajectory, gt: TumTrajectory) -> None:
+    """Refuse what cannot be scored: a reference that does not move (every estimate that
+    stands still scores 0 against it), and path lengths a units factor apart."""
+    ref = args.files[-1]
+    reach = float(np.max(np.hypot(*(gt.xy_mm - gt.xy_mm[0]).T)))
+    turn = float(np.degrees(np.ptp(gt.yaw_rad)))
+    if reach < STILL_MM and turn < STILL_DEG:
+        raise UserError(f"{ref}: the reference does not move (it stays within {reach:.3f} mm "
+                        f"and {turn:.3f} deg of its first pose): an ATE against it measures "
+                        "nothing")
+    l_est, l_gt = _path_mm(est), _path_mm(gt)
+    if args.allow_units or l_gt <= 0:
+        return
+    ratio = l_est / l_gt if l_est > 0 else 0.0
+    for k in UNIT_FACTORS:
+        for r, which in ((k, "longer"), (1 / k, "shorter")):
+            if r / UNIT_TOL <= ratio <= r * UNIT_TOL:
+                raise UserError(
+                    f"{name} vs {ref}: the estimate's path ({l_est:.6g}) is {ratio:.4g} times "
+                    f"the reference's ({l_gt:.6g}), {which} by about {k:g}: a units mistake "
+                    f"({'mm against m' if k == 1000 else 'inches against mm' if k == 25.4 else 'inches against m'}"
+                    "?); --allow-units scores it anyway")
 
 
 def _offset(args, est, gt) -> tuple[float, float | None]:
@@ -120,6 +184,10 @@ def run(args: argparse.Namespace) -> int:
 
         plots.check_path(args.plot)
     est, gt, name = _inputs(args)
+    for tr in (est, gt):
+        for line in tr.skipped:
+            print(f"mousepose eval: warning: {line}", file=sys.stderr)
+    _check_content(args, name, est, gt)
     offset_s, auto = _offset(args, est, gt)
     overlap = _check_overlap(args, name, est, gt, offset_s)
     try:

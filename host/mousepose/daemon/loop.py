@@ -423,7 +423,8 @@ class Daemon:
             k = session_us.size - 1 if not trs else int(np.searchsorted(session_us, trs[-1].t_us))
             stamp_ns = self._stamp_ns(int(session_us[k]))
             out.diagnostics(stamp_ns, self.health, self.info,
-                            lambda: (self._link_values(), self._clock_values()), force=bool(trs))
+                            lambda: (self._link_values(), self._clock_values()), force=bool(trs),
+                            session_us=int(session_us[k]))
         out.flush()
 
     def _stamp_ns(self, session_us: int) -> int:

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import UserError
-from ..io.tum import format_rows
+from ..io.tum import TumAppender
 from ..pose import Estimate, SensorState, _c, se2
 from ..ros2.common import UNMEASURED_VARIANCE, OdomSample, SensorDiagnostic
 from .health import Health, HealthMonitor
@@ -38,10 +38,18 @@ OK, WARN, ERROR, STALE = 0, 1, 2, 3
 
 
 def refuse_existing(tum: Path | None, bag: Path | None) -> None:
-    """Never overwrite what an earlier run logged (the capture only ever appends)."""
+    """Never overwrite what an earlier run logged (the capture only ever appends). What a
+    run killed while it started left holding nothing (an empty TUM, a bag without a
+    message) is taken over instead of blocking the next run."""
     if bag and Path(bag).exists():
-        raise UserError(f"bag directory exists already: {bag}")
-    if tum and Path(tum).exists():
+        from ..ros2.bag import bag_is_empty
+
+        if not (Path(bag).is_dir() and bag_is_empty(bag)):
+            raise UserError(f"bag directory exists already: {bag}")
+        import shutil
+
+        shutil.rmtree(bag)
+    if tum and Path(tum).exists() and not (Path(tum).is_file() and Path(tum).stat().st_size == 0):
         raise UserError(f"trajectory file exists already: {tum}")
 
 
@@ -140,8 +148,7 @@ class Outputs:
         self.bag = None
         self.dds = None
         if opts.tum:
-            Path(opts.tum).parent.mkdir(parents=True, exist_ok=True)
-            self.tum = open(opts.tum, "w", buffering=1 << 16)
+            self.tum = TumAppender(opts.tum)
         if opts.bag:
             from ..ros2.bag import BagWriter
             self.bag = BagWriter(opts.bag, names=self.roles)
@@ -169,7 +176,7 @@ class Outputs:
     def trajectory(self, session_us: np.ndarray, xy_mm: np.ndarray, yaw_rad: np.ndarray) -> None:
         """TUM rows of a batch of reads."""
         if self.tum and len(session_us):
-            self.tum.write(format_rows(np.asarray(session_us) * 1e-6, xy_mm, yaw_rad))
+            self.tum.write(np.asarray(session_us) * 1e-6, xy_mm, yaw_rad)
 
     def due(self, session_us: np.ndarray) -> list[int]:
         """The reads of a batch that get an /odom message (the publish-rate decimation)."""
@@ -198,7 +205,7 @@ class Outputs:
                                               for (x, y), a in zip(rig.positions_mm, rig.angles_rad)],
                                    parent=self.names.child_frame_id,
                                    prefix=self.names.sensor_frame_prefix)
-            self._emit("/tf_static", stamp_ns, st)
+            self._emit("/tf_static", stamp_ns, st, row.session_us)
             self._static_sent = True
         sample = OdomSample(
             stamp_ns=stamp_ns, x_m=row.x_m, y_m=row.y_m, yaw_rad=row.yaw_rad,
@@ -207,12 +214,12 @@ class Outputs:
         if self._packer is None:
             from ..ros2.cdr import OdomPacker
             self._packer = OdomPacker(self.names.frame_id, self.names.child_frame_id)
-        self._emit_cdr("/odom", stamp_ns, self._packer.odometry(sample))
+        self._emit_cdr("/odom", stamp_ns, self._packer.odometry(sample), row.session_us)
         if self.opts.tf:
-            self._emit_cdr("/tf", stamp_ns, self._packer.odom_tf(sample))
+            self._emit_cdr("/tf", stamp_ns, self._packer.odom_tf(sample), row.session_us)
 
     def diagnostics(self, stamp_ns: int, health: HealthMonitor, info: dict | None, values,
-                    force: bool = False) -> None:
+                    force: bool = False, session_us: int | None = None) -> None:
         """/diagnostics (and the live view's status) at most once a second unless ``force``
         (a health transition); ``values()`` gives the link's and the clock's figures, asked
         only when something is sent."""
@@ -222,18 +229,20 @@ class Outputs:
         link, clock = values()
         if self.bag or self.dds:
             self._emit("/diagnostics", stamp_ns,
-                       diagnostics_msg(stamp_ns, health, info, dict(link), dict(clock)))
+                       diagnostics_msg(stamp_ns, health, info, dict(link), dict(clock)), session_us)
         for sink in self.sinks:
             sink.status(stamp_ns, health, info, link, clock)
 
-    def _emit(self, role, stamp_ns, msg) -> None:
-        self._emit_cdr(role, stamp_ns, msg.serialize())
+    def _emit(self, role, stamp_ns, msg, session_us=None) -> None:
+        self._emit_cdr(role, stamp_ns, msg.serialize(), session_us)
 
-    def _emit_cdr(self, role, stamp_ns, data: bytes) -> None:
+    def _emit_cdr(self, role, stamp_ns, data: bytes, session_us: int | None = None) -> None:
         """One serialisation for both sinks: the bag stores what DDS sends (written at the
-        next ``flush``: DDS has the latency to keep, the file only its order)."""
+        next ``flush``: DDS has the latency to keep, the file only its order), with the
+        session time it describes (the TUM's clock)."""
         if self.bag:
-            self._bag_held.append((role, stamp_ns, data))
+            self._bag_held.append((role, stamp_ns, data,
+                                   None if session_us is None else int(session_us) * 1000))
         if self.dds:
             self.dds.write_cdr(role, data)
 
@@ -242,9 +251,9 @@ class Outputs:
             self.tum.flush()
         if self.bag:   # its chunk timer, also while nothing is published
             held, self._bag_held = self._bag_held, []
-            for role, stamp_ns, data in held:
-                self.bag.write_cdr(role, stamp_ns, data)
-            self.bag.tick()
+            for role, stamp_ns, data, session_ns in held:
+                self.bag.write_cdr(role, stamp_ns, data, session_ns)
+            self.bag.flush()    # every files step (100 ms): a SIGKILL loses at most that
 
     def close(self) -> None:
         """Close each sink, every one even if another fails (a full disk): OSError after."""

@@ -36,12 +36,16 @@ def mark_frame(kind: MarkKind, seq: int = 0, t_us: int = 0, value_us: int = 0) -
 class CaptureWriter:
     def __init__(self, path: Path | str, fsync_every_s: float = 1.0, append: bool = False):
         self.path = Path(path)
-        self.append = append
-        if self.path.exists() and not append:
-            raise UserError(f"capture file exists already: {self.path} (--append adds a session to it)")
         if append and self.path.is_dir():
             raise UserError(f"is a directory, not a capture file: {self.path}")
-        self._created = not self.path.exists()
+        # an empty file (a run killed before its first byte) is taken over, not refused
+        empty = self.path.is_file() and self.path.stat().st_size == 0
+        if self.path.exists() and not append and not empty:
+            raise UserError(f"capture file exists already: {self.path} (--append adds a session to it)")
+        if append and self.path.exists() and not empty:
+            _check_is_capture(self.path)
+        self.append = append and self.path.exists() and not empty
+        self._created = not self.path.exists() or empty
         self._size0 = 0 if self._created else self.path.stat().st_size
         self._fd = None
         self.fsync_every_s = fsync_every_s
@@ -50,7 +54,7 @@ class CaptureWriter:
         self._tail = b""            # bytes after the last delimiter, held for the frame's rest
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            flags = os.O_WRONLY | os.O_CREAT | os.O_APPEND | (0 if append else os.O_EXCL)
+            flags = os.O_WRONLY | os.O_CREAT | os.O_APPEND | (0 if append or empty else os.O_EXCL)
             self._fd = os.open(self.path, flags, 0o644)
         except OSError as exc:
             raise UserError(f"cannot write capture {self.path}: {exc.strerror}") from None
@@ -106,6 +110,23 @@ class CaptureWriter:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def _check_is_capture(path: Path) -> None:
+    """A UserError unless ``path`` begins as a capture does: a MARK frame (S11.2)."""
+    from ..protocol import StreamDecoder
+    from ..protocol.stream import Status
+
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(256)
+    except OSError as exc:
+        raise UserError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    events = StreamDecoder().feed(head)
+    first = next((e for e in events if e.length), None)
+    if first is None or first.status is not Status.OK or first.type is not MsgType.MARK:
+        raise UserError(f"{path}: not a mousepose capture (it does not begin with a session "
+                        "MARK frame): --append adds sessions only to a capture")
 
 
 def open_capture(path: Path | str):
