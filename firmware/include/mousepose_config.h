@@ -39,6 +39,23 @@
 #define MP_SDIO_PULLUPS 1
 #endif
 
+/* Gyro (protocol 1.4, S6.1.9): 0 = none (the default: SAMPLE bytes as in 1.3), 1 = an I2C gyro
+ * on the board's hardware TWI (MEGA D20 SDA / D21 SCL; 328P A4 SDA / A5 SCL), found at run time
+ * by WHO_AM_I among the chips of src/gyro.c (MPU-6050, LSM6DSO, LSM6DS3) and read every tick.
+ * A build flag, not a run-time probe: a gyro build's SAMPLEs always carry the gyro block (its
+ * status says MISSING when no chip answers), so the wire layout never depends on what the
+ * probe found (platformio.ini envs *_gyro). */
+#ifndef MP_GYRO
+#define MP_GYRO 0
+#endif
+#ifndef MP_GYRO_I2C_HZ
+#define MP_GYRO_I2C_HZ 400000ul /* fast mode: a 6-byte rate read in ~300 us of bus time */
+#endif
+/* A reading that does not change in any axis for this long is STUCK (S6.1.9). */
+#ifndef MP_GYRO_STUCK_MS
+#define MP_GYRO_STUCK_MS 100u
+#endif
+
 /* Sampler tick (S7.1): Timer1 CTC, 16 MHz / 8 = 2 MHz counts, so tick_hz must divide 2 MHz. */
 #ifndef MP_TICK_HZ
 #define MP_TICK_HZ 1000u
@@ -58,7 +75,7 @@
  * (~14 % of the line at 1 kHz, board.h), so N <= 5 at 1000/s (63 %), N >= 6 at 500/s (N = 8:
  * 47 %). Counts are cumulative: the lower rate loses time resolution, no motion. */
 #ifndef MP_FRAME_HZ
-#if MP_N_SENSORS <= 5
+#if MP_N_SENSORS <= 5 - MP_GYRO /* the gyro block: 13 bytes more per SAMPLE */
 #define MP_FRAME_HZ 1000u
 #else
 #define MP_FRAME_HZ 500u
@@ -138,6 +155,12 @@
 
 #if MP_N_SENSORS < 1 || MP_N_SENSORS > MP_BOARD_MAX_SENSORS
 #error "MP_N_SENSORS must be 1..MP_BOARD_MAX_SENSORS (one SDIO port: 8 on the MEGA, 6 on the 328P)"
+#endif
+#if MP_GYRO != 0 && MP_GYRO != 1
+#error "MP_GYRO must be 0 (no gyro) or 1 (an I2C gyro on the TWI)"
+#endif
+#if MP_GYRO && MP_N_SENSORS > MP_BOARD_MAX_SENSORS_WITH_GYRO
+#error "with MP_GYRO the TWI pins are taken from the SDIO port: at most MP_BOARD_MAX_SENSORS_WITH_GYRO sensors"
 #endif
 #if (MP_TICK_HZ % MP_FRAME_HZ) != 0
 #error "MP_FRAME_HZ must divide MP_TICK_HZ (spec S7.2)"

@@ -6,6 +6,7 @@
 
 #include "atomic_port.h"
 #include "frame.h"
+#include "gyro.h"
 #include "link.h"
 #include "messages.h"
 #include "mousepose_config.h"
@@ -29,14 +30,21 @@ typedef struct __attribute__((packed)) {
     uint32_t t_us;
     uint8_t n;
     sampler_frame_sensor_t sensor[MP_N_SENSORS];
+#if MP_GYRO
+    mp_sample_gyro_t gyro; /* 1.4: S6.1.9 */
+#endif
 } snapshot_t;
-_Static_assert(sizeof(snapshot_t) == MP_SAMPLE_LEN(MP_N_SENSORS), "S6.1 payload layout");
+_Static_assert(sizeof(snapshot_t) == MP_SAMPLE_LEN(MP_N_SENSORS) + MP_GYRO * MP_SAMPLE_GYRO_LEN,
+               "S6.1 payload layout");
 _Static_assert(MP_WIRING == MP_WIRING_SHARED_CLOCK || MP_WIRING == MP_WIRING_CLOCK_PER_SENSOR,
                "MP_WIRING is an S6.2 wiring value");
 
 static struct {
     /* owned by the tick (interrupt) */
     sampler_t sampler;
+#if MP_GYRO
+    gyro_t gyro;
+#endif
     uint16_t frame_phase;
     uint16_t seq;
     uint16_t health_phase;
@@ -75,6 +83,9 @@ void app_init(uint8_t reset_cause, void (*tx_kick)(void))
     static const uint8_t delimiter = 0x00u; /* S2.4 */
     mp_link_put(&app_tx_link, &delimiter, 1);
     sampler_init(&app.sampler, MP_CPI, warm);
+#if MP_GYRO
+    gyro_init(&app.gyro);
+#endif
 }
 
 static void send_info(void)
@@ -88,6 +99,19 @@ static void send_info(void)
     /* Short critical sections only, here and below: each one delays the tick's entry, and
      * the tick's latch alignment (MP_LATCH_ALIGN_CYCLES) must cover the longest. */
     MP_ATOMIC(info.cpi = sampler_cpi(&app.sampler););
+#if MP_GYRO
+    info.gyro = 1;
+    info.gyro_read_hz = MP_TICK_HZ; /* one reading per tick (S6.1.9) */
+    MP_ATOMIC(const gyro_chip_t *c = app.gyro.chip; info.gyro_addr = c ? app.gyro.addr : 0;
+              info.gyro_who_am_i = app.gyro.who_am_i;
+              if (c) {
+                  info.gyro_chip = c->info_chip;
+                  info.gyro_range_dps = c->range_dps;
+                  info.gyro_lsb_per_dps_x1000 = c->lsb_per_dps_x1000;
+                  info.gyro_odr_hz = c->odr_hz;
+                  info.gyro_lpf_hz = c->lpf_hz;
+              });
+#endif
     for (uint8_t i = 0; i < MP_N_SENSORS; i++) {
         MP_ATOMIC(info.product_id1[i] = app.sampler.sensor[i].product_id1;
                   info.product_id2[i] = app.sampler.sensor[i].product_id2;);
@@ -136,6 +160,9 @@ static void produce_sample(uint32_t t_us)
     /* One call (so it is inlined into the tick): the interval ends either way. */
     static sampler_frame_sensor_t discard[MP_N_SENSORS];
     sampler_take_frame(&app.sampler, full ? discard : app.snap.sensor);
+#if MP_GYRO
+    gyro_take_frame(&app.gyro, full ? NULL : &app.snap.gyro);
+#endif
     if (full) {
         app.health.frames_dropped++;
         return;
@@ -150,6 +177,9 @@ static void produce_sample(uint32_t t_us)
 void app_tick(uint32_t t_us, uint8_t skipped)
 {
     sampler_tick(&app.sampler); /* first: the latch comes before anything else */
+#if MP_GYRO
+    gyro_tick(&app.gyro); /* after the mice's reads: the TWI runs from its interrupt */
+#endif
     app.t_us = t_us;
     if (skipped) { /* rare: no 32-bit add on every tick */
         app.health.tick_overruns += skipped;
@@ -159,6 +189,9 @@ void app_tick(uint32_t t_us, uint8_t skipped)
         if (sampler_booted(&app.sampler)) {
             app.booted = true; /* the main loop sends INFO, then starts the stream */
         }
+#if MP_GYRO
+        gyro_take_frame(&app.gyro, NULL); /* the first SAMPLE's interval starts with the stream */
+#endif
         return;
     }
     if (++app.frame_phase >= app.frame_div) {

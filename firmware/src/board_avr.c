@@ -61,6 +61,16 @@ ISR(WDT_vect) { wdt_mark = WDT_MARK; }
  * is not a new tick: it is skipped and counted (tick_overruns); its motion stays in the
  * chips. */
 static uint8_t tx_irq_saved; /* UDRIE0 as it was at the tick's start */
+#if MP_GYRO
+/* The gyro's TWI interrupt (twi_avr.c) is masked from the tick's entry to the latch, like the
+ * transmit interrupt; TWINT is written 0 (writing 1 would clear a pending flag). The TWI
+ * holds SCL low meanwhile. */
+#define TWI_MASK() (TWCR = (uint8_t)(TWCR & (uint8_t)~(_BV(TWIE) | _BV(TWINT))))
+#define TWI_UNMASK() (TWCR = (uint8_t)((TWCR & (uint8_t)~_BV(TWINT)) | _BV(TWIE)))
+#else
+#define TWI_MASK() ((void)0)
+#define TWI_UNMASK() ((void)0)
+#endif
 
 ISR(TIMER1_COMPA_vect)
 {
@@ -75,6 +85,7 @@ ISR(TIMER1_COMPA_vect)
     uint8_t b = UCSR0B;
     tx_irq_saved = (uint8_t)(b & _BV(UDRIE0));
     UCSR0B = (uint8_t)(b & (uint8_t)~_BV(UDRIE0));
+    TWI_MASK();
     BUSY_PORT |= _BV(MP_BUSY_BIT);
     uint8_t late = skipped;
     skipped = 0;
@@ -206,7 +217,11 @@ void board_burst_begin(void)
     }
 }
 
-void board_latched(void) { sei(); }
+void board_latched(void)
+{
+    TWI_UNMASK();
+    sei();
+}
 
 void board_burst_end(void)
 {

@@ -38,7 +38,17 @@ uint8_t mp_encode_info(uint8_t *p, const mp_info_t *info)
         p[20 + 2 * i] = info->product_id1[i];
         p[21 + 2 * i] = info->product_id2[i];
     }
-    p[20 + 2 * info->n] = info->board;
+    uint8_t *q = p + 20 + 2 * info->n;
+    q[0] = info->board;
+    q[1] = info->gyro; /* 1.4 */
+    q[2] = info->gyro_chip;
+    q[3] = info->gyro_addr;
+    q[4] = info->gyro_who_am_i;
+    mp_put_u16(q + 5, info->gyro_range_dps);
+    mp_put_u32(q + 7, info->gyro_lsb_per_dps_x1000);
+    mp_put_u16(q + 11, info->gyro_read_hz);
+    mp_put_u16(q + 13, info->gyro_odr_hz);
+    mp_put_u16(q + 15, info->gyro_lpf_hz);
     return (uint8_t)MP_INFO_LEN(info->n);
 }
 

@@ -20,6 +20,13 @@ typedef struct __attribute__((packed)) {
 _Static_assert(sizeof(mp_sample_sensor_t) == 10u, "S6.1 sensor block");
 _Static_assert(__BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__, "the wire is little-endian (S1.1)");
 
+/* Packed: byte for byte the S6.1.9 gyro block (1.4) after the sensors of a gyro build. */
+typedef struct __attribute__((packed)) {
+    uint8_t status;
+    int32_t x_sum, y_sum, z_sum;
+} mp_sample_gyro_t;
+_Static_assert(sizeof(mp_sample_gyro_t) == MP_SAMPLE_GYRO_LEN, "S6.1.9 gyro block");
+
 typedef struct {
     uint8_t fw_major, fw_minor, fw_patch;
     uint8_t n;
@@ -29,6 +36,11 @@ typedef struct {
     uint32_t build_id;
     uint8_t product_id1[8], product_id2[8];
     uint8_t board; /* 1.2 */
+    /* 1.4 (S6.2): the gyro */
+    uint8_t gyro, gyro_chip, gyro_addr, gyro_who_am_i;
+    uint16_t gyro_range_dps;
+    uint32_t gyro_lsb_per_dps_x1000;
+    uint16_t gyro_read_hz, gyro_odr_hz, gyro_lpf_hz;
 } mp_info_t;
 
 typedef struct {

@@ -1,10 +1,10 @@
-/* Constants of the wire protocol, named and numbered as in protocol/spec.md (v1.3). */
+/* Constants of the wire protocol, named and numbered as in protocol/spec.md (v1.4). */
 #ifndef MP_PROTOCOL_H
 #define MP_PROTOCOL_H
 
-#define MP_PROTO_VERSION 0x13u /* S4: major << 4 | minor */
+#define MP_PROTO_VERSION 0x14u /* S4: major << 4 | minor */
 #define MP_PROTO_MAJOR   1u
-#define MP_PROTO_MINOR   3u
+#define MP_PROTO_MINOR   4u
 
 #define MP_HEADER_LEN 2u   /* S4: version, type */
 #define MP_CRC_LEN    2u   /* S3.2 */
@@ -35,6 +35,20 @@
 #define MP_ST_QFRESH 0x40u
 #define MP_ST_SKIPPED 0x80u /* 1.1 */
 
+/* S6.1.9 SAMPLE gyro block `gyro_status` bits (1.4). */
+#define MP_GYRO_ST_OK        0x01u
+#define MP_GYRO_ST_FAULT     0x02u
+#define MP_GYRO_ST_REINIT    0x04u
+#define MP_GYRO_ST_SATURATED 0x08u
+#define MP_GYRO_ST_STUCK     0x10u
+#define MP_GYRO_ST_MISSING   0x20u
+
+/* S6.2 INFO gyro_chip (1.4). */
+#define MP_GYRO_CHIP_NONE    0u
+#define MP_GYRO_CHIP_MPU6050 1u
+#define MP_GYRO_CHIP_LSM6DSO 2u
+#define MP_GYRO_CHIP_LSM6DS3 3u
+
 /* S6.2 INFO wiring. */
 #define MP_WIRING_SHARED_CLOCK 0u
 #define MP_WIRING_SEQUENTIAL   1u
@@ -62,7 +76,9 @@
 
 /* Payload lengths (S6.1-S6.5). */
 #define MP_SAMPLE_LEN(n) (7u + 10u * (n))
-#define MP_INFO_LEN(n)   (21u + 2u * (n)) /* 1.2: board at the end */
+#define MP_SAMPLE_GYRO_LEN 13u /* 1.4: the gyro block after the sensors (S6.1.9) */
+#define MP_INFO_GYRO_LEN 16u   /* 1.4: the gyro fields after `board` */
+#define MP_INFO_LEN(n)   (21u + 2u * (n) + MP_INFO_GYRO_LEN) /* 1.2: board; 1.4: gyro */
 #define MP_HEALTH_LEN(n) (29u + 6u * (n))
 #define MP_ACK_LEN       6u
 #define MP_NAK_LEN       3u

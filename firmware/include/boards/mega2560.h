@@ -15,6 +15,8 @@
  * PORTA bits 0..7 = digital 22..29: one free 8-bit port, so N = 1..8 with zero skew;
  * PC7 = digital 30; PB7 = digital 13 (the LED). */
 #define MP_BOARD_MAX_SENSORS 8
+/* The gyro's TWI (MP_GYRO): PD1 = D20 SDA, PD0 = D21 SCL, a port of their own. */
+#define MP_BOARD_MAX_SENSORS_WITH_GYRO 8
 #define MP_SDIO_PORT_ID A
 #define MP_SCLK_PORT_ID C
 #define MP_SCLK_BIT     7

@@ -17,6 +17,10 @@
  * second port, read one instruction later: skew 62.5 ns, not done).
  * SCLK on PB0 = D8; busy probe PB5 = D13 (the LED); frame probe PB4 = D12. */
 #define MP_BOARD_MAX_SENSORS 6
+/* The gyro's TWI (MP_GYRO) is PC4 = A4 SDA, PC5 = A5 SCL: the SDIO port's top two bits, so a
+ * gyro build reads N = 1..4 on PC0..3. The SDIO port writes leave PC4/PC5's PORT bits high
+ * (their internal pull-ups on, under the TWI, which owns the pins while enabled). */
+#define MP_BOARD_MAX_SENSORS_WITH_GYRO 4
 #define MP_SDIO_PORT_ID C
 #define MP_SCLK_PORT_ID B
 #define MP_SCLK_BIT     0
