@@ -34,7 +34,8 @@ def build_rig_harness(board: str = DEFAULT_BOARD, wiring: str = DEFAULT_WIRING) 
     firmware's ``wiring`` (each emulated chip on its own SCLK pin with ``per_sensor``)."""
     return compile_host_program(
         f"vrig_rig_{board}_{wiring}",
-        [HARNESS_DIR / "rig.c", HARNESS_DIR / "sim_rig.c", HARNESS_DIR / "fct3065_model.c"],
+        [HARNESS_DIR / "rig.c", HARNESS_DIR / "sim_rig.c", HARNESS_DIR / "fct3065_model.c",
+         HARNESS_DIR / "mpu6050_model.c"],
         defines=get_board(board).defines + wiring_defines(wiring),
         include_dirs=[HARNESS_DIR, FIRMWARE_DIR / "include"],
         libs=["simavr"],

@@ -22,7 +22,8 @@ def build_harness(board: str = DEFAULT_BOARD, wiring: str = DEFAULT_WIRING) -> P
     pin, or one per sensor), linked with Debian's libsimavr."""
     return compile_host_program(
         f"vrig_smoke_{board}_{wiring}",
-        [HARNESS_DIR / "smoke.c", HARNESS_DIR / "sim_rig.c", HARNESS_DIR / "fct3065_model.c"],
+        [HARNESS_DIR / "smoke.c", HARNESS_DIR / "sim_rig.c", HARNESS_DIR / "fct3065_model.c",
+         HARNESS_DIR / "mpu6050_model.c"],
         defines=get_board(board).defines + wiring_defines(wiring),
         include_dirs=[HARNESS_DIR, FIRMWARE_DIR / "include"],
         libs=["simavr"],
@@ -59,6 +60,8 @@ def run(
     timeout_s: float = 300,
     profile: Path | None = None,
     sclk_min_ns: int | None = None,
+    imu: bool = False,
+    imu_plug: Iterable[tuple[int, bool]] = (),
 ) -> SmokeRun:
     """Boot ``elf`` with ``n_sensors`` modelled sensors (those in ``missing`` unplugged), feed
     each ``(cycle, bytes)`` of ``send`` into UART0 at that cycle, run ``cycles`` cycles; the
@@ -68,7 +71,9 @@ def run(
     ``send`` bytes arrive one per byte time of the line, or ``rx_bytes_per_ms``. ``profile``:
     a file for the CPU cycles per instruction address over the measured span. ``sclk_min_ns``:
     the shortest SCLK half period the modelled chips take (default the datasheet's 50 ns;
-    more models slow level shifters), counted in ``sclk_violations``."""
+    more models slow level shifters), counted in ``sclk_violations``. ``imu``: an emulated
+    MPU-6050 on the TWI (a gyro build's bus), turning at 10 dps with a small noise;
+    ``imu_plug``: ``(cycle, present)`` events for it."""
     harness = harness or build_harness()
     with tempfile.TemporaryDirectory() as tmp:
         uart_path = Path(tmp) / "uart.bin"
@@ -89,6 +94,10 @@ def run(
             cmd += ["--profile", str(profile)]
         if sclk_min_ns is not None:
             cmd += ["--sclk-min-ns", str(sclk_min_ns)]
+        if imu:
+            cmd += ["--imu"]
+            for at, present in imu_plug:
+                cmd += ["--imu-plug", str(at), str(int(present))]
         ticks_path = Path(tmp) / "ticks.txt"
         cmd += ["--ticks", str(ticks_path)]
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s)

@@ -386,6 +386,7 @@ int main(int argc, char **argv)
         if (e < deadline) deadline = e;
         while (rig.avr->cycle < deadline) {
             int state = avr_run(rig.avr);
+            sim_rig_after_step(&rig);
             if (state == cpu_Done || state == cpu_Crashed) {
                 fprintf(stderr, "rig: CPU %s at cycle %llu\n",
                         state == cpu_Done ? "stopped" : "crashed",

@@ -301,6 +301,8 @@ bool sim_rig_init(sim_rig_t *rig, const char *elf_path, int n_sensors)
     return true;
 }
 
+void sim_rig_imu(sim_rig_t *rig, bool present) { mpu6050_model_attach(&rig->imu, rig->avr, present); }
+
 void sim_rig_plug(sim_rig_t *rig, int sensor, bool present)
 {
     rig->last_latch_ns[sensor] = 0; /* its read intervals start again */
@@ -370,6 +372,7 @@ bool sim_rig_run(sim_rig_t *rig, uint64_t cycles)
         uint32_t pc = rig->avr->pc;
         avr_cycle_count_t c0 = rig->avr->cycle;
         int state = avr_run(rig->avr);
+        sim_rig_after_step(rig);
         uint16_t sp = (uint16_t)(rig->avr->data[R_SPL] | rig->avr->data[R_SPH] << 8);
         if (sp < rig->sp_min) rig->sp_min = sp;
         if (rig->prof && c0 >= rig->prof_from && pc / 2u < SIM_RIG_PROF_WORDS) {

@@ -15,6 +15,7 @@
 #include <stdio.h>
 
 #include "fct3065_model.h"
+#include "mpu6050_model.h"
 #include "mousepose_config.h"
 
 struct avr_t;
@@ -86,11 +87,21 @@ struct sim_rig {
     uint64_t prof_from;
     /* Lowest stack pointer seen (every instruction): the stack's high-water mark. */
     uint16_t sp_min;
+    /* The MPU-6050 on the TWI (sim_rig_imu; imu.attached false: no chip model on the bus). */
+    mpu6050_model_t imu;
 };
 
 /* Loads the ELF; n sensors on the bus, all plugged in. false (message on stderr) on failure. */
 bool sim_rig_init(sim_rig_t *rig, const char *elf_path, int n_sensors);
 void sim_rig_plug(sim_rig_t *rig, int sensor, bool present);
+/* An emulated MPU-6050 on the TWI (a gyro build's bus; present false: nobody answers). The
+ * harness feeds it with mpu6050_model_sample() once per millisecond. */
+void sim_rig_imu(sim_rig_t *rig, bool present);
+/* After every instruction of a rig with the IMU attached (sim_rig_run does it). */
+static inline void sim_rig_after_step(sim_rig_t *rig)
+{
+    if (rig->imu.attached) mpu6050_model_after_step(&rig->imu);
+}
 /* Bytes into the firmware's UART0 receiver at the given cycle. */
 void sim_rig_send_at(sim_rig_t *rig, uint64_t cycle, const uint8_t *bytes, size_t len);
 /* Runs until the cycle counter reaches `cycles`; false if the CPU crashed or stopped. */

@@ -6,6 +6,9 @@
  *         [--profile FILE]   (cycles per instruction address over the measured span)
  *         [--rx-bytes-per-ms N]   (--send pacing; default the line rate, 100 bytes/ms)
  *         [--sclk-min-ns NS]   (shortest SCLK half period the chips take; default 50 ns)
+ *         [--imu]   (an emulated MPU-6050 on the TWI: a gyro build's bus; it turns at 10 dps
+ *                    plus a deterministic +-15 LSB noise, one internal sample per ms)
+ *         [--imu-plug CYCLE 0|1]...   (unplug / replug it)
  *
  * Boots the ELF with N modelled sensors (each moving i+1, -(i+1) counts per ms), runs CYCLES
  * CPU cycles, writes every UART0 byte to UART_OUT and prints `key value` lines: the timing of
@@ -15,6 +18,7 @@
  * that started the tick, each sensor's longest interval between two of its latches (a sensor
  * never unplugged is "healthy"), and the datasheet-timing checks.
  */
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -36,6 +40,30 @@ static avr_cycle_count_t on_plug(struct avr_t *avr, avr_cycle_count_t when, void
     (void)when;
     plug_t *p = param;
     sim_rig_plug(&rig, p->sensor, p->present != 0);
+    return 0;
+}
+
+/* The emulated gyro's input: 10 dps about z (1310 LSB at +-250 dps) plus a noise from a fixed
+ * LCG on every axis, so the firmware never sees a frozen reading. */
+static avr_cycle_count_t on_imu_sample(struct avr_t *avr, avr_cycle_count_t when, void *param)
+{
+    (void)avr;
+    (void)param;
+    static uint32_t lcg = 12345u;
+    int32_t raw[3];
+    for (int a = 0; a < 3; a++) {
+        lcg = lcg * 1664525u + 1013904223u;
+        raw[a] = (int32_t)(lcg >> 27) - 15 + (a == 2 ? 1310 : 0);
+    }
+    mpu6050_model_sample(&rig.imu, raw);
+    return when + rig.f_cpu / 1000u;
+}
+
+static avr_cycle_count_t on_imu_plug(struct avr_t *avr, avr_cycle_count_t when, void *param)
+{
+    (void)avr;
+    (void)when;
+    mpu6050_model_plug(&rig.imu, (intptr_t)param != 0);
     return 0;
 }
 
@@ -101,6 +129,13 @@ int main(int argc, char **argv)
             healthy[p->sensor] = false;
             avr_cycle_timer_register(rig.avr, at, on_plug, p);
             a += 3;
+        } else if (!strcmp(argv[a], "--imu")) {
+            sim_rig_imu(&rig, true);
+            avr_cycle_timer_register(rig.avr, rig.f_cpu / 1000u, on_imu_sample, NULL);
+        } else if (!strcmp(argv[a], "--imu-plug") && a + 2 < argc && rig.imu.attached) {
+            uint64_t at = strtoull(argv[a + 1], NULL, 0);
+            avr_cycle_timer_register(rig.avr, at, on_imu_plug, (void *)(intptr_t)atoi(argv[a + 2]));
+            a += 2;
         } else if (!strcmp(argv[a], "--rx-bytes-per-ms") && a + 1 < argc) {
             rig.rx_cycles_per_byte = rig.f_cpu / 1000u / (uint32_t)atoi(argv[++a]);
         } else if (!strcmp(argv[a], "--sclk-min-ns") && a + 1 < argc) {
@@ -217,5 +252,10 @@ int main(int argc, char **argv)
            rig.framing_n ? (double)rig.framing_sum / rig.framing_n : 0.0);
     printf("thold_violations %u\nrecovery_violations %u\ncontention %u\nsclk_violations %u\n",
            thold, recovery, contention, sclk);
+    if (rig.imu.attached) {
+        printf("imu_transactions %u\nimu_samples %u\nimu_nacked %u\nimu_reg_writes %u\n"
+               "imu_powerups %u\n", rig.imu.transactions, rig.imu.samples, rig.imu.nacked,
+               rig.imu.reg_writes, rig.imu.powerups);
+    }
     return ok ? 0 : 1;
 }
