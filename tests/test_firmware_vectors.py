@@ -72,7 +72,10 @@ def _request(mtype: str, f: dict) -> str:
         head = [f[k] for k in ("fw_major", "fw_minor", "fw_patch", "n", "tick_hz", "frame_hz",
                                "cpi", "baud", "wiring", "reset_cause", "build_id")]
         per = [f"{s['product_id1']} {s['product_id2']}" for s in f["sensors"]]
-        return " ".join(["info"] + [str(v) for v in head] + per + [str(f["board"])])
+        gyro = [f[k] for k in ("gyro", "gyro_chip", "gyro_addr", "gyro_who_am_i", "gyro_range_dps",
+                               "gyro_lsb_per_kdps", "gyro_read_hz", "gyro_odr_hz", "gyro_lpf_hz")]
+        return " ".join(["info"] + [str(v) for v in head] + per + [str(f["board"])]
+                        + [str(v) for v in gyro])
     if mtype == "HEALTH":
         head = [f[k] for k in ("t_us", "ticks", "tick_overruns", "frames_sent", "frames_dropped",
                                "tx_bytes_dropped", "bad_commands", "n")]
@@ -85,9 +88,12 @@ def _request(mtype: str, f: dict) -> str:
     raise AssertionError(mtype)
 
 
+# SAMPLE's gyro block (S6.1.9) is the tick's packed snapshot (app.c), not mp_encode_sample:
+# test_firmware_gyro decodes the real ELF's gyro SAMPLEs instead.
 ENCODABLE = [
     v for v in VECTORS["vectors"]
     if "body" in v and v["events"][0]["type"] in ("SAMPLE", "INFO", "HEALTH", "ACK", "NAK")
+    and not (v["events"][0]["type"] == "SAMPLE" and "gyro" in v["events"][0]["fields"])
 ]
 
 
@@ -206,7 +212,7 @@ def _command(mtype: int, payload: bytes, version: int = 0x10) -> bytes:
     [
         (_command(0x82, bytes([9, 0xFA])), f"nak {NAK_BAD_LENGTH} 9 130"),  # frame_hz cut short
         (_command(0x81, bytes([7, 0])), f"nak {NAK_BAD_LENGTH} 7 129"),  # extra byte, minor 0
-        (_command(0x81, bytes([7, 0]), version=0x14), "ok 129 7 0"),  # newer minor: ignored
+        (_command(0x81, bytes([7, 0]), version=0x15), "ok 129 7 0"),  # newer minor: ignored
         (_command(0x81, b""), f"nak {NAK_BAD_LENGTH} 0 129"),  # no tag at all
         (_command(0x87, bytes([3])), f"nak {NAK_UNKNOWN_TYPE} 3 135"),
         (_command(0x85, bytes([1]) + (0xDEADBEEF).to_bytes(4, "little")), "ok 133 1 3735928559"),

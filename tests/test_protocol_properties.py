@@ -6,7 +6,7 @@ import contextlib
 
 import pytest
 from cobs import cobs
-from construct import Array, FormatField, Rebuild, Renamed
+from construct import Array, FormatField, Rebuild, Renamed, Select
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -39,7 +39,7 @@ def _scalar(sub):
 
 
 def _struct_strategy(decl, n_strategy=st.integers(1, 8)):
-    parts, block = {}, None
+    parts, optional, block = {}, {}, None
     for sub in decl.subcons:
         if not isinstance(sub, Renamed):
             continue  # Check
@@ -48,9 +48,11 @@ def _struct_strategy(decl, n_strategy=st.integers(1, 8)):
             block = _struct_strategy(inner.subcon)
         elif isinstance(inner, Rebuild):
             continue  # n: rebuilt from the sensor list
+        elif isinstance(inner, Select):  # Optional: SAMPLE's gyro block (S6.1.9), or none
+            optional[sub.name] = _struct_strategy(inner.subcons[0])
         else:
             parts[sub.name] = _scalar(inner)
-    fixed = st.fixed_dictionaries(parts)
+    fixed = st.fixed_dictionaries(parts, optional=optional)
     if block is None:
         return fixed
     return st.tuples(fixed, n_strategy.flatmap(lambda n: st.lists(block, min_size=n, max_size=n))
@@ -75,6 +77,8 @@ def _order(mtype, fields):
         out = {k: out[k] for k in names}
         out["sensors"] = fields["sensors"]
     out.update({k: fields[k] for k in LAYOUTS[mtype].tail_names})  # 1.2: INFO's board
+    if "gyro" in fields and LAYOUTS[mtype].opt is not None:  # 1.4: SAMPLE's gyro block
+        out["gyro"] = fields["gyro"]
     return out
 
 
@@ -222,7 +226,8 @@ def test_duplicates_out_of_order_and_reboot_are_told_apart():
     s = {"t_us": 0, "sensors": [{"status": 1, "x_counts": 0, "y_counts": 0, "quality": 0}]}
     info = {"fw_major": 1, "fw_minor": 0, "fw_patch": 0, "tick_hz": 1000, "frame_hz": 1000,
             "cpi": 1000, "baud": 1000000, "wiring": 0, "reset_cause": 1, "build_id": 0,
-            "sensors": [{"product_id1": 0x30, "product_id2": 0x70}], "board": 1}
+            "sensors": [{"product_id1": 0x30, "product_id2": 0x70}], "board": 1,
+            **dict.fromkeys(LAYOUTS[MsgType.INFO].tail_groups[1][1], 0)}  # 1.4: no gyro
     seqs = [10, 11, 11, 9, 12]
     stream = b"".join(encode_frame(MsgType.SAMPLE, {**s, "seq": q}) for q in seqs)
     stream += encode_frame(MsgType.INFO, info) + encode_frame(MsgType.SAMPLE, {**s, "seq": 0})

@@ -19,8 +19,9 @@ from pathlib import Path
 VERSION_1_0 = 0x10
 VERSION_1_1 = 0x11
 VERSION_1_2 = 0x12
-VERSION_1_3 = 0x13  # this document (S4)
-VERSION_NEWER = 0x14  # a minor version newer than this document
+VERSION_1_3 = 0x13
+VERSION_1_4 = 0x14  # this document (S4)
+VERSION_NEWER = 0x15  # a minor version newer than this document
 
 # S3.1 CRC-16/CCITT-FALSE, bit by bit.
 def crc16(data: bytes) -> int:
@@ -93,11 +94,20 @@ def sample_payload(f: dict) -> bytes:
     out = struct.pack("<HIB", f["seq"], f["t_us"], f["n"])
     for s in f["sensors"]:
         out += struct.pack("<BiiB", s["status"], s["x_counts"], s["y_counts"], s["quality"])
+    if "gyro" in f:  # S6.1.9 (1.4): u8 status, i32 x_sum, y_sum, z_sum after the sensors
+        g = f["gyro"]
+        out += struct.pack("<Biii", g["status"], g["x_sum"], g["y_sum"], g["z_sum"])
     return out
 
 
+GYRO_INFO = ("gyro", "gyro_chip", "gyro_addr", "gyro_who_am_i", "gyro_range_dps",
+             "gyro_lsb_per_kdps", "gyro_read_hz", "gyro_odr_hz", "gyro_lpf_hz")  # S6.2, 1.4
+NO_GYRO_INFO = dict.fromkeys(GYRO_INFO, 0)
+
+
 def info_payload(f: dict) -> bytes:
-    """INFO of 1.2 (with `board`) when the fields have one, of 1.0/1.1 otherwise."""
+    """INFO of 1.4 (with the gyro fields) or 1.2/1.3 (with `board`) when the fields have
+    them, of 1.0/1.1 otherwise."""
     out = struct.pack(
         "<BBBBHHHIBBI", f["fw_major"], f["fw_minor"], f["fw_patch"], f["n"], f["tick_hz"],
         f["frame_hz"], f["cpi"], f["baud"], f["wiring"], f["reset_cause"], f["build_id"])
@@ -105,6 +115,8 @@ def info_payload(f: dict) -> bytes:
         out += struct.pack("<BB", s["product_id1"], s["product_id2"])
     if "board" in f:
         out += struct.pack("<B", f["board"])
+    if "gyro" in f:
+        out += struct.pack("<BBBBHIHHH", *(f[k] for k in GYRO_INFO))
     return out
 
 
@@ -136,7 +148,7 @@ PAYLOADS = {
 
 def good(name: str, clause: list[str], mtype: str, fields: dict) -> dict:
     code, make = PAYLOADS[mtype]
-    b = body(VERSION_1_3, code, make(fields))
+    b = body(VERSION_1_4, code, make(fields))
     return {
         "name": name, "clause": clause, "wire": wire(b).hex(), "body": b.hex(),
         "events": [{"status": "OK", "type": mtype, "fields": fields}],
@@ -173,7 +185,8 @@ INFO3 = {"fw_major": 1, "fw_minor": 2, "fw_patch": 3, "n": 3, "tick_hz": 1000, "
          "cpi": 1000, "baud": 1000000, "wiring": 0, "reset_cause": 0x01, "build_id": 0xDEADBEEF,
          "sensors": [{"product_id1": 0x30, "product_id2": 0x70},
                      {"product_id1": 0x31, "product_id2": 0x00},
-                     {"product_id1": 0x00, "product_id2": 0x00}], "board": 2}
+                     {"product_id1": 0x00, "product_id2": 0x00}], "board": 2,
+         **NO_GYRO_INFO}
 INFO8_PER_SENSOR = dict(INFO3, n=8, frame_hz=500, wiring=2, reset_cause=0x02, board=1,
                         sensors=[{"product_id1": 0x30, "product_id2": 0x70}] * 8)
 HEALTH3 = {"t_us": 5_000_000, "ticks": 5000, "tick_overruns": 2, "frames_sent": 2498,
@@ -250,27 +263,31 @@ def vectors() -> list[dict]:
               "events": [{"status": "OK", "type": "SAMPLE", "fields": S1}]})
     # 1.2: an INFO of 1.1 has no `board`: its own length, reported as board 0; one of 1.2
     # without the board byte is TRUNCATED.
-    info11 = {k: val for k, val in INFO3.items() if k != "board"}
+    info11 = {k: val for k, val in INFO3.items() if k != "board" and k not in GYRO_INFO}
     b = body(VERSION_1_1, 0x02, info_payload(info11))
     v.append({"name": "older_minor_info_without_board", "clause": ["S5.3", "S6.2"],
               "wire": wire(b).hex(),
-              "events": [{"status": "OK", "type": "INFO", "fields": dict(info11, board=0)}]})
+              "events": [{"status": "OK", "type": "INFO",
+                          "fields": dict(info11, board=0, **NO_GYRO_INFO)}]})
     b = body(VERSION_1_2, 0x02, info_payload(info11))
     v.append(bad("info_without_board_at_1_2", ["S5.3", "S6.2"], wire(b), ["TRUNCATED"],
                  "a 1.2 INFO one byte short: no board"))
-    # 1.3 changes no length: an INFO of 1.2 decodes as before (its wiring is 0 or 1).
-    b = body(VERSION_1_2, 0x02, info_payload(INFO3))
-    v.append({"name": "older_minor_info_1_2", "clause": ["S5.3", "S6.2"],
-              "wire": wire(b).hex(),
-              "events": [{"status": "OK", "type": "INFO", "fields": INFO3}]})
-    # Newer minor version: extra bytes are legal at 1.4 and ignored.
+    # 1.3 changes no length: an INFO of 1.2 decodes as before (its wiring is 0 or 1); 1.4's
+    # gyro fields are 0 in it, as in one of 1.3.
+    info13 = {k: val for k, val in INFO3.items() if k not in GYRO_INFO}
+    for name, version in (("older_minor_info_1_2", VERSION_1_2),
+                          ("older_minor_info_1_3", VERSION_1_3)):
+        b = body(version, 0x02, info_payload(info13))
+        v.append({"name": name, "clause": ["S5.3", "S6.2"], "wire": wire(b).hex(),
+                  "events": [{"status": "OK", "type": "INFO", "fields": INFO3}]})
+    # Newer minor version: extra bytes are legal at 1.5 and ignored.
     b = body(VERSION_NEWER, 0x01, sample_payload(S1) + b"\x99\x98")
     v.append({"name": "newer_minor_extra_field", "clause": ["S5.2"], "wire": wire(b).hex(),
               "newer_minor": True,
               "events": [{"status": "OK", "type": "SAMPLE", "newer_minor": True, "fields": S1}]})
     b = body(VERSION_NEWER, 0x01, sample_payload(S1)[:-1])
     v.append(bad("newer_minor_short", ["S5.3"], wire(b), [{"status": "TRUNCATED"}],
-                 "version 1.3 with a payload one byte shorter than this version's length"))
+                 "version 1.5 with a payload one byte shorter than this version's length"))
     v.append(bad("bad_version_major2", ["S5.1"], wire(body(0x20, 0x01, sample_payload(S1))),
                  ["BAD_VERSION"], "major version 2"))
     v.append(bad("unknown_type", ["S5.4"], wire(body(0x10, 0x7E, b"\x01\x02\x03")) + s1_wire,
@@ -304,6 +321,73 @@ def vectors() -> list[dict]:
                  "the 0x00 between two frames lost: both still decode"))
     v.append(bad("two_frames_back_to_back", ["S2.1"], s1_wire + wire(s3_body), [ok1, ok3],
                  "no extra delimiters needed between frames"))
+    return v + gyro_vectors()
+
+
+# ---- S6.1.9 the gyro (1.4) ------------------------------------------------------------------
+
+def gyro(status, x, y, z):
+    return {"status": status, "x_sum": x, "y_sum": y, "z_sum": z}
+
+
+# A GY-521 found at 0x68: +-250 dps (131 LSB/dps), read every tick of 1 kHz, ODR 1 kHz, DLPF 98 Hz.
+INFO3_MPU6050 = dict(INFO3, gyro=1, gyro_chip=1, gyro_addr=0x68, gyro_who_am_i=0x68,
+                     gyro_range_dps=250, gyro_lsb_per_kdps=131000, gyro_read_hz=1000,
+                     gyro_odr_hz=1000, gyro_lpf_hz=98)
+# A gyro build whose probe found nothing yet: the last WHO_AM_I answered was 0x12 (a wrong chip).
+INFO3_GYRO_NONE = dict(INFO3, gyro=1, gyro_chip=0, gyro_addr=0, gyro_who_am_i=0x12,
+                       gyro_range_dps=0, gyro_lsb_per_kdps=0, gyro_read_hz=1000, gyro_odr_hz=0,
+                       gyro_lpf_hz=0)
+# 10 dps for 1 s at 131 LSB/dps: 1310 LSB per reading, 1000 readings.
+S1_GYRO = dict(S1, gyro=gyro(0x01, 352, -21, 1310000))
+# The z sum wrapped (S6.1.9: mod 2^32 as i32), a reading at the limit in the interval.
+S1_GYRO_WRAP = dict(S1, seq=2, gyro=gyro(0x09, 0, 0, -(2**31)))
+# Unplugged: FAULT and MISSING (a whole probe round unanswered), the sums held.
+S3_GYRO_MISSING = dict(S3, gyro=gyro(0x22, -5, 7, 1310000))
+# Back: REINIT and OK (FAULT clear: every tick of this interval summed a reading).
+S3_GYRO_BACK = dict(S3, seq=0x1235, gyro=gyro(0x05, -5, 7, 1311310))
+# Stuck: the readings froze, the chip is re-initialised (STUCK and FAULT).
+S1_GYRO_STUCK = dict(S1, seq=3, gyro=gyro(0x12, 0, 0, 99))
+
+
+def gyro_vectors() -> list[dict]:
+    v = [
+        good("sample_n1_gyro", ["S6.1.9"], "SAMPLE", S1_GYRO),
+        good("sample_n1_gyro_wrapped_saturated", ["S6.1.9"], "SAMPLE", S1_GYRO_WRAP),
+        good("sample_n3_gyro_missing", ["S6.1.9"], "SAMPLE", S3_GYRO_MISSING),
+        good("sample_n3_gyro_reinit", ["S6.1.9"], "SAMPLE", S3_GYRO_BACK),
+        good("sample_n1_gyro_stuck", ["S6.1.9"], "SAMPLE", S1_GYRO_STUCK),
+        good("info_n3_gyro_mpu6050", ["S6.2", "S6.1.9"], "INFO", INFO3_MPU6050),
+        good("info_n3_gyro_not_found", ["S6.2", "S6.1.9"], "INFO", INFO3_GYRO_NONE),
+    ]
+    block = struct.pack("<Biii", 0x01, 352, -21, 1310000)
+    # 1.4 SAMPLE: 7 + 10n bytes (no gyro) or 20 + 10n (the block); between is BAD_LENGTH.
+    b = body(VERSION_1_4, 0x01, sample_payload(S1) + block[:12])
+    v.append(bad("sample_gyro_block_short", ["S6.1.9", "S5.3"], wire(b), ["BAD_LENGTH"],
+                 "sample_n1 plus 12 of the gyro block's 13 bytes, version 1.4"))
+    b = body(VERSION_1_4, 0x01, sample_payload(S1_GYRO) + b"\x99")
+    v.append(bad("sample_gyro_block_long", ["S6.1.9", "S5.3"], wire(b), ["BAD_LENGTH"],
+                 "sample_n1_gyro plus one byte, version 1.4"))
+    # 1.3 has no gyro block: the same 13 bytes are too many there.
+    b = body(VERSION_1_3, 0x01, sample_payload(S1) + block)
+    v.append(bad("sample_gyro_block_at_1_3", ["S6.1.9", "S5.3"], wire(b), ["BAD_LENGTH"],
+                 "sample_n1 plus a gyro block, version 1.3"))
+    # A newer minor: the block, then that minor's fields (ignored); fewer bytes than a block
+    # are that minor's fields of a SAMPLE without one.
+    b = body(VERSION_NEWER, 0x01, sample_payload(S1_GYRO) + b"\x99\x98")
+    v.append({"name": "newer_minor_sample_gyro", "clause": ["S6.1.9", "S5.2"],
+              "wire": wire(b).hex(), "newer_minor": True,
+              "events": [{"status": "OK", "type": "SAMPLE", "newer_minor": True,
+                          "fields": S1_GYRO}]})
+    b = body(VERSION_NEWER, 0x01, sample_payload(S1) + b"\x99" * 12)
+    v.append({"name": "newer_minor_sample_short_tail_no_gyro", "clause": ["S6.1.9", "S5.2"],
+              "wire": wire(b).hex(), "newer_minor": True,
+              "events": [{"status": "OK", "type": "SAMPLE", "newer_minor": True, "fields": S1}]})
+    # INFO of 1.4 without its gyro fields (a 1.3 length at 1.4): TRUNCATED.
+    info13 = {k: val for k, val in INFO3.items() if k not in GYRO_INFO}
+    b = body(VERSION_1_4, 0x02, info_payload(info13))
+    v.append(bad("info_without_gyro_at_1_4", ["S6.2", "S5.3"], wire(b), ["TRUNCATED"],
+                 "a 1.4 INFO 16 bytes short: no gyro fields"))
     return v
 
 
@@ -362,7 +446,7 @@ def main() -> None:
     for v in vs:
         _check(v)
     doc = {
-        "spec_version": "1.3",
+        "spec_version": "1.4",
         "generated_by": "protocol/vectors/make_vectors.py from protocol/spec.md",
         "crc_check": {"input_ascii": "123456789", "crc16": f"{crc16(b'123456789'):04x}"},
         "cobs_check": {"body": "11220033", "encoded": cobs_encode(bytes.fromhex("11220033")).hex()},

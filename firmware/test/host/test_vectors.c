@@ -103,6 +103,15 @@ static void do_info(void)
         f.product_id2[i] = (uint8_t)num();
     }
     f.board = (uint8_t)num();
+    f.gyro = (uint8_t)num(); /* 1.4 */
+    f.gyro_chip = (uint8_t)num();
+    f.gyro_addr = (uint8_t)num();
+    f.gyro_who_am_i = (uint8_t)num();
+    f.gyro_range_dps = (uint16_t)num();
+    f.gyro_lsb_per_dps_x1000 = (uint32_t)num();
+    f.gyro_read_hz = (uint16_t)num();
+    f.gyro_odr_hz = (uint16_t)num();
+    f.gyro_lpf_hz = (uint16_t)num();
     send(MP_MSG_INFO, mp_encode_info(mp_link_payload(), &f));
 }
 

@@ -290,7 +290,8 @@ class Daemon:
         if tick.lost:
             st.gaps_bridged += 1
             st.frames_lost += tick.lost
-        self.reads.add(tick.session_us, f["sensors"], tick.lost, unobserved=rebooted)
+        self.reads.add(tick.session_us, f["sensors"], tick.lost, unobserved=rebooted,
+                       gyro=f.get("gyro"))
         self._added(1, now, mono)
 
     def _added(self, k: int, now: float, mono: float) -> None:

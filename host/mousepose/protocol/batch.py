@@ -13,6 +13,7 @@ import numpy as np
 from cobs import cobs
 
 from .messages import (
+    _NUMPY_CODE,
     LAYOUTS,
     MAX_ENCODED,
     N_MAX,
@@ -44,6 +45,10 @@ class SampleBatch:
     # S11: what a reader needs to place the frames on the session timeline
     info_before: np.ndarray | None = None   # (F,) bool: a valid INFO came since the last SAMPLE
     marks: list[tuple[int, dict]] = field(default_factory=list)  # (frames before it, MARK fields)
+    # S6.1.9 (1.4): the gyro block, None when no SAMPLE of the capture has one; a frame
+    # without it has status 0 and the sums of the frame before it (0 before the first)
+    gyro_status: np.ndarray | None = None   # (F,) uint8, GST_* bits
+    gyro_sums: np.ndarray | None = None     # (F, 3) int32: x, y, z cumulative sums, wrap
 
     def __len__(self) -> int:
         return len(self.seq)
@@ -69,7 +74,10 @@ def _sample_body(chunk: bytes) -> bytes | None:
         return None
     size = _SAMPLE.payload_size(body[_N_OFFSET])
     plen = len(body) - 4
-    if plen < size or (plen > size and (body[0] & 0x0F) <= VERSION_MINOR):
+    newer = (body[0] & 0x0F) > VERSION_MINOR
+    if (body[0] & 0x0F) >= _SAMPLE.opt_minor and plen >= size + _SAMPLE.opt.size:
+        size += _SAMPLE.opt.size     # S6.1.9: the gyro block
+    if plen < size or (plen > size and not newer):
         return None
     return body
 
@@ -85,6 +93,7 @@ def decode_samples(data: bytes, n: int | None = None) -> SampleBatch:
     """Decode every SAMPLE in ``data`` (a raw capture). ``n`` defaults to that of the first
     valid SAMPLE; SAMPLEs with another ``n`` are counted in ``frames_other_n`` and skipped."""
     payloads: list[bytes] = []
+    gyros: list[bytes | None] = []   # each SAMPLE's gyro block (S6.1.9), None: none
     info_at: list[int] = []          # number of SAMPLEs before each INFO
     marks: list[tuple[int, dict]] = []
     bad = other_n = other_type = 0
@@ -118,7 +127,11 @@ def decode_samples(data: bytes, n: int | None = None) -> SampleBatch:
             if fn != n:
                 other_n += 1
             else:
-                payloads.append(body[2:2 + _SAMPLE.payload_size(fn)])
+                size = _SAMPLE.payload_size(fn)
+                payloads.append(body[2:2 + size])
+                has = (len(body) - 4 >= size + _SAMPLE.opt.size
+                       and (body[0] & 0x0F) >= _SAMPLE.opt_minor)
+                gyros.append(body[2 + size:2 + size + _SAMPLE.opt.size] if has else None)
     if n is None:
         n = 1
     rows = np.frombuffer(b"".join(payloads), dtype=_SAMPLE.dtype(n))
@@ -139,7 +152,28 @@ def decode_samples(data: bytes, n: int | None = None) -> SampleBatch:
         frames_other_type=other_type,
         info_before=info_before,
         marks=marks,
+        **_gyro_columns(gyros),
     )
+
+
+_GYRO_DTYPE = np.dtype([(k, _NUMPY_CODE[c]) for k, c in
+                        zip(_SAMPLE.opt_names, _SAMPLE.opt.format.lstrip("<"))])
+
+
+def _gyro_columns(gyros: list[bytes | None]) -> dict:
+    """SampleBatch's gyro arrays from each SAMPLE's block (None: it had none)."""
+    if not any(g is not None for g in gyros):
+        return {}
+    last = bytes(_GYRO_DTYPE.itemsize)
+    filled = []
+    for g in gyros:
+        if g is None:    # no block: no valid reading, the sums as they were
+            g = b"\x00" + last[1:]
+        filled.append(g)
+        last = g
+    rows = np.frombuffer(b"".join(filled), dtype=_GYRO_DTYPE)
+    sums = np.stack([rows[k] for k in _SAMPLE.opt_names[1:]], axis=1)
+    return {"gyro_status": rows["status"].copy(), "gyro_sums": sums.astype(np.int32)}
 
 
 def _mark_fields(body: bytes) -> dict:

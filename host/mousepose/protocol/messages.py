@@ -1,4 +1,4 @@
-"""Message declarations of protocol/spec.md v1.3: one `construct` declaration per message.
+"""Message declarations of protocol/spec.md v1.4: one `construct` declaration per message.
 
 Each declaration both parses and builds; ``n`` is rebuilt from the sensor list and the CRC is
 computed by ``FRAME`` (S3), so no length or checksum is ever written by hand. The streaming
@@ -19,15 +19,18 @@ from construct import (
     Check,
     Checksum,
     Construct,
+    Default,
     FormatField,
     Int8ul,
     Int16ul,
     Int32sl,
     Int32ul,
     Int64sl,
+    Optional,
     RawCopy,
     Rebuild,
     Renamed,
+    Select,
     Struct,
     Switch,
     Terminated,
@@ -37,7 +40,7 @@ from construct import (
 
 # S4: version byte = major << 4 | minor.
 VERSION_MAJOR = 1
-VERSION_MINOR = 3
+VERSION_MINOR = 4
 VERSION = VERSION_MAJOR << 4 | VERSION_MINOR
 
 # S2.2: largest body; its COBS encoding is one byte longer (S2.5).
@@ -57,6 +60,14 @@ ST_FAULT = 0x10
 ST_REINIT = 0x20
 ST_QFRESH = 0x40
 ST_SKIPPED = 0x80  # 1.1: a tick of the interval read no sensor (a resync)
+
+# S6.1.9 (1.4) SAMPLE gyro block `status` bits.
+GST_OK = 0x01         # every tick of the interval summed a valid reading
+GST_FAULT = 0x02      # at least one tick summed none (no answer, probing, starting up, stuck)
+GST_REINIT = 0x04     # the chip was configured again and came back in the interval
+GST_SATURATED = 0x08  # a z reading of the interval was at the register's limit
+GST_STUCK = 0x10      # the readings had not changed for 100 ms: the chip is re-initialised
+GST_MISSING = 0x20    # no chip answered a whole probe round in the interval
 
 
 class MsgType(enum.IntEnum):
@@ -113,6 +124,15 @@ class Board(enum.IntEnum):
     ATMEGA328P = 2
 
 
+class GyroChip(enum.IntEnum):
+    """S6.2 INFO.gyro_chip (1.4)."""
+
+    NONE = 0
+    MPU6050 = 1
+    LSM6DSO = 2
+    LSM6DS3 = 3
+
+
 class Wiring(enum.IntEnum):
     """S6.2 INFO.wiring."""
 
@@ -153,14 +173,25 @@ SAMPLE_SENSOR = Struct(
     "y_counts" / Int32sl,
     "quality" / Int8ul,
 )
-# S6.1 SAMPLE.
+# S6.1.9 (1.4) SAMPLE gyro block, after the sensors of a device with a gyro.
+SAMPLE_GYRO = Struct(
+    "status" / Int8ul,
+    "x_sum" / Int32sl,
+    "y_sum" / Int32sl,
+    "z_sum" / Int32sl,
+)
+GYRO_SINCE_MINOR = 4
+# S6.1 SAMPLE. ``gyro`` is there or not (S6.1.9: the payload's length says which); a build
+# without it gives today's bytes.
 SAMPLE = Struct(
     "seq" / Int16ul,
     "t_us" / Int32ul,
     "n" / Rebuild(Int8ul, len_(this.sensors)),
     Check(_N_IN_RANGE),
     "sensors" / Array(this.n, SAMPLE_SENSOR),
+    "gyro" / Optional(SAMPLE_GYRO),
 )
+SAMPLE.subcons[-1].flagbuildnone = True   # built from fields without a "gyro": no block
 
 # S6.2 INFO.
 INFO = Struct(
@@ -178,6 +209,16 @@ INFO = Struct(
     "build_id" / Int32ul,
     "sensors" / Array(this.n, Struct("product_id1" / Int8ul, "product_id2" / Int8ul)),
     "board" / Int8ul,  # 1.2
+    # 1.4 (S6.2, S6.1.9): the gyro; 0 when a builder leaves them out (a device without one)
+    "gyro" / Default(Int8ul, 0),
+    "gyro_chip" / Default(Int8ul, 0),
+    "gyro_addr" / Default(Int8ul, 0),
+    "gyro_who_am_i" / Default(Int8ul, 0),
+    "gyro_range_dps" / Default(Int16ul, 0),
+    "gyro_lsb_per_kdps" / Default(Int32ul, 0),
+    "gyro_read_hz" / Default(Int16ul, 0),
+    "gyro_odr_hz" / Default(Int16ul, 0),
+    "gyro_lpf_hz" / Default(Int16ul, 0),
 )
 
 # S6.3 HEALTH.
@@ -210,9 +251,11 @@ RESET_COUNTERS = Struct("tag" / Int8ul)
 PING = Struct("tag" / Int8ul, "token" / Int32ul)
 GET_HEALTH = Struct("tag" / Int8ul)
 
-# Fields after the per-sensor block, and the minor version that appended them (S5.2): a frame
-# of an older minor has none of them; the decoder reports them as 0 (S6.2 `board`).
-TAIL_SINCE_MINOR: dict[MsgType, int] = {MsgType.INFO: 2}
+# Fields after the per-sensor block: the first of each group and the minor version that
+# appended the group (S5.2); a frame of an older minor has none of them, the decoder reports
+# them as 0 (S6.2 `board`, the gyro fields).
+TAIL_SINCE_MINOR: dict[MsgType, dict[str, int]] = {
+    MsgType.INFO: {"board": 2, "gyro": 4}}
 
 DECLARATIONS: dict[MsgType, Construct] = {
     MsgType.SAMPLE: SAMPLE,
@@ -255,7 +298,10 @@ def parse_body(body: bytes) -> tuple[MsgType, dict]:
     """
     parsed = FRAME.parse(body)
     value = parsed.data.value
-    return MsgType(value.type), _plain(value.payload)
+    fields = _plain(value.payload)
+    if isinstance(fields, dict) and fields.get("gyro", 0) is None:
+        del fields["gyro"]      # SAMPLE without the gyro block (S6.1.9)
+    return MsgType(value.type), fields
 
 
 def _plain(obj):
@@ -273,17 +319,17 @@ def _leaf(sub: Construct) -> tuple[str, FormatField]:
     """Name and FormatField of a declared scalar field (looking through Renamed/Rebuild)."""
     name = sub.name
     while not isinstance(sub, FormatField):
-        if isinstance(sub, (Renamed, Rebuild)):
+        if isinstance(sub, (Renamed, Rebuild, Default)):
             sub = sub.subcon
         else:
             raise TypeError(f"field {name!r}: {type(sub).__name__} has no fixed layout")
     return name, sub
 
 
-def _fields(decl: Struct) -> tuple[list[str], str, Struct | None, list[str], str]:
-    """(names, struct format) of the fixed part of a declaration, its per-sensor block, and
-    (names, format) of the fixed fields after the block (the tail)."""
-    names, fmt, block = [], "", None
+def _fields(decl: Struct) -> tuple[list[str], str, Struct | None, list[str], str, Struct | None]:
+    """(names, struct format) of the fixed part of a declaration, its per-sensor block, (names,
+    format) of the fixed fields after the block (the tail), and its optional block (S6.1.9)."""
+    names, fmt, block, opt = [], "", None, None
     tail_names, tail_fmt = [], ""
     for sub in decl.subcons:
         if isinstance(sub, Check):
@@ -294,6 +340,9 @@ def _fields(decl: Struct) -> tuple[list[str], str, Struct | None, list[str], str
                 raise TypeError("only one per-sensor Array is supported")
             block = inner.subcon
             continue
+        if isinstance(inner, Select):    # Optional(block): there or not, at the very end
+            opt = inner.subcons[0]
+            continue
         name, leaf = _leaf(sub)
         if block is None:
             names.append(name)
@@ -301,7 +350,7 @@ def _fields(decl: Struct) -> tuple[list[str], str, Struct | None, list[str], str
         else:
             tail_names.append(name)
             tail_fmt += leaf.fmtstr.lstrip("<>=!")
-    return names, fmt, block, tail_names, tail_fmt
+    return names, fmt, block, tail_names, tail_fmt, opt
 
 
 # struct format codes (standard sizes, little-endian) -> numpy dtypes.
@@ -314,8 +363,10 @@ class Layout:
     """Fixed byte layout of one message type, derived from its declaration.
 
     ``head`` is everything before the per-sensor block (including ``n``); ``block`` repeats
-    ``n`` times; ``tail`` follows it from minor version ``tail_minor`` on (S5.2). Messages
-    without sensors have an empty block and a fixed length.
+    ``n`` times; ``tail`` follows it, in groups each appended by a minor version
+    (``tail_groups``: (minor, names, struct), S5.2); ``opt`` is a block a frame of minor
+    ``opt_minor`` on may carry at its end or not (SAMPLE's gyro, S6.1.9). Messages without
+    sensors have an empty block and a fixed length.
     """
 
     mtype: MsgType
@@ -326,16 +377,34 @@ class Layout:
     n_index: int | None  # position of ``n`` in head_names
     tail_names: tuple[str, ...] = ()
     tail: struct.Struct | None = None
-    tail_minor: int = 0
+    tail_groups: tuple[tuple[int, tuple[str, ...], struct.Struct], ...] = ()
+    opt_name: str = ""
+    opt_names: tuple[str, ...] = ()
+    opt: struct.Struct | None = None
+    opt_minor: int = 0
 
     @classmethod
     def from_declaration(cls, mtype: MsgType, decl: Struct) -> "Layout":
-        names, fmt, block_decl, tail_names, tail_fmt = _fields(decl)
+        names, fmt, block_decl, tail_names, tail_fmt, opt_decl = _fields(decl)
         block = block_names = None
         if block_decl is not None:
-            block_names, block_fmt, nested, _, _ = _fields(block_decl)
+            block_names, block_fmt, nested, _, _, _ = _fields(block_decl)
             assert nested is None
             block = struct.Struct("<" + block_fmt)
+        groups = []
+        since = TAIL_SINCE_MINOR.get(mtype, {})
+        for i, name in enumerate(tail_names):
+            if i == 0 or name in since:
+                groups.append([since.get(name, 0), [], ""])
+            groups[-1][1].append(name)
+            groups[-1][2] += tail_fmt[i]
+        opt = opt_names = None
+        opt_name = ""
+        if opt_decl is not None:
+            opt_name = next(sub.name for sub in decl.subcons
+                            if isinstance(getattr(sub, "subcon", None), Select))
+            opt_names, opt_fmt, _, _, _, _ = _fields(opt_decl)
+            opt = struct.Struct("<" + opt_fmt)
         return cls(
             mtype=mtype,
             head_names=tuple(names),
@@ -345,18 +414,25 @@ class Layout:
             n_index=names.index("n") if block is not None else None,
             tail_names=tuple(tail_names),
             tail=struct.Struct("<" + tail_fmt) if tail_names else None,
-            tail_minor=TAIL_SINCE_MINOR.get(mtype, 0),
+            tail_groups=tuple((m, tuple(ns), struct.Struct("<" + f)) for m, ns, f in groups),
+            opt_name=opt_name,
+            opt_names=tuple(opt_names or ()),
+            opt=opt,
+            opt_minor=GYRO_SINCE_MINOR if opt is not None else 0,
         )
 
-    def payload_size(self, n: int, minor: int = VERSION_MINOR) -> int:
-        """Payload bytes for ``n`` sensors in a frame of minor version ``minor`` (S5.3)."""
+    def payload_size(self, n: int, minor: int = VERSION_MINOR, opt: bool = False) -> int:
+        """Payload bytes for ``n`` sensors in a frame of minor version ``minor`` (S5.3), with
+        the optional block when ``opt``."""
         size = self.head.size + (n * self.block.size if self.block is not None else 0)
-        if self.tail is not None and minor >= self.tail_minor:
-            size += self.tail.size
+        size += sum(st.size for m, _, st in self.tail_groups if minor >= m)
+        if opt and self.opt is not None:
+            size += self.opt.size
         return size
 
-    def dtype(self, n: int) -> np.dtype:
-        """numpy structured dtype of the payload for ``n`` sensors (batch path)."""
+    def dtype(self, n: int, opt: bool = False) -> np.dtype:
+        """numpy structured dtype of the payload for ``n`` sensors (batch path), with the
+        optional block when ``opt``."""
         def fields(names, st):
             codes = st.format.lstrip("<")
             return [(name, _NUMPY_CODE[code]) for name, code in zip(names, codes)]
@@ -365,6 +441,8 @@ class Layout:
             spec.append(("sensors", np.dtype(fields(self.block_names, self.block)), (n,)))
         if self.tail is not None:
             spec += fields(self.tail_names, self.tail)
+        if opt and self.opt is not None:
+            spec.append((self.opt_name, np.dtype(fields(self.opt_names, self.opt))))
         return np.dtype(spec)
 
 

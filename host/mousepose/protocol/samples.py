@@ -8,7 +8,10 @@ Everything that turns what the device says into what the estimator needs is here
   mark motion lost in the chip;
 - quality is carried forward between QFRESH frames (before the first: as read, 0 by S6.1);
   a chunk whose quality is 0 everywhere says nothing about quality (``Reads.quality`` None);
-- a frame after lost ones is flagged ``gap_bridged``: its counts bridge the gap.
+- a frame after lost ones is flagged ``gap_bridged``: its counts bridge the gap;
+- the gyro (S6.1.9, 1.4): the cumulative raw z sum is differenced modulo 2^32 like the counts
+  (``Reads.gz_raw``: the sum of the readings of the ticks of each read, 0 for the baseline),
+  ``Reads.gyro_ok`` when the block says OK and not FAULT; both None without a gyro block.
 
 ``reads_from_batch`` does it for a whole capture (``SampleBatch``): one read per frame, the
 first one with zero motion. A capture is a sequence of sessions (S11.2 MARKs) and device
@@ -29,7 +32,8 @@ import numpy as np
 from ..pose.types import Reads
 from . import stream as _stream
 from .batch import SampleBatch
-from .messages import ST_DXOVF, ST_DYOVF, ST_FAULT, ST_OK, ST_QFRESH, ST_REINIT, MarkKind
+from .messages import (GST_FAULT, GST_OK, ST_DXOVF, ST_DYOVF, ST_FAULT, ST_OK, ST_QFRESH,
+                       ST_REINIT, MarkKind)
 
 WRAP32 = 1 << 32
 SEQ_MOD = 1 << 16
@@ -70,6 +74,12 @@ def usable(status: np.ndarray) -> np.ndarray:
     return ((st & ST_OK) != 0) & ((st & (ST_FAULT | ST_REINIT)) == 0)
 
 
+def gyro_usable(status: np.ndarray) -> np.ndarray:
+    """S6.1.9: whether each gyro block's interval summed a valid reading on every tick."""
+    st = np.asarray(status)
+    return ((st & GST_OK) != 0) & ((st & GST_FAULT) == 0)
+
+
 def overflowed(status: np.ndarray) -> np.ndarray:
     """Whether each sample lost motion in the chip (DXOVF or DYOVF)."""
     return (np.asarray(status) & (ST_DXOVF | ST_DYOVF)) != 0
@@ -99,7 +109,7 @@ def _carry_across(q: np.ndarray, fresh: np.ndarray, last: np.ndarray):
 
 
 def _reads(t_us, status, x_counts, y_counts, quality, gap, prev_counts=None,
-           unobserved=None) -> Reads:
+           unobserved=None, gz_raw=None, gyro_ok=None) -> Reads:
     """The shared core: frames (arrays with F rows) -> F reads. ``prev_counts`` (N, 2): the
     cumulative counts of the frame before the first (None: the first row is a baseline with
     zero motion). ``quality`` is already carried."""
@@ -113,7 +123,8 @@ def _reads(t_us, status, x_counts, y_counts, quality, gap, prev_counts=None,
                  ok=usable(status), overflow=overflowed(status),
                  quality=quality if (quality > 0).any() else None,
                  gap_bridged=np.asarray(gap, bool),
-                 unobserved=None if unobserved is None else np.asarray(unobserved, bool))
+                 unobserved=None if unobserved is None else np.asarray(unobserved, bool),
+                 gz_raw=gz_raw, gyro_ok=gyro_ok)
 
 
 def _deltas(c: np.ndarray, prev: np.ndarray) -> np.ndarray:
@@ -241,10 +252,17 @@ def reads_from_batch(batch: SampleBatch, session: int | None = None) -> Reads:
     prev = np.concatenate([counts[:1], counts[:-1]])
     prev[place.reboot[sel]] = 0          # the counts restart with the device (S6.2.1)
     d = wrap_i32(counts - prev)          # row 0: a baseline, zero motion
+    gz = gyro_ok = None
+    if batch.gyro_sums is not None:      # S6.1.9: the z sum restarts with the device too
+        z = np.asarray(batch.gyro_sums, np.int64)[sel, 2]
+        zprev = np.concatenate([z[:1], z[:-1]])
+        zprev[place.reboot[sel]] = 0
+        gz = wrap_i32(z - zprev)
+        gyro_ok = gyro_usable(np.asarray(batch.gyro_status)[sel])
     return Reads(t_us=place.session_us[sel], dx_counts=d[..., 0], dy_counts=d[..., 1],
                  ok=usable(st), overflow=overflowed(st),
                  quality=q if np.any(q > 0) else None, gap_bridged=place.lost[sel] > 0,
-                 unobserved=place.reboot[sel])
+                 unobserved=place.reboot[sel], gz_raw=gz, gyro_ok=gyro_ok)
 
 
 # the fields of a SAMPLE's sensor block a read needs, in the order SampleReads keeps them
@@ -259,10 +277,12 @@ class SampleReads:
     def __init__(self, n_sensors: int):
         self.n = n_sensors
         self._prev_counts: np.ndarray | None = None   # (N, 2) cumulative of the last frame
+        self._prev_z: int | None = None   # the gyro's cumulative z sum in the last frame
         # (N,) each sensor's last fresh quality (-1: none yet, so values before its first
         # fresh one stay as read, as carry_quality over the whole capture leaves them)
         self._quality = np.full(n_sensors, -1, np.int64)
-        # one flat row per frame: t_us, gap, unobserved, then status, x, y, quality per sensor
+        # one flat row per frame: t_us, gap, unobserved, the gyro block's status (-1: no block)
+        # and z sum, then status, x, y, quality per sensor
         # (one array conversion per batch instead of one per field)
         self._rows: list[list[int]] = []
         self._blocks: list[tuple] = []   # earlier rows and runs, as fields (``_rows_block``)
@@ -273,15 +293,18 @@ class SampleReads:
         if self._rows or self._blocks:
             raise RuntimeError("SampleReads.rebase with frames pending: take() them first")
         self._prev_counts = np.zeros((self.n, 2), np.int64) if counts_zero else None
+        self._prev_z = 0 if counts_zero else None
 
     def add(self, t_us: int, sensors: list[dict], lost_before: int = 0,
-            unobserved: bool = False) -> None:
+            unobserved: bool = False, gyro: dict | None = None) -> None:
         """One SAMPLE: ``t_us`` unwrapped device time, ``sensors`` as decoded (S6.1),
         ``lost_before`` frames lost just before it; ``unobserved``: the device did not see all
-        of the interval before it (the first SAMPLE of a new boot)."""
+        of the interval before it (the first SAMPLE of a new boot); ``gyro``: its gyro block
+        as decoded (S6.1.9), None without one."""
         if len(sensors) != self.n:
             raise ValueError(f"a SAMPLE of {len(sensors)} sensors, expected {self.n}")
         row = [t_us, lost_before > 0, unobserved]
+        row += (gyro["status"], gyro["z_sum"]) if gyro is not None else (-1, 0)
         for block in map(_BLOCK, sensors):
             row += block
         self._rows.append(row)
@@ -295,15 +318,16 @@ class SampleReads:
         if self._rows:
             self._blocks.append(self._rows_block(self._rows))
             self._rows = []
-        self._blocks.append((t_us, np.zeros(len(t_us), bool), np.zeros(len(t_us), bool),
-                             status, x_counts, y_counts, quality))
+        k = len(t_us)
+        self._blocks.append((t_us, np.zeros(k, bool), np.zeros(k, bool), status, x_counts,
+                             y_counts, quality, np.full(k, -1, np.int64), np.zeros(k, np.int64)))
 
     def _rows_block(self, rows: list[list[int]]) -> tuple:
-        """``add``'s rows as the fields of a block: t, gap, unobserved (F,), then status, x,
-        y, quality (F, N)."""
-        a = np.array(rows, np.int64).reshape(len(rows), 3 + 4 * self.n)
-        return (a[:, 0], a[:, 1] != 0, a[:, 2] != 0, a[:, 3::4], a[:, 4::4], a[:, 5::4],
-                a[:, 6::4])
+        """``add``'s rows as the fields of a block: t, gap, unobserved (F,), status, x, y,
+        quality (F, N), then the gyro's status and z sum (F,)."""
+        a = np.array(rows, np.int64).reshape(len(rows), 5 + 4 * self.n)
+        return (a[:, 0], a[:, 1] != 0, a[:, 2] != 0, a[:, 5::4], a[:, 6::4], a[:, 7::4],
+                a[:, 8::4], a[:, 3], a[:, 4])
 
     def take(self) -> Reads:
         """The reads of the frames added since the last call, in order (possibly none)."""
@@ -316,7 +340,7 @@ class SampleReads:
         blocks, self._blocks = self._blocks, []
         if rows or not blocks:
             blocks.append(self._rows_block(rows))
-        t, gap, unobserved, st, x, y, raw_q = (
+        t, gap, unobserved, st, x, y, raw_q, gst, gz_sum = (
             blocks[0] if len(blocks) == 1 else [np.concatenate(f) for f in zip(*blocks)])
         F = t.shape[0]
         wire = _stream._wire
@@ -333,9 +357,17 @@ class SampleReads:
             self._prev_counts = np.array([x[-1], y[-1]]).T
         if prev is None:   # nothing added
             prev = np.zeros((self.n, 2), np.int64)
+        gz = gyro_ok = None
+        if F and (gst >= 0).any():   # S6.1.9: differenced like the counts
+            z = np.asarray(gz_sum, np.int64)
+            z0 = self._prev_z if self._prev_z is not None else int(z[0])
+            gz = wrap_i32(np.diff(z, prepend=z0))[skip:]
+            gyro_ok = gyro_usable(np.where(gst < 0, 0, gst))[skip:]
+        if F:
+            self._prev_z = int(gz_sum[-1])
         return (_reads(t[skip:], st[skip:], x[skip:], y[skip:], q[skip:], gap[skip:], prev,
-                       unobserved[skip:]), st[skip:], raw_q[skip:])
+                       unobserved[skip:], gz, gyro_ok), st[skip:], raw_q[skip:])
 
 
-__all__ = ["Placement", "SampleReads", "YOUNG_SEQ", "carry_quality", "is_reboot", "place_frames", "overflowed", "reads_from_batch", "unwrap_counts",
+__all__ = ["Placement", "SampleReads", "YOUNG_SEQ", "carry_quality", "gyro_usable", "is_reboot", "place_frames", "overflowed", "reads_from_batch", "unwrap_counts",
            "usable", "wrap_i32"]

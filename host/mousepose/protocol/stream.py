@@ -136,7 +136,7 @@ class SampleRun:
 
 _SAMPLE = LAYOUTS[int(MsgType.SAMPLE)]
 _SAMPLE_TYPE = int(MsgType.SAMPLE)
-assert _SAMPLE.head_names == ("seq", "t_us", "n") and _SAMPLE.tail is None
+assert _SAMPLE.head_names == ("seq", "t_us", "n") and _SAMPLE.tail is None  # no tail groups
 assert _SAMPLE.block_names == ("status", "x_counts", "y_counts", "quality")     # SampleRun's
 
 
@@ -223,15 +223,25 @@ def decode_body(body: bytes) -> tuple[Status, MsgType | None, dict | None, int |
         names = layout.block_names
         fields["sensors"] = [
             dict(zip(names, v)) for v in layout.block.iter_unpack(payload[head.size:size])]
-    if layout.tail is not None:  # fields a later minor appended (S5.2): 0 in older frames
-        if (version & 0x0F) >= layout.tail_minor:
-            end = size + layout.tail.size
+    minor = version & 0x0F
+    for since, names, st in layout.tail_groups:  # fields later minors appended (S5.2)
+        if minor >= since:
+            end = size + st.size
             if len(payload) < end:
                 return Status.TRUNCATED, layout.mtype, None, version, newer
-            fields.update(zip(layout.tail_names, layout.tail.unpack_from(payload, size)))
+            fields.update(zip(names, st.unpack_from(payload, size)))
             size = end
         else:
-            fields.update(dict.fromkeys(layout.tail_names, 0))
+            fields.update(dict.fromkeys(names, 0))    # 0 in older frames
+    if layout.opt is not None and minor >= layout.opt_minor and len(payload) > size:
+        # S6.1.9: a SAMPLE carries the gyro block or nothing after its sensors (a length in
+        # between is BAD_LENGTH); in a frame of a newer minor, fewer bytes than the block are
+        # fields of that minor (S5.2)
+        end = size + layout.opt.size
+        if len(payload) >= end:
+            fields[layout.opt_name] = dict(zip(layout.opt_names,
+                                               layout.opt.unpack_from(payload, size)))
+            size = end
     if len(payload) > size and not newer:
         return Status.BAD_LENGTH, layout.mtype, None, version, newer
     return Status.OK, layout.mtype, fields, version, newer
