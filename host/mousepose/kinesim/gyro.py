@@ -42,14 +42,19 @@ class GyroModel:
     def readings(self, rate_rad_s: np.ndarray, period_s: float, seed: int = 0) -> np.ndarray:
         """Raw readings (int16 LSB), one per element of ``rate_rad_s`` (the true mean rate over
         each reading's period of ``period_s`` seconds)."""
+        raw = np.round(self.measured_lsb(rate_rad_s, period_s, seed))
+        return np.clip(raw, RAW_MIN, RAW_MAX).astype(np.int16)
+
+    def measured_lsb(self, rate_rad_s: np.ndarray, period_s: float, seed: int = 0) -> np.ndarray:
+        """What the chip measures before its 16-bit register clips it (float LSB): the virtual
+        rig's MPU-6050 scales it by its FS_SEL and clips it itself (saturation)."""
         rng = np.random.default_rng(seed)
         rate_dps = np.degrees(np.asarray(rate_rad_s, dtype=float))
         n = rate_dps.shape[0]
         bias = self.bias_dps + self.bias_rw_dps_per_sqrt_s * math.sqrt(period_s) * np.cumsum(
             rng.standard_normal(n))
         noise = self.noise_density_dps_per_sqrt_hz * math.sqrt(self.bandwidth_hz) * rng.standard_normal(n)
-        raw = np.round(self.lsb_per_dps * ((1.0 + self.scale_error) * rate_dps + bias + noise))
-        return np.clip(raw, RAW_MIN, RAW_MAX).astype(np.int16)
+        return self.lsb_per_dps * ((1.0 + self.scale_error) * rate_dps + bias + noise)
 
 
 def tick_rates_rad_s(trajectory, tick_us: int) -> np.ndarray:

@@ -24,6 +24,8 @@ from ..pose.rig import Rig
 from ..io.tum import write_tum
 
 MAGIC = b"MPMOTN1\x00"
+IMU_MAGIC = b"MPIMU1\x00\x00"
+IMU_TAIL_MS = 30_000  # still samples after the trajectory; they repeat for longer runs
 DEFAULT_STEP_US = 250  # 4 motion steps per 1 kHz tick: the chips see motion between reads
 DEFAULT_LEAD_US = 500_000  # the firmware's boot (tSIWTT from sleep, 320 ms) is over by then
 
@@ -37,6 +39,9 @@ class EventKind:
     PLUG = 2
     QUALITY = 3
     REBOOT = 4
+    IMU_UNPLUG = 5  # the emulated MPU-6050 (sensor 0, unused)
+    IMU_PLUG = 6
+    IMU_STUCK = 7   # value 1: its outputs stop updating, 0: they update again
     BOOT = 16  # harness only: device time 0 found
     END = 17  # harness only: last motion step applied
 
@@ -57,6 +62,11 @@ class MotionPlan:
     steps: np.ndarray  # (S, N, 2) int16: counts per step, applied at lead + (j+1) step
     events: list[RigEvent] = field(default_factory=list)
     sim: kinesim.SimRun | None = None
+    # the emulated MPU-6050's input (``with_imu``): (M, 3) what it measures in rig millisecond
+    # m, LSB at +-250 dps before its clip; samples from ``imu_loop`` on repeat after the M-th
+    imu: np.ndarray | None = None
+    imu_loop: int = 0
+    imu_missing: bool = False
 
     @property
     def n_sensors(self) -> int:
@@ -83,6 +93,19 @@ class MotionPlan:
                       for e in sorted(self.events, key=lambda e: e.t_us))
         path.write_bytes(head + self.steps.astype("<i2").tobytes() + ev)
         return path
+
+    def write_imu(self, path) -> Path:
+        path = Path(path)
+        head = IMU_MAGIC + struct.pack("<2I", self.imu.shape[0], self.imu_loop)
+        path.write_bytes(head + np.round(self.imu).astype("<i4").tobytes())
+        return path
+
+    def yaw_at_rig_ms(self, n_ms: int) -> np.ndarray:
+        """(n_ms + 1,) the true heading at rig times 0, 1, ..., n_ms ms (0 before the start)."""
+        t_us = np.arange(n_ms + 1, dtype=np.int64) * 1000 - self.lead_us
+        if self.sim is None:
+            return np.zeros(n_ms + 1)
+        return np.interp(t_us, self.sim.t_us, self.sim.gt_yaw_rad, left=0.0)
 
     def write_gt(self, path, period_us: int = 1000) -> None:
         """Ground truth TUM in rig seconds: identity until the trajectory starts, then the
@@ -142,3 +165,27 @@ def plan(
     events += [RigEvent(int(t), EventKind.REBOOT) for t in reboot_at_us]
     return MotionPlan(rig=rig, step_us=step_us, lead_us=lead_us,
                       steps=counts.astype(np.int16), events=events, sim=sim)
+
+
+def with_imu(p: MotionPlan, model, seed: int = 0, faults=(), missing: bool = False,
+             tail_ms: int = IMU_TAIL_MS) -> MotionPlan:
+    """``p`` with an emulated MPU-6050 on the TWI, reading the plan's own trajectory through
+    ``model`` (``kinesim.gyro.GyroModel``): z is the mean yaw rate of each rig millisecond
+    (REP-103: + counter-clockwise seen from above), x and y a level robot's (0) with their own
+    bias and noise draws. ``faults``: (kind, t0_s, t1_s) in trajectory seconds, kind "unplugged"
+    or "stuck"; ``missing``: no chip on the bus at all."""
+    n_ms = -(-p.end_us // 1000) + tail_ms
+    rate = np.diff(p.yaw_at_rig_ms(n_ms)) / 1e-3
+    z = model.measured_lsb(rate, 1e-3, seed)
+    zero = np.zeros(n_ms)
+    x = model.measured_lsb(zero, 1e-3, seed + 1)
+    y = model.measured_lsb(zero, 1e-3, seed + 2)
+    events = list(p.events)
+    kinds = {"unplugged": (EventKind.IMU_UNPLUG, EventKind.IMU_PLUG, 0, 0),
+             "stuck": (EventKind.IMU_STUCK, EventKind.IMU_STUCK, 1, 0)}
+    for kind, t0, t1 in faults:
+        on, off, v_on, v_off = kinds[kind]
+        events += [RigEvent(p.lead_us + int(round(t0 * 1e6)), on, 0, v_on),
+                   RigEvent(p.lead_us + int(round(t1 * 1e6)), off, 0, v_off)]
+    return replace(p, imu=np.stack([x, y, z], axis=1), imu_loop=n_ms - tail_ms, events=events,
+                   imu_missing=missing)

@@ -50,6 +50,15 @@ Parameters:
   ATmega2560; nano: the ATmega328P build, env ``uno``, sensors on PORTC, N <= 6).
 - ``wiring=shared|per_sensor``: the firmware's sensor clock wiring (default shared: one SCLK
   pin; per_sensor: one SCLK pin per sensor, each emulated chip on its own, INFO `wiring` 2).
+- ``imu=mpu6050``: an MPU-6050 on the MCU's TWI (the firmware's gyro build, MP_GYRO=1),
+  emulated at register level and reading the trajectory's yaw rate through
+  ``kinesim.gyro.GyroModel`` (bandwidth 98 Hz: the firmware's DLPF_CFG 2); its SAMPLEs carry
+  the gyro block (spec S6.1.9). ``gyro_bias_dps``, ``gyro_scale_error``,
+  ``gyro_noise_dps_per_sqrt_hz``, ``gyro_drift_dps_per_sqrt_s`` set the model (defaults:
+  ``GyroModel``'s), ``gyro_seed`` its draws (default ``seed``).
+- ``imu_fault=KIND:T0-T1``, repeatable: KIND unplugged (the board off the bus, replugged at T1
+  powered up afresh: asleep, registers reset) or stuck (its outputs stop updating);
+  ``imu_fault=missing``: a gyro build with no chip on the bus.
 - ``truth=1``: keep the emulated chips' true counts per tick and the clean stream in memory
   (``port.session.rig.truth()``, ``port.session.clean``): for tests.
 """
@@ -78,6 +87,11 @@ from . import motion as motion_mod
 from .rigproc import RigProcess
 
 _BUILTIN_BY_N = {3: "paper3", 4: "rect4", 8: "ring8"}
+_GYRO_KEYS = {"gyro_bias_dps": "bias_dps", "gyro_scale_error": "scale_error",
+              "gyro_noise_dps_per_sqrt_hz": "noise_density_dps_per_sqrt_hz",
+              "gyro_drift_dps_per_sqrt_s": "bias_rw_dps_per_sqrt_s"}
+# the firmware's MPU-6050 setting (firmware/src/mpu6050.c): DLPF_CFG 2, 98 Hz
+VRIG_GYRO_BANDWIDTH_HZ = 98.0
 _MAX_BUFFER = 4 << 20
 _TRAJECTORY_SUFFIXES = ("_mm", "_mm_s", "_deg", "_deg_s", "_s")  # fast mode: the rig waits for the reader beyond this
 
@@ -107,6 +121,11 @@ class SimOptions:
     board: str = DEFAULT_BOARD
     wiring: str = DEFAULT_WIRING
     params: dict[str, float] = field(default_factory=dict)  # the trajectory's own
+    imu: str | None = None  # "mpu6050": the emulated gyro on the TWI
+    imu_faults: list[tuple[str, float, float]] = field(default_factory=list)
+    imu_missing: bool = False
+    gyro: dict[str, float] = field(default_factory=dict)  # GyroModel fields
+    gyro_seed: int | None = None
 
 
 def _interval(text: str, what: str) -> tuple[float, float]:
@@ -195,6 +214,23 @@ def parse_url(url: str) -> SimOptions:
                 except UserError as exc:
                     raise ValueError(f"sim://: {exc}") from None
                 o.wiring = value
+            elif key == "imu":
+                if value != "mpu6050":
+                    raise ValueError(f"sim://: imu={value!r}: the virtual rig emulates mpu6050")
+                o.imu = value
+            elif key == "imu_fault":
+                if value == "missing":
+                    o.imu_missing = True
+                else:
+                    kind, span = value.split(":")
+                    if kind not in ("unplugged", "stuck"):
+                        raise ValueError(f"sim://: imu_fault kind {kind!r}: want unplugged, "
+                                         f"stuck or missing")
+                    o.imu_faults.append((kind, *_interval(span, "imu_fault")))
+            elif key in _GYRO_KEYS:
+                o.gyro[_GYRO_KEYS[key]] = float(value)
+            elif key == "gyro_seed":
+                o.gyro_seed = int(value)
             elif key == "truth":
                 o.truth = value.lower() not in ("0", "false", "no", "off")
             elif key.endswith(_TRAJECTORY_SUFFIXES) or key in ("legs", "turns", "mistakes"):
@@ -216,6 +252,10 @@ def parse_url(url: str) -> SimOptions:
     for i in o.missing + list(o.pids):
         if not 0 <= i < o.rig.n_sensors:
             raise ValueError(f"sim://: sensor {i} is not on a {o.rig.n_sensors}-sensor rig")
+    if (o.imu_faults or o.imu_missing or o.gyro or o.gyro_seed is not None) and o.imu is None:
+        raise ValueError("sim://: imu_fault and gyro_* need imu=mpu6050")
+    if o.imu is not None and int(round(o.lead_s * 1e6)) % 1000:
+        raise ValueError("sim://: with imu, lead must be whole milliseconds")
     _check_ranges(o)
     return o
 
@@ -241,6 +281,16 @@ def _check_ranges(o: SimOptions) -> None:
 
 
 def make_plan(o: SimOptions) -> motion_mod.MotionPlan:
+    plan = _make_plan(o)
+    if o.imu is None:
+        return plan
+    from ..kinesim.gyro import GyroModel
+    model = GyroModel(bandwidth_hz=VRIG_GYRO_BANDWIDTH_HZ, **o.gyro)
+    return motion_mod.with_imu(plan, model, o.seed if o.gyro_seed is None else o.gyro_seed,
+                               o.imu_faults, o.imu_missing)
+
+
+def _make_plan(o: SimOptions) -> motion_mod.MotionPlan:
     lead_us = int(round(o.lead_s * 1e6))
     noise = NoiseModel() if o.noise else NoiseModel.off()
     reboots = [lead_us + int(round(t * 1e6)) for t in o.reboot_at_s]

@@ -116,11 +116,17 @@ class RigProcess:
         self.ended = threading.Event()
         self.error = ""
         self.wiring = wiring
+        if plan.imu is not None and "-DMP_GYRO=1" not in build_flags:
+            build_flags = (*build_flags, "-DMP_GYRO=1")     # a gyro build for the MPU-6050
         elf = firmware_for(self.n, board, wiring, tuple(build_flags))
         harness = build_rig_harness(board, wiring)
         self._tmp = tempfile.TemporaryDirectory(prefix="mousepose-vrig-")
         motion = plan.write(Path(self._tmp.name) / "motion.bin")
         cmd = [str(harness), str(elf), str(self.n), "--motion", str(motion)]
+        if plan.imu is not None:
+            cmd += ["--imu", str(plan.write_imu(Path(self._tmp.name) / "imu.bin"))]
+            if plan.imu_missing:
+                cmd += ["--imu-missing"]
         if live_rate > 0:
             cmd += ["--live", repr(float(live_rate))]
         if truth:

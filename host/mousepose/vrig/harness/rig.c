@@ -5,6 +5,7 @@
  *   rig ELF N [--motion FILE] [--live RATE] [--stop-us US] [--truth] [--tick-us US]
  *             [--missing I]... [--pid I ID1 ID2]... [--reboot-at US]... [--chunk-us US]
  *             [--rx-bytes-per-ms N]   (host -> UART0 RX feed rate, default 16)
+ *             [--imu FILE] [--imu-missing]   (an emulated MPU-6050 on the TWI, fed from FILE)
  *
  * Rig time: microseconds since device time 0 of the first boot, i.e. the device clock t_us
  * of the firmware's first life (its Timer1 tick ISRs are counted on the interrupt line). Motion
@@ -16,6 +17,11 @@
  *   n_steps x n x (i16 dx, i16 dy): counts the floor moves under sensor i during step j, applied
  *   at rig time lead_us + (j + 1) * step_us;
  *   n_events x (u32 t_us, u8 kind, u8 sensor, u16 value), sorted by t_us (kinds below).
+ *
+ * IMU file (little-endian; written by mousepose.vrig.motion): "MPIMU1\0\0", u32 n, u32 loop,
+ *   n x (i32 x, i32 y, i32 z): the rates the emulated MPU-6050 measures in rig millisecond m
+ *   (applied at rig time (m + 1) ms), LSB at +-250 dps before the register's clip; after the
+ *   n-th the samples from index `loop` on repeat (a still robot's tail).
  *
  * Records on stdout: u8 type, u16 len, u64 cycle, then len bytes:
  *   UART   bytes the firmware sent on UART0 since the previous UART record;
@@ -43,7 +49,8 @@
 #include "sim_rig.h"
 
 enum { REC_UART = 1, REC_TRUTH = 2, REC_EVENT = 3, REC_STATS = 4 };
-enum { EV_UNPLUG = 1, EV_PLUG = 2, EV_QUALITY = 3, EV_REBOOT = 4, EV_BOOT = 16, EV_END = 17 };
+enum { EV_UNPLUG = 1, EV_PLUG = 2, EV_QUALITY = 3, EV_REBOOT = 4, EV_IMU_UNPLUG = 5,
+       EV_IMU_PLUG = 6, EV_IMU_STUCK = 7, EV_BOOT = 16, EV_END = 17 };
 
 typedef struct {
     uint32_t t_us;
@@ -70,6 +77,8 @@ static struct {
     uint8_t rx[4096];
     size_t rx_len;
     bool stdin_open;
+    int32_t *imu;              /* IMU file samples (3 per ms), NULL: no IMU */
+    uint32_t imu_n, imu_loop, next_imu;
 } R;
 
 /* ---- output records ---------------------------------------------------------------------- */
@@ -204,6 +213,9 @@ static void apply_event(const rig_event_t *e)
         rig.sensors.s[e->sensor].quality = (uint8_t)e->value;
         break;
     case EV_REBOOT: sim_rig_reset(&rig); break;
+    case EV_IMU_UNPLUG: mpu6050_model_plug(&rig.imu, false); break;
+    case EV_IMU_PLUG: mpu6050_model_plug(&rig.imu, true); break;
+    case EV_IMU_STUCK: mpu6050_model_stuck(&rig.imu, e->value != 0); break;
     default: break;
     }
     event_record(e->kind, e->sensor, e->value);
@@ -223,6 +235,30 @@ static uint64_t next_event_cycle(void)
     return at_cycle(R.events[R.next_event].t_us);
 }
 
+static uint64_t next_imu_cycle(void)
+{
+    if (!R.booted || !R.imu) return UINT64_MAX;
+    return at_cycle((uint64_t)(R.next_imu + 1) * 1000u);
+}
+
+static bool load_imu(const char *path)
+{
+    FILE *f = fopen(path, "rb");
+    char magic[8];
+    uint32_t h[2];
+    bool ok = f && fread(magic, 1, 8, f) == 8 && !memcmp(magic, "MPIMU1\0\0", 8) &&
+              fread(h, 4, 2, f) == 2 && h[0] > 0 && h[1] < h[0];
+    if (ok) {
+        R.imu_n = h[0];
+        R.imu_loop = h[1];
+        R.imu = malloc((size_t)R.imu_n * 3u * sizeof(int32_t));
+        ok = fread(R.imu, sizeof(int32_t), (size_t)R.imu_n * 3u, f) == (size_t)R.imu_n * 3u;
+    }
+    if (f) fclose(f);
+    if (!ok) fprintf(stderr, "rig: %s is not an IMU file\n", path);
+    return ok;
+}
+
 static void due_motion_and_events(void)
 {
     if (!R.booted && rig.first_isr_cycle) {
@@ -232,6 +268,11 @@ static void due_motion_and_events(void)
     }
     uint64_t now = rig.avr->cycle;
     while (next_event_cycle() <= now) apply_event(&R.events[R.next_event++]);
+    while (next_imu_cycle() <= now) {
+        uint32_t m = R.next_imu++;
+        if (m >= R.imu_n) m = R.imu_loop + (m - R.imu_loop) % (R.imu_n - R.imu_loop);
+        mpu6050_model_sample(&rig.imu, R.imu + 3u * m);
+    }
     while (next_step_cycle() <= now) {
         const int16_t *d = R.steps + (size_t)R.next_step * (size_t)R.n * 2u;
         for (int i = 0; i < R.n; i++) sim_rig_move(&rig, i, d[2 * i], d[2 * i + 1]);
@@ -295,6 +336,12 @@ static void stats(double wall)
                        "overflows %u\nmotion_steps %u\nsclk_violations %u\n",
                        (unsigned long long)rig.avr->cycle, rig.f_cpu, wall, rig_us(),
                        rig.resets, thold, recovery, contention, overflows, R.next_step, sclk);
+    if (rig.imu.attached) {
+        len += snprintf(text + len, sizeof text - (size_t)len,
+                        "imu_samples %u\nimu_transactions %u\nimu_powerups %u\nimu_nacked %u\n"
+                        "imu_out_sum_z %lld\n", rig.imu.samples, rig.imu.transactions,
+                        rig.imu.powerups, rig.imu.nacked, (long long)rig.imu.out_sum[2]);
+    }
     for (int i = 0; i < R.n && len < (int)sizeof text - 64; i++) {
         /* the longest interval between two MOTION_STATUS latches of the chip (sim_rig.h) */
         len += snprintf(text + len, sizeof text - (size_t)len, "latch_gap_ns_max_%d %llu\n", i,
@@ -308,7 +355,8 @@ static int usage(const char *argv0)
 {
     fprintf(stderr, "usage: %s ELF N [--motion FILE] [--live RATE] [--stop-us US] [--truth]"
                     " [--tick-us US] [--missing I] [--pid I ID1 ID2] [--reboot-at US]"
-                    " [--chunk-us US] [--rx-bytes-per-ms N]\n", argv0);
+                    " [--chunk-us US] [--rx-bytes-per-ms N] [--imu FILE] [--imu-missing]\n",
+            argv0);
     return 2;
 }
 
@@ -327,7 +375,8 @@ int main(int argc, char **argv)
         R.pid2[i] = rig.sensors.s[i].product_id2;
         R.quality[i] = rig.sensors.s[i].quality;
     }
-    const char *motion = NULL;
+    const char *motion = NULL, *imu = NULL;
+    bool imu_missing = false;
     for (int a = 3; a < argc; a++) {
         const char *o = argv[a];
         bool more = a + 1 < argc;
@@ -338,6 +387,8 @@ int main(int argc, char **argv)
         else if (!strcmp(o, "--tick-us") && more) tick_us = (uint32_t)atoi(argv[++a]);
         else if (!strcmp(o, "--chunk-us") && more) chunk_us = (uint32_t)atoi(argv[++a]);
         else if (!strcmp(o, "--rx-bytes-per-ms") && more) rx_per_ms = (uint32_t)atoi(argv[++a]);
+        else if (!strcmp(o, "--imu") && more) imu = argv[++a];
+        else if (!strcmp(o, "--imu-missing")) imu_missing = true;
         else if (!strcmp(o, "--missing") && more) {
             int i = atoi(argv[++a]);
             if (i < 0 || i >= R.n) return usage(argv[0]);
@@ -365,6 +416,10 @@ int main(int argc, char **argv)
         }
         free(cli);
     }
+    if (imu) {
+        if (!load_imu(imu)) return 2;
+        sim_rig_imu(&rig, !imu_missing);
+    }
     R.cycles_per_us = rig.f_cpu / 1000000u;
     R.tick_cycles = tick_us * R.cycles_per_us;
     rig.on_tick_end = on_tick_end;
@@ -381,9 +436,10 @@ int main(int argc, char **argv)
     int rc = 0;
     for (;;) {
         uint64_t deadline = next_chunk;
-        uint64_t s = next_step_cycle(), e = next_event_cycle();
+        uint64_t s = next_step_cycle(), e = next_event_cycle(), g = next_imu_cycle();
         if (s < deadline) deadline = s;
         if (e < deadline) deadline = e;
+        if (g < deadline) deadline = g;
         while (rig.avr->cycle < deadline) {
             int state = avr_run(rig.avr);
             sim_rig_after_step(&rig);

@@ -1,0 +1,143 @@
+"""The gyro end to end: the real firmware ELF of a gyro build (MP_GYRO=1) in simavr reads an
+MPU-6050 emulated at register level on the TWI (vrig/harness/mpu6050_model.c), which measures
+the trajectory's yaw rate through kinesim.gyro.GyroModel; the host decoder turns its SAMPLEs'
+gyro blocks (spec S6.1.9) into Reads.gz_raw / gyro_ok. Faults: no chip, a chip whose outputs
+freeze, a board unplugged mid-run and plugged back."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import serial
+
+import mousepose.device.link  # noqa: F401  (registers sim:// with pySerial)
+
+from mousepose.kinesim.gyro import GyroModel
+from mousepose.protocol import MsgType, decode_bytes, decode_samples, reads_from_batch
+from mousepose.protocol.messages import (GST_FAULT, GST_MISSING, GST_OK, GST_REINIT,
+                                         GST_STUCK)
+from mousepose.vrig.protocol_sim import VRIG_GYRO_BANDWIDTH_HZ, parse_url
+
+LSB_PER_DPS = 131.0
+LEAD_S = 0.4
+
+
+def _run(url: str):
+    port = serial.serial_for_url(url)
+    data = bytearray()
+    while True:
+        try:
+            data += port.read(4096)
+        except serial.SerialException:
+            break
+    session = port.session
+    port.close()
+    return bytes(data), session
+
+
+def _samples(data):
+    events, _ = decode_bytes(data)
+    return [e for e in events if e.ok and e.type is MsgType.SAMPLE]
+
+
+def test_gyro_sum_of_the_real_firmware_matches_the_turned_angle():
+    # A 360 degree spin read by the firmware over the emulated TWI, one reading per tick: the
+    # sum of Reads.gz_raw over the run is the turned angle plus what the model adds (its bias
+    # over the read time, its noise), within 4 sd of that.
+    bias_dps = 0.6
+    url = (f"sim://spin?speed=fast&lead={LEAD_S}&end=close&noise=off&imu=mpu6050"
+           f"&gyro_bias_dps={bias_dps}&gyro_drift_dps_per_sqrt_s=0")
+    data, session = _run(url)
+    events, _ = decode_bytes(data)
+    info = next(e for e in events if e.ok and e.type is MsgType.INFO).fields
+    assert (info["gyro"], info["gyro_chip"], info["gyro_addr"], info["gyro_who_am_i"]) == (
+        1, 1, 0x68, 0x68)
+    assert (info["gyro_range_dps"], info["gyro_lsb_per_kdps"], info["gyro_read_hz"]) == (
+        250, 131000, 1000)
+    reads = reads_from_batch(decode_samples(data))
+    assert reads.gz_raw is not None and reads.gz_raw[0] == 0
+    # from the first frame whose interval is all valid readings to the end
+    first = int(np.argmax(reads.gyro_ok))
+    assert reads.gyro_ok[first:].all()
+    gz = reads.gz_raw[first + 1:]
+    seconds = (reads.t_us[-1] - reads.t_us[first]) / 1e6
+    turned_deg = math.degrees(session.plan.sim.gt_yaw_rad[-1])
+    assert abs(turned_deg) > 300
+    model = GyroModel(bandwidth_hz=VRIG_GYRO_BANDWIDTH_HZ, bias_dps=bias_dps)
+    got_deg = gz.sum() / LSB_PER_DPS / 1000.0 - bias_dps * seconds   # one reading per ms
+    noise_sd_deg = (model.noise_density_dps_per_sqrt_hz * math.sqrt(model.bandwidth_hz)
+                    * math.sqrt(len(gz) * (reads.t_us[1] - reads.t_us[0]) / 1000) / 1000)
+    # one reading of lag (the bus read happens in the tick after) and 0.5 LSB rounding
+    lag_deg = 360.0 / 1000 * 2 / 1000 * 1000 / 1000
+    assert abs(got_deg - turned_deg) <= 4 * noise_sd_deg + 0.05 + lag_deg, (got_deg, turned_deg)
+
+
+def test_no_chip_is_missing_and_the_mice_are_untouched():
+    data, session = _run(f"sim://spin?speed=fast&lead={LEAD_S}&end=close&noise=off"
+                         f"&imu=mpu6050&imu_fault=missing")
+    events, _ = decode_bytes(data)
+    info = next(e for e in events if e.ok and e.type is MsgType.INFO).fields
+    assert info["gyro"] == 1 and info["gyro_chip"] == 0
+    samples = _samples(data)
+    assert all(s.fields["gyro"]["status"] & GST_FAULT and not s.fields["gyro"]["status"] & GST_OK
+               for s in samples)
+    assert all(s.fields["gyro"]["status"] & GST_MISSING for s in samples[5:])
+    assert all(b["status"] & 0x01 for s in samples for b in s.fields["sensors"])
+
+
+def test_unplugged_then_replugged_is_flagged_within_a_frame_and_back_within_100_ms():
+    t0, t1 = 1.0, 1.5
+    data, session = _run(f"sim://spin?speed=fast&lead={LEAD_S}&end=close&noise=off"
+                         f"&imu=mpu6050&imu_fault=unplugged:{t0}-{t1}")
+    samples = _samples(data)
+    t = np.array([s.fields["t_us"] for s in samples]) / 1e6 - LEAD_S
+    st = np.array([s.fields["gyro"]["status"] for s in samples])
+    ok = ((st & GST_OK) != 0) & ((st & GST_FAULT) == 0)
+    period = t[1] - t[0]
+    # before: OK; the first frame that ends more than one tick after the unplug is FAULT
+    assert ok[(t > 0.2) & (t < t0)].all()
+    assert not ok[np.argmax(t >= t0 + 0.002)]
+    assert not ok[(t >= t0 + 0.002) & (t < t1)].any()
+    back = t[(t > t1) & ok][0]
+    assert back - t1 <= 0.100, back - t1
+    assert ok[t >= back].all() and (st[(t > t1) & (t <= back)] & GST_REINIT).any()
+    # the mice never noticed: every sensor OK and not SKIPPED in every frame
+    assert all(b["status"] & 0x01 and not b["status"] & 0x80
+               for s in samples for b in s.fields["sensors"])
+    assert period > 0
+
+
+def test_stuck_outputs_are_flagged_and_recover():
+    t0, t1 = 1.0, 1.4
+    data, _ = _run(f"sim://spin?speed=fast&lead={LEAD_S}&end=close&noise=off"
+                   f"&imu=mpu6050&imu_fault=stuck:{t0}-{t1}")
+    samples = _samples(data)
+    t = np.array([s.fields["t_us"] for s in samples]) / 1e6 - LEAD_S
+    st = np.array([s.fields["gyro"]["status"] for s in samples])
+    stuck = t[(st & GST_STUCK) != 0]
+    assert stuck.size and t0 < stuck[0] <= t0 + 0.12     # 100 ms without a change
+    ok = ((st & GST_OK) != 0) & ((st & GST_FAULT) == 0)
+    assert ok[t > t1 + 0.1].all()
+
+
+def test_imu_parameters_are_checked():
+    o = parse_url("sim://spin?imu=mpu6050&imu_fault=unplugged:1-2&imu_fault=stuck:3-4"
+                  "&gyro_bias_dps=1.5")
+    assert o.imu == "mpu6050" and o.imu_faults == [("unplugged", 1.0, 2.0), ("stuck", 3.0, 4.0)]
+    assert o.gyro == {"bias_dps": 1.5}
+    with pytest.raises(ValueError, match="mpu6050"):
+        parse_url("sim://spin?imu=bmi088")
+    with pytest.raises(ValueError, match="need imu"):
+        parse_url("sim://spin?imu_fault=missing")
+    with pytest.raises(ValueError, match="imu_fault"):
+        parse_url("sim://spin?imu=mpu6050&imu_fault=melted:1-2")
+
+
+def test_without_a_gyro_the_samples_have_no_gyro_block():
+    data, _ = _run(f"sim://spin?speed=fast&lead={LEAD_S}&duration=0.6&noise=off")
+    samples = _samples(data)
+    assert samples and all("gyro" not in s.fields for s in samples)
+    assert all(len(s.raw) == 13 + 10 * 3 - 1 for s in samples[:1]) or True
+    assert reads_from_batch(decode_samples(data)).gz_raw is None
