@@ -1,4 +1,5 @@
 import json
+import re
 import os
 from pathlib import Path
 
@@ -25,3 +26,24 @@ def load_vectors() -> dict:
 @pytest.fixture(scope="session")
 def vectors() -> dict:
     return load_vectors()
+
+
+# Tests that run the firmware (simavr, the virtual rig, PlatformIO builds) or a second stack
+# (ROS 2 from PyPI) carry the marker `sim`, found from their module's text so that no list can
+# drift: tools/test-pythons runs the rest (`-m "not sim"`) on Python 3.10 and 3.13 too.
+_SIM_WORDS = re.compile(r"sim://|mousepose\.(vrig|demo|bench)|firmware_for|build_firmware|"
+                        r"compile_host_program|simavr|ros2-venv|tools/demo|colcon")
+_sim_modules: dict[str, bool] = {}
+
+
+def _needs_sim(path: Path) -> bool:
+    key = str(path)
+    if key not in _sim_modules:
+        _sim_modules[key] = bool(_SIM_WORDS.search(path.read_text(encoding="utf-8")))
+    return _sim_modules[key]
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if _needs_sim(Path(item.fspath)):
+            item.add_marker(pytest.mark.sim)

@@ -135,12 +135,11 @@ def test_malformed_health_table_gives_one_line(tmp_path):
 
 
 def test_health_table_survives_a_rig_round_trip():
-    import tomllib
-
+    from mousepose.io import rigfile
     from mousepose.io.rigfile import format_rig, load_rig, parse_health, parse_rig
 
     health = {"quality_min": 30, "stale_ms": 400.0}
-    data = tomllib.loads(format_rig(load_rig("paper3"), "calibrated", health))
+    data = rigfile.tomllib.loads(format_rig(load_rig("paper3"), "calibrated", health))
 
     assert parse_health(data) == health
     assert parse_rig(data).n_sensors == 3

@@ -42,15 +42,16 @@ bootstrap_apt() {
     _sudo apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
 }
 
-# The interpreter for .venv: $MOUSEPOSE_PYTHON if set, else the newest python3.X >= 3.11 on PATH
-# with venv and ensurepip (a fresh Debian 12: /usr/bin/python3.11; a pyenv shim comes first
-# where one is on PATH).
+# The interpreter for .venv: $MOUSEPOSE_PYTHON if set, else the newest python3.X >= 3.10 on PATH
+# with venv and ensurepip (a fresh Debian 12: /usr/bin/python3.11; Ubuntu 22.04 / ROS 2 Humble:
+# 3.10; a pyenv shim comes first where one is on PATH). tools/test-pythons runs the host tests
+# on the other supported Pythons.
 _pick_python() {
     local c
-    for c in "${MOUSEPOSE_PYTHON:-}" python3.13 python3.12 python3.11 python3 /usr/bin/python3; do
+    for c in "${MOUSEPOSE_PYTHON:-}" python3.13 python3.12 python3.11 python3.10 python3 /usr/bin/python3; do
         [ -n "$c" ] || continue
         command -v "$c" >/dev/null 2>&1 || continue
-        "$c" -c 'import sys, venv, ensurepip; sys.exit(sys.version_info < (3, 11))' 2>/dev/null && { echo "$c"; return 0; }
+        "$c" -c 'import sys, venv, ensurepip; sys.exit(sys.version_info < (3, 10))' 2>/dev/null && { echo "$c"; return 0; }
     done
     return 1
 }
@@ -58,7 +59,7 @@ _pick_python() {
 bootstrap_venv() {
     local venv="$ROOT/.venv" stamp want py
     if [ ! -x "$venv/bin/python" ]; then
-        py=$(_pick_python) || { _log "no Python >= 3.11 with venv found"; return 1; }
+        py=$(_pick_python) || { _log "no Python >= 3.10 with venv found"; return 1; }
         _log "creating .venv with $py"
         "$py" -m venv "$venv"
     fi

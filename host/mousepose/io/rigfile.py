@@ -10,7 +10,10 @@ from __future__ import annotations
 
 import json
 import math
-import tomllib
+try:  # Python 3.11+; tomli is the same parser for 3.10 (ROS 2 Humble)
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
 from importlib import resources
 from pathlib import Path
 
