@@ -129,7 +129,7 @@ class Daemon:
         self._live = bool(self.sinks or opts.ros2 or opts.foxglove_port is not None)
         self.step_ms = step_period_ms(opts, self._live, self.n, 1000.0)
         self._last_data_s = time.monotonic()
-        self.odom = Odometry()
+        self.odom = Odometry(self.opts.rig)
         self._diag_seen = (0, 0, 0)
         self._gap_log = GapLog(log)
         self._prev_read_us: int | None = None   # session time of the last read estimated
@@ -145,7 +145,7 @@ class Daemon:
         self._step(force=True)
         self.estimator.xy_mm = self.estimator.xy_mm * 0.0
         self.estimator.yaw_rad = 0.0
-        self.odom = Odometry()
+        self.odom = Odometry(self.opts.rig)
 
     def run(self) -> RunStats:
         old = {s: signal.signal(s, self.stop) for s in (signal.SIGINT, signal.SIGTERM)}

@@ -9,7 +9,9 @@ Output policy, in one place:
   SE(2) log of the motion since the previous message, exact for the summed reads), its
   covariance the sum of the reads' over that interval; the pose covariance grows by each
   read's twist covariance rotated by that read's own heading, except for reads in which every
-  sensor reported OK with zero motion (a standing robot is not getting lost).
+  sensor reported OK with zero motion (a standing robot is not getting lost). Every twist
+  covariance carries the counts' quantisation floor (``quantisation_floor``): never 0, also
+  while standing still, so an EKF never takes the twist as exact.
 - /tf_static once; /diagnostics once a second and at every health transition.
 - Messages are built only for what is published: work per frame is a few numpy rows.
 """
@@ -24,7 +26,8 @@ import numpy as np
 
 from ..errors import UserError
 from ..io.tum import format_rows
-from ..pose import Estimate, SensorState, _c, se2
+from ..pose import Estimate, Rig, SensorState, _c, se2
+from ..pose.rig import rigid_matrix
 from ..ros2.common import UNMEASURED_VARIANCE, OdomSample, SensorDiagnostic
 from .health import Health, HealthMonitor
 from .options import RunOptions
@@ -51,6 +54,23 @@ def twist_cov_si(twist_cov_mm: np.ndarray) -> np.ndarray:
     return twist_cov_mm * s[:, None] * s[None, :]
 
 
+def quantisation_floor(rig: Rig | None) -> np.ndarray:
+    """(3, 3) in (m, m, rad)^2: the covariance a twist integrated from the counts carries
+    whatever the reads' own covariance says, the motion one count cannot resolve. A sensor
+    reports whole counts (q_i = 25.4 / (cpi * scale_i) mm); the motion over an interval is the
+    difference of two cumulative counts, each with an unseen remainder uniform over one count,
+    so each axis of each sensor is off by a variance 2 q_i^2 / 12 (independent remainders),
+    and the rigid fit over the sensors gives (A^T W A)^-1 with W = 1 / that variance (A:
+    ``rigid_matrix``). Divided by the interval squared it is the twist's floor: at cpi 1000 on
+    paper3 (3 sensors) and 50 Hz: 0.30 / 0.33 mm/s on vx / vy, 0.0036 rad/s on yaw rate. A rig
+    whose twist is undetermined has ``UNMEASURED_VARIANCE`` instead."""
+    if rig is None or rig.undetermined():
+        return np.eye(3) * UNMEASURED_VARIANCE
+    var_mm2 = np.repeat(2.0 * (1.0 / rig.counts_per_mm) ** 2 / 12.0, 2)
+    a = rigid_matrix(rig.positions_mm)
+    return twist_cov_si(np.linalg.inv(a.T @ (a / var_mm2[:, None])))
+
+
 @dataclass
 class OdomRow:
     """What one published message says (SI units, odom frame; twist in the body frame)."""
@@ -67,7 +87,10 @@ class OdomRow:
 class Odometry:
     """Pose covariance and interval twists over the stream of estimated reads (pure numpy)."""
 
-    def __init__(self):
+    def __init__(self, rig: Rig | None = None):
+        """``rig``: whose counts set the twist covariance's floor (``quantisation_floor``;
+        None: no floor, the reads' covariances only)."""
+        self.floor = np.zeros((3, 3)) if rig is None else quantisation_floor(rig)
         self.pose_cov = np.zeros((3, 3))
         self._yaw = 0.0                 # heading before the next read
         self._ref: tuple[int, float, float, float] | None = None  # last published (t, x, y, yaw)
@@ -91,7 +114,7 @@ class Odometry:
                 dt = max(t - t0, 1) * 1e-6
                 xi = se2.log_between(x0, y0, yaw0, x, y, yaw)
             twist = np.array([xi[0] * MM_TO_M / dt, xi[1] * MM_TO_M / dt, xi[2] / dt])
-            out.append(OdomRow(t, x * MM_TO_M, y * MM_TO_M, yaw, twist, tw_cov / (dt * dt),
+            out.append(OdomRow(t, x * MM_TO_M, y * MM_TO_M, yaw, twist, (tw_cov + self.floor) / (dt * dt),
                                pose_cov[j].copy()))
             self._ref = (t, x, y, yaw)
             self._twist_cov_sum = np.zeros((3, 3))
