@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import se2, selfcal
+from . import fusion, se2, selfcal
 from .rig import Rig
 from .types import (Estimate, EstimatorError, EstimatorOptions, FrameFlag, Reads, SelfCalMode,
                     SensorState)
@@ -126,16 +126,24 @@ def estimate(
     fin = finish(rig, p, unresolved, reads.gap_bridged, reads.unobserved,
                  unobserved_variance(reads, opts, dt_s),
                  bridged_sd_rad=bridged_heading_sd(reads, opts, dt_s))
-    xy, yaw = se2.integrate(fin.twists)
+    twists, cov, gflags, greport = fin.twists, fin.cov, None, None
+    if fusion.wanted(opts, reads):
+        f = fusion.GyroFusion(rig, opts.gyro_options)
+        twists, cov, gflags = f.feed(reads, twists, cov, fin.flags)
+        greport = f.report
+        fusion.count_flags(greport, gflags, np.asarray(reads.t_us))
+    xy, yaw = se2.integrate(twists)
     return Estimate(
         t_us=np.asarray(reads.t_us),
-        twists=fin.twists,
+        twists=twists,
         xy_mm=xy,
         yaw_rad=yaw,
         sensor_state=state,
         flags=fin.flags,
-        twist_cov=fin.cov,
+        twist_cov=cov,
         residual_mm=fin.residual_mm,
         n_used=fin.n_used,
         self_cal=report,
+        gyro_flags=gflags,
+        gyro=greport,
     )

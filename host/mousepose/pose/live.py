@@ -12,11 +12,12 @@ one read, so a daemon that hands over whatever arrived keeps up at any frame rat
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 
-from . import _c, se2, selfcal
+from . import _c, fusion, se2, selfcal
 from .types import Estimate, EstimatorOptions, Reads, SelfCalMode, SensorState
 from .wls import (_GAP, _UNOBSERVED, _USED, Prepared, Tolerance, cumulative_sums, fde, finish, inconsistent_rows,
                   last_rows, max_exclusions, prepare, unobserved_variance, validate,
@@ -77,6 +78,7 @@ class LiveEstimator:
         self.xy_mm = np.zeros(2)
         self.yaw_rad = 0.0
         self._fed_t_us: int | None = None      # the last read ``feed`` saw (its intervals)
+        self._fusion: "fusion.GyroFusion | None" = None  # made when a read carries a gyro
         self._self_cal = (None if SelfCalMode(self.opts.self_cal) is SelfCalMode.OFF
                           else selfcal.SelfCal(rig, self.opts, log=False))
         self._k = _KernelRig(
@@ -102,8 +104,33 @@ class LiveEstimator:
         """Back to the origin; the consistency history is cleared."""
         self.__init__(self.rig, self.opts)
 
+    def gyro_state(self) -> "fusion.GyroState | None":
+        """The gyro fusion's current state (bias, scales and their sd; None: no gyro fused)."""
+        return None if self._fusion is None else self._fusion.state()
+
+    def gyro_report(self) -> "fusion.GyroReport | None":
+        """The disagreement counts so far (None: no gyro fused)."""
+        return None if self._fusion is None else self._fusion.report
+
     def feed(self, reads: Reads) -> Estimate:
-        """Poses after each of ``reads`` (the reads since the previous call)."""
+        """Poses after each of ``reads`` (the reads since the previous call); the heading
+        fused with the gyro when the reads carry one (``pose.fusion``, live = batch)."""
+        if not fusion.wanted(self.opts, reads):
+            return self._feed_mice(reads)
+        if self._fusion is None:
+            self._fusion = fusion.GyroFusion(self.rig, self.opts.gyro_options, log=False)
+        xy0, yaw0 = self.xy_mm.copy(), self.yaw_rad
+        e = self._feed_mice(reads)
+        tw, cov, gflags = self._fusion.feed(reads, e.twists, e.twist_cov, e.flags)
+        fusion.count_flags(self._fusion.report, gflags, np.asarray(reads.t_us))
+        xy, yaw = se2.integrate(tw, start_xy_mm=xy0, start_yaw_rad=yaw0)
+        if reads.n_reads:
+            self.xy_mm, self.yaw_rad = xy[-1].copy(), float(yaw[-1])
+        return dataclasses.replace(e, twists=tw, xy_mm=xy, yaw_rad=yaw, twist_cov=cov,
+                                   gyro_flags=gflags)
+
+    def _feed_mice(self, reads: Reads) -> Estimate:
+        """``feed`` of the mice alone."""
         F, n = reads.n_reads, self.rig.n_sensors
         p = self._prepare(reads)
         state = p.state

@@ -17,6 +17,7 @@ so the estimator is a linear least-squares problem. Everything here is numpy onl
 from __future__ import annotations
 
 import dataclasses
+import math
 
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -36,6 +37,30 @@ class RigError(ValueError):
 
 
 @dataclass(frozen=True)
+class Imu:
+    """The gyro's calibration (rig file ``[imu]``): raw z-rate LSB -> turn.
+
+    A read's turn is ``sign * gz_raw / (tick_hz * lsb_per_dps * scale)`` degrees, ``gz_raw``
+    the sum of one raw reading per tick (protocol S6.1, raw CSV ``gz_raw``)."""
+
+    lsb_per_dps: float = 131.0  # MPU-6050 at +-250 dps (FS_SEL 0)
+    sign: int = 1  # +1: the chip flat, component side up (z up, REP-103); -1: upside down
+    scale: float = 1.0  # the gyro reads this times the true rate (``calibrate`` fits it)
+    scale_sd: float = 0.01  # its uncertainty (datasheet: +-3 % untrimmed; 1 % after a spin)
+    tick_hz: float = 1000.0  # readings per second (the device's tick; INFO's tick_hz)
+
+    def __post_init__(self) -> None:
+        for name in ("lsb_per_dps", "scale", "tick_hz"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise RigError(f"[imu] {name} must be a positive number, not {v!r}")
+        if self.sign not in (1, -1):
+            raise RigError(f"[imu] sign must be 1 or -1, not {self.sign!r}")
+        if not (math.isfinite(self.scale_sd) and self.scale_sd >= 0):
+            raise RigError(f"[imu] scale_sd must be a number >= 0, not {self.scale_sd!r}")
+
+
+@dataclass(frozen=True)
 class Rig:
     """N sensors in wire order. Arrays have shape (N,) or (N, 2); angles in radians."""
 
@@ -46,6 +71,7 @@ class Rig:
     scale: np.ndarray  # (N,) actual counts/mm = scale * cpi / 25.4
     nonholonomic: bool = False
     names: tuple[str, ...] = field(default=())
+    imu: Imu = field(default_factory=Imu)  # the gyro's calibration, used when reads carry one
 
     def __post_init__(self) -> None:
         pos = np.asarray(self.positions_mm, dtype=float).reshape(-1, 2)

@@ -92,6 +92,28 @@ class SelfCalOptions:
 
 
 @dataclass(frozen=True)
+class GyroOptions:
+    """The gyro fusion filter's model (see ``mousepose.pose.fusion`` and ``pose/README.md``)."""
+
+    block_reads: int = 50  # reads summed into one measurement (fixed by read index)
+    noise_density_dps_per_sqrt_hz: float = 0.005  # angle random walk (MPU-6050 datasheet)
+    bias0_dps: float = 2.0  # prior sd of the zero-rate offset (datasheet: +-20 dps untrimmed)
+    bias_rw_dps_per_sqrt_s: float = 0.01  # bias drift (random walk)
+    mice_scale_sigma0: float = 0.003  # prior sd of the mice's common log scale (rig file calibrated)
+    mice_scale_rw_per_sqrt_m: float = 0.01  # its random walk per sqrt(m) of path
+    model_rel_sigma: float = 0.002  # un-modelled error of a block's turn, relative to |turn|
+    still_ms: float = 20.0  # the mice read exactly 0 this long: the robot is still
+    still_rate_sd_dps: float = 0.002  # the rate the mice cannot see while still (vibration)
+    saturation_fraction: float = 0.98  # a read's mean rate at this fraction of full scale: saturated
+    gate_sigma: float = 5.0  # innovation test (chi-square at this many sigma): above = a disagreement
+    reacquire_blocks: int = 3  # consecutive rejected blocks: the mice's scale has changed
+    quality_step: float = 10.0  # IMAGE_QUALITY step of a block mean that marks a new surface
+    quality_tau_blocks: float = 20.0  # memory of the quality reference, in blocks
+    surface_sigma: float = 0.10  # prior sd of the common scale's change at a surface boundary
+    lifted_deg: float = 0.5  # the gyro turned this much more than its noise while the mice held
+
+
+@dataclass(frozen=True)
 class EstimatorOptions:
     robust: bool = True  # fault detection and exclusion (needs N >= 3 to exclude)
     window_reads: tuple[int, ...] = (16, 128)  # windows of the sliding consistency tests
@@ -113,6 +135,8 @@ class EstimatorOptions:
     hold_reads: int = 256  # a sensor found wrong twice within this many reads stays excluded between
     self_cal: SelfCalMode = SelfCalMode.OFF  # online relative-scale calibration
     self_cal_options: SelfCalOptions = field(default_factory=SelfCalOptions)
+    fusion: bool = True  # reads that carry a gyro (Reads.gz_raw): heading fused (pose.fusion)
+    gyro_options: GyroOptions = field(default_factory=GyroOptions)
 
 
 @dataclass
@@ -127,6 +151,8 @@ class Estimate:
     residual_mm: np.ndarray  # (F, N) norm of each sensor's residual against the final fit
     n_used: np.ndarray = field(default=None)  # (F,) sensors used per read
     self_cal: object = None  # selfcal.SelfCalReport when options.self_cal is not OFF
+    gyro_flags: np.ndarray | None = None  # (F,) uint8 fusion.GyroFlag, None: no gyro fused
+    gyro: object = None  # fusion.GyroReport when a gyro was fused (batch path)
 
     def __post_init__(self):
         if self.n_used is None:

@@ -1,0 +1,145 @@
+"""Gyro fusion figures (not tests): issue 25's drive, mice alone against mice + gyro.
+
+    tools/bench_fusion            # 3 seeds
+    tools/bench_fusion --quick    # 1 seed
+
+The drive (issue 25's acceptance, rebuilt from its description): the paper3 rig, a 60 s random
+drive at 1 kHz reads (about 9.4 m, 2,200 degrees of turning), every sensor 6 % short from 20 s
+on (a floor that reads short, IMAGE_QUALITY unchanged: nothing but the gyro can see it), sensor
+1's scale drifting to +4 % over the run, the documented mouse noise model, and the gyro model
+of ``kinesim.gyro`` (0.6 dps zero-rate offset, 0.005 dps/sqrt(s) bias drift, 0.005
+dps/sqrt(Hz) noise at 188 Hz bandwidth, one reading per 1 ms tick). Columns: the mice told the
+true scales (``informed``), today's estimator with self-calibration on (``mice``), the gyro
+integrated alone (``gyro``, its bias and scale uncorrected), the fusion batch and live (chunks
+of random sizes). Figures: heading RMS and final heading error (degrees), ATE (mm).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+
+import numpy as np
+
+from .. import kinesim
+from ..io.rigfile import load_rig
+from ..kinesim import Fault, FaultKind
+from ..kinesim.gyro import GyroModel, read_sums
+from ..pose import EstimatorOptions, Reads, estimate
+from ..pose.live import LiveEstimator
+from ..pose.metrics import evaluate
+from ..pose.types import SelfCalMode
+
+DURATION_S = 60.0
+SPEED_MM_S = 260.0
+TURN_DEG_S = 64.0
+
+
+def drive_faults(n: int = 3) -> list:
+    """Every sensor 6 % short from 20 s on (quality unchanged), sensor 1 drifting to +4 %."""
+    return ([Fault(i, FaultKind.SURFACE, 20.0, 1e9, scale=0.94, surface_quality=100)
+             for i in range(n)]
+            + [Fault(1, FaultKind.SCALE_DRIFT, 0.0, DURATION_S + 1.0, scale=1.04)])
+
+
+def drive(seed: int = 1, gyro: GyroModel | None = None, read_period_us: int = 1000):
+    """(rig, SimRun, Reads with the gyro) of the drive."""
+    rig = load_rig("paper3")
+    tr = kinesim.make("random", read_period_us=read_period_us, duration_s=DURATION_S,
+                      seed=seed, speed_mm_s=SPEED_MM_S, turn_deg_s=TURN_DEG_S)
+    run = kinesim.simulate(rig, tr, faults=drive_faults(rig.n_sensors), seed=seed)
+    gz = read_sums(tr, gyro or GyroModel(), tick_us=1000, seed=seed + 1000)
+    reads = dataclasses.replace(run.reads(), gz_raw=gz, gyro_ok=np.ones(gz.size, bool))
+    return rig, run, reads
+
+
+def informed(run, reads: Reads) -> Reads:
+    """The counts as if the rig file had the true scales (no gyro)."""
+    return Reads(t_us=reads.t_us, dx_counts=reads.dx_counts / run.scale_factor,
+                 dy_counts=reads.dy_counts / run.scale_factor, ok=reads.ok,
+                 overflow=reads.overflow, quality=reads.quality)
+
+
+def without_gyro(reads: Reads) -> Reads:
+    return dataclasses.replace(reads, gz_raw=None, gyro_ok=None)
+
+
+def live(rig, reads: Reads, opts, seed: int = 0):
+    """The live estimator fed chunks of random sizes (1..200 reads)."""
+    rng = np.random.default_rng(seed)
+    est = LiveEstimator(rig, opts)
+    out, i = [], 0
+    while i < reads.n_reads:
+        j = min(reads.n_reads, i + int(rng.integers(1, 201)))
+        out.append(est.feed(chunk(reads, i, j)))
+        i = j
+    return (np.concatenate([e.xy_mm for e in out]), np.concatenate([e.yaw_rad for e in out]),
+            est.gyro_state())
+
+
+def chunk(reads: Reads, i: int, j: int) -> Reads:
+    """Reads i..j-1 (every per-read field sliced)."""
+    return Reads(**{f.name: (None if getattr(reads, f.name) is None else getattr(reads, f.name)[i:j])
+                    for f in dataclasses.fields(Reads)})
+
+
+def gyro_alone(rig, reads: Reads) -> np.ndarray:
+    """The gyro's heading integrated alone (the rig file's [imu], no bias removed)."""
+    imu = rig.imu
+    return np.cumsum(imu.sign * np.radians(reads.gz_raw / (imu.tick_hz * imu.lsb_per_dps * imu.scale)))
+
+
+def figures(run, xy, yaw) -> tuple[float, float, float]:
+    """(heading RMS deg, |final heading error| deg, ATE mm)."""
+    d = np.degrees(yaw - run.gt_yaw_rad)
+    r = evaluate(run.t_us * 1e-6, xy, yaw, run.t_us * 1e-6, run.gt_xy_mm, run.gt_yaw_rad)
+    return float(np.sqrt(np.mean(d * d))), float(abs(d[-1])), r.ate_mm
+
+
+def case(seed: int) -> dict:
+    rig, run, reads = drive(seed)
+    on = EstimatorOptions(self_cal=SelfCalMode.ON)
+    rows = {}
+    e = estimate(rig, informed(run, reads))
+    rows["informed"] = figures(run, e.xy_mm, e.yaw_rad)
+    e = estimate(rig, without_gyro(reads), on)
+    rows["mice"] = figures(run, e.xy_mm, e.yaw_rad)
+    rows["gyro"] = figures(run, e.xy_mm, gyro_alone(rig, reads))  # heading only
+    e = estimate(rig, reads, on)
+    rows["fused"] = figures(run, e.xy_mm, e.yaw_rad)
+    xy, yaw, state = live(rig, reads, on, seed)
+    rows["fused_live"] = figures(run, xy, yaw)
+    tr = run.trajectory.read_twists()
+    path_m = float(np.hypot(tr[:, 0], tr[:, 1]).sum() * 1e-3)
+    turn_deg = float(np.degrees(np.abs(tr[:, 2]).sum()))
+    return {"seed": seed, "rows": rows, "path_m": path_m, "turn_deg": turn_deg,
+            "state": e.gyro.final(), "live_state": state, "counts": e.gyro.counts}
+
+
+COLUMNS = ("informed", "mice", "gyro", "fused", "fused_live")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="bench_fusion", description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true")
+    args = ap.parse_args(argv)
+    seeds = (1,) if args.quick else (1, 2, 3)
+    res = [case(s) for s in seeds]
+    print("| seed | path m | turn deg | " + " | ".join(
+        f"{c} hdg RMS / final deg, ATE mm" for c in COLUMNS) + " | fused ATE / informed |")
+    print("|---|---|---|" + "---|" * (len(COLUMNS) + 1))
+    for r in res:
+        cells = " | ".join("{:.2f} / {:.2f}, {:.1f}".format(*r["rows"][c]) for c in COLUMNS)
+        ratio = r["rows"]["fused"][2] / r["rows"]["informed"][2]
+        print(f"| {r['seed']} | {r['path_m']:.2f} | {r['turn_deg']:.0f} | {cells} | {ratio:.2f} |")
+    for r in res:
+        s = r["state"]
+        print(f"seed {r['seed']}: bias {s.bias_dps:+.4f} dps (sd {s.bias_sd_dps:.4f}), gyro scale "
+              f"{s.gyro_scale:.4f} (sd {s.gyro_scale_sd:.4f}), mice scale {s.mice_scale:.4f} "
+              f"(sd {s.mice_scale_sd:.4f}); flags {r['counts']}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

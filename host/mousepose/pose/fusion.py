@@ -1,0 +1,368 @@
+"""Heading from the gyro and the mice in one filter (numpy only; ``pose/README.md`` states the
+model). Used by both estimators after their fit: ``GyroFusion.feed`` takes each read's mice
+twist and covariance and returns the fused twist, covariance and ``GyroFlag``s, continuing
+from the previous call, so the batch path (one call) and the live path (one call per batch of
+frames) give the same result whatever the chunking.
+
+Error state, per block of ``block_reads`` reads (fixed by read index from the first read):
+
+    x = (psi, b, l, g)   heading error (rad), gyro bias (rad/s), the mice's common log scale,
+                         the gyro's log scale (relative to the rig file's [imu] scale)
+
+- Heading of a read: ``theta = e^-g (theta_g - b dt)`` with ``theta_g`` the gyro's angle
+  (``gz_raw / tick_hz / lsb_per_dps / scale``, times the mount sign) and ``b, g`` the state in
+  force (the state after the blocks before it). The mice twist, divided by ``e^l``, is then
+  conditioned on that heading (a Kalman update of the twist with the gyro's heading as a
+  measurement): the translation moves by its correlation with the rotation.
+- Propagation over a block: ``psi`` grows by ``-e^-g dt b`` and ``-theta g`` (their errors)
+  plus the gyro's angle random walk; ``b`` is a random walk in time, ``l`` a random walk per
+  metre of path, ``g`` constant.
+- Measurements, at the end of each block:
+  1. stillness: reads in which every readable mouse reported exactly 0 counts for at least
+     ``still_ms`` (the mice read exactly 0 when still): the true turn is 0, the gyro's angle
+     over them is ``b dt`` plus noise;
+  2. agreement: over the block's other reads where the mice fit is sound (not held,
+     consistent, observed) and the gyro valid, the mice's turn ``theta_m = e^l Theta`` against
+     the gyro's ``e^g Theta + b dt``: ``r = theta_m - e^(l-g) (theta_g - b dt)``; with turns of
+     both signs this separates the bias from the scale ratio, and turns make the ratio
+     ``l - g`` observable (the split between the two comes from their priors and random walks:
+     the gyro's scale is the stable one).
+  Each is gated (chi-square at ``gate_sigma``); a failure updates nothing and is classified.
+- The heading correction of an update (``psi``'s part) is added to the twist of the read that
+  ends the block: past reads are not rewritten (live = batch).
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .rig import Rig
+from .types import FrameFlag, GyroOptions, Reads
+
+_SOUND = int(FrameFlag.HELD | FrameFlag.INCONSISTENT | FrameFlag.UNOBSERVED | FrameFlag.GAP_BRIDGED)
+_HELD = int(FrameFlag.HELD)
+RAW_FULL_SCALE = 32767  # the 16-bit rate register's largest reading
+
+
+class GyroFlag(enum.IntFlag):
+    """Per-read gyro and fusion verdicts (``Estimate.gyro_flags``)."""
+
+    NONE = 0
+    FUSED = 1  # the read's heading is the gyro's (bias and scale corrected)
+    STILL = 2  # the mice read exactly 0 (for still_ms or more): the gyro's bias measured
+    SATURATED = 4  # the read's mean rate is at the gyro's full scale: heading from the mice
+    GYRO_BAD = 8  # the device had no valid gyro reading for some tick: heading from the mice
+    LIFTED = 16  # the gyro turns while the mice see nothing (no floor under them)
+    SLIPPING = 32  # the mice, consistent among themselves, under-read the gyro's turn
+    BUMPED = 64  # the mice over-read the gyro's turn (a jolt moved them)
+    REJECTED = 128  # a block's comparison failed its gate: the filter was not updated
+
+
+# the disagreements a run's health counts (GyroFlag names, lower case)
+DISAGREEMENTS = (GyroFlag.LIFTED, GyroFlag.SLIPPING, GyroFlag.BUMPED, GyroFlag.SATURATED,
+                 GyroFlag.GYRO_BAD)
+
+
+@dataclass(frozen=True)
+class GyroState:
+    """The filter's state after a block (or the current one, ``GyroFusion.state()``)."""
+
+    t_us: int
+    bias_dps: float
+    bias_sd_dps: float
+    mice_scale: float  # the mice read this times the true motion (1.0: as the rig file says)
+    mice_scale_sd: float
+    gyro_scale: float  # the gyro reads this times the rig file's [imu] scale
+    gyro_scale_sd: float
+    heading_sd_deg: float  # of the heading since the start (grows: nothing measures it)
+
+
+@dataclass
+class GyroReport:
+    """What the fusion found over a run (``Estimate.gyro``)."""
+
+    states: list[GyroState] = field(default_factory=list)  # after each block
+    counts: dict = field(default_factory=dict)  # GyroFlag name -> reads flagged
+    first_s: dict = field(default_factory=dict)  # GyroFlag name -> first read's time, s
+
+    def final(self) -> GyroState | None:
+        return self.states[-1] if self.states else None
+
+    def lines(self) -> list[str]:
+        out = []
+        s = self.final()
+        if s is not None:
+            out.append(f"gyro bias {s.bias_dps:+.4f} dps (sd {s.bias_sd_dps:.4f}), gyro scale "
+                       f"{s.gyro_scale:.4f} (sd {s.gyro_scale_sd:.4f}), mice common scale "
+                       f"{s.mice_scale:.4f} (sd {s.mice_scale_sd:.4f}), heading sd "
+                       f"{s.heading_sd_deg:.2f} deg")
+        for name, n in self.counts.items():
+            if n and name in {f.name.lower() for f in DISAGREEMENTS}:
+                out.append(f"gyro/mice: {name} in {n} reads (first at {self.first_s[name]:.3f} s)")
+        return out
+
+
+class GyroFusion:
+    """The filter, causal and chunking-invariant (see the module's docstring)."""
+
+    def __init__(self, rig: Rig, options: GyroOptions | None = None, log: bool = True):
+        self.o = o = options or GyroOptions()
+        imu = rig.imu
+        # gyro angle per raw LSB, rad: sign / (tick_hz * lsb_per_dps * scale) degrees
+        self._rad_per_lsb = imu.sign * math.radians(1.0) / (imu.tick_hz * imu.lsb_per_dps * imu.scale)
+        self._tick_hz = imu.tick_hz
+        self._full_dps = RAW_FULL_SCALE / imu.lsb_per_dps
+        self._arw = math.radians(o.noise_density_dps_per_sqrt_hz) ** 2  # rad^2 per s
+        self._size_mm = rig.size_mm
+        self.x = np.zeros(4)  # psi, b, l, g
+        self.P = np.diag([0.0, math.radians(o.bias0_dps) ** 2, o.mice_scale_sigma0 ** 2,
+                          imu.scale_sd ** 2])
+        self._log = log
+        self.report = GyroReport()
+        self._n = 0  # reads seen (block index = n // block_reads)
+        self._acc = np.zeros(_NACC)
+        self._prev_t_us: int | None = None
+        self._last_motion_us: int | None = None  # the last read in which a mouse moved
+        self._q_ref: float | None = None
+        self._rejects = 0
+        self._t_us = 0
+
+    # -- the per-read part ------------------------------------------------------------------
+    def feed(self, reads: Reads, twists: np.ndarray, cov: np.ndarray, flags: np.ndarray):
+        """Fused (twists (F, 3), cov (F, 3, 3), gyro_flags (F,) uint8) of ``reads``, given the
+        mice estimator's twists, covariances and ``FrameFlag``s of them."""
+        F = reads.n_reads
+        tw = np.array(twists, float)
+        cv = np.array(cov, float)
+        gflags = np.zeros(F, np.uint8)
+        if F == 0:
+            return tw, cv, gflags
+        t = np.asarray(reads.t_us, np.int64)
+        dt_us = t - np.concatenate([[t[0] if self._prev_t_us is None else self._prev_t_us], t[:-1]])
+        self._prev_t_us = int(t[-1])
+        dt = dt_us * 1e-6
+        gz = np.asarray(reads.gz_raw, float)
+        theta_g = gz * self._rad_per_lsb
+        gok = np.ones(F, bool) if reads.gyro_ok is None else np.asarray(reads.gyro_ok, bool)
+        ticks = dt_us * (self._tick_hz * 1e-6)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            mean_dps = np.where(ticks > 0, np.abs(theta_g) / np.maximum(dt, 1e-12), 0.0)
+        sat = gok & (ticks > 0) & (np.degrees(mean_dps) >= self.o.saturation_fraction * self._full_dps)
+        usable = gok & ~sat
+        gflags |= (~gok).view(np.uint8) * np.uint8(GyroFlag.GYRO_BAD)
+        gflags |= sat.view(np.uint8) * np.uint8(GyroFlag.SATURATED)
+        still = self._still(reads, t)
+        flags = np.asarray(flags, np.uint8)
+        sound = (flags & _SOUND) == 0
+        held = (flags & _HELD) != 0
+        q = None if reads.quality is None else np.asarray(reads.quality, float)
+        B = self.o.block_reads
+        i = 0
+        while i < F:
+            j = min(F, i + B - self._n % B)
+            self._segment(slice(i, j), tw, cv, gflags, dt, theta_g, usable, still, sound, held, q)
+            self._n += j - i
+            self._t_us = int(t[j - 1])
+            if self._n % B == 0:
+                self._update(j - 1, tw, gflags)
+            i = j
+        return tw, cv, gflags
+
+    def _still(self, reads: Reads, t: np.ndarray) -> np.ndarray:
+        """(F,) bool: every readable mouse reported 0 counts in this read and in every read of
+        the ``still_ms`` before it (before the first read: unknown, so not before ``still_ms``
+        after it)."""
+        ok = np.ones(np.shape(reads.dx_counts), bool) if reads.ok is None else np.asarray(reads.ok, bool)
+        moved = np.any(ok & ((np.asarray(reads.dx_counts) != 0) | (np.asarray(reads.dy_counts) != 0)), axis=1)
+        if self._last_motion_us is None:
+            self._last_motion_us = int(t[0])  # the first read: nothing known before it
+        last = np.maximum.accumulate(np.where(moved, t, self._last_motion_us))
+        self._last_motion_us = int(last[-1])
+        return ~moved & np.any(ok, axis=1) & (t - last >= self.o.still_ms * 1000)
+
+    def _segment(self, s, tw, cv, gflags, dt, theta_g, usable, still, sound, held, q):
+        """Reads ``s`` (inside one block): their fused twists under the state in force, and
+        the block's sums."""
+        x, P, o = self.x, self.P, self.o
+        b, l, g = x[1], x[2], x[3]
+        eg, el = math.exp(-g), math.exp(-l)
+        th = eg * (theta_g[s] - b * dt[s])  # the gyro's heading per read
+        var_th = eg * eg * (self._arw * dt[s]) + (eg * dt[s]) ** 2 * P[1, 1] + th * th * P[3, 3]
+        m = tw[s]
+        mc = cv[s]
+        theta_m = m[:, 2].copy()
+        var_m = mc[:, 2, 2].copy()
+        # the mice's motion at their common scale (translation, rotation alike)
+        xs = m * el
+        ps = mc * (el * el)
+        finite = np.isfinite(ps).all(axis=(1, 2))
+        ps[finite] += (xs[finite, :, None] * xs[finite, None, :]) * P[2, 2]
+        u = usable[s]
+        # the twist conditioned on the gyro's heading
+        fuse = u & finite
+        if fuse.any():
+            pk = ps[fuse]
+            k = pk[:, :, 2] / (pk[:, 2, 2] + var_th[fuse])[:, None]
+            xs[fuse] += k * (th[fuse] - xs[fuse, 2])[:, None]
+            ps[fuse] -= k[:, :, None] * pk[:, 2, None, :]
+        nofit = u & ~finite  # mice hold: the gyro's turn, no translation
+        if nofit.any():
+            xs[nofit] = 0.0
+            xs[nofit, 2] = th[nofit]
+            ps[nofit] = np.diag([np.inf, np.inf, 0.0])
+            ps[nofit, 2, 2] = var_th[nofit]
+        tw[s] = xs
+        cv[s] = ps
+        gflags[s] |= u.view(np.uint8) * np.uint8(GyroFlag.FUSED)
+        st = still[s] & u
+        gflags[s] |= st.view(np.uint8) * np.uint8(GyroFlag.STILL)
+        mv = u & sound[s] & ~st & np.isfinite(var_m)
+        hd = u & held[s]
+        a = self._acc
+        a[_DT] += dt[s].sum()
+        a[_U_G] += theta_g[s][u].sum()
+        a[_U_DT] += dt[s][u].sum()
+        nu = ~u & np.isfinite(var_m)
+        a[_NU_VM] += var_m[nu].sum() * el * el
+        a[_ST_G] += theta_g[s][st].sum()
+        a[_ST_DT] += dt[s][st].sum()
+        a[_MV_M] += theta_m[mv].sum()
+        a[_MV_VM] += var_m[mv].sum()
+        a[_MV_G] += theta_g[s][mv].sum()
+        a[_MV_DT] += dt[s][mv].sum()
+        a[_MV_ABS] += np.abs(theta_m[mv]).sum()
+        a[_HD_G] += theta_g[s][hd].sum()
+        a[_HD_DT] += dt[s][hd].sum()
+        a[_PATH] += (np.hypot(m[mv, 0], m[mv, 1]) + np.abs(theta_m[mv]) * self._size_mm).sum()
+        if q is not None:
+            a[_Q] += q[s].mean(axis=1).sum()
+            a[_QN] += s.stop - s.start
+
+    # -- the per-block part -----------------------------------------------------------------
+    def _update(self, last: int, tw: np.ndarray, gflags: np.ndarray) -> None:
+        a, o = self._acc, self.o
+        x, P = self.x, self.P
+        g = x[3]
+        eg = math.exp(-g)
+        # propagation over the block (its sums): psi's error grows with b's and g's
+        theta_gyro = eg * (a[_U_G] - x[1] * a[_U_DT])
+        Fm = np.eye(4)
+        Fm[0, 1] = -eg * a[_U_DT]
+        Fm[0, 3] = -theta_gyro
+        P[:] = Fm @ P @ Fm.T
+        P[0, 0] += eg * eg * self._arw * a[_U_DT] + a[_NU_VM]  # the mice's turns where the gyro was not used
+        P[1, 1] += math.radians(o.bias_rw_dps_per_sqrt_s) ** 2 * a[_DT]
+        P[2, 2] += o.mice_scale_rw_per_sqrt_m ** 2 * a[_PATH] * 1e-3
+        if a[_QN]:  # a common step of the mice's surface quality: another floor, maybe another scale
+            qm = a[_Q] / a[_QN]
+            if self._q_ref is None:
+                self._q_ref = qm
+            elif abs(qm - self._q_ref) > o.quality_step:
+                P[2, 2] += o.surface_sigma ** 2
+                self._q_ref = qm
+            else:
+                self._q_ref += (qm - self._q_ref) / o.quality_tau_blocks
+        verdict = 0
+        dpsi = 0.0
+        # 1. stillness: the gyro's angle over still reads is its bias
+        if a[_ST_DT] > 0:
+            z = a[_ST_G] - x[1] * a[_ST_DT]
+            H = np.array([0.0, a[_ST_DT], 0.0, 0.0])
+            R = self._arw * a[_ST_DT] + (math.radians(o.still_rate_sd_dps) * a[_ST_DT]) ** 2
+            ok, d = self._kalman(z, H, R)
+            if ok:
+                dpsi += d
+            else:
+                verdict |= GyroFlag.LIFTED | GyroFlag.REJECTED  # turning while the mice read 0
+        # 2. agreement while moving: the mice's turn against the gyro's
+        if a[_MV_DT] > 0 and a[_MV_ABS] > 0:
+            l, g = x[2], x[3]
+            e = math.exp(l - g)
+            h = e * (a[_MV_G] - x[1] * a[_MV_DT])
+            z = a[_MV_M] - h
+            H = np.array([0.0, -e * a[_MV_DT], h, -h])
+            R = (a[_MV_VM] + e * e * self._arw * a[_MV_DT] + (o.model_rel_sigma * a[_MV_ABS]) ** 2)
+            ok, d = self._kalman(z, H, R)
+            if ok:
+                dpsi += d
+                self._rejects = 0
+            else:
+                verdict |= GyroFlag.REJECTED
+                m, gg = abs(a[_MV_M]), abs(h)
+                if m < gg and m < 3.0 * math.sqrt(a[_MV_VM]) + 0.1 * gg:
+                    verdict |= GyroFlag.LIFTED
+                elif m < gg:
+                    verdict |= GyroFlag.SLIPPING
+                else:
+                    verdict |= GyroFlag.BUMPED
+                self._rejects += 1
+                if self._rejects >= o.reacquire_blocks:  # persistent: the scale has changed
+                    P[2, 2] += o.surface_sigma ** 2
+                    self._rejects = 0
+        # 3. the mice held (no tracking) while the gyro turned: lifted
+        if a[_HD_DT] > 0:
+            z = eg * (a[_HD_G] - x[1] * a[_HD_DT])
+            sd = math.sqrt(eg * eg * self._arw * a[_HD_DT] + (eg * a[_HD_DT]) ** 2 * P[1, 1])
+            if abs(z) > o.gate_sigma * sd + math.radians(o.lifted_deg):
+                verdict |= GyroFlag.LIFTED
+        # the heading correction goes on the read that ends the block
+        if dpsi:
+            tw[last, 2] += dpsi
+        gflags[last] |= np.uint8(verdict)
+        self._acc[:] = 0.0
+        if self._log:
+            self.report.states.append(self.state())
+
+    def _kalman(self, z: float, H: np.ndarray, R: float):
+        """One scalar update of (x, P) with residual ``z`` (measured - predicted) and
+        Jacobian ``H``; gated. Returns (accepted, the update's heading error estimate)."""
+        P = self.P
+        PH = P @ H
+        S = float(H @ PH) + R
+        if not S > 0 or z * z > self.o.gate_sigma ** 2 * S:
+            return False, 0.0
+        K = PH / S
+        dx = K * z
+        # psi's part is the heading's error: it corrects the twist, the state keeps 0
+        self.x[1:] += dx[1:]
+        IKH = np.eye(4) - np.outer(K, H)
+        self.P[:] = IKH @ P @ IKH.T + np.outer(K, K) * R
+        return True, float(dx[0])
+
+    def state(self) -> GyroState:
+        x, P = self.x, self.P
+        return GyroState(
+            t_us=self._t_us,
+            bias_dps=math.degrees(x[1]), bias_sd_dps=math.degrees(math.sqrt(max(P[1, 1], 0.0))),
+            mice_scale=math.exp(x[2]), mice_scale_sd=math.exp(x[2]) * math.sqrt(max(P[2, 2], 0.0)),
+            gyro_scale=math.exp(x[3]), gyro_scale_sd=math.exp(x[3]) * math.sqrt(max(P[3, 3], 0.0)),
+            heading_sd_deg=math.degrees(math.sqrt(max(P[0, 0], 0.0))))
+
+
+# the block's sums (GyroFusion._acc)
+(_DT, _ST_G, _ST_DT, _MV_M, _MV_VM, _MV_G, _MV_DT, _MV_ABS, _HD_G, _HD_DT, _PATH, _Q, _QN,
+ _U_G, _U_DT, _NU_VM) = range(16)
+_NACC = 16
+
+
+def wanted(options, reads: Reads) -> bool:
+    """Whether the estimators fuse the gyro: the reads carry one and fusion is on."""
+    return reads.gz_raw is not None and bool(options.fusion)
+
+
+def count_flags(report: GyroReport, gflags: np.ndarray, t_us: np.ndarray) -> None:
+    """Add ``gflags``' counts (and first times) to ``report``."""
+    gflags = np.asarray(gflags, np.uint8)
+    for f in GyroFlag:
+        if f is GyroFlag.NONE:
+            continue
+        hit = (gflags & np.uint8(f)) != 0
+        n = int(np.count_nonzero(hit))
+        if n:
+            name = f.name.lower()
+            report.counts[name] = report.counts.get(name, 0) + n
+            report.first_s.setdefault(name, float(t_us[int(np.argmax(hit))]) * 1e-6)
