@@ -5,13 +5,15 @@
  * One reading per tick, not the FIFO: the host's model of a gyro read is one reading per tick
  * (protocol S6.1.9), and a FIFO drain would add FIFO_COUNT reads and a variable 0..2 samples
  * per tick for nothing the low-pass does not already give. So: DLPF_CFG 2 (98 Hz bandwidth,
- * 2.8 ms delay) with SMPLRT_DIV 0 gives a 1 kHz output rate; the tick (1 kHz) reads the latest
+ * 2.8 ms delay) with SMPLRT_DIV 0 gives a 1 kHz output rate (SMPLRT_DIV follows a slower
+ * tick: 500 Hz at a 500 Hz tick); the tick (1 kHz) reads the latest
  * output, and the 98 Hz low-pass leaves nothing near the 500 Hz Nyquist rate of the reads
  * (-15 dB at 500 Hz for its 2nd-order response), so motor vibration does not alias into the
  * heading, and reading a sample twice or missing one (the chip's clock against ours) costs
  * the difference of two neighbouring samples of a signal already smooth at 98 Hz.
  */
 #include "gyro_chip.h"
+#include "mousepose_config.h"
 #include "protocol.h"
 
 #define MPU6050_ADDR_AD0_LOW  0x68u
@@ -26,14 +28,17 @@
 
 #define MPU6050_PWR_MGMT_1_PLL_X 0x01u /* SLEEP off, clock = PLL with the X gyro reference */
 #define MPU6050_DLPF_CFG_98HZ    0x02u /* gyro 98 Hz, 2.8 ms delay; Fs 1 kHz */
-#define MPU6050_SMPLRT_DIV_1KHZ  0x00u /* 1 kHz / (1 + 0) */
+/* Output rate 1 kHz / (1 + SMPLRT_DIV): the tick's rate up to 1 kHz (one fresh sample per read;
+ * a faster tick reads a sample more than once, which the per-tick sum weighs right). */
+#define MPU6050_SMPLRT_DIV (MP_TICK_HZ < 1000u ? 1000u / MP_TICK_HZ - 1u : 0u)
+_Static_assert(MP_TICK_HZ >= 1000u || 1000u % MP_TICK_HZ == 0u, "the tick must divide 1 kHz");
 #define MPU6050_FS_SEL_250DPS    0x00u /* +-250 dps: 131 LSB/(deg/s) */
 /* Gyroscope start-up time from sleep: 30 ms typical (datasheet 6.1); 5 ms more for the PLL. */
 #define MPU6050_T_GYRO_STARTUP_MS 35u
 
 static const gyro_reg_write_t mpu6050_init[] = {
     {MPU6050_REG_PWR_MGMT_1, MPU6050_PWR_MGMT_1_PLL_X},
-    {MPU6050_REG_SMPLRT_DIV, MPU6050_SMPLRT_DIV_1KHZ},
+    {MPU6050_REG_SMPLRT_DIV, (uint8_t)MPU6050_SMPLRT_DIV},
     {MPU6050_REG_CONFIG, MPU6050_DLPF_CFG_98HZ},
     {MPU6050_REG_GYRO_CONFIG, MPU6050_FS_SEL_250DPS},
 };
@@ -49,7 +54,7 @@ const gyro_chip_t gyro_chip_mpu6050 = {
     .big_endian = true,
     .range_dps = 250u,
     .lsb_per_dps_x1000 = 131000ul,
-    .odr_hz = 1000u,
+    .odr_hz = (uint16_t)(1000u / (1u + MPU6050_SMPLRT_DIV)),
     .lpf_hz = 98u,
     .startup_ms = MPU6050_T_GYRO_STARTUP_MS,
 };
