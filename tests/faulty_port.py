@@ -33,12 +33,22 @@ FAULTS = {
     "false_overflow": "every 500th SAMPLE flags X overflow on sensor 0 without the counts",
 }
 
+# S6.1.9 (1.4): broken gyro devices (tests/test_conformance_gyro.py)
+GYRO_FAULTS = {
+    "gyro_block_dropped": "SAMPLEs without the gyro block while INFO says gyro 1",
+    "gyro_sum_16bit": "the z sum kept in 16 bits (it wraps at +-32768)",
+    "gyro_ok_and_fault": "every 300th gyro block has OK and FAULT both set",
+    "gyro_read_hz_half": "INFO says half as many readings a second as ticks",
+    "gyro_missing_moves": "the z sum moves by 1 a SAMPLE while no chip answers",
+}
+GYRO_BLOCK = 13
+
 SENSOR0 = 9   # body offset of sensor 0's status in a SAMPLE (header 2, seq 2, t_us 4, n 1)
 
 
 class FaultyPort:
     def __init__(self, inner, fault: str):
-        assert fault in FAULTS, fault
+        assert fault in FAULTS or fault in GYRO_FAULTS, fault
         self.inner = inner
         self.fault = fault
         self._dec = StreamDecoder()
@@ -156,7 +166,28 @@ class FaultyPort:
                     body[SENSOR0 + 10 * i] |= ST_SKIPPED
             if f == "false_overflow" and self._samples % 500 == 0:
                 body[SENSOR0] |= ST_DXOVF
+            if f.startswith("gyro_") and len(body) == 2 + 7 + 10 * n + GYRO_BLOCK + 2:
+                self._gyro(body, 2 + 7 + 10 * n)
+        if f == "gyro_read_hz_half" and t is MsgType.INFO:
+            at = 2 + 31 + 2 * body[5]   # gyro_read_hz after board (S6.2)
+            v = int.from_bytes(body[at:at + 2], "little") // 2
+            body[at:at + 2] = v.to_bytes(2, "little")
         return True
+
+    def _gyro(self, body: bytearray, at: int) -> None:
+        """The gyro faults on a SAMPLE whose block starts at body offset ``at``."""
+        f = self.fault
+        z = int.from_bytes(body[at + 9:at + 13], "little", signed=True)
+        if f == "gyro_block_dropped":
+            del body[at:at + GYRO_BLOCK]
+        elif f == "gyro_sum_16bit":
+            z = (z + 0x8000) % 0x10000 - 0x8000
+        elif f == "gyro_ok_and_fault" and self._samples % 300 == 0 and body[at] & 0x01:
+            body[at] |= 0x02
+        elif f == "gyro_missing_moves" and body[at] & 0x20:
+            z = (z + self._samples + (1 << 31)) % (1 << 32) - (1 << 31)
+        if f != "gyro_block_dropped":
+            body[at + 9:at + 13] = z.to_bytes(4, "little", signed=True)
 
     def read(self, n: int = 1) -> bytes:
         if not self._out:

@@ -871,3 +871,6 @@ def run_checks(link: DeviceLink, only: list[str] | None = None, seconds: float =
             session.stream = None  # recorded before the frame rate changed
             session.health_waited = False
     return Report(results, obs.figures, NOT_CHECKABLE)
+
+
+from . import conformance_gyro  # noqa: E402,F401  (S6.1.9's checks, after these)

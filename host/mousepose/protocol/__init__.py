@@ -8,6 +8,12 @@ from cobs import cobs
 from .batch import SampleBatch, decode_samples
 from .messages import (
     DECLARATIONS,
+    GST_FAULT,
+    GST_MISSING,
+    GST_OK,
+    GST_REINIT,
+    GST_SATURATED,
+    GST_STUCK,
     LAYOUTS,
     MAX_BODY,
     MAX_ENCODED,
@@ -29,6 +35,7 @@ from .messages import (
     NakReason,
     ResetCause,
     Board,
+    GyroChip,
     Wiring,
     board_name,
     build_body,
@@ -50,6 +57,7 @@ __all__ = [
     "DECLARATIONS", "LAYOUTS", "MAX_BODY", "MAX_ENCODED", "N_MAX", "N_MIN",
     "ST_DXOVF", "ST_DYOVF", "ST_FAULT", "ST_MOTION", "ST_OK", "ST_QFRESH", "ST_REINIT", "ST_SKIPPED",
     "VERSION", "VERSION_MAJOR", "VERSION_MINOR",
+    "GST_FAULT", "GST_MISSING", "GST_OK", "GST_REINIT", "GST_SATURATED", "GST_STUCK", "GyroChip",
     "Board", "MarkKind", "MsgType", "NakReason", "ResetCause", "Wiring", "Status", "Event", "Counters",
     "StreamDecoder", "SampleBatch", "SampleReads", "reads_from_batch",
     "board_name", "build_body", "crc16", "wiring_name", "parse_body", "encode_frame", "decode_body", "decode_bytes",

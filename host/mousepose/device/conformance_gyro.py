@@ -1,0 +1,148 @@
+"""The conformance checks of the gyro (protocol/spec.md S6.1.9, 1.4), registered into
+``conformance.CHECKS`` after the others (``conformance`` imports this module at its end). A
+device without a gyro passes the block check (no SAMPLE carries one) and the INFO check (its
+gyro fields are 0); the others are not applicable to it."""
+
+from __future__ import annotations
+
+from ..protocol import (GST_FAULT, GST_MISSING, GST_OK, GST_REINIT, GST_STUCK, GyroChip)
+from .conformance import (NOT_CHECKABLE, SEQ_MOD, WRAP32, NotApplicable, Session, _stream,
+                          check, expect)
+
+READING_MAX = 32768            # S6.1.9.3: a reading is an i16
+CHIP_STARTUP_US = 30_000       # the fastest start-up of a known chip (MPU-6050, datasheet 6.1)
+# S6.1.9.5 and S6.2: each chip's addresses, WHO_AM_I, and sensitivity per range (LSB/kdps)
+CHIPS = {
+    GyroChip.MPU6050: ((0x68, 0x69), 0x68, {250: 131000, 500: 65500, 1000: 32800, 2000: 16400}),
+    GyroChip.LSM6DSO: ((0x6A, 0x6B), 0x6C, {125: 228571, 250: 114286, 500: 57143,
+                                             1000: 28571, 2000: 14286}),
+    GyroChip.LSM6DS3: ((0x6A, 0x6B), 0x69, {125: 228571, 250: 114286, 500: 57143,
+                                             1000: 28571, 2000: 14286}),
+}
+GYRO_INFO = ("gyro_chip", "gyro_addr", "gyro_who_am_i", "gyro_range_dps", "gyro_lsb_per_kdps",
+             "gyro_read_hz", "gyro_odr_hz", "gyro_lpf_hz")
+
+NOT_CHECKABLE.update({
+    "S6.1.9.6.fault_bounds": "when the gyro was unplugged and plugged back is not on the link "
+                             "(the host sees FAULT, REINIT, OK); proven on the virtual rig with "
+                             "the emulated MPU-6050 unplugged mid-run (tests/test_vrig_gyro.py)",
+    "S6.1.9.7.default_rate": "the reference firmware's defaults, not a device obligation",
+})
+
+
+def _blocks(s: Session):
+    smp = [e for e in _stream(s).samples if "gyro" in e.fields]
+    if not smp:
+        raise NotApplicable("no SAMPLE with a gyro block (INFO gyro "
+                            f"{s.info.get('gyro', 0)})")
+    return smp
+
+
+def _gyro_pairs(smp):
+    """Consecutive SAMPLEs (seq one apart) with blocks: (a, b)."""
+    for a, b in zip(smp, smp[1:]):
+        if (b.fields["seq"] - a.fields["seq"]) % SEQ_MOD == 1:
+            yield a, b
+
+
+def _d(a, b, key) -> int:
+    d = (b.fields["gyro"][key] - a.fields["gyro"][key]) % WRAP32
+    return d - WRAP32 if d >= WRAP32 // 2 else d
+
+
+@check("S6.1.9.1", "block", "SAMPLEs carry the gyro block exactly when INFO says gyro 1")
+def _block(s: Session) -> str:
+    smp = _stream(s).samples
+    want = s.info.get("gyro", 0) == 1
+    bad = [e.fields["seq"] for e in smp if ("gyro" in e.fields) != want]
+    expect(not bad, f"INFO gyro {int(want)}, but {len(bad)} of {len(smp)} SAMPLEs "
+                    f"{'lack' if want else 'carry'} the block, e.g. seq {bad[:3]}")
+    return (f"INFO gyro {int(want)}: {len(smp)} SAMPLEs, "
+            f"{'each with' if want else 'none with'} the 13-byte block")
+
+
+@check("S6.1.9.2", "held", "the sums hold while no chip answers")
+def _held(s: Session) -> str:
+    held = 0
+    for a, b in _gyro_pairs(_blocks(s)):
+        ga, gb = a.fields["gyro"]["status"], b.fields["gyro"]["status"]
+        span_us = (b.fields["t_us"] - a.fields["t_us"]) % WRAP32
+        # no chip answered at the end of a's interval, none is summing in b's: a chip found in
+        # it could not have started up (CHIP_STARTUP_US) before it ended
+        if (ga & GST_MISSING and gb & GST_MISSING and not gb & (GST_OK | GST_REINIT)
+                and span_us < CHIP_STARTUP_US):
+            moved = [k for k in ("x_sum", "y_sum", "z_sum") if _d(a, b, k)]
+            expect(not moved, f"{', '.join(moved)} moved by "
+                              f"{[_d(a, b, k) for k in moved]} at seq {b.fields['seq']} with "
+                              f"no chip (status {gb:#04x})")
+            held += 1
+    if not held:
+        raise NotApplicable("no interval without a chip (MISSING) during the check")
+    return f"{held} intervals with no chip (MISSING), the sums held"
+
+
+@check("S6.1.9.3", "wrap", "per interval, each sum moves by at most one i16 reading per tick")
+def _wrap(s: Session) -> str:
+    n, worst = 0, 0.0
+    for a, b in _gyro_pairs(_blocks(s)):
+        if not b.fields["gyro"]["status"] & GST_OK:
+            continue
+        ticks = round(((b.fields["t_us"] - a.fields["t_us"]) % WRAP32) / s.tick_us)
+        for k in ("x_sum", "y_sum", "z_sum"):
+            d = _d(a, b, k)
+            expect(abs(d) <= READING_MAX * ticks,
+                   f"{k} moved by {d} in {ticks} ticks at seq {b.fields['seq']}: more than "
+                   f"{READING_MAX} a reading (a sum narrower than 32 bits wrapped?)")
+            worst = max(worst, abs(d) / max(ticks, 1))
+        n += 1
+    if not n:
+        raise NotApplicable("no interval with the gyro OK during the check")
+    return f"{n} OK intervals, at most {worst:.0f} LSB a reading (limit {READING_MAX})"
+
+
+@check("S6.1.9.4", "ok_fault", "gyro status: exactly one of OK and FAULT, reserved bits 0")
+def _ok_fault(s: Session) -> str:
+    seen = set()
+    for e in _blocks(s):
+        st = e.fields["gyro"]["status"]
+        seq = e.fields["seq"]
+        expect(bool(st & GST_OK) != bool(st & GST_FAULT), f"status {st:#04x} at seq {seq}: "
+                                                          "OK and FAULT both set or both clear")
+        expect(not st & 0xC0, f"status {st:#04x} at seq {seq}: reserved bits 6-7 set")
+        expect(not st & (GST_MISSING | GST_STUCK) or st & GST_FAULT,
+               f"status {st:#04x} at seq {seq}: MISSING/STUCK without FAULT")
+        seen.add(st)
+    return "gyro statuses seen: " + ", ".join(f"{x:#04x}" for x in sorted(seen))
+
+
+@check("S6.1.9.5", "info", "INFO's gyro fields name a known chip, its range and read rate")
+def _info(s: Session) -> str:
+    f = s.info
+    if f.get("gyro", 0) == 0:
+        bad = [k for k in GYRO_INFO if f.get(k, 0)]
+        expect(not bad, f"INFO gyro 0 but {', '.join(f'{k} {f[k]}' for k in bad)}")
+        return "no gyro: every gyro field 0"
+    expect(f["gyro"] == 1, f"INFO gyro {f['gyro']}: want 0 or 1")
+    expect(f["gyro_read_hz"] == f["tick_hz"], f"gyro_read_hz {f['gyro_read_hz']}, tick_hz "
+                                              f"{f['tick_hz']}: one reading per tick")
+    chip = f["gyro_chip"]
+    if chip == 0:
+        bad = [k for k in ("gyro_addr", "gyro_range_dps", "gyro_lsb_per_kdps") if f[k]]
+        expect(not bad, f"no chip found, but {', '.join(f'{k} {f[k]}' for k in bad)}")
+        return f"gyro build, no chip found (last WHO_AM_I {f['gyro_who_am_i']:#04x})"
+    expect(chip in CHIPS, f"gyro_chip {chip}: not a chip of S6.2")
+    addrs, who, lsb = CHIPS[GyroChip(chip)]
+    name = GyroChip(chip).name
+    expect(f["gyro_addr"] in addrs, f"{name} at address {f['gyro_addr']:#04x}: want one of "
+                                    f"{[hex(a) for a in addrs]}")
+    expect(f["gyro_who_am_i"] == who, f"{name} with WHO_AM_I {f['gyro_who_am_i']:#04x}, "
+                                      f"want {who:#04x}")
+    expect(lsb.get(f["gyro_range_dps"]) == f["gyro_lsb_per_kdps"],
+           f"{name} at +-{f['gyro_range_dps']} dps with {f['gyro_lsb_per_kdps']} LSB/kdps: want "
+           f"{lsb.get(f['gyro_range_dps'], 'a range of ' + str(sorted(lsb)))}")
+    expect(0 < f["gyro_lpf_hz"] <= f["gyro_odr_hz"] // 2,
+           f"low-pass {f['gyro_lpf_hz']} Hz at an output rate of {f['gyro_odr_hz']} Hz: want a "
+           f"bandwidth under half the rate")
+    return (f"{name} at {f['gyro_addr']:#04x}, +-{f['gyro_range_dps']} dps, "
+            f"{f['gyro_lsb_per_kdps'] / 1000:g} LSB/dps, {f['gyro_read_hz']} readings/s, "
+            f"ODR {f['gyro_odr_hz']} Hz, low-pass {f['gyro_lpf_hz']} Hz")

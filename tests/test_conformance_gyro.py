@@ -1,0 +1,74 @@
+"""`mousepose conformance`'s gyro checks (spec S6.1.9) against the virtual rig's gyro build
+with its emulated MPU-6050, and against broken gyro devices (the fault-injecting proxy of
+tests/faulty_port.py): each broken device fails exactly the check of the clause it breaks."""
+
+import pytest
+
+from faulty_port import GYRO_FAULTS, FaultyPort
+from mousepose.device.conformance import Verdict, run_checks
+from mousepose.device.link import DeviceLink, open_port
+
+GYRO = "sim://still?rig=paper3&speed=live&imu=mpu6050"
+NO_CHIP = GYRO + "&imu_fault=missing"
+GYRO_CHECKS = ["S6.1.9"]
+
+
+def _report(url: str, fault: str | None = None, only=GYRO_CHECKS):
+    port = open_port(url)
+    try:
+        link = DeviceLink(FaultyPort(port, fault) if fault else port)
+        return run_checks(link, host_clock=False, only=only)
+    finally:
+        port.close()
+
+
+def _verdicts(report) -> dict:
+    return {r.id: r.verdict for r in report.results}
+
+
+def _failed(report) -> set[str]:
+    return {r.id for r in report.results if r.verdict is Verdict.FAIL}
+
+
+def test_gyro_build_passes_every_gyro_check():
+    report = _report(GYRO)
+    v = _verdicts(report)
+    assert not _failed(report), [r.line() for r in report.results]
+    assert v["S6.1.9.1.block"] is v["S6.1.9.3.wrap"] is v["S6.1.9.4.ok_fault"] is Verdict.PASS
+    assert v["S6.1.9.5.info"] is Verdict.PASS and v["S6.1.9.2.held"] is Verdict.NA
+    info = next(r for r in report.results if r.id == "S6.1.9.5.info")
+    assert "MPU6050 at 0x68, +-250 dps, 131 LSB/dps, 1000 readings/s" in info.evidence
+
+
+def test_gyro_build_without_a_chip_holds_its_sums():
+    report = _report(NO_CHIP)
+    v = _verdicts(report)
+    assert not _failed(report), [r.line() for r in report.results]
+    assert v["S6.1.9.2.held"] is Verdict.PASS and v["S6.1.9.3.wrap"] is Verdict.NA
+    assert "no chip found" in next(r for r in report.results if r.id == "S6.1.9.5.info").evidence
+
+
+def test_device_without_a_gyro_passes_the_block_and_info_checks():
+    report = _report("sim://still?rig=paper3&speed=live")
+    v = _verdicts(report)
+    assert v["S6.1.9.1.block"] is v["S6.1.9.5.info"] is Verdict.PASS
+    assert {v[k] for k in ("S6.1.9.2.held", "S6.1.9.3.wrap", "S6.1.9.4.ok_fault")} == {Verdict.NA}
+
+
+BROKEN = [
+    ("gyro_block_dropped", GYRO, {"S6.1.9.1.block"}),
+    ("gyro_sum_16bit", GYRO, {"S6.1.9.3.wrap"}),
+    ("gyro_ok_and_fault", GYRO, {"S6.1.9.4.ok_fault"}),
+    ("gyro_read_hz_half", GYRO, {"S6.1.9.5.info"}),
+    ("gyro_missing_moves", NO_CHIP, {"S6.1.9.2.held"}),
+]
+
+
+def test_every_gyro_fault_of_the_proxy_is_tested():
+    assert {f for f, _, _ in BROKEN} == set(GYRO_FAULTS)
+
+
+@pytest.mark.parametrize("fault, url, checks", BROKEN, ids=[f for f, _, _ in BROKEN])
+def test_broken_gyro_device_fails_exactly_the_check_it_breaks(fault, url, checks):
+    report = _report(url, fault)
+    assert _failed(report) == checks, [r.line() for r in report.results]
