@@ -42,6 +42,14 @@ def _samples(data):
     return [e for e in events if e.ok and e.type is MsgType.SAMPLE]
 
 
+def _timeline(data):
+    """The SAMPLEs, their trajectory time (s), gyro status and whether it is OK (S6.1.9)."""
+    samples = _samples(data)
+    t = np.array([s.fields["t_us"] for s in samples]) / 1e6 - LEAD_S
+    st = np.array([s.fields["gyro"]["status"] for s in samples])
+    return samples, t, st, ((st & GST_OK) != 0) & ((st & GST_FAULT) == 0)
+
+
 def test_gyro_sum_of_the_real_firmware_matches_the_turned_angle():
     # A 360 degree spin read by the firmware over the emulated TWI, one reading per tick: the
     # sum of Reads.gz_raw over the run is the turned angle plus what the model adds (its bias
@@ -69,9 +77,9 @@ def test_gyro_sum_of_the_real_firmware_matches_the_turned_angle():
     got_deg = gz.sum() / LSB_PER_DPS / 1000.0 - bias_dps * seconds   # one reading per ms
     noise_sd_deg = (model.noise_density_dps_per_sqrt_hz * math.sqrt(model.bandwidth_hz)
                     * math.sqrt(len(gz) * (reads.t_us[1] - reads.t_us[0]) / 1000) / 1000)
-    # one reading of lag (the bus read happens in the tick after) and 0.5 LSB rounding
-    lag_deg = 360.0 / 1000 * 2 / 1000 * 1000 / 1000
-    assert abs(got_deg - turned_deg) <= 4 * noise_sd_deg + 0.05 + lag_deg, (got_deg, turned_deg)
+    # plus the readings' 0.5 LSB rounding and the one-tick lag (S6.1.9.2) at the ends, where
+    # the spin starts and stops: 0.05 deg
+    assert abs(got_deg - turned_deg) <= 4 * noise_sd_deg + 0.05, (got_deg, turned_deg)
 
 
 def test_no_chip_is_missing_and_the_mice_are_untouched():
@@ -87,15 +95,12 @@ def test_no_chip_is_missing_and_the_mice_are_untouched():
     assert all(b["status"] & 0x01 for s in samples for b in s.fields["sensors"])
 
 
-def test_unplugged_then_replugged_is_flagged_within_a_frame_and_back_within_100_ms():
+@pytest.mark.parametrize("board", ["mega", "nano"])
+def test_unplugged_then_replugged_is_flagged_within_a_frame_and_back_within_100_ms(board):
     t0, t1 = 1.0, 1.5
     data, session = _run(f"sim://spin?speed=fast&lead={LEAD_S}&end=close&noise=off"
-                         f"&imu=mpu6050&imu_fault=unplugged:{t0}-{t1}")
-    samples = _samples(data)
-    t = np.array([s.fields["t_us"] for s in samples]) / 1e6 - LEAD_S
-    st = np.array([s.fields["gyro"]["status"] for s in samples])
-    ok = ((st & GST_OK) != 0) & ((st & GST_FAULT) == 0)
-    period = t[1] - t[0]
+                         f"&imu=mpu6050&imu_fault=unplugged:{t0}-{t1}&board={board}")
+    samples, t, st, ok = _timeline(data)
     # before: OK; the first frame that ends more than one tick after the unplug is FAULT
     assert ok[(t > 0.2) & (t < t0)].all()
     assert not ok[np.argmax(t >= t0 + 0.002)]
@@ -106,19 +111,15 @@ def test_unplugged_then_replugged_is_flagged_within_a_frame_and_back_within_100_
     # the mice never noticed: every sensor OK and not SKIPPED in every frame
     assert all(b["status"] & 0x01 and not b["status"] & 0x80
                for s in samples for b in s.fields["sensors"])
-    assert period > 0
 
 
 def test_stuck_outputs_are_flagged_and_recover():
     t0, t1 = 1.0, 1.4
     data, _ = _run(f"sim://spin?speed=fast&lead={LEAD_S}&end=close&noise=off"
                    f"&imu=mpu6050&imu_fault=stuck:{t0}-{t1}")
-    samples = _samples(data)
-    t = np.array([s.fields["t_us"] for s in samples]) / 1e6 - LEAD_S
-    st = np.array([s.fields["gyro"]["status"] for s in samples])
+    samples, t, st, ok = _timeline(data)
     stuck = t[(st & GST_STUCK) != 0]
     assert stuck.size and t0 < stuck[0] <= t0 + 0.12     # 100 ms without a change
-    ok = ((st & GST_OK) != 0) & ((st & GST_FAULT) == 0)
     assert ok[t > t1 + 0.1].all()
 
 
@@ -139,5 +140,4 @@ def test_without_a_gyro_the_samples_have_no_gyro_block():
     data, _ = _run(f"sim://spin?speed=fast&lead={LEAD_S}&duration=0.6&noise=off")
     samples = _samples(data)
     assert samples and all("gyro" not in s.fields for s in samples)
-    assert all(len(s.raw) == 13 + 10 * 3 - 1 for s in samples[:1]) or True
     assert reads_from_batch(decode_samples(data)).gz_raw is None
