@@ -32,8 +32,9 @@ from ..pose.metrics import evaluate
 from ..pose.types import SelfCalMode
 
 DURATION_S = 60.0
-SPEED_MM_S = 260.0
-TURN_DEG_S = 64.0
+SPEED_MM_S = 300.0
+TURN_DEG_S = 78.0
+STOP_EVERY_S = 10.0  # a 1 s stop at the end of every 10 s (the gyro's bias measured there)
 
 
 def drive_faults(n: int = 3) -> list:
@@ -47,7 +48,8 @@ def drive(seed: int = 1, gyro: GyroModel | None = None, read_period_us: int = 10
     """(rig, SimRun, Reads with the gyro) of the drive."""
     rig = load_rig("paper3")
     tr = kinesim.make("random", read_period_us=read_period_us, duration_s=DURATION_S,
-                      seed=seed, speed_mm_s=SPEED_MM_S, turn_deg_s=TURN_DEG_S)
+                      seed=seed, speed_mm_s=SPEED_MM_S, turn_deg_s=TURN_DEG_S,
+                      stop_every_s=STOP_EVERY_S, stop_s=1.0)
     run = kinesim.simulate(rig, tr, faults=drive_faults(rig.n_sensors), seed=seed)
     gz = read_sums(tr, gyro or GyroModel(), tick_us=1000, seed=seed + 1000)
     reads = dataclasses.replace(run.reads(), gz_raw=gz, gyro_ok=np.ones(gz.size, bool))

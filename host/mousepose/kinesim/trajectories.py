@@ -130,8 +130,11 @@ def pivot(b: _Builder, about_mm=(0.0, 75.0), turn_deg_s=60.0, angle_deg=-180.0, 
     ).move(FORWARD, 200.0, 150.0).idle(0.2)
 
 
-def random_drive(b: _Builder, duration_s=60.0, seed=1, speed_mm_s=150.0, turn_deg_s=60.0, **_):
-    """A long random smooth drive (differential drive: no sideways velocity)."""
+def random_drive(b: _Builder, duration_s=60.0, seed=1, speed_mm_s=150.0, turn_deg_s=60.0,
+                 stop_every_s=0.0, stop_s=1.0, **_):
+    """A long random smooth drive (differential drive: no sideways velocity); with
+    ``stop_every_s`` > 0 the robot comes to rest for ``stop_s`` at the end of every such
+    period (0.3 s smooth ramps either side)."""
     rng = np.random.default_rng(seed)
     n = int(round(duration_s / b.dt_s))
     t = (np.arange(n) + 0.5) * b.dt_s
@@ -141,6 +144,10 @@ def random_drive(b: _Builder, duration_s=60.0, seed=1, speed_mm_s=150.0, turn_de
         v += 0.4 / 6 * np.sin(2 * np.pi * rng.uniform(0.02, 0.3) * t + rng.uniform(0, 2 * np.pi))
         w += 0.5 * np.sin(2 * np.pi * rng.uniform(0.02, 0.3) * t + rng.uniform(0, 2 * np.pi))
     ramp = np.clip(np.minimum(t, duration_s - t) / 1.0, 0.0, 1.0)  # start and end at rest
+    if stop_every_s > 0:
+        ph = np.mod(t, stop_every_s)  # the stop is the period's last stop_s
+        edge = np.minimum(ph, stop_every_s - stop_s - ph)  # s from the nearest stop's edge
+        ramp = ramp * 0.5 * (1.0 - np.cos(np.pi * np.clip(edge / 0.3, 0.0, 1.0)))
     v = speed_mm_s * v * ramp
     w = math.radians(turn_deg_s) * np.tanh(w) * ramp
     b.idle(0.2).rates(v, np.zeros(n), w)

@@ -34,6 +34,7 @@ Error state, per block of ``block_reads`` reads (fixed by read index from the fi
 
 from __future__ import annotations
 
+import collections
 import enum
 import math
 from dataclasses import dataclass, field
@@ -109,7 +110,8 @@ class GyroReport:
 class GyroFusion:
     """The filter, causal and chunking-invariant (see the module's docstring)."""
 
-    def __init__(self, rig: Rig, options: GyroOptions | None = None, log: bool = True):
+    def __init__(self, rig: Rig, options: GyroOptions | None = None, log: bool = True,
+                 quant_sigma_counts: float = 0.41):
         self.o = o = options or GyroOptions()
         imu = rig.imu
         # gyro angle per raw LSB, rad: sign / (tick_hz * lsb_per_dps * scale) degrees
@@ -117,6 +119,7 @@ class GyroFusion:
         self._tick_hz = imu.tick_hz
         self._full_dps = RAW_FULL_SCALE / imu.lsb_per_dps
         self._arw = math.radians(o.noise_density_dps_per_sqrt_hz) ** 2  # rad^2 per s
+        self._var_q = quantisation_turn_variance(rig, quant_sigma_counts)
         self._size_mm = rig.size_mm
         self.x = np.zeros(4)  # psi, b, l, g
         self.P = np.diag([0.0, math.radians(o.bias0_dps) ** 2, o.mice_scale_sigma0 ** 2,
@@ -129,6 +132,8 @@ class GyroFusion:
         self._last_motion_us: int | None = None  # the last read in which a mouse moved
         self._q_ref: float | None = None
         self._rejects = 0
+        self._lag: collections.deque = collections.deque()  # blocks' agreement sums, oldest first
+        self._cool = 0  # blocks until the next scale-step test
         self._t_us = 0
 
     # -- the per-read part ------------------------------------------------------------------
@@ -232,6 +237,7 @@ class GyroFusion:
         a[_ST_DT] += dt[s][st].sum()
         a[_MV_M] += theta_m[mv].sum()
         a[_MV_VM] += var_m[mv].sum()
+        a[_MV_N] += np.count_nonzero(mv)
         a[_MV_G] += theta_g[s][mv].sum()
         a[_MV_DT] += dt[s][mv].sum()
         a[_MV_ABS] += np.abs(theta_m[mv]).sum()
@@ -278,31 +284,21 @@ class GyroFusion:
                 dpsi += d
             else:
                 verdict |= GyroFlag.LIFTED | GyroFlag.REJECTED  # turning while the mice read 0
-        # 2. agreement while moving: the mice's turn against the gyro's
+        # 2. agreement while moving: the mice's turn against the gyro's, ``lag_blocks`` late,
+        # after a test of the blocks since for a step of the mice's common scale
         if a[_MV_DT] > 0 and a[_MV_ABS] > 0:
-            l, g = x[2], x[3]
-            e = math.exp(l - g)
-            h = e * (a[_MV_G] - x[1] * a[_MV_DT])
-            z = a[_MV_M] - h
-            H = np.array([0.0, -e * a[_MV_DT], h, -h])
-            R = (a[_MV_VM] + e * e * self._arw * a[_MV_DT] + (o.model_rel_sigma * a[_MV_ABS]) ** 2)
-            ok, d = self._kalman(z, H, R)
+            # the counts carry their remainder: a sum of reads has one read's quantisation
+            vm = max(a[_MV_VM] - (a[_MV_N] - 1) * self._var_q, self._var_q)
+            self._lag.append((a[_MV_M], vm, a[_MV_G], a[_MV_DT], a[_MV_ABS]))
+        if len(self._lag) > o.lag_blocks:
+            if self._cool == 0 and self._scale_step():
+                P[2, 2] += o.surface_sigma ** 2
+                self._cool = o.lag_blocks + 1
+            self._cool = max(0, self._cool - 1)
+            ok, d, v = self._agreement(*self._lag.popleft())
             if ok:
                 dpsi += d
-                self._rejects = 0
-            else:
-                verdict |= GyroFlag.REJECTED
-                m, gg = abs(a[_MV_M]), abs(h)
-                if m < gg and m < 3.0 * math.sqrt(a[_MV_VM]) + 0.1 * gg:
-                    verdict |= GyroFlag.LIFTED
-                elif m < gg:
-                    verdict |= GyroFlag.SLIPPING
-                else:
-                    verdict |= GyroFlag.BUMPED
-                self._rejects += 1
-                if self._rejects >= o.reacquire_blocks:  # persistent: the scale has changed
-                    P[2, 2] += o.surface_sigma ** 2
-                    self._rejects = 0
+            verdict |= v
         # 3. the mice held (no tracking) while the gyro turned: lifted
         if a[_HD_DT] > 0:
             z = eg * (a[_HD_G] - x[1] * a[_HD_DT])
@@ -316,6 +312,47 @@ class GyroFusion:
         self._acc[:] = 0.0
         if self._log:
             self.report.states.append(self.state())
+
+    def _residual(self, m, vm, gs, dts, ab):
+        """The agreement of one block's sums: (residual, Jacobian, variance, gyro's turn)."""
+        x, o = self.x, self.o
+        e = math.exp(x[2] - x[3])
+        h = e * (gs - x[1] * dts)
+        R = vm + e * e * self._arw * dts + (o.model_rel_sigma * ab) ** 2
+        return m - h, np.array([0.0, -e * dts, h, -h]), R, h
+
+    def _scale_step(self) -> bool:
+        """Whether the lagged blocks' residuals, regressed on their turns, say the mice's
+        common scale is no longer the state's (a new floor): chi-square at ``gate_sigma``."""
+        num = den = 0.0
+        for blk in self._lag:
+            z, H, R, h = self._residual(*blk)
+            S = R + float(H @ self.P @ H)
+            num += h * z / S
+            den += h * h / S
+        return den > 0 and num * num / den > self.o.gate_sigma ** 2
+
+    def _agreement(self, m, vm, gs, dts, ab):
+        """The agreement update of one block: (accepted, heading correction, GyroFlags)."""
+        o = self.o
+        z, H, R, h = self._residual(m, vm, gs, dts, ab)
+        ok, d = self._kalman(z, H, R)
+        if ok:
+            self._rejects = 0
+            return True, d, 0
+        verdict = GyroFlag.REJECTED
+        mm, gg = abs(m), abs(h)
+        if mm < gg and mm < 3.0 * math.sqrt(vm) + 0.1 * gg:
+            verdict |= GyroFlag.LIFTED
+        elif mm < gg:
+            verdict |= GyroFlag.SLIPPING
+        else:
+            verdict |= GyroFlag.BUMPED
+        self._rejects += 1
+        if self._rejects >= o.reacquire_blocks:  # persistent: the scale has changed
+            self.P[2, 2] += o.surface_sigma ** 2
+            self._rejects = 0
+        return False, 0.0, verdict
 
     def _kalman(self, z: float, H: np.ndarray, R: float):
         """One scalar update of (x, P) with residual ``z`` (measured - predicted) and
@@ -345,8 +382,23 @@ class GyroFusion:
 
 # the block's sums (GyroFusion._acc)
 (_DT, _ST_G, _ST_DT, _MV_M, _MV_VM, _MV_G, _MV_DT, _MV_ABS, _HD_G, _HD_DT, _PATH, _Q, _QN,
- _U_G, _U_DT, _NU_VM) = range(16)
-_NACC = 16
+ _U_G, _U_DT, _NU_VM, _MV_N) = range(17)
+_NACC = 17
+
+
+def quantisation_turn_variance(rig: Rig, quant_sigma_counts: float) -> float:
+    """rad^2: the variance of one read's fitted turn from count quantisation alone (every
+    sensor, ``quant_sigma_counts`` per axis), the part of the estimator's per-read variance
+    that a sum of reads has only once (the chips carry their remainder)."""
+    sq = (quant_sigma_counts / rig.counts_per_mm) ** 2  # (N,) mm^2
+    p = rig.positions_mm
+    G = np.zeros((3, 3))
+    for i in range(rig.n_sensors):
+        M = np.array([[1.0, 0.0, -p[i, 1]], [0.0, 1.0, p[i, 0]]])
+        G += M.T @ M / sq[i]
+    if rig.n_sensors < 2 or abs(np.linalg.det(G)) < 1e-300:
+        return 0.0
+    return float(np.linalg.inv(G)[2, 2])
 
 
 def wanted(options, reads: Reads) -> bool:

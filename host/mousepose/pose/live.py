@@ -118,7 +118,8 @@ class LiveEstimator:
         if not fusion.wanted(self.opts, reads):
             return self._feed_mice(reads)
         if self._fusion is None:
-            self._fusion = fusion.GyroFusion(self.rig, self.opts.gyro_options, log=False)
+            self._fusion = fusion.GyroFusion(self.rig, self.opts.gyro_options, log=False,
+                                             quant_sigma_counts=self.opts.quant_sigma_counts)
         xy0, yaw0 = self.xy_mm.copy(), self.yaw_rad
         e = self._feed_mice(reads)
         tw, cov, gflags = self._fusion.feed(reads, e.twists, e.twist_cov, e.flags)

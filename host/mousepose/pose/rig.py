@@ -46,7 +46,8 @@ class Imu:
     lsb_per_dps: float = 131.0  # MPU-6050 at +-250 dps (FS_SEL 0)
     sign: int = 1  # +1: the chip flat, component side up (z up, REP-103); -1: upside down
     scale: float = 1.0  # the gyro reads this times the true rate (``calibrate`` fits it)
-    scale_sd: float = 0.01  # its uncertainty (datasheet: +-3 % untrimmed; 1 % after a spin)
+    scale_sd: float = 0.002  # its sd: a calibrated gyro (`calibrate` fits scale; the MPU-6050
+    # datasheet says +-3 % untrimmed, so set 0.03 for a gyro never calibrated)
     tick_hz: float = 1000.0  # readings per second (the device's tick; INFO's tick_hz)
 
     def __post_init__(self) -> None:

@@ -106,6 +106,7 @@ class GyroOptions:
     still_rate_sd_dps: float = 0.002  # the rate the mice cannot see while still (vibration)
     saturation_fraction: float = 0.98  # a read's mean rate at this fraction of full scale: saturated
     gate_sigma: float = 5.0  # innovation test (chi-square at this many sigma): above = a disagreement
+    lag_blocks: int = 10  # a block's agreement is used this many blocks late (the scale-step test)
     reacquire_blocks: int = 3  # consecutive rejected blocks: the mice's scale has changed
     quality_step: float = 10.0  # IMAGE_QUALITY step of a block mean that marks a new surface
     quality_tau_blocks: float = 20.0  # memory of the quality reference, in blocks
