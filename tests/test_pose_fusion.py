@@ -1,0 +1,155 @@
+"""Gyro fusion (pose.fusion): live = batch whatever the chunking, the heading the gyro holds
+where every mouse reads short, the bias from the stops, the disagreements flagged, and the
+estimators exactly as before when the reads carry no gyro (or fusion is off)."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from mousepose import kinesim
+from mousepose.bench import fusion as drive
+from mousepose.kinesim import Fault, FaultKind
+from mousepose.kinesim.gyro import GyroModel, read_sums
+from mousepose.pose import EstimatorOptions, estimate
+from mousepose.pose.fusion import GyroFlag, GyroFusion
+from mousepose.pose.live import LiveEstimator
+from mousepose.pose.rig import Imu, RigError
+from mousepose.pose.types import SelfCalMode
+from mousepose.io.rigfile import load_rig
+
+
+def with_gyro(run, model=GyroModel(), seed=7, tick_us=1000):
+    gz = read_sums(run.trajectory, model, tick_us=tick_us, seed=seed)
+    return dataclasses.replace(run.reads(), gz_raw=gz, gyro_ok=np.ones(gz.size, bool))
+
+
+@pytest.fixture(scope="module")
+def short_drive():
+    """12 s of the bench drive (stops every 4 s), every sensor 6 % short from 5 s on."""
+    rig = load_rig("paper3")
+    tr = kinesim.make("random", duration_s=12.0, seed=4, speed_mm_s=300.0, turn_deg_s=78.0,
+                      stop_every_s=4.0, stop_s=1.0)
+    faults = [Fault(i, FaultKind.SURFACE, 5.0, 1e9, scale=0.94, surface_quality=100) for i in range(3)]
+    run = kinesim.simulate(rig, tr, faults=faults, seed=4)
+    return rig, run, with_gyro(run)
+
+
+def heading_errors_deg(run, yaw):
+    d = np.degrees(yaw - run.gt_yaw_rad)
+    return float(np.sqrt(np.mean(d * d))), float(abs(d[-1]))
+
+
+def test_the_gyro_holds_the_heading_the_mice_under_read(short_drive):
+    rig, run, reads = short_drive
+    on = EstimatorOptions(self_cal=SelfCalMode.ON)
+    mice = estimate(rig, drive.without_gyro(reads), on)
+    fused = estimate(rig, reads, on)
+    rms_m, fin_m = heading_errors_deg(run, mice.yaw_rad)
+    rms_f, fin_f = heading_errors_deg(run, fused.yaw_rad)
+    assert rms_m > 1.0 and fin_m > 1.0           # every mouse 6 % short: turns 6 % short
+    assert rms_f < 0.25 and fin_f < 0.25
+    s = fused.gyro.final()
+    assert abs(s.mice_scale - 0.94) < 3 * s.mice_scale_sd + 0.002   # the common scale, seen
+    # the zero-rate offset, measured at the stops (true: 0.6 dps plus its drift over 12 s)
+    assert abs(s.bias_dps - 0.6) < 3 * s.bias_sd_dps + 3 * 0.005 * np.sqrt(12.0)
+    assert (fused.gyro_flags & GyroFlag.STILL).any() and (fused.gyro_flags & GyroFlag.FUSED).all()
+    ate = lambda e: np.sqrt(np.mean(np.sum((e.xy_mm - run.gt_xy_mm) ** 2, axis=1)))  # noqa: E731
+    assert ate(fused) < 0.5 * ate(mice)           # the distance too: the common scale applied
+
+
+def test_without_a_gyro_or_with_fusion_off_nothing_changes(short_drive):
+    rig, run, reads = short_drive
+    plain = estimate(rig, run.reads())
+    off = estimate(rig, reads, EstimatorOptions(fusion=False))
+    assert plain.gyro_flags is None and plain.gyro is None and off.gyro_flags is None
+    for k in ("twists", "xy_mm", "yaw_rad", "twist_cov", "flags", "sensor_state"):
+        np.testing.assert_array_equal(getattr(off, k), getattr(plain, k))
+    live = LiveEstimator(rig, EstimatorOptions(fusion=False)).feed(reads)
+    np.testing.assert_array_equal(live.xy_mm, LiveEstimator(rig).feed(run.reads()).xy_mm)
+
+
+@settings(max_examples=12, deadline=None)
+@given(sizes=st.lists(st.integers(1, 180), min_size=1, max_size=40))
+def test_live_equals_batch_whatever_the_chunking(short_drive, sizes):
+    rig, run, reads = short_drive
+    o = EstimatorOptions()
+    b = estimate(rig, reads, o)
+    live = LiveEstimator(rig, o)
+    parts, i, k = [], 0, 0
+    while i < reads.n_reads:
+        j = min(reads.n_reads, i + sizes[k % len(sizes)])
+        parts.append(live.feed(drive.chunk(reads, i, j)))
+        i, k = j, k + 1
+    cat = lambda n: np.concatenate([getattr(p, n) for p in parts])  # noqa: E731
+    np.testing.assert_allclose(cat("yaw_rad"), b.yaw_rad, atol=1e-9)
+    np.testing.assert_allclose(cat("xy_mm"), b.xy_mm, atol=1e-6)
+    np.testing.assert_array_equal(cat("gyro_flags"), b.gyro_flags)
+    s, sb = live.gyro_state(), b.gyro.final()
+    assert s.bias_dps == pytest.approx(sb.bias_dps, abs=1e-9)
+    assert s.mice_scale == pytest.approx(sb.mice_scale, abs=1e-9)
+
+
+def test_the_mount_sign_and_the_scale_are_the_rig_files(short_drive):
+    rig, run, reads = short_drive
+    ref = estimate(rig, reads)
+    flipped = dataclasses.replace(reads, gz_raw=-reads.gz_raw)
+    e = estimate(rig.replace(imu=Imu(sign=-1)), flipped)
+    np.testing.assert_allclose(e.yaw_rad, ref.yaw_rad, atol=1e-9)
+    # a gyro reading 2 % more (at 65.5 LSB/dps, FS_SEL 1) told by the rig file reads the same
+    gz = read_sums(run.trajectory, GyroModel(lsb_per_dps=65.5, scale_error=0.02), seed=7)
+    e2 = estimate(rig.replace(imu=Imu(lsb_per_dps=65.5, scale=1.02)),
+                  dataclasses.replace(reads, gz_raw=gz))
+    assert heading_errors_deg(run, e2.yaw_rad)[0] < 0.25
+    with pytest.raises(RigError, match="lsb_per_dps"):
+        Imu(lsb_per_dps=0.0)
+    with pytest.raises(RigError, match="sign"):
+        Imu(sign=2)
+
+
+def test_a_gyro_without_valid_readings_leaves_the_mice(short_drive):
+    rig, run, reads = short_drive
+    bad = np.ones(reads.n_reads, bool)
+    bad[3000:3500] = False                       # unplugged for 0.5 s
+    gz = reads.gz_raw.copy()
+    gz[~bad] = 0
+    e = estimate(rig, dataclasses.replace(reads, gz_raw=gz, gyro_ok=bad))
+    mice = estimate(rig, run.reads())
+    assert np.all(e.gyro_flags[~bad] & GyroFlag.GYRO_BAD)
+    assert not np.any(e.gyro_flags[~bad] & GyroFlag.FUSED)
+    # the reads without the gyro turn as the mice say (at the mice's common scale then)
+    np.testing.assert_allclose(np.sum(e.twists[~bad, 2]), np.sum(mice.twists[~bad, 2]), rtol=0.08)
+
+
+def test_lifted_and_saturated_are_flagged():
+    rig = load_rig("paper3")
+    tr = kinesim.make("spin", turns=1.0, turn_deg_s=90.0)
+    # every mouse frozen (the robot lifted) while it turns: the gyro turns, the mice read 0
+    faults = [Fault(i, FaultKind.FROZEN, 1.0, 2.5) for i in range(3)]
+    run = kinesim.simulate(rig, tr, faults=faults, seed=2)
+    e = estimate(rig, with_gyro(run), EstimatorOptions())
+    t = run.t_us * 1e-6
+    lifted = (e.gyro_flags & GyroFlag.LIFTED) != 0
+    assert lifted.any() and np.all((t[lifted] > 1.0) & (t[lifted] < 2.8))
+    assert e.gyro.counts["lifted"] >= 1 and 1.0 < e.gyro.first_s["lifted"] < 1.3
+    assert any("lifted" in line for line in e.gyro.lines())
+    # a 400 dps spin: past the +-250 dps range, the register saturates
+    fast = kinesim.simulate(rig, kinesim.make("spin", turns=2.0, turn_deg_s=400.0), seed=2)
+    e = estimate(rig, with_gyro(fast), EstimatorOptions())
+    sat = (e.gyro_flags & GyroFlag.SATURATED) != 0
+    assert sat.any() and not np.any(e.gyro_flags[sat] & GyroFlag.FUSED)
+    mice = estimate(rig, fast.reads())
+    np.testing.assert_allclose(e.yaw_rad[-1], mice.yaw_rad[-1], atol=np.radians(2.0))
+
+
+def test_the_filter_is_chunking_invariant_on_its_own(short_drive):
+    """GyroFusion.feed alone, given the same mice twists: one call or many, the same."""
+    rig, run, reads = short_drive
+    m = estimate(rig, run.reads())
+    one = GyroFusion(rig).feed(reads, m.twists, m.twist_cov, m.flags)
+    f = GyroFusion(rig)
+    parts = [f.feed(drive.chunk(reads, i, i + 37), m.twists[i:i + 37], m.twist_cov[i:i + 37],
+                    m.flags[i:i + 37]) for i in range(0, reads.n_reads, 37)]
+    for k in range(3):
+        np.testing.assert_allclose(np.concatenate([p[k] for p in parts]), one[k], atol=1e-12)
