@@ -9,7 +9,7 @@ from ..errors import UserError
 from ..io.atomic import Rollback, write_atomic
 from ..io.raw import read_recording
 from ..io.rigfile import load_rig
-from ..io.sensorlog import health_csv, self_cal_csv
+from ..io.sensorlog import gyro_csv, health_csv, self_cal_csv
 from ..io.tum import write_tum
 from ..pose import EstimatorOptions, estimate
 from ..pose.types import SelfCalMode
@@ -42,6 +42,11 @@ def add_parser(subparsers) -> None:
                    "where significant (default; see mousepose/pose/README.md for the figures)")
     p.add_argument("--self-cal-log", metavar="OUT.csv",
                    help="per block: each sensor's relative scale and its sd; surface events")
+    p.add_argument("--no-fusion", action="store_true",
+                   help="a recording with a gyro (gz_raw): the mice alone, the gyro ignored")
+    p.add_argument("--gyro-log", metavar="OUT.csv",
+                   help="per block of the gyro fusion: the gyro's bias and scale, the mice's "
+                        "common scale, each with its sd")
     p.add_argument("--plot", metavar="OUT.png",
                    help="trajectory with each sensor's track, x/y/yaw against time, health strip")
     p.add_argument("--gt", metavar="GT.tum", help="reference trajectory for --plot")
@@ -76,9 +81,12 @@ def run(args: argparse.Namespace) -> int:
     reads = read_recording(args.raw, rig.n_sensors, args.session)
     if reads.n_reads == 0:
         raise UserError("no reads in the input")
+    if args.gyro_log and (reads.gz_raw is None or args.no_fusion):
+        raise UserError("--gyro-log needs a recording with a gyro (gz_raw) and fusion on")
     _progress(f"estimating {reads.n_reads} reads")
     est = estimate(rig, reads, EstimatorOptions(robust=not args.no_robust,
-                                                self_cal=SelfCalMode(args.self_cal)))
+                                                self_cal=SelfCalMode(args.self_cal),
+                                                fusion=not args.no_fusion))
     _progress("writing")
     with Rollback() as written:    # every output or none
         _write_outputs(args, rig, est, written)
@@ -97,6 +105,11 @@ def _write_outputs(args: argparse.Namespace, rig, est, written: Rollback) -> Non
     if est.self_cal is not None:
         for ev in est.self_cal.events:
             print(f"replay: {ev.message()}", file=sys.stderr)
+    if args.gyro_log:
+        _write(args.gyro_log, gyro_csv(est.gyro), written)
+    if est.gyro is not None:
+        for line in est.gyro.lines():
+            print(f"replay: {line}", file=sys.stderr)
     if args.plot:
         from ..io import plots
         from ..io.tum import TumTrajectory, read_tum

@@ -9,6 +9,7 @@ from ..kinesim import Fault, FaultKind, NoiseModel, SensorModelError, Trajectory
 from ..kinesim import make, simulate
 from ..io.atomic import Rollback
 from ..io.rawcsv import write_raw_csv
+from ..kinesim.gyro import GyroModel, read_sums
 from ..io.rigfile import load_rig
 from ..io.tum import write_tum
 from ..validate import SEED, Number
@@ -68,6 +69,10 @@ def add_parser(subparsers) -> None:
                    help="time between two reads (default 1000)")
     p.add_argument("--seed", type=SEED, default=0)
     p.add_argument("--no-noise", action="store_true", help="quantisation and saturation only")
+    p.add_argument("--gyro", action="store_true",
+                   help="add a gz_raw column: an MPU-6050 at +-250 dps read every 1 ms tick "
+                        "(kinesim.gyro: 0.6 dps offset, drift, noise; --no-noise: an ideal one); "
+                        "needs --read-period-us a multiple of 1000")
     p.add_argument("--fault", type=_fault, action="append", default=[], metavar="S:KIND:T0:T1[:K=V,..]",
                    help="fault or scale effect on a schedule (kinds: "
                    + ", ".join(k.value for k in FaultKind) + "; parameters: "
@@ -97,10 +102,17 @@ def run(args: argparse.Namespace) -> int:
         run_ = simulate(rig, traj, noise, faults=args.fault, seed=args.seed)
     except (TrajectoryError, SensorModelError) as exc:
         raise UserError(str(exc)) from None
+    gz = None
+    if args.gyro:
+        if args.read_period_us % 1000:
+            raise UserError(f"--gyro: --read-period-us {args.read_period_us} is not a multiple of "
+                            "the gyro's 1000 us tick (one reading per tick)")
+        gz = read_sums(traj, GyroModel.ideal() if args.no_noise else GyroModel(),
+                       tick_us=1000, seed=args.seed + 1)
     with Rollback() as written:   # both files or neither
         if args.raw_csv:
             write_raw_csv(args.raw_csv, run_.t_us, run_.dx_counts, run_.dy_counts, run_.ok,
-                          overflow=run_.overflow, quality=run_.quality)
+                          overflow=run_.overflow, quality=run_.quality, gz_raw=gz)
             written.add(args.raw_csv)
         if args.tum:
             write_tum(args.tum, run_.t_us * 1e-6, run_.gt_xy_mm, run_.gt_yaw_rad)

@@ -4,7 +4,11 @@ Header ``t_us,s0_dx,s0_dy,s0_ok,s1_dx,s1_dy,s1_ok,...`` (pose issue); ``s{i}_ok`
 (default 1; 0: the device could not read sensor i for that row). Counts are as the chip
 reports them (before flip, scale and rotation). Columns are found by name, so extra columns
 are allowed; mousepose writes two optional ones after the standard ones: ``s{i}_ovf``
-(1: the chip's DXOVF or DYOVF was set) and ``s{i}_q`` (IMAGE_QUALITY).
+(1: the chip's DXOVF or DYOVF was set) and ``s{i}_q`` (IMAGE_QUALITY); with a gyro (issue 25)
+two more: ``gz_raw`` (the sum over the row's ticks of the gyro's raw z-rate readings, one
+reading per tick, in LSB; positive for a counter-clockwise turn seen from above, REP-103's z
+up; the rig file's ``[imu]`` says LSB per dps and the tick rate) and ``gyro_ok`` (optional,
+default 1; 0: some tick of the row had no valid reading).
 """
 
 from __future__ import annotations
@@ -26,7 +30,8 @@ class RawCsvError(UserError):
     """A raw CSV log that cannot be read or does not match the rig."""
 
 
-def write_raw_csv(path_or_file, t_us, dx_counts, dy_counts, ok=None, overflow=None, quality=None):
+def write_raw_csv(path_or_file, t_us, dx_counts, dy_counts, ok=None, overflow=None, quality=None,
+                  gz_raw=None, gyro_ok=None):
     dx = np.asarray(dx_counts, np.int64)
     dy = np.asarray(dy_counts, np.int64)
     F, N = dx.shape
@@ -44,6 +49,12 @@ def write_raw_csv(path_or_file, t_us, dx_counts, dy_counts, ok=None, overflow=No
     if quality is not None:
         names += [f"s{i}_q" for i in range(N)]
         cols.append(np.asarray(quality, np.int64))
+    if gz_raw is not None:
+        names.append("gz_raw")
+        cols.append(np.asarray(gz_raw, np.int64)[:, None])
+        if gyro_ok is not None:
+            names.append("gyro_ok")
+            cols.append(np.asarray(gyro_ok, np.int64)[:, None])
     data = np.concatenate(cols, axis=1)
     buf = io.StringIO()
     np.savetxt(buf, data, fmt="%d", delimiter=",", header=",".join(names), comments="")
@@ -96,6 +107,9 @@ def parse_raw_csv(text: str, path, n_sensors: int | None = None) -> Reads:
         m = _COL.match(name)
         if m:
             where[(int(m.group(1)), m.group(2))] = j
+    gyro_cols = {name: j for j, name in enumerate(names) if name in ("gz_raw", "gyro_ok")}
+    if "gyro_ok" in gyro_cols and "gz_raw" not in gyro_cols:
+        raise RawCsvError(f"{path}: a gyro_ok column without gz_raw")
     sensors = sorted({i for i, _ in where})
     n = (max(sensors) + 1) if sensors else 0
     if n == 0:
@@ -132,4 +146,10 @@ def parse_raw_csv(text: str, path, n_sensors: int | None = None) -> Reads:
     if np.any(np.diff(t) < 0):
         k = int(np.argmax(np.diff(t) < 0)) + 1
         raise RawCsvError(f"{path}:{k + HEADER_LINES + 1}: t_us goes backwards ({t[k - 1]} -> {t[k]})")
-    return Reads(t_us=t, dx_counts=dx, dy_counts=dy, ok=ok != 0, overflow=ovf, quality=q)
+    gz = gok = None
+    if "gz_raw" in gyro_cols:
+        gz = data[:, gyro_cols["gz_raw"]].copy()
+        gok = (data[:, gyro_cols["gyro_ok"]] != 0 if "gyro_ok" in gyro_cols
+               else np.ones(len(data), bool))
+    return Reads(t_us=t, dx_counts=dx, dy_counts=dy, ok=ok != 0, overflow=ovf, quality=q,
+                 gz_raw=gz, gyro_ok=gok)

@@ -21,13 +21,13 @@ import numpy as np
 
 from ..errors import UserError
 from .atomic import write_atomic
-from ..pose.rig import Rig, RigError
+from ..pose.rig import Imu, Rig, RigError
 from ..protocol.messages import N_MAX, N_MIN
 from ..validate import Number
 
 _SENSOR_KEYS = {"x_mm": float, "y_mm": float, "angle_deg": float, "flip_y": bool, "scale": float}
 _REQUIRED = ("x_mm", "y_mm")
-_TOP_KEYS = {"cpi", "nonholonomic", "sensor", "name", "health", "ros2"}
+_TOP_KEYS = {"cpi", "nonholonomic", "sensor", "name", "health", "ros2", "imu"}
 # Optional [health] table: the daemon's sensor-health thresholds (mousepose.health).
 # Each key's domain; `mousepose run` takes the same names as options, with the same domains.
 HEALTH_KEYS = {
@@ -103,6 +103,7 @@ def parse_rig(data: dict, path: str = "<rig>") -> Rig:
             flip_y=np.array(vals["flip_y"], bool),
             scale=np.array(vals["scale"]),
             nonholonomic=nh,
+            imu=parse_imu(data, path),
         )
     except RigError as exc:  # pragma: no cover - parse checks cover these
         raise RigFileError(f"{path}: {exc}") from None
@@ -143,6 +144,36 @@ def _table(data: dict, path: str, name: str, keys) -> dict:
     if bad:
         raise RigFileError(f"{path}: [{name}]: unknown key(s): {', '.join(sorted(bad))}")
     return table
+
+
+# Optional [imu] table: the gyro's calibration (pose.rig.Imu; issue 25), each key optional.
+IMU_KEYS = ("lsb_per_dps", "sign", "scale", "scale_sd", "tick_hz")
+
+
+def parse_imu(data: dict, path: str = "<rig>") -> Imu:
+    """The optional ``[imu]`` table: ``lsb_per_dps`` (131.0, the MPU-6050 at +-250 dps),
+    ``sign`` (1: the chip flat, component side up; -1: upside down), ``scale`` (1.0; the
+    gyro reads this times the true rate), ``scale_sd`` (0.002) and ``tick_hz`` (1000, one
+    reading per tick). A file without it gets these defaults."""
+    table = _table(data, path, "imu", IMU_KEYS)
+    vals = {k: _num(path, "[imu]", k, v, float) for k, v in table.items()}
+    if "sign" in vals:
+        if vals["sign"] not in (1.0, -1.0):
+            raise RigFileError(f"{path}: [imu]: sign must be 1 or -1, not {table['sign']!r}")
+        vals["sign"] = int(vals["sign"])
+    try:
+        return Imu(**vals)
+    except RigError as exc:
+        raise RigFileError(f"{path}: {exc}") from None
+
+
+def format_imu(imu: Imu) -> list[str]:
+    """The ``[imu]`` table's lines (none when every key has its default)."""
+    if imu == Imu():
+        return []
+    return ["", "[imu]", f"lsb_per_dps = {imu.lsb_per_dps!r}", f"sign = {imu.sign}",
+            f"scale = {imu.scale:.6f}", f"scale_sd = {imu.scale_sd:.6f}",
+            f"tick_hz = {imu.tick_hz!r}"]
 
 
 def parse_health(data: dict, path: str = "<rig>") -> dict:
@@ -220,6 +251,7 @@ def format_rig(rig: Rig, header: str = "", health: dict | None = None,
             f"flip_y = {'true' if rig.flip_y[i] else 'false'}",
             f"scale = {rig.scale[i]:.6f}",
         ]
+    lines += format_imu(rig.imu)
     if health:
         lines += ["", "[health]"] + [f"{k} = {v!r}" for k, v in health.items()]
     if ros2:

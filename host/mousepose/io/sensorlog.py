@@ -52,3 +52,17 @@ def self_cal_csv(report, n_sensors: int) -> str:
                 for i in range(n_sensors)]
         lines.append(f"{ev.t_us},event,," + ",".join(vals) + f",{ev.message().replace(',', ';')}")
     return "\n".join(lines) + "\n"
+
+
+GYRO_COLUMNS = ("t_us", "bias_dps", "bias_sd_dps", "gyro_scale", "gyro_scale_sd", "mice_scale",
+                "mice_scale_sd", "heading_sd_deg")
+
+
+def gyro_csv(report) -> str:
+    """Gyro fusion log (``fusion.GyroReport``): one row per block, the filter's state after it."""
+    lines = [",".join(GYRO_COLUMNS)]
+    for s in report.states:
+        lines.append(f"{s.t_us},{s.bias_dps:.5f},{s.bias_sd_dps:.5f},{s.gyro_scale:.6f},"
+                     f"{s.gyro_scale_sd:.6f},{s.mice_scale:.6f},{s.mice_scale_sd:.6f},"
+                     f"{s.heading_sd_deg:.4f}")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,70 @@
+"""The gyro in files: the rig file's [imu] table, the raw CSV's gz_raw / gyro_ok columns,
+simulate --gyro and replay with and without fusion (issue 25 item 5)."""
+
+import numpy as np
+import pytest
+
+from mousepose.cli import main
+from mousepose.io.rawcsv import RawCsvError, parse_raw_csv, read_raw_csv, write_raw_csv
+from mousepose.io.rigfile import RigFileError, format_rig, load_rig, parse_rig
+from mousepose.io.tum import read_tum
+from mousepose.pose.rig import Imu
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+RIG = "cpi = 800\n[[sensor]]\nx_mm = 0\ny_mm = 50\n[[sensor]]\nx_mm = 50\ny_mm = 0\n"
+
+
+def test_imu_table_defaults_round_trip_and_refusals():
+    assert parse_rig(tomllib.loads(RIG)).imu == Imu(lsb_per_dps=131.0, sign=1, scale=1.0)
+    rig = load_rig("paper3").replace(imu=Imu(lsb_per_dps=65.5, sign=-1, scale=1.0123, tick_hz=500.0))
+    text = format_rig(rig)
+    assert "[imu]" in text and "[imu]" not in format_rig(load_rig("paper3"))
+    assert parse_rig(tomllib.loads(text)).imu == rig.imu
+    for table, msg in (("sign = 2", "sign must be 1 or -1"), ("lsb_per_dps = 0", "lsb_per_dps"),
+                       ("mount = 1", "unknown key"), ('scale = "x"', "scale must be a number"),
+                       ("tick_hz = -5", "tick_hz")):
+        with pytest.raises(RigFileError, match=msg):
+            parse_rig(tomllib.loads(RIG + "[imu]\n" + table + "\n"), "r.toml")
+
+
+def test_raw_csv_gyro_columns_round_trip(tmp_path):
+    t = np.arange(4, dtype=np.int64) * 1000
+    dx = np.array([[0, 0], [1, -1], [2, 0], [0, 3]])
+    gz = np.array([0, 131, -262, 5])
+    gok = np.array([1, 1, 0, 1], bool)
+    p = tmp_path / "g.csv"
+    write_raw_csv(p, t, dx, dx, gz_raw=gz, gyro_ok=gok)
+    r = read_raw_csv(p, 2)
+    np.testing.assert_array_equal(r.gz_raw, gz)
+    np.testing.assert_array_equal(r.gyro_ok, gok)
+    write_raw_csv(p, t, dx, dx, gz_raw=gz)     # gyro_ok optional: every row valid
+    assert read_raw_csv(p, 2).gyro_ok.all()
+    write_raw_csv(p, t, dx, dx)                # no gyro: nothing new
+    r = read_raw_csv(p, 2)
+    assert r.gz_raw is None and r.gyro_ok is None and "gz" not in p.read_text()
+    with pytest.raises(RawCsvError, match="gyro_ok column without gz_raw"):
+        parse_raw_csv("t_us,s0_dx,s0_dy,gyro_ok\n0,0,0,1\n", "x.csv")
+
+
+def test_simulate_gyro_then_replay_fused_and_not(tmp_path, capsys):
+    csv, gt, est, plain, log = (str(tmp_path / n) for n in ("r.csv", "gt.tum", "e.tum", "p.tum", "g.csv"))
+    assert main(["simulate", "random", "--rig", "paper3", "--raw-csv", csv, "--tum", gt, "--gyro",
+                 "--param", "duration_s=8", "--param", "stop_every_s=4", "--seed", "2"]) == 0
+    assert read_raw_csv(csv, 3).gz_raw is not None
+    assert main(["replay", "--rig", "paper3", "--raw", csv, "--tum", est, "--gyro-log", log]) == 0
+    assert "gyro bias" in capsys.readouterr().err
+    rows = np.loadtxt(log, delimiter=",", skiprows=1)
+    assert rows.shape[1] == 8 and abs(rows[-1, 1] - 0.6) < 0.1    # the 0.6 dps offset found
+    assert main(["replay", "--rig", "paper3", "--raw", csv, "--tum", plain, "--no-fusion"]) == 0
+    e, p = read_tum(est), read_tum(plain)
+    assert not np.allclose(e.yaw_rad, p.yaw_rad)
+    assert main(["replay", "--rig", "paper3", "--raw", csv, "--tum", plain, "--no-fusion",
+                 "--gyro-log", log]) == 2
+    assert "--gyro-log needs" in capsys.readouterr().err
+    assert main(["simulate", "random", "--rig", "paper3", "--raw-csv", csv, "--tum", gt, "--gyro",
+                 "--read-period-us", "1500"]) == 2
+    assert "multiple of the gyro's 1000 us tick" in capsys.readouterr().err
