@@ -16,6 +16,10 @@ from mousepose.firmware.build import FIRMWARE_DIR, compile_host_program
 
 BOOT_TICKS = 400  # power-up wait (320 ms) + probe + init writes, at 1 kHz
 N = 3
+# S8.1 (1.4): room the ring keeps for the answers of two commands, an ACK (12 wire bytes) and
+# the larger of INFO (1.4: 21 + 2 N + 16 gyro + 26 timing payload bytes) and HEALTH (29 + 6 N)
+# each, 6 bytes of framing apiece
+ANSWER_RESERVE = 2 * (12 + max(63 + 2 * N, 29 + 6 * N) + 6)
 
 
 class App:
@@ -72,6 +76,7 @@ def test_info_comes_before_the_first_sample(app):
     events = app.events()
     assert events[0].type is MsgType.INFO
     assert events[0].fields["n"] == N and events[0].fields["reset_cause"] == 1
+    assert (events[0].fields["info_kind"], events[0].fields["info_tag"]) == (0, 0)  # boot INFO
     samples = events[1:]
     assert samples and all(e.type is MsgType.SAMPLE for e in samples)
     assert samples[0].fields["seq"] == 0
@@ -96,7 +101,7 @@ def test_a_full_tx_ring_drops_whole_frames_and_counts_them(app):
     app.ask("line 0")  # the line stalls (host not reading)
     app.ask("cycle 60")  # 60 SAMPLEs of 43 wire bytes into a 1024-byte ring
     samples = _of(app.events(), MsgType.SAMPLE)
-    assert len(samples) == 1023 // (13 + 10 * N)
+    assert len(samples) == (1023 - ANSWER_RESERVE) // (13 + 10 * N)  # the reserve stays free
     app.ask("line 100")
     app.ask("cycle 1")
     app.command(0x86, 2)
@@ -107,6 +112,53 @@ def test_a_full_tx_ring_drops_whole_frames_and_counts_them(app):
     assert health["tx_bytes_dropped"] == dropped * (13 + 10 * N)
     gap = _of(events, MsgType.SAMPLE)[0].fields["seq"] - samples[-1].fields["seq"]
     assert gap == dropped + 1
+
+
+def test_answers_are_never_dropped_when_samples_fill_the_ring(app):
+    # S8.1 (1.4): the line stalls, SAMPLEs fill the ring up to the answer reserve; the
+    # answers of two commands (ACK + INFO, ACK + HEALTH: the largest) still go out whole
+    app.events()
+    app.ask("line 0")
+    app.ask("cycle 60")
+    app.command(0x81, 21)
+    app.command(0x86, 22)
+    app.ask("cycle 5")
+    events = app.events()
+    answers = [e for e in events if e.type is not MsgType.SAMPLE]
+    assert [e.type for e in answers] == [MsgType.ACK, MsgType.INFO, MsgType.ACK, MsgType.HEALTH]
+    assert [a.fields["tag"] for a in answers[::2]] == [21, 22]
+    assert (answers[1].fields["info_kind"], answers[1].fields["info_tag"]) == (1, 21)
+
+
+def test_set_cpi_ack_comes_after_the_sample_that_closes_the_old_cpi(app):
+    # S8.4 (1.4): the tick that writes the new cpi closes the frame (read at the old cpi) and
+    # restarts the frame phase: the SAMPLE before the ACK is that one, the next is one frame
+    # period later, and every SAMPLE after the ACK reads at the new cpi only
+    app.events()
+    app.command(0x82, 30, (250).to_bytes(2, "little"))
+    app.ask("cycle 9")
+    app.command(0x83, 31, (1600).to_bytes(2, "little"))
+    app.ask("cycle 22")
+    events = app.events()
+    kinds = [e.type for e in events]
+    ack = next(i for i, e in enumerate(events) if e.type is MsgType.ACK and e.fields["tag"] == 31)
+    assert events[ack].fields["value"] == 1600
+    before = [e.fields["t_us"] for e in events[:ack] if e.type is MsgType.SAMPLE]
+    after = [e.fields["t_us"] for e in events[ack:] if e.type is MsgType.SAMPLE]
+    assert kinds[ack - 1] is MsgType.SAMPLE and 0 < before[-1] - before[-2] <= 4000
+    assert after[0] - before[-1] == 4000 and {b - a for a, b in zip(after, after[1:])} == {4000}
+    assert [app.ask(f"config {i}") for i in range(N)] == ["3"] * N
+
+
+def test_commands_behind_a_set_cpi_are_answered_in_order(app):
+    app.events()
+    app.command(0x83, 40, (800).to_bytes(2, "little"))
+    app.command(0x85, 41, (7).to_bytes(4, "little"))
+    app.command(0x86, 42)
+    app.ask("cycle 6")
+    answers = [e for e in app.events() if e.type is not MsgType.SAMPLE]
+    assert [(e.type, e.fields.get("tag")) for e in answers] == [
+        (MsgType.ACK, 40), (MsgType.ACK, 41), (MsgType.ACK, 42), (MsgType.HEALTH, None)]
 
 
 def test_set_frame_rate_and_out_of_range_values(app):

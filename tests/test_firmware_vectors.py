@@ -26,6 +26,9 @@ COMMANDS = {  # S8 table: type -> argument field after the tag
     "GET_INFO": (0x81, None), "SET_FRAME_RATE": (0x82, "frame_hz"), "SET_CPI": (0x83, "cpi"),
     "RESET_COUNTERS": (0x84, None), "PING": (0x85, "token"), "GET_HEALTH": (0x86, None),
 }
+INFO_TIMING = ("info_kind", "info_tag", "latch_delay_ns", "latch_jitter_ns", "latch_step_ns",
+               "sclk_period_ns", "hold_ns", "burst_us", "resync_low_us", "resync_idle_us",
+               "resync_skip_ticks", "resync_first_ms", "resync_max_ms", "fallback_resync_ms")
 NAK_BAD_CRC, NAK_FRAMING, NAK_OVERSIZE, NAK_BAD_VERSION, NAK_UNKNOWN_TYPE, NAK_BAD_LENGTH = (
     1, 2, 3, 4, 5, 6)
 
@@ -72,7 +75,9 @@ def _request(mtype: str, f: dict) -> str:
         head = [f[k] for k in ("fw_major", "fw_minor", "fw_patch", "n", "tick_hz", "frame_hz",
                                "cpi", "baud", "wiring", "reset_cause", "build_id")]
         per = [f"{s['product_id1']} {s['product_id2']}" for s in f["sensors"]]
-        return " ".join(["info"] + [str(v) for v in head] + per + [str(f["board"])])
+        timing = [f[k] for k in INFO_TIMING]  # 1.4 (S6.2.3)
+        return " ".join(["info"] + [str(v) for v in head] + per + [str(f["board"])]
+                        + [str(v) for v in timing])
     if mtype == "HEALTH":
         head = [f[k] for k in ("t_us", "ticks", "tick_overruns", "frames_sent", "frames_dropped",
                                "tx_bytes_dropped", "bad_commands", "n")]
@@ -137,7 +142,7 @@ def _check(frame: bytes) -> str:
     if mtype not in sizes:
         return f"nak {NAK_UNKNOWN_TYPE} {tag} {mtype}"
     want = sizes[mtype]
-    if len(payload) < want or (version & 0x0F <= 1 and len(payload) != want):  # 1.1 (S5.3)
+    if len(payload) < want or ((version & 0x0F) <= 4 and len(payload) != want):  # S8.3, 1.4
         return f"nak {NAK_BAD_LENGTH} {tag} {mtype}"
     arg = int.from_bytes(payload[1:want], "little")
     return f"ok {mtype} {tag} {arg}"
@@ -206,7 +211,7 @@ def _command(mtype: int, payload: bytes, version: int = 0x10) -> bytes:
     [
         (_command(0x82, bytes([9, 0xFA])), f"nak {NAK_BAD_LENGTH} 9 130"),  # frame_hz cut short
         (_command(0x81, bytes([7, 0])), f"nak {NAK_BAD_LENGTH} 7 129"),  # extra byte, minor 0
-        (_command(0x81, bytes([7, 0]), version=0x14), "ok 129 7 0"),  # newer minor: ignored
+        (_command(0x81, bytes([7, 0]), version=0x15), "ok 129 7 0"),  # newer minor (1.5): ignored
         (_command(0x81, b""), f"nak {NAK_BAD_LENGTH} 0 129"),  # no tag at all
         (_command(0x87, bytes([3])), f"nak {NAK_UNKNOWN_TYPE} 3 135"),
         (_command(0x85, bytes([1]) + (0xDEADBEEF).to_bytes(4, "little")), "ok 133 1 3735928559"),

@@ -5,12 +5,48 @@
 #include <string.h>
 
 #include "atomic_port.h"
+#include "fct3065.h"
 #include "frame.h"
 #include "link.h"
 #include "messages.h"
 #include "mousepose_config.h"
 #include "protocol.h"
 #include "sampler.h"
+
+/* S8.1 (1.4): the transmit ring keeps this much room free for answers: a SAMPLE or a periodic
+ * HEALTH is queued only if it leaves it, so the answers of two unanswered commands (an ACK and
+ * the INFO or HEALTH it announces, each) always fit and no answer is ever dropped. */
+#define ACK_WIRE_LEN (MP_ACK_LEN + MP_HEADER_LEN + MP_CRC_LEN + 2u)
+#define BIG_WIRE_LEN (MP_HEALTH_LEN(MP_N_SENSORS) > MP_INFO_LEN(MP_N_SENSORS)                    \
+                          ? MP_HEALTH_LEN(MP_N_SENSORS) + MP_HEADER_LEN + MP_CRC_LEN + 2u           \
+                          : MP_INFO_LEN(MP_N_SENSORS) + MP_HEADER_LEN + MP_CRC_LEN + 2u)
+#define ANSWER_RESERVE ((uint16_t)(2u * (ACK_WIRE_LEN + BIG_WIRE_LEN)))
+_Static_assert(ANSWER_RESERVE + MP_SAMPLE_LEN(MP_N_SENSORS) + 6u < MP_TX_RING_SIZE,
+               "the ring holds a SAMPLE next to the answer reserve");
+/* t_us of tick k is k * 10^6 / tick_hz exactly (spec S6.1.2, 1.4). */
+_Static_assert(1000000ul % MP_TICK_HZ == 0, "tick_hz must divide 10^6 (S6.2)");
+
+/* S6.2.3 (1.4): what the host needs of this build's timing, in INFO. The latch window holds
+ * every board and N of the build (measured in simavr: tests/test_firmware_simavr.py). */
+#if MP_SCLK_TIMING == 1
+#define INFO_LATCH_NS (MP_WIRING == 2 ? 27200u : 25900u)
+#define INFO_SCLK_PERIOD_NS 1120u
+#define INFO_BURST_US 50u
+#else
+#define INFO_LATCH_NS (MP_WIRING == 2 ? 38600u : 37300u)
+#define INFO_SCLK_PERIOD_NS 2000u
+#define INFO_BURST_US 140u
+#endif
+#define INFO_LATCH_JITTER_NS 1200u
+#if MP_RESYNC_TIMING == 0
+#define INFO_RESYNC_LOW_US 2u
+#define INFO_RESYNC_IDLE_US 1700u
+#else
+#define INFO_RESYNC_LOW_US 10000u
+#define INFO_RESYNC_IDLE_US 40000u
+#endif
+
+#define DEFERRED_MAX 4u /* commands queued behind a SET_CPI waiting for its write (S8.4) */
 
 #define HEALTH_TICKS ((uint32_t)MP_HEALTH_PERIOD_MS * MP_TICK_HZ / 1000u)
 _Static_assert(HEALTH_TICKS <= 65535u, "health_phase is 16 bits");
@@ -48,11 +84,16 @@ static struct {
     volatile bool health_due;   /* tick -> main */
     volatile uint16_t frame_div; /* main -> tick: ticks per SAMPLE */
     volatile uint32_t t_us;     /* of the newest tick */
+    volatile bool cpi_pending;  /* main -> tick: a new cpi is queued, close the frame at its write */
+    volatile bool cpi_done;     /* tick -> main: written, closing SAMPLE produced: ACK now */
     mp_health_t health;         /* counters; the tick's are updated with interrupts on */
     /* owned by the main loop */
     mp_cmd_rx_t rx;
     uint8_t reset_cause;
     uint16_t frame_hz;
+    mp_command_t cpi_cmd;       /* the SET_CPI whose ACK waits for cpi_done */
+    mp_command_t deferred[DEFERRED_MAX]; /* commands after it, answered in order (S8.1) */
+    uint8_t n_deferred;
 } app;
 
 /* An external or watchdog reset without power-on or brown-out: the MCU rebooted, the sensors
@@ -77,9 +118,18 @@ void app_init(uint8_t reset_cause, void (*tx_kick)(void))
     sampler_init(&app.sampler, MP_CPI, warm);
 }
 
-static void send_info(void)
+static void send_info(uint8_t kind, uint8_t tag)
 {
     mp_info_t info = {
+        .info_kind = kind, .info_tag = tag,
+        .latch_delay_ns = INFO_LATCH_NS, .latch_jitter_ns = INFO_LATCH_JITTER_NS,
+        .latch_step_ns = 0, /* wiring 0 and 2: one edge latches every sensor */
+        .sclk_period_ns = INFO_SCLK_PERIOD_NS, .hold_ns = (uint16_t)(FCT3065_T_HOLD_US * 1000),
+        .burst_us = INFO_BURST_US,
+        .resync_low_us = INFO_RESYNC_LOW_US, .resync_idle_us = INFO_RESYNC_IDLE_US,
+        .resync_skip_ticks = MP_WIRING == 2 ? 0u : SAMPLER_RESYNC_SKIPPED_TICKS,
+        .resync_first_ms = MP_RESYNC_FIRST_MS, .resync_max_ms = MP_RESYNC_MAX_MS,
+        .fallback_resync_ms = MP_RESYNC_SILENT_MS,
         .fw_major = MP_FW_MAJOR, .fw_minor = MP_FW_MINOR, .fw_patch = MP_FW_PATCH,
         .n = MP_N_SENSORS, .tick_hz = MP_TICK_HZ, .frame_hz = app.frame_hz,
         .wiring = MP_WIRING, .reset_cause = app.reset_cause,
@@ -95,7 +145,7 @@ static void send_info(void)
     mp_link_send(&app_tx_link, MP_MSG_INFO, mp_encode_info(mp_link_payload(), &info));
 }
 
-static void send_health(void)
+static void send_health(bool answer)
 {
     mp_health_t h;
     MP_ATOMIC(h.t_us = app.t_us; h.ticks = app.health.ticks;
@@ -109,14 +159,15 @@ static void send_health(void)
     }
     h.tx_bytes_dropped = app_tx_link.bytes_dropped;
     h.n = MP_N_SENSORS;
-    mp_link_send(&app_tx_link, MP_MSG_HEALTH, mp_encode_health(mp_link_payload(), &h));
+    mp_link_send_keep(&app_tx_link, MP_MSG_HEALTH, mp_encode_health(mp_link_payload(), &h),
+                      answer ? 0u : ANSWER_RESERVE);
 }
 
 /* Main loop: the tick's snapshot becomes a frame. */
 static void send_sample(void)
 {
-    bool sent = mp_link_frame(&app_tx_link, MP_MSG_SAMPLE, (const uint8_t *)&app.snap,
-                              (uint8_t)sizeof app.snap);
+    bool sent = mp_link_frame_keep(&app_tx_link, MP_MSG_SAMPLE, (const uint8_t *)&app.snap,
+                                   (uint8_t)sizeof app.snap, ANSWER_RESERVE);
     MP_BARRIER(); /* done with snap before the tick may overwrite it */
     app.snap_full = false;
     MP_ATOMIC(
@@ -161,7 +212,14 @@ void app_tick(uint32_t t_us, uint8_t skipped)
         }
         return;
     }
-    if (++app.frame_phase >= app.frame_div) {
+    if (app.cpi_pending && sampler_cpi_written(&app.sampler)) {
+        /* S8.4: this tick's read was the last at the old cpi: close the interval here and
+         * start the frame phase afresh, so every SAMPLE after the ACK reads the new cpi. */
+        app.cpi_pending = false;
+        app.frame_phase = 0;
+        produce_sample(t_us);
+        app.cpi_done = true;
+    } else if (++app.frame_phase >= app.frame_div) {
         app.frame_phase = 0;
         produce_sample(t_us);
     }
@@ -173,24 +231,39 @@ void app_tick(uint32_t t_us, uint8_t skipped)
 
 bool app_pending(void)
 {
-    return app.streaming ? (app.snap_full || app.health_due) : app.booted;
+    return app.streaming ? (app.snap_full || app.health_due || app.cpi_done) : app.booted;
 }
+
+static void handle(const mp_command_t *c);
+static void answer(const mp_command_t *c, uint32_t value);
 
 void app_poll(void)
 {
     if (!app.streaming) {
         if (app.booted) {
-            send_info(); /* S6.2.1: after boot, before the first SAMPLE */
+            send_info(MP_INFO_BOOT, 0); /* S6.2.1: after boot, before the first SAMPLE */
             MP_ATOMIC(app.frame_phase = 0; app.streaming = true;);
         }
         return;
     }
+    bool cpi_done = app.cpi_done; /* read first: set after the closing SAMPLE (S8.4) */
     if (app.snap_full) {
         send_sample();
     }
+    if (cpi_done) {
+        app.cpi_done = false;
+        answer(&app.cpi_cmd, sampler_cpi(&app.sampler));
+        /* the commands that came meanwhile, in order, until one waits again */
+        uint8_t k = 0;
+        while (k < app.n_deferred && !app.cpi_pending) {
+            handle(&app.deferred[k++]);
+        }
+        memmove(app.deferred, app.deferred + k, (app.n_deferred - k) * sizeof app.deferred[0]);
+        app.n_deferred = (uint8_t)(app.n_deferred - k);
+    }
     if (app.health_due) {
         app.health_due = false;
-        send_health();
+        send_health(false);
     }
 }
 
@@ -237,7 +310,7 @@ static void execute(const mp_command_t *c)
     switch (c->type) {
     case MP_CMD_GET_INFO:
         answer(c, 0);
-        send_info();
+        send_info(MP_INFO_ANSWER, c->tag); /* S6.2.1: right after its ACK */
         break;
     case MP_CMD_SET_FRAME_RATE:
         if (c->arg == 0 || c->arg > MP_TICK_HZ || MP_TICK_HZ % c->arg != 0) {
@@ -254,7 +327,14 @@ static void execute(const mp_command_t *c)
             reject(c, MP_NAK_OUT_OF_RANGE);
             break;
         }
-        answer(c, c->arg);
+        if (!app.streaming) { /* no SAMPLE to order it among */
+            answer(c, c->arg);
+            break;
+        }
+        /* S8.4: the ACK waits for the write (within 3 ticks) and the SAMPLE that closes the
+         * old cpi's interval; app_poll sends it */
+        app.cpi_cmd = *c;
+        MP_ATOMIC(app.cpi_pending = true;);
         break;
     }
     case MP_CMD_RESET_COUNTERS:
@@ -266,8 +346,17 @@ static void execute(const mp_command_t *c)
         break;
     default: /* MP_CMD_GET_HEALTH: mp_decode_command let nothing else through */
         answer(c, 0);
-        send_health();
+        send_health(true);
         break;
+    }
+}
+
+static void handle(const mp_command_t *c)
+{
+    if (c->nak) {
+        reject(c, c->nak);
+    } else {
+        execute(c);
     }
 }
 
@@ -276,10 +365,14 @@ void app_rx_byte(uint8_t byte)
     mp_command_t c[2];
     uint8_t n = mp_cmd_rx_byte(&app.rx, byte, c);
     for (uint8_t i = 0; i < n; i++) {
-        if (c[i].nak) {
-            reject(&c[i], c[i].nak);
-        } else {
-            execute(&c[i]);
+        if (app.cpi_pending || app.cpi_done) { /* behind a SET_CPI's ACK: in order (S8.1) */
+            if (app.n_deferred < DEFERRED_MAX) {
+                app.deferred[app.n_deferred++] = c[i];
+            } else { /* more than the host may leave unanswered (S8.1): counted, dropped */
+                MP_ATOMIC(app.health.bad_commands++;);
+            }
+            continue;
         }
+        handle(&c[i]);
     }
 }

@@ -160,8 +160,14 @@ static inline __attribute__((always_inline)) const uint8_t *framer_run(framer_t 
 
 bool mp_link_frame(mp_link_t *l, uint8_t type, const uint8_t *payload, uint8_t payload_len)
 {
+    return mp_link_frame_keep(l, type, payload, payload_len, 0);
+}
+
+bool mp_link_frame_keep(mp_link_t *l, uint8_t type, const uint8_t *payload, uint8_t payload_len,
+                        uint16_t keep)
+{
     uint8_t wire_len = (uint8_t)(payload_len + MP_HEADER_LEN + MP_CRC_LEN + 2u);
-    if (mp_link_free(l) < wire_len) {
+    if (mp_link_free(l) < (uint16_t)(wire_len + keep)) {
         l->bytes_dropped += wire_len;
         return false;
     }
@@ -201,6 +207,11 @@ bool mp_link_frame(mp_link_t *l, uint8_t type, const uint8_t *payload, uint8_t p
 bool mp_link_send(mp_link_t *l, uint8_t type, uint8_t payload_len)
 {
     return mp_link_frame(l, type, body + MP_HEADER_LEN, payload_len);
+}
+
+bool mp_link_send_keep(mp_link_t *l, uint8_t type, uint8_t payload_len, uint16_t keep)
+{
+    return mp_link_frame_keep(l, type, body + MP_HEADER_LEN, payload_len, keep);
 }
 
 /* COBS-decode a copy of frame[0..len) and check it as a command. */

@@ -53,6 +53,10 @@ uint8_t *mp_link_payload(void);
 bool mp_link_send(mp_link_t *l, uint8_t type, uint8_t payload_len);
 /* The same for a payload anywhere (the tick's SAMPLE snapshot is the payload itself). */
 bool mp_link_frame(mp_link_t *l, uint8_t type, const uint8_t *payload, uint8_t payload_len);
+/* The same, queued only if `keep` bytes stay free after it (room kept for answers, S8.1). */
+bool mp_link_frame_keep(mp_link_t *l, uint8_t type, const uint8_t *payload, uint8_t payload_len,
+                        uint16_t keep);
+bool mp_link_send_keep(mp_link_t *l, uint8_t type, uint8_t payload_len, uint16_t keep);
 /* Queue raw bytes whole (the power-up delimiter of S2.4). */
 bool mp_link_put(mp_link_t *l, const uint8_t *bytes, uint8_t len);
 /* For a transmit interrupt in C (the host tests): next byte, or -1 when the ring is empty. */

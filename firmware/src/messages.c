@@ -1,6 +1,8 @@
 /* Message payloads per protocol/spec.md S6 (device->host) and S8 (commands). */
 #include "messages.h"
 
+#include <string.h>
+
 #include "frame.h"
 
 /* S6.1 SAMPLE: seq u16, t_us u32, n u8, n x (status u8, x i32, y i32, quality u8). */
@@ -18,6 +20,26 @@ uint8_t mp_encode_sample(uint8_t *p, uint16_t seq, uint32_t t_us, uint8_t n,
         q[9] = sensors[i].quality;
     }
     return (uint8_t)MP_SAMPLE_LEN(n);
+}
+
+/* S6.2.3 (1.4): INFO's last fields, which INFO this is and the build's timing. */
+static void mp_encode_info_timing(uint8_t *q, const mp_info_t *info)
+{
+    q[0] = info->info_kind;
+    q[1] = info->info_tag;
+    mp_put_u16(q + 2, info->latch_delay_ns);
+    mp_put_u16(q + 4, info->latch_jitter_ns);
+    mp_put_u16(q + 6, info->latch_step_ns);
+    mp_put_u16(q + 8, info->sclk_period_ns);
+    mp_put_u16(q + 10, info->hold_ns);
+    mp_put_u16(q + 12, info->burst_us);
+    mp_put_u16(q + 14, info->resync_low_us);
+    mp_put_u16(q + 16, info->resync_idle_us);
+    mp_put_u16(q + 18, info->resync_skip_ticks);
+    mp_put_u16(q + 20, info->resync_first_ms);
+    mp_put_u16(q + 22, info->resync_max_ms);
+    mp_put_u16(q + 24, info->fallback_resync_ms);
+    _Static_assert(MP_INFO_TIMING_LEN == 26u, "S6.2.3 layout");
 }
 
 /* S6.2 INFO. */
@@ -39,6 +61,9 @@ uint8_t mp_encode_info(uint8_t *p, const mp_info_t *info)
         p[21 + 2 * i] = info->product_id2[i];
     }
     p[20 + 2 * info->n] = info->board;
+    /* 1.4: the gyro fields (written by the gyro build's encoder; zero without a gyro) */
+    memset(p + 21 + 2 * info->n, 0, MP_INFO_GYRO_LEN);
+    mp_encode_info_timing(p + 21 + 2 * info->n + MP_INFO_GYRO_LEN, info);
     return (uint8_t)MP_INFO_LEN(info->n);
 }
 

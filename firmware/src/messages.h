@@ -29,6 +29,13 @@ typedef struct {
     uint32_t build_id;
     uint8_t product_id1[8], product_id2[8];
     uint8_t board; /* 1.2 */
+    /* 1.4 timing block (spec S6.2.3) */
+    uint8_t info_kind, info_tag;
+    uint16_t latch_delay_ns, latch_jitter_ns, latch_step_ns;
+    uint16_t sclk_period_ns, hold_ns, burst_us;
+    uint16_t resync_low_us, resync_idle_us;
+    uint16_t resync_skip_ticks;
+    uint16_t resync_first_ms, resync_max_ms, fallback_resync_ms;
 } mp_info_t;
 
 typedef struct {

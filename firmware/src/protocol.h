@@ -1,10 +1,10 @@
-/* Constants of the wire protocol, named and numbered as in protocol/spec.md (v1.3). */
+/* Constants of the wire protocol, named and numbered as in protocol/spec.md (v1.4). */
 #ifndef MP_PROTOCOL_H
 #define MP_PROTOCOL_H
 
-#define MP_PROTO_VERSION 0x13u /* S4: major << 4 | minor */
+#define MP_PROTO_VERSION 0x14u /* S4: major << 4 | minor */
 #define MP_PROTO_MAJOR   1u
-#define MP_PROTO_MINOR   3u
+#define MP_PROTO_MINOR   4u
 
 #define MP_HEADER_LEN 2u   /* S4: version, type */
 #define MP_CRC_LEN    2u   /* S3.2 */
@@ -51,6 +51,10 @@
 #define MP_RESET_BROWN_OUT 0x04u
 #define MP_RESET_WATCHDOG  0x08u
 
+/* S6.2 INFO info_kind (1.4). */
+#define MP_INFO_BOOT   0u
+#define MP_INFO_ANSWER 1u
+
 /* S8.3 NAK reasons. */
 #define MP_NAK_BAD_CRC      1u
 #define MP_NAK_FRAMING      2u
@@ -62,7 +66,10 @@
 
 /* Payload lengths (S6.1-S6.5). */
 #define MP_SAMPLE_LEN(n) (7u + 10u * (n))
-#define MP_INFO_LEN(n)   (21u + 2u * (n)) /* 1.2: board at the end */
+/* INFO: 1.3's 21 + 2n, then 1.4's gyro fields and its timing block (S6.2.3). */
+#define MP_INFO_GYRO_LEN 16u   /* 1.4: the gyro fields after `board` */
+#define MP_INFO_TIMING_LEN 26u /* 1.4: info_kind .. fallback_resync_ms, after the gyro */
+#define MP_INFO_LEN(n)   (21u + 2u * (n) + MP_INFO_GYRO_LEN + MP_INFO_TIMING_LEN)
 #define MP_HEALTH_LEN(n) (29u + 6u * (n))
 #define MP_ACK_LEN       6u
 #define MP_NAK_LEN       3u

@@ -521,6 +521,8 @@ bool sampler_set_cpi(sampler_t *s, uint16_t cpi)
 
 uint16_t sampler_cpi(const sampler_t *s) { return fct3065_cpi_table[s->cpi_code]; }
 
+bool sampler_cpi_written(const sampler_t *s) { return (s->writes & SAMPLER_W_CONFIG) == 0; }
+
 void sampler_reset_counters(sampler_t *s, uint8_t i)
 {
     s->sensor[i].reinits = 0;

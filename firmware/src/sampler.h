@@ -96,6 +96,9 @@ void sampler_take_frame(sampler_t *s, sampler_frame_sensor_t out[MP_N_SENSORS]);
 /* Queue a resolution change (takes effect within 3 ticks); false if cpi is not supported. */
 bool sampler_set_cpi(sampler_t *s, uint16_t cpi);
 uint16_t sampler_cpi(const sampler_t *s);
+/* Whether the CONFIGURATION write of the last sampler_set_cpi is done (reads from the next
+ * tick on are at the new cpi). */
+bool sampler_cpi_written(const sampler_t *s);
 /* Sensor i's HEALTH counters (and, with i = 0, the sampler's own) to 0, so a caller can do
  * one sensor per critical section. */
 void sampler_reset_counters(sampler_t *s, uint8_t i);

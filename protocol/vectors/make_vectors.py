@@ -19,8 +19,9 @@ from pathlib import Path
 VERSION_1_0 = 0x10
 VERSION_1_1 = 0x11
 VERSION_1_2 = 0x12
-VERSION_1_3 = 0x13  # this document (S4)
-VERSION_NEWER = 0x14  # a minor version newer than this document
+VERSION_1_3 = 0x13
+VERSION_1_4 = 0x14  # this document (S4)
+VERSION_NEWER = 0x15  # a minor version newer than this document
 
 # S3.1 CRC-16/CCITT-FALSE, bit by bit.
 def crc16(data: bytes) -> int:
@@ -96,8 +97,23 @@ def sample_payload(f: dict) -> bytes:
     return out
 
 
+# S6.2, 1.4: the gyro fields (16 bytes, the gyro section) and the timing block (S6.2.3).
+INFO_GYRO = (("gyro", "B"), ("gyro_chip", "B"), ("gyro_addr", "B"), ("gyro_who_am_i", "B"),
+             ("gyro_range_dps", "H"), ("gyro_lsb_per_dps_x1000", "I"), ("gyro_read_hz", "H"),
+             ("gyro_odr_hz", "H"), ("gyro_lpf_hz", "H"))
+INFO_TIMING = (("info_kind", "B"), ("info_tag", "B"), ("latch_delay_ns", "H"),
+               ("latch_jitter_ns", "H"), ("latch_step_ns", "H"), ("sclk_period_ns", "H"),
+               ("hold_ns", "H"), ("burst_us", "H"), ("resync_low_us", "H"),
+               ("resync_idle_us", "H"), ("resync_skip_ticks", "H"), ("resync_first_ms", "H"),
+               ("resync_max_ms", "H"), ("fallback_resync_ms", "H"))
+INFO_1_4 = INFO_GYRO + INFO_TIMING
+assert struct.calcsize("<" + "".join(c for _, c in INFO_GYRO)) == 16
+assert struct.calcsize("<" + "".join(c for _, c in INFO_TIMING)) == 26
+
+
 def info_payload(f: dict) -> bytes:
-    """INFO of 1.2 (with `board`) when the fields have one, of 1.0/1.1 otherwise."""
+    """INFO of 1.4 when the fields have its timing block, of 1.2/1.3 (with `board`) when they
+    have one, of 1.0/1.1 otherwise."""
     out = struct.pack(
         "<BBBBHHHIBBI", f["fw_major"], f["fw_minor"], f["fw_patch"], f["n"], f["tick_hz"],
         f["frame_hz"], f["cpi"], f["baud"], f["wiring"], f["reset_cause"], f["build_id"])
@@ -105,6 +121,8 @@ def info_payload(f: dict) -> bytes:
         out += struct.pack("<BB", s["product_id1"], s["product_id2"])
     if "board" in f:
         out += struct.pack("<B", f["board"])
+    if "info_kind" in f:
+        out += struct.pack("<" + "".join(c for _, c in INFO_1_4), *(f[k] for k, _ in INFO_1_4))
     return out
 
 
@@ -136,7 +154,7 @@ PAYLOADS = {
 
 def good(name: str, clause: list[str], mtype: str, fields: dict) -> dict:
     code, make = PAYLOADS[mtype]
-    b = body(VERSION_1_3, code, make(fields))
+    b = body(VERSION_1_4, code, make(fields))
     return {
         "name": name, "clause": clause, "wire": wire(b).hex(), "body": b.hex(),
         "events": [{"status": "OK", "type": mtype, "fields": fields}],
@@ -147,7 +165,9 @@ def sensor(status, x, y, q):
     return {"status": status, "x_counts": x, "y_counts": y, "quality": q}
 
 
-S1 = {"seq": 1, "t_us": 1000, "n": 1, "sensors": [sensor(0x03, 5, -3, 0)]}
+# seq 1 at t_us 6000: at 1 kHz with frame_hz 1000 the boot's seq 0 came at 5000 (S7.2, 1.4:
+# the first SAMPLE is at least two tick periods after reset)
+S1 = {"seq": 1, "t_us": 6000, "n": 1, "sensors": [sensor(0x03, 5, -3, 0)]}
 S3 = {"seq": 0x1234, "t_us": 0x00ABCDEF, "n": 3, "sensors": [
     sensor(0x43, 1200, -340, 87),     # OK|MOTION|QFRESH
     sensor(0x01, -1, 0, 64),          # OK, no motion
@@ -164,7 +184,7 @@ S8 = {"seq": 65535, "t_us": 0xFFFFFFFF, "n": 8, "sensors": [
     sensor(0x0B, 100000, -100000, 99),
 ]}
 # 1.1: SKIPPED (bit 7) next to OK on the healthy sensors, FAULT on the one being resynced.
-S3_SKIPPED = {"seq": 7, "t_us": 7000, "n": 3, "sensors": [
+S3_SKIPPED = {"seq": 7, "t_us": 12000, "n": 3, "sensors": [
     sensor(0x83, 10, -10, 64),        # OK|MOTION|SKIPPED
     sensor(0x90, 5, 5, 64),           # FAULT|SKIPPED: quality held at its last good value
     sensor(0x81, 0, 0, 64),           # OK|SKIPPED
@@ -174,8 +194,22 @@ INFO3 = {"fw_major": 1, "fw_minor": 2, "fw_patch": 3, "n": 3, "tick_hz": 1000, "
          "sensors": [{"product_id1": 0x30, "product_id2": 0x70},
                      {"product_id1": 0x31, "product_id2": 0x00},
                      {"product_id1": 0x00, "product_id2": 0x00}], "board": 2}
+GYRO_NONE = {k: 0 for k, _ in INFO_GYRO}  # no gyro configured (the gyro section)
+# S6.2.3: the reference build's timing, shared clock, SLOW SCLK, short resync (S6.2's table)
+TIMING_REF = {"latch_delay_ns": 37300, "latch_jitter_ns": 1200, "latch_step_ns": 0,
+              "sclk_period_ns": 2000, "hold_ns": 4000, "burst_us": 140, "resync_low_us": 2,
+              "resync_idle_us": 1700, "resync_skip_ticks": 1, "resync_first_ms": 16,
+              "resync_max_ms": 1024, "fallback_resync_ms": 2048}
+INFO3 = dict(INFO3, **GYRO_NONE, info_kind=0, info_tag=0, **TIMING_REF)  # a BOOT INFO
+# 1.3: wiring 2 (no tick skipped by a resync); 1.4: FAST SCLK, long resync, fallback off,
+# the ANSWER to GET_INFO tag 9
 INFO8_PER_SENSOR = dict(INFO3, n=8, frame_hz=500, wiring=2, reset_cause=0x02, board=1,
-                        sensors=[{"product_id1": 0x30, "product_id2": 0x70}] * 8)
+                        sensors=[{"product_id1": 0x30, "product_id2": 0x70}] * 8,
+                        info_kind=1, info_tag=9, latch_delay_ns=27200, sclk_period_ns=1120,
+                        hold_ns=3250, burst_us=50, resync_low_us=10000, resync_idle_us=40000,
+                        resync_skip_ticks=0, resync_first_ms=1024, resync_max_ms=8192,
+                        fallback_resync_ms=0)
+INFO3_13 = {k: v for k, v in INFO3.items() if k not in dict(INFO_1_4)}  # a 1.2/1.3 INFO
 HEALTH3 = {"t_us": 5_000_000, "ticks": 5000, "tick_overruns": 2, "frames_sent": 2498,
            "frames_dropped": 2, "tx_bytes_dropped": 86, "bad_commands": 1, "n": 3,
            "sensors": [{"reinits": 0, "read_errors": 0}, {"reinits": 1, "read_errors": 3},
@@ -189,25 +223,38 @@ def bad(name, clause, wire_bytes: bytes, statuses: list, note: str) -> dict:
 
 def vectors() -> list[dict]:
     v = [
-        good("sample_n1_basic", ["S6.1"], "SAMPLE", S1),
-        good("sample_n3_flags", ["S6.1", "S6.1.4"], "SAMPLE", S3),
-        good("sample_n8_extremes", ["S6.1", "S6.1.1", "S6.1.2", "S6.1.3"], "SAMPLE", S8),
-        good("sample_n3_skipped", ["S6.1", "S6.1.8"], "SAMPLE", S3_SKIPPED),
-        good("info_n3", ["S6.2"], "INFO", INFO3),
-        # 1.3: wiring 2, one SCLK per sensor (S6.2, S7.3), on a MEGA 2560 with 8 sensors.
-        good("info_n8_clock_per_sensor", ["S6.2", "S7.3"], "INFO", INFO8_PER_SENSOR),
-        good("health_n3", ["S6.3"], "HEALTH", HEALTH3),
-        good("ack_ping", ["S6.4"], "ACK", {"tag": 7, "cmd": 0x85, "value": 0xCAFEF00D}),
-        good("nak_bad_crc", ["S6.5", "S8.3"], "NAK", {"tag": 0, "cmd": 0, "reason": 1}),
-        good("cmd_get_info", ["S8"], "GET_INFO", {"tag": 1}),
-        good("cmd_set_frame_rate", ["S8"], "SET_FRAME_RATE", {"tag": 2, "frame_hz": 250}),
-        good("cmd_set_cpi", ["S8"], "SET_CPI", {"tag": 3, "cpi": 1600}),
-        good("cmd_reset_counters", ["S8"], "RESET_COUNTERS", {"tag": 4}),
-        good("cmd_ping", ["S8"], "PING", {"tag": 5, "token": 0x00000000}),
-        good("cmd_get_health", ["S8"], "GET_HEALTH", {"tag": 255}),
-        good("mark_session", ["S11.2"], "MARK",
+        good("sample_n1_basic", ["S6.1.layout", "S1.1", "S1.3", "S3.1", "S3.2", "S4.1", "S9.1"],
+             "SAMPLE", S1),
+        good("sample_n3_flags", ["S6.1.layout", "S6.1.status"], "SAMPLE", S3),
+        good("sample_n8_extremes", ["S6.1.layout", "S1.2", "S6.1.status"], "SAMPLE", S8),
+        good("sample_n3_skipped", ["S6.1.status"], "SAMPLE", S3_SKIPPED),
+        # 1.4: a recovery seen both ways (S6.1.4 per tick): sensor 0 OK|REINIT (its first OK
+        # tick opened the interval), sensor 1 FAULT|REINIT (a not-OK tick in the interval too)
+        good("sample_reinit_both_ways", ["S6.1.4", "S6.1.status"], "SAMPLE",
+             {"seq": 40, "t_us": 45000, "n": 2,
+              "sensors": [sensor(0x21, 300, 12, 0), sensor(0x30, -7, 9, 0)]}),
+        # S6.1.7: OK and FAULT both set is a device's fault; a receiver reports it as sent
+        good("sample_ok_and_fault_as_sent", ["S6.1.7", "S5.5"], "SAMPLE",
+             {"seq": 2, "t_us": 7000, "n": 1, "sensors": [sensor(0x11, 0, 0, 0)]}),
+        good("info_n3", ["S6.2.layout", "S6.2.1", "S6.2.2", "S6.2.3"], "INFO", INFO3),
+        good("info_n8_clock_per_sensor", ["S6.2.layout", "S6.2.1", "S6.2.3"], "INFO",
+             INFO8_PER_SENSOR),
+        good("health_n3", ["S6.3.layout"], "HEALTH", HEALTH3),
+        good("ack_ping", ["S6.4.layout"], "ACK", {"tag": 7, "cmd": 0x85, "value": 0xCAFEF00D}),
+        good("nak_bad_crc", ["S6.5.layout", "S8.3", "S3.5"], "NAK",
+             {"tag": 0, "cmd": 0, "reason": 1}),
+        # 1.4: NAK UNKNOWN_TYPE names the type byte as received (here the MARK type 0x40)
+        good("nak_unknown_type_cmd", ["S6.5.layout", "S5.4", "S5.5"], "NAK",
+             {"tag": 0, "cmd": 0x40, "reason": 5}),
+        good("cmd_get_info", ["S8.layout"], "GET_INFO", {"tag": 1}),
+        good("cmd_set_frame_rate", ["S8.layout"], "SET_FRAME_RATE", {"tag": 2, "frame_hz": 250}),
+        good("cmd_set_cpi", ["S8.layout"], "SET_CPI", {"tag": 3, "cpi": 1600}),
+        good("cmd_reset_counters", ["S8.layout"], "RESET_COUNTERS", {"tag": 4}),
+        good("cmd_ping", ["S8.layout"], "PING", {"tag": 5, "token": 0x00000000}),
+        good("cmd_get_health", ["S8.layout"], "GET_HEALTH", {"tag": 255}),
+        good("mark_session", ["S11.2", "S1.2", "S1.4"], "MARK",
              {"kind": 1, "seq": 0, "t_us": 0, "value_us": 1_765_000_000_000_000}),
-        good("mark_reboot", ["S11.2", "S11.3"], "MARK",
+        good("mark_reboot", ["S11.2"], "MARK",
              {"kind": 3, "seq": 0, "t_us": 331_000, "value_us": 3_452_117}),
     ]
     s1_body = bytes.fromhex(v[0]["body"])
@@ -240,7 +287,7 @@ def vectors() -> list[dict]:
     # BAD_LENGTH: one extra byte at this minor version, and at an older one.
     head = s1_body[:-2] + b"\x99"
     v.append(bad("bad_length_same_minor", ["S5.3"], wire(head + struct.pack("<H", crc16(head))),
-                 ["BAD_LENGTH"], "sample_n1 plus one trailing byte, version 1.2"))
+                 ["BAD_LENGTH"], "sample_n1 plus one trailing byte, version 1.4"))
     head = body(VERSION_1_0, 0x01, sample_payload(S1) + b"\x99")[:-2]
     v.append(bad("bad_length_older_minor", ["S5.3"], wire(head + struct.pack("<H", crc16(head))),
                  ["BAD_LENGTH"], "sample_n1 plus one trailing byte, version 1.0"))
@@ -250,31 +297,52 @@ def vectors() -> list[dict]:
               "events": [{"status": "OK", "type": "SAMPLE", "fields": S1}]})
     # 1.2: an INFO of 1.1 has no `board`: its own length, reported as board 0; one of 1.2
     # without the board byte is TRUNCATED.
-    info11 = {k: val for k, val in INFO3.items() if k != "board"}
+    zero14 = {k: 0 for k, _ in INFO_1_4}  # what a 1.4 receiver reports for an older INFO
+    info11 = {k: val for k, val in INFO3_13.items() if k != "board"}
     b = body(VERSION_1_1, 0x02, info_payload(info11))
-    v.append({"name": "older_minor_info_without_board", "clause": ["S5.3", "S6.2"],
+    v.append({"name": "older_minor_info_without_board", "clause": ["S5.3", "S6.2.layout"],
               "wire": wire(b).hex(),
-              "events": [{"status": "OK", "type": "INFO", "fields": dict(info11, board=0)}]})
+              "events": [{"status": "OK", "type": "INFO",
+                          "fields": dict(info11, board=0, **zero14)}]})
     b = body(VERSION_1_2, 0x02, info_payload(info11))
-    v.append(bad("info_without_board_at_1_2", ["S5.3", "S6.2"], wire(b), ["TRUNCATED"],
+    v.append(bad("info_without_board_at_1_2", ["S5.3", "S6.2.layout"], wire(b), ["TRUNCATED"],
                  "a 1.2 INFO one byte short: no board"))
     # 1.3 changes no length: an INFO of 1.2 decodes as before (its wiring is 0 or 1).
-    b = body(VERSION_1_2, 0x02, info_payload(INFO3))
-    v.append({"name": "older_minor_info_1_2", "clause": ["S5.3", "S6.2"],
+    b = body(VERSION_1_2, 0x02, info_payload(INFO3_13))
+    v.append({"name": "older_minor_info_1_2", "clause": ["S5.3", "S6.2.layout"],
               "wire": wire(b).hex(),
-              "events": [{"status": "OK", "type": "INFO", "fields": INFO3}]})
-    # Newer minor version: extra bytes are legal at 1.4 and ignored.
+              "events": [{"status": "OK", "type": "INFO", "fields": dict(INFO3_13, **zero14)}]})
+    # 1.4: an INFO of 1.3 (21 + 2n) has no gyro or timing fields: reported as 0; a 1.4 INFO of
+    # 1.3's length is TRUNCATED.
+    b = body(VERSION_1_3, 0x02, info_payload(INFO3_13))
+    v.append({"name": "older_minor_info_1_3", "clause": ["S5.3", "S6.2.layout", "S6.2.1"],
+              "wire": wire(b).hex(),
+              "events": [{"status": "OK", "type": "INFO", "fields": dict(INFO3_13, **zero14)}]})
+    b = body(VERSION_1_4, 0x02, info_payload(INFO3_13))
+    v.append(bad("info_1_3_length_at_1_4", ["S5.3", "S6.2.layout"], wire(b), ["TRUNCATED"],
+                 "a 1.4 INFO without its 42 gyro and timing bytes"))
+    # Newer minor version: extra bytes are legal at 1.5 and ignored.
     b = body(VERSION_NEWER, 0x01, sample_payload(S1) + b"\x99\x98")
     v.append({"name": "newer_minor_extra_field", "clause": ["S5.2"], "wire": wire(b).hex(),
               "newer_minor": True,
               "events": [{"status": "OK", "type": "SAMPLE", "newer_minor": True, "fields": S1}]})
     b = body(VERSION_NEWER, 0x01, sample_payload(S1)[:-1])
     v.append(bad("newer_minor_short", ["S5.3"], wire(b), [{"status": "TRUNCATED"}],
-                 "version 1.3 with a payload one byte shorter than this version's length"))
+                 "version 1.5 with a payload one byte shorter than this version's length"))
     v.append(bad("bad_version_major2", ["S5.1"], wire(body(0x20, 0x01, sample_payload(S1))),
                  ["BAD_VERSION"], "major version 2"))
-    v.append(bad("unknown_type", ["S5.4"], wire(body(0x10, 0x7E, b"\x01\x02\x03")) + s1_wire,
+    v.append(bad("unknown_type", ["S5.4", "S1.4"], wire(body(0x10, 0x7E, b"\x01\x02\x03")) + s1_wire,
                  ["UNKNOWN_TYPE", ok1], "type 0x7E; the stream goes on"))
+    # S2.2: the largest body, 254 bytes (no zero in it: one full COBS block, S2.1's shortest
+    # form), decodes (here as an unknown type); one byte more is an OVERSIZE run.
+    big = body(VERSION_1_4, 0x7D, bytes(range(1, 251)))
+    assert len(big) == 254 and 0 not in big
+    v.append(bad("largest_body", ["S2.2", "S2.1"], wire(big), ["UNKNOWN_TYPE"],
+                 "a 254-byte body: 255 encoded bytes and the delimiter"))
+    big = body(VERSION_1_4, 0x7D, bytes(range(1, 252)))
+    assert len(big) == 255 and 0 not in big
+    v.append(bad("body_one_too_long", ["S2.2", "S2.5"], wire(big) + s1_wire, ["OVERSIZE", ok1],
+                 "a 255-byte body is 256 encoded bytes: more than 255 before a delimiter"))
     zero = dict(S1, n=0, sensors=[])
     v.append(bad("bad_field_n0", ["S5.5"], wire(body(0x10, 0x01, sample_payload(zero))),
                  ["BAD_FIELD"], "SAMPLE with n = 0"))
@@ -302,6 +370,29 @@ def vectors() -> list[dict]:
                  "no INCOMPLETE"))
     v.append(bad("lost_delimiter", ["S2.8"], s1_wire[:-1] + wire(s3_body), [ok1, ok3],
                  "the 0x00 between two frames lost: both still decode"))
+    # 1.4, S2.8: two delimiters lost in a row: the two glued frames before the last are one
+    # frame of their own (one error), the last is recovered.
+    v.append(bad("two_delimiters_lost", ["S2.8", "S2.6"],
+                 s1_wire + s1_wire[:-1] + s1_wire[:-1] + s1_wire, [ok1, "CRC_MISMATCH", ok1],
+                 "sample_n1_basic four times, the 2nd and 3rd delimiters lost: one error for "
+                 "the two glued frames, the fourth frame recovered"))
+    # 1.4, S2.5: a run of 256..510 bytes: the 240 noise bytes before the recovered frame are
+    # classified as a frame (code 0x55 points past their end: FRAMING), not OVERSIZE.
+    assert 240 + len(s1_wire) - 1 > 255
+    v.append(bad("oversize_run_short_prefix", ["S2.5", "S2.8"], b"\x55" * 240 + s1_wire,
+                 ["FRAMING", ok1], "240 noise bytes glued to a frame: a 262-byte run whose "
+                 "prefix of 240 bytes is a frame of its own"))
+    # S6.1.5, S6.2.1, S7.2 (1.4): a boot: BOOT INFO (n = 3, tick_hz 1000, frame_hz 500), then
+    # seq 0 at t_us 323000 (after the chips' 320 ms wake-up, S7.2)
+    first = dict(S3, seq=0, t_us=323_000)
+    b0 = body(VERSION_1_4, 0x02, info_payload(INFO3))
+    b1 = body(VERSION_1_4, 0x01, sample_payload(first))
+    v.append({"name": "boot_info_then_first_sample", "clause": ["S6.1.5", "S6.2.1", "S2.4"],
+              "note": "S2.4's delimiter, the BOOT INFO, the boot's first SAMPLE with the "
+                      "INFO's n",
+              "wire": (b"\x00" + wire(b0) + wire(b1)).hex(),
+              "events": [{"status": "OK", "type": "INFO", "fields": INFO3},
+                         {"status": "OK", "type": "SAMPLE", "fields": first}]})
     v.append(bad("two_frames_back_to_back", ["S2.1"], s1_wire + wire(s3_body), [ok1, ok3],
                  "no extra delimiters needed between frames"))
     return v
@@ -357,15 +448,30 @@ def _check(v: dict) -> None:
     assert got == want_framing, (v["name"], got, want)
 
 
+# S10 (1.4): the clause ids no vector can show, and why.
+_SEQ = "a property of a sequence of frames over time, checked by conformance (S10.1)"
+_DEV = "a device-side behaviour no received frame shows, checked by conformance or firmware tests"
+_HOST = "a host-side rule over a stream, tested on the host's decoder"
+NOT_SHOWN = {
+    "S6.1.1": _SEQ, "S6.1.2": _SEQ, "S6.1.2.exact": _SEQ, "S6.1.3": _SEQ, "S6.1.6": _SEQ,
+    "S6.1.8": _SEQ, "S6.2.4": _HOST, "S6.3.1": _SEQ, "S6.3.2": _SEQ,
+    "S7.1": _DEV, "S7.2": _SEQ, "S7.3": _DEV, "S7.4": _SEQ, "S7.5": _DEV, "S7.6": _SEQ,
+    "S8.1": _SEQ, "S8.2": _SEQ, "S8.4": _SEQ, "S8.4.cpi": _SEQ,
+    "S11.1": "a rule on capture files (sessions, --append)", "S11.3": _HOST,
+    "S12.1": _DEV, "S12.2": _DEV, "S12.3": _DEV, "S12.4": _DEV,
+}
+
+
 def main() -> None:
     vs = vectors()
     for v in vs:
         _check(v)
     doc = {
-        "spec_version": "1.3",
+        "spec_version": "1.4",
         "generated_by": "protocol/vectors/make_vectors.py from protocol/spec.md",
         "crc_check": {"input_ascii": "123456789", "crc16": f"{crc16(b'123456789'):04x}"},
         "cobs_check": {"body": "11220033", "encoded": cobs_encode(bytes.fromhex("11220033")).hex()},
+        "not_shown_by_a_frame": NOT_SHOWN,
         "vectors": vs,
     }
     out = Path(__file__).with_name("vectors.json")

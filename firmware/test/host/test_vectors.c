@@ -103,6 +103,21 @@ static void do_info(void)
         f.product_id2[i] = (uint8_t)num();
     }
     f.board = (uint8_t)num();
+    /* 1.4 (S6.2.3): the timing block; the gyro fields are the gyro build's */
+    f.info_kind = (uint8_t)num();
+    f.info_tag = (uint8_t)num();
+    f.latch_delay_ns = (uint16_t)num();
+    f.latch_jitter_ns = (uint16_t)num();
+    f.latch_step_ns = (uint16_t)num();
+    f.sclk_period_ns = (uint16_t)num();
+    f.hold_ns = (uint16_t)num();
+    f.burst_us = (uint16_t)num();
+    f.resync_low_us = (uint16_t)num();
+    f.resync_idle_us = (uint16_t)num();
+    f.resync_skip_ticks = (uint16_t)num();
+    f.resync_first_ms = (uint16_t)num();
+    f.resync_max_ms = (uint16_t)num();
+    f.fallback_resync_ms = (uint16_t)num();
     send(MP_MSG_INFO, mp_encode_info(mp_link_payload(), &f));
 }
 

@@ -1,4 +1,4 @@
-"""Message declarations of protocol/spec.md v1.3: one `construct` declaration per message.
+"""Message declarations of protocol/spec.md v1.4: one `construct` declaration per message.
 
 Each declaration both parses and builds; ``n`` is rebuilt from the sensor list and the CRC is
 computed by ``FRAME`` (S3), so no length or checksum is ever written by hand. The streaming
@@ -19,6 +19,7 @@ from construct import (
     Check,
     Checksum,
     Construct,
+    Default,
     FormatField,
     Int8ul,
     Int16ul,
@@ -37,7 +38,7 @@ from construct import (
 
 # S4: version byte = major << 4 | minor.
 VERSION_MAJOR = 1
-VERSION_MINOR = 3
+VERSION_MINOR = 4
 VERSION = VERSION_MAJOR << 4 | VERSION_MINOR
 
 # S2.2: largest body; its COBS encoding is one byte longer (S2.5).
@@ -178,6 +179,32 @@ INFO = Struct(
     "build_id" / Int32ul,
     "sensors" / Array(this.n, Struct("product_id1" / Int8ul, "product_id2" / Int8ul)),
     "board" / Int8ul,  # 1.2
+    # 1.4: the gyro fields (the gyro section of the spec), 16 bytes; 1.4's fields build as 0
+    # when not given (a BOOT INFO of a build without a gyro and with no timing stated)
+    "gyro" / Default(Int8ul, 0),
+    "gyro_chip" / Default(Int8ul, 0),
+    "gyro_addr" / Default(Int8ul, 0),
+    "gyro_who_am_i" / Default(Int8ul, 0),
+    "gyro_range_dps" / Default(Int16ul, 0),
+    "gyro_lsb_per_dps_x1000" / Default(Int32ul, 0),
+    "gyro_read_hz" / Default(Int16ul, 0),
+    "gyro_odr_hz" / Default(Int16ul, 0),
+    "gyro_lpf_hz" / Default(Int16ul, 0),
+    # 1.4: which INFO this is, and the build's timing (S6.2.3), 26 bytes
+    "info_kind" / Default(Int8ul, 0),
+    "info_tag" / Default(Int8ul, 0),
+    "latch_delay_ns" / Default(Int16ul, 0),
+    "latch_jitter_ns" / Default(Int16ul, 0),
+    "latch_step_ns" / Default(Int16ul, 0),
+    "sclk_period_ns" / Default(Int16ul, 0),
+    "hold_ns" / Default(Int16ul, 0),
+    "burst_us" / Default(Int16ul, 0),
+    "resync_low_us" / Default(Int16ul, 0),
+    "resync_idle_us" / Default(Int16ul, 0),
+    "resync_skip_ticks" / Default(Int16ul, 0),
+    "resync_first_ms" / Default(Int16ul, 0),
+    "resync_max_ms" / Default(Int16ul, 0),
+    "fallback_resync_ms" / Default(Int16ul, 0),
 )
 
 # S6.3 HEALTH.
@@ -210,9 +237,12 @@ RESET_COUNTERS = Struct("tag" / Int8ul)
 PING = Struct("tag" / Int8ul, "token" / Int32ul)
 GET_HEALTH = Struct("tag" / Int8ul)
 
-# Fields after the per-sensor block, and the minor version that appended them (S5.2): a frame
-# of an older minor has none of them; the decoder reports them as 0 (S6.2 `board`).
-TAIL_SINCE_MINOR: dict[MsgType, int] = {MsgType.INFO: 2}
+# Fields after the per-sensor block, in groups: the first field of each group and the minor
+# version that appended the group (S5.2). A frame of an older minor has none of a group; the
+# decoder reports its fields as 0 (S6.2 `board`, 1.4's gyro and timing fields).
+TAIL_SINCE_MINOR: dict[MsgType, dict[str, int]] = {
+    MsgType.INFO: {"board": 2, "gyro": 4},
+}
 
 DECLARATIONS: dict[MsgType, Construct] = {
     MsgType.SAMPLE: SAMPLE,
@@ -273,7 +303,7 @@ def _leaf(sub: Construct) -> tuple[str, FormatField]:
     """Name and FormatField of a declared scalar field (looking through Renamed/Rebuild)."""
     name = sub.name
     while not isinstance(sub, FormatField):
-        if isinstance(sub, (Renamed, Rebuild)):
+        if isinstance(sub, (Renamed, Rebuild, Default)):
             sub = sub.subcon
         else:
             raise TypeError(f"field {name!r}: {type(sub).__name__} has no fixed layout")
@@ -314,8 +344,9 @@ class Layout:
     """Fixed byte layout of one message type, derived from its declaration.
 
     ``head`` is everything before the per-sensor block (including ``n``); ``block`` repeats
-    ``n`` times; ``tail`` follows it from minor version ``tail_minor`` on (S5.2). Messages
-    without sensors have an empty block and a fixed length.
+    ``n`` times; ``tail`` (all the fields after the block) follows it in groups, ``tails``:
+    (minor, names, struct) for each group, present from minor version ``minor`` on (S5.2).
+    Messages without sensors have an empty block and a fixed length.
     """
 
     mtype: MsgType
@@ -326,7 +357,7 @@ class Layout:
     n_index: int | None  # position of ``n`` in head_names
     tail_names: tuple[str, ...] = ()
     tail: struct.Struct | None = None
-    tail_minor: int = 0
+    tails: tuple[tuple[int, tuple[str, ...], struct.Struct], ...] = ()
 
     @classmethod
     def from_declaration(cls, mtype: MsgType, decl: Struct) -> "Layout":
@@ -336,6 +367,13 @@ class Layout:
             block_names, block_fmt, nested, _, _ = _fields(block_decl)
             assert nested is None
             block = struct.Struct("<" + block_fmt)
+        starts = TAIL_SINCE_MINOR.get(mtype, {})
+        groups: list[tuple[int, list[str], str]] = []
+        for name, code in zip(tail_names, tail_fmt):
+            if name in starts or not groups:
+                groups.append((starts.get(name, 0), [], ""))
+            minor, gnames, gfmt = groups[-1]
+            groups[-1] = (minor, gnames + [name], gfmt + code)
         return cls(
             mtype=mtype,
             head_names=tuple(names),
@@ -345,15 +383,13 @@ class Layout:
             n_index=names.index("n") if block is not None else None,
             tail_names=tuple(tail_names),
             tail=struct.Struct("<" + tail_fmt) if tail_names else None,
-            tail_minor=TAIL_SINCE_MINOR.get(mtype, 0),
+            tails=tuple((m, tuple(g), struct.Struct("<" + f)) for m, g, f in groups),
         )
 
     def payload_size(self, n: int, minor: int = VERSION_MINOR) -> int:
         """Payload bytes for ``n`` sensors in a frame of minor version ``minor`` (S5.3)."""
         size = self.head.size + (n * self.block.size if self.block is not None else 0)
-        if self.tail is not None and minor >= self.tail_minor:
-            size += self.tail.size
-        return size
+        return size + sum(st.size for m, _, st in self.tails if minor >= m)
 
     def dtype(self, n: int) -> np.dtype:
         """numpy structured dtype of the payload for ``n`` sensors (batch path)."""

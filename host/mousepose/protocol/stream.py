@@ -223,15 +223,15 @@ def decode_body(body: bytes) -> tuple[Status, MsgType | None, dict | None, int |
         names = layout.block_names
         fields["sensors"] = [
             dict(zip(names, v)) for v in layout.block.iter_unpack(payload[head.size:size])]
-    if layout.tail is not None:  # fields a later minor appended (S5.2): 0 in older frames
-        if (version & 0x0F) >= layout.tail_minor:
-            end = size + layout.tail.size
+    for minor, names, tail in layout.tails:  # fields a later minor appended (S5.2): 0 in older frames
+        if (version & 0x0F) >= minor:
+            end = size + tail.size
             if len(payload) < end:
                 return Status.TRUNCATED, layout.mtype, None, version, newer
-            fields.update(zip(layout.tail_names, layout.tail.unpack_from(payload, size)))
+            fields.update(zip(names, tail.unpack_from(payload, size)))
             size = end
         else:
-            fields.update(dict.fromkeys(layout.tail_names, 0))
+            fields.update(dict.fromkeys(names, 0))
     if len(payload) > size and not newer:
         return Status.BAD_LENGTH, layout.mtype, None, version, newer
     return Status.OK, layout.mtype, fields, version, newer
