@@ -41,6 +41,13 @@ typedef struct {
     uint16_t gyro_range_dps;
     uint32_t gyro_lsb_per_dps_x1000;
     uint16_t gyro_read_hz, gyro_odr_hz, gyro_lpf_hz;
+    /* 1.4 timing block (spec S6.2.3) */
+    uint8_t info_kind, info_tag;
+    uint16_t latch_delay_ns, latch_jitter_ns, latch_step_ns;
+    uint16_t sclk_period_ns, hold_ns, burst_us;
+    uint16_t resync_low_us, resync_idle_us;
+    uint16_t resync_skip_ticks;
+    uint16_t resync_first_ms, resync_max_ms, fallback_resync_ms;
 } mp_info_t;
 
 typedef struct {

@@ -11,7 +11,7 @@ from .conformance import (NOT_CHECKABLE, SEQ_MOD, WRAP32, NotApplicable, Session
 
 READING_MAX = 32768            # S6.1.9.3: a reading is an i16
 CHIP_STARTUP_US = 30_000       # the fastest start-up of a known chip (MPU-6050, datasheet 6.1)
-# S6.1.9.5 and S6.2: each chip's addresses, WHO_AM_I, and sensitivity per range (LSB/kdps)
+# S6.1.9.5 and S6.2: each chip's addresses, WHO_AM_I, and sensitivity per range (LSB per 1000 dps)
 CHIPS = {
     GyroChip.MPU6050: ((0x68, 0x69), 0x68, {250: 131000, 500: 65500, 1000: 32800, 2000: 16400}),
     GyroChip.LSM6DSO: ((0x6A, 0x6B), 0x6C, {125: 228571, 250: 114286, 500: 57143,
@@ -19,7 +19,7 @@ CHIPS = {
     GyroChip.LSM6DS3: ((0x6A, 0x6B), 0x69, {125: 228571, 250: 114286, 500: 57143,
                                              1000: 28571, 2000: 14286}),
 }
-GYRO_INFO = ("gyro_chip", "gyro_addr", "gyro_who_am_i", "gyro_range_dps", "gyro_lsb_per_kdps",
+GYRO_INFO = ("gyro_chip", "gyro_addr", "gyro_who_am_i", "gyro_range_dps", "gyro_lsb_per_dps_x1000",
              "gyro_read_hz", "gyro_odr_hz", "gyro_lpf_hz")
 
 NOT_CHECKABLE.update({
@@ -127,7 +127,7 @@ def _info(s: Session) -> str:
                                               f"{f['tick_hz']}: one reading per tick")
     chip = f["gyro_chip"]
     if chip == 0:
-        bad = [k for k in ("gyro_addr", "gyro_range_dps", "gyro_lsb_per_kdps") if f[k]]
+        bad = [k for k in ("gyro_addr", "gyro_range_dps", "gyro_lsb_per_dps_x1000") if f[k]]
         expect(not bad, f"no chip found, but {', '.join(f'{k} {f[k]}' for k in bad)}")
         return f"gyro build, no chip found (last WHO_AM_I {f['gyro_who_am_i']:#04x})"
     expect(chip in CHIPS, f"gyro_chip {chip}: not a chip of S6.2")
@@ -137,12 +137,12 @@ def _info(s: Session) -> str:
                                     f"{[hex(a) for a in addrs]}")
     expect(f["gyro_who_am_i"] == who, f"{name} with WHO_AM_I {f['gyro_who_am_i']:#04x}, "
                                       f"want {who:#04x}")
-    expect(lsb.get(f["gyro_range_dps"]) == f["gyro_lsb_per_kdps"],
-           f"{name} at +-{f['gyro_range_dps']} dps with {f['gyro_lsb_per_kdps']} LSB/kdps: want "
+    expect(lsb.get(f["gyro_range_dps"]) == f["gyro_lsb_per_dps_x1000"],
+           f"{name} at +-{f['gyro_range_dps']} dps with {f['gyro_lsb_per_dps_x1000']} LSB per 1000 dps: want "
            f"{lsb.get(f['gyro_range_dps'], 'a range of ' + str(sorted(lsb)))}")
     expect(0 < f["gyro_lpf_hz"] <= f["gyro_odr_hz"] // 2,
            f"low-pass {f['gyro_lpf_hz']} Hz at an output rate of {f['gyro_odr_hz']} Hz: want a "
            f"bandwidth under half the rate")
     return (f"{name} at {f['gyro_addr']:#04x}, +-{f['gyro_range_dps']} dps, "
-            f"{f['gyro_lsb_per_kdps'] / 1000:g} LSB/dps, {f['gyro_read_hz']} readings/s, "
+            f"{f['gyro_lsb_per_dps_x1000'] / 1000:g} LSB/dps, {f['gyro_read_hz']} readings/s, "
             f"ODR {f['gyro_odr_hz']} Hz, low-pass {f['gyro_lpf_hz']} Hz")

@@ -142,12 +142,12 @@ NUMBERS = {
     "lead": Number("s of rig time before the trajectory", 0, 3600),   # rig time is u32 us
     "step_us": Number("us per motion step", 10, 10_000, integer=True),
     "duration": Number("s of rig time", 0, 604_800, lo_open=True),
-    # the emulated MPU-6050's GyroModel (imu=mpu6050)
-    "gyro_bias_dps": Number("deg/s", -250, 250),
-    "gyro_scale_error": Number("relative", -0.5, 0.5),
-    "gyro_noise_dps_per_sqrt_hz": Number("deg/s/sqrt(Hz)", 0, 1),
-    "gyro_drift_dps_per_sqrt_s": Number("deg/s/sqrt(s)", 0, 1),
     "gyro_seed": SEED,
+    # the emulated MPU-6050's errors (kinesim.gyro.GyroModel), within what the chip can show
+    "gyro_bias_dps": Number("dps", -250, 250),
+    "gyro_scale_error": Number("relative scale error", -0.5, 0.5),
+    "gyro_noise_dps_per_sqrt_hz": Number("dps/sqrt(Hz)", 0, 1),
+    "gyro_drift_dps_per_sqrt_s": Number("dps/sqrt(s)", 0, 1),
 }
 SENSOR_INDEX = Number("sensor index", 0, 7, integer=True)
 REGISTER = Number("register byte", 0, 255, integer=True)
@@ -294,10 +294,6 @@ def parse_url(url: str) -> SimOptions:
     for i in o.missing + list(o.pids):
         if not 0 <= i < o.rig.n_sensors:
             raise ValueError(f"sim://: sensor {i} is not on a {o.rig.n_sensors}-sensor rig")
-    if (o.imu_faults or o.imu_missing or o.gyro or o.gyro_seed is not None) and o.imu is None:
-        raise ValueError("sim://: imu_fault and gyro_* need imu=mpu6050")
-    if o.imu is not None and int(round(o.lead_s * 1e6)) % 1000:
-        raise ValueError("sim://: with imu, lead must be whole milliseconds")
     if o.trajectory != "still":
         try:     # the trajectory's own parameters, before anything is simulated
             check_params(o.trajectory, o.params)
@@ -305,6 +301,10 @@ def parse_url(url: str) -> SimOptions:
             raise ValueError(f"sim://: {exc}") from None
     elif o.params:
         raise ValueError(f"sim://still has no parameter {next(iter(o.params))!r}")
+    if (o.imu_faults or o.imu_missing or o.gyro or o.gyro_seed is not None) and o.imu is None:
+        raise ValueError("sim://: imu_fault and gyro_* need imu=mpu6050")
+    if o.imu is not None and int(round(o.lead_s * 1e6)) % 1000:
+        raise ValueError("sim://: with imu, lead must be whole milliseconds")
     _check_ranges(o)
     return o
 
