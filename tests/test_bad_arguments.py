@@ -46,7 +46,7 @@ CASES = {
     "sim_reboot_negative": (["run", "--port", SIM + "&reboot_at=-1", "--rig", "paper3"], "reboot_at"),
     "sim_lead_negative": (["run", "--port", SIM + "&lead=-5", "--rig", "paper3"], "lead"),
     "sim_step_zero": (["run", "--port", SIM + "&step_us=0", "--rig", "paper3"], "step_us"),
-    "sim_speed_zero": (["run", "--port", SIM + "&speed_mm_s=0", "--rig", "paper3"], "speed_mm_s must be positive"),
+    "sim_speed_zero": (["run", "--port", SIM + "&speed_mm_s=0", "--rig", "paper3"], "speed_mm_s=0: want a number > 0"),
     "sim_rate_negative": (["run", "--port", SIM + "&speed=-1", "--rig", "paper3"], "speed=-1"),
     "sim_unknown_param": (["run", "--port", SIM + "&nope_mm=1", "--rig", "paper3"], "no parameter 'nope_mm'"),
     "run_publish_rate_zero": (["run", "--port", SIM, "--rig", "paper3", "--publish-rate", "0"],
@@ -57,9 +57,9 @@ CASES = {
                              "--publish-rate nan: want"),
     # simulate
     "simulate_speed_zero": (["simulate", "straight", "--rig", "paper3", "--param", "speed_mm_s=0",
-                             "--tum", "{o}/g.tum"], "speed_mm_s must be positive"),
+                             "--tum", "{o}/g.tum"], "speed_mm_s=0: want a number > 0"),
     "simulate_speed_nan": (["simulate", "straight", "--rig", "paper3", "--param", "speed_mm_s=nan",
-                            "--tum", "{o}/g.tum"], "finite"),
+                            "--tum", "{o}/g.tum"], "speed_mm_s=nan: want"),
     "simulate_unknown_param": (["simulate", "straight", "--rig", "paper3", "--param", "nope=1",
                                 "--tum", "{o}/g.tum"], "no parameter 'nope'"),
     "simulate_seed_negative": (["simulate", "straight", "--rig", "paper3", "--seed", "-1",
@@ -92,7 +92,7 @@ CASES = {
     "conformance_latency_negative": (["conformance", "--port", "loop://", "--link-latency-ms",
                                       "-1"], "--link-latency-ms -1"),
     # bag
-    "bag_recover_not_a_bag": (["bag", "recover", "{o}"], "no o.mcap"),
+    "bag_recover_not_a_bag": (["bag", "recover", "{o}"], "no o_0.mcap (nor o.mcap)"),
 }
 
 
@@ -157,6 +157,7 @@ BASES = {
     ("doctor",): ["--port", "{o}/no-tty", "--yes"],
     ("rig", "new"): ["--port", "{o}/no-tty", "--positions", "0,75 0,-75 120,0", "--out", "{o}/r.toml"],
     ("bag", "recover"): ["{o}/nobag"],
+    ("bag", "info"): ["{o}/nobag"],
     ("conformance",): ["--port", "{o}/no-tty"],
     ("flash",): ["--port", "{o}/no-tty"],
 }
@@ -277,3 +278,175 @@ def test_bad_argument_matrix(leaf, files, tmp_path):
                     bad.append(f"not refused in its words: {where}")
     assert n > 0
     assert bad == [], "\n".join(bad)
+
+
+# -- values inside composite options, K=V parameters and sim:// URL parameters -------------
+
+from mousepose.commands.simulate import _FAULT_PARAMS
+from mousepose.kinesim.trajectories import _MAKERS, PARAMS as TRAJECTORY_PARAMS
+from mousepose.vrig.protocol_sim import NUMBERS as URL_NUMBERS, parse_url
+
+# what is nonsense for every number a user gives: refused wherever a number goes
+NONSENSE = ["nan", "inf", "-inf", "1e300", "100000000000000000000", "x"]
+# options whose value holds a number inside it: where the number goes ({v})
+COMPOSITE = {
+    ("calibrate", "--straight"): "{d}/run.csv:{v}",
+    ("calibrate", "--spin"): "{d}/run.csv:{v}",
+    ("rig", "new", "--spin"): "{d}/run.csv:{v}",
+    ("rig", "new", "--positions"): "{v},75 0,-75 120,0",
+    ("simulate", "--fault"): "0:frozen:0:{v}",
+    ("eval", "--t-offset"): "{v}",
+}
+COMPOSITE_FIXED = {("calibrate", "--straight"): ["0"], ("calibrate", "--spin"): ["0"],
+                   ("rig", "new", "--spin"): ["0"]}   # a run of no length: also refused
+
+
+def _custom_typed():
+    return {(*leaf, max(a.option_strings, key=len)) for leaf, p in LEAVES.items()
+            for a in _value_actions(p) if a.type is not None and not isinstance(a.type, Number)}
+
+
+def test_every_option_with_its_own_parser_has_a_composite_case():
+    assert _custom_typed() == set(COMPOSITE)
+
+
+def _trajectory_with(name):
+    import inspect
+
+    return next(k.value for k, f in _MAKERS.items() if name in inspect.signature(f).parameters)
+
+
+def _composite_cases():
+    for key, template in COMPOSITE.items():
+        for v in NONSENSE + COMPOSITE_FIXED.get(key, []):
+            leaf, name = key[:-1], key[-1]
+            action = next(a for a in _value_actions(LEAVES[leaf]) if name in a.option_strings)
+            yield key, leaf, action, template.replace("{v}", v), v, None
+    for fault, domain in _FAULT_PARAMS.items():          # simulate --fault S:K:T0:T1:NAME=V
+        for v in MATRIX_VALUES:
+            yield (("simulate", "--fault", fault), ("simulate",), None,
+                   f"0:frozen:0:1:{fault}={v}", v, domain)
+    for param, domain in TRAJECTORY_PARAMS.items():      # simulate --param NAME=V
+        for v in MATRIX_VALUES:
+            yield (("simulate", "--param", param), ("simulate",), param, f"{param}={v}", v, domain)
+
+
+def test_bad_values_inside_composite_options_and_parameters(files, tmp_path):
+    """Each number inside an option (RUN:AMOUNT, X,Y, S:KIND:T0:T1:NAME=V, --param NAME=V):
+    NaN, inf, huge and a word are refused in one line naming the value (exit 2), values outside
+    a declared domain too, with the unit; nothing raises, nothing hangs."""
+    bad, n = [], 0
+    for key, leaf, action, text, v, domain in _composite_cases():
+        work = tmp_path / f"c{n}"
+        out = work / "o"
+        out.mkdir(parents=True)
+        n += 1
+        if key[:2] == ("simulate", "--param"):
+            argv = ["simulate", _trajectory_with(action), "--rig", "paper3", "--tum",
+                    str(out / "g.tum"), "--param", text]
+        elif key[:2] == ("simulate", "--fault") and len(key) == 3:
+            argv = ["simulate", "straight", "--rig", "paper3", "--param", "length_mm=5", "--tum",
+                    str(out / "g.tum"), "--fault", text]
+        else:
+            argv, _ = _argv(leaf, action, text, files, out)
+        code, err = _run_forked(argv, str(work), CASE_TIMEOUT_S)
+        where = f"{' '.join(argv)} -> {code}: {err.strip()!r}"
+        refused = domain is None or not domain.accepts(v)
+        if code is None:
+            bad.append(f"hang: {where}")
+        elif "Traceback" in err or code in (98, 99):
+            bad.append(f"traceback: {where}")
+        elif refused and (code != 2 or err.count("\n") != 1 or v not in err
+                          or (domain is not None and domain.unit not in err)):
+            bad.append(f"not refused in its words: {where}")
+        elif not refused and code == 2 and v in err and "want" in err:
+            bad.append(f"a value in its domain refused: {where}")
+    assert n > 150
+    assert bad == [], "\n".join(bad)
+
+
+def _url_cases():
+    for key, domain in {**URL_NUMBERS, **TRAJECTORY_PARAMS}.items():
+        traj = _trajectory_with(key) if key in TRAJECTORY_PARAMS else "straight"
+        for v in MATRIX_VALUES:
+            yield key, domain, v, f"sim://{traj}?rig=paper3&speed=fast&end=close&{key}={v}"
+
+
+def test_every_numeric_url_parameter_is_checked_against_its_domain():
+    """sim:// parameters, enumerated from their declared domains: a value outside one is a
+    ValueError naming KEY=VALUE and the unit; nothing else is raised."""
+    bad, n = [], 0
+    for key, domain, v, url in _url_cases():
+        n += 1
+        try:
+            parse_url(url)
+            if not domain.accepts(v):
+                bad.append(f"accepted: {url}")
+        except ValueError as exc:
+            if domain.accepts(v):
+                continue     # a value in its domain another check refuses (flip with drop ...)
+            if f"{key}={v}" not in str(exc) or domain.unit not in str(exc):
+                bad.append(f"not in its words: {url}: {exc}")
+        except Exception as exc:   # noqa: BLE001 - what the test is for
+            bad.append(f"raised {type(exc).__name__}: {url}: {exc}")
+    assert n > 200
+    assert bad == [], "\n".join(bad)
+
+
+@pytest.mark.parametrize("key", sorted({**URL_NUMBERS, **TRAJECTORY_PARAMS}))
+def test_a_bad_url_parameter_is_one_line_from_run(key, tmp_path):
+    url = next(u for k, _, v, u in _url_cases() if k == key and v == "nan")
+    code, err = _run_forked(["run", "--port", url, "--rig", "paper3", "--out", str(tmp_path / "o")],
+                            str(tmp_path), CASE_TIMEOUT_S)
+    assert code == 2 and err.count("\n") == 1 and f"{key}=nan" in err, err
+    assert not (tmp_path / "o").exists()
+
+
+def test_the_issue_cases(files, tmp_path, capsys):
+    """Issue 28's list, each by name: a traceback, an endless run or accepted nonsense before."""
+    sim = "sim://straight?rig=paper3&speed=fast&length_mm=50&end=close"
+    cases = [
+        (["simulate", "random", "--rig", "paper3", "--param", "duration_s=1e12", "--tum", "{o}/g.tum"], "duration_s=1e12"),
+        (["run", "--port", "sim://random?rig=paper3&duration_s=1e12", "--rig", "paper3"], "duration_s=1e12"),
+        (["calibrate", "--rig", "paper3", "--straight", "{d}/run.csv:0", "--out", "{o}/c.toml"], "non-zero"),
+        (["run", "--port", sim + "&lead=1e9", "--rig", "paper3"], "lead=1e9"),
+        (["run", "--port", sim, "--rig", "paper3", "--frame-rate", "-1"], "--frame-rate -1"),
+        (["run", "--port", sim, "--rig", "paper3", "--cpi", "-5"], "--cpi -5"),
+        (["run", "--port", sim, "--rig", "paper3", "--ros2", "--domain-id", "-1"], "--domain-id -1"),
+        (["run", "--port", sim, "--rig", "paper3", "--ros2", "--domain-id", "99999"], "--domain-id 99999"),
+        (["run", "--port", sim, "--rig", "paper3", "--foxglove", "-1"], "--foxglove -1"),
+        (["run", "--port", sim, "--rig", "paper3", "--foxglove", "99999"], "--foxglove 99999"),
+        (["run", "--port", sim, "--rig", "paper3", "--duration", "nan"], "--duration nan"),
+        (["doctor", "--port", sim, "--yes", "--push-s", "nan"], "--push-s nan"),
+        (["run", "--port", sim, "--rig", "paper3", "--duration", "-1"], "--duration -1"),
+        (["run", "--port", sim, "--rig", "paper3", "--duration", "0"], "--duration 0"),
+        (["run", "--port", sim, "--rig", "paper3", "--frames", "0"], "--frames 0"),
+        (["run", "--port", sim, "--rig", "paper3", "--stale-ms", "0"], "--stale-ms 0"),
+        (["run", "--port", sim, "--rig", "paper3", "--stale-ms", "-1"], "--stale-ms -1"),
+        (["run", "--port", sim, "--rig", "paper3", "--stale-ms", "nan"], "--stale-ms nan"),
+        (["run", "--port", sim, "--rig", "paper3", "--frozen-frames", "0"], "--frozen-frames 0"),
+        (["run", "--port", sim, "--rig", "paper3", "--frozen-frames", "-1"], "--frozen-frames -1"),
+        (["run", "--port", sim, "--rig", "paper3", "--quality-min", "-1"], "--quality-min -1"),
+        (["run", "--port", sim, "--rig", "paper3", "--baud", "0"], "--baud 0"),
+        (["run", "--port", "sim://straight?rig=paper3&speed=0", "--rig", "paper3"], "speed=0"),
+        (["run", "--port", "sim://straight?rig=paper3&speed=1e300", "--rig", "paper3"], "speed=1e300"),
+        (["run", "--port", "sim://straight?rig=paper3&noise=maybe", "--rig", "paper3"], "noise=maybe"),
+        (["run", "--port", "sim://", "--rig", "paper3"], "no trajectory"),
+    ]
+    for argv, words in cases:
+        out = tmp_path / f"o{cases.index((argv, words))}"
+        out.mkdir()
+        argv = [a.format(d=files, o=out) for a in argv]
+        code, err = _run_forked(argv, str(out), CASE_TIMEOUT_S)
+        assert code == 2 and err.count("\n") == 1 and words in err, (argv, code, err)
+        assert [p.name for p in out.iterdir()] == [".stderr"], argv      # nothing written
+
+
+def test_append_refuses_a_file_that_is_not_a_capture(tmp_path, capsys):
+    junk = tmp_path / "junk.bin"
+    junk.write_bytes(bytes(range(256)) * 40)
+    assert main(["run", "--port", "sim://straight?rig=paper3&speed=fast&length_mm=50&end=close",
+                 "--rig", "paper3", "--capture", str(junk), "--append", "--tum",
+                 str(tmp_path / "p.tum")]) == 2
+    assert "not a mousepose capture" in capsys.readouterr().err
+    assert junk.read_bytes() == bytes(range(256)) * 40 and not (tmp_path / "p.tum").exists()

@@ -7,6 +7,7 @@ import argparse
 from ..errors import UserError
 from ..kinesim import Fault, FaultKind, NoiseModel, SensorModelError, TrajectoryError, TrajectoryName
 from ..kinesim import make, simulate
+from ..kinesim.trajectories import parse_param
 from ..io.atomic import Rollback
 from ..io.rawcsv import write_raw_csv
 from ..kinesim.gyro import GyroModel, read_sums
@@ -92,9 +93,9 @@ def run(args: argparse.Namespace) -> int:
         if not sep:
             raise UserError(f"--param {kv}: expected NAME=VALUE")
         try:
-            params[name] = float(value)
-        except ValueError:
-            raise UserError(f"--param {kv}: not a number") from None
+            params[name] = parse_param(name, value)
+        except ValueError as exc:
+            raise UserError(f"--param {exc}") from None
     try:
         traj = make(args.trajectory, read_period_us=args.read_period_us,
                     max_s=MAX_READS * args.read_period_us * 1e-6, **params)

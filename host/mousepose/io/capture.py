@@ -52,7 +52,10 @@ class CaptureWriter:
         self._last_sync = time.monotonic()
         self.bytes_written = 0
         self._tail = b""            # bytes after the last delimiter, held for the frame's rest
+        self._made_dirs: list[Path] = []
         try:
+            self._made_dirs = [d for d in [self.path.parent, *self.path.parent.parents]
+                               if not d.exists()]      # removed again if nothing is kept
             self.path.parent.mkdir(parents=True, exist_ok=True)
             flags = os.O_WRONLY | os.O_CREAT | os.O_APPEND | (0 if append or empty else os.O_EXCL)
             self._fd = os.open(self.path, flags, 0o644)
@@ -104,6 +107,11 @@ class CaptureWriter:
             self._fd = None
             if self._created and (not keep or self.bytes_written == 0):
                 self.path.unlink(missing_ok=True)
+                for d in self._made_dirs:      # an --out made for this run, still empty
+                    try:
+                        d.rmdir()
+                    except OSError:
+                        break
 
     def __enter__(self) -> "CaptureWriter":
         return self

@@ -233,15 +233,40 @@ _MAKERS = {
 }
 
 
-# rates and divisors: zero or negative has no meaning; lengths: zero is a pause, negative none
-_POSITIVE = ("_mm_s", "_deg_s", "duration_s", "radius_mm", "legs")
-_NON_NEGATIVE = ("leg_mm", "length_mm", "pause_s", "mistakes")
-# the largest magnitude that still describes a drive of this robot (by name ending): 10 m/s,
-# 100 turns/s, a week, 100 km; counts of legs, turns and mistakes
-_LARGEST = {"_mm_s": 10_000.0, "_deg_s": 36_000.0, "_s": 604_800.0, "_mm": 1e8, "_deg": 36_000.0,
-            "legs": 100_000, "turns": 10_000, "mistakes": 100, "seed": 2**32 - 1}
+def _params():
+    """Every trajectory parameter's domain (validate.Number): rates and divisors > 0 (a zero
+    speed never arrives), lengths and pauses >= 0, angles either way; the largest values still
+    describe a drive of this robot: 10 m/s, 100 turns/s, a week, 100 km."""
+    from ..validate import SEED, Number
+
+    rate = {"mm/s": 10_000.0, "deg/s": 36_000.0}
+    return {
+        "speed_mm_s": Number("mm/s", 0, rate["mm/s"], lo_open=True),
+        "turn_deg_s": Number("deg/s", 0, rate["deg/s"], lo_open=True),
+        "leg_mm": Number("mm", 0, 1e8), "length_mm": Number("mm", 0, 1e8),
+        "radius_mm": Number("mm", 0, 1e8, lo_open=True),
+        "about_mm": Number("mm, each of X and Y", -1e4, 1e4),
+        "legs": Number("legs", 1, 100_000, integer=True),
+        "angle_deg": Number("deg", -36_000, 36_000), "heading_deg": Number("deg", -36_000, 36_000),
+        "turn_deg": Number("deg", -36_000, 36_000),
+        "turns": Number("turns", -10_000, 10_000),
+        "duration_s": Number("s", 0, 604_800, lo_open=True), "pause_s": Number("s", 0, 604_800),
+        "mistakes": Number("mistakes", 0, 100, integer=True), "seed": SEED,
+    }
+
+
+PARAMS = _params()
 # the longest trajectory held in memory at once (kinesim's batch arrays, ~100 MB at 1 kHz)
 DEFAULT_MAX_S = 4 * 3600.0
+
+
+def parse_param(name: str, text: str):
+    """A trajectory parameter's value from text (a URL's, ``--param``'s), in its domain;
+    ValueError('NAME=TEXT: want ...') otherwise."""
+    if name not in PARAMS:
+        raise ValueError(f"{name}={text}: no parameter {name!r} in any trajectory (they have: "
+                         f"{', '.join(PARAMS)})")
+    return PARAMS[name].param(name, text)
 
 
 def check_params(name: str, params: dict) -> None:
@@ -266,18 +291,11 @@ def _check_params(key: TrajectoryName, params: dict) -> None:
         if name not in known:
             raise TrajectoryError(f"{key.value} has no parameter {name!r} (it has: {', '.join(known)})")
         values = value if isinstance(value, (tuple, list)) else (value,)
-        if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in values):
-            raise TrajectoryError(f"{key.value}: {name} must be a finite number, not {value!r}")
-        if name.endswith(_POSITIVE) and not value > 0:
-            raise TrajectoryError(f"{key.value}: {name} must be positive, not {value!r}")
-        if name.endswith(_NON_NEGATIVE) and not value >= 0:
-            raise TrajectoryError(f"{key.value}: {name} must be >= 0, not {value!r}")
-        top = next((v for k, v in _LARGEST.items() if name.endswith(k)), None)
-        if top is not None and not all(abs(v) <= top for v in values):
-            raise TrajectoryError(f"{key.value}: {name} must be at most {top:g} in magnitude, "
-                                  f"not {value!r}")
-        if name in ("legs", "mistakes", "seed") and not float(value).is_integer():
-            raise TrajectoryError(f"{key.value}: {name} must be an integer, not {value!r}")
+        try:
+            for v in values:
+                PARAMS[name].check(v)
+        except ValueError as exc:
+            raise TrajectoryError(f"{key.value}: {name}={value!r}: {exc}") from None
 
 
 def make(name: str, read_period_us: int = 1000, substeps: int = 4, max_s: float = DEFAULT_MAX_S,

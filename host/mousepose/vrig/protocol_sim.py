@@ -80,7 +80,7 @@ from serial.serialutil import SerialBase, SerialException, Timeout
 from ..errors import UserError
 from ..firmware.boards import DEFAULT_BOARD, DEFAULT_WIRING, get_board, wiring_defines
 from ..kinesim import Fault, FaultKind, NoiseModel, SensorModelError, TrajectoryError
-from ..kinesim.trajectories import TrajectoryName, check_params
+from ..kinesim.trajectories import PARAMS as TRAJECTORY_PARAMS, TrajectoryName, check_params
 from ..validate import SEED, Number
 from ..pose.rig import Rig
 from ..protocol import MsgType, StreamDecoder
@@ -95,7 +95,6 @@ _GYRO_KEYS = {"gyro_bias_dps": "bias_dps", "gyro_scale_error": "scale_error",
 # the firmware's MPU-6050 setting (firmware/src/mpu6050.c): DLPF_CFG 2, 98 Hz
 VRIG_GYRO_BANDWIDTH_HZ = 98.0
 _MAX_BUFFER = 4 << 20
-_TRAJECTORY_SUFFIXES = ("_mm", "_mm_s", "_deg", "_deg_s", "_s")  # fast mode: the rig waits for the reader beyond this
 
 
 @dataclass
@@ -162,9 +161,9 @@ def _flag(key: str, value: str) -> bool:
         raise ValueError(f"sim://: {key}={value}: want on or off") from None
 
 
-def _num(key: str, text: str):
+def _num(key: str, text: str, domains=None):
     try:
-        return NUMBERS[key].param(key, text)
+        return (NUMBERS if domains is None else domains)[key].param(key, text)
     except ValueError as exc:
         raise ValueError(f"sim://: {exc}") from None
 
@@ -275,10 +274,11 @@ def parse_url(url: str) -> SimOptions:
                 o.gyro_seed = int(_num(key, value))
             elif key == "truth":
                 o.truth = _flag(key, value)
-            elif key.endswith(_TRAJECTORY_SUFFIXES) or key in ("legs", "turns", "mistakes"):
-                o.params[key] = int(value) if key in ("legs", "mistakes") else float(value)
+            elif key in TRAJECTORY_PARAMS:
+                o.params[key] = _num(key, value, TRAJECTORY_PARAMS)
             else:
-                raise ValueError(f"sim://: unknown parameter {key!r}")
+                raise ValueError(f"sim://: no parameter {key!r} (the URL's own, or a "
+                                 f"trajectory's: {', '.join(TRAJECTORY_PARAMS)})")
         except ValueError as exc:
             if str(exc).startswith("sim://"):
                 raise
