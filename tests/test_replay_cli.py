@@ -157,8 +157,8 @@ def test_simulate_cli_errors_are_one_line(tmp_path, capsys):
     assert main(["simulate", "pivot", "--rig", "paper3", "--tum", str(tmp_path / "g.tum"),
                  "--fault", "7:frozen:0:1"]) == 2
     assert "rig has 3 sensors" in capsys.readouterr().err
-    with pytest.raises(SystemExit):
-        main(["simulate", "pivot", "--rig", "paper3", "--fault", "1:melted:0:1"])
+    assert main(["simulate", "pivot", "--rig", "paper3", "--fault", "1:melted:0:1"]) == 2
+    assert "melted" in capsys.readouterr().err
 
 
 def test_replay_self_cal_logs_the_scales_and_a_surface_change(tmp_path, capsys):
@@ -187,7 +187,6 @@ def test_self_cal_log_without_self_cal_is_one_clear_user_error(tmp_path, capsys,
 
 
 def test_simulate_rejects_an_unknown_fault_parameter(tmp_path, capsys):
-    with pytest.raises(SystemExit) as exc:
-        main(["simulate", "random", "--rig", "paper3", "--tum", str(tmp_path / "g.tum"),
-              "--fault", "0:surface:1:2:scael=0.9"])
-    assert exc.value.code == 2 and "expected NAME=VALUE, NAME one of" in capsys.readouterr().err
+    assert main(["simulate", "random", "--rig", "paper3", "--tum", str(tmp_path / "g.tum"),
+                 "--fault", "0:surface:1:2:scael=0.9"]) == 2
+    assert "expected NAME=VALUE, NAME one of" in capsys.readouterr().err

@@ -35,7 +35,10 @@ def test_malformed_rig_file_gives_one_clear_line(tmp_path):
 
 
 def test_existing_bag_is_refused_before_touching_the_port(tmp_path):
-    (tmp_path / "bag").mkdir()
+    from mousepose.ros2 import bag, convert
+
+    with bag.BagWriter(tmp_path / "bag") as w:     # a bag holding a message (an empty one,
+        w.write("/tf_static", 0, convert.static_tf(0, [(0.1, 0.0, 0.0)]))  # is taken over)
 
     proc = _run("--port", "/dev/ttyMOUSEPOSE_NONE", "--rig", "paper3", "--out", str(tmp_path))
 
@@ -130,8 +133,8 @@ def test_malformed_health_table_gives_one_line(tmp_path):
     proc = _run("--port", "/dev/ttyMOUSEPOSE_NONE", "--rig", str(rig))
 
     assert proc.returncode == 2
-    assert proc.stderr.strip() == (f"mousepose run: {rig}: [health]: quality_min must be an "
-                                   "integer, not 'low'")
+    assert proc.stderr.strip() == (f"mousepose run: {rig}: [health]: quality_min = 'low': "
+                                   "want an integer in 0..255 (IMAGE_QUALITY)")
 
 
 def test_health_table_survives_a_rig_round_trip():

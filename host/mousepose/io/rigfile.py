@@ -31,7 +31,7 @@ _TOP_KEYS = {"cpi", "nonholonomic", "sensor", "name", "health", "ros2", "imu"}
 # Optional [health] table: the daemon's sensor-health thresholds (mousepose.health).
 # Each key's domain; `mousepose run` takes the same names as options, with the same domains.
 HEALTH_KEYS = {
-    "quality_min": Number("IMAGE_QUALITY, 0..255", 0, 255, integer=True),   # an 8-bit register
+    "quality_min": Number("IMAGE_QUALITY", 0, 255, integer=True),   # an 8-bit register
     "stale_ms": Number("ms", 0, 60_000, lo_open=True),
     "frozen_frames": Number("frames", 1, 10_000_000, integer=True),
     "hold_ms": Number("ms", 0, 60_000),
