@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from cobs import cobs
 
-from mousepose.protocol import (ST_DXOVF, ST_MOTION, ST_OK, ST_SKIPPED, MsgType, NakReason, StreamDecoder, crc16,
+from mousepose.protocol import (ST_DXOVF, ST_FAULT, ST_MOTION, ST_OK, ST_SKIPPED, MsgType, NakReason, StreamDecoder, crc16,
                                 encode_frame)
 
 FAULTS = {
@@ -31,7 +31,22 @@ FAULTS = {
                           "shared clock's resync would be)",
     "read_errors_grow": "sensor 0's read_errors grows in every periodic HEALTH",
     "false_overflow": "every 500th SAMPLE flags X overflow on sensor 0 without the counts",
+    # 1.4 (issue 26): the rules the suite used to miss
+    "crc_one_in_500": "every 500th frame, of any type, carries a bad CRC",
+    "clock_from_zero": "t_us counts from 0 at the first tick (1.0's epoch), one tick early",
+    "board_out_of_range": "INFO board is 7",
+    "reset_cause_zero_in_answer": "the INFO answering GET_INFO says reset_cause 0",
+    "reinits_count_boot": "HEALTH reinits counts the boot init (one more per sensor)",
+    "fault_keeps_id": "a FAULT sensor's INFO product_id1 keeps the valid ID 0x30",
+    "skipped_never": "SKIPPED is never set, not even on a resync's tick",
+    "no_reboot_info": "a reboot sends no BOOT INFO (the first boot's is kept)",
+    "cpi_ack_early": "SET_CPI's ACK goes out before the SAMPLE that closes the old cpi",
+    "info_before_ack": "the INFO answering GET_INFO goes out before its ACK",
+    # legal behaviour the suite must not fail
+    "long_resync": "legal: a long-resync build (50 SKIPPED ticks per resync, INFO says so)",
 }
+FAIR = {"long_resync"}   # faults that break no rule
+LONG_SKIP = 50
 
 SENSOR0 = 9   # body offset of sensor 0's status in a SAMPLE (header 2, seq 2, t_us 4, n 1)
 
@@ -51,6 +66,12 @@ class FaultyPort:
         self._samples = 0
         self._after_burst: int | None = None
         self._held = b""  # sample_after_rate_ack: the last SAMPLE, out with the next frame
+        self._frames = 0
+        self._tick_us = 1000
+        self._boot_infos = 0
+        self._faulted: set[int] = set()   # sensors FAULT in the last SAMPLE
+        self._skip_left = 0               # long_resync: SAMPLEs still to flag SKIPPED
+        self._held_ack = b""              # info_before_ack: the ACK, out after the INFO
 
     # -- host -> device -----------------------------------------------------------------
     def write(self, data: bytes) -> int:
@@ -89,8 +110,15 @@ class FaultyPort:
             if self._rewrite(e, body):
                 body[-2:] = crc16(bytes(body[:-2])).to_bytes(2, "little")
                 frame = cobs.encode(bytes(body)) + b"\x00"
-                if self.fault == "sample_after_rate_ack":
+                if self.fault == "crc_one_in_500":
+                    self._frames += 1
+                    if self._frames % 500 == 0:
+                        body[-1] ^= 0x01
+                        frame = cobs.encode(bytes(body)) + b"\x00"
+                if self.fault in ("sample_after_rate_ack", "cpi_ack_early"):
                     frame = self._reorder(e, frame)
+                if self.fault == "info_before_ack":
+                    frame = self._swap_info(e, frame)
                 self._out += frame
 
     def _reorder(self, e, frame: bytes) -> bytes:
@@ -101,9 +129,18 @@ class FaultyPort:
             self._held = frame
             return held
         self._held = b""
-        if e.type is MsgType.ACK and e.fields["cmd"] == MsgType.SET_FRAME_RATE:
+        cmd = MsgType.SET_FRAME_RATE if self.fault == "sample_after_rate_ack" else MsgType.SET_CPI
+        if e.type is MsgType.ACK and e.fields["cmd"] == cmd:
             return frame + held
         return held + frame
+
+    def _swap_info(self, e, frame: bytes) -> bytes:
+        """info_before_ack: a GET_INFO's ACK waits for the next frame (its INFO) and follows it."""
+        if e.type is MsgType.ACK and e.fields["cmd"] == MsgType.GET_INFO:
+            self._held_ack = frame
+            return b""
+        held, self._held_ack = self._held_ack, b""
+        return frame + held
 
     def _rewrite(self, e, body: bytearray) -> bool:
         """Apply the fault to one good frame; False drops it."""
@@ -128,6 +165,34 @@ class FaultyPort:
             t is MsgType.ACK and e.fields["cmd"] == MsgType.GET_INFO)
         if f == "no_boot_info" and t is MsgType.INFO and not after_get_info:
             return False
+        if t is MsgType.INFO:
+            n = body[2 + 3]
+            self._tick_us = 1_000_000 // int.from_bytes(body[2 + 4:2 + 6], "little")
+            boot = body[2 + 37 + 2 * n] == 0       # 1.4: info_kind 0 = BOOT (S6.2.1)
+            if boot:
+                self._boot_infos += 1
+                if f == "no_reboot_info" and self._boot_infos > 1:
+                    return False
+            if f == "board_out_of_range":
+                body[2 + 20 + 2 * n] = 7
+            if f == "reset_cause_zero_in_answer" and not boot:
+                body[2 + 15] = 0
+            if f == "fault_keeps_id" and not boot:
+                for i in self._faulted:
+                    body[2 + 20 + 2 * i] = 0x30
+            if f == "long_resync":   # S6.2.3: 50 SKIPPED ticks per resync, the long timings
+                at = 2 + 39 + 2 * n
+                for off, v in ((12, 10000), (14, 40000), (16, LONG_SKIP), (18, 1024), (20, 8192)):
+                    body[at + off:at + off + 2] = v.to_bytes(2, "little")
+        if f == "clock_from_zero" and t in (MsgType.SAMPLE, MsgType.HEALTH):
+            at = 4 if t is MsgType.SAMPLE else 2
+            v = (int.from_bytes(body[at:at + 4], "little") - self._tick_us) % (1 << 32)
+            body[at:at + 4] = v.to_bytes(4, "little")
+        if f == "reinits_count_boot" and t is MsgType.HEALTH:
+            for i in range(body[2 + 28]):
+                at = 2 + 29 + 6 * i
+                v = int.from_bytes(body[at:at + 2], "little") + 1
+                body[at:at + 2] = (v % 65536).to_bytes(2, "little")
         if f == "clock_from_power_on" and t in (MsgType.SAMPLE, MsgType.HEALTH):
             at = 4 if t is MsgType.SAMPLE else 2
             v = (int.from_bytes(body[at:at + 4], "little") + 330_000) % (1 << 32)
@@ -156,6 +221,17 @@ class FaultyPort:
                     body[SENSOR0 + 10 * i] |= ST_SKIPPED
             if f == "false_overflow" and self._samples % 500 == 0:
                 body[SENSOR0] |= ST_DXOVF
+            self._faulted = {i for i in range(n) if body[SENSOR0 + 10 * i] & ST_FAULT}
+            if f == "skipped_never":
+                for i in range(n):
+                    body[SENSOR0 + 10 * i] &= ~ST_SKIPPED & 0xFF
+            if f == "long_resync":
+                if body[SENSOR0] & ST_SKIPPED:
+                    self._skip_left = LONG_SKIP - 1
+                elif self._skip_left:
+                    self._skip_left -= 1
+                    for i in range(n):
+                        body[SENSOR0 + 10 * i] |= ST_SKIPPED
         return True
 
     def read(self, n: int = 1) -> bytes:

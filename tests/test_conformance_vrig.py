@@ -19,7 +19,7 @@ import sys
 import pytest
 
 from faulty_link import SlowLink
-from faulty_port import FAULTS, FaultyPort
+from faulty_port import FAIR, FAULTS, FaultyPort
 from mousepose.device.conformance import (CHECKS, COVERED_ELSEWHERE, NOT_CHECKABLE, Verdict,
                                           run_checks)
 from mousepose.device.link import DeviceLink, open_port
@@ -32,7 +32,8 @@ def _report(url: str, wrap=None, **kw):
     port = open_port(url)
     try:
         link = DeviceLink(wrap(port) if wrap else port)
-        return run_checks(link, host_clock=kw.pop("host_clock", False), **kw)
+        return run_checks(link, host_clock=kw.pop("host_clock", False),
+                          byte_exact=kw.pop("byte_exact", False), **kw)
     finally:
         (link.port if wrap else port).close()
 
@@ -153,7 +154,6 @@ BROKEN = [
     ("bad_crc_health", {"S3.2.crc"}),
     ("ignore_ping_token", {"S8.1.ping"}),
     ("no_boot_delimiter", {"S2.4.boot_delimiter"}),
-    ("no_boot_info", {"S6.2.1.boot_info"}),
     ("clock_from_power_on", {"S6.1.2.epoch"}),
     ("health_every_2s", {"S7.6.health_period"}),
     ("answers_empty_frames", {"S2.3.empty_frames"}),
@@ -166,8 +166,65 @@ BROKEN = [
 ]
 
 
+MISSING = "sim://still?rig=paper3&speed=live&missing=2"
+REBOOT = "sim://still?rig=paper3&speed=live&reboot_at=1.5"   # mid-run: in the stream checks
+# 1.4 (issue 26): one rule each that the suite used to let through, on the rig that shows it
+BROKEN_14 = [
+    ("crc_one_in_500", STILL, {"S3.2.crc"}),      # over a byte-exact link: the device's
+    ("clock_from_zero", STILL, {"S6.1.2.epoch"}),
+    ("board_out_of_range", STILL, {"S6.2.fields"}),
+    ("reset_cause_zero_in_answer", STILL, {"S6.2.1.reset_cause"}),
+    ("reinits_count_boot", STILL, {"S6.3.reinits_boot"}),
+    ("fault_keeps_id", MISSING, {"S6.2.product_id1"}),
+    ("skipped_never", MISSING, {"S6.1.8.skipped_seen"}),
+    ("no_boot_info", REBOOT, {"S6.2.1.boot_info"}),
+    ("no_reboot_info", REBOOT, {"S6.2.1.boot_info"}),
+    ("cpi_ack_early", STILL, {"S8.4.cpi_order"}),
+    ("info_before_ack", STILL, {"S8.1.answer_first"}),
+]
+
+
 def test_every_fault_of_the_proxy_is_tested():
-    assert {f for f, _ in BROKEN} | {"motion_flag_cleared", "skipped_with_fault"} == set(FAULTS)
+    assert ({f for f, _ in BROKEN} | {f for f, _, _ in BROKEN_14} | FAIR
+            | {"motion_flag_cleared", "skipped_with_fault"}) == set(FAULTS)
+
+
+@pytest.mark.parametrize("fault, url, checks", BROKEN_14, ids=[f for f, _, _ in BROKEN_14])
+def test_broken_1_4_device_fails_exactly_the_check_it_breaks(fault, url, checks):
+    report = _report(url, lambda p: FaultyPort(p, fault), byte_exact=True)
+
+    assert _failed(report) == checks, _lines(report, Verdict.FAIL, Verdict.INCONCLUSIVE)
+
+
+def test_a_reboot_mid_run_with_its_boot_info_is_followed_without_a_fail():
+    # S6.2.4: the real firmware rebooted by the rig (external reset) sends its BOOT INFO; the
+    # stream checks judge each boot on its own (seq and t_us restart)
+    report = _report(REBOOT, byte_exact=True)
+
+    assert not _failed(report), _lines(report, Verdict.FAIL, Verdict.INCONCLUSIVE)
+    (boot,) = [r for r in report.results if r.id == "S6.2.1.boot_info"]
+    assert boot.verdict is Verdict.PASS and "1 during the run" in boot.evidence, boot.line()
+
+
+def test_a_long_resync_is_counted_once_however_many_ticks_it_skips():
+    # a legal long-resync build (INFO: 50 SKIPPED ticks per resync): 50 SKIPPED SAMPLEs in a
+    # row at frame_hz 1000 are one resync, not 50 of them 1 ms apart (S6.1.8)
+    report = _report(MISSING, lambda p: FaultyPort(p, "long_resync"), byte_exact=True)
+
+    assert not _failed(report), _lines(report, Verdict.FAIL, Verdict.INCONCLUSIVE)
+    verdict = {r.id: r.verdict for r in report.results}
+    assert verdict["S6.1.8.resync_rate"] is Verdict.PASS
+    assert verdict["S6.1.8.skipped_seen"] is Verdict.PASS
+
+
+def test_per_sensor_clock_with_every_sensor_faulted_may_skip_ticks():
+    # 1.3: with wiring 2 a tick is SKIPPED only when every sensor is resynced at once
+    report = _report("sim://still?rig=paper3&speed=live&missing=0,1,2&wiring=per_sensor",
+                     byte_exact=True)
+
+    assert not _failed(report), _lines(report, Verdict.FAIL)
+    verdict = {r.id: r.verdict for r in report.results}
+    assert verdict["S6.1.8.clock_per_sensor"] is Verdict.PASS
 
 
 @pytest.mark.parametrize("fault, checks", BROKEN, ids=[f for f, _ in BROKEN])
@@ -189,3 +246,17 @@ def test_failure_evidence_names_what_was_seen():
     (seq,) = [r for r in report.results if r.id == "S6.1.1.seq"]
     assert seq.clause == "S6.1.1" and "SAMPLE seq increments by 1 mod 2^16" in seq.title
     assert "saw" in seq.evidence and "->" in seq.evidence
+
+
+def test_host_clock_check_is_inconclusive_when_the_host_stalls_not_failed():
+    # a device that seems slow (the rig at 0.7 x real time, as a simulator behind on a loaded
+    # machine) read by a host that stalls (150 ms bursts): the host cannot keep time (S7.4)
+    slow = "sim://still?rig=paper3&speed=0.7"
+    report = _report(slow, lambda p: SlowLink(p, burst_s=0.15), only=["S7.4"], host_clock=True)
+    verdict = {r.id: r.verdict for r in report.results}
+    assert verdict["S7.4.clock"] is Verdict.INCONCLUSIVE, _lines(report, *Verdict)
+    assert not _failed(report), _lines(report, Verdict.FAIL)
+
+    # the same slow clock read by a host that keeps time: the device's clock is judged
+    report = _report(slow, only=["S7.4"], host_clock=True)
+    assert _failed(report) == {"S7.4.clock"}, _lines(report, *Verdict)

@@ -36,14 +36,26 @@ def test_a_reboot_continues_session_time_by_the_host_measured_gap():
     assert [t.session_us - after[0][0].session_us for t, _ in after] == [0, 1000, 2000]
 
 
-def test_a_clock_step_back_without_a_reason_is_not_a_reboot():
+def test_a_clock_step_back_is_a_reboot_whatever_the_seq():
     tl = SessionTimeline()
     _feed(tl, range(5000, 5010), t0_us=5_000_000)
 
-    # an old sequence number and no INFO: line damage, not a new boot
-    assert tl.is_reboot(4_000_000, 5011, restart=False) is False
-    # a young sequence number after the clock went back: a reboot
+    # S6.2.4 (1.4): a decoded frame's clock never goes back within a boot; 1.3's guard (an
+    # old sequence number meant line damage) missed reboots whose BOOT INFO was damaged
+    assert tl.is_reboot(4_000_000, 5011, restart=False) is True
     assert tl.is_reboot(4_000_000, 3, restart=False) is True
+    # forward, and across the 2^32 wrap: the same boot
+    assert tl.is_reboot(5_010_000, 5010, restart=False) is False
+
+
+def test_more_samples_than_ticks_is_a_reboot():
+    from mousepose.protocol.samples import is_reboot
+
+    # S6.2.4 (b): 10 ms of device time cannot hold 200 SAMPLEs of one boot at 1 kHz ticks
+    assert is_reboot(5_000_000, 5_010_000, 200, False, False, last_seq=0, tick_us=1000) is True
+    # lost SAMPLEs and a seq wrap: 70 s, seq moved 70000 - 65536
+    assert is_reboot(5_000_000, 75_000_000, 4464, False, False, last_seq=0,
+                     tick_us=1000) is False
 
 
 def test_a_new_link_counts_the_frames_the_device_sent_meanwhile():

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import urllib.parse
 
 from ..device.conformance import CHECKS, COVERED_ELSEWHERE, Verdict, run_checks, selected
 from ..errors import UserError
@@ -47,12 +48,26 @@ def _check_args(args: argparse.Namespace) -> None:
                             f"(known: {', '.join(c.id for c in CHECKS)})")
 
 
+def byte_exact(url: str) -> bool:
+    """Whether a port URL names a link that cannot damage bytes (S3.2.crc, 1.4): a TCP socket
+    (``socket://``, ``rfc2217://``), a loopback (``loop://``), a pseudo-terminal (``/dev/pts/N``)
+    or the virtual rig without line noise (``sim://`` with no ``flip``/``drop``). A USB-serial
+    line can damage bytes."""
+    parsed = urllib.parse.urlsplit(url)
+    if parsed.scheme in ("socket", "rfc2217", "loop"):
+        return True
+    if parsed.scheme == "sim":
+        query = urllib.parse.parse_qs(parsed.query)
+        return not any(float(v or 0) > 0 for k in ("flip", "drop") for v in query.get(k, []))
+    return url.startswith("/dev/pts/")
+
+
 def run(args: argparse.Namespace) -> int:
     _check_args(args)
     port = open_port(args.port, args.baud)
     try:
         report = run_checks(DeviceLink(port), args.only, args.seconds, args.link_latency_ms,
-                            host_clock=not args.no_host_clock)
+                            host_clock=not args.no_host_clock, byte_exact=byte_exact(args.port))
     finally:
         port.close()
     results = report.results

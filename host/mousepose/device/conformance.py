@@ -30,6 +30,7 @@ from ..protocol import (
     ST_FAULT,
     ST_MOTION,
     ST_OK,
+    ST_REINIT,
     ST_SKIPPED,
     Event,
     MsgType,
@@ -47,15 +48,18 @@ VALID_CPI = (800, 1000, 1300, 1600)
 RATE_TOLERANCE = 0.01        # S7.4: mean SAMPLE rate within 1 % (device clock accuracy)
 HEALTH_PERIOD_US = 1_000_000  # S7.6
 HEALTH_TOLERANCE = 0.10       # S7.6: "about once per second", 1.1 states +-10 %
+HOST_STALL_S = 0.1            # S7.4.clock: a host that did not read for this long stalled
 RESYNC_MIN_US = 16_000        # S6.1.8: at most one resync (SKIPPED tick) per 16 ms
+VALID_ID1 = (0x30, 0x31)      # S6.2, S12.1: the PRODUCT_ID1 an FCT3065 answers
+ID_SETTLE_TICKS = 30          # S6.1.8: a sensor is OK again within 20 ticks of answering
 
 NOT_CHECKABLE = {
     "S6.1.8.detect_100ms": "when a sensor stopped answering is not on the link (the host only "
                            "sees the FAULT flag); proven by the firmware's sampler tests",
     "S6.1.8.reinit_20ms": "when a faulted sensor answers again is not on the link",
     "S6.1.3.power_on": "which motion a chip reported before its init is not on the link",
-    "S6.2.1.reboot": "a reboot cannot be caused over the link (no reset command); a reboot that "
-                     "happens during the run is checked (INFO before the SAMPLE with seq 0)",
+    "S6.2.1.reboot": "a reboot cannot be caused over the link (no reset command); every reboot "
+                     "that happens during the run is checked (S6.2.1.boot_info, by S6.2.4's rule)",
     "S7.3.skew": "the latch instants are inside the device; proven by the virtual rig's tick "
                  "probes",
     "S7.1.every_tick": "whether counts accumulate on ticks without a SAMPLE needs the true "
@@ -82,6 +86,16 @@ COVERED_ELSEWHERE = {
     "S7.2": "S7.4.spacing (one SAMPLE every tick_hz / frame_hz ticks)",
     "S11.1": "host side (captures)", "S11.2": "host side (captures)",
     "S11.3": "host side (captures)",
+    "S4.1": "as S1.1", "S9.1": "arithmetic on S2, nothing a device does",
+    "S6.2.4": "host side (the reboot rule); the suite follows reboots by it",
+    "S12.1": "the sensor side; proven by the firmware's sampler tests and the virtual rig",
+    "S12.2": "as S12.1", "S12.3": "as S12.1", "S12.4": "as S12.1",
+    "S6.1.2.exact": "S6.1.2.epoch (t_us = ticks x tick exactly) and S7.4.spacing",
+    "S6.1.status": "S6.1.7.ok_fault, S6.1.8.*, S6.1.3.motion_flag",
+    "S6.1.layout": "every SAMPLE the suite decodes", "S6.2.layout": "S6.2.fields",
+    "S6.3.layout": "every HEALTH the suite decodes", "S6.4.layout": "every ACK",
+    "S6.5.layout": "every NAK", "S8.layout": "the command checks",
+    "S6.2.3": "S6.2.fields (the ranges of the timing fields)",
 }
 
 
@@ -110,6 +124,10 @@ class Result:
 
 class _Fail(Exception):
     pass
+
+
+class _Certain(_Fail):
+    """A failure that damaged frames cannot explain (they are the device's on this link)."""
 
 
 class NotApplicable(Exception):
@@ -165,6 +183,8 @@ class Session:
     used: list[tuple[int, int]] = field(default_factory=list)  # log ranges a check read
     counters_reset_at: int | None = None  # log index of the first RESET_COUNTERS ACK
     health_waited: bool = False   # the stream window was made long enough for two HEALTHs
+    minor: int = 4                # the minor version the device announces (its INFO's header)
+    byte_exact: bool = False      # a link that cannot damage bytes (socket, pty, virtual rig)
 
     @property
     def tick_us(self) -> float:
@@ -198,6 +218,74 @@ class Session:
 
 def _steps(samples: list[Event]) -> list[int]:
     return [(b.fields["t_us"] - a.fields["t_us"]) % WRAP32 for a, b in zip(samples, samples[1:])]
+
+
+def _is_boot_info(e: Event, prev: Event | None) -> bool:
+    """S6.2.1: a BOOT INFO (1.4: `info_kind` 0; older minors: not the next message after the
+    ACK of a GET_INFO)."""
+    if (e.version or 0) & 0x0F >= 4:
+        return e.fields.get("info_kind") == 0
+    return not (prev is not None and prev.type is MsgType.ACK
+                and prev.fields["cmd"] == MsgType.GET_INFO)
+
+
+@dataclass
+class Boots:
+    """S6.2.4 over the log: the boot of every logged frame (0: the boot the log began in),
+    and where each later boot began: (log index, "info" or "clock", index of the SAMPLE
+    before it or None). A BOOT INFO before the log's first SAMPLE is boot 0 seen."""
+    of: list[int]
+    starts: list[tuple[int, str, int | None]]
+    head_seen: bool
+
+
+def _boots(s: Session) -> Boots:
+    tick = s.tick_us
+    boot, prev, last = 0, None, None     # last: (log index, seq, t_us) of the last SAMPLE
+    of, starts, head_seen, pending = [], [], False, False
+    for i, x in enumerate(s.obs.log):
+        e = x.event
+        if e.ok and e.type is MsgType.INFO and _is_boot_info(e, prev):
+            if last is None:
+                head_seen = True
+            elif not pending:
+                boot += 1
+                starts.append((i, "info", last[0]))
+            pending = True
+        elif e.ok and e.type is MsgType.SAMPLE:
+            f = e.fields
+            if last is not None and not pending:
+                d = (f["t_us"] - last[2]) % WRAP32
+                steps = (f["seq"] - last[1]) % SEQ_MOD
+                if d >= WRAP32 // 2 or d < steps * tick - tick / 2:
+                    boot += 1
+                    starts.append((i, "clock", last[0]))
+            last, pending = (i, f["seq"], f["t_us"]), False
+        if e.ok:
+            prev = e
+        of.append(boot)
+    return Boots(of, starts, head_seen)
+
+
+def _same_boot_runs(s: Session, samples: list[Event]) -> list[list[Event]]:
+    """``samples`` (log order) cut where a boot began between two of them (S6.2.4)."""
+    boots = _boots(s)
+    where = {id(x.event): k for k, x in enumerate(s.obs.log)}
+    runs: list[list[Event]] = []
+    last = None
+    for e in samples:
+        b = boots.of[where[id(e)]]
+        if runs and b == last:
+            runs[-1].append(e)
+        else:
+            runs.append([e])
+        last = b
+    return runs
+
+
+def _damaged_between(s: Session, a: Event, b: Event) -> int:
+    where = {id(x.event): k for k, x in enumerate(s.obs.log)}
+    return len(s.obs.damaged(where[id(a)], where[id(b)]))
 
 
 def _nak(s: Session, wire: bytes, reason: NakReason, tag: int, cmd: int) -> str:
@@ -239,47 +327,171 @@ def _boot_delimiter(s: Session) -> str:
     return f"boot INFO at stream offset {info.offset}, after a delimiter"
 
 
-@check("S6.2.1", "boot_info", "a boot INFO before the first SAMPLE of every boot")
 def _boot_first(s: Session) -> str:
-    boots, boot_info, prev, last_seq = 0, False, None, None
-    for e in s.obs.events():
-        if not e.ok:
+    boots = _boots(s)
+    log = s.obs.log
+    told = []
+    for i, how, before in boots.starts:
+        if how == "info":
             continue
-        if e.type is MsgType.INFO:
-            # an INFO right after a GET_INFO's ACK answers it; any other is a boot INFO
-            boot_info |= not (prev is not None and prev.type is MsgType.ACK
-                              and prev.fields["cmd"] == MsgType.GET_INFO)
-        elif e.type is MsgType.SAMPLE:
-            if e.fields["seq"] == 0 and last_seq != SEQ_MOD - 1:   # not a wrap of seq
-                expect(boot_info, f"SAMPLE seq 0 (a boot) at stream offset {e.offset} with no "
-                                  "boot INFO before it (an INFO answering GET_INFO is not one)")
-                boots += 1
-            boot_info, last_seq = False, e.fields["seq"]
-        prev = e
-    if not boots:
-        raise NotApplicable("no boot seen (no SAMPLE with seq 0)")
-    return f"{boots} boot(s) seen, each with its boot INFO before SAMPLE seq 0"
+        e, a = log[i].event, log[before].event
+        what = (f"SAMPLE seq {e.fields['seq']} t_us {e.fields['t_us']} after seq "
+                f"{a.fields['seq']} t_us {a.fields['t_us']} begins a new boot (S6.2.4: "
+                + ("the clock went back" if (e.fields["t_us"] - a.fields["t_us"]) % WRAP32
+                   >= WRAP32 // 2 else "more SAMPLEs than ticks") + ") with no BOOT INFO "
+                "before it")
+        damaged = len(s.obs.damaged(before, i))
+        if damaged and not s.byte_exact:
+            raise _Inconclusive(f"{what}, but {damaged} frames between them were damaged on "
+                                "the line (the BOOT INFO among them?)")
+        told.append(what + (f" ({damaged} damaged frames between them, on a link that "
+                            "cannot damage bytes)" if damaged else ""))
+    if told:
+        raise _Certain("; ".join(told[:2]))
+    n = len(boots.starts) + boots.head_seen
+    if not n:
+        raise NotApplicable("no boot seen (the log began in a running boot, none began since)")
+    return (f"{n} boot(s) seen ({'the first at the head of the log, ' if boots.head_seen else ''}"
+            f"{len(boots.starts)} during the run), each with its BOOT INFO before its first SAMPLE")
 
 
-# ---- INFO and commands -----------------------------------------------------------------------
-
-@check("S6.2", "fields", "INFO on request, the next message after its ACK, fields in range")
-def _info(s: Session) -> str:
+def _answer_info(s: Session) -> tuple[Event, int, Event, int]:
+    """GET_INFO: its ACK and index, and the INFO that answers it and its index (1.4: the INFO
+    with `info_kind` 1 and the command's tag, wherever it is; older: the first INFO after the
+    ACK)."""
+    start = s.obs.mark()
     ans, i = s.command(MsgType.GET_INFO)
     expect(ans.type is MsgType.ACK, f"GET_INFO answered {ans.type.name} {ans.fields}")
-    after, _ = s.obs.find(i + 1, lambda e: True, "message after the GET_INFO ACK")
-    expect(after.type is MsgType.INFO,
-           f"the message after the GET_INFO ACK is {after.type.name}, not INFO (S6.2.1)")
-    info = after.fields
+    tag = ans.fields["tag"]
+    if s.minor >= 4:
+        info, j = s.obs.find(start, lambda e: e.type is MsgType.INFO
+                             and e.fields.get("info_kind") == 1
+                             and e.fields.get("info_tag") == tag,
+                             f"INFO answering GET_INFO tag {tag} (info_kind 1, info_tag {tag})")
+    else:
+        info, j = s.obs.find(i + 1, lambda e: e.type is MsgType.INFO, "INFO after the GET_INFO ACK")
+    return ans, i, info, j
+
+
+# S6.2.3 (1.4): ranges of the timing fields, given tick_hz
+def _timing_ranges(f: dict) -> list[str]:
+    tick_ns = 1e9 / f["tick_hz"]
+    bad = []
+    if not 1 <= f["latch_delay_ns"] <= tick_ns:
+        bad.append(f"latch_delay_ns {f['latch_delay_ns']} (want 1..{tick_ns:g})")
+    if f["sclk_period_ns"] < 100:
+        bad.append(f"sclk_period_ns {f['sclk_period_ns']} (want >= 100)")
+    if f["hold_ns"] < 3000:
+        bad.append(f"hold_ns {f['hold_ns']} (want >= 3000)")
+    if f["burst_us"] * 1000 >= tick_ns:
+        bad.append(f"burst_us {f['burst_us']} (want < one tick)")
+    if f["resync_low_us"] < 1:
+        bad.append("resync_low_us 0 (want >= 1)")
+    if f["resync_first_ms"] > f["resync_max_ms"]:
+        bad.append(f"resync_first_ms {f['resync_first_ms']} > resync_max_ms {f['resync_max_ms']}")
+    if f["wiring"] == Wiring.CLOCK_PER_SENSOR and f["resync_skip_ticks"]:
+        bad.append(f"resync_skip_ticks {f['resync_skip_ticks']} with wiring 2 (want 0)")
+    if f["wiring"] != Wiring.SEQUENTIAL and f["latch_step_ns"]:
+        bad.append(f"latch_step_ns {f['latch_step_ns']} with wiring {f['wiring']} (one edge "
+                   "latches every sensor: want 0)")
+    return bad
+
+
+@check("S6.2", "fields", "INFO on request, every field in its range")
+def _info(s: Session) -> str:
+    _, _, ev, _ = _answer_info(s)
+    info = ev.fields
     s.info = info
+    m = s.minor
     expect(N_MIN <= info["n"] <= N_MAX, f"n = {info['n']}")
-    expect(info["wiring"] in (0, 1, 2), f"wiring = {info['wiring']}")
+    wmax = 2 if m >= 3 else 1
+    expect(0 <= info["wiring"] <= wmax, f"wiring = {info['wiring']} (1.{m}: 0..{wmax})")
     expect(1 <= info["frame_hz"] <= info["tick_hz"],
            f"frame_hz {info['frame_hz']} vs tick_hz {info['tick_hz']}")
+    expect(not info["reset_cause"] & 0xF0, f"reset_cause {info['reset_cause']:#04x}: bits 4..7 "
+                                            "are sent as 0 (S5.5)")
+    if m >= 2:
+        expect(info["board"] <= 2, f"board = {info['board']} (1.{m}: 0..2, S6.2)")
+    if m >= 4:
+        expect(1_000_000 % info["tick_hz"] == 0,
+               f"tick_hz {info['tick_hz']} does not divide 10^6 (S6.1.2.exact)")
+        bad = _timing_ranges(info)
+        expect(not bad, "timing fields out of range (S6.2.3): " + "; ".join(bad))
     board = board_name(info.get("board", 0))
     return (f"n {info['n']}, tick {info['tick_hz']} Hz, frames {info['frame_hz']} Hz, cpi "
             f"{info['cpi']}, {wiring_name(info['wiring'])}, fw {info['fw_major']}.{info['fw_minor']}."
-            f"{info['fw_patch']}{', ' + board if board else ''}")
+            f"{info['fw_patch']}, protocol 1.{m}{', ' + board if board else ''}")
+
+
+@check("S8.1", "answer_first", "the ACK first, then the INFO / HEALTH it announces, nothing between")
+def _answer_first(s: Session) -> str:
+    told = []
+    for mtype, what in ((MsgType.GET_INFO, MsgType.INFO), (MsgType.GET_HEALTH, MsgType.HEALTH)):
+        start = s.obs.mark()
+        ans, i = s.command(mtype)
+        expect(ans.type is MsgType.ACK, f"{mtype.name} answered {ans.type.name} {ans.fields}")
+        early = [e for e in s.obs.events(start, i) if e.ok and e.type is what]
+        expect(not early, f"a {what.name} came before the ACK of {mtype.name} (S8.1: the ACK "
+                          "first)")
+        after, j = s.obs.find(i + 1, lambda e: True, f"message after the {mtype.name} ACK")
+        damaged = len(s.obs.damaged(i + 1, j))
+        if after.type is not what and damaged:
+            raise _Inconclusive(f"the message after the {mtype.name} ACK is {after.type.name}, "
+                                f"after {damaged} damaged frames")
+        expect(after.type is what, f"the message after the {mtype.name} ACK is "
+                                   f"{after.type.name}, not {what.name} (S6.2.1, S7.6: the very "
+                                   "next frame)")
+        told.append(f"{mtype.name}: ACK then {what.name}")
+    return "; ".join(told)
+
+
+def _reset_cause(s: Session) -> str:
+    boots = _boots(s)
+    by_boot: dict[int, set[int]] = {}
+    count = 0
+    for k, x in enumerate(s.obs.log):
+        e = x.event
+        if e.ok and e.type is MsgType.INFO:
+            by_boot.setdefault(boots.of[k], set()).add(e.fields["reset_cause"])
+            count += 1
+    mixed = {b: v for b, v in by_boot.items() if len(v) > 1}
+    expect(not mixed, "; ".join(f"boot {b}: INFOs with reset_cause "
+                                f"{', '.join(f'{c:#04x}' for c in sorted(v))}"
+                                for b, v in mixed.items()))
+    if count < 2:
+        raise NotApplicable(f"{count} INFO seen")
+    return (f"{count} INFOs in {len(by_boot)} boot(s), one reset_cause per boot: "
+            + ", ".join(f"{min(v):#04x}" for v in by_boot.values()))
+
+
+@check("S6.2", "product_id1", "INFO product_id1: a valid ID while OK, what the line read once FAULT")
+def _product_id1(s: Session) -> str:
+    if s.minor < 3:
+        raise NotApplicable(f"a 1.{s.minor} device (1.3 defined a FAULT sensor's product_id1)")
+    _, _, ev, j = _answer_info(s)
+    before = s.obs.ok(MsgType.SAMPLE, 0, j)
+    expect(before, "no SAMPLE before the INFO")
+    t0 = before[-1].fields["t_us"]
+    span = ID_SETTLE_TICKS * s.tick_us
+    end = s.obs.wait_device_time(int(span + 2 * s.period_us), j)
+    near = [e for e in before[-int(span / s.period_us) - 2:] + s.obs.ok(MsgType.SAMPLE, j, end)
+            if abs(((e.fields["t_us"] - t0 + WRAP32 // 2) % WRAP32) - WRAP32 // 2) <= span]
+    told = []
+    for i, pid in enumerate(ev.fields["sensors"]):
+        st = [e.fields["sensors"][i]["status"] for e in near]
+        if st and all(x & ST_OK for x in st):
+            expect(pid["product_id1"] in VALID_ID1, f"sensor {i} OK, yet INFO product_id1 "
+                   f"{pid['product_id1']:#04x} (want 0x30 or 0x31)")
+            told.append(f"{i}: OK {pid['product_id1']:#04x}")
+        elif st and all(x & ST_FAULT and not x & ST_REINIT for x in st):
+            expect(pid["product_id1"] not in VALID_ID1,
+                   f"sensor {i} FAULT for {ID_SETTLE_TICKS} ticks either side of the INFO, yet "
+                   f"its product_id1 is the valid ID {pid['product_id1']:#04x} (1.3: what its "
+                   "probe read, e.g. 0xFF for an empty socket)")
+            told.append(f"{i}: FAULT {pid['product_id1']:#04x}")
+    if not told:
+        raise NotApplicable("no sensor kept one state around the INFO")
+    return "sensor " + "; ".join(told)
 
 
 @check("S6.2.2", "divides", "tick_hz is a multiple of frame_hz")
@@ -348,7 +560,10 @@ def _frame_rate(s: Session) -> str:
         samples = s.obs.ok(MsgType.SAMPLE, i + 1, end)
         gaps = _steps(samples)
         expect(len(gaps) >= 3, f"only {len(samples)} SAMPLEs after the ACK")
-        if before and samples:
+        if s.minor < 3 and samples:   # 1.2 devices could send one old-rate SAMPLE after it
+            samples = samples[1:]
+            gaps = _steps(samples)
+        elif before and samples:
             first = (samples[0].fields["t_us"] - before[-1].fields["t_us"]) % WRAP32
             old_us = 1_000_000 / old
             expect(want <= first <= want + old_us - s.tick_us,
@@ -389,6 +604,60 @@ def _cpi(s: Session) -> str:
         if old in VALID_CPI:
             s.command(MsgType.SET_CPI, cpi=old)
     return f"{VALID_CPI} acknowledged, 999 refused; {old} restored"
+
+
+CPI_TRIES = 3
+CPI_DIV = 10    # S8.4.cpi is judged at tick_hz / 10: the closing SAMPLE comes early, visibly
+
+
+def _cpi_step(s: Session, cpi: int) -> tuple[int, int]:
+    """SET_CPI; (t_us step, seq step) from the last SAMPLE before its ACK to the first after."""
+    ans, i = s.command(MsgType.SET_CPI, cpi=cpi)
+    expect(ans.type is MsgType.ACK and ans.fields["value"] == cpi,
+           f"SET_CPI {cpi}: {ans.type.name} {ans.fields}")
+    end = s.obs.wait_device_time(int(4 * s.period_us), i + 1)
+    s.used.append((max(0, i - 50), end))
+    before = s.obs.ok(MsgType.SAMPLE, max(0, i - 200), i)
+    after = s.obs.ok(MsgType.SAMPLE, i + 1, end)
+    expect(before and len(after) >= 2, f"{len(before)} SAMPLEs before and {len(after)} after "
+                                       "the ACK")
+    a, b = before[-1], after[0]
+    off = [g for g in _steps(after) if abs(g - s.period_us) >= 0.5]
+    expect(not off, f"t_us steps {sorted(set(off))} after the ACK of SET_CPI, want "
+                    f"{s.period_us:g} us")
+    return ((b.fields["t_us"] - a.fields["t_us"]) % WRAP32,
+            (b.fields["seq"] - a.fields["seq"]) % SEQ_MOD)
+
+
+@check("S8.4", "cpi_order", "SET_CPI: the old cpi's SAMPLEs before its ACK, one frame period to the next")
+def _cpi_order(s: Session) -> str:
+    if s.minor < 4:
+        raise NotApplicable(f"a 1.{s.minor} device (1.4 ordered SAMPLEs around SET_CPI's ACK)")
+    old, old_hz, tick = s.info["cpi"], s.info["frame_hz"], s.info["tick_hz"]
+    slow = tick // CPI_DIV if tick % CPI_DIV == 0 else old_hz
+    steps = []
+    try:
+        if slow != old_hz:
+            ans, _ = s.command(MsgType.SET_FRAME_RATE, frame_hz=slow)
+            expect(ans.type is MsgType.ACK, f"SET_FRAME_RATE {slow}: {ans.type.name} {ans.fields}")
+            s.info = dict(s.info, frame_hz=slow)
+        values = [c for c in VALID_CPI if c != old][:CPI_TRIES - 1] + [old]
+        for cpi in values:
+            step, seqs = _cpi_step(s, cpi)
+            if seqs != 1 and s.obs.damaged(max(0, s.obs.mark() - 400)):
+                raise _Inconclusive(f"seq step {seqs} across the ACK, with damaged frames")
+            expect(seqs == 1 and abs(step - s.period_us) < 0.5,
+                   f"across the ACK of SET_CPI {cpi}: seq step {seqs}, t_us step {step} us; 1.4: "
+                   "the SAMPLE that closes the old cpi's interval comes right before the ACK "
+                   f"and the next one frame period ({s.period_us:g} us) after it")
+            steps.append(step)
+    finally:
+        s.info = dict(s.info, frame_hz=old_hz)
+        s.command(MsgType.SET_FRAME_RATE, frame_hz=old_hz)
+        s.command(MsgType.SET_CPI, cpi=old)
+    return (f"{len(steps)} SET_CPIs at {slow} frames/s: each ACK after the old cpi's last "
+            f"SAMPLE, the next one frame period later ({sorted(set(steps))} us); {old} cpi, "
+            f"{old_hz} Hz restored")
 
 
 @check("S3.3", "bad_crc", "a command with a bad CRC gets NAK BAD_CRC")
@@ -492,16 +761,28 @@ def _stream(s: Session) -> Window:
 @check("S6.1.1", "seq", "SAMPLE seq increments by 1 mod 2^16")
 def _seq(s: Session) -> str:
     smp = _stream(s).samples
-    for a, b in zip(smp, smp[1:]):
-        sa, sb = a.fields["seq"], b.fields["seq"]
-        expect((sb - sa) % SEQ_MOD == 1, f"saw {sa} -> {sb}")
-    return f"{len(smp)} SAMPLEs, seq {smp[0].fields['seq']} -> {smp[-1].fields['seq']}, no gap"
+    runs = _same_boot_runs(s, smp)
+    for run in runs:   # a reboot restarts seq (S6.2.4): judged within each boot
+        for a, b in zip(run, run[1:]):
+            sa, sb = a.fields["seq"], b.fields["seq"]
+            if (sb - sa) % SEQ_MOD != 1 and _damaged_between(s, a, b):
+                continue   # a frame lost to damage (S3.2.crc judges the damage)
+            expect((sb - sa) % SEQ_MOD == 1, f"saw {sa} -> {sb}")
+    return (f"{len(smp)} SAMPLEs, seq {smp[0].fields['seq']} -> {smp[-1].fields['seq']}, no gap"
+            + (f", {len(runs)} boots" if len(runs) > 1 else ""))
 
 
 @check("S7.4", "spacing", "t_us of consecutive SAMPLEs differs by 10^6/frame_hz within a tick")
 def _t_us(s: Session) -> str:
-    gaps = _steps(_stream(s).samples)
-    bad = [g for g in gaps if abs(g - s.period_us) > s.tick_us]
+    gaps, bad = [], []
+    for run in _same_boot_runs(s, _stream(s).samples):
+        for a, b in zip(run, run[1:]):
+            g = (b.fields["t_us"] - a.fields["t_us"]) % WRAP32
+            k = (b.fields["seq"] - a.fields["seq"]) % SEQ_MOD   # SAMPLEs lost between: k > 1
+            gaps.append(g)
+            if abs(g - k * s.period_us) > s.tick_us:
+                bad.append(g)
+    expect(gaps, "no two SAMPLEs of one boot")
     expect(not bad, f"{len(bad)} spacings off by more than a tick, e.g. {bad[:3]} "
                     f"(want {s.period_us:g})")
     return f"{len(gaps)} spacings in [{min(gaps)}, {max(gaps)}] us, declared {s.period_us:g} us"
@@ -509,9 +790,11 @@ def _t_us(s: Session) -> str:
 
 @check("S7.4", "rate", "mean SAMPLE rate (device clock) equals frame_hz within 1 %")
 def _rate(s: Session) -> str:
-    smp = _stream(s).samples
+    smp = max(_same_boot_runs(s, _stream(s).samples), key=len)   # the longest boot
+    expect(len(smp) >= 3, f"only {len(smp)} SAMPLEs in one boot")
     span = sum(_steps(smp))
-    rate = (len(smp) - 1) / span * 1e6
+    count = sum((b.fields["seq"] - a.fields["seq"]) % SEQ_MOD for a, b in zip(smp, smp[1:]))
+    rate = count / span * 1e6
     want = s.info["frame_hz"]
     expect(abs(rate - want) <= RATE_TOLERANCE * want,
            f"{len(smp)} SAMPLEs over {span} us of device time = {rate:.2f}/s, declared {want}")
@@ -538,6 +821,16 @@ def _clock(s: Session) -> str:
         return x.dev_us, x.host_s - x.dev_us / 1e6
     (d1, o1), (d2, o2) = least(logged[:q]), least(logged[-q:])
     ratio = 1 + (o2 - o1) / ((d2 - d1) / 1e6)
+    # A host that cannot keep time (a loaded machine pacing a simulator, a starved reader)
+    # sees the device's frames stall: frames one frame period apart in device time arriving
+    # far apart in host time. Then a device clock that seems slow says nothing (S7.4, 1.4).
+    stalls = [(b.host_s - a.host_s) * 1e3 for a, b in zip(logged, logged[1:])
+              if b.host_s - a.host_s > HOST_STALL_S
+              and (b.dev_us - a.dev_us) < 2 * s.period_us + s.tick_us]
+    if ratio < 1 - RATE_TOLERANCE and stalls:
+        raise _Inconclusive(f"device clock / host clock = {ratio:.4f} over {(d2 - d1) / 1e6:.2f} s, "
+                            f"but the host stalled {len(stalls)} times (up to {max(stalls):.0f} ms "
+                            "between frames one period apart): this host cannot keep time")
     expect(abs(ratio - 1) <= RATE_TOLERANCE,
            f"device clock runs at {ratio:.4f} x the host clock over {(d2 - d1) / 1e6:.2f} s "
            "(the mean SAMPLE rate is off by as much)")
@@ -562,9 +855,11 @@ def _status(s: Session) -> str:
     return "statuses seen: " + ", ".join(f"{x:#04x}" for x in sorted(seen))
 
 
-def _pairs(smp: list[Event]):
-    """Consecutive SAMPLEs with consecutive seq, per sensor: (seq, i, a, b)."""
-    for a, b in zip(smp, smp[1:]):
+def _pairs(smp: list[Event], s: Session | None = None):
+    """Consecutive SAMPLEs with consecutive seq (of one boot, S6.2.4, when ``s`` is given),
+    per sensor: (seq, i, a, b)."""
+    runs = _same_boot_runs(s, smp) if s is not None else [smp]
+    for a, b in ((a, b) for run in runs for a, b in zip(run, run[1:])):
         if (b.fields["seq"] - a.fields["seq"]) % SEQ_MOD != 1:
             continue
         for i, (x, y) in enumerate(zip(a.fields["sensors"], b.fields["sensors"])):
@@ -574,7 +869,7 @@ def _pairs(smp: list[Event]):
 @check("S6.1.4", "held", "a sensor in FAULT holds its counts")
 def _held(s: Session) -> str:
     held = 0
-    for seq, i, x, y in _pairs(_stream(s).samples):
+    for seq, i, x, y in _pairs(_stream(s).samples, s):
         if y["status"] & ST_FAULT and x["status"] & ST_FAULT:
             expect((x["x_counts"], x["y_counts"]) == (y["x_counts"], y["y_counts"]),
                    f"sensor {i} in FAULT moved {x['x_counts']},{x['y_counts']} -> "
@@ -588,7 +883,7 @@ def _held(s: Session) -> str:
 @check("S6.1.3", "motion_flag", "counts move only in intervals flagged MOTION")
 def _motion_flag(s: Session) -> str:
     moved = 0
-    for seq, i, x, y in _pairs(_stream(s).samples):
+    for seq, i, x, y in _pairs(_stream(s).samples, s):
         if (x["x_counts"], x["y_counts"]) != (y["x_counts"], y["y_counts"]):
             expect(y["status"] & ST_MOTION, f"sensor {i} moved {y['x_counts'] - x['x_counts']},"
                    f"{y['y_counts'] - x['y_counts']} at seq {seq} with MOTION clear "
@@ -606,7 +901,7 @@ def _saturated(s: Session) -> str:
         raise NotApplicable(f"{s.info['tick_hz'] // s.info['frame_hz']} reads per SAMPLE: the "
                             "other reads may cancel the saturated one")
     seen = 0
-    for seq, i, x, y in _pairs(_stream(s).samples):
+    for seq, i, x, y in _pairs(_stream(s).samples, s):
         for flag, axis in ((ST_DXOVF, "x_counts"), (ST_DYOVF, "y_counts")):
             if y["status"] & flag:
                 d = (y[axis] - x[axis] + (1 << 31)) % WRAP32 - (1 << 31)
@@ -618,35 +913,89 @@ def _saturated(s: Session) -> str:
     return f"{seen} overflowing reads, each added at least 127 counts"
 
 
-@check("S6.1.8", "resync_rate", "SKIPPED ticks only with a sensor not OK, at most one per 16 ms")
+def _skipped_runs(s: Session, smp: list[Event]) -> list[list[Event]]:
+    """Runs of SAMPLEs flagged SKIPPED with consecutive seq in one boot: one resync each
+    (S6.1.8, 1.4: a resync is counted once however many ticks, and SAMPLEs, it skips)."""
+    runs: list[list[Event]] = []
+    for boot in _same_boot_runs(s, smp):
+        prev = None
+        for e in boot:
+            if any(x["status"] & ST_SKIPPED for x in e.fields["sensors"]):
+                if runs and prev is not None and runs[-1][-1] is prev:
+                    runs[-1].append(e)
+                else:
+                    runs.append([e])
+            prev = e
+    return runs
+
+
+@check("S6.1.8", "resync_rate", "SKIPPED ticks only with a sensor not OK; resyncs spaced as stated")
 def _skipped(s: Session) -> str:
     smp = _stream(s).samples
-    skipped = [e for e in smp if any(x["status"] & ST_SKIPPED for x in e.fields["sensors"])]
-    for a, b in zip(skipped, skipped[1:]):
-        gap = (b.fields["t_us"] - a.fields["t_us"]) % WRAP32
-        expect(gap >= RESYNC_MIN_US - s.period_us,
-               f"SKIPPED at seq {a.fields['seq']} and {b.fields['seq']}, {gap} us apart "
-               f"(a resync at most once per {RESYNC_MIN_US // 1000} ms)")
+    runs = _skipped_runs(s, smp)
+    first_ms = s.info.get("resync_first_ms") if s.minor >= 4 else None
+    min_gap = (first_ms or RESYNC_MIN_US // 1000) * 1000
+    for a, b in zip(runs, runs[1:]):
+        gap = (b[0].fields["t_us"] - a[0].fields["t_us"]) % WRAP32
+        expect(gap >= min_gap - s.period_us,
+               f"resyncs (SKIPPED runs) at seq {a[0].fields['seq']} and {b[0].fields['seq']}, "
+               f"{gap} us apart (at most one per {min_gap // 1000} ms)")
+    skip_ticks = s.info.get("resync_skip_ticks") if s.minor >= 4 else None
+    if skip_ticks and s.info["frame_hz"] == s.info["tick_hz"]:
+        whole = runs[1:-1]   # the first and last may be cut by the window
+        off = [r for r in whole if len(r) != skip_ticks]
+        expect(not off, f"a resync of {len(off[0]) if off else 0} SKIPPED ticks at seq "
+                        f"{off[0][0].fields['seq'] if off else 0}; INFO says "
+                        f"{skip_ticks} per resync (S6.2.3)")
     faulted = any(not x["status"] & ST_OK for e in smp for x in e.fields["sensors"])
-    if skipped and not faulted:
-        raise _Fail(f"{len(skipped)} SAMPLEs flagged SKIPPED while every sensor was OK "
-                    f"(first at seq {skipped[0].fields['seq']})")
+    if runs and not faulted:
+        raise _Fail(f"{len(runs)} resyncs (SKIPPED SAMPLEs) while every sensor was OK "
+                    f"(first at seq {runs[0][0].fields['seq']})")
     if not faulted:
         raise NotApplicable("every sensor OK during the check: no resync, none SKIPPED")
-    return f"{len(skipped)} SKIPPED SAMPLEs in {len(smp)}, at least {RESYNC_MIN_US // 1000} ms apart"
+    return (f"{len(runs)} resyncs ({sum(map(len, runs))} SKIPPED SAMPLEs) in {len(smp)}, at "
+            f"least {min_gap // 1000} ms apart")
 
 
-@check("S6.1.8", "clock_per_sensor", "one SCLK per sensor (wiring 2): no tick SKIPPED, faults or not")
+@check("S6.1.8", "clock_per_sensor", "one SCLK per sensor (wiring 2): no tick SKIPPED while a sensor is OK")
 def _clock_per_sensor(s: Session) -> str:
     if s.info.get("wiring") != Wiring.CLOCK_PER_SENSOR:
         raise NotApplicable(f"wiring {s.info.get('wiring')}: a resync may skip ticks (shared clock)")
     smp = _stream(s).samples
-    skipped = [e for e in smp if any(x["status"] & ST_SKIPPED for x in e.fields["sensors"])]
+    # 1.3: "unless every sensor is being resynced at once (then none is OK)"
+    skipped = [e for e in smp if any(x["status"] & ST_SKIPPED for x in e.fields["sensors"])
+               and any(x["status"] & ST_OK for x in e.fields["sensors"])]
     expect(not skipped, f"{len(skipped)} SAMPLEs flagged SKIPPED with one SCLK per sensor "
-           f"(first at seq {skipped[0].fields['seq'] if skipped else 0}): a resync must hold "
-           f"only the resynced sensor's clock")
+           f"while a sensor was OK (first at seq {skipped[0].fields['seq'] if skipped else 0}): "
+           "a resync must hold only the resynced sensor's clock")
     faulted = sum(1 for e in smp if any(not x["status"] & ST_OK for x in e.fields["sensors"]))
-    return f"no SKIPPED SAMPLE in {len(smp)} ({faulted} with a sensor not OK)"
+    return f"no SKIPPED SAMPLE with a sensor OK in {len(smp)} ({faulted} with a sensor not OK)"
+
+
+@check("S6.1.8", "skipped_seen", "the fallback resync of an all-ones line shows as SKIPPED, as INFO states")
+def _skipped_seen(s: Session) -> str:
+    if s.minor < 4:
+        raise NotApplicable(f"a 1.{s.minor} device does not state its resync timing in INFO")
+    fb = s.info.get("fallback_resync_ms", 0)
+    if s.info.get("wiring") == Wiring.CLOCK_PER_SENSOR or not fb or not s.info.get(
+            "resync_skip_ticks"):
+        raise NotApplicable("INFO: no fallback resync, or one that skips no tick")
+    ones = [i for i, p in enumerate(s.info["sensors"]) if p["product_id1"] == 0xFF]
+    if not ones:
+        raise NotApplicable("no sensor whose line reads all ones (INFO product_id1 0xFF)")
+    w = s.window(2.2 * fb * 1000 + 2 * s.period_us)
+    smp = w.samples
+    if not all(e.fields["sensors"][i]["status"] & ST_FAULT for e in smp for i in ones):
+        raise NotApplicable(f"sensor(s) {ones} did not stay FAULT through the window")
+    runs = _skipped_runs(s, smp)
+    span = (smp[-1].fields["t_us"] - smp[0].fields["t_us"]) % WRAP32 if smp else 0
+    want = int(span // (fb * 1000)) - 1
+    expect(len(runs) >= max(1, want), f"{len(runs)} resyncs (SKIPPED runs) in {span / 1e6:.2f} s "
+           f"with sensor(s) {ones} reading all ones; INFO says a fallback resync every {fb} ms, "
+           f"each {s.info['resync_skip_ticks']} SKIPPED tick(s): every tick that read no sensor "
+           "is flagged")
+    return (f"{len(runs)} resyncs in {span / 1e6:.2f} s with sensor(s) {ones} reading all ones "
+            f"(fallback every {fb} ms)")
 
 
 def _unsolicited_healths(s: Session, w: Window) -> list[tuple[int, Event]]:
@@ -662,16 +1011,27 @@ def _unsolicited_healths(s: Session, w: Window) -> list[tuple[int, Event]]:
     return out
 
 
+def _one_boot(s: Session, hs: list[tuple[int, Event]]) -> list[tuple[int, Event]]:
+    """The HEALTHs of the boot with the most of them (S6.2.4: a reboot restarts t_us and the
+    counters, so HEALTHs are compared within a boot)."""
+    boots = _boots(s)
+    by: dict[int, list[tuple[int, Event]]] = {}
+    for j, h in hs:
+        by.setdefault(boots.of[j], []).append((j, h))
+    return max(by.values(), key=len) if by else []
+
+
 def _periodic_healths(s: Session) -> tuple[Window, list[tuple[int, Event]]]:
-    """A stream window with at least two unsolicited HEALTHs (S7.6: one a second), and them."""
+    """A stream window with at least two unsolicited HEALTHs (S7.6: one a second) of one boot,
+    and them."""
     w = _stream(s)
     for periods in (2.2, 4.4):   # a device late with its HEALTHs still gets two, to be judged
-        if len(_unsolicited_healths(s, w)) >= 2 or s.health_waited:
+        if len(_one_boot(s, _unsolicited_healths(s, w))) >= 2 or s.health_waited:
             break
         s.stream = w = s.window(periods * HEALTH_PERIOD_US)
     s.health_waited = True       # once: the next checks judge the same window
-    hs = _unsolicited_healths(s, w)
-    expect(len(hs) >= 2, f"{len(hs)} unsolicited HEALTH in {len(w.samples)} SAMPLEs")
+    hs = _one_boot(s, _unsolicited_healths(s, w))
+    expect(len(hs) >= 2, f"{len(hs)} unsolicited HEALTH of one boot in {len(w.samples)} SAMPLEs")
     return w, hs
 
 
@@ -696,6 +1056,10 @@ def _health(s: Session) -> str:
     f1, f2 = h1.fields, h2.fields
     produced = ((f2["frames_sent"] + f2["frames_dropped"]) - (f1["frames_sent"] + f1["frames_dropped"])) % WRAP32
     by_seq = (last_seq(j2) - last_seq(j1)) % SEQ_MOD
+    damaged = len(s.obs.damaged(j1, j2))
+    if produced != by_seq and abs(produced - by_seq) <= damaged:
+        raise _Inconclusive(f"HEALTH says {produced} produced, seq says {by_seq}, with {damaged} "
+                            "damaged frames between (the last SAMPLE before a HEALTH among them?)")
     expect(produced == by_seq, f"HEALTH says {produced} SAMPLEs produced between two HEALTHs, "
                                f"seq of the SAMPLEs before them says {by_seq}")
     expect(f2["n"] == s.info["n"], f"HEALTH n {f2['n']}")
@@ -714,6 +1078,8 @@ def _read_errors(s: Session) -> str:
         a, b = h1.fields["sensors"][i], h2.fields["sensors"][i]
         dr = (b["read_errors"] - a["read_errors"]) % WRAP32
         dre = (b["reinits"] - a["reinits"]) % SEQ_MOD
+        if s.minor < 1:
+            dre = 0   # 1.0 left open what reinits counts (1.1: successful ones only)
         if st and all(x & ST_OK for x in st):
             expect(dr == 0 and dre == 0, f"sensor {i} OK throughout, yet read_errors +{dr}, "
                                          f"reinits +{dre} between two HEALTHs")
@@ -725,9 +1091,47 @@ def _read_errors(s: Session) -> str:
     return "sensor " + "; ".join(told) if told else "no sensor kept one state"
 
 
+@check("S6.3", "reinits_boot", "reinits counts returns from FAULT only, not the boot init")
+def _reinits_boot(s: Session) -> str:
+    if s.minor < 1:
+        raise NotApplicable("a 1.0 device (1.1 defined reinits: successful re-inits only)")
+    boots = _boots(s)
+    first = {0: 0} if boots.head_seen else {}
+    for b, (i, _, _) in enumerate(boots.starts, start=1):
+        first[b] = i
+    end = s.counters_reset_at if s.counters_reset_at is not None else len(s.obs.log)
+    judged = 0
+    for j in range(end):
+        h = s.obs.log[j].event
+        if not (h.ok and h.type is MsgType.HEALTH) or boots.of[j] not in first:
+            continue
+        start = first[boots.of[j]]
+        # the REINITs up to the SAMPLE that covers the HEALTH's tick (it may come after it)
+        flags = [0] * len(h.fields["sensors"])
+        for k in range(start, len(s.obs.log)):
+            e = s.obs.log[k].event
+            if boots.of[k] != boots.of[j]:
+                break
+            if e.ok and e.type is MsgType.SAMPLE:
+                for i, x in enumerate(e.fields["sensors"][:len(flags)]):
+                    flags[i] += bool(x["status"] & ST_REINIT)
+                if k > j and (e.fields["t_us"] - h.fields["t_us"]) % WRAP32 < WRAP32 // 2:
+                    break
+        for i, x in enumerate(h.fields["sensors"]):
+            expect(x["reinits"] <= flags[i], f"HEALTH at t_us {h.fields['t_us']}: sensor {i} "
+                   f"reinits {x['reinits']}, but only {flags[i]} SAMPLEs of its boot flag "
+                   "REINIT (the boot init is not counted, S6.3)")
+        judged += 1
+    if not judged:
+        raise NotApplicable("no HEALTH of a boot the log saw begin, before RESET_COUNTERS")
+    return f"{judged} HEALTHs since a boot: reinits never above the REINITs flagged"
+
+
 @check("S6.1.2", "epoch", "the device clock starts with the tick timer: t_us = ticks x tick")
 def _epoch(s: Session) -> str:
     _boot_info(s)
+    if s.minor < 1:
+        raise NotApplicable("a 1.0 device (1.1 defined the clock's epoch)")
     end = s.counters_reset_at if s.counters_reset_at is not None else len(s.obs.log)
     hs = s.obs.ok(MsgType.HEALTH, 0, end)
     if not hs and s.counters_reset_at is None:
@@ -735,11 +1139,15 @@ def _epoch(s: Session) -> str:
     if not hs:
         raise NotApplicable("no HEALTH before the counters were reset")
     worst = 0.0
+    exact = s.minor >= 4   # 1.4: t_us of tick k is k x tick exactly (S6.1.2.exact)
     for h in hs:
         f = h.fields
-        off = (f["t_us"] - f["ticks"] * s.tick_us + WRAP32 / 2) % WRAP32 - WRAP32 / 2
-        expect(abs(off) <= s.tick_us, f"HEALTH t_us {f['t_us']} but {f['ticks']} ticks of "
-                                      f"{s.tick_us:g} us since boot ({off:+.0f} us)")
+        ticks = f["ticks"] + (f["tick_overruns"] if exact else 0)
+        off = (f["t_us"] - ticks * s.tick_us + WRAP32 / 2) % WRAP32 - WRAP32 / 2
+        expect(abs(off) < 0.5 if exact else abs(off) <= s.tick_us,
+               f"HEALTH t_us {f['t_us']} but {ticks} ticks of {s.tick_us:g} us since boot "
+               f"({off:+.0f} us; {'1.4: exactly' if exact else 'within a tick'}: the first tick "
+               f"has t_us = {s.tick_us:g})")
         worst = max(worst, abs(off))
     return f"{len(hs)} HEALTHs since boot, t_us = ticks x {s.tick_us:g} us within {worst:.0f} us"
 
@@ -764,12 +1172,22 @@ def _reset(s: Session) -> str:
     return f"ticks {h['ticks']} (<= {elapsed:.0f} since sending), bad_commands 0, seq went on"
 
 
+# Judged over the whole log, so they run last: every boot and INFO of the run is in it.
+check("S6.2.1", "boot_info", "a BOOT INFO before the first SAMPLE of every boot (S6.2.4)")(
+    _boot_first)
+check("S6.2.1", "reset_cause", "reset_cause is the same in every INFO of one boot")(
+    _reset_cause)
+
+
 @check("S3.2", "crc", "every frame from the device carries a valid CRC")
 def _crc_whole_run(s: Session) -> str:
     bad = [e for e in s.obs.damaged()]
     ok = [e for e in s.obs.events() if e.ok]
     if not bad:
         return f"{len(ok)} frames received during the checks, none damaged"
+    if s.byte_exact:
+        raise _Certain(f"{len(bad)} of {len(bad) + len(ok)} frames damaged on a link that cannot "
+                       "damage bytes: the device's CRC or framing (S3.2)")
     # line damage hits bytes at random, so frames of a kind in proportion to their bytes; a
     # device that gets a CRC wrong gets it wrong for the frames of one kind
     wire_bytes: dict[int, int] = {}
@@ -820,26 +1238,38 @@ def _verdict_on_fail(s: Session, start: int, evidence: str) -> tuple[Verdict, st
     return Verdict.FAIL, evidence
 
 
-def _handshake(obs: Observer, attempts: int = 3) -> dict:
-    """GET_INFO until its INFO arrives (a damaged answer costs an attempt)."""
+def _handshake(obs: Observer, attempts: int = 3) -> Event:
+    """GET_INFO until its INFO arrives (a damaged answer costs an attempt): the INFO after
+    the ACK, or (1.4) the one that names the command's tag."""
     for k in range(attempts):
         try:
+            start = obs.mark()
             ans, i = obs.command(MsgType.GET_INFO)
             if ans.type is MsgType.NAK:
                 raise DeviceError("device refused GET_INFO: "
                                   f"{NakReason(ans.fields['reason']).name}")
-            return obs.find(i + 1, lambda e: e.type is MsgType.INFO, "INFO after the GET_INFO "
-                            "ACK")[0].fields
+            tag = ans.fields["tag"]
+            j = start
+            while True:
+                e, k = obs.find(j, lambda e: e.type is MsgType.INFO, "INFO answering GET_INFO")
+                if (e.fields.get("info_kind") == 1 and e.fields.get("info_tag") == tag
+                        if (e.version & 0x0F) >= 4 else k > i):
+                    return e
+                j = k + 1
         except NoAnswer:
             if k == attempts - 1:
                 raise
 
 
 def run_checks(link: DeviceLink, only: list[str] | None = None, seconds: float = 2.0,
-               latency_ms: float = 0.0, host_clock: bool = True) -> Report:
+               latency_ms: float = 0.0, host_clock: bool = True,
+               byte_exact: bool = False) -> Report:
+    """``byte_exact``: the link cannot damage bytes (socket://, a pty, the virtual rig without
+    line noise): a damaged frame is the device's (S3.2.crc fails)."""
     obs = Observer(link, latency_ms)
     try:
-        info = _handshake(obs)
+        info_ev = _handshake(obs)
+        info = info_ev.fields
         obs.measure_latency()
         obs.figures.drained_events = obs.mark()
     except (DeviceError, LinkLost) as exc:
@@ -848,6 +1278,8 @@ def run_checks(link: DeviceLink, only: list[str] | None = None, seconds: float =
         return Report([Result("S6.2.fields", "S6.2", "INFO on request", verdict, str(exc))],
                       obs.figures, NOT_CHECKABLE)
     session = Session(obs, dict(info), seconds, host_clock)
+    session.minor = info_ev.version & 0x0F   # judged by the minor it announces
+    session.byte_exact = byte_exact
     results = []
     for c in CHECKS:
         if not selected(c.id, only):
@@ -858,6 +1290,8 @@ def run_checks(link: DeviceLink, only: list[str] | None = None, seconds: float =
             verdict, evidence = Verdict.PASS, c.fn(session)
         except NotApplicable as exc:
             verdict, evidence = Verdict.NA, str(exc)
+        except _Certain as exc:
+            verdict, evidence = Verdict.FAIL, str(exc)
         except _Inconclusive as exc:
             verdict, evidence = Verdict.INCONCLUSIVE, str(exc)
         except (_Fail, DeviceError) as exc:

@@ -33,18 +33,30 @@ from .messages import ST_DXOVF, ST_DYOVF, ST_FAULT, ST_OK, ST_QFRESH, ST_REINIT,
 
 WRAP32 = 1 << 32
 SEQ_MOD = 1 << 16
-# S11.3: a SAMPLE whose clock went back counts as a reboot only with a reason to expect one
-# (an INFO since the last SAMPLE) or a young sequence number; otherwise it is line damage.
+# 1.3's S11.3 guard (a clock that went back was a reboot only with an INFO or a seq below
+# this); S6.2.4 (1.4) withdrew it: a decoded frame's clock that went back is a reboot.
 YOUNG_SEQ = 1000
 
 
 def is_reboot(last_t_us: int | None, t_us: int, seq: int, expect_restart: bool,
-              restart: bool) -> bool:
-    """S11.3: whether a SAMPLE (raw ``t_us``, ``seq``) starts a new device boot, given the raw
-    ``t_us`` of the SAMPLE before it; ``restart``: the decoder saw INFO then seq 0 (S6.2.1).
-    The daemon (``SessionTimeline``) and the capture readers (``place_frames``) both ask this."""
-    return restart or (last_t_us is not None and t_us < last_t_us
-                       and last_t_us - t_us < 1 << 31 and (expect_restart or seq < YOUNG_SEQ))
+              restart: bool, last_seq: int | None = None, tick_us: float | None = None) -> bool:
+    """S6.2.4 (1.4): whether a SAMPLE (raw ``t_us``, ``seq``) starts a new device boot, given
+    the raw ``t_us`` (and ``seq``) of the decoded SAMPLE before it: ``restart`` (the decoder
+    saw a BOOT INFO since it, or 1.3's INFO then seq 0), the clock went back (by less than
+    2^31), or, with ``last_seq`` and ``tick_us`` known, more SAMPLEs than ticks between them.
+    ``expect_restart`` (an unsolicited INFO came) needs no test of its own any more: such a
+    boot's clock went back. The daemon (``SessionTimeline``) and the capture readers
+    (``place_frames``) both ask this."""
+    if restart:
+        return True
+    if last_t_us is None:
+        return False
+    d = (t_us - last_t_us) % WRAP32
+    if d >= WRAP32 // 2:
+        return True
+    if last_seq is not None and tick_us:
+        return d < ((seq - last_seq) % SEQ_MOD) * tick_us - tick_us / 2
+    return False
 
 
 def clock_wrapped(last_t_us: int | None, t_us: int) -> bool:

@@ -255,6 +255,7 @@ class StreamDecoder:
         self._oversize_tail = b""       # its last MAX_ENCODED bytes, for S2.8
         self._last_seq: int | None = None
         self._info_seen = False
+        self._boot_info = False     # a 1.4 BOOT INFO since the last SAMPLE (S6.2.1)
         # feed_runs: (encoded length, body length, version byte, n) of the SAMPLEs it batches
         self._run_key: tuple[int, int, int, int] | None = None
         self._run_id: tuple[int, int, int] | None = None    # the last SAMPLE's (length, version, n)
@@ -490,6 +491,9 @@ class StreamDecoder:
                 self._learn_run(len(chunk), version, fields["n"])
         elif mtype is MsgType.INFO:
             self._info_seen = True
+            # S6.2.1 (1.4): a BOOT INFO says so; the next SAMPLE begins a boot (S6.2.4)
+            if version & 0x0F >= 4 and fields.get("info_kind") == 0:
+                self._boot_info = True
         events.append(ev)
 
     def _account_seq(self, ev: Event) -> None:
@@ -497,8 +501,10 @@ class StreamDecoder:
         seq = ev.fields["seq"]
         last = self._last_seq
         c = self.counters
-        if self._info_seen and seq == 0 and last is not None and (seq - last) % SEQ_MOD != 1:
-            ev.restart = True      # S6.2.1: INFO then seq 0 is a reboot, not a gap
+        boot_info, self._boot_info = self._boot_info, False
+        if last is not None and (boot_info or self._info_seen and seq == 0
+                                 and (seq - last) % SEQ_MOD != 1):
+            ev.restart = True      # S6.2.1/S6.2.4: a BOOT INFO (1.3: INFO then seq 0): a reboot
             c.restarts += 1
             self._last_seq = seq
         elif last is None:
