@@ -75,9 +75,11 @@ def _request(mtype: str, f: dict) -> str:
         head = [f[k] for k in ("fw_major", "fw_minor", "fw_patch", "n", "tick_hz", "frame_hz",
                                "cpi", "baud", "wiring", "reset_cause", "build_id")]
         per = [f"{s['product_id1']} {s['product_id2']}" for s in f["sensors"]]
-        timing = [f[k] for k in INFO_TIMING]  # 1.4 (S6.2.3)
+        gyro = [f[k] for k in ("gyro", "gyro_chip", "gyro_addr", "gyro_who_am_i", "gyro_range_dps",
+                               "gyro_lsb_per_kdps", "gyro_read_hz", "gyro_odr_hz", "gyro_lpf_hz")]
+        timing = [f[k] for k in INFO_TIMING]  # 1.4 (S6.2.3), after the gyro fields
         return " ".join(["info"] + [str(v) for v in head] + per + [str(f["board"])]
-                        + [str(v) for v in timing])
+                        + [str(v) for v in gyro] + [str(v) for v in timing])
     if mtype == "HEALTH":
         head = [f[k] for k in ("t_us", "ticks", "tick_overruns", "frames_sent", "frames_dropped",
                                "tx_bytes_dropped", "bad_commands", "n")]
@@ -90,9 +92,12 @@ def _request(mtype: str, f: dict) -> str:
     raise AssertionError(mtype)
 
 
+# SAMPLE's gyro block (S6.1.9) is the tick's packed snapshot (app.c), not mp_encode_sample:
+# test_firmware_gyro decodes the real ELF's gyro SAMPLEs instead.
 ENCODABLE = [
     v for v in VECTORS["vectors"]
     if "body" in v and v["events"][0]["type"] in ("SAMPLE", "INFO", "HEALTH", "ACK", "NAK")
+    and not (v["events"][0]["type"] == "SAMPLE" and "gyro" in v["events"][0]["fields"])
 ]
 
 

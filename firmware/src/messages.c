@@ -1,8 +1,6 @@
 /* Message payloads per protocol/spec.md S6 (device->host) and S8 (commands). */
 #include "messages.h"
 
-#include <string.h>
-
 #include "frame.h"
 
 /* S6.1 SAMPLE: seq u16, t_us u32, n u8, n x (status u8, x i32, y i32, quality u8). */
@@ -60,10 +58,18 @@ uint8_t mp_encode_info(uint8_t *p, const mp_info_t *info)
         p[20 + 2 * i] = info->product_id1[i];
         p[21 + 2 * i] = info->product_id2[i];
     }
-    p[20 + 2 * info->n] = info->board;
-    /* 1.4: the gyro fields (written by the gyro build's encoder; zero without a gyro) */
-    memset(p + 21 + 2 * info->n, 0, MP_INFO_GYRO_LEN);
-    mp_encode_info_timing(p + 21 + 2 * info->n + MP_INFO_GYRO_LEN, info);
+    uint8_t *q = p + 20 + 2 * info->n;
+    q[0] = info->board;
+    q[1] = info->gyro; /* 1.4 */
+    q[2] = info->gyro_chip;
+    q[3] = info->gyro_addr;
+    q[4] = info->gyro_who_am_i;
+    mp_put_u16(q + 5, info->gyro_range_dps);
+    mp_put_u32(q + 7, info->gyro_lsb_per_dps_x1000);
+    mp_put_u16(q + 11, info->gyro_read_hz);
+    mp_put_u16(q + 13, info->gyro_odr_hz);
+    mp_put_u16(q + 15, info->gyro_lpf_hz);
+    mp_encode_info_timing(q + 1 + MP_INFO_GYRO_LEN, info); /* 1.4: after the gyro (S6.2.3) */
     return (uint8_t)MP_INFO_LEN(info->n);
 }
 

@@ -94,12 +94,15 @@ def sample_payload(f: dict) -> bytes:
     out = struct.pack("<HIB", f["seq"], f["t_us"], f["n"])
     for s in f["sensors"]:
         out += struct.pack("<BiiB", s["status"], s["x_counts"], s["y_counts"], s["quality"])
+    if "gyro" in f:  # S6.1.9 (1.4): u8 status, i32 x_sum, y_sum, z_sum after the sensors
+        g = f["gyro"]
+        out += struct.pack("<Biii", g["status"], g["x_sum"], g["y_sum"], g["z_sum"])
     return out
 
 
 # S6.2, 1.4: the gyro fields (16 bytes, the gyro section) and the timing block (S6.2.3).
 INFO_GYRO = (("gyro", "B"), ("gyro_chip", "B"), ("gyro_addr", "B"), ("gyro_who_am_i", "B"),
-             ("gyro_range_dps", "H"), ("gyro_lsb_per_dps_x1000", "I"), ("gyro_read_hz", "H"),
+             ("gyro_range_dps", "H"), ("gyro_lsb_per_kdps", "I"), ("gyro_read_hz", "H"),
              ("gyro_odr_hz", "H"), ("gyro_lpf_hz", "H"))
 INFO_TIMING = (("info_kind", "B"), ("info_tag", "B"), ("latch_delay_ns", "H"),
                ("latch_jitter_ns", "H"), ("latch_step_ns", "H"), ("sclk_period_ns", "H"),
@@ -107,6 +110,8 @@ INFO_TIMING = (("info_kind", "B"), ("info_tag", "B"), ("latch_delay_ns", "H"),
                ("resync_idle_us", "H"), ("resync_skip_ticks", "H"), ("resync_first_ms", "H"),
                ("resync_max_ms", "H"), ("fallback_resync_ms", "H"))
 INFO_1_4 = INFO_GYRO + INFO_TIMING
+GYRO_INFO = tuple(k for k, _ in INFO_GYRO)
+NO_GYRO_INFO = dict.fromkeys(GYRO_INFO, 0)
 assert struct.calcsize("<" + "".join(c for _, c in INFO_GYRO)) == 16
 assert struct.calcsize("<" + "".join(c for _, c in INFO_TIMING)) == 26
 
@@ -194,7 +199,7 @@ INFO3 = {"fw_major": 1, "fw_minor": 2, "fw_patch": 3, "n": 3, "tick_hz": 1000, "
          "sensors": [{"product_id1": 0x30, "product_id2": 0x70},
                      {"product_id1": 0x31, "product_id2": 0x00},
                      {"product_id1": 0x00, "product_id2": 0x00}], "board": 2}
-GYRO_NONE = {k: 0 for k, _ in INFO_GYRO}  # no gyro configured (the gyro section)
+GYRO_NONE = NO_GYRO_INFO  # no gyro configured (the gyro section)
 # S6.2.3: the reference build's timing, shared clock, SLOW SCLK, short resync (S6.2's table)
 TIMING_REF = {"latch_delay_ns": 37300, "latch_jitter_ns": 1200, "latch_step_ns": 0,
               "sclk_period_ns": 2000, "hold_ns": 4000, "burst_us": 140, "resync_low_us": 2,
@@ -318,9 +323,6 @@ def vectors() -> list[dict]:
     v.append({"name": "older_minor_info_1_3", "clause": ["S5.3", "S6.2.layout", "S6.2.1"],
               "wire": wire(b).hex(),
               "events": [{"status": "OK", "type": "INFO", "fields": dict(INFO3_13, **zero14)}]})
-    b = body(VERSION_1_4, 0x02, info_payload(INFO3_13))
-    v.append(bad("info_1_3_length_at_1_4", ["S5.3", "S6.2.layout"], wire(b), ["TRUNCATED"],
-                 "a 1.4 INFO without its 42 gyro and timing bytes"))
     # Newer minor version: extra bytes are legal at 1.5 and ignored.
     b = body(VERSION_NEWER, 0x01, sample_payload(S1) + b"\x99\x98")
     v.append({"name": "newer_minor_extra_field", "clause": ["S5.2"], "wire": wire(b).hex(),
@@ -395,6 +397,72 @@ def vectors() -> list[dict]:
                          {"status": "OK", "type": "SAMPLE", "fields": first}]})
     v.append(bad("two_frames_back_to_back", ["S2.1"], s1_wire + wire(s3_body), [ok1, ok3],
                  "no extra delimiters needed between frames"))
+    return v + gyro_vectors()
+
+
+# ---- S6.1.9 the gyro (1.4) ------------------------------------------------------------------
+
+def gyro(status, x, y, z):
+    return {"status": status, "x_sum": x, "y_sum": y, "z_sum": z}
+
+
+# A GY-521 found at 0x68: +-250 dps (131 LSB/dps), read every tick of 1 kHz, ODR 1 kHz, DLPF 98 Hz.
+INFO3_MPU6050 = dict(INFO3, gyro=1, gyro_chip=1, gyro_addr=0x68, gyro_who_am_i=0x68,
+                     gyro_range_dps=250, gyro_lsb_per_kdps=131000, gyro_read_hz=1000,
+                     gyro_odr_hz=1000, gyro_lpf_hz=98)
+# A gyro build whose probe found nothing yet: the last WHO_AM_I answered was 0x12 (a wrong chip).
+INFO3_GYRO_NONE = dict(INFO3, gyro=1, gyro_chip=0, gyro_addr=0, gyro_who_am_i=0x12,
+                       gyro_range_dps=0, gyro_lsb_per_kdps=0, gyro_read_hz=1000, gyro_odr_hz=0,
+                       gyro_lpf_hz=0)
+# 10 dps for 1 s at 131 LSB/dps: 1310 LSB per reading, 1000 readings.
+S1_GYRO = dict(S1, gyro=gyro(0x01, 352, -21, 1310000))
+# The z sum wrapped (S6.1.9: mod 2^32 as i32), a reading at the limit in the interval.
+S1_GYRO_WRAP = dict(S1, seq=2, gyro=gyro(0x09, 0, 0, -(2**31)))
+# Unplugged: FAULT and MISSING (a whole probe round unanswered), the sums held.
+S3_GYRO_MISSING = dict(S3, gyro=gyro(0x22, -5, 7, 1310000))
+# Back: REINIT and OK (FAULT clear: every tick of this interval summed a reading).
+S3_GYRO_BACK = dict(S3, seq=0x1235, gyro=gyro(0x05, -5, 7, 1311310))
+# Stuck: the readings froze, the chip is re-initialised (STUCK and FAULT).
+S1_GYRO_STUCK = dict(S1, seq=3, gyro=gyro(0x12, 0, 0, 99))
+
+
+def gyro_vectors() -> list[dict]:
+    v = [
+        good("sample_n1_gyro", ["S6.1.9"], "SAMPLE", S1_GYRO),
+        good("sample_n1_gyro_wrapped_saturated", ["S6.1.9"], "SAMPLE", S1_GYRO_WRAP),
+        good("sample_n3_gyro_missing", ["S6.1.9"], "SAMPLE", S3_GYRO_MISSING),
+        good("sample_n3_gyro_reinit", ["S6.1.9"], "SAMPLE", S3_GYRO_BACK),
+        good("sample_n1_gyro_stuck", ["S6.1.9"], "SAMPLE", S1_GYRO_STUCK),
+        good("info_n3_gyro_mpu6050", ["S6.2.layout", "S6.1.9"], "INFO", INFO3_MPU6050),
+        good("info_n3_gyro_not_found", ["S6.2.layout", "S6.1.9"], "INFO", INFO3_GYRO_NONE),
+    ]
+    block = struct.pack("<Biii", 0x01, 352, -21, 1310000)
+    # 1.4 SAMPLE: 7 + 10n bytes (no gyro) or 20 + 10n (the block); between is BAD_LENGTH.
+    b = body(VERSION_1_4, 0x01, sample_payload(S1) + block[:12])
+    v.append(bad("sample_gyro_block_short", ["S6.1.9", "S5.3"], wire(b), ["BAD_LENGTH"],
+                 "sample_n1 plus 12 of the gyro block's 13 bytes, version 1.4"))
+    b = body(VERSION_1_4, 0x01, sample_payload(S1_GYRO) + b"\x99")
+    v.append(bad("sample_gyro_block_long", ["S6.1.9", "S5.3"], wire(b), ["BAD_LENGTH"],
+                 "sample_n1_gyro plus one byte, version 1.4"))
+    # 1.3 has no gyro block: the same 13 bytes are too many there.
+    b = body(VERSION_1_3, 0x01, sample_payload(S1) + block)
+    v.append(bad("sample_gyro_block_at_1_3", ["S6.1.9", "S5.3"], wire(b), ["BAD_LENGTH"],
+                 "sample_n1 plus a gyro block, version 1.3"))
+    # A newer minor: the block, then that minor's fields (ignored); fewer bytes than a block
+    # are that minor's fields of a SAMPLE without one.
+    b = body(VERSION_NEWER, 0x01, sample_payload(S1_GYRO) + b"\x99\x98")
+    v.append({"name": "newer_minor_sample_gyro", "clause": ["S6.1.9", "S5.2"],
+              "wire": wire(b).hex(), "newer_minor": True,
+              "events": [{"status": "OK", "type": "SAMPLE", "newer_minor": True,
+                          "fields": S1_GYRO}]})
+    b = body(VERSION_NEWER, 0x01, sample_payload(S1) + b"\x99" * 12)
+    v.append({"name": "newer_minor_sample_short_tail_no_gyro", "clause": ["S6.1.9", "S5.2"],
+              "wire": wire(b).hex(), "newer_minor": True,
+              "events": [{"status": "OK", "type": "SAMPLE", "newer_minor": True, "fields": S1}]})
+    # INFO of 1.4 without its gyro fields (a 1.3 length at 1.4): TRUNCATED.
+    b = body(VERSION_1_4, 0x02, info_payload(INFO3_13))
+    v.append(bad("info_without_gyro_at_1_4", ["S6.2.layout", "S5.3"], wire(b), ["TRUNCATED"],
+                 "a 1.4 INFO 42 bytes short: no gyro or timing fields"))
     return v
 
 

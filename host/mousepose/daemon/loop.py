@@ -48,6 +48,8 @@ class RunStats:
     frames: int = 0
     first_host_s: float | None = None
     last_host_s: float | None = None
+    first_session_us: int | None = None   # session (device) time of the first and newest
+    last_session_us: int | None = None    # SAMPLE: what `run --duration` counts
     reconnects: int = 0
     reboots: int = 0
     gaps_bridged: int = 0
@@ -129,7 +131,7 @@ class Daemon:
         self._live = bool(self.sinks or opts.ros2 or opts.foxglove_port is not None)
         self.step_ms = step_period_ms(opts, self._live, self.n, 1000.0)
         self._last_data_s = time.monotonic()
-        self.odom = Odometry()
+        self.odom = Odometry(self.opts.rig)
         self._diag_seen = (0, 0, 0)
         self._gap_log = GapLog(log)
         self._prev_read_us: int | None = None   # session time of the last read estimated
@@ -145,7 +147,7 @@ class Daemon:
         self._step(force=True)
         self.estimator.xy_mm = self.estimator.xy_mm * 0.0
         self.estimator.yaw_rad = 0.0
-        self.odom = Odometry()
+        self.odom = Odometry(self.opts.rig)
 
     def run(self) -> RunStats:
         old = {s: signal.signal(s, self.stop) for s in (signal.SIGINT, signal.SIGTERM)}
@@ -223,9 +225,9 @@ class Daemon:
         s = self.stats
         if self.opts.max_frames is not None and s.frames >= self.opts.max_frames:
             return True
-        if self.opts.duration_s is not None and s.first_host_s is not None and \
-                time.time() - s.first_host_s >= self.opts.duration_s:
-            return True
+        if self.opts.duration_s is not None and s.first_session_us is not None and \
+                s.last_session_us - s.first_session_us >= self.opts.duration_s * 1e6:
+            return True     # seconds of data, in device time (what --duration says it counts)
         return False
 
     def _loop(self) -> None:
@@ -290,12 +292,17 @@ class Daemon:
         if tick.lost:
             st.gaps_bridged += 1
             st.frames_lost += tick.lost
-        self.reads.add(tick.session_us, f["sensors"], tick.lost, unobserved=rebooted)
-        self._added(1, now, mono)
+        self.reads.add(tick.session_us, f["sensors"], tick.lost, unobserved=rebooted,
+                       gyro=f.get("gyro"))
+        self._added(1, now, mono, int(tick.session_us))
 
-    def _added(self, k: int, now: float, mono: float) -> None:
-        """``k`` SAMPLEs went to ``self.reads``, the last received at ``mono`` (``now``)."""
+    def _added(self, k: int, now: float, mono: float, session_us: int) -> None:
+        """``k`` SAMPLEs went to ``self.reads``, the last received at ``mono`` (``now``),
+        stamped ``session_us``."""
         st = self.stats
+        if st.first_session_us is None:
+            st.first_session_us = session_us
+        st.last_session_us = session_us
         self._unstepped += k
         self._last_frame_mono = mono
         st.frames += k
@@ -344,7 +351,7 @@ class Daemon:
             return
         self.clock.observe_many(session_us, now)
         self.reads.add_run(session_us, run.status, run.x_counts, run.y_counts, run.quality)
-        self._added(len(run), now, last)
+        self._added(len(run), now, last, int(session_us[-1]))
 
     def _step(self, force: bool = False) -> None:
         """Estimate what arrived and publish it every step (``step_ms``: the publish period

@@ -34,7 +34,8 @@ def build_rig_harness(board: str = DEFAULT_BOARD, wiring: str = DEFAULT_WIRING) 
     firmware's ``wiring`` (each emulated chip on its own SCLK pin with ``per_sensor``)."""
     return compile_host_program(
         f"vrig_rig_{board}_{wiring}",
-        [HARNESS_DIR / "rig.c", HARNESS_DIR / "sim_rig.c", HARNESS_DIR / "fct3065_model.c"],
+        [HARNESS_DIR / "rig.c", HARNESS_DIR / "sim_rig.c", HARNESS_DIR / "fct3065_model.c",
+         HARNESS_DIR / "mpu6050_model.c"],
         defines=get_board(board).defines + wiring_defines(wiring),
         include_dirs=[HARNESS_DIR, FIRMWARE_DIR / "include"],
         libs=["simavr"],
@@ -115,11 +116,17 @@ class RigProcess:
         self.ended = threading.Event()
         self.error = ""
         self.wiring = wiring
+        if plan.imu is not None and "-DMP_GYRO=1" not in build_flags:
+            build_flags = (*build_flags, "-DMP_GYRO=1")     # a gyro build for the MPU-6050
         elf = firmware_for(self.n, board, wiring, tuple(build_flags))
         harness = build_rig_harness(board, wiring)
         self._tmp = tempfile.TemporaryDirectory(prefix="mousepose-vrig-")
         motion = plan.write(Path(self._tmp.name) / "motion.bin")
         cmd = [str(harness), str(elf), str(self.n), "--motion", str(motion)]
+        if plan.imu is not None:
+            cmd += ["--imu", str(plan.write_imu(Path(self._tmp.name) / "imu.bin"))]
+            if plan.imu_missing:
+                cmd += ["--imu-missing"]
         if live_rate > 0:
             cmd += ["--live", repr(float(live_rate))]
         if truth:
