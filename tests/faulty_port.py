@@ -44,8 +44,9 @@ FAULTS = {
     "info_before_ack": "the INFO answering GET_INFO goes out before its ACK",
     # legal behaviour the suite must not fail
     "long_resync": "legal: a long-resync build (50 SKIPPED ticks per resync, INFO says so)",
+    "as_1_0": "legal: a 1.0 device (version 0x10 on every frame, INFO of 1.0's 20 + 2n bytes)",
 }
-FAIR = {"long_resync"}   # faults that break no rule
+FAIR = {"long_resync", "as_1_0"}   # faults that break no rule
 LONG_SKIP = 50
 
 SENSOR0 = 9   # body offset of sensor 0's status in a SAMPLE (header 2, seq 2, t_us 4, n 1)
@@ -184,6 +185,10 @@ class FaultyPort:
                 at = 2 + 39 + 2 * n
                 for off, v in ((12, 10000), (14, 40000), (16, LONG_SKIP), (18, 1024), (20, 8192)):
                     body[at + off:at + off + 2] = v.to_bytes(2, "little")
+        if f == "as_1_0":
+            body[0] = 0x10
+            if t is MsgType.INFO:
+                del body[2 + 20 + 2 * body[2 + 3]:-2]   # 1.0's INFO ends with the sensors
         if f == "clock_from_zero" and t in (MsgType.SAMPLE, MsgType.HEALTH):
             at = 4 if t is MsgType.SAMPLE else 2
             v = (int.from_bytes(body[at:at + 4], "little") - self._tick_us) % (1 << 32)

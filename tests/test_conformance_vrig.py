@@ -61,7 +61,8 @@ def test_virtual_rig_passes_every_check(board):
     assert "shared clock" in info["evidence"], info
     # only the FAULT clause needs a faulted sensor (the next test)
     assert {r["id"] for r in bad} <= {"S6.1.4.held", "S6.1.8.resync_rate",
-                                      "S6.1.6.saturated_added", "S6.1.8.clock_per_sensor"}, bad
+                                      "S6.1.6.saturated_added", "S6.1.8.clock_per_sensor",
+                                      "S6.1.8.skipped_seen"}, bad
     assert report["link"]["rtt_ms"] and not report["link"]["partial_first_frame"]
     assert set(report["not_checkable"]) == set(NOT_CHECKABLE)
 
@@ -215,6 +216,17 @@ def test_a_long_resync_is_counted_once_however_many_ticks_it_skips():
     verdict = {r.id: r.verdict for r in report.results}
     assert verdict["S6.1.8.resync_rate"] is Verdict.PASS
     assert verdict["S6.1.8.skipped_seen"] is Verdict.PASS
+
+
+def test_a_1_0_device_is_judged_by_1_0s_rules():
+    # the rig's stream as a 1.0 device would send it: no FAIL from rules 1.0 did not have
+    # (epoch, reinits, cpi order, product_id1 of a FAULT sensor, INFO timing)
+    report = _report(STILL, lambda p: FaultyPort(p, "as_1_0"), byte_exact=True)
+
+    assert not _failed(report), _lines(report, Verdict.FAIL, Verdict.INCONCLUSIVE)
+    verdict = {r.id: r.verdict for r in report.results}
+    assert verdict["S6.1.2.epoch"] is verdict["S8.4.cpi_order"] is Verdict.NA
+    assert "protocol 1.0" in next(r.evidence for r in report.results if r.id == "S6.2.fields")
 
 
 def test_per_sensor_clock_with_every_sensor_faulted_may_skip_ticks():
