@@ -153,3 +153,26 @@ def test_the_filter_is_chunking_invariant_on_its_own(short_drive):
                     m.flags[i:i + 37]) for i in range(0, reads.n_reads, 37)]
     for k in range(3):
         np.testing.assert_allclose(np.concatenate([p[k] for p in parts]), one[k], atol=1e-12)
+
+
+def test_run_health_logs_each_disagreement_once_per_episode_and_diagnostics_count_them():
+    from mousepose.pose.fusion import DisagreementLog, GyroReport, count_flags, diagnostic_values
+
+    lines = []
+    log = DisagreementLog(lines.append, quiet_s=1.0)
+    t = np.arange(0, 5_000_000, 10_000, dtype=np.int64)          # 5 s at 100 reads/s
+    g = np.zeros(t.size, np.uint8)
+    g[100:150] |= GyroFlag.LIFTED                                 # 1.0-1.5 s
+    g[400:420] |= GyroFlag.LIFTED | GyroFlag.SATURATED           # 4.0-4.2 s
+    for i in range(0, t.size, 33):                                # however the batches come
+        log.note(g[i:i + 33], t[i:i + 33])
+    assert lines == ["gyro/mice: lifted (the gyro turns, the mice see no floor) at 1.000 s",
+                     "gyro/mice: lifted (the gyro turns, the mice see no floor) at 4.000 s",
+                     "gyro/mice: gyro saturated (past its range: heading from the mice) at 4.000 s"]
+    rep = GyroReport()
+    count_flags(rep, g, t)
+    rig = load_rig("paper3")
+    v = diagnostic_values(GyroFusion(rig).state(), rep)
+    assert v["gyro_lifted_reads"] == 70 and v["gyro_saturated_reads"] == 20
+    assert v["gyro_bias_dps"].startswith("+0.0000 +- ") and "mice_common_scale" in v
+    assert diagnostic_values(None, None) == {}

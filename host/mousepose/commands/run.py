@@ -92,6 +92,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="each sensor's relative scale tracked from the sensors' redundancy: off = "
                         "the rig file's scales, track = estimate and report (/diagnostics, log), "
                         "on = and use where significant (default; figures in pose/README.md)")
+    p.add_argument("--no-fusion", action="store_true",
+                   help="a device with a gyro: the heading from the mice alone, /imu the gyro's "
+                        "raw rate (for robot_localization to fuse it instead)")
     p.add_argument("--quiet", action="store_true", help="no periodic status lines")
     p.set_defaults(func=run)
 
@@ -133,7 +136,7 @@ def options_from_args(args: argparse.Namespace) -> RunOptions:
         bag=pick(args.bag, "bag"), ros2=args.ros2, dds_network=args.dds_network,
         domain_id=domain_id, publish_hz=rate,
         names=names, tf=ros.get("tf", True), stamp=ros.get("stamp", "host"),
-        foxglove_port=args.foxglove_port, self_cal=args.self_cal,
+        foxglove_port=args.foxglove_port, self_cal=args.self_cal, fusion=not args.no_fusion,
         duration_s=args.duration,
         max_frames=args.frames, reconnect=not args.no_reconnect, thresholds=thresholds)
 

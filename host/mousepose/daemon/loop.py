@@ -28,6 +28,7 @@ from ..device.link import DeviceLink, LinkLost
 from ..io.capture import CaptureWriter
 from ..pose import EstimatorOptions, FrameFlag, SensorState
 from ..pose.types import SelfCalMode
+from ..pose import fusion
 from ..pose.live import LiveEstimator, LiveStep
 from ..protocol import MsgType, SampleReads, SampleRun, Status
 from .clock import DeviceClock
@@ -106,7 +107,9 @@ class Daemon:
         self.n = opts.rig.n_sensors
         self.stats = RunStats()
         self.reads = SampleReads(self.n)
-        self.estimator = LiveEstimator(opts.rig, EstimatorOptions(self_cal=SelfCalMode(opts.self_cal)))
+        self.estimator = LiveEstimator(opts.rig, EstimatorOptions(self_cal=SelfCalMode(opts.self_cal),
+                                                                  fusion=opts.fusion))
+        self.gyro_log = fusion.DisagreementLog(log)
         self.health = HealthMonitor(self.n, opts.thresholds)
         self.timeline = SessionTimeline()
         self.clock = DeviceClock()
@@ -377,6 +380,8 @@ class Daemon:
         session_us = np.asarray(reads.t_us, np.int64)
         for ev in self.estimator.self_cal_events():
             self.log(f"self-calibration: {ev.message()}")
+        if est.gyro_flags is not None:
+            self.gyro_log.note(est.gyro_flags, session_us)
         self.last_step = LiveStep(
             t_us=int(session_us[-1]), xy_mm=est.xy_mm[-1], yaw_rad=float(est.yaw_rad[-1]),
             twist=est.twists[-1], twist_cov=est.twist_cov[-1], sensor_state=est.sensor_state[-1],
@@ -441,6 +446,8 @@ class Daemon:
         scales = {} if cal is None else {
             f"scale_s{i}": f"{v:.5f} +- {sd:.5f}" for i, (v, sd) in
             enumerate(zip(cal.scale_rel, cal.sigma_rel))}
+        scales.update(fusion.diagnostic_values(self.estimator.gyro_state(),
+                                               self.estimator.gyro_report()))
         return {"port": self.opts.port, "frame_rate_hz": f"{s.rate_hz():.1f}", **scales,
                 "frames": s.frames, "crc_errors": s.crc_errors, "other_errors": s.other_errors,
                 "frames_lost": s.frames_lost, "gaps_bridged": s.gaps_bridged,

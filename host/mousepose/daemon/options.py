@@ -50,6 +50,7 @@ class RunOptions:
     stamp: str = "host"           # message stamps: "host" (mapped device time) or "device"
     foxglove_port: int | None = None   # live view on ws://127.0.0.1:PORT (None: off)
     self_cal: str = "on"          # per-sensor relative scale from redundancy: off | track | on
+    fusion: bool = True           # a device with a gyro: heading fused (off: the mice alone, /imu raw)
 
 
 def step_period_ms(opts: RunOptions, live: bool, n: int, frame_hz: float) -> float:

@@ -19,8 +19,19 @@ def status_line(d: Daemon) -> str:
         f"yaw {step.yaw_rad * RAD_TO_DEG:+.1f} deg")
     health = " ".join(f"s{i}:{h.name.lower()}" for i, h in enumerate(d.health.states))
     cal = self_cal_words(d)
+    gyro = gyro_words(d)
     return (f"{s.frames} frames ({s.rate_hz():.0f}/s)  {pose}  | crc {s.crc_errors} "
-            f"lost {s.frames_lost} reboots {s.reboots} | {health}" + (f" | scale {cal}" if cal else ""))
+            f"lost {s.frames_lost} reboots {s.reboots} | {health}" + (f" | scale {cal}" if cal else "")
+            + (f" | gyro {gyro}" if gyro else ""))
+
+
+def gyro_words(d: Daemon) -> str:
+    """The gyro's bias and sd, the mice's common scale ('' without a gyro fused)."""
+    g = d.estimator.gyro_state()
+    if g is None:
+        return ""
+    return (f"bias {g.bias_dps:+.3f}+-{g.bias_sd_dps:.3f} dps  mice scale "
+            f"{g.mice_scale:.4f}+-{g.mice_scale_sd:.4f}")
 
 
 def self_cal_words(d: Daemon) -> str:
@@ -82,6 +93,9 @@ class RichView:
         cal = self_cal_words(d)
         if cal:
             t.add_row("self-cal", f"relative scale {cal}")
+        gyro = gyro_words(d)
+        if gyro:
+            t.add_row("gyro", gyro)
         self.live.update(t)
 
     def close(self) -> None:

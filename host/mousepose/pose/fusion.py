@@ -418,3 +418,48 @@ def count_flags(report: GyroReport, gflags: np.ndarray, t_us: np.ndarray) -> Non
             name = f.name.lower()
             report.counts[name] = report.counts.get(name, 0) + n
             report.first_s.setdefault(name, float(t_us[int(np.argmax(hit))]) * 1e-6)
+
+
+def diagnostic_values(state: GyroState | None, report: GyroReport | None) -> dict:
+    """/diagnostics key-values of the fusion (empty without a gyro fused)."""
+    if state is None:
+        return {}
+    out = {"gyro_bias_dps": f"{state.bias_dps:+.4f} +- {state.bias_sd_dps:.4f}",
+           "gyro_scale": f"{state.gyro_scale:.5f} +- {state.gyro_scale_sd:.5f}",
+           "mice_common_scale": f"{state.mice_scale:.5f} +- {state.mice_scale_sd:.5f}",
+           "heading_sd_deg": f"{state.heading_sd_deg:.3f}"}
+    for f in DISAGREEMENTS:
+        name = f.name.lower()
+        out[f"gyro_{name}_reads"] = 0 if report is None else report.counts.get(name, 0)
+    return out
+
+
+class DisagreementLog:
+    """The run's log lines of the gyro/mice disagreements: one when a kind starts (after
+    ``quiet_s`` without it), with its reads counted while it lasts."""
+
+    def __init__(self, log, quiet_s: float = 1.0):
+        self.log = log
+        self.quiet_s = quiet_s
+        self._last_s: dict = {}
+
+    def note(self, gflags: np.ndarray, t_us: np.ndarray) -> None:
+        gflags = np.asarray(gflags, np.uint8)
+        for f in DISAGREEMENTS:
+            hit = np.flatnonzero(gflags & np.uint8(f))
+            if not hit.size:
+                continue
+            t = np.asarray(t_us, np.int64)[hit] * 1e-6
+            prev = self._last_s.get(f.name)
+            starts = t[np.concatenate([[prev is None or t[0] - prev > self.quiet_s],
+                                       np.diff(t) > self.quiet_s])]
+            for ts in starts:
+                self.log(f"gyro/mice: {_WHY[f]} at {ts:.3f} s")
+            self._last_s[f.name] = float(t[-1])
+
+
+_WHY = {GyroFlag.LIFTED: "lifted (the gyro turns, the mice see no floor)",
+        GyroFlag.SLIPPING: "every mouse slipping (they under-read the gyro's turn)",
+        GyroFlag.BUMPED: "bumped (the mice over-read the gyro's turn)",
+        GyroFlag.SATURATED: "gyro saturated (past its range: heading from the mice)",
+        GyroFlag.GYRO_BAD: "gyro without valid readings (heading from the mice)"}
