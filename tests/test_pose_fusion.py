@@ -162,8 +162,8 @@ def test_run_health_logs_each_disagreement_once_per_episode_and_diagnostics_coun
     log = DisagreementLog(lines.append, quiet_s=1.0)
     t = np.arange(0, 5_000_000, 10_000, dtype=np.int64)          # 5 s at 100 reads/s
     g = np.zeros(t.size, np.uint8)
-    g[100:150] |= GyroFlag.LIFTED                                 # 1.0-1.5 s
-    g[400:420] |= GyroFlag.LIFTED | GyroFlag.SATURATED           # 4.0-4.2 s
+    g[100:150] |= int(GyroFlag.LIFTED)                            # 1.0-1.5 s
+    g[400:420] |= int(GyroFlag.LIFTED | GyroFlag.SATURATED)      # 4.0-4.2 s
     for i in range(0, t.size, 33):                                # however the batches come
         log.note(g[i:i + 33], t[i:i + 33])
     assert lines == ["gyro/mice: lifted (the gyro turns, the mice see no floor) at 1.000 s",
