@@ -68,3 +68,27 @@ def test_simulate_gyro_then_replay_fused_and_not(tmp_path, capsys):
     assert main(["simulate", "random", "--rig", "paper3", "--raw-csv", csv, "--tum", gt, "--gyro",
                  "--read-period-us", "1500"]) == 2
     assert "multiple of the gyro's 1000 us tick" in capsys.readouterr().err
+
+
+def test_calibrate_fits_the_gyros_scale_from_the_spins(tmp_path, capsys):
+    """Spins recorded with a gyro reading 2.5 % more turn than there was (and its 0.6 dps
+    offset): calibrate writes [imu] scale 1.025 within its sd, and the straights change nothing."""
+    from mousepose import kinesim
+    from mousepose.kinesim.gyro import GyroModel, read_sums
+
+    rig = load_rig("paper3")
+    gyro = GyroModel(scale_error=0.025)
+    args = ["calibrate", "--rig", "paper3", "--out", str(tmp_path / "cal.toml")]
+    for k, (name, params, arg) in enumerate((("straight", {"length_mm": 1000.0}, "--straight"),
+                                             ("spin", {"turns": 2.0}, "--spin"),
+                                             ("spin", {"turns": -2.0, "turn_deg_s": 120.0}, "--spin"))):
+        tr = kinesim.make(name, **params)
+        run = kinesim.simulate(rig, tr, seed=k)
+        p = tmp_path / f"run{k}.csv"
+        write_raw_csv(p, run.t_us, run.dx_counts, run.dy_counts, run.ok,
+                      gz_raw=read_sums(tr, gyro, seed=k))
+        args += [arg, f"{p}:{params.get('length_mm', params.get('turns'))}"]
+    assert main(args) == 0
+    assert "gyro: scale 1.02" in capsys.readouterr().out
+    imu = load_rig(str(tmp_path / "cal.toml")).imu
+    assert abs(imu.scale - 1.025) < max(3 * imu.scale_sd, 5e-4) and imu.scale_sd < 0.002

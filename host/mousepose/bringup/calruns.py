@@ -166,5 +166,5 @@ def _record(link: DeviceLink, nominal: Rig, ask: Ask, folder: Path, max_s: float
         return f"the robot did not come to rest within {max_s:g} s", None
     reads = read_recording(folder, nominal.n_sensors)
     run = Run(ask.kind, ask.amount_si, reads.dx_counts, reads.dy_counts, reads.ok, label=str(folder),
-              t_us=reads.t_us)
+              t_us=reads.t_us, gz_raw=reads.gz_raw, gyro_ok=reads.gyro_ok)
     return _check(nominal, ask, run), run

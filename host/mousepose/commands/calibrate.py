@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import sys
 from pathlib import Path
@@ -14,7 +15,7 @@ from ..device.link import DEFAULT_BAUD
 from ..errors import UserError
 from ..io.raw import read_recording
 from ..io.rigfile import load_health, load_rig, load_ros2, save_rig
-from ..pose.calibration import CalibrationError, Run, calibrate_checked, end_error
+from ..pose.calibration import CalibrationError, Run, calibrate_checked, end_error, fit_gyro_scale
 from ..validate import BAUD, WAIT_S, Number
 
 # what a known run can be: a push of up to 100 m either way, up to 100 turns either way
@@ -121,7 +122,7 @@ def run(args: argparse.Namespace) -> int:
         reads = read_recording(path, nominal.n_sensors)
         amount = value if kind == "straight" else 2 * math.pi * value
         runs.append(Run(kind, amount, reads.dx_counts, reads.dy_counts, reads.ok, label=f"{path}",
-                        t_us=reads.t_us))
+                        t_us=reads.t_us, gz_raw=reads.gz_raw, gyro_ok=reads.gyro_ok))
     if sys.stderr.isatty():
         sys.stderr.write("\r" + " " * 40 + "\r")
     header = "Calibrated by `mousepose calibrate` from:\n" + "\n".join(
@@ -181,7 +182,7 @@ def write_calibrated(args: argparse.Namespace, nominal, runs: list[Run], header:
         raise UserError(str(exc)) from None
     for w in warnings:
         print(f"mousepose calibrate: warning: {w}", file=sys.stderr)
-    rig = cal.rig
+    rig = with_gyro_scale(cal.rig.replace(imu=nominal.imu), runs)
     problem = rig.undetermined()
     if problem:   # e.g. a straight run given as --spin: every sensor "at the centre"
         raise UserError(f"the calibrated rig is unusable, not written: {problem}; check that "
@@ -191,6 +192,17 @@ def write_calibrated(args: argparse.Namespace, nominal, runs: list[Run], header:
     save_rig(rig, args.out, header=header, health=load_health(args.rig),
              ros2=load_ros2(args.rig))
     return 0
+
+
+def with_gyro_scale(rig, runs: list[Run]):
+    """``rig`` with its [imu] scale fitted from the spins' gyro (unchanged without one)."""
+    fit = fit_gyro_scale(rig.imu, runs)
+    if fit is None:
+        return rig
+    print(f"gyro: scale {fit.scale:.5f} +- {fit.scale_sd:.5f} (was {rig.imu.scale:.5f}) from "
+          f"{fit.spins} spin(s), zero-rate offset {fit.bias_dps:+.3f} dps taken out; residuals "
+          + ", ".join(f"{r:+.2f}" for r in fit.residual_deg) + " deg", file=sys.stdout)
+    return rig.replace(imu=dataclasses.replace(rig.imu, scale=fit.scale, scale_sd=fit.scale_sd))
 
 
 def print_before_after(nominal, cal, runs: list[Run]) -> None:

@@ -54,6 +54,69 @@ class Run:
     ok: np.ndarray | None = None  # (F, N)
     label: str = ""
     t_us: np.ndarray | None = None  # (F,) device time of each read (for ``end_error``)
+    gz_raw: np.ndarray | None = None  # (F,) the gyro's raw z sums per read (None: no gyro)
+    gyro_ok: np.ndarray | None = None  # (F,) bool
+
+
+@dataclass(frozen=True)
+class GyroScaleFit:
+    """The gyro's scale fitted from the spins (``fit_gyro_scale``)."""
+
+    scale: float  # the gyro reads this times the true rate (the rig file's [imu] scale)
+    scale_sd: float
+    bias_dps: float  # the zero-rate offset taken out (from the reads the mice saw still)
+    spins: int  # spins used
+    residual_deg: tuple  # per spin used: measured - fitted turn
+
+
+def fit_gyro_scale(imu, runs: list, still_s_min: float = 0.2, still_ms: float = 20.0,
+                   noise_density_dps_per_sqrt_hz: float = 0.005) -> "GyroScaleFit | None":
+    """The gyro's scale from the spins of known angle (issue 25): each spin's gyro turn is
+    ``scale * Theta + bias * T``; the bias from the reads in which every mouse read 0 (the
+    robot still, before and after each run: at least ``still_s_min`` of them), else fitted
+    with the scale when the spins' turns and durations tell them apart (spins both ways).
+    None when no spin carries a valid gyro. The sd from the gyro's angle random walk and the
+    bias's sd (or the spins' residuals, whichever is larger)."""
+    spins = [r for r in runs if r.kind == "spin" and r.gz_raw is not None and r.t_us is not None
+             and (r.gyro_ok is None or np.all(r.gyro_ok[1:]))]
+    if not spins:
+        return None
+    per_lsb_deg = imu.sign / (imu.tick_hz * imu.lsb_per_dps)     # scale 1
+    g, theta, dur = [], [], []
+    still_g = still_t = 0.0
+    for r in spins:
+        gz = np.asarray(r.gz_raw, float)
+        t = np.asarray(r.t_us, np.int64)
+        dt = np.diff(t, prepend=t[0]) * 1e-6
+        ok = np.ones(np.shape(r.dx_counts), bool) if r.ok is None else np.asarray(r.ok, bool)
+        moved = np.any(ok & ((np.asarray(r.dx_counts) != 0) | (np.asarray(r.dy_counts) != 0)), axis=1)
+        # still: no mouse moved for still_ms (a slow ramp also reads 0 now and then)
+        last = np.maximum.accumulate(np.where(moved, t, t[0]))
+        still = ~moved & (t - last >= still_ms * 1000)
+        still[0] = False
+        still_g += float(gz[still].sum()) * per_lsb_deg
+        still_t += float(dt[still].sum())
+        g.append(float(gz.sum()) * per_lsb_deg)
+        theta.append(math.degrees(r.amount))
+        dur.append(float(dt.sum()))
+    g, theta, dur = np.array(g), np.array(theta), np.array(dur)
+    nd = noise_density_dps_per_sqrt_hz
+    if still_t >= still_s_min:
+        bias = still_g / still_t
+        bias_sd = nd / math.sqrt(still_t)
+        scale = float(np.sum((g - bias * dur) * theta) / np.sum(theta * theta))
+    else:
+        A = np.column_stack([theta, dur])
+        if len(spins) < 2 or np.linalg.cond(A) > 1e6:
+            return None
+        (scale, bias), *_ = np.linalg.lstsq(A, g, rcond=None)
+        bias_sd = nd / math.sqrt(max(float(dur.sum()), 1e-9))
+    res = g - scale * theta - bias * dur
+    noise = math.sqrt(float(np.sum(nd * nd * dur + (bias_sd * dur) ** 2)))
+    spread = float(np.sqrt(np.mean(res * res))) if len(spins) > 1 else 0.0
+    sd = max(noise, spread) / math.sqrt(float(np.sum(theta * theta)))
+    return GyroScaleFit(scale=float(scale), scale_sd=float(sd), bias_dps=float(bias),
+                        spins=len(spins), residual_deg=tuple(float(x) for x in res))
 
 
 @dataclass(frozen=True)
