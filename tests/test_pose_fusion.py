@@ -176,3 +176,53 @@ def test_run_health_logs_each_disagreement_once_per_episode_and_diagnostics_coun
     assert v["gyro_lifted_reads"] == 70 and v["gyro_saturated_reads"] == 20
     assert v["gyro_bias_dps"].startswith("+0.0000 +- ") and "mice_common_scale" in v
     assert diagnostic_values(None, None) == {}
+
+
+def test_imu_rates_are_the_gyros_mean_rate_whatever_the_batches(short_drive):
+    from mousepose.pose.fusion import GyroRates
+
+    rig, run, reads = short_drive
+    ideal = with_gyro(run, GyroModel.ideal())
+    due = np.arange(9, ideal.n_reads, 20)             # one /imu message every 20 reads
+    rows = []
+    g = GyroRates(rig)
+    for i in range(0, ideal.n_reads, 77):
+        part = drive.chunk(ideal, i, i + 77)
+        d = due[(due >= i) & (due < i + 77)] - i
+        rows += [(j + i, w, v) for j, w, v in g.rows(part, d, None)]
+    one = GyroRates(rig).rows(ideal, due, None)
+    np.testing.assert_allclose(np.array(rows), np.array(one), rtol=1e-9, atol=1e-9)
+    yaw = run.gt_yaw_rad
+    j = np.array([r[0] for r in one])
+    true = (yaw[j[1:]] - yaw[j[:-1]]) / ((run.t_us[j[1:]] - run.t_us[j[:-1]]) * 1e-6)
+    w = np.array([r[1] for r in one])[1:]
+    assert np.max(np.abs(w - true)) < np.radians(1.0 / 131 / 0.02 + 0.01)   # an LSB per window
+    # with the fusion's state: its bias and scale out, its sd in the variance
+    from mousepose.pose.fusion import GyroState
+    st = GyroState(0, 0.6, 0.01, 1.0, 0.0, 1.0, 0.0, 0.0)
+    fused = GyroRates(rig).rows(reads, due, st)
+    raw = GyroRates(rig).rows(reads, due, None)
+    assert np.mean([r[1] for r in raw]) - np.mean([r[1] for r in fused]) == pytest.approx(np.radians(0.6), rel=0.05)
+    assert fused[5][2] < raw[5][2]
+
+
+def test_imu_is_in_the_bag_only_for_a_device_with_a_gyro(tmp_path):
+    from rosbags.rosbag2 import Reader
+    from mousepose.daemon.options import RunOptions
+    from mousepose.daemon.outputs import Outputs
+    from mousepose.ros2.bag import typestore
+
+    for imu in (True, False):
+        bag = tmp_path / f"bag{imu}"
+        out = Outputs(RunOptions(port="x", rig=load_rig("paper3"), capture=None, bag=bag), imu=imu)
+        out.imu(1_000_000_000, 0.25, 1e-6)
+        out.close()
+        with Reader(bag) as r:
+            topics = {c.topic: c for c in r.connections}
+            assert ("/imu" in topics) is imu
+            if imu:
+                (conn, t, raw), = list(r.messages(connections=[topics["/imu"]]))
+                m = typestore().deserialize_cdr(raw, conn.msgtype)
+                assert conn.msgtype == "sensor_msgs/msg/Imu" and t == 1_000_000_000
+                assert m.angular_velocity.z == 0.25 and m.angular_velocity_covariance[8] == 1e-6
+                assert m.orientation_covariance[0] == -1 and m.header.frame_id == "base_link"

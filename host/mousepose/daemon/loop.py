@@ -110,6 +110,7 @@ class Daemon:
         self.estimator = LiveEstimator(opts.rig, EstimatorOptions(self_cal=SelfCalMode(opts.self_cal),
                                                                   fusion=opts.fusion))
         self.gyro_log = fusion.DisagreementLog(log)
+        self.gyro_rates = fusion.GyroRates(opts.rig)
         self.health = HealthMonitor(self.n, opts.thresholds)
         self.timeline = SessionTimeline()
         self.clock = DeviceClock()
@@ -156,7 +157,8 @@ class Daemon:
         old = {s: signal.signal(s, self.stop) for s in (signal.SIGINT, signal.SIGTERM)}
         try:
             self._connect(first=True)
-            self.outputs = Outputs(self.opts, self.sinks)
+            self.outputs = Outputs(self.opts, self.sinks,
+                                   imu=bool(self.info and self.info.get("gyro")))
             if self.outputs.foxglove:
                 self.log(f"foxglove live view on ws://127.0.0.1:{self.outputs.foxglove.port}")
             self._loop()
@@ -393,8 +395,13 @@ class Daemon:
         if out is None or not out.publishes:
             return
         still = still_reads(est, reads.dx_counts, reads.dy_counts)
-        for row in self.odom.rows(est, session_us, still, out.due(session_us)):
+        due = out.due(session_us)
+        for row in self.odom.rows(est, session_us, still, due):
             out.odometry(self._stamp_ns(row.session_us), row)
+        if reads.gz_raw is not None:     # /imu at the /odom rate (bias removed when fused)
+            state = self.estimator.gyro_state() if self.opts.fusion else None
+            for j, w, var in self.gyro_rates.rows(reads, due, state):
+                out.imu(self._stamp_ns(int(session_us[j])), w, var)
 
     def _write_held(self) -> None:
         """The held batches: health (transitions logged), gap and unobserved accounting, TUM,

@@ -151,7 +151,7 @@ class Odometry:
 class Outputs:
     """TUM, bag and DDS sinks; each optional."""
 
-    def __init__(self, opts: RunOptions, sinks=()):
+    def __init__(self, opts: RunOptions, sinks=(), imu: bool = False):
         """``sinks``: more outputs with ``odometry(stamp_ns, row)``, ``status(stamp_ns,
         health, info, link, clock)`` and ``close()`` (the Foxglove view, an rclpy node)."""
         self.opts = opts
@@ -159,6 +159,8 @@ class Outputs:
         self.names = opts.names
         self.roles = {role: name for role, name in opts.names.topics().items()
                       if role != "/tf" or opts.tf}
+        if imu:       # the device has a gyro: /imu too (never in a bag of a device without)
+            self.roles["/imu"] = "/imu"
         self.tum = None
         self.bag = None
         self.dds = None
@@ -233,6 +235,14 @@ class Outputs:
         self._emit_cdr("/odom", stamp_ns, self._packer.odometry(sample))
         if self.opts.tf:
             self._emit_cdr("/tf", stamp_ns, self._packer.odom_tf(sample))
+
+    def imu(self, stamp_ns: int, wz_radps: float, wz_var: float) -> None:
+        """/imu: the gyro's z rate over the reads since the previous /odom message."""
+        if "/imu" not in self.roles or not (self.bag or self.dds):
+            return
+        from ..ros2 import convert
+
+        self._emit("/imu", stamp_ns, convert.imu(stamp_ns, self.names.child_frame_id, wz_radps, wz_var))
 
     def diagnostics(self, stamp_ns: int, health: HealthMonitor, info: dict | None, values,
                     force: bool = False) -> None:

@@ -463,3 +463,49 @@ _WHY = {GyroFlag.LIFTED: "lifted (the gyro turns, the mice see no floor)",
         GyroFlag.BUMPED: "bumped (the mice over-read the gyro's turn)",
         GyroFlag.SATURATED: "gyro saturated (past its range: heading from the mice)",
         GyroFlag.GYRO_BAD: "gyro without valid readings (heading from the mice)"}
+
+
+class GyroRates:
+    """The gyro's z rate for /imu: per published read, the mean over the reads since the
+    previous one (valid readings only), scale-corrected by the rig file's [imu]; with the
+    fusion's state, its bias and scale removed too (its sd in the variance), else the raw
+    rate (the bias left in, its prior sd ``bias0_dps`` in the variance), for a
+    robot_localization that fuses the gyro itself."""
+
+    def __init__(self, rig: Rig, options: GyroOptions | None = None):
+        self.o = options or GyroOptions()
+        imu = rig.imu
+        self._rad_per_lsb = imu.sign * math.radians(1.0) / (imu.tick_hz * imu.lsb_per_dps * imu.scale)
+        self._arw = math.radians(self.o.noise_density_dps_per_sqrt_hz) ** 2
+        self._g = 0.0  # carried: the angle and time since the last row
+        self._dt = 0.0
+        self._prev_t_us: int | None = None
+
+    def rows(self, reads: Reads, due, state: GyroState | None) -> list:
+        """[(read index, rate rad/s, variance (rad/s)^2)] for the reads ``due``."""
+        t = np.asarray(reads.t_us, np.int64)
+        if t.size == 0:
+            return []
+        dt = np.diff(t, prepend=t[0] if self._prev_t_us is None else self._prev_t_us) * 1e-6
+        self._prev_t_us = int(t[-1])
+        ok = np.ones(t.size, bool) if reads.gyro_ok is None else np.asarray(reads.gyro_ok, bool)
+        g = np.where(ok, np.asarray(reads.gz_raw, float) * self._rad_per_lsb, 0.0)
+        d = np.where(ok, dt, 0.0)
+        cg, cd = np.cumsum(g), np.cumsum(d)
+        out, prev = [], -1
+        for j in due:
+            sg = self._g + cg[j] - (cg[prev] if prev >= 0 else 0.0)
+            sd = self._dt + cd[j] - (cd[prev] if prev >= 0 else 0.0)
+            self._g = self._dt = 0.0
+            prev = j
+            if sd <= 0:
+                continue
+            if state is None:
+                rate, var_b = sg / sd, math.radians(self.o.bias0_dps) ** 2
+            else:
+                rate = (sg / sd - math.radians(state.bias_dps)) / state.gyro_scale
+                var_b = math.radians(state.bias_sd_dps) ** 2
+            out.append((int(j), float(rate), float(self._arw / sd + var_b)))
+        self._g += cg[-1] - (cg[prev] if prev >= 0 else 0.0)
+        self._dt += cd[-1] - (cd[prev] if prev >= 0 else 0.0)
+        return out

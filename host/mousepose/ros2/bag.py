@@ -37,6 +37,7 @@ ROS_TYPES = {
     "/tf": "tf2_msgs/msg/TFMessage",
     "/tf_static": "tf2_msgs/msg/TFMessage",
     "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+    "/imu": "sensor_msgs/msg/Imu",    # a device with a gyro only (issue 25)
 }
 
 

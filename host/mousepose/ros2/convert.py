@@ -13,6 +13,19 @@ from . import msgs
 from .common import (BASE_FRAME, ODOM_FRAME, OdomSample, SensorDiagnostic,
                      covariance36)
 
+def imu(stamp_ns: int, frame_id: str, wz_radps: float, wz_var: float) -> msgs.Imu:
+    """sensor_msgs/Imu of a z-rate gyro: the angular velocity's z and its variance; x and y
+    unknown (variance -1 would say "no data" for the whole vector, so a large one), no
+    orientation and no acceleration (their covariance's first element -1, as sensor_msgs says)."""
+    big = 1e6
+    return msgs.Imu(
+        header=msgs.Header(stamp=stamp(stamp_ns), frame_id=frame_id),
+        orientation_covariance=[-1.0] + [0.0] * 8,
+        angular_velocity=msgs.Vector3(z=float(wz_radps)),
+        angular_velocity_covariance=[big, 0.0, 0.0, 0.0, big, 0.0, 0.0, 0.0, float(wz_var)],
+        linear_acceleration_covariance=[-1.0] + [0.0] * 8)
+
+
 def stamp(stamp_ns: int) -> msgs.Time:
     sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
     return msgs.Time(sec=sec, nanosec=nsec)

@@ -100,6 +100,7 @@ TOPICS = {
     "/tf": ("rt/tf", msgs.TFMessage, QOS_TF),
     "/tf_static": ("rt/tf_static", msgs.TFMessage, QOS_TF_STATIC),
     "/diagnostics": ("rt/diagnostics", msgs.DiagnosticArray, QOS_DEFAULT),
+    "/imu": ("rt/imu", msgs.Imu, QOS_DEFAULT),    # a device with a gyro only (issue 25)
 }
 
 
