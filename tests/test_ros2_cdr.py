@@ -66,6 +66,7 @@ def test_every_published_type_serialises_like_ros2(stamp_ns, x, y, yaw, vx, vy, 
     msgs["/tf_static"] = convert.static_tf(stamp_ns, sensors, parent=child, prefix="m")
     msgs["/diagnostics"] = convert.diagnostics(stamp_ns, [
         convert.SensorDiagnostic(name=n, level=lv, message=m, values=v) for lv, n, m, v in diags])
+    msgs["/imu"] = convert.imu(stamp_ns, child, wz, abs(tc[2, 2]))   # a device with a gyro
 
     for role, ours in msgs.items():
         for name, store in STORES.items():
@@ -74,5 +75,5 @@ def test_every_published_type_serialises_like_ros2(stamp_ns, x, y, yaw, vx, vy, 
 
 
 def test_the_cross_check_covers_every_role_we_publish():
-    assert set(ROS_TYPES) == {"/odom", "/tf", "/tf_static", "/diagnostics"}
+    assert set(ROS_TYPES) == {"/odom", "/tf", "/tf_static", "/diagnostics", "/imu"}
     assert all(dataclasses.is_dataclass(STORES["jazzy"].types[t]) for t in ROS_TYPES.values())

@@ -102,7 +102,8 @@ class BagWriter:
         self._writer = Writer(self.path, version=8, storage_plugin=StoragePlugin.MCAP)
         self._writer.open()
         store = typestore()
-        names = {role: role for role in ROS_TYPES} if names is None else names
+        names = ({role: role for role in ROS_TYPES if role != "/imu"}   # /imu: a gyro's, asked for
+                 if names is None else names)
         self._connections = {
             role: self._writer.add_connection(topic, ROS_TYPES[role], typestore=store)
             for role, topic in names.items()}

@@ -115,7 +115,8 @@ class Ros2Publisher:
         self._domain, self.participant = participant(domain_id, network)
         self._publisher = Publisher(self.participant)
         self._writers = {}
-        names = {role: role for role in TOPICS} if names is None else names
+        names = ({role: role for role in TOPICS if role != "/imu"}   # /imu: a gyro's, asked for
+                 if names is None else names)
         for role, ros_name in names.items():
             _, mtype, qos = TOPICS[role]
             topic = Topic(self.participant, dds_topic(ros_name), mtype, qos=qos)
