@@ -44,12 +44,14 @@ def drive_faults(n: int = 3) -> list:
             + [Fault(1, FaultKind.SCALE_DRIFT, 0.0, DURATION_S + 1.0, scale=1.04)])
 
 
-def drive(seed: int = 1, gyro: GyroModel | None = None, read_period_us: int = 1000):
-    """(rig, SimRun, Reads with the gyro) of the drive."""
+def drive(seed: int = 1, gyro: GyroModel | None = None, read_period_us: int = 1000,
+          stops: bool = True):
+    """(rig, SimRun, Reads with the gyro) of the drive (``stops`` False: no stop between its
+    start and its end, where only the mice can tell the gyro's bias)."""
     rig = load_rig("paper3")
     tr = kinesim.make("random", read_period_us=read_period_us, duration_s=DURATION_S,
                       seed=seed, speed_mm_s=SPEED_MM_S, turn_deg_s=TURN_DEG_S,
-                      stop_every_s=STOP_EVERY_S, stop_s=1.0)
+                      stop_every_s=STOP_EVERY_S if stops else 0.0, stop_s=1.0)
     run = kinesim.simulate(rig, tr, faults=drive_faults(rig.n_sensors), seed=seed)
     gz = read_sums(tr, gyro or GyroModel(), tick_us=1000, seed=seed + 1000)
     reads = dataclasses.replace(run.reads(), gz_raw=gz, gyro_ok=np.ones(gz.size, bool))
@@ -99,15 +101,15 @@ def figures(run, xy, yaw) -> tuple[float, float, float]:
     return float(np.sqrt(np.mean(d * d))), float(abs(d[-1])), r.ate_mm
 
 
-def case(seed: int) -> dict:
-    rig, run, reads = drive(seed)
+def case(seed: int, stops: bool = True) -> dict:
+    rig, run, reads = drive(seed, stops=stops)
     on = EstimatorOptions(self_cal=SelfCalMode.ON)
     rows = {}
     e = estimate(rig, informed(run, reads))
     rows["informed"] = figures(run, e.xy_mm, e.yaw_rad)
     e = estimate(rig, without_gyro(reads), on)
     rows["mice"] = figures(run, e.xy_mm, e.yaw_rad)
-    rows["gyro"] = figures(run, e.xy_mm, gyro_alone(rig, reads))  # heading only
+    rows["gyro"] = figures(run, e.xy_mm, gyro_alone(rig, reads))[:2] + (math.nan,)  # heading only
     e = estimate(rig, reads, on)
     rows["fused"] = figures(run, e.xy_mm, e.yaw_rad)
     xy, yaw, state = live(rig, reads, on, seed)
@@ -119,7 +121,12 @@ def case(seed: int) -> dict:
             "state": e.gyro.final(), "live_state": state, "counts": e.gyro.counts}
 
 
-COLUMNS = ("informed", "mice", "gyro", "fused", "fused_live")
+COLUMNS = ("informed", "mice", "gyro", "fused", "fused_live")  # informed: told the true scales
+
+
+def _cell(v) -> str:
+    ate = "-" if math.isnan(v[2]) else f"{v[2]:.1f}"
+    return f"{v[0]:.2f} / {v[1]:.2f}, {ate}"
 
 
 def main(argv=None) -> int:
@@ -128,13 +135,19 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     seeds = (1,) if args.quick else (1, 2, 3)
     res = [case(s) for s in seeds]
-    print("| seed | path m | turn deg | " + " | ".join(
-        f"{c} hdg RMS / final deg, ATE mm" for c in COLUMNS) + " | fused ATE / informed |")
+    res_ns = [case(s, stops=False) for s in seeds]
+    print("| drive, seed | path m | turn deg | " + " | ".join(
+        f"{c} hdg RMS / final deg, ATE mm" for c in COLUMNS) + " | fused ATE / told |")
     print("|---|---|---|" + "---|" * (len(COLUMNS) + 1))
-    for r in res:
-        cells = " | ".join("{:.2f} / {:.2f}, {:.1f}".format(*r["rows"][c]) for c in COLUMNS)
-        ratio = r["rows"]["fused"][2] / r["rows"]["informed"][2]
-        print(f"| {r['seed']} | {r['path_m']:.2f} | {r['turn_deg']:.0f} | {cells} | {ratio:.2f} |")
+    for kind, rows in (("stops", res), ("no stops", res_ns)):
+        for r in rows:
+            cells = " | ".join(_cell(r["rows"][c]) for c in COLUMNS)
+            ratio = r["rows"]["fused"][2] / r["rows"]["informed"][2]
+            print(f"| {kind}, {r['seed']} | {r['path_m']:.2f} | {r['turn_deg']:.0f} | {cells} | {ratio:.2f} |")
+        worst = {c: np.max([r["rows"][c] for r in rows], axis=0) for c in COLUMNS}
+        cells = " | ".join(_cell(worst[c]) for c in COLUMNS)
+        ratio = max(r["rows"]["fused"][2] / r["rows"]["informed"][2] for r in rows)
+        print(f"| {kind}, worst | | | {cells} | {ratio:.2f} |")
     for r in res:
         s = r["state"]
         print(f"seed {r['seed']}: bias {s.bias_dps:+.4f} dps (sd {s.bias_sd_dps:.4f}), gyro scale "

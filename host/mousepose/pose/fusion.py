@@ -46,6 +46,7 @@ from .types import FrameFlag, GyroOptions, Reads
 
 _SOUND = int(FrameFlag.HELD | FrameFlag.INCONSISTENT | FrameFlag.UNOBSERVED | FrameFlag.GAP_BRIDGED)
 _HELD = int(FrameFlag.HELD)
+_UNOBSERVED = int(FrameFlag.UNOBSERVED)
 RAW_FULL_SCALE = 32767  # the 16-bit rate register's largest reading
 
 
@@ -157,11 +158,13 @@ class GyroFusion:
         with np.errstate(divide="ignore", invalid="ignore"):
             mean_dps = np.where(ticks > 0, np.abs(theta_g) / np.maximum(dt, 1e-12), 0.0)
         sat = gok & (ticks > 0) & (np.degrees(mean_dps) >= self.o.saturation_fraction * self._full_dps)
-        usable = gok & ~sat
+        flags = np.asarray(flags, np.uint8)
+        # an unobserved read (a reboot's boot window): its interval is longer than the
+        # gyro's sum covers (the gyro restarted with the device), so the mice's turn there
+        usable = gok & ~sat & ((flags & _UNOBSERVED) == 0)
         gflags |= (~gok).view(np.uint8) * np.uint8(GyroFlag.GYRO_BAD)
         gflags |= sat.view(np.uint8) * np.uint8(GyroFlag.SATURATED)
         still = self._still(reads, t)
-        flags = np.asarray(flags, np.uint8)
         sound = (flags & _SOUND) == 0
         held = (flags & _HELD) != 0
         q = None if reads.quality is None else np.asarray(reads.quality, float)
