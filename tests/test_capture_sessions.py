@@ -11,17 +11,17 @@ from mousepose.protocol import MarkKind, MsgType, decode_body, decode_samples
 from mousepose.protocol.samples import place_frames
 
 
-# Self-calibration off on both sides: replay's batch self-calibration smooths over the whole
-# run and the daemon's is causal, so only without it do the two give the same poses.
+# Every default on both sides (self-calibration on): replay runs the live estimator as the
+# daemon did, so the two give the same poses from the first frame on.
 def _run(tmp_path, out, url_params, *extra):
     url = f"sim://{url_params}&rig=paper3&speed=fast&end=close&gt={tmp_path / 'gt.tum'}"
     return main(["run", "--port", url, "--rig", "paper3", "--out", str(out), "--no-reconnect",
-                 "--quiet", "--self-cal", "off", *extra])
+                 "--quiet", *extra])
 
 
 def _replay(capture, tum, *extra):
     return main(["replay", "--rig", "paper3", "--capture", str(capture), "--tum", str(tum),
-                 "--self-cal", "off", *extra])
+                 *extra])
 
 
 def _us(t_s):
@@ -29,11 +29,12 @@ def _us(t_s):
 
 
 def _assert_same_trajectory(daemon, replay):
-    # replay's first row is the capture's first frame (zero motion); the daemon takes that
-    # frame as its baseline and publishes from the next one on
-    assert _us(replay.t_s[1:]).tolist() == _us(daemon.t_s).tolist()
-    np.testing.assert_allclose(replay.xy_mm[1:], daemon.xy_mm, rtol=0, atol=1e-6)
-    np.testing.assert_allclose(replay.yaw_rad[1:], daemon.yaw_rad, rtol=0, atol=1e-9)
+    # the first read in both: the capture's first frame (the baseline, zero motion). The TUM
+    # holds metres to 9 decimals (1e-6 mm): two poses equal to float rounding may still be
+    # written one unit of that last digit apart, hence 1e-6 mm plus that float rounding
+    assert _us(replay.t_s).tolist() == _us(daemon.t_s).tolist()
+    np.testing.assert_allclose(replay.xy_mm, daemon.xy_mm, rtol=0, atol=1e-6 + 1e-9)
+    np.testing.assert_allclose(replay.yaw_rad, daemon.yaw_rad, rtol=0, atol=1e-9)
 
 
 def _without_reboot_marks(data: bytes) -> bytes:
@@ -92,10 +93,10 @@ def test_a_capture_without_reboot_marks_still_replays_across_the_reboot(reboot_r
 
     replay = read_tum(tmp_path / "r.tum")
     # the same motion; only the session time of the new boot is estimated (S11.3)
-    np.testing.assert_allclose(replay.xy_mm[1:], daemon.xy_mm, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(replay.xy_mm, daemon.xy_mm, rtol=0, atol=1e-6)
     assert np.all(np.diff(replay.t_s) > 0)
     jump = int(np.argmax(np.diff(daemon.t_s))) + 1
-    assert _us(replay.t_s[1:jump + 1]).tolist() == _us(daemon.t_s[:jump]).tolist()
+    assert _us(replay.t_s[:jump]).tolist() == _us(daemon.t_s[:jump]).tolist()
 
 
 def test_appending_to_a_capture_is_explicit_and_each_session_replays(tmp_path, capsys):
@@ -139,3 +140,24 @@ def test_the_reboots_unobserved_interval_is_flagged_and_grows_the_covariance(reb
     # at least the motion the robot could have made unseen (EstimatorOptions defaults)
     assert rows["sigma_x_mm"][k] >= 300.0 * dt_s * 0.999
     assert rows["sigma_x_mm"][k] > 100 * np.median(rows["sigma_x_mm"])
+
+
+def test_a_60_s_run_with_reboots_replays_to_the_daemons_poses_with_every_default(tmp_path):
+    """Issue 28.1: the daemon (self-calibration on, fault detection on: every default) and the
+    replay of its capture give the same pose at every read to 1e-6 mm, the first read in
+    both, across two reboots of a 60 s drive, however the frames arrived in polls. Sensor 0's
+    scale drifts to +8 % so that self-calibration has something to correct (on a right rig it
+    leaves the pose alone)."""
+    assert _run(tmp_path, tmp_path / "D",
+                "random?duration_s=60&reboot_at=17,41&fault=0:scale_drift:0-60") == 0
+    daemon = read_tum(tmp_path / "D" / "pose.tum")
+    assert _replay(tmp_path / "D" / "capture.bin", tmp_path / "r.tum") == 0
+
+    replay = read_tum(tmp_path / "r.tum")
+    frames = decode_samples((tmp_path / "D" / "capture.bin").read_bytes())
+    assert len(daemon.t_s) == len(frames) and place_frames(frames).reboot.sum() == 2
+    assert daemon.t_s[-1] - daemon.t_s[0] > 60.0
+    _assert_same_trajectory(daemon, replay)
+    # self-calibration was on and moved: the agreement is not that of two unchanged filters
+    assert _replay(tmp_path / "D" / "capture.bin", tmp_path / "off.tum", "--self-cal", "off") == 0
+    assert np.abs(read_tum(tmp_path / "off.tum").xy_mm - daemon.xy_mm).max() > 1e-3

@@ -253,7 +253,7 @@ def test_signal_stops_cleanly_and_every_file_is_complete(tmp_path, sig):
     assert "stopped:" in stdout and "Traceback" not in stderr
     frames = len(decode_samples(capture.read_bytes()))
     rows = len(read_tum(out / "pose.tum").t_s)
-    assert rows >= frames - 2          # every frame but the baseline has its pose written
+    assert rows >= frames - 1          # every frame has its pose written (the baseline's too)
     with Reader(out / "bag") as r:     # the bag was closed properly (metadata written)
         assert r.message_count > 0
 

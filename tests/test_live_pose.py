@@ -63,8 +63,8 @@ def test_live_pose_matches_batch_replay_for_any_batch_size(run, batch):
     steps += live.step()
 
     xy = np.array([s.xy_mm for s in steps])
-    # frame 0 is the baseline in both; compare the poses after every later frame
-    assert np.abs(xy - ref.xy_mm[1:]).max() < 0.5
+    # frame 0 is the baseline in both (a read of zero motion); compare the poses after each
+    assert np.abs(xy - ref.xy_mm).max() < 0.5
     assert abs(steps[-1].yaw_rad - ref.yaw_rad[-1]) < 1e-3
 
 
@@ -104,7 +104,7 @@ def test_incremental_reads_equal_the_batch_reads_for_any_chunking(run, cuts):
     dx = np.concatenate([r.dx_counts for r in got])
     ok = np.concatenate([r.ok for r in got])
     q = np.concatenate([r.quality for r in got if r.quality is not None])
-    # the first frame is the incremental path's baseline: every later frame gives the same read
-    np.testing.assert_array_equal(dx, ref.dx_counts[1:])
-    np.testing.assert_array_equal(ok, ref.ok[1:])
-    np.testing.assert_array_equal(q, ref.quality[1:])
+    # every frame gives the same read, the first (the baseline) one of zero motion in both
+    np.testing.assert_array_equal(dx, ref.dx_counts)
+    np.testing.assert_array_equal(ok, ref.ok)
+    np.testing.assert_array_equal(q, ref.quality)

@@ -225,3 +225,111 @@ def test_a_scale_the_motion_does_not_excite_stays_put(seed, n, wrong, which):
     assert sc.estimates().scale_rel[j] == 1.0
     still = exact_feed(true_rig, nominal, np.zeros((3000, 3)), WIDE)
     np.testing.assert_array_equal(still.estimates().scale_rel, np.ones(n))
+
+
+def _chunked(reads, cuts, drop_quality):
+    """``reads`` cut at ``cuts``; the chunks at indices in ``drop_quality`` without quality (a
+    daemon's poll whose frames carried none)."""
+    from mousepose.pose.live import reads_slice
+
+    edges = [0] + sorted(set(c for c in cuts if 0 < c < reads.n_reads)) + [reads.n_reads]
+    out = []
+    for k, (a, b) in enumerate(zip(edges, edges[1:])):
+        r = reads_slice(reads, slice(a, b))
+        if k in drop_quality:
+            r = Reads(t_us=r.t_us, dx_counts=r.dx_counts, dy_counts=r.dy_counts, ok=r.ok,
+                      overflow=r.overflow, quality=None, gap_bridged=r.gap_bridged,
+                      unobserved=r.unobserved)
+        out.append(r)
+    return out
+
+
+@pytest.fixture(scope="module")
+def chunk_run():
+    """6 s with a surface step, a frozen sensor and a sequence of unplugged reads: every path
+    of the live estimator (self-calibration's C and numpy blocks, FDE, re-entry)."""
+    rig = load_rig("paper3")
+    run = kinesim.simulate(rig, kinesim.make("random", duration_s=6.0),
+                           faults=[Fault(0, FaultKind.SURFACE, 2.0, 9.0, scale=0.95),
+                                   Fault(1, FaultKind.FROZEN, 3.0, 3.4),
+                                   Fault(2, FaultKind.UNPLUGGED, 4.5, 4.6)], seed=5)
+    from mousepose.pose.live import replay
+
+    return rig, run.reads(), replay(rig, run.reads(), EstimatorOptions(self_cal=SelfCalMode.ON))
+
+
+@settings(max_examples=30, deadline=None)
+@given(cuts=st.lists(st.integers(0, 6000), max_size=60),
+       drop=st.sets(st.integers(0, 60), max_size=5))
+def test_live_defaults_do_not_depend_on_how_the_reads_arrive(chunk_run, cuts, drop):
+    """Issue 28.1: the live estimator with every default (self-calibration on) gives the same
+    pose at every read however the reads are cut into feeds, a chunk without quality
+    included (the numpy block then takes over from C, with the same arithmetic)."""
+    rig, reads, whole = chunk_run
+    live = LiveEstimator(rig, EstimatorOptions(self_cal=SelfCalMode.ON))
+    parts = [live.feed(r) for r in _chunked(reads, cuts, drop if drop else set())]
+    xy = np.concatenate([p.xy_mm for p in parts])
+    yaw = np.concatenate([p.yaw_rad for p in parts])
+    if not drop:
+        np.testing.assert_allclose(xy, whole.xy_mm, rtol=0, atol=1e-6)
+        np.testing.assert_allclose(yaw, whole.yaw_rad, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(live.self_cal_estimates().scale_rel,
+                                   whole.self_cal.scale_rel[-1], rtol=0, atol=1e-12)
+    else:   # some chunks without quality: each cut again in two gives the same poses
+        from mousepose.pose.live import reads_slice
+
+        again = LiveEstimator(rig, EstimatorOptions(self_cal=SelfCalMode.ON))
+        halves = []
+        for r in _chunked(reads, cuts, drop):
+            h = r.n_reads // 2
+            halves += [reads_slice(r, slice(0, h)), reads_slice(r, slice(h, None))]
+        got = np.concatenate([again.feed(r).xy_mm for r in halves if r.n_reads])
+        np.testing.assert_allclose(got, xy, rtol=0, atol=1e-6)
+
+
+_SHORT = {"inverted_l": {}, "zigzag": {}, "pivot": {}, "semicircle": {},
+          "spin": dict(turns=1.0)}
+
+
+def _exact_rig(mount_deg, scales, mirrored):
+    """paper3 with its mounts turned, its scales changed and a mirrored chip: a rig file that
+    is not the nominal one, but exact (the simulator is given the same rig)."""
+    base = load_rig("paper3")
+    return base.replace(angles_rad=base.angles_rad + np.radians(mount_deg),
+                        scale=np.asarray(scales, float),
+                        flip_y=np.arange(3) == mirrored)
+
+
+@settings(max_examples=15, deadline=None)
+@given(path=st.sampled_from(sorted(_SHORT) + ["random"]),
+       duration_s=st.floats(2.0, 12.0), seed=st.integers(0, 10_000),
+       speed=st.floats(60.0, 400.0), turn=st.floats(30.0, 180.0),
+       noisier=st.sampled_from([1.0, 2.0]),
+       mount_deg=st.lists(st.floats(-20.0, 20.0), min_size=3, max_size=3),
+       scales=st.lists(st.floats(0.9, 1.1), min_size=3, max_size=3),
+       mirrored=st.integers(-1, 2))
+def test_the_default_never_hurts_an_exact_rig(path, duration_s, seed, speed, turn, noisier,
+                                              mount_deg, scales, mirrored):
+    """Issue 24.1: on a rig whose file is exact, random paths (the short ones of the seed
+    paper included) and a floor up to twice as noisy as the estimator's noise model, the
+    default (ON, live, as the daemon and replay run it) gives the pose of OFF to within 5 % of
+    OFF's ATE, and every scale it estimates is within 5 of its reported sd of the truth (1)
+    (the sd as reported: the noise model's, inflated where the floor is noisier than that)."""
+    from mousepose.kinesim.sensors import NoiseModel
+    from mousepose.pose.live import replay
+
+    rig = _exact_rig(mount_deg, scales, mirrored)
+    params = (dict(duration_s=duration_s, seed=seed, speed_mm_s=speed, turn_deg_s=turn)
+              if path == "random" else dict(_SHORT[path]))
+    run = kinesim.simulate(rig, kinesim.make(path, **params),
+                           noise=NoiseModel(rel_sigma=0.01 * noisier,
+                                            jitter_counts=0.2 * noisier), seed=seed)
+    off = replay(rig, run.reads(), EstimatorOptions(self_cal=SelfCalMode.OFF))
+    on = replay(rig, run.reads(), EstimatorOptions(self_cal=SelfCalMode.ON))
+    t = run.t_us * 1e-6
+    ate_off = evaluate(t, off.xy_mm, off.yaw_rad, t, run.gt_xy_mm, run.gt_yaw_rad).ate_mm
+    ate_on = evaluate(t, on.xy_mm, on.yaw_rad, t, run.gt_xy_mm, run.gt_yaw_rad).ate_mm
+    assert ate_on <= 1.05 * ate_off + 1e-9
+    assert np.abs(on.xy_mm - off.xy_mm).max() <= 0.05 * max(ate_off, 0.05)
+    rep = on.self_cal
+    assert np.all(np.abs(rep.scale_rel - 1.0) <= 5 * rep.sigma_rel + 1e-12)

@@ -406,9 +406,9 @@ def test_sample_reads_carry_quality_as_the_whole_capture_would(path, case):
             got_q.append(np.zeros((0, n), np.int64) if r.quality is None else r.quality)
             got_raw.append(raw)
             if r.quality is None:   # all zero: says nothing, but must still be all zero
-                assert not np.any(carry_quality(q, (status & ST_QFRESH) != 0)[last + (last == 0):cut])
-                got_q[-1] = np.zeros((cut - last - (last == 0), n), np.int64)
+                assert not np.any(carry_quality(q, (status & ST_QFRESH) != 0)[last:cut])
+                got_q[-1] = np.zeros((cut - last, n), np.int64)
             last = cut
-    want = carry_quality(q, (status & ST_QFRESH) != 0)[1:]     # frame 0: the baseline
+    want = carry_quality(q, (status & ST_QFRESH) != 0)   # frame 0 too: the baseline's read
     np.testing.assert_array_equal(np.concatenate(got_q), want)
-    np.testing.assert_array_equal(np.concatenate(got_raw), q[1:])
+    np.testing.assert_array_equal(np.concatenate(got_raw), q)

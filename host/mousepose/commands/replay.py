@@ -12,6 +12,7 @@ from ..io.rigfile import load_rig
 from ..io.sensorlog import health_csv, self_cal_csv
 from ..io.tum import write_tum
 from ..pose import EstimatorOptions, estimate
+from ..pose.live import replay as live_replay
 from ..pose.types import SelfCalMode
 
 
@@ -20,7 +21,9 @@ def add_parser(subparsers) -> None:
         "replay",
         help="pose from a recording (run folder, capture or raw CSV), written as TUM",
         description="Replay recorded reads through the estimator: one TUM row per input "
-        "row/frame (t x y z qx qy qz qw; seconds, metres, yaw-only quaternion).",
+        "row/frame (t x y z qx qy qz qw; seconds, metres, yaw-only quaternion). By default the "
+        "live estimator, as the daemon ran it: the replay of a run's capture gives the daemon's "
+        "own poses (to 1e-6 mm); --batch for the offline estimator.",
     )
     p.add_argument("--rig", required=True, metavar="RIG.toml", help="rig file (or a built-in name: paper3, rect4, ring8)")
     src = p.add_mutually_exclusive_group(required=True)
@@ -39,6 +42,10 @@ def add_parser(subparsers) -> None:
                    help="online relative-scale calibration from the sensors' redundancy: off = the "
                    "rig file's scales, track = estimate and report only, on = estimate and use "
                    "where significant (default; see mousepose/pose/README.md for the figures)")
+    p.add_argument("--batch", action="store_true",
+                   help="the batch estimator: fault tests on both sides of each read and the "
+                   "self-calibration smoothed over the whole run (a drift corrected from its "
+                   "start); more accurate offline, but not what the robot saw live")
     p.add_argument("--self-cal-log", metavar="OUT.csv",
                    help="per block: each sensor's relative scale and its sd; surface events")
     p.add_argument("--plot", metavar="OUT.png",
@@ -76,8 +83,8 @@ def run(args: argparse.Namespace) -> int:
     if reads.n_reads == 0:
         raise UserError("no reads in the input")
     _progress(f"estimating {reads.n_reads} reads")
-    est = estimate(rig, reads, EstimatorOptions(robust=not args.no_robust,
-                                                self_cal=SelfCalMode(args.self_cal)))
+    opts = EstimatorOptions(robust=not args.no_robust, self_cal=SelfCalMode(args.self_cal))
+    est = estimate(rig, reads, opts) if args.batch else live_replay(rig, reads, opts)
     _progress("writing")
     with Rollback() as written:    # every output or none
         _write_outputs(args, rig, est, written)

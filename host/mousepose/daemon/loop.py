@@ -365,7 +365,7 @@ class Daemon:
         reads, status, quality = self.reads.take_frames()
         self._unstepped = 0
         F = reads.n_reads
-        if F == 0:      # only the baseline frame after a (re)start: no read yet
+        if F == 0:
             return
         est = self.estimator.feed(reads)
         session_us = np.asarray(reads.t_us, np.int64)

@@ -58,9 +58,13 @@ class LiveStep:
 
 
 class LiveEstimator:
-    def __init__(self, rig: Rig, options: EstimatorOptions | None = None):
+    def __init__(self, rig: Rig, options: EstimatorOptions | None = None,
+                 self_cal_log: bool = False):
+        """``self_cal_log``: keep the self-calibration's per-block log (``self_cal_report``;
+        a replay's ``--self-cal-log``); a daemon that runs for days keeps only its state."""
         self.rig = rig
         self.opts = options or EstimatorOptions()
+        self._self_cal_log = self_cal_log
         n = rig.n_sensors
         self._windows = windows(self.opts)
         self._tols = {W: Tolerance(rig, self.opts, W) for W in self._windows}
@@ -78,7 +82,7 @@ class LiveEstimator:
         self.yaw_rad = 0.0
         self._fed_t_us: int | None = None      # the last read ``feed`` saw (its intervals)
         self._self_cal = (None if SelfCalMode(self.opts.self_cal) is SelfCalMode.OFF
-                          else selfcal.SelfCal(rig, self.opts, log=False))
+                          else selfcal.SelfCal(rig, self.opts, log=self_cal_log))
         self._k = _KernelRig(
             pos_n=np.ascontiguousarray(self._pos_n, float),
             windows=np.array(self._windows, np.int64),
@@ -98,9 +102,15 @@ class LiveEstimator:
         """Surface events reported since the previous call (a daemon calls this per batch)."""
         return [] if self._self_cal is None else self._self_cal.take_events()
 
+    def self_cal_report(self) -> "selfcal.SelfCalReport | None":
+        """Per block, the causal estimates (``self_cal_log=True``; None when off)."""
+        if self._self_cal is None:
+            return None
+        return self._self_cal.report(SelfCalMode(self.opts.self_cal) is SelfCalMode.ON)
+
     def reset(self) -> None:
         """Back to the origin; the consistency history is cleared."""
-        self.__init__(self.rig, self.opts)
+        self.__init__(self.rig, self.opts, self._self_cal_log)
 
     def feed(self, reads: Reads) -> Estimate:
         """Poses after each of ``reads`` (the reads since the previous call)."""
@@ -298,3 +308,32 @@ class LiveEstimator:
                                 overflow=row(overflow, bool), quality=row(quality, float),
                                 gap_bridged=np.array([bool(gap_bridged)]),
                                 unobserved=np.array([bool(unobserved)])))[0]
+
+
+def replay(rig: Rig, reads: Reads, options: EstimatorOptions | None = None,
+           chunk: int = 8192) -> Estimate:
+    """The live estimator over a whole recording: what a daemon fed these reads published
+    (``feed`` does not depend on how the reads are chunked, so any ``chunk`` gives the same
+    poses), with the self-calibration's per-block log as ``Estimate.self_cal``."""
+    live = LiveEstimator(rig, options, self_cal_log=True)
+    parts = [live.feed(reads_slice(reads, slice(i, i + chunk)))
+             for i in range(0, reads.n_reads, chunk)] or [live.feed(reads)]
+    def cat(name):
+        return (getattr(parts[0], name) if len(parts) == 1
+                else np.concatenate([getattr(p, name) for p in parts]))
+
+    return Estimate(t_us=cat("t_us"), twists=cat("twists"), xy_mm=cat("xy_mm"),
+                    yaw_rad=cat("yaw_rad"), sensor_state=cat("sensor_state"), flags=cat("flags"),
+                    twist_cov=cat("twist_cov"), residual_mm=cat("residual_mm"),
+                    n_used=cat("n_used"), self_cal=live.self_cal_report())
+
+
+def reads_slice(reads: Reads, sl: slice) -> Reads:
+    """Reads ``sl`` of ``reads`` (every per-read field, None kept None)."""
+    def cut(a):
+        return None if a is None else a[sl]
+    return Reads(t_us=reads.t_us[sl], dx_counts=reads.dx_counts[sl],
+                 dy_counts=reads.dy_counts[sl], ok=cut(reads.ok), overflow=cut(reads.overflow),
+                 quality=cut(reads.quality), gap_bridged=cut(reads.gap_bridged),
+                 unobserved=cut(reads.unobserved), gz_raw=cut(reads.gz_raw),
+                 gyro_ok=cut(reads.gyro_ok))

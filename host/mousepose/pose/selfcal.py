@@ -162,6 +162,14 @@ class SelfCal:
         self.log_sd: list[np.ndarray] = []
         self.log_status: list[int] = []
         self.events: list[SurfaceEvent] = []
+        # the evidence that the rig file is wrong (``_evidence``): the information form of a
+        # constant-scale fit relative to the rig file over the recent blocks, forgotten with path
+        self._ev_J = np.zeros((n, n))
+        self._ev_b = np.zeros(n)
+        self._ev_rss = self._ev_dof = self._ev_mm = 0.0
+        self._infl = 1.0       # the noise's variance over the model's, as the fit's residual says
+        self.evident = False   # ON uses significant estimates only while this holds
+        self.ever_evident = False
 
     def feed(self, u_mm: np.ndarray, avail: np.ndarray, quality, t_us: np.ndarray) -> np.ndarray:
         """Reads (F, N, 2) body mm, (F, N) bool, (F, N) or None, (F,): returns (F, N) the log
@@ -179,9 +187,8 @@ class SelfCal:
             i += take
             if self._buf_n == B:
                 parts = list(zip(*self._buf))
-                q = None if parts[2][0] is None else np.concatenate(parts[2])
-                self._block(np.concatenate(parts[0]), np.concatenate(parts[1]), q,
-                            np.concatenate(parts[3]))
+                self._block(np.concatenate(parts[0]), np.concatenate(parts[1]),
+                            _block_quality(parts[2], parts[1]), np.concatenate(parts[3]))
                 self._buf, self._buf_n = [], 0
         return out
 
@@ -199,10 +206,11 @@ class SelfCal:
         sd_rho = np.sqrt(np.maximum(np.diagonal(self.P)[n:], 0.0))
         moved = np.abs(lam) > self.o.apply_sigma * (self._sd() if sd is None else sd)
         drifting = np.abs(self.x[n:]) > self.o.apply_sigma * sd_rho
-        return np.where(moved | drifting, lam, 0.0)
+        return np.where(drifting | (moved & self.evident), lam, 0.0)
 
     def estimates(self) -> SelfCalEstimate:
-        return SelfCalEstimate(t_us=self.t_us, scale_rel=np.exp(self.lam), sigma_rel=self._sd(),
+        return SelfCalEstimate(t_us=self.t_us, scale_rel=np.exp(self.lam),
+                               sigma_rel=self._sd() * np.sqrt(self._infl),
                                blocks_used=self.used, blocks_rejected=self.rejected)
 
     def take_events(self) -> list[SurfaceEvent]:
@@ -247,20 +255,23 @@ class SelfCal:
         self.P = P
 
     def _block(self, u, avail, quality, t_us) -> None:
-        if (_c.kernel is not None and self._history is None and not self._pending
-                and self._block_c(u, avail, quality, t_us)):
-            return
         B, n = avail.shape
         sensors = avail.sum(axis=0) * 2 >= B  # a sensor missing most of the block sits it out
         rows = avail[:, sensors].all(axis=1)
-        self.t_us = int(t_us[-1])
-        status = NO_UPDATE
         path = np.zeros(n)
         enough = sensors.sum() >= 3 and rows.any()
         if enough:
             u_rows = u[rows]
             mag = np.sqrt(np.sum(u_rows[:, sensors] ** 2, axis=2))  # (rows, n) mm per read
             path[sensors] = mag.sum(axis=0)
+            # the block against the rig file itself (before the scales divide it)
+            raw = self._measurement(u_rows.sum(axis=0), mag, sensors)
+        if (_c.kernel is not None and self._history is None and not self._pending
+                and (quality is None or not np.isnan(quality).any())
+                and self._block_c(u, avail, quality, t_us, raw if enough else None, path)):
+            return
+        self.t_us = int(t_us[-1])
+        status = NO_UPDATE
         self._predict(path)
         if enough and quality is not None:
             self._quality(quality, avail, t_us, sensors)
@@ -276,15 +287,61 @@ class SelfCal:
             self._history["P_f"].append(self.P.copy())
         sd = self._sd()
         self._settle(path, sd)
+        self._evidence(raw if enough and status == USED else None, path)
         self._logged(status, sd)
         self._applied = self.applied(sd)
+
+    def _ev_forget(self, f: float) -> None:
+        """The evidence's information times ``f`` (0: forgotten, the path it took is kept)."""
+        self._ev_J *= f
+        self._ev_b *= f
+        self._ev_rss *= f
+        self._ev_dof *= f
+
+    def _evidence(self, raw, path) -> None:
+        """Is the rig file wrong? ``raw``: a used block's measurement against the rig file's
+        scales (``_measurement`` of the undivided sums; None: the block says nothing). Its
+        information is added to a fit of constant relative scales (forgotten over
+        ``evidence_mm`` of path); a chi-square test of that fit against zero, with the noise
+        model's variance inflated by the fit's own residual per degree of freedom where that is
+        larger (a noisier floor than the model), after ``evidence_min_mm`` of informative path,
+        opens ``evident`` (at ``evidence_sigma``) and closes it (below ``evidence_off_sigma``).
+        A random walk lets the tracking filter's estimate wander with the noise; a constant fit
+        on a right rig does not, so noise cannot open it."""
+        o, n = self.o, self.rig.n_sensors
+        self._ev_forget(np.exp(-float(path.mean()) / o.evidence_mm))
+        if raw is not None:
+            z, H, ex, R = raw
+            Hn = np.zeros((H.shape[0], n))
+            Hn[:, ex] = H
+            Ri = np.linalg.inv(R)
+            RiH = Ri @ Hn
+            self._ev_J += Hn.T @ RiH
+            self._ev_b += RiH.T @ z
+            self._ev_rss += float(z @ Ri @ z)
+            self._ev_dof += z.size
+            self._ev_mm += float(path[ex].mean())
+        if self._ev_mm < o.evidence_min_mm:
+            return
+        Jp = np.linalg.pinv(self._ev_J, rcond=1e-9, hermitian=True)
+        rank = int(np.linalg.matrix_rank(self._ev_J, hermitian=True))
+        if rank == 0:
+            return
+        chi = float(self._ev_b @ Jp @ self._ev_b)
+        dof_res = self._ev_dof - rank
+        infl = max(1.0, (self._ev_rss - chi) / dof_res) if dof_res >= 3 * rank else 1.0
+        self._infl = infl
+        stat = chi / infl
+        self.evident = stat > chi2_gate(rank, o.evidence_off_sigma if self.evident
+                                        else o.evidence_sigma)
+        self.ever_evident |= self.evident
 
     def _logged(self, status: int, sd: np.ndarray) -> None:
         """The block's entry in the per-block log (the report's), when kept."""
         if self._log:
             self.log_t.append(self.t_us)
             self.log_lam.append(self.lam.copy())
-            self.log_sd.append(sd)
+            self.log_sd.append(sd * np.sqrt(self._infl))   # as reported: the noise as seen
             self.log_status.append(status)
 
     def _counted(self, status: int, limited: np.ndarray) -> int:
@@ -296,7 +353,7 @@ class SelfCal:
             self.rejected += 1
         return status
 
-    def _block_c(self, u, avail, quality, t_us) -> bool:
+    def _block_c(self, u, avail, quality, t_us, raw, path_py) -> bool:
         """``_block`` in C (``_kernel.selfcal_block``) when every sensor takes part and no
         quality step opens a surface event (no event pending either): the same arithmetic;
         False when it is not such a block (nothing has been changed)."""
@@ -319,8 +376,10 @@ class SelfCal:
         if status < 0:
             return False
         self.t_us = int(t_us[-1])
-        self._logged(self._counted(status, limited), sd)
-        self._applied = applied
+        status = self._counted(status, limited)
+        self._evidence(raw if status == USED else None, path_py)
+        self._logged(status, sd)
+        self._applied = self.applied(sd)
         return True
 
     def smoothed(self) -> tuple[np.ndarray, np.ndarray]:
@@ -447,8 +506,12 @@ class SelfCal:
 
     def _quality(self, quality, avail, t_us, sensors) -> None:
         """Block mean IMAGE_QUALITY per sensor against a slow reference; a step opens the
-        sensor's scale (``surface_sigma``) and starts a pending surface event."""
-        qmean = np.sum(np.where(avail, quality, 0.0), axis=0) / np.maximum(avail.sum(axis=0), 1)
+        sensor's scale (``surface_sigma``) and starts a pending surface event. NaN: unknown
+        (a part of the block fed without quality); a sensor with none known sits it out."""
+        avail = avail & ~np.isnan(quality)
+        sensors = sensors & avail.any(axis=0)
+        quality = np.where(avail, quality, 0.0)
+        qmean = np.sum(quality, axis=0) / np.maximum(avail.sum(axis=0), 1)
         ref = self._q_ref
         first = sensors & np.isnan(ref)
         ref[first] = qmean[first]
@@ -460,6 +523,7 @@ class SelfCal:
             far = np.flatnonzero(np.abs(q - ref[i]) > self.o.quality_step / 2)
             t0 = int(t_us[avail[:, i]][far[0]]) if far.size else int(t_us[0])
             self.P[i, i] += self.o.surface_sigma**2
+            self._ev_forget(0.0)   # a new surface: the evidence starts again from here
             self._pending[i] = dict(t_us=t0, q0=float(ref[i]), q1=qm, lam0=float(self.lam[i]),
                                     path=0.0)
             ref[i] = qm
@@ -481,6 +545,15 @@ class SelfCal:
                 self.events.append(ev)
                 self._new_events.append(ev)
                 del self._pending[i]
+
+
+def _block_quality(parts, avail_parts):
+    """A block's quality from the parts it was fed in: None when no part had any, NaN in the
+    reads of a part without (so the block does not depend on how the reads were chunked)."""
+    if all(q is None for q in parts):
+        return None
+    return np.concatenate([np.full(a.shape, np.nan) if q is None else q
+                           for q, a in zip(parts, avail_parts)])
 
 
 def apply(sc: SelfCal, mode, u_mm: np.ndarray, usable: np.ndarray, quality, t_us) -> np.ndarray:
@@ -519,7 +592,7 @@ def apply_batch(rig: Rig, options: EstimatorOptions, u_mm: np.ndarray, usable: n
     lam, sd = sc.smoothed()
     on = SelfCalMode(options.self_cal) is SelfCalMode.ON
     sc.events = [_smoothed_event(ev, np.asarray(sc.log_t), lam, sd) for ev in sc.events]
-    if on and lam.shape[0]:
+    if on and lam.shape[0] and sc.ever_evident:   # the whole run's smoothed estimates
         use = np.where(np.abs(lam) > o.apply_sigma * sd, lam, 0.0)
         block = np.minimum(np.arange(u_mm.shape[0]) // o.block_reads, lam.shape[0] - 1)
         u_mm = u_mm * np.exp(-use[block])[..., None]

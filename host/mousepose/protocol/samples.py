@@ -15,8 +15,9 @@ first one with zero motion. A capture is a sequence of sessions (S11.2 MARKs) an
 boots: ``place_frames`` puts every frame on the session timeline the daemon used (S11.3: the
 same reboot rule, ``is_reboot``, the daemon's own session times where it marked them), and
 the counts restart from zero at each reboot. ``SampleReads`` does it incrementally, as frames
-arrive (the daemon): the first frame is the baseline and gives no read, every later frame
-gives the read ``reads_from_batch`` would give it.
+arrive (the daemon): every frame gives the read ``reads_from_batch`` would give it, the first
+one (the baseline) a read with zero motion, so a daemon's trajectory and the replay of its
+capture have the same rows from the first frame on.
 """
 
 from __future__ import annotations
@@ -254,7 +255,7 @@ _BLOCK = itemgetter("status", "x_counts", "y_counts", "quality")
 class SampleReads:
     """Incremental: ``add`` each SAMPLE as it arrives, ``take`` the reads of those added since
     the last ``take``. The first frame (and the first after ``rebase(counts_zero=False)``) is a
-    baseline: it gives no read."""
+    baseline: its read has zero motion (as ``reads_from_batch``'s row 0)."""
 
     def __init__(self, n_sensors: int):
         self.n = n_sensors
@@ -269,7 +270,8 @@ class SampleReads:
 
     def rebase(self, counts_zero: bool) -> None:
         """The device rebooted: its counts restart (from 0 when ``counts_zero``, so the first
-        frame's counts are motion since the reboot; else the next frame is a baseline)."""
+        frame's counts are motion since the reboot; else the next frame is a baseline, a read
+        of zero motion)."""
         if self._rows or self._blocks:
             raise RuntimeError("SampleReads.rebase with frames pending: take() them first")
         self._prev_counts = np.zeros((self.n, 2), np.int64) if counts_zero else None
@@ -326,15 +328,14 @@ class SampleReads:
                                self._quality)
         else:
             q, self._quality = _carry_across(raw_q, (st & ST_QFRESH) != 0, self._quality)
-        prev, skip = self._prev_counts, 0
+        prev = self._prev_counts
         if prev is None and F:
-            prev, skip = np.array([x[0], y[0]]).T, 1     # the baseline
+            prev = np.array([x[0], y[0]]).T     # the baseline: a read of zero motion
         if F:
             self._prev_counts = np.array([x[-1], y[-1]]).T
         if prev is None:   # nothing added
             prev = np.zeros((self.n, 2), np.int64)
-        return (_reads(t[skip:], st[skip:], x[skip:], y[skip:], q[skip:], gap[skip:], prev,
-                       unobserved[skip:]), st[skip:], raw_q[skip:])
+        return _reads(t, st, x, y, q, gap, prev, unobserved), st, raw_q
 
 
 __all__ = ["Placement", "SampleReads", "YOUNG_SEQ", "carry_quality", "is_reboot", "place_frames", "overflowed", "reads_from_batch", "unwrap_counts",
