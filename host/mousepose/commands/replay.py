@@ -9,11 +9,12 @@ from ..errors import UserError
 from ..io.atomic import Rollback, write_atomic
 from ..io.raw import read_recording
 from ..io.rigfile import load_rig
-from ..io.sensorlog import health_csv, self_cal_csv
+from ..io.sensorlog import gyro_csv, health_csv, self_cal_csv
 from ..io.tum import write_tum
 from ..pose import EstimatorOptions, estimate
 from ..pose.live import replay as live_replay
 from ..pose.types import SelfCalMode
+from ..validate import Number
 
 
 def add_parser(subparsers) -> None:
@@ -33,7 +34,7 @@ def add_parser(subparsers) -> None:
     # the older names: the same reader, whatever the file is
     src.add_argument("--raw-csv", dest="raw", metavar="IN.csv", help="same as --raw")
     src.add_argument("--capture", dest="raw", metavar="IN.bin", help="same as --raw")
-    p.add_argument("--session", type=int, metavar="K",
+    p.add_argument("--session", type=Number("session number", 1, 1_000_000, integer=True), metavar="K",
                    help="replay session K (1-based) of a capture appended to with run --append")
     p.add_argument("--tum", required=True, metavar="OUT.tum", help="estimated trajectory")
     p.add_argument("--sensor-log", metavar="OUT.csv", help="per-row sensor health")
@@ -48,6 +49,11 @@ def add_parser(subparsers) -> None:
                    "start); more accurate offline, but not what the robot saw live")
     p.add_argument("--self-cal-log", metavar="OUT.csv",
                    help="per block: each sensor's relative scale and its sd; surface events")
+    p.add_argument("--no-fusion", action="store_true",
+                   help="a recording with a gyro (gz_raw): the mice alone, the gyro ignored")
+    p.add_argument("--gyro-log", metavar="OUT.csv",
+                   help="per block of the gyro fusion: the gyro's bias and scale, the mice's "
+                        "common scale, each with its sd")
     p.add_argument("--plot", metavar="OUT.png",
                    help="trajectory with each sensor's track, x/y/yaw against time, health strip")
     p.add_argument("--gt", metavar="GT.tum", help="reference trajectory for --plot")
@@ -82,8 +88,11 @@ def run(args: argparse.Namespace) -> int:
     reads = read_recording(args.raw, rig.n_sensors, args.session)
     if reads.n_reads == 0:
         raise UserError("no reads in the input")
+    if args.gyro_log and (reads.gz_raw is None or args.no_fusion):
+        raise UserError("--gyro-log needs a recording with a gyro (gz_raw) and fusion on")
     _progress(f"estimating {reads.n_reads} reads")
-    opts = EstimatorOptions(robust=not args.no_robust, self_cal=SelfCalMode(args.self_cal))
+    opts = EstimatorOptions(robust=not args.no_robust, self_cal=SelfCalMode(args.self_cal),
+                            fusion=not args.no_fusion)
     est = estimate(rig, reads, opts) if args.batch else live_replay(rig, reads, opts)
     _progress("writing")
     with Rollback() as written:    # every output or none
@@ -103,6 +112,11 @@ def _write_outputs(args: argparse.Namespace, rig, est, written: Rollback) -> Non
     if est.self_cal is not None:
         for ev in est.self_cal.events:
             print(f"replay: {ev.message()}", file=sys.stderr)
+    if args.gyro_log:
+        _write(args.gyro_log, gyro_csv(est.gyro), written)
+    if est.gyro is not None:
+        for line in est.gyro.lines():
+            print(f"replay: {line}", file=sys.stderr)
     if args.plot:
         from ..io import plots
         from ..io.tum import TumTrajectory, read_tum
