@@ -1,8 +1,10 @@
 """Rig files (TOML): load into ``mousepose.pose.Rig``, and write one back (calibration output).
 
 Format (pose issue): top-level ``cpi`` and optional ``nonholonomic``; one ``[[sensor]]`` table
-per sensor in wire order with ``x_mm``, ``y_mm``, ``angle_deg``, ``flip_y``, ``scale``
-(``angle_deg``, ``flip_y`` and ``scale`` default to 0, false and 1). Mistakes raise
+per sensor in wire order with ``x_mm``, ``y_mm``, ``angle_deg``, ``flip_y``, ``scale``,
+``speed_scale_per_m_s`` (``angle_deg``, ``flip_y``, ``scale`` and ``speed_scale_per_m_s``
+default to 0, false, 1 and 0; the last, k: the sensor reads ``scale (1 - k v)`` of its motion,
+v its own floor speed in m/s over each read, see ``pose.rig.speed_corrected``). Mistakes raise
 ``RigFileError`` (a ``UserError``) naming the file and the problem.
 """
 
@@ -25,7 +27,8 @@ from ..pose.rig import Imu, Rig, RigError
 from ..protocol.messages import N_MAX, N_MIN
 from ..validate import Number
 
-_SENSOR_KEYS = {"x_mm": float, "y_mm": float, "angle_deg": float, "flip_y": bool, "scale": float}
+_SENSOR_KEYS = {"x_mm": float, "y_mm": float, "angle_deg": float, "flip_y": bool, "scale": float,
+                "speed_scale_per_m_s": float}
 _REQUIRED = ("x_mm", "y_mm")
 _TOP_KEYS = {"cpi", "nonholonomic", "sensor", "name", "health", "ros2", "imu"}
 # Optional [health] table: the daemon's sensor-health thresholds (mousepose.health).
@@ -89,11 +92,14 @@ def parse_rig(data: dict, path: str = "<rig>") -> Rig:
         for k in _REQUIRED:
             if k not in s:
                 raise RigFileError(f"{path}: {where}: missing {k}")
-        defaults = {"angle_deg": 0.0, "flip_y": False, "scale": 1.0}
+        defaults = {"angle_deg": 0.0, "flip_y": False, "scale": 1.0, "speed_scale_per_m_s": 0.0}
         for k, kind in _SENSOR_KEYS.items():
             v = _num(path, where, k, s.get(k, defaults.get(k)), kind)
             if k == "scale" and v <= 0:
                 raise RigFileError(f"{path}: {where}: scale must be positive, not {v:g}")
+            if k == "speed_scale_per_m_s" and not -1.0 < v < 1.0:
+                raise RigFileError(f"{path}: {where}: speed_scale_per_m_s must be within -1..1 "
+                                   f"(fraction of the motion lost per m/s), not {v:g}")
             vals[k].append(v)
     try:
         rig = Rig(
@@ -102,6 +108,7 @@ def parse_rig(data: dict, path: str = "<rig>") -> Rig:
             angles_rad=np.radians(vals["angle_deg"]),
             flip_y=np.array(vals["flip_y"], bool),
             scale=np.array(vals["scale"]),
+            speed_k=np.array(vals["speed_scale_per_m_s"]),
             nonholonomic=nh,
             imu=parse_imu(data, path),
         )
@@ -251,6 +258,8 @@ def format_rig(rig: Rig, header: str = "", health: dict | None = None,
             f"flip_y = {'true' if rig.flip_y[i] else 'false'}",
             f"scale = {rig.scale[i]:.6f}",
         ]
+        if rig.speed_k[i]:
+            lines.append(f"speed_scale_per_m_s = {rig.speed_k[i]:.6f}")
     lines += format_imu(rig.imu)
     if health:
         lines += ["", "[health]"] + [f"{k} = {v!r}" for k, v in health.items()]

@@ -38,7 +38,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..pose.rig import Rig, sensor_displacements_mm
+from ..pose.rig import Rig, sensor_displacements_mm, speed_fraction
 from .trajectories import Trajectory
 
 COUNT_LIMIT = 127  # +-127 per read: the chip's 8-bit delta registers
@@ -225,6 +225,12 @@ def simulate(
     masks, slip, noise_f, qual_f = _fault_masks(faults, t_s, n)
     factor, dq = _scale_effects(faults, t_s, n, noise.quality_mean)
     c_ideal = c_ideal * factor[..., None]
+    if np.any(rig.speed_k):   # each sensor reads 1 - k v of its motion, v its floor speed in m/s
+        dt_us = np.diff(t_us, prepend=t_us[0]).astype(float)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            v = np.where(dt_us[:, None] > 0,
+                         np.linalg.norm(u, axis=2) * 1e3 / dt_us[:, None], 0.0)
+        c_ideal = c_ideal * speed_fraction(rig.speed_k, v)[..., None]
     moving = np.linalg.norm(c_ideal, axis=2) > 1e-9
     cf = c_ideal * slip[..., None]
     mag = np.linalg.norm(cf, axis=2, keepdims=True)

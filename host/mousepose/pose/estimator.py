@@ -30,7 +30,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import fusion, se2, selfcal
-from .rig import Rig
+from .rig import Rig, speed_corrected
 from .types import (Estimate, EstimatorError, EstimatorOptions, FrameFlag, Reads, SelfCalMode,
                     SensorState)
 from .wls import (Tolerance, bridged_heading_sd, fde, finish, max_exclusions, prepare,
@@ -86,6 +86,7 @@ def estimate(
     ``mousepose.pose.live``, only at past ones).
     """
     opts = options or EstimatorOptions()
+    reads = speed_corrected(rig, reads)
     p = prepare(rig, reads, opts, exclude)
     report = None
     if SelfCalMode(opts.self_cal) is not SelfCalMode.OFF:

@@ -23,7 +23,7 @@ from .wls import (_GAP, _UNOBSERVED, _USED, Prepared, Tolerance, cumulative_sums
                   last_rows, max_exclusions, prepare, unobserved_variance, validate,
                   window_sums, windows,
                   bridged_heading_sd, read_intervals_s, read_intervals_us)
-from .rig import Rig
+from .rig import Rig, speed_corrected
 
 _REENTRY = int(SensorState.REENTRY)    # plain ints: an IntEnum in a numpy op costs lookups
 
@@ -82,6 +82,7 @@ class LiveEstimator:
         self.xy_mm = np.zeros(2)
         self.yaw_rad = 0.0
         self._fed_t_us: int | None = None      # the last read ``feed`` saw (its intervals)
+        self._speed_t_us: int | None = None    # ... for the speed-dependent scale's speed
         self._fusion: "fusion.GyroFusion | None" = None  # made when a read carries a gyro
         self._self_cal = (None if SelfCalMode(self.opts.self_cal) is SelfCalMode.OFF
                           else selfcal.SelfCal(rig, self.opts, log=self_cal_log))
@@ -125,6 +126,9 @@ class LiveEstimator:
     def feed(self, reads: Reads) -> Estimate:
         """Poses after each of ``reads`` (the reads since the previous call); the heading
         fused with the gyro when the reads carry one (``pose.fusion``, live = batch)."""
+        reads = speed_corrected(self.rig, reads, self._speed_t_us)   # (as the batch path)
+        if reads.n_reads:
+            self._speed_t_us = int(reads.t_us[-1])
         if not fusion.wanted(self.opts, reads):
             return self._feed_mice(reads)
         if self._fusion is None:

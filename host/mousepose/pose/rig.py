@@ -73,6 +73,9 @@ class Rig:
     nonholonomic: bool = False
     names: tuple[str, ...] = field(default=())
     imu: Imu = field(default_factory=Imu)  # the gyro's calibration, used when reads carry one
+    # (N,) per m/s: sensor i reads scale_i (1 - k_i v) of its motion, v its own floor speed in
+    # m/s over the read (rig file ``speed_scale_per_m_s``; None: 0, no speed dependence)
+    speed_k: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         pos = np.asarray(self.positions_mm, dtype=float).reshape(-1, 2)
@@ -90,9 +93,14 @@ class Rig:
             raise RigError("every sensor's scale must be a positive number")
         if not (np.isfinite(self.cpi) and self.cpi > 0):
             raise RigError("cpi must be a positive number")
+        k = (np.zeros(n) if self.speed_k is None
+             else np.asarray(self.speed_k, dtype=float).reshape(-1))
+        if k.shape != (n,) or not np.all(np.isfinite(k)) or np.any(np.abs(k) >= 1.0):
+            raise RigError("speed_scale_per_m_s must be one finite number per sensor, "
+                           "|k| < 1 per m/s")
         # read-only copies: a rig is a value, so what is derived from it can be cached
         for name, a in (("positions_mm", pos), ("angles_rad", ang), ("flip_y", flip),
-                        ("scale", scale)):
+                        ("scale", scale), ("speed_k", k)):
             a = a.copy()
             a.setflags(write=False)
             object.__setattr__(self, name, a)
@@ -172,6 +180,7 @@ class Rig:
             angles_rad=self.angles_rad[idx],
             flip_y=self.flip_y[idx],
             scale=self.scale[idx],
+            speed_k=self.speed_k[idx],
             names=tuple(self.names[i] for i in idx) if self.names else (),
         )
 
@@ -207,3 +216,34 @@ def sensor_displacements_mm(positions_mm: np.ndarray, twists: np.ndarray) -> np.
     u[..., 0] = xi[:, None, 0] - xi[:, None, 2] * p[None, :, 1]
     u[..., 1] = xi[:, None, 1] + xi[:, None, 2] * p[None, :, 0]
     return u
+
+
+def speed_fraction(k: np.ndarray, speed_m_s: np.ndarray) -> np.ndarray:
+    """(F, N) the fraction of its motion a sensor reads at its true floor speed ``speed_m_s``
+    (F, N) m/s: ``1 - k v`` (rig file ``speed_scale_per_m_s``; the simulator's side)."""
+    return 1.0 - np.asarray(k, float) * np.asarray(speed_m_s, float)
+
+
+def speed_corrected(rig: Rig, reads, prev_t_us: int | None = None):
+    """``reads`` with each sensor's speed-dependent loss divided out (``Rig.speed_k``): the
+    counts of a read span the sensor's floor motion times ``scale (1 - k v)``, v its true
+    floor speed over the read in m/s (the read's interval from the previous read's time,
+    ``prev_t_us`` for the first one; none: v = 0). v is solved from the measured speed
+    ``s = v (1 - k v)`` exactly (past the curve's top, ``1 - 4 k s < 0``, at the top).
+    Unchanged (the same object) when every k is 0."""
+    k = rig.speed_k
+    if not np.any(k) or reads.n_reads == 0:
+        return reads
+    import dataclasses as _dc
+
+    dx = np.asarray(reads.dx_counts, float)
+    dy = np.asarray(reads.dy_counts, float)
+    t = np.asarray(reads.t_us, np.int64)
+    dt_us = np.diff(t, prepend=t[0] if prev_t_us is None else prev_t_us).astype(float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.hypot(dx, dy) / rig.counts_per_mm * 1e3 / dt_us[:, None]   # m/s, measured
+        s = np.where(dt_us[:, None] > 0, s, 0.0)
+        disc = np.maximum(1.0 - 4.0 * k * s, 0.0)
+        v = np.where(k != 0, (1.0 - np.sqrt(disc)) / (2.0 * np.where(k != 0, k, 1.0)), s)
+    f = speed_fraction(k, v)
+    return _dc.replace(reads, dx_counts=dx / f, dy_counts=dy / f)

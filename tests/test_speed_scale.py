@@ -1,0 +1,92 @@
+"""Issue 24.2: a sensor's speed-dependent scale (rig file ``speed_scale_per_m_s``, k): it reads
+``scale (1 - k v)`` of its motion, v its own floor speed in m/s. The simulator reads that way,
+every estimator divides it out (batch = live), the rig file round-trips it and refuses a k that
+cannot be a fraction lost per m/s."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from mousepose import kinesim
+from mousepose.io.rigfile import RigFileError, format_rig, load_rig, parse_rig
+from mousepose.kinesim.sensors import NoiseModel
+from mousepose.pose import EstimatorOptions, Reads, estimate
+from mousepose.pose.live import replay
+from mousepose.pose.metrics import evaluate
+from mousepose.pose.rig import speed_corrected, speed_fraction
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib
+
+K = np.array([0.04, 0.09, 0.06])   # the issue's rig: 4, 9 and 6 % lost per m/s
+
+
+def test_the_rig_file_round_trips_k_and_refuses_nonsense(tmp_path):
+    rig = load_rig("paper3").replace(speed_k=K)
+    np.testing.assert_allclose(parse_rig(tomllib.loads(format_rig(rig))).speed_k, K)
+    assert "speed_scale_per_m_s" not in format_rig(load_rig("paper3"))   # 0: not written
+    data = tomllib.loads(format_rig(rig))
+    for bad in (1.0, -1.5, float("nan")):
+        data["sensor"][1]["speed_scale_per_m_s"] = bad
+        with pytest.raises(RigFileError, match="sensor 1"):
+            parse_rig(data)
+
+
+@settings(max_examples=60, deadline=None)
+@given(k=st.lists(st.floats(-0.3, 0.3), min_size=3, max_size=3),
+       speeds=st.lists(st.floats(0.0, 1.2), min_size=2, max_size=30),
+       dt_us=st.integers(200, 20_000), heading=st.floats(-np.pi, np.pi))
+def test_the_correction_inverts_the_sensors_loss_exactly(k, speeds, dt_us, heading):
+    """Counts that are ``1 - k v`` of the true motion at true speed v come back as the true
+    motion (the measured speed solved for v), whatever k and speed."""
+    rig = load_rig("paper3").replace(speed_k=np.array(k))
+    v = np.repeat(np.asarray(speeds)[:, None], 3, axis=1)
+    v[0] = 0.0                                     # row 0: no interval, v = 0
+    kpm = rig.counts_per_mm
+    mm = v * dt_us * 1e-3                          # floor path per read, mm
+    true_dx, true_dy = mm * kpm * np.cos(heading), mm * kpm * np.sin(heading)
+    f = speed_fraction(rig.speed_k, v)
+    t = np.arange(len(speeds), dtype=np.int64) * dt_us
+    reads = Reads(t_us=t, dx_counts=true_dx * f, dy_counts=true_dy * f)
+    got = speed_corrected(rig, reads)
+    np.testing.assert_allclose(got.dx_counts, true_dx, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(got.dy_counts, true_dy, rtol=1e-9, atol=1e-9)
+
+
+@pytest.fixture(scope="module")
+def fast_run():
+    """An 8 m-class drive at up to ~0.5 m/s on the issue's speed-dependent rig, and the same
+    drive on a rig without the effect (the reference for what the estimator can reach)."""
+    tr = kinesim.make("random", duration_s=30.0, speed_mm_s=270.0, turn_deg_s=100.0)
+    base = load_rig("paper3")
+    return (base, kinesim.simulate(base.replace(speed_k=K), tr, seed=3),
+            kinesim.simulate(base, tr, seed=3))
+
+
+def _ate(run, est):
+    t = run.t_us * 1e-6
+    return evaluate(t, est.xy_mm, est.yaw_rad, t, run.gt_xy_mm, run.gt_yaw_rad).ate_mm
+
+
+def test_every_estimator_divides_the_speed_loss_out(fast_run):
+    base, run, plain = fast_run
+    told = base.replace(speed_k=K)
+    batch = estimate(told, run.reads(), EstimatorOptions())
+    live = replay(told, run.reads(), EstimatorOptions())
+    np.testing.assert_allclose(live.xy_mm, batch.xy_mm, rtol=0, atol=1e-6)   # live = batch
+    reference = _ate(plain, estimate(base, plain.reads(), EstimatorOptions()))
+    nominal = _ate(run, estimate(base, run.reads(), EstimatorOptions()))
+    assert _ate(run, batch) <= 1.5 * reference + 0.5
+    assert nominal > 10 * _ate(run, batch)      # the effect is real: ignored, it costs
+    # the simulator reads the loss: noise-free, each sensor's path is short by 1 - k v (v up
+    # to ~0.8 m/s on this drive), more for the sensor with the larger k
+    exact = kinesim.simulate(told, run.trajectory, noise=NoiseModel.off(), seed=0)
+    ideal = kinesim.simulate(base, run.trajectory, noise=NoiseModel.off(), seed=0)
+    lost = 1.0 - (np.abs(exact.motion_counts).sum(axis=(0, 2))
+                  / np.abs(ideal.motion_counts).sum(axis=(0, 2)))
+    assert np.all(lost > 0.1 * K) and np.all(lost < 0.8 * K) and np.argmax(lost) == 1
