@@ -54,7 +54,7 @@ def test_gyro_sum_of_the_real_firmware_matches_the_turned_angle():
     info = next(e for e in events if e.ok and e.type is MsgType.INFO).fields
     assert (info["gyro"], info["gyro_chip"], info["gyro_addr"], info["gyro_who_am_i"]) == (
         1, 1, 0x68, 0x68)
-    assert (info["gyro_range_dps"], info["gyro_lsb_per_kdps"], info["gyro_read_hz"]) == (
+    assert (info["gyro_range_dps"], info["gyro_lsb_per_dps_x1000"], info["gyro_read_hz"]) == (
         250, 131000, 1000)
     reads = reads_from_batch(decode_samples(data))
     assert reads.gz_raw is not None and reads.gz_raw[0] == 0

@@ -209,16 +209,32 @@ INFO = Struct(
     "build_id" / Int32ul,
     "sensors" / Array(this.n, Struct("product_id1" / Int8ul, "product_id2" / Int8ul)),
     "board" / Int8ul,  # 1.2
-    # 1.4 (S6.2, S6.1.9): the gyro; 0 when a builder leaves them out (a device without one)
+    # 1.4: the gyro fields (the gyro section of the spec), 16 bytes; 1.4's fields build as 0
+    # when not given (a BOOT INFO of a build without a gyro and with no timing stated)
     "gyro" / Default(Int8ul, 0),
     "gyro_chip" / Default(Int8ul, 0),
     "gyro_addr" / Default(Int8ul, 0),
     "gyro_who_am_i" / Default(Int8ul, 0),
     "gyro_range_dps" / Default(Int16ul, 0),
-    "gyro_lsb_per_kdps" / Default(Int32ul, 0),
+    "gyro_lsb_per_dps_x1000" / Default(Int32ul, 0),
     "gyro_read_hz" / Default(Int16ul, 0),
     "gyro_odr_hz" / Default(Int16ul, 0),
     "gyro_lpf_hz" / Default(Int16ul, 0),
+    # 1.4: which INFO this is, and the build's timing (S6.2.3), 26 bytes
+    "info_kind" / Default(Int8ul, 0),
+    "info_tag" / Default(Int8ul, 0),
+    "latch_delay_ns" / Default(Int16ul, 0),
+    "latch_jitter_ns" / Default(Int16ul, 0),
+    "latch_step_ns" / Default(Int16ul, 0),
+    "sclk_period_ns" / Default(Int16ul, 0),
+    "hold_ns" / Default(Int16ul, 0),
+    "burst_us" / Default(Int16ul, 0),
+    "resync_low_us" / Default(Int16ul, 0),
+    "resync_idle_us" / Default(Int16ul, 0),
+    "resync_skip_ticks" / Default(Int16ul, 0),
+    "resync_first_ms" / Default(Int16ul, 0),
+    "resync_max_ms" / Default(Int16ul, 0),
+    "fallback_resync_ms" / Default(Int16ul, 0),
 )
 
 # S6.3 HEALTH.
@@ -251,11 +267,12 @@ RESET_COUNTERS = Struct("tag" / Int8ul)
 PING = Struct("tag" / Int8ul, "token" / Int32ul)
 GET_HEALTH = Struct("tag" / Int8ul)
 
-# Fields after the per-sensor block: the first of each group and the minor version that
-# appended the group (S5.2); a frame of an older minor has none of them, the decoder reports
-# them as 0 (S6.2 `board`, the gyro fields).
+# Fields after the per-sensor block, in groups: the first field of each group and the minor
+# version that appended the group (S5.2). A frame of an older minor has none of a group; the
+# decoder reports its fields as 0 (S6.2 `board`, 1.4's gyro and timing fields).
 TAIL_SINCE_MINOR: dict[MsgType, dict[str, int]] = {
-    MsgType.INFO: {"board": 2, "gyro": 4}}
+    MsgType.INFO: {"board": 2, "gyro": 4},
+}
 
 DECLARATIONS: dict[MsgType, Construct] = {
     MsgType.SAMPLE: SAMPLE,
