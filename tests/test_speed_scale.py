@@ -90,3 +90,50 @@ def test_every_estimator_divides_the_speed_loss_out(fast_run):
     lost = 1.0 - (np.abs(exact.motion_counts).sum(axis=(0, 2))
                   / np.abs(ideal.motion_counts).sum(axis=(0, 2)))
     assert np.all(lost > 0.1 * K) and np.all(lost < 0.8 * K) and np.argmax(lost) == 1
+
+
+def _calibration_runs(true, push_m_s, spin_rad_s, seed=0):
+    import math
+
+    from mousepose.pose.calibration import Run
+
+    runs = []
+    for j, v in enumerate(push_m_s):
+        r = kinesim.simulate(true, kinesim.make("straight", length_mm=1000.0,
+                                                speed_mm_s=1000.0 * v), seed=seed + j)
+        runs.append(Run("straight", 1000.0, r.dx_counts, r.dy_counts, r.ok, f"push {v}", r.t_us))
+    for j, w in enumerate(spin_rad_s):
+        r = kinesim.simulate(true, kinesim.make("spin", turns=2.0, turn_deg_s=math.degrees(w)),
+                             seed=seed + 10 + j)
+        runs.append(Run("spin", 4 * math.pi, r.dx_counts, r.dy_counts, r.ok, f"spin {w}", r.t_us))
+    return runs
+
+
+def test_calibrate_fits_k_from_runs_at_several_speeds_and_says_when_it_cannot():
+    """The issue's calibration: pushes of 1 m at 0.15, 0.35 and 0.6 m/s and spins of 2 turns at
+    1.6 and 4 rad/s on a rig losing 4, 9 and 6 % per m/s: k within 3 of its sd (and 0.005) of
+    the truth, the scales right to 0.1 %, the residuals down by 10x; runs at one speed leave k
+    at 0 with one line saying why."""
+    from mousepose.pose.calibration import calibrate_speed
+
+    base = load_rig("paper3")
+    true = base.replace(speed_k=K, scale=np.array([1.02, 0.98, 1.01]))
+    fit = calibrate_speed(base, _calibration_runs(true, (0.15, 0.35, 0.6), (1.6, 4.0)))
+    assert fit.observable.all() and fit.note == ""
+    assert np.all(np.abs(fit.k - K) <= np.maximum(3 * fit.sd, 0.005)) and np.all(fit.sd < 0.005)
+    np.testing.assert_allclose(fit.calibration.rig.scale, true.scale, rtol=1e-3)
+    assert (np.nanmax(fit.calibration.residual_rel)
+            < 0.1 * np.nanmax(fit.plain.residual_rel))
+    one = calibrate_speed(base, _calibration_runs(true, (0.35, 0.35), (4.0, 4.0)))
+    assert not one.observable.any() and np.all(one.k == 0)
+    assert "do not span two speeds" in one.note
+    assert one.calibration.rig.speed_k.tolist() == [0.0, 0.0, 0.0]
+
+
+def test_k_fit_does_not_invent_a_speed_dependence():
+    """A rig without the effect, runs at several speeds: every k within 3 sd of 0."""
+    from mousepose.pose.calibration import calibrate_speed
+
+    base = load_rig("paper3")
+    fit = calibrate_speed(base, _calibration_runs(base, (0.15, 0.6), (1.6, 4.0), seed=4))
+    assert np.all(np.abs(fit.k) <= 3 * fit.sd + 1e-12)

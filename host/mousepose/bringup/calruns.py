@@ -21,7 +21,8 @@ from ..device.link import DeviceLink, open_port
 from ..errors import UserError
 from ..io.capture import CaptureWriter
 from ..io.raw import RUN_CAPTURE, read_recording
-from ..pose.calibration import CalibrationError, Run, RunContradiction, check_run, fit_run
+from ..pose.calibration import (CalibrationError, Run, RunContradiction, run_speeds, check_run,
+                                fit_run)
 from ..pose.live import LiveEstimator
 from ..pose.rig import Rig
 from .watch import watch
@@ -47,14 +48,21 @@ class Ask:
 
 
 def asks_for(length_mm: float, turns: float) -> list[Ask]:
-    """Two pushes forward and two spins, one each way: two of each kind give the residuals."""
-    push = (f"push the robot {length_mm:g} mm straight forward along a ruler (without turning), "
+    """Two pushes forward, slow then fast, and two spins, one each way, slow then fast: two of
+    each kind give the residuals, and two speeds of each the speed-dependent scale (k)."""
+    push = ("push the robot {l:g} mm straight forward along a ruler (without turning), {pace}, "
             "then hold it still")
     spin = ("spin the robot {t:g} turns {way} (seen from above) in place about its base origin, "
-            "then hold it still")
-    return [Ask("straight", length_mm, push, "straight1"), Ask("straight", length_mm, push, "straight2"),
-            Ask("spin", turns, spin.format(t=turns, way="counter-clockwise"), "spin1"),
-            Ask("spin", -turns, spin.format(t=turns, way="clockwise"), "spin2")]
+            "{pace}, then hold it still")
+    slow_s, fast_s = length_mm / 150.0, length_mm / 500.0   # about 0.15 and 0.5 m/s
+    return [Ask("straight", length_mm, push.format(l=length_mm, pace=f"SLOWLY (about {slow_s:.0f} s, "
+                                                   "0.15 m/s)"), "straight1"),
+            Ask("straight", length_mm, push.format(l=length_mm, pace=f"FAST (about {fast_s:.0f} s, "
+                                                   "0.5 m/s)"), "straight2"),
+            Ask("spin", turns, spin.format(t=turns, way="counter-clockwise",
+                                           pace="SLOWLY (about 4 s a turn)"), "spin1"),
+            Ask("spin", -turns, spin.format(t=turns, way="clockwise",
+                                            pace="FAST (about 1.5 s a turn)"), "spin2")]
 
 
 @dataclass(frozen=True)
@@ -68,9 +76,11 @@ def _summary(nominal: Rig, run: Run) -> str:
     m = fit_run(nominal, run)
     if m is None:
         return "fewer than two usable sensors: not checked"
+    fast = float(run_speeds(nominal, run).max())   # the sensor farthest from the centre
     if run.kind == "straight":
-        return f"the counts fit a push of {m.push_mm:.0f} mm along x"
-    return f"the counts fit a spin of {m.spin_rad / (2 * math.pi):+.2f} turns"
+        return f"the counts fit a push of {m.push_mm:.0f} mm along x at {fast:.2f} m/s"
+    return (f"the counts fit a spin of {m.spin_rad / (2 * math.pi):+.2f} turns, the outermost "
+            f"sensor at {fast:.2f} m/s")
 
 
 def _check(nominal: Rig, ask: Ask, run: Run) -> str | None:

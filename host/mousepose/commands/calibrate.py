@@ -14,7 +14,8 @@ from ..device.link import DEFAULT_BAUD
 from ..errors import UserError
 from ..io.raw import read_recording
 from ..io.rigfile import load_health, load_rig, load_ros2, save_rig
-from ..pose.calibration import CalibrationError, Run, calibrate_checked, end_error
+from ..pose.calibration import (CalibrationError, Run, SpeedFit, calibrate_checked,
+                                calibrate_speed, end_error)
 from ..validate import BAUD, WAIT_S, Number
 
 # what a known run can be: a push of up to 100 m either way, up to 100 turns either way
@@ -181,12 +182,15 @@ def write_calibrated(args: argparse.Namespace, nominal, runs: list[Run], header:
         raise UserError(str(exc)) from None
     for w in warnings:
         print(f"mousepose calibrate: warning: {w}", file=sys.stderr)
+    speed = calibrate_speed(nominal, runs, cal)
+    cal = speed.calibration
     rig = cal.rig
     problem = rig.undetermined()
     if problem:   # e.g. a straight run given as --spin: every sensor "at the centre"
         raise UserError(f"the calibrated rig is unusable, not written: {problem}; check that "
                         "each --straight/--spin run is what it says")
     print_before_after(nominal, cal, runs)
+    print_speed_fit(speed, runs)
     # the nominal rig's [health] and [ros2] tables belong to the robot, not to its geometry
     save_rig(rig, args.out, header=header, health=load_health(args.rig),
              ros2=load_ros2(args.rig))
@@ -213,3 +217,21 @@ def print_before_after(nominal, cal, runs: list[Run]) -> None:
         what = f"{run.amount:g} mm" if run.kind == "straight" else f"{run.amount / (2 * math.pi):+g} turns"
         print(f"  {mm0:7.1f} mm {deg0:+7.2f} deg -> {mm1:5.1f} mm {deg1:+6.2f} deg   "
               f"{run.kind} {what}  {run.label}", file=out)
+
+
+def print_speed_fit(fit: SpeedFit, runs: list[Run]) -> None:
+    """Each sensor's speed-dependent scale k (or the line saying the runs cannot tell it), then
+    each run's speed and its largest residual without and with k."""
+    out = sys.stdout
+    for i in range(fit.k.size):
+        if fit.observable[i]:
+            print(f"sensor {i}: speed_scale_per_m_s {fit.k[i]:+.4f} +- {fit.sd[i]:.4f} "
+                  f"(reads {100 * fit.k[i]:.1f} % less per m/s of its floor speed)", file=out)
+    if fit.note:
+        print(fit.note, file=out)
+    print("each run: mean floor speed (m/s, per sensor), largest residual without -> with k",
+          file=out)
+    for j, r in enumerate(runs):
+        v = " ".join(f"{s:.2f}" for s in fit.speeds_m_s[j])
+        print(f"  {r.kind:8s} {v}   {100 * np.nanmax(fit.plain.residual_rel[j]):.3f} % -> "
+              f"{100 * np.nanmax(fit.calibration.residual_rel[j]):.3f} %   {r.label}", file=out)

@@ -193,7 +193,8 @@ def pushes(b: _Builder, length_mm=200.0, speed_mm_s=100.0, turn_deg=0.0, **_):
 def calibration_runs(b: _Builder, length_mm=1000.0, turns=2.0, speed_mm_s=300.0, turn_deg_s=240.0,
                      pause_s=4.0, mistakes=0, **_):
     """The four runs guided `mousepose calibrate --port` asks for, each after a pause: two
-    pushes of ``length_mm`` forward, a spin of ``turns`` (CCW) and one back. ``mistakes``
+    pushes of ``length_mm`` forward (the first at 0.4 x ``speed_mm_s``, slow, the second at
+    it), a spin of ``turns`` (CCW, at 0.4 x ``turn_deg_s``) and one back (at it). ``mistakes``
     spins come first, where the first push is asked for (a user who got it wrong: guided
     calibration refuses each and asks again). The pause (4 s) outlasts a watch's end (1 s
     still) plus the most one read of the port can hold (about 1.5 s of SAMPLEs for N = 3)."""
@@ -201,10 +202,10 @@ def calibration_runs(b: _Builder, length_mm=1000.0, turns=2.0, speed_mm_s=300.0,
     b.idle(pause_s)
     for _ in range(mistakes):
         b.move(TURN, 2 * math.pi * turns, w).idle(pause_s)
-    for _ in range(2):
-        b.move(FORWARD, length_mm, speed_mm_s).idle(pause_s)
-    for sign in (1, -1):
-        b.move(TURN, sign * 2 * math.pi * turns, w).idle(pause_s)
+    for pace in (0.4, 1.0):   # slow, fast: two speeds, so calibrate can fit k
+        b.move(FORWARD, length_mm, pace * speed_mm_s).idle(pause_s)
+    for sign, pace in ((1, 0.4), (-1, 1.0)):
+        b.move(TURN, sign * 2 * math.pi * turns, pace * w).idle(pause_s)
     return b
 
 

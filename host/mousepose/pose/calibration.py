@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .estimator import estimate
-from .rig import MM_PER_INCH, Rig, counts_to_body_mm
+from .rig import MM_PER_INCH, Rig, counts_to_body_mm, speed_corrected
 from .se2 import wrap_angle
 from .types import EstimatorOptions, Reads
 
@@ -344,3 +344,99 @@ def end_error(rig: Rig, run: Run) -> tuple[float, float]:
     want_yaw = 0.0 if run.kind == "straight" else run.amount
     xy, yaw = est.xy_mm[-1], float(est.yaw_rad[-1])
     return float(np.hypot(*(xy - want_xy))), math.degrees(yaw - want_yaw)
+
+
+# The runs leave k unobservable when their speeds differ by less than this factor (all at one
+# speed: k and the scale trade off exactly) or when its sd would exceed K_SD_MAX per m/s.
+SPEED_SPREAD_MIN = 1.3
+K_SD_MAX = 0.02
+K_GRID = np.linspace(-0.3, 0.3, 61)   # per m/s: the search before the parabolic refinement
+
+
+@dataclass(frozen=True)
+class SpeedFit:
+    """Each sensor's speed-dependent scale k (``Rig.speed_k``) from runs at several speeds."""
+
+    calibration: Calibration  # with k (``rig.speed_k``) where observable, else the plain one
+    plain: Calibration  # without k (k = 0)
+    k: np.ndarray  # (N,) per m/s, 0 where unobservable
+    sd: np.ndarray  # (N,) its sd per m/s (inf where unobservable)
+    observable: np.ndarray  # (N,) bool
+    speeds_m_s: np.ndarray  # (runs, N) each run's mean floor speed of each sensor while moving
+    note: str  # one line: why k stayed 0 (unobservable), or ""
+
+
+def run_speeds(nominal: Rig, r: Run) -> np.ndarray:
+    """(N,) the sensor's mean floor speed over the reads it moved in, m/s (its path over the
+    time it took, from the nominal scale)."""
+    dx, dy = np.asarray(r.dx_counts, float), np.asarray(r.dy_counts, float)
+    f = dx.shape[0]
+    t = np.arange(f, dtype=np.int64) * 1000 if r.t_us is None else np.asarray(r.t_us, np.int64)
+    dt = np.diff(t, prepend=t[0]).astype(float)
+    mm = np.hypot(dx, dy) / nominal.counts_per_mm
+    moving = mm > 0
+    return mm.sum(axis=0) * 1e3 / np.maximum((dt[:, None] * moving).sum(axis=0), 1.0)
+
+
+def _speed_corrected_run(rig: Rig, r: Run) -> Run:
+    f = np.shape(r.dx_counts)[0]
+    t = np.arange(f, dtype=np.int64) * 1000 if r.t_us is None else np.asarray(r.t_us, np.int64)
+    c = speed_corrected(rig, Reads(t_us=t, dx_counts=np.asarray(r.dx_counts, float),
+                                   dy_counts=np.asarray(r.dy_counts, float)))
+    return Run(r.kind, r.amount, c.dx_counts, c.dy_counts, r.ok, r.label, r.t_us)
+
+
+def _ssr(nominal: Rig, runs: list[Run], k: np.ndarray) -> np.ndarray:
+    """(N,) each sensor's sum of squared residuals (counts^2) of the calibration on the runs
+    with its speed loss at ``k`` divided out (the fit is per sensor: independent)."""
+    rig = nominal.replace(speed_k=k)
+    cal = calibrate(nominal, [_speed_corrected_run(rig, r) for r in runs])
+    return np.nansum(cal.residual_counts**2, axis=0)
+
+
+def calibrate_speed(nominal: Rig, runs: list[Run], plain: Calibration | None = None) -> SpeedFit:
+    """``calibrate`` with each sensor's k: the k whose speed correction makes the runs fit
+    best (the residual is a function of k alone once scale, angle and position are refit to
+    the corrected counts), refined by a parabola through the grid's best three; its sd from the
+    residual's curvature, the residual variance per degree of freedom (at least 1 count^2:
+    the quantisation). k needs runs at different speeds: a kind (pushes or spins) whose runs'
+    speeds differ by ``SPEED_SPREAD_MIN`` for the sensor, else it stays 0 and ``note`` says so."""
+    plain = plain or calibrate(nominal, runs)
+    n = nominal.n_sensors
+    speeds = np.array([run_speeds(nominal, r) for r in runs])
+    spread = np.zeros(n, bool)
+    for kind in ("straight", "spin"):
+        s = speeds[[j for j, r in enumerate(runs) if r.kind == kind]]
+        if s.shape[0] >= 2:
+            spread |= s.max(axis=0) >= SPEED_SPREAD_MIN * np.maximum(s.min(axis=0), 1e-6)
+    ssr = np.array([_ssr(nominal, runs, np.full(n, g)) for g in K_GRID])   # (G, N)
+    k, sd = np.zeros(n), np.full(n, np.inf)
+    h = K_GRID[1] - K_GRID[0]
+    dof = 2 * len(runs) - 4 - 1
+    for i in range(n):
+        g = int(np.clip(np.argmin(ssr[:, i]), 1, K_GRID.size - 2))
+        a, b, c = ssr[g - 1:g + 2, i]
+        curv = (a - 2 * b + c) / h**2            # d^2 SSR / dk^2
+        if curv <= 0:
+            continue
+        k[i] = K_GRID[g] + float(np.clip(0.5 * h * (a - c) / (a - 2 * b + c), -h, h))
+        var = max(float(_ssr(nominal, runs, np.where(np.arange(n) == i, k[i], 0.0))[i]) / dof
+                  if dof > 0 else 1.0, 1.0)
+        sd[i] = math.sqrt(2.0 * var / curv)
+    observable = spread & (sd <= K_SD_MAX)
+    k = np.where(observable, k, 0.0)
+    sd = np.where(observable, sd, np.inf)
+    note = ""
+    if not observable.all():
+        which = ", ".join(str(i) for i in np.flatnonzero(~observable))
+        note = (f"speed_scale_per_m_s stays 0 for sensor(s) {which}: the runs do not span two "
+                f"speeds (pushes or spins whose speeds differ by {SPEED_SPREAD_MIN:g}x), so the "
+                "speed dependence cannot be told from the scale")
+    cal = plain
+    if observable.any():
+        rig_k = nominal.replace(speed_k=k)
+        fit = calibrate(nominal, [_speed_corrected_run(rig_k, r) for r in runs])
+        cal = Calibration(rig=fit.rig.replace(speed_k=k), residual_counts=fit.residual_counts,
+                          residual_rel=fit.residual_rel, labels=fit.labels)
+    return SpeedFit(calibration=cal, plain=plain, k=k, sd=sd, observable=observable,
+                    speeds_m_s=speeds, note=note)
