@@ -1,5 +1,6 @@
 """`mousepose flash --port /dev/ttyACM0`: build the firmware if needed (offline PlatformIO, see
-firmware/README.md) and upload it with Debian's avrdude through the board's bootloader:
+firmware/README.md) in a clone, or take the wheel's prebuilt image of the variant
+(``firmware/images.py``) when installed from a wheel, and upload it with Debian's avrdude through the board's bootloader:
 ``--board mega`` (default, MEGA 2560, stk500v2) or ``--board nano`` (any 16 MHz ATmega328P
 with Optiboot: Nano, Uno, Pro Mini 5 V).
 
@@ -10,11 +11,11 @@ build so a typo costs no time.
 from __future__ import annotations
 
 import argparse
-
-from ..errors import UserError
 from pathlib import Path
 
-from ..firmware.boards import BOARDS, DEFAULT_BOARD, DEFAULT_WIRING, WIRINGS, get_board, wiring_defines
+from ..errors import UserError
+from ..firmware import images
+from ..firmware.boards import BOARDS, DEFAULT_BOARD, DEFAULT_WIRING, WIRINGS, get_board
 from ..firmware.build import BuildError, build_firmware, build_problem
 from ..firmware.flash import check_port, upload
 
@@ -33,7 +34,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--wiring", default=DEFAULT_WIRING,
                    help=f"sensor clock wiring: {' or '.join(WIRINGS)} (default {DEFAULT_WIRING}); "
                         "per_sensor is one SCLK pin per sensor (pins: firmware/README.md)")
-    p.add_argument("--env", help="PlatformIO env (default: the board's)")
+    p.add_argument("--sclk-timing", default=images.DEFAULT_SCLK_TIMING, choices=list(images.SCLK_TIMINGS),
+                   help="SCLK timing: slow (default, safe behind BSS138 shifters) or fast (only "
+                        "push-pull shifters or 3.3 V wiring: firmware/README.md)")
+    p.add_argument("--env", help="PlatformIO env (default: the board's; a clone only)")
     p.add_argument("--hex", metavar="PROGRAM.hex",
                    help="upload this built firmware instead of building (no PlatformIO needed)")
     p.set_defaults(func=run)
@@ -41,29 +45,37 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     board = get_board(args.board)
-    wiring = wiring_defines(args.wiring)
+    images.check_variant(board, args.sensors or 1, args.wiring, args.sclk_timing)
     check_port(args.port)
     if args.hex:
         hex_path = Path(args.hex)
         if not hex_path.is_file():
             raise UserError(f"no such firmware file: {hex_path}")
-        if args.sensors is not None or args.wiring != DEFAULT_WIRING:
-            raise UserError("--sensors and --wiring need a build; a --hex file has them built in")
+        if args.sensors is not None or args.wiring != DEFAULT_WIRING or \
+                args.sclk_timing != images.DEFAULT_SCLK_TIMING:
+            raise UserError("--sensors, --wiring and --sclk-timing need a build; a --hex file has "
+                            "them built in")
         upload(hex_path, args.port, board)
         print(f"flashed {hex_path} to {args.port}")
         return 0
-    problem = build_problem()
-    if problem:
-        raise UserError(problem)
-    flags = ([f"-DMP_N_SENSORS={args.sensors}"] if args.sensors else []) + [f"-D{d}" for d in wiring]
-    if args.sensors is not None and not 1 <= args.sensors <= board.max_sensors:
-        raise UserError(f"--sensors must be 1..{board.max_sensors} on the {board.title}, "
-                        f"not {args.sensors}")
+    hex_path = _image(args, board)
+    upload(hex_path, args.port, board)
+    print(f"flashed {hex_path} to {args.port}")
+    return 0
+
+
+def _image(args: argparse.Namespace, board) -> Path:
+    """In a clone: the variant built from the sources (rebuilt when they changed). Installed
+    from a wheel (no sources): the wheel's prebuilt image of the variant."""
+    if build_problem():
+        index = images.load_index() or {}
+        sensors = args.sensors or index.get("default_sensors", 3)
+        return images.find_image(images.check_variant(board, sensors, args.wiring, args.sclk_timing))
+    flags = [] if args.sensors is None else [f"-DMP_N_SENSORS={args.sensors}"]
+    variant = images.Variant(board.name, args.sensors or 1, args.wiring, args.sclk_timing)
+    flags += variant.build_flags()[1:]   # the wiring and timing defines
     try:
         elf = build_firmware(env=args.env or board.env, build_flags=flags)
     except BuildError as exc:
         raise UserError(f"firmware build failed:\n{exc}") from None
-    hex_path = elf.with_suffix(".hex")
-    upload(hex_path, args.port, board)
-    print(f"flashed {hex_path} to {args.port}")
-    return 0
+    return elf.with_suffix(".hex")

@@ -34,6 +34,17 @@ def build_problem(firmware_dir: Path | None = None) -> str | None:
     return None
 
 
+def vrig_problem() -> str | None:
+    """Why the virtual rig cannot start here, in one line (None: it can): it builds the firmware
+    ELF and its simavr harness from the repository's sources, which a wheel does not carry."""
+    if build_problem() is None:
+        return None
+    return (f"it builds the firmware and its simavr harness from the repository's "
+            f"sources, and this mousepose ({Path(__file__).resolve().parents[1]}) has none beside "
+            "it (installed from a wheel?): run sim:// from a clone of the repository "
+            "(./tools/demo there installs what it needs)")
+
+
 def _run(cmd: Sequence[str], env: dict[str, str] | None = None, cwd: Path | None = None) -> str:
     proc = subprocess.run(
         list(cmd), cwd=cwd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True

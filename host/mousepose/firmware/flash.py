@@ -10,6 +10,7 @@ from __future__ import annotations
 import errno
 import fcntl
 import os
+import re
 import shutil
 import subprocess
 from pathlib import Path
@@ -62,14 +63,32 @@ def check_port(port: str) -> Path:
     return device
 
 
+def avrdude_error(stderr: str) -> str:
+    """avrdude's own error from its stderr, in one line: its last two distinct ``error`` lines
+    (the cause, then "unable to open programmer ..."), without the banner it ends with ("avrdude
+    done.  Thank you.") or the repeated retries; else its last line that is not that banner."""
+    lines = [ln.strip() for ln in stderr.splitlines() if ln.strip()]
+    lines = [ln for ln in lines if not ln.startswith("avrdude done")]
+    errors: list[str] = []
+    for ln in lines:
+        if "error" in ln.lower():
+            text = re.sub(r"^avrdude(:| OS error:| error:)\s*", "", ln)
+            if text in errors:
+                errors.remove(text)
+            errors.append(text)
+    if errors:
+        return "; ".join(errors[-2:])
+    return lines[-1] if lines else "no output"
+
+
 def upload(hex_path: Path, port: str, board: Board | None = None) -> None:
     board = board or get_board(DEFAULT_BOARD)
     avrdude = shutil.which("avrdude")
     if avrdude is None:
-        raise UserError("avrdude not found: sudo apt-get install avrdude")
+        raise UserError("avrdude not found: sudo apt install avrdude")
     cmd = [avrdude, "-p", board.mcu, "-c", board.avrdude_programmer, "-P", port,
            "-b", str(board.avrdude_baud), "-D", "-U", f"flash:w:{hex_path}:i"]
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
-        lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
-        raise UserError(f"avrdude failed on {port}: {lines[-1] if lines else 'no output'}")
+        raise UserError(f"avrdude failed on {port} (is it a {board.title} with its bootloader?): "
+                        f"{avrdude_error(proc.stderr)}")

@@ -70,6 +70,7 @@ from serial.serialutil import SerialBase, SerialException, Timeout
 
 from ..errors import UserError
 from ..firmware.boards import DEFAULT_BOARD, DEFAULT_WIRING, get_board, wiring_defines
+from ..firmware.build import vrig_problem
 from ..kinesim import Fault, FaultKind, NoiseModel, SensorModelError, TrajectoryError
 from ..pose.rig import Rig
 from ..protocol import MsgType, StreamDecoder
@@ -400,6 +401,9 @@ class Serial(SerialBase):
             raise SerialException("Port must be configured before it can be used.")
         if self.is_open:
             raise SerialException("Port is already open.")
+        problem = vrig_problem()
+        if problem:
+            raise SerialException(f"virtual rig: {problem}")
         try:
             self.session, self._owned = _session_for(self.portstr)
         except ValueError as exc:
