@@ -1,29 +1,28 @@
-"""From a box of parts to a calibrated rig, as a user runs it, on the virtual rig (issue 11).
+"""From a box of parts to a calibrated rig, as a user runs it, on the virtual rig (issues 11, 27):
+the README's own lines ("From parts to a calibrated rig", extracted by ``mousepose.journey``,
+as ``./tools/demo journey`` runs them), in one folder, then checked.
 
-The emulated chips sit where a "true" rig says (off the drawing by a few mm, degrees and per
-cent); the tools only ever see the drawing's positions and what they measure themselves:
-doctor -> rig new -> two straight and two spin recordings with `run` -> calibrate on the run
-folders -> replay + eval of a fresh trajectory. The calibration traps use the same recordings.
+The emulated chips sit where the built-in rig ``paper3_true`` says (the drawing ``paper3`` as
+built, off by a few mm, degrees and per cent); the tools only ever see the drawing's positions
+and what they measure themselves: doctor -> rig new -> two straight and two spin recordings
+with `run` -> calibrate on the run folders (and guided) -> replay + eval of a fresh
+trajectory. The calibration traps use the same recordings.
 """
 
 import contextlib
 import io
-import json
 import re
 
 import numpy as np
 import pytest
 
+from mousepose import journey as readme_journey
 from mousepose.cli import main
 from mousepose.io.rigfile import load_rig, save_rig
-from mousepose.pose import Rig
+from mousepose.journey import run_line
 from mousepose.pose.se2 import wrap_angle
 
-# where the drawing says the sensors are (what the user measures with a ruler): paper3's
-MEASURED = "0,75 0,-75 120,0"
-TRUE = Rig(cpi=1000, positions_mm=[[2.0, 78.0], [-3.0, -73.0], [124.0, 2.5]],
-           angles_rad=np.radians([-92.5, -88.0, -91.5]), flip_y=[True, True, True],
-           scale=[1.03, 0.975, 1.015])
+TRUE = load_rig(readme_journey.TRUE_RIG)
 
 
 def cli(*args):
@@ -34,39 +33,38 @@ def cli(*args):
     return rc, out.getvalue(), err.getvalue()
 
 
+def test_every_virtual_rig_line_of_the_readme_is_its_device_line_with_the_sim_url():
+    text = readme_journey.README.read_text()
+    sim, device = readme_journey.lines(text)
+
+    assert readme_journey.drift(text) == []
+    assert sorted(readme_journey.as_device(s.text) for s in sim if s.paired) == \
+        sorted(readme_journey.as_device(d) for d in device)   # each device line has its twin
+    assert all(re.search(r'--port "sim://\w+\?rig=paper3_true&', s.text) for s in sim if "--port" in s.text)
+
+
 @pytest.fixture(scope="module")
 def journey(tmp_path_factory):
     d = tmp_path_factory.mktemp("journey")
-    true = d / "true.toml"
-    save_rig(TRUE, true)
-
-    def sim(traj, **params):
-        q = "&".join(f"{k}={v}" for k, v in {"rig": true, "speed": "fast", **params}.items())
-        return f"sim://{traj}?{q}"
-
-    j = {"dir": d, "true": true}
-    j["doctor"] = cli("doctor", "--port", sim("straight", length_mm=100), "--rig", "paper3", "--yes")
-    j["rig_new"] = cli("rig", "new", "--port", sim("pushes"), "--positions", MEASURED,
-                       "--out", d / "new.toml", "--yes")
-    assert j["rig_new"][0] == 0, j["rig_new"][2]
-    recordings = {"s1": ("straight", dict(length_mm=1000, speed_mm_s=300, seed=1)),
-                  "s2": ("straight", dict(length_mm=800, speed_mm_s=300, seed=2)),
-                  "r1": ("spin", dict(turns=2, turn_deg_s=240, seed=3)),
-                  "r2": ("spin", dict(turns=-2, turn_deg_s=240, seed=4)),
-                  "fresh": ("inverted_l", dict(seed=5, gt=d / "gt.tum"))}
-    for name, (traj, params) in recordings.items():
-        rc, _, err = cli("run", "--port", sim(traj, end="close", **params), "--rig", d / "new.toml",
-                         "--out", d / name, "--no-reconnect", "--quiet")
-        assert rc == 0, err
-    j["calibrate"] = cli("calibrate", "--rig", d / "new.toml", "--straight", f"{d}/s1/:1000",
-                         "--straight", f"{d}/s2/:800", "--spin", f"{d}/r1/:2", "--spin", f"{d}/r2/:-2",
-                         "--out", d / "cal.toml")
-    for rig in ("cal", "true"):
-        rc, _, err = cli("replay", "--rig", d / f"{rig}.toml", "--raw", d / "fresh",
-                         "--tum", d / f"fresh_{rig}.tum")
-        assert rc == 0, err
-        j[f"eval_{rig}"] = cli("eval", d / f"fresh_{rig}.tum", d / "gt.tum", "--json")
+    results = readme_journey.run(d)
+    by_cmd = {}
+    for r in results:
+        by_cmd.setdefault(r.line.split()[1] + (" new" if r.line.startswith("mousepose rig new") else ""),
+                          []).append((r.rc, r.out, r.err))
+    j = {"dir": d, "true": "paper3_true", "results": results}
+    j["doctor"] = by_cmd["doctor"][0]
+    j["doctor_cal"] = by_cmd["doctor"][1]
+    j["rig_new"] = by_cmd["rig new"][0]
+    j["calibrate"], j["guided"] = by_cmd["calibrate"]
+    j["eval_cal"], j["eval_true"] = by_cmd["eval"]
     return j
+
+
+def test_the_readme_journey_passes_its_own_check(journey):
+    bad, figures = readme_journey.check(journey["dir"], journey["results"])
+
+    assert bad == [], bad
+    assert len(figures) == 3
 
 
 def test_doctor_passes_on_a_healthy_rig(journey):
@@ -80,12 +78,12 @@ def test_doctor_passes_on_a_healthy_rig(journey):
 def test_rig_new_finds_every_mount_and_mirror_from_two_pushes(journey):
     rc, out, err = journey["rig_new"]
     assert rc == 0, err
-    new = load_rig(journey["dir"] / "new.toml")
+    new = load_rig(journey["dir"] / "rig.toml")
 
     assert list(new.flip_y) == list(TRUE.flip_y)
     assert np.max(np.degrees(np.abs(wrap_angle(new.angles_rad - TRUE.angles_rad)))) < 0.5
     np.testing.assert_allclose(new.positions_mm, [[0, 75], [0, -75], [120, 0]])
-    assert "# sensor 0: the left push turned -90 deg" in (journey["dir"] / "new.toml").read_text()
+    assert "# sensor 0: the left push turned -90 deg" in (journey["dir"] / "rig.toml").read_text()
 
 
 def test_calibration_from_run_folders_recovers_the_true_rig(journey):
@@ -115,7 +113,7 @@ def test_calibrate_shows_where_each_run_ends_under_the_nominal_and_the_calibrate
 
 
 def test_calibrated_rig_tracks_a_fresh_trajectory_as_well_as_the_true_one(journey):
-    ate = {rig: json.loads(journey[f"eval_{rig}"][1])["ate_mm"] for rig in ("cal", "true")}
+    ate = {rig: readme_journey.ate_mm(journey[f"eval_{rig}"][1]) for rig in ("cal", "true")}
 
     assert ate["cal"] <= 1.25 * ate["true"], ate
 
@@ -125,7 +123,7 @@ def test_calibrated_rig_tracks_a_fresh_trajectory_as_well_as_the_true_one(journe
 def _calibrate(journey, *runs, rig=None):
     out = journey["dir"] / "trap.toml"
     out.unlink(missing_ok=True)
-    rc, _, err = cli("calibrate", "--rig", rig or journey["dir"] / "new.toml", *runs, "--out", out)
+    rc, _, err = cli("calibrate", "--rig", rig or journey["dir"] / "rig.toml", *runs, "--out", out)
     return rc, err, out.exists()
 
 
@@ -158,7 +156,7 @@ def test_a_spin_sign_that_contradicts_the_counts_is_refused(journey):
 
 
 def test_a_flip_y_that_contradicts_the_data_is_refused(journey, tmp_path):
-    nominal = load_rig(journey["dir"] / "new.toml")
+    nominal = load_rig(journey["dir"] / "rig.toml")
     flips = nominal.flip_y.copy()
     flips[2] = not flips[2]
     save_rig(nominal.replace(flip_y=flips), tmp_path / "wrongflip.toml")
@@ -206,7 +204,7 @@ def test_capture_run_folder_and_decoded_csv_calibrate_alike(journey, tmp_path):
     (tmp_path / "s1.csv").write_text(table)
     results = []
     for straight in (f"{d}/s1/:1000", f"{d}/s1/capture.bin:1000", f"{tmp_path}/s1.csv:1000"):
-        rc, out, _ = cli("calibrate", "--rig", d / "new.toml", "--straight", straight,
+        rc, out, _ = cli("calibrate", "--rig", d / "rig.toml", "--straight", straight,
                          "--spin", f"{d}/r1:2", "--out", tmp_path / "c.toml")
         assert rc == 0
         results.append(out.replace(straight.rpartition(":")[0], "RUN"))   # the runs table names it
@@ -238,13 +236,10 @@ def test_a_text_file_that_is_not_a_raw_csv_names_its_header(journey, tmp_path):
 
 @pytest.fixture(scope="module")
 def guided(journey):
-    """The user gets the first push wrong (spins instead), is asked again, then does the four
-    runs; the nominal rig is the one `rig new` made in the journey."""
-    d = journey["dir"]
-    port = (f"sim://calibration_runs?rig={journey['true']}&speed=fast&mistakes=1&seed=6"
-            "&speed_mm_s=500&turn_deg_s=360")
-    return cli("calibrate", "--port", port, "--rig", d / "new.toml", "--out", d / "guided.toml",
-               "--yes")
+    """The README's guided line: the user gets the first push wrong (spins instead,
+    ``mistakes=1``), is asked again, then does the four runs; the nominal rig is the one
+    `rig new` made in the journey."""
+    return journey["guided"]
 
 
 def test_guided_calibration_recovers_the_true_rig(guided, journey):
@@ -261,7 +256,7 @@ def test_guided_calibration_recovers_the_true_rig(guided, journey):
 
 def test_guided_calibration_refuses_a_run_against_its_instruction_and_asks_again(guided, journey):
     _, out, _ = guided
-    runs = journey["dir"] / "guided-runs"
+    runs = "guided-runs"     # as the README's line names it: relative to the journey's folder
     lines = [ln for ln in out.splitlines() if ln.startswith("run ")]
 
     assert lines[0].startswith(f"run 1/4: refused: {runs}/straight1 looks like a spin, asked for as "
@@ -270,18 +265,18 @@ def test_guided_calibration_refuses_a_run_against_its_instruction_and_asks_again
     assert re.fullmatch(rf"run 1/4: ok, the counts fit a push of 10\d\d mm along x \(recorded in "
                         rf"{runs}/straight1-try2\)", lines[1])
     assert [ln.split(",")[0] for ln in lines[2:]] == ["run 2/4: ok", "run 3/4: ok", "run 4/4: ok"]
-    assert "refused: " in (runs / "straight1" / "refused.txt").read_text()
+    assert "refused: " in (journey["dir"] / runs / "straight1" / "refused.txt").read_text()
 
 
 def test_guided_calibration_keeps_every_run_as_a_run_folder_that_calibrates_alike(guided, journey, tmp_path):
     _, out, _ = guided
     d, runs = journey["dir"], journey["dir"] / "guided-runs"
     again = out.splitlines()[-1].split("`")[1].replace("RIG.toml", str(tmp_path / "again.toml"))
-    assert again.startswith(f"mousepose calibrate --rig {d / 'new.toml'} --straight {runs}/straight1-try2/:1000 ")
+    assert again.startswith("mousepose calibrate --rig rig.toml --straight guided-runs/straight1-try2/:1000 ")
 
-    rc, _, err = cli(*again.split()[1:])
+    r = run_line(again, d)
 
-    assert rc == 0, err
+    assert r.rc == 0, r.err
     assert load_rig(tmp_path / "again.toml").positions_mm.tolist() == \
         load_rig(d / "guided.toml").positions_mm.tolist()
     assert sorted(p.name for p in runs.iterdir()) == ["spin1", "spin2", "straight1", "straight1-try2", "straight2"]
@@ -289,7 +284,7 @@ def test_guided_calibration_keeps_every_run_as_a_run_folder_that_calibrates_alik
 
 def test_guided_calibration_wants_a_new_record_folder(journey):
     d = journey["dir"]
-    rc, _, err = cli("calibrate", "--port", "sim://still", "--rig", d / "new.toml",
+    rc, _, err = cli("calibrate", "--port", "sim://still", "--rig", d / "rig.toml",
                      "--out", d / "x.toml", "--record", d / "s1", "--yes")
 
     assert rc == 2
@@ -300,7 +295,7 @@ def test_guided_calibration_wants_a_new_record_folder(journey):
 def test_guided_calibration_gives_up_after_three_refused_tries_and_keeps_them(journey, tmp_path):
     port = (f"sim://calibration_runs?rig={journey['true']}&speed=fast&mistakes=3&turns=1"
             "&turn_deg_s=360")
-    rc, out, err = cli("calibrate", "--port", port, "--rig", journey["dir"] / "new.toml", "--turns", "1",
+    rc, out, err = cli("calibrate", "--port", port, "--rig", journey["dir"] / "rig.toml", "--turns", "1",
                        "--out", tmp_path / "cal.toml", "--yes")
 
     assert rc == 2 and not (tmp_path / "cal.toml").exists()
@@ -315,7 +310,7 @@ def test_guided_calibration_shows_progress_while_the_robot_moves(journey, tmp_pa
     """Twice a second of device time during a run: how far the nominal rig says it went."""
     from mousepose.bringup.calruns import asks_for, record_runs
 
-    nominal = load_rig(journey["dir"] / "new.toml")
+    nominal = load_rig(journey["dir"] / "rig.toml")
     port = (f"sim://calibration_runs?rig={journey['true']}&speed=fast&seed=6"
             "&speed_mm_s=500&turn_deg_s=360")
     said, shown = [], []

@@ -1,4 +1,5 @@
 """`./tools/demo`: the main job, end to end, on the virtual rig, with no hardware.
+(`./tools/demo journey`: the README's journey from parts to a calibrated rig, ``journey.py``.)
 
 The real firmware ELF runs in simavr with three emulated FCT3065 chips moved along the seed
 paper's first test (inverted L: 300 mm, turn -90 deg, 300 mm). `mousepose run` talks to it
@@ -33,6 +34,11 @@ def _cmd(args: list[str], capture: bool = False) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["journey"]:    # ./tools/demo journey [DIR]: the README's journey, checked
+        from . import journey
+
+        return journey.main(argv[1:])
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--trajectory", default="inverted_l",
                    help="inverted_l, semicircle, zigzag, pivot, random (default inverted_l)")

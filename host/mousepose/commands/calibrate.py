@@ -133,6 +133,12 @@ def run_guided(args: argparse.Namespace) -> int:
     if record.exists():
         raise UserError(f"{record} exists already: give --record a new folder (the runs are kept there)")
     interactive = sys.stdin.isatty() and not args.yes
+    if interactive and args.port.startswith("sim://"):
+        # the virtual robot moves on the URL's schedule: waiting for Enter would let a run go
+        # by unrecorded, and the next one would be refused as the wrong kind
+        print("virtual rig: its robot does each run on the URL's schedule and cannot wait for "
+              "Enter: recording without asking (as with --yes)", flush=True)
+        interactive = False
 
     def say(text: str) -> None:
         print(text, flush=True)

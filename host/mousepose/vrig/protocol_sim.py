@@ -50,6 +50,9 @@ Parameters:
   ATmega2560; nano: the ATmega328P build, env ``uno``, sensors on PORTC, N <= 6).
 - ``wiring=shared|per_sensor``: the firmware's sensor clock wiring (default shared: one SCLK
   pin; per_sensor: one SCLK pin per sensor, each emulated chip on its own, INFO `wiring` 2).
+- Prompts: the virtual robot moves on the URL's schedule (from ``lead``), in every speed mode;
+  it never waits for Enter. Tools that would wait (guided ``calibrate --port``) say so and go
+  on as with ``--yes``; ``doctor`` and ``rig new`` only print what to do and watch for it.
 - ``truth=1``: keep the emulated chips' true counts per tick and the clean stream in memory
   (``port.session.rig.truth()``, ``port.session.clean``): for tests.
 """
