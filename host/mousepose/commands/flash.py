@@ -18,6 +18,7 @@ from ..firmware import images
 from ..firmware.boards import BOARDS, DEFAULT_BOARD, DEFAULT_WIRING, WIRINGS, get_board
 from ..firmware.build import BuildError, build_firmware, build_problem
 from ..firmware.flash import check_port, upload
+from ..validate import Number
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -26,7 +27,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         description="Build the firmware (PlatformIO, offline) if its sources changed, then "
                     "upload it with avrdude through the board's bootloader (115200 baud).")
     p.add_argument("--port", required=True, help="serial device of the board, e.g. /dev/ttyACM0")
-    p.add_argument("--sensors", type=int, metavar="N",
+    p.add_argument("--sensors", type=Number("sensors", 1, 8, integer=True), metavar="N",
                    help="build for N sensors (default: firmware/include/mousepose_config.h)")
     p.add_argument("--board", default=DEFAULT_BOARD,
                    help=f"{' or '.join(BOARDS)} (default {DEFAULT_BOARD}); nano is every 16 MHz "
