@@ -21,6 +21,7 @@ MY_MINOR = 4        # S4: this decoder is 1.4
 # A field is (name, struct code). Tail groups: (minor that appended them, fields).
 SAMPLE_HEAD = [("seq", "H"), ("t_us", "I"), ("n", "B")]
 SAMPLE_BLOCK = [("status", "B"), ("x_counts", "i"), ("y_counts", "i"), ("quality", "B")]
+SAMPLE_GYRO = [("status", "B"), ("x_sum", "i"), ("y_sum", "i"), ("z_sum", "i")]   # S6.1.9
 INFO_HEAD = [("fw_major", "B"), ("fw_minor", "B"), ("fw_patch", "B"), ("n", "B"),
              ("tick_hz", "H"), ("frame_hz", "H"), ("cpi", "H"), ("baud", "I"), ("wiring", "B"),
              ("reset_cause", "B"), ("build_id", "I")]
@@ -131,6 +132,11 @@ def classify(chunk: bytes) -> dict:
             at += _size(group)
         else:
             fields.update({k: 0 for k, _ in group})
+    if mtype == 0x01 and minor >= 4 and len(payload) >= at + _size(SAMPLE_GYRO):
+        # S6.1.9 (1.4): the gyro block of a device with a gyro, or nothing; a newer minor's
+        # fewer extra bytes than a block are that minor's fields (S5.2)
+        fields["gyro"] = _unpack(SAMPLE_GYRO, payload, at)
+        at += _size(SAMPLE_GYRO)
     if len(payload) > at and not newer:                         # S5.3
         return {"status": "BAD_LENGTH"}
     event = {"status": "OK", "type": name, "fields": fields}
