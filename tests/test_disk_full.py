@@ -86,10 +86,13 @@ def test_run_on_a_full_disk_stops_with_one_line_and_keeps_what_is_safe(small_dis
     # the capture holds frames and decodes; the TUM reads up to its last whole row
     assert len(decode_samples((out / "capture.bin").read_bytes())) > 0
     assert len(read_tum(out / "pose.tum").t_s) > 0
+    tum = (out / "pose.tum").read_bytes()
+    assert tum.endswith(b"\n") and read_tum(out / "pose.tum").skipped == ()   # no torn row
     assert not [p for p in out.rglob("*") if p.name.endswith(".tmp")]   # no half-written files
     # the bag: recoverable up to its last flush (done where there is room)
     bag = small_disk.parent / "bag"
     subprocess.run(["cp", "-r", str(out / "bag"), str(bag)], check=True)
+    assert main(["bag", "info", str(out / "bag")]) == 0     # streamed where it was cut
     assert main(["bag", "recover", str(bag)]) == 0
     with Reader(bag) as r:
         assert len(r.connections) == 4
