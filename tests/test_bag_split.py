@@ -214,3 +214,25 @@ def test_recover_on_a_full_disk_changes_nothing_and_says_what_it_needs(tmpfs, ca
     assert main(["bag", "recover", str(path)]) == 0
     with Reader(path) as r:
         assert r.message_count > 0
+
+
+def test_an_empty_capture_is_taken_over_and_append_wants_a_capture(tmp_path):
+    from mousepose.errors import UserError
+    from mousepose.io.capture import CaptureWriter
+
+    cap = tmp_path / "capture.bin"
+    cap.write_bytes(b"")                       # a run killed before its first byte
+    with CaptureWriter(cap) as w:
+        w.write(b"\x01\x02\x00")
+    data = cap.read_bytes()
+    assert data.endswith(b"\x01\x02\x00") and data.startswith(b"\x00")   # its SESSION mark
+    with pytest.raises(UserError, match="exists already"):
+        CaptureWriter(cap)
+    with CaptureWriter(cap, append=True) as w:      # a capture: a session is added
+        w.write(b"\x03\x00")
+    assert cap.read_bytes().startswith(data) and cap.read_bytes().endswith(b"\x03\x00")
+    junk = tmp_path / "junk.bin"
+    junk.write_bytes(b"\xff" * 100)
+    with pytest.raises(UserError, match="not a mousepose capture"):
+        CaptureWriter(junk, append=True)
+    assert junk.read_bytes() == b"\xff" * 100
