@@ -310,6 +310,13 @@ def test_every_option_with_its_own_parser_has_a_composite_case():
     assert _custom_typed() == set(COMPOSITE)
 
 
+def test_every_trajectory_parameter_has_a_domain():
+    import inspect
+
+    names = {n for f in _MAKERS.values() for n in inspect.signature(f).parameters} - {"b", "_"}
+    assert names == set(TRAJECTORY_PARAMS)
+
+
 def _trajectory_with(name):
     import inspect
 

@@ -253,10 +253,12 @@ def _params():
         "turns": Number("turns", -10_000, 10_000),
         "duration_s": Number("s", 0, 604_800, lo_open=True), "pause_s": Number("s", 0, 604_800),
         "mistakes": Number("mistakes", 0, 100, integer=True), "seed": SEED,
+        "stop_every_s": Number("s, 0 for no stops", 0, 604_800), "stop_s": Number("s", 0, 604_800),
     }
 
 
 PARAMS = _params()
+_FINITE = type(PARAMS["seed"])()
 # the longest trajectory held in memory at once (kinesim's batch arrays, ~100 MB at 1 kHz)
 DEFAULT_MAX_S = 4 * 3600.0
 
@@ -293,8 +295,8 @@ def _check_params(key: TrajectoryName, params: dict) -> None:
             raise TrajectoryError(f"{key.value} has no parameter {name!r} (it has: {', '.join(known)})")
         values = value if isinstance(value, (tuple, list)) else (value,)
         try:
-            for v in values:
-                PARAMS[name].check(v)
+            for v in values:    # a parameter without a domain yet: at least a finite number
+                PARAMS.get(name, _FINITE).check(v)
         except ValueError as exc:
             raise TrajectoryError(f"{key.value}: {name}={value!r}: {exc}") from None
 
