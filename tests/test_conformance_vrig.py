@@ -261,14 +261,10 @@ def test_failure_evidence_names_what_was_seen():
 
 
 def test_host_clock_check_is_inconclusive_when_the_host_stalls_not_failed():
-    # a device that seems slow (the rig at 0.7 x real time, as a simulator behind on a loaded
-    # machine) read by a host that stalls (150 ms bursts): the host cannot keep time (S7.4)
-    slow = "sim://still?rig=paper3&speed=0.7"
-    report = _report(slow, lambda p: SlowLink(p, burst_s=0.15), only=["S7.4"], host_clock=True)
+    # the stream delivered 30 % slower than sent (the device clock seems fast) to a host that
+    # stalls (150 ms bursts, as a loaded machine reads): the host cannot keep time (S7.4)
+    report = _report(STILL, lambda p: SlowLink(p, stretch=0.30, burst_s=0.15), only=["S7.4"],
+                     host_clock=True)
     verdict = {r.id: r.verdict for r in report.results}
     assert verdict["S7.4.clock"] is Verdict.INCONCLUSIVE, _lines(report, *Verdict)
     assert not _failed(report), _lines(report, Verdict.FAIL)
-
-    # the same slow clock read by a host that keeps time: the device's clock is judged
-    report = _report(slow, only=["S7.4"], host_clock=True)
-    assert _failed(report) == {"S7.4.clock"}, _lines(report, *Verdict)

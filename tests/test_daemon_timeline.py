@@ -51,8 +51,11 @@ def test_a_clock_step_back_is_a_reboot_whatever_the_seq():
 def test_more_samples_than_ticks_is_a_reboot():
     from mousepose.protocol.samples import is_reboot
 
-    # S6.2.4 (b): 10 ms of device time cannot hold 200 SAMPLEs of one boot at 1 kHz ticks
-    assert is_reboot(5_000_000, 5_010_000, 200, False, False, last_seq=0, tick_us=1000) is True
+    # S6.2.4 (b): seq went back to 3 from 65000 (through the wrap: 539 SAMPLEs) in 10 ms of
+    # device time, which holds 10 ticks
+    assert is_reboot(5_000_000, 5_010_000, 3, False, False, last_seq=65000, tick_us=1000) is True
+    # a seq that jumps forward is a loss (or a broken device), not a boot
+    assert is_reboot(5_000_000, 5_010_000, 200, False, False, last_seq=0, tick_us=1000) is False
     # lost SAMPLEs and a seq wrap: 70 s, seq moved 70000 - 65536
     assert is_reboot(5_000_000, 75_000_000, 4464, False, False, last_seq=0,
                      tick_us=1000) is False

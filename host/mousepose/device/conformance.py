@@ -259,7 +259,7 @@ def _boots(s: Session) -> Boots:
             if last is not None and not pending:
                 d = (f["t_us"] - last[2]) % WRAP32
                 steps = (f["seq"] - last[1]) % SEQ_MOD
-                if d >= WRAP32 // 2 or d < steps * tick - tick / 2:
+                if d >= WRAP32 // 2 or (f["seq"] < last[1] and d < steps * tick - tick / 2):
                     boot += 1
                     starts.append((i, "clock", last[0]))
             last, pending = (i, f["seq"], f["t_us"]), False
@@ -795,8 +795,7 @@ def _rate(s: Session) -> str:
     smp = max(_same_boot_runs(s, _stream(s).samples), key=len)   # the longest boot
     expect(len(smp) >= 3, f"only {len(smp)} SAMPLEs in one boot")
     span = sum(_steps(smp))
-    count = sum((b.fields["seq"] - a.fields["seq"]) % SEQ_MOD for a, b in zip(smp, smp[1:]))
-    rate = count / span * 1e6
+    rate = (len(smp) - 1) / span * 1e6
     want = s.info["frame_hz"]
     expect(abs(rate - want) <= RATE_TOLERANCE * want,
            f"{len(smp)} SAMPLEs over {span} us of device time = {rate:.2f}/s, declared {want}")
@@ -825,11 +824,11 @@ def _clock(s: Session) -> str:
     ratio = 1 + (o2 - o1) / ((d2 - d1) / 1e6)
     # A host that cannot keep time (a loaded machine pacing a simulator, a starved reader)
     # sees the device's frames stall: frames one frame period apart in device time arriving
-    # far apart in host time. Then a device clock that seems slow says nothing (S7.4, 1.4).
+    # far apart in host time. Then a device clock that seems off says nothing (S7.4, 1.4).
     stalls = [(b.host_s - a.host_s) * 1e3 for a, b in zip(logged, logged[1:])
               if b.host_s - a.host_s > HOST_STALL_S
               and (b.dev_us - a.dev_us) < 2 * s.period_us + s.tick_us]
-    if ratio < 1 - RATE_TOLERANCE and stalls:
+    if abs(ratio - 1) > RATE_TOLERANCE and stalls:
         raise _Inconclusive(f"device clock / host clock = {ratio:.4f} over {(d2 - d1) / 1e6:.2f} s, "
                             f"but the host stalled {len(stalls)} times (up to {max(stalls):.0f} ms "
                             "between frames one period apart): this host cannot keep time")

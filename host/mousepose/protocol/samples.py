@@ -47,7 +47,8 @@ def is_reboot(last_t_us: int | None, t_us: int, seq: int, expect_restart: bool,
     """S6.2.4 (1.4): whether a SAMPLE (raw ``t_us``, ``seq``) starts a new device boot, given
     the raw ``t_us`` (and ``seq``) of the decoded SAMPLE before it: ``restart`` (the decoder
     saw a BOOT INFO since it, or 1.3's INFO then seq 0), the clock went back (by less than
-    2^31), or, with ``last_seq`` and ``tick_us`` known, more SAMPLEs than ticks between them.
+    2^31), or, with ``last_seq`` and ``tick_us`` known, ``seq`` went back through its wrap with
+    more SAMPLEs than ticks between them.
     ``expect_restart`` (an unsolicited INFO came) needs no test of its own any more: such a
     boot's clock went back. The daemon (``SessionTimeline``) and the capture readers
     (``place_frames``) both ask this."""
@@ -58,7 +59,7 @@ def is_reboot(last_t_us: int | None, t_us: int, seq: int, expect_restart: bool,
     d = (t_us - last_t_us) % WRAP32
     if d >= WRAP32 // 2:
         return True
-    if last_seq is not None and tick_us:
+    if last_seq is not None and tick_us and seq < last_seq:
         return d < ((seq - last_seq) % SEQ_MOD) * tick_us - tick_us / 2
     return False
 
