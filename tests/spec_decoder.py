@@ -29,7 +29,7 @@ INFO_BLOCK = [("product_id1", "B"), ("product_id2", "B")]
 INFO_TAILS = [
     (2, [("board", "B")]),                                                  # S6.2, 1.2
     (4, [("gyro", "B"), ("gyro_chip", "B"), ("gyro_addr", "B"), ("gyro_who_am_i", "B"),
-         ("gyro_range_dps", "H"), ("gyro_lsb_per_kdps", "I"), ("gyro_read_hz", "H"),
+         ("gyro_range_dps", "H"), ("gyro_lsb_per_dps_x1000", "I"), ("gyro_read_hz", "H"),
          ("gyro_odr_hz", "H"), ("gyro_lpf_hz", "H"),                        # the gyro section
          ("info_kind", "B"), ("info_tag", "B"), ("latch_delay_ns", "H"),
          ("latch_jitter_ns", "H"), ("latch_step_ns", "H"), ("sclk_period_ns", "H"),

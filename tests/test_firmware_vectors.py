@@ -76,10 +76,11 @@ def _request(mtype: str, f: dict) -> str:
                                "cpi", "baud", "wiring", "reset_cause", "build_id")]
         per = [f"{s['product_id1']} {s['product_id2']}" for s in f["sensors"]]
         gyro = [f[k] for k in ("gyro", "gyro_chip", "gyro_addr", "gyro_who_am_i", "gyro_range_dps",
-                               "gyro_lsb_per_kdps", "gyro_read_hz", "gyro_odr_hz", "gyro_lpf_hz")]
-        timing = [f[k] for k in INFO_TIMING]  # 1.4 (S6.2.3), after the gyro fields
+                               "gyro_lsb_per_dps_x1000", "gyro_read_hz", "gyro_odr_hz",
+                               "gyro_lpf_hz")]  # 1.4 (the gyro section)
+        timing = [f[k] for k in INFO_TIMING]  # 1.4 (S6.2.3)
         return " ".join(["info"] + [str(v) for v in head] + per + [str(f["board"])]
-                        + [str(v) for v in gyro] + [str(v) for v in timing])
+                        + [str(v) for v in gyro + timing])
     if mtype == "HEALTH":
         head = [f[k] for k in ("t_us", "ticks", "tick_overruns", "frames_sent", "frames_dropped",
                                "tx_bytes_dropped", "bad_commands", "n")]

@@ -69,7 +69,7 @@ uint8_t mp_encode_info(uint8_t *p, const mp_info_t *info)
     mp_put_u16(q + 11, info->gyro_read_hz);
     mp_put_u16(q + 13, info->gyro_odr_hz);
     mp_put_u16(q + 15, info->gyro_lpf_hz);
-    mp_encode_info_timing(q + 1 + MP_INFO_GYRO_LEN, info); /* 1.4: after the gyro (S6.2.3) */
+    mp_encode_info_timing(q + 1 + MP_INFO_GYRO_LEN, info); /* after board and the gyro */
     return (uint8_t)MP_INFO_LEN(info->n);
 }
 

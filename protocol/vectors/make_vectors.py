@@ -102,7 +102,7 @@ def sample_payload(f: dict) -> bytes:
 
 # S6.2, 1.4: the gyro fields (16 bytes, the gyro section) and the timing block (S6.2.3).
 INFO_GYRO = (("gyro", "B"), ("gyro_chip", "B"), ("gyro_addr", "B"), ("gyro_who_am_i", "B"),
-             ("gyro_range_dps", "H"), ("gyro_lsb_per_kdps", "I"), ("gyro_read_hz", "H"),
+             ("gyro_range_dps", "H"), ("gyro_lsb_per_dps_x1000", "I"), ("gyro_read_hz", "H"),
              ("gyro_odr_hz", "H"), ("gyro_lpf_hz", "H"))
 INFO_TIMING = (("info_kind", "B"), ("info_tag", "B"), ("latch_delay_ns", "H"),
                ("latch_jitter_ns", "H"), ("latch_step_ns", "H"), ("sclk_period_ns", "H"),
@@ -323,6 +323,9 @@ def vectors() -> list[dict]:
     v.append({"name": "older_minor_info_1_3", "clause": ["S5.3", "S6.2.layout", "S6.2.1"],
               "wire": wire(b).hex(),
               "events": [{"status": "OK", "type": "INFO", "fields": dict(INFO3_13, **zero14)}]})
+    b = body(VERSION_1_4, 0x02, info_payload(INFO3_13))
+    v.append(bad("info_1_3_length_at_1_4", ["S5.3", "S6.2.layout"], wire(b), ["TRUNCATED"],
+                 "a 1.4 INFO without its 42 gyro and timing bytes"))
     # Newer minor version: extra bytes are legal at 1.5 and ignored.
     b = body(VERSION_NEWER, 0x01, sample_payload(S1) + b"\x99\x98")
     v.append({"name": "newer_minor_extra_field", "clause": ["S5.2"], "wire": wire(b).hex(),
@@ -408,11 +411,11 @@ def gyro(status, x, y, z):
 
 # A GY-521 found at 0x68: +-250 dps (131 LSB/dps), read every tick of 1 kHz, ODR 1 kHz, DLPF 98 Hz.
 INFO3_MPU6050 = dict(INFO3, gyro=1, gyro_chip=1, gyro_addr=0x68, gyro_who_am_i=0x68,
-                     gyro_range_dps=250, gyro_lsb_per_kdps=131000, gyro_read_hz=1000,
+                     gyro_range_dps=250, gyro_lsb_per_dps_x1000=131000, gyro_read_hz=1000,
                      gyro_odr_hz=1000, gyro_lpf_hz=98)
 # A gyro build whose probe found nothing yet: the last WHO_AM_I answered was 0x12 (a wrong chip).
 INFO3_GYRO_NONE = dict(INFO3, gyro=1, gyro_chip=0, gyro_addr=0, gyro_who_am_i=0x12,
-                       gyro_range_dps=0, gyro_lsb_per_kdps=0, gyro_read_hz=1000, gyro_odr_hz=0,
+                       gyro_range_dps=0, gyro_lsb_per_dps_x1000=0, gyro_read_hz=1000, gyro_odr_hz=0,
                        gyro_lpf_hz=0)
 # 10 dps for 1 s at 131 LSB/dps: 1310 LSB per reading, 1000 readings.
 S1_GYRO = dict(S1, gyro=gyro(0x01, 352, -21, 1310000))
@@ -428,41 +431,41 @@ S1_GYRO_STUCK = dict(S1, seq=3, gyro=gyro(0x12, 0, 0, 99))
 
 def gyro_vectors() -> list[dict]:
     v = [
-        good("sample_n1_gyro", ["S6.1.9"], "SAMPLE", S1_GYRO),
-        good("sample_n1_gyro_wrapped_saturated", ["S6.1.9"], "SAMPLE", S1_GYRO_WRAP),
-        good("sample_n3_gyro_missing", ["S6.1.9"], "SAMPLE", S3_GYRO_MISSING),
-        good("sample_n3_gyro_reinit", ["S6.1.9"], "SAMPLE", S3_GYRO_BACK),
-        good("sample_n1_gyro_stuck", ["S6.1.9"], "SAMPLE", S1_GYRO_STUCK),
-        good("info_n3_gyro_mpu6050", ["S6.2.layout", "S6.1.9"], "INFO", INFO3_MPU6050),
-        good("info_n3_gyro_not_found", ["S6.2.layout", "S6.1.9"], "INFO", INFO3_GYRO_NONE),
+        good("sample_n1_gyro", ["S6.1.9.1", "S6.1.9.2"], "SAMPLE", S1_GYRO),
+        good("sample_n1_gyro_wrapped_saturated", ["S6.1.9.3", "S6.1.9.4"], "SAMPLE", S1_GYRO_WRAP),
+        good("sample_n3_gyro_missing", ["S6.1.9.4"], "SAMPLE", S3_GYRO_MISSING),
+        good("sample_n3_gyro_reinit", ["S6.1.9.4"], "SAMPLE", S3_GYRO_BACK),
+        good("sample_n1_gyro_stuck", ["S6.1.9.4"], "SAMPLE", S1_GYRO_STUCK),
+        good("info_n3_gyro_mpu6050", ["S6.2.layout", "S6.1.9.8"], "INFO", INFO3_MPU6050),
+        good("info_n3_gyro_not_found", ["S6.2.layout", "S6.1.9.8"], "INFO", INFO3_GYRO_NONE),
     ]
     block = struct.pack("<Biii", 0x01, 352, -21, 1310000)
     # 1.4 SAMPLE: 7 + 10n bytes (no gyro) or 20 + 10n (the block); between is BAD_LENGTH.
     b = body(VERSION_1_4, 0x01, sample_payload(S1) + block[:12])
-    v.append(bad("sample_gyro_block_short", ["S6.1.9", "S5.3"], wire(b), ["BAD_LENGTH"],
+    v.append(bad("sample_gyro_block_short", ["S6.1.9.1", "S5.3"], wire(b), ["BAD_LENGTH"],
                  "sample_n1 plus 12 of the gyro block's 13 bytes, version 1.4"))
     b = body(VERSION_1_4, 0x01, sample_payload(S1_GYRO) + b"\x99")
-    v.append(bad("sample_gyro_block_long", ["S6.1.9", "S5.3"], wire(b), ["BAD_LENGTH"],
+    v.append(bad("sample_gyro_block_long", ["S6.1.9.1", "S5.3"], wire(b), ["BAD_LENGTH"],
                  "sample_n1_gyro plus one byte, version 1.4"))
     # 1.3 has no gyro block: the same 13 bytes are too many there.
     b = body(VERSION_1_3, 0x01, sample_payload(S1) + block)
-    v.append(bad("sample_gyro_block_at_1_3", ["S6.1.9", "S5.3"], wire(b), ["BAD_LENGTH"],
+    v.append(bad("sample_gyro_block_at_1_3", ["S6.1.9.1", "S5.3"], wire(b), ["BAD_LENGTH"],
                  "sample_n1 plus a gyro block, version 1.3"))
     # A newer minor: the block, then that minor's fields (ignored); fewer bytes than a block
     # are that minor's fields of a SAMPLE without one.
     b = body(VERSION_NEWER, 0x01, sample_payload(S1_GYRO) + b"\x99\x98")
-    v.append({"name": "newer_minor_sample_gyro", "clause": ["S6.1.9", "S5.2"],
+    v.append({"name": "newer_minor_sample_gyro", "clause": ["S6.1.9.1", "S5.2"],
               "wire": wire(b).hex(), "newer_minor": True,
               "events": [{"status": "OK", "type": "SAMPLE", "newer_minor": True,
                           "fields": S1_GYRO}]})
     b = body(VERSION_NEWER, 0x01, sample_payload(S1) + b"\x99" * 12)
-    v.append({"name": "newer_minor_sample_short_tail_no_gyro", "clause": ["S6.1.9", "S5.2"],
+    v.append({"name": "newer_minor_sample_short_tail_no_gyro", "clause": ["S6.1.9.1", "S5.2"],
               "wire": wire(b).hex(), "newer_minor": True,
               "events": [{"status": "OK", "type": "SAMPLE", "newer_minor": True, "fields": S1}]})
-    # INFO of 1.4 without its gyro fields (a 1.3 length at 1.4): TRUNCATED.
-    b = body(VERSION_1_4, 0x02, info_payload(INFO3_13))
+    # INFO of 1.4 16 bytes short (as if a device left out the gyro fields): TRUNCATED.
+    b = body(VERSION_1_4, 0x02, info_payload(INFO3)[:-16])
     v.append(bad("info_without_gyro_at_1_4", ["S6.2.layout", "S5.3"], wire(b), ["TRUNCATED"],
-                 "a 1.4 INFO 42 bytes short: no gyro or timing fields"))
+                 "a 1.4 INFO 16 bytes short: as if without its gyro fields"))
     return v
 
 
@@ -527,6 +530,7 @@ NOT_SHOWN = {
     "S8.1": _SEQ, "S8.2": _SEQ, "S8.4": _SEQ, "S8.4.cpi": _SEQ,
     "S11.1": "a rule on capture files (sessions, --append)", "S11.3": _HOST,
     "S12.1": _DEV, "S12.2": _DEV, "S12.3": _DEV, "S12.4": _DEV,
+    "S6.1.9.5": _DEV, "S6.1.9.6": _SEQ, "S6.1.9.7": _DEV,  # the gyro's probe, faults, frame rate
 }
 
 

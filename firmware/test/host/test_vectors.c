@@ -112,7 +112,7 @@ static void do_info(void)
     f.gyro_read_hz = (uint16_t)num();
     f.gyro_odr_hz = (uint16_t)num();
     f.gyro_lpf_hz = (uint16_t)num();
-    /* 1.4 (S6.2.3): the timing block, after the gyro fields */
+    /* 1.4 (S6.2.3): the timing block */
     f.info_kind = (uint8_t)num();
     f.info_tag = (uint8_t)num();
     f.latch_delay_ns = (uint16_t)num();

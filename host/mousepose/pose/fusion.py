@@ -46,6 +46,7 @@ from .types import FrameFlag, GyroOptions, Reads
 
 _SOUND = int(FrameFlag.HELD | FrameFlag.INCONSISTENT | FrameFlag.UNOBSERVED | FrameFlag.GAP_BRIDGED)
 _HELD = int(FrameFlag.HELD)
+_UNOBSERVED = int(FrameFlag.UNOBSERVED)
 RAW_FULL_SCALE = 32767  # the 16-bit rate register's largest reading
 
 
@@ -157,11 +158,13 @@ class GyroFusion:
         with np.errstate(divide="ignore", invalid="ignore"):
             mean_dps = np.where(ticks > 0, np.abs(theta_g) / np.maximum(dt, 1e-12), 0.0)
         sat = gok & (ticks > 0) & (np.degrees(mean_dps) >= self.o.saturation_fraction * self._full_dps)
-        usable = gok & ~sat
+        flags = np.asarray(flags, np.uint8)
+        # an unobserved read (a reboot's boot window): its interval is longer than the
+        # gyro's sum covers (the gyro restarted with the device), so the mice's turn there
+        usable = gok & ~sat & ((flags & _UNOBSERVED) == 0)
         gflags |= (~gok).view(np.uint8) * np.uint8(GyroFlag.GYRO_BAD)
         gflags |= sat.view(np.uint8) * np.uint8(GyroFlag.SATURATED)
         still = self._still(reads, t)
-        flags = np.asarray(flags, np.uint8)
         sound = (flags & _SOUND) == 0
         held = (flags & _HELD) != 0
         q = None if reads.quality is None else np.asarray(reads.quality, float)
@@ -418,3 +421,94 @@ def count_flags(report: GyroReport, gflags: np.ndarray, t_us: np.ndarray) -> Non
             name = f.name.lower()
             report.counts[name] = report.counts.get(name, 0) + n
             report.first_s.setdefault(name, float(t_us[int(np.argmax(hit))]) * 1e-6)
+
+
+def diagnostic_values(state: GyroState | None, report: GyroReport | None) -> dict:
+    """/diagnostics key-values of the fusion (empty without a gyro fused)."""
+    if state is None:
+        return {}
+    out = {"gyro_bias_dps": f"{state.bias_dps:+.4f} +- {state.bias_sd_dps:.4f}",
+           "gyro_scale": f"{state.gyro_scale:.5f} +- {state.gyro_scale_sd:.5f}",
+           "mice_common_scale": f"{state.mice_scale:.5f} +- {state.mice_scale_sd:.5f}",
+           "heading_sd_deg": f"{state.heading_sd_deg:.3f}"}
+    for f in DISAGREEMENTS:
+        name = f.name.lower()
+        out[f"gyro_{name}_reads"] = 0 if report is None else report.counts.get(name, 0)
+    return out
+
+
+class DisagreementLog:
+    """The run's log lines of the gyro/mice disagreements: one when a kind starts (after
+    ``quiet_s`` without it), with its reads counted while it lasts."""
+
+    def __init__(self, log, quiet_s: float = 1.0):
+        self.log = log
+        self.quiet_s = quiet_s
+        self._last_s: dict = {}
+
+    def note(self, gflags: np.ndarray, t_us: np.ndarray) -> None:
+        gflags = np.asarray(gflags, np.uint8)
+        for f in DISAGREEMENTS:
+            hit = np.flatnonzero(gflags & np.uint8(f))
+            if not hit.size:
+                continue
+            t = np.asarray(t_us, np.int64)[hit] * 1e-6
+            prev = self._last_s.get(f.name)
+            starts = t[np.concatenate([[prev is None or t[0] - prev > self.quiet_s],
+                                       np.diff(t) > self.quiet_s])]
+            for ts in starts:
+                self.log(f"gyro/mice: {_WHY[f]} at {ts:.3f} s")
+            self._last_s[f.name] = float(t[-1])
+
+
+_WHY = {GyroFlag.LIFTED: "lifted (the gyro turns, the mice see no floor)",
+        GyroFlag.SLIPPING: "every mouse slipping (they under-read the gyro's turn)",
+        GyroFlag.BUMPED: "bumped (the mice over-read the gyro's turn)",
+        GyroFlag.SATURATED: "gyro saturated (past its range: heading from the mice)",
+        GyroFlag.GYRO_BAD: "gyro without valid readings (heading from the mice)"}
+
+
+class GyroRates:
+    """The gyro's z rate for /imu: per published read, the mean over the reads since the
+    previous one (valid readings only), scale-corrected by the rig file's [imu]; with the
+    fusion's state, its bias and scale removed too (its sd in the variance), else the raw
+    rate (the bias left in, its prior sd ``bias0_dps`` in the variance), for a
+    robot_localization that fuses the gyro itself."""
+
+    def __init__(self, rig: Rig, options: GyroOptions | None = None):
+        self.o = options or GyroOptions()
+        imu = rig.imu
+        self._rad_per_lsb = imu.sign * math.radians(1.0) / (imu.tick_hz * imu.lsb_per_dps * imu.scale)
+        self._arw = math.radians(self.o.noise_density_dps_per_sqrt_hz) ** 2
+        self._g = 0.0  # carried: the angle and time since the last row
+        self._dt = 0.0
+        self._prev_t_us: int | None = None
+
+    def rows(self, reads: Reads, due, state: GyroState | None) -> list:
+        """[(read index, rate rad/s, variance (rad/s)^2)] for the reads ``due``."""
+        t = np.asarray(reads.t_us, np.int64)
+        if t.size == 0:
+            return []
+        dt = np.diff(t, prepend=t[0] if self._prev_t_us is None else self._prev_t_us) * 1e-6
+        self._prev_t_us = int(t[-1])
+        ok = np.ones(t.size, bool) if reads.gyro_ok is None else np.asarray(reads.gyro_ok, bool)
+        g = np.where(ok, np.asarray(reads.gz_raw, float) * self._rad_per_lsb, 0.0)
+        d = np.where(ok, dt, 0.0)
+        cg, cd = np.cumsum(g), np.cumsum(d)
+        out, prev = [], -1
+        for j in due:
+            sg = self._g + cg[j] - (cg[prev] if prev >= 0 else 0.0)
+            sd = self._dt + cd[j] - (cd[prev] if prev >= 0 else 0.0)
+            self._g = self._dt = 0.0
+            prev = j
+            if sd <= 0:
+                continue
+            if state is None:
+                rate, var_b = sg / sd, math.radians(self.o.bias0_dps) ** 2
+            else:
+                rate = (sg / sd - math.radians(state.bias_dps)) / state.gyro_scale
+                var_b = math.radians(state.bias_sd_dps) ** 2
+            out.append((int(j), float(rate), float(self._arw / sd + var_b)))
+        self._g += cg[-1] - (cg[prev] if prev >= 0 else 0.0)
+        self._dt += cd[-1] - (cd[prev] if prev >= 0 else 0.0)
+        return out

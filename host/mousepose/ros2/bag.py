@@ -37,6 +37,7 @@ ROS_TYPES = {
     "/tf": "tf2_msgs/msg/TFMessage",
     "/tf_static": "tf2_msgs/msg/TFMessage",
     "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+    "/imu": "sensor_msgs/msg/Imu",    # a device with a gyro only (issue 25)
 }
 
 
@@ -101,7 +102,8 @@ class BagWriter:
         self._writer = Writer(self.path, version=8, storage_plugin=StoragePlugin.MCAP)
         self._writer.open()
         store = typestore()
-        names = {role: role for role in ROS_TYPES} if names is None else names
+        names = ({role: role for role in ROS_TYPES if role != "/imu"}   # /imu: a gyro's, asked for
+                 if names is None else names)
         self._connections = {
             role: self._writer.add_connection(topic, ROS_TYPES[role], typestore=store)
             for role, topic in names.items()}
