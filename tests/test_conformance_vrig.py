@@ -60,9 +60,11 @@ def test_virtual_rig_passes_every_check(board):
     assert info["evidence"].endswith({"mega": "MEGA 2560", "nano": "ATmega328P"}[board]), info
     assert "shared clock" in info["evidence"], info
     # only the FAULT clause needs a faulted sensor (the next test)
-    assert {r["id"] for r in bad} <= {"S6.1.4.held", "S6.1.8.resync_rate",
-                                      "S6.1.6.saturated_added", "S6.1.8.clock_per_sensor",
-                                      "S6.1.8.skipped_seen"}, bad
+    # and the gyro's (S6.1.9) need a gyro: n/a on a build without one
+    assert {r["id"] for r in bad if not r["id"].startswith("S6.1.9.")} <= {
+        "S6.1.4.held", "S6.1.8.resync_rate", "S6.1.6.saturated_added",
+        "S6.1.8.clock_per_sensor", "S6.1.8.skipped_seen"}, bad
+    assert all(r["verdict"] == "n/a" for r in bad if r["id"].startswith("S6.1.9.")), bad
     assert report["link"]["rtt_ms"] and not report["link"]["partial_first_frame"]
     assert set(report["not_checkable"]) == set(NOT_CHECKABLE)
 

@@ -96,6 +96,7 @@ COVERED_ELSEWHERE = {
     "S6.3.layout": "every HEALTH the suite decodes", "S6.4.layout": "every ACK",
     "S6.5.layout": "every NAK", "S8.layout": "the command checks",
     "S6.2.3": "S6.2.fields (the ranges of the timing fields)",
+    "S6.1.9.8": "INFO's gyro fields: S6.1.9.5's check (a known chip, its range and read rate)",
     "S6.1.9": "the gyro block's lengths are the decoder's (vectors); a device's gyro readings "
               "need the true rotation (the virtual rig's gyro tests)",
 }
