@@ -100,7 +100,8 @@ def _capture(url: str, nbytes: int) -> bytes:
     "sim://random?rig=paper3&speed=fast&duration_s=3",
     "sim://random?rig=paper3&speed=fast&duration_s=3&missing=2&board=nano",
     "sim://still?rig=paper3&speed=fast&reboot_at=1.2&flip=0.001&line_seed=3",
-], ids=["moving", "faulted_nano", "reboot_and_line_noise"])
+    "sim://random?rig=paper3&speed=fast&duration_s=3&imu=mpu6050",
+], ids=["moving", "faulted_nano", "reboot_and_line_noise", "gyro"])
 def test_captures_of_the_real_firmware_decode_the_same_in_both(url):
     # the real ELF in simavr: its boot delimiter, BOOT INFO, SAMPLEs, periodic HEALTHs (and a
     # reboot, and line damage) decode identically by the spec text and by mousepose
@@ -112,3 +113,5 @@ def test_captures_of_the_real_firmware_decode_the_same_in_both(url):
     assert {"INFO", "SAMPLE", "HEALTH"} <= types
     infos = [e["fields"] for e in mine if e.get("type") == "INFO"]
     assert infos[0]["info_kind"] == 0 and infos[0]["latch_delay_ns"] > 0    # a 1.4 BOOT INFO
+    samples = [e["fields"] for e in mine if e.get("type") == "SAMPLE"]
+    assert all(("gyro" in f) == ("imu=" in url) for f in samples)          # S6.1.9's block
