@@ -233,6 +233,7 @@ def test_fast_sclk_timing_keeps_the_datasheet_limits_and_meets_the_cpu_budget(bo
     delays = [d for _, d, _ in run.ticks if d]
     assert max(delays) - min(delays) <= LATCH_SPREAD_NS and max(delays) < 100_000
     events = _events(run)
+    _info_latch_window_holds(events, delays)
     assert sum(1 for e in events if e.type in (MsgType.ACK, MsgType.NAK)) == len(send)
     frames_per_tick = events[0].fields["frame_hz"] / 1000
     per_tick = st["busy_cycles_mean"] + st["framing_cycles_mean"] * frames_per_tick
@@ -279,6 +280,14 @@ def _commands_every(start_cycle: int, period_cycles: int, count: int):
 LATCH_SPREAD_NS = 1000  # issue 10: within 1 us on every tick
 
 
+def _info_latch_window_holds(events, delays) -> None:
+    """S6.2.3 (1.4): the BOOT INFO's latch window holds every latch the run measured."""
+    info = events[0].fields
+    assert events[0].type is MsgType.INFO and info["info_kind"] == 0
+    lo, hi = info["latch_delay_ns"], info["latch_delay_ns"] + info["latch_jitter_ns"]
+    assert lo <= min(delays) and max(delays) <= hi, (lo, hi, min(delays), max(delays))
+
+
 @pytest.mark.parametrize("n", range(1, 9))
 def test_latch_delay_is_constant_on_every_tick_with_health_and_commands(board, elves, harness,
                                                                        n):
@@ -297,6 +306,7 @@ def test_latch_delay_is_constant_on_every_tick_with_health_and_commands(board, e
     assert spread <= LATCH_SPREAD_NS, sorted(delays)[-5:]
     assert base < 100_000  # S6.1.2
     events = _events(run)
+    _info_latch_window_holds(events, delays)
     assert sum(1 for e in events if e.type is MsgType.HEALTH) >= 9
     assert sum(1 for e in events if e.type in (MsgType.ACK, MsgType.NAK)) == len(send)
     assert firmware_size(elf)["ram"] + run.stats["stack_bytes"] < board.ram_bytes  # commands too
@@ -398,6 +408,7 @@ def test_one_sclk_per_sensor_keeps_the_burst_flat_the_skew_zero_and_the_latch_fi
     assert st["busy_cycles_max"] < TICK_CYCLES
     assert st["thold_violations"] == st["recovery_violations"] == st["contention"] == 0
     events = _events(run)
+    _info_latch_window_holds(events, delays)
     assert events[0].fields["wiring"] == 2
     assert sum(1 for e in events if e.type is MsgType.HEALTH) >= 2
 

@@ -210,7 +210,7 @@ INFO3 = dict(INFO3, **GYRO_NONE, info_kind=0, info_tag=0, **TIMING_REF)  # a BOO
 # the ANSWER to GET_INFO tag 9
 INFO8_PER_SENSOR = dict(INFO3, n=8, frame_hz=500, wiring=2, reset_cause=0x02, board=1,
                         sensors=[{"product_id1": 0x30, "product_id2": 0x70}] * 8,
-                        info_kind=1, info_tag=9, latch_delay_ns=27200, sclk_period_ns=1120,
+                        info_kind=1, info_tag=9, latch_delay_ns=26900, sclk_period_ns=1120,
                         hold_ns=3250, burst_us=50, resync_low_us=10000, resync_idle_us=40000,
                         resync_skip_ticks=0, resync_first_ms=1024, resync_max_ms=8192,
                         fallback_resync_ms=0)
