@@ -36,6 +36,9 @@ INFO_TAILS = [
          ("resync_skip_ticks", "H"), ("resync_first_ms", "H"), ("resync_max_ms", "H"),
          ("fallback_resync_ms", "H")]),                                      # S6.2.3, 1.4
 ]
+# S6.1.9.1 (1.4): a SAMPLE carries this block after its sensors, or nothing
+SAMPLE_GYRO = [("status", "B"), ("x_sum", "i"), ("y_sum", "i"), ("z_sum", "i")]
+GYRO_MINOR = 4
 HEALTH_HEAD = [("t_us", "I"), ("ticks", "I"), ("tick_overruns", "I"), ("frames_sent", "I"),
                ("frames_dropped", "I"), ("tx_bytes_dropped", "I"), ("bad_commands", "I"),
                ("n", "B")]
@@ -131,6 +134,10 @@ def classify(chunk: bytes) -> dict:
             at += _size(group)
         else:
             fields.update({k: 0 for k, _ in group})
+    # S6.1.9.1: 7 + 10n or 20 + 10n; in a newer minor, at least 20 + 10n carries the block
+    if name == "SAMPLE" and minor >= GYRO_MINOR and len(payload) >= at + _size(SAMPLE_GYRO):
+        fields["gyro"] = _unpack(SAMPLE_GYRO, payload, at)
+        at += _size(SAMPLE_GYRO)
     if len(payload) > at and not newer:                         # S5.3
         return {"status": "BAD_LENGTH"}
     event = {"status": "OK", "type": name, "fields": fields}

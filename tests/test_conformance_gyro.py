@@ -35,8 +35,8 @@ def test_gyro_build_passes_every_gyro_check():
     v = _verdicts(report)
     assert not _failed(report), [r.line() for r in report.results]
     assert v["S6.1.9.1.block"] is v["S6.1.9.3.wrap"] is v["S6.1.9.4.ok_fault"] is Verdict.PASS
-    assert v["S6.1.9.5.info"] is Verdict.PASS and v["S6.1.9.2.held"] is Verdict.NA
-    info = next(r for r in report.results if r.id == "S6.1.9.5.info")
+    assert v["S6.1.9.8.info"] is Verdict.PASS and v["S6.1.9.2.held"] is Verdict.NA
+    info = next(r for r in report.results if r.id == "S6.1.9.8.info")
     assert "MPU6050 at 0x68, +-250 dps, 131 LSB/dps, 1000 readings/s" in info.evidence
 
 
@@ -45,13 +45,13 @@ def test_gyro_build_without_a_chip_holds_its_sums():
     v = _verdicts(report)
     assert not _failed(report), [r.line() for r in report.results]
     assert v["S6.1.9.2.held"] is Verdict.PASS and v["S6.1.9.3.wrap"] is Verdict.NA
-    assert "no chip found" in next(r for r in report.results if r.id == "S6.1.9.5.info").evidence
+    assert "no chip found" in next(r for r in report.results if r.id == "S6.1.9.8.info").evidence
 
 
 def test_device_without_a_gyro_passes_the_block_and_info_checks():
     report = _report("sim://still?rig=paper3&speed=live")
     v = _verdicts(report)
-    assert v["S6.1.9.1.block"] is v["S6.1.9.5.info"] is Verdict.PASS
+    assert v["S6.1.9.1.block"] is v["S6.1.9.8.info"] is Verdict.PASS
     assert {v[k] for k in ("S6.1.9.2.held", "S6.1.9.3.wrap", "S6.1.9.4.ok_fault")} == {Verdict.NA}
 
 
@@ -59,7 +59,7 @@ BROKEN = [
     ("gyro_block_dropped", GYRO, {"S6.1.9.1.block"}),
     ("gyro_sum_16bit", GYRO, {"S6.1.9.3.wrap"}),
     ("gyro_ok_and_fault", GYRO, {"S6.1.9.4.ok_fault"}),
-    ("gyro_read_hz_half", GYRO, {"S6.1.9.5.info"}),
+    ("gyro_read_hz_half", GYRO, {"S6.1.9.8.info"}),
     ("gyro_missing_moves", NO_CHIP, {"S6.1.9.2.held"}),
 ]
 

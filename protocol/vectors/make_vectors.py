@@ -429,40 +429,40 @@ S1_GYRO_STUCK = dict(S1, seq=3, gyro=gyro(0x12, 0, 0, 99))
 
 def gyro_vectors() -> list[dict]:
     v = [
-        good("sample_n1_gyro", ["S6.1.9"], "SAMPLE", S1_GYRO),
-        good("sample_n1_gyro_wrapped_saturated", ["S6.1.9"], "SAMPLE", S1_GYRO_WRAP),
-        good("sample_n3_gyro_missing", ["S6.1.9"], "SAMPLE", S3_GYRO_MISSING),
-        good("sample_n3_gyro_reinit", ["S6.1.9"], "SAMPLE", S3_GYRO_BACK),
-        good("sample_n1_gyro_stuck", ["S6.1.9"], "SAMPLE", S1_GYRO_STUCK),
-        good("info_n3_gyro_mpu6050", ["S6.2", "S6.1.9"], "INFO", INFO3_MPU6050),
-        good("info_n3_gyro_not_found", ["S6.2", "S6.1.9"], "INFO", INFO3_GYRO_NONE),
+        good("sample_n1_gyro", ["S6.1.9.1", "S6.1.9.2"], "SAMPLE", S1_GYRO),
+        good("sample_n1_gyro_wrapped_saturated", ["S6.1.9.3", "S6.1.9.4"], "SAMPLE", S1_GYRO_WRAP),
+        good("sample_n3_gyro_missing", ["S6.1.9.4"], "SAMPLE", S3_GYRO_MISSING),
+        good("sample_n3_gyro_reinit", ["S6.1.9.4"], "SAMPLE", S3_GYRO_BACK),
+        good("sample_n1_gyro_stuck", ["S6.1.9.4"], "SAMPLE", S1_GYRO_STUCK),
+        good("info_n3_gyro_mpu6050", ["S6.2.layout", "S6.1.9.8"], "INFO", INFO3_MPU6050),
+        good("info_n3_gyro_not_found", ["S6.2.layout", "S6.1.9.8"], "INFO", INFO3_GYRO_NONE),
     ]
     block = struct.pack("<Biii", 0x01, 352, -21, 1310000)
     # 1.4 SAMPLE: 7 + 10n bytes (no gyro) or 20 + 10n (the block); between is BAD_LENGTH.
     b = body(VERSION_1_4, 0x01, sample_payload(S1) + block[:12])
-    v.append(bad("sample_gyro_block_short", ["S6.1.9", "S5.3"], wire(b), ["BAD_LENGTH"],
+    v.append(bad("sample_gyro_block_short", ["S6.1.9.1", "S5.3"], wire(b), ["BAD_LENGTH"],
                  "sample_n1 plus 12 of the gyro block's 13 bytes, version 1.4"))
     b = body(VERSION_1_4, 0x01, sample_payload(S1_GYRO) + b"\x99")
-    v.append(bad("sample_gyro_block_long", ["S6.1.9", "S5.3"], wire(b), ["BAD_LENGTH"],
+    v.append(bad("sample_gyro_block_long", ["S6.1.9.1", "S5.3"], wire(b), ["BAD_LENGTH"],
                  "sample_n1_gyro plus one byte, version 1.4"))
     # 1.3 has no gyro block: the same 13 bytes are too many there.
     b = body(VERSION_1_3, 0x01, sample_payload(S1) + block)
-    v.append(bad("sample_gyro_block_at_1_3", ["S6.1.9", "S5.3"], wire(b), ["BAD_LENGTH"],
+    v.append(bad("sample_gyro_block_at_1_3", ["S6.1.9.1", "S5.3"], wire(b), ["BAD_LENGTH"],
                  "sample_n1 plus a gyro block, version 1.3"))
     # A newer minor: the block, then that minor's fields (ignored); fewer bytes than a block
     # are that minor's fields of a SAMPLE without one.
     b = body(VERSION_NEWER, 0x01, sample_payload(S1_GYRO) + b"\x99\x98")
-    v.append({"name": "newer_minor_sample_gyro", "clause": ["S6.1.9", "S5.2"],
+    v.append({"name": "newer_minor_sample_gyro", "clause": ["S6.1.9.1", "S5.2"],
               "wire": wire(b).hex(), "newer_minor": True,
               "events": [{"status": "OK", "type": "SAMPLE", "newer_minor": True,
                           "fields": S1_GYRO}]})
     b = body(VERSION_NEWER, 0x01, sample_payload(S1) + b"\x99" * 12)
-    v.append({"name": "newer_minor_sample_short_tail_no_gyro", "clause": ["S6.1.9", "S5.2"],
+    v.append({"name": "newer_minor_sample_short_tail_no_gyro", "clause": ["S6.1.9.1", "S5.2"],
               "wire": wire(b).hex(), "newer_minor": True,
               "events": [{"status": "OK", "type": "SAMPLE", "newer_minor": True, "fields": S1}]})
     # INFO of 1.4 16 bytes short (as if a device left out the gyro fields): TRUNCATED.
     b = body(VERSION_1_4, 0x02, info_payload(INFO3)[:-16])
-    v.append(bad("info_without_gyro_at_1_4", ["S6.2", "S5.3"], wire(b), ["TRUNCATED"],
+    v.append(bad("info_without_gyro_at_1_4", ["S6.2.layout", "S5.3"], wire(b), ["TRUNCATED"],
                  "a 1.4 INFO 16 bytes short: as if without its gyro fields"))
     return v
 
@@ -528,6 +528,8 @@ NOT_SHOWN = {
     "S8.1": _SEQ, "S8.2": _SEQ, "S8.4": _SEQ, "S8.4.cpi": _SEQ,
     "S11.1": "a rule on capture files (sessions, --append)", "S11.3": _HOST,
     "S12.1": _DEV, "S12.2": _DEV, "S12.3": _DEV, "S12.4": _DEV,
+    # the gyro (S6.1.9): what the device does on its bus and clock
+    "S6.1.9.5": _DEV, "S6.1.9.6": _DEV, "S6.1.9.7": _DEV,
 }
 
 

@@ -6,12 +6,12 @@ gyro fields are 0); the others are not applicable to it."""
 from __future__ import annotations
 
 from ..protocol import (GST_FAULT, GST_MISSING, GST_OK, GST_REINIT, GST_STUCK, GyroChip)
-from .conformance import (NOT_CHECKABLE, SEQ_MOD, WRAP32, NotApplicable, Session, _stream,
+from .conformance import (COVERED_ELSEWHERE, NOT_CHECKABLE, SEQ_MOD, WRAP32, NotApplicable, Session, _stream,
                           check, expect)
 
 READING_MAX = 32768            # S6.1.9.3: a reading is an i16
 CHIP_STARTUP_US = 30_000       # the fastest start-up of a known chip (MPU-6050, datasheet 6.1)
-# S6.1.9.5 and S6.2: each chip's addresses, WHO_AM_I, and sensitivity per range (LSB per 1000 dps)
+# S6.1.9.5 and S6.1.9.8: each chip's addresses, WHO_AM_I, and sensitivity per range (LSB per 1000 dps)
 CHIPS = {
     GyroChip.MPU6050: ((0x68, 0x69), 0x68, {250: 131000, 500: 65500, 1000: 32800, 2000: 16400}),
     GyroChip.LSM6DSO: ((0x6A, 0x6B), 0x6C, {125: 228571, 250: 114286, 500: 57143,
@@ -27,6 +27,12 @@ NOT_CHECKABLE.update({
                              "(the host sees FAULT, REINIT, OK); proven on the virtual rig with "
                              "the emulated MPU-6050 unplugged mid-run (tests/test_vrig_gyro.py)",
     "S6.1.9.7.default_rate": "the reference firmware's defaults, not a device obligation",
+})
+
+
+COVERED_ELSEWHERE.update({
+    "S6.1.9.5": "the reference firmware's probe and configuration in numbers; what a device "
+                "says of its chip in INFO: S6.1.9.8.info",
 })
 
 
@@ -115,7 +121,7 @@ def _ok_fault(s: Session) -> str:
     return "gyro statuses seen: " + ", ".join(f"{x:#04x}" for x in sorted(seen))
 
 
-@check("S6.1.9.5", "info", "INFO's gyro fields name a known chip, its range and read rate")
+@check("S6.1.9.8", "info", "INFO's gyro fields name a known chip, its range and read rate")
 def _info(s: Session) -> str:
     f = s.info
     if f.get("gyro", 0) == 0:
