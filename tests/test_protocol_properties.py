@@ -417,3 +417,72 @@ def test_sample_reads_carry_quality_as_the_whole_capture_would(path, case):
     want = carry_quality(q, (status & ST_QFRESH) != 0)[1:]     # frame 0: the baseline
     np.testing.assert_array_equal(np.concatenate(got_q), want)
     np.testing.assert_array_equal(np.concatenate(got_raw), q[1:])
+
+
+# ---- the gyro block (S6.1.9): batch = stream, live = batch, the 32-bit wrap ---------------
+
+_GYRO_ST = st.sampled_from([0x01, 0x02, 0x05, 0x06, 0x09, 0x12, 0x22])
+
+
+@st.composite
+def _gyro_capture(draw):
+    """SAMPLEs of one boot with a gyro block: seq one apart, cumulative z sums of i16
+    readings per tick (wrapping mod 2^32 from any start), random statuses."""
+    n = draw(st.integers(1, 8))
+    k = draw(st.integers(1, 40))
+    z = draw(st.integers(-(2**31), 2**31 - 1))
+    seq0 = draw(st.integers(0, 65535 - k))
+    frames = []
+    for i in range(k):
+        z = (z + draw(st.integers(-32768, 32767)) * draw(st.integers(1, 4)) + 2**31) % 2**32 - 2**31
+        frames.append({"seq": seq0 + i, "t_us": 1000 * (i + 1), "sensors": [
+            {"status": 1, "x_counts": 0, "y_counts": 0, "quality": 0}] * n,
+            "gyro": {"status": draw(_GYRO_ST), "x_sum": 0, "y_sum": 0, "z_sum": z}})
+    return frames
+
+
+@settings(max_examples=80, suppress_health_check=[HealthCheck.too_slow])
+@given(_gyro_capture(), st.lists(st.integers(1, 40), max_size=6))
+def test_gyro_reads_live_equal_batch_and_unwrap_the_z_sum(frames, cuts):
+    import numpy as np
+
+    from mousepose.protocol import SampleReads, reads_from_batch
+    from mousepose.protocol.messages import GST_FAULT, GST_OK
+
+    data = b"".join(encode_frame(MsgType.SAMPLE, f) for f in frames)
+    batch = decode_samples(data)
+    assert batch.gyro_status.tolist() == [f["gyro"]["status"] for f in frames]
+    assert batch.gyro_sums[:, 2].tolist() == [f["gyro"]["z_sum"] for f in frames]
+    reads = reads_from_batch(batch)
+    z = np.array([f["gyro"]["z_sum"] for f in frames], np.int64)
+    want = np.concatenate([[0], (np.diff(z) + 2**31) % 2**32 - 2**31])   # true per-read sums
+    assert reads.gz_raw.tolist() == want.tolist()
+    st_ = np.array([f["gyro"]["status"] for f in frames])
+    assert reads.gyro_ok.tolist() == (((st_ & GST_OK) != 0) & ((st_ & GST_FAULT) == 0)).tolist()
+    # live: frames added in chunks, taken between them; the baseline gives no read
+    live = SampleReads(len(frames[0]["sensors"]))
+    got_gz, got_ok, i = [], [], 0
+    for c in cuts + [len(frames)]:
+        for f in frames[i:i + c]:
+            live.add(f["t_us"], f["sensors"], gyro=f["gyro"])
+        i += c
+        r = live.take()
+        if r.n_reads:
+            got_gz += r.gz_raw.tolist()
+            got_ok += r.gyro_ok.tolist()
+    assert got_gz == reads.gz_raw[1:].tolist() and got_ok == reads.gyro_ok[1:].tolist()
+
+
+@given(_gyro_capture(), st.data())
+def test_a_lost_gyro_sample_loses_no_reading(frames, data):
+    # S6.1.9.2: cumulative sums, so dropping frames changes how the readings are grouped into
+    # reads, never their total
+    from mousepose.protocol import reads_from_batch
+
+    keep = [f for i, f in enumerate(frames)
+            if i in (0, len(frames) - 1) or data.draw(st.booleans(), label=f"keep {i}")]
+    full = reads_from_batch(decode_samples(b"".join(encode_frame(MsgType.SAMPLE, f)
+                                                    for f in frames)))
+    lossy = reads_from_batch(decode_samples(b"".join(encode_frame(MsgType.SAMPLE, f)
+                                                     for f in keep)))
+    assert int(lossy.gz_raw.sum()) == int(full.gz_raw.sum())
