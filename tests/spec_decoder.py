@@ -37,6 +37,9 @@ INFO_TAILS = [
          ("resync_skip_ticks", "H"), ("resync_first_ms", "H"), ("resync_max_ms", "H"),
          ("fallback_resync_ms", "H")]),                                      # S6.2.3, 1.4
 ]
+# S6.1.9.1 (1.4): a SAMPLE carries this block after its sensors, or nothing
+SAMPLE_GYRO = [("status", "B"), ("x_sum", "i"), ("y_sum", "i"), ("z_sum", "i")]
+GYRO_MINOR = 4
 HEALTH_HEAD = [("t_us", "I"), ("ticks", "I"), ("tick_overruns", "I"), ("frames_sent", "I"),
                ("frames_dropped", "I"), ("tx_bytes_dropped", "I"), ("bad_commands", "I"),
                ("n", "B")]
@@ -132,9 +135,8 @@ def classify(chunk: bytes) -> dict:
             at += _size(group)
         else:
             fields.update({k: 0 for k, _ in group})
-    if mtype == 0x01 and minor >= 4 and len(payload) >= at + _size(SAMPLE_GYRO):
-        # S6.1.9 (1.4): the gyro block of a device with a gyro, or nothing; a newer minor's
-        # fewer extra bytes than a block are that minor's fields (S5.2)
+    # S6.1.9.1: 7 + 10n or 20 + 10n; in a newer minor, at least 20 + 10n carries the block
+    if name == "SAMPLE" and minor >= GYRO_MINOR and len(payload) >= at + _size(SAMPLE_GYRO):
         fields["gyro"] = _unpack(SAMPLE_GYRO, payload, at)
         at += _size(SAMPLE_GYRO)
     if len(payload) > at and not newer:                         # S5.3
