@@ -10,6 +10,7 @@ from mousepose.bringup.doctor import line_read
 from mousepose.bringup.watch import Watched
 from mousepose.cli import main
 from mousepose.io.rigfile import load_rig, save_rig
+from mousepose.pose.rig import Imu
 
 
 def doctor(*args):
@@ -138,3 +139,26 @@ def test_what_a_faulted_line_reads_comes_from_the_resync_period(wiring, skipped_
     listened = Watched(reads=None, skipped_t_us=[int(t * 1e6) for t in skipped_s])
 
     assert line_read({"wiring": wiring}, listened) == read
+
+
+def test_the_gyro_is_checked_on_the_real_firmware_chip_offset_and_turn_sign(tmp_path):
+    # the firmware's gyro build in simavr, an emulated MPU-6050 on its TWI (0.6 dps offset)
+    url = "sim://push_turn?rig=paper3&speed=fast&imu=mpu6050"
+    rc, lines = doctor("--port", url, "--rig", "paper3", "--yes")
+    assert rc == 0, lines
+    assert line_for(lines, "gyro: MPU6050 at I2C 0x68, WHO_AM_I 0x68, +-250 dps (131 LSB/dps)")
+    stand = line_for(lines, "gyro: standing, zero-rate offset")
+    assert abs(float(stand.split("offset ")[1].split(" dps")[0]) - 0.6) < 0.05
+    turn = line_for(lines, "gyro: turned ")
+    g, m = (float(turn.split(w)[1].split(" deg")[0]) for w in ("turned ", "the mice "))
+    assert abs(m - 90) < 3 and abs(g - m) < 1.5
+    # a rig file saying the chip is upside down: the signs disagree, and doctor says so
+    rig = load_rig("paper3")
+    save_rig(rig.replace(imu=Imu(sign=-1)), tmp_path / "rig.toml")
+    rc, lines = doctor("--port", url, "--rig", tmp_path / "rig.toml", "--yes")
+    assert rc == 1
+    assert [ln for ln in lines if ln.startswith("FAIL")] == [line_for(lines, "gyro: turned ")]
+    assert "opposite signs: the chip is upside down (set [imu] sign = 1)" in line_for(lines, "gyro: turned ")
+    # and a device without a gyro: not a word about one
+    rc, lines = doctor("--port", "sim://push_turn?rig=paper3&speed=fast", "--rig", "paper3", "--yes")
+    assert rc == 0 and not [ln for ln in lines if "gyro" in ln]

@@ -12,16 +12,17 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
 
 import numpy as np
 
 from ..device.link import DeviceError, DeviceLink, PortError, open_port
-from ..pose.rig import Rig, counts_to_body_mm
+from ..pose.rig import Imu, Rig, counts_to_body_mm
 from ..pose.types import EstimatorOptions
 from ..protocol import (VERSION_MAJOR, VERSION_MINOR, MsgType, ResetCause, Wiring, board_name,
                         wiring_name)
 from ..protocol import ST_FAULT, ST_OK
+from . import gyrocheck
+from .findings import Finding
 from .watch import Watched, watch
 
 # PRODUCT_ID1 / PRODUCT_ID2 a PAW3204-family chip answers with (fct3065.md).
@@ -41,13 +42,6 @@ LISTEN_S = 2.5
 GARBAGE_GAP_S = 1.5
 
 
-@dataclass(frozen=True)
-class Finding:
-    level: str  # "ok", "warn", "FAIL"
-    text: str
-
-    def line(self) -> str:
-        return f"{self.level:<5} {self.text}"
 
 
 def _sensor(i: int) -> str:
@@ -294,6 +288,8 @@ def run_doctor(url: str, rig: Rig | None, say: Callable[[Finding], None],
             report([Finding("FAIL", f"device: {exc}")])
             return False
         report(_device_findings(info))
+        imu = rig.imu if rig is not None else Imu()
+        report(gyrocheck.device_findings(info, imu if rig is not None else None))
         if rig is not None:
             report(_rig_vs_device(rig, info))
         n = info["n"]
@@ -304,11 +300,19 @@ def run_doctor(url: str, rig: Rig | None, say: Callable[[Finding], None],
         listen = watch(link, n, LISTEN_S, until_push=False) if not_answering(info, stand) else None
         findings, alive = _standing_findings(info, stand, health0, health1, listen)
         report(findings)
+        if gyrocheck.has_gyro(info):
+            report(gyrocheck.standing_findings(stand.reads, imu))
         prompt(f"push the robot forward about {push_mm / 10:.0f} cm (straight, along its x axis), then hold it still")
         push = watch(link, n, push_s)
         report([Finding("FAIL", f"device: {note}") for note in stand.notes + push.notes])
         rig_ok = rig if rig is not None and rig.n_sensors == n else None
         report(_push_findings(push, alive, rig_ok, info["cpi"], push_mm))
+        if gyrocheck.has_gyro(info):      # the gyro's sign: a turn the user makes
+            prompt("now turn the robot about 90 degrees to the left (counter-clockwise seen "
+                   "from above), then hold it still")
+            turn = watch(link, n, push_s)
+            report(gyrocheck.turn_findings(turn.reads, imu, rig_ok,
+                                           gyrocheck.standing_bias_dps(stand.reads, imu)))
     finally:
         port.close()
     return not failed

@@ -42,9 +42,11 @@ def _concat(parts: list[Reads]) -> Reads | None:
         return None
     cat = lambda name: np.concatenate([getattr(p, name) for p in parts])  # noqa: E731
     quality = None if any(p.quality is None for p in parts) else cat("quality")
+    gyro = not any(p.gz_raw is None for p in parts)     # the gyro's block (S6.1.9) throughout
     return Reads(t_us=cat("t_us"), dx_counts=cat("dx_counts"), dy_counts=cat("dy_counts"),
                  ok=cat("ok"), overflow=cat("overflow"), quality=quality,
-                 gap_bridged=cat("gap_bridged"))
+                 gap_bridged=cat("gap_bridged"), gz_raw=cat("gz_raw") if gyro else None,
+                 gyro_ok=cat("gyro_ok") if gyro else None)
 
 
 SILENT_S = 10.0  # wall seconds without a SAMPLE: the device stopped sending (a loaded host is slower)
@@ -90,7 +92,7 @@ def watch(link: DeviceLink, n: int, max_s: float, until_push: bool = True,
             if np.any(st & ST_SKIPPED):   # a tick that read no sensor: a bus resync (S6.1.8)
                 w.skipped_t_us.append(t)
             t0 = t if t0 is None else t0
-            sr.add(t, f["sensors"])
+            sr.add(t, f["sensors"], gyro=f.get("gyro"))
         r = sr.take()
         if r.n_reads:
             parts.append(r)

@@ -190,6 +190,13 @@ def pushes(b: _Builder, length_mm=200.0, speed_mm_s=100.0, turn_deg=0.0, **_):
         (0.0, 1.0, bend), length_mm, speed_mm_s).idle(0.2)
 
 
+def push_turn(b: _Builder, length_mm=100.0, speed_mm_s=100.0, turn_deg=90.0, turn_deg_s=90.0, **_):
+    """`mousepose doctor`'s steps with a gyro: a push forward, a pause (as ``pushes``), then
+    a turn in place by ``turn_deg`` (positive: to the left, counter-clockwise)."""
+    return b.idle(0.2).move(FORWARD, length_mm, speed_mm_s).idle(3.0).move(
+        (0.0, 0.0, 1.0), math.radians(turn_deg), math.radians(turn_deg_s)).idle(0.2)
+
+
 def calibration_runs(b: _Builder, length_mm=1000.0, turns=2.0, speed_mm_s=300.0, turn_deg_s=240.0,
                      pause_s=4.0, mistakes=0, **_):
     """The four runs guided `mousepose calibrate --port` asks for, each after a pause: two
@@ -217,6 +224,7 @@ class TrajectoryName(str, enum.Enum):
     STRAIGHT = "straight"
     SPIN = "spin"
     PUSHES = "pushes"
+    PUSH_TURN = "push_turn"
     CALIBRATION_RUNS = "calibration_runs"
 
 
@@ -229,6 +237,7 @@ _MAKERS = {
     TrajectoryName.STRAIGHT: straight,
     TrajectoryName.SPIN: spin,
     TrajectoryName.PUSHES: pushes,
+    TrajectoryName.PUSH_TURN: push_turn,
     TrajectoryName.CALIBRATION_RUNS: calibration_runs,
 }
 
