@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from cobs import cobs
 
-from mousepose.protocol import (ST_DXOVF, ST_MOTION, ST_OK, ST_SKIPPED, MsgType, NakReason, StreamDecoder, crc16,
+from mousepose.protocol import (ST_DXOVF, ST_FAULT, ST_MOTION, ST_OK, ST_SKIPPED, MsgType, NakReason, StreamDecoder, crc16,
                                 encode_frame)
 
 FAULTS = {
@@ -31,14 +31,40 @@ FAULTS = {
                           "shared clock's resync would be)",
     "read_errors_grow": "sensor 0's read_errors grows in every periodic HEALTH",
     "false_overflow": "every 500th SAMPLE flags X overflow on sensor 0 without the counts",
+    # 1.4 (issue 26): the rules the suite used to miss
+    "crc_one_in_500": "every 500th frame, of any type, carries a bad CRC",
+    "clock_from_zero": "t_us counts from 0 at the first tick (1.0's epoch), one tick early",
+    "board_out_of_range": "INFO board is 7",
+    "reset_cause_zero_in_answer": "the INFO answering GET_INFO says reset_cause 0",
+    "reinits_count_boot": "HEALTH reinits counts the boot init (one more per sensor)",
+    "fault_keeps_id": "a FAULT sensor's INFO product_id1 keeps the valid ID 0x30",
+    "skipped_never": "SKIPPED is never set, not even on a resync's tick",
+    "no_reboot_info": "a reboot sends no BOOT INFO (the first boot's is kept)",
+    "cpi_ack_early": "SET_CPI's ACK goes out before the SAMPLE that closes the old cpi",
+    "info_before_ack": "the INFO answering GET_INFO goes out before its ACK",
+    # legal behaviour the suite must not fail
+    "long_resync": "legal: a long-resync build (50 SKIPPED ticks per resync, INFO says so)",
+    "as_1_0": "legal: a 1.0 device (version 0x10 on every frame, INFO of 1.0's 20 + 2n bytes)",
 }
+FAIR = {"long_resync", "as_1_0"}   # faults that break no rule
+LONG_SKIP = 50
+
+# S6.1.9 (1.4): broken gyro devices (tests/test_conformance_gyro.py)
+GYRO_FAULTS = {
+    "gyro_block_dropped": "SAMPLEs without the gyro block while INFO says gyro 1",
+    "gyro_sum_16bit": "the z sum kept in 16 bits (it wraps at +-32768)",
+    "gyro_ok_and_fault": "every 300th gyro block has OK and FAULT both set",
+    "gyro_read_hz_half": "INFO says half as many readings a second as ticks",
+    "gyro_missing_moves": "the z sum moves by 1 a SAMPLE while no chip answers",
+}
+GYRO_BLOCK = 13
 
 SENSOR0 = 9   # body offset of sensor 0's status in a SAMPLE (header 2, seq 2, t_us 4, n 1)
 
 
 class FaultyPort:
     def __init__(self, inner, fault: str):
-        assert fault in FAULTS, fault
+        assert fault in FAULTS or fault in GYRO_FAULTS, fault
         self.inner = inner
         self.fault = fault
         self._dec = StreamDecoder()
@@ -51,6 +77,12 @@ class FaultyPort:
         self._samples = 0
         self._after_burst: int | None = None
         self._held = b""  # sample_after_rate_ack: the last SAMPLE, out with the next frame
+        self._frames = 0
+        self._tick_us = 1000
+        self._boot_infos = 0
+        self._faulted: set[int] = set()   # sensors FAULT in the last SAMPLE
+        self._skip_left = 0               # long_resync: SAMPLEs still to flag SKIPPED
+        self._held_ack = b""              # info_before_ack: the ACK, out after the INFO
 
     # -- host -> device -----------------------------------------------------------------
     def write(self, data: bytes) -> int:
@@ -89,8 +121,15 @@ class FaultyPort:
             if self._rewrite(e, body):
                 body[-2:] = crc16(bytes(body[:-2])).to_bytes(2, "little")
                 frame = cobs.encode(bytes(body)) + b"\x00"
-                if self.fault == "sample_after_rate_ack":
+                if self.fault == "crc_one_in_500":
+                    self._frames += 1
+                    if self._frames % 500 == 0:
+                        body[-1] ^= 0x01
+                        frame = cobs.encode(bytes(body)) + b"\x00"
+                if self.fault in ("sample_after_rate_ack", "cpi_ack_early"):
                     frame = self._reorder(e, frame)
+                if self.fault == "info_before_ack":
+                    frame = self._swap_info(e, frame)
                 self._out += frame
 
     def _reorder(self, e, frame: bytes) -> bytes:
@@ -101,9 +140,18 @@ class FaultyPort:
             self._held = frame
             return held
         self._held = b""
-        if e.type is MsgType.ACK and e.fields["cmd"] == MsgType.SET_FRAME_RATE:
+        cmd = MsgType.SET_FRAME_RATE if self.fault == "sample_after_rate_ack" else MsgType.SET_CPI
+        if e.type is MsgType.ACK and e.fields["cmd"] == cmd:
             return frame + held
         return held + frame
+
+    def _swap_info(self, e, frame: bytes) -> bytes:
+        """info_before_ack: a GET_INFO's ACK waits for the next frame (its INFO) and follows it."""
+        if e.type is MsgType.ACK and e.fields["cmd"] == MsgType.GET_INFO:
+            self._held_ack = frame
+            return b""
+        held, self._held_ack = self._held_ack, b""
+        return frame + held
 
     def _rewrite(self, e, body: bytearray) -> bool:
         """Apply the fault to one good frame; False drops it."""
@@ -128,6 +176,38 @@ class FaultyPort:
             t is MsgType.ACK and e.fields["cmd"] == MsgType.GET_INFO)
         if f == "no_boot_info" and t is MsgType.INFO and not after_get_info:
             return False
+        if t is MsgType.INFO:
+            n = body[2 + 3]
+            self._tick_us = 1_000_000 // int.from_bytes(body[2 + 4:2 + 6], "little")
+            boot = body[2 + 37 + 2 * n] == 0       # 1.4: info_kind 0 = BOOT (S6.2.1)
+            if boot:
+                self._boot_infos += 1
+                if f == "no_reboot_info" and self._boot_infos > 1:
+                    return False
+            if f == "board_out_of_range":
+                body[2 + 20 + 2 * n] = 7
+            if f == "reset_cause_zero_in_answer" and not boot:
+                body[2 + 15] = 0
+            if f == "fault_keeps_id" and not boot:
+                for i in self._faulted:
+                    body[2 + 20 + 2 * i] = 0x30
+            if f == "long_resync":   # S6.2.3: 50 SKIPPED ticks per resync, the long timings
+                at = 2 + 39 + 2 * n
+                for off, v in ((12, 10000), (14, 40000), (16, LONG_SKIP), (18, 1024), (20, 8192)):
+                    body[at + off:at + off + 2] = v.to_bytes(2, "little")
+        if f == "as_1_0":
+            body[0] = 0x10
+            if t is MsgType.INFO:
+                del body[2 + 20 + 2 * body[2 + 3]:-2]   # 1.0's INFO ends with the sensors
+        if f == "clock_from_zero" and t in (MsgType.SAMPLE, MsgType.HEALTH):
+            at = 4 if t is MsgType.SAMPLE else 2
+            v = (int.from_bytes(body[at:at + 4], "little") - self._tick_us) % (1 << 32)
+            body[at:at + 4] = v.to_bytes(4, "little")
+        if f == "reinits_count_boot" and t is MsgType.HEALTH:
+            for i in range(body[2 + 28]):
+                at = 2 + 29 + 6 * i
+                v = int.from_bytes(body[at:at + 2], "little") + 1
+                body[at:at + 2] = (v % 65536).to_bytes(2, "little")
         if f == "clock_from_power_on" and t in (MsgType.SAMPLE, MsgType.HEALTH):
             at = 4 if t is MsgType.SAMPLE else 2
             v = (int.from_bytes(body[at:at + 4], "little") + 330_000) % (1 << 32)
@@ -156,7 +236,39 @@ class FaultyPort:
                     body[SENSOR0 + 10 * i] |= ST_SKIPPED
             if f == "false_overflow" and self._samples % 500 == 0:
                 body[SENSOR0] |= ST_DXOVF
+            if f.startswith("gyro_") and len(body) == 2 + 7 + 10 * n + GYRO_BLOCK + 2:
+                self._gyro(body, 2 + 7 + 10 * n)
+            self._faulted = {i for i in range(n) if body[SENSOR0 + 10 * i] & ST_FAULT}
+            if f == "skipped_never":
+                for i in range(n):
+                    body[SENSOR0 + 10 * i] &= ~ST_SKIPPED & 0xFF
+            if f == "long_resync":
+                if body[SENSOR0] & ST_SKIPPED:
+                    self._skip_left = LONG_SKIP - 1
+                elif self._skip_left:
+                    self._skip_left -= 1
+                    for i in range(n):
+                        body[SENSOR0 + 10 * i] |= ST_SKIPPED
+        if f == "gyro_read_hz_half" and t is MsgType.INFO:
+            at = 2 + 31 + 2 * body[5]   # gyro_read_hz after board (S6.2)
+            v = int.from_bytes(body[at:at + 2], "little") // 2
+            body[at:at + 2] = v.to_bytes(2, "little")
         return True
+
+    def _gyro(self, body: bytearray, at: int) -> None:
+        """The gyro faults on a SAMPLE whose block starts at body offset ``at``."""
+        f = self.fault
+        z = int.from_bytes(body[at + 9:at + 13], "little", signed=True)
+        if f == "gyro_block_dropped":
+            del body[at:at + GYRO_BLOCK]
+        elif f == "gyro_sum_16bit":
+            z = (z + 0x8000) % 0x10000 - 0x8000
+        elif f == "gyro_ok_and_fault" and self._samples % 300 == 0 and body[at] & 0x01:
+            body[at] |= 0x02
+        elif f == "gyro_missing_moves" and body[at] & 0x20:
+            z = (z + self._samples + (1 << 31)) % (1 << 32) - (1 << 31)
+        if f != "gyro_block_dropped":
+            body[at + 9:at + 13] = z.to_bytes(4, "little", signed=True)
 
     def read(self, n: int = 1) -> bytes:
         if not self._out:

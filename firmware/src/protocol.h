@@ -65,6 +65,10 @@
 #define MP_RESET_BROWN_OUT 0x04u
 #define MP_RESET_WATCHDOG  0x08u
 
+/* S6.2 INFO info_kind (1.4). */
+#define MP_INFO_BOOT   0u
+#define MP_INFO_ANSWER 1u
+
 /* S8.3 NAK reasons. */
 #define MP_NAK_BAD_CRC      1u
 #define MP_NAK_FRAMING      2u
@@ -77,8 +81,10 @@
 /* Payload lengths (S6.1-S6.5). */
 #define MP_SAMPLE_LEN(n) (7u + 10u * (n))
 #define MP_SAMPLE_GYRO_LEN 13u /* 1.4: the gyro block after the sensors (S6.1.9) */
+/* INFO: 1.3's 21 + 2n, then 1.4's gyro fields and its timing block (S6.2.3). */
 #define MP_INFO_GYRO_LEN 16u   /* 1.4: the gyro fields after `board` */
-#define MP_INFO_LEN(n)   (21u + 2u * (n) + MP_INFO_GYRO_LEN) /* 1.2: board; 1.4: gyro */
+#define MP_INFO_TIMING_LEN 26u /* 1.4: info_kind .. fallback_resync_ms, after the gyro */
+#define MP_INFO_LEN(n)   (21u + 2u * (n) + MP_INFO_GYRO_LEN + MP_INFO_TIMING_LEN)
 #define MP_HEALTH_LEN(n) (29u + 6u * (n))
 #define MP_ACK_LEN       6u
 #define MP_NAK_LEN       3u

@@ -59,6 +59,9 @@ Parameters:
 - ``imu_fault=KIND:T0-T1``, repeatable: KIND unplugged (the board off the bus, replugged at T1
   powered up afresh: asleep, registers reset) or stuck (its outputs stop updating);
   ``imu_fault=missing``: a gyro build with no chip on the bus.
+- Prompts: the virtual robot moves on the URL's schedule (from ``lead``), in every speed mode;
+  it never waits for Enter. Tools that would wait (guided ``calibrate --port``) say so and go
+  on as with ``--yes``; ``doctor`` and ``rig new`` only print what to do and watch for it.
 - ``truth=1``: keep the emulated chips' true counts per tick and the clean stream in memory
   (``port.session.rig.truth()``, ``port.session.clean``): for tests.
 """
@@ -79,6 +82,7 @@ from serial.serialutil import SerialBase, SerialException, Timeout
 
 from ..errors import UserError
 from ..firmware.boards import DEFAULT_BOARD, DEFAULT_WIRING, get_board, wiring_defines
+from ..firmware.build import vrig_problem
 from ..kinesim import Fault, FaultKind, NoiseModel, SensorModelError, TrajectoryError
 from ..kinesim.trajectories import TrajectoryName, check_params
 from ..validate import SEED, Number
@@ -499,6 +503,9 @@ class Serial(SerialBase):
             raise SerialException("Port must be configured before it can be used.")
         if self.is_open:
             raise SerialException("Port is already open.")
+        problem = vrig_problem()
+        if problem:
+            raise SerialException(f"virtual rig: {problem}")
         try:
             self.session, self._owned = _session_for(self.portstr)
         except ValueError as exc:
