@@ -62,7 +62,8 @@ class LiveEstimator:
     def __init__(self, rig: Rig, options: EstimatorOptions | None = None,
                  self_cal_log: bool = False):
         """``self_cal_log``: keep the self-calibration's per-block log (``self_cal_report``;
-        a replay's ``--self-cal-log``); a daemon that runs for days keeps only its state."""
+        a replay's ``--self-cal-log``) and the gyro fusion's (``gyro_report().states``, a
+        replay's ``--gyro-log``); a daemon that runs for days keeps only their state."""
         self.rig = rig
         self.opts = options or EstimatorOptions()
         self._self_cal_log = self_cal_log
@@ -132,7 +133,7 @@ class LiveEstimator:
         if not fusion.wanted(self.opts, reads):
             return self._feed_mice(reads)
         if self._fusion is None:
-            self._fusion = fusion.GyroFusion(self.rig, self.opts.gyro_options, log=False,
+            self._fusion = fusion.GyroFusion(self.rig, self.opts.gyro_options, log=self._self_cal_log,
                                              quant_sigma_counts=self.opts.quant_sigma_counts)
         xy0, yaw0 = self.xy_mm.copy(), self.yaw_rad
         e = self._feed_mice(reads)
