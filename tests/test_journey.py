@@ -97,7 +97,9 @@ def test_calibration_from_run_folders_recovers_the_true_rig(journey):
     assert np.max(np.degrees(np.abs(wrap_angle(cal.angles_rad - TRUE.angles_rad)))) < 0.2
     assert np.max(np.linalg.norm(cal.positions_mm - TRUE.positions_mm, axis=1)) < 1.0
     assert "warning" not in err   # two runs of each kind: the residuals mean something
-    assert out.splitlines()[0].startswith("sensor") and len(out.splitlines()) == 1 + 2 * 3 + 1 + 4
+    # sensors, was, where each run ends; then the speed fit: (runs at one speed) the line
+    # saying k stays 0, and each run's speed and residual without -> with k
+    assert out.splitlines()[0].startswith("sensor") and len(out.splitlines()) == 1 + 2 * 3 + 1 + 4 + 1 + 1 + 4
 
 
 def test_calibrate_shows_where_each_run_ends_under_the_nominal_and_the_calibrated_rig(journey):
@@ -105,7 +107,7 @@ def test_calibrate_shows_where_each_run_ends_under_the_nominal_and_the_calibrate
     lines = out.splitlines()
     assert lines[7] == "where each run ends against where it should: nominal rig -> calibrated rig"
     ends = [re.match(r" +([\d.]+) mm +([-+\d.]+) deg -> +([\d.]+) mm +([-+\d.]+) deg +(\w+)", ln)
-            for ln in lines[8:]]
+            for ln in lines[8:12]]
 
     assert [m.group(5) for m in ends] == ["straight", "straight", "spin", "spin"]
     for m in ends:   # the nominal rig (scales 1) ends each run far off; the calibrated one near
@@ -267,7 +269,8 @@ def test_guided_calibration_refuses_a_run_against_its_instruction_and_asks_again
     assert lines[0].startswith(f"run 1/4: refused: {runs}/straight1 looks like a spin, asked for as "
                                "a push: the counts fit a spin of +2.0")
     assert lines[0].endswith(f"; kept in {runs}/straight1, not used; do it again")
-    assert re.fullmatch(rf"run 1/4: ok, the counts fit a push of 10\d\d mm along x \(recorded in "
+    assert re.fullmatch(rf"run 1/4: ok, the counts fit a push of 10\d\d mm along x at "
+                        rf"0\.\d\d m/s \(recorded in "
                         rf"{runs}/straight1-try2\)", lines[1])
     assert [ln.split(",")[0] for ln in lines[2:]] == ["run 2/4: ok", "run 3/4: ok", "run 4/4: ok"]
     assert "refused: " in (runs / "straight1" / "refused.txt").read_text()

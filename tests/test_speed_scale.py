@@ -93,20 +93,9 @@ def test_every_estimator_divides_the_speed_loss_out(fast_run):
 
 
 def _calibration_runs(true, push_m_s, spin_rad_s, seed=0):
-    import math
+    from mousepose.bench.selfcal import speed_calibration_runs
 
-    from mousepose.pose.calibration import Run
-
-    runs = []
-    for j, v in enumerate(push_m_s):
-        r = kinesim.simulate(true, kinesim.make("straight", length_mm=1000.0,
-                                                speed_mm_s=1000.0 * v), seed=seed + j)
-        runs.append(Run("straight", 1000.0, r.dx_counts, r.dy_counts, r.ok, f"push {v}", r.t_us))
-    for j, w in enumerate(spin_rad_s):
-        r = kinesim.simulate(true, kinesim.make("spin", turns=2.0, turn_deg_s=math.degrees(w)),
-                             seed=seed + 10 + j)
-        runs.append(Run("spin", 4 * math.pi, r.dx_counts, r.dy_counts, r.ok, f"spin {w}", r.t_us))
-    return runs
+    return speed_calibration_runs(true, push_m_s, spin_rad_s, seed)
 
 
 def test_calibrate_fits_k_from_runs_at_several_speeds_and_says_when_it_cannot():

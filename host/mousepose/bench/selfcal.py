@@ -107,6 +107,92 @@ def print_table(rows) -> None:
             print(f"| step, after 300 mm past the boundary | {cells} |")
 
 
+# the exact-rig paths of issue 24.1 (the seed paper's short ones, a turn, a short drive)
+SHORT = {"inverted_l": {}, "zigzag": {}, "pivot": {}, "semicircle": {},
+         "spin, one turn": dict(name="spin", turns=1.0), "random 8 s": dict(name="random", duration_s=8.0)}
+SPEED_K = np.array([0.04, 0.09, 0.06])   # issue 24.2: the sensors lose 4, 9 and 6 % per m/s
+
+
+def exact_rig():
+    """paper3 with other scales, turned mounts and a mirrored chip: a rig file that is exact
+    (the simulator is given it) but not the nominal one."""
+    base = load_rig("paper3")
+    return base.replace(scale=np.array([1.03, 0.97, 1.01]),
+                        angles_rad=base.angles_rad + np.array([0.05, -0.1, 0.2]),
+                        flip_y=np.array([False, True, False]))
+
+
+def short_rows(seeds):
+    """Per path and floor noise (the model's, twice it): ATE of OFF and of the default (ON,
+    live: what replay and the daemon run) on an exact rig."""
+    from ..kinesim.sensors import NoiseModel
+    from ..pose.live import replay
+
+    rig, rows = exact_rig(), []
+    for noisier in (1.0, 2.0):
+        noise = NoiseModel(rel_sigma=0.01 * noisier, jitter_counts=0.2 * noisier)
+        for label, kw in SHORT.items():
+            kw = dict(kw)
+            tr = kinesim.make(kw.pop("name", label), **kw)
+            ate = {m: [] for m in ("off", "on")}
+            for seed in seeds:
+                run = kinesim.simulate(rig, tr, noise=noise, seed=seed)
+                for m in ate:
+                    e = replay(rig, run.reads(), EstimatorOptions(self_cal=SelfCalMode(m)))
+                    ate[m].append(errors(run, e.xy_mm, e.yaw_rad)[0])
+            rows.append((label, noisier, float(np.mean(ate["off"])), float(np.mean(ate["on"]))))
+    return rows
+
+
+def speed_calibration_runs(true, push_m_s=(0.15, 0.35, 0.6), spin_rad_s=(1.6, 4.0), seed=0):
+    """Issue 24.2's calibration: pushes of 1 m at ``push_m_s`` and spins of 2 turns at
+    ``spin_rad_s``, simulated on ``true`` (``pose.calibration.Run``s)."""
+    import math
+
+    from ..pose.calibration import Run
+
+    runs = []
+    for j, v in enumerate(push_m_s):
+        r = kinesim.simulate(true, kinesim.make("straight", length_mm=1000.0,
+                                                speed_mm_s=1000.0 * v), seed=seed + j)
+        runs.append(Run("straight", 1000.0, r.dx_counts, r.dy_counts, r.ok, f"push {v}", r.t_us))
+    for j, w in enumerate(spin_rad_s):
+        r = kinesim.simulate(true, kinesim.make("spin", turns=2.0, turn_deg_s=math.degrees(w)),
+                             seed=seed + 10 + j)
+        runs.append(Run("spin", 4 * math.pi, r.dx_counts, r.dy_counts, r.ok, f"spin {w}", r.t_us))
+    return runs
+
+
+SPEED_COLUMNS = ("told", "calibrated with k", "calibrated without k", "nominal",
+                 "nominal, self-cal on")
+
+
+def speed_rows(seeds):
+    """The speed case: the issue's rig calibrated from its runs (with and without k), then an
+    8.6 m, 30 s drive (sensors up to 0.45 m/s, inside the chip's 0.71 m/s; up to 1.7 rad/s);
+    ATE with the default self-calibration (live) per rig; and the fitted k."""
+    from ..pose.calibration import calibrate_speed
+    from ..pose.live import replay
+
+    base = load_rig("paper3")
+    true = base.replace(speed_k=SPEED_K, scale=np.array([1.02, 0.98, 1.01]))
+    tr = kinesim.make("random", duration_s=30.0, speed_mm_s=500.0, turn_deg_s=100.0, seed=2)
+    res = {c: [] for c in SPEED_COLUMNS}
+    ks = []
+    for seed in seeds:
+        fit = calibrate_speed(base, speed_calibration_runs(true, seed=100 * seed))
+        ks.append(fit.k)
+        run = kinesim.simulate(true, tr, seed=seed)
+        rigs = {"told": (true, "on"), "calibrated with k": (fit.calibration.rig, "on"),
+                "calibrated without k": (fit.plain.rig, "on"), "nominal": (base, "off"),
+                "nominal, self-cal on": (base, "on")}
+        for c, (rig, mode) in rigs.items():
+            e = replay(rig, run.reads(), EstimatorOptions(self_cal=SelfCalMode(mode)))
+            res[c].append(errors(run, e.xy_mm, e.yaw_rad)[0])
+    path_m = float(np.sum(np.linalg.norm(np.diff(tr.ground_truth()[0], axis=0), axis=1))) / 1e3
+    return {c: float(np.mean(v)) for c, v in res.items()}, np.mean(ks, axis=0), path_m
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="bench_selfcal", description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
@@ -117,6 +203,17 @@ def main(argv=None) -> int:
     for r in rows:
         for m in sorted(set(r["events"])):
             print(f"{r['case']}: {m}")
+    print()
+    print("exact rig (other scales, turned mounts, a mirrored chip), ATE mm: off -> default "
+          "(on, live)")
+    for label, noisier, off, on in short_rows(seeds):
+        print(f"  {label:<15} noise x{noisier:g}  {off:.3f} -> {on:.3f}  ratio {on / off:.3f}")
+    print()
+    res, k, path_m = speed_rows(seeds)
+    print(f"speed case: sensors lose {', '.join(f'{100 * v:g}' for v in SPEED_K)} % per m/s; "
+          f"calibrated from 1 m pushes at 0.15/0.35/0.6 m/s and 2-turn spins at 1.6/4 rad/s "
+          f"(k fitted {', '.join(f'{v:.4f}' for v in k)}); {path_m:.1f} m, 30 s drive, ATE mm:")
+    print("  " + " | ".join(f"{c} {v:.2f}" for c, v in res.items()))
     print()
     print("bench_pose cases, self-cal on / off (ATE ratio):")
     for period, faults in ((1000, (False, True)), (10_000, (False,))):

@@ -353,13 +353,34 @@ K_SD_MAX = 0.02
 K_GRID = np.linspace(-0.3, 0.3, 61)   # per m/s: the search before the parabolic refinement
 
 
+def _fit_k(nominal: Rig, runs: list[Run], scale: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(N,) k and its sd per sensor: the grid's best, a parabola through it and its neighbours
+    (the residual is quadratic in k near its minimum), the sd from that curvature."""
+    n = nominal.n_sensors
+    ssr = np.array([_ssr(nominal, runs, np.full(n, g), scale) for g in K_GRID])   # (G, N)
+    k, sd = np.zeros(n), np.full(n, np.inf)
+    h = K_GRID[1] - K_GRID[0]
+    dof = 2 * len(runs) - 4 - 1
+    for i in range(n):
+        g = int(np.clip(np.argmin(ssr[:, i]), 1, K_GRID.size - 2))
+        a, b, c = ssr[g - 1:g + 2, i]
+        curv = (a - 2 * b + c) / h**2            # d^2 SSR / dk^2
+        if curv <= 0:
+            continue
+        k[i] = K_GRID[g] + float(np.clip(0.5 * h * (a - c) / (a - 2 * b + c), -h, h))
+        at = np.where(np.arange(n) == i, k[i], 0.0)
+        var = max(float(_ssr(nominal, runs, at, scale)[i]) / dof if dof > 0 else 1.0, 1.0)
+        sd[i] = math.sqrt(2.0 * var / curv)
+    return k, sd
+
+
 @dataclass(frozen=True)
 class SpeedFit:
     """Each sensor's speed-dependent scale k (``Rig.speed_k``) from runs at several speeds."""
 
     calibration: Calibration  # with k (``rig.speed_k``) where observable, else the plain one
     plain: Calibration  # without k (k = 0)
-    k: np.ndarray  # (N,) per m/s, 0 where unobservable
+    k: np.ndarray  # (N,) per m/s, 0 where unobservable or within 2 sd of 0
     sd: np.ndarray  # (N,) its sd per m/s (inf where unobservable)
     observable: np.ndarray  # (N,) bool
     speeds_m_s: np.ndarray  # (runs, N) each run's mean floor speed of each sensor while moving
@@ -386,10 +407,11 @@ def _speed_corrected_run(rig: Rig, r: Run) -> Run:
     return Run(r.kind, r.amount, c.dx_counts, c.dy_counts, r.ok, r.label, r.t_us)
 
 
-def _ssr(nominal: Rig, runs: list[Run], k: np.ndarray) -> np.ndarray:
+def _ssr(nominal: Rig, runs: list[Run], k: np.ndarray, scale: np.ndarray) -> np.ndarray:
     """(N,) each sensor's sum of squared residuals (counts^2) of the calibration on the runs
-    with its speed loss at ``k`` divided out (the fit is per sensor: independent)."""
-    rig = nominal.replace(speed_k=k)
+    with its speed loss at ``k`` divided out (the fit is per sensor: independent); ``scale``
+    the counts per mm the sensor's speed is measured with."""
+    rig = nominal.replace(speed_k=k, scale=scale)
     cal = calibrate(nominal, [_speed_corrected_run(rig, r) for r in runs])
     return np.nansum(cal.residual_counts**2, axis=0)
 
@@ -409,22 +431,16 @@ def calibrate_speed(nominal: Rig, runs: list[Run], plain: Calibration | None = N
         s = speeds[[j for j, r in enumerate(runs) if r.kind == kind]]
         if s.shape[0] >= 2:
             spread |= s.max(axis=0) >= SPEED_SPREAD_MIN * np.maximum(s.min(axis=0), 1e-6)
-    ssr = np.array([_ssr(nominal, runs, np.full(n, g)) for g in K_GRID])   # (G, N)
-    k, sd = np.zeros(n), np.full(n, np.inf)
-    h = K_GRID[1] - K_GRID[0]
-    dof = 2 * len(runs) - 4 - 1
-    for i in range(n):
-        g = int(np.clip(np.argmin(ssr[:, i]), 1, K_GRID.size - 2))
-        a, b, c = ssr[g - 1:g + 2, i]
-        curv = (a - 2 * b + c) / h**2            # d^2 SSR / dk^2
-        if curv <= 0:
-            continue
-        k[i] = K_GRID[g] + float(np.clip(0.5 * h * (a - c) / (a - 2 * b + c), -h, h))
-        var = max(float(_ssr(nominal, runs, np.where(np.arange(n) == i, k[i], 0.0))[i]) / dof
-                  if dof > 0 else 1.0, 1.0)
-        sd[i] = math.sqrt(2.0 * var / curv)
+    # the speed is measured with the sensor's counts per mm: first the plain fit's scale
+    # (low by about k times the mean speed), then the scale fitted with k
+    scale = plain.rig.scale
+    for _ in range(2):
+        k, sd = _fit_k(nominal, runs, scale)
+        rig_k = nominal.replace(speed_k=k, scale=scale)
+        scale = calibrate(nominal, [_speed_corrected_run(rig_k, r) for r in runs]).rig.scale
     observable = spread & (sd <= K_SD_MAX)
-    k = np.where(observable, k, 0.0)
+    # a k within 2 sd of 0 is kept at 0: a rig without the effect gets none from the noise
+    k = np.where(observable & (np.abs(k) > 2 * sd), k, 0.0)
     sd = np.where(observable, sd, np.inf)
     note = ""
     if not observable.all():
@@ -434,7 +450,7 @@ def calibrate_speed(nominal: Rig, runs: list[Run], plain: Calibration | None = N
                 "speed dependence cannot be told from the scale")
     cal = plain
     if observable.any():
-        rig_k = nominal.replace(speed_k=k)
+        rig_k = nominal.replace(speed_k=k, scale=scale)
         fit = calibrate(nominal, [_speed_corrected_run(rig_k, r) for r in runs])
         cal = Calibration(rig=fit.rig.replace(speed_k=k), residual_counts=fit.residual_counts,
                           residual_rel=fit.residual_rel, labels=fit.labels)
