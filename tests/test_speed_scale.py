@@ -126,3 +126,42 @@ def test_k_fit_does_not_invent_a_speed_dependence():
     base = load_rig("paper3")
     fit = calibrate_speed(base, _calibration_runs(base, (0.15, 0.6), (1.6, 4.0), seed=4))
     assert np.all(np.abs(fit.k) <= 3 * fit.sd + 1e-12)
+
+
+def test_health_flags_a_sensor_past_the_chips_rated_speed():
+    """Issue 24.3: the PAW3204 family is rated for 28-30 in/s; a sensor whose floor speed (its
+    counts over the read's interval, the CPI's counts per mm) passes 0.71 m/s is degraded with
+    that reason, and back to ok once it slows down (after hold_ms)."""
+    from mousepose.daemon.health import CHIP_MAX_SPEED_M_S, Health, HealthMonitor
+    from mousepose.pose.rig import floor_speed_m_s
+    from mousepose.protocol import ST_MOTION, ST_OK, ST_QFRESH
+
+    assert abs(CHIP_MAX_SPEED_M_S - 0.7112) < 1e-9
+    rig = load_rig("paper3")
+    F = 2000
+    t = np.arange(F, dtype=np.int64) * 1000
+    v = np.full((F, 3), 0.3)
+    v[500:900, 2] = 0.8                                  # sensor 2 past the limit for 0.4 s
+    counts = v * 1e-3 * 1e3 * rig.counts_per_mm          # mm per 1 ms read, in counts
+    speed = floor_speed_m_s(rig, Reads(t_us=t, dx_counts=counts, dy_counts=np.zeros((F, 3))))
+    np.testing.assert_allclose(speed[1:], v[1:], rtol=1e-12)
+    mon = HealthMonitor(3)
+    st = np.full((F, 3), ST_OK | ST_MOTION | ST_QFRESH)
+    trs = mon.update_batch(t, st, np.full((F, 3), 100), speed_m_s=speed)
+    assert [(tr.sensor, tr.new, tr.t_us) for tr in trs] == [
+        (2, Health.DEGRADED, 500_000), (2, Health.OK, 899_000 + 500_000 + 1000)]
+    assert trs[0].reason.startswith("too fast: 0.80 m/s over the chip's rated 0.71 m/s")
+
+
+def test_a_daemon_driven_past_the_chips_speed_says_so(tmp_path, capfd):
+    """On the virtual rig: a 0.9 m/s push is logged as too fast for each sensor."""
+    from mousepose.cli import main
+
+    url = ("sim://straight?length_mm=450&speed_mm_s=900&rig=paper3&speed=fast&end=close")
+    assert main(["run", "--port", url, "--rig", "paper3", "--out", str(tmp_path / "D"),
+                 "--no-reconnect"]) == 0
+    out = capfd.readouterr()
+    text = out.out + out.err
+    for i in range(3):   # (crossed while it speeds up to 0.9 m/s)
+        assert f"sensor {i}: ok -> degraded (too fast: 0." in text
+        assert f"sensor {i}: degraded -> ok" in text

@@ -19,7 +19,10 @@ from ..protocol import ST_DXOVF, ST_DYOVF, ST_FAULT, ST_MOTION, ST_OK, ST_QFRESH
 
 INCONSISTENT_REASON = "inconsistent with the rigid-body fit of the others"
 # why a sample degrades its sensor, in order of precedence (one per sample)
-CAUSE_NONE, CAUSE_OVERFLOW, CAUSE_READ_ERRORS, CAUSE_QUALITY, CAUSE_ESTIMATOR = range(5)
+CAUSE_NONE, CAUSE_OVERFLOW, CAUSE_READ_ERRORS, CAUSE_QUALITY, CAUSE_ESTIMATOR, CAUSE_FAST = range(6)
+# the PAW3204 family (FCT3065) is rated for 28-30 in/s of floor speed: above the lower end the
+# chip's counts are not trusted as exact (it may lose motion)
+CHIP_MAX_SPEED_M_S = 28 * 0.0254
 
 
 class Health(enum.IntEnum):
@@ -40,6 +43,7 @@ class HealthThresholds:
     stale_ms: float = 250.0  # no SAMPLE for this long: every sensor is stale
     frozen_frames: int = 50        # no MOTION while >= 2 others move, this many frames: stale
     hold_ms: float = 500.0         # a degradation cause holds the state this long
+    max_speed_m_s: float = CHIP_MAX_SPEED_M_S  # a sensor's floor speed above it: degraded
 
 
 @dataclass
@@ -89,10 +93,13 @@ class HealthMonitor:
 
     def update_batch(self, t_us: np.ndarray, status: np.ndarray, quality: np.ndarray,
                      excluded: np.ndarray | None = None,
-                     excluded_reason=lambda k, i: INCONSISTENT_REASON) -> list[Transition]:
+                     excluded_reason=lambda k, i: INCONSISTENT_REASON,
+                     speed_m_s: np.ndarray | None = None) -> list[Transition]:
         """F SAMPLEs at once, exactly as F calls of ``update``: ``t_us`` (F,), ``status`` and
         ``quality`` (F, N), ``excluded`` (F, N) where the estimator left a sensor out (its
-        reason from ``excluded_reason(k, i)``). Vectorised over frames: the per-frame state
+        reason from ``excluded_reason(k, i)``), ``speed_m_s`` (F, N) each sensor's floor
+        speed (``pose.rig.floor_speed_m_s``; above ``max_speed_m_s`` it is degraded: past the
+        chip's rated speed). Vectorised over frames: the per-frame state
         is derived with cumulative operations, and words are built only at transitions."""
         t = np.asarray(t_us, np.int64)
         st = np.asarray(status, np.int64)
@@ -108,6 +115,9 @@ class HealthMonitor:
         fresh = (st & ST_QFRESH) != 0
         # the cause of each sample, by precedence (the first that applies wins)
         cause = np.where(ex, CAUSE_ESTIMATOR, CAUSE_NONE)
+        if speed_m_s is not None:
+            speed = np.asarray(speed_m_s, float)
+            cause[speed > th.max_speed_m_s] = CAUSE_FAST
         cause[fresh & (q < th.quality_min)] = CAUSE_QUALITY
         cause[((st & ST_OK) == 0) & ~fault] = CAUSE_READ_ERRORS
         cause[(st & (ST_DXOVF | ST_DYOVF)) != 0] = CAUSE_OVERFLOW
@@ -140,7 +150,8 @@ class HealthMonitor:
                 if last_cause[k, i] < 0:
                     return tracks[i].degraded_reason
                 c = int(last_cause[k, i])
-                return self._cause_text(cause[c, i], int(q[c, i]), excluded_reason, c, i)
+                return self._cause_text(cause[c, i], int(q[c, i]), excluded_reason, c, i,
+                                        speed[c, i] if speed_m_s is not None else 0.0)
             return "re-initialised" if st[k, i] & ST_REINIT else "ok"
 
         prev = np.concatenate([[[trk.state for trk in tracks]], state[:-1]])
@@ -160,8 +171,9 @@ class HealthMonitor:
             if last_cause[-1, i] >= 0:
                 c = int(last_cause[-1, i])
                 trk.degraded_until_us = int(until[-1, i])
-                trk.degraded_reason = self._cause_text(cause[c, i], int(q[c, i]),
-                                                       excluded_reason, c, i)
+                trk.degraded_reason = self._cause_text(
+                    cause[c, i], int(q[c, i]), excluded_reason, c, i,
+                    speed[c, i] if speed_m_s is not None else 0.0)
             trk.state = Health(int(state[-1, i]))
             if trk.state != Health.OK:
                 trk.reason = reason(F - 1, i)
@@ -169,7 +181,11 @@ class HealthMonitor:
                 trk.reason = last_tr[i].reason
         return out
 
-    def _cause_text(self, code: int, quality: int, excluded_reason, k: int, i: int) -> str:
+    def _cause_text(self, code: int, quality: int, excluded_reason, k: int, i: int,
+                    speed_m_s: float = 0.0) -> str:
+        if code == CAUSE_FAST:
+            return (f"too fast: {speed_m_s:.2f} m/s over the chip's rated "
+                    f"{self.th.max_speed_m_s:.2f} m/s (28 in/s): its counts may lose motion")
         if code == CAUSE_OVERFLOW:
             return "overflow: motion beyond the chip's 8-bit range"
         if code == CAUSE_READ_ERRORS:

@@ -29,6 +29,7 @@ from ..io.capture import CaptureWriter
 from ..pose import EstimatorOptions, FrameFlag, SensorState
 from ..pose.types import SelfCalMode
 from ..pose.live import LiveEstimator, LiveStep
+from ..pose.rig import floor_speed_m_s
 from ..protocol import MsgType, SampleReads, SampleRun, Status
 from .clock import DeviceClock
 from .connector import Connector, LinkSettings
@@ -135,6 +136,7 @@ class Daemon:
         self._diag_seen = (0, 0, 0)
         self._gap_log = GapLog(log)
         self._prev_read_us: int | None = None   # session time of the last read estimated
+        self._speed_prev_us: int | None = None  # ... for each sensor's floor speed (health)
 
 
     # -- lifecycle ------------------------------------------------------------------------
@@ -382,9 +384,11 @@ class Daemon:
             t_us=int(session_us[-1]), xy_mm=est.xy_mm[-1], yaw_rad=float(est.yaw_rad[-1]),
             twist=est.twists[-1], twist_cov=est.twist_cov[-1], sensor_state=est.sensor_state[-1],
             flags=int(est.flags[-1]), n_used=int(est.n_used[-1]))
+        speed = floor_speed_m_s(self.rig, reads, self._speed_prev_us)   # the chip's limit
+        self._speed_prev_us = int(session_us[-1])
         self._held.append((session_us, status, quality,
                            est.sensor_state == _INCONSISTENT, est.flags, est.xy_mm,
-                           est.yaw_rad))
+                           est.yaw_rad, speed))
         out = self.outputs
         if out is None or not out.publishes:
             return
@@ -396,9 +400,10 @@ class Daemon:
         """The held batches: health (transitions logged), gap and unobserved accounting, TUM,
         bag, /diagnostics; then every file is flushed."""
         held, self._held = self._held, []
-        session_us, status, quality, inconsistent, flags, xy_mm, yaw_rad = (
+        session_us, status, quality, inconsistent, flags, xy_mm, yaw_rad, speed = (
             np.concatenate(a) if len(held) > 1 else a[0] for a in zip(*held))
-        trs = self.health.update_batch(session_us, status, quality, inconsistent)
+        trs = self.health.update_batch(session_us, status, quality, inconsistent,
+                                       speed_m_s=speed)
         for tr in trs:
             self.stats.transitions.append(tr)
             self.log(f"health: {tr}")

@@ -224,26 +224,36 @@ def speed_fraction(k: np.ndarray, speed_m_s: np.ndarray) -> np.ndarray:
     return 1.0 - np.asarray(k, float) * np.asarray(speed_m_s, float)
 
 
-def speed_corrected(rig: Rig, reads, prev_t_us: int | None = None):
-    """``reads`` with each sensor's speed-dependent loss divided out (``Rig.speed_k``): the
-    counts of a read span the sensor's floor motion times ``scale (1 - k v)``, v its true
-    floor speed over the read in m/s (the read's interval from the previous read's time,
-    ``prev_t_us`` for the first one; none: v = 0). v is solved from the measured speed
-    ``s = v (1 - k v)`` exactly (past the curve's top, ``1 - 4 k s < 0``, at the top).
-    Unchanged (the same object) when every k is 0."""
-    k = rig.speed_k
-    if not np.any(k) or reads.n_reads == 0:
-        return reads
-    import dataclasses as _dc
-
+def floor_speed_m_s(rig: Rig, reads, prev_t_us: int | None = None) -> np.ndarray:
+    """(F, N) each sensor's floor speed over each read in m/s: its displacement from its
+    counts over the read's interval (from the previous read's time, ``prev_t_us`` for the
+    first; none: 0), with its speed-dependent loss (``Rig.speed_k``) solved out of the measured
+    speed ``s = v (1 - k v)`` exactly (past the curve's top, ``1 - 4 k s < 0``: the top)."""
     dx = np.asarray(reads.dx_counts, float)
     dy = np.asarray(reads.dy_counts, float)
     t = np.asarray(reads.t_us, np.int64)
+    if t.size == 0:
+        return np.zeros(dx.shape)
     dt_us = np.diff(t, prepend=t[0] if prev_t_us is None else prev_t_us).astype(float)
+    k = rig.speed_k
     with np.errstate(divide="ignore", invalid="ignore"):
         s = np.hypot(dx, dy) / rig.counts_per_mm * 1e3 / dt_us[:, None]   # m/s, measured
         s = np.where(dt_us[:, None] > 0, s, 0.0)
+        if not np.any(k):
+            return s
         disc = np.maximum(1.0 - 4.0 * k * s, 0.0)
-        v = np.where(k != 0, (1.0 - np.sqrt(disc)) / (2.0 * np.where(k != 0, k, 1.0)), s)
-    f = speed_fraction(k, v)
-    return _dc.replace(reads, dx_counts=dx / f, dy_counts=dy / f)
+        return np.where(k != 0, (1.0 - np.sqrt(disc)) / (2.0 * np.where(k != 0, k, 1.0)), s)
+
+
+def speed_corrected(rig: Rig, reads, prev_t_us: int | None = None):
+    """``reads`` with each sensor's speed-dependent loss divided out (``Rig.speed_k``): the
+    counts of a read span the sensor's floor motion times ``scale (1 - k v)``, v its true
+    floor speed over the read in m/s (``floor_speed_m_s``). Unchanged (the same object) when
+    every k is 0."""
+    if not np.any(rig.speed_k) or reads.n_reads == 0:
+        return reads
+    import dataclasses as _dc
+
+    f = speed_fraction(rig.speed_k, floor_speed_m_s(rig, reads, prev_t_us))
+    return _dc.replace(reads, dx_counts=np.asarray(reads.dx_counts, float) / f,
+                       dy_counts=np.asarray(reads.dy_counts, float) / f)
