@@ -52,6 +52,24 @@ def _ros_env(domain: int) -> dict:
     return env
 
 
+def probe_beside_node(probe_argv: list[str], node_argv: list[str], env: dict) -> tuple[dict, str]:
+    """Start the rclpy probe, once it is ready the node, and return the probe's last JSON line
+    and the node's stderr (both processes are gone afterwards)."""
+    probe = subprocess.Popen(probe_argv, stdout=subprocess.PIPE, text=True, env=env)
+    node = None
+    try:
+        assert json.loads(probe.stdout.readline()) == {"ready": True}
+        node = subprocess.Popen(node_argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                text=True, env=env)
+        out, _ = probe.communicate(timeout=300)
+    finally:
+        for p in (probe, node):
+            if p is not None and p.poll() is None:
+                p.kill()
+    err = node.communicate(timeout=30)[1] if node is not None else ""
+    return json.loads(out.splitlines()[-1]), err
+
+
 def test_a_real_ros2_node_receives_odometry_and_sees_the_daemon(ros_python):
     domain = 40 + os.getpid() % 50
     env = _ros_env(domain)
@@ -81,23 +99,12 @@ def test_a_real_ros2_node_receives_odometry_and_sees_the_daemon(ros_python):
 def test_mousepose_node_runs_the_daemon_as_an_rclpy_node_with_namespace_and_reset(ros_python):
     domain = 100 + os.getpid() % 50
     env = _ros_env(domain)
-    probe = subprocess.Popen([str(ros_python), str(HERE / "node_probe.py"), "150", "120"],
-                             stdout=subprocess.PIPE, text=True, env=env)
-    node = None
-    try:
-        assert json.loads(probe.stdout.readline()) == {"ready": True}
-        node = subprocess.Popen(
-            [str(ros_python.parent / "mousepose_node"), "--ros-args", "-p",
-             "port:=sim://straight?rig=paper3&speed=live&length_mm=400&end=close",
-             "-p", "rig:=paper3", "-r", "__ns:=/robot1"],
-            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env)
-        out, _ = probe.communicate(timeout=300)
-    finally:
-        for p in (probe, node):
-            if p is not None and p.poll() is None:
-                p.kill()
+    got, _ = probe_beside_node(
+        [str(ros_python), str(HERE / "node_probe.py"), "150", "120"],
+        [str(ros_python.parent / "mousepose_node"), "--ros-args", "-p",
+         "port:=sim://straight?rig=paper3&speed=live&length_mm=400&end=close",
+         "-p", "rig:=paper3", "-r", "__ns:=/robot1"], env)
 
-    got = json.loads(out.splitlines()[-1])
     assert len(got["before"]) >= 150 and np.all(np.diff(got["stamps"]) > 0)
     assert "/robot1/mousepose" in got["graph"]          # remapped the ROS way: -r __ns:=
     assert got["reset"] is True and len(got["after"]) == 3
