@@ -62,7 +62,7 @@ def test_free_port_builds_and_uploads_with_avrdude(capsys, pty_port, tmp_path, m
     path, slave = pty_port
     os.close(slave)  # free, but the device stays while the master side is open
     record = _fake_avrdude(tmp_path, monkeypatch, f"printf '%s\\n' \"$@\" > {tmp_path / 'args'}")
-    code = main(["flash", "--port", path])
+    code = main(["flash", "--port", path, "--no-verify"])
     assert code == 0, capsys.readouterr().err
     args = record.read_text().split("\n")
     assert args[:8] == ["-p", "atmega2560", "-c", "wiring", "-P", path, "-b", "115200"]
@@ -77,7 +77,7 @@ def test_nano_board_builds_the_328p_and_uploads_through_optiboot(capsys, pty_por
     path, slave = pty_port
     os.close(slave)
     record = _fake_avrdude(tmp_path, monkeypatch, f"printf '%s\\n' \"$@\" > {tmp_path / 'args'}")
-    code = main(["flash", "--board", "nano", "--port", path])
+    code = main(["flash", "--board", "nano", "--port", path, "--no-verify"])
     assert code == 0, capsys.readouterr().err
     args = record.read_text().split("\n")
     assert args[:8] == ["-p", "atmega328p", "-c", "arduino", "-P", path, "-b", "115200"]
@@ -132,7 +132,7 @@ def test_per_sensor_wiring_builds_firmware_that_says_so_in_info(capsys, pty_port
     path, slave = pty_port
     os.close(slave)
     record = _fake_avrdude(tmp_path, monkeypatch, f"printf '%s\\n' \"$@\" > {tmp_path / 'args'}")
-    code = main(["flash", "--wiring", "per_sensor", "--sensors", "2", "--port", path])
+    code = main(["flash", "--wiring", "per_sensor", "--sensors", "2", "--port", path, "--no-verify"])
     assert code == 0, capsys.readouterr().err
     hex_arg = next(a for a in record.read_text().split("\n") if a.startswith("flash:w:"))
     elf = hex_arg[len("flash:w:"):-len(":i")].removesuffix(".hex") + ".elf"
@@ -146,3 +146,47 @@ def test_per_sensor_wiring_builds_firmware_that_says_so_in_info(capsys, pty_port
 def test_unknown_wiring_is_one_clear_line(capsys):
     code, err = _run(capsys, "--wiring", "star", "--port", "/dev/null")
     assert code == 2 and len(err) == 1 and "shared, per_sensor" in err[0]
+
+
+def _vrig_on_a_pty(url: str):
+    """The virtual rig behind a pseudo-terminal (``mousepose.vrig.pty``): a board on a tty
+    path that answers as the firmware built from this checkout."""
+    import subprocess
+    import sys
+
+    bridge = subprocess.Popen([sys.executable, "-m", "mousepose.vrig.pty", url],
+                              stdout=subprocess.PIPE, text=True)
+    return bridge, bridge.stdout.readline().strip()
+
+
+def test_verify_reads_the_build_id_the_board_answers_and_refuses_another():
+    """verify() (flash's last step) against the firmware built from this checkout, on a tty path
+    (the bridge holds the pty open, so flash's own port check would call it busy)."""
+    from mousepose.errors import UserError
+    from mousepose.firmware.flash import verify
+    from mousepose.firmware.images import source_build_id
+
+    bridge, path = _vrig_on_a_pty("sim://still?rig=paper3&speed=live")
+    try:
+        got = verify(path, source_build_id())
+        with pytest.raises(UserError) as exc:
+            verify(path, source_build_id() ^ 1)
+    finally:
+        bridge.terminate()
+        bridge.wait(timeout=30)
+
+    assert got == source_build_id() != 0
+    assert str(exc.value) == (f"uploaded, but {path} answers build 0x{got:08x}, not the image's "
+                              f"0x{got ^ 1:08x}: flash again")
+
+
+def test_a_board_that_does_not_answer_after_the_upload_is_one_clear_line(capsys, pty_port, tmp_path,
+                                                                       monkeypatch):
+    path, slave = pty_port
+    os.close(slave)
+    _fake_avrdude(tmp_path, monkeypatch, "exit 0")
+    code, err = _run(capsys, "--port", path)
+
+    assert code == 2 and len(err) == 1
+    assert err[0].startswith(f"mousepose flash: uploaded, but {path} did not answer as the new firmware")
+    assert "--no-verify" in err[0]

@@ -112,7 +112,7 @@ def test_flash_from_the_wheel_finds_the_image_of_every_variant(venv, tmp_path, f
     index = images.load_index(installed.parent / "firmware" / "images")
     for v in images.variants():
         board = BOARDS[v.board]
-        proc = _run(venv, "mousepose", "flash", "--port", free_pty, "--board", v.board,
+        proc = _run(venv, "mousepose", "flash", "--no-verify", "--port", free_pty, "--board", v.board,
                     "--sensors", v.sensors, "--wiring", v.wiring, "--sclk-timing", v.sclk_timing,
                     path_dirs=[fakebin])
         assert proc.returncode == 0, (v, proc.stderr)
@@ -126,7 +126,8 @@ def test_flash_from_the_wheel_finds_the_image_of_every_variant(venv, tmp_path, f
 
 def test_flash_from_the_wheel_without_sensors_takes_the_firmwares_default(venv, tmp_path, free_pty):
     fakebin = _fake_avrdude(tmp_path)
-    proc = _run(venv, "mousepose", "flash", "--port", free_pty, "--board", "nano", path_dirs=[fakebin])
+    proc = _run(venv, "mousepose", "flash", "--no-verify", "--port", free_pty, "--board", "nano",
+                path_dirs=[fakebin])
 
     assert proc.returncode == 0, proc.stderr
     assert "nano-n3-shared-slow.hex" in (tmp_path / "args").read_text()

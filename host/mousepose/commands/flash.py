@@ -17,7 +17,7 @@ from ..errors import UserError
 from ..firmware import images
 from ..firmware.boards import BOARDS, DEFAULT_BOARD, DEFAULT_WIRING, WIRINGS, get_board
 from ..firmware.build import BuildError, build_firmware, build_problem
-from ..firmware.flash import check_port, upload
+from ..firmware.flash import check_port, upload, verify
 from ..validate import Number
 
 
@@ -39,6 +39,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="SCLK timing: slow (default, safe behind BSS138 shifters) or fast (only "
                         "push-pull shifters or 3.3 V wiring: firmware/README.md)")
     p.add_argument("--env", help="PlatformIO env (default: the board's; a clone only)")
+    p.add_argument("--no-verify", action="store_true",
+                   help="do not check the board's INFO build id after the upload")
     p.add_argument("--hex", metavar="PROGRAM.hex",
                    help="upload this built firmware instead of building (no PlatformIO needed)")
     p.set_defaults(func=run)
@@ -62,6 +64,10 @@ def run(args: argparse.Namespace) -> int:
     hex_path = _image(args, board)
     upload(hex_path, args.port, board)
     print(f"flashed {hex_path} to {args.port}")
+    if not args.no_verify:
+        index = images.load_index() if build_problem() else None
+        want = int(index["build_id"], 16) if index else images.source_build_id()
+        print(f"verified: {args.port} answers as build 0x{verify(args.port, want):08x}")
     return 0
 
 

@@ -92,3 +92,35 @@ def upload(hex_path: Path, port: str, board: Board | None = None) -> None:
     if proc.returncode != 0:
         raise UserError(f"avrdude failed on {port} (is it a {board.title} with its bootloader?): "
                         f"{avrdude_error(proc.stderr)}")
+
+
+def verify(port: str, want_build_id: int, wait_s: float = 6.0) -> int:
+    """After an upload the board resets into the new firmware: its INFO ``build_id`` must be
+    the image's. Returns it; a UserError if the board answers another build or nothing."""
+    import time
+
+    from ..device.link import DeviceLink, PortError, open_port
+
+    deadline = time.monotonic() + wait_s   # the bootloader waits ~1 s before it starts the firmware
+    last = "no INFO"
+    while time.monotonic() < deadline:
+        try:
+            ser = open_port(port)
+        except PortError as exc:           # the USB bridge re-enumerating after the reset
+            last = str(exc)
+            time.sleep(0.2)
+            continue
+        try:
+            info = DeviceLink(ser).handshake(timeout=1.5)
+        except UserError as exc:
+            last = str(exc)
+            continue
+        finally:
+            ser.close()
+        got = int(info["build_id"])
+        if got != want_build_id:
+            raise UserError(f"uploaded, but {port} answers build 0x{got:08x}, not the image's "
+                            f"0x{want_build_id:08x}: flash again")
+        return got
+    raise UserError(f"uploaded, but {port} did not answer as the new firmware within "
+                    f"{wait_s:g} s ({last}); --no-verify skips this check")

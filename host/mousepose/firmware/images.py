@@ -108,18 +108,26 @@ def find_image(variant: Variant, images_dir: Path = IMAGES_DIR) -> Path:
     return path
 
 
+def source_build_id() -> int:
+    """The build id a build from this checkout carries (INFO ``build_id``: platformio.ini's
+    32 bits of the committed firmware/ tree's git object id)."""
+    from .build import REPO_ROOT
+
+    out = subprocess.run(["git", "rev-parse", "--short=8", "HEAD:firmware"], cwd=REPO_ROOT,
+                         capture_output=True, text=True).stdout.strip()
+    return int(out[:8] or "0", 16)
+
+
 def build_images(out_dir: Path) -> dict:
     """Build every variant's image from the repository's sources into ``out_dir`` (and its
     index); returns the index."""
-    from .build import FIRMWARE_DIR, REPO_ROOT, build_firmware, build_problem
+    from .build import FIRMWARE_DIR, build_firmware, build_problem
 
     problem = build_problem()
     if problem:
         raise UserError(problem)
     out_dir.mkdir(parents=True, exist_ok=True)
-    build_id = subprocess.run(["git", "rev-parse", "--short=8", "HEAD:firmware"], cwd=REPO_ROOT,
-                              capture_output=True, text=True).stdout.strip() or "0"
-    index: dict = {"build_id": f"0x{build_id}",
+    index: dict = {"build_id": f"0x{source_build_id():08x}",
                    "default_sensors": default_sensors(FIRMWARE_DIR / "include" / "mousepose_config.h"),
                    "images": {}}
     # two PlatformIO runs side by side: each is mostly its own start-up (~4 s of Python even
