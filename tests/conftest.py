@@ -28,6 +28,30 @@ def vectors() -> dict:
     return load_vectors()
 
 
+@pytest.fixture
+def tmpfs(tmp_path):
+    """``tmpfs(size)``: a new tmpfs of ``size`` ("160k", "2m") under tmp_path, unmounted after
+    the test (a full disk on demand; mounting one needs root, else the test is skipped)."""
+    import subprocess
+
+    mounted = []
+
+    def mount(size: str) -> Path:
+        mnt = tmp_path / f"tmpfs{len(mounted)}"
+        mnt.mkdir()
+        if subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(mnt)],
+                          capture_output=True).returncode != 0:
+            pytest.skip("cannot mount a tmpfs here (needs root)")
+        mounted.append(mnt)
+        return mnt
+
+    try:
+        yield mount
+    finally:
+        for mnt in mounted:
+            subprocess.run(["umount", str(mnt)], check=False)
+
+
 # Tests that run the firmware (simavr, the virtual rig, PlatformIO builds) or a second stack
 # (ROS 2 from PyPI) carry the marker `sim`, found from their module's text so that no list can
 # drift: tools/test-pythons runs the rest (`-m "not sim"`) on Python 3.10 and 3.13 too.
