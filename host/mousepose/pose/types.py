@@ -107,7 +107,7 @@ class GyroOptions:
     block_reads: int = 50  # reads summed into one measurement (fixed by read index)
     noise_density_dps_per_sqrt_hz: float = 0.005  # angle random walk (MPU-6050 datasheet)
     bias0_dps: float = 2.0  # prior sd of the zero-rate offset (datasheet: +-20 dps untrimmed)
-    bias_rw_dps_per_sqrt_s: float = 0.01  # bias drift (random walk)
+    bias_rw_dps_per_sqrt_s: float = 0.005  # bias drift (random walk; kinesim.gyro's, the vrig's)
     mice_scale_sigma0: float = 0.003  # prior sd of the mice's common log scale (rig file calibrated)
     mice_scale_rw_per_sqrt_m: float = 0.01  # its random walk per sqrt(m) of path
     model_rel_sigma: float = 0.002  # un-modelled error of a block's turn, relative to |turn|
