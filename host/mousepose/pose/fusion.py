@@ -230,23 +230,29 @@ class GyroFusion:
         gflags[s] |= st.view(np.uint8) * np.uint8(GyroFlag.STILL)
         mv = u & sound[s] & ~st & np.isfinite(var_m)
         hd = u & held[s]
+        # the block's sums, one product of the masks (rows) with the values (columns)
+        fin = np.isfinite(var_m) & np.isfinite(theta_m)
+        nu = ~u & fin
+        tm = np.where(fin, theta_m, 0.0)
+        path = np.where(fin, np.hypot(m[:, 0], m[:, 1]), 0.0) + np.abs(tm) * self._size_mm
+        W = np.stack([u, st, mv, hd, nu]).astype(float)
+        S = W @ np.stack([theta_g[s], dt[s], tm, np.where(fin, var_m, 0.0), np.abs(tm), path], axis=1)
         a = self._acc
         a[_DT] += dt[s].sum()
-        a[_U_G] += theta_g[s][u].sum()
-        a[_U_DT] += dt[s][u].sum()
-        nu = ~u & np.isfinite(var_m)
-        a[_NU_VM] += var_m[nu].sum() * el * el
-        a[_ST_G] += theta_g[s][st].sum()
-        a[_ST_DT] += dt[s][st].sum()
-        a[_MV_M] += theta_m[mv].sum()
-        a[_MV_VM] += var_m[mv].sum()
-        a[_MV_N] += np.count_nonzero(mv)
-        a[_MV_G] += theta_g[s][mv].sum()
-        a[_MV_DT] += dt[s][mv].sum()
-        a[_MV_ABS] += np.abs(theta_m[mv]).sum()
-        a[_HD_G] += theta_g[s][hd].sum()
-        a[_HD_DT] += dt[s][hd].sum()
-        a[_PATH] += (np.hypot(m[mv, 0], m[mv, 1]) + np.abs(theta_m[mv]) * self._size_mm).sum()
+        a[_U_G] += S[0, 0]
+        a[_U_DT] += S[0, 1]
+        a[_ST_G] += S[1, 0]
+        a[_ST_DT] += S[1, 1]
+        a[_MV_G] += S[2, 0]
+        a[_MV_DT] += S[2, 1]
+        a[_MV_M] += S[2, 2]
+        a[_MV_VM] += S[2, 3]
+        a[_MV_ABS] += S[2, 4]
+        a[_PATH] += S[2, 5]
+        a[_MV_N] += W[2].sum()
+        a[_HD_G] += S[3, 0]
+        a[_HD_DT] += S[3, 1]
+        a[_NU_VM] += S[4, 3] * el * el
         if q is not None:
             a[_Q] += q[s].mean(axis=1).sum()
             a[_QN] += s.stop - s.start
@@ -412,8 +418,9 @@ def wanted(options, reads: Reads) -> bool:
 def count_flags(report: GyroReport, gflags: np.ndarray, t_us: np.ndarray) -> None:
     """Add ``gflags``' counts (and first times) to ``report``."""
     gflags = np.asarray(gflags, np.uint8)
+    present = int(np.bitwise_or.reduce(gflags)) if gflags.size else 0
     for f in GyroFlag:
-        if f is GyroFlag.NONE:
+        if not present & f:
             continue
         hit = (gflags & np.uint8(f)) != 0
         n = int(np.count_nonzero(hit))
