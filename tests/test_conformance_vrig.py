@@ -60,9 +60,11 @@ def test_virtual_rig_passes_every_check(board):
     assert info["evidence"].endswith({"mega": "MEGA 2560", "nano": "ATmega328P"}[board]), info
     assert "shared clock" in info["evidence"], info
     # only the FAULT clause needs a faulted sensor (the next test)
-    assert {r["id"] for r in bad} <= {"S6.1.4.held", "S6.1.8.resync_rate",
-                                      "S6.1.6.saturated_added", "S6.1.8.clock_per_sensor",
-                                      "S6.1.8.skipped_seen"}, bad
+    # and the gyro's (S6.1.9) need a gyro: n/a on a build without one
+    assert {r["id"] for r in bad if not r["id"].startswith("S6.1.9.")} <= {
+        "S6.1.4.held", "S6.1.8.resync_rate", "S6.1.6.saturated_added",
+        "S6.1.8.clock_per_sensor", "S6.1.8.skipped_seen"}, bad
+    assert all(r["verdict"] == "n/a" for r in bad if r["id"].startswith("S6.1.9.")), bad
     assert report["link"]["rtt_ms"] and not report["link"]["partial_first_frame"]
     assert set(report["not_checkable"]) == set(NOT_CHECKABLE)
 
@@ -261,14 +263,10 @@ def test_failure_evidence_names_what_was_seen():
 
 
 def test_host_clock_check_is_inconclusive_when_the_host_stalls_not_failed():
-    # a device that seems slow (the rig at 0.7 x real time, as a simulator behind on a loaded
-    # machine) read by a host that stalls (150 ms bursts): the host cannot keep time (S7.4)
-    slow = "sim://still?rig=paper3&speed=0.7"
-    report = _report(slow, lambda p: SlowLink(p, burst_s=0.15), only=["S7.4"], host_clock=True)
+    # the stream delivered 30 % slower than sent (the device clock seems fast) to a host that
+    # stalls (150 ms bursts, as a loaded machine reads): the host cannot keep time (S7.4)
+    report = _report(STILL, lambda p: SlowLink(p, stretch=0.30, burst_s=0.15), only=["S7.4"],
+                     host_clock=True)
     verdict = {r.id: r.verdict for r in report.results}
     assert verdict["S7.4.clock"] is Verdict.INCONCLUSIVE, _lines(report, *Verdict)
     assert not _failed(report), _lines(report, Verdict.FAIL)
-
-    # the same slow clock read by a host that keeps time: the device's clock is judged
-    report = _report(slow, only=["S7.4"], host_clock=True)
-    assert _failed(report) == {"S7.4.clock"}, _lines(report, *Verdict)

@@ -530,7 +530,8 @@ NOT_SHOWN = {
     "S8.1": _SEQ, "S8.2": _SEQ, "S8.4": _SEQ, "S8.4.cpi": _SEQ,
     "S11.1": "a rule on capture files (sessions, --append)", "S11.3": _HOST,
     "S12.1": _DEV, "S12.2": _DEV, "S12.3": _DEV, "S12.4": _DEV,
-    "S6.1.9.5": _DEV, "S6.1.9.6": _SEQ, "S6.1.9.7": _DEV,  # the gyro's probe, faults, frame rate
+    # the gyro (S6.1.9): what the device does on its bus and clock
+    "S6.1.9.5": _DEV, "S6.1.9.6": _DEV, "S6.1.9.7": _DEV,
 }
 
 
