@@ -35,7 +35,7 @@ def device_findings(info: dict, imu: Imu | None) -> list[Finding]:
     except ValueError:
         chip = None
     who = info.get("gyro_who_am_i", 0)
-    lsb = info.get("gyro_lsb_per_kdps", 0) / 1000.0
+    lsb = info.get("gyro_lsb_per_dps_x1000", 0) / 1000.0   # S6.2 (1.4)
     name = chip.name if chip is not None else f"chip {info.get('gyro_chip')}"
     text = (f"gyro: {name} at I2C 0x{info.get('gyro_addr', 0):02x}, WHO_AM_I 0x{who:02x}, "
             f"+-{info.get('gyro_range_dps', 0)} dps ({lsb:g} LSB/dps), read at "

@@ -262,6 +262,7 @@ def _params():
         "turns": Number("turns", -10_000, 10_000),
         "duration_s": Number("s", 0, 604_800, lo_open=True), "pause_s": Number("s", 0, 604_800),
         "mistakes": Number("mistakes", 0, 100, integer=True), "seed": SEED,
+        "stop_every_s": Number("s", 0, 604_800), "stop_s": Number("s", 0, 604_800),
     }
 
 
