@@ -20,7 +20,6 @@ from mousepose.protocol.messages import (GST_FAULT, GST_MISSING, GST_OK, GST_REI
                                          GST_STUCK)
 from mousepose.vrig.protocol_sim import VRIG_GYRO_BANDWIDTH_HZ, parse_url
 
-LSB_PER_DPS = 131.0
 LEAD_S = 0.4
 
 
@@ -50,20 +49,29 @@ def _timeline(data):
     return samples, t, st, ((st & GST_OK) != 0) & ((st & GST_FAULT) == 0)
 
 
-def test_gyro_sum_of_the_real_firmware_matches_the_turned_angle():
+# imu= -> INFO's (gyro_chip, gyro_addr, gyro_who_am_i, gyro_lsb_per_dps_x1000, odr, low-pass)
+CHIPS = {"mpu6050": (1, 0x68, 0x68, 131000, 1000, 98),
+         "lsm6dso": (2, 0x6B, 0x6C, 114286, 1666, 400),
+         "lsm6ds3": (3, 0x6B, 0x69, 114286, 1666, 400)}
+
+
+@pytest.mark.parametrize("chip", list(CHIPS))
+def test_gyro_sum_of_the_real_firmware_matches_the_turned_angle(chip):
     # A 360 degree spin read by the firmware over the emulated TWI, one reading per tick: the
     # sum of Reads.gz_raw over the run is the turned angle plus what the model adds (its bias
-    # over the read time, its noise), within 4 sd of that.
+    # over the read time, its noise), within 4 sd of that. The chip layer: the same firmware
+    # finds and reads an MPU-6050, an LSM6DSO or an LSM6DS3, each at its own registers.
     bias_dps = 0.6
-    url = (f"sim://spin?speed=fast&lead={LEAD_S}&end=close&noise=off&imu=mpu6050"
+    url = (f"sim://spin?speed=fast&lead={LEAD_S}&end=close&noise=off&imu={chip}"
            f"&gyro_bias_dps={bias_dps}&gyro_drift_dps_per_sqrt_s=0")
     data, session = _run(url)
     events, _ = decode_bytes(data)
     info = next(e for e in events if e.ok and e.type is MsgType.INFO).fields
+    kind, addr, who, lsb_x1000, odr, lpf = CHIPS[chip]
     assert (info["gyro"], info["gyro_chip"], info["gyro_addr"], info["gyro_who_am_i"]) == (
-        1, 1, 0x68, 0x68)
-    assert (info["gyro_range_dps"], info["gyro_lsb_per_dps_x1000"], info["gyro_read_hz"]) == (
-        250, 131000, 1000)
+        1, kind, addr, who)
+    assert (info["gyro_range_dps"], info["gyro_lsb_per_dps_x1000"], info["gyro_read_hz"],
+            info["gyro_odr_hz"], info["gyro_lpf_hz"]) == (250, lsb_x1000, 1000, odr, lpf)
     reads = reads_from_batch(decode_samples(data))
     assert reads.gz_raw is not None and reads.gz_raw[0] == 0
     # from the first frame whose interval is all valid readings to the end
@@ -73,8 +81,10 @@ def test_gyro_sum_of_the_real_firmware_matches_the_turned_angle():
     seconds = (reads.t_us[-1] - reads.t_us[first]) / 1e6
     turned_deg = math.degrees(session.plan.sim.gt_yaw_rad[-1])
     assert abs(turned_deg) > 300
-    model = GyroModel(bandwidth_hz=VRIG_GYRO_BANDWIDTH_HZ, bias_dps=bias_dps)
-    got_deg = gz.sum() / LSB_PER_DPS / 1000.0 - bias_dps * seconds   # one reading per ms
+    lsb_per_dps = 131.0 if chip == "mpu6050" else 1000 / 8.75
+    model = GyroModel(bandwidth_hz=VRIG_GYRO_BANDWIDTH_HZ if chip == "mpu6050" else 400.0,
+                      bias_dps=bias_dps)
+    got_deg = gz.sum() / lsb_per_dps / 1000.0 - bias_dps * seconds   # one reading per ms
     noise_sd_deg = (model.noise_density_dps_per_sqrt_hz * math.sqrt(model.bandwidth_hz)
                     * math.sqrt(len(gz) * (reads.t_us[1] - reads.t_us[0]) / 1000) / 1000)
     # plus the readings' 0.5 LSB rounding and the one-tick lag (S6.1.9.2) at the ends, where

@@ -67,6 +67,7 @@ class MotionPlan:
     imu: np.ndarray | None = None
     imu_loop: int = 0
     imu_missing: bool = False
+    imu_chip: int = 0  # the harness's chip: 0 MPU-6050, 1 LSM6DSO, 2 LSM6DS3
 
     @property
     def n_sensors(self) -> int:
@@ -168,7 +169,7 @@ def plan(
 
 
 def with_imu(p: MotionPlan, model, seed: int = 0, faults=(), missing: bool = False,
-             tail_ms: int = IMU_TAIL_MS) -> MotionPlan:
+             tail_ms: int = IMU_TAIL_MS, chip: int = 0) -> MotionPlan:
     """``p`` with an emulated MPU-6050 on the TWI, reading the plan's own trajectory through
     ``model`` (``kinesim.gyro.GyroModel``): z is the mean yaw rate of each rig millisecond
     (REP-103: + counter-clockwise seen from above), x and y a level robot's (0) with their own
@@ -188,4 +189,4 @@ def with_imu(p: MotionPlan, model, seed: int = 0, faults=(), missing: bool = Fal
         events += [RigEvent(p.lead_us + int(round(t0 * 1e6)), on, 0, v_on),
                    RigEvent(p.lead_us + int(round(t1 * 1e6)), off, 0, v_off)]
     return replace(p, imu=np.stack([x, y, z], axis=1), imu_loop=n_ms - tail_ms, events=events,
-                   imu_missing=missing)
+                   imu_missing=missing, imu_chip=chip)

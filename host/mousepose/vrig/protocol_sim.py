@@ -50,7 +50,8 @@ Parameters:
   ATmega2560; nano: the ATmega328P build, env ``uno``, sensors on PORTC, N <= 6).
 - ``wiring=shared|per_sensor``: the firmware's sensor clock wiring (default shared: one SCLK
   pin; per_sensor: one SCLK pin per sensor, each emulated chip on its own, INFO `wiring` 2).
-- ``imu=mpu6050``: an MPU-6050 on the MCU's TWI (the firmware's gyro build, MP_GYRO=1),
+- ``imu=mpu6050`` (or ``lsm6dso``, ``lsm6ds3``: ST's, at their own registers, 114.3 LSB/dps,
+  the firmware's 400 Hz low-pass): an MPU-6050 on the MCU's TWI (the firmware's gyro build, MP_GYRO=1),
   emulated at register level and reading the trajectory's yaw rate through
   ``kinesim.gyro.GyroModel`` (bandwidth 98 Hz: the firmware's DLPF_CFG 2); its SAMPLEs carry
   the gyro block (spec S6.1.9). ``gyro_bias_dps``, ``gyro_scale_error``,
@@ -94,6 +95,10 @@ _GYRO_KEYS = {"gyro_bias_dps": "bias_dps", "gyro_scale_error": "scale_error",
               "gyro_drift_dps_per_sqrt_s": "bias_rw_dps_per_sqrt_s"}
 # the firmware's MPU-6050 setting (firmware/src/mpu6050.c): DLPF_CFG 2, 98 Hz
 VRIG_GYRO_BANDWIDTH_HZ = 98.0
+# imu= -> (the harness's chip, LSB/dps at +-250 dps, the firmware's low-pass in Hz)
+IMU_CHIPS = {"mpu6050": (0, 131.0, VRIG_GYRO_BANDWIDTH_HZ),
+             "lsm6dso": (1, 1000 / 8.75, 400.0),    # firmware/src/lsm6ds.c
+             "lsm6ds3": (2, 1000 / 8.75, 400.0)}
 _MAX_BUFFER = 4 << 20
 _TRAJECTORY_SUFFIXES = ("_mm", "_mm_s", "_deg", "_deg_s", "_s")  # fast mode: the rig waits for the reader beyond this
 
@@ -257,8 +262,9 @@ def parse_url(url: str) -> SimOptions:
                     raise ValueError(f"sim://: {exc}") from None
                 o.wiring = value
             elif key == "imu":
-                if value != "mpu6050":
-                    raise ValueError(f"sim://: imu={value!r}: the virtual rig emulates mpu6050")
+                if value not in IMU_CHIPS:
+                    raise ValueError(f"sim://: imu={value!r}: the virtual rig emulates "
+                                     f"{', '.join(IMU_CHIPS)}")
                 o.imu = value
             elif key == "imu_fault":
                 if value == "missing":
@@ -334,9 +340,10 @@ def make_plan(o: SimOptions) -> motion_mod.MotionPlan:
     if o.imu is None:
         return plan
     from ..kinesim.gyro import GyroModel
-    model = GyroModel(bandwidth_hz=VRIG_GYRO_BANDWIDTH_HZ, **o.gyro)
+    chip, lsb_per_dps, bandwidth_hz = IMU_CHIPS[o.imu]
+    model = GyroModel(lsb_per_dps=lsb_per_dps, bandwidth_hz=bandwidth_hz, **o.gyro)
     return motion_mod.with_imu(plan, model, o.seed if o.gyro_seed is None else o.gyro_seed,
-                               o.imu_faults, o.imu_missing)
+                               o.imu_faults, o.imu_missing, chip=chip)
 
 
 def _make_plan(o: SimOptions) -> motion_mod.MotionPlan:

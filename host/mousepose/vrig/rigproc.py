@@ -127,6 +127,8 @@ class RigProcess:
             cmd += ["--imu", str(plan.write_imu(Path(self._tmp.name) / "imu.bin"))]
             if plan.imu_missing:
                 cmd += ["--imu-missing"]
+            if plan.imu_chip:
+                cmd += ["--imu-chip", str(plan.imu_chip)]
         if live_rate > 0:
             cmd += ["--live", repr(float(live_rate))]
         if truth:

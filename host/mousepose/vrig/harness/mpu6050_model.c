@@ -10,20 +10,46 @@
 #include <simavr/sim_irq.h>
 
 #define REG_SMPLRT_DIV  0x19u
-#define REG_CONFIG      0x1Au
 #define REG_GYRO_CONFIG 0x1Bu
-#define REG_GYRO_XOUT_H 0x43u
 #define REG_PWR_MGMT_1  0x6Bu
-#define REG_WHO_AM_I    0x75u
 #define PWR_SLEEP       0x40u
 #define DEVICE_RESET    0x80u
-#define STARTUP_MS      30u
+#define REG_CTRL2_G     0x11u /* LSM6DS: ODR_G 7:4 (0: power-down), FS_G 3:2 */
+#define REG_CTRL3_C     0x12u /* LSM6DS: SW_RESET bit 0; 0x04 (IF_INC) after power-up */
+
+/* What differs between the chips, as data (datasheets: MPU-6000A rev 3.4 / RM rev 4.2;
+ * LSM6DSO DS12140 rev 2; LSM6DS3 DS10500 rev 7). */
+typedef struct {
+    uint8_t addr, who_reg, who, out_reg;
+    bool big_endian;
+    uint8_t fs_reg, fs_shift; /* full scale bits (0: +-250 dps; each step halves the LSB/dps) */
+    uint8_t startup_ms;       /* gyro start-up / turn-on time */
+} chip_t;
+
+static const chip_t chips[] = {
+    [MPU6050_MODEL_MPU6050] = {0x68u, 0x75u, 0x68u, 0x43u, true, REG_GYRO_CONFIG, 3u, 30u},
+    [MPU6050_MODEL_LSM6DSO] = {0x6Bu, 0x0Fu, 0x6Cu, 0x22u, false, REG_CTRL2_G, 2u, 70u},
+    [MPU6050_MODEL_LSM6DS3] = {0x6Bu, 0x0Fu, 0x69u, 0x22u, false, REG_CTRL2_G, 2u, 70u},
+};
+
+static bool is_mpu(const mpu6050_model_t *m) { return m->kind == MPU6050_MODEL_MPU6050; }
+
+/* The gyro runs: MPU-6050 out of SLEEP; LSM6DS with an output data rate set. */
+static bool awake(const mpu6050_model_t *m)
+{
+    return is_mpu(m) ? !(m->reg[REG_PWR_MGMT_1] & PWR_SLEEP) : (m->reg[REG_CTRL2_G] >> 4) != 0;
+}
 
 static void power_up(mpu6050_model_t *m)
 {
+    const chip_t *c = &chips[m->kind];
     memset(m->reg, 0, sizeof m->reg);
-    m->reg[REG_PWR_MGMT_1] = PWR_SLEEP;
-    m->reg[REG_WHO_AM_I] = MPU6050_MODEL_ADDR;
+    if (is_mpu(m)) {
+        m->reg[REG_PWR_MGMT_1] = PWR_SLEEP;
+    } else {
+        m->reg[REG_CTRL3_C] = 0x04u;
+    }
+    m->reg[c->who_reg] = c->who;
     m->selected = m->reading = m->pending = false;
     m->since_sample = m->awake_ms = 0;
     m->powerups++;
@@ -38,29 +64,31 @@ static void reply(mpu6050_model_t *m, uint8_t cond, uint8_t addr, uint8_t data)
 static void write_reg(mpu6050_model_t *m, uint8_t r, uint8_t v)
 {
     m->reg_writes++;
-    if (r == REG_PWR_MGMT_1) {
-        if (v & DEVICE_RESET) {
-            power_up(m);
-            return;
-        }
-        if ((m->reg[r] & PWR_SLEEP) && !(v & PWR_SLEEP)) {
-            m->awake_ms = 0; /* the gyro starts up */
-        }
+    if ((is_mpu(m) && r == REG_PWR_MGMT_1 && (v & DEVICE_RESET)) ||
+        (!is_mpu(m) && r == REG_CTRL3_C && (v & 0x01u))) {
+        power_up(m);
+        return;
     }
-    if (r != REG_WHO_AM_I && r < sizeof m->reg) {
+    bool was = awake(m);
+    if (r != chips[m->kind].who_reg && r < sizeof m->reg) {
         m->reg[r] = v;
+    }
+    if (!was && awake(m)) {
+        m->awake_ms = 0; /* the gyro starts up */
     }
 }
 
 static void put_outputs(mpu6050_model_t *m, const int32_t raw250[3])
 {
-    unsigned fs = (m->reg[REG_GYRO_CONFIG] >> 3) & 3u;
+    const chip_t *c = &chips[m->kind];
+    unsigned fs = (m->reg[c->fs_reg] >> c->fs_shift) & 3u;
     for (int a = 0; a < 3; a++) {
-        int32_t v = raw250[a] >> fs; /* 131 / 2^FS_SEL LSB per dps */
+        int32_t v = raw250[a] >> fs; /* half the LSB per dps at each range step */
         if (v > 32767) v = 32767;
         if (v < -32768) v = -32768;
-        m->reg[REG_GYRO_XOUT_H + 2 * a] = (uint8_t)((uint16_t)v >> 8);
-        m->reg[REG_GYRO_XOUT_H + 2 * a + 1] = (uint8_t)v;
+        uint8_t hi = (uint8_t)((uint16_t)v >> 8), lo = (uint8_t)v;
+        m->reg[c->out_reg + 2 * a] = c->big_endian ? hi : lo;
+        m->reg[c->out_reg + 2 * a + 1] = c->big_endian ? lo : hi;
         m->out_sum[a] += v;
     }
 }
@@ -84,7 +112,7 @@ static void on_twi(struct avr_irq_t *irq, uint32_t value, void *param)
         return; /* nobody drives SDA: every address and byte is NACKed */
     }
     if (msg & TWI_COND_START) { /* START or repeated START, with the address byte */
-        if ((v.u.twi.addr >> 1) == MPU6050_MODEL_ADDR) {
+        if ((v.u.twi.addr >> 1) == chips[m->kind].addr) {
             if (!m->selected) m->transactions++;
             m->selected = true;
             m->reading = (v.u.twi.addr & 1u) != 0;
@@ -142,10 +170,11 @@ static avr_twi_t *find_twi(struct avr_t *avr)
     return NULL;
 }
 
-void mpu6050_model_attach(mpu6050_model_t *m, struct avr_t *avr, bool present)
+void mpu6050_model_attach(mpu6050_model_t *m, struct avr_t *avr, bool present, int kind)
 {
     memset(m, 0, sizeof *m);
     m->avr = avr;
+    m->kind = (uint8_t)kind;
     m->attached = true;
     m->present = present;
     power_up(m);
@@ -171,12 +200,13 @@ void mpu6050_model_stuck(mpu6050_model_t *m, bool stuck) { m->stuck = stuck; }
 
 void mpu6050_model_sample(mpu6050_model_t *m, const int32_t raw250[3])
 {
-    if (!m->present || (m->reg[REG_PWR_MGMT_1] & PWR_SLEEP)) return;
-    if (m->awake_ms < STARTUP_MS) {
+    if (!m->present || !awake(m)) return;
+    if (m->awake_ms < chips[m->kind].startup_ms) {
         m->awake_ms++;
         return;
     }
-    if (++m->since_sample < 1u + m->reg[REG_SMPLRT_DIV]) return;
+    uint32_t div = is_mpu(m) ? 1u + m->reg[REG_SMPLRT_DIV] : 1u;
+    if (++m->since_sample < div) return;
     m->since_sample = 0;
     if (m->stuck) return;
     m->samples++;

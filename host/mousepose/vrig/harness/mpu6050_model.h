@@ -27,10 +27,15 @@
 struct avr_t;
 struct avr_twi_t;
 
-#define MPU6050_MODEL_ADDR 0x68u
+/* The chip emulated (the rig's imu=): the MPU-6050, or, the same way at its own registers, an
+ * ST LSM6DSO / LSM6DS3 (0x6B, WHO_AM_I 0x0F = 0x6C / 0x69, CTRL2_G ODR/FS, CTRL3_C SW_RESET,
+ * OUTX_L_G..OUTZ_H_G 0x22..0x27 little-endian, powered down until CTRL2_G sets a rate, 70 ms
+ * turn-on; its outputs update at the rig's 1 kHz, not at the chip's 1.66 kHz). */
+enum { MPU6050_MODEL_MPU6050 = 0, MPU6050_MODEL_LSM6DSO = 1, MPU6050_MODEL_LSM6DS3 = 2 };
 
 typedef struct {
     struct avr_t *avr;
+    uint8_t kind;          /* MPU6050_MODEL_* */
     bool attached, present, stuck;
     uint8_t reg[128];
     uint8_t ptr;           /* register pointer */
@@ -46,11 +51,12 @@ typedef struct {
 } mpu6050_model_t;
 
 /* Connects the model to the AVR's TWI (present: powered and on the bus). */
-void mpu6050_model_attach(mpu6050_model_t *m, struct avr_t *avr, bool present);
+void mpu6050_model_attach(mpu6050_model_t *m, struct avr_t *avr, bool present, int kind);
 /* Plug (power up: reset state) or unplug the board. */
 void mpu6050_model_plug(mpu6050_model_t *m, bool present);
 void mpu6050_model_stuck(mpu6050_model_t *m, bool stuck);
-/* One internal 1 kHz sample: the measured rates, LSB at +-250 dps, unclipped. */
+/* One internal 1 kHz sample: the measured rates, LSB at the chip's +-250 dps sensitivity
+ * (MPU-6050 131 LSB/dps, LSM6DS 114.29), unclipped. */
 void mpu6050_model_sample(mpu6050_model_t *m, const int32_t raw250[3]);
 /* After every instruction: the TWI interrupt as the AVR's level-triggered TWINT would take it
  * (simavr 1.6 loses one raised while TWIE is masked; mpu6050_model.c). */

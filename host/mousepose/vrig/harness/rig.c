@@ -5,7 +5,8 @@
  *   rig ELF N [--motion FILE] [--live RATE] [--stop-us US] [--truth] [--tick-us US]
  *             [--missing I]... [--pid I ID1 ID2]... [--reboot-at US]... [--chunk-us US]
  *             [--rx-bytes-per-ms N]   (host -> UART0 RX feed rate, default 16)
- *             [--imu FILE] [--imu-missing]   (an emulated MPU-6050 on the TWI, fed from FILE)
+ *             [--imu FILE] [--imu-missing] [--imu-chip 0|1|2]   (an emulated MPU-6050 on the
+ *             TWI, fed from FILE; chip 1 / 2: an LSM6DSO / LSM6DS3 instead)
  *
  * Rig time: microseconds since device time 0 of the first boot, i.e. the device clock t_us
  * of the firmware's first life (its Timer1 tick ISRs are counted on the interrupt line). Motion
@@ -355,7 +356,8 @@ static int usage(const char *argv0)
 {
     fprintf(stderr, "usage: %s ELF N [--motion FILE] [--live RATE] [--stop-us US] [--truth]"
                     " [--tick-us US] [--missing I] [--pid I ID1 ID2] [--reboot-at US]"
-                    " [--chunk-us US] [--rx-bytes-per-ms N] [--imu FILE] [--imu-missing]\n",
+                    " [--chunk-us US] [--rx-bytes-per-ms N] [--imu FILE] [--imu-missing]"
+                    " [--imu-chip 0|1|2]\n",
             argv0);
     return 2;
 }
@@ -377,6 +379,7 @@ int main(int argc, char **argv)
     }
     const char *motion = NULL, *imu = NULL;
     bool imu_missing = false;
+    int imu_chip = MPU6050_MODEL_MPU6050;
     for (int a = 3; a < argc; a++) {
         const char *o = argv[a];
         bool more = a + 1 < argc;
@@ -389,6 +392,7 @@ int main(int argc, char **argv)
         else if (!strcmp(o, "--rx-bytes-per-ms") && more) rx_per_ms = (uint32_t)atoi(argv[++a]);
         else if (!strcmp(o, "--imu") && more) imu = argv[++a];
         else if (!strcmp(o, "--imu-missing")) imu_missing = true;
+        else if (!strcmp(o, "--imu-chip") && more) imu_chip = atoi(argv[++a]);
         else if (!strcmp(o, "--missing") && more) {
             int i = atoi(argv[++a]);
             if (i < 0 || i >= R.n) return usage(argv[0]);
@@ -418,7 +422,7 @@ int main(int argc, char **argv)
     }
     if (imu) {
         if (!load_imu(imu)) return 2;
-        sim_rig_imu(&rig, !imu_missing);
+        sim_rig_imu(&rig, !imu_missing, imu_chip);
     }
     R.cycles_per_us = rig.f_cpu / 1000000u;
     R.tick_cycles = tick_us * R.cycles_per_us;

@@ -301,7 +301,10 @@ bool sim_rig_init(sim_rig_t *rig, const char *elf_path, int n_sensors)
     return true;
 }
 
-void sim_rig_imu(sim_rig_t *rig, bool present) { mpu6050_model_attach(&rig->imu, rig->avr, present); }
+void sim_rig_imu(sim_rig_t *rig, bool present, int kind)
+{
+    mpu6050_model_attach(&rig->imu, rig->avr, present, kind);
+}
 
 void sim_rig_plug(sim_rig_t *rig, int sensor, bool present)
 {

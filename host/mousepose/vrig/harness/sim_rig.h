@@ -94,9 +94,10 @@ struct sim_rig {
 /* Loads the ELF; n sensors on the bus, all plugged in. false (message on stderr) on failure. */
 bool sim_rig_init(sim_rig_t *rig, const char *elf_path, int n_sensors);
 void sim_rig_plug(sim_rig_t *rig, int sensor, bool present);
-/* An emulated MPU-6050 on the TWI (a gyro build's bus; present false: nobody answers). The
+/* An emulated MPU-6050 (kind: MPU6050_MODEL_*) on the TWI (a gyro build's bus; present false:
+ * nobody answers). The
  * harness feeds it with mpu6050_model_sample() once per millisecond. */
-void sim_rig_imu(sim_rig_t *rig, bool present);
+void sim_rig_imu(sim_rig_t *rig, bool present, int kind);
 /* After every instruction of a rig with the IMU attached (sim_rig_run does it). */
 static inline void sim_rig_after_step(sim_rig_t *rig)
 {

@@ -130,7 +130,7 @@ int main(int argc, char **argv)
             avr_cycle_timer_register(rig.avr, at, on_plug, p);
             a += 3;
         } else if (!strcmp(argv[a], "--imu")) {
-            sim_rig_imu(&rig, true);
+            sim_rig_imu(&rig, true, MPU6050_MODEL_MPU6050);
             avr_cycle_timer_register(rig.avr, rig.f_cpu / 1000u, on_imu_sample, NULL);
         } else if (!strcmp(argv[a], "--imu-plug") && a + 2 < argc && rig.imu.attached) {
             uint64_t at = strtoull(argv[a + 1], NULL, 0);
