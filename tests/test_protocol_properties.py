@@ -411,12 +411,13 @@ def test_sample_reads_carry_quality_as_the_whole_capture_would(path, case):
             got_q.append(np.zeros((0, n), np.int64) if r.quality is None else r.quality)
             got_raw.append(raw)
             if r.quality is None:   # all zero: says nothing, but must still be all zero
-                assert not np.any(carry_quality(q, (status & ST_QFRESH) != 0)[last + (last == 0):cut])
-                got_q[-1] = np.zeros((cut - last - (last == 0), n), np.int64)
+                assert not np.any(carry_quality(q, (status & ST_QFRESH) != 0)[last:cut])
+                got_q[-1] = np.zeros((cut - last, n), np.int64)
             last = cut
-    want = carry_quality(q, (status & ST_QFRESH) != 0)[1:]     # frame 0: the baseline
+    want = carry_quality(q, (status & ST_QFRESH) != 0)   # frame 0 too: the baseline's read
     np.testing.assert_array_equal(np.concatenate(got_q), want)
-    np.testing.assert_array_equal(np.concatenate(got_raw), q[1:])
+    np.testing.assert_array_equal(np.concatenate(got_raw), q)
+
 
 
 # ---- the gyro block (S6.1.9): batch = stream, live = batch, the 32-bit wrap ---------------
@@ -459,7 +460,7 @@ def test_gyro_reads_live_equal_batch_and_unwrap_the_z_sum(frames, cuts):
     assert reads.gz_raw.tolist() == want.tolist()
     st_ = np.array([f["gyro"]["status"] for f in frames])
     assert reads.gyro_ok.tolist() == (((st_ & GST_OK) != 0) & ((st_ & GST_FAULT) == 0)).tolist()
-    # live: frames added in chunks, taken between them; the baseline gives no read
+    # live: frames added in chunks, taken between them (the baseline's read included)
     live = SampleReads(len(frames[0]["sensors"]))
     got_gz, got_ok, i = [], [], 0
     for c in cuts + [len(frames)]:
@@ -470,7 +471,7 @@ def test_gyro_reads_live_equal_batch_and_unwrap_the_z_sum(frames, cuts):
         if r.n_reads:
             got_gz += r.gz_raw.tolist()
             got_ok += r.gyro_ok.tolist()
-    assert got_gz == reads.gz_raw[1:].tolist() and got_ok == reads.gyro_ok[1:].tolist()
+    assert got_gz == reads.gz_raw.tolist() and got_ok == reads.gyro_ok.tolist()
 
 
 @given(_gyro_capture(), st.data())

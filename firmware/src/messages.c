@@ -1,8 +1,6 @@
 /* Message payloads per protocol/spec.md S6 (device->host) and S8 (commands). */
 #include "messages.h"
 
-#include <string.h>
-
 #include "frame.h"
 
 /* S6.1 SAMPLE: seq u16, t_us u32, n u8, n x (status u8, x i32, y i32, quality u8). */

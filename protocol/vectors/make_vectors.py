@@ -110,6 +110,8 @@ INFO_TIMING = (("info_kind", "B"), ("info_tag", "B"), ("latch_delay_ns", "H"),
                ("resync_idle_us", "H"), ("resync_skip_ticks", "H"), ("resync_first_ms", "H"),
                ("resync_max_ms", "H"), ("fallback_resync_ms", "H"))
 INFO_1_4 = INFO_GYRO + INFO_TIMING
+GYRO_INFO = tuple(k for k, _ in INFO_GYRO)
+NO_GYRO_INFO = dict.fromkeys(GYRO_INFO, 0)
 assert struct.calcsize("<" + "".join(c for _, c in INFO_GYRO)) == 16
 assert struct.calcsize("<" + "".join(c for _, c in INFO_TIMING)) == 26
 
@@ -197,7 +199,7 @@ INFO3 = {"fw_major": 1, "fw_minor": 2, "fw_patch": 3, "n": 3, "tick_hz": 1000, "
          "sensors": [{"product_id1": 0x30, "product_id2": 0x70},
                      {"product_id1": 0x31, "product_id2": 0x00},
                      {"product_id1": 0x00, "product_id2": 0x00}], "board": 2}
-GYRO_NONE = {k: 0 for k, _ in INFO_GYRO}  # no gyro configured (the gyro section)
+GYRO_NONE = NO_GYRO_INFO  # no gyro configured (the gyro section)
 # S6.2.3: the reference build's timing, shared clock, SLOW SCLK, short resync (S6.2's table)
 TIMING_REF = {"latch_delay_ns": 37300, "latch_jitter_ns": 1200, "latch_step_ns": 0,
               "sclk_period_ns": 2000, "hold_ns": 4000, "burst_us": 140, "resync_low_us": 2,
@@ -528,8 +530,7 @@ NOT_SHOWN = {
     "S8.1": _SEQ, "S8.2": _SEQ, "S8.4": _SEQ, "S8.4.cpi": _SEQ,
     "S11.1": "a rule on capture files (sessions, --append)", "S11.3": _HOST,
     "S12.1": _DEV, "S12.2": _DEV, "S12.3": _DEV, "S12.4": _DEV,
-    # the gyro (S6.1.9): what the device does on its bus and clock
-    "S6.1.9.5": _DEV, "S6.1.9.6": _DEV, "S6.1.9.7": _DEV,
+    "S6.1.9.5": _DEV, "S6.1.9.6": _SEQ, "S6.1.9.7": _DEV,  # the gyro's probe, faults, frame rate
 }
 
 

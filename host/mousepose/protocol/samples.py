@@ -18,8 +18,9 @@ first one with zero motion. A capture is a sequence of sessions (S11.2 MARKs) an
 boots: ``place_frames`` puts every frame on the session timeline the daemon used (S11.3: the
 same reboot rule, ``is_reboot``, the daemon's own session times where it marked them), and
 the counts restart from zero at each reboot. ``SampleReads`` does it incrementally, as frames
-arrive (the daemon): the first frame is the baseline and gives no read, every later frame
-gives the read ``reads_from_batch`` would give it.
+arrive (the daemon): every frame gives the read ``reads_from_batch`` would give it, the first
+one (the baseline) a read with zero motion, so a daemon's trajectory and the replay of its
+capture have the same rows from the first frame on.
 """
 
 from __future__ import annotations
@@ -37,18 +38,30 @@ from .messages import (GST_FAULT, GST_OK, ST_DXOVF, ST_DYOVF, ST_FAULT, ST_OK, S
 
 WRAP32 = 1 << 32
 SEQ_MOD = 1 << 16
-# S11.3: a SAMPLE whose clock went back counts as a reboot only with a reason to expect one
-# (an INFO since the last SAMPLE) or a young sequence number; otherwise it is line damage.
+# 1.3's S11.3 guard (a clock that went back was a reboot only with an INFO or a seq below
+# this); S6.2.4 (1.4) withdrew it: a decoded frame's clock that went back is a reboot.
 YOUNG_SEQ = 1000
 
 
 def is_reboot(last_t_us: int | None, t_us: int, seq: int, expect_restart: bool,
-              restart: bool) -> bool:
-    """S11.3: whether a SAMPLE (raw ``t_us``, ``seq``) starts a new device boot, given the raw
-    ``t_us`` of the SAMPLE before it; ``restart``: the decoder saw INFO then seq 0 (S6.2.1).
-    The daemon (``SessionTimeline``) and the capture readers (``place_frames``) both ask this."""
-    return restart or (last_t_us is not None and t_us < last_t_us
-                       and last_t_us - t_us < 1 << 31 and (expect_restart or seq < YOUNG_SEQ))
+              restart: bool, last_seq: int | None = None, tick_us: float | None = None) -> bool:
+    """S6.2.4 (1.4): whether a SAMPLE (raw ``t_us``, ``seq``) starts a new device boot, given
+    the raw ``t_us`` (and ``seq``) of the decoded SAMPLE before it: ``restart`` (the decoder
+    saw a BOOT INFO since it, or 1.3's INFO then seq 0), the clock went back (by less than
+    2^31), or, with ``last_seq`` and ``tick_us`` known, more SAMPLEs than ticks between them.
+    ``expect_restart`` (an unsolicited INFO came) needs no test of its own any more: such a
+    boot's clock went back. The daemon (``SessionTimeline``) and the capture readers
+    (``place_frames``) both ask this."""
+    if restart:
+        return True
+    if last_t_us is None:
+        return False
+    d = (t_us - last_t_us) % WRAP32
+    if d >= WRAP32 // 2:
+        return True
+    if last_seq is not None and tick_us:
+        return d < ((seq - last_seq) % SEQ_MOD) * tick_us - tick_us / 2
+    return False
 
 
 def clock_wrapped(last_t_us: int | None, t_us: int) -> bool:
@@ -272,7 +285,7 @@ _BLOCK = itemgetter("status", "x_counts", "y_counts", "quality")
 class SampleReads:
     """Incremental: ``add`` each SAMPLE as it arrives, ``take`` the reads of those added since
     the last ``take``. The first frame (and the first after ``rebase(counts_zero=False)``) is a
-    baseline: it gives no read."""
+    baseline: its read has zero motion (as ``reads_from_batch``'s row 0)."""
 
     def __init__(self, n_sensors: int):
         self.n = n_sensors
@@ -289,7 +302,8 @@ class SampleReads:
 
     def rebase(self, counts_zero: bool) -> None:
         """The device rebooted: its counts restart (from 0 when ``counts_zero``, so the first
-        frame's counts are motion since the reboot; else the next frame is a baseline)."""
+        frame's counts are motion since the reboot; else the next frame is a baseline, a read
+        of zero motion)."""
         if self._rows or self._blocks:
             raise RuntimeError("SampleReads.rebase with frames pending: take() them first")
         self._prev_counts = np.zeros((self.n, 2), np.int64) if counts_zero else None
@@ -350,9 +364,9 @@ class SampleReads:
                                self._quality)
         else:
             q, self._quality = _carry_across(raw_q, (st & ST_QFRESH) != 0, self._quality)
-        prev, skip = self._prev_counts, 0
+        prev = self._prev_counts
         if prev is None and F:
-            prev, skip = np.array([x[0], y[0]]).T, 1     # the baseline
+            prev = np.array([x[0], y[0]]).T     # the baseline: a read of zero motion
         if F:
             self._prev_counts = np.array([x[-1], y[-1]]).T
         if prev is None:   # nothing added
@@ -361,12 +375,11 @@ class SampleReads:
         if F and (gst >= 0).any():   # S6.1.9: differenced like the counts
             z = np.asarray(gz_sum, np.int64)
             z0 = self._prev_z if self._prev_z is not None else int(z[0])
-            gz = wrap_i32(np.diff(z, prepend=z0))[skip:]
-            gyro_ok = gyro_usable(np.where(gst < 0, 0, gst))[skip:]
+            gz = wrap_i32(np.diff(z, prepend=z0))
+            gyro_ok = gyro_usable(np.where(gst < 0, 0, gst))
         if F:
             self._prev_z = int(gz_sum[-1])
-        return (_reads(t[skip:], st[skip:], x[skip:], y[skip:], q[skip:], gap[skip:], prev,
-                       unobserved[skip:], gz, gyro_ok), st[skip:], raw_q[skip:])
+        return (_reads(t, st, x, y, q, gap, prev, unobserved, gz, gyro_ok), st, raw_q)
 
 
 __all__ = ["Placement", "SampleReads", "YOUNG_SEQ", "carry_quality", "gyro_usable", "is_reboot", "place_frames", "overflowed", "reads_from_batch", "unwrap_counts",
