@@ -151,3 +151,14 @@ def test_without_a_gyro_the_samples_have_no_gyro_block():
     samples = _samples(data)
     assert samples and all("gyro" not in s.fields for s in samples)
     assert reads_from_batch(decode_samples(data)).gz_raw is None
+
+
+def test_a_missing_sensors_resyncs_cost_the_gyro_no_reading():
+    # sensor 2 unplugged from power-up: the shared clock's fallback resyncs SKIP ticks of the
+    # mice (S6.1.8), the TWI is unmasked at the end of every tick all the same
+    data, _ = _run(f"sim://spin?speed=fast&lead={LEAD_S}&end=close&noise=off&imu=mpu6050"
+                   f"&missing=2")
+    samples, t, st, ok = _timeline(data)
+    skipped = [s for s in samples if any(b["status"] & 0x80 for b in s.fields["sensors"])]
+    assert skipped                      # the resyncs happened
+    assert ok[t > 0.1].all() and set(st[t > 0.1].tolist()) == {GST_OK}
