@@ -11,6 +11,7 @@ import math
 import numpy as np
 import pytest
 import serial
+from cobs import cobs
 
 import mousepose.device.link  # noqa: F401  (registers sim:// with pySerial)
 
@@ -150,7 +151,14 @@ def test_without_a_gyro_the_samples_have_no_gyro_block():
     data, _ = _run(f"sim://spin?speed=fast&lead={LEAD_S}&duration=0.6&noise=off")
     samples = _samples(data)
     assert samples and all("gyro" not in s.fields for s in samples)
+    # byte for byte 1.3's SAMPLE payload (7 + 10 n) under the 1.4 version byte
+    bodies = [cobs.decode(s.raw) for s in samples]
+    assert {len(b) - 4 for b in bodies} == {7 + 10 * 3} and {b[0] for b in bodies} == {0x14}
     assert reads_from_batch(decode_samples(data)).gz_raw is None
+    info = next(e for e in decode_bytes(data)[0] if e.ok and e.type is MsgType.INFO).fields
+    assert all(info[k] == 0 for k in ("gyro", "gyro_chip", "gyro_addr", "gyro_who_am_i",
+                                      "gyro_range_dps", "gyro_lsb_per_dps_x1000",
+                                      "gyro_read_hz", "gyro_odr_hz", "gyro_lpf_hz"))
 
 
 def test_a_missing_sensors_resyncs_cost_the_gyro_no_reading():
