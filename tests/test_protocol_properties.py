@@ -419,7 +419,6 @@ def test_sample_reads_carry_quality_as_the_whole_capture_would(path, case):
     np.testing.assert_array_equal(np.concatenate(got_raw), q)
 
 
-
 # ---- the gyro block (S6.1.9): batch = stream, live = batch, the 32-bit wrap ---------------
 
 _GYRO_ST = st.sampled_from([0x01, 0x02, 0x05, 0x06, 0x09, 0x12, 0x22])
@@ -460,7 +459,7 @@ def test_gyro_reads_live_equal_batch_and_unwrap_the_z_sum(frames, cuts):
     assert reads.gz_raw.tolist() == want.tolist()
     st_ = np.array([f["gyro"]["status"] for f in frames])
     assert reads.gyro_ok.tolist() == (((st_ & GST_OK) != 0) & ((st_ & GST_FAULT) == 0)).tolist()
-    # live: frames added in chunks, taken between them (the baseline's read included)
+    # live: frames added in chunks, taken between them; the first frame is a read (no motion)
     live = SampleReads(len(frames[0]["sensors"]))
     got_gz, got_ok, i = [], [], 0
     for c in cuts + [len(frames)]:
