@@ -11,6 +11,7 @@ import math
 import numpy as np
 import pytest
 import serial
+from cobs import cobs
 
 import mousepose.device.link  # noqa: F401  (registers sim:// with pySerial)
 
@@ -20,7 +21,6 @@ from mousepose.protocol.messages import (GST_FAULT, GST_MISSING, GST_OK, GST_REI
                                          GST_STUCK)
 from mousepose.vrig.protocol_sim import VRIG_GYRO_BANDWIDTH_HZ, parse_url
 
-LSB_PER_DPS = 131.0
 LEAD_S = 0.4
 
 
@@ -50,20 +50,29 @@ def _timeline(data):
     return samples, t, st, ((st & GST_OK) != 0) & ((st & GST_FAULT) == 0)
 
 
-def test_gyro_sum_of_the_real_firmware_matches_the_turned_angle():
+# imu= -> INFO's (gyro_chip, gyro_addr, gyro_who_am_i, gyro_lsb_per_dps_x1000, odr, low-pass)
+CHIPS = {"mpu6050": (1, 0x68, 0x68, 131000, 1000, 98),
+         "lsm6dso": (2, 0x6B, 0x6C, 114286, 1666, 400),
+         "lsm6ds3": (3, 0x6B, 0x69, 114286, 1666, 400)}
+
+
+@pytest.mark.parametrize("chip", list(CHIPS))
+def test_gyro_sum_of_the_real_firmware_matches_the_turned_angle(chip):
     # A 360 degree spin read by the firmware over the emulated TWI, one reading per tick: the
     # sum of Reads.gz_raw over the run is the turned angle plus what the model adds (its bias
-    # over the read time, its noise), within 4 sd of that.
+    # over the read time, its noise), within 4 sd of that. The chip layer: the same firmware
+    # finds and reads an MPU-6050, an LSM6DSO or an LSM6DS3, each at its own registers.
     bias_dps = 0.6
-    url = (f"sim://spin?speed=fast&lead={LEAD_S}&end=close&noise=off&imu=mpu6050"
+    url = (f"sim://spin?speed=fast&lead={LEAD_S}&end=close&noise=off&imu={chip}"
            f"&gyro_bias_dps={bias_dps}&gyro_drift_dps_per_sqrt_s=0")
     data, session = _run(url)
     events, _ = decode_bytes(data)
     info = next(e for e in events if e.ok and e.type is MsgType.INFO).fields
+    kind, addr, who, lsb_x1000, odr, lpf = CHIPS[chip]
     assert (info["gyro"], info["gyro_chip"], info["gyro_addr"], info["gyro_who_am_i"]) == (
-        1, 1, 0x68, 0x68)
-    assert (info["gyro_range_dps"], info["gyro_lsb_per_dps_x1000"], info["gyro_read_hz"]) == (
-        250, 131000, 1000)
+        1, kind, addr, who)
+    assert (info["gyro_range_dps"], info["gyro_lsb_per_dps_x1000"], info["gyro_read_hz"],
+            info["gyro_odr_hz"], info["gyro_lpf_hz"]) == (250, lsb_x1000, 1000, odr, lpf)
     reads = reads_from_batch(decode_samples(data))
     assert reads.gz_raw is not None and reads.gz_raw[0] == 0
     # from the first frame whose interval is all valid readings to the end
@@ -73,8 +82,10 @@ def test_gyro_sum_of_the_real_firmware_matches_the_turned_angle():
     seconds = (reads.t_us[-1] - reads.t_us[first]) / 1e6
     turned_deg = math.degrees(session.plan.sim.gt_yaw_rad[-1])
     assert abs(turned_deg) > 300
-    model = GyroModel(bandwidth_hz=VRIG_GYRO_BANDWIDTH_HZ, bias_dps=bias_dps)
-    got_deg = gz.sum() / LSB_PER_DPS / 1000.0 - bias_dps * seconds   # one reading per ms
+    lsb_per_dps = 131.0 if chip == "mpu6050" else 1000 / 8.75
+    model = GyroModel(bandwidth_hz=VRIG_GYRO_BANDWIDTH_HZ if chip == "mpu6050" else 400.0,
+                      bias_dps=bias_dps)
+    got_deg = gz.sum() / lsb_per_dps / 1000.0 - bias_dps * seconds   # one reading per ms
     noise_sd_deg = (model.noise_density_dps_per_sqrt_hz * math.sqrt(model.bandwidth_hz)
                     * math.sqrt(len(gz) * (reads.t_us[1] - reads.t_us[0]) / 1000) / 1000)
     # plus the readings' 0.5 LSB rounding and the one-tick lag (S6.1.9.2) at the ends, where
@@ -140,4 +151,22 @@ def test_without_a_gyro_the_samples_have_no_gyro_block():
     data, _ = _run(f"sim://spin?speed=fast&lead={LEAD_S}&duration=0.6&noise=off")
     samples = _samples(data)
     assert samples and all("gyro" not in s.fields for s in samples)
+    # byte for byte 1.3's SAMPLE payload (7 + 10 n) under the 1.4 version byte
+    bodies = [cobs.decode(s.raw) for s in samples]
+    assert {len(b) - 4 for b in bodies} == {7 + 10 * 3} and {b[0] for b in bodies} == {0x14}
     assert reads_from_batch(decode_samples(data)).gz_raw is None
+    info = next(e for e in decode_bytes(data)[0] if e.ok and e.type is MsgType.INFO).fields
+    assert all(info[k] == 0 for k in ("gyro", "gyro_chip", "gyro_addr", "gyro_who_am_i",
+                                      "gyro_range_dps", "gyro_lsb_per_dps_x1000",
+                                      "gyro_read_hz", "gyro_odr_hz", "gyro_lpf_hz"))
+
+
+def test_a_missing_sensors_resyncs_cost_the_gyro_no_reading():
+    # sensor 2 unplugged from power-up: the shared clock's fallback resyncs SKIP ticks of the
+    # mice (S6.1.8), the TWI is unmasked at the end of every tick all the same
+    data, _ = _run(f"sim://spin?speed=fast&lead={LEAD_S}&end=close&noise=off&imu=mpu6050"
+                   f"&missing=2")
+    samples, t, st, ok = _timeline(data)
+    skipped = [s for s in samples if any(b["status"] & 0x80 for b in s.fields["sensors"])]
+    assert skipped                      # the resyncs happened
+    assert ok[t > 0.1].all() and set(st[t > 0.1].tolist()) == {GST_OK}
