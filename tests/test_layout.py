@@ -19,7 +19,7 @@ ALLOWED = {
     "kinesim": {"pose"},
     "io": {"pose", "protocol"},
     "device": {"protocol"},
-    "firmware": set(),
+    "firmware": {"device"},  # flash reads the flashed board's INFO to verify the upload
     "ros2": {"pose"},
     "vrig": {"firmware", "kinesim", "pose", "protocol", "io", "device"},
     "daemon": {"device", "io", "pose", "protocol", "ros2"},
@@ -28,7 +28,7 @@ ALLOWED = {
     "commands": {"pose", "protocol", "kinesim", "io", "device", "firmware", "ros2", "vrig",
                  "daemon", "bringup"},
 }
-LEAVES = {"errors", "__init__", "__version__"}
+LEAVES = {"errors", "validate", "__init__", "__version__"}  # stdlib only (checked below)
 
 
 def _imports(path: Path) -> set[str]:
@@ -90,3 +90,8 @@ def test_the_rule_table_is_the_readme_table():
         cell = row.split("|")[3]
         named = {w.strip(" `/") for w in cell.split(",") if w.strip(" `/-")}
         assert named == deps, f"README row of {owner}/ says {sorted(named)}, the rule {sorted(deps)}"
+
+
+def test_the_leaf_modules_import_no_mousepose_package():
+    for leaf in ("errors", "validate"):
+        assert _imports(PKG / f"{leaf}.py") == set(), leaf
