@@ -387,16 +387,25 @@ def vectors() -> list[dict]:
     v.append(bad("oversize_run_short_prefix", ["S2.5", "S2.8"], b"\x55" * 240 + s1_wire,
                  ["FRAMING", ok1], "240 noise bytes glued to a frame: a 262-byte run whose "
                  "prefix of 240 bytes is a frame of its own"))
-    # S6.1.5, S6.2.1, S7.2 (1.4): a boot: BOOT INFO (n = 3, tick_hz 1000, frame_hz 500), then
-    # seq 0 at t_us 323000 (after the chips' 320 ms wake-up, S7.2)
-    first = dict(S3, seq=0, t_us=323_000)
-    b0 = body(VERSION_1_4, 0x02, info_payload(INFO3))
+    # S6.1.5, S6.2.1, S7.2 (1.4): a power-on boot: BOOT INFO (n = 3, tick_hz 1000, frame_hz
+    # 500; sensor 2 an empty socket: its probe read 0xFF), then seq 0. S7.2: H = 320 idle ticks,
+    # probe at 321, PRODUCT_ID2 at 322, init writes 323..326, boot tick B = 326, seq 0 at tick
+    # B + 2: t_us 328000. Its interval is ticks 327, 328: sensors 0 and 1 read twice (at most
+    # 127 counts a read, S6.1.6), IMAGE_QUALITY read at 328 (QFRESH); sensor 2 FAULT, counts 0.
+    boot_info = dict(INFO3, sensors=[INFO3["sensors"][0], INFO3["sensors"][1],
+                                     {"product_id1": 0xFF, "product_id2": 0x00}])
+    first = {"seq": 0, "t_us": 328_000, "n": 3, "sensors": [
+        sensor(0x43, 3, -2, 87),          # OK|MOTION|QFRESH
+        sensor(0x41, 0, 0, 64),           # OK|QFRESH, no motion
+        sensor(0x10, 0, 0, 0),            # FAULT since boot: counts and quality 0
+    ]}
+    b0 = body(VERSION_1_4, 0x02, info_payload(boot_info))
     b1 = body(VERSION_1_4, 0x01, sample_payload(first))
     v.append({"name": "boot_info_then_first_sample", "clause": ["S6.1.5", "S6.2.1", "S2.4"],
               "note": "S2.4's delimiter, the BOOT INFO, the boot's first SAMPLE with the "
-                      "INFO's n",
+                      "INFO's n, at S7.2's t_us of a power-on at 1 kHz, frame_hz 500",
               "wire": (b"\x00" + wire(b0) + wire(b1)).hex(),
-              "events": [{"status": "OK", "type": "INFO", "fields": INFO3},
+              "events": [{"status": "OK", "type": "INFO", "fields": boot_info},
                          {"status": "OK", "type": "SAMPLE", "fields": first}]})
     v.append(bad("two_frames_back_to_back", ["S2.1"], s1_wire + wire(s3_body), [ok1, ok3],
                  "no extra delimiters needed between frames"))
