@@ -16,10 +16,10 @@ from mousepose.firmware.build import FIRMWARE_DIR, compile_host_program
 
 BOOT_TICKS = 400  # power-up wait (320 ms) + probe + init writes, at 1 kHz
 N = 3
-# S8.1 (1.4): room the ring keeps for the answers of two commands, an ACK (12 wire bytes) and
-# the larger of INFO (1.4: 21 + 2 N + 16 gyro + 26 timing payload bytes) and HEALTH (29 + 6 N)
-# each, 6 bytes of framing apiece
-ANSWER_RESERVE = 2 * (12 + max(63 + 2 * N, 29 + 6 * N) + 6)
+# S8.1 (1.4): room the ring keeps for the answers of two commands, a NAK of noise glued to the
+# command (9 wire bytes, S2.8), an ACK (12) and the larger of INFO (1.4: 21 + 2 N + 16 gyro +
+# 26 timing payload bytes) and HEALTH (29 + 6 N) each, 6 bytes of framing apiece
+ANSWER_RESERVE = 2 * (9 + 12 + max(63 + 2 * N, 29 + 6 * N) + 6)
 
 
 class App:

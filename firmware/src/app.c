@@ -16,12 +16,14 @@
 
 /* S8.1 (1.4): the transmit ring keeps this much room free for answers: a SAMPLE or a periodic
  * HEALTH is queued only if it leaves it, so the answers of two unanswered commands (an ACK and
- * the INFO or HEALTH it announces, each) always fit and no answer is ever dropped. */
+ * the INFO or HEALTH it announces, each, and the NAK of noise glued to its front, S2.8) always
+ * fit and no answer is ever dropped. */
+#define NAK_WIRE_LEN (MP_NAK_LEN + MP_HEADER_LEN + MP_CRC_LEN + 2u)
 #define ACK_WIRE_LEN (MP_ACK_LEN + MP_HEADER_LEN + MP_CRC_LEN + 2u)
 #define BIG_WIRE_LEN (MP_HEALTH_LEN(MP_N_SENSORS) > MP_INFO_LEN(MP_N_SENSORS)                    \
                           ? MP_HEALTH_LEN(MP_N_SENSORS) + MP_HEADER_LEN + MP_CRC_LEN + 2u           \
                           : MP_INFO_LEN(MP_N_SENSORS) + MP_HEADER_LEN + MP_CRC_LEN + 2u)
-#define ANSWER_RESERVE ((uint16_t)(2u * (ACK_WIRE_LEN + BIG_WIRE_LEN)))
+#define ANSWER_RESERVE ((uint16_t)(2u * (NAK_WIRE_LEN + ACK_WIRE_LEN + BIG_WIRE_LEN)))
 _Static_assert(ANSWER_RESERVE + MP_SAMPLE_LEN(MP_N_SENSORS) + MP_GYRO * MP_SAMPLE_GYRO_LEN + 6u <
                    MP_TX_RING_SIZE,
                "the ring holds a SAMPLE next to the answer reserve");
