@@ -215,7 +215,11 @@ INFO8_PER_SENSOR = dict(INFO3, n=8, frame_hz=500, wiring=2, reset_cause=0x02, bo
                         resync_skip_ticks=0, resync_first_ms=1024, resync_max_ms=8192,
                         fallback_resync_ms=0)
 INFO3_13 = {k: v for k, v in INFO3.items() if k not in dict(INFO_1_4)}  # a 1.2/1.3 INFO
-HEALTH3 = {"t_us": 5_000_000, "ticks": 5000, "tick_overruns": 2, "frames_sent": 2498,
+# At t_us 5 s of a power-on boot at 1 kHz, frame_hz 500: tick 5000, 2 of them overran, so 4998
+# ticks run (S6.3 ticks, S6.1.2.exact); the stream began after boot tick 326 (S7.2), so its
+# 4672 run ticks made 2336 SAMPLEs, 2 dropped (2 x 43 wire bytes). Sensor 2's counters are at
+# their wire maxima (S6.3.layout's range), not reachable in 5 s.
+HEALTH3 = {"t_us": 5_000_000, "ticks": 4998, "tick_overruns": 2, "frames_sent": 2334,
            "frames_dropped": 2, "tx_bytes_dropped": 86, "bad_commands": 1, "n": 3,
            "sensors": [{"reinits": 0, "read_errors": 0}, {"reinits": 1, "read_errors": 3},
                        {"reinits": 65535, "read_errors": 4294967295}]}
@@ -433,7 +437,9 @@ S1_GYRO_WRAP = dict(S1, seq=2, gyro=gyro(0x09, 0, 0, -(2**31)))
 # Unplugged: FAULT and MISSING (a whole probe round unanswered), the sums held.
 S3_GYRO_MISSING = dict(S3, gyro=gyro(0x22, -5, 7, 1310000))
 # Back: REINIT and OK (FAULT clear: every tick of this interval summed a reading).
-S3_GYRO_BACK = dict(S3, seq=0x1235, gyro=gyro(0x05, -5, 7, 1311310))
+# One frame period (2000 us at frame_hz 500) after S3_GYRO_MISSING's SAMPLE: two readings,
+# 655 LSB of z each.
+S3_GYRO_BACK = dict(S3, seq=0x1235, t_us=S3["t_us"] + 2000, gyro=gyro(0x05, -5, 7, 1311310))
 # Stuck: the readings froze, the chip is re-initialised (STUCK and FAULT).
 S1_GYRO_STUCK = dict(S1, seq=3, gyro=gyro(0x12, 0, 0, 99))
 
