@@ -254,7 +254,21 @@ def _rig_vs_device(rig: Rig, info: dict) -> list[Finding]:
                                    "set cpi in the rig file (or `run --cpi`)"))
     if not out:
         out.append(Finding("ok", f"rig file: {rig.n_sensors} sensors at cpi {rig.cpi:g}, as the device"))
+        out.append(speed_finding(rig))
     return out
+
+
+def speed_finding(rig: Rig) -> Finding:
+    """What the rig can drive with every sensor inside the chip's rated floor speed (PAW3204
+    family: 28 in/s): straight at that speed, in place at that over the farthest sensor's
+    distance from the base origin."""
+    from ..daemon.health import CHIP_MAX_SPEED_M_S
+
+    r_m = float(np.max(np.linalg.norm(rig.positions_mm, axis=1))) / 1000.0
+    turn = f", in place up to {CHIP_MAX_SPEED_M_S / r_m:.1f} rad/s" if r_m > 0 else ""
+    return Finding("ok", f"speed: the rig can drive straight up to {CHIP_MAX_SPEED_M_S:.2f} m/s"
+                         f"{turn} (each sensor within the chip's rated 28 in/s; faster, its counts "
+                         "are flagged too fast in health)")
 
 
 def _health(link: DeviceLink) -> dict | None:

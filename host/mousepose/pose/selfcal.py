@@ -303,8 +303,9 @@ class SelfCal:
         scales (``_measurement`` of the undivided sums; None: the block says nothing). Its
         information is added to a fit of constant relative scales (forgotten over
         ``evidence_mm`` of path); a chi-square test of that fit against zero, with the noise
-        model's variance inflated by the fit's own residual per degree of freedom where that is
-        larger (a noisier floor than the model), after ``evidence_min_mm`` of informative path,
+        model's variance inflated where the blocks' residuals against the tracked scales say
+        it is larger (a noisier floor than the model; against the tracked scales, not the
+        constant fit, so that a drift does not pass for noise), after ``evidence_min_mm`` of informative path,
         opens ``evident`` (at ``evidence_sigma``) and closes it (below ``evidence_off_sigma``).
         A random walk lets the tracking filter's estimate wander with the noise; a constant fit
         on a right rig does not, so noise cannot open it."""
@@ -318,7 +319,8 @@ class SelfCal:
             RiH = Ri @ Hn
             self._ev_J += Hn.T @ RiH
             self._ev_b += RiH.T @ z
-            self._ev_rss += float(z @ Ri @ z)
+            r = z - H @ self.lam[ex]   # against the tracked scales: the noise, not the change
+            self._ev_rss += float(r @ Ri @ r)
             self._ev_dof += z.size
             self._ev_mm += float(path[ex].mean())
         if self._ev_mm < o.evidence_min_mm:
@@ -328,8 +330,7 @@ class SelfCal:
         if rank == 0:
             return
         chi = float(self._ev_b @ Jp @ self._ev_b)
-        dof_res = self._ev_dof - rank
-        infl = max(1.0, (self._ev_rss - chi) / dof_res) if dof_res >= 3 * rank else 1.0
+        infl = max(1.0, self._ev_rss / self._ev_dof) if self._ev_dof >= 3 * rank else 1.0
         self._infl = infl
         stat = chi / infl
         self.evident = stat > chi2_gate(rank, o.evidence_off_sigma if self.evident
