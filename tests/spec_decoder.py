@@ -21,6 +21,7 @@ MY_MINOR = 4        # S4: this decoder is 1.4
 # A field is (name, struct code). Tail groups: (minor that appended them, fields).
 SAMPLE_HEAD = [("seq", "H"), ("t_us", "I"), ("n", "B")]
 SAMPLE_BLOCK = [("status", "B"), ("x_counts", "i"), ("y_counts", "i"), ("quality", "B")]
+SAMPLE_GYRO = [("status", "B"), ("x_sum", "i"), ("y_sum", "i"), ("z_sum", "i")]   # S6.1.9
 INFO_HEAD = [("fw_major", "B"), ("fw_minor", "B"), ("fw_patch", "B"), ("n", "B"),
              ("tick_hz", "H"), ("frame_hz", "H"), ("cpi", "H"), ("baud", "I"), ("wiring", "B"),
              ("reset_cause", "B"), ("build_id", "I")]
@@ -36,6 +37,9 @@ INFO_TAILS = [
          ("resync_skip_ticks", "H"), ("resync_first_ms", "H"), ("resync_max_ms", "H"),
          ("fallback_resync_ms", "H")]),                                      # S6.2.3, 1.4
 ]
+# S6.1.9.1 (1.4): a SAMPLE carries this block after its sensors, or nothing
+SAMPLE_GYRO = [("status", "B"), ("x_sum", "i"), ("y_sum", "i"), ("z_sum", "i")]
+GYRO_MINOR = 4
 HEALTH_HEAD = [("t_us", "I"), ("ticks", "I"), ("tick_overruns", "I"), ("frames_sent", "I"),
                ("frames_dropped", "I"), ("tx_bytes_dropped", "I"), ("bad_commands", "I"),
                ("n", "B")]
@@ -131,6 +135,10 @@ def classify(chunk: bytes) -> dict:
             at += _size(group)
         else:
             fields.update({k: 0 for k, _ in group})
+    # S6.1.9.1: 7 + 10n or 20 + 10n; in a newer minor, at least 20 + 10n carries the block
+    if name == "SAMPLE" and minor >= GYRO_MINOR and len(payload) >= at + _size(SAMPLE_GYRO):
+        fields["gyro"] = _unpack(SAMPLE_GYRO, payload, at)
+        at += _size(SAMPLE_GYRO)
     if len(payload) > at and not newer:                         # S5.3
         return {"status": "BAD_LENGTH"}
     event = {"status": "OK", "type": name, "fields": fields}

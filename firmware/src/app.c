@@ -22,7 +22,8 @@
                           ? MP_HEALTH_LEN(MP_N_SENSORS) + MP_HEADER_LEN + MP_CRC_LEN + 2u           \
                           : MP_INFO_LEN(MP_N_SENSORS) + MP_HEADER_LEN + MP_CRC_LEN + 2u)
 #define ANSWER_RESERVE ((uint16_t)(2u * (ACK_WIRE_LEN + BIG_WIRE_LEN)))
-_Static_assert(ANSWER_RESERVE + MP_SAMPLE_LEN(MP_N_SENSORS) + 6u < MP_TX_RING_SIZE,
+_Static_assert(ANSWER_RESERVE + MP_SAMPLE_LEN(MP_N_SENSORS) + MP_GYRO * MP_SAMPLE_GYRO_LEN + 6u <
+                   MP_TX_RING_SIZE,
                "the ring holds a SAMPLE next to the answer reserve");
 /* t_us of tick k is k * 10^6 / tick_hz exactly (spec S6.1.2, 1.4). */
 _Static_assert(1000000ul % MP_TICK_HZ == 0, "tick_hz must divide 10^6 (S6.2)");

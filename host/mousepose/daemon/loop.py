@@ -28,6 +28,7 @@ from ..device.link import DeviceLink, LinkLost
 from ..io.capture import CaptureWriter
 from ..pose import EstimatorOptions, FrameFlag, SensorState
 from ..pose.types import SelfCalMode
+from ..pose import fusion
 from ..pose.live import LiveEstimator, LiveStep
 from ..pose.rig import floor_speed_m_s
 from ..protocol import MsgType, SampleReads, SampleRun, Status
@@ -107,7 +108,10 @@ class Daemon:
         self.n = opts.rig.n_sensors
         self.stats = RunStats()
         self.reads = SampleReads(self.n)
-        self.estimator = LiveEstimator(opts.rig, EstimatorOptions(self_cal=SelfCalMode(opts.self_cal)))
+        self.estimator = LiveEstimator(opts.rig, EstimatorOptions(self_cal=SelfCalMode(opts.self_cal),
+                                                                  fusion=opts.fusion))
+        self.gyro_log = fusion.DisagreementLog(log)
+        self.gyro_rates = fusion.GyroRates(opts.rig)
         self.health = HealthMonitor(self.n, opts.thresholds)
         self.timeline = SessionTimeline()
         self.clock = DeviceClock()
@@ -155,7 +159,8 @@ class Daemon:
         old = {s: signal.signal(s, self.stop) for s in (signal.SIGINT, signal.SIGTERM)}
         try:
             self._connect(first=True)
-            self.outputs = Outputs(self.opts, self.sinks)
+            self.outputs = Outputs(self.opts, self.sinks,
+                                   imu=bool(self.info and self.info.get("gyro")))
             if self.outputs.foxglove:
                 self.log(f"foxglove live view on ws://127.0.0.1:{self.outputs.foxglove.port}")
             self._loop()
@@ -380,6 +385,8 @@ class Daemon:
         session_us = np.asarray(reads.t_us, np.int64)
         for ev in self.estimator.self_cal_events():
             self.log(f"self-calibration: {ev.message()}")
+        if est.gyro_flags is not None:
+            self.gyro_log.note(est.gyro_flags, session_us)
         self.last_step = LiveStep(
             t_us=int(session_us[-1]), xy_mm=est.xy_mm[-1], yaw_rad=float(est.yaw_rad[-1]),
             twist=est.twists[-1], twist_cov=est.twist_cov[-1], sensor_state=est.sensor_state[-1],
@@ -393,8 +400,13 @@ class Daemon:
         if out is None or not out.publishes:
             return
         still = still_reads(est, reads.dx_counts, reads.dy_counts)
-        for row in self.odom.rows(est, session_us, still, out.due(session_us)):
+        due = out.due(session_us)
+        for row in self.odom.rows(est, session_us, still, due):
             out.odometry(self._stamp_ns(row.session_us), row)
+        if reads.gz_raw is not None:     # /imu at the /odom rate (bias removed when fused)
+            state = self.estimator.gyro_state() if self.opts.fusion else None
+            for j, w, var in self.gyro_rates.rows(reads, due, state):
+                out.imu(self._stamp_ns(int(session_us[j])), w, var)
 
     def _write_held(self) -> None:
         """The held batches: health (transitions logged), gap and unobserved accounting, TUM,
@@ -429,7 +441,8 @@ class Daemon:
             k = session_us.size - 1 if not trs else int(np.searchsorted(session_us, trs[-1].t_us))
             stamp_ns = self._stamp_ns(int(session_us[k]))
             out.diagnostics(stamp_ns, self.health, self.info,
-                            lambda: (self._link_values(), self._clock_values()), force=bool(trs))
+                            lambda: (self._link_values(), self._clock_values()), force=bool(trs),
+                            session_us=int(session_us[k]))
         out.flush()
 
     def _stamp_ns(self, session_us: int) -> int:
@@ -447,6 +460,8 @@ class Daemon:
         scales = {} if cal is None else {
             f"scale_s{i}": f"{v:.5f} +- {sd:.5f}" for i, (v, sd) in
             enumerate(zip(cal.scale_rel, cal.sigma_rel))}
+        scales.update(fusion.diagnostic_values(self.estimator.gyro_state(),
+                                               self.estimator.gyro_report()))
         return {"port": self.opts.port, "frame_rate_hz": f"{s.rate_hz():.1f}", **scales,
                 "frames": s.frames, "crc_errors": s.crc_errors, "other_errors": s.other_errors,
                 "frames_lost": s.frames_lost, "gaps_bridged": s.gaps_bridged,

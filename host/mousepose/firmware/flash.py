@@ -10,6 +10,7 @@ from __future__ import annotations
 import errno
 import fcntl
 import os
+import re
 import shutil
 import subprocess
 from pathlib import Path
@@ -62,14 +63,64 @@ def check_port(port: str) -> Path:
     return device
 
 
+def avrdude_error(stderr: str) -> str:
+    """avrdude's own error from its stderr, in one line: its last two distinct ``error`` lines
+    (the cause, then "unable to open programmer ..."), without the banner it ends with ("avrdude
+    done.  Thank you.") or the repeated retries; else its last line that is not that banner."""
+    lines = [ln.strip() for ln in stderr.splitlines() if ln.strip()]
+    lines = [ln for ln in lines if not ln.startswith("avrdude done")]
+    errors: list[str] = []
+    for ln in lines:
+        if "error" in ln.lower():
+            text = re.sub(r"^avrdude(:| OS error:| error:)\s*", "", ln)
+            if text in errors:
+                errors.remove(text)
+            errors.append(text)
+    if errors:
+        return "; ".join(errors[-2:])
+    return lines[-1] if lines else "no output"
+
+
 def upload(hex_path: Path, port: str, board: Board | None = None) -> None:
     board = board or get_board(DEFAULT_BOARD)
     avrdude = shutil.which("avrdude")
     if avrdude is None:
-        raise UserError("avrdude not found: sudo apt-get install avrdude")
+        raise UserError("avrdude not found: sudo apt install avrdude")
     cmd = [avrdude, "-p", board.mcu, "-c", board.avrdude_programmer, "-P", port,
            "-b", str(board.avrdude_baud), "-D", "-U", f"flash:w:{hex_path}:i"]
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
-        lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
-        raise UserError(f"avrdude failed on {port}: {lines[-1] if lines else 'no output'}")
+        raise UserError(f"avrdude failed on {port} (is it a {board.title} with its bootloader?): "
+                        f"{avrdude_error(proc.stderr)}")
+
+
+def verify(port: str, want_build_id: int, wait_s: float = 6.0) -> int:
+    """After an upload the board resets into the new firmware: its INFO ``build_id`` must be
+    the image's. Returns it; a UserError if the board answers another build or nothing."""
+    import time
+
+    from ..device.link import DeviceLink, PortError, open_port
+
+    deadline = time.monotonic() + wait_s   # the bootloader waits ~1 s before it starts the firmware
+    last = "no INFO"
+    while time.monotonic() < deadline:
+        try:
+            ser = open_port(port)
+        except PortError as exc:           # the USB bridge re-enumerating after the reset
+            last = str(exc)
+            time.sleep(0.2)
+            continue
+        try:
+            info = DeviceLink(ser).handshake(timeout=1.5)
+        except UserError as exc:
+            last = str(exc)
+            continue
+        finally:
+            ser.close()
+        got = int(info["build_id"])
+        if got != want_build_id:
+            raise UserError(f"uploaded, but {port} answers build 0x{got:08x}, not the image's "
+                            f"0x{want_build_id:08x}: flash again")
+        return got
+    raise UserError(f"uploaded, but {port} did not answer as the new firmware within "
+                    f"{wait_s:g} s ({last}); --no-verify skips this check")
