@@ -413,7 +413,7 @@ def end_error(rig: Rig, run: Run) -> tuple[float, float]:
 # speed: k and the scale trade off exactly) or when its sd would exceed K_SD_MAX per m/s.
 SPEED_SPREAD_MIN = 1.3
 K_SD_MAX = 0.02
-K_GRID = np.linspace(-0.3, 0.3, 61)   # per m/s: the search before the parabolic refinement
+K_GRID = np.linspace(-0.3, 0.3, 25)   # per m/s: the search before the parabolic refinement
 
 
 def _fit_k(nominal: Rig, runs: list[Run], scale: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
