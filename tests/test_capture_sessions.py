@@ -161,3 +161,24 @@ def test_a_60_s_run_with_reboots_replays_to_the_daemons_poses_with_every_default
     # self-calibration was on and moved: the agreement is not that of two unchanged filters
     assert _replay(tmp_path / "D" / "capture.bin", tmp_path / "off.tum", "--self-cal", "off") == 0
     assert np.abs(read_tum(tmp_path / "off.tum").xy_mm - daemon.xy_mm).max() > 1e-3
+
+
+def test_a_frame_cut_by_the_end_of_the_link_stays_cut_when_a_session_is_appended(tmp_path):
+    # the live decoder never saw the last frame's delimiter, so it never had that read; an
+    # appended session's MARK (0x00 first) must not complete it in the file
+    from mousepose.io.capture import CaptureWriter
+    from mousepose.protocol import encode_frame
+
+    def sample(seq):
+        return encode_frame(MsgType.SAMPLE, {"seq": seq, "t_us": 1000 * (seq + 1), "n": 1, "sensors": [
+            {"status": 1, "x_counts": seq, "y_counts": 0, "quality": 100}]})
+
+    cap = tmp_path / "capture.bin"
+    with CaptureWriter(cap) as w:
+        w.write(sample(0) + sample(1))
+        w.write(sample(2)[:-1])            # the link ends before the delimiter
+    with CaptureWriter(cap, append=True) as w:
+        w.write(sample(0))
+    batch = decode_samples(cap.read_bytes())
+    assert list(batch.seq) == [0, 1, 0]
+    assert place_frames(batch).session.tolist() == [0, 0, 1]

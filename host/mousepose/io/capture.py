@@ -1,6 +1,7 @@
 """Raw captures: every byte received from the device, append-only, replayable.
 
-A capture is the byte stream exactly as it came off the port (COBS frames and any line noise),
+A capture is the byte stream exactly as it came off the port (COBS frames and any line noise,
+up to the last frame delimiter received: a frame cut off by the end of the link is not kept),
 so `mousepose decode` and `mousepose replay --capture` read it with the same decoders as a live
 port. The writer issues one ``write`` system call per batch of received bytes, straight to the
 kernel (no user-space buffer), so a daemon killed with SIGKILL leaves every batch it had
@@ -96,9 +97,11 @@ class CaptureWriter:
         if self._fd is None:
             return
         try:
-            if keep and self._tail:
-                self._put(self._tail)
-                self._tail = b""
+            # the bytes after the last delimiter are a frame the daemon never saw end (the
+            # link closed mid-frame): not written, as a kill would not have written them. An
+            # appended session's MARK would otherwise give it the delimiter it never had, and
+            # its replay a read the live run did not have (replay = live, S11.3).
+            self._tail = b""
             if not keep and not self._created:
                 os.ftruncate(self._fd, self._size0)
             os.fsync(self._fd)
