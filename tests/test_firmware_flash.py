@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import os
 import stat
+from pathlib import Path
 
 import pytest
 
@@ -141,6 +142,33 @@ def test_per_sensor_wiring_builds_firmware_that_says_so_in_info(capsys, pty_port
                     harness=smoke.build_harness(wiring="per_sensor"))
     info = next(e for e in StreamDecoder().feed(run.uart) if e.ok and e.type is MsgType.INFO)
     assert info.fields["n"] == 2 and info.fields["wiring"] == Wiring.CLOCK_PER_SENSOR
+
+
+def test_gyro_builds_firmware_whose_info_says_it_reads_one(capsys, pty_port, tmp_path,
+                                                            monkeypatch):
+    from mousepose.protocol import MsgType, StreamDecoder
+    from mousepose.vrig import smoke
+
+    path, slave = pty_port
+    os.close(slave)
+    record = _fake_avrdude(tmp_path, monkeypatch, f"printf '%s\\n' \"$@\" > {tmp_path / 'args'}")
+    code = main(["flash", "--gyro", "--sensors", "2", "--port", path, "--no-verify"])
+    assert code == 0, capsys.readouterr().err
+    hex_arg = next(a for a in record.read_text().split("\n") if a.startswith("flash:w:"))
+    elf = hex_arg[len("flash:w:"):-len(":i")].removesuffix(".hex") + ".elf"
+    # the uploaded build in simavr with no chip on its TWI: a gyro build (S6.1.9.8) found none
+    run = smoke.run(elf, 2, smoke.ms_to_cycles(400))
+    info = next(e for e in StreamDecoder().feed(run.uart) if e.ok and e.type is MsgType.INFO)
+    assert info.fields["n"] == 2 and info.fields["gyro"] == 1 and info.fields["gyro_chip"] == 0
+
+
+def test_a_328p_with_the_gyro_refuses_a_fifth_sensor_in_one_line(capsys, pty_port):
+    path, slave = pty_port
+    os.close(slave)
+    code, err = _run(capsys, "--board", "nano", "--gyro", "--sensors", "5", "--port", path)
+    assert code == 2 and len(err) == 1 and "at most 4" in err[0]
+    code, err = _run(capsys, "--gyro", "--hex", str(Path(__file__)), "--port", path)
+    assert code == 2 and len(err) == 1 and "--gyro" in err[0]
 
 
 def test_unknown_wiring_is_one_clear_line(capsys):

@@ -114,7 +114,7 @@ def test_flash_from_the_wheel_finds_the_image_of_every_variant(venv, tmp_path, f
         board = BOARDS[v.board]
         proc = _run(venv, "mousepose", "flash", "--no-verify", "--port", free_pty, "--board", v.board,
                     "--sensors", v.sensors, "--wiring", v.wiring, "--sclk-timing", v.sclk_timing,
-                    path_dirs=[fakebin])
+                    *(["--gyro"] if v.gyro else []), path_dirs=[fakebin])
         assert proc.returncode == 0, (v, proc.stderr)
         args = (tmp_path / "args").read_text().splitlines()
         assert args[:8] == ["-p", board.mcu, "-c", board.avrdude_programmer, "-P", free_pty,

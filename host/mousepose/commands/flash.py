@@ -38,6 +38,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--sclk-timing", default=images.DEFAULT_SCLK_TIMING, choices=list(images.SCLK_TIMINGS),
                    help="SCLK timing: slow (default, safe behind BSS138 shifters) or fast (only "
                         "push-pull shifters or 3.3 V wiring: firmware/README.md)")
+    p.add_argument("--gyro", action="store_true",
+                   help="the build with an I2C gyro on the TWI (MPU-6050, LSM6DSO/DS3: MEGA "
+                        "D20/D21, 328P A4/A5, at most 4 sensors there; docs/hardware.md)")
     p.add_argument("--env", help="PlatformIO env (default: the board's; a clone only)")
     p.add_argument("--no-verify", action="store_true",
                    help="do not check the board's INFO build id after the upload")
@@ -48,16 +51,16 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     board = get_board(args.board)
-    images.check_variant(board, args.sensors or 1, args.wiring, args.sclk_timing)
+    images.check_variant(board, args.sensors or 1, args.wiring, args.sclk_timing, args.gyro)
     check_port(args.port)
     if args.hex:
         hex_path = Path(args.hex)
         if not hex_path.is_file():
             raise UserError(f"no such firmware file: {hex_path}")
         if args.sensors is not None or args.wiring != DEFAULT_WIRING or \
-                args.sclk_timing != images.DEFAULT_SCLK_TIMING:
-            raise UserError("--sensors, --wiring and --sclk-timing need a build; a --hex file has "
-                            "them built in")
+                args.sclk_timing != images.DEFAULT_SCLK_TIMING or args.gyro:
+            raise UserError("--sensors, --wiring, --sclk-timing and --gyro need a build; a --hex "
+                            "file has them built in")
         upload(hex_path, args.port, board)
         print(f"flashed {hex_path} to {args.port}")
         return 0
@@ -77,10 +80,11 @@ def _image(args: argparse.Namespace, board) -> Path:
     if build_problem():
         index = images.load_index() or {}
         sensors = args.sensors or index.get("default_sensors", 3)
-        return images.find_image(images.check_variant(board, sensors, args.wiring, args.sclk_timing))
+        return images.find_image(images.check_variant(board, sensors, args.wiring,
+                                                      args.sclk_timing, args.gyro))
     flags = [] if args.sensors is None else [f"-DMP_N_SENSORS={args.sensors}"]
-    variant = images.Variant(board.name, args.sensors or 1, args.wiring, args.sclk_timing)
-    flags += variant.build_flags()[1:]   # the wiring and timing defines
+    variant = images.Variant(board.name, args.sensors or 1, args.wiring, args.sclk_timing, args.gyro)
+    flags += variant.build_flags()[1:]   # the wiring, timing and gyro defines
     try:
         elf = build_firmware(env=args.env or board.env, build_flags=flags)
     except BuildError as exc:

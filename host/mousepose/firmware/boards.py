@@ -23,15 +23,16 @@ class Board:
     avrdude_baud: int
     info_board: int           # INFO `board` (S6.2)
     title: str
+    gyro_max_sensors: int     # with the I2C gyro (MP_GYRO=1): the TWI pins the SDIO port leaves
 
 
 BOARDS: dict[str, Board] = {
     "mega": Board("mega", "megaatmega2560", "atmega2560", (), 8, 8192, "wiring", 115200, 1,
-                  "Arduino MEGA 2560"),
+                  "Arduino MEGA 2560", 8),
     # One build for every 16 MHz ATmega328P board with Optiboot (platformio.ini says why the
     # env is `uno`): Nano (new bootloader), Uno, Pro Mini 5 V.
     "nano": Board("nano", "uno", "atmega328p", ("MP_BOARD_NANO",), 6, 2048, "arduino", 115200, 2,
-                  "ATmega328P (Nano / Uno / Pro Mini 5 V)"),
+                  "ATmega328P (Nano / Uno / Pro Mini 5 V)", 4),  # A4/A5 are SDIO 4 and 5
 }
 # The sensor clock wiring a build is for (protocol/spec.md S6.2 `wiring`, the firmware's
 # MP_WIRING): one SCLK pin for every sensor (the default), or one per sensor on one port

@@ -1,7 +1,8 @@
 """Prebuilt firmware images, one per variant, for a mousepose installed from a wheel.
 
-A variant is board x sensor count x SCLK wiring x SCLK timing: 2 x (8 + 6) x 2 x 2 = 56
-images. One image per variant rather than one image that reads N and the wiring from EEPROM:
+A variant is board x sensor count x SCLK wiring x SCLK timing, without or with the I2C gyro
+(MP_GYRO=1, protocol/spec.md S6.1.9; the 328P reads at most 4 sensors beside it):
+2 x (8 + 6) x 2 x 2 = 56 images without, (8 + 4) x 2 x 2 = 48 with, 104 in all. One image per variant rather than one image that reads N and the wiring from EEPROM:
 N and the wiring are compile-time constants of the sampler (the SDIO mask, the SCLK port
 writes, the tick's cycle budget and the static asserts on it in ``mousepose_config.h``), so
 each image keeps exactly the latch timing its variant was measured with; an EEPROM switch
@@ -45,10 +46,11 @@ class Variant:
     sensors: int
     wiring: str = DEFAULT_WIRING
     sclk_timing: str = DEFAULT_SCLK_TIMING
+    gyro: bool = False
 
     @property
     def name(self) -> str:
-        return f"{self.board}-n{self.sensors}-{self.wiring}-{self.sclk_timing}"
+        return f"{self.board}-n{self.sensors}-{self.wiring}-{self.sclk_timing}" + ("-gyro" if self.gyro else "")
 
     def build_flags(self) -> list[str]:
         """The PlatformIO build flags, in the order ``vrig.rigproc.firmware_for`` gives them
@@ -56,23 +58,31 @@ class Variant:
         flags = [f"-DMP_N_SENSORS={self.sensors}"] + [f"-D{d}" for d in wiring_defines(self.wiring)]
         if self.sclk_timing != DEFAULT_SCLK_TIMING:
             flags.append(f"-DMP_SCLK_TIMING={SCLK_TIMINGS[self.sclk_timing]}")
+        if self.gyro:
+            flags.append("-DMP_GYRO=1")   # last, as the virtual rig adds it (rigproc)
         return flags
 
 
 def variants() -> list[Variant]:
-    """Every supported variant: each board's 1..max_sensors, both wirings, both timings."""
-    return [Variant(b.name, n, w, t) for b in BOARDS.values() for n in range(1, b.max_sensors + 1)
+    """Every supported variant: each board's 1..max_sensors, both wirings, both timings; and
+    with the gyro, each board's 1..gyro_max_sensors."""
+    return [Variant(b.name, n, w, t, g) for g in (False, True) for b in BOARDS.values()
+            for n in range(1, (b.gyro_max_sensors if g else b.max_sensors) + 1)
             for w in WIRINGS for t in SCLK_TIMINGS]
 
 
-def check_variant(board: Board, sensors: int, wiring: str, sclk_timing: str) -> Variant:
+def check_variant(board: Board, sensors: int, wiring: str, sclk_timing: str,
+                  gyro: bool = False) -> Variant:
     """The variant asked for, or a UserError naming what is out of range."""
     wiring_defines(wiring)
     if sclk_timing not in SCLK_TIMINGS:
         raise UserError(f"unknown SCLK timing {sclk_timing!r}: choose one of {', '.join(SCLK_TIMINGS)}")
     if not 1 <= sensors <= board.max_sensors:
         raise UserError(f"--sensors must be 1..{board.max_sensors} on the {board.title}, not {sensors}")
-    return Variant(board.name, sensors, wiring, sclk_timing)
+    if gyro and sensors > board.gyro_max_sensors:
+        raise UserError(f"with --gyro the {board.title} reads at most {board.gyro_max_sensors} "
+                        f"sensors (its TWI pins are sensors 5 and 6's SDIO), not {sensors}")
+    return Variant(board.name, sensors, wiring, sclk_timing, gyro)
 
 
 def default_sensors(config_h: Path) -> int:
@@ -131,7 +141,7 @@ def build_images(out_dir: Path) -> dict:
                    "default_sensors": default_sensors(FIRMWARE_DIR / "include" / "mousepose_config.h"),
                    "images": {}}
     # two PlatformIO runs side by side: each is mostly its own start-up (~4 s of Python even
-    # when nothing is recompiled), so two cores halve the 56 runs' time
+    # when nothing is recompiled), so two cores halve the 104 runs' time
     with ThreadPoolExecutor(max_workers=min(2, os.cpu_count() or 1)) as pool:
         elves = list(pool.map(lambda v: build_firmware(env=BOARDS[v.board].env,
                                                        build_flags=v.build_flags()), variants()))
@@ -140,7 +150,7 @@ def build_images(out_dir: Path) -> dict:
         shutil.copyfile(elf.with_suffix(".hex"), dest)
         data = dest.read_bytes()
         index["images"][v.name] = {"board": v.board, "sensors": v.sensors, "wiring": v.wiring,
-                                   "sclk_timing": v.sclk_timing, "bytes": len(data),
+                                   "sclk_timing": v.sclk_timing, "gyro": v.gyro, "bytes": len(data),
                                    "sha256": hashlib.sha256(data).hexdigest()}
     (out_dir / INDEX).write_text(json.dumps(index, indent=1, sort_keys=True) + "\n")
     return index
