@@ -27,9 +27,9 @@ def _odom(k, rate_hz=50.0):
         vx_mps=0.05, wz_radps=0.0, pose_cov=np.eye(3) * 1e-6, twist_cov=np.eye(3) * 1e-6)
 
 
-def _write_bag(path, seconds=100.0, split_s=30.0, rate_hz=50.0):
+def _write_bag(path, seconds=100.0, split_s=30.0, rate_hz=50.0, **writer):
     """/tf_static once, /odom at rate_hz for ``seconds``; publish_time = session time."""
-    with bag.BagWriter(path, split_s=split_s) as w:
+    with bag.BagWriter(path, split_s=split_s, **writer) as w:
         w.write("/tf_static", T0_NS, convert.static_tf(T0_NS, [(0.1, 0.0, 0.0)]), session_ns=0)
         for k in range(int(seconds * rate_hz)):
             s = _odom(k, rate_hz)
@@ -193,7 +193,9 @@ def test_eval_names_a_row_it_skips(tmp_path, capsys):
 def test_recover_on_a_full_disk_changes_nothing_and_says_what_it_needs(tmpfs, capsys):
     small_disk = tmpfs("2m")
     path = small_disk / "bag"
-    _write_bag(path, seconds=20.0, split_s=30.0)
+    # a chunk closed after every message (the writer flushes by wall time: a fast loop could
+    # put all 1000 into one chunk, and cutting it would leave nothing to recover)
+    _write_bag(path, seconds=20.0, split_s=30.0, flush_s=0.0)
     f = bag.bag_files(path)[-1]
     data = f.read_bytes()
     f.write_bytes(data[:len(data) * 2 // 3])

@@ -139,10 +139,16 @@ def test_rig_passes_over_a_slow_bursty_link_joined_mid_stream():
 def test_device_clock_is_compared_with_the_host_clock():
     # a link that delivers the stream 30 % slower than the device sends it: the device clock
     # seems 30 % fast. (Only S7.4 runs: the queue grows while it runs.)
-    report = _report(STILL, lambda p: SlowLink(p, stretch=0.30), only=["S7.4"],
-                     host_clock=True)
+    # A loaded machine may stall this host's reader (> 100 ms between frames one period
+    # apart): then the check says INCONCLUSIVE, rightly; measure again, up to three times.
+    for _ in range(3):
+        report = _report(STILL, lambda p: SlowLink(p, stretch=0.30), only=["S7.4"],
+                         host_clock=True)
+        if not any(r.id == "S7.4.clock" and r.verdict is Verdict.INCONCLUSIVE
+                   for r in report.results):
+            break
 
-    assert _failed(report) == {"S7.4.clock"}, _lines(report, Verdict.FAIL)
+    assert _failed(report) == {"S7.4.clock"}, _lines(report, Verdict.FAIL, Verdict.INCONCLUSIVE)
 
 
 def test_line_damage_makes_failures_inconclusive_not_failed():

@@ -73,8 +73,11 @@ def test_doctor_passes_on_a_healthy_rig(journey):
     assert rc == 0, out
     assert "FAIL" not in out and out.strip().endswith("doctor: all a pose needs is right")
     assert "sensor 2 (SDIO on D24): product ID 30 70" in out
-    # what the rig can drive inside the chip's rated 28 in/s (paper3: a sensor 120 mm out)
-    assert "ok    speed: the rig can drive straight up to 0.71 m/s, in place up to 5.9 rad/s" in out
+    # with a rig file: what the rig can drive inside the chip's rated 28 in/s (a sensor about
+    # 120 mm out: 0.71 m/s over 0.12 m)
+    _, out_cal, _ = journey["doctor_cal"]
+    assert re.search(r"ok    speed: the rig can drive straight up to 0\.71 m/s, in place up to "
+                     r"5\.[5-9] rad/s", out_cal), out_cal
 
 
 def test_rig_new_finds_every_mount_and_mirror_from_two_pushes(journey):

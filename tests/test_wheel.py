@@ -67,7 +67,7 @@ def test_the_wheel_carries_one_image_per_variant_and_its_index(wheel):
         metadata = next(z.read(n).decode() for n in z.namelist() if n.endswith(".dist-info/METADATA"))
 
     want = {f"{v.name}.hex" for v in images.variants()}
-    assert len(want) == (8 + 6) * 2 * 2   # N per board x wiring x timing
+    assert len(want) == (8 + 6) * 2 * 2 + (8 + 4) * 2 * 2   # N per board x wiring x timing, and with the gyro
     assert names == want | {images.INDEX}
     assert set(index["images"]) == {v.name for v in images.variants()}
     assert "License-Expression: MIT" in metadata and "Requires-Python: >=3.10" in metadata

@@ -256,7 +256,7 @@ def speed_finding(rig: Rig) -> Finding:
     """What the rig can drive with every sensor inside the chip's rated floor speed (PAW3204
     family: 28 in/s): straight at that speed, in place at that over the farthest sensor's
     distance from the base origin."""
-    from ..daemon.health import CHIP_MAX_SPEED_M_S
+    from ..pose.rig import CHIP_MAX_SPEED_M_S
 
     r_m = float(np.max(np.linalg.norm(rig.positions_mm, axis=1))) / 1000.0
     turn = f", in place up to {CHIP_MAX_SPEED_M_S / r_m:.1f} rad/s" if r_m > 0 else ""

@@ -14,15 +14,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..pose.rig import CHIP_MAX_SPEED_M_S  # the health default (tests import it from here)
 from ..protocol import ST_DXOVF, ST_DYOVF, ST_FAULT, ST_MOTION, ST_OK, ST_QFRESH, ST_REINIT
 
 
 INCONSISTENT_REASON = "inconsistent with the rigid-body fit of the others"
 # why a sample degrades its sensor, in order of precedence (one per sample)
 CAUSE_NONE, CAUSE_OVERFLOW, CAUSE_READ_ERRORS, CAUSE_QUALITY, CAUSE_ESTIMATOR, CAUSE_FAST = range(6)
-# the PAW3204 family (FCT3065) is rated for 28-30 in/s of floor speed: above the lower end the
-# chip's counts are not trusted as exact (it may lose motion)
-CHIP_MAX_SPEED_M_S = 28 * 0.0254
 
 
 class Health(enum.IntEnum):

@@ -38,6 +38,8 @@ HEALTH_KEYS = {
     "stale_ms": Number("ms", 0, 60_000, lo_open=True),
     "frozen_frames": Number("frames", 1, 10_000_000, integer=True),
     "hold_ms": Number("ms", 0, 60_000),
+    # a sensor's floor speed above it is flagged too fast (default: the PAW3204 family's 28 in/s)
+    "max_speed_m_s": Number("m/s", 0, 10, lo_open=True),
 }
 
 

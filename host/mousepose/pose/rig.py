@@ -224,6 +224,11 @@ def speed_fraction(k: np.ndarray, speed_m_s: np.ndarray) -> np.ndarray:
     return 1.0 - np.asarray(k, float) * np.asarray(speed_m_s, float)
 
 
+# the PAW3204 family (FCT3065) is rated for 28-30 in/s of floor speed: above the lower end the
+# chip's counts are not trusted as exact (it may lose motion); health and doctor both use it
+CHIP_MAX_SPEED_M_S = 28 * 0.0254
+
+
 def floor_speed_m_s(rig: Rig, reads, prev_t_us: int | None = None) -> np.ndarray:
     """(F, N) each sensor's floor speed over each read in m/s: its displacement from its
     counts over the read's interval (from the previous read's time, ``prev_t_us`` for the
