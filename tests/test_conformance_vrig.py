@@ -20,9 +20,11 @@ import pytest
 
 from faulty_link import SlowLink
 from faulty_port import FAIR, FAULTS, FaultyPort
-from mousepose.device.conformance import (CHECKS, COVERED_ELSEWHERE, NOT_CHECKABLE, Verdict,
-                                          run_checks)
+from mousepose.device.conformance import (CHECKS, COVERED_ELSEWHERE, NOT_CHECKABLE, Session,
+                                          Verdict, _reading_window, run_checks)
 from mousepose.device.link import DeviceLink, open_port
+from mousepose.protocol import ST_FAULT, ST_OK, ST_REINIT, ST_SKIPPED, MsgType
+from mousepose.protocol.stream import Event, Status
 
 STILL = "sim://still?rig=paper3&speed=live"
 MOVING = "sim://random?rig=paper3&speed=live&duration_s=120"
@@ -312,3 +314,33 @@ def test_host_clock_check_is_inconclusive_when_the_host_stalls_not_failed():
     verdict = {r.id: r.verdict for r in report.results}
     assert verdict["S7.4.clock"] is Verdict.INCONCLUSIVE, _lines(report, *Verdict)
     assert not _failed(report), _lines(report, Verdict.FAIL)
+
+
+class _Logged:
+    """The observer's log as a check reads it (the frames are all there already)."""
+
+    def __init__(self, events):
+        self.events = events
+
+    def wait_device_time(self, us, start):
+        return len(self.events)
+
+    def ok(self, mtype, start, end):
+        return [e for e in self.events[start:end] if e.type is mtype]
+
+
+def test_the_return_window_counts_only_ticks_that_read_the_bus():
+    # S6.1.8 (1.4, review 4's Q2): sensor 1 answered its ID in the tick before the INFO, but
+    # sensor 0's long resync (50 held ticks) came first: it is OK 57 tick periods later, 7
+    # ticks that read the bus. The window of 30 such ticks holds its REINIT (30 ms would not)
+    status = [(ST_OK, ST_FAULT)] + [(ST_SKIPPED | ST_FAULT, ST_SKIPPED | ST_FAULT)] * 50 \
+        + [(ST_FAULT, ST_FAULT)] * 6 + [(ST_FAULT, ST_OK | ST_REINIT)] + [(ST_FAULT, ST_OK)] * 40
+    samples = [Event(Status.OK, 0, 0, b"", MsgType.SAMPLE,
+                     {"seq": k, "t_us": 1000 * k, "sensors": [{"status": a}, {"status": b}]})
+               for k, (a, b) in enumerate([(ST_OK, ST_FAULT)] + status)]
+    s = Session(_Logged(samples[1:]), {"tick_hz": 1000, "frame_hz": 1000, "resync_skip_ticks": 50})
+
+    window = _reading_window(s, samples[0], 0, 30)
+
+    assert len(window) == 50 + 30 and window[57].fields["sensors"][1]["status"] & ST_REINIT
+    assert not any(e.fields["sensors"][1]["status"] & ST_OK for e in window[:30])

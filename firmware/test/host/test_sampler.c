@@ -379,6 +379,37 @@ static void test_info_keeps_the_answer_of_a_chip_of_another_kind(void)
     CHECK_EQ(s.sensor[k].product_id1, 0x31);
 }
 
+/* Spec S6.1.8 (1.4, review 4's Q2): a returning sensor is OK within 20 ticks that *read the
+ * bus*; another line's resync on the shared clock holds it too. Sensor a answers its ID in
+ * the same probe tick in which sensor g answers garbage: g's resync takes the next slot, its
+ * held ticks follow, then a's PRODUCT_ID2 and four init writes: 7 reading ticks from the
+ * probe tick, 7 + resync_skip_ticks tick periods (57 with the long resync). */
+static void test_return_behind_another_lines_resync_counts_reading_ticks(void)
+{
+    if (MP_N_SENSORS < 2) return;
+    int a = MP_N_SENSORS - 1, g = 0;
+    boot(MP_N_SENSORS);
+    fct3065_model_plug(&fake_bus_model, a, false, fake_bus_now_ns);
+    ticks(20);
+    CHECK(!(s.ok_mask & (1u << a)), "sensor %d still OK", a);
+    while (s.check_quality != 1) tick(); /* the next alternation tick reads PRODUCT_ID1 */
+    fake_bus_schedule_plug(a, 1, (tick_no - 1) * TICK_NS + 600000u); /* in step */
+    fake_bus_model.s[g].product_id1 = 0x12;
+    uint32_t resyncs0 = s.resyncs, skipped0 = s.ticks_skipped;
+    int periods = 0;
+    while (!(s.ok_mask & (1u << a)) && periods < 200) {
+        tick();
+        periods++;
+    }
+    int reading = periods - (int)(s.ticks_skipped - skipped0);
+    CHECK_EQ(s.resyncs - resyncs0, 1);
+    CHECK_EQ(reading, 7);
+    CHECK_EQ(periods, 7 + SAMPLER_RESYNC_SKIPPED_TICKS);
+    CHECK(reading <= 20, "back after %d reading ticks", reading);
+    CHECK_EQ(s.sensor[a].reinits, 1);
+    check_bus_clean();
+}
+
 static void test_set_cpi_reaches_every_chip_through_write_protect(void)
 {
     boot(MP_N_SENSORS);
@@ -430,6 +461,8 @@ static const check_case_t cases[] = {
      test_replug_out_of_step_and_silent_is_back_after_the_fallback},
     {"stuck_low_line_is_resynced_with_backoff", test_stuck_low_line_is_resynced_with_backoff},
     {"dead_sensor_reading_zeros_is_flagged", test_dead_sensor_reading_zeros_is_flagged},
+    {"return_behind_another_lines_resync_counts_reading_ticks",
+     test_return_behind_another_lines_resync_counts_reading_ticks},
     {"set_cpi_reaches_every_chip_through_write_protect",
      test_set_cpi_reaches_every_chip_through_write_protect},
     {"all_sensors_latch_on_the_same_edge_with_flat_bus_time",

@@ -52,7 +52,7 @@ HEALTH_TOLERANCE = 0.10       # S7.6: "about once per second", 1.1 states +-10 %
 HOST_STALL_S = 0.1            # S7.4.clock: a host that did not read for this long stalled
 RESYNC_MIN_US = 16_000        # S6.1.8: at most one resync (SKIPPED tick) per 16 ms
 VALID_ID1 = (0x30, 0x31)      # S6.2, S12.1: the PRODUCT_ID1 an FCT3065 answers
-ID_SETTLE_TICKS = 30          # S6.1.8: a sensor is OK again within 20 ticks of answering
+ID_SETTLE_TICKS = 30          # S6.1.8: a sensor is OK again within 20 ticks that read the bus
 
 NOT_CHECKABLE = {
     "S6.1.8.detect_100ms": "when a sensor stopped answering is not on the link (the host only "
@@ -492,6 +492,36 @@ def _reset_cause(s: Session) -> str:
             + ", ".join(f"{min(v):#04x}" for v in by_boot.values()))
 
 
+def _reading_ticks(s: Session, prev: Event, e: Event) -> int:
+    """S6.1.8 (1.4): ticks of SAMPLE ``e``'s interval (after ``prev``) that surely read the
+    bus: none when it has SKIPPED (a resync's held ticks, however many), else its ticks, at most
+    ``tick_hz / frame_hz`` (an overrun tick is not run and reads nothing)."""
+    if any(x["status"] & ST_SKIPPED for x in e.fields["sensors"]):
+        return 0
+    dt = ((e.fields["t_us"] - prev.fields["t_us"]) % WRAP32) / s.tick_us
+    return int(min(round(dt), s.info["tick_hz"] // s.info["frame_hz"]))
+
+
+def _reading_window(s: Session, prev: Event, j: int, ticks: int) -> list[Event]:
+    """The SAMPLEs from log index ``j`` on until they cover ``ticks`` ticks that read the bus
+    after SAMPLE ``prev`` (S6.1.8's bounds count those: a resync's held ticks and overrun ticks
+    lengthen the window in device time); waits for them."""
+    got: list[Event] = []
+    read, start, us = 0, j, (ticks + 2) * s.tick_us + 2 * s.period_us
+    for _ in range(16):
+        end = s.obs.wait_device_time(int(us), start)
+        for e in s.obs.ok(MsgType.SAMPLE, start, end):
+            got.append(e)
+            read += _reading_ticks(s, prev, e)
+            prev = e
+            if read >= ticks:
+                return got
+        start = end
+        us = (ticks - read + s.info.get("resync_skip_ticks", 0) + 1) * s.tick_us + s.period_us
+    raise NotApplicable(f"{read} ticks that read the bus in {len(got)} SAMPLEs after the INFO "
+                        f"(want {ticks}): the bus was held throughout")
+
+
 @check("S6.2", "product_id1", "INFO product_id1: a valid ID while OK, what the line read once FAULT")
 def _product_id1(s: Session) -> str:
     if s.minor < 3:
@@ -501,9 +531,12 @@ def _product_id1(s: Session) -> str:
     expect(before, "no SAMPLE before the INFO")
     t0 = before[-1].fields["t_us"]
     span = ID_SETTLE_TICKS * s.tick_us
-    end = s.obs.wait_device_time(int(span + 2 * s.period_us), j)
-    near = [e for e in before[-int(span / s.period_us) - 2:] + s.obs.ok(MsgType.SAMPLE, j, end)
-            if abs(((e.fields["t_us"] - t0 + WRAP32 // 2) % WRAP32) - WRAP32 // 2) <= span]
+    # S6.1.8 (1.4): a sensor that answered a valid ID is OK within 20 ticks that read the bus
+    # (another line's resync may hold the bus between: the long resync's 50 ticks), so one
+    # FAULT for 30 such ticks after the INFO had not answered one when the INFO was sent
+    near = ([e for e in before[-int(span / s.period_us) - 2:]
+             if abs(((e.fields["t_us"] - t0 + WRAP32 // 2) % WRAP32) - WRAP32 // 2) <= span]
+            + _reading_window(s, before[-1], j, ID_SETTLE_TICKS))
     told = []
     for i, pid in enumerate(ev.fields["sensors"]):
         st = [e.fields["sensors"][i]["status"] for e in near]
@@ -513,9 +546,10 @@ def _product_id1(s: Session) -> str:
             told.append(f"{i}: OK {pid['product_id1']:#04x}")
         elif st and all(x & ST_FAULT and not x & ST_REINIT for x in st):
             expect(pid["product_id1"] not in VALID_ID1,
-                   f"sensor {i} FAULT for {ID_SETTLE_TICKS} ticks either side of the INFO, yet "
-                   f"its product_id1 is the valid ID {pid['product_id1']:#04x} (1.3: what its "
-                   "probe read, e.g. 0xFF for an empty socket)")
+                   f"sensor {i} FAULT from {ID_SETTLE_TICKS} ticks before the INFO to "
+                   f"{ID_SETTLE_TICKS} ticks that read the bus after it, yet its product_id1 is "
+                   f"the valid ID {pid['product_id1']:#04x} (1.3: what its probe read, e.g. "
+                   "0xFF for an empty socket)")
             told.append(f"{i}: FAULT {pid['product_id1']:#04x}")
     if not told:
         raise NotApplicable("no sensor kept one state around the INFO")
