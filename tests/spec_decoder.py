@@ -235,8 +235,10 @@ class SpecBoots:
 
     def feed(self, ev: dict, version: int = 0x14):
         """One OK event (``version``: its frame's header byte, S4)."""
-        prev, self.prev = self.prev, ev
         kind, f = ev["type"], ev["fields"]
+        if kind not in ("SAMPLE", "INFO", "HEALTH", "ACK", "NAK"):
+            return None      # S6.2.4: a MARK or a command is no device frame: skipped
+        prev, self.prev = self.prev, ev
         if kind == "INFO":
             self.tick_hz = f["tick_hz"] or None
             minor = version & 0x0F

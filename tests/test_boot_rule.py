@@ -93,7 +93,7 @@ def _timeline_boots(data: bytes) -> list[bool]:
         if e.type is MsgType.INFO:
             tl.device_info(e.fields, e.version)
         elif e.type is not MsgType.SAMPLE:
-            tl.other_frame(e.type is MsgType.ACK and e.fields["cmd"] == MsgType.GET_INFO)
+            tl.other_frame(e.type, e.fields.get("cmd"))
         else:
             f = e.fields
             rb = tl.is_reboot(f["t_us"], f["seq"], False)
@@ -357,3 +357,30 @@ def test_a_1_3_device_s_boots_are_the_same_everywhere(seq0, answers, reboot, chu
     assert restart == batch.reboot.tolist() == timeline == spec
     # a damaged ACK alone makes no boot; the reboot is found, by (a) or by the clock (b1)
     assert restart == [j > 0 and truth[j] != truth[j - 1] for j in range(len(truth))]
+
+
+def test_a_mark_or_a_command_between_an_ack_of_get_info_and_its_info_is_skipped():
+    # S6.2.4 (a), S11.3 (1.4, review 4's Q5): at minor 3 an INFO right after an ACK of GET_INFO
+    # answers it; a MARK the host wrote between them (a capture) or a command decoded off a
+    # loop-back link is no device frame and does not make it a boot INFO, so the seq wrap
+    # after it (65535 lost: seq 0 with s = 2) is no boot, as the live host saw it
+    from mousepose.io.capture import mark_frame
+    from mousepose.protocol import MarkKind
+
+    v13 = 0x13
+    # (a REBOOT mark that names no SAMPLE of its session is ignored as a boot, S11.3)
+    for between in (mark_frame(MarkKind.REBOOT, seq=1, t_us=1, value_us=0),
+                    encode_frame(MsgType.GET_HEALTH, {"tag": 9}, v13)):
+        out = bytearray(b"\x00")
+        for seq in range(65530, 65535):
+            out += encode_frame(MsgType.SAMPLE, {"seq": seq, "t_us": (seq + 1) * 1000, "n": 1,
+                                                 "sensors": [_SENSOR]}, v13)
+        out += encode_frame(MsgType.ACK, {"tag": 7, "cmd": MsgType.GET_INFO, "value": 0}, v13)
+        out += between + encode_frame(MsgType.INFO, _INFO, v13)
+        out += encode_frame(MsgType.SAMPLE, {"seq": 0, "t_us": 65537 * 1000, "n": 1,
+                                             "sensors": [_SENSOR]}, v13)
+        data = bytes(out)
+        restart, _ = _stream_boots(data, 7)
+        assert restart == [False] * 6
+        assert place_frames(decode_samples(data)).reboot.tolist() == restart
+        assert _spec_boots(data)[0] == restart == _timeline_boots(data)

@@ -250,3 +250,41 @@ def test_set_cpi_is_three_writes_configuration_the_second(app):
     assert got == ["1", "3", "3", "3"]
     acks = [e for e in app.events() if e.type is MsgType.ACK]
     assert [(e.fields["tag"], e.fields["value"]) for e in acks] == [(7, 1600)]
+
+
+def test_one_set_cpi_after_another_starves_neither_the_id_check_nor_a_return(app):
+    # S6.1.8, S8.4.cpi (1.4, review 4's Q3): a host that always keeps a SET_CPI waiting behind
+    # the one in progress (S8.1 allows two unanswered) has the next applied right after each
+    # ACK; the writes never stop, yet PRODUCT_ID1 is read in one of every 7 slots (a wrong ID
+    # is FAULT within 8 ticks) and each SET_CPI waits for the lock before it (a returning
+    # sensor's init, merged into the writes, ends: OK within 20 ticks that read the bus)
+    app.events()
+    tags = iter(range(40, 256))
+    samples, acks = [], []
+
+    def run(ticks):
+        for _ in range(ticks):
+            app.ask("cycle 1")
+            events = app.events()
+            for e in _of(events, MsgType.ACK):
+                acks.append(e.fields["value"])
+                app.command(0x83, next(tags), (800 if len(acks) % 2 else 1600).to_bytes(2, "little"))
+            samples.extend(_of(events, MsgType.SAMPLE))
+
+    app.command(0x83, next(tags), (1600).to_bytes(2, "little"))
+    app.command(0x83, next(tags), (800).to_bytes(2, "little"))
+    run(20)
+    start = len(samples)
+    app.ask("id1 2 0x12")        # sensor 2's chip answers a wrong ID from the next tick on
+    run(12)
+    status = [e.fields["sensors"][2]["status"] for e in samples[start:]]
+    fault = next(k for k, st in enumerate(status) if st & 0x10)
+    assert fault < 8, status     # the SAMPLE of the 8th tick at the latest
+    start = len(samples)
+    app.ask("id1 2 0x30")        # the right chip again
+    run(40)
+    status = [e.fields["sensors"][2]["status"] for e in samples[start:]]
+    back = next(k for k, st in enumerate(status) if st & 0x20)   # REINIT
+    reading = sum(1 for st in status[:back + 1] if not st & 0x80)
+    assert reading <= 20 and status[-1] & 0x01, status
+    assert len(acks) >= 15 and set(acks) == {800, 1600}

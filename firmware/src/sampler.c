@@ -230,19 +230,36 @@ static void accumulate(sampler_t *s, const fct3065_read_t *st, const fct3065_rea
     add_deltas(d, ok, counts + offsetof(mp_sample_sensor_t, x_counts));
 }
 
+/* S6.1.8 (1.4): after boot PRODUCT_ID1 is read in at least one of every SAMPLER_ID1_EVERY
+ * maintenance slots (the check of the OK sensors, a probe of the faulted ones), so one that
+ * answers a wrong ID is not OK within that many ticks that read the bus, whatever writes are
+ * pending (one SET_CPI after another would otherwise keep the slot a write). The natural
+ * schedule's longest gap is 7 (PRODUCT_ID2, four init writes, IMAGE_QUALITY between two
+ * PRODUCT_ID1 reads), so this changes nothing there. */
+#define SAMPLER_ID1_EVERY 7u
+
 static uint8_t maintenance_choice(sampler_t *s)
 {
+    uint8_t m;
     if (s->resync_due) {
-        return M_ID1; /* a read: a resync must not cut a write's recovery time */
+        m = M_ID1; /* a read: a resync must not cut a write's recovery time */
+    } else if (s->phase == SAMPLER_PHASE_PROBE_ID2) {
+        m = M_ID2;
+    } else if (s->writes) {
+        m = M_WRITE;
+    } else {
+        s->check_quality = (uint8_t)!s->check_quality;
+        m = s->check_quality ? M_QUALITY : M_ID1;
     }
-    if (s->phase == SAMPLER_PHASE_PROBE_ID2) {
-        return M_ID2;
+    if (m != M_ID1 && s->booted && s->since_id1 >= SAMPLER_ID1_EVERY - 1u) {
+        /* the check is due: the pending transfer waits a tick, the alternation keeps its phase */
+        if (m == M_QUALITY) {
+            s->check_quality = 0;
+        }
+        m = M_ID1;
     }
-    if (s->writes) {
-        return M_WRITE;
-    }
-    s->check_quality = (uint8_t)!s->check_quality;
-    return s->check_quality ? M_QUALITY : M_ID1;
+    s->since_id1 = m == M_ID1 ? 0u : (uint8_t)(s->since_id1 + 1u);
+    return m;
 }
 
 /* Writes go to every chip: the values are the same for all, so working sensors just get
@@ -392,8 +409,15 @@ static void maintenance_result(sampler_t *s, uint8_t m, const fct3065_read_t *r)
     case M_QUALITY: quality_result(s, r); probe_result(s, r); break;
     default:
         s->writes &= (uint8_t)(s->writes - 1u); /* that step is done */
-        if (s->writes == 0 && s->config_mask) {
-            sensors_ok(s, s->config_mask);
+        if (s->writes == 0) {
+            if (s->config_mask) {
+                sensors_ok(s, s->config_mask);
+            }
+            if (s->cpi_next) { /* the SET_CPI that waited for this lock */
+                s->cpi_next = false;
+                s->cpi_code = s->next_cpi_code;
+                s->writes = SAMPLER_W_CPI;
+            }
         }
         break;
     }
@@ -514,14 +538,25 @@ bool sampler_set_cpi(sampler_t *s, uint16_t cpi)
     if (code < 0) {
         return false;
     }
+    if (s->booted && s->writes == SAMPLER_W_LOCK) { /* only the set before it is left */
+        s->next_cpi_code = (uint8_t)code;
+        s->cpi_next = true;
+        return true;
+    }
     s->cpi_code = (uint8_t)code;
     s->writes |= SAMPLER_W_CPI;
     return true;
 }
 
-uint16_t sampler_cpi(const sampler_t *s) { return fct3065_cpi_table[s->cpi_code]; }
+uint16_t sampler_cpi(const sampler_t *s)
+{
+    return fct3065_cpi_table[s->cpi_next ? s->next_cpi_code : s->cpi_code];
+}
 
-bool sampler_cpi_written(const sampler_t *s) { return (s->writes & SAMPLER_W_CONFIG) == 0; }
+bool sampler_cpi_written(const sampler_t *s)
+{
+    return (s->writes & SAMPLER_W_CONFIG) == 0 && !s->cpi_next;
+}
 
 void sampler_reset_counters(sampler_t *s, uint8_t i)
 {

@@ -53,7 +53,10 @@ typedef struct {
     uint8_t writes;       /* pending init write steps (SAMPLER_W_* bits) */
     uint8_t phase;        /* SAMPLER_PHASE_* */
     uint8_t cpi_code;     /* index into fct3065_cpi_table */
+    uint8_t next_cpi_code;/* a SET_CPI waiting for the lock of the set before it (S8.4.cpi) */
+    bool cpi_next;
     uint8_t check_quality;/* maintenance alternation */
+    uint8_t since_id1;    /* maintenance slots since the last PRODUCT_ID1 read (S6.1.8) */
     bool booted;          /* the boot probe and init have run (success or not) */
     bool warm;            /* MCU-only reset: the chips stayed powered and hold motion */
     bool resync_due;      /* a faulted chip answered garbage: resync after this tick */
@@ -93,11 +96,14 @@ void sampler_tick(sampler_t *s);
 bool sampler_booted(const sampler_t *s);
 /* Takes the interval's per-sensor state for one SAMPLE and starts a new interval. */
 void sampler_take_frame(sampler_t *s, sampler_frame_sensor_t out[MP_N_SENSORS]);
-/* Queue a resolution change (takes effect within 3 ticks); false if cpi is not supported. */
+/* Queue a resolution change (S8.4.cpi: its CONFIGURATION write within 3 slots, later by a
+ * read that is due); false if cpi is not supported. */
 bool sampler_set_cpi(sampler_t *s, uint16_t cpi);
 uint16_t sampler_cpi(const sampler_t *s);
 /* Whether the CONFIGURATION write of the last sampler_set_cpi is done (reads from the next
- * tick on are at the new cpi). */
+ * tick on are at the new cpi). After boot a SET_CPI that finds only the lock of the write set
+ * before it pending waits for that lock (spec S8.4.cpi, 1.4), so one SET_CPI after another
+ * cannot keep a set, and the init of a returning sensor merged into it, from ending. */
 bool sampler_cpi_written(const sampler_t *s);
 /* Sensor i's HEALTH counters (and, with i = 0, the sampler's own) to 0, so a caller can do
  * one sensor per critical section. */

@@ -75,6 +75,9 @@ int main(void)
             }
         } else if (!strcmp(cmd, "unplug") || !strcmp(cmd, "plug")) {
             fct3065_model_plug(&fake_bus_model, atoi(arg), cmd[0] == 'p', fake_bus_now_ns);
+        } else if (!strcmp(cmd, "id1")) { /* id1 I V: sensor I's chip answers PRODUCT_ID1 V */
+            char *v = strtok(NULL, " \t\r\n");
+            fake_bus_model.s[atoi(arg)].product_id1 = (uint8_t)strtol(v ? v : "0", NULL, 0);
         } else if (!strcmp(cmd, "config")) {
             printf("%u\n", fake_bus_model.s[atoi(arg)].configuration);
             fflush(stdout);

@@ -410,12 +410,50 @@ static void test_return_behind_another_lines_resync_counts_reading_ticks(void)
     check_bus_clean();
 }
 
+/* Spec S6.1.8 (1.4, review 4's Q3): a host that keeps a SET_CPI waiting behind the one in
+ * progress has the next applied right after each CONFIGURATION write (app.c), so writes would
+ * hold every maintenance slot; PRODUCT_ID1 is still read in one of every 7 slots, and a sensor
+ * that starts answering a wrong ID is not OK within 7 ticks (the bound: 8). */
+static void test_set_cpi_after_set_cpi_cannot_starve_the_id_check(void)
+{
+    static const uint16_t cpis[] = {800, 1600};
+    boot(MP_N_SENSORS);
+    int g = MP_N_SENSORS - 1, k = 0;
+    for (int t = 0; t < 40; t++) {
+        if (sampler_cpi_written(&s)) sampler_set_cpi(&s, cpis[k++ % 2]);
+        tick();
+    }
+    CHECK(s.ok_mask & (1u << g), "sensor %d not OK", g);
+    int worst = 0;
+    for (int round = 0; round < 7; round++) { /* the wrong ID from each phase of the slots */
+        fake_bus_model.s[g].product_id1 = 0x12;
+        int after = 0;
+        while ((s.ok_mask & (1u << g)) && after < 100) {
+            if (sampler_cpi_written(&s)) sampler_set_cpi(&s, cpis[k++ % 2]);
+            tick();
+            after++;
+        }
+        CHECK(after <= 7, "still OK %d ticks after answering a wrong ID", after);
+        worst = after > worst ? after : worst;
+        fake_bus_model.s[g].product_id1 = 0x30; /* back: PRODUCT_ID2 and its init writes */
+        for (int t = 0; t < 20 + round + SAMPLER_RESYNC_SKIPPED_TICKS; t++) {
+            if (sampler_cpi_written(&s)) sampler_set_cpi(&s, cpis[k++ % 2]);
+            tick();
+        }
+        CHECK(s.ok_mask & (1u << g), "sensor %d not back", g);
+    }
+    CHECK(k > 40, "only %d SET_CPIs applied", k);
+    CHECK(worst >= 2, "worst %d", worst);
+    check_bus_clean();
+}
+
 static void test_set_cpi_reaches_every_chip_through_write_protect(void)
 {
     boot(MP_N_SENSORS);
     CHECK(!sampler_set_cpi(&s, 1200), "1200 CPI accepted");
     CHECK(sampler_set_cpi(&s, 1600), "1600 CPI rejected");
-    ticks(3);
+    ticks(4); /* unlock, CONFIGURATION, lock; right after the boot init's writes the
+               * PRODUCT_ID1 check that is due (S6.1.8: one in 7 slots) comes first */
     for (int i = 0; i < MP_N_SENSORS; i++) {
         CHECK_EQ(fake_bus_model.s[i].configuration, 3);
         CHECK_EQ(fake_bus_model.s[i].write_protect, FCT3065_WRITE_PROTECT_LOCK);
@@ -463,6 +501,8 @@ static const check_case_t cases[] = {
     {"dead_sensor_reading_zeros_is_flagged", test_dead_sensor_reading_zeros_is_flagged},
     {"return_behind_another_lines_resync_counts_reading_ticks",
      test_return_behind_another_lines_resync_counts_reading_ticks},
+    {"set_cpi_after_set_cpi_cannot_starve_the_id_check",
+     test_set_cpi_after_set_cpi_cannot_starve_the_id_check},
     {"set_cpi_reaches_every_chip_through_write_protect",
      test_set_cpi_reaches_every_chip_through_write_protect},
     {"all_sensors_latch_on_the_same_edge_with_flat_bus_time",

@@ -278,8 +278,7 @@ class Daemon:
             self._set_step()
             return
         if e.type is not MsgType.SAMPLE:
-            self.timeline.other_frame(e.type is MsgType.ACK
-                                      and e.fields.get("cmd") == MsgType.GET_INFO)
+            self.timeline.other_frame(e.type, e.fields.get("cmd"))
             if e.type is MsgType.HEALTH:
                 st.last_health = e.fields
             return

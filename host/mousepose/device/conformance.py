@@ -52,6 +52,7 @@ HEALTH_TOLERANCE = 0.10       # S7.6: "about once per second", 1.1 states +-10 %
 HOST_STALL_S = 0.1            # S7.4.clock: a host that did not read for this long stalled
 RESYNC_MIN_US = 16_000        # S6.1.8: at most one resync (SKIPPED tick) per 16 ms
 VALID_ID1 = (0x30, 0x31)      # S6.2, S12.1: the PRODUCT_ID1 an FCT3065 answers
+CPI_ANSWER_TICKS = 6          # S8.1, S8.4.cpi: SET_CPI's ACK within 6 + resync_skip_ticks ticks
 ID_SETTLE_TICKS = 30          # S6.1.8: a sensor is OK again within 20 ticks that read the bus
 
 NOT_CHECKABLE = {
@@ -270,15 +271,15 @@ def _boots(s: Session) -> Boots:
                 starts.append((at, why, last))
             last, info_at = i, None
         elif e.ok:
-            rule.other(e.type is MsgType.ACK and e.fields["cmd"] == MsgType.GET_INFO)
+            rule.other(e.type, e.fields.get("cmd"))
         of.append(boot)
     return Boots(of, starts, head_seen)
 
 
 def _prev_ok(s: Session, i: int) -> Event | None:
-    """The decoded frame before log index ``i`` (None: none)."""
+    """The decoded device frame before log index ``i`` (None: none)."""
     for x in reversed(s.obs.log[:i]):
-        if x.event.ok:
+        if x.event.ok and x.event.type <= MsgType.NAK:   # S6.2.4 (a): a device's frames
             return x.event
     return None
 
@@ -1433,6 +1434,8 @@ def run_checks(link: DeviceLink, only: list[str] | None = None, seconds: float =
                       obs.figures, NOT_CHECKABLE)
     session = Session(obs, dict(info), seconds, host_clock)
     session.minor = info_ev.version & 0x0F   # judged by the minor it announces
+    obs.cpi_answer_us = int(CPI_ANSWER_TICKS + info.get("resync_skip_ticks", 0)) \
+        * 1_000_000 // max(1, info["tick_hz"])
     session.byte_exact = byte_exact
     results = []
     for c in CHECKS:

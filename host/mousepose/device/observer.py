@@ -100,6 +100,9 @@ class Observer:
         self.link = link
         self.log: list[Logged] = []
         self.figures = LinkFigures(declared_latency_ms=latency_ms)
+        # S8.1 (1.4): a SET_CPI's answer may take (6 + resync_skip_ticks) tick periods when that
+        # is longer than 500 ms (a tick_hz below 16); set from the device's INFO
+        self.cpi_answer_us = 0
         self._dev_us: int | None = None
         self._last_raw: int | None = None
         self._first_delim: int | None = None   # stream offset of the first 0x00
@@ -176,10 +179,11 @@ class Observer:
         raise NoAnswer(f"the device clock did not advance {us / 1e6:g} s within "
                        f"{HOST_FALLBACK_S + us / 1e6:g} s of host time (no SAMPLEs?)")
 
-    def find(self, start: int, match, what: str) -> tuple[Event, int]:
+    def find(self, start: int, match, what: str, slow: bool = False) -> tuple[Event, int]:
         """The first OK event from log index ``start`` on that ``match``es, and its index;
-        waited for as long as an answer (device time after ``start``)."""
-        allowance = self.answer_deadline_us()
+        waited for as long as an answer (device time after ``start``; ``slow``: SET_CPI's)."""
+        allowance = self.answer_deadline_us(slow)
+        bound_us = allowance - int(self.figures.allowance_ms * 1000)
         base = self._base(start)
         host_end = time.monotonic() + HOST_FALLBACK_S
         scanned = start
@@ -196,8 +200,8 @@ class Observer:
             if late_dev or time.monotonic() > host_end:
                 stray = self.stray_naks(start)
                 raise NoAnswer(
-                    (f"no {what} within {ANSWER_TIMEOUT_US // 1000} ms of device time "
-                     f"(+{(allowance - ANSWER_TIMEOUT_US) // 1000} ms link allowance)"
+                    (f"no {what} within {bound_us // 1000} ms of device time "
+                     f"(+{(allowance - bound_us) // 1000} ms link allowance)"
                      if late_dev else f"no {what} within {HOST_FALLBACK_S:g} s of host time, "
                      "and no device time to go by")
                     + (f"; {len(stray)} NAKs of untrusted frames meanwhile" if stray else ""))
@@ -224,14 +228,17 @@ class Observer:
         self.link.port.write(wire)
         self.link.port.flush()
 
-    def answer_deadline_us(self) -> int:
-        """Device time an answer may take, counted from the last t_us seen when sending."""
-        return ANSWER_TIMEOUT_US + int(self.figures.allowance_ms * 1000)
+    def answer_deadline_us(self, slow: bool = False) -> int:
+        """Device time an answer may take, counted from the last t_us seen when sending
+        (``slow``: a SET_CPI's, S8.1: at a slow tick its writes take longer than 500 ms)."""
+        bound = max(ANSWER_TIMEOUT_US, self.cpi_answer_us) if slow else ANSWER_TIMEOUT_US
+        return bound + int(self.figures.allowance_ms * 1000)
 
-    def wait_answer(self, tag: int, start: int, what: str) -> tuple[Event, int]:
+    def wait_answer(self, tag: int, start: int, what: str,
+                    slow: bool = False) -> tuple[Event, int]:
         """The ACK/NAK with ``tag`` logged from ``start`` on, and its index."""
         return self.find(start, lambda e: e.type in (MsgType.ACK, MsgType.NAK)
-                         and e.fields["tag"] == tag, f"answer to {what} (tag {tag})")
+                         and e.fields["tag"] == tag, f"answer to {what} (tag {tag})", slow)
 
     def command(self, mtype: MsgType, **args) -> tuple[Event, int]:
         """Send a command; its answer (matched by tag) and the answer's log index.
@@ -243,7 +250,7 @@ class Observer:
             start = self.mark()
             tag = self.link.send(mtype, **args)
             try:
-                return self.wait_answer(tag, start, mtype.name)
+                return self.wait_answer(tag, start, mtype.name, mtype is MsgType.SET_CPI)
             except NoAnswer as exc:
                 if attempt == 2:
                     raise

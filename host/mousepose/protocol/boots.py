@@ -35,6 +35,8 @@ SEQ_MOD = 1 << 16
 WRAP_LATE = 16          # (b3): frame periods a wrap's step may be long by (overrun ticks)
 MINOR_INFO_KIND = 4     # S6.2.1: info_kind is on the wire from 1.4
 DUPLICATE, OUT_OF_ORDER = -1, -2     # S6.1.1's classes of a SAMPLE that is not counted
+DEVICE_FRAMES = (0x01, 0x05)    # S6.2.4: SAMPLE .. NAK, the frames "the next decoded frame" counts
+ACK_TYPE, GET_INFO_TYPE = 0x04, 0x81
 
 
 def count(k: int, d: int, period: int | None) -> int:
@@ -76,10 +78,14 @@ class BootRule:
             self._info = "old"
         self._after_get_info = False
 
-    def other(self, is_get_info_ack: bool = False) -> None:
-        """Any other decoded frame (not SAMPLE or INFO): ``is_get_info_ack`` for an ACK whose
-        ``cmd`` is GET_INFO (0x81)."""
-        self._after_get_info = is_get_info_ack
+    def other(self, mtype: int, cmd: int | None = None) -> None:
+        """Any other decoded frame (not SAMPLE or INFO), by its type byte (and an ACK's
+        ``cmd``). S6.2.4: only a device's frames are frames of "the next decoded frame after
+        an ACK of GET_INFO" (SAMPLE, INFO, HEALTH, ACK, NAK: 0x01..0x05); a MARK (a capture's
+        host record), a host->device command decoded off a loop-back link, and any other type
+        are skipped, as a live host never sees its own MARKs."""
+        if DEVICE_FRAMES[0] <= mtype <= DEVICE_FRAMES[1]:
+            self._after_get_info = mtype == ACK_TYPE and cmd == GET_INFO_TYPE
 
     @property
     def pending(self) -> bool:
