@@ -447,6 +447,42 @@ static void test_set_cpi_after_set_cpi_cannot_starve_the_id_check(void)
     check_bus_clean();
 }
 
+/* Spec S12.3 (1.4, review 4's Q9): a sensor that goes away during its own re-initialisation
+ * (after its probe answered a valid ID) is not judged while it is initialised: the init ends,
+ * the sensor is OK (REINIT, counted in reinits) and the next tick's all-ones reads find it
+ * gone, like any OK sensor's; the writes, which reach every chip, end with the lock. */
+static void test_sensor_gone_during_its_init_ends_the_init_then_faults(void)
+{
+    int a = MP_N_SENSORS - 1;
+    boot(MP_N_SENSORS);
+    fct3065_model_plug(&fake_bus_model, a, false, fake_bus_now_ns);
+    ticks(20);
+    fake_bus_schedule_plug(a, 1, (tick_no - 1) * TICK_NS + 600000u); /* in step */
+    int k = 0;
+    while (!(s.config_mask & (1u << a)) && k++ < 100) tick(); /* its probe read the ID */
+    CHECK(s.config_mask & (1u << a), "sensor %d never answered", a);
+    fct3065_model_plug(&fake_bus_model, a, false, fake_bus_now_ns); /* gone again */
+    take();
+    int init = 0;
+    while (!(s.ok_mask & (1u << a)) && init < 20) {
+        tick();
+        init++;
+    }
+    CHECK_EQ(init, 5); /* PRODUCT_ID2 (read as 0xFF: reported as read) and four writes */
+    CHECK_EQ(s.sensor[a].product_id2, 0xFF);
+    CHECK_EQ(s.sensor[a].reinits, 1);
+    tick(); /* its MOTION_STATUS and deltas read all ones: not OK at the end of this tick */
+    CHECK(!(s.ok_mask & (1u << a)), "sensor %d still OK", a);
+    take();
+    CHECK_EQ(frame[a].status & (MP_ST_OK | MP_ST_FAULT | MP_ST_REINIT), MP_ST_FAULT | MP_ST_REINIT);
+    ticks(4);
+    CHECK_EQ(s.sensor[a].product_id1, 0xFF); /* its next probe read the pull-up */
+    for (int i = 0; i < MP_N_SENSORS; i++) {
+        if (i != a) CHECK_EQ(fake_bus_model.s[i].write_protect, FCT3065_WRITE_PROTECT_LOCK);
+    }
+    check_bus_clean();
+}
+
 static void test_set_cpi_reaches_every_chip_through_write_protect(void)
 {
     boot(MP_N_SENSORS);
@@ -503,6 +539,8 @@ static const check_case_t cases[] = {
      test_return_behind_another_lines_resync_counts_reading_ticks},
     {"set_cpi_after_set_cpi_cannot_starve_the_id_check",
      test_set_cpi_after_set_cpi_cannot_starve_the_id_check},
+    {"sensor_gone_during_its_init_ends_the_init_then_faults",
+     test_sensor_gone_during_its_init_ends_the_init_then_faults},
     {"set_cpi_reaches_every_chip_through_write_protect",
      test_set_cpi_reaches_every_chip_through_write_protect},
     {"all_sensors_latch_on_the_same_edge_with_flat_bus_time",
