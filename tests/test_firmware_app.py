@@ -151,6 +151,24 @@ def test_set_cpi_ack_comes_after_the_sample_that_closes_the_old_cpi(app):
     assert [app.ask(f"config {i}") for i in range(N)] == ["3"] * N
 
 
+def test_a_frame_rate_change_behind_a_set_cpi_takes_effect_at_its_turn(app):
+    # S8.4 (1.4, review 4's Q11): a command waiting behind a SET_CPI is applied when its turn
+    # comes, right after that ACK: a SET_FRAME_RATE sent with the SET_CPI still orders its own
+    # SAMPLEs (every one after its ACK at the new rate, one new period from the last before)
+    app.events()
+    app.command(0x83, 50, (1600).to_bytes(2, "little"))
+    app.command(0x82, 51, (250).to_bytes(2, "little"))   # arrives while the ACK of 50 waits
+    app.ask("cycle 30")
+    events = app.events()
+    acks = [i for i, e in enumerate(events) if e.type is MsgType.ACK]
+    assert [events[i].fields["tag"] for i in acks] == [50, 51]
+    t = [(i, e.fields["t_us"]) for i, e in enumerate(events) if e.type is MsgType.SAMPLE]
+    before = [x for i, x in t if i < acks[1]]
+    after = [x for i, x in t if i > acks[1]]
+    assert {b - a for a, b in zip(before, before[1:])} <= {1000}     # the old rate up to it
+    assert 4000 <= after[0] - before[-1] < 4000 + 1000 and {b - a for a, b in zip(after, after[1:])} == {4000}
+
+
 def test_commands_behind_a_set_cpi_are_answered_in_order(app):
     app.events()
     app.command(0x83, 40, (800).to_bytes(2, "little"))
