@@ -306,3 +306,25 @@ def test_one_set_cpi_after_another_starves_neither_the_id_check_nor_a_return(app
     reading = sum(1 for st in status[:back + 1] if not st & 0x80)
     assert reading <= 20 and status[-1] & 0x01, status
     assert len(acks) >= 15 and set(acks) == {800, 1600}
+
+
+@pytest.mark.parametrize("at_tick, ids", [(100, (0, 0)), (321, (0x30, 0)), (322, (0x30, 0x70))])
+def test_get_info_in_the_boot_hold_is_answered_at_once_before_the_boot_info(program, at_tick, ids):
+    # S8.4.cpi, S6.2 (1.4, review 4's Q4): not held until the BOOT INFO: its ACK and ANSWER
+    # INFO come at once; a sensor whose probe (tick H + 1 = 321) was not yet collected reads
+    # product_id1 0, one whose PRODUCT_ID2 (tick 322) was not read product_id2 0; the BOOT INFO
+    # after it carries what was read
+    a = App(program)
+    try:
+        a.ask(f"cycle {at_tick}")
+        a.command(0x81, 9)
+        a.ask(f"cycle {BOOT_TICKS - at_tick}")
+        events = a.events()
+        assert [e.type for e in events[:3]] == [MsgType.ACK, MsgType.INFO, MsgType.INFO]
+        answer, boot = events[1].fields, events[2].fields
+        assert (answer["info_kind"], answer["info_tag"], boot["info_kind"]) == (1, 9, 0)
+        assert {(p["product_id1"], p["product_id2"]) for p in answer["sensors"]} == {ids}
+        assert {(p["product_id1"], p["product_id2"]) for p in boot["sensors"]} == {(0x30, 0x70)}
+        assert events[3].type is MsgType.SAMPLE and events[3].fields["seq"] == 0
+    finally:
+        a.close()
