@@ -65,7 +65,16 @@ BROKEN = [
 
 
 def test_every_gyro_fault_of_the_proxy_is_tested():
-    assert {f for f, _, _ in BROKEN} == set(GYRO_FAULTS)
+    assert {f for f, _, _ in BROKEN} | {"gyro_other_chip"} == set(GYRO_FAULTS)
+
+
+def test_a_chip_of_the_device_s_own_list_is_gyro_chip_255():
+    # S6.1.9.8 (1.4, review 4's Q10): a device whose chip is none of the three names it 255
+    # with its fields as configured; the suite judges those fields, not a datasheet table
+    report = _report(GYRO, "gyro_other_chip")
+    assert not _failed(report), [r.line() for r in report.results]
+    info = next(r for r in report.results if r.id == "S6.1.9.8.info")
+    assert info.verdict is Verdict.PASS and "another chip (WHO_AM_I 0x68) at 0x68" in info.evidence
 
 
 @pytest.mark.parametrize("fault, url, checks", BROKEN, ids=[f for f, _, _ in BROKEN])

@@ -41,6 +41,8 @@ def device_findings(info: dict, imu: Imu | None) -> list[Finding]:
             f"+-{info.get('gyro_range_dps', 0)} dps ({lsb:g} LSB/dps), read at "
             f"{info.get('gyro_read_hz', 0)} Hz")
     want = WHO_AM_I.get(chip)
+    if chip is GyroChip.OTHER:   # S6.1.9.8 (1.4): a chip of the device's own list, not one of ours
+        want = who
     if want is None or who != want:
         return [Finding("FAIL", text + (f": WHO_AM_I should be 0x{want:02x} (a clone or another "
                                         "chip: check the module)" if want else ": unknown chip"))]

@@ -137,7 +137,16 @@ def _info(s: Session) -> str:
                            "gyro_odr_hz", "gyro_lpf_hz") if f[k]]   # S6.1.9.8: 0 while none
         expect(not bad, f"no chip found, but {', '.join(f'{k} {f[k]}' for k in bad)}")
         return f"gyro build, no chip found (last WHO_AM_I {f['gyro_who_am_i']:#04x})"
-    expect(chip in CHIPS, f"gyro_chip {chip}: not a chip of S6.2")
+    expect(chip in CHIPS or chip == GyroChip.OTHER, f"gyro_chip {chip}: not a chip of S6.1.9.8")
+    if chip == GyroChip.OTHER:   # S6.1.9.8 (1.4): its own chip, the fields as configured
+        bad = [k for k in ("gyro_addr", "gyro_range_dps", "gyro_lsb_per_dps_x1000",
+                           "gyro_odr_hz", "gyro_lpf_hz") if not f[k]]
+        expect(not bad and f["gyro_addr"] < 128, f"gyro_chip 255 (another chip) with "
+               f"{', '.join(f'{k} {f[k]}' for k in bad) or 'gyro_addr ' + str(f['gyro_addr'])}")
+        expect(f["gyro_lpf_hz"] <= f["gyro_odr_hz"] // 2,
+               f"low-pass {f['gyro_lpf_hz']} Hz at an output rate of {f['gyro_odr_hz']} Hz")
+        return (f"another chip (WHO_AM_I {f['gyro_who_am_i']:#04x}) at {f['gyro_addr']:#04x}, "
+                f"+-{f['gyro_range_dps']} dps, {f['gyro_lsb_per_dps_x1000'] / 1000:g} LSB/dps")
     addrs, who, lsb = CHIPS[GyroChip(chip)]
     name = GyroChip(chip).name
     expect(f["gyro_addr"] in addrs, f"{name} at address {f['gyro_addr']:#04x}: want one of "

@@ -131,6 +131,7 @@ class GyroChip(enum.IntEnum):
     MPU6050 = 1
     LSM6DSO = 2
     LSM6DS3 = 3
+    OTHER = 255     # 1.4: a chip of the device's own probe list that is none of these
 
 
 class Wiring(enum.IntEnum):
