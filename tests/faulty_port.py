@@ -67,8 +67,6 @@ GYRO_FAULTS = {
     "gyro_ok_and_fault": "every 300th gyro block has OK and FAULT both set",
     "gyro_read_hz_half": "INFO says half as many readings a second as ticks",
     "gyro_missing_moves": "the z sum moves by 1 a SAMPLE while no chip answers",
-    "gyro_other_chip": "legal: INFO names the chip gyro_chip 255, a chip of the device's own "
-                       "probe list (S6.1.9.8), its fields as configured",
 }
 GYRO_BLOCK = 13
 
@@ -279,8 +277,6 @@ class FaultyPort:
                     self._skip_left -= 1
                     for i in range(n):
                         body[SENSOR0 + 10 * i] |= ST_SKIPPED
-        if f == "gyro_other_chip" and t is MsgType.INFO and body[2 + 22 + 2 * body[5]]:
-            body[2 + 22 + 2 * body[5]] = 255   # gyro_chip after gyro (S6.2)
         if f == "gyro_read_hz_half" and t is MsgType.INFO:
             at = 2 + 31 + 2 * body[5]   # gyro_read_hz after board (S6.2)
             v = int.from_bytes(body[at:at + 2], "little") // 2

@@ -65,16 +65,24 @@ BROKEN = [
 
 
 def test_every_gyro_fault_of_the_proxy_is_tested():
-    assert {f for f, _, _ in BROKEN} | {"gyro_other_chip"} == set(GYRO_FAULTS)
+    assert {f for f, _, _ in BROKEN} == set(GYRO_FAULTS)
 
 
 def test_a_chip_of_the_device_s_own_list_is_gyro_chip_255():
     # S6.1.9.8 (1.4, review 4's Q10): a device whose chip is none of the three names it 255
     # with its fields as configured; the suite judges those fields, not a datasheet table
-    report = _report(GYRO, "gyro_other_chip")
-    assert not _failed(report), [r.line() for r in report.results]
-    info = next(r for r in report.results if r.id == "S6.1.9.8.info")
-    assert info.verdict is Verdict.PASS and "another chip (WHO_AM_I 0x68) at 0x68" in info.evidence
+    # (the INFO check reads INFO alone: no rig needed)
+    from mousepose.device.conformance import Session, _Fail
+    from mousepose.device.conformance_gyro import _info
+
+    info = {"tick_hz": 1000, "gyro": 1, "gyro_chip": 255, "gyro_addr": 0x69, "gyro_who_am_i": 0xD1,
+            "gyro_range_dps": 500, "gyro_lsb_per_dps_x1000": 65500, "gyro_read_hz": 1000,
+            "gyro_odr_hz": 1000, "gyro_lpf_hz": 92}
+    assert _info(Session(None, info)) == "another chip (WHO_AM_I 0xd1) at 0x69, +-500 dps, 65.5 LSB/dps"
+    with pytest.raises(_Fail, match="gyro_lsb_per_dps_x1000 0"):
+        _info(Session(None, dict(info, gyro_lsb_per_dps_x1000=0)))
+    with pytest.raises(_Fail, match="not a chip"):
+        _info(Session(None, dict(info, gyro_chip=7)))
 
 
 @pytest.mark.parametrize("fault, url, checks", BROKEN, ids=[f for f, _, _ in BROKEN])

@@ -442,6 +442,12 @@ INFO3_MPU6050 = dict(INFO3, gyro=1, gyro_chip=1, gyro_addr=0x68, gyro_who_am_i=0
 INFO3_GYRO_NONE = dict(INFO3, gyro=1, gyro_chip=0, gyro_addr=0, gyro_who_am_i=0x12,
                        gyro_range_dps=0, gyro_lsb_per_dps_x1000=0, gyro_read_hz=1000, gyro_odr_hz=0,
                        gyro_lpf_hz=0)
+# S6.1.9.8 (1.4): a chip of the device's own probe list that is none of the three: gyro_chip
+# 255, its fields as configured (here an MPU-6500, WHO_AM_I 0x70, at 0x69: +-500 dps, 65.5
+# LSB/dps, 1 kHz, a 92 Hz low-pass).
+INFO3_GYRO_OTHER = dict(INFO3, gyro=1, gyro_chip=255, gyro_addr=0x69, gyro_who_am_i=0x70,
+                        gyro_range_dps=500, gyro_lsb_per_dps_x1000=65500, gyro_read_hz=1000,
+                        gyro_odr_hz=1000, gyro_lpf_hz=92)
 # The gyro SAMPLEs are of a power-on boot at 1 kHz (S7.2's reference B = 326: seq k at t_us
 # 327000 + 1000 k at frame_hz 1000, 328000 + 2000 k at 500), an MPU-6050 at 0x68 summed from
 # tick 42 (S6.1.9.5), so every one of them lies where a real device can send it.
@@ -474,6 +480,7 @@ def gyro_vectors() -> list[dict]:
         good("sample_n1_gyro_stuck", ["S6.1.9.4"], "SAMPLE", S1_GYRO_STUCK),
         good("info_n3_gyro_mpu6050", ["S6.2.layout", "S6.1.9.8"], "INFO", INFO3_MPU6050),
         good("info_n3_gyro_not_found", ["S6.2.layout", "S6.1.9.8"], "INFO", INFO3_GYRO_NONE),
+        good("info_n3_gyro_other_chip", ["S6.2.layout", "S6.1.9.8"], "INFO", INFO3_GYRO_OTHER),
     ]
     block = struct.pack("<Biii", 0x01, 352, -21, 1310000)
     # 1.4 SAMPLE: 7 + 10n bytes (no gyro) or 20 + 10n (the block); between is BAD_LENGTH.

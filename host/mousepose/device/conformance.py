@@ -192,6 +192,16 @@ class Session:
     health_waited: bool = False   # the stream window was made long enough for two HEALTHs
     minor: int = 4                # the minor version the device announces (its INFO's header)
     byte_exact: bool = False      # a link that cannot damage bytes (socket, pty, virtual rig)
+    # what is derived from the whole log, keyed by the log's length (the log only grows)
+    cache: dict = field(default_factory=dict)
+
+    def derived(self, key: str, make):
+        """``make(self)`` over the log as it is now, computed once per log length."""
+        n = len(self.obs.log)
+        got = self.cache.get(key)
+        if got is None or got[0] != n:
+            got = self.cache[key] = (n, make(self))
+        return got[1]
 
     @property
     def tick_us(self) -> float:
@@ -248,7 +258,11 @@ class Boots:
 
 def _boots(s: Session) -> Boots:
     """S6.2.4 by the one rule (``BootRule``, as the reference decoder and capture reader):
-    the rule's name for each boot."""
+    the rule's name for each boot (once per log length)."""
+    return s.derived("boots", _find_boots)
+
+
+def _find_boots(s: Session) -> Boots:
     rule = BootRule()
     boot, last, info_at = 0, None, None     # last: log index of the last SAMPLE
     of, starts, head_seen = [], [], False
@@ -287,7 +301,7 @@ def _prev_ok(s: Session, i: int) -> Event | None:
 def _same_boot_runs(s: Session, samples: list[Event]) -> list[list[Event]]:
     """``samples`` (log order) cut where a boot began between two of them (S6.2.4)."""
     boots = _boots(s)
-    where = {id(x.event): k for k, x in enumerate(s.obs.log)}
+    where = s.derived("log_index", _log_index)[0]
     runs: list[list[Event]] = []
     last = None
     for e in samples:
@@ -301,7 +315,7 @@ def _same_boot_runs(s: Session, samples: list[Event]) -> list[list[Event]]:
 
 
 def _damaged_between(s: Session, a: Event, b: Event) -> int:
-    where = {id(x.event): k for k, x in enumerate(s.obs.log)}
+    where = s.derived("log_index", _log_index)[0]
     return len(s.obs.damaged(where[id(a)], where[id(b)]))
 
 
@@ -866,15 +880,21 @@ def _seq(s: Session) -> str:
             + (f", {len(runs)} boots" if len(runs) > 1 else ""))
 
 
+def _log_index(s: Session) -> tuple[dict[int, int], list[tuple[int, Event]]]:
+    """Each logged event's log index (by identity), and the logged HEALTHs with theirs."""
+    log = s.obs.log
+    return ({id(x.event): k for k, x in enumerate(log)},
+            [(k, x.event) for k, x in enumerate(log) if x.event.ok and x.event.type is MsgType.HEALTH])
+
+
 def _dropped_between(s: Session, a: Event, b: Event, counter: str = "frames_dropped") -> int:
     """SAMPLEs the device says it dropped around the gap a -> b: the ``counter`` increase
     from the last HEALTH before ``a`` to the first after ``b`` of the same boot, with no
     RESET_COUNTERS between (0 when there is no such pair)."""
-    where = {id(x.event): k for k, x in enumerate(s.obs.log)}
+    where, healths = s.derived("log_index", _log_index)
     ia, ib = where[id(a)], where[id(b)]
     boots = _boots(s).of
-    hs = [(k, x.event) for k, x in enumerate(s.obs.log)
-          if x.event.ok and x.event.type is MsgType.HEALTH and boots[k] == boots[ia]]
+    hs = [(k, h) for k, h in healths if boots[k] == boots[ia]]
     before = [(k, h.fields[counter]) for k, h in hs if k < ia]
     after = [(k, h.fields[counter]) for k, h in hs if k > ib]
     if not after:       # none yet: ask (its HEALTH counts the same, S6.3)
