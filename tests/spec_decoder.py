@@ -232,6 +232,8 @@ class SpecBoots:
         self.P = None            # (b3): the boot's frame step
         self.boot_info = None    # (a): "1.4" or "old" since a
         self.prev = None         # the previous decoded event
+        self.late = 0            # (b3): ACKs of SET_FRAME_RATE since a: periods late allowed
+        self.early = 0           # (b3): ACKs of SET_CPI since a: periods early allowed
 
     def feed(self, ev: dict, version: int = 0x14):
         """One OK event (``version``: its frame's header byte, S4)."""
@@ -249,6 +251,15 @@ class SpecBoots:
                       and prev["fields"]["cmd"] == 0x81) and self.boot_info is None:
                 self.boot_info = "old"
             return None
+        if kind == "ACK" and f["cmd"] == 0x82 and f["value"]:
+            # (b3): P is the new rate's at once; the step across may be an old period late
+            new = 10**6 // f["value"]
+            if self.P and new:
+                self.late += -(-self.P // new)
+                self.P = new
+            self.steps = []
+        elif kind == "ACK" and f["cmd"] == 0x83:
+            self.early += 1      # (b3): each SET_CPI's closing SAMPLE comes early
         if kind != "SAMPLE":
             return None
         seq, t = f["seq"], f["t_us"]
@@ -266,7 +277,7 @@ class SpecBoots:
             elif t < ta and self.P:
                 m = (d + self.P // 2) // self.P
                 e = (m - s) % 2**16
-                if not (e <= 16 or e == 65535):
+                if not (e <= 16 + self.late or e >= 65535 - self.early):
                     boot = "b3"
             # P: the d of the latest two pairs in a row with s = 1 that had the same d
             if boot is None and s == 1:
@@ -278,6 +289,7 @@ class SpecBoots:
         if boot is not None:
             self.steps, self.P = [], None
         self.boot_info = None
+        self.late = self.early = 0
         self.a = (seq, t)
         if boot is not None or self.c is None:
             self.c = (seq, t)

@@ -93,7 +93,7 @@ def _timeline_boots(data: bytes) -> list[bool]:
         if e.type is MsgType.INFO:
             tl.device_info(e.fields, e.version)
         elif e.type is not MsgType.SAMPLE:
-            tl.other_frame(e.type, e.fields.get("cmd"))
+            tl.other_frame(e.type, e.fields)
         else:
             f = e.fields
             rb = tl.is_reboot(f["t_us"], f["seq"], False)
@@ -384,3 +384,58 @@ def test_a_mark_or_a_command_between_an_ack_of_get_info_and_its_info_is_skipped(
         assert restart == [False] * 6
         assert place_frames(decode_samples(data)).reboot.tolist() == restart
         assert _spec_boots(data)[0] == restart == _timeline_boots(data)
+
+
+def _smp(seq: int, t: int) -> bytes:
+    return encode_frame(MsgType.SAMPLE, {"seq": seq % M16, "t_us": t % W32, "n": 1,
+                                         "sensors": [_SENSOR]})
+
+
+def _ack(cmd: int, value: int) -> bytes:
+    return encode_frame(MsgType.ACK, {"tag": 1, "cmd": cmd, "value": value})
+
+
+def _every_host(data: bytes) -> list[bool]:
+    restart, _ = _stream_boots(data, 11)
+    assert place_frames(decode_samples(data)).reboot.tolist() == restart
+    assert _spec_boots(data)[0] == restart == _timeline_boots(data)
+    return restart
+
+
+def test_a_frame_rate_change_at_a_clock_wrap_is_no_boot():
+    # S6.2.4 (b3) (1.4, review 5's H3): SET_FRAME_RATE 1000 -> 20 frames/s with the 32-bit wrap
+    # in one of the first new-rate pairs: d = 50 000 us, s = 1 read against the old P = 1000
+    # us was e = 49, a false boot; the decoded ACK sets P to 50 000 at once (and the step
+    # across it may be up to an old period late), so no boot, wherever the wrap falls
+    for wrap_pair in (1, 2, 3, 4):
+        new_t = [999_000 + 50_000 * (k + 1) for k in range(6)]
+        below = new_t[wrap_pair - 2] if wrap_pair > 1 else 999_000
+        off = W32 - below - 1          # the SAMPLE before the pair just below 2^32
+        out = bytearray(b"\x00") + encode_frame(MsgType.INFO, _INFO)
+        out += b"".join(_smp(k, k * 1000 + off) for k in range(1000))
+        out += _ack(MsgType.SET_FRAME_RATE, 20)
+        out += b"".join(_smp(1000 + k, new_t[k] + off) for k in range(6))
+        assert _every_host(bytes(out)) == [False] * 1006, wrap_pair
+    # and the other way (1 -> 1000 frames/s: the step across the change is up to 1 s late)
+    out = bytearray(b"\x00") + encode_frame(MsgType.INFO, _INFO)
+    off = W32 - 5 * 10**6 - 400_000
+    out += b"".join(_smp(k, (k + 1) * 10**6 + off) for k in range(5))
+    out += _ack(MsgType.SET_FRAME_RATE, 1000)
+    out += b"".join(_smp(5 + k, 5 * 10**6 + 900_000 + 1000 * k + off) for k in range(5))
+    assert _every_host(bytes(out)) == [False] * 10
+
+
+def test_two_set_cpi_closing_samples_lost_at_a_clock_wrap_are_no_boot():
+    # S6.2.4 (b3) (1.4, review 5's H3): frame_hz 1; two SET_CPIs close their frames early (3
+    # ticks each, S8.4.cpi) and both closing SAMPLEs are lost (dropped, legal); b comes one
+    # period after the second: s = 3, d = 1.006 s, e = -2. Each decoded ACK of SET_CPI allows
+    # one more period early
+    out = bytearray(b"\x00") + encode_frame(MsgType.INFO, _INFO)
+    off = W32 - 4 * 10**6 - 500_000
+    out += b"".join(_smp(k, (k + 1) * 10**6 + off) for k in range(4))    # a: seq 3 at 4 s
+    out += _ack(MsgType.SET_CPI, 1600) + _ack(MsgType.SET_CPI, 800)       # seq 4, 5 lost
+    out += _smp(6, 4 * 10**6 + 6000 + 10**6 + off)                        # across the wrap
+    assert _every_host(bytes(out)) == [False] * 5
+    # without the ACKs (both damaged) it reads as a boot: a false boot S6.2.4 lists
+    out = out.replace(_ack(MsgType.SET_CPI, 1600) + _ack(MsgType.SET_CPI, 800), b"")
+    assert _every_host(bytes(out)) == [False] * 4 + [True]

@@ -278,7 +278,7 @@ class Daemon:
             self._set_step()
             return
         if e.type is not MsgType.SAMPLE:
-            self.timeline.other_frame(e.type, e.fields.get("cmd"))
+            self.timeline.other_frame(e.type, e.fields)
             if e.type is MsgType.HEALTH:
                 st.last_health = e.fields
             return

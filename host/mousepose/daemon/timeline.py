@@ -72,9 +72,9 @@ class SessionTimeline:
         """A decoded INFO (S6.2.1; no ``fields``: a 1.4 BOOT INFO)."""
         self._boots.info({"info_kind": 0} if fields is None else fields, version)
 
-    def other_frame(self, mtype: int, cmd: int | None = None) -> None:
-        """Any other decoded frame but a SAMPLE or INFO, by its type (and an ACK's ``cmd``)."""
-        self._boots.other(mtype, cmd)
+    def other_frame(self, mtype: int, fields: dict | None = None) -> None:
+        """Any other decoded frame but a SAMPLE or INFO, by its type and fields (S6.2.4)."""
+        self._boots.other(mtype, fields)
 
     def is_reboot(self, t_us: int, seq: int, restart: bool) -> bool:
         """Whether this SAMPLE (raw ``t_us``, ``seq``; ``restart``: the decoder's S6.2.4)

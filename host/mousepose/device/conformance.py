@@ -285,7 +285,7 @@ def _find_boots(s: Session) -> Boots:
                 starts.append((at, why, last))
             last, info_at = i, None
         elif e.ok:
-            rule.other(e.type, e.fields.get("cmd"))
+            rule.other(e.type, e.fields)
         of.append(boot)
     return Boots(of, starts, head_seen)
 

@@ -36,7 +36,7 @@ WRAP_LATE = 16          # (b3): frame periods a wrap's step may be long by (over
 MINOR_INFO_KIND = 4     # S6.2.1: info_kind is on the wire from 1.4
 DUPLICATE, OUT_OF_ORDER = -1, -2     # S6.1.1's classes of a SAMPLE that is not counted
 DEVICE_FRAMES = (0x01, 0x05)    # S6.2.4: SAMPLE .. NAK, the frames "the next decoded frame" counts
-ACK_TYPE, GET_INFO_TYPE = 0x04, 0x81
+ACK_TYPE, GET_INFO_TYPE, SET_FRAME_RATE_TYPE, SET_CPI_TYPE = 0x04, 0x81, 0x82, 0x83
 
 
 def count(k: int, d: int, period: int | None) -> int:
@@ -56,7 +56,8 @@ def count(k: int, d: int, period: int | None) -> int:
 class BootRule:
     """S6.2.4 over one stream of decoded frames (see the module's docstring)."""
 
-    __slots__ = ("last_t", "last_seq", "tick_hz", "period", "_step", "_info", "_after_get_info")
+    __slots__ = ("last_t", "last_seq", "tick_hz", "period", "_step", "_info", "_after_get_info",
+                 "_late", "_early")
 
     def __init__(self) -> None:
         self.last_t: int | None = None       # the latest decoded SAMPLE's raw t_us and seq
@@ -66,6 +67,8 @@ class BootRule:
         self._step: int | None = None        # the latest one-seq step (µs)
         self._info: str | None = None        # "boot" (1.4) / "old" (1.1's rule) since a SAMPLE
         self._after_get_info = False         # the last decoded frame was an ACK of GET_INFO
+        self._late = 0      # (b3): frame periods the next step may be late by beyond 16
+        self._early = 0     # (b3): ... early by beyond one (ACKs of SET_CPI since a)
 
     # ---- frames other than SAMPLE -------------------------------------------------------
     def info(self, fields: dict, version: int) -> None:
@@ -78,14 +81,26 @@ class BootRule:
             self._info = "old"
         self._after_get_info = False
 
-    def other(self, mtype: int, cmd: int | None = None) -> None:
-        """Any other decoded frame (not SAMPLE or INFO), by its type byte (and an ACK's
-        ``cmd``). S6.2.4: only a device's frames are frames of "the next decoded frame after
-        an ACK of GET_INFO" (SAMPLE, INFO, HEALTH, ACK, NAK: 0x01..0x05); a MARK (a capture's
-        host record), a host->device command decoded off a loop-back link, and any other type
-        are skipped, as a live host never sees its own MARKs."""
-        if DEVICE_FRAMES[0] <= mtype <= DEVICE_FRAMES[1]:
-            self._after_get_info = mtype == ACK_TYPE and cmd == GET_INFO_TYPE
+    def other(self, mtype: int, fields: dict | None = None) -> None:
+        """Any other decoded frame (not SAMPLE or INFO), by its type byte and fields. S6.2.4:
+        only a device's frames are frames of "the next decoded frame after an ACK of
+        GET_INFO" (SAMPLE, INFO, HEALTH, ACK, NAK: 0x01..0x05); a MARK (a capture's host
+        record), a host->device command decoded off a loop-back link, and any other type are
+        skipped, as a live host never sees its own MARKs. (b3): an ACK of SET_FRAME_RATE sets
+        P to the new rate's period at once (the step across the change may be late by up to
+        one old period more), one of SET_CPI lets the next step be one more period early."""
+        if not DEVICE_FRAMES[0] <= mtype <= DEVICE_FRAMES[1]:
+            return
+        cmd = fields.get("cmd") if mtype == ACK_TYPE and fields else None
+        self._after_get_info = cmd == GET_INFO_TYPE
+        if cmd == SET_FRAME_RATE_TYPE and fields.get("value"):
+            new = 1_000_000 // fields["value"]
+            if self.period and new:
+                self._late += -(-self.period // new)
+                self.period = new
+            self._step = None
+        elif cmd == SET_CPI_TYPE:
+            self._early += 1
 
     @property
     def pending(self) -> bool:
@@ -112,7 +127,7 @@ class BootRule:
         p = self.period
         if p and t_us < last_t:
             e = ((d + p // 2) // p - s) % SEQ_MOD
-            if not (e <= WRAP_LATE or e == SEQ_MOD - 1):
+            if not (e <= WRAP_LATE + self._late or e >= SEQ_MOD - 1 - self._early):
                 return "wrap"
         return None
 
@@ -130,6 +145,7 @@ class BootRule:
         self.last_t, self.last_seq = t_us, seq
         self._info = None
         self._after_get_info = False
+        self._late = self._early = 0
 
     def sample(self, seq: int, t_us: int) -> str | None:
         """``test`` then ``advance``."""
@@ -168,6 +184,7 @@ class BootRule:
         self._step = int(steps[-1])
         self.last_t, self.last_seq = int(t[-1]), int(seq[-1])
         self._after_get_info = False
+        self._late = self._early = 0
 
 
 __all__ = ["BootRule", "DUPLICATE", "OUT_OF_ORDER", "WRAP_LATE", "count"]

@@ -226,7 +226,7 @@ def place_frames(batch: SampleBatch) -> Placement:
             if typ == MsgType.INFO:
                 rule.info(fields, version)
             else:
-                rule.other(typ, fields.get("cmd") if fields else None)
+                rule.other(typ, fields)
         last_t, step = rule.last_t, rule.period
         value = marked.get(i)
         # S6.2.4, and S11.3: a REBOOT mark makes its SAMPLE a boot (the live host's own clock

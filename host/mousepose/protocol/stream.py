@@ -523,7 +523,7 @@ class StreamDecoder:
         elif mtype is MsgType.INFO:
             self._boots.info(fields, version)    # S6.2.1: a boot INFO begins a boot (S6.2.4)
         else:
-            self._boots.other(mtype, fields.get("cmd"))
+            self._boots.other(mtype, fields)
         events.append(ev)
 
     def _account_seq(self, ev: Event) -> None:
