@@ -50,8 +50,9 @@ FAULTS = {
     # legal behaviour the suite must not fail
     "long_resync": "legal: a long-resync build (50 SKIPPED ticks per resync, INFO says so)",
     "as_1_0": "legal: a 1.0 device (version 0x10 on every frame, INFO of 1.0's 20 + 2n bytes)",
-    "drops_counted": "legal: every 300th SAMPLE (none while a command waits) is dropped by the "
-                     "device, counted in HEALTH frames_dropped and tx_bytes_dropped (S7.5)",
+    "drops_counted": "legal: every 300th SAMPLE and every 2nd periodic HEALTH (none while a "
+                     "command waits) is dropped by the device, counted in HEALTH frames_dropped "
+                     "and tx_bytes_dropped (S7.5)",
     "overruns_counted": "legal: two ticks overrun before every 500th SAMPLE (none while a command "
                         "waits): every later t_us 2 ticks on, HEALTH tick_overruns counts them "
                         "(S6.1.2.exact, S6.3)",
@@ -240,7 +241,7 @@ class FaultyPort:
                 self._after_burst = None
                 return False
         if f in ("drops_counted", "overruns_counted"):
-            if not self._drop_counted(t, e, body):
+            if not self._drop_counted(t, e, body, t is MsgType.HEALTH and not after_get_health):
                 return False
         if t is MsgType.SAMPLE:
             self._samples += 1
@@ -283,9 +284,10 @@ class FaultyPort:
             body[at:at + 2] = v.to_bytes(2, "little")
         return True
 
-    def _drop_counted(self, t, e, body: bytearray) -> bool:
-        """drops_counted: False drops this SAMPLE as the device would (S7.5); a HEALTH then
-        counts it (frames_sent -> frames_dropped, its wire bytes in tx_bytes_dropped)."""
+    def _drop_counted(self, t, e, body: bytearray, periodic: bool = False) -> bool:
+        """drops_counted: False drops this SAMPLE (or every 2nd periodic HEALTH) as the device
+        would (S7.5); a HEALTH then counts it (a SAMPLE: frames_sent -> frames_dropped; its
+        wire bytes in tx_bytes_dropped)."""
         if t in (MsgType.ACK, MsgType.NAK):
             self._waiting = max(0, self._waiting - 1)
             if t is MsgType.ACK and e.fields["cmd"] == MsgType.RESET_COUNTERS:
@@ -293,6 +295,10 @@ class FaultyPort:
                 self._dropped = [0 if self.fault == "drops_counted" else self._dropped[0], 0]
         if self.fault == "overruns_counted":
             return self._overrun(t, body)
+        if t is MsgType.HEALTH and periodic and self.fault == "drops_counted" \
+                and self._healths % 2 == 0 and not self._waiting:
+            self._dropped[1] += len(body) + 2          # 35 + 6 n wire bytes (S6.3)
+            return False
         if t is MsgType.HEALTH:
             k, nbytes = self._dropped
             for at, v in ((2 + 12, -k), (2 + 16, k), (2 + 20, nbytes)):

@@ -244,14 +244,17 @@ def test_a_long_resync_is_counted_once_however_many_ticks_it_skips():
 
 
 def test_a_device_that_drops_samples_and_counts_them_gets_no_fail():
-    # S7.5, S6.1.1 (1.4): a device may drop SAMPLEs when its buffer is full, counted in
-    # HEALTH; over a link that cannot damage bytes the seq gaps are its legal drops, S6.3.2
+    # S7.5, S6.1.1 (1.4): a device may drop SAMPLEs and periodic HEALTHs when its buffer is
+    # full, counted in HEALTH; over a link that cannot damage bytes the seq gaps are its legal
+    # drops, S6.3.2
     # is judged with its bound, the spacing across a gap is k frame periods
     report = _report(STILL, lambda p: FaultyPort(p, "drops_counted"), byte_exact=True)
 
     assert not _failed(report), _lines(report, Verdict.FAIL, Verdict.INCONCLUSIVE)
     evidence = {r.id: r.evidence for r in report.results}
     assert "dropped by the device" in evidence["S6.1.1.seq"], evidence["S6.1.1.seq"]
+    # S7.6 (1.4, review 5's M5): a periodic HEALTH dropped and counted leaves a 2 s gap
+    assert "dropped and counted" in evidence["S7.6.health_period"], evidence["S7.6.health_period"]
 
 
 def test_a_device_whose_ticks_overrun_and_says_so_gets_no_fail():

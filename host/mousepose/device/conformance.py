@@ -1205,9 +1205,24 @@ def _periodic_healths(s: Session) -> tuple[Window, list[tuple[int, Event]]]:
 def _health_period(s: Session) -> str:
     hs = [e for _, e in _periodic_healths(s)[1]]
     gaps = [(b.fields["t_us"] - a.fields["t_us"]) % WRAP32 for a, b in zip(hs, hs[1:])]
-    off = [g for g in gaps if abs(g - HEALTH_PERIOD_US) > HEALTH_TOLERANCE * HEALTH_PERIOD_US]
-    expect(not off, f"unsolicited HEALTHs {off} us apart (want 1 s +-10 %)")
-    return f"{len(hs)} unsolicited HEALTHs, t_us steps {gaps}"
+    # S7.6, S7.5 (1.4): k s apart when the k - 1 between were dropped and counted (their wire
+    # bytes, 35 + 6 n each, in tx_bytes_dropped)
+    wire = 35 + 6 * s.info["n"]
+    tol = HEALTH_TOLERANCE * HEALTH_PERIOD_US
+    off, dropped = [], 0
+    for a, b, g in zip(hs, hs[1:], gaps):
+        k = round(g / HEALTH_PERIOD_US)
+        if abs(g - HEALTH_PERIOD_US) <= tol:
+            continue
+        grew = (b.fields["tx_bytes_dropped"] - a.fields["tx_bytes_dropped"]) % WRAP32
+        if k >= 2 and abs(g - k * HEALTH_PERIOD_US) <= tol and grew >= (k - 1) * wire:
+            dropped += k - 1
+            continue
+        off.append(g)
+    expect(not off, f"unsolicited HEALTHs {off} us apart (want 1 s +-10 %, or k s with the k - 1 "
+                    f"between counted in tx_bytes_dropped, {wire} bytes each)")
+    return (f"{len(hs)} unsolicited HEALTHs, t_us steps {gaps}"
+            + (f" ({dropped} dropped and counted)" if dropped else ""))
 
 
 @check("S6.3.2", "produced", "frames_sent + frames_dropped moves exactly like seq")
