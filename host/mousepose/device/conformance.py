@@ -52,6 +52,7 @@ HEALTH_TOLERANCE = 0.10       # S7.6: "about once per second", 1.1 states +-10 %
 HOST_STALL_S = 0.1            # S7.4.clock: a host that did not read for this long stalled
 RESYNC_MIN_US = 16_000        # S6.1.8: at most one resync (SKIPPED tick) per 16 ms
 VALID_ID1 = (0x30, 0x31)      # S6.2, S12.1: the PRODUCT_ID1 an FCT3065 answers
+WRITE_RECOVERY_US = 100       # S12.2, S6.2.3: a write's recovery before the next tick's reads
 CPI_ANSWER_TICKS = 6          # S8.1, S8.4.cpi: SET_CPI's ACK within 6 + resync_skip_ticks ticks
 ID_SETTLE_TICKS = 30          # S6.1.8: a sensor is OK again within 20 ticks that read the bus
 
@@ -418,10 +419,13 @@ def _timing_ranges(f: dict) -> list[str]:
         bad.append(f"sclk_period_ns {f['sclk_period_ns']} (want >= 100)")
     if f["hold_ns"] < 3000:
         bad.append(f"hold_ns {f['hold_ns']} (want >= 3000)")
-    if f["burst_us"] * 1000 >= tick_ns:
-        bad.append(f"burst_us {f['burst_us']} (want < one tick)")
+    if (f["burst_us"] + WRITE_RECOVERY_US) * 1000 >= tick_ns:
+        bad.append(f"burst_us {f['burst_us']} (want < one tick less a write's "
+                   f"{WRITE_RECOVERY_US} us recovery: {tick_ns / 1000 - WRITE_RECOVERY_US:g})")
     if f["resync_low_us"] < 1:
         bad.append("resync_low_us 0 (want >= 1)")
+    if f["resync_first_ms"] < 1:
+        bad.append("resync_first_ms 0 (want >= 1)")
     if f["resync_first_ms"] > f["resync_max_ms"]:
         bad.append(f"resync_first_ms {f['resync_first_ms']} > resync_max_ms {f['resync_max_ms']}")
     if f["wiring"] == Wiring.CLOCK_PER_SENSOR and f["resync_skip_ticks"]:
