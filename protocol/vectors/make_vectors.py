@@ -255,8 +255,10 @@ def vectors() -> list[dict]:
         good("nak_bad_crc", ["S6.5.layout", "S8.3", "S3.5"], "NAK",
              {"tag": 0, "cmd": 0, "reason": 1}),
         # 1.4: NAK UNKNOWN_TYPE names the type byte as received (here the MARK type 0x40)
-        good("nak_unknown_type_cmd", ["S6.5.layout", "S5.4", "S5.5"], "NAK",
-             {"tag": 0, "cmd": 0x40, "reason": 5}),
+        dict(good("nak_unknown_type_cmd", ["S6.5.layout", "S5.4", "S5.5"], "NAK",
+                  {"tag": 0, "cmd": 0x40, "reason": 5}),
+             note="the NAK of a frame of type 0x40 whose body byte 2 is 0 (S6.5: tag = byte 2 "
+                  "for every type; a MARK sent to a device would give its kind, 1..3)"),
         good("cmd_get_info", ["S8.layout"], "GET_INFO", {"tag": 1}),
         good("cmd_set_frame_rate", ["S8.layout"], "SET_FRAME_RATE", {"tag": 2, "frame_hz": 250}),
         good("cmd_set_cpi", ["S8.layout"], "SET_CPI", {"tag": 3, "cpi": 1600}),
