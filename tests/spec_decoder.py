@@ -232,7 +232,7 @@ class SpecBoots:
         self.P = None            # (b3): the boot's frame step
         self.boot_info = None    # (a): "1.4" or "old" since a
         self.prev = None         # the previous decoded event
-        self.late = 0            # (b3): ACKs of SET_FRAME_RATE since a: periods late allowed
+        self.rate_changed = False  # (b3): an ACK of SET_FRAME_RATE since a: (b3) not asked
         self.early = 0           # (b3): ACKs of SET_CPI since a: periods early allowed
 
     def feed(self, ev: dict, version: int = 0x14):
@@ -252,12 +252,11 @@ class SpecBoots:
                 self.boot_info = "old"
             return None
         if kind == "ACK" and f["cmd"] == 0x82 and f["value"]:
-            # (b3): P is the new rate's at once; the step across may be an old period late
-            new = 10**6 // f["value"]
-            if self.P and new:
-                self.late += -(-self.P // new)
-                self.P = new
+            # (b3): P is the new rate's at once; the pair across the change is not asked
+            if self.P:
+                self.P = 10**6 // f["value"] or None
             self.steps = []
+            self.rate_changed = True
         elif kind == "ACK" and f["cmd"] == 0x83:
             self.early += 1      # (b3): each SET_CPI's closing SAMPLE comes early
         if kind != "SAMPLE":
@@ -274,10 +273,10 @@ class SpecBoots:
                 boot = "b1"
             elif self.tick_hz and seq < sa and d * self.tick_hz < s * 10**6:
                 boot = "b2"
-            elif t < ta and self.P:
+            elif t < ta and self.P and not self.rate_changed:
                 m = (d + self.P // 2) // self.P
                 e = (m - s) % 2**16
-                if not (e <= 16 + self.late or e >= 65535 - self.early):
+                if not (e <= 16 or e >= 65535 - self.early):
                     boot = "b3"
             # P: the d of the latest two pairs in a row with s = 1 that had the same d
             if boot is None and s == 1:
@@ -289,7 +288,7 @@ class SpecBoots:
         if boot is not None:
             self.steps, self.P = [], None
         self.boot_info = None
-        self.late = self.early = 0
+        self.rate_changed, self.early = False, 0
         self.a = (seq, t)
         if boot is not None or self.c is None:
             self.c = (seq, t)

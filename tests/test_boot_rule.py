@@ -405,8 +405,8 @@ def _every_host(data: bytes) -> list[bool]:
 def test_a_frame_rate_change_at_a_clock_wrap_is_no_boot():
     # S6.2.4 (b3) (1.4, review 5's H3): SET_FRAME_RATE 1000 -> 20 frames/s with the 32-bit wrap
     # in one of the first new-rate pairs: d = 50 000 us, s = 1 read against the old P = 1000
-    # us was e = 49, a false boot; the decoded ACK sets P to 50 000 at once (and the step
-    # across it may be up to an old period late), so no boot, wherever the wrap falls
+    # us was e = 49, a false boot; the decoded ACK sets P to 50 000 at once and the pair
+    # across it is not asked (b3), so no boot, wherever the wrap falls
     for wrap_pair in (1, 2, 3, 4):
         new_t = [999_000 + 50_000 * (k + 1) for k in range(6)]
         below = new_t[wrap_pair - 2] if wrap_pair > 1 else 999_000
@@ -416,6 +416,13 @@ def test_a_frame_rate_change_at_a_clock_wrap_is_no_boot():
         out += _ack(MsgType.SET_FRAME_RATE, 20)
         out += b"".join(_smp(1000 + k, new_t[k] + off) for k in range(6))
         assert _every_host(bytes(out)) == [False] * 1006, wrap_pair
+    # five old-rate SAMPLEs lost before the ACK: d = 5 ms + 50 ms, s = 6 fits neither P
+    out = bytearray(b"\x00") + encode_frame(MsgType.INFO, _INFO)
+    off = W32 - 999_000 - 1
+    out += b"".join(_smp(k, k * 1000 + off) for k in range(995))
+    out += _ack(MsgType.SET_FRAME_RATE, 20)
+    out += b"".join(_smp(1000 + k, 999_000 + 50_000 * (k + 1) + off) for k in range(4))
+    assert _every_host(bytes(out)) == [False] * 999
     # and the other way (1 -> 1000 frames/s: the step across the change is up to 1 s late)
     out = bytearray(b"\x00") + encode_frame(MsgType.INFO, _INFO)
     off = W32 - 5 * 10**6 - 400_000

@@ -57,7 +57,7 @@ class BootRule:
     """S6.2.4 over one stream of decoded frames (see the module's docstring)."""
 
     __slots__ = ("last_t", "last_seq", "tick_hz", "period", "_step", "_info", "_after_get_info",
-                 "_late", "_early")
+                 "_rate_changed", "_early")
 
     def __init__(self) -> None:
         self.last_t: int | None = None       # the latest decoded SAMPLE's raw t_us and seq
@@ -67,8 +67,8 @@ class BootRule:
         self._step: int | None = None        # the latest one-seq step (µs)
         self._info: str | None = None        # "boot" (1.4) / "old" (1.1's rule) since a SAMPLE
         self._after_get_info = False         # the last decoded frame was an ACK of GET_INFO
-        self._late = 0      # (b3): frame periods the next step may be late by beyond 16
-        self._early = 0     # (b3): ... early by beyond one (ACKs of SET_CPI since a)
+        self._rate_changed = False   # (b3): an ACK of SET_FRAME_RATE since a (not asked)
+        self._early = 0     # (b3): frame periods the step may be early by beyond one (SET_CPIs)
 
     # ---- frames other than SAMPLE -------------------------------------------------------
     def info(self, fields: dict, version: int) -> None:
@@ -87,18 +87,18 @@ class BootRule:
         GET_INFO" (SAMPLE, INFO, HEALTH, ACK, NAK: 0x01..0x05); a MARK (a capture's host
         record), a host->device command decoded off a loop-back link, and any other type are
         skipped, as a live host never sees its own MARKs. (b3): an ACK of SET_FRAME_RATE sets
-        P to the new rate's period at once (the step across the change may be late by up to
-        one old period more), one of SET_CPI lets the next step be one more period early."""
+        P to the new rate's period at once, and the pair across it (which fits no one P when
+        SAMPLEs are lost on either side) is not asked; an ACK of SET_CPI lets the next step be
+        one more period early."""
         if not DEVICE_FRAMES[0] <= mtype <= DEVICE_FRAMES[1]:
             return
         cmd = fields.get("cmd") if mtype == ACK_TYPE and fields else None
         self._after_get_info = cmd == GET_INFO_TYPE
         if cmd == SET_FRAME_RATE_TYPE and fields.get("value"):
-            new = 1_000_000 // fields["value"]
-            if self.period and new:
-                self._late += -(-self.period // new)
-                self.period = new
+            if self.period:
+                self.period = 1_000_000 // fields["value"] or None
             self._step = None
+            self._rate_changed = True
         elif cmd == SET_CPI_TYPE:
             self._early += 1
 
@@ -125,9 +125,9 @@ class BootRule:
         if self.tick_hz and seq < last_seq and d * self.tick_hz < s * 1_000_000:
             return "seq"
         p = self.period
-        if p and t_us < last_t:
+        if p and t_us < last_t and not self._rate_changed:
             e = ((d + p // 2) // p - s) % SEQ_MOD
-            if not (e <= WRAP_LATE + self._late or e >= SEQ_MOD - 1 - self._early):
+            if not (e <= WRAP_LATE or e >= SEQ_MOD - 1 - self._early):
                 return "wrap"
         return None
 
@@ -145,7 +145,7 @@ class BootRule:
         self.last_t, self.last_seq = t_us, seq
         self._info = None
         self._after_get_info = False
-        self._late = self._early = 0
+        self._rate_changed, self._early = False, 0
 
     def sample(self, seq: int, t_us: int) -> str | None:
         """``test`` then ``advance``."""
@@ -184,7 +184,7 @@ class BootRule:
         self._step = int(steps[-1])
         self.last_t, self.last_seq = int(t[-1]), int(seq[-1])
         self._after_get_info = False
-        self._late = self._early = 0
+        self._rate_changed, self._early = False, 0
 
 
 __all__ = ["BootRule", "DUPLICATE", "OUT_OF_ORDER", "WRAP_LATE", "count"]
