@@ -88,12 +88,20 @@ class SelfCalEstimate:
     sigma_rel: np.ndarray  # (N,) sd of each, relative to the others (the observable part)
     blocks_used: int
     blocks_rejected: int  # innovation test failed: a fault, not drift
+    # (N,) each sensor's speed dependence k per m/s less the rig file's, relative to the others
+    # (the common part is calibrate's), and its sd; None when not tracked
+    speed_k_rel: np.ndarray | None = None
+    speed_k_sigma: np.ndarray | None = None
 
     def as_dict(self) -> dict:
         """Plain values (a live view, /diagnostics key-values, JSON)."""
-        return {"t_us": int(self.t_us), "scale_rel": [float(v) for v in self.scale_rel],
-                "sigma_rel": [float(v) for v in self.sigma_rel],
-                "blocks_used": int(self.blocks_used), "blocks_rejected": int(self.blocks_rejected)}
+        d = {"t_us": int(self.t_us), "scale_rel": [float(v) for v in self.scale_rel],
+             "sigma_rel": [float(v) for v in self.sigma_rel],
+             "blocks_used": int(self.blocks_used), "blocks_rejected": int(self.blocks_rejected)}
+        if self.speed_k_rel is not None:
+            d["speed_k_rel"] = [float(v) for v in self.speed_k_rel]
+            d["speed_k_sigma"] = [float(v) for v in self.speed_k_sigma]
+        return d
 
 
 @dataclass
@@ -107,6 +115,8 @@ class SelfCalReport:
     events: list = field(default_factory=list)  # SurfaceEvent
     applied: bool = False  # ON mode: the pose used these scales
     smoothed: bool = False  # batch: estimates given the whole run (else as known at the time)
+    speed_k_rel: np.ndarray | None = None  # (B, N) per m/s (SelfCalEstimate's), None: not tracked
+    speed_k_sigma: np.ndarray | None = None  # (B, N)
 
 
 NO_UPDATE, USED, REJECTED = 0, 1, 2
@@ -162,8 +172,11 @@ class SelfCal:
         self.o: SelfCalOptions = options.self_cal_options
         self._noise = (options.quant_sigma_counts, options.jitter_sigma_counts, options.rel_sigma)
         n = rig.n_sensors
-        self.x = np.zeros(2 * n)  # lam (N,), then rho (N,) per metre
-        self.P = np.diag(np.r_[np.full(n, self.o.sigma0**2), np.full(n, self.o.rate0_per_m**2)])
+        self._nk = n if self.o.track_speed_k else 0
+        # lam (N,), rho (N,) per metre, then kap (N,): k per m/s less the rig file's (tracked)
+        self.x = np.zeros(2 * n + self._nk)
+        self.P = np.diag(np.r_[np.full(n, self.o.sigma0**2), np.full(n, self.o.rate0_per_m**2),
+                               np.full(self._nk, self.o.speed_k0_per_m_s**2)])
         self._buf: list[tuple] = []
         self._buf_n = 0
         self._q_ref = np.full(n, np.nan)
@@ -173,6 +186,9 @@ class SelfCal:
         self.used = self.rejected = 0
         self._pi = np.eye(n) - 1.0 / n  # projector onto the observable (zero-mean) part
         self._applied = np.zeros(n)  # applied() after the last block (feed's hot loop)
+        self._applied_k = np.zeros(n)  # applied_k() after the last block
+        self._prev_t_us: int | None = None  # the last read fed (its speed's interval)
+        self._v_recent = np.zeros(n)  # each sensor's mean floor speed, m/s, over its last moving block
         self._null: dict[tuple, np.ndarray] = {}  # _null_basis per set of sensors
         self._full: tuple | None = None  # _block_c's null basis and gate for all sensors
         self._counts_per_mm = np.ascontiguousarray(rig.counts_per_mm, float)
@@ -180,12 +196,14 @@ class SelfCal:
         self.log_t: list[int] = []
         self.log_lam: list[np.ndarray] = []
         self.log_sd: list[np.ndarray] = []
+        self.log_k: list[np.ndarray] = []
+        self.log_sd_k: list[np.ndarray] = []
         self.log_status: list[int] = []
         self.events: list[SurfaceEvent] = []
         # the evidence that the rig file is wrong (``_evidence``): the information form of a
         # constant-scale fit relative to the rig file over the recent blocks, forgotten with path
-        self._ev_J = np.zeros((n, n))
-        self._ev_b = np.zeros(n)
+        self._ev_J = np.zeros((n + self._nk, n + self._nk))   # scales, then k (prior-scaled)
+        self._ev_b = np.zeros(n + self._nk)
         self._ev_rss = self._ev_dof = self._ev_mm = 0.0
         self._infl = 1.0       # the noise's variance over the model's, as the fit's residual says
         self._track_f = 1.0    # the tracking filter's noise sd over the model's (_tracker_noise)
@@ -199,18 +217,25 @@ class SelfCal:
         F = u_mm.shape[0]
         out = np.empty((F, self.rig.n_sensors))
         B = self.o.block_reads
+        v = None
+        if self._nk:
+            v = read_speeds_m_s(u_mm, avail, t_us, self._prev_t_us)
+            if F:
+                self._prev_t_us = int(t_us[-1])
         i = 0
         while i < F:
             take = min(B - self._buf_n, F - i)
             sl = slice(i, i + take)
-            out[sl] = self._applied
-            self._buf.append((u_mm[sl], avail[sl], None if quality is None else quality[sl], t_us[sl]))
+            out[sl] = self._applied if v is None else self._applied - self._applied_k * v[sl]
+            self._buf.append((u_mm[sl], avail[sl], None if quality is None else quality[sl], t_us[sl],
+                              None if v is None else v[sl]))
             self._buf_n += take
             i += take
             if self._buf_n == B:
                 parts = list(zip(*self._buf))
                 self._block(np.concatenate(parts[0]), np.concatenate(parts[1]),
-                            _block_quality(parts[2], parts[1]), np.concatenate(parts[3]))
+                            _block_quality(parts[2], parts[1]), np.concatenate(parts[3]),
+                            None if v is None else np.concatenate(parts[4]))
                 self._buf, self._buf_n = [], 0
         return out
 
@@ -218,26 +243,42 @@ class SelfCal:
     def lam(self) -> np.ndarray:
         return self.x[:self.rig.n_sensors]
 
-    def applied(self, sd: np.ndarray | None = None) -> np.ndarray:
-        """(N,) the log scales the pose uses (ON mode): an estimate within ``apply_sigma`` of the
-        rig file's value (its sd as reported: inflated where the floor is noisier than the
-        model) is noise as far as the pose is concerned, and using it would only add that noise
-        to a calibrated rig; a significant one is used times ``weight``, the probability that
-        the rig file is wrong (``_evidence``). A significant rate is used in full: a drift (or
-        an uncalibrated rig, in its first second) is seen in its rate before the evidence has
+    @property
+    def kap(self) -> np.ndarray:
+        """(N,) each sensor's k per m/s less the rig file's (zeros when not tracked)."""
+        n = self.rig.n_sensors
+        return self.x[2 * n:] if self._nk else np.zeros(n)
+
+    def applied(self, sd: np.ndarray | None = None, sd_k: np.ndarray | None = None) -> tuple:
+        """(lam, kap), each (N,): the log scales and k errors the pose uses (ON mode; the pose
+        divides read r of sensor i by ``exp(lam_i - kap_i v_ir)``). An estimate within
+        ``apply_sigma`` of the rig file's value (its sd as reported: inflated where the floor
+        is noisier than the model) is noise as far as the pose is concerned, and using it would
+        only add that noise to a calibrated rig; a sensor with a significant scale or k has
+        both used times ``weight``, the probability that the rig file is wrong
+        (``_evidence``): together, since a block at one speed sees only ``lam - kap v`` and the
+        two estimates trade off along it. A significant rate is used in full: a drift (or an
+        uncalibrated rig, in its first second) is seen in its rate before the evidence has
         its 100 mm (times the weight instead: the speed case's nominal rig 29.8 mm for 16.8,
         for one exact-rig false alarm in 240 at 1.21x OFF instead of 1.31x)."""
         n = self.rig.n_sensors
-        lam = self.lam
-        sd_rho = np.sqrt(np.maximum(np.diagonal(self.P)[n:], 0.0))
-        moved = np.abs(lam) > self.o.apply_sigma * np.sqrt(self._infl) * (self._sd() if sd is None else sd)
-        drifting = np.abs(self.x[n:]) > self.o.apply_sigma * sd_rho
-        return np.where(drifting, lam, np.where(moved, self.weight * lam, 0.0))
+        lam, kap = self.lam, self.kap
+        sd_rho = np.sqrt(np.maximum(np.diagonal(self.P)[n:2 * n], 0.0))
+        if self._nk:    # at the recent speed (one speed sees lam - kap v; they trade off)
+            moved = self._effective_z2() > self.o.apply_sigma**2
+        else:
+            moved = np.abs(lam) > self.o.apply_sigma * np.sqrt(self._infl) * (self._sd() if sd is None else sd)
+        drifting = np.abs(self.x[n:2 * n]) > self.o.apply_sigma * sd_rho
+        c = np.where(drifting, 1.0, np.where(moved, self.weight, 0.0))
+        return c * lam, c * kap
 
     def estimates(self) -> SelfCalEstimate:
+        tracked = bool(self._nk)
         return SelfCalEstimate(t_us=self.t_us, scale_rel=np.exp(self.lam),
                                sigma_rel=self._sd() * np.sqrt(self._infl),
-                               blocks_used=self.used, blocks_rejected=self.rejected)
+                               blocks_used=self.used, blocks_rejected=self.rejected,
+                               speed_k_rel=self.kap.copy() if tracked else None,
+                               speed_k_sigma=self._sd_k() * np.sqrt(self._infl) if tracked else None)
 
     def take_events(self) -> list[SurfaceEvent]:
         """Surface events reported since the previous call."""
@@ -250,13 +291,17 @@ class SelfCal:
         if not self._log:
             raise RuntimeError("SelfCal(log=False) keeps no per-block log to report")
         n = self.rig.n_sensors
-        lam, sd = smoothed if smoothed is not None else (self.log_lam, self.log_sd)
+        lam, sd, kap, sd_k = (smoothed if smoothed is not None else
+                              (self.log_lam, self.log_sd, self.log_k, self.log_sd_k))
+        tracked = bool(self._nk)
         return SelfCalReport(t_us=np.asarray(self.log_t, np.int64),
                              scale_rel=np.exp(np.reshape(lam, (-1, n))),
                              sigma_rel=np.reshape(sd, (-1, n)),
                              status=np.asarray(self.log_status, np.uint8),
                              events=list(self.events), applied=applied,
-                             smoothed=smoothed is not None)
+                             smoothed=smoothed is not None,
+                             speed_k_rel=np.reshape(kap, (-1, n)) if tracked else None,
+                             speed_k_sigma=np.reshape(sd_k, (-1, n)) if tracked else None)
 
     def _sd(self) -> np.ndarray:
         # the observable part: the variance of each scale relative to the others' mean
@@ -264,9 +309,28 @@ class SelfCal:
         pi = self._pi
         return np.sqrt(np.maximum(np.diagonal(pi @ self.P[:n, :n] @ pi), 0.0))
 
+    def _sd_k(self) -> np.ndarray:
+        """(N,) sd of each k error relative to the others' mean (zeros when not tracked)."""
+        n = self.rig.n_sensors
+        if not self._nk:
+            return np.zeros(n)
+        Pk = self.P[2 * n:, 2 * n:]
+        return np.sqrt(np.maximum(np.diagonal(self._pi @ Pk @ self._pi), 0.0))
+
+    def _effective_z2(self) -> np.ndarray:
+        """(N,) each sensor's log scale at its recent floor speed, ``lam - kap v``, squared in
+        sd (its relative variance from the zero-mean parts, the noise inflated by ``_infl``):
+        what the pose would use, tested as a scale is without k (chi-square, 1 dof)."""
+        n = self.rig.n_sensors
+        pi, P, v = self._pi, self.P, self._v_recent
+        ll, lk, kk = (np.diagonal(pi @ P[a:a + n, b:b + n] @ pi)
+                      for a, b in ((0, 0), (0, 2 * n), (2 * n, 2 * n)))
+        var = np.maximum(ll - 2 * v * lk + v * v * kk, 1e-300) * self._infl
+        return (self.lam - self.kap * v) ** 2 / var
+
     def _transition(self, path_mm: np.ndarray) -> np.ndarray:
         n = self.rig.n_sensors
-        Fm = np.eye(2 * n)
+        Fm = np.eye(2 * n + self._nk)
         Fm[np.arange(n), n + np.arange(n)] = path_mm / 1000.0
         return Fm
 
@@ -278,9 +342,13 @@ class SelfCal:
         d = np.arange(2 * n)
         P[d[:n], d[:n]] += self.o.rw_sigma_per_sqrt_m**2 * path_mm / 1000.0
         P[d[n:], d[n:]] += self.o.rate_rw_per_m_sqrt_m**2 * path_mm / 1000.0
+        if self._nk:
+            k = 2 * n + np.arange(n)
+            P[k, k] += self.o.speed_k_rw_per_m_s_sqrt_m**2 * path_mm / 1000.0
         self.P = P
 
-    def _block(self, u, avail, quality, t_us) -> None:
+    def _block(self, u, avail, quality, t_us, v=None) -> None:
+        """One block of reads; ``v`` (B, N): each read's floor speed in m/s (tracking k)."""
         B, n = avail.shape
         sensors = avail.sum(axis=0) * 2 >= B  # a sensor missing most of the block sits it out
         rows = avail[:, sensors].all(axis=1)
@@ -291,8 +359,13 @@ class SelfCal:
             mag = np.sqrt(np.sum(u_rows[:, sensors] ** 2, axis=2))  # (rows, n) mm per read
             path[sensors] = mag.sum(axis=0)
             # the block against the rig file itself (before the scales divide it)
-            raw = self._measurement(u_rows.sum(axis=0), mag, sensors)
-        if (_c.kernel is not None and self._history is None and not self._pending
+            v_rows = None if v is None else v[rows]
+            if v is not None:
+                moving = mag.sum(axis=0) > 0
+                self._v_recent[np.flatnonzero(sensors)[moving]] = v_rows[:, sensors].mean(axis=0)[moving]
+            raw = self._measurement(u_rows.sum(axis=0), mag, sensors,
+                                    W=None if v is None else _speed_sums(u_rows, v_rows))
+        if (_c.kernel is not None and self._history is None and not self._pending and not self._nk
                 and (quality is None or not np.isnan(quality).any())
                 and self._block_c(u, avail, quality, t_us, raw if enough else None, path)):
             return
@@ -305,17 +378,20 @@ class SelfCal:
             self._history["x_p"].append(self.x.copy())
             self._history["P_p"].append(self.P.copy())
             self._history["path"].append(path)
-        if enough:
+        if enough and v is None:
             U = u_rows.sum(axis=0) * np.exp(-self.lam)[:, None]
             status = self._update(U, mag, sensors, path)
+        elif enough:    # each read divided by its scale at its speed
+            g = np.exp(-(self.lam - self.kap * v_rows))[..., None] * u_rows
+            status = self._update(g.sum(axis=0), mag, sensors, path, _speed_sums(g, v_rows))
         if self._history is not None:
             self._history["x_f"].append(self.x.copy())
             self._history["P_f"].append(self.P.copy())
-        sd = self._sd()
+        sd, sd_k = self._sd(), self._sd_k()
         self._settle(path, sd)
         self._evidence(raw if enough and status == USED else None, path)
-        self._logged(status, sd)
-        self._applied = self.applied(sd)
+        self._logged(status, sd, sd_k)
+        self._applied, self._applied_k = self.applied(sd, sd_k)
 
     def _ev_forget(self, f: float) -> None:
         """The evidence's information times ``f`` (0: forgotten, the path it took is kept)."""
@@ -341,13 +417,17 @@ class SelfCal:
         self._ev_forget(np.exp(-float(path.mean()) / o.evidence_mm))
         if raw is not None:
             z, H, ex, R = raw
-            Hn = np.zeros((H.shape[0], n))
-            Hn[:, ex] = H
+            m = ex.size
+            Hn = np.zeros((H.shape[0], n + self._nk))
+            Hn[:, ex] = H[:, :m]
+            if self._nk:   # k in units of its prior sd over the scales' (one isotropic prior)
+                Hn[:, n + ex] = H[:, m:] * (o.evidence_prior_k_sigma / o.evidence_prior_sigma)
             Ri = np.linalg.inv(R)
             RiH = Ri @ Hn
             self._ev_J += Hn.T @ RiH
             self._ev_b += RiH.T @ z
-            r = z - H @ self.lam[ex]   # against the tracked scales: the noise, not the change
+            tracked = self.lam[ex] if not self._nk else np.r_[self.lam[ex], self.kap[ex]]
+            r = z - H @ tracked   # against the tracked scales: the noise, not the change
             self._ev_rss += float(r @ Ri @ r)
             self._ev_dof += z.size
             self._ev_mm += float(path[ex].mean())
@@ -367,13 +447,16 @@ class SelfCal:
         self.evident = self.weight >= 0.5
         self.ever_evident |= self.evident
 
-    def _logged(self, status: int, sd: np.ndarray) -> None:
+    def _logged(self, status: int, sd: np.ndarray, sd_k: np.ndarray | None = None) -> None:
         """The block's entry in the per-block log (the report's), when kept."""
         if self._log:
             self.log_t.append(self.t_us)
             self.log_lam.append(self.lam.copy())
             self.log_sd.append(sd * np.sqrt(self._infl))   # as reported: the noise as seen
             self.log_status.append(status)
+            if self._nk:
+                self.log_k.append(self.kap.copy())
+                self.log_sd_k.append(sd_k * np.sqrt(self._infl))
 
     def _counted(self, status: int, limited: np.ndarray) -> int:
         """An update's verdict counted (``limited``: the C update's rate-bound flags)."""
@@ -410,29 +493,37 @@ class SelfCal:
         status = self._counted(status, limited)
         self._evidence(raw if status == USED else None, path_py)
         self._logged(status, sd)
-        self._applied = self.applied(sd)
+        self._applied = self.applied(sd)[0]
         return True
 
-    def smoothed(self) -> tuple[np.ndarray, np.ndarray]:
+    def smoothed(self) -> tuple:
         """Batch only (``history=True``): per block, the log scales and their relative sd given
         the *whole* run (Rauch-Tung-Striebel over the forward pass): a drift is known from its
-        start, where the causal filter needs a few seconds to see it."""
+        start, where the causal filter needs a few seconds to see it. (lam, sd, kap, sd_k): the
+        k errors and theirs too (zeros when not tracked)."""
         h = self._history
         K, n = len(h["x_f"]), self.rig.n_sensors
         if K == 0:
-            return np.zeros((0, n)), np.zeros((0, n))
+            return np.zeros((0, n)), np.zeros((0, n)), np.zeros((0, n)), np.zeros((0, n))
         xs, Ps = [h["x_f"][-1]], [h["P_f"][-1]]
         for k in range(K - 2, -1, -1):
             Fm = self._transition(h["path"][k + 1])
             C = np.linalg.solve(h["P_p"][k + 1].T, (h["P_f"][k] @ Fm.T).T).T
             xs.insert(0, h["x_f"][k] + C @ (xs[0] - h["x_p"][k + 1]))
             Ps.insert(0, h["P_f"][k] + C @ (Ps[0] - h["P_p"][k + 1]) @ C.T)
-        lam = np.array(xs)[:, :n]
+        xs = np.array(xs)
+        lam = xs[:, :n]
+        kap = xs[:, 2 * n:] if self._nk else np.zeros((K, n))
         for k in range(K):
             lam[k] -= lam[k][nearest_median(lam[k])].mean()
+            kap[k] -= kap[k][nearest_median(kap[k])].mean()
         pi = np.eye(n) - 1.0 / n
-        sd = np.sqrt(np.clip(np.array([np.diagonal(pi @ P[:n, :n] @ pi) for P in Ps]), 0.0, None))
-        return lam, sd
+
+        def rel_sd(a):
+            return np.sqrt(np.clip(np.array([np.diagonal(pi @ P[a:a + n, a:a + n] @ pi)
+                                             for P in Ps]), 0.0, None))
+        sd = rel_sd(0)
+        return lam, sd, kap, rel_sd(2 * n) if self._nk else np.zeros((K, n))
 
     def _tracker_noise(self) -> tuple:
         """(quant, jitter, rel, model_rel) as the tracking filter weighs a block: the noise
@@ -452,10 +543,11 @@ class SelfCal:
         var = var_counts / k**2 + (self.o.model_rel_sigma * np.linalg.norm(U[sensors], axis=1)) ** 2
         return np.sqrt(var) * f
 
-    def _update(self, U, mag, sensors, path) -> int:
-        if _c.kernel is not None:
+    def _update(self, U, mag, sensors, path, W=None) -> int:
+        """``W``: the block's speed-weighted sums (``_speed_sums``) when k is tracked."""
+        if _c.kernel is not None and W is None:
             return self._update_c(U, mag, sensors, path)
-        meas = self._measurement(U, mag, sensors, self._track_f)
+        meas = self._measurement(U, mag, sensors, self._track_f, W)
         if meas is None:
             return NO_UPDATE
         return self._kalman(*meas, path)
@@ -484,9 +576,13 @@ class SelfCal:
                 np.linalg.qr(rigid_matrix(pos), mode="complete")[0][:, 3:])
         return self._null[key]
 
-    def _measurement(self, U, mag, sensors, f: float = 1.0):
+    def _measurement(self, U, mag, sensors, f: float = 1.0, W=None):
         """The block's residual with the twist eliminated: (z, H, excited sensor indices, R),
-        or None when fewer than two sensors moved (nothing relative to observe).
+        or None when fewer than two sensors moved (nothing relative to observe). ``W`` (N, 2):
+        the sums of each read's motion times its floor speed (m/s), when k is tracked: a k
+        error ``kap`` changes sensor i's sum by ``-kap_i W_i``, so H gets those columns after
+        the scales' (zero-mean too: a k common to all looks like the common scale while the
+        sensors move at one speed, and is calibrate's).
 
         With ``sd`` each sum's noise, the twist is eliminated by projecting onto a basis of
         the complement of the rigid-body model's columns. For the whitened model (rows
@@ -504,25 +600,31 @@ class SelfCal:
         if excited.sum() < 2:
             return None
         ex = idx[excited]
-        A = np.zeros((2 * m, ex.size))
-        for c, j in enumerate(np.flatnonzero(excited)):
-            A[2 * j:2 * j + 2, c] = Ui[j]
-        A = A @ (np.eye(ex.size) - 1.0 / ex.size)  # zero-mean changes: the common scale is not seen
+        cols = [Ui] if W is None else [Ui, -np.asarray(W)[idx]]
+        A = np.zeros((2 * m, ex.size * len(cols)))
+        for q, X in enumerate(cols):
+            for c, j in enumerate(np.flatnonzero(excited)):
+                A[2 * j:2 * j + 2, q * ex.size + c] = X[j]
+        zero_mean = np.eye(ex.size) - 1.0 / ex.size  # zero-mean changes: the common part is not seen
+        A = np.hstack([A[:, q * ex.size:(q + 1) * ex.size] @ zero_mean for q in range(len(cols))])
         return N.T @ Ui.reshape(-1), N.T @ A, ex, (N.T * np.repeat(sd**2, 2)) @ N
 
     def _kalman(self, z, H, ex, R, path) -> int:
         """Innovation test, rate-bounded update of the excited sensors, common level re-pinned."""
-        n = self.rig.n_sensors
-        cols = np.concatenate([ex, n + ex])  # the excited sensors' scales and rates
-        Hf = np.zeros((H.shape[0], 2 * n))
-        Hf[:, ex] = H
+        n, m, nx = self.rig.n_sensors, ex.size, self.x.size
+        # the excited sensors' scales and rates (and k errors, when tracked)
+        cols = np.concatenate([ex, n + ex] + ([2 * n + ex] if self._nk else []))
+        Hf = np.zeros((H.shape[0], nx))
+        Hf[:, ex] = H[:, :m]
+        if self._nk:
+            Hf[:, 2 * n + ex] = H[:, m:]
         Pe = self.P[cols][:, cols]
         He = Hf[:, cols]
         Sinv = np.linalg.inv(He @ Pe @ He.T + R)
         if float(z @ Sinv @ z) > chi2_gate(H.shape[0], self.o.gate_sigma):
             self.rejected += 1
             return REJECTED
-        K = np.zeros((2 * n, H.shape[0]))
+        K = np.zeros((nx, H.shape[0]))
         K[cols] = Pe @ He.T @ Sinv  # only the excited sensors change
         step = K @ z
         lim = self.o.max_rate_per_mm * path
@@ -532,14 +634,17 @@ class SelfCal:
         # step leaves the scale uncertain for the next blocks instead of falsely settled
         f = np.ones(n)
         f[self._limited] = lim[self._limited] / np.abs(step[:n][self._limited])
-        K *= np.concatenate([f, f])[:, None]
+        K *= np.concatenate([f, f, np.ones(self._nk)])[:, None]
         self.x += K @ z
-        ikh = np.eye(2 * n) - K @ Hf
+        ikh = np.eye(nx) - K @ Hf
         self.P = ikh @ self.P @ ikh.T + K @ R @ K.T
         if ex.size >= 3:
             near = ex[nearest_median(self.x[ex])]
             self.x[ex] -= self.x[near].mean()
             self.x[n + ex] -= self.x[n + near].mean()
+            if self._nk:    # one sensor's wrong k is that sensor's, as with the scales
+                kx = 2 * n + ex
+                self.x[kx] -= self.x[2 * n + ex[nearest_median(self.x[kx])]].mean()
         self.used += 1
         return USED
 
@@ -595,6 +700,24 @@ def _block_quality(parts, avail_parts):
                            for q, a in zip(parts, avail_parts)])
 
 
+def read_speeds_m_s(u_mm: np.ndarray, avail: np.ndarray, t_us: np.ndarray,
+                    prev_t_us: int | None) -> np.ndarray:
+    """(F, N) each sensor's floor speed over each read, m/s: its motion ``u_mm`` (F, N, 2)
+    over the read's interval (from ``prev_t_us`` for the first; none, or not available: 0)."""
+    t = np.asarray(t_us, np.int64)
+    if t.size == 0:
+        return np.zeros(avail.shape)
+    dt = np.diff(t, prepend=t[0] if prev_t_us is None else prev_t_us).astype(float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        v = np.sqrt(np.sum(u_mm**2, axis=2)) * 1e3 / dt[:, None]
+    return np.where(avail & (dt[:, None] > 0) & np.isfinite(v), v, 0.0)
+
+
+def _speed_sums(u_rows: np.ndarray, v_rows: np.ndarray) -> np.ndarray:
+    """(N, 2) sum over the rows of each read's motion times its speed (``_measurement``'s W)."""
+    return np.sum(u_rows * v_rows[..., None], axis=0)
+
+
 def apply(sc: SelfCal, mode, u_mm: np.ndarray, usable: np.ndarray, quality, t_us) -> np.ndarray:
     """Feed the filter one batch of reads; returns ``u_mm`` as the pose should use it (corrected
     by the scales applied at each read in ON mode, unchanged in TRACK mode)."""
@@ -628,11 +751,15 @@ def apply_batch(rig: Rig, options: EstimatorOptions, u_mm: np.ndarray, usable: n
     u_causal = apply(sc, options.self_cal, u_mm, usable, quality, t_us)
     if not o.smooth:
         return u_causal, sc.report(SelfCalMode(options.self_cal) is SelfCalMode.ON)
-    lam, sd = sc.smoothed()
+    lam, sd, kap, sd_k = smooth = sc.smoothed()
     on = SelfCalMode(options.self_cal) is SelfCalMode.ON
     sc.events = [_smoothed_event(ev, np.asarray(sc.log_t), lam, sd) for ev in sc.events]
     if on and lam.shape[0] and sc.ever_evident:   # the whole run's smoothed estimates
         use = np.where(np.abs(lam) > o.apply_sigma * sd, lam, 0.0)
         block = np.minimum(np.arange(u_mm.shape[0]) // o.block_reads, lam.shape[0] - 1)
-        u_mm = u_mm * np.exp(-use[block])[..., None]
-    return u_mm, sc.report(on, smoothed=(lam, sd))
+        g = use[block]
+        if o.track_speed_k:
+            use_k = np.where(np.abs(kap) > o.apply_sigma * sd_k, kap, 0.0)
+            g = g - use_k[block] * read_speeds_m_s(u_mm, usable, t_us, None)
+        u_mm = u_mm * np.exp(-g)[..., None]
+    return u_mm, sc.report(on, smoothed=smooth)
