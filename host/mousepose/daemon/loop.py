@@ -461,6 +461,9 @@ class Daemon:
         scales = {} if cal is None else {
             f"scale_s{i}": f"{v:.5f} +- {sd:.5f}" for i, (v, sd) in
             enumerate(zip(cal.scale_rel, cal.sigma_rel))}
+        if cal is not None and cal.speed_k_rel is not None:   # relative k (track_speed_k)
+            scales.update({f"speed_k_rel_s{i}": f"{v:+.4f} +- {sd:.4f} per m/s" for i, (v, sd)
+                           in enumerate(zip(cal.speed_k_rel, cal.speed_k_sigma))})
         scales.update(fusion.diagnostic_values(self.estimator.gyro_state(),
                                                self.estimator.gyro_report()))
         return {"port": self.opts.port, "frame_rate_hz": f"{s.rate_hz():.1f}", **scales,

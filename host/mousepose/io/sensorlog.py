@@ -41,15 +41,21 @@ def self_cal_csv(report, n_sensors: int) -> str:
     names = ["t_us", "kind", "status"]
     for i in range(n_sensors):
         names += [f"s{i}_scale", f"s{i}_sigma"]
+    has_k = report.speed_k_rel is not None   # each sensor's k relative to the others' (per m/s)
+    for i in range(n_sensors if has_k else 0):
+        names += [f"s{i}_speed_k_rel", f"s{i}_speed_k_sigma"]
     names.append("message")
     status = np.array(["none", "used", "rejected"])[report.status]
     lines = [",".join(names)]
     for k in range(report.t_us.size):
         vals = [f"{report.scale_rel[k, i]:.5f},{report.sigma_rel[k, i]:.5f}" for i in range(n_sensors)]
+        if has_k:
+            vals += [f"{report.speed_k_rel[k, i]:+.5f},{report.speed_k_sigma[k, i]:.5f}"
+                     for i in range(n_sensors)]
         lines.append(f"{report.t_us[k]},estimate,{status[k]}," + ",".join(vals) + ",")
     for ev in report.events:
         vals = ["," if i != ev.sensor else f"{1 + ev.scale_change:.5f},{ev.sigma:.5f}"
-                for i in range(n_sensors)]
+                for i in range(n_sensors)] + [","] * (n_sensors if has_k else 0)
         lines.append(f"{ev.t_us},event,," + ",".join(vals) + f",{ev.message().replace(',', ';')}")
     return "\n".join(lines) + "\n"
 

@@ -219,7 +219,8 @@ class SelfCal:
         B = self.o.block_reads
         v = None
         if self._nk:
-            v = read_speeds_m_s(u_mm, avail, t_us, self._prev_t_us)
+            # speeds from the reference speed: lam is the scale there, kap its slope
+            v = read_speeds_m_s(u_mm, avail, t_us, self._prev_t_us) - self.o.speed_k_ref_m_s
             if F:
                 self._prev_t_us = int(t_us[-1])
         i = 0
@@ -249,6 +250,13 @@ class SelfCal:
         n = self.rig.n_sensors
         return self.x[2 * n:] if self._nk else np.zeros(n)
 
+    @property
+    def kap_rel(self) -> np.ndarray:
+        """(N,) the k errors relative to the others' (their level pinned near the median, as
+        the scales'): the part the pose uses and the log reports."""
+        kap = self.kap
+        return kap - kap[nearest_median(kap)].mean()
+
     def applied(self, sd: np.ndarray | None = None, sd_k: np.ndarray | None = None) -> tuple:
         """(lam, kap), each (N,): the log scales and k errors the pose uses (ON mode; the pose
         divides read r of sensor i by ``exp(lam_i - kap_i v_ir)``). An estimate within
@@ -262,7 +270,7 @@ class SelfCal:
         its 100 mm (times the weight instead: the speed case's nominal rig 29.8 mm for 16.8,
         for one exact-rig false alarm in 240 at 1.21x OFF instead of 1.31x)."""
         n = self.rig.n_sensors
-        lam, kap = self.lam, self.kap
+        lam, kap = self.lam, self.kap_rel
         sd_rho = np.sqrt(np.maximum(np.diagonal(self.P)[n:2 * n], 0.0))
         if self._nk:    # at the recent speed (one speed sees lam - kap v; they trade off)
             moved = self._effective_z2() > self.o.apply_sigma**2
@@ -277,7 +285,7 @@ class SelfCal:
         return SelfCalEstimate(t_us=self.t_us, scale_rel=np.exp(self.lam),
                                sigma_rel=self._sd() * np.sqrt(self._infl),
                                blocks_used=self.used, blocks_rejected=self.rejected,
-                               speed_k_rel=self.kap.copy() if tracked else None,
+                               speed_k_rel=self.kap_rel if tracked else None,
                                speed_k_sigma=self._sd_k() * np.sqrt(self._infl) if tracked else None)
 
     def take_events(self) -> list[SurfaceEvent]:
@@ -310,12 +318,12 @@ class SelfCal:
         return np.sqrt(np.maximum(np.diagonal(pi @ self.P[:n, :n] @ pi), 0.0))
 
     def _sd_k(self) -> np.ndarray:
-        """(N,) sd of each k error relative to the others' mean (zeros when not tracked)."""
+        """(N,) sd of each k error relative to the others' (``kap_rel``; zeros when not
+        tracked)."""
         n = self.rig.n_sensors
         if not self._nk:
             return np.zeros(n)
-        Pk = self.P[2 * n:, 2 * n:]
-        return np.sqrt(np.maximum(np.diagonal(self._pi @ Pk @ self._pi), 0.0))
+        return np.sqrt(np.maximum(np.diagonal(self._pi @ self.P[2 * n:, 2 * n:] @ self._pi), 0.0))
 
     def _effective_z2(self) -> np.ndarray:
         """(N,) each sensor's log scale at its recent floor speed, ``lam - kap v``, squared in
@@ -326,7 +334,7 @@ class SelfCal:
         ll, lk, kk = (np.diagonal(pi @ P[a:a + n, b:b + n] @ pi)
                       for a, b in ((0, 0), (0, 2 * n), (2 * n, 2 * n)))
         var = np.maximum(ll - 2 * v * lk + v * v * kk, 1e-300) * self._infl
-        return (self.lam - self.kap * v) ** 2 / var
+        return (self.lam - self.kap_rel * v) ** 2 / var
 
     def _transition(self, path_mm: np.ndarray) -> np.ndarray:
         n = self.rig.n_sensors
@@ -455,7 +463,7 @@ class SelfCal:
             self.log_sd.append(sd * np.sqrt(self._infl))   # as reported: the noise as seen
             self.log_status.append(status)
             if self._nk:
-                self.log_k.append(self.kap.copy())
+                self.log_k.append(self.kap_rel)
                 self.log_sd_k.append(sd_k * np.sqrt(self._infl))
 
     def _counted(self, status: int, limited: np.ndarray) -> int:
@@ -516,14 +524,15 @@ class SelfCal:
         kap = xs[:, 2 * n:] if self._nk else np.zeros((K, n))
         for k in range(K):
             lam[k] -= lam[k][nearest_median(lam[k])].mean()
-            kap[k] -= kap[k][nearest_median(kap[k])].mean()
         pi = np.eye(n) - 1.0 / n
+
+        for k in range(K):
+            kap[k] -= kap[k][nearest_median(kap[k])].mean()
 
         def rel_sd(a):
             return np.sqrt(np.clip(np.array([np.diagonal(pi @ P[a:a + n, a:a + n] @ pi)
                                              for P in Ps]), 0.0, None))
-        sd = rel_sd(0)
-        return lam, sd, kap, rel_sd(2 * n) if self._nk else np.zeros((K, n))
+        return lam, rel_sd(0), kap, rel_sd(2 * n) if self._nk else np.zeros((K, n))
 
     def _tracker_noise(self) -> tuple:
         """(quant, jitter, rel, model_rel) as the tracking filter weighs a block: the noise
@@ -605,8 +614,9 @@ class SelfCal:
         for q, X in enumerate(cols):
             for c, j in enumerate(np.flatnonzero(excited)):
                 A[2 * j:2 * j + 2, q * ex.size + c] = X[j]
-        zero_mean = np.eye(ex.size) - 1.0 / ex.size  # zero-mean changes: the common part is not seen
-        A = np.hstack([A[:, q * ex.size:(q + 1) * ex.size] @ zero_mean for q in range(len(cols))])
+        # zero-mean scale changes: the common scale is not seen. A common k is, where the
+        # sensors move at different speeds (a turn), so k's columns are kept whole
+        A[:, :ex.size] = A[:, :ex.size] @ (np.eye(ex.size) - 1.0 / ex.size)
         return N.T @ Ui.reshape(-1), N.T @ A, ex, (N.T * np.repeat(sd**2, 2)) @ N
 
     def _kalman(self, z, H, ex, R, path) -> int:
@@ -642,9 +652,6 @@ class SelfCal:
             near = ex[nearest_median(self.x[ex])]
             self.x[ex] -= self.x[near].mean()
             self.x[n + ex] -= self.x[n + near].mean()
-            if self._nk:    # one sensor's wrong k is that sensor's, as with the scales
-                kx = 2 * n + ex
-                self.x[kx] -= self.x[2 * n + ex[nearest_median(self.x[kx])]].mean()
         self.used += 1
         return USED
 
@@ -760,6 +767,6 @@ def apply_batch(rig: Rig, options: EstimatorOptions, u_mm: np.ndarray, usable: n
         g = use[block]
         if o.track_speed_k:
             use_k = np.where(np.abs(kap) > o.apply_sigma * sd_k, kap, 0.0)
-            g = g - use_k[block] * read_speeds_m_s(u_mm, usable, t_us, None)
+            g = g - use_k[block] * (read_speeds_m_s(u_mm, usable, t_us, None) - o.speed_k_ref_m_s)
         u_mm = u_mm * np.exp(-g)[..., None]
     return u_mm, sc.report(on, smoothed=smooth)

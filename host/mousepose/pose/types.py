@@ -103,6 +103,10 @@ class SelfCalOptions:
     track_speed_k: bool = False
     speed_k0_per_m_s: float = 0.05  # prior sd of each sensor's k error (the rigs: 4-9 %)
     speed_k_rw_per_m_s_sqrt_m: float = 0.002  # its random walk per sqrt(m) of the sensor's path
+    # the scale state is the scale at this floor speed (k the slope about it): a rig file
+    # calibrated without k (or with a wrong k) is right near the speeds it was calibrated at,
+    # so the scale keeps its tight prior there and the two estimates hardly trade off
+    speed_k_ref_m_s: float = 0.0
     quality_step: float = 10.0  # IMAGE_QUALITY step of a block mean that marks a new surface
     quality_tau_blocks: float = 20.0  # memory of the quality reference, in blocks
     surface_sigma: float = 0.10  # prior sd of the scale change at a surface boundary
