@@ -172,11 +172,14 @@ class SelfCal:
         self.o: SelfCalOptions = options.self_cal_options
         self._noise = (options.quant_sigma_counts, options.jitter_sigma_counts, options.rel_sigma)
         n = rig.n_sensors
-        self._nk = n if self.o.track_speed_k else 0
-        # lam (N,), rho (N,) per metre, then kap (N,): k per m/s less the rig file's (tracked)
-        self.x = np.zeros(2 * n + self._nk)
-        self.P = np.diag(np.r_[np.full(n, self.o.sigma0**2), np.full(n, self.o.rate0_per_m**2),
-                               np.full(self._nk, self.o.speed_k0_per_m_s**2)])
+        self._nk = n if self.o.track_speed_k else 0   # k errors in the evidence fit
+        self.x = np.zeros(2 * n)  # lam (N,), then rho (N,) per metre
+        self.P = np.diag(np.r_[np.full(n, self.o.sigma0**2), np.full(n, self.o.rate0_per_m**2)])
+        # each sensor's k less the rig file's, as the evidence's constant fit has it (per m/s),
+        # and its covariance (``_evidence``)
+        self._kap = np.zeros(n)
+        self._kap_cov = np.eye(n) * self.o.speed_k0_per_m_s**2
+        self._k_stale = False
         self._buf: list[tuple] = []
         self._buf_n = 0
         self._q_ref = np.full(n, np.nan)
@@ -188,7 +191,6 @@ class SelfCal:
         self._applied = np.zeros(n)  # applied() after the last block (feed's hot loop)
         self._applied_k = np.zeros(n)  # applied_k() after the last block
         self._prev_t_us: int | None = None  # the last read fed (its speed's interval)
-        self._v_recent = np.zeros(n)  # each sensor's mean floor speed, m/s, over its last moving block
         self._null: dict[tuple, np.ndarray] = {}  # _null_basis per set of sensors
         self._full: tuple | None = None  # _block_c's null basis and gate for all sensors
         self._counts_per_mm = np.ascontiguousarray(rig.counts_per_mm, float)
@@ -198,12 +200,17 @@ class SelfCal:
         self.log_sd: list[np.ndarray] = []
         self.log_k: list[np.ndarray] = []
         self.log_sd_k: list[np.ndarray] = []
+        self.log_applied_k: list[np.ndarray] = []   # batch: the k in use over each block
         self.log_status: list[int] = []
         self.events: list[SurfaceEvent] = []
         # the evidence that the rig file is wrong (``_evidence``): the information form of a
         # constant-scale fit relative to the rig file over the recent blocks, forgotten with path
-        self._ev_J = np.zeros((n + self._nk, n + self._nk))   # scales, then k (prior-scaled)
-        self._ev_b = np.zeros(n + self._nk)
+        self._ev_J = np.zeros((n, n))
+        self._ev_b = np.zeros(n)
+        # the k fit (``_fit_k``): constant scales, k and the positions' x and y errors (mm),
+        # forgotten over speed_k_memory_mm
+        self._k_J = np.zeros((4 * self._nk, 4 * self._nk))
+        self._k_b = np.zeros(4 * self._nk)
         self._ev_rss = self._ev_dof = self._ev_mm = 0.0
         self._infl = 1.0       # the noise's variance over the model's, as the fit's residual says
         self._track_f = 1.0    # the tracking filter's noise sd over the model's (_tracker_noise)
@@ -219,8 +226,7 @@ class SelfCal:
         B = self.o.block_reads
         v = None
         if self._nk:
-            # speeds from the reference speed: lam is the scale there, kap its slope
-            v = read_speeds_m_s(u_mm, avail, t_us, self._prev_t_us) - self.o.speed_k_ref_m_s
+            v = read_speeds_m_s(u_mm, avail, t_us, self._prev_t_us)
             if F:
                 self._prev_t_us = int(t_us[-1])
         i = 0
@@ -246,9 +252,11 @@ class SelfCal:
 
     @property
     def kap(self) -> np.ndarray:
-        """(N,) each sensor's k per m/s less the rig file's (zeros when not tracked)."""
-        n = self.rig.n_sensors
-        return self.x[2 * n:] if self._nk else np.zeros(n)
+        """(N,) each sensor's k per m/s less the rig file's, from the constant fit
+        (``_fit_k``; zeros when not tracked); only its relative part is seen."""
+        if self._k_stale:
+            self._solve_k()
+        return self._kap
 
     @property
     def kap_rel(self) -> np.ndarray:
@@ -257,28 +265,30 @@ class SelfCal:
         kap = self.kap
         return kap - kap[nearest_median(kap)].mean()
 
-    def applied(self, sd: np.ndarray | None = None, sd_k: np.ndarray | None = None) -> tuple:
-        """(lam, kap), each (N,): the log scales and k errors the pose uses (ON mode; the pose
-        divides read r of sensor i by ``exp(lam_i - kap_i v_ir)``). An estimate within
-        ``apply_sigma`` of the rig file's value (its sd as reported: inflated where the floor
-        is noisier than the model) is noise as far as the pose is concerned, and using it would
-        only add that noise to a calibrated rig; a sensor with a significant scale or k has
-        both used times ``weight``, the probability that the rig file is wrong
-        (``_evidence``): together, since a block at one speed sees only ``lam - kap v`` and the
-        two estimates trade off along it. A significant rate is used in full: a drift (or an
-        uncalibrated rig, in its first second) is seen in its rate before the evidence has
+    def applied(self, sd: np.ndarray | None = None) -> np.ndarray:
+        """(N,) the log scales the pose uses (ON mode): an estimate within ``apply_sigma`` of the
+        rig file's value (its sd as reported: inflated where the floor is noisier than the
+        model) is noise as far as the pose is concerned, and using it would only add that noise
+        to a calibrated rig; a significant one is used times ``weight``, the probability that
+        the rig file is wrong (``_evidence``). A significant rate is used in full: a drift (or
+        an uncalibrated rig, in its first second) is seen in its rate before the evidence has
         its 100 mm (times the weight instead: the speed case's nominal rig 29.8 mm for 16.8,
         for one exact-rig false alarm in 240 at 1.21x OFF instead of 1.31x)."""
         n = self.rig.n_sensors
-        lam, kap = self.lam, self.kap_rel
-        sd_rho = np.sqrt(np.maximum(np.diagonal(self.P)[n:2 * n], 0.0))
-        if self._nk:    # at the recent speed (one speed sees lam - kap v; they trade off)
-            moved = self._effective_z2() > self.o.apply_sigma**2
-        else:
-            moved = np.abs(lam) > self.o.apply_sigma * np.sqrt(self._infl) * (self._sd() if sd is None else sd)
-        drifting = np.abs(self.x[n:2 * n]) > self.o.apply_sigma * sd_rho
-        c = np.where(drifting, 1.0, np.where(moved, self.weight, 0.0))
-        return c * lam, c * kap
+        lam = self.lam
+        sd_rho = np.sqrt(np.maximum(np.diagonal(self.P)[n:], 0.0))
+        moved = np.abs(lam) > self.o.apply_sigma * np.sqrt(self._infl) * (self._sd() if sd is None else sd)
+        drifting = np.abs(self.x[n:]) > self.o.apply_sigma * sd_rho
+        return np.where(drifting, lam, np.where(moved, self.weight * lam, 0.0))
+
+    def applied_k(self) -> np.ndarray:
+        """(N,) the k errors the pose uses (ON mode; read r of sensor i is divided by
+        ``exp(applied_i - applied_k_i v_ir)``, v its floor speed in m/s): as a scale is, a
+        relative k error (``kap_rel``) beyond ``apply_sigma`` of its sd, times ``weight``."""
+        if not (self._nk and self.o.apply_speed_k):
+            return np.zeros(self.rig.n_sensors)
+        kap = self.kap_rel
+        return np.where(np.abs(kap) > self.o.apply_sigma * self._sd_k(), self.weight * kap, 0.0)
 
     def estimates(self) -> SelfCalEstimate:
         tracked = bool(self._nk)
@@ -295,12 +305,12 @@ class SelfCal:
 
     def report(self, applied: bool, smoothed=None) -> SelfCalReport:
         """``smoothed``: (lam, sd) per block from ``smoothed()``, reported instead of the
-        causal estimates (batch replay)."""
+        causal estimates (batch replay; the k errors are the causal fit's either way)."""
         if not self._log:
             raise RuntimeError("SelfCal(log=False) keeps no per-block log to report")
         n = self.rig.n_sensors
-        lam, sd, kap, sd_k = (smoothed if smoothed is not None else
-                              (self.log_lam, self.log_sd, self.log_k, self.log_sd_k))
+        lam, sd = smoothed if smoothed is not None else (self.log_lam, self.log_sd)
+        kap, sd_k = self.log_k, self.log_sd_k
         tracked = bool(self._nk)
         return SelfCalReport(t_us=np.asarray(self.log_t, np.int64),
                              scale_rel=np.exp(np.reshape(lam, (-1, n))),
@@ -319,26 +329,17 @@ class SelfCal:
 
     def _sd_k(self) -> np.ndarray:
         """(N,) sd of each k error relative to the others' (``kap_rel``; zeros when not
-        tracked)."""
+        tracked), the noise inflated as the fit measured it."""
         n = self.rig.n_sensors
         if not self._nk:
             return np.zeros(n)
-        return np.sqrt(np.maximum(np.diagonal(self._pi @ self.P[2 * n:, 2 * n:] @ self._pi), 0.0))
-
-    def _effective_z2(self) -> np.ndarray:
-        """(N,) each sensor's log scale at its recent floor speed, ``lam - kap v``, squared in
-        sd (its relative variance from the zero-mean parts, the noise inflated by ``_infl``):
-        what the pose would use, tested as a scale is without k (chi-square, 1 dof)."""
-        n = self.rig.n_sensors
-        pi, P, v = self._pi, self.P, self._v_recent
-        ll, lk, kk = (np.diagonal(pi @ P[a:a + n, b:b + n] @ pi)
-                      for a, b in ((0, 0), (0, 2 * n), (2 * n, 2 * n)))
-        var = np.maximum(ll - 2 * v * lk + v * v * kk, 1e-300) * self._infl
-        return (self.lam - self.kap_rel * v) ** 2 / var
+        C = np.eye(n)    # kap_rel = C kap: less the mean of those nearest the median
+        C[:, nearest_median(self.kap)] -= 1.0 / (n - (n - 1) // 2)   # (kap: solved first)
+        return np.sqrt(np.maximum(np.diagonal(C @ self._kap_cov @ C.T), 0.0))
 
     def _transition(self, path_mm: np.ndarray) -> np.ndarray:
         n = self.rig.n_sensors
-        Fm = np.eye(2 * n + self._nk)
+        Fm = np.eye(2 * n)
         Fm[np.arange(n), n + np.arange(n)] = path_mm / 1000.0
         return Fm
 
@@ -350,9 +351,6 @@ class SelfCal:
         d = np.arange(2 * n)
         P[d[:n], d[:n]] += self.o.rw_sigma_per_sqrt_m**2 * path_mm / 1000.0
         P[d[n:], d[n:]] += self.o.rate_rw_per_m_sqrt_m**2 * path_mm / 1000.0
-        if self._nk:
-            k = 2 * n + np.arange(n)
-            P[k, k] += self.o.speed_k_rw_per_m_s_sqrt_m**2 * path_mm / 1000.0
         self.P = P
 
     def _block(self, u, avail, quality, t_us, v=None) -> None:
@@ -367,13 +365,16 @@ class SelfCal:
             mag = np.sqrt(np.sum(u_rows[:, sensors] ** 2, axis=2))  # (rows, n) mm per read
             path[sensors] = mag.sum(axis=0)
             # the block against the rig file itself (before the scales divide it)
-            v_rows = None if v is None else v[rows]
-            if v is not None:
-                moving = mag.sum(axis=0) > 0
-                self._v_recent[np.flatnonzero(sensors)[moving]] = v_rows[:, sensors].mean(axis=0)[moving]
-            raw = self._measurement(u_rows.sum(axis=0), mag, sensors,
-                                    W=None if v is None else _speed_sums(u_rows, v_rows))
-        if (_c.kernel is not None and self._history is None and not self._pending and not self._nk
+            U0 = u_rows.sum(axis=0)
+            raw = self._measurement(U0, mag, sensors,
+                                    W=None if v is None else _speed_sums(u_rows, v[rows]),
+                                    turn=None if v is None else self._block_turn(U0, sensors))
+        if v is not None and self._applied_k.any():
+            # the tracker sees the reads with the k in use divided out (as the pose does), so
+            # its scales are what that leaves; none in use: the reads as they are (the C path)
+            u = u * np.exp(self._applied_k * v)[..., None]
+            u_rows = u[rows]
+        if (_c.kernel is not None and self._history is None and not self._pending
                 and (quality is None or not np.isnan(quality).any())
                 and self._block_c(u, avail, quality, t_us, raw if enough else None, path)):
             return
@@ -386,20 +387,24 @@ class SelfCal:
             self._history["x_p"].append(self.x.copy())
             self._history["P_p"].append(self.P.copy())
             self._history["path"].append(path)
-        if enough and v is None:
+        if enough:
             U = u_rows.sum(axis=0) * np.exp(-self.lam)[:, None]
             status = self._update(U, mag, sensors, path)
-        elif enough:    # each read divided by its scale at its speed
-            g = np.exp(-(self.lam - self.kap * v_rows))[..., None] * u_rows
-            status = self._update(g.sum(axis=0), mag, sensors, path, _speed_sums(g, v_rows))
         if self._history is not None:
             self._history["x_f"].append(self.x.copy())
             self._history["P_f"].append(self.P.copy())
-        sd, sd_k = self._sd(), self._sd_k()
+        sd = self._sd()
         self._settle(path, sd)
-        self._evidence(raw if enough and status == USED else None, path)
-        self._logged(status, sd, sd_k)
-        self._applied, self._applied_k = self.applied(sd, sd_k)
+        self._finish_block(status, sd, raw if enough and status == USED else None, path)
+
+    def _finish_block(self, status: int, sd: np.ndarray, raw, path) -> None:
+        """After the tracker's update (Python or C): the evidence, the log, what the pose uses."""
+        if self._log and self._history is not None:
+            self.log_applied_k.append(self._applied_k)   # in use over this block (batch)
+        self._evidence(raw, path)
+        self._logged(status, sd)
+        self._applied = self.applied(sd)
+        self._applied_k = self.applied_k()
 
     def _ev_forget(self, f: float) -> None:
         """The evidence's information times ``f`` (0: forgotten, the path it took is kept)."""
@@ -426,19 +431,18 @@ class SelfCal:
         if raw is not None:
             z, H, ex, R = raw
             m = ex.size
-            Hn = np.zeros((H.shape[0], n + self._nk))
+            Hn = np.zeros((H.shape[0], n))
             Hn[:, ex] = H[:, :m]
-            if self._nk:   # k in units of its prior sd over the scales' (one isotropic prior)
-                Hn[:, n + ex] = H[:, m:] * (o.evidence_prior_k_sigma / o.evidence_prior_sigma)
             Ri = np.linalg.inv(R)
             RiH = Ri @ Hn
             self._ev_J += Hn.T @ RiH
             self._ev_b += RiH.T @ z
-            tracked = self.lam[ex] if not self._nk else np.r_[self.lam[ex], self.kap[ex]]
-            r = z - H @ tracked   # against the tracked scales: the noise, not the change
+            r = z - H[:, :m] @ self.lam[ex]   # against the tracked scales: the noise, not the change
             self._ev_rss += float(r @ Ri @ r)
             self._ev_dof += z.size
             self._ev_mm += float(path[ex].mean())
+        if self._nk:
+            self._fit_k(raw, path)
         if self._ev_mm < o.evidence_min_mm:
             return
         lam_j, V = np.linalg.eigh(self._ev_J)
@@ -455,7 +459,44 @@ class SelfCal:
         self.evident = self.weight >= 0.5
         self.ever_evident |= self.evident
 
-    def _logged(self, status: int, sd: np.ndarray, sd_k: np.ndarray | None = None) -> None:
+    def _fit_k(self, raw, path) -> None:
+        """Each sensor's k less the rig file's: a constant fit of the scales, the k and the
+        positions' errors to the used blocks (``raw``: the measurement against the rig file
+        with k's and the positions' columns; None: nothing new), forgotten over
+        ``speed_k_memory_mm`` of path. The positions are a nuisance (in a turn a position
+        error looks like a speed dependence; profiled out under ``evidence_pos_sigma_mm``),
+        which leaves the common k as unseen as the common scale. The estimate is the
+        posterior mean and covariance under N(0, ``evidence_prior_k_sigma``^2) (the noise
+        inflated by ``_infl``): little information leaves k near 0, not wild."""
+        o, n = self.o, self.rig.n_sensors
+        f = np.exp(-float(path.mean()) / o.speed_k_memory_mm)
+        self._k_J *= f
+        self._k_b *= f
+        if raw is not None:
+            z, H, ex, R = raw
+            m = ex.size
+            Hn = np.zeros((H.shape[0], 4 * n))
+            for q in range(4):     # scales, k, positions x, positions y
+                Hn[:, q * n + ex] = H[:, q * m:(q + 1) * m]
+            RiH = np.linalg.solve(R, Hn)
+            self._k_J += Hn.T @ RiH
+            self._k_b += RiH.T @ z
+        self._k_stale = True
+
+    def _solve_k(self) -> None:
+        """``_fit_k``'s estimate from its information (when asked: a live view, the log)."""
+        o, n = self.o, self.rig.n_sensors
+        self._k_stale = False
+        J, b, infl = self._k_J, self._k_b, self._infl
+        a, q = slice(0, 2 * n), slice(2 * n, 4 * n)
+        G = np.linalg.solve(J[q, q] + np.eye(2 * n) * infl / o.evidence_pos_sigma_mm**2, J[q, a]).T
+        J, b = J[a, a] - G @ J[q, a], b[a] - G @ b[q]
+        prior = np.r_[np.full(n, o.evidence_prior_sigma**2), np.full(n, o.evidence_prior_k_sigma**2)]
+        cov = np.linalg.inv(J / infl + np.diag(1.0 / prior))
+        self._kap = (cov @ b)[n:] / infl
+        self._kap_cov = cov[n:, n:]
+
+    def _logged(self, status: int, sd: np.ndarray) -> None:
         """The block's entry in the per-block log (the report's), when kept."""
         if self._log:
             self.log_t.append(self.t_us)
@@ -464,7 +505,7 @@ class SelfCal:
             self.log_status.append(status)
             if self._nk:
                 self.log_k.append(self.kap_rel)
-                self.log_sd_k.append(sd_k * np.sqrt(self._infl))
+                self.log_sd_k.append(self._sd_k())
 
     def _counted(self, status: int, limited: np.ndarray) -> int:
         """An update's verdict counted (``limited``: the C update's rate-bound flags)."""
@@ -499,40 +540,29 @@ class SelfCal:
             return False
         self.t_us = int(t_us[-1])
         status = self._counted(status, limited)
-        self._evidence(raw if status == USED else None, path_py)
-        self._logged(status, sd)
-        self._applied = self.applied(sd)[0]
+        self._finish_block(status, sd, raw if status == USED else None, path_py)
         return True
 
-    def smoothed(self) -> tuple:
+    def smoothed(self) -> tuple[np.ndarray, np.ndarray]:
         """Batch only (``history=True``): per block, the log scales and their relative sd given
         the *whole* run (Rauch-Tung-Striebel over the forward pass): a drift is known from its
-        start, where the causal filter needs a few seconds to see it. (lam, sd, kap, sd_k): the
-        k errors and theirs too (zeros when not tracked)."""
+        start, where the causal filter needs a few seconds to see it."""
         h = self._history
         K, n = len(h["x_f"]), self.rig.n_sensors
         if K == 0:
-            return np.zeros((0, n)), np.zeros((0, n)), np.zeros((0, n)), np.zeros((0, n))
+            return np.zeros((0, n)), np.zeros((0, n))
         xs, Ps = [h["x_f"][-1]], [h["P_f"][-1]]
         for k in range(K - 2, -1, -1):
             Fm = self._transition(h["path"][k + 1])
             C = np.linalg.solve(h["P_p"][k + 1].T, (h["P_f"][k] @ Fm.T).T).T
             xs.insert(0, h["x_f"][k] + C @ (xs[0] - h["x_p"][k + 1]))
             Ps.insert(0, h["P_f"][k] + C @ (Ps[0] - h["P_p"][k + 1]) @ C.T)
-        xs = np.array(xs)
-        lam = xs[:, :n]
-        kap = xs[:, 2 * n:] if self._nk else np.zeros((K, n))
+        lam = np.array(xs)[:, :n]
         for k in range(K):
             lam[k] -= lam[k][nearest_median(lam[k])].mean()
         pi = np.eye(n) - 1.0 / n
-
-        for k in range(K):
-            kap[k] -= kap[k][nearest_median(kap[k])].mean()
-
-        def rel_sd(a):
-            return np.sqrt(np.clip(np.array([np.diagonal(pi @ P[a:a + n, a:a + n] @ pi)
-                                             for P in Ps]), 0.0, None))
-        return lam, rel_sd(0), kap, rel_sd(2 * n) if self._nk else np.zeros((K, n))
+        sd = np.sqrt(np.clip(np.array([np.diagonal(pi @ P[:n, :n] @ pi) for P in Ps]), 0.0, None))
+        return lam, sd
 
     def _tracker_noise(self) -> tuple:
         """(quant, jitter, rel, model_rel) as the tracking filter weighs a block: the noise
@@ -552,11 +582,10 @@ class SelfCal:
         var = var_counts / k**2 + (self.o.model_rel_sigma * np.linalg.norm(U[sensors], axis=1)) ** 2
         return np.sqrt(var) * f
 
-    def _update(self, U, mag, sensors, path, W=None) -> int:
-        """``W``: the block's speed-weighted sums (``_speed_sums``) when k is tracked."""
-        if _c.kernel is not None and W is None:
+    def _update(self, U, mag, sensors, path) -> int:
+        if _c.kernel is not None:
             return self._update_c(U, mag, sensors, path)
-        meas = self._measurement(U, mag, sensors, self._track_f, W)
+        meas = self._measurement(U, mag, sensors, self._track_f)
         if meas is None:
             return NO_UPDATE
         return self._kalman(*meas, path)
@@ -585,13 +614,21 @@ class SelfCal:
                 np.linalg.qr(rigid_matrix(pos), mode="complete")[0][:, 3:])
         return self._null[key]
 
-    def _measurement(self, U, mag, sensors, f: float = 1.0, W=None):
+    def _block_turn(self, U: np.ndarray, sensors: np.ndarray) -> float:
+        """The block's turn in rad: the rigid-body fit of its sums ``U`` (N, 2) mm."""
+        idx = np.flatnonzero(sensors)
+        pos = self.rig.positions_mm[idx] - self.rig.positions_mm[idx].mean(axis=0)
+        return float(np.linalg.lstsq(rigid_matrix(pos), U[idx].reshape(-1), rcond=None)[0][2])
+
+    def _measurement(self, U, mag, sensors, f: float = 1.0, W=None, turn=None):
         """The block's residual with the twist eliminated: (z, H, excited sensor indices, R),
         or None when fewer than two sensors moved (nothing relative to observe). ``W`` (N, 2):
         the sums of each read's motion times its floor speed (m/s), when k is tracked: a k
         error ``kap`` changes sensor i's sum by ``-kap_i W_i``, so H gets those columns after
-        the scales' (zero-mean too: a k common to all looks like the common scale while the
-        sensors move at one speed, and is calibrate's).
+        the scales' (whole, not zero-mean: a common k is seen where the sensors move at
+        different speeds, in a turn). ``turn`` (rad, the block's): then each sensor's position
+        error (x, y) too, whose effect in a turn looks like a speed dependence (the evidence
+        profiles them out).
 
         With ``sd`` each sum's noise, the twist is eliminated by projecting onto a basis of
         the complement of the rigid-body model's columns. For the whitened model (rows
@@ -610,6 +647,8 @@ class SelfCal:
             return None
         ex = idx[excited]
         cols = [Ui] if W is None else [Ui, -np.asarray(W)[idx]]
+        if turn is not None:    # a position error dp moves a sum by turn x dp
+            cols += [np.tile([0.0, turn], (m, 1)), np.tile([-turn, 0.0], (m, 1))]
         A = np.zeros((2 * m, ex.size * len(cols)))
         for q, X in enumerate(cols):
             for c, j in enumerate(np.flatnonzero(excited)):
@@ -621,13 +660,10 @@ class SelfCal:
 
     def _kalman(self, z, H, ex, R, path) -> int:
         """Innovation test, rate-bounded update of the excited sensors, common level re-pinned."""
-        n, m, nx = self.rig.n_sensors, ex.size, self.x.size
-        # the excited sensors' scales and rates (and k errors, when tracked)
-        cols = np.concatenate([ex, n + ex] + ([2 * n + ex] if self._nk else []))
+        n, nx = self.rig.n_sensors, self.x.size
+        cols = np.concatenate([ex, n + ex])  # the excited sensors' scales and rates
         Hf = np.zeros((H.shape[0], nx))
-        Hf[:, ex] = H[:, :m]
-        if self._nk:
-            Hf[:, 2 * n + ex] = H[:, m:]
+        Hf[:, ex] = H
         Pe = self.P[cols][:, cols]
         He = Hf[:, cols]
         Sinv = np.linalg.inv(He @ Pe @ He.T + R)
@@ -644,7 +680,7 @@ class SelfCal:
         # step leaves the scale uncertain for the next blocks instead of falsely settled
         f = np.ones(n)
         f[self._limited] = lim[self._limited] / np.abs(step[:n][self._limited])
-        K *= np.concatenate([f, f, np.ones(self._nk)])[:, None]
+        K *= np.concatenate([f, f])[:, None]
         self.x += K @ z
         ikh = np.eye(nx) - K @ Hf
         self.P = ikh @ self.P @ ikh.T + K @ R @ K.T
@@ -758,15 +794,14 @@ def apply_batch(rig: Rig, options: EstimatorOptions, u_mm: np.ndarray, usable: n
     u_causal = apply(sc, options.self_cal, u_mm, usable, quality, t_us)
     if not o.smooth:
         return u_causal, sc.report(SelfCalMode(options.self_cal) is SelfCalMode.ON)
-    lam, sd, kap, sd_k = smooth = sc.smoothed()
+    lam, sd = sc.smoothed()
     on = SelfCalMode(options.self_cal) is SelfCalMode.ON
     sc.events = [_smoothed_event(ev, np.asarray(sc.log_t), lam, sd) for ev in sc.events]
     if on and lam.shape[0] and sc.ever_evident:   # the whole run's smoothed estimates
         use = np.where(np.abs(lam) > o.apply_sigma * sd, lam, 0.0)
         block = np.minimum(np.arange(u_mm.shape[0]) // o.block_reads, lam.shape[0] - 1)
         g = use[block]
-        if o.track_speed_k:
-            use_k = np.where(np.abs(kap) > o.apply_sigma * sd_k, kap, 0.0)
-            g = g - use_k[block] * (read_speeds_m_s(u_mm, usable, t_us, None) - o.speed_k_ref_m_s)
+        if o.track_speed_k:   # the k in use over each block, as the forward pass had it
+            g = g - np.asarray(sc.log_applied_k)[block] * read_speeds_m_s(u_mm, usable, t_us, None)
         u_mm = u_mm * np.exp(-g)[..., None]
-    return u_mm, sc.report(on, smoothed=smooth)
+    return u_mm, sc.report(on, smoothed=(lam, sd))

@@ -92,21 +92,22 @@ class SelfCalOptions:
     # case 4.78 mm live instead of 5.47 but fails the exact-rig property at the modelled noise
     # (1 in 240 random examples: 1.06x OFF)
     evidence_prior_sigma: float = 0.03
-    evidence_prior_k_sigma: float = 0.03  # ... and their speed dependence off by N(0, this^2) per m/s
     evidence_prior_odds: float = 1.0
     evidence_mm: float = 3000.0
     evidence_min_mm: float = 100.0
     gate_sigma: float = 5.0  # innovation test (chi-square at this many sigma): above = a fault
-    # each sensor's speed dependence relative to the others (``Rig.speed_k``: the part redundancy
-    # sees; the common part is calibrate's): the rig file's k plus a state per sensor, numpy only
-    # (the C kernel's filter has no such state: False uses it)
-    track_speed_k: bool = False
-    speed_k0_per_m_s: float = 0.05  # prior sd of each sensor's k error (the issue's rigs: 4-9 %)
-    speed_k_rw_per_m_s_sqrt_m: float = 0.002  # its random walk per sqrt(m) of the sensor's path
-    # the scale state is the scale at this floor speed (k the slope about it): a rig file
-    # calibrated without k (or with a wrong k) is right near the speeds it was calibrated at,
-    # so the scale keeps its tight prior there and the two estimates hardly trade off
-    speed_k_ref_m_s: float = 0.0
+    # each sensor's speed dependence k (``Rig.speed_k``) less the rig file's, fitted as a
+    # constant (``selfcal.SelfCal._fit_k``) and reported relative to the others' (the common
+    # part is calibrate's); ``apply_speed_k``: the pose (and the scales' tracker) uses it as it
+    # uses a scale (significant, times the weight). Off: on the speed case the scales' tracker
+    # follows the speed-dependent part better by itself (calibrated without k 24.7 mm, with k
+    # applied 52.9; nominal 16.8 and 39.0; 6 seeds, live)
+    track_speed_k: bool = True
+    apply_speed_k: bool = False
+    speed_k0_per_m_s: float = 0.03  # sd reported before any block (the fit's prior)
+    speed_k_memory_mm: float = 10000.0
+    evidence_prior_k_sigma: float = 0.03  # the fit's prior sd of each k error, per m/s
+    evidence_pos_sigma_mm: float = 2.0  # ... and of each position coordinate's error
     quality_step: float = 10.0  # IMAGE_QUALITY step of a block mean that marks a new surface
     quality_tau_blocks: float = 20.0  # memory of the quality reference, in blocks
     surface_sigma: float = 0.10  # prior sd of the scale change at a surface boundary
