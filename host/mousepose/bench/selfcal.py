@@ -13,6 +13,7 @@ drift (sensor 0 scale 1.00 -> 1.08 over the run, quality unchanged), step (senso
 from __future__ import annotations
 
 import argparse
+import dataclasses
 
 import numpy as np
 
@@ -144,6 +145,52 @@ def short_rows(seeds):
     return rows
 
 
+# the exact-rig property test's distribution (tests/test_pose_selfcal.py,
+# test_the_default_never_hurts_an_exact_rig), drawn here from a seeded generator
+SWEEP_PATHS = ("inverted_l", "pivot", "semicircle", "spin", "zigzag", "random")
+
+
+def sweep_example(rng) -> dict:
+    """One example of the property test's distribution."""
+    return dict(path=str(rng.choice(SWEEP_PATHS)), duration_s=float(rng.uniform(2.0, 12.0)),
+                seed=int(rng.integers(0, 10_001)), speed=float(rng.uniform(60.0, 400.0)),
+                turn=float(rng.uniform(30.0, 180.0)), noisier=float(rng.choice([1.0, 2.0])),
+                mount_deg=rng.uniform(-20.0, 20.0, 3).tolist(),
+                scales=rng.uniform(0.9, 1.1, 3).tolist(), mirrored=int(rng.integers(-1, 3)))
+
+
+def exact_example(ex: dict, options=None) -> tuple[float, float]:
+    """(ATE of OFF, ATE of the default ON, live) on the example's exact rig, mm."""
+    from ..kinesim.sensors import NoiseModel
+    from ..pose.live import replay
+
+    base = load_rig("paper3")
+    rig = base.replace(angles_rad=base.angles_rad + np.radians(ex["mount_deg"]),
+                       scale=np.asarray(ex["scales"], float), flip_y=np.arange(3) == ex["mirrored"])
+    params = (dict(duration_s=ex["duration_s"], seed=ex["seed"], speed_mm_s=ex["speed"],
+                   turn_deg_s=ex["turn"]) if ex["path"] == "random"
+              else dict(turns=1.0) if ex["path"] == "spin" else {})
+    run = kinesim.simulate(rig, kinesim.make(ex["path"], **params), seed=ex["seed"],
+                           noise=NoiseModel(rel_sigma=0.01 * ex["noisier"],
+                                            jitter_counts=0.2 * ex["noisier"]))
+    opts = options or EstimatorOptions()
+    ate = [errors(run, *(lambda e: (e.xy_mm, e.yaw_rad))(
+        replay(rig, run.reads(), dataclasses.replace(opts, self_cal=mode))))[0]
+        for mode in (SelfCalMode.OFF, SelfCalMode.ON)]
+    return ate[0], ate[1]
+
+
+def exact_sweep(n: int, seed: int = 0, options=None) -> list:
+    """(ON / OFF, ATE off, ATE on, example) for ``n`` examples, worst first."""
+    rng = np.random.default_rng(seed)
+    rows = []
+    for _ in range(n):
+        ex = sweep_example(rng)
+        off, on = exact_example(ex, options)
+        rows.append((on / off, off, on, ex))
+    return sorted(rows, key=lambda r: -r[0])
+
+
 def speed_calibration_runs(true, push_m_s=(0.15, 0.35, 0.6), spin_rad_s=(1.6, 4.0), seed=0):
     """Issue 24.2's calibration: pushes of 1 m at ``push_m_s`` and spins of 2 turns at
     ``spin_rad_s``, simulated on ``true`` (``pose.calibration.Run``s)."""
@@ -206,7 +253,16 @@ def speed_rows(seeds):
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="bench_selfcal", description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--sweep", type=int, default=0, metavar="N",
+                    help="only the exact-rig sweep: N examples of the property test's distribution")
     args = ap.parse_args(argv)
+    if args.sweep:
+        rows = exact_sweep(args.sweep)
+        print(f"exact rig, {args.sweep} examples of the property test's distribution (seeded): "
+              f"ON / OFF worst {rows[0][0]:.3f}, {sum(r[0] > 1.05 for r in rows)} above 1.05")
+        for ratio, off, on, ex in rows[:5]:
+            print(f"  {ratio:.3f} ({off:.3f} -> {on:.3f} mm) {ex}")
+        return 0
     seeds = (1,) if args.quick else (1, 2, 3)
     speed_seeds = (1,) if args.quick else (1, 2, 3, 4, 5, 6)
     rows = [case_rows(name, seeds) for name in CASES]

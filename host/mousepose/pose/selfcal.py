@@ -441,19 +441,22 @@ class SelfCal:
             self._ev_rss += float(r @ Ri @ r)
             self._ev_dof += z.size
             self._ev_mm += float(path[ex].mean())
+        if self._ev_dof >= max(3 * (n - 1), 1):
+            # the noise as the residuals see it, from the first blocks on: the tracker that
+            # waited for the evidence's 100 mm believed the model meanwhile and, on a floor
+            # twice as noisy, followed the noise (zig-zag seed 640: 2 % at 2 s, 1.37x OFF)
+            self._infl = max(1.0, self._ev_rss / self._ev_dof)
+            self._track_f = float(np.sqrt(self._infl))
         if self._nk:
             self._fit_k(raw, path)
         if self._ev_mm < o.evidence_min_mm:
             return
         lam_j, V = np.linalg.eigh(self._ev_J)
         keep = lam_j > 1e-9 * max(float(lam_j[-1]), 1e-300)
-        rank = int(keep.sum())
-        if rank == 0:
+        if not keep.any():
             return
         lam_j, proj = lam_j[keep], (V[:, keep].T @ self._ev_b)
-        infl = max(1.0, self._ev_rss / self._ev_dof) if self._ev_dof >= 3 * rank else 1.0
-        self._infl = infl
-        self._track_f = float(np.sqrt(infl))
+        infl = self._infl
         self.weight = evidence_weight(proj, lam_j, infl, o.evidence_prior_sigma,
                                       o.evidence_prior_odds)
         self.evident = self.weight >= 0.5
