@@ -88,12 +88,20 @@ class SelfCalEstimate:
     sigma_rel: np.ndarray  # (N,) sd of each, relative to the others (the observable part)
     blocks_used: int
     blocks_rejected: int  # innovation test failed: a fault, not drift
+    # (N,) each sensor's speed dependence k per m/s less the rig file's, relative to the others
+    # (the common part is calibrate's), and its sd; None when not tracked
+    speed_k_rel: np.ndarray | None = None
+    speed_k_sigma: np.ndarray | None = None
 
     def as_dict(self) -> dict:
         """Plain values (a live view, /diagnostics key-values, JSON)."""
-        return {"t_us": int(self.t_us), "scale_rel": [float(v) for v in self.scale_rel],
-                "sigma_rel": [float(v) for v in self.sigma_rel],
-                "blocks_used": int(self.blocks_used), "blocks_rejected": int(self.blocks_rejected)}
+        d = {"t_us": int(self.t_us), "scale_rel": [float(v) for v in self.scale_rel],
+             "sigma_rel": [float(v) for v in self.sigma_rel],
+             "blocks_used": int(self.blocks_used), "blocks_rejected": int(self.blocks_rejected)}
+        if self.speed_k_rel is not None:
+            d["speed_k_rel"] = [float(v) for v in self.speed_k_rel]
+            d["speed_k_sigma"] = [float(v) for v in self.speed_k_sigma]
+        return d
 
 
 @dataclass
@@ -107,6 +115,8 @@ class SelfCalReport:
     events: list = field(default_factory=list)  # SurfaceEvent
     applied: bool = False  # ON mode: the pose used these scales
     smoothed: bool = False  # batch: estimates given the whole run (else as known at the time)
+    speed_k_rel: np.ndarray | None = None  # (B, N) per m/s (SelfCalEstimate's), None: not tracked
+    speed_k_sigma: np.ndarray | None = None  # (B, N)
 
 
 NO_UPDATE, USED, REJECTED = 0, 1, 2
@@ -162,8 +172,14 @@ class SelfCal:
         self.o: SelfCalOptions = options.self_cal_options
         self._noise = (options.quant_sigma_counts, options.jitter_sigma_counts, options.rel_sigma)
         n = rig.n_sensors
+        self._nk = n if self.o.track_speed_k else 0   # k errors in the evidence fit
         self.x = np.zeros(2 * n)  # lam (N,), then rho (N,) per metre
         self.P = np.diag(np.r_[np.full(n, self.o.sigma0**2), np.full(n, self.o.rate0_per_m**2)])
+        # each sensor's k less the rig file's, as the evidence's constant fit has it (per m/s),
+        # and its covariance (``_evidence``)
+        self._kap = np.zeros(n)
+        self._kap_cov = np.eye(n) * self.o.speed_k0_per_m_s**2
+        self._k_stale = False
         self._buf: list[tuple] = []
         self._buf_n = 0
         self._q_ref = np.full(n, np.nan)
@@ -173,6 +189,8 @@ class SelfCal:
         self.used = self.rejected = 0
         self._pi = np.eye(n) - 1.0 / n  # projector onto the observable (zero-mean) part
         self._applied = np.zeros(n)  # applied() after the last block (feed's hot loop)
+        self._applied_k = np.zeros(n)  # applied_k() after the last block
+        self._prev_t_us: int | None = None  # the last read fed (its speed's interval)
         self._null: dict[tuple, np.ndarray] = {}  # _null_basis per set of sensors
         self._full: tuple | None = None  # _block_c's null basis and gate for all sensors
         self._counts_per_mm = np.ascontiguousarray(rig.counts_per_mm, float)
@@ -180,12 +198,19 @@ class SelfCal:
         self.log_t: list[int] = []
         self.log_lam: list[np.ndarray] = []
         self.log_sd: list[np.ndarray] = []
+        self.log_k: list[np.ndarray] = []
+        self.log_sd_k: list[np.ndarray] = []
+        self.log_applied_k: list[np.ndarray] = []   # batch: the k in use over each block
         self.log_status: list[int] = []
         self.events: list[SurfaceEvent] = []
         # the evidence that the rig file is wrong (``_evidence``): the information form of a
         # constant-scale fit relative to the rig file over the recent blocks, forgotten with path
         self._ev_J = np.zeros((n, n))
         self._ev_b = np.zeros(n)
+        # the k fit (``_fit_k``): constant scales, k and the positions' x and y errors (mm),
+        # forgotten over speed_k_memory_mm
+        self._k_J = np.zeros((4 * self._nk, 4 * self._nk))
+        self._k_b = np.zeros(4 * self._nk)
         self._ev_rss = self._ev_dof = self._ev_mm = 0.0
         self._infl = 1.0       # the noise's variance over the model's, as the fit's residual says
         self._track_f = 1.0    # the tracking filter's noise sd over the model's (_tracker_noise)
@@ -199,24 +224,46 @@ class SelfCal:
         F = u_mm.shape[0]
         out = np.empty((F, self.rig.n_sensors))
         B = self.o.block_reads
+        v = None
+        if self._nk:
+            v = read_speeds_m_s(u_mm, avail, t_us, self._prev_t_us)
+            if F:
+                self._prev_t_us = int(t_us[-1])
         i = 0
         while i < F:
             take = min(B - self._buf_n, F - i)
             sl = slice(i, i + take)
-            out[sl] = self._applied
-            self._buf.append((u_mm[sl], avail[sl], None if quality is None else quality[sl], t_us[sl]))
+            out[sl] = self._applied if v is None else self._applied - self._applied_k * v[sl]
+            self._buf.append((u_mm[sl], avail[sl], None if quality is None else quality[sl], t_us[sl],
+                              None if v is None else v[sl]))
             self._buf_n += take
             i += take
             if self._buf_n == B:
                 parts = list(zip(*self._buf))
                 self._block(np.concatenate(parts[0]), np.concatenate(parts[1]),
-                            _block_quality(parts[2], parts[1]), np.concatenate(parts[3]))
+                            _block_quality(parts[2], parts[1]), np.concatenate(parts[3]),
+                            None if v is None else np.concatenate(parts[4]))
                 self._buf, self._buf_n = [], 0
         return out
 
     @property
     def lam(self) -> np.ndarray:
         return self.x[:self.rig.n_sensors]
+
+    @property
+    def kap(self) -> np.ndarray:
+        """(N,) each sensor's k per m/s less the rig file's, from the constant fit
+        (``_fit_k``; zeros when not tracked); only its relative part is seen."""
+        if self._k_stale:
+            self._solve_k()
+        return self._kap
+
+    @property
+    def kap_rel(self) -> np.ndarray:
+        """(N,) the k errors relative to the others' (their level pinned near the median, as
+        the scales'): the part the pose uses and the log reports."""
+        kap = self.kap
+        return kap - kap[nearest_median(kap)].mean()
 
     def applied(self, sd: np.ndarray | None = None) -> np.ndarray:
         """(N,) the log scales the pose uses (ON mode): an estimate within ``apply_sigma`` of the
@@ -234,10 +281,22 @@ class SelfCal:
         drifting = np.abs(self.x[n:]) > self.o.apply_sigma * sd_rho
         return np.where(drifting, lam, np.where(moved, self.weight * lam, 0.0))
 
+    def applied_k(self) -> np.ndarray:
+        """(N,) the k errors the pose uses (ON mode; read r of sensor i is divided by
+        ``exp(applied_i - applied_k_i v_ir)``, v its floor speed in m/s): as a scale is, a
+        relative k error (``kap_rel``) beyond ``apply_sigma`` of its sd, times ``weight``."""
+        if not (self._nk and self.o.apply_speed_k):
+            return np.zeros(self.rig.n_sensors)
+        kap = self.kap_rel
+        return np.where(np.abs(kap) > self.o.apply_sigma * self._sd_k(), self.weight * kap, 0.0)
+
     def estimates(self) -> SelfCalEstimate:
+        tracked = bool(self._nk)
         return SelfCalEstimate(t_us=self.t_us, scale_rel=np.exp(self.lam),
                                sigma_rel=self._sd() * np.sqrt(self._infl),
-                               blocks_used=self.used, blocks_rejected=self.rejected)
+                               blocks_used=self.used, blocks_rejected=self.rejected,
+                               speed_k_rel=self.kap_rel if tracked else None,
+                               speed_k_sigma=self._sd_k() * np.sqrt(self._infl) if tracked else None)
 
     def take_events(self) -> list[SurfaceEvent]:
         """Surface events reported since the previous call."""
@@ -246,23 +305,37 @@ class SelfCal:
 
     def report(self, applied: bool, smoothed=None) -> SelfCalReport:
         """``smoothed``: (lam, sd) per block from ``smoothed()``, reported instead of the
-        causal estimates (batch replay)."""
+        causal estimates (batch replay; the k errors are the causal fit's either way)."""
         if not self._log:
             raise RuntimeError("SelfCal(log=False) keeps no per-block log to report")
         n = self.rig.n_sensors
         lam, sd = smoothed if smoothed is not None else (self.log_lam, self.log_sd)
+        kap, sd_k = self.log_k, self.log_sd_k
+        tracked = bool(self._nk)
         return SelfCalReport(t_us=np.asarray(self.log_t, np.int64),
                              scale_rel=np.exp(np.reshape(lam, (-1, n))),
                              sigma_rel=np.reshape(sd, (-1, n)),
                              status=np.asarray(self.log_status, np.uint8),
                              events=list(self.events), applied=applied,
-                             smoothed=smoothed is not None)
+                             smoothed=smoothed is not None,
+                             speed_k_rel=np.reshape(kap, (-1, n)) if tracked else None,
+                             speed_k_sigma=np.reshape(sd_k, (-1, n)) if tracked else None)
 
     def _sd(self) -> np.ndarray:
         # the observable part: the variance of each scale relative to the others' mean
         n = self.rig.n_sensors
         pi = self._pi
         return np.sqrt(np.maximum(np.diagonal(pi @ self.P[:n, :n] @ pi), 0.0))
+
+    def _sd_k(self) -> np.ndarray:
+        """(N,) sd of each k error relative to the others' (``kap_rel``; zeros when not
+        tracked), the noise inflated as the fit measured it."""
+        n = self.rig.n_sensors
+        if not self._nk:
+            return np.zeros(n)
+        C = np.eye(n)    # kap_rel = C kap: less the mean of those nearest the median
+        C[:, nearest_median(self.kap)] -= 1.0 / (n - (n - 1) // 2)   # (kap: solved first)
+        return np.sqrt(np.maximum(np.diagonal(C @ self._kap_cov @ C.T), 0.0))
 
     def _transition(self, path_mm: np.ndarray) -> np.ndarray:
         n = self.rig.n_sensors
@@ -280,7 +353,8 @@ class SelfCal:
         P[d[n:], d[n:]] += self.o.rate_rw_per_m_sqrt_m**2 * path_mm / 1000.0
         self.P = P
 
-    def _block(self, u, avail, quality, t_us) -> None:
+    def _block(self, u, avail, quality, t_us, v=None) -> None:
+        """One block of reads; ``v`` (B, N): each read's floor speed in m/s (tracking k)."""
         B, n = avail.shape
         sensors = avail.sum(axis=0) * 2 >= B  # a sensor missing most of the block sits it out
         rows = avail[:, sensors].all(axis=1)
@@ -291,7 +365,15 @@ class SelfCal:
             mag = np.sqrt(np.sum(u_rows[:, sensors] ** 2, axis=2))  # (rows, n) mm per read
             path[sensors] = mag.sum(axis=0)
             # the block against the rig file itself (before the scales divide it)
-            raw = self._measurement(u_rows.sum(axis=0), mag, sensors)
+            U0 = u_rows.sum(axis=0)
+            raw = self._measurement(U0, mag, sensors,
+                                    W=None if v is None else _speed_sums(u_rows, v[rows]),
+                                    turn=None if v is None else self._block_turn(U0, sensors))
+        if v is not None and self._applied_k.any():
+            # the tracker sees the reads with the k in use divided out (as the pose does), so
+            # its scales are what that leaves; none in use: the reads as they are (the C path)
+            u = u * np.exp(self._applied_k * v)[..., None]
+            u_rows = u[rows]
         if (_c.kernel is not None and self._history is None and not self._pending
                 and (quality is None or not np.isnan(quality).any())
                 and self._block_c(u, avail, quality, t_us, raw if enough else None, path)):
@@ -313,9 +395,16 @@ class SelfCal:
             self._history["P_f"].append(self.P.copy())
         sd = self._sd()
         self._settle(path, sd)
-        self._evidence(raw if enough and status == USED else None, path)
+        self._finish_block(status, sd, raw if enough and status == USED else None, path)
+
+    def _finish_block(self, status: int, sd: np.ndarray, raw, path) -> None:
+        """After the tracker's update (Python or C): the evidence, the log, what the pose uses."""
+        if self._log and self._history is not None:
+            self.log_applied_k.append(self._applied_k)   # in use over this block (batch)
+        self._evidence(raw, path)
         self._logged(status, sd)
         self._applied = self.applied(sd)
+        self._applied_k = self.applied_k()
 
     def _ev_forget(self, f: float) -> None:
         """The evidence's information times ``f`` (0: forgotten, the path it took is kept)."""
@@ -341,31 +430,74 @@ class SelfCal:
         self._ev_forget(np.exp(-float(path.mean()) / o.evidence_mm))
         if raw is not None:
             z, H, ex, R = raw
+            m = ex.size
             Hn = np.zeros((H.shape[0], n))
-            Hn[:, ex] = H
+            Hn[:, ex] = H[:, :m]
             Ri = np.linalg.inv(R)
             RiH = Ri @ Hn
             self._ev_J += Hn.T @ RiH
             self._ev_b += RiH.T @ z
-            r = z - H @ self.lam[ex]   # against the tracked scales: the noise, not the change
+            r = z - H[:, :m] @ self.lam[ex]   # against the tracked scales: the noise, not the change
             self._ev_rss += float(r @ Ri @ r)
             self._ev_dof += z.size
             self._ev_mm += float(path[ex].mean())
+        if self._ev_dof >= max(3 * (n - 1), 1):
+            # the noise as the residuals see it, from the first blocks on: the tracker that
+            # waited for the evidence's 100 mm believed the model meanwhile and, on a floor
+            # twice as noisy, followed the noise (zig-zag seed 640: 2 % at 2 s, 1.37x OFF)
+            self._infl = max(1.0, self._ev_rss / self._ev_dof)
+            self._track_f = float(np.sqrt(self._infl))
+        if self._nk:
+            self._fit_k(raw, path)
         if self._ev_mm < o.evidence_min_mm:
             return
         lam_j, V = np.linalg.eigh(self._ev_J)
         keep = lam_j > 1e-9 * max(float(lam_j[-1]), 1e-300)
-        rank = int(keep.sum())
-        if rank == 0:
+        if not keep.any():
             return
         lam_j, proj = lam_j[keep], (V[:, keep].T @ self._ev_b)
-        infl = max(1.0, self._ev_rss / self._ev_dof) if self._ev_dof >= 3 * rank else 1.0
-        self._infl = infl
-        self._track_f = float(np.sqrt(infl))
+        infl = self._infl
         self.weight = evidence_weight(proj, lam_j, infl, o.evidence_prior_sigma,
                                       o.evidence_prior_odds)
         self.evident = self.weight >= 0.5
         self.ever_evident |= self.evident
+
+    def _fit_k(self, raw, path) -> None:
+        """Each sensor's k less the rig file's: a constant fit of the scales, the k and the
+        positions' errors to the used blocks (``raw``: the measurement against the rig file
+        with k's and the positions' columns; None: nothing new), forgotten over
+        ``speed_k_memory_mm`` of path. The positions are a nuisance (in a turn a position
+        error looks like a speed dependence; profiled out under ``evidence_pos_sigma_mm``),
+        which leaves the common k as unseen as the common scale. The estimate is the
+        posterior mean and covariance under N(0, ``evidence_prior_k_sigma``^2) (the noise
+        inflated by ``_infl``): little information leaves k near 0, not wild."""
+        o, n = self.o, self.rig.n_sensors
+        f = np.exp(-float(path.mean()) / o.speed_k_memory_mm)
+        self._k_J *= f
+        self._k_b *= f
+        if raw is not None:
+            z, H, ex, R = raw
+            m = ex.size
+            Hn = np.zeros((H.shape[0], 4 * n))
+            for q in range(4):     # scales, k, positions x, positions y
+                Hn[:, q * n + ex] = H[:, q * m:(q + 1) * m]
+            RiH = np.linalg.solve(R, Hn)
+            self._k_J += Hn.T @ RiH
+            self._k_b += RiH.T @ z
+        self._k_stale = True
+
+    def _solve_k(self) -> None:
+        """``_fit_k``'s estimate from its information (when asked: a live view, the log)."""
+        o, n = self.o, self.rig.n_sensors
+        self._k_stale = False
+        J, b, infl = self._k_J, self._k_b, self._infl
+        a, q = slice(0, 2 * n), slice(2 * n, 4 * n)
+        G = np.linalg.solve(J[q, q] + np.eye(2 * n) * infl / o.evidence_pos_sigma_mm**2, J[q, a]).T
+        J, b = J[a, a] - G @ J[q, a], b[a] - G @ b[q]
+        prior = np.r_[np.full(n, o.evidence_prior_sigma**2), np.full(n, o.evidence_prior_k_sigma**2)]
+        cov = np.linalg.inv(J / infl + np.diag(1.0 / prior))
+        self._kap = (cov @ b)[n:] / infl
+        self._kap_cov = cov[n:, n:]
 
     def _logged(self, status: int, sd: np.ndarray) -> None:
         """The block's entry in the per-block log (the report's), when kept."""
@@ -374,6 +506,9 @@ class SelfCal:
             self.log_lam.append(self.lam.copy())
             self.log_sd.append(sd * np.sqrt(self._infl))   # as reported: the noise as seen
             self.log_status.append(status)
+            if self._nk:
+                self.log_k.append(self.kap_rel)
+                self.log_sd_k.append(self._sd_k())
 
     def _counted(self, status: int, limited: np.ndarray) -> int:
         """An update's verdict counted (``limited``: the C update's rate-bound flags)."""
@@ -408,9 +543,7 @@ class SelfCal:
             return False
         self.t_us = int(t_us[-1])
         status = self._counted(status, limited)
-        self._evidence(raw if status == USED else None, path_py)
-        self._logged(status, sd)
-        self._applied = self.applied(sd)
+        self._finish_block(status, sd, raw if status == USED else None, path_py)
         return True
 
     def smoothed(self) -> tuple[np.ndarray, np.ndarray]:
@@ -484,9 +617,21 @@ class SelfCal:
                 np.linalg.qr(rigid_matrix(pos), mode="complete")[0][:, 3:])
         return self._null[key]
 
-    def _measurement(self, U, mag, sensors, f: float = 1.0):
+    def _block_turn(self, U: np.ndarray, sensors: np.ndarray) -> float:
+        """The block's turn in rad: the rigid-body fit of its sums ``U`` (N, 2) mm."""
+        idx = np.flatnonzero(sensors)
+        pos = self.rig.positions_mm[idx] - self.rig.positions_mm[idx].mean(axis=0)
+        return float(np.linalg.lstsq(rigid_matrix(pos), U[idx].reshape(-1), rcond=None)[0][2])
+
+    def _measurement(self, U, mag, sensors, f: float = 1.0, W=None, turn=None):
         """The block's residual with the twist eliminated: (z, H, excited sensor indices, R),
-        or None when fewer than two sensors moved (nothing relative to observe).
+        or None when fewer than two sensors moved (nothing relative to observe). ``W`` (N, 2):
+        the sums of each read's motion times its floor speed (m/s), when k is tracked: a k
+        error ``kap`` changes sensor i's sum by ``-kap_i W_i``, so H gets those columns after
+        the scales' (whole, not zero-mean: a common k is seen where the sensors move at
+        different speeds, in a turn). ``turn`` (rad, the block's): then each sensor's position
+        error (x, y) too, whose effect in a turn looks like a speed dependence (the evidence
+        profiles them out).
 
         With ``sd`` each sum's noise, the twist is eliminated by projecting onto a basis of
         the complement of the rigid-body model's columns. For the whitened model (rows
@@ -504,17 +649,23 @@ class SelfCal:
         if excited.sum() < 2:
             return None
         ex = idx[excited]
-        A = np.zeros((2 * m, ex.size))
-        for c, j in enumerate(np.flatnonzero(excited)):
-            A[2 * j:2 * j + 2, c] = Ui[j]
-        A = A @ (np.eye(ex.size) - 1.0 / ex.size)  # zero-mean changes: the common scale is not seen
+        cols = [Ui] if W is None else [Ui, -np.asarray(W)[idx]]
+        if turn is not None:    # a position error dp moves a sum by turn x dp
+            cols += [np.tile([0.0, turn], (m, 1)), np.tile([-turn, 0.0], (m, 1))]
+        A = np.zeros((2 * m, ex.size * len(cols)))
+        for q, X in enumerate(cols):
+            for c, j in enumerate(np.flatnonzero(excited)):
+                A[2 * j:2 * j + 2, q * ex.size + c] = X[j]
+        # zero-mean scale changes: the common scale is not seen. A common k is, where the
+        # sensors move at different speeds (a turn), so k's columns are kept whole
+        A[:, :ex.size] = A[:, :ex.size] @ (np.eye(ex.size) - 1.0 / ex.size)
         return N.T @ Ui.reshape(-1), N.T @ A, ex, (N.T * np.repeat(sd**2, 2)) @ N
 
     def _kalman(self, z, H, ex, R, path) -> int:
         """Innovation test, rate-bounded update of the excited sensors, common level re-pinned."""
-        n = self.rig.n_sensors
+        n, nx = self.rig.n_sensors, self.x.size
         cols = np.concatenate([ex, n + ex])  # the excited sensors' scales and rates
-        Hf = np.zeros((H.shape[0], 2 * n))
+        Hf = np.zeros((H.shape[0], nx))
         Hf[:, ex] = H
         Pe = self.P[cols][:, cols]
         He = Hf[:, cols]
@@ -522,7 +673,7 @@ class SelfCal:
         if float(z @ Sinv @ z) > chi2_gate(H.shape[0], self.o.gate_sigma):
             self.rejected += 1
             return REJECTED
-        K = np.zeros((2 * n, H.shape[0]))
+        K = np.zeros((nx, H.shape[0]))
         K[cols] = Pe @ He.T @ Sinv  # only the excited sensors change
         step = K @ z
         lim = self.o.max_rate_per_mm * path
@@ -534,7 +685,7 @@ class SelfCal:
         f[self._limited] = lim[self._limited] / np.abs(step[:n][self._limited])
         K *= np.concatenate([f, f])[:, None]
         self.x += K @ z
-        ikh = np.eye(2 * n) - K @ Hf
+        ikh = np.eye(nx) - K @ Hf
         self.P = ikh @ self.P @ ikh.T + K @ R @ K.T
         if ex.size >= 3:
             near = ex[nearest_median(self.x[ex])]
@@ -595,6 +746,24 @@ def _block_quality(parts, avail_parts):
                            for q, a in zip(parts, avail_parts)])
 
 
+def read_speeds_m_s(u_mm: np.ndarray, avail: np.ndarray, t_us: np.ndarray,
+                    prev_t_us: int | None) -> np.ndarray:
+    """(F, N) each sensor's floor speed over each read, m/s: its motion ``u_mm`` (F, N, 2)
+    over the read's interval (from ``prev_t_us`` for the first; none, or not available: 0)."""
+    t = np.asarray(t_us, np.int64)
+    if t.size == 0:
+        return np.zeros(avail.shape)
+    dt = np.diff(t, prepend=t[0] if prev_t_us is None else prev_t_us).astype(float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        v = np.sqrt(np.sum(u_mm**2, axis=2)) * 1e3 / dt[:, None]
+    return np.where(avail & (dt[:, None] > 0) & np.isfinite(v), v, 0.0)
+
+
+def _speed_sums(u_rows: np.ndarray, v_rows: np.ndarray) -> np.ndarray:
+    """(N, 2) sum over the rows of each read's motion times its speed (``_measurement``'s W)."""
+    return np.sum(u_rows * v_rows[..., None], axis=0)
+
+
 def apply(sc: SelfCal, mode, u_mm: np.ndarray, usable: np.ndarray, quality, t_us) -> np.ndarray:
     """Feed the filter one batch of reads; returns ``u_mm`` as the pose should use it (corrected
     by the scales applied at each read in ON mode, unchanged in TRACK mode)."""
@@ -634,5 +803,8 @@ def apply_batch(rig: Rig, options: EstimatorOptions, u_mm: np.ndarray, usable: n
     if on and lam.shape[0] and sc.ever_evident:   # the whole run's smoothed estimates
         use = np.where(np.abs(lam) > o.apply_sigma * sd, lam, 0.0)
         block = np.minimum(np.arange(u_mm.shape[0]) // o.block_reads, lam.shape[0] - 1)
-        u_mm = u_mm * np.exp(-use[block])[..., None]
+        g = use[block]
+        if o.track_speed_k:   # the k in use over each block, as the forward pass had it
+            g = g - np.asarray(sc.log_applied_k)[block] * read_speeds_m_s(u_mm, usable, t_us, None)
+        u_mm = u_mm * np.exp(-g)[..., None]
     return u_mm, sc.report(on, smoothed=(lam, sd))
