@@ -14,7 +14,7 @@ import pytest
 from mousepose.firmware.boards import get_board
 from mousepose.firmware.build import BUILD_DIR, build_firmware
 from mousepose.protocol import MsgType, Status, decode_bytes
-from mousepose.protocol.messages import GST_FAULT, GST_OK
+from mousepose.protocol.messages import GST_FAULT, GST_OK, GST_REINIT
 from mousepose.vrig import smoke
 
 BOOT_MS = 330
@@ -76,3 +76,73 @@ def test_gyro_read_every_tick_leaves_the_latch_and_the_ticks_alone(board_name, n
         "busy_cycles_mean": st["busy_cycles_mean"], "busy_cycles_max": st["busy_cycles_max"],
         "frame_hz": events[0].fields["frame_hz"] if events[0].type is MsgType.INFO else None}
     figures.write_text(json.dumps(data, indent=1, sort_keys=True))
+
+
+TICK_CYCLES = smoke.F_CPU_HZ // 1000
+
+
+@pytest.fixture(scope="module")
+def unplug_runs():
+    """Per board, N = 3: a clean run and the same run with the gyro unplugged and replugged
+    (at three phases of a tick), in exact cycles."""
+    cache = {}
+
+    def get(board_name, phase):
+        if board_name not in cache:
+            elf = build_firmware(env=get_board(board_name).env,
+                                 build_flags=["-DMP_N_SENSORS=3", "-DMP_GYRO=1"])
+            cache[board_name] = (elf, smoke.build_harness(board_name), {})
+        elf, harness, runs = cache[board_name]
+        if phase not in runs:
+            start = smoke.ms_to_cycles(BOOT_MS + 60)
+            plug = () if phase is None else (
+                (start + smoke.ms_to_cycles(300) + phase, False),
+                (start + smoke.ms_to_cycles(700) + phase, True))
+            runs[phase] = (plug, smoke.run(elf, 3, start + smoke.ms_to_cycles(1000),
+                                           harness=harness, measure_from=start, imu=True,
+                                           imu_plug=plug))
+        return runs[phase]
+    return get
+
+
+@pytest.mark.parametrize("board_name", ["mega", "nano"])
+@pytest.mark.parametrize("phase", [0, 5_000, 12_000])
+def test_unplug_and_replug_are_seen_within_a_frame_and_leave_the_mice_alone(
+        unplug_runs, board_name, phase):
+    """Issue 25's acceptance in simavr cycles: the gyro unplugged at a cycle (three phases of
+    the 16,000-cycle tick) is FAULT in every SAMPLE from the second tick after it (a
+    transaction started before the unplug may still land in the next), the sums hold; after
+    the replug OK again within 100 ms (REINIT on the way); the mice's latch stays within its
+    1 us spread through it all, no tick is SKIPPED, and every sensor block of every SAMPLE
+    is the clean run's, field for field."""
+    (unplug_at, _), (replug_at, _) = unplug_runs(board_name, phase)[0]
+    run = unplug_runs(board_name, phase)[1]
+    clean = unplug_runs(board_name, None)[1]
+    # device time of a cycle: tick k's compare is at c0 + k * TICK_CYCLES, its t_us k * 1000
+    c0 = run.ticks[0][0] % TICK_CYCLES
+
+    def dev_us(cycle):
+        return (cycle - c0) * 1000 / TICK_CYCLES
+
+    def samples(r):
+        return [e.fields for e in decode_bytes(r.uart)[0] if e.ok and e.type is MsgType.SAMPLE]
+
+    got, ref = samples(run), samples(clean)
+    assert [s["t_us"] for s in got] == [s["t_us"] for s in ref]
+    assert [s["sensors"] for s in got] == [s["sensors"] for s in ref]
+    t_u, t_r = dev_us(unplug_at), dev_us(replug_at)
+    st = {s["t_us"]: s["gyro"]["status"] for s in got}
+    z = {s["t_us"]: s["gyro"]["z_sum"] for s in got}
+    ok = {t: v & GST_OK and not v & GST_FAULT for t, v in st.items()}
+    assert all(ok[t] for t in st if t_u - 100_000 < t < t_u)
+    down = [t for t in st if t_u + 1000 < t < t_r]
+    assert down and not any(ok[t] for t in down)
+    assert len({z[t] for t in down}) == 1                      # the sums hold
+    back = min(t for t in st if t > t_r and ok[t])
+    assert back - t_r <= 100_000, back - t_r
+    assert all(ok[t] for t in st if t >= back)
+    assert any(st[t] & GST_REINIT for t in st if t_r < t <= back)
+    delays = [d for _, d, _ in run.ticks if d]
+    assert len(delays) >= 998 and max(delays) - min(delays) <= LATCH_SPREAD_NS
+    assert run.stats["idle_ticks"] == 0 and run.stats["imu_nacked"] > 0
+    assert all(not b["status"] & 0x80 for s in got for b in s["sensors"])
