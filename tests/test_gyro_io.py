@@ -92,3 +92,61 @@ def test_calibrate_fits_the_gyros_scale_from_the_spins(tmp_path, capsys):
     assert "gyro: scale 1.02" in capsys.readouterr().out
     imu = load_rig(str(tmp_path / "cal.toml")).imu
     assert abs(imu.scale - 1.025) < max(3 * imu.scale_sd, 5e-4) and imu.scale_sd < 0.002
+
+
+# A log from another tool, written here from the documented format (io/rawcsv.py's docstring,
+# the README's `gz_raw` / `[imu]`), not by mousepose's writer: rows every 10 ms (ten 1 kHz
+# ticks each), columns in its own order, no s{i}_ok, no gyro_ok, an extra column of its own.
+HAND_RIG = """# another robot: three sensors, chip axes = body axes, the gyro upside down at +-500 dps
+cpi = 1000
+[[sensor]]
+x_mm = 0.0
+y_mm = 75.0
+[[sensor]]
+x_mm = 0.0
+y_mm = -75.0
+[[sensor]]
+x_mm = 120.0
+y_mm = 0.0
+[imu]
+lsb_per_dps = 65.5
+sign = -1
+"""
+
+
+def hand_spin_csv(rest_rows=50, spin_rows=100, rest_after=50):
+    """0.5 s still, a counter-clockwise spin in place, 0.5 s still. The mice: per row s0 dx
+    -45, s1 dx +45, s2 dy +72 counts: a rigid turn of 45 / (75 mm * 1000 / 25.4 counts/mm) =
+    0.01524 rad (0.873195 deg) a row about the origin (72 / 120 mm gives the same), 87.3195
+    deg in all: the floor reads 3 % short. The gyro: the true 90 dps (0.9 deg a row, 90 deg
+    in all): 90 * 65.5 = 5895 LSB a tick, 58950 a row; upside down (sign -1) the chip reads
+    -58950, plus its zero-rate offset of +1 dps (65.5 LSB a tick, +655 a row) at rest and
+    turning alike: -58295 a row turning, +655 still."""
+    lines = ["time_us,gz_raw,s0_dx,s0_dy,s1_dx,s1_dy,s2_dx,s2_dy,battery_mv"]
+    t = 0
+    for k in range(rest_rows + spin_rows + rest_after + 1):
+        turning = rest_rows < k <= rest_rows + spin_rows
+        gz = 0 if k == 0 else (-58950 + 655 if turning else 655)
+        m = (-45, 0, 45, 0, 0, 72) if turning else (0,) * 6
+        lines.append(",".join(str(v) for v in (t, gz, *m, 7400 - k)))
+        t += 10_000
+    return "\n".join(lines).replace("time_us", "t_us") + "\n"
+
+
+def test_a_log_of_another_tool_replays_with_its_imu_table(tmp_path, capsys):
+    rig, csv = tmp_path / "rig.toml", tmp_path / "log.csv"
+    rig.write_text(HAND_RIG)
+    csv.write_text(hand_spin_csv())
+    r = read_raw_csv(csv, 3)
+    assert r.gz_raw[51] == -58295 and r.gyro_ok.all() and r.t_us[1] == 10_000
+    fused, mice = tmp_path / "f.tum", tmp_path / "m.tum"
+    assert main(["replay", "--rig", str(rig), "--raw", str(csv), "--tum", str(fused)]) == 0
+    assert main(["replay", "--rig", str(rig), "--raw", str(csv), "--tum", str(mice),
+                 "--no-fusion"]) == 0
+    f, m = np.degrees(read_tum(fused).yaw_rad), np.degrees(read_tum(mice).yaw_rad)
+    assert abs(m[-1] - 87.3195) < 0.01                   # the mice alone: 3 % short
+    # fused: the gyro's 90 deg, its +1 dps offset (body frame -1 dps) measured in the rest
+    # before the spin; a sign, scale or tick rate read wrong would give -90, 45 or 900
+    assert abs(f[-1] - 90.0) < 0.05, f[-1]
+    assert abs(f[50]) < 0.01 and abs(f[100] - 45.0) < 0.3
+    assert "gyro bias -1.00" in capsys.readouterr().err

@@ -46,11 +46,22 @@ TURN_DEG_S = 78.0
 STOP_EVERY_S = 10.0  # a 1 s stop at the end of every 10 s (the gyro's bias measured there)
 
 
-def drive_faults(n: int = 3) -> list:
-    """Every sensor 6 % short from 20 s on (quality unchanged), sensor 1 drifting to +4 %."""
-    return ([Fault(i, FaultKind.SURFACE, 20.0, 1e9, scale=0.94, surface_quality=100)
+def drive_faults(n: int = 3, after_s: float = 0.0) -> list:
+    """Every sensor 6 % short from 20 s on (quality unchanged), sensor 1 drifting to +4 %
+    (``after_s``: the drive starts that much later)."""
+    return ([Fault(i, FaultKind.SURFACE, 20.0 + after_s, 1e9, scale=0.94, surface_quality=100)
              for i in range(n)]
-            + [Fault(1, FaultKind.SCALE_DRIFT, 0.0, DURATION_S + 1.0, scale=1.04)])
+            + [Fault(1, FaultKind.SCALE_DRIFT, after_s, DURATION_S + 1.0 + after_s, scale=1.04)])
+
+
+def with_rest(tr: Trajectory, extra_s: float) -> Trajectory:
+    """``tr`` with ``extra_s`` more seconds at rest before it (its start's rest longer)."""
+    k = int(round(extra_s * 1e6 / tr.read_period_us)) * tr.substeps
+    if k <= 0:
+        return tr
+    idle = (0, k, lambda a, b: np.zeros((b - a, 3)), np.zeros(3))
+    segs = (idle,) + tuple((first + k, n, fill, peak) for first, n, fill, peak in tr.segments)
+    return Trajectory(tr.name, tr.read_period_us, tr.substeps, segs, tr.n_sub + k)
 
 
 def patrol(seed: int, read_period_us: int = 1000, stops: bool = True, substeps: int = 4) -> Trajectory:
@@ -76,16 +87,19 @@ def patrol(seed: int, read_period_us: int = 1000, stops: bool = True, substeps: 
     idle = np.zeros((int(round(0.2 / dt)), 3))
     tw = np.concatenate([idle, np.stack([250.0 * ramp, np.zeros(n), w * ramp], axis=1) * dt, idle])
     tw = np.concatenate([tw, np.zeros(((-tw.shape[0]) % substeps, 3))])
-    return Trajectory("patrol", read_period_us, substeps, ((0, tw.shape[0], lambda a, b: tw[a:b]),),
-                      tw.shape[0])
+    return Trajectory("patrol", read_period_us, substeps,
+                      ((0, tw.shape[0], lambda a, b: tw[a:b], np.abs(tw).max(axis=0)),), tw.shape[0])
 
 
 def drive(seed: int = 1, gyro: GyroModel | None = None, read_period_us: int = 1000,
-          stops: bool = True, kind: str = "random", drift: float | None = None):
+          stops: bool = True, kind: str = "random", drift: float | None = None,
+          rest_s: float = 0.2, bias: float | None = None):
     """(rig, SimRun, Reads with the gyro) of the drive (``stops`` False: no stop between its
     start and its end, where only the mice can tell the gyro's bias; ``kind`` "patrol": the
     patrol, its gyro's offset drawn from 0.3-1.0 dps unless ``gyro`` is given; ``drift``: the
-    gyro's bias random walk, dps/sqrt(s), instead of GyroModel's)."""
+    gyro's bias random walk, dps/sqrt(s), instead of GyroModel's; ``rest_s``: the start's rest
+    (0.2 s as made); ``bias``: the gyro's zero-rate offset, dps, instead of GyroModel's or the
+    patrol's draw)."""
     rig = load_rig("paper3")
     if kind == "patrol":
         tr = patrol(seed, read_period_us, stops)
@@ -99,7 +113,11 @@ def drive(seed: int = 1, gyro: GyroModel | None = None, read_period_us: int = 10
     gyro = gyro or GyroModel()
     if drift is not None:
         gyro = dataclasses.replace(gyro, bias_rw_dps_per_sqrt_s=drift)
-    run = kinesim.simulate(rig, tr, faults=drive_faults(rig.n_sensors), seed=seed)
+    if bias is not None:
+        gyro = dataclasses.replace(gyro, bias_dps=bias)
+    extra = max(0.0, rest_s - 0.2)
+    tr = with_rest(tr, extra)
+    run = kinesim.simulate(rig, tr, faults=drive_faults(rig.n_sensors, extra), seed=seed)
     gz = read_sums(tr, gyro, tick_us=1000, seed=seed + 1000)
     reads = dataclasses.replace(run.reads(), gz_raw=gz, gyro_ok=np.ones(gz.size, bool))
     return rig, run, reads
@@ -148,8 +166,9 @@ def figures(run, xy, yaw) -> tuple[float, float, float]:
     return float(np.sqrt(np.mean(d * d))), float(abs(d[-1])), r.ate_mm
 
 
-def case(seed: int, stops: bool = True, kind: str = "random", drift: float | None = None) -> dict:
-    rig, run, reads = drive(seed, stops=stops, kind=kind, drift=drift)
+def case(seed: int, stops: bool = True, kind: str = "random", drift: float | None = None,
+         rest_s: float = 0.2, bias: float | None = None) -> dict:
+    rig, run, reads = drive(seed, stops=stops, kind=kind, drift=drift, rest_s=rest_s, bias=bias)
     on = EstimatorOptions(self_cal=SelfCalMode.ON)
     rows = {}
     e = estimate(rig, informed(run, reads))
@@ -192,14 +211,114 @@ def meets(r, col: str = "fused_live") -> bool:
     return v[0] <= GOAL_DEG and v[1] <= GOAL_DEG and ratios(r)[col == "fused_live"] <= GOAL_RATIO
 
 
+def heading_rw(err_rad: np.ndarray, t_s: np.ndarray, lags_s=(0.5, 2.0, 10.0)) -> float:
+    """deg^2/s: the random walk of a heading error, the mean over ``lags_s`` of the variance
+    of its change over the lag divided by the lag."""
+    e = np.degrees(err_rad)
+    dt = float(np.median(np.diff(t_s)))
+    out = []
+    for lag in lags_s:
+        k = int(round(lag / dt))
+        d = e[k:] - e[:-k]
+        out.append(float(np.mean(d * d)) / lag)
+    return float(np.mean(out))
+
+
+def rest_ends(run, still_ms: float = 20.0) -> tuple[float, float, float]:
+    """(start rest, motion, end rest) in s: the reads of exactly no motion at either end, less
+    the ``still_ms`` stillness takes to be declared, and the time between."""
+    tw = run.trajectory.read_twists()[1:]
+    moving = np.flatnonzero(np.any(tw != 0.0, axis=1))
+    dt = run.trajectory.read_period_us * 1e-6
+    a, b = moving[0] * dt, (tw.shape[0] - 1 - moving[-1]) * dt
+    return (max(0.0, a - still_ms * 1e-3), (moving[-1] - moving[0] + 1) * dt,
+            max(0.0, b - still_ms * 1e-3))
+
+
+def heading_bound(rest0_s: float, move_s: float, rest1_s: float, q_deg2_s: float,
+                  arw_deg_sqrt_s: float, drift_dps_sqrt_s: float, step_s: float = 0.05) -> float:
+    """deg: the final heading sd of the best estimate from all the data (the smoother's at
+    the last read, which a causal filter can reach there): the gyro's angle (white rate
+    noise ``arw``, its offset a random walk of ``drift`` from a start of prior sd 2 dps, the filter's), the mice's
+    heading (a random walk of ``q``) while moving, and at rest the true turn 0. Exact
+    Gaussian conditioning on a grid of ``step_s``."""
+    parts = [(x, max(1, int(math.ceil(x / step_s))) if x > 0 else 0) for x in (rest0_s, move_s, rest1_s)]
+    dt = np.concatenate([np.full(n, x / n) for x, n in parts if n])
+    moving = np.concatenate([np.full(n, k == 1) for k, (_, n) in enumerate(parts) if n])
+    M = dt.size
+    # unknowns z: b0, drift steps (M), gyro angle noise (M), mice heading steps (M)
+    var = np.concatenate([[2.0 ** 2], drift_dps_sqrt_s ** 2 * dt, arw_deg_sqrt_s ** 2 * dt,
+                          q_deg2_s * dt])
+    # b_k dt_k = (b0 + sum_{j<k} beta_j) dt_k
+    A = np.zeros((M, 1 + 3 * M))
+    A[:, 0] = dt
+    A[:, 1:1 + M] = np.tril(np.ones((M, M)), -1) * dt[:, None]
+    A[:, 1 + M:1 + 2 * M] = np.eye(M)
+    A[:, 1 + 2 * M:] = -np.diag(moving.astype(float))  # y = gyro angle - mice heading (or 0 at rest)
+    a = A[:, :1 + 2 * M].sum(axis=0)  # the target: the gyro's angle error at the end
+    a = np.concatenate([a, np.zeros(M)])
+    S = (A * var) @ A.T
+    c = (A * var) @ a
+    return math.sqrt(max(float(a @ (var * a) - c @ np.linalg.solve(S, c)), 0.0))
+
+
+def limit_case(seed: int, drift: float | None, rest_s: float, bias: float | None,
+               gyro: GyroModel | None = None) -> dict:
+    """The no-stop drive of ``seed``: the told mice's heading random walk, the bound on the
+    final heading sd it and the gyro allow, and the fusion (live) against it."""
+    rig, run, reads = drive(seed, gyro, stops=False, drift=drift, rest_s=rest_s, bias=bias)
+    t = run.t_us * 1e-6
+    told = estimate(rig, informed(run, reads))
+    q = heading_rw(told.yaw_rad - run.gt_yaw_rad, t)
+    g = gyro or GyroModel()
+    d = g.bias_rw_dps_per_sqrt_s if drift is None else drift
+    arw = g.angle_random_walk_dps_per_sqrt_s(1e-3)
+    r0, mv, r1 = rest_ends(run)
+    told_live = replay(rig, informed(run, reads))
+    xy, yaw, state = live(rig, reads, EstimatorOptions(self_cal=SelfCalMode.ON), seed)
+    rms, fin, ate = figures(run, xy, yaw)
+    err = float(np.degrees(yaw[-1] - run.gt_yaw_rad[-1]))
+    return {"seed": seed, "q": q, "bound": heading_bound(r0, mv, r1, q, arw, d),
+            "bound_start": heading_bound(r0, mv, 0.0, q, arw, d), "rests": (r0, r1),
+            "sd": state.heading_sd_deg, "final": err, "rms": rms,
+            "ratio": ate / figures(run, told_live.xy_mm, told_live.yaw_rad)[2],
+            "bias_err": state.bias_dps - (g.bias_dps if bias is None else bias)}
+
+
+def limit(seeds, drifts, rests, biases) -> None:
+    """The no-stop limit study's table (``--limit``)."""
+    print("| drift dps/sqrt(s) | start rest s | bias dps | seed | told mice RW deg/sqrt(s) | "
+          "bound: final sd deg (start rest only) | filter's final sd deg | final err deg | "
+          "heading RMS deg | ATE / told | bias err dps |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for d in drifts:
+        for rest in rests:
+            for b in biases:
+                for s in seeds:
+                    r = limit_case(s, d, rest, b)
+                    print(f"| {d:g} | {rest:g} | {b:+g} | {s} | {math.sqrt(r['q']):.4f} | "
+                          f"{r['bound']:.3f} ({r['bound_start']:.3f}) | {r['sd']:.3f} | "
+                          f"{r['final']:+.3f} | {r['rms']:.3f} | {r['ratio']:.2f} | "
+                          f"{r['bias_err']:+.4f} |", flush=True)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="bench_fusion", description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="seed 1 only")
     ap.add_argument("--seeds", type=int, default=6, help="seeds 1..SEEDS (default 6)")
     ap.add_argument("--drift", type=float, default=None,
                     help="the gyro's bias random walk, dps/sqrt(s) (default kinesim.gyro's 0.005)")
+    ap.add_argument("--limit", action="store_true",
+                    help="the no-stop limit study: the bound on the final heading against the "
+                         "fusion, per seed, over --drifts, --rests and --biases")
+    ap.add_argument("--drifts", type=float, nargs="+", default=[0.005, 0.0])
+    ap.add_argument("--rests", type=float, nargs="+", default=[0.2, 0.5, 1.0, 2.0])
+    ap.add_argument("--biases", type=float, nargs="+", default=[0.6, -0.6])
     args = ap.parse_args(argv)
     seeds = range(1, 2 if args.quick else args.seeds + 1)
+    if args.limit:
+        limit(seeds, args.drifts, args.rests, args.biases)
+        return 0
     groups = [(kind, stops, [case(s, stops, kind, args.drift) for s in seeds])
               for kind in ("random", "patrol") for stops in (True, False)]
     print("| drive, seed | path m | turn deg | " + " | ".join(

@@ -42,6 +42,11 @@ class GyroModel:
     def ideal(cls) -> "GyroModel":
         return cls(bias_dps=0.0, bias_rw_dps_per_sqrt_s=0.0, noise_density_dps_per_sqrt_hz=0.0)
 
+    def angle_random_walk_dps_per_sqrt_s(self, period_s: float) -> float:
+        """deg/sqrt(s): the white noise of a sum of readings taken every ``period_s`` (the
+        angle's random walk; the bias drift is apart)."""
+        return self.noise_density_dps_per_sqrt_hz * math.sqrt(self.bandwidth_hz * period_s)
+
     def readings(self, rate_rad_s: np.ndarray, period_s: float, seed: int = 0) -> np.ndarray:
         """Raw readings (int16 LSB), one per element of ``rate_rad_s`` (the true mean rate over
         each reading's period of ``period_s`` seconds)."""

@@ -208,7 +208,9 @@ class GyroFusion:
         b, l, g = x[1], x[2], x[3]
         eg, el = math.exp(-g), math.exp(-l)
         th = eg * (theta_g[s] - b * dt[s])  # the gyro's heading per read
-        var_th = eg * eg * (self._arw * dt[s]) + (eg * dt[s]) ** 2 * P[1, 1] + th * th * P[3, 3]
+        # its own noise per read: the white part only; the errors of b and g are common to
+        # every read, carried by the error state (psi's propagation), not noise per read
+        var_th = eg * eg * (self._arw * dt[s])
         m = tw[s]
         mc = cv[s]
         theta_m = m[:, 2].copy()
@@ -221,12 +223,15 @@ class GyroFusion:
         u = usable[s]
         # the twist conditioned on the gyro's heading
         fuse = u & finite
+        kg = np.zeros(s.stop - s.start)  # the gyro's share of each read's heading
         if fuse.any():
             pk = ps[fuse]
             k = pk[:, :, 2] / (pk[:, 2, 2] + var_th[fuse])[:, None]
             xs[fuse] += k * (th[fuse] - xs[fuse, 2])[:, None]
             ps[fuse] -= k[:, :, None] * pk[:, 2, None, :]
+            kg[fuse] = k[:, 2]
         nofit = u & ~finite  # mice hold: the gyro's turn, no translation
+        kg[nofit] = 1.0
         if nofit.any():
             xs[nofit] = 0.0
             xs[nofit, 2] = th[nofit]
@@ -244,12 +249,13 @@ class GyroFusion:
         nu = ~u & fin
         tm = np.where(fin, theta_m, 0.0)
         path = np.where(fin, np.hypot(m[:, 0], m[:, 1]), 0.0) + np.abs(tm) * self._size_mm
-        W = np.stack([u, st, mv, hd, nu]).astype(float)
+        W = np.stack([kg, st, mv, hd, nu, kg * kg]).astype(float)
         S = W @ np.stack([theta_g[s], dt[s], tm, np.where(fin, var_m, 0.0), np.abs(tm), path], axis=1)
         a = self._acc
         a[_DT] += dt[s].sum()
-        a[_U_G] += S[0, 0]
-        a[_U_DT] += S[0, 1]
+        a[_K_G] += S[0, 0]
+        a[_K_DT] += S[0, 1]
+        a[_KK_DT] += S[5, 1]
         a[_ST_G] += S[1, 0]
         a[_ST_DT] += S[1, 1]
         a[_MV_G] += S[2, 0]
@@ -272,17 +278,17 @@ class GyroFusion:
         x, P = self.x, self.P
         g = x[3]
         eg = math.exp(-g)
-        # propagation over the block (its sums): psi's error grows with b's and g's
-        theta_gyro = eg * (a[_U_G] - x[1] * a[_U_DT])
+        # propagation over the block (its sums): psi's error grows with b's and g's, by the
+        # gyro's share of each read's heading
         Fm = np.eye(_NX)
-        Fm[0, 1] = -eg * a[_U_DT]
-        Fm[0, 3] = -theta_gyro
+        Fm[0, 1] = -eg * a[_K_DT]
+        Fm[0, 3] = -eg * (a[_K_G] - x[1] * a[_K_DT])
         phi = math.exp(-a[_DT] / o.mice_rate_tau_s)
         Fm[4, 4] = phi
         P[:] = Fm @ P @ Fm.T
         self.x[4] *= phi
         P[4, 4] += math.radians(o.mice_rate_sd_dps) ** 2 * (1.0 - phi * phi)
-        P[0, 0] += eg * eg * self._arw * a[_U_DT] + a[_NU_VM]  # the mice's turns where the gyro was not used
+        P[0, 0] += eg * eg * self._arw * a[_KK_DT] + a[_NU_VM]  # the mice's turns where the gyro was not used
         P[1, 1] += math.radians(o.bias_rw_dps_per_sqrt_s) ** 2 * a[_DT]
         P[2, 2] += o.mice_scale_rw_per_sqrt_m ** 2 * a[_PATH] * 1e-3
         if a[_QN]:  # a common step of the mice's surface quality: another floor, maybe another scale
@@ -418,8 +424,8 @@ class GyroFusion:
 
 # the block's sums (GyroFusion._acc)
 (_DT, _ST_G, _ST_DT, _MV_M, _MV_VM, _MV_G, _MV_DT, _MV_ABS, _HD_G, _HD_DT, _PATH, _Q, _QN,
- _U_G, _U_DT, _NU_VM, _MV_N) = range(17)
-_NACC = 17
+ _K_G, _K_DT, _NU_VM, _MV_N, _KK_DT) = range(18)
+_NACC = 18
 _NX = 5  # the error state's size
 
 
