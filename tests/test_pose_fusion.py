@@ -200,6 +200,75 @@ def test_lifted_and_saturated_are_flagged():
     np.testing.assert_allclose(e.yaw_rad[-1], mice.yaw_rad[-1], atol=np.radians(2.0))
 
 
+DISAGREE = GyroFlag.LIFTED | GyroFlag.SLIPPING | GyroFlag.BUMPED | GyroFlag.SATURATED | GyroFlag.GYRO_BAD
+
+
+@pytest.fixture(scope="module")
+def flag_drive():
+    """12 s of the bench drive (a stop every 4 s) and its faults' runs: none; another floor
+    6 % short from 5 s (a scale, not a disagreement); every mouse slipping (reading 60 % of
+    the motion, quality normal) over 5.5-6.0 s; a knock at 6.0 s: every mouse reads the
+    counts of a 2 deg turn in 20 ms that the robot did not make (the gyro saw none)."""
+    from mousepose.kinesim.sensors import NoiseModel
+
+    rig = load_rig("paper3")
+    tr = kinesim.make("random", duration_s=12.0, seed=5, speed_mm_s=300.0, turn_deg_s=78.0,
+                      stop_every_s=4.0, stop_s=1.0)
+    runs = {"clean": kinesim.simulate(rig, tr, seed=5),
+            "floor": kinesim.simulate(rig, tr, seed=5, faults=[
+                Fault(i, FaultKind.SURFACE, 5.0, 1e9, scale=0.94, surface_quality=100) for i in range(3)]),
+            "slip": kinesim.simulate(rig, tr, seed=5, faults=[
+                Fault(i, FaultKind.SLIPPING, 5.5, 6.0, slip=0.6) for i in range(3)])}
+    out = {k: (r, with_gyro(r)) for k, r in runs.items()}
+    knock = kinesim.simulate(rig, kinesim.make("spin", turns=2.0 / 360, turn_deg_s=100.0),
+                             noise=NoiseModel.off())
+    moving = np.flatnonzero(np.any(knock.dx_counts != 0, axis=1) | np.any(knock.dy_counts != 0, axis=1))
+    k0, k1 = moving[0], moving[-1] + 1
+    r, reads = out["clean"]
+    i0 = int(np.searchsorted(r.t_us, 6_000_000))
+    dx, dy = reads.dx_counts.copy(), reads.dy_counts.copy()
+    dx[i0:i0 + k1 - k0] += knock.dx_counts[k0:k1]
+    dy[i0:i0 + k1 - k0] += knock.dy_counts[k0:k1]
+    out["knock"] = (r, dataclasses.replace(reads, dx_counts=dx, dy_counts=dy))
+    return rig, out
+
+
+@pytest.mark.parametrize("drive_name, expect", [("clean", 0), ("floor", 0),
+                                                ("slip", GyroFlag.SLIPPING), ("knock", GyroFlag.BUMPED)])
+def test_each_disagreement_is_raised_by_the_drive_that_causes_it_and_no_other(flag_drive, drive_name, expect):
+    """The flags a block's rejection raises (issue 25's "a disagreement tells which source is
+    wrong"): none on a clean drive or where the floor changes (a common scale: absorbed, not
+    flagged; the floor's first blocks may be REJECTED before its step is taken, the clean
+    drive's never); the slip only SLIPPING, on the reads of its blocks (flagged ``lag_blocks`` =
+    0.5 s late, when the agreement is used) and nowhere else, the scale left as it was; the
+    knock only BUMPED, once. Lifted and saturated: the test below."""
+    rig, runs = flag_drive
+    run, reads = runs[drive_name]
+    e = estimate(rig, reads, EstimatorOptions(self_cal=SelfCalMode.ON))
+    got = e.gyro_flags & np.uint8(DISAGREE)
+    t = run.t_us * 1e-6
+    if not expect:
+        assert not got.any(), {f.name: int(np.sum(e.gyro_flags & f != 0)) for f in GyroFlag if f}
+        assert drive_name == "floor" or not np.any(e.gyro_flags & GyroFlag.REJECTED)
+        return
+    assert set(np.unique(got).tolist()) == {0, int(expect)}
+    assert np.all(e.gyro_flags[got != 0] & GyroFlag.REJECTED)
+    hit = t[got != 0]
+    lag_s = 10 * 50 * 1e-3
+    t0, t1 = (5.5, 6.0) if drive_name == "slip" else (6.0, 6.05)
+    assert t0 < hit.min() and hit.max() <= t1 + lag_s + 0.05
+    if drive_name == "slip":
+        assert len(hit) >= 8                           # every slipping block, near enough
+        s = [st for st in e.gyro.states if st.t_us > 6.6e6][0]
+        assert abs(s.mice_scale - 1.0) < 0.01          # the slip's 0.6 is not taken for a floor
+    else:
+        assert len(hit) == 1
+    lines = []
+    from mousepose.pose.fusion import DisagreementLog
+    DisagreementLog(lines.append).note(e.gyro_flags, run.t_us)
+    assert len(lines) == 1 and ("slipping" if drive_name == "slip" else "bumped") in lines[0]
+
+
 def test_the_filter_is_chunking_invariant_on_its_own(short_drive):
     """GyroFusion.feed alone, given the same mice twists: one call or many, the same."""
     rig, run, reads = short_drive

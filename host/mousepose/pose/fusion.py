@@ -244,6 +244,14 @@ class GyroFusion:
         gflags[s] |= st.view(np.uint8) * np.uint8(GyroFlag.STILL)
         mv = u & sound[s] & ~st & np.isfinite(var_m)
         hd = u & held[s]
+        if mv.any():  # the disagreement's shape over the block's reads (GyroFusion._classify)
+            h = math.exp(l) * th[mv]  # the gyro's turn as the mice should read it
+            tmv, vmv = theta_m[mv], var_m[mv]
+            # a slip reads a fraction of each read's turn: its mice turn lies between 0 and h
+            out = tmv - np.clip(tmv, np.minimum(h, 0.0), np.maximum(h, 0.0))
+            sh = self._acc[_SHAPE]
+            sh += (h @ h, h @ tmv, tmv @ tmv, out @ out, vmv.sum(), m[mv, 0].sum(),
+                   m[mv, 1].sum(), (mc[mv, 0, 0] + mc[mv, 1, 1]).sum())
         # the block's sums, one product of the masks (rows) with the values (columns)
         fin = np.isfinite(var_m) & np.isfinite(theta_m)
         nu = ~u & fin
@@ -318,7 +326,7 @@ class GyroFusion:
         if a[_MV_DT] > 0 and a[_MV_ABS] > 0:
             # the counts carry their remainder: a sum of reads has one read's quantisation
             vm = max(a[_MV_VM] - (a[_MV_N] - 1) * self._var_q, self._var_q)
-            self._lag.append((a[_MV_M], vm, a[_MV_G], a[_MV_DT], a[_MV_ABS]))
+            self._lag.append(((a[_MV_M], vm, a[_MV_G], a[_MV_DT], a[_MV_ABS]), a[_SHAPE].copy()))
         if len(self._lag) > o.lag_blocks:
             step = self._scale_step() if self._cool == 0 else None
             if step is not None:  # the step's size as the lagged blocks measure it
@@ -356,10 +364,11 @@ class GyroFusion:
         say, regressed on their turns and their durations together (a turn-rate error of the
         mice lasting a one-signed arc is not a scale step), if it passes chi-square at
         ``gate_sigma`` (else None): its size, not a fixed prior, is what the state's variance
-        grows by."""
+        grows by. A step beyond 3 ``surface_sigma`` is no floor's: None (the blocks are then
+        gated and classified, ``_classify``)."""
         A = np.zeros((2, 2))
         v = np.zeros(2)
-        for blk in self._lag:
+        for blk, _ in self._lag:
             z, H, R, h = self._residual(*blk)
             S = R + float(H @ self.P @ H)
             u = np.array([h, blk[3]])
@@ -371,29 +380,63 @@ class GyroFusion:
             return None
         step = (A[1, 1] * v[0] - A[0, 1] * v[1]) / det
         var = A[1, 1] / det
+        if abs(step) > 3.0 * self.o.surface_sigma:  # no floor reads that differently: the
+            return None                              # mice slip, lift or are knocked (gated)
         return step if step * step > self.o.gate_sigma ** 2 * var else None
 
-    def _agreement(self, m, vm, gs, dts, ab):
+    def _agreement(self, blk, shape):
         """The agreement update of one block: (accepted, heading correction, GyroFlags)."""
         o = self.o
-        z, H, R, h = self._residual(m, vm, gs, dts, ab)
-        ok, d = self._kalman(z, H, R)
+        z, H, R, h = self._residual(*blk)
+        ok, d = (False, 0.0) if self._unlike_a_floor(shape) else self._kalman(z, H, R)
         if ok:
             self._rejects = 0
             return True, d, 0
-        verdict = GyroFlag.REJECTED
-        mm, gg = abs(m), abs(h)
-        if mm < gg and mm < 3.0 * math.sqrt(vm) + 0.1 * gg:
-            verdict |= GyroFlag.LIFTED
-        elif mm < gg:
-            verdict |= GyroFlag.SLIPPING
-        else:
-            verdict |= GyroFlag.BUMPED
-        self._rejects += 1
+        verdict, floor = self._classify(shape)
+        self._rejects = self._rejects + 1 if floor else 0
         if self._rejects >= o.reacquire_blocks:  # persistent: the scale has changed
             self.P[2, 2] += o.surface_sigma ** 2
             self._rejects = 0
-        return False, 0.0, verdict
+        return False, 0.0, GyroFlag.REJECTED | verdict
+
+    def _unlike_a_floor(self, shape) -> bool:
+        """Whether a block's mice read its turn at a ratio to the gyro's that no floor gives
+        (beyond 3 ``surface_sigma`` of the common scale in force, their turn well above
+        their noise): a slip or a knock, never an agreement, however wide the scale's sd."""
+        hh, hm, mm, _, v = shape[:5]
+        if not hh > 25.0 * v:  # too little turn to read a ratio from
+            return False
+        k = hm / hh
+        return not (k > 0 and abs(math.log(k)) < 3.0 * self.o.surface_sigma)
+
+    def _classify(self, shape):
+        """Which source a rejected block's disagreement blames, from its reads (the sums of
+        ``_segment``): (GyroFlag, whether it could be another floor).
+
+        - SLIPPING: every read's mice turn lies between 0 and the gyro's (within the mice's
+          noise: the out-of-range energy at most twice their variance), less in all: the
+          mice, consistent among themselves, lost part of the turn;
+        - LIFTED: so, and the mice read neither turn nor translation (net, over the block)
+          beyond their noise (and ``lifted_mm``);
+        - BUMPED: any other: the mice read turn the gyro did not (a jolt, a knock).
+
+        First, a floor (a common scale) reads each turn in proportion: the block's reads fit
+        ``m = k h`` to their noise, ``k`` within 3 ``surface_sigma`` of the scale in force:
+        no disagreement flagged (another floor until shown otherwise); only such blocks count
+        towards taking the scale as changed (``reacquire_blocks``), so a slip or a knock that
+        ends does not leave its ratio behind as the mice's scale."""
+        hh, hm, mm, out, v, tx, ty, vt = shape
+        v = max(v, 1e-30)
+        k = hm / hh if hh > 0 else 0.0
+        fit = mm - (hm * hm / hh if hh > 0 else 0.0)  # the energy a proportional read leaves
+        floor = hh > 0 and fit <= 2.0 * v and k > 0 and abs(math.log(k)) < 3.0 * self.o.surface_sigma
+        if floor:
+            return GyroFlag.NONE, True
+        if out > 2.0 * v or hm >= hh:
+            return GyroFlag.BUMPED, floor
+        if mm <= 9.0 * v + 0.01 * hh and math.hypot(tx, ty) <= 3.0 * math.sqrt(vt) + self.o.lifted_mm:
+            return GyroFlag.LIFTED, False
+        return GyroFlag.SLIPPING, floor
 
     def _kalman(self, z: float, H: np.ndarray, R: float):
         """One scalar update of (x, P) with residual ``z`` (measured - predicted) and
@@ -424,8 +467,10 @@ class GyroFusion:
 
 # the block's sums (GyroFusion._acc)
 (_DT, _ST_G, _ST_DT, _MV_M, _MV_VM, _MV_G, _MV_DT, _MV_ABS, _HD_G, _HD_DT, _PATH, _Q, _QN,
- _K_G, _K_DT, _NU_VM, _MV_N, _KK_DT) = range(18)
-_NACC = 18
+ _K_G, _K_DT, _NU_VM, _MV_N, _KK_DT, _SH_HH, _SH_HM, _SH_MM, _SH_OUT, _SH_V, _SH_TX,
+ _SH_TY, _SH_VT) = range(26)
+_NACC = 26
+_SHAPE = slice(_SH_HH, _SH_VT + 1)
 _NX = 5  # the error state's size
 
 

@@ -133,6 +133,7 @@ class GyroOptions:
     step_sigmas: float = 2.0  # a detected scale step grows the scale's sd by this times its size
     step_rate_sd_dps: float = 0.2  # the scale-step test's prior sd of a mice rate error with it
     lifted_deg: float = 0.5  # the gyro turned this much more than its noise while the mice held
+    lifted_mm: float = 1.0  # a block's mice translation below this (and their noise): no floor seen
 
 
 @dataclass(frozen=True)
