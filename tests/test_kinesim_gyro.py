@@ -54,8 +54,17 @@ def test_bias_and_noise_have_their_stated_size_at_stillness():
                            noise_density_dps_per_sqrt_hz=0.005, bandwidth_hz=188.0)
     raw = model.readings(np.zeros(200_000), 1e-3, seed=3).astype(float)
     assert raw.mean() / model.lsb_per_dps == pytest.approx(0.6, abs=0.002)
-    sd_dps = 0.005 * math.sqrt(188.0)  # 0.069 dps, 9 LSB at 131 LSB/dps
+    # a reading: white noise of 0.005 dps/sqrt(Hz) over the 500 Hz the readings resolve,
+    # through a first-order low-pass at 188 Hz sampled every ms: a = exp(-2 pi 188 / 1000),
+    # RMS 0.005 sqrt(500) sqrt((1 - a) / (1 + a)) = 0.081 dps (10.7 LSB)
+    a = math.exp(-2 * math.pi * 188.0 / 1000)
+    sd_dps = 0.005 * math.sqrt(500.0) * math.sqrt((1 - a) / (1 + a))
     assert raw.std() / model.lsb_per_dps == pytest.approx(sd_dps, rel=0.05)
+    # the sum of a second's readings (its angle, deg): the density's DC level integrated,
+    # 0.005 / sqrt(2) deg (one-sided density), not the 0.0022 of independent readings
+    angle = (raw - raw.mean()).reshape(-1, 1000).sum(axis=1) / model.lsb_per_dps / 1000
+    assert angle.std() == pytest.approx(0.005 / math.sqrt(2), rel=0.12)
+    assert model.angle_random_walk_dps_per_sqrt_s(1e-3) == pytest.approx(0.005 / math.sqrt(2))
 
 
 def test_bias_drift_is_a_random_walk_of_the_stated_density():
@@ -95,3 +104,17 @@ def test_a_read_spanning_several_ticks_sums_them():
     assert _turned_deg(sums) == pytest.approx(180.0, abs=0.01)
     with pytest.raises(ValueError):
         gyro.read_sums(trajectories.make("spin", read_period_us=1500, turns=0.1), IDEAL, tick_us=1000)
+
+
+@settings(max_examples=20, deadline=None)
+@given(cuts=st.lists(st.integers(0, 3000), max_size=6))
+def test_a_stream_in_pieces_reads_the_whole(cuts):
+    # GyroStream (the virtual rig streams its chip's readings): the bias walk and the
+    # low-pass's history carried over any split
+    model = gyro.GyroModel(bias_rw_dps_per_sqrt_s=0.01)
+    rates = np.radians(30.0) * np.sin(np.arange(3000) / 200.0)
+    whole = model.measured_lsb(rates, 1e-3, seed=9)
+    stream = gyro.GyroStream(model, 1e-3, 9, rates.size)
+    edges = [0, *sorted(cuts), rates.size]
+    parts = [stream(rates[a:b]) for a, b in zip(edges, edges[1:])]
+    np.testing.assert_allclose(np.concatenate(parts), whole, rtol=0, atol=1e-9)

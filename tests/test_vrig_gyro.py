@@ -86,8 +86,7 @@ def test_gyro_sum_of_the_real_firmware_matches_the_turned_angle(chip):
     model = GyroModel(bandwidth_hz=VRIG_GYRO_BANDWIDTH_HZ if chip == "mpu6050" else 400.0,
                       bias_dps=bias_dps)
     got_deg = gz.sum() / lsb_per_dps / 1000.0 - bias_dps * seconds   # one reading per ms
-    noise_sd_deg = (model.noise_density_dps_per_sqrt_hz * math.sqrt(model.bandwidth_hz)
-                    * math.sqrt(len(gz) * (reads.t_us[1] - reads.t_us[0]) / 1000) / 1000)
+    noise_sd_deg = model.angle_random_walk_dps_per_sqrt_s(1e-3) * math.sqrt(seconds)
     # plus the readings' 0.5 LSB rounding and the one-tick lag (S6.1.9.2) at the ends, where
     # the spin starts and stops: 0.05 deg
     assert abs(got_deg - turned_deg) <= 4 * noise_sd_deg + 0.05, (got_deg, turned_deg)

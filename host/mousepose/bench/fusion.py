@@ -281,7 +281,7 @@ def limit_case(seed: int, drift: float | None, rest_s: float, bias: float | None
     return {"seed": seed, "q": q, "bound": heading_bound(r0, mv, r1, q, arw, d),
             "bound_start": heading_bound(r0, mv, 0.0, q, arw, d), "rests": (r0, r1),
             "sd": state.heading_sd_deg, "final": err, "rms": rms,
-            "ratio": ate / figures(run, told_live.xy_mm, told_live.yaw_rad)[2],
+            "ate": ate, "told_ate": figures(run, told_live.xy_mm, told_live.yaw_rad)[2],
             "bias_err": state.bias_dps - (g.bias_dps if bias is None else bias)}
 
 
@@ -289,7 +289,7 @@ def limit(seeds, drifts, rests, biases) -> None:
     """The no-stop limit study's table (``--limit``)."""
     print("| drift dps/sqrt(s) | start rest s | bias dps | seed | told mice RW deg/sqrt(s) | "
           "bound: final sd deg (start rest only) | filter's final sd deg | final err deg | "
-          "heading RMS deg | ATE / told | bias err dps |")
+          "heading RMS deg | ATE mm (told) | bias err dps |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     for d in drifts:
         for rest in rests:
@@ -298,7 +298,7 @@ def limit(seeds, drifts, rests, biases) -> None:
                     r = limit_case(s, d, rest, b)
                     print(f"| {d:g} | {rest:g} | {b:+g} | {s} | {math.sqrt(r['q']):.4f} | "
                           f"{r['bound']:.3f} ({r['bound_start']:.3f}) | {r['sd']:.3f} | "
-                          f"{r['final']:+.3f} | {r['rms']:.3f} | {r['ratio']:.2f} | "
+                          f"{r['final']:+.3f} | {r['rms']:.3f} | {r['ate']:.1f} ({r['told_ate']:.1f}) | "
                           f"{r['bias_err']:+.4f} |", flush=True)
 
 

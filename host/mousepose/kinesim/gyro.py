@@ -8,7 +8,14 @@ column, raw CSV ``gz_raw``) and by the virtual rig (the emulated MPU-6050's GYRO
 2. ``raw = clip(round(lsb_per_dps * ((1 + scale_error) * rate_dps + bias_dps(t) + noise)))``,
    clipped to the 16-bit register (-32768..32767 at +-250 dps: saturation), with
    - ``bias_dps(t) = bias_dps + random walk`` of ``bias_rw_dps_per_sqrt_s`` (bias drift);
-   - white noise of ``noise_density_dps_per_sqrt_hz * sqrt(bandwidth_hz)`` per reading.
+   - the rate noise as the chip puts it out: white noise of density
+     ``noise_density_dps_per_sqrt_hz`` (the datasheet's, one-sided: N sqrt(B) is the RMS in
+     a band B) through the chip's digital low-pass (first order at ``bandwidth_hz``, DC gain
+     1), sampled once a reading. Successive readings are correlated by the filter, so a sum
+     of readings integrates the noise at the density's low-frequency level: an angle random
+     walk of N / sqrt(2) deg/sqrt(s) (0.0035 for the MPU-6050), whatever the bandwidth; each
+     reading's RMS is about N sqrt(pi/2 bandwidth) (0.08 dps at 188 Hz). Readings drawn white
+     at N sqrt(bandwidth) each, as before, integrated to 0.61x that at 188 Hz.
 3. Sign: positive for a counter-clockwise turn seen from above (REP-103, z up), the chip's own
    sign when it lies flat, component side up.
 
@@ -43,9 +50,18 @@ class GyroModel:
         return cls(bias_dps=0.0, bias_rw_dps_per_sqrt_s=0.0, noise_density_dps_per_sqrt_hz=0.0)
 
     def angle_random_walk_dps_per_sqrt_s(self, period_s: float) -> float:
-        """deg/sqrt(s): the white noise of a sum of readings taken every ``period_s`` (the
-        angle's random walk; the bias drift is apart)."""
-        return self.noise_density_dps_per_sqrt_hz * math.sqrt(self.bandwidth_hz * period_s)
+        """deg/sqrt(s): the white noise of a sum of readings (one every ``period_s``: the
+        low-pass passes the density's DC level whatever the rate), the angle's random walk;
+        the bias drift apart."""
+        return self.noise_density_dps_per_sqrt_hz / math.sqrt(2.0)
+
+    def lowpass(self, period_s: float) -> np.ndarray:
+        """The chip's low-pass as the readings see it: the impulse response of a first-order
+        filter at ``bandwidth_hz`` sampled every ``period_s`` (DC gain 1), cut where its taps
+        fall below 1e-12."""
+        a = math.exp(-2.0 * math.pi * self.bandwidth_hz * period_s)
+        n = 1 if a <= 1e-12 else int(math.ceil(math.log(1e-12) / math.log(a)))
+        return (1.0 - a) * a ** np.arange(n)
 
     def readings(self, rate_rad_s: np.ndarray, period_s: float, seed: int = 0) -> np.ndarray:
         """Raw readings (int16 LSB), one per element of ``rate_rad_s`` (the true mean rate over
@@ -63,14 +79,18 @@ class GyroModel:
 class GyroStream:
     """``GyroModel.measured_lsb`` of ``n`` readings in pieces: ``stream(rates)`` gives the next
     ``len(rates)`` readings, the bias random walk and both noise draws carried over, so any
-    split gives the readings of the whole. The whole draws its bias steps (n) and then its
-    white noise (n) from one generator seeded ``seed``; a stream in pieces starts the noise
-    where the bias steps end, by drawing and dropping them."""
+    split gives the readings of the whole. The whole draws its bias steps (n) and then the
+    low-pass's white input (its history, then n) from one generator seeded ``seed``; a stream
+    in pieces starts the noise where the bias steps end, by drawing and dropping them."""
 
     def __init__(self, model: GyroModel, period_s: float, seed: int, n: int):
         self.model, self.period_s, self.seed, self.n = model, period_s, seed, n
         self._walk = 0.0  # sum of the bias steps so far
         self._gens = None
+        self._taps = model.lowpass(period_s)
+        # white input of the low-pass at the density N over the readings' band (0..1/2T)
+        self._sigma_in = model.noise_density_dps_per_sqrt_hz * math.sqrt(0.5 / period_s)
+        self._hist = None  # the low-pass's last inputs (len(taps) - 1)
 
     def __call__(self, rate_rad_s: np.ndarray) -> np.ndarray:
         m = self.model
@@ -89,7 +109,12 @@ class GyroStream:
         if k:
             self._walk = walk[-1]
         bias = m.bias_dps + m.bias_rw_dps_per_sqrt_s * math.sqrt(self.period_s) * walk
-        noise = m.noise_density_dps_per_sqrt_hz * math.sqrt(m.bandwidth_hz) * self._gens[1].standard_normal(k)
+        taps = self._taps
+        if self._hist is None:  # the filter in its steady state from the first reading
+            self._hist = self._sigma_in * self._gens[1].standard_normal(taps.size - 1)
+        x = np.concatenate([self._hist, self._sigma_in * self._gens[1].standard_normal(k)])
+        noise = np.convolve(x, taps)[taps.size - 1:taps.size - 1 + k]
+        self._hist = x[x.size - (taps.size - 1):] if taps.size > 1 else x[:0]
         return m.lsb_per_dps * ((1.0 + m.scale_error) * rate_dps + bias + noise)
 
 

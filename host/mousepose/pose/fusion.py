@@ -128,7 +128,7 @@ class GyroFusion:
         self._rad_per_lsb = imu.sign * math.radians(1.0) / (imu.tick_hz * imu.lsb_per_dps * imu.scale)
         self._tick_hz = imu.tick_hz
         self._full_dps = RAW_FULL_SCALE / imu.lsb_per_dps
-        self._arw = math.radians(o.noise_density_dps_per_sqrt_hz) ** 2  # rad^2 per s
+        self._arw = angle_random_walk(o)  # rad^2 per s
         self._var_q = quantisation_turn_variance(rig, quant_sigma_counts)
         self._size_mm = rig.size_mm
         self.x = np.zeros(_NX)  # psi, b, l, g, c
@@ -474,6 +474,14 @@ _SHAPE = slice(_SH_HH, _SH_VT + 1)
 _NX = 5  # the error state's size
 
 
+def angle_random_walk(options: GyroOptions) -> float:
+    """rad^2/s: the variance rate of the gyro's summed angle: its rate noise density N is
+    the datasheet's one-sided one (N sqrt(B) the RMS in a band B), which a sum of readings
+    integrates at its low-frequency level, N^2 / 2 (the chip's low-pass passes it whatever
+    the read rate; ``kinesim.gyro``)."""
+    return math.radians(options.noise_density_dps_per_sqrt_hz) ** 2 / 2.0
+
+
 def quantisation_turn_variance(rig: Rig, quant_sigma_counts: float) -> float:
     """rad^2: the variance of one read's fitted turn from count quantisation alone (every
     sensor, ``quant_sigma_counts`` per axis), the part of the estimator's per-read variance
@@ -565,7 +573,7 @@ class GyroRates:
         self.o = options or GyroOptions()
         imu = rig.imu
         self._rad_per_lsb = imu.sign * math.radians(1.0) / (imu.tick_hz * imu.lsb_per_dps * imu.scale)
-        self._arw = math.radians(self.o.noise_density_dps_per_sqrt_hz) ** 2
+        self._arw = angle_random_walk(self.o)
         self._g = 0.0  # carried: the angle and time since the last row
         self._dt = 0.0
         self._prev_t_us: int | None = None

@@ -108,7 +108,8 @@ class GyroOptions:
     """The gyro fusion filter's model (see ``mousepose.pose.fusion`` and ``pose/README.md``)."""
 
     block_reads: int = 50  # reads summed into one measurement (fixed by read index)
-    noise_density_dps_per_sqrt_hz: float = 0.005  # angle random walk (MPU-6050 datasheet)
+    # rate noise density (MPU-6050 datasheet, one-sided): the angle random walk is N / sqrt(2)
+    noise_density_dps_per_sqrt_hz: float = 0.005
     bias0_dps: float = 2.0  # prior sd of the zero-rate offset (datasheet: +-20 dps untrimmed)
     # bias drift (random walk): a measured MPU-6050's bias instability of 0.0012 dps puts its
     # rate random walk near 2e-4 dps/sqrt(s); 5x that for temperature (kinesim.gyro's and the
