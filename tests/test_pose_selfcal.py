@@ -367,3 +367,37 @@ def test_evidence_weight_is_the_posterior_of_a_wrong_rig_file(info, z, infl, odd
     assert evidence_weight(proj * 0, info * 1e-12, infl, p, odds) == pytest.approx(
         odds / (1 + odds), rel=1e-6)
     assert evidence_weight(proj * 1.5, info, infl, p, odds) >= w - 1e-12
+
+
+@pytest.mark.parametrize("true_k, file_k", [((0.04, 0.09, 0.06), (0.04, 0.09, 0.06)),
+                                            ((0.0, 0.1, 0.0), (0.0, 0.0, 0.0))])
+def test_self_cal_reports_a_wrong_relative_k_and_leaves_an_exact_one(true_k, file_k):
+    """Issue 24.2: a sensor whose k the rig file has 0.1 per m/s too low is reported so, and
+    an exact-k rig's k errors near 0 (within 3 of their sd, relative to the sensors nearest
+    the median); the pose with the k used too (``apply_speed_k``) stays within 5 % of OFF's
+    on the exact rig; the self-cal log carries the k."""
+    from mousepose.io.sensorlog import self_cal_csv
+    from mousepose.pose.live import replay
+
+    base = load_rig("paper3")
+    rig, true = base.replace(speed_k=np.array(file_k)), base.replace(speed_k=np.array(true_k))
+    run = kinesim.simulate(true, kinesim.make("random", duration_s=10.0, speed_mm_s=500.0,
+                                              turn_deg_s=100.0, seed=2), seed=1)
+    t = run.t_us * 1e-6
+
+    def ate_and_report(mode, **kw):
+        e = replay(rig, run.reads(), EstimatorOptions(self_cal=mode,
+                                                      self_cal_options=SelfCalOptions(**kw)))
+        return evaluate(t, e.xy_mm, e.yaw_rad, t, run.gt_xy_mm, run.gt_yaw_rad).ate_mm, e.self_cal
+
+    off, _ = ate_and_report(SelfCalMode.OFF)
+    on, rep = ate_and_report(SelfCalMode.ON)
+    k, sd = rep.speed_k_rel[-1], rep.speed_k_sigma[-1]
+    want = np.asarray(true_k) - np.asarray(file_k)
+    want -= want[[0, 2]].mean()      # sensors 0 and 2 are nearest the median in both cases
+    assert np.all(np.abs(k - want) <= 3 * sd) and np.all(sd < 0.015)   # per m/s, over 10 s
+    if true_k == file_k:
+        assert on <= 1.05 * off and ate_and_report(SelfCalMode.ON, apply_speed_k=True)[0] <= 1.05 * off
+    header = self_cal_csv(rep, 3).splitlines()[0].split(",")
+    assert header[3:9] == ["s0_scale", "s0_sigma", "s1_scale", "s1_sigma", "s2_scale", "s2_sigma"]
+    assert header[9:11] == ["s0_speed_k_rel", "s0_speed_k_sigma"]

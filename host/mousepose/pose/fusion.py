@@ -128,7 +128,7 @@ class GyroFusion:
         self._rad_per_lsb = imu.sign * math.radians(1.0) / (imu.tick_hz * imu.lsb_per_dps * imu.scale)
         self._tick_hz = imu.tick_hz
         self._full_dps = RAW_FULL_SCALE / imu.lsb_per_dps
-        self._arw = math.radians(o.noise_density_dps_per_sqrt_hz) ** 2  # rad^2 per s
+        self._arw = angle_random_walk(o)  # rad^2 per s
         self._var_q = quantisation_turn_variance(rig, quant_sigma_counts)
         self._size_mm = rig.size_mm
         self.x = np.zeros(_NX)  # psi, b, l, g, c
@@ -208,7 +208,9 @@ class GyroFusion:
         b, l, g = x[1], x[2], x[3]
         eg, el = math.exp(-g), math.exp(-l)
         th = eg * (theta_g[s] - b * dt[s])  # the gyro's heading per read
-        var_th = eg * eg * (self._arw * dt[s]) + (eg * dt[s]) ** 2 * P[1, 1] + th * th * P[3, 3]
+        # its own noise per read: the white part only; the errors of b and g are common to
+        # every read, carried by the error state (psi's propagation), not noise per read
+        var_th = eg * eg * (self._arw * dt[s])
         m = tw[s]
         mc = cv[s]
         theta_m = m[:, 2].copy()
@@ -221,12 +223,15 @@ class GyroFusion:
         u = usable[s]
         # the twist conditioned on the gyro's heading
         fuse = u & finite
+        kg = np.zeros(s.stop - s.start)  # the gyro's share of each read's heading
         if fuse.any():
             pk = ps[fuse]
             k = pk[:, :, 2] / (pk[:, 2, 2] + var_th[fuse])[:, None]
             xs[fuse] += k * (th[fuse] - xs[fuse, 2])[:, None]
             ps[fuse] -= k[:, :, None] * pk[:, 2, None, :]
+            kg[fuse] = k[:, 2]
         nofit = u & ~finite  # mice hold: the gyro's turn, no translation
+        kg[nofit] = 1.0
         if nofit.any():
             xs[nofit] = 0.0
             xs[nofit, 2] = th[nofit]
@@ -239,17 +244,26 @@ class GyroFusion:
         gflags[s] |= st.view(np.uint8) * np.uint8(GyroFlag.STILL)
         mv = u & sound[s] & ~st & np.isfinite(var_m)
         hd = u & held[s]
+        if mv.any():  # the disagreement's shape over the block's reads (GyroFusion._classify)
+            h = math.exp(l) * th[mv]  # the gyro's turn as the mice should read it
+            tmv, vmv = theta_m[mv], var_m[mv]
+            # a slip reads a fraction of each read's turn: its mice turn lies between 0 and h
+            out = tmv - np.clip(tmv, np.minimum(h, 0.0), np.maximum(h, 0.0))
+            sh = self._acc[_SHAPE]
+            sh += (h @ h, h @ tmv, tmv @ tmv, out @ out, vmv.sum(), m[mv, 0].sum(),
+                   m[mv, 1].sum(), (mc[mv, 0, 0] + mc[mv, 1, 1]).sum())
         # the block's sums, one product of the masks (rows) with the values (columns)
         fin = np.isfinite(var_m) & np.isfinite(theta_m)
         nu = ~u & fin
         tm = np.where(fin, theta_m, 0.0)
         path = np.where(fin, np.hypot(m[:, 0], m[:, 1]), 0.0) + np.abs(tm) * self._size_mm
-        W = np.stack([u, st, mv, hd, nu]).astype(float)
+        W = np.stack([kg, st, mv, hd, nu, kg * kg]).astype(float)
         S = W @ np.stack([theta_g[s], dt[s], tm, np.where(fin, var_m, 0.0), np.abs(tm), path], axis=1)
         a = self._acc
         a[_DT] += dt[s].sum()
-        a[_U_G] += S[0, 0]
-        a[_U_DT] += S[0, 1]
+        a[_K_G] += S[0, 0]
+        a[_K_DT] += S[0, 1]
+        a[_KK_DT] += S[5, 1]
         a[_ST_G] += S[1, 0]
         a[_ST_DT] += S[1, 1]
         a[_MV_G] += S[2, 0]
@@ -272,17 +286,17 @@ class GyroFusion:
         x, P = self.x, self.P
         g = x[3]
         eg = math.exp(-g)
-        # propagation over the block (its sums): psi's error grows with b's and g's
-        theta_gyro = eg * (a[_U_G] - x[1] * a[_U_DT])
+        # propagation over the block (its sums): psi's error grows with b's and g's, by the
+        # gyro's share of each read's heading
         Fm = np.eye(_NX)
-        Fm[0, 1] = -eg * a[_U_DT]
-        Fm[0, 3] = -theta_gyro
+        Fm[0, 1] = -eg * a[_K_DT]
+        Fm[0, 3] = -eg * (a[_K_G] - x[1] * a[_K_DT])
         phi = math.exp(-a[_DT] / o.mice_rate_tau_s)
         Fm[4, 4] = phi
         P[:] = Fm @ P @ Fm.T
         self.x[4] *= phi
         P[4, 4] += math.radians(o.mice_rate_sd_dps) ** 2 * (1.0 - phi * phi)
-        P[0, 0] += eg * eg * self._arw * a[_U_DT] + a[_NU_VM]  # the mice's turns where the gyro was not used
+        P[0, 0] += eg * eg * self._arw * a[_KK_DT] + a[_NU_VM]  # the mice's turns where the gyro was not used
         P[1, 1] += math.radians(o.bias_rw_dps_per_sqrt_s) ** 2 * a[_DT]
         P[2, 2] += o.mice_scale_rw_per_sqrt_m ** 2 * a[_PATH] * 1e-3
         if a[_QN]:  # a common step of the mice's surface quality: another floor, maybe another scale
@@ -312,7 +326,7 @@ class GyroFusion:
         if a[_MV_DT] > 0 and a[_MV_ABS] > 0:
             # the counts carry their remainder: a sum of reads has one read's quantisation
             vm = max(a[_MV_VM] - (a[_MV_N] - 1) * self._var_q, self._var_q)
-            self._lag.append((a[_MV_M], vm, a[_MV_G], a[_MV_DT], a[_MV_ABS]))
+            self._lag.append(((a[_MV_M], vm, a[_MV_G], a[_MV_DT], a[_MV_ABS]), a[_SHAPE].copy()))
         if len(self._lag) > o.lag_blocks:
             step = self._scale_step() if self._cool == 0 else None
             if step is not None:  # the step's size as the lagged blocks measure it
@@ -350,10 +364,11 @@ class GyroFusion:
         say, regressed on their turns and their durations together (a turn-rate error of the
         mice lasting a one-signed arc is not a scale step), if it passes chi-square at
         ``gate_sigma`` (else None): its size, not a fixed prior, is what the state's variance
-        grows by."""
+        grows by. A step beyond 3 ``surface_sigma`` is no floor's: None (the blocks are then
+        gated and classified, ``_classify``)."""
         A = np.zeros((2, 2))
         v = np.zeros(2)
-        for blk in self._lag:
+        for blk, _ in self._lag:
             z, H, R, h = self._residual(*blk)
             S = R + float(H @ self.P @ H)
             u = np.array([h, blk[3]])
@@ -365,29 +380,63 @@ class GyroFusion:
             return None
         step = (A[1, 1] * v[0] - A[0, 1] * v[1]) / det
         var = A[1, 1] / det
+        if abs(step) > 3.0 * self.o.surface_sigma:  # no floor reads that differently: the
+            return None                              # mice slip, lift or are knocked (gated)
         return step if step * step > self.o.gate_sigma ** 2 * var else None
 
-    def _agreement(self, m, vm, gs, dts, ab):
+    def _agreement(self, blk, shape):
         """The agreement update of one block: (accepted, heading correction, GyroFlags)."""
         o = self.o
-        z, H, R, h = self._residual(m, vm, gs, dts, ab)
-        ok, d = self._kalman(z, H, R)
+        z, H, R, h = self._residual(*blk)
+        ok, d = (False, 0.0) if self._unlike_a_floor(shape) else self._kalman(z, H, R)
         if ok:
             self._rejects = 0
             return True, d, 0
-        verdict = GyroFlag.REJECTED
-        mm, gg = abs(m), abs(h)
-        if mm < gg and mm < 3.0 * math.sqrt(vm) + 0.1 * gg:
-            verdict |= GyroFlag.LIFTED
-        elif mm < gg:
-            verdict |= GyroFlag.SLIPPING
-        else:
-            verdict |= GyroFlag.BUMPED
-        self._rejects += 1
+        verdict, floor = self._classify(shape)
+        self._rejects = self._rejects + 1 if floor else 0
         if self._rejects >= o.reacquire_blocks:  # persistent: the scale has changed
             self.P[2, 2] += o.surface_sigma ** 2
             self._rejects = 0
-        return False, 0.0, verdict
+        return False, 0.0, GyroFlag.REJECTED | verdict
+
+    def _unlike_a_floor(self, shape) -> bool:
+        """Whether a block's mice read its turn at a ratio to the gyro's that no floor gives
+        (beyond 3 ``surface_sigma`` of the common scale in force, their turn well above
+        their noise): a slip or a knock, never an agreement, however wide the scale's sd."""
+        hh, hm, mm, _, v = shape[:5]
+        if not hh > 25.0 * v:  # too little turn to read a ratio from
+            return False
+        k = hm / hh
+        return not (k > 0 and abs(math.log(k)) < 3.0 * self.o.surface_sigma)
+
+    def _classify(self, shape):
+        """Which source a rejected block's disagreement blames, from its reads (the sums of
+        ``_segment``): (GyroFlag, whether it could be another floor).
+
+        - SLIPPING: every read's mice turn lies between 0 and the gyro's (within the mice's
+          noise: the out-of-range energy at most twice their variance), less in all: the
+          mice, consistent among themselves, lost part of the turn;
+        - LIFTED: so, and the mice read neither turn nor translation (net, over the block)
+          beyond their noise (and ``lifted_mm``);
+        - BUMPED: any other: the mice read turn the gyro did not (a jolt, a knock).
+
+        First, a floor (a common scale) reads each turn in proportion: the block's reads fit
+        ``m = k h`` to their noise, ``k`` within 3 ``surface_sigma`` of the scale in force:
+        no disagreement flagged (another floor until shown otherwise); only such blocks count
+        towards taking the scale as changed (``reacquire_blocks``), so a slip or a knock that
+        ends does not leave its ratio behind as the mice's scale."""
+        hh, hm, mm, out, v, tx, ty, vt = shape
+        v = max(v, 1e-30)
+        k = hm / hh if hh > 0 else 0.0
+        fit = mm - (hm * hm / hh if hh > 0 else 0.0)  # the energy a proportional read leaves
+        floor = hh > 0 and fit <= 2.0 * v and k > 0 and abs(math.log(k)) < 3.0 * self.o.surface_sigma
+        if floor:
+            return GyroFlag.NONE, True
+        if out > 2.0 * v or hm >= hh:
+            return GyroFlag.BUMPED, floor
+        if mm <= 9.0 * v + 0.01 * hh and math.hypot(tx, ty) <= 3.0 * math.sqrt(vt) + self.o.lifted_mm:
+            return GyroFlag.LIFTED, False
+        return GyroFlag.SLIPPING, floor
 
     def _kalman(self, z: float, H: np.ndarray, R: float):
         """One scalar update of (x, P) with residual ``z`` (measured - predicted) and
@@ -418,9 +467,19 @@ class GyroFusion:
 
 # the block's sums (GyroFusion._acc)
 (_DT, _ST_G, _ST_DT, _MV_M, _MV_VM, _MV_G, _MV_DT, _MV_ABS, _HD_G, _HD_DT, _PATH, _Q, _QN,
- _U_G, _U_DT, _NU_VM, _MV_N) = range(17)
-_NACC = 17
+ _K_G, _K_DT, _NU_VM, _MV_N, _KK_DT, _SH_HH, _SH_HM, _SH_MM, _SH_OUT, _SH_V, _SH_TX,
+ _SH_TY, _SH_VT) = range(26)
+_NACC = 26
+_SHAPE = slice(_SH_HH, _SH_VT + 1)
 _NX = 5  # the error state's size
+
+
+def angle_random_walk(options: GyroOptions) -> float:
+    """rad^2/s: the variance rate of the gyro's summed angle: its rate noise density N is
+    the datasheet's one-sided one (N sqrt(B) the RMS in a band B), which a sum of readings
+    integrates at its low-frequency level, N^2 / 2 (the chip's low-pass passes it whatever
+    the read rate; ``kinesim.gyro``)."""
+    return math.radians(options.noise_density_dps_per_sqrt_hz) ** 2 / 2.0
 
 
 def quantisation_turn_variance(rig: Rig, quant_sigma_counts: float) -> float:
@@ -514,7 +573,7 @@ class GyroRates:
         self.o = options or GyroOptions()
         imu = rig.imu
         self._rad_per_lsb = imu.sign * math.radians(1.0) / (imu.tick_hz * imu.lsb_per_dps * imu.scale)
-        self._arw = math.radians(self.o.noise_density_dps_per_sqrt_hz) ** 2
+        self._arw = angle_random_walk(self.o)
         self._g = 0.0  # carried: the angle and time since the last row
         self._dt = 0.0
         self._prev_t_us: int | None = None

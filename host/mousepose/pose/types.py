@@ -96,6 +96,18 @@ class SelfCalOptions:
     evidence_mm: float = 3000.0
     evidence_min_mm: float = 100.0
     gate_sigma: float = 5.0  # innovation test (chi-square at this many sigma): above = a fault
+    # each sensor's speed dependence k (``Rig.speed_k``) less the rig file's, fitted as a
+    # constant (``selfcal.SelfCal._fit_k``) and reported relative to the others' (the common
+    # part is calibrate's); ``apply_speed_k``: the pose (and the scales' tracker) uses it as it
+    # uses a scale (significant, times the weight). Off: on the speed case the scales' tracker
+    # follows the speed-dependent part better by itself (calibrated without k 24.7 mm, with k
+    # applied 52.9; nominal 16.8 and 39.0; 6 seeds, live)
+    track_speed_k: bool = True
+    apply_speed_k: bool = False
+    speed_k0_per_m_s: float = 0.03  # sd reported before any block (the fit's prior)
+    speed_k_memory_mm: float = 10000.0
+    evidence_prior_k_sigma: float = 0.03  # the fit's prior sd of each k error, per m/s
+    evidence_pos_sigma_mm: float = 2.0  # ... and of each position coordinate's error
     quality_step: float = 10.0  # IMAGE_QUALITY step of a block mean that marks a new surface
     quality_tau_blocks: float = 20.0  # memory of the quality reference, in blocks
     surface_sigma: float = 0.10  # prior sd of the scale change at a surface boundary
@@ -108,7 +120,8 @@ class GyroOptions:
     """The gyro fusion filter's model (see ``mousepose.pose.fusion`` and ``pose/README.md``)."""
 
     block_reads: int = 50  # reads summed into one measurement (fixed by read index)
-    noise_density_dps_per_sqrt_hz: float = 0.005  # angle random walk (MPU-6050 datasheet)
+    # rate noise density (MPU-6050 datasheet, one-sided): the angle random walk is N / sqrt(2)
+    noise_density_dps_per_sqrt_hz: float = 0.005
     bias0_dps: float = 2.0  # prior sd of the zero-rate offset (datasheet: +-20 dps untrimmed)
     # bias drift (random walk): a measured MPU-6050's bias instability of 0.0012 dps puts its
     # rate random walk near 2e-4 dps/sqrt(s); 5x that for temperature (kinesim.gyro's and the
@@ -133,6 +146,7 @@ class GyroOptions:
     step_sigmas: float = 2.0  # a detected scale step grows the scale's sd by this times its size
     step_rate_sd_dps: float = 0.2  # the scale-step test's prior sd of a mice rate error with it
     lifted_deg: float = 0.5  # the gyro turned this much more than its noise while the mice held
+    lifted_mm: float = 1.0  # a block's mice translation below this (and their noise): no floor seen
 
 
 @dataclass(frozen=True)
