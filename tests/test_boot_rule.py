@@ -446,3 +446,44 @@ def test_two_set_cpi_closing_samples_lost_at_a_clock_wrap_are_no_boot():
     # without the ACKs (both damaged) it reads as a boot: a false boot S6.2.4 lists
     out = out.replace(_ack(MsgType.SET_CPI, 1600) + _ack(MsgType.SET_CPI, 800), b"")
     assert _every_host(bytes(out)) == [False] * 4 + [True]
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(0, 10**6), st.integers(0, M16 - 1),
+       st.lists(st.tuples(st.sampled_from([1, 2, 5, 10, 20, 50, 1000]), st.integers(1, 6),
+                          st.sampled_from(["rate", "cpi"]), st.integers(0, 10**6)),
+                min_size=2, max_size=5),
+       st.lists(st.booleans(), min_size=40, max_size=40))
+def test_frame_rate_changes_and_set_cpis_near_a_clock_wrap_are_never_a_boot(
+        wrap_at, seq0, segments, lost):
+    # S6.2.4 (b3) (1.4, review 5's H3) over random legal streams of one boot: frame-rate
+    # changes (the first new SAMPLE one new period up to one new plus one old period less a
+    # tick after the last old one, S8.4) and SET_CPIs (a closing SAMPLE 1 .. tick_hz /
+    # frame_hz ticks after the one before, the grid on from it, S8.4.cpi), each with its
+    # decoded ACK, any SAMPLE lost, the 32-bit clock wrap after any SAMPLE: no host finds a boot
+    frames, t, tpf = [], 0, 1         # ("S", t_us) or ("A", cmd, value), t from 0
+    for new_tpf, n, how, pick in segments:
+        if not frames or how == "rate":
+            if frames:
+                frames.append(("A", MsgType.SET_FRAME_RATE, TICK_HZ // new_tpf))
+                t += (new_tpf + pick % tpf - new_tpf) * TICK_US   # + one new period below
+            tpf = new_tpf
+        else:
+            t += (1 + pick % tpf) * TICK_US                      # the closing SAMPLE
+            frames += [("S", t), ("A", MsgType.SET_CPI, 800)]
+        for _ in range(n):
+            t += tpf * TICK_US
+            frames.append(("S", t))
+    times = [f[1] for f in frames if f[0] == "S"]
+    off = W32 - 1 - times[wrap_at % len(times)]                 # that SAMPLE just below 2^32
+    out = bytearray(b"\x00") + encode_frame(MsgType.INFO, _INFO)
+    sent = seq = 0
+    for f in frames:
+        if f[0] == "A":
+            out += _ack(f[1], f[2])
+            continue
+        if not lost[seq % len(lost)]:
+            out += _smp(seq0 + seq, f[1] + off)
+            sent += 1
+        seq += 1
+    assert _every_host(bytes(out)) == [False] * sent
