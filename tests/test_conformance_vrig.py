@@ -347,3 +347,18 @@ def test_the_return_window_counts_only_ticks_that_read_the_bus():
 
     assert len(window) == 50 + 30 and window[57].fields["sensors"][1]["status"] & ST_REINIT
     assert not any(e.fields["sensors"][1]["status"] & ST_OK for e in window[:30])
+
+
+def test_a_set_cpi_s_answer_is_waited_for_by_its_own_bound_at_a_slow_tick():
+    # S8.1 (1.4, review 4's Q8, review 5's M4): max(500 ms, (6 + resync_skip_ticks) tick
+    # periods) for SET_CPI's answer (600 ms at 10 Hz), 500 ms for every other
+    from mousepose.device.observer import LinkFigures, Observer
+
+    obs = Observer.__new__(Observer)
+    obs.figures = LinkFigures()
+    obs.figures.rtt_ms = [10.0]
+    obs.cpi_answer_us = 6 * 1_000_000 // 10
+    assert obs.answer_deadline_us(slow=True) == 600_000 + 20_000
+    assert obs.answer_deadline_us() == 500_000 + 20_000
+    obs.cpi_answer_us = 6 * 1_000_000 // 1000       # 1 kHz: 6 ms, the 500 ms bound holds
+    assert obs.answer_deadline_us(slow=True) == 500_000 + 20_000
