@@ -48,7 +48,6 @@ FAULTS = {
     "cpi_ack_early": "SET_CPI's ACK goes out before the SAMPLE that closes the old cpi",
     "info_before_ack": "the INFO answering GET_INFO goes out before its ACK",
     # legal behaviour the suite must not fail
-    "long_resync": "legal: a long-resync build (50 SKIPPED ticks per resync, INFO says so)",
     "as_1_0": "legal: a 1.0 device (version 0x10 on every frame, INFO of 1.0's 20 + 2n bytes)",
     "drops_counted": "legal: every 300th SAMPLE and every 2nd periodic HEALTH (none while a "
                      "command waits) is dropped by the device, counted in HEALTH frames_dropped "
@@ -57,8 +56,7 @@ FAULTS = {
                         "waits): every later t_us 2 ticks on, HEALTH tick_overruns counts them "
                         "(S6.1.2.exact, S6.3)",
 }
-FAIR = {"long_resync", "as_1_0", "drops_counted", "overruns_counted"}   # breaking no rule
-LONG_SKIP = 50
+FAIR = {"as_1_0", "drops_counted", "overruns_counted"}   # breaking no rule
 UPPER_HALF_US = 3_000_000_000   # reboot_upper_half: > 2^31, so a reboot's clock looks forward
 
 # S6.1.9 (1.4): broken gyro devices (tests/test_conformance_gyro.py)
@@ -93,7 +91,6 @@ class FaultyPort:
         self._tick_us = 1000
         self._boot_infos = 0
         self._faulted: set[int] = set()   # sensors FAULT in the last SAMPLE
-        self._skip_left = 0               # long_resync: SAMPLEs still to flag SKIPPED
         self._held_ack = b""              # info_before_ack: the ACK, out after the INFO
         self._waiting = 0                 # drops_counted: commands not yet answered
         self._dropped = [0, 0]            # drops_counted: SAMPLEs, wire bytes since a reset
@@ -208,10 +205,6 @@ class FaultyPort:
             if f == "fault_keeps_id" and not boot:
                 for i in self._faulted:
                     body[2 + 20 + 2 * i] = 0x30
-            if f == "long_resync":   # S6.2.3: 50 SKIPPED ticks per resync, the long timings
-                at = 2 + 39 + 2 * n
-                for off, v in ((12, 10000), (14, 40000), (16, LONG_SKIP), (18, 1024), (20, 8192)):
-                    body[at + off:at + off + 2] = v.to_bytes(2, "little")
         if f == "as_1_0":
             body[0] = 0x10
             if t is MsgType.INFO:
@@ -271,13 +264,6 @@ class FaultyPort:
             if f == "skipped_never":
                 for i in range(n):
                     body[SENSOR0 + 10 * i] &= ~ST_SKIPPED & 0xFF
-            if f == "long_resync":
-                if body[SENSOR0] & ST_SKIPPED:
-                    self._skip_left = LONG_SKIP - 1
-                elif self._skip_left:
-                    self._skip_left -= 1
-                    for i in range(n):
-                        body[SENSOR0 + 10 * i] |= ST_SKIPPED
         if f == "gyro_read_hz_half" and t is MsgType.INFO:
             at = 2 + 31 + 2 * body[5]   # gyro_read_hz after board (S6.2)
             v = int.from_bytes(body[at:at + 2], "little") // 2

@@ -233,14 +233,18 @@ def test_a_fallback_resync_right_after_a_garbage_one_is_legal():
 
 
 def test_a_long_resync_is_counted_once_however_many_ticks_it_skips():
-    # a legal long-resync build (INFO: 50 SKIPPED ticks per resync): 50 SKIPPED SAMPLEs in a
-    # row at frame_hz 1000 are one resync, not 50 of them 1 ms apart (S6.1.8)
-    report = _report(MISSING, lambda p: FaultyPort(p, "long_resync"), byte_exact=True)
+    # the real firmware built with the FCT3065 SDK's long resync (INFO: 10 + 40 ms, 50 SKIPPED
+    # ticks per resync, the fallback every 8.192 s): 50 SKIPPED SAMPLEs in a row at frame_hz
+    # 1000 are one resync, not 50 of them 1 ms apart (S6.1.8); its held ticks lengthen
+    # product_id1's window (S6.1.8's 20 ticks that read the bus, review 4's Q2)
+    report = _report(MISSING + "&resync=long", byte_exact=True)
 
     assert not _failed(report), _lines(report, Verdict.FAIL, Verdict.INCONCLUSIVE)
     verdict = {r.id: r.verdict for r in report.results}
-    assert verdict["S6.1.8.resync_rate"] is Verdict.PASS
+    assert verdict["S6.1.8.resync_rate"] is verdict["S6.2.product_id1"] is Verdict.PASS
     assert verdict["S6.1.8.skipped_seen"] is Verdict.PASS
+    seen = next(r.evidence for r in report.results if r.id == "S6.1.8.skipped_seen")
+    assert int(seen.split()[0]) in (2, 3) and "every 8192 ms" in seen, seen   # 18 s: 2 or 3 runs
 
 
 def test_a_device_that_drops_samples_and_counts_them_gets_no_fail():

@@ -50,6 +50,9 @@ Parameters:
   ATmega2560; nano: the ATmega328P build, env ``uno``, sensors on PORTC, N <= 6).
 - ``wiring=shared|per_sensor``: the firmware's sensor clock wiring (default shared: one SCLK
   pin; per_sensor: one SCLK pin per sensor, each emulated chip on its own, INFO `wiring` 2).
+- ``resync=short|long``: the firmware's serial-port resync (default short: 2 us low, 1.7 ms
+  idle, one SKIPPED tick at 1 kHz; long: the FCT3065 SDK's 10 + 40 ms, 50 SKIPPED ticks, the
+  fallback every 8.192 s; spec S6.1.8, INFO's resync fields).
 - ``imu=mpu6050`` (or ``lsm6dso``, ``lsm6ds3``: ST's, at their own registers, 114.3 LSB/dps,
   the firmware's 400 Hz low-pass): an MPU-6050 on the MCU's TWI (the firmware's gyro build, MP_GYRO=1),
   emulated at register level and reading the trajectory's yaw rate through
@@ -106,6 +109,9 @@ IMU_CHIPS = {"mpu6050": (0, 131.0, VRIG_GYRO_BANDWIDTH_HZ),
 _MAX_BUFFER = 4 << 20
 
 
+RESYNC_BUILDS = {"short": (), "long": ("-DMP_RESYNC_TIMING=1",)}
+
+
 @dataclass
 class SimOptions:
     trajectory: str = "still"
@@ -130,6 +136,7 @@ class SimOptions:
     truth: bool = False
     board: str = DEFAULT_BOARD
     wiring: str = DEFAULT_WIRING
+    resync: str = "short"   # the firmware's serial-port resync (S6.1.8): short, or the SDK's long
     params: dict[str, float] = field(default_factory=dict)  # the trajectory's own
     imu: str | None = None  # "mpu6050": the emulated gyro on the TWI
     imu_faults: list[tuple[str, float, float]] = field(default_factory=list)
@@ -264,6 +271,10 @@ def parse_url(url: str) -> SimOptions:
                 except UserError as exc:
                     raise ValueError(f"sim://: {exc}") from None
                 o.wiring = value
+            elif key == "resync":
+                if value not in RESYNC_BUILDS:
+                    raise ValueError(f"sim://: resync={value!r}: want short or long")
+                o.resync = value
             elif key == "imu":
                 if value not in IMU_CHIPS:
                     raise ValueError(f"sim://: imu={value!r}: the virtual rig emulates "
@@ -407,7 +418,8 @@ class RigSession:
         self._rng = np.random.default_rng(o.line_seed if o.line_seed is not None else o.seed)
         self.rig = RigProcess(self.plan, live_rate=o.live_rate, truth=o.truth, stop_us=stop_us,
                               missing=o.missing, pids=o.pids, on_uart=self._on_uart,
-                              on_end=self._on_end, board=o.board, wiring=o.wiring)
+                              on_end=self._on_end, board=o.board, wiring=o.wiring,
+                              build_flags=RESYNC_BUILDS[o.resync])
 
     # -- rig side (reader thread) ----------------------------------------------------------
 
