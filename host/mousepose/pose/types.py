@@ -88,13 +88,17 @@ class SelfCalOptions:
     # of path; the noise model's sd inflated by the fit's own residual) weighed as a Bayes factor
     # of H1 (the relative scales off by N(0, evidence_prior_sigma^2)) against H0 (the rig file's),
     # prior odds ``evidence_prior_odds``, after ``evidence_min_mm`` of informative motion
-    # (``selfcal.evidence_weight``). Odds 1 (no preference before the data): 3 gives the drift
-    # case 4.78 mm live instead of 5.47 but fails the exact-rig property at the modelled noise
-    # (1 in 240 random examples: 1.06x OFF)
+    # (``selfcal.evidence_weight``). Every exact-rig false alarm in 480 random examples of the
+    # property test's distribution (bench_selfcal --sweep, generator seeds 0 and 1) came at the
+    # first evaluation, at 100-110 mm of path, where the constant fit and the tracker rest on the
+    # same few noisy blocks (worst 1.105x OFF, two above 1.05); from 150 mm on the worst is
+    # 1.032x at prior odds 1 and 1.043x at 1.5 (the rig file a little more likely wrong than
+    # not, before the data), which buys the drift case 5.36 mm live (5.56 at odds 1; 100 mm and
+    # odds 1 gave 5.46); odds 2 gave 5.20 but 1.052x, odds 3 4.96 but 1.066x
     evidence_prior_sigma: float = 0.03
-    evidence_prior_odds: float = 1.0
+    evidence_prior_odds: float = 1.5
     evidence_mm: float = 3000.0
-    evidence_min_mm: float = 100.0
+    evidence_min_mm: float = 150.0
     gate_sigma: float = 5.0  # innovation test (chi-square at this many sigma): above = a fault
     # each sensor's speed dependence k (``Rig.speed_k``) less the rig file's, fitted as a
     # constant (``selfcal.SelfCal._fit_k``) and reported relative to the others' (the common
