@@ -210,6 +210,7 @@ def speed_calibration_runs(true, push_m_s=(0.15, 0.35, 0.6), spin_rad_s=(1.6, 4.
     return runs
 
 
+K_TRACKED = ("calibrated with k", "calibrated without k", "nominal, self-cal on")
 SPEED_COLUMNS = ("told the true rig", "told the true speed curves", "told the true k",
                  "calibrated with k", "calibrated with k, self-cal off",
                  "calibrated without k", "nominal", "nominal, self-cal on")
@@ -221,12 +222,14 @@ def speed_rows(seeds):
     ATE with the default self-calibration (live) per rig; and the fitted k."""
     from ..pose.calibration import calibrate_given_k, calibrate_speed
     from ..pose.live import replay
+    from ..pose.selfcal import nearest_median
 
     base = load_rig("paper3")
     true = base.replace(speed_k=SPEED_K, scale=np.array([1.02, 0.98, 1.01]))
     tr = kinesim.make("random", duration_s=30.0, speed_mm_s=500.0, turn_deg_s=100.0, seed=2)
     res = {c: [] for c in SPEED_COLUMNS}
     ks = []
+    tracked = {c: [] for c in K_TRACKED}   # self-cal's relative k at the end of the drive
     for seed in seeds:
         cal_runs = speed_calibration_runs(true, seed=100 * seed)
         fit = calibrate_speed(base, cal_runs)
@@ -246,8 +249,12 @@ def speed_rows(seeds):
         for c, (rig, mode) in rigs.items():
             e = replay(rig, run.reads(), EstimatorOptions(self_cal=SelfCalMode(mode)))
             res[c].append(errors(run, e.xy_mm, e.yaw_rad)[0])
+            if c in tracked:   # (k error: the truth less the rig file's, relative as reported)
+                want = true.speed_k - rig.speed_k
+                want = want - want[nearest_median(want)].mean()
+                tracked[c].append((e.self_cal.speed_k_rel[-1], e.self_cal.speed_k_sigma[-1], want))
     path_m = float(np.sum(np.linalg.norm(np.diff(tr.ground_truth()[0], axis=0), axis=1))) / 1e3
-    return res, np.mean(ks, axis=0), path_m
+    return res, np.mean(ks, axis=0), path_m, tracked
 
 
 def main(argv=None) -> int:
@@ -276,7 +283,7 @@ def main(argv=None) -> int:
     for label, noisier, off, on in short_rows(seeds):
         print(f"  {label:<15} noise x{noisier:g}  {off:.3f} -> {on:.3f}  ratio {on / off:.3f}")
     print()
-    res, k, path_m = speed_rows(speed_seeds)
+    res, k, path_m, tracked = speed_rows(speed_seeds)
     print(f"speed case: sensors lose {', '.join(f'{100 * v:g}' for v in SPEED_K)} % per m/s; "
           f"calibrated from 1 m pushes at 0.15/0.35/0.6 m/s and 2-turn spins at 1.6/4 rad/s "
           f"(k fitted {', '.join(f'{v:.4f}' for v in k)}); {path_m:.1f} m, 30 s drive, ATE mm:")
@@ -287,6 +294,16 @@ def main(argv=None) -> int:
     for ref in SPEED_COLUMNS[:3]:
         print(f"  calibrated with k (default self-cal) / {ref}: {cal / np.mean(res[ref]):.2f} "
               "(means over seeds; goal <= 1.5)")
+    ratio = np.array(res["calibrated with k"]) / np.array(res["told the true speed curves"])
+    print("  per seed, calibrated with k / told the true speed curves: "
+          + " ".join(f"{x:.2f}" for x in ratio) + f" ({int(np.sum(ratio <= 1.5))} of "
+          f"{ratio.size} <= 1.5)")
+    print("  self-cal's relative k at the end of the drive (per m/s, less the mean of the "
+          "sensors nearest the median; the common part is calibrate's), tracked +- sd vs true:")
+    for c, rows in tracked.items():
+        for j, (kr, sd, want) in enumerate(rows):
+            print(f"    {c:<22} seed {speed_seeds[j]}: "
+                  + "  ".join(f"{a:+.3f}+-{b:.3f} ({w:+.3f})" for a, b, w in zip(kr, sd, want)))
     print()
     print("bench_pose cases, self-cal on / off (ATE ratio):")
     for period, faults in ((1000, (False, True)), (10_000, (False,))):

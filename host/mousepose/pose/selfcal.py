@@ -211,7 +211,7 @@ class SelfCal:
         # forgotten over speed_k_memory_mm
         self._k_J = np.zeros((4 * self._nk, 4 * self._nk))
         self._k_b = np.zeros(4 * self._nk)
-        self._ev_rss = self._ev_dof = self._ev_mm = 0.0
+        self._ev_rss = self._ev_zz = self._ev_dof = self._ev_mm = 0.0
         self._infl = 1.0       # the noise's variance over the model's, as the fit's residual says
         self._track_f = 1.0    # the tracking filter's noise sd over the model's (_tracker_noise)
         self.weight = 0.0      # P(the rig file is wrong): ON applies this fraction of a scale
@@ -411,6 +411,7 @@ class SelfCal:
         self._ev_J *= f
         self._ev_b *= f
         self._ev_rss *= f
+        self._ev_zz *= f
         self._ev_dof *= f
 
     def _evidence(self, raw, path) -> None:
@@ -439,28 +440,37 @@ class SelfCal:
             self._ev_b += RiH.T @ z
             r = z - H[:, :m] @ self.lam[ex]   # against the tracked scales: the noise, not the change
             self._ev_rss += float(r @ Ri @ r)
+            self._ev_zz += float(z @ Ri @ z)
             self._ev_dof += z.size
             self._ev_mm += float(path[ex].mean())
+        lam_j, V = np.linalg.eigh(self._ev_J)
+        keep = lam_j > 1e-9 * max(float(lam_j[-1]), 1e-300)
+        lam_j, proj = lam_j[keep], (V[:, keep].T @ self._ev_b)
         if self._ev_dof >= max(3 * (n - 1), 1):
-            # the noise as the residuals see it, from the first blocks on: the tracker that
-            # waited for the evidence's 100 mm believed the model meanwhile and, on a floor
-            # twice as noisy, followed the noise (zig-zag seed 640: 2 % at 2 s, 1.37x OFF)
-            self._infl = max(1.0, self._ev_rss / self._ev_dof)
+            self._infl = self._inflation(lam_j, proj)
             self._track_f = float(np.sqrt(self._infl))
         if self._nk:
             self._fit_k(raw, path)
-        if self._ev_mm < o.evidence_min_mm:
+        if self._ev_mm < o.evidence_min_mm or not keep.any():
             return
-        lam_j, V = np.linalg.eigh(self._ev_J)
-        keep = lam_j > 1e-9 * max(float(lam_j[-1]), 1e-300)
-        if not keep.any():
-            return
-        lam_j, proj = lam_j[keep], (V[:, keep].T @ self._ev_b)
         infl = self._infl
         self.weight = evidence_weight(proj, lam_j, infl, o.evidence_prior_sigma,
                                       o.evidence_prior_odds)
         self.evident = self.weight >= 0.5
         self.ever_evident |= self.evident
+
+    def _inflation(self, lam_j: np.ndarray, proj: np.ndarray) -> float:
+        """The noise's variance over the model's, from the first blocks on: the smaller of the
+        residuals' against the tracked scales (a drift is not noise there) and against the
+        constant fit (nor is a wrong rig file that the tracker has not caught up with: the
+        nominal speed-case rig, 33.2 mm with the first alone, 17.7 with both), each per degree
+        of freedom, at least 1. From the start, not after the evidence's minimum: the tracker
+        that waited believed the model meanwhile and, on a floor twice as noisy, followed the
+        noise (zig-zag seed 640: 2 % at 2 s, 1.37x OFF's ATE)."""
+        tracked = self._ev_rss / self._ev_dof
+        dof = self._ev_dof - lam_j.size
+        const = (self._ev_zz - float(np.sum(proj**2 / lam_j))) / dof if dof > 0 else np.inf
+        return max(1.0, min(tracked, const))
 
     def _fit_k(self, raw, path) -> None:
         """Each sensor's k less the rig file's: a constant fit of the scales, the k and the
