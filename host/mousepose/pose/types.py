@@ -104,8 +104,8 @@ class SelfCalOptions:
     # constant (``selfcal.SelfCal._fit_k``) and reported relative to the others' (the common
     # part is calibrate's); ``apply_speed_k``: the pose (and the scales' tracker) uses it as it
     # uses a scale (significant, times the weight). Off: on the speed case the scales' tracker
-    # follows the speed-dependent part better by itself (calibrated without k 24.7 mm, with k
-    # applied 52.9; nominal 16.8 and 39.0; 6 seeds, live)
+    # follows the speed-dependent part better by itself (calibrated without k 25.7 mm, with k
+    # applied 62.4; nominal 17.7 and 91.5; 6 seeds, live)
     track_speed_k: bool = True
     apply_speed_k: bool = False
     speed_k0_per_m_s: float = 0.03  # sd reported before any block (the fit's prior)
