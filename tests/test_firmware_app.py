@@ -151,6 +151,24 @@ def test_set_cpi_ack_comes_after_the_sample_that_closes_the_old_cpi(app):
     assert [app.ask(f"config {i}") for i in range(N)] == ["3"] * N
 
 
+def test_a_frame_rate_change_behind_a_set_cpi_takes_effect_at_its_turn(app):
+    # S8.4 (1.4, review 4's Q11): a command waiting behind a SET_CPI is applied when its turn
+    # comes, right after that ACK: a SET_FRAME_RATE sent with the SET_CPI still orders its own
+    # SAMPLEs (every one after its ACK at the new rate, one new period from the last before)
+    app.events()
+    app.command(0x83, 50, (1600).to_bytes(2, "little"))
+    app.command(0x82, 51, (250).to_bytes(2, "little"))   # arrives while the ACK of 50 waits
+    app.ask("cycle 30")
+    events = app.events()
+    acks = [i for i, e in enumerate(events) if e.type is MsgType.ACK]
+    assert [events[i].fields["tag"] for i in acks] == [50, 51]
+    t = [(i, e.fields["t_us"]) for i, e in enumerate(events) if e.type is MsgType.SAMPLE]
+    before = [x for i, x in t if i < acks[1]]
+    after = [x for i, x in t if i > acks[1]]
+    assert {b - a for a, b in zip(before, before[1:])} <= {1000}     # the old rate up to it
+    assert 4000 <= after[0] - before[-1] < 4000 + 1000 and {b - a for a, b in zip(after, after[1:])} == {4000}
+
+
 def test_commands_behind_a_set_cpi_are_answered_in_order(app):
     app.events()
     app.command(0x83, 40, (800).to_bytes(2, "little"))
@@ -250,3 +268,63 @@ def test_set_cpi_is_three_writes_configuration_the_second(app):
     assert got == ["1", "3", "3", "3"]
     acks = [e for e in app.events() if e.type is MsgType.ACK]
     assert [(e.fields["tag"], e.fields["value"]) for e in acks] == [(7, 1600)]
+
+
+def test_one_set_cpi_after_another_starves_neither_the_id_check_nor_a_return(app):
+    # S6.1.8, S8.4.cpi (1.4, review 4's Q3): a host that always keeps a SET_CPI waiting behind
+    # the one in progress (S8.1 allows two unanswered) has the next applied right after each
+    # ACK; the writes never stop, yet PRODUCT_ID1 is read in one of every 7 slots (a wrong ID
+    # is FAULT within 8 ticks) and each SET_CPI waits for the lock before it (a returning
+    # sensor's init, merged into the writes, ends: OK within 20 ticks that read the bus)
+    app.events()
+    tags = iter(range(40, 256))
+    samples, acks = [], []
+
+    def run(ticks):
+        for _ in range(ticks):
+            app.ask("cycle 1")
+            events = app.events()
+            for e in _of(events, MsgType.ACK):
+                acks.append(e.fields["value"])
+                app.command(0x83, next(tags), (800 if len(acks) % 2 else 1600).to_bytes(2, "little"))
+            samples.extend(_of(events, MsgType.SAMPLE))
+
+    app.command(0x83, next(tags), (1600).to_bytes(2, "little"))
+    app.command(0x83, next(tags), (800).to_bytes(2, "little"))
+    run(20)
+    start = len(samples)
+    app.ask("id1 2 0x12")        # sensor 2's chip answers a wrong ID from the next tick on
+    run(12)
+    status = [e.fields["sensors"][2]["status"] for e in samples[start:]]
+    fault = next(k for k, st in enumerate(status) if st & 0x10)
+    assert fault < 8, status     # the SAMPLE of the 8th tick at the latest
+    start = len(samples)
+    app.ask("id1 2 0x30")        # the right chip again
+    run(40)
+    status = [e.fields["sensors"][2]["status"] for e in samples[start:]]
+    back = next(k for k, st in enumerate(status) if st & 0x20)   # REINIT
+    reading = sum(1 for st in status[:back + 1] if not st & 0x80)
+    assert reading <= 20 and status[-1] & 0x01, status
+    assert len(acks) >= 15 and set(acks) == {800, 1600}
+
+
+@pytest.mark.parametrize("at_tick, ids", [(100, (0, 0)), (321, (0x30, 0)), (322, (0x30, 0x70))])
+def test_get_info_in_the_boot_hold_is_answered_at_once_before_the_boot_info(program, at_tick, ids):
+    # S8.4.cpi, S6.2 (1.4, review 4's Q4): not held until the BOOT INFO: its ACK and ANSWER
+    # INFO come at once; a sensor whose probe (tick H + 1 = 321) was not yet collected reads
+    # product_id1 0, one whose PRODUCT_ID2 (tick 322) was not read product_id2 0; the BOOT INFO
+    # after it carries what was read
+    a = App(program)
+    try:
+        a.ask(f"cycle {at_tick}")
+        a.command(0x81, 9)
+        a.ask(f"cycle {BOOT_TICKS - at_tick}")
+        events = a.events()
+        assert [e.type for e in events[:3]] == [MsgType.ACK, MsgType.INFO, MsgType.INFO]
+        answer, boot = events[1].fields, events[2].fields
+        assert (answer["info_kind"], answer["info_tag"], boot["info_kind"]) == (1, 9, 0)
+        assert {(p["product_id1"], p["product_id2"]) for p in answer["sensors"]} == {ids}
+        assert {(p["product_id1"], p["product_id2"]) for p in boot["sensors"]} == {(0x30, 0x70)}
+        assert events[3].type is MsgType.SAMPLE and events[3].fields["seq"] == 0
+    finally:
+        a.close()

@@ -52,7 +52,9 @@ HEALTH_TOLERANCE = 0.10       # S7.6: "about once per second", 1.1 states +-10 %
 HOST_STALL_S = 0.1            # S7.4.clock: a host that did not read for this long stalled
 RESYNC_MIN_US = 16_000        # S6.1.8: at most one resync (SKIPPED tick) per 16 ms
 VALID_ID1 = (0x30, 0x31)      # S6.2, S12.1: the PRODUCT_ID1 an FCT3065 answers
-ID_SETTLE_TICKS = 30          # S6.1.8: a sensor is OK again within 20 ticks of answering
+WRITE_RECOVERY_US = 100       # S12.2, S6.2.3: a write's recovery before the next tick's reads
+CPI_ANSWER_TICKS = 6          # S8.1, S8.4.cpi: SET_CPI's ACK within 6 + resync_skip_ticks ticks
+ID_SETTLE_TICKS = 30          # S6.1.8: a sensor is OK again within 20 ticks that read the bus
 
 NOT_CHECKABLE = {
     "S6.1.8.detect_100ms": "when a sensor stopped answering is not on the link (the host only "
@@ -191,6 +193,16 @@ class Session:
     health_waited: bool = False   # the stream window was made long enough for two HEALTHs
     minor: int = 4                # the minor version the device announces (its INFO's header)
     byte_exact: bool = False      # a link that cannot damage bytes (socket, pty, virtual rig)
+    # what is derived from the whole log, keyed by the log's length (the log only grows)
+    cache: dict = field(default_factory=dict)
+
+    def derived(self, key: str, make):
+        """``make(self)`` over the log as it is now, computed once per log length."""
+        n = len(self.obs.log)
+        got = self.cache.get(key)
+        if got is None or got[0] != n:
+            got = self.cache[key] = (n, make(self))
+        return got[1]
 
     @property
     def tick_us(self) -> float:
@@ -247,7 +259,11 @@ class Boots:
 
 def _boots(s: Session) -> Boots:
     """S6.2.4 by the one rule (``BootRule``, as the reference decoder and capture reader):
-    the rule's name for each boot."""
+    the rule's name for each boot (once per log length)."""
+    return s.derived("boots", _find_boots)
+
+
+def _find_boots(s: Session) -> Boots:
     rule = BootRule()
     boot, last, info_at = 0, None, None     # last: log index of the last SAMPLE
     of, starts, head_seen = [], [], False
@@ -270,15 +286,15 @@ def _boots(s: Session) -> Boots:
                 starts.append((at, why, last))
             last, info_at = i, None
         elif e.ok:
-            rule.other(e.type is MsgType.ACK and e.fields["cmd"] == MsgType.GET_INFO)
+            rule.other(e.type, e.fields)
         of.append(boot)
     return Boots(of, starts, head_seen)
 
 
 def _prev_ok(s: Session, i: int) -> Event | None:
-    """The decoded frame before log index ``i`` (None: none)."""
+    """The decoded device frame before log index ``i`` (None: none)."""
     for x in reversed(s.obs.log[:i]):
-        if x.event.ok:
+        if x.event.ok and x.event.type <= MsgType.NAK:   # S6.2.4 (a): a device's frames
             return x.event
     return None
 
@@ -286,7 +302,7 @@ def _prev_ok(s: Session, i: int) -> Event | None:
 def _same_boot_runs(s: Session, samples: list[Event]) -> list[list[Event]]:
     """``samples`` (log order) cut where a boot began between two of them (S6.2.4)."""
     boots = _boots(s)
-    where = {id(x.event): k for k, x in enumerate(s.obs.log)}
+    where = s.derived("log_index", _log_index)[0]
     runs: list[list[Event]] = []
     last = None
     for e in samples:
@@ -300,7 +316,7 @@ def _same_boot_runs(s: Session, samples: list[Event]) -> list[list[Event]]:
 
 
 def _damaged_between(s: Session, a: Event, b: Event) -> int:
-    where = {id(x.event): k for k, x in enumerate(s.obs.log)}
+    where = s.derived("log_index", _log_index)[0]
     return len(s.obs.damaged(where[id(a)], where[id(b)]))
 
 
@@ -403,10 +419,13 @@ def _timing_ranges(f: dict) -> list[str]:
         bad.append(f"sclk_period_ns {f['sclk_period_ns']} (want >= 100)")
     if f["hold_ns"] < 3000:
         bad.append(f"hold_ns {f['hold_ns']} (want >= 3000)")
-    if f["burst_us"] * 1000 >= tick_ns:
-        bad.append(f"burst_us {f['burst_us']} (want < one tick)")
+    if (f["burst_us"] + WRITE_RECOVERY_US) * 1000 >= tick_ns:
+        bad.append(f"burst_us {f['burst_us']} (want < one tick less a write's "
+                   f"{WRITE_RECOVERY_US} us recovery: {tick_ns / 1000 - WRITE_RECOVERY_US:g})")
     if f["resync_low_us"] < 1:
         bad.append("resync_low_us 0 (want >= 1)")
+    if f["resync_first_ms"] < 1:
+        bad.append("resync_first_ms 0 (want >= 1)")
     if f["resync_first_ms"] > f["resync_max_ms"]:
         bad.append(f"resync_first_ms {f['resync_first_ms']} > resync_max_ms {f['resync_max_ms']}")
     if f["wiring"] == Wiring.CLOCK_PER_SENSOR and f["resync_skip_ticks"]:
@@ -492,6 +511,36 @@ def _reset_cause(s: Session) -> str:
             + ", ".join(f"{min(v):#04x}" for v in by_boot.values()))
 
 
+def _reading_ticks(s: Session, prev: Event, e: Event) -> int:
+    """S6.1.8 (1.4): ticks of SAMPLE ``e``'s interval (after ``prev``) that surely read the
+    bus: none when it has SKIPPED (a resync's held ticks, however many), else its ticks, at most
+    ``tick_hz / frame_hz`` (an overrun tick is not run and reads nothing)."""
+    if any(x["status"] & ST_SKIPPED for x in e.fields["sensors"]):
+        return 0
+    dt = ((e.fields["t_us"] - prev.fields["t_us"]) % WRAP32) / s.tick_us
+    return int(min(round(dt), s.info["tick_hz"] // s.info["frame_hz"]))
+
+
+def _reading_window(s: Session, prev: Event, j: int, ticks: int) -> list[Event]:
+    """The SAMPLEs from log index ``j`` on until they cover ``ticks`` ticks that read the bus
+    after SAMPLE ``prev`` (S6.1.8's bounds count those: a resync's held ticks and overrun ticks
+    lengthen the window in device time); waits for them."""
+    got: list[Event] = []
+    read, start, us = 0, j, (ticks + 2) * s.tick_us + 2 * s.period_us
+    for _ in range(16):
+        end = s.obs.wait_device_time(int(us), start)
+        for e in s.obs.ok(MsgType.SAMPLE, start, end):
+            got.append(e)
+            read += _reading_ticks(s, prev, e)
+            prev = e
+            if read >= ticks:
+                return got
+        start = end
+        us = (ticks - read + s.info.get("resync_skip_ticks", 0) + 1) * s.tick_us + s.period_us
+    raise NotApplicable(f"{read} ticks that read the bus in {len(got)} SAMPLEs after the INFO "
+                        f"(want {ticks}): the bus was held throughout")
+
+
 @check("S6.2", "product_id1", "INFO product_id1: a valid ID while OK, what the line read once FAULT")
 def _product_id1(s: Session) -> str:
     if s.minor < 3:
@@ -501,9 +550,12 @@ def _product_id1(s: Session) -> str:
     expect(before, "no SAMPLE before the INFO")
     t0 = before[-1].fields["t_us"]
     span = ID_SETTLE_TICKS * s.tick_us
-    end = s.obs.wait_device_time(int(span + 2 * s.period_us), j)
-    near = [e for e in before[-int(span / s.period_us) - 2:] + s.obs.ok(MsgType.SAMPLE, j, end)
-            if abs(((e.fields["t_us"] - t0 + WRAP32 // 2) % WRAP32) - WRAP32 // 2) <= span]
+    # S6.1.8 (1.4): a sensor that answered a valid ID is OK within 20 ticks that read the bus
+    # (another line's resync may hold the bus between: the long resync's 50 ticks), so one
+    # FAULT for 30 such ticks after the INFO had not answered one when the INFO was sent
+    near = ([e for e in before[-int(span / s.period_us) - 2:]
+             if abs(((e.fields["t_us"] - t0 + WRAP32 // 2) % WRAP32) - WRAP32 // 2) <= span]
+            + _reading_window(s, before[-1], j, ID_SETTLE_TICKS))
     told = []
     for i, pid in enumerate(ev.fields["sensors"]):
         st = [e.fields["sensors"][i]["status"] for e in near]
@@ -513,9 +565,10 @@ def _product_id1(s: Session) -> str:
             told.append(f"{i}: OK {pid['product_id1']:#04x}")
         elif st and all(x & ST_FAULT and not x & ST_REINIT for x in st):
             expect(pid["product_id1"] not in VALID_ID1,
-                   f"sensor {i} FAULT for {ID_SETTLE_TICKS} ticks either side of the INFO, yet "
-                   f"its product_id1 is the valid ID {pid['product_id1']:#04x} (1.3: what its "
-                   "probe read, e.g. 0xFF for an empty socket)")
+                   f"sensor {i} FAULT from {ID_SETTLE_TICKS} ticks before the INFO to "
+                   f"{ID_SETTLE_TICKS} ticks that read the bus after it, yet its product_id1 is "
+                   f"the valid ID {pid['product_id1']:#04x} (1.3: what its probe read, e.g. "
+                   "0xFF for an empty socket)")
             told.append(f"{i}: FAULT {pid['product_id1']:#04x}")
     if not told:
         raise NotApplicable("no sensor kept one state around the INFO")
@@ -831,15 +884,21 @@ def _seq(s: Session) -> str:
             + (f", {len(runs)} boots" if len(runs) > 1 else ""))
 
 
+def _log_index(s: Session) -> tuple[dict[int, int], list[tuple[int, Event]]]:
+    """Each logged event's log index (by identity), and the logged HEALTHs with theirs."""
+    log = s.obs.log
+    return ({id(x.event): k for k, x in enumerate(log)},
+            [(k, x.event) for k, x in enumerate(log) if x.event.ok and x.event.type is MsgType.HEALTH])
+
+
 def _dropped_between(s: Session, a: Event, b: Event, counter: str = "frames_dropped") -> int:
     """SAMPLEs the device says it dropped around the gap a -> b: the ``counter`` increase
     from the last HEALTH before ``a`` to the first after ``b`` of the same boot, with no
     RESET_COUNTERS between (0 when there is no such pair)."""
-    where = {id(x.event): k for k, x in enumerate(s.obs.log)}
+    where, healths = s.derived("log_index", _log_index)
     ia, ib = where[id(a)], where[id(b)]
     boots = _boots(s).of
-    hs = [(k, x.event) for k, x in enumerate(s.obs.log)
-          if x.event.ok and x.event.type is MsgType.HEALTH and boots[k] == boots[ia]]
+    hs = [(k, h) for k, h in healths if boots[k] == boots[ia]]
     before = [(k, h.fields[counter]) for k, h in hs if k < ia]
     after = [(k, h.fields[counter]) for k, h in hs if k > ib]
     if not after:       # none yet: ask (its HEALTH counts the same, S6.3)
@@ -1150,9 +1209,24 @@ def _periodic_healths(s: Session) -> tuple[Window, list[tuple[int, Event]]]:
 def _health_period(s: Session) -> str:
     hs = [e for _, e in _periodic_healths(s)[1]]
     gaps = [(b.fields["t_us"] - a.fields["t_us"]) % WRAP32 for a, b in zip(hs, hs[1:])]
-    off = [g for g in gaps if abs(g - HEALTH_PERIOD_US) > HEALTH_TOLERANCE * HEALTH_PERIOD_US]
-    expect(not off, f"unsolicited HEALTHs {off} us apart (want 1 s +-10 %)")
-    return f"{len(hs)} unsolicited HEALTHs, t_us steps {gaps}"
+    # S7.6, S7.5 (1.4): k s apart when the k - 1 between were dropped and counted (their wire
+    # bytes, 35 + 6 n each, in tx_bytes_dropped)
+    wire = 35 + 6 * s.info["n"]
+    tol = HEALTH_TOLERANCE * HEALTH_PERIOD_US
+    off, dropped = [], 0
+    for a, b, g in zip(hs, hs[1:], gaps):
+        k = round(g / HEALTH_PERIOD_US)
+        if abs(g - HEALTH_PERIOD_US) <= tol:
+            continue
+        grew = (b.fields["tx_bytes_dropped"] - a.fields["tx_bytes_dropped"]) % WRAP32
+        if k >= 2 and abs(g - k * HEALTH_PERIOD_US) <= tol and grew >= (k - 1) * wire:
+            dropped += k - 1
+            continue
+        off.append(g)
+    expect(not off, f"unsolicited HEALTHs {off} us apart (want 1 s +-10 %, or k s with the k - 1 "
+                    f"between counted in tx_bytes_dropped, {wire} bytes each)")
+    return (f"{len(hs)} unsolicited HEALTHs, t_us steps {gaps}"
+            + (f" ({dropped} dropped and counted)" if dropped else ""))
 
 
 @check("S6.3.2", "produced", "frames_sent + frames_dropped moves exactly like seq")
@@ -1399,6 +1473,8 @@ def run_checks(link: DeviceLink, only: list[str] | None = None, seconds: float =
                       obs.figures, NOT_CHECKABLE)
     session = Session(obs, dict(info), seconds, host_clock)
     session.minor = info_ev.version & 0x0F   # judged by the minor it announces
+    obs.cpi_answer_us = int(CPI_ANSWER_TICKS + info.get("resync_skip_ticks", 0)) \
+        * 1_000_000 // max(1, info["tick_hz"])
     session.byte_exact = byte_exact
     results = []
     for c in CHECKS:
