@@ -401,3 +401,22 @@ def test_self_cal_reports_a_wrong_relative_k_and_leaves_an_exact_one(true_k, fil
     header = self_cal_csv(rep, 3).splitlines()[0].split(",")
     assert header[3:9] == ["s0_scale", "s0_sigma", "s1_scale", "s1_sigma", "s2_scale", "s2_sigma"]
     assert header[9:11] == ["s0_speed_k_rel", "s0_speed_k_sigma"]
+
+
+def test_a_floor_twice_as_noisy_is_measured_before_the_evidence_opens():
+    """The hypothesis property's failure found by sampling its distribution (zig-zag, seed 640,
+    twice the modelled noise): a tracker that weighed its first blocks with the noise model
+    followed the noise into a 2 % scale by the first corner, just as the evidence test
+    opened (1.37x OFF's ATE on this rig); with the inflation measured from the first blocks
+    ON stays at OFF."""
+    from mousepose.kinesim.sensors import NoiseModel
+    from mousepose.pose.live import replay
+
+    rig = load_rig("paper3").replace(flip_y=np.zeros(3, bool))
+    run = kinesim.simulate(rig, kinesim.make("zigzag"), seed=640,
+                           noise=NoiseModel(rel_sigma=0.02, jitter_counts=0.4))
+    t = run.t_us * 1e-6
+    ate = [evaluate(t, e.xy_mm, e.yaw_rad, t, run.gt_xy_mm, run.gt_yaw_rad).ate_mm
+           for e in (replay(rig, run.reads(), EstimatorOptions(self_cal=m))
+                     for m in (SelfCalMode.OFF, SelfCalMode.ON))]
+    assert ate[1] <= 1.05 * ate[0]
