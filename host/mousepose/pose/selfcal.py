@@ -36,7 +36,12 @@ settled a ``SurfaceEvent`` reports the boundary's time and the scale change.
 
 Use. The pose uses an estimate only where it is significant (``apply_sigma``), times the
 probability that the rig file is wrong (``weight``, ``evidence_weight``): on a calibrated
-rig the estimates are noise and using them would cost accuracy. The live path applies the
+rig the estimates are noise and using them would cost accuracy.
+
+Speed dependence. What the rig file's k (``Rig.speed_k``, divided out before the reads get
+here) leaves is fitted as a constant (``_fit_k``: scales, k and the positions' errors as a
+nuisance) and reported relative to the others' (``kap_rel``): the common part of k is
+calibrate's. The pose uses it only with ``apply_speed_k``. The live path applies the
 state after the blocks before each read (causal); the batch path (``apply_batch``) smooths over
 the whole run first (Rauch-Tung-Striebel), so a drift is corrected from its start.
 """
@@ -272,7 +277,7 @@ class SelfCal:
         to a calibrated rig; a significant one is used times ``weight``, the probability that
         the rig file is wrong (``_evidence``). A significant rate is used in full: a drift (or
         an uncalibrated rig, in its first second) is seen in its rate before the evidence has
-        its 100 mm (times the weight instead: the speed case's nominal rig 29.8 mm for 16.8,
+        its 150 mm (times the weight instead: the speed case's nominal rig 29.8 mm for 16.8,
         for one exact-rig false alarm in 240 at 1.21x OFF instead of 1.31x)."""
         n = self.rig.n_sensors
         lam = self.lam
