@@ -187,6 +187,10 @@ class Daemon:
             self._step(force=True)
         except Exception:  # noqa: BLE001 - never lose the files because of a late step
             pass
+        cal = self.estimator.self_cal_estimates()
+        if cal is not None and cal.blocks_used:   # the run's last word on the rig file
+            self.log(f"self-calibration at the end: {cal.words()} (k: per m/s, relative to the "
+                     "others'; the common part is calibrate's)")
         # a run that never saw a SAMPLE leaves no capture behind
         failed = close_all([
             ("outputs", self.outputs.close if self.outputs else None),

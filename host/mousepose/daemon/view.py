@@ -39,10 +39,7 @@ def self_cal_words(d: Daemon) -> str:
     cal = d.estimator.self_cal_estimates()
     if cal is None:
         return ""
-    words = [f"s{i} {v:.4f}+-{sd:.4f}" for i, (v, sd) in enumerate(zip(cal.scale_rel, cal.sigma_rel))]
-    if cal.speed_k_rel is not None:   # each sensor's k relative to the others', per m/s
-        words += [f"k{i} {v:+.3f}+-{sd:.3f}" for i, (v, sd) in enumerate(zip(cal.speed_k_rel, cal.speed_k_sigma))]
-    return " ".join(words)
+    return cal.words()
 
 
 class PlainView:

@@ -108,6 +108,15 @@ class SelfCalEstimate:
             d["speed_k_sigma"] = [float(v) for v in self.speed_k_sigma]
         return d
 
+    def words(self) -> str:
+        """One line: each sensor's relative scale and its sd, then (when tracked) its k
+        relative to the others' per m/s (a live view, the run's log)."""
+        w = [f"s{i} {v:.4f}+-{sd:.4f}" for i, (v, sd) in enumerate(zip(self.scale_rel, self.sigma_rel))]
+        if self.speed_k_rel is not None:
+            w += [f"k{i} {v:+.3f}+-{sd:.3f}" for i, (v, sd) in
+                  enumerate(zip(self.speed_k_rel, self.speed_k_sigma))]
+        return " ".join(w)
+
 
 @dataclass
 class SelfCalReport:
