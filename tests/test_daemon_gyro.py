@@ -53,3 +53,29 @@ def test_live_daemon_fuses_the_gyro_publishes_imu_and_replay_agrees(tmp_path):
     assert _heading_err_deg(read_tum(out), ref).max() < 0.5
     rows = np.loadtxt(tmp_path / "g.csv", delimiter=",", skiprows=1)
     assert abs(rows[-1, 1] - 0.6) < 0.1
+
+
+def test_run_no_fusion_leaves_the_heading_to_the_mice_and_publishes_the_raw_rate(tmp_path, capsys):
+    """`run --no-fusion` (issue 25: the switch for users who fuse /imu themselves): the status
+    line says nothing of the gyro, /imu carries the raw rate (the emulated chip's 0.6 dps
+    offset left in); fused, the status line shows the offset found and /imu has it out."""
+    url = "sim://spin?rig=paper3&speed=fast&imu=mpu6050&end=close&noise=off&turns=0.25"
+    store = typestore()
+    rest_rate, lines = {}, {}
+    for fused in (True, False):
+        out = tmp_path / f"run{fused}"
+        args = ["run", "--port", url, "--rig", "paper3", "--out", str(out), "--no-reconnect",
+                "--quiet"] + ([] if fused else ["--no-fusion"])
+        assert main(args) == 0
+        lines[fused] = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("stopped:")][-1]
+        with Reader(out / "bag") as r:
+            conns = {c.topic: c for c in r.connections}
+            msgs = [(t, store.deserialize_cdr(raw, c.msgtype).angular_velocity.z)
+                    for c, t, raw in r.messages(connections=[conns["/imu"]])]
+        tum = read_tum(out / "pose.tum")
+        # the spin's end at rest: the last 0.15 s of /imu, while the pose no longer turns
+        t_end = msgs[-1][0]
+        rest_rate[fused] = np.degrees(np.mean([w for t, w in msgs if t > t_end - 150_000_000]))
+        assert abs(np.degrees(tum.yaw_rad[-1] - tum.yaw_rad[-20])) < 0.05
+    assert "| gyro bias +0.6" in lines[True] and "gyro" not in lines[False]
+    assert abs(rest_rate[True]) < 0.05 and abs(rest_rate[False] - 0.6) < 0.05, rest_rate

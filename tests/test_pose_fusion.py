@@ -59,6 +59,24 @@ def test_the_gyro_holds_the_heading_the_mice_under_read(short_drive):
     assert ate(fused) < 0.5 * ate(mice)           # the distance too: the common scale applied
 
 
+def test_issue_25s_drive_with_stops_meets_the_acceptance():
+    """Issue 25's acceptance on its drive as tools/bench_fusion rebuilds it (60 s, ~10 m,
+    ~2,400 deg of turning, every sensor 6 % short after 20 s, sensor 1 drifting +4 %, the
+    MPU-6050 model with its 0.6 dps offset and the pessimistic drift; a 1 s stop every 10 s),
+    the live path as replay and run give it, seed 1 (the worst ATE ratio of seeds 1-6):
+    heading RMS and final error <= 0.5 deg, ATE <= 3x the estimator told the true scales."""
+    from mousepose.pose.live import replay
+
+    rig, run, reads = drive.drive(1, stops=True)
+    e = replay(rig, reads, EstimatorOptions(self_cal=SelfCalMode.ON))
+    told = replay(rig, drive.informed(run, reads))
+    rms, fin, ate = drive.figures(run, e.xy_mm, e.yaw_rad)
+    assert rms <= 0.5 and fin <= 0.5, (rms, fin)
+    assert ate <= 3 * drive.figures(run, told.xy_mm, told.yaw_rad)[2]
+    mice = replay(rig, drive.without_gyro(reads), EstimatorOptions(self_cal=SelfCalMode.ON))
+    assert drive.figures(run, mice.xy_mm, mice.yaw_rad)[1] > 5 * fin    # what the gyro bought
+
+
 def no_stop_drive(seed, duration_s=20.0):
     """The bench drive for ``duration_s`` with no stop between its start and its end (0.2 s at
     rest before it: the only stillness), every sensor 6 % short from 5 s on."""

@@ -274,12 +274,22 @@ def limit_case(seed: int, drift: float | None, rest_s: float, bias: float | None
     d = g.bias_rw_dps_per_sqrt_s if drift is None else drift
     arw = g.angle_random_walk_dps_per_sqrt_s(1e-3)
     r0, mv, r1 = rest_ends(run)
+    # the mice the filter has (self-cal on, no gyro): their heading's wander about the truth
+    # once the common scale is fitted (one before the floor change, one after)
+    mice = estimate(rig, without_gyro(reads), EstimatorOptions(self_cal=SelfCalMode.ON))
+    true_turn = np.diff(run.gt_yaw_rad, prepend=0.0)
+    res = np.zeros_like(true_turn)
+    for part in (t < 20.0 + max(0.0, rest_s - 0.2), t >= 20.0 + max(0.0, rest_s - 0.2)):
+        k = float(mice.twists[part, 2] @ true_turn[part] / (true_turn[part] @ true_turn[part]))
+        res[part] = mice.twists[part, 2] - k * true_turn[part]
+    q_mice = heading_rw(np.cumsum(res), t, (2.0, 10.0, 30.0))
     told_live = replay(rig, informed(run, reads))
     xy, yaw, state = live(rig, reads, EstimatorOptions(self_cal=SelfCalMode.ON), seed)
     rms, fin, ate = figures(run, xy, yaw)
     err = float(np.degrees(yaw[-1] - run.gt_yaw_rad[-1]))
     return {"seed": seed, "q": q, "bound": heading_bound(r0, mv, r1, q, arw, d),
             "bound_start": heading_bound(r0, mv, 0.0, q, arw, d), "rests": (r0, r1),
+            "q_mice": q_mice, "bound_mice": heading_bound(r0, mv, r1, q_mice, arw, d),
             "sd": state.heading_sd_deg, "final": err, "rms": rms,
             "ate": ate, "told_ate": figures(run, told_live.xy_mm, told_live.yaw_rad)[2],
             "bias_err": state.bias_dps - (g.bias_dps if bias is None else bias)}
@@ -288,16 +298,18 @@ def limit_case(seed: int, drift: float | None, rest_s: float, bias: float | None
 def limit(seeds, drifts, rests, biases) -> None:
     """The no-stop limit study's table (``--limit``)."""
     print("| drift dps/sqrt(s) | start rest s | bias dps | seed | told mice RW deg/sqrt(s) | "
-          "bound: final sd deg (start rest only) | filter's final sd deg | final err deg | "
+          "bound: final sd deg (start rest only) | self-cal mice RW, 2-30 s lags | bound with "
+          "them | filter's final sd deg | final err deg | "
           "heading RMS deg | ATE mm (told) | bias err dps |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for d in drifts:
         for rest in rests:
             for b in biases:
                 for s in seeds:
                     r = limit_case(s, d, rest, b)
                     print(f"| {d:g} | {rest:g} | {b:+g} | {s} | {math.sqrt(r['q']):.4f} | "
-                          f"{r['bound']:.3f} ({r['bound_start']:.3f}) | {r['sd']:.3f} | "
+                          f"{r['bound']:.3f} ({r['bound_start']:.3f}) | "
+                          f"{math.sqrt(r['q_mice']):.4f} | {r['bound_mice']:.3f} | {r['sd']:.3f} | "
                           f"{r['final']:+.3f} | {r['rms']:.3f} | {r['ate']:.1f} ({r['told_ate']:.1f}) | "
                           f"{r['bias_err']:+.4f} |", flush=True)
 
