@@ -8,6 +8,8 @@ SDIO port's PC4/PC5)."""
 from __future__ import annotations
 
 import json
+import shutil
+import subprocess
 
 import pytest
 
@@ -146,3 +148,25 @@ def test_unplug_and_replug_are_seen_within_a_frame_and_leave_the_mice_alone(
     assert len(delays) >= 998 and max(delays) - min(delays) <= LATCH_SPREAD_NS
     assert run.stats["idle_ticks"] == 0 and run.stats["imu_nacked"] > 0
     assert all(not b["status"] & 0x80 for s in got for b in s["sensors"])
+
+
+TWI_VECTOR = {"mega": "__vector_39", "nano": "__vector_24"}  # TWI_vect_num: ATmega2560, 328P
+
+
+@pytest.mark.skipif(shutil.which("avr-nm") is None, reason="avr-nm (binutils-avr) not installed")
+@pytest.mark.parametrize("board_name", ["mega", "nano"])
+def test_a_build_without_a_gyro_links_none_of_its_code(board_name):
+    """Issue 25's "without a gyro everything as today": the image built without MP_GYRO holds
+    no TWI interrupt (its vector stays the default handler's weak alias) and none of the
+    gyro layer (the chip tables), so its tick is the one the latch figures were measured on;
+    the gyro build has both."""
+    env = get_board(board_name).env
+    syms = {}
+    for gyro in (False, True):
+        elf = build_firmware(env=env, build_flags=["-DMP_N_SENSORS=3"] + (["-DMP_GYRO=1"] if gyro else []))
+        out = subprocess.run(["avr-nm", str(elf)], capture_output=True, text=True, check=True).stdout
+        syms[gyro] = {ln.split()[-1]: ln.split()[-2] for ln in out.splitlines() if len(ln.split()) >= 2}
+    vec = TWI_VECTOR[board_name]
+    assert syms[False].get(vec) == "W" and syms[True].get(vec) == "T"
+    assert not [s for s in syms[False] if "gyro" in s.lower() or "mpu6050" in s.lower()]
+    assert {"gyro_chip_mpu6050", "gyro_chip_lsm6dso", "gyro_chip_lsm6ds3"} <= set(syms[True])
