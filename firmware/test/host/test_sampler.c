@@ -379,12 +379,117 @@ static void test_info_keeps_the_answer_of_a_chip_of_another_kind(void)
     CHECK_EQ(s.sensor[k].product_id1, 0x31);
 }
 
+/* Spec S6.1.8 (1.4, review 4's Q2): a returning sensor is OK within 20 ticks that *read the
+ * bus*; another line's resync on the shared clock holds it too. Sensor a answers its ID in
+ * the same probe tick in which sensor g answers garbage: g's resync takes the next slot, its
+ * held ticks follow, then a's PRODUCT_ID2 and four init writes: 7 reading ticks from the
+ * probe tick, 7 + resync_skip_ticks tick periods (57 with the long resync). */
+static void test_return_behind_another_lines_resync_counts_reading_ticks(void)
+{
+    if (MP_N_SENSORS < 2) return;
+    int a = MP_N_SENSORS - 1, g = 0;
+    boot(MP_N_SENSORS);
+    fct3065_model_plug(&fake_bus_model, a, false, fake_bus_now_ns);
+    ticks(20);
+    CHECK(!(s.ok_mask & (1u << a)), "sensor %d still OK", a);
+    while (s.check_quality != 1) tick(); /* the next alternation tick reads PRODUCT_ID1 */
+    fake_bus_schedule_plug(a, 1, (tick_no - 1) * TICK_NS + 600000u); /* in step */
+    fake_bus_model.s[g].product_id1 = 0x12;
+    uint32_t resyncs0 = s.resyncs, skipped0 = s.ticks_skipped;
+    int periods = 0;
+    while (!(s.ok_mask & (1u << a)) && periods < 200) {
+        tick();
+        periods++;
+    }
+    int reading = periods - (int)(s.ticks_skipped - skipped0);
+    CHECK_EQ(s.resyncs - resyncs0, 1);
+    CHECK_EQ(reading, 7);
+    CHECK_EQ(periods, 7 + SAMPLER_RESYNC_SKIPPED_TICKS);
+    CHECK(reading <= 20, "back after %d reading ticks", reading);
+    CHECK_EQ(s.sensor[a].reinits, 1);
+    check_bus_clean();
+}
+
+/* Spec S6.1.8 (1.4, review 4's Q3): a host that keeps a SET_CPI waiting behind the one in
+ * progress has the next applied right after each CONFIGURATION write (app.c), so writes would
+ * hold every maintenance slot; PRODUCT_ID1 is still read in one of every 7 slots, and a sensor
+ * that starts answering a wrong ID is not OK within 7 ticks (the bound: 8). */
+static void test_set_cpi_after_set_cpi_cannot_starve_the_id_check(void)
+{
+    static const uint16_t cpis[] = {800, 1600};
+    boot(MP_N_SENSORS);
+    int g = MP_N_SENSORS - 1, k = 0;
+    for (int t = 0; t < 40; t++) {
+        if (sampler_cpi_written(&s)) sampler_set_cpi(&s, cpis[k++ % 2]);
+        tick();
+    }
+    CHECK(s.ok_mask & (1u << g), "sensor %d not OK", g);
+    int worst = 0;
+    for (int round = 0; round < 7; round++) { /* the wrong ID from each phase of the slots */
+        fake_bus_model.s[g].product_id1 = 0x12;
+        int after = 0;
+        while ((s.ok_mask & (1u << g)) && after < 100) {
+            if (sampler_cpi_written(&s)) sampler_set_cpi(&s, cpis[k++ % 2]);
+            tick();
+            after++;
+        }
+        CHECK(after <= 7, "still OK %d ticks after answering a wrong ID", after);
+        worst = after > worst ? after : worst;
+        fake_bus_model.s[g].product_id1 = 0x30; /* back: PRODUCT_ID2 and its init writes */
+        for (int t = 0; t < 20 + round + SAMPLER_RESYNC_SKIPPED_TICKS; t++) {
+            if (sampler_cpi_written(&s)) sampler_set_cpi(&s, cpis[k++ % 2]);
+            tick();
+        }
+        CHECK(s.ok_mask & (1u << g), "sensor %d not back", g);
+    }
+    CHECK(k > 40, "only %d SET_CPIs applied", k);
+    CHECK(worst >= 2, "worst %d", worst);
+    check_bus_clean();
+}
+
+/* Spec S12.3 (1.4, review 4's Q9): a sensor that goes away during its own re-initialisation
+ * (after its probe answered a valid ID) is not judged while it is initialised: the init ends,
+ * the sensor is OK (REINIT, counted in reinits) and the next tick's all-ones reads find it
+ * gone, like any OK sensor's; the writes, which reach every chip, end with the lock. */
+static void test_sensor_gone_during_its_init_ends_the_init_then_faults(void)
+{
+    int a = MP_N_SENSORS - 1;
+    boot(MP_N_SENSORS);
+    fct3065_model_plug(&fake_bus_model, a, false, fake_bus_now_ns);
+    ticks(20);
+    fake_bus_schedule_plug(a, 1, (tick_no - 1) * TICK_NS + 600000u); /* in step */
+    int k = 0;
+    while (!(s.config_mask & (1u << a)) && k++ < 100) tick(); /* its probe read the ID */
+    CHECK(s.config_mask & (1u << a), "sensor %d never answered", a);
+    fct3065_model_plug(&fake_bus_model, a, false, fake_bus_now_ns); /* gone again */
+    take();
+    int init = 0;
+    while (!(s.ok_mask & (1u << a)) && init < 20) {
+        tick();
+        init++;
+    }
+    CHECK_EQ(init, 5); /* PRODUCT_ID2 (read as 0xFF: reported as read) and four writes */
+    CHECK_EQ(s.sensor[a].product_id2, 0xFF);
+    CHECK_EQ(s.sensor[a].reinits, 1);
+    tick(); /* its MOTION_STATUS and deltas read all ones: not OK at the end of this tick */
+    CHECK(!(s.ok_mask & (1u << a)), "sensor %d still OK", a);
+    take();
+    CHECK_EQ(frame[a].status & (MP_ST_OK | MP_ST_FAULT | MP_ST_REINIT), MP_ST_FAULT | MP_ST_REINIT);
+    ticks(4);
+    CHECK_EQ(s.sensor[a].product_id1, 0xFF); /* its next probe read the pull-up */
+    for (int i = 0; i < MP_N_SENSORS; i++) {
+        if (i != a) CHECK_EQ(fake_bus_model.s[i].write_protect, FCT3065_WRITE_PROTECT_LOCK);
+    }
+    check_bus_clean();
+}
+
 static void test_set_cpi_reaches_every_chip_through_write_protect(void)
 {
     boot(MP_N_SENSORS);
     CHECK(!sampler_set_cpi(&s, 1200), "1200 CPI accepted");
     CHECK(sampler_set_cpi(&s, 1600), "1600 CPI rejected");
-    ticks(3);
+    ticks(4); /* unlock, CONFIGURATION, lock; right after the boot init's writes the
+               * PRODUCT_ID1 check that is due (S6.1.8: one in 7 slots) comes first */
     for (int i = 0; i < MP_N_SENSORS; i++) {
         CHECK_EQ(fake_bus_model.s[i].configuration, 3);
         CHECK_EQ(fake_bus_model.s[i].write_protect, FCT3065_WRITE_PROTECT_LOCK);
@@ -430,6 +535,12 @@ static const check_case_t cases[] = {
      test_replug_out_of_step_and_silent_is_back_after_the_fallback},
     {"stuck_low_line_is_resynced_with_backoff", test_stuck_low_line_is_resynced_with_backoff},
     {"dead_sensor_reading_zeros_is_flagged", test_dead_sensor_reading_zeros_is_flagged},
+    {"return_behind_another_lines_resync_counts_reading_ticks",
+     test_return_behind_another_lines_resync_counts_reading_ticks},
+    {"set_cpi_after_set_cpi_cannot_starve_the_id_check",
+     test_set_cpi_after_set_cpi_cannot_starve_the_id_check},
+    {"sensor_gone_during_its_init_ends_the_init_then_faults",
+     test_sensor_gone_during_its_init_ends_the_init_then_faults},
     {"set_cpi_reaches_every_chip_through_write_protect",
      test_set_cpi_reaches_every_chip_through_write_protect},
     {"all_sensors_latch_on_the_same_edge_with_flat_bus_time",

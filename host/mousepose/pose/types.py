@@ -96,6 +96,18 @@ class SelfCalOptions:
     evidence_mm: float = 3000.0
     evidence_min_mm: float = 100.0
     gate_sigma: float = 5.0  # innovation test (chi-square at this many sigma): above = a fault
+    # each sensor's speed dependence k (``Rig.speed_k``) less the rig file's, fitted as a
+    # constant (``selfcal.SelfCal._fit_k``) and reported relative to the others' (the common
+    # part is calibrate's); ``apply_speed_k``: the pose (and the scales' tracker) uses it as it
+    # uses a scale (significant, times the weight). Off: on the speed case the scales' tracker
+    # follows the speed-dependent part better by itself (calibrated without k 24.7 mm, with k
+    # applied 52.9; nominal 16.8 and 39.0; 6 seeds, live)
+    track_speed_k: bool = True
+    apply_speed_k: bool = False
+    speed_k0_per_m_s: float = 0.03  # sd reported before any block (the fit's prior)
+    speed_k_memory_mm: float = 10000.0
+    evidence_prior_k_sigma: float = 0.03  # the fit's prior sd of each k error, per m/s
+    evidence_pos_sigma_mm: float = 2.0  # ... and of each position coordinate's error
     quality_step: float = 10.0  # IMAGE_QUALITY step of a block mean that marks a new surface
     quality_tau_blocks: float = 20.0  # memory of the quality reference, in blocks
     surface_sigma: float = 0.10  # prior sd of the scale change at a surface boundary
