@@ -27,6 +27,8 @@ Error state, per block of ``block_reads`` reads (fixed by read index from the fi
      over them is ``b dt`` plus noise;
   2. agreement: over the block's other reads where the mice fit is sound (not held,
      consistent, observed) and the gyro valid, the mice's turn ``theta_m = e^l Theta + c dt``
+     (its noise: the count noise that accumulates, jitter and 1 % of the motion per read, by
+     the rig's geometry, plus one read's quantisation: the chips carry their remainder)
      against the gyro's ``e^g Theta + b dt``: ``r = theta_m - e^(l-g) (theta_g - b dt) - c dt``;
      with turns of both signs this separates the bias from the scale ratio, and turns make
      the ratio ``l - g`` observable (the split between the two comes from their priors and
@@ -121,7 +123,8 @@ class GyroFusion:
     """The filter, causal and chunking-invariant (see the module's docstring)."""
 
     def __init__(self, rig: Rig, options: GyroOptions | None = None, log: bool = True,
-                 quant_sigma_counts: float = 0.41):
+                 quant_sigma_counts: float = 0.41, jitter_sigma_counts: float = 0.2,
+                 rel_sigma: float = 0.01):
         self.o = o = options or GyroOptions()
         imu = rig.imu
         # gyro angle per raw LSB, rad: sign / (tick_hz * lsb_per_dps * scale) degrees
@@ -130,6 +133,10 @@ class GyroFusion:
         self._full_dps = RAW_FULL_SCALE / imu.lsb_per_dps
         self._arw = angle_random_walk(o)  # rad^2 per s
         self._var_q = quantisation_turn_variance(rig, quant_sigma_counts)
+        # the count noise that accumulates (per read, per axis: jitter while moving and the
+        # part proportional to the motion), as turn variance per count^2 (the geometry's)
+        self._turn_per_count2 = self._var_q / quant_sigma_counts ** 2
+        self._jitter2, self._rel2 = jitter_sigma_counts ** 2, rel_sigma ** 2
         self._size_mm = rig.size_mm
         self.x = np.zeros(_NX)  # psi, b, l, g, c
         self.P = np.diag([0.0, math.radians(o.bias0_dps) ** 2, o.mice_scale_sigma0 ** 2,
@@ -177,11 +184,13 @@ class GyroFusion:
         sound = (flags & _SOUND) == 0
         held = (flags & _HELD) != 0
         q = None if reads.quality is None else np.asarray(reads.quality, float)
+        white = self._white_turn_variance(reads)
         B = self.o.block_reads
         i = 0
         while i < F:
             j = min(F, i + B - self._n % B)
-            self._segment(slice(i, j), tw, cv, gflags, dt, theta_g, usable, still, sound, held, q)
+            self._segment(slice(i, j), tw, cv, gflags, dt, theta_g, usable, still, sound, held, q,
+                          white)
             self._n += j - i
             self._t_us = int(t[j - 1])
             if self._n % B == 0:
@@ -201,7 +210,19 @@ class GyroFusion:
         self._last_motion_us = int(last[-1])
         return ~moved & np.any(ok, axis=1) & (t - last >= self.o.still_ms * 1000)
 
-    def _segment(self, s, tw, cv, gflags, dt, theta_g, usable, still, sound, held, q):
+    def _white_turn_variance(self, reads: Reads) -> np.ndarray:
+        """(F,) rad^2: each read's share of the mice's turn variance that random-walks (the
+        count noise the chips do not carry over: jitter on moving reads and 1 % of the
+        motion, per axis), by the rig's geometry; the quantisation, carried, is apart."""
+        dx, dy = np.asarray(reads.dx_counts, float), np.asarray(reads.dy_counts, float)
+        ok = np.ones(dx.shape, bool) if reads.ok is None else np.asarray(reads.ok, bool)
+        mag = np.where(ok, np.hypot(dx, dy), 0.0)
+        n = np.maximum(ok.sum(axis=1), 1)
+        mean_mag = mag.sum(axis=1) / n
+        moving = np.any(ok & (mag > 0), axis=1)
+        return self._turn_per_count2 * (self._jitter2 * moving + self._rel2 * mean_mag ** 2)
+
+    def _segment(self, s, tw, cv, gflags, dt, theta_g, usable, still, sound, held, q, white):
         """Reads ``s`` (inside one block): their fused twists under the state in force, and
         the block's sums."""
         x, P, o = self.x, self.P, self.o
@@ -269,7 +290,7 @@ class GyroFusion:
         a[_MV_G] += S[2, 0]
         a[_MV_DT] += S[2, 1]
         a[_MV_M] += S[2, 2]
-        a[_MV_VM] += S[2, 3]
+        a[_MV_W] += float(white[s] @ mv)
         a[_MV_ABS] += S[2, 4]
         a[_PATH] += S[2, 5]
         a[_MV_N] += W[2].sum()
@@ -325,7 +346,7 @@ class GyroFusion:
         # after a test of the blocks since for a step of the mice's common scale
         if a[_MV_DT] > 0 and a[_MV_ABS] > 0:
             # the counts carry their remainder: a sum of reads has one read's quantisation
-            vm = max(a[_MV_VM] - (a[_MV_N] - 1) * self._var_q, self._var_q)
+            vm = a[_MV_W] + self._var_q
             self._lag.append(((a[_MV_M], vm, a[_MV_G], a[_MV_DT], a[_MV_ABS]), a[_SHAPE].copy()))
         if len(self._lag) > o.lag_blocks:
             step = self._scale_step() if self._cool == 0 else None
@@ -468,8 +489,8 @@ class GyroFusion:
 # the block's sums (GyroFusion._acc)
 (_DT, _ST_G, _ST_DT, _MV_M, _MV_VM, _MV_G, _MV_DT, _MV_ABS, _HD_G, _HD_DT, _PATH, _Q, _QN,
  _K_G, _K_DT, _NU_VM, _MV_N, _KK_DT, _SH_HH, _SH_HM, _SH_MM, _SH_OUT, _SH_V, _SH_TX,
- _SH_TY, _SH_VT) = range(26)
-_NACC = 26
+ _SH_TY, _SH_VT, _MV_W) = range(27)
+_NACC = 27
 _SHAPE = slice(_SH_HH, _SH_VT + 1)
 _NX = 5  # the error state's size
 
