@@ -3,13 +3,15 @@
     tools/bench_fusion            # seeds 1..6, the random drive and the patrol, stops and none
     tools/bench_fusion --quick    # seed 1
     tools/bench_fusion --seeds 12 # seeds 1..12
+    tools/bench_fusion --limit    # no stop: the best final heading the data allows, per seed,
+                                  # against the filter (--drifts, --rests, --biases)
 
 The drive (issue 25's acceptance, rebuilt from its description): the paper3 rig, a 60 s random
 drive at 1 kHz reads (about 9.4 m, 2,200 degrees of turning), every sensor 6 % short from 20 s
 on (a floor that reads short, IMAGE_QUALITY unchanged: nothing but the gyro can see it), sensor
 1's scale drifting to +4 % over the run, the documented mouse noise model, and the gyro model
 of ``kinesim.gyro`` (0.6 dps zero-rate offset, 0.005 dps/sqrt(s) bias drift, 0.005
-dps/sqrt(Hz) noise at 188 Hz bandwidth, one reading per 1 ms tick). Columns: the mice told the
+dps/sqrt(Hz) noise through its 188 Hz low-pass, one reading per 1 ms tick). Columns: the mice told the
 true scales (``informed``), today's estimator with self-calibration on (``mice``), the gyro
 integrated alone (``gyro``, its bias and scale uncorrected), the fusion batch and live (chunks
 of random sizes). Figures: heading RMS and final heading error (degrees), ATE (mm).
