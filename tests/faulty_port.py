@@ -49,8 +49,8 @@ FAULTS = {
     "info_before_ack": "the INFO answering GET_INFO goes out before its ACK",
     # legal behaviour the suite must not fail
     "as_1_0": "legal: a 1.0 device (version 0x10 on every frame, INFO of 1.0's 20 + 2n bytes)",
-    "drops_counted": "legal: every 300th SAMPLE and every 2nd periodic HEALTH (none while a "
-                     "command waits) is dropped by the device, counted in HEALTH frames_dropped "
+    "drops_counted": "legal: every 300th SAMPLE (none while a command waits) and every 2nd "
+                     "periodic HEALTH are dropped by the device, counted in HEALTH frames_dropped "
                      "and tx_bytes_dropped (S7.5)",
     "overruns_counted": "legal: two ticks overrun before every 500th SAMPLE (none while a command "
                         "waits): every later t_us 2 ticks on, HEALTH tick_overruns counts them "
@@ -282,7 +282,7 @@ class FaultyPort:
         if self.fault == "overruns_counted":
             return self._overrun(t, body)
         if t is MsgType.HEALTH and periodic and self.fault == "drops_counted" \
-                and self._healths % 2 == 0 and not self._waiting:
+                and self._healths % 2 == 0:    # not an answer: dropped whatever waits
             self._dropped[1] += len(body) + 2          # 35 + 6 n wire bytes (S6.3)
             return False
         if t is MsgType.HEALTH:
