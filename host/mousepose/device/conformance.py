@@ -1159,7 +1159,11 @@ def _skipped_seen(s: Session) -> str:
         raise NotApplicable(f"sensor(s) {ones} did not stay FAULT through the window")
     runs = _skipped_runs(s, smp)
     span = (smp[-1].fields["t_us"] - smp[0].fields["t_us"]) % WRAP32 if smp else 0
-    want = int(span // (fb * 1000)) - 1
+    # S6.1.8 (d): the fallback comes every f_t + r ticks, later by r per other (garbage) resync
+    # between (review 6's H2: a floor of span / fallback_resync_ms failed a legal device on a
+    # long window); every run found may be such a resync, which only lowers the floor
+    r_us = s.info.get("resync_skip_ticks", 0) * s.tick_us
+    want = int((span - len(runs) * r_us) // (fb * 1000 + r_us)) - 1
     expect(len(runs) >= max(1, want), f"{len(runs)} resyncs (SKIPPED runs) in {span / 1e6:.2f} s "
            f"with sensor(s) {ones} reading all ones; INFO says a fallback resync every {fb} ms, "
            f"each {s.info['resync_skip_ticks']} SKIPPED tick(s): every tick that read no sensor "
