@@ -1216,6 +1216,7 @@ def _health_period(s: Session) -> str:
     # S7.6, S7.5 (1.4): k s apart when the k - 1 between were dropped and counted (their wire
     # bytes, 35 + 6 n each, in tx_bytes_dropped)
     wire = 35 + 6 * s.info["n"]
+    sample_wire = 13 + 10 * s.info["n"] + (13 if s.info.get("gyro") else 0)
     tol = HEALTH_TOLERANCE * HEALTH_PERIOD_US
     off, dropped = [], 0
     for a, b, g in zip(hs, hs[1:], gaps):
@@ -1223,6 +1224,9 @@ def _health_period(s: Session) -> str:
         if abs(g - HEALTH_PERIOD_US) <= tol:
             continue
         grew = (b.fields["tx_bytes_dropped"] - a.fields["tx_bytes_dropped"]) % WRAP32
+        # review 6's M5: the bytes of SAMPLEs dropped meanwhile are not a HEALTH's (at most
+        # frames_dropped of them reached the buffer)
+        grew -= ((b.fields["frames_dropped"] - a.fields["frames_dropped"]) % WRAP32) * sample_wire
         if k >= 2 and abs(g - k * HEALTH_PERIOD_US) <= tol and grew >= (k - 1) * wire:
             dropped += k - 1
             continue
