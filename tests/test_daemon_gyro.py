@@ -73,9 +73,9 @@ def test_run_no_fusion_leaves_the_heading_to_the_mice_and_publishes_the_raw_rate
             msgs = [(t, store.deserialize_cdr(raw, c.msgtype).angular_velocity.z)
                     for c, t, raw in r.messages(connections=[conns["/imu"]])]
         tum = read_tum(out / "pose.tum")
-        # the spin's end at rest: the last 0.15 s of /imu, while the pose no longer turns
-        t_end = msgs[-1][0]
-        rest_rate[fused] = np.degrees(np.mean([w for t, w in msgs if t > t_end - 150_000_000]))
+        # the spin's end at rest (0.2 s, one /imu per /odom period): the last 5 messages,
+        # while the pose no longer turns (their median, whatever the host's batching)
+        rest_rate[fused] = np.degrees(np.median([w for _, w in msgs[-5:]]))
         assert abs(np.degrees(tum.yaw_rad[-1] - tum.yaw_rad[-20])) < 0.05
     assert "| gyro bias +0.6" in lines[True] and "gyro" not in lines[False]
     assert abs(rest_rate[True]) < 0.05 and abs(rest_rate[False] - 0.6) < 0.05, rest_rate

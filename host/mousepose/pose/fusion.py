@@ -14,9 +14,11 @@ Error state, per block of ``block_reads`` reads (fixed by read index from the fi
   (``gz_raw / tick_hz / lsb_per_dps / scale``, times the mount sign) and ``b, g`` the state in
   force (the state after the blocks before it). The mice twist, divided by ``e^l``, is then
   conditioned on that heading (a Kalman update of the twist with the gyro's heading as a
-  measurement): the translation moves by its correlation with the rotation.
+  measurement, its white noise only: the errors of ``b`` and ``g`` are common to every read
+  and carried by ``psi``): the translation moves by its correlation with the rotation.
 - Propagation over a block: ``psi`` grows by ``-e^-g dt b`` and ``-theta g`` (their errors)
-  plus the gyro's angle random walk; ``b`` is a random walk in time, ``l`` a random walk per
+  plus the gyro's angle random walk, each weighted by the gyro's share ``k`` of the read's
+  heading; ``b`` is a random walk in time, ``l`` a random walk per
   metre of path, ``g`` constant, ``c`` a Gauss-Markov process (sd ``mice_rate_sd_dps``,
   correlation time ``mice_rate_tau_s``): the self-calibrated mice's heading is not a plain
   random walk, their relative scales (and self-cal's estimate of them, used where its
@@ -33,7 +35,9 @@ Error state, per block of ``block_reads`` reads (fixed by read index from the fi
      with turns of both signs this separates the bias from the scale ratio, and turns make
      the ratio ``l - g`` observable (the split between the two comes from their priors and
      random walks: the gyro's scale is the stable one).
-  Each is gated (chi-square at ``gate_sigma``); a failure updates nothing and is classified.
+  Each is gated (chi-square at ``gate_sigma``); a failure updates nothing and is classified
+  by the shape of its reads (``_classify``: slipping, lifted, bumped, or none for a ratio a
+  floor gives); a ratio no floor gives is never an agreement nor a scale step.
   The agreement is used ``lag_blocks`` late, after a test of the blocks since for a step of
   the common scale (their residuals regressed on their turns and durations, the rate term's
   prior sd ``step_rate_sd_dps``): a step that passes grows ``l``'s variance by
