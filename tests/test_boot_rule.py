@@ -405,8 +405,8 @@ def _every_host(data: bytes) -> list[bool]:
 def test_a_frame_rate_change_at_a_clock_wrap_is_no_boot():
     # S6.2.4 (b3) (1.4, review 5's H3): SET_FRAME_RATE 1000 -> 20 frames/s with the 32-bit wrap
     # in one of the first new-rate pairs: d = 50 000 us, s = 1 read against the old P = 1000
-    # us was e = 49, a false boot; the decoded ACK sets P to 50 000 at once (and the step
-    # across it may be up to an old period late), so no boot, wherever the wrap falls
+    # us was e = 49, a false boot; the decoded ACK sets P to 50 000 at once and the pair
+    # across it is not asked (b3), so no boot, wherever the wrap falls
     for wrap_pair in (1, 2, 3, 4):
         new_t = [999_000 + 50_000 * (k + 1) for k in range(6)]
         below = new_t[wrap_pair - 2] if wrap_pair > 1 else 999_000
@@ -416,6 +416,13 @@ def test_a_frame_rate_change_at_a_clock_wrap_is_no_boot():
         out += _ack(MsgType.SET_FRAME_RATE, 20)
         out += b"".join(_smp(1000 + k, new_t[k] + off) for k in range(6))
         assert _every_host(bytes(out)) == [False] * 1006, wrap_pair
+    # five old-rate SAMPLEs lost before the ACK: d = 5 ms + 50 ms, s = 6 fits neither P
+    out = bytearray(b"\x00") + encode_frame(MsgType.INFO, _INFO)
+    off = W32 - 999_000 - 1
+    out += b"".join(_smp(k, k * 1000 + off) for k in range(995))
+    out += _ack(MsgType.SET_FRAME_RATE, 20)
+    out += b"".join(_smp(1000 + k, 999_000 + 50_000 * (k + 1) + off) for k in range(4))
+    assert _every_host(bytes(out)) == [False] * 999
     # and the other way (1 -> 1000 frames/s: the step across the change is up to 1 s late)
     out = bytearray(b"\x00") + encode_frame(MsgType.INFO, _INFO)
     off = W32 - 5 * 10**6 - 400_000
@@ -439,3 +446,44 @@ def test_two_set_cpi_closing_samples_lost_at_a_clock_wrap_are_no_boot():
     # without the ACKs (both damaged) it reads as a boot: a false boot S6.2.4 lists
     out = out.replace(_ack(MsgType.SET_CPI, 1600) + _ack(MsgType.SET_CPI, 800), b"")
     assert _every_host(bytes(out)) == [False] * 4 + [True]
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(0, 10**6), st.integers(0, M16 - 1),
+       st.lists(st.tuples(st.sampled_from([1, 2, 5, 10, 20, 50, 1000]), st.integers(1, 6),
+                          st.sampled_from(["rate", "cpi"]), st.integers(0, 10**6)),
+                min_size=2, max_size=5),
+       st.lists(st.booleans(), min_size=40, max_size=40))
+def test_frame_rate_changes_and_set_cpis_near_a_clock_wrap_are_never_a_boot(
+        wrap_at, seq0, segments, lost):
+    # S6.2.4 (b3) (1.4, review 5's H3) over random legal streams of one boot: frame-rate
+    # changes (the first new SAMPLE one new period up to one new plus one old period less a
+    # tick after the last old one, S8.4) and SET_CPIs (a closing SAMPLE 1 .. tick_hz /
+    # frame_hz ticks after the one before, the grid on from it, S8.4.cpi), each with its
+    # decoded ACK, any SAMPLE lost, the 32-bit clock wrap after any SAMPLE: no host finds a boot
+    frames, t, tpf = [], 0, 1         # ("S", t_us) or ("A", cmd, value), t from 0
+    for new_tpf, n, how, pick in segments:
+        if not frames or how == "rate":
+            if frames:
+                frames.append(("A", MsgType.SET_FRAME_RATE, TICK_HZ // new_tpf))
+                t += (new_tpf + pick % tpf - new_tpf) * TICK_US   # + one new period below
+            tpf = new_tpf
+        else:
+            t += (1 + pick % tpf) * TICK_US                      # the closing SAMPLE
+            frames += [("S", t), ("A", MsgType.SET_CPI, 800)]
+        for _ in range(n):
+            t += tpf * TICK_US
+            frames.append(("S", t))
+    times = [f[1] for f in frames if f[0] == "S"]
+    off = W32 - 1 - times[wrap_at % len(times)]                 # that SAMPLE just below 2^32
+    out = bytearray(b"\x00") + encode_frame(MsgType.INFO, _INFO)
+    sent = seq = 0
+    for f in frames:
+        if f[0] == "A":
+            out += _ack(f[1], f[2])
+            continue
+        if not lost[seq % len(lost)]:
+            out += _smp(seq0 + seq, f[1] + off)
+            sent += 1
+        seq += 1
+    assert _every_host(bytes(out)) == [False] * sent

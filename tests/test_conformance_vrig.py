@@ -233,14 +233,18 @@ def test_a_fallback_resync_right_after_a_garbage_one_is_legal():
 
 
 def test_a_long_resync_is_counted_once_however_many_ticks_it_skips():
-    # a legal long-resync build (INFO: 50 SKIPPED ticks per resync): 50 SKIPPED SAMPLEs in a
-    # row at frame_hz 1000 are one resync, not 50 of them 1 ms apart (S6.1.8)
-    report = _report(MISSING, lambda p: FaultyPort(p, "long_resync"), byte_exact=True)
+    # the real firmware built with the FCT3065 SDK's long resync (INFO: 10 + 40 ms, 50 SKIPPED
+    # ticks per resync, the fallback every 8.192 s): 50 SKIPPED SAMPLEs in a row at frame_hz
+    # 1000 are one resync, not 50 of them 1 ms apart (S6.1.8); its held ticks lengthen
+    # product_id1's window (S6.1.8's 20 ticks that read the bus, review 4's Q2)
+    report = _report(MISSING + "&resync=long", byte_exact=True)
 
     assert not _failed(report), _lines(report, Verdict.FAIL, Verdict.INCONCLUSIVE)
     verdict = {r.id: r.verdict for r in report.results}
-    assert verdict["S6.1.8.resync_rate"] is Verdict.PASS
+    assert verdict["S6.1.8.resync_rate"] is verdict["S6.2.product_id1"] is Verdict.PASS
     assert verdict["S6.1.8.skipped_seen"] is Verdict.PASS
+    seen = next(r.evidence for r in report.results if r.id == "S6.1.8.skipped_seen")
+    assert int(seen.split()[0]) in (2, 3) and "every 8192 ms" in seen, seen   # 18 s: 2 or 3 runs
 
 
 def test_a_device_that_drops_samples_and_counts_them_gets_no_fail():
@@ -347,3 +351,18 @@ def test_the_return_window_counts_only_ticks_that_read_the_bus():
 
     assert len(window) == 50 + 30 and window[57].fields["sensors"][1]["status"] & ST_REINIT
     assert not any(e.fields["sensors"][1]["status"] & ST_OK for e in window[:30])
+
+
+def test_a_set_cpi_s_answer_is_waited_for_by_its_own_bound_at_a_slow_tick():
+    # S8.1 (1.4, review 4's Q8, review 5's M4): max(500 ms, (6 + resync_skip_ticks) tick
+    # periods) for SET_CPI's answer (600 ms at 10 Hz), 500 ms for every other
+    from mousepose.device.observer import LinkFigures, Observer
+
+    obs = Observer.__new__(Observer)
+    obs.figures = LinkFigures()
+    obs.figures.rtt_ms = [10.0]
+    obs.cpi_answer_us = 6 * 1_000_000 // 10
+    assert obs.answer_deadline_us(slow=True) == 600_000 + 20_000
+    assert obs.answer_deadline_us() == 500_000 + 20_000
+    obs.cpi_answer_us = 6 * 1_000_000 // 1000       # 1 kHz: 6 ms, the 500 ms bound holds
+    assert obs.answer_deadline_us(slow=True) == 500_000 + 20_000
