@@ -651,7 +651,7 @@ def _frame_rate(s: Session) -> str:
                    f"the first SAMPLE after the ACK of SET_FRAME_RATE {new} is {first} us after "
                    f"the last one before it: not at the new rate ({want:g} us + the old phase, "
                    f"at most {old_us:g} us)")
-        off = [g for g in gaps if abs(g - want) > s.tick_us]
+        off = _off_steps(s, samples, want)   # counted drops are legal (S7.5)
         expect(not off, f"t_us steps {sorted(set(gaps))} after the ACK of SET_FRAME_RATE {new}, "
                         f"expected {want:g} us within a tick")
         bad = [0, tick + 1] + [d for d in range(2, tick) if tick % d][:1]
@@ -662,9 +662,11 @@ def _frame_rate(s: Session) -> str:
         j = s.obs.mark()
         end = s.obs.wait_device_time(int(max(6 * want, 100_000)), j)
         s.used.append((j, end))
-        gaps = _steps(s.obs.ok(MsgType.SAMPLE, j, end))
-        expect(gaps and all(abs(g - want) <= s.tick_us for g in gaps),
-               f"after the refused values the spacing is {sorted(set(gaps))}, not {want:g} us")
+        kept = s.obs.ok(MsgType.SAMPLE, j, end)
+        gaps = _steps(kept)
+        expect(gaps and not _off_steps(s, kept, want),
+               f"after the refused values the spacing is {sorted(set(gaps))}, not {want:g} us "
+               f"(nor k of it across k - 1 dropped and counted SAMPLEs)")
     finally:
         s.command(MsgType.SET_FRAME_RATE, frame_hz=old)
     return (f"{new} Hz applied after its ACK ({len(gaps)} steps of {want:g} us); {bad} refused "
@@ -712,13 +714,24 @@ def _cpi_step(s: Session, cpi: int) -> tuple[int, int, tuple[Event, Event]]:
             (b.fields["seq"] - a.fields["seq"]) % SEQ_MOD, (a, b))
 
 
-def _legal_step(s: Session, x: Event, y: Event, dt: int) -> bool:
-    """One frame period from SAMPLE x to y, or k periods across k - 1 SAMPLEs the device
-    dropped and counted in HEALTH (S7.5, S6.1.1)."""
+def _legal_step(s: Session, x: Event, y: Event, dt: int, period_us: float | None = None,
+                tol_us: float = 0.5) -> bool:
+    """One frame period (``period_us``, the session's by default) from SAMPLE x to y within
+    ``tol_us``, or k periods across k - 1 SAMPLEs the device dropped and counted in HEALTH
+    (S7.5, S6.1.1)."""
+    period = s.period_us if period_us is None else period_us
     k = (y.fields["seq"] - x.fields["seq"]) % SEQ_MOD
-    if abs(dt - s.period_us) < 0.5:
+    if abs(dt - period) <= tol_us:
         return True
-    return k > 1 and abs(dt - k * s.period_us) < 0.5 and _dropped_between(s, x, y) >= k - 1
+    return k > 1 and abs(dt - k * period) <= tol_us and _dropped_between(s, x, y) >= k - 1
+
+
+def _off_steps(s: Session, samples: list[Event], period_us: float) -> list[int]:
+    """The t_us steps of consecutive ``samples`` that are neither one ``period_us`` within a
+    tick nor k of them across k - 1 dropped and counted SAMPLEs (S7.5)."""
+    return [(b.fields["t_us"] - a.fields["t_us"]) % WRAP32 for a, b in zip(samples, samples[1:])
+            if not _legal_step(s, a, b, (b.fields["t_us"] - a.fields["t_us"]) % WRAP32,
+                               period_us, s.tick_us)]
 
 
 @check("S8.4", "cpi_order", "SET_CPI: the old cpi's SAMPLEs before its ACK, one frame period to the next")
