@@ -354,7 +354,7 @@ def test_the_return_window_counts_only_ticks_that_read_the_bus():
 
 
 def test_a_set_cpi_s_answer_is_waited_for_by_its_own_bound_at_a_slow_tick():
-    # S8.1 (1.4, review 4's Q8, review 5's M4): max(500 ms, (6 + resync_skip_ticks) tick
+    # S8.1 (1.4, review 4's Q8, review 5's M4): max(500 ms, (6 + 2 resync_skip_ticks) tick
     # periods) for SET_CPI's answer (600 ms at 10 Hz), 500 ms for every other
     from mousepose.device.observer import LinkFigures, Observer
 
