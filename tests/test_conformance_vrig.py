@@ -366,3 +366,20 @@ def test_a_set_cpi_s_answer_is_waited_for_by_its_own_bound_at_a_slow_tick():
     assert obs.answer_deadline_us() == 500_000 + 20_000
     obs.cpi_answer_us = 6 * 1_000_000 // 1000       # 1 kHz: 6 ms, the 500 ms bound holds
     assert obs.answer_deadline_us(slow=True) == 500_000 + 20_000
+
+
+def test_a_dropped_health_is_judged_by_its_exact_share_of_the_dropped_bytes():
+    # S10.1 (review 6's M5, review 7's H2), n = 3: a SAMPLE is 43 wire bytes, a periodic
+    # HEALTH 53; a SAMPLE dropped before it reached the buffer is in frames_dropped only
+    from mousepose.device.conformance import _healths_in_dropped
+
+    def judged(grew, samples, want=1):
+        return _healths_in_dropped(grew, samples, 43, 53, want)
+
+    assert judged(53, 1)                 # one HEALTH and one SAMPLE that never reached it
+    assert judged(53 + 43, 1)            # one HEALTH and one SAMPLE dropped at a full buffer
+    assert judged(2 * 53 + 3 * 43, 5, want=2)
+    assert not judged(43, 1)             # one SAMPLE's bytes only: the HEALTH was never sent
+    assert not judged(0, 0)
+    assert not judged(53, 0, want=2)     # 3 s apart needs two HEALTHs' bytes
+    assert not judged(53 + 42, 1)        # bytes no frame has

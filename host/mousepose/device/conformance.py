@@ -1222,6 +1222,18 @@ def _periodic_healths(s: Session) -> tuple[Window, list[tuple[int, Event]]]:
     return w, hs
 
 
+def _healths_in_dropped(grew: int, samples: int, sample_wire: int, health_wire: int,
+                        want: int) -> bool:
+    """S10.1 (review 6's M5, review 7's H2): ``grew`` bytes of tx_bytes_dropped are a SAMPLEs'
+    and h periodic HEALTHs' wire bytes exactly, a <= ``samples`` (the frames_dropped growth:
+    a SAMPLE dropped before it reached the buffer adds no byte), h >= ``want``."""
+    for a in range(min(samples, grew // sample_wire) + 1):
+        rest = grew - a * sample_wire
+        if rest % health_wire == 0 and rest // health_wire >= want:
+            return True
+    return False
+
+
 @check("S7.6", "health_period", "HEALTH about once per second (device time, 1 s +-10 %)")
 def _health_period(s: Session) -> str:
     hs = [e for _, e in _periodic_healths(s)[1]]
@@ -1237,10 +1249,9 @@ def _health_period(s: Session) -> str:
         if abs(g - HEALTH_PERIOD_US) <= tol:
             continue
         grew = (b.fields["tx_bytes_dropped"] - a.fields["tx_bytes_dropped"]) % WRAP32
-        # review 6's M5: the bytes of SAMPLEs dropped meanwhile are not a HEALTH's (at most
-        # frames_dropped of them reached the buffer)
-        grew -= ((b.fields["frames_dropped"] - a.fields["frames_dropped"]) % WRAP32) * sample_wire
-        if k >= 2 and abs(g - k * HEALTH_PERIOD_US) <= tol and grew >= (k - 1) * wire:
+        samples = (b.fields["frames_dropped"] - a.fields["frames_dropped"]) % WRAP32
+        if k >= 2 and abs(g - k * HEALTH_PERIOD_US) <= tol and _healths_in_dropped(
+                grew, samples, sample_wire, wire, k - 1):
             dropped += k - 1
             continue
         off.append(g)
