@@ -129,8 +129,7 @@ def estimate(
                  bridged_sd_rad=bridged_heading_sd(reads, opts, dt_s))
     twists, cov, gflags, greport = fin.twists, fin.cov, None, None
     if fusion.wanted(opts, reads):
-        f = fusion.GyroFusion(rig, opts.gyro_options, quant_sigma_counts=opts.quant_sigma_counts,
-                              jitter_sigma_counts=opts.jitter_sigma_counts, rel_sigma=opts.rel_sigma)
+        f = fusion.GyroFusion.from_options(rig, opts)
         twists, cov, gflags = f.feed(reads, twists, cov, fin.flags)
         greport = f.report
         fusion.count_flags(greport, gflags, np.asarray(reads.t_us))

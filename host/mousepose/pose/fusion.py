@@ -126,6 +126,13 @@ class GyroReport:
 class GyroFusion:
     """The filter, causal and chunking-invariant (see the module's docstring)."""
 
+    @classmethod
+    def from_options(cls, rig: Rig, opts, log: bool = True) -> "GyroFusion":
+        """The filter with the estimator's options (``EstimatorOptions``): its gyro model and
+        the mice's count noise (quantisation, jitter, relative), as the estimator has them."""
+        return cls(rig, opts.gyro_options, log=log, quant_sigma_counts=opts.quant_sigma_counts,
+                   jitter_sigma_counts=opts.jitter_sigma_counts, rel_sigma=opts.rel_sigma)
+
     def __init__(self, rig: Rig, options: GyroOptions | None = None, log: bool = True,
                  quant_sigma_counts: float = 0.41, jitter_sigma_counts: float = 0.2,
                  rel_sigma: float = 0.01):
@@ -457,11 +464,11 @@ class GyroFusion:
         floor = hh > 0 and fit <= 2.0 * v and k > 0 and abs(math.log(k)) < 3.0 * self.o.surface_sigma
         if floor:
             return GyroFlag.NONE, True
-        if out > 2.0 * v or hm >= hh:
-            return GyroFlag.BUMPED, floor
+        if out > 2.0 * v or hm >= hh:   # past here no floor reads it (returned above)
+            return GyroFlag.BUMPED, False
         if mm <= 9.0 * v + 0.01 * hh and math.hypot(tx, ty) <= 3.0 * math.sqrt(vt) + self.o.lifted_mm:
             return GyroFlag.LIFTED, False
-        return GyroFlag.SLIPPING, floor
+        return GyroFlag.SLIPPING, False
 
     def _kalman(self, z: float, H: np.ndarray, R: float):
         """One scalar update of (x, P) with residual ``z`` (measured - predicted) and

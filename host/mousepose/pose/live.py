@@ -133,10 +133,7 @@ class LiveEstimator:
         if not fusion.wanted(self.opts, reads):
             return self._feed_mice(reads)
         if self._fusion is None:
-            self._fusion = fusion.GyroFusion(self.rig, self.opts.gyro_options, log=self._self_cal_log,
-                                             quant_sigma_counts=self.opts.quant_sigma_counts,
-                                             jitter_sigma_counts=self.opts.jitter_sigma_counts,
-                                             rel_sigma=self.opts.rel_sigma)
+            self._fusion = fusion.GyroFusion.from_options(self.rig, self.opts, log=self._self_cal_log)
         xy0, yaw0 = self.xy_mm.copy(), self.yaw_rad
         e = self._feed_mice(reads)
         tw, cov, gflags = self._fusion.feed(reads, e.twists, e.twist_cov, e.flags)
