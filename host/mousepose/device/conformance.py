@@ -20,7 +20,7 @@ from typing import Callable
 
 from cobs import cobs
 
-from ..protocol.boots import BootRule
+from ..protocol.boots import BootRule, is_device_frame
 from .link import DeviceError, DeviceLink, LinkLost
 from .observer import LinkFigures, NoAnswer, Observer
 from ..protocol import (
@@ -294,7 +294,7 @@ def _find_boots(s: Session) -> Boots:
 def _prev_ok(s: Session, i: int) -> Event | None:
     """The decoded device frame before log index ``i`` (None: none)."""
     for x in reversed(s.obs.log[:i]):
-        if x.event.ok and x.event.type <= MsgType.NAK:   # S6.2.4 (a): a device's frames
+        if x.event.ok and is_device_frame(x.event.type):   # S6.2.4 (a)
             return x.event
     return None
 
@@ -511,11 +511,16 @@ def _reset_cause(s: Session) -> str:
             + ", ".join(f"{min(v):#04x}" for v in by_boot.values()))
 
 
+def _is_skipped(e: Event) -> bool:
+    """S6.1 (1.4): a SAMPLE with SKIPPED in any sensor's status (a host's reading)."""
+    return any(x["status"] & ST_SKIPPED for x in e.fields["sensors"])
+
+
 def _reading_ticks(s: Session, prev: Event, e: Event) -> int:
     """S6.1.8 (1.4): ticks of SAMPLE ``e``'s interval (after ``prev``) that surely read the
     bus: none when it has SKIPPED (a resync's held ticks, however many), else its ticks, at most
     ``tick_hz / frame_hz`` (an overrun tick is not run and reads nothing)."""
-    if any(x["status"] & ST_SKIPPED for x in e.fields["sensors"]):
+    if _is_skipped(e):
         return 0
     dt = ((e.fields["t_us"] - prev.fields["t_us"]) % WRAP32) / s.tick_us
     return int(min(round(dt), s.info["tick_hz"] // s.info["frame_hz"]))
@@ -706,8 +711,7 @@ def _cpi_step(s: Session, cpi: int) -> tuple[int, int, tuple[Event, Event]]:
     expect(before and len(after) >= 2, f"{len(before)} SAMPLEs before and {len(after)} after "
                                        "the ACK")
     a, b = before[-1], after[0]
-    off = [dt for dt, x, y in zip(_steps(after), after, after[1:])
-           if not _legal_step(s, x, y, dt)]
+    off = _off_steps(s, after, tol_us=0.5)   # exact: t_us counts whole ticks
     expect(not off, f"t_us steps {sorted(set(off))} after the ACK of SET_CPI, want "
                     f"{s.period_us:g} us")
     return ((b.fields["t_us"] - a.fields["t_us"]) % WRAP32,
@@ -726,12 +730,14 @@ def _legal_step(s: Session, x: Event, y: Event, dt: int, period_us: float | None
     return k > 1 and abs(dt - k * period) <= tol_us and _dropped_between(s, x, y) >= k - 1
 
 
-def _off_steps(s: Session, samples: list[Event], period_us: float) -> list[int]:
-    """The t_us steps of consecutive ``samples`` that are neither one ``period_us`` within a
-    tick nor k of them across k - 1 dropped and counted SAMPLEs (S7.5)."""
-    return [(b.fields["t_us"] - a.fields["t_us"]) % WRAP32 for a, b in zip(samples, samples[1:])
-            if not _legal_step(s, a, b, (b.fields["t_us"] - a.fields["t_us"]) % WRAP32,
-                               period_us, s.tick_us)]
+def _off_steps(s: Session, samples: list[Event], period_us: float | None = None,
+               tol_us: float | None = None) -> list[int]:
+    """The t_us steps of consecutive ``samples`` that are neither one ``period_us`` (the
+    session's by default) within ``tol_us`` (a tick by default) nor k of them across k - 1
+    dropped and counted SAMPLEs (S7.5)."""
+    tol = s.tick_us if tol_us is None else tol_us
+    return [dt for dt, a, b in zip(_steps(samples), samples, samples[1:])
+            if not _legal_step(s, a, b, dt, period_us, tol)]
 
 
 @check("S8.4", "cpi_order", "SET_CPI: the old cpi's SAMPLEs before its ACK, one frame period to the next")
@@ -1079,7 +1085,7 @@ def _skipped_runs(s: Session, smp: list[Event], whole: list | None = None) -> li
         cut = []       # per run: lost SAMPLEs inside or at either end
         for e in boot:
             step = None if prev is None else (e.fields["seq"] - prev.fields["seq"]) % SEQ_MOD
-            if any(x["status"] & ST_SKIPPED for x in e.fields["sensors"]):
+            if _is_skipped(e):
                 if runs and prev is not None and runs[-1][-1] is prev:
                     runs[-1].append(e)
                     cut[-1] |= step != 1
@@ -1146,7 +1152,7 @@ def _clock_per_sensor(s: Session) -> str:
         raise NotApplicable(f"wiring {s.info.get('wiring')}: a resync may skip ticks (shared clock)")
     smp = _stream(s).samples
     # 1.3: "unless every sensor is being resynced at once (then none is OK)"
-    skipped = [e for e in smp if any(x["status"] & ST_SKIPPED for x in e.fields["sensors"])
+    skipped = [e for e in smp if _is_skipped(e)
                and any(x["status"] & ST_OK for x in e.fields["sensors"])]
     expect(not skipped, f"{len(skipped)} SAMPLEs flagged SKIPPED with one SCLK per sensor "
            f"while a sensor was OK (first at seq {skipped[0].fields['seq'] if skipped else 0}): "

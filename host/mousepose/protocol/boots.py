@@ -29,14 +29,20 @@ from __future__ import annotations
 
 import numpy as np
 
+from .messages import MsgType
+
 WRAP32 = 1 << 32
 HALF32 = 1 << 31
 SEQ_MOD = 1 << 16
 WRAP_LATE = 16          # (b3): frame periods a wrap's step may be long by (overrun ticks)
 MINOR_INFO_KIND = 4     # S6.2.1: info_kind is on the wire from 1.4
 DUPLICATE, OUT_OF_ORDER = -1, -2     # S6.1.1's classes of a SAMPLE that is not counted
-DEVICE_FRAMES = (0x01, 0x05)    # S6.2.4: SAMPLE .. NAK, the frames "the next decoded frame" counts
-ACK_TYPE, GET_INFO_TYPE, SET_FRAME_RATE_TYPE, SET_CPI_TYPE = 0x04, 0x81, 0x82, 0x83
+
+
+def is_device_frame(mtype: int) -> bool:
+    """S6.2.4: a device's frame (SAMPLE .. NAK), one of those "the next decoded frame after an
+    ACK of GET_INFO" counts; a MARK, a command or an unknown type is not."""
+    return MsgType.SAMPLE <= mtype <= MsgType.NAK
 
 
 def count(k: int, d: int, period: int | None) -> int:
@@ -90,16 +96,16 @@ class BootRule:
         P to the new rate's period at once, and the pair across it (which fits no one P when
         SAMPLEs are lost on either side) is not asked; an ACK of SET_CPI lets the next step be
         one more period early."""
-        if not DEVICE_FRAMES[0] <= mtype <= DEVICE_FRAMES[1]:
+        if not is_device_frame(mtype):
             return
-        cmd = fields.get("cmd") if mtype == ACK_TYPE and fields else None
-        self._after_get_info = cmd == GET_INFO_TYPE
-        if cmd == SET_FRAME_RATE_TYPE and fields.get("value"):
+        cmd = fields.get("cmd") if mtype == MsgType.ACK and fields else None
+        self._after_get_info = cmd == MsgType.GET_INFO
+        if cmd == MsgType.SET_FRAME_RATE and fields.get("value"):
             if self.period:
                 self.period = 1_000_000 // fields["value"] or None
             self._step = None
             self._rate_changed = True
-        elif cmd == SET_CPI_TYPE:
+        elif cmd == MsgType.SET_CPI:
             self._early += 1
 
     @property
@@ -187,4 +193,4 @@ class BootRule:
         self._rate_changed, self._early = False, 0
 
 
-__all__ = ["BootRule", "DUPLICATE", "OUT_OF_ORDER", "WRAP_LATE", "count"]
+__all__ = ["BootRule", "DUPLICATE", "OUT_OF_ORDER", "WRAP_LATE", "count", "is_device_frame"]
