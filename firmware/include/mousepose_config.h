@@ -117,12 +117,14 @@
  * ID): the first at once, then no more often than this, doubling up to the cap, so a line
  * stuck low costs the healthy sensors at most one skipped tick per cap (spec S6.1.8). A line
  * that reads all ones (unplugged) is never resynced; a chip that answers its ID needs none. */
+#ifndef MP_RESYNC_FIRST_MS /* (a host test may set both, e.g. test_cpi_bound.c) */
 #if !defined(MP_RESYNC_TIMING) || MP_RESYNC_TIMING == 0
 #define MP_RESYNC_FIRST_MS 16u
 #define MP_RESYNC_MAX_MS   1024u
 #else /* the long resync skips 50 ticks: at most one per 1 s doubling to 8 s */
 #define MP_RESYNC_FIRST_MS 1024u
 #define MP_RESYNC_MAX_MS   8192u
+#endif
 #endif
 /* Fallback for a line that reads all ones: normally unplugged (a resync is pointless), but a
  * chip hot-plugged mid-transfer can come up out of step and silent; it is resynced once per

@@ -92,6 +92,12 @@ static void resync(sampler_t *s, uint8_t lines, uint16_t hold)
     s->sclk_low_ticks = SAMPLER_RESYNC_LOW_TICKS;
 #else
     fct3065_resync_start(lines);
+    if (hold == 0) {
+        /* below 513 Hz tSIWTT ends before the next tick: no tick is held (a held_mask with
+         * no hold_ticks left would never be released) */
+        fct3065_clock_only(MP_SENSOR_MASK);
+        s->held_mask = 0;
+    }
 #endif
     s->resyncs++;
 }
