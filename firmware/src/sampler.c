@@ -10,7 +10,12 @@
 enum {
     SAMPLER_PHASE_IDLE = 0,
     SAMPLER_PHASE_PROBE_ID2, /* a faulted sensor answered PRODUCT_ID1: read its ID2 next */
+    SAMPLER_PHASE_ID2_AFTER_CPI, /* ... once the waiting SET_CPI's CONFIGURATION is written */
 };
+
+/* Why a resync found while a SET_CPI waits is due after its write (sampler_t.resync_later). */
+#define SAMPLER_LATER_GARBAGE  0x01u
+#define SAMPLER_LATER_FALLBACK 0x02u
 
 /* The one maintenance transfer of a tick. */
 enum { M_ID1, M_ID2, M_QUALITY, M_WRITE };
@@ -349,29 +354,35 @@ static void probe_result(sampler_t *s, const fct3065_read_t *r)
     uint8_t back = (uint8_t)(probed & valid);
     keep_answers(s, r, probed);  /* a valid ID, all ones or another chip's answer */
     if (back) {
-        s->config_mask |= back;
-        s->phase = SAMPLER_PHASE_PROBE_ID2;
+        s->config_mask |= back; /* being initialised from now: not probed, not judged */
+        s->phase = s->cpi_wait ? SAMPLER_PHASE_ID2_AFTER_CPI : SAMPLER_PHASE_PROBE_ID2;
     } else if (!s->booted && !s->config_mask) {
         s->booted = true; /* nobody answered: boot is over all the same */
     }
     uint8_t silent = (uint8_t)(probed & ones);
-    bool due = false;
+    uint8_t due = 0; /* SAMPLER_LATER_* */
     if (!silent) {
         s->silent_in = SAMPLER_RESYNC_SILENT; /* the fallback counts from a line going silent */
     } else if (SAMPLER_RESYNC_SILENT && s->silent_in == 0) {
-        due = true;
-        s->silent_in = SAMPLER_RESYNC_SILENT;
+        due = SAMPLER_LATER_FALLBACK;
+        if (!s->cpi_wait) {
+            s->silent_in = SAMPLER_RESYNC_SILENT; /* (else at the SET_CPI's write) */
+        }
     }
     /* Neither all ones (nobody there) nor an ID: a chip out of step, or a stuck line. */
     uint8_t garbage = (uint8_t)(probed & ~valid & ~ones & MP_SENSOR_MASK);
     if (garbage && s->resync_in == 0) {
-        due = true;
+        due |= SAMPLER_LATER_GARBAGE;
     }
     /* One resync at a time (one SCLK per sensor: lines still held wait for theirs to end);
      * it serves every faulted line probed now. */
     if (due && s->hold_ticks == 0) {
-        s->resync_due = true;
-        s->resync_lines = (uint8_t)(probed & ~back);
+        if (s->cpi_wait) {
+            s->resync_later |= due;
+        } else {
+            s->resync_due = true;
+            s->resync_lines = (uint8_t)(probed & ~back);
+        }
     }
 }
 
@@ -387,6 +398,12 @@ static void id2_result(sampler_t *s, const fct3065_read_t *r)
     }
     s->phase = SAMPLER_PHASE_IDLE;
     s->writes |= SAMPLER_W_INIT;
+    if (s->cpi_next) {
+        /* a SET_CPI waiting for the lock that this init now extends joins it: the init's
+         * CONFIGURATION is written with the new code, so the set ends at one lock */
+        s->cpi_next = false;
+        s->cpi_code = s->next_cpi_code;
+    }
     if (!s->booted && s->warm) {
         /* The chips kept their configuration through the MCU reset: stream at once, the init
          * writes follow in the maintenance slots (they set what the chips already have). */
@@ -407,6 +424,26 @@ static void quality_result(sampler_t *s, const fct3065_read_t *r)
     s->st_qfresh |= s->ok_mask;
 }
 
+/* The waiting SET_CPI's CONFIGURATION is written (spec S8.4.cpi, 1.4): what the probes found
+ * since its command goes on from this tick, so nothing found after the command comes before
+ * that write: a return's PRODUCT_ID2 read (then its init writes), a resync (due from this
+ * tick, which is its probe tick X for the fallback period). */
+static void cpi_written_now(sampler_t *s)
+{
+    s->cpi_wait = false;
+    if (s->phase == SAMPLER_PHASE_ID2_AFTER_CPI) {
+        s->phase = SAMPLER_PHASE_PROBE_ID2;
+    }
+    if (s->resync_later) {
+        if (s->resync_later & SAMPLER_LATER_FALLBACK) {
+            s->silent_in = SAMPLER_RESYNC_SILENT; /* this tick is its X */
+        }
+        s->resync_later = 0;
+        s->resync_due = true;
+        s->resync_lines = (uint8_t)(s->fault_mask & ~s->config_mask);
+    }
+}
+
 static void maintenance_result(sampler_t *s, uint8_t m, const fct3065_read_t *r)
 {
     switch (m) {
@@ -414,6 +451,10 @@ static void maintenance_result(sampler_t *s, uint8_t m, const fct3065_read_t *r)
     case M_ID2: id2_result(s, r); probe_result(s, r); break;
     case M_QUALITY: quality_result(s, r); probe_result(s, r); break;
     default:
+        if ((s->writes & (uint8_t)-s->writes) == SAMPLER_W_CONFIG && s->cpi_wait &&
+            !s->cpi_next) {
+            cpi_written_now(s);
+        }
         s->writes &= (uint8_t)(s->writes - 1u); /* that step is done */
         if (s->writes == 0) {
             if (s->config_mask) {
@@ -544,6 +585,7 @@ bool sampler_set_cpi(sampler_t *s, uint16_t cpi)
     if (code < 0) {
         return false;
     }
+    s->cpi_wait = s->booted; /* before the stream it is ACKed at once (S8.4.cpi) */
     if (s->booted && s->writes == SAMPLER_W_LOCK) { /* only the set before it is left */
         s->next_cpi_code = (uint8_t)code;
         s->cpi_next = true;

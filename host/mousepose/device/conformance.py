@@ -53,7 +53,7 @@ HOST_STALL_S = 0.1            # S7.4.clock: a host that did not read for this lo
 RESYNC_MIN_US = 16_000        # S6.1.8: at most one resync (SKIPPED tick) per 16 ms
 VALID_ID1 = (0x30, 0x31)      # S6.2, S12.1: the PRODUCT_ID1 an FCT3065 answers
 WRITE_RECOVERY_US = 100       # S12.2, S6.2.3: a write's recovery before the next tick's reads
-CPI_ANSWER_TICKS = 6          # S8.1, S8.4.cpi: SET_CPI's ACK within 6 + 2 resync_skip_ticks ticks
+CPI_ANSWER_TICKS = 5          # S8.1, S8.4.cpi: SET_CPI's ACK within 5 + resync_skip_ticks ticks
 ID_SETTLE_TICKS = 30          # S6.1.8: a sensor is OK again within 20 ticks that read the bus
 
 NOT_CHECKABLE = {
@@ -1511,7 +1511,7 @@ def run_checks(link: DeviceLink, only: list[str] | None = None, seconds: float =
                       obs.figures, NOT_CHECKABLE)
     session = Session(obs, dict(info), seconds, host_clock)
     session.minor = info_ev.version & 0x0F   # judged by the minor it announces
-    obs.cpi_answer_us = int(CPI_ANSWER_TICKS + 2 * info.get("resync_skip_ticks", 0)) \
+    obs.cpi_answer_us = int(CPI_ANSWER_TICKS + info.get("resync_skip_ticks", 0)) \
         * 1_000_000 // max(1, info["tick_hz"])
     session.byte_exact = byte_exact
     results = []
