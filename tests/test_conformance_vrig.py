@@ -354,19 +354,19 @@ def test_the_return_window_counts_only_ticks_that_read_the_bus():
 
 
 def test_a_set_cpi_s_answer_is_waited_for_by_its_own_bound_at_a_slow_tick():
-    # S8.1 (1.4, review 8's M1): max(500 ms, (5 + resync_skip_ticks) tick periods) for
-    # SET_CPI's answer (625 ms at 8 Hz, exactly 500 ms at 10 Hz), 500 ms for every other
+    # S8.1 (1.4, review 8's M1): max(500 ms, (6 + resync_skip_ticks) tick periods) for
+    # SET_CPI's answer (600 ms at 10 Hz), 500 ms for every other
     from mousepose.device.conformance import CPI_ANSWER_TICKS
     from mousepose.device.observer import LinkFigures, Observer
 
-    assert CPI_ANSWER_TICKS == 5   # firmware/test/host/test_cpi_bound.c: the searched worst
+    assert CPI_ANSWER_TICKS == 6   # firmware/test/host/test_cpi_bound.c: the searched worst
     obs = Observer.__new__(Observer)
     obs.figures = LinkFigures()
     obs.figures.rtt_ms = [10.0]
-    obs.cpi_answer_us = CPI_ANSWER_TICKS * 1_000_000 // 8
-    assert obs.answer_deadline_us(slow=True) == 625_000 + 20_000
+    obs.cpi_answer_us = CPI_ANSWER_TICKS * 1_000_000 // 10
+    assert obs.answer_deadline_us(slow=True) == 600_000 + 20_000
     assert obs.answer_deadline_us() == 500_000 + 20_000
-    obs.cpi_answer_us = (CPI_ANSWER_TICKS + 1) * 1_000_000 // 1000   # 1 kHz: 6 ms, 500 ms holds
+    obs.cpi_answer_us = (CPI_ANSWER_TICKS + 1) * 1_000_000 // 1000   # 1 kHz: 7 ms, 500 ms holds
     assert obs.answer_deadline_us(slow=True) == 500_000 + 20_000
 
 

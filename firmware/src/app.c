@@ -367,7 +367,7 @@ static void execute(const mp_command_t *c)
             answer(c, c->arg);
             break;
         }
-        /* S8.4: the ACK waits for the write (within 5 + resync_skip_ticks ticks, S8.4.cpi)
+        /* S8.4: the ACK waits for the write (within 6 + resync_skip_ticks ticks, S8.4.cpi)
          * and the SAMPLE that closes the old cpi's interval; app_poll sends it */
         app.cpi_cmd = *c;
         MP_ATOMIC(app.cpi_pending = true;);

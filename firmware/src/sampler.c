@@ -10,7 +10,6 @@
 enum {
     SAMPLER_PHASE_IDLE = 0,
     SAMPLER_PHASE_PROBE_ID2, /* a faulted sensor answered PRODUCT_ID1: read its ID2 next */
-    SAMPLER_PHASE_ID2_AFTER_CPI, /* ... once the waiting SET_CPI's CONFIGURATION is written */
 };
 
 /* Why a resync found while a SET_CPI waits is due after its write (sampler_t.resync_later). */
@@ -340,7 +339,8 @@ static void id1_result(sampler_t *s, const fct3065_read_t *r)
  * every maintenance read probes their PRODUCT_ID1. */
 static void probe_result(sampler_t *s, const fct3065_read_t *r)
 {
-    uint8_t probed = (uint8_t)(s->fault_mask & ~s->config_mask & ~s->unclocked);
+    uint8_t probed =
+        (uint8_t)(s->fault_mask & ~s->config_mask & ~s->later_mask & ~s->unclocked);
     if (!probed) {
         /* Every line OK, configuring or held (the usual tick): nobody answered a probe,
          * no line is silent or garbage. The same as the full path below, ~100 cycles less. */
@@ -354,8 +354,15 @@ static void probe_result(sampler_t *s, const fct3065_read_t *r)
     uint8_t back = (uint8_t)(probed & valid);
     keep_answers(s, r, probed);  /* a valid ID, all ones or another chip's answer */
     if (back) {
-        s->config_mask |= back; /* being initialised from now: not probed, not judged */
-        s->phase = s->cpi_wait ? SAMPLER_PHASE_ID2_AFTER_CPI : SAMPLER_PHASE_PROBE_ID2;
+        if (s->booted && (s->writes || s->cpi_wait)) {
+            /* a set of writes runs (an init, a SET_CPI's): this return's PRODUCT_ID2 and
+             * writes follow its lock, so no return extends another's set and none comes
+             * before a waiting SET_CPI's CONFIGURATION (spec S8.4.cpi, S6.1.8, 1.4) */
+            s->later_mask |= back;
+        } else {
+            s->config_mask |= back; /* being initialised from now: not probed, not judged */
+            s->phase = SAMPLER_PHASE_PROBE_ID2;
+        }
     } else if (!s->booted && !s->config_mask) {
         s->booted = true; /* nobody answered: boot is over all the same */
     }
@@ -424,16 +431,12 @@ static void quality_result(sampler_t *s, const fct3065_read_t *r)
     s->st_qfresh |= s->ok_mask;
 }
 
-/* The waiting SET_CPI's CONFIGURATION is written (spec S8.4.cpi, 1.4): what the probes found
- * since its command goes on from this tick, so nothing found after the command comes before
- * that write: a return's PRODUCT_ID2 read (then its init writes), a resync (due from this
- * tick, which is its probe tick X for the fallback period). */
+/* The waiting SET_CPI's CONFIGURATION is written (spec S8.4.cpi, 1.4): a resync a probe found
+ * due since its command is due from this tick (its probe tick X for the fallback period), so
+ * none comes before that write. (A return found meanwhile waits for the set's lock.) */
 static void cpi_written_now(sampler_t *s)
 {
     s->cpi_wait = false;
-    if (s->phase == SAMPLER_PHASE_ID2_AFTER_CPI) {
-        s->phase = SAMPLER_PHASE_PROBE_ID2;
-    }
     if (s->resync_later) {
         if (s->resync_later & SAMPLER_LATER_FALLBACK) {
             s->silent_in = SAMPLER_RESYNC_SILENT; /* this tick is its X */
@@ -459,6 +462,11 @@ static void maintenance_result(sampler_t *s, uint8_t m, const fct3065_read_t *r)
         if (s->writes == 0) {
             if (s->config_mask) {
                 sensors_ok(s, s->config_mask);
+            }
+            if (s->later_mask) { /* the returns found while the set ran: their turn */
+                s->config_mask = s->later_mask;
+                s->later_mask = 0;
+                s->phase = SAMPLER_PHASE_PROBE_ID2;
             }
             if (s->cpi_next) { /* the SET_CPI that waited for this lock */
                 s->cpi_next = false;

@@ -55,11 +55,12 @@ typedef struct {
     uint8_t cpi_code;     /* index into fct3065_cpi_table */
     uint8_t next_cpi_code;/* a SET_CPI waiting for the lock of the set before it (S8.4.cpi) */
     bool cpi_next;
-    /* A SET_CPI after boot waits for its CONFIGURATION write: a return or a resync that a
-     * probe finds meanwhile waits for that write (spec S8.4.cpi, 1.4: at most 5 +
-     * resync_skip_ticks ticks from the command, whatever the sensors do). */
+    /* A SET_CPI after boot waits for its CONFIGURATION write: a resync that a probe finds
+     * due meanwhile waits for that write, a return for the set's lock (spec S8.4.cpi, 1.4:
+     * at most 6 + resync_skip_ticks ticks from the command, whatever the sensors do). */
     bool cpi_wait;
     uint8_t resync_later; /* a resync found due while cpi_wait (garbage 1, fallback 2) */
+    uint8_t later_mask;   /* returns found while a set of writes ran: after its lock */
     uint8_t check_quality;/* maintenance alternation */
     uint8_t since_id1;    /* maintenance slots since the last PRODUCT_ID1 read (S6.1.8) */
     bool booted;          /* the boot probe and init have run (success or not) */
@@ -102,8 +103,8 @@ bool sampler_booted(const sampler_t *s);
 /* Takes the interval's per-sensor state for one SAMPLE and starts a new interval. */
 void sampler_take_frame(sampler_t *s, sampler_frame_sensor_t out[MP_N_SENSORS]);
 /* Queue a resolution change (S8.4.cpi: its CONFIGURATION write within 3 write slots, later
- * by what was due at the command: a resync's read and held ticks, a PRODUCT_ID2 read, the ID
- * check; at most 5 + resync_skip_ticks ticks); false if cpi is not supported. */
+ * by what was due at the command: a resync's read and held ticks, a lock, a PRODUCT_ID2 read,
+ * the ID check; at most 6 + resync_skip_ticks ticks); false if cpi is not supported. */
 bool sampler_set_cpi(sampler_t *s, uint16_t cpi);
 uint16_t sampler_cpi(const sampler_t *s);
 /* Whether the CONFIGURATION write of the last sampler_set_cpi is done (reads from the next

@@ -28,14 +28,19 @@ int check_failures;
 #ifndef CPI_BOUND_TICKS
 #error "CPI_BOUND_TICKS: the spec's bound for this build"
 #endif
+#ifndef RETURN_BOUND_READS
+#define RETURN_BOUND_READS 0
+#endif
 #define LAYERS_MAX 1000 /* a run longer than this is reported as unbounded */
 
 typedef struct {
     uint16_t hold_ticks, resync_in, resync_backoff, silent_in;
     uint8_t ok_mask, fault_mask, config_mask, writes, phase, cpi_next, check_quality,
         since_id1, booted, warm, resync_due, held_mask, sclk_low_ticks, wait;
+    uint8_t tracked, reads; /* the return search: the returning sensors, ticks read so far */
+    uint8_t later, pad2;
 } skey_t;
-_Static_assert(sizeof(skey_t) == 22, "no padding: keys compare by memcmp");
+_Static_assert(sizeof(skey_t) == 26, "no padding: keys compare by memcmp");
 
 static skey_t key_of(const sampler_t *s)
 {
@@ -59,6 +64,7 @@ static skey_t key_of(const sampler_t *s)
     k.held_mask = s->held_mask;
     k.sclk_low_ticks = s->sclk_low_ticks;
     k.wait = (uint8_t)(s->cpi_wait | s->resync_later << 1);
+    k.later = s->later_mask;
     return k;
 }
 
@@ -86,6 +92,7 @@ static void state_of(const skey_t *k, sampler_t *s)
     s->sclk_low_ticks = k->sclk_low_ticks;
     s->cpi_wait = k->wait & 1;
     s->resync_later = k->wait >> 1;
+    s->later_mask = k->later;
 }
 
 /* A set of keys with, per key, where it came from (for the run that attains the bound). */
@@ -311,8 +318,91 @@ static void test_set_cpi_answer_bound_is_exact(void)
     CHECK_EQ(worst, CPI_BOUND_TICKS);
 }
 
+/* S6.1.8 (1.4): a sensor that answers a valid PRODUCT_ID1 again is OK within 20 ticks that
+ * read the bus, the probe tick that read it being the first; the reference firmware within
+ * RETURN_BOUND_READS (a return found while a SET_CPI waits waits for its CONFIGURATION write,
+ * S8.4.cpi). From every reachable state, every tick whose probe starts a return, then every
+ * continuation (SET_CPIs one after another included) until those sensors are OK. */
+/* The sensors whose return has begun and that are not OK yet. */
+static uint8_t pending_init(const sampler_t *s)
+{
+    return (uint8_t)(s->config_mask | s->later_mask);
+}
+
+static uint8_t pending_init_key(const skey_t *k)
+{
+    sampler_t s;
+    state_of(k, &s);
+    return pending_init(&s);
+}
+
+static void test_return_to_ok_bound(void)
+{
+    static set_t reach, layer[2];
+    reachable(&reach);
+    int choices = n_choices(), worst = 0;
+    sampler_t s;
+    set_t *cur = &layer[0], *next = &layer[1];
+    for (size_t i = 0; i < reach.n; i++) {
+        skey_t k = reach.v[i].key;
+        if (!k.booted || k.held_mask == MP_SENSOR_MASK) continue;
+        for (int c = 0; c < choices; c++) {
+            step(&k, c, &s);
+            uint8_t back = (uint8_t)(pending_init(&s) & ~pending_init_key(&k));
+            if (back) {
+                skey_t t = key_of(&s);
+                t.tracked = back;
+                t.reads = 1;
+                set_add(cur, &t, -1, 0);
+            }
+        }
+    }
+    int d = 0;
+    while (cur->n && d < LAYERS_MAX) {
+        set_clear(next);
+        for (size_t i = 0; i < cur->n; i++) {
+            skey_t k = cur->v[i].key;
+            for (int cpi = 0; cpi < 2; cpi++) { /* the host may send a SET_CPI now */
+                skey_t from = k;
+                if (cpi) {
+                    state_of(&k, &s);
+                    if (!sampler_cpi_written(&s)) continue;
+                    apply_set_cpi(&k, &s);
+                    from = key_of(&s);
+                    from.tracked = k.tracked;
+                    from.reads = k.reads;
+                }
+                int held = from.held_mask == MP_SENSOR_MASK;
+                for (int c = 0; c < (held ? 1 : choices); c++) {
+                    step(&from, c, &s);
+                    int reads = from.reads + !held;
+                    if ((pending_init(&s) & from.tracked) == 0) {
+                        if (reads > worst) worst = reads;
+                    } else {
+                        skey_t t = key_of(&s);
+                        t.tracked = from.tracked;
+                        t.reads = (uint8_t)reads;
+                        set_add(next, &t, -1, 0);
+                    }
+                }
+            }
+        }
+        set_t *tmp = cur;
+        cur = next;
+        next = tmp;
+        d++;
+    }
+    CHECK(cur->n == 0, "a return still not OK after %d ticks: unbounded", LAYERS_MAX);
+    printf("N = %d, resync_skip_ticks = %u: a return is OK within %d ticks that read the bus "
+           "(reference: %d, spec bound 20)\n",
+           MP_N_SENSORS, (unsigned)SAMPLER_RESYNC_SKIPPED_TICKS, worst, RETURN_BOUND_READS);
+    CHECK_EQ(worst, RETURN_BOUND_READS);
+    CHECK(worst <= 20, "S6.1.8's 20 ticks broken: %d", worst);
+}
+
 static const check_case_t cases[] = {
     {"set_cpi_answer_bound_is_exact", test_set_cpi_answer_bound_is_exact},
+    {"return_to_ok_bound", test_return_to_ok_bound},
     {0, 0},
 };
 

@@ -53,7 +53,7 @@ HOST_STALL_S = 0.1            # S7.4.clock: a host that did not read for this lo
 RESYNC_MIN_US = 16_000        # S6.1.8: at most one resync (SKIPPED tick) per 16 ms
 VALID_ID1 = (0x30, 0x31)      # S6.2, S12.1: the PRODUCT_ID1 an FCT3065 answers
 WRITE_RECOVERY_US = 100       # S12.2, S6.2.3: a write's recovery before the next tick's reads
-CPI_ANSWER_TICKS = 5          # S8.1, S8.4.cpi: SET_CPI's ACK within 5 + resync_skip_ticks ticks
+CPI_ANSWER_TICKS = 6          # S8.1, S8.4.cpi: SET_CPI's ACK within 6 + resync_skip_ticks ticks
 ID_SETTLE_TICKS = 30          # S6.1.8: a sensor is OK again within 20 ticks that read the bus
 
 NOT_CHECKABLE = {

@@ -100,8 +100,8 @@ class Observer:
         self.link = link
         self.log: list[Logged] = []
         self.figures = LinkFigures(declared_latency_ms=latency_ms)
-        # S8.1 (1.4): a SET_CPI's answer may take (5 + resync_skip_ticks) tick periods when that
-        # is longer than 500 ms (a tick_hz below 10); set from the device's INFO
+        # S8.1 (1.4): a SET_CPI's answer may take (6 + resync_skip_ticks) tick periods when that
+        # is longer than 500 ms (a tick_hz below 12); set from the device's INFO
         self.cpi_answer_us = 0
         self._dev_us: int | None = None
         self._last_raw: int | None = None
