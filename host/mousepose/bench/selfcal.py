@@ -3,6 +3,7 @@ told the true scale, batch (smoothed) and live (causal), and the bench_pose case
 
     tools/bench_selfcal            # 3 seeds
     tools/bench_selfcal --quick    # 1 seed
+    tools/bench_selfcal --limit    # the speed case's bound: what the calibration runs allow
 
 Cases on the paper3 rig, 20 s random drive (about 1.7 m), the documented noise model:
 drift (sensor 0 scale 1.00 -> 1.08 over the run, quality unchanged), step (sensor 0 -5 % from
@@ -112,6 +113,7 @@ def print_table(rows) -> None:
 SHORT = {"inverted_l": {}, "zigzag": {}, "pivot": {}, "semicircle": {},
          "spin, one turn": dict(name="spin", turns=1.0), "random 8 s": dict(name="random", duration_s=8.0)}
 SPEED_K = np.array([0.04, 0.09, 0.06])   # issue 24.2: the sensors lose 4, 9 and 6 % per m/s
+SPEED_SCALE = np.array([1.02, 0.98, 1.01])
 
 
 def exact_rig():
@@ -216,6 +218,14 @@ SPEED_COLUMNS = ("told the true rig", "told the true speed curves", "told the tr
                  "calibrated without k", "nominal", "nominal, self-cal on")
 
 
+def speed_case():
+    """(nominal rig, true rig, drive) of the speed case: paper3 whose sensors lose ``SPEED_K``
+    per m/s at scales ``SPEED_SCALE``, and an 8.6 m, 30 s random drive."""
+    base = load_rig("paper3")
+    true = base.replace(speed_k=SPEED_K, scale=SPEED_SCALE)
+    return base, true, kinesim.make("random", duration_s=30.0, speed_mm_s=500.0, turn_deg_s=100.0, seed=2)
+
+
 def speed_rows(seeds):
     """The speed case: the issue's rig calibrated from its runs (with and without k), then an
     8.6 m, 30 s drive (sensors up to 0.45 m/s, inside the chip's 0.71 m/s; up to 1.7 rad/s);
@@ -224,9 +234,7 @@ def speed_rows(seeds):
     from ..pose.live import replay
     from ..pose.selfcal import nearest_median
 
-    base = load_rig("paper3")
-    true = base.replace(speed_k=SPEED_K, scale=np.array([1.02, 0.98, 1.01]))
-    tr = kinesim.make("random", duration_s=30.0, speed_mm_s=500.0, turn_deg_s=100.0, seed=2)
+    base, true, tr = speed_case()
     res = {c: [] for c in SPEED_COLUMNS}
     ks = []
     tracked = {c: [] for c in K_TRACKED}   # self-cal's relative k at the end of the drive
@@ -257,12 +265,156 @@ def speed_rows(seeds):
     return res, np.mean(ks, axis=0), path_m, tracked
 
 
+def calibration_covariance(true, noise=None, push_m_s=(0.15, 0.35, 0.6), spin_rad_s=(1.6, 4.0)):
+    """(N, 2, 2) the least covariance of each sensor's (scale, k) that the speed case's runs
+    (``speed_calibration_runs``) allow: the inverse of their Fisher information under the
+    simulator's noise model (per read and axis ``rel_sigma |c|`` and ``jitter_counts`` while
+    moving, the carried-remainder quantisation 1/12 count^2 per run), to first order.
+
+    Each run's count along the sensor's motion totals ``y = c0 s sum m (1 - k v)`` (``m`` each
+    read's floor motion, ``v`` its speed, ``c0`` the nominal counts per mm); a push knows its
+    length (sum m), a spin its angle but not the sensor's radius ``rho`` (a third unknown per
+    sensor, profiled out). The sensors' noises are independent, so the runs' totals are all the
+    scale and k information there is (the motion of each read is seen in its counts; what it
+    tells beyond the totals is second order)."""
+    import math
+
+    from ..kinesim.sensors import NoiseModel
+    from ..pose.rig import sensor_displacements_mm
+
+    noise = noise or NoiseModel()
+    c0 = true.cpi / 25.4
+    s, k = true.scale, true.speed_k
+    rho = np.linalg.norm(true.positions_mm, axis=1)
+    n = true.n_sensors
+    F = np.zeros((n, 3, 3))
+    trs = [("push", kinesim.make("straight", length_mm=1000.0, speed_mm_s=1000.0 * v))
+           for v in push_m_s]
+    trs += [("spin", kinesim.make("spin", turns=2.0, turn_deg_s=math.degrees(w))) for w in spin_rad_s]
+    for kind, tr in trs:
+        m = np.linalg.norm(sensor_displacements_mm(true.positions_mm, tr.read_twists()), axis=2)
+        v = m * 1e3 / tr.read_period_us                       # m/s
+        y_r = c0 * s * m * (1.0 - k * v)                      # counts per read
+        var = np.sum((m > 0) * (noise.jitter_counts**2 + (noise.rel_sigma * y_r) ** 2), axis=0) + 1 / 12
+        g = np.zeros((n, 3))
+        g[:, 0] = c0 * np.sum(m * (1.0 - k * v), axis=0)
+        g[:, 1] = -c0 * s * np.sum(m * v, axis=0)
+        if kind == "spin":                                    # m = rho |dtheta|: d/drho
+            g[:, 2] = c0 * s * np.sum(m * (1.0 - 2.0 * k * v), axis=0) / rho
+        F += g[:, :, None] * g[:, None, :] / var[:, None, None]
+    return np.linalg.inv(F)[:, :2, :2]
+
+
+def _xy(rig, reads):
+    from ..pose.live import replay
+
+    return replay(rig, reads, EstimatorOptions(self_cal=SelfCalMode.OFF)).xy_mm
+
+
+def _with_drive(C, rig, reads, scale, pos_sd_mm: float = 0.05):
+    """``C`` (scales, then k) combined with what the drive's redundancy tells of them: the
+    information of self-calibration's constant fit (relative scales, k, and the positions'
+    errors profiled out under N(0, ``pos_sd_mm``^2), about what the spins leave; the mount
+    angles taken as known, which only overstates the drive's information) over the whole drive."""
+    o = EstimatorOptions(self_cal=SelfCalMode.TRACK)
+    o = dataclasses.replace(o, self_cal_options=dataclasses.replace(
+        o.self_cal_options, evidence_mm=1e12, speed_k_memory_mm=1e12))
+    est = LiveEstimator(rig, o)
+    est.feed(reads)
+    sc = est._self_cal
+    n = rig.n_sensors
+    J = sc._k_J / sc._infl
+    a, q = slice(0, 2 * n), slice(2 * n, 4 * n)
+    Jq = J[q, q] + np.eye(2 * n) / pos_sd_mm**2
+    J = J[a, a] - J[a, q] @ np.linalg.solve(Jq, J[q, a])
+    D = np.diag(np.r_[1.0 / np.asarray(scale, float), np.ones(n)])   # lam = d scale / scale
+    return np.linalg.inv(np.linalg.inv(C) + D @ J @ D)
+
+
+def speed_limit(seeds, draws: int = 4000, h: float = 1e-4):
+    """The speed case's bound (``--limit``): what the scales cost any estimator that knows all
+    the reference knows (the true k, the mounts calibrated) but the scales, and must take them
+    from the calibration runs: per seed the reference's error ``r`` (self-cal off), the
+    trajectory's sensitivity ``G`` to each sensor's scale and k (finite differences; linear at
+    these sizes), and the runs' least covariance ``C`` of (scale, k) (``calibration_covariance``,
+    the Cramer-Rao bound); then E[ATE^2] >= ATE_ref^2 + tr(G C G^T) / T for any unbiased estimate
+    from the runs (their noise is independent of the drive's: the cross term has mean 0), and
+    the fraction of draws e ~ N(0, C) whose |r + G e| ATE is within 1.5x the reference's: the
+    chance that even the best calibration meets the goal on that seed. The same with ``C``
+    narrowed by the drive's own redundancy (``_with_drive``): an estimate, not a bound (the
+    drive's noise is then in both terms, and the angles are taken as known). Rows: (seed,
+    ATE_ref, runs only: ratio, P(<= 1.5x), with the drive: ratio, P, the calibrated rig's ratio)."""
+    from ..pose.calibration import calibrate_speed
+
+    base, true, tr = speed_case()
+    cov = calibration_covariance(true)
+    n = true.n_sensors
+    C = np.zeros((2 * n, 2 * n))          # (scales, then k)
+    for i in range(n):
+        C[np.ix_([i, n + i], [i, n + i])] = cov[i]
+    rng = np.random.default_rng(0)
+    rows = []
+    for seed in seeds:
+        fit = calibrate_speed(base, speed_calibration_runs(true, seed=100 * seed))
+        run = kinesim.simulate(true, tr, seed=seed)
+        reads = run.reads()
+        ref = fit.calibration.rig.replace(scale=true.scale, speed_k=true.speed_k)
+        xy0 = _xy(ref, reads)
+        r = (xy0 - run.gt_xy_mm).reshape(-1)
+        G = np.empty((r.size, 2 * n))
+        for j in range(2 * n):
+            d = np.zeros(2 * n)
+            d[j] = h
+            rig = ref.replace(scale=true.scale + d[:n], speed_k=true.speed_k + d[n:])
+            G[:, j] = (_xy(rig, reads) - xy0).reshape(-1) / h
+        T = xy0.shape[0]
+        ate_ref = float(np.sqrt(r @ r / T))
+        cal = float(np.sqrt(np.mean(np.sum((_xy(fit.calibration.rig, reads) - run.gt_xy_mm) ** 2, axis=1))))
+        row = [seed, ate_ref]
+        for Cj in (C, _with_drive(C, ref, reads, true.scale)):
+            L = np.linalg.cholesky(Cj)
+            GL = G @ L
+            bound = float(np.sqrt(ate_ref**2 + np.sum(GL**2) / T))   # tr(G C G^T) = |G L|^2
+            ate = np.sqrt(np.sum((r[None] + rng.standard_normal((draws, 2 * n)) @ GL.T) ** 2, axis=1) / T)
+            row += [bound / ate_ref, float(np.mean(ate <= 1.5 * ate_ref))]
+        rows.append(tuple(row) + (cal / ate_ref,))
+    return rows, cov
+
+
+def print_limit(seeds) -> None:
+    """``speed_limit``'s table."""
+    rows, cov = speed_limit(seeds)
+    true_scale = SPEED_SCALE
+    v = 0.3   # m/s, about the drive's mean sensor speed
+    eff = (cov[:, 0, 0] * (1 - SPEED_K * v) ** 2 + (true_scale * v) ** 2 * cov[:, 1, 1]
+           - 2 * (1 - SPEED_K * v) * true_scale * v * cov[:, 0, 1])
+    print("speed case's calibration runs, the least sd the count noise allows (Cramer-Rao): "
+          "scale " + " / ".join(f"{100 * x:.3f}" for x in np.sqrt(cov[:, 0, 0])) + " %, k "
+          + " / ".join(f"{x:.4f}" for x in np.sqrt(cov[:, 1, 1])) + " per m/s (correlation "
+          + " / ".join(f"{x:.2f}" for x in cov[:, 0, 1] / np.sqrt(cov[:, 0, 0] * cov[:, 1, 1]))
+          + f"); the scale at {v} m/s " + " / ".join(f"{100 * x:.3f}" for x in np.sqrt(eff) / true_scale) + " %")
+    print("seed | reference ATE mm (told the true speed curves, self-cal off) | bound: runs only "
+          "(E[ATE^2]^1/2 / ref, P(<= 1.5x)) | runs + the drive's redundancy | calibrated with k / ref")
+    for seed, ref, b1, p1, b2, p2, cal in rows:
+        print(f"  {seed:>2} | {ref:6.2f} | {b1:.2f}x, {100 * p1:3.0f} % | {b2:.2f}x, {100 * p2:3.0f} % | {cal:.2f}x")
+    p_all = [np.prod([r[i] for r in rows]) for i in (3, 5)]
+    print(f"  P(every seed <= 1.5x) for the best estimate: runs only {p_all[0]:.2g}, "
+          f"with the drive {p_all[1]:.2g}; calibrated with k: "
+          f"{sum(r[6] <= 1.5 for r in rows)} of {len(rows)} seeds")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="bench_selfcal", description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--sweep", type=int, default=0, metavar="N",
                     help="only the exact-rig sweep: N examples of the property test's distribution")
+    ap.add_argument("--limit", action="store_true",
+                    help="only the speed case's bound: what the calibration runs' count noise "
+                         "leaves of the scales costs any estimator, seeds 1-12")
     args = ap.parse_args(argv)
+    if args.limit:
+        print_limit(range(1, 13))
+        return 0
     if args.sweep:
         rows = exact_sweep(args.sweep)
         print(f"exact rig, {args.sweep} examples of the property test's distribution (seeded): "
@@ -271,7 +423,7 @@ def main(argv=None) -> int:
             print(f"  {ratio:.3f} ({off:.3f} -> {on:.3f} mm) {ex}")
         return 0
     seeds = (1,) if args.quick else (1, 2, 3)
-    speed_seeds = (1,) if args.quick else (1, 2, 3, 4, 5, 6)
+    speed_seeds = (1,) if args.quick else tuple(range(1, 13))
     rows = [case_rows(name, seeds) for name in CASES]
     print_table(rows)
     for r in rows:
