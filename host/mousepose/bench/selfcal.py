@@ -311,24 +311,49 @@ def _xy(rig, reads):
     return replay(rig, reads, EstimatorOptions(self_cal=SelfCalMode.OFF)).xy_mm
 
 
-def _with_drive(C, rig, reads, scale, pos_sd_mm: float = 0.05):
+def _with_drive(C, rig, reads, pos_sd_mm: float = 0.05, angle_sd_rad: float = 2.5e-4):
     """``C`` (scales, then k) combined with what the drive's redundancy tells of them: the
-    information of self-calibration's constant fit (relative scales, k, and the positions'
-    errors profiled out under N(0, ``pos_sd_mm``^2), about what the spins leave; the mount
-    angles taken as known, which only overstates the drive's information) over the whole drive."""
-    o = EstimatorOptions(self_cal=SelfCalMode.TRACK)
-    o = dataclasses.replace(o, self_cal_options=dataclasses.replace(
-        o.self_cal_options, evidence_mm=1e12, speed_k_memory_mm=1e12))
-    est = LiveEstimator(rig, o)
-    est.feed(reads)
-    sc = est._self_cal
+    information of self-calibration's block measurements (the twist eliminated; columns: the
+    zero-mean scales, k, and as nuisances each sensor's position (x, y) and mount angle errors,
+    profiled out under N(0, ``pos_sd_mm``^2) and N(0, ``angle_sd_rad``^2), about what the runs
+    leave of them: 0.04 mm, 13 mdeg rms over 12 seeds) over the whole drive."""
+    from ..pose.rig import counts_to_body_mm, speed_corrected
+    from ..pose.selfcal import SelfCal, read_speeds_m_s, _speed_sums
+
     n = rig.n_sensors
-    J = sc._k_J / sc._infl
-    a, q = slice(0, 2 * n), slice(2 * n, 4 * n)
-    Jq = J[q, q] + np.eye(2 * n) / pos_sd_mm**2
+    sc = SelfCal(rig, EstimatorOptions(self_cal=SelfCalMode.TRACK), log=False)
+    r = speed_corrected(rig, reads)
+    u = counts_to_body_mm(rig, np.asarray(r.dx_counts, float), np.asarray(r.dy_counts, float))
+    avail = np.ones(u.shape[:2], bool)
+    v = read_speeds_m_s(u, avail, reads.t_us, None)
+    every = np.ones(n, bool)
+    B = sc.o.block_reads
+    J = np.zeros((5 * n, 5 * n))
+    for b in range(u.shape[0] // B):
+        ub = u[b * B:(b + 1) * B]
+        U = ub.sum(axis=0)
+        meas = sc._measurement(U, np.linalg.norm(ub, axis=2), every, W=_speed_sums(ub, v[b * B:(b + 1) * B]),
+                               turn=sc._block_turn(U, every))
+        if meas is None or meas[2].size < n:
+            continue
+        z, H, ex, R = meas
+        # a mount angle error a turns the sensor's sum by a: d U_i = a (-U_iy, U_ix)
+        H = np.hstack([H, sc._null_basis(np.arange(n)).T @ _angle_columns(U)])
+        J += H.T @ np.linalg.solve(R, H)
+    a, q = slice(0, 2 * n), slice(2 * n, 5 * n)
+    Jq = J[q, q] + np.diag(np.r_[np.full(2 * n, pos_sd_mm**-2), np.full(n, angle_sd_rad**-2)])
     J = J[a, a] - J[a, q] @ np.linalg.solve(Jq, J[q, a])
-    D = np.diag(np.r_[1.0 / np.asarray(scale, float), np.ones(n)])   # lam = d scale / scale
+    D = np.diag(np.r_[1.0 / np.asarray(rig.scale, float), np.ones(n)])   # lam = d scale / scale
     return np.linalg.inv(np.linalg.inv(C) + D @ J @ D)
+
+
+def _angle_columns(U: np.ndarray) -> np.ndarray:
+    """(2N, N): sensor i's sum (N, 2) turned by a small angle, per unit angle, in its rows."""
+    n = U.shape[0]
+    A = np.zeros((2 * n, n))
+    for i in range(n):
+        A[2 * i:2 * i + 2, i] = (-U[i, 1], U[i, 0])
+    return A
 
 
 def speed_limit(seeds, draws: int = 4000, h: float = 1e-4):
@@ -341,8 +366,8 @@ def speed_limit(seeds, draws: int = 4000, h: float = 1e-4):
     from the runs (their noise is independent of the drive's: the cross term has mean 0), and
     the fraction of draws e ~ N(0, C) whose |r + G e| ATE is within 1.5x the reference's: the
     chance that even the best calibration meets the goal on that seed. The same with ``C``
-    narrowed by the drive's own redundancy (``_with_drive``): an estimate, not a bound (the
-    drive's noise is then in both terms, and the angles are taken as known). Rows: (seed,
+    narrowed by the drive's own redundancy (``_with_drive``, the mounts' errors as nuisances):
+    an estimate, not a bound (the drive's noise is then in both terms). Rows: (seed,
     ATE_ref, runs only: ratio, P(<= 1.5x), with the drive: ratio, P, the calibrated rig's ratio)."""
     from ..pose.calibration import calibrate_speed
 
@@ -371,7 +396,7 @@ def speed_limit(seeds, draws: int = 4000, h: float = 1e-4):
         ate_ref = float(np.sqrt(r @ r / T))
         cal = float(np.sqrt(np.mean(np.sum((_xy(fit.calibration.rig, reads) - run.gt_xy_mm) ** 2, axis=1))))
         row = [seed, ate_ref]
-        for Cj in (C, _with_drive(C, ref, reads, true.scale)):
+        for Cj in (C, _with_drive(C, ref, reads)):
             L = np.linalg.cholesky(Cj)
             GL = G @ L
             bound = float(np.sqrt(ate_ref**2 + np.sum(GL**2) / T))   # tr(G C G^T) = |G L|^2
