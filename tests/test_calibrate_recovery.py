@@ -56,9 +56,12 @@ def test_cli_writes_a_rig_that_loads(tmp_path, capsys):
     assert main(args) == 0
     out = capsys.readouterr().out
     lines = out.splitlines()
-    # sensors, was, runs; then (all runs at one speed) the line saying k stays 0, each run
-    assert lines[0].startswith("sensor") and len(lines) == 1 + 2 * 3 + 1 + 4 + 1 + 1 + 4
-    assert "speed_scale_per_m_s stays 0" in lines[12] and "do not span two speeds" in lines[12]
+    # sensors, was, runs; each sensor's scale and its sd; then (all runs at one speed) the
+    # line saying k stays 0, each run
+    assert lines[0].startswith("sensor") and len(lines) == 1 + 2 * 3 + 1 + 4 + 3 + 1 + 1 + 4
+    assert all(lines[12 + i].startswith(f"sensor {i}: scale ") and " +- " in lines[12 + i]
+               for i in range(3))
+    assert "speed_scale_per_m_s stays 0" in lines[15] and "do not span two speeds" in lines[15]
     assert "speed_scale_per_m_s" not in (tmp_path / "cal.toml").read_text()
     cal = load_rig(tmp_path / "cal.toml")
     assert np.max(np.abs(cal.scale / true.scale - 1)) < 0.002

@@ -100,9 +100,10 @@ def test_calibration_from_run_folders_recovers_the_true_rig(journey):
     assert np.max(np.degrees(np.abs(wrap_angle(cal.angles_rad - TRUE.angles_rad)))) < 0.2
     assert np.max(np.linalg.norm(cal.positions_mm - TRUE.positions_mm, axis=1)) < 1.0
     assert "warning" not in err   # two runs of each kind: the residuals mean something
-    # sensors, was, where each run ends; then the speed fit: (runs at one speed) the line
-    # saying k stays 0, and each run's speed and residual without -> with k
-    assert out.splitlines()[0].startswith("sensor") and len(out.splitlines()) == 1 + 2 * 3 + 1 + 4 + 1 + 1 + 4
+    # sensors, was, where each run ends; then the speed fit: each sensor's scale and its sd,
+    # (runs at one speed) the line saying k stays 0, and each run's speed and residual
+    # without -> with k
+    assert out.splitlines()[0].startswith("sensor") and len(out.splitlines()) == 1 + 2 * 3 + 1 + 4 + 3 + 1 + 1 + 4
 
 
 def test_calibrate_shows_where_each_run_ends_under_the_nominal_and_the_calibrated_rig(journey):

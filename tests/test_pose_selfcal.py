@@ -287,17 +287,7 @@ def test_live_defaults_do_not_depend_on_how_the_reads_arrive(chunk_run, cuts, dr
         np.testing.assert_allclose(got, xy, rtol=0, atol=1e-6)
 
 
-_SHORT = {"inverted_l": {}, "zigzag": {}, "pivot": {}, "semicircle": {},
-          "spin": dict(turns=1.0)}
-
-
-def _exact_rig(mount_deg, scales, mirrored):
-    """paper3 with its mounts turned, its scales changed and a mirrored chip: a rig file that
-    is not the nominal one, but exact (the simulator is given the same rig)."""
-    base = load_rig("paper3")
-    return base.replace(angles_rad=base.angles_rad + np.radians(mount_deg),
-                        scale=np.asarray(scales, float),
-                        flip_y=np.arange(3) == mirrored)
+_SHORT = ("inverted_l", "zigzag", "pivot", "semicircle", "spin")   # (spin: one turn)
 
 
 @settings(max_examples=15, deadline=None)
@@ -315,15 +305,12 @@ def test_the_default_never_hurts_an_exact_rig(path, duration_s, seed, speed, tur
     default (ON, live, as the daemon and replay run it) has an ATE within 5 % of OFF's and a
     path within OFF's ATE of OFF's, and every scale it ends with is within 5 of its reported sd of the truth (1)
     (the sd as reported: the noise model's, inflated where the floor is noisier than that)."""
-    from mousepose.kinesim.sensors import NoiseModel
+    from mousepose.bench.selfcal import exact_case
     from mousepose.pose.live import replay
 
-    rig = _exact_rig(mount_deg, scales, mirrored)
-    params = (dict(duration_s=duration_s, seed=seed, speed_mm_s=speed, turn_deg_s=turn)
-              if path == "random" else dict(_SHORT[path]))
-    run = kinesim.simulate(rig, kinesim.make(path, **params),
-                           noise=NoiseModel(rel_sigma=0.01 * noisier,
-                                            jitter_counts=0.2 * noisier), seed=seed)
+    rig, run = exact_case(dict(path=path, duration_s=duration_s, seed=seed, speed=speed,
+                               turn=turn, noisier=noisier, mount_deg=mount_deg, scales=scales,
+                               mirrored=mirrored))
     off = replay(rig, run.reads(), EstimatorOptions(self_cal=SelfCalMode.OFF))
     on = replay(rig, run.reads(), EstimatorOptions(self_cal=SelfCalMode.ON))
     t = run.t_us * 1e-6

@@ -92,10 +92,10 @@ def test_every_estimator_divides_the_speed_loss_out(fast_run):
     assert np.all(lost > 0.1 * K) and np.all(lost < 0.8 * K) and np.argmax(lost) == 1
 
 
-def _calibration_runs(true, push_m_s, spin_rad_s, seed=0):
+def _calibration_runs(true, push_m_s, spin_rad_s, seed=0, **kw):
     from mousepose.bench.selfcal import speed_calibration_runs
 
-    return speed_calibration_runs(true, push_m_s, spin_rad_s, seed)
+    return speed_calibration_runs(true, push_m_s, spin_rad_s, seed, **kw)
 
 
 def test_calibrate_fits_k_from_runs_at_several_speeds_and_says_when_it_cannot():
@@ -117,6 +117,32 @@ def test_calibrate_fits_k_from_runs_at_several_speeds_and_says_when_it_cannot():
     assert not one.observable.any() and np.all(one.k == 0)
     assert "do not span two speeds" in one.note
     assert one.calibration.rig.speed_k.tolist() == [0.0, 0.0, 0.0]
+
+
+@settings(max_examples=4, deadline=None)
+@given(seed=st.integers(0, 10_000), scale=st.lists(st.floats(0.95, 1.05), min_size=3, max_size=3),
+       k=st.lists(st.floats(0.03, 0.1), min_size=3, max_size=3))
+def test_calibrates_scale_sd_is_the_runs_least_and_honest(seed, scale, k):
+    """calibrate's sd of each sensor's reading where the runs know it best (``best_sd`` at
+    ``best_m_s``) is the runs' Cramer-Rao sd under the noise model (what any calibration from
+    them is left with: from the true motion here, from the reads as measured there; at least
+    0.8x, at most 3x with the residuals' inflation), and the calibrated reading is within 5 of
+    it of the truth there."""
+    from mousepose.bench.selfcal import calibration_covariance
+    from mousepose.pose.calibration import best_known_scale, calibrate_speed
+
+    true = load_rig("paper3").replace(speed_k=np.array(k), scale=np.array(scale))
+    runs = ((0.15, 0.6), (1.6, 4.0))
+    fit = calibrate_speed(load_rig("paper3"),
+                          _calibration_runs(true, *runs, seed=seed, length_mm=300.0, turns=1.0))
+    assert np.all(fit.k != 0)
+    _, least = best_known_scale(calibration_covariance(true, *runs, length_mm=300.0, turns=1.0),
+                                true.scale, true.speed_k)
+    assert np.all(fit.best_sd >= 0.8 * least) and np.all(fit.best_sd <= 3 * least)
+    rig, v = fit.calibration.rig, fit.best_m_s
+    err = rig.scale * (1 - rig.speed_k * v) / (true.scale * (1 - true.speed_k * v)) - 1
+    assert np.all(np.abs(err) <= 5 * fit.best_sd)
+    assert np.all(fit.scale_sd > fit.best_sd)   # at rest, k's error adds
 
 
 def test_calibration_given_the_true_k_recovers_the_rig():

@@ -161,10 +161,12 @@ def sweep_example(rng) -> dict:
                 scales=rng.uniform(0.9, 1.1, 3).tolist(), mirrored=int(rng.integers(-1, 3)))
 
 
-def exact_example(ex: dict, options=None) -> tuple[float, float]:
-    """(ATE of OFF, ATE of the default ON, live) on the example's exact rig, mm."""
+def exact_case(ex: dict):
+    """(rig, run) of one example of the property test's distribution (``sweep_example``'s
+    keys): paper3 with its mounts turned, its scales changed and a mirrored chip (``mirrored``
+    -1: none), a rig file that is exact (the simulator is given it), on the example's path and
+    floor noise (``noisier`` times the estimator's model)."""
     from ..kinesim.sensors import NoiseModel
-    from ..pose.live import replay
 
     base = load_rig("paper3")
     rig = base.replace(angles_rad=base.angles_rad + np.radians(ex["mount_deg"]),
@@ -175,6 +177,14 @@ def exact_example(ex: dict, options=None) -> tuple[float, float]:
     run = kinesim.simulate(rig, kinesim.make(ex["path"], **params), seed=ex["seed"],
                            noise=NoiseModel(rel_sigma=0.01 * ex["noisier"],
                                             jitter_counts=0.2 * ex["noisier"]))
+    return rig, run
+
+
+def exact_example(ex: dict, options=None) -> tuple[float, float]:
+    """(ATE of OFF, ATE of the default ON, live) on the example's exact rig, mm."""
+    from ..pose.live import replay
+
+    rig, run = exact_case(ex)
     opts = options or EstimatorOptions()
     ate = [errors(run, *(lambda e: (e.xy_mm, e.yaw_rad))(
         replay(rig, run.reads(), dataclasses.replace(opts, self_cal=mode))))[0]
@@ -193,22 +203,23 @@ def exact_sweep(n: int, seed: int = 0, options=None) -> list:
     return sorted(rows, key=lambda r: -r[0])
 
 
-def speed_calibration_runs(true, push_m_s=(0.15, 0.35, 0.6), spin_rad_s=(1.6, 4.0), seed=0):
+def speed_calibration_runs(true, push_m_s=(0.15, 0.35, 0.6), spin_rad_s=(1.6, 4.0), seed=0,
+                           length_mm=1000.0, turns=2.0):
     """Issue 24.2's calibration: pushes of 1 m at ``push_m_s`` and spins of 2 turns at
-    ``spin_rad_s``, simulated on ``true`` (``pose.calibration.Run``s)."""
+    ``spin_rad_s`` (or ``length_mm``, ``turns``), simulated on ``true`` (``pose.calibration.Run``s)."""
     import math
 
     from ..pose.calibration import Run
 
     runs = []
     for j, v in enumerate(push_m_s):
-        r = kinesim.simulate(true, kinesim.make("straight", length_mm=1000.0,
+        r = kinesim.simulate(true, kinesim.make("straight", length_mm=length_mm,
                                                 speed_mm_s=1000.0 * v), seed=seed + j)
-        runs.append(Run("straight", 1000.0, r.dx_counts, r.dy_counts, r.ok, f"push {v}", r.t_us))
+        runs.append(Run("straight", length_mm, r.dx_counts, r.dy_counts, r.ok, f"push {v}", r.t_us))
     for j, w in enumerate(spin_rad_s):
-        r = kinesim.simulate(true, kinesim.make("spin", turns=2.0, turn_deg_s=math.degrees(w)),
+        r = kinesim.simulate(true, kinesim.make("spin", turns=turns, turn_deg_s=math.degrees(w)),
                              seed=seed + 10 + j)
-        runs.append(Run("spin", 4 * math.pi, r.dx_counts, r.dy_counts, r.ok, f"spin {w}", r.t_us))
+        runs.append(Run("spin", 2 * math.pi * turns, r.dx_counts, r.dy_counts, r.ok, f"spin {w}", r.t_us))
     return runs
 
 
@@ -265,44 +276,26 @@ def speed_rows(seeds):
     return res, np.mean(ks, axis=0), path_m, tracked
 
 
-def calibration_covariance(true, noise=None, push_m_s=(0.15, 0.35, 0.6), spin_rad_s=(1.6, 4.0)):
+def calibration_covariance(true, push_m_s=(0.15, 0.35, 0.6), spin_rad_s=(1.6, 4.0),
+                           length_mm=1000.0, turns=2.0):
     """(N, 2, 2) the least covariance of each sensor's (scale, k) that the speed case's runs
-    (``speed_calibration_runs``) allow: the inverse of their Fisher information under the
-    simulator's noise model (per read and axis ``rel_sigma |c|`` and ``jitter_counts`` while
-    moving, the carried-remainder quantisation 1/12 count^2 per run), to first order.
-
-    Each run's count along the sensor's motion totals ``y = c0 s sum m (1 - k v)`` (``m`` each
-    read's floor motion, ``v`` its speed, ``c0`` the nominal counts per mm); a push knows its
-    length (sum m), a spin its angle but not the sensor's radius ``rho`` (a third unknown per
-    sensor, profiled out). The sensors' noises are independent, so the runs' totals are all the
-    scale and k information there is (the motion of each read is seen in its counts; what it
-    tells beyond the totals is second order)."""
+    (``speed_calibration_runs`` with the same arguments) allow (Cramer-Rao, ``pose.calibration.run_information``), from
+    the true motion of each read, under the simulator's noise model (the estimator's figures:
+    ``rel_sigma`` 1 %, ``jitter`` 0.2 counts)."""
     import math
 
-    from ..kinesim.sensors import NoiseModel
+    from ..pose.calibration import run_information, scale_covariance
     from ..pose.rig import sensor_displacements_mm
 
-    noise = noise or NoiseModel()
-    c0 = true.cpi / 25.4
-    s, k = true.scale, true.speed_k
+    info = np.zeros((true.n_sensors, 3, 3))
     rho = np.linalg.norm(true.positions_mm, axis=1)
-    n = true.n_sensors
-    F = np.zeros((n, 3, 3))
-    trs = [("push", kinesim.make("straight", length_mm=1000.0, speed_mm_s=1000.0 * v))
-           for v in push_m_s]
-    trs += [("spin", kinesim.make("spin", turns=2.0, turn_deg_s=math.degrees(w))) for w in spin_rad_s]
+    trs = [("straight", kinesim.make("straight", length_mm=length_mm, speed_mm_s=1000.0 * v)) for v in push_m_s]
+    trs += [("spin", kinesim.make("spin", turns=turns, turn_deg_s=math.degrees(w))) for w in spin_rad_s]
     for kind, tr in trs:
         m = np.linalg.norm(sensor_displacements_mm(true.positions_mm, tr.read_twists()), axis=2)
-        v = m * 1e3 / tr.read_period_us                       # m/s
-        y_r = c0 * s * m * (1.0 - k * v)                      # counts per read
-        var = np.sum((m > 0) * (noise.jitter_counts**2 + (noise.rel_sigma * y_r) ** 2), axis=0) + 1 / 12
-        g = np.zeros((n, 3))
-        g[:, 0] = c0 * np.sum(m * (1.0 - k * v), axis=0)
-        g[:, 1] = -c0 * s * np.sum(m * v, axis=0)
-        if kind == "spin":                                    # m = rho |dtheta|: d/drho
-            g[:, 2] = c0 * s * np.sum(m * (1.0 - 2.0 * k * v), axis=0) / rho
-        F += g[:, :, None] * g[:, None, :] / var[:, None, None]
-    return np.linalg.inv(F)[:, :2, :2]
+        info += run_information(kind, m, np.full(m.shape[0], float(tr.read_period_us)), true.scale,
+                                true.speed_k, rho, true.cpi)
+    return scale_covariance(info, np.ones(true.n_sensors, bool))
 
 
 def _xy(rig, reads):
@@ -368,7 +361,9 @@ def speed_limit(seeds, draws: int = 4000, h: float = 1e-4):
     chance that even the best calibration meets the goal on that seed. The same with ``C``
     narrowed by the drive's own redundancy (``_with_drive``, the mounts' errors as nuisances):
     an estimate, not a bound (the drive's noise is then in both terms). Rows: (seed,
-    ATE_ref, runs only: ratio, P(<= 1.5x), with the drive: ratio, P, the calibrated rig's ratio)."""
+    ATE_ref, runs only: ratio, P(<= 1.5x), with the drive: ratio, P, the calibrated rig's ratio);
+    the covariance; per seed calibrate's reported sd of each reading where it is best known and
+    its actual error there."""
     from ..pose.calibration import calibrate_speed
 
     base, true, tr = speed_case()
@@ -378,7 +373,7 @@ def speed_limit(seeds, draws: int = 4000, h: float = 1e-4):
     for i in range(n):
         C[np.ix_([i, n + i], [i, n + i])] = cov[i]
     rng = np.random.default_rng(0)
-    rows = []
+    rows, honest = [], []
     for seed in seeds:
         fit = calibrate_speed(base, speed_calibration_runs(true, seed=100 * seed))
         run = kinesim.simulate(true, tr, seed=seed)
@@ -403,28 +398,37 @@ def speed_limit(seeds, draws: int = 4000, h: float = 1e-4):
             ate = np.sqrt(np.sum((r[None] + rng.standard_normal((draws, 2 * n)) @ GL.T) ** 2, axis=1) / T)
             row += [bound / ate_ref, float(np.mean(ate <= 1.5 * ate_ref))]
         rows.append(tuple(row) + (cal / ate_ref,))
-    return rows, cov
+        rig, vb = fit.calibration.rig, fit.best_m_s
+        honest.append((fit.best_sd, rig.scale * (1 - rig.speed_k * vb) / (true.scale * (1 - true.speed_k * vb)) - 1))
+    return rows, cov, honest
 
 
 def print_limit(seeds) -> None:
-    """``speed_limit``'s table."""
-    rows, cov = speed_limit(seeds)
-    true_scale = SPEED_SCALE
-    v = 0.3   # m/s, about the drive's mean sensor speed
-    eff = (cov[:, 0, 0] * (1 - SPEED_K * v) ** 2 + (true_scale * v) ** 2 * cov[:, 1, 1]
-           - 2 * (1 - SPEED_K * v) * true_scale * v * cov[:, 0, 1])
+    """``speed_limit``'s table, and calibrate's reported scale sd against its actual errors."""
+    from ..pose.calibration import best_known_scale
+
+    rows, cov, honest = speed_limit(seeds)
+    v, sd = best_known_scale(cov, SPEED_SCALE, SPEED_K)
     print("speed case's calibration runs, the least sd the count noise allows (Cramer-Rao): "
-          "scale " + " / ".join(f"{100 * x:.3f}" for x in np.sqrt(cov[:, 0, 0])) + " %, k "
-          + " / ".join(f"{x:.4f}" for x in np.sqrt(cov[:, 1, 1])) + " per m/s (correlation "
+          "scale " + " / ".join(f"{100 * x:.3f}" for x in np.sqrt(cov[:, 0, 0]) / SPEED_SCALE)
+          + " %, k " + " / ".join(f"{x:.4f}" for x in np.sqrt(cov[:, 1, 1])) + " per m/s (correlation "
           + " / ".join(f"{x:.2f}" for x in cov[:, 0, 1] / np.sqrt(cov[:, 0, 0] * cov[:, 1, 1]))
-          + f"); the scale at {v} m/s " + " / ".join(f"{100 * x:.3f}" for x in np.sqrt(eff) / true_scale) + " %")
+          + "); the reading at " + " / ".join(f"{x:.2f}" for x in v) + " m/s, where it is known best, "
+          + " / ".join(f"{100 * x:.3f}" for x in sd) + " %")
+    rep, err = np.array([h[0] for h in honest]), np.array([h[1] for h in honest])
+    print("calibrate's reported sd of the reading where it is known best, rms over the seeds: "
+          + " / ".join(f"{100 * x:.3f}" for x in np.sqrt(np.mean(rep**2, axis=0)))
+          + " %; its actual error there: " + " / ".join(f"{100 * x:.3f}" for x in np.sqrt(np.mean(err**2, axis=0)))
+          + " % rms")
     print("seed | reference ATE mm (told the true speed curves, self-cal off) | bound: runs only "
           "(E[ATE^2]^1/2 / ref, P(<= 1.5x)) | runs + the drive's redundancy | calibrated with k / ref")
     for seed, ref, b1, p1, b2, p2, cal in rows:
         print(f"  {seed:>2} | {ref:6.2f} | {b1:.2f}x, {100 * p1:3.0f} % | {b2:.2f}x, {100 * p2:3.0f} % | {cal:.2f}x")
     p_all = [np.prod([r[i] for r in rows]) for i in (3, 5)]
-    print(f"  P(every seed <= 1.5x) for the best estimate: runs only {p_all[0]:.2g}, "
-          f"with the drive {p_all[1]:.2g}; calibrated with k: "
+    rms = [float(np.sqrt(np.mean([(r[1] * r[i]) ** 2 for r in rows]))) for i in (2, 4, 6)]
+    print(f"  rms over the seeds: runs-only bound {rms[0]:.2f} mm, with the drive {rms[1]:.2f}, "
+          f"calibrated with k {rms[2]:.2f}; P(every seed <= 1.5x) for the best estimate: runs "
+          f"only {p_all[0]:.2g}, with the drive {p_all[1]:.2g}; calibrated with k: "
           f"{sum(r[6] <= 1.5 for r in rows)} of {len(rows)} seeds")
 
 

@@ -238,10 +238,17 @@ def print_before_after(nominal, cal, runs: list[Run]) -> None:
 
 
 def print_speed_fit(fit: SpeedFit, runs: list[Run]) -> None:
-    """Each sensor's speed-dependent scale k (or the line saying the runs cannot tell it), then
-    each run's speed and its largest residual without and with k."""
+    """Each sensor's scale and its sd (at rest, and where the runs know its reading best), its
+    speed-dependent scale k (or the line saying the runs cannot tell it), then each run's speed
+    and its largest residual without and with k."""
     out = sys.stdout
+    rig = fit.calibration.rig
     for i in range(fit.k.size):
+        # the sd from the runs' count noise (the estimator's noise model, inflated where the
+        # residuals are larger): what any calibration from these runs is left with
+        print(f"sensor {i}: scale {rig.scale[i]:.5f} +- {100 * fit.scale_sd[i]:.3f} %"
+              + (f", its reading at {fit.best_m_s[i]:.2f} m/s (where these runs know it best) "
+                 f"+- {100 * fit.best_sd[i]:.3f} %" if fit.best_m_s[i] > 0 else ""), file=out)
         if fit.observable[i]:
             print(f"sensor {i}: speed_scale_per_m_s {fit.k[i]:+.4f} +- {fit.sd[i]:.4f} "
                   f"(reads {100 * fit.k[i]:.1f} % less per m/s of its floor speed)", file=out)

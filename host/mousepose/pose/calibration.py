@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .estimator import estimate
-from .rig import MM_PER_INCH, Rig, counts_to_body_mm, speed_corrected
+from .rig import MM_PER_INCH, Rig, counts_to_body_mm, floor_speed_m_s, speed_corrected
 from .se2 import wrap_angle
 from .types import EstimatorOptions, Reads
 
@@ -448,6 +448,13 @@ class SpeedFit:
     observable: np.ndarray  # (N,) bool
     speeds_m_s: np.ndarray  # (runs, N) each run's mean floor speed of each sensor while moving
     note: str  # one line: why k stayed 0 (unobservable), or ""
+    # (N,) the sd of each calibrated scale, relative: at rest (the rig file's ``scale``), and at
+    # ``best_m_s`` (N,), the floor speed where the runs know the sensor's reading best
+    # (``scale_information``; with k fitted the two are correlated, so the scale at the runs'
+    # speeds is known far better than at rest)
+    scale_sd: np.ndarray | None = None
+    best_m_s: np.ndarray | None = None
+    best_sd: np.ndarray | None = None
 
 
 def run_speeds(nominal: Rig, r: Run) -> np.ndarray:
@@ -477,6 +484,97 @@ def _ssr(nominal: Rig, runs: list[Run], k: np.ndarray, scale: np.ndarray) -> np.
     rig = nominal.replace(speed_k=k, scale=scale)
     cal = calibrate(nominal, [_speed_corrected_run(rig, r) for r in runs])
     return np.nansum(cal.residual_counts**2, axis=0)
+
+
+def run_information(kind: str, m_mm: np.ndarray, dt_us: np.ndarray, scale, k, rho_mm, cpi: float,
+                    noise: EstimatorOptions | None = None) -> np.ndarray:
+    """(N, 3, 3) the Fisher information one run gives about each sensor's (scale, k, radius),
+    from its floor motion per read ``m_mm`` (F, N) over the reads' intervals ``dt_us`` (F,) and
+    the noise model of ``noise`` (the estimator's: per read and axis ``rel_sigma |c|`` and
+    ``jitter_sigma_counts`` while moving; the run's total quantised once, 1/12 count^2).
+
+    The run's count along the sensor's motion totals ``y = c0 scale sum m (1 - k v)`` (v each
+    read's speed, ``c0`` the cpi's counts per mm); a push knows its length, a spin its angle but
+    not the sensor's radius ``rho`` (m = rho |turn|), the third unknown. The sensors' noises are
+    independent and the totals carry the scale and k information (what each read's own counts
+    tell beyond them is second order), so the inverse of the runs' summed information is the
+    least covariance any calibration from them reaches (Cramer-Rao)."""
+    o = noise or EstimatorOptions()
+    c0 = cpi / MM_PER_INCH
+    scale, k = np.asarray(scale, float), np.asarray(k, float)
+    m = np.asarray(m_mm, float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        v = np.where(np.asarray(dt_us)[:, None] > 0, m * 1e3 / np.asarray(dt_us, float)[:, None], 0.0)
+    var = _total_var(c0 * scale * m * (1.0 - k * v), o)
+    g = np.zeros((m.shape[1], 3))
+    g[:, 0] = c0 * np.sum(m * (1.0 - k * v), axis=0)
+    g[:, 1] = -c0 * scale * np.sum(m * v, axis=0)
+    if kind == "spin":
+        g[:, 2] = c0 * scale * np.sum(m * (1.0 - 2.0 * k * v), axis=0) / np.asarray(rho_mm, float)
+    return g[:, :, None] * g[:, None, :] / var[:, None, None]
+
+
+def _total_var(counts: np.ndarray, o: EstimatorOptions) -> np.ndarray:
+    """(N,) the noise model's variance of a run's total count per axis, from each read's
+    counts ``counts`` (F, N): jitter and the proportional noise while moving, one rounding."""
+    return np.sum((counts > 0) * (o.jitter_sigma_counts**2 + (o.rel_sigma * counts) ** 2), axis=0) + 1 / 12
+
+
+def scale_covariance(info: np.ndarray, fit_k: np.ndarray) -> np.ndarray:
+    """(N, 2, 2) covariance of (scale, k) from the summed ``run_information`` (N, 3, 3); a
+    sensor whose k was not fitted (``fit_k`` False) has k known (its row and column 0), one
+    without a spin has no radius to profile."""
+    n = info.shape[0]
+    cov = np.zeros((n, 2, 2))
+    for i in range(n):
+        use = [0] + ([1] if fit_k[i] else []) + ([2] if info[i, 2, 2] > 0 else [])
+        q = 2 if fit_k[i] else 1
+        cov[i, :q, :q] = np.linalg.pinv(info[i][np.ix_(use, use)])[:q, :q]
+    return cov
+
+
+def best_known_scale(cov: np.ndarray, scale, k) -> tuple[np.ndarray, np.ndarray]:
+    """(N,) the floor speed (m/s) where each sensor's reading ``scale (1 - k v)`` is known
+    best, and its relative sd there, from the (scale, k) covariance ``cov`` (N, 2, 2)."""
+    scale, k = np.asarray(scale, float), np.asarray(k, float)
+    vs, sds = [], []
+    for i in range(cov.shape[0]):
+        a, b, c = cov[i, 0, 0], cov[i, 0, 1], cov[i, 1, 1]
+        # var(v) = (1 - k v)^2 a - 2 (1 - k v) s v b + s^2 v^2 c, minimised over v >= 0
+        grid = np.linspace(0.0, 2.0, 401)
+        var = (1 - k[i] * grid) ** 2 * a - 2 * (1 - k[i] * grid) * scale[i] * grid * b + (scale[i] * grid) ** 2 * c
+        j = int(np.argmin(var))
+        vs.append(float(grid[j]))
+        sds.append(float(np.sqrt(max(var[j], 0.0)) / (scale[i] * (1 - k[i] * grid[j]))))
+    return np.array(vs), np.array(sds)
+
+
+def _runs_scale_sd(nominal: Rig, runs: list[Run], cal: Calibration, fit_k: np.ndarray):
+    """(scale sd at rest, best speed, sd there), each (N,), of the calibration ``cal``:
+    ``run_information`` of the runs as measured (each read's floor motion from its counts and
+    the calibrated rig), the noise model's variance inflated where the fit's residuals say the
+    floor is noisier (their chi-square per degree of freedom, when above 1)."""
+    n, rig = nominal.n_sensors, cal.rig
+    info = np.zeros((n, 3, 3))
+    chi, runs_used = np.zeros(n), np.zeros(n)
+    rho = np.linalg.norm(rig.positions_mm, axis=1)
+    o = EstimatorOptions()
+    for j, r in enumerate(runs):
+        f = np.shape(r.dx_counts)[0]
+        t = np.arange(f, dtype=np.int64) * 1000 if r.t_us is None else np.asarray(r.t_us, np.int64)
+        dx, dy = np.asarray(r.dx_counts, float), np.asarray(r.dy_counts, float)
+        dt = np.diff(t, prepend=t[0]).astype(float)
+        m = floor_speed_m_s(rig, Reads(t_us=t, dx_counts=dx, dy_counts=dy)) * dt[:, None] * 1e-3
+        used = np.isfinite(cal.residual_counts[j])
+        info += np.where(used[:, None, None],
+                         run_information(r.kind, m, dt, rig.scale, rig.speed_k, rho, nominal.cpi, o), 0.0)
+        chi += np.where(used, np.nan_to_num(cal.residual_counts[j]) ** 2 / (2 * _total_var(np.hypot(dx, dy), o)), 0.0)
+        runs_used += used
+    dof = 2 * runs_used - 4 - np.asarray(fit_k, int)
+    inflation = np.where(dof > 0, np.maximum(chi / np.maximum(dof, 1), 1.0), 1.0)
+    cov = scale_covariance(info, fit_k) * inflation[:, None, None]
+    best, sd = best_known_scale(cov, rig.scale, rig.speed_k)
+    return np.sqrt(cov[:, 0, 0]) / rig.scale, best, sd
 
 
 def calibrate_speed(nominal: Rig, runs: list[Run], plain: Calibration | None = None) -> SpeedFit:
@@ -514,8 +612,10 @@ def calibrate_speed(nominal: Rig, runs: list[Run], plain: Calibration | None = N
     cal = plain
     if observable.any():
         cal = calibrate_given_k(nominal, runs, k, scale, rounds=1)
+    scale_sd, best_m_s, best_sd = _runs_scale_sd(nominal, runs, cal, observable & (k != 0))
     return SpeedFit(calibration=cal, plain=plain, k=k, sd=sd, observable=observable,
-                    speeds_m_s=speeds, note=note)
+                    speeds_m_s=speeds, note=note, scale_sd=scale_sd, best_m_s=best_m_s,
+                    best_sd=best_sd)
 
 
 def calibrate_given_k(nominal: Rig, runs: list[Run], k: np.ndarray, scale: np.ndarray | None = None,
