@@ -219,3 +219,35 @@ def test_a_daemon_driven_past_the_chips_speed_says_so(tmp_path, capfd):
     for i in range(3):   # (crossed while it speeds up to 0.9 m/s)
         assert f"sensor {i}: ok -> degraded (too fast: 0." in text
         assert f"sensor {i}: degraded -> ok" in text
+
+
+@settings(max_examples=8, deadline=None)
+@given(seed=st.integers(0, 10_000), bend=st.floats(-3.0, 3.0), which=st.integers(0, 2))
+def test_a_push_that_turns_is_seen_against_the_others(seed, bend, which):
+    """Three 300 mm pushes, one of them turning by ``bend`` deg over its length: ``push_turns``
+    finds each push's turn less the pushes' mean (the common part is in the fitted scales and
+    angles) within 4 of its sd, and calibrate warns when one is past 0.25 deg and 4 sd (a bend
+    of 0.2 deg or less: never; past 2 deg: always)."""
+    from mousepose.pose.calibration import Run, calibrate, push_turn_warnings, push_turns
+
+    base = load_rig("paper3")
+    true = base.replace(scale=np.array([1.02, 0.98, 1.01]))
+    runs = []
+    for j in range(3):
+        r = kinesim.simulate(true, kinesim.make("straight", length_mm=300.0, speed_mm_s=200.0,
+                                                turn_deg=bend if j == which else 0.0), seed=seed + j)
+        runs.append(Run("straight", 300.0, r.dx_counts, r.dy_counts, r.ok, f"push {j}", r.t_us))
+    for j, w in enumerate((90.0, 180.0)):
+        r = kinesim.simulate(true, kinesim.make("spin", turns=1.0, turn_deg_s=w), seed=seed + 5 + j)
+        runs.append(Run("spin", 2 * np.pi, r.dx_counts, r.dy_counts, r.ok, f"spin {j}", r.t_us))
+    rig = calibrate(base, runs).rig
+    turns = push_turns(rig, runs)
+    want = np.where(np.arange(3) == which, bend, 0.0) - bend / 3
+    assert [j for j, _, _ in turns] == [0, 1, 2]
+    for (_, t, sd), w in zip(turns, want):
+        assert abs(t - w) <= 4 * sd + 0.05
+    warned = push_turn_warnings(rig, runs)
+    if abs(bend) <= 0.2:
+        assert warned == []
+    if abs(bend) > 2.0:
+        assert len(warned) == 1 and "push straighter" in warned[0]

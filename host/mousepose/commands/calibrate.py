@@ -16,7 +16,8 @@ from ..errors import UserError
 from ..io.raw import read_recording
 from ..io.rigfile import load_health, load_rig, load_ros2, save_rig
 from ..pose.calibration import (CalibrationError, Run, SpeedFit, calibrate_checked,
-                                calibrate_speed, end_error, fit_gyro_scale)
+                                calibrate_speed, end_error, fit_gyro_scale,
+                                push_turn_warnings)
 from ..validate import BAUD, WAIT_S, Number
 
 # what a known run can be: a push of up to 100 m either way, up to 100 turns either way
@@ -191,6 +192,8 @@ def write_calibrated(args: argparse.Namespace, nominal, runs: list[Run], header:
         print(f"mousepose calibrate: warning: {w}", file=sys.stderr)
     speed = calibrate_speed(nominal, runs, cal)
     cal = speed.calibration
+    for w in push_turn_warnings(cal.rig, runs):
+        print(f"mousepose calibrate: warning: {w}", file=sys.stderr)
     rig = with_gyro_scale(cal.rig.replace(imu=nominal.imu), runs)
     problem = rig.undetermined()
     if problem:   # e.g. a straight run given as --spin: every sensor "at the centre"

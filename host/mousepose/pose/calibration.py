@@ -618,6 +618,56 @@ def calibrate_speed(nominal: Rig, runs: list[Run], plain: Calibration | None = N
                     best_sd=best_sd)
 
 
+# A push whose counts fit a turn this far from the others' (and this many sd) is flagged: a
+# 1 deg bend over a metre moves the relative scale of two sensors 150 mm apart by ~0.05 %, twice
+# what the count noise leaves (a bend common to every push cannot be told from the scales at all)
+PUSH_TURN_WARN_DEG = 0.25
+PUSH_TURN_WARN_SD = 4.0
+
+
+def push_turns(rig: Rig, runs: list[Run]) -> list[tuple[int, float, float]]:
+    """(run index, turn deg, its sd) of each straight run: the turn its residual against the
+    calibrated ``rig`` fits. A push that turns by theta moves sensor i by ``L + i theta p_i``
+    (complex, body axes), so its counts are off the rig's ``z_i L`` by ``i theta w_i``,
+    ``w_i = z_i p_i``; the least-squares theta over the sensors, its sd from the noise model
+    (``_total_var``). The pushes' common turn is in the fitted scales and angles: what is seen is
+    each push's turn less theirs."""
+    fy = np.where(rig.flip_y, -1.0, 1.0)
+    z = rig.counts_per_mm * np.exp(-1j * rig.angles_rad)
+    w = z * (rig.positions_mm[:, 0] + 1j * rig.positions_mm[:, 1])
+    o = EstimatorOptions()
+    out = []
+    for j, r in enumerate(runs):
+        if r.kind != "straight":
+            continue
+        c = _speed_corrected_run(rig, r)
+        v, usable = _flipped_total(rig, c)
+        var = _total_var(np.hypot(np.asarray(r.dx_counts, float), np.asarray(r.dy_counts, float)), o)
+        a = 1j * w[usable]
+        res = v[usable] - z[usable] * r.amount
+        wt = 1.0 / var[usable]
+        den = float(np.sum(wt * np.abs(a) ** 2))
+        if den <= 0 or usable.sum() < 2:
+            continue
+        theta = float(np.sum(wt * np.real(np.conj(a) * res))) / den
+        out.append((j, math.degrees(theta), math.degrees(1.0 / math.sqrt(den))))
+    return out
+
+
+def push_turn_warnings(rig: Rig, runs: list[Run]) -> list[str]:
+    """One line when a push turned (``push_turns``) against the others by more than
+    ``PUSH_TURN_WARN_DEG`` and ``PUSH_TURN_WARN_SD`` of its sd: every push's turn, relative."""
+    turns = push_turns(rig, runs)
+    if not any(abs(t) > PUSH_TURN_WARN_DEG and abs(t) > PUSH_TURN_WARN_SD * sd for _, t, sd in turns):
+        return []
+    each = ", ".join(f"{runs[j].label or 'straight run ' + str(j)} {t:+.2f} (+- {sd:.2f})"
+                     for j, t, sd in turns)
+    return [f"the pushes turned by different amounts (deg, each against the others: {each}): push "
+            "straighter (along a rail or a wall); a push that turns reads to the sensors beside "
+            "its line as a scale difference (1 deg over a metre: ~0.05 % for two sensors 150 mm "
+            "apart), and a turn every push shares is not seen at all"]
+
+
 def calibrate_given_k(nominal: Rig, runs: list[Run], k: np.ndarray, scale: np.ndarray | None = None,
                       rounds: int = 3) -> Calibration:
     """``calibrate`` on the runs with each sensor's speed loss at ``k`` divided out (the rig
