@@ -342,8 +342,12 @@ def _frame(version: int, mtype: int, payload: bytes) -> bytes:
 # ---- the boot, as far as the log saw it ------------------------------------------------------
 
 def _boot_info(s: Session) -> Event:
-    """The boot INFO at the head of the log, or NotApplicable (joined a running device)."""
+    """The first frame of the log when the log holds its boot's BOOT INFO before any SAMPLE
+    (answers to commands sent during the boot may come first, S8.4.cpi: device 9's F1 runs),
+    or NotApplicable (joined a running device)."""
     first = next((e for e in s.obs.events() if e.ok), None)
+    if first is not None and _boots(s).head_seen:
+        return first
     if first is None or first.type is not MsgType.INFO:
         what = "nothing" if first is None else first.type.name + (
             f" seq {first.fields['seq']}" if first.type is MsgType.SAMPLE else "")
@@ -354,9 +358,10 @@ def _boot_info(s: Session) -> Event:
 
 @check("S2.4", "boot_delimiter", "one 0x00 before the first frame after power-up")
 def _boot_delimiter(s: Session) -> str:
-    info = _boot_info(s)
-    expect(info.offset > 0, "the boot INFO was the first byte of the stream: no 0x00 before it")
-    return f"boot INFO at stream offset {info.offset}, after a delimiter"
+    first = _boot_info(s)
+    expect(first.offset > 0, f"the boot's first frame ({first.type.name}) was the first byte of "
+                             "the stream: no 0x00 before it")
+    return f"the boot's first frame ({first.type.name}) at stream offset {first.offset}, after a delimiter"
 
 
 def _boot_first(s: Session) -> str:
@@ -398,14 +403,7 @@ def _answer_info(s: Session) -> tuple[Event, int, Event, int]:
     start = s.obs.mark()
     ans, i = s.command(MsgType.GET_INFO)
     expect(ans.type is MsgType.ACK, f"GET_INFO answered {ans.type.name} {ans.fields}")
-    tag = ans.fields["tag"]
-    if s.minor >= 4:
-        info, j = s.obs.find(start, lambda e: e.type is MsgType.INFO
-                             and e.fields.get("info_kind") == 1
-                             and e.fields.get("info_tag") == tag,
-                             f"INFO answering GET_INFO tag {tag} (info_kind 1, info_tag {tag})")
-    else:
-        info, j = s.obs.find(i + 1, lambda e: e.type is MsgType.INFO, "INFO after the GET_INFO ACK")
+    info, j = _info_answering(s.obs, start, i, ans)
     return ans, i, info, j
 
 
@@ -552,7 +550,14 @@ def _product_id1(s: Session) -> str:
         raise NotApplicable(f"a 1.{s.minor} device (1.3 defined a FAULT sensor's product_id1)")
     _, _, ev, j = _answer_info(s)
     before = s.obs.ok(MsgType.SAMPLE, 0, j)
-    expect(before, "no SAMPLE before the INFO")
+    if not before:
+        # S8.4.cpi (1.4): a GET_INFO ahead of the stream's start (a device that boots as the
+        # port opens) is answered at once, product_id1 0 for a sensor not yet probed: that
+        # INFO tells nothing here (device 9's F1). Ask again once the stream runs
+        s.obs.find(j, lambda e: e.type is MsgType.SAMPLE, "first SAMPLE of the stream")
+        _, _, ev, j = _answer_info(s)
+        before = s.obs.ok(MsgType.SAMPLE, 0, j)
+    expect(before, "no SAMPLE before the INFO, though the stream had begun before GET_INFO")
     t0 = before[-1].fields["t_us"]
     span = ID_SETTLE_TICKS * s.tick_us
     # S6.1.8 (1.4): a sensor that answered a valid ID is OK within 20 ticks that read the bus
@@ -601,7 +606,12 @@ def _ping(s: Session) -> str:
     answers = [e.fields["tag"] for e in s.obs.events(start, end)
                if e.ok and e.type in (MsgType.ACK, MsgType.NAK) and e.fields["tag"] in tags]
     expect(sorted(answers) == sorted(tags), f"answers by tag {answers} to PINGs {tags}")
-    return f"3 PINGs (tags {tags}), one ACK each with its token"
+    # the suite's own PINGs (fences) are judged here too (device 9's M10: a wrong token
+    # stopped the run under S6.2.fields)
+    bad = s.obs.figures.bad_tokens
+    expect(not bad, f"{len(bad)} fence PINGs answered with another token, e.g. token "
+                    f"{bad[0][0]:#x} echoed as {bad[0][1]:#x}" if bad else "")
+    return f"3 PINGs (tags {tags}), one ACK each with its token; every fence PING's too"
 
 
 @check("S2.3", "empty_frames", "empty frames get no answer")
@@ -659,6 +669,10 @@ def _frame_rate(s: Session) -> str:
         off = _off_steps(s, samples, want)   # counted drops are legal (S7.5)
         expect(not off, f"t_us steps {sorted(set(gaps))} after the ACK of SET_FRAME_RATE {new}, "
                         f"expected {want:g} us within a tick")
+        # S6.2: INFO's frame_hz is the rate in effect (device 9's M9: it kept the boot's)
+        _, _, now, _ = _answer_info(s)
+        expect(now.fields["frame_hz"] == new, f"after SET_FRAME_RATE {new} was ACKed and applied, "
+               f"INFO says frame_hz {now.fields['frame_hz']} (S6.2: the SAMPLE rate in effect)")
         bad = [0, tick + 1] + [d for d in range(2, tick) if tick % d][:1]
         for value in bad:
             ans, _ = s.command(MsgType.SET_FRAME_RATE, frame_hz=value)
@@ -934,19 +948,62 @@ def _dropped_between(s: Session, a: Event, b: Event, counter: str = "frames_drop
 @check("S7.4", "spacing", "t_us of consecutive SAMPLEs differs by 10^6/frame_hz within a tick")
 def _t_us(s: Session) -> str:
     gaps, bad = [], []
+    # 1.4: exactly (S6.1.2.exact: t_us = ticks x tick); older minors: within a tick
+    tol = 0.5 if s.minor >= 4 else s.tick_us
     for run in _same_boot_runs(s, _stream(s).samples):
         for a, b in zip(run, run[1:]):
             g = (b.fields["t_us"] - a.fields["t_us"]) % WRAP32
             k = (b.fields["seq"] - a.fields["seq"]) % SEQ_MOD   # SAMPLEs lost between: k > 1
             gaps.append(g)
             late = g - k * s.period_us
-            if abs(late) > s.tick_us and not (
-                    0 < late <= _dropped_between(s, a, b, "tick_overruns") * s.tick_us + 0.5):
-                bad.append(g)   # S6.1.2.exact: an overrun tick moves the SAMPLEs after it
+            over = late / s.tick_us
+            if abs(late) > tol and not (
+                    0 < late <= _dropped_between(s, a, b, "tick_overruns") * s.tick_us + 0.5
+                    and (s.minor < 4 or abs(over - round(over)) * s.tick_us < 0.5)):
+                bad.append((g, k))   # S6.1.2.exact: an overrun tick moves the SAMPLEs after it
     expect(gaps, "no two SAMPLEs of one boot")
-    expect(not bad, f"{len(bad)} spacings off by more than a tick, e.g. {bad[:3]} "
-                    f"(want {s.period_us:g})")
-    return f"{len(gaps)} spacings in [{min(gaps)}, {max(gaps)}] us, declared {s.period_us:g} us"
+    expect(not bad, f"{len(bad)} t_us steps off by more than {tol:g} us, e.g. "
+                    + ", ".join(f"{g} us over {k} seq step(s)" for g, k in bad[:3])
+                    + f" (want {s.period_us:g} us a seq step"
+                    + (", exactly: S6.1.2.exact)" if s.minor >= 4 else ")"))
+    off = _off_grid(s, _stream(s)) if s.minor >= 4 else []
+    expect(not off, f"{len(off)} SAMPLEs off the HEALTHs' tick grid, e.g. " + ", ".join(off[:2])
+                    + " (S6.1.2.exact: every t_us is a whole number of ticks)")
+    return f"{len(gaps)} spacings in [{min(gaps)}, {max(gaps)}] us, declared {s.period_us:g} us" \
+        + (", each exact and on the tick grid" if s.minor >= 4 else "")
+
+
+def _off_grid(s: Session, w: Window) -> list[str]:
+    """S6.1.2.exact (1.4): the SAMPLE before each HEALTH of the window, and the one after it,
+    of the same boot, lie a whole number of ticks from it (both count whole ticks; a
+    difference needs no epoch, so a joined stream is judged too: device 9's M2)."""
+    boots = _boots(s).of
+    log = s.obs.log
+    told = []
+    for j in range(w.start, w.end):
+        h = log[j].event
+        if not (h.ok and h.type is MsgType.HEALTH):
+            continue
+        near = [k for k in (_near_sample(s, j, -1), _near_sample(s, j, 1))
+                if k is not None and boots[k] == boots[j]]
+        for k in near:
+            e = log[k].event
+            d = (e.fields["t_us"] - h.fields["t_us"] + WRAP32 // 2) % WRAP32 - WRAP32 // 2
+            if abs(d / s.tick_us - round(d / s.tick_us)) * s.tick_us >= 0.5:
+                told.append(f"SAMPLE seq {e.fields['seq']} t_us {e.fields['t_us']}, HEALTH t_us "
+                            f"{h.fields['t_us']}: {d} us apart, not k x {s.tick_us:g}")
+    return told
+
+
+def _near_sample(s: Session, j: int, way: int, reach: int = 50) -> int | None:
+    """Log index of the nearest decoded SAMPLE before (``way`` -1) or after (1) index ``j``."""
+    log = s.obs.log
+    k = j + way
+    while 0 <= k < len(log) and abs(k - j) <= reach:
+        if log[k].event.ok and log[k].event.type is MsgType.SAMPLE:
+            return k
+        k += way
+    return None
 
 
 @check("S7.4", "rate", "mean SAMPLE rate (device clock) equals frame_hz within 1 %")
@@ -954,11 +1011,18 @@ def _rate(s: Session) -> str:
     smp = max(_same_boot_runs(s, _stream(s).samples), key=len)   # the longest boot
     expect(len(smp) >= 3, f"only {len(smp)} SAMPLEs in one boot")
     span = sum(_steps(smp))
-    rate = (len(smp) - 1) / span * 1e6
+    # SAMPLEs produced, by seq (S7.4 1.4, S10.1: a gap the device's counters account for is
+    # its legal drop, judged by S6.1.1.seq; device 9's F4 failed 2 % counted drops here)
+    produced = sum((b.fields["seq"] - a.fields["seq"]) % SEQ_MOD for a, b in zip(smp, smp[1:]))
+    rate = produced / span * 1e6
     want = s.info["frame_hz"]
+    lost = produced - (len(smp) - 1)
+    told = f" ({lost} not received)" if lost else ""
     expect(abs(rate - want) <= RATE_TOLERANCE * want,
-           f"{len(smp)} SAMPLEs over {span} us of device time = {rate:.2f}/s, declared {want}")
-    return f"{len(smp)} SAMPLEs over {span / 1e6:.3f} s of device time = {rate:.2f}/s, declared {want}"
+           f"{produced} SAMPLE periods by seq{told} over {span} us of device time = "
+           f"{rate:.2f}/s, declared {want}")
+    return (f"{produced} SAMPLE periods by seq{told} over {span / 1e6:.3f} s of device time = "
+            f"{rate:.2f}/s, declared {want}")
 
 
 @check("S7.4", "clock", "the device clock keeps the host's time within 1 %")
@@ -1030,13 +1094,15 @@ def _pairs(smp: list[Event], s: Session | None = None):
 def _held(s: Session) -> str:
     held = 0
     for seq, i, x, y in _pairs(_stream(s).samples, s):
-        if y["status"] & ST_FAULT and x["status"] & ST_FAULT:
+        # S6.1.4 (1.4): an interval that ends in a return (FAULT|REINIT) counts the reads after
+        # its first OK tick (device 9's F3); one that begins a fault counts the reads before it
+        if y["status"] & ST_FAULT and x["status"] & ST_FAULT and not y["status"] & ST_REINIT:
             expect((x["x_counts"], x["y_counts"]) == (y["x_counts"], y["y_counts"]),
                    f"sensor {i} in FAULT moved {x['x_counts']},{x['y_counts']} -> "
                    f"{y['x_counts']},{y['y_counts']} at seq {seq}")
             held += 1
     if not held:
-        raise NotApplicable("no sensor in FAULT during the check")
+        raise NotApplicable("no sensor in FAULT (but for returns, FAULT|REINIT) during the check")
     return f"{held} frame pairs with a faulted sensor, counts held"
 
 
@@ -1129,6 +1195,13 @@ def _skipped(s: Session) -> str:
                    f"than {min_gap // 1000} ms after the one before (so both fallback resyncs) "
                    f"and {since} us apart; INFO: a fallback every {fb_us // 1000} ms")
         early = b
+    if s.minor >= 4:   # S6.1.status (1.4): SKIPPED in every sensor's status, or in none
+        part = [e for e in smp if _is_skipped(e)
+                and not all(x["status"] & ST_SKIPPED for x in e.fields["sensors"])]
+        expect(not part, f"{len(part)} SAMPLEs with SKIPPED in some sensors' status only, e.g. "
+               f"seq {part[0].fields['seq'] if part else 0}: statuses "
+               f"{[hex(x['status']) for x in part[0].fields['sensors']] if part else []} "
+               "(S6.1.status 1.4: in every sensor's status)")
     skip_ticks = s.info.get("resync_skip_ticks") if s.minor >= 4 else None
     if skip_ticks and s.info["frame_hz"] == s.info["tick_hz"]:
         off = [r for r in whole if len(r) != skip_ticks]   # S6.1.8 (1.4): not cut by loss
@@ -1361,15 +1434,28 @@ def _reinits_boot(s: Session) -> str:
 
 @check("S6.1.2", "epoch", "the device clock starts with the tick timer: t_us = ticks x tick")
 def _epoch(s: Session) -> str:
-    _boot_info(s)
     if s.minor < 1:
         raise NotApplicable("a 1.0 device (1.1 defined the clock's epoch)")
-    end = s.counters_reset_at if s.counters_reset_at is not None else len(s.obs.log)
-    hs = s.obs.ok(MsgType.HEALTH, 0, end)
-    if not hs and s.counters_reset_at is None:
+    # every boot the log saw begin (the head's, and each reboot's: device 9's M3), its HEALTHs
+    # until a RESET_COUNTERS of that boot
+    boots = _boots(s)
+    began = {b: i for b, (i, _, _) in enumerate(boots.starts, start=1)}
+    if boots.head_seen:
+        began[0] = 0
+    if not began:
+        _boot_info(s)   # NotApplicable: joined a running device
+    reset = s.counters_reset_at
+
+    def judged(k: int) -> bool:
+        b = boots.of[k]
+        return b in began and (reset is None or k < reset or began[b] > reset)
+    hs = [x.event for k, x in enumerate(s.obs.log)
+          if x.event.ok and x.event.type is MsgType.HEALTH and judged(k)]
+    if not hs and reset is None and boots.of[-1] in began:
         hs = [s.obs.log[s.health()[1]].event]
     if not hs:
-        raise NotApplicable("no HEALTH before the counters were reset")
+        raise NotApplicable("no HEALTH of a boot the log saw begin, before the counters were "
+                            "reset")
     worst = 0.0
     exact = s.minor >= 4   # 1.4: t_us of tick k is k x tick exactly (S6.1.2.exact)
     for h in hs:
@@ -1381,7 +1467,8 @@ def _epoch(s: Session) -> str:
                f"({off:+.0f} us; {'1.4: exactly' if exact else 'within a tick'}: the first tick "
                f"has t_us = {s.tick_us:g})")
         worst = max(worst, abs(off))
-    return f"{len(hs)} HEALTHs since boot, t_us = ticks x {s.tick_us:g} us within {worst:.0f} us"
+    return (f"{len(hs)} HEALTHs of {len(began)} boot(s) seen, t_us = ticks x {s.tick_us:g} us "
+            f"within {worst:.0f} us")
 
 
 @check("S6.3.1", "reset", "RESET_COUNTERS zeroes the HEALTH counters, not seq")
@@ -1398,10 +1485,38 @@ def _reset(s: Session) -> str:
     elapsed = ((h["t_us"] - t_before) % WRAP32) / s.tick_us
     expect(h["ticks"] <= elapsed + 1, f"ticks {h['ticks']} but only {elapsed:.0f} ticks of "
                                       "device time since the command was sent")
-    later = s.obs.ok(MsgType.SAMPLE, i)
-    expect(later and (later[0].fields["seq"] - seq_before) % SEQ_MOD < SEQ_MOD // 2,
-           "seq restarted after RESET_COUNTERS")
+    # the first SAMPLE after the ACK (at a low frame_hz it may come after the HEALTH: its
+    # frames_sent 0 is then right, device 9's F2)
+    later, _ = s.obs.find(i + 1, lambda e: e.type is MsgType.SAMPLE, "SAMPLE after the ACK")
+    step = (later.fields["seq"] - seq_before) % SEQ_MOD
+    expect(step < SEQ_MOD // 2, f"seq {seq_before} before RESET_COUNTERS, {later.fields['seq']} "
+                                "after it: seq restarted (S6.3.1: it does not touch seq)")
     return f"ticks {h['ticks']} (<= {elapsed:.0f} since sending), bad_commands 0, seq went on"
+
+
+def _answer_time(s: Session) -> str:
+    late = s.obs.figures.late
+    if late:
+        what, took, bound = max(late, key=lambda x: x[1] - x[2])
+        raise _Certain(f"{len(late)} answers later than S8.1's bound, e.g. {what} after SAMPLEs "
+                       f"{took / 1000:.0f} ms of device time past the last one this host had "
+                       f"received when sending it (bound {bound / 1000:.0f} ms: 500 ms, one "
+                       "frame period and the link's round trip)")
+    n = sum(1 for e in s.obs.events() if e.ok and e.type in (MsgType.ACK, MsgType.NAK))
+    return (f"{n} answers, each before any SAMPLE more than 500 ms of device time (+ one frame "
+            f"period + {s.obs.figures.allowance_ms:.0f} ms for the link) after the command")
+
+
+def _answer_info_kind(s: Session) -> str:
+    if s.minor < 4:
+        raise NotApplicable(f"a 1.{s.minor} device (1.4 named the INFO's kind and tag)")
+    _answer_info(s)
+    bad = s.obs.wrong_answer_info
+    expect(not bad, f"{len(bad)} GET_INFOs answered by an INFO of another kind or tag, e.g. "
+                    f"{bad[0] if bad else ''} (S6.2.1: info_kind 1 and the command's tag)")
+    n = sum(1 for e in s.obs.events() if e.ok and e.type is MsgType.ACK
+            and e.fields["cmd"] == MsgType.GET_INFO)
+    return f"{n} GET_INFOs, each answered by an INFO with info_kind 1 and its tag"
 
 
 # Judged over the whole log, so they run last: every boot and INFO of the run is in it.
@@ -1409,6 +1524,10 @@ check("S6.2.1", "boot_info", "a BOOT INFO before the first SAMPLE of every boot 
     _boot_first)
 check("S6.2.1", "reset_cause", "reset_cause is the same in every INFO of one boot")(
     _reset_cause)
+check("S6.2.1", "answer_info", "the INFO answering GET_INFO has info_kind 1 and the command's tag")(
+    _answer_info_kind)
+check("S8.1", "answer_time", "every answer within 500 ms of device time (by the SAMPLEs before it)")(
+    _answer_time)
 
 
 @check("S3.2", "crc", "every frame from the device carries a valid CRC")
@@ -1473,24 +1592,42 @@ def _verdict_on_fail(s: Session, start: int, evidence: str) -> tuple[Verdict, st
 def _handshake(obs: Observer, attempts: int = 3) -> Event:
     """GET_INFO until its INFO arrives (a damaged answer costs an attempt): the INFO after
     the ACK, or (1.4) the one that names the command's tag."""
-    for k in range(attempts):
+    for attempt in range(attempts):
         try:
             start = obs.mark()
             ans, i = obs.command(MsgType.GET_INFO)
             if ans.type is MsgType.NAK:
                 raise DeviceError("device refused GET_INFO: "
                                   f"{NakReason(ans.fields['reason']).name}")
-            tag = ans.fields["tag"]
-            j = start
-            while True:
-                e, k = obs.find(j, lambda e: e.type is MsgType.INFO, "INFO answering GET_INFO")
-                if (e.fields.get("info_kind") == 1 and e.fields.get("info_tag") == tag
-                        if (e.version & 0x0F) >= 4 else k > i):
-                    return e
-                j = k + 1
+            return _info_answering(obs, start, i, ans)[0]
         except NoAnswer:
-            if k == attempts - 1:
+            if attempt == attempts - 1:
                 raise
+    raise AssertionError("unreachable")
+
+
+def _answers(e: Event, tag: int) -> bool:
+    """S6.2.1 (1.4): the INFO answering GET_INFO ``tag`` has `info_kind` 1 and that tag."""
+    return e.fields.get("info_kind") == 1 and e.fields.get("info_tag") == tag
+
+
+def _info_answering(obs: Observer, start: int, i: int, ack: Event) -> tuple[Event, int]:
+    """The INFO answering the GET_INFO sent at log index ``start`` and ACKed (``ack``) at
+    ``i``: (1.4) the one naming its tag wherever it is, else the very next INFO after the ACK,
+    whose wrong `info_kind`/`info_tag` is noted for S6.2.1.answer_info (wire garbage is data:
+    device 9's M4 crashed the suite here); older minors: the first INFO after the ACK."""
+    tag = ack.fields["tag"]
+    if (ack.version or 0) & 0x0F < 4:
+        return obs.find(i + 1, lambda e: e.type is MsgType.INFO, "INFO after the GET_INFO ACK")
+    try:
+        return obs.find(start, lambda e: e.type is MsgType.INFO and _answers(e, tag),
+                        f"INFO answering GET_INFO tag {tag} (info_kind 1, info_tag {tag})")
+    except NoAnswer:
+        e, j = obs.find(i + 1, lambda e: e.type is MsgType.INFO, "INFO after the GET_INFO ACK")
+        obs.wrong_answer_info.append(f"GET_INFO tag {tag} answered by an INFO with info_kind "
+                                     f"{e.fields.get('info_kind')}, info_tag "
+                                     f"{e.fields.get('info_tag')}")
+        return e, j
 
 
 def run_checks(link: DeviceLink, only: list[str] | None = None, seconds: float = 2.0,
@@ -1505,9 +1642,22 @@ def run_checks(link: DeviceLink, only: list[str] | None = None, seconds: float =
         obs.measure_latency()
         obs.figures.drained_events = obs.mark()
     except (DeviceError, LinkLost) as exc:
-        verdict = Verdict.INCONCLUSIVE if obs.damaged() or isinstance(exc, LinkLost) \
+        damaged = obs.damaged()
+        verdict = Verdict.INCONCLUSIVE if damaged or isinstance(exc, LinkLost) \
             else Verdict.FAIL
-        return Report([Result("S6.2.fields", "S6.2", "INFO on request", verdict, str(exc))],
+        evidence = str(exc)
+        if damaged and byte_exact and not isinstance(exc, LinkLost):
+            # a link that cannot damage bytes: frames that do not decode are the device's
+            # (device 9's M8: every frame of a wrong version, INCONCLUSIVE and exit 0)
+            why: dict[str, int] = {}
+            for e in damaged:
+                why[e.status.name] = why.get(e.status.name, 0) + 1
+            verdict = Verdict.FAIL
+            evidence += (f"; {len(damaged)} frames from the device did not decode ("
+                         + ", ".join(f"{k} {v}" for k, v in sorted(why.items()))
+                         + ") on a link that cannot damage bytes: the device's framing, CRC, "
+                         "version or lengths (S3.2, S4.1, S5.3)")
+        return Report([Result("S6.2.fields", "S6.2", "INFO on request", verdict, evidence)],
                       obs.figures, NOT_CHECKABLE)
     session = Session(obs, dict(info), seconds, host_clock)
     session.minor = info_ev.version & 0x0F   # judged by the minor it announces

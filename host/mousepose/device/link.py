@@ -20,6 +20,7 @@ try:
     from serial import serialposix
 except ImportError:     # pragma: no cover - not a POSIX system: pySerial's read everywhere
     serialposix = None
+from serial.urlhandler import protocol_socket
 
 from ..errors import UserError
 from ..protocol import (
@@ -98,6 +99,11 @@ class DeviceLink:
         # a tty opened by pySerial (not a URL handler, not a test's wrapper): read its fd
         self._posix = (serialposix is not None and isinstance(getattr(port, "fd", None), int)
                        and type(port).read is serialposix.Serial.read)
+        # pySerial's socket:// says 1 byte waiting whenever any does: its read would then
+        # take one byte per call (a frame of 43 bytes in 43 select + recv calls), which at
+        # 1000 SAMPLEs/s of 3 sensors is more than a loaded host keeps up with (device 9's
+        # F5: a backlog of 0.4 s, the device blamed for it). Read the socket itself
+        self._socket = port if isinstance(port, protocol_socket.Serial) else None
 
     # -- receiving ----------------------------------------------------------------------
 
@@ -105,6 +111,8 @@ class DeviceLink:
         try:
             if self._posix:
                 data = self._read_fd()
+            elif self._socket is not None:
+                data = self._read_socket()
             else:
                 n = self.port.in_waiting
                 data = self.port.read(max(1, min(n, 65536)))
@@ -138,6 +146,33 @@ class DeviceLink:
             raise serial.SerialException("device reports readiness to read but returned no "
                                          "data (device disconnected or multiple access on port?)")
         return data
+
+    def _read_socket(self) -> bytes:
+        """What a ``socket://`` port has, in one ``recv`` (waits at most the port's timeout
+        for a first byte, as pySerial's ``read`` does; the same error when the peer closed)."""
+        sock = self._socket._socket
+        if sock is None:
+            raise serial.PortNotOpenError()
+        if not select.select([sock], [], [], self.port.timeout)[0]:
+            return b""
+        try:
+            data = sock.recv(65536)
+        except BlockingIOError:
+            return b""
+        if not data:
+            raise serial.SerialException("socket disconnected")
+        return data
+
+    def waiting(self) -> bool:
+        """Whether decoded events or received bytes wait to be read."""
+        if self._pending:
+            return True
+        try:
+            if self._socket is not None and self._socket._socket is not None:
+                return bool(select.select([self._socket._socket], [], [], 0)[0])
+            return self.port.in_waiting > 0
+        except (serial.SerialException, OSError):
+            return False
 
     def poll(self, runs: bool = False) -> list:
         """Events decoded from what the port has now (waits at most the port's timeout);

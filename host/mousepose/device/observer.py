@@ -32,6 +32,10 @@ from ..protocol.samples import clock_wrapped
 
 ANSWER_TIMEOUT_US = 500_000   # spec S8.1: a device answers within 500 ms of device time
 HOST_FALLBACK_S = 20.0        # when no device time arrives at all (host clock)
+LINK_CAP_MS = 200.0           # the most a measured PING round trip widens the bound by
+LATE_GRACE_US = 1_000_000     # an answer later than its bound is still waited for this long
+                              # (device time): it is logged late (S8.1.answer_time), not lost
+CATCH_UP_S = 0.5              # before a command, read what waits for at most this long
 WRAP32 = 1 << 32
 
 
@@ -56,6 +60,10 @@ class LinkFigures:
     partial_first_frame: bool = False
     declared_latency_ms: float = 0.0
     resent: list[str] = field(default_factory=list)   # commands unanswered, sent again
+    # answers that came later than their bound: (what, device us after the last SAMPLE
+    # received before sending, bound us); PING answers with another token: (token, value)
+    late: list[tuple[str, int, int]] = field(default_factory=list)
+    bad_tokens: list[tuple[int, int]] = field(default_factory=list)
 
     def summary(self) -> str:
         parts = []
@@ -80,16 +88,21 @@ class LinkFigures:
 
     @property
     def allowance_ms(self) -> float:
-        """Beyond the answer timeout: the link's round trip (twice the worst measured, or twice
-        the declared one-way latency, whichever is more; 200 ms before any is measured)."""
-        return max(2 * max(self.rtt_ms, default=100.0), 2 * self.declared_latency_ms)
+        """Beyond the answer timeout: the link's round trip (twice the worst measured, at most
+        ``LINK_CAP_MS``, or twice the declared one-way latency, whichever is more; 200 ms
+        before any is measured). A PING round trip holds the device's own answer time too: a
+        device that answers 700 ms late must not widen its own bound so (device 9's M1), so a
+        link slower than the cap is declared (``--link-latency-ms``)."""
+        measured = min(2 * max(self.rtt_ms, default=100.0), LINK_CAP_MS)
+        return max(measured, 2 * self.declared_latency_ms)
 
     def to_json(self) -> dict:
         return {"answer_timeout_ms": ANSWER_TIMEOUT_US // 1000,
                 "link_allowance_ms": round(self.allowance_ms, 1),
                 "rtt_ms": [round(x, 2) for x in self.rtt_ms],
                 "declared_latency_ms": self.declared_latency_ms,
-                "drained_events": self.drained_events, "resent": self.resent, "lead_bytes": self.lead_bytes,
+                "drained_events": self.drained_events, "resent": self.resent,
+                "late": [list(x) for x in self.late], "lead_bytes": self.lead_bytes,
                 "partial_first_frame": self.partial_first_frame}
 
 
@@ -103,6 +116,7 @@ class Observer:
         # S8.1 (1.4): a SET_CPI's answer may take (6 + 2 resync_skip_ticks) tick periods when that
         # is longer than 500 ms (a tick_hz below 16); set from the device's INFO
         self.cpi_answer_us = 0
+        self.wrong_answer_info: list[str] = []   # S6.2.1: GET_INFO answers of another kind/tag
         self._dev_us: int | None = None
         self._last_raw: int | None = None
         self._first_delim: int | None = None   # stream offset of the first 0x00
@@ -125,8 +139,9 @@ class Observer:
 
     def pump(self) -> None:
         """Log what the port has now (waits at most the port's read timeout)."""
-        now = time.monotonic()
-        for e in self.link.poll():
+        events = self.link.poll()
+        now = time.monotonic()   # when they were read (the poll may have waited first)
+        for e in events:
             if e.ok and e.type is MsgType.SAMPLE:
                 self._advance(e.fields["t_us"])
             elif not e.ok and self._first_delim and e.offset + e.length <= self._first_delim:
@@ -179,24 +194,37 @@ class Observer:
         raise NoAnswer(f"the device clock did not advance {us / 1e6:g} s within "
                        f"{HOST_FALLBACK_S + us / 1e6:g} s of host time (no SAMPLEs?)")
 
-    def find(self, start: int, match, what: str, slow: bool = False) -> tuple[Event, int]:
+    def find(self, start: int, match, what: str, slow: bool = False,
+             answer: bool = False) -> tuple[Event, int]:
         """The first OK event from log index ``start`` on that ``match``es, and its index;
-        waited for as long as an answer (device time after ``start``; ``slow``: SET_CPI's)."""
+        waited for as long as an answer (device time after ``start``; ``slow``: SET_CPI's).
+        ``answer``: a command's answer, sent at ``start``: one later than its bound is noted
+        in ``figures.late`` (judged only when device time was known at sending)."""
         allowance = self.answer_deadline_us(slow)
         bound_us = allowance - int(self.figures.allowance_ms * 1000)
         base = self._base(start)
+        answer = answer and base is not None
         host_end = time.monotonic() + HOST_FALLBACK_S
         scanned = start
         while True:
             for i in range(scanned, len(self.log)):
                 e = self.log[i].event
                 if e.ok and match(e):
+                    # S8.1 (1.4): judged by the SAMPLEs before it in the stream (device time),
+                    # however late this host read them
+                    took = None if base is None or self.log[i].dev_us is None \
+                        else self.log[i].dev_us - base
+                    # S8.1 (1.4): + one frame period (the SAMPLE the bound runs from may be
+                    # one after the last this host had when sending)
+                    bound = allowance + self._period_before(start)
+                    if answer and took is not None and took > bound:
+                        self.figures.late.append((what, took, bound))
                     return e, i
             scanned = len(self.log)
             if base is None:
                 base = self._base(start)
             late_dev = base is not None and self._dev_us is not None \
-                and self._dev_us - base > allowance
+                and self._dev_us - base > allowance + LATE_GRACE_US
             if late_dev or time.monotonic() > host_end:
                 stray = self.stray_naks(start)
                 raise NoAnswer(
@@ -206,6 +234,17 @@ class Observer:
                      "and no device time to go by")
                     + (f"; {len(stray)} NAKs of untrusted frames meanwhile" if stray else ""))
             self.pump()
+
+    def _period_before(self, start: int) -> int:
+        """The t_us step of the last two SAMPLEs logged before ``start`` (0: fewer seen)."""
+        last = None
+        for x in reversed(self.log[max(0, start - 400):start]):
+            e = x.event
+            if e.ok and e.type is MsgType.SAMPLE:
+                if last is not None:
+                    return min((last - e.fields["t_us"]) % WRAP32, 1_000_000)   # a reboot
+                last = e.fields["t_us"]
+        return 0
 
     def stray_naks(self, start: int, end: int | None = None) -> list[Event]:
         """NAKs of frames the device could not trust (tag 0) logged from ``start`` on."""
@@ -238,7 +277,8 @@ class Observer:
                     slow: bool = False) -> tuple[Event, int]:
         """The ACK/NAK with ``tag`` logged from ``start`` on, and its index."""
         return self.find(start, lambda e: e.type in (MsgType.ACK, MsgType.NAK)
-                         and e.fields["tag"] == tag, f"answer to {what} (tag {tag})", slow)
+                         and e.fields["tag"] == tag, f"answer to {what} (tag {tag})", slow,
+                         answer=True)
 
     def command(self, mtype: MsgType, **args) -> tuple[Event, int]:
         """Send a command; its answer (matched by tag) and the answer's log index.
@@ -247,6 +287,7 @@ class Observer:
         link may have lost it on its way, which the host cannot see. The resends are in the
         report; a device that ignores a command fails on the second silence."""
         for attempt in (1, 2):
+            self.catch_up()
             start = self.mark()
             tag = self.link.send(mtype, **args)
             try:
@@ -264,9 +305,19 @@ class Observer:
         self._token = (self._token + 1) % WRAP32
         token = self._token
         ans, i = self.command(MsgType.PING, token=token)
-        if ans.type is not MsgType.ACK or ans.fields["value"] != token:
+        if ans.type is not MsgType.ACK:
             raise DeviceError(f"fence PING answered {ans.type.name} {ans.fields}")
+        if ans.fields["value"] != token:   # still its answer (its tag): S8.1.ping judges it
+            self.figures.bad_tokens.append((token, ans.fields["value"]))
         return i
+
+    def catch_up(self) -> None:
+        """Read what the port already has (for at most ``CATCH_UP_S``), so that the device
+        time a command's answer is judged from (the last SAMPLE received before sending) is
+        the device's now, not a backlog this host has not read yet."""
+        end = time.monotonic() + CATCH_UP_S
+        while self.link.waiting() and time.monotonic() < end:
+            self.pump()
 
     def probe(self, wire: bytes) -> tuple[list[Event], int, int]:
         """Send hand-built bytes, then a fence: (answers in between, probe index, fence
