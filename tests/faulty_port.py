@@ -47,6 +47,20 @@ FAULTS = {
                          "in the clock (S6.2.4 (b3) must find it)",
     "cpi_ack_early": "SET_CPI's ACK goes out before the SAMPLE that closes the old cpi",
     "info_before_ack": "the INFO answering GET_INFO goes out before its ACK",
+    # device 9's mutants (issue 26, /work/device9/report.md) the suite let through
+    "late_ping_ack": "every PING's ACK is held until a SAMPLE 700 ms of device time later",
+    "tus_jitter": "every 997th SAMPLE's t_us is one tick late",
+    "tus_offset": "every SAMPLE's t_us is 500 us off the tick grid (HEALTH's are on it)",
+    "answer_info_kind0": "the INFO answering GET_INFO has info_kind 0",
+    "info_tag_wrong": "the INFO answering GET_INFO carries its tag + 1",
+    "info_frame_hz_stale": "the INFO answering GET_INFO keeps the first INFO's frame_hz",
+    "ping_token_wrong": "a PING's ACK carries its token ^ 1",
+    "skipped_one_sensor": "SKIPPED is set in sensor 0's status only",
+    "wrong_version": "every frame says version 1.3 (0x13) with 1.4's lengths",
+    "health_ticks_off": "from the first BOOT INFO seen on, HEALTH ticks reads 3 too many",
+    "no_suffix_search": "no S2.8 search: noise glued to a command is one bad frame, the "
+                        "command is lost",
+    "no_length_check": "a command of the device's minor longer than S8's length is obeyed",
     # legal behaviour the suite must not fail
     "as_1_0": "legal: a 1.0 device (version 0x10 on every frame, INFO of 1.0's 20 + 2n bytes)",
     "drops_counted": "legal: every 300th SAMPLE (none while a command waits) and every 2nd "
@@ -94,6 +108,9 @@ class FaultyPort:
         self._held_ack = b""              # info_before_ack: the ACK, out after the INFO
         self._waiting = 0                 # drops_counted: commands not yet answered
         self._dropped = [0, 0]            # drops_counted: SAMPLEs, wire bytes since a reset
+        self._late: list[tuple[int, bytes]] = []   # late_ping_ack: (release t_us, frame)
+        self._frame_hz: int | None = None          # info_frame_hz_stale: the first INFO's
+        self._last_t: int | None = None            # late_ping_ack: the last SAMPLE's t_us
 
     # -- host -> device -----------------------------------------------------------------
     def write(self, data: bytes) -> int:
@@ -113,6 +130,20 @@ class FaultyPort:
                 return len(data)
         if self.fault == "loses_burst_nak" and len(events) > 3:
             self._after_burst = 0
+        if self.fault == "no_suffix_search" and len(events) == 2 and not events[0].ok \
+                and events[1].ok and data.endswith(b"\x00"):
+            # the glued run's last code byte changed: the real firmware's search finds nothing
+            b = data[-2]
+            data = data[:-2] + bytes([b ^ 1 or b ^ 2]) + b"\x00"
+        if self.fault == "no_length_check":
+            long = [e for e in events if e.status.name == "BAD_LENGTH"]
+            for e in long:
+                body = cobs.decode(e.raw)
+                if body[1] == MsgType.PING and len(body) > 2 + 5 + 2:
+                    self._out += encode_frame(MsgType.ACK, {"tag": body[2], "cmd": body[1],
+                                                            "value": int.from_bytes(body[3:7], "little")})
+            if long:
+                return len(data)
         return self.inner.write(data)
 
     def _answer(self, tag: int, cmd: int, reason: NakReason) -> None:
@@ -142,7 +173,22 @@ class FaultyPort:
                     frame = self._reorder(e, frame)
                 if self.fault == "info_before_ack":
                     frame = self._swap_info(e, frame)
+                if self.fault == "late_ping_ack":
+                    frame = self._hold_late(e, frame)
                 self._out += frame
+
+    def _hold_late(self, e, frame: bytes) -> bytes:
+        """late_ping_ack: a PING's ACK waits for the first SAMPLE 700 ms (device time) after
+        the last SAMPLE before it, and follows that SAMPLE."""
+        if e.type is MsgType.ACK and e.fields["cmd"] == MsgType.PING:
+            self._late.append(((self._last_t or 0) + 700_000, frame))
+            return b""
+        if e.type is not MsgType.SAMPLE:
+            return frame
+        self._last_t = e.fields["t_us"]
+        due = [f for t, f in self._late if t <= self._last_t]
+        self._late = [(t, f) for t, f in self._late if t > self._last_t]
+        return frame + b"".join(due)
 
     def _reorder(self, e, frame: bytes) -> bytes:
         """The bytes to send for this frame: each SAMPLE waits for the next frame, and goes
@@ -205,6 +251,30 @@ class FaultyPort:
             if f == "fault_keeps_id" and not boot:
                 for i in self._faulted:
                     body[2 + 20 + 2 * i] = 0x30
+        if t is MsgType.INFO and f in ("answer_info_kind0", "info_tag_wrong",
+                                       "info_frame_hz_stale") and not boot:
+            at = 2 + 37 + 2 * n
+            if f == "answer_info_kind0":
+                body[at] = 0
+            elif f == "info_tag_wrong":
+                body[at + 1] = (body[at + 1] + 1) % 256
+            elif self._frame_hz is None:
+                self._frame_hz = int.from_bytes(body[2 + 6:2 + 8], "little")
+            else:
+                body[2 + 6:2 + 8] = self._frame_hz.to_bytes(2, "little")
+        if f == "ping_token_wrong" and t is MsgType.ACK and e.fields["cmd"] == MsgType.PING:
+            body[2 + 2] ^= 0x01
+        if f == "wrong_version":
+            body[0] = 0x13
+        if f == "health_ticks_off" and t is MsgType.HEALTH and self._boot_infos:
+            v = int.from_bytes(body[2 + 4:2 + 8], "little") + 3
+            body[2 + 4:2 + 8] = (v % (1 << 32)).to_bytes(4, "little")
+        if f in ("tus_jitter", "tus_offset") and t is MsgType.SAMPLE:
+            self._jitter = getattr(self, "_jitter", 0) + 1
+            if f == "tus_offset" or self._jitter % 997 == 0:
+                v = int.from_bytes(body[4:8], "little") + (
+                    500 if f == "tus_offset" else self._tick_us)
+                body[4:8] = (v % (1 << 32)).to_bytes(4, "little")
         if f == "as_1_0":
             body[0] = 0x10
             if t is MsgType.INFO:
@@ -256,6 +326,9 @@ class FaultyPort:
                     not body[SENSOR0 + 10 * i] & ST_OK for i in range(n)):
                 for i in range(n):
                     body[SENSOR0 + 10 * i] |= ST_SKIPPED
+            if f == "skipped_one_sensor":
+                for i in range(1, n):
+                    body[SENSOR0 + 10 * i] &= ~ST_SKIPPED & 0xFF
             if f == "false_overflow" and self._samples % 500 == 0:
                 body[SENSOR0] |= ST_DXOVF
             if f.startswith("gyro_") and len(body) == 2 + 7 + 10 * n + GYRO_BLOCK + 2:

@@ -198,7 +198,10 @@ BROKEN_14 = [
 
 
 def test_every_fault_of_the_proxy_is_tested():
+    from test_conformance_device9 import DEVICE9   # device 9's mutants (issue 26)
+
     assert ({f for f, _ in BROKEN} | {f for f, _, _ in BROKEN_14} | FAIR
+            | {f for f, *_ in DEVICE9} | {"health_ticks_off"}
             | {"motion_flag_cleared", "skipped_with_fault"}) == set(FAULTS)
 
 

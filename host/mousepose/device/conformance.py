@@ -81,7 +81,6 @@ COVERED_ELSEWHERE = {
     "S2.5": "receiver side (the decoder's vectors); the device's buffer: S8.3.oversize",
     "S2.6": "receiver side (vectors); the device's: every NAK probe is followed by a PING that "
             "must be answered",
-    "S2.8": "receiver side (vectors)",
     "S3.1": "as S1.1", "S3.5": "the NAK reason checks (S3.3, S2.7, S3.4, S5.1, S5.4, S8.3)",
     "S5.3": "receiver side (vectors); the device's: S8.3.bad_length",
     "S5.5": "receiver side (vectors); the device's ranges: S6.2.fields, S6.1.7.ok_fault",
@@ -509,6 +508,19 @@ def _reset_cause(s: Session) -> str:
             + ", ".join(f"{min(v):#04x}" for v in by_boot.values()))
 
 
+def _all_skipped(s: Session, smp: list[Event]) -> None:
+    """S6.1.status (1.4): SKIPPED in every sensor's status of a SAMPLE, or in none (device 9's
+    M7: a host reads any sensor's bit, which let a device that sets one pass)."""
+    if s.minor < 4:
+        return
+    part = [e for e in smp if _is_skipped(e)
+            and not all(x["status"] & ST_SKIPPED for x in e.fields["sensors"])]
+    expect(not part, f"{len(part)} SAMPLEs with SKIPPED in some sensors' status only, e.g. "
+           f"seq {part[0].fields['seq'] if part else 0}: statuses "
+           f"{[hex(x['status']) for x in part[0].fields['sensors']] if part else []} "
+           "(S6.1.status 1.4: in every sensor's status)")
+
+
 def _is_skipped(e: Event) -> bool:
     """S6.1 (1.4): a SAMPLE with SKIPPED in any sensor's status (a host's reading)."""
     return any(x["status"] & ST_SKIPPED for x in e.fields["sensors"])
@@ -828,8 +840,39 @@ def _unknown(s: Session) -> str:
 @check("S8.3", "bad_length", "a command of the wrong length gets NAK BAD_LENGTH")
 def _bad_length(s: Session) -> str:
     tag = s.obs.next_tag()
-    return _nak(s, _frame(0x10, MsgType.PING, bytes([tag, 1, 2])), NakReason.BAD_LENGTH, tag,
+    told = _nak(s, _frame(0x10, MsgType.PING, bytes([tag, 1, 2])), NakReason.BAD_LENGTH, tag,
                 MsgType.PING)
+    if s.minor < 4:
+        return told
+    # S5.3 (1.4): a command of the device's own minor longer than S8's length is BAD_LENGTH
+    # too (device 9's M6: a device that obeyed it passed)
+    tag = s.obs.next_tag()
+    long = _nak(s, _frame(0x10 | s.minor, MsgType.PING,
+                          bytes([tag]) + (0x11223344).to_bytes(4, "little") + b"\x01"),
+                NakReason.BAD_LENGTH, tag, MsgType.PING)
+    return f"1.0 PING of 3 bytes: {told}; 1.{s.minor} PING of 6 bytes: {long}"
+
+
+@check("S2.8", "glued", "a command glued to noise is answered after the noise's NAK")
+def _glued(s: Session) -> str:
+    if s.minor < 4:
+        raise NotApplicable(f"a 1.{s.minor} device (1.4 made the device's search exact)")
+    tag = s.obs.next_tag()
+    token = 0x11223344       # no zero byte: the frame's COBS code byte is >= 2 (S2.8's filter)
+    noise = b"\x55\x66\x77"
+    answers, _, _ = s.obs.probe(noise + _frame(0x10 | s.minor, MsgType.PING, bytes([tag])
+                                               + token.to_bytes(4, "little")))
+    mine = [a for a in answers if a.fields["tag"] == tag]
+    expect(len(mine) == 1 and mine[0].type is MsgType.ACK and mine[0].fields["value"] == token,
+           f"a PING (tag {tag}) glued to 3 bytes of noise: answers "
+           f"{[(a.type.name, a.fields) for a in answers]}; S2.8: the noise gets its NAK, the "
+           "PING its ACK (no command glued to noise is lost)")
+    first = answers.index(mine[0])
+    expect(first == 1 and answers[0].type is MsgType.NAK,
+           f"answers {[(a.type.name, a.fields) for a in answers]}: S2.8 wants the noise's NAK, "
+           "then the PING's ACK")
+    return (f"3 noise bytes glued to a PING: NAK {NakReason(answers[0].fields['reason']).name}, "
+            "then the PING's ACK with its token")
 
 
 @check("S8.3", "oversize", "a frame longer than the command buffer gets NAK OVERSIZE")
@@ -1195,13 +1238,7 @@ def _skipped(s: Session) -> str:
                    f"than {min_gap // 1000} ms after the one before (so both fallback resyncs) "
                    f"and {since} us apart; INFO: a fallback every {fb_us // 1000} ms")
         early = b
-    if s.minor >= 4:   # S6.1.status (1.4): SKIPPED in every sensor's status, or in none
-        part = [e for e in smp if _is_skipped(e)
-                and not all(x["status"] & ST_SKIPPED for x in e.fields["sensors"])]
-        expect(not part, f"{len(part)} SAMPLEs with SKIPPED in some sensors' status only, e.g. "
-               f"seq {part[0].fields['seq'] if part else 0}: statuses "
-               f"{[hex(x['status']) for x in part[0].fields['sensors']] if part else []} "
-               "(S6.1.status 1.4: in every sensor's status)")
+    _all_skipped(s, smp)
     skip_ticks = s.info.get("resync_skip_ticks") if s.minor >= 4 else None
     if skip_ticks and s.info["frame_hz"] == s.info["tick_hz"]:
         off = [r for r in whole if len(r) != skip_ticks]   # S6.1.8 (1.4): not cut by loss
@@ -1250,6 +1287,7 @@ def _skipped_seen(s: Session) -> str:
     if not all(e.fields["sensors"][i]["status"] & ST_FAULT for e in smp for i in ones):
         raise NotApplicable(f"sensor(s) {ones} did not stay FAULT through the window")
     runs = _skipped_runs(s, smp)
+    _all_skipped(s, smp)
     span = (smp[-1].fields["t_us"] - smp[0].fields["t_us"]) % WRAP32 if smp else 0
     # S6.1.8 (d): the fallback comes every f_t + r ticks, later by r per other (garbage) resync
     # between (review 6's H2: a floor of span / fallback_resync_ms failed a legal device on a

@@ -32,7 +32,7 @@ from ..protocol.samples import clock_wrapped
 
 ANSWER_TIMEOUT_US = 500_000   # spec S8.1: a device answers within 500 ms of device time
 HOST_FALLBACK_S = 20.0        # when no device time arrives at all (host clock)
-LINK_CAP_MS = 200.0           # the most a measured PING round trip widens the bound by
+LINK_CAP_MS = 100.0           # the most a measured PING round trip widens the bound by
 LATE_GRACE_US = 1_000_000     # an answer later than its bound is still waited for this long
                               # (device time): it is logged late (S8.1.answer_time), not lost
 CATCH_UP_S = 0.5              # before a command, read what waits for at most this long
