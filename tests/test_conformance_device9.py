@@ -286,3 +286,21 @@ def test_reset_counters_at_a_low_frame_rate_is_not_a_seq_restart():
     s.obs.wait_device_time(100_000)
     assert "seq went on" in _reset(s)
     assert dev.seq > 6
+
+
+def test_reinits_are_judged_between_two_healths_of_a_joined_boot():
+    # no_reinit_flag (device 9): a return counted in reinits with no REINIT flag, on a stream
+    # the suite joined (no boot seen): judged from the HEALTH before
+    from mousepose.device.conformance import _reinits_boot
+
+    def health(t_us, reinits):
+        h = _health(t_us, t_us // 1000)
+        h.fields["sensors"] = [{"read_errors": 0, "reinits": reinits}]
+        return h
+    smp = [_sample(k, 1000 * (k + 1), (ST_OK, 0)) for k in range(30)]
+    flagged = list(smp)
+    flagged[12] = _sample(12, 13000, (ST_OK | ST_REINIT, 0))
+    assert "reinits never grew" in _reinits_boot(
+        _session([health(0, 4)] + flagged + [health(20000, 5)]))
+    with pytest.raises(Exception, match="1 more than in the HEALTH before, but only 0 SAMPLEs"):
+        _reinits_boot(_session([health(0, 4)] + smp + [health(20000, 5)]))

@@ -998,6 +998,8 @@ def _t_us(s: Session) -> str:
             g = (b.fields["t_us"] - a.fields["t_us"]) % WRAP32
             k = (b.fields["seq"] - a.fields["seq"]) % SEQ_MOD   # SAMPLEs lost between: k > 1
             gaps.append(g)
+            if k > 1 and not _damaged_between(s, a, b) and _dropped_between(s, a, b) < k - 1:
+                continue   # a seq gap no counter or damage accounts for: S6.1.1.seq's, once
             late = g - k * s.period_us
             over = late / s.tick_us
             if abs(late) > tol and not (
@@ -1056,7 +1058,10 @@ def _rate(s: Session) -> str:
     span = sum(_steps(smp))
     # SAMPLEs produced, by seq (S7.4 1.4, S10.1: a gap the device's counters account for is
     # its legal drop, judged by S6.1.1.seq; device 9's F4 failed 2 % counted drops here)
-    produced = sum((b.fields["seq"] - a.fields["seq"]) % SEQ_MOD for a, b in zip(smp, smp[1:]))
+    # (a gap that neither damage nor the counters account for is S6.1.1.seq's: one period)
+    produced = sum(k if k == 1 or _damaged_between(s, a, b) or _dropped_between(s, a, b) >= k - 1
+                   else 1 for a, b, k in ((a, b, (b.fields["seq"] - a.fields["seq"]) % SEQ_MOD)
+                                          for a, b in zip(smp, smp[1:])))
     rate = produced / span * 1e6
     want = s.info["frame_hz"]
     lost = produced - (len(smp) - 1)
@@ -1442,18 +1447,34 @@ def _reinits_boot(s: Session) -> str:
     first = {0: 0} if boots.head_seen else {}
     for b, (i, _, _) in enumerate(boots.starts, start=1):
         first[b] = i
-    end = s.counters_reset_at if s.counters_reset_at is not None else len(s.obs.log)
-    judged = 0
-    for j in range(end):
-        h = s.obs.log[j].event
-        if not (h.ok and h.type is MsgType.HEALTH) or boots.of[j] not in first:
+    reset = s.counters_reset_at
+    log = s.obs.log
+    judged = since_boot = 0
+    last: dict[int, int] = {}     # boot -> log index of its last HEALTH (since the reset)
+    for j in range(len(log)):
+        h = log[j].event
+        if not (h.ok and h.type is MsgType.HEALTH):
             continue
-        start = first[boots.of[j]]
+        b = boots.of[j]
+        # the growth since: the boot (from 0), the counters' reset (from 0), or (a boot the
+        # log joined: device 9's no_reinit_flag) the HEALTH before it in that boot
+        prev = last.get(b)
+        last[b] = j
+        if prev is not None and not (reset is not None and prev < reset < j):
+            start, base = prev + 1, [x["reinits"] for x in log[prev].event.fields["sensors"]]
+        elif b in first and (reset is None or j < reset or first[b] > reset):
+            start, base = first[b], None
+            since_boot += 1
+        elif reset is not None and j > reset and boots.of[reset] == b:
+            start, base = reset, None
+        else:
+            continue
+        base = base or [0] * len(h.fields["sensors"])
         # the REINITs up to the SAMPLE that covers the HEALTH's tick (it may come after it)
         flags = [0] * len(h.fields["sensors"])
-        for k in range(start, len(s.obs.log)):
-            e = s.obs.log[k].event
-            if boots.of[k] != boots.of[j]:
+        for k in range(start, len(log)):
+            e = log[k].event
+            if boots.of[k] != b:
                 break
             if e.ok and e.type is MsgType.SAMPLE:
                 for i, x in enumerate(e.fields["sensors"][:len(flags)]):
@@ -1461,13 +1482,18 @@ def _reinits_boot(s: Session) -> str:
                 if k > j and (e.fields["t_us"] - h.fields["t_us"]) % WRAP32 < WRAP32 // 2:
                     break
         for i, x in enumerate(h.fields["sensors"]):
-            expect(x["reinits"] <= flags[i], f"HEALTH at t_us {h.fields['t_us']}: sensor {i} "
-                   f"reinits {x['reinits']}, but only {flags[i]} SAMPLEs of its boot flag "
-                   "REINIT (the boot init is not counted, S6.3)")
+            grew = (x["reinits"] - base[i]) % SEQ_MOD
+            expect(grew <= flags[i], f"HEALTH at t_us {h.fields['t_us']}: sensor {i} reinits "
+                   f"{x['reinits']}, {grew} more than "
+                   + ("at its boot" if start == first.get(b) else "in the HEALTH before")
+                   + f", but only {flags[i]} SAMPLEs between flag REINIT (S6.3: returns from "
+                   "FAULT only, the boot init not counted)")
         judged += 1
     if not judged:
-        raise NotApplicable("no HEALTH of a boot the log saw begin, before RESET_COUNTERS")
-    return f"{judged} HEALTHs since a boot: reinits never above the REINITs flagged"
+        raise NotApplicable("no HEALTH after a boot, a RESET_COUNTERS or another HEALTH of its "
+                            "boot")
+    return (f"{judged} HEALTHs ({since_boot} since a boot seen): reinits never grew more than "
+            "the REINITs flagged")
 
 
 @check("S6.1.2", "epoch", "the device clock starts with the tick timer: t_us = ticks x tick")

@@ -35,6 +35,7 @@ HOST_FALLBACK_S = 20.0        # when no device time arrives at all (host clock)
 LINK_CAP_MS = 100.0           # the most a measured PING round trip widens the bound by
 LATE_GRACE_US = 1_000_000     # an answer later than its bound is still waited for this long
                               # (device time): it is logged late (S8.1.answer_time), not lost
+CLOCK_TOLERANCE = 0.01        # S7.4: the device clock keeps the host's within 1 %
 CATCH_UP_S = 0.5              # before a command, read what waits for at most this long
 WRAP32 = 1 << 32
 
@@ -204,6 +205,7 @@ class Observer:
         bound_us = allowance - int(self.figures.allowance_ms * 1000)
         base = self._base(start)
         answer = answer and base is not None
+        sent_s = time.monotonic()
         host_end = time.monotonic() + HOST_FALLBACK_S
         scanned = start
         while True:
@@ -217,7 +219,12 @@ class Observer:
                     # S8.1 (1.4): + one frame period (the SAMPLE the bound runs from may be
                     # one after the last this host had when sending)
                     bound = allowance + self._period_before(start)
-                    if answer and took is not None and took > bound:
+                    # and by this host's clock: the device cannot have taken longer than the
+                    # round trip (S7.4: its clock within 1 %), so a device-time span that
+                    # is long only because the SAMPLE it runs from waited unread (a reader's
+                    # backlog, a bridge's buffer) is not the device's
+                    host_us = (self.log[i].host_s - sent_s) * 1e6 * (1 + CLOCK_TOLERANCE)
+                    if answer and took is not None and min(took, host_us) > bound:
                         self.figures.late.append((what, took, bound))
                     return e, i
             scanned = len(self.log)
