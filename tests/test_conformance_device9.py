@@ -304,3 +304,22 @@ def test_reinits_are_judged_between_two_healths_of_a_joined_boot():
         _session([health(0, 4)] + flagged + [health(20000, 5)]))
     with pytest.raises(Exception, match="1 more than in the HEALTH before, but only 0 SAMPLEs"):
         _reinits_boot(_session([health(0, 4)] + smp + [health(20000, 5)]))
+
+
+def test_the_host_clock_check_is_inconclusive_when_this_host_reads_behind():
+    # F5, S7.4: a backlog growing over the window (the last quarter read 1.3 s late, every
+    # read leaving more waiting) looks like a slow device clock; reads that emptied the port
+    # show the clocks. The same offsets from prompt reads are the device's: FAIL
+    from mousepose.device.conformance import _clock, _Fail, _Inconclusive
+
+    def session(behind):
+        smp = _stream(step_us=1000, n=2000)
+        s = _session(smp, frame_hz=1000)
+        s.obs.log = [Logged(e, 10.0 + k / 1000 * (1.3 if k >= 1500 else 1.0)
+                            - (0.5 if k >= 1500 else 0), e.fields["t_us"], behind and k >= 1500)
+                     for k, e in enumerate(smp)]
+        return s
+    with pytest.raises(_Inconclusive, match="reader was behind the stream"):
+        _clock(session(True))
+    with pytest.raises(_Fail, match="device clock runs at"):
+        _clock(session(False))

@@ -1089,7 +1089,15 @@ def _clock(s: Session) -> str:
     q = max(1, len(logged) // 4)
 
     def least(part):
-        x = min(part, key=lambda x: x.host_s - x.dev_us / 1e6)
+        # only frames of reads that emptied the port: one read while more waited is late
+        # by this host's backlog, not the link's (device 9's F5: a backlog made the device
+        # clock look 1.3 x the host's)
+        prompt = [x for x in part if not x.behind]
+        if not prompt:
+            raise _Inconclusive(f"this host's reader was behind the stream for a whole quarter "
+                                f"of the window ({len(part)} SAMPLEs, every read left more "
+                                "waiting): it cannot keep time (S7.4)")
+        x = min(prompt, key=lambda x: x.host_s - x.dev_us / 1e6)
         return x.dev_us, x.host_s - x.dev_us / 1e6
     (d1, o1), (d2, o2) = least(logged[:q]), least(logged[-q:])
     ratio = 1 + (o2 - o1) / ((d2 - d1) / 1e6)

@@ -49,6 +49,7 @@ class Logged:
     event: Event
     host_s: float          # time.monotonic() when it was read off the port
     dev_us: int | None     # unwrapped device time of the newest SAMPLE so far
+    behind: bool = False   # the read that got it left more waiting: its host_s is late
 
 
 @dataclass
@@ -142,13 +143,14 @@ class Observer:
         """Log what the port has now (waits at most the port's read timeout)."""
         events = self.link.poll()
         now = time.monotonic()   # when they were read (the poll may have waited first)
+        behind = bool(events) and self.link.waiting()
         for e in events:
             if e.ok and e.type is MsgType.SAMPLE:
                 self._advance(e.fields["t_us"])
             elif not e.ok and self._first_delim and e.offset + e.length <= self._first_delim:
                 self.figures.partial_first_frame = True
                 continue   # the tail of a frame sent before we listened
-            self.log.append(Logged(e, now, self._dev_us))
+            self.log.append(Logged(e, now, self._dev_us, behind))
 
     def _advance(self, t_us: int) -> None:
         """Unwrapped device time: across the 2^32 wrap it goes on; across a reboot (the
