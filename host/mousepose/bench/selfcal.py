@@ -3,6 +3,7 @@ told the true scale, batch (smoothed) and live (causal), and the bench_pose case
 
     tools/bench_selfcal            # 3 seeds
     tools/bench_selfcal --quick    # 1 seed
+    tools/bench_selfcal --limit    # the speed case's bound: what the calibration runs allow
 
 Cases on the paper3 rig, 20 s random drive (about 1.7 m), the documented noise model:
 drift (sensor 0 scale 1.00 -> 1.08 over the run, quality unchanged), step (sensor 0 -5 % from
@@ -112,6 +113,7 @@ def print_table(rows) -> None:
 SHORT = {"inverted_l": {}, "zigzag": {}, "pivot": {}, "semicircle": {},
          "spin, one turn": dict(name="spin", turns=1.0), "random 8 s": dict(name="random", duration_s=8.0)}
 SPEED_K = np.array([0.04, 0.09, 0.06])   # issue 24.2: the sensors lose 4, 9 and 6 % per m/s
+SPEED_SCALE = np.array([1.02, 0.98, 1.01])
 
 
 def exact_rig():
@@ -159,10 +161,12 @@ def sweep_example(rng) -> dict:
                 scales=rng.uniform(0.9, 1.1, 3).tolist(), mirrored=int(rng.integers(-1, 3)))
 
 
-def exact_example(ex: dict, options=None) -> tuple[float, float]:
-    """(ATE of OFF, ATE of the default ON, live) on the example's exact rig, mm."""
+def exact_case(ex: dict):
+    """(rig, run) of one example of the property test's distribution (``sweep_example``'s
+    keys): paper3 with its mounts turned, its scales changed and a mirrored chip (``mirrored``
+    -1: none), a rig file that is exact (the simulator is given it), on the example's path and
+    floor noise (``noisier`` times the estimator's model)."""
     from ..kinesim.sensors import NoiseModel
-    from ..pose.live import replay
 
     base = load_rig("paper3")
     rig = base.replace(angles_rad=base.angles_rad + np.radians(ex["mount_deg"]),
@@ -173,6 +177,14 @@ def exact_example(ex: dict, options=None) -> tuple[float, float]:
     run = kinesim.simulate(rig, kinesim.make(ex["path"], **params), seed=ex["seed"],
                            noise=NoiseModel(rel_sigma=0.01 * ex["noisier"],
                                             jitter_counts=0.2 * ex["noisier"]))
+    return rig, run
+
+
+def exact_example(ex: dict, options=None) -> tuple[float, float]:
+    """(ATE of OFF, ATE of the default ON, live) on the example's exact rig, mm."""
+    from ..pose.live import replay
+
+    rig, run = exact_case(ex)
     opts = options or EstimatorOptions()
     ate = [errors(run, *(lambda e: (e.xy_mm, e.yaw_rad))(
         replay(rig, run.reads(), dataclasses.replace(opts, self_cal=mode))))[0]
@@ -191,22 +203,23 @@ def exact_sweep(n: int, seed: int = 0, options=None) -> list:
     return sorted(rows, key=lambda r: -r[0])
 
 
-def speed_calibration_runs(true, push_m_s=(0.15, 0.35, 0.6), spin_rad_s=(1.6, 4.0), seed=0):
+def speed_calibration_runs(true, push_m_s=(0.15, 0.35, 0.6), spin_rad_s=(1.6, 4.0), seed=0,
+                           length_mm=1000.0, turns=2.0):
     """Issue 24.2's calibration: pushes of 1 m at ``push_m_s`` and spins of 2 turns at
-    ``spin_rad_s``, simulated on ``true`` (``pose.calibration.Run``s)."""
+    ``spin_rad_s`` (or ``length_mm``, ``turns``), simulated on ``true`` (``pose.calibration.Run``s)."""
     import math
 
     from ..pose.calibration import Run
 
     runs = []
     for j, v in enumerate(push_m_s):
-        r = kinesim.simulate(true, kinesim.make("straight", length_mm=1000.0,
+        r = kinesim.simulate(true, kinesim.make("straight", length_mm=length_mm,
                                                 speed_mm_s=1000.0 * v), seed=seed + j)
-        runs.append(Run("straight", 1000.0, r.dx_counts, r.dy_counts, r.ok, f"push {v}", r.t_us))
+        runs.append(Run("straight", length_mm, r.dx_counts, r.dy_counts, r.ok, f"push {v}", r.t_us))
     for j, w in enumerate(spin_rad_s):
-        r = kinesim.simulate(true, kinesim.make("spin", turns=2.0, turn_deg_s=math.degrees(w)),
+        r = kinesim.simulate(true, kinesim.make("spin", turns=turns, turn_deg_s=math.degrees(w)),
                              seed=seed + 10 + j)
-        runs.append(Run("spin", 4 * math.pi, r.dx_counts, r.dy_counts, r.ok, f"spin {w}", r.t_us))
+        runs.append(Run("spin", 2 * math.pi * turns, r.dx_counts, r.dy_counts, r.ok, f"spin {w}", r.t_us))
     return runs
 
 
@@ -214,6 +227,14 @@ K_TRACKED = ("calibrated with k", "calibrated without k", "nominal, self-cal on"
 SPEED_COLUMNS = ("told the true rig", "told the true speed curves", "told the true k",
                  "calibrated with k", "calibrated with k, self-cal off",
                  "calibrated without k", "nominal", "nominal, self-cal on")
+
+
+def speed_case():
+    """(nominal rig, true rig, drive) of the speed case: paper3 whose sensors lose ``SPEED_K``
+    per m/s at scales ``SPEED_SCALE``, and an 8.6 m, 30 s random drive."""
+    base = load_rig("paper3")
+    true = base.replace(speed_k=SPEED_K, scale=SPEED_SCALE)
+    return base, true, kinesim.make("random", duration_s=30.0, speed_mm_s=500.0, turn_deg_s=100.0, seed=2)
 
 
 def speed_rows(seeds):
@@ -224,9 +245,7 @@ def speed_rows(seeds):
     from ..pose.live import replay
     from ..pose.selfcal import nearest_median
 
-    base = load_rig("paper3")
-    true = base.replace(speed_k=SPEED_K, scale=np.array([1.02, 0.98, 1.01]))
-    tr = kinesim.make("random", duration_s=30.0, speed_mm_s=500.0, turn_deg_s=100.0, seed=2)
+    base, true, tr = speed_case()
     res = {c: [] for c in SPEED_COLUMNS}
     ks = []
     tracked = {c: [] for c in K_TRACKED}   # self-cal's relative k at the end of the drive
@@ -257,12 +276,174 @@ def speed_rows(seeds):
     return res, np.mean(ks, axis=0), path_m, tracked
 
 
+def calibration_covariance(true, push_m_s=(0.15, 0.35, 0.6), spin_rad_s=(1.6, 4.0),
+                           length_mm=1000.0, turns=2.0):
+    """(N, 2, 2) the least covariance of each sensor's (scale, k) that the speed case's runs
+    (``speed_calibration_runs`` with the same arguments) allow (Cramer-Rao, ``pose.calibration.run_information``), from
+    the true motion of each read, under the simulator's noise model (the estimator's figures:
+    ``rel_sigma`` 1 %, ``jitter`` 0.2 counts)."""
+    import math
+
+    from ..pose.calibration import run_information, scale_covariance
+    from ..pose.rig import sensor_displacements_mm
+
+    info = np.zeros((true.n_sensors, 3, 3))
+    rho = np.linalg.norm(true.positions_mm, axis=1)
+    trs = [("straight", kinesim.make("straight", length_mm=length_mm, speed_mm_s=1000.0 * v)) for v in push_m_s]
+    trs += [("spin", kinesim.make("spin", turns=turns, turn_deg_s=math.degrees(w))) for w in spin_rad_s]
+    for kind, tr in trs:
+        m = np.linalg.norm(sensor_displacements_mm(true.positions_mm, tr.read_twists()), axis=2)
+        info += run_information(kind, m, np.full(m.shape[0], float(tr.read_period_us)), true.scale,
+                                true.speed_k, rho, true.cpi)
+    return scale_covariance(info, np.ones(true.n_sensors, bool))
+
+
+def _xy(rig, reads):
+    from ..pose.live import replay
+
+    return replay(rig, reads, EstimatorOptions(self_cal=SelfCalMode.OFF)).xy_mm
+
+
+def _with_drive(C, rig, reads, pos_sd_mm: float = 0.05, angle_sd_rad: float = 2.5e-4):
+    """``C`` (scales, then k) combined with what the drive's redundancy tells of them: the
+    information of self-calibration's block measurements (the twist eliminated; columns: the
+    zero-mean scales, k, and as nuisances each sensor's position (x, y) and mount angle errors,
+    profiled out under N(0, ``pos_sd_mm``^2) and N(0, ``angle_sd_rad``^2), about what the runs
+    leave of them: 0.04 mm, 13 mdeg rms over 12 seeds) over the whole drive."""
+    from ..pose.rig import counts_to_body_mm, speed_corrected
+    from ..pose.selfcal import SelfCal, read_speeds_m_s, _speed_sums
+
+    n = rig.n_sensors
+    sc = SelfCal(rig, EstimatorOptions(self_cal=SelfCalMode.TRACK), log=False)
+    r = speed_corrected(rig, reads)
+    u = counts_to_body_mm(rig, np.asarray(r.dx_counts, float), np.asarray(r.dy_counts, float))
+    avail = np.ones(u.shape[:2], bool)
+    v = read_speeds_m_s(u, avail, reads.t_us, None)
+    every = np.ones(n, bool)
+    B = sc.o.block_reads
+    J = np.zeros((5 * n, 5 * n))
+    for b in range(u.shape[0] // B):
+        ub = u[b * B:(b + 1) * B]
+        U = ub.sum(axis=0)
+        meas = sc._measurement(U, np.linalg.norm(ub, axis=2), every, W=_speed_sums(ub, v[b * B:(b + 1) * B]),
+                               turn=sc._block_turn(U, every))
+        if meas is None or meas[2].size < n:
+            continue
+        z, H, ex, R = meas
+        # a mount angle error a turns the sensor's sum by a: d U_i = a (-U_iy, U_ix)
+        H = np.hstack([H, sc._null_basis(np.arange(n)).T @ _angle_columns(U)])
+        J += H.T @ np.linalg.solve(R, H)
+    a, q = slice(0, 2 * n), slice(2 * n, 5 * n)
+    Jq = J[q, q] + np.diag(np.r_[np.full(2 * n, pos_sd_mm**-2), np.full(n, angle_sd_rad**-2)])
+    J = J[a, a] - J[a, q] @ np.linalg.solve(Jq, J[q, a])
+    D = np.diag(np.r_[1.0 / np.asarray(rig.scale, float), np.ones(n)])   # lam = d scale / scale
+    return np.linalg.inv(np.linalg.inv(C) + D @ J @ D)
+
+
+def _angle_columns(U: np.ndarray) -> np.ndarray:
+    """(2N, N): sensor i's sum (N, 2) turned by a small angle, per unit angle, in its rows."""
+    n = U.shape[0]
+    A = np.zeros((2 * n, n))
+    for i in range(n):
+        A[2 * i:2 * i + 2, i] = (-U[i, 1], U[i, 0])
+    return A
+
+
+def speed_limit(seeds, draws: int = 4000, h: float = 1e-4):
+    """The speed case's bound (``--limit``): what the scales cost any estimator that knows all
+    the reference knows (the true k, the mounts calibrated) but the scales, and must take them
+    from the calibration runs: per seed the reference's error ``r`` (self-cal off), the
+    trajectory's sensitivity ``G`` to each sensor's scale and k (finite differences; linear at
+    these sizes), and the runs' least covariance ``C`` of (scale, k) (``calibration_covariance``,
+    the Cramer-Rao bound); then E[ATE^2] >= ATE_ref^2 + tr(G C G^T) / T for any unbiased estimate
+    from the runs (their noise is independent of the drive's: the cross term has mean 0), and
+    the fraction of draws e ~ N(0, C) whose |r + G e| ATE is within 1.5x the reference's: the
+    chance that even the best calibration meets the goal on that seed. The same with ``C``
+    narrowed by the drive's own redundancy (``_with_drive``, the mounts' errors as nuisances):
+    an estimate, not a bound (the drive's noise is then in both terms). Rows: (seed,
+    ATE_ref, runs only: ratio, P(<= 1.5x), with the drive: ratio, P, the calibrated rig's ratio);
+    the covariance; per seed calibrate's reported sd of each reading where it is best known and
+    its actual error there."""
+    from ..pose.calibration import calibrate_speed
+
+    base, true, tr = speed_case()
+    cov = calibration_covariance(true)
+    n = true.n_sensors
+    C = np.zeros((2 * n, 2 * n))          # (scales, then k)
+    for i in range(n):
+        C[np.ix_([i, n + i], [i, n + i])] = cov[i]
+    rng = np.random.default_rng(0)
+    rows, honest = [], []
+    for seed in seeds:
+        fit = calibrate_speed(base, speed_calibration_runs(true, seed=100 * seed))
+        run = kinesim.simulate(true, tr, seed=seed)
+        reads = run.reads()
+        ref = fit.calibration.rig.replace(scale=true.scale, speed_k=true.speed_k)
+        xy0 = _xy(ref, reads)
+        r = (xy0 - run.gt_xy_mm).reshape(-1)
+        G = np.empty((r.size, 2 * n))
+        for j in range(2 * n):
+            d = np.zeros(2 * n)
+            d[j] = h
+            rig = ref.replace(scale=true.scale + d[:n], speed_k=true.speed_k + d[n:])
+            G[:, j] = (_xy(rig, reads) - xy0).reshape(-1) / h
+        T = xy0.shape[0]
+        ate_ref = float(np.sqrt(r @ r / T))
+        cal = float(np.sqrt(np.mean(np.sum((_xy(fit.calibration.rig, reads) - run.gt_xy_mm) ** 2, axis=1))))
+        row = [seed, ate_ref]
+        for Cj in (C, _with_drive(C, ref, reads)):
+            L = np.linalg.cholesky(Cj)
+            GL = G @ L
+            bound = float(np.sqrt(ate_ref**2 + np.sum(GL**2) / T))   # tr(G C G^T) = |G L|^2
+            ate = np.sqrt(np.sum((r[None] + rng.standard_normal((draws, 2 * n)) @ GL.T) ** 2, axis=1) / T)
+            row += [bound / ate_ref, float(np.mean(ate <= 1.5 * ate_ref))]
+        rows.append(tuple(row) + (cal / ate_ref,))
+        rig, vb = fit.calibration.rig, fit.best_m_s
+        honest.append((fit.best_sd, rig.scale * (1 - rig.speed_k * vb) / (true.scale * (1 - true.speed_k * vb)) - 1))
+    return rows, cov, honest
+
+
+def print_limit(seeds) -> None:
+    """``speed_limit``'s table, and calibrate's reported scale sd against its actual errors."""
+    from ..pose.calibration import best_known_scale
+
+    rows, cov, honest = speed_limit(seeds)
+    v, sd = best_known_scale(cov, SPEED_SCALE, SPEED_K)
+    print("speed case's calibration runs, the least sd the count noise allows (Cramer-Rao): "
+          "scale " + " / ".join(f"{100 * x:.3f}" for x in np.sqrt(cov[:, 0, 0]) / SPEED_SCALE)
+          + " %, k " + " / ".join(f"{x:.4f}" for x in np.sqrt(cov[:, 1, 1])) + " per m/s (correlation "
+          + " / ".join(f"{x:.2f}" for x in cov[:, 0, 1] / np.sqrt(cov[:, 0, 0] * cov[:, 1, 1]))
+          + "); the reading at " + " / ".join(f"{x:.2f}" for x in v) + " m/s, where it is known best, "
+          + " / ".join(f"{100 * x:.3f}" for x in sd) + " %")
+    rep, err = np.array([h[0] for h in honest]), np.array([h[1] for h in honest])
+    print("calibrate's reported sd of the reading where it is known best, rms over the seeds: "
+          + " / ".join(f"{100 * x:.3f}" for x in np.sqrt(np.mean(rep**2, axis=0)))
+          + " %; its actual error there: " + " / ".join(f"{100 * x:.3f}" for x in np.sqrt(np.mean(err**2, axis=0)))
+          + " % rms")
+    print("seed | reference ATE mm (told the true speed curves, self-cal off) | bound: runs only "
+          "(E[ATE^2]^1/2 / ref, P(<= 1.5x)) | runs + the drive's redundancy | calibrated with k / ref")
+    for seed, ref, b1, p1, b2, p2, cal in rows:
+        print(f"  {seed:>2} | {ref:6.2f} | {b1:.2f}x, {100 * p1:3.0f} % | {b2:.2f}x, {100 * p2:3.0f} % | {cal:.2f}x")
+    p_all = [np.prod([r[i] for r in rows]) for i in (3, 5)]
+    rms = [float(np.sqrt(np.mean([(r[1] * r[i]) ** 2 for r in rows]))) for i in (2, 4, 6)]
+    print(f"  rms over the seeds: runs-only bound {rms[0]:.2f} mm, with the drive {rms[1]:.2f}, "
+          f"calibrated with k {rms[2]:.2f}; P(every seed <= 1.5x) for the best estimate: runs "
+          f"only {p_all[0]:.2g}, with the drive {p_all[1]:.2g}; calibrated with k: "
+          f"{sum(r[6] <= 1.5 for r in rows)} of {len(rows)} seeds")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="bench_selfcal", description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--sweep", type=int, default=0, metavar="N",
                     help="only the exact-rig sweep: N examples of the property test's distribution")
+    ap.add_argument("--limit", action="store_true",
+                    help="only the speed case's bound: what the calibration runs' count noise "
+                         "leaves of the scales costs any estimator, seeds 1-12")
     args = ap.parse_args(argv)
+    if args.limit:
+        print_limit(range(1, 13))
+        return 0
     if args.sweep:
         rows = exact_sweep(args.sweep)
         print(f"exact rig, {args.sweep} examples of the property test's distribution (seeded): "
@@ -271,7 +452,7 @@ def main(argv=None) -> int:
             print(f"  {ratio:.3f} ({off:.3f} -> {on:.3f} mm) {ex}")
         return 0
     seeds = (1,) if args.quick else (1, 2, 3)
-    speed_seeds = (1,) if args.quick else (1, 2, 3, 4, 5, 6)
+    speed_seeds = (1,) if args.quick else tuple(range(1, 13))
     rows = [case_rows(name, seeds) for name in CASES]
     print_table(rows)
     for r in rows:

@@ -16,7 +16,8 @@ from ..errors import UserError
 from ..io.raw import read_recording
 from ..io.rigfile import load_health, load_rig, load_ros2, save_rig
 from ..pose.calibration import (CalibrationError, Run, SpeedFit, calibrate_checked,
-                                calibrate_speed, end_error, fit_gyro_scale)
+                                calibrate_speed, end_error, fit_gyro_scale,
+                                push_turn_warnings)
 from ..validate import BAUD, WAIT_S, Number
 
 # what a known run can be: a push of up to 100 m either way, up to 100 turns either way
@@ -191,6 +192,8 @@ def write_calibrated(args: argparse.Namespace, nominal, runs: list[Run], header:
         print(f"mousepose calibrate: warning: {w}", file=sys.stderr)
     speed = calibrate_speed(nominal, runs, cal)
     cal = speed.calibration
+    for w in push_turn_warnings(cal.rig, runs):
+        print(f"mousepose calibrate: warning: {w}", file=sys.stderr)
     rig = with_gyro_scale(cal.rig.replace(imu=nominal.imu), runs)
     problem = rig.undetermined()
     if problem:   # e.g. a straight run given as --spin: every sensor "at the centre"
@@ -238,10 +241,17 @@ def print_before_after(nominal, cal, runs: list[Run]) -> None:
 
 
 def print_speed_fit(fit: SpeedFit, runs: list[Run]) -> None:
-    """Each sensor's speed-dependent scale k (or the line saying the runs cannot tell it), then
-    each run's speed and its largest residual without and with k."""
+    """Each sensor's scale and its sd (at rest, and where the runs know its reading best), its
+    speed-dependent scale k (or the line saying the runs cannot tell it), then each run's speed
+    and its largest residual without and with k."""
     out = sys.stdout
+    rig = fit.calibration.rig
     for i in range(fit.k.size):
+        # the sd from the runs' count noise (the estimator's noise model, inflated where the
+        # residuals are larger): what any calibration from these runs is left with
+        print(f"sensor {i}: scale {rig.scale[i]:.5f} +- {100 * fit.scale_sd[i]:.3f} %"
+              + (f", its reading at {fit.best_m_s[i]:.2f} m/s (where these runs know it best) "
+                 f"+- {100 * fit.best_sd[i]:.3f} %" if fit.best_m_s[i] > 0 else ""), file=out)
         if fit.observable[i]:
             print(f"sensor {i}: speed_scale_per_m_s {fit.k[i]:+.4f} +- {fit.sd[i]:.4f} "
                   f"(reads {100 * fit.k[i]:.1f} % less per m/s of its floor speed)", file=out)
