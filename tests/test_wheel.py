@@ -29,6 +29,11 @@ from mousepose.firmware.build import REPO_ROOT, build_firmware
 
 IMAGE_PREFIX = "mousepose/firmware/images/"
 
+# The first test pays for the module's wheel: tools/wheel builds every firmware variant (115 s
+# alone here, over 600 s with four other jobs on the 2 cores), so the suite's 600 s per test
+# would fail a correct build on a loaded machine; the build's own 3600 s bound governs.
+pytestmark = pytest.mark.timeout(3600)
+
 
 @pytest.fixture(scope="module")
 def wheel(tmp_path_factory) -> Path:
