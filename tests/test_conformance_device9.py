@@ -323,3 +323,12 @@ def test_the_host_clock_check_is_inconclusive_when_this_host_reads_behind():
         _clock(session(True))
     with pytest.raises(_Fail, match="device clock runs at"):
         _clock(session(False))
+
+
+def test_the_boot_delimiter_is_judged_after_a_boot_hold_that_answers_commands():
+    # F1's runs: S2.4 ran during the hold (only answers logged yet) and said "joined"
+    from mousepose.device.conformance import _boot_delimiter
+
+    s = _scripted_session(_Scripted(hold=320, period=1))
+    s.command(MsgType.PING, token=7)
+    assert "the boot's first frame (ACK) at stream offset 1" in _boot_delimiter(s)

@@ -344,6 +344,8 @@ def _boot_info(s: Session) -> Event:
     """The first frame of the log when the log holds its boot's BOOT INFO before any SAMPLE
     (answers to commands sent during the boot may come first, S8.4.cpi: device 9's F1 runs),
     or NotApplicable (joined a running device)."""
+    if not s.obs.ok(MsgType.SAMPLE):   # the stream has not begun: a boot's hold (S8.4.cpi)
+        s.obs.find(0, lambda e: e.type is MsgType.SAMPLE, "first SAMPLE of the stream")
     first = next((e for e in s.obs.events() if e.ok), None)
     if first is not None and _boots(s).head_seen:
         return first
