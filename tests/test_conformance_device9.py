@@ -29,7 +29,7 @@ DEVICE9 = [
     ("answer_info_kind0", STILL, ["S6.2.fields", "S6.2.1"], {"S6.2.1.answer_info"}),  # M4
     ("info_tag_wrong", STILL, ["S6.2.fields", "S6.2.1"], {"S6.2.1.answer_info"}),     # M4
     ("info_frame_hz_stale", STILL, ["S8.4.frame_rate"], {"S8.4.frame_rate"}),      # M9
-    ("ping_token_wrong", STILL, ["S6.2.fields", "S8.1.ping"], {"S8.1.ping"}),      # M10
+    ("ping_token_wrong", STILL, ["S6.2.fields", "S8.1.ping", "S5.2", "S2.8"], {"S8.1.ping"}),  # M10
     ("skipped_one_sensor", MISSING, ["S6.1.8.skipped_seen"], {"S6.1.8.skipped_seen"}),  # M7
     ("wrong_version", STILL, ["S6.2.fields"], {"S6.2.fields"}),                    # M8
     ("no_suffix_search", STILL, ["S2.8"], {"S2.8.glued"}),                         # M5
@@ -43,7 +43,8 @@ def test_device9_mutant_fails_the_check_of_its_rule(fault, url, only, checks):
 
     assert _failed(report) == checks, _lines(report, Verdict.FAIL, Verdict.INCONCLUSIVE)
     if fault == "ping_token_wrong":      # judged in its place; the run goes on
-        assert [r.id for r in report.results] == ["S6.2.fields", "S8.1.ping"]
+        assert [r.id for r in report.results] == ["S6.2.fields", "S8.1.ping", "S5.2.newer_minor",
+                                                  "S2.8.glued"]
     if fault == "wrong_version":
         (r,) = report.results
         assert "BAD_LENGTH" in r.evidence and "S5.3" in r.evidence, r.line()

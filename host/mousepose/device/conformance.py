@@ -265,17 +265,21 @@ def _boots(s: Session) -> Boots:
 def _find_boots(s: Session) -> Boots:
     rule = BootRule()
     boot, last, info_at = 0, None, None     # last: log index of the last SAMPLE
-    of, starts, head_seen = [], [], False
+    of, starts, head_seen, head_info = [], [], False, False
     for i, x in enumerate(s.obs.log):
         e = x.event
         if e.ok and e.type is MsgType.INFO:
             if last is None and _is_boot_info(e, None if i == 0 else _prev_ok(s, i)):
-                head_seen = True
+                head_info = True
             was = rule.pending
             rule.info(e.fields, e.version or 0)
             if rule.pending and not was:
                 info_at = i
         elif e.ok and e.type is MsgType.SAMPLE:
+            # S6.1.1: a boot's stream starts at seq 0 (an INFO of kind 0 that answered a
+            # command, device 9's answer_info_kind0, begins no boot)
+            if last is None:
+                head_seen = head_info and e.fields["seq"] == 0
             why = rule.sample(e.fields["seq"], e.fields["t_us"])
             if why is not None:
                 boot += 1
@@ -331,6 +335,13 @@ def _nak(s: Session, wire: bytes, reason: NakReason, tag: int, cmd: int) -> str:
     expect((f["tag"], f["cmd"]) == (tag, cmd),
            f"NAK tag/cmd {f['tag']}/{f['cmd']:#04x}, expected {tag}/{cmd:#04x}")
     return f"NAK {reason.name} (tag {tag}, cmd {cmd:#04x}), the only answer"
+
+
+def _echoed(s: Session, ack: Event, token: int) -> bool:
+    """A PING's ACK echoes ``token``; or the device gets every PING's token wrong, its fences'
+    too: S8.1.ping's failure, judged there once (device 9's ping_token_wrong failed three
+    checks)."""
+    return ack.fields["value"] == token or bool(s.obs.figures.bad_tokens)
 
 
 def _frame(version: int, mtype: int, payload: bytes) -> bytes:
@@ -646,7 +657,7 @@ def _newer_minor(s: Session) -> str:
     expect(len(mine) == 1, f"{len(mine)} answers with tag {tag} to a 1.15 PING with 3 extra "
                            f"bytes: {[(a.type.name, a.fields) for a in answers]}")
     a = mine[0]
-    expect(a.type is MsgType.ACK and a.fields["value"] == token,
+    expect(a.type is MsgType.ACK and _echoed(s, a, token),
            f"a 1.15 PING with 3 extra bytes answered {a.type.name} {a.fields}")
     return "PING of version 1.15 with 3 trailing bytes: ACK with its token"
 
@@ -865,7 +876,7 @@ def _glued(s: Session) -> str:
     answers, _, _ = s.obs.probe(noise + _frame(0x10 | s.minor, MsgType.PING, bytes([tag])
                                                + token.to_bytes(4, "little")))
     mine = [a for a in answers if a.fields["tag"] == tag]
-    expect(len(mine) == 1 and mine[0].type is MsgType.ACK and mine[0].fields["value"] == token,
+    expect(len(mine) == 1 and mine[0].type is MsgType.ACK and _echoed(s, mine[0], token),
            f"a PING (tag {tag}) glued to 3 bytes of noise: answers "
            f"{[(a.type.name, a.fields) for a in answers]}; S2.8: the noise gets its NAK, the "
            "PING its ACK (no command glued to noise is lost)")
