@@ -28,8 +28,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seconds", type=Number("seconds of device time", 0, 3600, lo_open=True), default=2.0,
                    help="how long the stream checks watch, in device time (default 2)")
     p.add_argument("--link-latency-ms", type=Number("ms", 0, 60_000), default=0.0,
-                   help="one-way latency of the link if known (a radio, a slow bridge): added "
-                        "to the answer timeout beyond the measured PING round trip")
+                   help="one-way latency of the link if known (a radio, a slow bridge): twice "
+                        "it widens the answer bound; the measured PING round trip widens it by at "
+                        "most 100 ms (it holds the device's own answer time), so declare a slower "
+                        "link")
     p.add_argument("--no-host-clock", action="store_true",
                    help="skip S7.4.clock (device clock vs this host's): for a device paced by "
                         "this host, e.g. the virtual rig on a loaded machine")
