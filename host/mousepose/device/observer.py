@@ -13,7 +13,10 @@ window in "frames received":
 - an answer is awaited for ``ANSWER_TIMEOUT_US`` of **device** time after the command reached
   the device (the device clock advances only when its SAMPLEs arrive, so a slow link or a
   simulator behind real time does not make answers late), with a generous host-clock fallback
-  for a device whose clock cannot be seen;
+  for a device whose clock cannot be seen; an answer later than its bound (500 ms, a frame
+  period and the link's round trip, by the SAMPLEs before it and by this host's clock) is
+  still taken, and noted late for S8.1.answer_time; before each command the observer reads
+  what already waits, so the bound runs from the device's now, not from a backlog;
 - windows start after a fence's ACK (what was queued before it is old) and are measured in
   ``t_us``;
 - the bytes before the first delimiter, when the stream did not begin at one, are a partial
