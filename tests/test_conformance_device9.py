@@ -139,10 +139,20 @@ def test_a_return_s_fault_reinit_sample_may_carry_counts():
     smp = [_sample(0, 4000, (ok, 100)), _sample(1, 8000, (fault, 100)),
            _sample(2, 12000, (fault, 100)), _sample(3, 16000, (fault | ST_REINIT | ST_MOTION, 96)),
            _sample(4, 20000, (ok, 90))]
-    assert "1 frame pairs" in _held(_session(smp))
+    assert "1 frame pairs" in _held(_session(smp)) and "2 that begin or end" in _held(
+        _session(smp))
 
     smp[2] = _sample(2, 12000, (fault, 101))
     with pytest.raises(Exception, match="in FAULT moved 100,0 -> 101,0 at seq 2"):
+        _held(_session(smp))
+    # but not by more than its counted reads (3 of at most 128 here): device 9's
+    # counts_jump_on_reinit (+1000 at a return) and counts_reset_on_fault (to 0 at a fault)
+    smp[2] = _sample(2, 12000, (fault, 100))
+    smp[3] = _sample(3, 16000, (fault | ST_REINIT | ST_MOTION, 1100))
+    with pytest.raises(Exception, match="moved 1000 on x at seq 3 in a FAULT|REINIT interval"):
+        _held(_session(smp))
+    smp[0], smp[3] = _sample(0, 4000, (ok, 5000)), _sample(3, 16000, (fault | ST_REINIT, 100))
+    with pytest.raises(Exception, match="moved -4900 on x at seq 1 in a FAULT interval"):
         _held(_session(smp))
 
 

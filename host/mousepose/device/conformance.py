@@ -54,6 +54,7 @@ RESYNC_MIN_US = 16_000        # S6.1.8: at most one resync (SKIPPED tick) per 16
 VALID_ID1 = (0x30, 0x31)      # S6.2, S12.1: the PRODUCT_ID1 an FCT3065 answers
 WRITE_RECOVERY_US = 100       # S12.2, S6.2.3: a write's recovery before the next tick's reads
 CPI_ANSWER_TICKS = 6          # S8.1, S8.4.cpi: SET_CPI's ACK within 6 + 2 resync_skip_ticks ticks
+MAX_DELTA = 128               # S12.1: a chip's DELTA_X/Y is 8 bits (-128..127) per read
 ID_SETTLE_TICKS = 30          # S6.1.8: a sensor is OK again within 20 ticks that read the bus
 
 NOT_CHECKABLE = {
@@ -1161,18 +1162,32 @@ def _pairs(smp: list[Event], s: Session | None = None):
 
 @check("S6.1.4", "held", "a sensor in FAULT holds its counts")
 def _held(s: Session) -> str:
-    held = 0
+    held = moved = 0
+    ticks = s.info["tick_hz"] // s.info["frame_hz"]    # ticks of one interval, each <= 1 read
     for seq, i, x, y in _pairs(_stream(s).samples, s):
-        # S6.1.4 (1.4): an interval that ends in a return (FAULT|REINIT) counts the reads after
-        # its first OK tick (device 9's F3); one that begins a fault counts the reads before it
-        if y["status"] & ST_FAULT and x["status"] & ST_FAULT and not y["status"] & ST_REINIT:
+        if not y["status"] & ST_FAULT:
+            continue
+        if x["status"] & ST_FAULT and not y["status"] & ST_REINIT:
             expect((x["x_counts"], x["y_counts"]) == (y["x_counts"], y["y_counts"]),
                    f"sensor {i} in FAULT moved {x['x_counts']},{x['y_counts']} -> "
                    f"{y['x_counts']},{y['y_counts']} at seq {seq}")
             held += 1
-    if not held:
-        raise NotApplicable("no sensor in FAULT (but for returns, FAULT|REINIT) during the check")
-    return f"{held} frame pairs with a faulted sensor, counts held"
+            continue
+        # S6.1.4 (1.4): an interval that ends in a return (FAULT|REINIT) counts the reads after
+        # its first OK tick (device 9's F3), one that begins a fault the reads before the
+        # failing one: at most that many reads of one chip delta (S12.1: 8 bits) each
+        reads = ticks - 1 if y["status"] & ST_REINIT else ticks
+        for axis in ("x_counts", "y_counts"):
+            d = (y[axis] - x[axis] + (1 << 31)) % WRAP32 - (1 << 31)
+            expect(abs(d) <= MAX_DELTA * reads,
+                   f"sensor {i} moved {d} on {axis[0]} at seq {seq} in a FAULT"
+                   + ("|REINIT" if y["status"] & ST_REINIT else "") + f" interval: at most "
+                   f"{reads} counted reads of at most {MAX_DELTA} there (S6.1.4: held otherwise)")
+        moved += 1
+    if not held + moved:
+        raise NotApplicable("no sensor in FAULT during the check")
+    return (f"{held} frame pairs with a faulted sensor, counts held"
+            + (f"; {moved} that begin or end a fault, within their counted reads" if moved else ""))
 
 
 @check("S6.1.3", "motion_flag", "counts move only in intervals flagged MOTION")
