@@ -1165,23 +1165,25 @@ def _held(s: Session) -> str:
     held = moved = 0
     ticks = s.info["tick_hz"] // s.info["frame_hz"]    # ticks of one interval, each <= 1 read
     for seq, i, x, y in _pairs(_stream(s).samples, s):
-        if not y["status"] & ST_FAULT:
+        if not y["status"] & (ST_FAULT | ST_REINIT):
             continue
-        if x["status"] & ST_FAULT and not y["status"] & ST_REINIT:
+        if x["status"] & ST_FAULT and y["status"] & ST_FAULT and not y["status"] & ST_REINIT:
             expect((x["x_counts"], x["y_counts"]) == (y["x_counts"], y["y_counts"]),
                    f"sensor {i} in FAULT moved {x['x_counts']},{x['y_counts']} -> "
                    f"{y['x_counts']},{y['y_counts']} at seq {seq}")
             held += 1
             continue
-        # S6.1.4 (1.4): an interval that ends in a return (FAULT|REINIT) counts the reads after
-        # its first OK tick (device 9's F3), one that begins a fault the reads before the
-        # failing one: at most that many reads of one chip delta (S12.1: 8 bits) each
+        # S6.1.4 (1.4): an interval that holds a return (REINIT, with FAULT too when it began
+        # not OK) counts the reads after its first OK tick (device 9's F3), one that begins a
+        # fault the reads before the failing one: at most that many reads of one chip delta
+        # (S12.1: 8 bits) each (device 9's counts_jump_on_reinit: +1000 at a return)
         reads = ticks - 1 if y["status"] & ST_REINIT else ticks
         for axis in ("x_counts", "y_counts"):
             d = (y[axis] - x[axis] + (1 << 31)) % WRAP32 - (1 << 31)
             expect(abs(d) <= MAX_DELTA * reads,
-                   f"sensor {i} moved {d} on {axis[0]} at seq {seq} in a FAULT"
-                   + ("|REINIT" if y["status"] & ST_REINIT else "") + f" interval: at most "
+                   f"sensor {i} moved {d} on {axis[0]} at seq {seq} in a "
+                   + "|".join(n for n, b in (("FAULT", ST_FAULT), ("OK", ST_OK), ("REINIT", ST_REINIT))
+                              if y["status"] & b) + f" interval: at most "
                    f"{reads} counted reads of at most {MAX_DELTA} there (S6.1.4: held otherwise)")
         moved += 1
     if not held + moved:
