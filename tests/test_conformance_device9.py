@@ -29,7 +29,7 @@ DEVICE9 = [
     ("answer_info_kind0", STILL, ["S6.2.fields", "S6.2.1"], {"S6.2.1.answer_info"}),  # M4
     ("info_tag_wrong", STILL, ["S6.2.fields", "S6.2.1"], {"S6.2.1.answer_info"}),     # M4
     ("info_frame_hz_stale", STILL, ["S8.4.frame_rate"], {"S8.4.frame_rate"}),      # M9
-    ("ping_token_wrong", STILL, ["S6.2.fields", "S8.1.ping"], {"S8.1.ping"}),      # M10
+    ("ping_token_wrong", STILL, ["S6.2.fields", "S8.1.ping", "S5.2", "S2.8"], {"S8.1.ping"}),  # M10
     ("skipped_one_sensor", MISSING, ["S6.1.8.skipped_seen"], {"S6.1.8.skipped_seen"}),  # M7
     ("wrong_version", STILL, ["S6.2.fields"], {"S6.2.fields"}),                    # M8
     ("no_suffix_search", STILL, ["S2.8"], {"S2.8.glued"}),                         # M5
@@ -43,7 +43,8 @@ def test_device9_mutant_fails_the_check_of_its_rule(fault, url, only, checks):
 
     assert _failed(report) == checks, _lines(report, Verdict.FAIL, Verdict.INCONCLUSIVE)
     if fault == "ping_token_wrong":      # judged in its place; the run goes on
-        assert [r.id for r in report.results] == ["S6.2.fields", "S8.1.ping"]
+        assert [r.id for r in report.results] == ["S6.2.fields", "S8.1.ping", "S5.2.newer_minor",
+                                                  "S2.8.glued"]
     if fault == "wrong_version":
         (r,) = report.results
         assert "BAD_LENGTH" in r.evidence and "S5.3" in r.evidence, r.line()
@@ -138,10 +139,20 @@ def test_a_return_s_fault_reinit_sample_may_carry_counts():
     smp = [_sample(0, 4000, (ok, 100)), _sample(1, 8000, (fault, 100)),
            _sample(2, 12000, (fault, 100)), _sample(3, 16000, (fault | ST_REINIT | ST_MOTION, 96)),
            _sample(4, 20000, (ok, 90))]
-    assert "1 frame pairs" in _held(_session(smp))
+    assert "1 frame pairs" in _held(_session(smp)) and "2 that begin or end" in _held(
+        _session(smp))
 
     smp[2] = _sample(2, 12000, (fault, 101))
     with pytest.raises(Exception, match="in FAULT moved 100,0 -> 101,0 at seq 2"):
+        _held(_session(smp))
+    # but not by more than its counted reads (3 of at most 128 here): device 9's
+    # counts_jump_on_reinit (+1000 at a return) and counts_reset_on_fault (to 0 at a fault)
+    smp[2] = _sample(2, 12000, (fault, 100))
+    smp[3] = _sample(3, 16000, (fault | ST_REINIT | ST_MOTION, 1100))
+    with pytest.raises(Exception, match="moved 1000 on x at seq 3 in a FAULT|REINIT interval"):
+        _held(_session(smp))
+    smp[0], smp[3] = _sample(0, 4000, (ok, 5000)), _sample(3, 16000, (fault | ST_REINIT, 100))
+    with pytest.raises(Exception, match="moved -4900 on x at seq 1 in a FAULT interval"):
         _held(_session(smp))
 
 
@@ -323,3 +334,12 @@ def test_the_host_clock_check_is_inconclusive_when_this_host_reads_behind():
         _clock(session(True))
     with pytest.raises(_Fail, match="device clock runs at"):
         _clock(session(False))
+
+
+def test_the_boot_delimiter_is_judged_after_a_boot_hold_that_answers_commands():
+    # F1's runs: S2.4 ran during the hold (only answers logged yet) and said "joined"
+    from mousepose.device.conformance import _boot_delimiter
+
+    s = _scripted_session(_Scripted(hold=320, period=1))
+    s.command(MsgType.PING, token=7)
+    assert "the boot's first frame (ACK) at stream offset 1" in _boot_delimiter(s)

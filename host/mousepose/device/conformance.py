@@ -54,6 +54,7 @@ RESYNC_MIN_US = 16_000        # S6.1.8: at most one resync (SKIPPED tick) per 16
 VALID_ID1 = (0x30, 0x31)      # S6.2, S12.1: the PRODUCT_ID1 an FCT3065 answers
 WRITE_RECOVERY_US = 100       # S12.2, S6.2.3: a write's recovery before the next tick's reads
 CPI_ANSWER_TICKS = 6          # S8.1, S8.4.cpi: SET_CPI's ACK within 6 + resync_skip_ticks ticks
+MAX_DELTA = 128               # S12.1: a chip's DELTA_X/Y is 8 bits (-128..127) per read
 ID_SETTLE_TICKS = 30          # S6.1.8: a sensor is OK again within 20 ticks that read the bus
 
 NOT_CHECKABLE = {
@@ -265,17 +266,21 @@ def _boots(s: Session) -> Boots:
 def _find_boots(s: Session) -> Boots:
     rule = BootRule()
     boot, last, info_at = 0, None, None     # last: log index of the last SAMPLE
-    of, starts, head_seen = [], [], False
+    of, starts, head_seen, head_info = [], [], False, False
     for i, x in enumerate(s.obs.log):
         e = x.event
         if e.ok and e.type is MsgType.INFO:
             if last is None and _is_boot_info(e, None if i == 0 else _prev_ok(s, i)):
-                head_seen = True
+                head_info = True
             was = rule.pending
             rule.info(e.fields, e.version or 0)
             if rule.pending and not was:
                 info_at = i
         elif e.ok and e.type is MsgType.SAMPLE:
+            # S6.1.1: a boot's stream starts at seq 0 (an INFO of kind 0 that answered a
+            # command, device 9's answer_info_kind0, begins no boot)
+            if last is None:
+                head_seen = head_info and e.fields["seq"] == 0
             why = rule.sample(e.fields["seq"], e.fields["t_us"])
             if why is not None:
                 boot += 1
@@ -333,6 +338,13 @@ def _nak(s: Session, wire: bytes, reason: NakReason, tag: int, cmd: int) -> str:
     return f"NAK {reason.name} (tag {tag}, cmd {cmd:#04x}), the only answer"
 
 
+def _echoed(s: Session, ack: Event, token: int) -> bool:
+    """A PING's ACK echoes ``token``; or the device gets every PING's token wrong, its fences'
+    too: S8.1.ping's failure, judged there once (device 9's ping_token_wrong failed three
+    checks)."""
+    return ack.fields["value"] == token or bool(s.obs.figures.bad_tokens)
+
+
 def _frame(version: int, mtype: int, payload: bytes) -> bytes:
     head = bytes([version, mtype]) + payload
     return cobs.encode(head + crc16(head).to_bytes(2, "little")) + b"\x00"
@@ -344,6 +356,8 @@ def _boot_info(s: Session) -> Event:
     """The first frame of the log when the log holds its boot's BOOT INFO before any SAMPLE
     (answers to commands sent during the boot may come first, S8.4.cpi: device 9's F1 runs),
     or NotApplicable (joined a running device)."""
+    if not s.obs.ok(MsgType.SAMPLE):   # the stream has not begun: a boot's hold (S8.4.cpi)
+        s.obs.find(0, lambda e: e.type is MsgType.SAMPLE, "first SAMPLE of the stream")
     first = next((e for e in s.obs.events() if e.ok), None)
     if first is not None and _boots(s).head_seen:
         return first
@@ -644,7 +658,7 @@ def _newer_minor(s: Session) -> str:
     expect(len(mine) == 1, f"{len(mine)} answers with tag {tag} to a 1.15 PING with 3 extra "
                            f"bytes: {[(a.type.name, a.fields) for a in answers]}")
     a = mine[0]
-    expect(a.type is MsgType.ACK and a.fields["value"] == token,
+    expect(a.type is MsgType.ACK and _echoed(s, a, token),
            f"a 1.15 PING with 3 extra bytes answered {a.type.name} {a.fields}")
     return "PING of version 1.15 with 3 trailing bytes: ACK with its token"
 
@@ -863,7 +877,7 @@ def _glued(s: Session) -> str:
     answers, _, _ = s.obs.probe(noise + _frame(0x10 | s.minor, MsgType.PING, bytes([tag])
                                                + token.to_bytes(4, "little")))
     mine = [a for a in answers if a.fields["tag"] == tag]
-    expect(len(mine) == 1 and mine[0].type is MsgType.ACK and mine[0].fields["value"] == token,
+    expect(len(mine) == 1 and mine[0].type is MsgType.ACK and _echoed(s, mine[0], token),
            f"a PING (tag {tag}) glued to 3 bytes of noise: answers "
            f"{[(a.type.name, a.fields) for a in answers]}; S2.8: the noise gets its NAK, the "
            "PING its ACK (no command glued to noise is lost)")
@@ -1148,18 +1162,34 @@ def _pairs(smp: list[Event], s: Session | None = None):
 
 @check("S6.1.4", "held", "a sensor in FAULT holds its counts")
 def _held(s: Session) -> str:
-    held = 0
+    held = moved = 0
+    ticks = s.info["tick_hz"] // s.info["frame_hz"]    # ticks of one interval, each <= 1 read
     for seq, i, x, y in _pairs(_stream(s).samples, s):
-        # S6.1.4 (1.4): an interval that ends in a return (FAULT|REINIT) counts the reads after
-        # its first OK tick (device 9's F3); one that begins a fault counts the reads before it
-        if y["status"] & ST_FAULT and x["status"] & ST_FAULT and not y["status"] & ST_REINIT:
+        if not y["status"] & (ST_FAULT | ST_REINIT):
+            continue
+        if x["status"] & ST_FAULT and y["status"] & ST_FAULT and not y["status"] & ST_REINIT:
             expect((x["x_counts"], x["y_counts"]) == (y["x_counts"], y["y_counts"]),
                    f"sensor {i} in FAULT moved {x['x_counts']},{x['y_counts']} -> "
                    f"{y['x_counts']},{y['y_counts']} at seq {seq}")
             held += 1
-    if not held:
-        raise NotApplicable("no sensor in FAULT (but for returns, FAULT|REINIT) during the check")
-    return f"{held} frame pairs with a faulted sensor, counts held"
+            continue
+        # S6.1.4 (1.4): an interval that holds a return (REINIT, with FAULT too when it began
+        # not OK) counts the reads after its first OK tick (device 9's F3), one that begins a
+        # fault the reads before the failing one: at most that many reads of one chip delta
+        # (S12.1: 8 bits) each (device 9's counts_jump_on_reinit: +1000 at a return)
+        reads = ticks - 1 if y["status"] & ST_REINIT else ticks
+        for axis in ("x_counts", "y_counts"):
+            d = (y[axis] - x[axis] + (1 << 31)) % WRAP32 - (1 << 31)
+            expect(abs(d) <= MAX_DELTA * reads,
+                   f"sensor {i} moved {d} on {axis[0]} at seq {seq} in a "
+                   + "|".join(n for n, b in (("FAULT", ST_FAULT), ("OK", ST_OK), ("REINIT", ST_REINIT))
+                              if y["status"] & b) + f" interval: at most "
+                   f"{reads} counted reads of at most {MAX_DELTA} there (S6.1.4: held otherwise)")
+        moved += 1
+    if not held + moved:
+        raise NotApplicable("no sensor in FAULT during the check")
+    return (f"{held} frame pairs with a faulted sensor, counts held"
+            + (f"; {moved} that begin or end a fault, within their counted reads" if moved else ""))
 
 
 @check("S6.1.3", "motion_flag", "counts move only in intervals flagged MOTION")
