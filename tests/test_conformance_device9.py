@@ -343,3 +343,27 @@ def test_the_boot_delimiter_is_judged_after_a_boot_hold_that_answers_commands():
     s = _scripted_session(_Scripted(hold=320, period=1))
     s.command(MsgType.PING, token=7)
     assert "the boot's first frame (ACK) at stream offset 1" in _boot_delimiter(s)
+
+
+def test_a_frame_cut_by_a_reset_is_the_resets_not_a_crc_fail():
+    # device 9's Q1, S2.4 (1.4): a reset cuts the SAMPLE being sent; the cut bytes and the new
+    # boot's delimiter are one damaged frame, legal on a link that cannot damage bytes. A
+    # damaged frame anywhere else on such a link is the device's
+    from mousepose.device.conformance import _crc_whole_run
+
+    def smp(seq, t_us):
+        return encode_frame(MsgType.SAMPLE, {"seq": seq, "t_us": t_us, "sensors": [
+            {"status": ST_OK, "x_counts": 0, "y_counts": 0, "quality": 30}]})
+    boot_info = dict(_Scripted(hold=0, period=1)._info(0, 0), reset_cause=2)
+    old = b"".join(smp(k, 1000 * (k + 400)) for k in range(20))
+    new = encode_frame(MsgType.INFO, boot_info) + b"".join(
+        smp(k, 1000 * (k + 5)) for k in range(20))
+    cut = smp(20, 420_000)[:9] + b"\x00"
+
+    def session(stream):
+        s = _session(StreamDecoder().feed(stream))
+        s.byte_exact = True
+        return s
+    assert "none damaged but 1 cut by a reset (S2.4)" in _crc_whole_run(session(old + cut + new))
+    with pytest.raises(Exception, match="1 of 42 frames damaged on a link that cannot"):
+        _crc_whole_run(session(old[:len(old) // 2] + cut + old[len(old) // 2:] + new))

@@ -1634,10 +1634,12 @@ check("S8.1", "answer_time", "every answer within 500 ms of device time (by the 
 
 @check("S3.2", "crc", "every frame from the device carries a valid CRC")
 def _crc_whole_run(s: Session) -> str:
-    bad = [e for e in s.obs.damaged()]
+    cut = _reset_cuts(s)
+    bad = [x.event for i, x in enumerate(s.obs.log) if not x.event.ok and i not in cut]
     ok = [e for e in s.obs.events() if e.ok]
     if not bad:
-        return f"{len(ok)} frames received during the checks, none damaged"
+        return (f"{len(ok)} frames received during the checks, none damaged"
+                + (f" but {len(cut)} cut by a reset (S2.4)" if cut else ""))
     if s.byte_exact:
         raise _Certain(f"{len(bad)} of {len(bad) + len(ok)} frames damaged on a link that cannot "
                        "damage bytes: the device's CRC or framing (S3.2)")
@@ -1661,6 +1663,18 @@ def _crc_whole_run(s: Session) -> str:
                "stream's bytes: the device, not the line")
     raise _Inconclusive(f"{len(bad)} of {len(bad) + len(ok)} frames damaged, spread over the "
                         "stream: line damage? rerun on a clean line")
+
+
+def _reset_cuts(s: Session) -> set[int]:
+    """S2.4 (1.4, device 9's Q1): a reset may cut the frame being sent, legally on any link:
+    the first damaged frame between the last SAMPLE of a boot and the start of the next one
+    (log indices; the suite's boot rule, S6.2.4) is the reset's, not line damage or the
+    device's CRC."""
+    cuts = set()
+    for at, _why, last in _boots(s).starts:
+        lo = -1 if last is None else last
+        cuts.update(next(([j] for j in range(lo + 1, at) if not s.obs.log[j].event.ok), []))
+    return cuts
 
 
 class _Inconclusive(Exception):
