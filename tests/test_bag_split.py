@@ -253,3 +253,26 @@ def test_an_empty_capture_is_taken_over_and_append_wants_a_capture(tmp_path):
     with pytest.raises(UserError, match="not a mousepose capture"):
         CaptureWriter(junk, append=True)
     assert junk.read_bytes() == b"\xff" * 100
+
+
+def test_append_refuses_a_capture_of_another_sensor_count(tmp_path):
+    # S11.3: one n a capture (a reader takes its first SAMPLE's n and skips the others, so a
+    # session of another n appended would replay as nothing); the daemon passes its rig's n
+    from mousepose.errors import UserError
+    from mousepose.io.capture import CaptureWriter
+    from mousepose.protocol import ST_OK, MsgType, encode_frame
+
+    def sample(n):
+        return encode_frame(MsgType.SAMPLE, {"seq": 0, "t_us": 327_000, "sensors": [
+            {"status": ST_OK, "x_counts": 0, "y_counts": 0, "quality": 30}] * n})
+    cap = tmp_path / "capture.bin"
+    with CaptureWriter(cap, n_sensors=3) as w:
+        w.write(b"\x00" + sample(3))
+    data = cap.read_bytes()
+    with pytest.raises(UserError, match="holds SAMPLEs of 3 sensors and this rig has 2: a "
+                                        "capture holds one rig"):
+        CaptureWriter(cap, append=True, n_sensors=2)
+    assert cap.read_bytes() == data
+    with CaptureWriter(cap, append=True, n_sensors=3) as w:
+        w.write(sample(3))
+    assert cap.read_bytes().startswith(data) and len(cap.read_bytes()) > len(data)

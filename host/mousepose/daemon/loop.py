@@ -118,7 +118,8 @@ class Daemon:
         self.link: DeviceLink | None = None
         self.info: dict | None = None
         refuse_existing(opts.tum, opts.bag)
-        self.capture = CaptureWriter(opts.capture, append=opts.capture_append) if opts.capture else None
+        self.capture = CaptureWriter(opts.capture, append=opts.capture_append,
+                                     n_sensors=self.n) if opts.capture else None
         self.connector = Connector(
             LinkSettings(port=opts.port, n_sensors=self.n, baud=opts.baud,
                          frame_hz=opts.frame_hz, cpi=opts.cpi),

@@ -35,7 +35,11 @@ def mark_frame(kind: MarkKind, seq: int = 0, t_us: int = 0, value_us: int = 0) -
 
 
 class CaptureWriter:
-    def __init__(self, path: Path | str, fsync_every_s: float = 1.0, append: bool = False):
+    def __init__(self, path: Path | str, fsync_every_s: float = 1.0, append: bool = False,
+                 n_sensors: int | None = None):
+        """``n_sensors``: the rig's sensor count; a session is appended only to a capture whose
+        SAMPLEs have that ``n`` (S11.3: one ``n`` a capture, so a replay places every SAMPLE
+        where the live host did)."""
         self.path = Path(path)
         if append and self.path.is_dir():
             raise UserError(f"is a directory, not a capture file: {self.path}")
@@ -45,6 +49,11 @@ class CaptureWriter:
             raise UserError(f"capture file exists already: {self.path} (--append adds a session to it)")
         if append and self.path.exists() and not empty:
             _check_is_capture(self.path)
+            held = _first_sample_n(self.path)
+            if n_sensors is not None and held is not None and held != n_sensors:
+                raise UserError(f"{self.path} holds SAMPLEs of {held} sensors and this rig has "
+                                f"{n_sensors}: a capture holds one rig (protocol S11.3); "
+                                "write this run to a new capture")
         self.append = append and self.path.exists() and not empty
         self._created = not self.path.exists() or empty
         self._size0 = 0 if self._created else self.path.stat().st_size
@@ -138,6 +147,19 @@ def _check_is_capture(path: Path) -> None:
     if first is None or first.status is not Status.OK or first.type is not MsgType.MARK:
         raise UserError(f"{path}: not a mousepose capture (it does not begin with a session "
                         "MARK frame): --append adds sessions only to a capture")
+
+
+def _first_sample_n(path: Path, chunk: int = 1 << 16) -> int | None:
+    """The ``n`` of a capture's first decoded SAMPLE (None: it has none), read up to it."""
+    from ..protocol import StreamDecoder
+
+    decoder = StreamDecoder()
+    with open(path, "rb") as fh:
+        while data := fh.read(chunk):
+            for e in decoder.feed(data):
+                if e.ok and e.type is MsgType.SAMPLE:
+                    return len(e.fields["sensors"])
+    return None
 
 
 def open_capture(path: Path | str):
