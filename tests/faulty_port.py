@@ -33,6 +33,7 @@ FAULTS = {
                           "shared clock's resync would be)",
     "read_errors_grow": "sensor 0's read_errors grows in every periodic HEALTH",
     "false_overflow": "every 500th SAMPLE flags X overflow on sensor 0 without the counts",
+    "other_n": "every 500th SAMPLE carries n - 1 sensors (its last block left out)",
     # 1.4 (issue 26): the rules the suite used to miss
     "crc_one_in_500": "every 500th frame, of any type, carries a bad CRC",
     "clock_from_zero": "t_us counts from 0 at the first tick (1.0's epoch), one tick early",
@@ -331,6 +332,10 @@ class FaultyPort:
                     body[SENSOR0 + 10 * i] &= ~ST_SKIPPED & 0xFF
             if f == "false_overflow" and self._samples % 500 == 0:
                 body[SENSOR0] |= ST_DXOVF
+            if f == "other_n" and self._samples % 500 == 0 and n > 1:
+                del body[2 + 7 + 10 * (n - 1):2 + 7 + 10 * n]     # its last sensor block
+                body[8] = n - 1
+                n -= 1
             if f.startswith("gyro_") and len(body) == 2 + 7 + 10 * n + GYRO_BLOCK + 2:
                 self._gyro(body, 2 + 7 + 10 * n)
             self._faulted = {i for i in range(n) if body[SENSOR0 + 10 * i] & ST_FAULT}

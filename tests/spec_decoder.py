@@ -7,7 +7,9 @@ file and the real decoder can disagree, and a test fails (tests/test_spec_decode
 
     dec = SpecDecoder()
     events = dec.feed(chunk) + ... + dec.flush()
-    # each event: {"status": ..., "type": ..., "fields": ..., "newer_minor": ...}
+    # each event: {"status": ..., "type": ..., "fields": ..., "newer_minor": ...}, and on a
+    # SAMPLE what S6.1.1 / S6.2.4 / S6.1.5 made of it (lost_before, restart, duplicate,
+    # out_of_order, other_n; absent: 0 / false), as S10's vectors list them
 
     boots = SpecBoots()          # S6.2.4's boots and S6.1.1's count, over the OK events
     told = boots.feed(event, version)   # for a SAMPLE: {"boot": rule or None, "lost": ...}
@@ -147,6 +149,7 @@ def classify(chunk: bytes) -> dict:
     event = {"status": "OK", "type": name, "fields": fields}
     if newer:
         event["newer_minor"] = True
+    event["_version"] = version     # for S6.2.4 (a); SpecDecoder takes it off
     return event
 
 
@@ -177,12 +180,38 @@ def _frame_events(run: bytes, head: bytes, length: int) -> list[dict]:
 class SpecDecoder:
     """Feed bytes in any chunks; events come out frame by frame (S2.3: at every 0x00)."""
 
-    def __init__(self):
+    def __init__(self, n: int | None = None):
+        self.boots = SpecBoots(n)   # S6.2.4, S6.1.1 over the OK events (n: S6.1.5's)
         self._head = bytearray()    # the current run's first 255 bytes
         self._tail = bytearray()    # and its last 255
         self._length = 0
 
     def feed(self, data: bytes) -> list[dict]:
+        events = self._feed(data)
+        for ev in events:
+            self._count(ev)
+        return events
+
+    def _count(self, ev: dict) -> None:
+        """S10 (1.4): an OK SAMPLE event also says what S6.1.1, S6.2.4 and S6.1.5 made of it
+        (``lost_before`` when not 0; ``restart``, ``duplicate``, ``out_of_order``,
+        ``other_n`` when true)."""
+        version = ev.pop("_version", None)
+        if ev["status"] != "OK":
+            return
+        told = self.boots.feed(ev, version)
+        if told is None:
+            return
+        lost = told["lost"]
+        if told["boot"] is not None:
+            ev["restart"] = True
+        if isinstance(lost, int) and lost:
+            ev["lost_before"] = lost
+        elif isinstance(lost, str):
+            ev[{"duplicate": "duplicate", "out of order": "out_of_order",
+                "other n": "other_n"}[lost]] = True
+
+    def _feed(self, data: bytes) -> list[dict]:
         events = []
         for byte in data:
             if byte == 0:
@@ -222,9 +251,12 @@ class SpecBoots:
     """S6.2.4's rule and S6.1.1's count over decoded events (``feed`` each OK event in stream
     order; damaged frames are not fed). ``feed`` returns, for a SAMPLE, a dict: ``boot`` (it
     begins a boot: the rule's name, or None) and ``lost`` (S6.1.1's k - 1, or "duplicate",
-    "out of order"); None for other events. Written from the text of S6.2.4 and S6.1.1."""
+    "out of order", or "other n": S6.1.5's SAMPLE of another n than the stream's, which
+    takes no part in either rule); None for other events. Written from the text of S6.2.4,
+    S6.1.1 and S6.1.5. ``n``: the stream's n (None: the first decoded SAMPLE's)."""
 
-    def __init__(self):
+    def __init__(self, n: int | None = None):
+        self.n = n               # S6.1.5: the stream's n
         self.a = None            # the latest decoded SAMPLE: (seq, t_us)
         self.c = None            # S6.1.1: the last counted SAMPLE: (seq, t_us)
         self.tick_hz = None      # (b2): the latest decoded INFO's
@@ -240,6 +272,11 @@ class SpecBoots:
         kind, f = ev["type"], ev["fields"]
         if kind not in ("SAMPLE", "INFO", "HEALTH", "ACK", "NAK"):
             return None      # S6.2.4: a MARK or a command is no device frame: skipped
+        if kind == "SAMPLE":
+            if self.n is None:
+                self.n = f["n"]
+            if f["n"] != self.n:     # S6.1.5: as if it were not in the stream
+                return {"boot": None, "lost": "other n"}
         prev, self.prev = self.prev, ev
         if kind == "INFO":
             self.tick_hz = f["tick_hz"] or None

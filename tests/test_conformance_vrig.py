@@ -173,6 +173,8 @@ BROKEN = [
     ("skipped_flag", {"S6.1.8.resync_rate"}),
     ("read_errors_grow", {"S6.3.read_errors"}),
     ("false_overflow", {"S6.1.6.saturated_added"}),
+    # S6.1.5 (1.4, review 11's M2): the other checks judge the SAMPLEs of INFO's n only
+    ("other_n", {"S6.1.5.n"}),
     ("sample_after_rate_ack", {"S8.4.frame_rate"}),
 ]
 

@@ -50,3 +50,20 @@ def test_bad_arguments_exit_nonzero_without_traceback():
 
     assert proc.returncode == 2
     assert b"Traceback" not in proc.stderr
+
+
+def test_a_sample_of_another_n_is_shown_flagged_and_counted(tmp_path):
+    # S6.1.5 (1.4, review 11's M2): the vector sample_of_another_n_skipped, as the command
+    # shows it: the n = 1 SAMPLE flagged other_n, the next one 0 lost, the counters say so
+    vector = next(v for v in load_vectors()["vectors"] if v["name"] == "sample_of_another_n_skipped")
+    capture = tmp_path / "capture.bin"
+    capture.write_bytes(bytes.fromhex(vector["wire"]))
+
+    proc = _run(str(capture))
+
+    lines = [json.loads(x) for x in proc.stdout.decode().splitlines()]
+    frames, counters = lines[:-1], lines[-1]["counters"]
+    assert [f.get("other_n", False) for f in frames] == [False, False, True, False]
+    assert [f["lost_before"] for f in frames] == [0, 0, 0, 0]
+    assert counters["other_n"] == 1 and counters["frames_lost"] == 0
+    assert counters["out_of_order"] == counters["restarts"] == 0

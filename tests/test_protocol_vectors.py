@@ -26,9 +26,12 @@ def test_cobs_check_value_matches_spec(vectors):
 def test_vector_decodes_to_expected_events(vector):
     events, counters = decode_bytes(bytes.fromhex(vector["wire"]))
 
-    got = [{"status": e.status.value, **({"type": e.type.name, "fields": e.fields} if e.ok else {})}
+    counted = ("lost_before", "restart", "duplicate", "out_of_order", "other_n")  # S10, 1.4
+    got = [{"status": e.status.value, **({"type": e.type.name, "fields": e.fields} if e.ok else {}),
+            **{k: getattr(e, k) for k in counted if e.ok and getattr(e, k)}}
            for e in events]
-    want = [{k: e[k] for k in ("status", "type", "fields") if k in e} for e in vector["events"]]
+    want = [{k: e[k] for k in ("status", "type", "fields") + counted if e.get(k)}
+            for e in vector["events"]]
     assert got == want
     assert counters.frames_ok == sum(e["status"] == "OK" for e in vector["events"])
     for e, w in zip(events, vector["events"]):

@@ -21,9 +21,13 @@ VECTORS = load_vectors()
 SPEC = (REPO_ROOT / "protocol" / "spec.md").read_text()
 
 
+# S10 (1.4): what S6.1.1, S6.2.4 and S6.1.5 made of a SAMPLE (absent: 0 / false)
+COUNTED = ("lost_before", "restart", "duplicate", "out_of_order", "other_n")
+
+
 def _want(vector: dict) -> list[dict]:
-    return [{k: e[k] for k in ("status", "type", "fields", "newer_minor") if k in e}
-            for e in vector["events"]]
+    return [{k: e[k] for k in ("status", "type", "fields", "newer_minor") + COUNTED
+             if e.get(k)} for e in vector["events"]]
 
 
 @pytest.mark.parametrize("vector", VECTORS["vectors"], ids=lambda v: v["name"])
@@ -66,7 +70,8 @@ def test_every_clause_has_a_vector_or_says_why_no_frame_shows_it():
 def _same(spec_events: list[dict], events) -> bool:
     ours = [{"status": e.status.value, **({"type": e.type.name, "fields": e.fields}
                                            if e.ok else {}),
-             **({"newer_minor": True} if e.newer_minor else {})} for e in events]
+             **({"newer_minor": True} if e.newer_minor else {}),
+             **{k: getattr(e, k) for k in COUNTED if e.ok and getattr(e, k)}} for e in events]
     return spec_events == ours
 
 

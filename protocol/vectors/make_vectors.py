@@ -275,6 +275,11 @@ def vectors() -> list[dict]:
     s3_body = bytes.fromhex(v[1]["body"])
     ok1 = v[0]["events"][0]
     ok3 = v[1]["events"][0]
+    # S10 (1.4): a SAMPLE event also says what S6.1.1, S6.2.4 and S6.1.5 make of it. The same
+    # frame again (k = 0, the clock not back, no INFO between) is a duplicate; a SAMPLE of n = 3
+    # after the stream's first SAMPLE of n = 1 is of another n
+    dup1 = dict(ok1, duplicate=True)
+    other3 = dict(ok3, other_n=True)
 
     # CRC_MISMATCH: flip bit 1 of the last CRC byte (kept non-zero, so the COBS structure holds).
     b = bytearray(s1_body); b[-1] ^= 0x02; assert b[-1] != 0
@@ -283,14 +288,14 @@ def vectors() -> list[dict]:
     # One flipped bit in a payload byte of a frame between two good ones.
     b = bytearray(s3_body); b[10] ^= 0x40; assert b[10] != 0
     v.append(bad("bit_flip_middle_frame", ["S2.6", "S3.3"],
-                 s1_wire + wire(bytes(b)) + s1_wire, [ok1, "CRC_MISMATCH", ok1],
+                 s1_wire + wire(bytes(b)) + s1_wire, [ok1, "CRC_MISMATCH", dup1],
                  "a flipped bit costs only the frame it hits"))
     # A byte dropped in transit: byte 12 of the encoded sample_n3 frame (a data byte).
     w = wire(s3_body)
     v.append(bad("dropped_byte", ["S2.6", "S3.3"], s1_wire + w[:12] + w[13:] + s1_wire,
-                 [ok1, "CRC_MISMATCH", ok1], "encoded byte 12 of sample_n3_flags lost"))
+                 [ok1, "CRC_MISMATCH", dup1], "encoded byte 12 of sample_n3_flags lost"))
     v.append(bad("dropped_code_byte", ["S2.6", "S2.7"], s1_wire + w[1:] + s1_wire,
-                 [ok1, "FRAMING", ok1], "the first COBS code byte of sample_n3_flags lost"))
+                 [ok1, "FRAMING", dup1], "the first COBS code byte of sample_n3_flags lost"))
     # TRUNCATED: the sample_n3 payload cut after sensor 1, with a valid CRC over what is left.
     head = s3_body[:2 + 7 + 20]
     v.append(bad("truncated_sample", ["S5.3", "S5.6"], wire(head + struct.pack("<H", crc16(head))),
@@ -378,25 +383,25 @@ def vectors() -> list[dict]:
                  "300 non-zero bytes without a delimiter, then a good frame"))
     v.append(bad("garbage_between_frames", ["S2.3", "S2.6"],
                  s1_wire + bytes.fromhex("deadbeef00") + s1_wire,
-                 [ok1, "FRAMING", ok1], "noise that happens to contain a 0x00"))
+                 [ok1, "FRAMING", dup1], "noise that happens to contain a 0x00"))
     v.append(bad("leading_garbage_and_empty_frames", ["S2.3", "S2.4"],
                  bytes.fromhex("414243") + b"\x00\x00\x00" + s1_wire + b"\x00",
                  ["FRAMING", ok1], "power-up noise, a run of delimiters, a frame"))
     v.append(bad("incomplete_tail", ["S5.6"], s1_wire + s1_wire[:-5], [ok1, "INCOMPLETE"],
                  "the stream ends inside a frame"))
     v.append(bad("noise_glued_to_frame", ["S2.8"], s1_wire + bytes.fromhex("7f3c") + s1_wire,
-                 [ok1, "FRAMING", ok1], "two noise bytes with no 0x00 before a frame cost no frame"))
+                 [ok1, "FRAMING", dup1], "two noise bytes with no 0x00 before a frame cost no frame"))
     v.append(bad("oversize_glued_to_frame", ["S2.5", "S2.8"], b"\x55" * 300 + s1_wire,
                  ["OVERSIZE", ok1], "a long run of noise, then a frame, no delimiter between"))
     v.append(bad("oversize_at_end_of_stream", ["S2.5", "S5.6"], s1_wire + b"\x55" * 300,
                  [ok1, "OVERSIZE"], "the stream ends inside an OVERSIZE run: OVERSIZE, once, "
                  "no INCOMPLETE"))
-    v.append(bad("lost_delimiter", ["S2.8"], s1_wire[:-1] + wire(s3_body), [ok1, ok3],
+    v.append(bad("lost_delimiter", ["S2.8"], s1_wire[:-1] + wire(s3_body), [ok1, other3],
                  "the 0x00 between two frames lost: both still decode"))
     # 1.4, S2.8: two delimiters lost in a row: the two glued frames before the last are one
     # frame of their own (one error), the last is recovered.
     v.append(bad("two_delimiters_lost", ["S2.8", "S2.6"],
-                 s1_wire + s1_wire[:-1] + s1_wire[:-1] + s1_wire, [ok1, "CRC_MISMATCH", ok1],
+                 s1_wire + s1_wire[:-1] + s1_wire[:-1] + s1_wire, [ok1, "CRC_MISMATCH", dup1],
                  "sample_n1_basic four times, the 2nd and 3rd delimiters lost: one error for "
                  "the two glued frames, the fourth frame recovered"))
     # 1.4, S2.5: a run of 256..510 bytes: the 240 noise bytes before the recovered frame are
@@ -425,9 +430,50 @@ def vectors() -> list[dict]:
               "wire": (b"\x00" + wire(b0) + wire(b1)).hex(),
               "events": [{"status": "OK", "type": "INFO", "fields": boot_info},
                          {"status": "OK", "type": "SAMPLE", "fields": first}]})
-    v.append(bad("two_frames_back_to_back", ["S2.1"], s1_wire + wire(s3_body), [ok1, ok3],
+    v.append(bad("two_frames_back_to_back", ["S2.1"], s1_wire + wire(s3_body), [ok1, other3],
                  "no extra delimiters needed between frames"))
-    return v + gyro_vectors()
+    return v + other_n_vectors() + gyro_vectors()
+
+
+# ---- S6.1.5 (1.4, review 11's M2): a SAMPLE of another n is as if it were not there ---------
+
+def _n2(seq: int, t_us: int) -> dict:
+    """A SAMPLE of the stream's n = 2 at 1 kHz, frame_hz 1000 (seq k at t_us 5000 + 1000 k, as S1)."""
+    return {"seq": seq, "t_us": t_us, "n": 2,
+            "sensors": [sensor(0x03, 10 * seq, -seq, 0), sensor(0x01, 0, 0, 0)]}
+
+
+def _stream(name: str, clause: list[str], note: str, frames: list[tuple[dict, dict]]) -> dict:
+    """A vector of several SAMPLEs at 1.4: (fields, what S6.1.1 / S6.2.4 / S6.1.5 make of it)."""
+    data = b"".join(wire(body(VERSION_1_4, 0x01, sample_payload(f))) for f, _ in frames)
+    return {"name": name, "clause": clause, "note": note, "wire": data.hex(),
+            "events": [dict({"status": "OK", "type": "SAMPLE", "fields": f}, **told)
+                       for f, told in frames]}
+
+
+def other_n_vectors() -> list[dict]:
+    # The stream's n is its first decoded SAMPLE's, 2 (no host n given). By S6.1.1 seq 11
+    # after 10 is counted (k = 1, 0 lost); the n = 1 SAMPLE is other_n and takes no part in
+    # S6.1.1 or S6.2.4, so seq 12 is judged against seq 11: k = 1, 0 lost, no boot (d = 1000
+    # from a = seq 11). Were the n = 1 SAMPLE counted it would have lost_before 999 (k = 1000)
+    # and seq 12 would be out of order (k = 12 - 1011 mod 2^16 = 64537 >= 2^15).
+    odd = {"seq": 1011, "t_us": 1_016_000, "n": 1, "sensors": [sensor(0x01, 0, 0, 0)]}
+    v = [_stream("sample_of_another_n_skipped", ["S6.1.5", "S6.1.1"],
+                 "SAMPLEs of n = 2 seq 10, 11; one of n = 1 seq 1011; n = 2 seq 12: the "
+                 "third is other_n, the fourth loses nothing",
+                 [(_n2(10, 15_000), {}), (_n2(11, 16_000), {}), (odd, {"other_n": True}),
+                  (_n2(12, 17_000), {})])]
+    # The n = 1 SAMPLE's clock is behind seq 11's (d = 5000 - 16000 mod 2^32 >= 2^31): read
+    # as the stream's it would begin a boot by S6.2.4 (b1), and seq 12 (the same seq, d =
+    # 12000 from it) would then be a duplicate of it. It is of another n: no boot, and seq
+    # 12 is judged against seq 11 (a = c = seq 11: k = 1, s = 1, d = 1000): 0 lost, no boot.
+    back = {"seq": 12, "t_us": 5_000, "n": 1, "sensors": [sensor(0x01, 0, 0, 0)]}
+    v.append(_stream("sample_of_another_n_no_boot", ["S6.1.5", "S6.2.4", "S6.1.1"],
+                     "SAMPLEs of n = 2 seq 10, 11; one of n = 1 seq 12 whose t_us went back "
+                     "(S6.2.4 (b1) were it of the stream); n = 2 seq 12: no restart, 0 lost",
+                     [(_n2(10, 15_000), {}), (_n2(11, 16_000), {}), (back, {"other_n": True}),
+                      (_n2(12, 17_000), {})]))
+    return v
 
 
 # ---- S6.1.9 the gyro (1.4) ------------------------------------------------------------------
@@ -574,8 +620,8 @@ _BOOTS = ("a host-side rule over a stream of frames: tests/test_boot_rule.py run
           "reference decoder, capture reader, daemon timeline and the spec-only decoder")
 NOT_SHOWN = {
     "S1.5": "which passages bind a device (normative or informative): no frame shows it",
-    "S6.1.1": _SEQ, "S6.1.2": _SEQ, "S6.1.2.exact": _SEQ, "S6.1.3": _SEQ, "S6.1.6": _SEQ,
-    "S6.1.8": _SEQ, "S6.2.4": _BOOTS, "S6.3.1": _SEQ, "S6.3.2": _SEQ,
+    "S6.1.2": _SEQ, "S6.1.2.exact": _SEQ, "S6.1.3": _SEQ, "S6.1.6": _SEQ,
+    "S6.1.8": _SEQ, "S6.3.1": _SEQ, "S6.3.2": _SEQ,
     "S7.1": _DEV, "S7.2": _SEQ, "S7.3": _DEV, "S7.4": _SEQ, "S7.5": _DEV, "S7.6": _SEQ,
     "S8.1": _SEQ, "S8.2": _SEQ, "S8.4": _SEQ, "S8.4.cpi": _SEQ,
     "S11.1": "a rule on capture files (sessions, --append)", "S11.3": _BOOTS,

@@ -37,7 +37,7 @@ class Connector:
         s = self.settings
         port = open_port(s.port, s.baud)
         try:
-            link = DeviceLink(port, on_bytes=self.on_bytes)
+            link = DeviceLink(port, on_bytes=self.on_bytes, n=s.n_sensors)
             info = link.handshake()
             if info["n"] != s.n_sensors:
                 raise DeviceError(f"the device reads {info['n']} sensors but the rig file "

@@ -288,7 +288,7 @@ class Daemon:
                 st.last_health = e.fields
             return
         f = e.fields
-        if f["n"] != self.n:
+        if e.other_n:       # S6.1.5: the decoder (told the rig's n) skips it, and so do we
             st.other_errors += 1
             return
         rebooted = self.timeline.is_reboot(f["t_us"], f["seq"], e.restart)
@@ -351,9 +351,6 @@ class Daemon:
         timeline can place them without a boot, a wrap or a gap; else ``_event`` each.
         ``last``: the arrival estimate of the run's last frame; ``arrived``: of each (None: a
         poll of this run alone, whose last frame arrived at the poll)."""
-        if run.status.shape[1] != self.n:
-            self.stats.other_errors += len(run)
-            return
         session_us = self.timeline.sample_run(run.t_us, run.seq, last)
         if session_us is None:
             if arrived is None:

@@ -276,6 +276,8 @@ def _find_boots(s: Session) -> Boots:
             rule.info(e.fields, e.version or 0)
             if rule.pending and not was:
                 info_at = i
+        elif e.ok and e.type is MsgType.SAMPLE and e.other_n:
+            pass    # S6.1.5 (1.4): not in the stream for S6.2.4 (the S6.1.5 check FAILs it)
         elif e.ok and e.type is MsgType.SAMPLE:
             # S6.1.1: a boot's stream starts at seq 0 (an INFO of kind 0 that answered a
             # command, device 9's answer_info_kind0, begins no boot)
@@ -955,9 +957,15 @@ def _stream(s: Session) -> Window:
     return w
 
 
+def _every_sample(s: Session, w: Window) -> list[Event]:
+    """The window's SAMPLEs, those of another ``n`` too (S6.1.5: the device numbered and
+    sent them; ``Window.samples`` holds only the stream's n)."""
+    return [e for e in s.obs.events(w.start, w.end) if e.ok and e.type is MsgType.SAMPLE]
+
+
 @check("S6.1.1", "seq", "SAMPLE seq increments by 1 mod 2^16")
 def _seq(s: Session) -> str:
-    smp = _stream(s).samples
+    smp = _every_sample(s, _stream(s))     # the device's seq counts a SAMPLE of another n
     runs = _same_boot_runs(s, smp)
     dropped = 0
     for run in runs:   # a reboot restarts seq (S6.2.4): judged within each boot
@@ -1133,8 +1141,14 @@ def _clock(s: Session) -> str:
 
 @check("S6.1.5", "n", "n in every SAMPLE equals n in INFO")
 def _n(s: Session) -> str:
-    ns = {e.fields["n"] for e in _stream(s).samples}
-    expect(ns == {s.info["n"]}, f"SAMPLE n {sorted(ns)}, INFO n {s.info['n']}")
+    try:
+        w = _stream(s)
+    except _Fail:       # fewer than 3 SAMPLEs of INFO's n: judge every SAMPLE that came
+        w = s.stream
+    smp = _every_sample(s, w)
+    ns = {e.fields["n"] for e in smp}
+    expect(ns == {s.info["n"]}, f"SAMPLE n {sorted(ns)}, INFO n {s.info['n']} "
+                                f"({sum(e.other_n for e in smp)} of {len(smp)} of another n)")
     return f"n = {s.info['n']}"
 
 
@@ -1776,6 +1790,9 @@ def run_checks(link: DeviceLink, only: list[str] | None = None, seconds: float =
         return Report([Result("S6.2.fields", "S6.2", "INFO on request", verdict, evidence)],
                       obs.figures, NOT_CHECKABLE)
     session = Session(obs, dict(info), seconds, host_clock)
+    # S6.1.5 (1.4): the stream's n is the INFO's from here on (a host configured for it);
+    # the checks judge SAMPLEs of that n, S6.1.5's check every SAMPLE
+    link.decoder.n = info["n"]
     session.minor = info_ev.version & 0x0F   # judged by the minor it announces
     obs.cpi_answer_us = int(CPI_ANSWER_TICKS + info.get("resync_skip_ticks", 0)) \
         * 1_000_000 // max(1, info["tick_hz"])

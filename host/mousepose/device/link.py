@@ -87,9 +87,12 @@ class DeviceLink:
     returns them first.
     """
 
-    def __init__(self, port: serial.SerialBase, on_bytes: Callable[[bytes], None] | None = None):
+    def __init__(self, port: serial.SerialBase, on_bytes: Callable[[bytes], None] | None = None,
+                 n: int | None = None):
         self.port = port
-        self.decoder = StreamDecoder()
+        # n: the sensor count the host is configured for (S6.1.5: a SAMPLE of another n is
+        # flagged other_n); None: the first decoded SAMPLE's
+        self.decoder = StreamDecoder(n)
         self.on_bytes = on_bytes
         self._tag = 0
         self._pending: deque[Event] = deque()

@@ -179,7 +179,9 @@ class Observer:
         return [x.event for x in self.log[start:end]]
 
     def ok(self, mtype: MsgType, start: int = 0, end: int | None = None) -> list[Event]:
-        return [e for e in self.events(start, end) if e.ok and e.type is mtype]
+        """Decoded frames of ``mtype``; SAMPLEs of the stream's ``n`` only (S6.1.5, 1.4: one
+        of another ``n`` is as if it were not there, and only the S6.1.5 check reads it)."""
+        return [e for e in self.events(start, end) if e.ok and e.type is mtype and not e.other_n]
 
     def damaged(self, start: int = 0, end: int | None = None) -> list[Event]:
         """Frames from the device that did not decode (line damage or a broken device)."""

@@ -62,7 +62,10 @@ class Event:
     (truncated to the first ``MAX_ENCODED + 1`` bytes for OVERSIZE); ``offset`` is the stream
     offset of its first byte and ``length`` its full length. For OK frames ``type`` and
     ``fields`` hold the message; for SAMPLEs ``lost_before`` is the number of SAMPLEs the
-    sequence numbers say were lost just before this one (S6.1.1).
+    sequence numbers say were lost just before this one (S6.1.1). ``other_n``: a SAMPLE whose
+    ``n`` is not the stream's (S6.1.5, 1.4's review 11 M2): reported with its fields, and no
+    part of S6.1.1 or S6.2.4 (no ``lost_before``, never a duplicate, out of order or restart,
+    and the SAMPLEs around it are judged as if it were not there).
     """
 
     status: Status
@@ -77,6 +80,7 @@ class Event:
     duplicate: bool = False
     out_of_order: bool = False
     restart: bool = False
+    other_n: bool = False
 
     @property
     def ok(self) -> bool:
@@ -91,7 +95,7 @@ class Event:
                 out["newer_minor"] = True
             if self.type is MsgType.SAMPLE:
                 out["lost_before"] = self.lost_before
-                for flag in ("duplicate", "out_of_order", "restart"):
+                for flag in ("duplicate", "out_of_order", "restart", "other_n"):
                     if getattr(self, flag):
                         out[flag] = True
             out["fields"] = self.fields
@@ -157,7 +161,8 @@ class Counters:
     frames_lost: int = 0     # SAMPLEs the sequence numbers say are missing
     duplicates: int = 0
     out_of_order: int = 0
-    restarts: int = 0        # device reboots seen (INFO, then seq 0)
+    restarts: int = 0        # device boots S6.2.4 found (SAMPLEs flagged restart)
+    other_n: int = 0         # SAMPLEs of another n than the stream's (S6.1.5: skipped)
 
     def to_json(self) -> dict:
         return {
@@ -166,7 +171,7 @@ class Counters:
             "by_type": dict(self.by_type), "newer_minor": self.newer_minor,
             "seq_gaps": self.seq_gaps, "frames_lost": self.frames_lost,
             "duplicates": self.duplicates, "out_of_order": self.out_of_order,
-            "restarts": self.restarts,
+            "restarts": self.restarts, "other_n": self.other_n,
         }
 
 
@@ -251,13 +256,19 @@ def decode_body(body: bytes) -> tuple[Status, MsgType | None, dict | None, int |
 class StreamDecoder:
     """Feed bytes, get events. Keeps ``counters``; never raises on wire data.
 
-        dec = StreamDecoder()
+        dec = StreamDecoder()           # or StreamDecoder(n=3): a host configured for 3 sensors
         for chunk in chunks:
             for ev in dec.feed(chunk): ...
         for ev in dec.flush(): ...      # at end of stream: INCOMPLETE tail, if any
+
+    ``n`` is the stream's sensor count (S6.1.5, 1.4): the one the host is configured for, or,
+    None, the ``n`` of the first decoded SAMPLE (then ``self.n`` holds it). A SAMPLE of another
+    ``n`` is flagged ``other_n`` and counted (``counters.other_n``) and takes no part in S6.1.1
+    or S6.2.4.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, n: int | None = None) -> None:
+        self.n = n
         self.counters = Counters()
         self._buf = bytearray()
         self._buf_offset = 0            # stream offset of _buf[0]
@@ -517,9 +528,17 @@ class StreamDecoder:
         c.newer_minor += newer
         ev = Event(Status.OK, offset, len(chunk), chunk, mtype, fields, version, newer)
         if mtype is MsgType.SAMPLE:
-            self._account_seq(ev)
-            if not newer and (len(chunk), version, fields["n"]) != self._run_id:
-                self._learn_run(len(chunk), version, fields["n"])
+            if self.n is None:
+                self.n = fields["n"]     # S6.1.5: the stream's n, from its first SAMPLE
+            if fields["n"] != self.n:
+                # S6.1.5 (1.4, review 11's M2): reported and counted, and as if absent for
+                # S6.1.1 and S6.2.4 (nor does a run of the fast paths learn its length)
+                ev.other_n = True
+                c.other_n += 1
+            else:
+                self._account_seq(ev)
+                if not newer and (len(chunk), version, fields["n"]) != self._run_id:
+                    self._learn_run(len(chunk), version, fields["n"])
         elif mtype is MsgType.INFO:
             self._boots.info(fields, version)    # S6.2.1: a boot INFO begins a boot (S6.2.4)
         else:
