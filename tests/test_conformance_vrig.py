@@ -359,20 +359,23 @@ def test_the_return_window_counts_only_ticks_that_read_the_bus():
 
 
 def test_a_set_cpi_s_answer_is_waited_for_by_its_own_bound_at_a_slow_tick():
-    # S8.1 (1.4, review 8's M1): max(500 ms, (6 + resync_skip_ticks) tick periods) for
-    # SET_CPI's answer (600 ms at 10 Hz), 500 ms for every other
-    from mousepose.device.conformance import CPI_ANSWER_TICKS
+    # S8.1 (1.4, review 8's M1, review 11's L6): max(500 ms, (7 + resync_skip_ticks) tick
+    # periods) for SET_CPI's answer (700 ms at 10 Hz: its CONFIGURATION tick at most 6 ticks
+    # after the command's, the ACK in that tick's period), 500 ms for every other
+    from mousepose.device.conformance import CPI_ANSWER_TICKS, cpi_answer_us
     from mousepose.device.observer import LinkFigures, Observer
 
     assert CPI_ANSWER_TICKS == 6   # firmware/test/host/test_cpi_bound.c: the searched worst
     obs = Observer.__new__(Observer)
     obs.figures = LinkFigures()
     obs.figures.rtt_ms = [10.0]
-    obs.cpi_answer_us = CPI_ANSWER_TICKS * 1_000_000 // 10
-    assert obs.answer_deadline_us(slow=True) == 600_000 + 20_000
+    obs.cpi_answer_us = cpi_answer_us({"tick_hz": 10, "resync_skip_ticks": 0})
+    assert obs.answer_deadline_us(slow=True) == 700_000 + 20_000
     assert obs.answer_deadline_us() == 500_000 + 20_000
-    obs.cpi_answer_us = (CPI_ANSWER_TICKS + 1) * 1_000_000 // 1000   # 1 kHz: 7 ms, 500 ms holds
+    obs.cpi_answer_us = cpi_answer_us({"tick_hz": 1000, "resync_skip_ticks": 1})   # 8 ms
+    assert obs.cpi_answer_us == 8_000
     assert obs.answer_deadline_us(slow=True) == 500_000 + 20_000
+    assert cpi_answer_us({"tick_hz": 1, "resync_skip_ticks": 0}) == 7_000_000
 
 
 def test_a_dropped_health_is_judged_by_its_exact_share_of_the_dropped_bytes():

@@ -53,7 +53,7 @@ HOST_STALL_S = 0.1            # S7.4.clock: a host that did not read for this lo
 RESYNC_MIN_US = 16_000        # S6.1.8: at most one resync (SKIPPED tick) per 16 ms
 VALID_ID1 = (0x30, 0x31)      # S6.2, S12.1: the PRODUCT_ID1 an FCT3065 answers
 WRITE_RECOVERY_US = 100       # S12.2, S6.2.3: a write's recovery before the next tick's reads
-CPI_ANSWER_TICKS = 6          # S8.1, S8.4.cpi: SET_CPI's ACK within 6 + resync_skip_ticks ticks
+CPI_ANSWER_TICKS = 6          # S8.4.cpi: SET_CPI's CONFIGURATION within 6 + resync_skip_ticks ticks
 MAX_DELTA = 128               # S12.1: a chip's DELTA_X/Y is 8 bits (-128..127) per read
 ID_SETTLE_TICKS = 30          # S6.1.8: a sensor is OK again within 20 ticks that read the bus
 
@@ -1760,6 +1760,15 @@ def _info_answering(obs: Observer, start: int, i: int, ack: Event) -> tuple[Even
         return e, j
 
 
+def cpi_answer_us(info: dict) -> int:
+    """S8.1 (1.4, review 11's L6): device time a SET_CPI's ACK may take after its delimiter
+    beyond 500 ms: (7 + resync_skip_ticks) tick periods, the CONFIGURATION write's tick being
+    at most CPI_ANSWER_TICKS + resync_skip_ticks ticks after the command's tick (S8.4.cpi)
+    and the ACK queued in that tick's period (the + 1: a delimiter at the start of its tick)."""
+    ticks = CPI_ANSWER_TICKS + 1 + int(info.get("resync_skip_ticks", 0))
+    return ticks * 1_000_000 // max(1, info["tick_hz"])
+
+
 def run_checks(link: DeviceLink, only: list[str] | None = None, seconds: float = 2.0,
                latency_ms: float = 0.0, host_clock: bool = True,
                byte_exact: bool = False) -> Report:
@@ -1794,8 +1803,7 @@ def run_checks(link: DeviceLink, only: list[str] | None = None, seconds: float =
     # the checks judge SAMPLEs of that n, S6.1.5's check every SAMPLE
     link.decoder.n = info["n"]
     session.minor = info_ev.version & 0x0F   # judged by the minor it announces
-    obs.cpi_answer_us = int(CPI_ANSWER_TICKS + info.get("resync_skip_ticks", 0)) \
-        * 1_000_000 // max(1, info["tick_hz"])
+    obs.cpi_answer_us = cpi_answer_us(info)
     session.byte_exact = byte_exact
     results = []
     for c in CHECKS:

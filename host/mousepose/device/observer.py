@@ -118,8 +118,8 @@ class Observer:
         self.link = link
         self.log: list[Logged] = []
         self.figures = LinkFigures(declared_latency_ms=latency_ms)
-        # S8.1 (1.4): a SET_CPI's answer may take (6 + resync_skip_ticks) tick periods when that
-        # is longer than 500 ms (a tick_hz below 12); set from the device's INFO
+        # S8.1 (1.4): a SET_CPI's answer may take (7 + resync_skip_ticks) tick periods when that
+        # is longer than 500 ms (a tick_hz below 14); set from the device's INFO
         self.cpi_answer_us = 0
         self.wrong_answer_info: list[str] = []   # S6.2.1: GET_INFO answers of another kind/tag
         self._dev_us: int | None = None
