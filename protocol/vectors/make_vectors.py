@@ -410,6 +410,20 @@ def vectors() -> list[dict]:
     v.append(bad("oversize_run_short_prefix", ["S2.5", "S2.8"], b"\x55" * 240 + s1_wire,
                  ["FRAMING", ok1], "240 noise bytes glued to a frame: a 262-byte run whose "
                  "prefix of 240 bytes is a frame of its own"))
+    # 1.4, S2.8 (review 11's L8): in an OVERSIZE run the search starts with the whole 255-byte
+    # window (a proper suffix of the run). The only frame that fills it is a 254-byte body
+    # (255 encoded bytes): a newer minor's SAMPLE of n = 8 with its gyro block (100 payload
+    # bytes) and 150 bytes of that minor's fields (2 + 250 + 2 = 254). Glued behind 10 noise
+    # bytes: a 265-byte run, P = 10 bytes before it (code 0x55 past their end: FRAMING).
+    big = dict(S8, gyro=gyro(0x01, 1, 2, 3))
+    b = body(VERSION_NEWER, 0x01, sample_payload(big) + b"\x99" * 150)
+    assert len(b) == 254 and len(wire(b)) == 256
+    v.append({"name": "oversize_run_whole_window", "clause": ["S2.8", "S2.5"],
+              "note": "10 noise bytes glued to a 255-byte frame (a newer minor's SAMPLE of a "
+                      "254-byte body): the 255-byte window itself is the recovered frame",
+              "wire": (b"\x55" * 10 + wire(b)).hex(), "newer_minor": True,
+              "events": [{"status": "FRAMING"},
+                         {"status": "OK", "type": "SAMPLE", "newer_minor": True, "fields": big}]})
     # S6.1.5, S6.2.1, S7.2 (1.4): a power-on boot: BOOT INFO (n = 3, tick_hz 1000, frame_hz
     # 500; sensor 2 an empty socket: its probe read 0xFF), then seq 0. S7.2: H = 320 idle ticks,
     # probe at 321, PRODUCT_ID2 at 322, init writes 323..326, boot tick B = 326, seq 0 at tick

@@ -158,7 +158,7 @@ class Counters:
     by_type: dict[str, int] = field(default_factory=dict)
     newer_minor: int = 0
     seq_gaps: int = 0        # SAMPLEs after which one or more were missing
-    frames_lost: int = 0     # SAMPLEs the sequence numbers say are missing
+    frames_lost: int = 0     # sum of lost_before: SAMPLEs S6.1.1's count skipped (review 11's L10)
     duplicates: int = 0
     out_of_order: int = 0
     restarts: int = 0        # device boots S6.2.4 found (SAMPLEs flagged restart)
