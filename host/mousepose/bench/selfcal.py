@@ -293,8 +293,8 @@ def calibration_covariance(true, push_m_s=(0.15, 0.35, 0.6), spin_rad_s=(1.6, 4.
     trs += [("spin", kinesim.make("spin", turns=turns, turn_deg_s=math.degrees(w))) for w in spin_rad_s]
     for kind, tr in trs:
         m = np.linalg.norm(sensor_displacements_mm(true.positions_mm, tr.read_twists()), axis=2)
-        info += run_information(kind, m, np.full(m.shape[0], float(tr.read_period_us)), true.scale,
-                                true.speed_k, rho, true.cpi)
+        info += run_information(kind, m, m * 1e3 / tr.read_period_us, true.scale, true.speed_k,
+                                rho, true.cpi)
     return scale_covariance(info, np.ones(true.n_sensors, bool))
 
 

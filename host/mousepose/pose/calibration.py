@@ -486,10 +486,10 @@ def _ssr(nominal: Rig, runs: list[Run], k: np.ndarray, scale: np.ndarray) -> np.
     return np.nansum(cal.residual_counts**2, axis=0)
 
 
-def run_information(kind: str, m_mm: np.ndarray, dt_us: np.ndarray, scale, k, rho_mm, cpi: float,
+def run_information(kind: str, m_mm: np.ndarray, v_m_s: np.ndarray, scale, k, rho_mm, cpi: float,
                     noise: EstimatorOptions | None = None) -> np.ndarray:
     """(N, 3, 3) the Fisher information one run gives about each sensor's (scale, k, radius),
-    from its floor motion per read ``m_mm`` (F, N) over the reads' intervals ``dt_us`` (F,) and
+    from its floor motion per read ``m_mm`` (F, N) at the floor speed ``v_m_s`` (F, N) and
     the noise model of ``noise`` (the estimator's: per read and axis ``rel_sigma |c|`` and
     ``jitter_sigma_counts`` while moving; the run's total quantised once, 1/12 count^2).
 
@@ -502,9 +502,7 @@ def run_information(kind: str, m_mm: np.ndarray, dt_us: np.ndarray, scale, k, rh
     o = noise or EstimatorOptions()
     c0 = cpi / MM_PER_INCH
     scale, k = np.asarray(scale, float), np.asarray(k, float)
-    m = np.asarray(m_mm, float)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        v = np.where(np.asarray(dt_us)[:, None] > 0, m * 1e3 / np.asarray(dt_us, float)[:, None], 0.0)
+    m, v = np.asarray(m_mm, float), np.asarray(v_m_s, float)
     var = _total_var(c0 * scale * m * (1.0 - k * v), o)
     g = np.zeros((m.shape[1], 3))
     g[:, 0] = c0 * np.sum(m * (1.0 - k * v), axis=0)
@@ -564,10 +562,10 @@ def _runs_scale_sd(nominal: Rig, runs: list[Run], cal: Calibration, fit_k: np.nd
         t = np.arange(f, dtype=np.int64) * 1000 if r.t_us is None else np.asarray(r.t_us, np.int64)
         dx, dy = np.asarray(r.dx_counts, float), np.asarray(r.dy_counts, float)
         dt = np.diff(t, prepend=t[0]).astype(float)
-        m = floor_speed_m_s(rig, Reads(t_us=t, dx_counts=dx, dy_counts=dy)) * dt[:, None] * 1e-3
+        v = floor_speed_m_s(rig, Reads(t_us=t, dx_counts=dx, dy_counts=dy))
         used = np.isfinite(cal.residual_counts[j])
-        info += np.where(used[:, None, None],
-                         run_information(r.kind, m, dt, rig.scale, rig.speed_k, rho, nominal.cpi, o), 0.0)
+        info += np.where(used[:, None, None], run_information(
+            r.kind, v * dt[:, None] * 1e-3, v, rig.scale, rig.speed_k, rho, nominal.cpi, o), 0.0)
         chi += np.where(used, np.nan_to_num(cal.residual_counts[j]) ** 2 / (2 * _total_var(np.hypot(dx, dy), o)), 0.0)
         runs_used += used
     dof = 2 * runs_used - 4 - np.asarray(fit_k, int)
