@@ -533,18 +533,19 @@ def scale_covariance(info: np.ndarray, fit_k: np.ndarray) -> np.ndarray:
 
 def best_known_scale(cov: np.ndarray, scale, k) -> tuple[np.ndarray, np.ndarray]:
     """(N,) the floor speed (m/s) where each sensor's reading ``scale (1 - k v)`` is known
-    best, and its relative sd there, from the (scale, k) covariance ``cov`` (N, 2, 2)."""
+    best, and its relative sd there, from the (scale, k) covariance ``cov`` (N, 2, 2).
+
+    The reading's variance is a quadratic in v, ``a (1 - k v)^2 - 2 b s v (1 - k v) + c s^2 v^2``
+    (a, b, c: var scale, cov, var k); its vertex ``v = (a k + b s) / (a k^2 + 2 b k s + c s^2)``
+    is the least, taken at v >= 0. Where the v^2 term is 0 (k neither fitted nor non-zero) the
+    variance is the same at every speed: v = 0, the sd at rest."""
     scale, k = np.asarray(scale, float), np.asarray(k, float)
-    vs, sds = [], []
-    for i in range(cov.shape[0]):
-        a, b, c = cov[i, 0, 0], cov[i, 0, 1], cov[i, 1, 1]
-        # var(v) = (1 - k v)^2 a - 2 (1 - k v) s v b + s^2 v^2 c, minimised over v >= 0
-        grid = np.linspace(0.0, 2.0, 401)
-        var = (1 - k[i] * grid) ** 2 * a - 2 * (1 - k[i] * grid) * scale[i] * grid * b + (scale[i] * grid) ** 2 * c
-        j = int(np.argmin(var))
-        vs.append(float(grid[j]))
-        sds.append(float(np.sqrt(max(var[j], 0.0)) / (scale[i] * (1 - k[i] * grid[j]))))
-    return np.array(vs), np.array(sds)
+    a, b, c = cov[:, 0, 0], cov[:, 0, 1], cov[:, 1, 1]
+    curv = a * k**2 + 2 * b * k * scale + c * scale**2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        v = np.where(curv > 0, np.maximum((a * k + b * scale) / curv, 0.0), 0.0)
+    var = (1 - k * v) ** 2 * a - 2 * (1 - k * v) * scale * v * b + (scale * v) ** 2 * c
+    return v, np.sqrt(np.maximum(var, 0.0)) / (scale * (1 - k * v))
 
 
 def _runs_scale_sd(nominal: Rig, runs: list[Run], cal: Calibration, fit_k: np.ndarray):
