@@ -276,3 +276,13 @@ def test_append_refuses_a_capture_of_another_sensor_count(tmp_path):
     with CaptureWriter(cap, append=True, n_sensors=3) as w:
         w.write(sample(3))
     assert cap.read_bytes().startswith(data) and len(cap.read_bytes()) > len(data)
+    # the first SAMPLE past the first read (64 KiB) behind line noise: still found, in the
+    # same pass that saw the MARK; a MARK past the head (256 bytes) is no capture's beginning
+    late = tmp_path / "late.bin"
+    late.write_bytes(data[:data.index(b"\x00", 1) + 1] + b"\xff\x01\x00" * 30_000 + b"\x00" + sample(3))
+    with pytest.raises(UserError, match="holds SAMPLEs of 3 sensors and this rig has 2"):
+        CaptureWriter(late, append=True, n_sensors=2)
+    padded = tmp_path / "padded.bin"
+    padded.write_bytes(b"\x00" * 256 + data)
+    with pytest.raises(UserError, match="not a mousepose capture"):
+        CaptureWriter(padded, append=True, n_sensors=3)

@@ -19,6 +19,7 @@ removed on close: a failed run leaves nothing that looks like a result.
 
 from __future__ import annotations
 
+import itertools
 import os
 import time
 from pathlib import Path
@@ -48,8 +49,7 @@ class CaptureWriter:
         if self.path.exists() and not append and not empty:
             raise UserError(f"capture file exists already: {self.path} (--append adds a session to it)")
         if append and self.path.exists() and not empty:
-            _check_is_capture(self.path)
-            held = _first_sample_n(self.path)
+            held = _capture_sample_n(self.path)
             if n_sensors is not None and held is not None and held != n_sensors:
                 raise UserError(f"{self.path} holds SAMPLEs of {held} sensors and this rig has "
                                 f"{n_sensors}: a capture holds one rig (protocol S11.3); "
@@ -132,34 +132,32 @@ class CaptureWriter:
         self.close()
 
 
-def _check_is_capture(path: Path) -> None:
-    """A UserError unless ``path`` begins as a capture does: a MARK frame (S11.2)."""
+# a capture begins with its session's MARK frame (S11.2): it ends within these bytes
+_HEAD = 256
+
+
+def _capture_sample_n(path: Path, chunk: int = 1 << 16) -> int | None:
+    """The ``n`` of a capture's first decoded SAMPLE (None: it has none), read up to it in one
+    pass; a UserError unless ``path`` begins as a capture does: its first frame a MARK, ending
+    within its first ``_HEAD`` bytes (S11.2), so a file that is no capture is refused from its
+    first read."""
     from ..protocol import StreamDecoder
     from ..protocol.stream import Status
 
+    decoder = StreamDecoder()
     try:
         with open(path, "rb") as fh:
-            head = fh.read(256)
+            frames = [e for e in decoder.feed(fh.read(max(chunk, _HEAD))) if e.length]
+            first = frames[0] if frames else None
+            if (first is None or first.status is not Status.OK or first.type is not MsgType.MARK
+                    or first.offset + first.length >= _HEAD):     # its delimiter past the head
+                raise UserError(f"{path}: not a mousepose capture (it does not begin with a "
+                                "session MARK frame): --append adds sessions only to a capture")
+            rest = (e for data in iter(lambda: fh.read(chunk), b"") for e in decoder.feed(data))
+            return next((len(e.fields["sensors"]) for e in itertools.chain(frames, rest)
+                         if e.ok and e.type is MsgType.SAMPLE), None)
     except OSError as exc:
         raise UserError(f"{path}: cannot read: {exc.strerror or exc}") from None
-    events = StreamDecoder().feed(head)
-    first = next((e for e in events if e.length), None)
-    if first is None or first.status is not Status.OK or first.type is not MsgType.MARK:
-        raise UserError(f"{path}: not a mousepose capture (it does not begin with a session "
-                        "MARK frame): --append adds sessions only to a capture")
-
-
-def _first_sample_n(path: Path, chunk: int = 1 << 16) -> int | None:
-    """The ``n`` of a capture's first decoded SAMPLE (None: it has none), read up to it."""
-    from ..protocol import StreamDecoder
-
-    decoder = StreamDecoder()
-    with open(path, "rb") as fh:
-        while data := fh.read(chunk):
-            for e in decoder.feed(data):
-                if e.ok and e.type is MsgType.SAMPLE:
-                    return len(e.fields["sensors"])
-    return None
 
 
 def open_capture(path: Path | str):
