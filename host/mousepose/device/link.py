@@ -103,7 +103,7 @@ class DeviceLink:
         # take one byte per call (a frame of 43 bytes in 43 select + recv calls), which at
         # 1000 SAMPLEs/s of 3 sensors is more than a loaded host keeps up with (device 9's
         # F5: a backlog of 0.4 s, the device blamed for it). Read the socket itself
-        self._socket = port if isinstance(port, protocol_socket.Serial) else None
+        self._socket_port = isinstance(port, protocol_socket.Serial)
 
     # -- receiving ----------------------------------------------------------------------
 
@@ -111,7 +111,7 @@ class DeviceLink:
         try:
             if self._posix:
                 data = self._read_fd()
-            elif self._socket is not None:
+            elif self._socket_port:
                 data = self._read_socket()
             else:
                 n = self.port.in_waiting
@@ -150,7 +150,7 @@ class DeviceLink:
     def _read_socket(self) -> bytes:
         """What a ``socket://`` port has, in one ``recv`` (waits at most the port's timeout
         for a first byte, as pySerial's ``read`` does; the same error when the peer closed)."""
-        sock = self._socket._socket
+        sock = self._socket()
         if sock is None:
             raise serial.PortNotOpenError()
         if not select.select([sock], [], [], self.port.timeout)[0]:
@@ -163,13 +163,19 @@ class DeviceLink:
             raise serial.SerialException("socket disconnected")
         return data
 
+    def _socket(self):
+        """A ``socket://`` port's socket (None: another kind of port, or not open): pySerial
+        keeps it in a private attribute, read here only."""
+        return getattr(self.port, "_socket", None) if self._socket_port else None
+
     def waiting(self) -> bool:
         """Whether decoded events or received bytes wait to be read."""
         if self._pending:
             return True
         try:
-            if self._socket is not None and self._socket._socket is not None:
-                return bool(select.select([self._socket._socket], [], [], 0)[0])
+            sock = self._socket()
+            if sock is not None:
+                return bool(select.select([sock], [], [], 0)[0])
             return self.port.in_waiting > 0
         except (serial.SerialException, OSError):
             return False
