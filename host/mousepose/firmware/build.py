@@ -88,23 +88,83 @@ def compile_host_program(
     return out
 
 
+# what a build does not read: PlatformIO's own build area, the firmware's host tests (gcc)
+_NOT_BUILD_INPUTS = {".pio", "test", "__pycache__"}
+# the digest of the inputs a build directory's ELF was built from, beside it
+STAMP = "mousepose-inputs.sha256"
+
+
+def build_inputs_digest(env: str, build_flags: Sequence[str], firmware_dir: Path | None = None) -> str:
+    """A digest of what ``pio run -e env`` with ``build_flags`` reads, as far as SCons itself
+    would rebuild on it: every file of the firmware tree (sources, headers, platformio.ini, the
+    local platform and its builder) by content, the toolchain's symlinks with the size and time
+    of the tools they point at (a Debian upgrade of gcc-avr), the build id (platformio.ini's
+    ``!echo`` of the committed tree), PlatformIO's version and the ``PLATFORMIO_*`` variables
+    that change what it builds."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    fw = FIRMWARE_DIR if firmware_dir is None else Path(firmware_dir)
+    h = hashlib.sha256(repr((env, list(build_flags))).encode())
+    for path in sorted(fw.rglob("*")):
+        rel = path.relative_to(fw)
+        if _NOT_BUILD_INPUTS & set(rel.parts) or not (path.is_file() or path.is_symlink()):
+            continue
+        h.update(f"\0{rel.as_posix()}\0".encode())
+        if path.is_symlink():
+            st = path.stat() if path.exists() else None
+            h.update(f"{os.readlink(path)} {st and (st.st_size, st.st_mtime_ns)}".encode())
+        else:
+            h.update(path.read_bytes())
+    build_id = subprocess.run(["git", "rev-parse", "--short=8", "HEAD:firmware"], cwd=fw.parent,
+                              capture_output=True, text=True).stdout.strip()
+    try:
+        pio = version("platformio")
+    except PackageNotFoundError:
+        pio = None
+    skip = ("PLATFORMIO_BUILD_DIR", "PLATFORMIO_CORE_DIR", "PLATFORMIO_SETTING_")
+    pio_env = sorted((k, v) for k, v in os.environ.items()
+                     if k.startswith("PLATFORMIO_") and not k.startswith(skip))
+    h.update(repr((build_id, pio, pio_env)).encode())
+    return h.hexdigest()
+
+
 def build_firmware(
     *, env: str = DEFAULT_ENV, build_flags: Sequence[str] = (), build_dir: Path | None = None
 ) -> Path:
     """``pio run`` the firmware (through ``tools/pio``, which bootstraps PlatformIO offline);
     returns the ELF. ``build_flags`` (e.g. ``-DMP_N_SENSORS=8``) go to
-    ``PLATFORMIO_BUILD_FLAGS``; each flag set gets its own build directory."""
+    ``PLATFORMIO_BUILD_FLAGS``; each flag set gets its own build directory.
+
+    A build directory whose ELF was built from the same inputs (``build_inputs_digest``, kept
+    beside it) is not run through PlatformIO again: a run that compiles nothing still costs
+    ~0.8 s of CPU (PlatformIO and SCons starting), paid by every virtual rig process and 104
+    times by the wheel's images."""
     if build_dir is None:
         tag = hashlib.sha256(repr(list(build_flags)).encode()).hexdigest()[:8]
         build_dir = BUILD_DIR / "firmware" / (f"{env}-{tag}" if build_flags else env)
+    elf = build_dir / env / "program.elf"
+    stamp = elf.parent / STAMP
+    digest = build_inputs_digest(env, build_flags)
+    if elf.is_file() and elf.with_suffix(".hex").is_file() and _read(stamp) == digest:
+        return elf
+    stamp.unlink(missing_ok=True)     # a build that fails leaves no stamp of the old inputs
     run_env = dict(os.environ)
     run_env["PLATFORMIO_BUILD_DIR"] = str(build_dir)
     run_env["PLATFORMIO_BUILD_FLAGS"] = " ".join(build_flags)
     _run([str(REPO_ROOT / "tools" / "pio"), "run", "-e", env], env=run_env)
-    elf = build_dir / env / "program.elf"
     if not elf.exists():
         raise BuildError(f"pio run succeeded but {elf} is missing")
+    tmp = stamp.with_suffix(f".tmp{os.getpid()}")
+    tmp.write_text(digest)
+    tmp.replace(stamp)
     return elf
+
+
+def _read(path: Path) -> str | None:
+    try:
+        return path.read_text()
+    except OSError:
+        return None
 
 
 def firmware_size(elf: Path) -> dict[str, int]:
