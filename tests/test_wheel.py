@@ -109,19 +109,45 @@ def free_pty():
     os.close(master)
 
 
+# `mousepose flash` for each variant in one interpreter of the venv (the installed CLI's main,
+# fresh per call): 104 interpreters, each importing every command to build the parser, took
+# 49 s of the module's 185. The console script itself runs in the tests after this one.
+_FLASH_EACH = """
+import contextlib, io, json, sys
+from pathlib import Path
+import mousepose
+from mousepose.cli import main
+
+argvs, args_file = json.loads(Path(sys.argv[1]).read_text()), Path(sys.argv[2])
+out = []
+for argv in argvs:
+    args_file.unlink(missing_ok=True)
+    err = io.StringIO()
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err):
+        code = main(argv)
+    out.append([code, err.getvalue(), args_file.read_text() if args_file.exists() else ""])
+print(json.dumps({"mousepose": mousepose.__file__, "runs": out}))
+"""
+
+
 def test_flash_from_the_wheel_finds_the_image_of_every_variant(venv, tmp_path, free_pty):
     fakebin = _fake_avrdude(tmp_path)
-    installed = Path(json.loads(_run(venv, "python", "-c", "import json, mousepose; "
-                                     "print(json.dumps(mousepose.__file__))").stdout))
+    argvs = [["flash", "--no-verify", "--port", free_pty, "--board", v.board, "--sensors", str(v.sensors),
+              "--wiring", v.wiring, "--sclk-timing", v.sclk_timing, *(["--gyro"] if v.gyro else [])]
+             for v in images.variants()]
+    (tmp_path / "argvs.json").write_text(json.dumps(argvs))
+    proc = _run(venv, "python", "-c", _FLASH_EACH, tmp_path / "argvs.json", tmp_path / "args",
+                path_dirs=[fakebin])
+    assert proc.returncode == 0, proc.stderr
+    got = json.loads(proc.stdout)
+    installed = Path(got["mousepose"])
     assert venv in installed.parents       # the wheel's mousepose, not the clone's
     index = images.load_index(installed.parent / "firmware" / "images")
-    for v in images.variants():
+    assert len(got["runs"]) == len(images.variants())
+    for v, (code, err, args) in zip(images.variants(), got["runs"]):
         board = BOARDS[v.board]
-        proc = _run(venv, "mousepose", "flash", "--no-verify", "--port", free_pty, "--board", v.board,
-                    "--sensors", v.sensors, "--wiring", v.wiring, "--sclk-timing", v.sclk_timing,
-                    *(["--gyro"] if v.gyro else []), path_dirs=[fakebin])
-        assert proc.returncode == 0, (v, proc.stderr)
-        args = (tmp_path / "args").read_text().splitlines()
+        assert code == 0, (v, err)
+        args = args.splitlines()
         assert args[:8] == ["-p", board.mcu, "-c", board.avrdude_programmer, "-P", free_pty,
                             "-b", str(board.avrdude_baud)]
         hex_path = Path(next(a for a in args if a.startswith("flash:w:"))[len("flash:w:"):-len(":i")])
