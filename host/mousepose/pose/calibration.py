@@ -486,10 +486,10 @@ def _ssr(nominal: Rig, runs: list[Run], k: np.ndarray, scale: np.ndarray) -> np.
     return np.nansum(cal.residual_counts**2, axis=0)
 
 
-def run_information(kind: str, m_mm: np.ndarray, dt_us: np.ndarray, scale, k, rho_mm, cpi: float,
+def run_information(kind: str, m_mm: np.ndarray, v_m_s: np.ndarray, scale, k, rho_mm, cpi: float,
                     noise: EstimatorOptions | None = None) -> np.ndarray:
     """(N, 3, 3) the Fisher information one run gives about each sensor's (scale, k, radius),
-    from its floor motion per read ``m_mm`` (F, N) over the reads' intervals ``dt_us`` (F,) and
+    from its floor motion per read ``m_mm`` (F, N) at the floor speed ``v_m_s`` (F, N) and
     the noise model of ``noise`` (the estimator's: per read and axis ``rel_sigma |c|`` and
     ``jitter_sigma_counts`` while moving; the run's total quantised once, 1/12 count^2).
 
@@ -502,9 +502,7 @@ def run_information(kind: str, m_mm: np.ndarray, dt_us: np.ndarray, scale, k, rh
     o = noise or EstimatorOptions()
     c0 = cpi / MM_PER_INCH
     scale, k = np.asarray(scale, float), np.asarray(k, float)
-    m = np.asarray(m_mm, float)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        v = np.where(np.asarray(dt_us)[:, None] > 0, m * 1e3 / np.asarray(dt_us, float)[:, None], 0.0)
+    m, v = np.asarray(m_mm, float), np.asarray(v_m_s, float)
     var = _total_var(c0 * scale * m * (1.0 - k * v), o)
     g = np.zeros((m.shape[1], 3))
     g[:, 0] = c0 * np.sum(m * (1.0 - k * v), axis=0)
@@ -535,18 +533,19 @@ def scale_covariance(info: np.ndarray, fit_k: np.ndarray) -> np.ndarray:
 
 def best_known_scale(cov: np.ndarray, scale, k) -> tuple[np.ndarray, np.ndarray]:
     """(N,) the floor speed (m/s) where each sensor's reading ``scale (1 - k v)`` is known
-    best, and its relative sd there, from the (scale, k) covariance ``cov`` (N, 2, 2)."""
+    best, and its relative sd there, from the (scale, k) covariance ``cov`` (N, 2, 2).
+
+    The reading's variance is a quadratic in v, ``a (1 - k v)^2 - 2 b s v (1 - k v) + c s^2 v^2``
+    (a, b, c: var scale, cov, var k); its vertex ``v = (a k + b s) / (a k^2 + 2 b k s + c s^2)``
+    is the least, taken at v >= 0. Where the v^2 term is 0 (k neither fitted nor non-zero) the
+    variance is the same at every speed: v = 0, the sd at rest."""
     scale, k = np.asarray(scale, float), np.asarray(k, float)
-    vs, sds = [], []
-    for i in range(cov.shape[0]):
-        a, b, c = cov[i, 0, 0], cov[i, 0, 1], cov[i, 1, 1]
-        # var(v) = (1 - k v)^2 a - 2 (1 - k v) s v b + s^2 v^2 c, minimised over v >= 0
-        grid = np.linspace(0.0, 2.0, 401)
-        var = (1 - k[i] * grid) ** 2 * a - 2 * (1 - k[i] * grid) * scale[i] * grid * b + (scale[i] * grid) ** 2 * c
-        j = int(np.argmin(var))
-        vs.append(float(grid[j]))
-        sds.append(float(np.sqrt(max(var[j], 0.0)) / (scale[i] * (1 - k[i] * grid[j]))))
-    return np.array(vs), np.array(sds)
+    a, b, c = cov[:, 0, 0], cov[:, 0, 1], cov[:, 1, 1]
+    curv = a * k**2 + 2 * b * k * scale + c * scale**2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        v = np.where(curv > 0, np.maximum((a * k + b * scale) / curv, 0.0), 0.0)
+    var = (1 - k * v) ** 2 * a - 2 * (1 - k * v) * scale * v * b + (scale * v) ** 2 * c
+    return v, np.sqrt(np.maximum(var, 0.0)) / (scale * (1 - k * v))
 
 
 def _runs_scale_sd(nominal: Rig, runs: list[Run], cal: Calibration, fit_k: np.ndarray):
@@ -564,10 +563,10 @@ def _runs_scale_sd(nominal: Rig, runs: list[Run], cal: Calibration, fit_k: np.nd
         t = np.arange(f, dtype=np.int64) * 1000 if r.t_us is None else np.asarray(r.t_us, np.int64)
         dx, dy = np.asarray(r.dx_counts, float), np.asarray(r.dy_counts, float)
         dt = np.diff(t, prepend=t[0]).astype(float)
-        m = floor_speed_m_s(rig, Reads(t_us=t, dx_counts=dx, dy_counts=dy)) * dt[:, None] * 1e-3
+        v = floor_speed_m_s(rig, Reads(t_us=t, dx_counts=dx, dy_counts=dy))
         used = np.isfinite(cal.residual_counts[j])
-        info += np.where(used[:, None, None],
-                         run_information(r.kind, m, dt, rig.scale, rig.speed_k, rho, nominal.cpi, o), 0.0)
+        info += np.where(used[:, None, None], run_information(
+            r.kind, v * dt[:, None] * 1e-3, v, rig.scale, rig.speed_k, rho, nominal.cpi, o), 0.0)
         chi += np.where(used, np.nan_to_num(cal.residual_counts[j]) ** 2 / (2 * _total_var(np.hypot(dx, dy), o)), 0.0)
         runs_used += used
     dof = 2 * runs_used - 4 - np.asarray(fit_k, int)
