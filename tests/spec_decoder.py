@@ -308,7 +308,7 @@ class SpecBoots:
                 boot = "a"
             elif d >= 2**31:
                 boot = "b1"
-            elif self.tick_hz and seq < sa and d * self.tick_hz < s * 10**6:
+            elif self.tick_hz and seq < sa and (d + s) * self.tick_hz < s * 10**6:
                 boot = "b2"
             elif t < ta and self.P and not self.rate_changed:
                 m = (d + self.P // 2) // self.P

@@ -118,7 +118,7 @@ def _may_miss(prev: tuple, cur: tuple, old_has_p: bool, tpf: int, tick_known: bo
     """S6.2.4's stated misses for a reboot whose BOOT INFO did not arrive."""
     (_, sa, ta), (_, sb, tb) = prev, cur
     d, s = (tb - ta) % W32, (sb - sa) % M16
-    if d >= 2**31 or (tick_known and sb < sa and d * TICK_HZ < s * 10**6):
+    if d >= 2**31 or (tick_known and sb < sa and (d + s) * TICK_HZ < s * 10**6):
         return False
     if tb < ta and old_has_p:
         p = tpf * TICK_US
@@ -487,3 +487,62 @@ def test_frame_rate_changes_and_set_cpis_near_a_clock_wrap_are_never_a_boot(
             sent += 1
         seq += 1
     assert _every_host(bytes(out)) == [False] * sent
+
+
+def _spec_boots13(data: bytes) -> tuple[list[bool], list]:
+    boots, flags, lost = spec_decoder.SpecBoots(), [], []
+    for ev in spec_decoder.decode(data):
+        if ev["status"] == "OK":
+            got = boots.feed(ev, 0x13)
+            if got is not None:
+                flags.append(got["boot"] is not None)
+                lost.append(got["lost"])
+    return flags, lost
+
+
+def test_seq_wraps_at_a_tick_hz_not_dividing_10_6_are_no_boot_and_reboots_are_still_found():
+    # S6.2.4 (b2) (1.4, review 12's M2): a 1.3 device at tick_hz = frame_hz = 1024 (legal at
+    # minors 0..3, S5.5) with t_us = floor(k * 10^6 / 1024) of tick k steps 976 or 977 µs; a
+    # 976 µs step across a seq wrap was d * tick_hz < s * 10^6, a false boot at every wrap of
+    # 28 of 64 boot ticks. With (b2)'s 1 µs a SAMPLE no wrap is a boot, for every boot tick B,
+    # over 30 wraps (the SAMPLEs around each wrap, the outages between counted by the clock,
+    # S6.1.1, its P a µs off the mean step: m off by under 30 of 65 517),
+    # and a reboot whose BOOT INFO was lost is still found: by (b1) after those wraps, and by
+    # (b2) from a boot that died young (old clock below the new one, seq back)
+    hz = 1024
+    info = dict(_INFO, fw_minor=3, tick_hz=hz, frame_hz=hz)
+
+    def smp(seq, tick):
+        return _frame13(MsgType.SAMPLE, {"seq": seq % M16, "t_us": tick * 10**6 // hz % W32,
+                                         "n": 1, "sensors": [_SENSOR]})
+
+    def hosts(data):
+        restart, lost = _stream_boots(data, 13)
+        assert place_frames(decode_samples(data)).reboot.tolist() == restart
+        assert _timeline_boots(data) == restart
+        spec, spec_lost = _spec_boots13(data)
+        assert spec == restart and [x if isinstance(x, int) else 0 for x in spec_lost] == lost
+        return restart, lost
+
+    for B in range(64):
+        out, want_lost = bytearray(b"\x00") + _frame13(MsgType.INFO, info), []
+        for j in range(30):       # 20 SAMPLEs a window: three in a row share a step, a P
+            seqs = range(j * M16 - 10, j * M16 + 10) if j else range(20)
+            out += b"".join(smp(q, B + 1 + q) for q in seqs)
+            want_lost += ([65_516] if j > 1 else [65_506] if j else [0]) + [0] * 19
+        out += b"".join(smp(q, 5 + q) for q in range(3))       # reboot, B 4, BOOT INFO lost
+        restart, lost = hosts(bytes(out))
+        assert restart == [False] * (len(restart) - 3) + [True, False, False], B
+        assert lost == want_lost + [0] * 3, B
+    # (b2): an MCU-only reset's young boot (B 3, seq 0..3) then a power-on's (B 326, its seq 0
+    # lost): d = 313 477 µs, s = 65 534
+    out = bytearray(b"\x00") + _frame13(MsgType.INFO, info)
+    out += b"".join(smp(q, 4 + q) for q in range(4))
+    out += b"".join(smp(q, 327 + q) for q in range(1, 4))
+    assert hosts(bytes(out))[0] == [False] * 4 + [True, False, False]
+    # (review 12's L8) after an INFO whose tick_hz is 0 (S5.5: reported OK) (b2) is not asked
+    # until an INFO with tick_hz >= 1: the same pair is then no boot, everywhere
+    out = bytearray(b"\x00") + _frame13(MsgType.INFO, dict(info, tick_hz=0))
+    out += b"".join(smp(q, 4 + q) for q in range(4))
+    out += b"".join(smp(q, 327 + q) for q in range(1, 4))
+    assert hosts(bytes(out))[0] == [False] * 7

@@ -10,7 +10,9 @@ one and feed it the same frames, so they mark the same boots:
   decoded SAMPLE by one;
 - (b1) the clock went back: ``d = (t(b) - t(a)) mod 2^32 >= 2^31``;
 - (b2) ``seq`` went through its wrap with more SAMPLEs than ticks: ``seq(b) < seq(a)`` and
-  ``d`` shorter than ``s`` ticks (``tick_hz`` of the latest decoded INFO);
+  ``d`` shorter than ``s`` ticks less 1 µs each (``(d + s) * tick_hz < s * 10^6``: a tick's
+  step may be rounded down by under 1 µs when ``tick_hz`` does not divide 10^6), with
+  ``tick_hz`` of the latest decoded INFO (none when it says 0);
 - (b3) the raw clock went down (``t(b) < t(a)``, ``d < 2^31``: it reads as a 32-bit wrap)
   and the wrap does not fit ``seq``: with ``P`` the boot's frame step (set by the latest
   three decoded SAMPLEs in a row, ``seq`` one apart, with one step; kept across pairs of another
@@ -128,7 +130,7 @@ class BootRule:
         if d >= HALF32:
             return "clock"
         s = (seq - last_seq) % SEQ_MOD
-        if self.tick_hz and seq < last_seq and d * self.tick_hz < s * 1_000_000:
+        if self.tick_hz and seq < last_seq and (d + s) * self.tick_hz < s * 1_000_000:
             return "seq"
         p = self.period
         if p and t_us < last_t and not self._rate_changed:
@@ -163,16 +165,16 @@ class BootRule:
     def plain_prefix(self, seq: np.ndarray, t_us: np.ndarray) -> int:
         """How many of these SAMPLEs, each one ``seq`` after the one before (and the first
         one after ``last_seq``), can begin no boot: the raw clock strictly up by less than
-        2^31 and by at least a tick each (then no test fires), and by less than 2^15 µs (no
-        outage ``count`` measures by the clock, whatever P). Needs a predecessor and no boot
-        INFO pending (else 0)."""
+        2^31 and by at least a tick less 1 µs each (then no test fires: (b2) with s = 1),
+        and by less than 2^15 µs (no outage ``count`` measures by the clock, whatever P).
+        Needs a predecessor and no boot INFO pending (else 0)."""
         if self.last_t is None or self._info is not None or not len(t_us):
             return 0
         t = np.asarray(t_us, np.int64)
         d = np.diff(t, prepend=self.last_t)
         bad = (d <= 0) | (d >= SEQ_MOD // 2)
         if self.tick_hz:
-            bad |= d * self.tick_hz < 1_000_000
+            bad |= (d + 1) * self.tick_hz < 1_000_000
         return int(np.argmax(bad)) if bad.any() else len(t)
 
     def advance_run(self, seq: np.ndarray, t_us: np.ndarray) -> None:
