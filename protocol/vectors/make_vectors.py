@@ -446,7 +446,7 @@ def vectors() -> list[dict]:
                          {"status": "OK", "type": "SAMPLE", "fields": first}]})
     v.append(bad("two_frames_back_to_back", ["S2.1"], s1_wire + wire(s3_body), [ok1, other3],
                  "no extra delimiters needed between frames"))
-    return v + other_n_vectors() + gyro_vectors()
+    return v + other_n_vectors() + stream_rule_vectors() + gyro_vectors()
 
 
 # ---- S6.1.5 (1.4, review 11's M2): a SAMPLE of another n is as if it were not there ---------
@@ -487,6 +487,212 @@ def other_n_vectors() -> list[dict]:
                      "(S6.2.4 (b1) were it of the stream); n = 2 seq 12: no restart, 0 lost",
                      [(_n2(10, 15_000), {}), (_n2(11, 16_000), {}), (back, {"other_n": True}),
                       (_n2(12, 17_000), {})]))
+    return v
+
+
+# ---- S6.1.1 and S6.2.4 (1.4, review 12's M1): the stream rules' worked examples ----------
+# Every SAMPLE below is of n = 1 at tick_hz 1000 and lies where a legal device puts it: the
+# j-th SAMPLE of a boot with boot tick B at frame_hz 1000 is at tick B + 1 + j, t_us (B + 1 +
+# j) * 1000 mod 2^32 and seq j mod 2^16 (S7.2, S6.1.2.exact). What each vector's events say
+# is reasoned from the text of S6.1.1 and S6.2.4 in the comments, not taken from a decoder.
+
+INFO1 = dict(INFO3, fw_minor=4, n=1, frame_hz=1000, sensors=[INFO3["sensors"][0]])  # BOOT
+INFO1_ANSWER = dict(INFO1, info_kind=1, info_tag=9)        # the answer to GET_INFO tag 9
+INFO1_13 = {k: val for k, val in dict(INFO1, fw_minor=3).items() if k not in dict(INFO_1_4)}
+ZERO14 = {k: 0 for k, _ in INFO_1_4}   # what a 1.4 receiver reports for a 1.3 INFO's lack
+
+
+def _at(B: int, j: int) -> dict:
+    """The j-th SAMPLE of a boot at frame_hz 1000 from boot tick B."""
+    return {"seq": j % 2**16, "t_us": (B + 1 + j) * 1000 % 2**32, "n": 1,
+            "sensors": [sensor(0x01, 0, 0, 0)]}
+
+
+def _ack(cmd: int, value: int) -> dict:
+    return {"tag": 9, "cmd": cmd, "value": value}
+
+
+def _damaged(b: bytes) -> bytes:
+    """The frame with bit 0 of its first payload byte flipped: CRC_MISMATCH, COBS intact."""
+    b = bytearray(b)
+    b[2] ^= 0x01
+    assert b[2] != 0
+    return wire(bytes(b))
+
+
+def _frames(name: str, clause: list[str], note: str, frames: list[tuple]) -> dict:
+    """A stream vector: frames (type, fields, what S6.1.1 / S6.2.4 make of a SAMPLE[, version])
+    or ("DAMAGED", type, fields[, version]): that frame with a flipped bit, CRC_MISMATCH."""
+    data, events = bytearray(), []
+    for f in frames:
+        if f[0] == "DAMAGED":
+            version = f[3] if len(f) > 3 else VERSION_1_4
+            data += _damaged(body(version, PAYLOADS[f[1]][0], PAYLOADS[f[1]][1](f[2])))
+            events.append({"status": "CRC_MISMATCH"})
+            continue
+        mtype, fields, told = f[0], f[1], f[2]
+        version = f[3] if len(f) > 3 else VERSION_1_4
+        code, make = PAYLOADS[mtype]
+        data += wire(body(version, code, make(fields)))
+        shown = dict(fields, **ZERO14) if mtype == "INFO" and version < VERSION_1_4 else fields
+        events.append(dict({"status": "OK", "type": mtype, "fields": shown}, **told))
+    return {"name": name, "clause": clause, "note": note, "wire": data.hex(), "events": events}
+
+
+def stream_rule_vectors() -> list[dict]:
+    S, A, I, ok = "SAMPLE", "ACK", "INFO", {}
+    v = []
+    # S6.1.1, an outage the clock measures: seq 0, 1, 2 of a boot (B = 4) give it P = 1000
+    # (two pairs in a row, s = 1, d = 1000); 40 000 SAMPLEs lost, then j = 40 003: k = 40 001
+    # >= 2^15 (out of order by seq alone), but d_c = 40 001 000 µs, m = 40 001 >= 2^15, q =
+    # 40 001 + 2^16 * floor((40 001 - 40 001 + 2^15) / 2^16) = 40 001: lost_before 40 000,
+    # counted; the next one k = 1. No boot: no INFO, the clock up by less than 2^31.
+    v.append(_frames("outage_40000_counted_by_the_clock", ["S6.1.1"],
+                     "seq 0, 1, 2, then 40 000 SAMPLEs lost at 1000 frames/s: seq 40003 has "
+                     "lost_before 40 000 (k = m = 40 001)",
+                     [(S, _at(4, 0), ok), (S, _at(4, 1), ok), (S, _at(4, 2), ok),
+                      (S, _at(4, 40_003), {"lost_before": 40_000}), (S, _at(4, 40_004), ok)]))
+    # 100 000 lost: j = 100 003 has seq 34 467, k = 34 465 (below 2^15: 34 464 lost by seq
+    # alone), m = 100 001 >= 2^15, q = 34 465 + 2^16 * floor((100 001 - 34 465 + 2^15) /
+    # 2^16) = 34 465 + 65 536 = 100 001: lost_before 100 000.
+    v.append(_frames("outage_100000_counted_by_the_clock", ["S6.1.1"],
+                     "seq 0, 1, 2, then 100 000 SAMPLEs lost: seq 34467 (k = 34 465, m = 100 "
+                     "001) has lost_before 100 000",
+                     [(S, _at(4, 0), ok), (S, _at(4, 1), ok), (S, _at(4, 2), ok),
+                      (S, _at(4, 100_003), {"lost_before": 100_000}), (S, _at(4, 100_004), ok)]))
+    # The same outage behind only two SAMPLEs (one pair: no P): j = 40 002 is judged by k =
+    # 40 001 >= 2^15 alone, out of order (c stays seq 1); 40 003 (k = 40 002) too, its pair
+    # s = 1 but the pair before s = 40 001; 40 004 (k = 40 003) too, its pair and the one
+    # before both s = 1, d = 1000: P = 1000 after it. 40 005 has P: m = 40 004 periods from c,
+    # q = 40 004: lost_before 40 003 (40 000 lost and 3 not counted).
+    oo = {"out_of_order": True}
+    v.append(_frames("outage_40000_behind_two_samples", ["S6.1.1"],
+                     "seq 0, 1, then 40 000 lost: 40002-40004 out of order (no P yet), "
+                     "40005 lost_before 40 003",
+                     [(S, _at(4, 0), ok), (S, _at(4, 1), ok), (S, _at(4, 40_002), oo),
+                      (S, _at(4, 40_003), oo), (S, _at(4, 40_004), oo),
+                      (S, _at(4, 40_005), {"lost_before": 40_003})]))
+    # S6.1.1: seq 12 then a SAMPLE of seq 5 whose clock went on (a broken device: seq went
+    # back, t_us forward): k = 65 529 >= 2^15, the clock no outage (m = 1), so out of order;
+    # no INFO, so (b2) is not asked; (b1) d = 1000 < 2^31; (b3) the clock went up. Seq 13 is
+    # judged against c = seq 12: k = 1, 0 lost.
+    v.append(_frames("sample_out_of_order", ["S6.1.1", "S6.2.4"],
+                     "seq 10, 11, 12, then seq 5 with t_us going on (no INFO decoded), then "
+                     "13: 5 is out of order, 13 loses nothing",
+                     [(S, _at(4, 10), ok), (S, _at(4, 11), ok), (S, _at(4, 12), ok),
+                      (S, dict(_at(4, 13), seq=5), oo), (S, dict(_at(4, 14), seq=13), ok)]))
+    # S6.2.4 (a) at minor 4 whatever b's seq: seq 10, 11 (B = 4), a BOOT INFO, then the new
+    # boot's seq 20 (20 SAMPLEs lost, B = 4 again: t_us 25 000, the clock forward): restart,
+    # and no SAMPLE counted lost at a boot (lost_before 0, not the 8 of k = 9); seq 21 k = 1.
+    v.append(_frames("boot_info_restart_at_seq_20", ["S6.2.4", "S6.2.1"],
+                     "seq 10, 11, a BOOT INFO, the new boot's seq 20 (its clock ahead): a "
+                     "restart with nothing lost",
+                     [(S, _at(4, 10), ok), (S, _at(4, 11), ok), (I, INFO1, ok),
+                      (S, _at(4, 20), {"restart": True}), (S, _at(4, 21), ok)]))
+    # (b1): seq 100, 101 (B = 4, t_us 105 000, 106 000), a reboot whose BOOT INFO was lost
+    # and whose seq 0 was lost too: seq 1 at 6000: d = 6000 - 106 000 mod 2^32 >= 2^31.
+    v.append(_frames("reboot_clock_back", ["S6.2.4"],
+                     "seq 100, 101, then a new boot's seq 1, 2 (BOOT INFO and seq 0 lost): "
+                     "the clock went back, (b1)",
+                     [(S, _at(4, 100), ok), (S, _at(4, 101), ok),
+                      (S, _at(4, 1), {"restart": True}), (S, _at(4, 2), ok)]))
+    # (b2): a BOOT INFO (tick_hz 1000), an MCU-only reset's young boot (B = 3) seq 0 .. 3 at
+    # 4000 .. 7000, then a power-on (B = 326) whose BOOT INFO and seq 0 were lost: seq 1 at
+    # 328 000: d = 321 000, s = 65 534, (d + s) * 1000 < s * 10^6: (b2); the first SAMPLE
+    # after the first BOOT INFO is the stream's first, no boot.
+    v.append(_frames("reboot_more_samples_than_ticks", ["S6.2.4"],
+                     "BOOT INFO, a young boot's seq 0-3, then another boot's seq 1, 2 with its "
+                     "clock ahead (BOOT INFO lost): seq went back with 65 534 SAMPLEs in 321 "
+                     "ticks, (b2)",
+                     [(I, INFO1, ok)] + [(S, _at(3, j), ok) for j in range(4)]
+                     + [(S, _at(326, 1), {"restart": True}), (S, _at(326, 2), ok)]))
+    # (b3): the old boot (B = 326) in the upper half of its clock: j = 2 999 673 .. 2 999 675
+    # (seq 50 553 .. 50 555, t_us 3 000 000 000 .. 3 000 002 000, P = 1000), then a new boot
+    # (B = 4, BOOT INFO lost) seq 0 at 5000: d = 2^32 - 3 000 002 000 + 5000 = 1 294 970 296 <
+    # 2^31 (no (b1)), the raw clock down, m = 1 294 970, s = 14 981, e = (m - s) mod 2^16 =
+    # 34 805: neither <= 16 nor >= 65535: a boot. No INFO, so (b2) is not asked.
+    j0 = 2_999_673
+    v.append(_frames("reboot_from_the_upper_half_of_the_clock", ["S6.2.4"],
+                     "three SAMPLEs at t_us 3.0e9 (P = 1000), a new boot's seq 0, 1 at 5000, "
+                     "6000 (BOOT INFO lost): the wrap does not fit seq, (b3)",
+                     [(S, _at(326, j0 + i), ok) for i in range(3)]
+                     + [(S, _at(4, 0), {"restart": True}), (S, _at(4, 1), ok)]))
+    # No boot at a seq wrap: an ANSWER INFO (tick_hz 1000, not a boot INFO), seq 65 533 ..
+    # 65 535 of a boot (B = 326), 65 536 and 65 537 lost, seq 2 (j = 65 538): s = 3, d = 3000,
+    # (d + s) * 1000 >= s * 10^6, no (b2); the clock up (no (b1), (b3)); k = 3: 2 lost.
+    v.append(_frames("seq_wrap_no_boot", ["S6.2.4", "S6.1.1"],
+                     "seq 65533-65535, two lost, seq 2: the seq wrap is no boot, 2 lost",
+                     [(I, INFO1_ANSWER, ok)] + [(S, _at(326, j), ok) for j in (65_533, 65_534)]
+                     + [(S, _at(326, 65_535), ok), (S, _at(326, 65_538), {"lost_before": 2}),
+                        (S, _at(326, 65_539), ok)]))
+    # No boot at the 32-bit wrap: B = 326, j = 4 294 638 .. 4 294 640 at ticks 4 294 965 ..
+    # 4 294 967 (seq 34 798 .. 34 800, t_us 4 294 965 000 .. 4 294 967 000, P = 1000), two
+    # lost, j = 4 294 643 at tick 4 294 970: t_us 2704, the raw clock down, d = 3000, s = 3,
+    # m = 3, e = 0: no boot; 2 lost.
+    j0 = 4_294_638
+    v.append(_frames("clock_wrap_no_boot", ["S6.2.4", "S6.1.2"],
+                     "three SAMPLEs below 2^32 µs, two lost, one at 2704: the 32-bit wrap "
+                     "fits seq (e = 0), no boot, 2 lost",
+                     [(S, _at(326, j0 + i), ok) for i in range(3)]
+                     + [(S, _at(326, j0 + 5), {"lost_before": 2}), (S, _at(326, j0 + 6), ok)]))
+    # A frame-rate change at the 32-bit wrap (S6.2.4, review 5's H3): seq 34 798 .. 34 800 at
+    # 1000 frames/s (P = 1000) up to tick K = 4 294 967, the ACK of SET_FRAME_RATE 20, then
+    # the new rate's SAMPLEs 50 ticks apart (S8.4), the first at tick K + 50: t_us 49 704.
+    # With the ACK decoded P = 50 000 at once and the pair across it is not asked (b3): no
+    # boot. With the ACK damaged the old P holds: m = 50, s = 1, e = 49: a boot by (b3), the
+    # false boot S6.2.4 counts; the new boot has no P until its third SAMPLE.
+    old = [_at(326, j0 + i) for i in range(3)]
+    new = [{"seq": 34_801 + i, "t_us": (4_294_967 + 50 * (i + 1)) * 1000 % 2**32, "n": 1,
+            "sensors": [sensor(0x01, 0, 0, 0)]} for i in range(3)]
+    rate = _ack(0x82, 20)
+    v.append(_frames("frame_rate_change_at_the_clock_wrap", ["S6.2.4"],
+                     "1000 frames/s, the ACK of SET_FRAME_RATE 20, the first 20 frames/s "
+                     "SAMPLE across the 32-bit wrap: no boot",
+                     [(S, f, ok) for f in old] + [(A, rate, ok)] + [(S, f, ok) for f in new]))
+    v.append(_frames("frame_rate_change_at_the_clock_wrap_ack_damaged", ["S6.2.4", "S3.3"],
+                     "the same with the ACK damaged: e = 49 against the old P, a false boot",
+                     [(S, f, ok) for f in old] + [("DAMAGED", A, rate)]
+                     + [(S, new[0], {"restart": True}), (S, new[1], ok), (S, new[2], ok)]))
+    # E (S6.2.4 (b3), S8.4.cpi): frame_hz 1 (1000 ticks a SAMPLE; seq k at tick 326 + 1000 (k +
+    # 1)), seq 4290 .. 4293 (P = 10^6), a at tick K = 4 294 326 (t_us 4 294 326 000); two
+    # SET_CPIs each close a frame 3 ticks early (ticks K + 3, K + 6: seq 4294, 4295, both
+    # lost), the grid then from K + 6, so seq 4296 at tick K + 1006: t_us 364 704 across the
+    # wrap, d = 1 006 000, s = 3, m = 1, e = 65 534. With both ACKs decoded E = 2 and e >=
+    # 65 535 - 2: no boot, k = 3, 2 lost. Without them (both damaged) e < 65 535: a (b3) boot.
+    cpi = [{"seq": k, "t_us": (326 + 1000 * (k + 1)) * 1000, "n": 1,
+            "sensors": [sensor(0x01, 0, 0, 0)]} for k in range(4290, 4294)]
+    b = {"seq": 4296, "t_us": (4_294_326 + 1006) * 1000 % 2**32, "n": 1,
+         "sensors": [sensor(0x01, 0, 0, 0)]}
+    v.append(_frames("set_cpi_early_samples_lost_at_the_clock_wrap", ["S6.2.4"],
+                     "frame_hz 1; two ACKs of SET_CPI, both early closing SAMPLEs lost, the next "
+                     "across the 32-bit wrap: e = -2 allowed by E = 2, no boot, 2 lost",
+                     [(S, f, ok) for f in cpi] + [(A, _ack(0x83, 1600), ok),
+                                                 (A, _ack(0x83, 800), ok),
+                                                 (S, b, {"lost_before": 2})]))
+    v.append(_frames("set_cpi_early_samples_lost_at_the_clock_wrap_acks_damaged",
+                     ["S6.2.4", "S3.3"],
+                     "the same with both ACKs damaged: E = 0, e = -2, a false boot",
+                     [(S, f, ok) for f in cpi] + [("DAMAGED", A, _ack(0x83, 1600)),
+                                                 ("DAMAGED", A, _ack(0x83, 800)),
+                                                 (S, b, {"restart": True})]))
+    # S6.2.4 (a) at minor 3 (no info_kind): a 1.3 device (B = 326) at seq 65 533, 65 534;
+    # GET_INFO's ACK, then its INFO (an ANSWER INFO: the next decoded frame after that ACK);
+    # SAMPLE 65 535 lost; seq 0: s = 2, no boot ((b2): d = 2000, (d + s) * 1000 >= 2 * 10^6),
+    # 1 lost. With the ACK damaged the INFO is 1.1's boot INFO, and seq 0 with s != 1 begins
+    # a boot: the false boot S6.2.4 counts at minors 0..3 (lost_before 0 at a boot).
+    v13 = VERSION_1_3
+    olds = [(S, _at(326, j), ok, v13) for j in (65_533, 65_534)]
+    get = _ack(0x81, 0)
+    v.append(_frames("minor_3_answer_info_then_seq_wrap", ["S6.2.4", "S6.2.1"],
+                     "1.3: seq 65533, 65534, ACK of GET_INFO, its INFO, 65535 lost, seq 0: "
+                     "no boot, 1 lost",
+                     olds + [(A, get, ok, v13), (I, INFO1_13, ok, v13),
+                             (S, _at(326, 65_536), {"lost_before": 1}, v13)]))
+    v.append(_frames("minor_3_damaged_ack_false_boot", ["S6.2.4", "S6.2.1", "S3.3"],
+                     "1.3: the same with the ACK damaged: the INFO reads as a boot INFO and "
+                     "seq 0 with s = 2 begins a boot",
+                     olds + [("DAMAGED", A, get, v13), (I, INFO1_13, ok, v13),
+                             (S, _at(326, 65_536), {"restart": True}, v13)]))
     return v
 
 
@@ -634,7 +840,7 @@ _BOOTS = ("a host-side rule over a stream of frames: tests/test_boot_rule.py run
           "reference decoder, capture reader, daemon timeline and the spec-only decoder")
 NOT_SHOWN = {
     "S1.5": "which passages bind a device (normative or informative): no frame shows it",
-    "S6.1.2": _SEQ, "S6.1.2.exact": _SEQ, "S6.1.3": _SEQ, "S6.1.6": _SEQ,
+    "S6.1.2.exact": _SEQ, "S6.1.3": _SEQ, "S6.1.6": _SEQ,
     "S6.1.8": _SEQ, "S6.3.1": _SEQ, "S6.3.2": _SEQ,
     "S7.1": _DEV, "S7.2": _SEQ, "S7.3": _DEV, "S7.4": _SEQ, "S7.5": _DEV, "S7.6": _SEQ,
     "S8.1": _SEQ, "S8.2": _SEQ, "S8.4": _SEQ, "S8.4.cpi": _SEQ,
