@@ -469,8 +469,9 @@ def other_n_vectors() -> list[dict]:
     # The stream's n is its first decoded SAMPLE's, 2 (no host n given). By S6.1.1 seq 11
     # after 10 is counted (k = 1, 0 lost); the n = 1 SAMPLE is other_n and takes no part in
     # S6.1.1 or S6.2.4, so seq 12 is judged against seq 11: k = 1, 0 lost, no boot (d = 1000
-    # from a = seq 11). Were the n = 1 SAMPLE counted it would have lost_before 999 (k = 1000)
-    # and seq 12 would be out of order (k = 12 - 1011 mod 2^16 = 64537 >= 2^15).
+    # from a = seq 11). Were the n = 1 SAMPLE of the stream it would have lost_before 999 (k =
+    # 1000), and seq 12 (d = 17 000 - 1 016 000 mod 2^32 >= 2^31) would begin a boot by
+    # S6.2.4 (b1), asked before S6.1.1's out of order (review 12's L1).
     odd = {"seq": 1011, "t_us": 1_016_000, "n": 1, "sensors": [sensor(0x01, 0, 0, 0)]}
     v = [_stream("sample_of_another_n_skipped", ["S6.1.5", "S6.1.1"],
                  "SAMPLEs of n = 2 seq 10, 11; one of n = 1 seq 1011; n = 2 seq 12: the "
