@@ -24,12 +24,16 @@ MOUSEPOSE_APT_PACKAGES=(
     gcc-avr binutils-avr avr-libc avrdude simavr libsimavr-dev
 )
 
+# One dpkg-query for all of them (not two processes a package): tools/pio sources this file
+# too, and tools/wheel runs it once per firmware variant.
 _apt_missing() {
-    local p missing=()
+    local line p installed=" "
+    while read -r line; do
+        [[ $line == *" install ok installed" ]] && installed+="${line%% *} "
+    done < <(dpkg-query -W -f='${Package} ${Status}\n' "${MOUSEPOSE_APT_PACKAGES[@]}" 2>/dev/null)
     for p in "${MOUSEPOSE_APT_PACKAGES[@]}"; do
-        dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q 'install ok installed' || missing+=("$p")
+        [[ $installed == *" $p "* ]] || printf '%s\n' "$p"
     done
-    printf '%s\n' "${missing[@]}"
 }
 
 bootstrap_apt() {
