@@ -53,7 +53,7 @@ HOST_STALL_S = 0.1            # S7.4.clock: a host that did not read for this lo
 RESYNC_MIN_US = 16_000        # S6.1.8: at most one resync (SKIPPED tick) per 16 ms
 VALID_ID1 = (0x30, 0x31)      # S6.2, S12.1: the PRODUCT_ID1 an FCT3065 answers
 WRITE_RECOVERY_US = 100       # S12.2, S6.2.3: a write's recovery before the next tick's reads
-CPI_ANSWER_TICKS = 6          # S8.1, S8.4.cpi: SET_CPI's ACK within 6 + resync_skip_ticks ticks
+CPI_ANSWER_TICKS = 6          # S8.4.cpi: SET_CPI's CONFIGURATION within 6 + resync_skip_ticks ticks
 MAX_DELTA = 128               # S12.1: a chip's DELTA_X/Y is 8 bits (-128..127) per read
 ID_SETTLE_TICKS = 30          # S6.1.8: a sensor is OK again within 20 ticks that read the bus
 
@@ -276,6 +276,8 @@ def _find_boots(s: Session) -> Boots:
             rule.info(e.fields, e.version or 0)
             if rule.pending and not was:
                 info_at = i
+        elif e.ok and e.type is MsgType.SAMPLE and e.other_n:
+            pass    # S6.1.5 (1.4): not in the stream for S6.2.4 (the S6.1.5 check FAILs it)
         elif e.ok and e.type is MsgType.SAMPLE:
             # S6.1.1: a boot's stream starts at seq 0 (an INFO of kind 0 that answered a
             # command, device 9's answer_info_kind0, begins no boot)
@@ -955,9 +957,15 @@ def _stream(s: Session) -> Window:
     return w
 
 
+def _every_sample(s: Session, w: Window) -> list[Event]:
+    """The window's SAMPLEs, those of another ``n`` too (S6.1.5: the device numbered and
+    sent them; ``Window.samples`` holds only the stream's n)."""
+    return [e for e in s.obs.events(w.start, w.end) if e.ok and e.type is MsgType.SAMPLE]
+
+
 @check("S6.1.1", "seq", "SAMPLE seq increments by 1 mod 2^16")
 def _seq(s: Session) -> str:
-    smp = _stream(s).samples
+    smp = _every_sample(s, _stream(s))     # the device's seq counts a SAMPLE of another n
     runs = _same_boot_runs(s, smp)
     dropped = 0
     for run in runs:   # a reboot restarts seq (S6.2.4): judged within each boot
@@ -1133,8 +1141,14 @@ def _clock(s: Session) -> str:
 
 @check("S6.1.5", "n", "n in every SAMPLE equals n in INFO")
 def _n(s: Session) -> str:
-    ns = {e.fields["n"] for e in _stream(s).samples}
-    expect(ns == {s.info["n"]}, f"SAMPLE n {sorted(ns)}, INFO n {s.info['n']}")
+    try:
+        w = _stream(s)
+    except _Fail:       # fewer than 3 SAMPLEs of INFO's n: judge every SAMPLE that came
+        w = s.stream
+    smp = _every_sample(s, w)
+    ns = {e.fields["n"] for e in smp}
+    expect(ns == {s.info["n"]}, f"SAMPLE n {sorted(ns)}, INFO n {s.info['n']} "
+                                f"({sum(e.other_n for e in smp)} of {len(smp)} of another n)")
     return f"n = {s.info['n']}"
 
 
@@ -1746,6 +1760,15 @@ def _info_answering(obs: Observer, start: int, i: int, ack: Event) -> tuple[Even
         return e, j
 
 
+def cpi_answer_us(info: dict) -> int:
+    """S8.1 (1.4, review 11's L6): device time a SET_CPI's ACK may take after its delimiter
+    beyond 500 ms: (7 + resync_skip_ticks) tick periods, the CONFIGURATION write's tick being
+    at most CPI_ANSWER_TICKS + resync_skip_ticks ticks after the command's tick (S8.4.cpi)
+    and the ACK queued in that tick's period (the + 1: a delimiter at the start of its tick)."""
+    ticks = CPI_ANSWER_TICKS + 1 + int(info.get("resync_skip_ticks", 0))
+    return ticks * 1_000_000 // max(1, info["tick_hz"])
+
+
 def run_checks(link: DeviceLink, only: list[str] | None = None, seconds: float = 2.0,
                latency_ms: float = 0.0, host_clock: bool = True,
                byte_exact: bool = False) -> Report:
@@ -1776,9 +1799,11 @@ def run_checks(link: DeviceLink, only: list[str] | None = None, seconds: float =
         return Report([Result("S6.2.fields", "S6.2", "INFO on request", verdict, evidence)],
                       obs.figures, NOT_CHECKABLE)
     session = Session(obs, dict(info), seconds, host_clock)
+    # S6.1.5 (1.4): the stream's n is the INFO's from here on (a host configured for it);
+    # the checks judge SAMPLEs of that n, S6.1.5's check every SAMPLE
+    link.decoder.n = info["n"]
     session.minor = info_ev.version & 0x0F   # judged by the minor it announces
-    obs.cpi_answer_us = int(CPI_ANSWER_TICKS + info.get("resync_skip_ticks", 0)) \
-        * 1_000_000 // max(1, info["tick_hz"])
+    obs.cpi_answer_us = cpi_answer_us(info)
     session.byte_exact = byte_exact
     results = []
     for c in CHECKS:

@@ -118,8 +118,8 @@ class Observer:
         self.link = link
         self.log: list[Logged] = []
         self.figures = LinkFigures(declared_latency_ms=latency_ms)
-        # S8.1 (1.4): a SET_CPI's answer may take (6 + resync_skip_ticks) tick periods when that
-        # is longer than 500 ms (a tick_hz below 12); set from the device's INFO
+        # S8.1 (1.4): a SET_CPI's answer may take (7 + resync_skip_ticks) tick periods when that
+        # is longer than 500 ms (a tick_hz below 14); set from the device's INFO
         self.cpi_answer_us = 0
         self.wrong_answer_info: list[str] = []   # S6.2.1: GET_INFO answers of another kind/tag
         self._dev_us: int | None = None
@@ -179,7 +179,9 @@ class Observer:
         return [x.event for x in self.log[start:end]]
 
     def ok(self, mtype: MsgType, start: int = 0, end: int | None = None) -> list[Event]:
-        return [e for e in self.events(start, end) if e.ok and e.type is mtype]
+        """Decoded frames of ``mtype``; SAMPLEs of the stream's ``n`` only (S6.1.5, 1.4: one
+        of another ``n`` is as if it were not there, and only the S6.1.5 check reads it)."""
+        return [e for e in self.events(start, end) if e.ok and e.type is mtype and not e.other_n]
 
     def damaged(self, start: int = 0, end: int | None = None) -> list[Event]:
         """Frames from the device that did not decode (line damage or a broken device)."""
