@@ -46,13 +46,15 @@ def wheel(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="module")
 def venv(wheel, tmp_path_factory) -> Path:
-    """A fresh venv (outside the clone) with the wheel installed."""
+    """A fresh venv (outside the clone) with the wheel installed, by this .venv's pip into the
+    venv's interpreter (``pip --python``: the same files and scripts as the venv's own pip
+    would write; ensurepip's copy of pip, 4 s, is never run by the tests)."""
     v = tmp_path_factory.mktemp("robot") / "venv"
-    subprocess.run([sys.executable, "-m", "venv", str(v)], check=True, timeout=600)
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(v)], check=True, timeout=600)
     site = Path(sysconfig.get_path("purelib", vars={"base": str(v), "platbase": str(v)}))
     (site / "clone-deps.pth").write_text(sysconfig.get_path("purelib") + "\n")
-    proc = subprocess.run([str(v / "bin" / "python"), "-m", "pip", "install", "-q", "--no-deps",
-                           "--disable-pip-version-check", str(wheel)],
+    proc = subprocess.run([sys.executable, "-m", "pip", "--python", str(v / "bin" / "python"), "install",
+                           "-q", "--no-deps", "--disable-pip-version-check", str(wheel)],
                           capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-2000:]
     return v
