@@ -49,3 +49,18 @@ def test_build_firmware_runs_platformio_only_when_the_inputs_changed(tmp_path, m
     elf.with_suffix(".hex").unlink()                        # an output gone
     build_firmware(env="uno", build_flags=flags, build_dir=tmp_path / "b")
     assert len(runs) == 3 and elf.with_suffix(".hex").read_bytes() == hex_bytes
+
+
+def test_two_builds_of_one_directory_at_once_run_platformio_once(tmp_path, monkeypatch):
+    # tools/test's warm-up of the wheel's images and the suite's own builds, side by side
+    from concurrent.futures import ThreadPoolExecutor
+
+    runs = []
+    real_run = build._run
+    monkeypatch.setattr(build, "_run", lambda cmd, **kw: runs.append(cmd) or real_run(cmd, **kw))
+    flags = ["-DMP_N_SENSORS=1"]
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        elves = list(pool.map(lambda _: build_firmware(env="uno", build_flags=flags,
+                                                       build_dir=tmp_path / "b"), range(2)))
+    assert elves[0] == elves[1] and elves[0].with_suffix(".hex").is_file()
+    assert len(runs) == 1

@@ -7,6 +7,7 @@ Everything lands in the repository's ignored ``build/`` folder.
 
 from __future__ import annotations
 
+import fcntl
 import hashlib
 import os
 import subprocess
@@ -92,6 +93,7 @@ def compile_host_program(
 _NOT_BUILD_INPUTS = {".pio", "test", "__pycache__"}
 # the digest of the inputs a build directory's ELF was built from, beside it
 STAMP = "mousepose-inputs.sha256"
+LOCK = ".mousepose-build.lock"
 
 
 def build_inputs_digest(env: str, build_flags: Sequence[str], firmware_dir: Path | None = None) -> str:
@@ -138,25 +140,30 @@ def build_firmware(
     A build directory whose ELF was built from the same inputs (``build_inputs_digest``, kept
     beside it) is not run through PlatformIO again: a run that compiles nothing still costs
     ~0.8 s of CPU (PlatformIO and SCons starting), paid by every virtual rig process and 104
-    times by the wheel's images."""
+    times by the wheel's images. One build of a directory at a time (a lock file in it): a
+    process that wanted the same build while another made it finds it made (tools/test
+    builds the wheel's images ahead, beside the suite's own builds)."""
     if build_dir is None:
         tag = hashlib.sha256(repr(list(build_flags)).encode()).hexdigest()[:8]
         build_dir = BUILD_DIR / "firmware" / (f"{env}-{tag}" if build_flags else env)
     elf = build_dir / env / "program.elf"
     stamp = elf.parent / STAMP
     digest = build_inputs_digest(env, build_flags)
-    if elf.is_file() and elf.with_suffix(".hex").is_file() and _read(stamp) == digest:
-        return elf
-    stamp.unlink(missing_ok=True)     # a build that fails leaves no stamp of the old inputs
-    run_env = dict(os.environ)
-    run_env["PLATFORMIO_BUILD_DIR"] = str(build_dir)
-    run_env["PLATFORMIO_BUILD_FLAGS"] = " ".join(build_flags)
-    _run([str(REPO_ROOT / "tools" / "pio"), "run", "-e", env], env=run_env)
-    if not elf.exists():
-        raise BuildError(f"pio run succeeded but {elf} is missing")
-    tmp = stamp.with_suffix(f".tmp{os.getpid()}")
-    tmp.write_text(digest)
-    tmp.replace(stamp)
+    build_dir.mkdir(parents=True, exist_ok=True)
+    with open(build_dir / LOCK, "a") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)      # released when the file closes, or the process dies
+        if elf.is_file() and elf.with_suffix(".hex").is_file() and _read(stamp) == digest:
+            return elf
+        stamp.unlink(missing_ok=True)     # a build that fails leaves no stamp of the old inputs
+        run_env = dict(os.environ)
+        run_env["PLATFORMIO_BUILD_DIR"] = str(build_dir)
+        run_env["PLATFORMIO_BUILD_FLAGS"] = " ".join(build_flags)
+        _run([str(REPO_ROOT / "tools" / "pio"), "run", "-e", env], env=run_env)
+        if not elf.exists():
+            raise BuildError(f"pio run succeeded but {elf} is missing")
+        tmp = stamp.with_suffix(f".tmp{os.getpid()}")
+        tmp.write_text(digest)
+        tmp.replace(stamp)
     return elf
 
 

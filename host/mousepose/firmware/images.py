@@ -128,9 +128,9 @@ def source_build_id() -> int:
     return int(out[:8] or "0", 16)
 
 
-def build_images(out_dir: Path) -> dict:
+def build_images(out_dir: Path, jobs: int = 2) -> dict:
     """Build every variant's image from the repository's sources into ``out_dir`` (and its
-    index); returns the index."""
+    index), ``jobs`` PlatformIO runs side by side (at most the cores); returns the index."""
     from .build import FIRMWARE_DIR, build_firmware, build_problem
 
     problem = build_problem()
@@ -142,7 +142,7 @@ def build_images(out_dir: Path) -> dict:
                    "images": {}}
     # two PlatformIO runs side by side: each is mostly its own start-up (~4 s of Python even
     # when nothing is recompiled), so two cores halve the 104 runs' time
-    with ThreadPoolExecutor(max_workers=min(2, os.cpu_count() or 1)) as pool:
+    with ThreadPoolExecutor(max_workers=max(1, min(jobs, os.cpu_count() or 1))) as pool:
         elves = list(pool.map(lambda v: build_firmware(env=BOARDS[v.board].env,
                                                        build_flags=v.build_flags()), variants()))
     for v, elf in zip(variants(), elves):
@@ -157,16 +157,22 @@ def build_images(out_dir: Path) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = sys.argv[1:] if argv is None else argv
-    out = Path(args[0]) if args else IMAGES_DIR
+    import argparse
+
+    p = argparse.ArgumentParser(prog="python -m mousepose.firmware.images",
+                                description="Build every firmware variant's image and its index.")
+    p.add_argument("dir", nargs="?", type=Path, default=IMAGES_DIR,
+                   help="where the images go (default: the package's images/, for tools/wheel)")
+    p.add_argument("--jobs", type=int, default=2, help="PlatformIO runs side by side (default 2)")
+    args = p.parse_args(argv)
     try:
-        index = build_images(out)
+        index = build_images(args.dir, args.jobs)
     except UserError as exc:
         print(f"mousepose.firmware.images: {exc}", file=sys.stderr)
         return 2
     total = sum(e["bytes"] for e in index["images"].values())
     print(f"{len(index['images'])} firmware images ({total // 1024} KiB of HEX, build "
-          f"{index['build_id']}) in {out}")
+          f"{index['build_id']}) in {args.dir}")
     return 0
 
 
