@@ -32,7 +32,11 @@ COMMANDS = [
 ]
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The CLI's parser; with ``command`` (one of ``COMMANDS``) only that command's: building
+    each command's imports its module (numpy, rosbags, construct...: 0.5 s), and a line that
+    names its command needs no other (`mousepose flash` starts in 0.1 s). Anything else (no
+    command, --help, --version, a typo) gets every command, to list or to refuse them."""
     parser = Parser(
         prog="mousepose",
         description="Pose sensor from N synchronised optical mice: decode, replay, evaluate, run.",
@@ -40,13 +44,14 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"mousepose {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
-    for name in COMMANDS:
+    for name in [command] if command in COMMANDS else COMMANDS:
         importlib.import_module(f"mousepose.commands.{name}").add_parser(sub)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(argv[0] if argv else None)
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:    # --help, --version, or a bad argument (one line, exit 2)
