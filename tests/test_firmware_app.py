@@ -328,3 +328,30 @@ def test_get_info_in_the_boot_hold_is_answered_at_once_before_the_boot_info(prog
         assert events[3].type is MsgType.SAMPLE and events[3].fields["seq"] == 0
     finally:
         a.close()
+
+
+def test_a_command_applied_after_the_boot_tick_comes_after_the_boot_info(program):
+    # S8.4.cpi, S7.2 (1.4, review 13's M1): a SET_CPI whose bytes are handled after tick B's
+    # interrupt (B = 326: its tick T is B) but before the main loop queued the BOOT INFO is
+    # applied after it: the BOOT INFO (old cpi) first, then the SAMPLEs up to the one that
+    # closes the old cpi's interval, then the ACK, and every SAMPLE after the ACK at the new
+    # cpi. Were it taken as "ahead of the stream" (ACKed at once, the BOOT INFO saying 1600)
+    # its CONFIGURATION would come after B and seq 0's reads would be at the old cpi, which
+    # the host could not tell
+    a = App(program)
+    try:
+        a.ask("cycle 325")
+        a.ask("tick 1")                                       # tick B, no main-loop pass yet
+        a.command(0x83, 5, (1600).to_bytes(2, "little"))
+        a.ask("cycle 20")
+        events = a.events()
+        assert events[0].type is MsgType.INFO
+        assert (events[0].fields["info_kind"], events[0].fields["cpi"]) == (0, 1000)
+        ack = next(k for k, e in enumerate(events) if e.type is MsgType.ACK)
+        assert events[ack].fields["value"] == 1600
+        # the SAMPLEs before the ACK close at the CONFIGURATION write's tick, B + 3 here (the
+        # ID check's PRODUCT_ID1 read, unlock, CONFIGURATION), within S8.4.cpi's 6 + r
+        assert [e.fields["t_us"] for e in events[1:ack]] == [327_000, 328_000, 329_000]
+        assert {a.ask(f"config {i}") for i in range(N)} == {"3"}
+    finally:
+        a.close()

@@ -273,12 +273,20 @@ bool app_pending(void)
 static void handle(const mp_command_t *c);
 static void answer(const mp_command_t *c, uint32_t value);
 
+/* S6.2.1: the BOOT INFO after boot, before the first SAMPLE; S8.4.cpi (1.4, review 13's M1):
+ * also before any command applied after tick B, so "ahead of the stream" is exactly "before
+ * B's end" and a SET_CPI applied after B is ordered among the SAMPLEs like any. */
+static void start_stream(void)
+{
+    send_info(MP_INFO_BOOT, 0);
+    MP_ATOMIC(app.frame_phase = 0; app.streaming = true;);
+}
+
 void app_poll(void)
 {
     if (!app.streaming) {
         if (app.booted) {
-            send_info(MP_INFO_BOOT, 0); /* S6.2.1: after boot, before the first SAMPLE */
-            MP_ATOMIC(app.frame_phase = 0; app.streaming = true;);
+            start_stream();
         }
         return;
     }
@@ -400,6 +408,9 @@ void app_rx_byte(uint8_t byte)
 {
     mp_command_t c[2];
     uint8_t n = mp_cmd_rx_byte(&app.rx, byte, c);
+    if (n && !app.streaming && app.booted) { /* tick B is over: its BOOT INFO comes first */
+        start_stream();
+    }
     for (uint8_t i = 0; i < n; i++) {
         if (app.cpi_pending || app.cpi_done) { /* behind a SET_CPI's ACK: in order (S8.1) */
             if (app.n_deferred < DEFERRED_MAX) {
