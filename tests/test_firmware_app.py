@@ -355,3 +355,39 @@ def test_a_command_applied_after_the_boot_tick_comes_after_the_boot_info(program
         assert {a.ask(f"config {i}") for i in range(N)} == {"3"}
     finally:
         a.close()
+
+
+# (the SET_CPI's tick or None, the tick after which sensor 1 answers its ID, B, joined)
+@pytest.mark.parametrize("cpi_at, valid_after, boot_tick, joined", [
+    (None, 321, 328, True),     # valid at the resync's own read (H + 2): B = H + 7 + r
+    (None, 322, 329, True),     # valid at the PRODUCT_ID2 read after the hold: B = H + 8 + r
+    (None, 324, 328, False),    # valid only once the boot init's writes began: a return
+    (100, 325, 332, True),      # and with a SET_CPI in the boot hold: B = H + 11 + r
+    (100, 327, 331, False)])
+def test_a_garbage_line_that_answers_its_id_during_the_boot_init(program, cpi_at, valid_after,
+                                                                  boot_tick, joined):
+    # S7.2 (1.4, device 10's Q2): a line answering garbage (0x12) at the probe of tick H + 1 =
+    # 321 is resynced at once (its read at 322, one held tick); found valid at a read before
+    # the boot init's writes begin it joins the boot init (OK at the end of tick B, no REINIT,
+    # not in reinits), found valid later it is a return (REINIT, reinits 1)
+    a = App(program)
+    try:
+        a.ask("id1 1 0x12")
+        if cpi_at is not None:
+            a.ask(f"cycle {cpi_at}")
+            a.command(0x83, 5, (1600).to_bytes(2, "little"))
+        a.ask(f"cycle {valid_after - (cpi_at or 0)}")
+        a.ask("id1 1 0x30")
+        a.ask("cycle 1200")
+        a.command(0x86, 9)
+        a.ask("cycle 2")
+        events = a.events()
+        smp = _of(events, MsgType.SAMPLE)
+        assert smp[0].fields["t_us"] == (boot_tick + 1) * 1000
+        first = smp[0].fields["sensors"][1]["status"]
+        reinits = _of(events, MsgType.HEALTH)[-1].fields["sensors"][1]["reinits"]
+        assert (first & 0x01, reinits) == ((1, 0) if joined else (0, 1))
+        reinit = any(e.fields["sensors"][1]["status"] & 0x20 for e in smp)   # REINIT
+        assert reinit is not joined
+    finally:
+        a.close()
