@@ -694,6 +694,20 @@ def stream_rule_vectors() -> list[dict]:
                      "seq 0 with s = 2 begins a boot",
                      olds + [("DAMAGED", A, get, v13), (I, INFO1_13, ok, v13),
                              (S, _at(326, 65_536), {"restart": True}, v13)]))
+    # (b2) at a tick_hz that does not divide 10^6 (legal at minors 0..3, S5.5; review 12's
+    # M2): a 1.3 device at tick_hz = frame_hz = 1024, t_us of tick k = floor(k * 10^6 / 1024),
+    # boot tick 326: seq 65 535 (tick 65 862) at 64 318 359, seq 0 (tick 65 863) at 64 319 335,
+    # a 976 µs step across the seq wrap. (d + s) * tick_hz = 977 * 1024 >= 10^6: no boot (the
+    # bare d * tick_hz = 999 424 < 10^6 made one); 0 lost. The 1.3 INFO first is the stream's
+    # start (no SAMPLE before it: no boot), its tick_hz lets (b2) be asked.
+    info1024 = dict(INFO1_13, tick_hz=1024, frame_hz=1024)
+    at1024 = [{"seq": q % 2**16, "t_us": (327 + q) * 10**6 // 1024, "n": 1,
+               "sensors": [sensor(0x01, 0, 0, 0)]} for q in range(65_534, 65_538)]
+    assert at1024[2]["t_us"] - at1024[1]["t_us"] == 976 and at1024[2]["t_us"] == 64_319_335
+    v.append(_frames("seq_wrap_at_1024_hz_no_boot", ["S6.2.4", "S5.5"],
+                     "1.3, tick_hz 1024: a 976 µs step across the seq wrap is no boot "
+                     "((b2)'s 1 µs a SAMPLE of rounding)",
+                     [(I, info1024, ok, v13)] + [(S, f, ok, v13) for f in at1024]))
     return v
 
 
