@@ -2,7 +2,9 @@
 pose needs is right (the healthy rig passes in test_journey.py)."""
 
 import contextlib
+import json
 import io
+from pathlib import Path
 
 import pytest
 
@@ -162,3 +164,23 @@ def test_the_gyro_is_checked_on_the_real_firmware_chip_offset_and_turn_sign(tmp_
     # and a device without a gyro: not a word about one
     rc, lines = doctor("--port", "sim://push_turn?rig=paper3&speed=fast", "--rig", "paper3", "--yes")
     assert rc == 0 and not [ln for ln in lines if "gyro" in ln]
+
+
+def test_a_device_with_no_uart_rate_is_not_told_its_line_is_too_slow():
+    """S6.2 (1.4, review 15's L10): INFO `baud` 0 is a link with no bit rate (USB-native,
+    TCP); the line budget of S9 has nothing to compare with, so it is no FAIL. The INFO is
+    the spec's own vector info_n3 with its baud set to 0."""
+    from mousepose.bringup.doctor import _device_findings
+    from mousepose.protocol import StreamDecoder
+
+    vectors = json.loads((Path(__file__).parents[1] / "protocol" / "vectors" / "vectors.json")
+                         .read_text())
+    vector = next(v for v in vectors["vectors"] if v["name"] == "info_n3")
+    info = dict(next(e for e in StreamDecoder().feed(bytes.fromhex(vector["wire"]))).fields)
+    assert info["baud"] == 1_000_000
+    info["baud"] = 0
+
+    line = [f for f in _device_findings(info) if f.text.startswith("line:")]
+
+    assert [f.level for f in line] == ["ok"]
+    assert line[0].text == "line: no UART rate (INFO baud 0), 500 SAMPLE/s of 3 sensors need 215000 bit/s of the link"

@@ -61,7 +61,10 @@ def _device_findings(info: dict) -> list[Finding]:
                          f"tick {info['tick_hz']} Hz, {fhz} SAMPLE/s, cpi {info['cpi']}, {baud} baud, "
                          f"{wiring}, last reset: {causes}, build {info['build_id']:08x}")]
     need = (13 + 10 * n) * fhz * 10  # bits per second of SAMPLEs (spec S9), 10 bits per byte
-    if need > baud:
+    if baud == 0:   # S6.2 (1.4): a link with no bit rate (USB-native, TCP): nothing to budget
+        out.append(Finding("ok", f"line: no UART rate (INFO baud 0), {fhz} SAMPLE/s of {n} sensors "
+                                 f"need {need} bit/s of the link"))
+    elif need > baud:
         out.append(Finding("FAIL", f"line: {n} sensors at {fhz} SAMPLE/s need {need} bit/s, more "
                                    f"than {baud} baud carries: lower the frame rate (`run --frame-rate`)"))
     else:
