@@ -164,7 +164,6 @@ BROKEN = [
     ("seq_skip", {"S6.1.1.seq", "S6.3.2.produced"}),  # seq and frames_sent no longer agree
     ("bad_crc_health", {"S3.2.crc"}),
     ("ignore_ping_token", {"S8.1.ping"}),
-    ("no_boot_delimiter", {"S2.4.boot_delimiter"}),
     ("clock_from_power_on", {"S6.1.2.epoch"}),
     ("health_every_2s", {"S7.6.health_period"}),
     ("answers_empty_frames", {"S2.3.empty_frames"}),
@@ -201,9 +200,12 @@ BROKEN_14 = [
 
 def test_every_fault_of_the_proxy_is_tested():
     from test_conformance_device9 import DEVICE9   # device 9's mutants (issue 26)
+    from test_conformance_device10 import DEVICE10   # device 10's
 
+    # no_boot_delimiter: S2.4 is a SHOULD (tests/test_conformance_device10.py)
     assert ({f for f, _ in BROKEN} | {f for f, _, _ in BROKEN_14} | FAIR
-            | {f for f, *_ in DEVICE9} | {"health_ticks_off"}
+            | {f for f, *_ in DEVICE9} | {f for f, *_ in DEVICE10}
+            | {"health_ticks_off", "no_boot_delimiter"}
             | {"motion_flag_cleared", "skipped_with_fault"}) == set(FAULTS)
 
 

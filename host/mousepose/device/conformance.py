@@ -374,8 +374,15 @@ def _boot_info(s: Session) -> Event:
 @check("S2.4", "boot_delimiter", "one 0x00 before the first frame after power-up")
 def _boot_delimiter(s: Session) -> str:
     first = _boot_info(s)
-    expect(first.offset > 0, f"the boot's first frame ({first.type.name}) was the first byte of "
-                             "the stream: no 0x00 before it")
+    if first.offset == 0:
+        # device 10's 2.1: bytes that came before this host's reader started are not in the
+        # stream (pySerial's open of a socket:// or tty port discards what is waiting), so a
+        # first frame at offset 0 may have had its 0x00: the suite cannot know. And S2.4 is
+        # a SHOULD: a device without it breaks no MUST, never a FAIL
+        raise _Inconclusive(f"the boot's first frame ({first.type.name}) is the first byte "
+                            "this host read: a 0x00 sent before it may have come before the "
+                            "port was open (its open discards waiting input); S2.4 is a "
+                            "SHOULD, not judged as a FAIL")
     return f"the boot's first frame ({first.type.name}) at stream offset {first.offset}, after a delimiter"
 
 
