@@ -10,8 +10,11 @@ judge it; the checks whose verdict is a matter of the stream alone on synthetic 
 import pytest
 
 from faulty_port import FaultyPort
-from mousepose.device.conformance import Verdict, _boot_delimiter, _Inconclusive
-from mousepose.protocol import ST_OK, MsgType, StreamDecoder, encode_frame
+from mousepose.device.conformance import (Verdict, _boot_delimiter, _Inconclusive,
+                                          _motion_flag, _saturated)
+from mousepose.protocol import (ST_DYOVF, ST_FAULT, ST_MOTION, ST_OK, MsgType, StreamDecoder,
+                                encode_frame)
+from mousepose.protocol.stream import Event, Status
 from test_conformance_device9 import _Scripted, _session
 from test_conformance_vrig import STILL, _failed, _lines, _report
 
@@ -49,3 +52,57 @@ def test_the_real_firmware_without_its_boot_delimiter_gets_no_fail():
 
     (r,) = report.results
     assert r.verdict is Verdict.INCONCLUSIVE and "SHOULD" in r.evidence, r.line()
+
+
+# ---- 2.2: a line that answers garbage while its sensor is still OK ------------------------
+
+OK_MOT = ST_OK | ST_MOTION
+GARBAGE = ST_OK | ST_DYOVF          # MOTION_STATUS 0x12: MOT clear, DYOVF set
+
+
+def _smp(seq, *sensors):
+    """A SAMPLE at 1 kHz, frame_hz 1000: (status, x, y) per sensor."""
+    return Event(Status.OK, 0, 0, b"", MsgType.SAMPLE, {
+        "seq": seq, "t_us": 1000 * (seq + 1), "n": len(sensors),
+        "sensors": [dict(status=st, x_counts=x, y_counts=y) for st, x, y in sensors]},
+        version=0x14)
+
+
+def _out_of_step(fault_after: int, n: int = 60):
+    """Sensor 0 moves 1 count a read with MOT; from seq 20 its line answers 0x12 to every
+    register (S6.1.4 (2), S12.1: counted, +18 +18 a read, DYOVF copied) until the ID check
+    finds the wrong ID ``fault_after`` reads later: FAULT, counts held. Sensor 1 moves."""
+    out, x, y = [], 0, 0
+    for k in range(n):
+        if k < 20:
+            x, st = x + 1, OK_MOT
+        elif k < 20 + fault_after:
+            x, y, st = x + 18, y + 18, GARBAGE
+        else:
+            st = ST_FAULT
+        out.append(_smp(k, (st, x, y), (OK_MOT, k, 0)))
+    return out
+
+
+def _s(events):
+    return _session(events, frame_hz=1000, n=2, sensors=[{}, {}])
+
+
+def test_reads_of_a_line_before_the_id_check_finds_it_may_carry_motion_without_mot():
+    # device 10's 2.2: the 7 ticks S6.1.8 gives the ID check (the PRODUCT_ID1 read of the
+    # 7th slot finds 0x12), the SAMPLEs before the FAULT one carry MOT-less motion and DYOVF
+    # with +18: neither S6.1.3 nor S6.1.6 FAILs them
+    smp = _out_of_step(fault_after=7)
+    assert "7 not judged: reads in the 8 ticks before their sensor's FAULT" in _motion_flag(_s(smp))
+    with pytest.raises(Exception, match="no overflow during the check but in 7 intervals"):
+        _saturated(_s(smp))
+
+
+def test_motion_without_mot_far_from_any_fault_still_fails():
+    # the same line caught 20 reads later (beyond S6.1.8's bound): the first reads are
+    # judged, S6.1.3 and S6.1.6 FAIL them
+    smp = _out_of_step(fault_after=20, n=80)
+    with pytest.raises(Exception, match="sensor 0 moved 18,18 at seq 20 with MOTION clear"):
+        _motion_flag(_s(smp))
+    with pytest.raises(Exception, match="sensor 0 flagged Y overflow at seq 20 but moved 18"):
+        _saturated(_s(smp))

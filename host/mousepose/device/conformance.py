@@ -1213,19 +1213,60 @@ def _held(s: Session) -> str:
             + (f"; {moved} that begin or end a fault, within their counted reads" if moved else ""))
 
 
+ID_CHECK_TICKS = 8   # S6.1.8: a sensor answering a wrong ID is not OK within 8 reading ticks
+
+
+def _before_fault(s: Session) -> set[int]:
+    """The sensor blocks (``id`` of a SAMPLE's sensor dict) whose interval may hold reads of a
+    line the ID check then found wrong: S6.1.4 (2) counts the reads before the PRODUCT_ID1
+    read that finds the fault, S12.1 never filters on the status byte, and S6.1.8 finds a
+    wrong ID within 8 ticks that read the bus, so those reads are whatever the line answered
+    (device 10's 2.2: 0x12 to every register, MOT clear, DYOVF set, deltas +18). A block is
+    in it when a SAMPLE of its boot flagging the sensor FAULT (it, too) ends at most one frame
+    period + 8 ticks + the held ticks of the SKIPPED SAMPLEs between later; the blocks that
+    near the end of a boot's SAMPLEs in the log are in it too (the suite cannot know)."""
+    def make(s: Session) -> set[int]:
+        marked: set[int] = set()
+        skip = s.info.get("resync_skip_ticks", 0)
+        reach = s.period_us + ID_CHECK_TICKS * s.tick_us
+        for run in _same_boot_runs(s, s.obs.ok(MsgType.SAMPLE)):
+            for i in range(len(run[-1].fields["sensors"])):
+                fault_t, held = run[-1].fields["t_us"], 0   # the boot's last: unknown
+                for e in reversed(run):
+                    x = e.fields["sensors"][i]
+                    if x["status"] & ST_FAULT:
+                        fault_t, held = e.fields["t_us"], 0
+                    if (fault_t - e.fields["t_us"]) % WRAP32 <= reach + held * s.tick_us:
+                        marked.add(id(x))
+                    if _is_skipped(e):
+                        held += skip
+        return marked
+    return s.derived("before_fault", make)
+
+
 @check("S6.1.3", "motion_flag", "counts move only in intervals flagged MOTION")
 def _motion_flag(s: Session) -> str:
-    moved = 0
+    moved = exempt = 0
+    before = _before_fault(s)
     for seq, i, x, y in _pairs(_stream(s).samples, s):
         if (x["x_counts"], x["y_counts"]) != (y["x_counts"], y["y_counts"]):
+            if id(y) in before and not y["status"] & ST_MOTION:
+                exempt += 1
+                continue
             expect(y["status"] & ST_MOTION, f"sensor {i} moved {y['x_counts'] - x['x_counts']},"
                    f"{y['y_counts'] - x['y_counts']} at seq {seq} with MOTION clear "
                    f"(status {y['status']:#04x}): counts are DELTAs the chip reported, and it "
                    "reports them with MOT set")
             moved += 1
     if not moved:
-        raise NotApplicable("no sensor moved during the check")
-    return f"{moved} intervals with motion, each flagged MOTION"
+        raise NotApplicable("no sensor moved during the check"
+                            + (f" but in {exempt} intervals before a FAULT" if exempt else ""))
+    return f"{moved} intervals with motion, each flagged MOTION" + _exempt_note(exempt)
+
+
+def _exempt_note(exempt: int) -> str:
+    return (f"; {exempt} not judged: reads in the 8 ticks before their sensor's FAULT, counted "
+            "whatever the line answered (S6.1.4 (2), S12.1)" if exempt else "")
 
 
 @check("S6.1.6", "saturated_added", "an overflowing read still adds its saturated delta")
@@ -1233,17 +1274,22 @@ def _saturated(s: Session) -> str:
     if s.info["frame_hz"] != s.info["tick_hz"]:
         raise NotApplicable(f"{s.info['tick_hz'] // s.info['frame_hz']} reads per SAMPLE: the "
                             "other reads may cancel the saturated one")
-    seen = 0
+    seen = exempt = 0
+    before = _before_fault(s)
     for seq, i, x, y in _pairs(_stream(s).samples, s):
         for flag, axis in ((ST_DXOVF, "x_counts"), (ST_DYOVF, "y_counts")):
             if y["status"] & flag:
                 d = (y[axis] - x[axis] + (1 << 31)) % WRAP32 - (1 << 31)
+                if id(y) in before and abs(d) < 127:
+                    exempt += 1
+                    continue
                 expect(abs(d) >= 127, f"sensor {i} flagged {axis[0].upper()} overflow at seq "
                        f"{seq} but moved {d} (one read: a saturated delta is +-127 or more)")
                 seen += 1
     if not seen:
-        raise NotApplicable("no overflow during the check")
-    return f"{seen} overflowing reads, each added at least 127 counts"
+        raise NotApplicable("no overflow during the check"
+                            + (f" but in {exempt} intervals before a FAULT" if exempt else ""))
+    return f"{seen} overflowing reads, each added at least 127 counts" + _exempt_note(exempt)
 
 
 def _skipped_runs(s: Session, smp: list[Event], whole: list | None = None) -> list[list[Event]]:
