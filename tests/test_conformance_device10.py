@@ -11,11 +11,11 @@ import pytest
 
 from faulty_port import FaultyPort
 from mousepose.device.conformance import (Verdict, _boot_delimiter, _Inconclusive,
-                                          _motion_flag, _saturated)
+                                          _garbage_stream, _motion_flag, _saturated)
 from mousepose.protocol import (ST_DYOVF, ST_FAULT, ST_MOTION, ST_OK, MsgType, StreamDecoder,
                                 encode_frame)
 from mousepose.protocol.stream import Event, Status
-from test_conformance_device9 import _Scripted, _session
+from test_conformance_device9 import _Scripted, _scripted_session, _session
 from test_conformance_vrig import STILL, _failed, _lines, _report
 
 # fault, rig, the checks run (``only``), the checks that must fail
@@ -106,3 +106,29 @@ def test_motion_without_mot_far_from_any_fault_still_fails():
         _motion_flag(_s(smp))
     with pytest.raises(Exception, match="sensor 0 flagged Y overflow at seq 20 but moved 18"):
         _saturated(_s(smp))
+
+
+# ---- 2.3: S8.2 at a low frame rate ---------------------------------------------------------
+
+class _Deaf(_Scripted):
+    """The scripted device, deaf to what is not a command (the garbage goes nowhere)."""
+
+    @property
+    def port(self):
+        return self
+
+    def write(self, data):
+        return len(data)
+
+    def flush(self):
+        pass
+
+
+@pytest.mark.parametrize("frame_hz", [1, 5, 10, 20, 1000])
+def test_sampling_on_holds_at_any_frame_rate(frame_hz):
+    # device 10's 2.3: 0.3 s held exactly 3 SAMPLEs at 10 frames/s; the window is 5 frame
+    # periods at a low frame_hz
+    s = _scripted_session(_Deaf(hold=0, period=1000 // frame_hz))
+    s.obs.wait_device_time(2_000_000 // frame_hz)
+    got = _garbage_stream(s)
+    assert f"in {max(0.3, 5 / frame_hz):g} s of device time" in got, got

@@ -933,11 +933,16 @@ def _garbage_naks(s: Session) -> str:
 def _garbage_stream(s: Session) -> str:
     start = s.obs.fence() + 1
     s.obs.write(_garbage())
-    end = s.obs.wait_device_time(300_000, start)
+    # 0.3 s, or 5 frame periods at a low frame_hz: the window holds its 5 or more SAMPLEs
+    # after the SAMPLE it counts from, of which 4 (3 steps) must come (at 10 frames/s, 0.3 s
+    # held exactly 3: device 10's 2.3)
+    window_us = max(300_000, 5 * s.period_us)
+    end = s.obs.wait_device_time(int(window_us), start)
     s.used.append((start - 1, end))
     smp = s.obs.ok(MsgType.SAMPLE, start - 1, end)
     gaps = _steps(smp)
-    expect(len(gaps) >= 3, f"{len(smp)} SAMPLEs in 0.3 s of device time after the garbage")
+    expect(len(gaps) >= 3, f"{len(smp)} SAMPLEs in {window_us / 1e6:g} s of device time after "
+                           f"the garbage (frame period {s.period_us:g} us)")
     # a step longer than its seq step's frame periods (plus a tick, plus the overrun ticks
     # HEALTH counted: S6.1.2.exact) is a pause
     late = [g for g, a, b in zip(gaps, smp, smp[1:])
@@ -947,7 +952,8 @@ def _garbage_stream(s: Session) -> str:
     expect(not late, f"the stream paused while garbage came in: t_us steps {late[:3]} "
                      f"(frame period {s.period_us:g} us)")
     s.obs.fence()   # the NAKs are not left for the next check
-    return (f"{len(smp)} SAMPLEs in 0.3 s of device time while {GARBAGE_FRAMES} garbage frames "
+    return (f"{len(smp)} SAMPLEs in {window_us / 1e6:g} s of device time while "
+            f"{GARBAGE_FRAMES} garbage frames "
             f"went in, t_us steps <= {max(gaps)} us")
 
 
