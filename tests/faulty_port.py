@@ -62,6 +62,8 @@ FAULTS = {
     "no_suffix_search": "no S2.8 search: noise glued to a command is one bad frame, the "
                         "command is lost",
     "no_length_check": "a command of the device's minor longer than S8's length is obeyed",
+    # device 10's mutants (issue 26, /work/device10/report.md) the suite let through
+    "seq_start_1": "every SAMPLE's seq is one more: each boot's stream starts at seq 1",
     # legal behaviour the suite must not fail
     "as_1_0": "legal: a 1.0 device (version 0x10 on every frame, INFO of 1.0's 20 + 2n bytes)",
     "drops_counted": "legal: every 300th SAMPLE (none while a command waits) and every 2nd "
@@ -310,9 +312,9 @@ class FaultyPort:
         if t is MsgType.SAMPLE:
             self._samples += 1
             n = body[8]
-            if f == "seq_skip":
+            if f in ("seq_skip", "seq_start_1"):
                 seq = int.from_bytes(body[2:4], "little")
-                seq = (seq + seq // 50) % 65536
+                seq = (seq + (seq // 50 if f == "seq_skip" else 1)) % 65536
                 body[2:4] = seq.to_bytes(2, "little")
             for i in range(n):
                 if f == "motion_flag_cleared":

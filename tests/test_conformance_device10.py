@@ -16,10 +16,12 @@ from mousepose.protocol import (ST_DYOVF, ST_FAULT, ST_MOTION, ST_OK, MsgType, S
                                 encode_frame)
 from mousepose.protocol.stream import Event, Status
 from test_conformance_device9 import _Scripted, _scripted_session, _session
-from test_conformance_vrig import STILL, _failed, _lines, _report
+from test_conformance_vrig import REBOOT, STILL, _failed, _lines, _report
 
 # fault, rig, the checks run (``only``), the checks that must fail
-DEVICE10: list = []
+DEVICE10 = [
+    ("seq_start_1", REBOOT, ["S6.1.1"], {"S6.1.1.seq"}),      # a boot's first SAMPLE: seq 0
+]
 
 
 @pytest.mark.parametrize("fault, url, only, checks", DEVICE10, ids=[f for f, *_ in DEVICE10])

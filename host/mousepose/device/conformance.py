@@ -990,9 +990,48 @@ def _seq(s: Session) -> str:
                 dropped += (sb - sa - 1) % SEQ_MOD
                 continue   # S6.1.1, S7.5: SAMPLEs the device dropped, counted in HEALTH
             expect((sb - sa) % SEQ_MOD == 1, f"saw {sa} -> {sb}")
+    starts = _seq_starts(s)
     return (f"{len(smp)} SAMPLEs, seq {smp[0].fields['seq']} -> {smp[-1].fields['seq']}, "
             + (f"{dropped} dropped by the device (HEALTH frames_dropped)" if dropped else "no gap")
-            + (f", {len(runs)} boots" if len(runs) > 1 else ""))
+            + (f", {len(runs)} boots" if len(runs) > 1 else "")
+            + (f"; {starts} boot(s) after their BOOT INFO from seq 0" if starts else ""))
+
+
+def _seq_starts(s: Session) -> int:
+    """S6.1.1: "seq starts at 0 after a device reset" (device 10's seq_start_1: every boot
+    from seq 1, over a link that cannot lose bytes). Judged at 1.4 (an INFO of info_kind 0
+    is a BOOT INFO whatever the seq after it; before 1.4 a boot INFO is found by that seq 0):
+    the first SAMPLE after each BOOT INFO in the log has seq 0, unless frames between were
+    damaged or the boot's HEALTH counts that many SAMPLEs dropped (S7.5). The boots seen."""
+    if s.minor < 4:
+        return 0
+    log = s.obs.log
+    seen = 0
+    for k, x in enumerate(log):
+        e = x.event
+        if not (e.ok and e.type is MsgType.INFO and e.fields.get("info_kind") == 0):
+            continue
+        prev = _prev_ok(s, k)
+        if prev is not None and prev.type is MsgType.ACK and prev.fields["cmd"] == MsgType.GET_INFO:
+            continue     # an answer with the wrong kind: S6.2.1.answer_info's
+        first = next(((j, y.event) for j, y in enumerate(log[k + 1:], start=k + 1)
+                      if y.event.ok and y.event.type is MsgType.SAMPLE and not y.event.other_n),
+                     None)
+        if first is None:
+            continue
+        j, f = first
+        between = log[k + 1:j]
+        if any(y.event.ok and y.event.type is MsgType.INFO and y.event.fields.get("info_kind")
+               == 0 for y in between):
+            continue     # another BOOT INFO before the stream: judged from that one
+        seq = f.fields["seq"]
+        if seq and not s.obs.damaged(k + 1, j) and _dropped_between(s, e, f) < seq:
+            s.used.append((k, j + 1))
+            raise _Fail(f"the first SAMPLE after a BOOT INFO has seq {seq} (t_us "
+                        f"{f.fields['t_us']}): seq starts at 0 after a device reset, and no "
+                        "frame between was damaged nor SAMPLE counted dropped")
+        seen += 1
+    return seen
 
 
 def _log_index(s: Session) -> tuple[dict[int, int], list[tuple[int, Event]]]:
