@@ -64,6 +64,7 @@ FAULTS = {
     "no_length_check": "a command of the device's minor longer than S8's length is obeyed",
     # device 10's mutants (issue 26, /work/device10/report.md) the suite let through
     "seq_start_1": "every SAMPLE's seq is one more: each boot's stream starts at seq 1",
+    "version_minor_flip": "the periodic HEALTHs say version 1.3 (0x13, the same lengths)",
     # legal behaviour the suite must not fail
     "as_1_0": "legal: a 1.0 device (version 0x10 on every frame, INFO of 1.0's 20 + 2n bytes)",
     "drops_counted": "legal: every 300th SAMPLE (none while a command waits) and every 2nd "
@@ -225,6 +226,8 @@ class FaultyPort:
                 self._healths += 1
                 if f == "health_every_2s" and self._healths % 2 == 0:
                     return False
+                if f == "version_minor_flip":
+                    body[0] = 0x13
                 if f == "read_errors_grow":
                     at = 2 + 29 + 2   # sensor 0's read_errors
                     v = int.from_bytes(body[at:at + 4], "little") + self._healths

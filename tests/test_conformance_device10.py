@@ -21,6 +21,7 @@ from test_conformance_vrig import REBOOT, STILL, _failed, _lines, _report
 # fault, rig, the checks run (``only``), the checks that must fail
 DEVICE10 = [
     ("seq_start_1", REBOOT, ["S6.1.1"], {"S6.1.1.seq"}),      # a boot's first SAMPLE: seq 0
+    ("version_minor_flip", STILL, ["S4.1"], {"S4.1.version"}),  # every frame the device's
 ]
 
 

@@ -91,7 +91,7 @@ COVERED_ELSEWHERE = {
             "values (S10.1), never a reference-only figure (B, H, 327000, the HEALTH phase)",
     "S11.1": "host side (captures)", "S11.2": "host side (captures)",
     "S11.3": "host side (captures)",
-    "S4.1": "as S1.1", "S9.1": "arithmetic on S2, nothing a device does",
+    "S9.1": "arithmetic on S2, nothing a device does",
     "S6.2.4": "host side (the reboot rule); the suite follows reboots by it",
     "S12.1": "the sensor side; proven by the firmware's sampler tests and the virtual rig",
     "S12.2": "as S12.1", "S12.3": "as S12.1", "S12.4": "as S12.1",
@@ -1787,6 +1787,39 @@ def _reset_cuts(s: Session) -> set[int]:
         lo = -1 if last is None else last
         cuts.update(next(([j] for j in range(lo + 1, at) if not s.obs.log[j].event.ok), []))
     return cuts
+
+
+@check("S4.1", "version", "every frame of a boot carries the version its device announces")
+def _version(s: Session) -> str:
+    """S4.1 (1.4): "a device sends `version` = its protocol version in every frame" (device
+    10's version_minor_flip: periodic HEALTHs of 0x13 from a device whose INFO says 1.4;
+    frames of an older minor with the same lengths decode). Over the whole log, after the
+    stream window (periodic HEALTHs in it), one version per boot (S6.2.4: a reboot may bring
+    another firmware)."""
+    _stream(s)
+    boots = _boots(s).of
+    per_boot: dict[int, dict[int, dict[str, int]]] = {}
+    for k, x in enumerate(s.obs.log):
+        e = x.event
+        if e.ok and is_device_frame(e.type):
+            kinds = per_boot.setdefault(boots[k], {}).setdefault(e.version, {})
+            kinds[e.type.name] = kinds.get(e.type.name, 0) + 1
+    for boot, versions in sorted(per_boot.items()):
+        if len(versions) > 1:
+            # the device's: its INFO's (this boot's when it sent one), else the most frames'
+            own = next((x.event.version for k, x in enumerate(s.obs.log) if boots[k] == boot
+                        and x.event.ok and x.event.type is MsgType.INFO),
+                       max(versions, key=lambda v: sum(versions[v].values())))
+            other = {v: kinds for v, kinds in versions.items() if v != own}
+            raise _Certain(f"a device of version {own:#04x} (its INFO's) sent " + "; ".join(
+                f"{', '.join(f'{c} {t}' for t, c in sorted(kinds.items()))} of version {v:#04x}"
+                for v, kinds in sorted(other.items())) + " in the same boot (S4.1: its "
+                "protocol version in every frame)")
+    frames = sum(c for versions in per_boot.values() for kinds in versions.values()
+                 for c in kinds.values())
+    return (f"{frames} frames, each of its boot's version ("
+            + ", ".join(sorted({f"{v:#04x}" for versions in per_boot.values() for v in versions}))
+            + ")")
 
 
 class _Inconclusive(Exception):
