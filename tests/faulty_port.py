@@ -65,6 +65,7 @@ FAULTS = {
     # device 10's mutants (issue 26, /work/device10/report.md) the suite let through
     "seq_start_1": "every SAMPLE's seq is one more: each boot's stream starts at seq 1",
     "version_minor_flip": "the periodic HEALTHs say version 1.3 (0x13, the same lengths)",
+    "info_cpi_stale": "the INFO answering GET_INFO keeps the first INFO's cpi",
     # legal behaviour the suite must not fail
     "as_1_0": "legal: a 1.0 device (version 0x10 on every frame, INFO of 1.0's 20 + 2n bytes)",
     "drops_counted": "legal: every 300th SAMPLE (none while a command waits) and every 2nd "
@@ -258,16 +259,18 @@ class FaultyPort:
                 for i in self._faulted:
                     body[2 + 20 + 2 * i] = 0x30
         if t is MsgType.INFO and f in ("answer_info_kind0", "info_tag_wrong",
-                                       "info_frame_hz_stale") and not boot:
+                                       "info_frame_hz_stale", "info_cpi_stale") and not boot:
             at = 2 + 37 + 2 * n
             if f == "answer_info_kind0":
                 body[at] = 0
             elif f == "info_tag_wrong":
                 body[at + 1] = (body[at + 1] + 1) % 256
-            elif self._frame_hz is None:
-                self._frame_hz = int.from_bytes(body[2 + 6:2 + 8], "little")
+            elif self._frame_hz is None:   # frame_hz (cpi: the u16 after it, S6.2)
+                at = 2 + 6 if f == "info_frame_hz_stale" else 2 + 8
+                self._frame_hz = int.from_bytes(body[at:at + 2], "little")
             else:
-                body[2 + 6:2 + 8] = self._frame_hz.to_bytes(2, "little")
+                at = 2 + 6 if f == "info_frame_hz_stale" else 2 + 8
+                body[at:at + 2] = self._frame_hz.to_bytes(2, "little")
         if f == "ping_token_wrong" and t is MsgType.ACK and e.fields["cmd"] == MsgType.PING:
             body[2 + 2] ^= 0x01
         if f == "wrong_version":

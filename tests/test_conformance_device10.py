@@ -22,6 +22,7 @@ from test_conformance_vrig import REBOOT, STILL, _failed, _lines, _report
 DEVICE10 = [
     ("seq_start_1", REBOOT, ["S6.1.1"], {"S6.1.1.seq"}),      # a boot's first SAMPLE: seq 0
     ("version_minor_flip", STILL, ["S4.1"], {"S4.1.version"}),  # every frame the device's
+    ("info_cpi_stale", STILL, ["S8.3.cpi"], {"S8.3.cpi"}),    # INFO's cpi: the one in effect
 ]
 
 

@@ -730,17 +730,29 @@ def _frame_rate(s: Session) -> str:
 @check("S8.3", "cpi", "SET_CPI accepts 800/1000/1300/1600 only")
 def _cpi(s: Session) -> str:
     old = s.info["cpi"]
+    told = ""
     try:
         for value in VALID_CPI:
             ans, _ = s.command(MsgType.SET_CPI, cpi=value)
             expect(ans.type is MsgType.ACK and ans.fields["value"] == value, f"cpi {value}: {ans.fields}")
+            if value != old and not told and s.minor >= 4:
+                # S6.2: INFO's cpi is the resolution configured in every sensor, and at 1.4
+                # SET_CPI's ACK follows its CONFIGURATION write (S8.4.cpi): an INFO asked
+                # after it states the new cpi (device 10's info_cpi_stale kept the boot's;
+                # S8.4.frame_rate judges the frame_hz twin)
+                _, _, now, _ = _answer_info(s)
+                expect(now.fields["cpi"] == value,
+                       f"after SET_CPI {value} was ACKed, INFO says cpi {now.fields['cpi']} "
+                       "(S6.2: the resolution configured in every sensor; S8.4.cpi: applied "
+                       "before its ACK)")
+                told = f"; INFO after the ACK of {value} says {value}"
         ans, _ = s.command(MsgType.SET_CPI, cpi=999)
         expect(ans.type is MsgType.NAK and ans.fields["reason"] == NakReason.OUT_OF_RANGE,
                f"cpi 999 answered {ans.type.name} {ans.fields}")
     finally:
         if old in VALID_CPI:
             s.command(MsgType.SET_CPI, cpi=old)
-    return f"{VALID_CPI} acknowledged, 999 refused; {old} restored"
+    return f"{VALID_CPI} acknowledged, 999 refused; {old} restored" + told
 
 
 CPI_TRIES = 3
