@@ -66,6 +66,7 @@ FAULTS = {
     "seq_start_1": "every SAMPLE's seq is one more: each boot's stream starts at seq 1",
     "version_minor_flip": "the periodic HEALTHs say version 1.3 (0x13, the same lengths)",
     "info_cpi_stale": "the INFO answering GET_INFO keeps the first INFO's cpi",
+    "reinits_uncounted": "HEALTH reinits stays 0: a return from FAULT (REINIT) is not counted",
     # legal behaviour the suite must not fail
     "as_1_0": "legal: a 1.0 device (version 0x10 on every frame, INFO of 1.0's 20 + 2n bytes)",
     "drops_counted": "legal: every 300th SAMPLE (none while a command waits) and every 2nd "
@@ -292,10 +293,11 @@ class FaultyPort:
             at = 4 if t is MsgType.SAMPLE else 2
             v = (int.from_bytes(body[at:at + 4], "little") - self._tick_us) % (1 << 32)
             body[at:at + 4] = v.to_bytes(4, "little")
-        if f == "reinits_count_boot" and t is MsgType.HEALTH:
+        if f in ("reinits_count_boot", "reinits_uncounted") and t is MsgType.HEALTH:
             for i in range(body[2 + 28]):
                 at = 2 + 29 + 6 * i
                 v = int.from_bytes(body[at:at + 2], "little") + 1
+                v = v if f == "reinits_count_boot" else 0
                 body[at:at + 2] = (v % 65536).to_bytes(2, "little")
         if f == "reboot_upper_half" and t in (MsgType.SAMPLE, MsgType.HEALTH) \
                 and self._boot_infos <= 1:

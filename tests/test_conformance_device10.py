@@ -18,19 +18,32 @@ from mousepose.protocol.stream import Event, Status
 from test_conformance_device9 import _Scripted, _scripted_session, _session
 from test_conformance_vrig import REBOOT, STILL, _failed, _lines, _report
 
+RETURN = "sim://random?rig=paper3&speed=live&duration_s=120&fault=1:unplugged:1.0-1.3"
 # fault, rig, the checks run (``only``), the checks that must fail
 DEVICE10 = [
     ("seq_start_1", REBOOT, ["S6.1.1"], {"S6.1.1.seq"}),      # a boot's first SAMPLE: seq 0
     ("version_minor_flip", STILL, ["S4.1"], {"S4.1.version"}),  # every frame the device's
     ("info_cpi_stale", STILL, ["S8.3.cpi"], {"S8.3.cpi"}),    # INFO's cpi: the one in effect
+    ("reinits_uncounted", RETURN, ["S6.1.1", "S6.3.reinits_boot"],   # the stream window,
+     {"S6.3.reinits_boot"}),                                        # then its HEALTHs
 ]
 
 
 @pytest.mark.parametrize("fault, url, only, checks", DEVICE10, ids=[f for f, *_ in DEVICE10])
 def test_device10_mutant_fails_the_check_of_its_rule(fault, url, only, checks):
-    report = _report(url, lambda p: FaultyPort(p, fault), only=only, byte_exact=True)
+    report = _report(url, lambda p: FaultyPort(p, fault), only=only, byte_exact=True,
+                     seconds=3.0)
 
     assert _failed(report) == checks, _lines(report, Verdict.FAIL, Verdict.INCONCLUSIVE)
+
+
+def test_a_return_counted_in_reinits_passes_the_lower_bound():
+    # the rig's sensor 1 unplugged 1.0-1.3 s: one REINIT SAMPLE, reinits +1 (S6.3)
+    report = _report(RETURN, only=["S6.1.1", "S6.3.reinits_boot"], byte_exact=True, seconds=3.0)
+
+    assert not _failed(report), _lines(report, Verdict.FAIL, Verdict.INCONCLUSIVE)
+    (r,) = [r for r in report.results if r.id == "S6.3.reinits_boot"]
+    assert "nor less than the 1 REINIT intervals" in r.evidence, r.line()
 
 
 # ---- 2.1: S2.4's delimiter, before the first byte this host read -------------------------

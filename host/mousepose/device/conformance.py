@@ -1612,6 +1612,7 @@ def _reinits_boot(s: Session) -> str:
     reset = s.counters_reset_at
     log = s.obs.log
     judged = since_boot = 0
+    grown = 0     # the REINITs the judged HEALTHs had to count (the lower bound)
     last: dict[int, int] = {}     # boot -> log index of its last HEALTH (since the reset)
     for j in range(len(log)):
         h = log[j].event
@@ -1622,8 +1623,10 @@ def _reinits_boot(s: Session) -> str:
         # log joined: device 9's no_reinit_flag) the HEALTH before it in that boot
         prev = last.get(b)
         last[b] = j
+        base_t = None     # the base HEALTH's tick (None: the boot's or the reset's start)
         if prev is not None and not (reset is not None and prev < reset < j):
             start, base = prev + 1, [x["reinits"] for x in log[prev].event.fields["sensors"]]
+            base_t = log[prev].event.fields["t_us"]
         elif b in first and (reset is None or j < reset or first[b] > reset):
             start, base = first[b], None
             since_boot += 1
@@ -1643,6 +1646,7 @@ def _reinits_boot(s: Session) -> str:
                     flags[i] += bool(x["status"] & ST_REINIT)
                 if k > j and (e.fields["t_us"] - h.fields["t_us"]) % WRAP32 < WRAP32 // 2:
                     break
+        least = _reinits_least(s, start, b, h.fields["t_us"], base_t, len(flags))
         for i, x in enumerate(h.fields["sensors"]):
             grew = (x["reinits"] - base[i]) % SEQ_MOD
             expect(grew <= flags[i], f"HEALTH at t_us {h.fields['t_us']}: sensor {i} reinits "
@@ -1650,12 +1654,48 @@ def _reinits_boot(s: Session) -> str:
                    + ("at its boot" if start == first.get(b) else "in the HEALTH before")
                    + f", but only {flags[i]} SAMPLEs between flag REINIT (S6.3: returns from "
                    "FAULT only, the boot init not counted)")
+            expect(grew >= least[i], f"HEALTH at t_us {h.fields['t_us']}: sensor {i} reinits "
+                   f"{x['reinits']}, {grew} more than "
+                   + ("at its boot" if start == first.get(b) else "in the HEALTH before")
+                   + f", but {least[i]} SAMPLEs between (each interval wholly after that and "
+                   "before this HEALTH's tick) flag REINIT (S6.3: every return from FAULT to OK "
+                   "counts once)")
+            grown += least[i]
         judged += 1
     if not judged:
         raise NotApplicable("no HEALTH after a boot, a RESET_COUNTERS or another HEALTH of its "
                             "boot")
     return (f"{judged} HEALTHs ({since_boot} since a boot seen): reinits never grew more than "
-            "the REINITs flagged")
+            "the REINITs flagged" + (f", nor less than the {grown} REINIT intervals before "
+                                     "them" if grown else ""))
+
+
+def _reinits_least(s: Session, start: int, boot: int, h_t: int, base_t: int | None,
+                   n: int) -> list[int]:
+    """The returns a HEALTH at tick ``h_t`` must have counted (device 10's reinits_uncounted:
+    REINIT flagged, reinits never grew): per sensor, the SAMPLEs of ``boot`` from log index
+    ``start`` flagging REINIT whose whole interval lies after ``base_t`` (the base HEALTH's
+    tick; None: the boot's or the counters' reset start, ``start``) and before ``h_t``: a
+    SAMPLE before it in the log (so its interval begins at or after that one's t_us) at or
+    after ``base_t``, and its own t_us before ``h_t`` (a return in the HEALTH's own tick may
+    be counted after it)."""
+    least = [0] * n
+    before = None
+    for k in range(start, len(s.obs.log)):
+        e = s.obs.log[k].event
+        if _boots(s).of[k] != boot:
+            break
+        if not (e.ok and e.type is MsgType.SAMPLE):
+            continue
+        t = e.fields["t_us"]
+        if not 0 < (h_t - t) % WRAP32 < WRAP32 // 2:
+            break     # at or after the HEALTH's tick (a boot's SAMPLEs are in tick order)
+        if before is not None and (base_t is None
+                                   or (before.fields["t_us"] - base_t) % WRAP32 < WRAP32 // 2):
+            for i, x in enumerate(e.fields["sensors"][:n]):
+                least[i] += bool(x["status"] & ST_REINIT)
+        before = e
+    return least
 
 
 @check("S6.1.2", "epoch", "the device clock starts with the tick timer: t_us = ticks x tick")
