@@ -91,7 +91,7 @@ COVERED_ELSEWHERE = {
             "values (S10.1), never a reference-only figure (B, H, 327000, the HEALTH phase)",
     "S11.1": "host side (captures)", "S11.2": "host side (captures)",
     "S11.3": "host side (captures)",
-    "S4.1": "as S1.1", "S9.1": "arithmetic on S2, nothing a device does",
+    "S9.1": "arithmetic on S2, nothing a device does",
     "S6.2.4": "host side (the reboot rule); the suite follows reboots by it",
     "S12.1": "the sensor side; proven by the firmware's sampler tests and the virtual rig",
     "S12.2": "as S12.1", "S12.3": "as S12.1", "S12.4": "as S12.1",
@@ -374,8 +374,15 @@ def _boot_info(s: Session) -> Event:
 @check("S2.4", "boot_delimiter", "one 0x00 before the first frame after power-up")
 def _boot_delimiter(s: Session) -> str:
     first = _boot_info(s)
-    expect(first.offset > 0, f"the boot's first frame ({first.type.name}) was the first byte of "
-                             "the stream: no 0x00 before it")
+    if first.offset == 0:
+        # device 10's 2.1: bytes that came before this host's reader started are not in the
+        # stream (pySerial's open of a socket:// or tty port discards what is waiting), so a
+        # first frame at offset 0 may have had its 0x00: the suite cannot know. And S2.4 is
+        # a SHOULD: a device without it breaks no MUST, never a FAIL
+        raise _Inconclusive(f"the boot's first frame ({first.type.name}) is the first byte "
+                            "this host read: a 0x00 sent before it may have come before the "
+                            "port was open (its open discards waiting input); S2.4 is a "
+                            "SHOULD, not judged as a FAIL")
     return f"the boot's first frame ({first.type.name}) at stream offset {first.offset}, after a delimiter"
 
 
@@ -723,17 +730,29 @@ def _frame_rate(s: Session) -> str:
 @check("S8.3", "cpi", "SET_CPI accepts 800/1000/1300/1600 only")
 def _cpi(s: Session) -> str:
     old = s.info["cpi"]
+    told = ""
     try:
         for value in VALID_CPI:
             ans, _ = s.command(MsgType.SET_CPI, cpi=value)
             expect(ans.type is MsgType.ACK and ans.fields["value"] == value, f"cpi {value}: {ans.fields}")
+            if value != old and not told and s.minor >= 4:
+                # S6.2: INFO's cpi is the resolution configured in every sensor, and at 1.4
+                # SET_CPI's ACK follows its CONFIGURATION write (S8.4.cpi): an INFO asked
+                # after it states the new cpi (device 10's info_cpi_stale kept the boot's;
+                # S8.4.frame_rate judges the frame_hz twin)
+                _, _, now, _ = _answer_info(s)
+                expect(now.fields["cpi"] == value,
+                       f"after SET_CPI {value} was ACKed, INFO says cpi {now.fields['cpi']} "
+                       "(S6.2: the resolution configured in every sensor; S8.4.cpi: applied "
+                       "before its ACK)")
+                told = f"; INFO after the ACK of {value} says {value}"
         ans, _ = s.command(MsgType.SET_CPI, cpi=999)
         expect(ans.type is MsgType.NAK and ans.fields["reason"] == NakReason.OUT_OF_RANGE,
                f"cpi 999 answered {ans.type.name} {ans.fields}")
     finally:
         if old in VALID_CPI:
             s.command(MsgType.SET_CPI, cpi=old)
-    return f"{VALID_CPI} acknowledged, 999 refused; {old} restored"
+    return f"{VALID_CPI} acknowledged, 999 refused; {old} restored" + told
 
 
 CPI_TRIES = 3
@@ -926,11 +945,16 @@ def _garbage_naks(s: Session) -> str:
 def _garbage_stream(s: Session) -> str:
     start = s.obs.fence() + 1
     s.obs.write(_garbage())
-    end = s.obs.wait_device_time(300_000, start)
+    # 0.3 s, or 5 frame periods at a low frame_hz: the window holds its 5 or more SAMPLEs
+    # after the SAMPLE it counts from, of which 4 (3 steps) must come (at 10 frames/s, 0.3 s
+    # held exactly 3: device 10's 2.3)
+    window_us = max(300_000, 5 * s.period_us)
+    end = s.obs.wait_device_time(int(window_us), start)
     s.used.append((start - 1, end))
     smp = s.obs.ok(MsgType.SAMPLE, start - 1, end)
     gaps = _steps(smp)
-    expect(len(gaps) >= 3, f"{len(smp)} SAMPLEs in 0.3 s of device time after the garbage")
+    expect(len(gaps) >= 3, f"{len(smp)} SAMPLEs in {window_us / 1e6:g} s of device time after "
+                           f"the garbage (frame period {s.period_us:g} us)")
     # a step longer than its seq step's frame periods (plus a tick, plus the overrun ticks
     # HEALTH counted: S6.1.2.exact) is a pause
     late = [g for g, a, b in zip(gaps, smp, smp[1:])
@@ -940,7 +964,8 @@ def _garbage_stream(s: Session) -> str:
     expect(not late, f"the stream paused while garbage came in: t_us steps {late[:3]} "
                      f"(frame period {s.period_us:g} us)")
     s.obs.fence()   # the NAKs are not left for the next check
-    return (f"{len(smp)} SAMPLEs in 0.3 s of device time while {GARBAGE_FRAMES} garbage frames "
+    return (f"{len(smp)} SAMPLEs in {window_us / 1e6:g} s of device time while "
+            f"{GARBAGE_FRAMES} garbage frames "
             f"went in, t_us steps <= {max(gaps)} us")
 
 
@@ -977,9 +1002,48 @@ def _seq(s: Session) -> str:
                 dropped += (sb - sa - 1) % SEQ_MOD
                 continue   # S6.1.1, S7.5: SAMPLEs the device dropped, counted in HEALTH
             expect((sb - sa) % SEQ_MOD == 1, f"saw {sa} -> {sb}")
+    starts = _seq_starts(s)
     return (f"{len(smp)} SAMPLEs, seq {smp[0].fields['seq']} -> {smp[-1].fields['seq']}, "
             + (f"{dropped} dropped by the device (HEALTH frames_dropped)" if dropped else "no gap")
-            + (f", {len(runs)} boots" if len(runs) > 1 else ""))
+            + (f", {len(runs)} boots" if len(runs) > 1 else "")
+            + (f"; {starts} boot(s) after their BOOT INFO from seq 0" if starts else ""))
+
+
+def _seq_starts(s: Session) -> int:
+    """S6.1.1: "seq starts at 0 after a device reset" (device 10's seq_start_1: every boot
+    from seq 1, over a link that cannot lose bytes). Judged at 1.4 (an INFO of info_kind 0
+    is a BOOT INFO whatever the seq after it; before 1.4 a boot INFO is found by that seq 0):
+    the first SAMPLE after each BOOT INFO in the log has seq 0, unless frames between were
+    damaged or the boot's HEALTH counts that many SAMPLEs dropped (S7.5). The boots seen."""
+    if s.minor < 4:
+        return 0
+    log = s.obs.log
+    seen = 0
+    for k, x in enumerate(log):
+        e = x.event
+        if not (e.ok and e.type is MsgType.INFO and e.fields.get("info_kind") == 0):
+            continue
+        prev = _prev_ok(s, k)
+        if prev is not None and prev.type is MsgType.ACK and prev.fields["cmd"] == MsgType.GET_INFO:
+            continue     # an answer with the wrong kind: S6.2.1.answer_info's
+        first = next(((j, y.event) for j, y in enumerate(log[k + 1:], start=k + 1)
+                      if y.event.ok and y.event.type is MsgType.SAMPLE and not y.event.other_n),
+                     None)
+        if first is None:
+            continue
+        j, f = first
+        between = log[k + 1:j]
+        if any(y.event.ok and y.event.type is MsgType.INFO and y.event.fields.get("info_kind")
+               == 0 for y in between):
+            continue     # another BOOT INFO before the stream: judged from that one
+        seq = f.fields["seq"]
+        if seq and not s.obs.damaged(k + 1, j) and _dropped_between(s, e, f) < seq:
+            s.used.append((k, j + 1))
+            raise _Fail(f"the first SAMPLE after a BOOT INFO has seq {seq} (t_us "
+                        f"{f.fields['t_us']}): seq starts at 0 after a device reset, and no "
+                        "frame between was damaged nor SAMPLE counted dropped")
+        seen += 1
+    return seen
 
 
 def _log_index(s: Session) -> tuple[dict[int, int], list[tuple[int, Event]]]:
@@ -1206,19 +1270,60 @@ def _held(s: Session) -> str:
             + (f"; {moved} that begin or end a fault, within their counted reads" if moved else ""))
 
 
+ID_CHECK_TICKS = 8   # S6.1.8: a sensor answering a wrong ID is not OK within 8 reading ticks
+
+
+def _before_fault(s: Session) -> set[int]:
+    """The sensor blocks (``id`` of a SAMPLE's sensor dict) whose interval may hold reads of a
+    line the ID check then found wrong: S6.1.4 (2) counts the reads before the PRODUCT_ID1
+    read that finds the fault, S12.1 never filters on the status byte, and S6.1.8 finds a
+    wrong ID within 8 ticks that read the bus, so those reads are whatever the line answered
+    (device 10's 2.2: 0x12 to every register, MOT clear, DYOVF set, deltas +18). A block is
+    in it when a SAMPLE of its boot flagging the sensor FAULT (it, too) ends at most one frame
+    period + 8 ticks + the held ticks of the SKIPPED SAMPLEs between later; the blocks that
+    near the end of a boot's SAMPLEs in the log are in it too (the suite cannot know)."""
+    def make(s: Session) -> set[int]:
+        marked: set[int] = set()
+        skip = s.info.get("resync_skip_ticks", 0)
+        reach = s.period_us + ID_CHECK_TICKS * s.tick_us
+        for run in _same_boot_runs(s, s.obs.ok(MsgType.SAMPLE)):
+            for i in range(len(run[-1].fields["sensors"])):
+                fault_t, held = run[-1].fields["t_us"], 0   # the boot's last: unknown
+                for e in reversed(run):
+                    x = e.fields["sensors"][i]
+                    if x["status"] & ST_FAULT:
+                        fault_t, held = e.fields["t_us"], 0
+                    if (fault_t - e.fields["t_us"]) % WRAP32 <= reach + held * s.tick_us:
+                        marked.add(id(x))
+                    if _is_skipped(e):
+                        held += skip
+        return marked
+    return s.derived("before_fault", make)
+
+
 @check("S6.1.3", "motion_flag", "counts move only in intervals flagged MOTION")
 def _motion_flag(s: Session) -> str:
-    moved = 0
+    moved = exempt = 0
+    before = _before_fault(s)
     for seq, i, x, y in _pairs(_stream(s).samples, s):
         if (x["x_counts"], x["y_counts"]) != (y["x_counts"], y["y_counts"]):
+            if id(y) in before and not y["status"] & ST_MOTION:
+                exempt += 1
+                continue
             expect(y["status"] & ST_MOTION, f"sensor {i} moved {y['x_counts'] - x['x_counts']},"
                    f"{y['y_counts'] - x['y_counts']} at seq {seq} with MOTION clear "
                    f"(status {y['status']:#04x}): counts are DELTAs the chip reported, and it "
                    "reports them with MOT set")
             moved += 1
     if not moved:
-        raise NotApplicable("no sensor moved during the check")
-    return f"{moved} intervals with motion, each flagged MOTION"
+        raise NotApplicable("no sensor moved during the check"
+                            + (f" but in {exempt} intervals before a FAULT" if exempt else ""))
+    return f"{moved} intervals with motion, each flagged MOTION" + _exempt_note(exempt)
+
+
+def _exempt_note(exempt: int) -> str:
+    return (f"; {exempt} not judged: reads in the 8 ticks before their sensor's FAULT, counted "
+            "whatever the line answered (S6.1.4 (2), S12.1)" if exempt else "")
 
 
 @check("S6.1.6", "saturated_added", "an overflowing read still adds its saturated delta")
@@ -1226,17 +1331,22 @@ def _saturated(s: Session) -> str:
     if s.info["frame_hz"] != s.info["tick_hz"]:
         raise NotApplicable(f"{s.info['tick_hz'] // s.info['frame_hz']} reads per SAMPLE: the "
                             "other reads may cancel the saturated one")
-    seen = 0
+    seen = exempt = 0
+    before = _before_fault(s)
     for seq, i, x, y in _pairs(_stream(s).samples, s):
         for flag, axis in ((ST_DXOVF, "x_counts"), (ST_DYOVF, "y_counts")):
             if y["status"] & flag:
                 d = (y[axis] - x[axis] + (1 << 31)) % WRAP32 - (1 << 31)
+                if id(y) in before and abs(d) < 127:
+                    exempt += 1
+                    continue
                 expect(abs(d) >= 127, f"sensor {i} flagged {axis[0].upper()} overflow at seq "
                        f"{seq} but moved {d} (one read: a saturated delta is +-127 or more)")
                 seen += 1
     if not seen:
-        raise NotApplicable("no overflow during the check")
-    return f"{seen} overflowing reads, each added at least 127 counts"
+        raise NotApplicable("no overflow during the check"
+                            + (f" but in {exempt} intervals before a FAULT" if exempt else ""))
+    return f"{seen} overflowing reads, each added at least 127 counts" + _exempt_note(exempt)
 
 
 def _skipped_runs(s: Session, smp: list[Event], whole: list | None = None) -> list[list[Event]]:
@@ -1502,6 +1612,7 @@ def _reinits_boot(s: Session) -> str:
     reset = s.counters_reset_at
     log = s.obs.log
     judged = since_boot = 0
+    grown = 0     # the REINITs the judged HEALTHs had to count (the lower bound)
     last: dict[int, int] = {}     # boot -> log index of its last HEALTH (since the reset)
     for j in range(len(log)):
         h = log[j].event
@@ -1512,8 +1623,10 @@ def _reinits_boot(s: Session) -> str:
         # log joined: device 9's no_reinit_flag) the HEALTH before it in that boot
         prev = last.get(b)
         last[b] = j
+        base_t = None     # the base HEALTH's tick (None: the boot's or the reset's start)
         if prev is not None and not (reset is not None and prev < reset < j):
             start, base = prev + 1, [x["reinits"] for x in log[prev].event.fields["sensors"]]
+            base_t = log[prev].event.fields["t_us"]
         elif b in first and (reset is None or j < reset or first[b] > reset):
             start, base = first[b], None
             since_boot += 1
@@ -1533,6 +1646,7 @@ def _reinits_boot(s: Session) -> str:
                     flags[i] += bool(x["status"] & ST_REINIT)
                 if k > j and (e.fields["t_us"] - h.fields["t_us"]) % WRAP32 < WRAP32 // 2:
                     break
+        least = _reinits_least(s, start, b, h.fields["t_us"], base_t, len(flags))
         for i, x in enumerate(h.fields["sensors"]):
             grew = (x["reinits"] - base[i]) % SEQ_MOD
             expect(grew <= flags[i], f"HEALTH at t_us {h.fields['t_us']}: sensor {i} reinits "
@@ -1540,12 +1654,48 @@ def _reinits_boot(s: Session) -> str:
                    + ("at its boot" if start == first.get(b) else "in the HEALTH before")
                    + f", but only {flags[i]} SAMPLEs between flag REINIT (S6.3: returns from "
                    "FAULT only, the boot init not counted)")
+            expect(grew >= least[i], f"HEALTH at t_us {h.fields['t_us']}: sensor {i} reinits "
+                   f"{x['reinits']}, {grew} more than "
+                   + ("at its boot" if start == first.get(b) else "in the HEALTH before")
+                   + f", but {least[i]} SAMPLEs between (each interval wholly after that and "
+                   "before this HEALTH's tick) flag REINIT (S6.3: every return from FAULT to OK "
+                   "counts once)")
+            grown += least[i]
         judged += 1
     if not judged:
         raise NotApplicable("no HEALTH after a boot, a RESET_COUNTERS or another HEALTH of its "
                             "boot")
     return (f"{judged} HEALTHs ({since_boot} since a boot seen): reinits never grew more than "
-            "the REINITs flagged")
+            "the REINITs flagged" + (f", nor less than the {grown} REINIT intervals before "
+                                     "them" if grown else ""))
+
+
+def _reinits_least(s: Session, start: int, boot: int, h_t: int, base_t: int | None,
+                   n: int) -> list[int]:
+    """The returns a HEALTH at tick ``h_t`` must have counted (device 10's reinits_uncounted:
+    REINIT flagged, reinits never grew): per sensor, the SAMPLEs of ``boot`` from log index
+    ``start`` flagging REINIT whose whole interval lies after ``base_t`` (the base HEALTH's
+    tick; None: the boot's or the counters' reset start, ``start``) and before ``h_t``: a
+    SAMPLE before it in the log (so its interval begins at or after that one's t_us) at or
+    after ``base_t``, and its own t_us before ``h_t`` (a return in the HEALTH's own tick may
+    be counted after it)."""
+    least = [0] * n
+    before = None
+    for k in range(start, len(s.obs.log)):
+        e = s.obs.log[k].event
+        if _boots(s).of[k] != boot:
+            break
+        if not (e.ok and e.type is MsgType.SAMPLE):
+            continue
+        t = e.fields["t_us"]
+        if not 0 < (h_t - t) % WRAP32 < WRAP32 // 2:
+            break     # at or after the HEALTH's tick (a boot's SAMPLEs are in tick order)
+        if before is not None and (base_t is None
+                                   or (before.fields["t_us"] - base_t) % WRAP32 < WRAP32 // 2):
+            for i, x in enumerate(e.fields["sensors"][:n]):
+                least[i] += bool(x["status"] & ST_REINIT)
+        before = e
+    return least
 
 
 @check("S6.1.2", "epoch", "the device clock starts with the tick timer: t_us = ticks x tick")
@@ -1689,6 +1839,39 @@ def _reset_cuts(s: Session) -> set[int]:
         lo = -1 if last is None else last
         cuts.update(next(([j] for j in range(lo + 1, at) if not s.obs.log[j].event.ok), []))
     return cuts
+
+
+@check("S4.1", "version", "every frame of a boot carries the version its device announces")
+def _version(s: Session) -> str:
+    """S4.1 (1.4): "a device sends `version` = its protocol version in every frame" (device
+    10's version_minor_flip: periodic HEALTHs of 0x13 from a device whose INFO says 1.4;
+    frames of an older minor with the same lengths decode). Over the whole log, after the
+    stream window (periodic HEALTHs in it), one version per boot (S6.2.4: a reboot may bring
+    another firmware)."""
+    _stream(s)
+    boots = _boots(s).of
+    per_boot: dict[int, dict[int, dict[str, int]]] = {}
+    for k, x in enumerate(s.obs.log):
+        e = x.event
+        if e.ok and is_device_frame(e.type):
+            kinds = per_boot.setdefault(boots[k], {}).setdefault(e.version, {})
+            kinds[e.type.name] = kinds.get(e.type.name, 0) + 1
+    for boot, versions in sorted(per_boot.items()):
+        if len(versions) > 1:
+            # the device's: its INFO's (this boot's when it sent one), else the most frames'
+            own = next((x.event.version for k, x in enumerate(s.obs.log) if boots[k] == boot
+                        and x.event.ok and x.event.type is MsgType.INFO),
+                       max(versions, key=lambda v: sum(versions[v].values())))
+            other = {v: kinds for v, kinds in versions.items() if v != own}
+            raise _Certain(f"a device of version {own:#04x} (its INFO's) sent " + "; ".join(
+                f"{', '.join(f'{c} {t}' for t, c in sorted(kinds.items()))} of version {v:#04x}"
+                for v, kinds in sorted(other.items())) + " in the same boot (S4.1: its "
+                "protocol version in every frame)")
+    frames = sum(c for versions in per_boot.values() for kinds in versions.values()
+                 for c in kinds.values())
+    return (f"{frames} frames, each of its boot's version ("
+            + ", ".join(sorted({f"{v:#04x}" for versions in per_boot.values() for v in versions}))
+            + ")")
 
 
 class _Inconclusive(Exception):
