@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from cobs import cobs
 
-from mousepose.protocol import (ST_DXOVF, ST_FAULT, ST_MOTION, ST_OK, ST_SKIPPED, MsgType, NakReason, StreamDecoder, crc16,
+from mousepose.protocol import (ST_DXOVF, ST_FAULT, ST_MOTION, ST_OK, ST_QFRESH, ST_SKIPPED, MsgType, NakReason, StreamDecoder, crc16,
                                 encode_frame)
 
 FAULTS = {
@@ -84,12 +84,18 @@ GYRO_FAULTS = {
 }
 GYRO_BLOCK = 13
 
+# device 10's mutants (issue 26, /work/device10/report.md sections 3.1-3.2) the suite let
+# through or caught under another clause (tests/test_conformance_device10b.py)
+DEVICE10B_FAULTS = {
+    "qfresh_never": "QFRESH is never set, though quality changes",
+}
+
 SENSOR0 = 9   # body offset of sensor 0's status in a SAMPLE (header 2, seq 2, t_us 4, n 1)
 
 
 class FaultyPort:
     def __init__(self, inner, fault: str):
-        assert fault in FAULTS or fault in GYRO_FAULTS, fault
+        assert fault in FAULTS or fault in GYRO_FAULTS or fault in DEVICE10B_FAULTS, fault
         self.inner = inner
         self.fault = fault
         self._dec = StreamDecoder()
@@ -338,6 +344,9 @@ class FaultyPort:
                 n -= 1
             if f.startswith("gyro_") and len(body) == 2 + 7 + 10 * n + GYRO_BLOCK + 2:
                 self._gyro(body, 2 + 7 + 10 * n)
+            if f == "qfresh_never":
+                for i in range(n):
+                    body[SENSOR0 + 10 * i] &= ~ST_QFRESH & 0xFF
             self._faulted = {i for i in range(n) if body[SENSOR0 + 10 * i] & ST_FAULT}
             if f == "skipped_never":
                 for i in range(n):

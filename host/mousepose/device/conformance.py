@@ -31,6 +31,7 @@ from ..protocol import (
     ST_FAULT,
     ST_MOTION,
     ST_OK,
+    ST_QFRESH,
     ST_REINIT,
     ST_SKIPPED,
     Event,
@@ -1172,6 +1173,25 @@ def _pairs(smp: list[Event], s: Session | None = None):
             continue
         for i, (x, y) in enumerate(zip(a.fields["sensors"], b.fields["sensors"])):
             yield b.fields["seq"], i, x, y
+
+
+@check("S6.1.status", "qfresh", "quality changes only in an interval flagged QFRESH")
+def _qfresh(s: Session) -> str:
+    changed = fresh = 0
+    for seq, i, x, y in _pairs(_stream(s).samples, s):
+        fresh += bool(y["status"] & ST_QFRESH)
+        # S6.1.status: QFRESH = quality was read in the interval; S6.1.4 (4): a sensor not OK
+        # keeps (or takes back) the quality last confirmed, so a new value needs a stored read.
+        # An interval with FAULT may take a reading back: not judged (device 10's qfresh_never)
+        if y["quality"] != x["quality"] and not y["status"] & ST_FAULT:
+            expect(y["status"] & ST_QFRESH, f"sensor {i} quality {x['quality']} -> "
+                   f"{y['quality']} at seq {seq} with QFRESH clear (status {y['status']:#04x}): "
+                   "a new quality is a read stored in the interval, flagged QFRESH")
+            changed += 1
+    if not changed:
+        raise NotApplicable(f"no quality changed in an interval without FAULT ({fresh} "
+                            "intervals flagged QFRESH)")
+    return f"{changed} intervals with a new quality, each flagged QFRESH ({fresh} with QFRESH)"
 
 
 @check("S6.1.4", "held", "a sensor in FAULT holds its counts")

@@ -1,0 +1,43 @@
+"""Device 10's findings (issue 26, /work/device10/report.md, sections 3 and 4: a device written
+from spec.md alone): the broken rules the suite let through, or caught under another clause.
+
+Broken devices are the real firmware on the virtual rig behind ``FaultyPort`` (one rule broken
+each, run with ``only`` the checks that judge it); checks whose verdict is a matter of the
+stream alone are judged on synthetic streams too. tests/test_conformance_device10.py holds the
+other half of device 10's findings (false FAILs and four other missed mutants)."""
+
+import pytest
+
+from faulty_port import DEVICE10B_FAULTS, FaultyPort
+from mousepose.device.conformance import Verdict
+from test_conformance_vrig import MOVING, _failed, _lines, _report
+
+POOR = MOVING + "&fault=0:poor_quality:1.0-1.6"   # sensor 0 on a poor surface: its quality drops
+
+# fault, rig, the checks run (``only``), the checks that must fail
+DEVICE10B = [
+    ("qfresh_never", POOR, ["S6.1.status"], {"S6.1.status.qfresh"}),
+]
+
+
+def test_every_device10b_fault_of_the_proxy_is_tested():
+    assert {f for f, *_ in DEVICE10B} == set(DEVICE10B_FAULTS)
+
+
+@pytest.mark.parametrize("fault, url, only, checks", DEVICE10B, ids=[f for f, *_ in DEVICE10B])
+def test_device10_mutant_fails_the_check_of_its_rule(fault, url, only, checks):
+    report = _report(url, lambda p: FaultyPort(p, fault), only=only, byte_exact=True)
+
+    assert _failed(report) == checks, _lines(report, Verdict.FAIL, Verdict.INCONCLUSIVE)
+
+
+@pytest.mark.parametrize("url, only, judged", [
+    (POOR, ["S6.1.status"], "S6.1.status.qfresh"),
+], ids=["qfresh"])
+def test_the_real_firmware_passes_the_new_checks(url, only, judged):
+    # the legal device: the same rig without the fault, each new check judged (PASS, not N/A)
+    report = _report(url, only=only, byte_exact=True)
+
+    assert not _failed(report), _lines(report, Verdict.FAIL, Verdict.INCONCLUSIVE)
+    assert {r.id: r.verdict for r in report.results}[judged] is Verdict.PASS, \
+        [r.line() for r in report.results]
