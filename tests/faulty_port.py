@@ -88,6 +88,7 @@ GYRO_BLOCK = 13
 # through or caught under another clause (tests/test_conformance_device10b.py)
 DEVICE10B_FAULTS = {
     "qfresh_never": "QFRESH is never set, though quality changes",
+    "gyro_reinit_dropped": "the gyro's REINIT is never set (a chip back after a fault is OK at once)",
 }
 
 SENSOR0 = 9   # body offset of sensor 0's status in a SAMPLE (header 2, seq 2, t_us 4, n 1)
@@ -412,6 +413,8 @@ class FaultyPort:
             z = (z + 0x8000) % 0x10000 - 0x8000
         elif f == "gyro_ok_and_fault" and self._samples % 300 == 0 and body[at] & 0x01:
             body[at] |= 0x02
+        elif f == "gyro_reinit_dropped":
+            body[at] &= ~0x04 & 0xFF     # GST_REINIT
         elif f == "gyro_missing_moves" and body[at] & 0x20:
             z = (z + self._samples + (1 << 31)) % (1 << 32) - (1 << 31)
         if f != "gyro_block_dropped":

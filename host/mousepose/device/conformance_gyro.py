@@ -6,8 +6,8 @@ gyro fields are 0); the others are not applicable to it."""
 from __future__ import annotations
 
 from ..protocol import (GST_FAULT, GST_MISSING, GST_OK, GST_REINIT, GST_STUCK, GyroChip)
-from .conformance import (COVERED_ELSEWHERE, NOT_CHECKABLE, SEQ_MOD, WRAP32, NotApplicable, Session, _stream,
-                          check, expect)
+from .conformance import (COVERED_ELSEWHERE, NOT_CHECKABLE, SEQ_MOD, WRAP32, NotApplicable,
+                          Session, _same_boot_runs, _stream, check, expect)
 
 READING_MAX = 32768            # S6.1.9.3: a reading is an i16
 CHIP_STARTUP_US = 30_000       # the fastest start-up of a known chip (MPU-6050, datasheet 6.1)
@@ -119,6 +119,35 @@ def _ok_fault(s: Session) -> str:
                f"status {st:#04x} at seq {seq}: MISSING/STUCK without FAULT")
         seen.add(st)
     return "gyro statuses seen: " + ", ".join(f"{x:#04x}" for x in sorted(seen))
+
+
+@check("S6.1.9.6", "reinit", "a chip back after a fault is flagged REINIT (after the boot's first)")
+def _reinit(s: Session) -> str:
+    returns = 0
+    for run in _same_boot_runs(s, _blocks(s)):
+        found = False   # S6.1.9 status: the first chip found after boot is not a REINIT
+        down = None     # the SAMPLE that began the fault not yet ended by a REINIT
+        for a, b in zip(run, run[1:]):
+            ga, gb = a.fields["gyro"]["status"], b.fields["gyro"]["status"]
+            found |= bool(ga & GST_OK)
+            if (b.fields["seq"] - a.fields["seq"]) % SEQ_MOD != 1:
+                down = None     # lost SAMPLEs may have held the REINIT
+                continue
+            if found and ga & GST_FAULT and not ga & GST_REINIT and down is None:
+                down = a
+            if gb & GST_REINIT:
+                down = None
+                returns += 1
+            elif gb & GST_OK and down is not None:
+                # S6.1.9.6: a fault starts the probe again, so the chip sums again only once
+                # configured again, its first OK SAMPLE flagged REINIT (S6.1.9.4: REINIT with
+                # OK, or with FAULT when an earlier tick of the interval summed nothing)
+                expect(False, f"gyro FAULT from seq {down.fields['seq']} (status "
+                              f"{down.fields['gyro']['status']:#04x}), OK again at seq "
+                              f"{b.fields['seq']} (status {gb:#04x}) with no REINIT between")
+    if not returns:
+        raise NotApplicable("no gyro fault after a chip was found, and no return from one")
+    return f"{returns} returns of the chip after a fault, each flagged REINIT"
 
 
 @check("S6.1.9.8", "info", "INFO's gyro fields name a known chip, its range and read rate")
