@@ -133,7 +133,8 @@ def _reinit(s: Session) -> str:
             if (b.fields["seq"] - a.fields["seq"]) % SEQ_MOD != 1:
                 down = None     # lost SAMPLEs may have held the REINIT
                 continue
-            if found and ga & GST_FAULT and not ga & GST_REINIT and down is None:
+            # a block with OK and FAULT both is S6.1.9.4's to judge, not a fault begun here
+            if found and ga & GST_FAULT and not ga & (GST_OK | GST_REINIT) and down is None:
                 down = a
             if gb & GST_REINIT:
                 down = None
