@@ -89,6 +89,8 @@ GYRO_BLOCK = 13
 DEVICE10B_FAULTS = {
     "qfresh_never": "QFRESH is never set, though quality changes",
     "gyro_reinit_dropped": "the gyro's REINIT is never set (a chip back after a fault is OK at once)",
+    "gyro_info_chip0": "the INFO answering GET_INFO says gyro_chip 0 and its fields 0, keeping "
+                       "the chip's own WHO_AM_I, while the gyro sums",
 }
 
 SENSOR0 = 9   # body offset of sensor 0's status in a SAMPLE (header 2, seq 2, t_us 4, n 1)
@@ -256,6 +258,10 @@ class FaultyPort:
                 body[2 + 20 + 2 * n] = 7
             if f == "reset_cause_zero_in_answer" and not boot:
                 body[2 + 15] = 0
+            if f == "gyro_info_chip0" and not boot:
+                g = 2 + 21 + 2 * n     # S6.1.9.8: gyro_chip, gyro_addr, then range .. lpf
+                for a, b in ((1, 3), (4, 10), (12, 16)):
+                    body[g + a:g + b] = bytes(b - a)
             if f == "fault_keeps_id" and not boot:
                 for i in self._faulted:
                     body[2 + 20 + 2 * i] = 0x30

@@ -20,6 +20,7 @@ GYRO_BACK = GYRO + "&imu_fault=unplugged:0.9-1.1"    # the chip off the bus, bac
 DEVICE10B = [
     ("qfresh_never", POOR, ["S6.1.status"], {"S6.1.status.qfresh"}),
     ("gyro_reinit_dropped", GYRO_BACK, ["S6.1.9"], {"S6.1.9.6.reinit"}),
+    ("gyro_info_chip0", GYRO, ["S6.1.9.8"], {"S6.1.9.8.info"}),
 ]
 
 

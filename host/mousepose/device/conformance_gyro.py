@@ -6,8 +6,8 @@ gyro fields are 0); the others are not applicable to it."""
 from __future__ import annotations
 
 from ..protocol import (GST_FAULT, GST_MISSING, GST_OK, GST_REINIT, GST_STUCK, GyroChip)
-from .conformance import (COVERED_ELSEWHERE, NOT_CHECKABLE, SEQ_MOD, WRAP32, NotApplicable,
-                          Session, _same_boot_runs, _stream, check, expect)
+from .conformance import (COVERED_ELSEWHERE, NOT_CHECKABLE, SEQ_MOD, WRAP32, MsgType, NotApplicable,
+                          Session, _answer_info, _same_boot_runs, _stream, check, expect)
 
 READING_MAX = 32768            # S6.1.9.3: a reading is an i16
 CHIP_STARTUP_US = 30_000       # the fastest start-up of a known chip (MPU-6050, datasheet 6.1)
@@ -151,6 +151,24 @@ def _reinit(s: Session) -> str:
     return f"{returns} returns of the chip after a fault, each flagged REINIT"
 
 
+def _summing_without_chip(s: Session) -> None:
+    """S6.1.9.8: the chip's fields are its own from the probe that found it until a fault, 0
+    only while no known chip is found; a gyro OK (summing a chip's readings, S6.1.9 status) in
+    the SAMPLEs on both sides of an INFO saying ``gyro_chip`` 0 contradicts it (device 10's
+    gyro_info_chip0). Asks GET_INFO once more, with the stream running, to see both sides."""
+    _, _, ev, j = _answer_info(s)
+    before = [e for e in s.obs.ok(MsgType.SAMPLE, 0, j) if "gyro" in e.fields]
+    after, _ = s.obs.find(j + 1, lambda e: e.type is MsgType.SAMPLE, "a SAMPLE after the INFO")
+    if ev.fields["gyro_chip"] or not before or "gyro" not in after.fields:
+        return
+    st = (before[-1].fields["gyro"]["status"], after.fields["gyro"]["status"])
+    expect(not all(x & GST_OK for x in st),
+           f"INFO says gyro_chip 0 (none found; WHO_AM_I {ev.fields['gyro_who_am_i']:#04x}) while "
+           f"the gyro summed a chip's readings: status {st[0]:#04x} at seq "
+           f"{before[-1].fields['seq']} before it and {st[1]:#04x} at seq {after.fields['seq']} "
+           "after it (OK)")
+
+
 @check("S6.1.9.8", "info", "INFO's gyro fields name a known chip, its range and read rate")
 def _info(s: Session) -> str:
     f = s.info
@@ -166,6 +184,8 @@ def _info(s: Session) -> str:
         bad = [k for k in ("gyro_addr", "gyro_range_dps", "gyro_lsb_per_dps_x1000",
                            "gyro_odr_hz", "gyro_lpf_hz") if f[k]]   # S6.1.9.8: 0 while none
         expect(not bad, f"no chip found, but {', '.join(f'{k} {f[k]}' for k in bad)}")
+        if s.obs is not None:
+            _summing_without_chip(s)
         return f"gyro build, no chip found (last WHO_AM_I {f['gyro_who_am_i']:#04x})"
     expect(chip in CHIPS or chip == GyroChip.OTHER, f"gyro_chip {chip}: not a chip of S6.1.9.8")
     if chip == GyroChip.OTHER:   # S6.1.9.8 (1.4): its own chip, the fields as configured
