@@ -91,6 +91,8 @@ DEVICE10B_FAULTS = {
     "gyro_reinit_dropped": "the gyro's REINIT is never set (a chip back after a fault is OK at once)",
     "gyro_info_chip0": "the INFO answering GET_INFO says gyro_chip 0 and its fields 0, keeping "
                        "the chip's own WHO_AM_I, while the gyro sums",
+    "fallback_fast": "with a sensor not OK, a SAMPLE half a fallback period after each SKIPPED "
+                     "run is flagged SKIPPED too: the fallback resync twice as often as INFO says",
 }
 
 SENSOR0 = 9   # body offset of sensor 0's status in a SAMPLE (header 2, seq 2, t_us 4, n 1)
@@ -121,6 +123,9 @@ class FaultyPort:
         self._late: list[tuple[int, bytes]] = []   # late_ping_ack: (release t_us, frame)
         self._frame_hz: int | None = None          # info_frame_hz_stale: the first INFO's
         self._last_t: int | None = None            # late_ping_ack: the last SAMPLE's t_us
+        self._fallback_us = 0                      # fallback_fast: INFO's fallback period
+        self._extra_at: int | None = None          # fallback_fast: t_us of the added run
+        self._in_run = False                       # fallback_fast: the last SAMPLE SKIPPED
 
     # -- host -> device -----------------------------------------------------------------
     def write(self, data: bytes) -> int:
@@ -258,6 +263,9 @@ class FaultyPort:
                 body[2 + 20 + 2 * n] = 7
             if f == "reset_cause_zero_in_answer" and not boot:
                 body[2 + 15] = 0
+            if f == "fallback_fast":
+                at = 2 + 61 + 2 * n
+                self._fallback_us = 1000 * int.from_bytes(body[at:at + 2], "little")
             if f == "gyro_info_chip0" and not boot:
                 g = 2 + 21 + 2 * n     # S6.1.9.8: gyro_chip, gyro_addr, then range .. lpf
                 for a, b in ((1, 3), (4, 10), (12, 16)):
@@ -354,6 +362,8 @@ class FaultyPort:
             if f == "qfresh_never":
                 for i in range(n):
                     body[SENSOR0 + 10 * i] &= ~ST_QFRESH & 0xFF
+            if f == "fallback_fast":
+                self._fallback_fast(body, n)
             self._faulted = {i for i in range(n) if body[SENSOR0 + 10 * i] & ST_FAULT}
             if f == "skipped_never":
                 for i in range(n):
@@ -408,6 +418,19 @@ class FaultyPort:
             v = int.from_bytes(body[2 + 8:2 + 12], "little") + self._dropped[1]
             body[2 + 8:2 + 12] = (v % (1 << 32)).to_bytes(4, "little")
         return True
+
+    def _fallback_fast(self, body: bytearray, n: int) -> None:
+        """A SKIPPED SAMPLE half a fallback period after the start of each SKIPPED run."""
+        t = int.from_bytes(body[4:8], "little")
+        skipped = bool(body[SENSOR0] & ST_SKIPPED)
+        if skipped and not self._in_run and self._fallback_us:
+            self._extra_at = (t + self._fallback_us // 2) % (1 << 32)
+        elif (self._extra_at is not None and (t - self._extra_at) % (1 << 32) < (1 << 31)
+              and any(not body[SENSOR0 + 10 * i] & ST_OK for i in range(n))):
+            self._extra_at = None
+            for i in range(n):
+                body[SENSOR0 + 10 * i] |= ST_SKIPPED
+        self._in_run = skipped
 
     def _gyro(self, body: bytearray, at: int) -> None:
         """The gyro faults on a SAMPLE whose block starts at body offset ``at``."""

@@ -11,7 +11,7 @@ import pytest
 from faulty_port import DEVICE10B_FAULTS, FaultyPort
 from mousepose.device.conformance import Verdict
 from test_conformance_gyro import GYRO
-from test_conformance_vrig import MOVING, _failed, _lines, _report
+from test_conformance_vrig import MISSING, MOVING, _failed, _lines, _report
 
 POOR = MOVING + "&fault=0:poor_quality:1.0-1.6"   # sensor 0 on a poor surface: its quality drops
 GYRO_BACK = GYRO + "&imu_fault=unplugged:0.9-1.1"    # the chip off the bus, back powered up
@@ -21,6 +21,7 @@ DEVICE10B = [
     ("qfresh_never", POOR, ["S6.1.status"], {"S6.1.status.qfresh"}),
     ("gyro_reinit_dropped", GYRO_BACK, ["S6.1.9"], {"S6.1.9.6.reinit"}),
     ("gyro_info_chip0", GYRO, ["S6.1.9.8"], {"S6.1.9.8.info"}),
+    ("fallback_fast", MISSING, ["S6.1.8.skipped_seen"], {"S6.1.8.skipped_seen"}),
 ]
 
 
@@ -38,7 +39,8 @@ def test_device10_mutant_fails_the_check_of_its_rule(fault, url, only, checks):
 @pytest.mark.parametrize("url, only, judged", [
     (POOR, ["S6.1.status"], "S6.1.status.qfresh"),
     (GYRO_BACK, ["S6.1.9"], "S6.1.9.6.reinit"),
-], ids=["qfresh", "gyro_reinit"])
+    (MISSING, ["S6.1.8.skipped_seen"], "S6.1.8.skipped_seen"),
+], ids=["qfresh", "gyro_reinit", "fallback"])
 def test_the_real_firmware_passes_the_new_checks(url, only, judged):
     # the legal device: the same rig without the fault, each new check judged (PASS, not N/A)
     report = _report(url, only=only, byte_exact=True)

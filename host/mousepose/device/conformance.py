@@ -1375,6 +1375,18 @@ def _skipped_seen(s: Session) -> str:
            f"with sensor(s) {ones} reading all ones; INFO says a fallback resync every {fb} ms, "
            f"each {s.info['resync_skip_ticks']} SKIPPED tick(s): every tick that read no sensor "
            "is flagged")
+    # S6.1.8 (d): the bound from above too (device 10's fallback_fast). With every other sensor
+    # OK throughout no probe finds a garbage line, so every run is a fallback resync, and two
+    # lie f_t + r ticks apart: at least fallback_resync_ms less one frame period (S10.1's
+    # allowance for a run's start within its SAMPLE)
+    if all(x["status"] & ST_OK for e in smp for i, x in enumerate(e.fields["sensors"])
+           if i not in ones):
+        for a, b in zip(runs, runs[1:]):
+            gap = (b[0].fields["t_us"] - a[0].fields["t_us"]) % WRAP32
+            expect(gap >= fb * 1000 - s.period_us,
+                   f"resyncs (SKIPPED runs) at seq {a[0].fields['seq']} and {b[0].fields['seq']}, "
+                   f"{gap} us apart with only sensor(s) {ones} faulted, reading all ones (so both "
+                   f"fallback resyncs); INFO says a fallback every {fb} ms")
     return (f"{len(runs)} resyncs in {span / 1e6:.2f} s with sensor(s) {ones} reading all ones "
             f"(fallback every {fb} ms)")
 
