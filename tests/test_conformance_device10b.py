@@ -9,7 +9,9 @@ other half of device 10's findings (false FAILs and four other missed mutants)."
 import pytest
 
 from faulty_port import DEVICE10B_FAULTS, FaultyPort
-from mousepose.device.conformance import Verdict
+from mousepose.device.conformance import Verdict, _skipped
+from mousepose.protocol import ST_FAULT, ST_OK, ST_SKIPPED
+from test_conformance_device9 import _sample, _session
 from test_conformance_gyro import GYRO
 from test_conformance_vrig import MISSING, MOVING, _failed, _lines, _report
 
@@ -48,3 +50,20 @@ def test_the_real_firmware_passes_the_new_checks(url, only, judged):
     assert not _failed(report), _lines(report, Verdict.FAIL, Verdict.INCONCLUSIVE)
     assert {r.id: r.verdict for r in report.results}[judged] is Verdict.PASS, \
         [r.line() for r in report.results]
+
+
+def test_two_fallback_runs_too_close_are_named_in_stream_order():
+    # device 10's skip_no_resync (SKIPPED on SAMPLEs no resync held): two runs each sooner
+    # than the 16 ms back-off after the one before are both fallbacks, and the message said
+    # "at seq 11899 and 9120 both sooner than 16 ms ... 1389500 us apart": now each run, the
+    # run before it, and their gaps
+    smp = [_sample(k, 4000 * (k + 1), (ST_OK, 0), (ST_FAULT, 0)) for k in range(300)]
+    for k in (25, 27, 250, 252):
+        smp[k] = _sample(k, 4000 * (k + 1), (ST_OK | ST_SKIPPED, 0), (ST_FAULT | ST_SKIPPED, 0))
+    with pytest.raises(Exception, match=r"SKIPPED runs at seq 27 \(8000 us after the run at seq "
+                                        r"25\) and at seq 252 \(8000 us after the run at seq 250\): "
+                                        r"each sooner than the 16 ms back-off, so both fallback "
+                                        r"resyncs, yet 900000 us apart; INFO: a fallback every 2048 ms"):
+        _skipped(_session(smp, n=2, sensors=[{}, {}]))
+    smp[252] = _sample(252, 4000 * 253, (ST_OK, 0), (ST_FAULT, 0))   # 3 runs, one early
+    assert "3 resyncs" in _skipped(_session(smp, n=2, sensors=[{}, {}]))

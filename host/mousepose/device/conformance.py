@@ -1309,12 +1309,16 @@ def _skipped(s: Session) -> str:
                           f"{b[0].fields['seq']}, {gap} us apart (at most one per "
                           f"{min_gap // 1000} ms; INFO: no fallback resync)")
         if early is not None:
-            since = (b[0].fields["t_us"] - early[0].fields["t_us"]) % WRAP32
+            since = (b[0].fields["t_us"] - early[1][0].fields["t_us"]) % WRAP32
+            # device 10's skip_no_resync: say which runs were seen, in stream order
             expect(since >= fb_us - s.period_us,
-                   f"resyncs at seq {b[0].fields['seq']} and {early[0].fields['seq']} both sooner "
-                   f"than {min_gap // 1000} ms after the one before (so both fallback resyncs) "
-                   f"and {since} us apart; INFO: a fallback every {fb_us // 1000} ms")
-        early = b
+                   f"SKIPPED runs at seq {early[1][0].fields['seq']} ({early[2]} us after the run "
+                   f"at seq {early[0][0].fields['seq']}) and at seq {b[0].fields['seq']} ({gap} us "
+                   f"after the run at seq {a[0].fields['seq']}): each sooner than the "
+                   f"{min_gap // 1000} ms back-off, so both fallback resyncs, yet {since} us apart; "
+                   f"INFO: a fallback every {fb_us // 1000} ms (runs of "
+                   f"{len(early[1])} and {len(b)} SKIPPED SAMPLEs)")
+        early = (a, b, gap)
     _all_skipped(s, smp)
     skip_ticks = s.info.get("resync_skip_ticks") if s.minor >= 4 else None
     if skip_ticks and s.info["frame_hz"] == s.info["tick_hz"]:
