@@ -91,6 +91,7 @@ DEVICE10B_FAULTS = {
     "gyro_reinit_dropped": "the gyro's REINIT is never set (a chip back after a fault is OK at once)",
     "gyro_info_chip0": "the INFO answering GET_INFO says gyro_chip 0 and its fields 0, keeping "
                        "the chip's own WHO_AM_I, while the gyro sums",
+    "boot_info_twice": "the BOOT INFO is sent again before the 1500th SAMPLE, the stream going on",
     "fallback_fast": "with a sensor not OK, a SAMPLE half a fallback period after each SKIPPED "
                      "run is flagged SKIPPED too: the fallback resync twice as often as INFO says",
 }
@@ -126,6 +127,7 @@ class FaultyPort:
         self._fallback_us = 0                      # fallback_fast: INFO's fallback period
         self._extra_at: int | None = None          # fallback_fast: t_us of the added run
         self._in_run = False                       # fallback_fast: the last SAMPLE SKIPPED
+        self._boot_info = b""                      # boot_info_twice: the first BOOT INFO
 
     # -- host -> device -----------------------------------------------------------------
     def write(self, data: bytes) -> int:
@@ -255,6 +257,8 @@ class FaultyPort:
             boot = body[2 + 37 + 2 * n] == 0       # 1.4: info_kind 0 = BOOT (S6.2.1)
             if boot:
                 self._boot_infos += 1
+                if f == "boot_info_twice" and not self._boot_info:
+                    self._boot_info = cobs.encode(bytes(body)) + b"\x00"   # its CRC as sent
                 if f == "no_reboot_info" and self._boot_infos > 1:
                     return False
                 if f == "reboot_upper_half":
@@ -359,6 +363,8 @@ class FaultyPort:
                 n -= 1
             if f.startswith("gyro_") and len(body) == 2 + 7 + 10 * n + GYRO_BLOCK + 2:
                 self._gyro(body, 2 + 7 + 10 * n)
+            if f == "boot_info_twice" and self._samples == 1500:
+                self._out += self._boot_info
             if f == "qfresh_never":
                 for i in range(n):
                     body[SENSOR0 + 10 * i] &= ~ST_QFRESH & 0xFF

@@ -13,7 +13,7 @@ from mousepose.device.conformance import Verdict, _skipped
 from mousepose.protocol import ST_FAULT, ST_OK, ST_SKIPPED
 from test_conformance_device9 import _sample, _session
 from test_conformance_gyro import GYRO
-from test_conformance_vrig import MISSING, MOVING, _failed, _lines, _report
+from test_conformance_vrig import MISSING, MOVING, STILL, _failed, _lines, _report
 
 POOR = MOVING + "&fault=0:poor_quality:1.0-1.6"   # sensor 0 on a poor surface: its quality drops
 GYRO_BACK = GYRO + "&imu_fault=unplugged:0.9-1.1"    # the chip off the bus, back powered up
@@ -23,6 +23,7 @@ DEVICE10B = [
     ("qfresh_never", POOR, ["S6.1.status"], {"S6.1.status.qfresh"}),
     ("gyro_reinit_dropped", GYRO_BACK, ["S6.1.9"], {"S6.1.9.6.reinit"}),
     ("gyro_info_chip0", GYRO, ["S6.1.9.8"], {"S6.1.9.8.info"}),
+    ("boot_info_twice", STILL, ["S6.1.1", "S6.2.1", "S6.3"], {"S6.2.1.boot_info"}),
     ("fallback_fast", MISSING, ["S6.1.8.skipped_seen"], {"S6.1.8.skipped_seen"}),
 ]
 

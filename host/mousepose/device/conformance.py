@@ -256,6 +256,9 @@ class Boots:
     of: list[int]
     starts: list[tuple[int, str, int | None]]
     head_seen: bool
+    # a BOOT INFO whose next SAMPLE continues the boot before it (seq + 1, t_us on within a
+    # second): (log index of the INFO, of that SAMPLE, of the SAMPLE before); no boot began
+    twice: list[tuple[int, int, int]] = field(default_factory=list)
 
 
 def _boots(s: Session) -> Boots:
@@ -268,6 +271,7 @@ def _find_boots(s: Session) -> Boots:
     rule = BootRule()
     boot, last, info_at = 0, None, None     # last: log index of the last SAMPLE
     of, starts, head_seen, head_info = [], [], False, False
+    twice: list[tuple[int, int, int]] = []
     for i, x in enumerate(s.obs.log):
         e = x.event
         if e.ok and e.type is MsgType.INFO:
@@ -285,6 +289,11 @@ def _find_boots(s: Session) -> Boots:
             if last is None:
                 head_seen = head_info and e.fields["seq"] == 0
             why = rule.sample(e.fields["seq"], e.fields["t_us"])
+            if why == "info" and last is not None and _continues(s.obs.log[last].event, e):
+                # S6.1.1: a boot's stream starts at seq 0; this one goes on, so no reset came
+                # and the INFO was a second BOOT INFO of one boot (device 10's boot_info_twice)
+                twice.append((info_at, i, last))
+                why = None
             if why is not None:
                 boot += 1
                 # a boot INFO belongs to the boot it begins (its reset_cause, S6.2.1)
@@ -295,7 +304,14 @@ def _find_boots(s: Session) -> Boots:
         elif e.ok:
             rule.other(e.type, e.fields)
         of.append(boot)
-    return Boots(of, starts, head_seen)
+    return Boots(of, starts, head_seen, twice)
+
+
+def _continues(a: Event, b: Event) -> bool:
+    """SAMPLE ``b`` is the one after ``a`` in the same boot: seq + 1 and t_us on by at most
+    1 s (one frame period at the least frame_hz, 1: S5.5)."""
+    return ((b.fields["seq"] - a.fields["seq"]) % SEQ_MOD == 1
+            and 0 < (b.fields["t_us"] - a.fields["t_us"]) % WRAP32 <= 1_000_000)
 
 
 def _prev_ok(s: Session, i: int) -> Event | None:
@@ -403,6 +419,12 @@ def _boot_first(s: Session) -> str:
                                 "the line (the BOOT INFO among them?)")
         told.append(what + (f" ({damaged} damaged frames between them, on a link that "
                             "cannot damage bytes)" if damaged else ""))
+    for _, i, before in boots.twice:
+        e, a = log[i].event, log[before].event
+        told.append(f"a second BOOT INFO in one boot: a BOOT INFO between SAMPLE seq "
+                    f"{a.fields['seq']} (t_us {a.fields['t_us']}) and seq {e.fields['seq']} (t_us "
+                    f"{e.fields['t_us']}), which goes on from it (no reset came: a boot's stream "
+                    "starts at seq 0, S6.1.1); exactly one BOOT INFO per boot")
     if told:
         raise _Certain("; ".join(told[:2]))
     n = len(boots.starts) + boots.head_seen
