@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from cobs import cobs
 
-from mousepose.protocol import (ST_DXOVF, ST_FAULT, ST_MOTION, ST_OK, ST_QFRESH, ST_SKIPPED, MsgType, NakReason, StreamDecoder, crc16,
+from mousepose.protocol import (ST_DXOVF, ST_FAULT, ST_MOTION, ST_OK, ST_QFRESH, ST_REINIT, ST_SKIPPED, MsgType, NakReason, StreamDecoder, crc16,
                                 encode_frame)
 
 FAULTS = {
@@ -91,6 +91,7 @@ DEVICE10B_FAULTS = {
     "gyro_reinit_dropped": "the gyro's REINIT is never set (a chip back after a fault is OK at once)",
     "gyro_info_chip0": "the INFO answering GET_INFO says gyro_chip 0 and its fields 0, keeping "
                        "the chip's own WHO_AM_I, while the gyro sums",
+    "no_reinit_bit": "a sensor back from FAULT is OK at once: REINIT never set",
     "boot_info_twice": "the BOOT INFO is sent again before the 1500th SAMPLE, the stream going on",
     "fallback_fast": "with a sensor not OK, a SAMPLE half a fallback period after each SKIPPED "
                      "run is flagged SKIPPED too: the fallback resync twice as often as INFO says",
@@ -365,6 +366,9 @@ class FaultyPort:
                 self._gyro(body, 2 + 7 + 10 * n)
             if f == "boot_info_twice" and self._samples == 1500:
                 self._out += self._boot_info
+            if f == "no_reinit_bit":
+                for i in range(n):
+                    body[SENSOR0 + 10 * i] &= ~ST_REINIT & 0xFF
             if f == "qfresh_never":
                 for i in range(n):
                     body[SENSOR0 + 10 * i] &= ~ST_QFRESH & 0xFF

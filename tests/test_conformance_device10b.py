@@ -16,6 +16,7 @@ from test_conformance_gyro import GYRO
 from test_conformance_vrig import MISSING, MOVING, STILL, _failed, _lines, _report
 
 POOR = MOVING + "&fault=0:poor_quality:1.0-1.6"   # sensor 0 on a poor surface: its quality drops
+UNPLUG = MOVING + "&fault=1:unplugged:1.0-1.3"    # sensor 1 off its connector, then back
 GYRO_BACK = GYRO + "&imu_fault=unplugged:0.9-1.1"    # the chip off the bus, back powered up
 
 # fault, rig, the checks run (``only``), the checks that must fail
@@ -23,6 +24,7 @@ DEVICE10B = [
     ("qfresh_never", POOR, ["S6.1.status"], {"S6.1.status.qfresh"}),
     ("gyro_reinit_dropped", GYRO_BACK, ["S6.1.9"], {"S6.1.9.6.reinit"}),
     ("gyro_info_chip0", GYRO, ["S6.1.9.8"], {"S6.1.9.8.info"}),
+    ("no_reinit_bit", UNPLUG, ["S6.1.4"], {"S6.1.4.reinit"}),
     ("boot_info_twice", STILL, ["S6.1.1", "S6.2.1", "S6.3"], {"S6.2.1.boot_info"}),
     ("fallback_fast", MISSING, ["S6.1.8.skipped_seen"], {"S6.1.8.skipped_seen"}),
 ]
@@ -43,7 +45,8 @@ def test_device10_mutant_fails_the_check_of_its_rule(fault, url, only, checks):
     (POOR, ["S6.1.status"], "S6.1.status.qfresh"),
     (GYRO_BACK, ["S6.1.9"], "S6.1.9.6.reinit"),
     (MISSING, ["S6.1.8.skipped_seen"], "S6.1.8.skipped_seen"),
-], ids=["qfresh", "gyro_reinit", "fallback"])
+    (UNPLUG, ["S6.1.4"], "S6.1.4.reinit"),
+], ids=["qfresh", "gyro_reinit", "fallback", "reinit"])
 def test_the_real_firmware_passes_the_new_checks(url, only, judged):
     # the legal device: the same rig without the fault, each new check judged (PASS, not N/A)
     report = _report(url, only=only, byte_exact=True)

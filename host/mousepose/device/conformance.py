@@ -1216,6 +1216,25 @@ def _qfresh(s: Session) -> str:
     return f"{changed} intervals with a new quality, each flagged QFRESH ({fresh} with QFRESH)"
 
 
+@check("S6.1.4", "reinit", "a sensor back from FAULT is flagged REINIT")
+def _reinit(s: Session) -> str:
+    returns = 0
+    for seq, i, x, y in _pairs(_stream(s).samples, s):
+        if y["status"] & ST_REINIT:
+            returns += 1
+        # S6.1.4: the tick whose last init write completes is the first OK tick and sets
+        # REINIT, so an interval that ends a fault carries REINIT (FAULT|REINIT or OK|REINIT)
+        # (device 10's no_reinit_bit). An interval with OK and FAULT both is S6.1.7's
+        elif x["status"] & ST_FAULT and not x["status"] & (ST_OK | ST_REINIT) \
+                and y["status"] & ST_OK and not y["status"] & ST_FAULT:
+            raise _Fail(f"sensor {i} FAULT at seq {(seq - 1) % SEQ_MOD} (status "
+                        f"{x['status']:#04x}), OK at seq {seq} (status {y['status']:#04x}) with "
+                        "no REINIT: the first OK tick of a return sets REINIT")
+    if not returns:
+        raise NotApplicable("no sensor came back from FAULT during the check")
+    return f"{returns} intervals flagged REINIT, every return from FAULT among them"
+
+
 @check("S6.1.4", "held", "a sensor in FAULT holds its counts")
 def _held(s: Session) -> str:
     held = moved = 0
