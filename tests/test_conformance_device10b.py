@@ -8,7 +8,7 @@ other half of device 10's findings (false FAILs and four other missed mutants)."
 
 import pytest
 
-from faulty_port import DEVICE10B_FAULTS, FaultyPort
+from faulty_port import DEVICE10B_FAULTS, FAULTS, FaultyPort
 from mousepose.device.conformance import Verdict, _skipped
 from mousepose.protocol import ST_FAULT, ST_OK, ST_SKIPPED
 from test_conformance_device9 import _sample, _session
@@ -26,12 +26,15 @@ DEVICE10B = [
     ("gyro_info_chip0", GYRO, ["S6.1.9.8"], {"S6.1.9.8.info"}),
     ("no_reinit_bit", UNPLUG, ["S6.1.4"], {"S6.1.4.reinit"}),
     ("boot_info_twice", STILL, ["S6.1.1", "S6.2.1", "S6.3"], {"S6.2.1.boot_info"}),
+    # fault_pid_kept: the sensor faults after the suite's first GET_INFOs; FaultyPort's
+    # fault_keeps_id (tests/test_conformance_vrig.py) on a rig where it does
+    ("fault_keeps_id", UNPLUG, ["S6.2"], {"S6.2.product_id1_fault"}),
     ("fallback_fast", MISSING, ["S6.1.8.skipped_seen"], {"S6.1.8.skipped_seen"}),
 ]
 
 
 def test_every_device10b_fault_of_the_proxy_is_tested():
-    assert {f for f, *_ in DEVICE10B} == set(DEVICE10B_FAULTS)
+    assert {f for f, *_ in DEVICE10B} - set(FAULTS) == set(DEVICE10B_FAULTS)
 
 
 @pytest.mark.parametrize("fault, url, only, checks", DEVICE10B, ids=[f for f, *_ in DEVICE10B])
@@ -46,7 +49,8 @@ def test_device10_mutant_fails_the_check_of_its_rule(fault, url, only, checks):
     (GYRO_BACK, ["S6.1.9"], "S6.1.9.6.reinit"),
     (MISSING, ["S6.1.8.skipped_seen"], "S6.1.8.skipped_seen"),
     (UNPLUG, ["S6.1.4"], "S6.1.4.reinit"),
-], ids=["qfresh", "gyro_reinit", "fallback", "reinit"])
+    (UNPLUG, ["S6.2"], "S6.2.product_id1_fault"),
+], ids=["qfresh", "gyro_reinit", "fallback", "reinit", "product_id1_fault"])
 def test_the_real_firmware_passes_the_new_checks(url, only, judged):
     # the legal device: the same rig without the fault, each new check judged (PASS, not N/A)
     report = _report(url, only=only, byte_exact=True)

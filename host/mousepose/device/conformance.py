@@ -609,6 +609,15 @@ def _product_id1(s: Session) -> str:
         _, _, ev, j = _answer_info(s)
         before = s.obs.ok(MsgType.SAMPLE, 0, j)
     expect(before, "no SAMPLE before the INFO, though the stream had begun before GET_INFO")
+    told = _judge_product_id1(s, ev, j, before)
+    if not told:
+        raise NotApplicable("no sensor kept one state around the INFO")
+    return "sensor " + "; ".join(told)
+
+
+def _judge_product_id1(s: Session, ev: Event, j: int, before: list[Event]) -> list[str]:
+    """S6.2 product_id1 of INFO ``ev`` (log index ``j``, ``before``: the SAMPLEs before it)
+    for each sensor that kept one state around it: what was judged."""
     t0 = before[-1].fields["t_us"]
     span = ID_SETTLE_TICKS * s.tick_us
     # S6.1.8 (1.4): a sensor that answered a valid ID is OK within 20 ticks that read the bus
@@ -631,9 +640,35 @@ def _product_id1(s: Session) -> str:
                    f"the valid ID {pid['product_id1']:#04x} (1.3: what its probe read, e.g. "
                    "0xFF for an empty socket)")
             told.append(f"{i}: FAULT {pid['product_id1']:#04x}")
-    if not told:
-        raise NotApplicable("no sensor kept one state around the INFO")
-    return "sensor " + "; ".join(told)
+    return told
+
+
+def _ask_on_fault(s: Session, start: int, end: int, seen_ok: set[int], asked: set[int]) -> bool:
+    """While the stream window runs (S6.2 product_id1, device 10's fault_pid_kept): GET_INFO
+    once per sensor that was OK in the window and has been FAULT for ID_SETTLE_TICKS since,
+    so a FAULT sensor's product_id1 is judged whenever it faults, not only before the
+    stream. The INFOs go to ``s.cache["fault_infos"]`` for S6.2.product_id1_fault. ``start``
+    .. ``end``: the log not yet looked at; ``seen_ok``: sensors seen OK before it."""
+    smp = s.obs.ok(MsgType.SAMPLE, start, end)
+    if s.minor < 3 or not smp:
+        return False
+    t_last = smp[-1].fields["t_us"]
+    recent = [e for e in smp if (t_last - e.fields["t_us"]) % WRAP32 <= ID_SETTLE_TICKS * s.tick_us]
+    ok_before = set(seen_ok)
+    for e in smp[:len(smp) - len(recent)]:
+        ok_before |= {i for i, x in enumerate(e.fields["sensors"]) if x["status"] & ST_OK}
+    new = [i for i in sorted(ok_before - asked)
+           if all(e.fields["sensors"][i]["status"] & ST_FAULT
+                  and not e.fields["sensors"][i]["status"] & ST_REINIT for e in recent)]
+    for e in recent:
+        ok_before |= {i for i, x in enumerate(e.fields["sensors"]) if x["status"] & ST_OK}
+    seen_ok |= ok_before
+    if not new:
+        return False
+    asked.update(new)
+    _, _, ev, j = _answer_info(s)
+    s.cache.setdefault("fault_infos", []).append((ev, j, new))
+    return True
 
 
 @check("S6.2.2", "divides", "tick_hz is a multiple of frame_hz")
@@ -969,9 +1004,27 @@ def _garbage_stream(s: Session) -> str:
 
 # ---- the stream ------------------------------------------------------------------------------
 
+FAULT_WATCH_US = 100_000    # the stream window is waited for in steps of this device time
+
+
+def _watched_window(s: Session, us: float) -> Window:
+    """``Session.window`` over ``us`` of device time, in steps, asking GET_INFO when a sensor
+    faults (``_ask_on_fault``)."""
+    start = s.obs.fence() + 1
+    end, waited, seen_ok, asked = start, 0.0, set(), set()
+    while waited < us:
+        step = min(FAULT_WATCH_US, us - waited)
+        was, end = end, s.obs.wait_device_time(int(step), end)
+        waited += step
+        if _ask_on_fault(s, was, end, seen_ok, asked):
+            end = s.obs.mark()      # the answer's wait is in the window too
+    s.used.append((start, end))
+    return Window(start, end, s.obs.ok(MsgType.SAMPLE, start, end))
+
+
 def _stream(s: Session) -> Window:
     if s.stream is None:
-        s.stream = s.window(s.seconds * 1e6)
+        s.stream = _watched_window(s, s.seconds * 1e6)
     else:
         s.used.append((s.stream.start, s.stream.end))
     w = s.stream
@@ -1214,6 +1267,25 @@ def _qfresh(s: Session) -> str:
         raise NotApplicable(f"no quality changed in an interval without FAULT ({fresh} "
                             "intervals flagged QFRESH)")
     return f"{changed} intervals with a new quality, each flagged QFRESH ({fresh} with QFRESH)"
+
+
+def _product_id1_fault(s: Session) -> str:
+    _stream(s)
+    got = s.cache.get("fault_infos", [])
+    if not got:
+        raise NotApplicable("no sensor faulted (after being OK) for "
+                            f"{ID_SETTLE_TICKS} ticks in the stream window")
+    told = []
+    for ev, j, new in got:
+        told += [t for t in _judge_product_id1(s, ev, j, s.obs.ok(MsgType.SAMPLE, 0, j))
+                 if int(t.split(":")[0]) in new]
+    if not told:
+        raise NotApplicable("no faulted sensor kept one state around the INFO asked for it")
+    return "GET_INFO after a fault, sensor " + "; ".join(told)
+
+
+check("S6.2", "product_id1_fault", "INFO product_id1 of a sensor that faulted during the stream: "
+      "what the line read")(_product_id1_fault)
 
 
 @check("S6.1.4", "reinit", "a sensor back from FAULT is flagged REINIT")
