@@ -31,6 +31,7 @@ from ..protocol import (
     ST_FAULT,
     ST_MOTION,
     ST_OK,
+    ST_QFRESH,
     ST_REINIT,
     ST_SKIPPED,
     Event,
@@ -255,6 +256,9 @@ class Boots:
     of: list[int]
     starts: list[tuple[int, str, int | None]]
     head_seen: bool
+    # a BOOT INFO whose next SAMPLE continues the boot before it (seq + 1, t_us on within a
+    # second): (log index of the INFO, of that SAMPLE, of the SAMPLE before); no boot began
+    twice: list[tuple[int, int, int]] = field(default_factory=list)
 
 
 def _boots(s: Session) -> Boots:
@@ -267,6 +271,7 @@ def _find_boots(s: Session) -> Boots:
     rule = BootRule()
     boot, last, info_at = 0, None, None     # last: log index of the last SAMPLE
     of, starts, head_seen, head_info = [], [], False, False
+    twice: list[tuple[int, int, int]] = []
     for i, x in enumerate(s.obs.log):
         e = x.event
         if e.ok and e.type is MsgType.INFO:
@@ -284,6 +289,11 @@ def _find_boots(s: Session) -> Boots:
             if last is None:
                 head_seen = head_info and e.fields["seq"] == 0
             why = rule.sample(e.fields["seq"], e.fields["t_us"])
+            if why == "info" and last is not None and _continues(s.obs.log[last].event, e):
+                # S6.1.1: a boot's stream starts at seq 0; this one goes on, so no reset came
+                # and the INFO was a second BOOT INFO of one boot (device 10's boot_info_twice)
+                twice.append((info_at, i, last))
+                why = None
             if why is not None:
                 boot += 1
                 # a boot INFO belongs to the boot it begins (its reset_cause, S6.2.1)
@@ -294,7 +304,14 @@ def _find_boots(s: Session) -> Boots:
         elif e.ok:
             rule.other(e.type, e.fields)
         of.append(boot)
-    return Boots(of, starts, head_seen)
+    return Boots(of, starts, head_seen, twice)
+
+
+def _continues(a: Event, b: Event) -> bool:
+    """SAMPLE ``b`` is the one after ``a`` in the same boot: seq + 1 and t_us on by at most
+    1 s (one frame period at the least frame_hz, 1: S5.5)."""
+    return ((b.fields["seq"] - a.fields["seq"]) % SEQ_MOD == 1
+            and 0 < (b.fields["t_us"] - a.fields["t_us"]) % WRAP32 <= 1_000_000)
 
 
 def _prev_ok(s: Session, i: int) -> Event | None:
@@ -409,6 +426,12 @@ def _boot_first(s: Session) -> str:
                                 "the line (the BOOT INFO among them?)")
         told.append(what + (f" ({damaged} damaged frames between them, on a link that "
                             "cannot damage bytes)" if damaged else ""))
+    for _, i, before in boots.twice:
+        e, a = log[i].event, log[before].event
+        told.append(f"a second BOOT INFO in one boot: a BOOT INFO between SAMPLE seq "
+                    f"{a.fields['seq']} (t_us {a.fields['t_us']}) and seq {e.fields['seq']} (t_us "
+                    f"{e.fields['t_us']}), which goes on from it (no reset came: a boot's stream "
+                    "starts at seq 0, S6.1.1); exactly one BOOT INFO per boot")
     if told:
         raise _Certain("; ".join(told[:2]))
     n = len(boots.starts) + boots.head_seen
@@ -593,6 +616,15 @@ def _product_id1(s: Session) -> str:
         _, _, ev, j = _answer_info(s)
         before = s.obs.ok(MsgType.SAMPLE, 0, j)
     expect(before, "no SAMPLE before the INFO, though the stream had begun before GET_INFO")
+    told = _judge_product_id1(s, ev, j, before)
+    if not told:
+        raise NotApplicable("no sensor kept one state around the INFO")
+    return "sensor " + "; ".join(told)
+
+
+def _judge_product_id1(s: Session, ev: Event, j: int, before: list[Event]) -> list[str]:
+    """S6.2 product_id1 of INFO ``ev`` (log index ``j``, ``before``: the SAMPLEs before it)
+    for each sensor that kept one state around it: what was judged."""
     t0 = before[-1].fields["t_us"]
     span = ID_SETTLE_TICKS * s.tick_us
     # S6.1.8 (1.4): a sensor that answered a valid ID is OK within 20 ticks that read the bus
@@ -615,9 +647,35 @@ def _product_id1(s: Session) -> str:
                    f"the valid ID {pid['product_id1']:#04x} (1.3: what its probe read, e.g. "
                    "0xFF for an empty socket)")
             told.append(f"{i}: FAULT {pid['product_id1']:#04x}")
-    if not told:
-        raise NotApplicable("no sensor kept one state around the INFO")
-    return "sensor " + "; ".join(told)
+    return told
+
+
+def _ask_on_fault(s: Session, start: int, end: int, seen_ok: set[int], asked: set[int]) -> bool:
+    """While the stream window runs (S6.2 product_id1, device 10's fault_pid_kept): GET_INFO
+    once per sensor that was OK in the window and has been FAULT for ID_SETTLE_TICKS since,
+    so a FAULT sensor's product_id1 is judged whenever it faults, not only before the
+    stream. The INFOs go to ``s.cache["fault_infos"]`` for S6.2.product_id1_fault. ``start``
+    .. ``end``: the log not yet looked at; ``seen_ok``: sensors seen OK before it."""
+    smp = s.obs.ok(MsgType.SAMPLE, start, end)
+    if s.minor < 3 or not smp:
+        return False
+    t_last = smp[-1].fields["t_us"]
+    recent = [e for e in smp if (t_last - e.fields["t_us"]) % WRAP32 <= ID_SETTLE_TICKS * s.tick_us]
+    ok_before = set(seen_ok)
+    for e in smp[:len(smp) - len(recent)]:
+        ok_before |= {i for i, x in enumerate(e.fields["sensors"]) if x["status"] & ST_OK}
+    new = [i for i in sorted(ok_before - asked)
+           if all(e.fields["sensors"][i]["status"] & ST_FAULT
+                  and not e.fields["sensors"][i]["status"] & ST_REINIT for e in recent)]
+    for e in recent:
+        ok_before |= {i for i, x in enumerate(e.fields["sensors"]) if x["status"] & ST_OK}
+    seen_ok |= ok_before
+    if not new:
+        return False
+    asked.update(new)
+    _, _, ev, j = _answer_info(s)
+    s.cache.setdefault("fault_infos", []).append((ev, j, new))
+    return True
 
 
 @check("S6.2.2", "divides", "tick_hz is a multiple of frame_hz")
@@ -971,9 +1029,27 @@ def _garbage_stream(s: Session) -> str:
 
 # ---- the stream ------------------------------------------------------------------------------
 
+FAULT_WATCH_US = 100_000    # the stream window is waited for in steps of this device time
+
+
+def _watched_window(s: Session, us: float) -> Window:
+    """``Session.window`` over ``us`` of device time, in steps, asking GET_INFO when a sensor
+    faults (``_ask_on_fault``)."""
+    start = s.obs.fence() + 1
+    end, waited, seen_ok, asked = start, 0.0, set(), set()
+    while waited < us:
+        step = min(FAULT_WATCH_US, us - waited)
+        was, end = end, s.obs.wait_device_time(int(step), end)
+        waited += step
+        if _ask_on_fault(s, was, end, seen_ok, asked):
+            end = s.obs.mark()      # the answer's wait is in the window too
+    s.used.append((start, end))
+    return Window(start, end, s.obs.ok(MsgType.SAMPLE, start, end))
+
+
 def _stream(s: Session) -> Window:
     if s.stream is None:
-        s.stream = s.window(s.seconds * 1e6)
+        s.stream = _watched_window(s, s.seconds * 1e6)
     else:
         s.used.append((s.stream.start, s.stream.end))
     w = s.stream
@@ -1238,6 +1314,63 @@ def _pairs(smp: list[Event], s: Session | None = None):
             yield b.fields["seq"], i, x, y
 
 
+@check("S6.1.status", "qfresh", "quality changes only in an interval flagged QFRESH")
+def _qfresh(s: Session) -> str:
+    changed = fresh = 0
+    for seq, i, x, y in _pairs(_stream(s).samples, s):
+        fresh += bool(y["status"] & ST_QFRESH)
+        # S6.1.status: QFRESH = quality was read in the interval; S6.1.4 (4): a sensor not OK
+        # keeps (or takes back) the quality last confirmed, so a new value needs a stored read.
+        # An interval with FAULT may take a reading back: not judged (device 10's qfresh_never)
+        if y["quality"] != x["quality"] and not y["status"] & ST_FAULT:
+            expect(y["status"] & ST_QFRESH, f"sensor {i} quality {x['quality']} -> "
+                   f"{y['quality']} at seq {seq} with QFRESH clear (status {y['status']:#04x}): "
+                   "a new quality is a read stored in the interval, flagged QFRESH")
+            changed += 1
+    if not changed:
+        raise NotApplicable(f"no quality changed in an interval without FAULT ({fresh} "
+                            "intervals flagged QFRESH)")
+    return f"{changed} intervals with a new quality, each flagged QFRESH ({fresh} with QFRESH)"
+
+
+def _product_id1_fault(s: Session) -> str:
+    _stream(s)
+    got = s.cache.get("fault_infos", [])
+    if not got:
+        raise NotApplicable("no sensor faulted (after being OK) for "
+                            f"{ID_SETTLE_TICKS} ticks in the stream window")
+    told = []
+    for ev, j, new in got:
+        told += [t for t in _judge_product_id1(s, ev, j, s.obs.ok(MsgType.SAMPLE, 0, j))
+                 if int(t.split(":")[0]) in new]
+    if not told:
+        raise NotApplicable("no faulted sensor kept one state around the INFO asked for it")
+    return "GET_INFO after a fault, sensor " + "; ".join(told)
+
+
+check("S6.2", "product_id1_fault", "INFO product_id1 of a sensor that faulted during the stream: "
+      "what the line read")(_product_id1_fault)
+
+
+@check("S6.1.4", "reinit", "a sensor back from FAULT is flagged REINIT")
+def _reinit(s: Session) -> str:
+    returns = 0
+    for seq, i, x, y in _pairs(_stream(s).samples, s):
+        if y["status"] & ST_REINIT:
+            returns += 1
+        # S6.1.4: the tick whose last init write completes is the first OK tick and sets
+        # REINIT, so an interval that ends a fault carries REINIT (FAULT|REINIT or OK|REINIT)
+        # (device 10's no_reinit_bit). An interval with OK and FAULT both is S6.1.7's
+        elif x["status"] & ST_FAULT and not x["status"] & (ST_OK | ST_REINIT) \
+                and y["status"] & ST_OK and not y["status"] & ST_FAULT:
+            raise _Fail(f"sensor {i} FAULT at seq {(seq - 1) % SEQ_MOD} (status "
+                        f"{x['status']:#04x}), OK at seq {seq} (status {y['status']:#04x}) with "
+                        "no REINIT: the first OK tick of a return sets REINIT")
+    if not returns:
+        raise NotApplicable("no sensor came back from FAULT during the check")
+    return f"{returns} intervals flagged REINIT, every return from FAULT among them"
+
+
 @check("S6.1.4", "held", "a sensor in FAULT holds its counts")
 def _held(s: Session) -> str:
     held = moved = 0
@@ -1399,12 +1532,16 @@ def _skipped(s: Session) -> str:
                           f"{b[0].fields['seq']}, {gap} us apart (at most one per "
                           f"{min_gap // 1000} ms; INFO: no fallback resync)")
         if early is not None:
-            since = (b[0].fields["t_us"] - early[0].fields["t_us"]) % WRAP32
+            since = (b[0].fields["t_us"] - early[1][0].fields["t_us"]) % WRAP32
+            # device 10's skip_no_resync: say which runs were seen, in stream order
             expect(since >= fb_us - s.period_us,
-                   f"resyncs at seq {b[0].fields['seq']} and {early[0].fields['seq']} both sooner "
-                   f"than {min_gap // 1000} ms after the one before (so both fallback resyncs) "
-                   f"and {since} us apart; INFO: a fallback every {fb_us // 1000} ms")
-        early = b
+                   f"SKIPPED runs at seq {early[1][0].fields['seq']} ({early[2]} us after the run "
+                   f"at seq {early[0][0].fields['seq']}) and at seq {b[0].fields['seq']} ({gap} us "
+                   f"after the run at seq {a[0].fields['seq']}): each sooner than the "
+                   f"{min_gap // 1000} ms back-off, so both fallback resyncs, yet {since} us apart; "
+                   f"INFO: a fallback every {fb_us // 1000} ms (runs of "
+                   f"{len(early[1])} and {len(b)} SKIPPED SAMPLEs)")
+        early = (a, b, gap)
     _all_skipped(s, smp)
     skip_ticks = s.info.get("resync_skip_ticks") if s.minor >= 4 else None
     if skip_ticks and s.info["frame_hz"] == s.info["tick_hz"]:
@@ -1465,6 +1602,18 @@ def _skipped_seen(s: Session) -> str:
            f"with sensor(s) {ones} reading all ones; INFO says a fallback resync every {fb} ms, "
            f"each {s.info['resync_skip_ticks']} SKIPPED tick(s): every tick that read no sensor "
            "is flagged")
+    # S6.1.8 (d): the bound from above too (device 10's fallback_fast). With every other sensor
+    # OK throughout no probe finds a garbage line, so every run is a fallback resync, and two
+    # lie f_t + r ticks apart: at least fallback_resync_ms less one frame period (S10.1's
+    # allowance for a run's start within its SAMPLE)
+    if all(x["status"] & ST_OK for e in smp for i, x in enumerate(e.fields["sensors"])
+           if i not in ones):
+        for a, b in zip(runs, runs[1:]):
+            gap = (b[0].fields["t_us"] - a[0].fields["t_us"]) % WRAP32
+            expect(gap >= fb * 1000 - s.period_us,
+                   f"resyncs (SKIPPED runs) at seq {a[0].fields['seq']} and {b[0].fields['seq']}, "
+                   f"{gap} us apart with only sensor(s) {ones} faulted, reading all ones (so both "
+                   f"fallback resyncs); INFO says a fallback every {fb} ms")
     return (f"{len(runs)} resyncs in {span / 1e6:.2f} s with sensor(s) {ones} reading all ones "
             f"(fallback every {fb} ms)")
 
