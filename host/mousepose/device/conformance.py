@@ -1113,6 +1113,11 @@ def _seq_starts(s: Session) -> int:
                == 0 for y in between):
             continue     # another BOOT INFO before the stream: judged from that one
         seq = f.fields["seq"]
+        last = next((y.event for y in reversed(log[:k]) if y.event.ok
+                     and y.event.type is MsgType.SAMPLE and not y.event.other_n), None)
+        if (seq and last is not None and (seq - last.fields["seq"]) % SEQ_MOD == 1
+                and (f.fields["t_us"] - last.fields["t_us"]) % (1 << 32) < 1 << 31):
+            continue     # no reset came (the stream goes on): S6.2.1.boot_info's, not a seq start
         if seq and not s.obs.damaged(k + 1, j) and _dropped_between(s, e, f) < seq:
             s.used.append((k, j + 1))
             raise _Fail(f"the first SAMPLE after a BOOT INFO has seq {seq} (t_us "
