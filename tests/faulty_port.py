@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from cobs import cobs
 
-from mousepose.protocol import (ST_DXOVF, ST_FAULT, ST_MOTION, ST_OK, ST_SKIPPED, MsgType, NakReason, StreamDecoder, crc16,
+from mousepose.protocol import (ST_DXOVF, ST_FAULT, ST_MOTION, ST_OK, ST_QFRESH, ST_REINIT, ST_SKIPPED, MsgType, NakReason, StreamDecoder, crc16,
                                 encode_frame)
 
 FAULTS = {
@@ -62,6 +62,11 @@ FAULTS = {
     "no_suffix_search": "no S2.8 search: noise glued to a command is one bad frame, the "
                         "command is lost",
     "no_length_check": "a command of the device's minor longer than S8's length is obeyed",
+    # device 10's mutants (issue 26, /work/device10/report.md) the suite let through
+    "seq_start_1": "every SAMPLE's seq is one more: each boot's stream starts at seq 1",
+    "version_minor_flip": "the periodic HEALTHs say version 1.3 (0x13, the same lengths)",
+    "info_cpi_stale": "the INFO answering GET_INFO keeps the first INFO's cpi",
+    "reinits_uncounted": "HEALTH reinits stays 0: a return from FAULT (REINIT) is not counted",
     # legal behaviour the suite must not fail
     "as_1_0": "legal: a 1.0 device (version 0x10 on every frame, INFO of 1.0's 20 + 2n bytes)",
     "drops_counted": "legal: every 300th SAMPLE (none while a command waits) and every 2nd "
@@ -84,12 +89,25 @@ GYRO_FAULTS = {
 }
 GYRO_BLOCK = 13
 
+# device 10's mutants (issue 26, /work/device10/report.md sections 3.1-3.2) the suite let
+# through or caught under another clause (tests/test_conformance_device10b.py)
+DEVICE10B_FAULTS = {
+    "qfresh_never": "QFRESH is never set, though quality changes",
+    "gyro_reinit_dropped": "the gyro's REINIT is never set (a chip back after a fault is OK at once)",
+    "gyro_info_chip0": "the INFO answering GET_INFO says gyro_chip 0 and its fields 0, keeping "
+                       "the chip's own WHO_AM_I, while the gyro sums",
+    "no_reinit_bit": "a sensor back from FAULT is OK at once: REINIT never set",
+    "boot_info_twice": "the BOOT INFO is sent again before the 1500th SAMPLE, the stream going on",
+    "fallback_fast": "with a sensor not OK, a SAMPLE half a fallback period after each SKIPPED "
+                     "run is flagged SKIPPED too: the fallback resync twice as often as INFO says",
+}
+
 SENSOR0 = 9   # body offset of sensor 0's status in a SAMPLE (header 2, seq 2, t_us 4, n 1)
 
 
 class FaultyPort:
     def __init__(self, inner, fault: str):
-        assert fault in FAULTS or fault in GYRO_FAULTS, fault
+        assert fault in FAULTS or fault in GYRO_FAULTS or fault in DEVICE10B_FAULTS, fault
         self.inner = inner
         self.fault = fault
         self._dec = StreamDecoder()
@@ -112,6 +130,10 @@ class FaultyPort:
         self._late: list[tuple[int, bytes]] = []   # late_ping_ack: (release t_us, frame)
         self._frame_hz: int | None = None          # info_frame_hz_stale: the first INFO's
         self._last_t: int | None = None            # late_ping_ack: the last SAMPLE's t_us
+        self._fallback_us = 0                      # fallback_fast: INFO's fallback period
+        self._extra_at: int | None = None          # fallback_fast: t_us of the added run
+        self._in_run = False                       # fallback_fast: the last SAMPLE SKIPPED
+        self._boot_info = b""                      # boot_info_twice: the first BOOT INFO
 
     # -- host -> device -----------------------------------------------------------------
     def write(self, data: bytes) -> int:
@@ -223,6 +245,8 @@ class FaultyPort:
                 self._healths += 1
                 if f == "health_every_2s" and self._healths % 2 == 0:
                     return False
+                if f == "version_minor_flip":
+                    body[0] = 0x13
                 if f == "read_errors_grow":
                     at = 2 + 29 + 2   # sensor 0's read_errors
                     v = int.from_bytes(body[at:at + 4], "little") + self._healths
@@ -241,6 +265,8 @@ class FaultyPort:
             boot = body[2 + 37 + 2 * n] == 0       # 1.4: info_kind 0 = BOOT (S6.2.1)
             if boot:
                 self._boot_infos += 1
+                if f == "boot_info_twice" and not self._boot_info:
+                    self._boot_info = cobs.encode(bytes(body)) + b"\x00"   # its CRC as sent
                 if f == "no_reboot_info" and self._boot_infos > 1:
                     return False
                 if f == "reboot_upper_half":
@@ -249,20 +275,29 @@ class FaultyPort:
                 body[2 + 20 + 2 * n] = 7
             if f == "reset_cause_zero_in_answer" and not boot:
                 body[2 + 15] = 0
+            if f == "fallback_fast":
+                at = 2 + 61 + 2 * n
+                self._fallback_us = 1000 * int.from_bytes(body[at:at + 2], "little")
+            if f == "gyro_info_chip0" and not boot:
+                g = 2 + 21 + 2 * n     # S6.1.9.8: gyro_chip, gyro_addr, then range .. lpf
+                for a, b in ((1, 3), (4, 10), (12, 16)):
+                    body[g + a:g + b] = bytes(b - a)
             if f == "fault_keeps_id" and not boot:
                 for i in self._faulted:
                     body[2 + 20 + 2 * i] = 0x30
         if t is MsgType.INFO and f in ("answer_info_kind0", "info_tag_wrong",
-                                       "info_frame_hz_stale") and not boot:
+                                       "info_frame_hz_stale", "info_cpi_stale") and not boot:
             at = 2 + 37 + 2 * n
             if f == "answer_info_kind0":
                 body[at] = 0
             elif f == "info_tag_wrong":
                 body[at + 1] = (body[at + 1] + 1) % 256
-            elif self._frame_hz is None:
-                self._frame_hz = int.from_bytes(body[2 + 6:2 + 8], "little")
+            elif self._frame_hz is None:   # frame_hz (cpi: the u16 after it, S6.2)
+                at = 2 + 6 if f == "info_frame_hz_stale" else 2 + 8
+                self._frame_hz = int.from_bytes(body[at:at + 2], "little")
             else:
-                body[2 + 6:2 + 8] = self._frame_hz.to_bytes(2, "little")
+                at = 2 + 6 if f == "info_frame_hz_stale" else 2 + 8
+                body[at:at + 2] = self._frame_hz.to_bytes(2, "little")
         if f == "ping_token_wrong" and t is MsgType.ACK and e.fields["cmd"] == MsgType.PING:
             body[2 + 2] ^= 0x01
         if f == "wrong_version":
@@ -284,10 +319,11 @@ class FaultyPort:
             at = 4 if t is MsgType.SAMPLE else 2
             v = (int.from_bytes(body[at:at + 4], "little") - self._tick_us) % (1 << 32)
             body[at:at + 4] = v.to_bytes(4, "little")
-        if f == "reinits_count_boot" and t is MsgType.HEALTH:
+        if f in ("reinits_count_boot", "reinits_uncounted") and t is MsgType.HEALTH:
             for i in range(body[2 + 28]):
                 at = 2 + 29 + 6 * i
                 v = int.from_bytes(body[at:at + 2], "little") + 1
+                v = v if f == "reinits_count_boot" else 0
                 body[at:at + 2] = (v % 65536).to_bytes(2, "little")
         if f == "reboot_upper_half" and t in (MsgType.SAMPLE, MsgType.HEALTH) \
                 and self._boot_infos <= 1:
@@ -310,9 +346,9 @@ class FaultyPort:
         if t is MsgType.SAMPLE:
             self._samples += 1
             n = body[8]
-            if f == "seq_skip":
+            if f in ("seq_skip", "seq_start_1"):
                 seq = int.from_bytes(body[2:4], "little")
-                seq = (seq + seq // 50) % 65536
+                seq = (seq + (seq // 50 if f == "seq_skip" else 1)) % 65536
                 body[2:4] = seq.to_bytes(2, "little")
             for i in range(n):
                 if f == "motion_flag_cleared":
@@ -338,6 +374,16 @@ class FaultyPort:
                 n -= 1
             if f.startswith("gyro_") and len(body) == 2 + 7 + 10 * n + GYRO_BLOCK + 2:
                 self._gyro(body, 2 + 7 + 10 * n)
+            if f == "boot_info_twice" and self._samples == 1500:
+                self._out += self._boot_info
+            if f == "no_reinit_bit":
+                for i in range(n):
+                    body[SENSOR0 + 10 * i] &= ~ST_REINIT & 0xFF
+            if f == "qfresh_never":
+                for i in range(n):
+                    body[SENSOR0 + 10 * i] &= ~ST_QFRESH & 0xFF
+            if f == "fallback_fast":
+                self._fallback_fast(body, n)
             self._faulted = {i for i in range(n) if body[SENSOR0 + 10 * i] & ST_FAULT}
             if f == "skipped_never":
                 for i in range(n):
@@ -393,6 +439,19 @@ class FaultyPort:
             body[2 + 8:2 + 12] = (v % (1 << 32)).to_bytes(4, "little")
         return True
 
+    def _fallback_fast(self, body: bytearray, n: int) -> None:
+        """A SKIPPED SAMPLE half a fallback period after the start of each SKIPPED run."""
+        t = int.from_bytes(body[4:8], "little")
+        skipped = bool(body[SENSOR0] & ST_SKIPPED)
+        if skipped and not self._in_run and self._fallback_us:
+            self._extra_at = (t + self._fallback_us // 2) % (1 << 32)
+        elif (self._extra_at is not None and (t - self._extra_at) % (1 << 32) < (1 << 31)
+              and any(not body[SENSOR0 + 10 * i] & ST_OK for i in range(n))):
+            self._extra_at = None
+            for i in range(n):
+                body[SENSOR0 + 10 * i] |= ST_SKIPPED
+        self._in_run = skipped
+
     def _gyro(self, body: bytearray, at: int) -> None:
         """The gyro faults on a SAMPLE whose block starts at body offset ``at``."""
         f = self.fault
@@ -403,6 +462,8 @@ class FaultyPort:
             z = (z + 0x8000) % 0x10000 - 0x8000
         elif f == "gyro_ok_and_fault" and self._samples % 300 == 0 and body[at] & 0x01:
             body[at] |= 0x02
+        elif f == "gyro_reinit_dropped":
+            body[at] &= ~0x04 & 0xFF     # GST_REINIT
         elif f == "gyro_missing_moves" and body[at] & 0x20:
             z = (z + self._samples + (1 << 31)) % (1 << 32) - (1 << 31)
         if f != "gyro_block_dropped":

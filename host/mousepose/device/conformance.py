@@ -31,6 +31,7 @@ from ..protocol import (
     ST_FAULT,
     ST_MOTION,
     ST_OK,
+    ST_QFRESH,
     ST_REINIT,
     ST_SKIPPED,
     Event,
@@ -91,7 +92,7 @@ COVERED_ELSEWHERE = {
             "values (S10.1), never a reference-only figure (B, H, 327000, the HEALTH phase)",
     "S11.1": "host side (captures)", "S11.2": "host side (captures)",
     "S11.3": "host side (captures)",
-    "S4.1": "as S1.1", "S9.1": "arithmetic on S2, nothing a device does",
+    "S9.1": "arithmetic on S2, nothing a device does",
     "S6.2.4": "host side (the reboot rule); the suite follows reboots by it",
     "S12.1": "the sensor side; proven by the firmware's sampler tests and the virtual rig",
     "S12.2": "as S12.1", "S12.3": "as S12.1", "S12.4": "as S12.1",
@@ -255,6 +256,9 @@ class Boots:
     of: list[int]
     starts: list[tuple[int, str, int | None]]
     head_seen: bool
+    # a BOOT INFO whose next SAMPLE continues the boot before it (seq + 1, t_us on within a
+    # second): (log index of the INFO, of that SAMPLE, of the SAMPLE before); no boot began
+    twice: list[tuple[int, int, int]] = field(default_factory=list)
 
 
 def _boots(s: Session) -> Boots:
@@ -267,6 +271,7 @@ def _find_boots(s: Session) -> Boots:
     rule = BootRule()
     boot, last, info_at = 0, None, None     # last: log index of the last SAMPLE
     of, starts, head_seen, head_info = [], [], False, False
+    twice: list[tuple[int, int, int]] = []
     for i, x in enumerate(s.obs.log):
         e = x.event
         if e.ok and e.type is MsgType.INFO:
@@ -284,6 +289,11 @@ def _find_boots(s: Session) -> Boots:
             if last is None:
                 head_seen = head_info and e.fields["seq"] == 0
             why = rule.sample(e.fields["seq"], e.fields["t_us"])
+            if why == "info" and last is not None and _continues(s.obs.log[last].event, e):
+                # S6.1.1: a boot's stream starts at seq 0; this one goes on, so no reset came
+                # and the INFO was a second BOOT INFO of one boot (device 10's boot_info_twice)
+                twice.append((info_at, i, last))
+                why = None
             if why is not None:
                 boot += 1
                 # a boot INFO belongs to the boot it begins (its reset_cause, S6.2.1)
@@ -294,7 +304,14 @@ def _find_boots(s: Session) -> Boots:
         elif e.ok:
             rule.other(e.type, e.fields)
         of.append(boot)
-    return Boots(of, starts, head_seen)
+    return Boots(of, starts, head_seen, twice)
+
+
+def _continues(a: Event, b: Event) -> bool:
+    """SAMPLE ``b`` is the one after ``a`` in the same boot: seq + 1 and t_us on by at most
+    1 s (one frame period at the least frame_hz, 1: S5.5)."""
+    return ((b.fields["seq"] - a.fields["seq"]) % SEQ_MOD == 1
+            and 0 < (b.fields["t_us"] - a.fields["t_us"]) % WRAP32 <= 1_000_000)
 
 
 def _prev_ok(s: Session, i: int) -> Event | None:
@@ -374,8 +391,15 @@ def _boot_info(s: Session) -> Event:
 @check("S2.4", "boot_delimiter", "one 0x00 before the first frame after power-up")
 def _boot_delimiter(s: Session) -> str:
     first = _boot_info(s)
-    expect(first.offset > 0, f"the boot's first frame ({first.type.name}) was the first byte of "
-                             "the stream: no 0x00 before it")
+    if first.offset == 0:
+        # device 10's 2.1: bytes that came before this host's reader started are not in the
+        # stream (pySerial's open of a socket:// or tty port discards what is waiting), so a
+        # first frame at offset 0 may have had its 0x00: the suite cannot know. And S2.4 is
+        # a SHOULD: a device without it breaks no MUST, never a FAIL
+        raise _Inconclusive(f"the boot's first frame ({first.type.name}) is the first byte "
+                            "this host read: a 0x00 sent before it may have come before the "
+                            "port was open (its open discards waiting input); S2.4 is a "
+                            "SHOULD, not judged as a FAIL")
     return f"the boot's first frame ({first.type.name}) at stream offset {first.offset}, after a delimiter"
 
 
@@ -402,6 +426,12 @@ def _boot_first(s: Session) -> str:
                                 "the line (the BOOT INFO among them?)")
         told.append(what + (f" ({damaged} damaged frames between them, on a link that "
                             "cannot damage bytes)" if damaged else ""))
+    for _, i, before in boots.twice:
+        e, a = log[i].event, log[before].event
+        told.append(f"a second BOOT INFO in one boot: a BOOT INFO between SAMPLE seq "
+                    f"{a.fields['seq']} (t_us {a.fields['t_us']}) and seq {e.fields['seq']} (t_us "
+                    f"{e.fields['t_us']}), which goes on from it (no reset came: a boot's stream "
+                    "starts at seq 0, S6.1.1); exactly one BOOT INFO per boot")
     if told:
         raise _Certain("; ".join(told[:2]))
     n = len(boots.starts) + boots.head_seen
@@ -586,6 +616,15 @@ def _product_id1(s: Session) -> str:
         _, _, ev, j = _answer_info(s)
         before = s.obs.ok(MsgType.SAMPLE, 0, j)
     expect(before, "no SAMPLE before the INFO, though the stream had begun before GET_INFO")
+    told = _judge_product_id1(s, ev, j, before)
+    if not told:
+        raise NotApplicable("no sensor kept one state around the INFO")
+    return "sensor " + "; ".join(told)
+
+
+def _judge_product_id1(s: Session, ev: Event, j: int, before: list[Event]) -> list[str]:
+    """S6.2 product_id1 of INFO ``ev`` (log index ``j``, ``before``: the SAMPLEs before it)
+    for each sensor that kept one state around it: what was judged."""
     t0 = before[-1].fields["t_us"]
     span = ID_SETTLE_TICKS * s.tick_us
     # S6.1.8 (1.4): a sensor that answered a valid ID is OK within 20 ticks that read the bus
@@ -608,9 +647,35 @@ def _product_id1(s: Session) -> str:
                    f"the valid ID {pid['product_id1']:#04x} (1.3: what its probe read, e.g. "
                    "0xFF for an empty socket)")
             told.append(f"{i}: FAULT {pid['product_id1']:#04x}")
-    if not told:
-        raise NotApplicable("no sensor kept one state around the INFO")
-    return "sensor " + "; ".join(told)
+    return told
+
+
+def _ask_on_fault(s: Session, start: int, end: int, seen_ok: set[int], asked: set[int]) -> bool:
+    """While the stream window runs (S6.2 product_id1, device 10's fault_pid_kept): GET_INFO
+    once per sensor that was OK in the window and has been FAULT for ID_SETTLE_TICKS since,
+    so a FAULT sensor's product_id1 is judged whenever it faults, not only before the
+    stream. The INFOs go to ``s.cache["fault_infos"]`` for S6.2.product_id1_fault. ``start``
+    .. ``end``: the log not yet looked at; ``seen_ok``: sensors seen OK before it."""
+    smp = s.obs.ok(MsgType.SAMPLE, start, end)
+    if s.minor < 3 or not smp:
+        return False
+    t_last = smp[-1].fields["t_us"]
+    recent = [e for e in smp if (t_last - e.fields["t_us"]) % WRAP32 <= ID_SETTLE_TICKS * s.tick_us]
+    ok_before = set(seen_ok)
+    for e in smp[:len(smp) - len(recent)]:
+        ok_before |= {i for i, x in enumerate(e.fields["sensors"]) if x["status"] & ST_OK}
+    new = [i for i in sorted(ok_before - asked)
+           if all(e.fields["sensors"][i]["status"] & ST_FAULT
+                  and not e.fields["sensors"][i]["status"] & ST_REINIT for e in recent)]
+    for e in recent:
+        ok_before |= {i for i, x in enumerate(e.fields["sensors"]) if x["status"] & ST_OK}
+    seen_ok |= ok_before
+    if not new:
+        return False
+    asked.update(new)
+    _, _, ev, j = _answer_info(s)
+    s.cache.setdefault("fault_infos", []).append((ev, j, new))
+    return True
 
 
 @check("S6.2.2", "divides", "tick_hz is a multiple of frame_hz")
@@ -723,17 +788,29 @@ def _frame_rate(s: Session) -> str:
 @check("S8.3", "cpi", "SET_CPI accepts 800/1000/1300/1600 only")
 def _cpi(s: Session) -> str:
     old = s.info["cpi"]
+    told = ""
     try:
         for value in VALID_CPI:
             ans, _ = s.command(MsgType.SET_CPI, cpi=value)
             expect(ans.type is MsgType.ACK and ans.fields["value"] == value, f"cpi {value}: {ans.fields}")
+            if value != old and not told and s.minor >= 4:
+                # S6.2: INFO's cpi is the resolution configured in every sensor, and at 1.4
+                # SET_CPI's ACK follows its CONFIGURATION write (S8.4.cpi): an INFO asked
+                # after it states the new cpi (device 10's info_cpi_stale kept the boot's;
+                # S8.4.frame_rate judges the frame_hz twin)
+                _, _, now, _ = _answer_info(s)
+                expect(now.fields["cpi"] == value,
+                       f"after SET_CPI {value} was ACKed, INFO says cpi {now.fields['cpi']} "
+                       "(S6.2: the resolution configured in every sensor; S8.4.cpi: applied "
+                       "before its ACK)")
+                told = f"; INFO after the ACK of {value} says {value}"
         ans, _ = s.command(MsgType.SET_CPI, cpi=999)
         expect(ans.type is MsgType.NAK and ans.fields["reason"] == NakReason.OUT_OF_RANGE,
                f"cpi 999 answered {ans.type.name} {ans.fields}")
     finally:
         if old in VALID_CPI:
             s.command(MsgType.SET_CPI, cpi=old)
-    return f"{VALID_CPI} acknowledged, 999 refused; {old} restored"
+    return f"{VALID_CPI} acknowledged, 999 refused; {old} restored" + told
 
 
 CPI_TRIES = 3
@@ -926,11 +1003,16 @@ def _garbage_naks(s: Session) -> str:
 def _garbage_stream(s: Session) -> str:
     start = s.obs.fence() + 1
     s.obs.write(_garbage())
-    end = s.obs.wait_device_time(300_000, start)
+    # 0.3 s, or 5 frame periods at a low frame_hz: the window holds its 5 or more SAMPLEs
+    # after the SAMPLE it counts from, of which 4 (3 steps) must come (at 10 frames/s, 0.3 s
+    # held exactly 3: device 10's 2.3)
+    window_us = max(300_000, 5 * s.period_us)
+    end = s.obs.wait_device_time(int(window_us), start)
     s.used.append((start - 1, end))
     smp = s.obs.ok(MsgType.SAMPLE, start - 1, end)
     gaps = _steps(smp)
-    expect(len(gaps) >= 3, f"{len(smp)} SAMPLEs in 0.3 s of device time after the garbage")
+    expect(len(gaps) >= 3, f"{len(smp)} SAMPLEs in {window_us / 1e6:g} s of device time after "
+                           f"the garbage (frame period {s.period_us:g} us)")
     # a step longer than its seq step's frame periods (plus a tick, plus the overrun ticks
     # HEALTH counted: S6.1.2.exact) is a pause
     late = [g for g, a, b in zip(gaps, smp, smp[1:])
@@ -940,15 +1022,34 @@ def _garbage_stream(s: Session) -> str:
     expect(not late, f"the stream paused while garbage came in: t_us steps {late[:3]} "
                      f"(frame period {s.period_us:g} us)")
     s.obs.fence()   # the NAKs are not left for the next check
-    return (f"{len(smp)} SAMPLEs in 0.3 s of device time while {GARBAGE_FRAMES} garbage frames "
+    return (f"{len(smp)} SAMPLEs in {window_us / 1e6:g} s of device time while "
+            f"{GARBAGE_FRAMES} garbage frames "
             f"went in, t_us steps <= {max(gaps)} us")
 
 
 # ---- the stream ------------------------------------------------------------------------------
 
+FAULT_WATCH_US = 100_000    # the stream window is waited for in steps of this device time
+
+
+def _watched_window(s: Session, us: float) -> Window:
+    """``Session.window`` over ``us`` of device time, in steps, asking GET_INFO when a sensor
+    faults (``_ask_on_fault``)."""
+    start = s.obs.fence() + 1
+    end, waited, seen_ok, asked = start, 0.0, set(), set()
+    while waited < us:
+        step = min(FAULT_WATCH_US, us - waited)
+        was, end = end, s.obs.wait_device_time(int(step), end)
+        waited += step
+        if _ask_on_fault(s, was, end, seen_ok, asked):
+            end = s.obs.mark()      # the answer's wait is in the window too
+    s.used.append((start, end))
+    return Window(start, end, s.obs.ok(MsgType.SAMPLE, start, end))
+
+
 def _stream(s: Session) -> Window:
     if s.stream is None:
-        s.stream = s.window(s.seconds * 1e6)
+        s.stream = _watched_window(s, s.seconds * 1e6)
     else:
         s.used.append((s.stream.start, s.stream.end))
     w = s.stream
@@ -977,9 +1078,53 @@ def _seq(s: Session) -> str:
                 dropped += (sb - sa - 1) % SEQ_MOD
                 continue   # S6.1.1, S7.5: SAMPLEs the device dropped, counted in HEALTH
             expect((sb - sa) % SEQ_MOD == 1, f"saw {sa} -> {sb}")
+    starts = _seq_starts(s)
     return (f"{len(smp)} SAMPLEs, seq {smp[0].fields['seq']} -> {smp[-1].fields['seq']}, "
             + (f"{dropped} dropped by the device (HEALTH frames_dropped)" if dropped else "no gap")
-            + (f", {len(runs)} boots" if len(runs) > 1 else ""))
+            + (f", {len(runs)} boots" if len(runs) > 1 else "")
+            + (f"; {starts} boot(s) after their BOOT INFO from seq 0" if starts else ""))
+
+
+def _seq_starts(s: Session) -> int:
+    """S6.1.1: "seq starts at 0 after a device reset" (device 10's seq_start_1: every boot
+    from seq 1, over a link that cannot lose bytes). Judged at 1.4 (an INFO of info_kind 0
+    is a BOOT INFO whatever the seq after it; before 1.4 a boot INFO is found by that seq 0):
+    the first SAMPLE after each BOOT INFO in the log has seq 0, unless frames between were
+    damaged or the boot's HEALTH counts that many SAMPLEs dropped (S7.5). The boots seen."""
+    if s.minor < 4:
+        return 0
+    log = s.obs.log
+    seen = 0
+    for k, x in enumerate(log):
+        e = x.event
+        if not (e.ok and e.type is MsgType.INFO and e.fields.get("info_kind") == 0):
+            continue
+        prev = _prev_ok(s, k)
+        if prev is not None and prev.type is MsgType.ACK and prev.fields["cmd"] == MsgType.GET_INFO:
+            continue     # an answer with the wrong kind: S6.2.1.answer_info's
+        first = next(((j, y.event) for j, y in enumerate(log[k + 1:], start=k + 1)
+                      if y.event.ok and y.event.type is MsgType.SAMPLE and not y.event.other_n),
+                     None)
+        if first is None:
+            continue
+        j, f = first
+        between = log[k + 1:j]
+        if any(y.event.ok and y.event.type is MsgType.INFO and y.event.fields.get("info_kind")
+               == 0 for y in between):
+            continue     # another BOOT INFO before the stream: judged from that one
+        seq = f.fields["seq"]
+        last = next((y.event for y in reversed(log[:k]) if y.event.ok
+                     and y.event.type is MsgType.SAMPLE and not y.event.other_n), None)
+        if (seq and last is not None and (seq - last.fields["seq"]) % SEQ_MOD == 1
+                and (f.fields["t_us"] - last.fields["t_us"]) % (1 << 32) < 1 << 31):
+            continue     # no reset came (the stream goes on): S6.2.1.boot_info's, not a seq start
+        if seq and not s.obs.damaged(k + 1, j) and _dropped_between(s, e, f) < seq:
+            s.used.append((k, j + 1))
+            raise _Fail(f"the first SAMPLE after a BOOT INFO has seq {seq} (t_us "
+                        f"{f.fields['t_us']}): seq starts at 0 after a device reset, and no "
+                        "frame between was damaged nor SAMPLE counted dropped")
+        seen += 1
+    return seen
 
 
 def _log_index(s: Session) -> tuple[dict[int, int], list[tuple[int, Event]]]:
@@ -1174,6 +1319,63 @@ def _pairs(smp: list[Event], s: Session | None = None):
             yield b.fields["seq"], i, x, y
 
 
+@check("S6.1.status", "qfresh", "quality changes only in an interval flagged QFRESH")
+def _qfresh(s: Session) -> str:
+    changed = fresh = 0
+    for seq, i, x, y in _pairs(_stream(s).samples, s):
+        fresh += bool(y["status"] & ST_QFRESH)
+        # S6.1.status: QFRESH = quality was read in the interval; S6.1.4 (4): a sensor not OK
+        # keeps (or takes back) the quality last confirmed, so a new value needs a stored read.
+        # An interval with FAULT may take a reading back: not judged (device 10's qfresh_never)
+        if y["quality"] != x["quality"] and not y["status"] & ST_FAULT:
+            expect(y["status"] & ST_QFRESH, f"sensor {i} quality {x['quality']} -> "
+                   f"{y['quality']} at seq {seq} with QFRESH clear (status {y['status']:#04x}): "
+                   "a new quality is a read stored in the interval, flagged QFRESH")
+            changed += 1
+    if not changed:
+        raise NotApplicable(f"no quality changed in an interval without FAULT ({fresh} "
+                            "intervals flagged QFRESH)")
+    return f"{changed} intervals with a new quality, each flagged QFRESH ({fresh} with QFRESH)"
+
+
+def _product_id1_fault(s: Session) -> str:
+    _stream(s)
+    got = s.cache.get("fault_infos", [])
+    if not got:
+        raise NotApplicable("no sensor faulted (after being OK) for "
+                            f"{ID_SETTLE_TICKS} ticks in the stream window")
+    told = []
+    for ev, j, new in got:
+        told += [t for t in _judge_product_id1(s, ev, j, s.obs.ok(MsgType.SAMPLE, 0, j))
+                 if int(t.split(":")[0]) in new]
+    if not told:
+        raise NotApplicable("no faulted sensor kept one state around the INFO asked for it")
+    return "GET_INFO after a fault, sensor " + "; ".join(told)
+
+
+check("S6.2", "product_id1_fault", "INFO product_id1 of a sensor that faulted during the stream: "
+      "what the line read")(_product_id1_fault)
+
+
+@check("S6.1.4", "reinit", "a sensor back from FAULT is flagged REINIT")
+def _reinit(s: Session) -> str:
+    returns = 0
+    for seq, i, x, y in _pairs(_stream(s).samples, s):
+        if y["status"] & ST_REINIT:
+            returns += 1
+        # S6.1.4: the tick whose last init write completes is the first OK tick and sets
+        # REINIT, so an interval that ends a fault carries REINIT (FAULT|REINIT or OK|REINIT)
+        # (device 10's no_reinit_bit). An interval with OK and FAULT both is S6.1.7's
+        elif x["status"] & ST_FAULT and not x["status"] & (ST_OK | ST_REINIT) \
+                and y["status"] & ST_OK and not y["status"] & ST_FAULT:
+            raise _Fail(f"sensor {i} FAULT at seq {(seq - 1) % SEQ_MOD} (status "
+                        f"{x['status']:#04x}), OK at seq {seq} (status {y['status']:#04x}) with "
+                        "no REINIT: the first OK tick of a return sets REINIT")
+    if not returns:
+        raise NotApplicable("no sensor came back from FAULT during the check")
+    return f"{returns} intervals flagged REINIT, every return from FAULT among them"
+
+
 @check("S6.1.4", "held", "a sensor in FAULT holds its counts")
 def _held(s: Session) -> str:
     held = moved = 0
@@ -1206,19 +1408,60 @@ def _held(s: Session) -> str:
             + (f"; {moved} that begin or end a fault, within their counted reads" if moved else ""))
 
 
+ID_CHECK_TICKS = 8   # S6.1.8: a sensor answering a wrong ID is not OK within 8 reading ticks
+
+
+def _before_fault(s: Session) -> set[int]:
+    """The sensor blocks (``id`` of a SAMPLE's sensor dict) whose interval may hold reads of a
+    line the ID check then found wrong: S6.1.4 (2) counts the reads before the PRODUCT_ID1
+    read that finds the fault, S12.1 never filters on the status byte, and S6.1.8 finds a
+    wrong ID within 8 ticks that read the bus, so those reads are whatever the line answered
+    (device 10's 2.2: 0x12 to every register, MOT clear, DYOVF set, deltas +18). A block is
+    in it when a SAMPLE of its boot flagging the sensor FAULT (it, too) ends at most one frame
+    period + 8 ticks + the held ticks of the SKIPPED SAMPLEs between later; the blocks that
+    near the end of a boot's SAMPLEs in the log are in it too (the suite cannot know)."""
+    def make(s: Session) -> set[int]:
+        marked: set[int] = set()
+        skip = s.info.get("resync_skip_ticks", 0)
+        reach = s.period_us + ID_CHECK_TICKS * s.tick_us
+        for run in _same_boot_runs(s, s.obs.ok(MsgType.SAMPLE)):
+            for i in range(len(run[-1].fields["sensors"])):
+                fault_t, held = run[-1].fields["t_us"], 0   # the boot's last: unknown
+                for e in reversed(run):
+                    x = e.fields["sensors"][i]
+                    if x["status"] & ST_FAULT:
+                        fault_t, held = e.fields["t_us"], 0
+                    if (fault_t - e.fields["t_us"]) % WRAP32 <= reach + held * s.tick_us:
+                        marked.add(id(x))
+                    if _is_skipped(e):
+                        held += skip
+        return marked
+    return s.derived("before_fault", make)
+
+
 @check("S6.1.3", "motion_flag", "counts move only in intervals flagged MOTION")
 def _motion_flag(s: Session) -> str:
-    moved = 0
+    moved = exempt = 0
+    before = _before_fault(s)
     for seq, i, x, y in _pairs(_stream(s).samples, s):
         if (x["x_counts"], x["y_counts"]) != (y["x_counts"], y["y_counts"]):
+            if id(y) in before and not y["status"] & ST_MOTION:
+                exempt += 1
+                continue
             expect(y["status"] & ST_MOTION, f"sensor {i} moved {y['x_counts'] - x['x_counts']},"
                    f"{y['y_counts'] - x['y_counts']} at seq {seq} with MOTION clear "
                    f"(status {y['status']:#04x}): counts are DELTAs the chip reported, and it "
                    "reports them with MOT set")
             moved += 1
     if not moved:
-        raise NotApplicable("no sensor moved during the check")
-    return f"{moved} intervals with motion, each flagged MOTION"
+        raise NotApplicable("no sensor moved during the check"
+                            + (f" but in {exempt} intervals before a FAULT" if exempt else ""))
+    return f"{moved} intervals with motion, each flagged MOTION" + _exempt_note(exempt)
+
+
+def _exempt_note(exempt: int) -> str:
+    return (f"; {exempt} not judged: reads in the 8 ticks before their sensor's FAULT, counted "
+            "whatever the line answered (S6.1.4 (2), S12.1)" if exempt else "")
 
 
 @check("S6.1.6", "saturated_added", "an overflowing read still adds its saturated delta")
@@ -1226,17 +1469,22 @@ def _saturated(s: Session) -> str:
     if s.info["frame_hz"] != s.info["tick_hz"]:
         raise NotApplicable(f"{s.info['tick_hz'] // s.info['frame_hz']} reads per SAMPLE: the "
                             "other reads may cancel the saturated one")
-    seen = 0
+    seen = exempt = 0
+    before = _before_fault(s)
     for seq, i, x, y in _pairs(_stream(s).samples, s):
         for flag, axis in ((ST_DXOVF, "x_counts"), (ST_DYOVF, "y_counts")):
             if y["status"] & flag:
                 d = (y[axis] - x[axis] + (1 << 31)) % WRAP32 - (1 << 31)
+                if id(y) in before and abs(d) < 127:
+                    exempt += 1
+                    continue
                 expect(abs(d) >= 127, f"sensor {i} flagged {axis[0].upper()} overflow at seq "
                        f"{seq} but moved {d} (one read: a saturated delta is +-127 or more)")
                 seen += 1
     if not seen:
-        raise NotApplicable("no overflow during the check")
-    return f"{seen} overflowing reads, each added at least 127 counts"
+        raise NotApplicable("no overflow during the check"
+                            + (f" but in {exempt} intervals before a FAULT" if exempt else ""))
+    return f"{seen} overflowing reads, each added at least 127 counts" + _exempt_note(exempt)
 
 
 def _skipped_runs(s: Session, smp: list[Event], whole: list | None = None) -> list[list[Event]]:
@@ -1289,12 +1537,16 @@ def _skipped(s: Session) -> str:
                           f"{b[0].fields['seq']}, {gap} us apart (at most one per "
                           f"{min_gap // 1000} ms; INFO: no fallback resync)")
         if early is not None:
-            since = (b[0].fields["t_us"] - early[0].fields["t_us"]) % WRAP32
+            since = (b[0].fields["t_us"] - early[1][0].fields["t_us"]) % WRAP32
+            # device 10's skip_no_resync: say which runs were seen, in stream order
             expect(since >= fb_us - s.period_us,
-                   f"resyncs at seq {b[0].fields['seq']} and {early[0].fields['seq']} both sooner "
-                   f"than {min_gap // 1000} ms after the one before (so both fallback resyncs) "
-                   f"and {since} us apart; INFO: a fallback every {fb_us // 1000} ms")
-        early = b
+                   f"SKIPPED runs at seq {early[1][0].fields['seq']} ({early[2]} us after the run "
+                   f"at seq {early[0][0].fields['seq']}) and at seq {b[0].fields['seq']} ({gap} us "
+                   f"after the run at seq {a[0].fields['seq']}): each sooner than the "
+                   f"{min_gap // 1000} ms back-off, so both fallback resyncs, yet {since} us apart; "
+                   f"INFO: a fallback every {fb_us // 1000} ms (runs of "
+                   f"{len(early[1])} and {len(b)} SKIPPED SAMPLEs)")
+        early = (a, b, gap)
     _all_skipped(s, smp)
     skip_ticks = s.info.get("resync_skip_ticks") if s.minor >= 4 else None
     if skip_ticks and s.info["frame_hz"] == s.info["tick_hz"]:
@@ -1355,6 +1607,18 @@ def _skipped_seen(s: Session) -> str:
            f"with sensor(s) {ones} reading all ones; INFO says a fallback resync every {fb} ms, "
            f"each {s.info['resync_skip_ticks']} SKIPPED tick(s): every tick that read no sensor "
            "is flagged")
+    # S6.1.8 (d): the bound from above too (device 10's fallback_fast). With every other sensor
+    # OK throughout no probe finds a garbage line, so every run is a fallback resync, and two
+    # lie f_t + r ticks apart: at least fallback_resync_ms less one frame period (S10.1's
+    # allowance for a run's start within its SAMPLE)
+    if all(x["status"] & ST_OK for e in smp for i, x in enumerate(e.fields["sensors"])
+           if i not in ones):
+        for a, b in zip(runs, runs[1:]):
+            gap = (b[0].fields["t_us"] - a[0].fields["t_us"]) % WRAP32
+            expect(gap >= fb * 1000 - s.period_us,
+                   f"resyncs (SKIPPED runs) at seq {a[0].fields['seq']} and {b[0].fields['seq']}, "
+                   f"{gap} us apart with only sensor(s) {ones} faulted, reading all ones (so both "
+                   f"fallback resyncs); INFO says a fallback every {fb} ms")
     return (f"{len(runs)} resyncs in {span / 1e6:.2f} s with sensor(s) {ones} reading all ones "
             f"(fallback every {fb} ms)")
 
@@ -1502,6 +1766,7 @@ def _reinits_boot(s: Session) -> str:
     reset = s.counters_reset_at
     log = s.obs.log
     judged = since_boot = 0
+    grown = 0     # the REINITs the judged HEALTHs had to count (the lower bound)
     last: dict[int, int] = {}     # boot -> log index of its last HEALTH (since the reset)
     for j in range(len(log)):
         h = log[j].event
@@ -1512,8 +1777,10 @@ def _reinits_boot(s: Session) -> str:
         # log joined: device 9's no_reinit_flag) the HEALTH before it in that boot
         prev = last.get(b)
         last[b] = j
+        base_t = None     # the base HEALTH's tick (None: the boot's or the reset's start)
         if prev is not None and not (reset is not None and prev < reset < j):
             start, base = prev + 1, [x["reinits"] for x in log[prev].event.fields["sensors"]]
+            base_t = log[prev].event.fields["t_us"]
         elif b in first and (reset is None or j < reset or first[b] > reset):
             start, base = first[b], None
             since_boot += 1
@@ -1533,6 +1800,7 @@ def _reinits_boot(s: Session) -> str:
                     flags[i] += bool(x["status"] & ST_REINIT)
                 if k > j and (e.fields["t_us"] - h.fields["t_us"]) % WRAP32 < WRAP32 // 2:
                     break
+        least = _reinits_least(s, start, b, h.fields["t_us"], base_t, len(flags))
         for i, x in enumerate(h.fields["sensors"]):
             grew = (x["reinits"] - base[i]) % SEQ_MOD
             expect(grew <= flags[i], f"HEALTH at t_us {h.fields['t_us']}: sensor {i} reinits "
@@ -1540,12 +1808,48 @@ def _reinits_boot(s: Session) -> str:
                    + ("at its boot" if start == first.get(b) else "in the HEALTH before")
                    + f", but only {flags[i]} SAMPLEs between flag REINIT (S6.3: returns from "
                    "FAULT only, the boot init not counted)")
+            expect(grew >= least[i], f"HEALTH at t_us {h.fields['t_us']}: sensor {i} reinits "
+                   f"{x['reinits']}, {grew} more than "
+                   + ("at its boot" if start == first.get(b) else "in the HEALTH before")
+                   + f", but {least[i]} SAMPLEs between (each interval wholly after that and "
+                   "before this HEALTH's tick) flag REINIT (S6.3: every return from FAULT to OK "
+                   "counts once)")
+            grown += least[i]
         judged += 1
     if not judged:
         raise NotApplicable("no HEALTH after a boot, a RESET_COUNTERS or another HEALTH of its "
                             "boot")
     return (f"{judged} HEALTHs ({since_boot} since a boot seen): reinits never grew more than "
-            "the REINITs flagged")
+            "the REINITs flagged" + (f", nor less than the {grown} REINIT intervals before "
+                                     "them" if grown else ""))
+
+
+def _reinits_least(s: Session, start: int, boot: int, h_t: int, base_t: int | None,
+                   n: int) -> list[int]:
+    """The returns a HEALTH at tick ``h_t`` must have counted (device 10's reinits_uncounted:
+    REINIT flagged, reinits never grew): per sensor, the SAMPLEs of ``boot`` from log index
+    ``start`` flagging REINIT whose whole interval lies after ``base_t`` (the base HEALTH's
+    tick; None: the boot's or the counters' reset start, ``start``) and before ``h_t``: a
+    SAMPLE before it in the log (so its interval begins at or after that one's t_us) at or
+    after ``base_t``, and its own t_us before ``h_t`` (a return in the HEALTH's own tick may
+    be counted after it)."""
+    least = [0] * n
+    before = None
+    for k in range(start, len(s.obs.log)):
+        e = s.obs.log[k].event
+        if _boots(s).of[k] != boot:
+            break
+        if not (e.ok and e.type is MsgType.SAMPLE):
+            continue
+        t = e.fields["t_us"]
+        if not 0 < (h_t - t) % WRAP32 < WRAP32 // 2:
+            break     # at or after the HEALTH's tick (a boot's SAMPLEs are in tick order)
+        if before is not None and (base_t is None
+                                   or (before.fields["t_us"] - base_t) % WRAP32 < WRAP32 // 2):
+            for i, x in enumerate(e.fields["sensors"][:n]):
+                least[i] += bool(x["status"] & ST_REINIT)
+        before = e
+    return least
 
 
 @check("S6.1.2", "epoch", "the device clock starts with the tick timer: t_us = ticks x tick")
@@ -1689,6 +1993,39 @@ def _reset_cuts(s: Session) -> set[int]:
         lo = -1 if last is None else last
         cuts.update(next(([j] for j in range(lo + 1, at) if not s.obs.log[j].event.ok), []))
     return cuts
+
+
+@check("S4.1", "version", "every frame of a boot carries the version its device announces")
+def _version(s: Session) -> str:
+    """S4.1 (1.4): "a device sends `version` = its protocol version in every frame" (device
+    10's version_minor_flip: periodic HEALTHs of 0x13 from a device whose INFO says 1.4;
+    frames of an older minor with the same lengths decode). Over the whole log, after the
+    stream window (periodic HEALTHs in it), one version per boot (S6.2.4: a reboot may bring
+    another firmware)."""
+    _stream(s)
+    boots = _boots(s).of
+    per_boot: dict[int, dict[int, dict[str, int]]] = {}
+    for k, x in enumerate(s.obs.log):
+        e = x.event
+        if e.ok and is_device_frame(e.type):
+            kinds = per_boot.setdefault(boots[k], {}).setdefault(e.version, {})
+            kinds[e.type.name] = kinds.get(e.type.name, 0) + 1
+    for boot, versions in sorted(per_boot.items()):
+        if len(versions) > 1:
+            # the device's: its INFO's (this boot's when it sent one), else the most frames'
+            own = next((x.event.version for k, x in enumerate(s.obs.log) if boots[k] == boot
+                        and x.event.ok and x.event.type is MsgType.INFO),
+                       max(versions, key=lambda v: sum(versions[v].values())))
+            other = {v: kinds for v, kinds in versions.items() if v != own}
+            raise _Certain(f"a device of version {own:#04x} (its INFO's) sent " + "; ".join(
+                f"{', '.join(f'{c} {t}' for t, c in sorted(kinds.items()))} of version {v:#04x}"
+                for v, kinds in sorted(other.items())) + " in the same boot (S4.1: its "
+                "protocol version in every frame)")
+    frames = sum(c for versions in per_boot.values() for kinds in versions.values()
+                 for c in kinds.values())
+    return (f"{frames} frames, each of its boot's version ("
+            + ", ".join(sorted({f"{v:#04x}" for versions in per_boot.values() for v in versions}))
+            + ")")
 
 
 class _Inconclusive(Exception):

@@ -1,0 +1,77 @@
+"""Device 10's findings (issue 26, /work/device10/report.md, sections 3 and 4: a device written
+from spec.md alone): the broken rules the suite let through, or caught under another clause.
+
+Broken devices are the real firmware on the virtual rig behind ``FaultyPort`` (one rule broken
+each, run with ``only`` the checks that judge it); checks whose verdict is a matter of the
+stream alone are judged on synthetic streams too. tests/test_conformance_device10.py holds the
+other half of device 10's findings (false FAILs and four other missed mutants)."""
+
+import pytest
+
+from faulty_port import DEVICE10B_FAULTS, FAULTS, FaultyPort
+from mousepose.device.conformance import Verdict, _skipped
+from mousepose.protocol import ST_FAULT, ST_OK, ST_SKIPPED
+from test_conformance_device9 import _sample, _session
+from test_conformance_gyro import GYRO
+from test_conformance_vrig import MISSING, MOVING, STILL, _failed, _lines, _report
+
+POOR = MOVING + "&fault=0:poor_quality:1.0-1.6"   # sensor 0 on a poor surface: its quality drops
+UNPLUG = MOVING + "&fault=1:unplugged:1.0-1.3"    # sensor 1 off its connector, then back
+GYRO_BACK = GYRO + "&imu_fault=unplugged:0.9-1.1"    # the chip off the bus, back powered up
+
+# fault, rig, the checks run (``only``), the checks that must fail
+DEVICE10B = [
+    ("qfresh_never", POOR, ["S6.1.status"], {"S6.1.status.qfresh"}),
+    ("gyro_reinit_dropped", GYRO_BACK, ["S6.1.9"], {"S6.1.9.6.reinit"}),
+    ("gyro_info_chip0", GYRO, ["S6.1.9.8"], {"S6.1.9.8.info"}),
+    ("no_reinit_bit", UNPLUG, ["S6.1.4"], {"S6.1.4.reinit"}),
+    ("boot_info_twice", STILL, ["S6.1.1", "S6.2.1", "S6.3"], {"S6.2.1.boot_info"}),
+    # fault_pid_kept: the sensor faults after the suite's first GET_INFOs; FaultyPort's
+    # fault_keeps_id (tests/test_conformance_vrig.py) on a rig where it does
+    ("fault_keeps_id", UNPLUG, ["S6.2"], {"S6.2.product_id1_fault"}),
+    ("fallback_fast", MISSING, ["S6.1.8.skipped_seen"], {"S6.1.8.skipped_seen"}),
+]
+
+
+def test_every_device10b_fault_of_the_proxy_is_tested():
+    assert {f for f, *_ in DEVICE10B} - set(FAULTS) == set(DEVICE10B_FAULTS)
+
+
+@pytest.mark.parametrize("fault, url, only, checks", DEVICE10B, ids=[f for f, *_ in DEVICE10B])
+def test_device10_mutant_fails_the_check_of_its_rule(fault, url, only, checks):
+    report = _report(url, lambda p: FaultyPort(p, fault), only=only, byte_exact=True)
+
+    assert _failed(report) == checks, _lines(report, Verdict.FAIL, Verdict.INCONCLUSIVE)
+
+
+@pytest.mark.parametrize("url, only, judged", [
+    (POOR, ["S6.1.status"], "S6.1.status.qfresh"),
+    (GYRO_BACK, ["S6.1.9"], "S6.1.9.6.reinit"),
+    (MISSING, ["S6.1.8.skipped_seen"], "S6.1.8.skipped_seen"),
+    (UNPLUG, ["S6.1.4"], "S6.1.4.reinit"),
+    (UNPLUG, ["S6.2"], "S6.2.product_id1_fault"),
+], ids=["qfresh", "gyro_reinit", "fallback", "reinit", "product_id1_fault"])
+def test_the_real_firmware_passes_the_new_checks(url, only, judged):
+    # the legal device: the same rig without the fault, each new check judged (PASS, not N/A)
+    report = _report(url, only=only, byte_exact=True)
+
+    assert not _failed(report), _lines(report, Verdict.FAIL, Verdict.INCONCLUSIVE)
+    assert {r.id: r.verdict for r in report.results}[judged] is Verdict.PASS, \
+        [r.line() for r in report.results]
+
+
+def test_two_fallback_runs_too_close_are_named_in_stream_order():
+    # device 10's skip_no_resync (SKIPPED on SAMPLEs no resync held): two runs each sooner
+    # than the 16 ms back-off after the one before are both fallbacks, and the message said
+    # "at seq 11899 and 9120 both sooner than 16 ms ... 1389500 us apart": now each run, the
+    # run before it, and their gaps
+    smp = [_sample(k, 4000 * (k + 1), (ST_OK, 0), (ST_FAULT, 0)) for k in range(300)]
+    for k in (25, 27, 250, 252):
+        smp[k] = _sample(k, 4000 * (k + 1), (ST_OK | ST_SKIPPED, 0), (ST_FAULT | ST_SKIPPED, 0))
+    with pytest.raises(Exception, match=r"SKIPPED runs at seq 27 \(8000 us after the run at seq "
+                                        r"25\) and at seq 252 \(8000 us after the run at seq 250\): "
+                                        r"each sooner than the 16 ms back-off, so both fallback "
+                                        r"resyncs, yet 900000 us apart; INFO: a fallback every 2048 ms"):
+        _skipped(_session(smp, n=2, sensors=[{}, {}]))
+    smp[252] = _sample(252, 4000 * 253, (ST_OK, 0), (ST_FAULT, 0))   # 3 runs, one early
+    assert "3 resyncs" in _skipped(_session(smp, n=2, sensors=[{}, {}]))
