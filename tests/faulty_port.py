@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from cobs import cobs
 
-from mousepose.protocol import (ST_DXOVF, ST_FAULT, ST_MOTION, ST_OK, ST_SKIPPED, MsgType, NakReason, StreamDecoder, crc16,
+from mousepose.protocol import (ST_DXOVF, ST_FAULT, ST_MOTION, ST_OK, ST_QFRESH, ST_REINIT, ST_SKIPPED, MsgType, NakReason, StreamDecoder, crc16,
                                 encode_frame)
 
 FAULTS = {
@@ -89,12 +89,25 @@ GYRO_FAULTS = {
 }
 GYRO_BLOCK = 13
 
+# device 10's mutants (issue 26, /work/device10/report.md sections 3.1-3.2) the suite let
+# through or caught under another clause (tests/test_conformance_device10b.py)
+DEVICE10B_FAULTS = {
+    "qfresh_never": "QFRESH is never set, though quality changes",
+    "gyro_reinit_dropped": "the gyro's REINIT is never set (a chip back after a fault is OK at once)",
+    "gyro_info_chip0": "the INFO answering GET_INFO says gyro_chip 0 and its fields 0, keeping "
+                       "the chip's own WHO_AM_I, while the gyro sums",
+    "no_reinit_bit": "a sensor back from FAULT is OK at once: REINIT never set",
+    "boot_info_twice": "the BOOT INFO is sent again before the 1500th SAMPLE, the stream going on",
+    "fallback_fast": "with a sensor not OK, a SAMPLE half a fallback period after each SKIPPED "
+                     "run is flagged SKIPPED too: the fallback resync twice as often as INFO says",
+}
+
 SENSOR0 = 9   # body offset of sensor 0's status in a SAMPLE (header 2, seq 2, t_us 4, n 1)
 
 
 class FaultyPort:
     def __init__(self, inner, fault: str):
-        assert fault in FAULTS or fault in GYRO_FAULTS, fault
+        assert fault in FAULTS or fault in GYRO_FAULTS or fault in DEVICE10B_FAULTS, fault
         self.inner = inner
         self.fault = fault
         self._dec = StreamDecoder()
@@ -117,6 +130,10 @@ class FaultyPort:
         self._late: list[tuple[int, bytes]] = []   # late_ping_ack: (release t_us, frame)
         self._frame_hz: int | None = None          # info_frame_hz_stale: the first INFO's
         self._last_t: int | None = None            # late_ping_ack: the last SAMPLE's t_us
+        self._fallback_us = 0                      # fallback_fast: INFO's fallback period
+        self._extra_at: int | None = None          # fallback_fast: t_us of the added run
+        self._in_run = False                       # fallback_fast: the last SAMPLE SKIPPED
+        self._boot_info = b""                      # boot_info_twice: the first BOOT INFO
 
     # -- host -> device -----------------------------------------------------------------
     def write(self, data: bytes) -> int:
@@ -248,6 +265,8 @@ class FaultyPort:
             boot = body[2 + 37 + 2 * n] == 0       # 1.4: info_kind 0 = BOOT (S6.2.1)
             if boot:
                 self._boot_infos += 1
+                if f == "boot_info_twice" and not self._boot_info:
+                    self._boot_info = cobs.encode(bytes(body)) + b"\x00"   # its CRC as sent
                 if f == "no_reboot_info" and self._boot_infos > 1:
                     return False
                 if f == "reboot_upper_half":
@@ -256,6 +275,13 @@ class FaultyPort:
                 body[2 + 20 + 2 * n] = 7
             if f == "reset_cause_zero_in_answer" and not boot:
                 body[2 + 15] = 0
+            if f == "fallback_fast":
+                at = 2 + 61 + 2 * n
+                self._fallback_us = 1000 * int.from_bytes(body[at:at + 2], "little")
+            if f == "gyro_info_chip0" and not boot:
+                g = 2 + 21 + 2 * n     # S6.1.9.8: gyro_chip, gyro_addr, then range .. lpf
+                for a, b in ((1, 3), (4, 10), (12, 16)):
+                    body[g + a:g + b] = bytes(b - a)
             if f == "fault_keeps_id" and not boot:
                 for i in self._faulted:
                     body[2 + 20 + 2 * i] = 0x30
@@ -348,6 +374,16 @@ class FaultyPort:
                 n -= 1
             if f.startswith("gyro_") and len(body) == 2 + 7 + 10 * n + GYRO_BLOCK + 2:
                 self._gyro(body, 2 + 7 + 10 * n)
+            if f == "boot_info_twice" and self._samples == 1500:
+                self._out += self._boot_info
+            if f == "no_reinit_bit":
+                for i in range(n):
+                    body[SENSOR0 + 10 * i] &= ~ST_REINIT & 0xFF
+            if f == "qfresh_never":
+                for i in range(n):
+                    body[SENSOR0 + 10 * i] &= ~ST_QFRESH & 0xFF
+            if f == "fallback_fast":
+                self._fallback_fast(body, n)
             self._faulted = {i for i in range(n) if body[SENSOR0 + 10 * i] & ST_FAULT}
             if f == "skipped_never":
                 for i in range(n):
@@ -403,6 +439,19 @@ class FaultyPort:
             body[2 + 8:2 + 12] = (v % (1 << 32)).to_bytes(4, "little")
         return True
 
+    def _fallback_fast(self, body: bytearray, n: int) -> None:
+        """A SKIPPED SAMPLE half a fallback period after the start of each SKIPPED run."""
+        t = int.from_bytes(body[4:8], "little")
+        skipped = bool(body[SENSOR0] & ST_SKIPPED)
+        if skipped and not self._in_run and self._fallback_us:
+            self._extra_at = (t + self._fallback_us // 2) % (1 << 32)
+        elif (self._extra_at is not None and (t - self._extra_at) % (1 << 32) < (1 << 31)
+              and any(not body[SENSOR0 + 10 * i] & ST_OK for i in range(n))):
+            self._extra_at = None
+            for i in range(n):
+                body[SENSOR0 + 10 * i] |= ST_SKIPPED
+        self._in_run = skipped
+
     def _gyro(self, body: bytearray, at: int) -> None:
         """The gyro faults on a SAMPLE whose block starts at body offset ``at``."""
         f = self.fault
@@ -413,6 +462,8 @@ class FaultyPort:
             z = (z + 0x8000) % 0x10000 - 0x8000
         elif f == "gyro_ok_and_fault" and self._samples % 300 == 0 and body[at] & 0x01:
             body[at] |= 0x02
+        elif f == "gyro_reinit_dropped":
+            body[at] &= ~0x04 & 0xFF     # GST_REINIT
         elif f == "gyro_missing_moves" and body[at] & 0x20:
             z = (z + self._samples + (1 << 31)) % (1 << 32) - (1 << 31)
         if f != "gyro_block_dropped":
