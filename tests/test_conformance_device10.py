@@ -12,8 +12,8 @@ import pytest
 from faulty_port import FaultyPort
 from mousepose.device.conformance import (Verdict, _boot_delimiter, _Inconclusive,
                                           _garbage_stream, _motion_flag, _saturated)
-from mousepose.protocol import (ST_DYOVF, ST_FAULT, ST_MOTION, ST_OK, MsgType, StreamDecoder,
-                                encode_frame)
+from mousepose.protocol import (ST_DYOVF, ST_FAULT, ST_MOTION, ST_OK, ST_SKIPPED, MsgType,
+                                StreamDecoder, encode_frame)
 from mousepose.protocol.stream import Event, Status
 from test_conformance_device9 import _Scripted, _scripted_session, _session
 from test_conformance_vrig import REBOOT, STILL, _failed, _lines, _report
@@ -123,6 +123,34 @@ def test_motion_without_mot_far_from_any_fault_still_fails():
         _motion_flag(_s(smp))
     with pytest.raises(Exception, match="sensor 0 flagged Y overflow at seq 20 but moved 18"):
         _saturated(_s(smp))
+
+
+def _late_fault(skipped=(), late=0, fault=32):
+    """One garbage read (seq 20, +18 with MOT clear) and the FAULT from seq ``fault`` (32: 12
+    ms later at 1 kHz, beyond 8 ticks + a frame period): SKIPPED on ``skipped``, the SAMPLEs
+    from seq 25 ``late`` us later (overrun ticks)."""
+    out = []
+    for k in range(40):
+        st = GARBAGE if k == 20 else ST_FAULT if k >= fault else OK_MOT if k < 20 else ST_OK
+        st |= ST_SKIPPED if k in skipped else 0
+        e = _smp(k, (st, min(k, 20) + (17 if k >= 20 else 0), 0), (OK_MOT, k, 0))
+        e.fields["t_us"] += late if k >= 25 else 0
+        out.append(e)
+    return out
+
+
+def test_the_window_before_a_fault_grows_by_a_resync_and_overrun_ticks():
+    # S6.1.4 (3) (1.4, device 10's Q1): 8 + resync_skip_ticks per SKIPPED run tick periods,
+    # one frame period and the overrun ticks between: a SKIPPED run of 5 held ticks brings a
+    # FAULT 12 ms later within reach of the garbage read, 3 overrun ticks one 8 SAMPLEs later
+    with pytest.raises(Exception, match="moved 18,0 at seq 20 with MOTION clear"):
+        _motion_flag(_s(_late_fault()))
+    s = _session(_late_fault(skipped=range(22, 27)), frame_hz=1000, n=2, sensors=[{}, {}],
+                 resync_skip_ticks=5)
+    assert "1 not judged" in _motion_flag(s)
+    assert "1 not judged" in _motion_flag(_s(_late_fault(fault=28, late=3000)))
+    with pytest.raises(Exception, match="moved 18,0 at seq 20"):
+        _motion_flag(_s(_late_fault(fault=30, late=3000)))
 
 
 # ---- 2.3: S8.2 at a low frame rate ---------------------------------------------------------

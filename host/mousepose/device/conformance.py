@@ -1417,24 +1417,34 @@ def _before_fault(s: Session) -> set[int]:
     read that finds the fault, S12.1 never filters on the status byte, and S6.1.8 finds a
     wrong ID within 8 ticks that read the bus, so those reads are whatever the line answered
     (device 10's 2.2: 0x12 to every register, MOT clear, DYOVF set, deltas +18). A block is
-    in it when a SAMPLE of its boot flagging the sensor FAULT (it, too) ends at most one frame
-    period + 8 ticks + the held ticks of the SKIPPED SAMPLEs between later; the blocks that
-    near the end of a boot's SAMPLEs in the log are in it too (the suite cannot know)."""
+    in it when a SAMPLE of its boot flagging the sensor FAULT (it, too) ends at most (8 +
+    resync_skip_ticks per SKIPPED run between) ticks + one frame period + the overrun ticks
+    between (each step beyond its seq steps' frame periods) later (S6.1.4 (3), 1.4: device
+    10's Q1); the blocks that near the end of a boot's SAMPLEs in the log, or a SAMPLE lost
+    (seq gap), are in it too (the suite cannot know)."""
     def make(s: Session) -> set[int]:
         marked: set[int] = set()
         skip = s.info.get("resync_skip_ticks", 0)
         reach = s.period_us + ID_CHECK_TICKS * s.tick_us
         for run in _same_boot_runs(s, s.obs.ok(MsgType.SAMPLE)):
             for i in range(len(run[-1].fields["sensors"])):
-                fault_t, held = run[-1].fields["t_us"], 0   # the boot's last: unknown
+                # the boot's last: unknown; widen: held ticks and overruns since fault_t
+                fault_t, widen, nxt, in_run = run[-1].fields["t_us"], 0.0, None, False
                 for e in reversed(run):
-                    x = e.fields["sensors"][i]
+                    x, t = e.fields["sensors"][i], e.fields["t_us"]
+                    if nxt is not None:
+                        k = (nxt.fields["seq"] - e.fields["seq"]) % SEQ_MOD
+                        if k != 1:      # SAMPLEs lost between: one of them may be the FAULT
+                            fault_t, widen, in_run = nxt.fields["t_us"], 0.0, False
+                        widen += max(0.0, (nxt.fields["t_us"] - t) % WRAP32 - k * s.period_us)
+                        if _is_skipped(nxt) and not in_run:
+                            widen += skip * s.tick_us     # a SKIPPED run after e, once
+                        in_run = _is_skipped(nxt)
                     if x["status"] & ST_FAULT:
-                        fault_t, held = e.fields["t_us"], 0
-                    if (fault_t - e.fields["t_us"]) % WRAP32 <= reach + held * s.tick_us:
+                        fault_t, widen, in_run = t, 0.0, False
+                    if (fault_t - t) % WRAP32 <= reach + widen:
                         marked.add(id(x))
-                    if _is_skipped(e):
-                        held += skip
+                    nxt = e
         return marked
     return s.derived("before_fault", make)
 
