@@ -72,11 +72,14 @@ FAULTS = {
     "drops_counted": "legal: every 300th SAMPLE (none while a command waits) and every 2nd "
                      "periodic HEALTH are dropped by the device, counted in HEALTH frames_dropped "
                      "and tx_bytes_dropped (S7.5)",
+    "burst_nak_counted": "legal: the 7th answer after a burst of commands (a NAK, beyond the "
+                         "reserve of S7.5) is dropped and its 9 bytes counted in "
+                         "tx_bytes_dropped",
     "overruns_counted": "legal: two ticks overrun before every 500th SAMPLE (none while a command "
                         "waits): every later t_us 2 ticks on, HEALTH tick_overruns counts them "
                         "(S6.1.2.exact, S6.3)",
 }
-FAIR = {"as_1_0", "drops_counted", "overruns_counted"}   # breaking no rule
+FAIR = {"as_1_0", "drops_counted", "overruns_counted", "burst_nak_counted"}   # breaking no rule
 UPPER_HALF_US = 3_000_000_000   # reboot_upper_half: > 2^31, so a reboot's clock looks forward
 
 # S6.1.9 (1.4): broken gyro devices (tests/test_conformance_gyro.py)
@@ -119,6 +122,7 @@ class FaultyPort:
         self._healths = 0
         self._samples = 0
         self._after_burst: int | None = None
+        self._nak_bytes = 0     # burst_nak_counted: wire bytes of the NAKs dropped
         self._held = b""  # sample_after_rate_ack: the last SAMPLE, out with the next frame
         self._frames = 0
         self._tick_us = 1000
@@ -151,7 +155,7 @@ class FaultyPort:
                 for e in newer:
                     self._answer(e.fields["tag"], int(e.type), NakReason.BAD_LENGTH)
                 return len(data)
-        if self.fault == "loses_burst_nak" and len(events) > 3:
+        if self.fault in ("loses_burst_nak", "burst_nak_counted") and len(events) > 3:
             self._after_burst = 0
         if self.fault == "no_suffix_search" and len(events) == 2 and not events[0].ok \
                 and events[1].ok and data.endswith(b"\x00"):
@@ -334,12 +338,16 @@ class FaultyPort:
             at = 4 if t is MsgType.SAMPLE else 2
             v = (int.from_bytes(body[at:at + 4], "little") + 330_000) % (1 << 32)
             body[at:at + 4] = v.to_bytes(4, "little")
-        if f == "loses_burst_nak" and t in (MsgType.ACK, MsgType.NAK) \
+        if f in ("loses_burst_nak", "burst_nak_counted") and t in (MsgType.ACK, MsgType.NAK) \
                 and self._after_burst is not None:
             self._after_burst += 1
             if self._after_burst == 7:
                 self._after_burst = None
+                self._nak_bytes += (len(body) + 2) if f == "burst_nak_counted" else 0
                 return False
+        if f == "burst_nak_counted" and t is MsgType.HEALTH:   # tx_bytes_dropped (S6.3)
+            v = (int.from_bytes(body[2 + 20:2 + 24], "little") + self._nak_bytes) % (1 << 32)
+            body[2 + 20:2 + 24] = v.to_bytes(4, "little")
         if f in ("drops_counted", "overruns_counted"):
             if not self._drop_counted(t, e, body, t is MsgType.HEALTH and not after_get_health):
                 return False

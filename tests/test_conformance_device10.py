@@ -71,6 +71,18 @@ def test_the_real_firmware_without_its_boot_delimiter_gets_no_fail():
     assert r.verdict is Verdict.INCONCLUSIVE and "SHOULD" in r.evidence, r.line()
 
 
+def test_a_nak_dropped_beyond_the_reserve_and_counted_is_legal():
+    # S7.5 (1.4, device 10's Q7): the 20 garbage frames go beyond the reserve of two
+    # commands' answers; a NAK dropped whole and counted in tx_bytes_dropped (9 bytes) is
+    # legal, bad_commands counts the frame. The proxy's loses_burst_nak (not counted) FAILs
+    report = _report(STILL, lambda p: FaultyPort(p, "burst_nak_counted"),
+                     only=["S8.1.garbage_naks"], byte_exact=True)
+
+    (r,) = report.results
+    assert r.verdict is Verdict.PASS and "1 dropped and counted (tx_bytes_dropped +9)" in \
+        r.evidence, r.line()
+
+
 # ---- 2.2: a line that answers garbage while its sensor is still OK ------------------------
 
 OK_MOT = ST_OK | ST_MOTION

@@ -974,6 +974,7 @@ def _oversize(s: Session) -> str:
 
 
 GARBAGE_FRAMES = 20
+NAK_WIRE_BYTES = 9    # S7.5: a NAK's 7 body bytes, its COBS byte and delimiter
 
 
 def _garbage() -> bytes:
@@ -987,16 +988,25 @@ def _garbage_naks(s: Session) -> str:
     answers, start, end = s.obs.probe(_garbage())
     h2, j = s.health()
     naks = [a for a in answers if a.type is MsgType.NAK]
-    expect(len(answers) == GARBAGE_FRAMES and len(naks) == GARBAGE_FRAMES,
+    # S7.5 (1.4, device 10's Q7): 20 frames at once are beyond the reserve of two commands'
+    # answers, so a NAK may be dropped whole, its 9 wire bytes counted in tx_bytes_dropped
+    missing = GARBAGE_FRAMES - len(naks)
+    dropped = (h2.get("tx_bytes_dropped", 0) - h1.get("tx_bytes_dropped", 0)) % WRAP32
+    expect(len(answers) == len(naks) and 0 <= missing and missing * NAK_WIRE_BYTES <= dropped,
            f"{len(naks)} NAKs and {len(answers) - len(naks)} ACKs to {GARBAGE_FRAMES} garbage "
-           "frames before the next PING's ACK")
-    # S8.4: every NAK increments bad_commands; between the two HEALTHs only these NAKs
+           f"frames before the next PING's ACK, tx_bytes_dropped +{dropped} (a dropped NAK: "
+           f"{NAK_WIRE_BYTES} bytes, S7.5)")
+    # S8.4: every rejected frame increments bad_commands, its NAK queued or dropped; between
+    # the two HEALTHs only these NAKs
     all_naks = len(s.obs.ok(MsgType.NAK, start, j))
     moved = (h2["bad_commands"] - h1["bad_commands"]) % WRAP32
-    expect(moved == all_naks, f"bad_commands moved by {moved} while {all_naks} NAKs were sent")
+    expect(moved == all_naks + missing,
+           f"bad_commands moved by {moved} while {all_naks + missing} frames were rejected "
+           f"({all_naks} NAKs seen" + (f", {missing} dropped" if missing else "") + ")")
     reasons = sorted({NakReason(a.fields["reason"]).name for a in naks})
-    return (f"{GARBAGE_FRAMES} garbage frames: {len(naks)} NAKs ({', '.join(reasons)}), "
-            f"bad_commands +{moved}")
+    return (f"{GARBAGE_FRAMES} garbage frames: {len(naks)} NAKs ({', '.join(reasons)})"
+            + (f", {missing} dropped and counted (tx_bytes_dropped +{dropped})" if missing else "")
+            + f", bad_commands +{moved}")
 
 
 @check("S8.2", "sampling_on", "sampling never stops while the device rejects garbage")
