@@ -67,6 +67,7 @@ FAULTS = {
     "version_minor_flip": "the periodic HEALTHs say version 1.3 (0x13, the same lengths)",
     "info_cpi_stale": "the INFO answering GET_INFO keeps the first INFO's cpi",
     "reinits_uncounted": "HEALTH reinits stays 0: a return from FAULT (REINIT) is not counted",
+    "resync_idle_short": "INFO resync_idle_us is 1000, below S12.2's tSIWTT of 1.7 ms",
     # legal behaviour the suite must not fail
     "as_1_0": "legal: a 1.0 device (version 0x10 on every frame, INFO of 1.0's 20 + 2n bytes)",
     "drops_counted": "legal: every 300th SAMPLE (none while a command waits) and every 2nd "
@@ -277,6 +278,8 @@ class FaultyPort:
                     return False
             if f == "board_out_of_range":
                 body[2 + 20 + 2 * n] = 7
+            if f == "resync_idle_short":
+                body[2 + 53 + 2 * n:2 + 55 + 2 * n] = (1000).to_bytes(2, "little")
             if f == "reset_cause_zero_in_answer" and not boot:
                 body[2 + 15] = 0
             if f == "fallback_fast":

@@ -24,6 +24,7 @@ DEVICE10 = [
     ("seq_start_1", REBOOT, ["S6.1.1"], {"S6.1.1.seq"}),      # a boot's first SAMPLE: seq 0
     ("version_minor_flip", STILL, ["S4.1"], {"S4.1.version"}),  # every frame the device's
     ("info_cpi_stale", STILL, ["S8.3.cpi"], {"S8.3.cpi"}),    # INFO's cpi: the one in effect
+    ("resync_idle_short", STILL, ["S6.2.fields"], {"S6.2.fields"}),  # review 12's L3
     ("reinits_uncounted", RETURN, ["S6.1.1", "S6.3.reinits_boot"],   # the stream window,
      {"S6.3.reinits_boot"}),                                        # then its HEALTHs
 ]

@@ -52,6 +52,7 @@ HEALTH_PERIOD_US = 1_000_000  # S7.6
 HEALTH_TOLERANCE = 0.10       # S7.6: "about once per second", 1.1 states +-10 %
 HOST_STALL_S = 0.1            # S7.4.clock: a host that did not read for this long stalled
 RESYNC_MIN_US = 16_000        # S6.1.8: at most one resync (SKIPPED tick) per 16 ms
+RESYNC_IDLE_MIN_US = 1700     # S6.2.3, S12.2: a resync's idle is at least tSIWTT
 VALID_ID1 = (0x30, 0x31)      # S6.2, S12.1: the PRODUCT_ID1 an FCT3065 answers
 WRITE_RECOVERY_US = 100       # S12.2, S6.2.3: a write's recovery before the next tick's reads
 CPI_ANSWER_TICKS = 6          # S8.4.cpi: SET_CPI's CONFIGURATION within 6 + resync_skip_ticks ticks
@@ -467,6 +468,9 @@ def _timing_ranges(f: dict) -> list[str]:
                    f"{WRITE_RECOVERY_US} us recovery: {tick_ns / 1000 - WRITE_RECOVERY_US:g})")
     if f["resync_low_us"] < 1:
         bad.append("resync_low_us 0 (want >= 1)")
+    if f["resync_idle_us"] < RESYNC_IDLE_MIN_US:   # 1.4, review 12's L3: S12.2's tSIWTT
+        bad.append(f"resync_idle_us {f['resync_idle_us']} (want >= {RESYNC_IDLE_MIN_US}: "
+                   "S12.2's tSIWTT)")
     if f["resync_first_ms"] < 1:
         bad.append("resync_first_ms 0 (want >= 1)")
     if f["resync_first_ms"] > f["resync_max_ms"]:
