@@ -52,6 +52,7 @@ HEALTH_PERIOD_US = 1_000_000  # S7.6
 HEALTH_TOLERANCE = 0.10       # S7.6: "about once per second", 1.1 states +-10 %
 HOST_STALL_S = 0.1            # S7.4.clock: a host that did not read for this long stalled
 RESYNC_MIN_US = 16_000        # S6.1.8: at most one resync (SKIPPED tick) per 16 ms
+RESYNC_IDLE_MIN_US = 1700     # S6.2.3, S12.2: a resync's idle is at least tSIWTT
 VALID_ID1 = (0x30, 0x31)      # S6.2, S12.1: the PRODUCT_ID1 an FCT3065 answers
 WRITE_RECOVERY_US = 100       # S12.2, S6.2.3: a write's recovery before the next tick's reads
 CPI_ANSWER_TICKS = 6          # S8.4.cpi: SET_CPI's CONFIGURATION within 6 + resync_skip_ticks ticks
@@ -467,6 +468,9 @@ def _timing_ranges(f: dict) -> list[str]:
                    f"{WRITE_RECOVERY_US} us recovery: {tick_ns / 1000 - WRITE_RECOVERY_US:g})")
     if f["resync_low_us"] < 1:
         bad.append("resync_low_us 0 (want >= 1)")
+    if f["resync_idle_us"] < RESYNC_IDLE_MIN_US:   # 1.4, review 12's L3: S12.2's tSIWTT
+        bad.append(f"resync_idle_us {f['resync_idle_us']} (want >= {RESYNC_IDLE_MIN_US}: "
+                   "S12.2's tSIWTT)")
     if f["resync_first_ms"] < 1:
         bad.append("resync_first_ms 0 (want >= 1)")
     if f["resync_first_ms"] > f["resync_max_ms"]:
@@ -974,6 +978,7 @@ def _oversize(s: Session) -> str:
 
 
 GARBAGE_FRAMES = 20
+NAK_WIRE_BYTES = 9    # S7.5: a NAK's 7 body bytes, its COBS byte and delimiter
 
 
 def _garbage() -> bytes:
@@ -987,16 +992,25 @@ def _garbage_naks(s: Session) -> str:
     answers, start, end = s.obs.probe(_garbage())
     h2, j = s.health()
     naks = [a for a in answers if a.type is MsgType.NAK]
-    expect(len(answers) == GARBAGE_FRAMES and len(naks) == GARBAGE_FRAMES,
+    # S7.5 (1.4, device 10's Q7): 20 frames at once are beyond the reserve of two commands'
+    # answers, so a NAK may be dropped whole, its 9 wire bytes counted in tx_bytes_dropped
+    missing = GARBAGE_FRAMES - len(naks)
+    dropped = (h2.get("tx_bytes_dropped", 0) - h1.get("tx_bytes_dropped", 0)) % WRAP32
+    expect(len(answers) == len(naks) and 0 <= missing and missing * NAK_WIRE_BYTES <= dropped,
            f"{len(naks)} NAKs and {len(answers) - len(naks)} ACKs to {GARBAGE_FRAMES} garbage "
-           "frames before the next PING's ACK")
-    # S8.4: every NAK increments bad_commands; between the two HEALTHs only these NAKs
+           f"frames before the next PING's ACK, tx_bytes_dropped +{dropped} (a dropped NAK: "
+           f"{NAK_WIRE_BYTES} bytes, S7.5)")
+    # S8.4: every rejected frame increments bad_commands, its NAK queued or dropped; between
+    # the two HEALTHs only these NAKs
     all_naks = len(s.obs.ok(MsgType.NAK, start, j))
     moved = (h2["bad_commands"] - h1["bad_commands"]) % WRAP32
-    expect(moved == all_naks, f"bad_commands moved by {moved} while {all_naks} NAKs were sent")
+    expect(moved == all_naks + missing,
+           f"bad_commands moved by {moved} while {all_naks + missing} frames were rejected "
+           f"({all_naks} NAKs seen" + (f", {missing} dropped" if missing else "") + ")")
     reasons = sorted({NakReason(a.fields["reason"]).name for a in naks})
-    return (f"{GARBAGE_FRAMES} garbage frames: {len(naks)} NAKs ({', '.join(reasons)}), "
-            f"bad_commands +{moved}")
+    return (f"{GARBAGE_FRAMES} garbage frames: {len(naks)} NAKs ({', '.join(reasons)})"
+            + (f", {missing} dropped and counted (tx_bytes_dropped +{dropped})" if missing else "")
+            + f", bad_commands +{moved}")
 
 
 @check("S8.2", "sampling_on", "sampling never stops while the device rejects garbage")
@@ -1417,24 +1431,34 @@ def _before_fault(s: Session) -> set[int]:
     read that finds the fault, S12.1 never filters on the status byte, and S6.1.8 finds a
     wrong ID within 8 ticks that read the bus, so those reads are whatever the line answered
     (device 10's 2.2: 0x12 to every register, MOT clear, DYOVF set, deltas +18). A block is
-    in it when a SAMPLE of its boot flagging the sensor FAULT (it, too) ends at most one frame
-    period + 8 ticks + the held ticks of the SKIPPED SAMPLEs between later; the blocks that
-    near the end of a boot's SAMPLEs in the log are in it too (the suite cannot know)."""
+    in it when a SAMPLE of its boot flagging the sensor FAULT (it, too) ends at most (8 +
+    resync_skip_ticks per SKIPPED run between) ticks + one frame period + the overrun ticks
+    between (each step beyond its seq steps' frame periods) later (S6.1.4 (3), 1.4: device
+    10's Q1); the blocks that near the end of a boot's SAMPLEs in the log, or a SAMPLE lost
+    (seq gap), are in it too (the suite cannot know)."""
     def make(s: Session) -> set[int]:
         marked: set[int] = set()
         skip = s.info.get("resync_skip_ticks", 0)
         reach = s.period_us + ID_CHECK_TICKS * s.tick_us
         for run in _same_boot_runs(s, s.obs.ok(MsgType.SAMPLE)):
             for i in range(len(run[-1].fields["sensors"])):
-                fault_t, held = run[-1].fields["t_us"], 0   # the boot's last: unknown
+                # the boot's last: unknown; widen: held ticks and overruns since fault_t
+                fault_t, widen, nxt, in_run = run[-1].fields["t_us"], 0.0, None, False
                 for e in reversed(run):
-                    x = e.fields["sensors"][i]
+                    x, t = e.fields["sensors"][i], e.fields["t_us"]
+                    if nxt is not None:
+                        k = (nxt.fields["seq"] - e.fields["seq"]) % SEQ_MOD
+                        if k != 1:      # SAMPLEs lost between: one of them may be the FAULT
+                            fault_t, widen, in_run = nxt.fields["t_us"], 0.0, False
+                        widen += max(0.0, (nxt.fields["t_us"] - t) % WRAP32 - k * s.period_us)
+                        if _is_skipped(nxt) and not in_run:
+                            widen += skip * s.tick_us     # a SKIPPED run after e, once
+                        in_run = _is_skipped(nxt)
                     if x["status"] & ST_FAULT:
-                        fault_t, held = e.fields["t_us"], 0
-                    if (fault_t - e.fields["t_us"]) % WRAP32 <= reach + held * s.tick_us:
+                        fault_t, widen, in_run = t, 0.0, False
+                    if (fault_t - t) % WRAP32 <= reach + widen:
                         marked.add(id(x))
-                    if _is_skipped(e):
-                        held += skip
+                    nxt = e
         return marked
     return s.derived("before_fault", make)
 
