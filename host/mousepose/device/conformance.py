@@ -1495,12 +1495,14 @@ def _skipped_seen(s: Session) -> str:
     # S6.1.8 (d): the bound from above too (device 10's fallback_fast). With every other sensor
     # OK throughout no probe finds a garbage line, so every run is a fallback resync, and two
     # lie f_t + r ticks apart: at least fallback_resync_ms less one frame period (S10.1's
-    # allowance for a run's start within its SAMPLE)
+    # allowance for a run's start within its SAMPLE). Runs sooner than the back-off after the
+    # one before are S6.1.8.resync_rate's to judge (its early runs), so not here
+    early_us = (s.info.get("resync_first_ms") or RESYNC_MIN_US // 1000) * 1000 - s.period_us
     if all(x["status"] & ST_OK for e in smp for i, x in enumerate(e.fields["sensors"])
            if i not in ones):
         for a, b in zip(runs, runs[1:]):
             gap = (b[0].fields["t_us"] - a[0].fields["t_us"]) % WRAP32
-            expect(gap >= fb * 1000 - s.period_us,
+            expect(gap < early_us or gap >= fb * 1000 - s.period_us,
                    f"resyncs (SKIPPED runs) at seq {a[0].fields['seq']} and {b[0].fields['seq']}, "
                    f"{gap} us apart with only sensor(s) {ones} faulted, reading all ones (so both "
                    f"fallback resyncs); INFO says a fallback every {fb} ms")
