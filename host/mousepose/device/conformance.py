@@ -289,7 +289,8 @@ def _find_boots(s: Session) -> Boots:
             if last is None:
                 head_seen = head_info and e.fields["seq"] == 0
             why = rule.sample(e.fields["seq"], e.fields["t_us"])
-            if why == "info" and last is not None and _continues(s.obs.log[last].event, e):
+            if why == "info" and last is not None and _continues(s.obs.log[last].event, e) \
+                    and not _answers_get_info(s, info_at):
                 # S6.1.1: a boot's stream starts at seq 0; this one goes on, so no reset came
                 # and the INFO was a second BOOT INFO of one boot (device 10's boot_info_twice)
                 twice.append((info_at, i, last))
@@ -305,6 +306,19 @@ def _find_boots(s: Session) -> Boots:
             rule.other(e.type, e.fields)
         of.append(boot)
     return Boots(of, starts, head_seen, twice)
+
+
+def _answers_get_info(s: Session, k: int) -> bool:
+    """The INFO at log index ``k`` answers a GET_INFO, whatever its `info_kind` says: an ACK
+    of GET_INFO with its `info_tag` shortly before it (a wrong kind is S6.2.1.answer_info's,
+    device 9's answer_info_kind0), or right before it."""
+    tag = s.obs.log[k].event.fields.get("info_tag")
+    for x in s.obs.log[max(0, k - 64):k]:
+        e = x.event
+        if e.ok and e.type is MsgType.ACK and e.fields["cmd"] == MsgType.GET_INFO \
+                and (e.fields["tag"] == tag or x is s.obs.log[k - 1]):
+            return True
+    return False
 
 
 def _continues(a: Event, b: Event) -> bool:
