@@ -62,6 +62,11 @@ FAULTS = {
     "no_suffix_search": "no S2.8 search: noise glued to a command is one bad frame, the "
                         "command is lost",
     "no_length_check": "a command of the device's minor longer than S8's length is obeyed",
+    # device 10's mutants (issue 26, /work/device10/report.md) the suite let through
+    "seq_start_1": "every SAMPLE's seq is one more: each boot's stream starts at seq 1",
+    "version_minor_flip": "the periodic HEALTHs say version 1.3 (0x13, the same lengths)",
+    "info_cpi_stale": "the INFO answering GET_INFO keeps the first INFO's cpi",
+    "reinits_uncounted": "HEALTH reinits stays 0: a return from FAULT (REINIT) is not counted",
     # legal behaviour the suite must not fail
     "as_1_0": "legal: a 1.0 device (version 0x10 on every frame, INFO of 1.0's 20 + 2n bytes)",
     "drops_counted": "legal: every 300th SAMPLE (none while a command waits) and every 2nd "
@@ -240,6 +245,8 @@ class FaultyPort:
                 self._healths += 1
                 if f == "health_every_2s" and self._healths % 2 == 0:
                     return False
+                if f == "version_minor_flip":
+                    body[0] = 0x13
                 if f == "read_errors_grow":
                     at = 2 + 29 + 2   # sensor 0's read_errors
                     v = int.from_bytes(body[at:at + 4], "little") + self._healths
@@ -279,16 +286,18 @@ class FaultyPort:
                 for i in self._faulted:
                     body[2 + 20 + 2 * i] = 0x30
         if t is MsgType.INFO and f in ("answer_info_kind0", "info_tag_wrong",
-                                       "info_frame_hz_stale") and not boot:
+                                       "info_frame_hz_stale", "info_cpi_stale") and not boot:
             at = 2 + 37 + 2 * n
             if f == "answer_info_kind0":
                 body[at] = 0
             elif f == "info_tag_wrong":
                 body[at + 1] = (body[at + 1] + 1) % 256
-            elif self._frame_hz is None:
-                self._frame_hz = int.from_bytes(body[2 + 6:2 + 8], "little")
+            elif self._frame_hz is None:   # frame_hz (cpi: the u16 after it, S6.2)
+                at = 2 + 6 if f == "info_frame_hz_stale" else 2 + 8
+                self._frame_hz = int.from_bytes(body[at:at + 2], "little")
             else:
-                body[2 + 6:2 + 8] = self._frame_hz.to_bytes(2, "little")
+                at = 2 + 6 if f == "info_frame_hz_stale" else 2 + 8
+                body[at:at + 2] = self._frame_hz.to_bytes(2, "little")
         if f == "ping_token_wrong" and t is MsgType.ACK and e.fields["cmd"] == MsgType.PING:
             body[2 + 2] ^= 0x01
         if f == "wrong_version":
@@ -310,10 +319,11 @@ class FaultyPort:
             at = 4 if t is MsgType.SAMPLE else 2
             v = (int.from_bytes(body[at:at + 4], "little") - self._tick_us) % (1 << 32)
             body[at:at + 4] = v.to_bytes(4, "little")
-        if f == "reinits_count_boot" and t is MsgType.HEALTH:
+        if f in ("reinits_count_boot", "reinits_uncounted") and t is MsgType.HEALTH:
             for i in range(body[2 + 28]):
                 at = 2 + 29 + 6 * i
                 v = int.from_bytes(body[at:at + 2], "little") + 1
+                v = v if f == "reinits_count_boot" else 0
                 body[at:at + 2] = (v % 65536).to_bytes(2, "little")
         if f == "reboot_upper_half" and t in (MsgType.SAMPLE, MsgType.HEALTH) \
                 and self._boot_infos <= 1:
@@ -336,9 +346,9 @@ class FaultyPort:
         if t is MsgType.SAMPLE:
             self._samples += 1
             n = body[8]
-            if f == "seq_skip":
+            if f in ("seq_skip", "seq_start_1"):
                 seq = int.from_bytes(body[2:4], "little")
-                seq = (seq + seq // 50) % 65536
+                seq = (seq + (seq // 50 if f == "seq_skip" else 1)) % 65536
                 body[2:4] = seq.to_bytes(2, "little")
             for i in range(n):
                 if f == "motion_flag_cleared":
