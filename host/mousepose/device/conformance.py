@@ -290,7 +290,8 @@ def _find_boots(s: Session) -> Boots:
             if last is None:
                 head_seen = head_info and e.fields["seq"] == 0
             why = rule.sample(e.fields["seq"], e.fields["t_us"])
-            if why == "info" and last is not None and _continues(s.obs.log[last].event, e):
+            if why == "info" and last is not None and _continues(s.obs.log[last].event, e) \
+                    and not _answers_get_info(s, info_at):
                 # S6.1.1: a boot's stream starts at seq 0; this one goes on, so no reset came
                 # and the INFO was a second BOOT INFO of one boot (device 10's boot_info_twice)
                 twice.append((info_at, i, last))
@@ -306,6 +307,19 @@ def _find_boots(s: Session) -> Boots:
             rule.other(e.type, e.fields)
         of.append(boot)
     return Boots(of, starts, head_seen, twice)
+
+
+def _answers_get_info(s: Session, k: int) -> bool:
+    """The INFO at log index ``k`` answers a GET_INFO, whatever its `info_kind` says: an ACK
+    of GET_INFO with its `info_tag` shortly before it (a wrong kind is S6.2.1.answer_info's,
+    device 9's answer_info_kind0), or right before it."""
+    tag = s.obs.log[k].event.fields.get("info_tag")
+    for x in s.obs.log[max(0, k - 64):k]:
+        e = x.event
+        if e.ok and e.type is MsgType.ACK and e.fields["cmd"] == MsgType.GET_INFO \
+                and (e.fields["tag"] == tag or x is s.obs.log[k - 1]):
+            return True
+    return False
 
 
 def _continues(a: Event, b: Event) -> bool:
@@ -1634,12 +1648,14 @@ def _skipped_seen(s: Session) -> str:
     # S6.1.8 (d): the bound from above too (device 10's fallback_fast). With every other sensor
     # OK throughout no probe finds a garbage line, so every run is a fallback resync, and two
     # lie f_t + r ticks apart: at least fallback_resync_ms less one frame period (S10.1's
-    # allowance for a run's start within its SAMPLE)
+    # allowance for a run's start within its SAMPLE). Runs sooner than the back-off after the
+    # one before are S6.1.8.resync_rate's to judge (its early runs), so not here
+    early_us = (s.info.get("resync_first_ms") or RESYNC_MIN_US // 1000) * 1000 - s.period_us
     if all(x["status"] & ST_OK for e in smp for i, x in enumerate(e.fields["sensors"])
            if i not in ones):
         for a, b in zip(runs, runs[1:]):
             gap = (b[0].fields["t_us"] - a[0].fields["t_us"]) % WRAP32
-            expect(gap >= fb * 1000 - s.period_us,
+            expect(gap < early_us or gap >= fb * 1000 - s.period_us,
                    f"resyncs (SKIPPED runs) at seq {a[0].fields['seq']} and {b[0].fields['seq']}, "
                    f"{gap} us apart with only sensor(s) {ones} faulted, reading all ones (so both "
                    f"fallback resyncs); INFO says a fallback every {fb} ms")
