@@ -143,7 +143,7 @@ def _late_fault(skipped=(), late=0, fault=32):
     ms later at 1 kHz, beyond 8 ticks + a frame period): SKIPPED on ``skipped``, the SAMPLEs
     from seq 25 ``late`` us later (overrun ticks)."""
     out = []
-    for k in range(40):
+    for k in range(50):
         st = GARBAGE if k == 20 else ST_FAULT if k >= fault else OK_MOT if k < 20 else ST_OK
         st |= ST_SKIPPED if k in skipped else 0
         e = _smp(k, (st, min(k, 20) + (17 if k >= 20 else 0), 0), (OK_MOT, k, 0))
@@ -161,6 +161,16 @@ def test_the_window_before_a_fault_grows_by_a_resync_and_overrun_ticks():
     s = _session(_late_fault(skipped=range(22, 27)), frame_hz=1000, n=2, sensors=[{}, {}],
                  resync_skip_ticks=5)
     assert "1 not judged" in _motion_flag(s)
+    # review 15's M1: a run of 12 SKIPPED SAMPLEs can hold two resyncs (min(12, 5 * ceil(12 /
+    # 6)) = 10 held ticks), so a FAULT 18 ms after the garbage read is within reach, 20 not
+    for fault, ok in ((38, True), (40, False)):
+        s = _session(_late_fault(skipped=range(22, 34), fault=fault), frame_hz=1000, n=2,
+                     sensors=[{}, {}], resync_skip_ticks=5)
+        if ok:
+            assert "1 not judged" in _motion_flag(s)
+        else:
+            with pytest.raises(Exception, match="moved 18,0 at seq 20"):
+                _motion_flag(s)
     assert "1 not judged" in _motion_flag(_s(_late_fault(fault=28, late=3000)))
     with pytest.raises(Exception, match="moved 18,0 at seq 20"):
         _motion_flag(_s(_late_fault(fault=30, late=3000)))

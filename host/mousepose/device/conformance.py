@@ -1446,30 +1446,37 @@ def _before_fault(s: Session) -> set[int]:
     wrong ID within 8 ticks that read the bus, so those reads are whatever the line answered
     (device 10's 2.2: 0x12 to every register, MOT clear, DYOVF set, deltas +18). A block is
     in it when a SAMPLE of its boot flagging the sensor FAULT (it, too) ends at most (8 +
-    resync_skip_ticks per SKIPPED run between) ticks + one frame period + the overrun ticks
+    min(L, r * ceil(L / (r + 1))) per run of SKIPPED SAMPLEs between, L = its m * F ticks,
+    r = resync_skip_ticks) ticks + one frame period + the overrun ticks
     between (each step beyond its seq steps' frame periods) later (S6.1.4 (3), 1.4: device
     10's Q1); the blocks that near the end of a boot's SAMPLEs in the log, or a SAMPLE lost
     (seq gap), are in it too (the suite cannot know)."""
     def make(s: Session) -> set[int]:
         marked: set[int] = set()
         skip = s.info.get("resync_skip_ticks", 0)
+        per = s.info["tick_hz"] // s.info["frame_hz"]
         reach = s.period_us + ID_CHECK_TICKS * s.tick_us
+
+        def held(m: int) -> int:
+            """S6.1.4 (3): the held ticks L = m * F ticks of a SKIPPED run can hold."""
+            return min(m * per, skip * -(-m * per // (skip + 1))) if skip else 0
         for run in _same_boot_runs(s, s.obs.ok(MsgType.SAMPLE)):
             for i in range(len(run[-1].fields["sensors"])):
                 # the boot's last: unknown; widen: held ticks and overruns since fault_t
-                fault_t, widen, nxt, in_run = run[-1].fields["t_us"], 0.0, None, False
+                fault_t, widen, nxt, m = run[-1].fields["t_us"], 0.0, None, 0
                 for e in reversed(run):
                     x, t = e.fields["sensors"][i], e.fields["t_us"]
                     if nxt is not None:
                         k = (nxt.fields["seq"] - e.fields["seq"]) % SEQ_MOD
                         if k != 1:      # SAMPLEs lost between: one of them may be the FAULT
-                            fault_t, widen, in_run = nxt.fields["t_us"], 0.0, False
+                            fault_t, widen, m = nxt.fields["t_us"], 0.0, 0
                         widen += max(0.0, (nxt.fields["t_us"] - t) % WRAP32 - k * s.period_us)
-                        if _is_skipped(nxt) and not in_run:
-                            widen += skip * s.tick_us     # a SKIPPED run after e, once
-                        in_run = _is_skipped(nxt)
+                        # a run of m SKIPPED SAMPLEs after e: held(m) ticks (review 15's M1)
+                        m = m + 1 if _is_skipped(nxt) else 0
+                        if m:
+                            widen += (held(m) - held(m - 1)) * s.tick_us
                     if x["status"] & ST_FAULT:
-                        fault_t, widen, in_run = t, 0.0, False
+                        fault_t, widen, m = t, 0.0, 0
                     if (fault_t - t) % WRAP32 <= reach + widen:
                         marked.add(id(x))
                     nxt = e
