@@ -9,14 +9,19 @@ other half of device 10's findings (false FAILs and four other missed mutants)."
 import pytest
 
 from faulty_port import DEVICE10B_FAULTS, FAULTS, FaultyPort
-from mousepose.device.conformance import Verdict, _skipped
+from mousepose.device.conformance import Verdict, _legal_step, _skipped
 from mousepose.protocol import ST_FAULT, ST_OK, ST_SKIPPED
-from test_conformance_device9 import _sample, _session
+from test_conformance_device9 import INFO, _health, _sample, _session
 from test_conformance_gyro import GYRO
 from test_conformance_vrig import MISSING, MOVING, STILL, _failed, _lines, _report
 
 POOR = MOVING + "&fault=0:poor_quality:1.0-1.6"   # sensor 0 on a poor surface: its quality drops
 UNPLUG = MOVING + "&fault=1:unplugged:1.0-1.3"    # sensor 1 off its connector, then back
+# product_id1_fault needs a GET_INFO asked and answered while the sensor stays FAULT: 1.5 s of
+# it in a 4 s window, so a loaded host that reads the stream late still asks in time (a 0.3 s
+# unplug made the check not applicable at load 5)
+UNPLUG_ID = MOVING + "&fault=1:unplugged:1.5-3.0"
+ID_SECONDS = 4.0
 GYRO_BACK = GYRO + "&imu_fault=unplugged:0.9-1.1"    # the chip off the bus, back powered up
 
 # fault, rig, the checks run (``only``), the checks that must fail
@@ -28,7 +33,7 @@ DEVICE10B = [
     ("boot_info_twice", STILL, ["S6.1.1", "S6.2.1", "S6.3"], {"S6.2.1.boot_info"}),
     # fault_pid_kept: the sensor faults after the suite's first GET_INFOs; FaultyPort's
     # fault_keeps_id (tests/test_conformance_vrig.py) on a rig where it does
-    ("fault_keeps_id", UNPLUG, ["S6.2"], {"S6.2.product_id1_fault"}),
+    ("fault_keeps_id", UNPLUG_ID, ["S6.2"], {"S6.2.product_id1_fault"}),
     ("fallback_fast", MISSING, ["S6.1.8.skipped_seen"], {"S6.1.8.skipped_seen"}),
 ]
 
@@ -39,7 +44,8 @@ def test_every_device10b_fault_of_the_proxy_is_tested():
 
 @pytest.mark.parametrize("fault, url, only, checks", DEVICE10B, ids=[f for f, *_ in DEVICE10B])
 def test_device10_mutant_fails_the_check_of_its_rule(fault, url, only, checks):
-    report = _report(url, lambda p: FaultyPort(p, fault), only=only, byte_exact=True)
+    report = _report(url, lambda p: FaultyPort(p, fault), only=only, byte_exact=True,
+                     seconds=ID_SECONDS if url == UNPLUG_ID else 2.0)
 
     assert _failed(report) == checks, _lines(report, Verdict.FAIL, Verdict.INCONCLUSIVE)
 
@@ -49,11 +55,12 @@ def test_device10_mutant_fails_the_check_of_its_rule(fault, url, only, checks):
     (GYRO_BACK, ["S6.1.9"], "S6.1.9.6.reinit"),
     (MISSING, ["S6.1.8.skipped_seen"], "S6.1.8.skipped_seen"),
     (UNPLUG, ["S6.1.4"], "S6.1.4.reinit"),
-    (UNPLUG, ["S6.2"], "S6.2.product_id1_fault"),
+    (UNPLUG_ID, ["S6.2"], "S6.2.product_id1_fault"),
 ], ids=["qfresh", "gyro_reinit", "fallback", "reinit", "product_id1_fault"])
 def test_the_real_firmware_passes_the_new_checks(url, only, judged):
     # the legal device: the same rig without the fault, each new check judged (PASS, not N/A)
-    report = _report(url, only=only, byte_exact=True)
+    report = _report(url, only=only, byte_exact=True,
+                     seconds=ID_SECONDS if url == UNPLUG_ID else 2.0)
 
     assert not _failed(report), _lines(report, Verdict.FAIL, Verdict.INCONCLUSIVE)
     assert {r.id: r.verdict for r in report.results}[judged] is Verdict.PASS, \
@@ -75,3 +82,24 @@ def test_two_fallback_runs_too_close_are_named_in_stream_order():
         _skipped(_session(smp, n=2, sensors=[{}, {}]))
     smp[252] = _sample(252, 4000 * 253, (ST_OK, 0), (ST_FAULT, 0))   # 3 runs, one early
     assert "3 resyncs" in _skipped(_session(smp, n=2, sensors=[{}, {}]))
+
+
+def _health_overruns(t_us, ticks, overruns):
+    h = _health(t_us, ticks)
+    h.fields["tick_overruns"] = overruns
+    return h
+
+
+def test_a_step_long_by_the_overrun_ticks_health_counts_is_legal():
+    # device 10's recheck (S6.1.2.exact, S8.4.cpi): at 10 ticks a frame one overrun tick made a
+    # step 11 ticks long; the step is legal only for as many ticks as HEALTH counts overran
+    tick = 1_000_000 // INFO["tick_hz"]
+    period = 10 * tick
+    a, b = _sample(1, 10 * period, (ST_OK, 0)), _sample(2, 11 * period + tick, (ST_OK, 0))
+    for overruns, legal in ((0, False), (1, True)):
+        s = _session([_health_overruns(0, 0, 0), a, b,
+                      _health_overruns(12 * period, 12 * 10, overruns)],
+                     frame_hz=INFO["tick_hz"] // 10)
+        assert _legal_step(s, a, b, period + tick) is legal
+    # two ticks long with one counted overrun is still the device's
+    assert not _legal_step(s, a, b, period + 2 * tick)

@@ -708,6 +708,15 @@ def stream_rule_vectors() -> list[dict]:
                      "1.3, tick_hz 1024: a 976 µs step across the seq wrap is no boot "
                      "((b2)'s 1 µs a SAMPLE of rounding)",
                      [(I, info1024, ok, v13)] + [(S, f, ok, v13) for f in at1024]))
+    # S6.2.4, S10 (review 16's M1): a MARK is no device frame and changes no stream state: a
+    # stream decoder (the vectors' layer) judges seq 20 against seq 11 across an APPEND mark:
+    # k = 9, 8 lost, no restart; only a capture reader splits sessions there (S11.3).
+    mark = {"kind": 2, "seq": 0, "t_us": 0, "value_us": 1_700_000_000_000_000}
+    v.append(_frames("mark_between_samples_changes_no_stream_state", ["S6.2.4", "S6.1.1", "S11.2"],
+                     "seq 10, 11, a MARK APPEND, seq 20: the stream decoder counts 8 lost "
+                     "across the mark (a capture reader starts a session there, S11.3)",
+                     [(S, _at(4, 10), ok), (S, _at(4, 11), ok), ("MARK", mark, ok),
+                      (S, _at(4, 20), {"lost_before": 8}), (S, _at(4, 21), ok)]))
     return v
 
 

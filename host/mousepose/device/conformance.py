@@ -864,7 +864,19 @@ def _legal_step(s: Session, x: Event, y: Event, dt: int, period_us: float | None
     k = (y.fields["seq"] - x.fields["seq"]) % SEQ_MOD
     if abs(dt - period) <= tol_us:
         return True
-    return k > 1 and abs(dt - k * period) <= tol_us and _dropped_between(s, x, y) >= k - 1
+    if k > 1 and _dropped_between(s, x, y) < k - 1:
+        return False
+    return abs(dt - k * period) <= tol_us or _overran(s, x, y, dt - k * period, tol_us)
+
+
+def _overran(s: Session, x: Event, y: Event, extra: float, tol_us: float = 0.5) -> bool:
+    """S6.1.2.exact: a step from SAMPLE x to y long by ``extra`` µs is legal when that is a
+    whole number of ticks, at most the overrun ticks HEALTH counts between them (an overrun
+    tick is not run and not counted towards the frame period; the clock still advances:
+    device 10's recheck, a SET_CPI's next step 11 ticks at 10 a frame)."""
+    ticks = round(extra / s.tick_us)
+    return (ticks >= 1 and abs(extra - ticks * s.tick_us) <= tol_us
+            and _dropped_between(s, x, y, "tick_overruns") >= ticks)
 
 
 def _off_steps(s: Session, samples: list[Event], period_us: float | None = None,
@@ -901,7 +913,7 @@ def _cpi_order(s: Session) -> str:
             # the order is in the clock: a closing SAMPLE after the ACK leaves a short step
             # before it, a missing one a long step. A seq that skips while t_us steps one
             # period is S6.1.1.seq's failure, not this rule's (judged there once)
-            expect(abs(step - s.period_us) < 0.5,
+            expect(abs(step - s.period_us) < 0.5 or _overran(s, a, b, step - s.period_us),
                    f"across the ACK of SET_CPI {cpi}: seq step {seqs}, t_us step {step} us; 1.4: "
                    "the SAMPLE that closes the old cpi's interval comes right before the ACK "
                    f"and the next one frame period ({s.period_us:g} us) after it")
@@ -1039,8 +1051,13 @@ def _garbage_stream(s: Session) -> str:
     s.used.append((start - 1, end))
     smp = s.obs.ok(MsgType.SAMPLE, start - 1, end)
     gaps = _steps(smp)
-    expect(len(gaps) >= 3, f"{len(smp)} SAMPLEs in {window_us / 1e6:g} s of device time after "
-                           f"the garbage (frame period {s.period_us:g} us)")
+    # S8.2 (review 16's M3): ticks that overran (counted in HEALTH) shorten the window's grid
+    over = (_dropped_between(s, smp[0], smp[-1], "tick_overruns")
+            if len(gaps) < 3 and len(smp) >= 2 else 0)
+    need = min(3, max(0, int((window_us - over * s.tick_us) // s.period_us) - 1))
+    expect(len(gaps) >= need, f"{len(smp)} SAMPLEs in {window_us / 1e6:g} s of device time after "
+                              f"the garbage (frame period {s.period_us:g} us"
+                              + (f", {over} ticks overran" if over else "") + ")")
     # a step longer than its seq step's frame periods (plus a tick, plus the overrun ticks
     # HEALTH counted: S6.1.2.exact) is a pause
     late = [g for g, a, b in zip(gaps, smp, smp[1:])
@@ -1143,8 +1160,7 @@ def _seq_starts(s: Session) -> int:
         seq = f.fields["seq"]
         last = next((y.event for y in reversed(log[:k]) if y.event.ok
                      and y.event.type is MsgType.SAMPLE and not y.event.other_n), None)
-        if (seq and last is not None and (seq - last.fields["seq"]) % SEQ_MOD == 1
-                and (f.fields["t_us"] - last.fields["t_us"]) % (1 << 32) < 1 << 31):
+        if seq and last is not None and _continues(last, f):
             continue     # no reset came (the stream goes on): S6.2.1.boot_info's, not a seq start
         if seq and not s.obs.damaged(k + 1, j) and _dropped_between(s, e, f) < seq:
             s.used.append((k, j + 1))
