@@ -396,3 +396,8 @@ def test_a_dropped_health_is_judged_by_its_exact_share_of_the_dropped_bytes():
     assert not judged(0, 0)
     assert not judged(53, 0, want=2)     # 3 s apart needs two HEALTHs' bytes
     assert not judged(53 + 42, 1)        # bytes no frame has
+    # review 17's M1: a NAK of S8.1.garbage_naks' burst dropped beyond S7.5's reserve adds its
+    # 9 bytes, at most as many as bad_commands grew
+    assert _healths_in_dropped(53 + 2 * 9, 0, 43, 53, 1, naks=20)
+    assert not _healths_in_dropped(53 + 2 * 9, 0, 43, 53, 1, naks=1)
+    assert not judged(53 + 9, 0)

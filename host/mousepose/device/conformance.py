@@ -1724,14 +1724,17 @@ def _periodic_healths(s: Session) -> tuple[Window, list[tuple[int, Event]]]:
 
 
 def _healths_in_dropped(grew: int, samples: int, sample_wire: int, health_wire: int,
-                        want: int) -> bool:
-    """S10.1 (review 6's M5, review 7's H2): ``grew`` bytes of tx_bytes_dropped are a SAMPLEs'
-    and h periodic HEALTHs' wire bytes exactly, a <= ``samples`` (the frames_dropped growth:
-    a SAMPLE dropped before it reached the buffer adds no byte), h >= ``want``."""
-    for a in range(min(samples, grew // sample_wire) + 1):
-        rest = grew - a * sample_wire
-        if rest % health_wire == 0 and rest // health_wire >= want:
-            return True
+                        want: int, naks: int = 0) -> bool:
+    """S10.1 (review 6's M5, review 7's H2): ``grew`` bytes of tx_bytes_dropped are a SAMPLEs',
+    x NAKs' and h periodic HEALTHs' wire bytes exactly, a <= ``samples`` (the frames_dropped
+    growth: a SAMPLE dropped before it reached the buffer adds no byte), x <= ``naks`` (the
+    bad_commands growth: S8.1.garbage_naks' burst may lose NAKs beyond S7.5's reserve, review
+    17's M1), h >= ``want``."""
+    for x in range(min(naks, grew // NAK_WIRE_BYTES) + 1):
+        for a in range(min(samples, (grew - x * NAK_WIRE_BYTES) // sample_wire) + 1):
+            rest = grew - x * NAK_WIRE_BYTES - a * sample_wire
+            if rest % health_wire == 0 and rest // health_wire >= want:
+                return True
     return False
 
 
@@ -1751,8 +1754,9 @@ def _health_period(s: Session) -> str:
             continue
         grew = (b.fields["tx_bytes_dropped"] - a.fields["tx_bytes_dropped"]) % WRAP32
         samples = (b.fields["frames_dropped"] - a.fields["frames_dropped"]) % WRAP32
+        naks = (b.fields["bad_commands"] - a.fields["bad_commands"]) % WRAP32
         if k >= 2 and abs(g - k * HEALTH_PERIOD_US) <= tol and _healths_in_dropped(
-                grew, samples, sample_wire, wire, k - 1):
+                grew, samples, sample_wire, wire, k - 1, naks):
             dropped += k - 1
             continue
         off.append(g)
