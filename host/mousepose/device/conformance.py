@@ -324,9 +324,10 @@ def _answers_get_info(s: Session, k: int) -> bool:
 
 def _continues(a: Event, b: Event) -> bool:
     """SAMPLE ``b`` is the one after ``a`` in the same boot: seq + 1 and t_us on by at most
-    1 s (one frame period at the least frame_hz, 1: S5.5)."""
+    2 s (S6.2.1: one frame period at the least frame_hz, 1, S5.5, plus up to 1 s of overrun
+    ticks, S6.1.2.exact)."""
     return ((b.fields["seq"] - a.fields["seq"]) % SEQ_MOD == 1
-            and 0 < (b.fields["t_us"] - a.fields["t_us"]) % WRAP32 <= 1_000_000)
+            and 0 < (b.fields["t_us"] - a.fields["t_us"]) % WRAP32 <= 2_000_000)
 
 
 def _prev_ok(s: Session, i: int) -> Event | None:
