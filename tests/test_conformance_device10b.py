@@ -103,3 +103,39 @@ def test_a_step_long_by_the_overrun_ticks_health_counts_is_legal():
         assert _legal_step(s, a, b, period + tick) is legal
     # two ticks long with one counted overrun is still the device's
     assert not _legal_step(s, a, b, period + 2 * tick)
+
+
+def test_a_health_spacing_off_with_a_damaged_frame_between_is_inconclusive():
+    # S7.6 (review 17's L6): a damaged frame between two HEALTHs may be GET_HEALTH's ACK, so
+    # the HEALTH after it an answer that looks periodic: the spacing is not judged there
+    from mousepose.device.conformance import _Fail, _health_period, _Inconclusive
+    from mousepose.protocol.stream import Event, Status
+    damaged = Event(Status.CRC_MISMATCH, 0, 9, b"\x01" * 9)
+
+    smp = [_sample(k, 4000 * (k + 1), (ST_OK, 0)) for k in range(750)]
+    # periodic HEALTHs at 1 s and 2 s, and one 0.5 s after the first
+    at = {249: _health(1_000_000, 1000), 374: _health(1_500_000, 1500),
+          499: _health(2_000_000, 2000)}
+
+    def stream(between):
+        out = []
+        for k, e in enumerate(smp):
+            out.append(e)
+            out += between.get(k, [])
+            if k in at:
+                out.append(at[k])
+        return out
+
+    # the frame right before the 1.5 s HEALTH damaged: maybe GET_HEALTH's ACK, so not judged
+    assert "2 unsolicited HEALTHs" in _health_period(_session(stream({374: [damaged]})))
+    with pytest.raises(_Fail, match=r"unsolicited HEALTHs \[500000, 500000\] us apart"):
+        _health_period(_session(stream({})))
+    # 2 s apart with a damaged frame between, the periodic HEALTH between damaged (sent, so not
+    # in tx_bytes_dropped): not judged either way
+    del at[374], at[499]
+    at[749] = _health(3_000_000, 3000)
+    smp.extend(_sample(k, 4000 * (k + 1), (ST_OK, 0)) for k in range(750, 1000))
+    with pytest.raises(_Inconclusive, match="damaged frame between"):
+        _health_period(_session(stream({498: [damaged]})))
+    with pytest.raises(_Fail, match=r"unsolicited HEALTHs \[2000000\] us apart"):
+        _health_period(_session(stream({})))

@@ -1741,15 +1741,18 @@ def _healths_in_dropped(grew: int, samples: int, sample_wire: int, health_wire: 
 
 @check("S7.6", "health_period", "HEALTH about once per second (device time, 1 s +-10 %)")
 def _health_period(s: Session) -> str:
-    hs = [e for _, e in _periodic_healths(s)[1]]
+    # S7.6: a HEALTH right after a damaged frame may answer a GET_HEALTH whose ACK that was:
+    # not judged as periodic (the spacing across it then has that damaged frame between)
+    at = [(j, e) for j, e in _periodic_healths(s)[1] if s.obs.log[j - 1].event.ok or not j]
+    hs = [e for _, e in at]
     gaps = [(b.fields["t_us"] - a.fields["t_us"]) % WRAP32 for a, b in zip(hs, hs[1:])]
     # S7.6, S7.5 (1.4): k s apart when the k - 1 between were dropped and counted (their wire
     # bytes, 35 + 6 n each, in tx_bytes_dropped)
     wire = 35 + 6 * s.info["n"]
     sample_wire = 13 + 10 * s.info["n"] + (13 if s.info.get("gyro") else 0)
     tol = HEALTH_TOLERANCE * HEALTH_PERIOD_US
-    off, dropped = [], 0
-    for a, b, g in zip(hs, hs[1:], gaps):
+    off, dropped, hidden = [], 0, []
+    for (ja, a), (jb, b), g in zip(at, at[1:], gaps):
         k = round(g / HEALTH_PERIOD_US)
         if abs(g - HEALTH_PERIOD_US) <= tol:
             continue
@@ -1760,7 +1763,16 @@ def _health_period(s: Session) -> str:
                 grew, samples, sample_wire, wire, k - 1, naks):
             dropped += k - 1
             continue
+        if s.obs.damaged(ja, jb):
+            # S7.6: a damaged frame between may be GET_HEALTH's ACK, so the HEALTH after it an
+            # answer that looks periodic (a CRC error on a link that cannot damage bytes is
+            # S3's to FAIL, not this check's)
+            hidden.append(g)
+            continue
         off.append(g)
+    if hidden and not off:
+        raise _Inconclusive(f"unsolicited-looking HEALTHs {hidden} us apart with a damaged frame "
+                            "between (an answer to GET_HEALTH whose ACK was damaged?)")
     expect(not off, f"unsolicited HEALTHs {off} us apart (want 1 s +-10 %, or k s with the k - 1 "
                     f"between counted in tx_bytes_dropped, {wire} bytes each)")
     return (f"{len(hs)} unsolicited HEALTHs, t_us steps {gaps}"
