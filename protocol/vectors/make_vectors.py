@@ -389,6 +389,12 @@ def vectors() -> list[dict]:
                  ["FRAMING", ok1], "power-up noise, a run of delimiters, a frame"))
     v.append(bad("incomplete_tail", ["S5.6"], s1_wire + s1_wire[:-5], [ok1, "INCOMPLETE"],
                  "the stream ends inside a frame"))
+    # 1.4, S5.6: bytes left without a delimiter are INCOMPLETE, with no S2.8 search inside
+    # them even when a good frame ends them (the search runs at a delimiter only)
+    v.append(bad("incomplete_holds_a_frame", ["S5.6", "S2.8"],
+                 s1_wire + bytes.fromhex("7f3c") + s1_wire[:-1], [ok1, "INCOMPLETE"],
+                 "noise, then a whole frame, and the stream ends before its delimiter: "
+                 "INCOMPLETE once, no frame recovered"))
     v.append(bad("noise_glued_to_frame", ["S2.8"], s1_wire + bytes.fromhex("7f3c") + s1_wire,
                  [ok1, "FRAMING", dup1], "two noise bytes with no 0x00 before a frame cost no frame"))
     v.append(bad("oversize_glued_to_frame", ["S2.5", "S2.8"], b"\x55" * 300 + s1_wire,
