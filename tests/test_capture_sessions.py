@@ -182,3 +182,46 @@ def test_a_frame_cut_by_the_end_of_the_link_stays_cut_when_a_session_is_appended
     batch = decode_samples(cap.read_bytes())
     assert list(batch.seq) == [0, 1, 0]
     assert place_frames(batch).session.tolist() == [0, 0, 1]
+
+
+def test_a_frame_cut_by_a_reconnect_is_not_completed_by_the_next_links_bytes(tmp_path):
+    # S11.1 (1.4, review 18's M2): a reconnect within a session; the old link ended after a
+    # whole frame's bytes but before its delimiter, so the live decoder never had that read.
+    # Glued to the new link's first frame, S2.8 would recover it in the file
+    from mousepose.io.capture import CaptureWriter
+    from mousepose.protocol import encode_frame
+
+    def sample(seq):
+        return encode_frame(MsgType.SAMPLE, {"seq": seq, "t_us": 1000 * (seq + 1), "n": 1, "sensors": [
+            {"status": 1, "x_counts": seq, "y_counts": 0, "quality": 100}]})
+
+    def capture(reconnect: bool) -> list[int]:
+        cap = tmp_path / f"capture{reconnect}.bin"
+        with CaptureWriter(cap) as w:
+            w.write(sample(0) + sample(1))
+            w.write(sample(2)[:-1])           # the link ends before the delimiter
+            if reconnect:
+                w.new_link()
+            w.write(sample(3))                 # the new link joins at a frame start
+        return list(decode_samples(cap.read_bytes()).seq)
+
+    assert capture(reconnect=True) == [0, 1, 3]
+    assert capture(reconnect=False) == [0, 1, 2, 3]   # what the glue would have recovered
+
+
+def test_replay_across_a_reconnect_gives_the_daemons_own_trajectory(tmp_path):
+    # S11.1 (1.4, review 18's M2): a link lost and opened again within one run continues its
+    # session: the stream rules carry on across it live and in the replay alike
+    url = (f"sim://inverted_l?rig=paper3&speed=fast&end=still&outage=2.0-2.6"
+           f"&session=reconnect-replay&gt={tmp_path / 'gt.tum'}")
+    out = tmp_path / "D"
+    assert main(["run", "--port", url, "--rig", "paper3", "--out", str(out), "--frames", "6000",
+                 "--quiet"]) == 0
+    capture = out / "capture.bin"
+    assert _replay(capture, tmp_path / "r.tum") == 0
+
+    daemon, replay = read_tum(out / "pose.tum"), read_tum(tmp_path / "r.tum")
+    _assert_same_trajectory(daemon, replay)
+    place = place_frames(decode_samples(capture.read_bytes()))
+    assert place.lost.sum() > 100 and place.reboot.sum() == 0   # the outage, and no boot
+    assert len(set(place.session.tolist())) == 1                 # one session across it

@@ -624,6 +624,26 @@ def stream_rule_vectors() -> list[dict]:
                      "6000 (BOOT INFO lost): the wrap does not fit seq, (b3)",
                      [(S, _at(326, j0 + i), ok) for i in range(3)]
                      + [(S, _at(4, 0), {"restart": True}), (S, _at(4, 1), ok)]))
+    # The same with a periodic HEALTH (n = 1) after each SAMPLE, as at frame_hz 1: pairs are
+    # next to each other among the decoded SAMPLEs alone (S6.2.4, 1.4), so the HEALTHs break
+    # no row, P = 1000 all the same and (b3) finds the boot.
+    h1 = dict(HEALTH3, n=1, sensors=HEALTH3["sensors"][:1])
+    v.append(_frames("reboot_from_the_upper_half_with_healths_between", ["S6.2.4"],
+                     "as reboot_from_the_upper_half_of_the_clock with a HEALTH after every "
+                     "SAMPLE: frames between two SAMPLEs break no pair, (b3)",
+                     [f for i in range(3) for f in ((S, _at(326, j0 + i), ok), ("HEALTH", h1, ok))]
+                     + [(S, _at(4, 0), {"restart": True}), ("HEALTH", h1, ok), (S, _at(4, 1), ok)]))
+    # P = 0 (a broken device's equal t_us): seq 0, 1, 2 one tick apart give P = 1000; seq 3
+    # and 4 at seq 2's t_us make a triple with d = 0: P = 0, which is no P. Seq 5 then comes
+    # 40 001 000 µs after seq 4: with no P only k decides (k = 1, nothing lost); the old P
+    # kept would have made it an outage by the clock (m = 40 001, lost_before 65 536).
+    t2 = _at(4, 2)["t_us"]
+    v.append(_frames("frame_step_zero_is_no_frame_step", ["S6.2.4", "S6.1.1"],
+                     "P = 1000, then two SAMPLEs at the same t_us set P = 0, no P: the next "
+                     "SAMPLE 40 s later is counted by seq alone (lost_before 0)",
+                     [(S, _at(4, 0), ok), (S, _at(4, 1), ok), (S, _at(4, 2), ok),
+                      (S, dict(_at(4, 3), t_us=t2), ok), (S, dict(_at(4, 4), t_us=t2), ok),
+                      (S, dict(_at(4, 5), t_us=t2 + 40_001_000), ok)]))
     # No boot at a seq wrap: an ANSWER INFO (tick_hz 1000, not a boot INFO), seq 65 533 ..
     # 65 535 of a boot (B = 326), 65 536 and 65 537 lost, seq 2 (j = 65 538): s = 3, d = 3000,
     # (d + s) * 1000 >= s * 10^6, no (b2); the clock up (no (b1), (b3)); k = 3: 2 lost.

@@ -224,6 +224,8 @@ class Daemon:
         except Exception:  # noqa: BLE001
             pass
         self.link = None
+        if self.capture:
+            self.capture.new_link()   # S11.1: the old link's cut frame is not kept
         self._step(force=True)
         if not self.opts.reconnect:
             self._stop = True

@@ -474,6 +474,10 @@ def _timing_ranges(f: dict) -> list[str]:
     bad = []
     if not 1 <= f["latch_delay_ns"] <= tick_ns:
         bad.append(f"latch_delay_ns {f['latch_delay_ns']} (want 1..{tick_ns:g})")
+    last = f["latch_delay_ns"] + (f["n"] - 1) * f["latch_step_ns"] + f["latch_jitter_ns"]
+    if f["n"] >= 1 and last >= tick_ns:   # S6.2.3 (1.4): every latch inside its tick, S6.1.2
+        bad.append(f"latch window ends {last} ns after the tick start for sensor {f['n'] - 1} "
+                   f"(latch_delay_ns + (n - 1) latch_step_ns + latch_jitter_ns; want < {tick_ns:g})")
     if f["sclk_period_ns"] < 100:
         bad.append(f"sclk_period_ns {f['sclk_period_ns']} (want >= 100)")
     if f["hold_ns"] < 3000:
@@ -1611,6 +1615,11 @@ def _skipped(s: Session) -> str:
         early = (a, b, gap)
     _all_skipped(s, smp)
     skip_ticks = s.info.get("resync_skip_ticks") if s.minor >= 4 else None
+    # S6.1.8, S6.2.3 (1.4, review 16's L8): a resync costs exactly resync_skip_ticks SKIPPED
+    # ticks, so a shared-clock device that states 0 skips none (wiring 2: S6.1.8's own check)
+    expect(not (skip_ticks == 0 and runs and s.info.get("wiring") != Wiring.CLOCK_PER_SENSOR),
+           f"{len(runs)} SKIPPED runs (first at seq {runs[0][0].fields['seq'] if runs else 0}) "
+           "though INFO says resync_skip_ticks 0: a resync that holds no tick skips none")
     if skip_ticks and s.info["frame_hz"] == s.info["tick_hz"]:
         off = [r for r in whole if len(r) != skip_ticks]   # S6.1.8 (1.4): not cut by loss
         expect(not off, f"a resync of {len(off[0]) if off else 0} SKIPPED ticks at seq "

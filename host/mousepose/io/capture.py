@@ -94,6 +94,13 @@ class CaptureWriter:
             os.fsync(self._fd)
             self._last_sync = now
 
+    def new_link(self) -> None:
+        """The link was lost and is opened again within this session (S11.1): the bytes after
+        the old link's last delimiter are a frame the daemon never saw end; glued to the new
+        link's first bytes, S2.8 could recover it in the file, a read the live run did not
+        have (replay = live, S11.3). Not written, as at ``close``."""
+        self._tail = b""
+
     def mark_reboot(self, seq: int, t_us: int, session_us: int) -> None:
         """S11.2: the SAMPLE (``seq``, raw ``t_us``), already written, began a new device boot
         and was placed at ``session_us``."""

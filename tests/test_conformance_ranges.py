@@ -1,0 +1,25 @@
+"""S6.2.3's ranges of INFO's timing fields as conformance judges them (protocol/spec.md), on
+INFOs taken from the vectors (written from the spec) and altered one field at a time."""
+
+import json
+
+from mousepose.device.conformance import _timing_ranges
+from mousepose.firmware.build import REPO_ROOT
+
+VECTORS = json.loads((REPO_ROOT / "protocol" / "vectors" / "vectors.json").read_text())
+INFO_N3 = next(v for v in VECTORS["vectors"] if v["name"] == "info_n3")["events"][0]["fields"]
+
+
+def test_the_vectors_info_is_in_range():
+    assert _timing_ranges(INFO_N3) == []
+
+
+def test_every_latch_of_a_sequential_build_lies_inside_its_tick():
+    # S6.2.3 (1.4, review 16's L9): latch_delay_ns + (n - 1) latch_step_ns + latch_jitter_ns
+    # < one tick; with wiring 1 the step is the sensor-to-sensor read time
+    tick_ns = 10 ** 9 // INFO_N3["tick_hz"]
+    fits = dict(INFO_N3, wiring=1, latch_delay_ns=38_300, latch_jitter_ns=1200)
+    fits["latch_step_ns"] = (tick_ns - 38_300 - 1200 - 1) // (fits["n"] - 1)
+    assert _timing_ranges(fits) == []
+    late = dict(fits, latch_step_ns=fits["latch_step_ns"] + 1)
+    assert [b for b in _timing_ranges(late) if "latch window ends" in b], _timing_ranges(late)
