@@ -391,3 +391,59 @@ def test_a_garbage_line_that_answers_its_id_during_the_boot_init(program, cpi_at
         assert reinit is not joined
     finally:
         a.close()
+
+
+# (the SET_CPI's command tick after the MCU-only reset, the ticks that write sensor 0, the
+# CONFIGURATION write's tick)
+@pytest.mark.parametrize("cpi_at, write_ticks, config_tick", [
+    # joins the reset's four writes (more than their lock left): the unlock already written at
+    # B + 1 is written again, then OPERATION_MODE, CONFIGURATION with the new code, a tick
+    # later than the reset's own; tick 9 is the ID check's PRODUCT_ID1 read (slots 3 .. 8 held
+    # none), then the set's one lock
+    (5, [5, 6, 7, 8, 10], 8),
+    # only their lock left: it waits for that lock, then its own three writes (after the ID
+    # check's read at 9)
+    (7, [5, 6, 7, 8, 10, 11, 12], 11)], ids=["joins", "waits_for_the_lock"])
+def test_set_cpi_during_an_mcu_only_resets_writes(program, cpi_at, write_ticks, config_tick):
+    # S6.1.3, S8.4.cpi (1.4, review 17's M3): after an MCU-only reset (reset_cause 0x02:
+    # H = 2, B = 4, seq 0 at 5000) the device redoes the four init writes in ticks B + 1 ..
+    # B + 4 with the build's cpi, one set of writes like any for a SET_CPI; its ACK comes
+    # after the SAMPLE of the CONFIGURATION write's tick, within 6 + resync_skip_ticks of
+    # the command's tick
+    a = App(program)
+    try:
+        a.ask(f"cycle {BOOT_TICKS}")
+        a.command(0x83, 4, (800).to_bytes(2, "little"))    # the previous life's cpi
+        a.ask("cycle 20")
+        assert a.ask("config 0") == "0"                      # CPI code 0 = 800
+        a.events()
+        a.ask("reset 0x02")
+        writes, configs = [], []
+        for tick in range(1, 20):
+            before = int(a.ask("writes 0"))
+            if tick == cpi_at:
+                a.ask("tick 1")                  # the command's tick T: applied after it
+                a.command(0x83, 5, (1600).to_bytes(2, "little"))
+                a.ask("poll")
+            else:
+                a.ask("cycle 1")
+            if int(a.ask("writes 0")) > before:
+                writes.append(tick)
+            configs.append(a.ask("config 0"))
+        assert writes == write_ticks
+        # the reset's writes restore the build's cpi (code 1 = 1000) at B + 3 unless the
+        # SET_CPI's code (3 = 1600) goes in first
+        assert configs[:4] == ["0"] * 4
+        assert configs.index("3") + 1 == config_tick <= cpi_at + 6 + 1
+        # joined, the one CONFIGURATION write has the new code; waiting, the reset's own
+        # (tick 7, code 1) came first
+        assert ("1" in configs) is (config_tick > 8)
+        events = a.events()
+        assert (events[0].type, events[0].fields["info_kind"], events[0].fields["cpi"]) == (
+            MsgType.INFO, 0, 1000)                # the build's cpi, not the previous life's
+        ack = next(k for k, e in enumerate(events) if e.type is MsgType.ACK)
+        assert events[ack].fields["value"] == 1600
+        assert [e.fields["t_us"] for e in events[1:ack]] == [
+            1000 * t for t in range(5, config_tick + 1)]
+    finally:
+        a.close()

@@ -11,6 +11,9 @@
  *   rx HEX      bytes into the command receiver
  *   unplug I / plug I
  *   config I    -> the CONFIGURATION register of sensor I's model
+ *   writes I    -> how many register writes sensor I's model has taken
+ *   reset C     the MCU resets with reset_cause C (the chips stay powered and configured;
+ *               the app's clock restarts: its first tick after this has t_us 1000)
  *   drain       -> everything the UART sent since the last drain plus what is still queued,
  *                  hex (empties the ring)
  *
@@ -24,6 +27,7 @@
 #include "fake_bus.h"
 
 static uint64_t tick_no;
+static uint64_t epoch; /* tick_no at the last MCU reset */
 static long line_bytes_per_tick = 100;
 static uint8_t sent[1 << 20];
 static size_t sent_len;
@@ -43,7 +47,7 @@ static void tick(void)
 {
     tick_no++;
     fake_bus_advance_to(tick_no * 1000000ull);
-    app_tick((uint32_t)(tick_no * 1000u), 0);
+    app_tick((uint32_t)((tick_no - epoch) * 1000u), 0);
     uart_send(line_bytes_per_tick);
 }
 
@@ -82,6 +86,13 @@ int main(void)
             printf("%u\n", fake_bus_model.s[atoi(arg)].configuration);
             fflush(stdout);
             continue;
+        } else if (!strcmp(cmd, "writes")) {
+            printf("%lu\n", (unsigned long)fake_bus_model.s[atoi(arg)].writes);
+            fflush(stdout);
+            continue;
+        } else if (!strcmp(cmd, "reset")) {
+            epoch = tick_no;
+            app_init((uint8_t)strtol(arg ? arg : "0", NULL, 0), kick);
         } else if (!strcmp(cmd, "drain")) {
             uart_send(1 << 20);
             for (size_t i = 0; i < sent_len; i++) printf("%02x", sent[i]);
