@@ -874,14 +874,20 @@ def _legal_step(s: Session, x: Event, y: Event, dt: int, period_us: float | None
     return abs(dt - k * period) <= tol_us or _overran(s, x, y, dt - k * period, tol_us)
 
 
+def _overrun_us(s: Session, x: Event, y: Event) -> float:
+    """S6.1.2.exact: what the overrun ticks HEALTH counts between SAMPLEs x and y may add to
+    the step from x to y (an overrun tick is not run and not counted towards the frame
+    period; the clock still advances). The one allowance every step check uses."""
+    return _dropped_between(s, x, y, "tick_overruns") * s.tick_us
+
+
 def _overran(s: Session, x: Event, y: Event, extra: float, tol_us: float = 0.5) -> bool:
     """S6.1.2.exact: a step from SAMPLE x to y long by ``extra`` µs is legal when that is a
-    whole number of ticks, at most the overrun ticks HEALTH counts between them (an overrun
-    tick is not run and not counted towards the frame period; the clock still advances:
-    device 10's recheck, a SET_CPI's next step 11 ticks at 10 a frame)."""
+    whole number of ticks within the overrun allowance (device 10's recheck, a SET_CPI's next
+    step 11 ticks at 10 a frame)."""
     ticks = round(extra / s.tick_us)
     return (ticks >= 1 and abs(extra - ticks * s.tick_us) <= tol_us
-            and _dropped_between(s, x, y, "tick_overruns") >= ticks)
+            and ticks * s.tick_us <= _overrun_us(s, x, y) + tol_us)
 
 
 def _off_steps(s: Session, samples: list[Event], period_us: float | None = None,
@@ -1057,7 +1063,7 @@ def _garbage_stream(s: Session) -> str:
     smp = s.obs.ok(MsgType.SAMPLE, start - 1, end)
     gaps = _steps(smp)
     # S8.2 (review 16's M3): ticks that overran (counted in HEALTH) shorten the window's grid
-    over = (_dropped_between(s, smp[0], smp[-1], "tick_overruns")
+    over = (round(_overrun_us(s, smp[0], smp[-1]) / s.tick_us)
             if len(gaps) < 3 and len(smp) >= 2 else 0)
     need = min(3, max(0, int((window_us - over * s.tick_us) // s.period_us) - 1))
     expect(len(gaps) >= need, f"{len(smp)} SAMPLEs in {window_us / 1e6:g} s of device time after "
@@ -1066,9 +1072,8 @@ def _garbage_stream(s: Session) -> str:
     # a step longer than its seq step's frame periods (plus a tick, plus the overrun ticks
     # HEALTH counted: S6.1.2.exact) is a pause
     late = [g for g, a, b in zip(gaps, smp, smp[1:])
-            if g > ((b.fields["seq"] - a.fields["seq"]) % SEQ_MOD) * s.period_us + s.tick_us
-            and g > ((b.fields["seq"] - a.fields["seq"]) % SEQ_MOD) * s.period_us
-            + _dropped_between(s, a, b, "tick_overruns") * s.tick_us]
+            if g > ((b.fields["seq"] - a.fields["seq"]) % SEQ_MOD) * s.period_us
+            + max(s.tick_us, _overrun_us(s, a, b))]
     expect(not late, f"the stream paused while garbage came in: t_us steps {late[:3]} "
                      f"(frame period {s.period_us:g} us)")
     s.obs.fence()   # the NAKs are not left for the next check
@@ -1217,11 +1222,10 @@ def _t_us(s: Session) -> str:
             if k > 1 and not _damaged_between(s, a, b) and _dropped_between(s, a, b) < k - 1:
                 continue   # a seq gap no counter or damage accounts for: S6.1.1.seq's, once
             late = g - k * s.period_us
-            over = late / s.tick_us
-            if abs(late) > tol and not (
-                    0 < late <= _dropped_between(s, a, b, "tick_overruns") * s.tick_us + 0.5
-                    and (s.minor < 4 or abs(over - round(over)) * s.tick_us < 0.5)):
-                bad.append((g, k))   # S6.1.2.exact: an overrun tick moves the SAMPLEs after it
+            # S6.1.2.exact: an overrun tick moves the SAMPLEs after it, by whole ticks at 1.4
+            if abs(late) > tol and not (_overran(s, a, b, late) if s.minor >= 4
+                                        else 0 < late <= _overrun_us(s, a, b) + 0.5):
+                bad.append((g, k))
     expect(gaps, "no two SAMPLEs of one boot")
     expect(not bad, f"{len(bad)} t_us steps off by more than {tol:g} us, e.g. "
                     + ", ".join(f"{g} us over {k} seq step(s)" for g, k in bad[:3])
