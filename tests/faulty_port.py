@@ -106,12 +106,21 @@ DEVICE10B_FAULTS = {
                      "run is flagged SKIPPED too: the fallback resync twice as often as INFO says",
 }
 
+# device 11's findings (issue 26, /work/device11/report.md): legal behaviour the suite failed
+# and broken rules it let through (tests/test_conformance_device11.py)
+DEVICE11_FAULTS = {
+    "as_1_3_sample_between": "legal: a 1.3 device (version 0x13 on every frame, INFO of 1.3's "
+                             "21 + 2n bytes) that sends a SAMPLE between GET_INFO's ACK and its "
+                             "INFO (S6.2.1: a 1.3 or older device may)",
+}
+
 SENSOR0 = 9   # body offset of sensor 0's status in a SAMPLE (header 2, seq 2, t_us 4, n 1)
 
 
 class FaultyPort:
     def __init__(self, inner, fault: str):
-        assert fault in FAULTS or fault in GYRO_FAULTS or fault in DEVICE10B_FAULTS, fault
+        assert fault in FAULTS or fault in GYRO_FAULTS or fault in DEVICE10B_FAULTS \
+            or fault in DEVICE11_FAULTS, fault
         self.inner = inner
         self.fault = fault
         self._dec = StreamDecoder()
@@ -139,6 +148,8 @@ class FaultyPort:
         self._extra_at: int | None = None          # fallback_fast: t_us of the added run
         self._in_run = False                       # fallback_fast: the last SAMPLE SKIPPED
         self._boot_info = b""                      # boot_info_twice: the first BOOT INFO
+        self._held_info = b""       # as_1_3_sample_between: the answer INFO, out after a SAMPLE
+        self._ack_of_get_info = False   # as_1_3_sample_between: the last frame was its ACK
 
     # -- host -> device -----------------------------------------------------------------
     def write(self, data: bytes) -> int:
@@ -201,6 +212,8 @@ class FaultyPort:
                     frame = self._reorder(e, frame)
                 if self.fault == "info_before_ack":
                     frame = self._swap_info(e, frame)
+                if self.fault == "as_1_3_sample_between":
+                    frame = self._sample_between(e, frame)
                 if self.fault == "late_ping_ack":
                     frame = self._hold_late(e, frame)
                 self._out += frame
@@ -238,6 +251,19 @@ class FaultyPort:
             return b""
         held, self._held_ack = self._held_ack, b""
         return frame + held
+
+    def _sample_between(self, e, frame: bytes) -> bytes:
+        """as_1_3_sample_between: the INFO right after a GET_INFO's ACK waits for the next
+        SAMPLE and follows it."""
+        after_ack = self._ack_of_get_info
+        self._ack_of_get_info = e.type is MsgType.ACK and e.fields["cmd"] == MsgType.GET_INFO
+        if e.type is MsgType.INFO and after_ack:
+            self._held_info = frame
+            return b""
+        if e.type is MsgType.SAMPLE and self._held_info:
+            held, self._held_info = self._held_info, b""
+            return frame + held
+        return frame
 
     def _rewrite(self, e, body: bytearray) -> bool:
         """Apply the fault to one good frame; False drops it."""
@@ -322,6 +348,10 @@ class FaultyPort:
             body[0] = 0x10
             if t is MsgType.INFO:
                 del body[2 + 20 + 2 * body[2 + 3]:-2]   # 1.0's INFO ends with the sensors
+        if f == "as_1_3_sample_between":
+            body[0] = 0x13
+            if t is MsgType.INFO:
+                del body[2 + 21 + 2 * body[2 + 3]:-2]   # 1.3's INFO ends with board
         if f == "clock_from_zero" and t in (MsgType.SAMPLE, MsgType.HEALTH):
             at = 4 if t is MsgType.SAMPLE else 2
             v = (int.from_bytes(body[at:at + 4], "little") - self._tick_us) % (1 << 32)

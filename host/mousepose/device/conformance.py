@@ -547,6 +547,17 @@ def _answer_first(s: Session) -> str:
                           and e.fields.get("info_tag") == tag))]
         expect(not early, f"a {what.name} came before the ACK of {mtype.name} (S8.1: the ACK "
                           "first)")
+        if after.type is not what and _between_allowed(s, what, after):
+            # S6.2.1: before 1.4 a SAMPLE or periodic HEALTH may come between GET_INFO's ACK
+            # and its INFO (1.0 set no order for GET_HEALTH's either): the first one after
+            info, j2 = s.obs.find(i + 1, lambda e: e.type is what, f"{what.name} after the "
+                                  f"{mtype.name} ACK")
+            between = [e.type.name for e in s.obs.events(i + 1, j2) if e.ok]
+            expect(all(_between_allowed(s, what, e) for e in s.obs.events(i + 1, j2) if e.ok),
+                   f"the {what.name} after the {mtype.name} ACK follows {between}")
+            told.append(f"{mtype.name}: ACK, {len(between)} SAMPLE/HEALTH (legal at 1.{s.minor}), "
+                        f"then {what.name}")
+            continue
         damaged = len(s.obs.damaged(i + 1, j))
         if after.type is not what and damaged:
             raise _Inconclusive(f"the message after the {mtype.name} ACK is {after.type.name}, "
@@ -556,6 +567,18 @@ def _answer_first(s: Session) -> str:
                                    "next frame)")
         told.append(f"{mtype.name}: ACK then {what.name}")
     return "; ".join(told)
+
+
+def _between_allowed(s: Session, what: MsgType, e: Event) -> bool:
+    """S6.2.1 (1.4: "a SAMPLE or periodic HEALTH between an ACK and its INFO: a 1.3 or older
+    device may send one there"): frame ``e`` may sit between the ACK of a GET_INFO (``what``
+    INFO) or GET_HEALTH (``what`` HEALTH) and its answer at the device's minor. From 1.1 the
+    answering HEALTH is the next message after its ACK (S7.6); at 1.4 both are (S8.1)."""
+    if s.minor >= 4:
+        return False
+    if what is MsgType.INFO:
+        return e.type in (MsgType.SAMPLE, MsgType.HEALTH)
+    return s.minor == 0 and e.type is MsgType.SAMPLE
 
 
 def _reset_cause(s: Session) -> str:

@@ -1,0 +1,21 @@
+"""Device 11's findings (issue 26, /work/device11/report.md: a device written from spec.md
+alone): legal behaviour the suite failed and broken rules it let through.
+
+Devices are the real firmware on the virtual rig behind ``FaultyPort`` (tests/faulty_port.py),
+altered the way the finding says."""
+
+from faulty_port import DEVICE11_FAULTS, FaultyPort
+from mousepose.device.conformance import Verdict
+from test_conformance_vrig import STILL, _failed, _lines, _report
+
+
+def test_a_1_3_device_may_send_a_sample_between_get_infos_ack_and_its_info():
+    # S6.2.1 (1.4: "a SAMPLE or periodic HEALTH between an ACK and its INFO (a 1.3 or older
+    # device may send one there)"): S8.1.answer_first FAILed it as a 1.4 device
+    assert "as_1_3_sample_between" in DEVICE11_FAULTS
+    report = _report(STILL, lambda p: FaultyPort(p, "as_1_3_sample_between"), byte_exact=True)
+
+    assert not _failed(report), _lines(report, Verdict.FAIL, Verdict.INCONCLUSIVE)
+    first = next(r for r in report.results if r.id == "S8.1.answer_first")
+    assert first.verdict is Verdict.PASS and "legal at 1.3" in first.evidence, first.evidence
+    assert "protocol 1.3" in next(r.evidence for r in report.results if r.id == "S6.2.fields")
