@@ -112,6 +112,10 @@ DEVICE11_FAULTS = {
     "as_1_3_sample_between": "legal: a 1.3 device (version 0x13 on every frame, INFO of 1.3's "
                              "21 + 2n bytes) that sends a SAMPLE between GET_INFO's ACK and its "
                              "INFO (S6.2.1: a 1.3 or older device may)",
+    "as_1_3_big_buffer": "legal: a 1.3 device (as above, no SAMPLE between) whose command "
+                         "buffer holds 600 bytes: a 300-byte run is one frame, NAK FRAMING",
+    "big_buffer": "a 1.4 device whose command buffer holds 600 bytes (S8.3: at most 255): a "
+                  "300-byte run is one frame, NAK FRAMING",
 }
 
 SENSOR0 = 9   # body offset of sensor 0's status in a SAMPLE (header 2, seq 2, t_us 4, n 1)
@@ -174,6 +178,11 @@ class FaultyPort:
             # the glued run's last code byte changed: the real firmware's search finds nothing
             b = data[-2]
             data = data[:-2] + bytes([b ^ 1 or b ^ 2]) + b"\x00"
+        if self.fault in ("as_1_3_big_buffer", "big_buffer") and any(
+                len(run) > 255 for run in data.split(b"\x00")):
+            # the whole run fits the buffer: decoded as one frame, 0x55... is no COBS frame
+            self._answer(0, 0, NakReason.FRAMING)
+            return len(data)
         if self.fault == "no_length_check":
             long = [e for e in events if e.status.name == "BAD_LENGTH"]
             for e in long:
@@ -348,7 +357,7 @@ class FaultyPort:
             body[0] = 0x10
             if t is MsgType.INFO:
                 del body[2 + 20 + 2 * body[2 + 3]:-2]   # 1.0's INFO ends with the sensors
-        if f == "as_1_3_sample_between":
+        if f in ("as_1_3_sample_between", "as_1_3_big_buffer"):
             body[0] = 0x13
             if t is MsgType.INFO:
                 del body[2 + 21 + 2 * body[2 + 3]:-2]   # 1.3's INFO ends with board

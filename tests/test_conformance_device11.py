@@ -19,3 +19,14 @@ def test_a_1_3_device_may_send_a_sample_between_get_infos_ack_and_its_info():
     first = next(r for r in report.results if r.id == "S8.1.answer_first")
     assert first.verdict is Verdict.PASS and "legal at 1.3" in first.evidence, first.evidence
     assert "protocol 1.3" in next(r.evidence for r in report.results if r.id == "S6.2.fields")
+
+
+def test_a_command_buffer_over_255_bytes_is_legal_before_1_4_only():
+    # S8.3 (1.4): a command buffer holds 16 .. 255 bytes; device 11's 600-byte one answered the
+    # suite's 300-byte run NAK FRAMING, which no older minor forbade
+    old = _report(STILL, lambda p: FaultyPort(p, "as_1_3_big_buffer"), byte_exact=True,
+                  only=["S8.3", "S6.2.fields"])
+    assert not _failed(old), _lines(old, Verdict.FAIL, Verdict.INCONCLUSIVE)
+    assert {r.id: r.verdict for r in old.results}["S8.3.oversize"] is Verdict.NA
+    new = _report(STILL, lambda p: FaultyPort(p, "big_buffer"), byte_exact=True, only=["S8.3"])
+    assert _failed(new) == {"S8.3.oversize"}, _lines(new, Verdict.FAIL, Verdict.INCONCLUSIVE)

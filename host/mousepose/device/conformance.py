@@ -1034,6 +1034,16 @@ def _glued(s: Session) -> str:
 
 @check("S8.3", "oversize", "a frame longer than the command buffer gets NAK OVERSIZE")
 def _oversize(s: Session) -> str:
+    # S8.3 (1.4): a command buffer holds 16 .. 255 bytes, so 300 are OVERSIZE at every 1.4
+    # device; an older minor set no upper bound (device 11's 600-byte buffer answered FRAMING)
+    if s.minor < 4:
+        answers, _, _ = s.obs.probe(b"\x55" * 300 + b"\x00")
+        expect(len(answers) == 1 and answers[0].type is MsgType.NAK,
+               f"{[(a.type.name, a.fields) for a in answers]} to one 300-byte run (want one NAK)")
+        if answers[0].fields["reason"] != NakReason.OVERSIZE:
+            raise NotApplicable(f"NAK reason {answers[0].fields['reason']} to a 300-byte run: a "
+                                f"1.{s.minor} device's command buffer may hold it")
+        return "NAK OVERSIZE, the only answer"
     return _nak(s, b"\x55" * 300 + b"\x00", NakReason.OVERSIZE, 0, 0)
 
 
