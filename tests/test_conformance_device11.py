@@ -4,8 +4,10 @@ alone): legal behaviour the suite failed and broken rules it let through.
 Devices are the real firmware on the virtual rig behind ``FaultyPort`` (tests/faulty_port.py),
 altered the way the finding says."""
 
+import pytest
+
 from faulty_port import DEVICE11_FAULTS, FaultyPort
-from mousepose.device.conformance import Verdict
+from mousepose.device.conformance import Verdict, _Fail
 from test_conformance_vrig import STILL, _failed, _lines, _report
 
 
@@ -30,3 +32,21 @@ def test_a_command_buffer_over_255_bytes_is_legal_before_1_4_only():
     assert {r.id: r.verdict for r in old.results}["S8.3.oversize"] is Verdict.NA
     new = _report(STILL, lambda p: FaultyPort(p, "big_buffer"), byte_exact=True, only=["S8.3"])
     assert _failed(new) == {"S8.3.oversize"}, _lines(new, Verdict.FAIL, Verdict.INCONCLUSIVE)
+
+
+def test_a_health_before_the_boots_first_sample_at_one_frame_a_second():
+    # S6.3.2, S7.6 (device 11's b23): at frame_hz 1 the first periodic HEALTH (tick B +
+    # tick_hz) may go out before seq 0, produced in the same tick; the pair is judged from the
+    # first HEALTH with a SAMPLE of its boot before it, not FAILed for "no SAMPLE before"
+    from mousepose.device.conformance import _health
+    from test_conformance_device9 import _health as health, _sample, _session
+    from mousepose.protocol import ST_OK
+
+    events = []
+    for k in range(4):
+        events += [health(1_000_000 * (k + 1), 1000 * (k + 1), sent=k),
+                   _sample(k, 1_000_000 * (k + 1), (ST_OK, 0))]
+    assert "2 produced between two HEALTHs" in _health(_session(events, frame_hz=1))
+    events[-2] = health(4_000_000, 4000, sent=4)      # one SAMPLE too many in HEALTH's count
+    with pytest.raises(_Fail, match="HEALTH says 3 SAMPLEs produced"):
+        _health(_session(events, frame_hz=1))

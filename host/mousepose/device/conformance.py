@@ -1827,13 +1827,28 @@ def _health_period(s: Session) -> str:
 
 @check("S6.3.2", "produced", "frames_sent + frames_dropped moves exactly like seq")
 def _health(s: Session) -> str:
-    w, hs = _periodic_healths(s)
-    (j1, h1), (j2, h2) = hs[0], hs[-1]
+    hs = _periodic_healths(s)[1]
+    boots = _boots(s)
 
-    def last_seq(j):   # the newest SAMPLE before a HEALTH in stream order (queued before it)
-        smp = s.obs.ok(MsgType.SAMPLE, w.start, j)
-        expect(smp, "no SAMPLE before the HEALTH in the window")
-        return smp[-1].fields["seq"]
+    def before(j: int) -> int | None:
+        """The newest SAMPLE of HEALTH j's boot before it (queued before it), its log index."""
+        for k in range(j - 1, -1, -1):
+            if boots.of[k] != boots.of[j]:
+                return None
+            e = s.obs.log[k].event
+            if e.ok and e.type is MsgType.SAMPLE and not e.other_n:
+                return k
+        return None
+
+    # at frame_hz 1 a boot's first periodic HEALTH may come before its first SAMPLE (device
+    # 11's b23): the pair starts at the first HEALTH with a SAMPLE of its boot before it
+    first = next((k for k, (j, _) in enumerate(hs) if before(j) is not None), len(hs))
+    if first >= len(hs) - 1:
+        raise NotApplicable("no two unsolicited HEALTHs with a SAMPLE of their boot before them")
+    (j1, h1), (j2, h2) = hs[first], hs[-1]
+
+    def last_seq(j):
+        return s.obs.log[before(j)].event.fields["seq"]
     f1, f2 = h1.fields, h2.fields
     produced = ((f2["frames_sent"] + f2["frames_dropped"]) - (f1["frames_sent"] + f1["frames_dropped"])) % WRAP32
     by_seq = (last_seq(j2) - last_seq(j1)) % SEQ_MOD
@@ -1843,7 +1858,7 @@ def _health(s: Session) -> str:
     def dropped(k: int) -> int:
         now = hs[k][1].fields["frames_dropped"]
         return (now - hs[k - 1][1].fields["frames_dropped"]) % WRAP32 if k else now
-    d1, d2 = dropped(0), dropped(len(hs) - 1)
+    d1, d2 = dropped(first), dropped(len(hs) - 1)
     if by_seq - d1 <= produced <= by_seq + d2:
         by_seq = produced
     damaged = len(s.obs.damaged(j1, j2))
