@@ -50,3 +50,23 @@ def test_a_health_before_the_boots_first_sample_at_one_frame_a_second():
     events[-2] = health(4_000_000, 4000, sent=4)      # one SAMPLE too many in HEALTH's count
     with pytest.raises(_Fail, match="HEALTH says 3 SAMPLEs produced"):
         _health(_session(events, frame_hz=1))
+
+
+def test_samples_dropped_across_a_health_count_from_the_health_before_the_last_sent_one():
+    # S6.3.2 (1.4, review 19's M3): at 10 frames/s seq 0 .. 14 sent, 15 .. 29 dropped and
+    # counted, HEALTHs at 1, 2 and 3 s: the last SAMPLE received before the 3 s HEALTH (seq 14)
+    # came before the 2 s one, so the drops seq cannot show there (15) run from the 1 s
+    # HEALTH, not from the 2 s one (10)
+    from mousepose.device.conformance import _health
+    from test_conformance_device9 import _health as health, _sample, _session
+    from mousepose.protocol import ST_OK
+
+    def stream(sent_at_3s):
+        smp = {k: _sample(k, 100_000 * (k + 1), (ST_OK, 0)) for k in range(15)}
+        out = [smp[k] for k in range(10)] + [health(1_000_000, 1000, sent=10)]
+        out += [smp[k] for k in range(10, 15)] + [health(2_000_000, 2000, sent=15, dropped=5)]
+        return out + [health(3_000_000, 3000, sent=sent_at_3s, dropped=15)]
+
+    assert "20 produced between two HEALTHs" in _health(_session(stream(15), frame_hz=10))
+    with pytest.raises(_Fail, match="HEALTH says 21 SAMPLEs produced"):
+        _health(_session(stream(16), frame_hz=10))      # one SAMPLE sent that never came

@@ -680,6 +680,19 @@ def stream_rule_vectors() -> list[dict]:
                      "the same with the ACK damaged: e = 49 against the old P, a false boot",
                      [(S, f, ok) for f in old] + [("DAMAGED", A, rate)]
                      + [(S, new[0], {"restart": True}), (S, new[1], ok), (S, new[2], ok)]))
+    # S6.1.1's clock count uses S6.2.4's one P, the ACK-set one included: seq 0, 1, 2 at 1000
+    # frames/s (P = 1000), the decoded ACK of SET_FRAME_RATE 100 sets P = 10 000 at once, seq 3
+    # one new period later, then 40 000 SAMPLEs lost: seq 40 004 is 40 001 periods of 10 000 µs
+    # after seq 3: k = 40 001, m = 40 001, lost_before 40 000 (with P = 1000 still, m would be
+    # 400 010 and lost_before 367 680).
+    t3 = _at(4, 2)["t_us"] + 10_000
+    v.append(_frames("outage_after_a_frame_rate_ack", ["S6.1.1", "S6.2.4"],
+                     "P = 1000, the ACK of SET_FRAME_RATE 100 sets P = 10 000 at once, one new "
+                     "SAMPLE, then 40 000 lost: lost_before 40 000 by the new P",
+                     [(S, _at(4, 0), ok), (S, _at(4, 1), ok), (S, _at(4, 2), ok),
+                      (A, _ack(0x82, 100), ok), (S, dict(_at(4, 3), t_us=t3), ok),
+                      (S, dict(_at(4, 40_004), t_us=t3 + 40_001 * 10_000),
+                       {"lost_before": 40_000})]))
     # E (S6.2.4 (b3), S8.4.cpi): frame_hz 1 (1000 ticks a SAMPLE; seq k at tick 326 + 1000 (k +
     # 1)), seq 4290 .. 4293 (P = 10^6), a at tick K = 4 294 326 (t_us 4 294 326 000); two
     # SET_CPIs each close a frame 3 ticks early (ticks K + 3, K + 6: seq 4294, 4295, both

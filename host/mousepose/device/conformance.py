@@ -1853,12 +1853,20 @@ def _health(s: Session) -> str:
     produced = ((f2["frames_sent"] + f2["frames_dropped"]) - (f1["frames_sent"] + f1["frames_dropped"])) % WRAP32
     by_seq = (last_seq(j2) - last_seq(j1)) % SEQ_MOD
     # S6.3.2 (1.4): SAMPLEs the device dropped after the last one it sent before a HEALTH are
-    # in that HEALTH's count but not in seq: at most its frames_dropped increase over the
-    # HEALTH before it (none: since the counters' reset)
-    def dropped(k: int) -> int:
-        now = hs[k][1].fields["frames_dropped"]
-        return (now - hs[k - 1][1].fields["frames_dropped"]) % WRAP32 if k else now
-    d1, d2 = dropped(first), dropped(len(hs) - 1)
+    # in that HEALTH's count but not in seq: at most its frames_dropped less that of the last
+    # HEALTH before that SAMPLE (none: since the counters' reset; review 19's M3: not the
+    # HEALTH right before it when every SAMPLE between the two was dropped)
+    def dropped(j: int, h: Event) -> int:
+        was = 0
+        for k in range(before(j) - 1, -1, -1):
+            e = s.obs.log[k].event
+            if boots.of[k] != boots.of[j]:
+                break
+            if e.ok and e.type is MsgType.HEALTH:
+                was = e.fields["frames_dropped"]
+                break
+        return (h.fields["frames_dropped"] - was) % WRAP32
+    d1, d2 = dropped(j1, h1), dropped(j2, h2)
     if by_seq - d1 <= produced <= by_seq + d2:
         by_seq = produced
     damaged = len(s.obs.damaged(j1, j2))
