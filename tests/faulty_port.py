@@ -116,6 +116,7 @@ DEVICE11_FAULTS = {
                          "buffer holds 600 bytes: a 300-byte run is one frame, NAK FRAMING",
     "big_buffer": "a 1.4 device whose command buffer holds 600 bytes (S8.3: at most 255): a "
                   "300-byte run is one frame, NAK FRAMING",
+    "drop_ping": "a PING whose token is 1 mod 3 is never answered",
 }
 
 SENSOR0 = 9   # body offset of sensor 0's status in a SAMPLE (header 2, seq 2, t_us 4, n 1)
@@ -160,6 +161,9 @@ class FaultyPort:
         events = self._host_dec.feed(data)
         ok = [e for e in events if e.ok]
         self._waiting += len(events)
+        if self.fault == "drop_ping" and any(
+                e.type is MsgType.PING and e.fields["token"] % 3 == 1 for e in ok):
+            return len(data)
         if self.fault == "ignore_ping_token" and any(
                 e.type is MsgType.PING and e.fields["token"] == 0xDEADBEEF for e in ok):
             return len(data)

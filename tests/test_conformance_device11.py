@@ -70,3 +70,12 @@ def test_samples_dropped_across_a_health_count_from_the_health_before_the_last_s
     assert "20 produced between two HEALTHs" in _health(_session(stream(15), frame_hz=10))
     with pytest.raises(_Fail, match="HEALTH says 21 SAMPLEs produced"):
         _health(_session(stream(16), frame_hz=10))      # one SAMPLE sent that never came
+
+
+def test_an_unanswered_ping_in_the_handshake_fails_s8_1_not_s6_2():
+    # device 11's drop_ping: the handshake's PINGs (the link's round trip) are the first
+    # commands; one never answered stops the run, and the one result names S8.1's rule
+    report = _report(STILL, lambda p: FaultyPort(p, "drop_ping"), byte_exact=True)
+
+    assert _failed(report) == {"S8.1.ping"}, _lines(report, Verdict.FAIL, Verdict.INCONCLUSIVE)
+    assert "no answer to PING" in report.results[0].evidence

@@ -2282,6 +2282,13 @@ def run_checks(link: DeviceLink, only: list[str] | None = None, seconds: float =
                          + ", ".join(f"{k} {v}" for k, v in sorted(why.items()))
                          + ") on a link that cannot damage bytes: the device's framing, CRC, "
                          "version or lengths (S3.2, S4.1, S5.3)")
+        if evidence.startswith("no answer to PING"):
+            # S8.1: every command answered (device 11's drop_ping: cited S6.2.fields)
+            ping = next(c for c in CHECKS if c.id == "S8.1.ping")
+            return Report([Result(ping.id, ping.clause, ping.title, verdict,
+                                  evidence + " during the handshake: the device answers every "
+                                  "command frame with exactly one ACK or NAK")],
+                          obs.figures, NOT_CHECKABLE)
         return Report([Result("S6.2.fields", "S6.2", "INFO on request", verdict, evidence)],
                       obs.figures, NOT_CHECKABLE)
     session = Session(obs, dict(info), seconds, host_clock)
