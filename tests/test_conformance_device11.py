@@ -79,3 +79,51 @@ def test_an_unanswered_ping_in_the_handshake_fails_s8_1_not_s6_2():
 
     assert _failed(report) == {"S8.1.ping"}, _lines(report, Verdict.FAIL, Verdict.INCONCLUSIVE)
     assert "no answer to PING" in report.results[0].evidence
+
+
+def test_a_set_cpi_acked_before_its_configuration_write_fails_cpi_order():
+    # S8.4.cpi (device 11's cpi_ack_early): ACKed at once, its CONFIGURATION written later and
+    # no SAMPLE closing the old cpi's interval, so every step across the ACK looks like one
+    # frame period. The ACK must follow a SAMPLE at least 2 ticks after the newest SAMPLE the
+    # host had when it sent the command (the command's tick is no earlier than that one's)
+    from mousepose.device.conformance import _cpi_step
+    from mousepose.protocol import MsgType, ST_OK, encode_frame
+    from test_conformance_device9 import _Scripted, _scripted_session
+
+    class Device(_Scripted):
+        def __init__(self, early: bool):
+            super().__init__(hold=0, period=10)     # 100 frames/s at 1 kHz: S8.4.cpi's rate
+            self.early, self.config_at = early, None
+
+        def send(self, mtype, **args):
+            if mtype is not MsgType.SET_CPI:
+                return super().send(mtype, **args)
+            tag = self.next_tag()
+            ack = encode_frame(MsgType.ACK, {"tag": tag, "cmd": int(mtype), "value": args["cpi"]})
+            if self.early:
+                self.out += ack
+            else:            # unlock at T + 1, CONFIGURATION at T + 2: its SAMPLE, then the ACK
+                self.config_at, self.ack = self.tick + 2, ack
+            return tag
+
+        def poll(self):
+            if self.config_at == self.tick + 1:
+                self.tick += 1
+                self.out += encode_frame(MsgType.SAMPLE, {
+                    "seq": self.seq, "t_us": 1000 * self.tick, "sensors": [
+                        {"status": ST_OK, "x_counts": 0, "y_counts": 0, "quality": 30}]})
+                self.seq += 1
+                self.out += self.ack
+                self.hold, self.config_at = self.tick, None   # the grid goes on from here
+                data, self.out = bytes(self.out), bytearray()
+                return self.decoder.feed(data)
+            return super().poll()
+
+    right = _scripted_session(Device(early=False))
+    right.obs.wait_device_time(50_000)
+    step, seqs, _ = _cpi_step(right, 1600)
+    assert (step, seqs) == (10_000, 1)
+    early = _scripted_session(Device(early=True))
+    early.obs.wait_device_time(50_000)
+    with pytest.raises(_Fail, match="at least 2 ticks after the command's tick"):
+        _cpi_step(early, 1600)

@@ -866,6 +866,8 @@ CPI_DIV = 10    # S8.4.cpi is judged at tick_hz / 10: the closing SAMPLE comes e
 def _cpi_step(s: Session, cpi: int) -> tuple[int, int, tuple[Event, Event]]:
     """SET_CPI; (t_us step, seq step, the two SAMPLEs) from the last SAMPLE before its ACK to
     the first after."""
+    sent = s.obs.mark()
+    had = s.obs.ok(MsgType.SAMPLE, max(0, sent - 200), sent)   # this host's newest, at sending
     ans, i = s.command(MsgType.SET_CPI, cpi=cpi)
     expect(ans.type is MsgType.ACK and ans.fields["value"] == cpi,
            f"SET_CPI {cpi}: {ans.type.name} {ans.fields}")
@@ -876,6 +878,17 @@ def _cpi_step(s: Session, cpi: int) -> tuple[int, int, tuple[Event, Event]]:
     expect(before and len(after) >= 2, f"{len(before)} SAMPLEs before and {len(after)} after "
                                        "the ACK")
     a, b = before[-1], after[0]
+    if had and (b.fields["seq"] - a.fields["seq"]) % SEQ_MOD == 1:
+        # S8.4.cpi: the ACK follows the SAMPLE that closes the old cpi's interval, produced in
+        # the CONFIGURATION write's tick, 2 .. 6 + r ticks after the command's tick, which is
+        # no earlier than the tick of the newest SAMPLE this host had when it sent (device 11's
+        # cpi_ack_early: ACKed at once, so the SAMPLE before the ACK was that one)
+        ahead = (a.fields["t_us"] - had[-1].fields["t_us"]) % WRAP32
+        expect(ahead >= 2 * s.tick_us - 0.5 and ahead < WRAP32 // 2,
+               f"the ACK of SET_CPI {cpi} follows the SAMPLE at t_us {a.fields['t_us']}, "
+               f"{ahead} us after the newest SAMPLE this host had when it sent the command "
+               f"(t_us {had[-1].fields['t_us']}): the CONFIGURATION write, whose SAMPLE the ACK "
+               "follows, is at least 2 ticks after the command's tick")
     off = _off_steps(s, after, tol_us=0.5)   # exact: t_us counts whole ticks
     expect(not off, f"t_us steps {sorted(set(off))} after the ACK of SET_CPI, want "
                     f"{s.period_us:g} us")
