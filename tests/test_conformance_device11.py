@@ -127,3 +127,15 @@ def test_a_set_cpi_acked_before_its_configuration_write_fails_cpi_order():
     early.obs.wait_device_time(50_000)
     with pytest.raises(_Fail, match="at least 2 ticks after the command's tick"):
         _cpi_step(early, 1600)
+
+
+def test_a_boot_at_the_head_of_the_log_without_its_boot_info_is_inconclusive():
+    # S6.2.1 (device 11's no_boot_info, a device that boots as the port opens): the log's first
+    # SAMPLE is seq 0 a few hundred ms after reset, with no BOOT INFO before it. A port opened
+    # between a BOOT INFO and seq 0 looks the same, so INCONCLUSIVE, not NOT APPLICABLE
+    report = _report(STILL, lambda p: FaultyPort(p, "no_boot_info"), byte_exact=True,
+                     only=["S6.2.1"])
+    verdict = {r.id: (r.verdict, r.evidence) for r in report.results}
+    assert verdict["S6.2.1.boot_info"][0] is Verdict.INCONCLUSIVE, verdict["S6.2.1.boot_info"]
+    assert "a boot's first by its clock" in verdict["S6.2.1.boot_info"][1]
+    assert not _failed(report), _lines(report, Verdict.FAIL)

@@ -452,6 +452,17 @@ def _boot_first(s: Session) -> str:
         raise _Certain("; ".join(told[:2]))
     n = len(boots.starts) + boots.head_seen
     if not n:
+        first = next((x.event for x in log if x.event.ok and x.event.type is MsgType.SAMPLE
+                      and not x.event.other_n), None)
+        if first is not None and first.fields["seq"] == 0 \
+                and first.fields["t_us"] <= BOOT_FIRST_MAX_US + s.period_us:
+            # device 11's no_boot_info: a boot's first SAMPLE by its clock (S7.2: t_us(seq 0)
+            # = (B + tick_hz / frame_hz) ticks), no BOOT INFO before it. A link opened between
+            # the BOOT INFO and seq 0 looks the same, so not a FAIL
+            raise _Inconclusive(f"the log's first SAMPLE is seq 0 at t_us {first.fields['t_us']}, "
+                                "a boot's first by its clock, with no BOOT INFO before it: the "
+                                "port opened between the BOOT INFO and seq 0, or the device sent "
+                                "none (reset the device with the port open to judge it)")
         raise NotApplicable("no boot seen (the log began in a running boot, none began since)")
     return (f"{n} boot(s) seen ({'the first at the head of the log, ' if boots.head_seen else ''}"
             f"{len(boots.starts)} during the run), each with its BOOT INFO before its first SAMPLE")
@@ -860,6 +871,9 @@ def _cpi(s: Session) -> str:
 
 
 CPI_TRIES = 3
+# S7.2: a boot's first SAMPLE is (B + tick_hz / frame_hz) ticks after reset; B is the boot
+# hold (at most 320 ms + the long resync's 10.25 ms from sleep) plus the boot init's ticks
+BOOT_FIRST_MAX_US = 1_000_000
 CPI_DIV = 10    # S8.4.cpi is judged at tick_hz / 10: the closing SAMPLE comes early, visibly
 
 
