@@ -117,6 +117,11 @@ DEVICE11_FAULTS = {
     "big_buffer": "a 1.4 device whose command buffer holds 600 bytes (S8.3: at most 255): a "
                   "300-byte run is one frame, NAK FRAMING",
     "drop_ping": "a PING whose token is 1 mod 3 is never answered",
+    "sample_tus_early": "every SAMPLE's t_us is the start of the tick before its newest (HEALTH's "
+                        "are right)",
+    "as_1_5_gyroless": "legal: a 1.5 device without a gyro (version 0x15; S6.1.9.1: every SAMPLE "
+                       "with the block, status 0x02 and sums 0, then a later-minor byte; INFO "
+                       "and HEALTH with a byte more)",
 }
 
 SENSOR0 = 9   # body offset of sensor 0's status in a SAMPLE (header 2, seq 2, t_us 4, n 1)
@@ -161,6 +166,8 @@ class FaultyPort:
         events = self._host_dec.feed(data)
         ok = [e for e in events if e.ok]
         self._waiting += len(events)
+        if self.fault == "as_1_5_gyroless":
+            data = self._as_own_minor(data)
         if self.fault == "drop_ping" and any(
                 e.type is MsgType.PING and e.fields["token"] % 3 == 1 for e in ok):
             return len(data)
@@ -197,6 +204,24 @@ class FaultyPort:
             if long:
                 return len(data)
         return self.inner.write(data)
+
+    @staticmethod
+    def _as_own_minor(data: bytes) -> bytes:
+        """as_1_5_gyroless: the host's 1.5 commands as the 1.4 firmware inside takes its own
+        minor's (a 1.5 device judges their lengths at 1.5, S5.3)."""
+        out = []
+        for chunk in data.split(b"\x00"):
+            try:
+                body = bytearray(cobs.decode(chunk)) if chunk else None
+            except cobs.DecodeError:
+                body = None
+            if body and len(body) >= 4 and body[0] == 0x15 \
+                    and crc16(bytes(body[:-2])) == int.from_bytes(body[-2:], "little"):
+                body[0] = 0x14
+                body[-2:] = crc16(bytes(body[:-2])).to_bytes(2, "little")
+                chunk = cobs.encode(bytes(body))
+            out.append(chunk)
+        return b"\x00".join(out)
 
     def _answer(self, tag: int, cmd: int, reason: NakReason) -> None:
         self._out += encode_frame(MsgType.NAK, {"tag": tag, "cmd": cmd, "reason": int(reason)})
@@ -351,6 +376,9 @@ class FaultyPort:
         if f == "health_ticks_off" and t is MsgType.HEALTH and self._boot_infos:
             v = int.from_bytes(body[2 + 4:2 + 8], "little") + 3
             body[2 + 4:2 + 8] = (v % (1 << 32)).to_bytes(4, "little")
+        if f == "sample_tus_early" and t is MsgType.SAMPLE:
+            v = int.from_bytes(body[4:8], "little") - self._tick_us
+            body[4:8] = (v % (1 << 32)).to_bytes(4, "little")
         if f in ("tus_jitter", "tus_offset") and t is MsgType.SAMPLE:
             self._jitter = getattr(self, "_jitter", 0) + 1
             if f == "tus_offset" or self._jitter % 997 == 0:
@@ -361,6 +389,12 @@ class FaultyPort:
             body[0] = 0x10
             if t is MsgType.INFO:
                 del body[2 + 20 + 2 * body[2 + 3]:-2]   # 1.0's INFO ends with the sensors
+        if f == "as_1_5_gyroless":
+            body[0] = 0x15
+            if t is MsgType.SAMPLE:
+                body[-2:-2] = bytes([0x02]) + bytes(12) + b"\x5a"   # the block, one new byte
+            elif t in (MsgType.INFO, MsgType.HEALTH):
+                body[-2:-2] = b"\x5a"
         if f in ("as_1_3_sample_between", "as_1_3_big_buffer"):
             body[0] = 0x13
             if t is MsgType.INFO:

@@ -139,3 +139,78 @@ def test_a_boot_at_the_head_of_the_log_without_its_boot_info_is_inconclusive():
     assert verdict["S6.2.1.boot_info"][0] is Verdict.INCONCLUSIVE, verdict["S6.2.1.boot_info"]
     assert "a boot's first by its clock" in verdict["S6.2.1.boot_info"][1]
     assert not _failed(report), _lines(report, Verdict.FAIL)
+
+
+# 6 sensors: the firmware's default frame_hz is 500 at 1 kHz, two ticks a frame
+TWO_TICKS = "sim://still?rig=ring8&speed=live"
+
+
+def test_samples_and_healths_share_the_boot_ticks_phase():
+    # S7.2, S7.6 (1.4, device 11's sample_tus_early): both count from the boot tick B, so in a
+    # boot seen from its BOOT INFO, before any SET_FRAME_RATE or SET_CPI, every SAMPLE's t_us
+    # and every periodic HEALTH's agree mod the frame period
+    right = _report(TWO_TICKS, byte_exact=True, only=["S7.2", "S6.2.fields"])
+    phase = next(r for r in right.results if r.id == "S7.2.phase")
+    assert phase.verdict is Verdict.PASS and "2000 us frames" in phase.evidence, phase.evidence
+    early = _report(TWO_TICKS, lambda p: FaultyPort(p, "sample_tus_early"), byte_exact=True,
+                    only=["S7.2", "S7.4.spacing"])
+    assert _failed(early) == {"S7.2.phase"}, _lines(early, Verdict.FAIL, Verdict.INCONCLUSIVE)
+
+
+def test_a_100_hz_gyro_build_with_s6_1_9_5s_own_filter_passes_the_info_check():
+    # S6.1.9.5, S6.1.9.8 (device 11's b30): at tick_hz 100 an MPU-6050 runs at SMPLRT_DIV
+    # 1000 / 100 - 1 = 9 (a 100 Hz output rate) with DLPF_CFG 2 (98 Hz); no rule bounds the
+    # bandwidth by the output rate, so the INFO is in range
+    from mousepose.device.conformance import Session
+    from mousepose.device.conformance_gyro import _info
+
+    info = {"tick_hz": 100, "gyro": 1, "gyro_chip": 1, "gyro_addr": 0x68, "gyro_who_am_i": 0x68,
+            "gyro_range_dps": 500, "gyro_lsb_per_dps_x1000": 65500, "gyro_read_hz": 100,
+            "gyro_odr_hz": 100, "gyro_lpf_hz": 98}
+    assert "ODR 100 Hz, low-pass 98 Hz" in _info(Session(None, info))
+    with pytest.raises(_Fail, match="low-pass 0 Hz"):
+        _info(Session(None, dict(info, gyro_lpf_hz=0)))
+
+
+def test_samples_dropped_and_counted_while_garbage_naks_fill_a_slow_line_keep_sampling():
+    # S8.2, S7.5 (device 11's 9600-baud b33): the NAKs of the suite's garbage burst leave no
+    # room for SAMPLEs on a slow line, so the device drops two and counts them; it never stopped
+    # sampling: the check counts SAMPLEs produced, by seq
+    from types import SimpleNamespace
+
+    from mousepose.device.conformance import _garbage_stream
+    from mousepose.protocol import MsgType, NakReason, encode_frame
+    from test_conformance_device9 import _Scripted, _scripted_session
+
+    class SlowLine(_Scripted):
+        def __init__(self):
+            super().__init__(hold=0, period=100)          # 10 frames/s at 1 kHz
+            self.drop = 0
+            self.port = SimpleNamespace(write=self.write, flush=lambda: None)
+
+        def write(self, data):
+            for _ in range(data.count(b"\x00")):         # every garbage frame: NAK FRAMING
+                self.out += encode_frame(MsgType.NAK, {"tag": 0, "cmd": 0,
+                                                       "reason": int(NakReason.FRAMING)})
+            self.drop = 2
+
+        def poll(self):
+            events = super().poll()
+            if self.drop and any(e.ok and e.type is MsgType.SAMPLE for e in events):
+                self.drop -= 1                            # dropped whole, counted (S7.5)
+                return [e for e in events if not (e.ok and e.type is MsgType.SAMPLE)]
+            return events
+
+    s = _scripted_session(SlowLine())
+    s.obs.wait_device_time(300_000)
+    assert "seq steps" not in _garbage_stream(s)
+
+
+def test_a_later_minor_device_without_a_gyro_sends_the_block_of_a_gyro_less_device():
+    # S6.1.9.1 (1.4's rule for later minors, device 11's 1.5 build): the block on every SAMPLE,
+    # status 0x02 and sums 0; the suite applied 1.4's "never" to it
+    report = _report(STILL, lambda p: FaultyPort(p, "as_1_5_gyroless"), byte_exact=True)
+
+    assert not _failed(report), _lines(report, Verdict.FAIL, Verdict.INCONCLUSIVE)
+    block = next(r for r in report.results if r.id == "S6.1.9.1.block")
+    assert block.verdict is Verdict.PASS and "a 1.5 device" in block.evidence, block.evidence

@@ -23,3 +23,14 @@ def test_every_latch_of_a_sequential_build_lies_inside_its_tick():
     assert _timing_ranges(fits) == []
     late = dict(fits, latch_step_ns=fits["latch_step_ns"] + 1)
     assert [b for b in _timing_ranges(late) if "latch window ends" in b], _timing_ranges(late)
+
+
+def test_a_resync_holds_the_bus_at_most_100_ms():
+    # S6.2.3 (1.4, review 20's M2): resync_skip_ticks <= tick_hz / 10, so SET_CPI's bound,
+    # max(500 ms, (7 + resync_skip_ticks) tick periods), is at most 7 s at every rate
+    at_1khz = dict(INFO_N3, tick_hz=1000, resync_skip_ticks=100)
+    assert _timing_ranges(at_1khz) == []
+    assert [b for b in _timing_ranges(dict(at_1khz, resync_skip_ticks=101))
+            if "at most 100 ms" in b]
+    assert [b for b in _timing_ranges(dict(at_1khz, tick_hz=1, resync_skip_ticks=1))
+            if "want <= tick_hz / 10 = 0" in b]

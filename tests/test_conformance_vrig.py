@@ -66,7 +66,8 @@ def test_virtual_rig_passes_every_check(board):
     assert {r["id"] for r in bad if not r["id"].startswith("S6.1.9.")} <= {
         "S6.1.4.held", "S6.1.8.resync_rate", "S6.1.6.saturated_added",
         "S6.1.8.clock_per_sensor", "S6.1.8.skipped_seen",
-        "S6.1.status.qfresh", "S6.1.4.reinit", "S6.2.product_id1_fault"}, bad   # device 10b
+        "S6.1.status.qfresh", "S6.1.4.reinit", "S6.2.product_id1_fault",   # device 10b
+        "S7.2.phase"}, bad   # one tick a frame here (judged at 500 frames/s: device 11's test)
     assert all(r["verdict"] == "n/a" for r in bad if r["id"].startswith("S6.1.9.")), bad
     assert report["link"]["rtt_ms"] and not report["link"]["partial_first_frame"]
     assert set(report["not_checkable"]) == set(NOT_CHECKABLE)

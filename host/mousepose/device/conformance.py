@@ -505,6 +505,9 @@ def _timing_ranges(f: dict) -> list[str]:
         bad.append("resync_first_ms 0 (want >= 1)")
     if f["resync_first_ms"] > f["resync_max_ms"]:
         bad.append(f"resync_first_ms {f['resync_first_ms']} > resync_max_ms {f['resync_max_ms']}")
+    if f["resync_skip_ticks"] > f["tick_hz"] // 10:   # S6.2.3 (1.4): a hold of at most 100 ms
+        bad.append(f"resync_skip_ticks {f['resync_skip_ticks']} (want <= tick_hz / 10 = "
+                   f"{f['tick_hz'] // 10}: a resync holds the bus at most 100 ms)")
     if f["wiring"] == Wiring.CLOCK_PER_SENSOR and f["resync_skip_ticks"]:
         bad.append(f"resync_skip_ticks {f['resync_skip_ticks']} with wiring 2 (want 0)")
     if f["wiring"] != Wiring.SEQUENTIAL and f["latch_step_ns"]:
@@ -1121,12 +1124,20 @@ def _garbage_stream(s: Session) -> str:
     end = s.obs.wait_device_time(int(window_us), start)
     s.used.append((start - 1, end))
     smp = s.obs.ok(MsgType.SAMPLE, start - 1, end)
+    base = s.obs.ok(MsgType.SAMPLE, max(0, start - 200), start - 1)[-1:]
+    if base and smp and (smp[0].fields["seq"] - base[0].fields["seq"]) % SEQ_MOD < SEQ_MOD // 2:
+        smp = base + smp     # counted from the newest SAMPLE before the garbage
     gaps = _steps(smp)
+    # the SAMPLEs produced, by seq: the garbage's NAKs may make a device on a slow line drop
+    # SAMPLEs and count them (S7.5, device 11's 9600-baud b33; a gap no counter accounts for
+    # is S6.1.1.seq's to judge)
+    produced = sum((b.fields["seq"] - a.fields["seq"]) % SEQ_MOD for a, b in zip(smp, smp[1:]))
     # S8.2 (review 16's M3): ticks that overran (counted in HEALTH) shorten the window's grid
     over = (round(_overrun_us(s, smp[0], smp[-1]) / s.tick_us)
-            if len(gaps) < 3 and len(smp) >= 2 else 0)
+            if produced < 3 and len(smp) >= 2 else 0)
     need = min(3, max(0, int((window_us - over * s.tick_us) // s.period_us) - 1))
-    expect(len(gaps) >= need, f"{len(smp)} SAMPLEs in {window_us / 1e6:g} s of device time after "
+    expect(produced >= need, f"{len(smp)} SAMPLEs ({produced} seq steps) in "
+                             f"{window_us / 1e6:g} s of device time after "
                               f"the garbage (frame period {s.period_us:g} us"
                               + (f", {over} ticks overran" if over else "") + ")")
     # a step longer than its seq step's frame periods (plus a tick, plus the overrun ticks
@@ -1329,6 +1340,62 @@ def _near_sample(s: Session, j: int, way: int, reach: int = 50) -> int | None:
             return k
         k += way
     return None
+
+
+@check("S7.2", "phase", "SAMPLEs and periodic HEALTHs keep the boot tick's phase until a "
+       "SET_FRAME_RATE or SET_CPI")
+def _phase(s: Session) -> str:
+    """S7.2 and S7.6 (1.4): seq 0 is tick_hz / frame_hz ticks after the boot tick B and every
+    SAMPLE a frame period after the one before, the first periodic HEALTH tick_hz ticks after
+    B and the next ones tick_hz apart (overrun ticks delay both alike): in a boot seen from its
+    BOOT INFO, until the first ACK of SET_FRAME_RATE or SET_CPI moves the SAMPLEs' phase,
+    every SAMPLE's t_us and every periodic HEALTH's are congruent mod the frame period
+    (device 11's sample_tus_early: every SAMPLE one tick early)."""
+    if s.minor < 4:
+        raise NotApplicable(f"a 1.{s.minor} device (1.4 set HEALTH's phase)")
+    _stream(s)       # the stream window watched: a boot's HEALTHs in the log
+    log, boots = s.obs.log, _boots(s)
+    infos = [at for at, why, _ in boots.starts if why == "info"]   # the boots seen begin
+    if boots.head_seen:
+        infos.insert(0, next(k for k, x in enumerate(log) if x.event.ok and x.event.type
+                             is MsgType.INFO and x.event.fields.get("info_kind") == 0))
+    told = []
+    for k0 in infos:
+        period = 1_000_000 // max(1, log[k0].event.fields["frame_hz"])
+        if period <= 1_000_000 // max(1, log[k0].event.fields["tick_hz"]):
+            continue     # one tick a frame: every t_us is in phase
+        phases: dict[str, set[int]] = {"SAMPLE": set(), "HEALTH": set()}
+        prev, last_t = None, None
+        for k in range(k0 + 1, len(log)):
+            e = log[k].event
+            if boots.of[k] != boots.of[k0] or (not e.ok and not s.byte_exact):
+                break    # the next boot; or a damaged frame: an ACK it may have been
+            if not e.ok:
+                continue
+            if e.type is MsgType.ACK and e.fields["cmd"] in (MsgType.SET_FRAME_RATE,
+                                                              MsgType.SET_CPI):
+                break
+            answer = (prev is not None and prev.type is MsgType.ACK
+                      and prev.fields["cmd"] == MsgType.GET_HEALTH)
+            prev = e
+            if (e.type is MsgType.SAMPLE and not e.other_n) or (e.type is MsgType.HEALTH
+                                                                 and not answer):
+                t = e.fields["t_us"]
+                if last_t is not None and t < last_t:
+                    break    # the 32-bit wrap: 2^32 is no multiple of the frame period
+                last_t = t
+                phases[e.type.name].add(t % period)
+        if phases["SAMPLE"] and phases["HEALTH"]:
+            expect(len(phases["SAMPLE"] | phases["HEALTH"]) == 1,
+                   f"in the boot of the BOOT INFO at log index {k0}, before any SET_FRAME_RATE or "
+                   f"SET_CPI: SAMPLE t_us mod {period} us in {sorted(phases['SAMPLE'])}, periodic "
+                   f"HEALTH t_us in {sorted(phases['HEALTH'])}: both count from the boot tick B "
+                   "(S7.2: seq 0 at B + tick_hz / frame_hz; S7.6: HEALTH at B + tick_hz)")
+            told.append(f"{period} us frames, phase {phases['SAMPLE'].pop()} us")
+    if not told:
+        raise NotApplicable("no boot seen from its BOOT INFO with a SAMPLE and a periodic HEALTH "
+                            "before a SET_FRAME_RATE or SET_CPI, at more than one tick a frame")
+    return f"{len(told)} boot(s): SAMPLEs and periodic HEALTHs in one phase ({'; '.join(told)})"
 
 
 @check("S7.4", "rate", "mean SAMPLE rate (device clock) equals frame_hz within 1 %")

@@ -60,6 +60,16 @@ def _d(a, b, key) -> int:
 def _block(s: Session) -> str:
     smp = _stream(s).samples
     want = s.info.get("gyro", 0) == 1
+    if not want and s.minor > 4:
+        # S6.1.9.1: a later minor that appends SAMPLE fields sends the block on every device,
+        # a gyro-less one with status exactly 0x02 (FAULT) and sums 0 (device 11's 1.5 build)
+        bad = [e.fields["seq"] for e in smp if "gyro" not in e.fields
+               or e.fields["gyro"]["status"] != GST_FAULT
+               or any(e.fields["gyro"][k] for k in ("x_sum", "y_sum", "z_sum"))]
+        expect(not bad, f"a 1.{s.minor} device with INFO gyro 0: {len(bad)} of {len(smp)} "
+                        f"SAMPLEs lack the block of status 0x02 and sums 0, e.g. seq {bad[:3]}")
+        return (f"a 1.{s.minor} device with INFO gyro 0: {len(smp)} SAMPLEs, each with the "
+                f"block of a gyro-less device (status 0x02, sums 0)")
     bad = [e.fields["seq"] for e in smp if ("gyro" in e.fields) != want]
     expect(not bad, f"INFO gyro {int(want)}, but {len(bad)} of {len(smp)} SAMPLEs "
                     f"{'lack' if want else 'carry'} the block, e.g. seq {bad[:3]}")
@@ -193,8 +203,6 @@ def _info(s: Session) -> str:
                            "gyro_odr_hz", "gyro_lpf_hz") if not f[k]]
         expect(not bad and f["gyro_addr"] < 128, f"gyro_chip 255 (another chip) with "
                f"{', '.join(f'{k} {f[k]}' for k in bad) or 'gyro_addr ' + str(f['gyro_addr'])}")
-        expect(f["gyro_lpf_hz"] <= f["gyro_odr_hz"] // 2,
-               f"low-pass {f['gyro_lpf_hz']} Hz at an output rate of {f['gyro_odr_hz']} Hz")
         return (f"another chip (WHO_AM_I {f['gyro_who_am_i']:#04x}) at {f['gyro_addr']:#04x}, "
                 f"+-{f['gyro_range_dps']} dps, {f['gyro_lsb_per_dps_x1000'] / 1000:g} LSB/dps")
     addrs, who, lsb = CHIPS[GyroChip(chip)]
@@ -206,9 +214,9 @@ def _info(s: Session) -> str:
     expect(lsb.get(f["gyro_range_dps"]) == f["gyro_lsb_per_dps_x1000"],
            f"{name} at +-{f['gyro_range_dps']} dps with {f['gyro_lsb_per_dps_x1000']} LSB per 1000 dps: want "
            f"{lsb.get(f['gyro_range_dps'], 'a range of ' + str(sorted(lsb)))}")
-    expect(0 < f["gyro_lpf_hz"] <= f["gyro_odr_hz"] // 2,
-           f"low-pass {f['gyro_lpf_hz']} Hz at an output rate of {f['gyro_odr_hz']} Hz: want a "
-           f"bandwidth under half the rate")
+    # S6.1.9.8 states the bandwidth the chip is configured with and sets no rule against its
+    # output rate (device 11's 100 Hz MPU-6050 build: 98 Hz at 100 Hz, S6.1.9.5's own values)
+    expect(f["gyro_lpf_hz"] > 0, f"{name} with low-pass 0 Hz: a found chip states its bandwidth")
     return (f"{name} at {f['gyro_addr']:#04x}, +-{f['gyro_range_dps']} dps, "
             f"{f['gyro_lsb_per_dps_x1000'] / 1000:g} LSB/dps, {f['gyro_read_hz']} readings/s, "
             f"ODR {f['gyro_odr_hz']} Hz, low-pass {f['gyro_lpf_hz']} Hz")
