@@ -214,3 +214,29 @@ def test_a_later_minor_device_without_a_gyro_sends_the_block_of_a_gyro_less_devi
     assert not _failed(report), _lines(report, Verdict.FAIL, Verdict.INCONCLUSIVE)
     block = next(r for r in report.results if r.id == "S6.1.9.1.block")
     assert block.verdict is Verdict.PASS and "a 1.5 device" in block.evidence, block.evidence
+
+
+def test_a_boot_whose_hold_answered_this_host_must_send_its_boot_info():
+    # S6.2.1 (device 11's Q-L9): the device answered GET_INFO in its boot hold (product_id1 0,
+    # before its probe, S8.4.cpi), so the port was open when the BOOT INFO was due: its
+    # absence is certain, not a port opened too late
+    from mousepose.device.conformance import _boot_first, _Certain
+    from mousepose.protocol import MsgType
+    from test_conformance_device9 import _Scripted, _scripted_session
+
+    class NoBootInfo(_Scripted):
+        def poll(self):
+            events = super().poll()
+            return [e for e in events if not (e.ok and e.type is MsgType.INFO
+                                              and e.fields["info_kind"] == 0)]
+
+    for dev, fails in ((_Scripted(hold=320, period=2), False),
+                       (NoBootInfo(hold=320, period=2), True)):
+        s = _scripted_session(dev)
+        s.command(MsgType.GET_INFO)                   # answered at once, in the boot hold
+        s.obs.wait_device_time(400_000)
+        if fails:
+            with pytest.raises(_Certain, match="yet no BOOT INFO came before seq 0"):
+                _boot_first(s)
+        else:
+            assert "1 boot(s) seen (the first at the head of the log" in _boot_first(s)

@@ -747,6 +747,63 @@ def stream_rule_vectors() -> list[dict]:
                      "1.3, tick_hz 1024: a 976 µs step across the seq wrap is no boot "
                      "((b2)'s 1 µs a SAMPLE of rounding)",
                      [(I, info1024, ok, v13)] + [(S, f, ok, v13) for f in at1024]))
+    # Rules review 20 found no vector pinned (each a one-rule mutation of a decoder passed):
+    # S6.2.4 (a) at minor 3: a MARK between GET_INFO's ACK and its INFO is no device frame,
+    # so the INFO is still the next decoded frame after the ACK (an ANSWER INFO): as
+    # minor_3_answer_info_then_seq_wrap, no boot, 1 lost. Counted as a frame it would make
+    # the INFO 1.1's boot INFO and seq 0 (s = 2) a boot.
+    mk = {"kind": 2, "seq": 0, "t_us": 0, "value_us": 1_700_000_000_000_000}
+    v.append(_frames("minor_3_mark_between_ack_and_info", ["S6.2.4", "S6.2.1", "S11.2"],
+                     "1.3: seq 65533, 65534, ACK of GET_INFO, a MARK, its INFO, 65535 lost, "
+                     "seq 0: the MARK is no frame of the device, no boot, 1 lost",
+                     olds + [(A, get, ok, v13), ("MARK", mk, ok), (I, INFO1_13, ok, v13),
+                             (S, _at(326, 65_536), {"lost_before": 1}, v13)]))
+    # S6.2.4 (a) at minor 3, 1.1's boot INFO begins a boot only when the next SAMPLE has seq 0
+    # and s != 1: seq 10, 11, an INFO that follows no ACK of GET_INFO (a boot INFO by 1.1's
+    # rule), seq 12: s = 1 and seq != 0, no boot, nothing lost.
+    v.append(_frames("minor_3_boot_info_but_the_stream_goes_on", ["S6.2.4", "S6.2.1"],
+                     "1.3: seq 10, 11, an INFO after no ACK (1.1's boot INFO), seq 12: not seq "
+                     "0, so no boot",
+                     [(S, _at(326, 10), ok, v13), (S, _at(326, 11), ok, v13),
+                      (I, INFO1_13, ok, v13), (S, _at(326, 12), ok, v13)]))
+    # S6.2.4 (a) at minor 4: only info_kind 0 is BOOT; a value a newer minor may define (2) is
+    # no boot INFO: seq 10, 11, an INFO of info_kind 2, seq 12: no boot.
+    v.append(_frames("info_kind_2_is_no_boot_info", ["S6.2.4", "S6.2.1", "S5.5"],
+                     "seq 10, 11, an INFO with info_kind 2, seq 12: only kind 0 is a BOOT INFO",
+                     [(S, _at(4, 10), ok), (S, _at(4, 11), ok),
+                      (I, dict(INFO1, info_kind=2), ok), (S, _at(4, 12), ok)]))
+    # (b3) and an ACK of SET_FRAME_RATE with value 0 (no conforming device sends it): it counts
+    # for nothing, so (b3) is still asked: as reboot_from_the_upper_half_of_the_clock, a boot.
+    v.append(_frames("frame_rate_ack_of_value_0_counts_for_nothing", ["S6.2.4"],
+                     "three SAMPLEs at t_us 3.0e9 (P = 1000), an ACK of SET_FRAME_RATE with "
+                     "value 0, a new boot's seq 0 at 5000: (b3) still asked, a boot",
+                     [(S, _at(326, j0 + i), ok) for i in range(3)] + [(A, _ack(0x82, 0), ok)]
+                     + [(S, _at(4, 0), {"restart": True}), (S, _at(4, 1), ok)]))
+    # (b2)'s strict "<": an ANSWER INFO (tick_hz 1000), seq 65 535 at t, then seq 0 at t + 999
+    # (s = 1): (999 + 1) * 1000 = 10^6 is not < 10^6, no boot, counted (k = 1); at t + 998,
+    # 999 * 1000 < 10^6: a boot. (A 1 kHz device's steps are whole ms: decoder tests.)
+    t = _at(326, 65_535)["t_us"]
+    for name, dt, told, note in (
+            ("more_samples_than_ticks_boundary_no_boot", 999, ok,
+             "(d + s) * tick_hz = s * 10^6 exactly: not more SAMPLEs than ticks, no boot"),
+            ("more_samples_than_ticks_by_one_us_boot", 998, {"restart": True},
+             "(d + s) * tick_hz one tick_hz below s * 10^6: more SAMPLEs than ticks, (b2)")):
+        v.append(_frames(name, ["S6.2.4"], "ANSWER INFO at 1 kHz, seq 65535, seq 0 "
+                         f"{dt} us later: " + note,
+                         [(I, INFO1_ANSWER, ok), (S, _at(326, 65_535), ok),
+                          (S, dict(_at(326, 65_536), t_us=t + dt), told)]))
+    # (b3)'s 16 frame periods of lateness: P = 1000 (three SAMPLEs just below 2^32 µs), then
+    # seq + 1 across the 32-bit wrap 17 000 µs after a: m = 17, s = 1, e = 16: allowed, no
+    # boot (k = 1, nothing lost); 18 000 µs after: e = 17, a boot.
+    jw = 4_294_635          # (327 + jw) * 1000 = 4 294 962 000, 5296 µs below 2^32
+    near = [(S, _at(326, jw + i), ok) for i in range(3)]
+    ta = _at(326, jw + 2)["t_us"]
+    for name, late, told, note in (
+            ("wrap_16_periods_late_no_boot", 17_000, ok, "e = 16, allowed: no boot"),
+            ("wrap_17_periods_late_boot", 18_000, {"restart": True}, "e = 17: a boot, (b3)")):
+        v.append(_frames(name, ["S6.2.4"], "P = 1000 below 2^32, the next seq across the wrap "
+                         f"{late} us later: " + note,
+                         near + [(S, dict(_at(326, jw + 3), t_us=(ta + late) % 2**32), told)]))
     # S6.2.4, S10 (review 16's M1): a MARK is no device frame and changes no stream state: a
     # stream decoder (the vectors' layer) judges seq 20 against seq 11 across an APPEND mark:
     # k = 9, 8 lost, no restart; only a capture reader splits sessions there (S11.3).

@@ -454,6 +454,20 @@ def _boot_first(s: Session) -> str:
     if not n:
         first = next((x.event for x in log if x.event.ok and x.event.type is MsgType.SAMPLE
                       and not x.event.other_n), None)
+        at = next((k for k, x in enumerate(log) if x.event is first), None)
+        earlier = [x.event for x in log[:at]] if at is not None else []
+        if first is not None and first.fields["seq"] == 0 \
+                and first.fields["t_us"] <= BOOT_FIRST_MAX_US + s.period_us \
+                and _answered_before_probe(earlier, first) \
+                and (s.byte_exact or not any(not e.ok for e in earlier)):
+            # device 11's Q-L9: an ANSWER INFO before that boot's first SAMPLE says product_id1
+            # 0 for a sensor the boot init made OK: built before that sensor's valid read, so
+            # before tick B, and the port was open when the BOOT INFO was due
+            raise _Certain(f"the log's first SAMPLE is seq 0 at t_us {first.fields['t_us']}, a "
+                           "boot's first by its clock; an INFO answered before it says "
+                           "product_id1 0 for a sensor OK (no REINIT) in that SAMPLE, so it was "
+                           "sent before the boot tick B with the port open, yet no BOOT INFO "
+                           "came before seq 0")
         if first is not None and first.fields["seq"] == 0 \
                 and first.fields["t_us"] <= BOOT_FIRST_MAX_US + s.period_us:
             # device 11's no_boot_info: a boot's first SAMPLE by its clock (S7.2: t_us(seq 0)
@@ -466,6 +480,18 @@ def _boot_first(s: Session) -> str:
         raise NotApplicable("no boot seen (the log began in a running boot, none began since)")
     return (f"{n} boot(s) seen ({'the first at the head of the log, ' if boots.head_seen else ''}"
             f"{len(boots.starts)} during the run), each with its BOOT INFO before its first SAMPLE")
+
+
+def _answered_before_probe(earlier: list[Event], first: Event) -> bool:
+    """S6.2 product_id1 (1.4: 0 only before the sensor's first read, in an ANSWER INFO before
+    the BOOT INFO): an ANSWER INFO among ``earlier`` says 0 for a sensor that is OK without
+    REINIT in ``first``, the boot's seq 0, so it was built before that sensor's valid read in
+    the boot init, before tick B."""
+    states = [x["status"] for x in first.fields["sensors"]]
+    return any(e.ok and e.type is MsgType.INFO and e.fields.get("info_kind") == 1
+               and any(p["product_id1"] == 0 and st & ST_OK and not st & ST_REINIT
+                       for p, st in zip(e.fields["sensors"], states))
+               for e in earlier)
 
 
 def _answer_info(s: Session) -> tuple[Event, int, Event, int]:
