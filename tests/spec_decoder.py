@@ -296,6 +296,7 @@ class SpecBoots:
             self.rate_changed = True
         elif kind == "ACK" and f["cmd"] == 0x83:
             self.early += 1      # (b3): each SET_CPI's closing SAMPLE comes early
+            self.steps = []      # and its early pair starts no triple with the next one's
         if kind != "SAMPLE":
             return None
         seq, t = f["seq"], f["t_us"]

@@ -183,10 +183,23 @@ def test_samples_dropped_and_counted_while_garbage_naks_fill_a_slow_line_keep_sa
     from test_conformance_device9 import _Scripted, _scripted_session
 
     class SlowLine(_Scripted):
-        def __init__(self):
+        def __init__(self, counted: bool):
             super().__init__(hold=0, period=100)          # 10 frames/s at 1 kHz
-            self.drop = 0
+            self.drop, self.dropped, self.counted = 0, 0, counted
             self.port = SimpleNamespace(write=self.write, flush=lambda: None)
+
+        def send(self, mtype, **args):
+            if mtype is not MsgType.GET_HEALTH:
+                return super().send(mtype, **args)
+            tag = self.next_tag()
+            self.out += encode_frame(MsgType.ACK, {"tag": tag, "cmd": int(mtype), "value": 0})
+            counted = self.dropped if self.counted else 0
+            self.out += encode_frame(MsgType.HEALTH, {
+                "t_us": 1000 * self.tick, "ticks": self.tick, "tick_overruns": 0,
+                "frames_sent": self.seq - self.dropped, "frames_dropped": counted,
+                "tx_bytes_dropped": 23 * counted, "bad_commands": 0,
+                "sensors": [{"read_errors": 0, "reinits": 0}]})
+            return tag
 
         def write(self, data):
             for _ in range(data.count(b"\x00")):         # every garbage frame: NAK FRAMING
@@ -197,13 +210,19 @@ def test_samples_dropped_and_counted_while_garbage_naks_fill_a_slow_line_keep_sa
         def poll(self):
             events = super().poll()
             if self.drop and any(e.ok and e.type is MsgType.SAMPLE for e in events):
-                self.drop -= 1                            # dropped whole, counted (S7.5)
+                self.drop -= 1                            # dropped whole (counted: S7.5)
+                self.dropped += 1
                 return [e for e in events if not (e.ok and e.type is MsgType.SAMPLE)]
             return events
 
-    s = _scripted_session(SlowLine())
+    s = _scripted_session(SlowLine(counted=True))
     s.obs.wait_device_time(300_000)
-    assert "seq steps" not in _garbage_stream(s)
+    assert "while 20 garbage frames went in" in _garbage_stream(s)
+    # the same gap with HEALTH counting no drop: the device stopped, or dropped uncounted
+    s = _scripted_session(SlowLine(counted=False))
+    s.obs.wait_device_time(300_000)
+    with pytest.raises(_Fail, match="2 SAMPLEs missing, HEALTH counts 0 dropped"):
+        _garbage_stream(s)
 
 
 def test_a_later_minor_device_without_a_gyro_sends_the_block_of_a_gyro_less_device():

@@ -804,6 +804,26 @@ def stream_rule_vectors() -> list[dict]:
         v.append(_frames(name, ["S6.2.4"], "P = 1000 below 2^32, the next seq across the wrap "
                          f"{late} us later: " + note,
                          near + [(S, dict(_at(326, jw + 3), t_us=(ta + late) % 2**32), told)]))
+    # S6.2.4 (b3), S8.4.cpi (review 22's M1): a decoded ACK of SET_CPI breaks the row. At
+    # frame_hz 1 (1000 ticks a SAMPLE) seq 4290 .. 4292 set P = 10^6; two SET_CPIs close their
+    # frames early, seq 4293 three ticks after 4292 and seq 4294 three ticks after that (each
+    # followed by its ACK), then seq 4295 one frame period after 4294 across the 32-bit wrap:
+    # the two early pairs (d = 3000) are in no triple, so P stays 10^6: m = 1, s = 1, e = 0,
+    # no boot, nothing lost (with P = 3000, m = 333 and e = 332: a false boot).
+    k0 = 4_294_967 - 1000                      # the tick of seq 4292: seq 4295 past 2^32 µs
+    g = [{"seq": 4290 + i, "t_us": (k0 - 2000 + 1000 * i) * 1000, "n": 1,
+          "sensors": [sensor(0x01, 0, 0, 0)]} for i in range(3)]
+    c1 = dict(g[2], seq=4293, t_us=(k0 + 3) * 1000)
+    c2 = dict(g[2], seq=4294, t_us=(k0 + 6) * 1000)
+    nxt = dict(g[2], seq=4295, t_us=(k0 + 1006) * 1000 % 2**32)
+    assert nxt["t_us"] < c2["t_us"]
+    v.append(_frames("two_set_cpis_set_no_frame_step", ["S6.2.4"],
+                     "frame_hz 1, P = 10^6; two SET_CPIs' closing SAMPLEs 3 ticks apart, each "
+                     "then its ACK; the next SAMPLE across the wrap: no boot (the ACKs break "
+                     "the row, P stays 10^6)",
+                     [(S, f, ok) for f in g] + [(S, c1, ok), (A, _ack(0x83, 1600), ok),
+                                                (S, c2, ok), (A, _ack(0x83, 800), ok),
+                                                (S, nxt, ok)]))
     # S6.2.4, S10 (review 16's M1): a MARK is no device frame and changes no stream state: a
     # stream decoder (the vectors' layer) judges seq 20 against seq 11 across an APPEND mark:
     # k = 9, 8 lost, no restart; only a capture reader splits sessions there (S11.3).

@@ -457,7 +457,7 @@ def _boot_first(s: Session) -> str:
         at = next((k for k, x in enumerate(log) if x.event is first), None)
         earlier = [x.event for x in log[:at]] if at is not None else []
         if first is not None and first.fields["seq"] == 0 \
-                and first.fields["t_us"] <= BOOT_FIRST_MAX_US + s.period_us \
+                and first.fields["t_us"] <= _boot_first_max_us(s) \
                 and _answered_before_probe(earlier, first) \
                 and (s.byte_exact or not any(not e.ok for e in earlier)):
             # device 11's Q-L9: an ANSWER INFO before that boot's first SAMPLE says product_id1
@@ -469,7 +469,7 @@ def _boot_first(s: Session) -> str:
                            "sent before the boot tick B with the port open, yet no BOOT INFO "
                            "came before seq 0")
         if first is not None and first.fields["seq"] == 0 \
-                and first.fields["t_us"] <= BOOT_FIRST_MAX_US + s.period_us:
+                and first.fields["t_us"] <= _boot_first_max_us(s):
             # device 11's no_boot_info: a boot's first SAMPLE by its clock (S7.2: t_us(seq 0)
             # = (B + tick_hz / frame_hz) ticks), no BOOT INFO before it. A link opened between
             # the BOOT INFO and seq 0 looks the same, so not a FAIL
@@ -901,8 +901,15 @@ def _cpi(s: Session) -> str:
 
 CPI_TRIES = 3
 # S7.2: a boot's first SAMPLE is (B + tick_hz / frame_hz) ticks after reset; B is the boot
-# hold (at most 320 ms + the long resync's 10.25 ms from sleep) plus the boot init's ticks
+# hold (at most 320 ms + the long resync's 10.25 ms from sleep, rounded up to ticks) plus
+# the boot init's ticks (at most 12 + resync_skip_ticks: a garbage line, a SET_CPI)
 BOOT_FIRST_MAX_US = 1_000_000
+
+
+def _boot_first_max_us(s: Session) -> float:
+    """The latest t_us a boot's seq 0 can have (S7.2), with room to spare."""
+    return (BOOT_FIRST_MAX_US + (12 + s.info.get("resync_skip_ticks", 0)) * s.tick_us
+            + s.period_us)
 CPI_DIV = 10    # S8.4.cpi is judged at tick_hz / 10: the closing SAMPLE comes early, visibly
 
 
@@ -1173,6 +1180,17 @@ def _garbage_stream(s: Session) -> str:
             + max(s.tick_us, _overrun_us(s, a, b))]
     expect(not late, f"the stream paused while garbage came in: t_us steps {late[:3]} "
                      f"(frame period {s.period_us:g} us)")
+    # the seq steps stand for SAMPLEs produced only when HEALTH counts the missing ones as
+    # dropped (S7.5; device 11's recheck: drop_uncounted passed here); on a link that can
+    # damage bytes a missing SAMPLE may be the line's (S6.1.1.seq's to judge)
+    where = s.derived("log_index", _log_index)[0]
+    for a, b in zip(smp, smp[1:]):
+        k = (b.fields["seq"] - a.fields["seq"]) % SEQ_MOD
+        if k > 1 and (s.byte_exact or not s.obs.damaged(where[id(a)], where[id(b)])):
+            counted = _dropped_between(s, a, b)
+            expect(counted >= k - 1, f"seq {a.fields['seq']} -> {b.fields['seq']} while garbage "
+                                     f"came in: {k - 1} SAMPLEs missing, HEALTH counts {counted} "
+                                     "dropped (S7.5: a dropped SAMPLE is counted)")
     s.obs.fence()   # the NAKs are not left for the next check
     return (f"{len(smp)} SAMPLEs in {window_us / 1e6:g} s of device time while "
             f"{GARBAGE_FRAMES} garbage frames "

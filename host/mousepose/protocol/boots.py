@@ -97,7 +97,8 @@ class BootRule:
         skipped, as a live host never sees its own MARKs. (b3): an ACK of SET_FRAME_RATE sets
         P to the new rate's period at once, and the pair across it (which fits no one P when
         SAMPLEs are lost on either side) is not asked; an ACK of SET_CPI lets the next step be
-        one more period early."""
+        one more period early and breaks the row (its closing SAMPLE's early pair and the next
+        SET_CPI's are no triple)."""
         if not is_device_frame(mtype):
             return
         cmd = fields.get("cmd") if mtype == MsgType.ACK and fields else None
@@ -109,6 +110,7 @@ class BootRule:
             self._rate_changed = True
         elif cmd == MsgType.SET_CPI:
             self._early += 1
+            self._step = None   # breaks the row: two early closing pairs set no P (S6.2.4)
 
     @property
     def pending(self) -> bool:
