@@ -64,3 +64,32 @@ def test_two_builds_of_one_directory_at_once_run_platformio_once(tmp_path, monke
                                                        build_dir=tmp_path / "b"), range(2)))
     assert elves[0] == elves[1] and elves[0].with_suffix(".hex").is_file()
     assert len(runs) == 1
+
+
+def test_a_build_directory_platformio_cleans_keeps_its_lock(tmp_path, monkeypatch):
+    # PlatformIO removes a build directory with no (or a stale) project.checksum, everything
+    # in it; a lock file inside went with it, so a third process arriving during that build
+    # locked a new file and ran PlatformIO in the same directory at once (a CI run under load:
+    # "cannot find twi_avr.o"). The lock lives beside the directory.
+    import threading
+    import time
+
+    runs, started = [], threading.Event()
+    real_run = build._run
+
+    def run(cmd, **kw):
+        runs.append(cmd)
+        shutil.rmtree(tmp_path / "b")      # what PlatformIO does on a first build
+        started.set()
+        time.sleep(0.5)                     # the third process arrives meanwhile
+        return real_run(cmd, **kw)
+
+    monkeypatch.setattr(build, "_run", run)
+    flags = ["-DMP_N_SENSORS=1"]
+    first = threading.Thread(target=build_firmware,
+                             kwargs=dict(env="uno", build_flags=flags, build_dir=tmp_path / "b"))
+    first.start()
+    started.wait(60)
+    elf = build_firmware(env="uno", build_flags=flags, build_dir=tmp_path / "b")
+    first.join()
+    assert len(runs) == 1 and elf.with_suffix(".hex").is_file()

@@ -140,7 +140,7 @@ def build_firmware(
     A build directory whose ELF was built from the same inputs (``build_inputs_digest``, kept
     beside it) is not run through PlatformIO again: a run that compiles nothing still costs
     ~0.8 s of CPU (PlatformIO and SCons starting), paid by every virtual rig process and 104
-    times by the wheel's images. One build of a directory at a time (a lock file in it): a
+    times by the wheel's images. One build of a directory at a time (a lock file beside it): a
     process that wanted the same build while another made it finds it made (tools/test
     builds the wheel's images ahead, beside the suite's own builds)."""
     if build_dir is None:
@@ -150,7 +150,11 @@ def build_firmware(
     stamp = elf.parent / STAMP
     digest = build_inputs_digest(env, build_flags)
     build_dir.mkdir(parents=True, exist_ok=True)
-    with open(build_dir / LOCK, "a") as lock:
+    # the lock beside the directory, not in it: PlatformIO removes a build directory whose
+    # project.checksum is missing or stale (every first build) with whatever is in it, and a
+    # lock file removed while held lets the next process lock a new file and build the same
+    # directory at once (one CI run under load: objects and ELFs deleted under a link)
+    with open(build_dir.with_name(build_dir.name + LOCK), "a") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)      # released when the file closes, or the process dies
         if elf.is_file() and elf.with_suffix(".hex").is_file() and _read(stamp) == digest:
             return elf
