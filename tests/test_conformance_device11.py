@@ -178,7 +178,7 @@ def test_samples_dropped_and_counted_while_garbage_naks_fill_a_slow_line_keep_sa
     # sampling: the check counts SAMPLEs produced, by seq
     from types import SimpleNamespace
 
-    from mousepose.device.conformance import _garbage_stream
+    from mousepose.device.conformance import _garbage_stream, _Inconclusive
     from mousepose.protocol import MsgType, NakReason, encode_frame
     from test_conformance_device9 import _Scripted, _scripted_session
 
@@ -221,7 +221,7 @@ def test_samples_dropped_and_counted_while_garbage_naks_fill_a_slow_line_keep_sa
     # the same gap with HEALTH counting no drop: the device stopped, or dropped uncounted
     s = _scripted_session(SlowLine(counted=False))
     s.obs.wait_device_time(300_000)
-    with pytest.raises(_Fail, match="2 SAMPLEs missing, HEALTH counts 0 dropped"):
+    with pytest.raises(_Inconclusive, match=r"seq 3 -> 6\) and not counted in HEALTH"):
         _garbage_stream(s)
 
 

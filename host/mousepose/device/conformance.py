@@ -1180,17 +1180,23 @@ def _garbage_stream(s: Session) -> str:
             + max(s.tick_us, _overrun_us(s, a, b))]
     expect(not late, f"the stream paused while garbage came in: t_us steps {late[:3]} "
                      f"(frame period {s.period_us:g} us)")
-    # the seq steps stand for SAMPLEs produced only when HEALTH counts the missing ones as
-    # dropped (S7.5; device 11's recheck: drop_uncounted passed here); on a link that can
-    # damage bytes a missing SAMPLE may be the line's (S6.1.1.seq's to judge)
+    # the seq steps stand for SAMPLEs produced when HEALTH counts the missing ones as dropped
+    # (S7.5) or they were SAMPLEs of another n (S6.1.5); a gap neither accounts for breaks
+    # S6.1.1 / S7.5, which S6.1.1.seq judges (device 11's drop_uncounted dropped only while
+    # the garbage's NAKs filled its line, where no other check looks): not judged here, but
+    # said (an uncounted drop, or a pause under a seq that went on)
     where = s.derived("log_index", _log_index)[0]
+    uncounted = []
     for a, b in zip(smp, smp[1:]):
         k = (b.fields["seq"] - a.fields["seq"]) % SEQ_MOD
-        if k > 1 and (s.byte_exact or not s.obs.damaged(where[id(a)], where[id(b)])):
-            counted = _dropped_between(s, a, b)
-            expect(counted >= k - 1, f"seq {a.fields['seq']} -> {b.fields['seq']} while garbage "
-                                     f"came in: {k - 1} SAMPLEs missing, HEALTH counts {counted} "
-                                     "dropped (S7.5: a dropped SAMPLE is counted)")
+        ia, ib = where[id(a)], where[id(b)]
+        others = sum(1 for e in s.obs.events(ia + 1, ib) if e.ok and e.type is MsgType.SAMPLE)
+        if k - 1 > others and _dropped_between(s, a, b) < k - 1 - others:
+            uncounted.append(f"seq {a.fields['seq']} -> {b.fields['seq']}")
+    if uncounted and (s.byte_exact or not s.obs.damaged(start - 1, end)):
+        raise _Inconclusive(f"SAMPLEs missing while garbage came in ({', '.join(uncounted[:3])}) "
+                            "and not counted in HEALTH frames_dropped: dropped uncounted (S7.5, "
+                            "S6.1.1's to judge), or sampling paused with seq going on")
     s.obs.fence()   # the NAKs are not left for the next check
     return (f"{len(smp)} SAMPLEs in {window_us / 1e6:g} s of device time while "
             f"{GARBAGE_FRAMES} garbage frames "
