@@ -824,6 +824,22 @@ def stream_rule_vectors() -> list[dict]:
                      [(S, f, ok) for f in g] + [(S, c1, ok), (A, _ack(0x83, 1600), ok),
                                                 (S, c2, ok), (A, _ack(0x83, 800), ok),
                                                 (S, nxt, ok)]))
+    # The pair across a decoded ACK of SET_CPI is the first pair of the next row (reviews 24's
+    # and 25's M2): a boot with no P at 100 frames/s: seq 0, 1; seq 2 closes its frame 3 ticks
+    # after seq 1 (S8.4.cpi), the ACK, then seq 3, 4 one period apart each: the pairs 2 -> 3
+    # and 3 -> 4 (10 000 µs each) are a triple, P = 10 000. 40 000 SAMPLEs lost: seq 40 005
+    # 40 001 periods after seq 4: k = m = 40 001, lost_before 40 000 (were the pair across the
+    # ACK in no row there would be no P: k >= 2^15, out of order).
+    def at100(q, tick):
+        return {"seq": q, "t_us": tick * 1000, "n": 1, "sensors": [sensor(0x01, 0, 0, 0)]}
+    row = [at100(0, 14), at100(1, 24), at100(2, 27), at100(3, 37), at100(4, 47)]
+    v.append(_frames("pair_across_a_set_cpi_ack_starts_a_row", ["S6.2.4", "S6.1.1"],
+                     "100 frames/s, no P yet; seq 2 closes early, the ACK of SET_CPI, seq 3, "
+                     "4 one period apart: a triple (P = 10 000), then 40 000 lost, counted by "
+                     "the clock",
+                     [(S, f, ok) for f in row[:3]] + [(A, _ack(0x83, 1600), ok)]
+                     + [(S, f, ok) for f in row[3:]]
+                     + [(S, at100(40_005 % 2**16, 47 + 10 * 40_001), {"lost_before": 40_000})]))
     # S6.2.4, S10 (review 16's M1): a MARK is no device frame and changes no stream state: a
     # stream decoder (the vectors' layer) judges seq 20 against seq 11 across an APPEND mark:
     # k = 9, 8 lost, no restart; only a capture reader splits sessions there (S11.3).
