@@ -447,3 +447,23 @@ def test_set_cpi_during_an_mcu_only_resets_writes(program, cpi_at, write_ticks, 
             1000 * t for t in range(5, config_tick + 1)]
     finally:
         a.close()
+
+
+def test_a_periodic_health_queued_late_keeps_its_due_ticks_clock(app):
+    # S7.6 (1.4, review 25's H1): a periodic HEALTH's t_us and tick counters are those at the
+    # end of the tick it is due in, whenever the main loop queues it: ticks run without a
+    # main-loop pass across the due tick, then one pass queues it
+    app.events()
+    for _ in range(1100):
+        app.ask("cycle 1")
+        events = app.events()
+        if any(e.type is MsgType.HEALTH for e in events):
+            break
+    due = next(e for e in events if e.type is MsgType.HEALTH).fields["t_us"]
+    app.ask("cycle 997")                      # one tick before the next HEALTH is due
+    app.events()
+    app.ask("tick 4")                          # the due tick and three more, no pass
+    app.ask("poll")
+    health = next(e for e in app.events() if e.type is MsgType.HEALTH).fields
+    assert health["t_us"] == due + 1_000_000
+    assert health["t_us"] == (health["ticks"] + health["tick_overruns"]) * 1000

@@ -98,6 +98,9 @@ static struct {
     volatile bool cpi_pending;  /* main -> tick: a new cpi is queued, close the frame at its write */
     volatile bool cpi_done;     /* tick -> main: written, closing SAMPLE produced: ACK now */
     mp_health_t health;         /* counters; the tick's are updated with interrupts on */
+    /* tick -> main: the periodic HEALTH's clock and tick counters at the end of the tick it
+     * is due in, however late the main loop queues it (spec S7.6: in the boot tick's phase) */
+    uint32_t health_t_us, health_ticks, health_overruns;
     /* owned by the main loop */
     mp_cmd_rx_t rx;
     uint8_t reset_cause;
@@ -175,8 +178,13 @@ static void send_info(uint8_t kind, uint8_t tag)
 static void send_health(bool answer)
 {
     mp_health_t h;
-    MP_ATOMIC(h.t_us = app.t_us; h.ticks = app.health.ticks;
-              h.tick_overruns = app.health.tick_overruns;);
+    if (answer) { /* the newest tick counted when the command is answered */
+        MP_ATOMIC(h.t_us = app.t_us; h.ticks = app.health.ticks;
+                  h.tick_overruns = app.health.tick_overruns;);
+    } else {
+        MP_ATOMIC(h.t_us = app.health_t_us; h.ticks = app.health_ticks;
+                  h.tick_overruns = app.health_overruns;);
+    }
     MP_ATOMIC(h.frames_sent = app.health.frames_sent; /* together: S6.3.2 */
               h.frames_dropped = app.health.frames_dropped;);
     h.bad_commands = app.health.bad_commands; /* main loop only */
@@ -261,6 +269,9 @@ void app_tick(uint32_t t_us, uint8_t skipped)
     }
     if (++app.health_phase >= HEALTH_TICKS) {
         app.health_phase = 0;
+        app.health_t_us = t_us;
+        app.health_ticks = app.health.ticks;
+        app.health_overruns = app.health.tick_overruns;
         app.health_due = true;
     }
 }
@@ -326,7 +337,8 @@ static void reject(const mp_command_t *c, uint8_t reason)
 static void reset_counters(void)
 {
     /* S6.3.1: all of them, not seq or counts; in short critical sections (see send_info). */
-    MP_ATOMIC(app.health.ticks = 0; app.health.tick_overruns = 0;);
+    MP_ATOMIC(app.health.ticks = 0; app.health.tick_overruns = 0;
+              app.health_ticks = 0; app.health_overruns = 0;); /* a due HEALTH not yet sent */
     MP_ATOMIC(app.health.frames_sent = 0; app.health.frames_dropped = 0;);
     app.health.bad_commands = 0;
     app_tx_link.bytes_dropped = 0;
