@@ -1854,7 +1854,10 @@ def _skipped_seen(s: Session) -> str:
     # between (review 6's H2: a floor of span / fallback_resync_ms failed a legal device on a
     # long window); every run found may be such a resync, which only lowers the floor
     r_us = s.info.get("resync_skip_ticks", 0) * s.tick_us
-    want = int((span - len(runs) * r_us) // (fb * 1000 + r_us)) - 1
+    # S6.1.8 (d): f_t + r ticks apart, f_t = ceil(fallback_resync_ms * tick_hz / 1000)
+    # (review 27's M1: the unrounded ms asked for too many runs over a long enough window)
+    f_us = -(-fb * s.info["tick_hz"] // 1000) * s.tick_us
+    want = int((span - len(runs) * r_us) // (f_us + r_us)) - 1
     expect(len(runs) >= max(1, want), f"{len(runs)} resyncs (SKIPPED runs) in {span / 1e6:.2f} s "
            f"with sensor(s) {ones} reading all ones; INFO says a fallback resync every {fb} ms, "
            f"each {s.info['resync_skip_ticks']} SKIPPED tick(s): every tick that read no sensor "
