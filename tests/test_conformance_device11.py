@@ -259,3 +259,22 @@ def test_a_boot_whose_hold_answered_this_host_must_send_its_boot_info():
                 _boot_first(s)
         else:
             assert "1 boot(s) seen (the first at the head of the log" in _boot_first(s)
+
+
+def test_a_set_cpi_s_closing_sample_is_not_judged_for_the_boot_phase():
+    # S7.2.phase (review 29's H1): a SET_CPI's closing SAMPLE comes before its ACK in the
+    # CONFIGURATION tick, off the frame grid; the phase is judged up to the SAMPLE before it
+    from mousepose.device.conformance import _phase
+    from mousepose.protocol import MsgType, ST_OK
+    from mousepose.protocol.stream import Event, Status
+    from test_conformance_device9 import _health as health, _sample, _session
+
+    info = Event(Status.OK, 0, 0, b"", MsgType.INFO, dict(frame_hz=500, tick_hz=1000,
+                 info_kind=0, n=1), version=0x14)
+    ack = Event(Status.OK, 0, 0, b"", MsgType.ACK, {"tag": 1, "cmd": int(MsgType.SET_CPI),
+                                                   "value": 1600}, version=0x14)
+    # boot tick B = 326: seq k at tick 328 + 2k, the HEALTH at 1326; a SET_CPI closing at 1329
+    smp = [_sample(k, (328 + 2 * k) * 1000, (ST_OK, 0)) for k in range(600)]
+    events = [info] + smp[:499] + [health(1_326_000, 1326)] + smp[499:501]
+    events += [_sample(501, 1_329_000, (ST_OK, 0)), ack]
+    assert "2000 us frames, phase 0 us" in _phase(_session(events, frame_hz=500))

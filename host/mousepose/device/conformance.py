@@ -1414,7 +1414,7 @@ def _phase(s: Session) -> str:
         period = 1_000_000 // max(1, log[k0].event.fields["frame_hz"])
         if period <= 1_000_000 // max(1, log[k0].event.fields["tick_hz"]):
             continue     # one tick a frame: every t_us is in phase
-        phases: dict[str, set[int]] = {"SAMPLE": set(), "HEALTH": set()}
+        phases: dict[str, list[int]] = {"SAMPLE": [], "HEALTH": []}
         prev, last_t = None, None
         for k in range(k0 + 1, len(log)):
             e = log[k].event
@@ -1424,6 +1424,10 @@ def _phase(s: Session) -> str:
                 continue
             if e.type is MsgType.ACK and e.fields["cmd"] in (MsgType.SET_FRAME_RATE,
                                                               MsgType.SET_CPI):
+                if e.fields["cmd"] == MsgType.SET_CPI and phases["SAMPLE"]:
+                    # S8.4.cpi: the SAMPLE before its ACK closed the old cpi's interval in the
+                    # CONFIGURATION tick, off the grid (review 29's H1)
+                    phases["SAMPLE"].pop()
                 break
             answer = (prev is not None and prev.type is MsgType.ACK
                       and prev.fields["cmd"] == MsgType.GET_HEALTH)
@@ -1434,14 +1438,15 @@ def _phase(s: Session) -> str:
                 if last_t is not None and t < last_t:
                     break    # the 32-bit wrap: 2^32 is no multiple of the frame period
                 last_t = t
-                phases[e.type.name].add(t % period)
-        if phases["SAMPLE"] and phases["HEALTH"]:
-            expect(len(phases["SAMPLE"] | phases["HEALTH"]) == 1,
+                phases[e.type.name].append(t % period)
+        got = {k: set(v) for k, v in phases.items()}
+        if got["SAMPLE"] and got["HEALTH"]:
+            expect(len(got["SAMPLE"] | got["HEALTH"]) == 1,
                    f"in the boot of the BOOT INFO at log index {k0}, before any SET_FRAME_RATE or "
-                   f"SET_CPI: SAMPLE t_us mod {period} us in {sorted(phases['SAMPLE'])}, periodic "
-                   f"HEALTH t_us in {sorted(phases['HEALTH'])}: both count from the boot tick B "
+                   f"SET_CPI: SAMPLE t_us mod {period} us in {sorted(got['SAMPLE'])}, periodic "
+                   f"HEALTH t_us in {sorted(got['HEALTH'])}: both count from the boot tick B "
                    "(S7.2: seq 0 at B + tick_hz / frame_hz; S7.6: HEALTH at B + tick_hz)")
-            told.append(f"{period} us frames, phase {phases['SAMPLE'].pop()} us")
+            told.append(f"{period} us frames, phase {min(got['SAMPLE'])} us")
     if not told:
         raise NotApplicable("no boot seen from its BOOT INFO with a SAMPLE and a periodic HEALTH "
                             "before a SET_FRAME_RATE or SET_CPI, at more than one tick a frame")
