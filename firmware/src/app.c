@@ -33,11 +33,11 @@ _Static_assert(1000000ul % MP_TICK_HZ == 0, "tick_hz must divide 10^6 (S6.2)");
 /* S6.2.3 (1.4): what the host needs of this build's timing, in INFO. The latch window holds
  * every board and N of the build (measured in simavr: tests/test_firmware_simavr.py). */
 #if MP_SCLK_TIMING == 1
-#define INFO_LATCH_NS (MP_WIRING == 2 ? 26900u : 25900u)
+#define INFO_LATCH_NS (MP_WIRING == 2 ? 26800u : 25800u)
 #define INFO_SCLK_PERIOD_NS 1120u
 #define INFO_BURST_US 50u
 #else
-#define INFO_LATCH_NS (MP_WIRING == 2 ? 38300u : 37300u)
+#define INFO_LATCH_NS (MP_WIRING == 2 ? 38200u : 37200u)
 #define INFO_SCLK_PERIOD_NS 2000u
 #define INFO_BURST_US 140u
 #endif
