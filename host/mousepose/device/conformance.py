@@ -452,13 +452,13 @@ def _boot_first(s: Session) -> str:
         raise _Certain("; ".join(told[:2]))
     n = len(boots.starts) + boots.head_seen
     if not n:
-        first = next((x.event for x in log if x.event.ok and x.event.type is MsgType.SAMPLE
-                      and not x.event.other_n), None)
-        at = next((k for k, x in enumerate(log) if x.event is first), None)
-        earlier = [x.event for x in log[:at]] if at is not None else []
-        if first is not None and first.fields["seq"] == 0 \
-                and first.fields["t_us"] <= _boot_first_max_us(s) \
-                and _answered_before_probe(earlier, first) \
+        at = next((k for k, x in enumerate(log) if x.event.ok
+                   and x.event.type is MsgType.SAMPLE and not x.event.other_n), None)
+        first = None if at is None else log[at].event
+        earlier = [x.event for x in log[:at or 0]]
+        fresh = (first is not None and first.fields["seq"] == 0
+                 and first.fields["t_us"] <= _boot_first_max_us(s))
+        if fresh and _answered_before_probe(earlier, first) \
                 and (s.byte_exact or not any(not e.ok for e in earlier)):
             # device 11's Q-L9: an ANSWER INFO before that boot's first SAMPLE says product_id1
             # 0 for a sensor the boot init made OK: built before that sensor's valid read, so
@@ -468,8 +468,7 @@ def _boot_first(s: Session) -> str:
                            "product_id1 0 for a sensor OK (no REINIT) in that SAMPLE, so it was "
                            "sent before the boot tick B with the port open, yet no BOOT INFO "
                            "came before seq 0")
-        if first is not None and first.fields["seq"] == 0 \
-                and first.fields["t_us"] <= _boot_first_max_us(s):
+        if fresh:
             # device 11's no_boot_info: a boot's first SAMPLE by its clock (S7.2: t_us(seq 0)
             # = (B + tick_hz / frame_hz) ticks), no BOOT INFO before it. A link opened between
             # the BOOT INFO and seq 0 looks the same, so not a FAIL
@@ -1429,9 +1428,7 @@ def _phase(s: Session) -> str:
                     # CONFIGURATION tick, off the grid (review 29's H1)
                     phases["SAMPLE"].pop()
                 break
-            answer = (prev is not None and prev.type is MsgType.ACK
-                      and prev.fields["cmd"] == MsgType.GET_HEALTH)
-            prev = e
+            answer, prev = _acks_get_health(prev), e
             if (e.type is MsgType.SAMPLE and not e.other_n) or (e.type is MsgType.HEALTH
                                                                  and not answer):
                 t = e.fields["t_us"]
@@ -1885,13 +1882,18 @@ def _skipped_seen(s: Session) -> str:
             f"(fallback every {fb} ms)")
 
 
+def _acks_get_health(e: Event | None) -> bool:
+    """``e`` (the decoded frame before a HEALTH) is GET_HEALTH's ACK: that HEALTH answers it
+    (S7.6: the very next frame), it is not periodic."""
+    return e is not None and e.type is MsgType.ACK and e.fields["cmd"] == MsgType.GET_HEALTH
+
+
 def _unsolicited_healths(s: Session, w: Window) -> list[tuple[int, Event]]:
     out = []
     prev = None
     for j in range(w.start, w.end):
         e = s.obs.log[j].event
-        if e.ok and e.type is MsgType.HEALTH and not (prev is not None and prev.type is MsgType.ACK
-                                                       and prev.fields["cmd"] == MsgType.GET_HEALTH):
+        if e.ok and e.type is MsgType.HEALTH and not _acks_get_health(prev):
             out.append((j, e))
         if e.ok:
             prev = e
@@ -1982,15 +1984,20 @@ def _health(s: Session) -> str:
     hs = _periodic_healths(s)[1]
     boots = _boots(s)
 
-    def before(j: int) -> int | None:
-        """The newest SAMPLE of HEALTH j's boot before it (queued before it), its log index."""
+    def newest(mtype: MsgType, j: int, boot: int) -> int | None:
+        """Log index of the newest decoded ``mtype`` (SAMPLEs of the stream's n) before log
+        index ``j`` in boot ``boot``, or None."""
         for k in range(j - 1, -1, -1):
-            if boots.of[k] != boots.of[j]:
+            if boots.of[k] != boot:
                 return None
             e = s.obs.log[k].event
-            if e.ok and e.type is MsgType.SAMPLE and not e.other_n:
+            if e.ok and e.type is mtype and not e.other_n:
                 return k
         return None
+
+    def before(j: int) -> int | None:
+        """The newest SAMPLE of HEALTH j's boot before it (queued before it), its log index."""
+        return newest(MsgType.SAMPLE, j, boots.of[j])
 
     # at frame_hz 1 a boot's first periodic HEALTH may come before its first SAMPLE (device
     # 11's b23): the pair starts at the first HEALTH with a SAMPLE of its boot before it
@@ -2009,14 +2016,8 @@ def _health(s: Session) -> str:
     # HEALTH before that SAMPLE (none: since the counters' reset; review 19's M3: not the
     # HEALTH right before it when every SAMPLE between the two was dropped)
     def dropped(j: int, h: Event) -> int:
-        was = 0
-        for k in range(before(j) - 1, -1, -1):
-            e = s.obs.log[k].event
-            if boots.of[k] != boots.of[j]:
-                break
-            if e.ok and e.type is MsgType.HEALTH:
-                was = e.fields["frames_dropped"]
-                break
+        k = newest(MsgType.HEALTH, before(j), boots.of[j])
+        was = 0 if k is None else s.obs.log[k].event.fields["frames_dropped"]
         return (h.fields["frames_dropped"] - was) % WRAP32
     d1, d2 = dropped(j1, h1), dropped(j2, h2)
     if by_seq - d1 <= produced <= by_seq + d2:
