@@ -1852,21 +1852,21 @@ def _skipped_seen(s: Session) -> str:
     runs = _skipped_runs(s, smp)
     _all_skipped(s, smp)
     span = (smp[-1].fields["t_us"] - smp[0].fields["t_us"]) % WRAP32 if smp else 0
-    # S6.1.8 (d): the fallback comes every f_t + r ticks, later by r per other (garbage) resync
-    # between (review 6's H2: a floor of span / fallback_resync_ms failed a legal device on a
-    # long window); every run found may be such a resync, which only lowers the floor
-    r_us = s.info.get("resync_skip_ticks", 0) * s.tick_us
-    # S6.1.8 (d): f_t + r ticks apart, f_t = ceil(fallback_resync_ms * tick_hz / 1000)
-    # (review 27's M1: the unrounded ms asked for too many runs over a long enough window)
+    # S6.1.8 (7): a fallback at most f_t + r + 1 ticks after the one before, later by r + 1 per
+    # other (garbage) resync between (review 6's H2: a floor of span / fallback_resync_ms
+    # failed a legal device on a long window); every run found may be such a resync, which
+    # only lowers the floor. f_t = ceil(fallback_resync_ms * tick_hz / 1000) (review 27's M1:
+    # the unrounded ms asked for too many runs over a long enough window)
+    r_us = (s.info.get("resync_skip_ticks", 0) + 1) * s.tick_us
     f_us = -(-fb * s.info["tick_hz"] // 1000) * s.tick_us
     want = int((span - len(runs) * r_us) // (f_us + r_us)) - 1
     expect(len(runs) >= max(1, want), f"{len(runs)} resyncs (SKIPPED runs) in {span / 1e6:.2f} s "
            f"with sensor(s) {ones} reading all ones; INFO says a fallback resync every {fb} ms, "
            f"each {s.info['resync_skip_ticks']} SKIPPED tick(s): every tick that read no sensor "
            "is flagged")
-    # S6.1.8 (d): the bound from above too (device 10's fallback_fast). With every other sensor
+    # S6.1.8 (7): the bound from below too (device 10's fallback_fast). With every other sensor
     # OK throughout no probe finds a garbage line, so every run is a fallback resync, and two
-    # lie f_t + r ticks apart: at least fallback_resync_ms less one frame period (S10.1's
+    # lie at least f_t + r ticks apart: at least fallback_resync_ms less one frame period (S10.1's
     # allowance for a run's start within its SAMPLE). Runs sooner than the back-off after the
     # one before are S6.1.8.resync_rate's to judge (its early runs), so not here
     early_us = (s.info.get("resync_first_ms") or RESYNC_MIN_US // 1000) * 1000 - s.period_us
