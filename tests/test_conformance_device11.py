@@ -277,4 +277,40 @@ def test_a_set_cpi_s_closing_sample_is_not_judged_for_the_boot_phase():
     smp = [_sample(k, (328 + 2 * k) * 1000, (ST_OK, 0)) for k in range(600)]
     events = [info] + smp[:499] + [health(1_326_000, 1326)] + smp[499:501]
     events += [_sample(501, 1_329_000, (ST_OK, 0)), ack]
-    assert "2000 us frames, phase 0 us" in _phase(_session(events, frame_hz=500))
+    assert "2000 us frames, 1 stretch(es) between HEALTHs" in _phase(_session(events, frame_hz=500))
+
+
+def test_an_overrun_tick_moves_the_phase_of_samples_and_healths_alike():
+    # S7.2.phase (review 31's H1): an overrun tick moves every later SAMPLE and periodic HEALTH
+    # by a tick period (S6.1.2.exact); the wire does not say where it fell, so the phase is
+    # judged only between periodic HEALTHs with equal tick_overruns. 10 ticks a frame, B = 326
+    from mousepose.device.conformance import _Fail, _phase
+    from mousepose.protocol import MsgType, ST_OK
+    from mousepose.protocol.stream import Event, Status
+    from test_conformance_device9 import _health, _sample, _session
+
+    info = Event(Status.OK, 0, 0, b"", MsgType.INFO, dict(frame_hz=100, tick_hz=1000,
+                 info_kind=0, n=1), version=0x14)
+
+    def health(tick, overruns):
+        h = _health(tick * 1000, tick - overruns)
+        h.fields["tick_overruns"] = overruns
+        return h
+
+    def boot(early: bool):
+        # SAMPLE k at tick 336 + 10k; one overrun tick at 1500 moves seq 118 on by one tick;
+        # HEALTHs due at 1326, 2326 (+1), 3326 (+1)
+        events = [info]
+        for k in range(300):
+            t = 336 + 10 * k + (k >= 117) - early
+            events.append(_sample(k, t * 1000, (ST_OK, 0)))
+            if t + early == 1326:
+                events.append(health(1326, 0))
+            if t + early == 2327:
+                events.append(health(2327, 1))
+        return events
+
+    got = _phase(_session(boot(False), frame_hz=100))    # the old check: 6000 and 7000 us, FAIL
+    assert "10000 us frames, 1 stretch(es) between HEALTHs" in got, got
+    with pytest.raises(_Fail, match="both count from the boot tick B"):
+        _phase(_session(boot(True), frame_hz=100))    # device 11's sample_tus_early

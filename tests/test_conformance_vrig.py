@@ -65,7 +65,7 @@ def test_virtual_rig_passes_every_check(board):
     # and the gyro's (S6.1.9) need a gyro: n/a on a build without one
     assert {r["id"] for r in bad if not r["id"].startswith("S6.1.9.")} <= {
         "S6.1.4.held", "S6.1.8.resync_rate", "S6.1.6.saturated_added",
-        "S6.1.8.clock_per_sensor", "S6.1.8.skipped_seen",
+        "S6.1.8.clock_per_sensor", "S6.1.8.skipped_seen", "S6.1.8.garbage_resynced",
         "S6.1.status.qfresh", "S6.1.4.reinit", "S6.2.product_id1_fault",   # device 10b
         "S7.2.phase"}, bad   # one tick a frame here (judged at 500 frames/s: device 11's test)
     assert all(r["verdict"] == "n/a" for r in bad if r["id"].startswith("S6.1.9.")), bad
@@ -239,6 +239,29 @@ def test_a_fallback_resync_right_after_a_garbage_one_is_legal():
     verdict = {r.id: r.verdict for r in report.results}
     assert verdict["S6.1.8.resync_rate"] is Verdict.PASS
     assert verdict["S6.1.8.skipped_seen"] is Verdict.PASS
+
+
+
+GARBAGE = "sim://still?rig=paper3&speed=live&pid=1:0x12:0x34"   # another chip's ID on line 1
+
+
+def test_a_garbage_line_is_resynced_as_often_as_the_back_off_cap_says():
+    # S6.1.8 (6) (1.4, device 11's Q-M5): the real firmware, sensor 1 answering 0x12 from the
+    # power-on: a resync every 1024 + 1 + 1 ticks at most once the back-off is at its cap
+    report = _report(GARBAGE, byte_exact=True)
+
+    assert not _failed(report), _lines(report, Verdict.FAIL, Verdict.INCONCLUSIVE)
+    (r,) = [r for r in report.results if r.id == "S6.1.8.garbage_resynced"]
+    assert r.verdict is Verdict.PASS, r.line()
+    assert "sensor(s) [1] answering garbage" in r.evidence and "cap 1024 ms" in r.evidence, r.line()
+
+
+def test_a_device_that_never_resyncs_a_garbage_line_fails_the_back_off_cap():
+    # the same rig with every SKIPPED flag cleared: as a device that never resyncs (or skips no
+    # tick for it); before S6.1.8 (6)'s upper bound no check saw it without an all-ones line
+    report = _report(GARBAGE, lambda p: FaultyPort(p, "skipped_never"), byte_exact=True)
+
+    assert _failed(report) == {"S6.1.8.garbage_resynced"}, _lines(report, Verdict.FAIL)
 
 
 def test_a_long_resync_is_counted_once_however_many_ticks_it_skips():

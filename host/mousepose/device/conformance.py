@@ -530,6 +530,10 @@ def _timing_ranges(f: dict) -> list[str]:
         bad.append("resync_first_ms 0 (want >= 1)")
     if f["resync_first_ms"] > f["resync_max_ms"]:
         bad.append(f"resync_first_ms {f['resync_first_ms']} > resync_max_ms {f['resync_max_ms']}")
+    if f["fallback_resync_ms"] and f["fallback_resync_ms"] < f["resync_max_ms"]:
+        # S6.2.3 (1.4, review 31's L): the fallback's cost no more than the back-off cap's
+        bad.append(f"fallback_resync_ms {f['fallback_resync_ms']} (want 0, or >= resync_max_ms "
+                   f"{f['resync_max_ms']})")
     if f["resync_skip_ticks"] > f["tick_hz"] // 10:   # S6.2.3 (1.4): a hold of at most 100 ms
         bad.append(f"resync_skip_ticks {f['resync_skip_ticks']} (want <= tick_hz / 10 = "
                    f"{f['tick_hz'] // 10}: a resync holds the bus at most 100 ms)")
@@ -1413,8 +1417,14 @@ def _phase(s: Session) -> str:
         period = 1_000_000 // max(1, log[k0].event.fields["frame_hz"])
         if period <= 1_000_000 // max(1, log[k0].event.fields["tick_hz"]):
             continue     # one tick a frame: every t_us is in phase
-        phases: dict[str, list[int]] = {"SAMPLE": [], "HEALTH": []}
+        # judged between periodic HEALTHs whose tick_overruns are equal (review 31's H1: an
+        # overrun tick moves every later SAMPLE and HEALTH by a tick period, S6.1.2.exact, and
+        # the wire does not say where it fell), the boot's start counting as a HEALTH with 0
+        # (S6.3: counters start at 0 at boot), a RESET_COUNTERS between leaving a stretch out
+        seg: list[int] = []          # t_us mod period of the stretch's SAMPLEs
+        start: tuple[int | None, int] | None = (None, 0)   # (HEALTH phase, overruns)
         prev, last_t = None, None
+        judged = 0
         for k in range(k0 + 1, len(log)):
             e = log[k].event
             if boots.of[k] != boots.of[k0] or (not e.ok and not s.byte_exact):
@@ -1423,27 +1433,34 @@ def _phase(s: Session) -> str:
                 continue
             if e.type is MsgType.ACK and e.fields["cmd"] in (MsgType.SET_FRAME_RATE,
                                                               MsgType.SET_CPI):
-                if e.fields["cmd"] == MsgType.SET_CPI and phases["SAMPLE"]:
-                    # S8.4.cpi: the SAMPLE before its ACK closed the old cpi's interval in the
-                    # CONFIGURATION tick, off the grid (review 29's H1)
-                    phases["SAMPLE"].pop()
-                break
+                break    # the phase moves (S8.4, S8.4.cpi); SET_CPI's closing SAMPLE with it
+            if e.type is MsgType.ACK and e.fields["cmd"] == MsgType.RESET_COUNTERS:
+                start = None
             answer, prev = _acks_get_health(prev), e
-            if (e.type is MsgType.SAMPLE and not e.other_n) or (e.type is MsgType.HEALTH
-                                                                 and not answer):
+            if e.type is MsgType.SAMPLE and not e.other_n:
                 t = e.fields["t_us"]
                 if last_t is not None and t < last_t:
                     break    # the 32-bit wrap: 2^32 is no multiple of the frame period
                 last_t = t
-                phases[e.type.name].append(t % period)
-        got = {k: set(v) for k, v in phases.items()}
-        if got["SAMPLE"] and got["HEALTH"]:
-            expect(len(got["SAMPLE"] | got["HEALTH"]) == 1,
-                   f"in the boot of the BOOT INFO at log index {k0}, before any SET_FRAME_RATE or "
-                   f"SET_CPI: SAMPLE t_us mod {period} us in {sorted(got['SAMPLE'])}, periodic "
-                   f"HEALTH t_us in {sorted(got['HEALTH'])}: both count from the boot tick B "
-                   "(S7.2: seq 0 at B + tick_hz / frame_hz; S7.6: HEALTH at B + tick_hz)")
-            told.append(f"{period} us frames, phase {min(got['SAMPLE'])} us")
+                seg.append(t % period)
+            elif e.type is MsgType.HEALTH and not answer:
+                t, over = e.fields["t_us"], e.fields["tick_overruns"]
+                if last_t is not None and t < last_t:
+                    break
+                last_t = t
+                if start is not None and start[1] == over and seg:
+                    got = set(seg) | {t % period} | ({start[0]} if start[0] is not None else set())
+                    expect(len(got) == 1,
+                           f"in the boot of the BOOT INFO at log index {k0}, before any "
+                           f"SET_FRAME_RATE or SET_CPI, with no tick overrun between (HEALTH "
+                           f"tick_overruns {over}): SAMPLE t_us mod {period} us in "
+                           f"{sorted(set(seg))}, periodic HEALTH t_us at {t % period}: both count "
+                           "from the boot tick B (S7.2: seq 0 at B + tick_hz / frame_hz; S7.6: "
+                           "HEALTH at B + tick_hz)")
+                    judged += 1
+                start, seg = (t % period, over), []
+        if judged:
+            told.append(f"{period} us frames, {judged} stretch(es) between HEALTHs")
     if not told:
         raise NotApplicable("no boot seen from its BOOT INFO with a SAMPLE and a periodic HEALTH "
                             "before a SET_FRAME_RATE or SET_CPI, at more than one tick a frame")
@@ -1881,6 +1898,57 @@ def _skipped_seen(s: Session) -> str:
     return (f"{len(runs)} resyncs in {span / 1e6:.2f} s with sensor(s) {ones} reading all ones "
             f"(fallback every {fb} ms)")
 
+
+
+@check("S6.1.8", "garbage_resynced", "a line answering garbage is resynced at least as often as "
+       "INFO's back-off cap says")
+def _garbage_resynced(s: Session) -> str:
+    # S6.1.8 (6), 1.4 (device 11's Q-M5): while a faulted line answers every probe garbage,
+    # the next resync is at most resync_max_t + r + 1 ticks after the one before. Only the
+    # upper bound: the lower one (resync_first_ms) is S6.1.8.resync_rate's
+    if s.minor < 4:
+        raise NotApplicable(f"a 1.{s.minor} device does not state its resync timing in INFO")
+    skip = s.info.get("resync_skip_ticks", 0)
+    if s.info.get("wiring") == Wiring.CLOCK_PER_SENSOR or not skip:
+        raise NotApplicable("INFO: a resync that skips no tick (wiring 2 or resync_skip_ticks 0)")
+    bad = [i for i, p in enumerate(s.info["sensors"])
+           if p["product_id1"] not in VALID_ID1 and p["product_id1"] != 0xFF]
+    if not bad:
+        raise NotApplicable("no sensor whose line answers garbage (INFO product_id1 neither a "
+                            "valid ID nor 0xFF)")
+    cap = s.info["resync_max_ms"]
+    w = s.window(2.2 * cap * 1000 + 2 * s.period_us)
+    smp = w.samples
+    if not all(e.fields["sensors"][i]["status"] & ST_FAULT for e in smp for i in bad):
+        raise NotApplicable(f"sensor(s) {bad} did not stay FAULT through the window")
+    runs = _skipped_runs(s, smp)
+    # the gaps between runs, from a run's last SAMPLE to the next run's first (a run may hold
+    # two resyncs at a low frame_hz, S6.1.8, so the gaps, not the count, show the bound), and
+    # at the window's two ends; a gap with lost SAMPLEs in it is not judged (a run may hide
+    # there). Bound: cap_t + r + 1 ticks (cap_t rounded up, as S6.1.8's u_t) plus a frame
+    # period (where the SAMPLE shows it) and the overrun ticks between
+    bound_us = (-(-cap * s.info["tick_hz"] // 1000) + skip + 1) * s.tick_us + s.period_us
+    at = {id(e): k for k, e in enumerate(smp)}
+    edges = ([smp[0]] + [x for r in runs for x in (r[0], r[-1])] + [smp[-1]]) if smp else []
+    worst = (0, None, None)
+    for a, b in zip(edges[::2], edges[1::2]):
+        seqs = [e.fields["seq"] for e in smp[at[id(a)]:at[id(b)] + 1]]
+        if any((y - x) % SEQ_MOD != 1 for x, y in zip(seqs, seqs[1:])):
+            continue
+        gap = (b.fields["t_us"] - a.fields["t_us"]) % WRAP32
+        over = gap - bound_us - _overrun_us(s, a, b)
+        expect(over <= 0.5,
+               f"no resync (SKIPPED SAMPLE) from seq {a.fields['seq']} to seq {b.fields['seq']}, "
+               f"{gap} us, with sensor(s) {bad} answering garbage (INFO product_id1 "
+               f"{[hex(s.info['sensors'][i]['product_id1']) for i in bad]}); INFO's back-off "
+               f"cap resync_max_ms {cap} and resync_skip_ticks {skip} allow at most "
+               f"{bound_us:.0f} us")
+        worst = max(worst, (gap, a.fields["seq"], b.fields["seq"]), key=lambda t: t[0])
+    expect(runs, f"no resync (SKIPPED SAMPLE) in {len(smp)} SAMPLEs with sensor(s) {bad} "
+                 "answering garbage")
+    return (f"{len(runs)} resyncs with sensor(s) {bad} answering garbage, the longest gap "
+            f"{worst[0]} us (seq {worst[1]} to {worst[2]}; back-off cap {cap} ms allows "
+            f"{bound_us:.0f})")
 
 def _acks_get_health(e: Event | None) -> bool:
     """``e`` (the decoded frame before a HEALTH) is GET_HEALTH's ACK: that HEALTH answers it
