@@ -644,6 +644,20 @@ def stream_rule_vectors() -> list[dict]:
                      [(S, _at(4, 0), ok), (S, _at(4, 1), ok), (S, _at(4, 2), ok),
                       (S, dict(_at(4, 3), t_us=t2), ok), (S, dict(_at(4, 4), t_us=t2), ok),
                       (S, dict(_at(4, 5), t_us=t2 + 40_001_000), ok)]))
+    # A pair with another d only ends a triple (review 30's L5): P = 1000 from seq 0..2, then
+    # steps of 3000, 2000, 2000 us: (2,3) fits no triple, (3,4) and (4,5) share d = 2000 and
+    # set P = 2000. Seq 6 comes 40 001 000 us after seq 5, k = 1: m = floor((40 001 000 + 1000)
+    # / 2000) = 20 001 < 2^15, so no clock count, lost_before 0 (had (3,4) broken the row, the
+    # kept P = 1000 would give m = 40 001 >= 2^15 and lost_before 65 536).
+    t3 = _at(4, 2)["t_us"]
+    v.append(_frames("a_pair_with_another_step_starts_the_next_triple", ["S6.2.4", "S6.1.1"],
+                     "P = 1000, then steps of 3000, 2000 and 2000 us set P = 2000: a SAMPLE "
+                     "40.001 s later is counted by seq alone (lost_before 0)",
+                     [(S, _at(4, 0), ok), (S, _at(4, 1), ok), (S, _at(4, 2), ok),
+                      (S, dict(_at(4, 3), t_us=t3 + 3000), ok),
+                      (S, dict(_at(4, 4), t_us=t3 + 5000), ok),
+                      (S, dict(_at(4, 5), t_us=t3 + 7000), ok),
+                      (S, dict(_at(4, 6), t_us=t3 + 7000 + 40_001_000), ok)]))
     # No boot at a seq wrap: an ANSWER INFO (tick_hz 1000, not a boot INFO), seq 65 533 ..
     # 65 535 of a boot (B = 326), 65 536 and 65 537 lost, seq 2 (j = 65 538): s = 3, d = 3000,
     # (d + s) * 1000 >= s * 10^6, no (b2); the clock up (no (b1), (b3)); k = 3: 2 lost.
