@@ -1847,6 +1847,16 @@ def _clock_per_sensor(s: Session) -> str:
     expect(not skipped, f"{len(skipped)} SAMPLEs flagged SKIPPED with one SCLK per sensor "
            f"while a sensor was OK (first at seq {skipped[0].fields['seq'] if skipped else 0}): "
            "a resync must hold only the resynced sensor's clock")
+    if s.minor >= 4 and s.info["frame_hz"] == s.info["tick_hz"]:
+        # S6.1.8 (5) (1.4, review 32's M1): a hold of every line at most tick_hz / 10 ticks,
+        # judged where a SAMPLE is a tick, on runs no loss touches
+        whole: list[list[Event]] = []
+        _skipped_runs(s, smp, whole)
+        most = hold_ticks(s.info)
+        long = [r for r in whole if len(r) > most]
+        expect(not long, f"a hold of every line {len(long[0]) if long else 0} SKIPPED ticks long "
+                         f"at seq {long[0][0].fields['seq'] if long else 0}: with wiring 2 at most "
+                         f"tick_hz / 10 = {most}")
     faulted = sum(1 for e in smp if any(not x["status"] & ST_OK for x in e.fields["sensors"]))
     return f"no SKIPPED SAMPLE with a sensor OK in {len(smp)} ({faulted} with a sensor not OK)"
 
@@ -1936,7 +1946,12 @@ def _garbage_resynced(s: Session) -> str:
         if any((y - x) % SEQ_MOD != 1 for x, y in zip(seqs, seqs[1:])):
             continue
         gap = (b.fields["t_us"] - a.fields["t_us"]) % WRAP32
-        over = gap - bound_us - _overrun_us(s, a, b)
+        # S6.1.8 (8) (review 33's M4): an init's writes (another sensor's return, REINIT) may
+        # put the resync off by up to 6 + r ticks each
+        inits = sum(1 for e in smp[at[id(a)]:at[id(b)] + 1]
+                    if any(x["status"] & ST_REINIT for x in e.fields["sensors"]))
+        over = (gap - bound_us - _overrun_us(s, a, b)
+                - inits * (CPI_ANSWER_TICKS + skip) * s.tick_us)
         expect(over <= 0.5,
                f"no resync (SKIPPED SAMPLE) from seq {a.fields['seq']} to seq {b.fields['seq']}, "
                f"{gap} us, with sensor(s) {bad} answering garbage (INFO product_id1 "
@@ -2467,12 +2482,22 @@ def _info_answering(obs: Observer, start: int, i: int, ack: Event) -> tuple[Even
         return e, j
 
 
+def hold_ticks(info: dict) -> int:
+    """S8.4.cpi's r (1.4): INFO's resync_skip_ticks, or with wiring 2 (where that is 0) the
+    most ticks a resync holding every line may take, S6.1.8 (5): tick_hz / 10, rounded down,
+    as resync_skip_ticks' own bound (review 32's M1)."""
+    if info.get("wiring") == Wiring.CLOCK_PER_SENSOR:
+        return max(1, info["tick_hz"]) // 10
+    return int(info.get("resync_skip_ticks", 0))
+
+
 def cpi_answer_us(info: dict) -> int:
     """S8.1 (1.4, review 11's L6): device time a SET_CPI's ACK may take after its delimiter
-    beyond 500 ms: (7 + resync_skip_ticks) tick periods, the CONFIGURATION write's tick being
-    at most CPI_ANSWER_TICKS + resync_skip_ticks ticks after the command's tick (S8.4.cpi)
-    and the ACK queued in that tick's period (the + 1: a delimiter at the start of its tick)."""
-    ticks = CPI_ANSWER_TICKS + 1 + int(info.get("resync_skip_ticks", 0))
+    beyond 500 ms: (7 + r) tick periods, r = hold_ticks (resync_skip_ticks on a shared clock),
+    the CONFIGURATION write's tick being at most CPI_ANSWER_TICKS + r ticks after the
+    command's tick (S8.4.cpi) and the ACK queued in that tick's period (the + 1: a delimiter
+    at the start of its tick)."""
+    ticks = CPI_ANSWER_TICKS + 1 + hold_ticks(info)
     return ticks * 1_000_000 // max(1, info["tick_hz"])
 
 
