@@ -534,6 +534,14 @@ def _timing_ranges(f: dict) -> list[str]:
         # S6.2.3 (1.4, review 31's L): the fallback's cost no more than the back-off cap's
         bad.append(f"fallback_resync_ms {f['fallback_resync_ms']} (want 0, or >= resync_max_ms "
                    f"{f['resync_max_ms']})")
+    # S6.2.3 (1.4, reviews 34's M1 and 35's M2): the hold covers the resync, and fits 100 ms
+    least = -(-(f["resync_low_us"] + f["resync_idle_us"]) * f["tick_hz"] // 1_000_000) - 1
+    if least > f["tick_hz"] // 10:
+        bad.append(f"resync_low_us + resync_idle_us {f['resync_low_us'] + f['resync_idle_us']}: "
+                   f"at least {least} held ticks (want <= tick_hz / 10 = {f['tick_hz'] // 10})")
+    if f["wiring"] != Wiring.CLOCK_PER_SENSOR and f["resync_skip_ticks"] < least:
+        bad.append(f"resync_skip_ticks {f['resync_skip_ticks']} (want >= {least}: the ticks "
+                   "that start within resync_low_us + resync_idle_us of the resync)")
     if f["resync_skip_ticks"] > f["tick_hz"] // 10:   # S6.2.3 (1.4): a hold of at most 100 ms
         bad.append(f"resync_skip_ticks {f['resync_skip_ticks']} (want <= tick_hz / 10 = "
                    f"{f['tick_hz'] // 10}: a resync holds the bus at most 100 ms)")
@@ -1931,13 +1939,22 @@ def _garbage_resynced(s: Session) -> str:
     smp = w.samples
     if not all(e.fields["sensors"][i]["status"] & ST_FAULT for e in smp for i in bad):
         raise NotApplicable(f"sensor(s) {bad} did not stay FAULT through the window")
+    # the wire shows a line's answer only in INFO: asked again after the window, the line
+    # must still answer garbage (review 34's M3: a line whose answers change is not (6)'s)
+    after = _answer_info(s)[2].fields["sensors"]
+    still = [i for i in bad if after[i]["product_id1"] not in VALID_ID1
+             and after[i]["product_id1"] != 0xFF]
+    if not still:
+        raise NotApplicable(f"sensor(s) {bad} no longer answer garbage after the window "
+                            f"(INFO product_id1 {[hex(after[i]['product_id1']) for i in bad]})")
     runs = _skipped_runs(s, smp)
     # the gaps between runs, from a run's last SAMPLE to the next run's first (a run may hold
     # two resyncs at a low frame_hz, S6.1.8, so the gaps, not the count, show the bound), and
     # at the window's two ends; a gap with lost SAMPLEs in it is not judged (a run may hide
-    # there). Bound: cap_t + r + 1 ticks (cap_t rounded up, as S6.1.8's u_t) plus a frame
-    # period (where the SAMPLE shows it) and the overrun ticks between
-    bound_us = (-(-cap * s.info["tick_hz"] // 1000) + skip + 1) * s.tick_us + s.period_us
+    # there). Bound: cap_t + r + 2 ticks (cap_t rounded up, as S6.1.8's u_t; the + 2 for a line
+    # answering garbage at one probe of two) plus a frame period (where the SAMPLE shows it)
+    # and the overrun ticks between
+    bound_us = (-(-cap * s.info["tick_hz"] // 1000) + skip + 2) * s.tick_us + s.period_us
     at = {id(e): k for k, e in enumerate(smp)}
     edges = ([smp[0]] + [x for r in runs for x in (r[0], r[-1])] + [smp[-1]]) if smp else []
     worst = (0, None, None)
