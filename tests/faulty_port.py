@@ -117,6 +117,8 @@ DEVICE11_FAULTS = {
     "big_buffer": "a 1.4 device whose command buffer holds 600 bytes (S8.3: at most 255): a "
                   "300-byte run is one frame, NAK FRAMING",
     "drop_ping": "a PING whose token is 1 mod 3 is never answered",
+    "nak_at_overflow": "a run longer than 255 bytes is answered NAK OVERSIZE when its 256th byte "
+                       "comes, not at its delimiter (S2.8)",
     "sample_tus_early": "every SAMPLE's t_us is the start of the tick before its newest (HEALTH's "
                         "are right)",
     "as_1_5_gyroless": "legal: a 1.5 device without a gyro (version 0x15; S6.1.9.1: every SAMPLE "
@@ -160,6 +162,8 @@ class FaultyPort:
         self._boot_info = b""                      # boot_info_twice: the first BOOT INFO
         self._held_info = b""       # as_1_3_sample_between: the answer INFO, out after a SAMPLE
         self._ack_of_get_info = False   # as_1_3_sample_between: the last frame was its ACK
+        self._run = 0                   # nak_at_overflow: host bytes since the last 0x00
+        self._eat_oversize = 0          # nak_at_overflow: the device's NAKs already sent early
 
     # -- host -> device -----------------------------------------------------------------
     def write(self, data: bytes) -> int:
@@ -168,6 +172,13 @@ class FaultyPort:
         self._waiting += len(events)
         if self.fault == "as_1_5_gyroless":
             data = self._as_own_minor(data)
+        if self.fault == "nak_at_overflow":
+            parts = data.split(b"\x00")
+            for k, part in enumerate(parts):
+                if self._run <= 255 < self._run + len(part):
+                    self._answer(0, 0, NakReason.OVERSIZE)   # at the overflow, not the 0x00
+                    self._eat_oversize += 1
+                self._run = 0 if k < len(parts) - 1 else self._run + len(part)
         if self.fault == "drop_ping" and any(
                 e.type is MsgType.PING and e.fields["token"] % 3 == 1 for e in ok):
             return len(data)
@@ -236,6 +247,10 @@ class FaultyPort:
         for e in self._dec.feed(data):
             if not e.ok:
                 self._out += e.raw + b"\x00"
+                continue
+            if (self._eat_oversize and e.type is MsgType.NAK
+                    and e.fields["reason"] == NakReason.OVERSIZE):
+                self._eat_oversize -= 1   # nak_at_overflow: its NAK went out at the overflow
                 continue
             body = bytearray(cobs.decode(e.raw))
             if self._rewrite(e, body):

@@ -314,3 +314,17 @@ def test_an_overrun_tick_moves_the_phase_of_samples_and_healths_alike():
     assert "10000 us frames, 1 stretch(es) between HEALTHs" in got, got
     with pytest.raises(_Fail, match="both count from the boot tick B"):
         _phase(_session(boot(True), frame_hz=100))    # device 11's sample_tus_early
+
+
+def test_a_long_run_is_answered_at_its_delimiter_not_at_the_overflow():
+    # S2.8 (1.4, device 11's nak_at_overflow, which passed): "answered NAK OVERSIZE ... at its
+    # delimiter (not when the buffer overflows)": S8.3.oversize sends the 300-byte run, waits
+    # 200 ms of device time, then its 0x00
+    right = _report(STILL, byte_exact=True, only=["S8.3"])
+    (r,) = [r for r in right.results if r.id == "S8.3.oversize"]
+    assert r.verdict is Verdict.PASS and "at the run's delimiter" in r.evidence, r.line()
+    early = _report(STILL, lambda p: FaultyPort(p, "nak_at_overflow"), byte_exact=True,
+                    only=["S8.3"])
+    assert _failed(early) == {"S8.3.oversize"}, _lines(early, Verdict.FAIL, Verdict.INCONCLUSIVE)
+    assert "before its delimiter was sent" in next(
+        x.evidence for x in early.results if x.id == "S8.3.oversize")

@@ -1118,9 +1118,18 @@ def _oversize(s: Session) -> str:
             raise NotApplicable(f"NAK reason {answers[0].fields['reason']} to a 300-byte run: a "
                                 f"1.{s.minor} device's command buffer may hold it")
         return "NAK OVERSIZE, the only answer"
-    return _nak(s, b"\x55" * 300 + b"\x00", NakReason.OVERSIZE, 0, 0)
+    # S2.8 (1.4, device 11's nak_at_overflow): answered "at its delimiter (not when the buffer
+    # overflows)": the run first, then a wait, then its 0x00
+    start = s.obs.mark()
+    s.obs.write(b"\x55" * 300)
+    s.obs.wait_device_time(max(OVERSIZE_WAIT_US, 2 * s.period_us))
+    early = [e for e in s.obs.events(start) if e.ok and e.type in (MsgType.ACK, MsgType.NAK)]
+    expect(not early, f"{[(a.type.name, a.fields) for a in early]} to a 300-byte run before "
+                      "its delimiter was sent (S2.8: a run is answered at its delimiter)")
+    return _nak(s, b"\x00", NakReason.OVERSIZE, 0, 0) + ", at the run's delimiter"
 
 
+OVERSIZE_WAIT_US = 200_000   # S8.3.oversize: device time between a long run and its 0x00
 GARBAGE_FRAMES = 20
 NAK_WIRE_BYTES = 9    # S7.5: a NAK's 7 body bytes, its COBS byte and delimiter
 
