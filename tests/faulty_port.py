@@ -117,6 +117,8 @@ DEVICE11_FAULTS = {
     "big_buffer": "a 1.4 device whose command buffer holds 600 bytes (S8.3: at most 255): a "
                   "300-byte run is one frame, NAK FRAMING",
     "drop_ping": "a PING whose token is 1 mod 3 is never answered",
+    "read_errors_never": "every HEALTH's read_errors is 0: the ticks a sensor is not OK are "
+                         "never counted (S6.3)",
     "nak_at_overflow": "a run longer than 255 bytes is answered NAK OVERSIZE when its 256th byte "
                        "comes, not at its delimiter (S2.8)",
     "sample_tus_early": "every SAMPLE's t_us is the start of the tick before its newest (HEALTH's "
@@ -325,6 +327,9 @@ class FaultyPort:
             t is MsgType.ACK and e.fields["cmd"] == MsgType.GET_HEALTH)
         if t is MsgType.HEALTH:
             periodic = not after_get_health   # an answer comes right after its ACK
+            if f == "read_errors_never":
+                for i in range(body[2 + 28]):
+                    body[2 + 31 + 6 * i:2 + 35 + 6 * i] = bytes(4)
             if periodic:
                 self._healths += 1
                 if f == "health_every_2s" and self._healths % 2 == 0:

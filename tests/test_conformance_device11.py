@@ -328,3 +328,25 @@ def test_a_long_run_is_answered_at_its_delimiter_not_at_the_overflow():
     assert _failed(early) == {"S8.3.oversize"}, _lines(early, Verdict.FAIL, Verdict.INCONCLUSIVE)
     assert "before its delimiter was sent" in next(
         x.evidence for x in early.results if x.id == "S8.3.oversize")
+
+
+def test_read_errors_count_the_ticks_of_a_fault_between_two_healths():
+    # S6.3 (1.4, device 11's read_errors_frozen, which passed in short fault windows): a FAULT
+    # SAMPLE after a FAULT SAMPLE covers ticks the sensor was not OK throughout, each counted
+    # in read_errors; 1 kHz, a SAMPLE a tick, sensor 0 FAULT for SAMPLEs 300 .. 599
+    from mousepose.device.conformance import _read_errors
+    from mousepose.protocol import ST_FAULT, ST_OK, ST_REINIT
+    from test_conformance_device9 import _health, _sample, _session
+
+    def run(counted: int):
+        events = [_health(1_000_000, 1000)]
+        for k in range(1000):
+            st = ST_FAULT if 300 <= k < 600 else ST_OK | (ST_REINIT if k == 600 else 0)
+            events.append(_sample(k, 1_001_000 + 1000 * k, (st, 0)))
+        h2 = _health(2_000_000, 2000)
+        h2.fields["sensors"] = [{"read_errors": counted, "reinits": 1}]
+        return _read_errors(_session(events + [h2], frame_hz=1000))
+
+    assert "0: FAULT in part, +300 >= 297" in run(300)
+    with pytest.raises(_Fail, match="FAULT through 297 ticks or more .* yet read_errors \\+0"):
+        run(0)

@@ -247,13 +247,16 @@ GARBAGE = "sim://still?rig=paper3&speed=live&pid=1:0x12:0x34"   # another chip's
 
 def test_a_garbage_line_is_resynced_as_often_as_the_back_off_cap_says():
     # S6.1.8 (6) (1.4, device 11's Q-M5): the real firmware, sensor 1 answering 0x12 from the
-    # power-on: a resync every 1024 + 1 + 1 ticks at most once the back-off is at its cap
+    # power-on: a resync every 1024 + 1 + 1 ticks once the back-off is at its cap, so none of
+    # the suite's 8 GET_INFOs over 2.25 s finds the line garbage past the cap after a resync
     report = _report(GARBAGE, byte_exact=True)
 
     assert not _failed(report), _lines(report, Verdict.FAIL, Verdict.INCONCLUSIVE)
     (r,) = [r for r in report.results if r.id == "S6.1.8.garbage_resynced"]
     assert r.verdict is Verdict.PASS, r.line()
-    assert "sensor(s) [1] answering garbage" in r.evidence and "cap 1024 ms" in r.evidence, r.line()
+    assert "sensor(s) [1] answering garbage; no INFO saw the line garbage beyond the back-off " \
+           "cap (1024 ms)" in r.evidence, r.line()
+    assert int(r.evidence.split()[0]) >= 2, r.line()   # resyncs seen in the window
 
 
 def test_a_device_that_never_resyncs_a_garbage_line_fails_the_back_off_cap():
@@ -262,6 +265,8 @@ def test_a_device_that_never_resyncs_a_garbage_line_fails_the_back_off_cap():
     report = _report(GARBAGE, lambda p: FaultyPort(p, "skipped_never"), byte_exact=True)
 
     assert _failed(report) == {"S6.1.8.garbage_resynced"}, _lines(report, Verdict.FAIL)
+    assert "wants a resync in the next tick" in next(
+        r.evidence for r in report.results if r.id == "S6.1.8.garbage_resynced")
 
 
 def test_a_long_resync_is_counted_once_however_many_ticks_it_skips():

@@ -1129,6 +1129,7 @@ def _oversize(s: Session) -> str:
     return _nak(s, b"\x00", NakReason.OVERSIZE, 0, 0) + ", at the run's delimiter"
 
 
+GARBAGE_POLLS = 8            # S6.1.8.garbage_resynced: GET_INFOs over its window
 OVERSIZE_WAIT_US = 200_000   # S8.3.oversize: device time between a long run and its 0x00
 GARBAGE_FRAMES = 20
 NAK_WIRE_BYTES = 9    # S7.5: a NAK's 7 body bytes, its COBS byte and delimiter
@@ -1944,52 +1945,72 @@ def _garbage_resynced(s: Session) -> str:
         raise NotApplicable("no sensor whose line answers garbage (INFO product_id1 neither a "
                             "valid ID nor 0xFF)")
     cap = s.info["resync_max_ms"]
-    w = s.window(2.2 * cap * 1000 + 2 * s.period_us)
-    smp = w.samples
+    # S6.1.8 (6): a probe that finds a garbage line when resync_max_t + r + 1 ticks that run
+    # have passed since the resync before makes a resync come in the next tick. The wire shows
+    # a probe's answer only in INFO (product_id1 of a FAULT sensor: its latest probe's), so
+    # the suite asks GET_INFO every GARBAGE_POLLS-th of the window and judges each answer that
+    # shows garbage: a line whose answers change between probes (review 36's M3) can then be
+    # late legally only where no INFO saw it answer garbage
+    cap_t = -(-cap * s.info["tick_hz"] // 1000)
+    start = s.obs.fence() + 1
+    asked = []
+    for _ in range(GARBAGE_POLLS):
+        s.obs.wait_device_time(int(2.2 * cap * 1000 / GARBAGE_POLLS) + s.period_us)
+        _, _, info, j = _answer_info(s)
+        asked.append((j, info))
+    end = s.obs.mark()
+    s.used.append((start, end))
+    smp = s.obs.ok(MsgType.SAMPLE, start, end)
     if not all(e.fields["sensors"][i]["status"] & ST_FAULT for e in smp for i in bad):
         raise NotApplicable(f"sensor(s) {bad} did not stay FAULT through the window")
-    # the wire shows a line's answer only in INFO: asked again after the window, the line
-    # must still answer garbage (review 34's M3: a line whose answers change is not (6)'s)
-    after = _answer_info(s)[2].fields["sensors"]
-    still = [i for i in bad if after[i]["product_id1"] not in VALID_ID1
-             and after[i]["product_id1"] != 0xFF]
-    if not still:
-        raise NotApplicable(f"sensor(s) {bad} no longer answer garbage after the window "
-                            f"(INFO product_id1 {[hex(after[i]['product_id1']) for i in bad]})")
+    where = {id(x.event): k for k, x in enumerate(s.obs.log[start:end], start)}
     runs = _skipped_runs(s, smp)
-    # the gaps between runs, from a run's last SAMPLE to the next run's first (a run may hold
-    # two resyncs at a low frame_hz, S6.1.8, so the gaps, not the count, show the bound), and
-    # at the window's two ends; a gap with lost SAMPLEs in it is not judged (a run may hide
-    # there). Bound: cap_t + r + 2 ticks (cap_t rounded up, as S6.1.8's u_t; the + 2 for a line
-    # answering garbage at one probe of two) plus a frame period (where the SAMPLE shows it)
-    # and the overrun ticks between
-    bound_us = (-(-cap * s.info["tick_hz"] // 1000) + skip + 2) * s.tick_us + s.period_us
-    at = {id(e): k for k, e in enumerate(smp)}
-    edges = ([smp[0]] + [x for r in runs for x in (r[0], r[-1])] + [smp[-1]]) if smp else []
-    worst = (0, None, None)
-    for a, b in zip(edges[::2], edges[1::2]):
-        seqs = [e.fields["seq"] for e in smp[at[id(a)]:at[id(b)] + 1]]
-        if any((y - x) % SEQ_MOD != 1 for x, y in zip(seqs, seqs[1:])):
+    heads = [r[0] for r in runs]
+    judged, told = 0, []
+    for j, info in asked:
+        if not any(info.fields["sensors"][i]["product_id1"] not in VALID_ID1
+                   and info.fields["sensors"][i]["product_id1"] != 0xFF for i in bad):
             continue
-        gap = (b.fields["t_us"] - a.fields["t_us"]) % WRAP32
-        # S6.1.8 (8) (review 33's M4): an init's writes (another sensor's return, REINIT) may
-        # put the resync off by up to 6 + r ticks each
-        inits = sum(1 for e in smp[at[id(a)]:at[id(b)] + 1]
-                    if any(x["status"] & ST_REINIT for x in e.fields["sensors"]))
-        over = (gap - bound_us - _overrun_us(s, a, b)
-                - inits * (CPI_ANSWER_TICKS + skip) * s.tick_us)
-        expect(over <= 0.5,
-               f"no resync (SKIPPED SAMPLE) from seq {a.fields['seq']} to seq {b.fields['seq']}, "
-               f"{gap} us, with sensor(s) {bad} answering garbage (INFO product_id1 "
-               f"{[hex(s.info['sensors'][i]['product_id1']) for i in bad]}); INFO's back-off "
-               f"cap resync_max_ms {cap} and resync_skip_ticks {skip} allow at most "
-               f"{bound_us:.0f} us")
-        worst = max(worst, (gap, a.fields["seq"], b.fields["seq"]), key=lambda t: t[0])
-    expect(runs, f"no resync (SKIPPED SAMPLE) in {len(smp)} SAMPLEs with sensor(s) {bad} "
-                 "answering garbage")
-    return (f"{len(runs)} resyncs with sensor(s) {bad} answering garbage, the longest gap "
-            f"{worst[0]} us (seq {worst[1]} to {worst[2]}; back-off cap {cap} ms allows "
-            f"{bound_us:.0f})")
+        before = [e for e in smp if where[id(e)] < j]
+        after = [e for e in smp if where[id(e)] > j]
+        if not before or not after:
+            continue
+        # the newest resync before: the last run's first SAMPLE before this INFO, or (none in
+        # the window) the window's first SAMPLE; the resync's tick is no later than either
+        ref = next((h for h in reversed(heads) if where[id(h)] < j), before[0])
+        # the probe the INFO reports came at most 7 ticks before the tick of the SAMPLE just
+        # before it (S6.1.8 (2)); the resync it made due comes in the tick after it, and shows
+        # in a SAMPLE at most 2 ticks and a frame period after the SAMPLE just after the INFO
+        last, nxt = before[-1], after[0]
+        since_us = ((last.fields["t_us"] - ref.fields["t_us"]) % WRAP32 - 7 * s.tick_us
+                    - _overrun_us(s, ref, last))
+        if since_us < (cap_t + skip + 1) * s.tick_us:
+            continue
+        judged += 1
+        inits = sum(1 for e in smp if where[id(ref)] <= where[id(e)] <= where[id(nxt)]
+                    and any(x["status"] & ST_REINIT for x in e.fields["sensors"]))
+        due_us = (nxt.fields["t_us"] + (2 + inits * (CPI_ANSWER_TICKS + skip)) * s.tick_us
+                  + s.period_us)
+        came = [e for e in smp if where[id(e)] > j and _is_skipped(e)]
+        seqs = [e.fields["seq"] for e in smp if where[id(last)] <= where[id(e)]]
+        lost = any((y - x) % SEQ_MOD != 1 for x, y in zip(seqs, seqs[1:]))
+        ok = bool(came) and (came[0].fields["t_us"] - nxt.fields["t_us"]) % WRAP32 <= (
+            due_us - nxt.fields["t_us"]) + _overrun_us(s, nxt, came[0])
+        if not ok and lost:
+            continue    # a run may hide in the lost SAMPLEs
+        expect(ok, f"the INFO at log index {j} says sensor(s) {bad} answered garbage "
+                   f"(product_id1 {[hex(info.fields['sensors'][i]['product_id1']) for i in bad]})"
+                   f" {since_us / 1e3:.0f} ms or more after the last resync (SKIPPED run at seq "
+                   f"{ref.fields['seq']}), beyond the back-off cap resync_max_ms {cap} + "
+                   f"resync_skip_ticks {skip}: S6.1.8 (6) wants a resync in the next tick, yet no "
+                   f"SKIPPED SAMPLE came by t_us {due_us}")
+        told.append(f"{since_us / 1e3:.0f} ms")
+    if not judged:
+        return (f"{len(runs)} resyncs with sensor(s) {bad} answering garbage; no INFO saw the "
+                f"line garbage beyond the back-off cap ({cap} ms) after a resync")
+    return (f"{len(runs)} resyncs with sensor(s) {bad} answering garbage; {judged} INFO(s) saw "
+            f"it garbage past the back-off cap ({', '.join(told)} after a resync), each "
+            "followed by one")
 
 def _acks_get_health(e: Event | None) -> bool:
     """``e`` (the decoded frame before a HEALTH) is GET_HEALTH's ACK: that HEALTH answers it
@@ -2163,6 +2184,24 @@ def _read_errors(s: Session) -> str:
             expect(dr == ticks and dre == 0, f"sensor {i} in FAULT throughout: read_errors +{dr}, "
                                              f"reinits +{dre} over {ticks} ticks")
             told.append(f"{i}: FAULT, +{dr} = ticks")
+        elif s.minor >= 4:
+            # S6.3 (1.4, device 11's read_errors_frozen): a FAULT SAMPLE (no REINIT) after a
+            # FAULT SAMPLE covers ticks the sensor was not OK throughout, each counted; the
+            # first of a run may hold OK ticks before the fault was found. Less two frame
+            # periods for a HEALTH queued late (its counters then newer, S7.6)
+            least = 0
+            for a_, b_ in zip(smp, smp[1:]):
+                x, y = a_.fields["sensors"][i]["status"], b_.fields["sensors"][i]["status"]
+                if (x & ST_FAULT and y & ST_FAULT and not y & ST_REINIT
+                        and (b_.fields["seq"] - a_.fields["seq"]) % SEQ_MOD == 1):
+                    step = (b_.fields["t_us"] - a_.fields["t_us"]) % WRAP32
+                    least += round((step - _overrun_us(s, a_, b_)) / s.tick_us)
+            least -= 2 * s.info["tick_hz"] // s.info["frame_hz"]
+            if least > 0:
+                expect(dr >= least, f"sensor {i} FAULT through {least} ticks or more between two "
+                                    f"HEALTHs (consecutive FAULT SAMPLEs), yet read_errors +{dr} "
+                                    "(S6.3: every tick a sensor is not OK)")
+                told.append(f"{i}: FAULT in part, +{dr} >= {least}")
     return "sensor " + "; ".join(told) if told else "no sensor kept one state"
 
 
