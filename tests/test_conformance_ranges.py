@@ -34,3 +34,24 @@ def test_a_resync_holds_the_bus_at_most_100_ms():
             if "at most 100 ms" in b]
     assert [b for b in _timing_ranges(dict(at_1khz, tick_hz=1, resync_skip_ticks=1))
             if "want <= tick_hz / 10 = 0" in b]
+
+
+def test_the_held_ticks_cover_the_resync_after_the_tick_s_burst():
+    # S6.2.3 (1.4, reviews 34's M1 and 38's M1): h = ceil((burst_us + resync_low_us +
+    # resync_idle_us) tick_hz / 10^6) - 1 held ticks at least on a shared clock, and h <=
+    # tick_hz / 10 at every wiring. 500 Hz, low 250 + idle 1700 after a 150 us burst: the idle
+    # ends 2100 us into the tick, past the next tick's first read, so one tick must be held
+    info = dict(INFO_N3, tick_hz=500, frame_hz=500, burst_us=150, resync_low_us=250,
+                resync_idle_us=1700, resync_first_ms=16, resync_max_ms=1024,
+                fallback_resync_ms=2048, wiring=0)
+    assert _timing_ranges(dict(info, resync_skip_ticks=1)) == []
+    assert [b for b in _timing_ranges(dict(info, resync_skip_ticks=0)) if "want >= 1" in b]
+    long = dict(info, resync_low_us=10_000, resync_idle_us=190_000, resync_skip_ticks=50)
+    assert [b for b in _timing_ranges(long) if "want <= tick_hz / 10 = 50" in b], \
+        _timing_ranges(long)
+    assert [b for b in _timing_ranges(dict(long, wiring=2, resync_skip_ticks=0))
+            if "want <= tick_hz / 10 = 50" in b]
+    # the fallback is off, or no more often than the back-off's cap
+    assert [b for b in _timing_ranges(dict(info, resync_skip_ticks=1, fallback_resync_ms=512))
+            if "fallback_resync_ms 512" in b]
+    assert _timing_ranges(dict(info, resync_skip_ticks=1, fallback_resync_ms=0)) == []

@@ -535,13 +535,15 @@ def _timing_ranges(f: dict) -> list[str]:
         bad.append(f"fallback_resync_ms {f['fallback_resync_ms']} (want 0, or >= resync_max_ms "
                    f"{f['resync_max_ms']})")
     # S6.2.3 (1.4, reviews 34's M1 and 35's M2): the hold covers the resync, and fits 100 ms
-    least = -(-(f["resync_low_us"] + f["resync_idle_us"]) * f["tick_hz"] // 1_000_000) - 1
+    # (review 38's M1: after a mean burst, where the resync starts, right after the transfers)
+    least = -(-(f["burst_us"] + f["resync_low_us"] + f["resync_idle_us"]) * f["tick_hz"]
+              // 1_000_000) - 1
     if least > f["tick_hz"] // 10:
         bad.append(f"resync_low_us + resync_idle_us {f['resync_low_us'] + f['resync_idle_us']}: "
                    f"at least {least} held ticks (want <= tick_hz / 10 = {f['tick_hz'] // 10})")
     if f["wiring"] != Wiring.CLOCK_PER_SENSOR and f["resync_skip_ticks"] < least:
         bad.append(f"resync_skip_ticks {f['resync_skip_ticks']} (want >= {least}: the ticks "
-                   "that start within resync_low_us + resync_idle_us of the resync)")
+                   "that start within burst_us + resync_low_us + resync_idle_us of the tick)")
     if f["resync_skip_ticks"] > f["tick_hz"] // 10:   # S6.2.3 (1.4): a hold of at most 100 ms
         bad.append(f"resync_skip_ticks {f['resync_skip_ticks']} (want <= tick_hz / 10 = "
                    f"{f['tick_hz'] // 10}: a resync holds the bus at most 100 ms)")
