@@ -1906,7 +1906,9 @@ def _skipped_seen(s: Session) -> str:
     # the unrounded ms asked for too many runs over a long enough window)
     r_us = (s.info.get("resync_skip_ticks", 0) + 1) * s.tick_us
     f_us = -(-fb * s.info["tick_hz"] // 1000) * s.tick_us
-    want = int((span - len(runs) * r_us) // (f_us + r_us)) - 1
+    # the overrun ticks HEALTH counts across the window are not run (review 45's M3)
+    over_us = _overrun_us(s, smp[0], smp[-1]) if smp else 0
+    want = int((span - over_us - len(runs) * r_us) // (f_us + r_us)) - 1
     expect(len(runs) >= max(1, want), f"{len(runs)} resyncs (SKIPPED runs) in {span / 1e6:.2f} s "
            f"with sensor(s) {ones} reading all ones; INFO says a fallback resync every {fb} ms, "
            f"each {s.info['resync_skip_ticks']} SKIPPED tick(s): every tick that read no sensor "
