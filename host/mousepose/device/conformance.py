@@ -1457,17 +1457,17 @@ def _phase(s: Session) -> str:
             if e.type is MsgType.ACK and e.fields["cmd"] == MsgType.RESET_COUNTERS:
                 start = None
             answer, prev = _acks_get_health(prev), e
-            if e.type is MsgType.SAMPLE and not e.other_n:
-                t = e.fields["t_us"]
-                if last_t is not None and t < last_t:
-                    break    # the 32-bit wrap: 2^32 is no multiple of the frame period
-                last_t = t
+            sample = e.type is MsgType.SAMPLE and not e.other_n
+            if not (sample or (e.type is MsgType.HEALTH and not answer)):
+                continue
+            t = e.fields["t_us"]
+            if last_t is not None and t < last_t:
+                break    # the 32-bit wrap: 2^32 is no multiple of the frame period
+            last_t = t
+            if sample:
                 seg.append(t % period)
-            elif e.type is MsgType.HEALTH and not answer:
-                t, over = e.fields["t_us"], e.fields["tick_overruns"]
-                if last_t is not None and t < last_t:
-                    break
-                last_t = t
+            else:
+                over = e.fields["tick_overruns"]
                 if start is not None and start[1] == over and seg:
                     got = set(seg) | {t % period} | ({start[0]} if start[0] is not None else set())
                     expect(len(got) == 1,
@@ -1931,20 +1931,24 @@ def _skipped_seen(s: Session) -> str:
             f"(fallback every {fb} ms)")
 
 
+def _answers_garbage(pid: int) -> bool:
+    """S6.2, S6.1.8 (6): a FAULT sensor's INFO product_id1 (its latest probe's answer) that is
+    neither a valid ID nor the all-ones 0xFF of an empty line: the line answers garbage."""
+    return pid not in VALID_ID1 and pid != 0xFF
+
 
 @check("S6.1.8", "garbage_resynced", "a line answering garbage is resynced at least as often as "
        "INFO's back-off cap says")
 def _garbage_resynced(s: Session) -> str:
-    # S6.1.8 (6), 1.4 (device 11's Q-M5): while a faulted line answers every probe garbage,
-    # the next resync is at most resync_max_t + r + 1 ticks after the one before. Only the
-    # upper bound: the lower one (resync_first_ms) is S6.1.8.resync_rate's
+    # S6.1.8 (6), 1.4 (device 11's Q-M5): a probe that finds a garbage line past the back-off
+    # cap makes a resync come in the next tick. Only that upper bound: the lower one
+    # (resync_first_ms) is S6.1.8.resync_rate's
     if s.minor < 4:
         raise NotApplicable(f"a 1.{s.minor} device does not state its resync timing in INFO")
     skip = s.info.get("resync_skip_ticks", 0)
     if s.info.get("wiring") == Wiring.CLOCK_PER_SENSOR or not skip:
         raise NotApplicable("INFO: a resync that skips no tick (wiring 2 or resync_skip_ticks 0)")
-    bad = [i for i, p in enumerate(s.info["sensors"])
-           if p["product_id1"] not in VALID_ID1 and p["product_id1"] != 0xFF]
+    bad = [i for i, p in enumerate(s.info["sensors"]) if _answers_garbage(p["product_id1"])]
     if not bad:
         raise NotApplicable("no sensor whose line answers garbage (INFO product_id1 neither a "
                             "valid ID nor 0xFF)")
@@ -1972,8 +1976,7 @@ def _garbage_resynced(s: Session) -> str:
     heads = [r[0] for r in runs]
     judged, told = 0, []
     for j, info in asked:
-        if not any(info.fields["sensors"][i]["product_id1"] not in VALID_ID1
-                   and info.fields["sensors"][i]["product_id1"] != 0xFF for i in bad):
+        if not any(_answers_garbage(info.fields["sensors"][i]["product_id1"]) for i in bad):
             continue
         before = [e for e in smp if where[id(e)] < j]
         after = [e for e in smp if where[id(e)] > j]
@@ -2015,6 +2018,7 @@ def _garbage_resynced(s: Session) -> str:
     return (f"{len(runs)} resyncs with sensor(s) {bad} answering garbage; {judged} INFO(s) saw "
             f"it garbage past the back-off cap ({', '.join(told)} after a resync), each "
             "followed by one")
+
 
 def _acks_get_health(e: Event | None) -> bool:
     """``e`` (the decoded frame before a HEALTH) is GET_HEALTH's ACK: that HEALTH answers it
