@@ -123,6 +123,8 @@ DEVICE11_FAULTS = {
                        "comes, not at its delimiter (S2.8)",
     "sample_tus_early": "every SAMPLE's t_us is the start of the tick before its newest (HEALTH's "
                         "are right)",
+    "drop_uncounted": "the first SAMPLE after a NAK is not sent and not counted (frames_sent "
+                      "counts it): SAMPLEs lost uncounted only where NAKs fill the line",
     "as_1_5_gyroless": "legal: a 1.5 device without a gyro (version 0x15; S6.1.9.1: every SAMPLE "
                        "with the block, status 0x02 and sums 0, then a later-minor byte; INFO "
                        "and HEALTH with a byte more)",
@@ -166,6 +168,7 @@ class FaultyPort:
         self._ack_of_get_info = False   # as_1_3_sample_between: the last frame was its ACK
         self._run = 0                   # nak_at_overflow: host bytes since the last 0x00
         self._eat_oversize = 0          # nak_at_overflow: the device's NAKs already sent early
+        self._after_nak = False         # drop_uncounted: a NAK since the last SAMPLE
 
     # -- host -> device -----------------------------------------------------------------
     def write(self, data: bytes) -> int:
@@ -325,6 +328,12 @@ class FaultyPort:
         f, t = self.fault, e.type
         after_get_health, self._after_get_health = self._after_get_health, (
             t is MsgType.ACK and e.fields["cmd"] == MsgType.GET_HEALTH)
+        if f == "drop_uncounted":
+            if t is MsgType.NAK:
+                self._after_nak = True
+            elif t is MsgType.SAMPLE and self._after_nak:
+                self._after_nak = False
+                return False
         if t is MsgType.HEALTH:
             periodic = not after_get_health   # an answer comes right after its ACK
             if f == "read_errors_never":

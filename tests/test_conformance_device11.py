@@ -46,7 +46,7 @@ def test_a_health_before_the_boots_first_sample_at_one_frame_a_second():
     for k in range(4):
         events += [health(1_000_000 * (k + 1), 1000 * (k + 1), sent=k),
                    _sample(k, 1_000_000 * (k + 1), (ST_OK, 0))]
-    assert "2 produced between two HEALTHs" in _health(_session(events, frame_hz=1))
+    assert "2 from the last stretch" in _health(_session(events, frame_hz=1))
     events[-2] = health(4_000_000, 4000, sent=4)      # one SAMPLE too many in HEALTH's count
     with pytest.raises(_Fail, match="HEALTH says 3 SAMPLEs produced"):
         _health(_session(events, frame_hz=1))
@@ -67,7 +67,7 @@ def test_samples_dropped_across_a_health_count_from_the_health_before_the_last_s
         out += [smp[k] for k in range(10, 15)] + [health(2_000_000, 2000, sent=15, dropped=5)]
         return out + [health(3_000_000, 3000, sent=sent_at_3s, dropped=15)]
 
-    assert "20 produced between two HEALTHs" in _health(_session(stream(15), frame_hz=10))
+    assert "20 from the last stretch" in _health(_session(stream(15), frame_hz=10))
     with pytest.raises(_Fail, match="HEALTH says 21 SAMPLEs produced"):
         _health(_session(stream(16), frame_hz=10))      # one SAMPLE sent that never came
 
@@ -178,7 +178,7 @@ def test_samples_dropped_and_counted_while_garbage_naks_fill_a_slow_line_keep_sa
     # sampling: the check counts SAMPLEs produced, by seq
     from types import SimpleNamespace
 
-    from mousepose.device.conformance import _garbage_stream, _Inconclusive
+    from mousepose.device.conformance import _garbage_stream, _seq
     from mousepose.protocol import MsgType, NakReason, encode_frame
     from test_conformance_device9 import _Scripted, _scripted_session
 
@@ -218,11 +218,14 @@ def test_samples_dropped_and_counted_while_garbage_naks_fill_a_slow_line_keep_sa
     s = _scripted_session(SlowLine(counted=True))
     s.obs.wait_device_time(300_000)
     assert "while 20 garbage frames went in" in _garbage_stream(s)
-    # the same gap with HEALTH counting no drop: the device stopped, or dropped uncounted
+    # the same gap with HEALTH counting no drop (dropped uncounted, or seq went on while
+    # sampling paused): sampling went on, so S8.2 passes; S6.1.1.seq, which judges every
+    # SAMPLE of the log, FAILs the gap
     s = _scripted_session(SlowLine(counted=False))
     s.obs.wait_device_time(300_000)
-    with pytest.raises(_Inconclusive, match=r"seq 3 -> 6\) and not counted in HEALTH"):
-        _garbage_stream(s)
+    assert "while 20 garbage frames went in" in _garbage_stream(s)
+    with pytest.raises(_Fail, match=r"saw 3 -> 6"):
+        _seq(s)
 
 
 def test_a_later_minor_device_without_a_gyro_sends_the_block_of_a_gyro_less_device():
@@ -350,3 +353,47 @@ def test_read_errors_count_the_ticks_of_a_fault_between_two_healths():
     assert "0: FAULT in part, +300 >= 297" in run(300)
     with pytest.raises(_Fail, match="FAULT through 297 ticks or more .* yet read_errors \\+0"):
         run(0)
+
+
+def test_samples_lost_uncounted_where_naks_fill_the_line_fail_s6_1_1_seq():
+    # S6.1.1, S7.5 (device 11's drop_uncounted, which only S8.2.sampling_on saw, INCONCLUSIVE):
+    # the SAMPLE after each NAK is lost and counted nowhere (frames_sent counts it), over a
+    # link that cannot lose bytes; S6.1.1.seq judges every SAMPLE of the log, the garbage's
+    # stretch included
+    report = _report(STILL, lambda p: FaultyPort(p, "drop_uncounted"), byte_exact=True)
+    assert _failed(report) == {"S6.1.1.seq"}, _lines(report, Verdict.FAIL, Verdict.INCONCLUSIVE)
+    assert not _lines(report, Verdict.INCONCLUSIVE), _lines(report, Verdict.INCONCLUSIVE)
+    (seq,) = [x for x in report.results if x.id == "S6.1.1.seq"]
+    assert "saw " in seq.evidence, seq.line()
+
+
+def test_a_false_boot_of_legal_overruns_across_a_clock_wrap_is_not_a_missing_boot_info():
+    # S6.2.4 (b3), S6.1.2.exact (a spec review's M2): an outage of 2000 SAMPLEs across the
+    # 32-bit clock wrap holding 20 legal overrun ticks (1 %) makes e = 20 > 16: the host rule
+    # finds a boot. HEALTH's ticks + tick_overruns go on across it, so no reset came and the
+    # missing BOOT INFO is not judged; a real reboot there (ticks restarted) still FAILs
+    from mousepose.device.conformance import _boot_first, _boots, _Certain
+    from mousepose.protocol import ST_OK
+    from test_conformance_device9 import _health, _sample, _session
+
+    t0 = 4_294_940        # ticks: 27.3 ms before t_us wraps at 2^32 us
+    def stream(reboot: bool):
+        def health(ticks, overruns=0):
+            h = _health((ticks + overruns) * 1000 % 2 ** 32, ticks, sent=0)
+            h.fields["tick_overruns"] = overruns
+            return h
+        events = [health(t0 - 5)]
+        events += [_sample(k, (t0 + k) * 1000 % 2 ** 32, (ST_OK, 0)) for k in range(10)]
+        if reboot:      # a reboot whose BOOT INFO was lost, its clock from 0
+            b = [_sample(k, (300 + k) * 1000, (ST_OK, 0)) for k in range(2020, 2030)]
+            return events + b + [health(340)]
+        # SAMPLEs 10 .. 2009 lost, 20 overrun ticks among their ticks
+        b = [_sample(k, (t0 + k + 20) * 1000 % 2 ** 32, (ST_OK, 0)) for k in range(2010, 2020)]
+        return events + b + [health(t0 + 2030, 20)]
+
+    s = _session(stream(False))
+    assert [how for _, how, _ in _boots(s).starts] == ["wrap"]
+    assert "1 found by (b3) at a clock wrap with HEALTH's ticks going on" in _boot_first(s)
+    s = _session(stream(True))
+    with pytest.raises(_Certain, match=r"\(b3\): a clock wrap that does not fit seq"):
+        _boot_first(s)

@@ -422,7 +422,7 @@ def _boot_delimiter(s: Session) -> str:
 def _boot_first(s: Session) -> str:
     boots = _boots(s)
     log = s.obs.log
-    told = []
+    told, went_on = [], 0
     for i, how, before in boots.starts:
         if how == "info":
             continue
@@ -431,6 +431,9 @@ def _boot_first(s: Session) -> str:
                for k, x in enumerate(log[before:i], start=before)):
             continue    # minors 0..3: a boot INFO came, its first SAMPLE (seq 0) was lost
         e, a = log[i].event, log[before].event
+        if how == "wrap" and _clock_went_on(s, before, i):
+            went_on += 1
+            continue    # S6.2.4's false boot by overruns: HEALTH shows no reset came
         what = (f"SAMPLE seq {e.fields['seq']} t_us {e.fields['t_us']} after seq "
                 f"{a.fields['seq']} t_us {a.fields['t_us']} begins a new boot (S6.2.4 "
                 + {"clock": "(b1): the clock went back", "seq": "(b2): more SAMPLEs than ticks",
@@ -478,7 +481,30 @@ def _boot_first(s: Session) -> str:
                                 "none (reset the device with the port open to judge it)")
         raise NotApplicable("no boot seen (the log began in a running boot, none began since)")
     return (f"{n} boot(s) seen ({'the first at the head of the log, ' if boots.head_seen else ''}"
-            f"{len(boots.starts)} during the run), each with its BOOT INFO before its first SAMPLE")
+            f"{len(boots.starts)} during the run), each with its BOOT INFO before its first SAMPLE"
+            + (f"; {went_on} found by (b3) at a clock wrap with HEALTH's ticks going on across "
+               "it, no reset (S6.2.4's false boot by overrun ticks), not judged" if went_on
+               else ""))
+
+
+def _clock_went_on(s: Session, a: int, b: int) -> bool:
+    """S6.2.4 (b3)'s false boot (1.4): more than 16 frame periods of legal overrun ticks in an
+    outage across a 32-bit clock wrap. HEALTH tells it from a reset, which restarts `ticks`
+    (S6.2.4: at a boot the counters restart): the last HEALTH before log index ``a`` and the
+    first after ``b``, no RESET_COUNTERS between, whose ticks + tick_overruns grew by the
+    tick periods their t_us moved (S6.1.2.exact, mod 2^32)."""
+    log = s.obs.log
+    healths = s.derived("log_index", _log_index)[1]
+    k1, h1 = next(((k, h) for k, h in reversed(healths) if k < a), (None, None))
+    k2, h2 = next(((k, h) for k, h in healths if k > b), (None, None))
+    if h1 is None or h2 is None or any(
+            x.event.ok and x.event.type is MsgType.ACK
+            and x.event.fields["cmd"] == MsgType.RESET_COUNTERS for x in log[k1:k2]):
+        return False
+    f1, f2 = h1.fields, h2.fields
+    grew = ((f2["ticks"] + f2["tick_overruns"]) - (f1["ticks"] + f1["tick_overruns"])) % WRAP32
+    moved = (f2["t_us"] - f1["t_us"]) % WRAP32
+    return 0 < grew < WRAP32 // 2 and abs(moved - round(grew * s.tick_us) % WRAP32) <= 1
 
 
 def _answered_before_probe(earlier: list[Event], first: Event) -> bool:
@@ -1203,23 +1229,10 @@ def _garbage_stream(s: Session) -> str:
             + max(s.tick_us, _overrun_us(s, a, b))]
     expect(not late, f"the stream paused while garbage came in: t_us steps {late[:3]} "
                      f"(frame period {s.period_us:g} us)")
-    # the seq steps stand for SAMPLEs produced when HEALTH counts the missing ones as dropped
-    # (S7.5) or they were SAMPLEs of another n (S6.1.5); a gap neither accounts for breaks
-    # S6.1.1 / S7.5, which S6.1.1.seq judges (device 11's drop_uncounted dropped only while
-    # the garbage's NAKs filled its line, where no other check looks): not judged here, but
-    # said (an uncounted drop, or a pause under a seq that went on)
-    where = s.derived("log_index", _log_index)[0]
-    uncounted = []
-    for a, b in zip(smp, smp[1:]):
-        k = (b.fields["seq"] - a.fields["seq"]) % SEQ_MOD
-        ia, ib = where[id(a)], where[id(b)]
-        others = sum(1 for e in s.obs.events(ia + 1, ib) if e.ok and e.type is MsgType.SAMPLE)
-        if k - 1 > others and _dropped_between(s, a, b) < k - 1 - others:
-            uncounted.append(f"seq {a.fields['seq']} -> {b.fields['seq']}")
-    if uncounted and (s.byte_exact or not s.obs.damaged(start - 1, end)):
-        raise _Inconclusive(f"SAMPLEs missing while garbage came in ({', '.join(uncounted[:3])}) "
-                            "and not counted in HEALTH frames_dropped: dropped uncounted (S7.5, "
-                            "S6.1.1's to judge), or sampling paused with seq going on")
+    # the seq steps stand for SAMPLEs produced: a gap that neither HEALTH's frames_dropped
+    # nor damage on the line accounts for (a SAMPLE lost uncounted, or a seq that went on
+    # while sampling paused) breaks S6.1.1 / S7.5, and S6.1.1.seq judges every SAMPLE of the
+    # log, these included (device 11's drop_uncounted)
     s.obs.fence()   # the NAKs are not left for the next check
     return (f"{len(smp)} SAMPLEs in {window_us / 1e6:g} s of device time while "
             f"{GARBAGE_FRAMES} garbage frames "
@@ -1265,7 +1278,11 @@ def _every_sample(s: Session, w: Window) -> list[Event]:
 
 @check("S6.1.1", "seq", "SAMPLE seq increments by 1 mod 2^16")
 def _seq(s: Session) -> str:
-    smp = _every_sample(s, _stream(s))     # the device's seq counts a SAMPLE of another n
+    # every SAMPLE the log holds up to the stream window's end, not the window's alone: the
+    # commands' and the garbage's stretches too, where a device's transmit buffer fills
+    # (device 11's drop_uncounted lost SAMPLEs uncounted only while the garbage's NAKs filled
+    # its line); the device's seq counts a SAMPLE of another n
+    smp = _every_sample(s, Window(0, _stream(s).end, []))
     runs = _same_boot_runs(s, smp)
     dropped = 0
     for run in runs:   # a reboot restarts seq (S6.2.4): judged within each boot
@@ -2119,8 +2136,9 @@ def _health_period(s: Session) -> str:
 
 @check("S6.3.2", "produced", "frames_sent + frames_dropped moves exactly like seq")
 def _health(s: Session) -> str:
-    hs = _periodic_healths(s)[1]
+    periodic = _periodic_healths(s)[1]
     boots = _boots(s)
+    log = s.obs.log
 
     def newest(mtype: MsgType, j: int, boot: int) -> int | None:
         """Log index of the newest decoded ``mtype`` (SAMPLEs of the stream's n) before log
@@ -2128,7 +2146,7 @@ def _health(s: Session) -> str:
         for k in range(j - 1, -1, -1):
             if boots.of[k] != boot:
                 return None
-            e = s.obs.log[k].event
+            e = log[k].event
             if e.ok and e.type is mtype and not e.other_n:
                 return k
         return None
@@ -2137,37 +2155,77 @@ def _health(s: Session) -> str:
         """The newest SAMPLE of HEALTH j's boot before it (queued before it), its log index."""
         return newest(MsgType.SAMPLE, j, boots.of[j])
 
-    # at frame_hz 1 a boot's first periodic HEALTH may come before its first SAMPLE (device
-    # 11's b23): the pair starts at the first HEALTH with a SAMPLE of its boot before it
-    first = next((k for k, (j, _) in enumerate(hs) if before(j) is not None), len(hs))
-    if first >= len(hs) - 1:
-        raise NotApplicable("no two unsolicited HEALTHs with a SAMPLE of their boot before them")
-    (j1, h1), (j2, h2) = hs[first], hs[-1]
+    # S6.3.2 holds "between two HEALTHs of one boot with no RESET_COUNTERS between", answers
+    # to GET_HEALTH included (S7.6: their counters are those at the instant they are
+    # queued), so every such pair in the log is judged: a count that goes wrong only around
+    # the commands shows between their GET_HEALTHs, where no periodic pair looks. A pair is
+    # judged from
+    # the first HEALTH with a SAMPLE of its boot before it (at frame_hz 1 a boot's first
+    # periodic HEALTH may come before its first SAMPLE, device 11's b23); a RESET_COUNTERS'
+    # ACK between ends it, and the HEALTH before that ACK is left out too (the reset may
+    # come into force before an answer queued ahead of its ACK)
+    resets = [k for k, x in enumerate(log) if x.event.ok and x.event.type is MsgType.ACK
+              and x.event.fields["cmd"] == MsgType.RESET_COUNTERS]
+    hs = [(j, h) for j, h in s.derived("log_index", _log_index)[1] if before(j) is not None]
+    runs: list[list[tuple[int, Event]]] = []     # HEALTHs of one boot, no reset between
+    for (j, h), nxt in zip(hs, hs[1:] + [(len(log), None)]):
+        if any(j < r <= nxt[0] for r in resets):
+            runs.append([])         # the HEALTH before a reset's ACK: left out
+        elif runs and runs[-1] and boots.of[runs[-1][-1][0]] == boots.of[j]:
+            runs[-1].append((j, h))
+        else:
+            runs.append([(j, h)])
+    # each HEALTH against the one before it and against the run's first: the bounds d1, d2
+    # do not add up over consecutive pairs, so the long pair catches what short ones allow
+    pairs = [(a, b) for run in runs for k, b in enumerate(run[1:], start=1)
+             for a in {id(run[0]): run[0], id(run[k - 1]): run[k - 1]}.values()]
+    if not pairs:
+        raise NotApplicable("no two HEALTHs of one boot with a SAMPLE of their boot before "
+                            "them and no RESET_COUNTERS between")
 
     def last_seq(j):
-        return s.obs.log[before(j)].event.fields["seq"]
-    f1, f2 = h1.fields, h2.fields
-    produced = ((f2["frames_sent"] + f2["frames_dropped"]) - (f1["frames_sent"] + f1["frames_dropped"])) % WRAP32
-    by_seq = (last_seq(j2) - last_seq(j1)) % SEQ_MOD
+        return log[before(j)].event.fields["seq"]
+
     # S6.3.2 (1.4): SAMPLEs the device dropped after the last one it sent before a HEALTH are
     # in that HEALTH's count but not in seq: at most its frames_dropped less that of the last
     # HEALTH before that SAMPLE (none: since the counters' reset; review 19's M3: not the
     # HEALTH right before it when every SAMPLE between the two was dropped)
     def dropped(j: int, h: Event) -> int:
         k = newest(MsgType.HEALTH, before(j), boots.of[j])
-        was = 0 if k is None else s.obs.log[k].event.fields["frames_dropped"]
+        was = 0 if k is None else log[k].event.fields["frames_dropped"]
         return (h.fields["frames_dropped"] - was) % WRAP32
-    d1, d2 = dropped(j1, h1), dropped(j2, h2)
-    if by_seq - d1 <= produced <= by_seq + d2:
-        by_seq = produced
-    damaged = len(s.obs.damaged(j1, j2))
-    if produced != by_seq and abs(produced - by_seq) <= damaged:
-        raise _Inconclusive(f"HEALTH says {produced} produced, seq says {by_seq}, with {damaged} "
-                            "damaged frames between (the last SAMPLE before a HEALTH among them?)")
-    expect(produced == by_seq, f"HEALTH says {produced} SAMPLEs produced between two HEALTHs, "
-                               f"seq of the SAMPLEs before them says {by_seq}")
-    expect(f2["n"] == s.info["n"], f"HEALTH n {f2['n']}")
-    return f"{produced} produced between two HEALTHs, by HEALTH and by seq"
+
+    def made(h1: Event, h2: Event) -> int:
+        """SAMPLEs produced from HEALTH h1 to h2 by their counters."""
+        f1, f2 = h1.fields, h2.fields
+        return ((f2["frames_sent"] + f2["frames_dropped"])
+                - (f1["frames_sent"] + f1["frames_dropped"])) % WRAP32
+
+    unsure = []
+    for (j1, h1), (j2, h2) in pairs:
+        f1, f2 = h1.fields, h2.fields
+        produced = made(h1, h2)
+        by_seq = (last_seq(j2) - last_seq(j1)) % SEQ_MOD
+        if by_seq - dropped(j1, h1) <= produced <= by_seq + dropped(j2, h2):
+            by_seq = produced
+        damaged = len(s.obs.damaged(j1, j2))
+        if produced != by_seq and abs(produced - by_seq) <= damaged:
+            unsure.append(f"HEALTH says {produced} produced, seq says {by_seq}, with {damaged} "
+                          "damaged frames between (the last SAMPLE before a HEALTH among them?)")
+            continue
+        if produced != by_seq:
+            s.used.append((j1, j2 + 1))
+        expect(produced == by_seq, f"HEALTH says {produced} SAMPLEs produced between two HEALTHs "
+                                   f"(t_us {f1['t_us']} -> {f2['t_us']}), seq of the SAMPLEs "
+                                   f"before them says {by_seq}")
+    if unsure:
+        raise _Inconclusive(unsure[0])
+    expect(periodic[-1][1].fields["n"] == s.info["n"], f"HEALTH n {periodic[-1][1].fields['n']}")
+    judged = [r for r in runs if len(r) >= 2]
+    return (f"{len(pairs)} pairs of {sum(map(len, judged))} HEALTHs in {len(judged)} "
+            f"stretch(es) of one boot: frames_sent + frames_dropped moved like seq in each, "
+            f"{made(judged[-1][0][1], judged[-1][-1][1])} from the last stretch's first HEALTH "
+            "to its last")
 
 
 @check("S6.3", "read_errors", "read_errors and reinits move only for sensors that were not OK")
