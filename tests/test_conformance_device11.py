@@ -360,8 +360,12 @@ def test_samples_lost_uncounted_where_naks_fill_the_line_fail_s6_1_1_seq():
     # the SAMPLE after each NAK is lost and counted nowhere (frames_sent counts it), over a
     # link that cannot lose bytes; S6.1.1.seq judges every SAMPLE of the log, the garbage's
     # stretch included
+    # (when the lost SAMPLE is the last before a HEALTH, that HEALTH's frames_sent counts one
+    # the host never got, which S6.3.2.produced FAILs too: the same broken count)
     report = _report(STILL, lambda p: FaultyPort(p, "drop_uncounted"), byte_exact=True)
-    assert _failed(report) == {"S6.1.1.seq"}, _lines(report, Verdict.FAIL, Verdict.INCONCLUSIVE)
+    failed = _failed(report)
+    assert "S6.1.1.seq" in failed and failed <= {"S6.1.1.seq", "S6.3.2.produced"}, _lines(
+        report, Verdict.FAIL, Verdict.INCONCLUSIVE)
     assert not _lines(report, Verdict.INCONCLUSIVE), _lines(report, Verdict.INCONCLUSIVE)
     (seq,) = [x for x in report.results if x.id == "S6.1.1.seq"]
     assert "saw " in seq.evidence, seq.line()
@@ -397,3 +401,24 @@ def test_a_false_boot_of_legal_overruns_across_a_clock_wrap_is_not_a_missing_boo
     s = _session(stream(True))
     with pytest.raises(_Certain, match=r"\(b3\): a clock wrap that does not fit seq"):
         _boot_first(s)
+
+
+def test_a_boots_seq_0_comes_by_tick_hz_plus_12_plus_r_ticks_and_a_frame_period():
+    # S7.2 (1.4, a spec review's M5: the boot hold was informative, so nothing bounded B):
+    # B <= tick_hz + 12 + resync_skip_ticks; at 1 kHz, frame_hz 250, r 1 seq 0 may come at
+    # t_us (1000 + 12 + 1 + 4) ms = 1.017 s; the reference's 327 ms passes, 1.018 s FAILs
+    from mousepose.device.conformance import _boot_tick
+    from mousepose.protocol import MsgType, ST_OK
+    from mousepose.protocol.stream import Event, Status
+    from test_conformance_device9 import _sample, _session
+
+    def boot(t0: int):
+        info = Event(Status.OK, 0, 0, b"", MsgType.INFO, dict(
+            frame_hz=250, tick_hz=1000, resync_skip_ticks=1, info_kind=0, n=1,
+            sensors=[{"product_id1": 0x30}]), version=0x14)
+        return [info] + [_sample(k, t0 + 4000 * k, (ST_OK, 0)) for k in range(5)]
+
+    assert "1 boot(s): seq 0 at t_us <= 0.327 s" in _boot_tick(_session(boot(327_000)))
+    assert "1 boot(s)" in _boot_tick(_session(boot(1_017_000)))
+    with pytest.raises(_Fail, match="at most tick_hz \\+ 12 \\+ resync_skip_ticks"):
+        _boot_tick(_session(boot(1_018_000)))

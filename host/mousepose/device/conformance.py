@@ -1432,6 +1432,59 @@ def _near_sample(s: Session, j: int, way: int, reach: int = 50) -> int | None:
     return None
 
 
+@check("S7.2", "boot_tick", "a boot's seq 0 comes by tick tick_hz + 12 + r + a frame period")
+def _boot_tick(s: Session) -> str:
+    """S7.2 (1.4, a spec review's M5: nothing bounded the boot hold): B <= tick_hz + 12 +
+    resync_skip_ticks, plus 3 per SET_CPI applied before B, so seq 0's t_us is at most
+    (that + tick_hz / frame_hz) tick periods; judged on every BOOT INFO of 1.4 or later
+    whose next SAMPLE is seq 0, with the BOOT INFO's own rates (a SET_FRAME_RATE ACKed
+    between: the slower rate's frame period)."""
+    if s.minor < 4:
+        raise NotApplicable(f"protocol 1.{s.minor}: no bound on the boot tick before 1.4")
+    log = s.obs.log
+    judged, latest = 0, 0.0
+    for k, x in enumerate(log):
+        e = x.event
+        if not (e.ok and e.type is MsgType.INFO and e.fields.get("info_kind") == 0
+                and (e.version or 0) >= 0x14):
+            continue
+        prev = _prev_ok(s, k)
+        if prev is not None and prev.type is MsgType.ACK and prev.fields["cmd"] == MsgType.GET_INFO:
+            continue     # an answer of the wrong kind: S6.2.1.answer_info's
+        j = next((j for j in range(k + 1, len(log)) if log[j].event.ok
+                  and log[j].event.type in (MsgType.SAMPLE, MsgType.INFO)
+                  and not log[j].event.other_n), None)
+        if j is None or log[j].event.type is not MsgType.SAMPLE or log[j].event.fields["seq"]:
+            continue     # another INFO first, no SAMPLE yet, or seq 0 lost: not judged
+        f, info = log[j].event, e.fields
+        tick_hz, frames = info["tick_hz"], [info["frame_hz"]]
+        if not tick_hz or not info["frame_hz"]:
+            continue     # S6.2.fields judges these
+        frames += [y.event.fields["value"] for y in log[k + 1:j] if y.event.ok
+                   and y.event.type is MsgType.ACK and y.event.fields["cmd"] == MsgType.SET_FRAME_RATE
+                   and y.event.fields["value"]]
+        # SET_CPIs applied in the boot init are ACKed at once, before the BOOT INFO
+        back = next((i for i in range(k - 1, -1, -1) if log[i].event.ok
+                     and log[i].event.type is MsgType.SAMPLE), -1)
+        cpis = sum(1 for y in log[back + 1:k] if y.event.ok and y.event.type is MsgType.ACK
+                   and y.event.fields["cmd"] == MsgType.SET_CPI)
+        r = info.get("resync_skip_ticks", 0)
+        bound_ticks = tick_hz + 12 + r + 3 * cpis + max(-(-tick_hz // v) for v in frames)
+        bound_us = bound_ticks * 1e6 / tick_hz
+        judged += 1
+        latest = max(latest, f.fields["t_us"] / 1e6)
+        if f.fields["t_us"] > bound_us + 0.5:
+            s.used.append((k, j + 1))
+            raise _Fail(f"seq 0 after a BOOT INFO at t_us {f.fields['t_us']}, later than "
+                        f"{bound_us:.0f} us: the boot tick B is at most tick_hz + 12 + "
+                        f"resync_skip_ticks ({tick_hz} + 12 + {r})"
+                        + (f" + 3 x {cpis} SET_CPIs" if cpis else "")
+                        + " ticks after the reset, seq 0 a frame period after it")
+    if not judged:
+        raise NotApplicable("no BOOT INFO followed by its seq 0 in the log")
+    return f"{judged} boot(s): seq 0 at t_us <= {latest:.3f} s, within B's bound"
+
+
 @check("S7.2", "phase", "SAMPLEs and periodic HEALTHs keep the boot tick's phase until a "
        "SET_FRAME_RATE or SET_CPI")
 def _phase(s: Session) -> str:
