@@ -404,21 +404,32 @@ def test_a_false_boot_of_legal_overruns_across_a_clock_wrap_is_not_a_missing_boo
 
 
 def test_a_boots_seq_0_comes_by_tick_hz_plus_12_plus_r_ticks_and_a_frame_period():
-    # S7.2 (1.4, a spec review's M5: the boot hold was informative, so nothing bounded B):
-    # B <= tick_hz + 12 + resync_skip_ticks; at 1 kHz, frame_hz 250, r 1 seq 0 may come at
-    # t_us (1000 + 12 + 1 + 4) ms = 1.017 s; the reference's 327 ms passes, 1.018 s FAILs
+    # S7.2 (1.4, spec reviews' M5 and H1: the boot hold was informative, so nothing bounded
+    # B; overrun ticks before seq 0 move the clock): B is at most the (tick_hz + 12 + r)-th
+    # tick that runs; at 1 kHz, frame_hz 250, r 1 seq 0 may come at t_us (1000 + 12 + 1 + 4
+    # + o) ms, o the overrun ticks the boot's first HEALTH counts (none seen: 1 % of the
+    # bound's ticks, 11, plus 10)
     from mousepose.device.conformance import _boot_tick
     from mousepose.protocol import MsgType, ST_OK
     from mousepose.protocol.stream import Event, Status
-    from test_conformance_device9 import _sample, _session
+    from test_conformance_device9 import _health, _sample, _session
 
-    def boot(t0: int):
+    def boot(t0: int, overruns: int | None = 0):
         info = Event(Status.OK, 0, 0, b"", MsgType.INFO, dict(
             frame_hz=250, tick_hz=1000, resync_skip_ticks=1, info_kind=0, n=1,
             sensors=[{"product_id1": 0x30}]), version=0x14)
-        return [info] + [_sample(k, t0 + 4000 * k, (ST_OK, 0)) for k in range(5)]
+        events = [info] + [_sample(k, t0 + 4000 * k, (ST_OK, 0)) for k in range(5)]
+        if overruns is not None:
+            h = _health(t0 + 20_000, (t0 + 20_000) // 1000 - overruns)
+            h.fields["tick_overruns"] = overruns
+            events.append(h)
+        return events
 
     assert "1 boot(s): seq 0 at t_us <= 0.327 s" in _boot_tick(_session(boot(327_000)))
     assert "1 boot(s)" in _boot_tick(_session(boot(1_017_000)))
     with pytest.raises(_Fail, match="at most tick_hz \\+ 12 \\+ resync_skip_ticks"):
         _boot_tick(_session(boot(1_018_000)))
+    assert "1 boot(s)" in _boot_tick(_session(boot(1_019_000, overruns=2)))
+    assert "1 boot(s)" in _boot_tick(_session(boot(1_038_000, overruns=None)))
+    with pytest.raises(_Fail, match="21 overrun ticks allowed"):
+        _boot_tick(_session(boot(1_039_000, overruns=None)))

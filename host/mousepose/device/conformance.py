@@ -961,9 +961,14 @@ def _cpi_step(s: Session, cpi: int) -> tuple[int, int, tuple[Event, Event]]:
     expect(ans.type is MsgType.ACK and ans.fields["value"] == cpi,
            f"SET_CPI {cpi}: {ans.type.name} {ans.fields}")
     end = s.obs.wait_device_time(int(4 * s.period_us), i + 1)
+    after = s.obs.ok(MsgType.SAMPLE, i + 1, end)
+    if len(after) < 2:
+        # a slow line's device may drop the SAMPLEs after the answers and count them (S7.5,
+        # device 11's 9600-baud b33 under load: 1 SAMPLE in 4 frame periods): wait longer
+        end = s.obs.wait_device_time(int(40 * s.period_us), i + 1)
+        after = s.obs.ok(MsgType.SAMPLE, i + 1, end)
     s.used.append((max(0, i - 50), end))
     before = s.obs.ok(MsgType.SAMPLE, max(0, i - 200), i)
-    after = s.obs.ok(MsgType.SAMPLE, i + 1, end)
     expect(before and len(after) >= 2, f"{len(before)} SAMPLEs before and {len(after)} after "
                                        "the ACK")
     a, b = before[-1], after[0]
@@ -1470,6 +1475,21 @@ def _boot_tick(s: Session) -> str:
                    and y.event.fields["cmd"] == MsgType.SET_CPI)
         r = info.get("resync_skip_ticks", 0)
         bound_ticks = tick_hz + 12 + r + 3 * cpis + max(-(-tick_hz // v) for v in frames)
+        # o, the overrun ticks before seq 0 (each moves the clock a tick): the boot's first
+        # HEALTH counts them and more (its counters start at 0 at the boot); with none seen
+        # before a RESET_COUNTERS, S6.1.2.exact's 1 % in every max(tick_hz, 100) ticks
+        over = -(-bound_ticks // 100) + max(tick_hz, 100) // 100
+        for y in log[j + 1:]:
+            g = y.event
+            if not g.ok:
+                continue
+            if g.type is MsgType.HEALTH:
+                over = g.fields["tick_overruns"]
+            if g.type is MsgType.HEALTH or (g.type is MsgType.INFO and g.fields.get(
+                    "info_kind") == 0) or (g.type is MsgType.ACK
+                                           and g.fields["cmd"] == MsgType.RESET_COUNTERS):
+                break   # the boot's first HEALTH, or the next boot / a reset before one
+        bound_ticks += over
         bound_us = bound_ticks * 1e6 / tick_hz
         judged += 1
         latest = max(latest, f.fields["t_us"] / 1e6)
@@ -1479,7 +1499,8 @@ def _boot_tick(s: Session) -> str:
                         f"{bound_us:.0f} us: the boot tick B is at most tick_hz + 12 + "
                         f"resync_skip_ticks ({tick_hz} + 12 + {r})"
                         + (f" + 3 x {cpis} SET_CPIs" if cpis else "")
-                        + " ticks after the reset, seq 0 a frame period after it")
+                        + f" ticks that run after the reset, seq 0 a frame period after it, "
+                        f"{over} overrun ticks allowed)")
     if not judged:
         raise NotApplicable("no BOOT INFO followed by its seq 0 in the log")
     return f"{judged} boot(s): seq 0 at t_us <= {latest:.3f} s, within B's bound"
