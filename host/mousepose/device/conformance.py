@@ -1999,7 +1999,11 @@ def _skipped_seen(s: Session) -> str:
     f_us = -(-fb * s.info["tick_hz"] // 1000) * s.tick_us
     # the overrun ticks HEALTH counts across the window are not run (review 45's M3)
     over_us = _overrun_us(s, smp[0], smp[-1]) if smp else 0
-    want = int((span - over_us - len(runs) * r_us) // (f_us + r_us)) - 1
+    # S6.1.8 (8) (review 53's M2): a fallback that falls due while init writes hold the slot
+    # may wait up to 6 + r ticks per init; each REINIT SAMPLE in the window is one such init
+    inits = sum(1 for e in smp if any(x["status"] & ST_REINIT for x in e.fields["sensors"]))
+    defer_us = inits * (CPI_ANSWER_TICKS + s.info.get("resync_skip_ticks", 0)) * s.tick_us
+    want = int((span - over_us - defer_us - len(runs) * r_us) // (f_us + r_us)) - 1
     expect(len(runs) >= max(1, want), f"{len(runs)} resyncs (SKIPPED runs) in {span / 1e6:.2f} s "
            f"with sensor(s) {ones} reading all ones; INFO says a fallback resync every {fb} ms, "
            f"each {s.info['resync_skip_ticks']} SKIPPED tick(s): every tick that read no sensor "
@@ -2309,6 +2313,9 @@ def _read_errors(s: Session) -> str:
     smp = s.obs.ok(MsgType.SAMPLE, j1, min(len(s.obs.log), j2 + 3))
     ticks = (h2.fields["ticks"] - h1.fields["ticks"]) % WRAP32
     told = []
+    # S7.6 (review 53's M1): a late periodic HEALTH's ticks are its due tick's, its
+    # read_errors those when it is queued, up to two frame periods later (as below)
+    late = 2 * s.info["tick_hz"] // s.info["frame_hz"]
     for i in range(s.info["n"]):
         st = [e.fields["sensors"][i]["status"] for e in smp]
         a, b = h1.fields["sensors"][i], h2.fields["sensors"][i]
@@ -2321,9 +2328,11 @@ def _read_errors(s: Session) -> str:
                                          f"reinits +{dre} between two HEALTHs")
             told.append(f"{i}: OK, +0")
         elif st and all(x & ST_FAULT for x in st):
-            expect(dr == ticks and dre == 0, f"sensor {i} in FAULT throughout: read_errors +{dr}, "
-                                             f"reinits +{dre} over {ticks} ticks")
-            told.append(f"{i}: FAULT, +{dr} = ticks")
+            expect(abs(dr - ticks) <= late and dre == 0,
+                   f"sensor {i} in FAULT throughout: read_errors +{dr}, reinits +{dre} over "
+                   f"{ticks} ticks (a late HEALTH's counters may be up to {late} ticks newer)")
+            told.append(f"{i}: FAULT, +{dr} = ticks" if dr == ticks
+                        else f"{i}: FAULT, +{dr} ~ {ticks} ticks")
         elif s.minor >= 4:
             # S6.3 (1.4, device 11's read_errors_frozen): a FAULT SAMPLE (no REINIT) after a
             # FAULT SAMPLE covers ticks the sensor was not OK throughout, each counted; the
@@ -2336,7 +2345,7 @@ def _read_errors(s: Session) -> str:
                         and (b_.fields["seq"] - a_.fields["seq"]) % SEQ_MOD == 1):
                     step = (b_.fields["t_us"] - a_.fields["t_us"]) % WRAP32
                     least += round((step - _overrun_us(s, a_, b_)) / s.tick_us)
-            least -= 2 * s.info["tick_hz"] // s.info["frame_hz"]
+            least -= late
             if least > 0:
                 expect(dr >= least, f"sensor {i} FAULT through {least} ticks or more between two "
                                     f"HEALTHs (consecutive FAULT SAMPLEs), yet read_errors +{dr} "
@@ -2578,10 +2587,28 @@ def _reset_cuts(s: Session) -> set[int]:
     the first damaged frame between the last SAMPLE of a boot and the start of the next one
     (log indices; the suite's boot rule, S6.2.4) is the reset's, not line damage or the
     device's CRC."""
+    log = s.obs.log
     cuts = set()
+
+    def first_bad(lo: int, hi: int) -> None:
+        cuts.update(next(([j] for j in range(lo + 1, hi) if not log[j].event.ok), []))
+
     for at, _why, last in _boots(s).starts:
-        lo = -1 if last is None else last
-        cuts.update(next(([j] for j in range(lo + 1, at) if not s.obs.log[j].event.ok), []))
+        first_bad(-1 if last is None else last, at)
+    # S2.4 (1.4): one per reset, so also before every 1.4 BOOT INFO, from the SAMPLE or the
+    # BOOT INFO before it (two BOOT INFOs with no SAMPLE between begin one boot, S6.2.4, but
+    # are two resets, each of which may cut a frame; a log's first boot counts from its start)
+    lo = -1
+    for k, x in enumerate(log):
+        e = x.event
+        if not e.ok:
+            continue
+        if e.type is MsgType.SAMPLE and not e.other_n:
+            lo = k
+        elif (e.type is MsgType.INFO and (e.version or 0) & 0x0F >= 4
+              and e.fields.get("info_kind") == 0):
+            first_bad(lo, k)
+            lo = k
     return cuts
 
 
