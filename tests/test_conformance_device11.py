@@ -433,3 +433,25 @@ def test_a_boots_seq_0_comes_by_tick_hz_plus_12_plus_r_ticks_and_a_frame_period(
     assert "1 boot(s)" in _boot_tick(_session(boot(1_038_000, overruns=None)))
     with pytest.raises(_Fail, match="21 overrun ticks allowed"):
         _boot_tick(_session(boot(1_039_000, overruns=None)))
+
+
+def test_a_newer_minors_new_message_type_is_no_damage_on_a_clean_link():
+    # S5.2, S10.1 (a spec review's M2): a 1.5 device may add a message type, which a 1.4
+    # receiver reports UNKNOWN_TYPE (CRC valid); over a link that cannot damage bytes
+    # S3.2.crc FAILed it as the device's damage. A 1.4 frame of an unknown type still is
+    from mousepose.device.conformance import _crc_whole_run
+    from mousepose.protocol import ST_OK
+    from mousepose.protocol.stream import Event, Status
+    from test_conformance_device9 import _sample, _session
+
+    def log(version: int):
+        new = Event(Status.UNKNOWN_TYPE, 0, 0, b"", None, {}, version=version)
+        return [_sample(0, 1000, (ST_OK, 0)), new, _sample(1, 2000, (ST_OK, 0))]
+
+    s = _session(log(0x15))
+    s.byte_exact = True
+    assert "none damaged" in _crc_whole_run(s)
+    s = _session(log(0x14))
+    s.byte_exact = True
+    with pytest.raises(Exception, match="damaged on a link that cannot damage bytes"):
+        _crc_whole_run(s)

@@ -22,7 +22,7 @@ from cobs import cobs
 
 from ..protocol.boots import BootRule, is_device_frame
 from .link import DeviceError, DeviceLink, LinkLost
-from .observer import LinkFigures, NoAnswer, Observer
+from .observer import LinkFigures, NoAnswer, Observer, is_damage
 from ..protocol import (
     N_MAX,
     N_MIN,
@@ -2552,7 +2552,7 @@ check("S8.1", "answer_time", "every answer within 500 ms of device time (by the 
 @check("S3.2", "crc", "every frame from the device carries a valid CRC")
 def _crc_whole_run(s: Session) -> str:
     cut = _reset_cuts(s)
-    bad = [x.event for i, x in enumerate(s.obs.log) if not x.event.ok and i not in cut]
+    bad = [x.event for i, x in enumerate(s.obs.log) if is_damage(x.event) and i not in cut]
     ok = [e for e in s.obs.events() if e.ok]
     if not bad:
         return (f"{len(ok)} frames received during the checks, none damaged"
@@ -2591,7 +2591,7 @@ def _reset_cuts(s: Session) -> set[int]:
     cuts = set()
 
     def first_bad(lo: int, hi: int) -> None:
-        cuts.update(next(([j] for j in range(lo + 1, hi) if not log[j].event.ok), []))
+        cuts.update(next(([j] for j in range(lo + 1, hi) if is_damage(log[j].event)), []))
 
     for at, _why, last in _boots(s).starts:
         first_bad(-1 if last is None else last, at)

@@ -30,7 +30,7 @@ import time
 from dataclasses import dataclass, field
 
 from .link import DeviceError, DeviceLink
-from ..protocol import Event, MsgType
+from ..protocol import VERSION, Event, MsgType, Status
 from ..protocol.samples import clock_wrapped
 
 ANSWER_TIMEOUT_US = 500_000   # spec S8.1: a device answers within 500 ms of device time
@@ -111,6 +111,17 @@ class LinkFigures:
                 "partial_first_frame": self.partial_first_frame}
 
 
+def is_damage(e: Event) -> bool:
+    """A frame that did not decode OK, but for a newer minor's new message type (S5.2: a
+    frame of the same major and a minor above this receiver's, CRC valid, whose type this
+    receiver does not know, is UNKNOWN_TYPE and no damage, S10.1)."""
+    if e.ok:
+        return False
+    v = e.version or 0
+    return not (e.status is Status.UNKNOWN_TYPE and v >> 4 == VERSION >> 4
+                and v & 0x0F > VERSION & 0x0F)
+
+
 class Observer:
     """The link as the checks see it: a log, tags, fences, device-time windows."""
 
@@ -185,7 +196,7 @@ class Observer:
 
     def damaged(self, start: int = 0, end: int | None = None) -> list[Event]:
         """Frames from the device that did not decode (line damage or a broken device)."""
-        return [e for e in self.events(start, end) if not e.ok]
+        return [e for e in self.events(start, end) if is_damage(e)]
 
     def wait_device_time(self, us: int, start: int | None = None) -> int:
         """Log until the device clock has advanced ``us`` past its value at ``start``
