@@ -240,13 +240,22 @@ def _steps(samples: list[Event]) -> list[int]:
     return [(b.fields["t_us"] - a.fields["t_us"]) % WRAP32 for a, b in zip(samples, samples[1:])]
 
 
+def _minor(e: Event) -> int:
+    """The minor version a frame's header carries (S4.1; 0 when it has none)."""
+    return (e.version or 0) & 0x0F
+
+
+def _is_ack(e: Event | None, cmd: MsgType) -> bool:
+    """``e`` is a decoded ACK of command ``cmd``."""
+    return e is not None and e.ok and e.type is MsgType.ACK and e.fields["cmd"] == cmd
+
+
 def _is_boot_info(e: Event, prev: Event | None) -> bool:
     """S6.2.1: a BOOT INFO (1.4: `info_kind` 0; older minors: not the next message after the
     ACK of a GET_INFO)."""
-    if (e.version or 0) & 0x0F >= 4:
+    if _minor(e) >= 4:
         return e.fields.get("info_kind") == 0
-    return not (prev is not None and prev.type is MsgType.ACK
-                and prev.fields["cmd"] == MsgType.GET_INFO)
+    return not _is_ack(prev, MsgType.GET_INFO)
 
 
 @dataclass
@@ -497,9 +506,8 @@ def _clock_went_on(s: Session, a: int, b: int) -> bool:
     healths = s.derived("log_index", _log_index)[1]
     k1, h1 = next(((k, h) for k, h in reversed(healths) if k < a), (None, None))
     k2, h2 = next(((k, h) for k, h in healths if k > b), (None, None))
-    if h1 is None or h2 is None or any(
-            x.event.ok and x.event.type is MsgType.ACK
-            and x.event.fields["cmd"] == MsgType.RESET_COUNTERS for x in log[k1:k2]):
+    if h1 is None or h2 is None or any(_is_ack(x.event, MsgType.RESET_COUNTERS)
+                                       for x in log[k1:k2]):
         return False
     f1, f2 = h1.fields, h2.fields
     grew = ((f2["ticks"] + f2["tick_overruns"]) - (f1["ticks"] + f1["tick_overruns"])) % WRAP32
@@ -621,7 +629,7 @@ def _answer_first(s: Session) -> str:
         tag = ans.fields["tag"]
         early = [e for e in s.obs.events(start, i) if e.ok and e.type is what
                  and (after.type is not what
-                      or (what is MsgType.INFO and (e.version or 0) & 0x0F >= 4
+                      or (what is MsgType.INFO and _minor(e) >= 4
                           and e.fields.get("info_kind") == 1
                           and e.fields.get("info_tag") == tag))]
         expect(not early, f"a {what.name} came before the ACK of {mtype.name} (S8.1: the ACK "
@@ -1306,6 +1314,27 @@ def _seq(s: Session) -> str:
             + (f"; {starts} boot(s) after their BOOT INFO from seq 0" if starts else ""))
 
 
+def _boot_infos(s: Session) -> list[tuple[int, int]]:
+    """(log index of a 1.4 BOOT INFO, log index of the first SAMPLE of the stream's n after
+    it) for each BOOT INFO with such a SAMPLE and no other BOOT INFO between (judged from
+    that one): an INFO of `info_kind` 0 that is not the next frame after a GET_INFO's ACK
+    (an answer with the wrong kind is S6.2.1.answer_info's)."""
+    log = s.obs.log
+    out = []
+    for k, x in enumerate(log):
+        e = x.event
+        if not (e.ok and e.type is MsgType.INFO and e.fields.get("info_kind") == 0
+                and _minor(e) >= 4) or _is_ack(_prev_ok(s, k), MsgType.GET_INFO):
+            continue
+        j = next((j for j in range(k + 1, len(log)) if log[j].event.ok
+                  and log[j].event.type is MsgType.SAMPLE and not log[j].event.other_n), None)
+        if j is not None and not any(y.event.ok and y.event.type is MsgType.INFO
+                                     and y.event.fields.get("info_kind") == 0
+                                     for y in log[k + 1:j]):
+            out.append((k, j))
+    return out
+
+
 def _seq_starts(s: Session) -> int:
     """S6.1.1: "seq starts at 0 after a device reset" (device 10's seq_start_1: every boot
     from seq 1, over a link that cannot lose bytes). Judged at 1.4 (an INFO of info_kind 0
@@ -1316,23 +1345,8 @@ def _seq_starts(s: Session) -> int:
         return 0
     log = s.obs.log
     seen = 0
-    for k, x in enumerate(log):
-        e = x.event
-        if not (e.ok and e.type is MsgType.INFO and e.fields.get("info_kind") == 0):
-            continue
-        prev = _prev_ok(s, k)
-        if prev is not None and prev.type is MsgType.ACK and prev.fields["cmd"] == MsgType.GET_INFO:
-            continue     # an answer with the wrong kind: S6.2.1.answer_info's
-        first = next(((j, y.event) for j, y in enumerate(log[k + 1:], start=k + 1)
-                      if y.event.ok and y.event.type is MsgType.SAMPLE and not y.event.other_n),
-                     None)
-        if first is None:
-            continue
-        j, f = first
-        between = log[k + 1:j]
-        if any(y.event.ok and y.event.type is MsgType.INFO and y.event.fields.get("info_kind")
-               == 0 for y in between):
-            continue     # another BOOT INFO before the stream: judged from that one
+    for k, j in s.derived("boot_infos", _boot_infos):
+        e, f = log[k].event, log[j].event
         seq = f.fields["seq"]
         last = next((y.event for y in reversed(log[:k]) if y.event.ok
                      and y.event.type is MsgType.SAMPLE and not y.event.other_n), None)
@@ -1448,31 +1462,21 @@ def _boot_tick(s: Session) -> str:
         raise NotApplicable(f"protocol 1.{s.minor}: no bound on the boot tick before 1.4")
     log = s.obs.log
     judged, latest = 0, 0.0
-    for k, x in enumerate(log):
-        e = x.event
-        if not (e.ok and e.type is MsgType.INFO and e.fields.get("info_kind") == 0
-                and (e.version or 0) >= 0x14):
-            continue
-        prev = _prev_ok(s, k)
-        if prev is not None and prev.type is MsgType.ACK and prev.fields["cmd"] == MsgType.GET_INFO:
-            continue     # an answer of the wrong kind: S6.2.1.answer_info's
-        j = next((j for j in range(k + 1, len(log)) if log[j].event.ok
-                  and log[j].event.type in (MsgType.SAMPLE, MsgType.INFO)
-                  and not log[j].event.other_n), None)
-        if j is None or log[j].event.type is not MsgType.SAMPLE or log[j].event.fields["seq"]:
-            continue     # another INFO first, no SAMPLE yet, or seq 0 lost: not judged
-        f, info = log[j].event, e.fields
+    for k, j in s.derived("boot_infos", _boot_infos):
+        e, f = log[k].event, log[j].event
+        if f.fields["seq"] or any(y.event.ok and y.event.type is MsgType.INFO
+                                  for y in log[k + 1:j]):
+            continue     # seq 0 lost, or an (answer) INFO before the stream: not judged
+        info = e.fields
         tick_hz, frames = info["tick_hz"], [info["frame_hz"]]
         if not tick_hz or not info["frame_hz"]:
             continue     # S6.2.fields judges these
-        frames += [y.event.fields["value"] for y in log[k + 1:j] if y.event.ok
-                   and y.event.type is MsgType.ACK and y.event.fields["cmd"] == MsgType.SET_FRAME_RATE
-                   and y.event.fields["value"]]
+        frames += [y.event.fields["value"] for y in log[k + 1:j]
+                   if _is_ack(y.event, MsgType.SET_FRAME_RATE) and y.event.fields["value"]]
         # SET_CPIs applied in the boot init are ACKed at once, before the BOOT INFO
         back = next((i for i in range(k - 1, -1, -1) if log[i].event.ok
                      and log[i].event.type is MsgType.SAMPLE), -1)
-        cpis = sum(1 for y in log[back + 1:k] if y.event.ok and y.event.type is MsgType.ACK
-                   and y.event.fields["cmd"] == MsgType.SET_CPI)
+        cpis = sum(1 for y in log[back + 1:k] if _is_ack(y.event, MsgType.SET_CPI))
         r = info.get("resync_skip_ticks", 0)
         bound_ticks = tick_hz + 12 + r + 3 * cpis + max(-(-tick_hz // v) for v in frames)
         # o, the overrun ticks before seq 0 (each moves the clock a tick): the boot's first
@@ -1486,8 +1490,7 @@ def _boot_tick(s: Session) -> str:
             if g.type is MsgType.HEALTH:
                 over = g.fields["tick_overruns"]
             if g.type is MsgType.HEALTH or (g.type is MsgType.INFO and g.fields.get(
-                    "info_kind") == 0) or (g.type is MsgType.ACK
-                                           and g.fields["cmd"] == MsgType.RESET_COUNTERS):
+                    "info_kind") == 0) or _is_ack(g, MsgType.RESET_COUNTERS):
                 break   # the boot's first HEALTH, or the next boot / a reset before one
         bound_ticks += over
         bound_us = bound_ticks * 1e6 / tick_hz
@@ -1545,7 +1548,7 @@ def _phase(s: Session) -> str:
             if e.type is MsgType.ACK and e.fields["cmd"] in (MsgType.SET_FRAME_RATE,
                                                               MsgType.SET_CPI):
                 break    # the phase moves (S8.4, S8.4.cpi); SET_CPI's closing SAMPLE with it
-            if e.type is MsgType.ACK and e.fields["cmd"] == MsgType.RESET_COUNTERS:
+            if _is_ack(e, MsgType.RESET_COUNTERS):
                 start = None
             answer, prev = _acks_get_health(prev), e
             sample = e.type is MsgType.SAMPLE and not e.other_n
@@ -2242,9 +2245,9 @@ def _health(s: Session) -> str:
     # periodic HEALTH may come before its first SAMPLE, device 11's b23); a RESET_COUNTERS'
     # ACK between ends it, and the HEALTH before that ACK is left out too (the reset may
     # come into force before an answer queued ahead of its ACK)
-    resets = [k for k, x in enumerate(log) if x.event.ok and x.event.type is MsgType.ACK
-              and x.event.fields["cmd"] == MsgType.RESET_COUNTERS]
-    hs = [(j, h) for j, h in s.derived("log_index", _log_index)[1] if before(j) is not None]
+    resets = [k for k, x in enumerate(log) if _is_ack(x.event, MsgType.RESET_COUNTERS)]
+    last = {j: before(j) for j, _h in s.derived("log_index", _log_index)[1]}  # computed once
+    hs = [(j, h) for j, h in s.derived("log_index", _log_index)[1] if last[j] is not None]
     runs: list[list[tuple[int, Event]]] = []     # HEALTHs of one boot, no reset between
     for (j, h), nxt in zip(hs, hs[1:] + [(len(log), None)]):
         if any(j < r <= nxt[0] for r in resets):
@@ -2256,20 +2259,20 @@ def _health(s: Session) -> str:
     # each HEALTH against the one before it and against the run's first: the bounds d1, d2
     # do not add up over consecutive pairs, so the long pair catches what short ones allow
     pairs = [(a, b) for run in runs for k, b in enumerate(run[1:], start=1)
-             for a in {id(run[0]): run[0], id(run[k - 1]): run[k - 1]}.values()]
+             for a in ([run[0]] if k == 1 else [run[0], run[k - 1]])]
     if not pairs:
         raise NotApplicable("no two HEALTHs of one boot with a SAMPLE of their boot before "
                             "them and no RESET_COUNTERS between")
 
     def last_seq(j):
-        return log[before(j)].event.fields["seq"]
+        return log[last[j]].event.fields["seq"]
 
     # S6.3.2 (1.4): SAMPLEs the device dropped after the last one it sent before a HEALTH are
     # in that HEALTH's count but not in seq: at most its frames_dropped less that of the last
     # HEALTH before that SAMPLE (none: since the counters' reset; review 19's M3: not the
     # HEALTH right before it when every SAMPLE between the two was dropped)
     def dropped(j: int, h: Event) -> int:
-        k = newest(MsgType.HEALTH, before(j), boots.of[j])
+        k = newest(MsgType.HEALTH, last[j], boots.of[j])
         was = 0 if k is None else log[k].event.fields["frames_dropped"]
         return (h.fields["frames_dropped"] - was) % WRAP32
 
@@ -2605,8 +2608,7 @@ def _reset_cuts(s: Session) -> set[int]:
             continue
         if e.type is MsgType.SAMPLE and not e.other_n:
             lo = k
-        elif (e.type is MsgType.INFO and (e.version or 0) & 0x0F >= 4
-              and e.fields.get("info_kind") == 0):
+        elif e.type is MsgType.INFO and _minor(e) >= 4 and _is_boot_info(e, None):
             first_bad(lo, k)
             lo = k
     return cuts
