@@ -455,3 +455,27 @@ def test_a_newer_minors_new_message_type_is_no_damage_on_a_clean_link():
     s.byte_exact = True
     with pytest.raises(Exception, match="damaged on a link that cannot damage bytes"):
         _crc_whole_run(s)
+
+
+def test_a_sample_of_another_n_right_before_a_health_is_s6_1_5s_not_s6_3_2s():
+    # S6.3.2 against S6.1.5 (the virtual rig's other_n device FAILed S6.3.2.produced once, by
+    # chance): a SAMPLE of another n that the device produced and counted, the last frame
+    # before a HEALTH, holds the seq the stream's SAMPLE before it does not; it is judged by
+    # S6.1.5.n, and S6.3.2 allows for it on either HEALTH of a pair, not for one more
+    from mousepose.device.conformance import _health
+    from test_conformance_device9 import _health as health, _sample, _session
+    from mousepose.protocol import ST_OK
+
+    def stream(sent_at_2s, other_at):
+        smp = [_sample(k, 100_000 * (k + 1), (ST_OK, 0)) for k in range(30)]
+        for k in other_at:
+            smp[k] = _sample(k, 100_000 * (k + 1), (ST_OK, 0), (ST_OK, 0))
+            smp[k].other_n = True
+        return (smp[:10] + [health(1_000_000, 1000, sent=10)] + smp[10:20]
+                + [health(2_000_000, 2000, sent=sent_at_2s)] + smp[20:]
+                + [health(3_000_000, 3000, sent=30)])
+
+    for other in ((9,), (19,), (9, 19)):
+        assert "from the last stretch" in _health(_session(stream(20, other), frame_hz=10))
+    with pytest.raises(_Fail, match="HEALTH says 11 SAMPLEs produced"):
+        _health(_session(stream(21, ()), frame_hz=10))

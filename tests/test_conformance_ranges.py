@@ -55,3 +55,18 @@ def test_the_held_ticks_cover_the_resync_after_the_tick_s_burst():
     assert [b for b in _timing_ranges(dict(info, resync_skip_ticks=1, fallback_resync_ms=512))
             if "fallback_resync_ms 512" in b]
     assert _timing_ranges(dict(info, resync_skip_ticks=1, fallback_resync_ms=0)) == []
+
+
+def test_a_gyro_build_ticks_at_100_to_2000_hz():
+    # S6.2.3 (1.4): with gyro 1, 100 <= tick_hz <= 2000 (STUCK's K = ceil(100 ms tick_hz /
+    # 1000) >= 10 readings; a 6-byte rate read per tick); without a gyro the range is wider
+    gyro = next(v for v in VECTORS["vectors"] if v["name"] == "info_n3_gyro_mpu6050")["events"][0]["fields"]
+    assert gyro["gyro"] == 1 and _timing_ranges(gyro) == []
+    slow = dict(gyro, tick_hz=50, frame_hz=50, latch_delay_ns=38_000, burst_us=300)
+    assert [b for b in _timing_ranges(slow) if "tick_hz 50 with a gyro" in b], _timing_ranges(slow)
+    assert not [b for b in _timing_ranges(dict(slow, gyro=0)) if "with a gyro" in b]
+    assert not [b for b in _timing_ranges(dict(slow, tick_hz=100, frame_hz=100))
+                if "with a gyro" in b]
+    fast = dict(gyro, tick_hz=2500, frame_hz=500, burst_us=150)
+    assert [b for b in _timing_ranges(fast) if "tick_hz 2500 with a gyro" in b]
+    assert not [b for b in _timing_ranges(dict(fast, tick_hz=2000)) if "with a gyro" in b]

@@ -583,6 +583,9 @@ def _timing_ranges(f: dict) -> list[str]:
                    f"{f['tick_hz'] // 10}: a resync holds the bus at most 100 ms)")
     if f["wiring"] == Wiring.CLOCK_PER_SENSOR and f["resync_skip_ticks"]:
         bad.append(f"resync_skip_ticks {f['resync_skip_ticks']} with wiring 2 (want 0)")
+    if f.get("gyro") and not 100 <= f["tick_hz"] <= 2000:
+        # S6.2.3 (1.4, review 57's M3): STUCK's K readings at least 10, a rate read per tick
+        bad.append(f"tick_hz {f['tick_hz']} with a gyro (want 100..2000)")
     if f["wiring"] != Wiring.SEQUENTIAL and f["latch_step_ns"]:
         bad.append(f"latch_step_ns {f['latch_step_ns']} with wiring {f['wiring']} (one edge "
                    "latches every sensor: want 0)")
@@ -1550,7 +1553,9 @@ def _phase(s: Session) -> str:
                 break    # the phase moves (S8.4, S8.4.cpi); SET_CPI's closing SAMPLE with it
             if _is_ack(e, MsgType.RESET_COUNTERS):
                 start = None
-            answer, prev = _acks_get_health(prev), e
+            answer = _acks_get_health(prev)
+            if is_device_frame(e.type) and not e.other_n:   # S7.6: as S6.2.4 (a) counts
+                prev = e
             sample = e.type is MsgType.SAMPLE and not e.other_n
             if not (sample or (e.type is MsgType.HEALTH and not answer)):
                 continue
@@ -2131,7 +2136,7 @@ def _unsolicited_healths(s: Session, w: Window) -> list[tuple[int, Event]]:
         e = s.obs.log[j].event
         if e.ok and e.type is MsgType.HEALTH and not _acks_get_health(prev):
             out.append((j, e))
-        if e.ok:
+        if e.ok and is_device_frame(e.type) and not e.other_n:   # S7.6: as S6.2.4 (a) counts
             prev = e
     return out
 
@@ -2276,6 +2281,11 @@ def _health(s: Session) -> str:
         was = 0 if k is None else log[k].event.fields["frames_dropped"]
         return (h.fields["frames_dropped"] - was) % WRAP32
 
+    def others(j: int) -> int:
+        """SAMPLEs of another n between HEALTH j and the stream's SAMPLE before it."""
+        return sum(1 for x in log[last[j] + 1:j] if x.event.ok
+                   and x.event.type is MsgType.SAMPLE and x.event.other_n)
+
     def made(h1: Event, h2: Event) -> int:
         """SAMPLEs produced from HEALTH h1 to h2 by their counters."""
         f1, f2 = h1.fields, h2.fields
@@ -2287,7 +2297,10 @@ def _health(s: Session) -> str:
         f1, f2 = h1.fields, h2.fields
         produced = made(h1, h2)
         by_seq = (last_seq(j2) - last_seq(j1)) % SEQ_MOD
-        if by_seq - dropped(j1, h1) <= produced <= by_seq + dropped(j2, h2):
+        # a SAMPLE of another n (S6.1.5's, judged there) between a HEALTH and the stream's
+        # SAMPLE before it was produced and counted, and its seq is not the stream's
+        if (by_seq - dropped(j1, h1) - others(j1) <= produced
+                <= by_seq + dropped(j2, h2) + others(j2)):
             by_seq = produced
         damaged = len(s.obs.damaged(j1, j2))
         if produced != by_seq and abs(produced - by_seq) <= damaged:
