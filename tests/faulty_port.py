@@ -72,7 +72,7 @@ FAULTS = {
     "as_1_0": "legal: a 1.0 device (version 0x10 on every frame, INFO of 1.0's 20 + 2n bytes)",
     "drops_counted": "legal: every 300th SAMPLE (none while a command waits) and every 2nd "
                      "periodic HEALTH are dropped by the device, counted in HEALTH frames_dropped "
-                     "and tx_bytes_dropped (S7.5)",
+                     "(SAMPLEs only) and tx_bytes_dropped (S6.3, S7.5)",
     "burst_nak_counted": "legal: the 7th answer after a burst of commands (a NAK, beyond the "
                          "reserve of S7.5) is dropped and its 9 bytes counted in "
                          "tx_bytes_dropped",

@@ -479,3 +479,29 @@ def test_a_sample_of_another_n_right_before_a_health_is_s6_1_5s_not_s6_3_2s():
         assert "from the last stretch" in _health(_session(stream(20, other), frame_hz=10))
     with pytest.raises(_Fail, match="HEALTH says 11 SAMPLEs produced"):
         _health(_session(stream(21, ()), frame_hz=10))
+
+
+def test_a_reboot_at_seq_65535_just_before_a_clock_wrap_is_no_second_boot_info():
+    # S6.2.1 (1.4, review 61's M5): a reboot's seq 0, 327 ms after its reset, goes on from an
+    # old seq 65535 sent less than 2 s before t_us wraps (seq + 1, t_us forward by 1.3 s), as
+    # a second BOOT INFO of one boot would; HEALTH's ticks restarted across it tell the
+    # reboot, so only a stream whose HEALTH goes on across the BOOT INFO FAILs
+    from mousepose.device.conformance import _boot_first, _Certain
+    from mousepose.protocol import MsgType, ST_OK
+    from mousepose.protocol.stream import Event, Status
+    from test_conformance_device9 import _health, _sample, _session
+
+    t0 = 2 ** 32 // 1000 - 1000      # ticks: the old boot's seq 65530 1 s before the wrap
+    def stream(reboot: bool):
+        info = Event(Status.OK, 0, 0, b"", MsgType.INFO, dict(frame_hz=1000, tick_hz=1000,
+                     info_kind=0, n=1), version=0x14)
+        old = [_sample(65530 + k, (t0 + k) * 1000, (ST_OK, 0)) for k in range(6)]
+        new = [_sample(k, (327 + k) * 1000, (ST_OK, 0)) for k in range(6)]
+        # after it: ticks restarted at the reset, or (no reset) going on by the t_us moved
+        after = _health(1_327_000, 1327) if reboot else \
+            _health((t0 + 1327) * 1000 % 2 ** 32, t0 + 1327)
+        return [_health(t0 * 1000 - 1000, t0 - 1)] + old + [info] + new + [after]
+
+    assert "no BOOT INFO" not in _boot_first(_session(stream(True), frame_hz=1000))
+    with pytest.raises(_Certain, match="a second BOOT INFO in one boot"):
+        _boot_first(_session(stream(False), frame_hz=1000))

@@ -408,6 +408,33 @@ def test_a_set_cpi_s_answer_is_waited_for_by_its_own_bound_at_a_slow_tick():
     assert obs.cpi_answer_us == 8_000
     assert obs.answer_deadline_us(slow=True) == 500_000 + 20_000
     assert cpi_answer_us({"tick_hz": 1, "resync_skip_ticks": 0}) == 7_000_000
+    # S8.1: SET_CPI's bound also grows by a tick per overrun tick between, as many as
+    # S6.1.2.exact allows (1 % rounded up + max(tick_hz, 100) / 100): run_checks adds it
+    from mousepose.device.conformance import cpi_overrun_us
+    assert cpi_overrun_us({"tick_hz": 10, "resync_skip_ticks": 0}) == 200_000
+    assert cpi_overrun_us({"tick_hz": 1000, "resync_skip_ticks": 1}) == 11_000
+
+
+def test_bytes_queued_ahead_of_an_answer_widen_its_bound_by_their_wait():
+    # S8.1 (1.4, review 61's M3): the line time of what the device queued ahead of an answer
+    # is the link's. The SAMPLE before the answer shows it: it reached this host later, for
+    # its t_us, than the least any SAMPLE of the run did
+    from mousepose.device.observer import Logged, Observer
+    from mousepose.protocol import MsgType
+    from mousepose.protocol.stream import Event, Status
+
+    def sample(dev_us):
+        return Event(Status.OK, 0, 0, b"", MsgType.SAMPLE, {"seq": 0, "t_us": dev_us}, version=0x14)
+
+    obs = Observer.__new__(Observer)
+    # host clock 10 s ahead of the device's; the third SAMPLE came 150 ms late (a backlog)
+    obs.log = [Logged(sample(t), 10.0 + t / 1e6 + late, t)
+               for t, late in ((1_000_000, 0.002), (2_000_000, 0.0), (3_000_000, 0.150))]
+    obs._least_offset_s = 10.0
+    assert obs.queued_us(2) == 0
+    assert abs(obs.queued_us(3) - 150_000) <= 1
+    obs._least_offset_s = None      # nothing seen yet: no widening
+    assert obs.queued_us(3) == 0
 
 
 def test_a_dropped_health_is_judged_by_its_exact_share_of_the_dropped_bytes():

@@ -300,7 +300,12 @@ def _find_boots(s: Session) -> Boots:
                 head_seen = head_info and e.fields["seq"] == 0
             why = rule.sample(e.fields["seq"], e.fields["t_us"])
             if why == "info" and last is not None and _continues(s.obs.log[last].event, e) \
-                    and not _answers_get_info(s, info_at):
+                    and not _answers_get_info(s, info_at) \
+                    and not (s.obs.log[last].event.fields["seq"] == SEQ_MOD - 1
+                             and not _clock_went_on(s, last, i)):
+                # (S6.2.1, review 61's M5: a reboot's seq 0 after an old 65535 less than 2 s
+                # before a t_us wrap goes on alike; a second BOOT INFO there only when HEALTH
+                # shows ticks going on across it, no reset)
                 # S6.1.1: a boot's stream starts at seq 0; this one goes on, so no reset came
                 # and the INFO was a second BOOT INFO of one boot (device 10's boot_info_twice)
                 twice.append((info_at, i, last))
@@ -2748,6 +2753,15 @@ def cpi_answer_us(info: dict) -> int:
     return ticks * 1_000_000 // max(1, info["tick_hz"])
 
 
+def cpi_overrun_us(info: dict) -> int:
+    """S8.1 (1.4): SET_CPI's bound grows by a tick period per overrun tick between (its 6 + r
+    count ticks that run): as many as S6.1.2.exact allows in cpi_answer_us's ticks, 1 % of
+    them rounded up plus max(tick_hz, 100) / 100 (S7.2.boot_tick's allowance)."""
+    ticks = -(-cpi_answer_us(info) * info["tick_hz"] // 1_000_000)
+    extra = -(-ticks // 100) + max(info["tick_hz"], 100) // 100
+    return extra * 1_000_000 // max(1, info["tick_hz"])
+
+
 def run_checks(link: DeviceLink, only: list[str] | None = None, seconds: float = 2.0,
                latency_ms: float = 0.0, host_clock: bool = True,
                byte_exact: bool = False) -> Report:
@@ -2789,7 +2803,7 @@ def run_checks(link: DeviceLink, only: list[str] | None = None, seconds: float =
     # the checks judge SAMPLEs of that n, S6.1.5's check every SAMPLE
     link.decoder.n = info["n"]
     session.minor = info_ev.version & 0x0F   # judged by the minor it announces
-    obs.cpi_answer_us = cpi_answer_us(info)
+    obs.cpi_answer_us = cpi_answer_us(info) + cpi_overrun_us(info)
     session.byte_exact = byte_exact
     results = []
     for c in CHECKS:

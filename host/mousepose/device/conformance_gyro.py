@@ -163,20 +163,40 @@ def _reinit(s: Session) -> str:
 
 def _summing_without_chip(s: Session) -> None:
     """S6.1.9.8: the chip's fields are its own from the probe that found it until a fault, 0
-    only while no known chip is found; a gyro OK (summing a chip's readings, S6.1.9 status) in
-    the SAMPLEs on both sides of an INFO saying ``gyro_chip`` 0 contradicts it (device 10's
-    gyro_info_chip0). Asks GET_INFO once more, with the stream running, to see both sides."""
-    _, _, ev, j = _answer_info(s)
+    only while no known chip is found; an INFO saying ``gyro_chip`` 0 with the gyro OK
+    (summing a chip's readings, S6.1.9 status) in the SAMPLE before it and in every SAMPLE
+    after it up to S8.1's answer bound contradicts it (device 10's gyro_info_chip0). The
+    fields are those of the instant the INFO is built, which may come after the tick of a
+    SAMPLE still queued behind it (review 62's M2), but not after the answer bound: a fault
+    that made them 0 shows FAULT in one of those SAMPLEs. Asks GET_INFO once more, with the
+    stream running, to see both sides."""
+    _, i, ev, j = _answer_info(s)
     before = [e for e in s.obs.ok(MsgType.SAMPLE, 0, j) if "gyro" in e.fields]
-    after, _ = s.obs.find(j + 1, lambda e: e.type is MsgType.SAMPLE, "a SAMPLE after the INFO")
-    if ev.fields["gyro_chip"] or not before or "gyro" not in after.fields:
+    if ev.fields["gyro_chip"] or not before:
         return
-    st = (before[-1].fields["gyro"]["status"], after.fields["gyro"]["status"])
+    sent = s.obs.ok(MsgType.SAMPLE, 0, i)     # the device time at the command
+    if not sent:
+        return
+    # S8.1: the answer is queued within its bound of the SAMPLE before the command (the
+    # observer's deadline: 500 ms, a frame period and the link's allowance)
+    until = (sent[-1].fields["t_us"] + s.obs.answer_deadline_us() + s.period_us) % WRAP32
+    after = []
+    k = j + 1
+    while True:
+        e, k = s.obs.find(k, lambda e: e.type is MsgType.SAMPLE, "a SAMPLE after the INFO")
+        if "gyro" not in e.fields:
+            return
+        after.append(e)
+        k += 1
+        if (e.fields["t_us"] - until) % WRAP32 < WRAP32 // 2:
+            break    # past the bound (mod 2^32)
+    st = [before[-1].fields["gyro"]["status"]] + [e.fields["gyro"]["status"] for e in after]
     expect(not all(x & GST_OK for x in st),
            f"INFO says gyro_chip 0 (none found; WHO_AM_I {ev.fields['gyro_who_am_i']:#04x}) while "
-           f"the gyro summed a chip's readings: status {st[0]:#04x} at seq "
-           f"{before[-1].fields['seq']} before it and {st[1]:#04x} at seq {after.fields['seq']} "
-           "after it (OK)")
+           f"the gyro summed a chip's readings: status OK at seq {before[-1].fields['seq']} "
+           f"before it and in all {len(after)} SAMPLEs after it up to seq "
+           f"{after[-1].fields['seq']}, past S8.1's answer bound (a fault before the INFO was "
+           "built would show FAULT in one of them)")
 
 
 @check("S6.1.9.8", "info", "INFO's gyro fields name a known chip, its range and read rate")

@@ -134,6 +134,8 @@ class Observer:
         self.cpi_answer_us = 0
         self.wrong_answer_info: list[str] = []   # S6.2.1: GET_INFO answers of another kind/tag
         self._dev_us: int | None = None
+        # the least (host clock - device clock) a SAMPLE arrived with: its queue was empty
+        self._least_offset_s: float | None = None
         self._last_raw: int | None = None
         self._first_delim: int | None = None   # stream offset of the first 0x00
         self._bytes_seen = 0
@@ -165,6 +167,25 @@ class Observer:
                 self.figures.partial_first_frame = True
                 continue   # the tail of a frame sent before we listened
             self.log.append(Logged(e, now, self._dev_us, behind))
+            if e.ok and e.type is MsgType.SAMPLE and self._dev_us is not None:
+                off = now - self._dev_us / 1e6
+                if self._least_offset_s is None or off < self._least_offset_s:
+                    self._least_offset_s = off
+
+    def queued_us(self, i: int) -> int:
+        """How long the decoded SAMPLE before log index ``i`` waited between its production
+        and this host (the device's transmit queue, a bridge, this host's reads), beyond the
+        least wait any SAMPLE had: what an answer queued behind the same bytes waited too (S8.1,
+        1.4: the time bytes queued ahead of an answer take on the line is the link's, not the
+        device's; review 61's M3). A device clock slower than this host's makes it grow
+        with the run (1 % at most, S7.4), which only widens the bound."""
+        if self._least_offset_s is None:
+            return 0
+        for k in range(i - 1, max(-1, i - 50), -1):
+            x = self.log[k]
+            if x.event.ok and x.event.type is MsgType.SAMPLE and x.dev_us is not None:
+                return max(0, int((x.host_s - x.dev_us / 1e6 - self._least_offset_s) * 1e6))
+        return 0
 
     def _advance(self, t_us: int) -> None:
         """Unwrapped device time: across the 2^32 wrap it goes on; across a reboot (the
@@ -237,6 +258,8 @@ class Observer:
                     # S8.1 (1.4): + one frame period (the SAMPLE the bound runs from may be
                     # one after the last this host had when sending)
                     bound = allowance + self._period_before(start)
+                    # and the wait of the bytes queued ahead of it (the link's, S8.1)
+                    bound += self.queued_us(i) if answer else 0
                     # and by this host's clock: the device cannot have taken longer than the
                     # round trip (S7.4: its clock within 1 %), so a device-time span that
                     # is long only because the SAMPLE it runs from waited unread (a reader's
