@@ -433,6 +433,17 @@ def test_a_boots_seq_0_comes_by_tick_hz_plus_12_plus_r_ticks_and_a_frame_period(
     assert "1 boot(s)" in _boot_tick(_session(boot(1_038_000, overruns=None)))
     with pytest.raises(_Fail, match="21 overrun ticks allowed"):
         _boot_tick(_session(boot(1_039_000, overruns=None)))
+    # review 66's M2: a SET_FRAME_RATE 1 (a 1 s period) applied after B and before seq 0
+    # makes seq 0 come a new period after its command tick, up to an old period (4 ms) after
+    # B: 1000 + 12 + 1 + 4 + 1000 ms, with no HEALTH seen 1 % + 10 overrun ticks (31)
+    def slowed(t0: int):
+        events = boot(t0)
+        ack = Event(Status.OK, 0, 0, b"", MsgType.ACK, {"tag": 1, "cmd": int(MsgType.SET_FRAME_RATE),
+                                                       "value": 1}, version=0x14)
+        return events[:1] + [ack] + [_sample(k, t0 + 1_000_000 * k, (ST_OK, 0)) for k in range(2)]
+    assert "1 boot(s)" in _boot_tick(_session(slowed(2_048_000)))   # + 31 overrun ticks allowed
+    with pytest.raises(_Fail, match="at most tick_hz"):
+        _boot_tick(_session(slowed(2_049_000)))
 
 
 def test_a_newer_minors_new_message_type_is_no_damage_on_a_clean_link():
@@ -505,3 +516,37 @@ def test_a_reboot_at_seq_65535_just_before_a_clock_wrap_is_no_second_boot_info()
     assert "no BOOT INFO" not in _boot_first(_session(stream(True), frame_hz=1000))
     with pytest.raises(_Certain, match="a second BOOT INFO in one boot"):
         _boot_first(_session(stream(False), frame_hz=1000))
+
+
+def test_a_reset_that_cuts_a_boot_info_is_inconclusive_not_a_crc_fail():
+    # S2.4, S10.1 (review 66's M1): a reset cuts a SAMPLE (one damaged frame), the next boot's
+    # BOOT INFO is cut by a watchdog in its hold (a second), the third boot's BOOT INFO
+    # decodes: one excuse per decoded BOOT INFO leaves one damaged frame that a reset made.
+    # On a link that cannot damage bytes that is INCONCLUSIVE; the same frame amid a boot's
+    # stream still FAILs. A 1.3 device seen from its power-up (review 64's M2): the damaged
+    # frame before its boot INFO and seq 0 is the reset's
+    from mousepose.device.conformance import _Certain, _crc_whole_run, _Inconclusive
+    from mousepose.protocol import MsgType, ST_OK
+    from mousepose.protocol.stream import Event, Status
+    from test_conformance_device9 import _sample, _session
+
+    def info(version=0x14):
+        return Event(Status.OK, 0, 0, b"", MsgType.INFO, dict(frame_hz=1000, tick_hz=1000,
+                     info_kind=0, n=1), version=version)
+
+    def cut():
+        return Event(Status.FRAMING, 0, 0, b"", None, {}, version=None)
+
+    old = [_sample(k, 1_000_000 + 1000 * k, (ST_OK, 0)) for k in range(5)]
+    new = [_sample(k, 5000 + 1000 * k, (ST_OK, 0)) for k in range(5)]
+    s = _session(old + [cut(), cut(), info()] + new)
+    s.byte_exact = True
+    with pytest.raises(_Inconclusive, match="a reset that cut a BOOT INFO"):
+        _crc_whole_run(s)
+    s = _session(old + [cut(), info()] + new[:2] + [cut()] + new[2:])
+    s.byte_exact = True
+    with pytest.raises(_Certain, match="damaged on a link that cannot damage bytes"):
+        _crc_whole_run(s)
+    s = _session([cut(), info(0x13)] + new)
+    s.byte_exact = True
+    assert "cut by a reset" in _crc_whole_run(s)

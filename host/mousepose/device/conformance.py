@@ -1486,7 +1486,10 @@ def _boot_tick(s: Session) -> str:
                      and log[i].event.type is MsgType.SAMPLE), -1)
         cpis = sum(1 for y in log[back + 1:k] if _is_ack(y.event, MsgType.SET_CPI))
         r = info.get("resync_skip_ticks", 0)
-        bound_ticks = tick_hz + 12 + r + 3 * cpis + max(-(-tick_hz // v) for v in frames)
+        # seq 0 a frame period after B, or (a SET_FRAME_RATE applied between, review 66's M2)
+        # a new period after its command tick, which is less than the old period after B:
+        # every period of the rates in effect before seq 0, summed
+        bound_ticks = tick_hz + 12 + r + 3 * cpis + sum(-(-tick_hz // v) for v in frames)
         # o, the overrun ticks before seq 0 (each moves the clock a tick): the boot's first
         # HEALTH counts them and more (its counters start at 0 at the boot); with none seen
         # before a RESET_COUNTERS, S6.1.2.exact's 1 % in every max(tick_hz, 100) ticks
@@ -2010,6 +2013,13 @@ def _skipped_seen(s: Session) -> str:
     # the unrounded ms asked for too many runs over a long enough window)
     r_us = (s.info.get("resync_skip_ticks", 0) + 1) * s.tick_us
     f_us = -(-fb * s.info["tick_hz"] // 1000) * s.tick_us
+    # review 66's H3: two fallbacks make two runs only when a whole interval of no held tick
+    # lies between them, sure when f_t >= 2 F - 1 (F = tick_hz / frame_hz); below it runs
+    # may merge (at 1 frame/s every SAMPLE SKIPPED, one run) and the count says nothing
+    frame_t = s.info["tick_hz"] // s.info["frame_hz"]
+    if f_us / s.tick_us < 2 * frame_t - 1:
+        raise NotApplicable(f"fallback period {f_us / s.tick_us:.0f} ticks under two frame periods "
+                            f"({frame_t} ticks each): resyncs' SKIPPED runs may merge")
     # the overrun ticks HEALTH counts across the window are not run (review 45's M3)
     over_us = _overrun_us(s, smp[0], smp[-1]) if smp else 0
     # S6.1.8 (8) (review 53's M2): a fallback that falls due while init writes hold the slot
@@ -2081,7 +2091,6 @@ def _garbage_resynced(s: Session) -> str:
         raise NotApplicable(f"sensor(s) {bad} did not stay FAULT through the window")
     where = {id(x.event): k for k, x in enumerate(s.obs.log[start:end], start)}
     runs = _skipped_runs(s, smp)
-    heads = [r[0] for r in runs]
     judged, told = 0, []
     for j, info in asked:
         if not any(_answers_garbage(info.fields["sensors"][i]["product_id1"]) for i in bad):
@@ -2090,9 +2099,11 @@ def _garbage_resynced(s: Session) -> str:
         after = [e for e in smp if where[id(e)] > j]
         if not before or not after:
             continue
-        # the newest resync before: the last run's first SAMPLE before this INFO, or (none in
-        # the window) the window's first SAMPLE; the resync's tick is no later than either
-        ref = next((h for h in reversed(heads) if where[id(h)] < j), before[0])
+        # the newest resync before: the newest SKIPPED SAMPLE before this INFO (review 66's
+        # H2: below frame_hz = tick_hz one run may hold several resyncs, the last of them
+        # late in it; each resync's tick is no later than the t_us of a SKIPPED SAMPLE of
+        # its run), or (none in the window) the window's first SAMPLE
+        ref = next((e for e in reversed(before) if _is_skipped(e)), before[0])
         # the probe the INFO reports came at most 7 ticks before the tick of the SAMPLE just
         # before it (S6.1.8 (2)); the resync it made due comes in the tick after it, and shows
         # in a SAMPLE at most 2 ticks and a frame period after the SAMPLE just after the INFO
@@ -2579,6 +2590,16 @@ def _crc_whole_run(s: Session) -> str:
         return (f"{len(ok)} frames received during the checks, none damaged"
                 + (f" but {len(cut)} cut by a reset (S2.4)" if cut else ""))
     if s.byte_exact:
+        # review 66's M1: a reset may cut a BOOT INFO too (a watchdog in the boot hold), so
+        # a damaged frame between a boot's last SAMPLE and the next boot's start beyond the
+        # one excused per decoded BOOT INFO may be a reset's: not certain there
+        log = s.obs.log
+        windows = [(-1 if last is None else last, at) for at, _, last in _boots(s).starts]
+        if all(any(lo < i < hi for lo, hi in windows)
+               for i, x in enumerate(log) if is_damage(x.event) and i not in cut):
+            raise _Inconclusive(f"{len(bad)} damaged frame(s) beyond the one per reset S2.4 "
+                                "excuses, each between a boot's last SAMPLE and the next boot's "
+                                "start: a reset that cut a BOOT INFO leaves one more (S2.4)")
         raise _Certain(f"{len(bad)} of {len(bad) + len(ok)} frames damaged on a link that cannot "
                        "damage bytes: the device's CRC or framing (S3.2)")
     # line damage hits bytes at random, so frames of a kind in proportion to their bytes; a
@@ -2614,8 +2635,13 @@ def _reset_cuts(s: Session) -> set[int]:
     def first_bad(lo: int, hi: int) -> None:
         cuts.update(next(([j] for j in range(lo + 1, hi) if is_damage(log[j].event)), []))
 
-    for at, _why, last in _boots(s).starts:
+    boots = _boots(s)
+    for at, _why, last in boots.starts:
         first_bad(-1 if last is None else last, at)
+    if boots.head_seen:      # review 64's M2: the boot the log saw begin (any minor)
+        first = next((k for k, x in enumerate(log) if x.event.ok
+                      and x.event.type is MsgType.SAMPLE and not x.event.other_n), len(log))
+        first_bad(-1, first)
     # S2.4 (1.4): one per reset, so also before every 1.4 BOOT INFO, from the SAMPLE or the
     # BOOT INFO before it (two BOOT INFOs with no SAMPLE between begin one boot, S6.2.4, but
     # are two resets, each of which may cut a frame; a log's first boot counts from its start)
