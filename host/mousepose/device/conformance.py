@@ -547,8 +547,8 @@ def _answer_info(s: Session) -> tuple[Event, int, Event, int]:
 def _timing_ranges(f: dict) -> list[str]:
     tick_ns = 1e9 / f["tick_hz"]
     bad = []
-    if not 1 <= f["latch_delay_ns"] <= tick_ns:
-        bad.append(f"latch_delay_ns {f['latch_delay_ns']} (want 1..{tick_ns:g})")
+    if not 1 <= f["latch_delay_ns"] < tick_ns:     # S6.2.3: inside its tick
+        bad.append(f"latch_delay_ns {f['latch_delay_ns']} (want 1..{tick_ns:g} - 1)")
     last = f["latch_delay_ns"] + (f["n"] - 1) * f["latch_step_ns"] + f["latch_jitter_ns"]
     if f["n"] >= 1 and last >= tick_ns:   # S6.2.3 (1.4): every latch inside its tick, S6.1.2
         bad.append(f"latch window ends {last} ns after the tick start for sensor {f['n'] - 1} "
@@ -1199,6 +1199,9 @@ def _garbage_naks(s: Session) -> str:
     # answers, so a NAK may be dropped whole, its 9 wire bytes counted in tx_bytes_dropped
     missing = GARBAGE_FRAMES - len(naks)
     dropped = (h2.get("tx_bytes_dropped", 0) - h1.get("tx_bytes_dropped", 0)) % WRAP32
+    # S8.1 (1.4): no SET_CPI waits here, so every rejected frame is answered: its NAK queued,
+    # or dropped whole where it does not fit, its bytes counted (review 69's Q2: leaving a
+    # frame unanswered is legal only while the device cannot hold it behind a SET_CPI)
     expect(len(answers) == len(naks) and 0 <= missing and missing * NAK_WIRE_BYTES <= dropped,
            f"{len(naks)} NAKs and {len(answers) - len(naks)} ACKs to {GARBAGE_FRAMES} garbage "
            f"frames before the next PING's ACK, tx_bytes_dropped +{dropped} (a dropped NAK: "
@@ -1386,6 +1389,17 @@ def _dropped_between(s: Session, a: Event, b: Event, counter: str = "frames_drop
     hs = [(k, h) for k, h in healths if boots[k] == boots[ia]]
     before = [(k, h.fields[counter]) for k, h in hs if k < ia]
     after = [(k, h.fields[counter]) for k, h in hs if k > ib]
+    if counter == "tick_overruns":
+        # S7.6 (review 69's Q1): a periodic HEALTH's ticks and tick_overruns are its due
+        # tick's, and a late main loop may queue a SAMPLE of a later tick before it: bracket
+        # by t_us (the due tick), not by stream order, for this counter
+        ta, tb = a.fields["t_us"], b.fields["t_us"]
+        before = sorted(((k, h) for k, h in hs if (ta - h.fields["t_us"]) % WRAP32 < WRAP32 // 2),
+                        key=lambda kh: (kh[1].fields["t_us"] - ta) % WRAP32)
+        after = sorted(((k, h) for k, h in hs if (h.fields["t_us"] - tb) % WRAP32 < WRAP32 // 2),
+                       key=lambda kh: (kh[1].fields["t_us"] - tb) % WRAP32)
+        before = [(k, h.fields[counter]) for k, h in before]
+        after = [(k, h.fields[counter]) for k, h in after]
     if not after:       # none yet: ask (its HEALTH counts the same, S6.3)
         fields, j = s.health()
         after = [(j, fields[counter])]
@@ -1393,7 +1407,9 @@ def _dropped_between(s: Session, a: Event, b: Event, counter: str = "frames_drop
     (k0, c0), (k1, c1) = before[-1] if before else (-1, 0), after[0]
     reset = s.counters_reset_at
     if reset is not None and k0 < reset < k1:
-        return 0
+        # review 69's Q6: the counters restarted between, so no HEALTH shows the gap's
+        # count: not judged (taken as accounted for), where 0 would FAIL a legal drop
+        return WRAP32
     return (c1 - c0) % WRAP32
 
 
@@ -2027,6 +2043,9 @@ def _skipped_seen(s: Session) -> str:
     inits = sum(1 for e in smp if any(x["status"] & ST_REINIT for x in e.fields["sensors"]))
     defer_us = inits * (CPI_ANSWER_TICKS + s.info.get("resync_skip_ticks", 0)) * s.tick_us
     want = int((span - over_us - defer_us - len(runs) * r_us) // (f_us + r_us)) - 1
+    seqs = [e.fields["seq"] for e in smp]
+    if any((b - a) % SEQ_MOD != 1 for a, b in zip(seqs, seqs[1:])):
+        want = 1    # review 69's Q8: a lost SAMPLE between two runs makes them one
     expect(len(runs) >= max(1, want), f"{len(runs)} resyncs (SKIPPED runs) in {span / 1e6:.2f} s "
            f"with sensor(s) {ones} reading all ones; INFO says a fallback resync every {fb} ms, "
            f"each {s.info['resync_skip_ticks']} SKIPPED tick(s): every tick that read no sensor "
@@ -2115,8 +2134,11 @@ def _garbage_resynced(s: Session) -> str:
         judged += 1
         inits = sum(1 for e in smp if where[id(ref)] <= where[id(e)] <= where[id(nxt)]
                     and any(x["status"] & ST_REINIT for x in e.fields["sensors"]))
+        # + 2 frame periods: the SAMPLE just after the INFO may have been produced up to a
+        # frame period before the INFO was queued (S7.5: at most one SAMPLE waits to be
+        # queued; review 69's Q4), and the run shows in the SAMPLE after the resync's ticks
         due_us = (nxt.fields["t_us"] + (2 + inits * (CPI_ANSWER_TICKS + skip)) * s.tick_us
-                  + s.period_us)
+                  + 2 * s.period_us)
         came = [e for e in smp if where[id(e)] > j and _is_skipped(e)]
         seqs = [e.fields["seq"] for e in smp if where[id(last)] <= where[id(e)]]
         lost = any((y - x) % SEQ_MOD != 1 for x, y in zip(seqs, seqs[1:]))
@@ -2209,7 +2231,12 @@ def _health_period(s: Session) -> str:
     sample_wire = 13 + 10 * s.info["n"] + (13 if s.info.get("gyro") else 0)
     tol = HEALTH_TOLERANCE * HEALTH_PERIOD_US
     off, dropped, hidden = [], 0, []
-    for (ja, a), (jb, b), g in zip(at, at[1:], gaps):
+    for (ja, a), (jb, b), g0 in zip(at, at[1:], gaps):
+        # S7.6: exactly k s plus a tick period per overrun tick between (review 69's Q7: over
+        # k s with dropped HEALTHs the legal 1 % of overruns outgrows the 10 % of one second);
+        # a RESET_COUNTERS between (tick_overruns back to 0) allows none
+        over = (b.fields["tick_overruns"] - a.fields["tick_overruns"]) % WRAP32
+        g = g0 - (over * s.tick_us if over < WRAP32 // 2 else 0)
         k = round(g / HEALTH_PERIOD_US)
         if abs(g - HEALTH_PERIOD_US) <= tol:
             continue
@@ -2224,9 +2251,9 @@ def _health_period(s: Session) -> str:
             # S7.6: a damaged frame between may be GET_HEALTH's ACK, so the HEALTH after it an
             # answer that looks periodic (a CRC error on a link that cannot damage bytes is
             # S3's to FAIL, not this check's)
-            hidden.append(g)
+            hidden.append(g0)
             continue
-        off.append(g)
+        off.append(g0)
     if hidden and not off:
         raise _Inconclusive(f"unsolicited-looking HEALTHs {hidden} us apart with a damaged frame "
                             "between (an answer to GET_HEALTH whose ACK was damaged?)")
