@@ -550,3 +550,22 @@ def test_a_reset_that_cuts_a_boot_info_is_inconclusive_not_a_crc_fail():
     s = _session([cut(), info(0x13)] + new)
     s.byte_exact = True
     assert "cut by a reset" in _crc_whole_run(s)
+
+
+def test_a_reboot_whose_first_samples_were_dropped_is_no_second_boot_info():
+    # S6.2.1 (1.4, review 71's H3): a boot that reset 2 ms in (seq 0, 1 at 327, 328 ms), the
+    # next boot's seq 0 and 1 dropped and counted: its seq 2 at 329 ms goes on from the old
+    # seq 1 (seq + 1, 1 ms forward) as a second BOOT INFO of one boot would. No HEALTH shows
+    # ticks going on across it, so it is judged a reboot, not a FAIL
+    from mousepose.device.conformance import _boot_first
+    from mousepose.protocol import MsgType, ST_OK
+    from mousepose.protocol.stream import Event, Status
+    from test_conformance_device9 import _health, _sample, _session
+
+    def info():
+        return Event(Status.OK, 0, 0, b"", MsgType.INFO, dict(frame_hz=1000, tick_hz=1000,
+                     info_kind=0, n=1), version=0x14)
+    events = [info(), _sample(0, 327_000, (ST_OK, 0)), _sample(1, 328_000, (ST_OK, 0)), info()]
+    events += [_sample(k, (327 + k) * 1000, (ST_OK, 0)) for k in range(2, 8)]
+    events += [_health(1_326_000, 1326, dropped=2, sent=999)]
+    assert "second BOOT INFO" not in _boot_first(_session(events, frame_hz=1000))

@@ -301,11 +301,11 @@ def _find_boots(s: Session) -> Boots:
             why = rule.sample(e.fields["seq"], e.fields["t_us"])
             if why == "info" and last is not None and _continues(s.obs.log[last].event, e) \
                     and not _answers_get_info(s, info_at) \
-                    and not (s.obs.log[last].event.fields["seq"] == SEQ_MOD - 1
-                             and not _clock_went_on(s, last, i)):
-                # (S6.2.1, review 61's M5: a reboot's seq 0 after an old 65535 less than 2 s
-                # before a t_us wrap goes on alike; a second BOOT INFO there only when HEALTH
-                # shows ticks going on across it, no reset)
+                    and _clock_went_on(s, last, i):
+                # (S6.2.1, reviews 61's M5 and 71's H3: a reboot's first SAMPLE goes on alike
+                # after an old seq 65535 less than 2 s before a t_us wrap, or when the new
+                # boot's first SAMPLEs were dropped, e.g. old seq 1 then new seq 2; a second
+                # BOOT INFO only when HEALTH shows ticks going on across it, no reset)
                 # S6.1.1: a boot's stream starts at seq 0; this one goes on, so no reset came
                 # and the INFO was a second BOOT INFO of one boot (device 10's boot_info_twice)
                 twice.append((info_at, i, last))
@@ -988,7 +988,11 @@ def _cpi_step(s: Session, cpi: int) -> tuple[int, int, tuple[Event, Event]]:
     expect(before and len(after) >= 2, f"{len(before)} SAMPLEs before and {len(after)} after "
                                        "the ACK")
     a, b = before[-1], after[0]
-    if had and (b.fields["seq"] - a.fields["seq"]) % SEQ_MOD == 1:
+    where = s.derived("log_index", _log_index)[0]
+    if had and (b.fields["seq"] - a.fields["seq"]) % SEQ_MOD == 1 \
+            and _boots(s).of[where[id(a)]] == _boots(s).of[where[id(b)]] \
+            and _boots(s).of[where[id(had[-1])]] == _boots(s).of[where[id(a)]]:
+        # (review 71's H4: not across a reboot, which may answer the command in its hold)
         # S8.4.cpi: the ACK follows the SAMPLE that closes the old cpi's interval, produced in
         # the CONFIGURATION write's tick, 2 .. 6 + r ticks after the command's tick, which is
         # no earlier than the tick of the newest SAMPLE this host had when it sent (device 11's
@@ -1625,7 +1629,14 @@ def _rate(s: Session) -> str:
     want = s.info["frame_hz"]
     lost = produced - (len(smp) - 1)
     told = f" ({lost} not received)" if lost else ""
-    expect(abs(rate - want) <= RATE_TOLERANCE * want,
+    # S6.1.2.exact (review 71's H1): floor(W / 100) overrun ticks in every W = max(tick_hz,
+    # 100) ticks; a window of N ticks is covered by ceil(N / W) such stretches from its first
+    # tick, so below the declared rate it may lose that many ticks, more than 1 % of a short
+    # window (1 of 20 ticks at 10 Hz over 2 s)
+    n_ticks = span / s.tick_us
+    w_ticks = max(s.info["tick_hz"], 100)
+    slow = max(RATE_TOLERANCE, -(-n_ticks // w_ticks) * (w_ticks // 100) / max(1.0, n_ticks))
+    expect(-slow * want <= rate - want <= RATE_TOLERANCE * want,
            f"{produced} SAMPLE periods by seq{told} over {span} us of device time = "
            f"{rate:.2f}/s, declared {want}")
     return (f"{produced} SAMPLE periods by seq{told} over {span / 1e6:.3f} s of device time = "
@@ -2058,6 +2069,14 @@ def _skipped_seen(s: Session) -> str:
     early_us = (s.info.get("resync_first_ms") or RESYNC_MIN_US // 1000) * 1000 - s.period_us
     if all(x["status"] & ST_OK for e in smp for i, x in enumerate(e.fields["sensors"])
            if i not in ones):
+        early = [(a, b) for a, b in zip(runs, runs[1:])
+                 if early_us <= (b[0].fields["t_us"] - a[0].fields["t_us"]) % WRAP32
+                 < fb * 1000 - s.period_us]
+        if len(early) == 1:
+            # review 71's M2: a line the INFO saw all ones may answer garbage at a probe
+            # between (S6.1.8 (6)), whose resync may come resync_first_ms after a fallback
+            raise _Inconclusive("one pair of resyncs sooner than the fallback period: a garbage "
+                                "answer of the line between (a loose connector)? rerun")
         for a, b in zip(runs, runs[1:]):
             gap = (b[0].fields["t_us"] - a[0].fields["t_us"]) % WRAP32
             expect(gap < early_us or gap >= fb * 1000 - s.period_us,
@@ -2240,6 +2259,8 @@ def _health_period(s: Session) -> str:
         k = round(g / HEALTH_PERIOD_US)
         if abs(g - HEALTH_PERIOD_US) <= tol:
             continue
+        if s.minor == 0 and any(_is_ack(x.event, MsgType.GET_HEALTH) for x in s.obs.log[ja:jb]):
+            continue    # S7.6 (review 70's M1): 1.0 stated no order, its answer is not known
         grew = (b.fields["tx_bytes_dropped"] - a.fields["tx_bytes_dropped"]) % WRAP32
         samples = (b.fields["frames_dropped"] - a.fields["frames_dropped"]) % WRAP32
         naks = (b.fields["bad_commands"] - a.fields["bad_commands"]) % WRAP32
@@ -2425,6 +2446,7 @@ def _reinits_boot(s: Session) -> str:
     log = s.obs.log
     judged = since_boot = 0
     grown = 0     # the REINITs the judged HEALTHs had to count (the lower bound)
+    late = 2 * s.period_us     # a late HEALTH's counters may be up to two frame periods newer
     last: dict[int, int] = {}     # boot -> log index of its last HEALTH (since the reset)
     for j in range(len(log)):
         h = log[j].event
@@ -2456,9 +2478,12 @@ def _reinits_boot(s: Session) -> str:
             if e.ok and e.type is MsgType.SAMPLE:
                 for i, x in enumerate(e.fields["sensors"][:len(flags)]):
                     flags[i] += bool(x["status"] & ST_REINIT)
-                if k > j and (e.fields["t_us"] - h.fields["t_us"]) % WRAP32 < WRAP32 // 2:
+                # S7.6 (review 71's H2): a late HEALTH's reinits are its queuing instant's,
+                # up to two frame periods after its tick (as S6.3.read_errors allows)
+                if k > j and (e.fields["t_us"] - h.fields["t_us"] - late) % WRAP32 < WRAP32 // 2:
                     break
-        least = _reinits_least(s, start, b, h.fields["t_us"], base_t, len(flags))
+        least = _reinits_least(s, start, b, h.fields["t_us"],
+                               None if base_t is None else (base_t + late) % WRAP32, len(flags))
         for i, x in enumerate(h.fields["sensors"]):
             grew = (x["reinits"] - base[i]) % SEQ_MOD
             expect(grew <= flags[i], f"HEALTH at t_us {h.fields['t_us']}: sensor {i} reinits "
