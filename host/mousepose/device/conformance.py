@@ -988,10 +988,9 @@ def _cpi_step(s: Session, cpi: int) -> tuple[int, int, tuple[Event, Event]]:
     expect(before and len(after) >= 2, f"{len(before)} SAMPLEs before and {len(after)} after "
                                        "the ACK")
     a, b = before[-1], after[0]
-    where = s.derived("log_index", _log_index)[0]
+    where, boot_of = s.derived("log_index", _log_index)[0], _boots(s).of
     if had and (b.fields["seq"] - a.fields["seq"]) % SEQ_MOD == 1 \
-            and _boots(s).of[where[id(a)]] == _boots(s).of[where[id(b)]] \
-            and _boots(s).of[where[id(had[-1])]] == _boots(s).of[where[id(a)]]:
+            and boot_of[where[id(had[-1])]] == boot_of[where[id(a)]] == boot_of[where[id(b)]]:
         # (review 71's H4: not across a reboot, which may answer the command in its hold)
         # S8.4.cpi: the ACK follows the SAMPLE that closes the old cpi's interval, produced in
         # the CONFIGURATION write's tick, 2 .. 6 + r ticks after the command's tick, which is
@@ -1385,15 +1384,17 @@ def _log_index(s: Session) -> tuple[dict[int, int], list[tuple[int, Event]]]:
 
 def _dropped_between(s: Session, a: Event, b: Event, counter: str = "frames_dropped") -> int:
     """SAMPLEs the device says it dropped around the gap a -> b: the ``counter`` increase
-    from the last HEALTH before ``a`` to the first after ``b`` of the same boot, with no
-    RESET_COUNTERS between (0 when there is no such pair)."""
+    from the last HEALTH before ``a`` to the first after ``b`` of the same boot (for
+    tick_overruns by t_us, S7.6), asking GET_HEALTH when none came after; WRAP32 (taken as
+    accounted for) when a RESET_COUNTERS lies between."""
     where, healths = s.derived("log_index", _log_index)
     ia, ib = where[id(a)], where[id(b)]
     boots = _boots(s).of
     hs = [(k, h) for k, h in healths if boots[k] == boots[ia]]
-    before = [(k, h.fields[counter]) for k, h in hs if k < ia]
-    after = [(k, h.fields[counter]) for k, h in hs if k > ib]
-    if counter == "tick_overruns":
+    if counter != "tick_overruns":
+        before = [(k, h.fields[counter]) for k, h in hs if k < ia]
+        after = [(k, h.fields[counter]) for k, h in hs if k > ib]
+    else:
         # S7.6 (review 69's Q1): a periodic HEALTH's ticks and tick_overruns are its due
         # tick's, and a late main loop may queue a SAMPLE of a later tick before it: bracket
         # by t_us (the due tick), not by stream order, for this counter
@@ -1479,6 +1480,13 @@ def _near_sample(s: Session, j: int, way: int, reach: int = 50) -> int | None:
     return None
 
 
+def _overrun_allowance(ticks: int, tick_hz: int) -> int:
+    """Overrun ticks allowed among ``ticks`` ticks when no HEALTH counts them: S6.1.2.exact's
+    1 % in every max(tick_hz, 100) ticks, taken as 1 % of them rounded up plus
+    max(tick_hz, 100) / 100 (S7.2.boot_tick's o, SET_CPI's bound in cpi_overrun_us)."""
+    return -(-ticks // 100) + max(tick_hz, 100) // 100
+
+
 @check("S7.2", "boot_tick", "a boot's seq 0 comes by tick tick_hz + 12 + r + a frame period")
 def _boot_tick(s: Session) -> str:
     """S7.2 (1.4, a spec review's M5: nothing bounded the boot hold): B <= tick_hz + 12 +
@@ -1513,7 +1521,7 @@ def _boot_tick(s: Session) -> str:
         # o, the overrun ticks before seq 0 (each moves the clock a tick): the boot's first
         # HEALTH counts them and more (its counters start at 0 at the boot); with none seen
         # before a RESET_COUNTERS, S6.1.2.exact's 1 % in every max(tick_hz, 100) ticks
-        over = -(-bound_ticks // 100) + max(tick_hz, 100) // 100
+        over = _overrun_allowance(bound_ticks, tick_hz)
         for y in log[j + 1:]:
             g = y.event
             if not g.ok:
@@ -2836,8 +2844,7 @@ def cpi_overrun_us(info: dict) -> int:
     count ticks that run): as many as S6.1.2.exact allows in cpi_answer_us's ticks, 1 % of
     them rounded up plus max(tick_hz, 100) / 100 (S7.2.boot_tick's allowance)."""
     ticks = -(-cpi_answer_us(info) * info["tick_hz"] // 1_000_000)
-    extra = -(-ticks // 100) + max(info["tick_hz"], 100) // 100
-    return extra * 1_000_000 // max(1, info["tick_hz"])
+    return _overrun_allowance(ticks, info["tick_hz"]) * 1_000_000 // max(1, info["tick_hz"])
 
 
 def run_checks(link: DeviceLink, only: list[str] | None = None, seconds: float = 2.0,
