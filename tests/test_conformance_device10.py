@@ -200,3 +200,24 @@ def test_sampling_on_holds_at_any_frame_rate(frame_hz):
     s.obs.wait_device_time(2_000_000 // frame_hz)
     got = _garbage_stream(s)
     assert f"in {max(0.3, 5 / frame_hz):g} s of device time" in got, got
+
+
+def test_a_host_type_from_the_device_fails_s1_4_not_s3_2():
+    # S1.4 (review 77's F7): 0x40..0x7F are capture records, 0x80..0xFF commands; a device
+    # that sends a CRC-valid MARK or a type 0x41 FAILs S1.4.device_types on a link that
+    # cannot damage bytes (inconclusive on others), and S3.2.crc does not count it as damage
+    from mousepose.device.conformance import _crc_whole_run, _device_types, _Fail, _frame
+    from mousepose.protocol import StreamDecoder
+
+    ack = _frame(0x14, 0x04, bytes([1, 0x85]) + (7).to_bytes(4, "little"))
+    odd = _frame(0x14, 0x41, b"\x01\x02")
+    s = _session(StreamDecoder().feed(b"\x00" + ack + odd + ack))
+    s.byte_exact = True
+    with pytest.raises(_Fail, match="type 0x41"):
+        _device_types(s)
+    assert "none damaged" in _crc_whole_run(s)
+    s.byte_exact = False
+    with pytest.raises(_Inconclusive):
+        _device_types(s)
+    clean = _session(StreamDecoder().feed(b"\x00" + ack + ack))
+    assert "none of a host's type" in _device_types(clean)

@@ -283,22 +283,31 @@ def test_a_set_cpi_s_closing_sample_is_not_judged_for_the_boot_phase():
     assert "2000 us frames, 1 stretch(es) between HEALTHs" in _phase(_session(events, frame_hz=500))
 
 
+def _boot_info_at(frame_hz: int):
+    """A 1.4 BOOT INFO (info_kind 0) at 1 kHz, n = 1."""
+    from mousepose.protocol import MsgType
+    from mousepose.protocol.stream import Event, Status
+    return Event(Status.OK, 0, 0, b"", MsgType.INFO, dict(frame_hz=frame_hz, tick_hz=1000,
+                 info_kind=0, n=1), version=0x14)
+
+
+def _overrun_health(tick: int, overruns: int):
+    """A periodic HEALTH due at clock tick ``tick`` (1 kHz) after ``overruns`` overrun ticks."""
+    from test_conformance_device9 import _health
+    h = _health(tick * 1000, tick - overruns)
+    h.fields["tick_overruns"] = overruns
+    return h
+
+
 def test_an_overrun_tick_moves_the_phase_of_samples_and_healths_alike():
     # S7.2.phase (review 31's H1): an overrun tick moves every later SAMPLE and periodic HEALTH
     # by a tick period (S6.1.2.exact); the wire does not say where it fell, so the phase is
     # judged only between periodic HEALTHs with equal tick_overruns. 10 ticks a frame, B = 326
     from mousepose.device.conformance import _Fail, _phase
-    from mousepose.protocol import MsgType, ST_OK
-    from mousepose.protocol.stream import Event, Status
-    from test_conformance_device9 import _health, _sample, _session
+    from mousepose.protocol import ST_OK
+    from test_conformance_device9 import _sample, _session
 
-    info = Event(Status.OK, 0, 0, b"", MsgType.INFO, dict(frame_hz=100, tick_hz=1000,
-                 info_kind=0, n=1), version=0x14)
-
-    def health(tick, overruns):
-        h = _health(tick * 1000, tick - overruns)
-        h.fields["tick_overruns"] = overruns
-        return h
+    info, health = _boot_info_at(100), _overrun_health
 
     def boot(early: bool):
         # SAMPLE k at tick 336 + 10k; one overrun tick at 1500 moves seq 118 on by one tick;
@@ -317,6 +326,33 @@ def test_an_overrun_tick_moves_the_phase_of_samples_and_healths_alike():
     assert "10000 us frames, 1 stretch(es) between HEALTHs" in got, got
     with pytest.raises(_Fail, match="both count from the boot tick B"):
         _phase(_session(boot(True), frame_hz=100))    # device 11's sample_tus_early
+
+
+def test_a_sample_queued_before_a_late_health_belongs_to_the_stretch_of_its_t_us():
+    # S7.2.phase (review 74's H2): a late main loop may queue a SAMPLE of a later tick before
+    # a periodic HEALTH (S7.6). frame_hz 500, B = 326: SAMPLEs on even ms; the HEALTH due at
+    # 1326 (tick_overruns 0); tick 1327 overruns, so seq 500 comes at 1329 ms, odd, and is
+    # queued before that HEALTH. By t_us it opens the next stretch (tick_overruns 1), which
+    # is not judged against the first; by stream order it would FAIL the first
+    from mousepose.device.conformance import _Fail, _phase
+    from mousepose.protocol import ST_OK
+    from test_conformance_device9 import _sample, _session
+
+    info, health = _boot_info_at(500), _overrun_health
+
+    def boot(odd: int | None):
+        # seq k at 328 + 2k ms up to seq 499 (1326 ms), then 1329 + 2(k - 500) ms
+        t = [328 + 2 * k if k < 500 else 1329 + 2 * (k - 500) for k in range(1600)]
+        if odd is not None:
+            t[odd] += 1         # a SAMPLE off the phase, no overrun
+        smp = [_sample(k, x * 1000, (ST_OK, 0)) for k, x in enumerate(t)]
+        return ([info] + smp[:501] + [health(1326, 0)] + smp[501:999]
+                + [health(2327, 1)] + smp[999:1500] + [health(3327, 1)] + smp[1500:])
+
+    got = _phase(_session(boot(None), frame_hz=500))
+    assert "2000 us frames, 2 stretch(es) between HEALTHs" in got, got
+    with pytest.raises(_Fail, match="both count from the boot tick B"):
+        _phase(_session(boot(300), frame_hz=500))    # seq 300 at an odd ms: still caught
 
 
 def test_a_long_run_is_answered_at_its_delimiter_not_at_the_overflow():
@@ -401,6 +437,30 @@ def test_a_false_boot_of_legal_overruns_across_a_clock_wrap_is_not_a_missing_boo
     s = _session(stream(True))
     with pytest.raises(_Certain, match=r"\(b3\): a clock wrap that does not fit seq"):
         _boot_first(s)
+
+
+def test_a_reboot_whose_boot_info_a_flooded_hold_dropped_is_inconclusive_not_fail():
+    # S6.2.1, S7.5 (1.4, review 71's L2): beyond S8.1's two unanswered commands the boot
+    # hold's answers may fill the buffer and the BOOT INFO is dropped, counted in
+    # tx_bytes_dropped. A reboot with no BOOT INFO FAILs unless the new boot's first HEALTH
+    # counts room for it (1.4 INFO at n = 1: 65 + 6 = 71 wire bytes); 70 is too few
+    from mousepose.device.conformance import _boot_first, _Certain, _Inconclusive
+    from mousepose.protocol import ST_OK
+    from test_conformance_device9 import _health, _sample, _session
+
+    def stream(dropped):
+        old = [_sample(k, (5000 + k) * 1000, (ST_OK, 0)) for k in range(40, 50)]
+        new = [_sample(k, (330 + k) * 1000, (ST_OK, 0)) for k in range(10)]
+        h = _health(1_330_000, 1330)
+        h.fields["tx_bytes_dropped"] = dropped
+        return [_health(4_990_000, 4990)] + old + new + [h]
+
+    with pytest.raises(_Inconclusive, match="counts 71 tx_bytes_dropped, room for its BOOT "
+                                            "INFO's 71 wire bytes"):
+        _boot_first(_session(stream(71)))
+    for dropped in (0, 70):
+        with pytest.raises(_Certain, match=r"\(b1\): the clock went back\) with no BOOT INFO"):
+            _boot_first(_session(stream(dropped)))
 
 
 def test_a_boots_seq_0_comes_by_tick_hz_plus_12_plus_r_ticks_and_a_frame_period():
@@ -569,3 +629,30 @@ def test_a_reboot_whose_first_samples_were_dropped_is_no_second_boot_info():
     events += [_sample(k, (327 + k) * 1000, (ST_OK, 0)) for k in range(2, 8)]
     events += [_health(1_326_000, 1326, dropped=2, sent=999)]
     assert "second BOOT INFO" not in _boot_first(_session(events, frame_hz=1000))
+
+
+def test_a_periodic_health_comes_after_the_sample_of_its_due_tick():
+    # S7.6 (1.4, review 74's M4): frame_hz = tick_hz = 1000; the HEALTH due at tick 1326
+    # after the SAMPLE of tick 1326 passes, also when a late loop queues the SAMPLE of tick
+    # 1327 first; before the SAMPLE of its own tick it FAILs; an answering HEALTH is not judged
+    from mousepose.device.conformance import _Fail, _health_after_sample
+    from mousepose.protocol import MsgType, ST_OK
+    from mousepose.protocol.stream import Event, Status
+    from test_conformance_device9 import _health, _sample, _session
+
+    smp = {t: _sample(t - 327, t * 1000, (ST_OK, 0)) for t in range(1300, 1400)}
+    ack = Event(Status.OK, 0, 0, b"", MsgType.ACK, {"tag": 1, "cmd": int(MsgType.GET_HEALTH),
+                                                   "value": 0}, version=0x14)
+
+    def stream(order):
+        return [smp[t] if isinstance(t, int) else t for t in order]
+    h = _health(1_326_000, 999)
+    ticks = list(range(1300, 1400))
+    for order in (ticks[:27] + [h] + ticks[27:], ticks[:28] + [h] + ticks[28:]):
+        assert "1 periodic HEALTHs" in _health_after_sample(_session(stream(order),
+                                                                     frame_hz=1000))
+    with pytest.raises(_Fail, match="HEALTH t_us 1326000 before SAMPLE seq 999 t_us 1326000"):
+        _health_after_sample(_session(stream(ticks[:26] + [h] + ticks[26:]), frame_hz=1000))
+    answered = ticks[:26] + [ack, h] + ticks[26:]
+    with pytest.raises(Exception, match="no periodic HEALTH"):
+        _health_after_sample(_session(stream(answered), frame_hz=1000))

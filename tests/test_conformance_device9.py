@@ -367,3 +367,56 @@ def test_a_frame_cut_by_a_reset_is_the_resets_not_a_crc_fail():
     assert "none damaged but 1 cut by a reset (S2.4)" in _crc_whole_run(session(old + cut + new))
     with pytest.raises(Exception, match="1 of 42 frames damaged on a link that cannot"):
         _crc_whole_run(session(old[:len(old) // 2] + cut + old[len(old) // 2:] + new))
+
+
+def test_answers_late_on_a_link_no_command_crossed_quickly_are_inconclusive():
+    # S10.1 (1.4, review 71's M4): the allowance trusts at most 100 ms of measured round trip
+    # (a device late on PING must not widen its own bound: late_ping_ack). When no command of
+    # the run came back sooner than 150 ms (a radio link), an answer late by no more than
+    # twice that less the 100 ms allowed is INCONCLUSIVE; later, or when any command came
+    # back quickly (late_ping_ack's prompt NAKs), it FAILs
+    from mousepose.device.conformance import _answer_time, _Certain, _Inconclusive
+
+    def judged(least_ms, late_by_ms, declared=0.0):
+        s = _session([_sample(0, 4000, (ST_OK, 0))])
+        s.obs.figures = LinkFigures(rtt_ms=[150.0] * 5, declared_latency_ms=declared)
+        s.obs.figures.note_rtt(least_ms)
+        bound = 700_000
+        s.obs.figures.late.append(("PING (tag 3)", bound + int(late_by_ms * 1000), bound))
+        return _answer_time(s)
+
+    with pytest.raises(_Inconclusive, match="no command of the run was answered within 150 ms"):
+        judged(150, 200)                 # 2 * 150 - 100 = 200 ms the cap left out
+    with pytest.raises(_Certain, match="1 answers later than S8.1's bound"):
+        judged(150, 201)
+    with pytest.raises(_Certain):
+        judged(20, 50)                   # a command came back in 20 ms: the link is fast
+    with pytest.raises(_Certain):
+        judged(150, 150, declared=20.0)  # a declared latency is the link's: judged by it
+
+
+def test_a_health_queued_three_ticks_late_counts_the_return_of_its_queuing_instant():
+    # S6.3 reinits, S7.6 (review 74's H3): frame_hz = tick_hz = 1000, a joined boot. The
+    # HEALTH due at tick 1326 is queued behind the SAMPLEs of ticks 1327..1329 (a main loop
+    # three ticks behind) and counts the return flagged REINIT at tick 1329: its queuing
+    # instant comes before the next SAMPLE's (tick 1330) queuing, within a frame period of
+    # it (S7.5: one SAMPLE waits at most), not within two frame periods of its tick
+    from mousepose.device.conformance import _reinits_boot
+
+    def health(t_us, reinits):
+        h = _health(t_us, t_us // 1000)
+        h.fields["sensors"] = [{"read_errors": 0, "reinits": reinits}]
+        return h
+
+    def status(tick):
+        return ST_FAULT if 1320 <= tick < 1329 else ST_OK | ST_REINIT if tick == 1329 else ST_OK
+    smp = [_sample(k - 327, 1000 * k, (status(k), 0)) for k in range(1300, 2400)]
+    at = {e.fields["t_us"] // 1000: i for i, e in enumerate(smp)}
+    events = ([health(1_300_000 - 1000, 0)] + smp[:at[1329] + 1] + [health(1_326_000, 1)]
+              + smp[at[1329] + 1:at[2326] + 1] + [health(2_326_000, 1)] + smp[at[2326] + 1:])
+    assert "reinits never grew" in _reinits_boot(_session(events, frame_hz=1000))
+    # the return not counted by then, nor by the next HEALTH: still caught
+    late = [health(1_300_000 - 1000, 0)] + smp[:at[1329] + 1] + [health(1_326_000, 0)] \
+        + smp[at[1329] + 1:at[2326] + 1] + [health(2_326_000, 0)] + smp[at[2326] + 1:]
+    with pytest.raises(Exception, match="but 1 SAMPLEs between"):
+        _reinits_boot(_session(late, frame_hz=1000))

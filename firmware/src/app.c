@@ -302,6 +302,9 @@ void app_poll(void)
         return;
     }
     bool cpi_done = app.cpi_done; /* read first: set after the closing SAMPLE (S8.4) */
+    /* S7.6 (1.4): a periodic HEALTH goes after the SAMPLE of its due tick; a tick that sets
+     * both while this pass frames the SAMPLE before sends its HEALTH in the next pass */
+    bool health_due = app.health_due;
     if (app.snap_full) {
         send_sample();
     }
@@ -316,7 +319,7 @@ void app_poll(void)
         memmove(app.deferred, app.deferred + k, (app.n_deferred - k) * sizeof app.deferred[0]);
         app.n_deferred = (uint8_t)(app.n_deferred - k);
     }
-    if (app.health_due) {
+    if (health_due && app.health_due) { /* a deferred RESET_COUNTERS may have sent it */
         app.health_due = false;
         send_health(false);
     }
@@ -336,9 +339,20 @@ static void reject(const mp_command_t *c, uint8_t reason)
 
 static void reset_counters(void)
 {
-    /* S6.3.1: all of them, not seq or counts; in short critical sections (see send_info). */
-    MP_ATOMIC(app.health.ticks = 0; app.health.tick_overruns = 0;
-              app.health_ticks = 0; app.health_overruns = 0;); /* a due HEALTH not yet sent */
+    /* S6.3.1: all of them, not seq or counts; in short critical sections (see send_info).
+     * S7.6 (1.4): a periodic HEALTH due before the reset goes out before the ACK with the old
+     * counters, every one, so every HEALTH after the ACK counts from the reset: the clock
+     * counters are zeroed only in a critical section that finds no HEALTH due. */
+    for (;;) {
+        bool zeroed;
+        MP_ATOMIC(zeroed = !app.health_due;
+                  if (zeroed) { app.health.ticks = 0; app.health.tick_overruns = 0; });
+        if (zeroed) {
+            break;
+        }
+        app.health_due = false;
+        send_health(false);
+    }
     MP_ATOMIC(app.health.frames_sent = 0; app.health.frames_dropped = 0;);
     app.health.bad_commands = 0;
     app_tx_link.bytes_dropped = 0;

@@ -37,6 +37,7 @@ from ..protocol import (
     Event,
     MsgType,
     NakReason,
+    Status,
     Wiring,
     board_name,
     build_body,
@@ -457,6 +458,9 @@ def _boot_first(s: Session) -> str:
         if damaged and not s.byte_exact:
             raise _Inconclusive(f"{what}, but {damaged} frames between them were damaged on "
                                 "the line (the BOOT INFO among them?)")
+        dropped = _boot_info_dropped(s, i)
+        if dropped:
+            raise _Inconclusive(f"{what}, but {dropped}")
         told.append(what + (f" ({damaged} damaged frames between them, on a link that "
                             "cannot damage bytes)" if damaged else ""))
     for _, i, before in boots.twice:
@@ -499,6 +503,28 @@ def _boot_first(s: Session) -> str:
             + (f"; {went_on} found by (b3) at a clock wrap with HEALTH's ticks going on across "
                "it, no reset (S6.2.4's false boot by overrun ticks), not judged" if went_on
                else ""))
+
+
+def _boot_info_dropped(s: Session, b: int) -> str:
+    """S6.2.1 (1.4, review 71's L2): a BOOT INFO is dropped, counted in `tx_bytes_dropped`, only
+    when the boot hold's answers fill the buffer beyond S8.1's two commands. The first HEALTH
+    of the boot whose first SAMPLE is at log index ``b`` (counters restart at a boot, S6.2.4),
+    no RESET_COUNTERS between, tells whether that can have happened: '' when it cannot."""
+    log = s.obs.log
+    healths = s.derived("log_index", _log_index)[1]
+    k, h = next(((k, h) for k, h in healths if k > b), (None, None))
+    if h is None or any(_is_ack(x.event, MsgType.RESET_COUNTERS) for x in log[b:k]):
+        return ""
+    wire = _info_payload(s.minor, s.info.get("n", 1)) + 6
+    got = h.fields["tx_bytes_dropped"]
+    return (f"the boot's first HEALTH counts {got} tx_bytes_dropped, room for its BOOT INFO's "
+            f"{wire} wire bytes (S7.5: a BOOT INFO that does not fit is dropped, counted; "
+            "beyond S8.1's two unanswered commands it may not fit)") if got >= wire else ""
+
+
+def _info_payload(minor: int, n: int) -> int:
+    """S6.2's INFO payload length at ``minor``."""
+    return 63 + 2 * n if minor >= 4 else 21 + 2 * n if minor >= 2 else 20 + 2 * n
 
 
 def _clock_went_on(s: Session, a: int, b: int) -> bool:
@@ -893,10 +919,16 @@ def _frame_rate(s: Session) -> str:
         if s.minor < 3 and samples:   # 1.2 devices could send one old-rate SAMPLE after it
             samples = samples[1:]
             gaps = _steps(samples)
-        elif before and samples:
+        elif before and samples and (samples[0].fields["seq"]
+                                     - before[-1].fields["seq"]) % SEQ_MOD == 1:
+            # review 77's F4: judged only with no SAMPLE lost across the ACK (a full buffer
+            # may drop the last old-rate one, counted, S7.5: of which rate it was is unknown)
             first = (samples[0].fields["t_us"] - before[-1].fields["t_us"]) % WRAP32
             old_us = 1_000_000 / old
-            expect(want <= first <= want + old_us - s.tick_us,
+            slack = old_us - s.tick_us
+            if first > want + slack and s.minor >= 4:   # S8.4 (1.4): + the overrun ticks
+                slack += _overrun_us(s, before[-1], samples[0])
+            expect(want <= first <= want + slack,
                    f"the first SAMPLE after the ACK of SET_FRAME_RATE {new} is {first} us after "
                    f"the last one before it: not at the new rate ({want:g} us + the old phase, "
                    f"at most {old_us:g} us)")
@@ -1382,11 +1414,12 @@ def _log_index(s: Session) -> tuple[dict[int, int], list[tuple[int, Event]]]:
             [(k, x.event) for k, x in enumerate(log) if x.event.ok and x.event.type is MsgType.HEALTH])
 
 
-def _dropped_between(s: Session, a: Event, b: Event, counter: str = "frames_dropped") -> int:
+def _dropped_between(s: Session, a: Event, b: Event, counter: str = "frames_dropped",
+                     ask: bool = True) -> int:
     """SAMPLEs the device says it dropped around the gap a -> b: the ``counter`` increase
     from the last HEALTH before ``a`` to the first after ``b`` of the same boot (for
-    tick_overruns by t_us, S7.6), asking GET_HEALTH when none came after; WRAP32 (taken as
-    accounted for) when a RESET_COUNTERS lies between."""
+    tick_overruns by t_us, S7.6), asking GET_HEALTH when none came after (``ask``; else 0:
+    nothing shown); WRAP32 (taken as accounted for) when a RESET_COUNTERS lies between."""
     where, healths = s.derived("log_index", _log_index)
     ia, ib = where[id(a)], where[id(b)]
     boots = _boots(s).of
@@ -1406,6 +1439,8 @@ def _dropped_between(s: Session, a: Event, b: Event, counter: str = "frames_drop
         before = [(k, h.fields[counter]) for k, h in before]
         after = [(k, h.fields[counter]) for k, h in after]
     if not after:       # none yet: ask (its HEALTH counts the same, S6.3)
+        if not ask:
+            return 0
         fields, j = s.health()
         after = [(j, fields[counter])]
     # none before: the count since the boot (or the reset) bounds the gap's
@@ -1574,10 +1609,12 @@ def _phase(s: Session) -> str:
         # overrun tick moves every later SAMPLE and HEALTH by a tick period, S6.1.2.exact, and
         # the wire does not say where it fell), the boot's start counting as a HEALTH with 0
         # (S6.3: counters start at 0 at boot), a RESET_COUNTERS between leaving a stretch out
-        seg: list[int] = []          # t_us mod period of the stretch's SAMPLEs
-        start: tuple[int | None, int] | None = (None, 0)   # (HEALTH phase, overruns)
-        prev, last_t = None, None
-        judged = 0
+        # review 74's H2: a stretch's SAMPLEs by t_us, from its opening HEALTH's to its
+        # closing one's (a late main loop may queue a SAMPLE of a later tick before a
+        # HEALTH, S7.6), not by stream order
+        samples: list[int] = []
+        healths: list[tuple[int, int, bool]] = []   # (t_us, tick_overruns, reset before it)
+        prev, last_t, reset = None, None, False
         for k in range(k0 + 1, len(log)):
             e = log[k].event
             if boots.of[k] != boots.of[k0] or (not e.ok and not s.byte_exact):
@@ -1588,7 +1625,7 @@ def _phase(s: Session) -> str:
                                                               MsgType.SET_CPI):
                 break    # the phase moves (S8.4, S8.4.cpi); SET_CPI's closing SAMPLE with it
             if _is_ack(e, MsgType.RESET_COUNTERS):
-                start = None
+                reset = True
             answer = _acks_get_health(prev)
             if is_device_frame(e.type) and not e.other_n:   # S7.6: as S6.2.4 (a) counts
                 prev = e
@@ -1596,24 +1633,32 @@ def _phase(s: Session) -> str:
             if not (sample or (e.type is MsgType.HEALTH and not answer)):
                 continue
             t = e.fields["t_us"]
-            if last_t is not None and t < last_t:
+            if last_t is not None and last_t - t > WRAP32 // 2:
                 break    # the 32-bit wrap: 2^32 is no multiple of the frame period
-            last_t = t
+            last_t = t if last_t is None else max(last_t, t)
             if sample:
-                seg.append(t % period)
+                samples.append(t)
             else:
-                over = e.fields["tick_overruns"]
-                if start is not None and start[1] == over and seg:
-                    got = set(seg) | {t % period} | ({start[0]} if start[0] is not None else set())
-                    expect(len(got) == 1,
-                           f"in the boot of the BOOT INFO at log index {k0}, before any "
-                           f"SET_FRAME_RATE or SET_CPI, with no tick overrun between (HEALTH "
-                           f"tick_overruns {over}): SAMPLE t_us mod {period} us in "
-                           f"{sorted(set(seg))}, periodic HEALTH t_us at {t % period}: both count "
-                           "from the boot tick B (S7.2: seq 0 at B + tick_hz / frame_hz; S7.6: "
-                           "HEALTH at B + tick_hz)")
-                    judged += 1
-                start, seg = (t % period, over), []
+                healths.append((t, e.fields["tick_overruns"], reset))
+                reset = False
+        judged = 0
+        # the boot's start counts as a HEALTH with 0 overruns (S6.3: counters start at 0 at
+        # boot); a RESET_COUNTERS between two HEALTHs leaves their stretch out
+        opening: tuple[int, int | None, int] = (-1, None, 0)   # (t_us, phase, overruns)
+        for t, over, after_reset in healths:
+            t0, phase0, over0 = opening
+            seg = [x % period for x in samples if t0 < x <= t]
+            if not after_reset and over0 == over and seg:
+                got = set(seg) | {t % period} | ({phase0} if phase0 is not None else set())
+                expect(len(got) == 1,
+                       f"in the boot of the BOOT INFO at log index {k0}, before any "
+                       f"SET_FRAME_RATE or SET_CPI, with no tick overrun between (HEALTH "
+                       f"tick_overruns {over}): SAMPLE t_us mod {period} us in "
+                       f"{sorted(set(seg))}, periodic HEALTH t_us at {t % period}: both count "
+                       "from the boot tick B (S7.2: seq 0 at B + tick_hz / frame_hz; S7.6: "
+                       "HEALTH at B + tick_hz)")
+                judged += 1
+            opening = (t, t % period, over)
         if judged:
             told.append(f"{period} us frames, {judged} stretch(es) between HEALTHs")
     if not told:
@@ -1689,6 +1734,13 @@ def _clock(s: Session) -> str:
         raise _Inconclusive(f"device clock / host clock = {ratio:.4f} over {(d2 - d1) / 1e6:.2f} s, "
                             f"but the host stalled {len(stalls)} times (up to {max(stalls):.0f} ms "
                             "between frames one period apart): this host cannot keep time")
+    if ratio < 1 - RATE_TOLERANCE and _dropped_between(s, logged[0].event, logged[-1].event,
+                                                       ask=False):
+        # review 77's F5: SAMPLEs dropped in the window: the device's buffer was full, and a
+        # backlog growing towards its size delays every later SAMPLE as a slow clock would
+        raise _Inconclusive(f"device clock / host clock = {ratio:.4f} over {(d2 - d1) / 1e6:.2f} "
+                            "s, but the device dropped SAMPLEs in the window (HEALTH "
+                            "frames_dropped): its transmit backlog may have grown meanwhile")
     expect(abs(ratio - 1) <= RATE_TOLERANCE,
            f"device clock runs at {ratio:.4f} x the host clock over {(d2 - d1) / 1e6:.2f} s "
            "(the mean SAMPLE rate is off by as much)")
@@ -2292,6 +2344,41 @@ def _health_period(s: Session) -> str:
             + (f" ({dropped} dropped and counted)" if dropped else ""))
 
 
+@check("S7.6", "after_sample", "a periodic HEALTH comes after the SAMPLEs of its due tick")
+def _health_after_sample(s: Session) -> str:
+    """S7.6 (1.4, review 74's M4): when a SAMPLE is due in a periodic HEALTH's tick the SAMPLE
+    goes first, and the SAMPLEs of earlier ticks are queued before it (at most one waits,
+    S7.5): no SAMPLE of its boot whose `t_us` is at or before the HEALTH's comes after it. An
+    answering HEALTH (its `t_us` the newest tick counted when it answers) is not judged, nor
+    one after a damaged frame (the ACK of a GET_HEALTH it may answer)."""
+    if s.minor < 4:
+        raise NotApplicable(f"a 1.{s.minor} device (1.4 ordered a HEALTH after its tick's SAMPLE)")
+    _stream(s)
+    log, boots = s.obs.log, _boots(s)
+    judged, bad = 0, []
+    for j, h in _unsolicited_healths(s, Window(0, len(log), [])):
+        if j and not log[j - 1].event.ok:
+            continue
+        t = h.fields["t_us"]
+        for k in range(j + 1, len(log)):
+            e = log[k].event
+            if boots.of[k] != boots.of[j]:
+                break
+            if not (e.ok and e.type is MsgType.SAMPLE) or e.other_n:
+                continue
+            if (t - e.fields["t_us"]) % WRAP32 < WRAP32 // 2:
+                bad.append(f"HEALTH t_us {t} before SAMPLE seq {e.fields['seq']} t_us "
+                           f"{e.fields['t_us']}")
+            else:
+                judged += 1
+                break
+    expect(not bad, f"{len(bad)} periodic HEALTHs queued before a SAMPLE of their due tick or "
+                    f"an earlier one, e.g. {bad[0] if bad else ''} (S7.6: the SAMPLE goes first)")
+    if not judged:
+        raise NotApplicable("no periodic HEALTH with a SAMPLE after it")
+    return f"{judged} periodic HEALTHs, each after every SAMPLE of its due tick and before"
+
+
 @check("S6.3.2", "produced", "frames_sent + frames_dropped moves exactly like seq")
 def _health(s: Session) -> str:
     periodic = _periodic_healths(s)[1]
@@ -2394,6 +2481,23 @@ def _health(s: Session) -> str:
             "to its last")
 
 
+def _late_us(s: Session, j: int) -> int:
+    """How much later than its `t_us` the HEALTH at log index ``j`` can have been queued, its
+    counters then newer than its tick (S7.6: a late main loop queues it late). S7.5 (1.4,
+    normative): at most one SAMPLE waits to be queued, so the first SAMPLE after it in the
+    stream was queued after it and within a frame period of that SAMPLE's `t_us`: the
+    HEALTH's queuing instant is before that (review 74's H3: no fixed allowance holds for a
+    loop late by more ticks); two frame periods at the least, and when no SAMPLE follows yet."""
+    log, t = s.obs.log, s.obs.log[j].event.fields["t_us"]
+    late = 2 * s.period_us
+    for x in log[j + 1:]:
+        e = x.event
+        if e.ok and e.type is MsgType.SAMPLE and not e.other_n:
+            step = (e.fields["t_us"] - t) % WRAP32
+            return int(max(late, step + s.period_us)) if step < WRAP32 // 2 else int(late)
+    return int(late)
+
+
 @check("S6.3", "read_errors", "read_errors and reinits move only for sensors that were not OK")
 def _read_errors(s: Session) -> str:
     hs = _periodic_healths(s)[1]
@@ -2402,8 +2506,8 @@ def _read_errors(s: Session) -> str:
     ticks = (h2.fields["ticks"] - h1.fields["ticks"]) % WRAP32
     told = []
     # S7.6 (review 53's M1): a late periodic HEALTH's ticks are its due tick's, its
-    # read_errors those when it is queued, up to two frame periods later (as below)
-    late = 2 * s.info["tick_hz"] // s.info["frame_hz"]
+    # read_errors those when it is queued, later by up to _late_us (in ticks here)
+    late = int(max(_late_us(s, j1), _late_us(s, j2)) // s.tick_us)
     for i in range(s.info["n"]):
         st = [e.fields["sensors"][i]["status"] for e in smp]
         a, b = h1.fields["sensors"][i], h2.fields["sensors"][i]
@@ -2424,8 +2528,8 @@ def _read_errors(s: Session) -> str:
         elif s.minor >= 4:
             # S6.3 (1.4, device 11's read_errors_frozen): a FAULT SAMPLE (no REINIT) after a
             # FAULT SAMPLE covers ticks the sensor was not OK throughout, each counted; the
-            # first of a run may hold OK ticks before the fault was found. Less two frame
-            # periods for a HEALTH queued late (its counters then newer, S7.6)
+            # first of a run may hold OK ticks before the fault was found. Less the ticks
+            # a HEALTH queued late may add (its counters then newer, S7.6)
             least = 0
             for a_, b_ in zip(smp, smp[1:]):
                 x, y = a_.fields["sensors"][i]["status"], b_.fields["sensors"][i]["status"]
@@ -2454,8 +2558,14 @@ def _reinits_boot(s: Session) -> str:
     log = s.obs.log
     judged = since_boot = 0
     grown = 0     # the REINITs the judged HEALTHs had to count (the lower bound)
-    late = 2 * s.period_us     # a late HEALTH's counters may be up to two frame periods newer
     last: dict[int, int] = {}     # boot -> log index of its last HEALTH (since the reset)
+    # boot -> its stretch's base (log index to count from, reinits, latest queuing instant):
+    # the boot's or the reset's start, or a joined boot's first HEALTH. Review 74's H3: a
+    # late HEALTH may or may not count a return after its tick, so a return between two
+    # HEALTHs' windows is owed only to the pair's span: the lower bound is judged against
+    # the stretch's base too, not only the HEALTH before
+    stretch: dict[int, tuple[int, list[int], int | None]] = {}
+    owed_from: dict[int, _ReinitsOwed] = {}     # boot -> the count from its stretch's base
     for j in range(len(log)):
         h = log[j].event
         if not (h.ok and h.type is MsgType.HEALTH):
@@ -2465,20 +2575,27 @@ def _reinits_boot(s: Session) -> str:
         # log joined: device 9's no_reinit_flag) the HEALTH before it in that boot
         prev = last.get(b)
         last[b] = j
-        base_t = None     # the base HEALTH's tick (None: the boot's or the reset's start)
+        base_t = None     # the base HEALTH's latest queuing instant (None: the boot's or
+                          # the reset's start)
+        zeros = [0] * len(h.fields["sensors"])
         if prev is not None and not (reset is not None and prev < reset < j):
             start, base = prev + 1, [x["reinits"] for x in log[prev].event.fields["sensors"]]
-            base_t = log[prev].event.fields["t_us"]
+            base_t = (log[prev].event.fields["t_us"] + _late_us(s, prev)) % WRAP32
         elif b in first and (reset is None or j < reset or first[b] > reset):
             start, base = first[b], None
             since_boot += 1
+            stretch[b] = (start, zeros, None)
         elif reset is not None and j > reset and boots.of[reset] == b:
             start, base = reset, None
+            stretch[b] = (start, zeros, None)
         else:
+            stretch[b] = (j + 1, [x["reinits"] for x in h.fields["sensors"]],
+                          (h.fields["t_us"] + _late_us(s, j)) % WRAP32)
             continue
-        base = base or [0] * len(h.fields["sensors"])
+        base = base or zeros
         # the REINITs up to the SAMPLE that covers the HEALTH's tick (it may come after it)
         flags = [0] * len(h.fields["sensors"])
+        late = _late_us(s, j)
         for k in range(start, len(log)):
             e = log[k].event
             if boots.of[k] != b:
@@ -2487,11 +2604,10 @@ def _reinits_boot(s: Session) -> str:
                 for i, x in enumerate(e.fields["sensors"][:len(flags)]):
                     flags[i] += bool(x["status"] & ST_REINIT)
                 # S7.6 (review 71's H2): a late HEALTH's reinits are its queuing instant's,
-                # up to two frame periods after its tick (as S6.3.read_errors allows)
+                # up to _late_us after its tick (as S6.3.read_errors allows)
                 if k > j and (e.fields["t_us"] - h.fields["t_us"] - late) % WRAP32 < WRAP32 // 2:
                     break
-        least = _reinits_least(s, start, b, h.fields["t_us"],
-                               None if base_t is None else (base_t + late) % WRAP32, len(flags))
+        least = _reinits_least(s, start, b, h.fields["t_us"], base_t, len(flags))
         for i, x in enumerate(h.fields["sensors"]):
             grew = (x["reinits"] - base[i]) % SEQ_MOD
             expect(grew <= flags[i], f"HEALTH at t_us {h.fields['t_us']}: sensor {i} reinits "
@@ -2506,6 +2622,21 @@ def _reinits_boot(s: Session) -> str:
                    "before this HEALTH's tick) flag REINIT (S6.3: every return from FAULT to OK "
                    "counts once)")
             grown += least[i]
+        far = stretch.get(b)
+        if base_t is not None and far is not None and far[0] < start:
+            counter = owed_from.get(b)
+            if counter is None or counter.base_t != far[2] or counter.start != far[0]:
+                counter = owed_from[b] = _ReinitsOwed(s, far[0], b, far[2], len(flags))
+            owed = counter.upto(h.fields["t_us"])
+            for i, x in enumerate(h.fields["sensors"]):
+                grew = (x["reinits"] - far[1][i]) % SEQ_MOD
+                expect(grew >= owed[i], f"HEALTH at t_us {h.fields['t_us']}: sensor {i} reinits "
+                       f"{x['reinits']}, {grew} more than at the start of its stretch (t_us "
+                       + ("of the boot or the counters' reset" if far[2] is None else
+                          f"{log[far[0] - 1].event.fields['t_us']}")
+                       + f"), but {owed[i]} SAMPLEs between (each interval wholly after that "
+                       "and before this HEALTH's tick) flag REINIT (S6.3: every return from "
+                       "FAULT to OK counts once)")
         judged += 1
     if not judged:
         raise NotApplicable("no HEALTH after a boot, a RESET_COUNTERS or another HEALTH of its "
@@ -2520,27 +2651,41 @@ def _reinits_least(s: Session, start: int, boot: int, h_t: int, base_t: int | No
     """The returns a HEALTH at tick ``h_t`` must have counted (device 10's reinits_uncounted:
     REINIT flagged, reinits never grew): per sensor, the SAMPLEs of ``boot`` from log index
     ``start`` flagging REINIT whose whole interval lies after ``base_t`` (the base HEALTH's
-    tick; None: the boot's or the counters' reset start, ``start``) and before ``h_t``: a
-    SAMPLE before it in the log (so its interval begins at or after that one's t_us) at or
-    after ``base_t``, and its own t_us before ``h_t`` (a return in the HEALTH's own tick may
-    be counted after it)."""
-    least = [0] * n
-    before = None
-    for k in range(start, len(s.obs.log)):
-        e = s.obs.log[k].event
-        if _boots(s).of[k] != boot:
-            break
-        if not (e.ok and e.type is MsgType.SAMPLE):
-            continue
-        t = e.fields["t_us"]
-        if not 0 < (h_t - t) % WRAP32 < WRAP32 // 2:
-            break     # at or after the HEALTH's tick (a boot's SAMPLEs are in tick order)
-        if before is not None and (base_t is None
-                                   or (before.fields["t_us"] - base_t) % WRAP32 < WRAP32 // 2):
-            for i, x in enumerate(e.fields["sensors"][:n]):
-                least[i] += bool(x["status"] & ST_REINIT)
-        before = e
-    return least
+    latest queuing instant; None: the boot's or the counters' reset start, ``start``) and
+    before ``h_t``: a SAMPLE before it in the log (so its interval begins at or after that
+    one's t_us) at or after ``base_t``, and its own t_us before ``h_t`` (a return in the
+    HEALTH's own tick may be counted after it)."""
+    return _ReinitsOwed(s, start, boot, base_t, n).upto(h_t)
+
+
+class _ReinitsOwed:
+    """``_reinits_least`` resumable: one base, HEALTH ticks ``h_t`` in increasing order (a
+    stretch's HEALTHs judged from its base, review 74's H3, in one pass over the log)."""
+
+    def __init__(self, s: Session, start: int, boot: int, base_t: int | None, n: int):
+        self.s, self.k, self.boot, self.base_t = s, start, boot, base_t
+        self.start = start
+        self.least = [0] * n
+        self.before: Event | None = None
+
+    def upto(self, h_t: int) -> list[int]:
+        log, of = self.s.obs.log, _boots(self.s).of
+        while self.k < len(log):
+            e = log[self.k].event
+            if of[self.k] != self.boot:
+                break
+            if e.ok and e.type is MsgType.SAMPLE:
+                t = e.fields["t_us"]
+                if not 0 < (h_t - t) % WRAP32 < WRAP32 // 2:
+                    break     # at or after the HEALTH's tick (a boot's SAMPLEs: tick order)
+                if self.before is not None and (
+                        self.base_t is None
+                        or (self.before.fields["t_us"] - self.base_t) % WRAP32 < WRAP32 // 2):
+                    for i, x in enumerate(e.fields["sensors"][:len(self.least)]):
+                        self.least[i] += bool(x["status"] & ST_REINIT)
+                self.before = e
+            self.k += 1
+        return list(self.least)
 
 
 @check("S6.1.2", "epoch", "the device clock starts with the tick timer: t_us = ticks x tick")
@@ -2592,10 +2737,20 @@ def _reset(s: Session) -> str:
     h, j = s.health()
     expect(h["bad_commands"] == 0, f"bad_commands {h['bad_commands']} in the HEALTH after "
                                    "the reset")
-    # the reset came after t_before's tick: ticks since then bound the counter
+    # the reset came after t_before's tick: ticks since then bound the counter, in the
+    # answer and (S7.6, 1.4: a HEALTH due before the reset goes out before the ACK) in every
+    # periodic HEALTH between the ACK and it (review 75's M1)
+    for x in s.obs.log[i + 1:j + 1]:
+        g = x.event
+        if not (g.ok and g.type is MsgType.HEALTH):
+            continue
+        f = g.fields
+        elapsed = ((f["t_us"] - t_before) % WRAP32) / s.tick_us
+        expect(f["ticks"] <= elapsed + 1,
+               f"ticks {f['ticks']} in the HEALTH at t_us {f['t_us']} after the ACK, but only "
+               f"{elapsed:.0f} ticks of device time since the command was sent"
+               + ("" if f is h else " (S7.6: a HEALTH due before the reset goes before its ACK)"))
     elapsed = ((h["t_us"] - t_before) % WRAP32) / s.tick_us
-    expect(h["ticks"] <= elapsed + 1, f"ticks {h['ticks']} but only {elapsed:.0f} ticks of "
-                                      "device time since the command was sent")
     # the first SAMPLE after the ACK (at a low frame_hz it may come after the HEALTH: its
     # frames_sent 0 is then right, device 9's F2)
     later, _ = s.obs.find(i + 1, lambda e: e.type is MsgType.SAMPLE, "SAMPLE after the ACK")
@@ -2606,9 +2761,20 @@ def _reset(s: Session) -> str:
 
 
 def _answer_time(s: Session) -> str:
-    late = s.obs.figures.late
+    fig = s.obs.figures
+    late = fig.late
     if late:
         what, took, bound = max(late, key=lambda x: x[1] - x[2])
+        slow = fig.slow_link_ms() * 1000
+        if took - bound <= slow:
+            # S10.1 (1.4, review 71's M4): no answer came back sooner than this: the link may
+            # be slower than the allowance trusts, and a late device looks the same
+            raise _Inconclusive(
+                f"{len(late)} answers later than S8.1's bound, the latest {what} by "
+                f"{(took - bound) / 1000:.0f} ms, but no command of the run was answered within "
+                f"{fig.least_rtt_ms:.0f} ms of host time: a link that slow (beyond the "
+                f"{fig.allowance_ms:.0f} ms allowed for it) and a device that answers late look "
+                "the same; declare the link's one-way latency (--link-latency-ms) to judge it")
         raise _Certain(f"{len(late)} answers later than S8.1's bound, e.g. {what} after SAMPLEs "
                        f"{took / 1000:.0f} ms of device time past the last one this host had "
                        f"received when sending it (bound {bound / 1000:.0f} ms: 500 ms, one "
@@ -2641,10 +2807,39 @@ check("S8.1", "answer_time", "every answer within 500 ms of device time (by the 
     _answer_time)
 
 
+def _host_type(e: Event) -> str:
+    """S1.4: the type of a frame the device must never send, a host's (a MARK, 0x40..0x7F,
+    or a command, 0x80..0xFF) with a valid CRC, else ''."""
+    if e.ok:
+        return "" if is_device_frame(e.type) else e.type.name
+    if e.status is not Status.UNKNOWN_TYPE:
+        return ""
+    try:
+        body = cobs.decode(e.raw)
+    except cobs.DecodeError:
+        return ""
+    return f"type {body[1]:#04x}" if len(body) > 1 and body[1] >= 0x40 else ""
+
+
+@check("S1.4", "device_types", "the device sends device message types only")
+def _device_types(s: Session) -> str:
+    bad = [(k, what) for k, x in enumerate(s.obs.log) if (what := _host_type(x.event))]
+    if bad and not s.byte_exact:
+        raise _Inconclusive(f"{len(bad)} frames with a valid CRC of a host's type (e.g. "
+                            f"{bad[0][1]} at log index {bad[0][0]}) on a link that may damage "
+                            "bytes (noise passes a CRC-16 once in 65536 damaged frames)")
+    expect(not bad, f"{len(bad)} frames of a host's type from the device, e.g. {bad[0][1] if bad else ''} "
+                    f"at log index {bad[0][0] if bad else 0} (S1.4: 0x40..0x7F are capture "
+                    "records, 0x80..0xFF commands; a device never sends them)")
+    return f"{len(s.obs.log)} frames logged, none of a host's type (0x40..0xFF)"
+
+
 @check("S3.2", "crc", "every frame from the device carries a valid CRC")
 def _crc_whole_run(s: Session) -> str:
     cut = _reset_cuts(s)
-    bad = [x.event for i, x in enumerate(s.obs.log) if is_damage(x.event) and i not in cut]
+    # a CRC-valid frame of a host's type is S1.4.device_types', not damage (review 77's F7)
+    bad = [x.event for i, x in enumerate(s.obs.log) if is_damage(x.event) and i not in cut
+           and not _host_type(x.event)]
     ok = [e for e in s.obs.events() if e.ok]
     if not bad:
         return (f"{len(ok)} frames received during the checks, none damaged"

@@ -178,8 +178,8 @@ def _summing_without_chip(s: Session) -> None:
     if not sent:
         return
     # S8.1: the answer is queued within its bound of the SAMPLE before the command (the
-    # observer's deadline: 500 ms, a frame period and the link's allowance)
-    until = (sent[-1].fields["t_us"] + s.obs.answer_deadline_us() + s.period_us) % WRAP32
+    # observer's: 500 ms, a frame period and the link's allowance)
+    until = (sent[-1].fields["t_us"] + s.obs.answer_bound_us(i)) % WRAP32
     after = []
     k = j + 1
     while True:

@@ -68,6 +68,9 @@ class LinkFigures:
     # answers that came later than their bound: (what, device us after the last SAMPLE
     # received before sending, bound us); PING answers with another token: (token, value)
     late: list[tuple[str, int, int]] = field(default_factory=list)
+    # the least host-clock round trip of any command answered (PINGs' included), ms: a link
+    # slower than LINK_CAP_MS allows shows in it (review 71's M4)
+    least_rtt_ms: float | None = None
     bad_tokens: list[tuple[int, int]] = field(default_factory=list)
 
     def summary(self) -> str:
@@ -91,6 +94,18 @@ class LinkFigures:
             parts.append("stream began at a delimiter")
         return "; ".join(parts)
 
+    def note_rtt(self, ms: float) -> None:
+        self.least_rtt_ms = ms if self.least_rtt_ms is None else min(self.least_rtt_ms, ms)
+
+    def slow_link_ms(self) -> float:
+        """How much of the link's round trip the allowance leaves out (S10.1, 1.4): twice the
+        least round trip of any answered command less the allowance, when no latency is
+        declared (0: none left out). A link that slow and a device that answers every command
+        that late look the same on the wire."""
+        if self.declared_latency_ms or self.least_rtt_ms is None:
+            return 0.0
+        return max(0.0, 2 * self.least_rtt_ms - self.allowance_ms)
+
     @property
     def allowance_ms(self) -> float:
         """Beyond the answer timeout: the link's round trip (twice the worst measured, at most
@@ -108,6 +123,7 @@ class LinkFigures:
                 "declared_latency_ms": self.declared_latency_ms,
                 "drained_events": self.drained_events, "resent": self.resent,
                 "late": [list(x) for x in self.late], "lead_bytes": self.lead_bytes,
+                "least_rtt_ms": None if self.least_rtt_ms is None else round(self.least_rtt_ms, 2),
                 "partial_first_frame": self.partial_first_frame}
 
 
@@ -257,7 +273,7 @@ class Observer:
                         else self.log[i].dev_us - base
                     # S8.1 (1.4): + one frame period (the SAMPLE the bound runs from may be
                     # one after the last this host had when sending)
-                    bound = allowance + self._period_before(start)
+                    bound = self.answer_bound_us(start, slow)
                     # and the wait of the bytes queued ahead of it (the link's, S8.1)
                     bound += self.queued_us(i) if answer else 0
                     # and by this host's clock: the device cannot have taken longer than the
@@ -265,6 +281,8 @@ class Observer:
                     # is long only because the SAMPLE it runs from waited unread (a reader's
                     # backlog, a bridge's buffer) is not the device's
                     host_us = (self.log[i].host_s - sent_s) * 1e6 * (1 + CLOCK_TOLERANCE)
+                    if answer:
+                        self.figures.note_rtt((self.log[i].host_s - sent_s) * 1000)
                     if answer and took is not None and min(took, host_us) > bound:
                         self.figures.late.append((what, took, bound))
                     return e, i
@@ -282,6 +300,12 @@ class Observer:
                      "and no device time to go by")
                     + (f"; {len(stray)} NAKs of untrusted frames meanwhile" if stray else ""))
             self.pump()
+
+    def answer_bound_us(self, start: int, slow: bool = False) -> int:
+        """S8.1's bound on an answer to a command sent at log index ``start``, in device time
+        after the last SAMPLE this host had then: the deadline and one frame period (the
+        SAMPLE the bound runs from may be one after that one)."""
+        return self.answer_deadline_us(slow) + self._period_before(start)
 
     def _period_before(self, start: int) -> int:
         """The t_us step of the last two SAMPLEs logged before ``start`` (0: fewer seen)."""
@@ -386,3 +410,4 @@ class Observer:
             if k == 0:
                 self.figures.drained_events = i
             self.figures.rtt_ms.append((self.log[i].host_s - t0) * 1000)
+            self.figures.note_rtt(self.figures.rtt_ms[-1])
