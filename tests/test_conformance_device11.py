@@ -656,3 +656,42 @@ def test_a_periodic_health_comes_after_the_sample_of_its_due_tick():
     answered = ticks[:26] + [ack, h] + ticks[26:]
     with pytest.raises(Exception, match="no periodic HEALTH"):
         _health_after_sample(_session(stream(answered), frame_hz=1000))
+
+
+def test_a_young_reboot_that_dropped_its_first_samples_is_no_second_boot_info():
+    # S6.2.1 (review 80's H2): boot 1 lives 83 ms (seq 78 its last); its reboot drops seq
+    # 0..78 while the BOOT INFO drains, so its seq 79 goes on from the old seq 78, and with a
+    # fresh epoch its HEALTH looks like the old boot's going on. Its frames_dropped 79 leaves
+    # room for a reboot: no FAIL. The same stream with frames_dropped 0 is a second BOOT INFO
+    from mousepose.device.conformance import _boot_first, _Certain
+    from mousepose.protocol import ST_OK
+    from test_conformance_device9 import _health, _sample, _session
+
+    def stream(dropped):
+        h_old = _health(3000, 3)
+        old = [_sample(78, 83_000, (ST_OK, 0))]
+        new = [_sample(79 + k, (84 + k) * 1000, (ST_OK, 0)) for k in range(5)]
+        h_new = _health(1_004_000, 1004, dropped=dropped)
+        return [_boot_info_at(1000), h_old] + old + [_boot_info_at(1000)] + new + [h_new]
+
+    assert "no BOOT INFO" not in _boot_first(_session(stream(79), frame_hz=1000))
+    with pytest.raises(_Certain, match="a second BOOT INFO in one boot"):
+        _boot_first(_session(stream(0), frame_hz=1000))
+
+
+def test_a_seq_gap_is_counted_from_a_health_before_the_sample_before_it():
+    # S6.1.1.seq, S7.5, S7.6 (review 80's H1): seq 1000 waits to be queued, so seq 1001 is
+    # dropped and counted; a late HEALTH due at seq 999's tick is queued then, before seq
+    # 1000, already counting it. The gap 1000 -> 1002 is counted from the HEALTH before seq
+    # 999: accounted for
+    from mousepose.device.conformance import _dropped_between
+    from mousepose.protocol import ST_OK
+    from test_conformance_device9 import _health, _sample, _session
+
+    smp = {k: _sample(k, (4 + k + 1) * 1000, (ST_OK, 0)) for k in range(990, 1010)}
+    h0, ha, hb = _health(4_000, 4), _health(1_004_000, 1004, dropped=1), \
+        _health(2_004_000, 2004, dropped=1)
+    events = [h0] + [smp[k] for k in range(990, 1000)] + [ha, smp[1000]] \
+        + [smp[k] for k in range(1002, 1010)] + [hb]
+    s = _session(events, frame_hz=1000)
+    assert _dropped_between(s, smp[1000], smp[1002]) == 1

@@ -92,6 +92,15 @@ def test_check_ids_are_unique_and_name_a_clause_of_the_spec():
         assert f"[{clause}]" in spec or f"## {clause}." in spec or f"### {clause} " in spec, cid
 
 
+def test_every_check_has_its_row_in_s10_2_in_the_order_it_runs():
+    # S10.2 (1.4, review 81's M4): a suite built from the spec alone judges the same ids
+    spec = open("protocol/spec.md").read()
+    table = spec[spec.index("### S10.2"):spec.index("## S11.")]
+    rows = re.findall(r"^\| `([^`]+)` \|", table, re.M)
+
+    assert rows == [c.id for c in CHECKS]
+
+
 @pytest.mark.parametrize("board", ["mega", "nano"])
 def test_faulted_sensor_makes_the_fault_clauses_applicable(board):
     report = _report(f"sim://random?rig=paper3&speed=live&duration_s=120&missing=2&board={board}")

@@ -226,6 +226,11 @@ class Session:
         ans, i = self.obs.command(mtype, **args)
         if mtype is MsgType.RESET_COUNTERS and self.counters_reset_at is None:
             self.counters_reset_at = i
+        # S6.4, S6.5 (review 81's H3): an answer names its command's type, whichever check
+        # sent it (the answer's `value` each check judges)
+        expect(ans.fields["cmd"] == mtype, f"{mtype.name} (tag {ans.fields['tag']}) answered "
+                                           f"{ans.type.name} with cmd {ans.fields['cmd']:#04x} "
+                                           "(S6.4, S6.5: the command's type)")
         return ans, i
 
     def health(self) -> tuple[dict, int]:
@@ -302,7 +307,7 @@ def _find_boots(s: Session) -> Boots:
             why = rule.sample(e.fields["seq"], e.fields["t_us"])
             if why == "info" and last is not None and _continues(s.obs.log[last].event, e) \
                     and not _answers_get_info(s, info_at) \
-                    and _clock_went_on(s, last, i):
+                    and _clock_went_on(s, last, i) and _not_a_fresh_boot(s, i, e.fields["seq"]):
                 # (S6.2.1, reviews 61's M5 and 71's H3: a reboot's first SAMPLE goes on alike
                 # after an old seq 65535 less than 2 s before a t_us wrap, or when the new
                 # boot's first SAMPLEs were dropped, e.g. old seq 1 then new seq 2; a second
@@ -322,6 +327,26 @@ def _find_boots(s: Session) -> Boots:
             rule.other(e.type, e.fields)
         of.append(boot)
     return Boots(of, starts, head_seen, twice)
+
+
+def _not_a_fresh_boot(s: Session, i: int, seq: int) -> bool:
+    """The first HEALTH after log index ``i`` (the first SAMPLE after a BOOT INFO, `seq`
+    ``seq``), no RESET_COUNTERS between, cannot be a boot's that began just before: a fresh
+    boot's counters and clock start together, so (`ticks` + `tick_overruns`) * tick = `t_us`
+    exactly (S6.1.2.exact, no wrap yet), and it dropped its SAMPLEs 0 .. seq - 1, each counted
+    in `frames_dropped` (S6.1.1). Review 80's H2: with a fresh epoch a young boot's HEALTHs
+    look like the old boot's going on, so going on alone is no evidence."""
+    log = s.obs.log
+    for x in log[i + 1:]:
+        e = x.event
+        if _is_ack(e, MsgType.RESET_COUNTERS):
+            return False
+        if e.ok and e.type is MsgType.HEALTH:
+            f = e.fields
+            hz = s.info.get("tick_hz")
+            fresh_clock = not hz or round((f["ticks"] + f["tick_overruns"]) * 1e6 / hz) == f["t_us"]
+            return not fresh_clock or f["frames_dropped"] < seq
+    return False
 
 
 def _answers_get_info(s: Session, k: int) -> bool:
@@ -446,7 +471,8 @@ def _boot_first(s: Session) -> str:
                for k, x in enumerate(log[before:i], start=before)):
             continue    # minors 0..3: a boot INFO came, its first SAMPLE (seq 0) was lost
         e, a = log[i].event, log[before].event
-        if how == "wrap" and _clock_went_on(s, before, i):
+        if how == "wrap" and _clock_went_on(s, before, i) \
+                and _not_a_fresh_boot(s, i, e.fields["seq"]):
             went_on += 1
             continue    # S6.2.4's false boot by overruns: HEALTH shows no reset came
         what = (f"SAMPLE seq {e.fields['seq']} t_us {e.fields['t_us']} after seq "
@@ -623,26 +649,45 @@ def _timing_ranges(f: dict) -> list[str]:
     return bad
 
 
+def _info_range_errors(info: dict, m: int) -> list[str]:
+    """S6.2's bounds on an INFO's fields at minor ``m``: what is out of range."""
+    bad = []
+    if not N_MIN <= info["n"] <= N_MAX:
+        bad.append(f"n = {info['n']}")
+    wmax = 2 if m >= 3 else 1
+    if not 0 <= info["wiring"] <= wmax:
+        bad.append(f"wiring = {info['wiring']} (1.{m}: 0..{wmax})")
+    if not 1 <= info["frame_hz"] <= info["tick_hz"]:
+        bad.append(f"frame_hz {info['frame_hz']} vs tick_hz {info['tick_hz']}")
+    if info["reset_cause"] & 0xF0:
+        bad.append(f"reset_cause {info['reset_cause']:#04x}: bits 4..7 are sent as 0 (S5.5)")
+    if m >= 2 and info["board"] > 2:
+        bad.append(f"board = {info['board']} (1.{m}: 0..2, S6.2)")
+    if m >= 4:
+        if 1_000_000 % info["tick_hz"]:
+            bad.append(f"tick_hz {info['tick_hz']} does not divide 10^6 (S6.1.2.exact)")
+        timing = _timing_ranges(info)
+        if timing:
+            bad.append("timing fields out of range (S6.2.3): " + "; ".join(timing))
+    return bad
+
+
 @check("S6.2", "fields", "INFO on request, every field in its range")
 def _info(s: Session) -> str:
-    _, _, ev, _ = _answer_info(s)
+    _, _, ev, j = _answer_info(s)
     info = ev.fields
     s.info = info
     m = s.minor
-    expect(N_MIN <= info["n"] <= N_MAX, f"n = {info['n']}")
-    wmax = 2 if m >= 3 else 1
-    expect(0 <= info["wiring"] <= wmax, f"wiring = {info['wiring']} (1.{m}: 0..{wmax})")
-    expect(1 <= info["frame_hz"] <= info["tick_hz"],
-           f"frame_hz {info['frame_hz']} vs tick_hz {info['tick_hz']}")
-    expect(not info["reset_cause"] & 0xF0, f"reset_cause {info['reset_cause']:#04x}: bits 4..7 "
-                                            "are sent as 0 (S5.5)")
-    if m >= 2:
-        expect(info["board"] <= 2, f"board = {info['board']} (1.{m}: 0..2, S6.2)")
-    if m >= 4:
-        expect(1_000_000 % info["tick_hz"] == 0,
-               f"tick_hz {info['tick_hz']} does not divide 10^6 (S6.1.2.exact)")
-        bad = _timing_ranges(info)
-        expect(not bad, "timing fields out of range (S6.2.3): " + "; ".join(bad))
+    bad = _info_range_errors(info, m)
+    # and every INFO logged before it (a BOOT INFO: review 81's H4); later boots' first
+    # INFOs are S6.2.1.same_info's
+    s.cache["fields_judged_to"] = j
+    for k, x in enumerate(s.obs.log[:j]):
+        e = x.event
+        if e.ok and e.type is MsgType.INFO:
+            bad += [f"the INFO at log index {k}: {b}" for b in
+                    _info_range_errors(e.fields, (e.version or 0x10) & 0x0F) if b not in bad]
+    expect(not bad, "; ".join(bad))
     board = board_name(info.get("board", 0))
     return (f"n {info['n']}, tick {info['tick_hz']} Hz, frames {info['frame_hz']} Hz, cpi "
             f"{info['cpi']}, {wiring_name(info['wiring'])}, fw {info['fw_major']}.{info['fw_minor']}."
@@ -719,6 +764,70 @@ def _reset_cause(s: Session) -> str:
         raise NotApplicable(f"{count} INFO seen")
     return (f"{count} INFOs in {len(by_boot)} boot(s), one reset_cause per boot: "
             + ", ".join(f"{min(v):#04x}" for v in by_boot.values()))
+
+
+# S6.2 (1.4): what an INFO states of its device and build, the same in every INFO of a boot
+INFO_CONSTANTS = ("fw_major", "fw_minor", "fw_patch", "n", "tick_hz", "baud", "wiring",
+                  "build_id", "board", "gyro", "latch_delay_ns",
+                  "latch_jitter_ns", "latch_step_ns", "sclk_period_ns", "hold_ns", "burst_us",
+                  "resync_low_us", "resync_idle_us", "resync_skip_ticks", "resync_first_ms",
+                  "resync_max_ms", "fallback_resync_ms")
+
+
+def _same_info(s: Session) -> str:
+    """S6.2, S6.2.1 (1.4, review 81's H4): every INFO of a boot, its BOOT INFO included,
+    states the same device constants (`reset_cause`: S6.2.1.reset_cause), and the same
+    `frame_hz` and `cpi` as the INFO before it of that boot unless a SET_FRAME_RATE or
+    SET_CPI ACK (or, on a link that may damage bytes, a damaged frame: such an ACK?) lies
+    between (the settings the commands change: S8.4.frame_rate and S8.3.cpi judge the INFO
+    after their ACK); the first INFO of each boot after those S6.2.fields judged is in
+    S6.2's ranges (the others equal it, or differ and FAIL here)."""
+    boots, log = _boots(s), s.obs.log
+    # an ANSWER INFO in a boot hold, before its BOOT INFO and that boot's first SAMPLE, is
+    # logged with the boot before (S6.2.4 starts the boot at its BOOT INFO): not compared
+    hold, pending = set(), []
+    for k, x in enumerate(log):
+        e = x.event
+        if e.ok and e.type is MsgType.SAMPLE:
+            pending = []
+        elif e.ok and e.type is MsgType.INFO:
+            if e.fields.get("info_kind") == 0:
+                hold.update(pending)
+                pending = []
+            else:
+                pending.append(k)
+    last: dict[int, tuple[int, Event]] = {}
+    bad, count = [], 0
+    for k, x in enumerate(log):
+        e = x.event
+        if not (e.ok and e.type is MsgType.INFO):
+            continue
+        count += 1
+        b = boots.of[k]
+        if b not in last and k not in hold and k > s.cache.get("fields_judged_to", -1):
+            minor = (e.version or 0x10) & 0x0F
+            bad += [f"INFO at log index {k}: {x}" for x in _info_range_errors(e.fields, minor)]
+        if k in hold:
+            continue
+        if b in last:
+            j, first = last[b]
+            f0, f1 = first.fields, e.fields
+            diff = [key for key in INFO_CONSTANTS if key in f0 and key in f1 and f0[key] != f1[key]]
+            moved = any(x2.event.ok and x2.event.type is MsgType.ACK and x2.event.fields["cmd"]
+                        in (MsgType.SET_FRAME_RATE, MsgType.SET_CPI) for x2 in log[j:k]) or (
+                not s.byte_exact and any(not x2.event.ok for x2 in log[j:k]))
+            if not moved:
+                diff += [key for key in ("frame_hz", "cpi") if f0[key] != f1[key]]
+            if diff:
+                bad.append(f"INFOs at log index {j} and {k} of one boot differ in "
+                           + ", ".join(f"{key} {f0[key]} -> {f1[key]}" for key in diff))
+        last[b] = (k, e)
+    expect(not bad, f"{len(bad)} INFO faults, e.g. " + "; ".join(bad[:2])
+                    + " (S6.2: a device's constants are the same in every INFO of a boot, its "
+                      "settings change only by SET_FRAME_RATE and SET_CPI)")
+    if count < 2:
+        raise NotApplicable(f"{count} INFO seen")
+    return f"{count} INFOs, each in range, one boot's constants and settings the same in each"
 
 
 def _all_skipped(s: Session, smp: list[Event]) -> None:
@@ -1425,7 +1534,13 @@ def _dropped_between(s: Session, a: Event, b: Event, counter: str = "frames_drop
     boots = _boots(s).of
     hs = [(k, h) for k, h in healths if boots[k] == boots[ia]]
     if counter != "tick_overruns":
-        before = [(k, h.fields[counter]) for k, h in hs if k < ia]
+        # review 80's H1: a late HEALTH queued before ``a`` may already count a SAMPLE of the
+        # gap (dropped while ``a`` waited to be queued, S7.5); one before the SAMPLE before
+        # ``a`` cannot (at most one SAMPLE waits), so the base is taken before that one
+        log = s.obs.log
+        pa = next((k for k in range(ia - 1, -1, -1) if boots[k] == boots[ia]
+                   and log[k].event.ok and log[k].event.type is MsgType.SAMPLE), -1)
+        before = [(k, h.fields[counter]) for k, h in hs if k < max(pa, 0)] if pa >= 0 else []
         after = [(k, h.fields[counter]) for k, h in hs if k > ib]
     else:
         # S7.6 (review 69's Q1): a periodic HEALTH's ticks and tick_overruns are its due
@@ -1790,6 +1905,13 @@ def _qfresh(s: Session) -> str:
         # S6.1.status: QFRESH = quality was read in the interval; S6.1.4 (4): a sensor not OK
         # keeps (or takes back) the quality last confirmed, so a new value needs a stored read.
         # An interval with FAULT may take a reading back: not judged (device 10's qfresh_never)
+        if _fault_throughout(x, y):
+            # S6.1.4 (4) (1.4, review 81's M2): a not-OK sensor keeps a value stored while
+            # it was OK, taken back, if at all, in the SAMPLE that finds the fault
+            expect(y["quality"] == x["quality"],
+                   f"sensor {i} FAULT throughout the interval of seq {seq}, yet quality "
+                   f"{x['quality']} -> {y['quality']} (S6.1.4 (4): a not-OK sensor keeps a value "
+                   "stored while it was OK)")
         if y["quality"] != x["quality"] and not y["status"] & ST_FAULT:
             expect(y["status"] & ST_QFRESH, f"sensor {i} quality {x['quality']} -> "
                    f"{y['quality']} at seq {seq} with QFRESH clear (status {y['status']:#04x}): "
@@ -1924,6 +2046,13 @@ def _motion_flag(s: Session) -> str:
     moved = exempt = 0
     before = _before_fault(s)
     for seq, i, x, y in _pairs(_stream(s).samples, s):
+        if _fault_throughout(x, y):
+            # S6.1.4 (3) (1.4, review 81's M1): no read of an interval FAULT throughout
+            # counts, and MOTION, DXOVF, DYOVF come only from reads that count
+            expect(not y["status"] & (ST_MOTION | ST_DXOVF | ST_DYOVF),
+                   f"sensor {i} FAULT throughout the interval of seq {seq} (FAULT without "
+                   f"REINIT after FAULT) with status {y['status']:#04x}: MOTION, DXOVF and "
+                   "DYOVF are set only from reads that count (S6.1.4 (3))")
         if (x["x_counts"], x["y_counts"]) != (y["x_counts"], y["y_counts"]):
             if id(y) in before and not y["status"] & ST_MOTION:
                 exempt += 1
@@ -1937,6 +2066,65 @@ def _motion_flag(s: Session) -> str:
         raise NotApplicable("no sensor moved during the check"
                             + (f" but in {exempt} intervals before a FAULT" if exempt else ""))
     return f"{moved} intervals with motion, each flagged MOTION" + _exempt_note(exempt)
+
+
+def _fault_throughout(x: dict, y: dict) -> bool:
+    """Sensor blocks of SAMPLEs `seq` one apart: ``y``'s interval FAULT throughout (FAULT
+    without REINIT after a FAULT without REINIT, S6.1.4: no read of it counts, nothing
+    stored)."""
+    return all(b["status"] & ST_FAULT and not b["status"] & ST_REINIT for b in (x, y))
+
+
+@check("S6.1.6", "bounded", "each axis moves at most one 8-bit delta per read")
+def _bounded(s: Session) -> str:
+    """S6.1.6, S12.1 (1.4, review 81's H2): a counted read adds DELTA_X / DELTA_Y, 8 bits
+    (-128..127, S6.1.6's saturation at +-127), and an interval of *k* ticks holds at most *k*
+    reads (its `t_us` step over the tick period, overrun ticks, which read nothing, included
+    as room): an axis moving more between SAMPLEs `seq` one apart, or a boot's `seq` 0 after
+    its BOOT INFO holding more than its `tick_hz / frame_hz` reads from 0 (S6.1.3: the counts
+    start at 0 at boot), is no sum of the chip's deltas."""
+    judged = 0
+    worst = 0.0
+    for run in _same_boot_runs(s, _stream(s).samples):
+        for a, b in zip(run, run[1:]):
+            seq = b.fields["seq"]
+            if (seq - a.fields["seq"]) % SEQ_MOD != 1:
+                continue
+            reads = max(1, round(((b.fields["t_us"] - a.fields["t_us"]) % WRAP32) / s.tick_us))
+            for i, (x, y) in enumerate(zip(a.fields["sensors"], b.fields["sensors"])):
+                if y["status"] & (ST_FAULT | ST_REINIT):
+                    continue    # S6.1.4.held judges those intervals
+                for axis in ("x_counts", "y_counts"):
+                    d = (y[axis] - x[axis] + (1 << 31)) % WRAP32 - (1 << 31)
+                    expect(abs(d) <= MAX_DELTA * reads,
+                           f"sensor {i} moved {d} on {axis[0]} at seq {seq}, in an interval of "
+                           f"{reads} ticks: at most {reads} reads of at most {MAX_DELTA} "
+                           "(S6.1.6, S12.1)")
+                    worst = max(worst, abs(d) / reads)
+                judged += 1
+    log = s.obs.log
+    per = s.info["tick_hz"] // s.info["frame_hz"]
+    for at, why, _ in _boots(s).starts:
+        e = log[at].event
+        if why != "info":
+            continue
+        first = next((x.event for x in log[at + 1:] if x.event.ok and x.event.type
+                      is MsgType.SAMPLE and not x.event.other_n), None)
+        if first is None or first.fields["seq"] != 0:
+            continue
+        f = e.fields.get("frame_hz") or s.info["frame_hz"]
+        reads = max(1, e.fields.get("tick_hz") or s.info["tick_hz"]) // max(1, f) or per
+        for i, b in enumerate(first.fields["sensors"]):
+            for axis in ("x_counts", "y_counts"):
+                d = (b[axis] + (1 << 31)) % WRAP32 - (1 << 31)
+                expect(abs(d) <= MAX_DELTA * reads,
+                       f"sensor {i} at {d} on {axis[0]} in a boot's seq 0: more than its "
+                       f"{reads} reads of at most {MAX_DELTA} from 0 (S6.1.3: counts start at 0 "
+                       "at boot)")
+        judged += 1
+    if not judged:
+        raise NotApplicable("no two SAMPLEs seq one apart with a sensor not FAULT")
+    return f"{judged} intervals, at most {worst:.0f} counts a read (limit {MAX_DELTA})"
 
 
 def _exempt_note(exempt: int) -> str:
@@ -2311,6 +2499,8 @@ def _health_period(s: Session) -> str:
     tol = HEALTH_TOLERANCE * HEALTH_PERIOD_US
     off, dropped, hidden = [], 0, []
     for (ja, a), (jb, b), g0 in zip(at, at[1:], gaps):
+        if any(_is_ack(x.event, MsgType.RESET_COUNTERS) for x in s.obs.log[ja:jb]):
+            continue    # review 80's H5: the counters restarted between: no spacing judged
         # S7.6: exactly k s plus a tick period per overrun tick between (review 69's Q7: over
         # k s with dropped HEALTHs the legal 1 % of overruns outgrows the 10 % of one second);
         # a RESET_COUNTERS between (tick_overruns back to 0) allows none
@@ -2344,6 +2534,9 @@ def _health_period(s: Session) -> str:
             + (f" ({dropped} dropped and counted)" if dropped else ""))
 
 
+AFTER_SAMPLE_REACH_US = 2_000_000   # S7.6.after_sample: SAMPLEs within 2 s before a HEALTH
+
+
 @check("S7.6", "after_sample", "a periodic HEALTH comes after the SAMPLEs of its due tick")
 def _health_after_sample(s: Session) -> str:
     """S7.6 (1.4, review 74's M4): when a SAMPLE is due in a periodic HEALTH's tick the SAMPLE
@@ -2366,7 +2559,10 @@ def _health_after_sample(s: Session) -> str:
                 break
             if not (e.ok and e.type is MsgType.SAMPLE) or e.other_n:
                 continue
-            if (t - e.fields["t_us"]) % WRAP32 < WRAP32 // 2:
+            back = (t - e.fields["t_us"]) % WRAP32
+            if back < WRAP32 // 2 and back > AFTER_SAMPLE_REACH_US:
+                break       # review 80's H4: no SAMPLE of its tick, a clock far away
+            if back < WRAP32 // 2:
                 bad.append(f"HEALTH t_us {t} before SAMPLE seq {e.fields['seq']} t_us "
                            f"{e.fields['t_us']}")
             else:
@@ -2485,16 +2681,26 @@ def _late_us(s: Session, j: int) -> int:
     """How much later than its `t_us` the HEALTH at log index ``j`` can have been queued, its
     counters then newer than its tick (S7.6: a late main loop queues it late). S7.5 (1.4,
     normative): at most one SAMPLE waits to be queued, so the first SAMPLE after it in the
-    stream was queued after it and within a frame period of that SAMPLE's `t_us`: the
-    HEALTH's queuing instant is before that (review 74's H3: no fixed allowance holds for a
-    loop late by more ticks); two frame periods at the least, and when no SAMPLE follows yet."""
+    stream was queued after it and before the next SAMPLE was produced, by the tick of the
+    second SAMPLE after it: the HEALTH's queuing instant is before that (review 74's H3: no
+    fixed allowance holds for a loop late by more ticks); with one SAMPLE after it, that
+    one's `t_us` plus a frame period; two frame periods at the least, and when none follows."""
     log, t = s.obs.log, s.obs.log[j].event.fields["t_us"]
     late = 2 * s.period_us
+    after = []
     for x in log[j + 1:]:
         e = x.event
         if e.ok and e.type is MsgType.SAMPLE and not e.other_n:
             step = (e.fields["t_us"] - t) % WRAP32
-            return int(max(late, step + s.period_us)) if step < WRAP32 // 2 else int(late)
+            if step >= WRAP32 // 2:
+                break       # a reboot's clock
+            after.append(step)
+            if len(after) == 2:
+                # review 79's M1: the first SAMPLE after it is queued before the next one
+                # is produced, at the second's tick (overruns and a new rate included)
+                return int(max(late, after[1]))
+    if after:
+        return int(max(late, after[0] + s.period_us))
     return int(late)
 
 
@@ -2740,9 +2946,10 @@ def _reset(s: Session) -> str:
     # the reset came after t_before's tick: ticks since then bound the counter, in the
     # answer and (S7.6, 1.4: a HEALTH due before the reset goes out before the ACK) in every
     # periodic HEALTH between the ACK and it (review 75's M1)
-    for x in s.obs.log[i + 1:j + 1]:
-        g = x.event
-        if not (g.ok and g.type is MsgType.HEALTH):
+    boots = _boots(s).of
+    for k in range(i + 1, j + 1):
+        g = s.obs.log[k].event
+        if not (g.ok and g.type is MsgType.HEALTH) or boots[k] != boots[i]:
             continue
         f = g.fields
         elapsed = ((f["t_us"] - t_before) % WRAP32) / s.tick_us
@@ -2801,6 +3008,8 @@ check("S6.2.1", "boot_info", "a BOOT INFO before the first SAMPLE of every boot 
     _boot_first)
 check("S6.2.1", "reset_cause", "reset_cause is the same in every INFO of one boot")(
     _reset_cause)
+check("S6.2.1", "same_info", "every INFO of a boot in range, with its constants and settings")(
+    _same_info)
 check("S6.2.1", "answer_info", "the INFO answering GET_INFO has info_kind 1 and the command's tag")(
     _answer_info_kind)
 check("S8.1", "answer_time", "every answer within 500 ms of device time (by the SAMPLEs before it)")(
@@ -3009,6 +3218,8 @@ def _info_answering(obs: Observer, start: int, i: int, ack: Event) -> tuple[Even
                         f"INFO answering GET_INFO tag {tag} (info_kind 1, info_tag {tag})")
     except NoAnswer:
         e, j = obs.find(i + 1, lambda e: e.type is MsgType.INFO, "INFO after the GET_INFO ACK")
+        if _answers(e, tag):
+            return e, j     # late (on a loaded host's slow link), not wrong: S8.1's to judge
         obs.wrong_answer_info.append(f"GET_INFO tag {tag} answered by an INFO with info_kind "
                                      f"{e.fields.get('info_kind')}, info_tag "
                                      f"{e.fields.get('info_tag')}")
