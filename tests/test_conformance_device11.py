@@ -384,7 +384,9 @@ def test_read_errors_count_the_ticks_of_a_fault_between_two_healths():
             events.append(_sample(k, 1_001_000 + 1000 * k, (st, 0)))
         h2 = _health(2_000_000, 2000)
         h2.fields["sensors"] = [{"read_errors": counted, "reinits": 1}]
-        return _read_errors(_session(events + [h2], frame_hz=1000))
+        # two SAMPLEs after the last HEALTH: the log holds its queuing bound (Q, S10.1)
+        after = [_sample(k, 1_001_000 + 1000 * k, (ST_OK, 0)) for k in (1000, 1001)]
+        return _read_errors(_session(events + [h2] + after, frame_hz=1000))
 
     assert "0: FAULT in part, +300 >= 297" in run(300)
     with pytest.raises(_Fail, match="FAULT through 297 ticks or more .* yet read_errors \\+0"):
@@ -695,3 +697,41 @@ def test_a_seq_gap_is_counted_from_a_health_before_the_sample_before_it():
         + [smp[k] for k in range(1002, 1010)] + [hb]
     s = _session(events, frame_hz=1000)
     assert _dropped_between(s, smp[1000], smp[1002]) == 1
+
+
+def test_the_status_rules_of_reviews_81_and_85_fail_their_breaches_and_pass_legal_streams():
+    # S6.1.status, S6.1.4, S6.1.6 (1.4): neither OK nor FAULT; OK|REINIT after an OK
+    # interval; QFRESH, MOTION or a new quality in an interval FAULT throughout; an axis
+    # moving more than 128 a read. Each breach FAILs its check, the legal stream passes all
+    from mousepose.device.conformance import (_bounded, _Fail, _motion_flag, _qfresh, _reinit,
+                                              _status)
+    from mousepose.protocol import ST_FAULT, ST_MOTION, ST_OK, ST_QFRESH, ST_REINIT
+    from test_conformance_device9 import _sample, _session
+
+    def stream(*rows):       # (status, x, quality) per SAMPLE, 1 kHz, a SAMPLE a tick
+        out = []
+        for k, (st, x, q) in enumerate(rows):
+            e = _sample(k, 1000 * (k + 1), (st, x))
+            e.fields["sensors"][0]["quality"] = q
+            out.append(e)
+        return _session(out, frame_hz=1000)
+
+    ok, mot, f = ST_OK, ST_OK | ST_MOTION, ST_FAULT
+    legal = stream((mot | ST_QFRESH, 10, 40), (mot, 20, 40), (f, 20, 40), (f, 20, 40),
+                   (ok | ST_REINIT | ST_MOTION, 25, 40), (mot | ST_QFRESH, 30, 41))
+    for judge in (_status, _reinit, _qfresh, _motion_flag, _bounded):
+        judge(legal)
+    breaches = [
+        (_status, stream((mot, 10, 0), (ST_MOTION, 20, 0), (mot, 30, 0)), "neither OK nor FAULT"),
+        (_reinit, stream((mot, 10, 0), (mot, 10, 0), (mot | ST_REINIT, 20, 0)),
+         "after an interval without FAULT"),
+        (_qfresh, stream((f, 0, 40), (f, 0, 40), (f | ST_QFRESH, 0, 40)), "with QFRESH"),
+        (_qfresh, stream((f, 0, 40), (f, 0, 40), (f, 0, 7)), "yet quality 40 -> 7"),
+        (_motion_flag, stream((f, 0, 0), (f, 0, 0), (f | ST_MOTION, 0, 0)),
+         "MOTION, DXOVF and DYOVF"),
+        (_bounded, stream((mot, 10, 0), (mot, 10, 0), (mot, 1_000_010, 0)),
+         "at most 1 reads of at most 128"),
+    ]
+    for judge, s, words in breaches:
+        with pytest.raises(_Fail, match=words):
+            judge(s)

@@ -311,10 +311,11 @@ def test_reinits_are_judged_between_two_healths_of_a_joined_boot():
     smp = [_sample(k, 1000 * (k + 1), (ST_OK, 0)) for k in range(30)]
     flagged = list(smp)
     flagged[12] = _sample(12, 13000, (ST_OK | ST_REINIT, 0))
+    tail = [_sample(k, 1000 * (k + 1), (ST_OK, 0)) for k in (30, 31)]   # Q in the log
     assert "reinits never grew" in _reinits_boot(
-        _session([health(0, 4)] + flagged + [health(20000, 5)]))
+        _session([health(0, 4)] + flagged + [health(20000, 5)] + tail))
     with pytest.raises(Exception, match="1 more than in the HEALTH before, but only 0 SAMPLEs"):
-        _reinits_boot(_session([health(0, 4)] + smp + [health(20000, 5)]))
+        _reinits_boot(_session([health(0, 4)] + smp + [health(20000, 5)] + tail))
 
 
 def test_the_host_clock_check_is_inconclusive_when_this_host_reads_behind():
@@ -323,17 +324,22 @@ def test_the_host_clock_check_is_inconclusive_when_this_host_reads_behind():
     # show the clocks. The same offsets from prompt reads are the device's: FAIL
     from mousepose.device.conformance import _clock, _Fail, _Inconclusive
 
-    def session(behind):
+    def session(behind, drift=None):
         smp = _stream(step_us=1000, n=2000)
         s = _session(smp, frame_hz=1000)
-        s.obs.log = [Logged(e, 10.0 + k / 1000 * (1.3 if k >= 1500 else 1.0)
+        s.obs.log = [Logged(e, (10.0 + k / 1000 * drift) if drift else
+                            10.0 + k / 1000 * (1.3 if k >= 1500 else 1.0)
                             - (0.5 if k >= 1500 else 0), e.fields["t_us"], behind and k >= 1500)
                      for k, e in enumerate(smp)]
         return s
     with pytest.raises(_Inconclusive, match="reader was behind the stream"):
         _clock(session(True))
-    with pytest.raises(_Fail, match="device clock runs at"):
+    # review 84's M1: prompt reads whose least delay bends within the window: the link's
+    # floor moved, not the clock; a steady 3 % drift is the clock's: FAIL
+    with pytest.raises(_Inconclusive, match="did not keep to one line"):
         _clock(session(False))
+    with pytest.raises(_Fail, match="device clock runs at"):
+        _clock(session(False, drift=1.03))
 
 
 def test_the_boot_delimiter_is_judged_after_a_boot_hold_that_answers_commands():

@@ -22,7 +22,7 @@ from cobs import cobs
 
 from ..protocol.boots import BootRule, is_device_frame
 from .link import DeviceError, DeviceLink, LinkLost
-from .observer import LinkFigures, NoAnswer, Observer, is_damage
+from .observer import LINK_CAP_MS, LinkFigures, NoAnswer, Observer, is_damage
 from ..protocol import (
     N_MAX,
     N_MIN,
@@ -231,6 +231,10 @@ class Session:
         expect(ans.fields["cmd"] == mtype, f"{mtype.name} (tag {ans.fields['tag']}) answered "
                                            f"{ans.type.name} with cmd {ans.fields['cmd']:#04x} "
                                            "(S6.4, S6.5: the command's type)")
+        if ans.type is MsgType.ACK and mtype in (MsgType.GET_INFO, MsgType.GET_HEALTH,
+                                                 MsgType.RESET_COUNTERS):
+            expect(ans.fields["value"] == 0, f"{mtype.name}'s ACK with value "
+                                             f"{ans.fields['value']} (S6.4: 0)")
         return ans, i
 
     def health(self) -> tuple[dict, int]:
@@ -305,7 +309,8 @@ def _find_boots(s: Session) -> Boots:
             if last is None:
                 head_seen = head_info and e.fields["seq"] == 0
             why = rule.sample(e.fields["seq"], e.fields["t_us"])
-            if why == "info" and last is not None and _continues(s.obs.log[last].event, e) \
+            if why == "info" and last is not None and s.minor >= 4 \
+                    and _continues(s.obs.log[last].event, e) \
                     and not _answers_get_info(s, info_at) \
                     and _clock_went_on(s, last, i) and _not_a_fresh_boot(s, i, e.fields["seq"]):
                 # (S6.2.1, reviews 61's M5 and 71's H3: a reboot's first SAMPLE goes on alike
@@ -321,6 +326,14 @@ def _find_boots(s: Session) -> Boots:
                 # a boot INFO belongs to the boot it begins (its reset_cause, S6.2.1)
                 at = info_at if why == "info" else i
                 of[at:] = [boot] * (len(of) - at)
+                if why != "info" and last is not None:
+                    # review 82's M1: a HEALTH or INFO between the old boot's last SAMPLE and
+                    # a boot found at its first SAMPLE may be either boot's (an answer in the
+                    # new boot's hold): of neither, so no pair takes a difference across it
+                    for k in range(last + 1, i):
+                        x = s.obs.log[k].event
+                        if x.ok and x.type in (MsgType.HEALTH, MsgType.INFO):
+                            of[k] = -boot
                 starts.append((at, why, last))
             last, info_at = i, None
         elif e.ok:
@@ -663,6 +676,10 @@ def _info_range_errors(info: dict, m: int) -> list[str]:
         bad.append(f"reset_cause {info['reset_cause']:#04x}: bits 4..7 are sent as 0 (S5.5)")
     if m >= 2 and info["board"] > 2:
         bad.append(f"board = {info['board']} (1.{m}: 0..2, S6.2)")
+    if info.get("cpi") not in VALID_CPI:
+        bad.append(f"cpi {info.get('cpi')} (S6.2, S12.1: 800, 1000, 1300 or 1600)")
+    if m >= 4 and info.get("info_kind", 0) > 1:
+        bad.append(f"info_kind {info['info_kind']} (S6.2: 0..1)")
     if m >= 4:
         if 1_000_000 % info["tick_hz"]:
             bad.append(f"tick_hz {info['tick_hz']} does not divide 10^6 (S6.1.2.exact)")
@@ -804,6 +821,12 @@ def _same_info(s: Session) -> str:
             continue
         count += 1
         b = boots.of[k]
+        if (e.version or 0) & 0x0F >= 4 and e.fields.get("info_kind") == 0 \
+                and e.fields.get("info_tag") and not _answers_get_info(s, k):
+            # S6.2 (review 85's 10): a BOOT INFO's info_tag is 0 (one that answers a GET_INFO
+            # with info_kind 0 is S6.2.1.answer_info's)
+            bad.append(f"INFO at log index {k}: a BOOT INFO with info_tag "
+                       f"{e.fields['info_tag']} (S6.2: 0)")
         if b not in last and k not in hold and k > s.cache.get("fields_judged_to", -1):
             minor = (e.version or 0x10) & 0x0F
             bad += [f"INFO at log index {k}: {x}" for x in _info_range_errors(e.fields, minor)]
@@ -1089,6 +1112,12 @@ def _cpi(s: Session) -> str:
         ans, _ = s.command(MsgType.SET_CPI, cpi=999)
         expect(ans.type is MsgType.NAK and ans.fields["reason"] == NakReason.OUT_OF_RANGE,
                f"cpi 999 answered {ans.type.name} {ans.fields}")
+        if s.minor >= 4:
+            # S8.4 (review 85's 1): a refused value leaves the setting as it was
+            _, _, now, _ = _answer_info(s)
+            expect(now.fields["cpi"] == VALID_CPI[-1],
+                   f"after SET_CPI 999 was refused, INFO says cpi {now.fields['cpi']}, not "
+                   f"{VALID_CPI[-1]} (S8.4: a rejected value leaves the setting unchanged)")
     finally:
         if old in VALID_CPI:
             s.command(MsgType.SET_CPI, cpi=old)
@@ -1849,6 +1878,28 @@ def _clock(s: Session) -> str:
         raise _Inconclusive(f"device clock / host clock = {ratio:.4f} over {(d2 - d1) / 1e6:.2f} s, "
                             f"but the host stalled {len(stalls)} times (up to {max(stalls):.0f} ms "
                             "between frames one period apart): this host cannot keep time")
+    if abs(ratio - 1) > RATE_TOLERANCE:
+        # review 84's M1: the lower envelope follows the clocks only while the link's least
+        # delay stays put; in 8 parts of the window it must lie on one line, within a quarter
+        # of the 1 % over the span, or the link's floor moved (Wi-Fi power save, a bridge)
+        parts = [logged[k * len(logged) // 8:(k + 1) * len(logged) // 8] for k in range(8)]
+        pts = []
+        for part in parts:
+            prompt = [x for x in part if not x.behind]
+            if prompt:
+                x = min(prompt, key=lambda x: x.host_s - x.dev_us / 1e6)
+                pts.append((x.dev_us / 1e6, x.host_s - x.dev_us / 1e6))
+        if len(pts) >= 4:
+            mx = sum(p[0] for p in pts) / len(pts)
+            my = sum(p[1] for p in pts) / len(pts)
+            slope = (sum((p[0] - mx) * (p[1] - my) for p in pts)
+                     / max(1e-12, sum((p[0] - mx) ** 2 for p in pts)))
+            worst = max(abs(p[1] - my - slope * (p[0] - mx)) for p in pts)
+            if worst > RATE_TOLERANCE * (d2 - d1) / 1e6 / 4:
+                raise _Inconclusive(f"device clock / host clock = {ratio:.4f} over "
+                                    f"{(d2 - d1) / 1e6:.2f} s, but the link's least delay did "
+                                    f"not keep to one line ({worst * 1e3:.1f} ms off it): its "
+                                    "floor moved, which a clock error does not do")
     if ratio < 1 - RATE_TOLERANCE and _dropped_between(s, logged[0].event, logged[-1].event,
                                                        ask=False):
         # review 77's F5: SAMPLEs dropped in the window: the device's buffer was full, and a
@@ -1872,6 +1923,9 @@ def _n(s: Session) -> str:
     ns = {e.fields["n"] for e in smp}
     expect(ns == {s.info["n"]}, f"SAMPLE n {sorted(ns)}, INFO n {s.info['n']} "
                                 f"({sum(e.other_n for e in smp)} of {len(smp)} of another n)")
+    # S6.3 (1.4, review 85's 12): HEALTH's n is the sensor count too
+    hn = {e.fields["n"] for e in s.obs.ok(MsgType.HEALTH)}
+    expect(hn <= {s.info["n"]}, f"HEALTH n {sorted(hn)}, INFO n {s.info['n']}")
     return f"n = {s.info['n']}"
 
 
@@ -1882,6 +1936,10 @@ def _status(s: Session) -> str:
         for i, x in enumerate(e.fields["sensors"]):
             st = x["status"]
             expect(not (st & ST_OK and st & ST_FAULT), f"sensor {i} status {st:#04x} at seq {e.fields['seq']}")
+            # S6.1.status (1.4, review 85's 2): OK when OK in every tick, FAULT when not in
+            # one: exactly one of the two
+            expect(st & (ST_OK | ST_FAULT), f"sensor {i} status {st:#04x} at seq "
+                                            f"{e.fields['seq']}: neither OK nor FAULT")
             seen.add(st)
     return "statuses seen: " + ", ".join(f"{x:#04x}" for x in sorted(seen))
 
@@ -1910,8 +1968,11 @@ def _qfresh(s: Session) -> str:
             # it was OK, taken back, if at all, in the SAMPLE that finds the fault
             expect(y["quality"] == x["quality"],
                    f"sensor {i} FAULT throughout the interval of seq {seq}, yet quality "
-                   f"{x['quality']} -> {y['quality']} (S6.1.4 (4): a not-OK sensor keeps a value "
-                   "stored while it was OK)")
+                   f"{x['quality']} -> {y['quality']} (S6.1.4 (4): a not-OK sensor holds the "
+                   "value chosen when it was found not OK)")
+            expect(not y["status"] & ST_QFRESH,
+                   f"sensor {i} FAULT throughout the interval of seq {seq} with QFRESH (S6.1.4 "
+                   "(4): QFRESH says a read was stored, and a not-OK sensor stores none)")
         if y["quality"] != x["quality"] and not y["status"] & ST_FAULT:
             expect(y["status"] & ST_QFRESH, f"sensor {i} quality {x['quality']} -> "
                    f"{y['quality']} at seq {seq} with QFRESH clear (status {y['status']:#04x}): "
@@ -1948,6 +2009,12 @@ def _reinit(s: Session) -> str:
     for seq, i, x, y in _pairs(_stream(s).samples, s):
         if y["status"] & ST_REINIT:
             returns += 1
+            # S6.1.4 (1.4, review 85's 3): REINIT marks the first OK tick after a not-OK one;
+            # with FAULT clear that not-OK tick was in the interval before, which is FAULT
+            expect(y["status"] & ST_FAULT or x["status"] & ST_FAULT,
+                   f"sensor {i} OK|REINIT at seq {seq} (status {y['status']:#04x}) after an "
+                   f"interval without FAULT (status {x['status']:#04x}): a return follows a "
+                   "tick the sensor was not OK")
         # S6.1.4: the tick whose last init write completes is the first OK tick and sets
         # REINIT, so an interval that ends a fault carries REINIT (FAULT|REINIT or OK|REINIT)
         # (device 10's no_reinit_bit). An interval with OK and FAULT both is S6.1.7's
@@ -2108,10 +2175,12 @@ def _bounded(s: Session) -> str:
         e = log[at].event
         if why != "info":
             continue
-        first = next((x.event for x in log[at + 1:] if x.event.ok and x.event.type
-                      is MsgType.SAMPLE and not x.event.other_n), None)
-        if first is None or first.fields["seq"] != 0:
-            continue
+        k0 = next((k for k in range(at + 1, len(log)) if log[k].event.ok and log[k].event.type
+                   is MsgType.SAMPLE and not log[k].event.other_n), None)
+        first = None if k0 is None else log[k0].event
+        if first is None or first.fields["seq"] != 0 or any(
+                _is_ack(x.event, MsgType.SET_FRAME_RATE) for x in log[at:k0]):
+            continue    # review 84's H1: a new rate from B + 1 makes seq 0's interval longer
         f = e.fields.get("frame_hz") or s.info["frame_hz"]
         reads = max(1, e.fields.get("tick_hz") or s.info["tick_hz"]) // max(1, f) or per
         for i, b in enumerate(first.fields["sensors"]):
@@ -2677,14 +2746,14 @@ def _health(s: Session) -> str:
             "to its last")
 
 
-def _late_us(s: Session, j: int) -> int:
+def _late_us(s: Session, j: int) -> int | None:
     """How much later than its `t_us` the HEALTH at log index ``j`` can have been queued, its
     counters then newer than its tick (S7.6: a late main loop queues it late). S7.5 (1.4,
     normative): at most one SAMPLE waits to be queued, so the first SAMPLE after it in the
     stream was queued after it and before the next SAMPLE was produced, by the tick of the
     second SAMPLE after it: the HEALTH's queuing instant is before that (review 74's H3: no
-    fixed allowance holds for a loop late by more ticks); with one SAMPLE after it, that
-    one's `t_us` plus a frame period; two frame periods at the least, and when none follows."""
+    fixed allowance holds for a loop late by more ticks), two frame periods at the least;
+    None while the log holds no second SAMPLE after it (review 84's M4: not judged yet)."""
     log, t = s.obs.log, s.obs.log[j].event.fields["t_us"]
     late = 2 * s.period_us
     after = []
@@ -2699,9 +2768,13 @@ def _late_us(s: Session, j: int) -> int:
                 # review 79's M1: the first SAMPLE after it is queued before the next one
                 # is produced, at the second's tick (overruns and a new rate included)
                 return int(max(late, after[1]))
-    if after:
-        return int(max(late, after[0] + s.period_us))
-    return int(late)
+    return None     # review 84's M4: the SAMPLE that bounds it is not logged yet
+
+
+def _late_or(s: Session, j: int, default: int) -> int:
+    """``_late_us``, or ``default`` (a bound that owes nothing more) while it is unknown."""
+    late = _late_us(s, j)
+    return default if late is None else late
 
 
 @check("S6.3", "read_errors", "read_errors and reinits move only for sensors that were not OK")
@@ -2713,7 +2786,11 @@ def _read_errors(s: Session) -> str:
     told = []
     # S7.6 (review 53's M1): a late periodic HEALTH's ticks are its due tick's, its
     # read_errors those when it is queued, later by up to _late_us (in ticks here)
-    late = int(max(_late_us(s, j1), _late_us(s, j2)) // s.tick_us)
+    l1, l2 = _late_us(s, j1), _late_us(s, j2)
+    late = None if l1 is None or l2 is None else int(max(l1, l2) // s.tick_us)
+    # review 84's H3: a lost SAMPLE may have held a fault or a return: "throughout" is
+    # judged only over SAMPLEs seq one apart
+    whole = all((b.fields["seq"] - a.fields["seq"]) % SEQ_MOD == 1 for a, b in zip(smp, smp[1:]))
     for i in range(s.info["n"]):
         st = [e.fields["sensors"][i]["status"] for e in smp]
         a, b = h1.fields["sensors"][i], h2.fields["sensors"][i]
@@ -2721,10 +2798,14 @@ def _read_errors(s: Session) -> str:
         dre = (b["reinits"] - a["reinits"]) % SEQ_MOD
         if s.minor < 1:
             dre = 0   # 1.0 left open what reinits counts (1.1: successful ones only)
+        if not whole:
+            continue
         if st and all(x & ST_OK for x in st):
             expect(dr == 0 and dre == 0, f"sensor {i} OK throughout, yet read_errors +{dr}, "
                                          f"reinits +{dre} between two HEALTHs")
             told.append(f"{i}: OK, +0")
+        elif late is None:
+            continue    # review 84's M4: the later HEALTH's queuing bound not logged yet
         elif st and all(x & ST_FAULT for x in st):
             expect(abs(dr - ticks) <= late and dre == 0,
                    f"sensor {i} in FAULT throughout: read_errors +{dr}, reinits +{dre} over "
@@ -2786,7 +2867,9 @@ def _reinits_boot(s: Session) -> str:
         zeros = [0] * len(h.fields["sensors"])
         if prev is not None and not (reset is not None and prev < reset < j):
             start, base = prev + 1, [x["reinits"] for x in log[prev].event.fields["sensors"]]
-            base_t = (log[prev].event.fields["t_us"] + _late_us(s, prev)) % WRAP32
+            base_t = (log[prev].event.fields["t_us"]
+                      + _late_or(s, prev, (h.fields["t_us"] - log[prev].event.fields["t_us"])
+                                 % WRAP32)) % WRAP32
         elif b in first and (reset is None or j < reset or first[b] > reset):
             start, base = first[b], None
             since_boot += 1
@@ -2796,17 +2879,23 @@ def _reinits_boot(s: Session) -> str:
             stretch[b] = (start, zeros, None)
         else:
             stretch[b] = (j + 1, [x["reinits"] for x in h.fields["sensors"]],
-                          (h.fields["t_us"] + _late_us(s, j)) % WRAP32)
+                          (h.fields["t_us"] + _late_or(s, j, WRAP32 // 4)) % WRAP32)
             continue
         base = base or zeros
         # the REINITs up to the SAMPLE that covers the HEALTH's tick (it may come after it)
         flags = [0] * len(h.fields["sensors"])
         late = _late_us(s, j)
+        if late is None:
+            continue    # review 84's M4: its queuing bound is not in the log yet
+        lost, last_seq = 0, None     # review 84's H3: a lost SAMPLE may have held a REINIT
         for k in range(start, len(log)):
             e = log[k].event
             if boots.of[k] != b:
                 break
-            if e.ok and e.type is MsgType.SAMPLE:
+            if e.ok and e.type is MsgType.SAMPLE and not e.other_n:
+                if last_seq is not None:
+                    lost += max(0, (e.fields["seq"] - last_seq) % SEQ_MOD - 1)
+                last_seq = e.fields["seq"]
                 for i, x in enumerate(e.fields["sensors"][:len(flags)]):
                     flags[i] += bool(x["status"] & ST_REINIT)
                 # S7.6 (review 71's H2): a late HEALTH's reinits are its queuing instant's,
@@ -2814,6 +2903,7 @@ def _reinits_boot(s: Session) -> str:
                 if k > j and (e.fields["t_us"] - h.fields["t_us"] - late) % WRAP32 < WRAP32 // 2:
                     break
         least = _reinits_least(s, start, b, h.fields["t_us"], base_t, len(flags))
+        flags = [f + lost for f in flags]
         for i, x in enumerate(h.fields["sensors"]):
             grew = (x["reinits"] - base[i]) % SEQ_MOD
             expect(grew <= flags[i], f"HEALTH at t_us {h.fields['t_us']}: sensor {i} reinits "
@@ -2973,6 +3063,14 @@ def _answer_time(s: Session) -> str:
     if late:
         what, took, bound = max(late, key=lambda x: x[1] - x[2])
         slow = fig.slow_link_ms() * 1000
+        if took - bound <= max(0.0, (LINK_CAP_MS - fig.allowance_ms) * 1000):
+            # review 84's M3: within the 100 ms the suite trusts a link to keep, a host->device
+            # latency spike of this one command (invisible on the wire) may be all of it
+            raise _Inconclusive(
+                f"{len(late)} answers later than S8.1's bound, the latest {what} by "
+                f"{(took - bound) / 1000:.0f} ms, within the {LINK_CAP_MS:.0f} ms a link's "
+                f"latency may reach beyond the {fig.allowance_ms:.0f} ms measured (a spike on "
+                "the way to the device is not on the wire)")
         if took - bound <= slow:
             # S10.1 (1.4, review 71's M4): no answer came back sooner than this: the link may
             # be slower than the allowance trusts, and a late device looks the same
@@ -3020,14 +3118,16 @@ def _host_type(e: Event) -> str:
     """S1.4: the type of a frame the device must never send, a host's (a MARK, 0x40..0x7F,
     or a command, 0x80..0xFF) with a valid CRC, else ''."""
     if e.ok:
-        return "" if is_device_frame(e.type) else e.type.name
+        # a command (0x80..0xFF) may be the suite's own, echoed by a loop-back link (review
+        # 84's L1): only a MARK is judged among decoded frames
+        return e.type.name if e.type is MsgType.MARK else ""
     if e.status is not Status.UNKNOWN_TYPE:
         return ""
     try:
         body = cobs.decode(e.raw)
     except cobs.DecodeError:
         return ""
-    return f"type {body[1]:#04x}" if len(body) > 1 and body[1] >= 0x40 else ""
+    return f"type {body[1]:#04x}" if len(body) > 1 and 0x40 <= body[1] < 0x80 else ""
 
 
 @check("S1.4", "device_types", "the device sends device message types only")
