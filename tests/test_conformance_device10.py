@@ -221,3 +221,23 @@ def test_a_host_type_from_the_device_fails_s1_4_not_s3_2():
         _device_types(s)
     clean = _session(StreamDecoder().feed(b"\x00" + ack + ack))
     assert "none of a host's type" in _device_types(clean)
+
+
+def test_frames_with_a_valid_crc_that_do_not_decode_fail_s3_2_on_any_link():
+    # S3.2, S5.3 (review 89's M9): every HEALTH one byte long (BAD_LENGTH, CRC right) is the
+    # device's on a tty too, where line damage alone is INCONCLUSIVE
+    from mousepose.device.conformance import _Certain, _crc_whole_run, _frame
+    from mousepose.protocol import StreamDecoder
+
+    ack = _frame(0x14, 0x04, bytes([1, 0x85]) + (7).to_bytes(4, "little"))
+    bad_health = _frame(0x14, 0x03, bytes(36))      # 29 + 6 n at n = 1 is 35
+    s = _session(StreamDecoder().feed(b"\x00" + ack + bad_health * 3 + ack))
+    s.byte_exact = False
+    with pytest.raises(_Certain, match="3 of the 3 damaged frames carry a valid CRC"):
+        _crc_whole_run(s)
+    cut = bytearray(bad_health)
+    cut[3] ^= 0x40                                  # a CRC error: line damage on a tty
+    s = _session(StreamDecoder().feed(b"\x00" + ack + bytes(cut) + ack))
+    s.byte_exact = False
+    with pytest.raises(_Inconclusive):
+        _crc_whole_run(s)

@@ -326,11 +326,12 @@ def _find_boots(s: Session) -> Boots:
                 # a boot INFO belongs to the boot it begins (its reset_cause, S6.2.1)
                 at = info_at if why == "info" else i
                 of[at:] = [boot] * (len(of) - at)
-                if why != "info" and last is not None:
-                    # review 82's M1: a HEALTH or INFO between the old boot's last SAMPLE and
-                    # a boot found at its first SAMPLE may be either boot's (an answer in the
-                    # new boot's hold): of neither, so no pair takes a difference across it
-                    for k in range(last + 1, i):
+                if last is not None:
+                    # review 82's M1 and 86's M2: a HEALTH or INFO between the old boot's
+                    # last SAMPLE and the new boot's start (its BOOT INFO, or its first SAMPLE)
+                    # may be either boot's (an answer in the new boot's hold, the old boot's
+                    # last periodic HEALTH): of neither, so no pair takes a difference across
+                    for k in range(last + 1, at if why == "info" else i):
                         x = s.obs.log[k].event
                         if x.ok and x.type in (MsgType.HEALTH, MsgType.INFO):
                             of[k] = -boot
@@ -814,12 +815,25 @@ def _same_info(s: Session) -> str:
             else:
                 pending.append(k)
     last: dict[int, tuple[int, Event]] = {}
+    builds: dict[tuple, tuple[int, Event]] = {}   # (build_id, fw): its first INFO
     bad, count = [], 0
     for k, x in enumerate(log):
         e = x.event
         if not (e.ok and e.type is MsgType.INFO):
             continue
         count += 1
+        # S6.2.3, S6.1.5 (review 89's M4): one build states the same constants in every boot
+        key = tuple(e.fields.get(f) for f in ("build_id", "fw_major", "fw_minor", "fw_patch"))
+        if key in builds:
+            j0, e0 = builds[key]
+            diff = [f for f in INFO_CONSTANTS if f in e0.fields and f in e.fields
+                    and f != "baud" and e0.fields[f] != e.fields[f]]
+            if diff:
+                bad.append(f"INFOs at log index {j0} and {k} of one build (build_id "
+                           f"{key[0]:#x}) differ in " + ", ".join(
+                               f"{f} {e0.fields[f]} -> {e.fields[f]}" for f in diff))
+        else:
+            builds[key] = (k, e)
         b = boots.of[k]
         if (e.version or 0) & 0x0F >= 4 and e.fields.get("info_kind") == 0 \
                 and e.fields.get("info_tag") and not _answers_get_info(s, k):
@@ -1851,6 +1865,11 @@ def _clock(s: Session) -> str:
     span_us = logged[-1].dev_us - logged[0].dev_us if logged else 0
     if span_us < 1_000_000:
         raise NotApplicable(f"window of {span_us / 1e6:.2f} s of device time: want >= 1 s")
+    if len(logged) < 16:
+        # review 88's M2: a lower envelope needs SAMPLEs to choose from in every quarter and
+        # in each of the 8 parts (at 1 frame/s a 2 s window holds 3)
+        raise NotApplicable(f"{len(logged)} SAMPLEs in the window: want 16 or more (a longer "
+                            "--seconds at a low frame_hz)")
     # the least-delayed SAMPLE in the first and in the last quarter: bursts and queueing
     # only ever add delay, so the lower envelope follows the clocks (NTP's trick)
     q = max(1, len(logged) // 4)
@@ -2782,6 +2801,11 @@ def _read_errors(s: Session) -> str:
     hs = _periodic_healths(s)[1]
     (j1, h1), (j2, h2) = hs[0], hs[-1]
     smp = s.obs.ok(MsgType.SAMPLE, j1, min(len(s.obs.log), j2 + 3))
+    # review 88's H2: the second HEALTH's counters are its queuing instant's, up to Q, the
+    # second SAMPLE after it: "OK throughout" looks at the SAMPLEs up to there
+    after = [k for k in range(j2 + 1, len(s.obs.log)) if s.obs.log[k].event.ok
+             and s.obs.log[k].event.type is MsgType.SAMPLE][:2]
+    to_q = s.obs.ok(MsgType.SAMPLE, j1, (after[-1] + 1) if len(after) == 2 else len(s.obs.log))
     ticks = (h2.fields["ticks"] - h1.fields["ticks"]) % WRAP32
     told = []
     # S7.6 (review 53's M1): a late periodic HEALTH's ticks are its due tick's, its
@@ -2793,6 +2817,7 @@ def _read_errors(s: Session) -> str:
     whole = all((b.fields["seq"] - a.fields["seq"]) % SEQ_MOD == 1 for a, b in zip(smp, smp[1:]))
     for i in range(s.info["n"]):
         st = [e.fields["sensors"][i]["status"] for e in smp]
+        st_q = [e.fields["sensors"][i]["status"] for e in to_q]
         a, b = h1.fields["sensors"][i], h2.fields["sensors"][i]
         dr = (b["read_errors"] - a["read_errors"]) % WRAP32
         dre = (b["reinits"] - a["reinits"]) % SEQ_MOD
@@ -2800,7 +2825,7 @@ def _read_errors(s: Session) -> str:
             dre = 0   # 1.0 left open what reinits counts (1.1: successful ones only)
         if not whole:
             continue
-        if st and all(x & ST_OK for x in st):
+        if st and all(x & ST_OK for x in st_q):
             expect(dr == 0 and dre == 0, f"sensor {i} OK throughout, yet read_errors +{dr}, "
                                          f"reinits +{dre} between two HEALTHs")
             told.append(f"{i}: OK, +0")
@@ -3048,6 +3073,18 @@ def _reset(s: Session) -> str:
                f"{elapsed:.0f} ticks of device time since the command was sent"
                + ("" if f is h else " (S7.6: a HEALTH due before the reset goes before its ACK)"))
     elapsed = ((h["t_us"] - t_before) % WRAP32) / s.tick_us
+    # S6.3.1 (review 89's M2): every counter restarted, so none counts more than the device
+    # time since the command holds: SAMPLEs, ticks that overran, ticks a sensor was not OK
+    frames = elapsed * s.info["frame_hz"] / s.info["tick_hz"] + 2
+    expect(h["frames_sent"] + h["frames_dropped"] <= frames
+           and h["tick_overruns"] <= elapsed + 1
+           and all(x["read_errors"] <= elapsed + 1 and x["reinits"] <= elapsed + 1
+                   for x in h["sensors"]),
+           f"the HEALTH after RESET_COUNTERS counts frames_sent {h['frames_sent']}, "
+           f"frames_dropped {h['frames_dropped']}, tick_overruns {h['tick_overruns']}, "
+           f"read_errors {[x['read_errors'] for x in h['sensors']]}, reinits "
+           f"{[x['reinits'] for x in h['sensors']]} in {elapsed:.0f} ticks since the command "
+           "(S6.3.1: it sets them all to 0)")
     # the first SAMPLE after the ACK (at a low frame_hz it may come after the HEALTH: its
     # frames_sent 0 is then right, device 9's F2)
     later, _ = s.obs.find(i + 1, lambda e: e.type is MsgType.SAMPLE, "SAMPLE after the ACK")
@@ -3143,6 +3180,19 @@ def _device_types(s: Session) -> str:
     return f"{len(s.obs.log)} frames logged, none of a host's type (0x40..0xFF)"
 
 
+def _crc_valid(e: Event) -> bool:
+    """A frame that did not decode but whose COBS and CRC are right (S5.6's checks after
+    the CRC failed: its version, type, length or a field)."""
+    if e.ok or e.status in (Status.OVERSIZE, Status.FRAMING, Status.CRC_MISMATCH,
+                            Status.INCOMPLETE):
+        return False
+    try:
+        body = cobs.decode(e.raw)
+    except cobs.DecodeError:
+        return False
+    return len(body) >= 4 and crc16(body[:-2]) == body[-2] | body[-1] << 8
+
+
 @check("S3.2", "crc", "every frame from the device carries a valid CRC")
 def _crc_whole_run(s: Session) -> str:
     cut = _reset_cuts(s)
@@ -3153,6 +3203,14 @@ def _crc_whole_run(s: Session) -> str:
     if not bad:
         return (f"{len(ok)} frames received during the checks, none damaged"
                 + (f" but {len(cut)} cut by a reset (S2.4)" if cut else ""))
+    # review 89's M9: a frame whose CRC is right but that does not decode (a length, a
+    # field, a version of this device's own) is the device's on any link: line damage
+    # passes a CRC-16 once in 65536 damaged frames, so more than a few in 1 % of them is not
+    valid = [e for e in bad if _crc_valid(e)]
+    if len(valid) >= 3 and len(valid) > 0.01 * len(bad):
+        raise _Certain(f"{len(valid)} of the {len(bad)} damaged frames carry a valid CRC (e.g. "
+                       f"{valid[0].status.name} at stream offset {valid[0].offset}): frames the "
+                       "device built wrong, not line damage (S3.2, S5.3)")
     if s.byte_exact:
         # review 66's M1: a reset may cut a BOOT INFO too (a watchdog in the boot hold), so
         # a damaged frame between a boot's last SAMPLE and the next boot's start beyond the
