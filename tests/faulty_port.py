@@ -47,6 +47,8 @@ FAULTS = {
                          "(up for 50 minutes when the host joined): its reboot looks forward "
                          "in the clock (S6.2.4 (b3) must find it)",
     "cpi_ack_early": "SET_CPI's ACK goes out before the SAMPLE that closes the old cpi",
+    "cpi_ack_after_sample": "SET_CPI's ACK goes out after the SAMPLE after the closing one (a "
+                            "new-cpi SAMPLE before the ACK: review 91's H1)",
     "info_before_ack": "the INFO answering GET_INFO goes out before its ACK",
     # device 9's mutants (issue 26, /work/device9/report.md) the suite let through
     "late_ping_ack": "every PING's ACK is held until a SAMPLE 700 ms of device time later",
@@ -164,7 +166,9 @@ class FaultyPort:
         self._extra_at: int | None = None          # fallback_fast: t_us of the added run
         self._in_run = False                       # fallback_fast: the last SAMPLE SKIPPED
         self._boot_info = b""                      # boot_info_twice: the first BOOT INFO
-        self._held_info = b""       # as_1_3_sample_between: the answer INFO, out after a SAMPLE
+        self._held_for_sample = b""  # a frame held to go out after the next SAMPLE (the
+        #                              answer INFO of as_1_3_sample_between, the SET_CPI ACK
+        #                              of cpi_ack_after_sample)
         self._ack_of_get_info = False   # as_1_3_sample_between: the last frame was its ACK
         self._run = 0                   # nak_at_overflow: host bytes since the last 0x00
         self._eat_oversize = 0          # nak_at_overflow: the device's NAKs already sent early
@@ -270,6 +274,8 @@ class FaultyPort:
                     frame = self._reorder(e, frame)
                 if self.fault == "info_before_ack":
                     frame = self._swap_info(e, frame)
+                if self.fault == "cpi_ack_after_sample":
+                    frame = self._cpi_ack_after_sample(e, frame)
                 if self.fault == "as_1_3_sample_between":
                     frame = self._sample_between(e, frame)
                 if self.fault == "late_ping_ack":
@@ -302,6 +308,22 @@ class FaultyPort:
             return frame + held
         return held + frame
 
+    def _after_next_sample(self, hold: bool, e, frame: bytes) -> bytes:
+        """The bytes to send for this frame: held when ``hold``; what is held goes right
+        after the next SAMPLE."""
+        if hold:
+            self._held_for_sample = frame
+            return b""
+        if e.type is MsgType.SAMPLE and self._held_for_sample:
+            held, self._held_for_sample = self._held_for_sample, b""
+            return frame + held
+        return frame
+
+    def _cpi_ack_after_sample(self, e, frame: bytes) -> bytes:
+        """cpi_ack_after_sample: a SET_CPI's ACK waits for the next SAMPLE and follows it."""
+        return self._after_next_sample(
+            e.type is MsgType.ACK and e.fields["cmd"] == MsgType.SET_CPI, e, frame)
+
     def _swap_info(self, e, frame: bytes) -> bytes:
         """info_before_ack: a GET_INFO's ACK waits for the next frame (its INFO) and follows it."""
         if e.type is MsgType.ACK and e.fields["cmd"] == MsgType.GET_INFO:
@@ -315,13 +337,7 @@ class FaultyPort:
         SAMPLE and follows it."""
         after_ack = self._ack_of_get_info
         self._ack_of_get_info = e.type is MsgType.ACK and e.fields["cmd"] == MsgType.GET_INFO
-        if e.type is MsgType.INFO and after_ack:
-            self._held_info = frame
-            return b""
-        if e.type is MsgType.SAMPLE and self._held_info:
-            held, self._held_info = self._held_info, b""
-            return frame + held
-        return frame
+        return self._after_next_sample(e.type is MsgType.INFO and after_ack, e, frame)
 
     def _rewrite(self, e, body: bytearray) -> bool:
         """Apply the fault to one good frame; False drops it."""

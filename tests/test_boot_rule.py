@@ -210,6 +210,28 @@ def test_a_reboot_mark_names_a_sample_of_its_own_session_and_judges_those_after_
     assert place.lost.tolist() == [0] * 10 and place.reboot_marked == 1
 
 
+def test_frames_before_the_first_session_mark_are_a_session_and_a_later_mark_wins():
+    # S11.2 (1.4, a reader): SAMPLEs before a file's first SESSION mark (a file cut at its
+    # head) are a session of their own; two REBOOT marks naming one SAMPLE give it the later
+    # mark's value_us
+    from mousepose.io.capture import mark_frame
+    from mousepose.protocol import MarkKind
+
+    def smp(seq, t):
+        return encode_frame(MsgType.SAMPLE, {"seq": seq, "t_us": t, "n": 1, "sensors": [_SENSOR]})
+
+    out = bytearray(b"".join(smp(k, 5000 + 1000 * k) for k in range(40, 43)))
+    out += mark_frame(MarkKind.SESSION)
+    out += b"".join(smp(k, 5000 + 1000 * k) for k in range(3))
+    out += b"".join(smp(k, 5000 + 1000 * k) for k in range(2))    # a reboot no rule can see
+    out += mark_frame(MarkKind.REBOOT, 0, 5000, 7_000_000)
+    out += mark_frame(MarkKind.REBOOT, 0, 5000, 8_000_000)
+    place = place_frames(decode_samples(bytes(out)))
+    assert place.session.tolist() == [0] * 3 + [1] * 5
+    assert place.reboot.tolist() == [False] * 6 + [True, False]
+    assert place.session_us[6:].tolist() == [8_000_000, 8_001_000]
+
+
 def test_the_frame_step_is_kept_across_losses():
     # S6.2.4 (b3), the frame step exactly (H3): P is set by three SAMPLEs in a row and kept
     # when later pairs lose a SAMPLE (s = 2), so a reboot from the upper half of the clock

@@ -324,7 +324,7 @@ def test_an_overrun_tick_moves_the_phase_of_samples_and_healths_alike():
 
     got = _phase(_session(boot(False), frame_hz=100))    # the old check: 6000 and 7000 us, FAIL
     assert "10000 us frames, 1 stretch(es) between HEALTHs" in got, got
-    with pytest.raises(_Fail, match="both count from the boot tick B"):
+    with pytest.raises(_Fail, match="both count from the boot tick B|seconds after B"):
         _phase(_session(boot(True), frame_hz=100))    # device 11's sample_tus_early
 
 
@@ -399,10 +399,13 @@ def test_samples_lost_uncounted_where_naks_fill_the_line_fail_s6_1_1_seq():
     # link that cannot lose bytes; S6.1.1.seq judges every SAMPLE of the log, the garbage's
     # stretch included
     # (when the lost SAMPLE is the last before a HEALTH, that HEALTH's frames_sent counts one
-    # the host never got, which S6.3.2.produced FAILs too: the same broken count)
+    # the host never got, which S6.3.2.produced FAILs too: the same broken count; and
+    # S6.3.frames_dropped, which sums the seqs missing between two HEALTHs against the drops
+    # counted)
     report = _report(STILL, lambda p: FaultyPort(p, "drop_uncounted"), byte_exact=True)
     failed = _failed(report)
-    assert "S6.1.1.seq" in failed and failed <= {"S6.1.1.seq", "S6.3.2.produced"}, _lines(
+    assert "S6.1.1.seq" in failed and failed <= {"S6.1.1.seq", "S6.3.2.produced",
+                                                 "S6.3.frames_dropped"}, _lines(
         report, Verdict.FAIL, Verdict.INCONCLUSIVE)
     assert not _lines(report, Verdict.INCONCLUSIVE), _lines(report, Verdict.INCONCLUSIVE)
     (seq,) = [x for x in report.results if x.id == "S6.1.1.seq"]
@@ -735,3 +738,116 @@ def test_the_status_rules_of_reviews_81_and_85_fail_their_breaches_and_pass_lega
     for judge, s, words in breaches:
         with pytest.raises(_Fail, match=words):
             judge(s)
+
+
+def test_frames_dropped_grows_only_by_seqs_missing_and_on_a_clean_link_by_all_of_them():
+    # S6.3 frames_dropped (1.4, review 93's H2 and M6): a dropped SAMPLE takes a seq, so the
+    # counter's growth between two HEALTHs is at most the seqs missing around them, and on a
+    # link that loses nothing at least those that must have been dropped between them
+    from mousepose.device.conformance import _frames_dropped
+    from mousepose.protocol import ST_OK
+    from test_conformance_device9 import _health, _sample, _session
+
+    def stream(gone, d1, d2, exact=True):
+        smp = [_sample(k, (4 + k + 1) * 1000, (ST_OK, 0)) for k in range(0, 2020) if k not in gone]
+        out = []
+        for e in smp:
+            out.append(e)
+            k = e.fields["seq"]
+            if k == 995:
+                out.append(_health(1_000_000, 996, dropped=d1))
+            if k == 1995:
+                out.append(_health(2_000_000, 1996, dropped=d2))
+        s = _session(out, frame_hz=1000)
+        s.byte_exact = exact
+        return s
+
+    # two SAMPLEs dropped between the HEALTHs and counted, one of them next to the second:
+    # legal on any link; the seq right after the first HEALTH (dropped before it was queued,
+    # counted in it) too
+    assert "1 pairs" in _frames_dropped(stream({996, 1500, 1994}, 1, 3))
+    assert "1 pairs" in _frames_dropped(stream({1500}, 0, 1, exact=False))
+    # a phantom drop: nothing missing, yet the counter grew (a slow clock's excuse)
+    with pytest.raises(_Fail, match="grew by 1 between two HEALTHs .* only 0 seq"):
+        _frames_dropped(stream(set(), 0, 1, exact=False))
+    # a SAMPLE lost uncounted, hidden beside a counted one, on a link that loses nothing
+    with pytest.raises(_Fail, match="2 seq.s. missing .* grew by 1"):
+        _frames_dropped(stream({1200, 1500}, 0, 1))
+    # the same on a link that may lose frames: the line's, not judged
+    assert "upper bound only" in _frames_dropped(stream({1200, 1500}, 0, 1, exact=False))
+
+
+def test_overrun_steps_between_two_healths_are_summed_against_tick_overruns():
+    # S6.1.2.exact (1.4, review 93's M6): two steps each long by one overrun tick between
+    # HEALTHs whose tick_overruns grew by 1 pass each step's own bound but not their sum
+    from mousepose.device.conformance import _t_us
+    from mousepose.protocol import ST_OK
+    from test_conformance_device9 import _health, _sample, _session
+
+    def stream(grew):
+        out, t = [], 5000
+        for k in range(2400):
+            if k in (1200, 1600):
+                t += 1000       # an overrun tick: the step is one tick long
+            out.append(_sample(k, t, (ST_OK, 0)))
+            for at, over in ((1_000_000, 0), (2_000_000, grew), (2_300_000, grew)):
+                if t == at or (t < at < t + 1000):
+                    h = _health(at, at // 1000 - over)
+                    h.fields["tick_overruns"] = over
+                    out.append(h)
+            t += 1000
+        s = _session(out, frame_hz=1000)
+        s.byte_exact = True
+        return s
+
+    assert "exact and on the tick grid" in _t_us(stream(2))
+    with pytest.raises(_Fail, match="long by 2 ticks together, but tick_overruns grew by 1"):
+        _t_us(stream(1))
+
+
+def test_seq_0_and_the_first_health_count_from_one_boot_tick_at_one_tick_a_frame():
+    # S7.2, S7.6 (1.4, review 93's M1 and M2): at one tick a frame every t_us is in phase,
+    # yet seq 0's clock tick less a frame period and the first periodic HEALTH's ticks less
+    # tick_hz are both B (less the overrun ticks before seq 0): SAMPLEs stamped a tick late,
+    # or HEALTHs every 1050 ticks, are off it
+    from mousepose.device.conformance import _phase
+    from mousepose.protocol import ST_OK
+
+    def boot(first_tick, health_tick, overruns=0):
+        from test_conformance_device9 import _sample, _session
+        smp = [_sample(k, (first_tick + k) * 1000, (ST_OK, 0)) for k in range(1200)]
+        at = health_tick + overruns - first_tick      # the SAMPLE of the HEALTH's clock tick
+        events = [_boot_info_at(1000)] + smp[:at + 1] + [_overrun_health(health_tick + overruns,
+                                                                         overruns)] + smp[at + 1:]
+        return _session(events, frame_hz=1000)
+
+    assert "from one B" in _phase(boot(327, 1326))          # B = 326
+    assert "from one B" in _phase(boot(328, 1326, overruns=1))
+    with pytest.raises(_Fail, match="999 ticks off a whole number of seconds after B"):
+        _phase(boot(328, 1326))                             # every SAMPLE stamped a tick late
+    with pytest.raises(_Fail, match="ticks off a whole number of seconds after B"):
+        _phase(boot(327, 1376))                             # a HEALTH 1050 ticks after B
+
+
+def test_periodic_healths_of_a_1_4_device_are_exactly_a_second_apart():
+    # S7.6 (1.4, review 93's M1): 1 s plus a tick per overrun tick between, exactly; 1050
+    # ticks apart passed the 10 % of older minors
+    from mousepose.device.conformance import _health_period
+    from mousepose.protocol import ST_OK
+    from test_conformance_device9 import _sample, _session
+
+    def stream(every, overrun_at=None):
+        out, t, over = [], 0, 0
+        for k in range(3200):
+            t += 1000
+            if k == overrun_at:
+                t, over = t + 1000, over + 1
+            out.append(_sample(k, t, (ST_OK, 0)))
+            if (t // 1000 - over) % every == 0:
+                out.append(_overrun_health(t // 1000, over))
+        return _session(out, frame_hz=1000)
+
+    assert "steps [1000000, 1000000]" in _health_period(stream(1000))
+    assert "1001000" in _health_period(stream(1000, overrun_at=1500))
+    with pytest.raises(_Fail, match="want 1 s exactly"):
+        _health_period(stream(1050))

@@ -204,6 +204,7 @@ BROKEN_14 = [
     ("no_reboot_info", REBOOT, {"S6.2.1.boot_info"}),
     ("reboot_upper_half", REBOOT, {"S6.2.1.boot_info"}),   # H1: S6.2.4 (b3) finds it
     ("cpi_ack_early", STILL, {"S8.4.cpi_order"}),
+    ("cpi_ack_after_sample", STILL, {"S8.4.cpi_order"}),
     ("resync_too_often", MISSING, {"S6.1.8.resync_rate"}),   # early runs closer than a fallback
     ("info_before_ack", STILL, {"S8.1.answer_first"}),
 ]

@@ -151,6 +151,29 @@ def test_set_cpi_ack_comes_after_the_sample_that_closes_the_old_cpi(app):
     assert [app.ask(f"config {i}") for i in range(N)] == ["3"] * N
 
 
+def test_a_main_loop_a_tick_late_sends_no_new_cpi_sample_before_the_ack(app):
+    # S8.4.cpi (a) (1.4, review 91's H1): each pass of the main loop has a tick come in right
+    # after it read cpi_done, so the pass that frames the closing SAMPLE cannot see cpi_done
+    # and the next pass finds the next tick's SAMPLE (new cpi only) waiting: the ACK goes
+    # before it, the closing SAMPLE (the one framed in the pass whose tick wrote the
+    # CONFIGURATION) being the last SAMPLE before the ACK
+    app.events()
+    app.command(0x83, 32, (800).to_bytes(2, "little"))
+    events, closing = [], None
+    old = app.ask("config 0")
+    for _ in range(20):
+        app.ask("latepoll 1")
+        events += app.events()
+        if closing is None and app.ask("config 0") != old:
+            closing = [e for e in events if e.type is MsgType.SAMPLE][-1]
+    ack = next(i for i, e in enumerate(events) if e.type is MsgType.ACK and e.fields["tag"] == 32)
+    before = [e for e in events[:ack] if e.type is MsgType.SAMPLE]
+    after = [e for e in events[ack:] if e.type is MsgType.SAMPLE]
+    assert closing is not None and before[-1] is closing
+    assert after[0].fields["seq"] == (closing.fields["seq"] + 1) % 65536
+    assert after[0].fields["t_us"] - closing.fields["t_us"] == 1000      # one frame period
+
+
 def test_a_frame_rate_change_behind_a_set_cpi_takes_effect_at_its_turn(app):
     # S8.4 (1.4, review 4's Q11): a command waiting behind a SET_CPI is applied when its turn
     # comes, right after that ACK: a SET_FRAME_RATE sent with the SET_CPI still orders its own

@@ -97,6 +97,7 @@ static struct {
     volatile uint32_t t_us;     /* of the newest tick */
     volatile bool cpi_pending;  /* main -> tick: a new cpi is queued, close the frame at its write */
     volatile bool cpi_done;     /* tick -> main: written, closing SAMPLE produced: ACK now */
+    uint16_t cpi_seq;           /* tick -> main (before cpi_done): the closing SAMPLE's seq */
     mp_health_t health;         /* counters; the tick's are updated with interrupts on */
     /* tick -> main: the periodic HEALTH's clock and tick counters at the end of the tick it
      * is due in, however late the main loop queues it (spec S7.6: in the boot tick's phase) */
@@ -262,6 +263,8 @@ void app_tick(uint32_t t_us, uint8_t skipped)
         app.cpi_pending = false;
         app.frame_phase = 0;
         produce_sample(t_us);
+        app.cpi_seq = (uint16_t)(app.seq - 1u);
+        MP_BARRIER(); /* cpi_seq set before the main loop may see cpi_done */
         app.cpi_done = true;
     } else if (++app.frame_phase >= app.frame_div) {
         app.frame_phase = 0;
@@ -293,6 +296,10 @@ static void start_stream(void)
     MP_ATOMIC(app.frame_phase = 0; app.streaming = true;);
 }
 
+#ifdef MP_HOST_TEST
+__attribute__((weak)) void mp_test_interrupt_point(void) {}
+#endif
+
 void app_poll(void)
 {
     if (!app.streaming) {
@@ -302,10 +309,15 @@ void app_poll(void)
         return;
     }
     bool cpi_done = app.cpi_done; /* read first: set after the closing SAMPLE (S8.4) */
+    MP_INTERRUPT_POINT(); /* a tick here may close the old cpi's interval: see `newer` */
     /* S7.6 (1.4): a periodic HEALTH goes after the SAMPLE of its due tick; a tick that sets
      * both while this pass frames the SAMPLE before sends its HEALTH in the next pass */
     bool health_due = app.health_due;
-    if (app.snap_full) {
+    bool full = app.snap_full; /* read once: a SAMPLE produced after these reads waits a pass */
+    /* S8.4.cpi (a): no SAMPLE newer than the closing one before the ACK (a main loop a tick
+     * late finds the next tick's SAMPLE waiting beside cpi_done): the ACK goes first then */
+    bool newer = full && cpi_done && (uint16_t)(app.snap.seq - app.cpi_seq - 1u) < 0x8000u;
+    if (full && !newer) {
         send_sample();
     }
     if (cpi_done) {
@@ -318,6 +330,9 @@ void app_poll(void)
         }
         memmove(app.deferred, app.deferred + k, (app.n_deferred - k) * sizeof app.deferred[0]);
         app.n_deferred = (uint8_t)(app.n_deferred - k);
+    }
+    if (newer) {
+        send_sample();
     }
     if (health_due && app.health_due) { /* a deferred RESET_COUNTERS may have sent it */
         app.health_due = false;

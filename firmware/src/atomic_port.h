@@ -8,7 +8,12 @@
 
 #ifdef MP_HOST_TEST
 #define MP_ATOMIC(block) do { block } while (0)
+/* Host tests: a place in the main loop where the tick interrupt may come; a test harness
+ * runs a tick there to replay a race the AVR has (app.c defines a weak empty default). */
+void mp_test_interrupt_point(void);
+#define MP_INTERRUPT_POINT() mp_test_interrupt_point()
 #else
+#define MP_INTERRUPT_POINT() ((void)0)
 #include <util/atomic.h>
 #define MP_ATOMIC(block) ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { block }
 #endif

@@ -51,6 +51,17 @@ static void tick(void)
     uart_send(line_bytes_per_tick);
 }
 
+/* "latepoll N": N passes of the main loop, each with one tick coming in it right after it
+ * read cpi_done (MP_INTERRUPT_POINT), the AVR's race of a main loop a tick late */
+static int late_mode;
+void mp_test_interrupt_point(void)
+{
+    if (late_mode) {
+        late_mode = 0;
+        tick();
+    }
+}
+
 int main(void)
 {
     static char line[8192];
@@ -68,6 +79,12 @@ int main(void)
             for (long k = atol(arg); k > 0; k--) {
                 tick();
                 if (app_pending()) app_poll();
+            }
+        } else if (!strcmp(cmd, "latepoll")) {
+            for (long k = atol(arg); k > 0; k--) {
+                late_mode = 1;
+                app_poll();
+                late_mode = 0;
             }
         } else if (!strcmp(cmd, "line")) {
             line_bytes_per_tick = atol(arg);

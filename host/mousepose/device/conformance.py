@@ -343,6 +343,23 @@ def _find_boots(s: Session) -> Boots:
     return Boots(of, starts, head_seen, twice)
 
 
+def _clock_ticks(f: dict) -> int:
+    """The ticks a HEALTH's `t_us` is made of (S6.1.2.exact, 1.4): `ticks` + `tick_overruns`,
+    so that a boot's clock reads t_us = that x tick, mod 2^32, until its counters are reset."""
+    return f["ticks"] + f["tick_overruns"]
+
+
+def _health_after(s: Session, i: int) -> tuple[int, Event] | None:
+    """The first HEALTH after log index ``i`` and its index, or None when none is logged yet
+    or a RESET_COUNTERS ACK lies between (its counters are then not the ones that went on)."""
+    log = s.obs.log
+    healths = s.derived("log_index", _log_index)[1]
+    k, h = next(((k, h) for k, h in healths if k > i), (None, None))
+    if h is None or any(_is_ack(x.event, MsgType.RESET_COUNTERS) for x in log[i + 1:k]):
+        return None
+    return k, h
+
+
 def _not_a_fresh_boot(s: Session, i: int, seq: int) -> bool:
     """The first HEALTH after log index ``i`` (the first SAMPLE after a BOOT INFO, `seq`
     ``seq``), no RESET_COUNTERS between, cannot be a boot's that began just before: a fresh
@@ -350,17 +367,13 @@ def _not_a_fresh_boot(s: Session, i: int, seq: int) -> bool:
     exactly (S6.1.2.exact, no wrap yet), and it dropped its SAMPLEs 0 .. seq - 1, each counted
     in `frames_dropped` (S6.1.1). Review 80's H2: with a fresh epoch a young boot's HEALTHs
     look like the old boot's going on, so going on alone is no evidence."""
-    log = s.obs.log
-    for x in log[i + 1:]:
-        e = x.event
-        if _is_ack(e, MsgType.RESET_COUNTERS):
-            return False
-        if e.ok and e.type is MsgType.HEALTH:
-            f = e.fields
-            hz = s.info.get("tick_hz")
-            fresh_clock = not hz or round((f["ticks"] + f["tick_overruns"]) * 1e6 / hz) == f["t_us"]
-            return not fresh_clock or f["frames_dropped"] < seq
-    return False
+    after = _health_after(s, i)
+    if after is None:
+        return False
+    f = after[1].fields
+    hz = s.info.get("tick_hz")
+    fresh_clock = not hz or round(_clock_ticks(f) * 1e6 / hz) == f["t_us"]    # no wrap yet
+    return not fresh_clock or f["frames_dropped"] < seq
 
 
 def _answers_get_info(s: Session, k: int) -> bool:
@@ -550,11 +563,10 @@ def _boot_info_dropped(s: Session, b: int) -> str:
     when the boot hold's answers fill the buffer beyond S8.1's two commands. The first HEALTH
     of the boot whose first SAMPLE is at log index ``b`` (counters restart at a boot, S6.2.4),
     no RESET_COUNTERS between, tells whether that can have happened: '' when it cannot."""
-    log = s.obs.log
-    healths = s.derived("log_index", _log_index)[1]
-    k, h = next(((k, h) for k, h in healths if k > b), (None, None))
-    if h is None or any(_is_ack(x.event, MsgType.RESET_COUNTERS) for x in log[b:k]):
+    after = _health_after(s, b)
+    if after is None:
         return ""
+    h = after[1]
     wire = _info_payload(s.minor, s.info.get("n", 1)) + 6
     got = h.fields["tx_bytes_dropped"]
     return (f"the boot's first HEALTH counts {got} tx_bytes_dropped, room for its BOOT INFO's "
@@ -576,12 +588,12 @@ def _clock_went_on(s: Session, a: int, b: int) -> bool:
     log = s.obs.log
     healths = s.derived("log_index", _log_index)[1]
     k1, h1 = next(((k, h) for k, h in reversed(healths) if k < a), (None, None))
-    k2, h2 = next(((k, h) for k, h in healths if k > b), (None, None))
-    if h1 is None or h2 is None or any(_is_ack(x.event, MsgType.RESET_COUNTERS)
-                                       for x in log[k1:k2]):
+    after = _health_after(s, b)
+    if h1 is None or after is None or any(_is_ack(x.event, MsgType.RESET_COUNTERS)
+                                          for x in log[k1:b + 1]):
         return False
-    f1, f2 = h1.fields, h2.fields
-    grew = ((f2["ticks"] + f2["tick_overruns"]) - (f1["ticks"] + f1["tick_overruns"])) % WRAP32
+    f1, f2 = h1.fields, after[1].fields
+    grew = (_clock_ticks(f2) - _clock_ticks(f1)) % WRAP32
     moved = (f2["t_us"] - f1["t_us"]) % WRAP32
     return 0 < grew < WRAP32 // 2 and abs(moved - round(grew * s.tick_us) % WRAP32) <= 1
 
@@ -1032,15 +1044,20 @@ def _empty(s: Session) -> str:
 def _newer_minor(s: Session) -> str:
     tag = s.obs.next_tag()
     token = 0x1F2E3D4C
-    wire = _frame(0x1F, MsgType.PING, bytes([tag]) + token.to_bytes(4, "little") + b"\x01\x02\x03")
+    # review 93's M5: 6 extra bytes make the frame 16 encoded bytes, the least command buffer
+    # S8.3 allows, so a device whose buffer is smaller answers NAK OVERSIZE here
+    wire = _frame(0x1F, MsgType.PING, bytes([tag]) + token.to_bytes(4, "little")
+                  + b"\x01\x02\x03\x04\x05\x06")
     answers, _, _ = s.obs.probe(wire)
     mine = [a for a in answers if a.fields["tag"] == tag]
-    expect(len(mine) == 1, f"{len(mine)} answers with tag {tag} to a 1.15 PING with 3 extra "
-                           f"bytes: {[(a.type.name, a.fields) for a in answers]}")
+    expect(len(mine) == 1, f"{len(mine)} answers with tag {tag} to a 1.15 PING with 6 extra "
+                           f"bytes ({len(wire) - 1} encoded bytes): "
+                           f"{[(a.type.name, a.fields) for a in answers]}")
     a = mine[0]
     expect(a.type is MsgType.ACK and _echoed(s, a, token),
-           f"a 1.15 PING with 3 extra bytes answered {a.type.name} {a.fields}")
-    return "PING of version 1.15 with 3 trailing bytes: ACK with its token"
+           f"a 1.15 PING with 6 extra bytes ({len(wire) - 1} encoded bytes: S8.3's command "
+           f"buffer holds at least 16) answered {a.type.name} {a.fields}")
+    return f"PING of version 1.15 with 6 trailing bytes ({len(wire) - 1} encoded): ACK with its token"
 
 
 @check("S8.4", "frame_rate", "SET_FRAME_RATE takes effect after its ACK; bad values refused")
@@ -1062,11 +1079,11 @@ def _frame_rate(s: Session) -> str:
         samples = s.obs.ok(MsgType.SAMPLE, i + 1, end)
         gaps = _steps(samples)
         expect(len(gaps) >= 3, f"only {len(samples)} SAMPLEs after the ACK")
-        if s.minor < 3 and samples:   # 1.2 devices could send one old-rate SAMPLE after it
-            samples = samples[1:]
-            gaps = _steps(samples)
-        elif before and samples and (samples[0].fields["seq"]
-                                     - before[-1].fields["seq"]) % SEQ_MOD == 1:
+
+        def first_step(before: list[Event], samples: list[Event], old: int) -> None:
+            if not (before and samples and (samples[0].fields["seq"]
+                                            - before[-1].fields["seq"]) % SEQ_MOD == 1):
+                return
             # review 77's F4: judged only with no SAMPLE lost across the ACK (a full buffer
             # may drop the last old-rate one, counted, S7.5: of which rate it was is unknown)
             first = (samples[0].fields["t_us"] - before[-1].fields["t_us"]) % WRAP32
@@ -1078,6 +1095,11 @@ def _frame_rate(s: Session) -> str:
                    f"the first SAMPLE after the ACK of SET_FRAME_RATE {new} is {first} us after "
                    f"the last one before it: not at the new rate ({want:g} us + the old phase, "
                    f"at most {old_us:g} us)")
+        if s.minor < 3 and samples:   # 1.2 devices could send one old-rate SAMPLE after it
+            samples = samples[1:]
+            gaps = _steps(samples)
+        else:
+            first_step(before, samples, old)
         off = _off_steps(s, samples, want)   # counted drops are legal (S7.5)
         expect(not off, f"t_us steps {sorted(set(gaps))} after the ACK of SET_FRAME_RATE {new}, "
                         f"expected {want:g} us within a tick")
@@ -1098,10 +1120,23 @@ def _frame_rate(s: Session) -> str:
         expect(gaps and not _off_steps(s, kept, want),
                f"after the refused values the spacing is {sorted(set(gaps))}, not {want:g} us "
                f"(nor k of it across k - 1 dropped and counted SAMPLEs)")
+        # S8.4 (review 93's M4): the rate already in effect is ACKed, its phase afresh
+        ans, i = s.command(MsgType.SET_FRAME_RATE, frame_hz=new)
+        expect(ans.type is MsgType.ACK and ans.fields["value"] == new,
+               f"SET_FRAME_RATE {new}, the rate in effect, answered {ans.type.name} {ans.fields} "
+               "(S8.4: handled like any other rate: ACKed)")
+        end = s.obs.wait_device_time(int(max(6 * want, 100_000)), i + 1)
+        s.used.append((i + 1, end))
+        again = s.obs.ok(MsgType.SAMPLE, i + 1, end)
+        if s.minor >= 3:
+            first_step(s.obs.ok(MsgType.SAMPLE, max(0, i - 200), i), again, new)
+        expect(not _off_steps(s, again, want),
+               f"after SET_FRAME_RATE {new} again the spacing is {sorted(set(_steps(again)))}, "
+               f"not {want:g} us")
     finally:
         s.command(MsgType.SET_FRAME_RATE, frame_hz=old)
     return (f"{new} Hz applied after its ACK ({len(gaps)} steps of {want:g} us); {bad} refused "
-            f"OUT_OF_RANGE and {new} Hz kept; {old} Hz restored")
+            f"OUT_OF_RANGE and {new} Hz kept; {new} Hz again ACKed; {old} Hz restored")
 
 
 @check("S8.3", "cpi", "SET_CPI accepts 800/1000/1300/1600 only")
@@ -1152,6 +1187,11 @@ def _boot_first_max_us(s: Session) -> float:
 CPI_DIV = 10    # S8.4.cpi is judged at tick_hz / 10: the closing SAMPLE comes early, visibly
 
 
+def _where_of(s: Session, e: Event) -> int:
+    """The log index of logged event ``e``."""
+    return s.derived("log_index", _log_index)[0][id(e)]
+
+
 def _cpi_step(s: Session, cpi: int) -> tuple[int, int, tuple[Event, Event]]:
     """SET_CPI; (t_us step, seq step, the two SAMPLEs) from the last SAMPLE before its ACK to
     the first after."""
@@ -1186,6 +1226,20 @@ def _cpi_step(s: Session, cpi: int) -> tuple[int, int, tuple[Event, Event]]:
                f"{ahead} us after the newest SAMPLE this host had when it sent the command "
                f"(t_us {had[-1].fields['t_us']}): the CONFIGURATION write, whose SAMPLE the ACK "
                "follows, is at least 2 ticks after the command's tick")
+    # S8.4.cpi (a) (1.4, review 91's H1): only the closing SAMPLE is early, and it is the
+    # last before the ACK: an early step before that one is a closing SAMPLE with a later
+    # SAMPLE (new cpi only) between it and the ACK
+    if had:
+        since = [e for e in before if _where_of(s, e) > _where_of(s, had[-1])]
+        seg = [had[-1]] + since
+        for x, y in zip(seg, seg[1:-1]):
+            step = (y.fields["t_us"] - x.fields["t_us"]) % WRAP32
+            expect((y.fields["seq"] - x.fields["seq"]) % SEQ_MOD != 1
+                   or step > s.period_us - 0.5 or step >= WRAP32 // 2,
+                   f"SET_CPI {cpi}: the SAMPLE at t_us {y.fields['t_us']} came early ({step} us "
+                   f"after the one before it, the frame period {s.period_us:g} us), so it "
+                   "closed the old cpi, yet another SAMPLE came after it before the ACK "
+                   "(S8.4.cpi (a): the closing SAMPLE is the last SAMPLE before the ACK)")
     off = _off_steps(s, after, tol_us=0.5)   # exact: t_us counts whole ticks
     expect(not off, f"t_us steps {sorted(set(off))} after the ACK of SET_CPI, want "
                     f"{s.period_us:g} us")
@@ -1616,6 +1670,7 @@ def _t_us(s: Session) -> str:
     gaps, bad = [], []
     # 1.4: exactly (S6.1.2.exact: t_us = ticks x tick); older minors: within a tick
     tol = 0.5 if s.minor >= 4 else s.tick_us
+    long_steps = []     # (a, b, overrun ticks) of steps seq one apart
     for run in _same_boot_runs(s, _stream(s).samples):
         for a, b in zip(run, run[1:]):
             g = (b.fields["t_us"] - a.fields["t_us"]) % WRAP32
@@ -1624,6 +1679,8 @@ def _t_us(s: Session) -> str:
             if k > 1 and not _damaged_between(s, a, b) and _dropped_between(s, a, b) < k - 1:
                 continue   # a seq gap no counter or damage accounts for: S6.1.1.seq's, once
             late = g - k * s.period_us
+            if k == 1 and late >= s.tick_us - 0.5:
+                long_steps.append((a, b, round(late / s.tick_us)))
             # S6.1.2.exact: an overrun tick moves the SAMPLEs after it, by whole ticks at 1.4
             if abs(late) > tol and not (_overran(s, a, b, late) if s.minor >= 4
                                         else 0 < late <= _overrun_us(s, a, b) + 0.5):
@@ -1633,11 +1690,44 @@ def _t_us(s: Session) -> str:
                     + ", ".join(f"{g} us over {k} seq step(s)" for g, k in bad[:3])
                     + f" (want {s.period_us:g} us a seq step"
                     + (", exactly: S6.1.2.exact)" if s.minor >= 4 else ")"))
+    if s.minor >= 4:
+        over = _overruns_summed(s, long_steps)
+        expect(not over, over)
     off = _off_grid(s, _stream(s)) if s.minor >= 4 else []
     expect(not off, f"{len(off)} SAMPLEs off the HEALTHs' tick grid, e.g. " + ", ".join(off[:2])
                     + " (S6.1.2.exact: every t_us is a whole number of ticks)")
     return f"{len(gaps)} spacings in [{min(gaps)}, {max(gaps)}] us, declared {s.period_us:g} us" \
         + (", each exact and on the tick grid" if s.minor >= 4 else "")
+
+
+def _overruns_summed(s: Session, steps: list[tuple[Event, Event, int]]) -> str:
+    """S6.1.2.exact (1.4, review 93's M6): the overrun ticks of the SAMPLE steps (seq one
+    apart) that lie between two HEALTHs' `t_us` of one boot, no RESET_COUNTERS between,
+    summed, are at most those HEALTHs' `tick_overruns` growth (a HEALTH's counters are its
+    tick's, S7.6, and a step's overrun ticks lie between its SAMPLEs' ticks). '' when they
+    are, else what is wrong."""
+    if not steps:
+        return ""
+    where = s.derived("log_index", _log_index)[0]
+    boots = _boots(s).of
+    runs = s.derived("health_runs", _health_runs)[0]
+    for run in runs:
+        for (j1, h1), (j2, h2) in zip(run, run[1:]):
+            t1, t2 = h1.fields["t_us"], h2.fields["t_us"]
+            span = (t2 - t1) % WRAP32
+            if span >= WRAP32 // 2:
+                continue
+            inside = [o for a, b, o in steps if boots[where[id(a)]] == boots[j1]
+                      and (a.fields["t_us"] - t1) % WRAP32 <= span
+                      and (b.fields["t_us"] - t1) % WRAP32 <= span
+                      and (a.fields["t_us"] - t1) % WRAP32 <= (b.fields["t_us"] - t1) % WRAP32]
+            grew = (h2.fields["tick_overruns"] - h1.fields["tick_overruns"]) % WRAP32
+            if sum(inside) > grew:
+                return (f"{len(inside)} SAMPLE steps between two HEALTHs (t_us {t1} -> {t2}) "
+                        f"are long by {sum(inside)} ticks together, but tick_overruns grew by "
+                        f"{grew} (S6.1.2.exact: a step is long only by the overrun ticks HEALTH "
+                        "counts; the steps summed)")
+    return ""
 
 
 def _off_grid(s: Session, w: Window) -> list[str]:
@@ -1741,6 +1831,62 @@ def _boot_tick(s: Session) -> str:
     return f"{judged} boot(s): seq 0 at t_us <= {latest:.3f} s, within B's bound"
 
 
+def _boot_tick_by_ticks(s: Session, k0: int) -> str | None:
+    """S7.2, S7.6 (1.4, review 93's M1 and M2): in the boot of the BOOT INFO at log index
+    ``k0``, `seq` 0 is at run tick *B* + F (F = tick_hz / frame_hz) and the first periodic
+    HEALTH (one dropped: a later one) at run tick *B* + m tick_hz; on the clock (t_us /
+    tick, every tick counted) the HEALTH is later than `seq` 0 by m tick_hz - F plus the
+    overrun ticks between them, at most its `tick_overruns`. So (the HEALTH's clock tick -
+    seq 0's + F) mod tick_hz lies in 0 .. `tick_overruns` (one clock on both sides: an error
+    of the epoch, t_us against `ticks`, is S6.1.2.epoch's alone). '' when it does, what is wrong when not, None when it cannot
+    be judged (no `seq` 0 or HEALTH logged, a RESET_COUNTERS or SET_CPI before them, `seq` 0
+    not the boot's first SAMPLE, a damaged frame on a link that may damage bytes)."""
+    log, boots = s.obs.log, _boots(s)
+    info = log[k0].event.fields
+    hz, frame_hz = info["tick_hz"], info["frame_hz"]
+    seq0 = health = prev = None
+    for k in range(k0 + 1, len(log)):
+        e = log[k].event
+        if boots.of[k] != boots.of[k0]:
+            break
+        if not e.ok:
+            if s.byte_exact:
+                continue
+            return None     # a damaged frame: an ACK it may have been
+        if _is_ack(e, MsgType.RESET_COUNTERS) and health is None:
+            return None
+        if e.type is MsgType.ACK and e.fields["cmd"] == MsgType.SET_CPI and seq0 is None:
+            return None     # its closing SAMPLE may be seq 0, early (S8.4.cpi (c))
+        if e.type is MsgType.ACK and e.fields["cmd"] == MsgType.SET_FRAME_RATE and seq0 is None:
+            frame_hz = e.fields["value"] or frame_hz    # S7.2: the rate from B + 1
+        if e.type is MsgType.SAMPLE and not e.other_n and seq0 is None:
+            if e.fields["seq"] != 0:
+                return None
+            seq0 = e
+        if e.type is MsgType.HEALTH and health is None and not _acks_get_health(prev):
+            health = e
+        if is_device_frame(e.type) and not e.other_n:
+            prev = e
+        if seq0 is not None and health is not None:
+            break
+    if seq0 is None or health is None or not frame_hz or hz % frame_hz:
+        return None
+    f = health.fields
+    if f["tick_overruns"] >= hz - 1:
+        return None
+    ahead = (f["t_us"] - seq0.fields["t_us"]) % WRAP32
+    if ahead >= WRAP32 // 2:
+        return None     # the HEALTH before seq 0 on the clock: not this rule's to judge
+    r = (round(ahead * hz / 1_000_000) + hz // frame_hz) % hz
+    if r <= f["tick_overruns"]:
+        return ""
+    return (f"in the boot of the BOOT INFO at log index {k0}: seq 0 at t_us {seq0.fields['t_us']}"
+            f" ({hz // frame_hz} ticks a frame after B), the first periodic HEALTH at t_us "
+            f"{f['t_us']} with tick_overruns {f['tick_overruns']}: {r} ticks off a whole number "
+            "of seconds after B (S7.2: seq 0 at B + tick_hz / frame_hz; S7.6: HEALTHs at B + "
+            "tick_hz, every tick_hz ticks that run)")
+
+
 @check("S7.2", "phase", "SAMPLEs and periodic HEALTHs keep the boot tick's phase until a "
        "SET_FRAME_RATE or SET_CPI")
 def _phase(s: Session) -> str:
@@ -1760,6 +1906,11 @@ def _phase(s: Session) -> str:
                              is MsgType.INFO and x.event.fields.get("info_kind") == 0))
     told = []
     for k0 in infos:
+        # review 93's M1 and M2: by ticks, at any frame rate (one tick a frame included)
+        wrong = _boot_tick_by_ticks(s, k0)
+        expect(not wrong, wrong or "")
+        if wrong is not None:
+            told.append("seq 0 and the first periodic HEALTH's ticks from one B")
         period = 1_000_000 // max(1, log[k0].event.fields["frame_hz"])
         if period <= 1_000_000 // max(1, log[k0].event.fields["tick_hz"]):
             continue     # one tick a frame: every t_us is in phase
@@ -1919,8 +2070,10 @@ def _clock(s: Session) -> str:
                                     f"{(d2 - d1) / 1e6:.2f} s, but the link's least delay did "
                                     f"not keep to one line ({worst * 1e3:.1f} ms off it): its "
                                     "floor moved, which a clock error does not do")
-    if ratio < 1 - RATE_TOLERANCE and _dropped_between(s, logged[0].event, logged[-1].event,
-                                                       ask=False):
+    gap = any((b.event.fields["seq"] - a.event.fields["seq"]) % SEQ_MOD != 1
+              for a, b in zip(logged, logged[1:]))
+    if ratio < 1 - RATE_TOLERANCE and gap and _dropped_between(s, logged[0].event,
+                                                               logged[-1].event, ask=False):
         # review 77's F5: SAMPLEs dropped in the window: the device's buffer was full, and a
         # backlog growing towards its size delays every later SAMPLE as a slow clock would
         raise _Inconclusive(f"device clock / host clock = {ratio:.4f} over {(d2 - d1) / 1e6:.2f} "
@@ -2584,7 +2737,8 @@ def _health_period(s: Session) -> str:
     # bytes, 35 + 6 n each, in tx_bytes_dropped)
     wire = 35 + 6 * s.info["n"]
     sample_wire = 13 + 10 * s.info["n"] + (13 if s.info.get("gyro") else 0)
-    tol = HEALTH_TOLERANCE * HEALTH_PERIOD_US
+    # 1.4 (review 93's M1): exactly 1 s plus the overrun ticks (S7.6); 10 % before
+    tol = 0.5 if s.minor >= 4 else HEALTH_TOLERANCE * HEALTH_PERIOD_US
     off, dropped, hidden = [], 0, []
     for (ja, a), (jb, b), g0 in zip(at, at[1:], gaps):
         if any(_is_ack(x.event, MsgType.RESET_COUNTERS) for x in s.obs.log[ja:jb]):
@@ -2616,8 +2770,10 @@ def _health_period(s: Session) -> str:
     if hidden and not off:
         raise _Inconclusive(f"unsolicited-looking HEALTHs {hidden} us apart with a damaged frame "
                             "between (an answer to GET_HEALTH whose ACK was damaged?)")
-    expect(not off, f"unsolicited HEALTHs {off} us apart (want 1 s +-10 %, or k s with the k - 1 "
-                    f"between counted in tx_bytes_dropped, {wire} bytes each)")
+    expect(not off, f"unsolicited HEALTHs {off} us apart (want 1 s "
+                    + ("exactly, plus a tick per overrun tick" if s.minor >= 4 else "+-10 %")
+                    + f", or k s with the k - 1 between counted in tx_bytes_dropped, {wire} "
+                    "bytes each)")
     return (f"{len(hs)} unsolicited HEALTHs, t_us steps {gaps}"
             + (f" ({dropped} dropped and counted)" if dropped else ""))
 
@@ -2663,27 +2819,24 @@ def _health_after_sample(s: Session) -> str:
     return f"{judged} periodic HEALTHs, each after every SAMPLE of its due tick and before"
 
 
-@check("S6.3.2", "produced", "frames_sent + frames_dropped moves exactly like seq")
-def _health(s: Session) -> str:
-    periodic = _periodic_healths(s)[1]
+def _newest(s: Session, mtype: MsgType, j: int, boot: int) -> int | None:
+    """Log index of the newest decoded ``mtype`` (SAMPLEs of the stream's n) before log index
+    ``j`` in boot ``boot``, or None."""
+    log, of = s.obs.log, _boots(s).of
+    for k in range(j - 1, -1, -1):
+        if of[k] != boot:
+            return None
+        e = log[k].event
+        if e.ok and e.type is mtype and not e.other_n:
+            return k
+    return None
+
+
+def _health_runs(s: Session) -> tuple[list[list[tuple[int, Event]]], dict[int, int | None]]:
+    """The logged HEALTHs in runs of one boot with no RESET_COUNTERS between (S6.3.2), and
+    for every HEALTH the log index of the newest SAMPLE of its boot before it (None: none)."""
     boots = _boots(s)
     log = s.obs.log
-
-    def newest(mtype: MsgType, j: int, boot: int) -> int | None:
-        """Log index of the newest decoded ``mtype`` (SAMPLEs of the stream's n) before log
-        index ``j`` in boot ``boot``, or None."""
-        for k in range(j - 1, -1, -1):
-            if boots.of[k] != boot:
-                return None
-            e = log[k].event
-            if e.ok and e.type is mtype and not e.other_n:
-                return k
-        return None
-
-    def before(j: int) -> int | None:
-        """The newest SAMPLE of HEALTH j's boot before it (queued before it), its log index."""
-        return newest(MsgType.SAMPLE, j, boots.of[j])
-
     # S6.3.2 holds "between two HEALTHs of one boot with no RESET_COUNTERS between", answers
     # to GET_HEALTH included (S7.6: their counters are those at the instant they are
     # queued), so every such pair in the log is judged: a count that goes wrong only around
@@ -2694,7 +2847,8 @@ def _health(s: Session) -> str:
     # ACK between ends it, and the HEALTH before that ACK is left out too (the reset may
     # come into force before an answer queued ahead of its ACK)
     resets = [k for k, x in enumerate(log) if _is_ack(x.event, MsgType.RESET_COUNTERS)]
-    last = {j: before(j) for j, _h in s.derived("log_index", _log_index)[1]}  # computed once
+    last = {j: _newest(s, MsgType.SAMPLE, j, boots.of[j])
+            for j, _h in s.derived("log_index", _log_index)[1]}
     hs = [(j, h) for j, h in s.derived("log_index", _log_index)[1] if last[j] is not None]
     runs: list[list[tuple[int, Event]]] = []     # HEALTHs of one boot, no reset between
     for (j, h), nxt in zip(hs, hs[1:] + [(len(log), None)]):
@@ -2704,6 +2858,15 @@ def _health(s: Session) -> str:
             runs[-1].append((j, h))
         else:
             runs.append([(j, h)])
+    return runs, last
+
+
+@check("S6.3.2", "produced", "frames_sent + frames_dropped moves exactly like seq")
+def _health(s: Session) -> str:
+    periodic = _periodic_healths(s)[1]
+    boots = _boots(s)
+    log = s.obs.log
+    runs, last = s.derived("health_runs", _health_runs)
     # each HEALTH against the one before it and against the run's first: the bounds d1, d2
     # do not add up over consecutive pairs, so the long pair catches what short ones allow
     pairs = [(a, b) for run in runs for k, b in enumerate(run[1:], start=1)
@@ -2720,7 +2883,7 @@ def _health(s: Session) -> str:
     # HEALTH before that SAMPLE (none: since the counters' reset; review 19's M3: not the
     # HEALTH right before it when every SAMPLE between the two was dropped)
     def dropped(j: int, h: Event) -> int:
-        k = newest(MsgType.HEALTH, last[j], boots.of[j])
+        k = _newest(s, MsgType.HEALTH, last[j], boots.of[j])
         was = 0 if k is None else log[k].event.fields["frames_dropped"]
         return (h.fields["frames_dropped"] - was) % WRAP32
 
@@ -2765,6 +2928,62 @@ def _health(s: Session) -> str:
             "to its last")
 
 
+@check("S6.3", "frames_dropped", "frames_dropped grows by SAMPLEs missing from the stream only")
+def _frames_dropped(s: Session) -> str:
+    """S6.3 `frames_dropped` (1.4, review 93's H2 and M6): every SAMPLE the device drops
+    takes a `seq` (S6.1.1), so its growth between two HEALTHs is at most the `seq`s missing
+    from the stream that can have been dropped in between (after the last SAMPLE before the
+    first HEALTH, before the second HEALTH's Q: the second SAMPLE after it) on any link, and
+    on a link that cannot damage bytes at least the ones missing that must have been (from
+    the first HEALTH's Q to the last SAMPLE before the second), the gaps summed."""
+    log = s.obs.log
+    runs, last = s.derived("health_runs", _health_runs)
+    judged = 0
+    for run in runs:
+        for (j1, h1), (j2, h2) in zip(run, run[1:]):
+            q1, q2 = _q_at(s, j1), _q_at(s, j2)
+            lo = last[j1]
+            if q2 is None or lo is None or _boots(s).of[q2] != _boots(s).of[j1]:
+                continue    # the SAMPLE that bounds the second HEALTH is not logged yet
+            window = [x.event for x in log[lo:q2 + 1] if x.event.ok
+                      and x.event.type is MsgType.SAMPLE]
+            if any(e.other_n for e in window):
+                continue    # another n's SAMPLEs (S6.1.5's): their seq is not judged here
+            p1, top = window[0].fields["seq"], window[-1].fields["seq"]
+            span = (top - p1) % SEQ_MOD
+            if span >= SEQ_MOD // 2:
+                continue
+            seen = {(e.fields["seq"] - p1) % SEQ_MOD for e in window}
+            absent = sum(1 for d in range(1, span) if d not in seen)
+            grew = (h2.fields["frames_dropped"] - h1.fields["frames_dropped"]) % WRAP32
+            judged += 1
+            if grew > absent:
+                s.used.append((lo, q2 + 1))
+            expect(grew <= absent, f"frames_dropped grew by {grew} between two HEALTHs (t_us "
+                                   f"{h1.fields['t_us']} -> {h2.fields['t_us']}), but only "
+                                   f"{absent} seq(s) are missing from the stream between seq "
+                                   f"{p1} and {top} (S6.3: a dropped SAMPLE takes a seq, S6.1.1)")
+            if s.byte_exact and q1 is not None and q1 < last[j2]:
+                a, b = log[q1].event.fields["seq"], log[last[j2]].event.fields["seq"]
+                inner = (b - a) % SEQ_MOD
+                held = {(x.event.fields["seq"] - a) % SEQ_MOD for x in log[q1:last[j2] + 1]
+                        if x.event.ok and x.event.type is MsgType.SAMPLE}
+                lost = sum(1 for d in range(inner) if d not in held)
+                # a damaged frame there may have been one of them: S3.2.crc's to FAIL
+                lost -= len(s.obs.damaged(q1, last[j2]))
+                expect(lost <= grew, f"{lost} seq(s) missing from the stream between seq {a} and "
+                                     f"{b} on a link that loses nothing, but frames_dropped grew "
+                                     f"by {grew} between the HEALTHs around them (t_us "
+                                     f"{h1.fields['t_us']} -> {h2.fields['t_us']}; S6.3: every "
+                                     "SAMPLE not queued is counted)")
+    if not judged:
+        raise NotApplicable("no two HEALTHs of one boot, no RESET_COUNTERS between, with the "
+                            "SAMPLEs that bound them logged")
+    return (f"{judged} pairs of HEALTHs: frames_dropped's growth within the seqs missing "
+            + ("and at least those that must have been dropped (a link that loses nothing)"
+               if s.byte_exact else "(a link that may lose frames: its upper bound only)"))
+
+
 def _late_us(s: Session, j: int) -> int | None:
     """How much later than its `t_us` the HEALTH at log index ``j`` can have been queued, its
     counters then newer than its tick (S7.6: a late main loop queues it late). S7.5 (1.4,
@@ -2773,21 +2992,28 @@ def _late_us(s: Session, j: int) -> int | None:
     second SAMPLE after it: the HEALTH's queuing instant is before that (review 74's H3: no
     fixed allowance holds for a loop late by more ticks), two frame periods at the least;
     None while the log holds no second SAMPLE after it (review 84's M4: not judged yet)."""
-    log, t = s.obs.log, s.obs.log[j].event.fields["t_us"]
-    late = 2 * s.period_us
-    after = []
-    for x in log[j + 1:]:
-        e = x.event
+    q = _q_at(s, j)
+    if q is None:
+        return None     # review 84's M4: the SAMPLE that bounds it is not logged yet
+    # review 79's M1: the first SAMPLE after it is queued before the next one is produced,
+    # at the second's tick (overruns and a new rate included)
+    step = (s.obs.log[q].event.fields["t_us"] - s.obs.log[j].event.fields["t_us"]) % WRAP32
+    return int(max(2 * s.period_us, step))
+
+
+def _q_at(s: Session, j: int) -> int | None:
+    """Q of the HEALTH at log index ``j`` (S7.6): the log index of the second SAMPLE after it
+    on its clock, or None while the log holds none (or a reboot's clock comes first)."""
+    t, seen = s.obs.log[j].event.fields["t_us"], 0
+    for k in range(j + 1, len(s.obs.log)):
+        e = s.obs.log[k].event
         if e.ok and e.type is MsgType.SAMPLE and not e.other_n:
-            step = (e.fields["t_us"] - t) % WRAP32
-            if step >= WRAP32 // 2:
-                break       # a reboot's clock
-            after.append(step)
-            if len(after) == 2:
-                # review 79's M1: the first SAMPLE after it is queued before the next one
-                # is produced, at the second's tick (overruns and a new rate included)
-                return int(max(late, after[1]))
-    return None     # review 84's M4: the SAMPLE that bounds it is not logged yet
+            if (e.fields["t_us"] - t) % WRAP32 >= WRAP32 // 2:
+                return None     # a reboot's clock
+            seen += 1
+            if seen == 2:
+                return k
+    return None
 
 
 def _late_or(s: Session, j: int, default: int) -> int:
@@ -2803,9 +3029,8 @@ def _read_errors(s: Session) -> str:
     smp = s.obs.ok(MsgType.SAMPLE, j1, min(len(s.obs.log), j2 + 3))
     # review 88's H2: the second HEALTH's counters are its queuing instant's, up to Q, the
     # second SAMPLE after it: "OK throughout" looks at the SAMPLEs up to there
-    after = [k for k in range(j2 + 1, len(s.obs.log)) if s.obs.log[k].event.ok
-             and s.obs.log[k].event.type is MsgType.SAMPLE][:2]
-    to_q = s.obs.ok(MsgType.SAMPLE, j1, (after[-1] + 1) if len(after) == 2 else len(s.obs.log))
+    q = _q_at(s, j2)
+    to_q = s.obs.ok(MsgType.SAMPLE, j1, len(s.obs.log) if q is None else q + 1)
     ticks = (h2.fields["ticks"] - h1.fields["ticks"]) % WRAP32
     told = []
     # S7.6 (review 53's M1): a late periodic HEALTH's ticks are its due tick's, its
@@ -3037,7 +3262,7 @@ def _epoch(s: Session) -> str:
     exact = s.minor >= 4   # 1.4: t_us of tick k is k x tick exactly (S6.1.2.exact)
     for h in hs:
         f = h.fields
-        ticks = f["ticks"] + (f["tick_overruns"] if exact else 0)
+        ticks = _clock_ticks(f) if exact else f["ticks"]
         off = (f["t_us"] - ticks * s.tick_us + WRAP32 / 2) % WRAP32 - WRAP32 / 2
         expect(abs(off) < 0.5 if exact else abs(off) <= s.tick_us,
                f"HEALTH t_us {f['t_us']} but {ticks} ticks of {s.tick_us:g} us since boot "
@@ -3170,7 +3395,11 @@ def _host_type(e: Event) -> str:
 @check("S1.4", "device_types", "the device sends device message types only")
 def _device_types(s: Session) -> str:
     bad = [(k, what) for k, x in enumerate(s.obs.log) if (what := _host_type(x.event))]
-    if bad and not s.byte_exact:
+    # S3.2.crc's count (review 93's H1): line damage passes a CRC-16 once in 65536 damaged
+    # frames, so 3 or more CRC-valid frames of a host's type, more than 1 % of the damaged
+    # frames and these, are the device's on any link
+    damaged = sum(1 for x in s.obs.log if is_damage(x.event) or _host_type(x.event))
+    if bad and not s.byte_exact and not (len(bad) >= 3 and len(bad) > 0.01 * damaged):
         raise _Inconclusive(f"{len(bad)} frames with a valid CRC of a host's type (e.g. "
                             f"{bad[0][1]} at log index {bad[0][0]}) on a link that may damage "
                             "bytes (noise passes a CRC-16 once in 65536 damaged frames)")
