@@ -49,6 +49,8 @@ FAULTS = {
     "cpi_ack_early": "SET_CPI's ACK goes out before the SAMPLE that closes the old cpi",
     "cpi_ack_after_sample": "SET_CPI's ACK goes out after the SAMPLE after the closing one (a "
                             "new-cpi SAMPLE before the ACK: review 91's H1)",
+    "rate_ack_after_sample": "SET_FRAME_RATE's ACK goes out after the next SAMPLE (a new-rate "
+                             "SAMPLE before the ACK: review 97's M1)",
     "info_before_ack": "the INFO answering GET_INFO goes out before its ACK",
     # device 9's mutants (issue 26, /work/device9/report.md) the suite let through
     "late_ping_ack": "every PING's ACK is held until a SAMPLE 700 ms of device time later",
@@ -167,8 +169,8 @@ class FaultyPort:
         self._in_run = False                       # fallback_fast: the last SAMPLE SKIPPED
         self._boot_info = b""                      # boot_info_twice: the first BOOT INFO
         self._held_for_sample = b""  # a frame held to go out after the next SAMPLE (the
-        #                              answer INFO of as_1_3_sample_between, the SET_CPI ACK
-        #                              of cpi_ack_after_sample)
+        #                              answer INFO of as_1_3_sample_between, the ACK of
+        #                              cpi_ack_after_sample and rate_ack_after_sample)
         self._ack_of_get_info = False   # as_1_3_sample_between: the last frame was its ACK
         self._run = 0                   # nak_at_overflow: host bytes since the last 0x00
         self._eat_oversize = 0          # nak_at_overflow: the device's NAKs already sent early
@@ -274,8 +276,8 @@ class FaultyPort:
                     frame = self._reorder(e, frame)
                 if self.fault == "info_before_ack":
                     frame = self._swap_info(e, frame)
-                if self.fault == "cpi_ack_after_sample":
-                    frame = self._cpi_ack_after_sample(e, frame)
+                if self.fault in ("cpi_ack_after_sample", "rate_ack_after_sample"):
+                    frame = self._ack_after_sample(e, frame)
                 if self.fault == "as_1_3_sample_between":
                     frame = self._sample_between(e, frame)
                 if self.fault == "late_ping_ack":
@@ -319,10 +321,11 @@ class FaultyPort:
             return frame + held
         return frame
 
-    def _cpi_ack_after_sample(self, e, frame: bytes) -> bytes:
-        """cpi_ack_after_sample: a SET_CPI's ACK waits for the next SAMPLE and follows it."""
-        return self._after_next_sample(
-            e.type is MsgType.ACK and e.fields["cmd"] == MsgType.SET_CPI, e, frame)
+    def _ack_after_sample(self, e, frame: bytes) -> bytes:
+        """cpi_ack_after_sample, rate_ack_after_sample: the ACK of a SET_CPI (SET_FRAME_RATE)
+        waits for the next SAMPLE and follows it."""
+        cmd = MsgType.SET_CPI if self.fault == "cpi_ack_after_sample" else MsgType.SET_FRAME_RATE
+        return self._after_next_sample(e.type is MsgType.ACK and e.fields["cmd"] == cmd, e, frame)
 
     def _swap_info(self, e, frame: bytes) -> bytes:
         """info_before_ack: a GET_INFO's ACK waits for the next frame (its INFO) and follows it."""

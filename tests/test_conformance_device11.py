@@ -851,3 +851,93 @@ def test_periodic_healths_of_a_1_4_device_are_exactly_a_second_apart():
     assert "1001000" in _health_period(stream(1000, overrun_at=1500))
     with pytest.raises(_Fail, match="want 1 s exactly"):
         _health_period(stream(1050))
+
+
+def test_a_one_tick_skipped_sample_reads_nothing_and_a_long_stretch_shows_through_a_loss():
+    # S6.1's SKIPPED, S6.1.8 (1.4, review 97's M4 and M6): at one tick a frame a SKIPPED
+    # SAMPLE covers a tick that read no sensor, so its counts and flags stay; and SKIPPED
+    # SAMPLEs seq one apart beyond resync_skip_ticks show a resync too long even when a
+    # lost SAMPLE elsewhere cuts the run
+    from mousepose.device.conformance import _skipped
+    from mousepose.protocol import ST_FAULT, ST_MOTION, ST_OK, ST_SKIPPED
+    from test_conformance_device9 import _sample, _session
+
+    def stream(rows, gone=()):     # (status, x) per tick, 1 kHz, one a tick; r = 1
+        out = [_sample(k, 1000 * (k + 5), (st, x), (ST_FAULT, 0))
+               for k, (st, x) in enumerate(rows) if k not in gone]
+        for e in out:
+            if e.fields["sensors"][0]["status"] & ST_SKIPPED:
+                e.fields["sensors"][1]["status"] |= ST_SKIPPED
+        return _session(out, frame_hz=1000, resync_first_ms=16, n=2)
+
+    ok, sk = ST_OK, ST_OK | ST_SKIPPED
+    rows = [(ok, 0)] * 5 + [(sk, 0)] + [(ok, 0)] * 30 + [(sk, 0)] + [(ok, 0)] * 5
+    assert "2 resyncs" in _skipped(stream(rows))
+    moved = list(rows)
+    moved[5] = (sk | ST_MOTION, 3)
+    with pytest.raises(_Fail, match="SKIPPED at one tick a frame"):
+        _skipped(stream(moved))
+    long = [(ok, 0)] * 5 + [(sk, 0)] * 5 + [(ok, 0)] * 5    # its last SKIPPED one lost
+    with pytest.raises(_Fail, match="4 SKIPPED SAMPLEs seq one apart"):
+        _skipped(stream(long, gone={9}))
+
+
+def test_a_frame_rate_set_before_seq_0_leaves_the_boot_tick_unjudged():
+    # S7.2.phase (1.4, review 96's H1): a SET_FRAME_RATE applied at any tick from B to seq 0's
+    # starts its phase there (S8.4), which the wire does not show: seq 0 at B + 5 with the
+    # HEALTH at B + 1000 is legal then, and not judged by seq 0's tick
+    from mousepose.device.conformance import NotApplicable, _boot_tick_by_ticks, _phase
+    from mousepose.protocol import MsgType, ST_OK
+    from mousepose.protocol.stream import Event, Status
+    from test_conformance_device9 import _sample, _session
+
+    ack = Event(Status.OK, 0, 0, b"", MsgType.ACK, {"tag": 1, "cmd": int(MsgType.SET_FRAME_RATE),
+                                                   "value": 1000}, version=0x14)
+    smp = [_sample(k, (331 + k) * 1000, (ST_OK, 0)) for k in range(1200)]
+    events = [_boot_info_at(100), ack] + smp[:996] + [_overrun_health(1326, 0)] + smp[996:]
+    s = _session(events, frame_hz=1000)
+    assert _boot_tick_by_ticks(s, 0) is None
+    with pytest.raises(NotApplicable):
+        _phase(s)
+
+
+def test_a_sensor_is_not_fault_and_reinit_in_an_interval_of_one_tick():
+    # S6.1.4 (1.4, review 101's H1): FAULT|REINIT needs a not-OK tick and a later first OK
+    # tick, so it FAILs in an interval of one tick (it would switch every "FAULT throughout"
+    # check off) and passes in one of two
+    from mousepose.device.conformance import _status
+    from mousepose.protocol import ST_FAULT, ST_OK, ST_REINIT
+    from test_conformance_device9 import _sample, _session
+
+    def stream(step):
+        rows = [ST_OK, ST_FAULT, ST_FAULT | ST_REINIT, ST_OK]
+        return _session([_sample(k, step * (k + 5), (st, 0)) for k, st in enumerate(rows)],
+                        frame_hz=1_000_000 // step)
+
+    assert "0x30" in _status(stream(2000)) or "0x32" in _status(stream(2000))
+    with pytest.raises(_Fail, match="FAULT with REINIT in an interval of one tick"):
+        _status(stream(1000))
+
+
+def test_a_boots_first_counts_and_counters_start_at_0():
+    # S6.1.3, S6.3.2 (1.4, review 101's H2 and M4): a boot's first SAMPLE after its BOOT INFO
+    # holds at most one read a tick since the reset, whatever its seq; the boot's first
+    # HEALTH counts the SAMPLEs handled since the reset, no more than one a tick
+    from mousepose.device.conformance import _bounded, _health
+    from mousepose.protocol import ST_MOTION, ST_OK
+    from test_conformance_device9 import _health as health, _sample, _session
+
+    def boot(first_x, seq0=0, dropped=0):
+        smp = [_sample(seq0 + k, (328 + k) * 1000, (ST_OK | ST_MOTION, first_x + k))
+               for k in range(2100)]
+        events = ([_boot_info_at(1000)] + smp[:999]
+                  + [health(1_326_000, 1326, dropped=dropped, sent=999)] + smp[999:1999]
+                  + [health(2_326_000, 2326, dropped=dropped, sent=1999)] + smp[1999:])
+        return _session(events, frame_hz=1000)
+
+    assert "intervals" in _bounded(boot(300))
+    with pytest.raises(_Fail, match="in a boot's first SAMPLE .seq 1, t_us 328000.: more than 328"):
+        _bounded(boot(123_456, seq0=1))
+    assert "pairs" in _health(boot(0))
+    with pytest.raises(_Fail, match="the boot's first HEALTH .* counts frames_sent \\+ frames_dropped 3999"):
+        _health(boot(0, seq0=3000, dropped=3000))

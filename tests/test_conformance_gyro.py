@@ -89,3 +89,73 @@ def test_a_chip_of_the_device_s_own_list_is_gyro_chip_255():
 def test_broken_gyro_device_fails_exactly_the_check_it_breaks(fault, url, checks):
     report = _report(url, fault)
     assert _failed(report) == checks, [r.line() for r in report.results]
+
+
+def _gyro_stream(rows, frame_hz=1000):
+    """SAMPLEs at ``frame_hz`` (1 kHz ticks), with gyro blocks (status, z_sum) per row."""
+    from mousepose.protocol import ST_OK
+    from test_conformance_device9 import _sample, _session
+
+    out = []
+    for k, (st, z) in enumerate(rows):
+        e = _sample(k, 1_000_000 // frame_hz * (k + 5), (ST_OK, 0))
+        e.fields["gyro"] = {"status": st, "x_sum": 0, "y_sum": 0, "z_sum": z}
+        out.append(e)
+    s = _session(out, frame_hz=frame_hz, gyro=1)
+    return s
+
+
+def test_sums_hold_through_a_fault_without_a_chip_missing():
+    # S6.1.9.2 (1.4, review 97's H1): FAULT without REINIT after FAULT without REINIT, once
+    # the chip had summed, summed nothing (a summed reading there would be a REINIT), and at
+    # one tick a frame any FAULT interval summed nothing: the sums hold, MISSING or not
+    from mousepose.device.conformance import _Fail
+    from mousepose.device.conformance_gyro import _held
+    from mousepose.protocol import GST_FAULT, GST_OK, GST_REINIT
+
+    ok, f, back = GST_OK, GST_FAULT, GST_OK | GST_REINIT
+    legal = [(ok, 10), (ok, 20), (f, 20), (f, 20), (f, 20), (back, 25), (ok, 30)]
+    assert "3 intervals that summed no reading" in _held(_gyro_stream(legal))
+    broken = [(ok, 10), (ok, 20), (f, 20), (f, 2020), (f, 4020), (back, 4025)]
+    with pytest.raises(_Fail, match="z_sum moved by .2000. at seq 3"):
+        _held(_gyro_stream(broken))
+    # at 500 frames/s a FAULT interval after an OK one may hold summed readings (the fault
+    # came in its second tick); after a FAULT one it may not
+    slow = [(ok, 10), (f, 15), (f, 15), (back, 20)]
+    assert "1 intervals" in _held(_gyro_stream(slow, frame_hz=500))
+
+
+def test_fault_with_reinit_needs_two_ticks():
+    # S6.1.9.4 (1.4, review 97's M3): REINIT with FAULT: a tick that summed none and a later
+    # one that summed, so never at one tick a frame
+    from mousepose.device.conformance import _Fail
+    from mousepose.device.conformance_gyro import _ok_fault
+    from mousepose.protocol import GST_FAULT, GST_OK, GST_REINIT
+
+    rows = [(GST_OK, 0), (GST_FAULT, 0), (GST_FAULT | GST_REINIT, 5), (GST_OK, 9)]
+    assert "0x06" in _ok_fault(_gyro_stream(rows, frame_hz=500))
+    with pytest.raises(_Fail, match="FAULT with REINIT in an interval of one tick"):
+        _ok_fault(_gyro_stream(rows))
+
+
+def test_every_info_s_gyro_fields_are_judged_the_boot_info_too():
+    # S6.1.9.8 (1.4, review 97's M2): a BOOT INFO naming a reserved chip FAILs, though the
+    # INFO the suite judged is right
+    from mousepose.device.conformance import _Fail
+    from mousepose.device.conformance_gyro import _info
+    from mousepose.protocol import MsgType
+    from mousepose.protocol.stream import Event, Status
+    from test_conformance_device9 import _session
+
+    good = {"tick_hz": 1000, "gyro": 1, "gyro_chip": 1, "gyro_addr": 0x68, "gyro_who_am_i": 0x68,
+            "gyro_range_dps": 250, "gyro_lsb_per_dps_x1000": 131000, "gyro_read_hz": 1000,
+            "gyro_odr_hz": 1000, "gyro_lpf_hz": 98}
+    boot = Event(Status.OK, 0, 0, b"", MsgType.INFO, dict(good, gyro_chip=7, info_kind=0),
+                 version=0x14)
+    s = _session([boot], **good)
+    with pytest.raises(_Fail, match="1 INFOs with wrong gyro fields, e.g. at log index 0: "
+                                    "gyro_chip 7"):
+        _info(s)
+    s = _session([Event(Status.OK, 0, 0, b"", MsgType.INFO, dict(good, info_kind=0),
+                        version=0x14)], **good)
+    assert "MPU6050 at 0x68" in _info(s)

@@ -129,9 +129,12 @@ def test_one_sclk_per_sensor_with_a_faulted_sensor_passes_and_skips_no_tick():
 def test_per_sensor_clock_device_that_skips_ticks_fails_that_clause_only():
     # flags SKIPPED as a shared clock's resync would (with a sensor not OK, >= 16 ms apart):
     # fine for wiring 0, a failure for wiring 2
+    # (its SKIPPED SAMPLEs keep the reads of their tick, which S6.1.8.resync_rate FAILs too
+    # at one tick a frame: a SKIPPED tick read no sensor, S6.1)
     report = _report(PER_SENSOR_FAULTED, lambda p: FaultyPort(p, "skipped_with_fault"))
 
-    assert _failed(report) == {"S6.1.8.clock_per_sensor"}, _lines(report, Verdict.FAIL)
+    assert "S6.1.8.clock_per_sensor" in _failed(report) <= {
+        "S6.1.8.clock_per_sensor", "S6.1.8.resync_rate"}, _lines(report, Verdict.FAIL)
 
 
 def test_rig_passes_over_a_slow_bursty_link_joined_mid_stream():
@@ -205,6 +208,7 @@ BROKEN_14 = [
     ("reboot_upper_half", REBOOT, {"S6.2.1.boot_info"}),   # H1: S6.2.4 (b3) finds it
     ("cpi_ack_early", STILL, {"S8.4.cpi_order"}),
     ("cpi_ack_after_sample", STILL, {"S8.4.cpi_order"}),
+    ("rate_ack_after_sample", STILL, {"S8.4.frame_rate"}),
     ("resync_too_often", MISSING, {"S6.1.8.resync_rate"}),   # early runs closer than a fallback
     ("info_before_ack", STILL, {"S8.1.answer_first"}),
 ]

@@ -567,8 +567,21 @@ def _boot_info_dropped(s: Session, b: int) -> str:
     if after is None:
         return ""
     h = after[1]
-    wire = _info_payload(s.minor, s.info.get("n", 1)) + 6
+    n = s.info.get("n", 1)
+    wire = _info_payload(s.minor, n) + 6
     got = h.fields["tx_bytes_dropped"]
+    # review 101's M5: a reset empties the buffer, so a BOOT INFO is dropped only behind the
+    # hold's answers, which then filled at least S7.5's reserve (the least buffer is that plus
+    # the largest frame) and are on the wire before the boot's first SAMPLE
+    log = s.obs.log
+    lo = next((k for k in range(b - 1, -1, -1) if log[k].event.ok
+               and log[k].event.type is MsgType.SAMPLE), -1)
+    hold = log[lo + 1:b]
+    reserve = 2 * (9 + 12 + max(_info_payload(s.minor, n), 29 + 6 * n) + 6)
+    answered = sum(x.event.length + 1 for x in hold if x.event.ok and x.event.type in (
+        MsgType.ACK, MsgType.NAK, MsgType.INFO, MsgType.HEALTH))
+    if s.byte_exact and answered < reserve and not any(not x.event.ok for x in hold):
+        return ""
     return (f"the boot's first HEALTH counts {got} tx_bytes_dropped, room for its BOOT INFO's "
             f"{wire} wire bytes (S7.5: a BOOT INFO that does not fit is dropped, counted; "
             "beyond S8.1's two unanswered commands it may not fit)") if got >= wire else ""
@@ -1064,6 +1077,8 @@ def _newer_minor(s: Session) -> str:
 def _frame_rate(s: Session) -> str:
     tick, old = s.info["tick_hz"], s.info["frame_hz"]
     divisors = [d for d in range(1, tick + 1) if tick % d == 0]
+    if len(divisors) < 2:
+        raise NotApplicable(f"tick_hz {tick}: no other frame rate divides it")
     new = max(d for d in divisors if d <= max(1, old // 2)) if old > 1 else divisors[1]
     want = 1_000_000 / new
     try:
@@ -1081,6 +1096,17 @@ def _frame_rate(s: Session) -> str:
         expect(len(gaps) >= 3, f"only {len(samples)} SAMPLEs after the ACK")
 
         def first_step(before: list[Event], samples: list[Event], old: int) -> None:
+            if s.minor >= 4 and len(before) >= 2 and (before[-1].fields["seq"]
+                                                      - before[-2].fields["seq"]) % SEQ_MOD == 1:
+                # S8.4 (1.4, review 97's M1): no SAMPLE at the new rate before the ACK: the
+                # last one before it is one old period after the one before it
+                last = (before[-1].fields["t_us"] - before[-2].fields["t_us"]) % WRAP32
+                old_us = 1_000_000 / old
+                expect(abs(last - old_us) < 0.5 or _overran(s, before[-2], before[-1],
+                                                             last - old_us),
+                       f"the last SAMPLE before the ACK of SET_FRAME_RATE {new} is {last} us after "
+                       f"the one before it, off the old rate's {old_us:g} us: a SAMPLE of the new "
+                       "rate before the ACK (S8.4: every SAMPLE before it is of the old rate)")
             if not (before and samples and (samples[0].fields["seq"]
                                             - before[-1].fields["seq"]) % SEQ_MOD == 1):
                 return
@@ -1120,23 +1146,33 @@ def _frame_rate(s: Session) -> str:
         expect(gaps and not _off_steps(s, kept, want),
                f"after the refused values the spacing is {sorted(set(gaps))}, not {want:g} us "
                f"(nor k of it across k - 1 dropped and counted SAMPLEs)")
-        # S8.4 (review 93's M4): the rate already in effect is ACKed, its phase afresh
-        ans, i = s.command(MsgType.SET_FRAME_RATE, frame_hz=new)
-        expect(ans.type is MsgType.ACK and ans.fields["value"] == new,
-               f"SET_FRAME_RATE {new}, the rate in effect, answered {ans.type.name} {ans.fields} "
-               "(S8.4: handled like any other rate: ACKed)")
-        end = s.obs.wait_device_time(int(max(6 * want, 100_000)), i + 1)
-        s.used.append((i + 1, end))
-        again = s.obs.ok(MsgType.SAMPLE, i + 1, end)
-        if s.minor >= 3:
-            first_step(s.obs.ok(MsgType.SAMPLE, max(0, i - 200), i), again, new)
-        expect(not _off_steps(s, again, want),
-               f"after SET_FRAME_RATE {new} again the spacing is {sorted(set(_steps(again)))}, "
-               f"not {want:g} us")
+        # S8.4 (1.4, review 93's M4): the rate already in effect is ACKed, its phase afresh
+        again = []
+        if s.minor >= 4:
+            again = _frame_rate_again(s, new, want, first_step)
     finally:
         s.command(MsgType.SET_FRAME_RATE, frame_hz=old)
     return (f"{new} Hz applied after its ACK ({len(gaps)} steps of {want:g} us); {bad} refused "
-            f"OUT_OF_RANGE and {new} Hz kept; {new} Hz again ACKed; {old} Hz restored")
+            f"OUT_OF_RANGE and {new} Hz kept; "
+            + (f"{new} Hz again ACKed ({len(again)} SAMPLEs after); " if again else "")
+            + f"{old} Hz restored")
+
+
+def _frame_rate_again(s: Session, new: int, want: float, first_step) -> list[Event]:
+    """S8.4 (1.4): SET_FRAME_RATE ``new``, the rate in effect, once more: its ACK, the first
+    step after it (``first_step``) and the steps after; the SAMPLEs after the ACK."""
+    ans, i = s.command(MsgType.SET_FRAME_RATE, frame_hz=new)
+    expect(ans.type is MsgType.ACK and ans.fields["value"] == new,
+           f"SET_FRAME_RATE {new}, the rate in effect, answered {ans.type.name} {ans.fields} "
+           "(S8.4: handled like any other rate: ACKed)")
+    end = s.obs.wait_device_time(int(max(6 * want, 100_000)), i + 1)
+    s.used.append((i + 1, end))
+    again = s.obs.ok(MsgType.SAMPLE, i + 1, end)
+    first_step(s.obs.ok(MsgType.SAMPLE, max(0, i - 200), i), again, new)
+    expect(not _off_steps(s, again, want),
+           f"after SET_FRAME_RATE {new} again the spacing is {sorted(set(_steps(again)))}, "
+           f"not {want:g} us")
+    return again
 
 
 @check("S8.3", "cpi", "SET_CPI accepts 800/1000/1300/1600 only")
@@ -1231,7 +1267,12 @@ def _cpi_step(s: Session, cpi: int) -> tuple[int, int, tuple[Event, Event]]:
     # SAMPLE (new cpi only) between it and the ACK
     if had:
         since = [e for e in before if _where_of(s, e) > _where_of(s, had[-1])]
-        seg = [had[-1]] + since
+        # a SET_FRAME_RATE's ACK just before restarts the phase (S8.4: its first step is
+        # long, never short); a SAMPLE before that ACK is S8.4.frame_rate's to judge
+        rate = max((k for k in range(max(0, i - 200), i) if _is_ack(s.obs.log[k].event,
+                                                                     MsgType.SET_FRAME_RATE)),
+                   default=-1)
+        seg = [e for e in [had[-1]] + since if _where_of(s, e) > rate]
         for x, y in zip(seg, seg[1:-1]):
             step = (y.fields["t_us"] - x.fields["t_us"]) % WRAP32
             expect((y.fields["seq"] - x.fields["seq"]) % SEQ_MOD != 1
@@ -1797,6 +1838,10 @@ def _boot_tick(s: Session) -> str:
                      and log[i].event.type is MsgType.SAMPLE), -1)
         cpis = sum(1 for y in log[back + 1:k] if _is_ack(y.event, MsgType.SET_CPI))
         r = info.get("resync_skip_ticks", 0)
+        if info.get("wiring") == Wiring.CLOCK_PER_SENSOR:
+            # S7.2 (1.4, review 99's L2): with wiring 2 a resync at the boot probe may hold
+            # every line, up to floor(tick_hz / 10) ticks (S6.1.8 (5)), where INFO says 0
+            r = info["tick_hz"] // 10
         # seq 0 a frame period after B, or (a SET_FRAME_RATE applied between, review 66's M2)
         # a new period after its command tick, which is less than the old period after B:
         # every period of the rates in effect before seq 0, summed
@@ -1838,9 +1883,10 @@ def _boot_tick_by_ticks(s: Session, k0: int) -> str | None:
     tick, every tick counted) the HEALTH is later than `seq` 0 by m tick_hz - F plus the
     overrun ticks between them, at most its `tick_overruns`. So (the HEALTH's clock tick -
     seq 0's + F) mod tick_hz lies in 0 .. `tick_overruns` (one clock on both sides: an error
-    of the epoch, t_us against `ticks`, is S6.1.2.epoch's alone). '' when it does, what is wrong when not, None when it cannot
-    be judged (no `seq` 0 or HEALTH logged, a RESET_COUNTERS or SET_CPI before them, `seq` 0
-    not the boot's first SAMPLE, a damaged frame on a link that may damage bytes)."""
+    of the epoch, t_us against `ticks`, is S6.1.2.epoch's alone). '' when it does, what is
+    wrong when not, None when it cannot be judged (no `seq` 0 or HEALTH logged, a
+    RESET_COUNTERS or SET_CPI ACK before that HEALTH, a SET_FRAME_RATE ACK before `seq` 0,
+    `seq` 0 not the boot's first SAMPLE, a damaged frame on a link that may damage bytes)."""
     log, boots = s.obs.log, _boots(s)
     info = log[k0].event.fields
     hz, frame_hz = info["tick_hz"], info["frame_hz"]
@@ -1855,10 +1901,12 @@ def _boot_tick_by_ticks(s: Session, k0: int) -> str | None:
             return None     # a damaged frame: an ACK it may have been
         if _is_ack(e, MsgType.RESET_COUNTERS) and health is None:
             return None
-        if e.type is MsgType.ACK and e.fields["cmd"] == MsgType.SET_CPI and seq0 is None:
+        if e.type is MsgType.ACK and e.fields["cmd"] == MsgType.SET_CPI and health is None:
             return None     # its closing SAMPLE may be seq 0, early (S8.4.cpi (c))
         if e.type is MsgType.ACK and e.fields["cmd"] == MsgType.SET_FRAME_RATE and seq0 is None:
-            frame_hz = e.fields["value"] or frame_hz    # S7.2: the rate from B + 1
+            # review 96's H1: applied at any tick from B to seq 0's, its phase from there
+            # (S8.4), which the wire does not show
+            return None
         if e.type is MsgType.SAMPLE and not e.other_n and seq0 is None:
             if e.fields["seq"] != 0:
                 return None
@@ -2104,9 +2152,18 @@ def _n(s: Session) -> str:
 @check("S6.1.7", "ok_fault", "status: OK and FAULT never both set")
 def _status(s: Session) -> str:
     seen = set()
-    for e in _stream(s).samples:
+    _stream(s)
+    prev = None
+    for e in s.obs.ok(MsgType.SAMPLE):   # review 97's M5: every SAMPLE of the log
+        one = prev is not None and s.minor >= 4 and _one_tick(s, prev, e)
+        prev = e
         for i, x in enumerate(e.fields["sensors"]):
             st = x["status"]
+            # review 101's H1: FAULT with REINIT needs a not-OK tick and a later first OK tick
+            # (S6.1.4): two ticks, never an interval of one
+            expect(not (one and st & ST_FAULT and st & ST_REINIT),
+                   f"sensor {i} status {st:#04x} at seq {e.fields['seq']}: FAULT with REINIT "
+                   "in an interval of one tick (S6.1.4)")
             expect(not (st & ST_OK and st & ST_FAULT), f"sensor {i} status {st:#04x} at seq {e.fields['seq']}")
             # S6.1.status (1.4, review 85's 2): OK when OK in every tick, FAULT when not in
             # one: exactly one of the two
@@ -2114,6 +2171,14 @@ def _status(s: Session) -> str:
                                             f"{e.fields['seq']}: neither OK nor FAULT")
             seen.add(st)
     return "statuses seen: " + ", ".join(f"{x:#04x}" for x in sorted(seen))
+
+
+def _one_tick(s: Session, a: Event, b: Event) -> bool:
+    """SAMPLE ``b``'s interval after ``a`` is one tick: `seq` one apart and `t_us` one tick
+    period apart (review 100's M2: by the SAMPLEs, not by INFO's rates, since the first
+    SAMPLE after a SET_FRAME_RATE spans up to one new and one old period)."""
+    return ((b.fields["seq"] - a.fields["seq"]) % SEQ_MOD == 1
+            and abs((b.fields["t_us"] - a.fields["t_us"]) % WRAP32 - s.tick_us) < 0.5)
 
 
 def _pairs(smp: list[Event], s: Session | None = None):
@@ -2342,26 +2407,29 @@ def _bounded(s: Session) -> str:
                     worst = max(worst, abs(d) / reads)
                 judged += 1
     log = s.obs.log
-    per = s.info["tick_hz"] // s.info["frame_hz"]
-    for at, why, _ in _boots(s).starts:
-        e = log[at].event
-        if why != "info":
+    # every BOOT INFO and the first SAMPLE after it (1.4: by its info_kind; before, the boots
+    # S6.2.4 found at a BOOT INFO)
+    firsts = ([k0 for _at, k0 in s.derived("boot_infos", _boot_infos)] if s.minor >= 4 else [
+        next((k for k in range(at + 1, len(log)) if log[k].event.ok and log[k].event.type
+              is MsgType.SAMPLE and not log[k].event.other_n), None)
+        for at, why, _ in _boots(s).starts if why == "info"] if s.minor >= 1 else [])
+    for k0 in firsts:
+        if k0 is None:
             continue
-        k0 = next((k for k in range(at + 1, len(log)) if log[k].event.ok and log[k].event.type
-                   is MsgType.SAMPLE and not log[k].event.other_n), None)
-        first = None if k0 is None else log[k0].event
-        if first is None or first.fields["seq"] != 0 or any(
-                _is_ack(x.event, MsgType.SET_FRAME_RATE) for x in log[at:k0]):
-            continue    # review 84's H1: a new rate from B + 1 makes seq 0's interval longer
-        f = e.fields.get("frame_hz") or s.info["frame_hz"]
-        reads = max(1, e.fields.get("tick_hz") or s.info["tick_hz"]) // max(1, f) or per
+        # review 101's H2 and M1: the boot's first SAMPLE after its BOOT INFO, whatever its
+        # seq (seq 0 may be dropped), holds at most one read a tick of every tick since the
+        # reset, its t_us / tick (S6.1.2.exact, 1.1's epoch; a late BOOT INFO's counted
+        # ticks before B and a SET_FRAME_RATE from B + 1 included)
+        first = log[k0].event
+        reads = max(1, round(first.fields["t_us"] / s.tick_us))
         for i, b in enumerate(first.fields["sensors"]):
             for axis in ("x_counts", "y_counts"):
                 d = (b[axis] + (1 << 31)) % WRAP32 - (1 << 31)
                 expect(abs(d) <= MAX_DELTA * reads,
-                       f"sensor {i} at {d} on {axis[0]} in a boot's seq 0: more than its "
-                       f"{reads} reads of at most {MAX_DELTA} from 0 (S6.1.3: counts start at 0 "
-                       "at boot)")
+                       f"sensor {i} at {d} on {axis[0]} in a boot's first SAMPLE (seq "
+                       f"{first.fields['seq']}, t_us {first.fields['t_us']}): more than "
+                       f"{reads} reads, one a tick since the reset, of at most {MAX_DELTA} from "
+                       "0 (S6.1.3: counts start at 0 at boot)")
         judged += 1
     if not judged:
         raise NotApplicable("no two SAMPLEs seq one apart with a sensor not FAULT")
@@ -2457,6 +2525,21 @@ def _skipped(s: Session) -> str:
                    f"{len(early[1])} and {len(b)} SKIPPED SAMPLEs)")
         early = (a, b, gap)
     _all_skipped(s, smp)
+    if s.minor >= 4:
+        # review 97's M4: a SKIPPED SAMPLE of one tick covers a tick that read no sensor
+        # (S6.1's SKIPPED): its counts are the last ones, no motion, overflow or quality read
+        for run in _same_boot_runs(s, smp):
+            for a, b in zip(run, run[1:]):
+                if not _is_skipped(b) or not _one_tick(s, a, b):
+                    continue
+                for i, (x, y) in enumerate(zip(a.fields["sensors"], b.fields["sensors"])):
+                    moved = (x["x_counts"], x["y_counts"]) != (y["x_counts"], y["y_counts"])
+                    flags = y["status"] & (ST_MOTION | ST_DXOVF | ST_DYOVF | ST_QFRESH)
+                    expect(not moved and not flags,
+                           f"sensor {i} at seq {b.fields['seq']}, SKIPPED at one tick a frame "
+                           f"(a tick that read no sensor): counts {x['x_counts']},"
+                           f"{x['y_counts']} -> {y['x_counts']},{y['y_counts']}, status "
+                           f"{y['status']:#04x} (S6.1: SKIPPED marks a tick that read no sensor)")
     skip_ticks = s.info.get("resync_skip_ticks") if s.minor >= 4 else None
     # S6.1.8, S6.2.3 (1.4, review 16's L8): a resync costs exactly resync_skip_ticks SKIPPED
     # ticks, so a shared-clock device that states 0 skips none (wiring 2: S6.1.8's own check)
@@ -2468,6 +2551,16 @@ def _skipped(s: Session) -> str:
         expect(not off, f"a resync of {len(off[0]) if off else 0} SKIPPED ticks at seq "
                         f"{off[0][0].fields['seq'] if off else 0}; INFO says "
                         f"{skip_ticks} per resync (S6.2.3)")
+        # review 97's M6: a run a loss touches is at least its longest stretch of SAMPLEs seq
+        # one apart, which already shows a resync longer than INFO says
+        for r in runs:
+            longest = cur = 1
+            for a, b in zip(r, r[1:]):
+                cur = cur + 1 if (b.fields["seq"] - a.fields["seq"]) % SEQ_MOD == 1 else 1
+                longest = max(longest, cur)
+            expect(longest <= skip_ticks, f"{longest} SKIPPED SAMPLEs seq one apart from seq "
+                                          f"{r[0].fields['seq']}, one tick each: a resync longer "
+                                          f"than the {skip_ticks} ticks INFO says (S6.2.3)")
     faulted = any(not x["status"] & ST_OK for e in smp for x in e.fields["sensors"])
     if runs and not faulted:
         raise _Fail(f"{len(runs)} resyncs (SKIPPED SAMPLEs) while every sensor was OK "
@@ -2920,6 +3013,7 @@ def _health(s: Session) -> str:
                                    f"before them says {by_seq}")
     if unsure:
         raise _Inconclusive(unsure[0])
+    _first_counts(s, runs, last)
     expect(periodic[-1][1].fields["n"] == s.info["n"], f"HEALTH n {periodic[-1][1].fields['n']}")
     judged = [r for r in runs if len(r) >= 2]
     return (f"{len(pairs)} pairs of {sum(map(len, judged))} HEALTHs in {len(judged)} "
@@ -2936,6 +3030,8 @@ def _frames_dropped(s: Session) -> str:
     first HEALTH, before the second HEALTH's Q: the second SAMPLE after it) on any link, and
     on a link that cannot damage bytes at least the ones missing that must have been (from
     the first HEALTH's Q to the last SAMPLE before the second), the gaps summed."""
+    if s.minor < 4:
+        raise NotApplicable(f"a 1.{s.minor} device (1.4 said exactly what frames_dropped counts)")
     log = s.obs.log
     runs, last = s.derived("health_runs", _health_runs)
     judged = 0
@@ -2982,6 +3078,44 @@ def _frames_dropped(s: Session) -> str:
     return (f"{judged} pairs of HEALTHs: frames_dropped's growth within the seqs missing "
             + ("and at least those that must have been dropped (a link that loses nothing)"
                if s.byte_exact else "(a link that may lose frames: its upper bound only)"))
+
+
+def _first_counts(s: Session, runs, last: dict[int, int | None]) -> None:
+    """S6.3.2 (1.4, review 101's M4): the counters start at 0 at a boot (S6.2.4), so in a boot
+    seen from its BOOT INFO the first HEALTH, no RESET_COUNTERS before it, counts
+    `frames_sent` + `frames_dropped` = the SAMPLEs handled since the reset: at least the last
+    SAMPLE before it `seq` + 1, at most its *Q*'s `seq` (S7.6: none produced at or after that
+    one was handled when it was queued), and at most one a tick of the ticks since the reset
+    (its `t_us` / tick, S6.1.2.exact): a device that keeps `seq` across a reset, or counts
+    drops it never had, breaks it."""
+    if s.minor < 4:
+        return
+    log, boots = s.obs.log, _boots(s)
+    # the boots seen from their BOOT INFO (1.4: by its info_kind), by the boot of the first
+    # SAMPLE after it
+    began = {boots.of[k0]: k for k, k0 in s.derived("boot_infos", _boot_infos)}
+    for run in runs:
+        if not run:
+            continue
+        j, h = run[0]
+        b = boots.of[j]
+        start = began.get(b)
+        if start is None or last[j] is None or any(
+                _is_ack(x.event, MsgType.RESET_COUNTERS) for x in log[start:j]):
+            continue
+        if any(x.event.ok and x.event.type is MsgType.HEALTH and boots.of[k] == b
+               for k, x in enumerate(log[start:j], start=start)):
+            continue    # not the boot's first HEALTH (an earlier one left out of the runs)
+        made = h.fields["frames_sent"] + h.fields["frames_dropped"]
+        least = log[last[j]].event.fields["seq"] + 1
+        q = _q_at(s, j)
+        most = min(log[q].event.fields["seq"] if q is not None else WRAP32,
+                   round(h.fields["t_us"] / s.tick_us) + 1)
+        expect(least <= made <= most,
+               f"the boot's first HEALTH (t_us {h.fields['t_us']}) counts frames_sent + "
+               f"frames_dropped {made}, but the counters start at 0 at the boot: at least "
+               f"{least} (the seq of the SAMPLE before it, + 1) and at most {most} (its Q's seq, "
+               "or one a tick since the reset) (S6.3.2, S6.2.4)")
 
 
 def _late_us(s: Session, j: int) -> int | None:
@@ -3310,6 +3444,15 @@ def _reset(s: Session) -> str:
            f"read_errors {[x['read_errors'] for x in h['sensors']]}, reinits "
            f"{[x['reinits'] for x in h['sensors']]} in {elapsed:.0f} ticks since the command "
            "(S6.3.1: it sets them all to 0)")
+    # review 101's M3: tx_bytes_dropped counts only frames built since the reset: SAMPLEs,
+    # periodic HEALTHs and the answers of the two commands, each at most the largest frame
+    n = s.info["n"]
+    largest = max(_info_payload(s.minor, n), 20 + 10 * n, 29 + 6 * n) + 6
+    frames_made = frames + elapsed / s.info["tick_hz"] + 1 + 4
+    expect(h["tx_bytes_dropped"] <= frames_made * largest,
+           f"tx_bytes_dropped {h['tx_bytes_dropped']} in the HEALTH after RESET_COUNTERS, more "
+           f"than the {frames_made:.0f} frames of at most {largest} wire bytes built in the "
+           f"{elapsed:.0f} ticks since the command (S6.3.1: it sets it to 0)")
     # the first SAMPLE after the ACK (at a low frame_hz it may come after the HEALTH: its
     # frames_sent 0 is then right, device 9's F2)
     later, _ = s.obs.find(i + 1, lambda e: e.type is MsgType.SAMPLE, "SAMPLE after the ACK")
@@ -3394,6 +3537,9 @@ def _host_type(e: Event) -> str:
 
 @check("S1.4", "device_types", "the device sends device message types only")
 def _device_types(s: Session) -> str:
+    if s.minor < 4:
+        # review 96's L6: the host-record range 0x40..0x7F is 1.4's (S1.4, S5.2)
+        raise NotApplicable(f"a 1.{s.minor} device (1.4 reserved 0x40..0x7F for host records)")
     bad = [(k, what) for k, x in enumerate(s.obs.log) if (what := _host_type(x.event))]
     # S3.2.crc's count (review 93's H1): line damage passes a CRC-16 once in 65536 damaged
     # frames, so 3 or more CRC-valid frames of a host's type, more than 1 % of the damaged

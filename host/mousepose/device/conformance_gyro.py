@@ -7,7 +7,8 @@ from __future__ import annotations
 
 from ..protocol import (GST_FAULT, GST_MISSING, GST_OK, GST_REINIT, GST_STUCK, GyroChip)
 from .conformance import (COVERED_ELSEWHERE, NOT_CHECKABLE, SEQ_MOD, WRAP32, MsgType, NotApplicable,
-                          Session, _answer_info, _same_boot_runs, _stream, check, expect)
+                          Session, _answer_info, _one_tick, _same_boot_runs, _stream, check,
+                          expect)
 
 READING_MAX = 32768            # S6.1.9.3: a reading is an i16
 CHIP_STARTUP_US = 30_000       # the fastest start-up of a known chip (MPU-6050, datasheet 6.1)
@@ -36,8 +37,13 @@ COVERED_ELSEWHERE.update({
 })
 
 
-def _blocks(s: Session):
-    smp = [e for e in _stream(s).samples if "gyro" in e.fields]
+def _blocks(s: Session, every: bool = False):
+    """The SAMPLEs with a gyro block: of the stream window, or (``every``) of the whole log,
+    for the rules every SAMPLE keeps (review 97's M5: a block left off the SAMPLEs around
+    the suite's commands)."""
+    _stream(s)
+    smp = [e for e in (s.obs.ok(MsgType.SAMPLE) if every else _stream(s).samples)
+           if "gyro" in e.fields]
     if not smp:
         raise NotApplicable("no SAMPLE with a gyro block (INFO gyro "
                             f"{s.info.get('gyro', 0)})")
@@ -58,7 +64,8 @@ def _d(a, b, key) -> int:
 
 @check("S6.1.9.1", "block", "SAMPLEs carry the gyro block exactly when INFO says gyro 1")
 def _block(s: Session) -> str:
-    smp = _stream(s).samples
+    _stream(s)
+    smp = s.obs.ok(MsgType.SAMPLE)      # review 97's M5: every SAMPLE of the log
     want = s.info.get("gyro", 0) == 1
     if not want and s.minor > 4:
         # S6.1.9.1: a later minor that appends SAMPLE fields sends the block on every device,
@@ -77,24 +84,37 @@ def _block(s: Session) -> str:
             f"{'each with' if want else 'none with'} the 13-byte block")
 
 
-@check("S6.1.9.2", "held", "the sums hold while no chip answers")
+@check("S6.1.9.2", "held", "the sums hold while no reading is summed")
 def _held(s: Session) -> str:
     held = 0
-    for a, b in _gyro_pairs(_blocks(s)):
-        ga, gb = a.fields["gyro"]["status"], b.fields["gyro"]["status"]
-        span_us = (b.fields["t_us"] - a.fields["t_us"]) % WRAP32
-        # no chip answered at the end of a's interval, none is summing in b's: a chip found in
-        # it could not have started up (CHIP_STARTUP_US) before it ended
-        if (ga & GST_MISSING and gb & GST_MISSING and not gb & (GST_OK | GST_REINIT)
-                and span_us < CHIP_STARTUP_US):
+    for run in _same_boot_runs(s, _blocks(s)):
+        found = False       # a summed reading earlier in the boot (S6.1.9 REINIT)
+        for a, b in _gyro_pairs(run):
+            ga, gb = a.fields["gyro"]["status"], b.fields["gyro"]["status"]
+            found |= bool(ga & (GST_OK | GST_REINIT))
+            span_us = (b.fields["t_us"] - a.fields["t_us"]) % WRAP32
+            # no chip answered at the end of a's interval, none is summing in b's: a chip
+            # found in it could not have started up (CHIP_STARTUP_US) before it ended
+            missing = (ga & GST_MISSING and gb & GST_MISSING and not gb & (GST_OK | GST_REINIT)
+                       and span_us < CHIP_STARTUP_US)
+            # review 97's H1: b FAULT without REINIT summed nothing when its interval is one
+            # tick (FAULT: a tick summed none), or when a ended FAULT without REINIT after
+            # the chip had summed in this boot (any summed reading after that fault would
+            # be a REINIT, S6.1.9's "exactly")
+            fault = gb & GST_FAULT and not gb & (GST_OK | GST_REINIT) and (
+                _one_tick(s, a, b) or (found and ga & GST_FAULT
+                                       and not ga & (GST_OK | GST_REINIT)))
+            if not (missing or fault):
+                continue
             moved = [k for k in ("x_sum", "y_sum", "z_sum") if _d(a, b, k)]
             expect(not moved, f"{', '.join(moved)} moved by "
                               f"{[_d(a, b, k) for k in moved]} at seq {b.fields['seq']} with "
-                              f"no chip (status {gb:#04x})")
+                              f"no reading summed (status {gb:#04x} after {ga:#04x})")
             held += 1
     if not held:
-        raise NotApplicable("no interval without a chip (MISSING) during the check")
-    return f"{held} intervals with no chip (MISSING), the sums held"
+        raise NotApplicable("no interval that summed no reading (MISSING, or FAULT without "
+                            "REINIT after FAULT) during the check")
+    return f"{held} intervals that summed no reading, the sums held"
 
 
 @check("S6.1.9.3", "wrap", "per interval, each sum moves by at most one i16 reading per tick")
@@ -119,9 +139,17 @@ def _wrap(s: Session) -> str:
 @check("S6.1.9.4", "ok_fault", "gyro status: exactly one of OK and FAULT, reserved bits 0")
 def _ok_fault(s: Session) -> str:
     seen = set()
-    for e in _blocks(s):
+    prev = None
+    for e in _blocks(s, every=True):
         st = e.fields["gyro"]["status"]
         seq = e.fields["seq"]
+        # review 97's M3: REINIT with FAULT needs a tick that summed none and a later one
+        # that summed (S6.1.9.4): two ticks, so never in an interval of one (review 100's
+        # M2: by the SAMPLEs' own step)
+        one = prev is not None and _one_tick(s, prev, e)
+        prev = e
+        expect(not (one and st & GST_FAULT and st & GST_REINIT),
+               f"status {st:#04x} at seq {seq}: FAULT with REINIT in an interval of one tick")
         expect(bool(st & GST_OK) != bool(st & GST_FAULT), f"status {st:#04x} at seq {seq}: "
                                                           "OK and FAULT both set or both clear")
         expect(not st & 0xC0, f"status {st:#04x} at seq {seq}: reserved bits 6-7 set")
@@ -199,44 +227,71 @@ def _summing_without_chip(s: Session) -> None:
            "built would show FAULT in one of them)")
 
 
-@check("S6.1.9.8", "info", "INFO's gyro fields name a known chip, its range and read rate")
-def _info(s: Session) -> str:
-    f = s.info
+def _gyro_field_errors(f: dict) -> list[str]:
+    """S6.1.9.8: what is wrong with one INFO's gyro fields (none: [])."""
     if f.get("gyro", 0) == 0:
         bad = [k for k in GYRO_INFO if f.get(k, 0)]
-        expect(not bad, f"INFO gyro 0 but {', '.join(f'{k} {f[k]}' for k in bad)}")
-        return "no gyro: every gyro field 0"
-    expect(f["gyro"] == 1, f"INFO gyro {f['gyro']}: want 0 or 1")
-    expect(f["gyro_read_hz"] == f["tick_hz"], f"gyro_read_hz {f['gyro_read_hz']}, tick_hz "
-                                              f"{f['tick_hz']}: one reading per tick")
+        return [f"INFO gyro 0 but {', '.join(f'{k} {f[k]}' for k in bad)}"] if bad else []
+    if f["gyro"] != 1:
+        return [f"INFO gyro {f['gyro']}: want 0 or 1"]
+    out = []
+    if f["gyro_read_hz"] != f["tick_hz"]:
+        out.append(f"gyro_read_hz {f['gyro_read_hz']}, tick_hz {f['tick_hz']}: one reading per tick")
     chip = f["gyro_chip"]
     if chip == 0:
         bad = [k for k in ("gyro_addr", "gyro_range_dps", "gyro_lsb_per_dps_x1000",
                            "gyro_odr_hz", "gyro_lpf_hz") if f[k]]   # S6.1.9.8: 0 while none
-        expect(not bad, f"no chip found, but {', '.join(f'{k} {f[k]}' for k in bad)}")
-        if s.obs is not None:
-            _summing_without_chip(s)
-        return f"gyro build, no chip found (last WHO_AM_I {f['gyro_who_am_i']:#04x})"
-    expect(chip in CHIPS or chip == GyroChip.OTHER, f"gyro_chip {chip}: not a chip of S6.1.9.8")
+        if bad:
+            out.append(f"no chip found, but {', '.join(f'{k} {f[k]}' for k in bad)}")
+        return out
+    if chip not in CHIPS and chip != GyroChip.OTHER:
+        return out + [f"gyro_chip {chip}: not a chip of S6.1.9.8"]
     if chip == GyroChip.OTHER:   # S6.1.9.8 (1.4): its own chip, the fields as configured
         bad = [k for k in ("gyro_addr", "gyro_range_dps", "gyro_lsb_per_dps_x1000",
                            "gyro_odr_hz", "gyro_lpf_hz") if not f[k]]
-        expect(not bad and f["gyro_addr"] < 128, f"gyro_chip 255 (another chip) with "
-               f"{', '.join(f'{k} {f[k]}' for k in bad) or 'gyro_addr ' + str(f['gyro_addr'])}")
-        return (f"another chip (WHO_AM_I {f['gyro_who_am_i']:#04x}) at {f['gyro_addr']:#04x}, "
-                f"+-{f['gyro_range_dps']} dps, {f['gyro_lsb_per_dps_x1000'] / 1000:g} LSB/dps")
+        if bad or f["gyro_addr"] >= 128:
+            out.append(f"gyro_chip 255 (another chip) with "
+                       f"{', '.join(f'{k} {f[k]}' for k in bad) or 'gyro_addr ' + str(f['gyro_addr'])}")
+        return out
     addrs, who, lsb = CHIPS[GyroChip(chip)]
     name = GyroChip(chip).name
-    expect(f["gyro_addr"] in addrs, f"{name} at address {f['gyro_addr']:#04x}: want one of "
-                                    f"{[hex(a) for a in addrs]}")
-    expect(f["gyro_who_am_i"] == who, f"{name} with WHO_AM_I {f['gyro_who_am_i']:#04x}, "
-                                      f"want {who:#04x}")
-    expect(lsb.get(f["gyro_range_dps"]) == f["gyro_lsb_per_dps_x1000"],
-           f"{name} at +-{f['gyro_range_dps']} dps with {f['gyro_lsb_per_dps_x1000']} LSB per 1000 dps: want "
-           f"{lsb.get(f['gyro_range_dps'], 'a range of ' + str(sorted(lsb)))}")
+    if f["gyro_addr"] not in addrs:
+        out.append(f"{name} at address {f['gyro_addr']:#04x}: want one of {[hex(a) for a in addrs]}")
+    if f["gyro_who_am_i"] != who:
+        out.append(f"{name} with WHO_AM_I {f['gyro_who_am_i']:#04x}, want {who:#04x}")
+    if lsb.get(f["gyro_range_dps"]) != f["gyro_lsb_per_dps_x1000"]:
+        out.append(f"{name} at +-{f['gyro_range_dps']} dps with {f['gyro_lsb_per_dps_x1000']} LSB "
+                   f"per 1000 dps: want {lsb.get(f['gyro_range_dps'], 'a range of ' + str(sorted(lsb)))}")
     # S6.1.9.8 states the bandwidth the chip is configured with and sets no rule against its
     # output rate (device 11's 100 Hz MPU-6050 build: 98 Hz at 100 Hz, S6.1.9.5's own values)
-    expect(f["gyro_lpf_hz"] > 0, f"{name} with low-pass 0 Hz: a found chip states its bandwidth")
+    if f["gyro_lpf_hz"] <= 0:
+        out.append(f"{name} with low-pass 0 Hz: a found chip states its bandwidth")
+    return out
+
+
+@check("S6.1.9.8", "info", "INFO's gyro fields name a known chip, its range and read rate")
+def _info(s: Session) -> str:
+    f = s.info
+    bad = _gyro_field_errors(f)
+    expect(not bad, "; ".join(bad))
+    # review 97's M2: every INFO of the log (a BOOT INFO too), not only the one judged
+    if s.obs is not None:
+        others = [(k, x.event) for k, x in enumerate(s.obs.log) if x.event.ok
+                  and x.event.type is MsgType.INFO and "gyro_chip" in x.event.fields]
+        wrong = [(k, _gyro_field_errors(e.fields)) for k, e in others]
+        wrong = [(k, w) for k, w in wrong if w]
+        expect(not wrong, f"{len(wrong)} INFOs with wrong gyro fields, e.g. at log index "
+                          f"{wrong[0][0] if wrong else 0}: {'; '.join(wrong[0][1]) if wrong else ''}")
+    if f.get("gyro", 0) == 0:
+        return "no gyro: every gyro field 0"
+    if f["gyro_chip"] == 0:
+        if s.obs is not None:
+            _summing_without_chip(s)
+        return f"gyro build, no chip found (last WHO_AM_I {f['gyro_who_am_i']:#04x})"
+    if f["gyro_chip"] == GyroChip.OTHER:
+        return (f"another chip (WHO_AM_I {f['gyro_who_am_i']:#04x}) at {f['gyro_addr']:#04x}, "
+                f"+-{f['gyro_range_dps']} dps, {f['gyro_lsb_per_dps_x1000'] / 1000:g} LSB/dps")
+    name = GyroChip(f["gyro_chip"]).name
     return (f"{name} at {f['gyro_addr']:#04x}, +-{f['gyro_range_dps']} dps, "
             f"{f['gyro_lsb_per_dps_x1000'] / 1000:g} LSB/dps, {f['gyro_read_hz']} readings/s, "
             f"ODR {f['gyro_odr_hz']} Hz, low-pass {f['gyro_lpf_hz']} Hz")
