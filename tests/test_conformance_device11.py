@@ -941,3 +941,77 @@ def test_a_boots_first_counts_and_counters_start_at_0():
     assert "pairs" in _health(boot(0))
     with pytest.raises(_Fail, match="the boot's first HEALTH .* counts frames_sent \\+ frames_dropped 3999"):
         _health(boot(0, seq0=3000, dropped=3000))
+
+
+def test_counts_and_sums_are_bounded_across_a_lost_sample_and_answers_come_once():
+    # S6.1.6, S6.1.9.3, S8.1 (1.4, review 105's H1 and M5): a SAMPLE after a counted drop
+    # moves at most 128 counts a tick of its t_us step; two ACKs of one tag and cmd in a
+    # row answer one command twice
+    from mousepose.device.conformance import _answered_once, _bounded
+    from mousepose.protocol import MsgType, ST_MOTION, ST_OK
+    from mousepose.protocol.stream import Event, Status
+    from test_conformance_device9 import _sample, _session
+
+    smp = [_sample(k, 1000 * (k + 5), (ST_OK | ST_MOTION, 10 * k)) for k in range(20)]
+    assert "intervals" in _bounded(_session(smp[:10] + smp[11:], frame_hz=1000))
+    jump = [_sample(k, 1000 * (k + 5), (ST_OK | ST_MOTION, 10 * k + (1_000_000 if k > 10 else 0)))
+            for k in range(20)]
+    with pytest.raises(_Fail, match="moved 1000020 on x at seq 11, in an interval of 2 ticks"):
+        _bounded(_session(jump[:10] + jump[11:], frame_hz=1000))
+
+    def ack(tag):
+        return Event(Status.OK, 0, 0, b"", MsgType.ACK, {"tag": tag, "cmd": int(MsgType.PING),
+                                                         "value": 0}, version=0x14)
+    assert "none a second" in _answered_once(_session(smp[:3] + [ack(5), ack(6)] + smp[3:]))
+    with pytest.raises(_Fail, match="1 commands answered twice, e.g. tag 5"):
+        _answered_once(_session(smp[:3] + [ack(5)] + smp[3:5] + [ack(5)] + smp[5:]))
+
+
+def test_an_overrun_burst_in_one_second_fails_though_the_mean_is_low():
+    # S6.1.2.exact (1.4, review 105's M8): at most 10 overrun ticks in any 1000 consecutive
+    # ticks at 1 kHz, each counted: 12 in one second FAIL, the same 12 spread over 3 s pass
+    from mousepose.device.conformance import _t_us
+    from mousepose.protocol import ST_OK
+    from test_conformance_device9 import _health, _sample, _session
+
+    def stream(every):
+        out, t, over = [], 5000, 0
+        for k in range(3600):
+            if k % every == 0 and 0 < k and over < 12:
+                t, over = t + 1000, over + 1
+            out.append(_sample(k, t, (ST_OK, 0)))
+            if k == 3599:
+                h = _health(t, t // 1000 - over)
+                h.fields["tick_overruns"] = over
+                out.append(h)
+            t += 1000
+        h0 = _health(4000, 4)
+        return _session([h0] + out, frame_hz=1000)
+
+    assert "exact and on the tick grid" in _t_us(stream(250))
+    with pytest.raises(_Fail, match="12 overrun ticks .* more than the 10"):
+        _t_us(stream(50))
+
+
+def test_damaged_frames_all_of_one_kind_none_whole_are_the_devices():
+    # S3.2.crc (1.4, review 105's M6): on a link that may damage bytes, every HEALTH with a
+    # wrong CRC and no HEALTH whole: line damage does not pick one kind of frame
+    from cobs import cobs
+    from mousepose.device.conformance import _crc_whole_run
+    from mousepose.protocol import MsgType, ST_OK, decode_bytes, encode_frame
+    from test_conformance_device9 import _health, _sample, _session
+
+    wire = b""
+    for k in range(300):
+        wire += encode_frame(MsgType.SAMPLE, {"seq": k, "t_us": 1000 * (k + 5), "n": 1,
+                                              "sensors": [{"status": ST_OK, "x_counts": 0,
+                                                           "y_counts": 0, "quality": 40}]})
+        if k % 100 == 99:
+            h = _health(1000 * (k + 5), k + 5).fields
+            body = bytearray(cobs.decode(encode_frame(MsgType.HEALTH, h)[:-1]))
+            body[-1] ^= 0x40
+            wire += cobs.encode(bytes(body)) + b"\x00"
+    events, _ = decode_bytes(wire)
+    s = _session(events, frame_hz=1000)
+    with pytest.raises(_Fail, match="all 3 damaged frames are HEALTHs, 0.00%"):
+        _crc_whole_run(s)

@@ -323,6 +323,10 @@ void app_poll(void)
     if (cpi_done) {
         app.cpi_done = false;
         answer(&app.cpi_cmd, sampler_cpi(&app.sampler));
+        if (newer) { /* produced at the old rate: before a held SET_FRAME_RATE's ACK (S8.4) */
+            send_sample();
+            newer = false;
+        }
         /* the commands that came meanwhile, in order, until one waits again */
         uint8_t k = 0;
         while (k < app.n_deferred && !app.cpi_pending) {
@@ -330,9 +334,6 @@ void app_poll(void)
         }
         memmove(app.deferred, app.deferred + k, (app.n_deferred - k) * sizeof app.deferred[0]);
         app.n_deferred = (uint8_t)(app.n_deferred - k);
-    }
-    if (newer) {
-        send_sample();
     }
     if (health_due && app.health_due) { /* a deferred RESET_COUNTERS may have sent it */
         app.health_due = false;

@@ -1515,6 +1515,12 @@ def _garbage_stream(s: Session) -> str:
     base = s.obs.ok(MsgType.SAMPLE, max(0, start - 200), start - 1)[-1:]
     if base and smp and (smp[0].fields["seq"] - base[0].fields["seq"]) % SEQ_MOD < SEQ_MOD // 2:
         smp = base + smp     # counted from the newest SAMPLE before the garbage
+    if len(_same_boot_runs(s, smp)) > 1:
+        # a reboot in the window (the CI run of 7298548 under load: the virtual rig's reset
+        # fell in it): seq and t_us restart, so steps across it say nothing of sampling;
+        # the boot is S6.2.1.boot_info's to judge
+        raise _Inconclusive("a reboot in the window (S6.2.4): the SAMPLE steps across it are "
+                            "not sampling's; rerun to judge it")
     gaps = _steps(smp)
     # the SAMPLEs produced, by seq: the garbage's NAKs may make a device on a slow line drop
     # SAMPLEs and count them (S7.5, device 11's 9600-baud b33; a gap no counter accounts for
@@ -1732,7 +1738,7 @@ def _t_us(s: Session) -> str:
                     + f" (want {s.period_us:g} us a seq step"
                     + (", exactly: S6.1.2.exact)" if s.minor >= 4 else ")"))
     if s.minor >= 4:
-        over = _overruns_summed(s, long_steps)
+        over = _overruns_summed(s, long_steps) or _overrun_burst(s, long_steps)
         expect(not over, over)
     off = _off_grid(s, _stream(s)) if s.minor >= 4 else []
     expect(not off, f"{len(off)} SAMPLEs off the HEALTHs' tick grid, e.g. " + ", ".join(off[:2])
@@ -1768,6 +1774,26 @@ def _overruns_summed(s: Session, steps: list[tuple[Event, Event, int]]) -> str:
                         f"are long by {sum(inside)} ticks together, but tick_overruns grew by "
                         f"{grew} (S6.1.2.exact: a step is long only by the overrun ticks HEALTH "
                         "counts; the steps summed)")
+    return ""
+
+
+def _overrun_burst(s: Session, steps: list[tuple[Event, Event, int]]) -> str:
+    """S6.1.2.exact (1.4, review 105's M8): at most floor(W / 100) overrun ticks in every
+    stretch of W = max(tick_hz, 100) consecutive ticks; the overrun ticks of the steps (seq
+    one apart) that lie inside one such stretch, summed, show a burst the mean hides. ''
+    when none breaks it, else what does."""
+    hz = s.info["tick_hz"]
+    w = max(hz, 100)
+    allowed = w // 100
+    w_us = w * s.tick_us
+    for a, _b, _o in steps:
+        t0 = a.fields["t_us"]
+        inside = [o for x, y, o in steps if (x.fields["t_us"] - t0) % WRAP32 < WRAP32 // 2
+                  and (y.fields["t_us"] - t0) % WRAP32 <= w_us]
+        if sum(inside) > allowed:
+            return (f"{sum(inside)} overrun ticks in the {len(inside)} long SAMPLE steps within "
+                    f"{w} ticks from t_us {t0}: more than the {allowed} S6.1.2.exact allows in "
+                    f"any {w} consecutive ticks")
     return ""
 
 
@@ -2392,7 +2418,9 @@ def _bounded(s: Session) -> str:
     for run in _same_boot_runs(s, _stream(s).samples):
         for a, b in zip(run, run[1:]):
             seq = b.fields["seq"]
-            if (seq - a.fields["seq"]) % SEQ_MOD != 1:
+            # review 105's H1: across lost SAMPLEs too (seq any step): at most one read a tick
+            # of the t_us step whatever the lost ones held
+            if (seq - a.fields["seq"]) % SEQ_MOD >= SEQ_MOD // 2:
                 continue
             reads = max(1, round(((b.fields["t_us"] - a.fields["t_us"]) % WRAP32) / s.tick_us))
             for i, (x, y) in enumerate(zip(a.fields["sensors"], b.fields["sensors"])):
@@ -3109,8 +3137,12 @@ def _first_counts(s: Session, runs, last: dict[int, int | None]) -> None:
         made = h.fields["frames_sent"] + h.fields["frames_dropped"]
         least = log[last[j]].event.fields["seq"] + 1
         q = _q_at(s, j)
-        most = min(log[q].event.fields["seq"] if q is not None else WRAP32,
-                   round(h.fields["t_us"] / s.tick_us) + 1)
+        if q is None:
+            continue    # the SAMPLE that bounds its queuing instant is not logged yet
+        # review 104's H1: its counters are those when it is queued, after its t_us when the
+        # main loop is late, but before Q was produced: at most Q's seq, and one a tick of
+        # the ticks before Q's
+        most = min(log[q].event.fields["seq"], round(log[q].event.fields["t_us"] / s.tick_us))
         expect(least <= made <= most,
                f"the boot's first HEALTH (t_us {h.fields['t_us']}) counts frames_sent + "
                f"frames_dropped {made}, but the counters start at 0 at the boot: at least "
@@ -3506,6 +3538,27 @@ def _answer_info_kind(s: Session) -> str:
     return f"{n} GET_INFOs, each answered by an INFO with info_kind 1 and its tag"
 
 
+def _answered_once(s: Session) -> str:
+    """S8.1 (1.4, review 105's M5): exactly one ACK or NAK per command: two answers with one
+    tag (not 0) and one `cmd`, no other tagged answer between them, answer one command twice
+    (the suite gives every command, a resend too, its own tag)."""
+    last = None
+    twice = []
+    for k, x in enumerate(s.obs.log):
+        e = x.event
+        if not (e.ok and e.type in (MsgType.ACK, MsgType.NAK)) or e.fields["tag"] == 0:
+            continue
+        key = (e.fields["tag"], e.fields["cmd"])
+        if last is not None and last[0] == key:
+            twice.append((k, key))
+        last = (key, k)
+    expect(not twice, f"{len(twice)} commands answered twice, e.g. tag {twice[0][1][0] if twice else 0} "
+                      f"cmd {twice[0][1][1] if twice else 0:#04x} again at log index "
+                      f"{twice[0][0] if twice else 0} (S8.1: exactly one ACK or NAK)")
+    n = sum(1 for x in s.obs.log if x.event.ok and x.event.type in (MsgType.ACK, MsgType.NAK))
+    return f"{n} answers, none a second answer to one command"
+
+
 # Judged over the whole log, so they run last: every boot and INFO of the run is in it.
 check("S6.2.1", "boot_info", "a BOOT INFO before the first SAMPLE of every boot (S6.2.4)")(
     _boot_first)
@@ -3517,6 +3570,8 @@ check("S6.2.1", "answer_info", "the INFO answering GET_INFO has info_kind 1 and 
     _answer_info_kind)
 check("S8.1", "answer_time", "every answer within 500 ms of device time (by the SAMPLEs before it)")(
     _answer_time)
+check("S8.1", "answered_once", "every command answered by one ACK or NAK, not two")(
+    _answered_once)
 
 
 def _host_type(e: Event) -> str:
@@ -3611,11 +3666,15 @@ def _crc_whole_run(s: Session) -> str:
         except (cobs.DecodeError, IndexError):
             pass
     total = sum(wire_bytes.values()) or 1
-    if len(kinds) >= 3 and len(set(kinds)) == 1 and kinds[0] in wire_bytes:
+    if len(kinds) >= 3 and len(set(kinds)) == 1 and (kinds[0] in wire_bytes
+                                                     or is_device_frame(kinds[0])):
+        # review 105's M6: a kind of which no frame arrived whole (every HEALTH damaged) has
+        # no share of the line's good bytes at all: the device's, not the line's
         kind = kinds[0]
-        share = wire_bytes[kind] / total
+        share = wire_bytes.get(kind, 0) / total
+        name = MsgType(kind).name if kind in MsgType._value2member_map_ else f"type {kind:#04x}"
         expect(share ** len(kinds) > 1e-6,
-               f"all {len(bad)} damaged frames are {MsgType(kind).name}s, {share:.2%} of the "
+               f"all {len(bad)} damaged frames are {name}s, {share:.2%} of the "
                "stream's bytes: the device, not the line")
     raise _Inconclusive(f"{len(bad)} of {len(bad) + len(ok)} frames damaged, spread over the "
                         "stream: line damage? rerun on a clean line")
@@ -3705,14 +3764,29 @@ class Report:
         return sum(r.verdict is Verdict.FAIL for r in self.results)
 
 
-def _verdict_on_fail(s: Session, start: int, evidence: str) -> tuple[Verdict, str]:
-    """A failure seen while the line damaged frames in the check's window is inconclusive."""
+# the clauses whose checks judge a command's answer or effect, which a reboot during them cuts
+COMMAND_CLAUSES = frozenset({"S2.3", "S2.7", "S2.8", "S3.3", "S3.4", "S5.1", "S5.2", "S5.4",
+                             "S6.3.1", "S8.1", "S8.2", "S8.3", "S8.4"})
+
+
+def _verdict_on_fail(s: Session, start: int, evidence: str,
+                     clause: str = "") -> tuple[Verdict, str]:
+    """A failure seen while the line damaged frames in the check's window is inconclusive,
+    and (1.4) one that the device's reboot during the check's own commands cut."""
     damaged = set()
     for a, b in [(start, len(s.obs.log))] + s.used:
         damaged |= {id(e) for e in s.obs.damaged(a, b)}
     if damaged:
         return Verdict.INCONCLUSIVE, (f"{evidence} -- but {len(damaged)} frames were damaged on "
                                       "the line in the check's window (line fault?)")
+    # S10.1 (1.4): a reboot during the check (the CI run of 7298548 under load: the virtual
+    # rig's reset fell in S8.2.sampling_on's window, then in S8.3.oversize's) loses what the
+    # device held, a command or a stream's phase: the boot is S6.2.1.boot_info's to judge
+    reboot = [at for at, _why, _last in _boots(s).starts if start <= at < len(s.obs.log)]
+    if reboot and clause in COMMAND_CLAUSES:  # the stream checks judge each boot apart
+        return Verdict.INCONCLUSIVE, (f"{evidence} -- but the device rebooted during the check "
+                                      f"(a boot begins at log index {reboot[0]}, S6.2.4): a reset "
+                                      "loses what it held; rerun to judge this check")
     return Verdict.FAIL, evidence
 
 
@@ -3844,7 +3918,7 @@ def run_checks(link: DeviceLink, only: list[str] | None = None, seconds: float =
         except _Inconclusive as exc:
             verdict, evidence = Verdict.INCONCLUSIVE, str(exc)
         except (_Fail, DeviceError) as exc:
-            verdict, evidence = _verdict_on_fail(session, start, str(exc))
+            verdict, evidence = _verdict_on_fail(session, start, str(exc), c.clause)
         except LinkLost as exc:
             results.append(Result(c.id, c.clause, c.title, Verdict.INCONCLUSIVE,
                                   f"link lost: {exc}"))

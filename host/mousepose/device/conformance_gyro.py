@@ -50,13 +50,6 @@ def _blocks(s: Session, every: bool = False):
     return smp
 
 
-def _gyro_pairs(smp):
-    """Consecutive SAMPLEs (seq one apart) with blocks: (a, b)."""
-    for a, b in zip(smp, smp[1:]):
-        if (b.fields["seq"] - a.fields["seq"]) % SEQ_MOD == 1:
-            yield a, b
-
-
 def _d(a, b, key) -> int:
     d = (b.fields["gyro"][key] - a.fields["gyro"][key]) % WRAP32
     return d - WRAP32 if d >= WRAP32 // 2 else d
@@ -89,10 +82,19 @@ def _held(s: Session) -> str:
     held = 0
     for run in _same_boot_runs(s, _blocks(s)):
         found = False       # a summed reading earlier in the boot (S6.1.9 REINIT)
-        for a, b in _gyro_pairs(run):
+        for k in range(1, len(run)):
+            z, a, b = (run[k - 2] if k >= 2 else None), run[k - 1], run[k]
+            if (b.fields["seq"] - a.fields["seq"]) % SEQ_MOD != 1:
+                continue
             ga, gb = a.fields["gyro"]["status"], b.fields["gyro"]["status"]
             found |= bool(ga & (GST_OK | GST_REINIT))
-            span_us = (b.fields["t_us"] - a.fields["t_us"]) % WRAP32
+            # review 104's H2: a chip found in a's interval may sum in b's; found before a's
+            # interval and lost again (a's MISSING) it needs a new find there: so the span
+            # from the SAMPLE before a to b must be short of the 30 ms start-up
+            before = z if z is not None and (a.fields["seq"] - z.fields["seq"]) % SEQ_MOD == 1 \
+                else None
+            span_us = ((b.fields["t_us"] - before.fields["t_us"]) % WRAP32 if before is not None
+                       else WRAP32)
             # no chip answered at the end of a's interval, none is summing in b's: a chip
             # found in it could not have started up (CHIP_STARTUP_US) before it ended
             missing = (ga & GST_MISSING and gb & GST_MISSING and not gb & (GST_OK | GST_REINIT)
@@ -120,17 +122,21 @@ def _held(s: Session) -> str:
 @check("S6.1.9.3", "wrap", "per interval, each sum moves by at most one i16 reading per tick")
 def _wrap(s: Session) -> str:
     n, worst = 0, 0.0
-    for a, b in _gyro_pairs(_blocks(s)):
-        if not b.fields["gyro"]["status"] & GST_OK:
-            continue
-        ticks = round(((b.fields["t_us"] - a.fields["t_us"]) % WRAP32) / s.tick_us)
-        for k in ("x_sum", "y_sum", "z_sum"):
-            d = _d(a, b, k)
-            expect(abs(d) <= READING_MAX * ticks,
-                   f"{k} moved by {d} in {ticks} ticks at seq {b.fields['seq']}: more than "
-                   f"{READING_MAX} a reading (a sum narrower than 32 bits wrapped?)")
-            worst = max(worst, abs(d) / max(ticks, 1))
-        n += 1
+    for run in _same_boot_runs(s, _blocks(s)):
+        for a, b in zip(run, run[1:]):
+            # review 105's H1: across lost SAMPLEs too, and whatever the status says: at most
+            # one i16 reading a tick of the t_us step
+            if (b.fields["seq"] - a.fields["seq"]) % SEQ_MOD >= SEQ_MOD // 2:
+                continue
+            ticks = round(((b.fields["t_us"] - a.fields["t_us"]) % WRAP32) / s.tick_us)
+            for k in ("x_sum", "y_sum", "z_sum"):
+                d = _d(a, b, k)
+                expect(abs(d) <= READING_MAX * ticks,
+                       f"{k} moved by {d} in {ticks} ticks at seq {b.fields['seq']}: more than "
+                       f"{READING_MAX} a reading (a sum narrower than 32 bits wrapped?)")
+                if b.fields["gyro"]["status"] & GST_OK:
+                    worst = max(worst, abs(d) / max(ticks, 1))
+            n += bool(b.fields["gyro"]["status"] & GST_OK)
     if not n:
         raise NotApplicable("no interval with the gyro OK during the check")
     return f"{n} OK intervals, at most {worst:.0f} LSB a reading (limit {READING_MAX})"
