@@ -1015,3 +1015,22 @@ def test_damaged_frames_all_of_one_kind_none_whole_are_the_devices():
     s = _session(events, frame_hz=1000)
     with pytest.raises(_Fail, match="all 3 damaged frames are HEALTHs, 0.00%"):
         _crc_whole_run(s)
+
+
+def test_a_command_check_a_reboot_cut_is_inconclusive_and_run_again():
+    # S10.1 (1.4, the CI run of 7298548 and review 107's H2): a FAIL of a command clause
+    # whose own span holds a boot's start is INCONCLUSIVE and flagged for another try; a
+    # stream clause's FAIL stands (it judges each boot apart)
+    from mousepose.device.conformance import REBOOT_TRIES, Verdict, _verdict_on_fail
+    from mousepose.protocol import ST_OK
+    from test_conformance_device9 import _sample, _session
+
+    old = [_sample(k, 1000 * (k + 5), (ST_OK, 0)) for k in range(50)]
+    new = [_sample(k, 1000 * (k + 5), (ST_OK, 0)) for k in range(50)]
+    s = _session(old + [_boot_info_at(1000)] + new, frame_hz=1000)
+    s.byte_exact = True
+    verdict, evidence, again = _verdict_on_fail(s, 40, "no answer", "S8.3")
+    assert (verdict, again) == (Verdict.INCONCLUSIVE, True) and "rebooted during" in evidence
+    assert _verdict_on_fail(s, 40, "gap", "S6.1.1")[::2] == (Verdict.FAIL, False)
+    assert _verdict_on_fail(s, 60, "no answer", "S8.3")[::2] == (Verdict.FAIL, False)
+    assert REBOOT_TRIES == 3

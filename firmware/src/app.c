@@ -97,7 +97,8 @@ static struct {
     volatile uint32_t t_us;     /* of the newest tick */
     volatile bool cpi_pending;  /* main -> tick: a new cpi is queued, close the frame at its write */
     volatile bool cpi_done;     /* tick -> main: written, closing SAMPLE produced: ACK now */
-    uint16_t cpi_seq;           /* tick -> main (before cpi_done): the closing SAMPLE's seq */
+    volatile uint16_t cpi_seq;  /* tick -> main (before cpi_done): the closing SAMPLE's seq;
+                                 * volatile so its read stays after cpi_done's */
     mp_health_t health;         /* counters; the tick's are updated with interrupts on */
     /* tick -> main: the periodic HEALTH's clock and tick counters at the end of the tick it
      * is due in, however late the main loop queues it (spec S7.6: in the boot tick's phase) */
@@ -314,6 +315,7 @@ void app_poll(void)
      * both while this pass frames the SAMPLE before sends its HEALTH in the next pass */
     bool health_due = app.health_due;
     bool full = app.snap_full; /* read once: a SAMPLE produced after these reads waits a pass */
+    MP_BARRIER(); /* snap's seq is read after snap_full said it is complete */
     /* S8.4.cpi (a): no SAMPLE newer than the closing one before the ACK (a main loop a tick
      * late finds the next tick's SAMPLE waiting beside cpi_done): the ACK goes first then */
     bool newer = full && cpi_done && (uint16_t)(app.snap.seq - app.cpi_seq - 1u) < 0x8000u;

@@ -2828,6 +2828,19 @@ def _periodic_healths(s: Session) -> tuple[Window, list[tuple[int, Event]]]:
         s.stream = w = s.window(periods * HEALTH_PERIOD_US)
     s.health_waited = True       # once: the next checks judge the same window
     hs = _one_boot(s, _unsolicited_healths(s, w))
+    if len(hs) < 2:
+        # review 106's H2: a reboot in the window, or periodic HEALTHs dropped and counted
+        # (tx_bytes_dropped grew by one's wire bytes or more since the window's first HEALTH
+        # or the boot), leaves fewer than two to see without breaking S7.6
+        if any(w.start <= at < w.end for at, _why, _last in _boots(s).starts):
+            raise _Inconclusive(f"{len(hs)} unsolicited HEALTH of one boot in the window, and "
+                                "the device rebooted in it (S6.2.4)")
+        h, _ = s.health()
+        was = hs[0][1].fields["tx_bytes_dropped"] if hs else 0
+        if (h["tx_bytes_dropped"] - was) % WRAP32 >= 35 + 6 * s.info["n"]:
+            raise _Inconclusive(f"{len(hs)} unsolicited HEALTH of one boot in the window, and "
+                                f"tx_bytes_dropped grew by {(h['tx_bytes_dropped'] - was) % WRAP32} "
+                                "bytes meanwhile: periodic HEALTHs dropped and counted (S7.5)?")
     expect(len(hs) >= 2, f"{len(hs)} unsolicited HEALTH of one boot in {len(w.samples)} SAMPLEs")
     return w, hs
 
@@ -3142,7 +3155,9 @@ def _first_counts(s: Session, runs, last: dict[int, int | None]) -> None:
         # review 104's H1: its counters are those when it is queued, after its t_us when the
         # main loop is late, but before Q was produced: at most Q's seq, and one a tick of
         # the ticks before Q's
-        most = min(log[q].event.fields["seq"], round(log[q].event.fields["t_us"] / s.tick_us))
+        ticks_q = round(log[q].event.fields["t_us"] / s.tick_us)
+        # review 106's M1: Q's seq is u16; past 65536 frames it has wrapped: ticks alone
+        most = min(log[q].event.fields["seq"], ticks_q) if ticks_q < SEQ_MOD else ticks_q
         expect(least <= made <= most,
                f"the boot's first HEALTH (t_us {h.fields['t_us']}) counts frames_sent + "
                f"frames_dropped {made}, but the counters start at 0 at the boot: at least "
@@ -3539,14 +3554,18 @@ def _answer_info_kind(s: Session) -> str:
 
 
 def _answered_once(s: Session) -> str:
-    """S8.1 (1.4, review 105's M5): exactly one ACK or NAK per command: two answers with one
-    tag (not 0) and one `cmd`, no other tagged answer between them, answer one command twice
-    (the suite gives every command, a resend too, its own tag)."""
+    """S8.1 (1.4, review 105's M5): exactly one ACK or NAK per command: two ACKs with one tag
+    (not 0) and one `cmd`, no other tagged answer between them, answer one command twice
+    (the suite gives every command it sends, a resend too, its own tag; NAKs are left out:
+    a suite may send alike garbage frames, each rightly NAKed alike, review 106's M2)."""
     last = None
     twice = []
     for k, x in enumerate(s.obs.log):
         e = x.event
         if not (e.ok and e.type in (MsgType.ACK, MsgType.NAK)) or e.fields["tag"] == 0:
+            continue
+        if e.type is MsgType.NAK:
+            last = None
             continue
         key = (e.fields["tag"], e.fields["cmd"])
         if last is not None and last[0] == key:
@@ -3764,13 +3783,17 @@ class Report:
         return sum(r.verdict is Verdict.FAIL for r in self.results)
 
 
+REBOOT_TRIES = 3   # S10.1: a command check a reboot cut runs this many times in all
 # the clauses whose checks judge a command's answer or effect, which a reboot during them cuts
 COMMAND_CLAUSES = frozenset({"S2.3", "S2.7", "S2.8", "S3.3", "S3.4", "S5.1", "S5.2", "S5.4",
                              "S6.3.1", "S8.1", "S8.2", "S8.3", "S8.4"})
+# review 106's H4: the checks of other clauses whose verdict rests on a GET_INFO's answer
+COMMAND_IDS = frozenset({"S6.2.fields", "S6.2.1.answer_info", "S6.2.product_id1",
+                         "S6.2.product_id1_fault", "S6.1.9.8.info", "S6.1.8.garbage_resynced"})
 
 
-def _verdict_on_fail(s: Session, start: int, evidence: str,
-                     clause: str = "") -> tuple[Verdict, str]:
+def _verdict_on_fail(s: Session, start: int, evidence: str, clause: str = "",
+                     cid: str = "") -> tuple[Verdict, str, bool]:
     """A failure seen while the line damaged frames in the check's window is inconclusive,
     and (1.4) one that the device's reboot during the check's own commands cut."""
     damaged = set()
@@ -3778,16 +3801,17 @@ def _verdict_on_fail(s: Session, start: int, evidence: str,
         damaged |= {id(e) for e in s.obs.damaged(a, b)}
     if damaged:
         return Verdict.INCONCLUSIVE, (f"{evidence} -- but {len(damaged)} frames were damaged on "
-                                      "the line in the check's window (line fault?)")
+                                      "the line in the check's window (line fault?)"), False
     # S10.1 (1.4): a reboot during the check (the CI run of 7298548 under load: the virtual
     # rig's reset fell in S8.2.sampling_on's window, then in S8.3.oversize's) loses what the
     # device held, a command or a stream's phase: the boot is S6.2.1.boot_info's to judge
     reboot = [at for at, _why, _last in _boots(s).starts if start <= at < len(s.obs.log)]
-    if reboot and clause in COMMAND_CLAUSES:  # the stream checks judge each boot apart
+    # (the stream checks judge each boot apart)
+    if reboot and (clause in COMMAND_CLAUSES or cid in COMMAND_IDS):
         return Verdict.INCONCLUSIVE, (f"{evidence} -- but the device rebooted during the check "
                                       f"(a boot begins at log index {reboot[0]}, S6.2.4): a reset "
-                                      "loses what it held; rerun to judge this check")
-    return Verdict.FAIL, evidence
+                                      "loses what it held"), True
+    return Verdict.FAIL, evidence, False
 
 
 def _handshake(obs: Observer, attempts: int = 3) -> Event:
@@ -3904,26 +3928,39 @@ def run_checks(link: DeviceLink, only: list[str] | None = None, seconds: float =
     obs.cpi_answer_us = cpi_answer_us(info) + cpi_overrun_us(info)
     session.byte_exact = byte_exact
     results = []
+    lost = False
     for c in CHECKS:
         if not selected(c.id, only):
             continue
-        start = obs.mark()
-        session.used = []
-        try:
-            verdict, evidence = Verdict.PASS, c.fn(session)
-        except NotApplicable as exc:
-            verdict, evidence = Verdict.NA, str(exc)
-        except _Certain as exc:
-            verdict, evidence = Verdict.FAIL, str(exc)
-        except _Inconclusive as exc:
-            verdict, evidence = Verdict.INCONCLUSIVE, str(exc)
-        except (_Fail, DeviceError) as exc:
-            verdict, evidence = _verdict_on_fail(session, start, str(exc), c.clause)
-        except LinkLost as exc:
-            results.append(Result(c.id, c.clause, c.title, Verdict.INCONCLUSIVE,
-                                  f"link lost: {exc}"))
-            break
+        # S10.1 (1.4, review 107's H2): a command check a reboot cut is run again, up to
+        # REBOOT_TRIES in all; a device that reboots in every try FAILs it (a command that
+        # resets the device, or a reset to dodge the check, is no answer)
+        for attempt in range(1, REBOOT_TRIES + 1):
+            start = obs.mark()
+            session.used = []
+            rebooted = False
+            try:
+                verdict, evidence = Verdict.PASS, c.fn(session)
+            except NotApplicable as exc:
+                verdict, evidence = Verdict.NA, str(exc)
+            except _Certain as exc:
+                verdict, evidence = Verdict.FAIL, str(exc)
+            except _Inconclusive as exc:
+                verdict, evidence = Verdict.INCONCLUSIVE, str(exc)
+            except (_Fail, DeviceError) as exc:
+                verdict, evidence, rebooted = _verdict_on_fail(session, start, str(exc),
+                                                               c.clause, c.id)
+            except LinkLost as exc:
+                verdict, evidence, lost = Verdict.INCONCLUSIVE, f"link lost: {exc}", True
+            if not rebooted or lost:
+                break
+        if rebooted:
+            verdict = Verdict.FAIL
+            evidence += (f"; it rebooted during each of the {REBOOT_TRIES} tries (S10.1: a check "
+                         "a reboot cut is run again; a device that resets every time FAILs it)")
         results.append(Result(c.id, c.clause, c.title, verdict, evidence))
+        if lost:
+            break
         if c.clause == "S8.4":
             session.stream = None  # recorded before the frame rate changed
             session.health_waited = False
