@@ -52,6 +52,20 @@ FAULTS = {
     "rate_ack_after_sample": "SET_FRAME_RATE's ACK goes out after the next SAMPLE (a new-rate "
                              "SAMPLE before the ACK: review 97's M1)",
     "info_before_ack": "the INFO answering GET_INFO goes out before its ACK",
+    # review 111 (1.4): the rules of every SAMPLE and answer, broken outside the stream window
+    "counts_reset_with_counters": "sensor 0's x_counts moves 100 a SAMPLE (MOTION set) and "
+                                  "restarts from 0 at RESET_COUNTERS (S6.3.1: it does not "
+                                  "touch the counts)",
+    "nak_after_ack": "RESET_COUNTERS is ACKed, then NAKed OUT_OF_RANGE with its tag as well",
+    "drop_after_reset": "the third SAMPLE after RESET_COUNTERS' ACK is not sent and not counted "
+                        "(the two before it were produced after the reset, so the HEALTH after "
+                        "must count it from 0)",
+    "skipped_after_reset": "the fifth SAMPLE after RESET_COUNTERS' ACK is flagged SKIPPED in "
+                           "every status, every sensor OK (outside the stream window)",
+    "other_n_after_reset": "the fifth SAMPLE after RESET_COUNTERS' ACK carries n - 1 sensors",
+    "reboot_clock_ahead": "after a reboot the clock reads 5 s more, HEALTH ticks alike, and seq "
+                          "starts 5 s of frames on, counted dropped (S6.1.2: the clock starts "
+                          "at the reset; review 107's H3)",
     # device 9's mutants (issue 26, /work/device9/report.md) the suite let through
     "late_ping_ack": "every PING's ACK is held until a SAMPLE 700 ms of device time later",
     "tus_jitter": "every 997th SAMPLE's t_us is one tick late",
@@ -156,6 +170,7 @@ class FaultyPort:
         self._held = b""  # sample_after_rate_ack: the last SAMPLE, out with the next frame
         self._frames = 0
         self._tick_us = 1000
+        self._hz = 1000                   # INFO's frame_hz (reboot_clock_ahead)
         self._boot_infos = 0
         self._faulted: set[int] = set()   # sensors FAULT in the last SAMPLE
         self._held_ack = b""              # info_before_ack: the ACK, out after the INFO
@@ -175,6 +190,9 @@ class FaultyPort:
         self._run = 0                   # nak_at_overflow: host bytes since the last 0x00
         self._eat_oversize = 0          # nak_at_overflow: the device's NAKs already sent early
         self._after_nak = False         # drop_uncounted: a NAK since the last SAMPLE
+        self._moved = 0                 # counts_reset_with_counters: x added since a reset
+        self._after_reset = 0           # drop_after_reset: SAMPLEs to go to the one dropped
+        self._since_reset: int | None = None   # SAMPLEs since RESET_COUNTERS' ACK
 
     # -- host -> device -----------------------------------------------------------------
     def write(self, data: bytes) -> int:
@@ -347,6 +365,17 @@ class FaultyPort:
         f, t = self.fault, e.type
         after_get_health, self._after_get_health = self._after_get_health, (
             t is MsgType.ACK and e.fields["cmd"] == MsgType.GET_HEALTH)
+        if t is MsgType.ACK and e.fields["cmd"] == MsgType.RESET_COUNTERS:
+            self._moved, self._after_reset = 0, 3
+            self._since_reset = 0
+            if f == "nak_after_ack":
+                self._out += cobs.encode(bytes(body)) + b"\x00"   # the ACK, then the NAK
+                self._answer(e.fields["tag"], e.fields["cmd"], NakReason.OUT_OF_RANGE)
+                return False
+        if f == "drop_after_reset" and t is MsgType.SAMPLE and self._after_reset:
+            self._after_reset -= 1
+            if not self._after_reset:
+                return False
         if f == "drop_uncounted":
             if t is MsgType.NAK:
                 self._after_nak = True
@@ -379,6 +408,7 @@ class FaultyPort:
         if t is MsgType.INFO:
             n = body[2 + 3]
             self._tick_us = 1_000_000 // int.from_bytes(body[2 + 4:2 + 6], "little")
+            self._hz = int.from_bytes(body[2 + 6:2 + 8], "little")     # frame_hz
             boot = body[2 + 37 + 2 * n] == 0       # 1.4: info_kind 0 = BOOT (S6.2.1)
             if boot:
                 self._boot_infos += 1
@@ -462,6 +492,20 @@ class FaultyPort:
             at = 4 if t is MsgType.SAMPLE else 2
             v = (int.from_bytes(body[at:at + 4], "little") + UPPER_HALF_US) % (1 << 32)
             body[at:at + 4] = v.to_bytes(4, "little")
+        if f == "reboot_clock_ahead" and t in (MsgType.SAMPLE, MsgType.HEALTH) \
+                and self._boot_infos > 1:
+            ahead = 5_000_000 // self._tick_us          # ticks; SAMPLEs at INFO's frame rate
+            frames = 5 * self._hz
+            at = 4 if t is MsgType.SAMPLE else 2
+            v = (int.from_bytes(body[at:at + 4], "little") + 5_000_000) % (1 << 32)
+            body[at:at + 4] = v.to_bytes(4, "little")
+            if t is MsgType.SAMPLE:
+                seq = (int.from_bytes(body[2:4], "little") + frames) % 65536
+                body[2:4] = seq.to_bytes(2, "little")
+            else:
+                for off, add in ((6, ahead), (18, frames)):     # ticks, frames_dropped
+                    v = (int.from_bytes(body[off:off + 4], "little") + add) % (1 << 32)
+                    body[off:off + 4] = v.to_bytes(4, "little")
         if f == "clock_from_power_on" and t in (MsgType.SAMPLE, MsgType.HEALTH):
             at = 4 if t is MsgType.SAMPLE else 2
             v = (int.from_bytes(body[at:at + 4], "little") + 330_000) % (1 << 32)
@@ -502,6 +546,20 @@ class FaultyPort:
             if f == "skipped_one_sensor":
                 for i in range(1, n):
                     body[SENSOR0 + 10 * i] &= ~ST_SKIPPED & 0xFF
+            if f == "counts_reset_with_counters":
+                self._moved += 100
+                v = int.from_bytes(body[SENSOR0 + 1:SENSOR0 + 5], "little") + self._moved
+                body[SENSOR0 + 1:SENSOR0 + 5] = (v % (1 << 32)).to_bytes(4, "little")
+                body[SENSOR0] |= ST_MOTION
+            if self._since_reset is not None:
+                self._since_reset += 1
+                if self._since_reset == 5 and f == "skipped_after_reset":
+                    for i in range(n):
+                        body[SENSOR0 + 10 * i] |= ST_SKIPPED
+                if self._since_reset == 5 and f == "other_n_after_reset" and n > 1:
+                    del body[2 + 7 + 10 * (n - 1):2 + 7 + 10 * n]
+                    body[8] = n - 1
+                    n -= 1
             if f == "false_overflow" and self._samples % 500 == 0:
                 body[SENSOR0] |= ST_DXOVF
             if f == "other_n" and self._samples % 500 == 0 and n > 1:

@@ -1013,7 +1013,7 @@ def test_damaged_frames_all_of_one_kind_none_whole_are_the_devices():
             wire += cobs.encode(bytes(body)) + b"\x00"
     events, _ = decode_bytes(wire)
     s = _session(events, frame_hz=1000)
-    with pytest.raises(_Fail, match="all 3 damaged frames are HEALTHs, 0.00%"):
+    with pytest.raises(_Fail, match="all 3 damaged frames are HEALTHs, 0% to 0%"):
         _crc_whole_run(s)
 
 

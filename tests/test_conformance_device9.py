@@ -314,7 +314,7 @@ def test_reinits_are_judged_between_two_healths_of_a_joined_boot():
     tail = [_sample(k, 1000 * (k + 1), (ST_OK, 0)) for k in (30, 31)]   # Q in the log
     assert "reinits never grew" in _reinits_boot(
         _session([health(0, 4)] + flagged + [health(20000, 5)] + tail))
-    with pytest.raises(Exception, match="1 more than in the HEALTH before, but only 0 SAMPLEs"):
+    with pytest.raises(Exception, match="1 more than in the HEALTH before, but the SAMPLEs between flag REINIT for 0 returns"):
         _reinits_boot(_session([health(0, 4)] + smp + [health(20000, 5)] + tail))
 
 

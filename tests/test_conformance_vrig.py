@@ -211,6 +211,12 @@ BROKEN_14 = [
     ("rate_ack_after_sample", STILL, {"S8.4.frame_rate"}),
     ("resync_too_often", MISSING, {"S6.1.8.resync_rate"}),   # early runs closer than a fallback
     ("info_before_ack", STILL, {"S8.1.answer_first"}),
+    # review 111: judged over the whole log after the last check (S10.1)
+    ("counts_reset_with_counters", STILL, {"S6.1.6.bounded"}),
+    ("nak_after_ack", STILL, {"S8.1.answered_once"}),
+    ("drop_after_reset", STILL, {"S6.1.1.seq"}),
+    ("skipped_after_reset", STILL, {"S6.1.8.resync_rate"}),
+    ("other_n_after_reset", STILL, {"S6.1.5.n"}),
 ]
 
 
@@ -221,7 +227,7 @@ def test_every_fault_of_the_proxy_is_tested():
     # no_boot_delimiter: S2.4 is a SHOULD (tests/test_conformance_device10.py)
     assert ({f for f, _ in BROKEN} | {f for f, _, _ in BROKEN_14} | FAIR
             | {f for f, *_ in DEVICE9} | {f for f, *_ in DEVICE10}
-            | {"health_ticks_off", "no_boot_delimiter"}
+            | {"health_ticks_off", "no_boot_delimiter", "reboot_clock_ahead"}
             | {"motion_flag_cleared", "skipped_with_fault"}) == set(FAULTS)
 
 
@@ -230,6 +236,23 @@ def test_broken_1_4_device_fails_exactly_the_check_it_breaks(fault, url, checks)
     report = _report(url, lambda p: FaultyPort(p, fault), byte_exact=True)
 
     assert _failed(report) == checks, _lines(report, Verdict.FAIL, Verdict.INCONCLUSIVE)
+
+
+def test_a_reboot_whose_clock_starts_before_the_reset_fails_the_epoch():
+    # S6.1.2 (1.4, review 107's H3): the new boot's t_us 0 lies after the old boot's last
+    # SAMPLE was sent (host time, lower envelopes); a clock 5 s ahead, HEALTH ticks, seq and
+    # frames_dropped alike (so every count agrees), is caught by the host clock alone. The
+    # rig is paced to real time and its clock anchored to the wall, so a stall of this
+    # loaded machine only makes an honest boot look later
+    only = ["S6.1.1", "S6.1.2"]
+    legal = _report(REBOOT, byte_exact=True, host_clock=True, only=only)
+    (epoch,) = [r for r in legal.results if r.id == "S6.1.2.epoch"]
+    assert epoch.verdict is Verdict.PASS and "1 reboot(s)" in epoch.evidence, epoch.line()
+    report = _report(REBOOT, lambda p: FaultyPort(p, "reboot_clock_ahead"), byte_exact=True,
+                     host_clock=True, only=only)
+    assert _failed(report) == {"S6.1.2.epoch"}, _lines(report, Verdict.FAIL, Verdict.INCONCLUSIVE)
+    assert "before the old boot's last SAMPLE was sent" in next(
+        r.evidence for r in report.results if r.id == "S6.1.2.epoch")
 
 
 def test_a_reboot_mid_run_with_its_boot_info_is_followed_without_a_fail():

@@ -327,7 +327,6 @@ void app_poll(void)
         answer(&app.cpi_cmd, sampler_cpi(&app.sampler));
         if (newer) { /* produced at the old rate: before a held SET_FRAME_RATE's ACK (S8.4) */
             send_sample();
-            newer = false;
         }
         /* the commands that came meanwhile, in order, until one waits again */
         uint8_t k = 0;

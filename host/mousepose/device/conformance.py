@@ -134,7 +134,12 @@ class Result:
 
 
 class _Fail(Exception):
-    pass
+    """A check's failure; ``span``: the log indices [a, b) its evidence lies in (S10.1, 1.4:
+    only damage there can make it inconclusive), None for the check's whole window."""
+
+    def __init__(self, evidence: str, span: tuple[int, int] | None = None):
+        super().__init__(evidence)
+        self.span = span
 
 
 class _Certain(_Fail):
@@ -169,9 +174,9 @@ def selected(cid: str, only: list[str] | None) -> bool:
     return not only or any(cid == o or cid.startswith(o + ".") for o in only)
 
 
-def expect(cond: bool, evidence: str) -> None:
+def expect(cond: bool, evidence: str, span: tuple[int, int] | None = None) -> None:
     if not cond:
-        raise _Fail(evidence)
+        raise _Fail(evidence, span)
 
 
 @dataclass
@@ -421,9 +426,28 @@ def _same_boot_runs(s: Session, samples: list[Event]) -> list[list[Event]]:
     return runs
 
 
-def _damaged_between(s: Session, a: Event, b: Event) -> int:
+def _damage_holds(s: Session, ia: int, ib: int, size: int) -> int:
+    """S10.1 (1.4, review 107's H1): how many SAMPLEs of ``size`` encoded bytes, delimiter
+    included, the damaged frames strictly between log indices ``ia`` and ``ib`` could have
+    been: a damaged frame of D encoded bytes floor(D / size) + 1 (m SAMPLEs run together
+    when line damage ate the delimiters between them are m * size - 1 bytes; a byte lost
+    from one still leaves it one)."""
+    return sum(e.length // size + 1 for e in s.obs.damaged(ia + 1, ib))
+
+
+def _gap_hidden(s: Session, a: Event, b: Event) -> tuple[int, int]:
+    """A seq step a -> b of one boot: (SAMPLEs missing, how many of them damage could have
+    been, ``_damage_holds`` with the size of ``a``)."""
     where = s.derived("log_index", _log_index)[0]
-    return len(s.obs.damaged(where[id(a)], where[id(b)]))
+    missing = (b.fields["seq"] - a.fields["seq"] - 1) % SEQ_MOD
+    return missing, _damage_holds(s, where[id(a)], where[id(b)], a.length + 1)
+
+
+def _gap_accounted(s: Session, a: Event, b: Event) -> bool:
+    """S6.1.1.seq's rule: the SAMPLEs missing between a and b were lost to damage, as many as
+    its bytes held, or dropped by the device and counted in HEALTH (S7.5)."""
+    missing, hidden = _gap_hidden(s, a, b)
+    return missing <= hidden or _dropped_between(s, a, b) >= missing - hidden
 
 
 def _nak(s: Session, wire: bytes, reason: NakReason, tag: int, cmd: int) -> str:
@@ -905,6 +929,25 @@ def _all_skipped(s: Session, smp: list[Event]) -> None:
            "(S6.1.status 1.4: in every sensor's status)")
 
 
+def _skipped_all_ok(s: Session) -> str:
+    """S6.1, S6.1.8 (1.4, review 111's F5): a tick is SKIPPED only around the resync of a
+    faulted line, and that sensor is not OK in the tick, so no SAMPLE of the log carries
+    SKIPPED with every sensor OK (any wiring: with one SCLK per sensor a hold of every line
+    comes only while none is OK), nor SKIPPED in some statuses only. Every SAMPLE of the
+    stream's n logged so far; the SAMPLEs judged."""
+    if s.minor < 4:
+        raise NotApplicable(f"a 1.{s.minor} device")
+    smp = s.obs.ok(MsgType.SAMPLE)
+    _all_skipped(s, smp)
+    bad = [e for e in smp if _is_skipped(e)
+           and all(x["status"] & ST_OK for x in e.fields["sensors"])]
+    expect(not bad, f"{len(bad)} SAMPLEs flagged SKIPPED with every sensor OK, e.g. seq "
+                    f"{bad[0].fields['seq'] if bad else 0} at t_us "
+                    f"{bad[0].fields['t_us'] if bad else 0} (S6.1.8: a tick is SKIPPED only "
+                    "around the resync of a faulted line)")
+    return f"{len(smp)} SAMPLEs, none SKIPPED with every sensor OK"
+
+
 def _is_skipped(e: Event) -> bool:
     """S6.1 (1.4): a SAMPLE with SKIPPED in any sensor's status (a host's reading)."""
     return any(x["status"] & ST_SKIPPED for x in e.fields["sensors"])
@@ -1344,10 +1387,9 @@ def _cpi_order(s: Session) -> str:
         dropped = 0
         for cpi in values:
             step, seqs, (a, b) = _cpi_step(s, cpi)
-            if seqs != 1 and s.obs.damaged(max(0, s.obs.mark() - 400)):
-                raise _Inconclusive(f"seq step {seqs} across the ACK, with damaged frames")
-            if seqs != 1 and _dropped_between(s, a, b) >= seqs - 1:
-                dropped += 1    # the closing SAMPLE may be one the device dropped (S7.5)
+            if seqs != 1 and _gap_accounted(s, a, b):
+                # the closing SAMPLE may be one the device dropped (S7.5) or the line damaged
+                dropped += 1
                 continue
             # the order is in the clock: a closing SAMPLE after the ACK leaves a short step
             # before it, a missing one a long step. A seq that skips while t_us steps one
@@ -1596,16 +1638,26 @@ def _seq(s: Session) -> str:
     # its line); the device's seq counts a SAMPLE of another n
     smp = _every_sample(s, Window(0, _stream(s).end, []))
     runs = _same_boot_runs(s, smp)
+    where = s.derived("log_index", _log_index)[0]
     dropped = 0
     for run in runs:   # a reboot restarts seq (S6.2.4): judged within each boot
         for a, b in zip(run, run[1:]):
             sa, sb = a.fields["seq"], b.fields["seq"]
-            if (sb - sa) % SEQ_MOD != 1 and _damaged_between(s, a, b):
-                continue   # a frame lost to damage (S3.2.crc judges the damage)
-            if (sb - sa) % SEQ_MOD != 1 and _dropped_between(s, a, b) >= (sb - sa - 1) % SEQ_MOD:
-                dropped += (sb - sa - 1) % SEQ_MOD
-                continue   # S6.1.1, S7.5: SAMPLEs the device dropped, counted in HEALTH
-            expect((sb - sa) % SEQ_MOD == 1, f"saw {sa} -> {sb}")
+            if (sb - sa) % SEQ_MOD == 1:
+                continue
+            # a duplicate or a step back: 65535 missing or more; frames lost to damage
+            # (S3.2.crc judges the damage), as many as its bytes held
+            missing, hidden = _gap_hidden(s, a, b)
+            if _gap_accounted(s, a, b):
+                # S6.1.1, S7.5: the rest the device dropped, counted in HEALTH
+                dropped += max(0, missing - hidden)
+                continue
+            ia, ib = where[id(a)], where[id(b)]
+            why = (f"; the {len(s.obs.damaged(ia + 1, ib))} damaged frame(s) between could "
+                   f"hold {hidden} SAMPLE(s) of {a.length + 1} bytes at most (S10.1)"
+                   if hidden else "")
+            raise _Certain(f"saw {sa} -> {sb}, {missing} SAMPLE(s) missing that no HEALTH "
+                           f"counts as dropped{why}")
     starts = _seq_starts(s)
     return (f"{len(smp)} SAMPLEs, seq {smp[0].fields['seq']} -> {smp[-1].fields['seq']}, "
             + (f"{dropped} dropped by the device (HEALTH frames_dropped)" if dropped else "no gap")
@@ -1705,6 +1757,11 @@ def _dropped_between(s: Session, a: Event, b: Event, counter: str = "frames_drop
     # none before: the count since the boot (or the reset) bounds the gap's
     (k0, c0), (k1, c1) = before[-1] if before else (-1, 0), after[0]
     reset = s.counters_reset_at
+    if (counter != "tick_overruns" and reset is not None and k0 < reset < pa
+            and not any(_is_ack(x.event, MsgType.RESET_COUNTERS) for x in log[reset + 1:k1])):
+        # review 111's F2: RESET_COUNTERS (its ACK) before the SAMPLE before ``a``: every
+        # SAMPLE of the gap was dropped after it, so counted from 0 in the HEALTH after
+        k0, c0 = reset, 0
     if reset is not None and k0 < reset < k1:
         # review 69's Q6: the counters restarted between, so no HEALTH shows the gap's
         # count: not judged (taken as accounted for), where 0 would FAIL a legal drop
@@ -1723,7 +1780,7 @@ def _t_us(s: Session) -> str:
             g = (b.fields["t_us"] - a.fields["t_us"]) % WRAP32
             k = (b.fields["seq"] - a.fields["seq"]) % SEQ_MOD   # SAMPLEs lost between: k > 1
             gaps.append(g)
-            if k > 1 and not _damaged_between(s, a, b) and _dropped_between(s, a, b) < k - 1:
+            if k > 1 and not _gap_accounted(s, a, b):
                 continue   # a seq gap no counter or damage accounts for: S6.1.1.seq's, once
             late = g - k * s.period_us
             if k == 1 and late >= s.tick_us - 0.5:
@@ -2058,9 +2115,9 @@ def _rate(s: Session) -> str:
     # SAMPLEs produced, by seq (S7.4 1.4, S10.1: a gap the device's counters account for is
     # its legal drop, judged by S6.1.1.seq; device 9's F4 failed 2 % counted drops here)
     # (a gap that neither damage nor the counters account for is S6.1.1.seq's: one period)
-    produced = sum(k if k == 1 or _damaged_between(s, a, b) or _dropped_between(s, a, b) >= k - 1
-                   else 1 for a, b, k in ((a, b, (b.fields["seq"] - a.fields["seq"]) % SEQ_MOD)
-                                          for a, b in zip(smp, smp[1:])))
+    produced = sum(k if k == 1 or _gap_accounted(s, a, b) else 1
+                   for a, b, k in ((a, b, (b.fields["seq"] - a.fields["seq"]) % SEQ_MOD)
+                                   for a, b in zip(smp, smp[1:])))
     rate = produced / span * 1e6
     want = s.info["frame_hz"]
     lost = produced - (len(smp) - 1)
@@ -2221,6 +2278,19 @@ def _pairs(smp: list[Event], s: Session | None = None):
 @check("S6.1.status", "qfresh", "quality changes only in an interval flagged QFRESH")
 def _qfresh(s: Session) -> str:
     changed = fresh = 0
+    if s.minor >= 4:
+        # review 111's F5: `quality` is 0 before the first read stored (S6.1), so a boot's
+        # seq 0 after its BOOT INFO holds a quality only with QFRESH (its interval stored it)
+        for _k, j in s.derived("boot_infos", _boot_infos):
+            e = s.obs.log[j].event
+            if e.fields["seq"]:
+                continue    # seq 0 lost: the first SAMPLE's interval is not the boot's first
+            for i, x in enumerate(e.fields["sensors"]):
+                expect(not x["quality"] or x["status"] & ST_QFRESH,
+                       f"sensor {i} quality {x['quality']} with QFRESH clear in a boot's seq 0 "
+                       f"(t_us {e.fields['t_us']}): 0 before the first IMAGE_QUALITY read "
+                       "stored (S6.1)")
+                changed += bool(x["quality"])
     for seq, i, x, y in _pairs(_stream(s).samples, s):
         fresh += bool(y["status"] & ST_QFRESH)
         # S6.1.status: QFRESH = quality was read in the interval; S6.1.4 (4): a sensor not OK
@@ -2553,6 +2623,8 @@ def _skipped(s: Session) -> str:
                    f"{len(early[1])} and {len(b)} SKIPPED SAMPLEs)")
         early = (a, b, gap)
     _all_skipped(s, smp)
+    if s.minor >= 4:
+        _skipped_all_ok(s)
     if s.minor >= 4:
         # review 97's M4: a SKIPPED SAMPLE of one tick covers a tick that read no sensor
         # (S6.1's SKIPPED): its counts are the last ones, no motion, overflow or quality read
@@ -3042,16 +3114,20 @@ def _health(s: Session) -> str:
         if (by_seq - dropped(j1, h1) - others(j1) <= produced
                 <= by_seq + dropped(j2, h2) + others(j2)):
             by_seq = produced
-        damaged = len(s.obs.damaged(j1, j2))
-        if produced != by_seq and abs(produced - by_seq) <= damaged:
-            unsure.append(f"HEALTH says {produced} produced, seq says {by_seq}, with {damaged} "
-                          "damaged frames between (the last SAMPLE before a HEALTH among them?)")
+        # the last SAMPLE before a HEALTH may be among the damaged frames from the SAMPLE
+        # before the first HEALTH on, as many as their bytes held (S10.1, review 107's H1)
+        hidden = _damage_holds(s, last[j1], j2, log[last[j1]].event.length + 1)
+        if produced != by_seq and abs(produced - by_seq) <= hidden:
+            unsure.append(f"HEALTH says {produced} produced, seq says {by_seq}, with damaged "
+                          f"frames between that could hold {hidden} SAMPLE(s) (the last SAMPLE "
+                          "before a HEALTH among them?)")
             continue
         if produced != by_seq:
-            s.used.append((j1, j2 + 1))
-        expect(produced == by_seq, f"HEALTH says {produced} SAMPLEs produced between two HEALTHs "
-                                   f"(t_us {f1['t_us']} -> {f2['t_us']}), seq of the SAMPLEs "
-                                   f"before them says {by_seq}")
+            raise _Certain(f"HEALTH says {produced} SAMPLEs produced between two HEALTHs "
+                           f"(t_us {f1['t_us']} -> {f2['t_us']}), seq of the SAMPLEs before "
+                           f"them says {by_seq}" + (f"; the damaged frames between could hold "
+                                                    f"{hidden} SAMPLE(s) at most (S10.1)"
+                                                    if hidden else ""))
     if unsure:
         raise _Inconclusive(unsure[0])
     _first_counts(s, runs, last)
@@ -3090,24 +3166,21 @@ def _frames_dropped(s: Session) -> str:
             span = (top - p1) % SEQ_MOD
             if span >= SEQ_MOD // 2:
                 continue
-            seen = {(e.fields["seq"] - p1) % SEQ_MOD for e in window}
-            absent = sum(1 for d in range(1, span) if d not in seen)
+            absent = _missing_seqs(log, lo, q2, p1, range(1, span))
             grew = (h2.fields["frames_dropped"] - h1.fields["frames_dropped"]) % WRAP32
             judged += 1
+            # damage cannot explain it: a damaged SAMPLE's seq is among the missing ones
             if grew > absent:
-                s.used.append((lo, q2 + 1))
-            expect(grew <= absent, f"frames_dropped grew by {grew} between two HEALTHs (t_us "
-                                   f"{h1.fields['t_us']} -> {h2.fields['t_us']}), but only "
-                                   f"{absent} seq(s) are missing from the stream between seq "
-                                   f"{p1} and {top} (S6.3: a dropped SAMPLE takes a seq, S6.1.1)")
+                raise _Certain(f"frames_dropped grew by {grew} between two HEALTHs (t_us "
+                               f"{h1.fields['t_us']} -> {h2.fields['t_us']}), but only {absent} "
+                               f"seq(s) are missing from the stream between seq {p1} and {top} "
+                               "(S6.3: a dropped SAMPLE takes a seq, S6.1.1)")
             if s.byte_exact and q1 is not None and q1 < last[j2]:
                 a, b = log[q1].event.fields["seq"], log[last[j2]].event.fields["seq"]
                 inner = (b - a) % SEQ_MOD
-                held = {(x.event.fields["seq"] - a) % SEQ_MOD for x in log[q1:last[j2] + 1]
-                        if x.event.ok and x.event.type is MsgType.SAMPLE}
-                lost = sum(1 for d in range(inner) if d not in held)
+                lost = _missing_seqs(log, q1, last[j2], a, range(inner))
                 # a damaged frame there may have been one of them: S3.2.crc's to FAIL
-                lost -= len(s.obs.damaged(q1, last[j2]))
+                lost -= _damage_holds(s, q1, last[j2], log[q1].event.length + 1)
                 expect(lost <= grew, f"{lost} seq(s) missing from the stream between seq {a} and "
                                      f"{b} on a link that loses nothing, but frames_dropped grew "
                                      f"by {grew} between the HEALTHs around them (t_us "
@@ -3119,6 +3192,14 @@ def _frames_dropped(s: Session) -> str:
     return (f"{judged} pairs of HEALTHs: frames_dropped's growth within the seqs missing "
             + ("and at least those that must have been dropped (a link that loses nothing)"
                if s.byte_exact else "(a link that may lose frames: its upper bound only)"))
+
+
+def _missing_seqs(log, lo: int, hi: int, base: int, offsets: range) -> int:
+    """How many of the seqs ``base`` + d (d in ``offsets``, mod 2^16) no good SAMPLE in
+    ``log[lo:hi + 1]`` holds."""
+    held = {(x.event.fields["seq"] - base) % SEQ_MOD for x in log[lo:hi + 1]
+            if x.event.ok and x.event.type is MsgType.SAMPLE}
+    return sum(1 for d in offsets if d not in held)
 
 
 def _first_counts(s: Session, runs, last: dict[int, int | None]) -> None:
@@ -3324,11 +3405,19 @@ def _reinits_boot(s: Session) -> str:
             if boots.of[k] != b:
                 break
             if e.ok and e.type is MsgType.SAMPLE and not e.other_n:
+                # review 110's H1: a return needs a tick not OK before its first OK tick, so an
+                # interval of k ticks (its t_us step) holds up to ceil(k / 2) returns under one
+                # REINIT flag; a step across lost SAMPLEs as many, whatever b's flag says
+                most = 1
                 if last_seq is not None:
-                    lost += max(0, (e.fields["seq"] - last_seq) % SEQ_MOD - 1)
-                last_seq = e.fields["seq"]
+                    ticks = round(((e.fields["t_us"] - last_t) % WRAP32) / s.tick_us)
+                    most = max(1, (ticks + 1) // 2)
+                    if (e.fields["seq"] - last_seq) % SEQ_MOD > 1:
+                        lost += most
+                        most = 0
+                last_seq, last_t = e.fields["seq"], e.fields["t_us"]
                 for i, x in enumerate(e.fields["sensors"][:len(flags)]):
-                    flags[i] += bool(x["status"] & ST_REINIT)
+                    flags[i] += most * bool(x["status"] & ST_REINIT)
                 # S7.6 (review 71's H2): a late HEALTH's reinits are its queuing instant's,
                 # up to _late_us after its tick (as S6.3.read_errors allows)
                 if k > j and (e.fields["t_us"] - h.fields["t_us"] - late) % WRAP32 < WRAP32 // 2:
@@ -3340,8 +3429,9 @@ def _reinits_boot(s: Session) -> str:
             expect(grew <= flags[i], f"HEALTH at t_us {h.fields['t_us']}: sensor {i} reinits "
                    f"{x['reinits']}, {grew} more than "
                    + ("at its boot" if start == first.get(b) else "in the HEALTH before")
-                   + f", but only {flags[i]} SAMPLEs between flag REINIT (S6.3: returns from "
-                   "FAULT only, the boot init not counted)")
+                   + f", but the SAMPLEs between flag REINIT for {flags[i]} returns at most "
+                   "(S6.3: returns from FAULT only, the boot init not counted; ceil(k / 2) in "
+                   "an interval of k ticks, S10.1)")
             expect(grew >= least[i], f"HEALTH at t_us {h.fields['t_us']}: sensor {i} reinits "
                    f"{x['reinits']}, {grew} more than "
                    + ("at its boot" if start == first.get(b) else "in the HEALTH before")
@@ -3415,10 +3505,59 @@ class _ReinitsOwed:
         return list(self.least)
 
 
+EPOCH_SLACK_S = 0.1     # S6.1.2.epoch after a reboot: the link's delay jitter allowed
+LOCAL_FRAMES = 20       # S3.2.crc's one-kind rule: the frames either side it weighs
+
+
+def _reboot_epochs(s: Session) -> int:
+    """S6.1.2 (1.4, review 107's H3): a reboot seen mid-log restarts the clock at the reset,
+    after the old boot's last SAMPLE was sent, so the new boot's epoch (the host time of its
+    t_us 0) is no earlier than that SAMPLE's sending. Both by the lower envelope of host time
+    less device time (S7.4.clock's: delay only adds), over the old boot's last second and
+    the new boot's first, the 1 % of each clock and EPOCH_SLACK_S allowed; a clock started
+    early, e.g. from a count of ticks its HEALTHs inflate alike, breaks it. Judged with the
+    host clock (``--no-host-clock``: not), on 8 promptly read SAMPLEs each side or more. The
+    reboots judged."""
+    if not s.host_clock or s.minor < 4:
+        return 0
+    log, boots = s.obs.log, _boots(s)
+    judged = 0
+    for b, (at, _why, _last) in enumerate(boots.starts, start=1):
+        old = [x for k, x in enumerate(log[:at]) if boots.of[k] == b - 1 and x.event.ok
+               and x.event.type is MsgType.SAMPLE and not x.event.other_n]
+        new = [x for k, x in enumerate(log[at:], start=at) if boots.of[k] == b
+               and x.event.ok and x.event.type is MsgType.SAMPLE and not x.event.other_n]
+        if not old or not new:
+            continue
+        t_last, t_first = old[-1].event.fields["t_us"], new[0].event.fields["t_us"]
+        # device time relative to the old boot's last SAMPLE; the new boot's from its epoch
+        before = [(x.host_s + ((t_last - x.event.fields["t_us"]) % WRAP32) / 1e6)
+                  for x in old if (t_last - x.event.fields["t_us"]) % WRAP32 <= 1_000_000
+                  and not x.behind]
+        after = [(x.host_s - x.event.fields["t_us"] / 1e6) for x in new
+                 if (x.event.fields["t_us"] - t_first) % WRAP32 <= 1_000_000 and not x.behind]
+        if len(before) < 8 or len(after) < 8:
+            continue
+        sent, epoch = min(before), min(after)
+        # each clock within 1 % of the host's over the second it spans, the new one over
+        # its whole t_us too
+        slack = EPOCH_SLACK_S + RATE_TOLERANCE * (2 + t_first / 1e6)
+        judged += 1
+        if epoch < sent - slack:
+            s.used.append((at, at + 1))
+            raise _Certain(f"the boot at log index {at} has its t_us 0 {sent - epoch:.3f} s "
+                           "of host time before the old boot's last SAMPLE was sent (first "
+                           f"SAMPLE seq {new[0].event.fields['seq']} at t_us {t_first}): its "
+                           "clock did not start at the reset (S6.1.2; allowed: "
+                           f"{slack:.3f} s for the link and the clocks' 1 %)")
+    return judged
+
+
 @check("S6.1.2", "epoch", "the device clock starts with the tick timer: t_us = ticks x tick")
 def _epoch(s: Session) -> str:
     if s.minor < 1:
         raise NotApplicable("a 1.0 device (1.1 defined the clock's epoch)")
+    reboots = _reboot_epochs(s)
     # every boot the log saw begin (the head's, and each reboot's: device 9's M3), its HEALTHs
     # until a RESET_COUNTERS of that boot
     boots = _boots(s)
@@ -3451,7 +3590,8 @@ def _epoch(s: Session) -> str:
                f"has t_us = {s.tick_us:g})")
         worst = max(worst, abs(off))
     return (f"{len(hs)} HEALTHs of {len(began)} boot(s) seen, t_us = ticks x {s.tick_us:g} us "
-            f"within {worst:.0f} us")
+            f"within {worst:.0f} us" + (f"; {reboots} reboot(s): the clock began after the old "
+                                        "boot's last SAMPLE (host time)" if reboots else ""))
 
 
 @check("S6.3.1", "reset", "RESET_COUNTERS zeroes the HEALTH counters, not seq")
@@ -3554,23 +3694,21 @@ def _answer_info_kind(s: Session) -> str:
 
 
 def _answered_once(s: Session) -> str:
-    """S8.1 (1.4, review 105's M5): exactly one ACK or NAK per command: two ACKs with one tag
-    (not 0) and one `cmd`, no other tagged answer between them, answer one command twice
-    (the suite gives every command it sends, a resend too, its own tag; NAKs are left out:
-    a suite may send alike garbage frames, each rightly NAKed alike, review 106's M2)."""
+    """S8.1 (1.4, review 105's M5): exactly one ACK or NAK per command: two answers with one
+    tag (not 0) and one `cmd`, no other tagged answer between them, at least one of them an
+    ACK (review 111's F4: an ACK then a NAK of one command too), answer one command twice (the
+    suite gives every command it sends, a resend too, its own tag; two NAKs are left out: a
+    suite may send alike garbage frames, each rightly NAKed alike, review 106's M2)."""
     last = None
     twice = []
     for k, x in enumerate(s.obs.log):
         e = x.event
         if not (e.ok and e.type in (MsgType.ACK, MsgType.NAK)) or e.fields["tag"] == 0:
             continue
-        if e.type is MsgType.NAK:
-            last = None
-            continue
         key = (e.fields["tag"], e.fields["cmd"])
-        if last is not None and last[0] == key:
+        if last is not None and last[0] == key and MsgType.ACK in (last[1], e.type):
             twice.append((k, key))
-        last = (key, k)
+        last = (key, e.type)
     expect(not twice, f"{len(twice)} commands answered twice, e.g. tag {twice[0][1][0] if twice else 0} "
                       f"cmd {twice[0][1][1] if twice else 0:#04x} again at log index "
                       f"{twice[0][0] if twice else 0} (S8.1: exactly one ACK or NAK)")
@@ -3674,27 +3812,42 @@ def _crc_whole_run(s: Session) -> str:
         raise _Certain(f"{len(bad)} of {len(bad) + len(ok)} frames damaged on a link that cannot "
                        "damage bytes: the device's CRC or framing (S3.2)")
     # line damage hits bytes at random, so frames of a kind in proportion to their bytes; a
-    # device that gets a CRC wrong gets it wrong for the frames of one kind
-    wire_bytes: dict[int, int] = {}
-    for e in ok:
-        wire_bytes[int(e.type)] = wire_bytes.get(int(e.type), 0) + e.length + 1
-    kinds = []
-    for e in bad:
+    # device that gets a CRC wrong gets it wrong for the frames of one kind. Review 106's
+    # M3: by the kind's share of the bytes around each damaged frame (LOCAL_FRAMES either
+    # side, damaged ones included), not of the whole run's: damage in a burst of answers
+    # (the garbage's 20 NAKs) hits answers as the line then carried them
+    log = s.obs.log
+
+    def kind_of(e: Event) -> int | None:
+        if e.ok:
+            return int(e.type)
         try:
-            kinds.append(cobs.decode(e.raw)[1])
+            return cobs.decode(e.raw)[1]
         except (cobs.DecodeError, IndexError):
-            pass
-    total = sum(wire_bytes.values()) or 1
-    if len(kinds) >= 3 and len(set(kinds)) == 1 and (kinds[0] in wire_bytes
+            return None
+    at = [i for i, x in enumerate(log) if is_damage(x.event) and i not in cut
+          and not _host_type(x.event) and kind_of(x.event) is not None]
+    kinds = [kind_of(log[i].event) for i in at]
+    whole = {int(e.type) for e in ok}
+    if len(kinds) >= 3 and len(set(kinds)) == 1 and (kinds[0] in whole
                                                      or is_device_frame(kinds[0])):
-        # review 105's M6: a kind of which no frame arrived whole (every HEALTH damaged) has
-        # no share of the line's good bytes at all: the device's, not the line's
         kind = kinds[0]
-        share = wire_bytes.get(kind, 0) / total
+        odds, shares = 1.0, []
+        for i in at:
+            near = [x.event for x in log[max(0, i - LOCAL_FRAMES):i + LOCAL_FRAMES + 1]
+                    if x.event.ok or is_damage(x.event)]
+            total = sum(e.length + 1 for e in near) or 1
+            share = sum(e.length + 1 for e in near if kind_of(e) == kind) / total
+            # review 105's M6: every frame of the kind damaged leaves it the damaged bytes'
+            # share only; none of the kind ever whole in the run: the device's
+            if kind not in whole:
+                share = 0.0
+            odds *= share
+            shares.append(share)
         name = MsgType(kind).name if kind in MsgType._value2member_map_ else f"type {kind:#04x}"
-        expect(share ** len(kinds) > 1e-6,
-               f"all {len(bad)} damaged frames are {name}s, {share:.2%} of the "
-               "stream's bytes: the device, not the line")
+        expect(odds > 1e-6,
+               f"all {len(bad)} damaged frames are {name}s, {min(shares):.0%} to "
+               f"{max(shares):.0%} of the bytes around each: the device, not the line")
     raise _Inconclusive(f"{len(bad)} of {len(bad) + len(ok)} frames damaged, spread over the "
                         "stream: line damage? rerun on a clean line")
 
@@ -3793,11 +3946,15 @@ COMMAND_IDS = frozenset({"S6.2.fields", "S6.2.1.answer_info", "S6.2.product_id1"
 
 
 def _verdict_on_fail(s: Session, start: int, evidence: str, clause: str = "",
-                     cid: str = "") -> tuple[Verdict, str, bool]:
+                     cid: str = "", span: tuple[int, int] | None = None
+                     ) -> tuple[Verdict, str, bool]:
     """A failure seen while the line damaged frames in the check's window is inconclusive,
     and (1.4) one that the device's reboot during the check's own commands cut."""
+    # 1.4 (review 107's H1): a failure whose evidence is a span of the log (a gap's two
+    # SAMPLEs, two HEALTHs and the SAMPLEs that bound them) is excused by damage in that
+    # span only: a damaged frame elsewhere in the window explains nothing about it
     damaged = set()
-    for a, b in [(start, len(s.obs.log))] + s.used:
+    for a, b in [span] if span is not None else [(start, len(s.obs.log))] + s.used:
         damaged |= {id(e) for e in s.obs.damaged(a, b)}
     if damaged:
         return Verdict.INCONCLUSIVE, (f"{evidence} -- but {len(damaged)} frames were damaged on "
@@ -3948,8 +4105,8 @@ def run_checks(link: DeviceLink, only: list[str] | None = None, seconds: float =
             except _Inconclusive as exc:
                 verdict, evidence = Verdict.INCONCLUSIVE, str(exc)
             except (_Fail, DeviceError) as exc:
-                verdict, evidence, rebooted = _verdict_on_fail(session, start, str(exc),
-                                                               c.clause, c.id)
+                verdict, evidence, rebooted = _verdict_on_fail(
+                    session, start, str(exc), c.clause, c.id, getattr(exc, "span", None))
             except LinkLost as exc:
                 verdict, evidence, lost = Verdict.INCONCLUSIVE, f"link lost: {exc}", True
             if not rebooted or lost:
@@ -3964,7 +4121,45 @@ def run_checks(link: DeviceLink, only: list[str] | None = None, seconds: float =
         if c.clause == "S8.4":
             session.stream = None  # recorded before the frame rate changed
             session.health_waited = False
+    if not lost:
+        _judge_whole_log(session, results)
     return Report(results, obs.figures, NOT_CHECKABLE)
+
+
+# S10.1 (1.4, review 111's F1-F3): the rules every SAMPLE keeps, judged in the stream window
+# when they run and once more after the last check over every SAMPLE of the log: the
+# commands' stretches too (a RESET_COUNTERS that zeroes the counts, a duplicate after the
+# window, a SAMPLE of another n beside an ACK)
+WHOLE_LOG = {"S6.1.1.seq": None, "S6.1.5.n": None, "S6.1.6.bounded": None,
+             "S6.1.9.3.wrap": None, "S6.1.7.ok_fault": None, "S6.1.9.4.ok_fault": None,
+             # the every-SAMPLE rules of the row only (its resync spacing is the window's)
+             "S6.1.8.resync_rate": _skipped_all_ok}
+
+
+def _judge_whole_log(s: Session, results: list[Result]) -> None:
+    """Each WHOLE_LOG check that did not FAIL, run again with the whole log as its window; a
+    FAIL or INCONCLUSIVE there replaces its verdict."""
+    log = s.obs.log
+    s.stream = Window(0, len(log), s.obs.ok(MsgType.SAMPLE))
+    for k, r in enumerate(results):
+        if r.id not in WHOLE_LOG or r.verdict not in (Verdict.PASS, Verdict.NA):
+            continue
+        c = next(c for c in CHECKS if c.id == r.id)
+        s.used = []
+        try:
+            (WHOLE_LOG[r.id] or c.fn)(s)
+            continue
+        except (NotApplicable, _Inconclusive, DeviceError):
+            continue     # nothing more to judge than the window held, or not certain
+        except _Fail as exc:
+            # the fields of a frame that decoded, or a gap its damage could not hold (the
+            # check allows for damage itself): certain on any link
+            evidence = str(exc)
+        except LinkLost:
+            return
+        results[k] = Result(r.id, r.clause, r.title, Verdict.FAIL, "over the whole log, after "
+                            f"the last check (S10.1): {evidence}; in the stream window: "
+                            f"{r.evidence}")
 
 
 from . import conformance_gyro  # noqa: E402,F401  (S6.1.9's checks, after these)

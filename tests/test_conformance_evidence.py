@@ -1,0 +1,155 @@
+"""S10.1 (1.4, review 107's H1): line damage excuses only what it could have caused.
+
+A broken device on a link that can damage bytes (a tty) drops SAMPLEs without counting them
+and plants one bad-CRC frame in the gap, or anywhere in the stream window: the suite used to
+call every such failure INCONCLUSIVE ("line damage?"). Now a gap is excused by the damaged
+frames inside it only, as many SAMPLEs as their bytes could hold, and damage elsewhere in the
+window excuses nothing. Judged on synthetic streams (the check functions and the verdict rule).
+"""
+
+import pytest
+
+from mousepose.device.conformance import (Verdict, _Certain, _Fail, _frames_dropped, _health,
+                                          _seq, _verdict_on_fail)
+from mousepose.protocol import ST_OK
+from mousepose.protocol.stream import Event, Status
+from test_conformance_device9 import _health as health, _sample, _session
+
+SIZE = 15          # a 1-sensor SAMPLE's encoded bytes here, delimiter included (synthetic)
+
+
+def _smp(seq, t_us):
+    e = _sample(seq, t_us, (ST_OK, 0))
+    e.length = SIZE - 1
+    return e
+
+
+def _damaged(length):
+    return Event(Status.CRC_MISMATCH, 0, length, b"\x01" * min(length, 8))
+
+
+def _gap_stream(damage=None, dropped=0, at=5, lost=10, n=30):
+    """SAMPLEs seq 0 .. n - 1 at 250 frames/s, ``lost`` of them after seq ``at`` missing,
+    ``damage`` (a damaged frame) where they would have been, HEALTHs at both ends."""
+    out = [health(0, 0)]
+    for k in range(n):
+        if at < k <= at + lost:
+            if k == at + 1 and damage is not None:
+                out.append(damage)
+            continue
+        out.append(_smp(k, 4000 * (k + 1)))
+    sent = n - lost
+    return out + [health(4000 * (n + 1), 4 * (n + 1), dropped=dropped, sent=sent)]
+
+
+def test_one_small_damaged_frame_does_not_excuse_a_gap_of_ten_samples():
+    s = _session(_gap_stream(_damaged(SIZE - 2)))
+    with pytest.raises(_Certain, match=r"saw 5 -> 16, 10 SAMPLE\(s\) missing .* could hold 1"):
+        _seq(s)
+
+
+def test_damaged_bytes_that_could_hold_the_gap_excuse_it():
+    # ten SAMPLEs run together by damaged delimiters: 10 * SIZE - 1 encoded bytes
+    assert "no gap" in _seq(_session(_gap_stream(_damaged(10 * SIZE - 1))))
+    # damage the size of nine, the tenth counted dropped by the HEALTH after
+    assert "1 dropped" in _seq(_session(_gap_stream(_damaged(9 * SIZE - 1), dropped=1)))
+    with pytest.raises(_Certain):
+        _seq(_session(_gap_stream(_damaged(8 * SIZE - 1), dropped=1)))
+
+
+def test_a_step_back_is_never_damage():
+    # a duplicate seq with a big damaged frame before it: a step of 0, 65535 "missing"
+    events = _gap_stream(_damaged(10 * SIZE - 1))
+    events[12:12] = [_damaged(100 * SIZE), _smp(19, 4000 * 20)]
+    with pytest.raises(_Certain, match="saw 19 -> 19"):
+        _seq(_session(events))
+
+
+def test_damage_outside_the_failures_span_excuses_nothing():
+    events = [_damaged(SIZE - 1)] + _gap_stream()
+    s = _session(events)
+    # a failure with no span: any damage in the check's window makes it inconclusive
+    assert _verdict_on_fail(s, 0, "e")[0] is Verdict.INCONCLUSIVE
+    # a failure judged from log indices 10 .. 20: the damage at 0 is not in it
+    assert _verdict_on_fail(s, 0, "e", span=(10, 20))[0] is Verdict.FAIL
+    assert _verdict_on_fail(s, 0, "e", span=(0, 20))[0] is Verdict.INCONCLUSIVE
+
+
+def test_frames_dropped_grown_past_the_missing_seqs_fails_whatever_the_damage():
+    # S6.3.frames_dropped: HEALTHs count 5 dropped, 1 seq missing, a big damaged frame beside
+    events = [health(0, 0)] + [_smp(k, 4000 * (k + 1)) for k in range(10)]
+    events += [health(44_000, 44, sent=10), _damaged(10 * SIZE)]
+    events += [_smp(k, 4000 * (k + 1)) for k in range(10, 20) if k != 12]
+    events += [health(84_000, 84, sent=19, dropped=5)]
+    events += [_smp(k, 4000 * (k + 1)) for k in range(20, 23)]
+    with pytest.raises(_Certain, match="frames_dropped grew by 5"):
+        _frames_dropped(_session(events))
+
+
+def test_health_counts_against_seq_are_excused_by_damage_only_as_far_as_its_bytes_go():
+    # S6.3.2.produced: the HEALTH counts 4 SAMPLEs more than seq shows; the damaged frame
+    # before it could be the last SAMPLE before the HEALTH, not four of them
+    def stream(d):
+        events = [_smp(k, 4000 * (k + 1)) for k in range(10)] + [health(44_000, 44, sent=10)]
+        events += [_smp(k, 4000 * (k + 1)) for k in range(10, 20)] + [d]
+        return events + [health(84_000, 84, sent=24)] + [_smp(20, 84_000), _smp(21, 88_000)]
+
+    with pytest.raises(_Certain, match="HEALTH says 14 SAMPLEs produced"):
+        _health(_session(stream(_damaged(SIZE - 1))))
+    with pytest.raises(Exception, match="could hold 4"):
+        _health(_session(stream(_damaged(4 * SIZE - 1))))
+    assert issubclass(_Certain, _Fail)
+
+
+def test_two_returns_in_one_interval_of_twenty_ticks_are_legal():
+    # S6.3.reinits_boot (1.4, review 110's H1): at 50 frames/s of a 1 kHz tick a sensor on a
+    # loose connector may fault and return twice in one interval, one REINIT flag and
+    # reinits + 2; an interval of k ticks holds at most ceil(k / 2) returns
+    from mousepose.device.conformance import _reinits_boot
+    from mousepose.protocol import ST_FAULT, ST_REINIT
+
+    def hlt(t_us, reinits):
+        h = health(t_us, t_us // 1000)
+        h.fields["sensors"] = [{"read_errors": 0, "reinits": reinits}]
+        return h
+
+    def stream(grew, step_ticks=20):
+        smp = [_smp(k, step_ticks * 1000 * (k + 1)) for k in range(12)]
+        smp[5] = _sample(5, step_ticks * 6000, (ST_FAULT | ST_REINIT, 0))
+        tail = [_smp(k, step_ticks * 1000 * (k + 1)) for k in (12, 13)]
+        return [hlt(0, 0)] + smp + [hlt(step_ticks * 12_000, grew)] + tail
+
+    assert "reinits" in _reinits_boot(_session(stream(2), frame_hz=50))
+    with pytest.raises(_Fail, match="for 10 returns at most"):
+        _reinits_boot(_session(stream(11), frame_hz=50))
+    with pytest.raises(_Fail, match="for 1 returns at most"):       # one tick: one return
+        _reinits_boot(_session(stream(2, step_ticks=1), frame_hz=1000))
+
+
+def test_damage_in_a_burst_of_answers_is_weighed_by_the_bytes_around_it():
+    # S3.2.crc (1.4, review 106's M3): on a tty, noise during the garbage's 20 NAKs damages
+    # NAKs as the line then carried them; by the whole run's bytes (NAKs ~1 %) three damaged
+    # NAKs looked like the device's, by the bytes around each they are the line's
+    from cobs import cobs
+    from mousepose.device.conformance import _crc_whole_run, _Inconclusive
+    from mousepose.protocol import MsgType, decode_bytes, encode_frame
+
+    def nak(tag, bad=False):
+        frame = encode_frame(MsgType.NAK, {"tag": tag, "cmd": 0, "reason": 1})
+        if not bad:
+            return frame
+        body = bytearray(cobs.decode(frame[:-1]))
+        body[-1] ^= 0x40
+        return cobs.encode(bytes(body)) + b"\x00"
+
+    def sample(k):
+        return encode_frame(MsgType.SAMPLE, {"seq": k, "t_us": 1000 * (k + 5), "n": 1,
+                                             "sensors": [{"status": ST_OK, "x_counts": 0,
+                                                          "y_counts": 0, "quality": 40}]})
+    wire = b"".join(sample(k) for k in range(1000))
+    wire += b"".join(nak(0, bad=k in (3, 9, 15)) + (sample(1000 + k) if k % 2 else b"")
+                     for k in range(20))
+    wire += b"".join(sample(k) for k in range(1020, 2000))
+    events, _ = decode_bytes(wire)
+    with pytest.raises(_Inconclusive, match="line damage"):
+        _crc_whole_run(_session(events, frame_hz=1000))
