@@ -153,3 +153,58 @@ def test_damage_in_a_burst_of_answers_is_weighed_by_the_bytes_around_it():
     events, _ = decode_bytes(wire)
     with pytest.raises(_Inconclusive, match="line damage"):
         _crc_whole_run(_session(events, frame_hz=1000))
+
+
+def test_skipped_with_a_sensor_back_in_the_interval_is_legal():
+    # S6.1.8.resync_rate (1.4, review 114's H1): a resync, its held tick and the sensor's
+    # return inside one interval of 10 ticks: SKIPPED, sensor 1 OK|REINIT; every sensor OK
+    # without REINIT is what no resync can show
+    from mousepose.device.conformance import _skipped_all_ok
+    from mousepose.protocol import ST_REINIT, ST_SKIPPED
+
+    def stream(st1):
+        smp = [_sample(k, 10_000 * (k + 1), (ST_OK, 0), (ST_OK, 0)) for k in range(6)]
+        smp[3] = _sample(3, 40_000, (ST_OK | ST_SKIPPED, 0), (st1 | ST_SKIPPED, 0))
+        return smp
+
+    assert "none SKIPPED" in _skipped_all_ok(_session(stream(ST_OK | ST_REINIT), n=2,
+                                                      frame_hz=100, sensors=[{}, {}]))
+    with pytest.raises(_Fail, match="every sensor OK"):
+        _skipped_all_ok(_session(stream(ST_OK), n=2, frame_hz=100, sensors=[{}, {}]))
+
+
+def test_a_gap_behind_damage_is_no_interval_for_the_counts_bound():
+    # S6.1.6.bounded (1.4, review 114's M4): a reboot S6.2.4 missed behind line damage
+    # (t_us and seq still forward) restarts the counts: the pair across the damage is not
+    # judged; without the damage the jump is no sum of deltas
+    from mousepose.device.conformance import _bounded
+
+    def stream(damage):
+        a = _sample(5, 332_000, (ST_OK, 700))
+        b = _sample(11, 338_000, (ST_OK, -1400))
+        return [_sample(4, 331_000, (ST_OK, 600)), a] + ([_damaged(200)] if damage else []) + [
+            b, _sample(12, 339_000, (ST_OK, -1400))]
+
+    assert "intervals" in _bounded(_session(stream(True)))
+    with pytest.raises(_Fail, match="moved -2100"):
+        _bounded(_session(stream(False)))
+
+
+def test_overrun_ticks_claimed_beyond_what_the_steps_show_fail():
+    # S7.4.spacing (1.4, review 115's H1): tick_overruns that grew by 600 between two HEALTHs
+    # whose SAMPLE steps are all exact: clock ticks moved into tick_overruns (t_us = (ticks
+    # + tick_overruns) x tick still holds), which would widen every bound allowing overruns
+    from mousepose.device.conformance import _t_us
+
+    def hlt(t_us, overruns):
+        h = health(t_us, t_us // 1000 - overruns)
+        h.fields["tick_overruns"] = overruns
+        return h
+
+    def stream(overruns):
+        smp = [_smp(k, 4000 * (k + 1)) for k in range(300)]
+        return smp[:10] + [hlt(40_000, 0)] + smp[10:260] + [hlt(1_040_000, overruns)] + smp[260:]
+
+    assert "exact" in _t_us(_session(stream(0)))
+    with pytest.raises(_Fail, match="tick_overruns grew by 600 .* long by 0 ticks only"):
+        _t_us(_session(stream(600)))

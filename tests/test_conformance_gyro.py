@@ -159,3 +159,44 @@ def test_every_info_s_gyro_fields_are_judged_the_boot_info_too():
     s = _session([Event(Status.OK, 0, 0, b"", MsgType.INFO, dict(good, info_kind=0),
                         version=0x14)], **good)
     assert "MPU6050 at 0x68" in _info(s)
+
+
+def test_a_chip_found_sums_nothing_for_its_30_ms_start_up():
+    # S6.1.9.2.held (1.4, review 115's H2): MISSING clears at the tick p that collects the
+    # chip's answer, and no reading is summed before p + 30 ms; a device that sums at once
+    # after a MISSING SAMPLE breaks it, one that waits 30 ms does not
+    from mousepose.device.conformance import _Fail
+    from mousepose.device.conformance_gyro import _held
+    from mousepose.protocol import GST_FAULT, GST_MISSING, GST_OK, GST_REINIT
+
+    gone, found = GST_FAULT | GST_MISSING, GST_FAULT
+    back = GST_OK | GST_REINIT
+    broken = [(gone, 0)] * 5 + [(found, 0), (back, 7), (GST_OK, 14)]
+    with pytest.raises(_Fail, match="z_sum moved .* after a MISSING SAMPLE"):
+        _held(_gyro_stream(broken))
+    legal = [(gone, 0)] * 5 + [(found, 0)] * 30 + [(back, 7), (GST_OK, 14)]
+    assert "intervals that summed no reading" in _held(_gyro_stream(legal))
+
+
+def test_an_answer_info_names_no_chip_while_every_sample_is_missing():
+    # S6.1.9.8.info (1.4, review 115's M4): the chip fields are 0 while no known chip is
+    # found; at one tick a frame every SAMPLE around the answer MISSING proves none was
+    from mousepose.device.conformance import _Fail
+    from mousepose.device.conformance_gyro import _chip_while_missing
+    from mousepose.device.observer import Logged
+    from mousepose.protocol import GST_FAULT, GST_MISSING, MsgType
+    from mousepose.protocol.stream import Event, Status
+
+    s = _gyro_stream([(GST_FAULT | GST_MISSING, 0)] * 10)
+    info = {"info_kind": 1, "gyro": 1, "tick_hz": 1000, "frame_hz": 1000, "gyro_chip": 1,
+            "gyro_addr": 0x68, "gyro_range_dps": 250, "gyro_lsb_per_dps_x1000": 131000,
+            "gyro_odr_hz": 1000, "gyro_lpf_hz": 188}
+    ack = Event(Status.OK, 0, 0, b"", MsgType.ACK, {"tag": 9, "cmd": 0x81, "value": 0})
+    ans = Event(Status.OK, 0, 0, b"", MsgType.INFO, info)
+    s.obs.log[5:5] = [Logged(ack, 0.0, None), Logged(ans, 0.0, None)]
+    with pytest.raises(_Fail, match="names a chip .* is MISSING"):
+        _chip_while_missing(s)
+    for k in info:
+        if k.startswith("gyro_") and k != "gyro_read_hz":
+            info[k] = 0
+    _chip_while_missing(s)

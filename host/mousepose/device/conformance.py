@@ -426,6 +426,24 @@ def _same_boot_runs(s: Session, samples: list[Event]) -> list[list[Event]]:
     return runs
 
 
+def _steps_forward(s: Session, samples: list[Event]):
+    """(a, b, ticks) for every two of ``samples`` next to each other in one boot whose `seq`
+    steps forward (by 1 .. 2^15 - 1: across lost SAMPLEs too; a step back or a duplicate is
+    S6.1.1.seq's), no damaged frame between them when the step is more than 1 (a reboot
+    missed behind line damage restarts the counts, S6.2.4), ``ticks`` the `t_us` step in tick
+    periods (S6.1.6.bounded's and S6.1.9.3.wrap's intervals: at most one read a tick whatever
+    the lost ones held)."""
+    where = s.derived("log_index", _log_index)[0]
+    for run in _same_boot_runs(s, samples):
+        for a, b in zip(run, run[1:]):
+            step = (b.fields["seq"] - a.fields["seq"]) % SEQ_MOD
+            if step >= SEQ_MOD // 2:
+                continue
+            if step > 1 and s.obs.damaged(where[id(a)] + 1, where[id(b)]):
+                continue    # review 114's M4: a reboot S6.2.4 missed behind the damage
+            yield a, b, round(((b.fields["t_us"] - a.fields["t_us"]) % WRAP32) / s.tick_us)
+
+
 def _damage_holds(s: Session, ia: int, ib: int, size: int) -> int:
     """S10.1 (1.4, review 107's H1): how many SAMPLEs of ``size`` encoded bytes, delimiter
     included, the damaged frames strictly between log indices ``ia`` and ``ib`` could have
@@ -598,9 +616,8 @@ def _boot_info_dropped(s: Session, b: int) -> str:
     # hold's answers, which then filled at least S7.5's reserve (the least buffer is that plus
     # the largest frame) and are on the wire before the boot's first SAMPLE
     log = s.obs.log
-    lo = next((k for k in range(b - 1, -1, -1) if log[k].event.ok
-               and log[k].event.type is MsgType.SAMPLE), -1)
-    hold = log[lo + 1:b]
+    lo = _near_sample(s, b, -1, reach=b)
+    hold = log[(-1 if lo is None else lo) + 1:b]
     reserve = 2 * (9 + 12 + max(_info_payload(s.minor, n), 29 + 6 * n) + 6)
     answered = sum(x.event.length + 1 for x in hold if x.event.ok and x.event.type in (
         MsgType.ACK, MsgType.NAK, MsgType.INFO, MsgType.HEALTH))
@@ -939,9 +956,11 @@ def _skipped_all_ok(s: Session) -> str:
         raise NotApplicable(f"a 1.{s.minor} device")
     smp = s.obs.ok(MsgType.SAMPLE)
     _all_skipped(s, smp)
-    bad = [e for e in smp if _is_skipped(e)
-           and all(x["status"] & ST_OK for x in e.fields["sensors"])]
-    expect(not bad, f"{len(bad)} SAMPLEs flagged SKIPPED with every sensor OK, e.g. seq "
+    # review 114's H1: a sensor resynced, then back within the interval, is OK|REINIT
+    bad = [e for e in smp if _is_skipped(e) and all(
+        x["status"] & ST_OK and not x["status"] & ST_REINIT for x in e.fields["sensors"])]
+    expect(not bad, f"{len(bad)} SAMPLEs flagged SKIPPED with every sensor OK (none REINIT), "
+                    f"e.g. seq "
                     f"{bad[0].fields['seq'] if bad else 0} at t_us "
                     f"{bad[0].fields['t_us'] if bad else 0} (S6.1.8: a tick is SKIPPED only "
                     "around the resync of a faulted line)")
@@ -1703,11 +1722,13 @@ def _seq_starts(s: Session) -> int:
                      and y.event.type is MsgType.SAMPLE and not y.event.other_n), None)
         if seq and last is not None and _continues(last, f):
             continue     # no reset came (the stream goes on): S6.2.1.boot_info's, not a seq start
-        if seq and not s.obs.damaged(k + 1, j) and _dropped_between(s, e, f) < seq:
-            s.used.append((k, j + 1))
-            raise _Fail(f"the first SAMPLE after a BOOT INFO has seq {seq} (t_us "
-                        f"{f.fields['t_us']}): seq starts at 0 after a device reset, and no "
-                        "frame between was damaged nor SAMPLE counted dropped")
+        # review 107's H1: damage accounts for as many SAMPLEs as its bytes held
+        hidden = _damage_holds(s, k, j, f.length + 1)
+        if seq > hidden and _dropped_between(s, e, f) < seq - hidden:
+            raise _Certain(f"the first SAMPLE after a BOOT INFO has seq {seq} (t_us "
+                           f"{f.fields['t_us']}): seq starts at 0 after a device reset, and "
+                           f"the damaged frames between could hold {hidden} SAMPLE(s), the "
+                           "rest not counted dropped")
         seen += 1
     return seen
 
@@ -1775,14 +1796,17 @@ def _t_us(s: Session) -> str:
     # 1.4: exactly (S6.1.2.exact: t_us = ticks x tick); older minors: within a tick
     tol = 0.5 if s.minor >= 4 else s.tick_us
     long_steps = []     # (a, b, overrun ticks) of steps seq one apart
+    every_step = []     # (a, b, overrun ticks or None: a gap not judged) of every step
     for run in _same_boot_runs(s, _stream(s).samples):
         for a, b in zip(run, run[1:]):
             g = (b.fields["t_us"] - a.fields["t_us"]) % WRAP32
             k = (b.fields["seq"] - a.fields["seq"]) % SEQ_MOD   # SAMPLEs lost between: k > 1
             gaps.append(g)
             if k > 1 and not _gap_accounted(s, a, b):
+                every_step.append((a, b, None))
                 continue   # a seq gap no counter or damage accounts for: S6.1.1.seq's, once
             late = g - k * s.period_us
+            every_step.append((a, b, max(0, round(late / s.tick_us))))
             if k == 1 and late >= s.tick_us - 0.5:
                 long_steps.append((a, b, round(late / s.tick_us)))
             # S6.1.2.exact: an overrun tick moves the SAMPLEs after it, by whole ticks at 1.4
@@ -1795,7 +1819,8 @@ def _t_us(s: Session) -> str:
                     + f" (want {s.period_us:g} us a seq step"
                     + (", exactly: S6.1.2.exact)" if s.minor >= 4 else ")"))
     if s.minor >= 4:
-        over = _overruns_summed(s, long_steps) or _overrun_burst(s, long_steps)
+        over = (_overruns_summed(s, long_steps) or _overrun_burst(s, long_steps)
+                or _overruns_claimed(s, every_step))
         expect(not over, over)
     off = _off_grid(s, _stream(s)) if s.minor >= 4 else []
     expect(not off, f"{len(off)} SAMPLEs off the HEALTHs' tick grid, e.g. " + ", ".join(off[:2])
@@ -1831,6 +1856,56 @@ def _overruns_summed(s: Session, steps: list[tuple[Event, Event, int]]) -> str:
                         f"are long by {sum(inside)} ticks together, but tick_overruns grew by "
                         f"{grew} (S6.1.2.exact: a step is long only by the overrun ticks HEALTH "
                         "counts; the steps summed)")
+    return ""
+
+
+def _overruns_claimed(s: Session, steps: list[tuple[Event, Event, int | None]]) -> str:
+    """S6.3 `tick_overruns`, S6.1.2.exact (1.4, review 115's H1): an overrun tick moves the
+    SAMPLEs after it, so the `tick_overruns` growth between two HEALTHs of one boot (no
+    RESET_COUNTERS between) is at most the overrun ticks of the SAMPLE steps that overlap
+    their span (every overrun tick they count lies between the first's tick and the
+    second's, inside a step), when logged steps cover the span; and a HEALTH of a boot seen
+    from its start, no RESET_COUNTERS before it, counts at most S6.1.2.exact's
+    ceil(T / W) floor(W / 100) in its T = ticks + tick_overruns. A device that moves clock
+    ticks from `ticks` to `tick_overruns` (t_us = (ticks + tick_overruns) x tick still
+    holds) would widen every bound that allows for overruns. '' when none breaks it."""
+    where = s.derived("log_index", _log_index)[0]
+    boots = _boots(s).of
+    runs = s.derived("health_runs", _health_runs)[0]
+
+    def rel(t: int, t1: int) -> int:
+        return (t - t1 + (1 << 31)) % WRAP32 - (1 << 31)
+    for run in runs:
+        for (j1, h1), (j2, h2) in zip(run, run[1:]):
+            t1, t2 = h1.fields["t_us"], h2.fields["t_us"]
+            span = rel(t2, t1)
+            if span <= 0:
+                continue
+            over = [(a, b, o) for a, b, o in steps if boots[where[id(a)]] == boots[j1]
+                    and rel(a.fields["t_us"], t1) < span and rel(b.fields["t_us"], t1) > 0]
+            if (not over or any(o is None for _a, _b, o in over)
+                    or rel(over[0][0].fields["t_us"], t1) > 0
+                    or rel(over[-1][1].fields["t_us"], t1) < span):
+                continue    # the span is not covered by judged steps
+            shown = sum(o for _a, _b, o in over)
+            grew = (h2.fields["tick_overruns"] - h1.fields["tick_overruns"]) % WRAP32
+            if grew > shown:
+                return (f"tick_overruns grew by {grew} between two HEALTHs (t_us {t1} -> {t2}), "
+                        f"but the {len(over)} SAMPLE steps over them are long by {shown} ticks "
+                        "only (S6.3: an overrun tick is a tick not run, and it moves every later "
+                        "SAMPLE by a tick, S6.1.2.exact)")
+    w = max(s.info["tick_hz"], 100)
+    began = {b for _at, k0 in s.derived("boot_infos", _boot_infos) for b in [boots[k0]]}
+    reset = s.counters_reset_at
+    for j, h in s.derived("log_index", _log_index)[1]:
+        if boots[j] not in began or (reset is not None and reset < j):
+            continue
+        f = h.fields
+        most = -(-(f["ticks"] + f["tick_overruns"]) // w) * (w // 100)
+        if f["tick_overruns"] > most:
+            return (f"a HEALTH at t_us {f['t_us']} counts {f['tick_overruns']} overrun ticks "
+                    f"in the {f['ticks'] + f['tick_overruns']} ticks since its boot: more than "
+                    f"S6.1.2.exact's {w // 100} in every {w} ({most})")
     return ""
 
 
@@ -1932,13 +2007,15 @@ def _boot_tick(s: Session) -> str:
         # o, the overrun ticks before seq 0 (each moves the clock a tick): the boot's first
         # HEALTH counts them and more (its counters start at 0 at the boot); with none seen
         # before a RESET_COUNTERS, S6.1.2.exact's 1 % in every max(tick_hz, 100) ticks
-        over = _overrun_allowance(bound_ticks, tick_hz)
+        # review 115's H1: never more than S6.1.2.exact allows in those ticks, whatever the
+        # HEALTH claims (a device that moves clock ticks into tick_overruns)
+        most = over = _overrun_allowance(bound_ticks, tick_hz)
         for y in log[j + 1:]:
             g = y.event
             if not g.ok:
                 continue
             if g.type is MsgType.HEALTH:
-                over = g.fields["tick_overruns"]
+                over = min(most, g.fields["tick_overruns"])
             if g.type is MsgType.HEALTH or (g.type is MsgType.INFO and g.fields.get(
                     "info_kind") == 0) or _is_ack(g, MsgType.RESET_COUNTERS):
                 break   # the boot's first HEALTH, or the next boot / a reset before one
@@ -2485,25 +2562,20 @@ def _bounded(s: Session) -> str:
     start at 0 at boot), is no sum of the chip's deltas."""
     judged = 0
     worst = 0.0
-    for run in _same_boot_runs(s, _stream(s).samples):
-        for a, b in zip(run, run[1:]):
-            seq = b.fields["seq"]
-            # review 105's H1: across lost SAMPLEs too (seq any step): at most one read a tick
-            # of the t_us step whatever the lost ones held
-            if (seq - a.fields["seq"]) % SEQ_MOD >= SEQ_MOD // 2:
-                continue
-            reads = max(1, round(((b.fields["t_us"] - a.fields["t_us"]) % WRAP32) / s.tick_us))
-            for i, (x, y) in enumerate(zip(a.fields["sensors"], b.fields["sensors"])):
-                if y["status"] & (ST_FAULT | ST_REINIT):
-                    continue    # S6.1.4.held judges those intervals
-                for axis in ("x_counts", "y_counts"):
-                    d = (y[axis] - x[axis] + (1 << 31)) % WRAP32 - (1 << 31)
-                    expect(abs(d) <= MAX_DELTA * reads,
-                           f"sensor {i} moved {d} on {axis[0]} at seq {seq}, in an interval of "
-                           f"{reads} ticks: at most {reads} reads of at most {MAX_DELTA} "
-                           "(S6.1.6, S12.1)")
-                    worst = max(worst, abs(d) / reads)
-                judged += 1
+    # review 105's H1: across lost SAMPLEs too (seq any step forward)
+    for a, b, ticks in _steps_forward(s, _stream(s).samples):
+        seq, reads = b.fields["seq"], max(1, ticks)
+        for i, (x, y) in enumerate(zip(a.fields["sensors"], b.fields["sensors"])):
+            if y["status"] & (ST_FAULT | ST_REINIT):
+                continue    # S6.1.4.held judges those intervals
+            for axis in ("x_counts", "y_counts"):
+                d = (y[axis] - x[axis] + (1 << 31)) % WRAP32 - (1 << 31)
+                expect(abs(d) <= MAX_DELTA * reads,
+                       f"sensor {i} moved {d} on {axis[0]} at seq {seq}, in an interval of "
+                       f"{reads} ticks: at most {reads} reads of at most {MAX_DELTA} "
+                       "(S6.1.6, S12.1)")
+                worst = max(worst, abs(d) / reads)
+            judged += 1
     log = s.obs.log
     # every BOOT INFO and the first SAMPLE after it (1.4: by its info_kind; before, the boots
     # S6.2.4 found at a BOOT INFO)
@@ -2598,15 +2670,16 @@ def _skipped(s: Session) -> str:
     runs = _skipped_runs(s, smp, whole)
     first_ms = s.info.get("resync_first_ms") if s.minor >= 4 else None
     min_gap = (first_ms or RESYNC_MIN_US // 1000) * 1000
+    fb_us = (s.info.get("fallback_resync_ms", 0) if s.minor >= 4 else 0) * 1000
+    least_us, fb_least_us = _resync_least(s)
     # S6.1.8 (1.4): a garbage resync waits for the back-off any resync set; a fallback resync
     # waits only for its own period, so it may follow a garbage one at once. The wire does
     # not say which kind a run is: a resync sooner than the back-off must be a fallback, and
     # those early ones, being fallbacks, lie at least fallback_resync_ms apart
-    fb_us = (s.info.get("fallback_resync_ms", 0) if s.minor >= 4 else 0) * 1000
     early = None
     for a, b in zip(runs, runs[1:]):
         gap = (b[0].fields["t_us"] - a[0].fields["t_us"]) % WRAP32
-        if gap >= min_gap - s.period_us:
+        if gap >= least_us:
             continue
         expect(fb_us > 0, f"resyncs (SKIPPED runs) at seq {a[0].fields['seq']} and "
                           f"{b[0].fields['seq']}, {gap} us apart (at most one per "
@@ -2614,7 +2687,7 @@ def _skipped(s: Session) -> str:
         if early is not None:
             since = (b[0].fields["t_us"] - early[1][0].fields["t_us"]) % WRAP32
             # device 10's skip_no_resync: say which runs were seen, in stream order
-            expect(since >= fb_us - s.period_us,
+            expect(since >= fb_least_us,
                    f"SKIPPED runs at seq {early[1][0].fields['seq']} ({early[2]} us after the run "
                    f"at seq {early[0][0].fields['seq']}) and at seq {b[0].fields['seq']} ({gap} us "
                    f"after the run at seq {a[0].fields['seq']}): each sooner than the "
@@ -2678,8 +2751,9 @@ def _clock_per_sensor(s: Session) -> str:
         raise NotApplicable(f"wiring {s.info.get('wiring')}: a resync may skip ticks (shared clock)")
     smp = _stream(s).samples
     # 1.3: "unless every sensor is being resynced at once (then none is OK)"
-    skipped = [e for e in smp if _is_skipped(e)
-               and any(x["status"] & ST_OK for x in e.fields["sensors"])]
+    # review 114's H1: a sensor held, then back within the interval, is OK|REINIT
+    skipped = [e for e in smp if _is_skipped(e) and any(
+        x["status"] & ST_OK and not x["status"] & ST_REINIT for x in e.fields["sensors"])]
     expect(not skipped, f"{len(skipped)} SAMPLEs flagged SKIPPED with one SCLK per sensor "
            f"while a sensor was OK (first at seq {skipped[0].fields['seq'] if skipped else 0}): "
            "a resync must hold only the resynced sensor's clock")
@@ -2735,7 +2809,10 @@ def _skipped_seen(s: Session) -> str:
     # may wait up to 6 + r ticks per init; each REINIT SAMPLE in the window is one such init
     inits = sum(1 for e in smp if any(x["status"] & ST_REINIT for x in e.fields["sensors"]))
     defer_us = inits * (CPI_ANSWER_TICKS + s.info.get("resync_skip_ticks", 0)) * s.tick_us
-    want = int((span - over_us - defer_us - len(runs) * r_us) // (f_us + r_us)) - 1
+    # review 115's M2: in a span of L, fallbacks at most P = f_t + r + 1 ticks apart start
+    # floor((L - F) / P) times or more (the first within P of the span's start, each seen by
+    # its first SKIPPED SAMPLE, up to F ticks after it): no whole period of slack
+    want = int((span - over_us - defer_us - len(runs) * r_us - s.period_us) // (f_us + r_us))
     seqs = [e.fields["seq"] for e in smp]
     if any((b - a) % SEQ_MOD != 1 for a, b in zip(seqs, seqs[1:])):
         want = 1    # review 69's Q8: a lost SAMPLE between two runs makes them one
@@ -2748,12 +2825,12 @@ def _skipped_seen(s: Session) -> str:
     # lie at least f_t + r ticks apart: at least fallback_resync_ms less one frame period (S10.1's
     # allowance for a run's start within its SAMPLE). Runs sooner than the back-off after the
     # one before are S6.1.8.resync_rate's to judge (its early runs), so not here
-    early_us = (s.info.get("resync_first_ms") or RESYNC_MIN_US // 1000) * 1000 - s.period_us
+    early_us, fb_least_us = _resync_least(s)
     if all(x["status"] & ST_OK for e in smp for i, x in enumerate(e.fields["sensors"])
            if i not in ones):
         early = [(a, b) for a, b in zip(runs, runs[1:])
                  if early_us <= (b[0].fields["t_us"] - a[0].fields["t_us"]) % WRAP32
-                 < fb * 1000 - s.period_us]
+                 < fb_least_us]
         if len(early) == 1:
             # review 71's M2: a line the INFO saw all ones may answer garbage at a probe
             # between (S6.1.8 (6)), whose resync may come resync_first_ms after a fallback
@@ -2761,12 +2838,32 @@ def _skipped_seen(s: Session) -> str:
                                 "answer of the line between (a loose connector)? rerun")
         for a, b in zip(runs, runs[1:]):
             gap = (b[0].fields["t_us"] - a[0].fields["t_us"]) % WRAP32
-            expect(gap < early_us or gap >= fb * 1000 - s.period_us,
+            expect(gap < early_us or gap >= fb_least_us,
                    f"resyncs (SKIPPED runs) at seq {a[0].fields['seq']} and {b[0].fields['seq']}, "
                    f"{gap} us apart with only sensor(s) {ones} faulted, reading all ones (so both "
                    f"fallback resyncs); INFO says a fallback every {fb} ms")
     return (f"{len(runs)} resyncs in {span / 1e6:.2f} s with sensor(s) {ones} reading all ones "
             f"(fallback every {fb} ms)")
+
+
+def _resync_least(s: Session) -> tuple[float, float]:
+    """S6.1.8 (6), (7): the least spacing of two SKIPPED runs, first SAMPLE to first SAMPLE,
+    after any resync and of a fallback after a fallback, in us. 1.4 (review 115's M1): in
+    ticks, resync to resync, resync_first_t + r + 1 and f_t + r, the held ticks included
+    (the back-off counts only ticks that read the bus), less F - 1 (a run's first SKIPPED
+    SAMPLE closes the interval of its resync's next tick, anywhere in a frame of F ticks);
+    older minors: the ms less one frame period."""
+    first = (s.info.get("resync_first_ms") if s.minor >= 4 else None) or RESYNC_MIN_US // 1000
+    fb = s.info.get("fallback_resync_ms", 0) if s.minor >= 4 else 0
+    if s.minor < 4 or not s.info.get("resync_first_ms"):
+        return first * 1000 - s.period_us, fb * 1000 - s.period_us
+    hz, r = s.info["tick_hz"], s.info.get("resync_skip_ticks", 0)
+    frame_t = max(1, hz // s.info["frame_hz"])
+
+    def ticks(ms: int) -> int:
+        return -(-ms * hz // 1000)
+    return ((ticks(first) + r + 1 - (frame_t - 1)) * s.tick_us - 0.5,
+            (ticks(fb) + r - (frame_t - 1)) * s.tick_us - 0.5)
 
 
 def _answers_garbage(pid: int) -> bool:

@@ -7,8 +7,8 @@ from __future__ import annotations
 
 from ..protocol import (GST_FAULT, GST_MISSING, GST_OK, GST_REINIT, GST_STUCK, GyroChip)
 from .conformance import (COVERED_ELSEWHERE, NOT_CHECKABLE, SEQ_MOD, WRAP32, MsgType, NotApplicable,
-                          Session, _answer_info, _one_tick, _same_boot_runs, _stream, check,
-                          expect)
+                          Session, _answer_info, _one_tick, _same_boot_runs, _steps_forward,
+                          _stream, check, expect)
 
 READING_MAX = 32768            # S6.1.9.3: a reading is an i16
 CHIP_STARTUP_US = 30_000       # the fastest start-up of a known chip (MPU-6050, datasheet 6.1)
@@ -80,13 +80,22 @@ def _block(s: Session) -> str:
 @check("S6.1.9.2", "held", "the sums hold while no reading is summed")
 def _held(s: Session) -> str:
     held = 0
+    # review 115's H2: a chip found at tick p sums no reading before p + 30 ms, and p lies
+    # after the first tick of the last MISSING SAMPLE's interval
+    frame_t = max(1, s.info["tick_hz"] // s.info["frame_hz"])
     for run in _same_boot_runs(s, _blocks(s)):
         found = False       # a summed reading earlier in the boot (S6.1.9 REINIT)
+        last_missing = run[0] if run[0].fields["gyro"]["status"] & GST_MISSING else None
         for k in range(1, len(run)):
             z, a, b = (run[k - 2] if k >= 2 else None), run[k - 1], run[k]
+            if b.fields["gyro"]["status"] & GST_MISSING:
+                last_missing = b
             if (b.fields["seq"] - a.fields["seq"]) % SEQ_MOD != 1:
                 continue
             ga, gb = a.fields["gyro"]["status"], b.fields["gyro"]["status"]
+            starting = last_missing is not None and (
+                (b.fields["t_us"] - last_missing.fields["t_us"]) % WRAP32
+                < CHIP_STARTUP_US - (frame_t - 1) * s.tick_us)
             found |= bool(ga & (GST_OK | GST_REINIT))
             # review 104's H2: a chip found in a's interval may sum in b's; found before a's
             # interval and lost again (a's MISSING) it needs a new find there: so the span
@@ -106,12 +115,16 @@ def _held(s: Session) -> str:
             fault = gb & GST_FAULT and not gb & (GST_OK | GST_REINIT) and (
                 _one_tick(s, a, b) or (found and ga & GST_FAULT
                                        and not ga & (GST_OK | GST_REINIT)))
-            if not (missing or fault):
+            if not (missing or fault or starting):
                 continue
             moved = [k for k in ("x_sum", "y_sum", "z_sum") if _d(a, b, k)]
             expect(not moved, f"{', '.join(moved)} moved by "
                               f"{[_d(a, b, k) for k in moved]} at seq {b.fields['seq']} with "
-                              f"no reading summed (status {gb:#04x} after {ga:#04x})")
+                              f"no reading summed (status {gb:#04x} after {ga:#04x}"
+                              + (f"; {(b.fields['t_us'] - last_missing.fields['t_us']) % WRAP32}"
+                                 " us after a MISSING SAMPLE: a chip found since sums nothing "
+                                 "for 30 ms, S6.1.9.4" if starting and not (missing or fault)
+                                 else "") + ")")
             held += 1
     if not held:
         raise NotApplicable("no interval that summed no reading (MISSING, or FAULT without "
@@ -122,21 +135,17 @@ def _held(s: Session) -> str:
 @check("S6.1.9.3", "wrap", "per interval, each sum moves by at most one i16 reading per tick")
 def _wrap(s: Session) -> str:
     n, worst = 0, 0.0
-    for run in _same_boot_runs(s, _blocks(s)):
-        for a, b in zip(run, run[1:]):
-            # review 105's H1: across lost SAMPLEs too, and whatever the status says: at most
-            # one i16 reading a tick of the t_us step
-            if (b.fields["seq"] - a.fields["seq"]) % SEQ_MOD >= SEQ_MOD // 2:
-                continue
-            ticks = round(((b.fields["t_us"] - a.fields["t_us"]) % WRAP32) / s.tick_us)
-            for k in ("x_sum", "y_sum", "z_sum"):
-                d = _d(a, b, k)
-                expect(abs(d) <= READING_MAX * ticks,
-                       f"{k} moved by {d} in {ticks} ticks at seq {b.fields['seq']}: more than "
-                       f"{READING_MAX} a reading (a sum narrower than 32 bits wrapped?)")
-                if b.fields["gyro"]["status"] & GST_OK:
-                    worst = max(worst, abs(d) / max(ticks, 1))
-            n += bool(b.fields["gyro"]["status"] & GST_OK)
+    # review 105's H1: across lost SAMPLEs too, and whatever the status says: at most one
+    # i16 reading a tick of the t_us step
+    for a, b, ticks in _steps_forward(s, _blocks(s)):
+        for k in ("x_sum", "y_sum", "z_sum"):
+            d = _d(a, b, k)
+            expect(abs(d) <= READING_MAX * ticks,
+                   f"{k} moved by {d} in {ticks} ticks at seq {b.fields['seq']}: more than "
+                   f"{READING_MAX} a reading (a sum narrower than 32 bits wrapped?)")
+            if b.fields["gyro"]["status"] & GST_OK:
+                worst = max(worst, abs(d) / max(ticks, 1))
+        n += bool(b.fields["gyro"]["status"] & GST_OK)
     if not n:
         raise NotApplicable("no interval with the gyro OK during the check")
     return f"{n} OK intervals, at most {worst:.0f} LSB a reading (limit {READING_MAX})"
@@ -275,6 +284,44 @@ def _gyro_field_errors(f: dict) -> list[str]:
     return out
 
 
+CHIP_FIELDS = ("gyro_chip", "gyro_addr", "gyro_range_dps", "gyro_lsb_per_dps_x1000",
+               "gyro_odr_hz", "gyro_lpf_hz")
+
+
+def _chip_while_missing(s: Session) -> None:
+    """S6.1.9.8 (1.4, review 115's M4): the chip fields are 0 while no known chip is found.
+    An INFO answering GET_INFO is built between the production of the SAMPLE before its ACK
+    and of the second SAMPLE after it (S6.1.9.8's instant, at most one SAMPLE queued behind
+    it); at one tick a frame (the INFO's own rates) with every SAMPLE of that stretch `seq`
+    one apart and MISSING, no chip was found at any of its ticks, so a chip field not 0
+    breaks it."""
+    log = s.obs.log
+    for k, x in enumerate(log):
+        e = x.event
+        if not (e.ok and e.type is MsgType.INFO and e.fields.get("info_kind") == 1
+                and e.fields.get("gyro") and e.fields.get("tick_hz")
+                and e.fields.get("frame_hz") == e.fields["tick_hz"]):
+            continue
+        before = next((j for j in range(k - 1, max(-1, k - 20), -1) if log[j].event.ok
+                       and log[j].event.type is MsgType.SAMPLE and not log[j].event.other_n), None)
+        after = [j for j in range(k + 1, min(len(log), k + 40)) if log[j].event.ok
+                 and log[j].event.type is MsgType.SAMPLE and not log[j].event.other_n][:2]
+        if before is None or len(after) < 2:
+            continue
+        smp = [y.event for y in log[before:after[1] + 1] if y.event.ok
+               and y.event.type is MsgType.SAMPLE and not y.event.other_n]
+        if not all("gyro" in y.fields and y.fields["gyro"]["status"] & GST_MISSING for y in smp):
+            continue
+        if any((b.fields["seq"] - a.fields["seq"]) % SEQ_MOD != 1 for a, b in zip(smp, smp[1:])):
+            continue
+        wrong = [name for name in CHIP_FIELDS if e.fields[name]]
+        expect(not wrong, f"the INFO at log index {k} names a chip ({', '.join(wrong)} not 0: "
+                          f"gyro_chip {e.fields['gyro_chip']}) while every SAMPLE from seq "
+                          f"{smp[0].fields['seq']} to {smp[-1].fields['seq']}, one tick each, "
+                          "is MISSING: no chip was found (S6.1.9.8: 0 while no known chip is "
+                          "found)")
+
+
 @check("S6.1.9.8", "info", "INFO's gyro fields name a known chip, its range and read rate")
 def _info(s: Session) -> str:
     f = s.info
@@ -288,6 +335,8 @@ def _info(s: Session) -> str:
         wrong = [(k, w) for k, w in wrong if w]
         expect(not wrong, f"{len(wrong)} INFOs with wrong gyro fields, e.g. at log index "
                           f"{wrong[0][0] if wrong else 0}: {'; '.join(wrong[0][1]) if wrong else ''}")
+    if s.obs is not None:
+        _chip_while_missing(s)
     if f.get("gyro", 0) == 0:
         return "no gyro: every gyro field 0"
     if f["gyro_chip"] == 0:
