@@ -63,6 +63,8 @@ FAULTS = {
     "skipped_after_reset": "the fifth SAMPLE after RESET_COUNTERS' ACK is flagged SKIPPED in "
                            "every status, every sensor OK (outside the stream window)",
     "other_n_after_reset": "the fifth SAMPLE after RESET_COUNTERS' ACK carries n - 1 sensors",
+    "boot_info_after_sample": "the first BOOT INFO goes out after the boot's seq 0, not before "
+                              "it (review 119's M1: a young boot, no HEALTH before it)",
     "reboot_clock_ahead": "after a reboot the clock reads 5 s more, HEALTH ticks alike, and seq "
                           "starts 5 s of frames on, counted dropped (S6.1.2: the clock starts "
                           "at the reset; review 107's H3)",
@@ -300,6 +302,10 @@ class FaultyPort:
                     frame = self._sample_between(e, frame)
                 if self.fault == "late_ping_ack":
                     frame = self._hold_late(e, frame)
+                if self.fault == "boot_info_after_sample":
+                    frame = self._after_next_sample(
+                        e.type is MsgType.INFO and self._boot_infos == 1 and not self._samples
+                        and body[2 + 37 + 2 * body[2 + 3]] == 0, e, frame)
                 self._out += frame
 
     def _hold_late(self, e, frame: bytes) -> bytes:

@@ -216,9 +216,17 @@ def test_a_host_type_from_the_device_fails_s1_4_not_s3_2():
     with pytest.raises(_Fail, match="type 0x41"):
         _device_types(s)
     assert "none damaged" in _crc_whole_run(s)
+    # on a link that may damage bytes, one such frame alone is the device's too (review
+    # 119's L1: line damage makes a CRC-valid frame once in 65536 damaged ones); among a
+    # hundred damaged frames it may be the line's
     s.byte_exact = False
-    with pytest.raises(_Inconclusive):
+    with pytest.raises(_Fail, match="type 0x41"):
         _device_types(s)
+    cut = bytearray(ack)
+    cut[3] ^= 0x40
+    noisy = _session(StreamDecoder().feed(b"\x00" + ack + bytes(cut) * 100 + odd + ack))
+    with pytest.raises(_Inconclusive):
+        _device_types(noisy)
     clean = _session(StreamDecoder().feed(b"\x00" + ack + ack))
     assert "none of a host's type" in _device_types(clean)
 
@@ -240,4 +248,10 @@ def test_frames_with_a_valid_crc_that_do_not_decode_fail_s3_2_on_any_link():
     s = _session(StreamDecoder().feed(b"\x00" + ack + bytes(cut) + ack))
     s.byte_exact = False
     with pytest.raises(_Inconclusive):
+        _crc_whole_run(s)
+    # review 119's L1: one CRC-valid frame that does not decode is the device's when few
+    # frames are damaged (line damage: once in 65536), the line's among thousands
+    s = _session(StreamDecoder().feed(b"\x00" + ack + bad_health + ack))
+    s.byte_exact = False
+    with pytest.raises(_Certain, match="1 of the 1 damaged frames carry a valid CRC"):
         _crc_whole_run(s)

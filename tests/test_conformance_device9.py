@@ -40,6 +40,14 @@ DEVICE9 = [
 @pytest.mark.parametrize("fault, url, only, checks", DEVICE9, ids=[f for f, *_ in DEVICE9])
 def test_device9_mutant_fails_the_check_of_its_rule(fault, url, only, checks):
     report = _report(url, lambda p: FaultyPort(p, fault), only=only, byte_exact=True)
+    for _ in range(2 if fault == "late_ping_ack" else 0):
+        # S8.1's allowance for the bytes queued ahead of an answer is how late the SAMPLE
+        # before it reached this host: a loaded machine that stalls the reader widens it
+        # (a late answer then passes, never a punctual one FAILs; the CI run of d810143,
+        # with four reviews beside it): measure again, up to three times
+        if _failed(report) == checks:
+            break
+        report = _report(url, lambda p: FaultyPort(p, fault), only=only, byte_exact=True)
 
     assert _failed(report) == checks, _lines(report, Verdict.FAIL, Verdict.INCONCLUSIVE)
     if fault == "ping_token_wrong":      # judged in its place; the run goes on

@@ -208,3 +208,38 @@ def test_overrun_ticks_claimed_beyond_what_the_steps_show_fail():
     assert "exact" in _t_us(_session(stream(0)))
     with pytest.raises(_Fail, match="tick_overruns grew by 600 .* long by 0 ticks only"):
         _t_us(_session(stream(600)))
+
+
+def test_a_gap_behind_damage_with_the_clock_going_on_is_judged():
+    # S6.1.6.bounded (1.4, review 119's H1): the HEALTHs around the gap show ticks going on
+    # with t_us, so no reset came: counts zeroed there are the device's, judged
+    from mousepose.device.conformance import _bounded
+
+    a = _sample(5, 332_000, (ST_OK, 700))
+    b = _sample(11, 338_000, (ST_OK, -1400))
+    events = [health(330_000, 330), _sample(4, 331_000, (ST_OK, 600)), a, _damaged(200), b,
+              _sample(12, 339_000, (ST_OK, -1400)), health(340_000, 340)]
+    with pytest.raises(_Fail, match="moved -2100"):
+        _bounded(_session(events))
+
+
+def test_a_return_hidden_in_a_counted_drop_is_still_owed_to_reinits():
+    # S6.3.reinits_boot (1.4, review 119's M2): FAULT, a SAMPLE lost (dropped, counted), then
+    # OK without REINIT: the lost one held the return, which reinits must count
+    from mousepose.device.conformance import _reinits_boot
+    from mousepose.protocol import ST_FAULT
+
+    def hlt(t_us, reinits, dropped=0):
+        h = health(t_us, t_us // 1000, dropped=dropped)
+        h.fields["sensors"] = [{"read_errors": 0, "reinits": reinits}]
+        return h
+
+    def stream(grew):
+        smp = [_sample(k, 1000 * (k + 1), (ST_FAULT if 5 <= k < 10 else ST_OK, 0))
+               for k in range(30) if k != 10]
+        tail = [_sample(k, 1000 * (k + 1), (ST_OK, 0)) for k in (30, 31)]
+        return [hlt(0, 0)] + smp + [hlt(30_000, grew, dropped=1)] + tail
+
+    assert "reinits" in _reinits_boot(_session(stream(1)))
+    with pytest.raises(_Fail, match="but 1 SAMPLEs between"):
+        _reinits_boot(_session(stream(0)))

@@ -172,10 +172,14 @@ def test_a_chip_found_sums_nothing_for_its_30_ms_start_up():
     gone, found = GST_FAULT | GST_MISSING, GST_FAULT
     back = GST_OK | GST_REINIT
     broken = [(gone, 0)] * 5 + [(found, 0), (back, 7), (GST_OK, 14)]
-    with pytest.raises(_Fail, match="z_sum moved .* after a MISSING SAMPLE"):
+    with pytest.raises(_Fail, match="z_sum moved .* within 30 ms of a MISSING SAMPLE"):
         _held(_gyro_stream(broken))
     legal = [(gone, 0)] * 5 + [(found, 0)] * 30 + [(back, 7), (GST_OK, 14)]
     assert "intervals that summed no reading" in _held(_gyro_stream(legal))
+    # review 118's H1: at 100 frames/s a SAMPLE that turns MISSING may hold readings summed
+    # in its first ticks, before the fault: the pair into it is not judged by this rule
+    lost = [(GST_OK, 0), (GST_OK, 10), (gone, 12), (gone, 12)]
+    assert "intervals that summed no reading" in _held(_gyro_stream(lost, frame_hz=100))
 
 
 def test_an_answer_info_names_no_chip_while_every_sample_is_missing():

@@ -217,6 +217,7 @@ BROKEN_14 = [
     ("drop_after_reset", STILL, {"S6.1.1.seq"}),
     ("skipped_after_reset", STILL, {"S6.1.8.resync_rate"}),
     ("other_n_after_reset", STILL, {"S6.1.5.n"}),
+    ("boot_info_after_sample", STILL, {"S6.2.1.boot_info"}),
 ]
 
 

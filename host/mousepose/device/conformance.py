@@ -15,6 +15,7 @@ with the reason; the report lists them.
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -317,7 +318,8 @@ def _find_boots(s: Session) -> Boots:
             if why == "info" and last is not None and s.minor >= 4 \
                     and _continues(s.obs.log[last].event, e) \
                     and not _answers_get_info(s, info_at) \
-                    and _clock_went_on(s, last, i) and _not_a_fresh_boot(s, i, e.fields["seq"]):
+                    and (_clock_went_on(s, last, i) or _young_and_whole(s, starts, last, i)) \
+                    and _not_a_fresh_boot(s, i, e.fields["seq"]):
                 # (S6.2.1, reviews 61's M5 and 71's H3: a reboot's first SAMPLE goes on alike
                 # after an old seq 65535 less than 2 s before a t_us wrap, or when the new
                 # boot's first SAMPLEs were dropped, e.g. old seq 1 then new seq 2; a second
@@ -363,6 +365,17 @@ def _health_after(s: Session, i: int) -> tuple[int, Event] | None:
     if h is None or any(_is_ack(x.event, MsgType.RESET_COUNTERS) for x in log[i + 1:k]):
         return None
     return k, h
+
+
+def _young_and_whole(s: Session, starts: list, last: int, i: int) -> bool:
+    """Review 119's M1: the old boot has no HEALTH up to its last SAMPLE at ``last`` (a
+    young boot: no HEALTH on that side to show the clock going on) and no frame between it
+    and the new boot's first SAMPLE at ``i`` was damaged; then the HEALTH after alone
+    (``_not_a_fresh_boot``'s `frames_dropped` below the first `seq`) shows no boot began."""
+    log = s.obs.log
+    begin = starts[-1][0] if starts else 0
+    return (not any(x.event.ok and x.event.type is MsgType.HEALTH for x in log[begin:last])
+            and not s.obs.damaged(last + 1, i))
 
 
 def _not_a_fresh_boot(s: Session, i: int, seq: int) -> bool:
@@ -430,7 +443,8 @@ def _steps_forward(s: Session, samples: list[Event]):
     """(a, b, ticks) for every two of ``samples`` next to each other in one boot whose `seq`
     steps forward (by 1 .. 2^15 - 1: across lost SAMPLEs too; a step back or a duplicate is
     S6.1.1.seq's), no damaged frame between them when the step is more than 1 (a reboot
-    missed behind line damage restarts the counts, S6.2.4), ``ticks`` the `t_us` step in tick
+    missed behind line damage restarts the counts, S6.2.4) unless the HEALTHs around them
+    show the clock going on (``_clock_went_on``: no reset came), ``ticks`` the `t_us` step in tick
     periods (S6.1.6.bounded's and S6.1.9.3.wrap's intervals: at most one read a tick whatever
     the lost ones held)."""
     where = s.derived("log_index", _log_index)[0]
@@ -439,8 +453,12 @@ def _steps_forward(s: Session, samples: list[Event]):
             step = (b.fields["seq"] - a.fields["seq"]) % SEQ_MOD
             if step >= SEQ_MOD // 2:
                 continue
-            if step > 1 and s.obs.damaged(where[id(a)] + 1, where[id(b)]):
-                continue    # review 114's M4: a reboot S6.2.4 missed behind the damage
+            ia, ib = where[id(a)], where[id(b)]
+            if step > 1 and s.obs.damaged(ia + 1, ib) and not _clock_went_on(s, ia, ib):
+                # review 114's M4: a reboot S6.2.4 missed behind the damage; unless the
+                # HEALTHs around the gap show the clock going on (review 119's H1: no reset
+                # came, so counts zeroed there are the device's)
+                continue
             yield a, b, round(((b.fields["t_us"] - a.fields["t_us"]) % WRAP32) / s.tick_us)
 
 
@@ -910,6 +928,10 @@ def _same_info(s: Session) -> str:
         if b not in last and k not in hold and k > s.cache.get("fields_judged_to", -1):
             minor = (e.version or 0x10) & 0x0F
             bad += [f"INFO at log index {k}: {x}" for x in _info_range_errors(e.fields, minor)]
+        if (e.version or 0) & 0x0F >= 4 and e.fields.get("info_kind") == 0:
+            over = _default_rate_over(s, k, e.fields)
+            if over:
+                bad.append(f"BOOT INFO at log index {k}: {over}")
         if k in hold:
             continue
         if b in last:
@@ -931,6 +953,32 @@ def _same_info(s: Session) -> str:
     if count < 2:
         raise NotApplicable(f"{count} INFO seen")
     return f"{count} INFOs, each in range, one boot's constants and settings the same in each"
+
+
+def _default_rate_over(s: Session, k: int, f: dict) -> str:
+    """S9.1 (1.4, review 119's M6): a device's default frame_hz, which a BOOT INFO states
+    (S6.1.3) unless a SET_FRAME_RATE was ACKed in its boot hold, MUST leave room on its line:
+    its SAMPLE wire bytes a second plus one periodic HEALTH's plus S7.5's reserve at most
+    `baud` / 10 (the bound with no transmit hold: the wire does not show whether a device
+    holds its transmitter through its bus burst, so the burst's share is not taken off).
+    Not judged with `baud` 0. '' when it fits."""
+    baud, hz, n = f.get("baud", 0), f.get("frame_hz", 0), f.get("n", 0)
+    if not baud or not hz or not n:
+        return ""
+    log = s.obs.log
+    lo = _near_sample(s, k, -1, reach=k)
+    if any(_is_ack(x.event, MsgType.SET_FRAME_RATE)
+           for x in log[(-1 if lo is None else lo) + 1:k]):
+        return ""      # a rate set in the boot hold: not the default
+    sample = 13 + 10 * n + (13 if f.get("gyro") else 0)
+    health = 35 + 6 * n
+    reserve = 2 * (9 + 12 + max(_info_payload(4, n), 29 + 6 * n) + 6)
+    need = hz * sample + health + reserve
+    if need <= baud / 10:
+        return ""
+    return (f"default frame_hz {hz} needs {need} bytes a second ({hz} SAMPLEs of {sample}, a "
+            f"HEALTH of {health}, S7.5's reserve of {reserve}), more than the {baud // 10} of "
+            f"its {baud} baud (S9.1: the default rate leaves room on the line)")
 
 
 def _all_skipped(s: Session, smp: list[Event]) -> None:
@@ -1157,37 +1205,11 @@ def _frame_rate(s: Session) -> str:
         gaps = _steps(samples)
         expect(len(gaps) >= 3, f"only {len(samples)} SAMPLEs after the ACK")
 
-        def first_step(before: list[Event], samples: list[Event], old: int) -> None:
-            if s.minor >= 4 and len(before) >= 2 and (before[-1].fields["seq"]
-                                                      - before[-2].fields["seq"]) % SEQ_MOD == 1:
-                # S8.4 (1.4, review 97's M1): no SAMPLE at the new rate before the ACK: the
-                # last one before it is one old period after the one before it
-                last = (before[-1].fields["t_us"] - before[-2].fields["t_us"]) % WRAP32
-                old_us = 1_000_000 / old
-                expect(abs(last - old_us) < 0.5 or _overran(s, before[-2], before[-1],
-                                                             last - old_us),
-                       f"the last SAMPLE before the ACK of SET_FRAME_RATE {new} is {last} us after "
-                       f"the one before it, off the old rate's {old_us:g} us: a SAMPLE of the new "
-                       "rate before the ACK (S8.4: every SAMPLE before it is of the old rate)")
-            if not (before and samples and (samples[0].fields["seq"]
-                                            - before[-1].fields["seq"]) % SEQ_MOD == 1):
-                return
-            # review 77's F4: judged only with no SAMPLE lost across the ACK (a full buffer
-            # may drop the last old-rate one, counted, S7.5: of which rate it was is unknown)
-            first = (samples[0].fields["t_us"] - before[-1].fields["t_us"]) % WRAP32
-            old_us = 1_000_000 / old
-            slack = old_us - s.tick_us
-            if first > want + slack and s.minor >= 4:   # S8.4 (1.4): + the overrun ticks
-                slack += _overrun_us(s, before[-1], samples[0])
-            expect(want <= first <= want + slack,
-                   f"the first SAMPLE after the ACK of SET_FRAME_RATE {new} is {first} us after "
-                   f"the last one before it: not at the new rate ({want:g} us + the old phase, "
-                   f"at most {old_us:g} us)")
         if s.minor < 3 and samples:   # 1.2 devices could send one old-rate SAMPLE after it
             samples = samples[1:]
             gaps = _steps(samples)
         else:
-            first_step(before, samples, old)
+            _first_rate_step(s, new, want, before, samples, old)
         off = _off_steps(s, samples, want)   # counted drops are legal (S7.5)
         expect(not off, f"t_us steps {sorted(set(gaps))} after the ACK of SET_FRAME_RATE {new}, "
                         f"expected {want:g} us within a tick")
@@ -1211,7 +1233,7 @@ def _frame_rate(s: Session) -> str:
         # S8.4 (1.4, review 93's M4): the rate already in effect is ACKed, its phase afresh
         again = []
         if s.minor >= 4:
-            again = _frame_rate_again(s, new, want, first_step)
+            again = _frame_rate_again(s, new, want)
     finally:
         s.command(MsgType.SET_FRAME_RATE, frame_hz=old)
     return (f"{new} Hz applied after its ACK ({len(gaps)} steps of {want:g} us); {bad} refused "
@@ -1220,9 +1242,41 @@ def _frame_rate(s: Session) -> str:
             + f"{old} Hz restored")
 
 
-def _frame_rate_again(s: Session, new: int, want: float, first_step) -> list[Event]:
+def _first_rate_step(s: Session, new: int, want: float, before: list[Event],
+                     samples: list[Event], old: int) -> None:
+    """S8.4: around SET_FRAME_RATE ``new``'s ACK (``want`` us frames after it, ``old`` Hz
+    before), the last SAMPLE before it of the old rate and the first after it at the new
+    rate (``before``: the SAMPLEs before the ACK, ``samples``: those after)."""
+    if s.minor >= 4 and len(before) >= 2 and (before[-1].fields["seq"]
+                                              - before[-2].fields["seq"]) % SEQ_MOD == 1:
+        # S8.4 (1.4, review 97's M1): no SAMPLE at the new rate before the ACK: the
+        # last one before it is one old period after the one before it
+        last = (before[-1].fields["t_us"] - before[-2].fields["t_us"]) % WRAP32
+        old_us = 1_000_000 / old
+        expect(abs(last - old_us) < 0.5 or _overran(s, before[-2], before[-1],
+                                                     last - old_us),
+               f"the last SAMPLE before the ACK of SET_FRAME_RATE {new} is {last} us after "
+               f"the one before it, off the old rate's {old_us:g} us: a SAMPLE of the new "
+               "rate before the ACK (S8.4: every SAMPLE before it is of the old rate)")
+    if not (before and samples and (samples[0].fields["seq"]
+                                    - before[-1].fields["seq"]) % SEQ_MOD == 1):
+        return
+    # review 77's F4: judged only with no SAMPLE lost across the ACK (a full buffer
+    # may drop the last old-rate one, counted, S7.5: of which rate it was is unknown)
+    first = (samples[0].fields["t_us"] - before[-1].fields["t_us"]) % WRAP32
+    old_us = 1_000_000 / old
+    slack = old_us - s.tick_us
+    if first > want + slack and s.minor >= 4:   # S8.4 (1.4): + the overrun ticks
+        slack += _overrun_us(s, before[-1], samples[0])
+    expect(want <= first <= want + slack,
+           f"the first SAMPLE after the ACK of SET_FRAME_RATE {new} is {first} us after "
+           f"the last one before it: not at the new rate ({want:g} us + the old phase, "
+           f"at most {old_us:g} us)")
+
+
+def _frame_rate_again(s: Session, new: int, want: float) -> list[Event]:
     """S8.4 (1.4): SET_FRAME_RATE ``new``, the rate in effect, once more: its ACK, the first
-    step after it (``first_step``) and the steps after; the SAMPLEs after the ACK."""
+    step after it and the steps after; the SAMPLEs after the ACK."""
     ans, i = s.command(MsgType.SET_FRAME_RATE, frame_hz=new)
     expect(ans.type is MsgType.ACK and ans.fields["value"] == new,
            f"SET_FRAME_RATE {new}, the rate in effect, answered {ans.type.name} {ans.fields} "
@@ -1230,7 +1284,7 @@ def _frame_rate_again(s: Session, new: int, want: float, first_step) -> list[Eve
     end = s.obs.wait_device_time(int(max(6 * want, 100_000)), i + 1)
     s.used.append((i + 1, end))
     again = s.obs.ok(MsgType.SAMPLE, i + 1, end)
-    first_step(s.obs.ok(MsgType.SAMPLE, max(0, i - 200), i), again, new)
+    _first_rate_step(s, new, want, s.obs.ok(MsgType.SAMPLE, max(0, i - 200), i), again, new)
     expect(not _off_steps(s, again, want),
            f"after SET_FRAME_RATE {new} again the spacing is {sorted(set(_steps(again)))}, "
            f"not {want:g} us")
@@ -1469,11 +1523,24 @@ def _bad_length(s: Session) -> str:
         return told
     # S5.3 (1.4): a command of the device's own minor longer than S8's length is BAD_LENGTH
     # too (device 9's M6: a device that obeyed it passed)
+    # review 118's M5: a newer minor may lengthen PING (S5.3), so a device of a minor
+    # newer than this document's is sent 1.4's PING, an older minor's, one byte long
+    minor = min(s.minor, 4)
     tag = s.obs.next_tag()
-    long = _nak(s, _frame(0x10 | s.minor, MsgType.PING,
+    long = _nak(s, _frame(0x10 | minor, MsgType.PING,
                           bytes([tag]) + (0x11223344).to_bytes(4, "little") + b"\x01"),
                 NakReason.BAD_LENGTH, tag, MsgType.PING)
-    return f"1.0 PING of 3 bytes: {told}; 1.{s.minor} PING of 6 bytes: {long}"
+    # review 119's M4: a well-formed command of an older minor is obeyed (S5.3): a 1.0 PING
+    tag = s.obs.next_tag()
+    answers, _, _ = s.obs.probe(_frame(0x10, MsgType.PING, bytes([tag])
+                                       + (0x55667788).to_bytes(4, "little")))
+    mine = [a for a in answers if a.fields["tag"] == tag]
+    expect(len(mine) == 1 and mine[0].type is MsgType.ACK and _echoed(s, mine[0], 0x55667788),
+           f"a well-formed 1.0 PING (tag {tag}): answers {[(a.type.name, a.fields) for a in answers]}"
+           "; S5.3: a command of an older minor with S8's length is obeyed, its ACK echoing "
+           "the token")
+    return (f"1.0 PING of 3 bytes: {told}; 1.{minor} PING of 6 bytes: {long}; a 1.0 PING of "
+            "S8's length ACKed")
 
 
 @check("S2.8", "glued", "a command glued to noise is answered after the noise's NAK")
@@ -1483,7 +1550,7 @@ def _glued(s: Session) -> str:
     tag = s.obs.next_tag()
     token = 0x11223344       # no zero byte: the frame's COBS code byte is >= 2 (S2.8's filter)
     noise = b"\x55\x66\x77"
-    answers, _, _ = s.obs.probe(noise + _frame(0x10 | s.minor, MsgType.PING, bytes([tag])
+    answers, _, _ = s.obs.probe(noise + _frame(0x10 | min(s.minor, 4), MsgType.PING, bytes([tag])
                                                + token.to_bytes(4, "little")))
     mine = [a for a in answers if a.fields["tag"] == tag]
     expect(len(mine) == 1 and mine[0].type is MsgType.ACK and _echoed(s, mine[0], token),
@@ -2677,7 +2744,7 @@ def _skipped(s: Session) -> str:
     # not say which kind a run is: a resync sooner than the back-off must be a fallback, and
     # those early ones, being fallbacks, lie at least fallback_resync_ms apart
     early = None
-    for a, b in zip(runs, runs[1:]):
+    for a, b in _spaced_runs(s, smp, runs):
         gap = (b[0].fields["t_us"] - a[0].fields["t_us"]) % WRAP32
         if gap >= least_us:
             continue
@@ -2828,7 +2895,7 @@ def _skipped_seen(s: Session) -> str:
     early_us, fb_least_us = _resync_least(s)
     if all(x["status"] & ST_OK for e in smp for i, x in enumerate(e.fields["sensors"])
            if i not in ones):
-        early = [(a, b) for a, b in zip(runs, runs[1:])
+        early = [(a, b) for a, b in _spaced_runs(s, smp, runs)
                  if early_us <= (b[0].fields["t_us"] - a[0].fields["t_us"]) % WRAP32
                  < fb_least_us]
         if len(early) == 1:
@@ -2836,7 +2903,7 @@ def _skipped_seen(s: Session) -> str:
             # between (S6.1.8 (6)), whose resync may come resync_first_ms after a fallback
             raise _Inconclusive("one pair of resyncs sooner than the fallback period: a garbage "
                                 "answer of the line between (a loose connector)? rerun")
-        for a, b in zip(runs, runs[1:]):
+        for a, b in _spaced_runs(s, smp, runs):
             gap = (b[0].fields["t_us"] - a[0].fields["t_us"]) % WRAP32
             expect(gap < early_us or gap >= fb_least_us,
                    f"resyncs (SKIPPED runs) at seq {a[0].fields['seq']} and {b[0].fields['seq']}, "
@@ -2844,6 +2911,18 @@ def _skipped_seen(s: Session) -> str:
                    f"fallback resyncs); INFO says a fallback every {fb} ms")
     return (f"{len(runs)} resyncs in {span / 1e6:.2f} s with sensor(s) {ones} reading all ones "
             f"(fallback every {fb} ms)")
+
+
+def _spaced_runs(s: Session, smp: list[Event], runs: list[list[Event]]):
+    """Two SKIPPED runs next to each other, of one boot, whose spacing the SAMPLEs show
+    (review 118's H2): not from a run at the window's first SAMPLE or a boot's first one,
+    which may have begun before it (its first SKIPPED SAMPLE is then no start)."""
+    firsts = {id(r[0]) for r in _same_boot_runs(s, smp) if r}
+    boots, where = _boots(s).of, s.derived("log_index", _log_index)[0]
+    for a, b in zip(runs, runs[1:]):
+        if id(a[0]) in firsts or boots[where[id(a[0])]] != boots[where[id(b[0])]]:
+            continue
+        yield a, b
 
 
 def _resync_least(s: Session) -> tuple[float, float]:
@@ -3397,8 +3476,13 @@ def _read_errors(s: Session) -> str:
     l1, l2 = _late_us(s, j1), _late_us(s, j2)
     late = None if l1 is None or l2 is None else int(max(l1, l2) // s.tick_us)
     # review 84's H3: a lost SAMPLE may have held a fault or a return: "throughout" is
-    # judged only over SAMPLEs seq one apart
+    # judged only over SAMPLEs seq one apart; review 119's M3: across lost SAMPLEs a sensor
+    # OK in every SAMPLE seen counts at most the lost intervals' ticks (each step's ticks
+    # less one, its own last tick read OK) and returns in them
     whole = all((b.fields["seq"] - a.fields["seq"]) % SEQ_MOD == 1 for a, b in zip(smp, smp[1:]))
+    lost_ticks = sum(max(0, round(((b.fields["t_us"] - a.fields["t_us"]) % WRAP32) / s.tick_us) - 1)
+                     for a, b in zip(to_q, to_q[1:])
+                     if (b.fields["seq"] - a.fields["seq"]) % SEQ_MOD != 1)
     for i in range(s.info["n"]):
         st = [e.fields["sensors"][i]["status"] for e in smp]
         st_q = [e.fields["sensors"][i]["status"] for e in to_q]
@@ -3407,15 +3491,17 @@ def _read_errors(s: Session) -> str:
         dre = (b["reinits"] - a["reinits"]) % SEQ_MOD
         if s.minor < 1:
             dre = 0   # 1.0 left open what reinits counts (1.1: successful ones only)
-        if not whole:
-            continue
         if st and all(x & ST_OK for x in st_q):
-            expect(dr == 0 and dre == 0, f"sensor {i} OK throughout, yet read_errors +{dr}, "
-                                         f"reinits +{dre} between two HEALTHs")
-            told.append(f"{i}: OK, +0")
+            back = (lost_ticks + 1) // 2
+            expect(dr <= lost_ticks and dre <= back,
+                   f"sensor {i} OK in every SAMPLE between two HEALTHs, yet read_errors +{dr}, "
+                   f"reinits +{dre}" + (f" (the lost SAMPLEs' {lost_ticks} ticks allow as many "
+                                        f"read errors and {back} returns)" if lost_ticks else ""))
+            told.append(f"{i}: OK, +{dr}" + (f" within {lost_ticks} lost ticks" if lost_ticks
+                                             else ""))
         elif late is None:
             continue    # review 84's M4: the later HEALTH's queuing bound not logged yet
-        elif st and all(x & ST_FAULT for x in st):
+        elif whole and st and all(x & ST_FAULT for x in st):
             expect(abs(dr - ticks) <= late and dre == 0,
                    f"sensor {i} in FAULT throughout: read_errors +{dr}, reinits +{dre} over "
                    f"{ticks} ticks (a late HEALTH's counters may be up to {late} ticks newer)")
@@ -3595,8 +3681,13 @@ class _ReinitsOwed:
                 if self.before is not None and (
                         self.base_t is None
                         or (self.before.fields["t_us"] - self.base_t) % WRAP32 < WRAP32 // 2):
+                    was = self.before.fields["sensors"]
                     for i, x in enumerate(e.fields["sensors"][:len(self.least)]):
-                        self.least[i] += bool(x["status"] & ST_REINIT)
+                        # review 119's M2: FAULT, then OK without REINIT (across lost
+                        # SAMPLEs: the lost one held the REINIT) owes a return too
+                        back = (i < len(was) and was[i]["status"] & ST_FAULT
+                                and not was[i]["status"] & ST_REINIT and x["status"] & ST_OK)
+                        self.least[i] += bool(x["status"] & ST_REINIT or back)
                 self.before = e
             self.k += 1
         return list(self.least)
@@ -3640,6 +3731,14 @@ def _reboot_epochs(s: Session) -> int:
         # its whole t_us too
         slack = EPOCH_SLACK_S + RATE_TOLERANCE * (2 + t_first / 1e6)
         judged += 1
+        if sent - slack > epoch >= sent - slack - s.obs.figures.most_rtt_ms / 1000:
+            # review 118's M3: a backlog on the link (a bridge's buffer) that drained while
+            # the device reset moves the delay floor by up to what a round trip shows
+            raise _Inconclusive(f"the boot at log index {at} has its t_us 0 {sent - epoch:.3f} s "
+                                "of host time before the old boot's last SAMPLE was sent, "
+                                "within the longest round trip of the run "
+                                f"({s.obs.figures.most_rtt_ms:.0f} ms): a link backlog that "
+                                "drained during the reset looks the same")
         if epoch < sent - slack:
             s.used.append((at, at + 1))
             raise _Certain(f"the boot at log index {at} has its t_us 0 {sent - epoch:.3f} s "
@@ -3721,8 +3820,8 @@ def _reset(s: Session) -> str:
     frames = elapsed * s.info["frame_hz"] / s.info["tick_hz"] + 2
     expect(h["frames_sent"] + h["frames_dropped"] <= frames
            and h["tick_overruns"] <= elapsed + 1
-           and all(x["read_errors"] <= elapsed + 1 and x["reinits"] <= elapsed + 1
-                   for x in h["sensors"]),
+           and all(x["read_errors"] <= elapsed + 1 and x["reinits"] <= (elapsed + 2) // 2
+                   for x in h["sensors"]),     # review 119's L2: a return needs two ticks
            f"the HEALTH after RESET_COUNTERS counts frames_sent {h['frames_sent']}, "
            f"frames_dropped {h['frames_dropped']}, tick_overruns {h['tick_overruns']}, "
            f"read_errors {[x['read_errors'] for x in h['sensors']]}, reinits "
@@ -3844,6 +3943,21 @@ def _host_type(e: Event) -> str:
     return f"type {body[1]:#04x}" if len(body) > 1 and 0x40 <= body[1] < 0x80 else ""
 
 
+LINE_ODDS = 1e-3    # S3.2.crc: below this chance of line damage, CRC-valid frames are the device's
+
+
+def _past_line_odds(valid: int, damaged: int) -> bool:
+    """S3.2.crc's count (1.4, review 119's L1): line damage passes a CRC-16 once in 65536
+    damaged frames, so ``valid`` or more CRC-valid frames among ``damaged`` come by chance
+    with the Poisson tail P[X >= valid], lambda = damaged / 65536; below LINE_ODDS (one in a
+    thousand runs) they are the device's (one among 65 damaged frames, two among 2 900)."""
+    if valid <= 0:
+        return False
+    lam = damaged / 65536
+    tail = math.exp(-lam) * sum(lam ** k / math.factorial(k) for k in range(valid, valid + 40))
+    return tail < LINE_ODDS
+
+
 @check("S1.4", "device_types", "the device sends device message types only")
 def _device_types(s: Session) -> str:
     if s.minor < 4:
@@ -3851,10 +3965,10 @@ def _device_types(s: Session) -> str:
         raise NotApplicable(f"a 1.{s.minor} device (1.4 reserved 0x40..0x7F for host records)")
     bad = [(k, what) for k, x in enumerate(s.obs.log) if (what := _host_type(x.event))]
     # S3.2.crc's count (review 93's H1): line damage passes a CRC-16 once in 65536 damaged
-    # frames, so 3 or more CRC-valid frames of a host's type, more than 1 % of the damaged
-    # frames and these, are the device's on any link
+    # frames, so CRC-valid frames of a host's type that line damage would make that often
+    # less than once in a thousand runs are the device's on any link
     damaged = sum(1 for x in s.obs.log if is_damage(x.event) or _host_type(x.event))
-    if bad and not s.byte_exact and not (len(bad) >= 3 and len(bad) > 0.01 * damaged):
+    if bad and not s.byte_exact and not _past_line_odds(len(bad), damaged):
         raise _Inconclusive(f"{len(bad)} frames with a valid CRC of a host's type (e.g. "
                             f"{bad[0][1]} at log index {bad[0][0]}) on a link that may damage "
                             "bytes (noise passes a CRC-16 once in 65536 damaged frames)")
@@ -3891,7 +4005,7 @@ def _crc_whole_run(s: Session) -> str:
     # field, a version of this device's own) is the device's on any link: line damage
     # passes a CRC-16 once in 65536 damaged frames, so more than a few in 1 % of them is not
     valid = [e for e in bad if _crc_valid(e)]
-    if len(valid) >= 3 and len(valid) > 0.01 * len(bad):
+    if _past_line_odds(len(valid), len(bad)):
         raise _Certain(f"{len(valid)} of the {len(bad)} damaged frames carry a valid CRC (e.g. "
                        f"{valid[0].status.name} at stream offset {valid[0].offset}): frames the "
                        "device built wrong, not line damage (S3.2, S5.3)")
@@ -3958,7 +4072,10 @@ def _reset_cuts(s: Session) -> set[int]:
     cuts = set()
 
     def first_bad(lo: int, hi: int) -> None:
-        cuts.update(next(([j] for j in range(lo + 1, hi) if is_damage(log[j].event)), []))
+        # review 119's M5: a frame with a valid CRC is no cut one (a cut frame passes CRC-16
+        # once in 65536): one that does not decode is the device's, never excused here
+        cuts.update(next(([j] for j in range(lo + 1, hi) if is_damage(log[j].event)
+                          and not _crc_valid(log[j].event)), []))
 
     boots = _boots(s)
     for at, _why, last in boots.starts:

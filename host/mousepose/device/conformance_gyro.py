@@ -85,17 +85,22 @@ def _held(s: Session) -> str:
     frame_t = max(1, s.info["tick_hz"] // s.info["frame_hz"])
     for run in _same_boot_runs(s, _blocks(s)):
         found = False       # a summed reading earlier in the boot (S6.1.9 REINIT)
-        last_missing = run[0] if run[0].fields["gyro"]["status"] & GST_MISSING else None
+        # the SAMPLE before the last MISSING SAMPLE before b (review 118's H1: not b itself,
+        # whose interval may sum readings before its MISSING ticks; M2: the MISSING one's
+        # interval starts a tick after it, overrun ticks or not), None when not logged
+        since = None
         for k in range(1, len(run)):
             z, a, b = (run[k - 2] if k >= 2 else None), run[k - 1], run[k]
-            if b.fields["gyro"]["status"] & GST_MISSING:
-                last_missing = b
+            if a.fields["gyro"]["status"] & GST_MISSING:
+                since = z if z is not None and (a.fields["seq"] - z.fields["seq"]) % SEQ_MOD == 1 \
+                    else None
             if (b.fields["seq"] - a.fields["seq"]) % SEQ_MOD != 1:
                 continue
             ga, gb = a.fields["gyro"]["status"], b.fields["gyro"]["status"]
-            starting = last_missing is not None and (
-                (b.fields["t_us"] - last_missing.fields["t_us"]) % WRAP32
-                < CHIP_STARTUP_US - (frame_t - 1) * s.tick_us)
+            starting = (since is not None and (
+                (b.fields["t_us"] - since.fields["t_us"]) % WRAP32
+                < CHIP_STARTUP_US + s.tick_us)) or (
+                frame_t == 1 and bool(gb & GST_MISSING))     # its one tick had no chip
             found |= bool(ga & (GST_OK | GST_REINIT))
             # review 104's H2: a chip found in a's interval may sum in b's; found before a's
             # interval and lost again (a's MISSING) it needs a new find there: so the span
@@ -121,10 +126,9 @@ def _held(s: Session) -> str:
             expect(not moved, f"{', '.join(moved)} moved by "
                               f"{[_d(a, b, k) for k in moved]} at seq {b.fields['seq']} with "
                               f"no reading summed (status {gb:#04x} after {ga:#04x}"
-                              + (f"; {(b.fields['t_us'] - last_missing.fields['t_us']) % WRAP32}"
-                                 " us after a MISSING SAMPLE: a chip found since sums nothing "
-                                 "for 30 ms, S6.1.9.4" if starting and not (missing or fault)
-                                 else "") + ")")
+                              + ("; within 30 ms of a MISSING SAMPLE's interval: a chip found "
+                                 "since sums nothing for 30 ms, S6.1.9.4"
+                                 if starting and not (missing or fault) else "") + ")")
             held += 1
     if not held:
         raise NotApplicable("no interval that summed no reading (MISSING, or FAULT without "
@@ -233,7 +237,10 @@ def _summing_without_chip(s: Session) -> None:
         k += 1
         if (e.fields["t_us"] - until) % WRAP32 < WRAP32 // 2:
             break    # past the bound (mod 2^32)
-    st = [before[-1].fields["gyro"]["status"]] + [e.fields["gyro"]["status"] for e in after]
+    seen = [before[-1]] + after
+    if any((b.fields["seq"] - a.fields["seq"]) % SEQ_MOD != 1 for a, b in zip(seen, seen[1:])):
+        return      # review 118's M1: a lost SAMPLE may have held the fault
+    st = [e.fields["gyro"]["status"] for e in seen]
     expect(not all(x & GST_OK for x in st),
            f"INFO says gyro_chip 0 (none found; WHO_AM_I {ev.fields['gyro_who_am_i']:#04x}) while "
            f"the gyro summed a chip's readings: status OK at seq {before[-1].fields['seq']} "
@@ -242,8 +249,10 @@ def _summing_without_chip(s: Session) -> None:
            "built would show FAULT in one of them)")
 
 
-def _gyro_field_errors(f: dict) -> list[str]:
-    """S6.1.9.8: what is wrong with one INFO's gyro fields (none: [])."""
+def _gyro_field_errors(f: dict, minor: int = 4) -> list[str]:
+    """S6.1.9.8: what is wrong with one INFO's gyro fields (none: []); an INFO of a newer
+    ``minor`` may name a chip 4 .. 254 (review 118's M5: reserved for later minors), not
+    judged then."""
     if f.get("gyro", 0) == 0:
         bad = [k for k in GYRO_INFO if f.get(k, 0)]
         return [f"INFO gyro 0 but {', '.join(f'{k} {f[k]}' for k in bad)}"] if bad else []
@@ -260,6 +269,8 @@ def _gyro_field_errors(f: dict) -> list[str]:
             out.append(f"no chip found, but {', '.join(f'{k} {f[k]}' for k in bad)}")
         return out
     if chip not in CHIPS and chip != GyroChip.OTHER:
+        if minor > 4:
+            return out      # a later minor's chip: what the newer minor adds is ignored
         return out + [f"gyro_chip {chip}: not a chip of S6.1.9.8"]
     if chip == GyroChip.OTHER:   # S6.1.9.8 (1.4): its own chip, the fields as configured
         bad = [k for k in ("gyro_addr", "gyro_range_dps", "gyro_lsb_per_dps_x1000",
@@ -325,13 +336,13 @@ def _chip_while_missing(s: Session) -> None:
 @check("S6.1.9.8", "info", "INFO's gyro fields name a known chip, its range and read rate")
 def _info(s: Session) -> str:
     f = s.info
-    bad = _gyro_field_errors(f)
+    bad = _gyro_field_errors(f, s.minor)
     expect(not bad, "; ".join(bad))
     # review 97's M2: every INFO of the log (a BOOT INFO too), not only the one judged
     if s.obs is not None:
         others = [(k, x.event) for k, x in enumerate(s.obs.log) if x.event.ok
                   and x.event.type is MsgType.INFO and "gyro_chip" in x.event.fields]
-        wrong = [(k, _gyro_field_errors(e.fields)) for k, e in others]
+        wrong = [(k, _gyro_field_errors(e.fields, (e.version or 0x14) & 0x0F)) for k, e in others]
         wrong = [(k, w) for k, w in wrong if w]
         expect(not wrong, f"{len(wrong)} INFOs with wrong gyro fields, e.g. at log index "
                           f"{wrong[0][0] if wrong else 0}: {'; '.join(wrong[0][1]) if wrong else ''}")

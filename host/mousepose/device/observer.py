@@ -71,6 +71,7 @@ class LinkFigures:
     # the least host-clock round trip of any command answered (PINGs' included), ms: a link
     # slower than LINK_CAP_MS allows shows in it (review 71's M4)
     least_rtt_ms: float | None = None
+    most_rtt_ms: float = 0.0      # the longest round trip of any answered command
     bad_tokens: list[tuple[int, int]] = field(default_factory=list)
 
     def summary(self) -> str:
@@ -96,6 +97,7 @@ class LinkFigures:
 
     def note_rtt(self, ms: float) -> None:
         self.least_rtt_ms = ms if self.least_rtt_ms is None else min(self.least_rtt_ms, ms)
+        self.most_rtt_ms = max(self.most_rtt_ms, ms)
 
     def slow_link_ms(self) -> float:
         """How much of the link's round trip the allowance leaves out (S10.1, 1.4): twice the
