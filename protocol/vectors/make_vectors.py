@@ -596,6 +596,15 @@ def stream_rule_vectors() -> list[dict]:
                      "restart with nothing lost",
                      [(S, _at(4, 10), ok), (S, _at(4, 11), ok), (I, INFO1, ok),
                       (S, _at(4, 20), {"restart": True}), (S, _at(4, 21), ok)]))
+    # S6.2.4 (a) "whatever that INFO's n" (review 112's L3): the same with a BOOT INFO of n
+    # = 2 (the stream's n is its first SAMPLE's, 1): S6.1.5 sets aside SAMPLEs of another n
+    # only, so the INFO still begins a boot at the next SAMPLE of the stream's n.
+    info_n2 = dict(INFO1, n=2, sensors=INFO3["sensors"][:2])
+    v.append(_frames("boot_info_of_another_n_restarts", ["S6.2.4", "S6.1.5"],
+                     "seq 10, 11 of n = 1, a BOOT INFO saying n = 2, the new boot's seq 20 of "
+                     "n = 1: a restart (a boot INFO whatever its n) with nothing lost",
+                     [(S, _at(4, 10), ok), (S, _at(4, 11), ok), (I, info_n2, ok),
+                      (S, _at(4, 20), {"restart": True}), (S, _at(4, 21), ok)]))
     # (b1): seq 100, 101 (B = 4, t_us 105 000, 106 000), a reboot whose BOOT INFO was lost
     # and whose seq 0 was lost too: seq 1 at 6000: d = 6000 - 106 000 mod 2^32 >= 2^31.
     v.append(_frames("reboot_clock_back", ["S6.2.4"],
@@ -644,6 +653,16 @@ def stream_rule_vectors() -> list[dict]:
                      [(S, _at(4, 0), ok), (S, _at(4, 1), ok), (S, _at(4, 2), ok),
                       (S, dict(_at(4, 3), t_us=t2), ok), (S, dict(_at(4, 4), t_us=t2), ok),
                       (S, dict(_at(4, 5), t_us=t2 + 40_001_000), ok)]))
+    # An ACK of SET_FRAME_RATE whose value is above 10^6 (review 112's L3; no legal device
+    # ACKs one, S8.3) sets P = floor(10^6 / value) = 0, no P (S6.2.4): seq 3 then comes 40 001
+    # 000 us after seq 2 and only k decides (k = 1, nothing lost), where the old P would have
+    # counted 40 000 lost by the clock.
+    v.append(_frames("rate_ack_above_a_megahertz_leaves_no_frame_step", ["S6.2.4", "S6.1.1"],
+                     "P = 1000, then an ACK of SET_FRAME_RATE with value 2 000 000 (P = 0, no "
+                     "P): a SAMPLE 40 s later is counted by seq alone (lost_before 0)",
+                     [(S, _at(4, 0), ok), (S, _at(4, 1), ok), (S, _at(4, 2), ok),
+                      (A, _ack(0x82, 2_000_000), ok),
+                      (S, dict(_at(4, 3), t_us=t2 + 40_001_000), ok)]))
     # A pair with another d only ends a triple (review 30's L5): P = 1000 from seq 0..2, then
     # steps of 3000, 2000, 2000 us: (2,3) fits no triple, (3,4) and (4,5) share d = 2000 and
     # set P = 2000. Seq 6 comes 40 001 000 us after seq 5, k = 1: m = floor((40 001 000 + 1000)
