@@ -11,7 +11,7 @@ import pytest
 
 from mousepose.device.conformance import (Verdict, _Certain, _Fail, _frames_dropped, _health,
                                           _seq, _verdict_on_fail)
-from mousepose.protocol import ST_OK
+from mousepose.protocol import ST_OK, MsgType
 from mousepose.protocol.stream import Event, Status
 from test_conformance_device9 import _health as health, _sample, _session
 
@@ -243,3 +243,57 @@ def test_a_return_hidden_in_a_counted_drop_is_still_owed_to_reinits():
     assert "reinits" in _reinits_boot(_session(stream(1)))
     with pytest.raises(_Fail, match="but 1 SAMPLEs between"):
         _reinits_boot(_session(stream(0)))
+
+
+def test_which_links_are_taken_as_unable_to_damage_bytes():
+    # S10.1 (1.4, review 123's H3): rfc2217:// is a serial line behind a network port, so it
+    # may damage bytes; a socket bridged to a UART is declared with --noisy-link
+    from mousepose.commands.conformance import byte_exact
+
+    assert byte_exact("socket://127.0.0.1:5000") and byte_exact("loop://")
+    assert byte_exact("sim://still?rig=paper3") and not byte_exact("sim://still?flip=0.001")
+    assert byte_exact("/dev/pts/3") and not byte_exact("/dev/ttyACM0")
+    assert not byte_exact("rfc2217://bridge:2217")
+
+
+def test_a_slow_clock_is_excused_by_a_backlog_only_on_a_full_line():
+    # S7.4.clock (1.4, review 123's H2): a growing transmit backlog delays SAMPLEs as a slow
+    # clock would, but only while the line is full: the bytes received over the window's
+    # last quarter at 90 % of baud / 10 or more
+    from mousepose.device.conformance import _line_busy
+    from mousepose.device.observer import Logged
+
+    events = [_smp(k, 1000 * (k + 1)) for k in range(100)]
+    s = _session(events, baud=115200)
+    s.obs.log = [Logged(e, 0.001 * k, 1000 * (k + 1)) for k, e in enumerate(events)]
+    part = s.obs.log[50:]
+    assert _line_busy(s, part)             # 15 bytes a ms: 15 000 B/s >= 0.9 * 11 520
+    s.info["baud"] = 115200 * 20            # a line 15 times faster than what came
+    assert not _line_busy(s, part)
+    s.info["baud"] = 150_000                # 15 000 B/s is the whole line
+    assert _line_busy(s, part)
+    s.info["baud"] = 0                      # no bit rate on the wire: taken as busy
+    assert _line_busy(s, part)
+
+
+def test_a_reboot_excuses_a_new_boots_answer_not_the_old_boots_wrong_one():
+    # S10.1's reboot rule (1.4, reviews 123's M4 and 124's H1): a wrong NAK wholly before the
+    # old boot's last SAMPLE is the old boot's (FAIL); one after it may be the new boot's
+    # answer in its hold (the check is run again)
+    from mousepose.device.conformance import _verdict_on_fail
+
+    info = Event(Status.OK, 0, 0, b"", MsgType.INFO, {
+        "info_kind": 0, "info_tag": 0, "tick_hz": 1000, "frame_hz": 1000, "n": 1,
+        "sensors": [{}]}, version=0x14)
+    nak = Event(Status.OK, 0, 0, b"", MsgType.NAK, {"tag": 7, "cmd": 0x80, "reason": 1})
+    old = [_smp(k, 1000 * (k + 1)) for k in range(5)]
+    new = [_smp(k, 1000 * (k + 5)) for k in range(3)]
+
+    early = _session(old[:2] + [nak] + old[2:] + [info] + new)
+    verdict, _, rebooted = _verdict_on_fail(early, 0, "wrong NAK", "S3.3", "S3.3.bad_crc",
+                                            span=(2, 3))
+    assert verdict is Verdict.FAIL and not rebooted
+    late = _session(old + [nak, info] + new)
+    verdict, _, rebooted = _verdict_on_fail(late, 0, "wrong NAK", "S3.3", "S3.3.bad_crc",
+                                            span=(5, 6))
+    assert verdict is Verdict.INCONCLUSIVE and rebooted

@@ -32,6 +32,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                         "it widens the answer bound; the measured PING round trip widens it by at "
                         "most 100 ms (it holds the device's own answer time), so declare a slower "
                         "link")
+    p.add_argument("--noisy-link", action="store_true",
+                   help="the link can damage bytes although its URL names a socket (a TCP "
+                        "bridge to a UART, e.g. ser2net or a Wi-Fi serial bridge): a damaged "
+                        "frame is then no proof against the device (S3.2.crc)")
     p.add_argument("--no-host-clock", action="store_true",
                    help="skip S7.4.clock (device clock vs this host's): for a device paced by "
                         "this host, e.g. the virtual rig on a loaded machine")
@@ -48,11 +52,12 @@ def _check_args(args: argparse.Namespace) -> None:
 
 def byte_exact(url: str) -> bool:
     """Whether a port URL names a link that cannot damage bytes (S3.2.crc, 1.4): a TCP socket
-    (``socket://``, ``rfc2217://``), a loopback (``loop://``), a pseudo-terminal (``/dev/pts/N``)
-    or the virtual rig without line noise (``sim://`` with no ``flip``/``drop``). A USB-serial
-    line can damage bytes."""
+    (``socket://``; ``--noisy-link`` when it bridges a UART), a loopback (``loop://``), a
+    pseudo-terminal (``/dev/pts/N``) or the virtual rig without line noise (``sim://`` with no
+    ``flip``/``drop``). A USB-serial line can damage bytes, and so can ``rfc2217://`` (review
+    123's H3: by definition a serial line behind a network port)."""
     parsed = urllib.parse.urlsplit(url)
-    if parsed.scheme in ("socket", "rfc2217", "loop"):
+    if parsed.scheme in ("socket", "loop"):
         return True
     if parsed.scheme == "sim":
         query = urllib.parse.parse_qs(parsed.query)
@@ -65,7 +70,8 @@ def run(args: argparse.Namespace) -> int:
     port = open_port(args.port, args.baud)
     try:
         report = run_checks(DeviceLink(port), args.only, args.seconds, args.link_latency_ms,
-                            host_clock=not args.no_host_clock, byte_exact=byte_exact(args.port))
+                            host_clock=not args.no_host_clock,
+                            byte_exact=byte_exact(args.port) and not args.noisy_link)
     finally:
         port.close()
     results = report.results

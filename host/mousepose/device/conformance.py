@@ -374,8 +374,11 @@ def _young_and_whole(s: Session, starts: list, last: int, i: int) -> bool:
     (``_not_a_fresh_boot``'s `frames_dropped` below the first `seq`) shows no boot began."""
     log = s.obs.log
     begin = starts[-1][0] if starts else 0
+    # review 124's H3: and no RESET_COUNTERS between (its HEALTH then looks like no fresh
+    # boot's); _health_after excludes one after the SAMPLE
     return (not any(x.event.ok and x.event.type is MsgType.HEALTH for x in log[begin:last])
-            and not s.obs.damaged(last + 1, i))
+            and not s.obs.damaged(last + 1, i)
+            and not any(_is_ack(x.event, MsgType.RESET_COUNTERS) for x in log[last:i]))
 
 
 def _not_a_fresh_boot(s: Session, i: int, seq: int) -> bool:
@@ -487,16 +490,18 @@ def _gap_accounted(s: Session, a: Event, b: Event) -> bool:
 
 
 def _nak(s: Session, wire: bytes, reason: NakReason, tag: int, cmd: int) -> str:
-    answers, _, _ = s.obs.probe(wire)
+    answers, at, fence = s.obs.probe(wire)
     expect(answers, "no answer before the PING sent after it was answered")
+    span = (at, fence + 1)      # review 123's M4: a wrong answer before a reboot is no loss
     expect(len(answers) == 1, f"{len(answers)} answers to one frame: "
-                              f"{[(a.type.name, a.fields) for a in answers]}")
+                              f"{[(a.type.name, a.fields) for a in answers]}", span)
     got = answers[0]
     f = got.fields
-    expect(got.type is MsgType.NAK, f"got ACK {f}, expected NAK {reason.name}")
-    expect(f["reason"] == reason, f"NAK reason {f['reason']}, expected {int(reason)} ({reason.name})")
+    expect(got.type is MsgType.NAK, f"got ACK {f}, expected NAK {reason.name}", span)
+    expect(f["reason"] == reason, f"NAK reason {f['reason']}, expected {int(reason)} "
+                                  f"({reason.name})", span)
     expect((f["tag"], f["cmd"]) == (tag, cmd),
-           f"NAK tag/cmd {f['tag']}/{f['cmd']:#04x}, expected {tag}/{cmd:#04x}")
+           f"NAK tag/cmd {f['tag']}/{f['cmd']:#04x}, expected {tag}/{cmd:#04x}", span)
     return f"NAK {reason.name} (tag {tag}, cmd {cmd:#04x}), the only answer"
 
 
@@ -938,9 +943,12 @@ def _same_info(s: Session) -> str:
             j, first = last[b]
             f0, f1 = first.fields, e.fields
             diff = [key for key in INFO_CONSTANTS if key in f0 and key in f1 and f0[key] != f1[key]]
-            moved = any(x2.event.ok and x2.event.type is MsgType.ACK and x2.event.fields["cmd"]
-                        in (MsgType.SET_FRAME_RATE, MsgType.SET_CPI) for x2 in log[j:k]) or (
-                not s.byte_exact and any(not x2.event.ok for x2 in log[j:k]))
+            # review 123's H1 and M8: an ACK the suite asked for, or (a link that may damage
+            # bytes) a damaged frame while such a command was out: that ACK, perhaps
+            moved = any(_asked(s, x2.event, MsgType.SET_FRAME_RATE)
+                        or _asked(s, x2.event, MsgType.SET_CPI) for x2 in log[j:k]) or (
+                not s.byte_exact and any(not x2.event.ok for x2 in log[j:k])
+                and _rate_or_cpi_sent(s, j, k))
             if not moved:
                 diff += [key for key in ("frame_hz", "cpi") if f0[key] != f1[key]]
             if diff:
@@ -953,6 +961,15 @@ def _same_info(s: Session) -> str:
     if count < 2:
         raise NotApplicable(f"{count} INFO seen")
     return f"{count} INFOs, each in range, one boot's constants and settings the same in each"
+
+
+def _rate_or_cpi_sent(s: Session, j: int, k: int) -> bool:
+    """The suite sent a SET_FRAME_RATE or SET_CPI between log indices ``j`` and ``k`` (a
+    synthetic log with no record: taken as sent)."""
+    sent = getattr(s.obs, "sent", None)
+    return sent is None or any(j <= at < k and c in (int(MsgType.SET_FRAME_RATE),
+                                                      int(MsgType.SET_CPI))
+                               for at, _tag, c in sent)
 
 
 def _default_rate_over(s: Session, k: int, f: dict) -> str:
@@ -970,7 +987,9 @@ def _default_rate_over(s: Session, k: int, f: dict) -> str:
     if any(_is_ack(x.event, MsgType.SET_FRAME_RATE)
            for x in log[(-1 if lo is None else lo) + 1:k]):
         return ""      # a rate set in the boot hold: not the default
-    sample = 13 + 10 * n + (13 if f.get("gyro") else 0)
+    # review 124's L1: a later minor sends the gyro block on every device (S6.1.9.1)
+    minor = (s.obs.log[k].event.version or 0x14) & 0x0F
+    sample = 13 + 10 * n + (13 if f.get("gyro") or minor > 4 else 0)
     health = 35 + 6 * n
     reserve = 2 * (9 + 12 + max(_info_payload(4, n), 29 + 6 * n) + 6)
     need = hz * sample + health + reserve
@@ -2057,11 +2076,11 @@ def _boot_tick(s: Session) -> str:
         if not tick_hz or not info["frame_hz"]:
             continue     # S6.2.fields judges these
         frames += [y.event.fields["value"] for y in log[k + 1:j]
-                   if _is_ack(y.event, MsgType.SET_FRAME_RATE) and y.event.fields["value"]]
+                   if _asked(s, y.event, MsgType.SET_FRAME_RATE) and y.event.fields["value"]]
         # SET_CPIs applied in the boot init are ACKed at once, before the BOOT INFO
         back = next((i for i in range(k - 1, -1, -1) if log[i].event.ok
                      and log[i].event.type is MsgType.SAMPLE), -1)
-        cpis = sum(1 for y in log[back + 1:k] if _is_ack(y.event, MsgType.SET_CPI))
+        cpis = sum(1 for y in log[back + 1:k] if _asked(s, y.event, MsgType.SET_CPI))
         r = info.get("resync_skip_ticks", 0)
         if info.get("wiring") == Wiring.CLOCK_PER_SENSOR:
             # S7.2 (1.4, review 99's L2): with wiring 2 a resync at the boot probe may hold
@@ -2128,9 +2147,9 @@ def _boot_tick_by_ticks(s: Session, k0: int) -> str | None:
             return None     # a damaged frame: an ACK it may have been
         if _is_ack(e, MsgType.RESET_COUNTERS) and health is None:
             return None
-        if e.type is MsgType.ACK and e.fields["cmd"] == MsgType.SET_CPI and health is None:
+        if _asked(s, e, MsgType.SET_CPI) and health is None:
             return None     # its closing SAMPLE may be seq 0, early (S8.4.cpi (c))
-        if e.type is MsgType.ACK and e.fields["cmd"] == MsgType.SET_FRAME_RATE and seq0 is None:
+        if _asked(s, e, MsgType.SET_FRAME_RATE) and seq0 is None:
             # review 96's H1: applied at any tick from B to seq 0's, its phase from there
             # (S8.4), which the wire does not show
             return None
@@ -2138,7 +2157,7 @@ def _boot_tick_by_ticks(s: Session, k0: int) -> str | None:
             if e.fields["seq"] != 0:
                 return None
             seq0 = e
-        if e.type is MsgType.HEALTH and health is None and not _acks_get_health(prev):
+        if e.type is MsgType.HEALTH and health is None and not _acks_get_health(prev, s):
             health = e
         if is_device_frame(e.type) and not e.other_n:
             prev = e
@@ -2205,12 +2224,11 @@ def _phase(s: Session) -> str:
                 break    # the next boot; or a damaged frame: an ACK it may have been
             if not e.ok:
                 continue
-            if e.type is MsgType.ACK and e.fields["cmd"] in (MsgType.SET_FRAME_RATE,
-                                                              MsgType.SET_CPI):
+            if _asked(s, e, MsgType.SET_FRAME_RATE) or _asked(s, e, MsgType.SET_CPI):
                 break    # the phase moves (S8.4, S8.4.cpi); SET_CPI's closing SAMPLE with it
             if _is_ack(e, MsgType.RESET_COUNTERS):
                 reset = True
-            answer = _acks_get_health(prev)
+            answer = _acks_get_health(prev, s)
             if is_device_frame(e.type) and not e.other_n:   # S7.6: as S6.2.4 (a) counts
                 prev = e
             sample = e.type is MsgType.SAMPLE and not e.other_n
@@ -2316,9 +2334,14 @@ def _clock(s: Session) -> str:
     # A host that cannot keep time (a loaded machine pacing a simulator, a starved reader)
     # sees the device's frames stall: frames one frame period apart in device time arriving
     # far apart in host time. Then a device clock that seems off says nothing (S7.4, 1.4).
+    own = getattr(s.obs.figures, "reader_stalls", None)
     stalls = [(b.host_s - a.host_s) * 1e3 for a, b in zip(logged, logged[1:])
               if b.host_s - a.host_s > HOST_STALL_S
-              and (b.dev_us - a.dev_us) < 2 * s.period_us + s.tick_us]
+              and (b.dev_us - a.dev_us) < 2 * s.period_us + s.tick_us
+              # review 123's H2: on a link that cannot damage bytes, which delivers what the
+              # device sent as sent, a gap is the device's unless this host's reader stalled
+              and (not s.byte_exact or own is None
+                   or any(t0 < b.host_s and t1 > a.host_s for t0, t1 in own))]
     if abs(ratio - 1) > RATE_TOLERANCE and stalls:
         raise _Inconclusive(f"device clock / host clock = {ratio:.4f} over {(d2 - d1) / 1e6:.2f} s, "
                             f"but the host stalled {len(stalls)} times (up to {max(stalls):.0f} ms "
@@ -2348,7 +2371,8 @@ def _clock(s: Session) -> str:
     gap = any((b.event.fields["seq"] - a.event.fields["seq"]) % SEQ_MOD != 1
               for a, b in zip(logged, logged[1:]))
     if ratio < 1 - RATE_TOLERANCE and gap and _dropped_between(s, logged[0].event,
-                                                               logged[-1].event, ask=False):
+                                                               logged[-1].event, ask=False) \
+            and _line_busy(s, logged[-q:]):
         # review 77's F5: SAMPLEs dropped in the window: the device's buffer was full, and a
         # backlog growing towards its size delays every later SAMPLE as a slow clock would
         raise _Inconclusive(f"device clock / host clock = {ratio:.4f} over {(d2 - d1) / 1e6:.2f} "
@@ -2358,6 +2382,22 @@ def _clock(s: Session) -> str:
            f"device clock runs at {ratio:.4f} x the host clock over {(d2 - d1) / 1e6:.2f} s "
            "(the mean SAMPLE rate is off by as much)")
     return f"device clock / host clock = {ratio:.4f} over {(d2 - d1) / 1e6:.2f} s"
+
+
+def _line_busy(s: Session, part: list) -> bool:
+    """S7.4.clock (1.4, review 123's H2): a transmit backlog grows only while the device's line
+    is full: over ``part`` (logged SAMPLEs, host times) this host received at least 90 % of
+    `baud` / 10 bytes a second; with `baud` 0 (no bit rate on the wire) taken as busy."""
+    baud = s.info.get("baud", 0)
+    if not baud or len(part) < 2:
+        return True
+    # review 124's H2: of what the device can carry, S9.1's line less its burst's share
+    line = baud / 10 * max(0.0, 1 - s.info.get("burst_us", 0) * s.info["tick_hz"] / 1e6)
+    log, where = s.obs.log, s.derived("log_index", _log_index)[0]
+    i, j = where[id(part[0].event)], where[id(part[-1].event)]
+    span = part[-1].host_s - part[0].host_s
+    got = sum(x.event.length + 1 for x in log[i + 1:j + 1])
+    return span <= 0 or got / span >= 0.9 * line
 
 
 @check("S6.1.5", "n", "n in every SAMPLE equals n in INFO")
@@ -3038,10 +3078,26 @@ def _garbage_resynced(s: Session) -> str:
             "followed by one")
 
 
-def _acks_get_health(e: Event | None) -> bool:
+def _acks_get_health(e: Event | None, s: Session | None = None) -> bool:
     """``e`` (the decoded frame before a HEALTH) is GET_HEALTH's ACK: that HEALTH answers it
-    (S7.6: the very next frame), it is not periodic."""
+    (S7.6: the very next frame), it is not periodic; with ``s``, only an ACK of a GET_HEALTH
+    the suite sent (``_asked``)."""
+    if s is not None:
+        return _asked(s, e, MsgType.GET_HEALTH)
     return e is not None and e.type is MsgType.ACK and e.fields["cmd"] == MsgType.GET_HEALTH
+
+
+def _asked(s: Session, e: Event | None, cmd: MsgType) -> bool:
+    """``e`` is an ACK of ``cmd`` that the suite asked for: its `tag` one the suite sent with
+    that command (S10.1, 1.4, review 123's H1: an answer no command asked for, which no row
+    judges, widens no bound and ends no judged stretch); a log with no record of what was
+    sent (a synthetic one) takes every such ACK."""
+    if not _is_ack(e, cmd):
+        return False
+    sent = getattr(s.obs, "sent", None)
+    if sent is None:
+        return True
+    return any(tag == e.fields["tag"] and c in (int(cmd), None) for _k, tag, c in sent)
 
 
 def _unsolicited_healths(s: Session, w: Window) -> list[tuple[int, Event]]:
@@ -3049,7 +3105,7 @@ def _unsolicited_healths(s: Session, w: Window) -> list[tuple[int, Event]]:
     prev = None
     for j in range(w.start, w.end):
         e = s.obs.log[j].event
-        if e.ok and e.type is MsgType.HEALTH and not _acks_get_health(prev):
+        if e.ok and e.type is MsgType.HEALTH and not _acks_get_health(prev, s):
             out.append((j, e))
         if e.ok and is_device_frame(e.type) and not e.other_n:   # S7.6: as S6.2.4 (a) counts
             prev = e
@@ -3897,11 +3953,23 @@ def _answered_once(s: Session) -> str:
     suite may send alike garbage frames, each rightly NAKed alike, review 106's M2)."""
     last = None
     twice = []
+    sent = getattr(s.obs, "sent", None)
+    answered: dict[tuple[int, int], list[MsgType]] = {}   # (tag, its sending) -> answers
     for k, x in enumerate(s.obs.log):
         e = x.event
         if not (e.ok and e.type in (MsgType.ACK, MsgType.NAK)) or e.fields["tag"] == 0:
             continue
         key = (e.fields["tag"], e.fields["cmd"])
+        if sent is not None:
+            # review 123's M7: by what was sent, so an answer put between two does not
+            # hide them: two answers to one sending of a tag, one an ACK, answer it twice
+            at = max((a for a, tag, _c in sent if tag == key[0] and a <= k), default=None)
+            if at is not None:
+                got = answered.setdefault((key[0], at), [])
+                got.append(e.type)
+                if len(got) >= 2 and MsgType.ACK in got:
+                    twice.append((k, key))
+            continue
         if last is not None and last[0] == key and MsgType.ACK in (last[1], e.type):
             twice.append((k, key))
         last = (key, e.type)
@@ -3950,7 +4018,7 @@ def _past_line_odds(valid: int, damaged: int) -> bool:
     """S3.2.crc's count (1.4, review 119's L1): line damage passes a CRC-16 once in 65536
     damaged frames, so ``valid`` or more CRC-valid frames among ``damaged`` come by chance
     with the Poisson tail P[X >= valid], lambda = damaged / 65536; below LINE_ODDS (one in a
-    thousand runs) they are the device's (one among 65 damaged frames, two among 2 900)."""
+    thousand runs) they are the device's (one among 65 damaged frames, two among 2 975)."""
     if valid <= 0:
         return False
     lam = damaged / 65536
@@ -4015,8 +4083,10 @@ def _crc_whole_run(s: Session) -> str:
         # one excused per decoded BOOT INFO may be a reset's: not certain there
         log = s.obs.log
         windows = [(-1 if last is None else last, at) for at, _, last in _boots(s).starts]
-        if all(any(lo < i < hi for lo, hi in windows)
-               for i, x in enumerate(log) if is_damage(x.event) and i not in cut):
+        left = [i for i, x in enumerate(log) if is_damage(x.event) and i not in cut]
+        # review 123's M1: one such frame a window at most (a cut BOOT INFO leaves one more)
+        if all(any(lo < i < hi for lo, hi in windows) for i in left) and all(
+                sum(1 for i in left if lo < i < hi) <= 1 for lo, hi in windows):
             raise _Inconclusive(f"{len(bad)} damaged frame(s) beyond the one per reset S2.4 "
                                 "excuses, each between a boot's last SAMPLE and the next boot's "
                                 "start: a reset that cut a BOOT INFO leaves one more (S2.4)")
@@ -4176,8 +4246,15 @@ def _verdict_on_fail(s: Session, start: int, evidence: str, clause: str = "",
     # S10.1 (1.4): a reboot during the check (the CI run of 7298548 under load: the virtual
     # rig's reset fell in S8.2.sampling_on's window, then in S8.3.oversize's) loses what the
     # device held, a command or a stream's phase: the boot is S6.2.1.boot_info's to judge
-    reboot = [at for at, _why, _last in _boots(s).starts if start <= at < len(s.obs.log)]
-    # (the stream checks judge each boot apart)
+    starts = [(at, last) for at, _why, last in _boots(s).starts if start <= at < len(s.obs.log)]
+    reboot = [at for at, _last in starts]
+    # (the stream checks judge each boot apart); review 123's M4: an answer decoded wrong
+    # wholly before the old boot's last SAMPLE (the failure's span ends there) is the old
+    # boot's, no loss a reset made; review 124's H1: not one before the new boot's BOOT
+    # INFO only, which may be the new boot's answer in its hold
+    if starts and span is not None and starts[0][1] is not None \
+            and span[1] <= starts[0][1] + 1:
+        reboot = []
     if reboot and (clause in COMMAND_CLAUSES or cid in COMMAND_IDS):
         return Verdict.INCONCLUSIVE, (f"{evidence} -- but the device rebooted during the check "
                                       f"(a boot begins at log index {reboot[0]}, S6.2.4): a reset "

@@ -40,6 +40,7 @@ LATE_GRACE_US = 1_000_000     # an answer later than its bound is still waited f
                               # (device time): it is logged late (S8.1.answer_time), not lost
 CLOCK_TOLERANCE = 0.01        # S7.4: the device clock keeps the host's within 1 %
 CATCH_UP_S = 0.5              # before a command, read what waits for at most this long
+READER_STALL_S = 0.1          # a gap in this host's own reading this long is its stall
 WRAP32 = 1 << 32
 
 
@@ -72,6 +73,8 @@ class LinkFigures:
     # slower than LINK_CAP_MS allows shows in it (review 71's M4)
     least_rtt_ms: float | None = None
     most_rtt_ms: float = 0.0      # the longest round trip of any answered command
+    # (from, to) host times this host's reader did not read (S7.4.clock: its own stalls)
+    reader_stalls: list[tuple[float, float]] = field(default_factory=list)
     bad_tokens: list[tuple[int, int]] = field(default_factory=list)
 
     def summary(self) -> str:
@@ -151,7 +154,11 @@ class Observer:
         # is longer than 500 ms (a tick_hz below 14); set from the device's INFO
         self.cpi_answer_us = 0
         self.wrong_answer_info: list[str] = []   # S6.2.1: GET_INFO answers of another kind/tag
+        # every tag this host sent: (log index at sending, tag, command type; None for a
+        # hand-built frame), so that an answer no command asked for is told apart
+        self.sent: list[tuple[int, int, int | None]] = []
         self._dev_us: int | None = None
+        self._pump_end: float | None = None     # when the last read returned (host clock)
         # the least (host clock - device clock) a SAMPLE arrived with: its queue was empty
         self._least_offset_s: float | None = None
         self._last_raw: int | None = None
@@ -175,8 +182,17 @@ class Observer:
 
     def pump(self) -> None:
         """Log what the port has now (waits at most the port's read timeout)."""
+        start = time.monotonic()
         events = self.link.poll()
         now = time.monotonic()   # when they were read (the poll may have waited first)
+        # S7.4.clock (1.4, review 123's H2): when this host's own reader stalled, not the
+        # stream: a gap between two reads, or a read that took beyond its timeout
+        timeout = getattr(getattr(self.link, "port", None), "timeout", None) or 0.05
+        end = getattr(self, "_pump_end", None)
+        late = max(start - end if end is not None else 0.0, now - start - timeout)
+        if late > READER_STALL_S:
+            self.figures.reader_stalls.append((now - late, now))
+        self._pump_end = now
         behind = bool(events) and self.link.waiting()
         for e in events:
             if e.ok and e.type is MsgType.SAMPLE:
@@ -335,7 +351,15 @@ class Observer:
 
     def next_tag(self) -> int:
         """A tag for a hand-built frame, from the link's counter."""
-        return self.link.next_tag()
+        tag = self.link.next_tag()
+        self._note_sent(tag, None)
+        return tag
+
+    def _note_sent(self, tag: int, cmd: int | None, at: int | None = None) -> None:
+        """Record a tag this host sent (``sent``; an observer built without ``__init__``, a
+        test's synthetic log, keeps none)."""
+        if hasattr(self, "sent"):
+            self.sent.append((self.mark() if at is None else at, tag, cmd))
 
     def write(self, wire: bytes) -> None:
         self.link.port.write(wire)
@@ -364,6 +388,7 @@ class Observer:
             self.catch_up()
             start = self.mark()
             tag = self.link.send(mtype, **args)
+            self._note_sent(tag, int(mtype), start)
             try:
                 return self.wait_answer(tag, start, mtype.name, mtype is MsgType.SET_CPI)
             except NoAnswer as exc:
