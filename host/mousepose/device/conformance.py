@@ -2387,7 +2387,8 @@ def _clock(s: Session) -> str:
 def _line_busy(s: Session, part: list) -> bool:
     """S7.4.clock (1.4, review 123's H2): a transmit backlog grows only while the device's line
     is full: over ``part`` (logged SAMPLEs, host times) this host received at least 90 % of
-    `baud` / 10 bytes a second; with `baud` 0 (no bit rate on the wire) taken as busy."""
+    what S9.1 lets the device send, `baud` / 10 times 1 - `burst_us` * `tick_hz` / 10^6
+    bytes a second; with `baud` 0 (no bit rate on the wire) taken as busy."""
     baud = s.info.get("baud", 0)
     if not baud or len(part) < 2:
         return True
