@@ -20,8 +20,11 @@ FAULTS = {
     "no_boot_delimiter": "no 0x00 before the first frame after power-up",
     "no_boot_info": "the boot INFO is not sent",
     "clock_from_power_on": "t_us counts from power-on, 330 ms before the tick timer starts",
+    "clock_slow": "t_us runs 3 % slow: every SAMPLE's and HEALTH's t_us is 0.97 x the true one",
     "health_every_2s": "every other periodic HEALTH is not sent",
     "answers_empty_frames": "an empty frame is answered NAK FRAMING",
+    "counts_empty_frames": "every empty frame is counted in bad_commands, unanswered "
+                           "(review 129's F3)",
     "refuses_newer_minor": "a command of a newer minor version is answered NAK BAD_LENGTH",
     "loses_burst_nak": "the 7th answer after a burst of commands is lost",
     "motion_flag_cleared": "MOTION is never set",
@@ -70,6 +73,11 @@ FAULTS = {
                           "at the reset; review 107's H3)",
     # device 9's mutants (issue 26, /work/device9/report.md) the suite let through
     "late_ping_ack": "every PING's ACK is held until a SAMPLE 700 ms of device time later",
+    "late_ack_dropping": "every PING's ACK is held until a SAMPLE 700 ms of device time later; "
+                         "the SAMPLEs meanwhile are dropped and counted in HEALTH (S6.3), the "
+                         "periodic HEALTHs held behind the ACK (review 125's H1)",
+    "tx_bytes_phantom": "every HEALTH's tx_bytes_dropped counts 7 bytes more than the last "
+                        "one's, nothing dropped (review 125's M2)",
     "tus_jitter": "every 997th SAMPLE's t_us is one tick late",
     "tus_offset": "every SAMPLE's t_us is 500 us off the tick grid (HEALTH's are on it)",
     "answer_info_kind0": "the INFO answering GET_INFO has info_kind 0",
@@ -163,6 +171,7 @@ class FaultyPort:
         self._out = bytearray()
         self._host_dec = StreamDecoder()
         self._after_get_health = False  # the last frame was the ACK of a GET_HEALTH
+        self._empties = 0               # counts_empty_frames: empty frames received
         self._started = False
         self._after_get_info = False    # the last frame was the ACK of a GET_INFO
         self._healths = 0
@@ -216,6 +225,8 @@ class FaultyPort:
         if self.fault == "ignore_ping_token" and any(
                 e.type is MsgType.PING and e.fields["token"] == 0xDEADBEEF for e in ok):
             return len(data)
+        if self.fault == "counts_empty_frames":
+            self._empties += data.count(b"\x00\x00")
         if self.fault == "answers_empty_frames" and b"\x00\x00" in data:
             self._answer(0, 0, NakReason.FRAMING)
         if self.fault == "refuses_newer_minor":
@@ -302,6 +313,8 @@ class FaultyPort:
                     frame = self._sample_between(e, frame)
                 if self.fault == "late_ping_ack":
                     frame = self._hold_late(e, frame)
+                if self.fault == "late_ack_dropping":
+                    frame = self._hold_dropping(e, frame)
                 if self.fault == "boot_info_after_sample":
                     frame = self._after_next_sample(
                         e.type is MsgType.INFO and self._boot_infos == 1 and not self._samples
@@ -320,6 +333,28 @@ class FaultyPort:
         due = [f for t, f in self._late if t <= self._last_t]
         self._late = [(t, f) for t, f in self._late if t > self._last_t]
         return frame + b"".join(due)
+
+    def _hold_dropping(self, e, frame: bytes) -> bytes:
+        """late_ack_dropping: a PING's ACK waits for the first SAMPLE 700 ms (device time)
+        after the last SAMPLE sent and goes out before it; the SAMPLEs before then are
+        dropped (``_dropped``: counted in the next HEALTHs), the HEALTHs held behind the ACK."""
+        if e.type is MsgType.ACK and e.fields["cmd"] == MsgType.PING and not self._late:
+            self._late.append(((self._last_t or 0) + 700_000, frame))
+            return b""
+        if not self._late:
+            if e.type is MsgType.SAMPLE:
+                self._last_t = e.fields["t_us"]
+            return frame
+        if e.type is MsgType.SAMPLE and e.fields["t_us"] < self._late[0][0]:
+            self._dropped[0] += 1
+            self._dropped[1] += len(frame)        # S6.3: its wire bytes, COBS and 0x00 too
+            return b""
+        if e.type is not MsgType.SAMPLE:
+            self._late.append((self._late[0][0], frame))
+            return b""
+        self._last_t = e.fields["t_us"]
+        held, self._late = b"".join(f for _t, f in self._late), []
+        return held + frame
 
     def _reorder(self, e, frame: bytes) -> bytes:
         """The bytes to send for this frame: each SAMPLE waits for the next frame, and goes
@@ -512,6 +547,10 @@ class FaultyPort:
                 for off, add in ((6, ahead), (18, frames)):     # ticks, frames_dropped
                     v = (int.from_bytes(body[off:off + 4], "little") + add) % (1 << 32)
                     body[off:off + 4] = v.to_bytes(4, "little")
+        if f == "clock_slow" and t in (MsgType.SAMPLE, MsgType.HEALTH):
+            at = 4 if t is MsgType.SAMPLE else 2
+            v = int(int.from_bytes(body[at:at + 4], "little") * 0.97)
+            body[at:at + 4] = v.to_bytes(4, "little")
         if f == "clock_from_power_on" and t in (MsgType.SAMPLE, MsgType.HEALTH):
             at = 4 if t is MsgType.SAMPLE else 2
             v = (int.from_bytes(body[at:at + 4], "little") + 330_000) % (1 << 32)
@@ -523,10 +562,17 @@ class FaultyPort:
                 self._after_burst = None
                 self._nak_bytes += (len(body) + 2) if f == "burst_nak_counted" else 0
                 return False
+        if f == "counts_empty_frames" and t is MsgType.HEALTH:
+            v = (int.from_bytes(body[2 + 24:2 + 28], "little") + self._empties) % (1 << 32)
+            body[2 + 24:2 + 28] = v.to_bytes(4, "little")
+        if f == "tx_bytes_phantom" and t is MsgType.HEALTH:
+            self._nak_bytes += 7
+            v = (int.from_bytes(body[2 + 20:2 + 24], "little") + self._nak_bytes) % (1 << 32)
+            body[2 + 20:2 + 24] = v.to_bytes(4, "little")
         if f == "burst_nak_counted" and t is MsgType.HEALTH:   # tx_bytes_dropped (S6.3)
             v = (int.from_bytes(body[2 + 20:2 + 24], "little") + self._nak_bytes) % (1 << 32)
             body[2 + 20:2 + 24] = v.to_bytes(4, "little")
-        if f in ("drops_counted", "overruns_counted"):
+        if f in ("drops_counted", "overruns_counted", "late_ack_dropping"):
             if not self._drop_counted(t, e, body, t is MsgType.HEALTH and not after_get_health):
                 return False
         if t is MsgType.SAMPLE:
@@ -602,9 +648,16 @@ class FaultyPort:
             self._waiting = max(0, self._waiting - 1)
             if t is MsgType.ACK and e.fields["cmd"] == MsgType.RESET_COUNTERS:
                 # the counters restart; the clock's overrun ticks stay in it
-                self._dropped = [0 if self.fault == "drops_counted" else self._dropped[0], 0]
+                self._dropped = [0 if self.fault != "overruns_counted" else self._dropped[0], 0]
         if self.fault == "overruns_counted":
             return self._overrun(t, body)
+        if self.fault == "late_ack_dropping":
+            if t is MsgType.HEALTH:      # frames_sent -> frames_dropped, tx_bytes_dropped
+                k, nbytes = self._dropped
+                for at, v in ((2 + 12, -k), (2 + 16, k), (2 + 20, nbytes)):
+                    x = (int.from_bytes(body[at:at + 4], "little") + v) % (1 << 32)
+                    body[at:at + 4] = x.to_bytes(4, "little")
+            return True
         if t is MsgType.HEALTH and periodic and self.fault == "drops_counted" \
                 and self._healths % 2 == 0:    # not an answer: dropped whatever waits
             self._dropped[1] += len(body) + 2          # 35 + 6 n wire bytes (S6.3)

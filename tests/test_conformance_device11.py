@@ -131,14 +131,33 @@ def test_a_set_cpi_acked_before_its_configuration_write_fails_cpi_order():
 
 def test_a_boot_at_the_head_of_the_log_without_its_boot_info_is_inconclusive():
     # S6.2.1 (device 11's no_boot_info, a device that boots as the port opens): the log's first
-    # SAMPLE is seq 0 a few hundred ms after reset, with no BOOT INFO before it. A port opened
-    # between a BOOT INFO and seq 0 looks the same, so INCONCLUSIVE, not NOT APPLICABLE
+    # SAMPLE is seq 0 a few hundred ms after reset, with no BOOT INFO before it. The virtual
+    # rig runs its boot ahead of real time (seq 0 is read within 2 ms of the open), so host
+    # time cannot tell it from a port opened between a BOOT INFO and seq 0: INCONCLUSIVE, not
+    # NOT APPLICABLE (where host time can tell, it FAILs: the test below)
     report = _report(STILL, lambda p: FaultyPort(p, "no_boot_info"), byte_exact=True,
                      only=["S6.2.1"])
     verdict = {r.id: (r.verdict, r.evidence) for r in report.results}
     assert verdict["S6.2.1.boot_info"][0] is Verdict.INCONCLUSIVE, verdict["S6.2.1.boot_info"]
     assert "a boot's first by its clock" in verdict["S6.2.1.boot_info"][1]
     assert not _failed(report), _lines(report, Verdict.FAIL)
+
+
+def test_a_boot_at_the_head_without_its_boot_info_is_judged_by_host_time_since_the_open():
+    # review 123's M3: the BOOT INFO goes out a frame period before seq 0 (S7.2), on the same
+    # link: seq 0 within that (and the link's allowance, 100 ms) of the open, no BOOT INFO
+    # before it, the port may have opened after it; seq 0 2 s after the open, it would have
+    # come
+    from mousepose.device.conformance import _boot_first, _Inconclusive
+    from mousepose.protocol import ST_OK
+    from test_conformance_device9 import _sample, _session
+    s = _session([_sample(k, 330_000 + 1000 * k, (ST_OK, 0)) for k in range(50)], frame_hz=1000)
+    s.obs.opened_s = -0.05              # the log's host times are 0.0: 50 ms after the open
+    with pytest.raises(_Inconclusive, match="the port opened between the BOOT INFO and seq 0"):
+        _boot_first(s)
+    s.obs.opened_s = -2.0               # 2 s after it: the BOOT INFO would have come
+    with pytest.raises(_Fail, match="after this host opened the port"):
+        _boot_first(s)
 
 
 # 6 sensors: the firmware's default frame_hz is 500 at 1 kHz, two ticks a frame
@@ -453,19 +472,27 @@ def test_a_reboot_whose_boot_info_a_flooded_hold_dropped_is_inconclusive_not_fai
     from mousepose.protocol import ST_OK
     from test_conformance_device9 import _health, _sample, _session
 
-    def stream(dropped):
+    from mousepose.protocol import MsgType
+    from mousepose.protocol.stream import Event, Status
+
+    def stream(dropped, answers=14):
         old = [_sample(k, (5000 + k) * 1000, (ST_OK, 0)) for k in range(40, 50)]
         new = [_sample(k, (330 + k) * 1000, (ST_OK, 0)) for k in range(10)]
         h = _health(1_330_000, 1330)
         h.fields["tx_bytes_dropped"] = dropped
-        return [_health(4_990_000, 4990)] + old + new + [h]
+        # the hold's answers (review 123's M2: on any link they must fill S7.5's reserve,
+        # 2 * (9 + 12 + 71) = 184 wire bytes, for the BOOT INFO not to fit): 14 ACKs of 14
+        hold = [Event(Status.OK, 0, 13, b"", MsgType.ACK, {"tag": 1 + k, "cmd": 0x85,
+                                                          "value": 0}, version=0x14)
+                for k in range(answers)]
+        return [_health(4_990_000, 4990)] + old + hold + new + [h]
 
     with pytest.raises(_Inconclusive, match="counts 71 tx_bytes_dropped, room for its BOOT "
                                             "INFO's 71 wire bytes"):
         _boot_first(_session(stream(71)))
-    for dropped in (0, 70):
+    for dropped, answers in ((0, 14), (70, 14), (71, 13)):   # 13 ACKs: 182 bytes, too few
         with pytest.raises(_Certain, match=r"\(b1\): the clock went back\) with no BOOT INFO"):
-            _boot_first(_session(stream(dropped)))
+            _boot_first(_session(stream(dropped, answers)))
 
 
 def test_a_boots_seq_0_comes_by_tick_hz_plus_12_plus_r_ticks_and_a_frame_period():

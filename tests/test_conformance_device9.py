@@ -24,6 +24,9 @@ from test_conformance_vrig import MISSING, REBOOT, STILL, _failed, _lines, _repo
 # fault, rig, the checks run (``only``), the checks that must fail
 DEVICE9 = [
     ("late_ping_ack", STILL, ["S8.1"], {"S8.1.answer_time"}),                      # M1
+    ("late_ack_dropping", STILL, ["S8.1"], {"S8.1.answer_time"}),                # 125's H1
+    ("tx_bytes_phantom", STILL, ["S6.3"], {"S6.3.frames_dropped"}),              # 125's M2
+    ("counts_empty_frames", STILL, ["S2.3"], {"S2.3.empty_frames"}),             # 129's F3
     ("tus_jitter", STILL, ["S7.4.spacing"], {"S7.4.spacing"}),                     # M2
     ("tus_offset", STILL, ["S7.4.spacing"], {"S7.4.spacing"}),                     # M2
     ("answer_info_kind0", STILL, ["S6.2.fields", "S6.2.1"], {"S6.2.1.answer_info"}),  # M4
@@ -39,7 +42,10 @@ DEVICE9 = [
 
 @pytest.mark.parametrize("fault, url, only, checks", DEVICE9, ids=[f for f, *_ in DEVICE9])
 def test_device9_mutant_fails_the_check_of_its_rule(fault, url, only, checks):
-    report = _report(url, lambda p: FaultyPort(p, fault), only=only, byte_exact=True)
+    # late_ack_dropping: the SAMPLEs around its answer dropped, host time judges it
+    clock = fault == "late_ack_dropping"
+    report = _report(url, lambda p: FaultyPort(p, fault), only=only, byte_exact=True,
+                     host_clock=clock)
     for _ in range(2 if fault == "late_ping_ack" else 0):
         # S8.1's allowance for the bytes queued ahead of an answer is how late the SAMPLE
         # before it reached this host: a loaded machine that stalls the reader widens it

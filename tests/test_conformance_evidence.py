@@ -297,3 +297,163 @@ def test_a_reboot_excuses_a_new_boots_answer_not_the_old_boots_wrong_one():
     verdict, _, rebooted = _verdict_on_fail(late, 0, "wrong NAK", "S3.3", "S3.3.bad_crc",
                                             span=(5, 6))
     assert verdict is Verdict.INCONCLUSIVE and rebooted
+
+
+def _fault_window(counted: int, reinits: int = 0, lost: tuple[int, ...] = (400, 401)):
+    """1 kHz, a SAMPLE a tick, sensor 0 FAULT in every SAMPLE between two HEALTHs 1000 ticks
+    apart; the SAMPLEs of seq ``lost`` missing and counted dropped, the later HEALTH counting
+    ``counted`` read errors and ``reinits`` returns."""
+    from mousepose.protocol import ST_FAULT
+    events = [health(1_000_000, 1000)]
+    for k in range(1000):
+        if k not in lost:
+            events.append(_sample(k, 1_001_000 + 1000 * k, (ST_FAULT, 0)))
+    h2 = health(2_000_000, 2000, dropped=len(lost), sent=1000 - len(lost))
+    h2.fields["sensors"] = [{"read_errors": counted, "reinits": reinits}]
+    from mousepose.protocol import ST_OK as OK
+    back = OK if reinits else ST_FAULT      # the two SAMPLEs after it: back when it returned
+    after = [_sample(k, 1_001_000 + 1000 * k, (back, 0)) for k in (1000, 1001)]
+    return _session(events + [h2] + after, frame_hz=1000)
+
+
+def test_a_sensor_faulted_throughout_counts_every_tick_across_counted_drops():
+    # review 125's H2: a counted drop in every HEALTH interval left a FAULT sensor's
+    # read_errors unjudged; with reinits not grown it never left FAULT, so every tick counts
+    from mousepose.device.conformance import _read_errors
+    assert "0: FAULT, +1000 = ticks" in _read_errors(_fault_window(1000))
+    with pytest.raises(_Fail, match="in FAULT throughout: read_errors \\+500"):
+        _read_errors(_fault_window(500))
+    # a return counted: the lost SAMPLEs may have held its OK ticks, the lower bound judges
+    assert "FAULT in part" in _read_errors(_fault_window(997, reinits=1))
+
+
+def test_read_errors_never_grow_by_more_than_the_ticks_run():
+    # review 125's M1: at most one read error a tick run (S6.3), whatever the SAMPLEs show
+    from mousepose.device.conformance import _read_errors
+    with pytest.raises(_Fail, match="at most one a tick run"):
+        _read_errors(_fault_window(5000, reinits=1))
+
+
+def test_periodic_healths_are_spaced_over_the_whole_log_not_only_the_window():
+    # review 125's M3: a device that loses a periodic HEALTH (uncounted) while the suite's
+    # commands run, outside the stream window, PASSed S7.6.health_period; the whole-log
+    # judging after the last check (S10.1) now finds the 2 s step
+    from mousepose.device.conformance import CHECKS, Result, Window, _judge_whole_log
+    events = []
+    for k in range(5000):                     # 5 s at 1 kHz, HEALTHs at 1, 3 (2 lost), 4, 5 s
+        events.append(_smp(k, 1000 * (k + 1)))
+        if (k + 1) % 1000 == 0 and (k + 1) // 1000 != 2:
+            events.append(health(1000 * (k + 1), k + 1, sent=k + 1))
+    s = _session(events, frame_hz=1000)
+    start = len(events) - 2003                                # the window: the last 2 s
+    s.stream = Window(start, len(events), [e for e in events[start:]
+                                           if e.type is MsgType.SAMPLE])
+    check = next(c for c in CHECKS if c.id == "S7.6.health_period")
+    assert "steps [1000000, 1000000]" in check.fn(s)
+    results = [Result(check.id, check.clause, check.title, Verdict.PASS, "in the window")]
+    _judge_whole_log(s, results)
+    assert results[0].verdict is Verdict.FAIL and "[2000000]" in results[0].evidence, results[0]
+
+
+def test_a_periodic_health_queued_long_after_its_due_tick_fails():
+    # review 125's M4 (S7.6, 1.4): SAMPLEs of later ticks may come before a periodic HEALTH,
+    # a late main loop's, but none more than 100 ms + a tick after its t_us
+    from mousepose.device.conformance import _health_after_sample
+
+    def stream(delay_ticks: int):
+        events = []
+        for k in range(1500):
+            events.append(_smp(k, 1000 * (k + 1)))
+            if k + 1 == 1000 + delay_ticks:
+                events.append(health(1_000_000, 1000, sent=k + 1))
+        s = _session(events, frame_hz=1000)
+        return _health_after_sample(s)
+
+    assert "before any more than 101 ms after it" in stream(2)
+    assert "before any more than" in stream(101)
+    with pytest.raises(_Fail, match="more than 101 ms after their due tick"):
+        stream(150)
+
+
+def test_a_boot_info_cut_by_a_reset_is_known_by_its_first_bytes():
+    # review 124's M1 (S3.2.crc, S2.4): several watchdog resets in one boot hold each cut
+    # their BOOT INFO; a damaged frame whose first bytes are an INFO's is such a cut frame
+    from mousepose.device.conformance import _cut_info
+    from mousepose.protocol import StreamDecoder, encode_frame
+    from test_boot_rule import _INFO
+    wire = encode_frame(MsgType.INFO, _INFO)
+    (cut,) = StreamDecoder().feed(wire[:30] + b"\x00")
+    assert not cut.ok and _cut_info(cut)
+    (sample_cut,) = StreamDecoder().feed(encode_frame(MsgType.SAMPLE, {
+        "seq": 1, "t_us": 1000, "n": 1,
+        "sensors": [dict(status=ST_OK, x_counts=0, y_counts=0, quality=0)]})[:10] + b"\x00")
+    assert not sample_cut.ok and not _cut_info(sample_cut)
+
+
+def test_a_reset_that_moves_the_health_phase_fails():
+    # review 129's F1 (S7.6, 1.4): RESET_COUNTERS does not move the HEALTH phase; across its
+    # ACK the SAMPLE steps (none overran here) say the spacing is exactly 1 s
+    from mousepose.device.conformance import _health_period
+
+    def stream(third_us: int):
+        events = []
+        for k in range(3600):                       # 1 kHz, SAMPLE a tick
+            t = 1000 * (k + 1)
+            events.append(_smp(k, t))
+            if t in (1_000_000, 2_000_000, third_us):
+                events.append(health(t, t // 1000, sent=k + 1))
+            if t == 2_400_000:
+                events.append(Event(Status.OK, 0, 0, b"", MsgType.ACK, {
+                    "tag": 9, "cmd": int(MsgType.RESET_COUNTERS), "value": 0}, version=0x14))
+        s = _session(events, frame_hz=1000)
+        return _health_period(s)
+
+    assert "steps" in stream(3_000_000)
+    with pytest.raises(_Fail, match="1400000"):
+        stream(3_400_000)
+
+
+def test_another_crc_is_the_devices_on_any_link():
+    # review 129's F2 (S3.1, S3.2.crc): a CRC byte-swapped, or CRC-16/XMODEM's, is known by its
+    # value; line damage makes either once in 65536 damaged frames
+    import binascii
+
+    from cobs import cobs
+
+    from mousepose.device.conformance import _crc_variant
+    from mousepose.protocol import StreamDecoder, crc16, encode_frame
+    body = bytearray(cobs.decode(encode_frame(MsgType.PING, {"tag": 1, "token": 7})[:-1]))
+    good = crc16(bytes(body[:-2]))
+    for crc in ((good >> 8) | (good & 0xFF) << 8, binascii.crc_hqx(bytes(body[:-2]), 0),
+                good ^ 0x0101):
+        body[-2:] = crc.to_bytes(2, "little")
+        (e,) = StreamDecoder().feed(cobs.encode(bytes(body)) + b"\x00")
+        assert not e.ok and _crc_variant(e) == (crc != good ^ 0x0101)
+
+
+def test_damage_only_on_a_set_of_rare_kinds_is_the_devices():
+    # review 129's F2: a device whose CRC is wrong for its longer frames (every HEALTH and
+    # INFO, no SAMPLE) on a link that can damage bytes: the set {HEALTH, INFO} holds a few
+    # per cent of the bytes around each damaged frame, so line damage would not pick it
+    from cobs import cobs
+
+    from mousepose.device.conformance import _crc_whole_run
+    from mousepose.protocol import StreamDecoder, encode_frame
+    from test_boot_rule import _INFO
+
+    def broken(wire: bytes) -> Event:
+        body = bytearray(cobs.decode(wire[:-1]))
+        body[-1] ^= 0x5A
+        (e,) = StreamDecoder().feed(cobs.encode(bytes(body)) + b"\x00")
+        return e
+    h = encode_frame(MsgType.HEALTH, {
+        "t_us": 0, "ticks": 0, "tick_overruns": 0, "frames_sent": 0, "frames_dropped": 0,
+        "tx_bytes_dropped": 0, "bad_commands": 0, "n": 1,
+        "sensors": [{"read_errors": 0, "reinits": 0}]})
+    events = []
+    for k in range(600):
+        events.append(_smp(k, 4000 * (k + 1)))
+        if k % 100 == 50:
+            events.append(broken(encode_frame(MsgType.INFO, _INFO) if k % 200 == 50 else h))
+    with pytest.raises(_Fail, match="HEALTH/INFOs|INFO/HEALTHs"):
+        _crc_whole_run(_session(events))

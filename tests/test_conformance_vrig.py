@@ -153,18 +153,32 @@ def test_rig_passes_over_a_slow_bursty_link_joined_mid_stream():
 
 
 def test_device_clock_is_compared_with_the_host_clock():
-    # a link that delivers the stream 30 % slower than the device sends it: the device clock
-    # seems 30 % fast. (Only S7.4 runs: the queue grows while it runs.)
-    # A loaded machine may stall this host's reader (> 100 ms between frames one period
-    # apart): then the check says INCONCLUSIVE, rightly; measure again, up to three times.
+    # a device whose t_us runs 3 % slow: its clock against this host's FAILs, and a PING
+    # sent after the window comes back at once (no backlog holds the delay). A loaded
+    # machine may stall this host's reader (> 100 ms between frames one period apart): then
+    # the check says INCONCLUSIVE, rightly; measure again, up to three times.
     for _ in range(3):
-        report = _report(STILL, lambda p: SlowLink(p, stretch=0.30), only=["S7.4"],
-                         host_clock=True)
+        report = _report(STILL, lambda p: FaultyPort(p, "clock_slow"), only=["S7.4.clock"],
+                         host_clock=True, byte_exact=True)
         if not any(r.id == "S7.4.clock" and r.verdict is Verdict.INCONCLUSIVE
                    for r in report.results):
             break
 
     assert _failed(report) == {"S7.4.clock"}, _lines(report, Verdict.FAIL, Verdict.INCONCLUSIVE)
+    assert "no backlog holds it" in next(r.evidence for r in report.results
+                                         if r.id == "S7.4.clock")
+
+
+def test_a_link_slower_than_the_device_is_no_slow_clock():
+    # review 124's H2: a link that delivers the stream 30 % slower than the device sends it
+    # (a bridge slower than the device's line) delays every later SAMPLE as a slow clock
+    # would; the PING sent after the window waits behind that backlog: INCONCLUSIVE, never
+    # FAIL. (Only S7.4 runs: the queue grows while it runs.)
+    report = _report(STILL, lambda p: SlowLink(p, stretch=0.30), only=["S7.4"],
+                     host_clock=True)
+    (r,) = [r for r in report.results if r.id == "S7.4.clock"]
+    assert r.verdict is Verdict.INCONCLUSIVE, r.line()
+    assert not _failed(report), _lines(report, Verdict.FAIL)
 
 
 def test_line_damage_makes_failures_inconclusive_not_failed():
@@ -229,7 +243,8 @@ def test_every_fault_of_the_proxy_is_tested():
     assert ({f for f, _ in BROKEN} | {f for f, _, _ in BROKEN_14} | FAIR
             | {f for f, *_ in DEVICE9} | {f for f, *_ in DEVICE10}
             | {"health_ticks_off", "no_boot_delimiter", "reboot_clock_ahead"}
-            | {"motion_flag_cleared", "skipped_with_fault"}) == set(FAULTS)
+            | {"motion_flag_cleared", "skipped_with_fault"}
+            | {"clock_slow"}) == set(FAULTS)   # test_device_clock_is_compared_with_the_host_clock
 
 
 @pytest.mark.parametrize("fault, url, checks", BROKEN_14, ids=[f for f, _, _ in BROKEN_14])

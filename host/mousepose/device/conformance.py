@@ -14,8 +14,10 @@ with the reason; the report lists them.
 
 from __future__ import annotations
 
+import binascii
 import enum
 import math
+import time
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -23,7 +25,7 @@ from cobs import cobs
 
 from ..protocol.boots import BootRule, is_device_frame
 from .link import DeviceError, DeviceLink, LinkLost
-from .observer import LINK_CAP_MS, LinkFigures, NoAnswer, Observer, is_damage
+from .observer import CLOCK_TOLERANCE, LINK_CAP_MS, LinkFigures, NoAnswer, Observer, is_damage
 from ..protocol import (
     N_MAX,
     N_MIN,
@@ -607,6 +609,23 @@ def _boot_first(s: Session) -> str:
                            "product_id1 0 for a sensor OK (no REINIT) in that SAMPLE, so it was "
                            "sent before the boot tick B with the port open, yet no BOOT INFO "
                            "came before seq 0")
+        opened = getattr(s.obs, "opened_s", None)
+        if fresh and opened is not None and not any(not e.ok for e in earlier) \
+                and not s.obs.figures.partial_first_frame:
+            # review 123's M3: the BOOT INFO goes out one frame period before seq 0 (S7.2: at
+            # B, seq 0 at B + tick_hz / frame_hz), on the same link: when seq 0 came later than
+            # that, the INFO's line time, the link's allowance and 100 ms after this host
+            # opened the port, the BOOT INFO came after the open, and none did
+            baud = s.info.get("baud", 0)
+            line = (_info_payload(s.minor, s.info["n"]) + 6) * 10 / baud if baud else 0.0
+            slack = s.period_us / 1e6 + line + s.obs.figures.allowance_ms / 1e3 + 0.1
+            took = s.obs.log[at].host_s - opened
+            if took > slack and not _boot_info_dropped(s, at):
+                raise _Certain(f"the log's first SAMPLE is seq 0 at t_us {first.fields['t_us']}, a "
+                               f"boot's first by its clock, {took:.2f} s after this host opened "
+                               f"the port, with no BOOT INFO before it: the BOOT INFO goes out a "
+                               f"frame period before seq 0 (S7.2), so within {slack:.2f} s (its "
+                               "line time, the link's allowance and 100 ms) it would have come")
         if fresh:
             # device 11's no_boot_info: a boot's first SAMPLE by its clock (S7.2: t_us(seq 0)
             # = (B + tick_hz / frame_hz) ticks), no BOOT INFO before it. A link opened between
@@ -642,9 +661,22 @@ def _boot_info_dropped(s: Session, b: int) -> str:
     lo = _near_sample(s, b, -1, reach=b)
     hold = log[(-1 if lo is None else lo) + 1:b]
     reserve = 2 * (9 + 12 + max(_info_payload(s.minor, n), 29 + 6 * n) + 6)
-    answered = sum(x.event.length + 1 for x in hold if x.event.ok and x.event.type in (
-        MsgType.ACK, MsgType.NAK, MsgType.INFO, MsgType.HEALTH))
-    if s.byte_exact and answered < reserve and not any(not x.event.ok for x in hold):
+    # review 123's M2: on every link, and only the answers the suite asked for (an ACK or
+    # NAK of a tag it sent, the INFO or HEALTH right after an ACK of GET_INFO / GET_HEALTH);
+    # a damaged frame may have been one
+    answered, prev = 0, None
+    for x in hold:
+        e = x.event
+        if not e.ok:
+            answered += e.length + 1     # one of them it may have been (S3.2.crc's else)
+        elif e.type in (MsgType.ACK, MsgType.NAK) and (
+                getattr(s.obs, "sent", None) is None or _sent_for(s, e) is not False):
+            answered += e.length + 1
+        elif e.type in (MsgType.INFO, MsgType.HEALTH) and (
+                _asked(s, prev, MsgType.GET_INFO) or _asked(s, prev, MsgType.GET_HEALTH)):
+            answered += e.length + 1
+        prev = e if e.ok else None
+    if answered < reserve:
         return ""
     return (f"the boot's first HEALTH counts {got} tx_bytes_dropped, room for its BOOT INFO's "
             f"{wire} wire bytes (S7.5: a BOOT INFO that does not fit is dropped, counted; "
@@ -1176,10 +1208,18 @@ def _ping(s: Session) -> str:
 
 @check("S2.3", "empty_frames", "empty frames get no answer")
 def _empty(s: Session) -> str:
+    # review 129's F3 (S2.3, S6.3): ignored silently, so not counted in bad_commands either
+    h1, _ = s.health()
     answers, _, _ = s.obs.probe(b"\x00\x00\x00")
     expect(not answers, f"{len(answers)} answers to 3 empty frames: "
                         f"{[(a.type.name, a.fields) for a in answers]}")
-    return "3 delimiters in a row: no answer before the next PING's ACK"
+    h2, _ = s.health()
+    grew = (h2["bad_commands"] - h1["bad_commands"]) % WRAP32
+    expect(grew == 0, f"bad_commands {h1['bad_commands']} -> {h2['bad_commands']} across 3 "
+                      "empty frames and a PING (S2.3: an empty frame is ignored silently, "
+                      "counted nowhere; S6.3's bad_commands counts frames NAKed)")
+    return ("3 delimiters in a row: no answer before the next PING's ACK, bad_commands "
+            f"{h1['bad_commands']} -> {h2['bad_commands']}")
 
 
 @check("S5.2", "newer_minor", "a command of a newer minor version, with extra bytes, is obeyed")
@@ -1266,17 +1306,20 @@ def _first_rate_step(s: Session, new: int, want: float, before: list[Event],
     """S8.4: around SET_FRAME_RATE ``new``'s ACK (``want`` us frames after it, ``old`` Hz
     before), the last SAMPLE before it of the old rate and the first after it at the new
     rate (``before``: the SAMPLEs before the ACK, ``samples``: those after)."""
-    if s.minor >= 4 and len(before) >= 2 and (before[-1].fields["seq"]
-                                              - before[-2].fields["seq"]) % SEQ_MOD == 1:
+    k = (before[-1].fields["seq"] - before[-2].fields["seq"]) % SEQ_MOD if len(before) >= 2 \
+        else 0
+    if s.minor >= 4 and 1 <= k < SEQ_MOD // 2:
         # S8.4 (1.4, review 97's M1): no SAMPLE at the new rate before the ACK: the
-        # last one before it is one old period after the one before it
+        # last one before it is one old period after the one before it; review 129's F4:
+        # k old periods across k - 1 lost (old-rate SAMPLEs too, being before it)
         last = (before[-1].fields["t_us"] - before[-2].fields["t_us"]) % WRAP32
         old_us = 1_000_000 / old
-        expect(abs(last - old_us) < 0.5 or _overran(s, before[-2], before[-1],
-                                                     last - old_us),
+        expect(abs(last - k * old_us) < 0.5 or _overran(s, before[-2], before[-1],
+                                                         last - k * old_us),
                f"the last SAMPLE before the ACK of SET_FRAME_RATE {new} is {last} us after "
-               f"the one before it, off the old rate's {old_us:g} us: a SAMPLE of the new "
-               "rate before the ACK (S8.4: every SAMPLE before it is of the old rate)")
+               f"the one before it ({k} seq on), off the old rate's {k} x {old_us:g} us: a "
+               "SAMPLE of the new rate before the ACK (S8.4: every SAMPLE before it is of the "
+               "old rate)")
     if not (before and samples and (samples[0].fields["seq"]
                                     - before[-1].fields["seq"]) % SEQ_MOD == 1):
         return
@@ -1353,7 +1396,7 @@ BOOT_FIRST_MAX_US = 1_000_000
 
 def _boot_first_max_us(s: Session) -> float:
     """The latest t_us a boot's seq 0 can have (S7.2), with room to spare."""
-    return (BOOT_FIRST_MAX_US + (12 + s.info.get("resync_skip_ticks", 0)) * s.tick_us
+    return (BOOT_FIRST_MAX_US + (12 + hold_ticks(s.info)) * s.tick_us   # S7.2's r
             + s.period_us)
 CPI_DIV = 10    # S8.4.cpi is judged at tick_hz / 10: the closing SAMPLE comes early, visibly
 
@@ -2330,7 +2373,9 @@ def _clock(s: Session) -> str:
         x = min(prompt, key=lambda x: x.host_s - x.dev_us / 1e6)
         return x.dev_us, x.host_s - x.dev_us / 1e6
     (d1, o1), (d2, o2) = least(logged[:q]), least(logged[-q:])
-    ratio = 1 + (o2 - o1) / ((d2 - d1) / 1e6)
+    # device time over host time between the two (a delay that grows, as a slow clock's
+    # would, makes it less than 1)
+    ratio = ((d2 - d1) / 1e6) / ((d2 - d1) / 1e6 + (o2 - o1))
     # A host that cannot keep time (a loaded machine pacing a simulator, a starved reader)
     # sees the device's frames stall: frames one frame period apart in device time arriving
     # far apart in host time. Then a device clock that seems off says nothing (S7.4, 1.4).
@@ -2368,6 +2413,31 @@ def _clock(s: Session) -> str:
                                     f"{(d2 - d1) / 1e6:.2f} s, but the link's least delay did "
                                     f"not keep to one line ({worst * 1e3:.1f} ms off it): its "
                                     "floor moved, which a clock error does not do")
+    if ratio < 1 - RATE_TOLERANCE:
+        # review 124's H2, review 125's M6: a delay that grew by o2 - o1 over the window is a
+        # backlog (a link slower than the device's line, a full transmit buffer) only if it
+        # is still there: an answer queued now waits behind it. A PING sent now that comes
+        # back within half that growth of the least round trip of the run finds none, so
+        # the clock is slow; later, INCONCLUSIVE
+        least_rtt = s.obs.figures.least_rtt_ms
+        backlog = None
+        if least_rtt is not None and hasattr(s.obs, "link"):
+            t0 = time.monotonic()
+            k = s.obs.fence()
+            backlog = s.obs.log[k].host_s - t0 - least_rtt / 1e3
+        if backlog is not None and backlog >= (o2 - o1) / 2:
+            raise _Inconclusive(f"device clock / host clock = {ratio:.4f} over "
+                                f"{(d2 - d1) / 1e6:.2f} s, the delay grown by "
+                                f"{(o2 - o1) * 1e3:.0f} ms, and a PING sent after the window "
+                                f"came back {backlog * 1e3:.0f} ms later than the run's least "
+                                "round trip: a backlog on the link (a bridge slower than the "
+                                "device's line, a full buffer) delays as a slow clock would")
+        if backlog is not None:
+            expect(False, f"device clock runs at {ratio:.4f} x the host clock over "
+                          f"{(d2 - d1) / 1e6:.2f} s (the delay grew by {(o2 - o1) * 1e3:.0f} "
+                          f"ms, yet a PING sent after the window came back within "
+                          f"{max(0.0, backlog) * 1e3:.0f} ms of the run's least round trip: "
+                          "no backlog holds it)")
     gap = any((b.event.fields["seq"] - a.event.fields["seq"]) % SEQ_MOD != 1
               for a, b in zip(logged, logged[1:]))
     if ratio < 1 - RATE_TOLERANCE and gap and _dropped_between(s, logged[0].event,
@@ -2842,6 +2912,26 @@ def _skipped(s: Session) -> str:
             expect(longest <= skip_ticks, f"{longest} SKIPPED SAMPLEs seq one apart from seq "
                                           f"{r[0].fields['seq']}, one tick each: a resync longer "
                                           f"than the {skip_ticks} ticks INFO says (S6.2.3)")
+        # review 123's M6: a run a loss touches inside but not at its ends (the SAMPLEs just
+        # before and after it seq one apart from it, not SKIPPED) holds one whole resync at
+        # least: its t_us span covers skip_ticks ticks or more
+        at = {id(e): k for k, e in enumerate(smp)}
+        kept = {id(r[0]) for r in whole}
+        for r in runs:
+            i, j = at.get(id(r[0])), at.get(id(r[-1]))
+            if id(r[0]) in kept or i is None or j is None or i == 0 or j + 1 >= len(smp):
+                continue
+            a, b = smp[i - 1], smp[j + 1]
+            if (r[0].fields["seq"] - a.fields["seq"]) % SEQ_MOD != 1 or \
+                    (b.fields["seq"] - r[-1].fields["seq"]) % SEQ_MOD != 1:
+                continue
+            # its span's ticks, first and last included: never fewer than it held
+            ticks = round(((r[-1].fields["t_us"] - r[0].fields["t_us"]) % WRAP32)
+                          / s.tick_us) + 1
+            expect(ticks >= skip_ticks, f"a SKIPPED run from seq {r[0].fields['seq']} to "
+                                        f"{r[-1].fields['seq']}, SAMPLEs lost inside it only, "
+                                        f"spans {ticks} ticks: a resync shorter than the "
+                                        f"{skip_ticks} ticks INFO says (S6.2.3)")
     faulted = any(not x["status"] & ST_OK for e in smp for x in e.fields["sensors"])
     if runs and not faulted:
         raise _Fail(f"{len(runs)} resyncs (SKIPPED SAMPLEs) while every sensor was OK "
@@ -2911,23 +3001,42 @@ def _skipped_seen(s: Session) -> str:
     if f_us / s.tick_us < 2 * frame_t - 1:
         raise NotApplicable(f"fallback period {f_us / s.tick_us:.0f} ticks under two frame periods "
                             f"({frame_t} ticks each): resyncs' SKIPPED runs may merge")
-    # the overrun ticks HEALTH counts across the window are not run (review 45's M3)
-    over_us = _overrun_us(s, smp[0], smp[-1]) if smp else 0
-    # S6.1.8 (8) (review 53's M2): a fallback that falls due while init writes hold the slot
-    # may wait up to 6 + r ticks per init; each REINIT SAMPLE in the window is one such init
-    inits = sum(1 for e in smp if any(x["status"] & ST_REINIT for x in e.fields["sensors"]))
-    defer_us = inits * (CPI_ANSWER_TICKS + s.info.get("resync_skip_ticks", 0)) * s.tick_us
-    # review 115's M2: in a span of L, fallbacks at most P = f_t + r + 1 ticks apart start
-    # floor((L - F) / P) times or more (the first within P of the span's start, each seen by
-    # its first SKIPPED SAMPLE, up to F ticks after it): no whole period of slack
-    want = int((span - over_us - defer_us - len(runs) * r_us - s.period_us) // (f_us + r_us))
-    seqs = [e.fields["seq"] for e in smp]
-    if any((b - a) % SEQ_MOD != 1 for a, b in zip(seqs, seqs[1:])):
-        want = 1    # review 69's Q8: a lost SAMPLE between two runs makes them one
-    expect(len(runs) >= max(1, want), f"{len(runs)} resyncs (SKIPPED runs) in {span / 1e6:.2f} s "
-           f"with sensor(s) {ones} reading all ones; INFO says a fallback resync every {fb} ms, "
-           f"each {s.info['resync_skip_ticks']} SKIPPED tick(s): every tick that read no sensor "
-           "is flagged")
+    def want(part: list[Event]) -> tuple[int, int, int]:
+        """(runs, the least number of them, span us) over SAMPLEs ``part``, seq one apart."""
+        if len(part) < 2:
+            return 0, 0, 0
+        got = _skipped_runs(s, part)
+        length = (part[-1].fields["t_us"] - part[0].fields["t_us"]) % WRAP32
+        # the overrun ticks HEALTH counts across it are not run (review 45's M3)
+        over_us = _overrun_us(s, part[0], part[-1])
+        # S6.1.8 (8) (review 53's M2): a fallback that falls due while init writes hold the
+        # slot may wait up to 6 + r ticks per init; each REINIT SAMPLE is one such init
+        inits = sum(1 for e in part if any(x["status"] & ST_REINIT for x in e.fields["sensors"]))
+        defer_us = inits * (CPI_ANSWER_TICKS + s.info.get("resync_skip_ticks", 0)) * s.tick_us
+        # review 115's M2: in a span of L, fallbacks at most P = f_t + r + 1 ticks apart start
+        # floor((L - F) / P) times or more (the first within P of the span's start, each seen
+        # by its first SKIPPED SAMPLE, up to F ticks after it): no whole period of slack
+        least = int((length - over_us - defer_us - len(got) * r_us - s.period_us)
+                    // (f_us + r_us))
+        return len(got), least, length
+    # review 69's Q8: a lost SAMPLE between two runs makes them one, so (review 123's M6)
+    # each stretch of SAMPLEs seq one apart is judged on its own, and the whole by one run
+    parts, cur = [], smp[:1]
+    for a, b in zip(smp, smp[1:]):
+        if (b.fields["seq"] - a.fields["seq"]) % SEQ_MOD != 1:
+            parts.append(cur)
+            cur = []
+        cur.append(b)
+    parts.append(cur)
+    for part in parts if len(parts) > 1 else [smp]:
+        got, least, length = want(part)
+        expect(got >= least, f"{got} resyncs (SKIPPED runs) in {length / 1e6:.2f} s "
+               + ("" if len(parts) == 1 else "of SAMPLEs seq one apart ")
+               + f"with sensor(s) {ones} reading all ones; INFO says a fallback resync every "
+               f"{fb} ms, each {s.info['resync_skip_ticks']} SKIPPED tick(s): every tick that "
+               "read no sensor is flagged")
+    expect(len(runs) >= 1, f"no resync (SKIPPED run) in {span / 1e6:.2f} s with sensor(s) "
+           f"{ones} reading all ones; INFO says a fallback resync every {fb} ms")
     # S6.1.8 (7): the bound from below too (device 10's fallback_fast). With every other sensor
     # OK throughout no probe finds a garbage line, so every run is a fallback resync, and two
     # lie at least f_t + r ticks apart: at least fallback_resync_ms less one frame period (S10.1's
@@ -3058,7 +3167,12 @@ def _garbage_resynced(s: Session) -> str:
         due_us = (nxt.fields["t_us"] + (2 + inits * (CPI_ANSWER_TICKS + skip)) * s.tick_us
                   + 2 * s.period_us)
         came = [e for e in smp if where[id(e)] > j and _is_skipped(e)]
-        seqs = [e.fields["seq"] for e in smp if where[id(last)] <= where[id(e)]]
+        # review 123's M6: only a loss before the due SAMPLE can hide the run
+        upto = [e for e in smp if where[id(last)] <= where[id(e)]]
+        reach = (due_us - nxt.fields["t_us"]) + _overrun_us(s, nxt, upto[-1])
+        cut = next((k for k, e in enumerate(upto) if where[id(e)] > where[id(nxt)] and
+                    (e.fields["t_us"] - nxt.fields["t_us"]) % WRAP32 > reach), None)
+        seqs = [e.fields["seq"] for e in upto[:None if cut is None else cut + 1]]
         lost = any((y - x) % SEQ_MOD != 1 for x, y in zip(seqs, seqs[1:]))
         ok = bool(came) and (came[0].fields["t_us"] - nxt.fields["t_us"]) % WRAP32 <= (
             due_us - nxt.fields["t_us"]) + _overrun_us(s, nxt, came[0])
@@ -3098,7 +3212,22 @@ def _asked(s: Session, e: Event | None, cmd: MsgType) -> bool:
     sent = getattr(s.obs, "sent", None)
     if sent is None:
         return True
-    return any(tag == e.fields["tag"] and c in (int(cmd), None) for _k, tag, c in sent)
+    return _sent_for(s, e) in (int(cmd), None)
+
+
+def _sent_for(s: Session, e: Event) -> int | None | bool:
+    """The command (None: a hand-built frame) of the latest sending of answer ``e``'s `tag`
+    before it in the log, or False when the suite sent that tag never before it (review 125's
+    note on `_asked`: the tag counter runs 1 .. 255, so an old tag is tied to its latest
+    sending, not to any)."""
+    k = s.derived("log_index", _log_index)[0].get(id(e), len(s.obs.log))
+    latest = False
+    for a, tag, c in s.obs.sent:
+        if a > k:
+            break
+        if tag == e.fields["tag"]:
+            latest = c
+    return latest
 
 
 def _unsolicited_healths(s: Session, w: Window) -> list[tuple[int, Event]]:
@@ -3181,7 +3310,12 @@ def _health_period(s: Session) -> str:
     off, dropped, hidden = [], 0, []
     for (ja, a), (jb, b), g0 in zip(at, at[1:], gaps):
         if any(_is_ack(x.event, MsgType.RESET_COUNTERS) for x in s.obs.log[ja:jb]):
-            continue    # review 80's H5: the counters restarted between: no spacing judged
+            # review 80's H5: the counters restarted between: tick_overruns says nothing;
+            # review 129's F1 (1.4): the SAMPLE steps between show the overrun ticks
+            wrong = _spacing_across_reset(s, ja, jb, a, b) if s.minor >= 4 else None
+            if wrong is not None:
+                off.append(g0)
+            continue
         # S7.6: exactly k s plus a tick period per overrun tick between (review 69's Q7: over
         # k s with dropped HEALTHs the legal 1 % of overruns outgrows the 10 % of one second);
         # a RESET_COUNTERS between (tick_overruns back to 0) allows none
@@ -3217,7 +3351,58 @@ def _health_period(s: Session) -> str:
             + (f" ({dropped} dropped and counted)" if dropped else ""))
 
 
+def _spacing_across_reset(s: Session, ja: int, jb: int, a: Event, b: Event) -> float | None:
+    """S7.6 (1.4, review 129's F1): RESET_COUNTERS does not move the HEALTH phase, so two
+    periodic HEALTHs with its ACK between are k s apart plus the overrun ticks between, which
+    the SAMPLE steps show (each step one frame period plus a tick per overrun tick): with
+    the SAMPLEs from the last at or before the first HEALTH's t_us to the first at or after
+    the second's `seq` one apart, no SET_FRAME_RATE or SET_CPI ACK between, the spacing less
+    k s (k - 1 HEALTHs between dropped: the reset hides whether they were counted, not their
+    grid) must lie within the overrun ticks of the steps inside and of those that cover the
+    two. None when it fits or cannot be judged, else the spacing's excess in us."""
+    log, boots = s.obs.log, _boots(s).of
+    ta, tb = a.fields["t_us"], b.fields["t_us"]
+    span = (tb - ta) % WRAP32
+    smp = []
+    lo = ja
+    while lo > 0 and not (log[lo].event.ok and log[lo].event.type is MsgType.SAMPLE
+                          and not log[lo].event.other_n
+                          and (ta - log[lo].event.fields["t_us"]) % WRAP32 < WRAP32 // 2):
+        lo -= 1
+    for k in range(lo, len(log)):
+        e = log[k].event
+        if boots[k] != boots[ja]:
+            return None
+        if _asked(s, e, MsgType.SET_FRAME_RATE) or _asked(s, e, MsgType.SET_CPI):
+            return None
+        if e.ok and e.type is MsgType.SAMPLE and not e.other_n:
+            smp.append(e)
+            if k > jb and (e.fields["t_us"] - tb) % WRAP32 < WRAP32 // 2:
+                break
+    else:
+        return None
+    if len(smp) < 2 or any((y.fields["seq"] - x.fields["seq"]) % SEQ_MOD != 1
+                           for x, y in zip(smp, smp[1:])):
+        return None
+    inner = outer = 0
+    for x, y in zip(smp, smp[1:]):
+        extra = round(((y.fields["t_us"] - x.fields["t_us"]) % WRAP32 - s.period_us) / s.tick_us)
+        if extra < 0:
+            return None      # S7.4.spacing's to judge
+        outer += extra
+        if (x.fields["t_us"] - ta) % WRAP32 < WRAP32 // 2 and \
+                (tb - y.fields["t_us"]) % WRAP32 < WRAP32 // 2:
+            inner += extra
+    # review 133's M1: at any k (k - 1 HEALTHs between dropped: whole seconds still)
+    k = max(1, round((span - inner * s.tick_us) / HEALTH_PERIOD_US))
+    excess = span - k * HEALTH_PERIOD_US
+    if inner * s.tick_us - 0.5 <= excess <= outer * s.tick_us + 0.5:
+        return None
+    return excess
+
+
 AFTER_SAMPLE_REACH_US = 2_000_000   # S7.6.after_sample: SAMPLEs within 2 s before a HEALTH
+HEALTH_LATE_US = 100_000   # S7.6 (1.4): a periodic HEALTH queued within 100 ms + a tick
 
 
 @check("S7.6", "after_sample", "a periodic HEALTH comes after the SAMPLEs of its due tick")
@@ -3231,11 +3416,27 @@ def _health_after_sample(s: Session) -> str:
         raise NotApplicable(f"a 1.{s.minor} device (1.4 ordered a HEALTH after its tick's SAMPLE)")
     _stream(s)
     log, boots = s.obs.log, _boots(s)
-    judged, bad = 0, []
+    judged, bad, late = 0, [], []
+    reach = HEALTH_LATE_US + s.tick_us
     for j, h in _unsolicited_healths(s, Window(0, len(log), [])):
         if j and not log[j - 1].event.ok:
             continue
         t = h.fields["t_us"]
+        # S7.6 (1.4, review 125's M4): queued before any SAMPLE more than 100 ms and a tick
+        # after its due tick (a late main loop's SAMPLEs of later ticks, only so late)
+        for k in range(j - 1, -1, -1):
+            e = log[k].event
+            if boots.of[k] != boots.of[j]:
+                break
+            if not (e.ok and e.type is MsgType.SAMPLE) or e.other_n:
+                continue
+            ahead = (e.fields["t_us"] - t) % WRAP32
+            if ahead >= WRAP32 // 2:
+                break       # at or before its tick: the SAMPLEs before are older still
+            if ahead > reach:
+                late.append(f"HEALTH t_us {t} after SAMPLE seq {e.fields['seq']} t_us "
+                            f"{e.fields['t_us']}")
+                break
         for k in range(j + 1, len(log)):
             e = log[k].event
             if boots.of[k] != boots.of[j]:
@@ -3253,9 +3454,13 @@ def _health_after_sample(s: Session) -> str:
                 break
     expect(not bad, f"{len(bad)} periodic HEALTHs queued before a SAMPLE of their due tick or "
                     f"an earlier one, e.g. {bad[0] if bad else ''} (S7.6: the SAMPLE goes first)")
+    expect(not late, f"{len(late)} periodic HEALTHs queued after a SAMPLE more than "
+                     f"{reach / 1000:g} ms after their due tick, e.g. {late[0] if late else ''} "
+                     "(S7.6: 100 ms and one tick period at most)")
     if not judged:
         raise NotApplicable("no periodic HEALTH with a SAMPLE after it")
-    return f"{judged} periodic HEALTHs, each after every SAMPLE of its due tick and before"
+    return (f"{judged} periodic HEALTHs, each after every SAMPLE of its due tick and before "
+            f"any more than {reach / 1000:g} ms after it")
 
 
 def _newest(s: Session, mtype: MsgType, j: int, boot: int) -> int | None:
@@ -3372,7 +3577,8 @@ def _health(s: Session) -> str:
             "to its last")
 
 
-@check("S6.3", "frames_dropped", "frames_dropped grows by SAMPLEs missing from the stream only")
+@check("S6.3", "frames_dropped", "frames_dropped grows by SAMPLEs missing from the stream only, "
+                                 "tx_bytes_dropped by the frames dropped")
 def _frames_dropped(s: Session) -> str:
     """S6.3 `frames_dropped` (1.4, review 93's H2 and M6): every SAMPLE the device drops
     takes a `seq` (S6.1.1), so its growth between two HEALTHs is at most the `seq`s missing
@@ -3419,12 +3625,72 @@ def _frames_dropped(s: Session) -> str:
                                      f"by {grew} between the HEALTHs around them (t_us "
                                      f"{h1.fields['t_us']} -> {h2.fields['t_us']}; S6.3: every "
                                      "SAMPLE not queued is counted)")
+            wrong = _tx_unexplained(s, (j1, h1), (j2, h2), lo, q2, grew)
+            if wrong:
+                raise _Certain(wrong)
     if not judged:
         raise NotApplicable("no two HEALTHs of one boot, no RESET_COUNTERS between, with the "
                             "SAMPLEs that bound them logged")
     return (f"{judged} pairs of HEALTHs: frames_dropped's growth within the seqs missing "
             + ("and at least those that must have been dropped (a link that loses nothing)"
                if s.byte_exact else "(a link that may lose frames: its upper bound only)"))
+
+
+def _tx_unexplained(s: Session, at1: tuple[int, Event], at2: tuple[int, Event], lo: int,
+                    q2: int, grew: int) -> str | None:
+    """S6.3 `tx_bytes_dropped` (1.4, review 125's M2): while the host keeps within S8.1's
+    two commands only SAMPLEs and periodic HEALTHs are dropped, answers not: so between two
+    HEALTHs with every command sent from 1 s of device time before the last SAMPLE before the
+    first (an answer still due then) to the second's Q answered, and no hand-built bytes
+    sent then, its growth is exactly a SAMPLEs' and h HEALTHs' wire bytes (and
+    x NAKs' of garbage the line made, x <= the `bad_commands` growth), a <= the
+    `frames_dropped` growth ``grew``, h <= the periodic HEALTHs missing between (their
+    spacing k s, less the overrun ticks: k - 1; review 128's M2: with an answering HEALTH at
+    an end, off the 1 s grid, the whole seconds of the spacing, one more when both answer);
+    the message when it is not."""
+    (j1, h1), (j2, h2) = at1, at2
+    log = s.obs.log
+    d0 = log[lo].dev_us
+    if d0 is None:
+        return None
+    m = lo
+    while m > 0 and log[m - 1].dev_us is not None and d0 - log[m - 1].dev_us < 1_000_000:
+        m -= 1
+    if m == 0 and lo > 0 and (log[0].dev_us is None or d0 - log[0].dev_us < 1_000_000):
+        return None      # the log's head: what was asked before is not known
+    if not hasattr(s.obs, "sent") or any(m <= a <= q2 for a in getattr(s.obs, "written", [])):
+        return None      # hand-built bytes: what they made the device answer is not known
+    for a, tag, _c in s.obs.sent:
+        if m <= a <= q2 and not any(
+                x.event.ok and x.event.type in (MsgType.ACK, MsgType.NAK)
+                and x.event.fields["tag"] == tag for x in log[a:]):
+            return None  # an answer not received may be one dropped (S7.5)
+    f1, f2 = h1.fields, h2.fields
+    tx = (f2["tx_bytes_dropped"] - f1["tx_bytes_dropped"]) % WRAP32
+    if not tx:
+        return None
+    n = s.info["n"]
+    sample_wire = 13 + 10 * n + (13 if s.info.get("gyro") else 0)
+    health_wire = 35 + 6 * n
+    over = (f2["tick_overruns"] - f1["tick_overruns"]) % WRAP32
+    spacing = ((f2["t_us"] - f1["t_us"]) % WRAP32 - over * s.tick_us) / HEALTH_PERIOD_US
+    answers = sum(_acks_get_health(_prev_ok(s, j), s) for j in (j1, j2))
+    # the periodic HEALTHs due strictly between the two
+    due = max(0, round(spacing) - 1) if not answers else int(spacing) + (answers == 2)
+    k = due + 1
+    naks = (f2["bad_commands"] - f1["bad_commands"]) % WRAP32
+    for h in range(min(due, tx // health_wire) + 1):
+        left = tx - h * health_wire
+        for x in range(min(naks, left // NAK_WIRE_BYTES) + 1):
+            rest = left - x * NAK_WIRE_BYTES
+            if rest % sample_wire == 0 and rest // sample_wire <= grew:
+                return None
+    return (f"tx_bytes_dropped grew by {tx} between two HEALTHs (t_us {f1['t_us']} -> "
+            f"{f2['t_us']}) with every command answered, but the frames dropped then make only "
+            f"a SAMPLEs' {sample_wire} and h HEALTHs' {health_wire} wire bytes, a <= {grew} "
+            f"(frames_dropped's growth), h <= {k - 1} (the periodic HEALTHs due between)"
+            + (f", and {NAK_WIRE_BYTES} for each of {naks} NAKs" if naks else "")
+            + " (S6.3: wire bytes of the frames refused, S7.5)")
 
 
 def _missing_seqs(log, lo: int, hi: int, base: int, offsets: range) -> int:
@@ -3546,8 +3812,16 @@ def _read_errors(s: Session) -> str:
         a, b = h1.fields["sensors"][i], h2.fields["sensors"][i]
         dr = (b["read_errors"] - a["read_errors"]) % WRAP32
         dre = (b["reinits"] - a["reinits"]) % SEQ_MOD
+        returned = dre if s.minor >= 1 else None   # 1.0: reinits may count attempts
         if s.minor < 1:
             dre = 0   # 1.0 left open what reinits counts (1.1: successful ones only)
+        if late is not None:
+            # review 125's M1: one read error a tick run at most, whatever the SAMPLEs
+            # showed (S6.3: ticks counts the ticks run; a late HEALTH's counters newer)
+            expect(dr <= ticks + late,
+                   f"sensor {i}: read_errors +{dr} between two HEALTHs {ticks} ticks apart "
+                   f"(S6.3: at most one a tick run; a late HEALTH's counters up to {late} "
+                   "ticks newer)")
         if st and all(x & ST_OK for x in st_q):
             back = (lost_ticks + 1) // 2
             expect(dr <= lost_ticks and dre <= back,
@@ -3558,7 +3832,10 @@ def _read_errors(s: Session) -> str:
                                              else ""))
         elif late is None:
             continue    # review 84's M4: the later HEALTH's queuing bound not logged yet
-        elif whole and st and all(x & ST_FAULT for x in st):
+        elif st and all(x & ST_FAULT for x in st) and (whole or returned == 0):
+            # review 125's H2: across lost SAMPLEs too when reinits did not grow: a FAULT
+            # sensor leaves it only by a re-init that succeeds, counted (S6.1.4, S6.3), so
+            # with none it was not OK in any tick between
             expect(abs(dr - ticks) <= late and dre == 0,
                    f"sensor {i} in FAULT throughout: read_errors +{dr}, reinits +{dre} over "
                    f"{ticks} ticks (a late HEALTH's counters may be up to {late} ticks newer)")
@@ -3902,9 +4179,59 @@ def _reset(s: Session) -> str:
     return f"ticks {h['ticks']} (<= {elapsed:.0f} since sending), bad_commands 0, seq went on"
 
 
+def _late_by_host(s: Session) -> tuple[list[tuple[str, int, int]], list[str]]:
+    """S8.1.answer_time (1.4, review 125's H1): an answer between two SAMPLEs whose `seq`
+    step is more than 1 has a device time anywhere between theirs, so the SAMPLE before it
+    clears it only while the one after it is within the bound too; otherwise the host's own
+    round trip, times 0.99 (S7.4: the least device time it can hold at a device clock 1 %
+    slow), judges it, up to the last read before the answer that left nothing waiting: (late
+    answers: what, host-time us, bound us; the doubtful ones, where this host did not keep
+    time: --no-host-clock, or SAMPLEs one frame period apart came more than 100 ms apart
+    meanwhile, as from a simulator behind real time)."""
+    log, fig = s.obs.log, s.obs.figures
+    boots = _boots(s).of
+
+    def sample(k):
+        e = log[k].event
+        return e.ok and e.type is MsgType.SAMPLE and not e.other_n and log[k].dev_us is not None
+
+    late, doubt = [], []
+    for what, start, i, base, sent_s, bound in getattr(fig, "answers", []):
+        prev = next((k for k in range(i - 1, max(-1, start - 2), -1) if sample(k)), None)
+        nxt = next((k for k in range(i + 1, len(log)) if sample(k)), None)
+        if prev is None or nxt is None or not boots[max(0, start - 1)] == boots[prev] == boots[nxt]:
+            continue
+        step = (log[nxt].event.fields["seq"] - log[prev].event.fields["seq"]) % SEQ_MOD
+        if step <= 1 or log[nxt].dev_us - base <= bound:
+            continue      # no SAMPLE unseen around it, or on time whatever the gap hid
+        # after the last read that left nothing waiting (this host's own backlog is not
+        # the device's lateness; a frame read late in a burst came no sooner than that)
+        quiet = getattr(log[i], "quiet_s", None)
+        host_us = int(((quiet or sent_s) - sent_s) * 1e6 * (1 - CLOCK_TOLERANCE))
+        if host_us <= bound:
+            continue
+        seen = [log[k] for k in range(max(0, start - 1), nxt + 1) if sample(k)]
+        paused = any(b.host_s - a.host_s > HOST_STALL_S
+                     and b.dev_us - a.dev_us < 2 * s.period_us + s.tick_us
+                     for a, b in zip(seen, seen[1:]))   # a simulator behind real time
+        if not s.host_clock or paused:
+            doubt.append(what)
+        else:
+            late.append((f"{what} (by host time, {step - 1} SAMPLEs unseen around it)",
+                         host_us, bound))
+    return late, doubt
+
+
 def _answer_time(s: Session) -> str:
     fig = s.obs.figures
-    late = fig.late
+    by_host, doubt = _late_by_host(s)
+    late = fig.late + by_host
+    if not late and doubt:
+        raise _Inconclusive(
+            f"{len(doubt)} answers, e.g. {doubt[0]}, between SAMPLEs with a seq gap (their "
+            "device time unknown) came later than S8.1's bound by host time, but this host did "
+            "not keep time meanwhile (--no-host-clock, or SAMPLEs one frame period apart came more "
+            "than 100 ms apart: a simulator behind real time)")
     if late:
         what, took, bound = max(late, key=lambda x: x[1] - x[2])
         slow = fig.slow_link_ms() * 1000
@@ -3925,10 +4252,13 @@ def _answer_time(s: Session) -> str:
                 f"{fig.least_rtt_ms:.0f} ms of host time: a link that slow (beyond the "
                 f"{fig.allowance_ms:.0f} ms allowed for it) and a device that answers late look "
                 "the same; declare the link's one-way latency (--link-latency-ms) to judge it")
-        raise _Certain(f"{len(late)} answers later than S8.1's bound, e.g. {what} after SAMPLEs "
-                       f"{took / 1000:.0f} ms of device time past the last one this host had "
-                       f"received when sending it (bound {bound / 1000:.0f} ms: 500 ms, one "
-                       "frame period and the link's round trip)")
+        raise _Certain(f"{len(late)} answers later than S8.1's bound, e.g. {what} "
+                       + (f"{took / 1000:.0f} ms of host time (x 0.99) after sending it"
+                          if "by host time" in what else
+                          f"after SAMPLEs {took / 1000:.0f} ms of device time past the last one "
+                          "this host had received when sending it")
+                       + f" (bound {bound / 1000:.0f} ms: 500 ms, one frame period and the "
+                       "link's round trip)")
     n = sum(1 for e in s.obs.events() if e.ok and e.type in (MsgType.ACK, MsgType.NAK))
     return (f"{n} answers, each before any SAMPLE more than 500 ms of device time (+ one frame "
             f"period + {s.obs.figures.allowance_ms:.0f} ms for the link) after the command")
@@ -3977,6 +4307,21 @@ def _answered_once(s: Session) -> str:
     expect(not twice, f"{len(twice)} commands answered twice, e.g. tag {twice[0][1][0] if twice else 0} "
                       f"cmd {twice[0][1][1] if twice else 0:#04x} again at log index "
                       f"{twice[0][0] if twice else 0} (S8.1: exactly one ACK or NAK)")
+    if sent is not None:
+        # review 124's M3: an answer with a tag this suite never sent before it is another
+        # program's command (a shared link, which S10.1 rules out) or a device answering
+        # nothing asked: the wire does not say which
+        head = s.obs.figures.drained_events     # queued before the suite's first fence
+        foreign = [(k, x.event) for k, x in enumerate(s.obs.log) if k >= head and x.event.ok
+                   and x.event.type in (MsgType.ACK, MsgType.NAK) and x.event.fields["tag"]
+                   and _sent_for(s, x.event) is False]
+        if foreign:
+            k, e = foreign[0]
+            raise _Inconclusive(f"{len(foreign)} answers to a tag this suite never sent, e.g. "
+                                f"{e.type.name} tag {e.fields['tag']} cmd {e.fields['cmd']:#04x} "
+                                f"at log index {k}: another program's command on the link "
+                                "(S10.1: the suite needs the device to itself), or an answer "
+                                "nothing asked for")
     n = sum(1 for x in s.obs.log if x.event.ok and x.event.type in (MsgType.ACK, MsgType.NAK))
     return f"{n} answers, none a second answer to one command"
 
@@ -4047,6 +4392,28 @@ def _device_types(s: Session) -> str:
     return f"{len(s.obs.log)} frames logged, none of a host's type (0x40..0xFF)"
 
 
+def _crc_variant(e: Event) -> bool:
+    """A CRC_MISMATCH frame, whole in COBS, whose CRC is the right one byte-swapped or
+    CRC-16/XMODEM's (init 0x0000): another CRC the device computes (S3.1)."""
+    if e.ok or e.status is not Status.CRC_MISMATCH:
+        return False
+    try:
+        body = cobs.decode(e.raw)
+    except cobs.DecodeError:
+        return False
+    if len(body) < 4:
+        return False
+    got, want = body[-2] | body[-1] << 8, crc16(body[:-2])
+    return got == ((want >> 8) | (want & 0xFF) << 8) or got == binascii.crc_hqx(body[:-2], 0)
+
+
+def _cut_info(e: Event) -> bool:
+    """A damaged frame whose first bytes are an INFO's (S2.4: a BOOT INFO a reset cut): its
+    COBS code byte covers the version and type, and the type is INFO."""
+    raw = e.raw or b""
+    return len(raw) >= 3 and raw[0] >= 3 and raw[2] == int(MsgType.INFO)
+
+
 def _crc_valid(e: Event) -> bool:
     """A frame that did not decode but whose COBS and CRC are right (S5.6's checks after
     the CRC failed: its version, type, length or a field)."""
@@ -4073,6 +4440,14 @@ def _crc_whole_run(s: Session) -> str:
     # review 89's M9: a frame whose CRC is right but that does not decode (a length, a
     # field, a version of this device's own) is the device's on any link: line damage
     # passes a CRC-16 once in 65536 damaged frames, so more than a few in 1 % of them is not
+    # review 129's F2: a CRC byte-swapped, or CRC-16/XMODEM's (init 0), is a device that
+    # built it wrong: line damage makes either once in 65536 damaged frames
+    variant = [e for e in bad if _crc_variant(e)]
+    if _past_line_odds(len(variant), 2 * len(bad)):
+        raise _Certain(f"{len(variant)} of the {len(bad)} damaged frames carry the CRC "
+                       "byte-swapped or CRC-16/XMODEM's (init 0) (e.g. at stream offset "
+                       f"{variant[0].offset}): the device computes another CRC (S3.1: "
+                       "CRC-16/CCITT-FALSE, low byte first)")
     valid = [e for e in bad if _crc_valid(e)]
     if _past_line_odds(len(valid), len(bad)):
         raise _Certain(f"{len(valid)} of the {len(bad)} damaged frames carry a valid CRC (e.g. "
@@ -4085,9 +4460,12 @@ def _crc_whole_run(s: Session) -> str:
         log = s.obs.log
         windows = [(-1 if last is None else last, at) for at, _, last in _boots(s).starts]
         left = [i for i, x in enumerate(log) if is_damage(x.event) and i not in cut]
-        # review 123's M1: one such frame a window at most (a cut BOOT INFO leaves one more)
+        # review 123's M1: one such frame a window at most (a cut BOOT INFO leaves one more);
+        # review 124's M1: besides those whose first bytes are an INFO's (several watchdog
+        # resets in one hold, each cutting its boot's BOOT INFO)
         if all(any(lo < i < hi for lo, hi in windows) for i in left) and all(
-                sum(1 for i in left if lo < i < hi) <= 1 for lo, hi in windows):
+                sum(1 for i in left if lo < i < hi and not _cut_info(log[i].event)) <= 1
+                for lo, hi in windows):
             raise _Inconclusive(f"{len(bad)} damaged frame(s) beyond the one per reset S2.4 "
                                 "excuses, each between a boot's last SAMPLE and the next boot's "
                                 "start: a reset that cut a BOOT INFO leaves one more (S2.4)")
@@ -4111,24 +4489,27 @@ def _crc_whole_run(s: Session) -> str:
           and not _host_type(x.event) and kind_of(x.event) is not None]
     kinds = [kind_of(log[i].event) for i in at]
     whole = {int(e.type) for e in ok}
-    if len(kinds) >= 3 and len(set(kinds)) == 1 and (kinds[0] in whole
-                                                     or is_device_frame(kinds[0])):
-        kind = kinds[0]
+    # review 129's F2: of one kind, or (1.4) of a set of kinds: the odds that line damage
+    # hits only the kinds K is the product, over the damaged frames, of K's share of the
+    # bytes around each
+    kset = set(kinds)
+    if len(kinds) >= 3 and all(k in whole or is_device_frame(k) for k in kset):
         odds, shares = 1.0, []
         for i in at:
             near = [x.event for x in log[max(0, i - LOCAL_FRAMES):i + LOCAL_FRAMES + 1]
                     if x.event.ok or is_damage(x.event)]
             total = sum(e.length + 1 for e in near) or 1
-            share = sum(e.length + 1 for e in near if kind_of(e) == kind) / total
+            share = sum(e.length + 1 for e in near if kind_of(e) in kset) / total
             # review 105's M6: every frame of the kind damaged leaves it the damaged bytes'
             # share only; none of the kind ever whole in the run: the device's
-            if kind not in whole:
+            if len(kset) == 1 and kinds[0] not in whole:
                 share = 0.0
             odds *= share
             shares.append(share)
-        name = MsgType(kind).name if kind in MsgType._value2member_map_ else f"type {kind:#04x}"
+        names = "/".join(MsgType(k).name if k in MsgType._value2member_map_ else f"type {k:#04x}"
+                         for k in sorted(kset))
         expect(odds > 1e-6,
-               f"all {len(bad)} damaged frames are {name}s, {min(shares):.0%} to "
+               f"all {len(bad)} damaged frames are {names}s, {min(shares):.0%} to "
                f"{max(shares):.0%} of the bytes around each: the device, not the line")
     raise _Inconclusive(f"{len(bad)} of {len(bad) + len(ok)} frames damaged, spread over the "
                         "stream: line damage? rerun on a clean line")
@@ -4424,17 +4805,21 @@ def run_checks(link: DeviceLink, only: list[str] | None = None, seconds: float =
 # window, a SAMPLE of another n beside an ACK)
 WHOLE_LOG = {"S6.1.1.seq": None, "S6.1.5.n": None, "S6.1.6.bounded": None,
              "S6.1.9.3.wrap": None, "S6.1.7.ok_fault": None, "S6.1.9.4.ok_fault": None,
+             # review 125's M3: the periodic HEALTHs keep their spacing under commands too
+             "S7.6.health_period": None,
              # the every-SAMPLE rules of the row only (its resync spacing is the window's)
              "S6.1.8.resync_rate": _skipped_all_ok}
 
 
 def _judge_whole_log(s: Session, results: list[Result]) -> None:
     """Each WHOLE_LOG check that did not FAIL, run again with the whole log as its window; a
-    FAIL or INCONCLUSIVE there replaces its verdict."""
+    FAIL there replaces its verdict (1.4, review 123's M5: an INCONCLUSIVE one's too, e.g. a
+    reboot in the window that left fewer than two periodic HEALTHs of one boot)."""
     log = s.obs.log
     s.stream = Window(0, len(log), s.obs.ok(MsgType.SAMPLE))
     for k, r in enumerate(results):
-        if r.id not in WHOLE_LOG or r.verdict not in (Verdict.PASS, Verdict.NA):
+        if r.id not in WHOLE_LOG or r.verdict not in (Verdict.PASS, Verdict.NA,
+                                                      Verdict.INCONCLUSIVE):
             continue
         c = next(c for c in CHECKS if c.id == r.id)
         s.used = []
@@ -4447,6 +4832,12 @@ def _judge_whole_log(s: Session, results: list[Result]) -> None:
             # the fields of a frame that decoded, or a gap its damage could not hold (the
             # check allows for damage itself): certain on any link
             evidence = str(exc)
+            if r.verdict is Verdict.INCONCLUSIVE and not isinstance(exc, _Certain):
+                # what the window left INCONCLUSIVE FAILs only where no damage in the
+                # failure's span may explain it (an absence, e.g. of periodic HEALTHs)
+                v, _, _ = _verdict_on_fail(s, 0, evidence, span=getattr(exc, "span", None))
+                if v is not Verdict.FAIL:
+                    continue
         except LinkLost:
             return
         results[k] = Result(r.id, r.clause, r.title, Verdict.FAIL, "over the whole log, after "

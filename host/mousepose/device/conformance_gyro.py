@@ -292,6 +292,8 @@ def _gyro_field_errors(f: dict, minor: int = 4) -> list[str]:
     # output rate (device 11's 100 Hz MPU-6050 build: 98 Hz at 100 Hz, S6.1.9.5's own values)
     if f["gyro_lpf_hz"] <= 0:
         out.append(f"{name} with low-pass 0 Hz: a found chip states its bandwidth")
+    if f["gyro_odr_hz"] <= 0:      # review 133's M2: 0 is "none", a found chip has one
+        out.append(f"{name} with output data rate 0 Hz: a found chip states its ODR")
     return out
 
 

@@ -54,12 +54,16 @@ def open_port(url: str, baud: int = DEFAULT_BAUD, timeout: float = 0.05) -> seri
     """Open a tty path or pySerial URL (``socket://``, ``loop://``, ``sim://``...)."""
     try:
         # exclusive: a second program on the same tty fails here instead of sharing bytes.
-        return serial.serial_for_url(url, baudrate=baud, timeout=timeout, write_timeout=1.0,
+        port = serial.serial_for_url(url, baudrate=baud, timeout=timeout, write_timeout=1.0,
                                      exclusive=True)
     except serial.SerialException as exc:
         raise PortError(_explain(url, exc)) from None
     except (OSError, ValueError) as exc:
         raise PortError(f"{url}: {exc}") from None
+    # open by now: what arrives from here on is kept for the reader (conformance's
+    # S6.2.1.boot_info judges a boot that began after it by host time)
+    port.mp_opened_s = time.monotonic()
+    return port
 
 
 def _explain(url: str, exc: serial.SerialException) -> str:

@@ -54,6 +54,9 @@ class Logged:
     host_s: float          # time.monotonic() when it was read off the port
     dev_us: int | None     # unwrapped device time of the newest SAMPLE so far
     behind: bool = False   # the read that got it left more waiting: its host_s is late
+    # the last read before the one that got it which left nothing waiting: its last byte
+    # came after this host time (None: no such read yet)
+    quiet_s: float | None = None
 
 
 @dataclass
@@ -76,6 +79,10 @@ class LinkFigures:
     # (from, to) host times this host's reader did not read (S7.4.clock: its own stalls)
     reader_stalls: list[tuple[float, float]] = field(default_factory=list)
     bad_tokens: list[tuple[int, int]] = field(default_factory=list)
+    # every answer awaited on device time and not late by it: (what, log index at sending,
+    # the answer's log index, the device-time base at sending, host time at sending, its
+    # bound us), for S8.1.answer_time across a seq gap
+    answers: list[tuple[str, int, int, int, float, int]] = field(default_factory=list)
 
     def summary(self) -> str:
         parts = []
@@ -148,6 +155,13 @@ class Observer:
 
     def __init__(self, link: DeviceLink, latency_ms: float = 0.0):
         self.link = link
+        # the port was open by then (S6.2.1.boot_info): open_port's stamp, through wrappers
+        port, self.opened_s = getattr(link, "port", None), time.monotonic()
+        for _ in range(4):
+            if isinstance(getattr(port, "mp_opened_s", None), float):
+                self.opened_s = port.mp_opened_s
+                break
+            port = getattr(port, "inner", None)
         self.log: list[Logged] = []
         self.figures = LinkFigures(declared_latency_ms=latency_ms)
         # S8.1 (1.4): a SET_CPI's answer may take (7 + resync_skip_ticks) tick periods when that
@@ -157,8 +171,10 @@ class Observer:
         # every tag this host sent: (log index at sending, tag, command type; None for a
         # hand-built frame), so that an answer no command asked for is told apart
         self.sent: list[tuple[int, int, int | None]] = []
+        self.written: list[int] = []    # log index at every hand-built write
         self._dev_us: int | None = None
         self._pump_end: float | None = None     # when the last read returned (host clock)
+        self._quiet_s: float | None = None      # when a read last left nothing waiting
         # the least (host clock - device clock) a SAMPLE arrived with: its queue was empty
         self._least_offset_s: float | None = None
         self._last_raw: int | None = None
@@ -193,14 +209,18 @@ class Observer:
         if late > READER_STALL_S:
             self.figures.reader_stalls.append((now - late, now))
         self._pump_end = now
-        behind = bool(events) and self.link.waiting()
+        waiting = self.link.waiting()
+        behind = bool(events) and waiting
+        quiet = getattr(self, "_quiet_s", None)
+        if not waiting:
+            self._quiet_s = now
         for e in events:
             if e.ok and e.type is MsgType.SAMPLE:
                 self._advance(e.fields["t_us"])
             elif not e.ok and self._first_delim and e.offset + e.length <= self._first_delim:
                 self.figures.partial_first_frame = True
                 continue   # the tail of a frame sent before we listened
-            self.log.append(Logged(e, now, self._dev_us, behind))
+            self.log.append(Logged(e, now, self._dev_us, behind, quiet))
             if e.ok and e.type is MsgType.SAMPLE and self._dev_us is not None:
                 off = now - self._dev_us / 1e6
                 if self._least_offset_s is None or off < self._least_offset_s:
@@ -303,6 +323,8 @@ class Observer:
                         self.figures.note_rtt((self.log[i].host_s - sent_s) * 1000)
                     if answer and took is not None and min(took, host_us) > bound:
                         self.figures.late.append((what, took, bound))
+                    elif answer and took is not None:
+                        self.figures.answers.append((what, start, i, base, sent_s, bound))
                     return e, i
             scanned = len(self.log)
             if base is None:
@@ -362,6 +384,8 @@ class Observer:
             self.sent.append((self.mark() if at is None else at, tag, cmd))
 
     def write(self, wire: bytes) -> None:
+        if hasattr(self, "written"):     # hand-built bytes (garbage, a frame by hand)
+            self.written.append(self.mark())
         self.link.port.write(wire)
         self.link.port.flush()
 
