@@ -457,3 +457,22 @@ def test_damage_only_on_a_set_of_rare_kinds_is_the_devices():
             events.append(broken(encode_frame(MsgType.INFO, _INFO) if k % 200 == 50 else h))
     with pytest.raises(_Fail, match="HEALTH/INFOs|INFO/HEALTHs"):
         _crc_whole_run(_session(events))
+
+
+def test_a_flapping_sensor_is_no_fault_throughout():
+    # review 132's H1 (S6.3, S6.1.4): FAULT, FAULT|REINIT (it returned: 3 ticks not OK),
+    # FAULT (7 OK ticks, then a fault found late) over and over at 10 ticks a frame: 16 read
+    # errors and one return every 3 SAMPLEs. A FAULT|REINIT SAMPLE ends OK, so neither the
+    # "FAULT throughout" rule nor the lower bound may count the interval after it
+    from mousepose.device.conformance import _read_errors
+    from mousepose.protocol import ST_FAULT, ST_REINIT
+
+    pattern = (ST_FAULT, ST_FAULT | ST_REINIT, ST_FAULT)
+    events = [health(1_000_000, 1000)]
+    for k in range(150):
+        events.append(_sample(k, 1_010_000 + 10_000 * k, (pattern[k % 3], 0)))
+    h2 = health(2_500_000, 2500, sent=150)
+    h2.fields["sensors"] = [{"read_errors": 800, "reinits": 50}]
+    after = [_sample(k, 1_010_000 + 10_000 * k, (ST_OK, 0)) for k in (150, 151)]
+    got = _read_errors(_session(events + [h2] + after, frame_hz=100))
+    assert "FAULT in part, +800 >=" in got, got

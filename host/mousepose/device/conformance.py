@@ -2984,6 +2984,8 @@ def _skipped_seen(s: Session) -> str:
     smp = w.samples
     if not all(e.fields["sensors"][i]["status"] & ST_FAULT for e in smp for i in ones):
         raise NotApplicable(f"sensor(s) {ones} did not stay FAULT through the window")
+    others = [i for i in range(s.info["n"]) if i not in ones and any(
+        not e.fields["sensors"][i]["status"] & ST_OK for e in smp)]
     runs = _skipped_runs(s, smp)
     _all_skipped(s, smp)
     span = (smp[-1].fields["t_us"] - smp[0].fields["t_us"]) % WRAP32 if smp else 0
@@ -3011,7 +3013,7 @@ def _skipped_seen(s: Session) -> str:
         over_us = _overrun_us(s, part[0], part[-1])
         # S6.1.8 (8) (review 53's M2): a fallback that falls due while init writes hold the
         # slot may wait up to 6 + r ticks per init; each REINIT SAMPLE is one such init
-        inits = sum(1 for e in part if any(x["status"] & ST_REINIT for x in e.fields["sensors"]))
+        inits = _inits_in(s, part)
         defer_us = inits * (CPI_ANSWER_TICKS + s.info.get("resync_skip_ticks", 0)) * s.tick_us
         # review 115's M2: in a span of L, fallbacks at most P = f_t + r + 1 ticks apart start
         # floor((L - F) / P) times or more (the first within P of the span's start, each seen
@@ -3028,7 +3030,9 @@ def _skipped_seen(s: Session) -> str:
             cur = []
         cur.append(b)
     parts.append(cur)
-    for part in parts if len(parts) > 1 else [smp]:
+    # review 132's H2: another line not OK may answer garbage, whose resyncs (every few
+    # ticks) merge the fallbacks' runs into one: then only one run is owed
+    for part in ([] if others else parts if len(parts) > 1 else [smp]):
         got, least, length = want(part)
         expect(got >= least, f"{got} resyncs (SKIPPED runs) in {length / 1e6:.2f} s "
                + ("" if len(parts) == 1 else "of SAMPLEs seq one apart ")
@@ -3061,6 +3065,15 @@ def _skipped_seen(s: Session) -> str:
                    f"fallback resyncs); INFO says a fallback every {fb} ms")
     return (f"{len(runs)} resyncs in {span / 1e6:.2f} s with sensor(s) {ones} reading all ones "
             f"(fallback every {fb} ms)")
+
+
+def _inits_in(s: Session, smp: list[Event]) -> int:
+    """S6.1.8 (8) (1.4, review 132's H3): the inits whose writes a resync may wait for, each
+    6 + r ticks, that SAMPLEs ``smp`` can hold: per SAMPLE, per sensor REINIT in it, as many
+    as its interval of F = tick_hz / frame_hz ticks holds returns, ceil(F / 2) (a return
+    needs a tick not OK before its first OK one)."""
+    per = -(-max(1, s.info["tick_hz"] // max(1, s.info["frame_hz"])) // 2)
+    return per * sum(1 for e in smp for x in e.fields["sensors"] if x["status"] & ST_REINIT)
 
 
 def _spaced_runs(s: Session, smp: list[Event], runs: list[list[Event]]):
@@ -3159,8 +3172,7 @@ def _garbage_resynced(s: Session) -> str:
         if since_us < (cap_t + skip + 1) * s.tick_us:
             continue
         judged += 1
-        inits = sum(1 for e in smp if where[id(ref)] <= where[id(e)] <= where[id(nxt)]
-                    and any(x["status"] & ST_REINIT for x in e.fields["sensors"]))
+        inits = _inits_in(s, [e for e in smp if where[id(ref)] <= where[id(e)] <= where[id(nxt)]])
         # + 2 frame periods: the SAMPLE just after the INFO may have been produced up to a
         # frame period before the INFO was queued (S7.5: at most one SAMPLE waits to be
         # queued; review 69's Q4), and the run shows in the SAMPLE after the resync's ticks
@@ -3822,7 +3834,8 @@ def _read_errors(s: Session) -> str:
                    f"sensor {i}: read_errors +{dr} between two HEALTHs {ticks} ticks apart "
                    f"(S6.3: at most one a tick run; a late HEALTH's counters up to {late} "
                    "ticks newer)")
-        if st and all(x & ST_OK for x in st_q):
+        # review 132's M1: OK without REINIT (an OK|REINIT interval holds a return)
+        if st and all(x & ST_OK and not x & ST_REINIT for x in st_q):
             back = (lost_ticks + 1) // 2
             expect(dr <= lost_ticks and dre <= back,
                    f"sensor {i} OK in every SAMPLE between two HEALTHs, yet read_errors +{dr}, "
@@ -3832,7 +3845,8 @@ def _read_errors(s: Session) -> str:
                                              else ""))
         elif late is None:
             continue    # review 84's M4: the later HEALTH's queuing bound not logged yet
-        elif st and all(x & ST_FAULT for x in st) and (whole or returned == 0):
+        elif st and all(x & ST_FAULT and not x & ST_REINIT for x in st) \
+                and (whole or returned == 0):
             # review 125's H2: across lost SAMPLEs too when reinits did not grow: a FAULT
             # sensor leaves it only by a re-init that succeeds, counted (S6.1.4, S6.3), so
             # with none it was not OK in any tick between
@@ -3849,7 +3863,9 @@ def _read_errors(s: Session) -> str:
             least = 0
             for a_, b_ in zip(smp, smp[1:]):
                 x, y = a_.fields["sensors"][i]["status"], b_.fields["sensors"][i]["status"]
-                if (x & ST_FAULT and y & ST_FAULT and not y & ST_REINIT
+                # review 132's H1: after a FAULT SAMPLE without REINIT (a FAULT|REINIT one
+                # ends OK: the next interval may hold OK ticks before a fault found late)
+                if (x & ST_FAULT and not x & ST_REINIT and y & ST_FAULT and not y & ST_REINIT
                         and (b_.fields["seq"] - a_.fields["seq"]) % SEQ_MOD == 1):
                     step = (b_.fields["t_us"] - a_.fields["t_us"]) % WRAP32
                     least += round((step - _overrun_us(s, a_, b_)) / s.tick_us)
