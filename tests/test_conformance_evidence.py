@@ -476,3 +476,51 @@ def test_a_flapping_sensor_is_no_fault_throughout():
     after = [_sample(k, 1_010_000 + 10_000 * k, (ST_OK, 0)) for k in (150, 151)]
     got = _read_errors(_session(events + [h2] + after, frame_hz=100))
     assert "FAULT in part, +800 >=" in got, got
+
+
+def test_fallback_resyncs_later_than_info_says_fail_pair_by_pair():
+    # review 137's M1 (S6.1.8 (7)): the upper bound per pair of runs next to each other, not
+    # only the count over 2.2 periods: n = 2, sensor 0 all ones (FAULT), sensor 1 OK, 1 kHz,
+    # 250 frames/s, r = 1, fallback 100 ms; runs every `spacing_ms`
+    from mousepose.device.conformance import Window, _Inconclusive, _skipped_seen
+    from mousepose.protocol import ST_FAULT, ST_SKIPPED
+
+    def run(spacing_ms: int, runs: int):
+        events = [health(0, 0)]
+        t, seq, starts = 4000, 0, {40 + k * spacing_ms for k in range(runs)}
+        while t <= (40 + runs * spacing_ms + 20) * 1000:
+            skip = ST_SKIPPED if t // 1000 in starts else 0
+            events.append(_sample(seq, t, (ST_FAULT | skip, 0), (ST_OK | skip, 0)))
+            t, seq = t + 4000, seq + 1
+        events.append(health(t, t // 1000, sent=seq))
+        s = _session(events, n=2, fallback_resync_ms=100, resync_first_ms=16, resync_max_ms=64,
+                     sensors=[{"product_id1": 0xFF}, {"product_id1": 0x30}])
+        s.window = lambda us: Window(0, len(events), [e for e in events if e.type is MsgType.SAMPLE])
+        return _skipped_seen(s)
+
+    assert "resyncs in" in run(100, 4)                   # on time: 100 ms apart
+    with pytest.raises(_Inconclusive, match="one pair of fallback resyncs later"):
+        run(120, 2)                                       # one pair 120 ms apart: unsure
+    with pytest.raises(_Fail, match="2 pairs of fallback resyncs later"):
+        run(120, 3)                                       # two such pairs: the device's
+
+
+def test_an_info_answered_in_a_new_boots_hold_is_of_neither_boot():
+    # review 136's M1 (S6.3.1, S6.2.1.reset_cause): an ANSWER INFO between the old boot's
+    # last SAMPLE and the new boot's BOOT INFO may be the new boot's (its hold answers at
+    # once): no "one boot" rule compares it
+    from mousepose.device.conformance import _reset_cause
+    from test_boot_rule import _INFO
+
+    def info(cause, kind, tag=0):
+        return Event(Status.OK, 0, 0, b"", MsgType.INFO, {**_INFO, "reset_cause": cause,
+                                                         "info_kind": kind, "info_tag": tag,
+                                                         "n": 1}, version=0x14)
+    old = [_smp(k, 4000 * (k + 1)) for k in range(10)]
+    new = [_smp(k, 330_000 + 4000 * k) for k in range(10)]
+    events = [info(0x01, 0)] + old + [info(0x08, 1, 5), info(0x08, 0)] + new
+    assert "one reset_cause per boot" in _reset_cause(_session(events, frame_hz=250))
+    # the same answer before the old boot's last SAMPLE is the old boot's: two causes
+    events = [info(0x01, 0)] + old[:5] + [info(0x08, 1, 5)] + old[5:] + [info(0x08, 0)] + new
+    with pytest.raises(_Fail, match="reset_cause 0x01, 0x08"):
+        _reset_cause(_session(events, frame_hz=250))

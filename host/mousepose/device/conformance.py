@@ -794,7 +794,7 @@ def _info_range_errors(info: dict, m: int) -> list[str]:
         bad.append(f"wiring = {info['wiring']} (1.{m}: 0..{wmax})")
     if not 1 <= info["frame_hz"] <= info["tick_hz"]:
         bad.append(f"frame_hz {info['frame_hz']} vs tick_hz {info['tick_hz']}")
-    if info["reset_cause"] & 0xF0:
+    if info["reset_cause"] & 0xF0 and m <= 4:   # review 136's L2: a newer minor may define them
         bad.append(f"reset_cause {info['reset_cause']:#04x}: bits 4..7 are sent as 0 (S5.5)")
     if m >= 2 and info["board"] > 2:
         bad.append(f"board = {info['board']} (1.{m}: 0..2, S6.2)")
@@ -886,13 +886,25 @@ def _between_allowed(s: Session, what: MsgType, e: Event) -> bool:
     return s.minor == 0 and e.type is MsgType.SAMPLE
 
 
+def _between_boots(s: Session) -> set[int]:
+    """S6.3.1 (1.4, review 136's M1): the log indices between a boot's last SAMPLE and the
+    next boot's start (its BOOT INFO, or the first SAMPLE S6.2.4 finds it by): a HEALTH or
+    INFO there is of either boot (an answer in the new boot's hold, or the old boot's last),
+    so no "one boot" rule compares it."""
+    out: set[int] = set()
+    for at, _why, last in _boots(s).starts:
+        out.update(range((-1 if last is None else last) + 1, at))
+    return out
+
+
 def _reset_cause(s: Session) -> str:
     boots = _boots(s)
+    between = s.derived("between_boots", _between_boots)
     by_boot: dict[int, set[int]] = {}
     count = 0
     for k, x in enumerate(s.obs.log):
         e = x.event
-        if e.ok and e.type is MsgType.INFO:
+        if e.ok and e.type is MsgType.INFO and k not in between:
             by_boot.setdefault(boots.of[k], set()).add(e.fields["reset_cause"])
             count += 1
     mixed = {b: v for b, v in by_boot.items() if len(v) > 1}
@@ -935,6 +947,7 @@ def _same_info(s: Session) -> str:
                 pending = []
             else:
                 pending.append(k)
+    hold |= s.derived("between_boots", _between_boots)   # review 136's M1
     last: dict[int, tuple[int, Event]] = {}
     builds: dict[tuple, tuple[int, Event]] = {}   # (build_id, fw): its first INFO
     bad, count = [], 0
@@ -3057,12 +3070,41 @@ def _skipped_seen(s: Session) -> str:
             # between (S6.1.8 (6)), whose resync may come resync_first_ms after a fallback
             raise _Inconclusive("one pair of resyncs sooner than the fallback period: a garbage "
                                 "answer of the line between (a loose connector)? rerun")
+        at = {id(e): k for k, e in enumerate(smp)}
+        frame_ticks = max(1, s.info["tick_hz"] // s.info["frame_hz"])
+        late: list[str] = []
         for a, b in _spaced_runs(s, smp, runs):
             gap = (b[0].fields["t_us"] - a[0].fields["t_us"]) % WRAP32
             expect(gap < early_us or gap >= fb_least_us,
                    f"resyncs (SKIPPED runs) at seq {a[0].fields['seq']} and {b[0].fields['seq']}, "
                    f"{gap} us apart with only sensor(s) {ones} faulted, reading all ones (so both "
                    f"fallback resyncs); INFO says a fallback every {fb} ms")
+            # review 137's M1: and from above, each pair of runs next to each other: the
+            # fallback at most f_t + r + 1 ticks that run after the one before, each run's
+            # first SKIPPED SAMPLE up to F - 1 ticks after its resync's tick, later by the
+            # overrun ticks and (8)'s waits; judged where no SAMPLE between was lost (a run
+            # may hide in it)
+            between = smp[at[id(a[0])]:at[id(b[0])] + 1]
+            if any((y.fields["seq"] - x.fields["seq"]) % SEQ_MOD != 1
+                   for x, y in zip(between, between[1:])):
+                continue
+            most = (f_us + r_us + (frame_ticks - 1) * s.tick_us + _overrun_us(s, a[0], b[0])
+                    + _inits_in(s, between) * (CPI_ANSWER_TICKS + s.info.get("resync_skip_ticks", 0))
+                    * s.tick_us)
+            if gap > most + 0.5:
+                late.append(f"resyncs (SKIPPED runs) at seq {a[0].fields['seq']} and "
+                            f"{b[0].fields['seq']}, {gap} us apart with no SAMPLE lost and no "
+                            f"run between (at most {most:.0f} us: f_t + r + 1 ticks, a frame "
+                            "less a tick, overruns, (8)'s waits)")
+        # as from below: a line the INFO saw all ones may answer garbage at one probe within
+        # the back-off, which ends the fallback's stretch with no resync to show it
+        if len(late) == 1:
+            raise _Inconclusive(f"one pair of fallback resyncs later than INFO's {fb} ms allow: "
+                                f"{late[0]}; a garbage answer of the line between (a loose "
+                                "connector) restarts the stretch unseen: rerun")
+        expect(not late, f"{len(late)} pairs of fallback resyncs later than INFO's {fb} ms "
+                         f"allow, with only sensor(s) {ones} faulted, reading all ones, e.g. "
+                         f"{late[0] if late else ''}")
     return (f"{len(runs)} resyncs in {span / 1e6:.2f} s with sensor(s) {ones} reading all ones "
             f"(fallback every {fb} ms)")
 
@@ -3505,7 +3547,11 @@ def _health_runs(s: Session) -> tuple[list[list[tuple[int, Event]]], dict[int, i
     resets = [k for k, x in enumerate(log) if _is_ack(x.event, MsgType.RESET_COUNTERS)]
     last = {j: _newest(s, MsgType.SAMPLE, j, boots.of[j])
             for j, _h in s.derived("log_index", _log_index)[1]}
-    hs = [(j, h) for j, h in s.derived("log_index", _log_index)[1] if last[j] is not None]
+    # review 136's L1: a HEALTH between a boot's last SAMPLE and the next boot's start is of
+    # either boot (S6.3.1): in no run
+    between = s.derived("between_boots", _between_boots)
+    hs = [(j, h) for j, h in s.derived("log_index", _log_index)[1] if last[j] is not None
+          and j not in between]
     runs: list[list[tuple[int, Event]]] = []     # HEALTHs of one boot, no reset between
     for (j, h), nxt in zip(hs, hs[1:] + [(len(log), None)]):
         if any(j < r <= nxt[0] for r in resets):

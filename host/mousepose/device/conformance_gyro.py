@@ -171,7 +171,9 @@ def _ok_fault(s: Session) -> str:
                f"status {st:#04x} at seq {seq}: FAULT with REINIT in an interval of one tick")
         expect(bool(st & GST_OK) != bool(st & GST_FAULT), f"status {st:#04x} at seq {seq}: "
                                                           "OK and FAULT both set or both clear")
-        expect(not st & 0xC0, f"status {st:#04x} at seq {seq}: reserved bits 6-7 set")
+        # review 136's L2: reserved at minor 4; a newer minor may define them
+        expect(not st & 0xC0 or s.minor > 4, f"status {st:#04x} at seq {seq}: reserved bits "
+                                            "6-7 set")
         expect(not st & (GST_MISSING | GST_STUCK) or st & GST_FAULT,
                f"status {st:#04x} at seq {seq}: MISSING/STUCK without FAULT")
         seen.add(st)
