@@ -384,7 +384,11 @@ def test_per_sensor_clock_with_every_sensor_faulted_may_skip_ticks():
 
 @pytest.mark.parametrize("fault, checks", BROKEN, ids=[f for f, _ in BROKEN])
 def test_broken_device_fails_exactly_the_check_it_breaks(fault, checks):
-    report = _report(STILL, lambda p: FaultyPort(p, fault))
+    # answers_empty_frames: on a link that can damage bytes a NAK with tag 0 to the empty
+    # frames may answer the suite's own bytes damaged on the way (review 140's F4), so it is
+    # judged on the rig as the byte-exact link it is
+    report = _report(STILL, lambda p: FaultyPort(p, fault),
+                     byte_exact=fault == "answers_empty_frames")
 
     assert _failed(report) == checks, _lines(report, Verdict.FAIL, Verdict.INCONCLUSIVE)
 

@@ -617,15 +617,25 @@ def _boot_first(s: Session) -> str:
             # that, the INFO's line time, the link's allowance and 100 ms after this host
             # opened the port, the BOOT INFO came after the open, and none did
             baud = s.info.get("baud", 0)
-            line = (_info_payload(s.minor, s.info["n"]) + 6) * 10 / baud if baud else 0.0
-            slack = s.period_us / 1e6 + line + s.obs.figures.allowance_ms / 1e3 + 0.1
+            # review 141's H1: the line time of the BOOT INFO, of seq 0 and of every frame
+            # before seq 0 (the suite's own answers at the open), and a tick more (S7.6's)
+            wire = (_info_payload(s.minor, s.info["n"]) + 6 + first.length + 1
+                    + sum(e.length + 1 for e in earlier))
+            line = wire * 10 / baud + s.tick_us / 1e6 if baud else s.tick_us / 1e6
+            # review 140's F3: + the overrun ticks those ticks may hold (S7.2's o) and a
+            # frame period of the main loop's lateness (S7.5: seq 0 waits at most that, or
+            # it is dropped and the log's first SAMPLE is no seq 0)
+            frame_ticks = max(1, s.info["tick_hz"] // max(1, s.info["frame_hz"]))
+            o_s = _overrun_allowance(frame_ticks, s.info["tick_hz"]) * s.tick_us / 1e6
+            slack = 2 * s.period_us / 1e6 + o_s + line + s.obs.figures.allowance_ms / 1e3 + 0.1
             took = s.obs.log[at].host_s - opened
             if took > slack and not _boot_info_dropped(s, at):
                 raise _Certain(f"the log's first SAMPLE is seq 0 at t_us {first.fields['t_us']}, a "
                                f"boot's first by its clock, {took:.2f} s after this host opened "
                                f"the port, with no BOOT INFO before it: the BOOT INFO goes out a "
-                               f"frame period before seq 0 (S7.2), so within {slack:.2f} s (its "
-                               "line time, the link's allowance and 100 ms) it would have come")
+                               f"frame period before seq 0 (S7.2), so within {slack:.2f} s (a "
+                               "frame period of lateness, overrun ticks, its line time, the "
+                               "link's allowance and 100 ms) it would have come")
         if fresh:
             # device 11's no_boot_info: a boot's first SAMPLE by its clock (S7.2: t_us(seq 0)
             # = (B + tick_hz / frame_hz) ticks), no BOOT INFO before it. A link opened between
@@ -1224,10 +1234,17 @@ def _empty(s: Session) -> str:
     # review 129's F3 (S2.3, S6.3): ignored silently, so not counted in bad_commands either
     h1, _ = s.health()
     answers, _, _ = s.obs.probe(b"\x00\x00\x00")
-    expect(not answers, f"{len(answers)} answers to 3 empty frames: "
-                        f"{[(a.type.name, a.fields) for a in answers]}")
     h2, _ = s.health()
     grew = (h2["bad_commands"] - h1["bad_commands"]) % WRAP32
+    if not s.byte_exact and (grew or answers) and all(
+            a.type is MsgType.NAK and a.fields["tag"] == 0 for a in answers):
+        # review 140's F4: on a link that can damage bytes a flipped bit makes 00 00 00 a
+        # one-byte frame, rightly NAKed (tag 0) and counted: the wire cannot tell
+        raise _Inconclusive(f"{len(answers)} NAKs with tag 0 to 3 empty frames, bad_commands "
+                            f"+{grew}, on a link that can damage bytes: the suite's own bytes "
+                            "damaged on the way look the same (judge it on a link that cannot)")
+    expect(not answers, f"{len(answers)} answers to 3 empty frames: "
+                        f"{[(a.type.name, a.fields) for a in answers]}")
     expect(grew == 0, f"bad_commands {h1['bad_commands']} -> {h2['bad_commands']} across 3 "
                       "empty frames and a PING (S2.3: an empty frame is ignored silently, "
                       "counted nowhere; S6.3's bad_commands counts frames NAKed)")
@@ -1691,6 +1708,24 @@ def _garbage_naks(s: Session) -> str:
            f"{len(naks)} NAKs and {len(answers) - len(naks)} ACKs to {GARBAGE_FRAMES} garbage "
            f"frames before the next PING's ACK, tx_bytes_dropped +{dropped} (a dropped NAK: "
            f"{NAK_WIRE_BYTES} bytes, S7.5)")
+    if missing and s.minor >= 4:
+        # review 141's M5: the growth split exactly (S10.1), x >= the NAKs missing: a SAMPLE's
+        # or HEALTH's bytes dropped meanwhile cannot stand for them
+        n = s.info["n"]
+        sample_wire = 13 + 10 * n + (13 if s.info.get("gyro") else 0)
+        health_wire = 35 + 6 * n
+        samples = (h2["frames_dropped"] - h1["frames_dropped"]) % WRAP32
+        healths = int(((h2["t_us"] - h1["t_us"]) % WRAP32) / HEALTH_PERIOD_US) + 2
+        fits = any((dropped - x * NAK_WIRE_BYTES - h * health_wire) % sample_wire == 0
+                   and 0 <= (dropped - x * NAK_WIRE_BYTES - h * health_wire) // sample_wire
+                   <= samples
+                   for x in range(missing, min(dropped // NAK_WIRE_BYTES, missing + 2) + 1)
+                   for h in range(0, healths + 1))
+        expect(fits, f"{missing} NAKs to the {GARBAGE_FRAMES} garbage frames missing, but "
+                     f"tx_bytes_dropped +{dropped} is no sum of x >= {missing} NAKs' "
+                     f"{NAK_WIRE_BYTES} bytes, a <= {samples} SAMPLEs' {sample_wire} and the "
+                     f"periodic HEALTHs' {health_wire} (S6.3: the wire bytes of the frames "
+                     "dropped)")
     # S8.4: every rejected frame increments bad_commands, its NAK queued or dropped; between
     # the two HEALTHs only these NAKs
     all_naks = len(s.obs.ok(MsgType.NAK, start, j))
@@ -3343,7 +3378,9 @@ def _healths_in_dropped(grew: int, samples: int, sample_wire: int, health_wire: 
     for x in range(min(naks, grew // NAK_WIRE_BYTES) + 1):
         for a in range(min(samples, (grew - x * NAK_WIRE_BYTES) // sample_wire) + 1):
             rest = grew - x * NAK_WIRE_BYTES - a * sample_wire
-            if rest % health_wire == 0 and rest // health_wire >= want:
+            # review 141's M3: exactly the k - 1 due between (S6.3.frames_dropped's bound
+            # from above, one split for both rows)
+            if rest % health_wire == 0 and rest // health_wire == want:
                 return True
     return False
 
@@ -3733,8 +3770,10 @@ def _tx_unexplained(s: Session, at1: tuple[int, Event], at2: tuple[int, Event], 
     over = (f2["tick_overruns"] - f1["tick_overruns"]) % WRAP32
     spacing = ((f2["t_us"] - f1["t_us"]) % WRAP32 - over * s.tick_us) / HEALTH_PERIOD_US
     answers = sum(_acks_get_health(_prev_ok(s, j), s) for j in (j1, j2))
-    # the periodic HEALTHs due strictly between the two
-    due = max(0, round(spacing) - 1) if not answers else int(spacing) + (answers == 2)
+    # the periodic HEALTHs due strictly between the two; review 140's F1: one more per
+    # answering HEALTH at an end (a periodic HEALTH due at or before an answer's t_us may be
+    # queued, or dropped and counted, after it: a main loop a tick or two late)
+    due = max(0, round(spacing) - 1) if not answers else int(spacing) + answers
     k = due + 1
     naks = (f2["bad_commands"] - f1["bad_commands"]) % WRAP32
     for h in range(min(due, tx // health_wire) + 1):
@@ -4273,8 +4312,13 @@ def _late_by_host(s: Session) -> tuple[list[tuple[str, int, int]], list[str]]:
         if host_us <= bound:
             continue
         seen = [log[k] for k in range(max(0, start - 1), nxt + 1) if sample(k)]
+        own = getattr(fig, "reader_stalls", None)
         paused = any(b.host_s - a.host_s > HOST_STALL_S
                      and b.dev_us - a.dev_us < 2 * s.period_us + s.tick_us
+                     # review 141's M6: on a link that cannot damage bytes a gap in the
+                     # stream alone is the device's, as S7.4.clock takes it
+                     and (not s.byte_exact or own is None
+                          or any(t0 < b.host_s and t1 > a.host_s for t0, t1 in own))
                      for a, b in zip(seen, seen[1:]))   # a simulator behind real time
         if not s.host_clock or paused:
             doubt.append(what)
