@@ -1711,16 +1711,12 @@ def _garbage_naks(s: Session) -> str:
     if missing and s.minor >= 4:
         # review 141's M5: the growth split exactly (S10.1), x >= the NAKs missing: a SAMPLE's
         # or HEALTH's bytes dropped meanwhile cannot stand for them
-        n = s.info["n"]
-        sample_wire = 13 + 10 * n + (13 if s.info.get("gyro") else 0)
-        health_wire = 35 + 6 * n
+        sample_wire, health_wire = _wire_sizes(s)
         samples = (h2["frames_dropped"] - h1["frames_dropped"]) % WRAP32
         healths = int(((h2["t_us"] - h1["t_us"]) % WRAP32) / HEALTH_PERIOD_US) + 2
-        fits = any((dropped - x * NAK_WIRE_BYTES - h * health_wire) % sample_wire == 0
-                   and 0 <= (dropped - x * NAK_WIRE_BYTES - h * health_wire) // sample_wire
-                   <= samples
-                   for x in range(missing, min(dropped // NAK_WIRE_BYTES, missing + 2) + 1)
-                   for h in range(0, healths + 1))
+        fits = _split_exists(dropped, samples,
+                             range(missing, min(dropped // NAK_WIRE_BYTES, missing + 2) + 1),
+                             range(healths + 1), sample_wire, health_wire)
         expect(fits, f"{missing} NAKs to the {GARBAGE_FRAMES} garbage frames missing, but "
                      f"tx_bytes_dropped +{dropped} is no sum of x >= {missing} NAKs' "
                      f"{NAK_WIRE_BYTES} bytes, a <= {samples} SAMPLEs' {sample_wire} and the "
@@ -3368,21 +3364,37 @@ def _periodic_healths(s: Session) -> tuple[Window, list[tuple[int, Event]]]:
     return w, hs
 
 
+def _wire_sizes(s: Session) -> tuple[int, int]:
+    """S6.3's wire bytes (payload + 6) of a SAMPLE (13 + 10 n, 13 more with the gyro block)
+    and of a periodic HEALTH (35 + 6 n)."""
+    n = s.info["n"]
+    return 13 + 10 * n + (13 if s.info.get("gyro") else 0), 35 + 6 * n
+
+
+def _split_exists(total: int, samples: int, xs: range, hs: range, sample_wire: int,
+                  health_wire: int) -> bool:
+    """S10.1's split of a `tx_bytes_dropped` growth: ``total`` = a SAMPLEs' + x NAKs' + h
+    periodic HEALTHs' wire bytes exactly, for some a <= ``samples`` (the frames_dropped
+    growth: a SAMPLE dropped before it reached the buffer adds no byte), x in ``xs``, h in
+    ``hs``. The one search `S7.6.health_period`, `S6.3.frames_dropped` and
+    `S8.1.garbage_naks` share, each with its own bounds."""
+    for x in xs:
+        for h in hs:
+            rest = total - x * NAK_WIRE_BYTES - h * health_wire
+            if rest >= 0 and rest % sample_wire == 0 and rest // sample_wire <= samples:
+                return True
+    return False
+
+
 def _healths_in_dropped(grew: int, samples: int, sample_wire: int, health_wire: int,
                         want: int, naks: int = 0) -> bool:
     """S10.1 (review 6's M5, review 7's H2): ``grew`` bytes of tx_bytes_dropped are a SAMPLEs',
-    x NAKs' and h periodic HEALTHs' wire bytes exactly, a <= ``samples`` (the frames_dropped
-    growth: a SAMPLE dropped before it reached the buffer adds no byte), x <= ``naks`` (the
+    x NAKs' and h periodic HEALTHs' wire bytes exactly, a <= ``samples``, x <= ``naks`` (the
     bad_commands growth: S8.1.garbage_naks' burst may lose NAKs beyond S7.5's reserve, review
-    17's M1), h >= ``want``."""
-    for x in range(min(naks, grew // NAK_WIRE_BYTES) + 1):
-        for a in range(min(samples, (grew - x * NAK_WIRE_BYTES) // sample_wire) + 1):
-            rest = grew - x * NAK_WIRE_BYTES - a * sample_wire
-            # review 141's M3: exactly the k - 1 due between (S6.3.frames_dropped's bound
-            # from above, one split for both rows)
-            if rest % health_wire == 0 and rest // health_wire == want:
-                return True
-    return False
+    17's M1), h == ``want`` (review 141's M3: exactly the k - 1 due between, S6.3.frames_dropped's
+    bound from above, one split for both rows)."""
+    return _split_exists(grew, samples, range(min(naks, grew // NAK_WIRE_BYTES) + 1),
+                         range(want, want + 1), sample_wire, health_wire)
 
 
 @check("S7.6", "health_period", "HEALTH about once per second (device time, 1 s +-10 %)")
@@ -3394,8 +3406,7 @@ def _health_period(s: Session) -> str:
     gaps = [(b.fields["t_us"] - a.fields["t_us"]) % WRAP32 for a, b in zip(hs, hs[1:])]
     # S7.6, S7.5 (1.4): k s apart when the k - 1 between were dropped and counted (their wire
     # bytes, 35 + 6 n each, in tx_bytes_dropped)
-    wire = 35 + 6 * s.info["n"]
-    sample_wire = 13 + 10 * s.info["n"] + (13 if s.info.get("gyro") else 0)
+    sample_wire, wire = _wire_sizes(s)
     # 1.4 (review 93's M1): exactly 1 s plus the overrun ticks (S7.6); 10 % before
     tol = 0.5 if s.minor >= 4 else HEALTH_TOLERANCE * HEALTH_PERIOD_US
     off, dropped, hidden = [], 0, []
@@ -3764,9 +3775,7 @@ def _tx_unexplained(s: Session, at1: tuple[int, Event], at2: tuple[int, Event], 
     tx = (f2["tx_bytes_dropped"] - f1["tx_bytes_dropped"]) % WRAP32
     if not tx:
         return None
-    n = s.info["n"]
-    sample_wire = 13 + 10 * n + (13 if s.info.get("gyro") else 0)
-    health_wire = 35 + 6 * n
+    sample_wire, health_wire = _wire_sizes(s)
     over = (f2["tick_overruns"] - f1["tick_overruns"]) % WRAP32
     spacing = ((f2["t_us"] - f1["t_us"]) % WRAP32 - over * s.tick_us) / HEALTH_PERIOD_US
     answers = sum(_acks_get_health(_prev_ok(s, j), s) for j in (j1, j2))
@@ -3776,12 +3785,9 @@ def _tx_unexplained(s: Session, at1: tuple[int, Event], at2: tuple[int, Event], 
     due = max(0, round(spacing) - 1) if not answers else int(spacing) + answers
     k = due + 1
     naks = (f2["bad_commands"] - f1["bad_commands"]) % WRAP32
-    for h in range(min(due, tx // health_wire) + 1):
-        left = tx - h * health_wire
-        for x in range(min(naks, left // NAK_WIRE_BYTES) + 1):
-            rest = left - x * NAK_WIRE_BYTES
-            if rest % sample_wire == 0 and rest // sample_wire <= grew:
-                return None
+    if _split_exists(tx, grew, range(min(naks, tx // NAK_WIRE_BYTES) + 1),
+                     range(min(due, tx // health_wire) + 1), sample_wire, health_wire):
+        return None
     return (f"tx_bytes_dropped grew by {tx} between two HEALTHs (t_us {f1['t_us']} -> "
             f"{f2['t_us']}) with every command answered, but the frames dropped then make only "
             f"a SAMPLEs' {sample_wire} and h HEALTHs' {health_wire} wire bytes, a <= {grew} "
